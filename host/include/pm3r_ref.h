@@ -31,7 +31,8 @@ enum {
     PM3R_REF_ERR_DIRECT_SINGULAR = -7,
     PM3R_REF_ERR_TRAJECTORY = -20,    /* unknown trajectory name or malformed trajectory file */
     PM3R_REF_ERR_IO = -21,            /* a file could not be read or written */
-    PM3R_REF_ERR_ARG = -22            /* a bad argument (NULL, n = 0, ...) */
+    PM3R_REF_ERR_ARG = -22,           /* a bad argument (NULL, n = 0, ...) */
+    PM3R_REF_ERR_NO_CONVERGENCE = -23 /* forward kinematics: Newton-Raphson did not converge */
 };
 
 /* Angular-velocity map: exact (default) or the paper's Eq. 2, omega = dphi (valid near 0). */
@@ -54,7 +55,14 @@ typedef struct pm3r_ref_chain {
     double stroke_min;      /* m */
     double stroke_max;      /* m */
     double torque_continuous; /* N*m, motor rating (reported against, never enforced) */
-    double torque_peak;       /* N*m */
+    double torque_peak;       /* N*m: the motor's limit (the plant clamps to it) */
+    /* Friction of screw, nut and bearings referred to the motor shaft (JSON chains[i].friction):
+     * acting on the shaft, tau_friction = -(friction_coulomb tanh(omega / friction_omega_s)
+     * + friction_viscous omega), omega the motor speed (rad/s). Not part of the rigid-body
+     * model or its decomposition: reported as its own quantity. */
+    double friction_coulomb;  /* N*m, >= 0 */
+    double friction_viscous;  /* N*m*s/rad, >= 0 */
+    double friction_omega_s;  /* rad/s, > 0: the speed below which Coulomb friction is smoothed */
 } pm3r_ref_chain;
 
 typedef struct pm3r_ref_limits {
@@ -129,6 +137,55 @@ int pm3r_ref_params_check(const pm3r_ref_params *params, char *err, size_t err_l
  * _INVERSE_SINGULAR (w.e <= 0) / _DIRECT_SINGULAR (det = 0) when the model has no value there. */
 int pm3r_ref_evaluate(const pm3r_ref_params *params, int map, const pm3r_ref_input *in,
                       pm3r_ref_output *out, char *err, size_t err_len);
+
+/* Friction torque acting on each motor shaft at motor speeds dtheta (rad/s), N*m (see
+ * pm3r_ref_chain). Returns 0, or PM3R_REF_ERR_ARG / _NOT_FINITE. */
+int pm3r_ref_friction(const pm3r_ref_params *params, const double dtheta[3], double tau_friction[3]);
+
+/* Forward dynamics: the state (phi, dphi), the torques applied at the motor shafts, gravity
+ * (params->gravity), the external wrench and, if asked, the machine's friction, to the
+ * accelerations. The inverse dynamics is affine in alpha at a state: tau_model = A alpha + b;
+ * the shafts' balance tau_model = tau + tau_friction gives alpha = A^-1 (tau + tau_friction - b),
+ * then ddphi from alpha through the angular-velocity map. */
+typedef struct pm3r_ref_fd_input {
+    double phi[3], dphi[3]; /* rad, rad/s */
+    double tau[3];          /* N*m, applied at the motor shafts */
+    double force[3];        /* N, base frame (the external wrench, as in pm3r_ref_input) */
+    double point[3];        /* m, platform frame, relative to O' */
+    double moment[3];       /* N*m, base frame */
+    int friction;           /* 1: the machine's friction acts; 0: frictionless */
+} pm3r_ref_fd_input;
+
+typedef struct pm3r_ref_fd_output {
+    double ddphi[3];          /* rad/s^2 */
+    double omega[3], alpha[3];/* rad/s, rad/s^2, base frame */
+    double q[3], qd[3];       /* m, m/s: slider positions and speeds */
+    double theta[3], dtheta[3]; /* rad, rad/s at the motors */
+    double tau_friction[3];   /* N*m acting on each shaft (0 without friction) */
+    double kinetic_energy;    /* J */
+    double potential_energy;  /* J */
+    double inverse_index, direct_index; /* as pm3r_ref_output */
+    double a_condition;       /* 2-norm condition number of A */
+} pm3r_ref_fd_output;
+
+size_t pm3r_ref_sizeof_fd_input(void);
+size_t pm3r_ref_sizeof_fd_output(void);
+
+/* Returns 0 with out filled, or PM3R_REF_ERR_ARG, _NOT_FINITE, _UNREACHABLE,
+ * _INVERSE_SINGULAR, _DIRECT_SINGULAR (A singular: a direct singularity, where Jtheta is) with a
+ * message; out is then untouched. */
+int pm3r_ref_forward_dynamics(const pm3r_ref_params *params, int map, const pm3r_ref_fd_input *in,
+                              pm3r_ref_fd_output *out, char *err, size_t err_len);
+
+/* Forward kinematics: slider positions q (m) to the orientation phi (rad) by Newton-Raphson
+ * from phi_start, until max |q(phi) - q| <= tol (m) within max_iter iterations. Returns 0 with
+ * phi and *iterations, or PM3R_REF_ERR_ARG, _NOT_FINITE, _UNREACHABLE (an iterate leaves the
+ * workspace or q is outside a stroke), _DIRECT_SINGULAR (the Jacobian is singular on the way or
+ * at the answer, by the machine's direct index threshold) or _NO_CONVERGENCE, with a message;
+ * phi is then untouched. */
+int pm3r_ref_forward_kinematics(const pm3r_ref_params *params, const double q[3],
+                                const double phi_start[3], double tol, int max_iter, double phi[3],
+                                int *iterations, char *err, size_t err_len);
 
 /* Trajectories: built-ins by name (see pm3r_ref_trajectory_name) or a CSV file with
  * t,phi_x,phi_y,phi_z,dphi_x,...,dddphi_z. */

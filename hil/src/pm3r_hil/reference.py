@@ -79,6 +79,9 @@ class ChainStruct(ctypes.Structure):
         ("stroke_max", ctypes.c_double),  # m
         ("torque_continuous", ctypes.c_double),  # N*m
         ("torque_peak", ctypes.c_double),  # N*m
+        ("friction_coulomb", ctypes.c_double),  # N*m
+        ("friction_viscous", ctypes.c_double),  # N*m*s/rad
+        ("friction_omega_s", ctypes.c_double),  # rad/s
     )
 
 
