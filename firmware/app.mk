@@ -65,7 +65,8 @@ $(DRIVE_BIN): firmware/port/linux/pm3r_drive_main.c $(APP_HOST_LIB) $(FW_HOST_LI
 .PHONY: drive protocol-gen
 drive: $(DRIVE_BIN)
 
-# Rewrites firmware/src/protocol/pm3r_can.{c,h} from the DBC (commit them with it).
+# Rewrites firmware/src/protocol/pm3r_can.{c,h} and pm3r_plant_can.{c,h} from their DBCs
+# (commit them with it).
 protocol-gen: $(BUILD)/.deps-venv
 	$(PY) tools/gen_pm3r_can.py
 

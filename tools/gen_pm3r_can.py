@@ -1,16 +1,23 @@
 #!/usr/bin/env python3
-"""Generates firmware/src/protocol/pm3r_can.{c,h} from firmware/protocol/pm3r.dbc with cantools.
+"""Generates the C pack/unpack code of the project's CAN protocols from their DBCs with cantools.
 
-    .venv/bin/python tools/gen_pm3r_can.py            rewrite the committed files
+    firmware/protocol/pm3r.dbc        -> firmware/src/protocol/pm3r_can.{c,h}   (host <-> drives)
+    firmware/protocol/pm3r_plant.dbc  -> firmware/src/protocol/pm3r_plant_can.{c,h}
+                                         (drives <-> pm3r-plant, the simulated machine)
+
+    .venv/bin/python tools/gen_pm3r_can.py            rewrite the committed files (both)
     .venv/bin/python tools/gen_pm3r_can.py --check    regenerate in memory, compare byte for
                                                       byte with the committed files, exit 1
                                                       and print a diff on any difference
     .venv/bin/python tools/gen_pm3r_can.py --out DIR  write into DIR instead
+    --protocol pm3r|pm3r_plant                        one protocol only; --dbc FILE reads that
+                                                      protocol from FILE (named by the file's
+                                                      stem unless --protocol says)
 
-Before generating it checks what the C application relies on and the DBC cannot express:
-the per-node messages (Fault, Command, Status, Decomp, Heartbeat, _1 to _3) sit at their
-base ID + node and have the same layout, so that the application packs every node's frames
-with the node-1 functions at the node's ID; every frame is CAN FD with a standard ID.
+Before generating it checks what the C code relies on and the DBC cannot express: the
+per-node messages (pm3r: Fault, Command, Status, Decomp, Heartbeat; pm3r_plant: PlantTorque;
+_1 to _3) sit at their base ID + node and have the same layout, so that node-1 functions pack
+every node's frames at the node's ID; every frame is CAN FD with a standard ID.
 
 cantools (pinned in hil/requirements.txt) writes the generation time into the files; it is
 removed so that the output depends on the DBC and the cantools version only. Signals are
@@ -23,28 +30,30 @@ import argparse
 import difflib
 import re
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 import cantools
 from cantools.database.can.c_source import generate
 
 TOP = Path(__file__).resolve().parent.parent
-DBC = TOP / "firmware/protocol/pm3r.dbc"
 OUT = TOP / "firmware/src/protocol"
-NAME = "pm3r_can"
-
-# Per-node message families: name stem -> base ID (frame ID = base + node).
-NODE_FAMILIES = {
-    "Fault": 0x010,
-    "Command": 0x020,
-    "Status": 0x100,
-    "Decomp": 0x110,
-    "Heartbeat": 0x700,
-}
 NODES = (1, 2, 3)
-BROADCAST = {"Setpoint": 0x080, "Wrench": 0x081}
 
-BANNER = """\
+
+@dataclass(frozen=True)
+class Spec:
+    """One protocol: its DBC, the generated files' stem and the frame IDs the C code assumes."""
+
+    dbc: Path
+    name: str
+    # Per-node message families: name stem -> base ID (frame ID = base + node).
+    node_families: dict[str, int]
+    broadcast: dict[str, int]
+    banner: str
+
+
+PM3R_BANNER = """\
 /* {file}: GENERATED from firmware/protocol/pm3r.dbc by tools/gen_pm3r_can.py
  * (cantools {version}, pinned in hil/requirements.txt). Do not edit: change the DBC, then
  * regenerate with `make protocol-gen` (or .venv/bin/python tools/gen_pm3r_can.py) and commit
@@ -52,6 +61,38 @@ BANNER = """\
  * on any difference. The application packs every node's frames with the node-1 functions
  * (the generator checks that the layouts are identical) at ID base + node. */
 """
+
+PLANT_BANNER = """\
+/* {file}: GENERATED from firmware/protocol/pm3r_plant.dbc by tools/gen_pm3r_can.py
+ * (cantools {version}, pinned in hil/requirements.txt). Do not edit: change the DBC, then
+ * regenerate with `make protocol-gen` (or .venv/bin/python tools/gen_pm3r_can.py) and commit
+ * the DBC and both files together. tests/unit/test_plant_protocol_regen.c regenerates them and
+ * fails on any difference. The plant bus: drives and pm3r-plant pack PlantTorque_N with the
+ * node-1 functions (the generator checks that the layouts are identical) at ID 0x200 + node. */
+"""
+
+PROTOCOLS = {
+    "pm3r": Spec(
+        dbc=TOP / "firmware/protocol/pm3r.dbc",
+        name="pm3r_can",
+        node_families={
+            "Fault": 0x010,
+            "Command": 0x020,
+            "Status": 0x100,
+            "Decomp": 0x110,
+            "Heartbeat": 0x700,
+        },
+        broadcast={"Setpoint": 0x080, "Wrench": 0x081},
+        banner=PM3R_BANNER,
+    ),
+    "pm3r_plant": Spec(
+        dbc=TOP / "firmware/protocol/pm3r_plant.dbc",
+        name="pm3r_plant_can",
+        node_families={"PlantTorque": 0x200},
+        broadcast={"PlantEncoder": 0x210, "PlantQuery": 0x21F},
+        banner=PLANT_BANNER,
+    ),
+}
 
 DATE_RE = re.compile(
     r"(generated by cantools version \S+?)"
@@ -77,10 +118,10 @@ def signal_layout(sig: cantools.database.can.Signal) -> tuple[object, ...]:
     )
 
 
-def check_database(db: cantools.database.can.Database) -> list[str]:
+def check_database(db: cantools.database.can.Database, spec: Spec) -> list[str]:
     errors = []
-    expected = dict(BROADCAST)
-    for stem, base in NODE_FAMILIES.items():
+    expected = dict(spec.broadcast)
+    for stem, base in spec.node_families.items():
         for node in NODES:
             expected[f"{stem}_{node}"] = base + node
     names = {m.name for m in db.messages}
@@ -95,7 +136,7 @@ def check_database(db: cantools.database.can.Database) -> list[str]:
             errors.append(f"{name}: ID {msg.frame_id:#x}, expected {fid:#x}")
         if msg.is_extended_frame or not msg.is_fd:
             errors.append(f"{name}: must be CAN FD with a standard ID")
-    for stem in NODE_FAMILIES:
+    for stem in spec.node_families:
         ref = db.get_message_by_name(f"{stem}_1") if f"{stem}_1" in names else None
         for node in NODES[1:]:
             other = f"{stem}_{node}"
@@ -109,34 +150,75 @@ def check_database(db: cantools.database.can.Database) -> list[str]:
     return errors
 
 
-def generate_files(dbc: Path) -> dict[str, str]:
+def generate_files(dbc: Path, spec: Spec) -> dict[str, str]:
+    name = spec.name
     db = cantools.database.load_file(str(dbc))
     if not isinstance(db, cantools.database.can.Database):
         raise SystemExit(f"gen_pm3r_can: {dbc.name}: not a CAN database")
-    errors = check_database(db)
+    errors = check_database(db, spec)
     if errors:
         raise SystemExit("gen_pm3r_can: " + dbc.name + ":\n  " + "\n  ".join(errors))
     header, source, _, _ = generate(
         db,
-        NAME,
-        f"{NAME}.h",
-        f"{NAME}.c",
-        f"{NAME}_fuzzer.c",
+        name,
+        f"{name}.h",
+        f"{name}.c",
+        f"{name}_fuzzer.c",
         floating_point_numbers=True,
         use_round=True,
     )
     files = {}
-    for file, generated in ((f"{NAME}.h", header), (f"{NAME}.c", source)):
+    for file, generated in ((f"{name}.h", header), (f"{name}.c", source)):
         text, count = DATE_RE.subn(r"\1.", generated)
         if count != 1:
             raise SystemExit(f"gen_pm3r_can: {file}: cantools' header line changed; update DATE_RE")
-        files[file] = BANNER.format(file=file, version=cantools.__version__) + text
+        files[file] = spec.banner.format(file=file, version=cantools.__version__) + text
     return files
+
+
+def selected(protocol: str | None, dbc: Path | None) -> list[tuple[Spec, Path]]:
+    """The protocols to generate and the DBC to read each from."""
+    if dbc is not None:
+        key = protocol if protocol is not None else dbc.stem
+        if key not in PROTOCOLS:
+            raise SystemExit(
+                f"gen_pm3r_can: {dbc}: which protocol? name the file pm3r.dbc or"
+                " pm3r_plant.dbc, or give --protocol"
+            )
+        return [(PROTOCOLS[key], dbc)]
+    keys = [protocol] if protocol is not None else list(PROTOCOLS)
+    return [(PROTOCOLS[k], PROTOCOLS[k].dbc) for k in keys]
+
+
+def check(files: dict[str, str], out: Path, dbc: Path) -> int:
+    status = 0
+    for file, text in files.items():
+        path = out / file
+        old = path.read_text() if path.exists() else ""
+        if old != text:
+            status = 1
+            sys.stdout.writelines(
+                difflib.unified_diff(
+                    old.splitlines(keepends=True),
+                    text.splitlines(keepends=True),
+                    fromfile=f"{path} (committed)",
+                    tofile=f"{file} (regenerated)",
+                    n=2,
+                )
+            )
+    if status:
+        print(
+            f"gen_pm3r_can: {out} differs from what {dbc} generates;"
+            " run `make protocol-gen` and commit",
+            file=sys.stderr,
+        )
+    return status
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--dbc", type=Path, default=DBC)
+    ap.add_argument("--protocol", choices=sorted(PROTOCOLS), help="one protocol (default: all)")
+    ap.add_argument("--dbc", type=Path, help="read the protocol from this DBC instead")
     ap.add_argument(
         "--out", type=Path, default=OUT, help="directory to write (default: %(default)s)"
     )
@@ -146,33 +228,15 @@ def main() -> int:
         help="compare with the files in --out instead of writing them",
     )
     args = ap.parse_args()
-    files = generate_files(args.dbc)
+    jobs = [
+        (spec, dbc, generate_files(dbc, spec)) for spec, dbc in selected(args.protocol, args.dbc)
+    ]
     if args.check:
-        status = 0
-        for file, text in files.items():
-            path = args.out / file
-            old = path.read_text() if path.exists() else ""
-            if old != text:
-                status = 1
-                sys.stdout.writelines(
-                    difflib.unified_diff(
-                        old.splitlines(keepends=True),
-                        text.splitlines(keepends=True),
-                        fromfile=f"{path} (committed)",
-                        tofile=f"{file} (regenerated)",
-                        n=2,
-                    )
-                )
-        if status:
-            print(
-                f"gen_pm3r_can: {args.out} differs from what {args.dbc} generates;"
-                " run `make protocol-gen` and commit",
-                file=sys.stderr,
-            )
-        return status
+        return max(check(files, args.out, dbc) for _, dbc, files in jobs)
     args.out.mkdir(parents=True, exist_ok=True)
-    for file, text in files.items():
-        (args.out / file).write_text(text)
+    for _, _, files in jobs:
+        for file, text in files.items():
+            (args.out / file).write_text(text)
     return 0
 
 
