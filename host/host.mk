@@ -3,6 +3,8 @@ REF_DIR := $(BUILD)/host
 REF_LIB := $(REF_DIR)/libpm3r_ref.so
 REF_CLI := $(REF_DIR)/pm3r-ref
 REF_SRC := $(filter-out host/src/cli.cpp,$(wildcard host/src/*.cpp))
+# pm3r-plant's portable core and options (host/src/plant/, C ABI host/include/pm3r_plant.h).
+REF_SRC += host/src/plant/plant.cpp host/src/plant/options.cpp
 REF_OBJ := $(patsubst host/src/%.cpp,$(REF_DIR)/obj/%.o,$(REF_SRC))
 REF_CXXFLAGS := $(CXXWARN) -O2 -g -fPIC -Ihost/include -Ihost/src -I/usr/include/eigen3 -MMD -MP
 
@@ -18,8 +20,25 @@ $(REF_CLI): host/src/cli.cpp $(REF_LIB)
 
 -include $(REF_OBJ:.o=.d)
 
+# pm3r-plant: the simulated machine on its own CAN FD bus (docs/plant.md). Its core is in the
+# library with the plant bus code generated from firmware/protocol/pm3r_plant.dbc; main.cpp adds
+# the socket, the clock and the log.
+PLANT_BIN := $(REF_DIR)/pm3r-plant
+PLANT_CAN_OBJ := $(REF_DIR)/obj/protocol/pm3r_plant_can.o
+$(REF_DIR)/obj/plant/%.o: REF_CXXFLAGS += -Ifirmware/src/protocol
+$(PLANT_CAN_OBJ): firmware/src/protocol/pm3r_plant_can.c firmware/src/protocol/pm3r_plant_can.h
+	@mkdir -p $(@D)
+	$(CC) $(CWARN) -O2 -g -fPIC -c $< -o $@
+$(REF_LIB): $(PLANT_CAN_OBJ)
+$(PLANT_BIN): host/src/plant/main.cpp $(REF_LIB)
+	$(CXX) $(REF_CXXFLAGS) -Ifirmware/src/protocol $< -o $@ -L$(REF_DIR) -lpm3r_ref -Wl,-rpath,'$$ORIGIN'
+.PHONY: plant
+plant: $(PLANT_BIN)
+# tests/python/test_plant_cli.py runs it.
+test-python: $(PLANT_BIN)
+
 .PHONY: host sim
-host: $(REF_LIB) $(REF_CLI)
+host: $(REF_LIB) $(REF_CLI) $(PLANT_BIN)
 
 SIM_DIR := $(BUILD)/sim
 sim: $(REF_CLI) $(BUILD)/.deps-venv

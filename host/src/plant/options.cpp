@@ -1,0 +1,228 @@
+// options.cpp: pm3r-plant's command line, its log rows and its summary line (plant.hpp).
+#include <cerrno>
+#include <cinttypes>
+#include <cmath>
+#include <cstdlib>
+#include <cstring>
+#include <set>
+#include <sstream>
+
+#include "plant.hpp"
+
+namespace pm3r::plant {
+
+const char *const kUsage =
+    "usage: pm3r-plant --params FILE [--channel vcan1] [--lockstep | --realtime] [--cycle-us 100]\n"
+    "                  [--substeps 4] [--encoder-cpr 1048576] [--phi0 X,Y,Z] [--dphi0 X,Y,Z]\n"
+    "                  [--log FILE] [--duration S] [--lockstep-timeout S] [--torque-limit NM]\n"
+    "                  [--fault frozen-encoder:NODE@T] [--fault jam:NODE@T] [--no-friction]\n"
+    "\n"
+    "The simulated machine for closed-loop drives: three motors, lead screws, encoders and the\n"
+    "parallel mechanism, integrated with RK4 on the reference's forward dynamics, on its own CAN FD\n"
+    "bus (frames: firmware/protocol/pm3r_plant.dbc). SI units. See docs/plant.md.\n"
+    "\n"
+    "  --params FILE          the machine (JSON, as pm3r-ref's; host/params/default.json)\n"
+    "  --channel IF           SocketCAN interface of the plant bus (default vcan1)\n"
+    "  --lockstep             advance a cycle once the three drives' torques for it are in (default)\n"
+    "  --realtime             advance every cycle on the plant's clock with each drive's latest torque\n"
+    "  --cycle-us N           control cycle, us (10..100000, default 100)\n"
+    "  --substeps N           RK4 steps per cycle (1..1000, default 4)\n"
+    "  --encoder-cpr N        encoder counts per motor revolution (2..1073741824, default 2^20)\n"
+    "  --phi0 X,Y,Z           start orientation, rad (default: the machine's home)\n"
+    "  --dphi0 X,Y,Z          start Euler-angle rates, rad/s (default 0)\n"
+    "  --log FILE             one CSV row per cycle (state, motor angles, torques, friction)\n"
+    "  --duration S           stop after S s of plant time (default: run until SIGINT/SIGTERM)\n"
+    "  --lockstep-timeout S   lockstep: a drive silent this long for a cycle ends the run, exit 3\n"
+    "                         (0 < S <= 3600, default 5)\n"
+    "  --torque-limit NM      clamp every motor's torque to +-NM instead of its torque_peak\n"
+    "                         (0 < NM <= 128)\n"
+    "  --fault frozen-encoder:NODE@T   encoder NODE's count stops changing at T s\n"
+    "  --fault jam:NODE@T     slider NODE is held fixed from T s (the others move on, constrained)\n"
+    "  --no-friction          no friction on the shafts\n"
+    "\n"
+    "On exit it prints one JSON line: {\"cycles\": N, \"refused\": {...}, \"missing\": {...}, ...}.\n"
+    "Exit status: 0 done (duration, SIGINT, SIGTERM), 1 a run-time error, 2 bad options or machine\n"
+    "file, 3 a drive missing in lockstep.\n";
+
+const char *const kLogHeader =
+    "t,phi_x,phi_y,phi_z,dphi_x,dphi_y,dphi_z,ddphi_x,ddphi_y,ddphi_z,theta_1,theta_2,theta_3,"
+    "omega_1,omega_2,omega_3,tau_1,tau_2,tau_3,tau_friction_1,tau_friction_2,tau_friction_3\n";
+
+namespace {
+
+double real(const std::string &opt, const std::string &text) {
+    char *end = nullptr;
+    errno = 0;
+    const double v = std::strtod(text.c_str(), &end);
+    if (text.empty() || *end != '\0' || errno == ERANGE || !std::isfinite(v))
+        throw UsageError(opt + " needs a number, got '" + text + "'");
+    return v;
+}
+
+long integer(const std::string &opt, const std::string &text, long lo, long hi) {
+    char *end = nullptr;
+    errno = 0;
+    const long v = std::strtol(text.c_str(), &end, 10);
+    if (text.empty() || *end != '\0' || errno == ERANGE)
+        throw UsageError(opt + " needs an integer, got '" + text + "'");
+    if (v < lo || v > hi)
+        throw UsageError(opt + " " + text + ": outside " + std::to_string(lo) + ".." + std::to_string(hi));
+    return v;
+}
+
+double bounded(const std::string &opt, const std::string &text, double hi, const char *unit) {
+    const double v = real(opt, text);
+    if (!(v > 0.0 && v <= hi)) {
+        std::ostringstream m;
+        m << opt << " " << text << ": must be > 0 and <= " << hi << " " << unit;
+        throw UsageError(m.str());
+    }
+    return v;
+}
+
+std::array<double, 3> triple(const std::string &opt, const std::string &text) {
+    std::array<double, 3> v{};
+    std::stringstream ss(text);
+    std::string cell;
+    int k = 0;
+    while (std::getline(ss, cell, ',')) {
+        if (k == 3) throw UsageError(opt + " needs three comma-separated numbers, got '" + text + "'");
+        v[k++] = real(opt, cell);
+    }
+    if (k != 3 || (!text.empty() && text.back() == ','))
+        throw UsageError(opt + " needs three comma-separated numbers, got '" + text + "'");
+    return v;
+}
+
+Fault fault(const std::string &text) {
+    const std::string usage = "--fault is frozen-encoder:NODE@T or jam:NODE@T (NODE 1..3, T >= 0 s), got '" + text + "'";
+    const auto colon = text.find(':');
+    const auto at = text.find('@');
+    if (colon == std::string::npos || at == std::string::npos || at < colon) throw UsageError(usage);
+    const std::string kind = text.substr(0, colon), node = text.substr(colon + 1, at - colon - 1),
+                      t = text.substr(at + 1);
+    Fault f{};
+    if (kind == "frozen-encoder")
+        f.kind = Fault::FrozenEncoder;
+    else if (kind == "jam")
+        f.kind = Fault::Jam;
+    else
+        throw UsageError(usage);
+    if (node.size() != 1 || node[0] < '1' || node[0] > '3') throw UsageError(usage);
+    f.node = node[0] - '0';
+    char *end = nullptr;
+    f.t = std::strtod(t.c_str(), &end);
+    if (t.empty() || *end != '\0' || !std::isfinite(f.t) || f.t < 0.0 || f.t > kFaultTimeMax)
+        throw UsageError(usage + " (T at most 1e6 s)");
+    return f;
+}
+
+}  // namespace
+
+Options parse_options(int argc, const char *const *argv) {
+    Options o;
+    static const std::set<std::string> with_value = {
+        "--params", "--channel", "--cycle-us", "--substeps", "--encoder-cpr", "--phi0", "--dphi0",
+        "--log", "--duration", "--lockstep-timeout", "--torque-limit", "--fault"};
+    static const std::set<std::string> flags = {"--lockstep", "--realtime", "--no-friction"};
+    std::set<std::string> seen;
+    for (int k = 1; k < argc; ++k) {
+        const std::string s = argv[k];
+        if (s == "--help" || s == "-h") {
+            o.help = true;
+            continue;
+        }
+        const bool value = with_value.count(s) != 0;
+        if (!value && flags.count(s) == 0) throw UsageError("unknown option '" + s + "'");
+        if (s != "--fault" && !seen.insert(s).second) throw UsageError(s + " given twice");
+        if (!value) {
+            if (s == "--lockstep") o.realtime = false;
+            if (s == "--realtime") o.realtime = true;
+            if (s == "--no-friction") o.friction = false;
+            continue;
+        }
+        if (k + 1 >= argc) throw UsageError(s + " needs a value");
+        const std::string v = argv[++k];
+        if (s == "--params") {
+            if (v.empty()) throw UsageError("--params needs a file name");
+            o.params = v;
+        } else if (s == "--channel") {
+            // IFNAMSIZ is 16 with the NUL.
+            if (v.empty() || v.size() > 15) throw UsageError("--channel '" + v + "': not an interface name (1..15 characters)");
+            o.channel = v;
+        } else if (s == "--cycle-us") {
+            o.cycle_us = integer(s, v, 10, 100000);
+        } else if (s == "--substeps") {
+            o.substeps = static_cast<int>(integer(s, v, 1, PM3R_PLANT_SUBSTEPS_MAX));
+        } else if (s == "--encoder-cpr") {
+            o.encoder_cpr = integer(s, v, PM3R_PLANT_CPR_MIN, PM3R_PLANT_CPR_MAX);
+        } else if (s == "--phi0") {
+            o.phi0 = triple(s, v);
+            o.have_phi0 = true;
+        } else if (s == "--dphi0") {
+            o.dphi0 = triple(s, v);
+            o.have_dphi0 = true;
+        } else if (s == "--log") {
+            if (v.empty()) throw UsageError("--log needs a file name");
+            o.log = v;
+        } else if (s == "--duration") {
+            o.duration = bounded(s, v, kDurationMax, "s");
+        } else if (s == "--lockstep-timeout") {
+            o.lockstep_timeout = bounded(s, v, kLockstepTimeoutMax, "s");
+        } else if (s == "--torque-limit") {
+            o.torque_limit = bounded(s, v, PM3R_PLANT_TORQUE_LIMIT_MAX, "N*m");
+        } else if (s == "--fault") {
+            const Fault f = fault(v);
+            for (const Fault &g : o.faults)
+                if (g.kind == f.kind && g.node == f.node)
+                    throw UsageError("--fault " + v + ": node " + std::to_string(f.node) + " already has this fault");
+            o.faults.push_back(f);
+        }
+    }
+    if (seen.count("--lockstep") && seen.count("--realtime")) throw UsageError("--lockstep and --realtime exclude each other");
+    if (!o.help && o.params.empty()) throw UsageError("--params is required");
+    return o;
+}
+
+pm3r_plant_config make_config(const pm3r_ref_params &params, const Options &o) {
+    pm3r_plant_config c;
+    pm3r_plant_config_default(&params, &c);
+    c.cycle_s = static_cast<double>(o.cycle_us) * 1e-6;
+    c.substeps = o.substeps;
+    c.encoder_cpr = o.encoder_cpr;
+    c.friction = o.friction ? 1 : 0;
+    for (int i = 0; i < 3; ++i) {
+        if (o.torque_limit > 0.0) c.torque_limit[i] = o.torque_limit;
+        if (o.have_phi0) c.phi0[i] = o.phi0[static_cast<size_t>(i)];
+        if (o.have_dphi0) c.dphi0[i] = o.dphi0[static_cast<size_t>(i)];
+    }
+    for (const Fault &f : o.faults) (f.kind == Fault::Jam ? c.jam_at : c.frozen_at)[f.node - 1] = f.t;
+    return c;
+}
+
+void write_log_row(std::FILE *f, const pm3r_plant_row &r) {
+    std::fprintf(f, "%.17g", r.t);
+    for (const double *a : {r.phi, r.dphi, r.ddphi, r.theta, r.omega, r.tau, r.tau_friction})
+        for (int k = 0; k < 3; ++k) std::fprintf(f, ",%.17g", a[k]);
+    std::fputc('\n', f);
+}
+
+std::string summary_json(const Counters &c, const pm3r_plant &plant, const std::string &stop) {
+    std::ostringstream s;
+    s << "{\"cycles\": " << c.cycles << ", \"refused\": {";
+    for (int r = 0; r < PM3R_PLANT_REFUSALS; ++r)
+        s << (r ? ", " : "") << '"' << pm3r_plant_refusal_name(r) << "\": " << c.refused[r];
+    s << "}, \"missing\": {";
+    for (int i = 0; i < 3; ++i) s << (i ? ", " : "") << "\"" << i + 1 << "\": " << c.missing[i];
+    s << "}, \"limited\": {";
+    for (int i = 0; i < 3; ++i) s << (i ? ", " : "") << "\"" << i + 1 << "\": " << c.limited[i];
+    char t[64];
+    std::snprintf(t, sizeof t, "%.9g", plant.t);
+    s << "}, \"queries\": " << c.queries << ", \"overruns\": " << c.overruns << ", \"tx_errors\": " << c.tx_errors
+      << ", \"t\": " << t << ", \"jammed\": [" << plant.jammed[0] << ", " << plant.jammed[1] << ", "
+      << plant.jammed[2] << "], \"frozen\": [" << plant.frozen[0] << ", " << plant.frozen[1] << ", "
+      << plant.frozen[2] << "], \"stop\": \"" << stop << "\"}";
+    return s.str();
+}
+
+}  // namespace pm3r::plant

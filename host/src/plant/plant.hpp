@@ -1,0 +1,76 @@
+// plant.hpp: pm3r-plant's portable parts. The core (integrator, encoders, faults, frames,
+// lockstep and real-time bookkeeping) is C (pm3r_plant.h, for the cmocka tests); this adds the
+// program's options, its log rows and its summary, all testable without a socket.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <cstdio>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "pm3r_plant.h"
+
+namespace pm3r::plant {
+
+// A bad command line: pm3r-plant prints the message and exits 2.
+struct UsageError : std::runtime_error {
+    using std::runtime_error::runtime_error;
+};
+
+struct Fault {
+    enum Kind { FrozenEncoder, Jam } kind;
+    int node;   // 1..3
+    double t;   // s of plant time
+};
+
+struct Options {
+    bool help = false;
+    std::string params;
+    std::string channel = "vcan1";
+    bool realtime = false;              // default: lockstep
+    long cycle_us = 100;
+    int substeps = 4;
+    long encoder_cpr = 1L << 20;
+    bool have_phi0 = false, have_dphi0 = false;
+    std::array<double, 3> phi0{}, dphi0{};
+    std::string log;                    // empty: no log
+    double duration = 0.0;              // s of plant time; 0: until a signal
+    double lockstep_timeout = 5.0;      // s
+    double torque_limit = 0.0;          // N*m; 0: each motor's torque_peak
+    std::vector<Fault> faults;
+    bool friction = true;
+};
+
+extern const char *const kUsage;
+// Bounds of the options that the core does not already bound (pm3r_plant.h).
+constexpr double kDurationMax = 1e6;        // s
+constexpr double kLockstepTimeoutMax = 3600; // s
+constexpr double kFaultTimeMax = 1e6;       // s
+
+// argv[1..] to options; throws UsageError naming the option.
+Options parse_options(int argc, const char *const *argv);
+
+// The plant's configuration for a machine from the options (defaults where not given).
+pm3r_plant_config make_config(const pm3r_ref_params &params, const Options &o);
+
+// The log (CSV): its header line and one row per cycle, both with the newline.
+extern const char *const kLogHeader;
+void write_log_row(std::FILE *f, const pm3r_plant_row &row);
+
+// What the plant counts, for the summary line.
+struct Counters {
+    uint64_t cycles = 0;
+    uint64_t refused[PM3R_PLANT_REFUSALS] = {};
+    uint64_t missing[3] = {};
+    uint64_t queries = 0;
+    uint64_t limited[3] = {};   // cycles where motor i's torque was clamped
+    uint64_t overruns = 0;      // real time: periods the plant finished late
+    uint64_t tx_errors = 0;     // frames that could not be sent
+};
+
+// One JSON line (no newline): {"cycles": N, "refused": {...}, "missing": {...}, ...}.
+std::string summary_json(const Counters &c, const pm3r_plant &plant, const std::string &stop);
+
+}  // namespace pm3r::plant
