@@ -196,6 +196,24 @@ int apply_faults(pm3r_plant *p, char *err, size_t err_len) {
     return 0;
 }
 
+// A slider beyond its stroke has hit its end stop, which the plant does not model: the state is
+// refused (at the start) or the run ends (later) with the slider, its travel and its stroke.
+int stroke_check(const pm3r_plant &p, const double phi[3], char *err, size_t err_len) {
+    pm3r_ref_input in{};
+    for (int k = 0; k < 3; ++k) in.phi[k] = phi[k];
+    pm3r_ref_output out{};
+    const int rc = pm3r_ref_evaluate(&p.params, PM3R_REF_MAP_EXACT, &in, &out, err, err_len);
+    if (rc != 0) return rc;
+    for (int i = 0; i < 3; ++i) {
+        const pm3r_ref_chain &ch = p.params.chain[i];
+        if (out.q[i] < ch.stroke_min || out.q[i] > ch.stroke_max)
+            return fail(err, err_len, PM3R_REF_ERR_STROKE,
+                        "slider " + std::to_string(i + 1) + " at q = " + num(out.q[i]) + " m, beyond its stroke [" +
+                            num(ch.stroke_min) + ", " + num(ch.stroke_max) + "] m (an end stop the plant does not model)");
+    }
+    return 0;
+}
+
 int pack_check(int n) { return n < 0 ? -1 : n; }
 
 }  // namespace
@@ -260,6 +278,7 @@ int pm3r_plant_init(pm3r_plant *plant, const pm3r_ref_params *params,
     char why[256] = "";
     const double zero[3] = {0, 0, 0};
     int rc = free_fd(p, p.phi, p.dphi, zero, c.friction, &out, why, sizeof why);
+    if (rc == 0) rc = stroke_check(p, p.phi, why, sizeof why);
     if (rc != 0) return fail(err, err_len, rc, std::string("start state: ") + why);
     rc = apply_faults(&p, why, sizeof why);
     if (rc != 0) return fail(err, err_len, rc, std::string("start state: ") + why);
@@ -361,7 +380,8 @@ int pm3r_plant_step(pm3r_plant *plant, const double tau[3], pm3r_plant_row *row,
     }
     p.cycles += 1;
     p.t = static_cast<double>(p.cycles) * p.config.cycle_s;
-    const int rc = apply_faults(&p, why, sizeof why);
+    int rc = stroke_check(p, p.phi, why, sizeof why);
+    if (rc == 0) rc = apply_faults(&p, why, sizeof why);
     if (rc != 0) return fail(err, err_len, rc, "t = " + num(p.t) + " s: " + why);
     *plant = p;
     return 0;
