@@ -9,8 +9,9 @@ written with repr(), which round-trips, so the C compiler reads back exactly the
 JSON text denotes (as the reference's parser does). The structure is checked as strictly as the
 reference checks it (host/src/params.cpp: unknown or missing keys, wrong types and non-finite
 numbers are refused, naming the key); the values' ranges are checked by the core's init when a
-drive starts. Keys the core has no use for (description, home, platform.mass, the motor ratings)
-are checked and left out. Each entry records the file's size and FNV-1a 64 hash, so that
+drive starts. Keys the drive has no use for (description, home, platform.mass, the continuous
+torque rating) are checked and left out; the friction and the peak torque are kept for the
+servo's friction feedforward and torque limit. Each entry records the file's size and FNV-1a 64 hash, so that
 pm3r-drive --params FILE can tell which entry a file is.
 """
 
@@ -96,7 +97,9 @@ def machine(j: Any) -> dict[str, Any]:
         raise ParamError("chains: expected an array of 3 chains")
     for i, chain in enumerate(chains):
         at = f"chains[{i}]"
-        c = obj(chain, at, {"a", "b", "d", "e", "strut", "slider", "screw", "motor"})
+        c = obj(
+            chain, at, {"a", "b", "d", "e", "strut", "slider", "screw", "motor", "friction"}
+        )
         strut = obj(
             c["strut"],
             f"{at}.strut",
@@ -108,7 +111,7 @@ def machine(j: Any) -> dict[str, Any]:
             c["motor"], f"{at}.motor", {"rotor_inertia", "torque_continuous", "torque_peak"}
         )
         number(motor["torque_continuous"], f"{at}.motor.torque_continuous")
-        number(motor["torque_peak"], f"{at}.motor.torque_peak")
+        friction = obj(c["friction"], f"{at}.friction", {"coulomb", "viscous", "smoothing_speed"})
         stroke = vector(slider["stroke"], f"{at}.slider.stroke", 2)
         m["chain"].append(
             {
@@ -129,6 +132,12 @@ def machine(j: Any) -> dict[str, Any]:
                 "rotor_inertia": number(motor["rotor_inertia"], f"{at}.motor.rotor_inertia"),
                 "stroke_min": stroke[0],
                 "stroke_max": stroke[1],
+                "friction_coulomb": number(friction["coulomb"], f"{at}.friction.coulomb"),
+                "friction_viscous": number(friction["viscous"], f"{at}.friction.viscous"),
+                "friction_omega_s": number(
+                    friction["smoothing_speed"], f"{at}.friction.smoothing_speed"
+                ),
+                "torque_peak": number(motor["torque_peak"], f"{at}.motor.torque_peak"),
             }
         )
     keys = (

@@ -171,9 +171,15 @@ typedef struct pm3r_ref_fd_output {
 size_t pm3r_ref_sizeof_fd_input(void);
 size_t pm3r_ref_sizeof_fd_output(void);
 
-/* Returns 0 with out filled, or PM3R_REF_ERR_ARG, _NOT_FINITE, _UNREACHABLE,
- * _INVERSE_SINGULAR, _DIRECT_SINGULAR (A singular: a direct singularity, where Jtheta is) with a
- * message; out is then untouched. */
+/* Computed as M alpha = Jtheta^T (tau + tau_friction) + f (A = Jtheta^-T M, b = -Jtheta^-T f, M the
+ * mechanism's inertia in omega-space, positive definite everywhere), so nothing is inverted that
+ * can be singular except Jtheta and E. Singular cases: the model's own (no assembly, w.e = 0, a
+ * direct singularity det = 0 where Jtheta and so A have no value: approaching it, A's condition
+ * grows without bound as the motors lose authority over one direction of motion); and, with the
+ * exact map, phi_y = +-pi/2, where E (omega = E dphi, det E = cos phi_y) is singular.
+ * Returns 0 with out filled, or PM3R_REF_ERR_ARG (bad map, friction not 0/1, phi_y at +-pi/2),
+ * _NOT_FINITE, _UNREACHABLE, _INVERSE_SINGULAR, _DIRECT_SINGULAR with a message; out is then
+ * untouched. The guard's limits are not applied: a plant may go where a drive must not. */
 int pm3r_ref_forward_dynamics(const pm3r_ref_params *params, int map, const pm3r_ref_fd_input *in,
                               pm3r_ref_fd_output *out, char *err, size_t err_len);
 

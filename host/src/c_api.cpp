@@ -1,5 +1,6 @@
 // c_api.cpp: the extern "C" face of the reference (pm3r_ref.h). Exceptions never cross it:
 // each call catches, writes the message to err and returns the code.
+#include <cmath>
 #include <cstdio>
 #include <cstring>
 
@@ -42,6 +43,8 @@ extern "C" {
 size_t pm3r_ref_sizeof_params(void) { return sizeof(pm3r_ref_params); }
 size_t pm3r_ref_sizeof_input(void) { return sizeof(pm3r_ref_input); }
 size_t pm3r_ref_sizeof_output(void) { return sizeof(pm3r_ref_output); }
+size_t pm3r_ref_sizeof_fd_input(void) { return sizeof(pm3r_ref_fd_input); }
+size_t pm3r_ref_sizeof_fd_output(void) { return sizeof(pm3r_ref_fd_output); }
 
 int pm3r_ref_params_load(const char *path, pm3r_ref_params *out, char *err, size_t err_len) {
     if (path == nullptr || out == nullptr) return report(err, err_len, PM3R_REF_ERR_ARG, "NULL argument");
@@ -63,6 +66,34 @@ int pm3r_ref_evaluate(const pm3r_ref_params *params, int map, const pm3r_ref_inp
     if (params == nullptr || in == nullptr || out == nullptr)
         return report(err, err_len, PM3R_REF_ERR_ARG, "NULL argument");
     return guarded(err, err_len, [&] { *out = pm3r::evaluate(*params, map, *in); });
+}
+
+int pm3r_ref_friction(const pm3r_ref_params *params, const double dtheta[3], double tau_friction[3]) {
+    if (params == nullptr || dtheta == nullptr || tau_friction == nullptr) return PM3R_REF_ERR_ARG;
+    for (int i = 0; i < 3; ++i)
+        if (!std::isfinite(dtheta[i])) return PM3R_REF_ERR_NOT_FINITE;
+    pm3r::put(pm3r::friction(*params, pm3r::vec(dtheta)), tau_friction);
+    return PM3R_REF_OK;
+}
+
+int pm3r_ref_forward_dynamics(const pm3r_ref_params *params, int map, const pm3r_ref_fd_input *in,
+                              pm3r_ref_fd_output *out, char *err, size_t err_len) {
+    if (params == nullptr || in == nullptr || out == nullptr)
+        return report(err, err_len, PM3R_REF_ERR_ARG, "NULL argument");
+    return guarded(err, err_len, [&] { *out = pm3r::forward_dynamics(*params, map, *in); });
+}
+
+int pm3r_ref_forward_kinematics(const pm3r_ref_params *params, const double q[3],
+                                const double phi_start[3], double tol, int max_iter, double phi[3],
+                                int *iterations, char *err, size_t err_len) {
+    if (params == nullptr || q == nullptr || phi_start == nullptr || phi == nullptr || iterations == nullptr)
+        return report(err, err_len, PM3R_REF_ERR_ARG, "NULL argument");
+    return guarded(err, err_len, [&] {
+        const pm3r::ForwardKinematics fk =
+            pm3r::forward_kinematics(*params, pm3r::vec(q), pm3r::vec(phi_start), tol, max_iter);
+        pm3r::put(fk.phi, phi);
+        *iterations = fk.iterations;
+    });
 }
 
 int pm3r_ref_trajectory_count(void) { return pm3r::builtin_count(); }

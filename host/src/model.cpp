@@ -26,16 +26,6 @@ Mat3 rot_z(double t) {
     return m;
 }
 
-// What one pose fixes: everything the velocity-level quantities are linear in.
-struct Pose {
-    Mat3 R;
-    std::array<Vec3, 3> r;   // m, R a_i (base frame, from O')
-    std::array<Vec3, 3> u;   // m, strut vector C_i -> A_i
-    std::array<Vec3, 3> c;   // m, joint C_i
-    std::array<double, 3> q; // m
-    Mat3 jq;                 // qd = jq omega
-};
-
 // Platform inertia in base axes, R I_body R^T (kg m^2).
 Mat3 platform_inertia(const pm3r_ref_params &p, const Mat3 &R) {
     return R * Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(&p.platform_inertia[0][0]) *
@@ -130,6 +120,7 @@ Attitude attitude(const double phi[3], const double dphi[3], const double ddphi[
     const Mat3 rz = rot_z(phi[2]), ry = rot_y(phi[1]);
     a.R = rz * ry * rot_x(phi[0]);
     if (map == PM3R_REF_MAP_PAPER) {
+        a.E = Mat3::Identity();
         a.omega = vec(dphi);
         a.alpha = vec(ddphi);
         a.jerk = vec(dddphi);
@@ -138,6 +129,9 @@ Attitude attitude(const double phi[3], const double dphi[3], const double ddphi[
     // omega = dphi_x c1 + dphi_y c2 + dphi_z c3 with c1 = Rz Ry x, c2 = Rz y, c3 = z; the c's turn
     // with the partial frames: c1 with Rz Ry (angular velocity w12), c2 with Rz.
     const Vec3 c1 = rz * ry * Vec3::UnitX(), c2 = rz * Vec3::UnitY(), c3 = Vec3::UnitZ();
+    a.E.col(0) = c1;
+    a.E.col(1) = c2;
+    a.E.col(2) = c3;
     const Vec3 w12 = dphi[2] * c3 + dphi[1] * c2;
     const Vec3 dc1 = w12.cross(c1), dc2 = (dphi[2] * c3).cross(c2);
     const Vec3 dw12 = ddphi[2] * c3 + ddphi[1] * c2 + dphi[1] * dc2;
@@ -150,30 +144,22 @@ Attitude attitude(const double phi[3], const double dphi[3], const double ddphi[
     return a;
 }
 
-pm3r_ref_output evaluate(const pm3r_ref_params &p, int map, const pm3r_ref_input &in) {
-    if (!finite_input(in)) throw PoseError(PM3R_REF_ERR_NOT_FINITE, "input is not finite");
-    if (map != PM3R_REF_MAP_EXACT && map != PM3R_REF_MAP_PAPER)
-        throw PoseError(PM3R_REF_ERR_ARG, "unknown angular-velocity map");
-    pm3r_ref_output out{};
-    const Attitude att = attitude(in.phi, in.dphi, in.ddphi, in.dddphi, map);
-    const Vec3 &omega = att.omega, &alpha = att.alpha, &jerk = att.jerk;
-    put(omega, out.omega);
-    put(alpha, out.alpha);
-    put(jerk, out.jerk);
+double condition(const Mat3 &m) {
+    const Vec3 sv = Eigen::JacobiSVD<Mat3>(m).singularValues();
+    return sv[0] / sv[2];
+}
 
+Pose pose_at(const pm3r_ref_params &p, const Mat3 &R) {
     Pose pose;
-    pose.R = att.R;
+    pose.R = R;
     Mat3 mrows;
     double norm_prod = 1.0;
-    out.inverse_index = 1.0;
-    const Vec3 g = vec(p.gravity), zero = Vec3::Zero();
-    double kin = 0.5 * omega.dot(platform_inertia(p, att.R) * omega);  // J
-    double pot = -p.platform_mass * g.dot(vec(p.h));                    // J, zero at z = 0
+    pose.inverse_index = 1.0;
     for (int i = 0; i < 3; ++i) {
         const pm3r_ref_chain &ch = p.chain[i];
         const Vec3 e = vec(ch.e);
         const double l = ch.strut_length;
-        const Vec3 r = att.R * vec(ch.a);
+        const Vec3 r = R * vec(ch.a);
         const Vec3 s = vec(p.h) + r - vec(ch.b) - vec(ch.d);
         const double es = e.dot(s);
         const double disc = es * es - s.dot(s) + l * l;
@@ -199,6 +185,63 @@ pm3r_ref_output evaluate(const pm3r_ref_params &p, int map, const pm3r_ref_input
         mrows.row(i) = m.transpose();
         pose.jq.row(i) = m.transpose() / ue;
         norm_prod *= vec(ch.a).norm() * l;
+        pose.inverse_index = std::min(pose.inverse_index, (u / l).dot(e));
+    }
+    pose.direct_index = std::fabs(mrows.determinant()) / norm_prod;
+    if (!(pose.direct_index > 1e-14)) {
+        throw PoseError(PM3R_REF_ERR_DIRECT_SINGULAR,
+                        "the pose is at a direct singularity (det of the strut moments is 0)");
+    }
+    return pose;
+}
+
+Dynamics dynamics_at(const pm3r_ref_params &p, const Pose &pose, const Vec3 &omega,
+                     const pm3r_ref_input *wrench) {
+    Dynamics d;
+    const Vec3 zero = Vec3::Zero();
+    // The generalised force is affine in alpha with no cross term with omega, g or the wrench:
+    // its alpha part, from unit alphas with everything else off, is -M.
+    for (int k = 0; k < 3; ++k)
+        d.mass.col(k) = -generalised_forces(p, pose, zero, Vec3::Unit(k), zero, nullptr).rowwise().sum();
+    d.f = generalised_forces(p, pose, omega, zero, vec(p.gravity), wrench).rowwise().sum();
+    d.jtheta = pose.jq;
+    for (int i = 0; i < 3; ++i) d.jtheta.row(i) *= kTwoPi / p.chain[i].lead;
+    return d;
+}
+
+double potential_energy(const pm3r_ref_params &p, const Pose &pose) {
+    const Vec3 g = vec(p.gravity);
+    double pot = -p.platform_mass * g.dot(vec(p.h));
+    for (int i = 0; i < 3; ++i) {
+        const pm3r_ref_chain &ch = p.chain[i];
+        const Vec3 w = pose.u[i] / ch.strut_length;
+        pot -= ch.strut_mass * g.dot(pose.c[i] + ch.strut_com * w) + ch.slider_mass * g.dot(pose.c[i]);
+    }
+    return pot;
+}
+
+pm3r_ref_output evaluate(const pm3r_ref_params &p, int map, const pm3r_ref_input &in) {
+    if (!finite_input(in)) throw PoseError(PM3R_REF_ERR_NOT_FINITE, "input is not finite");
+    if (map != PM3R_REF_MAP_EXACT && map != PM3R_REF_MAP_PAPER)
+        throw PoseError(PM3R_REF_ERR_ARG, "unknown angular-velocity map");
+    pm3r_ref_output out{};
+    const Attitude att = attitude(in.phi, in.dphi, in.ddphi, in.dddphi, map);
+    const Vec3 &omega = att.omega, &alpha = att.alpha, &jerk = att.jerk;
+    put(omega, out.omega);
+    put(alpha, out.alpha);
+    put(jerk, out.jerk);
+
+    const Pose pose = pose_at(p, att.R);
+    out.inverse_index = pose.inverse_index;
+    out.direct_index = pose.direct_index;
+    const Vec3 g = vec(p.gravity), zero = Vec3::Zero();
+    double kin = 0.5 * omega.dot(platform_inertia(p, att.R) * omega);  // J
+    for (int i = 0; i < 3; ++i) {
+        const pm3r_ref_chain &ch = p.chain[i];
+        const Vec3 e = vec(ch.e);
+        const double l = ch.strut_length;
+        const Vec3 &r = pose.r[i], &u = pose.u[i];
+        const double ue = u.dot(e);
 
         // kinematics up to jerk (MODEL.md Eq. 6 and its derivatives)
         const ChainMotion cm = chain_motion(ch, pose, i, omega, alpha);
@@ -208,11 +251,11 @@ pm3r_ref_output evaluate(const pm3r_ref_params &p, int map, const pm3r_ref_input
                           omega.cross(alpha.cross(r)) + omega.cross(omega.cross(omega.cross(r)));
         const double qddd = (3.0 * ud.dot(udd) + u.dot(sddd)) / ue;
         const double ratio = kTwoPi / ch.lead;
-        out.q[i] = q;
+        out.q[i] = pose.q[i];
         out.qd[i] = qd;
         out.qdd[i] = qdd;
         out.qddd[i] = qddd;
-        out.theta[i] = ratio * q;
+        out.theta[i] = ratio * pose.q[i];
         out.dtheta[i] = ratio * qd;
         out.ddtheta[i] = ratio * qdd;
         const Vec3 w = u / l;
@@ -220,27 +263,18 @@ pm3r_ref_output evaluate(const pm3r_ref_params &p, int map, const pm3r_ref_input
         put(w, out.w[i]);
         put(omega_s, out.strut_omega[i]);
         put(u.cross(udd) / (l * l), out.strut_alpha[i]);
-        // Energies straight from this chain's bodies' positions and velocities (no virtual
-        // work), for the energy-rate invariant: sum tau_i dtheta_i = dK/dt + dU/dt - P_ext.
+        // Kinetic energy straight from this chain's bodies' velocities (no virtual work), for the
+        // energy-rate invariant: sum tau_i dtheta_i = dK/dt + dU/dt - P_ext.
         const Vec3 v_c = qd * e + (ch.strut_com / l) * ud; // strut centre
         kin += 0.5 * ch.strut_mass * v_c.squaredNorm() + 0.5 * omega_s.dot(strut_inertia(ch, w) * omega_s) +
                0.5 * ch.slider_mass * qd * qd +
                0.5 * (ch.screw_inertia + ch.rotor_inertia) * out.dtheta[i] * out.dtheta[i];
-        pot -= ch.strut_mass * g.dot(pose.c[i] + ch.strut_com * w) + ch.slider_mass * g.dot(pose.c[i]);
         // Eq. 5: varphi from w_z, phi from the horizontal part (0 when the strut is along z)
         const double sv = std::hypot(w.x(), w.y());
         out.strut_euler[i][0] = sv > 0.0 ? std::atan2(w.y(), w.x()) : 0.0;
         out.strut_euler[i][1] = std::atan2(sv, w.z());
-        out.inverse_index = std::min(out.inverse_index, w.dot(e));
     }
-    const double det = mrows.determinant();
-    out.direct_index = std::fabs(det) / norm_prod;
-    if (!(out.direct_index > 1e-14)) {
-        throw PoseError(PM3R_REF_ERR_DIRECT_SINGULAR,
-                        "the pose is at a direct singularity (det of the strut moments is 0)");
-    }
-    const Eigen::JacobiSVD<Mat3> svd(pose.jq);
-    out.jq_condition = svd.singularValues()(0) / svd.singularValues()(2);
+    out.jq_condition = condition(pose.jq);
     for (int i = 0; i < 3; ++i)
         for (int k = 0; k < 3; ++k) out.jq[i][k] = pose.jq(i, k);
 
@@ -276,7 +310,7 @@ pm3r_ref_output evaluate(const pm3r_ref_params &p, int map, const pm3r_ref_input
     }
 
     out.kinetic_energy = kin;
-    out.potential_energy = pot;
+    out.potential_energy = potential_energy(p, pose);
     out.external_power = omega.dot((att.R * vec(in.point)).cross(vec(in.force)) + vec(in.moment));
     out.guard = guard_verdict(p, in, out);
     return out;

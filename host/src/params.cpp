@@ -49,6 +49,11 @@ public:
         if (!(x > 0.0)) fail(child(k), "must be positive (got " + fmt(x) + ")");
         return x;
     }
+    double non_negative(const std::string &k) const {
+        const double x = number(k);
+        if (!(x >= 0.0)) fail(child(k), "must not be negative (got " + fmt(x) + ")");
+        return x;
+    }
     void vector3(const std::string &k, double out[3]) const {
         const json &v = at(k);
         if (!v.is_array() || v.size() != 3) fail(child(k), "expected an array of 3 numbers");
@@ -70,7 +75,7 @@ private:
 };
 
 void read_chain(const json &j, const std::string &path, pm3r_ref_chain &c) {
-    const Object o(j, path, {"a", "b", "d", "e", "strut", "slider", "screw", "motor"});
+    const Object o(j, path, {"a", "b", "d", "e", "strut", "slider", "screw", "motor", "friction"});
     o.vector3("a", c.a);
     o.vector3("b", c.b);
     o.vector3("d", c.d);
@@ -97,6 +102,11 @@ void read_chain(const json &j, const std::string &path, pm3r_ref_chain &c) {
     c.rotor_inertia = motor.positive("rotor_inertia");
     c.torque_continuous = motor.positive("torque_continuous");
     c.torque_peak = motor.positive("torque_peak");
+    // At the motor shaft: screw, preloaded nut, support bearings and motor (docs/dynamics.md).
+    const Object friction(o.at("friction"), o.child("friction"), {"coulomb", "viscous", "smoothing_speed"});
+    c.friction_coulomb = friction.non_negative("coulomb");
+    c.friction_viscous = friction.non_negative("viscous");
+    c.friction_omega_s = friction.positive("smoothing_speed");
 }
 
 pm3r_ref_params from_json(const json &j) {
@@ -176,6 +186,9 @@ void check_params(const pm3r_ref_params &p) {
         if (!(c.rotor_inertia > 0.0)) fail(at + ".motor.rotor_inertia", "must be positive");
         if (!(c.torque_continuous > 0.0 && c.torque_continuous <= c.torque_peak))
             fail(at + ".motor", "needs 0 < torque_continuous <= torque_peak");
+        if (!(c.friction_coulomb >= 0.0)) fail(at + ".friction.coulomb", "must not be negative");
+        if (!(c.friction_viscous >= 0.0)) fail(at + ".friction.viscous", "must not be negative");
+        if (!(c.friction_omega_s > 0.0)) fail(at + ".friction.smoothing_speed", "must be positive");
     }
     const pm3r_ref_limits &l = p.limits;
     if (!(l.inverse_index_min > 0.0 && l.inverse_index_min < 1.0))

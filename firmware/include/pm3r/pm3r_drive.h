@@ -165,6 +165,9 @@ typedef struct pm3r_machine_chain {
     double a[3], b[3], d[3], e[3];
     double strut_length, strut_mass, strut_com, strut_inertia_t, strut_inertia_a;
     double slider_mass, lead, screw_inertia, rotor_inertia, stroke_min, stroke_max;
+    /* For the servo, not the core: friction at the motor shaft as the reference's
+     * (N*m, N*m*s/rad, rad/s: pm3r_ref_chain) and the motor's peak torque (N*m). */
+    double friction_coulomb, friction_viscous, friction_omega_s, torque_peak;
 } pm3r_machine_chain;
 
 typedef struct pm3r_machine_limits {
