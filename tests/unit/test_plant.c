@@ -3,8 +3,8 @@
  * and friction), the encoder model, the frames, the lockstep and real-time bookkeeping, the
  * torque limit and the faults. Expected values come from the reference (inverse dynamics,
  * kinematics, energies), from invariants, or from hand-derived cases. Every physics test runs
- * on the default machine and on an asymmetric one built here (tilted screw axes, unequal
- * leads, masses and friction, a full platform inertia, gravity off the z axis). */
+ * on the default machine and on host/params/asymmetric.json (tilted screw axes, unequal
+ * chains, leads and friction, a full platform inertia, gravity off -z). */
 #include <math.h>
 #include <setjmp.h>
 #include <stdarg.h>
@@ -20,6 +20,7 @@
 #include "pm3r_ref.h"
 
 #define MACHINE PM3R_TOP "/host/params/default.json"
+#define ASYMMETRIC PM3R_TOP "/host/params/asymmetric.json"
 #define TWO_PI 6.283185307179586476925286766559
 
 static char err[512];
@@ -34,53 +35,19 @@ static void load_default(pm3r_ref_params *p)
     }
 }
 
-/* The default machine made asymmetric: each chain's screw axis tilted (e_i off z, the slider's
- * origin moved so that home still assembles), unequal leads, slider masses and friction, a full
- * platform inertia tensor, and gravity off the z axis. */
+/* host/params/asymmetric.json: tilted screw axes, unequal chains, leads and friction, a full
+ * platform inertia, gravity off -z. */
 static void load_asymmetric(pm3r_ref_params *p)
 {
-    load_default(p);
-    static const double tilt[3][2] = {{0.06, -0.02}, {-0.03, 0.05}, {0.02, 0.04}};
-    static const double lead[3] = {0.005, 0.004, 0.006};
-    static const double slider[3] = {1.2, 0.9, 1.5};
-    for (int i = 0; i < 3; ++i) {
-        pm3r_ref_chain *c = &p->chain[i];
-        const double n = sqrt(1.0 + tilt[i][0] * tilt[i][0] + tilt[i][1] * tilt[i][1]);
-        c->e[0] = tilt[i][0] / n;
-        c->e[1] = tilt[i][1] / n;
-        c->e[2] = 1.0 / n;
-        c->lead = lead[i];
-        c->slider_mass = slider[i];
-        c->screw_inertia *= 1.0 + 0.2 * i;
-        c->friction_coulomb = 0.03 + 0.01 * i;
-        c->friction_viscous = 1e-4 * (1 + i);
-        c->friction_omega_s = 0.4 + 0.1 * i;
-    }
-    const double inertia[3][3] = {{0.052, 0.004, -0.003}, {0.004, 0.047, 0.002}, {-0.003, 0.002, 0.088}};
-    memcpy(p->platform_inertia, inertia, sizeof inertia);
-    p->gravity[0] = 1.2;
-    p->gravity[1] = -2.1;
-    p->gravity[2] = -9.5;
-    const int rc = pm3r_ref_params_check(p, err, sizeof err);
+    const int rc = pm3r_ref_params_load(ASYMMETRIC, p, err, sizeof err);
     if (rc != 0) {
-        fail_msg("asymmetric machine: %s", err);
+        fail_msg("%s: %s", ASYMMETRIC, err);
     }
 }
 
 typedef void (*loader)(pm3r_ref_params *);
 static const loader machines[2] = {load_default, load_asymmetric};
 static const char *const machine_names[2] = {"default", "asymmetric"};
-
-static void set_friction(pm3r_ref_params *p)
-{
-    for (int i = 0; i < 3; ++i) {
-        if (p->chain[i].friction_omega_s <= 0.0) {
-            p->chain[i].friction_coulomb = 0.04;
-            p->chain[i].friction_viscous = 2e-4;
-            p->chain[i].friction_omega_s = 0.5;
-        }
-    }
-}
 
 static void no_gravity(pm3r_ref_params *p)
 {
@@ -210,7 +177,6 @@ static void test_energy_balance_with_gravity_and_friction(void **s)
     for (int m = 0; m < 2; ++m) {
         pm3r_ref_params p;
         machines[m](&p);
-        set_friction(&p);
         pm3r_plant_config c;
         pm3r_plant_config_default(&p, &c);
         c.friction = 1;
@@ -296,7 +262,6 @@ static void test_row_matches_the_inverse_dynamics(void **s)
     for (int m = 0; m < 2; ++m) {
         pm3r_ref_params p;
         machines[m](&p);
-        set_friction(&p);
         pm3r_plant_config c;
         pm3r_plant_config_default(&p, &c);
         moving_start(&c);
@@ -728,8 +693,8 @@ static void test_limit_below_the_static_torque_lets_it_fall(void **s)
             assert_true(fabs(row.ddphi[k]) < 1e-9);
             assert_true(fabs(held.phi[k] - in.phi[k]) < 1e-12);
         }
-        printf("  %s: need %.4g N*m; held moved %.2e rad, clamped moved %.2e rad in 20 ms\n", machine_names[m], need,
-               phi_error(&held, &weak) > 0 ? fabs(held.phi[0] - in.phi[0]) : 0.0, phi_error(&weak, &held));
+        printf("  %s: static torque up to %.4g N*m; clamped to half, the platform moved %.2e rad in 20 ms\n",
+               machine_names[m], need, phi_error(&weak, &held));
         assert_true(phi_error(&weak, &held) > 1e-5);
     }
 }
