@@ -34,8 +34,8 @@ $(PLANT_BIN): host/src/plant/main.cpp $(REF_LIB)
 	$(CXX) $(REF_CXXFLAGS) -Ifirmware/src/protocol $< -o $@ -L$(REF_DIR) -lpm3r_ref -Wl,-rpath,'$$ORIGIN'
 .PHONY: plant
 plant: $(PLANT_BIN)
-# tests/python/test_plant_cli.py runs it.
-test-python: $(PLANT_BIN)
+# tests/python/test_plant_cli.py and tests/hil/test_plant_bus.py run it.
+test-python test-hil: $(PLANT_BIN)
 
 .PHONY: host sim
 host: $(REF_LIB) $(REF_CLI) $(PLANT_BIN)
