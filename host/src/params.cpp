@@ -222,7 +222,7 @@ pm3r_ref_params parse_params(const std::string &text) {
     json j;
     try {
         j = json::parse(text);
-    } catch (const json::parse_error &e) {
+    } catch (const json::exception &e) {  // parse_error, and out_of_range for a number like 1e999
         throw ParamError(std::string("not valid JSON: ") + e.what());
     }
     return from_json(j);

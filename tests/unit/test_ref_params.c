@@ -100,6 +100,46 @@ static void test_bad_files(void **state) {
                       "\"d\": [-0.025980762113533, 0.015, 0.0]");
     assert_refused(radial, "home", "direct singularity");
     assert_refused(edited("\"chains\": [", "\"chains\": 3, \"x\": ["), "x", "unknown key");
+    /* friction (the first chain's) */
+    const char *fr = "\"friction\": {\"coulomb\": 0.04, \"viscous\": 2.0e-4, \"smoothing_speed\": 0.5}";
+    assert_refused(edited(fr, "\"friction\": {\"coulomb\": -0.01, \"viscous\": 2.0e-4, \"smoothing_speed\": 0.5}"),
+                   "chains[0].friction.coulomb", "must not be negative");
+    assert_refused(edited(fr, "\"friction\": {\"coulomb\": 0.04, \"viscous\": -1e-6, \"smoothing_speed\": 0.5}"),
+                   "chains[0].friction.viscous", "must not be negative");
+    assert_refused(edited(fr, "\"friction\": {\"coulomb\": 0.04, \"viscous\": 2.0e-4, \"smoothing_speed\": 0}"),
+                   "chains[0].friction.smoothing_speed", "must be positive");
+    assert_refused(edited(fr, "\"friction\": {\"coulomb\": 0.04, \"viscous\": 2.0e-4, \"smoothing_speed\": 1e999}"),
+                   "not valid JSON", "1e999"); /* JSON has no infinity: an overflow is refused as text */
+    assert_refused(edited(fr, "\"friction\": {\"coulomb\": \"0.04\", \"viscous\": 2.0e-4, \"smoothing_speed\": 0.5}"),
+                   "chains[0].friction.coulomb", "expected a number");
+    assert_refused(edited(fr, "\"friction\": {\"coulomb\": 0.04, \"smoothing_speed\": 0.5}"),
+                   "chains[0].friction.viscous", "missing");
+    assert_refused(edited(fr, "\"friction\": {\"coulomb\": 0.04, \"viscous\": 2.0e-4, \"smoothing_speed\": 0.5, \"stiction\": 0.1}"),
+                   "chains[0].friction.stiction", "unknown key");
+    assert_refused(edited(fr, "\"friction\": [0.04, 2.0e-4, 0.5]"), "chains[0].friction", "expected an object");
+    assert_refused(edited(",\n      " "\"friction\": {\"coulomb\": 0.04, \"viscous\": 2.0e-4, \"smoothing_speed\": 0.5}", ""), "chains[0].friction", "missing");
+}
+
+/* Frictionless chains are a machine the format allows (coulomb = viscous = 0). */
+static void test_zero_friction_allowed(void **state) {
+    (void)state;
+    pm3r_ref_params p;
+    char err[256];
+    const char *json = edited("\"friction\": {\"coulomb\": 0.04, \"viscous\": 2.0e-4, \"smoothing_speed\": 0.5}",
+                              "\"friction\": {\"coulomb\": 0, \"viscous\": 0, \"smoothing_speed\": 2.5}");
+    assert_int_equal(pm3r_ref_params_parse(json, &p, err, sizeof err), 0);
+    assert_true(p.chain[0].friction_coulomb == 0.0 && p.chain[0].friction_viscous == 0.0 &&
+                p.chain[0].friction_omega_s == 2.5);
+    assert_true(p.chain[1].friction_coulomb == 0.04 && p.chain[1].friction_viscous == 2.0e-4 &&
+                p.chain[1].friction_omega_s == 0.5);
+    /* and by hand: a negative or non-finite value is refused by the check as well */
+    p.chain[2].friction_viscous = -1.0;
+    assert_int_equal(pm3r_ref_params_check(&p, err, sizeof err), PM3R_REF_ERR_PARAM);
+    assert_non_null(strstr(err, "chains[2].friction.viscous"));
+    p.chain[2].friction_viscous = 2.0e-4;
+    p.chain[2].friction_omega_s = INFINITY;
+    assert_int_equal(pm3r_ref_params_check(&p, err, sizeof err), PM3R_REF_ERR_PARAM);
+    assert_non_null(strstr(err, "not finite"));
 }
 
 static void test_missing_file(void **state) {
@@ -252,6 +292,7 @@ int main(void) {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_default_file_loads),
         cmocka_unit_test(test_bad_files),
+        cmocka_unit_test(test_zero_friction_allowed),
         cmocka_unit_test(test_missing_file),
         cmocka_unit_test(test_trajectory_file_round_trip),
         cmocka_unit_test(test_bad_trajectory_files),
