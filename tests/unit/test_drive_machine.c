@@ -46,6 +46,18 @@ static void test_table_equals_reference_loader(void **s)
     assert_int_equal(sizeof(pm3r_machine) % sizeof(double), 0u);
     assert_memory_equal(&e->machine, &from_ref, sizeof from_ref);
     assert_null(pm3r_machine_by_name("no such machine"));
+    /* Every entry (each host/params JSON file: also the asymmetric machine, tilted screws and unequal
+     * friction), against the reference's loader of its own source file. */
+    assert_true(pm3r_machine_table_len >= 2);
+    for (size_t k = 0; k < pm3r_machine_table_len; ++k) {
+        const pm3r_machine_entry *t = &pm3r_machine_table[k];
+        char path[512];
+        snprintf(path, sizeof path, "%s/%s", PM3R_TOP, t->source);
+        const pm3r_ref_params r = load_ref(path);
+        pm3r_machine m;
+        pm3r_machine_from_ref(&r, &m);
+        assert_memory_equal(&t->machine, &m, sizeof m);
+    }
 }
 
 static void test_file_matched_by_content(void **s)
