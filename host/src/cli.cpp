@@ -22,6 +22,8 @@ const char *kUsage =
     "commands:\n"
     "  simulate       sample a trajectory at a fixed rate, write the results table (CSV)\n"
     "  pose           evaluate the model at one orientation and print it\n"
+    "  forward        forward dynamics: the accelerations the motor torques give at one state\n"
+    "  fk             forward kinematics: the orientation of given slider positions\n"
     "  check-params   check a machine parameter file\n"
     "  trajectories   list the built-in trajectories\n"
     "\n"
@@ -51,6 +53,18 @@ const char *kPoseUsage =
     "usage: pm3r-ref pose --params FILE --phi X,Y,Z [--dphi X,Y,Z] [--ddphi X,Y,Z] [--dddphi X,Y,Z]\n"
     "                     [--map exact|paper]\n"
     "Prints q, qd, qdd, qddd, the indices, the guard verdict and the torques with their parts.\n";
+
+const char *kForwardUsage =
+    "usage: pm3r-ref forward --params FILE --phi X,Y,Z [--dphi X,Y,Z] [--tau T1,T2,T3] [--no-friction 1]\n"
+    "                        [--map exact|paper] [--force FX,FY,FZ] [--point PX,PY,PZ] [--moment MX,MY,MZ]\n"
+    "Prints ddphi (rad/s^2), alpha, the motor speeds, the friction torques, K, U and the condition\n"
+    "number of tau = A alpha + b (docs/dynamics.md). tau (N*m) at the motor shafts, default 0;\n"
+    "the machine's friction acts unless --no-friction 1.\n";
+
+const char *kFkUsage =
+    "usage: pm3r-ref fk --params FILE --q Q1,Q2,Q3 [--start X,Y,Z] [--tol M] [--max-iter N]\n"
+    "Newton-Raphson from --start (default: the machine's home) until max |q(phi) - q| <= tol\n"
+    "(default 1e-15 m) within max-iter iterations (default 50); prints phi and the iterations.\n";
 
 struct Args {
     std::map<std::string, std::string> opt;
@@ -230,6 +244,66 @@ int cmd_pose(int argc, char **argv) {
     return 0;
 }
 
+int cmd_forward(int argc, char **argv) {
+    const Args a = parse(argc, argv, 2, {"params", "phi", "dphi", "tau", "no-friction", "map", "force", "point", "moment"});
+    if (a.help) {
+        std::fputs(kForwardUsage, stdout);
+        return 0;
+    }
+    const pm3r_ref_params p = pm3r::load_params_file(required(a, "params"));
+    pm3r_ref_fd_input in{};
+    required(a, "phi");
+    triple(a, "phi", in.phi);
+    triple(a, "dphi", in.dphi);
+    triple(a, "tau", in.tau);
+    triple(a, "force", in.force);
+    triple(a, "point", in.point);
+    triple(a, "moment", in.moment);
+    in.friction = 1;
+    if (a.opt.count("no-friction")) {
+        const std::string &v = a.opt.at("no-friction");
+        if (v != "0" && v != "1") throw std::runtime_error("--no-friction is 0 or 1, got '" + v + "'");
+        in.friction = v == "1" ? 0 : 1;
+    }
+    const pm3r_ref_fd_output o = pm3r::forward_dynamics(p, map_of(a), in);
+    const auto row = [](const char *name, const double v[3]) {
+        std::printf("%-20s % .10e % .10e % .10e\n", name, v[0], v[1], v[2]);
+    };
+    row("ddphi [rad/s^2]", o.ddphi);
+    row("alpha [rad/s^2]", o.alpha);
+    row("omega [rad/s]", o.omega);
+    row("q [m]", o.q);
+    row("dtheta [rad/s]", o.dtheta);
+    row("tau_friction [N*m]", o.tau_friction);
+    std::printf("K [J]                % .10e\nU [J]                % .10e\n", o.kinetic_energy, o.potential_energy);
+    std::printf("inverse_index        %.10f\ndirect_index         %.10f\na_condition          %.6f\n",
+                o.inverse_index, o.direct_index, o.a_condition);
+    return 0;
+}
+
+int cmd_fk(int argc, char **argv) {
+    const Args a = parse(argc, argv, 2, {"params", "q", "start", "tol", "max-iter"});
+    if (a.help) {
+        std::fputs(kFkUsage, stdout);
+        return 0;
+    }
+    const pm3r_ref_params p = pm3r::load_params_file(required(a, "params"));
+    double q[3], start[3] = {p.home[0], p.home[1], p.home[2]};
+    required(a, "q");
+    triple(a, "q", q);
+    triple(a, "start", start);
+    const double tol = a.opt.count("tol") ? number("tol", a.opt.at("tol")) : 1e-15;
+    double max_iter = 50;
+    if (a.opt.count("max-iter")) {
+        max_iter = number("max-iter", a.opt.at("max-iter"));
+        if (max_iter != std::floor(max_iter) || max_iter < 0 || max_iter > 1e6)
+            throw std::runtime_error("--max-iter needs a whole number in [0, 1000000]");
+    }
+    const pm3r::ForwardKinematics fk = pm3r::forward_kinematics(p, pm3r::vec(q), pm3r::vec(start), tol, int(max_iter));
+    std::printf("phi [rad]   % .15e % .15e % .15e\niterations  %d\n", fk.phi[0], fk.phi[1], fk.phi[2], fk.iterations);
+    return 0;
+}
+
 }  // namespace
 
 int main(int argc, char **argv) {
@@ -241,6 +315,8 @@ int main(int argc, char **argv) {
     try {
         if (cmd == "simulate") return cmd_simulate(argc, argv);
         if (cmd == "pose") return cmd_pose(argc, argv);
+        if (cmd == "forward") return cmd_forward(argc, argv);
+        if (cmd == "fk") return cmd_fk(argc, argv);
         if (cmd == "check-params") {
             if (argc != 3 || !std::strcmp(argv[2], "--help")) {
                 std::fputs("usage: pm3r-ref check-params FILE\n", argc == 3 ? stdout : stderr);
