@@ -77,8 +77,12 @@ pm3r_ref_fd_output forward_dynamics(const pm3r_ref_params &p, int map, const pm3
     out.potential_energy = potential_energy(p, pose);
     out.inverse_index = pose.inverse_index;
     out.direct_index = pose.direct_index;
+    // cond(A) from the eigenvalues of A^T A in closed form: a diagnostic, cheaper than an SVD
+    // (relative accuracy about eps cond^2, ample below cond 1e6).
     const Mat3 a = d.jtheta.transpose().partialPivLu().solve(d.mass);
-    out.a_condition = condition(a);
+    Eigen::SelfAdjointEigenSolver<Mat3> eig;
+    eig.computeDirect(a.transpose() * a, Eigen::EigenvaluesOnly);
+    out.a_condition = std::sqrt(eig.eigenvalues()[2] / eig.eigenvalues()[0]);
     return out;
 }
 
