@@ -74,6 +74,12 @@ static double roundtrip_error(const pm3r_ref_params *p, int map, const pm3r_ref_
         if (fabs(fo.q[i] - o.q[i]) > 1e-15 || fabs(fo.dtheta[i] - o.dtheta[i]) > 1e-12 * fmax(1.0, fabs(o.dtheta[i])))
             fail_msg("forward's q/dtheta differ from the inverse model's");
     }
+    /* K = omega.M omega / 2 from forward's mass matrix, against the inverse model's K from each
+     * body's velocity; U from the same heights */
+    if (fabs(fo.kinetic_energy - o.kinetic_energy) > 1e-13 * o.kinetic_energy ||
+        fabs(fo.potential_energy - o.potential_energy) > 1e-13 * fabs(o.potential_energy))
+        fail_msg("forward's K %.17g or U %.17g differ from the inverse model's %.17g, %.17g", fo.kinetic_energy,
+                 fo.potential_energy, o.kinetic_energy, o.potential_energy);
     return err / scale;
 }
 
