@@ -48,11 +48,12 @@ def _c_type(sig: Signal) -> str:
     return f"{'int' if sig.is_signed else 'uint'}{width}_t"
 
 
-def echo_source(messages: list[Message]) -> str:
-    """C: for each input line `ID HEX`, unpack, print the decoded signals, pack again."""
+def echo_source(messages: list[Message], prefix: str = PREFIX) -> str:
+    """C: for each input line `ID HEX`, unpack, print the decoded signals, pack again (the
+    generated code `prefix`.{c,h}; the plant bus's test uses it with pm3r_plant_can)."""
     cases = []
     for msg in messages:
-        m = f"{PREFIX}_{camel_to_snake_case(msg.name)}"
+        m = f"{prefix}_{camel_to_snake_case(msg.name)}"
         prints = []
         for sig in msg.signals:
             s = camel_to_snake_case(sig.name)
@@ -69,11 +70,12 @@ def echo_source(messages: list[Message]) -> str:
     }}"""
         )
     return (
-        """#include <stdint.h>
+        f"""#include <stdint.h>
 #include <stdio.h>
 #include <string.h>
-#include "pm3r_can.h"
-
+#include "{prefix}.h"
+"""
+        + """
 static void print_hex(const uint8_t *b, size_t n) {
     for (size_t i = 0; i < n; ++i) printf("%02X", (unsigned)b[i]);
 }
