@@ -110,15 +110,33 @@ def send(bus: can.BusABC, db: cantools.database.can.Database, name: str, **value
     bus.send(can.Message(arbitration_id=msg.frame_id, data=data, is_fd=True, is_extended_id=False))
 
 
+@dataclass(frozen=True)
+class Who:
+    """Which drives send their torque, and which of them say hold or not active."""
+
+    nodes: tuple[int, ...] = (1, 2, 3)
+    hold: tuple[int, ...] = ()
+    inactive: tuple[int, ...] = ()
+
+
 def torques(
     bus: can.BusABC,
     db: cantools.database.can.Database,
     cycle: int,
     tau: list[float],
-    nodes: tuple[int, ...] = (1, 2, 3),
+    who: Who = Who(),
 ) -> None:
+    nodes, hold, inactive = who.nodes, who.hold, who.inactive
     for n in nodes:
-        send(bus, db, f"PlantTorque_{n}", cycle=cycle, tau=tau[n - 1], active=1, hold=0)
+        send(
+            bus,
+            db,
+            f"PlantTorque_{n}",
+            cycle=cycle,
+            tau=tau[n - 1],
+            active=int(n not in inactive),
+            hold=int(n in hold),
+        )
 
 
 def test_lockstep_advances_on_three_torques_and_logs_what_it_sent(
@@ -136,9 +154,10 @@ def test_lockstep_advances_on_three_torques_and_logs_what_it_sent(
     for k in range(30):
         # Two of three in: nothing moves (no frame within 50 ms).
         tau = [0.02 * math.sin(k), 2.0 if k % 2 else -0.1, -0.03]
-        torques(bus, db, k, tau, nodes=(1, 3))
+        off = (1,) if k == 5 else ()
+        torques(bus, db, k, tau, Who(nodes=(1, 3), inactive=off))
         assert bus.recv(timeout=0.05) is None
-        torques(bus, db, k, tau, nodes=(2,))
+        torques(bus, db, k, tau, Who(nodes=(2,)))
         sent.append(tau)
         frames.append(encoder(bus, db))
         assert frames[-1]["cycle"] == k + 1
@@ -156,7 +175,7 @@ def test_lockstep_advances_on_three_torques_and_logs_what_it_sent(
         for i in (1, 2, 3):
             # The row's angles are those of cycle k's encoder frame, quantised to nearest.
             assert round(row[f"theta_{i}"] * CPR / (2 * math.pi)) == frames[k][f"count_{i}"]
-            want = max(-0.5, min(0.5, sent[k][i - 1]))
+            want = 0.0 if (k, i) == (5, 1) else max(-0.5, min(0.5, sent[k][i - 1]))
             assert row[f"tau_{i}"] == pytest.approx(want, abs=2**-24)
 
 
@@ -174,12 +193,12 @@ def test_refused_frames_are_counted_by_reason(
     bus.send(can.Message(arbitration_id=0x205, data=data, is_fd=True, is_extended_id=False))  # id
     bus.send(can.Message(arbitration_id=0x201, data=data, is_fd=True, is_extended_id=True))  # id
     send(bus, db, "PlantQuery", node=0)  # value
-    torques(bus, db, 5, [0, 0, 0], nodes=(1,))  # cycle (not the plant's)
-    torques(bus, db, 0, [0, 0, 0], nodes=(1,))
-    torques(bus, db, 0, [0, 0, 0], nodes=(1,))  # duplicate
-    torques(bus, db, 0, [0, 0, 0], nodes=(2, 3))
+    torques(bus, db, 5, [0, 0, 0], Who(nodes=(1,)))  # cycle (not the plant's)
+    torques(bus, db, 0, [0, 0, 0], Who(nodes=(1,)))
+    torques(bus, db, 0, [0, 0, 0], Who(nodes=(1,)))  # duplicate
+    torques(bus, db, 0, [0, 0, 0], Who(nodes=(2, 3)))
     assert encoder(bus, db)["cycle"] == 1
-    torques(bus, db, 0, [0, 0, 0], nodes=(1,))  # cycle: stale now
+    torques(bus, db, 0, [0, 0, 0], Who(nodes=(1,)))  # cycle: stale now
     torques(bus, db, 1, [0, 0, 0])
     code, summary, err = plant.finish()
     assert code == 0, err
@@ -196,7 +215,7 @@ def test_missing_drive_is_named_and_exit_3(
     torques(bus, db, 0, [0, 0, 0])
     encoder(bus, db)
     began = time.monotonic()
-    torques(bus, db, 1, [0, 0, 0], nodes=(1, 3))
+    torques(bus, db, 1, [0, 0, 0], Who(nodes=(1, 3)))
     code, summary, err = plant.finish(timeout=10)
     assert code == 3
     assert time.monotonic() - began < 3.0
@@ -213,13 +232,14 @@ def test_sigterm_flushes_the_log_and_prints_the_summary(
     plant = start(tmp_path, "--cycle-us", "100")
     encoder(bus, db)
     for k in range(25):
-        torques(bus, db, k, [0.0, 0.0, 0.0])
+        torques(bus, db, k, [0.0, 0.0, 0.0], Who(hold=(3,) if k >= 15 else ()))
         assert encoder(bus, db)["cycle"] == k + 1
     plant.proc.send_signal(signal.SIGTERM)
     code, summary, err = plant.finish()
     assert code == 0, err
     assert summary["stop"] == "signal"
     assert summary["cycles"] == 25
+    assert summary["hold"] == {"1": 0, "2": 0, "3": 10}
     assert len(plant.rows()) == 25
 
 

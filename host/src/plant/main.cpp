@@ -146,9 +146,10 @@ struct Run {
     }
 
     // One cycle with the drives' commands: limit, integrate, log, broadcast the next encoders.
-    bool advance(const double tau_cmd[3], const int active[3]) {
+    bool advance(const double tau_cmd[3], const int active[3], const int hold[3]) {
         double tau[3];
         for (int i = 0; i < 3; ++i) {
+            c.hold[i] += hold[i] ? 1u : 0u;
             int limited = 0;
             tau[i] = pm3r_plant_limit(&plant, i + 1, tau_cmd[i], active[i], &limited);
             c.limited[i] += static_cast<uint64_t>(limited);
@@ -218,7 +219,7 @@ struct Run {
                 if (pm3r_plant_lockstep_offer(&ls, &m, &reason) != 0) ++c.refused[reason];
             }
             if (pm3r_plant_lockstep_ready(&ls)) {
-                if (!advance(ls.tau, ls.active)) return 1;
+                if (!advance(ls.tau, ls.active, ls.hold)) return 1;
                 pm3r_plant_lockstep_start(&ls, cycle());
                 deadline = now_s() + o.lockstep_timeout;
             } else if (now_s() >= deadline && g_stop == 0) {
@@ -265,7 +266,7 @@ struct Run {
             int missing[3];
             pm3r_plant_realtime_take(&rt, missing);
             for (int i = 0; i < 3; ++i) c.missing[i] += static_cast<uint64_t>(missing[i]);
-            if (!advance(rt.tau, rt.active)) return 1;
+            if (!advance(rt.tau, rt.active, rt.hold)) return 1;
             due += period;
             const double now = now_s();
             if (now > due) {  // finished after the next period began: count it, restart the clock

@@ -216,6 +216,8 @@ std::string summary_json(const Counters &c, const pm3r_plant &plant, const std::
     for (int i = 0; i < 3; ++i) s << (i ? ", " : "") << "\"" << i + 1 << "\": " << c.missing[i];
     s << "}, \"limited\": {";
     for (int i = 0; i < 3; ++i) s << (i ? ", " : "") << "\"" << i + 1 << "\": " << c.limited[i];
+    s << "}, \"hold\": {";
+    for (int i = 0; i < 3; ++i) s << (i ? ", " : "") << "\"" << i + 1 << "\": " << c.hold[i];
     char t[64];
     std::snprintf(t, sizeof t, "%.9g", plant.t);
     s << "}, \"queries\": " << c.queries << ", \"overruns\": " << c.overruns << ", \"tx_errors\": " << c.tx_errors

@@ -66,6 +66,7 @@ struct Counters {
     uint64_t missing[3] = {};
     uint64_t queries = 0;
     uint64_t limited[3] = {};   // cycles where motor i's torque was clamped
+    uint64_t hold[3] = {};      // cycles integrated with drive i's hold flag set (its safe state)
     uint64_t overruns = 0;      // real time: periods the plant finished late
     uint64_t tx_errors = 0;     // frames that could not be sent
 };
