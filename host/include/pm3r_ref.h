@@ -1,7 +1,7 @@
 /* pm3r_ref.h: the C ABI of the pm3r reference model (host/, C++17 on Eigen, double precision).
  *
  * The C tests and the Python bridge call this very model, never a copy of it. Plain structs and
- * arrays in SI units; the frames and conventions are those of MODEL.md and of
+ * arrays in SI units; the frames and conventions are those of docs/model.md and of
  * firmware/include/pm3r/pm3r_core_f32.h (the same field names where the two meet).
  * Functions return 0 on success and a negative code on failure; where they take err/err_len they
  * write a NUL-terminated message there (may be NULL). Nothing is allocated except by the

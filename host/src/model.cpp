@@ -1,4 +1,4 @@
-// model.cpp: orientation, inverse kinematics and virtual-work inverse dynamics (MODEL.md).
+// model.cpp: orientation, inverse kinematics and virtual-work inverse dynamics (docs/model.md).
 #include "model.hpp"
 
 #include <cmath>
@@ -68,8 +68,8 @@ ChainMotion chain_motion(const pm3r_ref_chain &ch, const Pose &pose, int i, cons
     return m;
 }
 
-// Sum over each body of J_b^T W_b (the generalised force in omega-space), MODEL.md
-// "Rigid-body dynamics by virtual work, with link Jacobians", for the given omega, alpha, gravity
+// Sum over each body of J_b^T W_b (the generalised force in omega-space), docs/model.md
+// "Rigid-body dynamics by virtual work" and "Link Jacobians", for the given omega, alpha, gravity
 // and external wrench at a fixed pose. Columns: pm3r_body order.
 Eigen::Matrix<double, 3, PM3R_REF_BODIES> generalised_forces(const pm3r_ref_params &p,
                                                              const Pose &pose, const Vec3 &omega,
@@ -200,7 +200,7 @@ pm3r_ref_output evaluate(const pm3r_ref_params &p, int map, const pm3r_ref_input
         pose.jq.row(i) = m.transpose() / ue;
         norm_prod *= vec(ch.a).norm() * l;
 
-        // kinematics up to jerk (MODEL.md Eq. 6 and its derivatives)
+        // kinematics up to jerk (docs/model.md "Inverse kinematics": the paper's Eq. 6 and on)
         const ChainMotion cm = chain_motion(ch, pose, i, omega, alpha);
         const double qd = cm.qd, qdd = cm.qdd;
         const Vec3 &ud = cm.ud, &udd = cm.udd;

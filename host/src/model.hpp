@@ -1,6 +1,6 @@
 // model.hpp: the pm3r reference model in C++ (Eigen, double precision).
 //
-// Written in MODEL.md's own terms and in its most direct form: link Jacobians as 3x3 matrices,
+// Written in docs/model.md's terms and in its most direct form: link Jacobians as 3x3 matrices,
 // body wrenches, and one linear solve by the principle of virtual work. The firmware computes the
 // same quantities by a cheaper route; this one is the yardstick, so it favours plainness.
 #pragma once

@@ -2,7 +2,7 @@
 
 The drives get the default machine with every motor's rotor inertia doubled; the reference
 keeps the default. Rotor inertia enters only the torque, through (I_screw + I_rotor) theta_dd
-(MODEL.md), and not the kinematics: so q, qd and qdd must still pass and tau must fail on every
+(docs/model.md), and not the kinematics: so q, qd and qdd must still pass and tau must fail on every
 drive. The extra torque is I_rotor theta_dd = 3.0e-5 kg m^2 x (2 pi / 0.005 m) x qdd, and on
 coning qdd reaches 0.72 m/s^2: up to 2.7e-2 N*m, thousands of times 1e-4 of the peak torque.
 """

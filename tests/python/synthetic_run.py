@@ -46,7 +46,7 @@ K_VEL = 40.0  # N*m per (m/s)^2
 GRAVITY_TORQUE = (0.20, 0.25, 0.30)  # N*m
 DAMPING = (2.0, 4.0, 6.0)  # N*m per m/s
 # How the cause parts are shared among the bodies: each cause's shares add up to 1, so the bodies
-# (with the external force as a sixth) add up to the total, as MODEL.md requires.
+# (with the external force as a sixth) add up to the total, as docs/model.md requires.
 BODY_SHARES = {
     "platform": {"acc": 0.45, "vel": 0.6, "grav": 0.7},
     "strut": {"acc": 0.2, "vel": 0.4, "grav": 0.2},

@@ -35,7 +35,7 @@ def test_guest_script_raises_vcan_then_runs_the_command() -> None:
     argv = ["/venv/bin/python", "-m", "pm3r_hil", "run", "--out", "/tmp/a b"]
     script = vm_script("vcan1", argv, Path("/work/x y"), {"PM3R_REF_LIB": "/l/lib.so"})
     steps = script.split(" && ")
-    # The vcan set-up of TESTBED.md, in that order, then the command in the folder given.
+    # The vcan set-up of docs/testbed.md, in that order, then the command in the folder given.
     assert steps[:4] == [
         "modprobe vcan",
         "ip link add dev vcan1 type vcan",
@@ -56,7 +56,7 @@ def test_vng_command_line() -> None:
     )
     argv = vm_command(setup, "true", [Path("/out/1"), Path("/out/2")])
     assert argv[0] == "/v/vng"
-    assert "--disable-kvm" in argv  # nested KVM does not boot here (TESTBED.md)
+    assert "--disable-kvm" in argv  # nested KVM does not boot here (docs/testbed.md)
     assert argv[argv.index("--run") + 1] == "/boot/vmlinuz-6.1.0-58-amd64"
     assert argv[argv.index("--exec") + 1] == "true"
     rw = [argv[k + 1] for k, a in enumerate(argv) if a == "--rwdir"]

@@ -54,7 +54,7 @@ def test_struct_mirrors_match_the_library(ref: Reference) -> None:
 
 
 def test_params_file_fields_land_in_the_right_places(params: ParamsStruct) -> None:
-    # Values of host/params/default.json (MODEL.md's table), read back through the mirror.
+    # Values of host/params/default.json (docs/model.md), read back through the mirror.
     assert list(params.h) == [0.0, 0.0, 0.30]
     assert list(params.gravity) == [0.0, 0.0, -9.81]
     assert params.platform_mass == 8.0

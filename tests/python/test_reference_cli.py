@@ -65,7 +65,7 @@ def test_reference_run_is_read_consistently(
     s = read_summary(summary_path)
     assert s.trajectory == trajectory
     assert r.t[-1] - r.t[0] == pytest.approx(duration, rel=1e-12)
-    # MODEL.md invariant 2, through this reader's mapping of names to arrays: the parts sum to
+    # docs/model.md invariant 2, through this reader's mapping of names to arrays: the parts sum to
     # the total, by cause and by body, for torque and power; and P_i = tau_i dtheta_i.
     scale_tau = float(np.max(np.abs(r.tau)))
     scale_p = float(np.max(np.abs(r.power)))

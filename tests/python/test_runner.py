@@ -364,7 +364,7 @@ def test_decomposition_with_a_wrench_passes_on_every_part(
     tol = rows[("1", "tau")]["tolerance"]
     assert isinstance(tol, float)
     assert float(np.min(np.abs(exp.tau_cause[:, 3, :]))) > 100.0 * tol
-    # And the reference's parts are what the check assumes (MODEL.md): the causes sum to tau,
+    # And the reference's parts are what the check assumes (docs/model.md): the causes sum to tau,
     # the bodies (their last row the external one, the same as the ext cause) too.
     assert np.allclose(exp.tau_cause.sum(axis=1), exp.tau, rtol=0.0, atol=1e-12)
     assert np.allclose(exp.tau_body.sum(axis=1), exp.tau, rtol=0.0, atol=1e-12)

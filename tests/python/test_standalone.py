@@ -126,7 +126,7 @@ def test_the_reference_check_names_the_offending_file(tmp_path: Path) -> None:
         tmp_path,
         {
             "clean.c": "/* the model: docs/model.md */\n",
-            "src/bad.h": "/* x\n * the model: " + OUTSIDE[0] + "/design/MODEL.md */\n",
+            "src/bad.h": "/* x\n * the model: " + OUTSIDE[0] + "/design/notes.md */\n",
         },
     )
     hits = outside_references(top, tracked_files(top))

@@ -1,11 +1,11 @@
-/* test_core_f32.c: the float core against hand-derived cases and MODEL.md's invariants; no
+/* test_core_f32.c: the float core against hand-derived cases and docs/model.md's invariants; no
  * reference model involved (test_vectors_f32.c compares with it over whole trajectories).
  * Each expected value is derived in the comment beside it, or is an invariant that holds for the
  * true model whatever its numbers (sums of parts, finite differences, untouched outputs).
  *
- * The machine is built here from MODEL.md's table ("A default machine"), with the joint C_i
+ * The machine is built here from docs/model.md's numbers ("The default machine"), the joint C_i
  * offset from the screw axis by d_i = -dr n_i + dt t_i (n_i radial, t_i = z x n_i tangential):
- *   MODEL.md's table:          dr = 0.03, dt = 0     (b_i + d_i = 0.17 n_i);
+ *   the radial layout:         dr = 0.03, dt = 0     (b_i + d_i = 0.17 n_i);
  *   host/params/default.json:  dr = 0.08, dt = 0.05  (b_i + d_i = 0.12 n_i + 0.05 t_i),
  * which the lead chose because the table's radial offset makes home a direct singularity
  * (test_home_of_model_table_is_direct_singular derives it). */
@@ -35,7 +35,7 @@ static const double kK = 0.125 / 0.25; /* l_g / l */
  * scale of e.s add ~3e-8 each). */
 static const double kTolQ = 1e-7;
 
-/* The default machine of MODEL.md with the C_i offset (dr, dt), and default.json's limits. */
+/* The machine of docs/model.md with the C_i offset (dr, dt), and default.json's limits. */
 static pm3r_params_f32 machine(double dr, double dt)
 {
     pm3r_params_f32 p;
@@ -140,7 +140,7 @@ static void test_home_pose(void **state)
     assert_close(k.direct_index, direct, 1e-5, "home direct index");
 }
 
-/* MODEL.md's own table (radial offset) at home: s = h + a - b - d = (-0.05 n, 0.30), so
+/* The radial layout (docs/model.md) at home: s = h + a - b - d = (-0.05 n, 0.30), so
  * u = -0.05 n + sqrt(0.06) z and m = r x u = 0.12 n x (-0.05 n + sqrt(0.06) z)
  * = -0.12 sqrt(0.06) t: every row of M is horizontal, det M = 0 (yaw moves no slider to first
  * order): the guard must refuse with DIRECT_SINGULAR, while q is as in test_home_pose. */
@@ -158,7 +158,7 @@ static void test_home_of_model_table_is_direct_singular(void **state)
  * three chains stay alike. With b_i + d_i = c_n n_i + c_t t_i and a_z = b_z = d_z = 0,
  *   |s_xy|^2 = |0.12 n(psi) - c|^2 = 0.12^2 + c_n^2 + c_t^2 - 2 0.12 (c_n cos psi + c_t sin psi),
  *   q = 0.30 - sqrt(l^2 - |s_xy|^2);
- * for MODEL.md's table (c_n = 0.17, c_t = 0) that is 0.12^2 + 0.17^2 - 2 0.12 0.17 cos psi.
+ * for the radial layout (c_n = 0.17, c_t = 0) that is 0.12^2 + 0.17^2 - 2 0.12 0.17 cos psi.
  * The table's machine is singular at psi = 0 only (its direct index grows as |sin psi|, 0.17 at
  * 0.1 rad); default.json's at psi = atan(0.05/0.12) = 0.3948 rad, where c lines up with
  * n(psi) and every row of M is horizontal again. The poses below keep away from both. */
@@ -192,7 +192,7 @@ static void test_pure_yaw(void **state)
     }
 }
 
-/* Static torque (omega = alpha = 0, no wrench): MODEL.md's invariant 4 says tau is its gravity
+/* Static torque (omega = alpha = 0, no wrench): docs/model.md's invariant 4 says tau is its gravity
  * part alone. Its value, two ways:
  *  - energy, along the yaw direction: turning the platform slowly about z, the motors' power
  *    sum_i tau_i dtheta_i equals dU/dt. With e = z, b_z = d_z = 0: the slider's height is q_i,
@@ -681,7 +681,7 @@ static void test_input_limits(void **state)
  *  - INVERSE_SINGULAR: home with inverse_index_min = 0.99 > w.e = 0.9798 (test_home_pose);
  *    with 0.97 it passes.
  *  - DIRECT_SINGULAR: home with direct_index_min = 0.55 > 0.4988 (test_home_pose); with 0.45 it
- *    passes; and MODEL.md's table at home (det M = 0).
+ *    passes; and the radial layout at home (det M = 0).
  * The order: at the STROKE pose with inverse_index_min = 0.99 the verdict stays STROKE; at home
  * with both index thresholds raised it is INVERSE_SINGULAR; beyond phi_max at the UNREACHABLE
  * pose it is INPUT_LIMIT. */
@@ -748,7 +748,7 @@ static void test_guard_codes(void **state)
         const pm3r_params_f32 p = machine_table();
         const pm3r_instance_f32 S = instance(&p);
         expect_refusal(&S, &(pm3r_setpoint_f32){ .phi = { 0.0f, 0.0f, 0.0f } }, NULL,
-                       PM3R_ERR_DIRECT_SINGULAR, "MODEL.md's table at home");
+                       PM3R_ERR_DIRECT_SINGULAR, "radial layout at home");
     }
 }
 

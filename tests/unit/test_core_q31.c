@@ -787,7 +787,7 @@ static void test_guard_codes_in_order(void **state)
     expect_ok(&S, &home, NULL, "home passes");
 }
 
-/* MODEL.md's own machine, with the slider joints offset radially (d_i = -0.03 n_i, so
+/* The radial layout of docs/model.md, with the slider joints offset radially (d_i = -0.03 n_i, so
  * b_i + d_i = 0.17 n_i): under pure yaw psi, s_xy = 0.12 n(psi) - 0.17 n, so
  *   |s_xy|^2 = 0.12^2 + 0.17^2 - 2 0.12 0.17 cos(psi),  q = 0.3 - sqrt(l^2 - |s_xy|^2)
  * for all three chains. Its home is a direct singularity (every r_i x u_i is horizontal and
@@ -808,7 +808,7 @@ static void test_pure_yaw_model_md_machine(void **state)
     const pm3r_params_q31 p = q31_params(&ref);
     const pm3r_instance_q31 S = q31_instance(&p);
     const pm3r_setpoint_q31 home = setpoint_phi(0.0, 0.0, 0.0);
-    expect_refusal(&S, &home, NULL, PM3R_ERR_DIRECT_SINGULAR, "MODEL.md machine at home");
+    expect_refusal(&S, &home, NULL, PM3R_ERR_DIRECT_SINGULAR, "radial layout at home");
     const double psis[] = { -0.3, -0.2, 0.2, 0.3 };
     const double tau = 0.005 / (2.0 * kPi) * kG * (1.2 + 0.6 * 0.5);
     for (size_t n = 0; n < sizeof psis / sizeof psis[0]; ++n) {
@@ -820,8 +820,8 @@ static void test_pure_yaw_model_md_machine(void **state)
         pm3r_q31_ff_full_dbl d;
         pm3r_ff_full_q31_to_double(&f, &d);
         for (int i = 0; i < 3; ++i) {
-            assert_close(d.kin.q[i], q, 2e-8, "MODEL.md machine yaw q");
-            assert_close(d.tau[i], tau, 2e-6, "MODEL.md machine static yaw torque");
+            assert_close(d.kin.q[i], q, 2e-8, "radial layout yaw q");
+            assert_close(d.tau[i], tau, 2e-6, "radial layout static yaw torque");
         }
     }
 }

@@ -1,5 +1,5 @@
 /* test_drive_cli.c: pm3r-drive builds and starts here, and fails clearly where it cannot run:
- * this machine's kernel has no CAN (TESTBED.md), so any channel is either missing or not a CAN
+ * this machine's kernel has no CAN (docs/testbed.md), so any channel is either missing or not a CAN
  * interface. Exit statuses (pm3r_drive_main.c): 0 for --help, 64 for a usage error, 1 for an
  * error, each with its message on stderr. The drive itself is run on vcan0 in the VM by the
  * bridge's tests. */

@@ -1,5 +1,5 @@
 /* test_drive_port_linux.c: the parts of the SocketCAN port that need no CAN interface (this
- * machine's kernel has none; the end-to-end runs are in the VM, TESTBED.md): the conversions
+ * machine's kernel has none; the end-to-end runs are in the VM, docs/testbed.md): the conversions
  * between the kernel's struct canfd_frame and pm3r_can_frame, and the clear refusals when the
  * channel is missing or is not a CAN interface. */
 #define _GNU_SOURCE

@@ -138,7 +138,7 @@ static void test_full_cycle(void **s)
     assert_int_equal(hb.state, PM3R_DRIVE_ENABLED);
 
     /* One setpoint at home: a status, the servo following. Home q = 0.30 - sqrt(0.06) m
-     * (MODEL.md's hand derivation), theta = 2 pi q / lead with lead 5 mm. */
+     * (docs/model.md's hand-derived case), theta = 2 pi q / lead with lead 5 mm. */
     send_setpoint(0u, 0u, home);
     struct pm3r_can_status_1_t st = last_status();
     assert_int_equal(st.state, PM3R_DRIVE_ENABLED);
@@ -272,7 +272,7 @@ static void test_invalid_command(void **s)
 }
 
 /* POSITION mode: the servo gets no torque, the status still reports the core's. At home the
- * torque is the gravity part alone (MODEL.md invariant 4), which is not zero. */
+ * torque is the gravity part alone (docs/model.md invariant 4), which is not zero. */
 static void test_position_mode(void **s)
 {
     (void)s;

@@ -1,5 +1,5 @@
 /* test_ref_model.c: the reference model (through its C ABI) against hand-derived cases and
- * MODEL.md's invariants. Nothing here compares the model with its own earlier output: each
+ * docs/model.md's invariants. Nothing here compares the model with its own earlier output: each
  * expected value is derived in the comment beside it, or is an invariant (finite differences,
  * sums of parts, the energy balance) that holds for the true model whatever its numbers. */
 #include <math.h>

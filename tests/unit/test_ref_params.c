@@ -60,7 +60,7 @@ static void test_default_file_loads(void **state) {
     pm3r_ref_params p;
     char err[256];
     assert_int_equal(pm3r_ref_params_load(PM3R_TOP "/host/params/default.json", &p, err, sizeof err), 0);
-    /* spot checks against MODEL.md's table */
+    /* spot checks against docs/model.md's default machine */
     assert_true(p.h[2] == 0.30 && p.chain[1].strut_length == 0.25 && p.chain[2].lead == 0.005);
     assert_true(p.gravity[2] == -9.81 && p.platform_inertia[2][2] == 0.09);
     assert_int_equal(pm3r_ref_params_check(&p, err, sizeof err), 0);
@@ -91,7 +91,7 @@ static void test_bad_files(void **state) {
                    "home", "cannot be assembled");
     /* The home pose is reachable but its slider is past a stroke set too short. */
     assert_refused(edited("\"stroke\": [0.0, 0.12]", "\"stroke\": [0.06, 0.12]"), "home", "stroke");
-    /* MODEL.md's table as printed, with the joints C_i offset radially (d_1 = -0.03 n_1): every
+    /* docs/model.md's radial layout, with the joints C_i offset radially (d_1 = -0.03 n_1): every
      * strut then lies in a plane through the z axis at home, and yaw is a direct singularity. */
     const char *radial = edited("\"d\": [-0.05, -0.08, 0.0]", "\"d\": [0.0, -0.03, 0.0]");
     radial = replaced(radial, "\"d\": [0.094282032302755, -0.003301270189222, 0.0]",

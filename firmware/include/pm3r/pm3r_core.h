@@ -5,7 +5,7 @@
 
 #define PM3R_NUM_CHAINS 3
 
-/* Causes of the torque (MODEL.md, "Decomposition"): the model is linear in alpha, g and the
+/* Causes of the torque (docs/model.md, "Decomposition"): the model is linear in alpha, g and the
  * external wrench, quadratic in omega, with no cross term, so these parts sum to the total. */
 typedef enum pm3r_cause {
     PM3R_CAUSE_ACC = 0,  /* terms in the angular acceleration alpha */

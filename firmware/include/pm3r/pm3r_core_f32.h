@@ -1,7 +1,7 @@
 /* pm3r_core_f32.h: per-cycle inverse kinematics, singularity guard and feedforward torque of
  * the pm3r rotary table, single precision (Cortex-M4F/M7 with an FPU; builds on any host).
  *
- * The model is ../shared/design/MODEL.md. Frames: the base frame O-xyz is fixed; the platform
+ * The model is docs/model.md. Frames: the base frame O-xyz is fixed; the platform
  * frame O'-uvw moves with the platform, its origin O' at the platform's centre of mass, which the
  * central chain holds at h. All units SI: m, rad, s, kg, N, N*m.
  *

@@ -2,7 +2,7 @@
  * the pm3r rotary table in fixed point (Cortex-M0+/M3 with no FPU; builds on any host).
  *
  * The twin of pm3r_core_f32.h, as CMSIS-DSP pairs its _q31 and _f32 functions: the same
- * structs with the same fields, the same model (../shared/design/MODEL.md), frames, branch,
+ * structs with the same fields, the same model (docs/model.md), frames, branch,
  * singularity indices, status codes and guard order. Every value is an int32_t in the Q format
  * of its quantity kind (table below); the core uses no float, no double and no libm.
  *
@@ -25,7 +25,7 @@
  *   pm3r_q_torque     N*m         Q10.21 +-1024       4.8e-7     motor torques
  *   pm3r_q_power      W           Q17.14 +-131072     6.1e-5     motor powers
  *
- * Why these. The default machine (MODEL.md, host/params/default.json) is 0.3 m tall. The limits
+ * Why these. The default machine (docs/model.md, default.json) is 0.3 m tall. The limits
  * envelope the formats are sized for is default.json's: |phi| <= 0.5 rad, |dphi| <= 10 rad/s,
  * |ddphi| <= 200 rad/s^2, |dddphi| <= 1e4 rad/s^3 (a 200 rad/s^2 step reached in 20 ms), which
  * keeps the inertial torques within 5.1 N*m, 1.3 times the motors' 3.8 N*m peak; and a wrench
@@ -163,8 +163,9 @@ typedef struct pm3r_chain_const_q31 {
     int32_t screw_tau_per_acc;    /* kg*m, Q5.26: I_screw 2 pi / lead */
     int32_t rotor_tau_per_acc;    /* kg*m, Q5.26: I_rotor 2 pi / lead */
     int32_t spin_tau_per_acc;     /* kg*m, Q5.26: the sum of the two above */
-    /* the strut's torque through c per unit of qdd, of e.udd and of ws2 u.e (MODEL.md's c times
-     * -lead / 2 pi, see pm3r_ff_q31.c), each within +-16 kg*m (2^30 raw, init's envelope) */
+    /* the strut's torque through c per unit of qdd, of e.udd and of ws2 u.e (docs/model.md's
+     * c times -lead / 2 pi, see pm3r_ff_q31.c), each within +-16 kg*m (2^30 raw, init's
+     * envelope) */
     int32_t strut_tau_qdd;        /* kg*m, Q5.26: (lead / 2 pi) m_s (1 - k) */
     int32_t strut_tau_eu;         /* kg*m, Q5.26: (lead / 2 pi)(m_s k (1 - k) - I_t / l^2) */
     int32_t strut_tau_w2;         /* kg*m, Q5.26: -(lead / 2 pi) I_t / l^2 */

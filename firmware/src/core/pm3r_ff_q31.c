@@ -1,7 +1,7 @@
 /* pm3r_ff_q31.c: the feedforward torque in fixed point, fast (total) and full (split by cause
  * and body), on the kinematics of pm3r_kin_q31.c.
  *
- * The solve (../shared/design/MODEL.md, the lead's cheap form of the virtual-work balance):
+ * The solve (docs/model.md, "The cheap form in the cores": virtual work reduced per chain):
  * with Jq_i = m_i^T / ue_i, m_i = r_i x u_i, the generalised force is
  *   G = sum_i Jq_i^T c_i + V,
  * c_i a scalar per chain (N along e_i) and V one vector (N*m), and

@@ -1,5 +1,6 @@
 /* pm3r_kin_f32.c: the pose stage of the float core's kinematics (input checks, angular-velocity
- * map, positions, singularity guard; MODEL.md "Orientation" and "Inverse kinematics"), and
+ * map, positions, singularity guard; docs/model.md "Orientation and angular velocity" and
+ * "Inverse kinematics"), and
  * pm3r_ik_step_f32.
  *
  * The per-chain stages are forced-inline functions called once per chain, so the compiled code
@@ -129,7 +130,7 @@ PM3R_INLINE void orientation(const pm3r_setpoint_f32 *in, pm3r_pose_state_f32 *s
  * |u|^2 = |s_perp|^2 + (u.e)^2 = l^2, the branch with u.e > 0 is
  *   u.e = sqrt(l^2 - |s_perp|^2),  u = s_perp + (u.e) e,
  *   q = e.s - u.e = (e.(h-b-d) - l) + e.r + |s_perp|^2 / (l + u.e).
- * MODEL.md's q = e.s - sqrt((e.s)^2 - s.s + l^2) is the same root; this form never subtracts
+ * docs/model.md's q = e.s - sqrt((e.s)^2 - s.s + l^2) is the same root; this form never subtracts
  * two numbers near l, so q keeps the relative accuracy of its inputs. The discriminant
  * l^2 - |s_perp|^2 is negative when the chain cannot be assembled. */
 typedef struct chain_pos_f32 {

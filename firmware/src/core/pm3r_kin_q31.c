@@ -150,8 +150,8 @@ static int chain_position(const pm3r_chain_const_q31 *C, const pm3r_q_unit R[3][
     return 0;
 }
 
-/* Velocity, acceleration and jerk of one chain (MODEL.md Eq. 6 and derivatives), with the
- * triple products u.(x x r) = x.(r x u) = x.m and u.(x x y) = x.(y x u):
+/* Velocity, acceleration and jerk of one chain (docs/model.md; the paper's Eq. 6 and
+ * derivatives), with the triple products u.(x x r) = x.(r x u) = x.m and u.(x x y) = x.(y x u):
  *   qd = omega.m / ue,  qdd = (alpha.m + ud.ud + omega.(sd x u)) / ue,
  *   qddd = (3 ud.udd + jerk.m + 2 alpha.(sd x u) + omega.(sdd x u)) / ue,
  * so that the numerators come from the inputs and m with few roundings. */

@@ -1,5 +1,5 @@
-/* pm3r_step_f32.c: feedforward torque of the float core by virtual work (MODEL.md, "Rigid-body
- * dynamics"), in the cheap form that forms no 3x3 link Jacobian:
+/* pm3r_step_f32.c: feedforward torque of the float core by virtual work (docs/model.md,
+ * "Rigid-body dynamics by virtual work"), in the cheap form that forms no 3x3 link Jacobian:
  *
  * Every body's velocity is linear in omega through Jq_i (slider travel) and Ju_i = -[r_i]x - e_i Jq_i
  * (strut end), and Ju_i^T X = r_i x X - Jq_i^T (e_i.X). So the generalised force of any set of

@@ -1412,7 +1412,7 @@ struct pm3r_can_status_3_t {
 /**
  * Signals in message Decomp_1.
  *
- * Torque decomposition of drive 1's axis at the status's time (MODEL.md): by cause (acc + vel + grav + ext = tau) and by body (platform + strut + slider + screw + rotor + ext = tau; the body ext part equals tau_ext). Sent right after the status when requested (REQUEST_DECOMP) or streamed (SET_MODE decomp_stream 1).
+ * Torque decomposition of drive 1's axis at the status's time (docs/model.md): by cause (acc + vel + grav + ext = tau) and by body (platform + strut + slider + screw + rotor + ext = tau; the body ext part equals tau_ext). Sent right after the status when requested (REQUEST_DECOMP) or streamed (SET_MODE decomp_stream 1).
  *
  * All signal values are as on the CAN bus.
  */

@@ -2,7 +2,7 @@
 
 Native first: a CAN interface of that name that is up (ARPHRD_CAN in /sys/class/net), or, as root
 on a kernel with the vcan module, one created here (`modprobe vcan`, `ip link add ... type vcan`,
-mtu 72 for CAN FD, up). Otherwise a VM (../shared/design/TESTBED.md): virtme-ng from the project
+mtu 72 for CAN FD, up). Otherwise a VM (docs/testbed.md): virtme-ng from the project
 venv boots Debian's kernel (linux-image-amd64 ships vcan.ko) under QEMU with TCG
 (`--disable-kvm`: nested KVM does not boot here), sharing this machine's files read-only; one
 folder (the run's output) is mounted read-write. The command given runs inside, after the same
@@ -39,7 +39,7 @@ VM_PACKAGES: Final = {
     "linux-image-amd64": "a kernel with vcan.ko (/boot/vmlinuz-*-amd64)",
     "busybox-static": "busybox for virtme-ng's initramfs",
 }
-# Seconds a VM boot took on these machines under TCG (TESTBED.md: 25-40 s); allowed on top of a
+# Seconds a VM boot took on these machines under TCG (docs/testbed.md: 25-40 s); allowed on top of a
 # command's own time limit.
 VM_BOOT_ALLOWANCE_S: Final = 120.0
 # The environment variable that tells a process it runs inside the VM this module started.
@@ -246,7 +246,7 @@ def vm_command(
     cpus: int = 2,
     memory: str = "2G",
 ) -> list[str]:
-    """The vng command line (TESTBED.md's, with the rwdirs this run writes to)."""
+    """The vng command line (docs/testbed.md's, with the rwdirs this run writes to)."""
     argv = [str(setup.vng), "--disable-kvm", "--cpus", str(cpus), "--memory", memory]
     for d in rwdirs:
         argv += ["--rwdir", str(d)]

@@ -1,7 +1,7 @@
 """Readers for the output of `pm3r-ref simulate`: the results CSV and the energy summary JSON.
 
 The results CSV has one header row of column names and one row per sample, in SI units: time in s,
-orientation phi (MODEL.md's R = Rz(phi_z) Ry(phi_y) Rx(phi_x)) in rad, slider travel q_i in m and
+orientation phi (docs/model.md: R = Rz(phi_z) Ry(phi_y) Rx(phi_x)) in rad, slider travel q_i in m,
 its derivatives, motor torques in N*m at the motor shafts, powers in W. Columns are found by name;
 columns this module does not know are kept in `Results.columns` and otherwise ignored. Motors are
 numbered 1..3 in the file and indexed 0..2 in the arrays (axis 1 of every (n, 3) array).
@@ -27,7 +27,7 @@ from numpy.typing import NDArray
 FloatArray = NDArray[np.float64]
 
 MOTORS: Final = (1, 2, 3)
-#: Torque and power components by cause (MODEL.md, "Decomposition"): their sum is the total.
+#: Torque and power components by cause (docs/model.md, "Decomposition"): their sum is the total.
 CAUSES: Final = ("acc", "vel", "grav", "ext")
 #: Torque components by body. The external force's share equals the cause "ext", so the file has
 #: one column for it (tau_ext_i); `Results.tau_body_with_external` adds it back to this set.

@@ -63,7 +63,7 @@ DRIVE_CANDIDATES: Final = (
     TOP / "build" / "firmware" / "pm3r-drive",
 )
 # A VM run's time limit: boot aside (bus.VM_BOOT_ALLOWANCE_S), the drives' start and this many
-# seconds per setpoint; TCG managed about 1,700 frames/s (TESTBED.md), i.e. 400 steps of four.
+# seconds per setpoint; TCG managed about 1,700 frames/s (docs/testbed.md), i.e. 400 steps of four.
 VM_SETUP_S: Final = 120.0
 VM_SECONDS_PER_SETPOINT: Final = 0.05
 
