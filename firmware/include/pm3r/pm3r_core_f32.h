@@ -76,7 +76,7 @@ typedef struct pm3r_chain_const_f32 {
     float rev_per_m;       /* 2 pi / lead, rad per m */
     float m_per_rev;       /* lead / 2 pi, m per rad */
     float stroke_min, stroke_max;
-    /* Added for the float core's well-conditioned position solve: with s_perp the part of
+    /* For a well-conditioned position solve: with s_perp the part of
      * s = h - b - d + r_a normal to e, u.e = sqrt(l^2 - |s_perp|^2) and
      * q = e.s - u.e = q_offset + e.r_a + |s_perp|^2 / (l + u.e), which never subtracts two
      * numbers near l (0.3 - 0.245 on the default machine loses 3 bits). */
@@ -109,7 +109,7 @@ typedef struct pm3r_instance_f32 {
     float platform_inertia[3][3];
     float gravity[3];
     pm3r_limits_f32 limits;
-    /* Added: the struts' weight carried by the platform joints, sum_i (l_g/l) m_strut a_i
+    /* The struts' weight carried by the platform joints, sum_i (l_g/l) m_strut a_i
      * (kg*m, platform frame); its moment about O' is (R strut_first_moment) x g. */
     float strut_first_moment[3];
     float inv_direct_scale; /* 1/m^6, 1 / prod_i (|a_i| l_i): direct_index = |det M| * this */
