@@ -34,9 +34,7 @@ _HEADING = re.compile(r"^#{1,6}\s+(.*?)\s*#*\s*$", re.M)
 
 
 def tracked_files(top: Path) -> list[str]:
-    out = subprocess.run(
-        ["git", "ls-files", "-z"], cwd=top, capture_output=True, check=True
-    ).stdout
+    out = subprocess.run(["git", "ls-files", "-z"], cwd=top, capture_output=True, check=True).stdout
     return [name for name in out.decode().split("\0") if name]
 
 
