@@ -188,7 +188,9 @@ int pm3r_ref_forward_dynamics(const pm3r_ref_params *params, int map, const pm3r
  * phi and *iterations, or PM3R_REF_ERR_ARG, _NOT_FINITE, _UNREACHABLE (an iterate leaves the
  * workspace or q is outside a stroke), _DIRECT_SINGULAR (the Jacobian is singular on the way or
  * at the answer, by the machine's direct index threshold) or _NO_CONVERGENCE, with a message;
- * phi is then untouched. */
+ * phi is then untouched. Jacobian dq/dphi = Jq E; each step cut to 0.2 rad (largest component);
+ * *iterations counts the steps taken (0: phi_start is the answer). One q may have several
+ * orientations (on both sides of a direct singularity): the one near phi_start is found. */
 int pm3r_ref_forward_kinematics(const pm3r_ref_params *params, const double q[3],
                                 const double phi_start[3], double tol, int max_iter, double phi[3],
                                 int *iterations, char *err, size_t err_len);

@@ -333,6 +333,28 @@ static void test_forward_dynamics_refusals(void **state) {
     assert_int_equal(pm3r_ref_sizeof_fd_output(), sizeof(pm3r_ref_fd_output));
 }
 
+/* Towards the direct singularity of pure yaw (test_ref_model: where d|s_xy|^2/dpsi = 0.0288 sin psi -
+ * 0.012 cos psi = 0, psi = atan(5/12) = 0.3948 rad, dq/dpsi = 0 for all three) the forward dynamics
+ * keeps its value (M alpha = Jtheta^T tau + f has no Jtheta^-1) but the torques lose authority:
+ * cond(A) grows without bound, and the acceleration a fixed torque gives stays bounded. */
+static void test_condition_towards_direct_singularity(void **state) {
+    (void)state;
+    const pm3r_ref_params p = load(kMachines[0]);
+    double last = 0.0;
+    for (int k = 0; k <= 6; ++k) {
+        const double gap = 0.3 * pow(10.0, -k); /* rad from the singularity */
+        pm3r_ref_fd_input in = {0};
+        in.phi[2] = atan(5.0 / 12.0) - gap;
+        in.tau[0] = 0.1;
+        const pm3r_ref_fd_output o = forward(&p, PM3R_REF_MAP_EXACT, &in);
+        assert_true(o.a_condition > last);
+        assert_true(fabs(o.ddphi[0]) + fabs(o.ddphi[1]) + fabs(o.ddphi[2]) < 1e3);
+        last = o.a_condition;
+    }
+    printf("  cond(A) at 3e-7 rad from the yaw singularity: %.3g\n", last);
+    assert_true(last > 1e5);
+}
+
 /* ---- forward kinematics ---------------------------------------------------------------- */
 
 /* FK of the inverse model's q at the states along every trajectory up to the first one the
@@ -445,6 +467,7 @@ int main(void) {
         cmocka_unit_test(test_friction_work),
         cmocka_unit_test(test_friction_torque),
         cmocka_unit_test(test_forward_dynamics_refusals),
+        cmocka_unit_test(test_condition_towards_direct_singularity),
         cmocka_unit_test(test_fk_after_ik),
         cmocka_unit_test(test_fk_failures),
     };
