@@ -69,7 +69,7 @@ pm3r_ref_fd_output forward_dynamics(const pm3r_ref_params &p, int map, const pm3
     for (int i = 0; i < 3; ++i) {
         out.q[i] = pose.q[i];
         out.qd[i] = qd[i];
-        out.theta[i] = kTwoPi * pose.q[i] / p.chain[i].lead;
+        out.theta[i] = (kTwoPi / p.chain[i].lead) * pose.q[i]; // as pm3r_ref_output.theta
         out.dtheta[i] = dtheta[i];
         out.tau_friction[i] = tau_f[i];
     }
