@@ -45,6 +45,7 @@ include tests/bench/bench.mk
 help:
 	@echo "make hil       the main job: coning through three float drives over vcan, checked (build/hil/run/)"
 	@echo "make sim       simulate the default trajectory on the default machine into build/sim/"
+	@echo "make plant     build/host/pm3r-plant, the simulated machine for closed-loop drives (docs/plant.md)"
 	@echo "make test      run every test (cmocka, pytest, QEMU, HIL over vcan)"
 	@echo "make firmware  cross-build the Cortex-M images and print their sizes"
 	@echo "make bench     benchmarks into build/bench/"
