@@ -8,7 +8,7 @@
     .venv/bin/python tools/gen_pm3r_can.py --out DIR  write into DIR instead
 
 Before generating it checks what the C application relies on and the DBC cannot express:
-the per-node messages (Fault, Command, Status, Decomp, Heartbeat, _1 to _3) sit at their
+the per-node messages (Fault, Command, Status, Decomp, Servo, Heartbeat, _1 to _3) sit at their
 base ID + node and have the same layout, so that the application packs every node's frames
 with the node-1 functions at the node's ID; every frame is CAN FD with a standard ID.
 
@@ -39,6 +39,7 @@ NODE_FAMILIES = {
     "Command": 0x020,
     "Status": 0x100,
     "Decomp": 0x110,
+    "Servo": 0x120,
     "Heartbeat": 0x700,
 }
 NODES = (1, 2, 3)

@@ -40,8 +40,9 @@
     X(wrench, moment_x, int32_t, -500, 500) X(wrench, moment_y, int32_t, -500, 500)          \
     X(wrench, moment_z, int32_t, -500, 500)
 #define COMMAND(X)                                                                           \
-    X(command_1, command, uint8_t, 0, 5) X(command_1, output_mode, uint8_t, 0, 1)            \
-    X(command_1, decomp_stream, uint8_t, 0, 1) X(command_1, token, uint8_t, 0, 255)
+    X(command_1, command, uint8_t, 0, 6) X(command_1, output_mode, uint8_t, 0, 1)            \
+    X(command_1, decomp_stream, uint8_t, 0, 1) X(command_1, token, uint8_t, 0, 255)          \
+    X(command_1, ff_torque, uint8_t, 0, 1) X(command_1, ff_friction, uint8_t, 0, 1)
 /* Status values hold their whole int32 range: [-2^(31-fb), 2^(31-fb) - 2^-fb]. */
 #define FULL_LO(fb) (-P2(31 - (fb)))
 #define FULL_HI(fb) (P2(31 - (fb)) - P2(-(fb)))
@@ -49,7 +50,7 @@
     X(status_1, seq, uint16_t, 0, 65535) X(status_1, time_us, uint32_t, 0, 4294967295.0)     \
     X(status_1, state, uint8_t, 0, 3) X(status_1, output_mode, uint8_t, 0, 1)                \
     X(status_1, flag_saturated, uint8_t, 0, 1) X(status_1, flag_seq_gap, uint8_t, 0, 1)      \
-    X(status_1, flag_underrun, uint8_t, 0, 1) X(status_1, fault, uint8_t, 0, 2)              \
+    X(status_1, flag_underrun, uint8_t, 0, 1) X(status_1, fault, uint8_t, 0, 4)              \
     X(status_1, q, int32_t, FULL_LO(31), FULL_HI(31)) X(status_1, qd, int32_t, FULL_LO(28), FULL_HI(28))                     \
     X(status_1, qdd, int32_t, FULL_LO(24), FULL_HI(24)) X(status_1, tau, int32_t, FULL_LO(27), FULL_HI(27))                  \
     X(status_1, power, int32_t, FULL_LO(20), FULL_HI(20)) X(status_1, theta_cmd, int32_t, FULL_LO(20), FULL_HI(20))          \
@@ -65,7 +66,7 @@
 #define HEARTBEAT(X)                                                                         \
     X(heartbeat_1, state, uint8_t, 0, 3) X(heartbeat_1, output_mode, uint8_t, 0, 1)          \
     X(heartbeat_1, decomp_stream, uint8_t, 0, 1) X(heartbeat_1, variant, uint8_t, 0, 1)      \
-    X(heartbeat_1, fault, uint8_t, 0, 2) X(heartbeat_1, core_status, int8_t, -8, 0)          \
+    X(heartbeat_1, fault, uint8_t, 0, 4) X(heartbeat_1, core_status, int8_t, -8, 0)          \
     X(heartbeat_1, last_command, uint8_t, 0, 255) X(heartbeat_1, last_result, uint8_t, 0, 2) \
     X(heartbeat_1, token, uint8_t, 0, 255) X(heartbeat_1, node, uint8_t, 1, 3)               \
     X(heartbeat_1, time_us, uint32_t, 0, 4294967295.0)                                       \
@@ -78,11 +79,21 @@
     X(heartbeat_1, cnt_underrun, uint16_t, 0, 65535)                                         \
     X(heartbeat_1, cnt_tx_error, uint16_t, 0, 65535)
 #define FAULT(X)                                                                             \
-    X(fault_1, fault, uint8_t, 0, 2) X(fault_1, core_status, int8_t, -8, 0)                  \
+    X(fault_1, fault, uint8_t, 0, 4) X(fault_1, core_status, int8_t, -8, 0)                  \
     X(fault_1, state_before, uint8_t, 0, 3) X(fault_1, seq, uint16_t, 0, 65535)              \
     X(fault_1, time_us, uint32_t, 0, 4294967295.0)                                           \
     X(fault_1, detail, int32_t, -2147483648.0, 2147483647.0)
-#define ALL(X) SETPOINT(X) WRENCH(X) COMMAND(X) STATUS(X) DECOMP(X) HEARTBEAT(X) FAULT(X)
+#define SERVO(X)                                                                             \
+    X(servo_1, seq, uint16_t, 0, 65535) X(servo_1, time_us, uint32_t, 0, 4294967295.0)       \
+    X(servo_1, ff_torque, uint8_t, 0, 1) X(servo_1, ff_friction, uint8_t, 0, 1)              \
+    X(servo_1, torque_limited, uint8_t, 0, 1) X(servo_1, hold, uint8_t, 0, 1)                \
+    X(servo_1, theta_meas, int32_t, FULL_LO(20), FULL_HI(20))                                \
+    X(servo_1, following_error, int32_t, FULL_LO(28), FULL_HI(28))                           \
+    X(servo_1, omega_meas, int32_t, FULL_LO(17), FULL_HI(17))                                \
+    X(servo_1, tau_motor, int32_t, FULL_LO(27), FULL_HI(27))                                 \
+    X(servo_1, tau_ff, int32_t, FULL_LO(27), FULL_HI(27))                                    \
+    X(servo_1, tau_mean, int32_t, FULL_LO(27), FULL_HI(27))
+#define ALL(X) SETPOINT(X) WRENCH(X) COMMAND(X) STATUS(X) DECOMP(X) HEARTBEAT(X) FAULT(X) SERVO(X)
 
 /* Wrappers with one signature per signal. */
 #define WRAP(m, s, T, lo, hi)                                                                \
@@ -120,7 +131,7 @@ static double uniform(double lo, double hi)
 static void test_half_lsb_round_trip(void **s)
 {
     (void)s;
-    assert_int_equal(N_SIGNALS, 14u + 9u + 4u + 17u + 12u + 19u + 6u);
+    assert_int_equal(N_SIGNALS, 14u + 9u + 6u + 17u + 12u + 19u + 6u + 12u);
     for (size_t k = 0; k < N_SIGNALS; ++k) {
         const signal_case *c = &kSignals[k];
         const double lsb = c->dec(1) - c->dec(0);
@@ -175,6 +186,7 @@ static void fill_status(struct pm3r_can_status_1_t *msg) { STATUS(FILL) }
 static void fill_decomp(struct pm3r_can_decomp_1_t *msg) { DECOMP(FILL) }
 static void fill_heartbeat(struct pm3r_can_heartbeat_1_t *msg) { HEARTBEAT(FILL) }
 static void fill_fault(struct pm3r_can_fault_1_t *msg) { FAULT(FILL) }
+static void fill_servo(struct pm3r_can_servo_1_t *msg) { SERVO(FILL) }
 
 /* pack -> unpack gives the struct back; a buffer one byte short is refused. */
 #define ROUND_TRIP(m, fill, len)                                                             \
@@ -202,6 +214,7 @@ static void test_pack_unpack(void **s)
         ROUND_TRIP(decomp_1, fill_decomp, PM3R_CAN_DECOMP_1_LENGTH);
         ROUND_TRIP(heartbeat_1, fill_heartbeat, PM3R_CAN_HEARTBEAT_1_LENGTH);
         ROUND_TRIP(fault_1, fill_fault, PM3R_CAN_FAULT_1_LENGTH);
+        ROUND_TRIP(servo_1, fill_servo, PM3R_CAN_SERVO_1_LENGTH);
     }
 }
 
@@ -233,19 +246,21 @@ static void test_nodes_share_layouts(void **s)
         SAME_LAYOUT(decomp, fill_decomp, PM3R_CAN_DECOMP_1_LENGTH);
         SAME_LAYOUT(heartbeat, fill_heartbeat, PM3R_CAN_HEARTBEAT_1_LENGTH);
         SAME_LAYOUT(fault, fill_fault, PM3R_CAN_FAULT_1_LENGTH);
+        SAME_LAYOUT(servo, fill_servo, PM3R_CAN_SERVO_1_LENGTH);
     }
     /* IDs: base + node, as the application computes them. */
     assert_int_equal(PM3R_CAN_SETPOINT_FRAME_ID, PM3R_DRIVE_ID_SETPOINT);
     assert_int_equal(PM3R_CAN_WRENCH_FRAME_ID, PM3R_DRIVE_ID_WRENCH);
-    const uint32_t ids[5][3] = {
+    const uint32_t ids[6][3] = {
         {PM3R_CAN_FAULT_1_FRAME_ID, PM3R_CAN_FAULT_2_FRAME_ID, PM3R_CAN_FAULT_3_FRAME_ID},
         {PM3R_CAN_COMMAND_1_FRAME_ID, PM3R_CAN_COMMAND_2_FRAME_ID, PM3R_CAN_COMMAND_3_FRAME_ID},
         {PM3R_CAN_STATUS_1_FRAME_ID, PM3R_CAN_STATUS_2_FRAME_ID, PM3R_CAN_STATUS_3_FRAME_ID},
         {PM3R_CAN_DECOMP_1_FRAME_ID, PM3R_CAN_DECOMP_2_FRAME_ID, PM3R_CAN_DECOMP_3_FRAME_ID},
-        {PM3R_CAN_HEARTBEAT_1_FRAME_ID, PM3R_CAN_HEARTBEAT_2_FRAME_ID, PM3R_CAN_HEARTBEAT_3_FRAME_ID}};
-    const uint32_t bases[5] = {PM3R_DRIVE_ID_FAULT, PM3R_DRIVE_ID_COMMAND, PM3R_DRIVE_ID_STATUS,
-                               PM3R_DRIVE_ID_DECOMP, PM3R_DRIVE_ID_HEARTBEAT};
-    for (int f = 0; f < 5; ++f) {
+        {PM3R_CAN_HEARTBEAT_1_FRAME_ID, PM3R_CAN_HEARTBEAT_2_FRAME_ID, PM3R_CAN_HEARTBEAT_3_FRAME_ID},
+        {PM3R_CAN_SERVO_1_FRAME_ID, PM3R_CAN_SERVO_2_FRAME_ID, PM3R_CAN_SERVO_3_FRAME_ID}};
+    const uint32_t bases[6] = {PM3R_DRIVE_ID_FAULT, PM3R_DRIVE_ID_COMMAND, PM3R_DRIVE_ID_STATUS,
+                               PM3R_DRIVE_ID_DECOMP, PM3R_DRIVE_ID_HEARTBEAT, PM3R_DRIVE_ID_SERVO};
+    for (int f = 0; f < 6; ++f) {
         for (unsigned n = 1; n <= 3; ++n) {
             assert_int_equal(ids[f][n - 1], bases[f] + n);
         }

@@ -17,7 +17,7 @@
  *            (hold 1). Entered when a core step refuses (fault CORE, with its pm3r_status) or
  *            on the watchdog (fault WATCHDOG); left only by CLEAR_FAULT, to IDLE.
  * Commands: PING in any state; ENABLE from IDLE; DISABLE from ENABLED; CLEAR_FAULT from FAULT;
- * SET_MODE in IDLE; REQUEST_DECOMP in ENABLED. Anything else is refused (counted, state
+ * SET_MODE in IDLE; REQUEST_DECOMP in ENABLED; SET_FF in any state. Anything else is refused (counted, state
  * unchanged, acknowledged as REFUSED_STATE).
  *
  * Frame checks, before a frame can touch the state: the ID (unknown or extended: ignored and
@@ -54,6 +54,16 @@
  * time stamp is more than watchdog_us after the previous one (the stream had a hole longer
  * than the watchdog allows).
  *
+ * Closed loop (config.closed_loop, docs/servo.md): every control cycle reads the encoder
+ * (port encoder_read), runs the servo loops (pm3r_servo.h) on the core's values at the middle
+ * of the cycle (t + T/2: the torque is held over [t, t + T]) and writes the torque (port
+ * torque_write); a Servo_N frame follows each Status_N. Faults ENCODER (no new count in a
+ * cycle) and FOLLOWING_ERROR; in FAULT (and ENABLED before the first setpoint) the loops hold
+ * the angle measured at the fault, feedforward off. In lockstep a setpoint in FAULT still
+ * advances the cycles to its time (the hold runs on the plant) and is answered by Status and
+ * Servo, though refused as a trajectory point. Lockstep cycles run on the grid only: a
+ * setpoint's status is the cycle at its time (or the last before it).
+ *
  * Storage: the caller provides the pm3r_drive (static or on the stack); no heap, no globals. */
 #ifndef PM3R_DRIVE_H
 #define PM3R_DRIVE_H
@@ -63,6 +73,7 @@
 
 #include "pm3r_core_f32.h"
 #include "pm3r_port.h"
+#include "pm3r_servo.h"
 
 /* The fixed-point core's header, when the tree has it, so that pm3r_drive has the same layout
  * in every translation unit of a build. Whether its code is built in is a separate matter:
@@ -113,7 +124,9 @@ typedef enum pm3r_drive_state {
 typedef enum pm3r_drive_fault {
     PM3R_DRIVE_FAULT_NONE = 0,
     PM3R_DRIVE_FAULT_CORE = 1,
-    PM3R_DRIVE_FAULT_WATCHDOG = 2
+    PM3R_DRIVE_FAULT_WATCHDOG = 2,
+    PM3R_DRIVE_FAULT_ENCODER = 3,        /* closed loop: no new encoder count in a cycle */
+    PM3R_DRIVE_FAULT_FOLLOWING_ERROR = 4 /* closed loop: |theta_cmd - theta| > the maximum */
 } pm3r_drive_fault;
 
 typedef enum pm3r_drive_command {
@@ -122,7 +135,8 @@ typedef enum pm3r_drive_command {
     PM3R_DRIVE_CMD_DISABLE = 2,
     PM3R_DRIVE_CMD_CLEAR_FAULT = 3,
     PM3R_DRIVE_CMD_SET_MODE = 4,
-    PM3R_DRIVE_CMD_REQUEST_DECOMP = 5
+    PM3R_DRIVE_CMD_REQUEST_DECOMP = 5,
+    PM3R_DRIVE_CMD_SET_FF = 6 /* any state: ff_torque, ff_friction (closed loop; bumpless) */
 } pm3r_drive_command;
 
 typedef enum pm3r_drive_result {
@@ -143,6 +157,7 @@ typedef enum pm3r_drive_output_mode {
 #define PM3R_DRIVE_ID_WRENCH 0x081u
 #define PM3R_DRIVE_ID_STATUS 0x100u
 #define PM3R_DRIVE_ID_DECOMP 0x110u
+#define PM3R_DRIVE_ID_SERVO 0x120u
 #define PM3R_DRIVE_ID_HEARTBEAT 0x700u
 #define PM3R_DRIVE_NODE_MIN 1u
 #define PM3R_DRIVE_NODE_MAX 3u
@@ -156,6 +171,15 @@ typedef struct pm3r_drive_config {
                                          * stream); at least 2 cycle periods, at most 10 s */
     uint32_t heartbeat_period_us;       /* default 100000; at least one cycle period */
     pm3r_drive_output_mode output_mode; /* at boot, default FEEDFORWARD */
+    /* Closed loop (docs/servo.md): the servo loops run in the drive on the port's encoder
+     * and write the torque (pm3r_port encoder_read, torque_write). Open loop by default. */
+    uint8_t closed_loop;                /* 0 (default): open loop; 1: closed loop */
+    uint32_t encoder_cpr;               /* counts per revolution, default 2^20; 2^8..2^24 */
+    double kp;                          /* 1/s, position loop gain, default 50; (0, pi fv] */
+    double fv;                          /* Hz, velocity loop crossover, default 100; fv T <= 1/4 */
+    double fi;                          /* Hz, integral corner, default 20; [0, fv / 2] */
+    double following_error_max;         /* rad, default 1; (0, 256] */
+    uint8_t ff_torque, ff_friction;     /* the FF switches at boot, default 1 and 1 */
 } pm3r_drive_config;
 
 /* The machine in SI doubles, with the fields of pm3r_params_f32 (pm3r_core_f32.h, which says
@@ -165,6 +189,10 @@ typedef struct pm3r_machine_chain {
     double a[3], b[3], d[3], e[3];
     double strut_length, strut_mass, strut_com, strut_inertia_t, strut_inertia_a;
     double slider_mass, lead, screw_inertia, rotor_inertia, stroke_min, stroke_max;
+    /* At the motor shaft: friction acting on it -(coulomb tanh(omega / omega_s) + viscous
+     * omega), N*m, N*m*s/rad, rad/s; the motor's peak torque, N*m. The servo's friction
+     * feedforward and torque limit (closed loop). */
+    double friction_coulomb, friction_viscous, friction_omega_s, torque_peak;
 } pm3r_machine_chain;
 
 typedef struct pm3r_machine_limits {
@@ -196,6 +224,10 @@ extern const size_t pm3r_machine_table_len;
 
 /* The table's entry of that name ("default": host/params/default.json), or NULL. */
 const pm3r_machine_entry *pm3r_machine_by_name(const char *name);
+
+/* The reflected inertia of chain `axis` at its motor shaft, kg*m^2, from which the servo's
+ * gains follow (docs/servo.md): rotor + screw + (lead / 2 pi)^2 (slider mass + strut mass). */
+double pm3r_machine_axis_inertia(const pm3r_machine *m, unsigned axis);
 
 /* FNV-1a 64 of n bytes, as the table's source_fnv1a. */
 uint64_t pm3r_machine_fnv1a(const void *bytes, size_t n);
@@ -241,6 +273,11 @@ void pm3r_drive_segment_setup(pm3r_drive_segment *seg, const pm3r_drive_knot *k0
 /* The interpolated setpoint at t_us, which must lie in [t0, t1] (modulo 2^32). At t0 and t1
  * exactly it is that knot itself (delta 0). */
 void pm3r_drive_segment_eval(const pm3r_drive_segment *seg, uint32_t t_us, pm3r_drive_point *out);
+
+/* The point dt_s seconds after knot k (0 <= dt_s, a fraction of a cycle) by the knot's own
+ * Taylor series: phi + dphi dt + ddphi dt^2 / 2 + dddphi dt^3 / 6 and so on (exact for a
+ * cubic; the closed loop's mid-cycle step past the newest setpoint in lockstep). */
+void pm3r_drive_knot_extrapolate(const pm3r_drive_knot *k, float dt_s, pm3r_drive_point *out);
 
 /* A knot as a point (delta 0). */
 void pm3r_drive_point_from_knot(const pm3r_drive_knot *k, pm3r_drive_point *out);
@@ -323,6 +360,23 @@ typedef struct pm3r_drive {
     pm3r_drive_axis last;     /* the last valid step of this axis */
     pm3r_servo_cmd servo;     /* what the servo loops last got */
     pm3r_drive_counters cnt;
+
+    /* Closed loop (config.closed_loop). */
+    union {
+        pm3r_servo_instance_f32 f32;
+        pm3r_servo_instance_q31 q31;
+    } loop;
+    uint8_t ff_torque, ff_friction; /* SET_FF's switches */
+    uint8_t loop_armed;       /* the loops took a count since ENABLE */
+    uint8_t loop_limited;     /* the last cycle's torque was clamped */
+    int32_t count;            /* the last encoder count read */
+    uint8_t loop_tracking;    /* the loops follow the core (else they hold) */
+    uint8_t have_count;       /* a count has been read since init */
+    /* The last cycle's values in the Servo frame's wire units: rad 2^-20, rad 2^-28,
+     * rad/s 2^-17, N*m 2^-27 (pm3r.dbc). */
+    int32_t theta_meas, following_error, omega_meas, tau_motor, tau_ff;
+    int64_t tau_sum;          /* sum of tau_motor since the previous Servo frame ... */
+    uint32_t tau_cycles;      /* ... over this many cycles */
 } pm3r_drive;
 
 /* The defaults listed in pm3r_drive_config, with node 1. */

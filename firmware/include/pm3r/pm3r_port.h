@@ -1,6 +1,7 @@
 /* pm3r_port.h: what the pm3r drive application (pm3r_drive.h) needs from the machine it runs
- * on: a CAN FD interface, a clock to time its steps, and the axis' servo loops to hand its
- * setpoints to. One struct of function pointers plus a context pointer, as littlefs's
+ * on: a CAN FD interface, a clock to time its steps, the axis' servo loops to hand its
+ * setpoints to, and in closed-loop mode the axis' encoder and motor torque. One struct of
+ * function pointers plus a context pointer, as littlefs's
  * lfs_config: the application never calls the hardware or the OS itself.
  *
  * Ports in this repository:
@@ -71,6 +72,26 @@ typedef struct pm3r_port {
     /* Takes one cycle's setpoints for the servo loops; called once per control cycle and at
      * once when a fault puts the safe output in place. May be NULL. */
     void (*servo_write)(void *context, const pm3r_servo_cmd *cmd);
+
+    /* Closed loop only (pm3r_drive_config.closed_loop; both may be NULL in open loop, and
+     * pm3r_drive_init refuses a closed-loop drive without them). Called once per control
+     * cycle, encoder_read first. */
+
+    /* This axis' encoder count (absolute, theta = count 2 pi / cpr; wraps modulo 2^32).
+     * Returns 1 with *count set to a count newer than the last one returned, 0 when none new
+     * came (in lockstep: within the port's bounded wait; the drive then faults ENCODER), or a
+     * negative pm3r_port_err. */
+    int (*encoder_read)(void *context, int32_t *count);
+
+    /* The torque to hold over this cycle: tau_raw in units of 2^-24 N*m (the plant bus's
+     * PlantTorque.tau), flags PM3R_TORQUE_ACTIVE | PM3R_TORQUE_HOLD. */
+    void (*torque_write)(void *context, int32_t tau_raw, uint8_t flags);
 } pm3r_port;
+
+/* torque_write flags */
+#define PM3R_TORQUE_ACTIVE 0x01u /* the servo is on (else the motor is off: no torque) */
+#define PM3R_TORQUE_HOLD 0x02u   /* the safe state: holding the angle measured at a fault */
+/* torque_write's tau_raw LSB: 2^-24 N*m */
+#define PM3R_TORQUE_FB 24
 
 #endif

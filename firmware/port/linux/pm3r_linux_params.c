@@ -32,6 +32,10 @@ void pm3r_machine_from_ref(const pm3r_ref_params *ref, pm3r_machine *out)
         c->rotor_inertia = r->rotor_inertia;
         c->stroke_min = r->stroke_min;
         c->stroke_max = r->stroke_max;
+        c->friction_coulomb = r->friction_coulomb;
+        c->friction_viscous = r->friction_viscous;
+        c->friction_omega_s = r->friction_omega_s;
+        c->torque_peak = r->torque_peak;
     }
     const pm3r_ref_limits *l = &ref->limits;
     out->limits.inverse_index_min = l->inverse_index_min;

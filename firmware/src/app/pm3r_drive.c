@@ -193,6 +193,163 @@ static void send_decomp(pm3r_drive *d, uint16_t seq)
     send(d, PM3R_DRIVE_ID_DECOMP, buf, (uint8_t)sizeof buf);
 }
 
+/* This axis' values of one core step: the wire values (decomposition only on the full path),
+ * and q, qd, qdd and tau for the servo output and loops. */
+typedef struct {
+    pm3r_drive_axis v;
+    float q, qd, qdd, tau;
+    int32_t nq, nqd, nqdd, ntau; /* the q31 core's own (Q3.28, Q6.25, Q9.22, Q10.21) */
+} axis_step;
+
+/* ---- The servo loops (closed loop) -------------------------------------------------------- */
+
+static int closed_loop(const pm3r_drive *d)
+{
+    return d->config.closed_loop != 0u;
+}
+
+static int variant_q31(const pm3r_drive *d)
+{
+#if PM3R_DRIVE_HAVE_Q31
+    return d->config.variant == PM3R_DRIVE_Q31;
+#else
+    (void)d;
+    return 0;
+#endif
+}
+
+static void loop_reset(pm3r_drive *d, int32_t count)
+{
+    if (variant_q31(d)) {
+        pm3r_servo_reset_q31(&d->loop.q31, count);
+    } else {
+        pm3r_servo_reset_f32(&d->loop.f32, count);
+    }
+}
+
+/* The safe state with feedback: hold the last angle read, FF off. Once holding, the angle
+ * held stays the one of the first fault. */
+static void loop_hold(pm3r_drive *d)
+{
+    if (!closed_loop(d) || !d->have_count) {
+        return;
+    }
+    if (!d->loop_armed) {
+        loop_reset(d, d->count);
+        d->loop_armed = 1u;
+    }
+    d->loop_tracking = 0u;
+    if (variant_q31(d)) {
+        if (!d->loop.q31.hold) {
+            pm3r_servo_hold_q31(&d->loop.q31);
+        }
+    } else if (!d->loop.f32.hold) {
+        pm3r_servo_hold_f32(&d->loop.f32);
+    }
+}
+
+static int loop_holding(const pm3r_drive *d)
+{
+    return variant_q31(d) ? d->loop.q31.hold != 0u : d->loop.f32.hold != 0u;
+}
+
+static void loop_set_ff(pm3r_drive *d)
+{
+    if (variant_q31(d)) {
+        pm3r_servo_set_ff_q31(&d->loop.q31, d->ff_torque, d->ff_friction);
+    } else {
+        pm3r_servo_set_ff_f32(&d->loop.f32, d->ff_torque, d->ff_friction);
+    }
+}
+
+/* Writes one cycle's torque (wire units of 2^-27 N*m, converted to the port's 2^-24) and
+ * keeps it for the Servo frame's mean. */
+static void torque_out(pm3r_drive *d, int32_t tau_wire, uint8_t flags)
+{
+    d->tau_motor = tau_wire;
+    d->tau_sum += tau_wire;
+    ++d->tau_cycles;
+    const int32_t raw = (int32_t)(((int64_t)tau_wire + 4) >> 3); /* 2^-27 -> 2^-24, rounded */
+    d->port.torque_write(d->port.context, raw, flags);
+}
+
+/* One step of the loops on the last count: following the core's values at the cycle's
+ * mid-point (mid), or holding (mid NULL). Returns 1 if the following error went over its
+ * maximum (the loops then hold already in this cycle: pm3r_servo_step). */
+static int loop_step(pm3r_drive *d, const axis_step *mid)
+{
+    uint8_t sat = 0u;
+    int over = 0;
+    int32_t tau_wire;
+    if (variant_q31(d)) {
+        pm3r_servo_instance_q31 *l = &d->loop.q31;
+        pm3r_servo_ref_q31 ref;
+        if (mid != NULL) {
+            pm3r_servo_ref_core_q31(l, mid->nq, mid->nqd, mid->nqdd, mid->ntau, &ref);
+        }
+        pm3r_servo_out_q31 out;
+        pm3r_servo_step_q31(l, mid != NULL ? &ref : NULL, d->count, &out);
+        over = out.over;
+        d->theta_meas = pm3r_wire_to_q(out.theta, PM3R_SQF_ANGLE, PM3R_WIRE_FB_THETA);
+        d->following_error = pm3r_wire_from_q(out.following_error, PM3R_SQF_ANGLE, 28, &sat);
+        d->omega_meas = pm3r_wire_to_q(out.omega, PM3R_SQF_SPEED, PM3R_WIRE_FB_OMEGA);
+        d->tau_ff = pm3r_wire_from_q(out.tau_ff, PM3R_SQF_TORQUE, PM3R_WIRE_FB_TAU, &sat);
+        tau_wire = pm3r_wire_from_q(out.tau, PM3R_SQF_TORQUE, PM3R_WIRE_FB_TAU, &sat);
+        d->loop_limited = out.limited;
+    } else {
+        pm3r_servo_instance_f32 *l = &d->loop.f32;
+        pm3r_servo_ref_f32 ref;
+        if (mid != NULL) {
+            pm3r_servo_ref_core_f32(l, mid->q, mid->qd, mid->qdd, mid->tau, &ref);
+        }
+        pm3r_servo_out_f32 out;
+        pm3r_servo_step_f32(l, mid != NULL ? &ref : NULL, d->count, &out);
+        over = out.over;
+        d->theta_meas = pm3r_wire_from_float(out.theta, PM3R_WIRE_FB_THETA, &sat);
+        d->following_error = pm3r_wire_from_float(out.following_error, 28, &sat);
+        d->omega_meas = pm3r_wire_from_float(out.omega, PM3R_WIRE_FB_OMEGA, &sat);
+        d->tau_ff = pm3r_wire_from_float(out.tau_ff, PM3R_WIRE_FB_TAU, &sat);
+        tau_wire = pm3r_wire_from_float(out.tau, PM3R_WIRE_FB_TAU, &sat);
+        d->loop_limited = out.limited;
+    }
+    const uint8_t flags = (uint8_t)(PM3R_TORQUE_ACTIVE | (loop_holding(d) ? PM3R_TORQUE_HOLD : 0u));
+    torque_out(d, tau_wire, flags);
+    return over;
+}
+
+/* Motor off (IDLE, BOOT, or no count ever read): torque 0, not active. */
+static void loop_off(pm3r_drive *d)
+{
+    d->loop_limited = 0u;
+    d->tau_ff = 0;
+    d->following_error = 0;
+    torque_out(d, 0, 0u);
+}
+
+static void send_servo(pm3r_drive *d, uint16_t seq)
+{
+    struct pm3r_can_servo_1_t sv;
+    memset(&sv, 0, sizeof sv);
+    const int hold = d->state == PM3R_DRIVE_FAULT || loop_holding(d);
+    sv.seq = seq;
+    sv.time_us = d->now_us;
+    sv.ff_torque = (uint8_t)(d->ff_torque && !hold);
+    sv.ff_friction = (uint8_t)(d->ff_friction && !hold);
+    sv.torque_limited = d->loop_limited;
+    sv.hold = (uint8_t)hold;
+    sv.theta_meas = d->theta_meas;
+    sv.following_error = d->following_error;
+    sv.omega_meas = d->omega_meas;
+    sv.tau_motor = d->tau_motor;
+    sv.tau_ff = d->tau_ff;
+    sv.tau_mean = d->tau_cycles > 0u ? (int32_t)(d->tau_sum / (int64_t)d->tau_cycles) : d->tau_motor;
+    d->tau_sum = 0;
+    d->tau_cycles = 0u;
+    uint8_t buf[PM3R_CAN_SERVO_1_LENGTH];
+    (void)pm3r_can_servo_1_pack(buf, &sv, sizeof buf);
+    send(d, PM3R_DRIVE_ID_SERVO, buf, (uint8_t)sizeof buf);
+}
+
 /* Enters FAULT with the safe output, and says so once (Fault frame). */
 static void raise_fault(pm3r_drive *d, pm3r_drive_fault fault, int core_status, int32_t detail)
 {
@@ -212,6 +369,7 @@ static void raise_fault(pm3r_drive *d, pm3r_drive_fault fault, int core_status, 
     servo_rest(d, 1u, 1u);
     last_rest(d);
     servo_write(d);
+    loop_hold(d);
 
     uint8_t buf[PM3R_CAN_FAULT_1_LENGTH];
     (void)pm3r_can_fault_1_pack(buf, &ft, sizeof buf);
@@ -220,12 +378,6 @@ static void raise_fault(pm3r_drive *d, pm3r_drive_fault fault, int core_status, 
 
 /* ---- The control cycle -------------------------------------------------------------------- */
 
-/* This axis' values of one core step: the wire values (decomposition only on the full path),
- * and q, qd and tau for the servo output. */
-typedef struct {
-    pm3r_drive_axis v;
-    float q, qd, tau;
-} axis_step;
 
 /* The f32 core on one point, timed if ns is not NULL (*ns set only when the core accepts).
  * The fast path's output is read where it lies, not copied into a full one. */
@@ -256,6 +408,7 @@ static int core_step_f32(pm3r_drive *d, const pm3r_drive_point *pt, int full, ui
     pm3r_drive_axis *v = &out->v;
     out->q = kin->q[a];
     out->qd = kin->qd[a];
+    out->qdd = kin->qdd[a];
     out->tau = tau[a];
     v->q = pm3r_wire_from_float(kin->q[a], PM3R_WIRE_FB_Q, &v->saturated);
     v->qd = pm3r_wire_from_float(kin->qd[a], PM3R_WIRE_FB_QD, &v->saturated);
@@ -305,6 +458,10 @@ static int core_step_q31(pm3r_drive *d, const pm3r_drive_point *pt, int full, ui
     out->q = pm3r_wire_to_float(kin->q[a], PM3R_QF_LEN);
     out->qd = pm3r_wire_to_float(kin->qd[a], PM3R_QF_VEL);
     out->tau = pm3r_wire_to_float(tau[a], PM3R_QF_TORQUE);
+    out->nq = kin->q[a];
+    out->nqd = kin->qd[a];
+    out->nqdd = kin->qdd[a];
+    out->ntau = tau[a];
     v->q = pm3r_wire_from_q(kin->q[a], PM3R_QF_LEN, PM3R_WIRE_FB_Q, &v->saturated);
     v->qd = pm3r_wire_from_q(kin->qd[a], PM3R_QF_VEL, PM3R_WIRE_FB_QD, &v->saturated);
     v->qdd = pm3r_wire_from_q(kin->qdd[a], PM3R_QF_ACC, PM3R_WIRE_FB_QDD, &v->saturated);
@@ -326,7 +483,7 @@ static int core_step_q31(pm3r_drive *d, const pm3r_drive_point *pt, int full, ui
 
 /* Runs the core on one point and, if it accepts, keeps this axis' values and sets the servo
  * output. Returns the core's status (on a refusal nothing is kept). */
-static int core_step(pm3r_drive *d, const pm3r_drive_point *pt, int full, int timed)
+static int core_step(pm3r_drive *d, const pm3r_drive_point *pt, int full, int timed, axis_step *keep)
 {
     axis_step s;
     memset(&s, 0, sizeof s);
@@ -348,6 +505,9 @@ static int core_step(pm3r_drive *d, const pm3r_drive_point *pt, int full, int ti
     d->servo.active = 1u;
     d->servo.hold = 0u;
     servo_write(d);
+    if (keep != NULL) {
+        *keep = s;
+    }
     return (int)PM3R_OK;
 }
 
@@ -361,12 +521,115 @@ static void drop_passed(pm3r_drive *d, uint32_t t)
     }
 }
 
+
+/* Closed loop: the setpoint at the middle of the cycle starting at t (t_mid = t + T/2), from
+ * the segment around it, or past the newest knot (lockstep, or a knot less than T/2 ahead)
+ * by that knot's Taylor series over at most T/2; in an underrun, the newest knot held. */
+static void point_mid(pm3r_drive *d, uint32_t t, pm3r_drive_point *pt)
+{
+    const uint32_t half = d->config.cycle_period_us / 2u;
+    const uint32_t t_mid = t + half;
+    const pm3r_drive_knot *k0 = knot_at(d, 0u);
+    if (d->knot_count >= 2u && time_diff(knot_at(d, 1u)->t_us, t_mid) >= 0) {
+        if (!d->seg_valid) {
+            pm3r_drive_segment_setup(&d->seg, k0, knot_at(d, 1u));
+            d->seg_valid = 1u;
+        }
+        pm3r_drive_segment_eval(&d->seg, t_mid, pt);
+        return;
+    }
+    const pm3r_drive_knot *kn = d->knot_count >= 2u ? knot_at(d, 1u) : k0;
+    const int32_t ahead = time_diff(t_mid, kn->t_us);
+    if (ahead >= 0 && ahead <= (int32_t)half) {
+        pm3r_drive_knot_extrapolate(kn, (float)ahead * 1e-6f, pt);
+    } else {
+        pm3r_drive_point_from_knot(kn, pt);
+    }
+}
+
+/* One closed-loop cycle at t: read the encoder, run the loops (following the core at the
+ * cycle's mid-point when ENABLED and streaming, else holding, or off in IDLE), write the
+ * torque. Returns 1 if a valid core step stands behind the outputs. */
+static int closed_step(pm3r_drive *d, uint32_t t, int status)
+{
+    int32_t fresh = d->count;
+    const int rc = d->port.encoder_read(d->port.context, &fresh);
+    if (rc == 1) {
+        d->count = fresh;
+        d->have_count = 1u;
+    }
+    if (d->state != PM3R_DRIVE_ENABLED && d->state != PM3R_DRIVE_FAULT) {
+        servo_write(d);
+        loop_off(d);
+        return 0;
+    }
+    if (rc != 1 && d->state == PM3R_DRIVE_ENABLED) {
+        raise_fault(d, PM3R_DRIVE_FAULT_ENCODER, 0, rc);
+    }
+    if (!d->have_count) {
+        loop_off(d);
+        return 0;
+    }
+    if (d->state == PM3R_DRIVE_ENABLED && !d->streaming) {
+        const int32_t waited = time_diff(t, d->enabled_at_us);
+        if (waited > (int32_t)d->config.watchdog_us) {
+            raise_fault(d, PM3R_DRIVE_FAULT_WATCHDOG, 0, waited);
+        } else {
+            loop_hold(d);
+            servo_write(d);
+        }
+        (void)loop_step(d, NULL);
+        return 0;
+    }
+    if (d->state == PM3R_DRIVE_FAULT) {
+        (void)loop_step(d, NULL);
+        return 0;
+    }
+    drop_passed(d, t);
+    const int32_t behind = time_diff(t, knot_newest(d)->t_us);
+    if (behind > 0) {
+        count(&d->cnt.underrun);
+        d->flag_underrun = 1u;
+        if (behind > (int32_t)d->config.watchdog_us) {
+            raise_fault(d, PM3R_DRIVE_FAULT_WATCHDOG, 0, behind);
+            (void)loop_step(d, NULL);
+            return 0;
+        }
+    }
+    pm3r_drive_point pt;
+    point_mid(d, t, &pt);
+    axis_step mid;
+    const int full = status && (d->decomp_stream || d->decomp_once);
+    const int crc = core_step(d, &pt, full, status, &mid);
+    if (crc != (int)PM3R_OK) {
+        raise_fault(d, PM3R_DRIVE_FAULT_CORE, crc, 0);
+        (void)loop_step(d, NULL);
+        return 0;
+    }
+    if (!d->loop_armed || !d->loop_tracking) {
+        /* The first cycle that follows: from the angle just read, integral 0. */
+        loop_reset(d, d->count);
+        d->loop_armed = 1u;
+        d->loop_tracking = 1u;
+    }
+    if (loop_step(d, &mid)) {
+        const int64_t e = (int64_t)d->following_error >> 8; /* 2^-28 -> 2^-20 rad */
+        raise_fault(d, PM3R_DRIVE_FAULT_FOLLOWING_ERROR, 0,
+                    e > INT32_MAX ? INT32_MAX : e < INT32_MIN ? INT32_MIN : (int32_t)e);
+        return 0;
+    }
+    return 1;
+}
+
 /* One control step at time t (the cycle grid, or a setpoint's time in lockstep). status: this
  * step's values will be reported (timed, and the full path if a Decomp is wanted). Returns 1 if
  * a valid step stands behind the drive's outputs afterwards. */
 static int run_step(pm3r_drive *d, uint32_t t, int status)
 {
     d->now_us = t;
+    if (closed_loop(d)) {
+        return closed_step(d, t, status);
+    }
     if (d->state != PM3R_DRIVE_ENABLED) {
         servo_write(d);
         return 0;
@@ -404,7 +667,7 @@ static int run_step(pm3r_drive *d, uint32_t t, int status)
         pm3r_drive_point_from_knot(k0, &pt);
     }
     const int full = status && (d->decomp_stream || d->decomp_once);
-    const int rc = core_step(d, &pt, full, status);
+    const int rc = core_step(d, &pt, full, status, NULL);
     if (rc != (int)PM3R_OK) {
         raise_fault(d, PM3R_DRIVE_FAULT_CORE, rc, 0);
         return 0;
@@ -421,9 +684,29 @@ static void decomp_if_wanted(pm3r_drive *d, uint16_t seq)
     }
 }
 
+/* Closed-loop lockstep: runs the grid cycles up to t (in FAULT too: the hold runs on the
+ * plant), the last of them the reported one, and answers with Status and Servo. */
+static void lockstep_closed(pm3r_drive *d, uint32_t t, uint16_t seq)
+{
+    const uint32_t period = d->config.cycle_period_us;
+    while (time_diff(t, d->next_cycle_us) >= 0) {
+        const uint32_t tc = d->next_cycle_us;
+        d->next_cycle_us += period;
+        (void)run_step(d, tc, time_diff(t, d->next_cycle_us) < 0);
+    }
+    send_status(d, seq);
+    send_servo(d, seq);
+    decomp_if_wanted(d, seq);
+    heartbeat_if_due(d);
+}
+
 /* Lockstep: runs the cycles due before t, then the step at exactly t, and answers. */
 static void lockstep_advance(pm3r_drive *d, uint32_t t, uint16_t seq)
 {
+    if (closed_loop(d)) {
+        lockstep_closed(d, t, seq);
+        return;
+    }
     const uint32_t period = d->config.cycle_period_us;
     while (d->state == PM3R_DRIVE_ENABLED && time_diff(t, d->next_cycle_us) > 0) {
         (void)run_step(d, d->next_cycle_us, 0);
@@ -487,6 +770,14 @@ static void on_setpoint(pm3r_drive *d, const uint8_t *data)
     }
     if (d->state != PM3R_DRIVE_ENABLED) {
         count(&d->cnt.refused);
+        /* Closed-loop lockstep in FAULT: the setpoint's time still advances the hold's cycles,
+         * by at most the watchdog time (a bounded run). */
+        const int32_t step = time_diff(k.t_us, d->now_us);
+        if (closed_loop(d) && d->config.timing == PM3R_DRIVE_LOCKSTEP &&
+            d->state == PM3R_DRIVE_FAULT && d->loop_armed && step > 0 &&
+            step <= (int32_t)d->config.watchdog_us) {
+            lockstep_advance(d, k.t_us, k.seq);
+        }
         return;
     }
     if (!d->streaming) {
@@ -589,6 +880,8 @@ static pm3r_drive_result command(pm3r_drive *d, const struct pm3r_can_command_1_
         d->flag_seq_gap = 0u;
         d->flag_underrun = 0u;
         d->enabled_at_us = d->now_us;
+        d->loop_armed = 0u;
+        d->loop_tracking = 0u;
         servo_rest(d, 1u, 1u);
         servo_write(d);
         return PM3R_DRIVE_RESULT_OK;
@@ -625,6 +918,13 @@ static pm3r_drive_result command(pm3r_drive *d, const struct pm3r_can_command_1_
         }
         d->decomp_once = 1u;
         return PM3R_DRIVE_RESULT_OK;
+    case PM3R_DRIVE_CMD_SET_FF:
+        d->ff_torque = c->ff_torque;
+        d->ff_friction = c->ff_friction;
+        if (closed_loop(d)) {
+            loop_set_ff(d);
+        }
+        return PM3R_DRIVE_RESULT_OK;
     }
     count(&d->cnt.refused);
     return PM3R_DRIVE_RESULT_REFUSED_STATE;
@@ -638,7 +938,9 @@ static void on_command(pm3r_drive *d, const uint8_t *data)
     d->token = c.token;
     if (!pm3r_can_command_1_command_is_in_range(c.command) ||
         !pm3r_can_command_1_output_mode_is_in_range(c.output_mode) ||
-        !pm3r_can_command_1_decomp_stream_is_in_range(c.decomp_stream)) {
+        !pm3r_can_command_1_decomp_stream_is_in_range(c.decomp_stream) ||
+        !pm3r_can_command_1_ff_torque_is_in_range(c.ff_torque) ||
+        !pm3r_can_command_1_ff_friction_is_in_range(c.ff_friction)) {
         count(&d->cnt.bad_range);
         d->last_result = (uint8_t)PM3R_DRIVE_RESULT_INVALID;
     } else {
@@ -663,7 +965,8 @@ static frame_kind classify(const pm3r_drive *d, uint32_t id)
         return FRAME_COMMAND;
     }
     static const uint32_t bases[] = {PM3R_DRIVE_ID_FAULT, PM3R_DRIVE_ID_COMMAND, PM3R_DRIVE_ID_STATUS,
-                                     PM3R_DRIVE_ID_DECOMP, PM3R_DRIVE_ID_HEARTBEAT};
+                                     PM3R_DRIVE_ID_DECOMP, PM3R_DRIVE_ID_SERVO,
+                                     PM3R_DRIVE_ID_HEARTBEAT};
     for (size_t b = 0; b < sizeof bases / sizeof bases[0]; ++b) {
         if (id >= bases[b] + PM3R_DRIVE_NODE_MIN && id <= bases[b] + PM3R_DRIVE_NODE_MAX) {
             return FRAME_OTHER_NODE;
@@ -762,6 +1065,9 @@ int pm3r_drive_tick(pm3r_drive *d)
     }
     if (run_step(d, t, report) && report) {
         send_status(d, seq);
+        if (closed_loop(d)) {
+            send_servo(d, seq);
+        }
         decomp_if_wanted(d, seq);
     }
     d->next_cycle_us = t + d->config.cycle_period_us;
@@ -783,11 +1089,24 @@ void pm3r_drive_config_default(pm3r_drive_config *config)
     config->watchdog_us = 5000u;
     config->heartbeat_period_us = 100000u;
     config->output_mode = PM3R_DRIVE_MODE_FEEDFORWARD;
+    config->closed_loop = 0u;
+    config->encoder_cpr = 1048576u;
+    config->kp = 50.0;
+    config->fv = 100.0;
+    config->fi = 20.0;
+    config->following_error_max = 1.0;
+    config->ff_torque = 1u;
+    config->ff_friction = 1u;
 }
 
 int pm3r_drive_variant_built(pm3r_drive_variant variant)
 {
     return variant == PM3R_DRIVE_F32 || (variant == PM3R_DRIVE_Q31 && PM3R_DRIVE_HAVE_Q31);
+}
+
+static int variant_q31_config(const pm3r_drive_config *c)
+{
+    return PM3R_DRIVE_HAVE_Q31 && c->variant == PM3R_DRIVE_Q31;
 }
 
 static int config_ok(const pm3r_drive_config *c)
@@ -798,7 +1117,30 @@ static int config_ok(const pm3r_drive_config *c)
            c->cycle_period_us >= 10u && c->cycle_period_us <= 10000u &&
            c->watchdog_us >= 2u * c->cycle_period_us && c->watchdog_us <= 10000000u &&
            c->heartbeat_period_us >= c->cycle_period_us && c->heartbeat_period_us <= 60000000u &&
-           (c->output_mode == PM3R_DRIVE_MODE_POSITION || c->output_mode == PM3R_DRIVE_MODE_FEEDFORWARD);
+           (c->output_mode == PM3R_DRIVE_MODE_POSITION || c->output_mode == PM3R_DRIVE_MODE_FEEDFORWARD) &&
+           c->closed_loop <= 1u && c->ff_torque <= 1u && c->ff_friction <= 1u &&
+           (!c->closed_loop || c->cycle_period_us % 2u == 0u);
+}
+
+/* The servo's design values from the configuration and this axis of the machine. */
+static void servo_params(const pm3r_drive_config *c, const pm3r_machine *m, unsigned axis,
+                         pm3r_servo_params *p)
+{
+    const pm3r_machine_chain *ch = &m->chain[axis];
+    pm3r_servo_params_default(p);
+    p->inertia = pm3r_machine_axis_inertia(m, axis);
+    p->lead = ch->lead;
+    p->stroke_max_abs = fmax(fabs(ch->stroke_min), fabs(ch->stroke_max));
+    p->period = (double)c->cycle_period_us * 1e-6;
+    p->encoder_cpr = c->encoder_cpr;
+    p->kp = c->kp;
+    p->fv = c->fv;
+    p->fi = c->fi;
+    p->torque_peak = ch->torque_peak;
+    p->friction_coulomb = ch->friction_coulomb;
+    p->friction_viscous = ch->friction_viscous;
+    p->friction_omega_s = ch->friction_omega_s;
+    p->following_error_max = c->following_error_max;
 }
 
 /* A machine limit in wire units, rounded down so that a raw value within it is within the
@@ -818,7 +1160,8 @@ int pm3r_drive_init(pm3r_drive *d, const pm3r_drive_config *config, const pm3r_m
     if (d == NULL || config == NULL || machine == NULL || port == NULL) {
         return PM3R_DRIVE_ERR_ARG;
     }
-    if (port->can_send == NULL || port->can_recv == NULL) {
+    if (port->can_send == NULL || port->can_recv == NULL ||
+        (config->closed_loop && (port->encoder_read == NULL || port->torque_write == NULL))) {
         return PM3R_DRIVE_ERR_PORT;
     }
     if (!config_ok(config)) {
@@ -833,6 +1176,30 @@ int pm3r_drive_init(pm3r_drive *d, const pm3r_drive_config *config, const pm3r_m
         return PM3R_DRIVE_ERR_MACHINE;
     }
     /* Everything is checked into locals first, so that a refusal leaves *d alone. */
+    pm3r_servo_instance_f32 loop_f32;
+    pm3r_servo_instance_q31 loop_q31;
+    memset(&loop_f32, 0, sizeof loop_f32);
+    memset(&loop_q31, 0, sizeof loop_q31);
+    if (config->closed_loop) {
+        pm3r_servo_params sp;
+        servo_params(config, machine, axis, &sp);
+        if (!pm3r_servo_params_ok(&sp)) {
+            /* The gains, cpr or following error (config), or the machine's torque, friction
+             * or inertia. */
+            return config->encoder_cpr < PM3R_SERVO_CPR_MIN || config->encoder_cpr > PM3R_SERVO_CPR_MAX ||
+                           !(config->kp > 0.0 && config->kp <= 3.141592653589793 * config->fv) ||
+                           !(config->fv > 0.0 && config->fv * sp.period <= 0.25) ||
+                           !(config->fi >= 0.0 && config->fi <= 0.5 * config->fv) ||
+                           !(config->following_error_max > 0.0 && config->following_error_max <= 256.0)
+                       ? PM3R_DRIVE_ERR_CONFIG
+                       : PM3R_DRIVE_ERR_MACHINE;
+        }
+        const int src = variant_q31_config(config) ? pm3r_servo_init_q31(&loop_q31, &sp)
+                                                   : pm3r_servo_init_f32(&loop_f32, &sp);
+        if (src != PM3R_SERVO_OK) {
+            return PM3R_DRIVE_ERR_MACHINE;
+        }
+    }
     pm3r_instance_f32 inst_f32;
 #if PM3R_DRIVE_HAVE_Q31
     pm3r_instance_q31 inst_q31;
@@ -867,6 +1234,16 @@ int pm3r_drive_init(pm3r_drive *d, const pm3r_drive_config *config, const pm3r_m
 #endif
     }
     d->rev_per_m = (float)(TWO_PI / lead);
+    d->ff_torque = config->ff_torque;
+    d->ff_friction = config->ff_friction;
+    if (config->closed_loop) {
+        if (variant_q31_config(config)) {
+            d->loop.q31 = loop_q31;
+        } else {
+            d->loop.f32 = loop_f32;
+        }
+        loop_set_ff(d);
+    }
     const pm3r_machine_limits *l = &machine->limits;
     d->limit_raw[PM3R_DRIVE_PHI] = limit_raw(l->phi_max, PM3R_WIRE_FB_PHI);
     d->limit_raw[PM3R_DRIVE_DPHI] = limit_raw(l->dphi_max, PM3R_WIRE_FB_DPHI);

@@ -87,6 +87,21 @@ void pm3r_drive_point_from_knot(const pm3r_drive_knot *k, pm3r_drive_point *out)
     memset(out->delta, 0, sizeof out->delta);
 }
 
+void pm3r_drive_knot_extrapolate(const pm3r_drive_knot *k, float dt_s, pm3r_drive_point *out)
+{
+    memcpy(out->base, k->raw, sizeof out->base);
+    const float dt = dt_s;
+    for (int i = 0; i < 3; ++i) {
+        const float v = knot_value(k, PM3R_DRIVE_DPHI, i);
+        const float a = knot_value(k, PM3R_DRIVE_DDPHI, i);
+        const float j = knot_value(k, PM3R_DRIVE_DDDPHI, i);
+        out->delta[PM3R_DRIVE_PHI][i] = dt * (v + dt * (0.5f * a + dt * (j / 6.0f)));
+        out->delta[PM3R_DRIVE_DPHI][i] = dt * (a + dt * 0.5f * j);
+        out->delta[PM3R_DRIVE_DDPHI][i] = dt * j;
+        out->delta[PM3R_DRIVE_DDDPHI][i] = 0.0f;
+    }
+}
+
 void pm3r_drive_segment_eval(const pm3r_drive_segment *seg, uint32_t t_us, pm3r_drive_point *out)
 {
     const uint32_t dt = t_us - seg->k0.t_us;

@@ -167,3 +167,15 @@ int pm3r_machine_to_q31(const pm3r_machine *m, pm3r_params_q31 *out)
     return PM3R_DRIVE_OK;
 }
 #endif
+
+double pm3r_machine_axis_inertia(const pm3r_machine *m, unsigned axis)
+{
+    if (m == NULL || axis >= PM3R_NUM_CHAINS) {
+        return 0.0;
+    }
+    const pm3r_machine_chain *c = &m->chain[axis];
+    /* The slider moves lead / 2 pi per radian of the shaft; the strut's mass is counted whole
+     * (its slider end moves with the slider, its platform end less): an upper bound. */
+    const double r = c->lead / 6.283185307179586;
+    return c->rotor_inertia + c->screw_inertia + r * r * (c->slider_mass + c->strut_mass);
+}

@@ -214,12 +214,12 @@ double pm3r_can_fault_1_fault_decode(uint8_t value)
 
 bool pm3r_can_fault_1_fault_is_in_range(uint8_t value)
 {
-    return (value <= 2u);
+    return (value <= 4u);
 }
 
 bool pm3r_can_fault_1_fault_is_in_phys_range(double value)
 {
-    return ((value >= 0.0) && (value <= 2.0));
+    return ((value >= 0.0) && (value <= 4.0));
 }
 
 int8_t pm3r_can_fault_1_core_status_encode(double value)
@@ -413,12 +413,12 @@ double pm3r_can_fault_2_fault_decode(uint8_t value)
 
 bool pm3r_can_fault_2_fault_is_in_range(uint8_t value)
 {
-    return (value <= 2u);
+    return (value <= 4u);
 }
 
 bool pm3r_can_fault_2_fault_is_in_phys_range(double value)
 {
-    return ((value >= 0.0) && (value <= 2.0));
+    return ((value >= 0.0) && (value <= 4.0));
 }
 
 int8_t pm3r_can_fault_2_core_status_encode(double value)
@@ -612,12 +612,12 @@ double pm3r_can_fault_3_fault_decode(uint8_t value)
 
 bool pm3r_can_fault_3_fault_is_in_range(uint8_t value)
 {
-    return (value <= 2u);
+    return (value <= 4u);
 }
 
 bool pm3r_can_fault_3_fault_is_in_phys_range(double value)
 {
-    return ((value >= 0.0) && (value <= 2.0));
+    return ((value >= 0.0) && (value <= 4.0));
 }
 
 int8_t pm3r_can_fault_3_core_status_encode(double value)
@@ -741,6 +741,8 @@ int pm3r_can_command_1_pack(
     dst_p[1] |= pack_left_shift_u8(src_p->output_mode, 0u, 0xffu);
     dst_p[2] |= pack_left_shift_u8(src_p->decomp_stream, 0u, 0xffu);
     dst_p[3] |= pack_left_shift_u8(src_p->token, 0u, 0xffu);
+    dst_p[4] |= pack_left_shift_u8(src_p->ff_torque, 0u, 0x01u);
+    dst_p[4] |= pack_left_shift_u8(src_p->ff_friction, 1u, 0x02u);
 
     return (8);
 }
@@ -758,6 +760,8 @@ int pm3r_can_command_1_unpack(
     dst_p->output_mode = unpack_right_shift_u8(src_p[1], 0u, 0xffu);
     dst_p->decomp_stream = unpack_right_shift_u8(src_p[2], 0u, 0xffu);
     dst_p->token = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+    dst_p->ff_torque = unpack_right_shift_u8(src_p[4], 0u, 0x01u);
+    dst_p->ff_friction = unpack_right_shift_u8(src_p[4], 1u, 0x02u);
 
     return (0);
 }
@@ -783,12 +787,12 @@ double pm3r_can_command_1_command_decode(uint8_t value)
 
 bool pm3r_can_command_1_command_is_in_range(uint8_t value)
 {
-    return (value <= 5u);
+    return (value <= 6u);
 }
 
 bool pm3r_can_command_1_command_is_in_phys_range(double value)
 {
-    return ((value >= 0.0) && (value <= 5.0));
+    return ((value >= 0.0) && (value <= 6.0));
 }
 
 uint8_t pm3r_can_command_1_output_mode_encode(double value)
@@ -853,6 +857,46 @@ bool pm3r_can_command_1_token_is_in_phys_range(double value)
     return ((value >= 0.0) && (value <= 255.0));
 }
 
+uint8_t pm3r_can_command_1_ff_torque_encode(double value)
+{
+    return (uint8_t)(cantools_unsigned_from_double(round(value)));
+}
+
+double pm3r_can_command_1_ff_torque_decode(uint8_t value)
+{
+    return ((double)value);
+}
+
+bool pm3r_can_command_1_ff_torque_is_in_range(uint8_t value)
+{
+    return (value <= 1u);
+}
+
+bool pm3r_can_command_1_ff_torque_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1.0));
+}
+
+uint8_t pm3r_can_command_1_ff_friction_encode(double value)
+{
+    return (uint8_t)(cantools_unsigned_from_double(round(value)));
+}
+
+double pm3r_can_command_1_ff_friction_decode(uint8_t value)
+{
+    return ((double)value);
+}
+
+bool pm3r_can_command_1_ff_friction_is_in_range(uint8_t value)
+{
+    return (value <= 1u);
+}
+
+bool pm3r_can_command_1_ff_friction_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1.0));
+}
+
 int pm3r_can_command_2_pack(
     uint8_t *dst_p,
     const struct pm3r_can_command_2_t *src_p,
@@ -868,6 +912,8 @@ int pm3r_can_command_2_pack(
     dst_p[1] |= pack_left_shift_u8(src_p->output_mode, 0u, 0xffu);
     dst_p[2] |= pack_left_shift_u8(src_p->decomp_stream, 0u, 0xffu);
     dst_p[3] |= pack_left_shift_u8(src_p->token, 0u, 0xffu);
+    dst_p[4] |= pack_left_shift_u8(src_p->ff_torque, 0u, 0x01u);
+    dst_p[4] |= pack_left_shift_u8(src_p->ff_friction, 1u, 0x02u);
 
     return (8);
 }
@@ -885,6 +931,8 @@ int pm3r_can_command_2_unpack(
     dst_p->output_mode = unpack_right_shift_u8(src_p[1], 0u, 0xffu);
     dst_p->decomp_stream = unpack_right_shift_u8(src_p[2], 0u, 0xffu);
     dst_p->token = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+    dst_p->ff_torque = unpack_right_shift_u8(src_p[4], 0u, 0x01u);
+    dst_p->ff_friction = unpack_right_shift_u8(src_p[4], 1u, 0x02u);
 
     return (0);
 }
@@ -910,12 +958,12 @@ double pm3r_can_command_2_command_decode(uint8_t value)
 
 bool pm3r_can_command_2_command_is_in_range(uint8_t value)
 {
-    return (value <= 5u);
+    return (value <= 6u);
 }
 
 bool pm3r_can_command_2_command_is_in_phys_range(double value)
 {
-    return ((value >= 0.0) && (value <= 5.0));
+    return ((value >= 0.0) && (value <= 6.0));
 }
 
 uint8_t pm3r_can_command_2_output_mode_encode(double value)
@@ -980,6 +1028,46 @@ bool pm3r_can_command_2_token_is_in_phys_range(double value)
     return ((value >= 0.0) && (value <= 255.0));
 }
 
+uint8_t pm3r_can_command_2_ff_torque_encode(double value)
+{
+    return (uint8_t)(cantools_unsigned_from_double(round(value)));
+}
+
+double pm3r_can_command_2_ff_torque_decode(uint8_t value)
+{
+    return ((double)value);
+}
+
+bool pm3r_can_command_2_ff_torque_is_in_range(uint8_t value)
+{
+    return (value <= 1u);
+}
+
+bool pm3r_can_command_2_ff_torque_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1.0));
+}
+
+uint8_t pm3r_can_command_2_ff_friction_encode(double value)
+{
+    return (uint8_t)(cantools_unsigned_from_double(round(value)));
+}
+
+double pm3r_can_command_2_ff_friction_decode(uint8_t value)
+{
+    return ((double)value);
+}
+
+bool pm3r_can_command_2_ff_friction_is_in_range(uint8_t value)
+{
+    return (value <= 1u);
+}
+
+bool pm3r_can_command_2_ff_friction_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1.0));
+}
+
 int pm3r_can_command_3_pack(
     uint8_t *dst_p,
     const struct pm3r_can_command_3_t *src_p,
@@ -995,6 +1083,8 @@ int pm3r_can_command_3_pack(
     dst_p[1] |= pack_left_shift_u8(src_p->output_mode, 0u, 0xffu);
     dst_p[2] |= pack_left_shift_u8(src_p->decomp_stream, 0u, 0xffu);
     dst_p[3] |= pack_left_shift_u8(src_p->token, 0u, 0xffu);
+    dst_p[4] |= pack_left_shift_u8(src_p->ff_torque, 0u, 0x01u);
+    dst_p[4] |= pack_left_shift_u8(src_p->ff_friction, 1u, 0x02u);
 
     return (8);
 }
@@ -1012,6 +1102,8 @@ int pm3r_can_command_3_unpack(
     dst_p->output_mode = unpack_right_shift_u8(src_p[1], 0u, 0xffu);
     dst_p->decomp_stream = unpack_right_shift_u8(src_p[2], 0u, 0xffu);
     dst_p->token = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+    dst_p->ff_torque = unpack_right_shift_u8(src_p[4], 0u, 0x01u);
+    dst_p->ff_friction = unpack_right_shift_u8(src_p[4], 1u, 0x02u);
 
     return (0);
 }
@@ -1037,12 +1129,12 @@ double pm3r_can_command_3_command_decode(uint8_t value)
 
 bool pm3r_can_command_3_command_is_in_range(uint8_t value)
 {
-    return (value <= 5u);
+    return (value <= 6u);
 }
 
 bool pm3r_can_command_3_command_is_in_phys_range(double value)
 {
-    return ((value >= 0.0) && (value <= 5.0));
+    return ((value >= 0.0) && (value <= 6.0));
 }
 
 uint8_t pm3r_can_command_3_output_mode_encode(double value)
@@ -1105,6 +1197,46 @@ bool pm3r_can_command_3_token_is_in_range(uint8_t value)
 bool pm3r_can_command_3_token_is_in_phys_range(double value)
 {
     return ((value >= 0.0) && (value <= 255.0));
+}
+
+uint8_t pm3r_can_command_3_ff_torque_encode(double value)
+{
+    return (uint8_t)(cantools_unsigned_from_double(round(value)));
+}
+
+double pm3r_can_command_3_ff_torque_decode(uint8_t value)
+{
+    return ((double)value);
+}
+
+bool pm3r_can_command_3_ff_torque_is_in_range(uint8_t value)
+{
+    return (value <= 1u);
+}
+
+bool pm3r_can_command_3_ff_torque_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1.0));
+}
+
+uint8_t pm3r_can_command_3_ff_friction_encode(double value)
+{
+    return (uint8_t)(cantools_unsigned_from_double(round(value)));
+}
+
+double pm3r_can_command_3_ff_friction_decode(uint8_t value)
+{
+    return ((double)value);
+}
+
+bool pm3r_can_command_3_ff_friction_is_in_range(uint8_t value)
+{
+    return (value <= 1u);
+}
+
+bool pm3r_can_command_3_ff_friction_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1.0));
 }
 
 int pm3r_can_setpoint_pack(
@@ -2236,12 +2368,12 @@ double pm3r_can_status_1_fault_decode(uint8_t value)
 
 bool pm3r_can_status_1_fault_is_in_range(uint8_t value)
 {
-    return (value <= 2u);
+    return (value <= 4u);
 }
 
 bool pm3r_can_status_1_fault_is_in_phys_range(double value)
 {
-    return ((value >= 0.0) && (value <= 2.0));
+    return ((value >= 0.0) && (value <= 4.0));
 }
 
 int32_t pm3r_can_status_1_q_encode(double value)
@@ -2765,12 +2897,12 @@ double pm3r_can_status_2_fault_decode(uint8_t value)
 
 bool pm3r_can_status_2_fault_is_in_range(uint8_t value)
 {
-    return (value <= 2u);
+    return (value <= 4u);
 }
 
 bool pm3r_can_status_2_fault_is_in_phys_range(double value)
 {
-    return ((value >= 0.0) && (value <= 2.0));
+    return ((value >= 0.0) && (value <= 4.0));
 }
 
 int32_t pm3r_can_status_2_q_encode(double value)
@@ -3294,12 +3426,12 @@ double pm3r_can_status_3_fault_decode(uint8_t value)
 
 bool pm3r_can_status_3_fault_is_in_range(uint8_t value)
 {
-    return (value <= 2u);
+    return (value <= 4u);
 }
 
 bool pm3r_can_status_3_fault_is_in_phys_range(double value)
 {
-    return ((value >= 0.0) && (value <= 2.0));
+    return ((value >= 0.0) && (value <= 4.0));
 }
 
 int32_t pm3r_can_status_3_q_encode(double value)
@@ -4769,6 +4901,1167 @@ bool pm3r_can_decomp_3_tau_rotor_is_in_phys_range(double value)
     return ((value >= -16.0) && (value <= 15.99999999254942));
 }
 
+int pm3r_can_servo_1_pack(
+    uint8_t *dst_p,
+    const struct pm3r_can_servo_1_t *src_p,
+    size_t size)
+{
+    uint32_t following_error;
+    uint32_t omega_meas;
+    uint32_t tau_ff;
+    uint32_t tau_mean;
+    uint32_t tau_motor;
+    uint32_t theta_meas;
+
+    if (size < 32u) {
+        return (-EINVAL);
+    }
+
+    memset(&dst_p[0], 0, 32);
+
+    dst_p[0] |= pack_left_shift_u16(src_p->seq, 0u, 0xffu);
+    dst_p[1] |= pack_right_shift_u16(src_p->seq, 8u, 0xffu);
+    dst_p[2] |= pack_left_shift_u32(src_p->time_us, 0u, 0xffu);
+    dst_p[3] |= pack_right_shift_u32(src_p->time_us, 8u, 0xffu);
+    dst_p[4] |= pack_right_shift_u32(src_p->time_us, 16u, 0xffu);
+    dst_p[5] |= pack_right_shift_u32(src_p->time_us, 24u, 0xffu);
+    dst_p[6] |= pack_left_shift_u8(src_p->ff_torque, 0u, 0x01u);
+    dst_p[6] |= pack_left_shift_u8(src_p->ff_friction, 1u, 0x02u);
+    dst_p[6] |= pack_left_shift_u8(src_p->torque_limited, 2u, 0x04u);
+    dst_p[6] |= pack_left_shift_u8(src_p->hold, 3u, 0x08u);
+    theta_meas = (uint32_t)src_p->theta_meas;
+    dst_p[8] |= pack_left_shift_u32(theta_meas, 0u, 0xffu);
+    dst_p[9] |= pack_right_shift_u32(theta_meas, 8u, 0xffu);
+    dst_p[10] |= pack_right_shift_u32(theta_meas, 16u, 0xffu);
+    dst_p[11] |= pack_right_shift_u32(theta_meas, 24u, 0xffu);
+    following_error = (uint32_t)src_p->following_error;
+    dst_p[12] |= pack_left_shift_u32(following_error, 0u, 0xffu);
+    dst_p[13] |= pack_right_shift_u32(following_error, 8u, 0xffu);
+    dst_p[14] |= pack_right_shift_u32(following_error, 16u, 0xffu);
+    dst_p[15] |= pack_right_shift_u32(following_error, 24u, 0xffu);
+    omega_meas = (uint32_t)src_p->omega_meas;
+    dst_p[16] |= pack_left_shift_u32(omega_meas, 0u, 0xffu);
+    dst_p[17] |= pack_right_shift_u32(omega_meas, 8u, 0xffu);
+    dst_p[18] |= pack_right_shift_u32(omega_meas, 16u, 0xffu);
+    dst_p[19] |= pack_right_shift_u32(omega_meas, 24u, 0xffu);
+    tau_motor = (uint32_t)src_p->tau_motor;
+    dst_p[20] |= pack_left_shift_u32(tau_motor, 0u, 0xffu);
+    dst_p[21] |= pack_right_shift_u32(tau_motor, 8u, 0xffu);
+    dst_p[22] |= pack_right_shift_u32(tau_motor, 16u, 0xffu);
+    dst_p[23] |= pack_right_shift_u32(tau_motor, 24u, 0xffu);
+    tau_ff = (uint32_t)src_p->tau_ff;
+    dst_p[24] |= pack_left_shift_u32(tau_ff, 0u, 0xffu);
+    dst_p[25] |= pack_right_shift_u32(tau_ff, 8u, 0xffu);
+    dst_p[26] |= pack_right_shift_u32(tau_ff, 16u, 0xffu);
+    dst_p[27] |= pack_right_shift_u32(tau_ff, 24u, 0xffu);
+    tau_mean = (uint32_t)src_p->tau_mean;
+    dst_p[28] |= pack_left_shift_u32(tau_mean, 0u, 0xffu);
+    dst_p[29] |= pack_right_shift_u32(tau_mean, 8u, 0xffu);
+    dst_p[30] |= pack_right_shift_u32(tau_mean, 16u, 0xffu);
+    dst_p[31] |= pack_right_shift_u32(tau_mean, 24u, 0xffu);
+
+    return (32);
+}
+
+int pm3r_can_servo_1_unpack(
+    struct pm3r_can_servo_1_t *dst_p,
+    const uint8_t *src_p,
+    size_t size)
+{
+    uint32_t following_error;
+    uint32_t omega_meas;
+    uint32_t tau_ff;
+    uint32_t tau_mean;
+    uint32_t tau_motor;
+    uint32_t theta_meas;
+
+    if (size < 32u) {
+        return (-EINVAL);
+    }
+
+    dst_p->seq = unpack_right_shift_u16(src_p[0], 0u, 0xffu);
+    dst_p->seq |= unpack_left_shift_u16(src_p[1], 8u, 0xffu);
+    dst_p->time_us = unpack_right_shift_u32(src_p[2], 0u, 0xffu);
+    dst_p->time_us |= unpack_left_shift_u32(src_p[3], 8u, 0xffu);
+    dst_p->time_us |= unpack_left_shift_u32(src_p[4], 16u, 0xffu);
+    dst_p->time_us |= unpack_left_shift_u32(src_p[5], 24u, 0xffu);
+    dst_p->ff_torque = unpack_right_shift_u8(src_p[6], 0u, 0x01u);
+    dst_p->ff_friction = unpack_right_shift_u8(src_p[6], 1u, 0x02u);
+    dst_p->torque_limited = unpack_right_shift_u8(src_p[6], 2u, 0x04u);
+    dst_p->hold = unpack_right_shift_u8(src_p[6], 3u, 0x08u);
+    theta_meas = unpack_right_shift_u32(src_p[8], 0u, 0xffu);
+    theta_meas |= unpack_left_shift_u32(src_p[9], 8u, 0xffu);
+    theta_meas |= unpack_left_shift_u32(src_p[10], 16u, 0xffu);
+    theta_meas |= unpack_left_shift_u32(src_p[11], 24u, 0xffu);
+    dst_p->theta_meas = (int32_t)theta_meas;
+    following_error = unpack_right_shift_u32(src_p[12], 0u, 0xffu);
+    following_error |= unpack_left_shift_u32(src_p[13], 8u, 0xffu);
+    following_error |= unpack_left_shift_u32(src_p[14], 16u, 0xffu);
+    following_error |= unpack_left_shift_u32(src_p[15], 24u, 0xffu);
+    dst_p->following_error = (int32_t)following_error;
+    omega_meas = unpack_right_shift_u32(src_p[16], 0u, 0xffu);
+    omega_meas |= unpack_left_shift_u32(src_p[17], 8u, 0xffu);
+    omega_meas |= unpack_left_shift_u32(src_p[18], 16u, 0xffu);
+    omega_meas |= unpack_left_shift_u32(src_p[19], 24u, 0xffu);
+    dst_p->omega_meas = (int32_t)omega_meas;
+    tau_motor = unpack_right_shift_u32(src_p[20], 0u, 0xffu);
+    tau_motor |= unpack_left_shift_u32(src_p[21], 8u, 0xffu);
+    tau_motor |= unpack_left_shift_u32(src_p[22], 16u, 0xffu);
+    tau_motor |= unpack_left_shift_u32(src_p[23], 24u, 0xffu);
+    dst_p->tau_motor = (int32_t)tau_motor;
+    tau_ff = unpack_right_shift_u32(src_p[24], 0u, 0xffu);
+    tau_ff |= unpack_left_shift_u32(src_p[25], 8u, 0xffu);
+    tau_ff |= unpack_left_shift_u32(src_p[26], 16u, 0xffu);
+    tau_ff |= unpack_left_shift_u32(src_p[27], 24u, 0xffu);
+    dst_p->tau_ff = (int32_t)tau_ff;
+    tau_mean = unpack_right_shift_u32(src_p[28], 0u, 0xffu);
+    tau_mean |= unpack_left_shift_u32(src_p[29], 8u, 0xffu);
+    tau_mean |= unpack_left_shift_u32(src_p[30], 16u, 0xffu);
+    tau_mean |= unpack_left_shift_u32(src_p[31], 24u, 0xffu);
+    dst_p->tau_mean = (int32_t)tau_mean;
+
+    return (0);
+}
+
+int pm3r_can_servo_1_init(struct pm3r_can_servo_1_t *msg_p)
+{
+    if (msg_p == NULL) return -1;
+
+    memset(msg_p, 0, sizeof(struct pm3r_can_servo_1_t));
+
+    return 0;
+}
+
+uint16_t pm3r_can_servo_1_seq_encode(double value)
+{
+    return (uint16_t)(cantools_unsigned_from_double(round(value)));
+}
+
+double pm3r_can_servo_1_seq_decode(uint16_t value)
+{
+    return ((double)value);
+}
+
+bool pm3r_can_servo_1_seq_is_in_range(uint16_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool pm3r_can_servo_1_seq_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 65535.0));
+}
+
+uint32_t pm3r_can_servo_1_time_us_encode(double value)
+{
+    return (uint32_t)(cantools_unsigned_from_double(round(value)));
+}
+
+double pm3r_can_servo_1_time_us_decode(uint32_t value)
+{
+    return ((double)value);
+}
+
+bool pm3r_can_servo_1_time_us_is_in_range(uint32_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool pm3r_can_servo_1_time_us_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 4294967295.0));
+}
+
+uint8_t pm3r_can_servo_1_ff_torque_encode(double value)
+{
+    return (uint8_t)(cantools_unsigned_from_double(round(value)));
+}
+
+double pm3r_can_servo_1_ff_torque_decode(uint8_t value)
+{
+    return ((double)value);
+}
+
+bool pm3r_can_servo_1_ff_torque_is_in_range(uint8_t value)
+{
+    return (value <= 1u);
+}
+
+bool pm3r_can_servo_1_ff_torque_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1.0));
+}
+
+uint8_t pm3r_can_servo_1_ff_friction_encode(double value)
+{
+    return (uint8_t)(cantools_unsigned_from_double(round(value)));
+}
+
+double pm3r_can_servo_1_ff_friction_decode(uint8_t value)
+{
+    return ((double)value);
+}
+
+bool pm3r_can_servo_1_ff_friction_is_in_range(uint8_t value)
+{
+    return (value <= 1u);
+}
+
+bool pm3r_can_servo_1_ff_friction_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1.0));
+}
+
+uint8_t pm3r_can_servo_1_torque_limited_encode(double value)
+{
+    return (uint8_t)(cantools_unsigned_from_double(round(value)));
+}
+
+double pm3r_can_servo_1_torque_limited_decode(uint8_t value)
+{
+    return ((double)value);
+}
+
+bool pm3r_can_servo_1_torque_limited_is_in_range(uint8_t value)
+{
+    return (value <= 1u);
+}
+
+bool pm3r_can_servo_1_torque_limited_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1.0));
+}
+
+uint8_t pm3r_can_servo_1_hold_encode(double value)
+{
+    return (uint8_t)(cantools_unsigned_from_double(round(value)));
+}
+
+double pm3r_can_servo_1_hold_decode(uint8_t value)
+{
+    return ((double)value);
+}
+
+bool pm3r_can_servo_1_hold_is_in_range(uint8_t value)
+{
+    return (value <= 1u);
+}
+
+bool pm3r_can_servo_1_hold_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1.0));
+}
+
+int32_t pm3r_can_servo_1_theta_meas_encode(double value)
+{
+    return (int32_t)(round(value / 9.5367431640625e-07));
+}
+
+double pm3r_can_servo_1_theta_meas_decode(int32_t value)
+{
+    return ((double)value * 9.5367431640625e-07);
+}
+
+bool pm3r_can_servo_1_theta_meas_is_in_range(int32_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool pm3r_can_servo_1_theta_meas_is_in_phys_range(double value)
+{
+    return ((value >= -2048.0) && (value <= 2047.9999990463257));
+}
+
+int32_t pm3r_can_servo_1_following_error_encode(double value)
+{
+    return (int32_t)(round(value / 3.725290298461914e-09));
+}
+
+double pm3r_can_servo_1_following_error_decode(int32_t value)
+{
+    return ((double)value * 3.725290298461914e-09);
+}
+
+bool pm3r_can_servo_1_following_error_is_in_range(int32_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool pm3r_can_servo_1_following_error_is_in_phys_range(double value)
+{
+    return ((value >= -8.0) && (value <= 7.99999999627471));
+}
+
+int32_t pm3r_can_servo_1_omega_meas_encode(double value)
+{
+    return (int32_t)(round(value / 7.62939453125e-06));
+}
+
+double pm3r_can_servo_1_omega_meas_decode(int32_t value)
+{
+    return ((double)value * 7.62939453125e-06);
+}
+
+bool pm3r_can_servo_1_omega_meas_is_in_range(int32_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool pm3r_can_servo_1_omega_meas_is_in_phys_range(double value)
+{
+    return ((value >= -16384.0) && (value <= 16383.999992370605));
+}
+
+int32_t pm3r_can_servo_1_tau_motor_encode(double value)
+{
+    return (int32_t)(round(value / 7.450580596923828e-09));
+}
+
+double pm3r_can_servo_1_tau_motor_decode(int32_t value)
+{
+    return ((double)value * 7.450580596923828e-09);
+}
+
+bool pm3r_can_servo_1_tau_motor_is_in_range(int32_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool pm3r_can_servo_1_tau_motor_is_in_phys_range(double value)
+{
+    return ((value >= -16.0) && (value <= 15.99999999254942));
+}
+
+int32_t pm3r_can_servo_1_tau_ff_encode(double value)
+{
+    return (int32_t)(round(value / 7.450580596923828e-09));
+}
+
+double pm3r_can_servo_1_tau_ff_decode(int32_t value)
+{
+    return ((double)value * 7.450580596923828e-09);
+}
+
+bool pm3r_can_servo_1_tau_ff_is_in_range(int32_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool pm3r_can_servo_1_tau_ff_is_in_phys_range(double value)
+{
+    return ((value >= -16.0) && (value <= 15.99999999254942));
+}
+
+int32_t pm3r_can_servo_1_tau_mean_encode(double value)
+{
+    return (int32_t)(round(value / 7.450580596923828e-09));
+}
+
+double pm3r_can_servo_1_tau_mean_decode(int32_t value)
+{
+    return ((double)value * 7.450580596923828e-09);
+}
+
+bool pm3r_can_servo_1_tau_mean_is_in_range(int32_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool pm3r_can_servo_1_tau_mean_is_in_phys_range(double value)
+{
+    return ((value >= -16.0) && (value <= 15.99999999254942));
+}
+
+int pm3r_can_servo_2_pack(
+    uint8_t *dst_p,
+    const struct pm3r_can_servo_2_t *src_p,
+    size_t size)
+{
+    uint32_t following_error;
+    uint32_t omega_meas;
+    uint32_t tau_ff;
+    uint32_t tau_mean;
+    uint32_t tau_motor;
+    uint32_t theta_meas;
+
+    if (size < 32u) {
+        return (-EINVAL);
+    }
+
+    memset(&dst_p[0], 0, 32);
+
+    dst_p[0] |= pack_left_shift_u16(src_p->seq, 0u, 0xffu);
+    dst_p[1] |= pack_right_shift_u16(src_p->seq, 8u, 0xffu);
+    dst_p[2] |= pack_left_shift_u32(src_p->time_us, 0u, 0xffu);
+    dst_p[3] |= pack_right_shift_u32(src_p->time_us, 8u, 0xffu);
+    dst_p[4] |= pack_right_shift_u32(src_p->time_us, 16u, 0xffu);
+    dst_p[5] |= pack_right_shift_u32(src_p->time_us, 24u, 0xffu);
+    dst_p[6] |= pack_left_shift_u8(src_p->ff_torque, 0u, 0x01u);
+    dst_p[6] |= pack_left_shift_u8(src_p->ff_friction, 1u, 0x02u);
+    dst_p[6] |= pack_left_shift_u8(src_p->torque_limited, 2u, 0x04u);
+    dst_p[6] |= pack_left_shift_u8(src_p->hold, 3u, 0x08u);
+    theta_meas = (uint32_t)src_p->theta_meas;
+    dst_p[8] |= pack_left_shift_u32(theta_meas, 0u, 0xffu);
+    dst_p[9] |= pack_right_shift_u32(theta_meas, 8u, 0xffu);
+    dst_p[10] |= pack_right_shift_u32(theta_meas, 16u, 0xffu);
+    dst_p[11] |= pack_right_shift_u32(theta_meas, 24u, 0xffu);
+    following_error = (uint32_t)src_p->following_error;
+    dst_p[12] |= pack_left_shift_u32(following_error, 0u, 0xffu);
+    dst_p[13] |= pack_right_shift_u32(following_error, 8u, 0xffu);
+    dst_p[14] |= pack_right_shift_u32(following_error, 16u, 0xffu);
+    dst_p[15] |= pack_right_shift_u32(following_error, 24u, 0xffu);
+    omega_meas = (uint32_t)src_p->omega_meas;
+    dst_p[16] |= pack_left_shift_u32(omega_meas, 0u, 0xffu);
+    dst_p[17] |= pack_right_shift_u32(omega_meas, 8u, 0xffu);
+    dst_p[18] |= pack_right_shift_u32(omega_meas, 16u, 0xffu);
+    dst_p[19] |= pack_right_shift_u32(omega_meas, 24u, 0xffu);
+    tau_motor = (uint32_t)src_p->tau_motor;
+    dst_p[20] |= pack_left_shift_u32(tau_motor, 0u, 0xffu);
+    dst_p[21] |= pack_right_shift_u32(tau_motor, 8u, 0xffu);
+    dst_p[22] |= pack_right_shift_u32(tau_motor, 16u, 0xffu);
+    dst_p[23] |= pack_right_shift_u32(tau_motor, 24u, 0xffu);
+    tau_ff = (uint32_t)src_p->tau_ff;
+    dst_p[24] |= pack_left_shift_u32(tau_ff, 0u, 0xffu);
+    dst_p[25] |= pack_right_shift_u32(tau_ff, 8u, 0xffu);
+    dst_p[26] |= pack_right_shift_u32(tau_ff, 16u, 0xffu);
+    dst_p[27] |= pack_right_shift_u32(tau_ff, 24u, 0xffu);
+    tau_mean = (uint32_t)src_p->tau_mean;
+    dst_p[28] |= pack_left_shift_u32(tau_mean, 0u, 0xffu);
+    dst_p[29] |= pack_right_shift_u32(tau_mean, 8u, 0xffu);
+    dst_p[30] |= pack_right_shift_u32(tau_mean, 16u, 0xffu);
+    dst_p[31] |= pack_right_shift_u32(tau_mean, 24u, 0xffu);
+
+    return (32);
+}
+
+int pm3r_can_servo_2_unpack(
+    struct pm3r_can_servo_2_t *dst_p,
+    const uint8_t *src_p,
+    size_t size)
+{
+    uint32_t following_error;
+    uint32_t omega_meas;
+    uint32_t tau_ff;
+    uint32_t tau_mean;
+    uint32_t tau_motor;
+    uint32_t theta_meas;
+
+    if (size < 32u) {
+        return (-EINVAL);
+    }
+
+    dst_p->seq = unpack_right_shift_u16(src_p[0], 0u, 0xffu);
+    dst_p->seq |= unpack_left_shift_u16(src_p[1], 8u, 0xffu);
+    dst_p->time_us = unpack_right_shift_u32(src_p[2], 0u, 0xffu);
+    dst_p->time_us |= unpack_left_shift_u32(src_p[3], 8u, 0xffu);
+    dst_p->time_us |= unpack_left_shift_u32(src_p[4], 16u, 0xffu);
+    dst_p->time_us |= unpack_left_shift_u32(src_p[5], 24u, 0xffu);
+    dst_p->ff_torque = unpack_right_shift_u8(src_p[6], 0u, 0x01u);
+    dst_p->ff_friction = unpack_right_shift_u8(src_p[6], 1u, 0x02u);
+    dst_p->torque_limited = unpack_right_shift_u8(src_p[6], 2u, 0x04u);
+    dst_p->hold = unpack_right_shift_u8(src_p[6], 3u, 0x08u);
+    theta_meas = unpack_right_shift_u32(src_p[8], 0u, 0xffu);
+    theta_meas |= unpack_left_shift_u32(src_p[9], 8u, 0xffu);
+    theta_meas |= unpack_left_shift_u32(src_p[10], 16u, 0xffu);
+    theta_meas |= unpack_left_shift_u32(src_p[11], 24u, 0xffu);
+    dst_p->theta_meas = (int32_t)theta_meas;
+    following_error = unpack_right_shift_u32(src_p[12], 0u, 0xffu);
+    following_error |= unpack_left_shift_u32(src_p[13], 8u, 0xffu);
+    following_error |= unpack_left_shift_u32(src_p[14], 16u, 0xffu);
+    following_error |= unpack_left_shift_u32(src_p[15], 24u, 0xffu);
+    dst_p->following_error = (int32_t)following_error;
+    omega_meas = unpack_right_shift_u32(src_p[16], 0u, 0xffu);
+    omega_meas |= unpack_left_shift_u32(src_p[17], 8u, 0xffu);
+    omega_meas |= unpack_left_shift_u32(src_p[18], 16u, 0xffu);
+    omega_meas |= unpack_left_shift_u32(src_p[19], 24u, 0xffu);
+    dst_p->omega_meas = (int32_t)omega_meas;
+    tau_motor = unpack_right_shift_u32(src_p[20], 0u, 0xffu);
+    tau_motor |= unpack_left_shift_u32(src_p[21], 8u, 0xffu);
+    tau_motor |= unpack_left_shift_u32(src_p[22], 16u, 0xffu);
+    tau_motor |= unpack_left_shift_u32(src_p[23], 24u, 0xffu);
+    dst_p->tau_motor = (int32_t)tau_motor;
+    tau_ff = unpack_right_shift_u32(src_p[24], 0u, 0xffu);
+    tau_ff |= unpack_left_shift_u32(src_p[25], 8u, 0xffu);
+    tau_ff |= unpack_left_shift_u32(src_p[26], 16u, 0xffu);
+    tau_ff |= unpack_left_shift_u32(src_p[27], 24u, 0xffu);
+    dst_p->tau_ff = (int32_t)tau_ff;
+    tau_mean = unpack_right_shift_u32(src_p[28], 0u, 0xffu);
+    tau_mean |= unpack_left_shift_u32(src_p[29], 8u, 0xffu);
+    tau_mean |= unpack_left_shift_u32(src_p[30], 16u, 0xffu);
+    tau_mean |= unpack_left_shift_u32(src_p[31], 24u, 0xffu);
+    dst_p->tau_mean = (int32_t)tau_mean;
+
+    return (0);
+}
+
+int pm3r_can_servo_2_init(struct pm3r_can_servo_2_t *msg_p)
+{
+    if (msg_p == NULL) return -1;
+
+    memset(msg_p, 0, sizeof(struct pm3r_can_servo_2_t));
+
+    return 0;
+}
+
+uint16_t pm3r_can_servo_2_seq_encode(double value)
+{
+    return (uint16_t)(cantools_unsigned_from_double(round(value)));
+}
+
+double pm3r_can_servo_2_seq_decode(uint16_t value)
+{
+    return ((double)value);
+}
+
+bool pm3r_can_servo_2_seq_is_in_range(uint16_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool pm3r_can_servo_2_seq_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 65535.0));
+}
+
+uint32_t pm3r_can_servo_2_time_us_encode(double value)
+{
+    return (uint32_t)(cantools_unsigned_from_double(round(value)));
+}
+
+double pm3r_can_servo_2_time_us_decode(uint32_t value)
+{
+    return ((double)value);
+}
+
+bool pm3r_can_servo_2_time_us_is_in_range(uint32_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool pm3r_can_servo_2_time_us_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 4294967295.0));
+}
+
+uint8_t pm3r_can_servo_2_ff_torque_encode(double value)
+{
+    return (uint8_t)(cantools_unsigned_from_double(round(value)));
+}
+
+double pm3r_can_servo_2_ff_torque_decode(uint8_t value)
+{
+    return ((double)value);
+}
+
+bool pm3r_can_servo_2_ff_torque_is_in_range(uint8_t value)
+{
+    return (value <= 1u);
+}
+
+bool pm3r_can_servo_2_ff_torque_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1.0));
+}
+
+uint8_t pm3r_can_servo_2_ff_friction_encode(double value)
+{
+    return (uint8_t)(cantools_unsigned_from_double(round(value)));
+}
+
+double pm3r_can_servo_2_ff_friction_decode(uint8_t value)
+{
+    return ((double)value);
+}
+
+bool pm3r_can_servo_2_ff_friction_is_in_range(uint8_t value)
+{
+    return (value <= 1u);
+}
+
+bool pm3r_can_servo_2_ff_friction_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1.0));
+}
+
+uint8_t pm3r_can_servo_2_torque_limited_encode(double value)
+{
+    return (uint8_t)(cantools_unsigned_from_double(round(value)));
+}
+
+double pm3r_can_servo_2_torque_limited_decode(uint8_t value)
+{
+    return ((double)value);
+}
+
+bool pm3r_can_servo_2_torque_limited_is_in_range(uint8_t value)
+{
+    return (value <= 1u);
+}
+
+bool pm3r_can_servo_2_torque_limited_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1.0));
+}
+
+uint8_t pm3r_can_servo_2_hold_encode(double value)
+{
+    return (uint8_t)(cantools_unsigned_from_double(round(value)));
+}
+
+double pm3r_can_servo_2_hold_decode(uint8_t value)
+{
+    return ((double)value);
+}
+
+bool pm3r_can_servo_2_hold_is_in_range(uint8_t value)
+{
+    return (value <= 1u);
+}
+
+bool pm3r_can_servo_2_hold_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1.0));
+}
+
+int32_t pm3r_can_servo_2_theta_meas_encode(double value)
+{
+    return (int32_t)(round(value / 9.5367431640625e-07));
+}
+
+double pm3r_can_servo_2_theta_meas_decode(int32_t value)
+{
+    return ((double)value * 9.5367431640625e-07);
+}
+
+bool pm3r_can_servo_2_theta_meas_is_in_range(int32_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool pm3r_can_servo_2_theta_meas_is_in_phys_range(double value)
+{
+    return ((value >= -2048.0) && (value <= 2047.9999990463257));
+}
+
+int32_t pm3r_can_servo_2_following_error_encode(double value)
+{
+    return (int32_t)(round(value / 3.725290298461914e-09));
+}
+
+double pm3r_can_servo_2_following_error_decode(int32_t value)
+{
+    return ((double)value * 3.725290298461914e-09);
+}
+
+bool pm3r_can_servo_2_following_error_is_in_range(int32_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool pm3r_can_servo_2_following_error_is_in_phys_range(double value)
+{
+    return ((value >= -8.0) && (value <= 7.99999999627471));
+}
+
+int32_t pm3r_can_servo_2_omega_meas_encode(double value)
+{
+    return (int32_t)(round(value / 7.62939453125e-06));
+}
+
+double pm3r_can_servo_2_omega_meas_decode(int32_t value)
+{
+    return ((double)value * 7.62939453125e-06);
+}
+
+bool pm3r_can_servo_2_omega_meas_is_in_range(int32_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool pm3r_can_servo_2_omega_meas_is_in_phys_range(double value)
+{
+    return ((value >= -16384.0) && (value <= 16383.999992370605));
+}
+
+int32_t pm3r_can_servo_2_tau_motor_encode(double value)
+{
+    return (int32_t)(round(value / 7.450580596923828e-09));
+}
+
+double pm3r_can_servo_2_tau_motor_decode(int32_t value)
+{
+    return ((double)value * 7.450580596923828e-09);
+}
+
+bool pm3r_can_servo_2_tau_motor_is_in_range(int32_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool pm3r_can_servo_2_tau_motor_is_in_phys_range(double value)
+{
+    return ((value >= -16.0) && (value <= 15.99999999254942));
+}
+
+int32_t pm3r_can_servo_2_tau_ff_encode(double value)
+{
+    return (int32_t)(round(value / 7.450580596923828e-09));
+}
+
+double pm3r_can_servo_2_tau_ff_decode(int32_t value)
+{
+    return ((double)value * 7.450580596923828e-09);
+}
+
+bool pm3r_can_servo_2_tau_ff_is_in_range(int32_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool pm3r_can_servo_2_tau_ff_is_in_phys_range(double value)
+{
+    return ((value >= -16.0) && (value <= 15.99999999254942));
+}
+
+int32_t pm3r_can_servo_2_tau_mean_encode(double value)
+{
+    return (int32_t)(round(value / 7.450580596923828e-09));
+}
+
+double pm3r_can_servo_2_tau_mean_decode(int32_t value)
+{
+    return ((double)value * 7.450580596923828e-09);
+}
+
+bool pm3r_can_servo_2_tau_mean_is_in_range(int32_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool pm3r_can_servo_2_tau_mean_is_in_phys_range(double value)
+{
+    return ((value >= -16.0) && (value <= 15.99999999254942));
+}
+
+int pm3r_can_servo_3_pack(
+    uint8_t *dst_p,
+    const struct pm3r_can_servo_3_t *src_p,
+    size_t size)
+{
+    uint32_t following_error;
+    uint32_t omega_meas;
+    uint32_t tau_ff;
+    uint32_t tau_mean;
+    uint32_t tau_motor;
+    uint32_t theta_meas;
+
+    if (size < 32u) {
+        return (-EINVAL);
+    }
+
+    memset(&dst_p[0], 0, 32);
+
+    dst_p[0] |= pack_left_shift_u16(src_p->seq, 0u, 0xffu);
+    dst_p[1] |= pack_right_shift_u16(src_p->seq, 8u, 0xffu);
+    dst_p[2] |= pack_left_shift_u32(src_p->time_us, 0u, 0xffu);
+    dst_p[3] |= pack_right_shift_u32(src_p->time_us, 8u, 0xffu);
+    dst_p[4] |= pack_right_shift_u32(src_p->time_us, 16u, 0xffu);
+    dst_p[5] |= pack_right_shift_u32(src_p->time_us, 24u, 0xffu);
+    dst_p[6] |= pack_left_shift_u8(src_p->ff_torque, 0u, 0x01u);
+    dst_p[6] |= pack_left_shift_u8(src_p->ff_friction, 1u, 0x02u);
+    dst_p[6] |= pack_left_shift_u8(src_p->torque_limited, 2u, 0x04u);
+    dst_p[6] |= pack_left_shift_u8(src_p->hold, 3u, 0x08u);
+    theta_meas = (uint32_t)src_p->theta_meas;
+    dst_p[8] |= pack_left_shift_u32(theta_meas, 0u, 0xffu);
+    dst_p[9] |= pack_right_shift_u32(theta_meas, 8u, 0xffu);
+    dst_p[10] |= pack_right_shift_u32(theta_meas, 16u, 0xffu);
+    dst_p[11] |= pack_right_shift_u32(theta_meas, 24u, 0xffu);
+    following_error = (uint32_t)src_p->following_error;
+    dst_p[12] |= pack_left_shift_u32(following_error, 0u, 0xffu);
+    dst_p[13] |= pack_right_shift_u32(following_error, 8u, 0xffu);
+    dst_p[14] |= pack_right_shift_u32(following_error, 16u, 0xffu);
+    dst_p[15] |= pack_right_shift_u32(following_error, 24u, 0xffu);
+    omega_meas = (uint32_t)src_p->omega_meas;
+    dst_p[16] |= pack_left_shift_u32(omega_meas, 0u, 0xffu);
+    dst_p[17] |= pack_right_shift_u32(omega_meas, 8u, 0xffu);
+    dst_p[18] |= pack_right_shift_u32(omega_meas, 16u, 0xffu);
+    dst_p[19] |= pack_right_shift_u32(omega_meas, 24u, 0xffu);
+    tau_motor = (uint32_t)src_p->tau_motor;
+    dst_p[20] |= pack_left_shift_u32(tau_motor, 0u, 0xffu);
+    dst_p[21] |= pack_right_shift_u32(tau_motor, 8u, 0xffu);
+    dst_p[22] |= pack_right_shift_u32(tau_motor, 16u, 0xffu);
+    dst_p[23] |= pack_right_shift_u32(tau_motor, 24u, 0xffu);
+    tau_ff = (uint32_t)src_p->tau_ff;
+    dst_p[24] |= pack_left_shift_u32(tau_ff, 0u, 0xffu);
+    dst_p[25] |= pack_right_shift_u32(tau_ff, 8u, 0xffu);
+    dst_p[26] |= pack_right_shift_u32(tau_ff, 16u, 0xffu);
+    dst_p[27] |= pack_right_shift_u32(tau_ff, 24u, 0xffu);
+    tau_mean = (uint32_t)src_p->tau_mean;
+    dst_p[28] |= pack_left_shift_u32(tau_mean, 0u, 0xffu);
+    dst_p[29] |= pack_right_shift_u32(tau_mean, 8u, 0xffu);
+    dst_p[30] |= pack_right_shift_u32(tau_mean, 16u, 0xffu);
+    dst_p[31] |= pack_right_shift_u32(tau_mean, 24u, 0xffu);
+
+    return (32);
+}
+
+int pm3r_can_servo_3_unpack(
+    struct pm3r_can_servo_3_t *dst_p,
+    const uint8_t *src_p,
+    size_t size)
+{
+    uint32_t following_error;
+    uint32_t omega_meas;
+    uint32_t tau_ff;
+    uint32_t tau_mean;
+    uint32_t tau_motor;
+    uint32_t theta_meas;
+
+    if (size < 32u) {
+        return (-EINVAL);
+    }
+
+    dst_p->seq = unpack_right_shift_u16(src_p[0], 0u, 0xffu);
+    dst_p->seq |= unpack_left_shift_u16(src_p[1], 8u, 0xffu);
+    dst_p->time_us = unpack_right_shift_u32(src_p[2], 0u, 0xffu);
+    dst_p->time_us |= unpack_left_shift_u32(src_p[3], 8u, 0xffu);
+    dst_p->time_us |= unpack_left_shift_u32(src_p[4], 16u, 0xffu);
+    dst_p->time_us |= unpack_left_shift_u32(src_p[5], 24u, 0xffu);
+    dst_p->ff_torque = unpack_right_shift_u8(src_p[6], 0u, 0x01u);
+    dst_p->ff_friction = unpack_right_shift_u8(src_p[6], 1u, 0x02u);
+    dst_p->torque_limited = unpack_right_shift_u8(src_p[6], 2u, 0x04u);
+    dst_p->hold = unpack_right_shift_u8(src_p[6], 3u, 0x08u);
+    theta_meas = unpack_right_shift_u32(src_p[8], 0u, 0xffu);
+    theta_meas |= unpack_left_shift_u32(src_p[9], 8u, 0xffu);
+    theta_meas |= unpack_left_shift_u32(src_p[10], 16u, 0xffu);
+    theta_meas |= unpack_left_shift_u32(src_p[11], 24u, 0xffu);
+    dst_p->theta_meas = (int32_t)theta_meas;
+    following_error = unpack_right_shift_u32(src_p[12], 0u, 0xffu);
+    following_error |= unpack_left_shift_u32(src_p[13], 8u, 0xffu);
+    following_error |= unpack_left_shift_u32(src_p[14], 16u, 0xffu);
+    following_error |= unpack_left_shift_u32(src_p[15], 24u, 0xffu);
+    dst_p->following_error = (int32_t)following_error;
+    omega_meas = unpack_right_shift_u32(src_p[16], 0u, 0xffu);
+    omega_meas |= unpack_left_shift_u32(src_p[17], 8u, 0xffu);
+    omega_meas |= unpack_left_shift_u32(src_p[18], 16u, 0xffu);
+    omega_meas |= unpack_left_shift_u32(src_p[19], 24u, 0xffu);
+    dst_p->omega_meas = (int32_t)omega_meas;
+    tau_motor = unpack_right_shift_u32(src_p[20], 0u, 0xffu);
+    tau_motor |= unpack_left_shift_u32(src_p[21], 8u, 0xffu);
+    tau_motor |= unpack_left_shift_u32(src_p[22], 16u, 0xffu);
+    tau_motor |= unpack_left_shift_u32(src_p[23], 24u, 0xffu);
+    dst_p->tau_motor = (int32_t)tau_motor;
+    tau_ff = unpack_right_shift_u32(src_p[24], 0u, 0xffu);
+    tau_ff |= unpack_left_shift_u32(src_p[25], 8u, 0xffu);
+    tau_ff |= unpack_left_shift_u32(src_p[26], 16u, 0xffu);
+    tau_ff |= unpack_left_shift_u32(src_p[27], 24u, 0xffu);
+    dst_p->tau_ff = (int32_t)tau_ff;
+    tau_mean = unpack_right_shift_u32(src_p[28], 0u, 0xffu);
+    tau_mean |= unpack_left_shift_u32(src_p[29], 8u, 0xffu);
+    tau_mean |= unpack_left_shift_u32(src_p[30], 16u, 0xffu);
+    tau_mean |= unpack_left_shift_u32(src_p[31], 24u, 0xffu);
+    dst_p->tau_mean = (int32_t)tau_mean;
+
+    return (0);
+}
+
+int pm3r_can_servo_3_init(struct pm3r_can_servo_3_t *msg_p)
+{
+    if (msg_p == NULL) return -1;
+
+    memset(msg_p, 0, sizeof(struct pm3r_can_servo_3_t));
+
+    return 0;
+}
+
+uint16_t pm3r_can_servo_3_seq_encode(double value)
+{
+    return (uint16_t)(cantools_unsigned_from_double(round(value)));
+}
+
+double pm3r_can_servo_3_seq_decode(uint16_t value)
+{
+    return ((double)value);
+}
+
+bool pm3r_can_servo_3_seq_is_in_range(uint16_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool pm3r_can_servo_3_seq_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 65535.0));
+}
+
+uint32_t pm3r_can_servo_3_time_us_encode(double value)
+{
+    return (uint32_t)(cantools_unsigned_from_double(round(value)));
+}
+
+double pm3r_can_servo_3_time_us_decode(uint32_t value)
+{
+    return ((double)value);
+}
+
+bool pm3r_can_servo_3_time_us_is_in_range(uint32_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool pm3r_can_servo_3_time_us_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 4294967295.0));
+}
+
+uint8_t pm3r_can_servo_3_ff_torque_encode(double value)
+{
+    return (uint8_t)(cantools_unsigned_from_double(round(value)));
+}
+
+double pm3r_can_servo_3_ff_torque_decode(uint8_t value)
+{
+    return ((double)value);
+}
+
+bool pm3r_can_servo_3_ff_torque_is_in_range(uint8_t value)
+{
+    return (value <= 1u);
+}
+
+bool pm3r_can_servo_3_ff_torque_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1.0));
+}
+
+uint8_t pm3r_can_servo_3_ff_friction_encode(double value)
+{
+    return (uint8_t)(cantools_unsigned_from_double(round(value)));
+}
+
+double pm3r_can_servo_3_ff_friction_decode(uint8_t value)
+{
+    return ((double)value);
+}
+
+bool pm3r_can_servo_3_ff_friction_is_in_range(uint8_t value)
+{
+    return (value <= 1u);
+}
+
+bool pm3r_can_servo_3_ff_friction_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1.0));
+}
+
+uint8_t pm3r_can_servo_3_torque_limited_encode(double value)
+{
+    return (uint8_t)(cantools_unsigned_from_double(round(value)));
+}
+
+double pm3r_can_servo_3_torque_limited_decode(uint8_t value)
+{
+    return ((double)value);
+}
+
+bool pm3r_can_servo_3_torque_limited_is_in_range(uint8_t value)
+{
+    return (value <= 1u);
+}
+
+bool pm3r_can_servo_3_torque_limited_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1.0));
+}
+
+uint8_t pm3r_can_servo_3_hold_encode(double value)
+{
+    return (uint8_t)(cantools_unsigned_from_double(round(value)));
+}
+
+double pm3r_can_servo_3_hold_decode(uint8_t value)
+{
+    return ((double)value);
+}
+
+bool pm3r_can_servo_3_hold_is_in_range(uint8_t value)
+{
+    return (value <= 1u);
+}
+
+bool pm3r_can_servo_3_hold_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1.0));
+}
+
+int32_t pm3r_can_servo_3_theta_meas_encode(double value)
+{
+    return (int32_t)(round(value / 9.5367431640625e-07));
+}
+
+double pm3r_can_servo_3_theta_meas_decode(int32_t value)
+{
+    return ((double)value * 9.5367431640625e-07);
+}
+
+bool pm3r_can_servo_3_theta_meas_is_in_range(int32_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool pm3r_can_servo_3_theta_meas_is_in_phys_range(double value)
+{
+    return ((value >= -2048.0) && (value <= 2047.9999990463257));
+}
+
+int32_t pm3r_can_servo_3_following_error_encode(double value)
+{
+    return (int32_t)(round(value / 3.725290298461914e-09));
+}
+
+double pm3r_can_servo_3_following_error_decode(int32_t value)
+{
+    return ((double)value * 3.725290298461914e-09);
+}
+
+bool pm3r_can_servo_3_following_error_is_in_range(int32_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool pm3r_can_servo_3_following_error_is_in_phys_range(double value)
+{
+    return ((value >= -8.0) && (value <= 7.99999999627471));
+}
+
+int32_t pm3r_can_servo_3_omega_meas_encode(double value)
+{
+    return (int32_t)(round(value / 7.62939453125e-06));
+}
+
+double pm3r_can_servo_3_omega_meas_decode(int32_t value)
+{
+    return ((double)value * 7.62939453125e-06);
+}
+
+bool pm3r_can_servo_3_omega_meas_is_in_range(int32_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool pm3r_can_servo_3_omega_meas_is_in_phys_range(double value)
+{
+    return ((value >= -16384.0) && (value <= 16383.999992370605));
+}
+
+int32_t pm3r_can_servo_3_tau_motor_encode(double value)
+{
+    return (int32_t)(round(value / 7.450580596923828e-09));
+}
+
+double pm3r_can_servo_3_tau_motor_decode(int32_t value)
+{
+    return ((double)value * 7.450580596923828e-09);
+}
+
+bool pm3r_can_servo_3_tau_motor_is_in_range(int32_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool pm3r_can_servo_3_tau_motor_is_in_phys_range(double value)
+{
+    return ((value >= -16.0) && (value <= 15.99999999254942));
+}
+
+int32_t pm3r_can_servo_3_tau_ff_encode(double value)
+{
+    return (int32_t)(round(value / 7.450580596923828e-09));
+}
+
+double pm3r_can_servo_3_tau_ff_decode(int32_t value)
+{
+    return ((double)value * 7.450580596923828e-09);
+}
+
+bool pm3r_can_servo_3_tau_ff_is_in_range(int32_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool pm3r_can_servo_3_tau_ff_is_in_phys_range(double value)
+{
+    return ((value >= -16.0) && (value <= 15.99999999254942));
+}
+
+int32_t pm3r_can_servo_3_tau_mean_encode(double value)
+{
+    return (int32_t)(round(value / 7.450580596923828e-09));
+}
+
+double pm3r_can_servo_3_tau_mean_decode(int32_t value)
+{
+    return ((double)value * 7.450580596923828e-09);
+}
+
+bool pm3r_can_servo_3_tau_mean_is_in_range(int32_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool pm3r_can_servo_3_tau_mean_is_in_phys_range(double value)
+{
+    return ((value >= -16.0) && (value <= 15.99999999254942));
+}
+
 int pm3r_can_heartbeat_1_pack(
     uint8_t *dst_p,
     const struct pm3r_can_heartbeat_1_t *src_p,
@@ -4964,12 +6257,12 @@ double pm3r_can_heartbeat_1_fault_decode(uint8_t value)
 
 bool pm3r_can_heartbeat_1_fault_is_in_range(uint8_t value)
 {
-    return (value <= 2u);
+    return (value <= 4u);
 }
 
 bool pm3r_can_heartbeat_1_fault_is_in_phys_range(double value)
 {
-    return ((value >= 0.0) && (value <= 2.0));
+    return ((value >= 0.0) && (value <= 4.0));
 }
 
 int8_t pm3r_can_heartbeat_1_core_status_encode(double value)
@@ -5469,12 +6762,12 @@ double pm3r_can_heartbeat_2_fault_decode(uint8_t value)
 
 bool pm3r_can_heartbeat_2_fault_is_in_range(uint8_t value)
 {
-    return (value <= 2u);
+    return (value <= 4u);
 }
 
 bool pm3r_can_heartbeat_2_fault_is_in_phys_range(double value)
 {
-    return ((value >= 0.0) && (value <= 2.0));
+    return ((value >= 0.0) && (value <= 4.0));
 }
 
 int8_t pm3r_can_heartbeat_2_core_status_encode(double value)
@@ -5974,12 +7267,12 @@ double pm3r_can_heartbeat_3_fault_decode(uint8_t value)
 
 bool pm3r_can_heartbeat_3_fault_is_in_range(uint8_t value)
 {
-    return (value <= 2u);
+    return (value <= 4u);
 }
 
 bool pm3r_can_heartbeat_3_fault_is_in_phys_range(double value)
 {
-    return ((value >= 0.0) && (value <= 2.0));
+    return ((value >= 0.0) && (value <= 4.0));
 }
 
 int8_t pm3r_can_heartbeat_3_core_status_encode(double value)

@@ -65,6 +65,9 @@ extern "C" {
 #define PM3R_CAN_DECOMP_1_FRAME_ID (0x111u)
 #define PM3R_CAN_DECOMP_2_FRAME_ID (0x112u)
 #define PM3R_CAN_DECOMP_3_FRAME_ID (0x113u)
+#define PM3R_CAN_SERVO_1_FRAME_ID (0x121u)
+#define PM3R_CAN_SERVO_2_FRAME_ID (0x122u)
+#define PM3R_CAN_SERVO_3_FRAME_ID (0x123u)
 #define PM3R_CAN_HEARTBEAT_1_FRAME_ID (0x701u)
 #define PM3R_CAN_HEARTBEAT_2_FRAME_ID (0x702u)
 #define PM3R_CAN_HEARTBEAT_3_FRAME_ID (0x703u)
@@ -84,6 +87,9 @@ extern "C" {
 #define PM3R_CAN_DECOMP_1_LENGTH (48u)
 #define PM3R_CAN_DECOMP_2_LENGTH (48u)
 #define PM3R_CAN_DECOMP_3_LENGTH (48u)
+#define PM3R_CAN_SERVO_1_LENGTH (32u)
+#define PM3R_CAN_SERVO_2_LENGTH (32u)
+#define PM3R_CAN_SERVO_3_LENGTH (32u)
 #define PM3R_CAN_HEARTBEAT_1_LENGTH (32u)
 #define PM3R_CAN_HEARTBEAT_2_LENGTH (32u)
 #define PM3R_CAN_HEARTBEAT_3_LENGTH (32u)
@@ -103,6 +109,9 @@ extern "C" {
 #define PM3R_CAN_DECOMP_1_IS_EXTENDED (0)
 #define PM3R_CAN_DECOMP_2_IS_EXTENDED (0)
 #define PM3R_CAN_DECOMP_3_IS_EXTENDED (0)
+#define PM3R_CAN_SERVO_1_IS_EXTENDED (0)
+#define PM3R_CAN_SERVO_2_IS_EXTENDED (0)
+#define PM3R_CAN_SERVO_3_IS_EXTENDED (0)
 #define PM3R_CAN_HEARTBEAT_1_IS_EXTENDED (0)
 #define PM3R_CAN_HEARTBEAT_2_IS_EXTENDED (0)
 #define PM3R_CAN_HEARTBEAT_3_IS_EXTENDED (0)
@@ -117,6 +126,8 @@ extern "C" {
 #define PM3R_CAN_FAULT_1_FAULT_NONE_CHOICE (0u)
 #define PM3R_CAN_FAULT_1_FAULT_CORE_CHOICE (1u)
 #define PM3R_CAN_FAULT_1_FAULT_WATCHDOG_CHOICE (2u)
+#define PM3R_CAN_FAULT_1_FAULT_ENCODER_CHOICE (3u)
+#define PM3R_CAN_FAULT_1_FAULT_FOLLOWING_ERROR_CHOICE (4u)
 
 #define PM3R_CAN_FAULT_1_STATE_BEFORE_BOOT_CHOICE (0u)
 #define PM3R_CAN_FAULT_1_STATE_BEFORE_IDLE_CHOICE (1u)
@@ -126,6 +137,8 @@ extern "C" {
 #define PM3R_CAN_FAULT_2_FAULT_NONE_CHOICE (0u)
 #define PM3R_CAN_FAULT_2_FAULT_CORE_CHOICE (1u)
 #define PM3R_CAN_FAULT_2_FAULT_WATCHDOG_CHOICE (2u)
+#define PM3R_CAN_FAULT_2_FAULT_ENCODER_CHOICE (3u)
+#define PM3R_CAN_FAULT_2_FAULT_FOLLOWING_ERROR_CHOICE (4u)
 
 #define PM3R_CAN_FAULT_2_STATE_BEFORE_BOOT_CHOICE (0u)
 #define PM3R_CAN_FAULT_2_STATE_BEFORE_IDLE_CHOICE (1u)
@@ -135,6 +148,8 @@ extern "C" {
 #define PM3R_CAN_FAULT_3_FAULT_NONE_CHOICE (0u)
 #define PM3R_CAN_FAULT_3_FAULT_CORE_CHOICE (1u)
 #define PM3R_CAN_FAULT_3_FAULT_WATCHDOG_CHOICE (2u)
+#define PM3R_CAN_FAULT_3_FAULT_ENCODER_CHOICE (3u)
+#define PM3R_CAN_FAULT_3_FAULT_FOLLOWING_ERROR_CHOICE (4u)
 
 #define PM3R_CAN_FAULT_3_STATE_BEFORE_BOOT_CHOICE (0u)
 #define PM3R_CAN_FAULT_3_STATE_BEFORE_IDLE_CHOICE (1u)
@@ -147,6 +162,7 @@ extern "C" {
 #define PM3R_CAN_COMMAND_1_COMMAND_CLEAR_FAULT_CHOICE (3u)
 #define PM3R_CAN_COMMAND_1_COMMAND_SET_MODE_CHOICE (4u)
 #define PM3R_CAN_COMMAND_1_COMMAND_REQUEST_DECOMP_CHOICE (5u)
+#define PM3R_CAN_COMMAND_1_COMMAND_SET_FF_CHOICE (6u)
 
 #define PM3R_CAN_COMMAND_1_OUTPUT_MODE_POSITION_CHOICE (0u)
 #define PM3R_CAN_COMMAND_1_OUTPUT_MODE_FEEDFORWARD_CHOICE (1u)
@@ -157,6 +173,7 @@ extern "C" {
 #define PM3R_CAN_COMMAND_2_COMMAND_CLEAR_FAULT_CHOICE (3u)
 #define PM3R_CAN_COMMAND_2_COMMAND_SET_MODE_CHOICE (4u)
 #define PM3R_CAN_COMMAND_2_COMMAND_REQUEST_DECOMP_CHOICE (5u)
+#define PM3R_CAN_COMMAND_2_COMMAND_SET_FF_CHOICE (6u)
 
 #define PM3R_CAN_COMMAND_2_OUTPUT_MODE_POSITION_CHOICE (0u)
 #define PM3R_CAN_COMMAND_2_OUTPUT_MODE_FEEDFORWARD_CHOICE (1u)
@@ -167,6 +184,7 @@ extern "C" {
 #define PM3R_CAN_COMMAND_3_COMMAND_CLEAR_FAULT_CHOICE (3u)
 #define PM3R_CAN_COMMAND_3_COMMAND_SET_MODE_CHOICE (4u)
 #define PM3R_CAN_COMMAND_3_COMMAND_REQUEST_DECOMP_CHOICE (5u)
+#define PM3R_CAN_COMMAND_3_COMMAND_SET_FF_CHOICE (6u)
 
 #define PM3R_CAN_COMMAND_3_OUTPUT_MODE_POSITION_CHOICE (0u)
 #define PM3R_CAN_COMMAND_3_OUTPUT_MODE_FEEDFORWARD_CHOICE (1u)
@@ -182,6 +200,8 @@ extern "C" {
 #define PM3R_CAN_STATUS_1_FAULT_NONE_CHOICE (0u)
 #define PM3R_CAN_STATUS_1_FAULT_CORE_CHOICE (1u)
 #define PM3R_CAN_STATUS_1_FAULT_WATCHDOG_CHOICE (2u)
+#define PM3R_CAN_STATUS_1_FAULT_ENCODER_CHOICE (3u)
+#define PM3R_CAN_STATUS_1_FAULT_FOLLOWING_ERROR_CHOICE (4u)
 
 #define PM3R_CAN_STATUS_2_STATE_BOOT_CHOICE (0u)
 #define PM3R_CAN_STATUS_2_STATE_IDLE_CHOICE (1u)
@@ -194,6 +214,8 @@ extern "C" {
 #define PM3R_CAN_STATUS_2_FAULT_NONE_CHOICE (0u)
 #define PM3R_CAN_STATUS_2_FAULT_CORE_CHOICE (1u)
 #define PM3R_CAN_STATUS_2_FAULT_WATCHDOG_CHOICE (2u)
+#define PM3R_CAN_STATUS_2_FAULT_ENCODER_CHOICE (3u)
+#define PM3R_CAN_STATUS_2_FAULT_FOLLOWING_ERROR_CHOICE (4u)
 
 #define PM3R_CAN_STATUS_3_STATE_BOOT_CHOICE (0u)
 #define PM3R_CAN_STATUS_3_STATE_IDLE_CHOICE (1u)
@@ -206,6 +228,8 @@ extern "C" {
 #define PM3R_CAN_STATUS_3_FAULT_NONE_CHOICE (0u)
 #define PM3R_CAN_STATUS_3_FAULT_CORE_CHOICE (1u)
 #define PM3R_CAN_STATUS_3_FAULT_WATCHDOG_CHOICE (2u)
+#define PM3R_CAN_STATUS_3_FAULT_ENCODER_CHOICE (3u)
+#define PM3R_CAN_STATUS_3_FAULT_FOLLOWING_ERROR_CHOICE (4u)
 
 #define PM3R_CAN_HEARTBEAT_1_STATE_BOOT_CHOICE (0u)
 #define PM3R_CAN_HEARTBEAT_1_STATE_IDLE_CHOICE (1u)
@@ -221,6 +245,8 @@ extern "C" {
 #define PM3R_CAN_HEARTBEAT_1_FAULT_NONE_CHOICE (0u)
 #define PM3R_CAN_HEARTBEAT_1_FAULT_CORE_CHOICE (1u)
 #define PM3R_CAN_HEARTBEAT_1_FAULT_WATCHDOG_CHOICE (2u)
+#define PM3R_CAN_HEARTBEAT_1_FAULT_ENCODER_CHOICE (3u)
+#define PM3R_CAN_HEARTBEAT_1_FAULT_FOLLOWING_ERROR_CHOICE (4u)
 
 #define PM3R_CAN_HEARTBEAT_1_LAST_RESULT_OK_CHOICE (0u)
 #define PM3R_CAN_HEARTBEAT_1_LAST_RESULT_REFUSED_STATE_CHOICE (1u)
@@ -240,6 +266,8 @@ extern "C" {
 #define PM3R_CAN_HEARTBEAT_2_FAULT_NONE_CHOICE (0u)
 #define PM3R_CAN_HEARTBEAT_2_FAULT_CORE_CHOICE (1u)
 #define PM3R_CAN_HEARTBEAT_2_FAULT_WATCHDOG_CHOICE (2u)
+#define PM3R_CAN_HEARTBEAT_2_FAULT_ENCODER_CHOICE (3u)
+#define PM3R_CAN_HEARTBEAT_2_FAULT_FOLLOWING_ERROR_CHOICE (4u)
 
 #define PM3R_CAN_HEARTBEAT_2_LAST_RESULT_OK_CHOICE (0u)
 #define PM3R_CAN_HEARTBEAT_2_LAST_RESULT_REFUSED_STATE_CHOICE (1u)
@@ -259,6 +287,8 @@ extern "C" {
 #define PM3R_CAN_HEARTBEAT_3_FAULT_NONE_CHOICE (0u)
 #define PM3R_CAN_HEARTBEAT_3_FAULT_CORE_CHOICE (1u)
 #define PM3R_CAN_HEARTBEAT_3_FAULT_WATCHDOG_CHOICE (2u)
+#define PM3R_CAN_HEARTBEAT_3_FAULT_ENCODER_CHOICE (3u)
+#define PM3R_CAN_HEARTBEAT_3_FAULT_FOLLOWING_ERROR_CHOICE (4u)
 
 #define PM3R_CAN_HEARTBEAT_3_LAST_RESULT_OK_CHOICE (0u)
 #define PM3R_CAN_HEARTBEAT_3_LAST_RESULT_REFUSED_STATE_CHOICE (1u)
@@ -279,6 +309,9 @@ extern "C" {
 #define PM3R_CAN_DECOMP_1_NAME "Decomp_1"
 #define PM3R_CAN_DECOMP_2_NAME "Decomp_2"
 #define PM3R_CAN_DECOMP_3_NAME "Decomp_3"
+#define PM3R_CAN_SERVO_1_NAME "Servo_1"
+#define PM3R_CAN_SERVO_2_NAME "Servo_2"
+#define PM3R_CAN_SERVO_3_NAME "Servo_3"
 #define PM3R_CAN_HEARTBEAT_1_NAME "Heartbeat_1"
 #define PM3R_CAN_HEARTBEAT_2_NAME "Heartbeat_2"
 #define PM3R_CAN_HEARTBEAT_3_NAME "Heartbeat_3"
@@ -306,14 +339,20 @@ extern "C" {
 #define PM3R_CAN_COMMAND_1_OUTPUT_MODE_NAME "output_mode"
 #define PM3R_CAN_COMMAND_1_DECOMP_STREAM_NAME "decomp_stream"
 #define PM3R_CAN_COMMAND_1_TOKEN_NAME "token"
+#define PM3R_CAN_COMMAND_1_FF_TORQUE_NAME "ff_torque"
+#define PM3R_CAN_COMMAND_1_FF_FRICTION_NAME "ff_friction"
 #define PM3R_CAN_COMMAND_2_COMMAND_NAME "command"
 #define PM3R_CAN_COMMAND_2_OUTPUT_MODE_NAME "output_mode"
 #define PM3R_CAN_COMMAND_2_DECOMP_STREAM_NAME "decomp_stream"
 #define PM3R_CAN_COMMAND_2_TOKEN_NAME "token"
+#define PM3R_CAN_COMMAND_2_FF_TORQUE_NAME "ff_torque"
+#define PM3R_CAN_COMMAND_2_FF_FRICTION_NAME "ff_friction"
 #define PM3R_CAN_COMMAND_3_COMMAND_NAME "command"
 #define PM3R_CAN_COMMAND_3_OUTPUT_MODE_NAME "output_mode"
 #define PM3R_CAN_COMMAND_3_DECOMP_STREAM_NAME "decomp_stream"
 #define PM3R_CAN_COMMAND_3_TOKEN_NAME "token"
+#define PM3R_CAN_COMMAND_3_FF_TORQUE_NAME "ff_torque"
+#define PM3R_CAN_COMMAND_3_FF_FRICTION_NAME "ff_friction"
 #define PM3R_CAN_SETPOINT_SEQ_NAME "seq"
 #define PM3R_CAN_SETPOINT_TIME_US_NAME "time_us"
 #define PM3R_CAN_SETPOINT_PHI_X_NAME "phi_x"
@@ -424,6 +463,42 @@ extern "C" {
 #define PM3R_CAN_DECOMP_3_TAU_SLIDER_NAME "tau_slider"
 #define PM3R_CAN_DECOMP_3_TAU_SCREW_NAME "tau_screw"
 #define PM3R_CAN_DECOMP_3_TAU_ROTOR_NAME "tau_rotor"
+#define PM3R_CAN_SERVO_1_SEQ_NAME "seq"
+#define PM3R_CAN_SERVO_1_TIME_US_NAME "time_us"
+#define PM3R_CAN_SERVO_1_FF_TORQUE_NAME "ff_torque"
+#define PM3R_CAN_SERVO_1_FF_FRICTION_NAME "ff_friction"
+#define PM3R_CAN_SERVO_1_TORQUE_LIMITED_NAME "torque_limited"
+#define PM3R_CAN_SERVO_1_HOLD_NAME "hold"
+#define PM3R_CAN_SERVO_1_THETA_MEAS_NAME "theta_meas"
+#define PM3R_CAN_SERVO_1_FOLLOWING_ERROR_NAME "following_error"
+#define PM3R_CAN_SERVO_1_OMEGA_MEAS_NAME "omega_meas"
+#define PM3R_CAN_SERVO_1_TAU_MOTOR_NAME "tau_motor"
+#define PM3R_CAN_SERVO_1_TAU_FF_NAME "tau_ff"
+#define PM3R_CAN_SERVO_1_TAU_MEAN_NAME "tau_mean"
+#define PM3R_CAN_SERVO_2_SEQ_NAME "seq"
+#define PM3R_CAN_SERVO_2_TIME_US_NAME "time_us"
+#define PM3R_CAN_SERVO_2_FF_TORQUE_NAME "ff_torque"
+#define PM3R_CAN_SERVO_2_FF_FRICTION_NAME "ff_friction"
+#define PM3R_CAN_SERVO_2_TORQUE_LIMITED_NAME "torque_limited"
+#define PM3R_CAN_SERVO_2_HOLD_NAME "hold"
+#define PM3R_CAN_SERVO_2_THETA_MEAS_NAME "theta_meas"
+#define PM3R_CAN_SERVO_2_FOLLOWING_ERROR_NAME "following_error"
+#define PM3R_CAN_SERVO_2_OMEGA_MEAS_NAME "omega_meas"
+#define PM3R_CAN_SERVO_2_TAU_MOTOR_NAME "tau_motor"
+#define PM3R_CAN_SERVO_2_TAU_FF_NAME "tau_ff"
+#define PM3R_CAN_SERVO_2_TAU_MEAN_NAME "tau_mean"
+#define PM3R_CAN_SERVO_3_SEQ_NAME "seq"
+#define PM3R_CAN_SERVO_3_TIME_US_NAME "time_us"
+#define PM3R_CAN_SERVO_3_FF_TORQUE_NAME "ff_torque"
+#define PM3R_CAN_SERVO_3_FF_FRICTION_NAME "ff_friction"
+#define PM3R_CAN_SERVO_3_TORQUE_LIMITED_NAME "torque_limited"
+#define PM3R_CAN_SERVO_3_HOLD_NAME "hold"
+#define PM3R_CAN_SERVO_3_THETA_MEAS_NAME "theta_meas"
+#define PM3R_CAN_SERVO_3_FOLLOWING_ERROR_NAME "following_error"
+#define PM3R_CAN_SERVO_3_OMEGA_MEAS_NAME "omega_meas"
+#define PM3R_CAN_SERVO_3_TAU_MOTOR_NAME "tau_motor"
+#define PM3R_CAN_SERVO_3_TAU_FF_NAME "tau_ff"
+#define PM3R_CAN_SERVO_3_TAU_MEAN_NAME "tau_mean"
 #define PM3R_CAN_HEARTBEAT_1_STATE_NAME "state"
 #define PM3R_CAN_HEARTBEAT_1_OUTPUT_MODE_NAME "output_mode"
 #define PM3R_CAN_HEARTBEAT_1_DECOMP_STREAM_NAME "decomp_stream"
@@ -491,9 +566,9 @@ extern "C" {
  */
 struct pm3r_can_fault_1_t {
     /**
-     * Why: CORE (a core step refused: core_status holds the pm3r_status) or WATCHDOG (no valid setpoint for the configured time, or a setpoint time step longer than that).
+     * Why: CORE (a core step refused: core_status holds the pm3r_status) WATCHDOG (no valid setpoint for the configured time, or a setpoint time step longer than that), ENCODER (closed loop: no new encoder count in a control cycle) or FOLLOWING_ERROR (closed loop: |theta_cmd - theta_meas| above the configured maximum).
      *
-     * Range: 0..2 (0..2 -)
+     * Range: 0..4 (0..4 -)
      * Scale: 1
      * Offset: 0
      */
@@ -536,7 +611,7 @@ struct pm3r_can_fault_1_t {
     uint32_t time_us;
 
     /**
-     * WATCHDOG: microseconds without a valid setpoint (or the too-long time step); CORE: 0.
+     * WATCHDOG: microseconds without a valid setpoint (or the too-long time step); ENCODER: the port's result (0 none new, < 0 its error); FOLLOWING_ERROR: the following error in units of 2^-20 rad (clamped); CORE: 0.
      *
      * Range: -2147483648..2147483647 (-2147483648..2147483647 -)
      * Scale: 1
@@ -554,7 +629,7 @@ struct pm3r_can_fault_1_t {
  */
 struct pm3r_can_fault_2_t {
     /**
-     * Range: 0..2 (0..2 -)
+     * Range: 0..4 (0..4 -)
      * Scale: 1
      * Offset: 0
      */
@@ -605,7 +680,7 @@ struct pm3r_can_fault_2_t {
  */
 struct pm3r_can_fault_3_t {
     /**
-     * Range: 0..2 (0..2 -)
+     * Range: 0..4 (0..4 -)
      * Scale: 1
      * Offset: 0
      */
@@ -656,9 +731,9 @@ struct pm3r_can_fault_3_t {
  */
 struct pm3r_can_command_1_t {
     /**
-     * PING (any state, no change), ENABLE (IDLE to ENABLED), DISABLE (ENABLED to IDLE), CLEAR_FAULT (FAULT to IDLE), SET_MODE (IDLE only: takes output_mode and decomp_stream), REQUEST_DECOMP (ENABLED only: one Decomp frame after the next status). Any other state: refused, state unchanged.
+     * PING (any state, no change), ENABLE (IDLE to ENABLED), DISABLE (ENABLED to IDLE), CLEAR_FAULT (FAULT to IDLE), SET_MODE (IDLE only: takes output_mode and decomp_stream), REQUEST_DECOMP (ENABLED only: one Decomp frame after the next status), SET_FF (any state: takes ff_torque and ff_friction, closed-loop mode; bumpless, each term ramps over 10 ms). Any other state: refused, state unchanged.
      *
-     * Range: 0..5 (0..5 -)
+     * Range: 0..6 (0..6 -)
      * Scale: 1
      * Offset: 0
      */
@@ -690,6 +765,24 @@ struct pm3r_can_command_1_t {
      * Offset: 0
      */
     uint8_t token;
+
+    /**
+     * SET_FF only. 1: the core's torque feedforward is added to the servo's torque (default 1).
+     *
+     * Range: 0..1 (0..1 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t ff_torque;
+
+    /**
+     * SET_FF only. 1: the friction compensation from the machine file is added (default 1).
+     *
+     * Range: 0..1 (0..1 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t ff_friction;
 };
 
 /**
@@ -701,7 +794,7 @@ struct pm3r_can_command_1_t {
  */
 struct pm3r_can_command_2_t {
     /**
-     * Range: 0..5 (0..5 -)
+     * Range: 0..6 (0..6 -)
      * Scale: 1
      * Offset: 0
      */
@@ -727,6 +820,20 @@ struct pm3r_can_command_2_t {
      * Offset: 0
      */
     uint8_t token;
+
+    /**
+     * Range: 0..1 (0..1 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t ff_torque;
+
+    /**
+     * Range: 0..1 (0..1 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t ff_friction;
 };
 
 /**
@@ -738,7 +845,7 @@ struct pm3r_can_command_2_t {
  */
 struct pm3r_can_command_3_t {
     /**
-     * Range: 0..5 (0..5 -)
+     * Range: 0..6 (0..6 -)
      * Scale: 1
      * Offset: 0
      */
@@ -764,6 +871,20 @@ struct pm3r_can_command_3_t {
      * Offset: 0
      */
     uint8_t token;
+
+    /**
+     * Range: 0..1 (0..1 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t ff_torque;
+
+    /**
+     * Range: 0..1 (0..1 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t ff_friction;
 };
 
 /**
@@ -1065,7 +1186,7 @@ struct pm3r_can_status_1_t {
     /**
      * Fault code (NONE unless state is FAULT).
      *
-     * Range: 0..2 (0..2 -)
+     * Range: 0..4 (0..4 -)
      * Scale: 1
      * Offset: 0
      */
@@ -1211,7 +1332,7 @@ struct pm3r_can_status_2_t {
     uint8_t flag_underrun;
 
     /**
-     * Range: 0..2 (0..2 -)
+     * Range: 0..4 (0..4 -)
      * Scale: 1
      * Offset: 0
      */
@@ -1339,7 +1460,7 @@ struct pm3r_can_status_3_t {
     uint8_t flag_underrun;
 
     /**
-     * Range: 0..2 (0..2 -)
+     * Range: 0..4 (0..4 -)
      * Scale: 1
      * Offset: 0
      */
@@ -1697,6 +1818,293 @@ struct pm3r_can_decomp_3_t {
 };
 
 /**
+ * Signals in message Servo_1.
+ *
+ * Servo loops of drive 1 (closed-loop mode only): sent right after each Status_1, with its seq and time_us. theta_meas is the encoder angle the cycle read, following_error theta_cmd - theta_meas at that angle's time, omega_meas the speed estimate (one-cycle difference of the encoder angle), tau_motor the torque written (after the limit), tau_ff its feedforward part (core torque plus friction compensation, as switched by SET_FF), tau_mean the mean of tau_motor over the cycles since the previous Servo_1. Values past a range are clamped.
+ *
+ * All signal values are as on the CAN bus.
+ */
+struct pm3r_can_servo_1_t {
+    /**
+     * Range: 0..65535 (0..65535 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint16_t seq;
+
+    /**
+     * Range: 0..4294967295 (0..4294967295 us)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint32_t time_us;
+
+    /**
+     * 1: the core's torque feedforward is on (SET_FF ff_torque)
+     *
+     * Range: 0..1 (0..1 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t ff_torque;
+
+    /**
+     * 1: the friction feedforward is on (SET_FF ff_friction)
+     *
+     * Range: 0..1 (0..1 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t ff_friction;
+
+    /**
+     * 1: the torque of this cycle was clamped to the motor's peak
+     *
+     * Range: 0..1 (0..1 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t torque_limited;
+
+    /**
+     * 1: the safe state: the position loop holds the angle measured at the fault, feedforward off
+     *
+     * Range: 0..1 (0..1 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t hold;
+
+    /**
+     * Range: -2147483648..2147483647 (-2048..2048.0 rad)
+     * Scale: 9.5367431640625e-07
+     * Offset: 0
+     */
+    int32_t theta_meas;
+
+    /**
+     * Range: -2147483648..2147483647 (-8..8.0 rad)
+     * Scale: 3.725290298461914e-09
+     * Offset: 0
+     */
+    int32_t following_error;
+
+    /**
+     * Range: -2147483648..2147483647 (-16384..16383.99999 rad/s)
+     * Scale: 7.62939453125e-06
+     * Offset: 0
+     */
+    int32_t omega_meas;
+
+    /**
+     * Range: -2147483648..2147483647 (-16..16.0 N*m)
+     * Scale: 7.450580596923828e-09
+     * Offset: 0
+     */
+    int32_t tau_motor;
+
+    /**
+     * Range: -2147483648..2147483647 (-16..16.0 N*m)
+     * Scale: 7.450580596923828e-09
+     * Offset: 0
+     */
+    int32_t tau_ff;
+
+    /**
+     * Range: -2147483648..2147483647 (-16..16.0 N*m)
+     * Scale: 7.450580596923828e-09
+     * Offset: 0
+     */
+    int32_t tau_mean;
+};
+
+/**
+ * Signals in message Servo_2.
+ *
+ * Same layout as Servo_1, sent by drive 2.
+ *
+ * All signal values are as on the CAN bus.
+ */
+struct pm3r_can_servo_2_t {
+    /**
+     * Range: 0..65535 (0..65535 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint16_t seq;
+
+    /**
+     * Range: 0..4294967295 (0..4294967295 us)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint32_t time_us;
+
+    /**
+     * Range: 0..1 (0..1 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t ff_torque;
+
+    /**
+     * Range: 0..1 (0..1 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t ff_friction;
+
+    /**
+     * Range: 0..1 (0..1 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t torque_limited;
+
+    /**
+     * Range: 0..1 (0..1 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t hold;
+
+    /**
+     * Range: -2147483648..2147483647 (-2048..2048.0 rad)
+     * Scale: 9.5367431640625e-07
+     * Offset: 0
+     */
+    int32_t theta_meas;
+
+    /**
+     * Range: -2147483648..2147483647 (-8..8.0 rad)
+     * Scale: 3.725290298461914e-09
+     * Offset: 0
+     */
+    int32_t following_error;
+
+    /**
+     * Range: -2147483648..2147483647 (-16384..16383.99999 rad/s)
+     * Scale: 7.62939453125e-06
+     * Offset: 0
+     */
+    int32_t omega_meas;
+
+    /**
+     * Range: -2147483648..2147483647 (-16..16.0 N*m)
+     * Scale: 7.450580596923828e-09
+     * Offset: 0
+     */
+    int32_t tau_motor;
+
+    /**
+     * Range: -2147483648..2147483647 (-16..16.0 N*m)
+     * Scale: 7.450580596923828e-09
+     * Offset: 0
+     */
+    int32_t tau_ff;
+
+    /**
+     * Range: -2147483648..2147483647 (-16..16.0 N*m)
+     * Scale: 7.450580596923828e-09
+     * Offset: 0
+     */
+    int32_t tau_mean;
+};
+
+/**
+ * Signals in message Servo_3.
+ *
+ * Same layout as Servo_1, sent by drive 3.
+ *
+ * All signal values are as on the CAN bus.
+ */
+struct pm3r_can_servo_3_t {
+    /**
+     * Range: 0..65535 (0..65535 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint16_t seq;
+
+    /**
+     * Range: 0..4294967295 (0..4294967295 us)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint32_t time_us;
+
+    /**
+     * Range: 0..1 (0..1 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t ff_torque;
+
+    /**
+     * Range: 0..1 (0..1 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t ff_friction;
+
+    /**
+     * Range: 0..1 (0..1 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t torque_limited;
+
+    /**
+     * Range: 0..1 (0..1 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t hold;
+
+    /**
+     * Range: -2147483648..2147483647 (-2048..2048.0 rad)
+     * Scale: 9.5367431640625e-07
+     * Offset: 0
+     */
+    int32_t theta_meas;
+
+    /**
+     * Range: -2147483648..2147483647 (-8..8.0 rad)
+     * Scale: 3.725290298461914e-09
+     * Offset: 0
+     */
+    int32_t following_error;
+
+    /**
+     * Range: -2147483648..2147483647 (-16384..16383.99999 rad/s)
+     * Scale: 7.62939453125e-06
+     * Offset: 0
+     */
+    int32_t omega_meas;
+
+    /**
+     * Range: -2147483648..2147483647 (-16..16.0 N*m)
+     * Scale: 7.450580596923828e-09
+     * Offset: 0
+     */
+    int32_t tau_motor;
+
+    /**
+     * Range: -2147483648..2147483647 (-16..16.0 N*m)
+     * Scale: 7.450580596923828e-09
+     * Offset: 0
+     */
+    int32_t tau_ff;
+
+    /**
+     * Range: -2147483648..2147483647 (-16..16.0 N*m)
+     * Scale: 7.450580596923828e-09
+     * Offset: 0
+     */
+    int32_t tau_mean;
+};
+
+/**
  * Signals in message Heartbeat_1.
  *
  * Heartbeat of drive 1: every heartbeat period of drive time (default 100 ms), once at boot (state IDLE), and at once after every command as its acknowledgement. Counters saturate at 65535.
@@ -1735,7 +2143,7 @@ struct pm3r_can_heartbeat_1_t {
     uint8_t variant;
 
     /**
-     * Range: 0..2 (0..2 -)
+     * Range: 0..4 (0..4 -)
      * Scale: 1
      * Offset: 0
      */
@@ -1905,7 +2313,7 @@ struct pm3r_can_heartbeat_2_t {
     uint8_t variant;
 
     /**
-     * Range: 0..2 (0..2 -)
+     * Range: 0..4 (0..4 -)
      * Scale: 1
      * Offset: 0
      */
@@ -2047,7 +2455,7 @@ struct pm3r_can_heartbeat_3_t {
     uint8_t variant;
 
     /**
-     * Range: 0..2 (0..2 -)
+     * Range: 0..4 (0..4 -)
      * Scale: 1
      * Offset: 0
      */
@@ -3181,6 +3589,86 @@ bool pm3r_can_command_1_token_is_in_range(uint8_t value);
 bool pm3r_can_command_1_token_is_in_phys_range(double value);
 
 /**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint8_t pm3r_can_command_1_ff_torque_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_command_1_ff_torque_decode(uint8_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_command_1_ff_torque_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_command_1_ff_torque_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint8_t pm3r_can_command_1_ff_friction_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_command_1_ff_friction_decode(uint8_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_command_1_ff_friction_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_command_1_ff_friction_is_in_phys_range(double value);
+
+/**
  * Pack message Command_2.
  *
  * @param[out] dst_p Buffer to pack the message into.
@@ -3378,6 +3866,86 @@ bool pm3r_can_command_2_token_is_in_range(uint8_t value);
 bool pm3r_can_command_2_token_is_in_phys_range(double value);
 
 /**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint8_t pm3r_can_command_2_ff_torque_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_command_2_ff_torque_decode(uint8_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_command_2_ff_torque_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_command_2_ff_torque_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint8_t pm3r_can_command_2_ff_friction_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_command_2_ff_friction_decode(uint8_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_command_2_ff_friction_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_command_2_ff_friction_is_in_phys_range(double value);
+
+/**
  * Pack message Command_3.
  *
  * @param[out] dst_p Buffer to pack the message into.
@@ -3573,6 +4141,86 @@ bool pm3r_can_command_3_token_is_in_range(uint8_t value);
  * @return true if in range, false otherwise.
  */
 bool pm3r_can_command_3_token_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint8_t pm3r_can_command_3_ff_torque_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_command_3_ff_torque_decode(uint8_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_command_3_ff_torque_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_command_3_ff_torque_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint8_t pm3r_can_command_3_ff_friction_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_command_3_ff_friction_decode(uint8_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_command_3_ff_friction_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_command_3_ff_friction_is_in_phys_range(double value);
 
 /**
  * Pack message Setpoint.
@@ -8269,6 +8917,1557 @@ bool pm3r_can_decomp_3_tau_rotor_is_in_range(int32_t value);
  * @return true if in range, false otherwise.
  */
 bool pm3r_can_decomp_3_tau_rotor_is_in_phys_range(double value);
+
+/**
+ * Pack message Servo_1.
+ *
+ * @param[out] dst_p Buffer to pack the message into.
+ * @param[in] src_p Data to pack.
+ * @param[in] size Size of dst_p.
+ *
+ * @return Size of packed data, or negative error code.
+ */
+int pm3r_can_servo_1_pack(
+    uint8_t *dst_p,
+    const struct pm3r_can_servo_1_t *src_p,
+    size_t size);
+
+/**
+ * Unpack message Servo_1.
+ *
+ * @param[out] dst_p Object to unpack the message into.
+ * @param[in] src_p Message to unpack.
+ * @param[in] size Size of src_p.
+ *
+ * @return zero(0) or negative error code.
+ */
+int pm3r_can_servo_1_unpack(
+    struct pm3r_can_servo_1_t *dst_p,
+    const uint8_t *src_p,
+    size_t size);
+
+/**
+ * Init message fields to default values from Servo_1.
+ *
+ * @param[in] msg_p Message to init.
+ *
+ * @return zero(0) on success or (-1) in case of nullptr argument.
+ */
+int pm3r_can_servo_1_init(struct pm3r_can_servo_1_t *msg_p);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint16_t pm3r_can_servo_1_seq_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_servo_1_seq_decode(uint16_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_1_seq_is_in_range(uint16_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_1_seq_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint32_t pm3r_can_servo_1_time_us_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_servo_1_time_us_decode(uint32_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_1_time_us_is_in_range(uint32_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_1_time_us_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint8_t pm3r_can_servo_1_ff_torque_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_servo_1_ff_torque_decode(uint8_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_1_ff_torque_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_1_ff_torque_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint8_t pm3r_can_servo_1_ff_friction_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_servo_1_ff_friction_decode(uint8_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_1_ff_friction_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_1_ff_friction_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint8_t pm3r_can_servo_1_torque_limited_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_servo_1_torque_limited_decode(uint8_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_1_torque_limited_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_1_torque_limited_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint8_t pm3r_can_servo_1_hold_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_servo_1_hold_decode(uint8_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_1_hold_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_1_hold_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+int32_t pm3r_can_servo_1_theta_meas_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_servo_1_theta_meas_decode(int32_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_1_theta_meas_is_in_range(int32_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_1_theta_meas_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+int32_t pm3r_can_servo_1_following_error_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_servo_1_following_error_decode(int32_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_1_following_error_is_in_range(int32_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_1_following_error_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+int32_t pm3r_can_servo_1_omega_meas_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_servo_1_omega_meas_decode(int32_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_1_omega_meas_is_in_range(int32_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_1_omega_meas_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+int32_t pm3r_can_servo_1_tau_motor_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_servo_1_tau_motor_decode(int32_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_1_tau_motor_is_in_range(int32_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_1_tau_motor_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+int32_t pm3r_can_servo_1_tau_ff_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_servo_1_tau_ff_decode(int32_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_1_tau_ff_is_in_range(int32_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_1_tau_ff_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+int32_t pm3r_can_servo_1_tau_mean_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_servo_1_tau_mean_decode(int32_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_1_tau_mean_is_in_range(int32_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_1_tau_mean_is_in_phys_range(double value);
+
+/**
+ * Pack message Servo_2.
+ *
+ * @param[out] dst_p Buffer to pack the message into.
+ * @param[in] src_p Data to pack.
+ * @param[in] size Size of dst_p.
+ *
+ * @return Size of packed data, or negative error code.
+ */
+int pm3r_can_servo_2_pack(
+    uint8_t *dst_p,
+    const struct pm3r_can_servo_2_t *src_p,
+    size_t size);
+
+/**
+ * Unpack message Servo_2.
+ *
+ * @param[out] dst_p Object to unpack the message into.
+ * @param[in] src_p Message to unpack.
+ * @param[in] size Size of src_p.
+ *
+ * @return zero(0) or negative error code.
+ */
+int pm3r_can_servo_2_unpack(
+    struct pm3r_can_servo_2_t *dst_p,
+    const uint8_t *src_p,
+    size_t size);
+
+/**
+ * Init message fields to default values from Servo_2.
+ *
+ * @param[in] msg_p Message to init.
+ *
+ * @return zero(0) on success or (-1) in case of nullptr argument.
+ */
+int pm3r_can_servo_2_init(struct pm3r_can_servo_2_t *msg_p);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint16_t pm3r_can_servo_2_seq_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_servo_2_seq_decode(uint16_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_2_seq_is_in_range(uint16_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_2_seq_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint32_t pm3r_can_servo_2_time_us_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_servo_2_time_us_decode(uint32_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_2_time_us_is_in_range(uint32_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_2_time_us_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint8_t pm3r_can_servo_2_ff_torque_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_servo_2_ff_torque_decode(uint8_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_2_ff_torque_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_2_ff_torque_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint8_t pm3r_can_servo_2_ff_friction_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_servo_2_ff_friction_decode(uint8_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_2_ff_friction_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_2_ff_friction_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint8_t pm3r_can_servo_2_torque_limited_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_servo_2_torque_limited_decode(uint8_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_2_torque_limited_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_2_torque_limited_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint8_t pm3r_can_servo_2_hold_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_servo_2_hold_decode(uint8_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_2_hold_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_2_hold_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+int32_t pm3r_can_servo_2_theta_meas_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_servo_2_theta_meas_decode(int32_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_2_theta_meas_is_in_range(int32_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_2_theta_meas_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+int32_t pm3r_can_servo_2_following_error_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_servo_2_following_error_decode(int32_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_2_following_error_is_in_range(int32_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_2_following_error_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+int32_t pm3r_can_servo_2_omega_meas_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_servo_2_omega_meas_decode(int32_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_2_omega_meas_is_in_range(int32_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_2_omega_meas_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+int32_t pm3r_can_servo_2_tau_motor_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_servo_2_tau_motor_decode(int32_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_2_tau_motor_is_in_range(int32_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_2_tau_motor_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+int32_t pm3r_can_servo_2_tau_ff_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_servo_2_tau_ff_decode(int32_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_2_tau_ff_is_in_range(int32_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_2_tau_ff_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+int32_t pm3r_can_servo_2_tau_mean_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_servo_2_tau_mean_decode(int32_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_2_tau_mean_is_in_range(int32_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_2_tau_mean_is_in_phys_range(double value);
+
+/**
+ * Pack message Servo_3.
+ *
+ * @param[out] dst_p Buffer to pack the message into.
+ * @param[in] src_p Data to pack.
+ * @param[in] size Size of dst_p.
+ *
+ * @return Size of packed data, or negative error code.
+ */
+int pm3r_can_servo_3_pack(
+    uint8_t *dst_p,
+    const struct pm3r_can_servo_3_t *src_p,
+    size_t size);
+
+/**
+ * Unpack message Servo_3.
+ *
+ * @param[out] dst_p Object to unpack the message into.
+ * @param[in] src_p Message to unpack.
+ * @param[in] size Size of src_p.
+ *
+ * @return zero(0) or negative error code.
+ */
+int pm3r_can_servo_3_unpack(
+    struct pm3r_can_servo_3_t *dst_p,
+    const uint8_t *src_p,
+    size_t size);
+
+/**
+ * Init message fields to default values from Servo_3.
+ *
+ * @param[in] msg_p Message to init.
+ *
+ * @return zero(0) on success or (-1) in case of nullptr argument.
+ */
+int pm3r_can_servo_3_init(struct pm3r_can_servo_3_t *msg_p);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint16_t pm3r_can_servo_3_seq_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_servo_3_seq_decode(uint16_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_3_seq_is_in_range(uint16_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_3_seq_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint32_t pm3r_can_servo_3_time_us_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_servo_3_time_us_decode(uint32_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_3_time_us_is_in_range(uint32_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_3_time_us_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint8_t pm3r_can_servo_3_ff_torque_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_servo_3_ff_torque_decode(uint8_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_3_ff_torque_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_3_ff_torque_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint8_t pm3r_can_servo_3_ff_friction_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_servo_3_ff_friction_decode(uint8_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_3_ff_friction_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_3_ff_friction_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint8_t pm3r_can_servo_3_torque_limited_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_servo_3_torque_limited_decode(uint8_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_3_torque_limited_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_3_torque_limited_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint8_t pm3r_can_servo_3_hold_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_servo_3_hold_decode(uint8_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_3_hold_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_3_hold_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+int32_t pm3r_can_servo_3_theta_meas_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_servo_3_theta_meas_decode(int32_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_3_theta_meas_is_in_range(int32_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_3_theta_meas_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+int32_t pm3r_can_servo_3_following_error_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_servo_3_following_error_decode(int32_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_3_following_error_is_in_range(int32_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_3_following_error_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+int32_t pm3r_can_servo_3_omega_meas_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_servo_3_omega_meas_decode(int32_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_3_omega_meas_is_in_range(int32_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_3_omega_meas_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+int32_t pm3r_can_servo_3_tau_motor_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_servo_3_tau_motor_decode(int32_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_3_tau_motor_is_in_range(int32_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_3_tau_motor_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+int32_t pm3r_can_servo_3_tau_ff_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_servo_3_tau_ff_decode(int32_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_3_tau_ff_is_in_range(int32_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_3_tau_ff_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+int32_t pm3r_can_servo_3_tau_mean_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_servo_3_tau_mean_decode(int32_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_3_tau_mean_is_in_range(int32_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_servo_3_tau_mean_is_in_phys_range(double value);
 
 /**
  * Pack message Heartbeat_1.

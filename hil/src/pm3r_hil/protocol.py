@@ -74,6 +74,8 @@ class FaultCode(enum.IntEnum):
     NONE = 0
     CORE = 1  # a core step refused: core_status holds the pm3r_status
     WATCHDOG = 2  # no valid setpoint for the configured time
+    ENCODER = 3  # closed loop: no new encoder count in a control cycle
+    FOLLOWING_ERROR = 4  # closed loop: |theta_cmd - theta_meas| above its maximum
 
 
 class Command(enum.IntEnum):
@@ -83,6 +85,7 @@ class Command(enum.IntEnum):
     CLEAR_FAULT = 3
     SET_MODE = 4
     REQUEST_DECOMP = 5
+    SET_FF = 6
 
 
 class OutputMode(enum.IntEnum):
@@ -276,12 +279,17 @@ class Protocol:
         token: int,
         output_mode: OutputMode = OutputMode.FEEDFORWARD,
         decomp_stream: bool = False,
+        ff_torque: bool = True,
+        ff_friction: bool = True,
     ) -> can.Message:
+        """ff_torque and ff_friction are read by SET_FF only."""
         values = {
             "command": int(command),
             "output_mode": int(output_mode),
             "decomp_stream": int(decomp_stream),
             "token": token & 0xFF,
+            "ff_torque": int(ff_torque),
+            "ff_friction": int(ff_friction),
         }
         return self._encode(self.command[self._node(node)], values)
 
