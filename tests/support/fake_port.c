@@ -53,6 +53,74 @@ static void fake_servo(void *context, const pm3r_servo_cmd *cmd)
     ++f->servo_writes;
 }
 
+static int fake_encoder(void *context, int32_t *count)
+{
+    fake_port *f = context;
+    ++f->encoder_reads;
+    if (f->encoder_silent) {
+        return f->encoder_error < 0 ? f->encoder_error : 0;
+    }
+    if (f->enc_count > 0u) {
+        *count = f->enc_queue[f->enc_head];
+        f->enc_head = (f->enc_head + 1u) % FAKE_PORT_ENC_MAX;
+        --f->enc_count;
+        return 1;
+    }
+    if (f->plant_inertia > 0.0) {
+        const double c = nearbyint(f->plant_theta * (double)f->plant_cpr / (2.0 * 3.14159265358979323846));
+        *count = (int32_t)(int64_t)c;
+        return 1;
+    }
+    *count = f->encoder_count;
+    return 1;
+}
+
+static void fake_torque(void *context, int32_t tau_raw, uint8_t flags)
+{
+    fake_port *f = context;
+    if (f->torque_writes < FAKE_PORT_TORQUE_MAX) {
+        f->torque_raw[f->torque_writes] = tau_raw;
+        f->torque_flags[f->torque_writes] = flags;
+    }
+    ++f->torque_writes;
+    if (f->plant_inertia > 0.0) {
+        /* Exact for a held torque: theta'' constant over the cycle. */
+        const double tau = (flags & PM3R_TORQUE_ACTIVE ? ldexp((double)tau_raw, -PM3R_TORQUE_FB) : 0.0) +
+                           f->plant_load;
+        const double a = tau / f->plant_inertia, h = f->plant_period;
+        f->plant_theta += f->plant_omega * h + 0.5 * a * h * h;
+        f->plant_omega += a * h;
+    }
+}
+
+void fake_port_plant(fake_port *f, double inertia, double period, uint32_t cpr, double theta0)
+{
+    f->plant_inertia = inertia;
+    f->plant_period = period;
+    f->plant_cpr = cpr;
+    f->plant_theta = theta0;
+    f->plant_omega = 0.0;
+    f->plant_load = 0.0;
+}
+
+int fake_port_encoder_push(fake_port *f, int32_t count)
+{
+    if (f->enc_count >= FAKE_PORT_ENC_MAX) {
+        return -1;
+    }
+    f->enc_queue[(f->enc_head + f->enc_count) % FAKE_PORT_ENC_MAX] = count;
+    ++f->enc_count;
+    return 0;
+}
+
+double fake_port_torque(const fake_port *f, size_t index)
+{
+    if (index >= f->torque_writes || index >= FAKE_PORT_TORQUE_MAX) {
+        return 0.0;
+    }
+    return ldexp((double)f->torque_raw[index], -PM3R_TORQUE_FB);
+}
+
 void fake_port_init(fake_port *f, pm3r_port *port)
 {
     memset(f, 0, sizeof *f);
@@ -63,6 +131,8 @@ void fake_port_init(fake_port *f, pm3r_port *port)
     port->can_recv = fake_recv;
     port->clock_ns = fake_clock;
     port->servo_write = fake_servo;
+    port->encoder_read = fake_encoder;
+    port->torque_write = fake_torque;
 }
 
 int fake_port_inject(fake_port *f, const pm3r_can_frame *frame)

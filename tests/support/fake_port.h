@@ -17,6 +17,8 @@
 
 #define FAKE_PORT_RX_MAX 64u
 #define FAKE_PORT_TX_MAX 4096u
+#define FAKE_PORT_ENC_MAX 64u
+#define FAKE_PORT_TORQUE_MAX 8192u
 
 typedef struct fake_port {
     pm3r_can_frame rx[FAKE_PORT_RX_MAX]; /* injected, not yet received (a FIFO) */
@@ -34,7 +36,34 @@ typedef struct fake_port {
     /* The servo loops. */
     pm3r_servo_cmd servo;
     size_t servo_writes;
+    /* Closed loop. encoder_read returns, in this order of precedence: 0 while encoder_silent
+     * (or the port's error encoder_error, if set), the next queued count, the plant's count
+     * (plant_inertia > 0), else encoder_count. */
+    int32_t enc_queue[FAKE_PORT_ENC_MAX];
+    size_t enc_head, enc_count;
+    int encoder_silent;
+    int encoder_error;                   /* a negative pm3r_port_err, or 0 */
+    int32_t encoder_count;
+    size_t encoder_reads;
+    /* A rigid axis J theta'' = tau (+ tau_load), integrated exactly over each torque_write's
+     * cycle of plant_period seconds with the torque held; theta in rad, quantised to
+     * plant_cpr counts per revolution (to nearest) when read. */
+    double plant_inertia, plant_period, plant_theta, plant_omega, plant_load;
+    uint32_t plant_cpr;
+    /* Every torque written, in order (FAKE_PORT_TORQUE_MAX kept, the rest counted). */
+    int32_t torque_raw[FAKE_PORT_TORQUE_MAX];
+    uint8_t torque_flags[FAKE_PORT_TORQUE_MAX];
+    size_t torque_writes;
 } fake_port;
+
+/* A rigid plant on the port: inertia kg*m^2, cycle s, cpr, starting at rest at theta0 rad. */
+void fake_port_plant(fake_port *f, double inertia, double period, uint32_t cpr, double theta0);
+
+/* Queues an encoder count. Returns 0, or -1 when the queue is full. */
+int fake_port_encoder_push(fake_port *f, int32_t count);
+
+/* The index-th torque written, N*m (0 past the end). */
+double fake_port_torque(const fake_port *f, size_t index);
 
 /* Empties f, sets the clock step to 1000 ns, and fills *port with f's functions. */
 void fake_port_init(fake_port *f, pm3r_port *port);

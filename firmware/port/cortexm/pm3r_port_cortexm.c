@@ -14,6 +14,40 @@ __attribute__((weak)) void pm3r_hal_servo_write(const pm3r_servo_cmd *cmd)
     (void)cmd;
 }
 
+__attribute__((weak)) void pm3r_hal_torque_write(int32_t tau_raw, uint8_t flags)
+{
+    (void)tau_raw;
+    (void)flags;
+}
+
+static int encoder_read(void *context, int32_t *count)
+{
+    pm3r_cortexm_port *p = context;
+    const uint32_t seq = p->encoder_seq;
+    if (seq == p->encoder_seq_used) {
+        return 0;
+    }
+    __asm__ volatile("" ::: "memory"); /* the count after its seq, as the writer wrote them */
+    *count = p->encoder_count;
+    p->encoder_seq_used = seq;
+    return 1;
+}
+
+static void torque_write(void *context, int32_t tau_raw, uint8_t flags)
+{
+    pm3r_cortexm_port *p = context;
+    p->torque_raw = tau_raw;
+    p->torque_flags = flags;
+    pm3r_hal_torque_write(tau_raw, flags);
+}
+
+void pm3r_cortexm_encoder_update(pm3r_cortexm_port *p, int32_t count)
+{
+    p->encoder_count = count;
+    __asm__ volatile("" ::: "memory");
+    p->encoder_seq = p->encoder_seq + 1u;
+}
+
 static int can_send(void *context, const pm3r_can_frame *frame)
 {
     pm3r_cortexm_port *p = context;
@@ -55,11 +89,18 @@ void pm3r_cortexm_port_init(pm3r_cortexm_port *p, uint32_t cpu_hz, pm3r_port *po
     pm3r_systick_start();
     p->last_count = pm3r_systick_now();
     p->servo = (pm3r_servo_cmd){0};
+    p->encoder_count = 0;
+    p->encoder_seq = 0u;
+    p->encoder_seq_used = 0u;
+    p->torque_raw = 0;
+    p->torque_flags = 0u;
     port->context = p;
     port->can_send = can_send;
     port->can_recv = can_recv;
     port->clock_ns = clock_ns;
     port->servo_write = servo_write;
+    port->encoder_read = encoder_read;
+    port->torque_write = torque_write;
 }
 
 int pm3r_cortexm_can_received(pm3r_cortexm_port *p, const pm3r_can_frame *frame)

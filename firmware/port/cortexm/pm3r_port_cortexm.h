@@ -10,6 +10,9 @@
  *     default does nothing (frames wait in the mailbox; the self-test image reads them there);
  *   - it defines pm3r_hal_servo_write() to hand each cycle's setpoints to the axis' servo
  *     loops (weak default: none).
+ * Closed loop (the drive's own servo loops): the encoder interface calls
+ * pm3r_cortexm_encoder_update() with each new count; the drive's torque lands in torque_raw
+ * and in pm3r_hal_torque_write() (weak default: none), for the current loop.
  * Timer: the drive's clock_ns comes from SysTick, free running at the CPU clock
  * (firmware/targets/common/systick.h), so compute times are CPU cycles / cpu_hz. The control
  * cycle is the board's: its cycle timer interrupt calls pm3r_cortexm_cycle() (real-time
@@ -32,6 +35,14 @@ typedef struct pm3r_cortexm_port {
     uint32_t last_count;    /* SysTick value at the previous clock read */
     uint64_t ticks;         /* SysTick ticks counted so far */
     pm3r_servo_cmd servo;   /* the last cycle's setpoints */
+    /* Closed loop: the encoder register (written by the board's encoder interface, read by
+     * the drive once a cycle) and the torque register (written by the drive, read by the
+     * current loop). One writer each; encoder_seq is written after encoder_count. */
+    volatile int32_t encoder_count;
+    volatile uint32_t encoder_seq;  /* bumped by each new count */
+    uint32_t encoder_seq_used;      /* the seq of the count last returned */
+    volatile int32_t torque_raw;    /* 2^-24 N*m */
+    volatile uint8_t torque_flags;  /* PM3R_TORQUE_ACTIVE | PM3R_TORQUE_HOLD */
 } pm3r_cortexm_port;
 
 /* Empties both mailboxes, starts SysTick free running and fills *port with this port's
@@ -46,6 +57,10 @@ int pm3r_cortexm_can_received(pm3r_cortexm_port *p, const pm3r_can_frame *frame)
  * or 0 when nothing waits. */
 int pm3r_cortexm_can_next_tx(pm3r_cortexm_port *p, pm3r_can_frame *frame);
 
+/* From the board's encoder interface (a capture interrupt, or the cycle interrupt reading a
+ * quadrature counter): one new count. */
+void pm3r_cortexm_encoder_update(pm3r_cortexm_port *p, int32_t count);
+
 /* From the cycle timer's interrupt (real-time mode): handles the received frames, then runs
  * one control cycle. */
 void pm3r_cortexm_cycle(pm3r_drive *d);
@@ -53,5 +68,6 @@ void pm3r_cortexm_cycle(pm3r_drive *d);
 /* Board hooks (weak defaults in pm3r_port_cortexm.c). */
 void pm3r_hal_can_tx_kick(pm3r_cortexm_port *p);
 void pm3r_hal_servo_write(const pm3r_servo_cmd *cmd);
+void pm3r_hal_torque_write(int32_t tau_raw, uint8_t flags); /* to the current loop */
 
 #endif

@@ -32,6 +32,9 @@ static void usage(FILE *out)
     fputs("usage: pm3r-drive --channel IF --node N [--variant f32|q31] [--lockstep|--realtime]\n"
           "                  [--params FILE] [--cycle-rate HZ] [--watchdog-ms MS]\n"
           "                  [--heartbeat-ms MS] [--output-mode feedforward|position] [--no-timing]\n"
+          "                  [--closed-loop [--plant-channel IF] [--encoder-cpr N] [--kp 1/S]\n"
+          "                   [--fv HZ] [--fi HZ] [--ff on|off|torque|friction]\n"
+          "                   [--following-error-max RAD]]\n"
           "\n"
           "One axis drive of the pm3r rotary table on a SocketCAN interface (CAN FD, MTU 72).\n"
           "It speaks the protocol of firmware/protocol/pm3r.dbc as node N: takes the Setpoint\n"
@@ -54,6 +57,17 @@ static void usage(FILE *out)
           "                    (torque feedforward 0)\n"
           "  --no-timing       report compute_ns 0, so that two lockstep runs of the same input\n"
           "                    give byte-identical frames\n"
+          "  --closed-loop     run the servo loops in the drive on the plant bus's encoder and\n"
+          "                    send the motor torque there (docs/servo.md); default: open loop\n"
+          "  --plant-channel IF the plant bus (firmware/protocol/pm3r_plant.dbc), default vcan1\n"
+          "  --encoder-cpr N   encoder counts per revolution, 256..16777216 (default 1048576)\n"
+          "  --kp 1/S          position loop gain, 0 < KP <= pi FV (default 50)\n"
+          "  --fv HZ           velocity loop crossover, 0 < FV <= cycle rate / 4 (default 100)\n"
+          "  --fi HZ           integral corner, 0 <= FI <= FV / 2 (default 20)\n"
+          "  --ff F            feedforward at start: on (torque and friction, default), off\n"
+          "                    (speed feedforward only), torque, friction; SET_FF changes it\n"
+          "  --following-error-max RAD  fault FOLLOWING_ERROR above it, 0 < RAD <= 256\n"
+          "                    (default 1)\n"
           "  --help            this text\n",
           out);
 }
@@ -67,6 +81,19 @@ static int parse_u32(const char *text, uint32_t lo, uint32_t hi, uint32_t *out)
         return -1;
     }
     *out = (uint32_t)v;
+    return 0;
+}
+
+/* A finite double in [lo, hi] (lo itself excluded when open_lo). */
+static int parse_double(const char *text, double lo, double hi, int open_lo, double *out)
+{
+    char *end = NULL;
+    errno = 0;
+    const double v = strtod(text, &end);
+    if (errno != 0 || end == text || *end != '\0' || !(v >= lo && v <= hi) || (open_lo && v == lo)) {
+        return -1;
+    }
+    *out = v;
     return 0;
 }
 
@@ -174,6 +201,7 @@ int main(int argc, char **argv)
     pm3r_drive_config config;
     pm3r_drive_config_default(&config);
     int timing = 1;
+    const char *plant_channel = "vcan1";
 
     for (int i = 1; i < argc; ++i) {
         const char *a = argv[i];
@@ -188,6 +216,8 @@ int main(int argc, char **argv)
             config.timing = PM3R_DRIVE_REALTIME;
         } else if (strcmp(a, "--no-timing") == 0) {
             timing = 0;
+        } else if (strcmp(a, "--closed-loop") == 0) {
+            config.closed_loop = 1u;
         } else if (v == NULL) {
             fprintf(stderr, "pm3r-drive: %s: unknown option or missing value (see --help)\n", a);
             return EXIT_USAGE;
@@ -238,6 +268,43 @@ int main(int argc, char **argv)
                     fprintf(stderr, "pm3r-drive: --output-mode %s: expected feedforward or position\n", v);
                     return EXIT_USAGE;
                 }
+            } else if (strcmp(a, "--plant-channel") == 0) {
+                plant_channel = v;
+            } else if (strcmp(a, "--encoder-cpr") == 0) {
+                if (parse_u32(v, PM3R_SERVO_CPR_MIN, PM3R_SERVO_CPR_MAX, &n) != 0) {
+                    fprintf(stderr, "pm3r-drive: --encoder-cpr %s: expected 256..16777216 counts\n", v);
+                    return EXIT_USAGE;
+                }
+                config.encoder_cpr = n;
+            } else if (strcmp(a, "--kp") == 0) {
+                if (parse_double(v, 0.0, 1e5, 1, &config.kp) != 0) {
+                    fprintf(stderr, "pm3r-drive: --kp %s: expected 0 < KP <= pi FV (1/s)\n", v);
+                    return EXIT_USAGE;
+                }
+            } else if (strcmp(a, "--fv") == 0) {
+                if (parse_double(v, 0.0, 25000.0, 1, &config.fv) != 0) {
+                    fprintf(stderr, "pm3r-drive: --fv %s: expected 0 < FV <= cycle rate / 4 (Hz)\n", v);
+                    return EXIT_USAGE;
+                }
+            } else if (strcmp(a, "--fi") == 0) {
+                if (parse_double(v, 0.0, 12500.0, 0, &config.fi) != 0) {
+                    fprintf(stderr, "pm3r-drive: --fi %s: expected 0 <= FI <= FV / 2 (Hz)\n", v);
+                    return EXIT_USAGE;
+                }
+            } else if (strcmp(a, "--following-error-max") == 0) {
+                if (parse_double(v, 0.0, 256.0, 1, &config.following_error_max) != 0) {
+                    fprintf(stderr, "pm3r-drive: --following-error-max %s: expected 0 < RAD <= 256\n", v);
+                    return EXIT_USAGE;
+                }
+            } else if (strcmp(a, "--ff") == 0) {
+                const int on = strcmp(v, "on") == 0, off = strcmp(v, "off") == 0;
+                const int torque = strcmp(v, "torque") == 0, friction = strcmp(v, "friction") == 0;
+                if (!on && !off && !torque && !friction) {
+                    fprintf(stderr, "pm3r-drive: --ff %s: expected on, off, torque or friction\n", v);
+                    return EXIT_USAGE;
+                }
+                config.ff_torque = (uint8_t)(on || torque);
+                config.ff_friction = (uint8_t)(on || friction);
             } else {
                 fprintf(stderr, "pm3r-drive: %s: unknown option (see --help)\n", a);
                 return EXIT_USAGE;
@@ -249,6 +316,27 @@ int main(int argc, char **argv)
         return EXIT_USAGE;
     }
     config.node = (uint8_t)node;
+    if (config.closed_loop) {
+        /* The bounds that depend on each other or on the cycle (pm3r_drive_init checks them
+         * too, without saying which). */
+        const double rate = 1e6 / (double)config.cycle_period_us;
+        if (config.fv > 0.25 * rate) {
+            fprintf(stderr, "pm3r-drive: --fv %g: above the cycle rate / 4 (%g Hz)\n", config.fv, 0.25 * rate);
+            return EXIT_USAGE;
+        }
+        if (config.kp > 3.141592653589793 * config.fv) {
+            fprintf(stderr, "pm3r-drive: --kp %g: above pi FV (%g 1/s)\n", config.kp, 3.141592653589793 * config.fv);
+            return EXIT_USAGE;
+        }
+        if (config.fi > 0.5 * config.fv) {
+            fprintf(stderr, "pm3r-drive: --fi %g: above FV / 2 (%g Hz)\n", config.fi, 0.5 * config.fv);
+            return EXIT_USAGE;
+        }
+        if (config.cycle_period_us % 2u != 0u) {
+            fprintf(stderr, "pm3r-drive: --closed-loop needs an even cycle period in us (--cycle-rate)\n");
+            return EXIT_USAGE;
+        }
+    }
 
     /* The machine: the built-in default, or --params. */
     pm3r_machine machine;
@@ -268,7 +356,7 @@ int main(int argc, char **argv)
     }
 
     static pm3r_drive drive;
-    static pm3r_linux_can can = {.fd = -1, .timing = 1};
+    static pm3r_linux_can can = {.fd = -1, .timing = 1, .plant_fd = -1};
     can.timing = timing;
     pm3r_port port;
     pm3r_linux_port(&can, &port);
@@ -290,6 +378,16 @@ int main(int argc, char **argv)
         fprintf(stderr, "pm3r-drive: %s\n", err);
         return 1;
     }
+    if (config.closed_loop) {
+        /* Lockstep: the plant answers each cycle's torques; 1 s without an answer is a lost
+         * encoder. Real time: the count must come within the cycle. */
+        const uint32_t wait_us = config.timing == PM3R_DRIVE_LOCKSTEP ? 1000000u : config.cycle_period_us;
+        if (pm3r_linux_plant_open(&can, plant_channel, config.node, wait_us, err, sizeof err) != 0) {
+            fprintf(stderr, "pm3r-drive: --plant-channel: %s\n", err);
+            pm3r_linux_can_close(&can);
+            return 1;
+        }
+    }
     struct sigaction sa;
     memset(&sa, 0, sizeof sa);
     sa.sa_handler = on_signal;
@@ -303,10 +401,23 @@ int main(int argc, char **argv)
             (unsigned)config.cycle_period_us, (unsigned)config.watchdog_us,
             params_path != NULL ? params_path : entry->source,
             entry != NULL ? "built-in table" : "loaded by libpm3r_ref");
+    if (config.closed_loop) {
+        fprintf(stderr,
+                "pm3r-drive: closed loop on %s: %u counts/rev, Kp %g 1/s, fv %g Hz, fi %g Hz, "
+                "J %.4g kg*m^2, ff torque %s friction %s\n",
+                plant_channel, (unsigned)config.encoder_cpr, config.kp, config.fv, config.fi,
+                pm3r_machine_axis_inertia(&machine, (unsigned)config.node - 1u),
+                config.ff_torque ? "on" : "off", config.ff_friction ? "on" : "off");
+    }
     (void)pm3r_drive_start(&drive);
     const int status = config.timing == PM3R_DRIVE_LOCKSTEP ? run_lockstep(&drive, can.fd)
                                                             : run_realtime(&drive, can.fd);
     print_counters(&drive);
+    if (config.closed_loop) {
+        fprintf(stderr, "pm3r-drive: plant bus: %llu encoder frames, %llu timeouts, %llu torques, %llu errors\n",
+                (unsigned long long)can.encoder_frames, (unsigned long long)can.encoder_timeouts,
+                (unsigned long long)can.torque_writes, (unsigned long long)can.plant_errors);
+    }
     pm3r_linux_can_close(&can);
     return status;
 }

@@ -4,6 +4,7 @@
 
 #include <errno.h>
 #include <fcntl.h>
+#include <poll.h>
 #include <net/if.h>
 #include <net/if_arp.h>
 /* After net/if.h: linux/can.h must not pull linux/if.h in first. */
@@ -121,6 +122,146 @@ static void servo_write(void *context, const pm3r_servo_cmd *cmd)
     ++c->servo_writes;
 }
 
+static void put_u32(uint8_t *p, uint32_t v)
+{
+    p[0] = (uint8_t)v;
+    p[1] = (uint8_t)(v >> 8);
+    p[2] = (uint8_t)(v >> 16);
+    p[3] = (uint8_t)(v >> 24);
+}
+
+static uint32_t get_u32(const uint8_t *p)
+{
+    return (uint32_t)p[0] | ((uint32_t)p[1] << 8) | ((uint32_t)p[2] << 16) | ((uint32_t)p[3] << 24);
+}
+
+void pm3r_plant_pack_torque(pm3r_can_frame *f, uint8_t node, uint32_t cycle, int32_t tau_raw,
+                            uint8_t flags)
+{
+    memset(f, 0, sizeof *f);
+    f->id = PM3R_PLANT_ID_TORQUE + node;
+    f->len = (uint8_t)PM3R_PLANT_TORQUE_LEN;
+    f->flags = PM3R_CAN_FLAG_FD | PM3R_CAN_FLAG_BRS;
+    put_u32(&f->data[0], cycle);
+    put_u32(&f->data[4], (uint32_t)tau_raw);
+    /* active bit 64, hold bit 65 */
+    f->data[8] = (uint8_t)(flags & (PM3R_TORQUE_ACTIVE | PM3R_TORQUE_HOLD));
+}
+
+void pm3r_plant_pack_query(pm3r_can_frame *f, uint8_t node)
+{
+    memset(f, 0, sizeof *f);
+    f->id = PM3R_PLANT_ID_QUERY;
+    f->len = (uint8_t)PM3R_PLANT_QUERY_LEN;
+    f->flags = PM3R_CAN_FLAG_FD | PM3R_CAN_FLAG_BRS;
+    f->data[0] = node;
+}
+
+int pm3r_plant_unpack_encoder(const pm3r_can_frame *f, uint8_t node, uint32_t *cycle,
+                              int32_t *count)
+{
+    if (f->id != PM3R_PLANT_ID_ENCODER || f->len != PM3R_PLANT_ENCODER_LEN ||
+        (f->flags & (PM3R_CAN_FLAG_EXT | PM3R_CAN_FLAG_ERR | PM3R_CAN_FLAG_RTR)) != 0u ||
+        node < 1u || node > 3u) {
+        return -1;
+    }
+    *cycle = get_u32(&f->data[0]);
+    *count = (int32_t)get_u32(&f->data[4u * node]);
+    return 0;
+}
+
+static int plant_send(pm3r_linux_can *c, const pm3r_can_frame *f)
+{
+    unsigned char buf[CANFD_MTU];
+    const size_t n = pm3r_linux_frame_to_kernel(f, buf, sizeof buf);
+    if (write(c->plant_fd, buf, n) != (ssize_t)n) {
+        ++c->plant_errors;
+        return PM3R_PORT_ERR_IO;
+    }
+    return 0;
+}
+
+static uint64_t now_us(void)
+{
+    struct timespec ts;
+    (void)clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (uint64_t)ts.tv_sec * UINT64_C(1000000) + (uint64_t)ts.tv_nsec / 1000u;
+}
+
+/* The newest PlantEncoder waiting that is newer than the last one used, if any. */
+static int plant_take(pm3r_linux_can *c, int32_t *count)
+{
+    int got = 0;
+    for (;;) {
+        unsigned char buf[CANFD_MTU];
+        const ssize_t r = read(c->plant_fd, buf, sizeof buf);
+        if (r < 0) {
+            if (errno == EAGAIN || errno == EWOULDBLOCK || errno == EINTR) {
+                return got;
+            }
+            ++c->plant_errors;
+            return errno == ENETDOWN || errno == ENODEV ? PM3R_PORT_ERR_DOWN : PM3R_PORT_ERR_IO;
+        }
+        pm3r_can_frame f;
+        uint32_t cycle = 0u;
+        int32_t value = 0;
+        if (pm3r_linux_frame_from_kernel(buf, (size_t)r, &f) != 0 ||
+            pm3r_plant_unpack_encoder(&f, c->node, &cycle, &value) != 0) {
+            continue;
+        }
+        ++c->encoder_frames;
+        /* Newer: cycles compared modulo 2^32. */
+        if (!c->have_cycle || (int32_t)(cycle - c->cycle) > 0) {
+            c->cycle = cycle;
+            c->have_cycle = 1u;
+            *count = value;
+            got = 1;
+        }
+    }
+}
+
+static int encoder_read(void *context, int32_t *count)
+{
+    pm3r_linux_can *c = context;
+    if (!c->plant_open) {
+        return PM3R_PORT_ERR_DOWN;
+    }
+    if (!c->queried) {
+        pm3r_can_frame q;
+        pm3r_plant_pack_query(&q, c->node);
+        (void)plant_send(c, &q);
+        c->queried = 1u;
+    }
+    const uint64_t deadline = now_us() + c->plant_wait_us;
+    for (;;) {
+        const int rc = plant_take(c, count);
+        if (rc != 0) {
+            return rc;
+        }
+        const uint64_t t = now_us();
+        if (t >= deadline) {
+            ++c->encoder_timeouts;
+            return 0;
+        }
+        struct pollfd p = {.fd = c->plant_fd, .events = POLLIN, .revents = 0};
+        const uint64_t left_ms = (deadline - t + 999u) / 1000u;
+        (void)poll(&p, 1, (int)(left_ms > 60000u ? 60000u : left_ms));
+    }
+}
+
+static void torque_write(void *context, int32_t tau_raw, uint8_t flags)
+{
+    pm3r_linux_can *c = context;
+    if (!c->plant_open) {
+        return;
+    }
+    pm3r_can_frame f;
+    pm3r_plant_pack_torque(&f, c->node, c->have_cycle ? c->cycle : 0u, tau_raw, flags);
+    if (plant_send(c, &f) == 0) {
+        ++c->torque_writes;
+    }
+}
+
 void pm3r_linux_port(pm3r_linux_can *c, pm3r_port *port)
 {
     port->context = c;
@@ -128,11 +269,13 @@ void pm3r_linux_port(pm3r_linux_can *c, pm3r_port *port)
     port->can_recv = can_recv;
     port->clock_ns = clock_ns;
     port->servo_write = servo_write;
+    port->encoder_read = encoder_read;
+    port->torque_write = torque_write;
 }
 
-int pm3r_linux_can_open(pm3r_linux_can *c, const char *channel, char *err, size_t err_len)
+/* A raw CAN FD socket bound to channel after the interface checks; -1 with err. */
+static int open_socket(const char *channel, char *err, size_t err_len)
 {
-    c->fd = -1;
     struct ifreq ifr;
     memset(&ifr, 0, sizeof ifr);
     if (channel == NULL || channel[0] == '\0' || strlen(channel) >= sizeof ifr.ifr_name) {
@@ -188,7 +331,38 @@ int pm3r_linux_can_open(pm3r_linux_can *c, const char *channel, char *err, size_
         (void)close(fd);
         return -1;
     }
-    c->fd = fd;
+    return fd;
+}
+
+int pm3r_linux_can_open(pm3r_linux_can *c, const char *channel, char *err, size_t err_len)
+{
+    c->fd = open_socket(channel, err, err_len);
+    return c->fd >= 0 ? 0 : -1;
+}
+
+int pm3r_linux_plant_open(pm3r_linux_can *c, const char *channel, uint8_t node, uint32_t wait_us,
+                          char *err, size_t err_len)
+{
+    c->plant_open = 0u;
+    const int fd = open_socket(channel, err, err_len);
+    if (fd < 0) {
+        return -1;
+    }
+    /* PlantEncoder only: the other drives' torques and queries are not this drive's. */
+    const struct can_filter only = {.can_id = PM3R_PLANT_ID_ENCODER,
+                                    .can_mask = CAN_SFF_MASK | CAN_EFF_FLAG | CAN_RTR_FLAG};
+    if (setsockopt(fd, SOL_CAN_RAW, CAN_RAW_FILTER, &only, sizeof only) != 0) {
+        snprintf(err, err_len, "%s: cannot filter the plant bus: %s", channel, strerror(errno));
+        (void)close(fd);
+        return -1;
+    }
+    c->plant_fd = fd;
+    c->plant_open = 1u;
+    c->node = node;
+    c->plant_wait_us = wait_us;
+    c->queried = 0u;
+    c->have_cycle = 0u;
+    c->cycle = 0u;
     return 0;
 }
 
@@ -197,5 +371,9 @@ void pm3r_linux_can_close(pm3r_linux_can *c)
     if (c->fd >= 0) {
         (void)close(c->fd);
         c->fd = -1;
+    }
+    if (c->plant_open) {
+        (void)close(c->plant_fd);
+        c->plant_open = 0u;
     }
 }

@@ -1,7 +1,8 @@
 /* pm3r_port_linux.h: the pm3r port (pm3r_port.h) on Linux SocketCAN: one raw CAN socket with
  * CAN FD frames (CAN_RAW_FD_FRAMES), non-blocking, bound to one interface; CLOCK_MONOTONIC for
- * the compute times. The servo loops are not there: the last cycle's setpoints are kept for
- * the status and for inspection. */
+ * the compute times. In open loop the servo loops are not there: the last cycle's setpoints
+ * are kept for the status and for inspection; in closed loop the plant bus stands in for the
+ * encoder and the motor (pm3r_linux_plant_open). */
 #ifndef PM3R_PORT_LINUX_H
 #define PM3R_PORT_LINUX_H
 
@@ -15,7 +16,41 @@ typedef struct pm3r_linux_can {
     int timing;            /* 1: clock_ns reads CLOCK_MONOTONIC; 0: reads 0 (--no-timing) */
     uint64_t servo_writes; /* cycles that handed setpoints to the (absent) servo loops */
     pm3r_servo_cmd servo;  /* the last of them */
+    /* Closed loop: the plant bus (firmware/protocol/pm3r_plant.dbc), a second raw CAN FD
+     * socket that receives PlantEncoder only. encoder_read sends PlantQuery on its first call,
+     * then waits up to plant_wait_us for a PlantEncoder newer than the last one used (the
+     * lockstep's bounded wait; in real time one cycle) and returns 0 when none came.
+     * torque_write sends PlantTorque_node with the cycle of the encoder frame used. */
+    uint8_t plant_open;        /* 1: plant_fd is the plant bus socket */
+    int plant_fd;
+    uint8_t node;              /* 1..3: this drive's count and PlantTorque ID */
+    uint32_t plant_wait_us;
+    uint8_t queried, have_cycle;
+    uint32_t cycle;            /* the PlantEncoder cycle last used */
+    uint64_t encoder_frames, encoder_timeouts, torque_writes, plant_errors;
 } pm3r_linux_can;
+
+/* Plant bus IDs and lengths (pm3r_plant.dbc). */
+#define PM3R_PLANT_ID_TORQUE 0x200u /* + node */
+#define PM3R_PLANT_ID_ENCODER 0x210u
+#define PM3R_PLANT_ID_QUERY 0x21Fu
+#define PM3R_PLANT_TORQUE_LEN 12u
+#define PM3R_PLANT_ENCODER_LEN 20u
+#define PM3R_PLANT_QUERY_LEN 8u
+
+/* Opens the plant bus `channel` for node (checks as pm3r_linux_can_open). Returns 0, or -1
+ * with a message in err. */
+int pm3r_linux_plant_open(pm3r_linux_can *c, const char *channel, uint8_t node, uint32_t wait_us,
+                          char *err, size_t err_len);
+
+/* The plant frames, packed and unpacked by hand after pm3r_plant.dbc (little-endian signals,
+ * CAN FD). unpack_encoder returns 0 with the cycle and this node's count, -1 for a frame
+ * that is not a PlantEncoder of the right length. */
+void pm3r_plant_pack_torque(pm3r_can_frame *f, uint8_t node, uint32_t cycle, int32_t tau_raw,
+                            uint8_t flags);
+void pm3r_plant_pack_query(pm3r_can_frame *f, uint8_t node);
+int pm3r_plant_unpack_encoder(const pm3r_can_frame *f, uint8_t node, uint32_t *cycle,
+                              int32_t *count);
 
 /* Opens `channel` after checking that it exists, is a CAN interface, is up and takes CAN FD
  * (MTU 72). Returns 0, or -1 with a message naming the channel and the fix in err (for example
