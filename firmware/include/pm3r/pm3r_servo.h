@@ -32,7 +32,8 @@
  *   type               unit        Q        range      LSB       holds
  *   pm3r_q_sangle      rad         Q9.22    +-512      2.4e-7    motor angles, following error
  *   pm3r_q_sspeed      rad/s       Q12.19   +-4096     1.9e-6    motor speeds, alpha*T
- *   pm3r_q_torque      N*m         Q10.21   +-1024     4.8e-7    torques, integral (the core's)
+ *   pm3r_q_torque      N*m         Q10.21   +-1024     4.8e-7    torques (the core's format)
+ *   pm3r_q_sinteg      N*m         Q18.45   int64      2.8e-14   the velocity loop's integral
  *   pm3r_q_sgain_p     1/s         Q11.20   +-2048     9.5e-7    Kp
  *   pm3r_q_sgain_v     N*m*s/rad   Q4.27    +-16       7.5e-9    Kv, viscous friction
  *   pm3r_q_sgain_i     N*m/rad     Q4.27    +-16       7.5e-9    Ki T (integral gain per cycle)
@@ -60,6 +61,7 @@ typedef int32_t pm3r_q_sgain_v;   /* N*m*s/rad, Q4.27 */
 typedef int32_t pm3r_q_sgain_i;   /* N*m/rad,   Q4.27 */
 typedef int32_t pm3r_q_sinvspeed; /* s/rad,     Q11.20 */
 typedef int64_t pm3r_q_sscale;    /* Q31.32 multiplier */
+typedef int64_t pm3r_q_sinteg;    /* N*m,       Q18.45 */
 
 #define PM3R_SQF_ANGLE 22
 #define PM3R_SQF_SPEED 19
@@ -172,7 +174,7 @@ typedef struct pm3r_servo_instance_q31 {
     pm3r_q_sangle following_error_max;
     pm3r_q_unit ff_step;
     int32_t count_prev;
-    pm3r_q_torque integral;
+    pm3r_q_sinteg integral;
     pm3r_q_unit s_torque, s_friction;
     uint8_t ff_torque, ff_friction;
     uint8_t hold;

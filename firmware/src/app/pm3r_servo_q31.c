@@ -16,11 +16,6 @@ static int32_t sat32(int64_t x)
     return x > INT32_MAX ? INT32_MAX : x < INT32_MIN ? INT32_MIN : (int32_t)x;
 }
 
-static int32_t clamp32(int32_t x, int32_t lim)
-{
-    return x > lim ? lim : x < -lim ? -lim : x;
-}
-
 /* (a b) >> shift, rounded, in int64 (shift >= 1). */
 static int64_t mul_shift(int32_t a, int32_t b, unsigned shift)
 {
@@ -201,9 +196,11 @@ void pm3r_servo_step_q31(pm3r_servo_instance_q31 *s, const pm3r_servo_ref_q31 *r
     const int32_t e = sat32((int64_t)theta_cmd - (int64_t)theta);
     /* Kp e: Q11.20 x Q9.22 = 2^-42, to Q12.19. */
     const int32_t e_v = sat32((int64_t)omega_cmd + mul_shift(s->kp, e, 23) - (int64_t)omega);
-    /* Kv e_v and Ki T e_v: Q4.27 x Q12.19 = 2^-46, to Q10.21. */
-    const int64_t i_new = (int64_t)s->integral + mul_shift(s->ki_t, e_v, 25);
-    const int64_t u = tau_ff + mul_shift(s->kv, e_v, 25) + i_new;
+    /* Kv e_v: Q4.27 x Q12.19 = 2^-46, to Q10.21. Ki T e_v into the integral's 2^-45, whose
+     * 24 bits below the torque's LSB keep the small increments of a small error (a dead band
+     * of the integral otherwise). */
+    const int64_t i_new = s->integral + mul_shift(s->ki_t, e_v, 1);
+    const int64_t u = tau_ff + mul_shift(s->kv, e_v, 25) + ((i_new + (INT64_C(1) << 23)) >> 24);
     const int64_t peak = s->torque_peak;
     int64_t tau = u;
     int64_t i_next = i_new;
@@ -215,7 +212,8 @@ void pm3r_servo_step_q31(pm3r_servo_instance_q31 *s, const pm3r_servo_ref_q31 *r
             i_next = s->integral;
         }
     }
-    s->integral = clamp32(sat32(i_next), s->torque_peak);
+    const int64_t i_lim = peak * (INT64_C(1) << 24);
+    s->integral = i_next > i_lim ? i_lim : i_next < -i_lim ? -i_lim : i_next;
     out->theta = theta;
     out->omega = omega;
     out->following_error = e_cmd;
