@@ -91,6 +91,40 @@ static void test_variant_and_params(void **s)
     remove(path);
 }
 
+/* The closed-loop options, each bounded with its bound in the message; a good set gets as far
+ * as the channel. */
+static void test_closed_loop_options(void **s)
+{
+    (void)s;
+    expect("--help", 0, "--closed-loop");
+    const char *base = "--channel pm3rnone0 --node 1 --closed-loop";
+    const char *cases[][2] = {
+        {"--encoder-cpr 100", "--encoder-cpr 100: expected 256..16777216"},
+        {"--encoder-cpr 2x", "--encoder-cpr 2x: expected 256..16777216"},
+        {"--kp 0", "--kp 0: expected 0 < KP <= pi FV"},
+        {"--kp 400", "--kp 400: above pi FV (314.159 1/s)"},
+        {"--fv -1", "--fv -1: expected 0 < FV <= cycle rate / 4"},
+        {"--fv 3000", "--fv 3000: above the cycle rate / 4 (2500 Hz)"},
+        {"--fv 100 --fi 60", "--fi 60: above FV / 2 (50 Hz)"},
+        {"--fi nan", "--fi nan: expected 0 <= FI <= FV / 2"},
+        {"--ff maybe", "--ff maybe: expected on, off, torque or friction"},
+        {"--following-error-max 0", "--following-error-max 0: expected 0 < RAD <= 256"},
+        {"--following-error-max 300", "--following-error-max 300: expected 0 < RAD <= 256"},
+    };
+    for (size_t k = 0; k < sizeof cases / sizeof cases[0]; ++k) {
+        char args[256];
+        snprintf(args, sizeof args, "%s %s", base, cases[k][0]);
+        expect(args, 64, cases[k][1]);
+    }
+    expect("--channel pm3rnone0 --node 1 --closed-loop --cycle-rate 40000 --fv 100", 64,
+           "--closed-loop needs an even cycle period");
+    expect("--channel pm3rnone0 --node 1 --closed-loop --cycle-rate 100000 --fv 2500 --kp 1000", 1,
+           "pm3rnone0: no such CAN interface");
+    expect("--channel pm3rnone0 --node 2 --closed-loop --plant-channel pm3rnone1 --encoder-cpr 65536 --kp 80 "
+           "--fv 150 --fi 30 --ff torque --following-error-max 2",
+           1, "pm3rnone0: no such CAN interface");
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -98,6 +132,7 @@ int main(void)
         cmocka_unit_test(test_usage_errors),
         cmocka_unit_test(test_missing_channel),
         cmocka_unit_test(test_variant_and_params),
+        cmocka_unit_test(test_closed_loop_options),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

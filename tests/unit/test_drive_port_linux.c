@@ -87,12 +87,77 @@ static void test_open_refusals(void **s)
     assert_int_equal(c.fd, -1);
 }
 
+/* The plant bus frames, against pm3r_plant.dbc's layout read by hand: PlantTorque_N at
+ * 0x200 + N, 12 bytes, cycle 0|32, tau 32|32 (signed, 2^-24 N*m), active bit 64, hold bit 65,
+ * all little-endian; PlantEncoder 0x210, 20 bytes, cycle 0|32, count_1..3 at 32, 64, 96;
+ * PlantQuery 0x21F, 8 bytes, node 0|8. */
+static void test_plant_frames(void **s)
+{
+    (void)s;
+    pm3r_can_frame f;
+    pm3r_plant_pack_torque(&f, 2u, 0x01020304u, -2, PM3R_TORQUE_ACTIVE | PM3R_TORQUE_HOLD);
+    assert_int_equal(f.id, 0x202u);
+    assert_int_equal(f.len, 12u);
+    assert_int_equal(f.flags & PM3R_CAN_FLAG_FD, PM3R_CAN_FLAG_FD);
+    const uint8_t want[12] = {0x04, 0x03, 0x02, 0x01, 0xFE, 0xFF, 0xFF, 0xFF, 0x03, 0, 0, 0};
+    assert_memory_equal(f.data, want, sizeof want);
+    pm3r_plant_pack_torque(&f, 3u, 7u, 0x12345678, PM3R_TORQUE_ACTIVE);
+    assert_int_equal(f.id, 0x203u);
+    assert_int_equal(f.data[4], 0x78);
+    assert_int_equal(f.data[7], 0x12);
+    assert_int_equal(f.data[8], 0x01);
+    pm3r_plant_pack_query(&f, 3u);
+    assert_int_equal(f.id, 0x21Fu);
+    assert_int_equal(f.len, 8u);
+    assert_int_equal(f.data[0], 3u);
+
+    pm3r_can_frame e;
+    memset(&e, 0, sizeof e);
+    e.id = 0x210u;
+    e.len = 20u;
+    e.flags = PM3R_CAN_FLAG_FD;
+    const uint8_t enc[20] = {0x10, 0, 0, 0, 1, 0, 0, 0, 0xFF, 0xFF, 0xFF, 0xFF,
+                             0x00, 0x00, 0x00, 0x80, 0x40, 0x42, 0x0F, 0x00};
+    memcpy(e.data, enc, sizeof enc);
+    uint32_t cycle = 0u;
+    int32_t count = 0;
+    assert_int_equal(pm3r_plant_unpack_encoder(&e, 1u, &cycle, &count), 0);
+    assert_int_equal(cycle, 16u);
+    assert_int_equal(count, 1);
+    assert_int_equal(pm3r_plant_unpack_encoder(&e, 2u, &cycle, &count), 0);
+    assert_int_equal(count, -1);
+    assert_int_equal(pm3r_plant_unpack_encoder(&e, 3u, &cycle, &count), 0);
+    assert_int_equal(count, INT32_MIN);
+    /* Refused: another ID, a wrong length, node 0. */
+    pm3r_can_frame bad = e;
+    bad.id = 0x211u;
+    assert_int_equal(pm3r_plant_unpack_encoder(&bad, 1u, &cycle, &count), -1);
+    bad = e;
+    bad.len = 16u;
+    assert_int_equal(pm3r_plant_unpack_encoder(&bad, 1u, &cycle, &count), -1);
+    assert_int_equal(pm3r_plant_unpack_encoder(&e, 0u, &cycle, &count), -1);
+}
+
+/* The plant bus refuses like the drive's bus, naming the channel. */
+static void test_plant_open_refusal(void **s)
+{
+    (void)s;
+    pm3r_linux_can c;
+    memset(&c, 0, sizeof c);
+    char err[256];
+    assert_int_equal(pm3r_linux_plant_open(&c, "pm3r_no_such0", 1u, 1000u, err, sizeof err), -1);
+    assert_non_null(strstr(err, "pm3r_no_such0: no such CAN interface"));
+    assert_int_equal(c.plant_open, 0u);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_fd_frame_both_ways),
         cmocka_unit_test(test_classic_extended_remote_error),
         cmocka_unit_test(test_open_refusals),
+        cmocka_unit_test(test_plant_frames),
+        cmocka_unit_test(test_plant_open_refusal),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -232,15 +232,19 @@ static int encoder_read(void *context, int32_t *count)
         (void)plant_send(c, &q);
         c->queried = 1u;
     }
-    const uint64_t deadline = now_us() + c->plant_wait_us;
+    /* Once the plant has missed a wait, the drive is in FAULT (ENCODER) and holds: the next
+     * cycles take what is there without waiting again, until a frame comes. */
+    const uint64_t deadline = now_us() + (c->plant_lost ? 0u : c->plant_wait_us);
     for (;;) {
         const int rc = plant_take(c, count);
         if (rc != 0) {
+            c->plant_lost = 0u;
             return rc;
         }
         const uint64_t t = now_us();
         if (t >= deadline) {
             ++c->encoder_timeouts;
+            c->plant_lost = 1u;
             return 0;
         }
         struct pollfd p = {.fd = c->plant_fd, .events = POLLIN, .revents = 0};
@@ -361,6 +365,7 @@ int pm3r_linux_plant_open(pm3r_linux_can *c, const char *channel, uint8_t node, 
     c->node = node;
     c->plant_wait_us = wait_us;
     c->queried = 0u;
+    c->plant_lost = 0u;
     c->have_cycle = 0u;
     c->cycle = 0u;
     return 0;

@@ -19,13 +19,15 @@ typedef struct pm3r_linux_can {
     /* Closed loop: the plant bus (firmware/protocol/pm3r_plant.dbc), a second raw CAN FD
      * socket that receives PlantEncoder only. encoder_read sends PlantQuery on its first call,
      * then waits up to plant_wait_us for a PlantEncoder newer than the last one used (the
-     * lockstep's bounded wait; in real time one cycle) and returns 0 when none came.
+     * lockstep's bounded wait; in real time one cycle) and returns 0 when none came (then it
+ * waits no more until a frame comes again: the drive holds in FAULT without stalling).
      * torque_write sends PlantTorque_node with the cycle of the encoder frame used. */
     uint8_t plant_open;        /* 1: plant_fd is the plant bus socket */
     int plant_fd;
     uint8_t node;              /* 1..3: this drive's count and PlantTorque ID */
     uint32_t plant_wait_us;
     uint8_t queried, have_cycle;
+    uint8_t plant_lost;        /* the last wait timed out: no more waits until a frame comes */
     uint32_t cycle;            /* the PlantEncoder cycle last used */
     uint64_t encoder_frames, encoder_timeouts, torque_writes, plant_errors;
 } pm3r_linux_can;

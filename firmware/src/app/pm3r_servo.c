@@ -33,7 +33,7 @@ int pm3r_servo_params_ok(const pm3r_servo_params *p)
         return 0;
     }
     return p->inertia > 0.0 && p->inertia <= 1.0 && p->lead > 0.0 && p->lead <= 1.0 &&
-           p->stroke_max_abs >= 0.0 && p->stroke_max_abs <= 10.0 && p->period >= 1e-5 &&
+           p->stroke_max_abs >= 0.0 && p->stroke_max_abs <= 10.0 && p->period >= 0.999e-5 &&
            p->period <= 1e-2 && p->encoder_cpr >= PM3R_SERVO_CPR_MIN &&
            p->encoder_cpr <= PM3R_SERVO_CPR_MAX && p->fv > 0.0 && p->fv * p->period <= 0.25 &&
            p->kp > 0.0 && p->kp <= PI * p->fv && p->fi >= 0.0 && p->fi <= 0.5 * p->fv &&
