@@ -9,8 +9,9 @@ written with repr(), which round-trips, so the C compiler reads back exactly the
 JSON text denotes (as the reference's parser does). The structure is checked as strictly as the
 reference checks it (host/src/params.cpp: unknown or missing keys, wrong types and non-finite
 numbers are refused, naming the key); the values' ranges are checked by the core's init when a
-drive starts. Keys the core has no use for (description, home, platform.mass, the motor ratings)
-are checked and left out; the motor's peak torque and the friction go to the servo. Each entry records the file's size and FNV-1a 64 hash, so that
+drive starts. Keys the core has no use for (description, home, platform.mass, the motor's
+continuous rating) are checked and left out; the motor's peak torque and the friction (optional
+here) go to the servo. Each entry records the file's size and FNV-1a 64 hash, so that
 pm3r-drive --params FILE can tell which entry a file is.
 """
 
@@ -143,9 +144,7 @@ def machine(j: Any) -> dict[str, Any]:
                 "stroke_max": stroke[1],
                 "friction_coulomb": number(fr["coulomb"], f"{at}.friction.coulomb"),
                 "friction_viscous": number(fr["viscous"], f"{at}.friction.viscous"),
-                "friction_omega_s": number(
-                    fr["smoothing_speed"], f"{at}.friction.smoothing_speed"
-                ),
+                "friction_omega_s": number(fr["smoothing_speed"], f"{at}.friction.smoothing_speed"),
                 "torque_peak": number(motor["torque_peak"], f"{at}.motor.torque_peak"),
             }
         )

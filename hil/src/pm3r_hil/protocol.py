@@ -279,17 +279,27 @@ class Protocol:
         token: int,
         output_mode: OutputMode = OutputMode.FEEDFORWARD,
         decomp_stream: bool = False,
-        ff_torque: bool = True,
-        ff_friction: bool = True,
     ) -> can.Message:
-        """ff_torque and ff_friction are read by SET_FF only."""
+        """A command; for SET_FF use set_ff_frame (this one sends both switches off)."""
         values = {
             "command": int(command),
             "output_mode": int(output_mode),
             "decomp_stream": int(decomp_stream),
             "token": token & 0xFF,
-            "ff_torque": int(ff_torque),
-            "ff_friction": int(ff_friction),
+            "ff_torque": 0,
+            "ff_friction": 0,
+        }
+        return self._encode(self.command[self._node(node)], values)
+
+    def set_ff_frame(self, node: int, token: int, torque: bool, friction: bool) -> can.Message:
+        """SET_FF (closed loop, any state): the torque and the friction feedforward on or off."""
+        values = {
+            "command": int(Command.SET_FF),
+            "output_mode": 0,
+            "decomp_stream": 0,
+            "token": token & 0xFF,
+            "ff_torque": int(torque),
+            "ff_friction": int(friction),
         }
         return self._encode(self.command[self._node(node)], values)
 
