@@ -17,6 +17,8 @@
 #include <time.h>
 #include <unistd.h>
 
+#include "pm3r_plant_can.h"
+
 int pm3r_linux_frame_from_kernel(const void *kernel, size_t nbytes, pm3r_can_frame *out)
 {
     struct canfd_frame k;
@@ -122,51 +124,48 @@ static void servo_write(void *context, const pm3r_servo_cmd *cmd)
     ++c->servo_writes;
 }
 
-static void put_u32(uint8_t *p, uint32_t v)
-{
-    p[0] = (uint8_t)v;
-    p[1] = (uint8_t)(v >> 8);
-    p[2] = (uint8_t)(v >> 16);
-    p[3] = (uint8_t)(v >> 24);
-}
-
-static uint32_t get_u32(const uint8_t *p)
-{
-    return (uint32_t)p[0] | ((uint32_t)p[1] << 8) | ((uint32_t)p[2] << 16) | ((uint32_t)p[3] << 24);
-}
-
+/* The plant frames through the code cantools generates from pm3r_plant.dbc
+ * (pm3r_plant_can.h); every node's PlantTorque has node 1's layout (the generator checks it),
+ * packed at ID 0x200 + node. */
 void pm3r_plant_pack_torque(pm3r_can_frame *f, uint8_t node, uint32_t cycle, int32_t tau_raw,
                             uint8_t flags)
 {
     memset(f, 0, sizeof *f);
+    const struct pm3r_plant_can_plant_torque_1_t t = {
+        .cycle = cycle,
+        .tau = tau_raw,
+        .active = (uint8_t)((flags & PM3R_TORQUE_ACTIVE) != 0u),
+        .hold = (uint8_t)((flags & PM3R_TORQUE_HOLD) != 0u),
+    };
+    (void)pm3r_plant_can_plant_torque_1_pack(f->data, &t, PM3R_PLANT_CAN_PLANT_TORQUE_1_LENGTH);
     f->id = PM3R_PLANT_ID_TORQUE + node;
-    f->len = (uint8_t)PM3R_PLANT_TORQUE_LEN;
+    f->len = (uint8_t)PM3R_PLANT_CAN_PLANT_TORQUE_1_LENGTH;
     f->flags = PM3R_CAN_FLAG_FD | PM3R_CAN_FLAG_BRS;
-    put_u32(&f->data[0], cycle);
-    put_u32(&f->data[4], (uint32_t)tau_raw);
-    /* active bit 64, hold bit 65 */
-    f->data[8] = (uint8_t)(flags & (PM3R_TORQUE_ACTIVE | PM3R_TORQUE_HOLD));
 }
 
 void pm3r_plant_pack_query(pm3r_can_frame *f, uint8_t node)
 {
     memset(f, 0, sizeof *f);
-    f->id = PM3R_PLANT_ID_QUERY;
-    f->len = (uint8_t)PM3R_PLANT_QUERY_LEN;
+    const struct pm3r_plant_can_plant_query_t q = {.node = node};
+    (void)pm3r_plant_can_plant_query_pack(f->data, &q, PM3R_PLANT_CAN_PLANT_QUERY_LENGTH);
+    f->id = PM3R_PLANT_CAN_PLANT_QUERY_FRAME_ID;
+    f->len = (uint8_t)PM3R_PLANT_CAN_PLANT_QUERY_LENGTH;
     f->flags = PM3R_CAN_FLAG_FD | PM3R_CAN_FLAG_BRS;
-    f->data[0] = node;
 }
 
 int pm3r_plant_unpack_encoder(const pm3r_can_frame *f, uint8_t node, uint32_t *cycle,
                               int32_t *count)
 {
-    if (f->id != PM3R_PLANT_ID_ENCODER || f->len != PM3R_PLANT_ENCODER_LEN ||
+    struct pm3r_plant_can_plant_encoder_t e;
+    if (f->id != PM3R_PLANT_CAN_PLANT_ENCODER_FRAME_ID || f->len != PM3R_PLANT_CAN_PLANT_ENCODER_LENGTH ||
         (f->flags & (PM3R_CAN_FLAG_EXT | PM3R_CAN_FLAG_ERR | PM3R_CAN_FLAG_RTR)) != 0u ||
-        node < 1u || node > 3u) {
+        node < 1u || node > 3u ||
+        pm3r_plant_can_plant_encoder_unpack(&e, f->data, PM3R_PLANT_CAN_PLANT_ENCODER_LENGTH) != 0) {
         return -1;
     }
-    *cycle = get_u32(&f->data[0]);
-    *count = (int32_t)get_u32(&f->data[4u * node]);
+    const int32_t counts[3] = {e.count_1, e.count_2, e.count_3};
+    *cycle = e.cycle;
+    *count = counts[node - 1u];
     return 0;
 }
 
