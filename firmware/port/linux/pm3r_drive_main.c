@@ -34,7 +34,7 @@ static void usage(FILE *out)
           "                  [--heartbeat-ms MS] [--output-mode feedforward|position] [--no-timing]\n"
           "                  [--closed-loop [--plant-channel IF] [--encoder-cpr N] [--kp 1/S]\n"
           "                   [--fv HZ] [--fi HZ] [--ff on|off|torque|friction]\n"
-          "                   [--following-error-max RAD]]\n"
+          "                   [--following-error-max RAD] [--plant-timeout-ms MS]]\n"
           "\n"
           "One axis drive of the pm3r rotary table on a SocketCAN interface (CAN FD, MTU 72).\n"
           "It speaks the protocol of firmware/protocol/pm3r.dbc as node N: takes the Setpoint\n"
@@ -68,6 +68,9 @@ static void usage(FILE *out)
           "                    (speed feedforward only), torque, friction; SET_FF changes it\n"
           "  --following-error-max RAD  fault FOLLOWING_ERROR above it, 0 < RAD <= 256\n"
           "                    (default 1)\n"
+          "  --plant-timeout-ms MS  lockstep: how long a cycle waits for the plant's encoder\n"
+          "                    frame before the drive faults ENCODER, 1..60000 (default 1000;\n"
+          "                    real time waits one cycle)\n"
           "  --help            this text\n",
           out);
 }
@@ -202,6 +205,7 @@ int main(int argc, char **argv)
     pm3r_drive_config_default(&config);
     int timing = 1;
     const char *plant_channel = "vcan1";
+    uint32_t plant_timeout_ms = 1000u;
 
     for (int i = 1; i < argc; ++i) {
         const char *a = argv[i];
@@ -289,6 +293,11 @@ int main(int argc, char **argv)
             } else if (strcmp(a, "--fi") == 0) {
                 if (parse_double(v, 0.0, 12500.0, 0, &config.fi) != 0) {
                     fprintf(stderr, "pm3r-drive: --fi %s: expected 0 <= FI <= FV / 2 (Hz)\n", v);
+                    return EXIT_USAGE;
+                }
+            } else if (strcmp(a, "--plant-timeout-ms") == 0) {
+                if (parse_u32(v, 1u, 60000u, &plant_timeout_ms) != 0) {
+                    fprintf(stderr, "pm3r-drive: --plant-timeout-ms %s: expected 1..60000\n", v);
                     return EXIT_USAGE;
                 }
             } else if (strcmp(a, "--following-error-max") == 0) {
@@ -379,9 +388,10 @@ int main(int argc, char **argv)
         return 1;
     }
     if (config.closed_loop) {
-        /* Lockstep: the plant answers each cycle's torques; 1 s without an answer is a lost
-         * encoder. Real time: the count must come within the cycle. */
-        const uint32_t wait_us = config.timing == PM3R_DRIVE_LOCKSTEP ? 1000000u : config.cycle_period_us;
+        /* Lockstep: the plant answers each cycle's torques; --plant-timeout-ms (1 s) without an
+         * answer is a lost encoder. Real time: the count must come within the cycle. */
+        const uint32_t wait_us =
+            config.timing == PM3R_DRIVE_LOCKSTEP ? plant_timeout_ms * 1000u : config.cycle_period_us;
         if (pm3r_linux_plant_open(&can, plant_channel, config.node, wait_us, err, sizeof err) != 0) {
             fprintf(stderr, "pm3r-drive: --plant-channel: %s\n", err);
             pm3r_linux_can_close(&can);
