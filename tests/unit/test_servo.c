@@ -282,6 +282,40 @@ static void test_torque_ff_removes_the_error(void **s)
     }
 }
 
+/* The held torque's timing: on a 20 Hz sine of 1 rad (torque amplitude J A w^2 = 0.83 N*m),
+ * the torque FF taken at the middle of each held cycle leaves a following error more than ten
+ * times smaller than the same FF taken at the cycle's start (whose torque error, J A w^3 T / 2
+ * = 5e-3 N*m, is first order in T against the mid-point's second order). */
+static void test_mid_point_feedforward(void **s)
+{
+    (void)s;
+    const pm3r_servo_params p = params(5.25e-5, PM3R_SERVO_CPR_MAX);
+    const double A = 1.0, w = TWO_PI * 20.0, T = p.period;
+    static double tau_mid[N_STEPS], tau_start[N_STEPS];
+    for (size_t k = 0; k < N_STEPS; ++k) {
+        const double t = (double)k * T;
+        cmd[k] = A * sin(w * t);
+        ff[k] = A * w * cos(w * (t - 0.5 * T));
+        tau_mid[k] = -p.inertia * A * w * w * sin(w * (t + 0.5 * T));
+        tau_start[k] = -p.inertia * A * w * w * sin(w * t);
+    }
+    double rms[2] = {0.0, 0.0};
+    for (int q31 = 0; q31 < 2; ++q31) {
+        for (int which = 0; which < 2; ++which) {
+            servo_run(&p, q31, cmd, ff, which ? tau_start : tau_mid, 0.0, &run_a);
+            double sum = 0.0;
+            for (size_t k = N_STEPS / 2; k < N_STEPS; ++k) {
+                sum += (cmd[k] - run_a.theta[k]) * (cmd[k] - run_a.theta[k]);
+            }
+            rms[which] = sqrt(sum / (double)(N_STEPS / 2));
+        }
+        if (!(rms[0] * 10.0 < rms[1])) {
+            fail_msg("%s: rms following error %.3g rad with the mid-point FF, %.3g with the start's",
+                     q31 ? "q31" : "f32", rms[0], rms[1]);
+        }
+    }
+}
+
 /* Anti-windup: a 0.3 rad step against a 0.05 N*m limit (1000 rad/s^2 on this axis) keeps the
  * torque clamped for more than 100 cycles; the step is small enough that the limited torque
  * can still brake the axis onto the position loop's approach (at the crossing of omega and
@@ -673,6 +707,7 @@ int main(void)
         cmocka_unit_test(test_step_q31),
         cmocka_unit_test(test_ramp),
         cmocka_unit_test(test_torque_ff_removes_the_error),
+        cmocka_unit_test(test_mid_point_feedforward),
         cmocka_unit_test(test_anti_windup),
         cmocka_unit_test(test_torque_limit),
         cmocka_unit_test(test_bumpless_ff),
