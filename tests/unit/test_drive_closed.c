@@ -211,8 +211,6 @@ static void test_lockstep_cycle(void **s)
         double worst = 0.0;
         for (uint16_t k = 0; k < 200u; ++k) {
             const size_t before = port.torque_writes;
-            const int32_t count_before = drive.count;
-            (void)count_before;
             coning_setpoint(k, 1000u * k);
             assert_int_equal(port.torque_writes - before, k == 0u ? 1u : 10u);
             assert_int_equal(port.encoder_reads, port.torque_writes);
@@ -436,8 +434,14 @@ static void test_following_error(void **s)
     assert_int_equal(pm3r_can_fault_1_unpack(&ft, ff->data, ff->len), 0);
     const double e = ldexp((double)ft.detail, -20);
     assert_true(fabs(e) > 1.0 && fabs(e) < 1.1); /* just over: one cycle's motion past it */
-    /* The torque was at the limit while running away. */
-    assert_true(drive.loop_limited || fabs(fake_port_torque(&port, port.torque_writes - 1u)) <= 3.8 + 1e-6);
+    /* The torque was at the motor's peak (and never past it) while running away. */
+    size_t at_peak = 0u;
+    for (size_t i = 0; i < port.torque_writes; ++i) {
+        const double tau = fabs(fake_port_torque(&port, i));
+        assert_true(tau <= 3.8 + ldexp(1.0, -24));
+        at_peak += tau >= 3.8 - ldexp(1.0, -24);
+    }
+    assert_true(at_peak > 10u);
     const double held = (double)drive.loop.f32.theta_hold;
     port.plant_load = gravity;
     for (int k = 0; k < 400; ++k, ++seq) {
