@@ -11,8 +11,8 @@ reference checks it (host/src/params.cpp: unknown or missing keys, wrong types a
 numbers are refused, naming the key); the values' ranges are checked by the core's init when a
 drive starts. Keys the drive has no use for (description, home, platform.mass, the continuous
 torque rating) are checked and left out; the friction and the peak torque are kept for the
-servo's friction feedforward and torque limit. Each entry records the file's size and FNV-1a 64 hash, so that
-pm3r-drive --params FILE can tell which entry a file is.
+servo's friction feedforward and torque limit. Each entry records the file's size and FNV-1a 64
+hash, so that pm3r-drive --params FILE can tell which entry a file is.
 """
 
 from __future__ import annotations
@@ -97,9 +97,7 @@ def machine(j: Any) -> dict[str, Any]:
         raise ParamError("chains: expected an array of 3 chains")
     for i, chain in enumerate(chains):
         at = f"chains[{i}]"
-        c = obj(
-            chain, at, {"a", "b", "d", "e", "strut", "slider", "screw", "motor", "friction"}
-        )
+        c = obj(chain, at, {"a", "b", "d", "e", "strut", "slider", "screw", "motor", "friction"})
         strut = obj(
             c["strut"],
             f"{at}.strut",
