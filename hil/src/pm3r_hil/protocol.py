@@ -74,6 +74,8 @@ class FaultCode(enum.IntEnum):
     NONE = 0
     CORE = 1  # a core step refused: core_status holds the pm3r_status
     WATCHDOG = 2  # no valid setpoint for the configured time
+    ENCODER = 3  # closed loop: no new encoder count in a control cycle
+    FOLLOWING_ERROR = 4  # closed loop: |theta_cmd - theta_meas| above its maximum
 
 
 class Command(enum.IntEnum):
@@ -83,6 +85,7 @@ class Command(enum.IntEnum):
     CLEAR_FAULT = 3
     SET_MODE = 4
     REQUEST_DECOMP = 5
+    SET_FF = 6
 
 
 class OutputMode(enum.IntEnum):
@@ -277,11 +280,26 @@ class Protocol:
         output_mode: OutputMode = OutputMode.FEEDFORWARD,
         decomp_stream: bool = False,
     ) -> can.Message:
+        """A command; for SET_FF use set_ff_frame (this one sends both switches off)."""
         values = {
             "command": int(command),
             "output_mode": int(output_mode),
             "decomp_stream": int(decomp_stream),
             "token": token & 0xFF,
+            "ff_torque": 0,
+            "ff_friction": 0,
+        }
+        return self._encode(self.command[self._node(node)], values)
+
+    def set_ff_frame(self, node: int, token: int, torque: bool, friction: bool) -> can.Message:
+        """SET_FF (closed loop, any state): the torque and the friction feedforward on or off."""
+        values = {
+            "command": int(Command.SET_FF),
+            "output_mode": 0,
+            "decomp_stream": 0,
+            "token": token & 0xFF,
+            "ff_torque": int(torque),
+            "ff_friction": int(friction),
         }
         return self._encode(self.command[self._node(node)], values)
 
