@@ -4,6 +4,13 @@
 /* Any float in this file would be a compile error, not a soft-float call on the M0+/M3. */
 #pragma GCC poison float double
 
+#if defined(__ARM_ARCH_6M__) && defined(__GNUC__)
+__attribute__((noinline)) int64_t pm3r_mul64_v6m_call(int32_t a, int32_t b)
+{
+    return pm3r_mul64_v6m(a, b);
+}
+#endif
+
 /* Number of leading zero bits of x != 0. */
 static inline unsigned clz32(uint32_t x)
 {
@@ -23,13 +30,13 @@ static inline unsigned clz64(uint64_t x)
  * (below 1 LSB of Q1.31 each), then one rounding to Q1.30. */
 void pm3r_sincos_q31(pm3r_q_angle x, pm3r_q_unit *s, pm3r_q_unit *c)
 {
-    static const int64_t two_over_pi_q30 = 683565276;   /* 2/pi, Q30 */
-    static const int64_t half_pi_q31 = 3373259426;      /* pi/2, Q31 */
+    const int32_t two_over_pi_q30 = 683565276;          /* 2/pi, Q30 */
+    const uint32_t half_pi_q31 = 3373259426u;           /* pi/2, Q31 */
     /* x 2/pi in Q59; |x| < 4 rad gives |k| <= 3 */
-    const int64_t t = (int64_t)x * two_over_pi_q30;
+    const int64_t t = pm3r_mul64(x, two_over_pi_q30);
     const int32_t k = (int32_t)pm3r_rnd64(t, 59);
-    /* r = x - k pi/2 in Q31: 4x is x in Q31, exact */
-    const int32_t r = (int32_t)((int64_t)x * 4 - (int64_t)k * half_pi_q31);
+    /* r = x - k pi/2 in Q31: 4x is x in Q31, exact; |r| < 2^31, so the sum mod 2^32 is it */
+    const int32_t r = (int32_t)((uint32_t)x * 4u - (uint32_t)k * half_pi_q31);
     const int32_t z = (int32_t)pm3r_asr64(pm3r_mul64(r, r), 31); /* r^2, Q31, < 0.65 */
 
     /* sin r = r - r z (1/6 - z/120 + z^2/5040 - z^3/362880 + z^4/39916800), tail in Q31 */
@@ -51,7 +58,7 @@ void pm3r_sincos_q31(pm3r_q_angle x, pm3r_q_unit *s, pm3r_q_unit *c)
     const int32_t sr = (int32_t)pm3r_rnd64(sin31, 1); /* Q30 */
     const int32_t cr = (int32_t)pm3r_rnd64(cos31, 1);
     /* rotate by k quarter turns: sin(r + k pi/2), cos(r + k pi/2) */
-    switch (((k % 4) + 4) % 4) {
+    switch ((uint32_t)k & 3u) { /* k mod 4 in [0, 3] (two's complement) */
     case 0:
         *s = sr;
         *c = cr;
@@ -95,13 +102,13 @@ uint32_t pm3r_isqrt_u64_est(uint64_t n)
     uint32_t y = rsqrt_seed_q30[(x >> 27) - 8u]; /* Q30, in (1, 2] */
     PM3R_UNROLL3
     for (int it = 0; it < 3; ++it) {
-        const uint32_t xy = (uint32_t)(((uint64_t)x * y) >> 32);   /* ~ sqrt(x) <= 1, Q30 */
-        const uint32_t xy2 = (uint32_t)(((uint64_t)xy * y) >> 30); /* ~ x y^2 ~ 1, Q30 */
+        const uint32_t xy = (uint32_t)(pm3r_umul64(x, y) >> 32);   /* ~ sqrt(x) <= 1, Q30 */
+        const uint32_t xy2 = (uint32_t)(pm3r_umul64(xy, y) >> 30); /* ~ x y^2 ~ 1, Q30 */
         const uint32_t f = 3u * (1u << 30) - xy2;                   /* ~ 2, Q30 */
-        y = (uint32_t)(((uint64_t)y * f) >> 31);
+        y = (uint32_t)(pm3r_umul64(y, f) >> 31);
     }
     /* sqrt(nn) = 2^32 sqrt(x) = 2^32 x y = (x * y) / 2^30 in raw units; then undo sh */
-    const uint64_t r = (((uint64_t)x * y) >> 30) >> (sh / 2u);
+    const uint64_t r = (pm3r_umul64(x, y) >> 30) >> (sh / 2u);
     return r > 0xFFFFFFFFu ? 0xFFFFFFFFu : (uint32_t)r;
 }
 
@@ -136,9 +143,9 @@ static uint32_t recip_floor(uint32_t y, uint32_t xn)
  * stays below (1/d - y' = (1/d)(1 - d y)^2 >= 0, and truncation only lowers it). */
 static inline uint32_t recip_step(uint32_t y, uint32_t xn)
 {
-    const uint32_t dy = (uint32_t)(((uint64_t)xn * y) >> 32); /* d y, Q30, ~ 2^30 */
+    const uint32_t dy = (uint32_t)(pm3r_umul64(xn, y) >> 32); /* d y, Q30, ~ 2^30 */
     const uint32_t f = (2u << 30) - dy;                        /* 2 - d y, Q30 */
-    return (uint32_t)(((uint64_t)y * f) >> 30);
+    return (uint32_t)(pm3r_umul64(y, f) >> 30);
 }
 
 /* 1/x without a divider. x is scaled into xn = x 2^c in [2^31, 2^32); the linear seed
@@ -148,7 +155,7 @@ pm3r_scale_q31 pm3r_recip_u32_newton(uint32_t x)
 {
     const unsigned c = clz32(x);
     const uint32_t xn = x << c;
-    uint32_t y = 3031741621u - (uint32_t)(((uint64_t)2021161080u * xn) >> 32); /* Q30 */
+    uint32_t y = 3031741621u - (uint32_t)(pm3r_umul64(2021161080u, xn) >> 32); /* Q30 */
     for (int it = 0; it < 3; ++it) {
         y = recip_step(y, xn);
     }

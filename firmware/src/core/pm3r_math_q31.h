@@ -72,12 +72,97 @@ static inline int64_t pm3r_mul64_portable(int32_t a, int32_t b)
     return hh + mid + (int64_t)((uint32_t)al * (uint32_t)bl);
 }
 
+#if defined(__ARM_ARCH_6M__) && defined(__GNUC__)
+/* The same split in Thumb-1 assembly, inlined: 18 instructions in five low registers, against
+ * 38 plus a call for gcc's rendering of pm3r_mul64_portable (it kept it out of line, with a
+ * frame) or a call of __aeabi_lmul. Exact, as above: al bl < 2^32 (unsigned), each cross
+ * product |ah bl|, |al bh| < 2^31 and |ah bh| <= 2^30 fit their words; a cross product x is
+ * added as x 2^16 = (x << 16) + 2^32 (x >> 16, arithmetic) with the carry. Unified syntax
+ * whatever the build's -masm-syntax-unified (gcc brackets inline asm with .syntax divided
+ * without it and restores its own syntax after). */
+PM3R_INLINE int64_t pm3r_mul64_v6m(int32_t a, int32_t b)
+{
+    uint32_t x = (uint32_t)a, y = (uint32_t)b, lo, t, u;
+    __asm__(".syntax unified\n\t"
+            "uxth  %[lo], %[x]\n\t"     /* lo = al */
+            "asrs  %[x], %[x], #16\n\t" /* x = ah */
+            "uxth  %[t], %[y]\n\t"      /* t = bl */
+            "asrs  %[y], %[y], #16\n\t" /* y = bh */
+            "movs  %[u], %[lo]\n\t"     /* u = al */
+            "muls  %[lo], %[t]\n\t"     /* lo = al bl */
+            "muls  %[t], %[x]\n\t"      /* t = ah bl */
+            "muls  %[u], %[y]\n\t"      /* u = al bh */
+            "muls  %[y], %[x]\n\t"      /* y = ah bh: the high word */
+            "lsls  %[x], %[t], #16\n\t"
+            "asrs  %[t], %[t], #16\n\t"
+            "adds  %[lo], %[x]\n\t"
+            "adcs  %[y], %[t]\n\t"
+            "lsls  %[x], %[u], #16\n\t"
+            "asrs  %[u], %[u], #16\n\t"
+            "adds  %[lo], %[x]\n\t"
+            "adcs  %[y], %[u]"
+            : [x] "+l"(x), [y] "+l"(y), [lo] "=&l"(lo), [t] "=&l"(t), [u] "=&l"(u)
+            :
+            : "cc");
+    return (int64_t)(((uint64_t)y << 32) | lo);
+}
+
+/* Unsigned 32 x 32 -> 64 in the same way (for the square root and reciprocal): each cross
+ * product is below 2^32 but their sum may not be, so each is added on its own; every partial
+ * sum is at most the product, below 2^64, so the high word never wraps. */
+PM3R_INLINE uint64_t pm3r_umul64_v6m(uint32_t a, uint32_t b)
+{
+    uint32_t x = a, y = b, lo, t, u;
+    __asm__(".syntax unified\n\t"
+            "uxth  %[lo], %[x]\n\t"     /* lo = al */
+            "lsrs  %[x], %[x], #16\n\t" /* x = ah */
+            "uxth  %[t], %[y]\n\t"      /* t = bl */
+            "lsrs  %[y], %[y], #16\n\t" /* y = bh */
+            "movs  %[u], %[lo]\n\t"     /* u = al */
+            "muls  %[lo], %[t]\n\t"     /* lo = al bl */
+            "muls  %[t], %[x]\n\t"      /* t = ah bl */
+            "muls  %[u], %[y]\n\t"      /* u = al bh */
+            "muls  %[y], %[x]\n\t"      /* y = ah bh: the high word */
+            "lsls  %[x], %[t], #16\n\t"
+            "lsrs  %[t], %[t], #16\n\t"
+            "adds  %[lo], %[x]\n\t"
+            "adcs  %[y], %[t]\n\t"
+            "lsls  %[x], %[u], #16\n\t"
+            "lsrs  %[u], %[u], #16\n\t"
+            "adds  %[lo], %[x]\n\t"
+            "adcs  %[y], %[u]"
+            : [x] "+l"(x), [y] "+l"(y), [lo] "=&l"(lo), [t] "=&l"(t), [u] "=&l"(u)
+            :
+            : "cc");
+    return ((uint64_t)y << 32) | lo;
+}
+#endif
+
+#if defined(__ARM_ARCH_6M__) && defined(__GNUC__)
+/* pm3r_mul64_v6m out of line (pm3r_math_q31.c): inlined at each of the core's products it
+ * took the M0+ core from 15.5 to 26.5 KiB of flash and past 2 KiB of stack; called, it costs
+ * a call, a push and a pop more per product (measured in firmware/README.md). */
+int64_t pm3r_mul64_v6m_call(int32_t a, int32_t b);
+#endif
+
 PM3R_INLINE int64_t pm3r_mul64(int32_t a, int32_t b)
 {
-#if defined(__ARM_ARCH_6M__)
+#if defined(__ARM_ARCH_6M__) && defined(__GNUC__)
+    return pm3r_mul64_v6m_call(a, b);
+#elif defined(__ARM_ARCH_6M__)
     return pm3r_mul64_portable(a, b);
 #else
     return (int64_t)a * b;
+#endif
+}
+
+/* Unsigned exact 32 x 32 -> 64 product. */
+PM3R_INLINE uint64_t pm3r_umul64(uint32_t a, uint32_t b)
+{
+#if defined(__ARM_ARCH_6M__) && defined(__GNUC__)
+    return pm3r_umul64_v6m(a, b);
+#else
+    return (uint64_t)a * b;
 #endif
 }
 
