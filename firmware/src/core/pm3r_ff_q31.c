@@ -61,7 +61,8 @@ PM3R_INLINE int32_t torque_of_moment(const int32_t hn[3], const int32_t v[3], ui
 }
 
 /* The platform's inertial moments, base frame, N*m Q17: acc = -R I_b R^T alpha,
- * vel = -R (omega_b x I_b omega_b). */
+ * vel = -R (omega_b x I_b omega_b); with n_vel NULL (the fast path), their sum into n_acc,
+ * summed in platform axes and turned to base axes once. */
 static void platform_moments(const pm3r_instance_q31 *S, const pm3r_state_q31 *st,
                              int32_t n_acc[3], int32_t n_vel[3], uint32_t *ovf_out)
 {
@@ -82,10 +83,21 @@ static void platform_moments(const pm3r_instance_q31 *S, const pm3r_state_q31 *s
         nb_acc[k] = pm3r_narrow32(-(pm3r_dot3_64(S->platform_inertia[k], ab) >> 32), ovf);
     }
     pm3r_cross_chk(lb, wb, 33, nb_vel, ovf); /* -(w x L) = L x w: Q25 x Q25 -> Q17 */
-    PM3R_UNROLL3
-    for (int k = 0; k < 3; ++k) {
-        n_acc[k] = pm3r_shr_chk(pm3r_dot3_64(st->R[k], nb_acc), 30, ovf);
-        n_vel[k] = pm3r_shr_chk(pm3r_dot3_64(st->R[k], nb_vel), 30, ovf);
+    if (n_vel == NULL) {
+        PM3R_UNROLL3
+        for (int k = 0; k < 3; ++k) {
+            nb_acc[k] = pm3r_narrow32((int64_t)nb_acc[k] + nb_vel[k], ovf);
+        }
+        PM3R_UNROLL3
+        for (int k = 0; k < 3; ++k) {
+            n_acc[k] = pm3r_shr_chk(pm3r_dot3_64(st->R[k], nb_acc), 30, ovf);
+        }
+    } else {
+        PM3R_UNROLL3
+        for (int k = 0; k < 3; ++k) {
+            n_acc[k] = pm3r_shr_chk(pm3r_dot3_64(st->R[k], nb_acc), 30, ovf);
+            n_vel[k] = pm3r_shr_chk(pm3r_dot3_64(st->R[k], nb_vel), 30, ovf);
+        }
     }
     *ovf_out |= o_;
 }
@@ -223,9 +235,9 @@ pm3r_status pm3r_ff_step_q31(const pm3r_instance_q31 *S, const pm3r_setpoint_q31
     }
     /* flags of the inlined arithmetic (ovf, in a register) and of the calls (ovf_calls) */
     uint32_t ovf = 0u, ovf_calls = 0u;
-    int32_t hn[3][3], n_acc[3], n_vel[3], v_ext[3] = { 0, 0, 0 };
+    int32_t hn[3][3], n_plat[3], v_ext[3] = { 0, 0, 0 };
     solve_rows(S, &st, hn, &ovf_calls);
-    platform_moments(S, &st, n_acc, n_vel, &ovf_calls);
+    platform_moments(S, &st, n_plat, NULL, &ovf_calls);
     if (ext != NULL) {
         external_moment(&st, ext, v_ext, &ovf_calls);
     }
@@ -256,7 +268,7 @@ pm3r_status pm3r_ff_step_q31(const pm3r_instance_q31 *S, const pm3r_setpoint_q31
     moment_sum(&st, (const int32_t(*)[3])f, vs, &ovf);
     PM3R_UNROLL3
     for (int k = 0; k < 3; ++k) {
-        v[k] = pm3r_narrow32((int64_t)n_acc[k] + n_vel[k] + v_ext[k] + vs[k], &ovf);
+        v[k] = pm3r_narrow32((int64_t)n_plat[k] + v_ext[k] + vs[k], &ovf);
     }
     /* every check first, then *out written once (the powers saturate, never fail) */
     int32_t tau[PM3R_NUM_CHAINS], dtheta[PM3R_NUM_CHAINS];

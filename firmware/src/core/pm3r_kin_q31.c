@@ -212,9 +212,12 @@ static void chain_rates(const pm3r_chain_const_q31 *C, const pm3r_state_q31 *st,
     const int64_t n3_ud = (pm3r_dot3_64(ud, sdd) >> 7)                 /* Q25 x Q22 -> Q40 */
                           - (pm3r_mul64(qdd, ud_e) >> 7);
     const int64_t n3_alpha = pm3r_dot3_64(sdxu, st->alpha) >> 5;        /* Q25 x Q20 -> Q40 */
+    /* 3 n3_ud + 2 n3_alpha as sums (on ARMv6-M a 64-bit multiply by a constant is a call of
+     * __aeabi_lmul) */
+    const int64_t n3_2 = n3_ud + n3_alpha;
     const int64_t n3 = (pm3r_dot3_64(cs->m, jerk) >> 5)                 /* Q30 x Q15 -> Q40 */
                        + (pm3r_dot3_64(sddxu, st->omega) >> 7)          /* Q22 x Q25 -> Q40 */
-                       + 3 * n3_ud + 2 * n3_alpha;
+                       + n3_2 + n3_2 + n3_ud;
     const int32_t num_qddd = pm3r_rnd_chk(n3, 20, ovf); /* Q20, m^2/s^3 */
 
     kin->qd[i] = qd;
@@ -276,7 +279,8 @@ pm3r_status pm3r_kin_run_q31(const pm3r_instance_q31 *S, const pm3r_setpoint_q31
     }
     PM3R_UNROLL3
     for (int i = 0; i < PM3R_NUM_CHAINS; ++i) {
-        const int j = (i + 1) % PM3R_NUM_CHAINS, k = (i + 2) % PM3R_NUM_CHAINS;
+        /* (i, j, k) cyclic, without a division (a call of __aeabi_idivmod on ARMv6-M) */
+        const int j = i == PM3R_NUM_CHAINS - 1 ? 0 : i + 1, k = i == 0 ? PM3R_NUM_CHAINS - 1 : i - 1;
         pm3r_cross_chk(n[j], n[k], 30, st->ncross[i], &ovf); /* unit vectors */
     }
     st->det = pm3r_shr_chk(pm3r_dot3_64(n[0], st->ncross[0]), 30, &ovf);
