@@ -240,7 +240,7 @@ pm3r_status pm3r_kin_run_q31(const pm3r_instance_q31 *S, const pm3r_setpoint_q31
 
     /* positions of every chain first: the guard's verdicts go in order over all chains */
     int unreachable = 0;
-    PM3R_UNROLL3
+    PM3R_UNROLL_CHAINS
     for (int i = 0; i < PM3R_NUM_CHAINS; ++i) {
         unreachable |= chain_position(&S->chain[i], (const int32_t(*)[3])st->R, &st->ch[i],
                                       &st->kin.q[i]);
@@ -248,7 +248,7 @@ pm3r_status pm3r_kin_run_q31(const pm3r_instance_q31 *S, const pm3r_setpoint_q31
     if (unreachable) {
         return PM3R_ERR_UNREACHABLE;
     }
-    PM3R_UNROLL3
+    PM3R_UNROLL_CHAINS
     for (int i = 0; i < PM3R_NUM_CHAINS; ++i) {
         if (st->kin.q[i] < S->chain[i].stroke_min || st->kin.q[i] > S->chain[i].stroke_max) {
             return PM3R_ERR_STROKE;
@@ -256,7 +256,7 @@ pm3r_status pm3r_kin_run_q31(const pm3r_instance_q31 *S, const pm3r_setpoint_q31
     }
     /* inverse index = min_i ue_i / l_i (Q30) */
     int32_t inv_index = INT32_MAX;
-    PM3R_UNROLL3
+    PM3R_UNROLL_CHAINS
     for (int i = 0; i < PM3R_NUM_CHAINS; ++i) {
         /* ue <= l, so ue / l <= 1 (Q28 x Q20 -> Q30) */
         const int32_t w_e = pm3r_mulq(st->ch[i].ue, S->chain[i].inv_l, 18);
@@ -268,7 +268,7 @@ pm3r_status pm3r_kin_run_q31(const pm3r_instance_q31 *S, const pm3r_setpoint_q31
     /* rows of M: m = r x u (Q28 x Q28 -> Q30, |m| <= |a| l <= 1 m^2), normalised by |a| l:
      * n = m / (|a| l), |n| <= 1 (Q1.30) */
     pm3r_q_unit n[PM3R_NUM_CHAINS][3];
-    PM3R_UNROLL3
+    PM3R_UNROLL_CHAINS
     for (int i = 0; i < PM3R_NUM_CHAINS; ++i) {
         pm3r_chain_state_q31 *cs = &st->ch[i];
         pm3r_cross_chk(cs->r, cs->u, 26, cs->m, &ovf);
@@ -277,7 +277,7 @@ pm3r_status pm3r_kin_run_q31(const pm3r_instance_q31 *S, const pm3r_setpoint_q31
             n[i][k] = pm3r_mulq(cs->m[k], S->chain[i].inv_al, 18); /* |n| <= 1: Q30 x Q18 */
         }
     }
-    PM3R_UNROLL3
+    PM3R_UNROLL_CHAINS
     for (int i = 0; i < PM3R_NUM_CHAINS; ++i) {
         /* (i, j, k) cyclic, without a division (a call of __aeabi_idivmod on ARMv6-M) */
         const int j = i == PM3R_NUM_CHAINS - 1 ? 0 : i + 1, k = i == 0 ? PM3R_NUM_CHAINS - 1 : i - 1;

@@ -30,18 +30,21 @@ typedef struct pm3r_scale_q31 {
  * 64-bit shift costs eight instructions on the M3, a constant one two or three). */
 #define PM3R_INLINE static inline __attribute__((always_inline))
 
-/* Put before the short loops (vector components, chains): unrolled on ARMv7-M and hosts,
- * where -Os keeps them rolled and the loop counters, branches and indexed addressing cost
- * about a tenth of the M3's full path (measured: the component loops 7,618 -> 7,105
- * instructions for 900 bytes of flash, the small chain loops and the tables' loops another
- * 412 for 2,000 bytes); rolled on ARMv6-M, where unrolling took the core past its 16 KiB of
- * flash and 2 KiB of stack. The chain loop of the rates stays rolled everywhere (2.4 KB). */
-#if defined(__ARM_ARCH_6M__)
-#define PM3R_UNROLL3
-#else
+/* PM3R_UNROLL3 goes before the loops over vector components, PM3R_UNROLL_CHAINS before the
+ * small loops over chains. -Os keeps loops rolled, and the loop counters, branches and indexed
+ * addressing cost about a tenth of the M3's full path (measured: the component loops
+ * 7,618 -> 7,105 instructions for 900 bytes of flash, the small chain loops and the tables'
+ * loops another 412 for 2,000 bytes). Components are unrolled everywhere (on the M0+ since its
+ * products are calls: full path 30,122 -> 29,144 instructions for 1.4 KB); chains on ARMv7-M
+ * and hosts only: on ARMv6-M they took the core past its 16 KiB of flash. The chain loop of
+ * the rates stays rolled everywhere (2.4 KB). */
 #define PM3R_UNROLL3 _Pragma("GCC unroll 3")
+#if defined(__ARM_ARCH_6M__)
+#define PM3R_UNROLL_CHAINS
+#else
+#define PM3R_UNROLL_CHAINS _Pragma("GCC unroll 3")
 #endif
-/* the same for the full path's loops over causes (4) and bodies (6) */
+/* the full path's loops over causes (4) and bodies (6): as the chain loops */
 #if defined(__ARM_ARCH_6M__)
 #define PM3R_UNROLL6
 #else
