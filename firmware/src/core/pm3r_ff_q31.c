@@ -316,7 +316,9 @@ pm3r_status pm3r_ff_step_full_q31(const pm3r_instance_q31 *S, const pm3r_setpoin
         external_moment(stp, ext, v_ext, &ovf_calls);
     }
     /* per chain: the pieces through c; the struts' moments summed over chains per cause */
-    int32_t strut[3][PM3R_NUM_CHAINS]; /* [acc, vel, grav][i]: the strut's torque by cause */
+    /* [acc, vel][i]: the strut's torque through c by cause (gravity's is the instance's
+     * strut_grav_tau) */
+    int32_t strut[2][PM3R_NUM_CHAINS];
     int32_t slider_acc[PM3R_NUM_CHAINS], slider_vel[PM3R_NUM_CHAINS];
     int32_t screw_acc[PM3R_NUM_CHAINS], screw_vel[PM3R_NUM_CHAINS];
     int32_t rotor_acc[PM3R_NUM_CHAINS], rotor_vel[PM3R_NUM_CHAINS];
@@ -343,7 +345,6 @@ pm3r_status pm3r_ff_step_full_q31(const pm3r_instance_q31 *S, const pm3r_setpoin
     moment_sum(stp, (const int32_t(*)[3])f, vs[1], &ovf);
     PM3R_UNROLL_CHAINS
     for (int i = 0; i < PM3R_NUM_CHAINS; ++i) {
-        strut[2][i] = S->chain[i].strut_grav_tau;
         PM3R_UNROLL3
         for (int k = 0; k < 3; ++k) {
             f[i][k] = S->chain[i].strut_grav_f[k];
@@ -356,7 +357,8 @@ pm3r_status pm3r_ff_step_full_q31(const pm3r_instance_q31 *S, const pm3r_setpoin
      * they, the kinematics and the powers (which saturate, never fail) written to *out, each
      * once. */
     pm3r_ff_full_q31 *const resp = &u.res;
-    int32_t dtheta[PM3R_NUM_CHAINS];
+    /* the motor speeds (rad/s, Q18) are staged in the place of the powers they scale */
+    int32_t *const dtheta = resp->power;
     PM3R_UNROLL_CHAINS
     for (int i = 0; i < PM3R_NUM_CHAINS; ++i) {
         dtheta[i] = motor_rate(&S->chain[i], stp->kin.qd[i], &ovf);
@@ -367,32 +369,27 @@ pm3r_status pm3r_ff_step_full_q31(const pm3r_instance_q31 *S, const pm3r_setpoin
         const int64_t plat_vel = torque_of_moment(hn[i], n_vel, &ovf);
         const int64_t st_acc = (int64_t)strut[0][i] + torque_of_moment(hn[i], vs[0], &ovf);
         const int64_t st_vel = (int64_t)strut[1][i] + torque_of_moment(hn[i], vs[1], &ovf);
-        const int64_t st_grav = (int64_t)strut[2][i] + torque_of_moment(hn[i], vs[2], &ovf);
+        const int64_t st_grav = (int64_t)C->strut_grav_tau + torque_of_moment(hn[i], vs[2], &ovf);
         const int32_t ext_t = torque_of_moment(hn[i], v_ext, &ovf);
-        /* every piece is one (cause, body) pair; the tables are their exact sums */
-        const int64_t cause[PM3R_NUM_CAUSES] = {
-            plat_acc + st_acc + slider_acc[i] + screw_acc[i] + rotor_acc[i],
-            plat_vel + st_vel + slider_vel[i] + screw_vel[i] + rotor_vel[i],
-            st_grav + C->slider_grav_tau,
-            ext_t,
-        };
-        const int64_t body[PM3R_NUM_BODIES] = {
-            plat_acc + plat_vel,
-            st_acc + st_vel + st_grav,
-            (int64_t)slider_acc[i] + slider_vel[i] + C->slider_grav_tau,
-            (int64_t)screw_acc[i] + screw_vel[i],
-            (int64_t)rotor_acc[i] + rotor_vel[i],
-            ext_t,
-        };
-        PM3R_UNROLL6
-        for (int c = 0; c < PM3R_NUM_CAUSES; ++c) {
-            resp->tau_cause[c][i] = pm3r_narrow32(cause[c], &ovf);
-        }
-        PM3R_UNROLL6
-        for (int b = 0; b < PM3R_NUM_BODIES; ++b) {
-            resp->tau_body[b][i] = pm3r_narrow32(body[b], &ovf);
-        }
-        resp->tau[i] = pm3r_narrow32(cause[0] + cause[1] + cause[2] + cause[3], &ovf);
+        /* every piece is one (cause, body) pair; the tables are their exact sums, each
+         * narrowed as it is formed (no table of 64-bit sums on the stack) */
+        const int64_t c_acc = plat_acc + st_acc + slider_acc[i] + screw_acc[i] + rotor_acc[i];
+        const int64_t c_vel = plat_vel + st_vel + slider_vel[i] + screw_vel[i] + rotor_vel[i];
+        const int64_t c_grav = st_grav + C->slider_grav_tau;
+        resp->tau_cause[PM3R_CAUSE_ACC][i] = pm3r_narrow32(c_acc, &ovf);
+        resp->tau_cause[PM3R_CAUSE_VEL][i] = pm3r_narrow32(c_vel, &ovf);
+        resp->tau_cause[PM3R_CAUSE_GRAV][i] = pm3r_narrow32(c_grav, &ovf);
+        resp->tau_cause[PM3R_CAUSE_EXT][i] = ext_t;
+        resp->tau[i] = pm3r_narrow32(c_acc + c_vel + c_grav + ext_t, &ovf);
+        resp->tau_body[PM3R_BODY_PLATFORM][i] = pm3r_narrow32(plat_acc + plat_vel, &ovf);
+        resp->tau_body[PM3R_BODY_STRUT][i] = pm3r_narrow32(st_acc + st_vel + st_grav, &ovf);
+        resp->tau_body[PM3R_BODY_SLIDER][i] = pm3r_narrow32(
+            (int64_t)slider_acc[i] + slider_vel[i] + C->slider_grav_tau, &ovf);
+        resp->tau_body[PM3R_BODY_SCREW][i] = pm3r_narrow32((int64_t)screw_acc[i] + screw_vel[i],
+                                                           &ovf);
+        resp->tau_body[PM3R_BODY_ROTOR][i] = pm3r_narrow32((int64_t)rotor_acc[i] + rotor_vel[i],
+                                                           &ovf);
+        resp->tau_body[PM3R_BODY_EXT][i] = ext_t;
     }
     if ((ovf | ovf_calls) != 0u) {
         return PM3R_ERR_OVERFLOW;

@@ -176,15 +176,6 @@ pm3r_scale_q31 pm3r_recip_u32_div(uint32_t x)
     return out;
 }
 
-pm3r_scale_q31 pm3r_recip_u32_est(uint32_t x)
-{
-#if defined(__ARM_FEATURE_IDIV) || !defined(__arm__)
-    return pm3r_recip_u32_div(x);
-#else
-    return pm3r_recip_u32_newton(x);
-#endif
-}
-
 pm3r_scale_q31 pm3r_recip_u32(uint32_t x)
 {
     pm3r_scale_q31 r = pm3r_recip_u32_est(x);

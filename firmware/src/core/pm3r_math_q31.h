@@ -339,9 +339,17 @@ pm3r_scale_q31 pm3r_recip_u32(uint32_t x);
 /* The step's estimate of it: m within 4 of the floor (tested), e the same.
  * Two ways: with a hardware divider (ARMv7-M, hosts) and without (ARMv6-M);
  * pm3r_recip_u32_est is the one the target has. */
-pm3r_scale_q31 pm3r_recip_u32_est(uint32_t x);
 pm3r_scale_q31 pm3r_recip_u32_div(uint32_t x);
 pm3r_scale_q31 pm3r_recip_u32_newton(uint32_t x);
+/* inline, so that a step's reciprocal is one call deep, not two */
+PM3R_INLINE pm3r_scale_q31 pm3r_recip_u32_est(uint32_t x)
+{
+#if defined(__ARM_FEATURE_IDIV) || !defined(__arm__)
+    return pm3r_recip_u32_div(x);
+#else
+    return pm3r_recip_u32_newton(x);
+#endif
+}
 
 /* a * b as a scale (relative error below 2^-29). */
 pm3r_scale_q31 pm3r_scale_mul(pm3r_scale_q31 a, pm3r_scale_q31 b);
@@ -363,9 +371,15 @@ PM3R_INLINE int32_t pm3r_recip_q_chk(uint32_t x, unsigned qx, unsigned qout, uin
         *ovf |= v >> 31;
         return (int32_t)v;
     }
-    const uint64_t v = pm3r_recip_q(x, qx, qout);
-    *ovf |= (uint32_t)(v > (uint64_t)INT32_MAX);
-    return (int32_t)v;
+    /* pm3r_recip_q's value from the same estimate, without calling it (which would compute
+     * the estimate again, one call deeper on the stack): for s >= 32 the rounded quotient of
+     * m <= 2^31 is 1 when s = 32 and m = 2^31, else 0; for s <= 0 it is m 2^-s, above
+     * INT32_MAX but for s = 0 and m < 2^31 */
+    if (s >= 32) {
+        return (int32_t)(s == 32 && r.m >= 0x80000000u);
+    }
+    *ovf |= (uint32_t)(s < 0 || r.m > (uint32_t)INT32_MAX);
+    return (int32_t)r.m;
 }
 
 #endif
