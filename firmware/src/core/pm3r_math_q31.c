@@ -39,17 +39,25 @@ void pm3r_sincos_q31(pm3r_q_angle x, pm3r_q_unit *s, pm3r_q_unit *c)
     const int32_t r = (int32_t)((uint32_t)x * 4u - (uint32_t)k * half_pi_q31);
     const int32_t z = (int32_t)pm3r_asr64(pm3r_mul64(r, r), 31); /* r^2, Q31, < 0.65 */
 
-    /* sin r = r - r z (1/6 - z/120 + z^2/5040 - z^3/362880 + z^4/39916800), tail in Q31 */
-    int32_t p = 5918 - pm3r_mulq(z, 54, 31);
-    p = 426088 - pm3r_mulq(z, p, 31);
+    /* The first steps of each tail hold small coefficients, so their products are formed in
+     * 32 bits from z cut by a few bits (0 <= z < 0.65 2^31 < 2^31; each product below 2^32 as
+     * stated); they differ from the exact floor(z c / 2^31) by at most 1, far below the LSB of
+     * the terms they scale (z^3 and z^2 times smaller than the result's), and save a 64-bit
+     * product each (a call on the M0+). */
+    const uint32_t zu = (uint32_t)z;
+    /* sin r = r - r z (1/6 - z/120 + z^2/5040 - z^3/362880 + z^4/39916800), tail in Q31:
+     * (z >> 5) 54 < 2^26 54 < 2^32, (z >> 11) 5918 < 2^20 5918 < 2^32 */
+    int32_t p = 5918 - (int32_t)(((zu >> 5) * 54u) >> 26);
+    p = 426088 - (int32_t)(((zu >> 11) * (uint32_t)p) >> 20);
     p = 17895697 - pm3r_mulq(z, p, 31);
     p = 357913941 - pm3r_mulq(z, p, 31);
     const int32_t rz = pm3r_mulq(r, z, 31);
     const int64_t sin31 = (int64_t)r - pm3r_asr64(pm3r_mul64(rz, p), 31);
 
     /* cos r = 1 - z/2 + z^2 (1/24 - z/720 + z^2/40320 - z^3/3628800 + z^4/479001600) */
-    int32_t q = 592 - pm3r_mulq(z, 4, 31);
-    q = 53261 - pm3r_mulq(z, q, 31);
+    /* z 4 / 2^31 = z >> 29 exactly; (z >> 8) 592 < 2^23 592 < 2^32 */
+    int32_t q = 592 - (int32_t)(zu >> 29);
+    q = 53261 - (int32_t)(((zu >> 8) * (uint32_t)q) >> 23);
     q = 2982616 - pm3r_mulq(z, q, 31);
     q = 89478485 - pm3r_mulq(z, q, 31);
     const int32_t z2 = pm3r_mulq(z, z, 31);
@@ -90,7 +98,8 @@ static const uint32_t rsqrt_seed_q30[24] = {
 /* sqrt(n) to within a few units (see pm3r_math_q31.h). n is scaled by an even power of two
  * into [2^62, 2^64); its top word x (as a fraction in [1/4, 1)) gets y ~ 1/sqrt(x) from the
  * table and three Newton steps y <- y (3 - x y^2) / 2 in 32-bit words (error 3.2e-2 -> 1.5e-3
- * -> 3.6e-6 -> 2e-11, then the Q30 truncations, a few 2^-30); sqrt = x y, scaled back. */
+ * -> 3.6e-6 -> 2e-11, then the Q30 truncations, a few 2^-30; the first step on 16-bit halves);
+ * sqrt = x y, scaled back. */
 uint32_t pm3r_isqrt_u64_est(uint64_t n)
 {
     if (n == 0u) {
@@ -100,8 +109,17 @@ uint32_t pm3r_isqrt_u64_est(uint64_t n)
     const uint64_t nn = n << sh;
     const uint32_t x = (uint32_t)(nn >> 32); /* Q32 fraction in [1/4, 1) */
     uint32_t y = rsqrt_seed_q30[(x >> 27) - 8u]; /* Q30, in (1, 2] */
+    {
+        /* The first step in 32-bit products of the top 16 bits (enough from a 3.2 % guess:
+         * it leaves 1.5e-3, and the cuts add below 1e-4), which are words on the M0+:
+         * (x >> 16)(y >> 15) < 2^32 is x y in Q31; (xy >> 15)(y >> 15) <= 1.04 2^31 is x y^2
+         * in Q30; (y >> 16)(f >> 15) <= 2.1 2^30 is y f in Q29, i.e. y f / 2 in Q30. */
+        const uint32_t xy = ((x >> 16) * (y >> 15)) >> 1;
+        const uint32_t f = 3u * (1u << 30) - (xy >> 15) * (y >> 15);
+        y = (y >> 16) * (f >> 15);
+    }
     PM3R_UNROLL3
-    for (int it = 0; it < 3; ++it) {
+    for (int it = 0; it < 2; ++it) {
         const uint32_t xy = (uint32_t)(pm3r_umul64(x, y) >> 32);   /* ~ sqrt(x) <= 1, Q30 */
         const uint32_t xy2 = (uint32_t)(pm3r_umul64(xy, y) >> 30); /* ~ x y^2 ~ 1, Q30 */
         const uint32_t f = 3u * (1u << 30) - xy2;                   /* ~ 2, Q30 */
@@ -156,7 +174,15 @@ pm3r_scale_q31 pm3r_recip_u32_newton(uint32_t x)
     const unsigned c = clz32(x);
     const uint32_t xn = x << c;
     uint32_t y = 3031741621u - (uint32_t)(pm3r_umul64(2021161080u, xn) >> 32); /* Q30 */
-    for (int it = 0; it < 3; ++it) {
+    {
+        /* The first step in 32-bit products of the top 16 bits (from within 1/17 it leaves
+         * 3.5e-3, the cuts add below 1e-4; the next steps go below 1/d whatever this one
+         * gives): (xn >> 16)(y >> 15) <= 1.06 2^31 is d y in Q31, so f = 2 - d y in Q30; and
+         * (y >> 15)(f >> 15) < 2^32 is y f in Q30. */
+        const uint32_t f = (2u << 30) - (((xn >> 16) * (y >> 15)) >> 1);
+        y = (y >> 15) * (f >> 15);
+    }
+    for (int it = 0; it < 2; ++it) {
         y = recip_step(y, xn);
     }
     pm3r_scale_q31 out = { y, (int32_t)(62u - c) };
