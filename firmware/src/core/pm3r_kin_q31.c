@@ -8,6 +8,16 @@
 
 #pragma GCC poison float double
 
+/* A chain's rates as a function of its own on ARMv6-M: inlined into the kinematics, their
+ * values spill from its eight low registers in one large frame (measured: out of line, the
+ * M0+ full path 28,176 -> 27,986 instructions, 276 bytes less flash, 68 less stack); on
+ * ARMv7-M inlined is faster (out of line +24, and 116 bytes more stack). */
+#if defined(__ARM_ARCH_6M__)
+#define PM3R_V6M_NOINLINE __attribute__((noinline))
+#else
+#define PM3R_V6M_NOINLINE
+#endif
+
 /* Nonzero when |v_k| > lim for some k. init keeps every limit in [1, 2^30], so 2 lim fits
  * uint32 and |v| <= lim <=> v + lim in [0, 2 lim], tested as one unsigned compare: v + lim
  * as an integer lies in (-2^31, 2^31 + 2^30), so its value mod 2^32 falls in [0, 2 lim] only
@@ -155,7 +165,7 @@ static int chain_position(const pm3r_chain_const_q31 *C, const pm3r_q_unit R[3][
  *   qd = omega.m / ue,  qdd = (alpha.m + ud.ud + omega.(sd x u)) / ue,
  *   qddd = (3 ud.udd + jerk.m + 2 alpha.(sd x u) + omega.(sdd x u)) / ue,
  * so that the numerators come from the inputs and m with few roundings. */
-static void chain_rates(const pm3r_chain_const_q31 *C, const pm3r_state_q31 *st,
+PM3R_V6M_NOINLINE static void chain_rates(const pm3r_chain_const_q31 *C, const pm3r_state_q31 *st,
                         const pm3r_q_angjerk jerk[3], pm3r_chain_state_q31 *cs, int i,
                         pm3r_kin_q31 *kin, uint32_t *ovf_out)
 {
