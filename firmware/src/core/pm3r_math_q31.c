@@ -118,7 +118,6 @@ uint32_t pm3r_isqrt_u64_est(uint64_t n)
         const uint32_t f = 3u * (1u << 30) - (xy >> 15) * (y >> 15);
         y = (y >> 16) * (f >> 15);
     }
-    PM3R_UNROLL3
     for (int it = 0; it < 2; ++it) {
         const uint32_t xy = (uint32_t)(pm3r_umul64(x, y) >> 32);   /* ~ sqrt(x) <= 1, Q30 */
         const uint32_t xy2 = (uint32_t)(pm3r_umul64(xy, y) >> 30); /* ~ x y^2 ~ 1, Q30 */
