@@ -43,26 +43,38 @@ typedef struct chain_c_f32 {
 } chain_c_f32;
 
 PM3R_INLINE void chain_inertial(const pm3r_chain_const_f32 *C, const pm3r_chain_pose_f32 *ch,
-                                float qdd, const float sdd[3], float u_udd, int split,
-                                int gravity, chain_c_f32 *c, float *c_all, float v_strut[3])
+                                float qdd, const float sdd[3], int uu, float u_udd,
+                                int split, int gravity, chain_c_f32 *c, float *c_all,
+                                float v_strut[3])
 {
     const float *e = C->e, *u = ch->u;
-    float udd[3], P[3], P0[3];
+    float udd[3], P[3];
     pm3r_madd3_f32(udd, sdd, -qdd, e);                            /* m/s^2 */
-    const float b_uu = C->strut_rot_mass_l2 * u_udd;            /* kg/s^2 */
     const float p_qdd = C->strut_p_qdd * qdd;                     /* N */
-    if (gravity) {
-        pm3r_madd3_f32(P0, C->strut_p_grav, b_uu, u);
+    float c_base;                                                 /* N */
+    /* without uu (the alpha part, where u.udd = 0) its terms are left out: the compiler may
+     * not drop a product with 0.0f (it would not be 0 for an infinite factor) */
+    if (uu || gravity) {
+        float P0[3];
+        const float b_uu = C->strut_rot_mass_l2 * u_udd;        /* kg/s^2 */
+        if (gravity) {
+            pm3r_madd3_f32(P0, C->strut_p_grav, b_uu, u);
+        } else {
+            pm3r_scale3_f32(P0, b_uu, u);
+        }
+        P[0] = PM3R_FMA_F32(C->strut_p_udd, udd[0], PM3R_FMA_F32(p_qdd, e[0], P0[0]));
+        P[1] = PM3R_FMA_F32(C->strut_p_udd, udd[1], PM3R_FMA_F32(p_qdd, e[1], P0[1]));
+        P[2] = PM3R_FMA_F32(C->strut_p_udd, udd[2], PM3R_FMA_F32(p_qdd, e[2], P0[2]));
+        c_base = PM3R_FMA_F32(-b_uu, ch->ue, gravity ? C->grav_all : 0.0f);
     } else {
-        pm3r_scale3_f32(P0, b_uu, u);
+        P[0] = PM3R_FMA_F32(C->strut_p_udd, udd[0], p_qdd * e[0]);
+        P[1] = PM3R_FMA_F32(C->strut_p_udd, udd[1], p_qdd * e[1]);
+        P[2] = PM3R_FMA_F32(C->strut_p_udd, udd[2], p_qdd * e[2]);
+        c_base = 0.0f;
     }
-    P[0] = PM3R_FMA_F32(C->strut_p_udd, udd[0], PM3R_FMA_F32(p_qdd, e[0], P0[0]));
-    P[1] = PM3R_FMA_F32(C->strut_p_udd, udd[1], PM3R_FMA_F32(p_qdd, e[1], P0[1]));
-    P[2] = PM3R_FMA_F32(C->strut_p_udd, udd[2], PM3R_FMA_F32(p_qdd, e[2], P0[2]));
     pm3r_cross_add3_f32(v_strut, ch->r, P);
     /* the strut's c but its qdd term (N); with gravity, the weight of the four bodies */
-    const float c_rest = PM3R_FMA_F32(C->strut_c_eudd, pm3r_dot3_f32(e, udd),
-                                      PM3R_FMA_F32(-b_uu, ch->ue, gravity ? C->grav_all : 0.0f));
+    const float c_rest = PM3R_FMA_F32(C->strut_c_eudd, pm3r_dot3_f32(e, udd), c_base);
     if (split) {
         c->strut = PM3R_FMA_F32(C->strut_c_qdd, qdd, c_rest);
         c->slider = -C->slider_mass * qdd;
@@ -124,7 +136,7 @@ PM3R_INLINE float chain_fast(const pm3r_chain_const_f32 *C, const pm3r_pose_stat
     pm3r_motion_f32 mo;
     pm3r_chain_motion_f32(C, st, i, 0, &mo, kin);
     float c;
-    chain_inertial(C, &st->chain[i], mo.qdd, mo.sdd, -mo.ud2, 0, 1, NULL, &c, v);
+    chain_inertial(C, &st->chain[i], mo.qdd, mo.sdd, 1, -mo.ud2, 0, 1, NULL, &c, v);
     return c;
 }
 
@@ -181,9 +193,9 @@ PM3R_INLINE void chain_full(const pm3r_chain_const_f32 *C, const pm3r_pose_state
 {
     pm3r_motion_f32 mo;
     pm3r_chain_motion_f32(C, st, i, 1, &mo, kin);
-    chain_inertial(C, &st->chain[i], mo.qdd_acc, mo.sdd_acc, 0.0f, 1, 0, &g->acc[i], NULL,
+    chain_inertial(C, &st->chain[i], mo.qdd_acc, mo.sdd_acc, 0, 0.0f, 1, 0, &g->acc[i], NULL,
                    g->strut_acc);
-    chain_inertial(C, &st->chain[i], mo.qdd_vel, mo.sdd_vel, -mo.ud2, 1, 0, &g->vel[i], NULL,
+    chain_inertial(C, &st->chain[i], mo.qdd_vel, mo.sdd_vel, 1, -mo.ud2, 1, 0, &g->vel[i], NULL,
                    g->strut_vel);
 }
 
