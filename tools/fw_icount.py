@@ -20,7 +20,8 @@ import subprocess
 import sys
 
 # Goals of the brief: (target, path) -> instructions per step; flash and RAM are in fw_report.
-GOALS = {("m4f_f32", "full"): 2500, ("m4f_f32", "fast"): 1200, ("m3_q31", "full"): 6000}
+GOALS = {("m4f_f32", "full"): 1500, ("m4f_f32", "fast"): 1000, ("m3_q31", "full"): 5000,
+         ("m3_q31", "fast"): 3500, ("m0p_q31", "full"): 25000}
 TOP = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 # SysTick on the processor clock, at 1 instruction per ns: 25 MHz on QEMU's mps2 boards, 16 MHz
 # on its micro:bit. The calibration loop must find these, or the timing is not what we think.
