@@ -173,6 +173,24 @@ static void test_vectors(void **state)
     assert_int_equal(failures, 0);
 }
 
+/* The fixed-point core's exact 64-bit products on the target (Thumb-1 assembly on the M0+)
+ * against the compiler's multiply: vecrun checks every pair itself and says how many. */
+static void test_products(void **state)
+{
+    const test_case *tc = *state;
+    char out[OUTPUT_MAX];
+    const int status = qemu_run(top_dir, &tc->image, work_dir, RUN_SECONDS, argv_of("products", NULL, NULL, NULL),
+                                out, sizeof out);
+    if (status != 0) {
+        fprintf(stderr, "%s", out);
+    }
+    assert_int_equal(status, 0);
+    const char *ok = strstr(out, "products ok ");
+    assert_non_null(ok);
+    const unsigned long checked = strtoul(ok + strlen("products ok "), NULL, 10);
+    assert_true(checked >= 20000u);
+}
+
 /* --- vector files for the instruction counts (make firmware-icount) ------------------------- */
 
 /* Writes dir/VARIANT.params and dir/VARIANT_all.inputs: every built-in trajectory's inputs one
@@ -310,6 +328,10 @@ int main(int argc, char **argv)
             if (qemu_vectors_init(top_dir, rate) != 0) {
                 fprintf(stderr, "test_qemu: the reference could not be set up\n");
                 return 2;
+            }
+            if (strcmp(fields[2], "q31") == 0) {
+                test_case *tc = add_case(&image, "products");
+                tests[n_tests++] = (struct CMUnitTest){tc->name, test_products, NULL, NULL, tc};
             }
             for (int t = 0; t < qemu_vectors_trajectory_count(); ++t) {
                 char what[96];

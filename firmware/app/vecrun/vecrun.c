@@ -12,7 +12,12 @@
  *       PM3R_OK, and the same loop around do-nothing functions, with SysTick. Prints raw tick
  *       counts and a calibration loop; tools/fw_icount.py turns them into instructions per
  *       step (run QEMU with -icount shift=0).
- * Status 0 on success; 2 a file error, 3 bad parameters, 64 a usage error. */
+ *   vecrun products                       (fixed-point images only)
+ *       checks the core's exact 32 x 32 -> 64 products (pm3r_mul64, pm3r_umul64: Thumb-1
+ *       assembly on ARMv6-M) against the compiler's 64-bit multiply, on edge values and
+ *       pseudo-random pairs; prints "products ok N" or the first mismatch.
+ * Status 0 on success; 2 a file error, 3 bad parameters, 4 a product mismatch, 64 a usage
+ * error. */
 #include <inttypes.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -21,6 +26,9 @@
 #include "pm3r_variant.h"
 #include "systick.h"
 #include "vecrun_null.h"
+#if defined(PM3R_VARIANT_Q31)
+#include "pm3r_math_q31.h"
+#endif
 
 /* Records handled per batch: the batch is read, computed with no I/O in between (so the stack
  * measure sees only the core), then written. Small on boards with little RAM. */
@@ -31,7 +39,13 @@
  * The same number on every board, so that every image is timed on the same records. */
 #define VECRUN_ICOUNT_RECORDS 24u
 
-enum { VECRUN_OK = 0, VECRUN_ERR_FILE = 2, VECRUN_ERR_PARAMS = 3, VECRUN_ERR_USAGE = 64 };
+enum {
+    VECRUN_OK = 0,
+    VECRUN_ERR_FILE = 2,
+    VECRUN_ERR_PARAMS = 3,
+    VECRUN_ERR_PRODUCT = 4,
+    VECRUN_ERR_USAGE = 64
+};
 
 /* Stack painting: the words between the stack's reserved bottom (linker script) and a margin
  * below the current stack pointer are set to a pattern before the core runs; the lowest word
@@ -279,8 +293,75 @@ static int run_icount(const char *params_path, const char *inputs_path, const ch
     return VECRUN_OK;
 }
 
+#if defined(PM3R_VARIANT_Q31)
+/* One pair: the core's products against the compiler's (__aeabi_lmul on ARMv6-M, UMULL/SMULL
+ * elsewhere). Returns 1 on a mismatch, after printing it. */
+static int check_product(uint32_t a, uint32_t b)
+{
+    const int64_t s_want = (int64_t)(int32_t)a * (int64_t)(int32_t)b;
+    const uint64_t u_want = (uint64_t)a * (uint64_t)b;
+    const int64_t s_got = pm3r_mul64((int32_t)a, (int32_t)b);
+    const uint64_t u_got = pm3r_umul64(a, b);
+    if (s_got != s_want || u_got != u_want) {
+        /* in 32-bit halves: this newlib's printf has no 64-bit conversions */
+        printf("products mismatch a=0x%08" PRIx32 " b=0x%08" PRIx32 " signed 0x%08" PRIx32
+               "%08" PRIx32 " want 0x%08" PRIx32 "%08" PRIx32 " unsigned 0x%08" PRIx32 "%08" PRIx32
+               " want 0x%08" PRIx32 "%08" PRIx32 "\n",
+               a, b, (uint32_t)((uint64_t)s_got >> 32), (uint32_t)s_got,
+               (uint32_t)((uint64_t)s_want >> 32), (uint32_t)s_want, (uint32_t)(u_got >> 32),
+               (uint32_t)u_got, (uint32_t)(u_want >> 32), (uint32_t)u_want);
+        return 1;
+    }
+    return 0;
+}
+
+static int run_products(void)
+{
+    /* the halves' edges (0, 1, 2^15 - 1, 2^15, 2^16 - 1, 2^16), the words' and their signs */
+    static const uint32_t edge[] = {
+        0u,          1u,          2u,          0x7FFFu,     0x8000u,     0xFFFFu,
+        0x10000u,    0x10001u,    0x7FFF8000u, 0x7FFFFFFFu, 0x80000000u, 0x80000001u,
+        0xFFFF0000u, 0xFFFF7FFFu, 0xFFFF8000u, 0xFFFFFFFEu, 0xFFFFFFFFu, 0x12345678u,
+        0xDEADBEEFu, 0x00018000u, 0x8000FFFFu, 0x7FFF0001u,
+    };
+    const size_t n_edge = sizeof edge / sizeof edge[0];
+    uint32_t checked = 0u;
+    for (size_t i = 0; i < n_edge; ++i) {
+        for (size_t j = 0; j < n_edge; ++j) {
+            if (check_product(edge[i], edge[j]) != 0) {
+                return VECRUN_ERR_PRODUCT;
+            }
+            ++checked;
+        }
+    }
+    uint32_t x = 2463534242u; /* xorshift32 */
+    for (uint32_t k = 0; k < 20000u; ++k) {
+        x ^= x << 13;
+        x ^= x >> 17;
+        x ^= x << 5;
+        const uint32_t a = x;
+        x ^= x << 13;
+        x ^= x >> 17;
+        x ^= x << 5;
+        /* every fourth pair with a short second factor, as the core's coefficients often are */
+        const uint32_t b = (k & 3u) == 0u ? (uint32_t)((int32_t)x >> 16) : x;
+        if (check_product(a, b) != 0) {
+            return VECRUN_ERR_PRODUCT;
+        }
+        ++checked;
+    }
+    printf("products ok %" PRIu32 "\n", checked);
+    return VECRUN_OK;
+}
+#endif
+
 int main(int argc, char **argv)
 {
+#if defined(PM3R_VARIANT_Q31)
+    if (argc == 2 && strcmp(argv[1], "products") == 0) {
+        return run_products();
+    }
+#endif
     if (argc == 5 && strcmp(argv[1], "vectors") == 0) {
         return run_vectors(argv[2], argv[3], argv[4]);
     }
