@@ -173,8 +173,9 @@ static void test_vectors(void **state)
     assert_int_equal(failures, 0);
 }
 
-/* The fixed-point core's exact 64-bit products on the target (Thumb-1 assembly on the M0+)
- * against the compiler's multiply: vecrun checks every pair itself and says how many. */
+/* The fixed-point core's exact 64-bit products and dot products on the target (Thumb-1
+ * assembly on the M0+) against the compiler's multiply: vecrun checks each itself and says how
+ * many. */
 static void test_products(void **state)
 {
     const test_case *tc = *state;
@@ -188,7 +189,7 @@ static void test_products(void **state)
     const char *ok = strstr(out, "products ok ");
     assert_non_null(ok);
     const unsigned long checked = strtoul(ok + strlen("products ok "), NULL, 10);
-    assert_true(checked >= 20000u);
+    assert_true(checked >= 25000u);
 }
 
 /* --- vector files for the instruction counts (make firmware-icount) ------------------------- */

@@ -13,9 +13,10 @@
  *       counts and a calibration loop; tools/fw_icount.py turns them into instructions per
  *       step (run QEMU with -icount shift=0).
  *   vecrun products                       (fixed-point images only)
- *       checks the core's exact 32 x 32 -> 64 products (pm3r_mul64, pm3r_umul64: Thumb-1
- *       assembly on ARMv6-M) against the compiler's 64-bit multiply, on edge values and
- *       pseudo-random pairs; prints "products ok N" or the first mismatch.
+ *       checks the core's exact 32 x 32 -> 64 products and dot products (pm3r_mul64,
+ *       pm3r_umul64, pm3r_dot3_64: Thumb-1 assembly on ARMv6-M) against the compiler's 64-bit
+ *       multiply, on edge values and pseudo-random operands; prints "products ok N" or the
+ *       first mismatch.
  * Status 0 on success; 2 a file error, 3 bad parameters, 4 a product mismatch, 64 a usage
  * error. */
 #include <inttypes.h>
@@ -346,6 +347,32 @@ static int run_products(void)
         /* every fourth pair with a short second factor, as the core's coefficients often are */
         const uint32_t b = (k & 3u) == 0u ? (uint32_t)((int32_t)x >> 16) : x;
         if (check_product(a, b) != 0) {
+            return VECRUN_ERR_PRODUCT;
+        }
+        ++checked;
+    }
+    /* dot products of three (pm3r_dot3_64: one call on ARMv6-M), one factor within 2^30 per
+     * component as the core's are, the other any word */
+    for (uint32_t k = 0; k < 5000u; ++k) {
+        int32_t va[3], vb[3];
+        int64_t want = 0;
+        for (int c = 0; c < 3; ++c) {
+            x ^= x << 13;
+            x ^= x >> 17;
+            x ^= x << 5;
+            va[c] = (int32_t)x >> 1;
+            x ^= x << 13;
+            x ^= x >> 17;
+            x ^= x << 5;
+            vb[c] = (k & 1u) == 0u ? (int32_t)x : (int32_t)(x | 0x80000000u);
+            want += (int64_t)va[c] * (int64_t)vb[c];
+        }
+        const int64_t got = pm3r_dot3_64(va, vb);
+        if (got != want) {
+            printf("products mismatch in a dot product at %" PRIu32 ": 0x%08" PRIx32 "%08" PRIx32
+                   " want 0x%08" PRIx32 "%08" PRIx32 "\n",
+                   k, (uint32_t)((uint64_t)got >> 32), (uint32_t)got,
+                   (uint32_t)((uint64_t)want >> 32), (uint32_t)want);
             return VECRUN_ERR_PRODUCT;
         }
         ++checked;

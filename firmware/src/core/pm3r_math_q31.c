@@ -9,6 +9,51 @@ __attribute__((noinline)) int64_t pm3r_mul64_v6m_call(int32_t a, int32_t b)
 {
     return pm3r_mul64_v6m(a, b);
 }
+
+/* One product of pm3r_mul64_v6m's, of the words at offset OFF of a (in A) and of b (its
+ * address in the high register PB), into lo:hi; x, y, t, u are scratch. */
+#define PM3R_DOT_PRODUCT(OFF, LO, HI)                                                     \
+    "mov   %[x], %[pb]\n\t"                                                              \
+    "ldr   %[y], [%[x], #" OFF "]\n\t"                                                   \
+    "ldr   %[x], [%[pa], #" OFF "]\n\t"                                                  \
+    "uxth  %[" LO "], %[x]\n\t"                                                          \
+    "asrs  %[x], %[x], #16\n\t"                                                          \
+    "uxth  %[t], %[y]\n\t"                                                               \
+    "asrs  %[" HI "], %[y], #16\n\t"                                                     \
+    "movs  %[u], %[" LO "]\n\t"                                                          \
+    "muls  %[" LO "], %[t]\n\t"                                                          \
+    "muls  %[t], %[x]\n\t"                                                               \
+    "muls  %[u], %[" HI "]\n\t"                                                          \
+    "muls  %[" HI "], %[x]\n\t"                                                          \
+    "lsls  %[x], %[t], #16\n\t"                                                          \
+    "asrs  %[t], %[t], #16\n\t"                                                          \
+    "adds  %[" LO "], %[x]\n\t"                                                          \
+    "adcs  %[" HI "], %[t]\n\t"                                                          \
+    "lsls  %[x], %[u], #16\n\t"                                                          \
+    "asrs  %[u], %[u], #16\n\t"                                                          \
+    "adds  %[" LO "], %[x]\n\t"                                                          \
+    "adcs  %[" HI "], %[u]\n\t"
+
+/* a . b: the first product into the sum, the others into lo:y and added (exact: the sum of
+ * three products of int32 fits int64, see pm3r_dot3_64). */
+__attribute__((noinline)) int64_t pm3r_dot3_v6m_call(const int32_t a[3], const int32_t b[3])
+{
+    uint32_t sl, sh, lo, y, x, t, u;
+    __asm__(".syntax unified\n\t"
+            PM3R_DOT_PRODUCT("0", "sl", "sh")
+            PM3R_DOT_PRODUCT("4", "lo", "y")
+            "adds  %[sl], %[lo]\n\t"
+            "adcs  %[sh], %[y]\n\t"
+            PM3R_DOT_PRODUCT("8", "lo", "y")
+            "adds  %[sl], %[lo]\n\t"
+            "adcs  %[sh], %[y]"
+            : [sl] "=&l"(sl), [sh] "=&l"(sh), [lo] "=&l"(lo), [y] "=&l"(y), [x] "=&l"(x),
+              [t] "=&l"(t), [u] "=&l"(u)
+            : [pa] "l"(a), [pb] "h"(b)
+            : "cc", "memory");
+    return (int64_t)(((uint64_t)sh << 32) | sl);
+}
+#undef PM3R_DOT_PRODUCT
 #endif
 
 /* Number of leading zero bits of x != 0. */

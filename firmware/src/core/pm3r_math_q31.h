@@ -261,10 +261,22 @@ PM3R_INLINE int32_t pm3r_mulq_chk(int32_t a, int32_t b, unsigned sh, uint32_t *o
     return pm3r_narrow32(pm3r_asr64(pm3r_mul64(a, b), sh), ovf);
 }
 
+#if defined(__ARM_ARCH_6M__) && defined(__GNUC__)
+/* pm3r_dot3_64 on ARMv6-M (pm3r_math_q31.c): the three products of pm3r_mul64_v6m and their
+ * sum in one call, its operands loaded there (a call per product cost their loads, moves and
+ * the sum's adds at each of the core's 85 dot products: measured, the M0+ full path
+ * 27,761 -> 27,206 instructions and 1.5 KB less flash). */
+int64_t pm3r_dot3_v6m_call(const int32_t a[3], const int32_t b[3]);
+#endif
+
 /* a . b exact in int64; one factor bounded by 2^30 per component (see above). */
 PM3R_INLINE int64_t pm3r_dot3_64(const int32_t a[3], const int32_t b[3])
 {
+#if defined(__ARM_ARCH_6M__) && defined(__GNUC__)
+    return pm3r_dot3_v6m_call(a, b);
+#else
     return pm3r_mul64(a[0], b[0]) + pm3r_mul64(a[1], b[1]) + pm3r_mul64(a[2], b[2]);
+#endif
 }
 
 /* (a . b) / 4 for any int32 vectors: each product is truncated by 2 bits first. */
