@@ -216,9 +216,9 @@ PM3R_INLINE void moment_sum(const pm3r_state_q31 *st, const int32_t f[PM3R_NUM_C
     PM3R_UNROLL_CHAINS
     for (int i = 0; i < PM3R_NUM_CHAINS; ++i) {
         const int32_t *r = st->ch[i].r;
-        x += pm3r_mul64(r[1], f[i][2]) - pm3r_mul64(r[2], f[i][1]);
-        y += pm3r_mul64(r[2], f[i][0]) - pm3r_mul64(r[0], f[i][2]);
-        z += pm3r_mul64(r[0], f[i][1]) - pm3r_mul64(r[1], f[i][0]);
+        x += pm3r_mul64_diff(r[1], f[i][2], r[2], f[i][1]);
+        y += pm3r_mul64_diff(r[2], f[i][0], r[0], f[i][2]);
+        z += pm3r_mul64_diff(r[0], f[i][1], r[1], f[i][0]);
     }
     v[0] = pm3r_shr_chk(x, 25, ovf);
     v[1] = pm3r_shr_chk(y, 25, ovf);

@@ -262,6 +262,21 @@ PM3R_INLINE int32_t pm3r_mulq_chk(int32_t a, int32_t b, unsigned sh, uint32_t *o
 }
 
 #if defined(__ARM_ARCH_6M__) && defined(__GNUC__)
+/* a b - c d in one call on ARMv6-M (pm3r_math_q31.c), for the cross products. */
+int64_t pm3r_mul64_diff_v6m_call(int32_t a, int32_t b, int32_t c, int32_t d);
+#endif
+
+/* a b - c d exact (each product at most 2^62, so the difference fits int64). */
+PM3R_INLINE int64_t pm3r_mul64_diff(int32_t a, int32_t b, int32_t c, int32_t d)
+{
+#if defined(__ARM_ARCH_6M__) && defined(__GNUC__)
+    return pm3r_mul64_diff_v6m_call(a, b, c, d);
+#else
+    return pm3r_mul64(a, b) - pm3r_mul64(c, d);
+#endif
+}
+
+#if defined(__ARM_ARCH_6M__) && defined(__GNUC__)
 /* pm3r_dot3_64 on ARMv6-M (pm3r_math_q31.c): the three products of pm3r_mul64_v6m and their
  * sum in one call, its operands loaded there (a call per product cost their loads, moves and
  * the sum's adds at each of the core's 85 dot products: measured, the M0+ full path
@@ -291,9 +306,9 @@ PM3R_INLINE int64_t pm3r_dot3_64_wide(const int32_t a[3], const int32_t b[3])
 PM3R_INLINE void pm3r_cross_chk(const int32_t a[3], const int32_t b[3], unsigned sh,
                                 int32_t out[3], uint32_t *ovf)
 {
-    const int64_t x = pm3r_mul64(a[1], b[2]) - pm3r_mul64(a[2], b[1]);
-    const int64_t y = pm3r_mul64(a[2], b[0]) - pm3r_mul64(a[0], b[2]);
-    const int64_t z = pm3r_mul64(a[0], b[1]) - pm3r_mul64(a[1], b[0]);
+    const int64_t x = pm3r_mul64_diff(a[1], b[2], a[2], b[1]);
+    const int64_t y = pm3r_mul64_diff(a[2], b[0], a[0], b[2]);
+    const int64_t z = pm3r_mul64_diff(a[0], b[1], a[1], b[0]);
     out[0] = pm3r_shr_chk(x, sh, ovf);
     out[1] = pm3r_shr_chk(y, sh, ovf);
     out[2] = pm3r_shr_chk(z, sh, ovf);
@@ -304,9 +319,9 @@ PM3R_INLINE void pm3r_cross_chk(const int32_t a[3], const int32_t b[3], unsigned
 PM3R_INLINE void pm3r_cross_chk_half(const int32_t a[3], const int32_t b[3], unsigned sh,
                                      int32_t out[3], uint32_t *ovf)
 {
-    const int64_t x = pm3r_mul64(a[1], b[2]) - pm3r_mul64(a[2], b[1]);
-    const int64_t y = pm3r_mul64(a[2], b[0]) - pm3r_mul64(a[0], b[2]);
-    const int64_t z = pm3r_mul64(a[0], b[1]) - pm3r_mul64(a[1], b[0]);
+    const int64_t x = pm3r_mul64_diff(a[1], b[2], a[2], b[1]);
+    const int64_t y = pm3r_mul64_diff(a[2], b[0], a[0], b[2]);
+    const int64_t z = pm3r_mul64_diff(a[0], b[1], a[1], b[0]);
     out[0] = pm3r_shr_chk_half(x, sh, ovf);
     out[1] = pm3r_shr_chk_half(y, sh, ovf);
     out[2] = pm3r_shr_chk_half(z, sh, ovf);
