@@ -180,8 +180,8 @@ static void test_products(void **state)
 {
     const test_case *tc = *state;
     char out[OUTPUT_MAX];
-    const int status = qemu_run(top_dir, &tc->image, work_dir, RUN_SECONDS, argv_of("products", NULL, NULL, NULL),
-                                out, sizeof out);
+    const int status = qemu_run(top_dir, &tc->image, work_dir, RUN_SECONDS,
+                                argv_of("products", NULL, NULL, NULL), out, sizeof out);
     if (status != 0) {
         fprintf(stderr, "%s", out);
     }

@@ -290,7 +290,8 @@ pm3r_status pm3r_kin_run_q31(const pm3r_instance_q31 *S, const pm3r_setpoint_q31
     PM3R_UNROLL_CHAINS
     for (int i = 0; i < PM3R_NUM_CHAINS; ++i) {
         /* (i, j, k) cyclic, without a division (a call of __aeabi_idivmod on ARMv6-M) */
-        const int j = i == PM3R_NUM_CHAINS - 1 ? 0 : i + 1, k = i == 0 ? PM3R_NUM_CHAINS - 1 : i - 1;
+        const int j = i == PM3R_NUM_CHAINS - 1 ? 0 : i + 1;
+        const int k = i == 0 ? PM3R_NUM_CHAINS - 1 : i - 1;
         pm3r_cross_chk(n[j], n[k], 30, st->ncross[i], &ovf); /* unit vectors */
     }
     st->det = pm3r_shr_chk(pm3r_dot3_64(n[0], st->ncross[0]), 30, &ovf);
