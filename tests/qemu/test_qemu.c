@@ -189,7 +189,7 @@ static void test_products(void **state)
     const char *ok = strstr(out, "products ok ");
     assert_non_null(ok);
     const unsigned long checked = strtoul(ok + strlen("products ok "), NULL, 10);
-    assert_true(checked >= 45000u);
+    assert_true(checked >= 65000u);
 }
 
 /* --- vector files for the instruction counts (make firmware-icount) ------------------------- */

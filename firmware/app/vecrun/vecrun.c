@@ -13,9 +13,9 @@
  *       counts and a calibration loop; tools/fw_icount.py turns them into instructions per
  *       step (run QEMU with -icount shift=0).
  *   vecrun products                       (fixed-point images only)
- *       checks the core's exact 32 x 32 -> 64 products, differences of two and dot products
- *       (pm3r_mul64, pm3r_umul64, pm3r_mul64_diff, pm3r_dot3_64: Thumb-1 assembly on
- *       ARMv6-M) against the compiler's 64-bit
+ *       checks the core's exact 32 x 32 -> 64 products, differences and sums of two and dot
+ *       products (pm3r_mul64, pm3r_umul64, pm3r_mul64_diff/_sum, pm3r_dot3_64: Thumb-1
+ *       assembly on ARMv6-M) against the compiler's 64-bit
  *       multiply, on edge values and pseudo-random operands; prints "products ok N" or the
  *       first mismatch.
  * Status 0 on success; 2 a file error, 3 bad parameters, 4 a product mismatch, 64 a usage
@@ -350,17 +350,21 @@ static int run_products(void)
         if (check_product(a, b) != 0) {
             return VECRUN_ERR_PRODUCT;
         }
-        /* a b - c d (pm3r_mul64_diff: one call on ARMv6-M), c and d scrambled from a and b */
+        /* a b - c d and a b + c d (pm3r_mul64_diff, pm3r_mul64_sum: one call each on
+         * ARMv6-M), c and d scrambled from a and b */
         const uint32_t c = x * 2654435761u, d = a ^ b;
         const int64_t diff_want =
             (int64_t)(int32_t)a * (int32_t)b - (int64_t)(int32_t)c * (int32_t)d;
         const int64_t diff_got = pm3r_mul64_diff((int32_t)a, (int32_t)b, (int32_t)c, (int32_t)d);
-        if (diff_got != diff_want) {
-            printf("products mismatch in a b - c d, a=0x%08" PRIx32 " b=0x%08" PRIx32
+        const int64_t sum_want =
+            (int64_t)(int32_t)a * (int32_t)b + (int64_t)(int32_t)c * (int32_t)d;
+        const int64_t sum_got = pm3r_mul64_sum((int32_t)a, (int32_t)b, (int32_t)c, (int32_t)d);
+        if (diff_got != diff_want || sum_got != sum_want) {
+            printf("products mismatch in a b -+ c d, a=0x%08" PRIx32 " b=0x%08" PRIx32
                    " c=0x%08" PRIx32 " d=0x%08" PRIx32 "\n", a, b, c, d);
             return VECRUN_ERR_PRODUCT;
         }
-        checked += 2u;
+        checked += 3u;
     }
     /* dot products of three (pm3r_dot3_64: one call on ARMv6-M), one factor within 2^30 per
      * component as the core's are, the other any word */

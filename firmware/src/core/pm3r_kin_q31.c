@@ -67,11 +67,11 @@ static void attitude(const pm3r_setpoint_q31 *in, pm3r_state_q31 *st, pm3r_q_ang
     const int32_t czsy = pm3r_mulq(cz, sy, 30), szsy = pm3r_mulq(sz, sy, 30);
     int32_t(*R)[3] = st->R;
     R[0][0] = pm3r_mulq(cz, cy, 30);
-    R[0][1] = (int32_t)((pm3r_mul64(czsy, sx) - pm3r_mul64(sz, cx)) >> 30);
-    R[0][2] = (int32_t)((pm3r_mul64(czsy, cx) + pm3r_mul64(sz, sx)) >> 30);
+    R[0][1] = (int32_t)(pm3r_mul64_diff(czsy, sx, sz, cx) >> 30);
+    R[0][2] = (int32_t)(pm3r_mul64_sum(czsy, cx, sz, sx) >> 30);
     R[1][0] = pm3r_mulq(sz, cy, 30);
-    R[1][1] = (int32_t)((pm3r_mul64(szsy, sx) + pm3r_mul64(cz, cx)) >> 30);
-    R[1][2] = (int32_t)((pm3r_mul64(szsy, cx) - pm3r_mul64(cz, sx)) >> 30);
+    R[1][1] = (int32_t)(pm3r_mul64_sum(szsy, sx, cz, cx) >> 30);
+    R[1][2] = (int32_t)(pm3r_mul64_diff(szsy, cx, cz, sx) >> 30);
     R[2][0] = -sy;
     R[2][1] = pm3r_mulq(cy, sx, 30);
     R[2][2] = pm3r_mulq(cy, cx, 30);
@@ -80,8 +80,8 @@ static void attitude(const pm3r_setpoint_q31 *in, pm3r_state_q31 *st, pm3r_q_ang
     const int32_t ddx = in->ddphi[0], ddy = in->ddphi[1], ddz = in->ddphi[2]; /* Q20 */
 
     /* omega, Q25 x Q30 -> Q25 */
-    st->omega[0] = pm3r_shr_chk(pm3r_mul64(dx, R[0][0]) - pm3r_mul64(dy, sz), 30, ovf);
-    st->omega[1] = pm3r_shr_chk(pm3r_mul64(dx, R[1][0]) + pm3r_mul64(dy, cz), 30, ovf);
+    st->omega[0] = pm3r_shr_chk(pm3r_mul64_diff(dx, R[0][0], dy, sz), 30, ovf);
+    st->omega[1] = pm3r_shr_chk(pm3r_mul64_sum(dx, R[1][0], dy, cz), 30, ovf);
     st->omega[2] = pm3r_narrow32((int64_t)dz + (pm3r_mul64(dx, R[2][0]) >> 30), ovf);
 
     /* rate products, Q25 x Q25 -> Q20 (rad^2/s^2), each <= 32^2 = 2^30 raw */
@@ -89,14 +89,14 @@ static void attitude(const pm3r_setpoint_q31 *in, pm3r_state_q31 *st, pm3r_q_ang
     const int32_t pyz = pm3r_mulq(dy, dz, 30);
     const int32_t pxzcy = pm3r_mulq(pxz, cy, 30); /* Q20 */
     /* alpha, Q20 x Q30 -> Q20 */
-    st->alpha[0] = pm3r_shr_chk(pm3r_mul64(ddx, R[0][0]) - pm3r_mul64(ddy, sz)
-                                - pm3r_mul64(pxzcy, sz) - pm3r_mul64(pxy, czsy)
+    st->alpha[0] = pm3r_shr_chk(pm3r_mul64_diff(ddx, R[0][0], ddy, sz)
+                                - pm3r_mul64_sum(pxzcy, sz, pxy, czsy)
                                 - pm3r_mul64(pyz, cz), 30, ovf);
-    st->alpha[1] = pm3r_shr_chk(pm3r_mul64(ddx, R[1][0]) + pm3r_mul64(ddy, cz)
-                                + pm3r_mul64(pxzcy, cz) - pm3r_mul64(pxy, szsy)
+    st->alpha[1] = pm3r_shr_chk(pm3r_mul64_sum(ddx, R[1][0], ddy, cz)
+                                + pm3r_mul64_diff(pxzcy, cz, pxy, szsy)
                                 - pm3r_mul64(pyz, sz), 30, ovf);
     st->alpha[2] = pm3r_narrow32((int64_t)ddz
-                              + ((pm3r_mul64(ddx, R[2][0]) - pm3r_mul64(pxy, cy)) >> 30), ovf);
+                              + (pm3r_mul64_diff(ddx, R[2][0], pxy, cy) >> 30), ovf);
 
     /* jerk coefficients in Q44 (products Q45 halved, so that five of them fit), then Q15 */
     const int32_t dzcy = pm3r_mulq(dz, cy, 30), dzsy = pm3r_mulq(dz, sy, 30); /* Q25 */
@@ -145,8 +145,7 @@ static int chain_position(const pm3r_chain_const_q31 *C, const pm3r_q_unit R[3][
             return 1;
         }
     }
-    const int64_t disc = pm3r_mul64(C->l, C->l) - pm3r_mul64(sp[0], sp[0])
-                         - pm3r_mul64(sp[1], sp[1]) - pm3r_mul64(sp[2], sp[2]); /* Q56 */
+    const int64_t disc = pm3r_mul64(C->l, C->l) - pm3r_dot3_64(sp, sp); /* Q56 */
     if (disc < 0) {
         return 1;
     }

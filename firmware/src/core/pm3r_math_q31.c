@@ -71,6 +71,22 @@ __attribute__((noinline)) int64_t pm3r_mul64_diff_v6m_call(int32_t a, int32_t b,
             : "cc");
     return (int64_t)(((uint64_t)y << 32) | lo);
 }
+/* a b + c d, as above with the sum */
+__attribute__((noinline)) int64_t pm3r_mul64_sum_v6m_call(int32_t a, int32_t b, int32_t c,
+                                                          int32_t d)
+{
+    uint32_t x = (uint32_t)a, y = (uint32_t)b, v = (uint32_t)c, w = (uint32_t)d, lo, t, u;
+    __asm__(".syntax unified\n\t"
+            PM3R_MUL_STEPS("x", "y", "lo", "t", "u")
+            PM3R_MUL_STEPS("v", "w", "x", "t", "u")
+            "adds  %[lo], %[x]\n\t"
+            "adcs  %[y], %[w]"
+            : [x] "+l"(x), [y] "+l"(y), [v] "+l"(v), [w] "+l"(w), [lo] "=&l"(lo), [t] "=&l"(t),
+              [u] "=&l"(u)
+            :
+            : "cc");
+    return (int64_t)(((uint64_t)y << 32) | lo);
+}
 #undef PM3R_MUL_STEPS
 
 /* a . b: the first product into the sum, the others into lo:y and added (exact: the sum of

@@ -262,8 +262,10 @@ PM3R_INLINE int32_t pm3r_mulq_chk(int32_t a, int32_t b, unsigned sh, uint32_t *o
 }
 
 #if defined(__ARM_ARCH_6M__) && defined(__GNUC__)
-/* a b - c d in one call on ARMv6-M (pm3r_math_q31.c), for the cross products. */
+/* a b - c d and a b + c d in one call each on ARMv6-M (pm3r_math_q31.c), for the cross
+ * products and the sums of products. */
 int64_t pm3r_mul64_diff_v6m_call(int32_t a, int32_t b, int32_t c, int32_t d);
+int64_t pm3r_mul64_sum_v6m_call(int32_t a, int32_t b, int32_t c, int32_t d);
 #endif
 
 /* a b - c d exact (each product at most 2^62, so the difference fits int64). */
@@ -273,6 +275,16 @@ PM3R_INLINE int64_t pm3r_mul64_diff(int32_t a, int32_t b, int32_t c, int32_t d)
     return pm3r_mul64_diff_v6m_call(a, b, c, d);
 #else
     return pm3r_mul64(a, b) - pm3r_mul64(c, d);
+#endif
+}
+
+/* a b + c d exact (as above). */
+PM3R_INLINE int64_t pm3r_mul64_sum(int32_t a, int32_t b, int32_t c, int32_t d)
+{
+#if defined(__ARM_ARCH_6M__) && defined(__GNUC__)
+    return pm3r_mul64_sum_v6m_call(a, b, c, d);
+#else
+    return pm3r_mul64(a, b) + pm3r_mul64(c, d);
 #endif
 }
 
