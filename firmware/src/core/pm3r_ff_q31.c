@@ -38,7 +38,7 @@ static void solve_rows(const pm3r_instance_q31 *S, const pm3r_state_q31 *st, int
     const int64_t det = st->det;
     const uint32_t adet = (uint32_t)(det < 0 ? -det : det); /* >= direct_index_min > 0 */
     const int32_t inv_det = pm3r_recip_q_chk(adet, PM3R_QF_UNIT, 24, ovf); /* <= 64, Q24 */
-    PM3R_UNROLL_CHAINS
+    PM3R_UNROLL3
     for (int i = 0; i < PM3R_NUM_CHAINS; ++i) {
         const pm3r_chain_const_q31 *C = &S->chain[i];
         const int32_t s1 = pm3r_mulq(st->ch[i].ue, C->inv_al, 22);   /* Q28 x Q18 -> Q24 */
@@ -213,7 +213,7 @@ PM3R_INLINE void moment_sum(const pm3r_state_q31 *st, const int32_t f[PM3R_NUM_C
                             int32_t v[3], uint32_t *ovf)
 {
     int64_t x = 0, y = 0, z = 0;
-    PM3R_UNROLL_CHAINS
+    PM3R_UNROLL3
     for (int i = 0; i < PM3R_NUM_CHAINS; ++i) {
         const int32_t *r = st->ch[i].r;
         x += pm3r_mul64_diff(r[1], f[i][2], r[2], f[i][1]);
@@ -272,7 +272,7 @@ pm3r_status pm3r_ff_step_q31(const pm3r_instance_q31 *S, const pm3r_setpoint_q31
     }
     /* every check first, then *out written once (the powers saturate, never fail) */
     int32_t tau[PM3R_NUM_CHAINS], dtheta[PM3R_NUM_CHAINS];
-    PM3R_UNROLL_CHAINS
+    PM3R_UNROLL3
     for (int i = 0; i < PM3R_NUM_CHAINS; ++i) {
         tau[i] = pm3r_narrow32(tau64[i] + torque_of_moment(hn[i], v, &ovf), &ovf);
         dtheta[i] = motor_rate(&S->chain[i], st.kin.qd[i], &ovf);
@@ -281,7 +281,7 @@ pm3r_status pm3r_ff_step_q31(const pm3r_instance_q31 *S, const pm3r_setpoint_q31
         return PM3R_ERR_OVERFLOW;
     }
     out->kin = st.kin;
-    PM3R_UNROLL_CHAINS
+    PM3R_UNROLL3
     for (int i = 0; i < PM3R_NUM_CHAINS; ++i) {
         out->tau[i] = tau[i];
         out->power[i] = power_of(tau[i], dtheta[i]);
@@ -336,14 +336,14 @@ pm3r_status pm3r_ff_step_full_q31(const pm3r_instance_q31 *S, const pm3r_setpoin
         rotor_vel[i] = torque_of_acc(C->rotor_tau_per_acc, cs->qdd_vel, &ovf);
     }
     moment_sum(stp, (const int32_t(*)[3])f, vs[0], &ovf);
-    PM3R_UNROLL_CHAINS
+    PM3R_UNROLL3
     for (int i = 0; i < PM3R_NUM_CHAINS; ++i) {
         const pm3r_chain_state_q31 *cs = &stp->ch[i];
         strut[1][i] = strut_part(&S->chain[i], cs, cs->qdd_vel, cs->sdd_vel, cs->ws2, f[i],
                                  &ovf_calls);
     }
     moment_sum(stp, (const int32_t(*)[3])f, vs[1], &ovf);
-    PM3R_UNROLL_CHAINS
+    PM3R_UNROLL3
     for (int i = 0; i < PM3R_NUM_CHAINS; ++i) {
         PM3R_UNROLL3
         for (int k = 0; k < 3; ++k) {
@@ -359,7 +359,7 @@ pm3r_status pm3r_ff_step_full_q31(const pm3r_instance_q31 *S, const pm3r_setpoin
     pm3r_ff_full_q31 *const resp = &u.res;
     /* the motor speeds (rad/s, Q18) are staged in the place of the powers they scale */
     int32_t *const dtheta = resp->power;
-    PM3R_UNROLL_CHAINS
+    PM3R_UNROLL3
     for (int i = 0; i < PM3R_NUM_CHAINS; ++i) {
         dtheta[i] = motor_rate(&S->chain[i], stp->kin.qd[i], &ovf);
     }

@@ -30,14 +30,15 @@ typedef struct pm3r_scale_q31 {
  * 64-bit shift costs eight instructions on the M3, a constant one two or three). */
 #define PM3R_INLINE static inline __attribute__((always_inline))
 
-/* PM3R_UNROLL3 goes before the loops over vector components, PM3R_UNROLL_CHAINS before the
- * small loops over chains. -Os keeps loops rolled, and the loop counters, branches and indexed
- * addressing cost about a tenth of the M3's full path (measured: the component loops
- * 7,618 -> 7,105 instructions for 900 bytes of flash, the small chain loops and the tables'
- * loops another 412 for 2,000 bytes). Components are unrolled everywhere (on the M0+ since its
- * products are calls: full path 30,122 -> 29,144 instructions for 1.4 KB); chains on ARMv7-M
- * and hosts only: on ARMv6-M they took the core past its 16 KiB of flash. The chain loop of
- * the rates stays rolled everywhere (2.4 KB). */
+/* PM3R_UNROLL3 goes before the loops over vector components and the dynamics' loops over
+ * chains, PM3R_UNROLL_CHAINS before the kinematics' small loops over chains. -Os keeps loops
+ * rolled, and the loop counters, branches and indexed addressing cost about a tenth of the
+ * M3's full path (measured: the component loops 7,618 -> 7,105 instructions for 900 bytes of
+ * flash, the small chain loops and the tables' loops another 412 for 2,000 bytes). On the M0+,
+ * where the products are calls, the components' unrolled gave 30,122 -> 29,144 for 1.4 KB,
+ * the dynamics' chains 26,294 -> 26,072 for 950 bytes, the kinematics' chains only 70 for
+ * 1.2 KB: those stay rolled there. The chain loop of the rates stays rolled everywhere
+ * (2.4 KB). */
 #define PM3R_UNROLL3 _Pragma("GCC unroll 3")
 #if defined(__ARM_ARCH_6M__)
 #define PM3R_UNROLL_CHAINS
