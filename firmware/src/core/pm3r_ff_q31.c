@@ -134,8 +134,8 @@ static void external_moment(const pm3r_state_q31 *st, const pm3r_wrench_q31 *ext
  *     = -((m_s k - m_s k^2 - I_t/l^2) qdd) e - (m_s k^2 + I_t/l^2) sdd - (I_t/l^2) ws2 u
  * (scalars first). */
 PM3R_INLINE int32_t strut_part_in(const pm3r_chain_const_q31 *C, const pm3r_chain_state_q31 *cs,
-                                  int32_t qdd, const int32_t sdd[3], int32_t ws2, int32_t f[3],
-                                  uint32_t *ovf_out)
+                                  int32_t qdd, const int32_t sdd[3], int with_ws2, int32_t ws2,
+                                  int32_t f[3], uint32_t *ovf_out)
 {
     /* overflow flags gathered in a register, written out once */
     uint32_t o_ = 0u;
@@ -143,43 +143,50 @@ PM3R_INLINE int32_t strut_part_in(const pm3r_chain_const_q31 *C, const pm3r_chai
     /* e.udd = e.sdd - qdd, Q22: Q30 x Q22 -> Q52 (|e.sdd| <= sqrt(3) 2^61, with qdd 2^30
      * times below 2^63), then Q22 */
     const int32_t eu = pm3r_shr_chk(pm3r_dot3_64(C->e, sdd) - (int64_t)qdd * (1 << 30), 30, ovf);
-    /* ws2 u.e, m/s^2: Q22 x Q28 -> Q22 */
-    const int32_t w2u = pm3r_shr_chk(pm3r_mul64(ws2, cs->ue), 28, ovf);
     /* kg*m x m/s^2: Q26 x Q22 = Q48, each coefficient within 2^30, so each product within
      * 2^61 and the sum within 3 2^61; then Q21 */
-    const int32_t tau = pm3r_rnd_chk(pm3r_mul64(C->strut_tau_qdd, qdd)
-                                     + pm3r_mul64(C->strut_tau_eu, eu)
-                                     + pm3r_mul64(C->strut_tau_w2, w2u), 27, ovf);
+    int64_t tau48 = pm3r_mul64_sum(C->strut_tau_qdd, qdd, C->strut_tau_eu, eu);
     /* f's scalars: (m_s k - m_s k^2 - I_t/l^2) qdd (N, Q15: Q23 x Q22 -> Q15, refused past
      * 65 kN, 20 times the envelope's largest strut force) and (I_t/l^2) ws2 (N/m, Q17) */
     const int32_t s1 = pm3r_shr_chk(pm3r_mul64(C->strut_e_mass, qdd), 30, ovf);
-    const int32_t s3 = pm3r_shr_chk(pm3r_mul64(C->strut_it_over_l2, ws2), 28, ovf);
+    int32_t s3 = 0;
+    /* Without with_ws2 (the alpha part, ws2 = 0) its terms are left out: on the M0+ a product
+     * is a call, which the compiler cannot fold for a zero factor. */
+    if (with_ws2) {
+        /* ws2 u.e, m/s^2: Q22 x Q28 -> Q22 */
+        const int32_t w2u = pm3r_shr_chk(pm3r_mul64(ws2, cs->ue), 28, ovf);
+        tau48 += pm3r_mul64(C->strut_tau_w2, w2u);
+        s3 = pm3r_shr_chk(pm3r_mul64(C->strut_it_over_l2, ws2), 28, ovf);
+    }
+    const int32_t tau = pm3r_rnd_chk(tau48, 27, ovf);
     PM3R_UNROLL3
     for (int k = 0; k < 3; ++k) {
         /* the three products all in Q45, summed exact (one multiply-accumulate each):
          * |s1 e_k| <= 2^31 2^30, |m_f sdd_k| <= 2^31 2^31, |s3 u_k| <= 2^31 2^28 (|u| = l
          * <= 1 m), so the sum stays below 2^62 + 2^61 + 2^59 < 2^63; then Q45 -> Q14 */
-        const int64_t f45 = pm3r_mul64(s1, C->e[k])                  /* Q15 x Q30 */
-                            + pm3r_mul64(C->strut_f_mass, sdd[k])    /* Q23 x Q22 */
-                            + pm3r_mul64(s3, cs->u[k]);              /* Q17 x Q28 */
+        int64_t f45 = pm3r_mul64_sum(s1, C->e[k],                    /* Q15 x Q30 */
+                                     C->strut_f_mass, sdd[k]);       /* Q23 x Q22 */
+        if (with_ws2) {
+            f45 += pm3r_mul64(s3, cs->u[k]);                         /* Q17 x Q28 */
+        }
         f[k] = pm3r_shr_chk(-f45, 31, ovf);
     }
     *ovf_out |= o_;
     return tau;
 }
 
-/* The strut for any part, and for the alpha part (ws2 = 0: its terms fold away). */
+/* The strut for any part, and for the alpha part (ws2 = 0: its terms left out). */
 static int32_t strut_part(const pm3r_chain_const_q31 *C, const pm3r_chain_state_q31 *cs,
                           int32_t qdd, const int32_t sdd[3], int32_t ws2, int32_t f[3],
                           uint32_t *ovf_out)
 {
-    return strut_part_in(C, cs, qdd, sdd, ws2, f, ovf_out);
+    return strut_part_in(C, cs, qdd, sdd, 1, ws2, f, ovf_out);
 }
 
 static int32_t strut_part_acc(const pm3r_chain_const_q31 *C, const pm3r_chain_state_q31 *cs,
                               int32_t qdd, const int32_t sdd[3], int32_t f[3], uint32_t *ovf_out)
 {
-    return strut_part_in(C, cs, qdd, sdd, 0, f, ovf_out);
+    return strut_part_in(C, cs, qdd, sdd, 0, 0, f, ovf_out);
 }
 
 /* kg*m (Q26) x m/s^2 (Q22) -> N*m (Q21) */
