@@ -98,28 +98,27 @@ static void attitude(const pm3r_setpoint_q31 *in, pm3r_state_q31 *st, pm3r_q_ang
     st->alpha[2] = pm3r_narrow32((int64_t)ddz
                               + (pm3r_mul64_diff(ddx, R[2][0], pxy, cy) >> 30), ovf);
 
-    /* jerk coefficients in Q44 (products Q45 halved, so that five of them fit), then Q15 */
+    /* jerk coefficients in Q44 (products Q45 halved, a pair at a time, so that five of them
+     * fit: each product <= 2^60, a pair <= 2^61), then Q15 */
     const int32_t dzcy = pm3r_mulq(dz, cy, 30), dzsy = pm3r_mulq(dz, sy, 30); /* Q25 */
     const int32_t ddzcy = pm3r_mulq(ddz, cy, 30);                            /* Q20 */
     const int64_t j_ex = (int64_t)in->dddphi[0] * (1 << 29) - (pm3r_mul64(pxy, dy) >> 1);
-    const int64_t j_ey = (int64_t)in->dddphi[1] * (1 << 29) + pm3r_mul64(ddx, dzcy)
-                         + (pm3r_mul64(dx, ddzcy) >> 1) - pm3r_mul64(pxy, dzsy)
-                         - (pm3r_mul64(pyz, dz) >> 1);
+    const int64_t j_ey = (int64_t)in->dddphi[1] * (1 << 29) + pm3r_mul64_diff(ddx, dzcy, pxy, dzsy)
+                         + (pm3r_mul64_diff(dx, ddzcy, pyz, dz) >> 1);
     const int64_t j_b = pm3r_mul64(ddx, dy) + (pm3r_mul64(dx, ddy) >> 1);
-    const int64_t j_xz = -pm3r_mul64(ddy, dz) - (pm3r_mul64(dy, ddz) >> 1)
-                         - (pm3r_mul64(pxz, dzcy) >> 1);
+    const int64_t j_xz = -pm3r_mul64(ddy, dz) - (pm3r_mul64_sum(dy, ddz, pxz, dzcy) >> 1);
     const int32_t cex = pm3r_rnd_chk(j_ex, 29, ovf); /* Q44 -> Q15 */
     const int32_t cey = pm3r_rnd_chk(j_ey, 29, ovf);
     const int32_t cb = pm3r_rnd_chk(j_b, 29, ovf);
     const int32_t cxz = pm3r_rnd_chk(j_xz, 29, ovf);
-    /* jerk = sum of coefficient x frame vector, Q15 x Q30 = Q45, halved -> Q44 -> Q15 */
-    jerk[0] = pm3r_rnd_chk((pm3r_mul64(cex, R[0][0]) >> 1) - (pm3r_mul64(cey, sz) >> 1)
-                           - (pm3r_mul64(cb, czsy) >> 1) + (pm3r_mul64(cxz, cz) >> 1), 29, ovf);
-    jerk[1] = pm3r_rnd_chk((pm3r_mul64(cex, R[1][0]) >> 1) + (pm3r_mul64(cey, cz) >> 1)
-                           - (pm3r_mul64(cb, szsy) >> 1) + (pm3r_mul64(cxz, sz) >> 1), 29, ovf);
+    /* jerk = sum of coefficient x frame vector, Q15 x Q30 = Q45 (each <= 2^61, a pair
+     * <= 2^62), halved a pair at a time -> Q44 -> Q15 */
+    jerk[0] = pm3r_rnd_chk((pm3r_mul64_diff(cex, R[0][0], cey, sz) >> 1)
+                           - (pm3r_mul64_diff(cb, czsy, cxz, cz) >> 1), 29, ovf);
+    jerk[1] = pm3r_rnd_chk((pm3r_mul64_sum(cex, R[1][0], cey, cz) >> 1)
+                           - (pm3r_mul64_diff(cb, szsy, cxz, sz) >> 1), 29, ovf);
     jerk[2] = pm3r_narrow32((int64_t)in->dddphi[2]
-                         + pm3r_rnd64((pm3r_mul64(cex, R[2][0]) >> 1) - (pm3r_mul64(cb, cy) >> 1),
-                                      29), ovf);
+                         + pm3r_rnd64(pm3r_mul64_diff(cex, R[2][0], cb, cy) >> 1, 29), ovf);
     *ovf_out |= o_;
 }
 
