@@ -218,6 +218,7 @@ uint32_t pm3r_isqrt_u64_est(uint64_t n)
         const uint32_t f = 3u * (1u << 30) - (xy >> 15) * (y >> 15);
         y = (y >> 16) * (f >> 15);
     }
+    PM3R_UNROLL3
     for (int it = 0; it < 2; ++it) {
         const uint32_t xy = (uint32_t)(pm3r_umul64(x, y) >> 32);   /* ~ sqrt(x) <= 1, Q30 */
         const uint32_t xy2 = (uint32_t)(pm3r_umul64(xy, y) >> 30); /* ~ x y^2 ~ 1, Q30 */
@@ -272,7 +273,9 @@ pm3r_scale_q31 pm3r_recip_u32_newton(uint32_t x)
 {
     const unsigned c = clz32(x);
     const uint32_t xn = x << c;
-    uint32_t y = 3031741621u - (uint32_t)(pm3r_umul64(2021161080u, xn) >> 32); /* Q30 */
+    /* the seed's product from the top halves (a 32-bit multiply; off by below 2^-13 of the
+     * seed, far inside its 1/17) */
+    uint32_t y = 3031741621u - (2021161080u >> 16) * (xn >> 16); /* Q30 */
     {
         /* The first step in 32-bit products of the top 16 bits (from within 1/17 it leaves
          * 3.5e-3, the cuts add below 1e-4; the next steps go below 1/d whatever this one

@@ -46,8 +46,7 @@ typedef struct pm3r_scale_q31 {
 #define PM3R_UNROLL_CHAINS _Pragma("GCC unroll 3")
 #endif
 /* the full path's output loops over causes (4) and bodies (6), unrolled everywhere (on the M0+:
- * full path 27,986 -> 27,761 instructions for 330 bytes, the square root's loop rolled there
- * to make room) */
+ * full path 27,986 -> 27,761 instructions for 330 bytes) */
 #define PM3R_UNROLL6 _Pragma("GCC unroll 6")
 
 /* Folds a check into the flags where it is made. Without it GCC sinks every OR to the flags'
