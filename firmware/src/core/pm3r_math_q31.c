@@ -218,8 +218,11 @@ uint32_t pm3r_isqrt_u64_est(uint64_t n)
         return 0u;
     }
     const unsigned sh = clz64(n) & ~1u;
-    const uint64_t nn = n << sh;
-    const uint32_t x = (uint32_t)(nn >> 32); /* Q32 fraction in [1/4, 1) */
+    /* x = the top word of n << sh (a Q32 fraction in [1/4, 1)), from the words: a variable
+     * 64-bit shift is a call on ARMv6-M */
+    const uint32_t n_hi = (uint32_t)(n >> 32), n_lo = (uint32_t)n;
+    const uint32_t x = sh >= 32u ? n_lo << (sh - 32u)
+                       : sh == 0u ? n_hi : (n_hi << sh) | (n_lo >> (32u - sh));
     uint32_t y = rsqrt_seed_q30[(x >> 27) - 8u]; /* Q30, in (1, 2] */
     {
         /* The first step in 32-bit products of the top 16 bits (enough from a 3.2 % guess:
@@ -237,9 +240,18 @@ uint32_t pm3r_isqrt_u64_est(uint64_t n)
         const uint32_t f = 3u * (1u << 30) - xy2;                   /* ~ 2, Q30 */
         y = (uint32_t)(pm3r_umul64(y, f) >> 31);
     }
-    /* sqrt(nn) = 2^32 sqrt(x) = 2^32 x y = (x * y) / 2^30 in raw units; then undo sh */
-    const uint64_t r = (pm3r_umul64(x, y) >> 30) >> (sh / 2u);
-    return r > 0xFFFFFFFFu ? 0xFFFFFFFFu : (uint32_t)r;
+    /* sqrt(n 2^sh) = 2^32 sqrt(x) = 2^32 x y = (x * y) / 2^30 in raw units; then undo sh:
+     * (x y) / 2^t, t = 30 + sh/2, from the words, saturated to 32 bits */
+    const uint64_t p = pm3r_umul64(x, y);
+    const uint32_t p_hi = (uint32_t)(p >> 32), p_lo = (uint32_t)p;
+    const unsigned t = 30u + sh / 2u;
+    if (t >= 32u) {
+        return p_hi >> (t - 32u);
+    }
+    if ((p_hi >> t) != 0u) {
+        return 0xFFFFFFFFu;
+    }
+    return (p_hi << (32u - t)) | (p_lo >> t);
 }
 
 /* floor(sqrt(n)): the estimate, then a bounded walk of exact integer squares. */
@@ -271,7 +283,7 @@ static uint32_t recip_floor(uint32_t y, uint32_t xn)
 
 /* One Newton step y <- y (2 - d y) for 1/d, d = xn / 2^32 in [1/2, 1), y in Q30; from below it
  * stays below (1/d - y' = (1/d)(1 - d y)^2 >= 0, and truncation only lowers it). */
-static inline uint32_t recip_step(uint32_t y, uint32_t xn)
+PM3R_INLINE uint32_t recip_step(uint32_t y, uint32_t xn)
 {
     const uint32_t dy = (uint32_t)(pm3r_umul64(xn, y) >> 32); /* d y, Q30, ~ 2^30 */
     const uint32_t f = (2u << 30) - dy;                        /* 2 - d y, Q30 */
@@ -296,6 +308,7 @@ pm3r_scale_q31 pm3r_recip_u32_newton(uint32_t x)
         const uint32_t f = (2u << 30) - (((xn >> 16) * (y >> 15)) >> 1);
         y = (y >> 15) * (f >> 15);
     }
+    PM3R_UNROLL3
     for (int it = 0; it < 2; ++it) {
         y = recip_step(y, xn);
     }
