@@ -41,13 +41,13 @@ static void solve_rows(const pm3r_instance_q31 *S, const pm3r_state_q31 *st, int
     PM3R_UNROLL3
     for (int i = 0; i < PM3R_NUM_CHAINS; ++i) {
         const pm3r_chain_const_q31 *C = &S->chain[i];
-        const int32_t s1 = pm3r_mulq(st->ch[i].ue, C->inv_al, 22);   /* Q28 x Q18 -> Q24 */
-        const int32_t s3 = pm3r_mulq(s1, inv_det, 30);               /* Q24 x Q24 -> Q18 */
-        const int64_t t64 = pm3r_mul64(s3, C->m_per_rev) >> 22;      /* Q18 x Q34 -> Q30 */
+        const int32_t s1 = pm3r_mulq_leaf(st->ch[i].ue, C->inv_al, 22); /* Q28 x Q18 -> Q24 */
+        const int32_t s3 = pm3r_mulq_leaf(s1, inv_det, 30);             /* Q24 x Q24 -> Q18 */
+        const int64_t t64 = pm3r_mul64_leaf(s3, C->m_per_rev) >> 22;    /* Q18 x Q34 -> Q30 */
         const int32_t tn = pm3r_narrow_half(det < 0 ? t64 : -t64, ovf); /* -t */
         PM3R_UNROLL3
         for (int k = 0; k < 3; ++k) {
-            hn[i][k] = pm3r_mulq(tn, st->ncross[i][k], 30); /* |t| < 1, |n_j x n_k| <= 1 */
+            hn[i][k] = pm3r_mulq_leaf(tn, st->ncross[i][k], 30); /* |t| < 1, |n_j x n_k| <= 1 */
         }
     }
     *ovf_out |= o_;
@@ -148,15 +148,15 @@ PM3R_INLINE int32_t strut_part_in(const pm3r_chain_const_q31 *C, const pm3r_chai
     int64_t tau48 = pm3r_mul64_sum(C->strut_tau_qdd, qdd, C->strut_tau_eu, eu);
     /* f's scalars: (m_s k - m_s k^2 - I_t/l^2) qdd (N, Q15: Q23 x Q22 -> Q15, refused past
      * 65 kN, 20 times the envelope's largest strut force) and (I_t/l^2) ws2 (N/m, Q17) */
-    const int32_t s1 = pm3r_shr_chk(pm3r_mul64(C->strut_e_mass, qdd), 30, ovf);
+    const int32_t s1 = pm3r_shr_chk(pm3r_mul64_leaf(C->strut_e_mass, qdd), 30, ovf);
     int32_t s3 = 0;
     /* Without with_ws2 (the alpha part, ws2 = 0) its terms are left out: on the M0+ a product
      * is a call, which the compiler cannot fold for a zero factor. */
     if (with_ws2) {
         /* ws2 u.e, m/s^2: Q22 x Q28 -> Q22 */
-        const int32_t w2u = pm3r_shr_chk(pm3r_mul64(ws2, cs->ue), 28, ovf);
-        tau48 += pm3r_mul64(C->strut_tau_w2, w2u);
-        s3 = pm3r_shr_chk(pm3r_mul64(C->strut_it_over_l2, ws2), 28, ovf);
+        const int32_t w2u = pm3r_shr_chk(pm3r_mul64_leaf(ws2, cs->ue), 28, ovf);
+        tau48 += pm3r_mul64_leaf(C->strut_tau_w2, w2u);
+        s3 = pm3r_shr_chk(pm3r_mul64_leaf(C->strut_it_over_l2, ws2), 28, ovf);
     }
     const int32_t tau = pm3r_rnd_chk(tau48, 27, ovf);
     PM3R_UNROLL3
@@ -167,7 +167,7 @@ PM3R_INLINE int32_t strut_part_in(const pm3r_chain_const_q31 *C, const pm3r_chai
         int64_t f45 = pm3r_mul64_sum(s1, C->e[k],                    /* Q15 x Q30 */
                                      C->strut_f_mass, sdd[k]);       /* Q23 x Q22 */
         if (with_ws2) {
-            f45 += pm3r_mul64(s3, cs->u[k]);                         /* Q17 x Q28 */
+            f45 += pm3r_mul64_leaf(s3, cs->u[k]);                         /* Q17 x Q28 */
         }
         f[k] = pm3r_shr_chk(-f45, 31, ovf);
     }

@@ -128,28 +128,16 @@ static inline unsigned clz64(uint64_t x)
  * series cut after r^11 (sin) and r^12 (cos) are within 1e-11, far below the Q1.30 LSB, so the
  * error is that of the arithmetic: coefficient rounding and truncated products in Q1.31
  * (below 1 LSB of Q1.31 each), then one rounding to Q1.30. */
-/* sin/cos is a leaf with few live values: its products are inlined on ARMv6-M (no call, push
- * and pop per product; 11 sites, 400 bytes), where the rest of the core calls them. */
-#if defined(__ARM_ARCH_6M__) && defined(__GNUC__)
-#define mul64_leaf pm3r_mul64_v6m
-#else
-#define mul64_leaf pm3r_mul64
-#endif
-PM3R_INLINE int32_t mulq_leaf(int32_t a, int32_t b, unsigned sh)
-{
-    return (int32_t)pm3r_asr64(mul64_leaf(a, b), sh);
-}
-
 void pm3r_sincos_q31(pm3r_q_angle x, pm3r_q_unit *s, pm3r_q_unit *c)
 {
     const int32_t two_over_pi_q30 = 683565276;          /* 2/pi, Q30 */
     const uint32_t half_pi_q31 = 3373259426u;           /* pi/2, Q31 */
     /* x 2/pi in Q59; |x| < 4 rad gives |k| <= 3 */
-    const int64_t t = mul64_leaf(x, two_over_pi_q30);
+    const int64_t t = pm3r_mul64_leaf(x, two_over_pi_q30);
     const int32_t k = (int32_t)pm3r_rnd64(t, 59);
     /* r = x - k pi/2 in Q31: 4x is x in Q31, exact; |r| < 2^31, so the sum mod 2^32 is it */
     const int32_t r = (int32_t)((uint32_t)x * 4u - (uint32_t)k * half_pi_q31);
-    const int32_t z = (int32_t)pm3r_asr64(mul64_leaf(r, r), 31); /* r^2, Q31, < 0.65 */
+    const int32_t z = (int32_t)pm3r_asr64(pm3r_mul64_leaf(r, r), 31); /* r^2, Q31, < 0.65 */
 
     /* The first steps of each tail hold small coefficients, so their products are formed in
      * 32 bits from z cut by a few bits (0 <= z < 0.65 2^31 < 2^31; each product below 2^32 as
@@ -161,19 +149,19 @@ void pm3r_sincos_q31(pm3r_q_angle x, pm3r_q_unit *s, pm3r_q_unit *c)
      * (z >> 5) 54 < 2^26 54 < 2^32, (z >> 11) 5918 < 2^20 5918 < 2^32 */
     int32_t p = 5918 - (int32_t)(((zu >> 5) * 54u) >> 26);
     p = 426088 - (int32_t)(((zu >> 11) * (uint32_t)p) >> 20);
-    p = 17895697 - mulq_leaf(z, p, 31);
-    p = 357913941 - mulq_leaf(z, p, 31);
-    const int32_t rz = mulq_leaf(r, z, 31);
-    const int64_t sin31 = (int64_t)r - pm3r_asr64(mul64_leaf(rz, p), 31);
+    p = 17895697 - pm3r_mulq_leaf(z, p, 31);
+    p = 357913941 - pm3r_mulq_leaf(z, p, 31);
+    const int32_t rz = pm3r_mulq_leaf(r, z, 31);
+    const int64_t sin31 = (int64_t)r - pm3r_asr64(pm3r_mul64_leaf(rz, p), 31);
 
     /* cos r = 1 - z/2 + z^2 (1/24 - z/720 + z^2/40320 - z^3/3628800 + z^4/479001600) */
     /* z 4 / 2^31 = z >> 29 exactly; (z >> 8) 592 < 2^23 592 < 2^32 */
     int32_t q = 592 - (int32_t)(zu >> 29);
     q = 53261 - (int32_t)(((zu >> 8) * (uint32_t)q) >> 23);
-    q = 2982616 - mulq_leaf(z, q, 31);
-    q = 89478485 - mulq_leaf(z, q, 31);
-    const int32_t z2 = mulq_leaf(z, z, 31);
-    const int64_t cos31 = ((int64_t)1 << 31) - (z >> 1) + pm3r_asr64(mul64_leaf(z2, q), 31);
+    q = 2982616 - pm3r_mulq_leaf(z, q, 31);
+    q = 89478485 - pm3r_mulq_leaf(z, q, 31);
+    const int32_t z2 = pm3r_mulq_leaf(z, z, 31);
+    const int64_t cos31 = ((int64_t)1 << 31) - (z >> 1) + pm3r_asr64(pm3r_mul64_leaf(z2, q), 31);
 
     const int32_t sr = (int32_t)pm3r_rnd64(sin31, 1); /* Q30 */
     const int32_t cr = (int32_t)pm3r_rnd64(cos31, 1);

@@ -167,6 +167,19 @@ PM3R_INLINE uint64_t pm3r_umul64(uint32_t a, uint32_t b)
 #endif
 }
 
+/* The same product inlined on ARMv6-M too, for the few functions with few live values (sin/cos,
+ * the solve's rows, the strut's forces: measured, the M0+ full path 25,076 -> 24,899 for
+ * 800 bytes), where a call, push and pop per product cost more than the registers the inlined
+ * one takes. */
+PM3R_INLINE int64_t pm3r_mul64_leaf(int32_t a, int32_t b)
+{
+#if defined(__ARM_ARCH_6M__) && defined(__GNUC__)
+    return pm3r_mul64_v6m(a, b);
+#else
+    return pm3r_mul64(a, b);
+#endif
+}
+
 /* floor(v / 2^sh), 0 <= sh <= 63. */
 PM3R_INLINE int64_t pm3r_asr64(int64_t v, unsigned sh)
 {
@@ -253,6 +266,12 @@ PM3R_INLINE int32_t pm3r_rnd_chk(int64_t v, unsigned sh, uint32_t *ovf)
 PM3R_INLINE int32_t pm3r_mulq(int32_t a, int32_t b, unsigned sh)
 {
     return (int32_t)pm3r_asr64(pm3r_mul64(a, b), sh);
+}
+
+/* pm3r_mulq with pm3r_mul64_leaf's product */
+PM3R_INLINE int32_t pm3r_mulq_leaf(int32_t a, int32_t b, unsigned sh)
+{
+    return (int32_t)pm3r_asr64(pm3r_mul64_leaf(a, b), sh);
 }
 
 /* a * b / 2^sh truncated, checked. */
