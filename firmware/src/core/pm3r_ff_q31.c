@@ -41,13 +41,13 @@ static void solve_rows(const pm3r_instance_q31 *S, const pm3r_state_q31 *st, int
     PM3R_UNROLL3
     for (int i = 0; i < PM3R_NUM_CHAINS; ++i) {
         const pm3r_chain_const_q31 *C = &S->chain[i];
-        const int32_t s1 = pm3r_mulq(st->ch[i].ue, C->inv_al, 22);   /* Q28 x Q18 -> Q24 */
-        const int32_t s3 = pm3r_mulq(s1, inv_det, 30);               /* Q24 x Q24 -> Q18 */
-        const int64_t t64 = pm3r_mul64(s3, C->m_per_rev) >> 22;      /* Q18 x Q34 -> Q30 */
+        const int32_t s1 = pm3r_mulq_leaf(st->ch[i].ue, C->inv_al, 22); /* Q28 x Q18 -> Q24 */
+        const int32_t s3 = pm3r_mulq_leaf(s1, inv_det, 30);             /* Q24 x Q24 -> Q18 */
+        const int64_t t64 = pm3r_mul64_leaf(s3, C->m_per_rev) >> 22;    /* Q18 x Q34 -> Q30 */
         const int32_t tn = pm3r_narrow_half(det < 0 ? t64 : -t64, ovf); /* -t */
         PM3R_UNROLL3
         for (int k = 0; k < 3; ++k) {
-            hn[i][k] = pm3r_mulq(tn, st->ncross[i][k], 30); /* |t| < 1, |n_j x n_k| <= 1 */
+            hn[i][k] = pm3r_mulq_leaf(tn, st->ncross[i][k], 30); /* |t| < 1, |n_j x n_k| <= 1 */
         }
     }
     *ovf_out |= o_;
@@ -61,7 +61,8 @@ PM3R_INLINE int32_t torque_of_moment(const int32_t hn[3], const int32_t v[3], ui
 }
 
 /* The platform's inertial moments, base frame, N*m Q17: acc = -R I_b R^T alpha,
- * vel = -R (omega_b x I_b omega_b). */
+ * vel = -R (omega_b x I_b omega_b); with n_vel NULL (the fast path), their sum into n_acc,
+ * summed in platform axes and turned to base axes once. */
 static void platform_moments(const pm3r_instance_q31 *S, const pm3r_state_q31 *st,
                              int32_t n_acc[3], int32_t n_vel[3], uint32_t *ovf_out)
 {
@@ -82,10 +83,21 @@ static void platform_moments(const pm3r_instance_q31 *S, const pm3r_state_q31 *s
         nb_acc[k] = pm3r_narrow32(-(pm3r_dot3_64(S->platform_inertia[k], ab) >> 32), ovf);
     }
     pm3r_cross_chk(lb, wb, 33, nb_vel, ovf); /* -(w x L) = L x w: Q25 x Q25 -> Q17 */
-    PM3R_UNROLL3
-    for (int k = 0; k < 3; ++k) {
-        n_acc[k] = pm3r_shr_chk(pm3r_dot3_64(st->R[k], nb_acc), 30, ovf);
-        n_vel[k] = pm3r_shr_chk(pm3r_dot3_64(st->R[k], nb_vel), 30, ovf);
+    if (n_vel == NULL) {
+        PM3R_UNROLL3
+        for (int k = 0; k < 3; ++k) {
+            nb_acc[k] = pm3r_narrow32((int64_t)nb_acc[k] + nb_vel[k], ovf);
+        }
+        PM3R_UNROLL3
+        for (int k = 0; k < 3; ++k) {
+            n_acc[k] = pm3r_shr_chk(pm3r_dot3_64(st->R[k], nb_acc), 30, ovf);
+        }
+    } else {
+        PM3R_UNROLL3
+        for (int k = 0; k < 3; ++k) {
+            n_acc[k] = pm3r_shr_chk(pm3r_dot3_64(st->R[k], nb_acc), 30, ovf);
+            n_vel[k] = pm3r_shr_chk(pm3r_dot3_64(st->R[k], nb_vel), 30, ovf);
+        }
     }
     *ovf_out |= o_;
 }
@@ -122,8 +134,8 @@ static void external_moment(const pm3r_state_q31 *st, const pm3r_wrench_q31 *ext
  *     = -((m_s k - m_s k^2 - I_t/l^2) qdd) e - (m_s k^2 + I_t/l^2) sdd - (I_t/l^2) ws2 u
  * (scalars first). */
 PM3R_INLINE int32_t strut_part_in(const pm3r_chain_const_q31 *C, const pm3r_chain_state_q31 *cs,
-                                  int32_t qdd, const int32_t sdd[3], int32_t ws2, int32_t f[3],
-                                  uint32_t *ovf_out)
+                                  int32_t qdd, const int32_t sdd[3], int with_ws2, int32_t ws2,
+                                  int32_t f[3], uint32_t *ovf_out)
 {
     /* overflow flags gathered in a register, written out once */
     uint32_t o_ = 0u;
@@ -131,43 +143,50 @@ PM3R_INLINE int32_t strut_part_in(const pm3r_chain_const_q31 *C, const pm3r_chai
     /* e.udd = e.sdd - qdd, Q22: Q30 x Q22 -> Q52 (|e.sdd| <= sqrt(3) 2^61, with qdd 2^30
      * times below 2^63), then Q22 */
     const int32_t eu = pm3r_shr_chk(pm3r_dot3_64(C->e, sdd) - (int64_t)qdd * (1 << 30), 30, ovf);
-    /* ws2 u.e, m/s^2: Q22 x Q28 -> Q22 */
-    const int32_t w2u = pm3r_shr_chk(pm3r_mul64(ws2, cs->ue), 28, ovf);
     /* kg*m x m/s^2: Q26 x Q22 = Q48, each coefficient within 2^30, so each product within
      * 2^61 and the sum within 3 2^61; then Q21 */
-    const int32_t tau = pm3r_rnd_chk(pm3r_mul64(C->strut_tau_qdd, qdd)
-                                     + pm3r_mul64(C->strut_tau_eu, eu)
-                                     + pm3r_mul64(C->strut_tau_w2, w2u), 27, ovf);
+    int64_t tau48 = pm3r_mul64_sum(C->strut_tau_qdd, qdd, C->strut_tau_eu, eu);
     /* f's scalars: (m_s k - m_s k^2 - I_t/l^2) qdd (N, Q15: Q23 x Q22 -> Q15, refused past
      * 65 kN, 20 times the envelope's largest strut force) and (I_t/l^2) ws2 (N/m, Q17) */
-    const int32_t s1 = pm3r_shr_chk(pm3r_mul64(C->strut_e_mass, qdd), 30, ovf);
-    const int32_t s3 = pm3r_shr_chk(pm3r_mul64(C->strut_it_over_l2, ws2), 28, ovf);
+    const int32_t s1 = pm3r_shr_chk(pm3r_mul64_leaf(C->strut_e_mass, qdd), 30, ovf);
+    int32_t s3 = 0;
+    /* Without with_ws2 (the alpha part, ws2 = 0) its terms are left out: on the M0+ a product
+     * is a call, which the compiler cannot fold for a zero factor. */
+    if (with_ws2) {
+        /* ws2 u.e, m/s^2: Q22 x Q28 -> Q22 */
+        const int32_t w2u = pm3r_shr_chk(pm3r_mul64_leaf(ws2, cs->ue), 28, ovf);
+        tau48 += pm3r_mul64_leaf(C->strut_tau_w2, w2u);
+        s3 = pm3r_shr_chk(pm3r_mul64_leaf(C->strut_it_over_l2, ws2), 28, ovf);
+    }
+    const int32_t tau = pm3r_rnd_chk(tau48, 27, ovf);
     PM3R_UNROLL3
     for (int k = 0; k < 3; ++k) {
         /* the three products all in Q45, summed exact (one multiply-accumulate each):
          * |s1 e_k| <= 2^31 2^30, |m_f sdd_k| <= 2^31 2^31, |s3 u_k| <= 2^31 2^28 (|u| = l
          * <= 1 m), so the sum stays below 2^62 + 2^61 + 2^59 < 2^63; then Q45 -> Q14 */
-        const int64_t f45 = pm3r_mul64(s1, C->e[k])                  /* Q15 x Q30 */
-                            + pm3r_mul64(C->strut_f_mass, sdd[k])    /* Q23 x Q22 */
-                            + pm3r_mul64(s3, cs->u[k]);              /* Q17 x Q28 */
+        int64_t f45 = pm3r_mul64_sum(s1, C->e[k],                    /* Q15 x Q30 */
+                                     C->strut_f_mass, sdd[k]);       /* Q23 x Q22 */
+        if (with_ws2) {
+            f45 += pm3r_mul64_leaf(s3, cs->u[k]);                         /* Q17 x Q28 */
+        }
         f[k] = pm3r_shr_chk(-f45, 31, ovf);
     }
     *ovf_out |= o_;
     return tau;
 }
 
-/* The strut for any part, and for the alpha part (ws2 = 0: its terms fold away). */
+/* The strut for any part, and for the alpha part (ws2 = 0: its terms left out). */
 static int32_t strut_part(const pm3r_chain_const_q31 *C, const pm3r_chain_state_q31 *cs,
                           int32_t qdd, const int32_t sdd[3], int32_t ws2, int32_t f[3],
                           uint32_t *ovf_out)
 {
-    return strut_part_in(C, cs, qdd, sdd, ws2, f, ovf_out);
+    return strut_part_in(C, cs, qdd, sdd, 1, ws2, f, ovf_out);
 }
 
 static int32_t strut_part_acc(const pm3r_chain_const_q31 *C, const pm3r_chain_state_q31 *cs,
                               int32_t qdd, const int32_t sdd[3], int32_t f[3], uint32_t *ovf_out)
 {
-    return strut_part_in(C, cs, qdd, sdd, 0, f, ovf_out);
+    return strut_part_in(C, cs, qdd, sdd, 0, 0, f, ovf_out);
 }
 
 /* kg*m (Q26) x m/s^2 (Q22) -> N*m (Q21) */
@@ -204,9 +223,9 @@ PM3R_INLINE void moment_sum(const pm3r_state_q31 *st, const int32_t f[PM3R_NUM_C
     PM3R_UNROLL3
     for (int i = 0; i < PM3R_NUM_CHAINS; ++i) {
         const int32_t *r = st->ch[i].r;
-        x += pm3r_mul64(r[1], f[i][2]) - pm3r_mul64(r[2], f[i][1]);
-        y += pm3r_mul64(r[2], f[i][0]) - pm3r_mul64(r[0], f[i][2]);
-        z += pm3r_mul64(r[0], f[i][1]) - pm3r_mul64(r[1], f[i][0]);
+        x += pm3r_mul64_diff(r[1], f[i][2], r[2], f[i][1]);
+        y += pm3r_mul64_diff(r[2], f[i][0], r[0], f[i][2]);
+        z += pm3r_mul64_diff(r[0], f[i][1], r[1], f[i][0]);
     }
     v[0] = pm3r_shr_chk(x, 25, ovf);
     v[1] = pm3r_shr_chk(y, 25, ovf);
@@ -223,9 +242,9 @@ pm3r_status pm3r_ff_step_q31(const pm3r_instance_q31 *S, const pm3r_setpoint_q31
     }
     /* flags of the inlined arithmetic (ovf, in a register) and of the calls (ovf_calls) */
     uint32_t ovf = 0u, ovf_calls = 0u;
-    int32_t hn[3][3], n_acc[3], n_vel[3], v_ext[3] = { 0, 0, 0 };
+    int32_t hn[3][3], n_plat[3], v_ext[3] = { 0, 0, 0 };
     solve_rows(S, &st, hn, &ovf_calls);
-    platform_moments(S, &st, n_acc, n_vel, &ovf_calls);
+    platform_moments(S, &st, n_plat, NULL, &ovf_calls);
     if (ext != NULL) {
         external_moment(&st, ext, v_ext, &ovf_calls);
     }
@@ -256,7 +275,7 @@ pm3r_status pm3r_ff_step_q31(const pm3r_instance_q31 *S, const pm3r_setpoint_q31
     moment_sum(&st, (const int32_t(*)[3])f, vs, &ovf);
     PM3R_UNROLL3
     for (int k = 0; k < 3; ++k) {
-        v[k] = pm3r_narrow32((int64_t)n_acc[k] + n_vel[k] + v_ext[k] + vs[k], &ovf);
+        v[k] = pm3r_narrow32((int64_t)n_plat[k] + v_ext[k] + vs[k], &ovf);
     }
     /* every check first, then *out written once (the powers saturate, never fail) */
     int32_t tau[PM3R_NUM_CHAINS], dtheta[PM3R_NUM_CHAINS];
@@ -304,7 +323,9 @@ pm3r_status pm3r_ff_step_full_q31(const pm3r_instance_q31 *S, const pm3r_setpoin
         external_moment(stp, ext, v_ext, &ovf_calls);
     }
     /* per chain: the pieces through c; the struts' moments summed over chains per cause */
-    int32_t strut[3][PM3R_NUM_CHAINS]; /* [acc, vel, grav][i]: the strut's torque by cause */
+    /* [acc, vel][i]: the strut's torque through c by cause (gravity's is the instance's
+     * strut_grav_tau) */
+    int32_t strut[2][PM3R_NUM_CHAINS];
     int32_t slider_acc[PM3R_NUM_CHAINS], slider_vel[PM3R_NUM_CHAINS];
     int32_t screw_acc[PM3R_NUM_CHAINS], screw_vel[PM3R_NUM_CHAINS];
     int32_t rotor_acc[PM3R_NUM_CHAINS], rotor_vel[PM3R_NUM_CHAINS];
@@ -331,7 +352,6 @@ pm3r_status pm3r_ff_step_full_q31(const pm3r_instance_q31 *S, const pm3r_setpoin
     moment_sum(stp, (const int32_t(*)[3])f, vs[1], &ovf);
     PM3R_UNROLL3
     for (int i = 0; i < PM3R_NUM_CHAINS; ++i) {
-        strut[2][i] = S->chain[i].strut_grav_tau;
         PM3R_UNROLL3
         for (int k = 0; k < 3; ++k) {
             f[i][k] = S->chain[i].strut_grav_f[k];
@@ -344,7 +364,8 @@ pm3r_status pm3r_ff_step_full_q31(const pm3r_instance_q31 *S, const pm3r_setpoin
      * they, the kinematics and the powers (which saturate, never fail) written to *out, each
      * once. */
     pm3r_ff_full_q31 *const resp = &u.res;
-    int32_t dtheta[PM3R_NUM_CHAINS];
+    /* the motor speeds (rad/s, Q18) are staged in the place of the powers they scale */
+    int32_t *const dtheta = resp->power;
     PM3R_UNROLL3
     for (int i = 0; i < PM3R_NUM_CHAINS; ++i) {
         dtheta[i] = motor_rate(&S->chain[i], stp->kin.qd[i], &ovf);
@@ -355,32 +376,27 @@ pm3r_status pm3r_ff_step_full_q31(const pm3r_instance_q31 *S, const pm3r_setpoin
         const int64_t plat_vel = torque_of_moment(hn[i], n_vel, &ovf);
         const int64_t st_acc = (int64_t)strut[0][i] + torque_of_moment(hn[i], vs[0], &ovf);
         const int64_t st_vel = (int64_t)strut[1][i] + torque_of_moment(hn[i], vs[1], &ovf);
-        const int64_t st_grav = (int64_t)strut[2][i] + torque_of_moment(hn[i], vs[2], &ovf);
+        const int64_t st_grav = (int64_t)C->strut_grav_tau + torque_of_moment(hn[i], vs[2], &ovf);
         const int32_t ext_t = torque_of_moment(hn[i], v_ext, &ovf);
-        /* every piece is one (cause, body) pair; the tables are their exact sums */
-        const int64_t cause[PM3R_NUM_CAUSES] = {
-            plat_acc + st_acc + slider_acc[i] + screw_acc[i] + rotor_acc[i],
-            plat_vel + st_vel + slider_vel[i] + screw_vel[i] + rotor_vel[i],
-            st_grav + C->slider_grav_tau,
-            ext_t,
-        };
-        const int64_t body[PM3R_NUM_BODIES] = {
-            plat_acc + plat_vel,
-            st_acc + st_vel + st_grav,
-            (int64_t)slider_acc[i] + slider_vel[i] + C->slider_grav_tau,
-            (int64_t)screw_acc[i] + screw_vel[i],
-            (int64_t)rotor_acc[i] + rotor_vel[i],
-            ext_t,
-        };
-        PM3R_UNROLL6
-        for (int c = 0; c < PM3R_NUM_CAUSES; ++c) {
-            resp->tau_cause[c][i] = pm3r_narrow32(cause[c], &ovf);
-        }
-        PM3R_UNROLL6
-        for (int b = 0; b < PM3R_NUM_BODIES; ++b) {
-            resp->tau_body[b][i] = pm3r_narrow32(body[b], &ovf);
-        }
-        resp->tau[i] = pm3r_narrow32(cause[0] + cause[1] + cause[2] + cause[3], &ovf);
+        /* every piece is one (cause, body) pair; the tables are their exact sums, each
+         * narrowed as it is formed (no table of 64-bit sums on the stack) */
+        const int64_t c_acc = plat_acc + st_acc + slider_acc[i] + screw_acc[i] + rotor_acc[i];
+        const int64_t c_vel = plat_vel + st_vel + slider_vel[i] + screw_vel[i] + rotor_vel[i];
+        const int64_t c_grav = st_grav + C->slider_grav_tau;
+        resp->tau_cause[PM3R_CAUSE_ACC][i] = pm3r_narrow32(c_acc, &ovf);
+        resp->tau_cause[PM3R_CAUSE_VEL][i] = pm3r_narrow32(c_vel, &ovf);
+        resp->tau_cause[PM3R_CAUSE_GRAV][i] = pm3r_narrow32(c_grav, &ovf);
+        resp->tau_cause[PM3R_CAUSE_EXT][i] = ext_t;
+        resp->tau[i] = pm3r_narrow32(c_acc + c_vel + c_grav + ext_t, &ovf);
+        resp->tau_body[PM3R_BODY_PLATFORM][i] = pm3r_narrow32(plat_acc + plat_vel, &ovf);
+        resp->tau_body[PM3R_BODY_STRUT][i] = pm3r_narrow32(st_acc + st_vel + st_grav, &ovf);
+        resp->tau_body[PM3R_BODY_SLIDER][i] = pm3r_narrow32(
+            (int64_t)slider_acc[i] + slider_vel[i] + C->slider_grav_tau, &ovf);
+        resp->tau_body[PM3R_BODY_SCREW][i] = pm3r_narrow32((int64_t)screw_acc[i] + screw_vel[i],
+                                                           &ovf);
+        resp->tau_body[PM3R_BODY_ROTOR][i] = pm3r_narrow32((int64_t)rotor_acc[i] + rotor_vel[i],
+                                                           &ovf);
+        resp->tau_body[PM3R_BODY_EXT][i] = ext_t;
     }
     if ((ovf | ovf_calls) != 0u) {
         return PM3R_ERR_OVERFLOW;

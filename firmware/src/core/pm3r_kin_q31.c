@@ -8,6 +8,16 @@
 
 #pragma GCC poison float double
 
+/* A chain's rates as a function of its own on ARMv6-M: inlined into the kinematics, their
+ * values spill from its eight low registers in one large frame (measured: out of line, the
+ * M0+ full path 28,176 -> 27,986 instructions, 276 bytes less flash, 68 less stack); on
+ * ARMv7-M inlined is faster (out of line +24, and 116 bytes more stack). */
+#if defined(__ARM_ARCH_6M__)
+#define PM3R_V6M_NOINLINE __attribute__((noinline))
+#else
+#define PM3R_V6M_NOINLINE
+#endif
+
 /* Nonzero when |v_k| > lim for some k. init keeps every limit in [1, 2^30], so 2 lim fits
  * uint32 and |v| <= lim <=> v + lim in [0, 2 lim], tested as one unsigned compare: v + lim
  * as an integer lies in (-2^31, 2^31 + 2^30), so its value mod 2^32 falls in [0, 2 lim] only
@@ -57,11 +67,11 @@ static void attitude(const pm3r_setpoint_q31 *in, pm3r_state_q31 *st, pm3r_q_ang
     const int32_t czsy = pm3r_mulq(cz, sy, 30), szsy = pm3r_mulq(sz, sy, 30);
     int32_t(*R)[3] = st->R;
     R[0][0] = pm3r_mulq(cz, cy, 30);
-    R[0][1] = (int32_t)((pm3r_mul64(czsy, sx) - pm3r_mul64(sz, cx)) >> 30);
-    R[0][2] = (int32_t)((pm3r_mul64(czsy, cx) + pm3r_mul64(sz, sx)) >> 30);
+    R[0][1] = (int32_t)(pm3r_mul64_diff(czsy, sx, sz, cx) >> 30);
+    R[0][2] = (int32_t)(pm3r_mul64_sum(czsy, cx, sz, sx) >> 30);
     R[1][0] = pm3r_mulq(sz, cy, 30);
-    R[1][1] = (int32_t)((pm3r_mul64(szsy, sx) + pm3r_mul64(cz, cx)) >> 30);
-    R[1][2] = (int32_t)((pm3r_mul64(szsy, cx) - pm3r_mul64(cz, sx)) >> 30);
+    R[1][1] = (int32_t)(pm3r_mul64_sum(szsy, sx, cz, cx) >> 30);
+    R[1][2] = (int32_t)(pm3r_mul64_diff(szsy, cx, cz, sx) >> 30);
     R[2][0] = -sy;
     R[2][1] = pm3r_mulq(cy, sx, 30);
     R[2][2] = pm3r_mulq(cy, cx, 30);
@@ -70,8 +80,8 @@ static void attitude(const pm3r_setpoint_q31 *in, pm3r_state_q31 *st, pm3r_q_ang
     const int32_t ddx = in->ddphi[0], ddy = in->ddphi[1], ddz = in->ddphi[2]; /* Q20 */
 
     /* omega, Q25 x Q30 -> Q25 */
-    st->omega[0] = pm3r_shr_chk(pm3r_mul64(dx, R[0][0]) - pm3r_mul64(dy, sz), 30, ovf);
-    st->omega[1] = pm3r_shr_chk(pm3r_mul64(dx, R[1][0]) + pm3r_mul64(dy, cz), 30, ovf);
+    st->omega[0] = pm3r_shr_chk(pm3r_mul64_diff(dx, R[0][0], dy, sz), 30, ovf);
+    st->omega[1] = pm3r_shr_chk(pm3r_mul64_sum(dx, R[1][0], dy, cz), 30, ovf);
     st->omega[2] = pm3r_narrow32((int64_t)dz + (pm3r_mul64(dx, R[2][0]) >> 30), ovf);
 
     /* rate products, Q25 x Q25 -> Q20 (rad^2/s^2), each <= 32^2 = 2^30 raw */
@@ -79,37 +89,36 @@ static void attitude(const pm3r_setpoint_q31 *in, pm3r_state_q31 *st, pm3r_q_ang
     const int32_t pyz = pm3r_mulq(dy, dz, 30);
     const int32_t pxzcy = pm3r_mulq(pxz, cy, 30); /* Q20 */
     /* alpha, Q20 x Q30 -> Q20 */
-    st->alpha[0] = pm3r_shr_chk(pm3r_mul64(ddx, R[0][0]) - pm3r_mul64(ddy, sz)
-                                - pm3r_mul64(pxzcy, sz) - pm3r_mul64(pxy, czsy)
+    st->alpha[0] = pm3r_shr_chk(pm3r_mul64_diff(ddx, R[0][0], ddy, sz)
+                                - pm3r_mul64_sum(pxzcy, sz, pxy, czsy)
                                 - pm3r_mul64(pyz, cz), 30, ovf);
-    st->alpha[1] = pm3r_shr_chk(pm3r_mul64(ddx, R[1][0]) + pm3r_mul64(ddy, cz)
-                                + pm3r_mul64(pxzcy, cz) - pm3r_mul64(pxy, szsy)
+    st->alpha[1] = pm3r_shr_chk(pm3r_mul64_sum(ddx, R[1][0], ddy, cz)
+                                + pm3r_mul64_diff(pxzcy, cz, pxy, szsy)
                                 - pm3r_mul64(pyz, sz), 30, ovf);
     st->alpha[2] = pm3r_narrow32((int64_t)ddz
-                              + ((pm3r_mul64(ddx, R[2][0]) - pm3r_mul64(pxy, cy)) >> 30), ovf);
+                              + (pm3r_mul64_diff(ddx, R[2][0], pxy, cy) >> 30), ovf);
 
-    /* jerk coefficients in Q44 (products Q45 halved, so that five of them fit), then Q15 */
+    /* jerk coefficients in Q44 (products Q45 halved, a pair at a time, so that five of them
+     * fit: each product <= 2^60, a pair <= 2^61), then Q15 */
     const int32_t dzcy = pm3r_mulq(dz, cy, 30), dzsy = pm3r_mulq(dz, sy, 30); /* Q25 */
     const int32_t ddzcy = pm3r_mulq(ddz, cy, 30);                            /* Q20 */
     const int64_t j_ex = (int64_t)in->dddphi[0] * (1 << 29) - (pm3r_mul64(pxy, dy) >> 1);
-    const int64_t j_ey = (int64_t)in->dddphi[1] * (1 << 29) + pm3r_mul64(ddx, dzcy)
-                         + (pm3r_mul64(dx, ddzcy) >> 1) - pm3r_mul64(pxy, dzsy)
-                         - (pm3r_mul64(pyz, dz) >> 1);
+    const int64_t j_ey = (int64_t)in->dddphi[1] * (1 << 29) + pm3r_mul64_diff(ddx, dzcy, pxy, dzsy)
+                         + (pm3r_mul64_diff(dx, ddzcy, pyz, dz) >> 1);
     const int64_t j_b = pm3r_mul64(ddx, dy) + (pm3r_mul64(dx, ddy) >> 1);
-    const int64_t j_xz = -pm3r_mul64(ddy, dz) - (pm3r_mul64(dy, ddz) >> 1)
-                         - (pm3r_mul64(pxz, dzcy) >> 1);
+    const int64_t j_xz = -pm3r_mul64(ddy, dz) - (pm3r_mul64_sum(dy, ddz, pxz, dzcy) >> 1);
     const int32_t cex = pm3r_rnd_chk(j_ex, 29, ovf); /* Q44 -> Q15 */
     const int32_t cey = pm3r_rnd_chk(j_ey, 29, ovf);
     const int32_t cb = pm3r_rnd_chk(j_b, 29, ovf);
     const int32_t cxz = pm3r_rnd_chk(j_xz, 29, ovf);
-    /* jerk = sum of coefficient x frame vector, Q15 x Q30 = Q45, halved -> Q44 -> Q15 */
-    jerk[0] = pm3r_rnd_chk((pm3r_mul64(cex, R[0][0]) >> 1) - (pm3r_mul64(cey, sz) >> 1)
-                           - (pm3r_mul64(cb, czsy) >> 1) + (pm3r_mul64(cxz, cz) >> 1), 29, ovf);
-    jerk[1] = pm3r_rnd_chk((pm3r_mul64(cex, R[1][0]) >> 1) + (pm3r_mul64(cey, cz) >> 1)
-                           - (pm3r_mul64(cb, szsy) >> 1) + (pm3r_mul64(cxz, sz) >> 1), 29, ovf);
+    /* jerk = sum of coefficient x frame vector, Q15 x Q30 = Q45 (each <= 2^61, a pair
+     * <= 2^62), halved a pair at a time -> Q44 -> Q15 */
+    jerk[0] = pm3r_rnd_chk((pm3r_mul64_diff(cex, R[0][0], cey, sz) >> 1)
+                           - (pm3r_mul64_diff(cb, czsy, cxz, cz) >> 1), 29, ovf);
+    jerk[1] = pm3r_rnd_chk((pm3r_mul64_sum(cex, R[1][0], cey, cz) >> 1)
+                           - (pm3r_mul64_diff(cb, szsy, cxz, sz) >> 1), 29, ovf);
     jerk[2] = pm3r_narrow32((int64_t)in->dddphi[2]
-                         + pm3r_rnd64((pm3r_mul64(cex, R[2][0]) >> 1) - (pm3r_mul64(cb, cy) >> 1),
-                                      29), ovf);
+                         + pm3r_rnd64(pm3r_mul64_diff(cex, R[2][0], cb, cy) >> 1, 29), ovf);
     *ovf_out |= o_;
 }
 
@@ -135,8 +144,7 @@ static int chain_position(const pm3r_chain_const_q31 *C, const pm3r_q_unit R[3][
             return 1;
         }
     }
-    const int64_t disc = pm3r_mul64(C->l, C->l) - pm3r_mul64(sp[0], sp[0])
-                         - pm3r_mul64(sp[1], sp[1]) - pm3r_mul64(sp[2], sp[2]); /* Q56 */
+    const int64_t disc = pm3r_mul64(C->l, C->l) - pm3r_dot3_64(sp, sp); /* Q56 */
     if (disc < 0) {
         return 1;
     }
@@ -155,7 +163,7 @@ static int chain_position(const pm3r_chain_const_q31 *C, const pm3r_q_unit R[3][
  *   qd = omega.m / ue,  qdd = (alpha.m + ud.ud + omega.(sd x u)) / ue,
  *   qddd = (3 ud.udd + jerk.m + 2 alpha.(sd x u) + omega.(sdd x u)) / ue,
  * so that the numerators come from the inputs and m with few roundings. */
-static void chain_rates(const pm3r_chain_const_q31 *C, const pm3r_state_q31 *st,
+PM3R_V6M_NOINLINE static void chain_rates(const pm3r_chain_const_q31 *C, const pm3r_state_q31 *st,
                         const pm3r_q_angjerk jerk[3], pm3r_chain_state_q31 *cs, int i,
                         pm3r_kin_q31 *kin, uint32_t *ovf_out)
 {
@@ -212,9 +220,12 @@ static void chain_rates(const pm3r_chain_const_q31 *C, const pm3r_state_q31 *st,
     const int64_t n3_ud = (pm3r_dot3_64(ud, sdd) >> 7)                 /* Q25 x Q22 -> Q40 */
                           - (pm3r_mul64(qdd, ud_e) >> 7);
     const int64_t n3_alpha = pm3r_dot3_64(sdxu, st->alpha) >> 5;        /* Q25 x Q20 -> Q40 */
+    /* 3 n3_ud + 2 n3_alpha as sums (on ARMv6-M a 64-bit multiply by a constant is a call of
+     * __aeabi_lmul) */
+    const int64_t n3_2 = n3_ud + n3_alpha;
     const int64_t n3 = (pm3r_dot3_64(cs->m, jerk) >> 5)                 /* Q30 x Q15 -> Q40 */
                        + (pm3r_dot3_64(sddxu, st->omega) >> 7)          /* Q22 x Q25 -> Q40 */
-                       + 3 * n3_ud + 2 * n3_alpha;
+                       + n3_2 + n3_2 + n3_ud;
     const int32_t num_qddd = pm3r_rnd_chk(n3, 20, ovf); /* Q20, m^2/s^3 */
 
     kin->qd[i] = qd;
@@ -237,7 +248,7 @@ pm3r_status pm3r_kin_run_q31(const pm3r_instance_q31 *S, const pm3r_setpoint_q31
 
     /* positions of every chain first: the guard's verdicts go in order over all chains */
     int unreachable = 0;
-    PM3R_UNROLL3
+    PM3R_UNROLL_CHAINS
     for (int i = 0; i < PM3R_NUM_CHAINS; ++i) {
         unreachable |= chain_position(&S->chain[i], (const int32_t(*)[3])st->R, &st->ch[i],
                                       &st->kin.q[i]);
@@ -245,7 +256,7 @@ pm3r_status pm3r_kin_run_q31(const pm3r_instance_q31 *S, const pm3r_setpoint_q31
     if (unreachable) {
         return PM3R_ERR_UNREACHABLE;
     }
-    PM3R_UNROLL3
+    PM3R_UNROLL_CHAINS
     for (int i = 0; i < PM3R_NUM_CHAINS; ++i) {
         if (st->kin.q[i] < S->chain[i].stroke_min || st->kin.q[i] > S->chain[i].stroke_max) {
             return PM3R_ERR_STROKE;
@@ -253,7 +264,7 @@ pm3r_status pm3r_kin_run_q31(const pm3r_instance_q31 *S, const pm3r_setpoint_q31
     }
     /* inverse index = min_i ue_i / l_i (Q30) */
     int32_t inv_index = INT32_MAX;
-    PM3R_UNROLL3
+    PM3R_UNROLL_CHAINS
     for (int i = 0; i < PM3R_NUM_CHAINS; ++i) {
         /* ue <= l, so ue / l <= 1 (Q28 x Q20 -> Q30) */
         const int32_t w_e = pm3r_mulq(st->ch[i].ue, S->chain[i].inv_l, 18);
@@ -265,7 +276,7 @@ pm3r_status pm3r_kin_run_q31(const pm3r_instance_q31 *S, const pm3r_setpoint_q31
     /* rows of M: m = r x u (Q28 x Q28 -> Q30, |m| <= |a| l <= 1 m^2), normalised by |a| l:
      * n = m / (|a| l), |n| <= 1 (Q1.30) */
     pm3r_q_unit n[PM3R_NUM_CHAINS][3];
-    PM3R_UNROLL3
+    PM3R_UNROLL_CHAINS
     for (int i = 0; i < PM3R_NUM_CHAINS; ++i) {
         pm3r_chain_state_q31 *cs = &st->ch[i];
         pm3r_cross_chk(cs->r, cs->u, 26, cs->m, &ovf);
@@ -274,9 +285,11 @@ pm3r_status pm3r_kin_run_q31(const pm3r_instance_q31 *S, const pm3r_setpoint_q31
             n[i][k] = pm3r_mulq(cs->m[k], S->chain[i].inv_al, 18); /* |n| <= 1: Q30 x Q18 */
         }
     }
-    PM3R_UNROLL3
+    PM3R_UNROLL_CHAINS
     for (int i = 0; i < PM3R_NUM_CHAINS; ++i) {
-        const int j = (i + 1) % PM3R_NUM_CHAINS, k = (i + 2) % PM3R_NUM_CHAINS;
+        /* (i, j, k) cyclic, without a division (a call of __aeabi_idivmod on ARMv6-M) */
+        const int j = i == PM3R_NUM_CHAINS - 1 ? 0 : i + 1;
+        const int k = i == 0 ? PM3R_NUM_CHAINS - 1 : i - 1;
         pm3r_cross_chk(n[j], n[k], 30, st->ncross[i], &ovf); /* unit vectors */
     }
     st->det = pm3r_shr_chk(pm3r_dot3_64(n[0], st->ncross[0]), 30, &ovf);

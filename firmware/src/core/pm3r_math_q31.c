@@ -4,6 +4,113 @@
 /* Any float in this file would be a compile error, not a soft-float call on the M0+/M3. */
 #pragma GCC poison float double
 
+#if defined(__ARM_ARCH_6M__) && defined(__GNUC__)
+__attribute__((noinline)) int64_t pm3r_mul64_v6m_call(int32_t a, int32_t b)
+{
+    return pm3r_mul64_v6m(a, b);
+}
+
+/* One product of pm3r_mul64_v6m's, of the words at offset OFF of a (in A) and of b (its
+ * address in the high register PB), into lo:hi; x, y, t, u are scratch. */
+#define PM3R_DOT_PRODUCT(OFF, LO, HI)                                                     \
+    "mov   %[x], %[pb]\n\t"                                                              \
+    "ldr   %[y], [%[x], #" OFF "]\n\t"                                                   \
+    "ldr   %[x], [%[pa], #" OFF "]\n\t"                                                  \
+    "uxth  %[" LO "], %[x]\n\t"                                                          \
+    "asrs  %[x], %[x], #16\n\t"                                                          \
+    "uxth  %[t], %[y]\n\t"                                                               \
+    "asrs  %[" HI "], %[y], #16\n\t"                                                     \
+    "movs  %[u], %[" LO "]\n\t"                                                          \
+    "muls  %[" LO "], %[t]\n\t"                                                          \
+    "muls  %[t], %[x]\n\t"                                                               \
+    "muls  %[u], %[" HI "]\n\t"                                                          \
+    "muls  %[" HI "], %[x]\n\t"                                                          \
+    "lsls  %[x], %[t], #16\n\t"                                                          \
+    "asrs  %[t], %[t], #16\n\t"                                                          \
+    "adds  %[" LO "], %[x]\n\t"                                                          \
+    "adcs  %[" HI "], %[t]\n\t"                                                          \
+    "lsls  %[x], %[u], #16\n\t"                                                          \
+    "asrs  %[u], %[u], #16\n\t"                                                          \
+    "adds  %[" LO "], %[x]\n\t"                                                          \
+    "adcs  %[" HI "], %[u]\n\t"
+
+/* The products of pm3r_mul64_v6m's steps on named operands: X and Y in (X scratch, Y the
+ * high word out), LO the low word out, T and U scratch. */
+#define PM3R_MUL_STEPS(X, Y, LO, T, U)                                                    \
+    "uxth  %[" LO "], %[" X "]\n\t"                                                      \
+    "asrs  %[" X "], %[" X "], #16\n\t"                                                  \
+    "uxth  %[" T "], %[" Y "]\n\t"                                                       \
+    "asrs  %[" Y "], %[" Y "], #16\n\t"                                                  \
+    "movs  %[" U "], %[" LO "]\n\t"                                                      \
+    "muls  %[" LO "], %[" T "]\n\t"                                                      \
+    "muls  %[" T "], %[" X "]\n\t"                                                       \
+    "muls  %[" U "], %[" Y "]\n\t"                                                       \
+    "muls  %[" Y "], %[" X "]\n\t"                                                       \
+    "lsls  %[" X "], %[" T "], #16\n\t"                                                  \
+    "asrs  %[" T "], %[" T "], #16\n\t"                                                  \
+    "adds  %[" LO "], %[" X "]\n\t"                                                      \
+    "adcs  %[" Y "], %[" T "]\n\t"                                                       \
+    "lsls  %[" X "], %[" U "], #16\n\t"                                                  \
+    "asrs  %[" U "], %[" U "], #16\n\t"                                                  \
+    "adds  %[" LO "], %[" X "]\n\t"                                                      \
+    "adcs  %[" Y "], %[" U "]\n\t"
+
+/* a b - c d: the first product into lo:y, the second into x:w (x free by then), subtracted */
+__attribute__((noinline)) int64_t pm3r_mul64_diff_v6m_call(int32_t a, int32_t b, int32_t c,
+                                                           int32_t d)
+{
+    uint32_t x = (uint32_t)a, y = (uint32_t)b, v = (uint32_t)c, w = (uint32_t)d, lo, t, u;
+    __asm__(".syntax unified\n\t"
+            PM3R_MUL_STEPS("x", "y", "lo", "t", "u")
+            PM3R_MUL_STEPS("v", "w", "x", "t", "u")
+            "subs  %[lo], %[x]\n\t"
+            "sbcs  %[y], %[w]"
+            : [x] "+l"(x), [y] "+l"(y), [v] "+l"(v), [w] "+l"(w), [lo] "=&l"(lo), [t] "=&l"(t),
+              [u] "=&l"(u)
+            :
+            : "cc");
+    return (int64_t)(((uint64_t)y << 32) | lo);
+}
+/* a b + c d, as above with the sum */
+__attribute__((noinline)) int64_t pm3r_mul64_sum_v6m_call(int32_t a, int32_t b, int32_t c,
+                                                          int32_t d)
+{
+    uint32_t x = (uint32_t)a, y = (uint32_t)b, v = (uint32_t)c, w = (uint32_t)d, lo, t, u;
+    __asm__(".syntax unified\n\t"
+            PM3R_MUL_STEPS("x", "y", "lo", "t", "u")
+            PM3R_MUL_STEPS("v", "w", "x", "t", "u")
+            "adds  %[lo], %[x]\n\t"
+            "adcs  %[y], %[w]"
+            : [x] "+l"(x), [y] "+l"(y), [v] "+l"(v), [w] "+l"(w), [lo] "=&l"(lo), [t] "=&l"(t),
+              [u] "=&l"(u)
+            :
+            : "cc");
+    return (int64_t)(((uint64_t)y << 32) | lo);
+}
+#undef PM3R_MUL_STEPS
+
+/* a . b: the first product into the sum, the others into lo:y and added (exact: the sum of
+ * three products of int32 fits int64, see pm3r_dot3_64). */
+__attribute__((noinline)) int64_t pm3r_dot3_v6m_call(const int32_t a[3], const int32_t b[3])
+{
+    uint32_t sl, sh, lo, y, x, t, u;
+    __asm__(".syntax unified\n\t"
+            PM3R_DOT_PRODUCT("0", "sl", "sh")
+            PM3R_DOT_PRODUCT("4", "lo", "y")
+            "adds  %[sl], %[lo]\n\t"
+            "adcs  %[sh], %[y]\n\t"
+            PM3R_DOT_PRODUCT("8", "lo", "y")
+            "adds  %[sl], %[lo]\n\t"
+            "adcs  %[sh], %[y]"
+            : [sl] "=&l"(sl), [sh] "=&l"(sh), [lo] "=&l"(lo), [y] "=&l"(y), [x] "=&l"(x),
+              [t] "=&l"(t), [u] "=&l"(u)
+            : [pa] "l"(a), [pb] "h"(b)
+            : "cc", "memory");
+    return (int64_t)(((uint64_t)sh << 32) | sl);
+}
+#undef PM3R_DOT_PRODUCT
+#endif
+
 /* Number of leading zero bits of x != 0. */
 static inline unsigned clz32(uint32_t x)
 {
@@ -23,35 +130,43 @@ static inline unsigned clz64(uint64_t x)
  * (below 1 LSB of Q1.31 each), then one rounding to Q1.30. */
 void pm3r_sincos_q31(pm3r_q_angle x, pm3r_q_unit *s, pm3r_q_unit *c)
 {
-    static const int64_t two_over_pi_q30 = 683565276;   /* 2/pi, Q30 */
-    static const int64_t half_pi_q31 = 3373259426;      /* pi/2, Q31 */
+    const int32_t two_over_pi_q30 = 683565276;          /* 2/pi, Q30 */
+    const uint32_t half_pi_q31 = 3373259426u;           /* pi/2, Q31 */
     /* x 2/pi in Q59; |x| < 4 rad gives |k| <= 3 */
-    const int64_t t = (int64_t)x * two_over_pi_q30;
+    const int64_t t = pm3r_mul64_leaf(x, two_over_pi_q30);
     const int32_t k = (int32_t)pm3r_rnd64(t, 59);
-    /* r = x - k pi/2 in Q31: 4x is x in Q31, exact */
-    const int32_t r = (int32_t)((int64_t)x * 4 - (int64_t)k * half_pi_q31);
-    const int32_t z = (int32_t)pm3r_asr64(pm3r_mul64(r, r), 31); /* r^2, Q31, < 0.65 */
+    /* r = x - k pi/2 in Q31: 4x is x in Q31, exact; |r| < 2^31, so the sum mod 2^32 is it */
+    const int32_t r = (int32_t)((uint32_t)x * 4u - (uint32_t)k * half_pi_q31);
+    const int32_t z = (int32_t)pm3r_asr64(pm3r_mul64_leaf(r, r), 31); /* r^2, Q31, < 0.65 */
 
-    /* sin r = r - r z (1/6 - z/120 + z^2/5040 - z^3/362880 + z^4/39916800), tail in Q31 */
-    int32_t p = 5918 - pm3r_mulq(z, 54, 31);
-    p = 426088 - pm3r_mulq(z, p, 31);
-    p = 17895697 - pm3r_mulq(z, p, 31);
-    p = 357913941 - pm3r_mulq(z, p, 31);
-    const int32_t rz = pm3r_mulq(r, z, 31);
-    const int64_t sin31 = (int64_t)r - pm3r_asr64(pm3r_mul64(rz, p), 31);
+    /* The first steps of each tail hold small coefficients, so their products are formed in
+     * 32 bits from z cut by a few bits (0 <= z < 0.65 2^31 < 2^31; each product below 2^32 as
+     * stated); they differ from the exact floor(z c / 2^31) by at most 1, far below the LSB of
+     * the terms they scale (z^3 and z^2 times smaller than the result's), and save a 64-bit
+     * product each (a call on the M0+). */
+    const uint32_t zu = (uint32_t)z;
+    /* sin r = r - r z (1/6 - z/120 + z^2/5040 - z^3/362880 + z^4/39916800), tail in Q31:
+     * (z >> 5) 54 < 2^26 54 < 2^32, (z >> 11) 5918 < 2^20 5918 < 2^32 */
+    int32_t p = 5918 - (int32_t)(((zu >> 5) * 54u) >> 26);
+    p = 426088 - (int32_t)(((zu >> 11) * (uint32_t)p) >> 20);
+    p = 17895697 - pm3r_mulq_leaf(z, p, 31);
+    p = 357913941 - pm3r_mulq_leaf(z, p, 31);
+    const int32_t rz = pm3r_mulq_leaf(r, z, 31);
+    const int64_t sin31 = (int64_t)r - pm3r_asr64(pm3r_mul64_leaf(rz, p), 31);
 
     /* cos r = 1 - z/2 + z^2 (1/24 - z/720 + z^2/40320 - z^3/3628800 + z^4/479001600) */
-    int32_t q = 592 - pm3r_mulq(z, 4, 31);
-    q = 53261 - pm3r_mulq(z, q, 31);
-    q = 2982616 - pm3r_mulq(z, q, 31);
-    q = 89478485 - pm3r_mulq(z, q, 31);
-    const int32_t z2 = pm3r_mulq(z, z, 31);
-    const int64_t cos31 = ((int64_t)1 << 31) - (z >> 1) + pm3r_asr64(pm3r_mul64(z2, q), 31);
+    /* z 4 / 2^31 = z >> 29 exactly; (z >> 8) 592 < 2^23 592 < 2^32 */
+    int32_t q = 592 - (int32_t)(zu >> 29);
+    q = 53261 - (int32_t)(((zu >> 8) * (uint32_t)q) >> 23);
+    q = 2982616 - pm3r_mulq_leaf(z, q, 31);
+    q = 89478485 - pm3r_mulq_leaf(z, q, 31);
+    const int32_t z2 = pm3r_mulq_leaf(z, z, 31);
+    const int64_t cos31 = ((int64_t)1 << 31) - (z >> 1) + pm3r_asr64(pm3r_mul64_leaf(z2, q), 31);
 
     const int32_t sr = (int32_t)pm3r_rnd64(sin31, 1); /* Q30 */
     const int32_t cr = (int32_t)pm3r_rnd64(cos31, 1);
     /* rotate by k quarter turns: sin(r + k pi/2), cos(r + k pi/2) */
-    switch (((k % 4) + 4) % 4) {
+    switch ((uint32_t)k & 3u) { /* k mod 4 in [0, 3] (two's complement) */
     case 0:
         *s = sr;
         *c = cr;
@@ -83,26 +198,48 @@ static const uint32_t rsqrt_seed_q30[24] = {
 /* sqrt(n) to within a few units (see pm3r_math_q31.h). n is scaled by an even power of two
  * into [2^62, 2^64); its top word x (as a fraction in [1/4, 1)) gets y ~ 1/sqrt(x) from the
  * table and three Newton steps y <- y (3 - x y^2) / 2 in 32-bit words (error 3.2e-2 -> 1.5e-3
- * -> 3.6e-6 -> 2e-11, then the Q30 truncations, a few 2^-30); sqrt = x y, scaled back. */
+ * -> 3.6e-6 -> 2e-11, then the Q30 truncations, a few 2^-30; the first step on 16-bit halves);
+ * sqrt = x y, scaled back. */
 uint32_t pm3r_isqrt_u64_est(uint64_t n)
 {
     if (n == 0u) {
         return 0u;
     }
     const unsigned sh = clz64(n) & ~1u;
-    const uint64_t nn = n << sh;
-    const uint32_t x = (uint32_t)(nn >> 32); /* Q32 fraction in [1/4, 1) */
+    /* x = the top word of n << sh (a Q32 fraction in [1/4, 1)), from the words: a variable
+     * 64-bit shift is a call on ARMv6-M */
+    const uint32_t n_hi = (uint32_t)(n >> 32), n_lo = (uint32_t)n;
+    const uint32_t x = sh >= 32u ? n_lo << (sh - 32u)
+                       : sh == 0u ? n_hi : (n_hi << sh) | (n_lo >> (32u - sh));
     uint32_t y = rsqrt_seed_q30[(x >> 27) - 8u]; /* Q30, in (1, 2] */
-    PM3R_UNROLL3
-    for (int it = 0; it < 3; ++it) {
-        const uint32_t xy = (uint32_t)(((uint64_t)x * y) >> 32);   /* ~ sqrt(x) <= 1, Q30 */
-        const uint32_t xy2 = (uint32_t)(((uint64_t)xy * y) >> 30); /* ~ x y^2 ~ 1, Q30 */
-        const uint32_t f = 3u * (1u << 30) - xy2;                   /* ~ 2, Q30 */
-        y = (uint32_t)(((uint64_t)y * f) >> 31);
+    {
+        /* The first step in 32-bit products of the top 16 bits (enough from a 3.2 % guess:
+         * it leaves 1.5e-3, and the cuts add below 1e-4), which are words on the M0+:
+         * (x >> 16)(y >> 15) < 2^32 is x y in Q31; (xy >> 15)(y >> 15) <= 1.04 2^31 is x y^2
+         * in Q30; (y >> 16)(f >> 15) <= 2.1 2^30 is y f in Q29, i.e. y f / 2 in Q30. */
+        const uint32_t xy = ((x >> 16) * (y >> 15)) >> 1;
+        const uint32_t f = 3u * (1u << 30) - (xy >> 15) * (y >> 15);
+        y = (y >> 16) * (f >> 15);
     }
-    /* sqrt(nn) = 2^32 sqrt(x) = 2^32 x y = (x * y) / 2^30 in raw units; then undo sh */
-    const uint64_t r = (((uint64_t)x * y) >> 30) >> (sh / 2u);
-    return r > 0xFFFFFFFFu ? 0xFFFFFFFFu : (uint32_t)r;
+    PM3R_UNROLL3
+    for (int it = 0; it < 2; ++it) {
+        const uint32_t xy = (uint32_t)(pm3r_umul64(x, y) >> 32);   /* ~ sqrt(x) <= 1, Q30 */
+        const uint32_t xy2 = (uint32_t)(pm3r_umul64(xy, y) >> 30); /* ~ x y^2 ~ 1, Q30 */
+        const uint32_t f = 3u * (1u << 30) - xy2;                   /* ~ 2, Q30 */
+        y = (uint32_t)(pm3r_umul64(y, f) >> 31);
+    }
+    /* sqrt(n 2^sh) = 2^32 sqrt(x) = 2^32 x y = (x * y) / 2^30 in raw units; then undo sh:
+     * (x y) / 2^t, t = 30 + sh/2, from the words, saturated to 32 bits */
+    const uint64_t p = pm3r_umul64(x, y);
+    const uint32_t p_hi = (uint32_t)(p >> 32), p_lo = (uint32_t)p;
+    const unsigned t = 30u + sh / 2u;
+    if (t >= 32u) {
+        return p_hi >> (t - 32u);
+    }
+    if ((p_hi >> t) != 0u) {
+        return 0xFFFFFFFFu;
+    }
+    return (p_hi << (32u - t)) | (p_lo >> t);
 }
 
 /* floor(sqrt(n)): the estimate, then a bounded walk of exact integer squares. */
@@ -134,11 +271,11 @@ static uint32_t recip_floor(uint32_t y, uint32_t xn)
 
 /* One Newton step y <- y (2 - d y) for 1/d, d = xn / 2^32 in [1/2, 1), y in Q30; from below it
  * stays below (1/d - y' = (1/d)(1 - d y)^2 >= 0, and truncation only lowers it). */
-static inline uint32_t recip_step(uint32_t y, uint32_t xn)
+PM3R_INLINE uint32_t recip_step(uint32_t y, uint32_t xn)
 {
-    const uint32_t dy = (uint32_t)(((uint64_t)xn * y) >> 32); /* d y, Q30, ~ 2^30 */
+    const uint32_t dy = (uint32_t)(pm3r_umul64(xn, y) >> 32); /* d y, Q30, ~ 2^30 */
     const uint32_t f = (2u << 30) - dy;                        /* 2 - d y, Q30 */
-    return (uint32_t)(((uint64_t)y * f) >> 30);
+    return (uint32_t)(pm3r_umul64(y, f) >> 30);
 }
 
 /* 1/x without a divider. x is scaled into xn = x 2^c in [2^31, 2^32); the linear seed
@@ -148,8 +285,19 @@ pm3r_scale_q31 pm3r_recip_u32_newton(uint32_t x)
 {
     const unsigned c = clz32(x);
     const uint32_t xn = x << c;
-    uint32_t y = 3031741621u - (uint32_t)(((uint64_t)2021161080u * xn) >> 32); /* Q30 */
-    for (int it = 0; it < 3; ++it) {
+    /* the seed's product from the top halves (a 32-bit multiply; off by below 2^-13 of the
+     * seed, far inside its 1/17) */
+    uint32_t y = 3031741621u - (2021161080u >> 16) * (xn >> 16); /* Q30 */
+    {
+        /* The first step in 32-bit products of the top 16 bits (from within 1/17 it leaves
+         * 3.5e-3, the cuts add below 1e-4; the next steps go below 1/d whatever this one
+         * gives): (xn >> 16)(y >> 15) <= 1.06 2^31 is d y in Q31, so f = 2 - d y in Q30; and
+         * (y >> 15)(f >> 15) < 2^32 is y f in Q30. */
+        const uint32_t f = (2u << 30) - (((xn >> 16) * (y >> 15)) >> 1);
+        y = (y >> 15) * (f >> 15);
+    }
+    PM3R_UNROLL3
+    for (int it = 0; it < 2; ++it) {
         y = recip_step(y, xn);
     }
     pm3r_scale_q31 out = { y, (int32_t)(62u - c) };
@@ -167,15 +315,6 @@ pm3r_scale_q31 pm3r_recip_u32_div(uint32_t x)
     y = recip_step(recip_step(y, xn), xn);
     pm3r_scale_q31 out = { y, (int32_t)(62u - c) };
     return out;
-}
-
-pm3r_scale_q31 pm3r_recip_u32_est(uint32_t x)
-{
-#if defined(__ARM_FEATURE_IDIV) || !defined(__arm__)
-    return pm3r_recip_u32_div(x);
-#else
-    return pm3r_recip_u32_newton(x);
-#endif
 }
 
 pm3r_scale_q31 pm3r_recip_u32(uint32_t x)

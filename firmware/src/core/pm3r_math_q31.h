@@ -30,23 +30,24 @@ typedef struct pm3r_scale_q31 {
  * 64-bit shift costs eight instructions on the M3, a constant one two or three). */
 #define PM3R_INLINE static inline __attribute__((always_inline))
 
-/* Put before the short loops (vector components, chains): unrolled on ARMv7-M and hosts,
- * where -Os keeps them rolled and the loop counters, branches and indexed addressing cost
- * about a tenth of the M3's full path (measured: the component loops 7,618 -> 7,105
- * instructions for 900 bytes of flash, the small chain loops and the tables' loops another
- * 412 for 2,000 bytes); rolled on ARMv6-M, where unrolling took the core past its 16 KiB of
- * flash and 2 KiB of stack. The chain loop of the rates stays rolled everywhere (2.4 KB). */
-#if defined(__ARM_ARCH_6M__)
-#define PM3R_UNROLL3
-#else
+/* PM3R_UNROLL3 goes before the loops over vector components and the dynamics' loops over
+ * chains, PM3R_UNROLL_CHAINS before the kinematics' small loops over chains. -Os keeps loops
+ * rolled, and the loop counters, branches and indexed addressing cost about a tenth of the
+ * M3's full path (measured: the component loops 7,618 -> 7,105 instructions for 900 bytes of
+ * flash, the small chain loops and the tables' loops another 412 for 2,000 bytes). On the M0+,
+ * where the products are calls, the components' unrolled gave 30,122 -> 29,144 for 1.4 KB,
+ * the dynamics' chains 26,294 -> 26,072 for 950 bytes, the kinematics' chains only 70 for
+ * 1.2 KB: those stay rolled there. The chain loop of the rates stays rolled everywhere
+ * (2.4 KB). */
 #define PM3R_UNROLL3 _Pragma("GCC unroll 3")
-#endif
-/* the same for the full path's loops over causes (4) and bodies (6) */
 #if defined(__ARM_ARCH_6M__)
-#define PM3R_UNROLL6
+#define PM3R_UNROLL_CHAINS
 #else
-#define PM3R_UNROLL6 _Pragma("GCC unroll 6")
+#define PM3R_UNROLL_CHAINS _Pragma("GCC unroll 3")
 #endif
+/* the full path's output loops over causes (4) and bodies (6), unrolled everywhere (on the M0+:
+ * full path 27,986 -> 27,761 instructions for 330 bytes) */
+#define PM3R_UNROLL6 _Pragma("GCC unroll 6")
 
 /* Folds a check into the flags where it is made. Without it GCC sinks every OR to the flags'
  * last use, the end of the step, and keeps the high words it tests alive until then: on the
@@ -72,12 +73,110 @@ static inline int64_t pm3r_mul64_portable(int32_t a, int32_t b)
     return hh + mid + (int64_t)((uint32_t)al * (uint32_t)bl);
 }
 
+#if defined(__ARM_ARCH_6M__) && defined(__GNUC__)
+/* The same split in Thumb-1 assembly, inlined: 18 instructions in five low registers, against
+ * 38 plus a call for gcc's rendering of pm3r_mul64_portable (it kept it out of line, with a
+ * frame) or a call of __aeabi_lmul. Exact, as above: al bl < 2^32 (unsigned), each cross
+ * product |ah bl|, |al bh| < 2^31 and |ah bh| <= 2^30 fit their words; a cross product x is
+ * added as x 2^16 = (x << 16) + 2^32 (x >> 16, arithmetic) with the carry. Unified syntax
+ * whatever the build's -masm-syntax-unified (gcc brackets inline asm with .syntax divided
+ * without it and restores its own syntax after). */
+PM3R_INLINE int64_t pm3r_mul64_v6m(int32_t a, int32_t b)
+{
+    uint32_t x = (uint32_t)a, y = (uint32_t)b, lo, t, u;
+    __asm__(".syntax unified\n\t"
+            "uxth  %[lo], %[x]\n\t"     /* lo = al */
+            "asrs  %[x], %[x], #16\n\t" /* x = ah */
+            "uxth  %[t], %[y]\n\t"      /* t = bl */
+            "asrs  %[y], %[y], #16\n\t" /* y = bh */
+            "movs  %[u], %[lo]\n\t"     /* u = al */
+            "muls  %[lo], %[t]\n\t"     /* lo = al bl */
+            "muls  %[t], %[x]\n\t"      /* t = ah bl */
+            "muls  %[u], %[y]\n\t"      /* u = al bh */
+            "muls  %[y], %[x]\n\t"      /* y = ah bh: the high word */
+            "lsls  %[x], %[t], #16\n\t"
+            "asrs  %[t], %[t], #16\n\t"
+            "adds  %[lo], %[x]\n\t"
+            "adcs  %[y], %[t]\n\t"
+            "lsls  %[x], %[u], #16\n\t"
+            "asrs  %[u], %[u], #16\n\t"
+            "adds  %[lo], %[x]\n\t"
+            "adcs  %[y], %[u]"
+            : [x] "+l"(x), [y] "+l"(y), [lo] "=&l"(lo), [t] "=&l"(t), [u] "=&l"(u)
+            :
+            : "cc");
+    return (int64_t)(((uint64_t)y << 32) | lo);
+}
+
+/* Unsigned 32 x 32 -> 64 in the same way (for the square root and reciprocal): each cross
+ * product is below 2^32 but their sum may not be, so each is added on its own; every partial
+ * sum is at most the product, below 2^64, so the high word never wraps. */
+PM3R_INLINE uint64_t pm3r_umul64_v6m(uint32_t a, uint32_t b)
+{
+    uint32_t x = a, y = b, lo, t, u;
+    __asm__(".syntax unified\n\t"
+            "uxth  %[lo], %[x]\n\t"     /* lo = al */
+            "lsrs  %[x], %[x], #16\n\t" /* x = ah */
+            "uxth  %[t], %[y]\n\t"      /* t = bl */
+            "lsrs  %[y], %[y], #16\n\t" /* y = bh */
+            "movs  %[u], %[lo]\n\t"     /* u = al */
+            "muls  %[lo], %[t]\n\t"     /* lo = al bl */
+            "muls  %[t], %[x]\n\t"      /* t = ah bl */
+            "muls  %[u], %[y]\n\t"      /* u = al bh */
+            "muls  %[y], %[x]\n\t"      /* y = ah bh: the high word */
+            "lsls  %[x], %[t], #16\n\t"
+            "lsrs  %[t], %[t], #16\n\t"
+            "adds  %[lo], %[x]\n\t"
+            "adcs  %[y], %[t]\n\t"
+            "lsls  %[x], %[u], #16\n\t"
+            "lsrs  %[u], %[u], #16\n\t"
+            "adds  %[lo], %[x]\n\t"
+            "adcs  %[y], %[u]"
+            : [x] "+l"(x), [y] "+l"(y), [lo] "=&l"(lo), [t] "=&l"(t), [u] "=&l"(u)
+            :
+            : "cc");
+    return ((uint64_t)y << 32) | lo;
+}
+#endif
+
+#if defined(__ARM_ARCH_6M__) && defined(__GNUC__)
+/* pm3r_mul64_v6m out of line (pm3r_math_q31.c): inlined at each of the core's products it
+ * took the M0+ core from 15.5 to 26.5 KiB of flash and past 2 KiB of stack; called, it costs
+ * a call, a push and a pop more per product (measured in firmware/README.md). */
+int64_t pm3r_mul64_v6m_call(int32_t a, int32_t b);
+#endif
+
 PM3R_INLINE int64_t pm3r_mul64(int32_t a, int32_t b)
 {
-#if defined(__ARM_ARCH_6M__)
+#if defined(__ARM_ARCH_6M__) && defined(__GNUC__)
+    return pm3r_mul64_v6m_call(a, b);
+#elif defined(__ARM_ARCH_6M__)
     return pm3r_mul64_portable(a, b);
 #else
     return (int64_t)a * b;
+#endif
+}
+
+/* Unsigned exact 32 x 32 -> 64 product. */
+PM3R_INLINE uint64_t pm3r_umul64(uint32_t a, uint32_t b)
+{
+#if defined(__ARM_ARCH_6M__) && defined(__GNUC__)
+    return pm3r_umul64_v6m(a, b);
+#else
+    return (uint64_t)a * b;
+#endif
+}
+
+/* The same product inlined on ARMv6-M too, for the few functions with few live values (sin/cos,
+ * the solve's rows, the strut's forces: measured, the M0+ full path 25,076 -> 24,899 for
+ * 800 bytes), where a call, push and pop per product cost more than the registers the inlined
+ * one takes. */
+PM3R_INLINE int64_t pm3r_mul64_leaf(int32_t a, int32_t b)
+{
+#if defined(__ARM_ARCH_6M__) && defined(__GNUC__)
+    return pm3r_mul64_v6m(a, b);
+#else
+    return pm3r_mul64(a, b);
 #endif
 }
 
@@ -169,16 +268,61 @@ PM3R_INLINE int32_t pm3r_mulq(int32_t a, int32_t b, unsigned sh)
     return (int32_t)pm3r_asr64(pm3r_mul64(a, b), sh);
 }
 
+/* pm3r_mulq with pm3r_mul64_leaf's product */
+PM3R_INLINE int32_t pm3r_mulq_leaf(int32_t a, int32_t b, unsigned sh)
+{
+    return (int32_t)pm3r_asr64(pm3r_mul64_leaf(a, b), sh);
+}
+
 /* a * b / 2^sh truncated, checked. */
 PM3R_INLINE int32_t pm3r_mulq_chk(int32_t a, int32_t b, unsigned sh, uint32_t *ovf)
 {
     return pm3r_narrow32(pm3r_asr64(pm3r_mul64(a, b), sh), ovf);
 }
 
+#if defined(__ARM_ARCH_6M__) && defined(__GNUC__)
+/* a b - c d and a b + c d in one call each on ARMv6-M (pm3r_math_q31.c), for the cross
+ * products and the sums of products. */
+int64_t pm3r_mul64_diff_v6m_call(int32_t a, int32_t b, int32_t c, int32_t d);
+int64_t pm3r_mul64_sum_v6m_call(int32_t a, int32_t b, int32_t c, int32_t d);
+#endif
+
+/* a b - c d exact (each product at most 2^62, so the difference fits int64). */
+PM3R_INLINE int64_t pm3r_mul64_diff(int32_t a, int32_t b, int32_t c, int32_t d)
+{
+#if defined(__ARM_ARCH_6M__) && defined(__GNUC__)
+    return pm3r_mul64_diff_v6m_call(a, b, c, d);
+#else
+    return pm3r_mul64(a, b) - pm3r_mul64(c, d);
+#endif
+}
+
+/* a b + c d exact (as above). */
+PM3R_INLINE int64_t pm3r_mul64_sum(int32_t a, int32_t b, int32_t c, int32_t d)
+{
+#if defined(__ARM_ARCH_6M__) && defined(__GNUC__)
+    return pm3r_mul64_sum_v6m_call(a, b, c, d);
+#else
+    return pm3r_mul64(a, b) + pm3r_mul64(c, d);
+#endif
+}
+
+#if defined(__ARM_ARCH_6M__) && defined(__GNUC__)
+/* pm3r_dot3_64 on ARMv6-M (pm3r_math_q31.c): the three products of pm3r_mul64_v6m and their
+ * sum in one call, its operands loaded there (a call per product cost their loads, moves and
+ * the sum's adds at each of the core's 85 dot products: measured, the M0+ full path
+ * 27,761 -> 27,206 instructions and 1.5 KB less flash). */
+int64_t pm3r_dot3_v6m_call(const int32_t a[3], const int32_t b[3]);
+#endif
+
 /* a . b exact in int64; one factor bounded by 2^30 per component (see above). */
 PM3R_INLINE int64_t pm3r_dot3_64(const int32_t a[3], const int32_t b[3])
 {
+#if defined(__ARM_ARCH_6M__) && defined(__GNUC__)
+    return pm3r_dot3_v6m_call(a, b);
+#else
     return pm3r_mul64(a[0], b[0]) + pm3r_mul64(a[1], b[1]) + pm3r_mul64(a[2], b[2]);
+#endif
 }
 
 /* (a . b) / 4 for any int32 vectors: each product is truncated by 2 bits first. */
@@ -193,9 +337,9 @@ PM3R_INLINE int64_t pm3r_dot3_64_wide(const int32_t a[3], const int32_t b[3])
 PM3R_INLINE void pm3r_cross_chk(const int32_t a[3], const int32_t b[3], unsigned sh,
                                 int32_t out[3], uint32_t *ovf)
 {
-    const int64_t x = pm3r_mul64(a[1], b[2]) - pm3r_mul64(a[2], b[1]);
-    const int64_t y = pm3r_mul64(a[2], b[0]) - pm3r_mul64(a[0], b[2]);
-    const int64_t z = pm3r_mul64(a[0], b[1]) - pm3r_mul64(a[1], b[0]);
+    const int64_t x = pm3r_mul64_diff(a[1], b[2], a[2], b[1]);
+    const int64_t y = pm3r_mul64_diff(a[2], b[0], a[0], b[2]);
+    const int64_t z = pm3r_mul64_diff(a[0], b[1], a[1], b[0]);
     out[0] = pm3r_shr_chk(x, sh, ovf);
     out[1] = pm3r_shr_chk(y, sh, ovf);
     out[2] = pm3r_shr_chk(z, sh, ovf);
@@ -206,9 +350,9 @@ PM3R_INLINE void pm3r_cross_chk(const int32_t a[3], const int32_t b[3], unsigned
 PM3R_INLINE void pm3r_cross_chk_half(const int32_t a[3], const int32_t b[3], unsigned sh,
                                      int32_t out[3], uint32_t *ovf)
 {
-    const int64_t x = pm3r_mul64(a[1], b[2]) - pm3r_mul64(a[2], b[1]);
-    const int64_t y = pm3r_mul64(a[2], b[0]) - pm3r_mul64(a[0], b[2]);
-    const int64_t z = pm3r_mul64(a[0], b[1]) - pm3r_mul64(a[1], b[0]);
+    const int64_t x = pm3r_mul64_diff(a[1], b[2], a[2], b[1]);
+    const int64_t y = pm3r_mul64_diff(a[2], b[0], a[0], b[2]);
+    const int64_t z = pm3r_mul64_diff(a[0], b[1], a[1], b[0]);
     out[0] = pm3r_shr_chk_half(x, sh, ovf);
     out[1] = pm3r_shr_chk_half(y, sh, ovf);
     out[2] = pm3r_shr_chk_half(z, sh, ovf);
@@ -251,9 +395,17 @@ pm3r_scale_q31 pm3r_recip_u32(uint32_t x);
 /* The step's estimate of it: m within 4 of the floor (tested), e the same.
  * Two ways: with a hardware divider (ARMv7-M, hosts) and without (ARMv6-M);
  * pm3r_recip_u32_est is the one the target has. */
-pm3r_scale_q31 pm3r_recip_u32_est(uint32_t x);
 pm3r_scale_q31 pm3r_recip_u32_div(uint32_t x);
 pm3r_scale_q31 pm3r_recip_u32_newton(uint32_t x);
+/* inline, so that a step's reciprocal is one call deep, not two */
+PM3R_INLINE pm3r_scale_q31 pm3r_recip_u32_est(uint32_t x)
+{
+#if defined(__ARM_FEATURE_IDIV) || !defined(__arm__)
+    return pm3r_recip_u32_div(x);
+#else
+    return pm3r_recip_u32_newton(x);
+#endif
+}
 
 /* a * b as a scale (relative error below 2^-29). */
 pm3r_scale_q31 pm3r_scale_mul(pm3r_scale_q31 a, pm3r_scale_q31 b);
@@ -275,9 +427,15 @@ PM3R_INLINE int32_t pm3r_recip_q_chk(uint32_t x, unsigned qx, unsigned qout, uin
         *ovf |= v >> 31;
         return (int32_t)v;
     }
-    const uint64_t v = pm3r_recip_q(x, qx, qout);
-    *ovf |= (uint32_t)(v > (uint64_t)INT32_MAX);
-    return (int32_t)v;
+    /* pm3r_recip_q's value from the same estimate, without calling it (which would compute
+     * the estimate again, one call deeper on the stack): for s >= 32 the rounded quotient of
+     * m <= 2^31 is 1 when s = 32 and m = 2^31, else 0; for s <= 0 it is m 2^-s, above
+     * INT32_MAX but for s = 0 and m < 2^31 */
+    if (s >= 32) {
+        return (int32_t)(s == 32 && r.m >= 0x80000000u);
+    }
+    *ovf |= (uint32_t)(s < 0 || r.m > (uint32_t)INT32_MAX);
+    return (int32_t)r.m;
 }
 
 #endif
