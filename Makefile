@@ -40,6 +40,7 @@ include firmware/app.mk
 include hil/hil.mk
 include tests/tests.mk
 include tests/bench/bench.mk
+include tests/fuzz/fuzz.mk
 
 .PHONY: help test clean
 help:

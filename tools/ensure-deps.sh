@@ -12,6 +12,7 @@ declare -A groups=(
   [firmware]="gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm python3"
   [bench]="valgrind"
   [hil]="qemu-system-x86 linux-image-amd64 busybox-static can-utils"
+  [fuzz]="clang libclang-rt-14-dev"
 )
 
 apt_group() {
