@@ -177,11 +177,18 @@ public:
                 const double v = std::strtod(fields[c].c_str(), &end);
                 if (end == fields[c].c_str() || *end != '\0' || !std::isfinite(v))
                     throw TrajectoryError(where + "column " + cols[c] + " is not a finite number: '" + fields[c] + "'");
+                // Bounds under which every sample of the septic is finite (its coefficients
+                // scale as value * h^3 and are divided by up to h^3 again).
+                if (!(std::fabs(v) <= (c == 0 ? kMaxTime : kMaxValue)))
+                    throw TrajectoryError(where + "column " + cols[c] + " is beyond +-" +
+                                          (c == 0 ? "1e6 s" : "1e9 (SI units)") + ": '" + fields[c] + "'");
                 if (c == 0) row.t = v;
                 else row.d[(c - 1) / 3][(c - 1) % 3] = v;
             }
             if (!rows_.empty() && !(row.t > rows_.back().t))
                 throw TrajectoryError(where + "t must increase from row to row");
+            if (!rows_.empty() && !(row.t - rows_.back().t >= kMinStep))
+                throw TrajectoryError(where + "rows less than 1 us apart in t (the drives' time resolution)");
             rows_.push_back(row);
         }
         if (!header_seen_) throw TrajectoryError(path + ": empty file (no header)");
@@ -222,6 +229,9 @@ public:
     }
 
 private:
+    static constexpr double kMaxTime = 1e6;  // s, |t|
+    static constexpr double kMaxValue = 1e9; // rad, rad/s, rad/s^2, rad/s^3
+    static constexpr double kMinStep = 1e-6; // s, between rows
     struct Row {
         double t;
         double d[4][3];

@@ -195,6 +195,13 @@ static void test_bad_trajectory_files(void **state) {
     assert_bad_trajectory(buf, ":3: t must increase");
     snprintf(buf, sizeof buf, "%s%s", head, row0);
     assert_bad_trajectory(buf, "at least two rows");
+    /* Bounds under which every sample is finite (found by tests/fuzz/fuzz_trajectory). */
+    snprintf(buf, sizeof buf, "%s%s1e200,0,0,0,0,0,0,0,0,0,0,0,0\n", head, row0);
+    assert_bad_trajectory(buf, ":3: column t is beyond +-1e6 s");
+    snprintf(buf, sizeof buf, "%s%s1,0,0,0,0,0,0,0,0,-2e9,0,0,0\n", head, row0);
+    assert_bad_trajectory(buf, ":3: column ddphi_z is beyond +-1e9");
+    snprintf(buf, sizeof buf, "%s%s1e-7,0,0,0,0,0,0,0,0,0,0,0,0\n", head, row0);
+    assert_bad_trajectory(buf, ":3: rows less than 1 us apart");
     pm3r_ref_trajectory *t = NULL;
     char err[512];
     assert_int_equal(pm3r_ref_trajectory_new("wobble", &t, err, sizeof err), PM3R_REF_ERR_TRAJECTORY);
