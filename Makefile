@@ -41,6 +41,7 @@ include hil/hil.mk
 include tests/tests.mk
 include tests/bench/bench.mk
 include tests/fuzz/fuzz.mk
+include tests/hil/san.mk
 
 .PHONY: help test clean
 help:

@@ -357,5 +357,12 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
         }
         check_drive(&d);
     }
+    if (getenv("PM3R_FUZZ_TRACE") != NULL) {
+        /* What an input reached, to judge the seeds by. */
+        fprintf(stderr, "state %d fault %d setpoints %u refused %u bad_range %u bad_length %u unknown %u "
+                        "underrun %u servo writes %zu sends %zu tau %g\n",
+                (int)d.state, (int)d.fault, d.cnt.setpoints, d.cnt.refused, d.cnt.bad_range, d.cnt.bad_length,
+                d.cnt.unknown_id, d.cnt.underrun, h.writes, h.sends, (double)h.prev.tau);
+    }
     return 0;
 }
