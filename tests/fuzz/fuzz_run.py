@@ -43,7 +43,10 @@ def replay(binary: Path, target: str, log: Path) -> tuple[int, int]:
             ).returncode
             if rc != 0:
                 failed += 1
-                print(f"fuzz: {target}: regression {case.relative_to(TOP)} fails again", file=sys.stderr)
+                print(
+                    f"fuzz: {target}: regression {case.relative_to(TOP)} fails again",
+                    file=sys.stderr,
+                )
     return len(cases), failed
 
 
@@ -82,10 +85,14 @@ def fuzz(binary: Path, target: str, work: Path, seconds: int, log: Path) -> tupl
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--bin", type=Path, required=True, help="directory of the fuzz_<target> programs")
+    ap.add_argument(
+        "--bin", type=Path, required=True, help="directory of the fuzz_<target> programs"
+    )
     ap.add_argument("--work", type=Path, required=True, help="corpora, artifacts and logs go here")
     ap.add_argument("--seconds", type=int, required=True, help="fuzzing time per target, s")
-    ap.add_argument("--fresh", action="store_true", help="start from the seeds only (forget --work)")
+    ap.add_argument(
+        "--fresh", action="store_true", help="start from the seeds only (forget --work)"
+    )
     ap.add_argument("--report", type=Path, required=True)
     ap.add_argument("targets", nargs="+")
     a = ap.parse_args()

@@ -60,8 +60,10 @@ def drive_seeds() -> dict[str, bytes]:
             ticks = bytes([3, 9]) if realtime else b""  # ten 100 us cycles a 1 ms setpoint
             # Real time: one setpoint ahead of the drive's clock, as a host streams.
             stream = drive_setpoint(0.0, 1) if realtime else b""
-            stream += b"".join(drive_setpoint(k * 1e-3, 0 if k == 0 and not realtime else 1) + ticks
-                               for k in range(1 if realtime else 0, 12))
+            stream += b"".join(
+                drive_setpoint(k * 1e-3, 0 if k == 0 and not realtime else 1) + ticks
+                for k in range(1 if realtime else 0, 12)
+            )
             wrench = bytes([2, 0]) + b"".join(scaled(v, 1.0) for v in [0.01, 0.0, -0.02] * 3)
             name = f"{'q31' if variant else 'f32'}_{'realtime' if realtime else 'lockstep'}"
             seeds[f"{name}_stream"] = (
@@ -113,7 +115,11 @@ def core_setpoint(t: float, op: int, wrench: list[float] | None) -> bytes:
     if wrench is not None:
         lim = [LIMITS["force_max"], LIMITS["point_max"], LIMITS["moment_max"]]
         for i in range(3):
-            out += scaled(wrench[i], lim[0]) + scaled(wrench[3 + i], lim[1]) + scaled(wrench[6 + i], lim[2])
+            out += (
+                scaled(wrench[i], lim[0])
+                + scaled(wrench[3 + i], lim[1])
+                + scaled(wrench[6 + i], lim[2])
+            )
     return out
 
 
@@ -131,13 +137,15 @@ def core_seeds() -> dict[str, bytes]:
         calls = b"".join(core_setpoint(k * 0.05, 2, wrench) for k in range(4))
         seeds[f"{v}_tilted_machine"] = bytes([variant | 0x0E]) + tweaks + calls
         # Raw values: NaN, infinities and int32 extremes.
-        raw = bytes([1]) + struct.pack("<12I", *([0x7FC00000] * 6 + [0x7F800000] * 3 + [0x80000000] * 3))
+        raw = bytes([1]) + struct.pack(
+            "<12I", *([0x7FC00000] * 6 + [0x7F800000] * 3 + [0x80000000] * 3)
+        )
         seeds[f"{v}_raw"] = bytes([variant]) + raw
     return seeds
 
 
 def trajectory_seeds() -> dict[str, bytes]:
-    head = "t,phi_x,phi_y,phi_z,dphi_x,dphi_y,dphi_z,ddphi_x,ddphi_y,ddphi_z,dddphi_x,dddphi_y,dddphi_z"
+    head = ",".join(["t"] + [f"{d}phi_{a}" for d in ("", "d", "dd", "ddd") for a in "xyz"])
     rows = [head]
     for k in range(6):
         t = k * 0.1
@@ -154,7 +162,9 @@ def main() -> None:
     sets = {
         "drive": drive_seeds(),
         "core": core_seeds(),
-        "params": {p.name: p.read_bytes() for p in sorted((TOP / "host" / "params").glob("*.json"))},
+        "params": {
+            p.name: p.read_bytes() for p in sorted((TOP / "host" / "params").glob("*.json"))
+        },
         "trajectory": trajectory_seeds(),
     }
     for target, seeds in sets.items():

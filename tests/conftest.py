@@ -1,0 +1,79 @@
+"""Shared by the pytest suites below tests/ (tests/python, tests/hil): no silent skip in CI.
+
+With CI=true in the environment, a test that is skipped (a skip mark, pytest.skip, a module
+skipped at collection) fails instead, unless its node id is listed in tests/allowed_skips.txt
+with the reason it may be skipped there. Expected failures (xfail) are not skips. Outside CI a
+skip stays a skip, so that a run outside make, without the programs it sets, still says why.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Generator
+from pathlib import Path
+
+import pytest
+
+ALLOWED_SKIPS = Path(__file__).resolve().parent / "allowed_skips.txt"
+
+
+def in_ci() -> bool:
+    return os.environ.get("CI", "").strip().lower() == "true"
+
+
+def load_allowed(path: Path) -> dict[str, str]:
+    """Node id -> reason, from lines `NODE_ID REASON...` (blank lines and # comments ignored).
+    A line without a reason, or a node id listed twice, is refused."""
+    allowed: dict[str, str] = {}
+    if not path.is_file():
+        return allowed
+    for n, raw in enumerate(path.read_text().splitlines(), 1):
+        line = raw.strip()
+        if not line or line.startswith("#"):
+            continue
+        node, _, reason = line.partition(" ")
+        if not reason.strip():
+            raise pytest.UsageError(f"{path}:{n}: {node}: no reason given for the allowed skip")
+        if node in allowed:
+            raise pytest.UsageError(f"{path}:{n}: {node} listed twice")
+        allowed[node] = reason.strip()
+    return allowed
+
+
+def _refuse(report: pytest.TestReport | pytest.CollectReport, allowed: dict[str, str]) -> None:
+    """Turns a skip that is not allowed into a failure that says so."""
+    if not (in_ci() and report.skipped) or hasattr(report, "wasxfail"):
+        return
+    if report.nodeid in allowed:
+        return
+    why = report.longrepr[2] if isinstance(report.longrepr, tuple) else str(report.longrepr)
+    report.outcome = "failed"
+    report.longrepr = (
+        f"skipped in CI ({why}), and {report.nodeid} is not in {ALLOWED_SKIPS.name}: "
+        "fix the cause, or list it there with the reason it may be skipped"
+    )
+
+
+_ALLOWED = pytest.StashKey[dict[str, str]]()
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    config.stash[_ALLOWED] = load_allowed(ALLOWED_SKIPS)
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_makereport(
+    item: pytest.Item, call: pytest.CallInfo[None]
+) -> Generator[None, pytest.TestReport, pytest.TestReport]:
+    report = yield
+    _refuse(report, item.config.stash[_ALLOWED])
+    return report
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_make_collect_report(
+    collector: pytest.Collector,
+) -> Generator[None, pytest.CollectReport, pytest.CollectReport]:
+    report = yield
+    _refuse(report, collector.config.stash[_ALLOWED])
+    return report
