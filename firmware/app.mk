@@ -11,9 +11,9 @@ APP_SRC := $(wildcard firmware/src/app/*.c) firmware/src/protocol/pm3r_can.c
 APP_GEN_DIR := $(BUILD)/gen
 MACHINE_JSON := $(wildcard host/params/*.json)
 MACHINE_TABLE := $(APP_GEN_DIR)/pm3r_machine_table.c
-# The q31 core is built in when its sources exist (firmware.mk's list); otherwise the drive
-# refuses --variant q31 with "not built".
-APP_HAVE_Q31 := $(if $(FW_CORE_SRC_q31),1,0)
+# Both cores are built into the host drive (firmware.mk lists their sources); a build without
+# the q31 core (PM3R_DRIVE_HAVE_Q31=0, as the M4F image) refuses --variant q31 with "not built".
+APP_HAVE_Q31 := 1
 APP_INC := -Ifirmware/include -Ifirmware/src/app -Ifirmware/src/protocol
 APP_HOST_DIR := $(BUILD)/app-host
 APP_HOST_CFLAGS := $(CWARN) -g $(APP_INC) -Ihost/include -DPM3R_DRIVE_HAVE_Q31=$(APP_HAVE_Q31) -MMD -MP

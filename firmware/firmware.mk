@@ -1,6 +1,9 @@
 # firmware/: the portable core, built for the host (tests) and for Cortex-M targets.
 # Core sources: firmware/src/core/*_f32.c (float), *_q31.c (fixed point), the rest shared.
-FW_CORE_SRC := $(wildcard firmware/src/core/*.c)
+# Listed, not globbed: a source that goes missing is an error here, never a smaller build.
+FW_CORE_SRC := $(addprefix firmware/src/core/,pm3r_ff_q31.c pm3r_init_f32.c pm3r_init_q31.c \
+  pm3r_kin_f32.c pm3r_kin_q31.c pm3r_math_q31.c pm3r_status.c pm3r_step_f32.c)
+$(foreach f,$(FW_CORE_SRC),$(if $(wildcard $(f)),,$(error firmware/firmware.mk: $(f) is listed in FW_CORE_SRC but missing)))
 FW_HOST_DIR := $(BUILD)/fw-host
 FW_HOST_LIB := $(FW_HOST_DIR)/plain/libpm3r_core.a
 FW_HOST_LIB_SAN := $(FW_HOST_DIR)/san/libpm3r_core.a
@@ -31,7 +34,7 @@ $(FW_HOST_LIB_SAN): $(patsubst firmware/src/core/%.c,$(FW_HOST_DIR)/san/%.o,$(FW
 #   m3_f32, m0p_f32: the float core in soft float, for comparison
 # For each: build/fw/TARGET/libpm3r_core.a (the shipped library), vecrun_TARGET.elf (the QEMU
 # test and timing application, linked against that very archive) and sizeprobe_TARGET.elf (the
-# core alone, to measure it). A variant whose sources are not there yet is skipped.
+# core alone, to measure it). Every target is built: none is dropped for a missing source.
 FW_DIR := $(BUILD)/fw
 FW_CC := arm-none-eabi-gcc
 FW_AR := arm-none-eabi-ar
@@ -74,14 +77,7 @@ fw_variant = $(word 2,$(subst _, ,$(1)))
 FW_CORE_SHARED := $(filter-out %_f32.c %_q31.c,$(FW_CORE_SRC))
 FW_CORE_SRC_f32 := $(filter %_f32.c,$(FW_CORE_SRC))
 FW_CORE_SRC_q31 := $(filter %_q31.c,$(FW_CORE_SRC))
-# A variant is built once its header is there and its sources define the full step (while
-# one is being written, the other's images still build).
-fw_lparen := (
-fw_ready = $(and $(wildcard firmware/include/pm3r/pm3r_core_$(1).h),$(if $(FW_CORE_SRC_$(1)),$(shell grep -lE 'pm3r_ff_step_full_$(1)[[:space:]]*[$(fw_lparen)]' $(FW_CORE_SRC_$(1)))))
-FW_READY_f32 := $(call fw_ready,f32)
-FW_READY_q31 := $(call fw_ready,q31)
-FW_TARGETS := $(foreach t,$(FW_ALL_TARGETS),$(if $(FW_READY_$(call fw_variant,$(t))),$(t)))
-FW_SKIPPED := $(filter-out $(FW_TARGETS),$(FW_ALL_TARGETS))
+FW_TARGETS := $(FW_ALL_TARGETS)
 
 FW_COMMON_SRC := firmware/targets/common/startup.c firmware/targets/common/semihost.c
 
@@ -142,7 +138,7 @@ FW_ELFS := $(foreach t,$(FW_TARGETS),$(FW_DIR)/vecrun_$(t).elf $(FW_DIR)/sizepro
 .PHONY: firmware
 firmware: $(FW_SMOKE_ELFS) $(FW_ELFS)
 	@$(FW_SIZE) $(FW_SMOKE_ELFS) $(FW_ELFS)
-	@python3 tools/fw_report.py --build $(FW_DIR) --targets "$(FW_TARGETS)" --skipped "$(FW_SKIPPED)"
+	@python3 tools/fw_report.py --build $(FW_DIR) --targets "$(FW_TARGETS)"
 
 -include $(wildcard $(FW_DIR)/*/*/*.d)
 
