@@ -7,7 +7,7 @@
 # boot here.
 HIL_CONFIG := hil/pyproject.toml
 HIL_PY_PATHS := hil/src tests/python tests/hil tools/gen_machine.py tools/gen_pm3r_can.py \
-  tests/conftest.py tests/fuzz/fuzz_run.py tests/fuzz/make_seeds.py
+  tests/conftest.py tests/cmocka_skips.py tests/fuzz/fuzz_run.py tests/fuzz/make_seeds.py
 HIL_OUT := $(BUILD)/hil
 HIL_TEST_OUT := $(BUILD)/hil-test
 PYTEST := $(PY) -m pytest -c $(HIL_CONFIG) --rootdir=. -p no:cacheprovider
@@ -27,7 +27,7 @@ lint-python: $(BUILD)/.deps-venv
 	$(VENV)/bin/ruff format --check --config $(HIL_CONFIG) $(HIL_PY_PATHS)
 	$(VENV)/bin/mypy --config-file $(HIL_CONFIG) --cache-dir $(BUILD)/mypy-cache hil/src/pm3r_hil tests/python tools/gen_machine.py tools/gen_pm3r_can.py
 	$(VENV)/bin/mypy --config-file $(HIL_CONFIG) --cache-dir $(BUILD)/mypy-cache tests/hil
-	$(VENV)/bin/mypy --config-file $(HIL_CONFIG) --cache-dir $(BUILD)/mypy-cache tests/conftest.py tests/fuzz/fuzz_run.py tests/fuzz/make_seeds.py
+	$(VENV)/bin/mypy --config-file $(HIL_CONFIG) --cache-dir $(BUILD)/mypy-cache tests/conftest.py tests/cmocka_skips.py tests/fuzz/fuzz_run.py tests/fuzz/make_seeds.py
 
 # The suite also runs the real pm3r-ref (tests/python/test_reference_cli.py), hence $(REF_CLI);
 # test_protocol_c_roundtrip.py compiles the generated protocol C ($(BUILD)/.deps-host).

@@ -19,6 +19,6 @@ UT_BINS := $(addprefix $(UT_DIR)/plain/,$(UT_NAMES)) $(addprefix $(UT_DIR)/san/,
 
 .PHONY: test-unit
 test-unit: $(UT_BINS)
-	@set -e; for t in $(UT_BINS); do echo "== $$t"; $$t; done
+	@set -eo pipefail; for t in $(UT_BINS); do echo "== $$t"; $$t 2>&1 | python3 tests/cmocka_skips.py $$t; done
 
 TEST_TARGETS += test-unit

@@ -66,3 +66,34 @@ def test_an_allowed_skip_needs_a_reason(tmp_path: Path) -> None:
     done = _run(tmp_path, ci=True, allowed="tests/suite/test_x.py::test_allowed\n")
     assert done.returncode != 0
     assert "no reason given" in done.stderr + done.stdout
+
+
+CMOCKA_FILTER = PLUGIN.parent / "cmocka_skips.py"
+CMOCKA_OUTPUT = """[==========] Running 2 test(s).
+[ RUN      ] test_one
+[       OK ] test_one
+[ RUN      ] test_two
+[  SKIPPED ] test_two
+[==========] 2 test(s) run.
+[  PASSED  ] 1 test(s).
+[  SKIPPED ] 1 test(s), listed below:
+[  SKIPPED ] test_two
+"""
+
+
+def _filter(env: dict[str, str]) -> subprocess.CompletedProcess[str]:
+    argv = [sys.executable, str(CMOCKA_FILTER), "build/tests/san/test_fake"]
+    return subprocess.run(
+        argv, input=CMOCKA_OUTPUT, env=env, capture_output=True, text=True, check=False
+    )
+
+
+def test_cmocka_skips_fail_in_ci_only() -> None:
+    env = {k: v for k, v in os.environ.items() if k != "CI"}
+    outside = _filter(env)
+    assert outside.returncode == 0 and outside.stdout == CMOCKA_OUTPUT
+    inside = _filter({**env, "CI": "true"})
+    assert inside.returncode == 1 and inside.stdout == CMOCKA_OUTPUT
+    assert inside.stderr.splitlines() == [
+        "tests/unit/test_fake.c::test_two: skipped in CI and not in allowed_skips.txt"
+    ]
