@@ -16,9 +16,9 @@ FUZZ_SAN := -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-fra
 # Instrumented for coverage but not linked with libFuzzer's main: the product's objects.
 FUZZ_CFLAGS := $(CWARN) -g -O1 $(FUZZ_SAN) -fsanitize=fuzzer-no-link -fno-math-errno \
   $(APP_INC) -Ifirmware/src/core -Ihost/include -Itests/support -Itests/fuzz \
-  -DPM3R_DRIVE_HAVE_Q31=$(APP_HAVE_Q31)
+  -DPM3R_DRIVE_HAVE_Q31=$(APP_HAVE_Q31) -MMD -MP
 FUZZ_CXXFLAGS := $(CXXWARN) -g -O1 $(FUZZ_SAN) -fsanitize=fuzzer-no-link -Ihost/include -Ihost/src \
-  -I/usr/include/eigen3
+  -I/usr/include/eigen3 -MMD -MP
 FUZZ_FW_SRC := $(FW_CORE_SRC) $(APP_SRC) tests/support/fake_port.c
 FUZZ_FW_OBJ := $(addprefix $(FUZZ_DIR)/obj/fw/,$(notdir $(FUZZ_FW_SRC:.c=.o))) $(FUZZ_DIR)/obj/fw/pm3r_machine_table.o
 FUZZ_REF_OBJ := $(patsubst host/src/%.cpp,$(FUZZ_DIR)/obj/host/%.o,$(REF_SRC))
@@ -64,3 +64,4 @@ test-fuzz: $(FUZZ_BINS)
 	  --report $(FUZZ_DIR)/test/report.json $(FUZZ_TARGETS)
 
 TEST_TARGETS += test-fuzz
+-include $(wildcard $(FUZZ_DIR)/obj/*/*.d $(FUZZ_DIR)/obj/*.d)

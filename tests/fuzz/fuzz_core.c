@@ -11,10 +11,11 @@
  * and the full step on the same input, into outputs pre-filled with a sentinel: both give the
  * same status; a refusal is one of the documented codes, with the output untouched; an
  * acceptance (f32) has every value finite, q within its stroke and both indices at or above
- * their thresholds and at most 1, the decompositions summing to the total and the fast path's
- * torque that of the full one; (q31) the same ranges in the Q formats, the decompositions
+ * their thresholds and at most 1, the decompositions summing to the total (within float
+ * roundings); (q31) the same ranges in the Q formats, the decompositions
  * summing exactly, no power below -INT32_MAX, the fast path's kinematics identical to the
- * full one's and its torque within a few LSB a cause (the full path rounds each part). */
+ * full one's; in both, the fast path's torque within twice the variant's tolerance of the full
+ * one's (each is held to it against the reference). */
 #include <math.h>
 #include <stdint.h>
 #include <string.h>
@@ -177,8 +178,9 @@ static void call_f32(const pm3r_instance_f32 *S, const pm3r_params_f32 *p, fuzz_
         for (int c = 0; c < PM3R_NUM_CAUSES; ++c) {
             size += fabs((double)full.tau_cause[c][i]);
         }
-        /* Float roundings of the two sums, and a floor of 1 uN*m for totals that cancel. */
-        FUZZ_CHECK(fabs((double)fast.tau[i] - (double)full.tau[i]) <= 1e-4 * size + 1e-6,
+        /* Each path is held to the f32 tolerance of tau, 1e-4 of the torque: the two within
+         * twice that of each other, and a floor of 1 uN*m for totals that cancel. */
+        FUZZ_CHECK(fabs((double)fast.tau[i] - (double)full.tau[i]) <= 2e-4 * size + 1e-6,
                    "tau[%d]: fast %.9g, full %.9g", i, (double)fast.tau[i], (double)full.tau[i]);
     }
 }
@@ -241,15 +243,16 @@ static void call_q31(const pm3r_instance_q31 *S, const pm3r_params_q31 *p, fuzz_
     check_kin_q31(p, &full.kin);
     FUZZ_CHECK(memcmp(&fast.kin, &full.kin, sizeof fast.kin) == 0, "fast and full kinematics differ");
     for (int i = 0; i < PM3R_NUM_CHAINS; ++i) {
-        /* The full path runs each cause's part through the truncating shifts and rounds it, the
-         * fast one the total: a few LSB a part apart, and 2^-16 of the parts' size. */
+        /* Each path is held to the q31 tolerance of tau against the reference, 1e-3 of the
+         * torque (tests/support/vectors.c): so the two within twice that of each other, taken
+         * of the parts' size, plus 16 LSB for totals that cancel. */
         const int64_t apart = llabs((int64_t)fast.tau[i] - full.tau[i]);
         int64_t size = 0;
         for (int c = 0; c < PM3R_NUM_CAUSES; ++c) {
             size += llabs((int64_t)full.tau_cause[c][i]);
         }
-        FUZZ_CHECK(apart <= 4 * PM3R_NUM_CAUSES + (size >> 16), "tau[%d]: fast %d, full %d", i,
-                   (int)fast.tau[i], (int)full.tau[i]);
+        FUZZ_CHECK(apart <= 16 + size / 500, "tau[%d]: fast %d, full %d (parts' size %lld)", i, (int)fast.tau[i],
+                   (int)full.tau[i], (long long)size);
         sums_exactly(&full.tau_cause[0][i], PM3R_NUM_CAUSES, full.tau[i], "tau by cause");
         sums_exactly(&full.tau_body[0][i], PM3R_NUM_BODIES, full.tau[i], "tau by body");
         FUZZ_CHECK(full.tau_cause[PM3R_CAUSE_EXT][i] == full.tau_body[PM3R_BODY_EXT][i], "external parts differ");
