@@ -20,6 +20,22 @@ using nlohmann::json;
     throw ParamError(key + ": " + why);
 }
 
+// A key as a message can carry it: control characters escaped as \uXXXX (a NUL would end the
+// message at the C ABI, leaving it empty).
+std::string printable(const std::string &k) {
+    std::string out;
+    for (const char ch : k) {
+        const auto c = static_cast<unsigned char>(ch);
+        if (c < 0x20 || c == 0x7f) {
+            static const char hex[] = "0123456789abcdef";
+            out += std::string("\\u00") + hex[c >> 4] + hex[c & 15];
+        } else {
+            out += ch;
+        }
+    }
+    return out;
+}
+
 // A JSON object whose keys are all known: refuses unknown keys, and hands out the known ones.
 class Object {
 public:
@@ -28,7 +44,7 @@ public:
         if (!j.is_object()) fail(name(), "expected an object");
         for (const auto &item : j.items())
             if (!keys.count(item.key()) && !optional.count(item.key()))
-                fail(child(item.key()), "unknown key");
+                fail(child(printable(item.key())), "unknown key");
         for (const auto &k : keys)
             if (!j.contains(k)) fail(child(k), "missing");
     }

@@ -70,6 +70,10 @@ static void test_bad_files(void **state) {
     (void)state;
     assert_refused("{ not json", "not valid JSON", "parse");
     assert_refused(edited("\"mass\": 8.0", "\"mas\": 8.0"), "platform.mas", "unknown key");
+    /* A key with a NUL (JSON \u0000) is named escaped, not cut to an empty message (found by
+     * tests/fuzz/fuzz_params). */
+    assert_refused(edited("\"mass\": 8.0", "\"mass\": 8.0, \"\\u0000x\": 1"), "platform.\\u0000x: unknown key",
+                   "unknown key");
     assert_refused(edited("\"gravity\": [0.0, 0.0, -9.81],", ""), "gravity", "missing");
     assert_refused(edited("\"mass\": 8.0", "\"mass\": \"8\""), "platform.mass", "expected a number");
     assert_refused(edited("\"mass\": 8.0", "\"mass\": 0"), "platform.mass", "must be positive");
