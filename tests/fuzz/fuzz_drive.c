@@ -283,7 +283,11 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     static pm3r_drive d;
     memset(&h, 0, sizeof h);
     h.d = &d;
-    const pm3r_port port = {&h, port_send, port_recv, port_clock, port_servo};
+    const pm3r_port port = {.context = &h,
+                            .can_send = port_send,
+                            .can_recv = port_recv,
+                            .clock_ns = port_clock,
+                            .servo_write = port_servo};
     const pm3r_machine_entry *m = pm3r_machine_by_name("default");
     FUZZ_CHECK(m != NULL, "no default machine");
     FUZZ_CHECK(pm3r_drive_init(&d, &config, &m->machine, &port) == PM3R_DRIVE_OK, "init refused");
