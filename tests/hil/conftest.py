@@ -31,6 +31,7 @@ from pm3r_hil.reference import (
     Setpoint,
     default_library_path,
 )
+from pm3r_hil.run_cli import ClosedLoopAnalysis, Prepared, analyse_closed_loop
 from pm3r_hil.runner import (
     DriveLaunch,
     DriveProcesses,
@@ -69,10 +70,14 @@ class Run:
     expected: Expected
     record: RunRecord
     verdict: Verdict
+    closed: ClosedLoopAnalysis | None = None  # closed-loop runs: the figures and the hold
 
     @property
     def table(self) -> str:
-        return format_table(self.verdict)
+        text = format_table(self.verdict)
+        if self.closed is not None:
+            text += "\n" + self.closed.table(self.record)
+        return text
 
 
 @dataclass
@@ -160,7 +165,14 @@ class Hil:
             with self.ref.trajectory(cfg.trajectory) as traj:
                 return expected_at(self.ref, self.params, traj, times, cfg.wrench)
 
-        return Run(plan, expected, record, check(record, expected, reference_at))
+        if cfg.closed_loop is None:
+            return Run(plan, expected, record, check(record, expected, reference_at))
+        # Closed loop: `pm3r-hil run --closed-loop`'s analysis of the plant's log.
+        plant_params = self.ref.load_params(cfg.closed_loop.plant_params)
+        prep = Prepared(self.ref, self.params, self.protocol, plan, expected, plant_params)
+        closed = analyse_closed_loop(prep, record)
+        verdict = check(record, expected, reference_at, closed.dynamics)
+        return Run(plan, expected, record, verdict, closed)
 
     def coning_frames(self, count: int, rate: float) -> tuple[list[can.Message], Expected]:
         """Setpoints 0..count-1 of coning at `rate`, encoded, and the reference at them."""

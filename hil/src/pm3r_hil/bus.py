@@ -42,6 +42,9 @@ VM_PACKAGES: Final = {
 # Seconds a VM boot took on these machines under TCG (TESTBED.md: 25-40 s); allowed on top of a
 # command's own time limit.
 VM_BOOT_ALLOWANCE_S: Final = 120.0
+# The plant's own bus in a closed-loop run (pm3r-plant's and pm3r-drive's default), raised
+# beside the drives' wherever a bus is provisioned.
+PLANT_CHANNEL: Final = "vcan1"
 # The environment variable that tells a process it runs inside the VM this module started.
 IN_VM_ENV: Final = "PM3R_HIL_IN_VM"
 
@@ -223,20 +226,23 @@ def project_env() -> dict[str, str]:
     return {k: v for k, v in os.environ.items() if k.startswith("PM3R_")}
 
 
-def vm_script(channel: str, argv: Sequence[str], cwd: Path, env: Mapping[str, str]) -> str:
-    """The guest's shell command: vcan up, then argv in cwd with env (its status is the VM's)."""
-    check_channel_name(channel)
-    assignments = [f"{k}={v}" for k, v in sorted({**env, IN_VM_ENV: "1"}.items())]
-    return " && ".join(
-        [
-            "modprobe vcan",
+def vm_script(
+    channels: str | Sequence[str], argv: Sequence[str], cwd: Path, env: Mapping[str, str]
+) -> str:
+    """The guest's shell command: each vcan up (the drives' bus, and the plant's for a closed
+    loop), then argv in cwd with env (its status is the VM's)."""
+    names = [channels] if isinstance(channels, str) else list(dict.fromkeys(channels))
+    steps = ["modprobe vcan"]
+    for channel in names:
+        check_channel_name(channel)
+        steps += [
             f"ip link add dev {channel} type vcan",
             f"ip link set {channel} mtu {CAN_FD_MTU}",
             f"ip link set up {channel}",
-            f"cd {shlex.quote(str(cwd))}",
-            "exec env " + shlex.join([*assignments, *argv]),
         ]
-    )
+    assignments = [f"{k}={v}" for k, v in sorted({**env, IN_VM_ENV: "1"}.items())]
+    steps += [f"cd {shlex.quote(str(cwd))}", "exec env " + shlex.join([*assignments, *argv])]
+    return " && ".join(steps)
 
 
 def vm_command(
@@ -265,6 +271,7 @@ class VmJob:
 
     argv: Sequence[str]
     channel: str = "vcan0"
+    extra_channels: Sequence[str] = ()  # more interfaces, e.g. the plant's PLANT_CHANNEL
     rwdirs: Sequence[Path] = ()
     timeout_s: float = 600.0  # the command's own time; the boot is allowed for on top
     cwd: Path | None = None
@@ -281,7 +288,7 @@ def run_in_vm(setup: VmSetup, job: VmJob) -> int:
     for d in job.rwdirs:
         d.mkdir(parents=True, exist_ok=True)
     here = (job.cwd or Path.cwd()).resolve()
-    script = vm_script(job.channel, job.argv, here, job.env or {})
+    script = vm_script([job.channel, *job.extra_channels], job.argv, here, job.env or {})
     command = vm_command(setup, script, [d.resolve() for d in job.rwdirs])
     # vng runs virtme-run and friends by name: put the venv's bin first on PATH.
     child_env = {**os.environ, "PATH": f"{_venv_bin()}{os.pathsep}{os.environ.get('PATH', '')}"}

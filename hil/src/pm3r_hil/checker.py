@@ -22,6 +22,13 @@ lost or duplicated status, each at its setpoint's time), raised no fault (or, wh
 reference's guard refuses a sample, raised exactly that CORE fault at exactly that setpoint),
 counted no bad, refused or missing frame, set no saturation, gap or underrun flag, and ran to
 the end; and nothing outside the DBC appeared on the bus.
+
+Closed loop (RunConfig.closed_loop) adds: per drive, one Servo_N per status, with the status's
+seq and time and the feedforward flags SET_FF asked for ("servo"); the plant ran to the end,
+exited 0 and refused or missed no frame ("plant"); and the plant's log against the reference's
+inverse dynamics ("plant_dynamics", pm3r_hil.closed_loop: applied plus friction torque equals
+the model's torque at the logged state, to 1e-6 of the motor's peak torque). The values above
+are those of the drives' core at the commanded state, which the closed loop does not change.
 """
 
 from __future__ import annotations
@@ -32,6 +39,7 @@ from typing import Final
 
 import numpy as np
 
+from pm3r_hil.closed_loop import DynamicsCheck
 from pm3r_hil.protocol import DriveState, FaultCode, Variant
 from pm3r_hil.reference import BODY_NAMES, CAUSE_NAMES, Expected
 from pm3r_hil.results import FloatArray
@@ -131,11 +139,15 @@ def peaks(expected: Expected, indices: Sequence[int]) -> dict[str, float]:
 
 
 def check(
-    record: RunRecord, expected: Expected, reference_at: ReferenceAt | None = None
+    record: RunRecord,
+    expected: Expected,
+    reference_at: ReferenceAt | None = None,
+    plant_dynamics: DynamicsCheck | None = None,
 ) -> Verdict:
     """All rows of the table. expected is the reference at the plan's setpoint times;
     reference_at evaluates it at other times, for statuses whose time is not their setpoint's
-    (real time); without it such a status fails."""
+    (real time); without it such a status fails. plant_dynamics: a closed-loop run's plant
+    log against the reference (its row fails if a closed-loop run has none)."""
     plan = record.plan
     tol = TOLERANCES[plan.config.variant]
     valid = _valid_indices(record)
@@ -164,10 +176,15 @@ def check(
         rows.append(_status_row(record, node, off_time.size if reference_at is None else 0))
         if plan.config.decomp:
             rows += _decomp_rows(record, expected, node, tol.limit("tau", peak["tau"]))
+        if plan.config.closed_loop is not None:
+            rows.append(_servo_row(record, node))
         rows.append(_fault_row(record, node))
         rows.append(_counter_row(record, node))
     rows.append(_process_row(record))
     rows.append(_bus_row(record))
+    if plan.config.closed_loop is not None:
+        rows.append(_plant_row(record))
+        rows.append(plant_dynamics_row(plant_dynamics))
     return Verdict(rows=tuple(rows), series=series, peaks=peak)
 
 
@@ -223,6 +240,86 @@ def _decomp_rows(record: RunRecord, expected: Expected, node: int, limit: float)
     detail = f"{len(ks)}/{len(want)} received" + ("; " + "; ".join(problems) if problems else "")
     rows.append(Row(str(node), "decomps", not problems, detail=detail))
     return rows
+
+
+def _servo_row(record: RunRecord, node: int) -> Row:
+    """One Servo_N per status received, same time, the feedforward flags of the run's SET_FF
+    (in ENABLED: the safe state turns the feedforward off)."""
+    rec = record.nodes[node]
+    cl = record.plan.config.closed_loop
+    want_ff = cl is not None and cl.ff == "on"
+    missing = [k for k in rec.status if k not in rec.servo]
+    extra = [k for k in rec.servo if k not in rec.status]
+    off_time = [
+        k for k in rec.servo if k in rec.status and rec.servo[k].time_us != rec.status[k].time_us
+    ]
+    wrong_ff = [
+        k
+        for k, s in rec.servo.items()
+        if k in rec.status
+        and rec.status[k].state == DriveState.ENABLED
+        and (s.ff_torque, s.ff_friction) != (want_ff, want_ff)
+    ]
+    limited = sum(s.torque_limited for s in rec.servo.values())
+    problems = []
+    for what, ks in (
+        ("missing (a status without)", missing),
+        ("without a status", extra),
+        ("not at their status's time", off_time),
+        (f"not with the feedforward {'on' if want_ff else 'off'}", wrong_ff),
+    ):
+        if ks:
+            problems.append(f"{len(ks)} {what} (setpoint {min(ks)} first)")
+    detail = f"{len(rec.servo)}/{len(rec.status)} received"
+    if limited:
+        detail += f"; {limited} torque-limited"
+    return Row(
+        str(node), "servo", not problems, detail=detail + "".join(f"; {p}" for p in problems)
+    )
+
+
+def _plant_row(record: RunRecord) -> Row:
+    """The plant ran until stopped, exited 0 and counted no refused or missing frame."""
+    plant = record.plant
+    if plant is None:
+        return Row("all", "plant", False, detail="no plant was started")
+    problems = []
+    if plant.exited_early:
+        problems.append("it ended before the run")
+    if plant.exit_status != 0:
+        problems.append(f"exit status {plant.exit_status}")
+    summary = plant.summary or {}
+    if not summary:
+        problems.append("no summary line")
+    for key in ("refused", "missing"):
+        counts = summary.get(key, {})
+        if isinstance(counts, dict):
+            moved = {str(k): v for k, v in counts.items() if v}
+            if moved:
+                problems.append(f"{key} {moved}")
+    cycles = summary.get("cycles")
+    detail = f"{cycles} cycles" if cycles is not None else "cycles unknown"
+    if problems and plant.stderr.strip():
+        problems.append(plant.stderr.strip().splitlines()[-1])
+    return Row("all", "plant", not problems, detail=detail + "".join(f"; {p}" for p in problems))
+
+
+def plant_dynamics_row(dc: DynamicsCheck | None) -> Row:
+    """The worst |tau + tau_friction - tau_model| of the plant's log over its tolerance."""
+    if dc is None or dc.residual.size == 0:
+        return Row("all", "plant_dynamics", False, unit="N*m", detail="no plant log rows to check")
+    ratio = np.abs(dc.residual) / dc.limit
+    row, motor = np.unravel_index(int(np.argmax(ratio)), ratio.shape)
+    return Row(
+        drive=str(int(motor) + 1),
+        check="plant_dynamics",
+        passed=bool(ratio[row, motor] <= 1.0),
+        worst=float(abs(dc.residual[row, motor])),
+        at_t=float(dc.t[row]),
+        tolerance=float(dc.limit[motor]),
+        unit="N*m",
+        detail=f"{dc.residual.shape[0]} rows, {dc.skipped} left out",
+    )
 
 
 def _status_row(record: RunRecord, node: int, off_time: int) -> Row:

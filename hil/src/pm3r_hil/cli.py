@@ -15,7 +15,16 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from pm3r_hil import __version__
-from pm3r_hil.bus import BusError, VmJob, find_vm, project_env, provision_native, run_in_vm
+from pm3r_hil.bus import (
+    PLANT_CHANNEL,
+    BusError,
+    VmJob,
+    find_vm,
+    project_env,
+    provision_native,
+    run_in_vm,
+)
+from pm3r_hil.compare_cli import add_compare_parser
 from pm3r_hil.energy import cumulative_work, summary_mismatches
 from pm3r_hil.results import (
     EnergySummary,
@@ -86,7 +95,14 @@ def _build_parser() -> argparse.ArgumentParser:
             "Exits with COMMAND's status. For a machine whose kernel has no CAN."
         ),
     )
-    vm.add_argument("--channel", default="vcan0", help="interface to create (default vcan0)")
+    vm.add_argument(
+        "--channel",
+        action="append",
+        default=None,
+        metavar="IF",
+        help="an interface to create (repeatable; default vcan0 and vcan1, the drives' bus "
+        "and the plant's)",
+    )
     vm.add_argument(
         "--rwdir",
         type=Path,
@@ -111,6 +127,7 @@ def _build_parser() -> argparse.ArgumentParser:
     vm.add_argument("argv", nargs=argparse.REMAINDER, metavar="-- COMMAND ...")
     vm.set_defaults(run=_run_vm)
     add_run_parser(commands)
+    add_compare_parser(commands)
     return parser
 
 
@@ -165,16 +182,23 @@ def _run_vm(args: argparse.Namespace) -> int:
     if program is None:
         raise BusError(f"{argv[0]}: not found on PATH")
     argv[0] = str(Path(program).absolute())
+    channels: list[str] = args.channel or ["vcan0", PLANT_CHANNEL]
     if args.native_if_possible:
-        native = provision_native(args.channel)
-        if native.usable:
-            print(f"{PROG} vm: {native.reason}: running here, no VM", file=sys.stderr)
+        verdicts = [provision_native(c) for c in channels]
+        if all(v.usable for v in verdicts):
+            reasons = ", ".join(v.reason for v in verdicts)
+            print(f"{PROG} vm: {reasons}: running here, no VM", file=sys.stderr)
             return subprocess.run(argv, check=False).returncode
     setup, missing = find_vm()
     if setup is None:
         raise BusError("cannot start the VM:\n" + "\n".join(f"  - {m}" for m in missing))
     job = VmJob(
-        argv, channel=args.channel, rwdirs=args.rwdir, timeout_s=args.timeout, env=project_env()
+        argv,
+        channel=channels[0],
+        extra_channels=channels[1:],
+        rwdirs=args.rwdir,
+        timeout_s=args.timeout,
+        env=project_env(),
     )
     return run_in_vm(setup, job)
 

@@ -23,7 +23,15 @@ import can
 
 from pm3r_hil.canlog import write_candump
 from pm3r_hil.protocol import Protocol, ProtocolError
-from pm3r_hil.runner import DriveLaunch, DriveProcesses, Plan, RunError, RunRecord, execute
+from pm3r_hil.runner import (
+    DriveLaunch,
+    DriveProcesses,
+    Plan,
+    PlantProcess,
+    RunError,
+    RunRecord,
+    execute,
+)
 
 EXIT_CANNOT_RUN: Final = 3
 _Pickled = TypeVar("_Pickled", Plan, RunRecord)
@@ -76,34 +84,42 @@ def exchange(
     *,
     progress: bool,
 ) -> RunRecord:
-    """Drives started (launch) or attached to (None), the plan streamed on SocketCAN. On a
-    RunError the message ends with what the drives printed."""
+    """Drives started (launch) or attached to (None), the plan streamed on SocketCAN; in closed
+    loop the plant started first and stopped last. On a RunError the message ends with what
+    the drives and the plant printed."""
     drives = DriveProcesses(launch, plan.config, log_dir) if launch is not None else None
+    plant = PlantProcess(plan, log_dir) if plan.config.closed_loop is not None else None
     record: RunRecord | None = None
     try:
         with socketcan_bus(plan.config.channel) as bus:
-            record = execute(plan, protocol, bus, drives, progress=progress)
+            record = execute(plan, protocol, bus, drives, progress=progress, plant=plant)
     except (OSError, can.CanError) as exc:
-        raise RunError(f"{plan.config.channel}: {exc}{_drive_output(drives)}") from exc
+        raise RunError(f"{plan.config.channel}: {exc}{_drive_output(drives, plant)}") from exc
     except RunError as exc:
-        raise RunError(f"{exc}{_drive_output(drives)}") from exc
+        raise RunError(f"{exc}{_drive_output(drives, plant)}") from exc
     finally:
         if drives is not None:
             codes = drives.stop()
             if record is not None:
                 record.drive_exit = codes
+        if plant is not None:
+            plant.stop()
     return record
 
 
-def _drive_output(drives: DriveProcesses | None) -> str:
-    if drives is None:
-        return ""
-    drives.stop()
+def _drive_output(drives: DriveProcesses | None, plant: PlantProcess | None = None) -> str:
     parts = []
-    for node in drives.procs:
-        text = drives.output(node).strip()
+    if drives is not None:
+        drives.stop()
+        for node in drives.procs:
+            text = drives.output(node).strip()
+            if text:
+                parts.append(f"\n--- drive {node} said:\n{text[-1500:]}")
+    if plant is not None:
+        plant.stop()
+        text = plant.output().strip()
         if text:
-            parts.append(f"\n--- drive {node} said:\n{text[-1500:]}")
+            parts.append(f"\n--- the plant said:\n{text[-1500:]}")
     return "".join(parts)
 
 
@@ -115,23 +131,53 @@ def main(argv: Sequence[str] | None = None) -> int:
             "starts or attaches to the drives, streams, writes the record."
         ),
     )
-    parser.add_argument("--plan", type=Path, required=True, help="plan pickle from pm3r-hil run")
-    parser.add_argument("--record", type=Path, required=True, help="where to write the record")
+    parser.add_argument(
+        "--plan",
+        type=Path,
+        action="append",
+        required=True,
+        help="plan pickle from pm3r-hil run (repeatable: the runs go one after the other)",
+    )
+    parser.add_argument(
+        "--record",
+        type=Path,
+        action="append",
+        required=True,
+        help="where to write the record (one per --plan, in the same order)",
+    )
     parser.add_argument("--dbc", type=Path, required=True, help="the protocol's DBC")
     parser.add_argument("--drive", type=Path, help="the pm3r-drive program (else: --attach)")
     parser.add_argument("--drive-arg", action="append", default=[], metavar="ARG")
     parser.add_argument("--quiet", action="store_true", help="no progress lines")
     args = parser.parse_args(argv)
+    if len(args.plan) != len(args.record):
+        parser.error(f"{len(args.plan)} --plan but {len(args.record)} --record")
     try:
-        plan = read_plan(args.plan)
         protocol = Protocol(args.dbc)
-        launch = DriveLaunch(args.drive, tuple(args.drive_arg)) if args.drive else None
-        record = exchange(plan, protocol, launch, args.record.parent, progress=not args.quiet)
-        write_pickle(args.record, record)
-    except (RunError, ProtocolError, OSError, pickle.UnpicklingError) as exc:
+    except ProtocolError as exc:
         print(f"pm3r-hil run (exchange): error: {exc}", file=sys.stderr)
         return EXIT_CANNOT_RUN
-    return 0
+    launch = DriveLaunch(args.drive, tuple(args.drive_arg)) if args.drive else None
+    status = 0
+    # One run failing to be made does not stop the others: its reason goes to RECORD.error,
+    # beside where its record would have been.
+    for plan_path, record_path in zip(args.plan, args.record, strict=True):
+        error_path = error_file(record_path)
+        error_path.unlink(missing_ok=True)
+        try:
+            plan = read_plan(plan_path)
+            record = exchange(plan, protocol, launch, record_path.parent, progress=not args.quiet)
+            write_pickle(record_path, record)
+        except (RunError, OSError, pickle.UnpicklingError) as exc:
+            print(f"pm3r-hil run (exchange): error: {exc}", file=sys.stderr)
+            error_path.write_text(f"{exc}\n", encoding="utf-8")
+            status = EXIT_CANNOT_RUN
+    return status
+
+
+def error_file(record_path: Path) -> Path:
+    """Where the exchange writes why a run could not be made (instead of its record)."""
+    return record_path.with_suffix(record_path.suffix + ".error")
 
 
 if __name__ == "__main__":

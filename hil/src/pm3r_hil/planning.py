@@ -100,5 +100,11 @@ def make_plan(
         guard_index=guard_index,
         guard_status=int(expected.guard[guard_index]) if guard_index is not None else 0,
         wrench_frame=wrench_frame,
+        phi0=_vec3(expected.phi[0]),
+        dphi0=_vec3(expected.dphi[0]),
     )
     return plan, expected
+
+
+def _vec3(row: Sequence[float]) -> tuple[float, float, float]:
+    return (float(row[0]), float(row[1]), float(row[2]))

@@ -17,6 +17,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
+from pm3r_hil.closed_loop import ClosedLoopResult
 from pm3r_hil.energy import CumulativeWork
 from pm3r_hil.results import CAUSES, MOTORS, EnergySummary, FloatArray, GuardLimits, Results
 
@@ -344,3 +345,84 @@ def write_figures(inp: PlotInput, out_dir: Path) -> list[Path]:
         fig.savefig(path, format="png", dpi=DPI)
         written.append(path)
     return written
+
+
+# --- Closed loop (pm3r-hil run --closed-loop, pm3r-hil compare) -----------------------------
+
+
+def following_error_figure(result: ClosedLoopResult, title: str) -> Figure:
+    """Top: each axis' following error theta_cmd - theta_meas (rad at the motor) over time;
+    bottom: the platform's orientation error, the angle of R_cmd^T R_true (rad)."""
+    fig = Figure(figsize=(11.0, 6.0), dpi=DPI, layout="constrained")
+    FigureCanvasAgg(fig)
+    top, bottom = fig.subplots(2, 1, sharex=True, squeeze=True)
+    for node, series in sorted(result.following.items()):
+        colour = MOTOR_COLOURS[(node - 1) % len(MOTOR_COLOURS)]
+        top.plot(
+            series.t,
+            series.value,
+            color=colour,
+            linewidth=0.9,
+            label=f"axis {node}: RMS {series.rms:.3g} rad",
+        )
+    top.set_ylabel("following error [rad]")
+    top.legend(loc="best", fontsize="small", framealpha=0.9)
+    top.set_title(f"{title}: closed loop, feedforward {result.ff}")
+    p = result.platform
+    if p is not None and p.t.size:
+        bottom.plot(p.t, p.value, color=TOTAL_COLOUR, linewidth=0.9, label=f"RMS {p.rms:.3g} rad")
+        bottom.legend(loc="best", fontsize="small", framealpha=0.9)
+    else:
+        bottom.text(0.5, 0.5, "no plant log", transform=bottom.transAxes, ha="center")
+    bottom.set_ylabel("platform error [rad]")
+    bottom.set_xlabel("time t [s]")
+    for ax in (top, bottom):
+        ax.grid(visible=True, alpha=0.35)
+    return fig
+
+
+def write_following_error_plot(result: ClosedLoopResult, out_dir: Path, title: str) -> Path:
+    """plots/following_error.png of a closed-loop run."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    path = out_dir / "following_error.png"
+    following_error_figure(result, title).savefig(path)
+    return path
+
+
+@dataclass(frozen=True)
+class GainPoint:
+    """One position-loop gain of a sweep: RMS following error per axis with and without FF."""
+
+    kp: float  # 1/s
+    rms_off: tuple[float, float, float]  # rad
+    rms_on: tuple[float, float, float]  # rad
+
+
+def gain_sweep_figure(points: Sequence[GainPoint], title: str) -> Figure:
+    """RMS following error against the position loop gain Kp, per axis, FF off (dashed) and on
+    (solid), log-log: the picture a loop is tuned by."""
+    fig = Figure(figsize=(8.0, 5.0), dpi=DPI, layout="constrained")
+    FigureCanvasAgg(fig)
+    ax = fig.subplots()
+    ordered = sorted(points, key=lambda p: p.kp)
+    kp = np.array([p.kp for p in ordered])
+    for axis in range(3):
+        colour = MOTOR_COLOURS[axis]
+        off = np.array([p.rms_off[axis] for p in ordered])
+        on = np.array([p.rms_on[axis] for p in ordered])
+        ax.plot(kp, off, "--o", color=colour, markersize=3.5, label=f"axis {axis + 1}, FF off")
+        ax.plot(kp, on, "-o", color=colour, markersize=3.5, label=f"axis {axis + 1}, FF on")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("position loop gain Kp [1/s]")
+    ax.set_ylabel("RMS following error [rad]")
+    ax.set_title(f"{title}: following error against Kp")
+    ax.grid(visible=True, which="both", alpha=0.35)
+    ax.legend(loc="best", fontsize="small", ncol=2, framealpha=0.9)
+    return fig
+
+
+def write_gain_sweep_plot(points: Sequence[GainPoint], path: Path, title: str) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    gain_sweep_figure(points, title).savefig(path)
+    return path

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import enum
 import os
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Final
@@ -74,6 +74,8 @@ class FaultCode(enum.IntEnum):
     NONE = 0
     CORE = 1  # a core step refused: core_status holds the pm3r_status
     WATCHDOG = 2  # no valid setpoint for the configured time
+    ENCODER = 3  # closed loop: no plant answer in time
+    FOLLOWING_ERROR = 4  # closed loop: |following error| beyond following_error_max
 
 
 class Command(enum.IntEnum):
@@ -83,6 +85,7 @@ class Command(enum.IntEnum):
     CLEAR_FAULT = 3
     SET_MODE = 4
     REQUEST_DECOMP = 5
+    SET_FF = 6  # closed loop: torque and friction feedforward on/off, any state, bumpless
 
 
 class OutputMode(enum.IntEnum):
@@ -181,6 +184,26 @@ class Decomp:
 
 
 @dataclass(frozen=True)
+class Servo:
+    """Servo_N: drive N's servo loop in closed-loop mode, sent right after Status_N (same seq
+    and time_us). Angles and speeds at motor N's shaft."""
+
+    node: int
+    seq: int
+    time_us: int
+    ff_torque: bool  # the torque feedforward is on
+    ff_friction: bool  # the friction feedforward is on
+    torque_limited: bool  # tau_motor was clamped to the motor's peak
+    hold: bool  # the safe state: holding the measured angle
+    theta_meas: float  # rad, from the encoder
+    following_error: float  # rad, theta_cmd - theta_meas
+    omega_meas: float  # rad/s, the loop's speed estimate
+    tau_motor: float  # N*m written that cycle, after the limit
+    tau_ff: float  # N*m, its feedforward part
+    tau_mean: float  # N*m, mean tau_motor since the previous Servo frame
+
+
+@dataclass(frozen=True)
 class HostFrame:
     """A frame the host sends (Setpoint, Wrench, Command_N), decoded: for logs and tests."""
 
@@ -188,7 +211,7 @@ class HostFrame:
     signals: Mapping[str, float | int]
 
 
-DriveFrame = Status | Heartbeat | Fault | Decomp
+DriveFrame = Status | Heartbeat | Fault | Decomp | Servo
 
 
 class Protocol:
@@ -211,6 +234,7 @@ class Protocol:
         self.fault = {n: self._message(f"Fault_{n}") for n in NODES}
         self.decomp = {n: self._message(f"Decomp_{n}") for n in NODES}
         self.command = {n: self._message(f"Command_{n}") for n in NODES}
+        self.servo = {n: self._message(f"Servo_{n}") for n in NODES}
         self._node_of: dict[int, tuple[str, int]] = {}
         for kind, table in (
             ("status", self.status),
@@ -218,6 +242,7 @@ class Protocol:
             ("fault", self.fault),
             ("decomp", self.decomp),
             ("command", self.command),
+            ("servo", self.servo),
         ):
             for node, msg in table.items():
                 self._node_of[msg.frame_id] = (kind, node)
@@ -282,6 +307,21 @@ class Protocol:
             "output_mode": int(output_mode),
             "decomp_stream": int(decomp_stream),
             "token": token & 0xFF,
+            "ff_torque": 0,
+            "ff_friction": 0,
+        }
+        return self._encode(self.command[self._node(node)], values)
+
+    def set_ff_frame(self, node: int, token: int, torque: bool, friction: bool) -> can.Message:
+        """Command_N SET_FF: the torque and the friction feedforward on or off (closed loop;
+        any state, bumpless); the output mode and decomposition bits are not SET_FF's."""
+        values = {
+            "command": int(Command.SET_FF),
+            "output_mode": int(OutputMode.FEEDFORWARD),
+            "decomp_stream": 0,
+            "token": token & 0xFF,
+            "ff_torque": int(torque),
+            "ff_friction": int(friction),
         }
         return self._encode(self.command[self._node(node)], values)
 
@@ -333,10 +373,9 @@ class Protocol:
             raise ProtocolError(f"{msg.name}: not a plain message")
         sig: dict[str, object] = dict(decoded)
         kind, node = self._node_of.get(msg.frame_id, ("host", 0))
-        if kind == "status":
-            return _status(node, sig)
-        if kind == "heartbeat":
-            return _heartbeat(node, sig)
+        simple = _DECODERS.get(kind)
+        if simple is not None:
+            return simple(node, sig)
         if kind == "fault":
             return Fault(
                 node=node,
@@ -419,3 +458,35 @@ def _heartbeat(node: int, sig: Mapping[str, object]) -> Heartbeat:
         time_us=i("time_us"),
         counters={k.removeprefix("cnt_"): i(k) for k in sig if k.startswith("cnt_")},
     )
+
+
+def _servo(node: int, sig: Mapping[str, object]) -> Servo:
+    def f(key: str) -> float:
+        return float(_number(sig[key]))
+
+    def b(key: str) -> bool:
+        return bool(_int(sig, key))
+
+    return Servo(
+        node=node,
+        seq=_int(sig, "seq"),
+        time_us=_int(sig, "time_us"),
+        ff_torque=b("ff_torque"),
+        ff_friction=b("ff_friction"),
+        torque_limited=b("torque_limited"),
+        hold=b("hold"),
+        theta_meas=f("theta_meas"),
+        following_error=f("following_error"),
+        omega_meas=f("omega_meas"),
+        tau_motor=f("tau_motor"),
+        tau_ff=f("tau_ff"),
+        tau_mean=f("tau_mean"),
+    )
+
+
+# The drive frames decoded by a function of (node, signals) alone, by kind.
+_DECODERS: Final[Mapping[str, Callable[[int, Mapping[str, object]], DriveFrame]]] = {
+    "status": _status,
+    "heartbeat": _heartbeat,
+    "servo": _servo,
+}

@@ -18,11 +18,12 @@ import os
 import sys
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Final
+from typing import TYPE_CHECKING, Final
 
 from pm3r_hil.bus import (
+    PLANT_CHANNEL,
     BusError,
     NativeVerdict,
     VmJob,
@@ -33,7 +34,7 @@ from pm3r_hil.bus import (
     provision_native,
     run_in_vm,
 )
-from pm3r_hil.exchange import exchange, read_record, write_logs, write_pickle
+from pm3r_hil.exchange import error_file, exchange, read_record, write_logs, write_pickle
 from pm3r_hil.planning import expected_at, make_plan
 from pm3r_hil.protocol import Protocol, ProtocolError, Variant, Vec3, Wrench
 from pm3r_hil.reference import (
@@ -43,6 +44,7 @@ from pm3r_hil.reference import (
     ReferenceError,
 )
 from pm3r_hil.runner import (
+    ClosedLoop,
     DriveLaunch,
     Plan,
     RunConfig,
@@ -50,6 +52,10 @@ from pm3r_hil.runner import (
     RunRecord,
     Timing,
 )
+
+if TYPE_CHECKING:
+    # Numpy comes with these; --help and the VM's exchange never import them.
+    from pm3r_hil.closed_loop import ClosedLoopResult, DynamicsCheck, Hold
 
 EXIT_FAILED: Final = 1
 EXIT_CANNOT_RUN: Final = 3
@@ -62,10 +68,22 @@ DRIVE_CANDIDATES: Final = (
     TOP / "build" / "drive" / "pm3r-drive",
     TOP / "build" / "firmware" / "pm3r-drive",
 )
+# Where the plant's make target puts pm3r-plant; $PM3R_PLANT first.
+PLANT_DEFAULT: Final = TOP / "build" / "host" / "pm3r-plant"
+# The drives' control cycle in a closed-loop run unless --cycle-rate says otherwise (Hz).
+CYCLE_RATE_DEFAULT: Final = 10000.0
 # A VM run's time limit: boot aside (bus.VM_BOOT_ALLOWANCE_S), the drives' start and this many
 # seconds per setpoint; TCG managed about 1,700 frames/s (TESTBED.md), i.e. 400 steps of four.
 VM_SETUP_S: Final = 120.0
 VM_SECONDS_PER_SETPOINT: Final = 0.05
+# Closed loop in the VM, on top: per control cycle (four plant-bus frames, about 1,700 frames
+# per second under TCG).
+VM_SECONDS_PER_CYCLE: Final = 0.004
+
+
+def default_plant_path() -> Path:
+    env = os.environ.get("PM3R_PLANT")
+    return Path(env) if env else PLANT_DEFAULT
 
 
 def default_drive_path() -> Path:
@@ -215,15 +233,133 @@ def add_run_parser(commands: argparse._SubParsersAction[argparse.ArgumentParser]
         help="stream the drives' torque decomposition (Decomp_N after every status) and check "
         "every part, by cause and by body, against the reference with the tau tolerance",
     )
+    add_closed_loop_options(run)
     run.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     run.add_argument("--quiet", action="store_true", help="no progress lines")
     run.set_defaults(run=run_command)
 
 
-def _config(args: argparse.Namespace) -> RunConfig:
+def add_closed_loop_options(run: argparse.ArgumentParser) -> None:
+    group = run.add_argument_group(
+        "closed loop",
+        "the drives run their servo loops on the encoders of pm3r-plant (motors, screws and "
+        "mechanism, on its own bus), which starts at the trajectory's first sample; the report "
+        "gains closed_loop (following error per axis, platform orientation error)",
+    )
+    group.add_argument(
+        "--closed-loop",
+        action="store_true",
+        help="close the loop through pm3r-plant (default: open loop, the drives' values only)",
+    )
+    group.add_argument(
+        "--plant-params",
+        type=Path,
+        metavar="FILE",
+        help="the plant's machine (default: the drives' --params; another file is a model "
+        "mismatch)",
+    )
+    group.add_argument(
+        "--ff",
+        choices=("on", "off"),
+        help="on (default): torque and friction feedforward; off: only the velocity "
+        "feedforward. Sent as SET_FF after ENABLE",
+    )
+    group.add_argument(
+        "--plant-channel", metavar="IF", help=f"the plant's CAN interface ({PLANT_CHANNEL})"
+    )
+    group.add_argument(
+        "--plant-log", type=Path, metavar="FILE", help="the plant's CSV log (OUT/plant.csv)"
+    )
+    group.add_argument(
+        "--plant",
+        type=Path,
+        metavar="PROGRAM",
+        help="the pm3r-plant program ($PM3R_PLANT, else build/host/pm3r-plant)",
+    )
+    group.add_argument(
+        "--cycle-rate",
+        type=float,
+        metavar="HZ",
+        help=f"control cycles per second, drives and plant ({CYCLE_RATE_DEFAULT:g}); a whole "
+        "number of microseconds that divides the setpoint period",
+    )
+    group.add_argument(
+        "--substeps", type=int, metavar="N", help="the plant's RK4 sub-steps per cycle (its 4)"
+    )
+    group.add_argument(
+        "--plant-arg",
+        action="append",
+        default=None,
+        metavar="ARG",
+        help="an extra plant option (repeatable), e.g. --plant-arg=--fault=jam:2@0.3",
+    )
+    group.add_argument(
+        "--hold",
+        type=float,
+        metavar="S",
+        help="after a fault, stream on for S seconds so that the drives' hold runs on the "
+        "plant (default 0: stop at the fault)",
+    )
+
+
+_CLOSED_LOOP_OPTIONS: Final = (
+    "plant_params",
+    "ff",
+    "plant_channel",
+    "plant_log",
+    "plant",
+    "cycle_rate",
+    "substeps",
+    "plant_arg",
+    "hold",
+)
+
+
+def closed_loop_config(args: argparse.Namespace, rate_hz: float) -> ClosedLoop | None:
+    """The ClosedLoop of --closed-loop and its options; RunError for options without it or
+    values that cannot work."""
+    given = [k for k in _CLOSED_LOOP_OPTIONS if getattr(args, k, None) is not None]
+    if not args.closed_loop:
+        if given:
+            names = ", ".join("--" + k.replace("_", "-") for k in given)
+            raise RunError(f"{names}: only with --closed-loop")
+        return None
+    cycle_rate = float(args.cycle_rate) if args.cycle_rate is not None else CYCLE_RATE_DEFAULT
+    cycle_us = 1e6 / cycle_rate if math.isfinite(cycle_rate) and cycle_rate > 0.0 else 0.0
+    if not (cycle_us >= 1.0 and abs(cycle_us - round(cycle_us)) < 1e-9):
+        raise RunError(f"--cycle-rate {cycle_rate:g} Hz is not a whole number of microseconds")
+    period_us = 1e6 / rate_hz if math.isfinite(rate_hz) and rate_hz > 0.0 else 0.0
+    if abs(period_us - round(period_us)) > 1e-9 or round(period_us) % round(cycle_us) != 0:
+        raise RunError(
+            f"--rate {rate_hz:g} Hz: its period is not a whole number of control cycles of "
+            f"{round(cycle_us)} us (--cycle-rate {cycle_rate:g})"
+        )
+    if args.substeps is not None and args.substeps < 1:
+        raise RunError(f"--substeps must be at least 1, got {args.substeps}")
+    hold = float(args.hold) if args.hold is not None else 0.0
+    if not (math.isfinite(hold) and hold >= 0.0):
+        raise RunError(f"--hold must be a number of seconds >= 0, got {args.hold}")
+    params = Path(args.params).absolute()
+    return ClosedLoop(
+        plant=Path(args.plant or default_plant_path()).absolute(),
+        plant_params=Path(args.plant_params).absolute() if args.plant_params else params,
+        ff="off" if args.ff == "off" else "on",
+        channel=str(args.plant_channel or PLANT_CHANNEL),
+        cycle_us=round(cycle_us),
+        log=Path(args.plant_log).absolute() if args.plant_log else None,
+        substeps=args.substeps,
+        plant_args=tuple(args.plant_arg or ()),
+        hold_s=hold,
+    )
+
+
+def _config(args: argparse.Namespace, out_dir: Path | None = None) -> RunConfig:
     timing: Timing = "realtime" if args.timing == "realtime" else "lockstep"
     if not (math.isfinite(args.step_timeout) and args.step_timeout > 0.0):
         raise RunError(f"--step-timeout must be positive, got {args.step_timeout}")
+    closed = closed_loop_config(args, float(args.rate))
+    if closed is not None and closed.log is None and out_dir is not None:
+        closed = replace(closed, log=out_dir / "plant.csv")
     return RunConfig(
         trajectory=str(args.trajectory),
         params=Path(args.params).absolute(),
@@ -235,6 +371,7 @@ def _config(args: argparse.Namespace) -> RunConfig:
         step_timeout_s=float(args.step_timeout),
         wrench=_wrench(args),
         decomp=bool(args.decomp),
+        closed_loop=closed,
     )
 
 
@@ -252,14 +389,40 @@ class Prepared:
     protocol: Protocol
     plan: Plan
     expected: Expected
+    plant_params: ParamsStruct | None = None  # closed loop: the plant's machine
 
 
 def prepare(cfg: RunConfig) -> Prepared:
     ref = Reference()
     params = ref.load_params(cfg.params)
     protocol = Protocol()
+    plant_params = None
+    if cfg.closed_loop is not None:
+        # The reference's messages for a bad plant file, before anything is started.
+        plant_params = ref.load_params(cfg.closed_loop.plant_params)
+        if not os.access(cfg.closed_loop.plant, os.X_OK):
+            raise RunError(
+                f"{cfg.closed_loop.plant}: no plant program there (build it: make plant)"
+            )
     plan, expected = make_plan(ref, params, protocol, cfg)
-    return Prepared(ref, params, protocol, plan, expected)
+    return Prepared(ref, params, protocol, plan, expected, plant_params)
+
+
+def provision(cfg: RunConfig, bus: str) -> NativeVerdict | None:
+    """A native bus for the drives and, closed loop, the plant; None with --bus vm. Usable
+    only if every interface is."""
+    if bus == "vm":
+        return None
+    channels = [cfg.channel]
+    if cfg.closed_loop is not None:
+        channels.append(cfg.closed_loop.channel)
+    verdicts = [provision_native(c) for c in dict.fromkeys(channels)]
+    bad = [v for v in verdicts if not v.usable]
+    if bad:
+        return bad[0]
+    return NativeVerdict(
+        True, any(v.created for v in verdicts), "; ".join(v.reason for v in verdicts)
+    )
 
 
 def _launch(args: argparse.Namespace) -> DriveLaunch | None:
@@ -271,7 +434,7 @@ def _launch(args: argparse.Namespace) -> DriveLaunch | None:
 def run_command(args: argparse.Namespace) -> int:
     out_dir = Path(args.out).absolute()
     try:
-        cfg = _config(args)
+        cfg = _config(args, out_dir)
         prep = prepare(cfg)
         launch = _launch(args)
         if launch is not None and not os.access(launch.program, os.X_OK):
@@ -279,7 +442,7 @@ def run_command(args: argparse.Namespace) -> int:
     except (ReferenceError, ProtocolError, RunError) as exc:
         print(f"pm3r-hil run: error: {exc}", file=sys.stderr)
         return EXIT_CANNOT_RUN
-    native = provision_native(cfg.channel) if args.bus != "vm" else None
+    native = provision(cfg, args.bus)
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
         if native is not None and native.usable:
@@ -295,43 +458,71 @@ def run_command(args: argparse.Namespace) -> int:
                 f"({native.reason if native is not None else '--bus vm'})"
             )
         else:
-            record = exchange_in_vm(args, prep, launch, out_dir, native)
+            result = exchange_in_vm(args, [(prep, out_dir)], launch, native)[0]
+            if isinstance(result, RunError):
+                raise result
+            record = result
     except RunError as exc:
         print(f"pm3r-hil run: error: {exc}", file=sys.stderr)
         return EXIT_CANNOT_RUN
     return conclude(args, prep, record, out_dir)
 
 
+def vm_time_limit(plan: Plan) -> float:
+    """Seconds a run may take inside the VM, its setup included, boot aside."""
+    limit = VM_SECONDS_PER_SETPOINT * plan.count
+    cl = plan.config.closed_loop
+    if cl is not None and plan.time_us:
+        cycles = (plan.time_us[-1] - plan.time_us[0]) / cl.cycle_us + cl.hold_s * 1e6 / cl.cycle_us
+        limit += VM_SECONDS_PER_CYCLE * cycles
+    return VM_SETUP_S + limit
+
+
 def exchange_in_vm(
     args: argparse.Namespace,
-    prep: Prepared,
+    runs: Sequence[tuple[Prepared, Path]],
     launch: DriveLaunch | None,
-    out_dir: Path,
     native: NativeVerdict | None,
-) -> RunRecord:
-    """The exchange inside the VM (python -m pm3r_hil.exchange), with out_dir shared
-    read-write; RunError with what to install when there is no VM either."""
-    cfg = prep.plan.config
+) -> list[RunRecord | RunError]:
+    """The exchanges of the runs, one after the other, inside one VM (python -m
+    pm3r_hil.exchange), with each run's output folder shared read-write; per run its record or
+    the RunError saying why it could not be made. RunError with what to install when there is
+    no VM at all."""
+    channel = runs[0][0].plan.config.channel
     setup, missing = find_vm()
     if setup is None:
         verdict = native or NativeVerdict(False, False, "not tried (--bus vm)")
-        raise RunError(no_bus_message(cfg.channel, verdict, missing))
+        raise RunError(no_bus_message(channel, verdict, missing))
     if native is not None:
         print(f"pm3r-hil run: {native.reason}: the bus is in a VM", file=sys.stderr)
-    plan_path, record_path = out_dir / "plan.pickle", out_dir / "record.pickle"
-    record_path.unlink(missing_ok=True)
-    write_pickle(plan_path, prep.plan)
-    argv = [sys.executable, "-m", "pm3r_hil.exchange", "--plan", str(plan_path)]
-    argv += ["--record", str(record_path), "--dbc", str(prep.protocol.path.absolute())]
+    argv = [sys.executable, "-m", "pm3r_hil.exchange", "--dbc", str(runs[0][0].protocol.path)]
+    rwdirs: list[Path] = []
+    extra_channels: list[str] = []
+    paths = []
+    for prep, out_dir in runs:
+        plan_path, record_path = out_dir / "plan.pickle", out_dir / "record.pickle"
+        record_path.unlink(missing_ok=True)
+        error_file(record_path).unlink(missing_ok=True)
+        out_dir.mkdir(parents=True, exist_ok=True)
+        write_pickle(plan_path, prep.plan)
+        argv += ["--plan", str(plan_path), "--record", str(record_path)]
+        paths.append((plan_path, record_path))
+        rwdirs.append(out_dir)
+        cl = prep.plan.config.closed_loop
+        if cl is not None:
+            extra_channels.append(cl.channel)
+            if cl.log is not None and not cl.log.parent.is_relative_to(out_dir):
+                rwdirs.append(cl.log.parent)
     if launch is not None:
         argv += ["--drive", str(launch.program)]
         argv += [f"--drive-arg={a}" for a in launch.extra_args]
     argv += ["--quiet"] * bool(args.quiet)
     job = VmJob(
         argv,
-        channel=cfg.channel,
-        rwdirs=[out_dir],
-        timeout_s=VM_SETUP_S + VM_SECONDS_PER_SETPOINT * prep.plan.count,
+        channel=channel,
+        extra_channels=[c for c in dict.fromkeys(extra_channels) if c != channel],
+        rwdirs=list(dict.fromkeys(rwdirs)),
+        timeout_s=sum(vm_time_limit(prep.plan) for prep, _ in runs),
         cwd=TOP,
         env=project_env(),
     )
@@ -341,18 +532,25 @@ def exchange_in_vm(
     except BusError as exc:
         raise RunError(str(exc)) from exc
     print(f"pm3r-hil run: the VM ran for {time.monotonic() - started:.1f} s", file=sys.stderr)
-    if status != 0 or not record_path.is_file():
-        raise RunError(f"the exchange in the VM failed (exit status {status}); see above")
-    record = read_record(record_path)
-    plan_path.unlink(missing_ok=True)
-    record_path.unlink(missing_ok=True)
-    return record
+    results: list[RunRecord | RunError] = []
+    for plan_path, record_path in paths:
+        if record_path.is_file():
+            results.append(read_record(record_path))
+            record_path.unlink(missing_ok=True)
+        elif error_file(record_path).is_file():
+            why = error_file(record_path).read_text(encoding="utf-8").strip()
+            results.append(RunError(f"the exchange in the VM failed: {why}"))
+        else:
+            results.append(RunError(f"the exchange in the VM failed (exit status {status})"))
+        plan_path.unlink(missing_ok=True)
+    return results
 
 
 def conclude(args: argparse.Namespace, prep: Prepared, record: RunRecord, out_dir: Path) -> int:
     """Judges the record on this host and writes the table, report, logs and plots."""
     # Imported here: checking needs numpy, plotting matplotlib; --help never pays for them.
     from pm3r_hil.checker import check, format_table  # noqa: PLC0415
+    from pm3r_hil.plots import write_following_error_plot  # noqa: PLC0415
     from pm3r_hil.report import report_document, write_plots, write_report  # noqa: PLC0415
 
     cfg = record.plan.config
@@ -361,12 +559,19 @@ def conclude(args: argparse.Namespace, prep: Prepared, record: RunRecord, out_di
         with prep.ref.trajectory(cfg.trajectory) as traj:
             return expected_at(prep.ref, prep.params, traj, times, cfg.wrench)
 
-    verdict = check(record, prep.expected, reference_at)
+    closed = analyse_closed_loop(prep, record) if cfg.closed_loop is not None else None
+    verdict = check(
+        record, prep.expected, reference_at, closed.dynamics if closed is not None else None
+    )
     files = write_logs(record, out_dir)
     if not args.no_plots:
         files["plots"] = "plots/"
         write_plots(verdict, out_dir / "plots", cfg.trajectory)
-    extra = {"drive_exit": {str(k): v for k, v in record.drive_exit.items()}}
+        if closed is not None and closed.result is not None:
+            write_following_error_plot(closed.result, out_dir / "plots", cfg.trajectory)
+    extra: dict[str, object] = {"drive_exit": {str(k): v for k, v in record.drive_exit.items()}}
+    if closed is not None:
+        extra.update(closed.documents(record))
     write_report(out_dir / "report.json", report_document(record, verdict, files, extra))
     where = " (bus in the VM)" if record.in_vm else ""
     print(
@@ -375,5 +580,104 @@ def conclude(args: argparse.Namespace, prep: Prepared, record: RunRecord, out_di
         f"streamed in {record.wall_s:.1f} s"
     )
     print(format_table(verdict))
+    if closed is not None:
+        print(closed.table(record))
     print(f"report, logs and plots in {out_dir}")
     return 0 if verdict.passed else EXIT_FAILED
+
+
+@dataclass(frozen=True)
+class ClosedLoopAnalysis:
+    """A closed-loop run's own findings, from its record and the plant's log."""
+
+    result: ClosedLoopResult | None  # None if the plant left no log
+    dynamics: DynamicsCheck | None
+    hold: Hold | None  # after a fault, what the plant's motors did
+    log_problem: str | None
+
+    def documents(self, record: RunRecord) -> dict[str, object]:
+        """report.json's closed_loop (the contract's keys) and plant (how it ran)."""
+        cl = record.plan.config.closed_loop
+        assert cl is not None
+        plant = record.plant
+        closed: dict[str, object] = (
+            self.result.document()
+            if self.result is not None
+            else {
+                "ff": cl.ff,
+                "following_error_rad": None,
+                "platform_error_rad": None,
+            }
+        )
+        return {
+            "closed_loop": closed,
+            "plant": {
+                "params": str(cl.plant_params),
+                "channel": cl.channel,
+                "cycle_us": cl.cycle_us,
+                "substeps": cl.substeps,
+                "options": list(cl.plant_args),
+                "log": plant.log if plant is not None else None,
+                "log_problem": self.log_problem,
+                "exit_status": plant.exit_status if plant is not None else None,
+                "summary": plant.summary if plant is not None else None,
+                "hold_s": cl.hold_s,
+                "hold_sent": record.hold_sent,
+                "hold": self.hold.document() if self.hold is not None else None,
+            },
+        }
+
+    def table(self, record: RunRecord) -> str:
+        """The closed-loop section of the table on stdout."""
+        cl = record.plan.config.closed_loop
+        assert cl is not None
+        lines = [
+            f"closed loop: feedforward {cl.ff}, control cycle {cl.cycle_us} us "
+            f"({cl.cycle_rate_hz / 1e3:g} kHz), plant {cl.plant_params.name}"
+            + (f", {cl.substeps} sub-steps" if cl.substeps is not None else ""),
+        ]
+        if self.result is None:
+            lines.append(f"  no plant log: {self.log_problem}")
+            return "\n".join(lines)
+        lines.append(f"{'axis':<6}{'following error RMS':>22}{'max':>14}  unit")
+        for node, series in sorted(self.result.following.items()):
+            lines.append(f"{node:<6}{series.rms:>22.4e}{series.max:>14.4e}  rad")
+        p = self.result.platform
+        if p is not None:
+            lines.append(f"{'platform orientation error':<28}{p.rms:>.4e}{p.max:>14.4e}  rad")
+        if self.hold is not None:
+            h = self.hold
+            drift = ", ".join(f"{d:.3e}" for d in h.drift)
+            omega = ", ".join(f"{w:.3e}" for w in h.omega_end)
+            lines.append(
+                f"hold from t = {h.t_fault:.4f} s to {h.t_end:.4f} s: motor drift {drift} rad, "
+                f"|omega| at the end {omega} rad/s"
+            )
+        return "\n".join(lines)
+
+
+def analyse_closed_loop(prep: Prepared, record: RunRecord) -> ClosedLoopAnalysis:
+    """The following and platform errors, the plant log's dynamics check and the hold."""
+    from pm3r_hil.closed_loop import (  # noqa: PLC0415
+        PlantLogError,
+        check_plant_dynamics,
+        closed_loop_result,
+        hold_after,
+        jam_time,
+        read_plant_log,
+    )
+
+    cl = record.plan.config.closed_loop
+    assert cl is not None and prep.plant_params is not None
+    log_path = cl.log
+    if log_path is None:
+        return ClosedLoopAnalysis(None, None, None, "no log file was asked for")
+    try:
+        log = read_plant_log(log_path)
+    except PlantLogError as exc:
+        return ClosedLoopAnalysis(None, None, None, str(exc))
+    result = closed_loop_result(record, prep.expected.phi, log)
+    dynamics = check_plant_dynamics(prep.ref, prep.plant_params, log, jam_time(cl.plant_args))
+    faults = [f.time_us / 1e6 for n in record.nodes.values() for f in n.faults]
+    hold = hold_after(log, min(faults)) if faults else None
+    return ClosedLoopAnalysis(result, dynamics, hold, None)

@@ -19,6 +19,7 @@ Nothing here judges the values: pm3r_hil.checker does, on the RunRecord this ret
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -47,13 +48,16 @@ from pm3r_hil.protocol import (
     OutputMode,
     Protocol,
     ProtocolError,
+    Servo,
     Status,
     Variant,
+    Vec3,
     Wrench,
 )
 
 Timing = Literal["lockstep", "realtime"]
-_PerSetpoint = TypeVar("_PerSetpoint", Status, Decomp)
+FfMode = Literal["on", "off"]
+_PerSetpoint = TypeVar("_PerSetpoint", Status, Decomp, Servo)
 
 # Seconds a drive may take from its start to its boot heartbeat, and to acknowledge a command
 # (generous: under QEMU's TCG a process start takes a second or two).
@@ -61,10 +65,45 @@ BOOT_TIMEOUT_S: Final = 20.0
 COMMAND_TIMEOUT_S: Final = 5.0
 # Progress lines: at most one per this many seconds.
 PROGRESS_PERIOD_S: Final = 2.0
+# Seconds the plant waits for a drive's torque of one cycle before it reports the node and
+# exits: in lockstep the drives run cycles only when setpoints come, so this must cover the
+# drives' start, the session's opening and the slowest host step (the VM's Python).
+PLANT_LOCKSTEP_TIMEOUT_S: Final = 120.0
+# Seconds the plant may take to write its log and exit after SIGTERM.
+PLANT_STOP_TIMEOUT_S: Final = 30.0
 
 
 class RunError(RuntimeError):
     """The run could not be carried out (not a check failing: a setup that cannot work)."""
+
+
+@dataclass(frozen=True)
+class ClosedLoop:
+    """A closed-loop run: pm3r-plant on its own bus stands in for the motors, screws, encoders
+    and mechanism; the drives run their servo loops on its encoder angles.
+
+    ff "on": the torque and the friction feedforward (the drives' default); "off": both off,
+    only the velocity feedforward (omega_cmd into the velocity loop) is left. Sent as SET_FF
+    after ENABLE, so the run does not depend on the drives' default.
+    """
+
+    plant: Path  # the pm3r-plant program
+    plant_params: Path  # the plant's machine: the drives' (no model mismatch) or another
+    ff: FfMode = "on"
+    channel: str = "vcan1"  # the plant's bus
+    cycle_us: int = 100  # the control cycle of drives and plant, us
+    log: Path | None = None  # the plant's CSV log (one row per cycle)
+    substeps: int | None = None  # plant RK4 sub-steps per cycle (None: the plant's default)
+    plant_args: tuple[str, ...] = ()  # more plant options, e.g. ("--fault", "jam:2@0.3")
+    # Seconds of trajectory streamed on after a fault (each setpoint then a PING of every
+    # drive, whether or not it answers setpoints in FAULT), so that the drives' hold runs on
+    # the plant for that long; 0 ends the stream at the fault as in open loop.
+    hold_s: float = 0.0
+    drive_args: tuple[str, ...] = ()  # more drive options for this run, e.g. ("--kp", "100")
+
+    @property
+    def cycle_rate_hz(self) -> float:
+        return 1e6 / self.cycle_us
 
 
 @dataclass(frozen=True)
@@ -83,6 +122,7 @@ class RunConfig:
     # setpoint it should first apply to"); None sends no Wrench frame at all.
     wrench: Wrench | None = None
     decomp: bool = False  # SET_MODE with decomp_stream: a Decomp_N after every status
+    closed_loop: ClosedLoop | None = None  # None: open loop (the drives' default)
 
 
 @dataclass(frozen=True)
@@ -95,6 +135,9 @@ class Plan:
     guard_index: int | None  # first sample the reference's guard refuses, if any
     guard_status: int  # its verdict (pm3r_status), 0 if none
     wrench_frame: can.Message | None = None  # the Wrench frame, encoded, if the run has one
+    # The trajectory at its first sample: where the plant starts (closed loop).
+    phi0: Vec3 = (0.0, 0.0, 0.0)  # rad
+    dphi0: Vec3 = (0.0, 0.0, 0.0)  # rad/s
 
     @property
     def count(self) -> int:
@@ -112,9 +155,22 @@ class NodeRecord:
     final: Heartbeat | None = None  # the acknowledgement of the closing PING
     status: dict[int, Status] = field(default_factory=dict)  # by setpoint index
     decomp: dict[int, Decomp] = field(default_factory=dict)
+    servo: dict[int, Servo] = field(default_factory=dict)  # closed loop: by setpoint index
     faults: list[Fault] = field(default_factory=list)
     heartbeats: list[Heartbeat] = field(default_factory=list)
     problems: list[str] = field(default_factory=list)  # unexpected frames, refused commands
+
+
+@dataclass
+class PlantRecord:
+    """What the plant did: its exit status, its closing JSON line and what it said."""
+
+    argv: tuple[str, ...]
+    exit_status: int | None = None  # None: not stopped (the run ended before)
+    summary: dict[str, object] | None = None  # {"cycles": N, "refused": {...}, "missing": {...}}
+    stderr: str = ""
+    log: str | None = None  # the CSV log's file name, in the run's output folder
+    exited_early: bool = False  # it had ended before the run asked it to
 
 
 @dataclass
@@ -133,6 +189,8 @@ class RunRecord:
     step_rtt_s: list[float] = field(default_factory=list)  # lockstep: send to the last status
     wall_s: float = 0.0  # seconds of streaming
     setup_s: float = 0.0  # seconds from start to the first setpoint
+    plant: PlantRecord | None = None  # closed loop
+    hold_sent: int = 0  # closed loop: setpoints streamed after the fault (ClosedLoop.hold_s)
 
 
 # --- The bus and what goes over it ---------------------------------------------------------
@@ -186,6 +244,13 @@ class Link:
         """Sends a command with a fresh token; returns the token its acknowledgement carries."""
         token = self.next_token()
         self.send(self.protocol.command_frame(node, command, token, output_mode, decomp_stream))
+        self._token_epoch[(node, token)] = self.epoch
+        return token
+
+    def send_set_ff(self, node: int, torque: bool, friction: bool) -> int:
+        """SET_FF with a fresh token; returns the token its acknowledgement carries."""
+        token = self.next_token()
+        self.send(self.protocol.set_ff_frame(node, token, torque, friction))
         self._token_epoch[(node, token)] = self.epoch
         return token
 
@@ -288,7 +353,22 @@ class DriveProcesses:
             f"--{self.cfg.timing}",
             "--params",
             str(self.launch.params or self.cfg.params),
+            *self._closed_loop_args(),
             *self.launch.extra_args,
+        ]
+
+    def _closed_loop_args(self) -> list[str]:
+        cl = self.cfg.closed_loop
+        if cl is None:
+            return []
+        rate = f"{cl.cycle_rate_hz:g}"
+        return [
+            "--closed-loop",
+            "--plant-channel",
+            cl.channel,
+            "--cycle-rate",
+            rate,
+            *cl.drive_args,
         ]
 
     def start(self) -> None:
@@ -334,6 +414,110 @@ class DriveProcesses:
             return ""
 
 
+class PlantProcess:
+    """pm3r-plant, started by this run for a closed-loop one: lockstep with the drives, at the
+    trajectory's start, on the drives' control cycle; stopped with SIGTERM (it then writes its
+    log and prints its summary line)."""
+
+    def __init__(self, plan: Plan, log_dir: Path) -> None:
+        cl = plan.config.closed_loop
+        if cl is None:
+            raise RunError("a plant for an open-loop run")
+        self.cl = cl
+        self.plan = plan
+        self.log_dir = log_dir
+        self.proc: subprocess.Popen[bytes] | None = None
+        self.log = cl.log if cl.log is not None else log_dir / "plant.csv"
+        self.record = PlantRecord(argv=tuple(self.argv()), log=self.log.name)
+        self._out: TextIO | None = None
+        self._err: TextIO | None = None
+
+    def argv(self) -> list[str]:
+        cl, plan = self.cl, self.plan
+        timing = plan.config.timing
+        argv = [
+            str(cl.plant),
+            "--params",
+            str(cl.plant_params),
+            "--channel",
+            cl.channel,
+            f"--{timing}",
+            "--cycle-us",
+            str(cl.cycle_us),
+            "--phi0",
+            ",".join(repr(float(v)) for v in plan.phi0),
+            "--dphi0",
+            ",".join(repr(float(v)) for v in plan.dphi0),
+            "--log",
+            str(self.log),
+        ]
+        if timing == "lockstep":
+            argv += ["--lockstep-timeout", f"{PLANT_LOCKSTEP_TIMEOUT_S:g}"]
+        if cl.substeps is not None:
+            argv += ["--substeps", str(cl.substeps)]
+        return [*argv, *cl.plant_args]
+
+    def start(self) -> None:
+        if not os.access(self.cl.plant, os.X_OK):
+            raise RunError(f"{self.cl.plant}: no plant program there (make plant?)")
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        self._out = (self.log_dir / "plant.out").open("w", encoding="utf-8")
+        self._err = (self.log_dir / "plant.log").open("w", encoding="utf-8")
+        try:
+            self.proc = subprocess.Popen(
+                self.argv(), stdin=subprocess.DEVNULL, stdout=self._out, stderr=self._err
+            )
+        except OSError as exc:
+            raise RunError(f"cannot start {self.cl.plant}: {exc}") from exc
+
+    def exited(self) -> bool:
+        return self.proc is not None and self.proc.poll() is not None
+
+    def stop(self) -> PlantRecord:
+        """SIGTERM (by its own pid), SIGKILL after PLANT_STOP_TIMEOUT_S; reads its summary."""
+        rec = self.record
+        if self.proc is None:
+            return rec
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+        elif rec.exit_status is None:
+            rec.exited_early = True
+        try:
+            rec.exit_status = self.proc.wait(timeout=PLANT_STOP_TIMEOUT_S)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            rec.exit_status = self.proc.wait()
+        for f in (self._out, self._err):
+            if f is not None:
+                f.close()
+        self._out = self._err = None
+        rec.stderr = self.output()
+        rec.summary = _plant_summary(self.log_dir / "plant.out")
+        return rec
+
+    def output(self) -> str:
+        try:
+            return (self.log_dir / "plant.log").read_text(encoding="utf-8", errors="replace")
+        except OSError:
+            return ""
+
+
+def _plant_summary(path: Path) -> dict[str, object] | None:
+    """The plant's closing line ({"cycles": N, "refused": {...}, "missing": {...}}), or None."""
+    try:
+        lines = path.read_text(encoding="utf-8", errors="replace").strip().splitlines()
+    except OSError:
+        return None
+    for line in reversed(lines):
+        try:
+            doc = json.loads(line)
+        except ValueError:
+            continue
+        if isinstance(doc, dict):
+            return {str(k): v for k, v in doc.items()}
+    return None
+
+
 # --- The exchange ----------------------------------------------------------------------------
 
 
@@ -343,6 +527,8 @@ def store_frame(record: RunRecord, link: Link, frame: DriveFrame) -> None:
         _store_per_setpoint(record, link, node.status, frame, "status")
     elif isinstance(frame, Decomp):
         _store_per_setpoint(record, link, node.decomp, frame, "decomposition")
+    elif isinstance(frame, Servo):
+        _store_per_setpoint(record, link, node.servo, frame, "servo frame")
     elif isinstance(frame, Fault):
         node.faults.append(frame)
     else:
@@ -397,6 +583,13 @@ def command_all(
     tokens = {
         node: link.send_command(node, command, decomp_stream=decomp_stream) for node in record.nodes
     }
+    return await_acks(record, link, command, tokens, timeout_s)
+
+
+def await_acks(
+    record: RunRecord, link: Link, command: Command, tokens: dict[int, int], timeout_s: float
+) -> dict[int, Heartbeat]:
+    """Each node's heartbeat acknowledging `command` with the token it was sent."""
 
     def acks(hb: Heartbeat) -> bool:
         return hb.last_command == int(command) and hb.token == tokens[hb.node]
@@ -434,7 +627,22 @@ def open_session(
                 f"drive {node} did not enable: {hb.last_result.name}, state {hb.state.name}"
             )
         record.nodes[node].baseline = hb
+    if record.plan.config.closed_loop is not None:
+        set_ff(record, link, record.plan.config.closed_loop.ff)
     send_wrench(record, link, attached=drives is None)
+
+
+def set_ff(record: RunRecord, link: Link, ff: FfMode) -> None:
+    """SET_FF on every drive: "on" both the torque and the friction feedforward, "off" neither
+    (the velocity feedforward stays). Acknowledged OK, else RunError."""
+    on = ff == "on"
+    tokens = {node: link.send_set_ff(node, on, on) for node in record.nodes}
+    acks = await_acks(record, link, Command.SET_FF, tokens, COMMAND_TIMEOUT_S)
+    for node, hb in acks.items():
+        if hb.last_result != CommandResult.OK:
+            raise RunError(
+                f"drive {node} refused SET_FF {ff}: {hb.last_result.name}, state {hb.state.name}"
+            )
 
 
 def set_decomp_stream(record: RunRecord, link: Link) -> None:
@@ -541,6 +749,26 @@ def stream_lockstep(record: RunRecord, link: Link, progress: Progress | None) ->
             progress.update(k + 1)
 
 
+def stream_hold(record: RunRecord, link: Link, hold_s: float) -> None:
+    """Closed loop, after a fault: the setpoints of the next hold_s seconds, each followed by a
+    PING of every drive (a barrier: a drive handles its frames in order, so its answer comes
+    after it ran that setpoint's control cycles, whose torques the lockstep plant integrated),
+    so that the drives' hold runs on the plant for that long."""
+    plan = record.plan
+    start = record.sent
+    if start >= plan.count:
+        return
+    until_us = plan.time_us[start - 1] + round(hold_s * 1e6)
+    for k in range(start, plan.count):
+        if plan.time_us[k] > until_us:
+            break
+        link.epoch = k
+        link.send(plan.frames[k])
+        record.sent = k + 1
+        record.hold_sent += 1
+        command_all(record, link, Command.PING)
+
+
 def stream_realtime(record: RunRecord, link: Link, progress: Progress | None) -> None:
     plan = record.plan
     cfg = plan.config
@@ -583,20 +811,27 @@ def stream_realtime(record: RunRecord, link: Link, progress: Progress | None) ->
         link.send_command(node, Command.DISABLE)
 
 
-def execute(
+# The exchange's parts, each of its own kind (a bundle of them would only rename them).
+def execute(  # noqa: PLR0913
     plan: Plan,
     protocol: Protocol,
     bus: can.BusABC,
     drives: DriveProcesses | None,
     *,
     progress: bool = True,
+    plant: PlantProcess | None = None,
 ) -> RunRecord:
-    """The whole exchange on an open bus; drives=None attaches to drives already running."""
+    """The whole exchange on an open bus; drives=None attaches to drives already running.
+    plant: closed loop, started here before the drives (the caller stops it)."""
     cfg = plan.config
     record = RunRecord(plan=plan, in_vm=in_vm(), nodes={n: NodeRecord(n) for n in cfg.nodes})
     link = Link(bus, protocol, record.nodes)
     started = time.monotonic()
+    if plant is not None:
+        record.plant = plant.record
     try:
+        if plant is not None:
+            plant.start()
         open_session(record, link, drives, cfg.variant)
         record.setup_s = time.monotonic() - started
         meter = Progress(plan.count, cfg.trajectory) if progress else None
@@ -605,6 +840,9 @@ def execute(
             stream_lockstep(record, link, meter)
         else:
             stream_realtime(record, link, meter)
+        cl = cfg.closed_loop
+        if cl is not None and cl.hold_s > 0.0 and record.stopped_by_fault_at is not None:
+            stream_hold(record, link, cl.hold_s)
         record.wall_s = time.monotonic() - t_stream
         if meter is not None and record.wall_s >= PROGRESS_PERIOD_S:
             meter.update(record.sent, force=True)
@@ -612,6 +850,8 @@ def execute(
     finally:
         if drives is not None:
             record.exited_early = drives.exited()
+        if plant is not None and plant.exited():
+            plant.record.exited_early = True
         record.capture = link.capture
         record.bad_frames = link.bad_frames
         if cfg.timing == "lockstep":
@@ -625,4 +865,6 @@ def fault_summary(fault: Fault) -> str:
         what += f" (pm3r_status {fault.core_status})"
     elif fault.fault == FaultCode.WATCHDOG:
         what += f" ({fault.detail} us)"
+    elif fault.fault == FaultCode.FOLLOWING_ERROR:
+        what += f" (detail {fault.detail})"
     return f"{what} at seq {fault.seq}, t = {fault.time_us / 1e6:.6f} s"

@@ -1,0 +1,398 @@
+"""`pm3r-hil compare`: what the feedforward is for, measured. The open-loop check of `pm3r-hil
+run`, then closed-loop runs of the same trajectory with the feedforward off and on, and a table
+of the RMS following error per axis, off and on, and their ratio; all in one VM boot where the
+bus needs a VM.
+
+Cases are the product of --trajectory, --plant-params (the drives' machine by default), --kp
+(the drives' default by default) and --substeps (the plant's default by default), each run
+with --ff off and --ff on. Every run is a `pm3r-hil run` of its own (same checks, report and
+plots) in OUT/<case>-ff-off and OUT/<case>-ff-on; the open-loop run (of the first trajectory)
+in OUT/run; the comparison in OUT/compare.json.
+
+Exit status: 0 when every run passed its checks (and, with --require-goal, every ratio is
+within --goal); 1 otherwise; 2 bad command line; 3 a run could not be made.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Final
+
+from pm3r_hil.bus import in_vm
+from pm3r_hil.exchange import exchange
+from pm3r_hil.protocol import ProtocolError
+from pm3r_hil.reference import ReferenceError
+from pm3r_hil.run_cli import (
+    CYCLE_RATE_DEFAULT,
+    DEFAULT_PARAMS,
+    EXIT_CANNOT_RUN,
+    EXIT_FAILED,
+    TOP,
+    Prepared,
+    _config,
+    _launch,
+    conclude,
+    exchange_in_vm,
+    prepare,
+    provision,
+)
+from pm3r_hil.runner import DriveLaunch, RunError, RunRecord
+
+DEFAULT_OUT: Final = TOP / "build" / "hil"
+# The issue's goal: RMS following error with the feedforward at most this fraction of without.
+GOAL_RATIO: Final = 1.0 / 20.0
+
+
+@dataclass(frozen=True)
+class Case:
+    """One comparison: a trajectory, a plant machine, a gain, a plant step."""
+
+    trajectory: str
+    plant_params: Path | None  # None: the drives' machine
+    kp: float | None  # 1/s; None: the drives' default
+    substeps: int | None  # None: the plant's default
+
+    def name(self) -> str:
+        parts = [Path(self.trajectory).stem.replace(":", "-")]
+        if self.plant_params is not None:
+            parts.append(self.plant_params.stem)
+        if self.kp is not None:
+            parts.append(f"kp{self.kp:g}")
+        if self.substeps is not None:
+            parts.append(f"sub{self.substeps}")
+        return "-".join(parts)
+
+    def document(self) -> dict[str, object]:
+        return {
+            "trajectory": self.trajectory,
+            "plant_params": str(self.plant_params) if self.plant_params else None,
+            "kp": self.kp,
+            "substeps": self.substeps,
+        }
+
+
+def add_compare_parser(commands: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    cmp = commands.add_parser(
+        "compare",
+        help="the open-loop check, then closed loop with the feedforward off and on",
+        description=(
+            "Runs `pm3r-hil run` on the trajectory (open loop), then with --closed-loop --ff "
+            "off and --ff on for every case (the product of --trajectory, --plant-params, --kp "
+            "and --substeps), and prints the RMS following error per axis off and on and the "
+            "ratio against the goal. One VM boot for all runs where the bus needs a VM."
+        ),
+        epilog=(
+            "Exit status: 0 every run passed (and every ratio is within --goal with "
+            "--require-goal), 1 otherwise, 2 bad command line, 3 a run could not be made."
+        ),
+    )
+    cmp.add_argument(
+        "--trajectory", action="append", metavar="NAME|FILE", help="repeatable (coning)"
+    )
+    cmp.add_argument("--rate", type=float, default=1000.0, metavar="HZ", help="setpoints/s (1000)")
+    cmp.add_argument("--duration", type=float, metavar="S", help="seconds of each trajectory")
+    cmp.add_argument("--params", type=Path, default=DEFAULT_PARAMS, metavar="FILE")
+    cmp.add_argument("--variant", choices=("f32", "q31"), default="f32")
+    cmp.add_argument(
+        "--plant-params",
+        type=Path,
+        action="append",
+        metavar="FILE",
+        help="a plant machine (repeatable; default the drives' --params)",
+    )
+    cmp.add_argument(
+        "--kp",
+        type=float,
+        action="append",
+        metavar="1/S",
+        help="a position loop gain for the drives (repeatable; default theirs)",
+    )
+    cmp.add_argument(
+        "--substeps",
+        type=int,
+        action="append",
+        metavar="N",
+        help="plant sub-steps per cycle (repeatable; default the plant's)",
+    )
+    cmp.add_argument(
+        "--cycle-rate",
+        type=float,
+        default=CYCLE_RATE_DEFAULT,
+        metavar="HZ",
+        help=f"control cycles per second ({CYCLE_RATE_DEFAULT:g})",
+    )
+    cmp.add_argument("--plant", type=Path, metavar="PROGRAM", help="the pm3r-plant program")
+    cmp.add_argument("--drive", type=Path, metavar="PROGRAM", help="the pm3r-drive program")
+    cmp.add_argument("--drive-arg", action="append", default=[], metavar="ARG")
+    cmp.add_argument("--no-open-loop", action="store_true", help="skip the open-loop run")
+    cmp.add_argument(
+        "--goal",
+        type=float,
+        default=GOAL_RATIO,
+        metavar="RATIO",
+        help=f"the ratio (FF on / FF off) the table judges against ({GOAL_RATIO:g})",
+    )
+    cmp.add_argument(
+        "--require-goal", action="store_true", help="a ratio beyond --goal fails the command"
+    )
+    cmp.add_argument("--step-timeout", type=float, default=5.0, metavar="S")
+    cmp.add_argument("--bus", choices=("auto", "native", "vm"), default="auto")
+    cmp.add_argument("--out", type=Path, default=DEFAULT_OUT, metavar="DIR")
+    cmp.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    cmp.add_argument("--quiet", action="store_true", help="no progress lines")
+    cmp.set_defaults(run=compare_command)
+
+
+def cases(args: argparse.Namespace) -> list[Case]:
+    return [
+        Case(trajectory=t, plant_params=p, kp=k, substeps=n)
+        for t in (args.trajectory or ["coning"])
+        for p in (args.plant_params or [None])
+        for k in (args.kp or [None])
+        for n in (args.substeps or [None])
+    ]
+
+
+def run_namespace(
+    args: argparse.Namespace, trajectory: str, case: Case | None, ff: str | None
+) -> argparse.Namespace:
+    """The `pm3r-hil run` options of one run (case None: the open-loop one)."""
+    closed = case is not None
+    drive_args = ("--kp", f"{case.kp:g}") if case is not None and case.kp is not None else ()
+    return argparse.Namespace(
+        trajectory=trajectory,
+        rate=args.rate,
+        duration=args.duration,
+        params=args.params,
+        variant=args.variant,
+        timing="lockstep",
+        channel="vcan0",
+        step_timeout=args.step_timeout,
+        force=None,
+        point=None,
+        moment=None,
+        decomp=False,
+        attach=False,
+        drive=args.drive,
+        drive_arg=list(args.drive_arg),
+        closed_loop=closed,
+        plant_params=case.plant_params if case is not None else None,
+        ff=ff,
+        plant_channel=None,
+        plant_log=None,
+        plant=args.plant if closed else None,
+        cycle_rate=args.cycle_rate if closed else None,
+        substeps=case.substeps if case is not None else None,
+        plant_arg=None,
+        hold=None,
+        no_plots=args.no_plots,
+        quiet=args.quiet,
+        kp_args=drive_args,
+    )
+
+
+@dataclass
+class Planned:
+    label: str
+    namespace: argparse.Namespace
+    prep: Prepared
+    out_dir: Path
+    case: Case | None
+    ff: str | None
+
+
+def compare_command(args: argparse.Namespace) -> int:
+    out = Path(args.out).absolute()
+    all_cases = cases(args)
+    try:
+        if not (math.isfinite(args.goal) and args.goal > 0.0):
+            raise RunError(f"--goal must be a positive ratio, got {args.goal}")
+        planned: list[Planned] = []
+        if not args.no_open_loop:
+            ns = run_namespace(args, all_cases[0].trajectory, None, None)
+            planned.append(_plan("open loop", ns, out / "run", None, None))
+        for case in all_cases:
+            for ff in ("off", "on"):
+                ns = run_namespace(args, case.trajectory, case, ff)
+                planned.append(
+                    _plan(f"{case.name()} ff {ff}", ns, out / f"{case.name()}-ff-{ff}", case, ff)
+                )
+        launch = _launch(planned[0].namespace)
+        assert launch is not None
+    except (ReferenceError, ProtocolError, RunError) as exc:
+        print(f"pm3r-hil compare: error: {exc}", file=sys.stderr)
+        return EXIT_CANNOT_RUN
+    try:
+        records = _exchange_all(args, planned, launch)
+    except RunError as exc:
+        print(f"pm3r-hil compare: error: {exc}", file=sys.stderr)
+        return EXIT_CANNOT_RUN
+    statuses: dict[str, int] = {}
+    for item, rec in zip(planned, records, strict=True):
+        print(f"\n== {item.label} ({item.out_dir})")
+        if isinstance(rec, RunError):
+            print(f"pm3r-hil compare: {item.label}: error: {rec}", file=sys.stderr)
+            statuses[item.label] = EXIT_CANNOT_RUN
+        else:
+            statuses[item.label] = conclude(item.namespace, item.prep, rec, item.out_dir)
+    document = comparison(args, planned, statuses, out)
+    (out / "compare.json").write_text(json.dumps(document, indent=2) + "\n", encoding="utf-8")
+    print()
+    print(format_comparison(document))
+    print(f"comparison in {out / 'compare.json'}")
+    if any(s == EXIT_CANNOT_RUN for s in statuses.values()):
+        return EXIT_CANNOT_RUN
+    failed = any(s != 0 for s in statuses.values())
+    missed = args.require_goal and not document["goal_met"]
+    return EXIT_FAILED if failed or missed else 0
+
+
+def _plan(
+    label: str,
+    ns: argparse.Namespace,
+    out_dir: Path,
+    case: Case | None,
+    ff: str | None,
+) -> Planned:
+    cfg = _config(ns, out_dir)
+    if cfg.closed_loop is not None and ns.kp_args:
+        from dataclasses import replace  # noqa: PLC0415
+
+        cfg = replace(cfg, closed_loop=replace(cfg.closed_loop, drive_args=tuple(ns.kp_args)))
+    return Planned(label, ns, prepare(cfg), out_dir, case, ff)
+
+
+def _exchange_all(
+    args: argparse.Namespace, planned: list[Planned], launch: DriveLaunch
+) -> list[RunRecord | RunError]:
+    """Every run's exchange: on the native bus one by one, else all in one VM."""
+    cfgs = [p.prep.plan.config for p in planned]
+    closed = next((c for c in cfgs if c.closed_loop is not None), cfgs[0])
+    native = provision(closed, args.bus)
+    if native is not None and native.usable:
+        results: list[RunRecord | RunError] = []
+        for p in planned:
+            p.out_dir.mkdir(parents=True, exist_ok=True)
+            try:
+                results.append(
+                    exchange(p.prep.plan, p.prep.protocol, launch, p.out_dir, progress=False)
+                )
+            except RunError as exc:
+                results.append(exc)
+        return results
+    if args.bus == "native" or in_vm():
+        raise RunError(f"no usable bus: {native.reason if native else 'not asked for'}")
+    return exchange_in_vm(args, [(p.prep, p.out_dir) for p in planned], launch, native)
+
+
+def _report(out_dir: Path) -> dict[str, object]:
+    try:
+        doc = json.loads((out_dir / "report.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return {}
+    return doc if isinstance(doc, dict) else {}
+
+
+def comparison(
+    args: argparse.Namespace, planned: list[Planned], statuses: dict[str, int], out: Path
+) -> dict[str, object]:
+    """compare.json: per case the closed_loop documents with the feedforward off and on, the
+    ratios per axis and the goal; the open-loop run's verdict."""
+    from pm3r_hil.closed_loop import ratios  # noqa: PLC0415
+
+    by_case: dict[str, dict[str, Planned]] = {}
+    open_loop: dict[str, object] | None = None
+    for p in planned:
+        if p.case is None:
+            open_loop = {
+                "dir": str(p.out_dir.relative_to(out)),
+                "passed": statuses[p.label] == 0,
+            }
+        else:
+            by_case.setdefault(p.case.name(), {})[str(p.ff)] = p
+    rows = []
+    in_vm_seen = False
+    for name, pair in by_case.items():
+        off, on = _report(pair["off"].out_dir), _report(pair["on"].out_dir)
+        in_vm_seen = in_vm_seen or bool(off.get("in_vm")) or bool(on.get("in_vm"))
+        cl_off = off.get("closed_loop") if isinstance(off.get("closed_loop"), dict) else {}
+        cl_on = on.get("closed_loop") if isinstance(on.get("closed_loop"), dict) else {}
+        assert isinstance(cl_off, dict) and isinstance(cl_on, dict)
+        ratio = ratios(cl_off, cl_on)
+        case = pair["off"].case
+        assert case is not None
+        rows.append(
+            {
+                "name": name,
+                **case.document(),
+                "off": cl_off or None,
+                "on": cl_on or None,
+                "ratio": ratio,
+                "goal_met": all(r is not None and r <= args.goal for r in ratio),
+                "passed": statuses[pair["off"].label] == 0 and statuses[pair["on"].label] == 0,
+                "dirs": {
+                    "off": str(pair["off"].out_dir.relative_to(out)),
+                    "on": str(pair["on"].out_dir.relative_to(out)),
+                },
+            }
+        )
+    return {
+        "format": 1,
+        "rate_hz": args.rate,
+        "duration_s": args.duration,
+        "cycle_rate_hz": args.cycle_rate,
+        "cycle_us": round(1e6 / args.cycle_rate),
+        "variant": args.variant,
+        "params": str(Path(args.params).absolute()),
+        "in_vm": in_vm_seen,
+        "goal": args.goal,
+        "goal_met": all(bool(r["goal_met"]) for r in rows),
+        "open_loop": open_loop,
+        "cases": rows,
+    }
+
+
+def format_comparison(doc: dict[str, object]) -> str:
+    """The comparison table: RMS following error per axis, FF off and on, ratio, goal."""
+    goal = float(doc["goal"])  # type: ignore[arg-type]
+    where = "bus in the VM" if doc.get("in_vm") else "native bus"
+    lines = [
+        f"closed loop: RMS following error (rad at the motor), feedforward off and on; "
+        f"control cycle {doc['cycle_us']} us, {doc['variant']} drives, {where}; "
+        f"goal on/off <= {goal:.3g}"
+    ]
+    header = f"{'case':<34}{'axis':>5}{'FF off':>13}{'FF on':>13}{'on/off':>10}  result"
+    lines += [header, "-" * len(header)]
+    cases_ = doc.get("cases")
+    assert isinstance(cases_, list)
+    for row in cases_:
+        off_rms = _rms_of(row.get("off"))
+        on_rms = _rms_of(row.get("on"))
+        for axis in range(3):
+            r = row["ratio"][axis]
+            verdict = "PASS" if r is not None and r <= goal else "MISS"
+            lines.append(
+                f"{row['name'] if axis == 0 else '':<34}{axis + 1:>5}{_num(off_rms[axis]):>13}"
+                f"{_num(on_rms[axis]):>13}{_num(r, '.4f'):>10}  {verdict}"
+            )
+    ol = doc.get("open_loop")
+    if isinstance(ol, dict):
+        lines.append(f"open-loop check: {'PASS' if ol.get('passed') else 'FAIL'} ({ol['dir']})")
+    return "\n".join(lines)
+
+
+def _rms_of(doc: object) -> list[float | None]:
+    if isinstance(doc, dict):
+        fe = doc.get("following_error_rad")
+        if isinstance(fe, dict) and isinstance(fe.get("rms"), list):
+            return [v if isinstance(v, int | float) else None for v in fe["rms"]]
+    return [None, None, None]
+
+
+def _num(x: float | None, fmt: str = ".3e") -> str:
+    return "-" if x is None else format(x, fmt)

@@ -1,0 +1,179 @@
+"""Closed loop over vcan: the drives' servo loops on pm3r-plant's encoders (its own bus, vcan1).
+
+Short runs (half a second of coning at 1 kHz setpoints) to keep the suite's time: the VM's TCG
+carries about 1,700 frames a second and every control cycle is four plant frames, so the
+control cycle here is CYCLE_RATE (slower than the drives' 10 kHz default; make bench measures
+the goals at 10 kHz). The goals are the issue's: RMS following error with the feedforward at
+most 1/20 of without on every axis, with a mismatched plant (tools/gen_mismatch.py: masses and
+inertias up to 10 % off, friction 30 %) at most 1/4.
+
+Faults: a jammed chain and a frozen encoder each make the drive of that axis fault
+(FOLLOWING_ERROR) within FAULT_WITHIN_S of the fault's time; the stream then goes on for HOLD_S
+so that the drive's hold (its position loop on the measured angle, feedforward off) runs on the
+plant, whose log shows it.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import PARAMS, TOP, Hil, Run
+
+from pm3r_hil.bus import PLANT_CHANNEL
+from pm3r_hil.closed_loop import read_plant_log
+from pm3r_hil.protocol import DriveState, FaultCode, Variant
+from pm3r_hil.runner import ClosedLoop
+
+MISMATCH = TOP / "host" / "params" / "mismatch.json"
+CYCLE_RATE = 2000.0  # Hz: the control cycle in this suite (see above)
+RATE = 1000.0  # setpoints per second
+DURATION_S = 0.5
+GOAL = 1.0 / 20.0
+GOAL_MISMATCH = 1.0 / 4.0
+FAULT_AT_S = 0.2  # s of plant time
+FAULT_WITHIN_S = 0.05  # the drive must fault this soon after (stated in docs/closed_loop.md)
+HOLD_S = 0.1
+
+
+def _plant_program() -> Path:
+    env = os.environ.get("PM3R_PLANT")
+    return Path(env) if env else TOP / "build" / "host" / "pm3r-plant"
+
+
+# A run's settings, the optional ones by name only.
+def closed_run(  # noqa: PLR0913
+    hil: Hil,
+    out: Path,
+    ff: str,
+    variant: Variant = Variant.F32,
+    *,
+    plant_params: Path = PARAMS,
+    plant_args: tuple[str, ...] = (),
+    hold_s: float = 0.0,
+) -> Run:
+    plant = _plant_program()
+    if not os.access(plant, os.X_OK):
+        pytest.fail(f"{plant}: no plant program (make plant; make test-hil sets PM3R_PLANT)")
+    cl = ClosedLoop(
+        plant=plant,
+        plant_params=plant_params,
+        ff="on" if ff == "on" else "off",
+        channel=PLANT_CHANNEL,
+        cycle_us=round(1e6 / CYCLE_RATE),
+        log=out / "plant.csv",
+        plant_args=plant_args,
+        hold_s=hold_s,
+    )
+    cfg = replace(hil.config("coning", variant, RATE, DURATION_S), closed_loop=cl)
+    return hil.run(cfg, out)
+
+
+def rms(run: Run) -> list[float]:
+    assert run.closed is not None and run.closed.result is not None, run.table
+    return [run.closed.result.following[n].rms for n in (1, 2, 3)]
+
+
+def _ratios(off: Run, on: Run) -> list[float]:
+    return [b / a for a, b in zip(rms(off), rms(on), strict=True)]
+
+
+_cache: dict[tuple[str, str], Run] = {}
+
+
+def coning(hil: Hil, base: Path, variant: Variant, ff: str) -> Run:
+    """The clean closed-loop coning run of a variant and FF setting, once per session."""
+    key = (variant.name, ff)
+    if key not in _cache:
+        _cache[key] = closed_run(hil, base / f"{variant.name}-{ff}", ff, variant)
+    return _cache[key]
+
+
+@pytest.fixture(scope="module")
+def base(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return tmp_path_factory.mktemp("closed")
+
+
+@pytest.mark.parametrize("variant", [Variant.F32, Variant.Q31])
+def test_closed_loop_coning_meets_the_ratio(hil: Hil, base: Path, variant: Variant) -> None:
+    off, on = coning(hil, base, variant, "off"), coning(hil, base, variant, "on")
+    # Every check of the run passes in closed loop too: the core's values at the commanded
+    # state, one Servo_N per status, the plant clean, its log against the model.
+    assert off.verdict.passed, off.table
+    assert on.verdict.passed, on.table
+    ratios = _ratios(off, on)
+    assert all(r <= GOAL for r in ratios), f"on/off {ratios}\n{off.table}\n{on.table}"
+    # The feedforward is what moved: without it the error is large enough to matter.
+    assert min(rms(off)) > 10.0 * max(rms(on))
+
+
+def test_the_plant_log_obeys_the_inverse_dynamics(hil: Hil, base: Path) -> None:
+    run = coning(hil, base, Variant.F32, "on")
+    rows = [r for r in run.verdict.rows if r.check == "plant_dynamics"]
+    assert len(rows) == 1 and rows[0].passed, run.table
+    assert rows[0].worst is not None and rows[0].tolerance is not None
+    # Every cycle of the run was checked: one log row per control cycle.
+    log = read_plant_log(run.plan.config.closed_loop.log)  # type: ignore[union-attr, arg-type]
+    cycles = DURATION_S * CYCLE_RATE
+    assert log.rows >= cycles, log.rows
+    assert f"{log.rows} rows" in rows[0].detail
+
+
+def test_a_mismatched_plant_meets_its_ratio(hil: Hil, tmp_path: Path) -> None:
+    off = closed_run(hil, tmp_path / "off", "off", plant_params=MISMATCH)
+    on = closed_run(hil, tmp_path / "on", "on", plant_params=MISMATCH)
+    assert off.verdict.passed, off.table
+    assert on.verdict.passed, on.table
+    ratios = _ratios(off, on)
+    assert all(r <= GOAL_MISMATCH for r in ratios), f"on/off {ratios}\n{on.table}"
+    # The mismatch is real: the error with FF is larger than with the exact plant.
+    exact = rms(coning(hil, tmp_path.parent, Variant.F32, "on"))
+    assert sum(rms(on)) > sum(exact), (rms(on), exact)
+
+
+def _fault_of(run: Run, node: int) -> tuple[FaultCode, float]:
+    faults = [f for f in run.record.nodes[node].faults if f.fault != FaultCode.NONE]
+    assert faults, f"drive {node} did not fault\n{run.table}"
+    return faults[0].fault, faults[0].time_us / 1e6
+
+
+@pytest.mark.parametrize("fault", ["jam", "frozen-encoder"])
+def test_a_fault_of_one_axis_faults_its_drive_and_the_hold_runs_on_the_plant(
+    hil: Hil, tmp_path: Path, fault: str
+) -> None:
+    node = 2
+    run = closed_run(
+        hil, tmp_path, "on", plant_args=(f"--fault={fault}:{node}@{FAULT_AT_S}",), hold_s=HOLD_S
+    )
+    code, t_fault = _fault_of(run, node)
+    assert code == FaultCode.FOLLOWING_ERROR, run.table
+    assert FAULT_AT_S <= t_fault <= FAULT_AT_S + FAULT_WITHIN_S, (t_fault, run.table)
+    # The stream went on for the hold, and the plant ran it.
+    assert run.record.hold_sent >= HOLD_S * RATE - 1, run.record.hold_sent
+    assert run.closed is not None and run.closed.hold is not None, run.table
+    hold = run.closed.hold
+    assert hold.t_end >= t_fault + 0.9 * HOLD_S, hold
+    log = read_plant_log(run.plan.config.closed_loop.log)  # type: ignore[union-attr, arg-type]
+    after = log.t >= t_fault + 0.5 * HOLD_S
+    axis = node - 1
+    peak = hil.params.chain[axis].torque_peak
+    # The hold: the faulted drive keeps its motor at the measured angle with its position
+    # loop, feedforward off; it does not push on against the jam or chase the frozen count at
+    # the peak torque, and its motor comes to rest.
+    assert hold.torque_active[axis], hold
+    assert np.max(np.abs(log.tau[after, axis])) < 0.5 * peak, hold
+    assert abs(log.omega[-1, axis]) < 1.0, hold
+    if fault == "jam":
+        # The slider is held: motor 2 does not turn from the jam on.
+        assert hold.drift[axis] < 1e-9, hold
+    # The drive says so: its Servo_N frames after the fault carry the hold flag, FF off.
+    rec = run.record.nodes[node]
+    held = [
+        s
+        for k, s in rec.servo.items()
+        if rec.status.get(k) and rec.status[k].state == DriveState.FAULT
+    ]
+    assert held and all(s.hold and not s.ff_torque for s in held), run.table
