@@ -6,25 +6,35 @@
 # test-python); tests/hil runs the real drives over real SocketCAN (make test-hil), inside one VM
 # boot here.
 HIL_CONFIG := hil/pyproject.toml
-HIL_PY_PATHS := hil/src tests/python tests/hil tools/gen_machine.py tools/gen_pm3r_can.py
+HIL_PY_PATHS := hil/src tests/python tests/hil tools/gen_machine.py tools/gen_pm3r_can.py \
+  tools/gen_mismatch.py
 HIL_OUT := $(BUILD)/hil
 HIL_TEST_OUT := $(BUILD)/hil-test
 PYTEST := $(PY) -m pytest -c $(HIL_CONFIG) --rootdir=. -p no:cacheprovider
 # What the HIL runs need: the venv (python-can, cantools, virtme-ng), the VM's Debian packages
-# (group hil; unused where the kernel has vcan), the reference library and the drive program.
-HIL_DEPS := $(BUILD)/.deps-venv $(BUILD)/.deps-hil $(REF_LIB) $(DRIVE_BIN)
-HIL_ENV := PM3R_REF_LIB=$(CURDIR)/$(REF_LIB) PM3R_DRIVE=$(CURDIR)/$(DRIVE_BIN)
+# (group hil; unused where the kernel has vcan), the reference library, the drive program and
+# the plant (closed loop).
+HIL_DEPS := $(BUILD)/.deps-venv $(BUILD)/.deps-hil $(REF_LIB) $(DRIVE_BIN) $(PLANT_BIN)
+HIL_ENV := PM3R_REF_LIB=$(CURDIR)/$(REF_LIB) PM3R_DRIVE=$(CURDIR)/$(DRIVE_BIN) \
+  PM3R_PLANT=$(CURDIR)/$(PLANT_BIN)
+# make hil's closed-loop comparison: seconds of coning per run (the open-loop check streams its
+# natural 2 s), and the control cycle where the bus is in the VM (10 kHz on a native bus).
+HIL_CL_DURATION ?= 1
+HIL_VM_CYCLE_RATE ?= 2000
 
 .PHONY: hil test-python lint-python test-hil
 # The main job: coning through three float drives over vcan (native, else in the VM); prints
-# the table, writes report.json, the CAN logs and the plots into build/hil/run/.
+# the table, writes report.json, the CAN logs and the plots into build/hil/run/; then the
+# closed-loop comparison through pm3r-plant, feedforward off and on (build/hil/coning-ff-*/,
+# the table of following error and ratio per axis, build/hil/compare.json), one VM boot in all.
 hil: $(HIL_DEPS)
-	$(HIL_ENV) $(PY) -m pm3r_hil run --trajectory coning --variant f32 --out $(HIL_OUT)/run
+	$(HIL_ENV) $(PY) -m pm3r_hil compare --trajectory coning --variant f32 --out $(HIL_OUT) \
+	  --duration $(HIL_CL_DURATION) --vm-cycle-rate $(HIL_VM_CYCLE_RATE)
 
 lint-python: $(BUILD)/.deps-venv
 	$(VENV)/bin/ruff check --config $(HIL_CONFIG) $(HIL_PY_PATHS)
 	$(VENV)/bin/ruff format --check --config $(HIL_CONFIG) $(HIL_PY_PATHS)
-	$(VENV)/bin/mypy --config-file $(HIL_CONFIG) --cache-dir $(BUILD)/mypy-cache hil/src/pm3r_hil tests/python tools/gen_machine.py tools/gen_pm3r_can.py
+	$(VENV)/bin/mypy --config-file $(HIL_CONFIG) --cache-dir $(BUILD)/mypy-cache hil/src/pm3r_hil tests/python tools/gen_machine.py tools/gen_pm3r_can.py tools/gen_mismatch.py
 	$(VENV)/bin/mypy --config-file $(HIL_CONFIG) --cache-dir $(BUILD)/mypy-cache tests/hil
 
 # The suite also runs the real pm3r-ref (tests/python/test_reference_cli.py), hence $(REF_CLI);

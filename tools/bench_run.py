@@ -9,6 +9,11 @@ Runs, in order, and keeps every raw result under --out (build/bench):
             instructions per step, and tools/fw_report.py's sizes and stack of the core and
             the drive image
   hil       `pm3r-hil run` (lockstep, three float drives) and its capture log (hil/)
+  closed-loop  the closed-loop goals with pm3r-plant (`pm3r-hil compare`, closed-loop/): RMS
+            following error with feedforward over without, per axis, on coning and
+            random_sines with the exact plant (goal 1/20) and the mismatched one (1/4); the
+            same against the position loop gain (20 to 200 1/s, a plot); and with the plant's
+            step halved (the ratios must move by less than 1%)
   can       tools/bench_canload.py on firmware/protocol/pm3r.dbc
 then writes report.json and report.md and prints the tables. Every figure comes from this run.
 
@@ -79,6 +84,15 @@ TOLERANCE: Final = {
     "f32": {"q": 1e-7, "kin": 1e-5, "tau": 1e-4},
     "q31": {"q": 5e-7, "kin": 1e-4, "tau": 1e-3},
 }
+# The closed-loop goals (issue 8): RMS following error with FF over without, every axis.
+CL_GOAL: Final = 1.0 / 20.0
+CL_GOAL_MISMATCH: Final = 1.0 / 4.0
+CL_STEP_GOAL: Final = 0.01  # relative change of a ratio when the plant's step is halved
+CL_TRAJECTORIES: Final = ("coning", "random_sines")
+CL_KP: Final = (20.0, 35.0, 50.0, 100.0, 200.0)  # 1/s; the drives' default is 50
+CL_SUBSTEPS: Final = (4, 8)  # the plant's default and its step halved
+MISMATCH: Final = TOP / "host" / "params" / "mismatch.json"
+DEFAULT_MACHINE: Final = TOP / "host" / "params" / "default.json"
 HIL_STATUS_IDS: Final = (0x101, 0x102, 0x103)
 HIL_SETPOINT_ID: Final = 0x080
 
@@ -501,6 +515,208 @@ def hil(out: Path, args: argparse.Namespace) -> dict[str, Any]:
     }
 
 
+# ----------------------------------------------------------------------- closed loop
+
+
+def _compare(
+    out: Path, args: argparse.Namespace, name: str, extra: Sequence[str]
+) -> dict[str, Any]:
+    """One `pm3r-hil compare` (no open-loop run, no plots) into out/closed-loop/NAME; its
+    compare.json. BenchError if it left none."""
+    folder = out / "closed-loop" / name
+    shutil.rmtree(folder, ignore_errors=True)
+    cmd = [
+        str(args.hil_cli),
+        "compare",
+        "--no-open-loop",
+        "--no-plots",
+        "--quiet",
+        "--rate",
+        repr(float(args.hil_rate)),
+        "--duration",
+        repr(float(args.cl_duration)),
+        "--cycle-rate",
+        repr(float(args.cl_cycle_rate)),
+        "--vm-cycle-rate",
+        repr(float(args.cl_vm_cycle_rate)),
+        "--bus",
+        str(args.hil_bus),
+        "--drive",
+        str(args.drive),
+        "--out",
+        str(folder),
+        *extra,
+    ]
+    if args.plant is not None:
+        cmd += ["--plant", str(args.plant)]
+    env = dict(os.environ)
+    env.setdefault("MPLCONFIGDIR", str(out / "mplconfig"))
+    try:
+        res = subprocess.run(
+            cmd, capture_output=True, text=True, timeout=7200, check=False, env=env
+        )
+    except (OSError, subprocess.TimeoutExpired) as exc:
+        raise BenchError(f"pm3r-hil compare ({name}) did not finish: {exc}") from exc
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "compare.log").write_text(res.stdout + res.stderr, encoding="utf-8")
+    path = folder / "compare.json"
+    if not path.is_file():
+        tail = (res.stderr.strip() or res.stdout.strip())[-800:]
+        raise BenchError(f"pm3r-hil compare ({name}) exit {res.returncode}: {tail}")
+    doc: dict[str, Any] = json.loads(path.read_text(encoding="utf-8"))
+    doc["exit"] = res.returncode
+    return doc
+
+
+def _case_row(case: Mapping[str, Any]) -> dict[str, Any]:
+    def rms(side: str) -> list[float | None]:
+        doc = case.get(side) or {}
+        return list((doc.get("following_error_rad") or {}).get("rms") or [None] * 3)
+
+    return {
+        "trajectory": case["trajectory"],
+        "plant": Path(case["plant_params"]).name if case.get("plant_params") else "default.json",
+        "kp": case.get("kp"),
+        "substeps": case.get("substeps"),
+        "rms_off": rms("off"),
+        "rms_on": rms("on"),
+        "ratio": case["ratio"],
+        "checks_passed": bool(case["passed"]),
+    }
+
+
+def closed_loop(out: Path, args: argparse.Namespace) -> dict[str, Any]:
+    """The closed-loop goals through `pm3r-hil compare`: three calls, one VM boot each."""
+    if args.drive is None or not Path(args.drive).is_file():
+        return {"measured": False, "reason": "pm3r-drive is not built in this tree"}
+    if not Path(args.hil_cli).is_file():
+        return {"measured": False, "reason": f"{args.hil_cli} is not there"}
+    traj = [a for t in CL_TRAJECTORIES for a in ("--trajectory", t)]
+    goals = _compare(
+        out,
+        args,
+        "goals",
+        [*traj, "--plant-params", str(DEFAULT_MACHINE), "--plant-params", str(MISMATCH)],
+    )
+    kp = _compare(
+        out, args, "kp", ["--trajectory", "coning", *[a for k in CL_KP for a in ("--kp", f"{k:g}")]]
+    )
+    step = _compare(
+        out, args, "step", [*traj, *[a for n in CL_SUBSTEPS for a in ("--substeps", str(n))]]
+    )
+    rows = [_case_row(c) for c in goals["cases"]]
+    for r in rows:
+        goal = CL_GOAL_MISMATCH if r["plant"] == MISMATCH.name else CL_GOAL
+        r["goal"] = goal
+        r["met"] = all(x is not None and x <= goal for x in r["ratio"])
+    sweep = [_case_row(c) for c in kp["cases"]]
+    halving = []
+    by_traj: dict[str, dict[int, dict[str, Any]]] = {}
+    for c in step["cases"]:
+        row = _case_row(c)
+        by_traj.setdefault(row["trajectory"], {})[int(row["substeps"])] = row
+    for name, rs in by_traj.items():
+        a, b = rs.get(CL_SUBSTEPS[0]), rs.get(CL_SUBSTEPS[1])
+        if a is None or b is None:
+            continue
+        change = [
+            abs(y - x) / x if x is not None and y is not None and x > 0 else None
+            for x, y in zip(a["ratio"], b["ratio"], strict=True)
+        ]
+        halving.append(
+            {
+                "trajectory": name,
+                "substeps": list(CL_SUBSTEPS),
+                "ratio": [a["ratio"], b["ratio"]],
+                "change": change,
+                "met": all(x is not None and x < CL_STEP_GOAL for x in change),
+            }
+        )
+    plot = out / "closed-loop" / "kp.png"
+    _sweep_plot(sweep, plot)
+    return {
+        "measured": True,
+        "in_vm": bool(goals.get("in_vm")),
+        "cycle_us": goals["cycle_us"],
+        "rate_hz": goals["rate_hz"],
+        "duration_s": goals["duration_s"],
+        "variant": goals["variant"],
+        "goals": rows,
+        "kp_sweep": sweep,
+        "step_halving": halving,
+        "kp_plot": str(plot),
+        "checks_passed": all(bool(c["passed"]) for d in (goals, kp, step) for c in d["cases"]),
+    }
+
+
+def _sweep_plot(rows: Sequence[Mapping[str, Any]], path: Path) -> None:
+    from pm3r_hil.plots import GainPoint, write_gain_sweep_plot  # noqa: PLC0415
+
+    points = []
+    for r in rows:
+        if r["kp"] is None or None in r["rms_off"] or None in r["rms_on"]:
+            continue
+        points.append(GainPoint(float(r["kp"]), tuple(r["rms_off"]), tuple(r["rms_on"])))
+    if points:
+        write_gain_sweep_plot(points, path, "coning")
+
+
+def _ratios_text(ratio: Sequence[float | None]) -> str:
+    return ", ".join("-" if x is None else f"1/{1 / x:.0f}" if x > 0 else "0" for x in ratio)
+
+
+def render_closed_loop(doc: Mapping[str, Any]) -> list[str]:
+    """The closed-loop goals: ratios side by side with the goals, the gain sweep, the step."""
+    c = doc["closed_loop"]
+    if not c.get("measured"):
+        return [f"**Closed loop**: not measured: {c['reason']}.", ""]
+    where = "bus in the VM (TCG)" if c["in_vm"] else "native vcan"
+    lines = [
+        f"**Closed loop** (`pm3r-hil compare`: three {c['variant']} drives on pm3r-plant, "
+        f"{c['rate_hz']:g} Hz setpoints, control cycle {c['cycle_us']} us, "
+        f"{c['duration_s']:g} s per run, default gains; {where}). RMS following error (rad at "
+        "the motor) with feedforward over without, per axis:",
+        "",
+    ]
+    rows = []
+    for r in c["goals"]:
+        rows.append(
+            [
+                r["trajectory"],
+                r["plant"],
+                _ratios_text(r["ratio"]),
+                f"1/{1 / r['goal']:.0f}",
+                "met" if r["met"] else "**MISSED**",
+            ]
+        )
+    lines += table(["trajectory", "plant", "ratio per axis", "goal", "verdict"], rows, "lllll")
+    lines.append("")
+    sweep = [
+        [
+            f"{r['kp']:g}",
+            ", ".join(f"{x:.2e}" for x in r["rms_off"] if x is not None),
+            ", ".join(f"{x:.2e}" for x in r["rms_on"] if x is not None),
+            _ratios_text(r["ratio"]),
+        ]
+        for r in c["kp_sweep"]
+    ]
+    lines += [
+        f"Against the position loop gain (coning, exact plant; plot {Path(c['kp_plot']).name}):",
+        "",
+        *table(["Kp [1/s]", "RMS FF off [rad]", "RMS FF on [rad]", "ratio"], sweep, "rlll"),
+        "",
+    ]
+    for h in c["step_halving"]:
+        change = ", ".join("-" if x is None else f"{100 * x:.2f}%" for x in h["change"])
+        lines.append(
+            f"Plant step halved ({h['substeps'][0]} to {h['substeps'][1]} RK4 sub-steps per "
+            f"cycle), {h['trajectory']}: ratios move by {change} (goal < 1%: "
+            f"{'met' if h['met'] else '**MISSED**'})."
+        )
+    lines.append("")
+    return lines
+
+
 def observed_bus_bits(log: Path) -> dict[str, Any] | None:
     """The payloads really sent in the HIL run, stuffed exactly: the mean time of one
     setpoint's frames (Setpoint + 3 Status) at 1 / 5 Mbit/s."""
@@ -606,6 +822,26 @@ def render_goals(doc: Mapping[str, Any]) -> list[str]:
     if h.get("measured"):
         lost = h["frames_lost"]
         rows.append(["HIL: no frame lost", str(lost), "met" if lost == 0 else "**MISSED**"])
+    c = doc.get("closed_loop") or {}
+    if c.get("measured"):
+        for r in c["goals"]:
+            rows.append(
+                [
+                    f"closed loop, {r['trajectory']}, plant {r['plant']}: RMS following error "
+                    f"with FF <= 1/{1 / r['goal']:.0f} of without, every axis",
+                    _ratios_text(r["ratio"]),
+                    "met" if r["met"] else "**MISSED**",
+                ]
+            )
+        for hv in c["step_halving"]:
+            worst = max((x for x in hv["change"] if x is not None), default=math.nan)
+            rows.append(
+                [
+                    f"closed loop, {hv['trajectory']}: plant step halved moves the ratios < 1%",
+                    f"{100 * worst:.2f}%",
+                    "met" if hv["met"] else "**MISSED**",
+                ]
+            )
     if not rows:
         return []
     return [
@@ -668,6 +904,7 @@ def render(doc: Mapping[str, Any]) -> tuple[list[str], list[str]]:
         ("cortex_m", render_cortex_m),
         ("accuracy", render_accuracy),
         ("hil", render_hil),
+        ("closed_loop", render_closed_loop),
         ("can", render_can),
     ):
         if doc.get(key) is not None:
@@ -1097,12 +1334,21 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     ap.add_argument("--hil-duration", type=float, default=2.0, help="s of trajectory")
     ap.add_argument("--hil-rate", type=float, default=1000.0, help="setpoints per s of trajectory")
     ap.add_argument("--hil-bus", choices=("auto", "native", "vm"), default="auto")
+    ap.add_argument("--plant", type=Path, default=None, help="pm3r-plant (closed loop)")
+    ap.add_argument("--cl-duration", type=float, default=1.0, help="closed loop: s per run")
+    ap.add_argument("--cl-cycle-rate", type=float, default=10000.0, help="closed loop: Hz")
+    ap.add_argument(
+        "--cl-vm-cycle-rate",
+        type=float,
+        default=10000.0,
+        help="closed loop: the control cycle when the bus is in the VM (Hz)",
+    )
     ap.add_argument(
         "--skip",
         action="append",
         default=[],
         metavar="PART=REASON",
-        help="leave a part (host, callgrind, cortex-m, hil) out, saying why",
+        help="leave a part (host, callgrind, cortex-m, hil, closed-loop) out, saying why",
     )
     return ap.parse_args(argv)
 
@@ -1177,6 +1423,10 @@ def collect(args: argparse.Namespace) -> dict[str, Any]:
         doc["hil"] = {"measured": False, "reason": skip["hil"]}
     else:
         doc["hil"] = part("hil", hil, out, args)
+    if "closed-loop" in skip:
+        doc["closed_loop"] = {"measured": False, "reason": skip["closed-loop"]}
+    else:
+        doc["closed_loop"] = part("closed-loop", closed_loop, out, args)
     can = part("can", bench_canload.analyse, bench_canload.DEFAULT_DBC)
     if can is not None:
         hil_doc = doc.get("hil") or {}

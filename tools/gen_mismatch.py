@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -89,7 +90,15 @@ def mismatched(base: dict[str, Any]) -> dict[str, Any]:
 
 
 def render(doc: dict[str, Any]) -> str:
-    return json.dumps(doc, indent=2) + "\n"
+    """JSON, two-space indented, with every list of numbers (and of such lists) on one line,
+    as the base file is written."""
+    text = json.dumps(doc, indent=2)
+    # Innermost lists of numbers first, then the lists of those (the inertia matrix).
+    number_list = re.compile(r"\[\s*(-?[0-9.eE+-]+(?:,\s*-?[0-9.eE+-]+)*)\s*\]")
+    text = number_list.sub(lambda m: "[" + re.sub(r",\s*", ", ", m.group(1)) + "]", text)
+    list_of_lists = re.compile(r"\[\s*(\[[^\[\]]*\](?:,\s*\[[^\[\]]*\])*)\s*\]")
+    text = list_of_lists.sub(lambda m: "[" + re.sub(r"\],\s*\[", "], [", m.group(1)) + "]", text)
+    return text + "\n"
 
 
 def main(argv: Sequence[str] | None = None) -> int:

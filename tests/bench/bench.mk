@@ -17,6 +17,10 @@ BENCH_DRIVE_ELF := $(DRIVE_ELF)
 # Seconds of the coning trajectory streamed in lockstep through the bridge (1 kHz): about 15 s
 # of streaming inside the VM, plus its boot.
 BENCH_HIL_DURATION ?= 2
+# Closed loop (pm3r-hil compare, three calls, 12 + 10 + 8 runs): seconds of trajectory per run
+# and the control cycle, also where the bus is in the VM (the goals are stated at 10 kHz).
+BENCH_CL_DURATION ?= 1
+BENCH_CL_CYCLE_RATE ?= 10000
 BENCH_RUN = PM3R_REF_LIB=$(CURDIR)/$(REF_LIB) MPLCONFIGDIR=$(CURDIR)/$(BENCH_DIR)/mplconfig \
   $(PY) tools/bench_run.py --bench-host $(BENCH_HOST) --fw-build $(FW_DIR) \
   $(addprefix --vecrun ,$(QEMU_VECRUNS))
@@ -33,11 +37,12 @@ bench_vectors = mkdir -p $(1) && $(QEMU_TEST) --top $(CURDIR) --work $(CURDIR)/$
 
 .PHONY: bench test-bench-smoke lint-bench
 bench: $(BENCH_HOST) $(QEMU_TEST) $(FW_ELFS) $(BENCH_DRIVE) $(BENCH_DRIVE_ELF) $(REF_LIB) \
-    $(BUILD)/.deps-bench $(BUILD)/.deps-venv $(BUILD)/.deps-hil
+    $(BUILD)/.deps-bench $(BUILD)/.deps-venv $(BUILD)/.deps-hil $(PLANT_BIN)
 	@$(call bench_vectors,$(BENCH_DIR)/vectors)
 	$(BENCH_RUN) --out $(BENCH_DIR) --vectors $(BENCH_DIR)/vectors \
 	  $(if $(BENCH_DRIVE_ELF),--drive-elf $(BENCH_DRIVE_ELF)) $(if $(BENCH_DRIVE),--drive $(BENCH_DRIVE)) \
-	  --hil-duration $(BENCH_HIL_DURATION)
+	  --hil-duration $(BENCH_HIL_DURATION) --plant $(PLANT_BIN) --cl-duration $(BENCH_CL_DURATION) \
+	  --cl-cycle-rate $(BENCH_CL_CYCLE_RATE) --cl-vm-cycle-rate $(BENCH_CL_CYCLE_RATE)
 
 lint-bench: $(BUILD)/.deps-venv
 	$(VENV)/bin/ruff check --config $(HIL_CONFIG) $(BENCH_PY)
@@ -52,7 +57,8 @@ test-bench-smoke: lint-bench $(BENCH_HOST) $(QEMU_TEST) $(FW_ELFS) $(BENCH_DRIVE
 	@$(call bench_vectors,$(BENCH_DIR)/smoke/vectors)
 	$(BENCH_RUN) --out $(BENCH_DIR)/smoke --vectors $(BENCH_DIR)/smoke/vectors \
 	  $(if $(BENCH_DRIVE_ELF),--drive-elf $(BENCH_DRIVE_ELF)) --rate 20 --reps 3 --warmup 1 \
-	  --icount-calls 100 --skip hil="not run by the smoke test" >/dev/null
+	  --icount-calls 100 --skip hil="not run by the smoke test" \
+	  --skip closed-loop="not run by the smoke test" >/dev/null
 	BENCH_SMOKE_DIR=$(CURDIR)/$(BENCH_DIR)/smoke $(PY) -m pytest -q -c $(HIL_CONFIG) --rootdir=. \
 	  -p no:cacheprovider tests/bench
 TEST_TARGETS += test-bench-smoke

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Final
 
-from pm3r_hil.bus import in_vm
+from pm3r_hil.bus import PLANT_CHANNEL, NativeVerdict, in_vm, provision_native
 from pm3r_hil.exchange import exchange
 from pm3r_hil.protocol import ProtocolError
 from pm3r_hil.reference import ReferenceError
@@ -39,13 +39,15 @@ from pm3r_hil.run_cli import (
     conclude,
     exchange_in_vm,
     prepare,
-    provision,
 )
 from pm3r_hil.runner import DriveLaunch, RunError, RunRecord
 
 DEFAULT_OUT: Final = TOP / "build" / "hil"
 # The issue's goal: RMS following error with the feedforward at most this fraction of without.
 GOAL_RATIO: Final = 1.0 / 20.0
+# The control cycle when the bus is in the VM: 10 kHz lockstep there is some 40,000 plant
+# frames per second of trajectory, about 25 s of TCG each.
+VM_CYCLE_RATE: Final = 2000.0
 
 
 @dataclass(frozen=True)
@@ -95,7 +97,13 @@ def add_compare_parser(commands: argparse._SubParsersAction[argparse.ArgumentPar
         "--trajectory", action="append", metavar="NAME|FILE", help="repeatable (coning)"
     )
     cmp.add_argument("--rate", type=float, default=1000.0, metavar="HZ", help="setpoints/s (1000)")
-    cmp.add_argument("--duration", type=float, metavar="S", help="seconds of each trajectory")
+    cmp.add_argument(
+        "--duration",
+        type=float,
+        metavar="S",
+        help="seconds of each closed-loop run (default: the trajectory's natural length; the "
+        "open-loop run always streams that)",
+    )
     cmp.add_argument("--params", type=Path, default=DEFAULT_PARAMS, metavar="FILE")
     cmp.add_argument("--variant", choices=("f32", "q31"), default="f32")
     cmp.add_argument(
@@ -124,7 +132,15 @@ def add_compare_parser(commands: argparse._SubParsersAction[argparse.ArgumentPar
         type=float,
         default=CYCLE_RATE_DEFAULT,
         metavar="HZ",
-        help=f"control cycles per second ({CYCLE_RATE_DEFAULT:g})",
+        help=f"control cycles per second on a native bus ({CYCLE_RATE_DEFAULT:g})",
+    )
+    cmp.add_argument(
+        "--vm-cycle-rate",
+        type=float,
+        default=VM_CYCLE_RATE,
+        metavar="HZ",
+        help=f"control cycles per second when the bus is in the VM ({VM_CYCLE_RATE:g}: TCG "
+        "carries about 1,700 frames/s and every cycle is four plant frames)",
     )
     cmp.add_argument("--plant", type=Path, metavar="PROGRAM", help="the pm3r-plant program")
     cmp.add_argument("--drive", type=Path, metavar="PROGRAM", help="the pm3r-drive program")
@@ -163,11 +179,12 @@ def run_namespace(
 ) -> argparse.Namespace:
     """The `pm3r-hil run` options of one run (case None: the open-loop one)."""
     closed = case is not None
+    duration = args.duration if closed else None
     drive_args = ("--kp", f"{case.kp:g}") if case is not None and case.kp is not None else ()
     return argparse.Namespace(
         trajectory=trajectory,
         rate=args.rate,
-        duration=args.duration,
+        duration=duration,
         params=args.params,
         variant=args.variant,
         timing="lockstep",
@@ -209,6 +226,10 @@ class Planned:
 def compare_command(args: argparse.Namespace) -> int:
     out = Path(args.out).absolute()
     all_cases = cases(args)
+    native = _native(args)
+    if native is None or not native.usable:
+        # The bus will be in the VM: its slower control cycle (the table says which).
+        args.cycle_rate = args.vm_cycle_rate
     try:
         if not (math.isfinite(args.goal) and args.goal > 0.0):
             raise RunError(f"--goal must be a positive ratio, got {args.goal}")
@@ -228,7 +249,7 @@ def compare_command(args: argparse.Namespace) -> int:
         print(f"pm3r-hil compare: error: {exc}", file=sys.stderr)
         return EXIT_CANNOT_RUN
     try:
-        records = _exchange_all(args, planned, launch)
+        records = _exchange_all(args, planned, launch, native)
     except RunError as exc:
         print(f"pm3r-hil compare: error: {exc}", file=sys.stderr)
         return EXIT_CANNOT_RUN
@@ -267,13 +288,22 @@ def _plan(
     return Planned(label, ns, prepare(cfg), out_dir, case, ff)
 
 
+def _native(args: argparse.Namespace) -> NativeVerdict | None:
+    """The native buses (drives' and plant's), or None with --bus vm."""
+    if args.bus == "vm":
+        return None
+    verdicts = [provision_native(c) for c in ("vcan0", PLANT_CHANNEL)]
+    bad = [v for v in verdicts if not v.usable]
+    return bad[0] if bad else NativeVerdict(True, False, "; ".join(v.reason for v in verdicts))
+
+
 def _exchange_all(
-    args: argparse.Namespace, planned: list[Planned], launch: DriveLaunch
+    args: argparse.Namespace,
+    planned: list[Planned],
+    launch: DriveLaunch,
+    native: NativeVerdict | None,
 ) -> list[RunRecord | RunError]:
     """Every run's exchange: on the native bus one by one, else all in one VM."""
-    cfgs = [p.prep.plan.config for p in planned]
-    closed = next((c for c in cfgs if c.closed_loop is not None), cfgs[0])
-    native = provision(closed, args.bus)
     if native is not None and native.usable:
         results: list[RunRecord | RunError] = []
         for p in planned:
