@@ -15,9 +15,9 @@
                                                       stem unless --protocol says)
 
 Before generating it checks what the C code relies on and the DBC cannot express: the
-per-node messages (pm3r: Fault, Command, Status, Decomp, Heartbeat; pm3r_plant: PlantTorque;
-_1 to _3) sit at their base ID + node and have the same layout, so that node-1 functions pack
-every node's frames at the node's ID; every frame is CAN FD with a standard ID.
+per-node messages (pm3r: Fault, Command, Status, Decomp, Servo, Heartbeat; pm3r_plant:
+PlantTorque; _1 to _3) sit at their base ID + node and have the same layout, so that node-1
+functions pack every node's frames at the node's ID; every frame is CAN FD with a standard ID.
 
 cantools (pinned in hil/requirements.txt) writes the generation time into the files; it is
 removed so that the output depends on the DBC and the cantools version only. Signals are
@@ -80,6 +80,7 @@ PROTOCOLS = {
             "Command": 0x020,
             "Status": 0x100,
             "Decomp": 0x110,
+            "Servo": 0x120,
             "Heartbeat": 0x700,
         },
         broadcast={"Setpoint": 0x080, "Wrench": 0x081},

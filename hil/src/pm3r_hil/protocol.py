@@ -301,7 +301,10 @@ class Protocol:
         token: int,
         output_mode: OutputMode = OutputMode.FEEDFORWARD,
         decomp_stream: bool = False,
+        ff_torque: bool = True,
+        ff_friction: bool = True,
     ) -> can.Message:
+        """ff_torque and ff_friction are read by SET_FF only."""
         values = {
             "command": int(command),
             "output_mode": int(output_mode),
