@@ -9,14 +9,9 @@ written with repr(), which round-trips, so the C compiler reads back exactly the
 JSON text denotes (as the reference's parser does). The structure is checked as strictly as the
 reference checks it (host/src/params.cpp: unknown or missing keys, wrong types and non-finite
 numbers are refused, naming the key); the values' ranges are checked by the core's init when a
-<<<<<<< HEAD
 drive starts. Keys the drive has no use for (description, home, platform.mass, the continuous
 torque rating) are checked and left out; the friction and the peak torque are kept for the
 servo's friction feedforward and torque limit. Each entry records the file's size and FNV-1a 64 hash, so that
-=======
-drive starts. Keys the core has no use for (description, home, platform.mass, the motor ratings)
-are checked and left out; the motor's peak torque and the friction go to the servo. Each entry records the file's size and FNV-1a 64 hash, so that
->>>>>>> servo
 pm3r-drive --params FILE can tell which entry a file is.
 """
 
@@ -103,21 +98,7 @@ def machine(j: Any) -> dict[str, Any]:
     for i, chain in enumerate(chains):
         at = f"chains[{i}]"
         c = obj(
-<<<<<<< HEAD
             chain, at, {"a", "b", "d", "e", "strut", "slider", "screw", "motor", "friction"}
-=======
-            chain,
-            at,
-            {"a", "b", "d", "e", "strut", "slider", "screw", "motor"},
-            frozenset({"friction"}),
-        )
-        # The servo's friction feedforward; a machine file without it has none (all three 0,
-        # as the reference's loader leaves them).
-        fr = obj(
-            c.get("friction", {"coulomb": 0.0, "viscous": 0.0, "smoothing_speed": 0.0}),
-            f"{at}.friction",
-            {"coulomb", "viscous", "smoothing_speed"},
->>>>>>> servo
         )
         strut = obj(
             c["strut"],
@@ -151,17 +132,10 @@ def machine(j: Any) -> dict[str, Any]:
                 "rotor_inertia": number(motor["rotor_inertia"], f"{at}.motor.rotor_inertia"),
                 "stroke_min": stroke[0],
                 "stroke_max": stroke[1],
-<<<<<<< HEAD
                 "friction_coulomb": number(friction["coulomb"], f"{at}.friction.coulomb"),
                 "friction_viscous": number(friction["viscous"], f"{at}.friction.viscous"),
                 "friction_omega_s": number(
                     friction["smoothing_speed"], f"{at}.friction.smoothing_speed"
-=======
-                "friction_coulomb": number(fr["coulomb"], f"{at}.friction.coulomb"),
-                "friction_viscous": number(fr["viscous"], f"{at}.friction.viscous"),
-                "friction_omega_s": number(
-                    fr["smoothing_speed"], f"{at}.friction.smoothing_speed"
->>>>>>> servo
                 ),
                 "torque_peak": number(motor["torque_peak"], f"{at}.motor.torque_peak"),
             }
