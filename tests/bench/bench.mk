@@ -6,6 +6,8 @@
 #                              the unit tests against the cores' host archive and the reference)
 #   tools/bench_run.py         runs every part and writes the report
 #   tools/bench_canload.py     CAN FD bus load from the DBC
+#   tests/bench/closed_loop_sim.c  the closed loop without CAN (drive application + plant core,
+#                              one thread per drive), for the closed-loop goals at 10 kHz
 BENCH_DIR := $(BUILD)/bench
 BENCH_HOST := $(BUILD)/tests/bench/bench_host
 BENCH_SUPPORT := tests/support/vectors.c tests/support/params_f32.c tests/support/params_q31.c
@@ -25,6 +27,13 @@ BENCH_RUN = PM3R_REF_LIB=$(CURDIR)/$(REF_LIB) MPLCONFIGDIR=$(CURDIR)/$(BENCH_DIR
   $(PY) tools/bench_run.py --bench-host $(BENCH_HOST) --fw-build $(FW_DIR) \
   $(addprefix --vecrun ,$(QEMU_VECRUNS))
 
+BENCH_CL_SIM := $(BUILD)/tests/bench/closed_loop_sim
+$(BENCH_CL_SIM): tests/bench/closed_loop_sim.c $(APP_HOST_LIB) $(FW_HOST_LIB) $(REF_LIB) \
+    $(BUILD)/.deps-host
+	@mkdir -p $(@D)
+	$(CC) $(APP_HOST_CFLAGS) -Ifirmware/port/linux -O2 $< $(APP_HOST_LIB) $(FW_HOST_LIB) \
+	  -L$(REF_DIR) -lpm3r_ref -Wl,-rpath,$(CURDIR)/$(REF_DIR) -lpthread -lm -o $@
+
 $(BENCH_HOST): tests/bench/bench_host.c $(BENCH_SUPPORT) $(wildcard tests/support/*.h) \
     $(FW_HOST_LIB) $(REF_LIB) $(BUILD)/.deps-host $(BUILD)/.deps-bench
 	@mkdir -p $(@D)
@@ -37,12 +46,12 @@ bench_vectors = mkdir -p $(1) && $(QEMU_TEST) --top $(CURDIR) --work $(CURDIR)/$
 
 .PHONY: bench test-bench-smoke lint-bench
 bench: $(BENCH_HOST) $(QEMU_TEST) $(FW_ELFS) $(BENCH_DRIVE) $(BENCH_DRIVE_ELF) $(REF_LIB) \
-    $(BUILD)/.deps-bench $(BUILD)/.deps-venv $(BUILD)/.deps-hil $(PLANT_BIN)
+    $(BUILD)/.deps-bench $(BUILD)/.deps-venv $(BUILD)/.deps-hil $(PLANT_BIN) $(BENCH_CL_SIM)
 	@$(call bench_vectors,$(BENCH_DIR)/vectors)
 	$(BENCH_RUN) --out $(BENCH_DIR) --vectors $(BENCH_DIR)/vectors \
 	  $(if $(BENCH_DRIVE_ELF),--drive-elf $(BENCH_DRIVE_ELF)) $(if $(BENCH_DRIVE),--drive $(BENCH_DRIVE)) \
 	  --hil-duration $(BENCH_HIL_DURATION) --plant $(PLANT_BIN) --cl-duration $(BENCH_CL_DURATION) \
-	  --cl-cycle-rate $(BENCH_CL_CYCLE_RATE) --cl-vm-cycle-rate $(BENCH_CL_CYCLE_RATE)
+	  --cl-cycle-rate $(BENCH_CL_CYCLE_RATE) --cl-sim $(BENCH_CL_SIM)
 
 lint-bench: $(BUILD)/.deps-venv
 	$(VENV)/bin/ruff check --config $(HIL_CONFIG) $(BENCH_PY)

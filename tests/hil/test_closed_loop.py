@@ -146,7 +146,7 @@ def test_a_fault_of_one_axis_faults_its_drive_and_the_hold_runs_on_the_plant(
 ) -> None:
     node = 2
     run = closed_run(
-        hil, tmp_path, "on", plant_args=(f"--fault={fault}:{node}@{FAULT_AT_S}",), hold_s=HOLD_S
+        hil, tmp_path, "on", plant_args=("--fault", f"{fault}:{node}@{FAULT_AT_S}"), hold_s=HOLD_S
     )
     code, t_fault = _fault_of(run, node)
     assert code == FaultCode.FOLLOWING_ERROR, run.table
