@@ -436,7 +436,7 @@ def _ns(**kw: object) -> argparse.Namespace:
         **dict.fromkeys(
             ("plant_params", "ff", "plant_channel", "plant_log", "plant", "cycle_rate"), None
         ),
-        **dict.fromkeys(("substeps", "plant_arg", "hold"), None),
+        **dict.fromkeys(("substeps", "plant_arg", "hold", "settle"), None),
     }
     base.update(kw)
     return argparse.Namespace(**base)
@@ -498,9 +498,10 @@ def test_comparison_table() -> None:
         "cases": [
             {
                 "name": "coning",
-                "off": {"following_error_rad": {"rms": [1e-3, 1e-3, 1e-3]}},
-                "on": {"following_error_rad": {"rms": [1e-5, 4e-5, 6e-5]}},
+                "off_settled": {"following_error_rad": {"rms": [1e-3, 1e-3, 1e-3]}},
+                "on_settled": {"following_error_rad": {"rms": [1e-5, 4e-5, 6e-5]}},
                 "ratio": [0.01, 0.04, 0.06],
+                "ratio_whole_run": [0.5, 0.6, 0.7],
             }
         ],
     }

@@ -28,7 +28,10 @@ seq and time and the feedforward flags SET_FF asked for ("servo"); the plant ran
 exited 0 and refused or missed no frame ("plant"); and the plant's log against the reference's
 inverse dynamics ("plant_dynamics", pm3r_hil.closed_loop: applied plus friction torque equals
 the model's torque at the logged state, to 1e-6 of the motor's peak torque). The values above
-are those of the drives' core at the commanded state, which the closed loop does not change.
+are those of the drives' core at the commanded state, which the closed loop does not change,
+except in time: the core runs at the middle of each control cycle (t + T/2, T the cycle), where
+the torque held over the cycle serves best, so a closed-loop status at t is checked against
+the reference at t + T/2.
 """
 
 from __future__ import annotations
@@ -162,7 +165,14 @@ def check(
         off_time = np.flatnonzero(np.abs(t_got - t_set) > 0.5e-6)
         expected_rows = {name: getattr(expected, name)[ks, axis] for name in QUANTITIES}
         t_eval = t_set
-        if off_time.size and reference_at is not None:
+        cl = plan.config.closed_loop
+        if cl is not None and reference_at is not None:
+            # Closed loop: the core runs at the middle of each control cycle (the torque is
+            # held over the cycle), so a status at t carries the values at t + T/2.
+            t_eval = t_got + cl.cycle_us / 2e6
+            at = reference_at(list(t_eval))
+            expected_rows = {name: getattr(at, name)[:, axis] for name in QUANTITIES}
+        elif off_time.size and reference_at is not None:
             # Real time: the drive's values are at its own cycle's time.
             at = reference_at(list(t_got))
             expected_rows = {name: getattr(at, name)[:, axis] for name in QUANTITIES}

@@ -177,6 +177,11 @@ class ErrorSeries:
     def max(self) -> float:
         return float(np.max(np.abs(self.value))) if self.value.size else math.nan
 
+    def since(self, t0: float) -> ErrorSeries:
+        """The samples at t >= t0 (s)."""
+        keep = self.t >= t0
+        return ErrorSeries(self.t[keep], self.value[keep])
+
 
 @dataclass(frozen=True)
 class ClosedLoopResult:
@@ -185,6 +190,14 @@ class ClosedLoopResult:
     ff: str  # "on" | "off"
     following: dict[int, ErrorSeries]  # node: following error (rad)
     platform: ErrorSeries | None  # orientation error (rad); None without a plant log
+
+    def since(self, t0: float) -> ClosedLoopResult:
+        """The same figures over t >= t0 (s) only: after the loop's start transient."""
+        return ClosedLoopResult(
+            ff=self.ff,
+            following={n: s.since(t0) for n, s in self.following.items()},
+            platform=self.platform.since(t0) if self.platform is not None else None,
+        )
 
     def document(self) -> dict[str, object]:
         """report.json's closed_loop (NaN, where nothing was measured, as null)."""

@@ -145,6 +145,14 @@ def add_compare_parser(commands: argparse._SubParsersAction[argparse.ArgumentPar
     cmp.add_argument("--plant", type=Path, metavar="PROGRAM", help="the pm3r-plant program")
     cmp.add_argument("--drive", type=Path, metavar="PROGRAM", help="the pm3r-drive program")
     cmp.add_argument("--drive-arg", action="append", default=[], metavar="ARG")
+    cmp.add_argument(
+        "--settle",
+        type=float,
+        default=0.1,
+        metavar="S",
+        help="the ratios leave out the first S seconds of each run, the loops' start on a "
+        "machine already moving (0.1); the whole run's are shown beside them",
+    )
     cmp.add_argument("--no-open-loop", action="store_true", help="skip the open-loop run")
     cmp.add_argument(
         "--goal",
@@ -207,6 +215,7 @@ def run_namespace(
         substeps=case.substeps if case is not None else None,
         plant_arg=None,
         hold=None,
+        settle=args.settle if closed else None,
         no_plots=args.no_plots,
         quiet=args.quiet,
         kp_args=drive_args,
@@ -350,10 +359,9 @@ def comparison(
     for name, pair in by_case.items():
         off, on = _report(pair["off"].out_dir), _report(pair["on"].out_dir)
         in_vm_seen = in_vm_seen or bool(off.get("in_vm")) or bool(on.get("in_vm"))
-        cl_off = off.get("closed_loop") if isinstance(off.get("closed_loop"), dict) else {}
-        cl_on = on.get("closed_loop") if isinstance(on.get("closed_loop"), dict) else {}
-        assert isinstance(cl_off, dict) and isinstance(cl_on, dict)
-        ratio = ratios(cl_off, cl_on)
+        cl_off, cl_on = _doc(off, "closed_loop"), _doc(on, "closed_loop")
+        st_off, st_on = _doc(off, "closed_loop_settled"), _doc(on, "closed_loop_settled")
+        ratio = ratios(st_off, st_on)
         case = pair["off"].case
         assert case is not None
         rows.append(
@@ -362,7 +370,10 @@ def comparison(
                 **case.document(),
                 "off": cl_off or None,
                 "on": cl_on or None,
+                "off_settled": st_off or None,
+                "on_settled": st_on or None,
                 "ratio": ratio,
+                "ratio_whole_run": ratios(cl_off, cl_on),
                 "goal_met": all(r is not None and r <= args.goal for r in ratio),
                 "passed": statuses[pair["off"].label] == 0 and statuses[pair["on"].label] == 0,
                 "dirs": {
@@ -381,6 +392,7 @@ def comparison(
         "params": str(Path(args.params).absolute()),
         "in_vm": in_vm_seen,
         "goal": args.goal,
+        "settle_s": args.settle,
         "goal_met": all(bool(r["goal_met"]) for r in rows),
         "open_loop": open_loop,
         "cases": rows,
@@ -388,32 +400,43 @@ def comparison(
 
 
 def format_comparison(doc: dict[str, object]) -> str:
-    """The comparison table: RMS following error per axis, FF off and on, ratio, goal."""
+    """The comparison table: RMS following error per axis, FF off and on, ratio, goal; the
+    ratio is from the settle time on, the whole run's beside it."""
     goal = float(doc["goal"])  # type: ignore[arg-type]
+    settle = float(doc.get("settle_s") or 0.0)  # type: ignore[arg-type]
     where = "bus in the VM" if doc.get("in_vm") else "native bus"
     lines = [
-        f"closed loop: RMS following error (rad at the motor), feedforward off and on; "
-        f"control cycle {doc['cycle_us']} us, {doc['variant']} drives, {where}; "
-        f"goal on/off <= {goal:.3g}"
+        f"closed loop: RMS following error (rad at the motor) from t = {settle:g} s on, "
+        f"feedforward off and on; control cycle {doc['cycle_us']} us, {doc['variant']} drives, "
+        f"{where}; goal on/off <= {goal:.3g}"
     ]
-    header = f"{'case':<34}{'axis':>5}{'FF off':>13}{'FF on':>13}{'on/off':>10}  result"
+    header = (
+        f"{'case':<34}{'axis':>5}{'FF off':>13}{'FF on':>13}{'on/off':>10}{'whole run':>11}  result"
+    )
     lines += [header, "-" * len(header)]
     cases_ = doc.get("cases")
     assert isinstance(cases_, list)
     for row in cases_:
-        off_rms = _rms_of(row.get("off"))
-        on_rms = _rms_of(row.get("on"))
+        off_rms = _rms_of(row.get("off_settled"))
+        on_rms = _rms_of(row.get("on_settled"))
+        whole = row.get("ratio_whole_run") or [None] * 3
         for axis in range(3):
             r = row["ratio"][axis]
             verdict = "PASS" if r is not None and r <= goal else "MISS"
             lines.append(
                 f"{row['name'] if axis == 0 else '':<34}{axis + 1:>5}{_num(off_rms[axis]):>13}"
-                f"{_num(on_rms[axis]):>13}{_num(r, '.4f'):>10}  {verdict}"
+                f"{_num(on_rms[axis]):>13}{_num(r, '.4f'):>10}{_num(whole[axis], '.4f'):>11}"
+                f"  {verdict}"
             )
     ol = doc.get("open_loop")
     if isinstance(ol, dict):
         lines.append(f"open-loop check: {'PASS' if ol.get('passed') else 'FAIL'} ({ol['dir']})")
     return "\n".join(lines)
+
+
+def _doc(report: dict[str, object], key: str) -> dict[str, object]:
+    value = report.get(key)
+    return value if isinstance(value, dict) else {}
 
 
 def _rms_of(doc: object) -> list[float | None]:

@@ -301,10 +301,8 @@ class Protocol:
         token: int,
         output_mode: OutputMode = OutputMode.FEEDFORWARD,
         decomp_stream: bool = False,
-        ff_torque: bool = True,
-        ff_friction: bool = True,
     ) -> can.Message:
-        """ff_torque and ff_friction are read by SET_FF only."""
+        """Command_N; SET_FF's switches are set_ff_frame's (0 here: read by SET_FF only)."""
         values = {
             "command": int(command),
             "output_mode": int(output_mode),

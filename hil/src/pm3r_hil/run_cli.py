@@ -294,6 +294,13 @@ def add_closed_loop_options(run: argparse.ArgumentParser) -> None:
         help="an extra plant option (repeatable), e.g. --plant-arg=--fault=jam:2@0.3",
     )
     group.add_argument(
+        "--settle",
+        type=float,
+        metavar="S",
+        help="report.json's closed_loop_settled leaves out the first S seconds (the loops' "
+        "start on a machine already moving; default 0.1); closed_loop covers the whole run",
+    )
+    group.add_argument(
         "--hold",
         type=float,
         metavar="S",
@@ -312,6 +319,7 @@ _CLOSED_LOOP_OPTIONS: Final = (
     "substeps",
     "plant_arg",
     "hold",
+    "settle",
 )
 
 
@@ -339,6 +347,9 @@ def closed_loop_config(args: argparse.Namespace, rate_hz: float) -> ClosedLoop |
     hold = float(args.hold) if args.hold is not None else 0.0
     if not (math.isfinite(hold) and hold >= 0.0):
         raise RunError(f"--hold must be a number of seconds >= 0, got {args.hold}")
+    settle = float(args.settle) if args.settle is not None else 0.1
+    if not (math.isfinite(settle) and settle >= 0.0):
+        raise RunError(f"--settle must be a number of seconds >= 0, got {args.settle}")
     params = Path(args.params).absolute()
     return ClosedLoop(
         plant=Path(args.plant or default_plant_path()).absolute(),
@@ -350,6 +361,7 @@ def closed_loop_config(args: argparse.Namespace, rate_hz: float) -> ClosedLoop |
         substeps=args.substeps,
         plant_args=tuple(args.plant_arg or ()),
         hold_s=hold,
+        settle_s=settle,
     )
 
 
@@ -609,8 +621,12 @@ class ClosedLoopAnalysis:
                 "platform_error_rad": None,
             }
         )
+        settled: dict[str, object] | None = None
+        if self.result is not None:
+            settled = {**self.result.since(cl.settle_s).document(), "from_s": cl.settle_s}
         return {
             "closed_loop": closed,
+            "closed_loop_settled": settled,
             "plant": {
                 "params": str(cl.plant_params),
                 "channel": cl.channel,
@@ -639,9 +655,17 @@ class ClosedLoopAnalysis:
         if self.result is None:
             lines.append(f"  no plant log: {self.log_problem}")
             return "\n".join(lines)
-        lines.append(f"{'axis':<6}{'following error RMS':>22}{'max':>14}  unit")
+        settled = self.result.since(cl.settle_s)
+        lines.append(
+            f"{'axis':<6}{'following error RMS':>22}{'max':>14}"
+            f"{f'RMS from {cl.settle_s:g} s':>20}{'max':>14}  unit"
+        )
         for node, series in sorted(self.result.following.items()):
-            lines.append(f"{node:<6}{series.rms:>22.4e}{series.max:>14.4e}  rad")
+            later = settled.following[node]
+            lines.append(
+                f"{node:<6}{series.rms:>22.4e}{series.max:>14.4e}{later.rms:>20.4e}"
+                f"{later.max:>14.4e}  rad"
+            )
         p = self.result.platform
         if p is not None:
             lines.append(f"{'platform orientation error':<28}{p.rms:>.4e}{p.max:>14.4e}  rad")

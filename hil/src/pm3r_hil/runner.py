@@ -100,6 +100,9 @@ class ClosedLoop:
     # the plant for that long; 0 ends the stream at the fault as in open loop.
     hold_s: float = 0.0
     drive_args: tuple[str, ...] = ()  # more drive options for this run, e.g. ("--kp", "100")
+    # s: the report's closed_loop_settled leaves out the first settle_s of the run (the loops'
+    # start on a machine already moving at the trajectory's speed); closed_loop has it all.
+    settle_s: float = 0.1
 
     @property
     def cycle_rate_hz(self) -> float:
