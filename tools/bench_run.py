@@ -578,32 +578,135 @@ def _case_row(case: Mapping[str, Any]) -> dict[str, Any]:
         "plant": Path(case["plant_params"]).name if case.get("plant_params") else "default.json",
         "kp": case.get("kp"),
         "substeps": case.get("substeps"),
-        "rms_off": rms("off"),
-        "rms_on": rms("on"),
+        "rms_off": rms("off_settled"),
+        "rms_on": rms("on_settled"),
         "ratio": case["ratio"],
+        "ratio_whole_run": case.get("ratio_whole_run") or [None] * 3,
         "checks_passed": bool(case["passed"]),
     }
 
 
+def _ratio(off: Sequence[float | None], on: Sequence[float | None]) -> list[float | None]:
+    return [
+        b / a if a is not None and b is not None and a > 0 else None
+        for a, b in zip(off, on, strict=True)
+    ]
+
+
+def _sim_run(args: argparse.Namespace, folder: Path, name: str, opts: Sequence[str]) -> Any:
+    cmd = [str(args.cl_sim), "--params", str(DEFAULT_MACHINE), "--rate", repr(args.hil_rate)]
+    cmd += ["--duration", repr(float(args.cl_duration)), "--cycle-rate", repr(args.cl_cycle_rate)]
+    cmd += [*opts, "--series", str(folder / f"{name}.csv")]
+    res = run(cmd, timeout=1800)
+    (folder / f"{name}.json").write_text(res.stdout, encoding="utf-8")
+    try:
+        doc = json.loads(res.stdout)
+    except ValueError as exc:
+        raise BenchError(
+            f"closed_loop_sim {' '.join(opts)}: exit {res.returncode}: {res.stderr.strip()[-400:]}"
+        ) from exc
+    doc["exit"] = res.returncode
+    return doc
+
+
+def _sim_cases(
+    out: Path, args: argparse.Namespace, name: str, cases: Sequence[dict[str, Any]]
+) -> dict[str, Any]:
+    """compare.json's shape, from tests/bench/closed_loop_sim: each case with FF off and on."""
+    folder = out / "closed-loop" / name
+    shutil.rmtree(folder, ignore_errors=True)
+    folder.mkdir(parents=True)
+    rows = []
+    for k, case in enumerate(cases):
+        opts: list[str] = ["--trajectory", case["trajectory"]]
+        if case.get("plant_params"):
+            opts += ["--plant-params", str(case["plant_params"])]
+        if case.get("kp") is not None:
+            opts += ["--kp", f"{case['kp']:g}"]
+        if case.get("substeps") is not None:
+            opts += ["--substeps", str(case["substeps"])]
+        docs = {
+            ff: _sim_run(args, folder, f"{k}-ff-{ff}", [*opts, "--ff", ff]) for ff in ("off", "on")
+        }
+
+        def rms(doc: Mapping[str, Any], key: str) -> list[float | None]:
+            return list(doc[key]["rms"])
+
+        settled = {
+            f"{ff}_settled": {"following_error_rad": d["following_error_settled_rad"]}
+            for ff, d in docs.items()
+        }
+        rows.append(
+            {
+                **case,
+                **docs,
+                **settled,
+                "ratio": _ratio(
+                    rms(docs["off"], "following_error_settled_rad"),
+                    rms(docs["on"], "following_error_settled_rad"),
+                ),
+                "ratio_whole_run": _ratio(
+                    rms(docs["off"], "following_error_rad"), rms(docs["on"], "following_error_rad")
+                ),
+                "passed": all(d["exit"] == 0 for d in docs.values()),
+            }
+        )
+    any_doc = rows[0]["on"] if rows else {}
+    return {
+        "in_vm": False,
+        "cycle_us": any_doc.get("cycle_us"),
+        "rate_hz": any_doc.get("rate_hz"),
+        "duration_s": any_doc.get("duration_s"),
+        "variant": any_doc.get("variant"),
+        "settle_s": any_doc.get("settle_s"),
+        "cases": rows,
+    }
+
+
 def closed_loop(out: Path, args: argparse.Namespace) -> dict[str, Any]:
-    """The closed-loop goals through `pm3r-hil compare`: three calls, one VM boot each."""
+    """The closed-loop goals: with tests/bench/closed_loop_sim (--cl-sim: the drive application
+    and the plant core without CAN, at the 10 kHz control cycle), else through `pm3r-hil
+    compare` (three calls, one VM boot each)."""
     if args.drive is None or not Path(args.drive).is_file():
         return {"measured": False, "reason": "pm3r-drive is not built in this tree"}
-    if not Path(args.hil_cli).is_file():
-        return {"measured": False, "reason": f"{args.hil_cli} is not there"}
-    traj = [a for t in CL_TRAJECTORIES for a in ("--trajectory", t)]
-    goals = _compare(
-        out,
-        args,
-        "goals",
-        [*traj, "--plant-params", str(DEFAULT_MACHINE), "--plant-params", str(MISMATCH)],
-    )
-    kp = _compare(
-        out, args, "kp", ["--trajectory", "coning", *[a for k in CL_KP for a in ("--kp", f"{k:g}")]]
-    )
-    step = _compare(
-        out, args, "step", [*traj, *[a for n in CL_SUBSTEPS for a in ("--substeps", str(n))]]
-    )
+    goal_cases = [
+        {"trajectory": t, "plant_params": str(p), "kp": None, "substeps": None}
+        for t in CL_TRAJECTORIES
+        for p in (DEFAULT_MACHINE, MISMATCH)
+    ]
+    kp_cases = [
+        {"trajectory": "coning", "plant_params": None, "kp": k, "substeps": None} for k in CL_KP
+    ]
+    step_cases = [
+        {"trajectory": t, "plant_params": None, "kp": None, "substeps": n}
+        for t in CL_TRAJECTORIES
+        for n in CL_SUBSTEPS
+    ]
+    if args.cl_sim is not None and Path(args.cl_sim).is_file():
+        how = "tests/bench/closed_loop_sim (no CAN: the drive application and the plant core)"
+        goals = _sim_cases(out, args, "goals", goal_cases)
+        kp = _sim_cases(out, args, "kp", kp_cases)
+        step = _sim_cases(out, args, "step", step_cases)
+    else:
+        if not Path(args.hil_cli).is_file():
+            return {"measured": False, "reason": f"{args.hil_cli} is not there"}
+        how = "pm3r-hil compare (the drives and pm3r-plant over vcan)"
+        traj = [a for t in CL_TRAJECTORIES for a in ("--trajectory", t)]
+        goals = _compare(
+            out,
+            args,
+            "goals",
+            [*traj, "--plant-params", str(DEFAULT_MACHINE), "--plant-params", str(MISMATCH)],
+        )
+        kp = _compare(
+            out,
+            args,
+            "kp",
+            ["--trajectory", "coning", *[a for k in CL_KP for a in ("--kp", f"{k:g}")]],
+        )
+        step = _compare(
+            out, args, "step", [*traj, *[a for n in CL_SUBSTEPS for a in ("--substeps", str(n))]]
+        )
     rows = [_case_row(c) for c in goals["cases"]]
     for r in rows:
         goal = CL_GOAL_MISMATCH if r["plant"] == MISMATCH.name else CL_GOAL
@@ -636,6 +739,8 @@ def closed_loop(out: Path, args: argparse.Namespace) -> dict[str, Any]:
     _sweep_plot(sweep, plot)
     return {
         "measured": True,
+        "how": how,
+        "settle_s": goals.get("settle_s"),
         "in_vm": bool(goals.get("in_vm")),
         "cycle_us": goals["cycle_us"],
         "rate_hz": goals["rate_hz"],
@@ -670,12 +775,14 @@ def render_closed_loop(doc: Mapping[str, Any]) -> list[str]:
     c = doc["closed_loop"]
     if not c.get("measured"):
         return [f"**Closed loop**: not measured: {c['reason']}.", ""]
-    where = "bus in the VM (TCG)" if c["in_vm"] else "native vcan"
+    where = "bus in the VM (TCG)" if c["in_vm"] else "no bus"
     lines = [
-        f"**Closed loop** (`pm3r-hil compare`: three {c['variant']} drives on pm3r-plant, "
+        f"**Closed loop** ({c['how']}: three {c['variant']} drives on the plant, "
         f"{c['rate_hz']:g} Hz setpoints, control cycle {c['cycle_us']} us, "
         f"{c['duration_s']:g} s per run, default gains; {where}). RMS following error (rad at "
-        "the motor) with feedforward over without, per axis:",
+        f"the motor) with feedforward over without, per axis, from t = {c['settle_s']:g} s on "
+        "(after the loops' start on a machine already moving at the trajectory's speed); the "
+        "whole run's beside it:",
         "",
     ]
     rows = []
@@ -685,11 +792,14 @@ def render_closed_loop(doc: Mapping[str, Any]) -> list[str]:
                 r["trajectory"],
                 r["plant"],
                 _ratios_text(r["ratio"]),
+                _ratios_text(r["ratio_whole_run"]),
                 f"1/{1 / r['goal']:.0f}",
                 "met" if r["met"] else "**MISSED**",
             ]
         )
-    lines += table(["trajectory", "plant", "ratio per axis", "goal", "verdict"], rows, "lllll")
+    lines += table(
+        ["trajectory", "plant", "ratio per axis", "whole run", "goal", "verdict"], rows, "llllll"
+    )
     lines.append("")
     sweep = [
         [
@@ -1337,6 +1447,9 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     ap.add_argument("--plant", type=Path, default=None, help="pm3r-plant (closed loop)")
     ap.add_argument("--cl-duration", type=float, default=1.0, help="closed loop: s per run")
     ap.add_argument("--cl-cycle-rate", type=float, default=10000.0, help="closed loop: Hz")
+    ap.add_argument(
+        "--cl-sim", type=Path, default=None, help="tests/bench/closed_loop_sim (closed loop)"
+    )
     ap.add_argument(
         "--cl-vm-cycle-rate",
         type=float,

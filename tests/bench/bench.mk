@@ -19,9 +19,9 @@ BENCH_DRIVE_ELF := $(DRIVE_ELF)
 # Seconds of the coning trajectory streamed in lockstep through the bridge (1 kHz): about 15 s
 # of streaming inside the VM, plus its boot.
 BENCH_HIL_DURATION ?= 2
-# Closed loop (pm3r-hil compare, three calls, 12 + 10 + 8 runs): seconds of trajectory per run
-# and the control cycle, also where the bus is in the VM (the goals are stated at 10 kHz).
-BENCH_CL_DURATION ?= 1
+# Closed loop (tests/bench/closed_loop_sim, no CAN: 8 + 10 + 8 runs, about 2 s each per second
+# of trajectory): seconds of trajectory per run and the control cycle (the goals' 10 kHz).
+BENCH_CL_DURATION ?= 2
 BENCH_CL_CYCLE_RATE ?= 10000
 BENCH_RUN = PM3R_REF_LIB=$(CURDIR)/$(REF_LIB) MPLCONFIGDIR=$(CURDIR)/$(BENCH_DIR)/mplconfig \
   $(PY) tools/bench_run.py --bench-host $(BENCH_HOST) --fw-build $(FW_DIR) \

@@ -8,7 +8,7 @@
  *
  *   closed_loop_sim --params FILE [--plant-params FILE] [--trajectory NAME] [--rate HZ]
  *                   [--duration S] [--cycle-rate HZ] [--substeps N] [--ff on|off] [--kp K]
- *                   [--variant f32|q31] [--series FILE]
+ *                   [--variant f32|q31] [--settle S] [--series FILE]
  *
  * Three drives (nodes 1..3, lockstep, closed loop) each run in a thread of their own, as three
  * drive processes do: each takes the whole setpoint stream (the trajectory sampled at --rate,
@@ -20,7 +20,9 @@
  * The plant starts at the trajectory's first sample.
  *
  * Prints one JSON line: the run's settings, "following_error_rad" {"rms": [3], "max": [3]}
- * (each drive's Servo_N following error at every setpoint it answered in ENABLED),
+ * (each drive's Servo_N following error at every setpoint it answered in ENABLED), the same
+ * from --settle S on (default 0.1 s: after the loops' start on a machine already moving at the
+ * trajectory's speed) as "following_error_settled_rad",
  * "platform_error_rad" {"rms", "max"} (angle of R_cmd^T R_true, R_true the plant's orientation
  * at the start of the cycle at each setpoint's time), cycles, faults, wall seconds.
  * --series FILE: per setpoint t, the three following errors and the platform error (CSV).
@@ -308,7 +310,7 @@ static int usage(const char *why)
     fprintf(stderr,
             "closed_loop_sim: %s\nusage: closed_loop_sim --params FILE [--plant-params FILE] "
             "[--trajectory NAME] [--rate HZ] [--duration S] [--cycle-rate HZ] [--substeps N] "
-            "[--ff on|off] [--kp K] [--variant f32|q31] [--series FILE]\n",
+            "[--ff on|off] [--kp K] [--variant f32|q31] [--settle S] [--series FILE]\n",
             why);
     return 2;
 }
@@ -327,7 +329,7 @@ static int number(const char *text, double lo, double hi, double *out)
 
 typedef struct options {
     const char *params, *plant_params, *trajectory, *series;
-    double rate, duration, cycle_rate, substeps, kp;
+    double rate, duration, cycle_rate, substeps, kp, settle;
     int ff_on, q31, have_duration, have_kp, have_substeps;
 } options;
 
@@ -338,6 +340,7 @@ static int parse(int argc, char **argv, options *o)
     o->rate = 1000.0;
     o->cycle_rate = 10000.0;
     o->ff_on = 1;
+    o->settle = 0.1;
     for (int i = 1; i < argc; ++i) {
         const char *a = argv[i];
         if (i + 1 >= argc) {
@@ -363,6 +366,8 @@ static int parse(int argc, char **argv, options *o)
         } else if (strcmp(a, "--substeps") == 0) {
             bad = number(v, 1.0, PM3R_PLANT_SUBSTEPS_MAX, &o->substeps) || o->substeps != floor(o->substeps);
             o->have_substeps = 1;
+        } else if (strcmp(a, "--settle") == 0) {
+            bad = number(v, 0.0, 3600.0, &o->settle);
         } else if (strcmp(a, "--kp") == 0) {
             bad = number(v, 1e-3, 1e6, &o->kp);
             o->have_kp = 1;
@@ -519,8 +524,8 @@ int main(int argc, char **argv)
     clock_gettime(CLOCK_MONOTONIC, &w1);
 
     /* Following error over the setpoints every drive answered in ENABLED. */
-    double rms[NODES] = {0}, mx[NODES] = {0};
-    size_t used = 0, ff_bad = 0;
+    double rms[NODES] = {0}, mx[NODES] = {0}, rms_s[NODES] = {0}, mx_s[NODES] = {0};
+    size_t used = 0, used_s = 0, ff_bad = 0;
     double prms = 0.0, pmax = 0.0;
     size_t pused = 0;
     const uint32_t cycle_us = (uint32_t)llround(1e6 / o.cycle_rate);
@@ -533,10 +538,16 @@ int main(int argc, char **argv)
             continue;
         }
         ++used;
+        const int settled = t_us[k] * 1e-6 >= o.settle;
+        used_s += (size_t)settled;
         for (int i = 0; i < NODES; ++i) {
             const double e = s.node[i].fe[k];
             rms[i] += e * e;
             mx[i] = fmax(mx[i], fabs(e));
+            if (settled) {
+                rms_s[i] += e * e;
+                mx_s[i] = fmax(mx_s[i], fabs(e));
+            }
             ff_bad += s.node[i].ff_ok[k] == 0u;
         }
         const uint64_t c = t_us[k] / cycle_us;
@@ -565,6 +576,7 @@ int main(int argc, char **argv)
     int faults = 0;
     for (int i = 0; i < NODES; ++i) {
         rms[i] = used ? sqrt(rms[i] / (double)used) : (double)NAN;
+        rms_s[i] = used_s ? sqrt(rms_s[i] / (double)used_s) : (double)NAN;
         faults += s.node[i].faults;
     }
     printf("{\"trajectory\": \"%s\", \"variant\": \"%s\", \"ff\": \"%s\", \"rate_hz\": %g, "
@@ -582,6 +594,13 @@ int main(int argc, char **argv)
     }
     json_number(pused ? sqrt(prms / (double)pused) : (double)NAN, ", \"max\": ");
     json_number(pused ? pmax : (double)NAN, "}, ");
+    printf("\"settle_s\": %g, \"following_error_settled_rad\": {\"rms\": [", o.settle);
+    for (int i = 0; i < NODES; ++i) {
+        json_number(rms_s[i], i < NODES - 1 ? ", " : "], \"max\": [");
+    }
+    for (int i = 0; i < NODES; ++i) {
+        json_number(mx_s[i], i < NODES - 1 ? ", " : "]}, ");
+    }
     printf("\"ff_flags_wrong\": %zu, \"faults\": [", ff_bad);
     int first = 1;
     for (int i = 0; i < NODES; ++i) {
