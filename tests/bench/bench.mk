@@ -62,12 +62,12 @@ lint-bench: $(BUILD)/.deps-venv
 # sampling, 3 samples, 100 calls per path under QEMU; then the bit-counting and report tests
 # against what it wrote.
 test-bench-smoke: lint-bench $(BENCH_HOST) $(QEMU_TEST) $(FW_ELFS) $(BENCH_DRIVE_ELF) $(REF_LIB) \
-    $(BUILD)/.deps-bench
+    $(BUILD)/.deps-bench $(BENCH_CL_SIM)
 	@$(call bench_vectors,$(BENCH_DIR)/smoke/vectors)
 	$(BENCH_RUN) --out $(BENCH_DIR)/smoke --vectors $(BENCH_DIR)/smoke/vectors \
 	  $(if $(BENCH_DRIVE_ELF),--drive-elf $(BENCH_DRIVE_ELF)) --rate 20 --reps 3 --warmup 1 \
 	  --icount-calls 100 --skip hil="not run by the smoke test" \
 	  --skip closed-loop="not run by the smoke test" >/dev/null
-	BENCH_SMOKE_DIR=$(CURDIR)/$(BENCH_DIR)/smoke $(PY) -m pytest -q -c $(HIL_CONFIG) --rootdir=. \
+	BENCH_SMOKE_DIR=$(CURDIR)/$(BENCH_DIR)/smoke PM3R_CL_SIM=$(CURDIR)/$(BENCH_CL_SIM) $(PY) -m pytest -q -c $(HIL_CONFIG) --rootdir=. \
 	  -p no:cacheprovider tests/bench
 TEST_TARGETS += test-bench-smoke

@@ -37,10 +37,10 @@ from pm3r_hil.closed_loop import (
 )
 from pm3r_hil.compare_cli import format_comparison
 from pm3r_hil.plots import GainPoint, write_following_error_plot, write_gain_sweep_plot
-from pm3r_hil.protocol import DriveState, FaultCode, OutputMode, Servo, Status
-from pm3r_hil.reference import ParamsStruct, Reference, Setpoint, default_library_path
+from pm3r_hil.protocol import DriveState, FaultCode, OutputMode, Protocol, Servo, Status
+from pm3r_hil.reference import Expected, ParamsStruct, Reference, Setpoint, default_library_path
 from pm3r_hil.results import FloatArray
-from pm3r_hil.run_cli import closed_loop_config
+from pm3r_hil.run_cli import Prepared, analyse_closed_loop, closed_loop_config
 from pm3r_hil.runner import (
     ClosedLoop,
     NodeRecord,
@@ -510,3 +510,63 @@ def test_comparison_table() -> None:
     axis_lines = [ln for ln in lines if ln.strip().startswith(("coning", "2", "3"))]
     assert [ln.split()[-1] for ln in axis_lines] == ["PASS", "PASS", "MISS"]
     assert lines[-1] == "open-loop check: PASS (run)"
+
+
+# --- The run's analysis and its report sections --------------------------------------------
+
+
+def _expected(n: int) -> Expected:
+    z3 = np.zeros((n, 3))
+    return Expected(
+        t=np.arange(n) / RATE,
+        phi=z3, dphi=z3, ddphi=z3, dddphi=z3, q=z3, qd=z3, qdd=z3, tau=z3,
+        guard=np.zeros(n, dtype=np.int32),
+        tau_cause=np.zeros((n, 4, 3)), tau_body=np.zeros((n, 6, 3)),
+    )  # fmt: skip
+
+
+@needs_reference
+def test_analysis_report_sections_and_table(
+    ref: Reference, params: ParamsStruct, tmp_path: Path
+) -> None:
+    # 301 setpoints at 1 kHz, a consistent plant log at 10 kHz over the same 0.3 s (its phi at
+    # home, as commanded: no platform error), the drives' errors the sines of _record.
+    n = 301
+    log = _consistent_log(ref, params, rows=3001)
+    data = np.column_stack(
+        [log.t, log.phi, log.dphi, log.ddphi, log.theta, log.omega, log.tau, log.tau_friction]
+    )
+    path = _write_log(tmp_path / "plant.csv", data)
+    record = _record(n, _closed(log=path))
+    record.plant = PlantRecord(argv=("p",), exit_status=0, summary={"cycles": 3000}, log=path.name)
+    prep = Prepared(ref, params, Protocol(), record.plan, _expected(n), params)
+    analysis = analyse_closed_loop(prep, record)
+    assert analysis.log_problem is None and analysis.hold is None
+    assert plant_dynamics_row(analysis.dynamics).passed
+    docs = analysis.documents(record)
+    cl = docs["closed_loop"]
+    assert isinstance(cl, dict) and set(cl) == {"ff", "following_error_rad", "platform_error_rad"}
+    settled = docs["closed_loop_settled"]
+    assert isinstance(settled, dict) and settled["from_s"] == 0.1
+    # From 0.1 s on: 0.2 s of whole periods (and the t = 0.3 s sample's zero).
+    rms_settled = settled["following_error_rad"]["rms"]
+    for axis, a in enumerate(AMPLITUDE):
+        assert rms_settled[axis] == pytest.approx(a / math.sqrt(2.0) * math.sqrt(200 / 201))
+    plant = docs["plant"]
+    assert isinstance(plant, dict) and plant["cycle_us"] == CYCLE_US and plant["exit_status"] == 0
+    table = analysis.table(record)
+    assert "control cycle 100 us (10 kHz)" in table
+    assert "RMS from 0.1 s" in table
+
+
+def test_analysis_without_a_log_says_why(tmp_path: Path) -> None:
+    record = _record(5, _closed(log=tmp_path / "missing.csv"))
+    prep = Prepared(None, None, None, record.plan, _expected(5), ParamsStruct())  # type: ignore[arg-type]
+    analysis = analyse_closed_loop(prep, record)
+    assert analysis.result is None and analysis.log_problem is not None
+    assert "missing.csv" in analysis.log_problem
+    assert analysis.documents(record)["closed_loop"] == {
+        "ff": "on",
+        "following_error_rad": None,
+        "platform_error_rad": None,
+    }
