@@ -12,7 +12,10 @@ drives' loops start from rest: docs/closed_loop.md).
 Faults: a jammed chain and a frozen encoder each make the drive of that axis fault
 (FOLLOWING_ERROR) within FAULT_WITHIN_S of the fault's time; the stream then goes on for HOLD_S
 so that the drive's hold (its position loop on the measured angle, feedforward off) runs on the
-plant, whose log shows it.
+plant, whose log shows it: the faulted motor's torque stays far from the peak (no pushing on
+against the jam, no chasing of a frozen count), a jammed motor stays at rest. The other two
+drives follow on (each drive knows its own axis only), so with a frozen encoder the faulted
+chain is carried along by the mechanism: its loop, blind, neither stops nor fights it.
 """
 
 from __future__ import annotations
@@ -162,23 +165,25 @@ def test_a_fault_of_one_axis_faults_its_drive_and_the_hold_runs_on_the_plant(
     hold = run.closed.hold
     assert hold.t_end >= t_fault + 0.9 * HOLD_S, hold
     log = read_plant_log(run.plan.config.closed_loop.log)  # type: ignore[union-attr, arg-type]
-    after = log.t >= t_fault + 0.5 * HOLD_S
+    cycle_s = 1.0 / CYCLE_RATE
+    after = log.t >= t_fault + 2.0 * cycle_s
     axis = node - 1
     peak = hil.params.chain[axis].torque_peak
-    # The hold: the faulted drive keeps its motor at the measured angle with its position
-    # loop, feedforward off; it does not push on against the jam or chase the frozen count at
-    # the peak torque, and its motor comes to rest.
-    assert hold.torque_active[axis], hold
-    assert np.max(np.abs(log.tau[after, axis])) < 0.5 * peak, hold
-    assert abs(log.omega[-1, axis]) < 1.0, hold
-    if fault == "jam":
-        # The slider is held: motor 2 does not turn from the jam on.
-        assert hold.drift[axis] < 1e-9, hold
-    # The drive says so: its Servo_N frames after the fault carry the hold flag, FF off.
+    # The hold: the faulted drive keeps the angle it measured at the fault with its position
+    # loop, feedforward off. It does not push on against the jam, nor chase a count that no
+    # longer moves: after the fault's own cycle its torque stays far from the peak.
+    assert np.max(np.abs(log.tau[after, axis])) < 0.25 * peak, hold
     rec = run.record.nodes[node]
     held = [
         s
         for k, s in rec.servo.items()
-        if rec.status.get(k) and rec.status[k].state == DriveState.FAULT
+        if k in rec.status and rec.status[k].state == DriveState.FAULT
     ]
+    if fault == "jam":
+        # The slider is held: motor 2 stays where it was, at rest.
+        assert hold.drift[axis] < 1e-9 and hold.omega_end[axis] == 0.0, hold
+    else:
+        # The drive sees the frozen count: every angle it reports from the fault on is one.
+        assert len({s.theta_meas for s in held}) == 1, [s.theta_meas for s in held][:5]
+    # The drive says so: its Servo_N frames after the fault carry the hold flag, FF off.
     assert held and all(s.hold and not s.ff_torque for s in held), run.table
