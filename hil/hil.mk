@@ -44,11 +44,12 @@ test-python: lint-python $(REF_CLI) $(REF_LIB) $(BUILD)/.deps-host
 	  $(PYTEST) -q tests/python
 
 # One VM boot for the whole HIL session (or none where the kernel has vcan). Each run's numbers
-# go to $(HIL_TEST_OUT)/results.jsonl.
+# go to $(HIL_TEST_OUT)/results.jsonl. The closed-loop tests (tests/hil/test_closed_loop.py)
+# took about 9 of the session's minutes in the VM on a loaded machine, hence the limit.
 test-hil: lint-python $(HIL_DEPS)
 	@rm -rf $(HIL_TEST_OUT) && mkdir -p $(HIL_TEST_OUT)
 	$(HIL_ENV) PM3R_HIL_RESULTS=$(CURDIR)/$(HIL_TEST_OUT)/results.jsonl \
-	  $(PY) -m pm3r_hil vm --native-if-possible --rwdir $(HIL_TEST_OUT) --timeout 1200 -- \
+	  $(PY) -m pm3r_hil vm --native-if-possible --rwdir $(HIL_TEST_OUT) --timeout 2400 -- \
 	  $(CURDIR)/$(PY) -m pytest -c $(HIL_CONFIG) --rootdir=. -p no:cacheprovider -q -rfE --durations=0 tests/hil
 
 TEST_TARGETS += test-python test-hil

@@ -69,6 +69,9 @@ PROGRESS_PERIOD_S: Final = 2.0
 # exits: in lockstep the drives run cycles only when setpoints come, so this must cover the
 # drives' start, the session's opening and the slowest host step (the VM's Python).
 PLANT_LOCKSTEP_TIMEOUT_S: Final = 120.0
+# Milliseconds a closed-loop lockstep drive waits for the plant's encoder frame of a cycle
+# before it faults ENCODER (pm3r-drive --plant-timeout-ms; its own default is 1 s).
+DRIVE_PLANT_TIMEOUT_MS: Final = 20000
 # Seconds the plant may take to write its log and exit after SIGTERM.
 PLANT_STOP_TIMEOUT_S: Final = 30.0
 
@@ -365,14 +368,12 @@ class DriveProcesses:
         if cl is None:
             return []
         rate = f"{cl.cycle_rate_hz:g}"
-        return [
-            "--closed-loop",
-            "--plant-channel",
-            cl.channel,
-            "--cycle-rate",
-            rate,
-            *cl.drive_args,
-        ]
+        argv = ["--closed-loop", "--plant-channel", cl.channel, "--cycle-rate", rate]
+        if self.cfg.timing == "lockstep":
+            # A drive process in the VM can stall for over a second on a loaded machine; the
+            # plant's own lockstep timeout is longer still (PLANT_LOCKSTEP_TIMEOUT_S).
+            argv += ["--plant-timeout-ms", str(DRIVE_PLANT_TIMEOUT_MS)]
+        return [*argv, *cl.drive_args]
 
     def start(self) -> None:
         if not os.access(self.launch.program, os.X_OK):
