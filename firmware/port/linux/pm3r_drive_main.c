@@ -379,12 +379,9 @@ int main(int argc, char **argv)
         return 1;
     }
     if (config.closed_loop) {
-        /* Lockstep: the plant answers each cycle's torques once the other drives' are in;
-         * 20 s without an answer is a lost encoder (under the VM's TCG on a loaded machine a
-         * drive process can stall for over a second). Real time: the count must come within
-         * the cycle. */
-        const uint32_t wait_us =
-            config.timing == PM3R_DRIVE_LOCKSTEP ? 20000000u : config.cycle_period_us;
+        /* Lockstep: the plant answers each cycle's torques; 1 s without an answer is a lost
+         * encoder. Real time: the count must come within the cycle. */
+        const uint32_t wait_us = config.timing == PM3R_DRIVE_LOCKSTEP ? 1000000u : config.cycle_period_us;
         if (pm3r_linux_plant_open(&can, plant_channel, config.node, wait_us, err, sizeof err) != 0) {
             fprintf(stderr, "pm3r-drive: --plant-channel: %s\n", err);
             pm3r_linux_can_close(&can);
