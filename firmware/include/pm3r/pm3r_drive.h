@@ -189,9 +189,8 @@ typedef struct pm3r_machine_chain {
     double a[3], b[3], d[3], e[3];
     double strut_length, strut_mass, strut_com, strut_inertia_t, strut_inertia_a;
     double slider_mass, lead, screw_inertia, rotor_inertia, stroke_min, stroke_max;
-    /* At the motor shaft: friction acting on it -(coulomb tanh(omega / omega_s) + viscous
-     * omega), N*m, N*m*s/rad, rad/s; the motor's peak torque, N*m. The servo's friction
-     * feedforward and torque limit (closed loop). */
+    /* For the servo, not the core: friction at the motor shaft as the reference's
+     * (N*m, N*m*s/rad, rad/s: pm3r_ref_chain) and the motor's peak torque (N*m). */
     double friction_coulomb, friction_viscous, friction_omega_s, torque_peak;
 } pm3r_machine_chain;
 
