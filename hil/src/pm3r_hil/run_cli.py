@@ -73,7 +73,7 @@ PLANT_DEFAULT: Final = TOP / "build" / "host" / "pm3r-plant"
 # The drives' control cycle in a closed-loop run unless --cycle-rate says otherwise (Hz).
 CYCLE_RATE_DEFAULT: Final = 10000.0
 # A VM run's time limit: boot aside (bus.VM_BOOT_ALLOWANCE_S), the drives' start and this many
-# seconds per setpoint; TCG managed about 1,700 frames/s (TESTBED.md), i.e. 400 steps of four.
+# seconds per setpoint; TCG managed about 1,700 frames/s (docs/testbed.md), i.e. 400 steps of four.
 VM_SETUP_S: Final = 120.0
 VM_SECONDS_PER_SETPOINT: Final = 0.05
 # Closed loop in the VM, on top: per control cycle (four plant-bus frames, about 1,700 frames
