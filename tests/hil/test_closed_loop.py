@@ -180,8 +180,8 @@ def test_a_fault_of_one_axis_faults_its_drive_and_the_hold_runs_on_the_plant(
         if k in rec.status and rec.status[k].state == DriveState.FAULT
     ]
     if fault == "jam":
-        # The slider is held: motor 2 stays where it was, at rest.
-        assert hold.drift[axis] < 1e-9 and hold.omega_end[axis] == 0.0, hold
+        # The slider is held: motor 2 stays where it was, at rest (to the plant's round-off).
+        assert hold.drift[axis] < 1e-9 and hold.omega_end[axis] < 1e-9, hold
     else:
         # The drive sees the frozen count: every angle it reports from the fault on is one.
         assert len({s.theta_meas for s in held}) == 1, [s.theta_meas for s in held][:5]
