@@ -7,25 +7,34 @@
 # boot here.
 HIL_CONFIG := hil/pyproject.toml
 HIL_PY_PATHS := hil/src tests/python tests/hil tools/gen_machine.py tools/gen_pm3r_can.py \
-  tests/conftest.py tests/cmocka_skips.py tests/fuzz/fuzz_run.py tests/fuzz/make_seeds.py
+  tools/gen_mismatch.py tests/conftest.py tests/cmocka_skips.py tests/fuzz/fuzz_run.py tests/fuzz/make_seeds.py
 HIL_OUT := $(BUILD)/hil
 HIL_TEST_OUT := $(BUILD)/hil-test
 PYTEST := $(PY) -m pytest -c $(HIL_CONFIG) --rootdir=. -p no:cacheprovider
 # What the HIL runs need: the venv (python-can, cantools, virtme-ng), the VM's Debian packages
-# (group hil; unused where the kernel has vcan), the reference library and the drive program.
-HIL_DEPS := $(BUILD)/.deps-venv $(BUILD)/.deps-hil $(REF_LIB) $(DRIVE_BIN)
-HIL_ENV := PM3R_REF_LIB=$(CURDIR)/$(REF_LIB) PM3R_DRIVE=$(CURDIR)/$(DRIVE_BIN)
+# (group hil; unused where the kernel has vcan), the reference library, the drive program and
+# the plant (closed loop).
+HIL_DEPS := $(BUILD)/.deps-venv $(BUILD)/.deps-hil $(REF_LIB) $(DRIVE_BIN) $(PLANT_BIN)
+HIL_ENV := PM3R_REF_LIB=$(CURDIR)/$(REF_LIB) PM3R_DRIVE=$(CURDIR)/$(DRIVE_BIN) \
+  PM3R_PLANT=$(CURDIR)/$(PLANT_BIN)
+# make hil's closed-loop comparison: seconds of coning per run (the open-loop check streams its
+# natural 2 s), and the control cycle where the bus is in the VM (10 kHz on a native bus).
+HIL_CL_DURATION ?= 1
+HIL_VM_CYCLE_RATE ?= 2000
 
 .PHONY: hil test-python lint-python test-hil
 # The main job: coning through three float drives over vcan (native, else in the VM); prints
-# the table, writes report.json, the CAN logs and the plots into build/hil/run/.
+# the table, writes report.json, the CAN logs and the plots into build/hil/run/; then the
+# closed-loop comparison through pm3r-plant, feedforward off and on (build/hil/coning-ff-*/,
+# the table of following error and ratio per axis, build/hil/compare.json), one VM boot in all.
 hil: $(HIL_DEPS)
-	$(HIL_ENV) $(PY) -m pm3r_hil run --trajectory coning --variant f32 --out $(HIL_OUT)/run
+	$(HIL_ENV) $(PY) -m pm3r_hil compare --trajectory coning --variant f32 --out $(HIL_OUT) \
+	  --duration $(HIL_CL_DURATION) --vm-cycle-rate $(HIL_VM_CYCLE_RATE)
 
 lint-python: $(BUILD)/.deps-venv
 	$(VENV)/bin/ruff check --config $(HIL_CONFIG) $(HIL_PY_PATHS)
 	$(VENV)/bin/ruff format --check --config $(HIL_CONFIG) $(HIL_PY_PATHS)
-	$(VENV)/bin/mypy --config-file $(HIL_CONFIG) --cache-dir $(BUILD)/mypy-cache hil/src/pm3r_hil tests/python tools/gen_machine.py tools/gen_pm3r_can.py
+	$(VENV)/bin/mypy --config-file $(HIL_CONFIG) --cache-dir $(BUILD)/mypy-cache hil/src/pm3r_hil tests/python tools/gen_machine.py tools/gen_pm3r_can.py tools/gen_mismatch.py
 	$(VENV)/bin/mypy --config-file $(HIL_CONFIG) --cache-dir $(BUILD)/mypy-cache tests/hil
 	$(VENV)/bin/mypy --config-file $(HIL_CONFIG) --cache-dir $(BUILD)/mypy-cache tests/conftest.py tests/cmocka_skips.py tests/fuzz/fuzz_run.py tests/fuzz/make_seeds.py
 
@@ -36,11 +45,12 @@ test-python: lint-python $(REF_CLI) $(REF_LIB) $(BUILD)/.deps-host
 	  $(PYTEST) -q tests/python
 
 # One VM boot for the whole HIL session (or none where the kernel has vcan). Each run's numbers
-# go to $(HIL_TEST_OUT)/results.jsonl.
+# go to $(HIL_TEST_OUT)/results.jsonl. The closed-loop tests (tests/hil/test_closed_loop.py)
+# took about 9 of the session's minutes in the VM on a loaded machine, hence the limit.
 test-hil: lint-python $(HIL_DEPS)
 	@rm -rf $(HIL_TEST_OUT) && mkdir -p $(HIL_TEST_OUT)
 	$(HIL_ENV) PM3R_HIL_RESULTS=$(CURDIR)/$(HIL_TEST_OUT)/results.jsonl \
-	  $(PY) -m pm3r_hil vm --native-if-possible --rwdir $(HIL_TEST_OUT) --timeout 1200 -- \
+	  $(PY) -m pm3r_hil vm --native-if-possible --rwdir $(HIL_TEST_OUT) --timeout 2400 -- \
 	  $(CURDIR)/$(PY) -m pytest -c $(HIL_CONFIG) --rootdir=. -p no:cacheprovider -q -rfE --durations=0 tests/hil
 
 TEST_TARGETS += test-python test-hil

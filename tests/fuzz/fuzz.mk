@@ -18,10 +18,11 @@ FUZZ_CFLAGS := $(CWARN) -g -O1 $(FUZZ_SAN) -fsanitize=fuzzer-no-link -fno-math-e
   $(APP_INC) -Ifirmware/src/core -Ihost/include -Itests/support -Itests/fuzz \
   -DPM3R_DRIVE_HAVE_Q31=$(APP_HAVE_Q31) -MMD -MP
 FUZZ_CXXFLAGS := $(CXXWARN) -g -O1 $(FUZZ_SAN) -fsanitize=fuzzer-no-link -Ihost/include -Ihost/src \
-  -I/usr/include/eigen3 -MMD -MP
+  -I/usr/include/eigen3 -Ifirmware/src/protocol -MMD -MP
 FUZZ_FW_SRC := $(FW_CORE_SRC) $(APP_SRC) tests/support/fake_port.c
 FUZZ_FW_OBJ := $(addprefix $(FUZZ_DIR)/obj/fw/,$(notdir $(FUZZ_FW_SRC:.c=.o))) $(FUZZ_DIR)/obj/fw/pm3r_machine_table.o
-FUZZ_REF_OBJ := $(patsubst host/src/%.cpp,$(FUZZ_DIR)/obj/host/%.o,$(REF_SRC))
+# The reference library's objects, with the plant bus code its plant core packs frames with.
+FUZZ_REF_OBJ := $(patsubst host/src/%.cpp,$(FUZZ_DIR)/obj/host/%.o,$(REF_SRC)) $(FUZZ_DIR)/obj/fw/pm3r_plant_can.o
 FUZZ_BINS := $(addprefix $(FUZZ_DIR)/bin/fuzz_,$(FUZZ_TARGETS))
 FUZZ_DEPS := $(BUILD)/.deps-fuzz $(BUILD)/.deps-host
 
