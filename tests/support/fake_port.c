@@ -205,6 +205,7 @@ int fake_drive_init(pm3r_drive *d, fake_port *f, unsigned node, pm3r_drive_varia
     config.node = (uint8_t)node;
     config.variant = variant;
     config.timing = timing;
+    config.peer_timeout_periods = 0u; /* alone on its bus: fake_group_init has peers */
     const pm3r_machine_entry *e = pm3r_machine_by_name("default");
     if (e == NULL) {
         return PM3R_DRIVE_ERR_MACHINE;
@@ -227,4 +228,110 @@ void fake_send_command(pm3r_drive *d, fake_port *f, unsigned command, unsigned t
     pm3r_can_frame frame;
     fake_command(&frame, d->config.node, command, 0u, 0u, token);
     fake_send_frame(d, f, &frame);
+}
+
+int fake_group_init(fake_group *g, pm3r_drive_variant variant, pm3r_drive_timing timing,
+                    unsigned peer_timeout_periods)
+{
+    const pm3r_machine_entry *e = pm3r_machine_by_name("default");
+    if (e == NULL) {
+        return PM3R_DRIVE_ERR_MACHINE;
+    }
+    for (unsigned n = 0; n < 3u; ++n) {
+        pm3r_port port;
+        fake_port_init(&g->port[n], &port);
+        pm3r_drive_config config;
+        pm3r_drive_config_default(&config);
+        config.node = (uint8_t)(n + 1u);
+        config.variant = variant;
+        config.timing = timing;
+        config.peer_timeout_periods = (uint8_t)peer_timeout_periods;
+        int rc = pm3r_drive_init(&g->drive[n], &config, &e->machine, &port);
+        if (rc != PM3R_DRIVE_OK) {
+            return rc;
+        }
+        g->routed[n] = 0u;
+        g->alive[n] = 1;
+    }
+    /* All three are listening before any boots, as the bridge has them. */
+    for (unsigned n = 0; n < 3u; ++n) {
+        const int rc = pm3r_drive_start(&g->drive[n]);
+        if (rc != PM3R_DRIVE_OK) {
+            return rc;
+        }
+    }
+    fake_group_settle(g);
+    return 0;
+}
+
+/* Queues port n's new frames to the other live drives; returns how many it moved. */
+static size_t route(fake_group *g, unsigned n)
+{
+    size_t moved = 0u;
+    for (; g->routed[n] < g->port[n].tx_count; ++g->routed[n]) {
+        for (unsigned m = 0; m < 3u; ++m) {
+            if (m != n && g->alive[m]) {
+                (void)fake_port_inject(&g->port[m], &g->port[n].tx[g->routed[n]]);
+            }
+        }
+        ++moved;
+    }
+    return moved;
+}
+
+void fake_group_settle(fake_group *g)
+{
+    /* Each round lets every drive take its queue and delivers what it said; a quiet bus (or
+     * 16 rounds: a chain of answers is at most a few frames deep) ends it. */
+    for (int round = 0; round < 16; ++round) {
+        size_t moved = 0u;
+        for (unsigned n = 0; n < 3u; ++n) {
+            if (!g->alive[n]) {
+                g->routed[n] = g->port[n].tx_count;
+                continue;
+            }
+            (void)pm3r_drive_poll(&g->drive[n]);
+            moved += route(g, n);
+        }
+        if (moved == 0u) {
+            return;
+        }
+    }
+}
+
+void fake_group_send(fake_group *g, const pm3r_can_frame *frame)
+{
+    for (unsigned n = 0; n < 3u; ++n) {
+        if (g->alive[n]) {
+            (void)fake_port_inject(&g->port[n], frame);
+        }
+    }
+    fake_group_settle(g);
+}
+
+void fake_group_command(fake_group *g, unsigned node, unsigned command, unsigned token)
+{
+    pm3r_can_frame frame;
+    fake_command(&frame, node, command, 0u, 0u, token);
+    fake_group_send(g, &frame);
+}
+
+void fake_group_tick(fake_group *g)
+{
+    for (unsigned n = 0; n < 3u; ++n) {
+        if (g->alive[n]) {
+            (void)pm3r_drive_poll(&g->drive[n]);
+            (void)pm3r_drive_tick(&g->drive[n]);
+            (void)route(g, n);
+        }
+    }
+    fake_group_settle(g);
+}
+
+void fake_group_clear_tx(fake_group *g)
+{
+    for (unsigned n = 0; n < 3u; ++n) {
+        fake_port_clear_tx(&g->port[n]);
+        g->routed[n] = 0u;
+    }
 }

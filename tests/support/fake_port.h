@@ -71,8 +71,9 @@ void fake_coning(double t, double v[4][3]);
 int fake_to_raw(double x, int fb, int32_t *out);
 
 /* A drive on a fresh fake port with the built-in default machine and the default config but
- * for node, variant and timing, started (BOOT -> IDLE, the boot heartbeat captured). Returns
- * pm3r_drive_init's or pm3r_drive_start's result. */
+ * for node, variant and timing, and group stop off (it is alone on its bus: fake_group has
+ * peers), started (BOOT -> IDLE, the boot heartbeat captured). Returns pm3r_drive_init's or
+ * pm3r_drive_start's result. */
 int fake_drive_init(pm3r_drive *d, fake_port *f, unsigned node, pm3r_drive_variant variant,
                     pm3r_drive_timing timing);
 
@@ -81,5 +82,38 @@ void fake_send_frame(pm3r_drive *d, fake_port *f, const pm3r_can_frame *frame);
 
 /* Sends the drive a command (output_mode and decomp_stream 0). */
 void fake_send_command(pm3r_drive *d, fake_port *f, unsigned command, unsigned token);
+
+/* Three drives, nodes 1..3, on one fake bus with group stop on (pm3r_peer.h): every frame a
+ * drive sends is queued to the other two in send order, as vcan delivers it, and a host frame
+ * is queued to all three before any of them answers it. A killed drive takes and sends
+ * nothing. */
+typedef struct fake_group {
+    pm3r_drive drive[3];
+    fake_port port[3];
+    size_t routed[3]; /* frames of port[n].tx already delivered to the others */
+    int alive[3];
+} fake_group;
+
+/* The default config but for variant, timing and peer_timeout_periods; started, and the boot
+ * heartbeats delivered (so each has heard its peers). Returns 0 or the first error. */
+int fake_group_init(fake_group *g, pm3r_drive_variant variant, pm3r_drive_timing timing,
+                    unsigned peer_timeout_periods);
+
+/* Delivers what the live drives sent since the last call, then lets them take it, until the
+ * bus is quiet (bounded). */
+void fake_group_settle(fake_group *g);
+
+/* A host frame to every live drive (a broadcast, or a node's Command: each drive sorts out
+ * its own), then settles. */
+void fake_group_send(fake_group *g, const pm3r_can_frame *frame);
+
+/* A command to one node (output_mode and decomp_stream 0), then settles. */
+void fake_group_command(fake_group *g, unsigned node, unsigned command, unsigned token);
+
+/* Real time: one control cycle of each live drive (poll, tick) in node order, then settles. */
+void fake_group_tick(fake_group *g);
+
+/* Forgets every port's captured frames. */
+void fake_group_clear_tx(fake_group *g);
 
 #endif

@@ -166,6 +166,7 @@ static void test_machine_limits(void **s)
     fake_port_init(&port, &p);
     pm3r_drive_config config;
     pm3r_drive_config_default(&config);
+    config.peer_timeout_periods = 0u; /* alone on the fake bus */
     pm3r_machine m = pm3r_machine_by_name("default")->machine;
     m.limits.phi_max = 0.25;
     assert_int_equal(pm3r_drive_init(&drive, &config, &m, &p), 0);

@@ -84,6 +84,7 @@ static void drive_in_state(pm3r_drive_state state)
         pm3r_drive_config config;
         pm3r_drive_config_default(&config);
         config.node = NODE;
+        config.peer_timeout_periods = 0u; /* alone on the fake bus */
         assert_int_equal(pm3r_drive_init(&drive, &config, &pm3r_machine_by_name("default")->machine, &p),
                          PM3R_DRIVE_OK);
         return;
@@ -307,7 +308,7 @@ static void test_init_refusals(void **s)
         const char *what;
         pm3r_drive_config config;
         int expect;
-    } cases[8];
+    } cases[12];
     size_t n = 0;
     pm3r_drive_config c = good;
     c.node = 0u;
@@ -327,6 +328,15 @@ static void test_init_refusals(void **s)
     c = good;
     c.output_mode = (pm3r_drive_output_mode)2;
     cases[n++] = (struct init_case){"output mode 2", c, PM3R_DRIVE_ERR_CONFIG};
+    c = good;
+    c.peer_timeout_periods = PM3R_DRIVE_PEER_PERIODS_MAX + 1u;
+    cases[n++] = (struct init_case){"peer timeout 101 periods", c, PM3R_DRIVE_ERR_CONFIG};
+    c = good;
+    c.peer_heartbeat_periods = 0u;
+    cases[n++] = (struct init_case){"peer heartbeat 0 periods", c, PM3R_DRIVE_ERR_CONFIG};
+    c = good;
+    c.peer_period_us = 10000001u;
+    cases[n++] = (struct init_case){"peer period over 10 s", c, PM3R_DRIVE_ERR_CONFIG};
     c = good;
     c.variant = (pm3r_drive_variant)7;
     cases[n++] = (struct init_case){"variant 7", c, PM3R_DRIVE_ERR_CONFIG};
@@ -388,6 +398,7 @@ static void test_send_failures_counted(void **s)
     pm3r_drive_config config;
     pm3r_drive_config_default(&config);
     config.node = NODE;
+    config.peer_timeout_periods = 0u; /* alone on the fake bus */
     assert_int_equal(pm3r_drive_init(&drive, &config, &pm3r_machine_by_name("default")->machine, &p), 0);
     assert_int_equal(pm3r_drive_start(&drive), 0);          /* boot heartbeat: send 0 fails */
     fake_send_command(&drive, &port, PM3R_DRIVE_CMD_ENABLE, 1u); /* its ack: send 1 fails */

@@ -14,14 +14,16 @@
  *            theta = 2 pi q / lead, omega = 2 pi qd / lead and tau (FEEDFORWARD mode) or 0
  *            (POSITION mode). Before the first setpoint after ENABLE: the safe output.
  *   FAULT    the safe output: servo on, theta held at its last valid value, omega 0, tau 0
- *            (hold 1). Entered when a core step refuses (fault CORE, with its pm3r_status) or
- *            on the watchdog (fault WATCHDOG); left only by CLEAR_FAULT, to IDLE.
+ *            (hold 1). Entered when a core step refuses (fault CORE, with its pm3r_status),
+ *            on the watchdog (fault WATCHDOG) or when a peer drive stops (fault PEER, group
+ *            stop: pm3r_peer.h); left only by CLEAR_FAULT, to IDLE.
  * Commands: PING in any state; ENABLE from IDLE; DISABLE from ENABLED; CLEAR_FAULT from FAULT;
  * SET_MODE in IDLE; REQUEST_DECOMP in ENABLED. Anything else is refused (counted, state
- * unchanged, acknowledged as REFUSED_STATE).
+ * unchanged, acknowledged as REFUSED_STATE), and so are ENABLE while a peer is missing or
+ * faulted and CLEAR_FAULT while pm3r_peer_blocks_clear says so.
  *
  * Frame checks, before a frame can touch the state: the ID (unknown or extended: ignored and
- * counted; another node's frames: ignored), CAN FD with the exact length of its message
+ * counted; another node's frames: only the peer watch reads them), CAN FD with the exact length of its message
  * (else counted as bad length), every field within its DBC range and the setpoint and wrench
  * within the machine's limits (else bad range), then the state: setpoints only when ENABLED,
  * with a time stamp after the newest one (else refused). A sequence gap is counted and
@@ -62,6 +64,7 @@
 #include <stdint.h>
 
 #include "pm3r_core_f32.h"
+#include "pm3r_peer.h"
 #include "pm3r_port.h"
 
 /* The fixed-point core's header, when the tree has it, so that pm3r_drive has the same layout
@@ -86,6 +89,8 @@
 
 /* Setpoints buffered (real time: the host streams this many ahead at most, less one). */
 #define PM3R_DRIVE_KNOTS 8u
+/* The largest peer_timeout_periods and peer_heartbeat_periods. */
+#define PM3R_DRIVE_PEER_PERIODS_MAX 100u
 /* Frames handled per pm3r_drive_poll call at most (a bounded loop). */
 #define PM3R_DRIVE_POLL_MAX 64u
 
@@ -113,7 +118,8 @@ typedef enum pm3r_drive_state {
 typedef enum pm3r_drive_fault {
     PM3R_DRIVE_FAULT_NONE = 0,
     PM3R_DRIVE_FAULT_CORE = 1,
-    PM3R_DRIVE_FAULT_WATCHDOG = 2
+    PM3R_DRIVE_FAULT_WATCHDOG = 2,
+    PM3R_DRIVE_FAULT_PEER = 5 /* group stop (pm3r_peer.h): detail names the peer */
 } pm3r_drive_fault;
 
 typedef enum pm3r_drive_command {
@@ -156,6 +162,11 @@ typedef struct pm3r_drive_config {
                                          * stream); at least 2 cycle periods, at most 10 s */
     uint32_t heartbeat_period_us;       /* default 100000; at least one cycle period */
     pm3r_drive_output_mode output_mode; /* at boot, default FEEDFORWARD */
+    /* Group stop (pm3r_peer.h): setpoint periods a peer may stay silent while streaming,
+     * default 3, 1..100; 0: no peers watched (a drive alone on its bus). */
+    uint8_t peer_timeout_periods;
+    uint8_t peer_heartbeat_periods; /* real time: heartbeat periods, default 3, 1..100 */
+    uint32_t peer_period_us;        /* the stream's period if known; 0 (default): measured */
 } pm3r_drive_config;
 
 /* The machine in SI doubles, with the fields of pm3r_params_f32 (pm3r_core_f32.h, which says
@@ -326,6 +337,7 @@ typedef struct pm3r_drive {
     pm3r_drive_axis last;     /* the last valid step of this axis */
     pm3r_servo_cmd servo;     /* what the servo loops last got */
     pm3r_drive_counters cnt;
+    pm3r_peer_watch peers;    /* group stop */
 } pm3r_drive;
 
 /* The defaults listed in pm3r_drive_config, with node 1. */

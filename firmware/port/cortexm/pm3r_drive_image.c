@@ -114,6 +114,8 @@ int pm3r_target_main(void)
 
     pm3r_drive_config config;
     pm3r_drive_config_default(&config);
+    /* This image plays the bus itself, with no peer drives on it: group stop off. */
+    config.peer_timeout_periods = 0u;
     uint32_t failures = 0u;
     const pm3r_machine_entry *entry = pm3r_machine_by_name("default");
     if (entry == NULL) {

@@ -88,6 +88,7 @@ static void clear_stream(pm3r_drive *d)
     d->streaming = 0u;
     d->reported_any = 0u;
     d->decomp_once = 0u;
+    pm3r_peer_stream_end(&d->peers);
 }
 
 static const pm3r_drive_knot *knot_at(const pm3r_drive *d, unsigned k)
@@ -216,6 +217,16 @@ static void raise_fault(pm3r_drive *d, pm3r_drive_fault fault, int core_status, 
     uint8_t buf[PM3R_CAN_FAULT_1_LENGTH];
     (void)pm3r_can_fault_1_pack(buf, &ft, sizeof buf);
     send(d, PM3R_DRIVE_ID_FAULT, buf, (uint8_t)sizeof buf);
+}
+
+/* Group stop: a peer's verdict (pm3r_peer.h, node 0: none) stops an IDLE or ENABLED drive. */
+static int peer_fault(pm3r_drive *d, unsigned node)
+{
+    if (node == 0u || (d->state != PM3R_DRIVE_IDLE && d->state != PM3R_DRIVE_ENABLED)) {
+        return 0;
+    }
+    raise_fault(d, PM3R_DRIVE_FAULT_PEER, 0, (int32_t)node);
+    return 1;
 }
 
 /* ---- The control cycle -------------------------------------------------------------------- */
@@ -521,6 +532,21 @@ static void on_setpoint(pm3r_drive *d, const uint8_t *data)
         d->knot[(d->knot_first + d->knot_count) % PM3R_DRIVE_KNOTS] = k;
         ++d->knot_count;
     }
+    /* Group stop: in lockstep this setpoint's time is the stream's now (silence is judged on
+     * it); in real time it lies ahead of the clock, and only a faulted peer counts here. */
+    const int lockstep = d->config.timing == PM3R_DRIVE_LOCKSTEP;
+    pm3r_peer_setpoint(&d->peers, k.t_us, k.seq);
+    const unsigned peer = pm3r_peer_check_stream(&d->peers, k.t_us, lockstep);
+    if (peer != 0u) {
+        if (lockstep) {
+            d->now_us = k.t_us;
+        }
+        (void)peer_fault(d, peer);
+        if (lockstep) {
+            send_status(d, k.seq);
+        }
+        return;
+    }
     count(&d->cnt.setpoints);
     if (d->config.timing == PM3R_DRIVE_LOCKSTEP) {
         lockstep_advance(d, k.t_us, k.seq);
@@ -581,7 +607,7 @@ static pm3r_drive_result command(pm3r_drive *d, const struct pm3r_can_command_1_
     case PM3R_DRIVE_CMD_PING:
         return PM3R_DRIVE_RESULT_OK;
     case PM3R_DRIVE_CMD_ENABLE:
-        if (d->state != PM3R_DRIVE_IDLE) {
+        if (d->state != PM3R_DRIVE_IDLE || pm3r_peer_blocks_enable(&d->peers) != 0u) {
             break;
         }
         d->state = PM3R_DRIVE_ENABLED;
@@ -603,7 +629,8 @@ static pm3r_drive_result command(pm3r_drive *d, const struct pm3r_can_command_1_
         servo_write(d);
         return PM3R_DRIVE_RESULT_OK;
     case PM3R_DRIVE_CMD_CLEAR_FAULT:
-        if (d->state != PM3R_DRIVE_FAULT) {
+        if (d->state != PM3R_DRIVE_FAULT ||
+            pm3r_peer_blocks_clear(&d->peers, d->fault == PM3R_DRIVE_FAULT_PEER) != 0u) {
             break;
         }
         d->state = PM3R_DRIVE_IDLE;
@@ -687,6 +714,7 @@ void pm3r_drive_handle_frame(pm3r_drive *d, const pm3r_can_frame *f)
         return;
     }
     if (kind == FRAME_OTHER_NODE) {
+        (void)peer_fault(d, pm3r_peer_frame(&d->peers, f, d->now_us));
         return;
     }
     const uint8_t expected = kind == FRAME_SETPOINT ? (uint8_t)PM3R_CAN_SETPOINT_LENGTH
@@ -747,6 +775,12 @@ int pm3r_drive_tick(pm3r_drive *d)
         return PM3R_DRIVE_ERR_STATE;
     }
     const uint32_t t = d->next_cycle_us;
+    /* Group stop on the drive clock: heartbeats; statuses up to the newest setpoint at most. */
+    if (!peer_fault(d, pm3r_peer_check_clock(&d->peers, t)) && d->state == PM3R_DRIVE_ENABLED &&
+        d->streaming) {
+        const uint32_t newest = knot_newest(d)->t_us;
+        (void)peer_fault(d, pm3r_peer_check_stream(&d->peers, time_diff(t, newest) < 0 ? t : newest, 1));
+    }
     /* This cycle reports the newest setpoint at or before t, unless that one was reported. */
     int report = 0;
     uint16_t seq = 0u;
@@ -783,6 +817,9 @@ void pm3r_drive_config_default(pm3r_drive_config *config)
     config->watchdog_us = 5000u;
     config->heartbeat_period_us = 100000u;
     config->output_mode = PM3R_DRIVE_MODE_FEEDFORWARD;
+    config->peer_timeout_periods = 3u;
+    config->peer_heartbeat_periods = 3u;
+    config->peer_period_us = 0u;
 }
 
 int pm3r_drive_variant_built(pm3r_drive_variant variant)
@@ -798,7 +835,10 @@ static int config_ok(const pm3r_drive_config *c)
            c->cycle_period_us >= 10u && c->cycle_period_us <= 10000u &&
            c->watchdog_us >= 2u * c->cycle_period_us && c->watchdog_us <= 10000000u &&
            c->heartbeat_period_us >= c->cycle_period_us && c->heartbeat_period_us <= 60000000u &&
-           (c->output_mode == PM3R_DRIVE_MODE_POSITION || c->output_mode == PM3R_DRIVE_MODE_FEEDFORWARD);
+           (c->output_mode == PM3R_DRIVE_MODE_POSITION || c->output_mode == PM3R_DRIVE_MODE_FEEDFORWARD) &&
+           c->peer_timeout_periods <= PM3R_DRIVE_PEER_PERIODS_MAX &&
+           c->peer_heartbeat_periods >= 1u && c->peer_heartbeat_periods <= PM3R_DRIVE_PEER_PERIODS_MAX &&
+           c->peer_period_us <= 10000000u;
 }
 
 /* A machine limit in wire units, rounded down so that a raw value within it is within the
@@ -876,6 +916,9 @@ int pm3r_drive_init(pm3r_drive *d, const pm3r_drive_config *config, const pm3r_m
     d->wrench_limit_raw[1] = limit_raw(l->point_max, PM3R_WIRE_FB_POINT);
     d->wrench_limit_raw[2] = limit_raw(l->moment_max, PM3R_WIRE_FB_MOMENT);
     d->next_heartbeat_us = config->heartbeat_period_us;
+    pm3r_peer_init(&d->peers, config->node, config->peer_timeout_periods, config->peer_period_us,
+                   config->peer_heartbeat_periods, config->heartbeat_period_us,
+                   config->timing == PM3R_DRIVE_REALTIME);
     return PM3R_DRIVE_OK;
 }
 

@@ -214,12 +214,12 @@ double pm3r_can_fault_1_fault_decode(uint8_t value)
 
 bool pm3r_can_fault_1_fault_is_in_range(uint8_t value)
 {
-    return (value <= 2u);
+    return (value <= 5u);
 }
 
 bool pm3r_can_fault_1_fault_is_in_phys_range(double value)
 {
-    return ((value >= 0.0) && (value <= 2.0));
+    return ((value >= 0.0) && (value <= 5.0));
 }
 
 int8_t pm3r_can_fault_1_core_status_encode(double value)
@@ -413,12 +413,12 @@ double pm3r_can_fault_2_fault_decode(uint8_t value)
 
 bool pm3r_can_fault_2_fault_is_in_range(uint8_t value)
 {
-    return (value <= 2u);
+    return (value <= 5u);
 }
 
 bool pm3r_can_fault_2_fault_is_in_phys_range(double value)
 {
-    return ((value >= 0.0) && (value <= 2.0));
+    return ((value >= 0.0) && (value <= 5.0));
 }
 
 int8_t pm3r_can_fault_2_core_status_encode(double value)
@@ -612,12 +612,12 @@ double pm3r_can_fault_3_fault_decode(uint8_t value)
 
 bool pm3r_can_fault_3_fault_is_in_range(uint8_t value)
 {
-    return (value <= 2u);
+    return (value <= 5u);
 }
 
 bool pm3r_can_fault_3_fault_is_in_phys_range(double value)
 {
-    return ((value >= 0.0) && (value <= 2.0));
+    return ((value >= 0.0) && (value <= 5.0));
 }
 
 int8_t pm3r_can_fault_3_core_status_encode(double value)
@@ -2236,12 +2236,12 @@ double pm3r_can_status_1_fault_decode(uint8_t value)
 
 bool pm3r_can_status_1_fault_is_in_range(uint8_t value)
 {
-    return (value <= 2u);
+    return (value <= 5u);
 }
 
 bool pm3r_can_status_1_fault_is_in_phys_range(double value)
 {
-    return ((value >= 0.0) && (value <= 2.0));
+    return ((value >= 0.0) && (value <= 5.0));
 }
 
 int32_t pm3r_can_status_1_q_encode(double value)
@@ -2765,12 +2765,12 @@ double pm3r_can_status_2_fault_decode(uint8_t value)
 
 bool pm3r_can_status_2_fault_is_in_range(uint8_t value)
 {
-    return (value <= 2u);
+    return (value <= 5u);
 }
 
 bool pm3r_can_status_2_fault_is_in_phys_range(double value)
 {
-    return ((value >= 0.0) && (value <= 2.0));
+    return ((value >= 0.0) && (value <= 5.0));
 }
 
 int32_t pm3r_can_status_2_q_encode(double value)
@@ -3294,12 +3294,12 @@ double pm3r_can_status_3_fault_decode(uint8_t value)
 
 bool pm3r_can_status_3_fault_is_in_range(uint8_t value)
 {
-    return (value <= 2u);
+    return (value <= 5u);
 }
 
 bool pm3r_can_status_3_fault_is_in_phys_range(double value)
 {
-    return ((value >= 0.0) && (value <= 2.0));
+    return ((value >= 0.0) && (value <= 5.0));
 }
 
 int32_t pm3r_can_status_3_q_encode(double value)
@@ -4964,12 +4964,12 @@ double pm3r_can_heartbeat_1_fault_decode(uint8_t value)
 
 bool pm3r_can_heartbeat_1_fault_is_in_range(uint8_t value)
 {
-    return (value <= 2u);
+    return (value <= 5u);
 }
 
 bool pm3r_can_heartbeat_1_fault_is_in_phys_range(double value)
 {
-    return ((value >= 0.0) && (value <= 2.0));
+    return ((value >= 0.0) && (value <= 5.0));
 }
 
 int8_t pm3r_can_heartbeat_1_core_status_encode(double value)
@@ -5469,12 +5469,12 @@ double pm3r_can_heartbeat_2_fault_decode(uint8_t value)
 
 bool pm3r_can_heartbeat_2_fault_is_in_range(uint8_t value)
 {
-    return (value <= 2u);
+    return (value <= 5u);
 }
 
 bool pm3r_can_heartbeat_2_fault_is_in_phys_range(double value)
 {
-    return ((value >= 0.0) && (value <= 2.0));
+    return ((value >= 0.0) && (value <= 5.0));
 }
 
 int8_t pm3r_can_heartbeat_2_core_status_encode(double value)
@@ -5974,12 +5974,12 @@ double pm3r_can_heartbeat_3_fault_decode(uint8_t value)
 
 bool pm3r_can_heartbeat_3_fault_is_in_range(uint8_t value)
 {
-    return (value <= 2u);
+    return (value <= 5u);
 }
 
 bool pm3r_can_heartbeat_3_fault_is_in_phys_range(double value)
 {
-    return ((value >= 0.0) && (value <= 2.0));
+    return ((value >= 0.0) && (value <= 5.0));
 }
 
 int8_t pm3r_can_heartbeat_3_core_status_encode(double value)

@@ -117,6 +117,7 @@ extern "C" {
 #define PM3R_CAN_FAULT_1_FAULT_NONE_CHOICE (0u)
 #define PM3R_CAN_FAULT_1_FAULT_CORE_CHOICE (1u)
 #define PM3R_CAN_FAULT_1_FAULT_WATCHDOG_CHOICE (2u)
+#define PM3R_CAN_FAULT_1_FAULT_PEER_CHOICE (5u)
 
 #define PM3R_CAN_FAULT_1_STATE_BEFORE_BOOT_CHOICE (0u)
 #define PM3R_CAN_FAULT_1_STATE_BEFORE_IDLE_CHOICE (1u)
@@ -126,6 +127,7 @@ extern "C" {
 #define PM3R_CAN_FAULT_2_FAULT_NONE_CHOICE (0u)
 #define PM3R_CAN_FAULT_2_FAULT_CORE_CHOICE (1u)
 #define PM3R_CAN_FAULT_2_FAULT_WATCHDOG_CHOICE (2u)
+#define PM3R_CAN_FAULT_2_FAULT_PEER_CHOICE (5u)
 
 #define PM3R_CAN_FAULT_2_STATE_BEFORE_BOOT_CHOICE (0u)
 #define PM3R_CAN_FAULT_2_STATE_BEFORE_IDLE_CHOICE (1u)
@@ -135,6 +137,7 @@ extern "C" {
 #define PM3R_CAN_FAULT_3_FAULT_NONE_CHOICE (0u)
 #define PM3R_CAN_FAULT_3_FAULT_CORE_CHOICE (1u)
 #define PM3R_CAN_FAULT_3_FAULT_WATCHDOG_CHOICE (2u)
+#define PM3R_CAN_FAULT_3_FAULT_PEER_CHOICE (5u)
 
 #define PM3R_CAN_FAULT_3_STATE_BEFORE_BOOT_CHOICE (0u)
 #define PM3R_CAN_FAULT_3_STATE_BEFORE_IDLE_CHOICE (1u)
@@ -182,6 +185,7 @@ extern "C" {
 #define PM3R_CAN_STATUS_1_FAULT_NONE_CHOICE (0u)
 #define PM3R_CAN_STATUS_1_FAULT_CORE_CHOICE (1u)
 #define PM3R_CAN_STATUS_1_FAULT_WATCHDOG_CHOICE (2u)
+#define PM3R_CAN_STATUS_1_FAULT_PEER_CHOICE (5u)
 
 #define PM3R_CAN_STATUS_2_STATE_BOOT_CHOICE (0u)
 #define PM3R_CAN_STATUS_2_STATE_IDLE_CHOICE (1u)
@@ -194,6 +198,7 @@ extern "C" {
 #define PM3R_CAN_STATUS_2_FAULT_NONE_CHOICE (0u)
 #define PM3R_CAN_STATUS_2_FAULT_CORE_CHOICE (1u)
 #define PM3R_CAN_STATUS_2_FAULT_WATCHDOG_CHOICE (2u)
+#define PM3R_CAN_STATUS_2_FAULT_PEER_CHOICE (5u)
 
 #define PM3R_CAN_STATUS_3_STATE_BOOT_CHOICE (0u)
 #define PM3R_CAN_STATUS_3_STATE_IDLE_CHOICE (1u)
@@ -206,6 +211,7 @@ extern "C" {
 #define PM3R_CAN_STATUS_3_FAULT_NONE_CHOICE (0u)
 #define PM3R_CAN_STATUS_3_FAULT_CORE_CHOICE (1u)
 #define PM3R_CAN_STATUS_3_FAULT_WATCHDOG_CHOICE (2u)
+#define PM3R_CAN_STATUS_3_FAULT_PEER_CHOICE (5u)
 
 #define PM3R_CAN_HEARTBEAT_1_STATE_BOOT_CHOICE (0u)
 #define PM3R_CAN_HEARTBEAT_1_STATE_IDLE_CHOICE (1u)
@@ -221,6 +227,7 @@ extern "C" {
 #define PM3R_CAN_HEARTBEAT_1_FAULT_NONE_CHOICE (0u)
 #define PM3R_CAN_HEARTBEAT_1_FAULT_CORE_CHOICE (1u)
 #define PM3R_CAN_HEARTBEAT_1_FAULT_WATCHDOG_CHOICE (2u)
+#define PM3R_CAN_HEARTBEAT_1_FAULT_PEER_CHOICE (5u)
 
 #define PM3R_CAN_HEARTBEAT_1_LAST_RESULT_OK_CHOICE (0u)
 #define PM3R_CAN_HEARTBEAT_1_LAST_RESULT_REFUSED_STATE_CHOICE (1u)
@@ -240,6 +247,7 @@ extern "C" {
 #define PM3R_CAN_HEARTBEAT_2_FAULT_NONE_CHOICE (0u)
 #define PM3R_CAN_HEARTBEAT_2_FAULT_CORE_CHOICE (1u)
 #define PM3R_CAN_HEARTBEAT_2_FAULT_WATCHDOG_CHOICE (2u)
+#define PM3R_CAN_HEARTBEAT_2_FAULT_PEER_CHOICE (5u)
 
 #define PM3R_CAN_HEARTBEAT_2_LAST_RESULT_OK_CHOICE (0u)
 #define PM3R_CAN_HEARTBEAT_2_LAST_RESULT_REFUSED_STATE_CHOICE (1u)
@@ -259,6 +267,7 @@ extern "C" {
 #define PM3R_CAN_HEARTBEAT_3_FAULT_NONE_CHOICE (0u)
 #define PM3R_CAN_HEARTBEAT_3_FAULT_CORE_CHOICE (1u)
 #define PM3R_CAN_HEARTBEAT_3_FAULT_WATCHDOG_CHOICE (2u)
+#define PM3R_CAN_HEARTBEAT_3_FAULT_PEER_CHOICE (5u)
 
 #define PM3R_CAN_HEARTBEAT_3_LAST_RESULT_OK_CHOICE (0u)
 #define PM3R_CAN_HEARTBEAT_3_LAST_RESULT_REFUSED_STATE_CHOICE (1u)
@@ -491,9 +500,9 @@ extern "C" {
  */
 struct pm3r_can_fault_1_t {
     /**
-     * Why: CORE (a core step refused: core_status holds the pm3r_status) or WATCHDOG (no valid setpoint for the configured time, or a setpoint time step longer than that).
+     * Why: CORE (a core step refused: core_status holds the pm3r_status), WATCHDOG (no valid setpoint for the configured time, or a setpoint time step longer than that) or PEER (group stop: a peer drive faulted, fell silent or is missing; detail names it).
      *
-     * Range: 0..2 (0..2 -)
+     * Range: 0..5 (0..5 -)
      * Scale: 1
      * Offset: 0
      */
@@ -536,7 +545,7 @@ struct pm3r_can_fault_1_t {
     uint32_t time_us;
 
     /**
-     * WATCHDOG: microseconds without a valid setpoint (or the too-long time step); CORE: 0.
+     * WATCHDOG: microseconds without a valid setpoint (or the too-long time step); PEER: the peer's node (1..3); CORE: 0.
      *
      * Range: -2147483648..2147483647 (-2147483648..2147483647 -)
      * Scale: 1
@@ -554,7 +563,7 @@ struct pm3r_can_fault_1_t {
  */
 struct pm3r_can_fault_2_t {
     /**
-     * Range: 0..2 (0..2 -)
+     * Range: 0..5 (0..5 -)
      * Scale: 1
      * Offset: 0
      */
@@ -605,7 +614,7 @@ struct pm3r_can_fault_2_t {
  */
 struct pm3r_can_fault_3_t {
     /**
-     * Range: 0..2 (0..2 -)
+     * Range: 0..5 (0..5 -)
      * Scale: 1
      * Offset: 0
      */
@@ -1065,7 +1074,7 @@ struct pm3r_can_status_1_t {
     /**
      * Fault code (NONE unless state is FAULT).
      *
-     * Range: 0..2 (0..2 -)
+     * Range: 0..5 (0..5 -)
      * Scale: 1
      * Offset: 0
      */
@@ -1211,7 +1220,7 @@ struct pm3r_can_status_2_t {
     uint8_t flag_underrun;
 
     /**
-     * Range: 0..2 (0..2 -)
+     * Range: 0..5 (0..5 -)
      * Scale: 1
      * Offset: 0
      */
@@ -1339,7 +1348,7 @@ struct pm3r_can_status_3_t {
     uint8_t flag_underrun;
 
     /**
-     * Range: 0..2 (0..2 -)
+     * Range: 0..5 (0..5 -)
      * Scale: 1
      * Offset: 0
      */
@@ -1735,7 +1744,7 @@ struct pm3r_can_heartbeat_1_t {
     uint8_t variant;
 
     /**
-     * Range: 0..2 (0..2 -)
+     * Range: 0..5 (0..5 -)
      * Scale: 1
      * Offset: 0
      */
@@ -1905,7 +1914,7 @@ struct pm3r_can_heartbeat_2_t {
     uint8_t variant;
 
     /**
-     * Range: 0..2 (0..2 -)
+     * Range: 0..5 (0..5 -)
      * Scale: 1
      * Offset: 0
      */
@@ -2047,7 +2056,7 @@ struct pm3r_can_heartbeat_3_t {
     uint8_t variant;
 
     /**
-     * Range: 0..2 (0..2 -)
+     * Range: 0..5 (0..5 -)
      * Scale: 1
      * Offset: 0
      */
