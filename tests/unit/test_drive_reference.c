@@ -7,7 +7,9 @@
  * part 1e-4 of the peak torque; fixed point 5e-7 m, 1e-4, 1e-3). So the wire's quantisation,
  * the drive's conversions and the status frame together stay inside the core's budget. Also:
  * the servo setpoints theta = 2 pi q / lead and omega = 2 pi qd / lead, the torque handed to
- * the servo, the decomposition frames, and a constant external wrench sent as a Wrench frame. */
+ * the servo, the decomposition frames, and a constant external wrench sent as a Wrench frame.
+ * The three share one fake bus with group stop on (fake_group): each hears the others'
+ * statuses, and none may stop the group on a clean run. */
 #include <math.h>
 #include <setjmp.h>
 #include <stdarg.h>
@@ -27,8 +29,7 @@
 
 static const double kPi = 3.14159265358979323846;
 
-static pm3r_drive drives[3];
-static fake_port ports[3];
+static fake_group group;
 
 typedef struct worst {
     double q, qd, qdd, tau, power, theta, omega, parts; /* worst error / bound */
@@ -78,19 +79,19 @@ static void run(const char *traj, pm3r_drive_variant variant, const pm3r_vec_tol
     const double b_power = (tol->tau_rel + tol->kin_rel) * peak_tau * peak_dtheta;
 
     pm3r_can_frame f;
+    assert_int_equal(fake_group_init(&group, variant, PM3R_DRIVE_LOCKSTEP, 3u), 0);
     for (unsigned n = 1; n <= 3; ++n) {
-        pm3r_drive *d = &drives[n - 1];
-        fake_port *p = &ports[n - 1];
-        assert_int_equal(fake_drive_init(d, p, n, variant, PM3R_DRIVE_LOCKSTEP), 0);
         /* Node 2 streams the decomposition. */
         fake_command(&f, n, PM3R_DRIVE_CMD_SET_MODE, PM3R_DRIVE_MODE_FEEDFORWARD, n == 2u, 1u);
-        fake_send_frame(d, p, &f);
-        if (wrench != NULL) {
-            assert_int_equal(fake_wrench(&f, wrench->force, wrench->point, wrench->moment), 0);
-            fake_send_frame(d, p, &f);
-        }
-        fake_send_command(d, p, PM3R_DRIVE_CMD_ENABLE, 2u);
-        assert_int_equal(d->state, PM3R_DRIVE_ENABLED);
+        fake_group_send(&group, &f);
+    }
+    if (wrench != NULL) {
+        assert_int_equal(fake_wrench(&f, wrench->force, wrench->point, wrench->moment), 0);
+        fake_group_send(&group, &f);
+    }
+    for (unsigned n = 1; n <= 3; ++n) {
+        fake_group_command(&group, n, PM3R_DRIVE_CMD_ENABLE, 2u);
+        assert_int_equal(group.drive[n - 1].state, PM3R_DRIVE_ENABLED);
     }
 
     worst w;
@@ -100,11 +101,11 @@ static void run(const char *traj, pm3r_drive_variant variant, const pm3r_vec_tol
         const pm3r_ref_output *r = &set.ref[k];
         const uint32_t t_us = (uint32_t)(k * 1000u);
         assert_int_equal(fake_setpoint(&f, (uint16_t)k, t_us, in->phi, in->dphi, in->ddphi, in->dddphi), 0);
+        fake_group_clear_tx(&group);
+        fake_group_send(&group, &f);
         for (unsigned n = 1; n <= 3; ++n) {
-            pm3r_drive *d = &drives[n - 1];
-            fake_port *p = &ports[n - 1];
-            fake_port_clear_tx(p);
-            fake_send_frame(d, p, &f);
+            pm3r_drive *d = &group.drive[n - 1];
+            fake_port *p = &group.port[n - 1];
             const pm3r_can_frame *sf = last_frame(p, PM3R_CAN_STATUS_1_FRAME_ID - 1u + n);
             assert_non_null(sf);
             struct pm3r_can_status_1_t st;

@@ -49,6 +49,7 @@ typedef struct pm3r_peer {
 } pm3r_peer;
 
 typedef struct pm3r_peer_watch {
+    uint8_t self;          /* this drive's node */
     uint8_t periods;       /* N: setpoint periods of silence allowed; 0: group stop off */
     uint8_t hb_periods;    /* heartbeat periods of silence allowed (real time) */
     uint8_t realtime;      /* the drive runs on its own clock */
@@ -67,8 +68,9 @@ void pm3r_peer_init(pm3r_peer_watch *w, unsigned self, unsigned periods, uint32_
 
 /* A frame with another node's ID (the drive's router calls this for those only). Takes a
  * peer's Status, Heartbeat or Fault of the DBC's exact length (CAN FD); anything else is
- * ignored. Returns the peer's node if this frame says it is faulted and the drive should stop
- * now (not the stopped-stream case above), else 0. */
+ * ignored. Returns a node if this frame says the peer is faulted and the drive should stop now
+ * (not the stopped-stream case above), else 0: the peer's, or, when its Fault frame is PEER
+ * naming the third drive, that one's (where the group stop began). */
 unsigned pm3r_peer_frame(pm3r_peer_watch *w, const pm3r_can_frame *f, uint32_t now_us);
 
 /* An accepted setpoint (after the drive's own checks). The first after ENABLE starts the

@@ -776,6 +776,7 @@ int pm3r_drive_tick(pm3r_drive *d)
     }
     const uint32_t t = d->next_cycle_us;
     /* Group stop on the drive clock: heartbeats; statuses up to the newest setpoint at most. */
+    d->now_us = t;
     if (!peer_fault(d, pm3r_peer_check_clock(&d->peers, t)) && d->state == PM3R_DRIVE_ENABLED &&
         d->streaming) {
         const uint32_t newest = knot_newest(d)->t_us;

@@ -22,6 +22,7 @@ void pm3r_peer_init(pm3r_peer_watch *w, unsigned self, unsigned periods, uint32_
                     unsigned hb_periods, uint32_t hb_period_us, int realtime)
 {
     memset(w, 0, sizeof *w);
+    w->self = (uint8_t)self;
     w->periods = (uint8_t)(periods > 255u ? 255u : periods);
     w->hb_periods = (uint8_t)(hb_periods > 255u ? 255u : hb_periods);
     w->realtime = (uint8_t)(realtime != 0);
@@ -97,7 +98,15 @@ unsigned pm3r_peer_frame(pm3r_peer_watch *w, const pm3r_can_frame *f, uint32_t n
         p->fault_seq = ft.seq;
         p->fault_seq_valid = 1u;
         /* A Fault frame says nothing about whether the peer is still there: heard unchanged. */
-        return stream_stopped(w, p) ? 0u : p->node;
+        if (stream_stopped(w, p)) {
+            return 0u;
+        }
+        /* A peer stopped by a third drive: name that one, where the group stop began. */
+        if (ft.fault == PM3R_PEER_FAULT_CODE && ft.detail >= 1 && ft.detail <= 3 &&
+            ft.detail != (int32_t)w->self) {
+            return (unsigned)ft.detail;
+        }
+        return p->node;
     } else {
         return 0u;
     }
