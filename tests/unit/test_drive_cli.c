@@ -57,6 +57,11 @@ static void test_usage_errors(void **s)
     expect("--channel vcan0 --node 1 --variant f64", 64, "--variant f64: expected f32 or q31");
     expect("--channel vcan0 --node 1 --cycle-rate 3000", 64, "--cycle-rate 3000");
     expect("--channel vcan0 --node 1 --bogus 1", 64, "--bogus: unknown option");
+    expect("--channel vcan0 --node 1 --peer-timeout-periods 101", 64,
+           "--peer-timeout-periods 101: expected 0..100 setpoint periods");
+    expect("--channel vcan0 --node 1 --peer-timeout-periods -1", 64,
+           "--peer-timeout-periods -1: expected 0..100 setpoint periods");
+    expect("--help", 0, "--peer-timeout-periods N");
     expect("--channel vcan0 --node", 64, "--node: unknown option or missing value");
 }
 

@@ -32,6 +32,7 @@ static void usage(FILE *out)
     fputs("usage: pm3r-drive --channel IF --node N [--variant f32|q31] [--lockstep|--realtime]\n"
           "                  [--params FILE] [--cycle-rate HZ] [--watchdog-ms MS]\n"
           "                  [--heartbeat-ms MS] [--output-mode feedforward|position] [--no-timing]\n"
+          "                  [--peer-timeout-periods N]\n"
           "\n"
           "One axis drive of the pm3r rotary table on a SocketCAN interface (CAN FD, MTU 72).\n"
           "It speaks the protocol of firmware/protocol/pm3r.dbc as node N: takes the Setpoint\n"
@@ -52,6 +53,11 @@ static void usage(FILE *out)
           "  --heartbeat-ms MS heartbeat period of drive time (default 100)\n"
           "  --output-mode M   feedforward (default: angle, speed and torque) or position\n"
           "                    (torque feedforward 0)\n"
+          "  --peer-timeout-periods N  group stop: FAULT (PEER) when a peer drive faults, or\n"
+          "                    sends no status for N setpoint periods of the stream while\n"
+          "                    streaming (or, real time, no heartbeat for 3 heartbeat periods);\n"
+          "                    ENABLE is refused until both peers have been heard. 0..100,\n"
+          "                    default 3; 0: no peers watched (a drive alone on its bus)\n"
           "  --no-timing       report compute_ns 0, so that two lockstep runs of the same input\n"
           "                    give byte-identical frames\n"
           "  --help            this text\n",
@@ -229,6 +235,13 @@ int main(int argc, char **argv)
                     return EXIT_USAGE;
                 }
                 config.heartbeat_period_us = n * 1000u;
+            } else if (strcmp(a, "--peer-timeout-periods") == 0) {
+                if (parse_u32(v, 0u, PM3R_DRIVE_PEER_PERIODS_MAX, &n) != 0) {
+                    fprintf(stderr, "pm3r-drive: --peer-timeout-periods %s: expected 0..%u setpoint periods\n", v,
+                            (unsigned)PM3R_DRIVE_PEER_PERIODS_MAX);
+                    return EXIT_USAGE;
+                }
+                config.peer_timeout_periods = (uint8_t)n;
             } else if (strcmp(a, "--output-mode") == 0) {
                 if (strcmp(v, "feedforward") == 0) {
                     config.output_mode = PM3R_DRIVE_MODE_FEEDFORWARD;
@@ -297,10 +310,12 @@ int main(int argc, char **argv)
     (void)sigaction(SIGTERM, &sa, NULL);
 
     fprintf(stderr,
-            "pm3r-drive: node %u on %s, %s core, %s, cycle %u us, watchdog %u us, machine %s (%s)\n",
+            "pm3r-drive: node %u on %s, %s core, %s, cycle %u us, watchdog %u us, group stop after %u "
+            "periods, machine %s (%s)\n",
             (unsigned)config.node, channel, config.variant == PM3R_DRIVE_Q31 ? "q31" : "f32",
             config.timing == PM3R_DRIVE_LOCKSTEP ? "lockstep" : "real time",
             (unsigned)config.cycle_period_us, (unsigned)config.watchdog_us,
+            (unsigned)config.peer_timeout_periods,
             params_path != NULL ? params_path : entry->source,
             entry != NULL ? "built-in table" : "loaded by libpm3r_ref");
     (void)pm3r_drive_start(&drive);

@@ -74,6 +74,7 @@ class FaultCode(enum.IntEnum):
     NONE = 0
     CORE = 1  # a core step refused: core_status holds the pm3r_status
     WATCHDOG = 2  # no valid setpoint for the configured time
+    PEER = 5  # group stop: a peer drive faulted, fell silent or is missing (detail: its node)
 
 
 class Command(enum.IntEnum):

@@ -625,4 +625,6 @@ def fault_summary(fault: Fault) -> str:
         what += f" (pm3r_status {fault.core_status})"
     elif fault.fault == FaultCode.WATCHDOG:
         what += f" ({fault.detail} us)"
+    elif fault.fault == FaultCode.PEER:
+        what += f" (drive {fault.detail})"
     return f"{what} at seq {fault.seq}, t = {fault.time_us / 1e6:.6f} s"

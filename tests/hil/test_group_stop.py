@@ -1,0 +1,139 @@
+"""Group stop (firmware/include/pm3r/pm3r_peer.h) with the real drives: one of the three is
+killed (SIGKILL) mid-stream and the other two must stop, fault PEER naming it.
+
+Lockstep: the stream's time decides. The killed drive answered setpoint 9 and never 10; with
+the default 3 periods the others answer 10, 11 and 12 and setpoint 13 in FAULT, its Fault
+frame's time 13 ms: 3 setpoint periods of stream time after the first setpoint it missed.
+
+Real time: the drive clock decides, up to the newest setpoint; the reaction is measured both
+on the drive clock (from the killed drive's last status to the others' Fault frames) and on
+the host's clock (from the kill to the Fault frames' arrival), and written to
+$PM3R_HIL_RESULTS when make test-hil sets it.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from pathlib import Path
+
+from conftest import Hil, Session
+
+from pm3r_hil.protocol import DriveState, Fault, FaultCode, Status
+from pm3r_hil.runner import NodeRecord, store_frame
+
+LIVE = (1, 2)
+KILLED = 3
+
+
+def _kill(s: Session) -> float:
+    """SIGKILL to the drive of node KILLED (its own pid); returns when, on the link's clock."""
+    proc = s.drives.procs[KILLED]
+    at = s.link.now()
+    proc.kill()
+    proc.wait(timeout=5.0)
+    return at
+
+
+def _note(line: dict[str, object]) -> None:
+    path = os.environ.get("PM3R_HIL_RESULTS")
+    if path:
+        with Path(path).open("a", encoding="utf-8") as f:
+            f.write(json.dumps(line) + "\n")
+
+
+def test_a_killed_drive_stops_the_other_two_in_lockstep(hil: Hil, tmp_path: Path) -> None:
+    rate = 1000.0
+    frames, _ = hil.coning_frames(30, rate)
+    with hil.session(tmp_path) as s:
+        for k in range(10):
+            assert len(s.step(frames[k], k)) == 3
+        _kill(s)
+        stopped_at = None
+        for k in range(10, 30):
+            s.send(frames[k], k)
+            nodes = [s.record.nodes[n] for n in LIVE]
+
+            def answered(k: int = k, nodes: list[NodeRecord] = nodes) -> bool:
+                return all(k in n.status for n in nodes)
+
+            s.collect(5.0, answered)
+            assert all(k in n.status for n in nodes), f"no status for setpoint {k}"
+            if all(n.status[k].state == DriveState.FAULT for n in nodes):
+                stopped_at = k
+                break
+        s.collect(1.0, lambda: all(s.record.nodes[n].faults for n in LIVE))
+    assert stopped_at == 13, "3 periods after setpoint 10, the first the killed drive missed"
+    for node in LIVE:
+        rec = s.record.nodes[node]
+        assert [f.fault for f in rec.faults] == [FaultCode.PEER], node
+        assert rec.faults[0].detail == KILLED, node
+        assert rec.faults[0].time_us == 13_000, node
+        assert [rec.status[k].state for k in range(10, 13)] == [DriveState.ENABLED] * 3, node
+        assert rec.status[13].fault == FaultCode.PEER, node
+        assert rec.status[13].tau_cmd == 0.0, node
+    _note({"group_stop": "lockstep", "periods_after_first_missed": stopped_at - 10})
+
+
+def test_a_killed_drive_stops_the_other_two_in_real_time(hil: Hil, tmp_path: Path) -> None:
+    rate = 100.0  # setpoints per second, 3 ahead of the drives' clock
+    period_us = round(1e6 / rate)
+    cycle_us = 1000
+    frames, _ = hil.coning_frames(80, rate)
+    args = ("--watchdog-ms", "500", "--cycle-rate", str(1_000_000 // cycle_us))
+    kill_k = 30
+    faults: dict[int, tuple[Fault, float]] = {}
+    with hil.session(tmp_path, timing="realtime", drive_args=args) as s:
+        start = time.monotonic()
+        killed_at = None
+        for k, frame in enumerate(frames):
+            due = start + max(0.0, (k - 3) / rate)
+            deadline = s.link.now() + max(0.0, due - time.monotonic())
+            while (got := s.link.receive(deadline)) is not None:
+                store_frame(s.record, s.link, got)
+                if isinstance(got, Fault) and got.node not in faults:
+                    faults[got.node] = (got, s.link.now())
+            if k == kill_k:
+                killed_at = _kill(s)
+            elif killed_at is None:
+                assert not faults, f"a fault while all three ran: {faults}"
+            if all(n in faults for n in LIVE):
+                break
+            s.send(frame, k)
+        deadline = s.link.now() + 5.0
+        while not all(n in faults for n in LIVE) and (got := s.link.receive(deadline)):
+            store_frame(s.record, s.link, got)
+            if isinstance(got, Fault) and got.node not in faults:
+                faults[got.node] = (got, s.link.now())
+    assert killed_at is not None
+    last3 = max(
+        (st for st in s.record.nodes[KILLED].status.values() if isinstance(st, Status)),
+        key=lambda st: st.time_us,
+    )
+    drive_clock_us = {}
+    host_s = {}
+    for node in LIVE:
+        assert node in faults, f"drive {node} did not stop"
+        fault, seen_at = faults[node]
+        assert fault.fault == FaultCode.PEER, node
+        assert fault.detail == KILLED, node
+        # The rule: the first cycle more than 3 periods past the killed drive's last status
+        # (a drive taking another's Fault frame first stops up to a cycle sooner).
+        reaction = fault.time_us - last3.time_us
+        assert 3 * period_us - cycle_us <= reaction <= 3 * period_us + cycle_us, (node, reaction)
+        drive_clock_us[node] = reaction
+        host_s[node] = seen_at - killed_at
+    _note(
+        {
+            "group_stop": "realtime",
+            "rate_hz": rate,
+            "periods": 3,
+            "drive_clock_us_after_last_status": drive_clock_us,
+            "host_s_after_kill": {n: round(v, 4) for n, v in host_s.items()},
+        }
+    )
+    print(
+        f"group stop, real time at {rate:g} Hz: drive clock {drive_clock_us} us after the "
+        f"killed drive's last status; host clock {host_s} s after the kill"
+    )
