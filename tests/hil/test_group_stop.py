@@ -118,12 +118,15 @@ def test_a_killed_drive_stops_the_other_two_in_real_time(hil: Hil, tmp_path: Pat
         fault, seen_at = faults[node]
         assert fault.fault == FaultCode.PEER, node
         assert fault.detail == KILLED, node
-        # The rule: the first cycle more than 3 periods past the killed drive's last status
-        # (a drive taking another's Fault frame first stops up to a cycle sooner).
-        reaction = fault.time_us - last3.time_us
-        assert 3 * period_us - cycle_us <= reaction <= 3 * period_us + cycle_us, (node, reaction)
-        drive_clock_us[node] = reaction
+        drive_clock_us[node] = fault.time_us - last3.time_us
         host_s[node] = seen_at - killed_at
+        # Never later than the rule: the first cycle more than 3 periods past the killed
+        # drive's last status (a drive can stop sooner on its clock: on the other's Fault
+        # frame, its clock behind the other's by the latency with which it took setpoint 0).
+        assert drive_clock_us[node] <= 3 * period_us + cycle_us, (node, drive_clock_us)
+    # The first to stop decided on its own, exactly by the rule.
+    first = min(LIVE, key=lambda n: faults[n][1])
+    assert 3 * period_us < drive_clock_us[first] <= 3 * period_us + cycle_us, drive_clock_us
     _note(
         {
             "group_stop": "realtime",

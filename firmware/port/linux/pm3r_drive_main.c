@@ -55,7 +55,7 @@ static void usage(FILE *out)
           "                    (torque feedforward 0)\n"
           "  --peer-timeout-periods N  group stop: FAULT (PEER) when a peer drive faults, or\n"
           "                    sends no status for N setpoint periods of the stream while\n"
-          "                    streaming (or, real time, no heartbeat for 3 heartbeat periods);\n"
+          "                    streaming (or, real time, no heartbeat for 10 heartbeat periods);\n"
           "                    ENABLE is refused until both peers have been heard. 0..100,\n"
           "                    default 3; 0: no peers watched (a drive alone on its bus)\n"
           "  --no-timing       report compute_ns 0, so that two lockstep runs of the same input\n"
@@ -179,6 +179,12 @@ int main(int argc, char **argv)
     uint32_t node = 0u;
     pm3r_drive_config config;
     pm3r_drive_config_default(&config);
+    /* A peer's heartbeat is stamped when this process takes it: after this process was not
+     * scheduled for a while, frames that came meanwhile carry the time it stalled at, and the
+     * catch-up cycles would see the peer silent that long. Hosts stall processes for hundreds
+     * of ms (a VM, a program starting beside), so in IDLE allow 10 heartbeat periods (1 s at
+     * the default), not the 3 of a drive that takes every frame as it comes. */
+    config.peer_heartbeat_periods = 10u;
     int timing = 1;
 
     for (int i = 1; i < argc; ++i) {
