@@ -17,12 +17,22 @@ from pm3r_hil.protocol import DriveState, FaultCode
 from pm3r_hil.reference import Setpoint
 
 WATCHDOG_MS = 500  # long enough that the VM's slow, loaded Python never starves the stream
+# Group stop's silence allowed as long as the watchdog (50 periods of the 100 Hz stream): the
+# VM stalls a drive process for tens of ms, which its peers would take for a dead drive.
+PEER_PERIODS = 50
 
 
 def test_watchdog_trips_when_the_realtime_stream_stops(hil: Hil, tmp_path: Path) -> None:
     rate = 100.0  # setpoints per second, 3 sent ahead of the drives' clock
     frames, _ = hil.coning_frames(40, rate)
-    args = ("--watchdog-ms", str(WATCHDOG_MS), "--cycle-rate", "1000")
+    args = (
+        "--watchdog-ms",
+        str(WATCHDOG_MS),
+        "--cycle-rate",
+        "1000",
+        "--peer-timeout-periods",
+        str(PEER_PERIODS),
+    )
     with hil.session(tmp_path, timing="realtime", drive_args=args) as s:
         start = time.monotonic()
         for k, frame in enumerate(frames):

@@ -422,7 +422,12 @@ def open_session(
             )
     # Attached drives may be anywhere: bring them to IDLE first.
     if any(hb.state == DriveState.FAULT for hb in pings.values()):
-        command_all(record, link, Command.CLEAR_FAULT)
+        # Group stop: a drive in PEER refuses CLEAR_FAULT while the drive where the stop began
+        # is in its own fault still; each round clears at least that one.
+        for _ in record.nodes:
+            cleared = command_all(record, link, Command.CLEAR_FAULT)
+            if all(hb.state != DriveState.FAULT for hb in cleared.values()):
+                break
     if any(hb.state == DriveState.ENABLED for hb in pings.values()):
         command_all(record, link, Command.DISABLE)
     if record.plan.config.decomp:
