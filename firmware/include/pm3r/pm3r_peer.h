@@ -16,9 +16,10 @@
  *            setpoints, or period_us when set). The peer then counts as missing.
  *   timed out  real time only: no Status or Heartbeat for hb_periods heartbeat periods of the
  *            drive clock (a lockstep drive has no clock outside the stream). Missing too.
- * A peer's WATCHDOG fault at the newest setpoint this drive also has is the stream stopping for
- * the whole group (each drive holds that same setpoint and trips its own watchdog within the
- * clocks' skew): it is recorded, and stops this drive only if another setpoint comes.
+ * A peer's WATCHDOG fault holding a setpoint at least as new as this drive's newest is the
+ * stream stopping for the whole group (each drive holds the last setpoint it has and trips its
+ * own watchdog within the clocks' skew): it is recorded, and stops this drive only if another
+ * setpoint comes.
  *
  * Time: uint32 microseconds compared modulo 2^32, as the drive's. Every call is O(2), no heap,
  * no globals: the watch lives in the pm3r_drive. periods 0 turns group stop off (a drive alone

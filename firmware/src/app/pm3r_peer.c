@@ -58,11 +58,13 @@ static void heard(pm3r_peer *p, unsigned state, unsigned fault, uint32_t now_us)
     }
 }
 
-/* The stopped stream: the peer's watchdog tripped on the newest setpoint this drive has too. */
+/* The stopped stream: the peer's watchdog tripped holding a setpoint at least as new as this
+ * drive's newest (seq compared modulo 2^16): nothing newer came to this drive either. */
 static int stream_stopped(const pm3r_peer_watch *w, const pm3r_peer *p)
 {
+    const uint16_t ahead = (uint16_t)(p->fault_seq - w->newest_seq);
     return w->streaming && p->fault == PM3R_PEER_FAULT_WATCHDOG && p->fault_seq_valid &&
-           p->fault_seq == w->newest_seq;
+           ahead < 0x8000u;
 }
 
 unsigned pm3r_peer_frame(pm3r_peer_watch *w, const pm3r_can_frame *f, uint32_t now_us)
