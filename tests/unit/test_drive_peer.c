@@ -452,6 +452,49 @@ static void test_faulted_peer_blocks_enable_and_clear(void **s)
     }
 }
 
+/* A peer's WATCHDOG fault holding setpoint s, this drive's newest being 4 (lockstep, the
+ * peer killed so that only its hand-made Fault frame speaks): s = 4, or 6 (newer: this drive
+ * is behind, and moves on towards where the peer holds) is the stream stopping, left to this
+ * drive's own watchdog, until a setpoint newer than s comes: s + 1 stops it. s = 3 (older: the
+ * peer lost setpoints this drive has) stops it at once. */
+static void watchdog_peer(uint16_t s, int stops_at_once)
+{
+    assert_int_equal(fake_group_init(&g, PM3R_DRIVE_F32, PM3R_DRIVE_LOCKSTEP, 3u), 0);
+    enable_all();
+    for (uint16_t k = 0; k < 5u; ++k) {
+        stream(k, k * 1000u);
+    }
+    g.alive[2] = 0;
+    pm3r_can_frame f;
+    fault_frame_of(&f, 3u, PM3R_DRIVE_FAULT_WATCHDOG, 0, s);
+    fake_group_clear_tx(&g);
+    fake_group_send(&g, &f);
+    for (uint16_t k = 5u; k <= (uint16_t)(s + 1u); ++k) {
+        stream(k, k * 1000u);
+        for (unsigned n = 1u; n <= 2u; ++n) {
+            const int stopped = stops_at_once || k == s + 1u;
+            assert_int_equal(drive(n)->state, stopped ? PM3R_DRIVE_FAULT : PM3R_DRIVE_ENABLED);
+            if (stops_at_once) {
+                assert_int_equal(drive(n)->cnt.setpoints, 5u); /* none used after the stop */
+            } else {
+                assert_int_equal(status_of(n, k).state, stopped ? PM3R_DRIVE_FAULT : PM3R_DRIVE_ENABLED);
+            }
+        }
+    }
+    for (unsigned n = 1u; n <= 2u; ++n) {
+        assert_int_equal(drive(n)->fault, PM3R_DRIVE_FAULT_PEER);
+        assert_int_equal(fault_frame(n).detail, 3);
+    }
+}
+
+static void test_peer_watchdog_at_the_stream_end(void **s)
+{
+    (void)s;
+    watchdog_peer(4u, 0);
+    watchdog_peer(6u, 0);
+    watchdog_peer(3u, 1);
+}
+
 /* Group stop off (0 periods): a peer's Fault frame and a dead peer change nothing. */
 static void test_group_stop_off(void **s)
 {
@@ -482,6 +525,7 @@ int main(void)
         cmocka_unit_test(test_peer_heartbeat_timeout_idle),
         cmocka_unit_test(test_missing_peer_comes_back),
         cmocka_unit_test(test_faulted_peer_blocks_enable_and_clear),
+        cmocka_unit_test(test_peer_watchdog_at_the_stream_end),
         cmocka_unit_test(test_group_stop_off),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);

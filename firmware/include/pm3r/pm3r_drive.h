@@ -23,8 +23,8 @@
  * missing or faulted and CLEAR_FAULT while pm3r_peer_blocks_clear says so.
  *
  * Frame checks, before a frame can touch the state: the ID (unknown or extended: ignored and
- * counted; another node's frames: only the peer watch reads them), CAN FD with the exact length of its message
- * (else counted as bad length), every field within its DBC range and the setpoint and wrench
+ * counted; another node's frames: only the peer watch reads them), CAN FD with the exact
+ * length of its message (else counted as bad length), every field within its DBC range and the setpoint and wrench
  * within the machine's limits (else bad range), then the state: setpoints only when ENABLED,
  * with a time stamp after the newest one (else refused). A sequence gap is counted and
  * flagged in the next status; that setpoint is still used.
