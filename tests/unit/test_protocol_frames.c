@@ -50,7 +50,7 @@
     X(status_1, seq, uint16_t, 0, 65535) X(status_1, time_us, uint32_t, 0, 4294967295.0)     \
     X(status_1, state, uint8_t, 0, 3) X(status_1, output_mode, uint8_t, 0, 1)                \
     X(status_1, flag_saturated, uint8_t, 0, 1) X(status_1, flag_seq_gap, uint8_t, 0, 1)      \
-    X(status_1, flag_underrun, uint8_t, 0, 1) X(status_1, fault, uint8_t, 0, 4)              \
+    X(status_1, flag_underrun, uint8_t, 0, 1) X(status_1, fault, uint8_t, 0, 5)              \
     X(status_1, q, int32_t, FULL_LO(31), FULL_HI(31)) X(status_1, qd, int32_t, FULL_LO(28), FULL_HI(28))                     \
     X(status_1, qdd, int32_t, FULL_LO(24), FULL_HI(24)) X(status_1, tau, int32_t, FULL_LO(27), FULL_HI(27))                  \
     X(status_1, power, int32_t, FULL_LO(20), FULL_HI(20)) X(status_1, theta_cmd, int32_t, FULL_LO(20), FULL_HI(20))          \
@@ -66,7 +66,7 @@
 #define HEARTBEAT(X)                                                                         \
     X(heartbeat_1, state, uint8_t, 0, 3) X(heartbeat_1, output_mode, uint8_t, 0, 1)          \
     X(heartbeat_1, decomp_stream, uint8_t, 0, 1) X(heartbeat_1, variant, uint8_t, 0, 1)      \
-    X(heartbeat_1, fault, uint8_t, 0, 4) X(heartbeat_1, core_status, int8_t, -8, 0)          \
+    X(heartbeat_1, fault, uint8_t, 0, 5) X(heartbeat_1, core_status, int8_t, -8, 0)          \
     X(heartbeat_1, last_command, uint8_t, 0, 255) X(heartbeat_1, last_result, uint8_t, 0, 2) \
     X(heartbeat_1, token, uint8_t, 0, 255) X(heartbeat_1, node, uint8_t, 1, 3)               \
     X(heartbeat_1, time_us, uint32_t, 0, 4294967295.0)                                       \
@@ -79,7 +79,7 @@
     X(heartbeat_1, cnt_underrun, uint16_t, 0, 65535)                                         \
     X(heartbeat_1, cnt_tx_error, uint16_t, 0, 65535)
 #define FAULT(X)                                                                             \
-    X(fault_1, fault, uint8_t, 0, 4) X(fault_1, core_status, int8_t, -8, 0)                  \
+    X(fault_1, fault, uint8_t, 0, 5) X(fault_1, core_status, int8_t, -8, 0)                  \
     X(fault_1, state_before, uint8_t, 0, 3) X(fault_1, seq, uint16_t, 0, 65535)              \
     X(fault_1, time_us, uint32_t, 0, 4294967295.0)                                           \
     X(fault_1, detail, int32_t, -2147483648.0, 2147483647.0)

@@ -32,6 +32,7 @@ static void usage(FILE *out)
     fputs("usage: pm3r-drive --channel IF --node N [--variant f32|q31] [--lockstep|--realtime]\n"
           "                  [--params FILE] [--cycle-rate HZ] [--watchdog-ms MS]\n"
           "                  [--heartbeat-ms MS] [--output-mode feedforward|position] [--no-timing]\n"
+          "                  [--peer-timeout-periods N]\n"
           "                  [--closed-loop [--plant-channel IF] [--encoder-cpr N] [--kp 1/S]\n"
           "                   [--fv HZ] [--fi HZ] [--ff on|off|torque|friction]\n"
           "                   [--following-error-max RAD] [--plant-timeout-ms MS]]\n"
@@ -55,6 +56,11 @@ static void usage(FILE *out)
           "  --heartbeat-ms MS heartbeat period of drive time (default 100)\n"
           "  --output-mode M   feedforward (default: angle, speed and torque) or position\n"
           "                    (torque feedforward 0)\n"
+          "  --peer-timeout-periods N  group stop: FAULT (PEER) when a peer drive faults, or\n"
+          "                    sends no status for N setpoint periods of the stream while\n"
+          "                    streaming (or, real time, no heartbeat for 10 heartbeat periods);\n"
+          "                    ENABLE is refused until both peers have been heard. 0..100,\n"
+          "                    default 3; 0: no peers watched (a drive alone on its bus)\n"
           "  --no-timing       report compute_ns 0, so that two lockstep runs of the same input\n"
           "                    give byte-identical frames\n"
           "  --closed-loop     run the servo loops in the drive on the plant bus's encoder and\n"
@@ -203,6 +209,12 @@ int main(int argc, char **argv)
     uint32_t node = 0u;
     pm3r_drive_config config;
     pm3r_drive_config_default(&config);
+    /* A peer's heartbeat is stamped when this process takes it: after this process was not
+     * scheduled for a while, frames that came meanwhile carry the time it stalled at, and the
+     * catch-up cycles would see the peer silent that long. Hosts stall processes for hundreds
+     * of ms (a VM, a program starting beside), so in IDLE allow 10 heartbeat periods (1 s at
+     * the default), not the 3 of a drive that takes every frame as it comes. */
+    config.peer_heartbeat_periods = 10u;
     int timing = 1;
     const char *plant_channel = "vcan1";
     uint32_t plant_timeout_ms = 1000u;
@@ -263,6 +275,13 @@ int main(int argc, char **argv)
                     return EXIT_USAGE;
                 }
                 config.heartbeat_period_us = n * 1000u;
+            } else if (strcmp(a, "--peer-timeout-periods") == 0) {
+                if (parse_u32(v, 0u, PM3R_DRIVE_PEER_PERIODS_MAX, &n) != 0) {
+                    fprintf(stderr, "pm3r-drive: --peer-timeout-periods %s: expected 0..%u setpoint periods\n", v,
+                            (unsigned)PM3R_DRIVE_PEER_PERIODS_MAX);
+                    return EXIT_USAGE;
+                }
+                config.peer_timeout_periods = (uint8_t)n;
             } else if (strcmp(a, "--output-mode") == 0) {
                 if (strcmp(v, "feedforward") == 0) {
                     config.output_mode = PM3R_DRIVE_MODE_FEEDFORWARD;
@@ -405,10 +424,12 @@ int main(int argc, char **argv)
     (void)sigaction(SIGTERM, &sa, NULL);
 
     fprintf(stderr,
-            "pm3r-drive: node %u on %s, %s core, %s, cycle %u us, watchdog %u us, machine %s (%s)\n",
+            "pm3r-drive: node %u on %s, %s core, %s, cycle %u us, watchdog %u us, group stop after %u "
+            "periods, machine %s (%s)\n",
             (unsigned)config.node, channel, config.variant == PM3R_DRIVE_Q31 ? "q31" : "f32",
             config.timing == PM3R_DRIVE_LOCKSTEP ? "lockstep" : "real time",
             (unsigned)config.cycle_period_us, (unsigned)config.watchdog_us,
+            (unsigned)config.peer_timeout_periods,
             params_path != NULL ? params_path : entry->source,
             entry != NULL ? "built-in table" : "loaded by libpm3r_ref");
     if (config.closed_loop) {

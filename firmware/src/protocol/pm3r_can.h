@@ -128,6 +128,7 @@ extern "C" {
 #define PM3R_CAN_FAULT_1_FAULT_WATCHDOG_CHOICE (2u)
 #define PM3R_CAN_FAULT_1_FAULT_ENCODER_CHOICE (3u)
 #define PM3R_CAN_FAULT_1_FAULT_FOLLOWING_ERROR_CHOICE (4u)
+#define PM3R_CAN_FAULT_1_FAULT_PEER_CHOICE (5u)
 
 #define PM3R_CAN_FAULT_1_STATE_BEFORE_BOOT_CHOICE (0u)
 #define PM3R_CAN_FAULT_1_STATE_BEFORE_IDLE_CHOICE (1u)
@@ -139,6 +140,7 @@ extern "C" {
 #define PM3R_CAN_FAULT_2_FAULT_WATCHDOG_CHOICE (2u)
 #define PM3R_CAN_FAULT_2_FAULT_ENCODER_CHOICE (3u)
 #define PM3R_CAN_FAULT_2_FAULT_FOLLOWING_ERROR_CHOICE (4u)
+#define PM3R_CAN_FAULT_2_FAULT_PEER_CHOICE (5u)
 
 #define PM3R_CAN_FAULT_2_STATE_BEFORE_BOOT_CHOICE (0u)
 #define PM3R_CAN_FAULT_2_STATE_BEFORE_IDLE_CHOICE (1u)
@@ -150,6 +152,7 @@ extern "C" {
 #define PM3R_CAN_FAULT_3_FAULT_WATCHDOG_CHOICE (2u)
 #define PM3R_CAN_FAULT_3_FAULT_ENCODER_CHOICE (3u)
 #define PM3R_CAN_FAULT_3_FAULT_FOLLOWING_ERROR_CHOICE (4u)
+#define PM3R_CAN_FAULT_3_FAULT_PEER_CHOICE (5u)
 
 #define PM3R_CAN_FAULT_3_STATE_BEFORE_BOOT_CHOICE (0u)
 #define PM3R_CAN_FAULT_3_STATE_BEFORE_IDLE_CHOICE (1u)
@@ -202,6 +205,7 @@ extern "C" {
 #define PM3R_CAN_STATUS_1_FAULT_WATCHDOG_CHOICE (2u)
 #define PM3R_CAN_STATUS_1_FAULT_ENCODER_CHOICE (3u)
 #define PM3R_CAN_STATUS_1_FAULT_FOLLOWING_ERROR_CHOICE (4u)
+#define PM3R_CAN_STATUS_1_FAULT_PEER_CHOICE (5u)
 
 #define PM3R_CAN_STATUS_2_STATE_BOOT_CHOICE (0u)
 #define PM3R_CAN_STATUS_2_STATE_IDLE_CHOICE (1u)
@@ -216,6 +220,7 @@ extern "C" {
 #define PM3R_CAN_STATUS_2_FAULT_WATCHDOG_CHOICE (2u)
 #define PM3R_CAN_STATUS_2_FAULT_ENCODER_CHOICE (3u)
 #define PM3R_CAN_STATUS_2_FAULT_FOLLOWING_ERROR_CHOICE (4u)
+#define PM3R_CAN_STATUS_2_FAULT_PEER_CHOICE (5u)
 
 #define PM3R_CAN_STATUS_3_STATE_BOOT_CHOICE (0u)
 #define PM3R_CAN_STATUS_3_STATE_IDLE_CHOICE (1u)
@@ -230,6 +235,7 @@ extern "C" {
 #define PM3R_CAN_STATUS_3_FAULT_WATCHDOG_CHOICE (2u)
 #define PM3R_CAN_STATUS_3_FAULT_ENCODER_CHOICE (3u)
 #define PM3R_CAN_STATUS_3_FAULT_FOLLOWING_ERROR_CHOICE (4u)
+#define PM3R_CAN_STATUS_3_FAULT_PEER_CHOICE (5u)
 
 #define PM3R_CAN_HEARTBEAT_1_STATE_BOOT_CHOICE (0u)
 #define PM3R_CAN_HEARTBEAT_1_STATE_IDLE_CHOICE (1u)
@@ -247,6 +253,7 @@ extern "C" {
 #define PM3R_CAN_HEARTBEAT_1_FAULT_WATCHDOG_CHOICE (2u)
 #define PM3R_CAN_HEARTBEAT_1_FAULT_ENCODER_CHOICE (3u)
 #define PM3R_CAN_HEARTBEAT_1_FAULT_FOLLOWING_ERROR_CHOICE (4u)
+#define PM3R_CAN_HEARTBEAT_1_FAULT_PEER_CHOICE (5u)
 
 #define PM3R_CAN_HEARTBEAT_1_LAST_RESULT_OK_CHOICE (0u)
 #define PM3R_CAN_HEARTBEAT_1_LAST_RESULT_REFUSED_STATE_CHOICE (1u)
@@ -268,6 +275,7 @@ extern "C" {
 #define PM3R_CAN_HEARTBEAT_2_FAULT_WATCHDOG_CHOICE (2u)
 #define PM3R_CAN_HEARTBEAT_2_FAULT_ENCODER_CHOICE (3u)
 #define PM3R_CAN_HEARTBEAT_2_FAULT_FOLLOWING_ERROR_CHOICE (4u)
+#define PM3R_CAN_HEARTBEAT_2_FAULT_PEER_CHOICE (5u)
 
 #define PM3R_CAN_HEARTBEAT_2_LAST_RESULT_OK_CHOICE (0u)
 #define PM3R_CAN_HEARTBEAT_2_LAST_RESULT_REFUSED_STATE_CHOICE (1u)
@@ -289,6 +297,7 @@ extern "C" {
 #define PM3R_CAN_HEARTBEAT_3_FAULT_WATCHDOG_CHOICE (2u)
 #define PM3R_CAN_HEARTBEAT_3_FAULT_ENCODER_CHOICE (3u)
 #define PM3R_CAN_HEARTBEAT_3_FAULT_FOLLOWING_ERROR_CHOICE (4u)
+#define PM3R_CAN_HEARTBEAT_3_FAULT_PEER_CHOICE (5u)
 
 #define PM3R_CAN_HEARTBEAT_3_LAST_RESULT_OK_CHOICE (0u)
 #define PM3R_CAN_HEARTBEAT_3_LAST_RESULT_REFUSED_STATE_CHOICE (1u)
@@ -566,9 +575,9 @@ extern "C" {
  */
 struct pm3r_can_fault_1_t {
     /**
-     * Why: CORE (a core step refused: core_status holds the pm3r_status) WATCHDOG (no valid setpoint for the configured time, or a setpoint time step longer than that), ENCODER (closed loop: no new encoder count in a control cycle) or FOLLOWING_ERROR (closed loop: |theta_cmd - theta_meas| above the configured maximum).
+     * Why: CORE (a core step refused: core_status holds the pm3r_status) WATCHDOG (no valid setpoint for the configured time, or a setpoint time step longer than that), ENCODER (closed loop: no new encoder count in a control cycle), FOLLOWING_ERROR (closed loop: |theta_cmd - theta_meas| above the configured maximum) or PEER (group stop: a peer drive faulted, fell silent or is missing; detail names it).
      *
-     * Range: 0..4 (0..4 -)
+     * Range: 0..5 (0..5 -)
      * Scale: 1
      * Offset: 0
      */
@@ -611,7 +620,7 @@ struct pm3r_can_fault_1_t {
     uint32_t time_us;
 
     /**
-     * WATCHDOG: microseconds without a valid setpoint (or the too-long time step); ENCODER: the port's result (0 none new, < 0 its error); FOLLOWING_ERROR: the following error in units of 2^-20 rad (clamped); CORE: 0.
+     * WATCHDOG: microseconds without a valid setpoint (or the too-long time step); PEER: the peer's node (1..3); ENCODER: the port's result (0 none new, < 0 its error); FOLLOWING_ERROR: the following error in units of 2^-20 rad (clamped); CORE: 0.
      *
      * Range: -2147483648..2147483647 (-2147483648..2147483647 -)
      * Scale: 1
@@ -629,7 +638,7 @@ struct pm3r_can_fault_1_t {
  */
 struct pm3r_can_fault_2_t {
     /**
-     * Range: 0..4 (0..4 -)
+     * Range: 0..5 (0..5 -)
      * Scale: 1
      * Offset: 0
      */
@@ -680,7 +689,7 @@ struct pm3r_can_fault_2_t {
  */
 struct pm3r_can_fault_3_t {
     /**
-     * Range: 0..4 (0..4 -)
+     * Range: 0..5 (0..5 -)
      * Scale: 1
      * Offset: 0
      */
@@ -1186,7 +1195,7 @@ struct pm3r_can_status_1_t {
     /**
      * Fault code (NONE unless state is FAULT).
      *
-     * Range: 0..4 (0..4 -)
+     * Range: 0..5 (0..5 -)
      * Scale: 1
      * Offset: 0
      */
@@ -1332,7 +1341,7 @@ struct pm3r_can_status_2_t {
     uint8_t flag_underrun;
 
     /**
-     * Range: 0..4 (0..4 -)
+     * Range: 0..5 (0..5 -)
      * Scale: 1
      * Offset: 0
      */
@@ -1460,7 +1469,7 @@ struct pm3r_can_status_3_t {
     uint8_t flag_underrun;
 
     /**
-     * Range: 0..4 (0..4 -)
+     * Range: 0..5 (0..5 -)
      * Scale: 1
      * Offset: 0
      */
@@ -2143,7 +2152,7 @@ struct pm3r_can_heartbeat_1_t {
     uint8_t variant;
 
     /**
-     * Range: 0..4 (0..4 -)
+     * Range: 0..5 (0..5 -)
      * Scale: 1
      * Offset: 0
      */
@@ -2313,7 +2322,7 @@ struct pm3r_can_heartbeat_2_t {
     uint8_t variant;
 
     /**
-     * Range: 0..4 (0..4 -)
+     * Range: 0..5 (0..5 -)
      * Scale: 1
      * Offset: 0
      */
@@ -2455,7 +2464,7 @@ struct pm3r_can_heartbeat_3_t {
     uint8_t variant;
 
     /**
-     * Range: 0..4 (0..4 -)
+     * Range: 0..5 (0..5 -)
      * Scale: 1
      * Offset: 0
      */

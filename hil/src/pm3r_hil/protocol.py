@@ -74,8 +74,9 @@ class FaultCode(enum.IntEnum):
     NONE = 0
     CORE = 1  # a core step refused: core_status holds the pm3r_status
     WATCHDOG = 2  # no valid setpoint for the configured time
-    ENCODER = 3  # closed loop: no plant answer in time
-    FOLLOWING_ERROR = 4  # closed loop: |following error| beyond following_error_max
+    ENCODER = 3  # closed loop: no new encoder count in a control cycle
+    FOLLOWING_ERROR = 4  # closed loop: |theta_cmd - theta_meas| above its maximum
+    PEER = 5  # group stop: a peer drive faulted, fell silent or is missing (detail: its node)
 
 
 class Command(enum.IntEnum):

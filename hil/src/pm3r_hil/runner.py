@@ -619,7 +619,12 @@ def open_session(
             )
     # Attached drives may be anywhere: bring them to IDLE first.
     if any(hb.state == DriveState.FAULT for hb in pings.values()):
-        command_all(record, link, Command.CLEAR_FAULT)
+        # Group stop: a drive in PEER refuses CLEAR_FAULT while the drive where the stop began
+        # is in its own fault still; each round clears at least that one.
+        for _ in record.nodes:
+            cleared = command_all(record, link, Command.CLEAR_FAULT)
+            if all(hb.state != DriveState.FAULT for hb in cleared.values()):
+                break
     if any(hb.state == DriveState.ENABLED for hb in pings.values()):
         command_all(record, link, Command.DISABLE)
     if record.plan.config.decomp:
@@ -871,4 +876,6 @@ def fault_summary(fault: Fault) -> str:
         what += f" ({fault.detail} us)"
     elif fault.fault == FaultCode.FOLLOWING_ERROR:
         what += f" (detail {fault.detail})"
+    elif fault.fault == FaultCode.PEER:
+        what += f" (drive {fault.detail})"
     return f"{what} at seq {fault.seq}, t = {fault.time_us / 1e6:.6f} s"
