@@ -487,6 +487,9 @@ int main(int argc, char **argv)
         cfg.timing = PM3R_DRIVE_LOCKSTEP;
         cfg.cycle_period_us = (uint32_t)llround(1e6 / o.cycle_rate);
         cfg.closed_loop = 1u;
+        /* The drives here do not hear each other (no bus): group stop is the HIL suite's to
+         * test, the loop is what this program measures. */
+        cfg.peer_timeout_periods = 0u;
         if (o.have_kp) {
             cfg.kp = o.kp;
         }
