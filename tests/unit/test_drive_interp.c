@@ -1,5 +1,5 @@
 /* test_drive_interp.c: the drive's interpolation between setpoints (pm3r_drive.h,
- * "Interpolation"; firmware/src/app/pm3r_interp.c).
+ * "Interpolation"; firmware/src/app/pm3r_interp_f32.c and its integer twin pm3r_interp_q31.c).
  *
  * Expected values:
  *  - the Hermite basis at s = 1/2, derived by hand below, on data that are exact in the wire's
@@ -9,12 +9,15 @@
  *  - the reference's own trajectories (pm3r_ref_trajectory_sample) between 1 kHz knots;
  *  - the design rule that no quantity is made by differentiating a lower one: moving the
  *    position knots leaves the interpolated acceleration and jerk bit for bit alone. */
+#define _POSIX_C_SOURCE 200809L /* mkdtemp */
 #include <float.h>
 #include <math.h>
 #include <setjmp.h>
 #include <stdarg.h>
 #include <stddef.h>
 #include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
 #include <string.h>
 
 #include <cmocka.h>
@@ -331,6 +334,456 @@ static void test_point_conversions(void **s)
 #endif
 }
 
+#if PM3R_DRIVE_HAVE_Q31
+/* ---- The q31 twin (pm3r_interp_q31.c) ------------------------------------------------------
+ * The same cases, judged in the q31 core's formats. Its own error, beside the knots'
+ * quantisation (interp_bound's first terms): the one rounding into the core's format (half its
+ * LSB); the coefficients' storage and the Horner products, at most 8 LSB of the segment's
+ * block format (pm3r_drive.h: 2^(shift - F - 4), read off the segment, whose format it is);
+ * and h = h_us 1e-6 s held to a relative 2e-9 (M 2^-51 and a 32-bit mantissa), which moves
+ * the h-weighted terms by at most 4e-9 of the increment scale. */
+static const int kQf[4] = {PM3R_QF_ANGLE, PM3R_QF_RATE, PM3R_QF_ANGACC, PM3R_QF_ANGJERK};
+
+static double q31_value(const pm3r_setpoint_q31 *sp, int q, int i)
+{
+    const int32_t *v[4] = {sp->phi, sp->dphi, sp->ddphi, sp->dddphi};
+    return ldexp((double)v[q][i], -kQf[q]);
+}
+
+/* The q31 evaluation's own error bound (above) for quantity q, axis i; h in s. The jerk is the
+ * cubic's derivative, so its terms come from the ddphi scale divided by h. */
+static double q31_part(const pm3r_drive_segment_q31 *seg, int q, int i, double h, double increment_scale)
+{
+    const double lsb = ldexp(1.0, (int)seg->shift[q][i] - kFb[q] - 4);
+    const double own = 0.5 * ldexp(1.0, -kQf[q]) + 8.0 * lsb;
+    return own + 4e-9 * (q == 3 ? increment_scale / h : increment_scale);
+}
+
+/* The knots' quantisation alone: interp_bound without its float part. */
+static double quant_bound(int q, double h)
+{
+    return interp_bound(q, h, 0.0);
+}
+
+static void test_q31_basis_at_midpoint(void **s)
+{
+    (void)s;
+    const double v0[4][3] = {{0.125, -0.0625, 0.25}, {2.0, -1.5, 0.75}, {64.0, -32.0, 16.0},
+                             {4096.0, -2048.0, 1024.0}};
+    const double v1[4][3] = {{0.1875, -0.03125, 0.2421875}, {2.5, -1.0, 0.5}, {96.0, 8.0, -24.0},
+                             {-1024.0, 512.0, 3072.0}};
+    pm3r_drive_knot k0, k1;
+    set_knot(&k0, 5000u, v0);
+    set_knot(&k1, 6000u, v1);
+    pm3r_drive_segment_q31 seg;
+    pm3r_drive_segment_setup_q31(&seg, &k0, &k1);
+    pm3r_setpoint_q31 p;
+    pm3r_drive_segment_eval_q31(&seg, 5500u, &p);
+    const double h = 1e-3;
+    for (int i = 0; i < 3; ++i) {
+        /* The hand-derived basis of test_basis_at_midpoint. */
+        const double want[4] = {
+            0.5 * v0[0][i] + 5.0 / 32.0 * h * v0[1][i] + h * h / 64.0 * v0[2][i] + 0.5 * v1[0][i] -
+                5.0 / 32.0 * h * v1[1][i] + h * h / 64.0 * v1[2][i],
+            0.5 * v0[1][i] + 5.0 / 32.0 * h * v0[2][i] + h * h / 64.0 * v0[3][i] + 0.5 * v1[1][i] -
+                5.0 / 32.0 * h * v1[2][i] + h * h / 64.0 * v1[3][i],
+            0.5 * v0[2][i] + h / 8.0 * v0[3][i] + 0.5 * v1[2][i] - h / 8.0 * v1[3][i],
+            (-1.5 * v0[2][i] + 1.5 * v1[2][i]) / h - 0.25 * v0[3][i] - 0.25 * v1[3][i]};
+        const double scale[4] = {fabs(v1[0][i] - v0[0][i]) + h * 3.0 + h * h * 100.0,
+                                 fabs(v1[1][i] - v0[1][i]) + h * 100.0 + h * h * 5000.0,
+                                 fabs(v1[2][i] - v0[2][i]) + h * 5000.0,
+                                 fabs(v1[2][i] - v0[2][i]) + h * 5000.0};
+        for (int q = 0; q < 4; ++q) {
+            const double err = fabs(q31_value(&p, q, i) - want[q]);
+            const double bound = q31_part(&seg, q, i, h, scale[q]);
+            if (!(err <= bound)) {
+                fail_msg("quantity %d axis %d: error %.3g > bound %.3g", q, i, err, bound);
+            }
+        }
+    }
+}
+
+/* At the knots: the knot rounded to the core's format, as pm3r_drive_knot_to_q31 gives it and
+ * as the wire's value rounds to nearest (within half the core's LSB), across the 32-bit wrap. */
+static void test_q31_exact_at_knots(void **s)
+{
+    (void)s;
+    const double v0[4][3] = {{0.1, 0.2, -0.3}, {1.0, -2.0, 3.0}, {10.0, 20.0, -30.0}, {100.0, 0.0, -100.0}};
+    const double v1[4][3] = {{0.11, 0.19, -0.29}, {1.1, -2.1, 2.9}, {11.0, 19.0, -31.0}, {90.0, 10.0, -90.0}};
+    pm3r_drive_knot k0, k1;
+    set_knot(&k0, 0xFFFFFE0Cu, v0);
+    set_knot(&k1, 0xFFFFFE0Cu + 1000u, v1);
+    pm3r_drive_segment_q31 seg;
+    pm3r_drive_segment_setup_q31(&seg, &k0, &k1);
+    assert_int_equal(seg.h_us, 1000u);
+    const pm3r_drive_knot *ks[2] = {&k0, &k1};
+    for (int e = 0; e < 2; ++e) {
+        pm3r_setpoint_q31 p, k;
+        pm3r_drive_segment_eval_q31(&seg, ks[e]->t_us, &p);
+        pm3r_drive_knot_to_q31(ks[e], &k);
+        assert_memory_equal(&p, &k, sizeof p);
+        for (int q = 0; q < 4; ++q) {
+            for (int i = 0; i < 3; ++i) {
+                assert_true(fabs(q31_value(&p, q, i) - knot_value(ks[e], q, i)) <= 0.5 * ldexp(1.0, -kQf[q]));
+            }
+        }
+    }
+    /* Just before t1 it is close to knot 1, and just after t0 close to knot 0. */
+    pm3r_setpoint_q31 p;
+    pm3r_drive_segment_eval_q31(&seg, k1.t_us - 1u, &p);
+    for (int i = 0; i < 3; ++i) {
+        assert_true(fabs(q31_value(&p, 0, i) - knot_value(&k1, 0, i)) < 2e-5);
+    }
+    pm3r_drive_segment_eval_q31(&seg, k0.t_us + 1u, &p);
+    for (int i = 0; i < 3; ++i) {
+        assert_true(fabs(q31_value(&p, 0, i) - knot_value(&k0, 0, i)) < 2e-5);
+    }
+}
+
+static void test_q31_reproduces_quintic(void **s)
+{
+    (void)s;
+    const double c[3][6] = {{0.1, 1.5, -20.0, 300.0, -4.0e4, 3.0e6},
+                            {-0.2, -0.8, 35.0, -900.0, 6.0e4, 2.0e6},
+                            {0.05, 2.0, 5.0, 1200.0, -2.0e5, -5.0e6}};
+    const double tc = 0.0025;
+    const uint32_t t0 = 2000u, t1 = 3000u;
+    double v0[4][3], v1[4][3], y[4];
+    for (int i = 0; i < 3; ++i) {
+        quintic_at(c[i], tc, 2e-3, y);
+        for (int q = 0; q < 4; ++q) {
+            v0[q][i] = y[q];
+        }
+        quintic_at(c[i], tc, 3e-3, y);
+        for (int q = 0; q < 4; ++q) {
+            v1[q][i] = y[q];
+        }
+    }
+    pm3r_drive_knot k0, k1;
+    set_knot(&k0, t0, v0);
+    set_knot(&k1, t1, v1);
+    pm3r_drive_segment_q31 seg;
+    pm3r_drive_segment_setup_q31(&seg, &k0, &k1);
+    const double h = 1e-3;
+    for (uint32_t t = t0 + 1u; t < t1; t += 37u) {
+        pm3r_setpoint_q31 p;
+        pm3r_drive_segment_eval_q31(&seg, t, &p);
+        for (int i = 0; i < 3; ++i) {
+            quintic_at(c[i], tc, (double)t * 1e-6, y);
+            for (int q = 0; q < 4; ++q) {
+                const int base = q == 3 ? 2 : q;
+                double scale = fabs(v1[base][i] - v0[base][i]);
+                for (int r = base + 1, p_ = 1; r < 4 && r <= base + 2; ++r, ++p_) {
+                    scale += pow(h, p_) * fmax(fabs(v0[r][i]), fabs(v1[r][i]));
+                }
+                const double bound = quant_bound(q, h) + q31_part(&seg, q, i, h, scale);
+                const double err = fabs(q31_value(&p, q, i) - y[q]);
+                if (!(err <= bound)) {
+                    fail_msg("t %u us, quantity %d, axis %d: error %.3g > bound %.3g", t, q, i, err, bound);
+                }
+            }
+        }
+    }
+}
+
+static void test_q31_no_differentiation(void **s)
+{
+    (void)s;
+    const double v0[4][3] = {{0.1, 0.2, -0.3}, {1.0, -2.0, 3.0}, {10.0, 20.0, -30.0}, {100.0, 0.0, -100.0}};
+    const double v1[4][3] = {{0.11, 0.19, -0.29}, {1.1, -2.1, 2.9}, {11.0, 19.0, -31.0}, {90.0, 10.0, -90.0}};
+    pm3r_drive_knot k0, k1;
+    set_knot(&k0, 1000u, v0);
+    set_knot(&k1, 2000u, v1);
+    pm3r_drive_knot m0 = k0, m1 = k1;
+    for (int i = 0; i < 3; ++i) {
+        m1.raw[0][i] += 1000;
+        m0.raw[1][i] -= 77;
+    }
+    pm3r_drive_segment_q31 a, b;
+    pm3r_drive_segment_setup_q31(&a, &k0, &k1);
+    pm3r_drive_segment_setup_q31(&b, &m0, &m1);
+    for (uint32_t t = 1100u; t < 2000u; t += 100u) {
+        pm3r_setpoint_q31 pa, pb;
+        pm3r_drive_segment_eval_q31(&a, t, &pa);
+        pm3r_drive_segment_eval_q31(&b, t, &pb);
+        assert_memory_equal(pa.ddphi, pb.ddphi, sizeof pa.ddphi);
+        assert_memory_equal(pa.dddphi, pb.dddphi, sizeof pa.dddphi);
+        assert_memory_not_equal(pa.phi, pb.phi, sizeof pa.phi);
+    }
+}
+
+static void test_q31_matches_reference_trajectories(void **s)
+{
+    (void)s;
+    const char *names[] = {"coning", "yaw_sweep", "point_to_point", "random_sines"};
+    for (size_t n = 0; n < sizeof names / sizeof names[0]; ++n) {
+        pm3r_ref_trajectory *traj = NULL;
+        char err[256];
+        assert_int_equal(pm3r_ref_trajectory_new(names[n], &traj, err, sizeof err), 0);
+        const double duration = pm3r_ref_trajectory_duration(traj);
+        double worst[4] = {0, 0, 0, 0};
+        pm3r_drive_knot k0, k1;
+        for (uint32_t t_us = 0; (double)(t_us + 1000u) * 1e-6 <= duration; t_us += 1000u) {
+            double v[4][3];
+            if (t_us == 0u) {
+                assert_int_equal(pm3r_ref_trajectory_sample(traj, 0.0, v[0], v[1], v[2], v[3]), 0);
+                set_knot(&k0, 0u, v);
+            } else {
+                k0 = k1;
+            }
+            assert_int_equal(pm3r_ref_trajectory_sample(traj, (double)(t_us + 1000u) * 1e-6, v[0], v[1],
+                                                        v[2], v[3]), 0);
+            set_knot(&k1, t_us + 1000u, v);
+            pm3r_drive_segment_q31 seg;
+            pm3r_drive_segment_setup_q31(&seg, &k0, &k1);
+            for (uint32_t t = t_us + 100u; t < t_us + 1000u; t += 100u) {
+                double e[4][3];
+                assert_int_equal(pm3r_ref_trajectory_sample(traj, (double)t * 1e-6, e[0], e[1], e[2], e[3]), 0);
+                pm3r_setpoint_q31 p;
+                pm3r_drive_segment_eval_q31(&seg, t, &p);
+                for (int q = 0; q < 4; ++q) {
+                    for (int i = 0; i < 3; ++i) {
+                        const int base = q == 3 ? 2 : q;
+                        double scale = fabs(knot_value(&k1, base, i) - knot_value(&k0, base, i));
+                        for (int r = base + 1, pw = 1; r < 4 && r <= base + 2; ++r, ++pw) {
+                            scale += pow(1e-3, pw) * fmax(fabs(knot_value(&k0, r, i)), fabs(knot_value(&k1, r, i)));
+                        }
+                        const double truncation = q == 3 ? 1e-5 : 1e-10;
+                        const double bound = quant_bound(q, 1e-3) + q31_part(&seg, q, i, 1e-3, scale) + truncation;
+                        const double error = fabs(q31_value(&p, q, i) - e[q][i]);
+                        worst[q] = fmax(worst[q], error / bound);
+                        if (!(error <= bound)) {
+                            fail_msg("%s t %u us quantity %d axis %d: error %.3g > %.3g", names[n], t, q, i,
+                                     error, bound);
+                        }
+                    }
+                }
+            }
+        }
+        print_message("q31 %-15s worst error / bound: phi %.2f dphi %.2f ddphi %.2f dddphi %.2f\n", names[n],
+                      worst[0], worst[1], worst[2], worst[3]);
+        pm3r_ref_trajectory_free(traj);
+    }
+}
+
+/* The two twins on the same knots: the quantisation is common, so they agree within the float
+ * evaluation's part of interp_bound plus the q31 part, at every microsecond of a segment. */
+static void test_q31_matches_f32(void **s)
+{
+    (void)s;
+    const double v0[4][3] = {{0.3, -0.2, 0.1}, {3.0, -2.0, 1.0}, {30.0, -20.0, 10.0}, {300.0, -200.0, 100.0}};
+    const double v1[4][3] = {{0.31, -0.19, 0.11}, {3.1, -1.9, 1.1}, {31.0, -19.0, 11.0}, {310.0, -190.0, 110.0}};
+    const uint32_t hs[3] = {1000u, 400u, 5000u};
+    for (size_t n = 0; n < 3; ++n) {
+        pm3r_drive_knot k0, k1;
+        set_knot(&k0, 7u, v0);
+        set_knot(&k1, 7u + hs[n], v1);
+        pm3r_drive_segment seg;
+        pm3r_drive_segment_q31 sq;
+        pm3r_drive_segment_setup(&seg, &k0, &k1);
+        pm3r_drive_segment_setup_q31(&sq, &k0, &k1);
+        const double h = (double)hs[n] * 1e-6;
+        double worst = 0.0;
+        for (uint32_t t = k0.t_us; t <= k1.t_us; ++t) {
+            pm3r_drive_point pf;
+            pm3r_setpoint_q31 pq;
+            pm3r_drive_segment_eval(&seg, t, &pf);
+            pm3r_drive_segment_eval_q31(&sq, t, &pq);
+            for (int q = 0; q < 4; ++q) {
+                for (int i = 0; i < 3; ++i) {
+                    const int base = q == 3 ? 2 : q;
+                    double scale = fabs(v1[base][i] - v0[base][i]);
+                    for (int r = base + 1, pw = 1; r < 4 && r <= base + 2; ++r, ++pw) {
+                        scale += pow(h, pw) * fmax(fabs(v0[r][i]), fabs(v1[r][i]));
+                    }
+                    const double float_part = 64.0 * (double)FLT_EPSILON * scale / (q == 3 ? h : 1.0);
+                    const double bound = float_part + q31_part(&sq, q, i, h, scale);
+                    const double err = fabs(q31_value(&pq, q, i) - value(&pf, q, i));
+                    worst = fmax(worst, err / bound);
+                    if (!(err <= bound)) {
+                        fail_msg("h %u us t %u: quantity %d axis %d: |q31 - f32| %.3g > %.3g", hs[n], t, q, i,
+                                 err, bound);
+                    }
+                }
+            }
+        }
+        print_message("q31 vs f32, h %u us: worst |difference| / bound %.2f\n", hs[n], worst);
+    }
+}
+
+/* Exact Hermite interpolants in double (the basis of test_basis_at_midpoint at any s), for
+ * data that are not exact at s = 1/2 or not a quintic. */
+static void hermite_exact(const pm3r_drive_knot *k0, const pm3r_drive_knot *k1, double h, double s_,
+                          double out[4][3])
+{
+    const double s2 = s_ * s_, s3 = s2 * s_, s4 = s3 * s_, s5 = s4 * s_;
+    const double H[6] = {1 - 10 * s3 + 15 * s4 - 6 * s5, s_ - 6 * s3 + 8 * s4 - 3 * s5,
+                         (s2 - 3 * s3 + 3 * s4 - s5) / 2, 10 * s3 - 15 * s4 + 6 * s5,
+                         -4 * s3 + 7 * s4 - 3 * s5, (s3 - 2 * s4 + s5) / 2};
+    const double G[4] = {1 - 3 * s2 + 2 * s3, s_ - 2 * s2 + s3, 3 * s2 - 2 * s3, s3 - s2};
+    const double dG[4] = {-6 * s_ + 6 * s2, 1 - 4 * s_ + 3 * s2, 6 * s_ - 6 * s2, 3 * s2 - 2 * s_};
+    for (int i = 0; i < 3; ++i) {
+        for (int q = 0; q < 2; ++q) {
+            out[q][i] = H[0] * knot_value(k0, q, i) + H[1] * h * knot_value(k0, q + 1, i) +
+                        H[2] * h * h * knot_value(k0, q + 2, i) + H[3] * knot_value(k1, q, i) +
+                        H[4] * h * knot_value(k1, q + 1, i) + H[5] * h * h * knot_value(k1, q + 2, i);
+        }
+        out[2][i] = G[0] * knot_value(k0, 2, i) + G[1] * h * knot_value(k0, 3, i) + G[2] * knot_value(k1, 2, i) +
+                    G[3] * h * knot_value(k1, 3, i);
+        out[3][i] = (dG[0] * knot_value(k0, 2, i) + dG[2] * knot_value(k1, 2, i)) / h +
+                    dG[1] * knot_value(k0, 3, i) + dG[3] * knot_value(k1, 3, i);
+    }
+}
+
+/* Range ends: knots at the ends of the wire's ranges (raw +-(2^31 - 1) in every quantity, signs
+ * alternating so that each Hermite term is at its largest), and steps from 1 us to 2^24 us
+ * (beyond the longest watchdog); each point against the exact interpolant of those knots
+ * (hermite_exact) within the q31 part, the knots being exact. Where the exact value leaves the
+ * core's format, the output must sit on the rail of its sign (below). */
+static void test_q31_range_ends(void **s)
+{
+    (void)s;
+    const uint32_t hs[] = {1u, 3u, 100u, 1000u, 65536u, 1000000u, 16777215u};
+    for (int sign = 0; sign < 2; ++sign) {
+        pm3r_drive_knot k0, k1;
+        memset(&k0, 0, sizeof k0);
+        memset(&k1, 0, sizeof k1);
+        for (int q = 0; q < 4; ++q) {
+            for (int i = 0; i < 3; ++i) {
+                const int up = ((q + i + sign) % 2) == 0;
+                k0.raw[q][i] = up ? INT32_MAX : -INT32_MAX;
+                k1.raw[q][i] = up ? -INT32_MAX : INT32_MAX;
+            }
+        }
+        for (size_t n = 0; n < sizeof hs / sizeof hs[0]; ++n) {
+            k0.t_us = 123u;
+            k1.t_us = 123u + hs[n];
+            pm3r_drive_segment_q31 seg;
+            pm3r_drive_segment_setup_q31(&seg, &k0, &k1);
+            const double h = (double)hs[n] * 1e-6;
+            const uint32_t dts[] = {1u, hs[n] / 3u, hs[n] / 2u, hs[n] - 1u};
+            for (size_t m = 0; m < sizeof dts / sizeof dts[0]; ++m) {
+                if (dts[m] == 0u || dts[m] >= hs[n]) {
+                    continue;
+                }
+                pm3r_setpoint_q31 p;
+                pm3r_drive_segment_eval_q31(&seg, k0.t_us + dts[m], &p);
+                double e[4][3];
+                hermite_exact(&k0, &k1, h, (double)dts[m] / (double)hs[n], e);
+                const int32_t *out[4] = {p.phi, p.dphi, p.ddphi, p.dddphi};
+                for (int q = 0; q < 4; ++q) {
+                    for (int i = 0; i < 3; ++i) {
+                        const int base = q == 3 ? 2 : q;
+                        double scale = 2.0 * knot_value(&k0, base, i) * (knot_value(&k0, base, i) < 0 ? -1 : 1);
+                        for (int r = base + 1, pw = 1; r < 4 && r <= base + 2; ++r, ++pw) {
+                            scale += pow(h, pw) * fabs(knot_value(&k0, r, i));
+                        }
+                        const double limit = ldexp(1.0, 31 - kQf[q]);
+                        if (fabs(e[q][i]) >= limit) {
+                            assert_int_equal(out[q][i], e[q][i] > 0 ? INT32_MAX : INT32_MIN);
+                            continue;
+                        }
+                        /* Where the exact value lies near the rail, rounding may reach it. */
+                        const double bound = q31_part(&seg, q, i, h, scale) + 1e-12 * fabs(e[q][i]);
+                        const double err = fabs(q31_value(&p, q, i) - e[q][i]);
+                        if (!(err <= bound) && !(fabs(e[q][i]) + bound >= limit)) {
+                            fail_msg("h %u us dt %u: quantity %d axis %d: error %.3g > %.3g (value %.6g)", hs[n],
+                                     dts[m], q, i, err, bound, e[q][i]);
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+/* Saturation: a segment of 2^31 us whose rates turn from +16 to -16 rad/s takes phi to about
+ * 5 h = 10,737 rad at its midpoint (5/32 h y0' - 5/32 h y1', hand-derived from the basis),
+ * far beyond Q2.29's 4 rad: phi must be INT32_MAX on that axis and INT32_MIN on the mirrored
+ * one, not wrapped, so that the core refuses it; dphi there is 0 exactly (the rates' mean)
+ * and stays in range. A segment longer than 2^32 us cannot be formed (uint32 times). */
+static void test_q31_saturation(void **s)
+{
+    (void)s;
+    pm3r_drive_knot k0, k1;
+    memset(&k0, 0, sizeof k0);
+    memset(&k1, 0, sizeof k1);
+    k0.t_us = 0u;
+    k1.t_us = 0x80000000u;
+    const int32_t rate = INT32_MAX; /* 16 rad/s in 2^-27 */
+    k0.raw[PM3R_DRIVE_DPHI][0] = rate;
+    k1.raw[PM3R_DRIVE_DPHI][0] = -rate;
+    k0.raw[PM3R_DRIVE_DPHI][1] = -rate;
+    k1.raw[PM3R_DRIVE_DPHI][1] = rate;
+    pm3r_drive_segment_q31 seg;
+    pm3r_drive_segment_setup_q31(&seg, &k0, &k1);
+    pm3r_setpoint_q31 p;
+    pm3r_drive_segment_eval_q31(&seg, 0x40000000u, &p);
+    assert_int_equal(p.phi[0], INT32_MAX);
+    assert_int_equal(p.phi[1], INT32_MIN);
+    assert_int_equal(p.phi[2], 0);
+    for (int i = 0; i < 3; ++i) {
+        assert_true(fabs(q31_value(&p, 1, i)) <= 1e-6);
+        assert_int_equal(p.ddphi[i], 0);
+        assert_int_equal(p.dddphi[i], 0);
+    }
+    /* Near the knots the same segment is back in range, 16e-6 rad after 1 us, within its own
+     * (coarse: the block format holds 10^5 rad) resolution. */
+    pm3r_drive_segment_eval_q31(&seg, 1u, &p);
+    const double h = 2147.483648, scale = 2.0 * 16.0 * h;
+    assert_true(fabs(q31_value(&p, 0, 0) - 16e-6) <= q31_part(&seg, 0, 0, h, scale));
+    assert_true(fabs(q31_value(&p, 0, 1) + 16e-6) <= q31_part(&seg, 0, 1, h, scale));
+    assert_true(q31_part(&seg, 0, 0, h, scale) < 0.01);
+}
+
+/* No float in the q31 interpolation: pm3r_interp_q31.c built for the M0+ and the M3 with soft
+ * float refers to no soft-float routine (the method of test_core_q31.c's no-float test: the
+ * object's undefined symbols against the integer helpers' list; a float there would also be a
+ * compile error, the file poisons the identifiers). The control, a float multiply, must show. */
+static void test_q31_no_float(void **s)
+{
+    (void)s;
+    if (system("arm-none-eabi-gcc --version > /dev/null 2>&1") != 0) {
+        skip();
+    }
+    char dir[] = "/tmp/pm3r_interp_nofloat_XXXXXX";
+    assert_non_null(mkdtemp(dir));
+    const char *cpus[] = {"cortex-m0plus", "cortex-m3"};
+    const char *allowed = "^(__aeabi_(lmul|llsl|llsr|lasr|uidiv|uidivmod|idiv|idivmod|uldivmod|ldivmod)|"
+                          "__clz[sd]i2|memcpy|memset|memmove|pm3r_.*)$";
+    for (size_t k = 0; k < 2; ++k) {
+        for (int control = 0; control < 2; ++control) {
+            char src[600], cmd[4096];
+            if (control) {
+                snprintf(src, sizeof src, "%s/control.c", dir);
+                FILE *f = fopen(src, "w");
+                assert_non_null(f);
+                fputs("float pm3r_control(float a, float b) { return a * b; }\n", f);
+                fclose(f);
+            } else {
+                snprintf(src, sizeof src, "%s/firmware/src/app/pm3r_interp_q31.c", PM3R_TOP);
+            }
+            snprintf(cmd, sizeof cmd,
+                     "arm-none-eabi-gcc -mcpu=%s -mthumb -mfloat-abi=soft -Os -std=c11 -DPM3R_DRIVE_HAVE_Q31=1 "
+                     "-I%s/firmware/include -I%s/firmware/src/app -I%s/firmware/src/protocol -c %s -o %s/obj.o && "
+                     "arm-none-eabi-nm -u %s/obj.o | awk '{print $2}' > %s/undef.txt && "
+                     "! grep -Ev '%s' %s/undef.txt",
+                     cpus[k], PM3R_TOP, PM3R_TOP, PM3R_TOP, src, dir, dir, dir, allowed, dir);
+            const int rc = system(cmd);
+            if (control) {
+                assert_int_not_equal(rc, 0); /* __aeabi_fmul listed */
+            } else {
+                assert_int_equal(rc, 0);
+            }
+        }
+    }
+    char rm[600];
+    snprintf(rm, sizeof rm, "rm -rf %s", dir);
+    assert_int_equal(system(rm), 0);
+}
+
+#endif
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -340,6 +793,17 @@ int main(void)
         cmocka_unit_test(test_no_differentiation),
         cmocka_unit_test(test_matches_reference_trajectories),
         cmocka_unit_test(test_point_conversions),
+#if PM3R_DRIVE_HAVE_Q31
+        cmocka_unit_test(test_q31_basis_at_midpoint),
+        cmocka_unit_test(test_q31_exact_at_knots),
+        cmocka_unit_test(test_q31_reproduces_quintic),
+        cmocka_unit_test(test_q31_no_differentiation),
+        cmocka_unit_test(test_q31_matches_reference_trajectories),
+        cmocka_unit_test(test_q31_matches_f32),
+        cmocka_unit_test(test_q31_range_ends),
+        cmocka_unit_test(test_q31_saturation),
+        cmocka_unit_test(test_q31_no_float),
+#endif
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

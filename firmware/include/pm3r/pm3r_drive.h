@@ -259,6 +259,49 @@ void pm3r_drive_point_to_q31(const pm3r_drive_point *p, pm3r_setpoint_q31 *out);
 int pm3r_machine_to_q31(const pm3r_machine *m, pm3r_params_q31 *out);
 #endif
 
+/* The fixed-point twin of pm3r_drive_segment (the functions above without a suffix are the
+ * float ones): the same interpolants, set up and evaluated in integers only
+ * (firmware/src/app/pm3r_interp_q31.c), for a drive with no FPU.
+ *
+ * Formats. Quantity q (phi..dddphi) has the wire's fraction bits F_q = 31, 27, 23, 17
+ * (pm3r_drive_knot.raw). The interpolants' coefficients of quantity q, axis i, are int32 in a
+ * block format chosen per segment: value = c * 2^(shift[q][i] - F_q - 4) in q's unit (rad,
+ * rad/s, rad/s^2, rad/s^3): LSB 2^(shift - F_q - 4), range +-2^(28 + shift - F_q - 4), since
+ * each |c| < 2^28 (so that a Horner sum of five stays within int32). shift is the least
+ * exponent that holds the segment's largest coefficient: the 4 guard bits make the LSB 1/16
+ * of the wire's at shift 0 (2^-35 rad for phi) and no coarser than the wire's up to shift 4,
+ * which covers 1 kHz segments within the default machine's limits; a longer or wilder segment
+ * gets a larger shift and so keeps its range instead of saturating (exactly up to h = 2^24 us,
+ * 16.7 s; beyond, the setup's int64 intermediates saturate too, pm3r_interp_q31.c).
+ * s = (t - t0) / h is Q0.31 (uint32 LSB 2^-31, [0, 1)); 1/h in rs_q63 is 2^63 / h_us. */
+typedef struct pm3r_drive_segment_q31 {
+    pm3r_drive_knot k0, k1;
+    uint32_t h_us;        /* t1 - t0; 0 (not a caller's use) makes every point knot 1 */
+    uint64_t rs_q63;      /* floor(2^63 / h_us): s = (dt * rs_q63) >> 32 */
+    int32_t phi[3][5];    /* quintic from phi, dphi, ddphi: increments of phi over knot 0 */
+    int32_t dphi[3][5];   /* quintic from dphi, ddphi, dddphi */
+    int32_t ddphi[3][3];  /* cubic from ddphi, dddphi */
+    int32_t dddphi[3][2]; /* that cubic's time derivative less knot 0's jerk: d1 s + d2 s^2 */
+    uint8_t shift[4][3];  /* the block exponent of each [quantity][axis] above */
+} pm3r_drive_segment_q31;
+
+/* Sets up the q31 interpolant between k0 and k1 (k1 later than k0, by at most 2^32 - 1 us). */
+void pm3r_drive_segment_setup_q31(pm3r_drive_segment_q31 *seg, const pm3r_drive_knot *k0,
+                                  const pm3r_drive_knot *k1);
+
+#if PM3R_DRIVE_Q31_HEADER
+/* The interpolated setpoint at t_us in [t0, t1] (modulo 2^32; held at t1 past it), in the q31
+ * core's formats: knot 0's raw value plus the increment, rounded once to nearest from the
+ * wire's resolution and saturated to int32 (a saturated value is beyond every limit the core
+ * accepts, so the core refuses it). At t0 and t1 exactly: that knot's own values. */
+void pm3r_drive_segment_eval_q31(const pm3r_drive_segment_q31 *seg, uint32_t t_us,
+                                 pm3r_setpoint_q31 *out);
+
+/* A knot as the q31 core's setpoint: each raw value rounded to nearest into the core's Q
+ * format (the twin of pm3r_drive_point_from_knot then pm3r_drive_point_to_f32). */
+void pm3r_drive_knot_to_q31(const pm3r_drive_knot *k, pm3r_setpoint_q31 *out);
+#endif
+
 /* ---- The drive ----------------------------------------------------------------------------- */
 
 typedef struct pm3r_drive_counters {

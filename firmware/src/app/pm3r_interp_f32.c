@@ -1,4 +1,4 @@
-/* pm3r_interp.c: the drive's interpolation between two setpoints (pm3r_drive.h, section
+/* pm3r_interp_f32.c: the drive's interpolation between two setpoints (pm3r_drive.h, section
  * "Interpolation").
  *
  * With s = (t - t0) / h in [0, 1] and a quantity y whose first derivatives y', y'' are known at

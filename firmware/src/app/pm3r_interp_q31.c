@@ -1,0 +1,239 @@
+/* pm3r_interp_q31.c: the drive's interpolation between two setpoints in integers only
+ * (pm3r_drive.h, "Interpolation" and pm3r_drive_segment_q31), the twin of pm3r_interp_f32.c:
+ * the same quintic and cubic Hermite interpolants (their coefficients are derived there), for a
+ * q31 drive on a core with no FPU. Nothing here is float: the identifiers are poisoned.
+ *
+ * Setup works in int64 in "wide" units, 2^-(F_q + G) of quantity q's unit (F_q the wire's
+ * fraction bits, G = 4 guard bits), then stores each coefficient set as int32 with a block
+ * exponent. The step h enters as h_s = h_us * 1e-6, with 1e-6 s as M 2^-51 (M = 2251799814,
+ * relative error 1.4e-10) and the product normalised to a 32-bit mantissa (truncated: relative
+ * error below 2^-31), so h y' and h^2 y'' are one 32 x 32 -> 64-bit product and a rounding
+ * shift each. Every wide value is held within +-2^56 (saturated beyond), which no segment of
+ * h < 2^24 us (16.7 s, beyond the longest watchdog) reaches with wire-range knots, so that the
+ * sums of the Hermite weights (at most 54 times that) cannot overflow int64. */
+#include "pm3r/pm3r_drive.h"
+
+#include <string.h>
+
+#include "pm3r_wire.h"
+
+#pragma GCC poison float double
+
+#define GUARD 4
+/* 1e-6 in Q51: round(2^51 / 10^6). */
+#define US_Q51 UINT64_C(2251799814)
+#define WIDE_MAX (INT64_C(1) << 56)
+/* Stored coefficients stay within +-2^28 (pm3r_drive.h). */
+#define COEF_MAX (INT64_C(1) << 28)
+
+static const int kFb[4] = {PM3R_WIRE_FB_PHI, PM3R_WIRE_FB_DPHI, PM3R_WIRE_FB_DDPHI,
+                           PM3R_WIRE_FB_DDDPHI};
+
+static int64_t clamp_wide(int64_t x)
+{
+    return x > WIDE_MAX ? WIDE_MAX : x < -WIDE_MAX ? -WIDE_MAX : x;
+}
+
+/* x 2^sh, rounded to nearest (ties up) for sh < 0, saturated to +-2^56 for sh > 0. */
+static int64_t shift_wide(int64_t x, int sh)
+{
+    if (sh < 0) {
+        if (sh <= -63) {
+            return 0;
+        }
+        return clamp_wide((x + (INT64_C(1) << (-sh - 1))) >> -sh);
+    }
+    if (sh > 56) {
+        return x > 0 ? WIDE_MAX : x < 0 ? -WIDE_MAX : 0;
+    }
+    const int64_t lim = WIDE_MAX >> sh;
+    return x > lim ? WIDE_MAX : x < -lim ? -WIDE_MAX : x * (INT64_C(1) << sh);
+}
+
+/* A positive duration as m 2^e (m < 2^32). */
+typedef struct {
+    uint32_t m;
+    int e;
+} mant;
+
+static mant normalise(uint64_t x, int e)
+{
+    while (x >= (UINT64_C(1) << 32)) {
+        x >>= 1;
+        ++e;
+    }
+    return (mant){(uint32_t)x, e};
+}
+
+/* raw 2^-fb_raw times the duration d, in wide units of the quantity with fb_out (its wire
+ * fraction bits), halved when half is 1. |raw| < 2^31 and m < 2^32: the product is exact. */
+static int64_t scale(int32_t raw, int fb_raw, mant d, int fb_out, int half)
+{
+    const int64_t p = (int64_t)raw * (int64_t)d.m;
+    return shift_wide(p, d.e - fb_raw + fb_out + GUARD - half);
+}
+
+/* knot 1 minus knot 0 of quantity q, axis i, in wide units (exact). */
+static int64_t step_wide(const pm3r_drive_knot *k0, const pm3r_drive_knot *k1, int q, int i)
+{
+    return ((int64_t)k1->raw[q][i] - (int64_t)k0->raw[q][i]) * (INT64_C(1) << GUARD);
+}
+
+/* Stores n wide coefficients as int32 with the least block exponent that keeps each within
+ * +-2^28 after rounding. */
+static uint8_t store(const int64_t *c, int n, int32_t *out)
+{
+    int64_t m = 0;
+    for (int k = 0; k < n; ++k) {
+        const int64_t a = c[k] < 0 ? -c[k] : c[k];
+        m = a > m ? a : m;
+    }
+    int sh = 0;
+    while (((m + ((INT64_C(1) << sh) >> 1)) >> sh) > COEF_MAX) {
+        ++sh;
+    }
+    for (int k = 0; k < n; ++k) {
+        out[k] = sh == 0 ? (int32_t)c[k]
+                         : (int32_t)((c[k] + (INT64_C(1) << (sh - 1))) >> sh);
+    }
+    return (uint8_t)sh;
+}
+
+/* The quintic of quantity q (value from q, derivatives from q + 1 and q + 2), axis i. */
+static uint8_t quintic(const pm3r_drive_knot *k0, const pm3r_drive_knot *k1, int q, int i,
+                       mant h, mant h2, int32_t out[5])
+{
+    const int fb = kFb[q];
+    const int64_t c1 = scale(k0->raw[q + 1][i], kFb[q + 1], h, fb, 0);
+    const int64_t c2x2 = scale(k0->raw[q + 2][i], kFb[q + 2], h2, fb, 0);
+    const int64_t c2 = scale(k0->raw[q + 2][i], kFb[q + 2], h2, fb, 1);
+    const int64_t d1h = scale(k1->raw[q + 1][i], kFb[q + 1], h, fb, 0);
+    const int64_t dd1h2 = scale(k1->raw[q + 2][i], kFb[q + 2], h2, fb, 0);
+    const int64_t P = step_wide(k0, k1, q, i) - c1 - c2;
+    const int64_t V = d1h - c1 - c2x2;
+    const int64_t A = dd1h2 - c2x2;
+    /* A / 2 rounded (ties up): half a wide LSB. */
+    const int64_t half_a = (A + 1) >> 1;
+    const int64_t c[5] = {c1, c2, 10 * P - 4 * V + half_a, -15 * P + 7 * V - A,
+                          6 * P - 3 * V + half_a};
+    return store(c, 5, out);
+}
+
+void pm3r_drive_segment_setup_q31(pm3r_drive_segment_q31 *seg, const pm3r_drive_knot *k0,
+                                  const pm3r_drive_knot *k1)
+{
+    seg->k0 = *k0;
+    seg->k1 = *k1;
+    seg->h_us = k1->t_us - k0->t_us;
+    if (seg->h_us == 0u) {
+        seg->rs_q63 = 0u;
+        memset(seg->phi, 0, sizeof seg->phi);
+        memset(seg->dphi, 0, sizeof seg->dphi);
+        memset(seg->ddphi, 0, sizeof seg->ddphi);
+        memset(seg->dddphi, 0, sizeof seg->dddphi);
+        memset(seg->shift, 0, sizeof seg->shift);
+        return;
+    }
+    seg->rs_q63 = (UINT64_C(1) << 63) / seg->h_us;
+    /* h in seconds, then h^2, each as a 32-bit mantissa: h_s = h_us * US_Q51 * 2^-51. */
+    const mant h = normalise((uint64_t)seg->h_us * US_Q51, -51);
+    const mant h2 = normalise((uint64_t)h.m * (uint64_t)h.m, 2 * h.e);
+    for (int i = 0; i < 3; ++i) {
+        seg->shift[PM3R_DRIVE_PHI][i] = quintic(k0, k1, PM3R_DRIVE_PHI, i, h, h2, seg->phi[i]);
+        seg->shift[PM3R_DRIVE_DPHI][i] = quintic(k0, k1, PM3R_DRIVE_DPHI, i, h, h2, seg->dphi[i]);
+        /* The cubic of ddphi from ddphi and dddphi: c1 = h y0', A = step - c1, B = h y1' - c1,
+         * c2 = 3 A - B, c3 = B - 2 A; its time derivative less y0' is s (d1 + d2 s) with
+         * d1 = 2 c2 / h = 6 step / h - 4 y0' - 2 y1' and d2 = 3 c3 / h = 3 (y0' + y1') -
+         * 6 step / h, in the jerk's wide units. */
+        const int fb = kFb[PM3R_DRIVE_DDPHI];
+        const int64_t step = step_wide(k0, k1, PM3R_DRIVE_DDPHI, i);
+        const int64_t c1 = scale(k0->raw[PM3R_DRIVE_DDDPHI][i], kFb[PM3R_DRIVE_DDDPHI], h, fb, 0);
+        const int64_t d1h = scale(k1->raw[PM3R_DRIVE_DDDPHI][i], kFb[PM3R_DRIVE_DDDPHI], h, fb, 0);
+        const int64_t A = step - c1;
+        const int64_t B = d1h - c1;
+        const int64_t cubic[3] = {c1, 3 * A - B, B - 2 * A};
+        seg->shift[PM3R_DRIVE_DDPHI][i] = store(cubic, 3, seg->ddphi[i]);
+        /* 6 step / h in the jerk's wide units: a raw step of ddphi is 2^-23 rad/s^2, the
+         * jerk's wide unit 2^-(17 + G) rad/s^3, so 6 step 2^-23 10^6 / h_us 2^21 =
+         * step 1.5e6 / h_us, rounded to nearest (|step| 1.5e6 < 2^53: exact in int64). */
+        const int64_t num = ((int64_t)k1->raw[PM3R_DRIVE_DDPHI][i] - (int64_t)k0->raw[PM3R_DRIVE_DDPHI][i]) *
+                            INT64_C(1500000);
+        const int64_t den = (int64_t)seg->h_us;
+        const int64_t six_step_h = num >= 0 ? (num + den / 2) / den : -((-num + den / 2) / den);
+        const int64_t j0 = (int64_t)k0->raw[PM3R_DRIVE_DDDPHI][i] * (INT64_C(1) << GUARD);
+        const int64_t j1 = (int64_t)k1->raw[PM3R_DRIVE_DDDPHI][i] * (INT64_C(1) << GUARD);
+        const int64_t jerk[2] = {clamp_wide(six_step_h - 4 * j0 - 2 * j1),
+                                 clamp_wide(3 * (j0 + j1) - six_step_h)};
+        seg->shift[PM3R_DRIVE_DDDPHI][i] = store(jerk, 2, seg->dddphi[i]);
+    }
+}
+
+#if PM3R_DRIVE_Q31_HEADER
+static const int kQf[4] = {PM3R_QF_ANGLE, PM3R_QF_RATE, PM3R_QF_ANGACC, PM3R_QF_ANGJERK};
+
+/* a s, s in Q0.31, rounded to nearest (ties up); |result| <= |a|. */
+static int32_t mul_s(int32_t a, uint32_t s)
+{
+    return (int32_t)(((int64_t)a * (int64_t)s + (INT64_C(1) << 30)) >> 31);
+}
+
+/* Knot raw value plus an increment of delta 2^shift wide units, in the core's Q format with
+ * qf fraction bits: one rounding (ties up), saturated to int32. */
+static int32_t to_core(int32_t raw, int fb, int32_t delta, int shift, int qf)
+{
+    /* delta 2^shift exactly while that stays within 2^62, else saturated there (beyond any
+     * format the core takes). */
+    const int64_t lim = shift >= 62 ? 0 : INT64_C(1) << (62 - shift);
+    const int64_t inc = delta == 0      ? 0
+                        : delta >= lim  ? INT64_C(1) << 62
+                        : delta <= -lim ? -(INT64_C(1) << 62)
+                                        : (int64_t)delta * (INT64_C(1) << shift);
+    const int sh = fb + GUARD - qf;
+    const int64_t wide = (int64_t)raw * (INT64_C(1) << GUARD) + inc;
+    const int64_t v = (wide + (INT64_C(1) << (sh - 1))) >> sh;
+    return v > INT32_MAX ? INT32_MAX : v < INT32_MIN ? INT32_MIN : (int32_t)v;
+}
+
+void pm3r_drive_knot_to_q31(const pm3r_drive_knot *k, pm3r_setpoint_q31 *out)
+{
+    for (int i = 0; i < 3; ++i) {
+        out->phi[i] = pm3r_wire_to_q(k->raw[PM3R_DRIVE_PHI][i], PM3R_WIRE_FB_PHI, PM3R_QF_ANGLE);
+        out->dphi[i] = pm3r_wire_to_q(k->raw[PM3R_DRIVE_DPHI][i], PM3R_WIRE_FB_DPHI, PM3R_QF_RATE);
+        out->ddphi[i] = pm3r_wire_to_q(k->raw[PM3R_DRIVE_DDPHI][i], PM3R_WIRE_FB_DDPHI, PM3R_QF_ANGACC);
+        out->dddphi[i] =
+            pm3r_wire_to_q(k->raw[PM3R_DRIVE_DDDPHI][i], PM3R_WIRE_FB_DDDPHI, PM3R_QF_ANGJERK);
+    }
+}
+
+void pm3r_drive_segment_eval_q31(const pm3r_drive_segment_q31 *seg, uint32_t t_us,
+                                 pm3r_setpoint_q31 *out)
+{
+    const uint32_t dt = t_us - seg->k0.t_us;
+    if (dt == 0u && seg->h_us != 0u) {
+        pm3r_drive_knot_to_q31(&seg->k0, out);
+        return;
+    }
+    /* At t1, or past it (held at t1 rather than extrapolated). */
+    if (dt >= seg->h_us) {
+        pm3r_drive_knot_to_q31(&seg->k1, out);
+        return;
+    }
+    /* dt < h_us: dt rs_q63 < 2^63, and s < 2^31. */
+    const uint32_t s = (uint32_t)(((uint64_t)dt * seg->rs_q63) >> 32);
+    int32_t *dst[4] = {out->phi, out->dphi, out->ddphi, out->dddphi};
+    for (int i = 0; i < 3; ++i) {
+        const int32_t *p = seg->phi[i];
+        const int32_t *v = seg->dphi[i];
+        const int32_t *a = seg->ddphi[i];
+        const int32_t *j = seg->dddphi[i];
+        int32_t delta[4];
+        delta[PM3R_DRIVE_PHI] = mul_s(p[0] + mul_s(p[1] + mul_s(p[2] + mul_s(p[3] + mul_s(p[4], s), s), s), s), s);
+        delta[PM3R_DRIVE_DPHI] = mul_s(v[0] + mul_s(v[1] + mul_s(v[2] + mul_s(v[3] + mul_s(v[4], s), s), s), s), s);
+        delta[PM3R_DRIVE_DDPHI] = mul_s(a[0] + mul_s(a[1] + mul_s(a[2], s), s), s);
+        delta[PM3R_DRIVE_DDDPHI] = mul_s(j[0] + mul_s(j[1], s), s);
+        for (int q = 0; q < 4; ++q) {
+            dst[q][i] = to_core(seg->k0.raw[q][i], kFb[q], delta[q], seg->shift[q][i], kQf[q]);
+        }
+    }
+}
+#endif
