@@ -80,6 +80,14 @@
 #ifndef PM3R_DRIVE_HAVE_Q31
 #define PM3R_DRIVE_HAVE_Q31 0
 #endif
+/* The float core, built in unless a build leaves it out (PM3R_DRIVE_HAVE_F32=0: the q31 drive
+ * images for FPU-less cores, firmware/app.mk), so that no float reaches their control cycle. */
+#ifndef PM3R_DRIVE_HAVE_F32
+#define PM3R_DRIVE_HAVE_F32 1
+#endif
+#if !PM3R_DRIVE_HAVE_F32 && !PM3R_DRIVE_HAVE_Q31
+#error "a drive needs at least one core variant"
+#endif
 #if PM3R_DRIVE_HAVE_Q31 && !PM3R_DRIVE_Q31_HEADER
 #error "PM3R_DRIVE_HAVE_Q31 set but pm3r/pm3r_core_q31.h is missing"
 #endif
@@ -344,6 +352,8 @@ typedef struct pm3r_drive {
     } wrench;
     uint8_t wrench_active;    /* a non-zero Wrench is in force */
     float rev_per_m;          /* rad/m, 2 pi / lead of this axis */
+    int32_t rev_per_m_q;      /* rad/m, the same for the q31 drive in units of 2^-rev_per_m_fb */
+    uint8_t rev_per_m_fb;     /* chosen at init so that rev_per_m_q lies in [2^29, 2^30) */
     int32_t limit_raw[4];     /* the machine's phi..dddphi limits in wire units */
     int32_t wrench_limit_raw[3]; /* force, point, moment limits in wire units */
 
@@ -352,6 +362,7 @@ typedef struct pm3r_drive {
     uint8_t knot_first, knot_count;
     uint8_t seg_valid;
     pm3r_drive_segment seg;
+    pm3r_drive_segment_q31 seg_q31; /* the q31 drive's (seg is the float drive's) */
     uint8_t streaming;        /* a setpoint has been accepted since ENABLE */
     uint8_t reported_any;     /* real time: a knot has been reported since ENABLE ... */
     uint32_t reported_t_us;   /* ... the last one, by its time */

@@ -50,6 +50,14 @@ typedef struct pm3r_servo_cmd {
     float tau;      /* N*m, torque feedforward at the motor shaft */
     uint8_t active; /* 1: servo on and following these; 0: servo off (IDLE, BOOT) */
     uint8_t hold;   /* 1: the safe output after a fault (hold theta, omega 0, tau 0) */
+    /* The same three setpoints in fixed point, in the Status frame's units (theta_cmd,
+     * omega_cmd, tau_cmd), for servo loops without an FPU. Both core variants fill these; only
+     * the float drive fills the floats above (a q31 drive leaves them 0: its control cycle has
+     * no float). */
+    int32_t theta_raw;  /* rad, LSB 2^-20 */
+    int32_t omega_raw;  /* rad/s, LSB 2^-17 */
+    int32_t tau_raw;    /* N*m, LSB 2^-27 */
+    uint8_t saturated;  /* bit 0, 1, 2: theta_raw, omega_raw, tau_raw was clamped to int32 */
 } pm3r_servo_cmd;
 
 typedef struct pm3r_port {

@@ -8,6 +8,7 @@
 #include <string.h>
 
 #include "pm3r_can.h"
+#include "pm3r_drive_q31.h"
 #include "pm3r_wire.h"
 
 #define TWO_PI 6.283185307179586
@@ -63,6 +64,9 @@ static void servo_rest(pm3r_drive *d, uint8_t active, uint8_t hold)
 {
     d->servo.omega = 0.0f;
     d->servo.tau = 0.0f;
+    d->servo.omega_raw = 0;
+    d->servo.tau_raw = 0;
+    d->servo.saturated &= 1u; /* theta's clamp, if any, stays with the held theta */
     d->servo.active = active;
     d->servo.hold = hold;
 }
@@ -160,10 +164,10 @@ static void send_status(pm3r_drive *d, uint16_t seq)
     st.qdd = d->last.qdd;
     st.tau = d->last.tau;
     st.power = d->last.power;
-    st.theta_cmd = pm3r_wire_from_float(d->servo.theta, PM3R_WIRE_FB_THETA, &saturated);
-    st.omega_cmd = pm3r_wire_from_float(d->servo.omega, PM3R_WIRE_FB_OMEGA, &saturated);
-    st.tau_cmd = pm3r_wire_from_float(d->servo.tau, PM3R_WIRE_FB_TAU, &saturated);
-    st.flag_saturated = saturated;
+    st.theta_cmd = d->servo.theta_raw;
+    st.omega_cmd = d->servo.omega_raw;
+    st.tau_cmd = d->servo.tau_raw;
+    st.flag_saturated = saturated | (d->servo.saturated != 0u ? 1u : 0u);
     st.compute_ns = d->compute_ns;
     uint8_t buf[PM3R_CAN_STATUS_1_LENGTH];
     (void)pm3r_can_status_1_pack(buf, &st, sizeof buf);
@@ -224,11 +228,71 @@ static void raise_fault(pm3r_drive *d, pm3r_drive_fault fault, int core_status, 
  * and q, qd and tau for the servo output. */
 typedef struct {
     pm3r_drive_axis v;
-    float q, qd, tau;
+    float q, qd, tau;            /* the float core's */
+    int32_t q_q31, qd_q31, tau_q31; /* the q31 core's, in its formats */
 } axis_step;
+
+/* One cycle's setpoint in the running variant's form, and the interpolation of each variant
+ * (pm3r_interp_f32.c, pm3r_interp_q31.c). */
+typedef union {
+    pm3r_drive_point f32;
+#if PM3R_DRIVE_HAVE_Q31
+    pm3r_setpoint_q31 q31;
+#endif
+} cycle_point;
+
+static int running_q31(const pm3r_drive *d)
+{
+    (void)d;
+#if PM3R_DRIVE_HAVE_Q31 && PM3R_DRIVE_HAVE_F32
+    return d->config.variant == PM3R_DRIVE_Q31;
+#else
+    return PM3R_DRIVE_HAVE_Q31;
+#endif
+}
+
+static void cycle_setup(pm3r_drive *d, const pm3r_drive_knot *k0, const pm3r_drive_knot *k1)
+{
+#if PM3R_DRIVE_HAVE_Q31
+    if (running_q31(d)) {
+        pm3r_drive_segment_setup_q31(&d->seg_q31, k0, k1);
+        return;
+    }
+#endif
+#if PM3R_DRIVE_HAVE_F32
+    pm3r_drive_segment_setup(&d->seg, k0, k1);
+#endif
+}
+
+static void cycle_eval(const pm3r_drive *d, uint32_t t, cycle_point *pt)
+{
+#if PM3R_DRIVE_HAVE_Q31
+    if (running_q31(d)) {
+        pm3r_drive_segment_eval_q31(&d->seg_q31, t, &pt->q31);
+        return;
+    }
+#endif
+#if PM3R_DRIVE_HAVE_F32
+    pm3r_drive_segment_eval(&d->seg, t, &pt->f32);
+#endif
+}
+
+static void cycle_hold(const pm3r_drive *d, const pm3r_drive_knot *k, cycle_point *pt)
+{
+#if PM3R_DRIVE_HAVE_Q31
+    if (running_q31(d)) {
+        pm3r_drive_knot_to_q31(k, &pt->q31);
+        return;
+    }
+#endif
+#if PM3R_DRIVE_HAVE_F32
+    pm3r_drive_point_from_knot(k, &pt->f32);
+#endif
+}
 
 /* The f32 core on one point, timed if ns is not NULL (*ns set only when the core accepts).
  * The fast path's output is read where it lies, not copied into a full one. */
+#if PM3R_DRIVE_HAVE_F32
 static int core_step_f32(pm3r_drive *d, const pm3r_drive_point *pt, int full, uint32_t *ns,
                          axis_step *out)
 {
@@ -274,15 +338,15 @@ static int core_step_f32(pm3r_drive *d, const pm3r_drive_point *pt, int full, ui
     }
     return (int)PM3R_OK;
 }
+#endif
 
 #if PM3R_DRIVE_HAVE_Q31
-/* The q31 twin of core_step_f32. */
-static int core_step_q31(pm3r_drive *d, const pm3r_drive_point *pt, int full, uint32_t *ns,
+/* The q31 twin of core_step_f32, on the setpoint already in the core's formats. */
+static int core_step_q31(pm3r_drive *d, const pm3r_setpoint_q31 *sp_in, int full, uint32_t *ns,
                          axis_step *out)
 {
     const unsigned a = d->axis;
-    pm3r_setpoint_q31 sp;
-    pm3r_drive_point_to_q31(pt, &sp);
+    const pm3r_setpoint_q31 sp = *sp_in;
     const pm3r_wrench_q31 *ext = d->wrench_active ? &d->wrench.q31 : NULL;
     union {
         pm3r_ff_q31 fast;
@@ -302,9 +366,9 @@ static int core_step_q31(pm3r_drive *d, const pm3r_drive_point *pt, int full, ui
     const int32_t *tau = full ? ff.full.tau : ff.fast.tau;
     const int32_t *power = full ? ff.full.power : ff.fast.power;
     pm3r_drive_axis *v = &out->v;
-    out->q = pm3r_wire_to_float(kin->q[a], PM3R_QF_LEN);
-    out->qd = pm3r_wire_to_float(kin->qd[a], PM3R_QF_VEL);
-    out->tau = pm3r_wire_to_float(tau[a], PM3R_QF_TORQUE);
+    out->q_q31 = kin->q[a];
+    out->qd_q31 = kin->qd[a];
+    out->tau_q31 = tau[a];
     v->q = pm3r_wire_from_q(kin->q[a], PM3R_QF_LEN, PM3R_WIRE_FB_Q, &v->saturated);
     v->qd = pm3r_wire_from_q(kin->qd[a], PM3R_QF_VEL, PM3R_WIRE_FB_QD, &v->saturated);
     v->qdd = pm3r_wire_from_q(kin->qdd[a], PM3R_QF_ACC, PM3R_WIRE_FB_QDD, &v->saturated);
@@ -326,25 +390,39 @@ static int core_step_q31(pm3r_drive *d, const pm3r_drive_point *pt, int full, ui
 
 /* Runs the core on one point and, if it accepts, keeps this axis' values and sets the servo
  * output. Returns the core's status (on a refusal nothing is kept). */
-static int core_step(pm3r_drive *d, const pm3r_drive_point *pt, int full, int timed)
+static int core_step(pm3r_drive *d, const cycle_point *pt, int full, int timed)
 {
     axis_step s;
     memset(&s, 0, sizeof s);
     uint32_t *ns = timed ? &d->compute_ns : NULL;
-#if PM3R_DRIVE_HAVE_Q31
-    const int rc = d->config.variant == PM3R_DRIVE_F32 ? core_step_f32(d, pt, full, ns, &s)
-                                                       : core_step_q31(d, pt, full, ns, &s);
-#else
     /* pm3r_drive_init refuses a variant that is not built. */
-    const int rc = core_step_f32(d, pt, full, ns, &s);
-#endif
-    if (rc != (int)PM3R_OK) {
-        return rc;
+#if PM3R_DRIVE_HAVE_Q31
+    if (running_q31(d)) {
+        const int rc = core_step_q31(d, &pt->q31, full, ns, &s);
+        if (rc != (int)PM3R_OK) {
+            return rc;
+        }
+        pm3r_drive_servo_from_q31(d->rev_per_m_q, d->rev_per_m_fb, s.q_q31, s.qd_q31, s.tau_q31,
+                                  d->output_mode == PM3R_DRIVE_MODE_FEEDFORWARD, &d->servo);
     }
+#endif
+#if PM3R_DRIVE_HAVE_F32
+    if (!running_q31(d)) {
+        const int rc = core_step_f32(d, &pt->f32, full, ns, &s);
+        if (rc != (int)PM3R_OK) {
+            return rc;
+        }
+        d->servo.theta = d->rev_per_m * s.q;
+        d->servo.omega = d->rev_per_m * s.qd;
+        d->servo.tau = d->output_mode == PM3R_DRIVE_MODE_FEEDFORWARD ? s.tau : 0.0f;
+        uint8_t sat[3] = {0u, 0u, 0u};
+        d->servo.theta_raw = pm3r_wire_from_float(d->servo.theta, PM3R_WIRE_FB_THETA, &sat[0]);
+        d->servo.omega_raw = pm3r_wire_from_float(d->servo.omega, PM3R_WIRE_FB_OMEGA, &sat[1]);
+        d->servo.tau_raw = pm3r_wire_from_float(d->servo.tau, PM3R_WIRE_FB_TAU, &sat[2]);
+        d->servo.saturated = (uint8_t)(sat[0] | sat[1] << 1 | sat[2] << 2);
+    }
+#endif
     d->last = s.v;
-    d->servo.theta = d->rev_per_m * s.q;
-    d->servo.omega = d->rev_per_m * s.qd;
-    d->servo.tau = d->output_mode == PM3R_DRIVE_MODE_FEEDFORWARD ? s.tau : 0.0f;
     d->servo.active = 1u;
     d->servo.hold = 0u;
     servo_write(d);
@@ -382,14 +460,14 @@ static int run_step(pm3r_drive *d, uint32_t t, int status)
         return 0;
     }
     drop_passed(d, t);
-    pm3r_drive_point pt;
+    cycle_point pt;
     const pm3r_drive_knot *k0 = knot_at(d, 0u);
     if (d->knot_count >= 2u) {
         if (!d->seg_valid) {
-            pm3r_drive_segment_setup(&d->seg, k0, knot_at(d, 1u));
+            cycle_setup(d, k0, knot_at(d, 1u));
             d->seg_valid = 1u;
         }
-        pm3r_drive_segment_eval(&d->seg, t, &pt);
+        cycle_eval(d, t, &pt);
     } else {
         const int32_t behind = time_diff(t, k0->t_us);
         if (behind > 0) {
@@ -401,7 +479,7 @@ static int run_step(pm3r_drive *d, uint32_t t, int status)
                 return 0;
             }
         }
-        pm3r_drive_point_from_knot(k0, &pt);
+        cycle_hold(d, k0, &pt);
     }
     const int full = status && (d->decomp_stream || d->decomp_once);
     const int rc = core_step(d, &pt, full, status);
@@ -556,7 +634,7 @@ static void on_wrench(pm3r_drive *d, const uint8_t *data)
     }
     /* d->wrench is a union: only the running variant's form is written. */
 #if PM3R_DRIVE_HAVE_Q31
-    if (d->config.variant == PM3R_DRIVE_Q31) {
+    if (running_q31(d)) {
         for (int i = 0; i < 3; ++i) {
             d->wrench.q31.force[i] = pm3r_wire_to_q(raw[0][i], PM3R_WIRE_FB_FORCE, PM3R_QF_FORCE);
             d->wrench.q31.point[i] = pm3r_wire_to_q(raw[1][i], PM3R_WIRE_FB_POINT, PM3R_QF_LEN);
@@ -566,12 +644,14 @@ static void on_wrench(pm3r_drive *d, const uint8_t *data)
         return;
     }
 #endif
+#if PM3R_DRIVE_HAVE_F32
     for (int i = 0; i < 3; ++i) {
         d->wrench.f32.force[i] = pm3r_wire_to_float(raw[0][i], PM3R_WIRE_FB_FORCE);
         d->wrench.f32.point[i] = pm3r_wire_to_float(raw[1][i], PM3R_WIRE_FB_POINT);
         d->wrench.f32.moment[i] = pm3r_wire_to_float(raw[2][i], PM3R_WIRE_FB_MOMENT);
     }
     d->wrench_active = (uint8_t)nonzero;
+#endif
 }
 
 /* The state machine's answer to a command: the result, and the transition if any. */
@@ -787,7 +867,8 @@ void pm3r_drive_config_default(pm3r_drive_config *config)
 
 int pm3r_drive_variant_built(pm3r_drive_variant variant)
 {
-    return variant == PM3R_DRIVE_F32 || (variant == PM3R_DRIVE_Q31 && PM3R_DRIVE_HAVE_Q31);
+    return (variant == PM3R_DRIVE_F32 && PM3R_DRIVE_HAVE_F32) ||
+           (variant == PM3R_DRIVE_Q31 && PM3R_DRIVE_HAVE_Q31);
 }
 
 static int config_ok(const pm3r_drive_config *c)
@@ -833,25 +914,29 @@ int pm3r_drive_init(pm3r_drive *d, const pm3r_drive_config *config, const pm3r_m
         return PM3R_DRIVE_ERR_MACHINE;
     }
     /* Everything is checked into locals first, so that a refusal leaves *d alone. */
+#if PM3R_DRIVE_HAVE_F32
     pm3r_instance_f32 inst_f32;
-#if PM3R_DRIVE_HAVE_Q31
-    pm3r_instance_q31 inst_q31;
-#endif
     if (config->variant == PM3R_DRIVE_F32) {
         pm3r_params_f32 params;
         if (pm3r_machine_to_f32(machine, &params) != PM3R_DRIVE_OK ||
             pm3r_init_f32(&inst_f32, &params) != PM3R_OK) {
             return PM3R_DRIVE_ERR_MACHINE;
         }
-    } else {
+    }
+#endif
 #if PM3R_DRIVE_HAVE_Q31
+    pm3r_instance_q31 inst_q31;
+    int32_t rev_per_m_q = 0;
+    uint8_t rev_per_m_fb = 0u;
+    if (config->variant == PM3R_DRIVE_Q31) {
         pm3r_params_q31 params;
         if (pm3r_machine_to_q31(machine, &params) != PM3R_DRIVE_OK ||
-            pm3r_init_q31(&inst_q31, &params) != PM3R_OK) {
+            pm3r_init_q31(&inst_q31, &params) != PM3R_OK ||
+            pm3r_drive_rev_per_m_q31(lead, &rev_per_m_q, &rev_per_m_fb) != 0) {
             return PM3R_DRIVE_ERR_MACHINE;
         }
-#endif
     }
+#endif
 
     memset(d, 0, sizeof *d);
     d->config = *config;
@@ -859,14 +944,19 @@ int pm3r_drive_init(pm3r_drive *d, const pm3r_drive_config *config, const pm3r_m
     d->state = PM3R_DRIVE_BOOT;
     d->axis = (uint8_t)axis;
     d->output_mode = (uint8_t)config->output_mode;
+#if PM3R_DRIVE_HAVE_F32
     if (config->variant == PM3R_DRIVE_F32) {
         d->core.f32 = inst_f32;
-    } else {
-#if PM3R_DRIVE_HAVE_Q31
-        d->core.q31 = inst_q31;
-#endif
+        d->rev_per_m = (float)(TWO_PI / lead);
     }
-    d->rev_per_m = (float)(TWO_PI / lead);
+#endif
+#if PM3R_DRIVE_HAVE_Q31
+    if (config->variant == PM3R_DRIVE_Q31) {
+        d->core.q31 = inst_q31;
+        d->rev_per_m_q = rev_per_m_q;
+        d->rev_per_m_fb = rev_per_m_fb;
+    }
+#endif
     const pm3r_machine_limits *l = &machine->limits;
     d->limit_raw[PM3R_DRIVE_PHI] = limit_raw(l->phi_max, PM3R_WIRE_FB_PHI);
     d->limit_raw[PM3R_DRIVE_DPHI] = limit_raw(l->dphi_max, PM3R_WIRE_FB_DPHI);
