@@ -6,7 +6,7 @@
 #   firmware/src/app/            the portable drive application (pm3r/pm3r_drive.h)
 #   build/gen/pm3r_machine_table.c  the built-in machines, generated from host/params/*.json
 #   firmware/port/linux/         SocketCAN port and the pm3r-drive program (`make drive`)
-#   firmware/port/cortexm/       mailbox port and the Cortex-M4F drive image (`make firmware`)
+#   firmware/port/cortexm/       mailbox port and the Cortex-M drive images (`make firmware`)
 APP_SRC := $(wildcard firmware/src/app/*.c) firmware/src/protocol/pm3r_can.c
 APP_GEN_DIR := $(BUILD)/gen
 MACHINE_JSON := $(wildcard host/params/*.json)
@@ -76,44 +76,78 @@ test-unit: $(BUILD)/.deps-venv $(DRIVE_BIN)
 -include $(wildcard $(APP_HOST_DIR)/*/*.d)
 
 # ---------------------------------------------------------------------------------------------
-# The Cortex-M4F drive image (float core), linked like firmware.mk's images against the very
-# archive it ships (build/fw/m4f_f32/libpm3r_core.a) and its startup and semihosting objects.
-# No CAN controller under QEMU: its main runs a loopback self-test through the mailbox port
-# (firmware/port/cortexm/README in pm3r_port_cortexm.h). `make test-drive-qemu` runs it.
-ifneq ($(filter m4f_f32,$(FW_TARGETS)),)
-APP_FW_DIR := $(FW_DIR)/m4f_f32/drive
+# The Cortex-M drive images (firmware/port/cortexm/pm3r_drive_image.c), one per shipped target:
+#   drive_m4f_f32.elf  float core, hard float      QEMU mps2-an386
+#   drive_m3_q31.elf   fixed-point core, no float  QEMU mps2-an385
+#   drive_m0p_q31.elf  fixed-point core, no float  QEMU microbit (an M0: ARMv6-M, 16 KiB RAM)
+# each linked like firmware.mk's images against the very archive it ships
+# (build/fw/TARGET/libpm3r_core.a) and its CPU's startup and semihosting objects. The q31 images
+# leave the float core out (PM3R_DRIVE_HAVE_F32=0), so nothing float can reach their control
+# cycle (tools/fw_nofloat.py proves it on the linked image). No CAN controller under QEMU: their
+# main plays the bus through the mailbox port, on the setpoints of tools/gen_drive_frames.py.
+# `make test-drive-qemu` runs them and judges their statuses against the reference
+# (tests/qemu/test_qemu.c --drive).
+DRIVE_ALL_TARGETS := m4f_f32 m3_q31 m0p_q31
+DRIVE_TARGETS := $(filter $(DRIVE_ALL_TARGETS),$(FW_TARGETS))
+DRIVE_FRAMES_C := $(APP_GEN_DIR)/pm3r_drive_frames.c
 APP_FW_SRC := $(APP_SRC) $(wildcard firmware/port/cortexm/*.c)
-APP_FW_OBJ := $(addprefix $(APP_FW_DIR)/,$(notdir $(APP_FW_SRC:.c=.o)) pm3r_machine_table.o)
-# The M4F images' optimisation (firmware.mk: FW_OPT_m4f, or FW_OPT), and its flags file so that
-# a change of flags rebuilds these objects too.
-APP_FW_OPT := $(or $(FW_OPT_m4f),$(FW_OPT))
-APP_FW_FLAGS_FILE := $(wildcard $(FW_DIR)/flags-m4f)
-APP_FW_CFLAGS := $(FW_CPU_m4f) $(APP_FW_OPT) $(FW_APP_CFLAGS) $(APP_INC) -Ifirmware/port/cortexm -DPM3R_DRIVE_HAVE_Q31=0
-DRIVE_ELF := $(FW_DIR)/drive_m4f_f32.elf
+# SysTick's clock per CPU's board (mps2: 25 MHz; micro:bit: 16 MHz).
+DRIVE_CPU_HZ_m4f := 25000000u
+DRIVE_CPU_HZ_m3 := 25000000u
+DRIVE_CPU_HZ_m0p := 16000000u
 
-$(APP_FW_DIR)/%.o: %.c $(BUILD)/.deps-firmware firmware/app.mk $(APP_FW_FLAGS_FILE)
+$(DRIVE_FRAMES_C): tools/gen_drive_frames.py
 	@mkdir -p $(@D)
-	$(FW_CC) $(APP_FW_CFLAGS) -c $< -o $@
-$(APP_FW_DIR)/pm3r_machine_table.o: $(MACHINE_TABLE) $(BUILD)/.deps-firmware $(APP_FW_FLAGS_FILE)
-	@mkdir -p $(@D)
-	$(FW_CC) $(APP_FW_CFLAGS) -c $< -o $@
+	python3 tools/gen_drive_frames.py --out $@
 
-$(DRIVE_ELF): $(APP_FW_OBJ) \
-    $(patsubst firmware/targets/common/%.c,$(FW_DIR)/m4f/common/%.o,$(FW_COMMON_SRC)) \
-    $(FW_DIR)/m4f_f32/libpm3r_core.a firmware/targets/$(FW_LDS_m4f) firmware/targets/common/sections.ld
-	$(FW_CC) $(FW_CPU_m4f) $(APP_FW_OPT) $(FW_LDFLAGS) -T $(FW_LDS_m4f) -Wl,-Map=$@.map \
-	  $(filter %.o %.a,$^) -lm -o $@
-	@$(FW_SIZE) $@
+# Per drive target: objects, image. The flags file of its CPU makes a change of flags rebuild.
+define DRIVE_RULES
+DRIVE_DIR_$(1) := $(FW_DIR)/$(1)/drive
+DRIVE_OBJ_$(1) := $$(addprefix $$(DRIVE_DIR_$(1))/,$$(notdir $$(APP_FW_SRC:.c=.o)) pm3r_machine_table.o pm3r_drive_frames.o)
+DRIVE_CFLAGS_$(1) := $(FW_CPU_$(call fw_cpu,$(1))) $(FW_OPT_$(call fw_cpu,$(1))) $(FW_APP_CFLAGS) $(APP_INC) \
+  -Ifirmware/port/cortexm -DPM3R_DRIVE_HAVE_Q31=$(if $(filter q31,$(call fw_variant,$(1))),1,0) \
+  -DPM3R_DRIVE_HAVE_F32=$(if $(filter f32,$(call fw_variant,$(1))),1,0) \
+  -DPM3R_DRIVE_IMAGE_VARIANT=$(if $(filter q31,$(call fw_variant,$(1))),PM3R_DRIVE_Q31,PM3R_DRIVE_F32) \
+  -DPM3R_DRIVE_IMAGE_NAME='"drive_$(1)"' -DPM3R_DRIVE_IMAGE_CPU_HZ=$(DRIVE_CPU_HZ_$(call fw_cpu,$(1)))
+$$(DRIVE_DIR_$(1))/%.o: %.c $(BUILD)/.deps-firmware firmware/app.mk $(FW_DIR)/flags-$(call fw_cpu,$(1))
+	@mkdir -p $$(@D)
+	$(FW_CC) $$(DRIVE_CFLAGS_$(1)) -c $$< -o $$@
+$$(DRIVE_DIR_$(1))/pm3r_machine_table.o: $(MACHINE_TABLE) $(BUILD)/.deps-firmware $(FW_DIR)/flags-$(call fw_cpu,$(1))
+	@mkdir -p $$(@D)
+	$(FW_CC) $$(DRIVE_CFLAGS_$(1)) -c $$< -o $$@
+$$(DRIVE_DIR_$(1))/pm3r_drive_frames.o: $(DRIVE_FRAMES_C) $(BUILD)/.deps-firmware $(FW_DIR)/flags-$(call fw_cpu,$(1))
+	@mkdir -p $$(@D)
+	$(FW_CC) $$(DRIVE_CFLAGS_$(1)) -c $$< -o $$@
+$(FW_DIR)/drive_$(1).elf: $$(DRIVE_OBJ_$(1)) \
+    $(patsubst firmware/targets/common/%.c,$(FW_DIR)/$(call fw_cpu,$(1))/common/%.o,$(FW_COMMON_SRC)) \
+    $(FW_DIR)/$(1)/libpm3r_core.a firmware/targets/$(FW_LDS_$(call fw_cpu,$(1))) firmware/targets/common/sections.ld
+	$(FW_CC) $(FW_CPU_$(call fw_cpu,$(1))) $(FW_OPT_$(call fw_cpu,$(1))) $(FW_LDFLAGS) -T $(FW_LDS_$(call fw_cpu,$(1))) \
+	  -Wl,-Map=$$@.map $$(filter %.o %.a,$$^) -lm -o $$@
+	@$(FW_SIZE) $$@
+-include $$(wildcard $$(DRIVE_DIR_$(1))/*.d)
+endef
+$(foreach t,$(DRIVE_TARGETS),$(eval $(call DRIVE_RULES,$(t))))
 
-firmware: $(DRIVE_ELF)
+DRIVE_ELFS := $(foreach t,$(DRIVE_TARGETS),$(FW_DIR)/drive_$(t).elf)
+# The M4F image, by its old name (tests/bench/bench.mk).
+DRIVE_ELF := $(filter %/drive_m4f_f32.elf,$(DRIVE_ELFS))
+# ELF:BOARD:VARIANT of each, for test_qemu --drive and the bench.
+DRIVE_RUNS := $(foreach t,$(DRIVE_TARGETS),$(CURDIR)/$(FW_DIR)/drive_$(t).elf:$(call fw_board,$(t)):$(call fw_variant,$(t)))
+
+ifneq ($(DRIVE_TARGETS),)
+firmware: $(DRIVE_ELFS)
 
 .PHONY: test-drive-qemu
-test-drive-qemu: $(DRIVE_ELF)
-	bash tools/qemu-run.sh $(FW_BOARD_m4f) $(DRIVE_ELF) 60
+test-drive-qemu: $(QEMU_TEST) $(DRIVE_ELFS)
+	$(QEMU_TEST) --top $(CURDIR) --work $(QEMU_WORK) $(addprefix --drive ,$(DRIVE_RUNS))
+	python3 tools/fw_nofloat.py $(foreach t,$(filter %_q31,$(DRIVE_TARGETS)),$(FW_DIR)/drive_$(t).elf)
 
 TEST_TARGETS += test-drive-qemu
--include $(wildcard $(APP_FW_DIR)/*.d)
 endif
+
+# test_qemu judges the drive images' statuses at the table's setpoints.
+QEMU_TEST_SRC += tests/qemu/qemu_drive.c $(DRIVE_FRAMES_C)
+$(QEMU_TEST): tests/qemu/qemu_drive.c $(DRIVE_FRAMES_C)
 
 # tests/support/fake_port.c, linked into every test program, drives the app: the QEMU test too.
 $(QEMU_TEST): $(APP_HOST_LIB)

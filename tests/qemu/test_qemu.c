@@ -1,7 +1,7 @@
 /* test_qemu.c: the Cortex-M images under QEMU, checked from the host (cmocka).
  *
  *   test_qemu --top DIR --work DIR [--smoke ELF:BOARD]... [--vecrun ELF:BOARD:VARIANT]...
- *             [--rate HZ]
+ *             [--drive ELF:BOARD:VARIANT]... [--rate HZ]
  *   test_qemu --top DIR --work DIR --write VARIANT...   (vector files for make firmware-icount)
  *
  * Harness checks, on each smoke image (no core involved): a run that passes exits 0 and says
@@ -13,7 +13,11 @@
  * Vector checks, for each vecrun image and each built-in trajectory of the reference: the
  * reference's vectors (tests/support/vectors.h) are written to files, vecrun runs the image's
  * core on them under QEMU, and the outputs file is compared with the reference per quantity
- * with the variant's tolerances, exactly as the host tests compare the host build. */
+ * with the variant's tolerances, exactly as the host tests compare the host build.
+ *
+ * Drive checks, for each drive image (firmware/port/cortexm/pm3r_drive_image.c): it runs its
+ * own conversation through the mailbox port and must pass its checks (exit 0); each status it
+ * printed is judged against the reference at the setpoint it answers (qemu_drive.h). */
 #define _POSIX_C_SOURCE 200809L
 #include <setjmp.h>
 #include <stdarg.h>
@@ -26,6 +30,7 @@
 
 #include <cmocka.h>
 
+#include "qemu_drive.h"
 #include "qemu_run.h"
 #include "qemu_vectors.h"
 
@@ -171,6 +176,24 @@ static void test_vectors(void **state)
     const int failures = qemu_vectors_check(vec, path);
     qemu_vectors_free(vec);
     assert_int_equal(failures, 0);
+}
+
+/* --- drive images ------------------------------------------------------------------------- */
+
+static void test_drive_image(void **state)
+{
+    const test_case *tc = *state;
+    static char out[65536];
+    const int status = qemu_run(top_dir, &tc->image, work_dir, RUN_SECONDS, argv_of(NULL, NULL, NULL, NULL),
+                                out, sizeof out);
+    const char *summary = strstr(out, ": all checks passed");
+    if (status != 0 || summary == NULL) {
+        printf("%s\n", out);
+    }
+    assert_int_equal(status, 0);
+    assert_non_null(summary);
+    const char *base = strrchr(tc->image.elf, '/');
+    assert_int_equal(qemu_drive_check(top_dir, base != NULL ? base + 1 : tc->image.elf, tc->variant, out), 0);
 }
 
 /* --- vector files for the instruction counts (make firmware-icount) ------------------------- */
@@ -319,6 +342,19 @@ int main(int argc, char **argv)
                 tc->trajectory = t;
                 tests[n_tests++] = (struct CMUnitTest){tc->name, test_vectors, NULL, NULL, tc};
             }
+        }
+    }
+    for (int i = 1; i < argc; ++i) {
+        char *fields[3];
+        if (strcmp(argv[i], "--drive") == 0 && i + 1 < argc) {
+            if (split_spec(argv[++i], fields, 3) != 3) {
+                fprintf(stderr, "test_qemu: --drive wants ELF:BOARD:VARIANT\n");
+                return 2;
+            }
+            const qemu_image image = {fields[0], fields[1]};
+            test_case *tc = add_case(&image, "drive vs reference");
+            tc->variant = fields[2];
+            tests[n_tests++] = (struct CMUnitTest){tc->name, test_drive_image, NULL, NULL, tc};
         }
     }
     if (n_tests == 0) {

@@ -1,29 +1,54 @@
-/* pm3r_drive_image.c: the Cortex-M4F drive image (build/fw/drive_m4f_f32.elf): the drive
- * application with the float core, the built-in default machine and the mailbox port.
+/* pm3r_drive_image.c: the Cortex-M drive images (firmware/app.mk): the drive application with
+ * one core variant, the built-in default machine and the mailbox port. One source for
+ *   build/fw/drive_m4f_f32.elf  Cortex-M4F, float core            (QEMU mps2-an386)
+ *   build/fw/drive_m3_q31.elf   Cortex-M3, fixed-point core       (QEMU mps2-an385)
+ *   build/fw/drive_m0p_q31.elf  Cortex-M0+, fixed-point core      (QEMU microbit, an M0)
+ * chosen by PM3R_DRIVE_IMAGE_VARIANT, _NAME and _CPU_HZ (the SysTick clock). The q31 images are
+ * built without the float core (PM3R_DRIVE_HAVE_F32=0), and this harness uses no float either.
  *
- * QEMU's mps2-an386 has no CAN controller, so instead of a board's CAN driver this main plays
- * the bus through the mailboxes, as the interrupts would: it puts an ENABLE command and 200
- * setpoints of a coning motion (phi_x = A sin 2 pi f t, phi_y = A cos 2 pi f t, A = 0.15 rad,
- * f = 1 Hz, at 1 kHz) into the rx mailbox, runs the drive in lockstep, and takes the drive's
- * frames out of the tx mailbox. It checks the conversation (one status per setpoint with its
- * sequence number, state ENABLED, no fault frame, the Decomp asked for, the slider inside its
- * stroke) and prints through semihosting the compute time of the status steps' core calls and
- * of the whole handling of one setpoint (10 control cycles). Under `qemu-run.sh --icount` (one
- * instruction per virtual ns) these nanoseconds count instructions; without it they mean little. Exit status 0 when every check passed. */
-#include <math.h>
+ * QEMU's boards have no CAN controller, so instead of a board's CAN driver this main plays the
+ * bus through the mailboxes, as the interrupts would:
+ *   lockstep: an ENABLE command and the 200 setpoints of pm3r_drive_frames.h (coning at 1 kHz),
+ *     one at a time, then the drive's frames out of the tx mailbox. It checks the conversation
+ *     (one status per setpoint with its sequence number, state ENABLED, no fault frame, the
+ *     Decomp asked for, the slider inside its stroke) and prints each status
+ *     ("status SEQ Q QD QDD TAU POWER THETA_CMD OMEGA_CMD TAU_CMD SATURATED", raw wire
+ *     integers) for the QEMU test to judge against the reference at those very setpoints.
+ *   real time: the same setpoints streamed ahead of a 10 kHz control cycle (pm3r_drive_tick),
+ *     each cycle timed on its own.
+ * It prints "measure KEY VALUE" lines (nanoseconds of the port's SysTick clock, the clock's own
+ * read overhead subtracted): under `qemu-run.sh --icount` (one instruction per virtual ns)
+ * they count instructions; without it they mean little. tools/bench_run.py reads them:
+ *   status_step          the core call of a lockstep status step (the drive's compute_ns)
+ *   setpoint             one setpoint's whole handling in lockstep: unpack, checks, 10 control
+ *                        cycles of interpolation and core (the last with the status), status
+ *   cycle                one real-time control cycle, mean over all
+ *   cycle_interp         a cycle between setpoints: interpolation, core fast path, servo
+ *   cycle_status         a cycle at a setpoint's time: segment set-up, core fast path, servo,
+ *                        status packed and queued (the longest kind; also its max)
+ * Exit status 0 when every check passed. */
 #include <stdint.h>
 #include <string.h>
 
 #include "pm3r/pm3r_drive.h"
 #include "pm3r_can.h"
+#include "pm3r_drive_frames.h"
 #include "pm3r_port_cortexm.h"
 #include "pm3r_wire.h"
 #include "semihost.h"
 #include "startup.h"
 
-#define CPU_HZ 25000000u /* mps2 boards' SysTick clock */
-#define SETPOINTS 200u
-#define SETPOINT_PERIOD_US 1000u
+#ifndef PM3R_DRIVE_IMAGE_VARIANT
+#define PM3R_DRIVE_IMAGE_VARIANT PM3R_DRIVE_F32
+#endif
+#ifndef PM3R_DRIVE_IMAGE_NAME
+#define PM3R_DRIVE_IMAGE_NAME "drive_m4f_f32"
+#endif
+#ifndef PM3R_DRIVE_IMAGE_CPU_HZ
+#define PM3R_DRIVE_IMAGE_CPU_HZ 25000000u /* mps2 boards' SysTick clock */
+#endif
+/* Real-time phase: setpoints kept this far ahead of the drive's clock (us). */
+#define LEAD_US 3000u
 
 static void put(const char *text)
 {
@@ -42,14 +67,33 @@ static void put_u32(uint32_t v)
     put(&buf[n]);
 }
 
+static void put_i32(int32_t v)
+{
+    if (v < 0) {
+        put("-");
+        put_u32(0u - (uint32_t)v);
+    } else {
+        put_u32((uint32_t)v);
+    }
+}
+
 static void check(int ok, const char *what, uint32_t *failures)
 {
     if (!ok) {
-        put("drive_m4f_f32: FAILED: ");
+        put(PM3R_DRIVE_IMAGE_NAME ": FAILED: ");
         put(what);
         put("\n");
         ++*failures;
     }
+}
+
+static void measure(const char *key, uint32_t value)
+{
+    put("measure ");
+    put(key);
+    put(" ");
+    put_u32(value);
+    put("\n");
 }
 
 static void push_frame(pm3r_cortexm_port *port, uint32_t id, const uint8_t *data, uint8_t len)
@@ -71,38 +115,193 @@ static void push_command(pm3r_cortexm_port *port, uint8_t node, uint8_t cmd, uin
     push_frame(port, PM3R_DRIVE_ID_COMMAND + node, buf, (uint8_t)sizeof buf);
 }
 
-/* The coning setpoint k, from its closed-form derivatives. */
+/* Setpoint k of the table. */
 static void push_setpoint(pm3r_cortexm_port *port, uint16_t k)
 {
-    const float amp = 0.15f;                  /* rad */
-    const float w = 6.283185307f;             /* rad/s, 1 Hz */
-    const float t = (float)k * ((float)SETPOINT_PERIOD_US * 1e-6f);
-    const float s = sinf(w * t);
-    const float c = cosf(w * t);
-    const float v[4][3] = {{amp * s, amp * c, 0.0f},
-                           {amp * w * c, -amp * w * s, 0.0f},
-                           {-amp * w * w * s, -amp * w * w * c, 0.0f},
-                           {-amp * w * w * w * c, amp * w * w * w * s, 0.0f}};
-    uint8_t sat = 0u;
+    const int32_t(*v)[3] = pm3r_drive_frames[k];
     struct pm3r_can_setpoint_t sp = {
         .seq = k,
-        .time_us = (uint32_t)k * SETPOINT_PERIOD_US,
-        .phi_x = pm3r_wire_from_float(v[0][0], PM3R_WIRE_FB_PHI, &sat),
-        .phi_y = pm3r_wire_from_float(v[0][1], PM3R_WIRE_FB_PHI, &sat),
-        .phi_z = pm3r_wire_from_float(v[0][2], PM3R_WIRE_FB_PHI, &sat),
-        .dphi_x = pm3r_wire_from_float(v[1][0], PM3R_WIRE_FB_DPHI, &sat),
-        .dphi_y = pm3r_wire_from_float(v[1][1], PM3R_WIRE_FB_DPHI, &sat),
-        .dphi_z = pm3r_wire_from_float(v[1][2], PM3R_WIRE_FB_DPHI, &sat),
-        .ddphi_x = pm3r_wire_from_float(v[2][0], PM3R_WIRE_FB_DDPHI, &sat),
-        .ddphi_y = pm3r_wire_from_float(v[2][1], PM3R_WIRE_FB_DDPHI, &sat),
-        .ddphi_z = pm3r_wire_from_float(v[2][2], PM3R_WIRE_FB_DDPHI, &sat),
-        .dddphi_x = pm3r_wire_from_float(v[3][0], PM3R_WIRE_FB_DDDPHI, &sat),
-        .dddphi_y = pm3r_wire_from_float(v[3][1], PM3R_WIRE_FB_DDDPHI, &sat),
-        .dddphi_z = pm3r_wire_from_float(v[3][2], PM3R_WIRE_FB_DDDPHI, &sat),
+        .time_us = (uint32_t)k * PM3R_DRIVE_FRAME_PERIOD_US,
+        .phi_x = v[0][0], .phi_y = v[0][1], .phi_z = v[0][2],
+        .dphi_x = v[1][0], .dphi_y = v[1][1], .dphi_z = v[1][2],
+        .ddphi_x = v[2][0], .ddphi_y = v[2][1], .ddphi_z = v[2][2],
+        .dddphi_x = v[3][0], .dddphi_y = v[3][1], .dddphi_z = v[3][2],
     };
     uint8_t buf[PM3R_CAN_SETPOINT_LENGTH];
     (void)pm3r_can_setpoint_pack(buf, &sp, sizeof buf);
     push_frame(port, PM3R_DRIVE_ID_SETPOINT, buf, (uint8_t)sizeof buf);
+}
+
+static int start_drive(pm3r_drive *drive, pm3r_cortexm_port *port_state, pm3r_port *port,
+                       pm3r_drive_timing timing)
+{
+    pm3r_cortexm_port_init(port_state, PM3R_DRIVE_IMAGE_CPU_HZ, port);
+    pm3r_drive_config config;
+    pm3r_drive_config_default(&config);
+    config.variant = PM3R_DRIVE_IMAGE_VARIANT;
+    config.timing = timing;
+    const pm3r_machine_entry *entry = pm3r_machine_by_name("default");
+    if (entry == NULL) {
+        put(PM3R_DRIVE_IMAGE_NAME ": no built-in machine 'default'\n");
+        return 1;
+    }
+    const int rc = pm3r_drive_init(drive, &config, &entry->machine, port);
+    if (rc != PM3R_DRIVE_OK) {
+        put(PM3R_DRIVE_IMAGE_NAME ": pm3r_drive_init: ");
+        put(pm3r_drive_err_str(rc));
+        put("\n");
+        return 1;
+    }
+    (void)pm3r_drive_start(drive);
+    push_command(port_state, config.node, (uint8_t)PM3R_DRIVE_CMD_ENABLE, 7u);
+    (void)pm3r_drive_poll(drive);
+    pm3r_can_frame f;
+    while (pm3r_cortexm_can_next_tx(port_state, &f)) {
+    }
+    return drive->state == PM3R_DRIVE_ENABLED ? 0 : 1;
+}
+
+/* Mean nanoseconds of an empty timed region (two clock reads back to back). */
+static uint32_t clock_overhead(const pm3r_port *port)
+{
+    uint64_t sum = 0u;
+    for (unsigned n = 0; n < 256u; ++n) {
+        const uint32_t t0 = port->clock_ns(port->context);
+        sum += port->clock_ns(port->context) - t0;
+    }
+    return (uint32_t)(sum / 256u);
+}
+
+static uint32_t net(uint64_t sum, uint32_t n, uint32_t overhead)
+{
+    const uint32_t mean = n > 0u ? (uint32_t)(sum / n) : 0u;
+    return mean > overhead ? mean - overhead : 0u;
+}
+
+static uint32_t lockstep_run(pm3r_drive *drive, pm3r_cortexm_port *port_state, pm3r_port *port,
+                             uint32_t overhead)
+{
+    uint32_t failures = 0u;
+    const uint8_t node = drive->config.node;
+    uint32_t statuses = 0u, decomps = 0u, faults = 0u, heartbeats = 0u, other = 0u;
+    uint32_t ns_max = 0u, poll_max = 0u;
+    uint64_t ns_sum = 0u, poll_sum = 0u;
+    for (uint16_t k = 0u; k < PM3R_DRIVE_FRAMES; ++k) {
+        if (k == PM3R_DRIVE_FRAMES / 2u) {
+            push_command(port_state, node, (uint8_t)PM3R_DRIVE_CMD_REQUEST_DECOMP, 8u);
+        }
+        push_setpoint(port_state, k);
+        const uint32_t t0 = port->clock_ns(port->context);
+        (void)pm3r_drive_poll(drive);
+        const uint32_t spent = port->clock_ns(port->context) - t0;
+        poll_max = spent > poll_max ? spent : poll_max;
+        poll_sum += spent;
+        pm3r_can_frame f;
+        while (pm3r_cortexm_can_next_tx(port_state, &f)) {
+            if (f.id == PM3R_DRIVE_ID_STATUS + node) {
+                struct pm3r_can_status_1_t st;
+                (void)pm3r_can_status_1_unpack(&st, f.data, f.len);
+                check(st.seq == k, "status answers its setpoint", &failures);
+                check(st.state == (uint8_t)PM3R_DRIVE_ENABLED && st.fault == 0u, "status: ENABLED, no fault",
+                      &failures);
+                /* The default machine's stroke is 0 to 0.12 m: 0.12 * 2^31 = 257698037.76. */
+                check(st.q > 0 && st.q < 257698037, "q inside the stroke", &failures);
+                ns_max = st.compute_ns > ns_max ? st.compute_ns : ns_max;
+                ns_sum += st.compute_ns;
+                ++statuses;
+                put("status ");
+                put_u32(st.seq);
+                const int32_t values[] = {st.q, st.qd, st.qdd, st.tau, st.power,
+                                          st.theta_cmd, st.omega_cmd, st.tau_cmd, (int32_t)st.flag_saturated};
+                for (size_t v = 0; v < sizeof values / sizeof values[0]; ++v) {
+                    put(" ");
+                    put_i32(values[v]);
+                }
+                put("\n");
+            } else if (f.id == PM3R_DRIVE_ID_DECOMP + node) {
+                ++decomps;
+            } else if (f.id == PM3R_DRIVE_ID_FAULT + node) {
+                ++faults;
+            } else if (f.id == PM3R_DRIVE_ID_HEARTBEAT + node) {
+                ++heartbeats;
+            } else {
+                ++other;
+            }
+        }
+    }
+    check(statuses == PM3R_DRIVE_FRAMES, "one status per setpoint", &failures);
+    check(decomps == 1u, "one decomposition as requested", &failures);
+    check(faults == 0u && other == 0u, "no fault frame, no stray frame", &failures);
+    check(drive->servo.active == 1u && drive->servo.hold == 0u, "servo following", &failures);
+
+    put(PM3R_DRIVE_IMAGE_NAME ": lockstep: ");
+    put_u32(PM3R_DRIVE_FRAMES);
+    put(" setpoints, ");
+    put_u32(statuses);
+    put(" statuses, ");
+    put_u32(decomps);
+    put(" decomposition, ");
+    put_u32(heartbeats);
+    put(" heartbeats\n");
+    /* compute_ns is the drive's own reading around the core call, overhead included. */
+    measure("status_step_mean", net(ns_sum, statuses, overhead));
+    measure("status_step_max", ns_max > overhead ? ns_max - overhead : 0u);
+    measure("setpoint_mean", net(poll_sum, PM3R_DRIVE_FRAMES, overhead));
+    measure("setpoint_max", poll_max > overhead ? poll_max - overhead : 0u);
+    return failures;
+}
+
+static uint32_t realtime_run(pm3r_drive *drive, pm3r_cortexm_port *port_state, pm3r_port *port,
+                             uint32_t overhead)
+{
+    uint32_t failures = 0u;
+    const uint8_t node = drive->config.node;
+    uint16_t next = 0u;
+    uint32_t cycles = 0u, n_status = 0u, n_interp = 0u, status_max = 0u, faults = 0u;
+    uint64_t sum = 0u, sum_status = 0u, sum_interp = 0u;
+    /* The first setpoint starts the clock; then one cycle per 100 us up to the last one. */
+    push_setpoint(port_state, next++);
+    (void)pm3r_drive_poll(drive);
+    const uint32_t last_t = (PM3R_DRIVE_FRAMES - 1u) * PM3R_DRIVE_FRAME_PERIOD_US;
+    while (drive->state == PM3R_DRIVE_ENABLED && drive->next_cycle_us <= last_t) {
+        while (next < PM3R_DRIVE_FRAMES &&
+               (uint32_t)next * PM3R_DRIVE_FRAME_PERIOD_US <= drive->next_cycle_us + LEAD_US) {
+            push_setpoint(port_state, next++);
+            (void)pm3r_drive_poll(drive);
+        }
+        const uint32_t t0 = port->clock_ns(port->context);
+        (void)pm3r_drive_tick(drive);
+        const uint32_t spent = port->clock_ns(port->context) - t0;
+        int had_status = 0;
+        pm3r_can_frame f;
+        while (pm3r_cortexm_can_next_tx(port_state, &f)) {
+            had_status = had_status || f.id == PM3R_DRIVE_ID_STATUS + node;
+            faults += f.id == PM3R_DRIVE_ID_FAULT + node ? 1u : 0u;
+        }
+        ++cycles;
+        sum += spent;
+        if (had_status) {
+            ++n_status;
+            sum_status += spent;
+            status_max = spent > status_max ? spent : status_max;
+        } else {
+            ++n_interp;
+            sum_interp += spent;
+        }
+    }
+    check(faults == 0u && drive->state == PM3R_DRIVE_ENABLED, "real time: no fault", &failures);
+    check(n_status == PM3R_DRIVE_FRAMES, "real time: one status per setpoint", &failures);
+    check(drive->cnt.underrun == 0u, "real time: no underrun", &failures);
+    put(PM3R_DRIVE_IMAGE_NAME ": real time: ");
+    put_u32(cycles);
+    put(" control cycles, ");
+    put_u32(n_status);
+    put(" statuses\n");
+    measure("cycle_mean", net(sum, cycles, overhead));
+    measure("cycle_interp_mean", net(sum_interp, n_interp, overhead));
+    measure("cycle_status_mean", net(sum_status, n_status, overhead));
+    measure("cycle_status_max", status_max > overhead ? status_max - overhead : 0u);
+    return failures;
 }
 
 int pm3r_target_main(void)
@@ -110,88 +309,20 @@ int pm3r_target_main(void)
     static pm3r_cortexm_port port_state;
     static pm3r_drive drive;
     pm3r_port port;
-    pm3r_cortexm_port_init(&port_state, CPU_HZ, &port);
-
-    pm3r_drive_config config;
-    pm3r_drive_config_default(&config);
     uint32_t failures = 0u;
-    const pm3r_machine_entry *entry = pm3r_machine_by_name("default");
-    if (entry == NULL) {
-        put("drive_m4f_f32: no built-in machine 'default'\n");
+    if (start_drive(&drive, &port_state, &port, PM3R_DRIVE_LOCKSTEP) != 0) {
+        put(PM3R_DRIVE_IMAGE_NAME ": FAILED: ENABLE\n");
         return 1;
     }
-    const int rc = pm3r_drive_init(&drive, &config, &entry->machine, &port);
-    if (rc != PM3R_DRIVE_OK) {
-        put("drive_m4f_f32: pm3r_drive_init: ");
-        put(pm3r_drive_err_str(rc));
-        put("\n");
+    const uint32_t overhead = clock_overhead(&port);
+    measure("clock_overhead", overhead);
+    failures += lockstep_run(&drive, &port_state, &port, overhead);
+    if (start_drive(&drive, &port_state, &port, PM3R_DRIVE_REALTIME) != 0) {
+        put(PM3R_DRIVE_IMAGE_NAME ": FAILED: ENABLE (real time)\n");
         return 1;
     }
-    (void)pm3r_drive_start(&drive);
-    push_command(&port_state, config.node, (uint8_t)PM3R_DRIVE_CMD_ENABLE, 7u);
-    (void)pm3r_drive_poll(&drive);
-    check(drive.state == PM3R_DRIVE_ENABLED, "ENABLE", &failures);
-
-    uint32_t statuses = 0u, decomps = 0u, faults = 0u, heartbeats = 0u, other = 0u;
-    uint32_t ns_max = 0u, poll_max = 0u;
-    uint64_t ns_sum = 0u, poll_sum = 0u;
-    for (uint16_t k = 0u; k < SETPOINTS; ++k) {
-        if (k == SETPOINTS / 2u) {
-            push_command(&port_state, config.node, (uint8_t)PM3R_DRIVE_CMD_REQUEST_DECOMP, 8u);
-        }
-        push_setpoint(&port_state, k);
-        const uint32_t t0 = port.clock_ns(port.context);
-        (void)pm3r_drive_poll(&drive);
-        const uint32_t spent = port.clock_ns(port.context) - t0;
-        poll_max = spent > poll_max ? spent : poll_max;
-        poll_sum += spent;
-        pm3r_can_frame f;
-        while (pm3r_cortexm_can_next_tx(&port_state, &f)) {
-            if (f.id == PM3R_DRIVE_ID_STATUS + config.node) {
-                struct pm3r_can_status_1_t st;
-                (void)pm3r_can_status_1_unpack(&st, f.data, f.len);
-                check(st.seq == k, "status answers its setpoint", &failures);
-                check(st.state == (uint8_t)PM3R_DRIVE_ENABLED && st.fault == 0u, "status: ENABLED, no fault",
-                      &failures);
-                /* The default machine's stroke is 0 to 0.12 m. */
-                const float q = pm3r_wire_to_float(st.q, PM3R_WIRE_FB_Q);
-                check(q > 0.0f && q < 0.12f, "q inside the stroke", &failures);
-                ns_max = st.compute_ns > ns_max ? st.compute_ns : ns_max;
-                ns_sum += st.compute_ns;
-                ++statuses;
-            } else if (f.id == PM3R_DRIVE_ID_DECOMP + config.node) {
-                ++decomps;
-            } else if (f.id == PM3R_DRIVE_ID_FAULT + config.node) {
-                ++faults;
-            } else if (f.id == PM3R_DRIVE_ID_HEARTBEAT + config.node) {
-                ++heartbeats;
-            } else {
-                ++other;
-            }
-        }
-    }
-    check(statuses == SETPOINTS, "one status per setpoint", &failures);
-    check(decomps == 1u, "one decomposition as requested", &failures);
-    check(faults == 0u && other == 0u, "no fault frame, no stray frame", &failures);
-    check(drive.servo.active == 1u && drive.servo.hold == 0u, "servo following", &failures);
-
-    put("drive_m4f_f32: ");
-    put_u32(SETPOINTS);
-    put(" setpoints, ");
-    put_u32(statuses);
-    put(" statuses, ");
-    put_u32(decomps);
-    put(" decomposition, ");
-    put_u32(heartbeats);
-    put(" heartbeats; core step of a status (compute_ns): mean ");
-    put_u32(statuses > 0u ? (uint32_t)(ns_sum / statuses) : 0u);
-    put(" ns, max ");
-    put_u32(ns_max);
-    put(" ns; one setpoint (unpack, checks, 10 cycles of interpolation and core, status): mean ");
-    put_u32((uint32_t)(poll_sum / SETPOINTS));
-    put(" ns, max ");
-    put_u32(poll_max);
-    put(" ns");
-    put(failures == 0u ? "; all checks passed\n" : "; CHECKS FAILED\n");
+    failures += realtime_run(&drive, &port_state, &port, overhead);
+    measure("sizeof_drive", (uint32_t)sizeof drive);
+    put(failures == 0u ? PM3R_DRIVE_IMAGE_NAME ": all checks passed\n" : PM3R_DRIVE_IMAGE_NAME ": CHECKS FAILED\n");
     return failures == 0u ? 0 : 1;
 }

@@ -279,6 +279,7 @@ static void cycle_eval(const pm3r_drive *d, uint32_t t, cycle_point *pt)
 
 static void cycle_hold(const pm3r_drive *d, const pm3r_drive_knot *k, cycle_point *pt)
 {
+    (void)d;
 #if PM3R_DRIVE_HAVE_Q31
     if (running_q31(d)) {
         pm3r_drive_knot_to_q31(k, &pt->q31);
