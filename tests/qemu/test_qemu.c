@@ -186,10 +186,8 @@ static void test_drive_image(void **state)
     static char out[65536];
     const int status = qemu_run(top_dir, &tc->image, work_dir, RUN_SECONDS, argv_of(NULL, NULL, NULL, NULL),
                                 out, sizeof out);
+    /* qemu_run echoes what the image printed, so a failure shows its own messages. */
     const char *summary = strstr(out, ": all checks passed");
-    if (status != 0 || summary == NULL) {
-        printf("%s\n", out);
-    }
     assert_int_equal(status, 0);
     assert_non_null(summary);
     const char *base = strrchr(tc->image.elf, '/');
