@@ -64,6 +64,21 @@ GOAL_TARGETS: Final[tuple[str, ...]] = tuple(FW_REPORT.GOAL_TARGETS)
 FLASH_GOAL: Final[int] = int(FW_REPORT.FLASH_GOAL)
 RAM_GOAL: Final[int] = int(FW_REPORT.RAM_GOAL)
 CPU_NAME: Final = {"m4f": "Cortex-M4F", "m3": "Cortex-M3", "m0p": "Cortex-M0+"}
+# Goals of the fixed-point drive issue: instructions of one whole control cycle of the drive
+# image (interpolation, core fast path, servo setpoints, status packing).
+DRIVE_CYCLE_GOALS: Final[dict[str, float]] = {"m4f_f32": 2500.0, "m3_q31": 7000.0}
+# What the drive image's "measure KEY VALUE" lines mean (firmware/port/cortexm/
+# pm3r_drive_image.c), in the report's words.
+DRIVE_MEASURES: Final[tuple[tuple[str, str], ...]] = (
+    ("cycle_mean", "control cycle, mean of all (10 kHz, setpoints at 1 kHz)"),
+    ("cycle_interp_mean", "cycle between setpoints: interpolation, core fast path, servo"),
+    ("cycle_status_mean", "cycle at a setpoint: segment set-up, core, servo, status packed"),
+    ("cycle_status_max", "the same, worst"),
+    ("setpoint_mean", "one setpoint's handling, lockstep (unpack, checks, 10 cycles, status)"),
+    ("status_step_mean", "core call of a status step (lockstep, fast path)"),
+    ("interp_setup_mean", "interpolation: one segment's set-up"),
+    ("interp_eval_mean", "interpolation: one point, in the core's setpoint"),
+)
 # Accuracy: the rows of tests/support/vectors.h, grouped as the tolerances are:
 # group -> (the tolerance that applies, the unit of the error as shown).
 ACC_GROUPS: Final = (
@@ -253,6 +268,56 @@ def accuracy(doc: Mapping[str, Any]) -> dict[str, Any]:
 
 
 # -------------------------------------------------------------------------- cortex-m
+
+
+def drive_image(spec: str) -> dict[str, Any]:
+    """One drive image: sizes, stack, and its own measurements under QEMU -icount."""
+    report = FW_REPORT
+    elf_s, board, variant = spec.rsplit(":", 2)
+    elf = Path(elf_s)
+    target = elf.name[len("drive_") : -len(".elf")]
+    flash, ram = report.arm_size("arm-none-eabi-size", str(elf))
+    pieces = report.map_sizes(str(elf) + ".map")
+    entry: dict[str, Any] = {
+        "elf": str(elf.relative_to(TOP)) if elf.is_relative_to(TOP) else str(elf),
+        "board": board,
+        "variant": variant,
+        "cpu": CPU_NAME.get(target.split("_")[0], target),
+        "flash": flash,
+        "ram": ram,
+        "core_flash": pieces["core"]["flash"],
+    }
+    try:
+        dis = report.Disassembly("arm-none-eabi-objdump", "arm-none-eabi-nm", str(elf))
+        entry["stack"] = dis.depth("pm3r_target_main")
+    except (ValueError, OSError, KeyError, RecursionError):
+        entry["stack"] = None
+    run = subprocess.run(
+        ["bash", str(TOP / "tools" / "qemu-run.sh"), "--icount", board, str(elf), "300"],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    if run.returncode != 0:
+        raise BenchError(f"drive image {target} failed under QEMU (status {run.returncode})")
+    measures: dict[str, int] = {}
+    for line in run.stdout.splitlines():
+        parts = line.split()
+        if len(parts) == 3 and parts[0] == "measure":
+            measures[parts[1]] = int(parts[2])
+    if "cycle_mean" not in measures:
+        raise BenchError(f"drive image {target} printed no measurements")
+    entry["icount"] = measures
+    return {"target": target, **entry}
+
+
+def drive_images(drive_runs: Sequence[str]) -> dict[str, Any]:
+    """Every drive image given, by target."""
+    drives: dict[str, Any] = {}
+    for spec in drive_runs:
+        d = drive_image(spec)
+        drives[d.pop("target")] = d
+    return drives
 
 
 def cortex_m(
@@ -593,6 +658,22 @@ def render_goals(doc: Mapping[str, Any]) -> list[str]:
                 goal_verdict(sz["ram"], RAM_GOAL),
             ]
         )
+    drives = (doc.get("cortex_m") or {}).get("drives") or {}
+    for target, goal in DRIVE_CYCLE_GOALS.items():
+        if target not in drives:
+            continue
+        ic = drives[target]["icount"]
+        for key, what in (
+            ("cycle_mean", "mean of all cycles"),
+            ("cycle_status_mean", "a cycle at a setpoint, with the status"),
+        ):
+            rows.append(
+                [
+                    f"drive_{target} whole control cycle <= {fmt_int(goal)} instructions ({what})",
+                    fmt_int(ic[key]),
+                    goal_verdict(ic[key], goal),
+                ]
+            )
     for key, a in (doc.get("accuracy") or {}).items():
         worst = max(g["ratio"] for g in a["groups"].values())
         rows.append(
@@ -821,6 +902,44 @@ def render_cortex_m(doc: Mapping[str, Any]) -> list[str]:
     else:
         summary.append(f"Drive image: {cm.get('drive_note')}.")
     summary.append("")
+    drives = cm.get("drives") or {}
+    if drives:
+        summary.append(
+            "**Drive images** (the drive application, one core, the default machine, the "
+            "mailbox port; instructions under QEMU -icount shift=0 from the image's own SysTick "
+            "timings, the clock read's overhead subtracted; flash and static RAM from "
+            "arm-none-eabi-size, stack the worst chain of direct calls from the image's main):"
+        )
+        summary.append("")
+        names = list(drives)
+        rows = [
+            ["CPU, core"] + [f"{d['cpu']}, {d['variant']}" for d in drives.values()],
+            ["flash / static RAM / stack (bytes)"]
+            + [
+                f"{fmt_int(d['flash'])} / {fmt_int(d['ram'])} / "
+                + (fmt_int(d["stack"]) if d.get("stack") is not None else "-")
+                for d in drives.values()
+            ],
+        ]
+        for key, what in DRIVE_MEASURES:
+            row = [what]
+            for t in names:
+                v = drives[t]["icount"].get(key)
+                row.append(fmt_int(v) if v is not None else "-")
+            rows.append(row)
+        row = ["goal: whole control cycle (mean of all; at a setpoint)"]
+        for t in names:
+            goal = DRIVE_CYCLE_GOALS.get(t)
+            ic = drives[t]["icount"]
+            row.append(
+                "-"
+                if goal is None
+                else f"{fmt_int(goal)}: {'met' if ic['cycle_mean'] <= goal else '**MISSED**'}; "
+                f"{'met' if ic['cycle_status_mean'] <= goal else '**MISSED**'}"
+            )
+        rows.append(row)
+        summary += table(["figure"] + [f"drive_{t}" for t in names], rows, "l" + "r" * len(names))
+        summary.append("")
     return summary
 
 
@@ -1092,6 +1211,13 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     ap.add_argument("--vecrun", action="append", default=[], metavar="ELF:BOARD:VARIANT")
     ap.add_argument("--icount-calls", type=int, default=2000)
     ap.add_argument("--drive-elf", type=Path, default=None)
+    ap.add_argument(
+        "--drive-run",
+        action="append",
+        default=[],
+        metavar="ELF:BOARD:VARIANT",
+        help="a drive image to measure (firmware/app.mk's DRIVE_RUNS)",
+    )
     ap.add_argument("--hil-cli", type=Path, default=TOP / ".venv" / "bin" / "pm3r-hil")
     ap.add_argument("--drive", type=Path, default=None, help="pm3r-drive; none: HIL not run")
     ap.add_argument("--hil-duration", type=float, default=2.0, help="s of trajectory")
@@ -1171,6 +1297,8 @@ def collect(args: argparse.Namespace) -> dict[str, Any]:
             args.icount_calls,
             args.drive_elf,
         )
+        if doc["cortex_m"] is not None and args.drive_run:
+            doc["cortex_m"]["drives"] = part("drive images", drive_images, args.drive_run)
     elif "cortex-m" not in skip:
         problems.append("cortex-m: no --vecrun image given")
     if "hil" in skip:

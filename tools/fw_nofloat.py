@@ -44,14 +44,19 @@ FLOAT = re.compile(
     r"|atan2?|asin|acos|modf|scalbn|copysign)f?)$"
 )
 FUNC = re.compile(r"^([0-9a-f]+) <([^>]+)>:$")
-BRANCH = re.compile(r"\t(?:bl|blx|b|b\w\w|b\.w|b\w\w\.w|cbn?z)\s+(?:r\d+, )?([0-9a-f]+) <([^>+]+)(?:\+0x[0-9a-f]+)?>")
+BRANCH = re.compile(
+    r"\t(?:bl|blx|b|b\w\w|b\.w|b\w\w\.w|cbn?z)\s+(?:r\d+, )?"
+    r"([0-9a-f]+) <([^>+]+)(?:\+0x[0-9a-f]+)?>"
+)
 INDIRECT = re.compile(r"\tblx\s+r\d+")
 
 
 def call_graph(elf: str) -> tuple[dict[int, str], dict[int, set[int]], dict[int, int]]:
     dis = subprocess.run(
         ["arm-none-eabi-objdump", "-d", "--no-show-raw-insn", elf],
-        check=True, capture_output=True, text=True,
+        check=True,
+        capture_output=True,
+        text=True,
     ).stdout
     names: dict[int, str] = {}
     edges: dict[int, set[int]] = {}
@@ -82,7 +87,9 @@ def call_graph(elf: str) -> tuple[dict[int, str], dict[int, set[int]], dict[int,
     return names, edges, indirect
 
 
-def reachable(names: dict[int, str], edges: dict[int, set[int]], roots: tuple[str, ...]) -> set[int]:
+def reachable(
+    names: dict[int, str], edges: dict[int, set[int]], roots: tuple[str, ...]
+) -> set[int]:
     todo = [a for a, n in names.items() if n in roots]
     seen: set[int] = set(todo)
     while todo:
@@ -108,14 +115,17 @@ def main(argv: list[str]) -> int:
             continue
         cycle = reachable(names, edges, ROOTS)
         floats = sorted({names[a] for a in cycle if FLOAT.match(names[a])})
-        libs = sorted({names[a] for a in cycle if names[a].startswith("__") or names[a].startswith("mem")})
+        libs = sorted(
+            {names[a] for a in cycle if names[a].startswith("__") or names[a].startswith("mem")}
+        )
         calls = sum(indirect.get(a, 0) for a in cycle)
         control = reachable(names, edges, (CONTROL_ROOT,))
         control_floats = sorted({names[a] for a in control if FLOAT.match(names[a])})
         verdict = "no float" if not floats else "FLOAT: " + ", ".join(floats)
         print(
             f"fw_nofloat: {elf}: control cycle {len(cycle)} functions, {calls} indirect calls "
-            f"(the port's callbacks, roots), library routines {', '.join(libs) or 'none'}: {verdict}"
+            f"(the port's callbacks, roots), library routines {', '.join(libs) or 'none'}: "
+            f"{verdict}"
         )
         print(
             f"fw_nofloat: {elf}: control case, {CONTROL_ROOT}: "

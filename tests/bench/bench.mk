@@ -14,6 +14,8 @@ BENCH_PY := tools/bench_run.py tools/bench_canload.py $(wildcard tests/bench/*.p
 # the drive image's sizes are reported as not measured otherwise.
 BENCH_DRIVE := $(DRIVE_BIN)
 BENCH_DRIVE_ELF := $(DRIVE_ELF)
+# Every drive image (firmware/app.mk: M4F float, M3 and M0+ fixed point), measured each.
+BENCH_DRIVE_RUNS := $(addprefix --drive-run ,$(DRIVE_RUNS))
 # Seconds of the coning trajectory streamed in lockstep through the bridge (1 kHz): about 15 s
 # of streaming inside the VM, plus its boot.
 BENCH_HIL_DURATION ?= 2
@@ -32,11 +34,11 @@ bench_vectors = mkdir -p $(1) && $(QEMU_TEST) --top $(CURDIR) --work $(CURDIR)/$
   --rate $(QEMU_RATE) --write f32 --write q31 >/dev/null
 
 .PHONY: bench test-bench-smoke lint-bench
-bench: $(BENCH_HOST) $(QEMU_TEST) $(FW_ELFS) $(BENCH_DRIVE) $(BENCH_DRIVE_ELF) $(REF_LIB) \
+bench: $(BENCH_HOST) $(QEMU_TEST) $(FW_ELFS) $(BENCH_DRIVE) $(BENCH_DRIVE_ELF) $(DRIVE_ELFS) $(REF_LIB) \
     $(BUILD)/.deps-bench $(BUILD)/.deps-venv $(BUILD)/.deps-hil
 	@$(call bench_vectors,$(BENCH_DIR)/vectors)
 	$(BENCH_RUN) --out $(BENCH_DIR) --vectors $(BENCH_DIR)/vectors \
-	  $(if $(BENCH_DRIVE_ELF),--drive-elf $(BENCH_DRIVE_ELF)) $(if $(BENCH_DRIVE),--drive $(BENCH_DRIVE)) \
+	  $(if $(BENCH_DRIVE_ELF),--drive-elf $(BENCH_DRIVE_ELF)) $(BENCH_DRIVE_RUNS) $(if $(BENCH_DRIVE),--drive $(BENCH_DRIVE)) \
 	  --hil-duration $(BENCH_HIL_DURATION)
 
 lint-bench: $(BUILD)/.deps-venv
@@ -47,11 +49,11 @@ lint-bench: $(BUILD)/.deps-venv
 # Every part but the HIL run (its VM boot alone takes half a minute), on small inputs: 20 Hz
 # sampling, 3 samples, 100 calls per path under QEMU; then the bit-counting and report tests
 # against what it wrote.
-test-bench-smoke: lint-bench $(BENCH_HOST) $(QEMU_TEST) $(FW_ELFS) $(BENCH_DRIVE_ELF) $(REF_LIB) \
+test-bench-smoke: lint-bench $(BENCH_HOST) $(QEMU_TEST) $(FW_ELFS) $(BENCH_DRIVE_ELF) $(DRIVE_ELFS) $(REF_LIB) \
     $(BUILD)/.deps-bench
 	@$(call bench_vectors,$(BENCH_DIR)/smoke/vectors)
 	$(BENCH_RUN) --out $(BENCH_DIR)/smoke --vectors $(BENCH_DIR)/smoke/vectors \
-	  $(if $(BENCH_DRIVE_ELF),--drive-elf $(BENCH_DRIVE_ELF)) --rate 20 --reps 3 --warmup 1 \
+	  $(if $(BENCH_DRIVE_ELF),--drive-elf $(BENCH_DRIVE_ELF)) $(BENCH_DRIVE_RUNS) --rate 20 --reps 3 --warmup 1 \
 	  --icount-calls 100 --skip hil="not run by the smoke test" >/dev/null
 	BENCH_SMOKE_DIR=$(CURDIR)/$(BENCH_DIR)/smoke $(PY) -m pytest -q -c $(HIL_CONFIG) --rootdir=. \
 	  -p no:cacheprovider tests/bench

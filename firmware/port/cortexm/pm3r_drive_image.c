@@ -26,6 +26,8 @@
  *   cycle_interp         a cycle between setpoints: interpolation, core fast path, servo
  *   cycle_status         a cycle at a setpoint's time: segment set-up, core fast path, servo,
  *                        status packed and queued (the longest kind; also its max)
+ *   interp_setup         the interpolation's set-up of one segment (once per setpoint)
+ *   interp_eval          one interpolated point in the core's setpoint format
  * Exit status 0 when every check passed. */
 #include <stdint.h>
 #include <string.h>
@@ -304,6 +306,48 @@ static uint32_t realtime_run(pm3r_drive *drive, pm3r_cortexm_port *port_state, p
     return failures;
 }
 
+/* The interpolation alone, on the table's first two setpoints: one segment set-up, and one
+ * evaluation with its conversion to the core's setpoint, each the mean of 64. */
+static void interp_run(const pm3r_port *port, uint32_t overhead)
+{
+    pm3r_drive_knot k[2];
+    for (int n = 0; n < 2; ++n) {
+        memset(&k[n], 0, sizeof k[n]);
+        k[n].t_us = (uint32_t)n * PM3R_DRIVE_FRAME_PERIOD_US;
+        memcpy(k[n].raw, pm3r_drive_frames[n], sizeof k[n].raw);
+    }
+    uint64_t setup = 0u, eval = 0u;
+    int32_t sink = 0;
+    for (uint32_t n = 0; n < 64u; ++n) {
+#if PM3R_DRIVE_HAVE_F32
+        pm3r_drive_segment seg;
+        pm3r_drive_point pt;
+        pm3r_setpoint_f32 sp;
+        uint32_t t0 = port->clock_ns(port->context);
+        pm3r_drive_segment_setup(&seg, &k[0], &k[1]);
+        uint32_t t1 = port->clock_ns(port->context);
+        pm3r_drive_segment_eval(&seg, 100u + 10u * n, &pt);
+        pm3r_drive_point_to_f32(&pt, &sp);
+        uint32_t t2 = port->clock_ns(port->context);
+        sink += pt.base[0][0];
+#else
+        pm3r_drive_segment_q31 seg;
+        pm3r_setpoint_q31 sp;
+        uint32_t t0 = port->clock_ns(port->context);
+        pm3r_drive_segment_setup_q31(&seg, &k[0], &k[1]);
+        uint32_t t1 = port->clock_ns(port->context);
+        pm3r_drive_segment_eval_q31(&seg, 100u + 10u * n, &sp);
+        uint32_t t2 = port->clock_ns(port->context);
+        sink += sp.phi[0];
+#endif
+        setup += t1 - t0;
+        eval += t2 - t1;
+    }
+    measure("interp_setup_mean", net(setup, 64u, overhead));
+    measure("interp_eval_mean", net(eval, 64u, overhead));
+    measure("interp_sink", (uint32_t)sink & 1u);
+}
+
 int pm3r_target_main(void)
 {
     static pm3r_cortexm_port port_state;
@@ -322,6 +366,7 @@ int pm3r_target_main(void)
         return 1;
     }
     failures += realtime_run(&drive, &port_state, &port, overhead);
+    interp_run(&port, overhead);
     measure("sizeof_drive", (uint32_t)sizeof drive);
     put(failures == 0u ? PM3R_DRIVE_IMAGE_NAME ": all checks passed\n" : PM3R_DRIVE_IMAGE_NAME ": CHECKS FAILED\n");
     return failures == 0u ? 0 : 1;

@@ -58,11 +58,9 @@ typedef struct {
 
 static mant normalise(uint64_t x, int e)
 {
-    while (x >= (UINT64_C(1) << 32)) {
-        x >>= 1;
-        ++e;
-    }
-    return (mant){(uint32_t)x, e};
+    const int bits = x == 0u ? 0 : 64 - __builtin_clzll(x);
+    const int sh = bits > 32 ? bits - 32 : 0;
+    return (mant){(uint32_t)(x >> sh), e + sh};
 }
 
 /* raw 2^-fb_raw times the duration d, in wide units of the quantity with fb_out (its wire
@@ -71,6 +69,22 @@ static int64_t scale(int32_t raw, int fb_raw, mant d, int fb_out, int half)
 {
     const int64_t p = (int64_t)raw * (int64_t)d.m;
     return shift_wide(p, d.e - fb_raw + fb_out + GUARD - half);
+}
+
+/* x / h_us rounded to nearest, as x rs_q63 2^-63 with rs_q63 = floor(2^63 / h_us): a 64 x 64
+ * -> 128-bit product from 32-bit halves (|x| < 2^53, rs_q63 <= 2^63), so no division runs per
+ * segment but the one of rs_q63. rs_q63 falls short of 2^63 / h_us by less than 1, which moves
+ * the quotient by less than |x| 2^-63 < 2^-10. */
+static int64_t div_h(int64_t x, uint64_t rs_q63)
+{
+    const uint64_t a = x < 0 ? (uint64_t)(-x) : (uint64_t)x;
+    const uint64_t ah = a >> 32, al = a & 0xFFFFFFFFu;
+    const uint64_t rh = rs_q63 >> 32, rl = rs_q63 & 0xFFFFFFFFu;
+    /* a r = ah rh 2^64 + (ah rl + al rh) 2^32 + al rl, with ah < 2^21, rh <= 2^31: the middle
+     * sum stays below 2^64. */
+    const uint64_t mid = ah * rl + al * rh + ((al * rl) >> 32) + (UINT64_C(1) << 30);
+    const uint64_t q = 2u * ah * rh + (mid >> 31);
+    return x < 0 ? -(int64_t)q : (int64_t)q;
 }
 
 /* knot 1 minus knot 0 of quantity q, axis i, in wide units (exact). */
@@ -155,11 +169,10 @@ void pm3r_drive_segment_setup_q31(pm3r_drive_segment_q31 *seg, const pm3r_drive_
         seg->shift[PM3R_DRIVE_DDPHI][i] = store(cubic, 3, seg->ddphi[i]);
         /* 6 step / h in the jerk's wide units: a raw step of ddphi is 2^-23 rad/s^2, the
          * jerk's wide unit 2^-(17 + G) rad/s^3, so 6 step 2^-23 10^6 / h_us 2^21 =
-         * step 1.5e6 / h_us, rounded to nearest (|step| 1.5e6 < 2^53: exact in int64). */
-        const int64_t num = ((int64_t)k1->raw[PM3R_DRIVE_DDPHI][i] - (int64_t)k0->raw[PM3R_DRIVE_DDPHI][i]) *
-                            INT64_C(1500000);
-        const int64_t den = (int64_t)seg->h_us;
-        const int64_t six_step_h = num >= 0 ? (num + den / 2) / den : -((-num + den / 2) / den);
+         * step 1.5e6 / h_us (|step| 1.5e6 < 2^53: exact in int64), through the reciprocal. */
+        const int64_t six_step_h = div_h(((int64_t)k1->raw[PM3R_DRIVE_DDPHI][i] -
+                                          (int64_t)k0->raw[PM3R_DRIVE_DDPHI][i]) * INT64_C(1500000),
+                                         seg->rs_q63);
         const int64_t j0 = (int64_t)k0->raw[PM3R_DRIVE_DDDPHI][i] * (INT64_C(1) << GUARD);
         const int64_t j1 = (int64_t)k1->raw[PM3R_DRIVE_DDDPHI][i] * (INT64_C(1) << GUARD);
         const int64_t jerk[2] = {clamp_wide(six_step_h - 4 * j0 - 2 * j1),
@@ -171,10 +184,11 @@ void pm3r_drive_segment_setup_q31(pm3r_drive_segment_q31 *seg, const pm3r_drive_
 #if PM3R_DRIVE_Q31_HEADER
 static const int kQf[4] = {PM3R_QF_ANGLE, PM3R_QF_RATE, PM3R_QF_ANGACC, PM3R_QF_ANGJERK};
 
-/* a s, s in Q0.31, rounded to nearest (ties up); |result| <= |a|. */
-static int32_t mul_s(int32_t a, uint32_t s)
+/* a s, s in Q0.31 (below 2^31, so a signed int32: one 32 x 32 -> 64-bit signed multiply),
+ * rounded to nearest (ties up); |result| <= |a|. */
+static int32_t mul_s(int32_t a, int32_t s)
 {
-    return (int32_t)(((int64_t)a * (int64_t)s + (INT64_C(1) << 30)) >> 31);
+    return (int32_t)(((int64_t)a * s + (INT64_C(1) << 30)) >> 31);
 }
 
 /* Knot raw value plus an increment of delta 2^shift wide units, in the core's Q format with
@@ -219,7 +233,7 @@ void pm3r_drive_segment_eval_q31(const pm3r_drive_segment_q31 *seg, uint32_t t_u
         return;
     }
     /* dt < h_us: dt rs_q63 < 2^63, and s < 2^31. */
-    const uint32_t s = (uint32_t)(((uint64_t)dt * seg->rs_q63) >> 32);
+    const int32_t s = (int32_t)(((uint64_t)dt * seg->rs_q63) >> 32);
     int32_t *dst[4] = {out->phi, out->dphi, out->ddphi, out->dddphi};
     for (int i = 0; i < 3; ++i) {
         const int32_t *p = seg->phi[i];
