@@ -290,8 +290,9 @@ def drive_image(spec: str) -> dict[str, Any]:
     try:
         dis = report.Disassembly("arm-none-eabi-objdump", "arm-none-eabi-nm", str(elf))
         entry["stack"] = dis.depth("pm3r_target_main")
-    except (ValueError, OSError, KeyError, RecursionError):
+    except (ValueError, OSError, KeyError, RecursionError) as exc:
         entry["stack"] = None
+        entry["stack_note"] = f"not measured: {exc}"
     run = subprocess.run(
         ["bash", str(TOP / "tools" / "qemu-run.sh"), "--icount", board, str(elf), "300"],
         capture_output=True,
@@ -301,7 +302,8 @@ def drive_image(spec: str) -> dict[str, Any]:
     if run.returncode != 0:
         raise BenchError(f"drive image {target} failed under QEMU (status {run.returncode})")
     measures: dict[str, int] = {}
-    for line in run.stdout.splitlines():
+    # Semihosted console output reaches QEMU's standard output or error, by version.
+    for line in (run.stdout + "\n" + run.stderr).splitlines():
         parts = line.split()
         if len(parts) == 3 and parts[0] == "measure":
             measures[parts[1]] = int(parts[2])
