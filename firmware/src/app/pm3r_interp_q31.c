@@ -41,7 +41,9 @@ static int64_t shift_wide(int64_t x, int sh)
         if (sh <= -63) {
             return 0;
         }
-        return clamp_wide((x + (INT64_C(1) << (-sh - 1))) >> -sh);
+        /* |x| < 2^63: a shift by 7 or more lands within 2^56 without a clamp. */
+        const int64_t r = (x + (INT64_C(1) << (-sh - 1))) >> -sh;
+        return sh <= -7 ? r : clamp_wide(r);
     }
     if (sh > 56) {
         return x > 0 ? WIDE_MAX : x < 0 ? -WIDE_MAX : 0;
@@ -102,9 +104,11 @@ static uint8_t store(const int64_t *c, int n, int32_t *out)
         const int64_t a = c[k] < 0 ? -c[k] : c[k];
         m = a > m ? a : m;
     }
-    int sh = 0;
-    while (((m + ((INT64_C(1) << sh) >> 1)) >> sh) > COEF_MAX) {
-        ++sh;
+    /* The bit length of m less 28 brings m below 2^28 (its rounding at most to 2^28); one
+     * less may still round to within 2^28. */
+    int sh = m > COEF_MAX ? 64 - __builtin_clzll((uint64_t)m) - 28 : 0;
+    if (sh > 0 && ((m + ((INT64_C(1) << (sh - 1)) >> 1)) >> (sh - 1)) <= COEF_MAX) {
+        --sh;
     }
     for (int k = 0; k < n; ++k) {
         out[k] = sh == 0 ? (int32_t)c[k]
