@@ -11,8 +11,11 @@
 
 #include <cmocka.h>
 
+#include "fake_port.h"
 #include "pm3r/pm3r_drive.h"
+#include "pm3r_can.h"
 #include "pm3r_drive_q31.h"
+#include "pm3r_wire.h"
 
 #if PM3R_DRIVE_HAVE_Q31
 static const double kTwoPi = 6.283185307179586;
@@ -79,6 +82,60 @@ static void test_clamps_are_flagged(void **s)
     assert_int_equal(cmd.saturated, 0);
 }
 
+/* Through the drive (fake port, default machine, coning setpoints): the port gets the fixed
+ * point setpoints, which are the status frame's commands; the q31 drive leaves the floats 0
+ * (nothing float in its cycle), the float drive fills both, the integers being its floats
+ * rounded at the wire's LSB. On a fault both drives hold theta and zero omega and tau. */
+static void test_drive_hands_fixed_point(void **s)
+{
+    (void)s;
+    static pm3r_drive d;
+    static fake_port f;
+    const pm3r_drive_variant variants[2] = {PM3R_DRIVE_F32, PM3R_DRIVE_Q31};
+    for (int v = 0; v < 2; ++v) {
+        assert_int_equal(fake_drive_init(&d, &f, 1u, variants[v], PM3R_DRIVE_LOCKSTEP), 0);
+        fake_send_command(&d, &f, PM3R_DRIVE_CMD_ENABLE, 1u);
+        for (uint16_t k = 0; k < 5u; ++k) {
+            double c[4][3];
+            fake_coning(k * 1e-3, c);
+            pm3r_can_frame fr;
+            assert_int_equal(fake_setpoint(&fr, k, k * 1000u, c[0], c[1], c[2], c[3]), 0);
+            fake_port_clear_tx(&f);
+            fake_send_frame(&d, &f, &fr);
+            const size_t n = fake_port_count_id(&f, PM3R_DRIVE_ID_STATUS + 1u);
+            assert_true(n > 0u);
+            const pm3r_can_frame *sf = fake_port_find_id(&f, PM3R_DRIVE_ID_STATUS + 1u, n - 1u);
+            struct pm3r_can_status_1_t st;
+            assert_int_equal(pm3r_can_status_1_unpack(&st, sf->data, sf->len), 0);
+            assert_int_equal(st.state, PM3R_DRIVE_ENABLED);
+            assert_int_equal(f.servo.theta_raw, st.theta_cmd);
+            assert_int_equal(f.servo.omega_raw, st.omega_cmd);
+            assert_int_equal(f.servo.tau_raw, st.tau_cmd);
+            assert_true(f.servo.theta_raw > 0); /* the slider is inside its stroke */
+            if (variants[v] == PM3R_DRIVE_Q31) {
+                assert_true(f.servo.theta == 0.0f && f.servo.omega == 0.0f && f.servo.tau == 0.0f);
+            } else {
+                uint8_t sat = 0u;
+                assert_int_equal(f.servo.theta_raw, pm3r_wire_from_float(f.servo.theta, 20, &sat));
+                assert_int_equal(f.servo.omega_raw, pm3r_wire_from_float(f.servo.omega, 17, &sat));
+                assert_int_equal(f.servo.tau_raw, pm3r_wire_from_float(f.servo.tau, 27, &sat));
+            }
+        }
+        /* A hole in the stream beyond the watchdog: FAULT, the safe output. */
+        const int32_t theta = f.servo.theta_raw;
+        double c[4][3];
+        fake_coning(0.5, c);
+        pm3r_can_frame fr;
+        assert_int_equal(fake_setpoint(&fr, 5u, 500000u, c[0], c[1], c[2], c[3]), 0);
+        fake_send_frame(&d, &f, &fr);
+        assert_int_equal(d.state, PM3R_DRIVE_FAULT);
+        assert_int_equal(f.servo.hold, 1);
+        assert_int_equal(f.servo.theta_raw, theta);
+        assert_int_equal(f.servo.omega_raw, 0);
+        assert_int_equal(f.servo.tau_raw, 0);
+    }
+}
+
 static void test_bad_leads_refused(void **s)
 {
     (void)s;
@@ -100,6 +157,7 @@ int main(void)
         cmocka_unit_test(test_theta_omega_match_definition),
         cmocka_unit_test(test_clamps_are_flagged),
         cmocka_unit_test(test_bad_leads_refused),
+        cmocka_unit_test(test_drive_hands_fixed_point),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 #else
