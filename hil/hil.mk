@@ -6,7 +6,8 @@
 # test-python); tests/hil runs the real drives over real SocketCAN (make test-hil), inside one VM
 # boot here.
 HIL_CONFIG := hil/pyproject.toml
-HIL_PY_PATHS := hil/src tests/python tests/hil tools/gen_machine.py tools/gen_pm3r_can.py
+HIL_PY_PATHS := hil/src tests/python tests/hil tools/gen_machine.py tools/gen_pm3r_can.py \
+  tools/gen_drive_frames.py tools/fw_nofloat.py
 HIL_OUT := $(BUILD)/hil
 HIL_TEST_OUT := $(BUILD)/hil-test
 PYTEST := $(PY) -m pytest -c $(HIL_CONFIG) --rootdir=. -p no:cacheprovider
@@ -24,7 +25,8 @@ hil: $(HIL_DEPS)
 lint-python: $(BUILD)/.deps-venv
 	$(VENV)/bin/ruff check --config $(HIL_CONFIG) $(HIL_PY_PATHS)
 	$(VENV)/bin/ruff format --check --config $(HIL_CONFIG) $(HIL_PY_PATHS)
-	$(VENV)/bin/mypy --config-file $(HIL_CONFIG) --cache-dir $(BUILD)/mypy-cache hil/src/pm3r_hil tests/python tools/gen_machine.py tools/gen_pm3r_can.py
+	$(VENV)/bin/mypy --config-file $(HIL_CONFIG) --cache-dir $(BUILD)/mypy-cache hil/src/pm3r_hil tests/python tools/gen_machine.py tools/gen_pm3r_can.py \
+	  tools/gen_drive_frames.py tools/fw_nofloat.py
 	$(VENV)/bin/mypy --config-file $(HIL_CONFIG) --cache-dir $(BUILD)/mypy-cache tests/hil
 
 # The suite also runs the real pm3r-ref (tests/python/test_reference_cli.py), hence $(REF_CLI);
