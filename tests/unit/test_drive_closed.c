@@ -48,8 +48,15 @@ static void home(pm3r_drive_variant variant, double *theta, double *tau)
     pm3r_can_frame f;
     assert_int_equal(fake_setpoint(&f, 0u, 0u, kZero, kZero, kZero, kZero), 0);
     fake_send_frame(&open_drive, &open_port, &f);
-    *theta = (double)open_drive.servo.theta;
-    *tau = (double)open_drive.servo.tau;
+    /* The float drive's setpoints as floats; the q31 drive fills only the fixed-point ones
+     * (2^-20 rad, 2^-27 N*m: pm3r_servo_cmd). */
+    if (variant == PM3R_DRIVE_F32) {
+        *theta = (double)open_drive.servo.theta;
+        *tau = (double)open_drive.servo.tau;
+    } else {
+        *theta = ldexp((double)open_drive.servo.theta_raw, -PM3R_WIRE_FB_THETA);
+        *tau = ldexp((double)open_drive.servo.tau_raw, -PM3R_WIRE_FB_TAU);
+    }
     assert_true(*theta > 1.0 && fabs(*tau) > 1e-3); /* the premise: a real pose, a gravity load */
 }
 
