@@ -53,6 +53,21 @@ static void fake_servo(void *context, const pm3r_servo_cmd *cmd)
     ++f->servo_writes;
 }
 
+static int32_t fake_encoder_count(fake_port *f)
+{
+    if (f->enc_count > 0u) {
+        const int32_t c = f->enc_queue[f->enc_head];
+        f->enc_head = (f->enc_head + 1u) % FAKE_PORT_ENC_MAX;
+        --f->enc_count;
+        return c;
+    }
+    if (f->plant_inertia > 0.0) {
+        const double c = nearbyint(f->plant_theta * (double)f->plant_cpr / (2.0 * 3.14159265358979323846));
+        return (int32_t)(int64_t)c;
+    }
+    return f->encoder_count;
+}
+
 static int fake_encoder(void *context, int32_t *count)
 {
     fake_port *f = context;
@@ -60,18 +75,11 @@ static int fake_encoder(void *context, int32_t *count)
     if (f->encoder_silent) {
         return f->encoder_error < 0 ? f->encoder_error : 0;
     }
-    if (f->enc_count > 0u) {
-        *count = f->enc_queue[f->enc_head];
-        f->enc_head = (f->enc_head + 1u) % FAKE_PORT_ENC_MAX;
-        --f->enc_count;
-        return 1;
+    *count = fake_encoder_count(f);
+    if (f->encoder_logged < FAKE_PORT_TORQUE_MAX) {
+        f->encoder_log[f->encoder_logged] = *count;
     }
-    if (f->plant_inertia > 0.0) {
-        const double c = nearbyint(f->plant_theta * (double)f->plant_cpr / (2.0 * 3.14159265358979323846));
-        *count = (int32_t)(int64_t)c;
-        return 1;
-    }
-    *count = f->encoder_count;
+    ++f->encoder_logged;
     return 1;
 }
 

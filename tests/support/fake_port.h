@@ -50,6 +50,10 @@ typedef struct fake_port {
      * plant_cpr counts per revolution (to nearest) when read. */
     double plant_inertia, plant_period, plant_theta, plant_omega, plant_load;
     uint32_t plant_cpr;
+    /* Every count encoder_read returned, in order (FAKE_PORT_TORQUE_MAX kept), so that a
+     * second drive can be fed the very counts a first one read. */
+    int32_t encoder_log[FAKE_PORT_TORQUE_MAX];
+    size_t encoder_logged;
     /* Every torque written, in order (FAKE_PORT_TORQUE_MAX kept, the rest counted). */
     int32_t torque_raw[FAKE_PORT_TORQUE_MAX];
     uint8_t torque_flags[FAKE_PORT_TORQUE_MAX];

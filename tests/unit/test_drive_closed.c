@@ -19,6 +19,7 @@
 #include "pm3r/pm3r_drive.h"
 #include "pm3r_can.h"
 #include "pm3r_wire.h"
+#include "vectors.h"
 
 #define TWO_PI 6.283185307179586
 
@@ -508,6 +509,86 @@ static void test_realtime_and_open_loop(void **s)
     assert_int_equal(fake_port_count_id(&open_port, PM3R_CAN_SERVO_1_FRAME_ID), 0u);
 }
 
+/* The q31 drive's closed-loop cycle against the float one's on the same counts: the float
+ * drive follows the slow coning on the fake port's rigid axis, every count it reads logged;
+ * a q31 drive on a port without a plant is handed those very counts, cycle by cycle, and the
+ * same setpoints. With the counts equal, the two torques differ only by the q31 arithmetic:
+ * the cores' torques (each within its tolerance of the reference, pm3r_vec_tol_q31 and _f32:
+ * (1e-3 + 1e-4) of the peak core torque), and through the loops the cores' positions and speeds
+ * (q within 5e-7 + 1e-7 m of each other, qd within (1e-4 + 1e-5) of the peak speed) times
+ * 2 pi / lead and the gains Kv (speed) and Kp Kv (position); the integral takes Ki T of that
+ * position and speed difference each cycle (the twin's loop is not closed: its counts do not
+ * answer its torque), over the cycles run. Measured: 4.7e-4 N*m apart at most after 1,491
+ * cycles, 3.5% of the bound, growing from 3e-5 N*m through the twin's open integral; the
+ * difference is the float loops' angle resolution at 71 rad (7.6e-6 rad, docs/servo.md),
+ * constant while the axis barely moves. */
+static pm3r_drive twin;
+static fake_port twin_port;
+
+static void test_q31_torque_matches_f32(void **s)
+{
+    (void)s;
+    (void)closed_drive(PM3R_DRIVE_F32, PM3R_DRIVE_LOCKSTEP);
+    pm3r_port p;
+    fake_port_init(&twin_port, &p);
+    pm3r_drive_config c = drive.config;
+    c.variant = PM3R_DRIVE_Q31;
+    const pm3r_machine *m = &pm3r_machine_by_name("default")->machine;
+    assert_int_equal(pm3r_drive_init(&twin, &c, m, &p), PM3R_DRIVE_OK);
+    assert_int_equal(pm3r_drive_start(&twin), PM3R_DRIVE_OK);
+    send_wrench(&twin, &twin_port);
+    fake_send_command(&drive, &port, PM3R_DRIVE_CMD_ENABLE, 2u);
+    fake_send_command(&twin, &twin_port, PM3R_DRIVE_CMD_ENABLE, 2u);
+    const uint16_t n = 150u;
+    double peak_tau = 0.0, peak_dq = 0.0;
+    for (uint16_t k = 0; k < n; ++k) {
+        const size_t before = port.encoder_logged;
+        coning_setpoint(k, 1000u * k);
+        for (size_t i = before; i < port.encoder_logged; ++i) {
+            assert_int_equal(fake_port_encoder_push(&twin_port, port.encoder_log[i]), 0);
+        }
+        double v[4][3];
+        fake_coning((double)k * 1e-3, v);
+        for (int q = 0; q < 4; ++q) {
+            for (int i = 0; i < 3; ++i) {
+                v[q][i] *= 0.1;
+            }
+        }
+        pm3r_can_frame f;
+        assert_int_equal(fake_setpoint(&f, k, 1000u * k, v[0], v[1], v[2], v[3]), 0);
+        fake_send_frame(&twin, &twin_port, &f);
+        assert_int_equal(twin_port.enc_count, 0u); /* one count a cycle, as the float drive */
+        peak_tau = fmax(peak_tau, fabs(ldexp((double)drive.last.tau, -PM3R_WIRE_FB_TAU)));
+        peak_dq = fmax(peak_dq, fabs(ldexp((double)drive.last.qd, -PM3R_WIRE_FB_QD)));
+    }
+    assert_int_equal(drive.state, PM3R_DRIVE_ENABLED);
+    assert_int_equal(twin.state, PM3R_DRIVE_ENABLED);
+    const size_t cycles = port.torque_writes;
+    assert_int_equal(twin_port.torque_writes, cycles);
+    assert_true(cycles == 1u + 10u * (n - 1u));
+    const double lead = m->chain[0].lead, rpm = TWO_PI / lead;
+    const double kv = pm3r_machine_axis_inertia(m, 0u) * TWO_PI * c.fv, ki = kv * TWO_PI * c.fi;
+    const double dtheta = rpm * (pm3r_vec_tol_q31.q_abs + pm3r_vec_tol_f32.q_abs);
+    const double domega = rpm * (pm3r_vec_tol_q31.kin_rel + pm3r_vec_tol_f32.kin_rel) * peak_dq;
+    const double de_v = domega + c.kp * dtheta;
+    const double base = (pm3r_vec_tol_q31.tau_rel + pm3r_vec_tol_f32.tau_rel) * peak_tau + kv * de_v;
+    double worst = 0.0, worst_abs = 0.0;
+    for (size_t i = 0; i < cycles; ++i) {
+        assert_int_equal(twin_port.torque_flags[i], port.torque_flags[i]);
+        const double bound = base + ki * 1e-4 * (double)(i + 1u) * de_v + ldexp(1.0, -24);
+        const double d = fabs(fake_port_torque(&twin_port, i) - fake_port_torque(&port, i));
+        worst = fmax(worst, d / bound);
+        worst_abs = fmax(worst_abs, d);
+        if (!(d <= bound)) {
+            fail_msg("cycle %zu: q31 %.9f f32 %.9f N*m, apart %.3g > %.3g", i, fake_port_torque(&twin_port, i),
+                     fake_port_torque(&port, i), d, bound);
+        }
+    }
+    print_message("q31 vs f32 closed loop, %zu cycles on the same counts: torques up to %.3g N*m apart "
+                  "(peak core torque %.3g), worst / bound %.3f\n",
+                  cycles, worst_abs, peak_tau, worst);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -519,6 +600,7 @@ int main(void)
         cmocka_unit_test(test_encoder_loss_and_hold),
         cmocka_unit_test(test_following_error),
         cmocka_unit_test(test_realtime_and_open_loop),
+        cmocka_unit_test(test_q31_torque_matches_f32),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -736,6 +736,92 @@ static void test_q31_saturation(void **s)
     assert_true(q31_part(&seg, 0, 0, h, scale) < 0.01);
 }
 
+/* The closed loop's step past the newest knot (pm3r_drive_knot_extrapolate and its q31 twin):
+ * against the knot's Taylor series in double from the knot's exact values, for steps from 0 to
+ * 5 ms (half the longest cycle) and beyond (2^24 us), on ordinary knots and on knots at the
+ * wire's ends. phi + v dt + a dt^2/2 + j dt^3/6, dphi + a dt + j dt^2/2, ddphi + j dt, dddphi.
+ * q31: half the core's LSB (its one rounding) plus the three terms' roundings into the
+ * quantity's wide unit (1/16 of the wire's LSB, half of it each) plus 1e-9 of the increment's
+ * terms (dt as a 32-bit mantissa of dt_us 1e-6, relative 2e-9, a third of it per power on
+ * average, and dt^3 / 6's division); beyond the core's format: the rail of the sign. Float:
+ * 8 float epsilons of the terms' sizes plus the knot's value's own float rounding (the point
+ * keeps the knot's raw value apart: value() is exact there). At dt 0 both are the knot. */
+static void test_knot_extrapolate(void **s)
+{
+    (void)s;
+    const double v[2][4][3] = {{{0.3, -0.2, 0.1}, {3.0, -2.0, 1.0}, {30.0, -20.0, 10.0}, {300.0, -200.0, 100.0}},
+                               {{-0.05, 0.0, 0.9}, {-0.7, 0.0, 0.2}, {5.0, 0.0, -250.0}, {-9000.0, 0.0, 16000.0}}};
+    const uint32_t dts[7] = {0u, 1u, 50u, 333u, 500u, 5000u, 16777215u};
+    pm3r_drive_knot knots[3];
+    set_knot(&knots[0], 123u, v[0]);
+    set_knot(&knots[1], 0xFFFFFF00u, v[1]);
+    /* The wire's ends, signs alternating so that the terms add up. */
+    memset(&knots[2], 0, sizeof knots[2]);
+    for (int q = 0; q < 4; ++q) {
+        for (int i = 0; i < 3; ++i) {
+            knots[2].raw[q][i] = ((q + i) % 2 == 0) ? INT32_MAX : -INT32_MAX;
+        }
+    }
+    double worst_f = 0.0, worst_q = 0.0;
+    for (int n = 0; n < 3; ++n) {
+        const pm3r_drive_knot *k = &knots[n];
+        for (size_t m = 0; m < sizeof dts / sizeof dts[0]; ++m) {
+            const double dt = (double)dts[m] * 1e-6;
+            pm3r_drive_point pf;
+            pm3r_drive_knot_extrapolate(k, (float)dts[m] * 1e-6f, &pf);
+            pm3r_setpoint_q31 pq;
+            pm3r_drive_knot_extrapolate_q31(k, dts[m], &pq);
+            for (int i = 0; i < 3; ++i) {
+                const double y[4] = {knot_value(k, 0, i), knot_value(k, 1, i), knot_value(k, 2, i),
+                                     knot_value(k, 3, i)};
+                double want[4], terms[4];
+                want[0] = y[0] + y[1] * dt + y[2] * dt * dt / 2.0 + y[3] * dt * dt * dt / 6.0;
+                terms[0] = fabs(y[1] * dt) + fabs(y[2] * dt * dt / 2.0) + fabs(y[3] * dt * dt * dt / 6.0);
+                want[1] = y[1] + y[2] * dt + y[3] * dt * dt / 2.0;
+                terms[1] = fabs(y[2] * dt) + fabs(y[3] * dt * dt / 2.0);
+                want[2] = y[2] + y[3] * dt;
+                terms[2] = fabs(y[3] * dt);
+                want[3] = y[3];
+                terms[3] = 0.0;
+                for (int q = 0; q < 4; ++q) {
+                    if (dts[m] <= 5000u) {
+                        const double fb = 8.0 * (double)FLT_EPSILON * terms[q];
+                        const double ferr = fabs(value(&pf, q, i) - want[q]);
+                        worst_f = fb > 0.0 ? fmax(worst_f, ferr / fb) : worst_f;
+                        if (!(ferr <= fb)) {
+                            fail_msg("f32 knot %d dt %u us q %d axis %d: error %.3g > %.3g", n, dts[m], q, i, ferr, fb);
+                        }
+                    }
+                    const int32_t *raw[4] = {pq.phi, pq.dphi, pq.ddphi, pq.dddphi};
+                    if (fabs(want[q]) >= ldexp(1.0, 31 - kQf[q])) {
+                        assert_int_equal(raw[q][i], want[q] > 0.0 ? INT32_MAX : INT32_MIN);
+                        continue;
+                    }
+                    const double got = q31_value(&pq, q, i);
+                    const double qb = 0.5 * ldexp(1.0, -kQf[q]) + 1.5 * ldexp(1.0, -kFb[q] - 4) + 1e-9 * terms[q];
+                    const double qerr = fabs(got - want[q]);
+                    worst_q = fmax(worst_q, qerr / qb);
+                    if (!(qerr <= qb)) {
+                        fail_msg("q31 knot %d dt %u us q %d axis %d: error %.3g > %.3g", n, dts[m], q, i, qerr, qb);
+                    }
+                }
+            }
+            if (dts[m] == 0u) {
+                for (int q = 0; q < 4; ++q) {
+                    for (int i = 0; i < 3; ++i) {
+                        assert_int_equal(pf.base[q][i], k->raw[q][i]);
+                        assert_true(pf.delta[q][i] == 0.0f);
+                    }
+                }
+                pm3r_setpoint_q31 at;
+                pm3r_drive_knot_to_q31(k, &at);
+                assert_memory_equal(&at, &pq, sizeof at);
+            }
+        }
+    }
+    print_message("knot extrapolation, worst error / bound: f32 %.2f q31 %.2f\n", worst_f, worst_q);
+}
+
 /* No float in the q31 interpolation: pm3r_interp_q31.c built for the M0+ and the M3 with soft
  * float refers to no soft-float routine (the method of test_core_q31.c's no-float test: the
  * object's undefined symbols against the integer helpers' list; a float there would also be a
@@ -802,6 +888,7 @@ int main(void)
         cmocka_unit_test(test_q31_matches_f32),
         cmocka_unit_test(test_q31_range_ends),
         cmocka_unit_test(test_q31_saturation),
+        cmocka_unit_test(test_knot_extrapolate),
         cmocka_unit_test(test_q31_no_float),
 #endif
     };
