@@ -94,6 +94,14 @@
 #ifndef PM3R_DRIVE_HAVE_Q31
 #define PM3R_DRIVE_HAVE_Q31 0
 #endif
+/* The float core, built in unless a build leaves it out (PM3R_DRIVE_HAVE_F32=0: the q31 drive
+ * images for FPU-less cores, firmware/app.mk), so that no float reaches their control cycle. */
+#ifndef PM3R_DRIVE_HAVE_F32
+#define PM3R_DRIVE_HAVE_F32 1
+#endif
+#if !PM3R_DRIVE_HAVE_F32 && !PM3R_DRIVE_HAVE_Q31
+#error "a drive needs at least one core variant"
+#endif
 #if PM3R_DRIVE_HAVE_Q31 && !PM3R_DRIVE_Q31_HEADER
 #error "PM3R_DRIVE_HAVE_Q31 set but pm3r/pm3r_core_q31.h is missing"
 #endif
@@ -306,6 +314,55 @@ void pm3r_drive_point_to_q31(const pm3r_drive_point *p, pm3r_setpoint_q31 *out);
 int pm3r_machine_to_q31(const pm3r_machine *m, pm3r_params_q31 *out);
 #endif
 
+/* The fixed-point twin of pm3r_drive_segment (the functions above without a suffix are the
+ * float ones): the same interpolants, set up and evaluated in integers only
+ * (firmware/src/app/pm3r_interp_q31.c), for a drive with no FPU.
+ *
+ * Formats. Quantity q (phi..dddphi) has the wire's fraction bits F_q = 31, 27, 23, 17
+ * (pm3r_drive_knot.raw). The interpolants' coefficients of quantity q, axis i, are int32 in a
+ * block format chosen per segment: value = c * 2^(shift[q][i] - F_q - 4) in q's unit (rad,
+ * rad/s, rad/s^2, rad/s^3): LSB 2^(shift - F_q - 4), range +-2^(28 + shift - F_q - 4), since
+ * each |c| < 2^28 (so that a Horner sum of five stays within int32). shift is the least
+ * exponent that holds the segment's largest coefficient: the 4 guard bits make the LSB 1/16
+ * of the wire's at shift 0 (2^-35 rad for phi) and no coarser than the wire's up to shift 4,
+ * which covers 1 kHz segments within the default machine's limits; a longer or wilder segment
+ * gets a larger shift and so keeps its range instead of saturating (exactly up to h = 2^24 us,
+ * 16.7 s; beyond, the setup's int64 intermediates saturate too, pm3r_interp_q31.c).
+ * s = (t - t0) / h is Q0.31 (uint32 LSB 2^-31, [0, 1)); 1/h in rs_q63 is 2^63 / h_us. */
+typedef struct pm3r_drive_segment_q31 {
+    pm3r_drive_knot k0, k1;
+    uint32_t h_us;        /* t1 - t0; 0 (not a caller's use) makes every point knot 1 */
+    uint64_t rs_q63;      /* floor(2^63 / h_us): s = (dt * rs_q63) >> 32 */
+    int32_t phi[3][5];    /* quintic from phi, dphi, ddphi: increments of phi over knot 0 */
+    int32_t dphi[3][5];   /* quintic from dphi, ddphi, dddphi */
+    int32_t ddphi[3][3];  /* cubic from ddphi, dddphi */
+    int32_t dddphi[3][2]; /* that cubic's time derivative less knot 0's jerk: d1 s + d2 s^2 */
+    uint8_t shift[4][3];  /* the block exponent of each [quantity][axis] above */
+} pm3r_drive_segment_q31;
+
+/* Sets up the q31 interpolant between k0 and k1 (k1 later than k0, by at most 2^32 - 1 us). */
+void pm3r_drive_segment_setup_q31(pm3r_drive_segment_q31 *seg, const pm3r_drive_knot *k0,
+                                  const pm3r_drive_knot *k1);
+
+#if PM3R_DRIVE_Q31_HEADER
+/* The interpolated setpoint at t_us in [t0, t1] (modulo 2^32; held at t1 past it), in the q31
+ * core's formats: knot 0's raw value plus the increment, rounded once to nearest from the
+ * wire's resolution and saturated to int32 (a saturated value is beyond every limit the core
+ * accepts, so the core refuses it). At t0 and t1 exactly: that knot's own values. */
+void pm3r_drive_segment_eval_q31(const pm3r_drive_segment_q31 *seg, uint32_t t_us,
+                                 pm3r_setpoint_q31 *out);
+
+/* A knot as the q31 core's setpoint: each raw value rounded to nearest into the core's Q
+ * format (the twin of pm3r_drive_point_from_knot then pm3r_drive_point_to_f32). */
+void pm3r_drive_knot_to_q31(const pm3r_drive_knot *k, pm3r_setpoint_q31 *out);
+
+/* The q31 twin of pm3r_drive_knot_extrapolate (dt_us, 0..2^24 us, a fraction of a cycle in
+ * use): the knot's Taylor series in integers, each quantity knot value plus increment rounded
+ * once into the core's format and saturated to int32; dddphi is the knot's. */
+void pm3r_drive_knot_extrapolate_q31(const pm3r_drive_knot *k, uint32_t dt_us,
+                                     pm3r_setpoint_q31 *out);
+#endif
+
 /* ---- The drive ----------------------------------------------------------------------------- */
 
 typedef struct pm3r_drive_counters {
@@ -348,6 +405,8 @@ typedef struct pm3r_drive {
     } wrench;
     uint8_t wrench_active;    /* a non-zero Wrench is in force */
     float rev_per_m;          /* rad/m, 2 pi / lead of this axis */
+    int32_t rev_per_m_q;      /* rad/m, the same for the q31 drive in units of 2^-rev_per_m_fb */
+    uint8_t rev_per_m_fb;     /* chosen at init so that rev_per_m_q lies in [2^29, 2^30) */
     int32_t limit_raw[4];     /* the machine's phi..dddphi limits in wire units */
     int32_t wrench_limit_raw[3]; /* force, point, moment limits in wire units */
 
@@ -356,6 +415,7 @@ typedef struct pm3r_drive {
     uint8_t knot_first, knot_count;
     uint8_t seg_valid;
     pm3r_drive_segment seg;
+    pm3r_drive_segment_q31 seg_q31; /* the q31 drive's (seg is the float drive's) */
     uint8_t streaming;        /* a setpoint has been accepted since ENABLE */
     uint8_t reported_any;     /* real time: a knot has been reported since ENABLE ... */
     uint32_t reported_t_us;   /* ... the last one, by its time */

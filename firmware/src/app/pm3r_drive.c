@@ -8,6 +8,7 @@
 #include <string.h>
 
 #include "pm3r_can.h"
+#include "pm3r_drive_q31.h"
 #include "pm3r_wire.h"
 
 #define TWO_PI 6.283185307179586
@@ -63,6 +64,9 @@ static void servo_rest(pm3r_drive *d, uint8_t active, uint8_t hold)
 {
     d->servo.omega = 0.0f;
     d->servo.tau = 0.0f;
+    d->servo.omega_raw = 0;
+    d->servo.tau_raw = 0;
+    d->servo.saturated &= 1u; /* theta's clamp, if any, stays with the held theta */
     d->servo.active = active;
     d->servo.hold = hold;
 }
@@ -161,10 +165,10 @@ static void send_status(pm3r_drive *d, uint16_t seq)
     st.qdd = d->last.qdd;
     st.tau = d->last.tau;
     st.power = d->last.power;
-    st.theta_cmd = pm3r_wire_from_float(d->servo.theta, PM3R_WIRE_FB_THETA, &saturated);
-    st.omega_cmd = pm3r_wire_from_float(d->servo.omega, PM3R_WIRE_FB_OMEGA, &saturated);
-    st.tau_cmd = pm3r_wire_from_float(d->servo.tau, PM3R_WIRE_FB_TAU, &saturated);
-    st.flag_saturated = saturated;
+    st.theta_cmd = d->servo.theta_raw;
+    st.omega_cmd = d->servo.omega_raw;
+    st.tau_cmd = d->servo.tau_raw;
+    st.flag_saturated = saturated | (d->servo.saturated != 0u ? 1u : 0u);
     st.compute_ns = d->compute_ns;
     uint8_t buf[PM3R_CAN_STATUS_1_LENGTH];
     (void)pm3r_can_status_1_pack(buf, &st, sizeof buf);
@@ -195,12 +199,25 @@ static void send_decomp(pm3r_drive *d, uint16_t seq)
 }
 
 /* This axis' values of one core step: the wire values (decomposition only on the full path),
- * and q, qd, qdd and tau for the servo output and loops. */
+ * and q, qd, qdd and tau for the servo output and loops, in the running core's own numbers. */
 typedef struct {
     pm3r_drive_axis v;
-    float q, qd, qdd, tau;
-    int32_t nq, nqd, nqdd, ntau; /* the q31 core's own (Q3.28, Q6.25, Q9.22, Q10.21) */
+    float q, qd, qdd, tau; /* the float core's (m, m/s, m/s^2, N*m) */
+    int32_t q_q31, qd_q31, qdd_q31, tau_q31; /* the q31 core's (Q3.28, Q6.25, Q9.22, Q10.21) */
 } axis_step;
+
+/* 1 if the q31 core runs (the only one built, or the one configured). The closed loop's servo
+ * is the same variant as the core: the q31 drive's loops are pm3r_servo_*_q31, on the q31
+ * core's values, with no float in between. */
+static int running_q31(const pm3r_drive *d)
+{
+    (void)d;
+#if PM3R_DRIVE_HAVE_Q31 && PM3R_DRIVE_HAVE_F32
+    return d->config.variant == PM3R_DRIVE_Q31;
+#else
+    return PM3R_DRIVE_HAVE_Q31;
+#endif
+}
 
 /* ---- The servo loops (closed loop) -------------------------------------------------------- */
 
@@ -209,23 +226,33 @@ static int closed_loop(const pm3r_drive *d)
     return d->config.closed_loop != 0u;
 }
 
-static int variant_q31(const pm3r_drive *d)
+/* Each helper below has the two variants' branches under their build switches, so that a
+ * build without the float core has no float servo either (tools/fw_nofloat.py). */
+static void loop_reset(pm3r_drive *d, int32_t count)
 {
 #if PM3R_DRIVE_HAVE_Q31
-    return d->config.variant == PM3R_DRIVE_Q31;
-#else
-    (void)d;
-    return 0;
+    if (running_q31(d)) {
+        pm3r_servo_reset_q31(&d->loop.q31, count);
+        return;
+    }
+#endif
+#if PM3R_DRIVE_HAVE_F32
+    pm3r_servo_reset_f32(&d->loop.f32, count);
 #endif
 }
 
-static void loop_reset(pm3r_drive *d, int32_t count)
+static int loop_holding(const pm3r_drive *d)
 {
-    if (variant_q31(d)) {
-        pm3r_servo_reset_q31(&d->loop.q31, count);
-    } else {
-        pm3r_servo_reset_f32(&d->loop.f32, count);
+#if PM3R_DRIVE_HAVE_Q31
+    if (running_q31(d)) {
+        return d->loop.q31.hold != 0u;
     }
+#endif
+#if PM3R_DRIVE_HAVE_F32
+    return d->loop.f32.hold != 0u;
+#else
+    return 0;
+#endif
 }
 
 /* The safe state with feedback: hold the last angle read, FF off. Once holding, the angle
@@ -240,27 +267,31 @@ static void loop_hold(pm3r_drive *d)
         d->loop_armed = 1u;
     }
     d->loop_tracking = 0u;
-    if (variant_q31(d)) {
-        if (!d->loop.q31.hold) {
-            pm3r_servo_hold_q31(&d->loop.q31);
-        }
-    } else if (!d->loop.f32.hold) {
-        pm3r_servo_hold_f32(&d->loop.f32);
+    if (loop_holding(d)) {
+        return;
     }
-}
-
-static int loop_holding(const pm3r_drive *d)
-{
-    return variant_q31(d) ? d->loop.q31.hold != 0u : d->loop.f32.hold != 0u;
+#if PM3R_DRIVE_HAVE_Q31
+    if (running_q31(d)) {
+        pm3r_servo_hold_q31(&d->loop.q31);
+        return;
+    }
+#endif
+#if PM3R_DRIVE_HAVE_F32
+    pm3r_servo_hold_f32(&d->loop.f32);
+#endif
 }
 
 static void loop_set_ff(pm3r_drive *d)
 {
-    if (variant_q31(d)) {
+#if PM3R_DRIVE_HAVE_Q31
+    if (running_q31(d)) {
         pm3r_servo_set_ff_q31(&d->loop.q31, d->ff_torque, d->ff_friction);
-    } else {
-        pm3r_servo_set_ff_f32(&d->loop.f32, d->ff_torque, d->ff_friction);
+        return;
     }
+#endif
+#if PM3R_DRIVE_HAVE_F32
+    pm3r_servo_set_ff_f32(&d->loop.f32, d->ff_torque, d->ff_friction);
+#endif
 }
 
 /* Writes one cycle's torque (wire units of 2^-27 N*m, converted to the port's 2^-24) and
@@ -276,17 +307,20 @@ static void torque_out(pm3r_drive *d, int32_t tau_wire, uint8_t flags)
 
 /* One step of the loops on the last count: following the core's values at the cycle's
  * mid-point (mid), or holding (mid NULL). Returns 1 if the following error went over its
- * maximum (the loops then hold already in this cycle: pm3r_servo_step). */
+ * maximum (the loops then hold already in this cycle: pm3r_servo_step). The q31 branch is
+ * integer from the core's Q formats to the torque written; the Servo frame's fields are
+ * narrowed from the servo's Q formats (pm3r_servo.h) to the frame's. */
 static int loop_step(pm3r_drive *d, const axis_step *mid)
 {
     uint8_t sat = 0u;
     int over = 0;
-    int32_t tau_wire;
-    if (variant_q31(d)) {
+    int32_t tau_wire = 0;
+#if PM3R_DRIVE_HAVE_Q31
+    if (running_q31(d)) {
         pm3r_servo_instance_q31 *l = &d->loop.q31;
         pm3r_servo_ref_q31 ref;
         if (mid != NULL) {
-            pm3r_servo_ref_core_q31(l, mid->nq, mid->nqd, mid->nqdd, mid->ntau, &ref);
+            pm3r_servo_ref_core_q31(l, mid->q_q31, mid->qd_q31, mid->qdd_q31, mid->tau_q31, &ref);
         }
         pm3r_servo_out_q31 out;
         pm3r_servo_step_q31(l, mid != NULL ? &ref : NULL, d->count, &out);
@@ -297,7 +331,10 @@ static int loop_step(pm3r_drive *d, const axis_step *mid)
         d->tau_ff = pm3r_wire_from_q(out.tau_ff, PM3R_SQF_TORQUE, PM3R_WIRE_FB_TAU, &sat);
         tau_wire = pm3r_wire_from_q(out.tau, PM3R_SQF_TORQUE, PM3R_WIRE_FB_TAU, &sat);
         d->loop_limited = out.limited;
-    } else {
+    }
+#endif
+#if PM3R_DRIVE_HAVE_F32
+    if (!running_q31(d)) {
         pm3r_servo_instance_f32 *l = &d->loop.f32;
         pm3r_servo_ref_f32 ref;
         if (mid != NULL) {
@@ -313,6 +350,7 @@ static int loop_step(pm3r_drive *d, const axis_step *mid)
         tau_wire = pm3r_wire_from_float(out.tau, PM3R_WIRE_FB_TAU, &sat);
         d->loop_limited = out.limited;
     }
+#endif
     const uint8_t flags = (uint8_t)(PM3R_TORQUE_ACTIVE | (loop_holding(d) ? PM3R_TORQUE_HOLD : 0u));
     torque_out(d, tau_wire, flags);
     return over;
@@ -390,8 +428,76 @@ static int peer_fault(pm3r_drive *d, unsigned node)
 /* ---- The control cycle -------------------------------------------------------------------- */
 
 
+/* One cycle's setpoint in the running variant's form, and the interpolation of each variant
+ * (pm3r_interp_f32.c, pm3r_interp_q31.c). */
+typedef union {
+    pm3r_drive_point f32;
+#if PM3R_DRIVE_HAVE_Q31
+    pm3r_setpoint_q31 q31;
+#endif
+} cycle_point;
+
+static void cycle_setup(pm3r_drive *d, const pm3r_drive_knot *k0, const pm3r_drive_knot *k1)
+{
+#if PM3R_DRIVE_HAVE_Q31
+    if (running_q31(d)) {
+        pm3r_drive_segment_setup_q31(&d->seg_q31, k0, k1);
+        return;
+    }
+#endif
+#if PM3R_DRIVE_HAVE_F32
+    pm3r_drive_segment_setup(&d->seg, k0, k1);
+#endif
+}
+
+static void cycle_eval(const pm3r_drive *d, uint32_t t, cycle_point *pt)
+{
+#if PM3R_DRIVE_HAVE_Q31
+    if (running_q31(d)) {
+        pm3r_drive_segment_eval_q31(&d->seg_q31, t, &pt->q31);
+        return;
+    }
+#endif
+#if PM3R_DRIVE_HAVE_F32
+    pm3r_drive_segment_eval(&d->seg, t, &pt->f32);
+#endif
+}
+
+static void cycle_hold(const pm3r_drive *d, const pm3r_drive_knot *k, cycle_point *pt)
+{
+    (void)d;
+#if PM3R_DRIVE_HAVE_Q31
+    if (running_q31(d)) {
+        pm3r_drive_knot_to_q31(k, &pt->q31);
+        return;
+    }
+#endif
+#if PM3R_DRIVE_HAVE_F32
+    pm3r_drive_point_from_knot(k, &pt->f32);
+#endif
+}
+
+/* The point dt_us after knot k by the knot's own Taylor series (closed loop, past the newest
+ * knot by at most half a cycle), in the running variant's form: the q31 drive's in integers
+ * (pm3r_drive_knot_extrapolate_q31), the float drive's in float. */
+static void cycle_extrapolate(const pm3r_drive *d, const pm3r_drive_knot *k, uint32_t dt_us,
+                              cycle_point *pt)
+{
+    (void)d;
+#if PM3R_DRIVE_HAVE_Q31
+    if (running_q31(d)) {
+        pm3r_drive_knot_extrapolate_q31(k, dt_us, &pt->q31);
+        return;
+    }
+#endif
+#if PM3R_DRIVE_HAVE_F32
+    pm3r_drive_knot_extrapolate(k, (float)dt_us * 1e-6f, &pt->f32);
+#endif
+}
+
 /* The f32 core on one point, timed if ns is not NULL (*ns set only when the core accepts).
  * The fast path's output is read where it lies, not copied into a full one. */
+#if PM3R_DRIVE_HAVE_F32
 static int core_step_f32(pm3r_drive *d, const pm3r_drive_point *pt, int full, uint32_t *ns,
                          axis_step *out)
 {
@@ -438,15 +544,15 @@ static int core_step_f32(pm3r_drive *d, const pm3r_drive_point *pt, int full, ui
     }
     return (int)PM3R_OK;
 }
+#endif
 
 #if PM3R_DRIVE_HAVE_Q31
-/* The q31 twin of core_step_f32. */
-static int core_step_q31(pm3r_drive *d, const pm3r_drive_point *pt, int full, uint32_t *ns,
+/* The q31 twin of core_step_f32, on the setpoint already in the core's formats. */
+static int core_step_q31(pm3r_drive *d, const pm3r_setpoint_q31 *sp_in, int full, uint32_t *ns,
                          axis_step *out)
 {
     const unsigned a = d->axis;
-    pm3r_setpoint_q31 sp;
-    pm3r_drive_point_to_q31(pt, &sp);
+    const pm3r_setpoint_q31 sp = *sp_in;
     const pm3r_wrench_q31 *ext = d->wrench_active ? &d->wrench.q31 : NULL;
     union {
         pm3r_ff_q31 fast;
@@ -466,13 +572,10 @@ static int core_step_q31(pm3r_drive *d, const pm3r_drive_point *pt, int full, ui
     const int32_t *tau = full ? ff.full.tau : ff.fast.tau;
     const int32_t *power = full ? ff.full.power : ff.fast.power;
     pm3r_drive_axis *v = &out->v;
-    out->q = pm3r_wire_to_float(kin->q[a], PM3R_QF_LEN);
-    out->qd = pm3r_wire_to_float(kin->qd[a], PM3R_QF_VEL);
-    out->tau = pm3r_wire_to_float(tau[a], PM3R_QF_TORQUE);
-    out->nq = kin->q[a];
-    out->nqd = kin->qd[a];
-    out->nqdd = kin->qdd[a];
-    out->ntau = tau[a];
+    out->q_q31 = kin->q[a];
+    out->qd_q31 = kin->qd[a];
+    out->qdd_q31 = kin->qdd[a];
+    out->tau_q31 = tau[a];
     v->q = pm3r_wire_from_q(kin->q[a], PM3R_QF_LEN, PM3R_WIRE_FB_Q, &v->saturated);
     v->qd = pm3r_wire_from_q(kin->qd[a], PM3R_QF_VEL, PM3R_WIRE_FB_QD, &v->saturated);
     v->qdd = pm3r_wire_from_q(kin->qdd[a], PM3R_QF_ACC, PM3R_WIRE_FB_QDD, &v->saturated);
@@ -493,26 +596,41 @@ static int core_step_q31(pm3r_drive *d, const pm3r_drive_point *pt, int full, ui
 #endif
 
 /* Runs the core on one point and, if it accepts, keeps this axis' values and sets the servo
- * output. Returns the core's status (on a refusal nothing is kept). */
-static int core_step(pm3r_drive *d, const pm3r_drive_point *pt, int full, int timed, axis_step *keep)
+ * output (and *keep, if not NULL: the step's values for the closed loop's servo). Returns the
+ * core's status (on a refusal nothing is kept). */
+static int core_step(pm3r_drive *d, const cycle_point *pt, int full, int timed, axis_step *keep)
 {
     axis_step s;
     memset(&s, 0, sizeof s);
     uint32_t *ns = timed ? &d->compute_ns : NULL;
-#if PM3R_DRIVE_HAVE_Q31
-    const int rc = d->config.variant == PM3R_DRIVE_F32 ? core_step_f32(d, pt, full, ns, &s)
-                                                       : core_step_q31(d, pt, full, ns, &s);
-#else
     /* pm3r_drive_init refuses a variant that is not built. */
-    const int rc = core_step_f32(d, pt, full, ns, &s);
-#endif
-    if (rc != (int)PM3R_OK) {
-        return rc;
+#if PM3R_DRIVE_HAVE_Q31
+    if (running_q31(d)) {
+        const int rc = core_step_q31(d, &pt->q31, full, ns, &s);
+        if (rc != (int)PM3R_OK) {
+            return rc;
+        }
+        pm3r_drive_servo_from_q31(d->rev_per_m_q, d->rev_per_m_fb, s.q_q31, s.qd_q31, s.tau_q31,
+                                  d->output_mode == PM3R_DRIVE_MODE_FEEDFORWARD, &d->servo);
     }
+#endif
+#if PM3R_DRIVE_HAVE_F32
+    if (!running_q31(d)) {
+        const int rc = core_step_f32(d, &pt->f32, full, ns, &s);
+        if (rc != (int)PM3R_OK) {
+            return rc;
+        }
+        d->servo.theta = d->rev_per_m * s.q;
+        d->servo.omega = d->rev_per_m * s.qd;
+        d->servo.tau = d->output_mode == PM3R_DRIVE_MODE_FEEDFORWARD ? s.tau : 0.0f;
+        uint8_t sat[3] = {0u, 0u, 0u};
+        d->servo.theta_raw = pm3r_wire_from_float(d->servo.theta, PM3R_WIRE_FB_THETA, &sat[0]);
+        d->servo.omega_raw = pm3r_wire_from_float(d->servo.omega, PM3R_WIRE_FB_OMEGA, &sat[1]);
+        d->servo.tau_raw = pm3r_wire_from_float(d->servo.tau, PM3R_WIRE_FB_TAU, &sat[2]);
+        d->servo.saturated = (uint8_t)(sat[0] | sat[1] << 1 | sat[2] << 2);
+    }
+#endif
     d->last = s.v;
-    d->servo.theta = d->rev_per_m * s.q;
-    d->servo.omega = d->rev_per_m * s.qd;
-    d->servo.tau = d->output_mode == PM3R_DRIVE_MODE_FEEDFORWARD ? s.tau : 0.0f;
     d->servo.active = 1u;
     d->servo.hold = 0u;
     servo_write(d);
@@ -536,25 +654,25 @@ static void drop_passed(pm3r_drive *d, uint32_t t)
 /* Closed loop: the setpoint at the middle of the cycle starting at t (t_mid = t + T/2), from
  * the segment around it, or past the newest knot (lockstep, or a knot less than T/2 ahead)
  * by that knot's Taylor series over at most T/2; in an underrun, the newest knot held. */
-static void point_mid(pm3r_drive *d, uint32_t t, pm3r_drive_point *pt)
+static void point_mid(pm3r_drive *d, uint32_t t, cycle_point *pt)
 {
     const uint32_t half = d->config.cycle_period_us / 2u;
     const uint32_t t_mid = t + half;
     const pm3r_drive_knot *k0 = knot_at(d, 0u);
     if (d->knot_count >= 2u && time_diff(knot_at(d, 1u)->t_us, t_mid) >= 0) {
         if (!d->seg_valid) {
-            pm3r_drive_segment_setup(&d->seg, k0, knot_at(d, 1u));
+            cycle_setup(d, k0, knot_at(d, 1u));
             d->seg_valid = 1u;
         }
-        pm3r_drive_segment_eval(&d->seg, t_mid, pt);
+        cycle_eval(d, t_mid, pt);
         return;
     }
     const pm3r_drive_knot *kn = d->knot_count >= 2u ? knot_at(d, 1u) : k0;
     const int32_t ahead = time_diff(t_mid, kn->t_us);
     if (ahead >= 0 && ahead <= (int32_t)half) {
-        pm3r_drive_knot_extrapolate(kn, (float)ahead * 1e-6f, pt);
+        cycle_extrapolate(d, kn, (uint32_t)ahead, pt);
     } else {
-        pm3r_drive_point_from_knot(kn, pt);
+        cycle_hold(d, kn, pt);
     }
 }
 
@@ -607,7 +725,7 @@ static int closed_step(pm3r_drive *d, uint32_t t, int status)
             return 0;
         }
     }
-    pm3r_drive_point pt;
+    cycle_point pt;
     point_mid(d, t, &pt);
     axis_step mid;
     const int full = status && (d->decomp_stream || d->decomp_once);
@@ -656,14 +774,14 @@ static int run_step(pm3r_drive *d, uint32_t t, int status)
         return 0;
     }
     drop_passed(d, t);
-    pm3r_drive_point pt;
+    cycle_point pt;
     const pm3r_drive_knot *k0 = knot_at(d, 0u);
     if (d->knot_count >= 2u) {
         if (!d->seg_valid) {
-            pm3r_drive_segment_setup(&d->seg, k0, knot_at(d, 1u));
+            cycle_setup(d, k0, knot_at(d, 1u));
             d->seg_valid = 1u;
         }
-        pm3r_drive_segment_eval(&d->seg, t, &pt);
+        cycle_eval(d, t, &pt);
     } else {
         const int32_t behind = time_diff(t, k0->t_us);
         if (behind > 0) {
@@ -675,7 +793,7 @@ static int run_step(pm3r_drive *d, uint32_t t, int status)
                 return 0;
             }
         }
-        pm3r_drive_point_from_knot(k0, &pt);
+        cycle_hold(d, k0, &pt);
     }
     const int full = status && (d->decomp_stream || d->decomp_once);
     const int rc = core_step(d, &pt, full, status, NULL);
@@ -875,7 +993,7 @@ static void on_wrench(pm3r_drive *d, const uint8_t *data)
     }
     /* d->wrench is a union: only the running variant's form is written. */
 #if PM3R_DRIVE_HAVE_Q31
-    if (d->config.variant == PM3R_DRIVE_Q31) {
+    if (running_q31(d)) {
         for (int i = 0; i < 3; ++i) {
             d->wrench.q31.force[i] = pm3r_wire_to_q(raw[0][i], PM3R_WIRE_FB_FORCE, PM3R_QF_FORCE);
             d->wrench.q31.point[i] = pm3r_wire_to_q(raw[1][i], PM3R_WIRE_FB_POINT, PM3R_QF_LEN);
@@ -885,12 +1003,14 @@ static void on_wrench(pm3r_drive *d, const uint8_t *data)
         return;
     }
 #endif
+#if PM3R_DRIVE_HAVE_F32
     for (int i = 0; i < 3; ++i) {
         d->wrench.f32.force[i] = pm3r_wire_to_float(raw[0][i], PM3R_WIRE_FB_FORCE);
         d->wrench.f32.point[i] = pm3r_wire_to_float(raw[1][i], PM3R_WIRE_FB_POINT);
         d->wrench.f32.moment[i] = pm3r_wire_to_float(raw[2][i], PM3R_WIRE_FB_MOMENT);
     }
     d->wrench_active = (uint8_t)nonzero;
+#endif
 }
 
 /* The state machine's answer to a command: the result, and the transition if any. */
@@ -1141,12 +1261,8 @@ void pm3r_drive_config_default(pm3r_drive_config *config)
 
 int pm3r_drive_variant_built(pm3r_drive_variant variant)
 {
-    return variant == PM3R_DRIVE_F32 || (variant == PM3R_DRIVE_Q31 && PM3R_DRIVE_HAVE_Q31);
-}
-
-static int variant_q31_config(const pm3r_drive_config *c)
-{
-    return PM3R_DRIVE_HAVE_Q31 && c->variant == PM3R_DRIVE_Q31;
+    return (variant == PM3R_DRIVE_F32 && PM3R_DRIVE_HAVE_F32) ||
+           (variant == PM3R_DRIVE_Q31 && PM3R_DRIVE_HAVE_Q31);
 }
 
 static int config_ok(const pm3r_drive_config *c)
@@ -1219,10 +1335,15 @@ int pm3r_drive_init(pm3r_drive *d, const pm3r_drive_config *config, const pm3r_m
         return PM3R_DRIVE_ERR_MACHINE;
     }
     /* Everything is checked into locals first, so that a refusal leaves *d alone. */
+    /* The closed loop's servo, of the core's variant (only the running one is set up). */
+#if PM3R_DRIVE_HAVE_F32
     pm3r_servo_instance_f32 loop_f32;
-    pm3r_servo_instance_q31 loop_q31;
     memset(&loop_f32, 0, sizeof loop_f32);
+#endif
+#if PM3R_DRIVE_HAVE_Q31
+    pm3r_servo_instance_q31 loop_q31;
     memset(&loop_q31, 0, sizeof loop_q31);
+#endif
     if (config->closed_loop) {
         pm3r_servo_params sp;
         servo_params(config, machine, axis, &sp);
@@ -1237,31 +1358,44 @@ int pm3r_drive_init(pm3r_drive *d, const pm3r_drive_config *config, const pm3r_m
                        ? PM3R_DRIVE_ERR_CONFIG
                        : PM3R_DRIVE_ERR_MACHINE;
         }
-        const int src = variant_q31_config(config) ? pm3r_servo_init_q31(&loop_q31, &sp)
-                                                   : pm3r_servo_init_f32(&loop_f32, &sp);
+        int src = PM3R_SERVO_ERR_ARG;
+#if PM3R_DRIVE_HAVE_Q31
+        if (config->variant == PM3R_DRIVE_Q31) {
+            src = pm3r_servo_init_q31(&loop_q31, &sp);
+        }
+#endif
+#if PM3R_DRIVE_HAVE_F32
+        if (config->variant == PM3R_DRIVE_F32) {
+            src = pm3r_servo_init_f32(&loop_f32, &sp);
+        }
+#endif
         if (src != PM3R_SERVO_OK) {
             return PM3R_DRIVE_ERR_MACHINE;
         }
     }
+#if PM3R_DRIVE_HAVE_F32
     pm3r_instance_f32 inst_f32;
-#if PM3R_DRIVE_HAVE_Q31
-    pm3r_instance_q31 inst_q31;
-#endif
     if (config->variant == PM3R_DRIVE_F32) {
         pm3r_params_f32 params;
         if (pm3r_machine_to_f32(machine, &params) != PM3R_DRIVE_OK ||
             pm3r_init_f32(&inst_f32, &params) != PM3R_OK) {
             return PM3R_DRIVE_ERR_MACHINE;
         }
-    } else {
+    }
+#endif
 #if PM3R_DRIVE_HAVE_Q31
+    pm3r_instance_q31 inst_q31;
+    int32_t rev_per_m_q = 0;
+    uint8_t rev_per_m_fb = 0u;
+    if (config->variant == PM3R_DRIVE_Q31) {
         pm3r_params_q31 params;
         if (pm3r_machine_to_q31(machine, &params) != PM3R_DRIVE_OK ||
-            pm3r_init_q31(&inst_q31, &params) != PM3R_OK) {
+            pm3r_init_q31(&inst_q31, &params) != PM3R_OK ||
+            pm3r_drive_rev_per_m_q31(lead, &rev_per_m_q, &rev_per_m_fb) != 0) {
             return PM3R_DRIVE_ERR_MACHINE;
         }
-#endif
     }
+#endif
 
     memset(d, 0, sizeof *d);
     d->config = *config;
@@ -1269,22 +1403,32 @@ int pm3r_drive_init(pm3r_drive *d, const pm3r_drive_config *config, const pm3r_m
     d->state = PM3R_DRIVE_BOOT;
     d->axis = (uint8_t)axis;
     d->output_mode = (uint8_t)config->output_mode;
+#if PM3R_DRIVE_HAVE_F32
     if (config->variant == PM3R_DRIVE_F32) {
         d->core.f32 = inst_f32;
-    } else {
-#if PM3R_DRIVE_HAVE_Q31
-        d->core.q31 = inst_q31;
-#endif
+        d->rev_per_m = (float)(TWO_PI / lead);
     }
-    d->rev_per_m = (float)(TWO_PI / lead);
+#endif
+#if PM3R_DRIVE_HAVE_Q31
+    if (config->variant == PM3R_DRIVE_Q31) {
+        d->core.q31 = inst_q31;
+        d->rev_per_m_q = rev_per_m_q;
+        d->rev_per_m_fb = rev_per_m_fb;
+    }
+#endif
     d->ff_torque = config->ff_torque;
     d->ff_friction = config->ff_friction;
     if (config->closed_loop) {
-        if (variant_q31_config(config)) {
+#if PM3R_DRIVE_HAVE_Q31
+        if (config->variant == PM3R_DRIVE_Q31) {
             d->loop.q31 = loop_q31;
-        } else {
+        }
+#endif
+#if PM3R_DRIVE_HAVE_F32
+        if (config->variant == PM3R_DRIVE_F32) {
             d->loop.f32 = loop_f32;
         }
+#endif
         loop_set_ff(d);
     }
     const pm3r_machine_limits *l = &machine->limits;
