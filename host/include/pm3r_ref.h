@@ -214,6 +214,103 @@ typedef struct pm3r_ref_energy {
 int pm3r_ref_energy_compute(const double *t, const double *power, const double *tau, size_t n,
                             pm3r_ref_energy *out);
 
+/* ---- Identification: the inverse dynamics in regressor form (docs/identification.md) ----
+ *
+ * tau = Y(phi, dphi, ddphi) p: the motor torques (N*m, what the motors supply, friction
+ * included) are linear in the PM3R_REF_ID_PARAMS dynamic parameters p, in this order:
+ *   0..5   platform inertia about O', platform frame: Ixx, Ixy, Ixz, Iyy, Iyz, Izz (kg*m^2)
+ *   6 + 6 i + PM3R_REF_ID_*: chain i (0..2): strut mass m_s (kg), first moment m_s l_g (kg*m,
+ *          l_g = strut_com, from C_i along the strut), transverse inertia about C_i
+ *          I_t + m_s l_g^2 (kg*m^2), slider mass (kg), screw inertia, rotor inertia (kg*m^2)
+ *   24 + 2 i: chain i's friction: coulomb (N*m, column tanh(dtheta_i / friction_omega_s)),
+ *          viscous (N*m*s/rad, column dtheta_i); friction_omega_s is taken from the machine.
+ * The platform mass and the struts' axial inertia never enter (the platform's centre is fixed,
+ * a strut has no spin about its axis). Exact angular-velocity map. */
+#define PM3R_REF_ID_PARAMS 30
+#define PM3R_REF_ID_CONDITION_MAX 100.0 /* default refusal bound, see docs/identification.md */
+enum { PM3R_REF_ID_PLATFORM = 0, PM3R_REF_ID_CHAIN = 6, PM3R_REF_ID_FRICTION = 24 };
+enum {
+    PM3R_REF_ID_STRUT_MASS = 0,
+    PM3R_REF_ID_STRUT_MOMENT = 1,
+    PM3R_REF_ID_STRUT_INERTIA_C = 2,
+    PM3R_REF_ID_SLIDER_MASS = 3,
+    PM3R_REF_ID_SCREW_INERTIA = 4,
+    PM3R_REF_ID_ROTOR_INERTIA = 5
+};
+
+/* "platform.Ixx", "chain1.strut_mass", ..., "chain3.friction_viscous"; NULL out of range. */
+const char *pm3r_ref_id_name(int index);
+/* p of a machine. Returns 0 or PM3R_REF_ERR_ARG. */
+int pm3r_ref_id_vector(const pm3r_ref_params *params, double p[PM3R_REF_ID_PARAMS]);
+/* Y at one state (row-major, y[motor][parameter]). Returns 0, or the codes of pm3r_ref_evaluate
+ * where the model has no value, or PM3R_REF_ERR_PARAM (friction_omega_s <= 0). */
+int pm3r_ref_id_regressor(const pm3r_ref_params *params, const double phi[3], const double dphi[3],
+                          const double ddphi[3], double y[3][PM3R_REF_ID_PARAMS], char *err,
+                          size_t err_len);
+
+/* The base parameters of a machine, found by QR with column pivoting of Y stacked over `states`
+ * random states within the limits (splitmix64 from seed): base_k = sum_j combination[k][j] p_j
+ * for k < rank, and Y p = sum_k Y[:, column[k]] base_k at every state. */
+typedef struct pm3r_ref_id_base {
+    int rank;
+    int column[PM3R_REF_ID_PARAMS];                             /* first rank entries used */
+    double combination[PM3R_REF_ID_PARAMS][PM3R_REF_ID_PARAMS]; /* first rank rows used */
+} pm3r_ref_id_base;
+int pm3r_ref_id_base_find(const pm3r_ref_params *params, unsigned long long seed, int states,
+                     pm3r_ref_id_base *out, char *err, size_t err_len);
+/* The base set in words, one base parameter a line (NUL-terminated, truncated to text_len).
+ * Returns the length of the whole text (as snprintf), or PM3R_REF_ERR_ARG. */
+int pm3r_ref_id_base_describe(const pm3r_ref_id_base *base, char *text, size_t text_len);
+
+/* One measured sample: state and the torques the motors supplied. */
+typedef struct pm3r_ref_id_sample {
+    double phi[3], dphi[3], ddphi[3]; /* rad, rad/s, rad/s^2 */
+    double tau[3];                    /* N*m at the motor shafts */
+} pm3r_ref_id_sample;
+
+typedef struct pm3r_ref_id_fit {
+    pm3r_ref_id_base base;                  /* of the nominal machine */
+    double estimate[PM3R_REF_ID_PARAMS];    /* first base.rank entries: the base parameters */
+    double std_dev[PM3R_REF_ID_PARAMS];     /* their standard deviations (WLS covariance) */
+    double nominal[PM3R_REF_ID_PARAMS];     /* their nominal values */
+    double condition;                       /* weighted, column-normalised stacked regressor */
+    double residual_rms[3];                 /* N*m, per motor, after the fit */
+    double sigma[3];                        /* N*m, per motor: the ordinary pass's residual */
+    size_t samples;
+} pm3r_ref_id_fit;
+
+/* Two-step weighted least squares of the base parameters of the nominal machine from n
+ * samples. condition_max <= 0 takes PM3R_REF_ID_CONDITION_MAX. Refused (PM3R_REF_ERR_ARG with
+ * the reason) when n < 4 * rank or the condition number is above the bound; a sample where the
+ * model has no value gives that code. out is filled only on success. */
+int pm3r_ref_id_fit_run(const pm3r_ref_params *nominal, const pm3r_ref_id_sample *samples, size_t n,
+                    double condition_max, pm3r_ref_id_fit *out, char *err, size_t err_len);
+/* The physical machine of a fit: the nominal machine with each base parameter's excess assigned
+ * to its own column's parameter (identified[j] = 1), the merged partners kept nominal (0).
+ * Refused (PM3R_REF_ERR_PARAM, the reason named) when not physical: a mass or inertia <= 0, the
+ * platform inertia not positive definite, the strut's centre off the strut, friction < 0. */
+int pm3r_ref_id_physical(const pm3r_ref_params *nominal, const pm3r_ref_id_fit *fit,
+                         pm3r_ref_params *out, int identified[PM3R_REF_ID_PARAMS], char *err,
+                         size_t err_len);
+/* Writes the machine file at nominal_path with the dynamic parameters of machine (the rest of
+ * the file as it was) to out_path, after checking that it loads. */
+int pm3r_ref_id_write_machine(const char *nominal_path, const pm3r_ref_params *machine,
+                              const char *out_path, char *err, size_t err_len);
+
+/* An excitation trajectory for identification (excitation.cpp): a finite Fourier series per axis,
+ * at rest at home at t = 0 and t = period, within the limits, strokes and guard thresholds, its
+ * coefficients minimising the condition number of the stacked base regressor (Nelder-Mead). */
+typedef struct pm3r_ref_excitation_options {
+    double period;            /* s, 1 / base frequency (default 5 when <= 0) */
+    int harmonics;            /* default 5 when <= 0 */
+    unsigned long long seed;  /* start of the search */
+    int evaluations;          /* bound on objective evaluations (default 3000 when <= 0) */
+} pm3r_ref_excitation_options;
+/* *out as from pm3r_ref_trajectory_new (free with pm3r_ref_trajectory_free); *condition that of
+ * the base regressor along it (may be NULL). */
+int pm3r_ref_excitation_new(const pm3r_ref_params *params, const pm3r_ref_excitation_options *opt,
+                            pm3r_ref_trajectory **out, double *condition, char *err, size_t err_len);
+
 #ifdef __cplusplus
 }
 #endif

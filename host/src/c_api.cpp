@@ -103,4 +103,130 @@ int pm3r_ref_energy_compute(const double *t, const double *power, const double *
     return PM3R_REF_OK;
 }
 
+// Identification (regressor.cpp, excitation.cpp).
+static_assert(sizeof(pm3r_ref_id_sample) == 12 * sizeof(double), "fit reads samples as rows of 12 doubles");
+
+const char *pm3r_ref_id_name(int index) { return pm3r::ident_name(index); }
+
+int pm3r_ref_id_vector(const pm3r_ref_params *params, double p[PM3R_REF_ID_PARAMS]) {
+    if (params == nullptr || p == nullptr) return PM3R_REF_ERR_ARG;
+    const pm3r::IdentVector v = pm3r::ident_vector(*params);
+    for (int j = 0; j < PM3R_REF_ID_PARAMS; ++j) p[j] = v[j];
+    return PM3R_REF_OK;
+}
+
+int pm3r_ref_id_regressor(const pm3r_ref_params *params, const double phi[3], const double dphi[3],
+                          const double ddphi[3], double y[3][PM3R_REF_ID_PARAMS], char *err,
+                          size_t err_len) {
+    if (params == nullptr || phi == nullptr || dphi == nullptr || ddphi == nullptr || y == nullptr)
+        return report(err, err_len, PM3R_REF_ERR_ARG, "NULL argument");
+    return guarded(err, err_len, [&] {
+        const pm3r::Regressor r = pm3r::regressor(*params, phi, dphi, ddphi);
+        for (int i = 0; i < 3; ++i)
+            for (int j = 0; j < PM3R_REF_ID_PARAMS; ++j) y[i][j] = r(i, j);
+    });
+}
+
+static void put_base(const pm3r::BaseSet &b, pm3r_ref_id_base *out) {
+    *out = pm3r_ref_id_base{};
+    out->rank = static_cast<int>(b.column.size());
+    for (int k = 0; k < out->rank; ++k) {
+        out->column[k] = b.column[static_cast<size_t>(k)];
+        for (int j = 0; j < PM3R_REF_ID_PARAMS; ++j) out->combination[k][j] = b.K(k, j);
+    }
+}
+
+static pm3r::BaseSet get_base(const pm3r_ref_id_base &in) {
+    if (in.rank < 1 || in.rank > PM3R_REF_ID_PARAMS) throw std::invalid_argument("base: rank out of range");
+    pm3r::BaseSet b;
+    b.K = pm3r::Matrix::Zero(in.rank, PM3R_REF_ID_PARAMS);
+    for (int k = 0; k < in.rank; ++k) {
+        if (in.column[k] < 0 || in.column[k] >= PM3R_REF_ID_PARAMS) throw std::invalid_argument("base: column out of range");
+        b.column.push_back(in.column[k]);
+        for (int j = 0; j < PM3R_REF_ID_PARAMS; ++j) b.K(k, j) = in.combination[k][j];
+        if (b.K(k, in.column[k]) != 1.0) throw std::invalid_argument("base: a base parameter must hold its own column once");
+    }
+    return b;
+}
+
+int pm3r_ref_id_base_find(const pm3r_ref_params *params, unsigned long long seed, int states,
+                     pm3r_ref_id_base *out, char *err, size_t err_len) {
+    if (params == nullptr || out == nullptr) return report(err, err_len, PM3R_REF_ERR_ARG, "NULL argument");
+    return guarded(err, err_len, [&] { put_base(pm3r::base_set(*params, seed, states), out); });
+}
+
+int pm3r_ref_id_base_describe(const pm3r_ref_id_base *base, char *text, size_t text_len) {
+    if (base == nullptr) return PM3R_REF_ERR_ARG;
+    try {
+        const std::string s = pm3r::describe_base(get_base(*base));
+        if (text != nullptr && text_len > 0) std::snprintf(text, text_len, "%s", s.c_str());
+        return static_cast<int>(s.size());
+    } catch (const std::exception &) {
+        return PM3R_REF_ERR_ARG;
+    }
+}
+
+static pm3r::Fit get_fit(const pm3r_ref_id_fit &in) {
+    pm3r::Fit f;
+    f.base = get_base(in.base);
+    const int r = in.base.rank;
+    f.estimate = Eigen::Map<const pm3r::Vector>(in.estimate, r);
+    f.std_dev = Eigen::Map<const pm3r::Vector>(in.std_dev, r);
+    f.nominal = Eigen::Map<const pm3r::Vector>(in.nominal, r);
+    f.condition = in.condition;
+    f.samples = in.samples;
+    return f;
+}
+
+int pm3r_ref_id_fit_run(const pm3r_ref_params *nominal, const pm3r_ref_id_sample *samples, size_t n,
+                    double condition_max, pm3r_ref_id_fit *out, char *err, size_t err_len) {
+    if (nominal == nullptr || samples == nullptr || out == nullptr)
+        return report(err, err_len, PM3R_REF_ERR_ARG, "NULL argument");
+    return guarded(err, err_len, [&] {
+        const pm3r::Fit f = pm3r::fit(*nominal, &samples[0].phi[0], n, condition_max);
+        pm3r_ref_id_fit o{};
+        put_base(f.base, &o.base);
+        for (int k = 0; k < o.base.rank; ++k) {
+            o.estimate[k] = f.estimate[k];
+            o.std_dev[k] = f.std_dev[k];
+            o.nominal[k] = f.nominal[k];
+        }
+        o.condition = f.condition;
+        for (int i = 0; i < 3; ++i) {
+            o.residual_rms[i] = f.residual_rms[static_cast<size_t>(i)];
+            o.sigma[i] = f.sigma[static_cast<size_t>(i)];
+        }
+        o.samples = f.samples;
+        *out = o;
+    });
+}
+
+int pm3r_ref_id_physical(const pm3r_ref_params *nominal, const pm3r_ref_id_fit *fit,
+                         pm3r_ref_params *out, int identified[PM3R_REF_ID_PARAMS], char *err,
+                         size_t err_len) {
+    if (nominal == nullptr || fit == nullptr || out == nullptr)
+        return report(err, err_len, PM3R_REF_ERR_ARG, "NULL argument");
+    return guarded(err, err_len, [&] {
+        std::array<int, PM3R_REF_ID_PARAMS> which{};
+        const pm3r_ref_params p = pm3r::physical(*nominal, get_fit(*fit), which);
+        *out = p;
+        if (identified != nullptr)
+            for (int j = 0; j < PM3R_REF_ID_PARAMS; ++j) identified[j] = which[static_cast<size_t>(j)];
+    });
+}
+
+int pm3r_ref_id_write_machine(const char *nominal_path, const pm3r_ref_params *machine,
+                              const char *out_path, char *err, size_t err_len) {
+    if (nominal_path == nullptr || machine == nullptr || out_path == nullptr)
+        return report(err, err_len, PM3R_REF_ERR_ARG, "NULL argument");
+    std::string text;
+    const int rc = guarded(err, err_len, [&] { text = pm3r::machine_json(nominal_path, *machine); });
+    if (rc != PM3R_REF_OK) return rc;
+    std::FILE *f = std::fopen(out_path, "w");
+    if (f == nullptr) return report(err, err_len, PM3R_REF_ERR_IO, (std::string(out_path) + ": cannot be written").c_str());
+    const bool ok = std::fwrite(text.data(), 1, text.size(), f) == text.size();
+    if (std::fclose(f) != 0 || !ok) return report(err, err_len, PM3R_REF_ERR_IO, (std::string(out_path) + ": write failed").c_str());
+    return PM3R_REF_OK;
+}
+
 }  // extern "C"

@@ -26,16 +26,6 @@ Mat3 rot_z(double t) {
     return m;
 }
 
-// What one pose fixes: everything the velocity-level quantities are linear in.
-struct Pose {
-    Mat3 R;
-    std::array<Vec3, 3> r;   // m, R a_i (base frame, from O')
-    std::array<Vec3, 3> u;   // m, strut vector C_i -> A_i
-    std::array<Vec3, 3> c;   // m, joint C_i
-    std::array<double, 3> q; // m
-    Mat3 jq;                 // qd = jq omega
-};
-
 // Platform inertia in base axes, R I_body R^T (kg m^2).
 Mat3 platform_inertia(const pm3r_ref_params &p, const Mat3 &R) {
     return R * Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(&p.platform_inertia[0][0]) *
@@ -45,27 +35,6 @@ Mat3 platform_inertia(const pm3r_ref_params &p, const Mat3 &R) {
 // An axisymmetric strut's inertia about its centre in base axes, w its unit axis (kg m^2).
 Mat3 strut_inertia(const pm3r_ref_chain &ch, const Vec3 &w) {
     return ch.strut_inertia_t * (Mat3::Identity() - w * w.transpose()) + ch.strut_inertia_a * w * w.transpose();
-}
-
-// The motion-dependent part of one chain, at a pose, for a given omega and alpha.
-struct ChainMotion {
-    double qd, qdd;
-    Vec3 ud, udd;
-};
-
-ChainMotion chain_motion(const pm3r_ref_chain &ch, const Pose &pose, int i, const Vec3 &omega,
-                         const Vec3 &alpha) {
-    const Vec3 e = vec(ch.e);
-    const Vec3 &r = pose.r[i], &u = pose.u[i];
-    const double ue = u.dot(e);
-    ChainMotion m;
-    const Vec3 sd = omega.cross(r);
-    m.qd = u.dot(sd) / ue;
-    m.ud = sd - m.qd * e;
-    const Vec3 sdd = alpha.cross(r) + omega.cross(omega.cross(r));
-    m.qdd = (m.ud.dot(m.ud) + u.dot(sdd)) / ue;
-    m.udd = sdd - m.qdd * e;
-    return m;
 }
 
 // Sum over each body of J_b^T W_b (the generalised force in omega-space), MODEL.md
@@ -124,6 +93,65 @@ bool finite_input(const pm3r_ref_input &in) {
 
 }  // namespace
 
+ChainMotion chain_motion(const pm3r_ref_chain &ch, const Pose &pose, int i, const Vec3 &omega,
+                         const Vec3 &alpha) {
+    const Vec3 e = vec(ch.e);
+    const Vec3 &r = pose.r[i], &u = pose.u[i];
+    const double ue = u.dot(e);
+    ChainMotion m;
+    const Vec3 sd = omega.cross(r);
+    m.qd = u.dot(sd) / ue;
+    m.ud = sd - m.qd * e;
+    const Vec3 sdd = alpha.cross(r) + omega.cross(omega.cross(r));
+    m.qdd = (m.ud.dot(m.ud) + u.dot(sdd)) / ue;
+    m.udd = sdd - m.qdd * e;
+    return m;
+}
+
+Pose pose_at(const pm3r_ref_params &p, const Mat3 &R) {
+    Pose pose;
+    pose.R = R;
+    for (int i = 0; i < 3; ++i) {
+        const pm3r_ref_chain &ch = p.chain[i];
+        const Vec3 e = vec(ch.e);
+        const double l = ch.strut_length;
+        const Vec3 r = R * vec(ch.a);
+        const Vec3 s = vec(p.h) + r - vec(ch.b) - vec(ch.d);
+        const double es = e.dot(s);
+        const double disc = es * es - s.dot(s) + l * l;
+        if (disc < 0.0) {
+            std::ostringstream msg;
+            msg << "chain " << i + 1 << " cannot be assembled (discriminant " << disc << " m^2)";
+            throw PoseError(PM3R_REF_ERR_UNREACHABLE, msg.str());
+        }
+        // The root with w.e > 0: the strut points away from the slider along e.
+        const double q = es - std::sqrt(disc);
+        const Vec3 u = s - q * e;
+        const double ue = u.dot(e);
+        if (!(ue > 0.0)) {
+            std::ostringstream msg;
+            msg << "chain " << i + 1 << " is at an inverse singularity (w.e = 0)";
+            throw PoseError(PM3R_REF_ERR_INVERSE_SINGULAR, msg.str());
+        }
+        pose.r[i] = r;
+        pose.u[i] = u;
+        pose.q[i] = q;
+        pose.c[i] = vec(ch.b) + vec(ch.d) + q * e;
+        pose.jq.row(i) = r.cross(u).transpose() / ue;
+    }
+    return pose;
+}
+
+double direct_index(const pm3r_ref_params &p, const Pose &pose) {
+    Mat3 mrows;
+    double norm_prod = 1.0;
+    for (int i = 0; i < 3; ++i) {
+        mrows.row(i) = pose.r[i].cross(pose.u[i]).transpose();
+        norm_prod *= vec(p.chain[i].a).norm() * p.chain[i].strut_length;
+    }
+    return std::fabs(mrows.determinant()) / norm_prod;
+}
+
 Attitude attitude(const double phi[3], const double dphi[3], const double ddphi[3],
                   const double dddphi[3], int map) {
     Attitude a;
@@ -161,10 +189,7 @@ pm3r_ref_output evaluate(const pm3r_ref_params &p, int map, const pm3r_ref_input
     put(alpha, out.alpha);
     put(jerk, out.jerk);
 
-    Pose pose;
-    pose.R = att.R;
-    Mat3 mrows;
-    double norm_prod = 1.0;
+    Pose pose = pose_at(p, att.R);
     out.inverse_index = 1.0;
     const Vec3 g = vec(p.gravity), zero = Vec3::Zero();
     double kin = 0.5 * omega.dot(platform_inertia(p, att.R) * omega);  // J
@@ -173,32 +198,8 @@ pm3r_ref_output evaluate(const pm3r_ref_params &p, int map, const pm3r_ref_input
         const pm3r_ref_chain &ch = p.chain[i];
         const Vec3 e = vec(ch.e);
         const double l = ch.strut_length;
-        const Vec3 r = att.R * vec(ch.a);
-        const Vec3 s = vec(p.h) + r - vec(ch.b) - vec(ch.d);
-        const double es = e.dot(s);
-        const double disc = es * es - s.dot(s) + l * l;
-        if (disc < 0.0) {
-            std::ostringstream msg;
-            msg << "chain " << i + 1 << " cannot be assembled (discriminant " << disc << " m^2)";
-            throw PoseError(PM3R_REF_ERR_UNREACHABLE, msg.str());
-        }
-        // The root with w.e > 0: the strut points away from the slider along e.
-        const double q = es - std::sqrt(disc);
-        const Vec3 u = s - q * e;
-        const double ue = u.dot(e);
-        if (!(ue > 0.0)) {
-            std::ostringstream msg;
-            msg << "chain " << i + 1 << " is at an inverse singularity (w.e = 0)";
-            throw PoseError(PM3R_REF_ERR_INVERSE_SINGULAR, msg.str());
-        }
-        pose.r[i] = r;
-        pose.u[i] = u;
-        pose.q[i] = q;
-        pose.c[i] = vec(ch.b) + vec(ch.d) + q * e;
-        const Vec3 m = r.cross(u);
-        mrows.row(i) = m.transpose();
-        pose.jq.row(i) = m.transpose() / ue;
-        norm_prod *= vec(ch.a).norm() * l;
+        const Vec3 &r = pose.r[i], &u = pose.u[i];
+        const double q = pose.q[i], ue = u.dot(e);
 
         // kinematics up to jerk (MODEL.md Eq. 6 and its derivatives)
         const ChainMotion cm = chain_motion(ch, pose, i, omega, alpha);
@@ -233,14 +234,13 @@ pm3r_ref_output evaluate(const pm3r_ref_params &p, int map, const pm3r_ref_input
         out.strut_euler[i][1] = std::atan2(sv, w.z());
         out.inverse_index = std::min(out.inverse_index, w.dot(e));
     }
-    const double det = mrows.determinant();
-    out.direct_index = std::fabs(det) / norm_prod;
+    out.direct_index = direct_index(p, pose);
     if (!(out.direct_index > 1e-14)) {
         throw PoseError(PM3R_REF_ERR_DIRECT_SINGULAR,
                         "the pose is at a direct singularity (det of the strut moments is 0)");
     }
-    const Eigen::JacobiSVD<Mat3> svd(pose.jq);
-    out.jq_condition = svd.singularValues()(0) / svd.singularValues()(2);
+    const Vec3 sv = Eigen::JacobiSVD<Mat3>(pose.jq).singularValues();
+    out.jq_condition = sv.maxCoeff() / sv.minCoeff();
     for (int i = 0; i < 3; ++i)
         for (int k = 0; k < 3; ++k) out.jq[i][k] = pose.jq(i, k);
 

@@ -6,8 +6,10 @@
 #pragma once
 
 #include <array>
+#include <cstdint>
 #include <stdexcept>
 #include <string>
+#include <vector>
 
 #include <Eigen/Dense>
 
@@ -52,10 +54,80 @@ pm3r_ref_params load_params_file(const std::string &path);
 pm3r_ref_params parse_params(const std::string &json_text);
 void check_params(const pm3r_ref_params &p);
 
+// What one pose fixes: everything the velocity-level quantities are linear in.
+struct Pose {
+    Mat3 R;
+    std::array<Vec3, 3> r;   // m, R a_i (base frame, from O')
+    std::array<Vec3, 3> u;   // m, strut vector C_i -> A_i
+    std::array<Vec3, 3> c;   // m, joint C_i
+    std::array<double, 3> q; // m
+    Mat3 jq;                 // qd = jq omega
+};
+
+// The inverse kinematics at the platform rotation R; throws PoseError (unreachable, w.e <= 0).
+Pose pose_at(const pm3r_ref_params &p, const Mat3 &R);
+
+// |det M| / prod |a_i| l_i, M's rows r_i x u_i: 0 at a direct singularity.
+double direct_index(const pm3r_ref_params &p, const Pose &pose);
+
+// The motion-dependent part of one chain, at a pose, for a given omega and alpha.
+struct ChainMotion {
+    double qd, qdd;  // m/s, m/s^2
+    Vec3 ud, udd;    // m/s, m/s^2: rates of the strut vector u
+};
+ChainMotion chain_motion(const pm3r_ref_chain &ch, const Pose &pose, int i, const Vec3 &omega,
+                         const Vec3 &alpha);
+
 // The full model at one instant; throws PoseError where it has no value.
 pm3r_ref_output evaluate(const pm3r_ref_params &p, int map, const pm3r_ref_input &in);
 
 // The verdict the firmware guard must give for this input and output (0 or PM3R_REF_ERR_*).
 int guard_verdict(const pm3r_ref_params &p, const pm3r_ref_input &in, const pm3r_ref_output &out);
+
+// Identification: the inverse dynamics in regressor form, tau = Y(phi, dphi, ddphi) p, with p
+// the kIdentParams dynamic parameters in the order of pm3r_ref.h's PM3R_REF_ID_* (regressor.cpp,
+// docs/identification.md). Exact angular-velocity map.
+constexpr int kIdentParams = PM3R_REF_ID_PARAMS;
+using IdentVector = Eigen::Matrix<double, kIdentParams, 1>;
+using Regressor = Eigen::Matrix<double, 3, kIdentParams>;
+using Matrix = Eigen::MatrixXd;
+using Vector = Eigen::VectorXd;
+
+// p of a machine, and the names of its entries.
+IdentVector ident_vector(const pm3r_ref_params &p);
+const char *ident_name(int index);
+// Y at one state; throws PoseError where the model has no value (unreachable, singular).
+// The friction columns need friction_omega_s > 0 (ParamError otherwise).
+Regressor regressor(const pm3r_ref_params &p, const double phi[3], const double dphi[3],
+                    const double ddphi[3]);
+
+// The base parameters: base = K p reproduces Y p = Y_base (K p) for every state, with Y_base the
+// columns `column` of Y (independent, in the preference order of regressor.cpp).
+struct BaseSet {
+    std::vector<int> column;  // indices into p, one per base parameter
+    Matrix K;                 // rank x kIdentParams
+};
+BaseSet base_set(const pm3r_ref_params &p, uint64_t seed = 1, int states = 200);
+std::string describe_base(const BaseSet &b);
+
+// A weighted least-squares fit of the base parameters (regressor.cpp).
+struct Fit {
+    BaseSet base;
+    Vector estimate, std_dev, nominal;  // base parameters, K p_nominal
+    double condition = 0.0;             // of the weighted, column-normalised stacked regressor
+    std::array<double, 3> residual_rms{}, sigma{};  // N*m, per motor; sigma: the OLS pass's
+    size_t samples = 0;
+};
+// Default bound on the condition number above which a fit is refused.
+constexpr double kConditionMax = PM3R_REF_ID_CONDITION_MAX;
+// samples: n rows of phi(3), dphi(3), ddphi(3), tau(3) (rad.., N*m). Throws ParamError
+// (refusals: too few samples, condition number) or PoseError (a sample the model has no value at).
+Fit fit(const pm3r_ref_params &nominal, const double *samples, size_t n, double condition_max);
+// The physical machine from a fit (the rule of docs/identification.md); identified[j] says which
+// entries of p came from the fit. Throws ParamError naming a non-physical value.
+pm3r_ref_params physical(const pm3r_ref_params &nominal, const Fit &f, std::array<int, kIdentParams> &identified);
+// The nominal machine file with the dynamic parameters of `machine`, as JSON text, checked by the
+// parser. Throws ParamError.
+std::string machine_json(const std::string &nominal_path, const pm3r_ref_params &machine);
 
 }  // namespace pm3r
