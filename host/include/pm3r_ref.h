@@ -227,7 +227,7 @@ int pm3r_ref_energy_compute(const double *t, const double *power, const double *
  * The platform mass and the struts' axial inertia never enter (the platform's centre is fixed,
  * a strut has no spin about its axis). Exact angular-velocity map. */
 #define PM3R_REF_ID_PARAMS 30
-#define PM3R_REF_ID_CONDITION_MAX 100.0 /* default refusal bound, see docs/identification.md */
+#define PM3R_REF_ID_CONDITION_MAX 1000.0 /* default refusal bound, see docs/identification.md */
 enum { PM3R_REF_ID_PLATFORM = 0, PM3R_REF_ID_CHAIN = 6, PM3R_REF_ID_FRICTION = 24 };
 enum {
     PM3R_REF_ID_STRUT_MASS = 0,

@@ -3,6 +3,7 @@
 #include <cstdio>
 #include <cstring>
 
+#include "excitation.hpp"
 #include "model.hpp"
 #include "pm3r_ref.h"
 #include "simulate.hpp"
@@ -227,6 +228,25 @@ int pm3r_ref_id_write_machine(const char *nominal_path, const pm3r_ref_params *m
     const bool ok = std::fwrite(text.data(), 1, text.size(), f) == text.size();
     if (std::fclose(f) != 0 || !ok) return report(err, err_len, PM3R_REF_ERR_IO, (std::string(out_path) + ": write failed").c_str());
     return PM3R_REF_OK;
+}
+
+int pm3r_ref_excitation_new(const pm3r_ref_params *params, const pm3r_ref_excitation_options *opt,
+                            pm3r_ref_trajectory **out, double *condition, char *err, size_t err_len) {
+    if (params == nullptr || opt == nullptr || out == nullptr)
+        return report(err, err_len, PM3R_REF_ERR_ARG, "NULL argument");
+    *out = nullptr;
+    return guarded(err, err_len, [&] {
+        pm3r::ExcitationOptions o;
+        if (opt->period > 0.0) o.period = opt->period;
+        if (opt->harmonics > 0) o.harmonics = opt->harmonics;
+        if (opt->evaluations > 0) o.evaluations = opt->evaluations;
+        o.seed = opt->seed;
+        pm3r::Excitation e = pm3r::design_excitation(*params, o);
+        auto t = std::make_unique<pm3r_ref_trajectory>();
+        t->impl = std::move(e.trajectory);
+        if (condition != nullptr) *condition = e.condition;
+        *out = t.release();
+    });
 }
 
 }  // extern "C"

@@ -1,4 +1,5 @@
 // cli.cpp: pm3r-ref, the reference model's command line.
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -7,6 +8,7 @@
 #include <string>
 #include <vector>
 
+#include "excitation.hpp"
 #include "model.hpp"
 #include "simulate.hpp"
 #include "trajectory.hpp"
@@ -24,6 +26,8 @@ const char *kUsage =
     "  pose           evaluate the model at one orientation and print it\n"
     "  check-params   check a machine parameter file\n"
     "  trajectories   list the built-in trajectories\n"
+    "  excitation     design an excitation trajectory for identification (CSV trajectory file)\n"
+    "  base-params    print a machine's base parameters (identification)\n"
     "\n"
     "Run 'pm3r-ref COMMAND --help' for a command's options.\n";
 
@@ -230,6 +234,77 @@ int cmd_pose(int argc, char **argv) {
     return 0;
 }
 
+const char *kExcitationUsage =
+    "usage: pm3r-ref excitation --params FILE --out traj.csv [--duration S] [--seed N]\n"
+    "                           [--harmonics L] [--evaluations N] [--rate HZ]\n"
+    "\n"
+    "A finite Fourier series per axis (L harmonics of 1/S Hz, default 5 of 0.2 Hz), at rest at\n"
+    "home at both ends, within the machine's limits, strokes, guard thresholds and motor peak\n"
+    "torques, its coefficients chosen (Nelder-Mead, at most N evaluations, default 3000, from a\n"
+    "start drawn with seed N, default 1) to minimise the condition number of the stacked base\n"
+    "regressor. Writes the trajectory file (rows at HZ, default 1000) and prints the condition\n"
+    "number of the base regressor stacked at 1 kHz along it.\n";
+
+int cmd_excitation(int argc, char **argv) {
+    const Args a = parse(argc, argv, 2, {"params", "out", "duration", "seed", "harmonics", "evaluations", "rate"});
+    if (a.help) {
+        std::fputs(kExcitationUsage, stdout);
+        return 0;
+    }
+    const pm3r_ref_params p = pm3r::load_params_file(required(a, "params"));
+    const std::string out = required(a, "out");
+    pm3r::ExcitationOptions o;
+    const auto whole = [&](const std::string &name, double v) {
+        if (!(v >= 1.0) || v != std::floor(v) || v > 1e12) throw std::runtime_error("--" + name + " needs a positive whole number");
+        return v;
+    };
+    if (a.opt.count("duration")) o.period = number("duration", a.opt.at("duration"));
+    if (a.opt.count("seed")) o.seed = static_cast<uint64_t>(whole("seed", number("seed", a.opt.at("seed"))));
+    if (a.opt.count("harmonics")) o.harmonics = static_cast<int>(whole("harmonics", std::min(number("harmonics", a.opt.at("harmonics")), 1e6)));
+    if (a.opt.count("evaluations")) o.evaluations = static_cast<int>(whole("evaluations", std::min(number("evaluations", a.opt.at("evaluations")), 1e9)));
+    const double rate = a.opt.count("rate") ? number("rate", a.opt.at("rate")) : 1000.0;
+    if (!(rate > 0.0) || rate > 1e6) throw std::runtime_error("--rate must lie in (0, 1e6] Hz");
+    const pm3r::Excitation e = pm3r::design_excitation(p, o);
+    const long n = static_cast<long>(std::ceil(o.period * rate - 1e-9));
+    std::FILE *f = std::fopen(out.c_str(), "w");
+    if (f == nullptr) throw std::runtime_error(out + ": cannot be written");
+    std::fputs("t,phi_x,phi_y,phi_z,dphi_x,dphi_y,dphi_z,ddphi_x,ddphi_y,ddphi_z,dddphi_x,dddphi_y,dddphi_z\n", f);
+    for (long s = 0; s <= n; ++s) {
+        const double t = o.period * static_cast<double>(s) / static_cast<double>(n);
+        double d[4][3];
+        e.trajectory->at(t, d[0], d[1], d[2], d[3]);
+        std::fprintf(f, "%.17g", t);
+        for (int m = 0; m < 4; ++m)
+            for (int k = 0; k < 3; ++k) std::fprintf(f, ",%.17g", d[m][k]);
+        std::fputc('\n', f);
+    }
+    if (std::fclose(f) != 0) throw std::runtime_error(out + ": write failed");
+    std::printf("excitation: %d harmonics of %g Hz over %g s, %d evaluations -> %s\n", e.trajectory->harmonics(),
+                1.0 / o.period, o.period, e.evaluations, out.c_str());
+    std::printf("condition number %.6g (base regressor, columns normalised, stacked at 1 kHz)\n", e.condition);
+    return 0;
+}
+
+int cmd_base_params(int argc, char **argv) {
+    const Args a = parse(argc, argv, 2, {"params"});
+    if (a.help) {
+        std::fputs("usage: pm3r-ref base-params --params FILE\n"
+                   "The base parameters of the machine's regressor: each a parameter of its own or a\n"
+                   "combination (docs/identification.md), with the nominal value.\n", stdout);
+        return 0;
+    }
+    const pm3r_ref_params p = pm3r::load_params_file(required(a, "params"));
+    const pm3r::BaseSet b = pm3r::base_set(p);
+    const pm3r::Vector nominal = b.K * pm3r::ident_vector(p);
+    std::printf("%zu base parameters of %d\n", b.column.size(), pm3r::kIdentParams);
+    std::stringstream ss(pm3r::describe_base(b));
+    std::string line;
+    for (size_t k = 0; std::getline(ss, line); ++k)
+        if (k < b.column.size()) std::printf("%-100s nominal %.6g\n", line.c_str(), nominal[static_cast<Eigen::Index>(k)]);
+        else std::printf("%s\n", line.c_str());
+    return 0;
+}
+
 }  // namespace
 
 int main(int argc, char **argv) {
@@ -241,6 +316,8 @@ int main(int argc, char **argv) {
     try {
         if (cmd == "simulate") return cmd_simulate(argc, argv);
         if (cmd == "pose") return cmd_pose(argc, argv);
+        if (cmd == "excitation") return cmd_excitation(argc, argv);
+        if (cmd == "base-params") return cmd_base_params(argc, argv);
         if (cmd == "check-params") {
             if (argc != 3 || !std::strcmp(argv[2], "--help")) {
                 std::fputs("usage: pm3r-ref check-params FILE\n", argc == 3 ? stdout : stderr);

@@ -110,6 +110,9 @@ struct BaseSet {
 BaseSet base_set(const pm3r_ref_params &p, uint64_t seed = 1, int states = 200);
 std::string describe_base(const BaseSet &b);
 
+// 2-norm condition number of w with its columns scaled to unit length (inf when rank deficient).
+double column_condition(const Matrix &w);
+
 // A weighted least-squares fit of the base parameters (regressor.cpp).
 struct Fit {
     BaseSet base;

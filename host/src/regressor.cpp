@@ -108,6 +108,20 @@ double condition_of(const Matrix &wn) {
     return std::sqrt(hi / lo);
 }
 
+}  // namespace
+
+double column_condition(const Matrix &w) {
+    Matrix wn = w;
+    for (Eigen::Index k = 0; k < w.cols(); ++k) {
+        const double n = w.col(k).norm();
+        if (!(n > 0.0)) return INFINITY;
+        wn.col(k) /= n;
+    }
+    return condition_of(wn);
+}
+
+namespace {
+
 std::string fmt(double x) {
     std::ostringstream s;
     s.precision(6);

@@ -139,25 +139,132 @@ static void test_regressor_matches_inverse_dynamics(void **state) {
     check_regressor_machine(&a, "asymmetric");
 }
 
-static void print_base(const pm3r_ref_params *p, const char *which) {
-    pm3r_ref_id_base b;
-    char err[256], text[8192];
-    if (pm3r_ref_id_base_find(p, 1, 200, &b, err, sizeof err) != 0) fail_msg("base: %s", err);
-    pm3r_ref_id_base_describe(&b, text, sizeof text);
-    printf("%s: rank %d\n%s", which, b.rank, text);
+/* ---- synthetic measurements ---- */
+
+static uint64_t g_rng = 12345; /* splitmix64: the same draws everywhere */
+static double uniform01(void) {
+    uint64_t z = (g_rng += 0x9E3779B97F4A7C15ull);
+    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+    z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+    z ^= z >> 31;
+    return (double)(z >> 11) * 0x1.0p-53;
+}
+static double gaussian(void) { /* Box-Muller */
+    const double u = 1.0 - uniform01(), v = uniform01();
+    return sqrt(-2.0 * log(u)) * cos(2.0 * 3.14159265358979323846 * v);
 }
 
-static void test_base_print(void **state) {
+/* The plant the fit must find: every mass, inertia and friction coefficient of the nominal
+ * machine changed by up to 20% (fixed factors), the platform inertia made full. */
+static pm3r_ref_params perturbed(const pm3r_ref_params *nominal) {
+    pm3r_ref_params p = *nominal;
+    const double f[3][8] = {{1.15, 0.85, 1.2, 0.9, 1.18, 0.82, 1.12, 0.88},
+                            {0.83, 1.17, 0.9, 1.19, 0.86, 1.14, 0.81, 1.2},
+                            {1.1, 0.92, 0.84, 1.06, 1.13, 0.87, 1.19, 0.95}};
+    for (int i = 0; i < 3; ++i) {
+        pm3r_ref_chain *c = &p.chain[i];
+        c->strut_mass *= f[i][0];
+        c->strut_com *= f[i][1];
+        c->strut_inertia_t *= f[i][2];
+        c->slider_mass *= f[i][3];
+        c->screw_inertia *= f[i][4];
+        c->rotor_inertia *= f[i][5];
+        c->friction_coulomb *= f[i][6];
+        c->friction_viscous *= f[i][7];
+    }
+    const double d[3] = {1.08, 0.95, 1.02}; /* inertia x 1.17, 0.90, 1.04 on the diagonal */
+    for (int a = 0; a < 3; ++a)
+        for (int b = 0; b < 3; ++b) p.platform_inertia[a][b] *= d[a] * d[b];
+    p.platform_inertia[0][1] += 0.002;
+    p.platform_inertia[1][0] += 0.002;
+    p.platform_inertia[0][2] += 0.001;
+    p.platform_inertia[2][0] += 0.001;
+    p.platform_inertia[1][2] -= 0.0015;
+    p.platform_inertia[2][1] -= 0.0015;
+    char err[256];
+    if (pm3r_ref_params_check(&p, err, sizeof err) != 0) fail_msg("perturbed machine: %s", err);
+    return p;
+}
+
+/* n + 1 samples of traj over [0, duration], torques from the reference on `truth`, plus
+ * Gaussian noise of noise[i] N*m on motor i. Returns the count (samples where the model has a
+ * value). */
+static size_t measure(const pm3r_ref_params *truth, pm3r_ref_trajectory *traj, int n, const double noise[3],
+                      pm3r_ref_id_sample *out) {
+    const double dur = pm3r_ref_trajectory_duration(traj);
+    size_t m = 0;
+    for (int s = 0; s <= n; ++s) {
+        pm3r_ref_id_sample x;
+        double dddphi[3];
+        pm3r_ref_trajectory_sample(traj, dur * s / n, x.phi, x.dphi, x.ddphi, dddphi);
+        if (reference_torque(truth, x.phi, x.dphi, x.ddphi, x.tau) != 0) continue;
+        for (int i = 0; i < 3; ++i) x.tau[i] += noise[i] * gaussian();
+        out[m++] = x;
+    }
+    return m;
+}
+
+static pm3r_ref_trajectory *excitation(const pm3r_ref_params *p, int evaluations, double *condition) {
+    pm3r_ref_excitation_options o = {5.0, 5, 1, evaluations};
+    pm3r_ref_trajectory *t = NULL;
+    char err[256];
+    if (pm3r_ref_excitation_new(p, &o, &t, condition, err, sizeof err) != 0) fail_msg("excitation: %s", err);
+    return t;
+}
+
+static pm3r_ref_id_fit run_fit(const pm3r_ref_params *nominal, const pm3r_ref_id_sample *x, size_t n) {
+    pm3r_ref_id_fit f;
+    char err[512];
+    if (pm3r_ref_id_fit_run(nominal, x, n, 0.0, &f, err, sizeof err) != 0) fail_msg("fit: %s", err);
+    return f;
+}
+
+/* The base parameters of a machine: K p. */
+static void base_values(const pm3r_ref_id_base *b, const pm3r_ref_params *p, double out[NP]) {
+    double pv[NP];
+    assert_int_equal(pm3r_ref_id_vector(p, pv), 0);
+    for (int k = 0; k < b->rank; ++k) {
+        out[k] = 0.0;
+        for (int j = 0; j < NP; ++j) out[k] += b->combination[k][j] * pv[j];
+    }
+}
+
+enum { kSamples = 1000 };
+
+/* Noise-free torques of a perturbed machine along the excitation: the fit returns the perturbed
+ * machine's base parameters to round-off. */
+static void check_exact_recovery(const pm3r_ref_params *nominal, const char *which) {
+    const pm3r_ref_params truth = perturbed(nominal);
+    double cond = 0.0;
+    pm3r_ref_trajectory *t = excitation(nominal, 300, &cond);
+    static pm3r_ref_id_sample x[kSamples + 1];
+    const double quiet[3] = {0.0, 0.0, 0.0};
+    const size_t n = measure(&truth, t, kSamples, quiet, x);
+    assert_int_equal(n, kSamples + 1); /* the excitation stays where the model has values */
+    pm3r_ref_trajectory_free(t);
+    const pm3r_ref_id_fit f = run_fit(nominal, x, n);
+    double want[NP];
+    base_values(&f.base, &truth, want);
+    for (int k = 0; k < f.base.rank; ++k)
+        if (!(fabs(f.estimate[k] - want[k]) <= 1e-8 * fabs(want[k])))
+            fail_msg("%s: base parameter %d (%s): fitted %.15g, true %.15g (rel %.3g)", which, k + 1,
+                     pm3r_ref_id_name(f.base.column[k]), f.estimate[k], want[k],
+                     fabs(f.estimate[k] - want[k]) / fabs(want[k]));
+    printf("%s: condition %.4g (design %.4g), residual rms %.3g %.3g %.3g N*m\n", which, f.condition, cond,
+           f.residual_rms[0], f.residual_rms[1], f.residual_rms[2]);
+}
+
+static void test_exact_recovery(void **state) {
     (void)state;
     const pm3r_ref_params d = default_machine(), a = asymmetric_machine();
-    print_base(&d, "default");
-    print_base(&a, "asymmetric");
+    check_exact_recovery(&d, "default");
+    check_exact_recovery(&a, "asymmetric");
 }
 
 int main(void) {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_regressor_matches_inverse_dynamics),
-        cmocka_unit_test(test_base_print),
+        cmocka_unit_test(test_exact_recovery),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
