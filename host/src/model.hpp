@@ -123,8 +123,10 @@ struct Fit {
 };
 // Default bound on the condition number above which a fit is refused.
 constexpr double kConditionMax = PM3R_REF_ID_CONDITION_MAX;
-// samples: n rows of phi(3), dphi(3), ddphi(3), tau(3) (rad.., N*m). Throws ParamError
-// (refusals: too few samples, condition number) or PoseError (a sample the model has no value at).
+// samples: n rows of phi(3), dphi(3), ddphi(3), tau(3) (rad.., N*m). Throws
+// std::invalid_argument (refusals: too few samples, condition number above condition_max),
+// ParamError (the nominal machine has no friction smoothing speed) or PoseError (a sample the
+// model has no value at).
 Fit fit(const pm3r_ref_params &nominal, const double *samples, size_t n, double condition_max);
 // The physical machine from a fit (the rule of docs/identification.md); identified[j] says which
 // entries of p came from the fit. Throws ParamError naming a non-physical value.

@@ -13,6 +13,7 @@
 #include <cmath>
 #include <fstream>
 #include <sstream>
+#include <stdexcept>
 
 #include <nlohmann/json.hpp>
 
@@ -289,7 +290,7 @@ std::string describe_base(const BaseSet &b) {
 }
 
 Fit fit(const pm3r_ref_params &nominal, const double *samples, size_t n, double condition_max) {
-    if (samples == nullptr) throw ParamError("fit: no samples");
+    if (samples == nullptr) throw std::invalid_argument("fit: no samples");
     if (!(condition_max > 0.0)) condition_max = kConditionMax;
     Fit f;
     f.base = base_set(nominal);
@@ -297,7 +298,7 @@ Fit fit(const pm3r_ref_params &nominal, const double *samples, size_t n, double 
     // At least four samples (twelve equations) a base parameter: fewer leave the residual
     // variance, hence the weights and the standard deviations, without meaning.
     if (n < 4 * static_cast<size_t>(r))
-        throw ParamError("fit refused: " + std::to_string(n) + " samples, at least " + std::to_string(4 * r) +
+        throw std::invalid_argument("fit refused: " + std::to_string(n) + " samples, at least " + std::to_string(4 * r) +
                          " needed (four per base parameter, " + std::to_string(r) + " base parameters)");
     const Eigen::Index rows = 3 * static_cast<Eigen::Index>(n);
     Matrix w(rows, r);
@@ -325,7 +326,7 @@ Fit fit(const pm3r_ref_params &nominal, const double *samples, size_t n, double 
     };
     const auto refuse_condition = [&](double c, const char *which) {
         if (c > condition_max)
-            throw ParamError(std::string("fit refused: the ") + which + " condition number " + fmt(c) +
+            throw std::invalid_argument(std::string("fit refused: the ") + which + " condition number " + fmt(c) +
                              " is above the bound " + fmt(condition_max) +
                              ": the motion does not excite every base parameter apart (a richer excitation is needed)");
     };

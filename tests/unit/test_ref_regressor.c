@@ -53,10 +53,15 @@ static pm3r_ref_params asymmetric_machine(void) {
     memcpy(p.platform_inertia, ip, sizeof ip);
     const double tilt[3][3] = {{0.08, -0.05, 1.0}, {-0.06, 0.03, 1.0}, {0.02, 0.09, 1.0}};
     const double length[3] = {0.25, 0.262, 0.243}, lead[3] = {0.005, 0.004, 0.006};
+    /* unequal attachment points, in the platform's plane z = 0 through O' (see test_base_set) */
+    const double a[3][3] = {{0.004, 0.121, 0.0}, {-0.101, -0.062, 0.0}, {0.112, -0.055, 0.0}};
     for (int i = 0; i < 3; ++i) {
         pm3r_ref_chain *c = &p.chain[i];
         const double n = norm3(tilt[i]);
-        for (int k = 0; k < 3; ++k) c->e[k] = tilt[i][k] / n;
+        for (int k = 0; k < 3; ++k) {
+            c->e[k] = tilt[i][k] / n;
+            c->a[k] = a[i][k];
+        }
         c->strut_length = length[i];
         c->strut_mass = 0.6 + 0.07 * i;
         c->strut_com = 0.11 + 0.012 * i;
@@ -261,10 +266,197 @@ static void test_exact_recovery(void **state) {
     check_exact_recovery(&a, "asymmetric");
 }
 
+/* ---- the base parameters ---- */
+
+static pm3r_ref_id_base find_base(const pm3r_ref_params *p) {
+    pm3r_ref_id_base b;
+    char err[256];
+    if (pm3r_ref_id_base_find(p, 1, 200, &b, err, sizeof err) != 0) fail_msg("base: %s", err);
+    return b;
+}
+
+static int chain_col(int i, int k) { return PM3R_REF_ID_CHAIN + 6 * i + k; }
+
+/* Y v at a state, the largest |entry| relative to the largest |Y_ij v_j|. */
+static double y_times(const double y[3][NP], const double v[NP]) {
+    double worst = 0.0, scale = 0.0;
+    for (int i = 0; i < 3; ++i) {
+        double sum = 0.0;
+        for (int j = 0; j < NP; ++j) {
+            sum += y[i][j] * v[j];
+            scale = fmax(scale, fabs(y[i][j] * v[j]));
+        }
+        worst = fmax(worst, fabs(sum));
+    }
+    return scale > 0.0 ? worst / scale : 0.0;
+}
+
+/* The directions of p that no motion reveals, derived by hand:
+ *  - per chain, the screw and rotor turn together at 2 pi/lead: e_screw - e_rotor;
+ *  - per chain, the strut's mass acts at C_i like the slider's (its first moment and inertia
+ *    about C_i hold the rest): e_strut_mass - e_slider_mass;
+ *  - a point mass mu_i at each A_i, carried by the strut (mass mu_i, first moment mu_i l_i,
+ *    inertia about C_i mu_i l_i^2) or by the platform (inertia mu_i (|a_i|^2 1 - a_i a_i^T))
+ *    moves alike, but on the platform its weight acts unless sum mu_i a_i = 0 (the model's
+ *    platform has its centre at O'). With the a_i in one plane through O' (the default machine)
+ *    mu_i = (a_j x a_k).n for the cyclic (i, j, k) solves it; with the a_i independent (the
+ *    asymmetric machine) only mu = 0 does.
+ * Returns the count; each has Y v = 0, so K v = 0 for the base set and rank = 30 - count. */
+static int null_directions(const pm3r_ref_params *p, double v[8][NP]) {
+    int n = 0;
+    memset(v, 0, 8 * sizeof v[0]);
+    for (int i = 0; i < 3; ++i) {
+        v[n][chain_col(i, PM3R_REF_ID_SCREW_INERTIA)] = 1.0;
+        v[n++][chain_col(i, PM3R_REF_ID_ROTOR_INERTIA)] = -1.0;
+        v[n][chain_col(i, PM3R_REF_ID_STRUT_MASS)] = 1.0;
+        v[n++][chain_col(i, PM3R_REF_ID_SLIDER_MASS)] = -1.0;
+    }
+    const double *a[3] = {p->chain[0].a, p->chain[1].a, p->chain[2].a};
+    double nrm[3] = {a[0][1] * a[1][2] - a[0][2] * a[1][1], a[0][2] * a[1][0] - a[0][0] * a[1][2],
+                     a[0][0] * a[1][1] - a[0][1] * a[1][0]};
+    const double nn = norm3(nrm);
+    for (int k = 0; k < 3; ++k) nrm[k] /= nn;
+    const double off_plane = fabs(a[2][0] * nrm[0] + a[2][1] * nrm[1] + a[2][2] * nrm[2]);
+    if (off_plane > 1e-12) return n;
+    double *w = v[n++];
+    for (int i = 0; i < 3; ++i) {
+        const double *aj = a[(i + 1) % 3], *ak = a[(i + 2) % 3];
+        const double c[3] = {aj[1] * ak[2] - aj[2] * ak[1], aj[2] * ak[0] - aj[0] * ak[2], aj[0] * ak[1] - aj[1] * ak[0]};
+        const double mu = c[0] * nrm[0] + c[1] * nrm[1] + c[2] * nrm[2];
+        const double l = p->chain[i].strut_length, r2 = a[i][0] * a[i][0] + a[i][1] * a[i][1] + a[i][2] * a[i][2];
+        w[chain_col(i, PM3R_REF_ID_STRUT_MASS)] = mu;
+        w[chain_col(i, PM3R_REF_ID_STRUT_MOMENT)] = mu * l;
+        w[chain_col(i, PM3R_REF_ID_STRUT_INERTIA_C)] = mu * l * l;
+        /* platform inertia components Ixx, Ixy, Ixz, Iyy, Iyz, Izz of -mu (|a|^2 1 - a a^T) */
+        w[0] -= mu * (r2 - a[i][0] * a[i][0]);
+        w[1] += mu * a[i][0] * a[i][1];
+        w[2] += mu * a[i][0] * a[i][2];
+        w[3] -= mu * (r2 - a[i][1] * a[i][1]);
+        w[4] += mu * a[i][1] * a[i][2];
+        w[5] -= mu * (r2 - a[i][2] * a[i][2]);
+    }
+    return n;
+}
+
+static void check_base_set(const pm3r_ref_params *p, int want_rank, const char *which) {
+    const pm3r_ref_id_base b = find_base(p);
+    double v[8][NP];
+    const int nulls = null_directions(p, v);
+    assert_int_equal(nulls, NP - want_rank);
+    if (b.rank != want_rank) fail_msg("%s: rank %d, want %d", which, b.rank, want_rank);
+    /* Each hand-derived direction is invisible in the torques and in the base parameters. */
+    g_rng = 99;
+    for (int s = 0; s < 20; ++s) {
+        double phi[3], dphi[3], ddphi[3], y[3][NP];
+        for (int k = 0; k < 3; ++k) {
+            phi[k] = 0.1 * (2.0 * uniform01() - 1.0);
+            dphi[k] = 2.0 * (2.0 * uniform01() - 1.0);
+            ddphi[k] = 20.0 * (2.0 * uniform01() - 1.0);
+        }
+        regressor_at(p, phi, dphi, ddphi, y);
+        for (int n = 0; n < nulls; ++n)
+            if (!(y_times(y, v[n]) < 1e-12)) fail_msg("%s: null direction %d: |Y v| %.3g", which, n, y_times(y, v[n]));
+        /* Y p = Y_base (K p) at states the base set was not found from. */
+        double pv[NP], base[NP];
+        pm3r_ref_id_vector(p, pv);
+        base_values(&b, p, base);
+        for (int i = 0; i < 3; ++i) {
+            double full = 0.0, reduced = 0.0, scale = 0.0;
+            for (int j = 0; j < NP; ++j) {
+                full += y[i][j] * pv[j];
+                scale = fmax(scale, fabs(y[i][j] * pv[j]));
+            }
+            for (int k = 0; k < b.rank; ++k) reduced += y[i][b.column[k]] * base[k];
+            if (!(fabs(full - reduced) <= 1e-12 * scale)) fail_msg("%s: Y p %.17g, Y_base K p %.17g", which, full, reduced);
+        }
+    }
+    for (int n = 0; n < nulls; ++n)
+        for (int k = 0; k < b.rank; ++k) {
+            double kv = 0.0, scale = 0.0;
+            for (int j = 0; j < NP; ++j) {
+                kv += b.combination[k][j] * v[n][j];
+                scale = fmax(scale, fabs(b.combination[k][j] * v[n][j]));
+            }
+            if (!(fabs(kv) <= 1e-9 * scale)) fail_msg("%s: base parameter %d sees null direction %d", which, k + 1, n);
+        }
+    /* The merged partners: the rotor carries screw + rotor and the slider carries the strut's
+     * mass (base_set's stated preference), so neither the screw nor a strut mass is a column. */
+    for (int i = 0; i < 3; ++i)
+        for (int k = 0; k < b.rank; ++k) {
+            assert_int_not_equal(b.column[k], chain_col(i, PM3R_REF_ID_SCREW_INERTIA));
+            assert_int_not_equal(b.column[k], chain_col(i, PM3R_REF_ID_STRUT_MASS));
+        }
+    char text[8192];
+    assert_true(pm3r_ref_id_base_describe(&b, text, sizeof text) > 0);
+    printf("%s: %d base parameters\n%s", which, b.rank, text);
+}
+
+static void test_base_set(void **state) {
+    (void)state;
+    const pm3r_ref_params d = default_machine(), a = asymmetric_machine();
+    check_base_set(&d, 23, "default");
+    check_base_set(&a, 23, "asymmetric");
+    /* The asymmetric machine with its attachment points out of one plane through O': the point
+     * masses at the A_i can no longer balance, the 24th combination shows (through gravity). */
+    pm3r_ref_params b = a;
+    b.chain[0].a[2] = 0.03;
+    b.chain[1].a[2] = -0.025;
+    char err[256];
+    if (pm3r_ref_params_check(&b, err, sizeof err) != 0) fail_msg("out of plane: %s", err);
+    check_base_set(&b, 24, "asymmetric, A_i out of plane");
+}
+
+/* ---- refusals ---- */
+
+static void test_refuses_poor_excitation(void **state) {
+    (void)state;
+    const pm3r_ref_params p = default_machine();
+    pm3r_ref_trajectory *t = NULL;
+    char err[512];
+    /* yaw only: the tilt inertias are never excited */
+    assert_int_equal(pm3r_ref_trajectory_new("yaw_sweep", &t, err, sizeof err), 0);
+    static pm3r_ref_id_sample x[kSamples + 1];
+    const double quiet[3] = {0.0, 0.0, 0.0};
+    const size_t n = measure(&p, t, kSamples, quiet, x);
+    pm3r_ref_trajectory_free(t);
+    pm3r_ref_id_fit f;
+    memset(&f, 0x5a, sizeof f);
+    const pm3r_ref_id_fit before = f;
+    assert_int_equal(pm3r_ref_id_fit_run(&p, x, n, 0.0, &f, err, sizeof err), PM3R_REF_ERR_ARG);
+    assert_non_null(strstr(err, "condition number"));
+    assert_memory_equal(&f, &before, sizeof f); /* nothing written */
+    /* coning moves two axes, but yaw only as their by-product: also refused */
+    assert_int_equal(pm3r_ref_trajectory_new("coning", &t, err, sizeof err), 0);
+    const size_t m = measure(&p, t, kSamples, quiet, x);
+    pm3r_ref_trajectory_free(t);
+    assert_int_equal(pm3r_ref_id_fit_run(&p, x, m, 0.0, &f, err, sizeof err), PM3R_REF_ERR_ARG);
+    assert_non_null(strstr(err, "condition number"));
+    /* too few samples of a good excitation */
+    t = excitation(&p, 100, NULL);
+    const size_t k = measure(&p, t, 40, quiet, x);
+    pm3r_ref_trajectory_free(t);
+    assert_int_equal(pm3r_ref_id_fit_run(&p, x, k, 0.0, &f, err, sizeof err), PM3R_REF_ERR_ARG);
+    assert_non_null(strstr(err, "samples"));
+    /* a sample the model has no value at, named */
+    t = excitation(&p, 100, NULL);
+    const size_t j = measure(&p, t, kSamples, quiet, x);
+    pm3r_ref_trajectory_free(t);
+    x[17].phi[0] = NAN;
+    assert_int_equal(pm3r_ref_id_fit_run(&p, x, j, 0.0, &f, err, sizeof err), PM3R_REF_ERR_NOT_FINITE);
+    assert_non_null(strstr(err, "sample 17"));
+    x[17].phi[0] = 0.0;
+    x[17].tau[1] = INFINITY;
+    assert_int_equal(pm3r_ref_id_fit_run(&p, x, j, 0.0, &f, err, sizeof err), PM3R_REF_ERR_NOT_FINITE);
+    assert_non_null(strstr(err, "sample 17"));
+    assert_memory_equal(&f, &before, sizeof f);
+}
+
 int main(void) {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_regressor_matches_inverse_dynamics),
+        cmocka_unit_test(test_base_set),
         cmocka_unit_test(test_exact_recovery),
+        cmocka_unit_test(test_refuses_poor_excitation),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
