@@ -228,6 +228,8 @@ int pm3r_ref_energy_compute(const double *t, const double *power, const double *
  * a strut has no spin about its axis). Exact angular-velocity map. */
 #define PM3R_REF_ID_PARAMS 30
 #define PM3R_REF_ID_CONDITION_MAX 1000.0 /* default refusal bound, see docs/identification.md */
+#define PM3R_REF_ID_HELD_RATIO 0.1 /* std dev / (|nominal| + |estimate|) above which a base
+                                      parameter is held at nominal, see pm3r_ref_id_fit */
 enum { PM3R_REF_ID_PLATFORM = 0, PM3R_REF_ID_CHAIN = 6, PM3R_REF_ID_FRICTION = 24 };
 enum {
     PM3R_REF_ID_STRUT_MASS = 0,
@@ -273,6 +275,9 @@ typedef struct pm3r_ref_id_fit {
     double estimate[PM3R_REF_ID_PARAMS];    /* first base.rank entries: the base parameters */
     double std_dev[PM3R_REF_ID_PARAMS];     /* their standard deviations (WLS covariance) */
     double nominal[PM3R_REF_ID_PARAMS];     /* their nominal values */
+    int held[PM3R_REF_ID_PARAMS];           /* 1: not determined by these data (std dev above
+                                               PM3R_REF_ID_HELD_RATIO of its size): held at
+                                               nominal, the others fitted without it */
     double condition;                       /* weighted, column-normalised stacked regressor */
     double residual_rms[3];                 /* N*m, per motor, after the fit */
     double sigma[3];                        /* N*m, per motor: the ordinary pass's residual */

@@ -174,6 +174,7 @@ static pm3r::Fit get_fit(const pm3r_ref_id_fit &in) {
     f.estimate = Eigen::Map<const pm3r::Vector>(in.estimate, r);
     f.std_dev = Eigen::Map<const pm3r::Vector>(in.std_dev, r);
     f.nominal = Eigen::Map<const pm3r::Vector>(in.nominal, r);
+    f.held.assign(in.held, in.held + r);
     f.condition = in.condition;
     f.samples = in.samples;
     return f;
@@ -191,6 +192,7 @@ int pm3r_ref_id_fit_run(const pm3r_ref_params *nominal, const pm3r_ref_id_sample
             o.estimate[k] = f.estimate[k];
             o.std_dev[k] = f.std_dev[k];
             o.nominal[k] = f.nominal[k];
+            o.held[k] = f.held[static_cast<size_t>(k)];
         }
         o.condition = f.condition;
         for (int i = 0; i < 3; ++i) {

@@ -118,9 +118,13 @@ struct Fit {
     BaseSet base;
     Vector estimate, std_dev, nominal;  // base parameters, K p_nominal
     double condition = 0.0;             // of the weighted, column-normalised stacked regressor
+    std::vector<int> held;              // 1: held at nominal (std dev > kHeldRatio of its size)
     std::array<double, 3> residual_rms{}, sigma{};  // N*m, per motor; sigma: the OLS pass's
     size_t samples = 0;
 };
+// A base parameter whose standard deviation exceeds this fraction of |nominal| + |estimate| is
+// held at its nominal value and the others fitted again (fit, docs/identification.md).
+constexpr double kHeldRatio = PM3R_REF_ID_HELD_RATIO;
 // Default bound on the condition number above which a fit is refused.
 constexpr double kConditionMax = PM3R_REF_ID_CONDITION_MAX;
 // samples: n rows of phi(3), dphi(3), ddphi(3), tau(3) (rad.., N*m). Throws

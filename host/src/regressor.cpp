@@ -361,13 +361,49 @@ Fit fit(const pm3r_ref_params &nominal, const double *samples, size_t n, double 
     const Matrix wwn = normalise(ww, wnorms);
     f.condition = condition_of(wwn);
     refuse_condition(f.condition, "weighted");
-    const Vector xw = wwn.colPivHouseholderQr().solve(tw);
-    const Vector resw = tw - wwn * xw;
-    const double s2 = resw.squaredNorm() / dof;  // 1 when the weights are right
-    const Matrix cov = s2 * (wwn.transpose() * wwn).ldlt().solve(Matrix::Identity(r, r));
-    f.estimate = xw.cwiseQuotient(wnorms);
-    f.std_dev = cov.diagonal().cwiseSqrt().cwiseQuotient(wnorms);
     f.nominal = f.base.K * ident_vector(nominal);
+    // Weighted least squares over the base parameters still free; a parameter whose standard
+    // deviation exceeds kHeldRatio of its size is held at its nominal value (its torque moved to
+    // the measured side) and the rest fitted again, the worst first, until every free one is
+    // determined: the data cannot tell it, and a noise-sized value would only make the machine
+    // non-physical. Noise-free data hold none.
+    f.estimate = f.nominal;
+    f.std_dev = Vector::Zero(r);
+    f.held.assign(static_cast<size_t>(r), 0);
+    for (;;) {
+        std::vector<int> free_cols;
+        Vector target = tw;
+        for (int k = 0; k < r; ++k) {
+            if (f.held[static_cast<size_t>(k)]) target -= ww.col(k) * f.nominal[k];
+            else free_cols.push_back(k);
+        }
+        const int m = static_cast<int>(free_cols.size());
+        Matrix a(rows, m);
+        Vector an(m);
+        for (int c = 0; c < m; ++c) {
+            an[c] = wnorms[free_cols[static_cast<size_t>(c)]];
+            a.col(c) = wwn.col(free_cols[static_cast<size_t>(c)]);
+        }
+        const Vector xw = a.colPivHouseholderQr().solve(target);
+        const Vector resw = target - a * xw;
+        const double s2 = resw.squaredNorm() / static_cast<double>(rows - m);  // 1 when the weights are right
+        const Matrix cov = s2 * (a.transpose() * a).ldlt().solve(Matrix::Identity(m, m));
+        int worst = -1;
+        double worst_ratio = kHeldRatio;
+        for (int c = 0; c < m; ++c) {
+            const int k = free_cols[static_cast<size_t>(c)];
+            f.estimate[k] = xw[c] / an[c];
+            f.std_dev[k] = std::sqrt(cov(c, c)) / an[c];
+            const double ratio = f.std_dev[k] / (std::fabs(f.nominal[k]) + std::fabs(f.estimate[k]) + DBL_MIN);
+            if (ratio > worst_ratio) {
+                worst_ratio = ratio;
+                worst = k;
+            }
+        }
+        if (worst < 0 || m == 1) break;
+        f.held[static_cast<size_t>(worst)] = 1;
+        f.estimate[worst] = f.nominal[worst];
+    }
     const Vector res = tau - w * f.estimate;
     for (int i = 0; i < 3; ++i) {
         double ss = 0.0;
@@ -392,7 +428,7 @@ pm3r_ref_params physical(const pm3r_ref_params &nominal, const Fit &f, std::arra
         for (int j = 0; j < kIdentParams; ++j)
             if (j != c) partners += f.base.K(k, j) * pn[j];
         pp[c] = (f.estimate[k] - partners) / f.base.K(k, c);
-        identified[c] = 1;
+        identified[c] = f.held.empty() || !f.held[static_cast<size_t>(k)] ? 1 : 0;
     }
     const auto refuse = [](const std::string &what, double v) {
         throw ParamError("identified parameters not physical: " + what + " = " + fmt(v));

@@ -41,6 +41,10 @@ static pm3r_ref_params default_machine(void) {
     return p;
 }
 
+static void assert_close_rel(double got, double want, double rel) {
+    if (!(fabs(got - want) <= rel * fabs(want))) fail_msg("got %.17g, want %.17g (rel %.3g)", got, want, fabs(got - want) / fabs(want));
+}
+
 static double norm3(const double v[3]) { return sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]); }
 
 /* A second machine unlike the default in every way the file allows: screw axes tilted (each its
@@ -451,12 +455,249 @@ static void test_refuses_poor_excitation(void **state) {
     assert_memory_equal(&f, &before, sizeof f);
 }
 
+/* ---- statistics and prediction ---- */
+
+/* RMS over the coning trajectory of (machine's torque - truth's torque) on each motor, relative
+ * to the truth's peak |torque| on that motor; the worst motor. */
+static double prediction_error(const pm3r_ref_params *model, const pm3r_ref_params *truth) {
+    pm3r_ref_trajectory *t = NULL;
+    char err[256];
+    assert_int_equal(pm3r_ref_trajectory_new("coning", &t, err, sizeof err), 0);
+    const double dur = pm3r_ref_trajectory_duration(t);
+    double ss[3] = {0}, peak[3] = {0};
+    const int n = 1000;
+    for (int s = 0; s <= n; ++s) {
+        double phi[3], dphi[3], ddphi[3], dddphi[3], a[3], b[3];
+        pm3r_ref_trajectory_sample(t, dur * s / n, phi, dphi, ddphi, dddphi);
+        assert_int_equal(reference_torque(model, phi, dphi, ddphi, a), 0);
+        assert_int_equal(reference_torque(truth, phi, dphi, ddphi, b), 0);
+        for (int i = 0; i < 3; ++i) {
+            ss[i] += (a[i] - b[i]) * (a[i] - b[i]);
+            peak[i] = fmax(peak[i], fabs(b[i]));
+        }
+    }
+    pm3r_ref_trajectory_free(t);
+    double worst = 0.0;
+    for (int i = 0; i < 3; ++i) worst = fmax(worst, sqrt(ss[i] / (n + 1)) / peak[i]);
+    return worst;
+}
+
+/* Torque noise on the excitation's samples: every base parameter's error lies within 4 of its
+ * standard deviations, and the identified machine predicts another trajectory's torques within
+ * 0.5% of peak (RMS) and at least 5 times closer than the nominal machine. */
+static void check_noisy_fit(const pm3r_ref_params *nominal, const char *which) {
+    const pm3r_ref_params truth = perturbed(nominal);
+    pm3r_ref_trajectory *t = excitation(nominal, 300, NULL);
+    enum { kNoisy = 4000 };
+    static pm3r_ref_id_sample x[kNoisy + 1];
+    const double noise[3] = {0.001, 0.0015, 0.002}; /* N*m (to 0.05% of the 3.8 N*m peak), unequal so that the weights matter */
+    g_rng = 2024;
+    const size_t n = measure(&truth, t, kNoisy, noise, x);
+    pm3r_ref_trajectory_free(t);
+    const pm3r_ref_id_fit f = run_fit(nominal, x, n);
+    double want[NP];
+    base_values(&f.base, &truth, want);
+    double worst = 0.0;
+    int held = 0;
+    for (int k = 0; k < f.base.rank; ++k) {
+        if (getenv("PM3R_IDENT_VERBOSE") != NULL)
+            printf("  %-28s true %12.5g fitted %12.5g sd %10.3g (%.2f%%)%s\n", pm3r_ref_id_name(f.base.column[k]), want[k],
+                   f.estimate[k], f.std_dev[k], 100.0 * f.std_dev[k] / fabs(want[k]), f.held[k] ? " held" : "");
+        if (f.held[k]) {
+            /* held at nominal because its std dev is too large for its size */
+            assert_true(f.estimate[k] == f.nominal[k]);
+            assert_true(f.std_dev[k] > PM3R_REF_ID_HELD_RATIO * (fabs(f.nominal[k])));
+            ++held;
+            continue;
+        }
+        const double z = fabs(f.estimate[k] - want[k]) / f.std_dev[k];
+        worst = fmax(worst, z);
+        if (!(z <= 4.0))
+            fail_msg("%s: %s: error %.3g = %.2f sigma", which, pm3r_ref_id_name(f.base.column[k]),
+                     f.estimate[k] - want[k], z);
+    }
+    /* The first pass's residual is the noise: sigma within 10% of what was added. */
+    for (int i = 0; i < 3; ++i) assert_true(fabs(f.sigma[i] / noise[i] - 1.0) < 0.1);
+    pm3r_ref_params model;
+    int identified[NP];
+    char err[512];
+    if (pm3r_ref_id_physical(nominal, &f, &model, identified, err, sizeof err) != 0) fail_msg("physical: %s", err);
+    const double e_id = prediction_error(&model, &truth), e_nom = prediction_error(nominal, &truth);
+    printf("%s: %d of %d base parameters held at nominal\n", which, held, f.base.rank);
+    printf("%s: condition %.4g, worst error %.2f sigma, coning torque error (RMS / peak): identified %.4f%%, "
+           "nominal %.4f%% (%.1fx)\n", which, f.condition, worst, 100.0 * e_id, 100.0 * e_nom, e_nom / e_id);
+    assert_true(e_id <= 0.005);
+    assert_true(e_nom >= 5.0 * e_id);
+}
+
+static void test_noisy_fit(void **state) {
+    (void)state;
+    const pm3r_ref_params d = default_machine(), a = asymmetric_machine();
+    check_noisy_fit(&d, "default");
+    check_noisy_fit(&a, "asymmetric");
+}
+
+/* ---- back to a machine ---- */
+
+static void test_physical_and_file(void **state) {
+    (void)state;
+    const pm3r_ref_params file = load(PM3R_TOP "/host/params/default.json");
+    const pm3r_ref_params nominal = default_machine(), truth = perturbed(&nominal);
+    pm3r_ref_trajectory *t = excitation(&nominal, 100, NULL);
+    static pm3r_ref_id_sample x[kSamples + 1];
+    const double quiet[3] = {0.0, 0.0, 0.0};
+    const size_t n = measure(&truth, t, kSamples, quiet, x);
+    pm3r_ref_trajectory_free(t);
+    const pm3r_ref_id_fit f = run_fit(&nominal, x, n);
+    pm3r_ref_params m;
+    int identified[NP];
+    char err[512];
+    if (pm3r_ref_id_physical(&nominal, &f, &m, identified, err, sizeof err) != 0) fail_msg("physical: %s", err);
+    for (int i = 0; i < 3; ++i) {
+        const pm3r_ref_chain *c = &m.chain[i], *cn = &nominal.chain[i], *ct = &truth.chain[i];
+        /* the partners keep their nominal values, the carriers take the rest */
+        assert_true(c->screw_inertia == cn->screw_inertia);
+        assert_int_equal(identified[chain_col(i, PM3R_REF_ID_SCREW_INERTIA)], 0);
+        assert_int_equal(identified[chain_col(i, PM3R_REF_ID_ROTOR_INERTIA)], 1);
+        assert_close_rel(c->rotor_inertia, ct->screw_inertia + ct->rotor_inertia - cn->screw_inertia, 1e-8);
+        assert_true(c->strut_mass == cn->strut_mass);
+        assert_int_equal(identified[chain_col(i, PM3R_REF_ID_STRUT_MASS)], 0);
+        /* friction is identified on its own */
+        assert_close_rel(c->friction_coulomb, ct->friction_coulomb, 1e-8);
+        assert_close_rel(c->friction_viscous, ct->friction_viscous, 1e-8);
+        /* the geometry is never touched */
+        assert_memory_equal(c->a, cn->a, sizeof c->a);
+        assert_true(c->lead == cn->lead && c->strut_length == cn->strut_length);
+    }
+    /* Whatever the split, the physical machine's torques are the truth's. */
+    assert_true(prediction_error(&m, &truth) < 1e-9);
+
+    /* The machine file: reloads with the identified values, the rest as the nominal file. */
+    const char *out = PM3R_TOP "/build/tests/test_ref_regressor_identified.json";
+    if (pm3r_ref_id_write_machine(PM3R_TOP "/host/params/default.json", &m, out, err, sizeof err) != 0)
+        fail_msg("write: %s", err);
+    const pm3r_ref_params back = load(out);
+    assert_memory_equal(back.platform_inertia, m.platform_inertia, sizeof m.platform_inertia);
+    for (int i = 0; i < 3; ++i) {
+        const pm3r_ref_chain *c = &back.chain[i], *cm = &m.chain[i];
+        assert_true(c->strut_mass == cm->strut_mass && c->strut_com == cm->strut_com);
+        assert_true(c->strut_inertia_t == cm->strut_inertia_t && c->slider_mass == cm->slider_mass);
+        assert_true(c->screw_inertia == cm->screw_inertia && c->rotor_inertia == cm->rotor_inertia);
+        assert_true(c->strut_inertia_a == file.chain[i].strut_inertia_a);
+        /* A file with friction gets the identified friction; one of the format before it has
+         * nowhere to keep it and stays as it was. */
+        if (file.chain[i].friction_omega_s > 0.0) assert_true(c->friction_coulomb == cm->friction_coulomb);
+        else assert_true(c->friction_coulomb == file.chain[i].friction_coulomb);
+    }
+    assert_true(back.limits.phi_max == file.limits.phi_max && back.home[2] == file.home[2]);
+
+    /* Non-physical sets are refused with the reason, and nothing is written out. */
+    pm3r_ref_id_fit bad = f;
+    int slider = -1, ixx = -1;
+    for (int k = 0; k < f.base.rank; ++k) {
+        if (f.base.column[k] == chain_col(1, PM3R_REF_ID_SLIDER_MASS)) slider = k;
+        if (f.base.column[k] == 0) ixx = k;
+    }
+    assert_true(slider >= 0 && ixx >= 0);
+    bad.estimate[slider] = -1.0;
+    pm3r_ref_params untouched;
+    memset(&untouched, 0x33, sizeof untouched);
+    pm3r_ref_params got = untouched;
+    assert_int_equal(pm3r_ref_id_physical(&nominal, &bad, &got, identified, err, sizeof err), PM3R_REF_ERR_PARAM);
+    assert_non_null(strstr(err, "chains[1].slider.mass"));
+    assert_memory_equal(&got, &untouched, sizeof got);
+    bad = f;
+    bad.estimate[ixx] = -0.01;
+    assert_int_equal(pm3r_ref_id_physical(&nominal, &bad, &got, identified, err, sizeof err), PM3R_REF_ERR_PARAM);
+    assert_non_null(strstr(err, "platform inertia"));
+    /* a machine refused by the parameter checks is not written */
+    pm3r_ref_params broken = m;
+    broken.chain[2].slider_mass = -0.5;
+    assert_int_equal(pm3r_ref_id_write_machine(PM3R_TOP "/host/params/default.json", &broken,
+                                               PM3R_TOP "/build/tests/test_ref_regressor_broken.json", err, sizeof err),
+                     PM3R_REF_ERR_PARAM);
+    assert_non_null(strstr(err, "slider.mass"));
+    FILE *fp = fopen(PM3R_TOP "/build/tests/test_ref_regressor_broken.json", "r");
+    assert_null(fp);
+}
+
+/* ---- the excitation ---- */
+
+static void check_excitation(const pm3r_ref_params *p, const char *which) {
+    double c_start = 0.0, c_opt = 0.0;
+    pm3r_ref_trajectory *t0 = excitation(p, 1, &c_start), *t = excitation(p, 300, &c_opt);
+    /* the search improves on its start and stays below the fit's bound */
+    assert_true(c_opt < c_start);
+    assert_true(c_opt < PM3R_REF_ID_CONDITION_MAX);
+    const double dur = pm3r_ref_trajectory_duration(t);
+    assert_true(fabs(dur - 5.0) < 1e-12);
+    /* at rest at home at both ends */
+    for (int e = 0; e < 2; ++e) {
+        double phi[3], dphi[3], ddphi[3], dddphi[3];
+        pm3r_ref_trajectory_sample(t, e * dur, phi, dphi, ddphi, dddphi);
+        for (int k = 0; k < 3; ++k) {
+            assert_true(fabs(phi[k] - p->home[k]) < 1e-12);
+            assert_true(fabs(dphi[k]) < 1e-12 && fabs(ddphi[k]) < 1e-12 && fabs(dddphi[k]) < 1e-12);
+        }
+    }
+    /* the same just inside the ends (continuity: the series itself is at rest there) */
+    double phi[3], dphi[3], ddphi[3], dddphi[3];
+    pm3r_ref_trajectory_sample(t, 1e-6, phi, dphi, ddphi, dddphi);
+    for (int k = 0; k < 3; ++k) assert_true(fabs(phi[k] - p->home[k]) < 1e-9 && fabs(dphi[k]) < 1e-6);
+    /* every 0.5 ms: the guard accepts (limits, strokes, indices) and the torques stay within peak */
+    double moved[3] = {0};
+    for (int s = 0; s <= 10000; ++s) {
+        pm3r_ref_input in;
+        memset(&in, 0, sizeof in);
+        pm3r_ref_trajectory_sample(t, dur * s / 10000, in.phi, in.dphi, in.ddphi, in.dddphi);
+        pm3r_ref_output o;
+        char err[256];
+        if (pm3r_ref_evaluate(p, PM3R_REF_MAP_EXACT, &in, &o, err, sizeof err) != 0) fail_msg("%s: %s", which, err);
+        if (o.guard != 0) fail_msg("%s: t = %g: guard %d", which, dur * s / 10000, o.guard);
+        double tau[3];
+        assert_int_equal(reference_torque(p, in.phi, in.dphi, in.ddphi, tau), 0);
+        for (int i = 0; i < 3; ++i) {
+            assert_true(fabs(tau[i]) <= p->chain[i].torque_peak);
+            moved[i] = fmax(moved[i], fabs(in.phi[i] - p->home[i]));
+        }
+    }
+    for (int k = 0; k < 3; ++k) assert_true(moved[k] > 0.02); /* every axis moves */
+    /* deterministic: the same options give the same trajectory */
+    pm3r_ref_trajectory *again = excitation(p, 300, NULL);
+    double a[4][3], b[4][3];
+    pm3r_ref_trajectory_sample(t, 1.2345, a[0], a[1], a[2], a[3]);
+    pm3r_ref_trajectory_sample(again, 1.2345, b[0], b[1], b[2], b[3]);
+    assert_memory_equal(a, b, sizeof a);
+    printf("%s: excitation condition %.4g (start %.4g), largest |phi - home| %.3f %.3f %.3f rad\n", which, c_opt,
+           c_start, moved[0], moved[1], moved[2]);
+    pm3r_ref_trajectory_free(again);
+    pm3r_ref_trajectory_free(t);
+    pm3r_ref_trajectory_free(t0);
+}
+
+static void test_excitation(void **state) {
+    (void)state;
+    const pm3r_ref_params d = default_machine(), a = asymmetric_machine();
+    check_excitation(&d, "default");
+    check_excitation(&a, "asymmetric");
+    /* bad options are refused */
+    pm3r_ref_excitation_options o = {5.0, 2, 1, 10};
+    pm3r_ref_trajectory *t = NULL;
+    char err[256];
+    assert_int_not_equal(pm3r_ref_excitation_new(&d, &o, &t, NULL, err, sizeof err), 0);
+    assert_null(t);
+    assert_non_null(strstr(err, "harmonics"));
+}
+
 int main(void) {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_regressor_matches_inverse_dynamics),
         cmocka_unit_test(test_base_set),
         cmocka_unit_test(test_exact_recovery),
         cmocka_unit_test(test_refuses_poor_excitation),
+        cmocka_unit_test(test_noisy_fit),
+        cmocka_unit_test(test_physical_and_file),
+        cmocka_unit_test(test_excitation),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
