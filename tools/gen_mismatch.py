@@ -16,7 +16,12 @@ What is scaled (the factor of each quantity in order, cycling through MASS_FACTO
 Geometry, gravity, motor ratings and limits stay as they are: the mismatch is in what the
 drives' feedforward assumes about the loads, not in what the position loop measures.
 
-Usage: tools/gen_mismatch.py [--base FILE] [--out FILE] [--check FILE]
+With --spread M,F the mass factors' deviations are scaled to at most M and the friction
+factors' to F (default 0.10,0.30): `--spread 0.2,0.2` makes host/params/ident_true.json, the
+plant of the identification goal (masses, inertias and friction up to 20 % off;
+docs/identification.md).
+
+Usage: tools/gen_mismatch.py [--base FILE] [--out FILE] [--check FILE] [--spread M,F]
   --check FILE  exit 1 unless FILE is what this would write (the committed copy is current)
 """
 
@@ -46,14 +51,24 @@ CHAIN_MASS_KEYS: Final = (
 )
 
 
+MASS_SPREAD: Final = 0.10  # the largest |factor - 1| of MASS_FACTORS
+FRICTION_SPREAD: Final = 0.30  # that of FRICTION_FACTORS
+
+
+def _spread(factor: float, spread: float, of: float) -> float:
+    """factor with its deviation from 1 rescaled from `of` to `spread`."""
+    return float(f"{1.0 + (factor - 1.0) * spread / of:.12g}")
+
+
 class _Factors:
-    def __init__(self) -> None:
+    def __init__(self, spread: float) -> None:
         self.k = 0
+        self.spread = spread
 
     def next(self) -> float:
         f = MASS_FACTORS[self.k % len(MASS_FACTORS)]
         self.k += 1
-        return f
+        return _spread(f, self.spread, MASS_SPREAD)
 
 
 def _scaled(value: Any, factor: float) -> Any:
@@ -65,15 +80,24 @@ def _scaled(value: Any, factor: float) -> Any:
     raise ValueError(f"not a number or a list of numbers: {value!r}")
 
 
-def mismatched(base: dict[str, Any]) -> dict[str, Any]:
+def mismatched(
+    base: dict[str, Any], mass_spread: float = MASS_SPREAD, friction_spread: float = FRICTION_SPREAD
+) -> dict[str, Any]:
     """The base machine with its masses, inertias and friction perturbed (a new document)."""
     doc: dict[str, Any] = json.loads(json.dumps(base))
-    factors = _Factors()
-    doc["description"] = (
-        "pm3r model-mismatch machine (tools/gen_mismatch.py): the base machine with masses and "
-        "inertias scaled by up to 10 % and friction by 30 %, for the closed-loop goal with "
-        "model error"
-    )
+    factors = _Factors(mass_spread)
+    if (mass_spread, friction_spread) == (MASS_SPREAD, FRICTION_SPREAD):
+        doc["description"] = (
+            "pm3r model-mismatch machine (tools/gen_mismatch.py): the base machine with masses "
+            "and inertias scaled by up to 10 % and friction by 30 %, for the closed-loop goal "
+            "with model error"
+        )
+    else:
+        doc["description"] = (
+            f"pm3r model-mismatch machine (tools/gen_mismatch.py --spread "
+            f"{mass_spread:g},{friction_spread:g}): the base machine with masses and inertias "
+            f"scaled by up to {100 * mass_spread:g} % and friction by {100 * friction_spread:g} %"
+        )
     platform = doc["platform"]
     platform["mass"] = _scaled(platform["mass"], factors.next())
     platform["inertia"] = _scaled(platform["inertia"], factors.next())
@@ -82,8 +106,8 @@ def mismatched(base: dict[str, Any]) -> dict[str, Any]:
             chain[group][key] = _scaled(chain[group][key], factors.next())
         friction = chain.get("friction")
         if isinstance(friction, dict):
-            f_c = FRICTION_FACTORS[i % 2]
-            f_v = FRICTION_FACTORS[(i + 1) % 2]
+            f_c = _spread(FRICTION_FACTORS[i % 2], friction_spread, FRICTION_SPREAD)
+            f_v = _spread(FRICTION_FACTORS[(i + 1) % 2], friction_spread, FRICTION_SPREAD)
             friction["coulomb"] = _scaled(friction["coulomb"], f_c)
             friction["viscous"] = _scaled(friction["viscous"], f_v)
     return doc
@@ -106,10 +130,24 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--base", type=Path, default=BASE, help="the drives' machine (default.json)")
     ap.add_argument("--out", type=Path, help="where to write (default: stdout)")
     ap.add_argument("--check", type=Path, help="exit 1 unless this file is current")
+    ap.add_argument(
+        "--spread",
+        default=f"{MASS_SPREAD:g},{FRICTION_SPREAD:g}",
+        metavar="M,F",
+        help="largest relative change of masses/inertias and of friction (default 0.1,0.3)",
+    )
     args = ap.parse_args(argv)
     try:
+        m_text, f_text = str(args.spread).split(",")
+        mass_spread, friction_spread = float(m_text), float(f_text)
+        if not (0.0 <= mass_spread < 1.0 and 0.0 <= friction_spread < 1.0):
+            raise ValueError(f"--spread {args.spread}: each must lie in [0, 1)")
+    except ValueError as exc:
+        print(f"gen_mismatch: --spread {args.spread}: {exc}", file=sys.stderr)
+        return 2
+    try:
         base = json.loads(args.base.read_text(encoding="utf-8"))
-        text = render(mismatched(base))
+        text = render(mismatched(base, mass_spread, friction_spread))
     except (OSError, ValueError, KeyError, TypeError) as exc:
         print(f"gen_mismatch: {args.base}: {exc}", file=sys.stderr)
         return 1

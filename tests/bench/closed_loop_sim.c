@@ -8,7 +8,7 @@
  *
  *   closed_loop_sim --params FILE [--plant-params FILE] [--trajectory NAME] [--rate HZ]
  *                   [--duration S] [--cycle-rate HZ] [--substeps N] [--ff on|off] [--kp K]
- *                   [--variant f32|q31] [--settle S] [--series FILE]
+ *                   [--variant f32|q31] [--settle S] [--series FILE] [--servo-log FILE]
  *
  * Three drives (nodes 1..3, lockstep, closed loop) each run in a thread of their own, as three
  * drive processes do: each takes the whole setpoint stream (the trajectory sampled at --rate,
@@ -26,6 +26,8 @@
  * "platform_error_rad" {"rms", "max"} (angle of R_cmd^T R_true, R_true the plant's orientation
  * at the start of the cycle at each setpoint's time), cycles, faults, wall seconds.
  * --series FILE: per setpoint t, the three following errors and the platform error (CSV).
+ * --servo-log FILE: per setpoint t, each drive's Servo_N theta_meas, tau_mean and tau_motor, the
+ * CSV `pm3r-hil run --closed-loop` writes as OUT/servo.csv (what pm3r-ident fits from).
  * Exit status: 0 a clean run, 1 a drive faulted or the loop stalled, 2 bad options or input. */
 #define _POSIX_C_SOURCE 200809L
 
@@ -57,6 +59,7 @@ typedef struct node_ctx {
     pm3r_drive drive;
     uint64_t reads;      /* encoder counts given to this drive */
     double *fe;          /* rad: following error of setpoint k (Servo_N), NAN if none */
+    double (*sv)[3];     /* Servo_N of setpoint k: theta_meas (rad), tau_mean, tau_motor (N*m) */
     uint8_t *enabled;    /* Status_N of setpoint k said ENABLED */
     uint8_t *ff_ok;      /* Servo_N of setpoint k had the feedforward flags asked for */
     int faults;
@@ -100,6 +103,9 @@ static int sim_can_send(void *context, const pm3r_can_frame *f)
         struct pm3r_can_servo_1_t sv;
         if (pm3r_can_servo_1_unpack(&sv, f->data, f->len) == 0 && sv.seq < nc->s->n) {
             nc->fe[sv.seq] = pm3r_can_servo_1_following_error_decode(sv.following_error);
+            nc->sv[sv.seq][0] = pm3r_can_servo_1_theta_meas_decode(sv.theta_meas);
+            nc->sv[sv.seq][1] = pm3r_can_servo_1_tau_mean_decode(sv.tau_mean);
+            nc->sv[sv.seq][2] = pm3r_can_servo_1_tau_motor_decode(sv.tau_motor);
             nc->ff_ok[sv.seq] = (uint8_t)(sv.ff_torque == nc->s->ff_on && sv.ff_friction == nc->s->ff_on);
         }
     } else if (f->id == PM3R_DRIVE_ID_STATUS + node) {
@@ -310,7 +316,7 @@ static int usage(const char *why)
     fprintf(stderr,
             "closed_loop_sim: %s\nusage: closed_loop_sim --params FILE [--plant-params FILE] "
             "[--trajectory NAME] [--rate HZ] [--duration S] [--cycle-rate HZ] [--substeps N] "
-            "[--ff on|off] [--kp K] [--variant f32|q31] [--settle S] [--series FILE]\n",
+            "[--ff on|off] [--kp K] [--variant f32|q31] [--settle S] [--series FILE] [--servo-log FILE]\n",
             why);
     return 2;
 }
@@ -328,7 +334,7 @@ static int number(const char *text, double lo, double hi, double *out)
 }
 
 typedef struct options {
-    const char *params, *plant_params, *trajectory, *series;
+    const char *params, *plant_params, *trajectory, *series, *servo_log;
     double rate, duration, cycle_rate, substeps, kp, settle;
     int ff_on, q31, have_duration, have_kp, have_substeps;
 } options;
@@ -354,6 +360,8 @@ static int parse(int argc, char **argv, options *o)
             o->plant_params = v;
         } else if (strcmp(a, "--series") == 0) {
             o->series = v;
+        } else if (strcmp(a, "--servo-log") == 0) {
+            o->servo_log = v;
         } else if (strcmp(a, "--trajectory") == 0) {
             o->trajectory = v;
         } else if (strcmp(a, "--rate") == 0) {
@@ -473,12 +481,14 @@ int main(int argc, char **argv)
         nc->fe = malloc(n * sizeof *nc->fe);
         nc->enabled = calloc(n, 1);
         nc->ff_ok = calloc(n, 1);
-        if (nc->fe == NULL || nc->enabled == NULL || nc->ff_ok == NULL) {
+        nc->sv = malloc(n * sizeof *nc->sv);
+        if (nc->fe == NULL || nc->enabled == NULL || nc->ff_ok == NULL || nc->sv == NULL) {
             fprintf(stderr, "closed_loop_sim: out of memory\n");
             return 2;
         }
         for (size_t k = 0; k < n; ++k) {
             nc->fe[k] = (double)NAN;
+            nc->sv[k][0] = nc->sv[k][1] = nc->sv[k][2] = (double)NAN;
         }
         pm3r_drive_config cfg;
         pm3r_drive_config_default(&cfg);
@@ -570,6 +580,25 @@ int main(int argc, char **argv)
             const double a = c < s.cycle ? orientation_error(phi_cmd[k], s.phi_at[c]) : (double)NAN;
             fprintf(f, "%.6f,%.9g,%.9g,%.9g,%.9g\n", t_us[k] * 1e-6, s.node[0].fe[k],
                     s.node[1].fe[k], s.node[2].fe[k], a);
+        }
+        fclose(f);
+    }
+    if (o.servo_log != NULL) {
+        FILE *f = fopen(o.servo_log, "w");
+        if (f == NULL) {
+            fprintf(stderr, "closed_loop_sim: %s: %s\n", o.servo_log, strerror(errno));
+            return 2;
+        }
+        fputs("t,theta_meas_1,theta_meas_2,theta_meas_3,tau_mean_1,tau_mean_2,tau_mean_3,"
+              "tau_motor_1,tau_motor_2,tau_motor_3\n", f);
+        for (size_t k = 0; k < n; ++k) {
+            fprintf(f, "%.6f", t_us[k] * 1e-6);
+            for (int c = 0; c < 3; ++c) {
+                for (int i = 0; i < NODES; ++i) {
+                    fprintf(f, ",%.10g", s.node[i].sv[k][c]);
+                }
+            }
+            fputc('\n', f);
         }
         fclose(f);
     }

@@ -69,7 +69,36 @@ def write_logs(record: RunRecord, out_dir: Path) -> dict[str, str]:
     if record.canonical:
         write_candump(out_dir / "bus-canonical.log", channel, record.canonical)
         files["canonical_log"] = "bus-canonical.log"
+    if write_servo_csv(out_dir / "servo.csv", record):
+        files["servo_log"] = "servo.csv"
     return files
+
+
+SERVO_CSV_HEADER = (
+    "t,theta_meas_1,theta_meas_2,theta_meas_3,tau_mean_1,tau_mean_2,tau_mean_3,"
+    "tau_motor_1,tau_motor_2,tau_motor_3"
+)
+
+
+def write_servo_csv(path: Path, record: RunRecord) -> bool:
+    """Closed loop: OUT/servo.csv, one row per setpoint every drive answered with a Servo_N
+    frame: its time (s, the frame's time_us), each drive's measured angle (rad), mean and last
+    torque (N*m). What pm3r-ident fits from (a real machine's drives give the same). False
+    (nothing written) in open loop."""
+    nodes = [record.nodes[n] for n in sorted(record.nodes)]
+    if len(nodes) != 3 or not all(n.servo for n in nodes):
+        return False
+    seqs = sorted(set.intersection(*(set(n.servo) for n in nodes)))
+    with path.open("w", encoding="utf-8") as f:
+        f.write(SERVO_CSV_HEADER + "\n")
+        for k in seqs:
+            sv = [n.servo[k] for n in nodes]
+            cells = [f"{sv[0].time_us * 1e-6:.6f}"]
+            cells += [f"{s.theta_meas:.10g}" for s in sv]
+            cells += [f"{s.tau_mean:.10g}" for s in sv]
+            cells += [f"{s.tau_motor:.10g}" for s in sv]
+            f.write(",".join(cells) + "\n")
+    return True
 
 
 def socketcan_bus(channel: str) -> can.BusABC:

@@ -164,6 +164,58 @@ class OutputStruct(ctypes.Structure):
     )
 
 
+ID_PARAMS = 30  # PM3R_REF_ID_PARAMS: the dynamic parameters of the regressor form
+ID_CONDITION_MAX = 1000.0  # PM3R_REF_ID_CONDITION_MAX: default refusal bound of a fit
+
+
+class IdBaseStruct(ctypes.Structure):
+    """pm3r_ref_id_base: the base parameters, base_k = sum_j combination[k][j] p_j, k < rank."""
+
+    _fields_ = (
+        ("rank", ctypes.c_int),
+        ("column", ctypes.c_int * ID_PARAMS),
+        ("combination", (ctypes.c_double * ID_PARAMS) * ID_PARAMS),
+    )
+
+
+class IdSampleStruct(ctypes.Structure):
+    """pm3r_ref_id_sample: a state (rad, rad/s, rad/s^2) and the motor torques (N*m)."""
+
+    _fields_ = (
+        ("phi", ctypes.c_double * 3),
+        ("dphi", ctypes.c_double * 3),
+        ("ddphi", ctypes.c_double * 3),
+        ("tau", ctypes.c_double * 3),
+    )
+
+
+class IdFitStruct(ctypes.Structure):
+    """pm3r_ref_id_fit: the two-step WLS result (first base.rank entries of the arrays used)."""
+
+    _fields_ = (
+        ("base", IdBaseStruct),
+        ("estimate", ctypes.c_double * ID_PARAMS),
+        ("std_dev", ctypes.c_double * ID_PARAMS),
+        ("nominal", ctypes.c_double * ID_PARAMS),
+        ("held", ctypes.c_int * ID_PARAMS),
+        ("condition", ctypes.c_double),
+        ("residual_rms", ctypes.c_double * 3),
+        ("sigma", ctypes.c_double * 3),
+        ("samples", ctypes.c_size_t),
+    )
+
+
+class ExcitationOptionsStruct(ctypes.Structure):
+    """pm3r_ref_excitation_options (0 or less: the library's default)."""
+
+    _fields_ = (
+        ("period", ctypes.c_double),
+        ("harmonics", ctypes.c_int),
+        ("seed", ctypes.c_ulonglong),
+        ("evaluations", ctypes.c_int),
+    )
+
+
 class ReferenceError(RuntimeError):
     """A call into the reference failed, or the library cannot be used; carries its code."""
 
@@ -358,6 +410,39 @@ class Reference:
         lib.pm3r_ref_trajectory_duration.restype = ctypes.c_double
         lib.pm3r_ref_trajectory_sample.argtypes = (c_void_p, ctypes.c_double, d3, d3, d3, d3)
         lib.pm3r_ref_trajectory_sample.restype = c_int
+        lib.pm3r_ref_forward_kinematics.argtypes = (
+            ctypes.POINTER(ParamsStruct), d3, d3, ctypes.c_double, c_int, d3,
+            ctypes.POINTER(c_int), c_char_p, c_size_t,
+        )
+        lib.pm3r_ref_forward_kinematics.restype = c_int
+        lib.pm3r_ref_id_name.argtypes, lib.pm3r_ref_id_name.restype = (c_int,), c_char_p
+        lib.pm3r_ref_id_vector.argtypes = (ctypes.POINTER(ParamsStruct), d3)
+        lib.pm3r_ref_id_vector.restype = c_int
+        lib.pm3r_ref_id_regressor.argtypes = (
+            ctypes.POINTER(ParamsStruct), d3, d3, d3, d3, c_char_p, c_size_t,
+        )
+        lib.pm3r_ref_id_regressor.restype = c_int
+        lib.pm3r_ref_id_base_describe.argtypes = (ctypes.POINTER(IdBaseStruct), c_char_p, c_size_t)
+        lib.pm3r_ref_id_base_describe.restype = c_int
+        lib.pm3r_ref_id_fit_run.argtypes = (
+            ctypes.POINTER(ParamsStruct), ctypes.POINTER(IdSampleStruct), c_size_t,
+            ctypes.c_double, ctypes.POINTER(IdFitStruct), c_char_p, c_size_t,
+        )
+        lib.pm3r_ref_id_fit_run.restype = c_int
+        lib.pm3r_ref_id_physical.argtypes = (
+            ctypes.POINTER(ParamsStruct), ctypes.POINTER(IdFitStruct), ctypes.POINTER(ParamsStruct),
+            ctypes.POINTER(c_int), c_char_p, c_size_t,
+        )
+        lib.pm3r_ref_id_physical.restype = c_int
+        lib.pm3r_ref_id_write_machine.argtypes = (
+            c_char_p, ctypes.POINTER(ParamsStruct), c_char_p, c_char_p, c_size_t,
+        )
+        lib.pm3r_ref_id_write_machine.restype = c_int
+        lib.pm3r_ref_excitation_new.argtypes = (
+            ctypes.POINTER(ParamsStruct), ctypes.POINTER(ExcitationOptionsStruct),
+            ctypes.POINTER(c_void_p), ctypes.POINTER(ctypes.c_double), c_char_p, c_size_t,
+        )
+        lib.pm3r_ref_excitation_new.restype = c_int
 
     # -- parameters ---------------------------------------------------------------------------
 
@@ -438,6 +523,147 @@ class Reference:
         if code != 0 or not handle.value:
             raise ReferenceError(code, err.value.decode(errors="replace"))
         return Trajectory(self, handle, str(name_or_path))
+
+    # -- identification -----------------------------------------------------------------------
+
+    def forward_kinematics(
+        self,
+        params: ParamsStruct,
+        q: Sequence[float],
+        phi_start: Sequence[float],
+        tol: float = 1e-13,
+        max_iter: int = 50,
+    ) -> FloatArray:
+        """phi (rad) of slider positions q (m), Newton from phi_start; ReferenceError if none."""
+        qa, start = (ctypes.c_double * 3)(*q), (ctypes.c_double * 3)(*phi_start)
+        phi, its = (ctypes.c_double * 3)(), ctypes.c_int()
+        err = ctypes.create_string_buffer(ERR_LEN)
+        code = int(
+            self.lib.pm3r_ref_forward_kinematics(
+                params, qa, start, tol, max_iter, phi, ctypes.byref(its), err, ERR_LEN
+            )
+        )
+        if code != 0:
+            raise ReferenceError(code, err.value.decode(errors="replace"))
+        return np.array(phi[:], dtype=np.float64)
+
+    def id_names(self) -> list[str]:
+        """The names of the ID_PARAMS dynamic parameters ("platform.Ixx", ...)."""
+        return [
+            (self.lib.pm3r_ref_id_name(j) or b"?").decode() for j in range(ID_PARAMS)
+        ]
+
+    def id_vector(self, params: ParamsStruct) -> FloatArray:
+        """p of a machine (pm3r_ref.h's PM3R_REF_ID_* order)."""
+        out = (ctypes.c_double * ID_PARAMS)()
+        code = int(self.lib.pm3r_ref_id_vector(params, out))
+        if code != 0:
+            raise ReferenceError(code, "pm3r_ref_id_vector refused the machine")
+        return np.array(out[:], dtype=np.float64)
+
+    def id_regressor(
+        self,
+        params: ParamsStruct,
+        phi: Sequence[float],
+        dphi: Sequence[float],
+        ddphi: Sequence[float],
+    ) -> FloatArray:
+        """Y (3 x ID_PARAMS) at one state: the motor torques are Y p, friction included."""
+        y = (ctypes.c_double * (3 * ID_PARAMS))()
+        err = ctypes.create_string_buffer(ERR_LEN)
+        code = int(
+            self.lib.pm3r_ref_id_regressor(
+                params,
+                (ctypes.c_double * 3)(*phi),
+                (ctypes.c_double * 3)(*dphi),
+                (ctypes.c_double * 3)(*ddphi),
+                y,
+                err,
+                ERR_LEN,
+            )
+        )
+        if code != 0:
+            raise ReferenceError(code, err.value.decode(errors="replace"))
+        return np.array(y[:], dtype=np.float64).reshape(3, ID_PARAMS)
+
+    def id_describe(self, base: IdBaseStruct) -> list[str]:
+        """The base set in words, one base parameter a line."""
+        n = int(self.lib.pm3r_ref_id_base_describe(base, None, 0))
+        if n < 0:
+            raise ReferenceError(n, "pm3r_ref_id_base_describe refused the base set")
+        buf = ctypes.create_string_buffer(n + 1)
+        self.lib.pm3r_ref_id_base_describe(base, buf, n + 1)
+        return buf.value.decode(errors="replace").splitlines()
+
+    def id_fit(
+        self,
+        nominal: ParamsStruct,
+        samples: NDArray[np.float64],
+        condition_max: float = ID_CONDITION_MAX,
+    ) -> IdFitStruct:
+        """Two-step WLS of the base parameters from samples (n x 12: phi, dphi, ddphi, tau).
+
+        ReferenceError (PM3R_REF_ERR_ARG with the reason) when refused: too few samples, the
+        condition number above condition_max, a sample where the model has no value."""
+        rows = np.ascontiguousarray(samples, dtype=np.float64)
+        if rows.ndim != 2 or rows.shape[1] != 12:
+            raise ReferenceError(-22, f"samples must be n x 12, got {rows.shape}")
+        buf = (IdSampleStruct * len(rows)).from_buffer_copy(rows.tobytes())
+        out, err = IdFitStruct(), ctypes.create_string_buffer(ERR_LEN)
+        code = int(
+            self.lib.pm3r_ref_id_fit_run(
+                nominal, buf, len(rows), condition_max, out, err, ERR_LEN
+            )
+        )
+        if code != 0:
+            raise ReferenceError(code, err.value.decode(errors="replace"))
+        return out
+
+    def id_physical(
+        self, nominal: ParamsStruct, fit: IdFitStruct
+    ) -> tuple[ParamsStruct, list[bool]]:
+        """The machine of a fit and which entries of p it identified; ReferenceError naming
+        the value when it is not physical."""
+        out, ident = ParamsStruct(), (ctypes.c_int * ID_PARAMS)()
+        err = ctypes.create_string_buffer(ERR_LEN)
+        code = int(self.lib.pm3r_ref_id_physical(nominal, fit, out, ident, err, ERR_LEN))
+        if code != 0:
+            raise ReferenceError(code, err.value.decode(errors="replace"))
+        return out, [bool(v) for v in ident[:]]
+
+    def id_write_machine(
+        self, nominal_path: str | Path, machine: ParamsStruct, out_path: str | Path
+    ) -> None:
+        """The file at nominal_path with machine's dynamic parameters, written to out_path."""
+        err = ctypes.create_string_buffer(ERR_LEN)
+        code = int(
+            self.lib.pm3r_ref_id_write_machine(
+                os.fsencode(nominal_path), machine, os.fsencode(out_path), err, ERR_LEN
+            )
+        )
+        if code != 0:
+            raise ReferenceError(code, err.value.decode(errors="replace"))
+
+    def excitation(
+        self,
+        params: ParamsStruct,
+        period: float = 0.0,
+        harmonics: int = 0,
+        seed: int = 1,
+        evaluations: int = 0,
+    ) -> tuple[Trajectory, float]:
+        """An excitation trajectory designed for the machine, and its condition number."""
+        opt = ExcitationOptionsStruct(period, harmonics, seed, evaluations)
+        handle, cond = ctypes.c_void_p(), ctypes.c_double()
+        err = ctypes.create_string_buffer(ERR_LEN)
+        code = int(
+            self.lib.pm3r_ref_excitation_new(
+                params, opt, ctypes.byref(handle), ctypes.byref(cond), err, ERR_LEN
+            )
+        )
+        if code != 0 or not handle.value:
+            raise ReferenceError(code, err.value.decode(errors="replace"))
+        return Trajectory(self, handle, "excitation"), float(cond.value)
 
     def expected(
         self,
