@@ -290,6 +290,23 @@ def spread_machine(
     return machine, changed, sorted(dropped)
 
 
+SIGNIFICANT: Final = 3.0  # a torque shift above this many residuals is not negligible ...
+NEGLIGIBLE: Final = 1e-3  # ... unless it is below this fraction of the peak torque
+
+
+def _torque_shift(
+    ref: Reference, nominal: ParamsStruct, fit: IdFitStruct, dropped: list[int], rows: FloatArray
+) -> float:
+    """RMS (N*m) over rows and motors of sum_k Y[:, column_k] (estimate_k - nominal_k), k in
+    dropped: what holding those base parameters at nominal changes in the torque."""
+    if not dropped:
+        return 0.0
+    cols = [fit.base.column[k] for k in dropped]
+    delta = np.array([fit.estimate[k] - fit.nominal[k] for k in dropped])
+    shifts = [ref.id_regressor(nominal, r[0:3], r[3:6], r[6:9])[:, cols] @ delta for r in rows]
+    return float(np.sqrt(np.mean(np.square(shifts))))
+
+
 @dataclass
 class FitResult:
     fit: IdFitStruct
@@ -342,9 +359,20 @@ def identify(
         machine, identified, dropped = spread_machine(ref, nominal, fit)
         report["mapping"] = f"changes shared in proportion to size ({exc})"
         report["not_physical_kept_nominal"] = [base[k]["name"] for k in dropped]
-        if len(dropped) == rank:
+        # Kept at nominal, those base parameters change the torque the machine file predicts
+        # by this much over the fit's own samples: more than SIGNIFICANT times the residual and
+        # NEGLIGIBLE of the peak torque, and the file would not be the identified machine.
+        shift = _torque_shift(ref, nominal, fit, dropped, samples.rows[::10])
+        report["not_physical_torque_shift_nm"] = shift
+        peak = float(np.max(np.abs(samples.rows[:, 9:12])))
+        bound = max(SIGNIFICANT * float(np.mean(fit.residual_rms)), NEGLIGIBLE * peak)
+        if shift > bound:
             report["physical"] = False
-            report["not_physical"] = str(exc)
+            report["not_physical"] = (
+                f"{exc}; keeping {len(dropped)} base parameters at nominal would move the torque "
+                f"by {shift:.3g} N*m RMS, above {bound:.3g} ({SIGNIFICANT:g}x the residual or "
+                f"{100 * NEGLIGIBLE:g} % of the peak torque)"
+            )
             machine = None
     if machine is not None:
         report["physical"] = True
