@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import time
 from dataclasses import replace
-from pathlib import Path
 
 import pytest
 from conftest import PARAMS, TOP, Hil
@@ -40,8 +39,10 @@ def test_identification_on_a_mismatched_plant(
     traj, _ = hil.ref.excitation(nominal, period=PERIOD_S, harmonics=HARMONICS, evaluations=600)
     csv = out / "excitation.csv"
     with traj:
-        rows = ["t,phi_x,phi_y,phi_z,dphi_x,dphi_y,dphi_z,ddphi_x,ddphi_y,ddphi_z,"
-                "dddphi_x,dddphi_y,dddphi_z"]
+        rows = [
+            "t,phi_x,phi_y,phi_z,dphi_x,dphi_y,dphi_z,ddphi_x,ddphi_y,ddphi_z,"
+            "dddphi_x,dddphi_y,dddphi_z"
+        ]
         n = int(PERIOD_S * RATE)
         for k in range(n + 1):
             sp = traj.sample(PERIOD_S * k / n)
@@ -67,7 +68,9 @@ def test_identification_on_a_mismatched_plant(
     states = ident.trajectory_states(hil.ref, "coning")[::4]
     e_id = ident.prediction_error(hil.ref, truth, identified, states)
     e_nom = ident.prediction_error(hil.ref, truth, nominal, states)
-    print(f"identification over vcan: {wall:.1f} s, coning prediction {100 * e_id:.3f} % of "
-          f"peak (nominal {100 * e_nom:.2f} %)")
+    print(
+        f"identification over vcan: {wall:.1f} s, coning prediction {100 * e_id:.3f} % of "
+        f"peak (nominal {100 * e_nom:.2f} %)"
+    )
     assert e_id < GOAL, (e_id, e_nom)
     assert e_nom > 5.0 * e_id, (e_id, e_nom)

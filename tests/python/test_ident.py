@@ -130,9 +130,23 @@ def test_cli_not_physical_writes_no_machine(excitation_log: Path, tmp_path: Path
     (log / "servo.csv").write_text("\n".join(flipped) + "\n", encoding="utf-8")
     out, report = tmp_path / "identified.json", tmp_path / "report.json"
     done = subprocess.run(
-        [sys.executable, "-m", "pm3r_hil.ident", "fit", "--params", str(NOMINAL), "--log",
-         str(log), "--out", str(out), "--report", str(report)],
-        capture_output=True, text=True, check=False,
+        [
+            sys.executable,
+            "-m",
+            "pm3r_hil.ident",
+            "fit",
+            "--params",
+            str(NOMINAL),
+            "--log",
+            str(log),
+            "--out",
+            str(out),
+            "--report",
+            str(report),
+        ],
+        capture_output=True,
+        text=True,
+        check=False,
     )
     assert done.returncode == ident.EXIT_REFUSED, done.stderr
     assert not out.exists()

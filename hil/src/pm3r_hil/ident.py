@@ -133,7 +133,7 @@ class Samples:
     rows: FloatArray  # n x 12: phi, dphi, ddphi, tau
 
 
-def samples_from_log(
+def samples_from_log(  # noqa: PLR0913
     ref: Reference,
     nominal: ParamsStruct,
     log: ServoLog,
@@ -160,7 +160,9 @@ def samples_from_log(
         try:
             phi[k] = ref.forward_kinematics(nominal, q[k], start)
         except ReferenceError as exc:
-            raise IdentError(f"sample {k} (t = {log.t[k]:.4f} s): forward kinematics: {exc}") from exc
+            raise IdentError(
+                f"sample {k} (t = {log.t[k]:.4f} s): forward kinematics: {exc}"
+            ) from exc
         start = list(phi[k])
     tau = log.tau_mean.copy()
     if torque_noise > 0.0:
@@ -179,7 +181,7 @@ def samples_from_log(
     omega_s = np.array([nominal.chain[i].friction_omega_s for i in range(3)])
     moving = np.all(np.abs(omega) > reversal_speed * omega_s, axis=1)
     # ... together with their neighbours within the filter's reach (3 / cutoff).
-    reach = int(math.ceil(3.0 * rate / cutoff_hz))
+    reach = math.ceil(3.0 * rate / cutoff_hz)
     still = np.convolve((~moving).astype(np.float64), np.ones(2 * reach + 1), mode="same") > 0.0
     edge = max(2, int(EDGE_S / dt))
     keep = np.zeros(n - 1, dtype=bool)
@@ -269,7 +271,10 @@ def spread_machine(
     scale = np.abs(p0)
     scale[0:6] = np.where(scale[0:6] > 0.0, scale[0:6], np.mean(p0[[0, 3, 5]]))
     d = scale**2
-    rel = [fit.std_dev[k] / max(abs(fit.estimate[k]) + abs(fit.nominal[k]), 1e-300) for k in range(rank)]
+    rel = [
+        fit.std_dev[k] / max(abs(fit.estimate[k]) + abs(fit.nominal[k]), 1e-300)
+        for k in range(rank)
+    ]
     taken: list[int] = []
     dropped: list[int] = []
     machine = ParamsStruct.from_buffer_copy(nominal)
@@ -286,7 +291,9 @@ def spread_machine(
             continue
         taken, p_best = trial, p
     machine = _machine_of(nominal, p_best)
-    changed = [bool(abs(p_best[j] - p0[j]) > 1e-12 * max(1.0, abs(p0[j]))) for j in range(ID_PARAMS)]
+    changed = [
+        bool(abs(p_best[j] - p0[j]) > 1e-12 * max(1.0, abs(p0[j]))) for j in range(ID_PARAMS)
+    ]
     return machine, changed, sorted(dropped)
 
 
@@ -387,7 +394,7 @@ def identify(
     return FitResult(fit, report, machine)
 
 
-def fit_log(
+def fit_log(  # noqa: PLR0913
     ref: Reference,
     nominal_path: Path,
     log_dir: Path,
@@ -400,9 +407,7 @@ def fit_log(
     """From OUT/servo.csv of a run to the identified machine file at out (when physical)."""
     nominal = ref.load_params(nominal_path)
     log = read_servo_csv(log_dir / "servo.csv")
-    samples = samples_from_log(
-        ref, nominal, log, cutoff_hz=cutoff_hz, torque_noise=torque_noise
-    )
+    samples = samples_from_log(ref, nominal, log, cutoff_hz=cutoff_hz, torque_noise=torque_noise)
     result = identify(ref, nominal_path, samples, condition_max=condition_max)
     result.report.update(
         {
@@ -431,7 +436,7 @@ def _tool(name: str, rel: str) -> str:
     return found
 
 
-def run_excitation(
+def run_excitation(  # noqa: PLR0913
     nominal_path: Path,
     plant_path: Path,
     work: Path,
@@ -444,8 +449,16 @@ def run_excitation(
     work.mkdir(parents=True, exist_ok=True)
     traj = work / "excitation.csv"
     cmd = [
-        _tool("pm3r-ref", "build/host/pm3r-ref"), "excitation", "--params", str(nominal_path),
-        "--out", str(traj), "--duration", f"{duration:g}", "--evaluations", str(evaluations),
+        _tool("pm3r-ref", "build/host/pm3r-ref"),
+        "excitation",
+        "--params",
+        str(nominal_path),
+        "--out",
+        str(traj),
+        "--duration",
+        f"{duration:g}",
+        "--evaluations",
+        str(evaluations),
     ]
     done = subprocess.run(cmd, capture_output=True, text=True, check=False)
     if done.returncode != 0:
@@ -455,14 +468,34 @@ def run_excitation(
     run.mkdir(exist_ok=True)
     if sim is not None:
         cmd = [
-            sim, "--params", str(nominal_path), "--plant-params", str(plant_path),
-            "--trajectory", str(traj), "--servo-log", str(run / "servo.csv"),
+            sim,
+            "--params",
+            str(nominal_path),
+            "--plant-params",
+            str(plant_path),
+            "--trajectory",
+            str(traj),
+            "--servo-log",
+            str(run / "servo.csv"),
         ]
     else:
         cmd = [
-            sys.executable, "-m", "pm3r_hil", "run", "--closed-loop", "--lockstep",
-            "--params", str(nominal_path), "--plant-params", str(plant_path),
-            "--trajectory", str(traj), "--out", str(run), "--no-plots", "--quiet",
+            sys.executable,
+            "-m",
+            "pm3r_hil",
+            "run",
+            "--closed-loop",
+            "--lockstep",
+            "--params",
+            str(nominal_path),
+            "--plant-params",
+            str(plant_path),
+            "--trajectory",
+            str(traj),
+            "--out",
+            str(run),
+            "--no-plots",
+            "--quiet",
         ]
     done = subprocess.run(cmd, capture_output=True, text=True, check=False, env=dict(os.environ))
     if not (run / "servo.csv").is_file():
@@ -503,11 +536,15 @@ def _common(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--report", type=Path, help="the fit's report (JSON)")
     ap.add_argument("--cutoff", type=float, default=CUTOFF_HZ, help="low-pass corner, Hz")
     ap.add_argument(
-        "--condition-max", type=float, default=ID_CONDITION_MAX,
+        "--condition-max",
+        type=float,
+        default=ID_CONDITION_MAX,
         help="refuse a fit whose condition number is above this",
     )
     ap.add_argument(
-        "--torque-noise", type=float, default=0.0,
+        "--torque-noise",
+        type=float,
+        default=0.0,
         help="N*m: Gaussian noise added to the logged torques (tests and bench only)",
     )
 
@@ -531,8 +568,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         ap.add_argument("--sim", help="closed_loop_sim program instead of pm3r-hil run")
     args = ap.parse_args(args_in)
     if not (args.cutoff > 0.0 and args.torque_noise >= 0.0 and args.condition_max > 0.0):
-        print("pm3r-ident: --cutoff and --condition-max must be > 0, --torque-noise >= 0",
-              file=sys.stderr)
+        print(
+            "pm3r-ident: --cutoff and --condition-max must be > 0, --torque-noise >= 0",
+            file=sys.stderr,
+        )
         return EXIT_USAGE
     try:
         ref = Reference()
@@ -544,12 +583,21 @@ def main(argv: Sequence[str] | None = None) -> int:
             plant = args.plant_params if args.plant_params is not None else args.params
             ref.load_params(plant)
             log_dir = run_excitation(
-                args.params, plant, work, duration=args.duration, sim=args.sim,
+                args.params,
+                plant,
+                work,
+                duration=args.duration,
+                sim=args.sim,
                 evaluations=args.evaluations,
             )
         result = fit_log(
-            ref, args.params, log_dir, args.out, cutoff_hz=args.cutoff,
-            torque_noise=args.torque_noise, condition_max=args.condition_max,
+            ref,
+            args.params,
+            log_dir,
+            args.out,
+            cutoff_hz=args.cutoff,
+            torque_noise=args.torque_noise,
+            condition_max=args.condition_max,
         )
     except (IdentError, ReferenceError) as exc:
         print(f"pm3r-ident: {exc}", file=sys.stderr)

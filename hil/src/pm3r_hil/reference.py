@@ -411,36 +411,66 @@ class Reference:
         lib.pm3r_ref_trajectory_sample.argtypes = (c_void_p, ctypes.c_double, d3, d3, d3, d3)
         lib.pm3r_ref_trajectory_sample.restype = c_int
         lib.pm3r_ref_forward_kinematics.argtypes = (
-            ctypes.POINTER(ParamsStruct), d3, d3, ctypes.c_double, c_int, d3,
-            ctypes.POINTER(c_int), c_char_p, c_size_t,
+            ctypes.POINTER(ParamsStruct),
+            d3,
+            d3,
+            ctypes.c_double,
+            c_int,
+            d3,
+            ctypes.POINTER(c_int),
+            c_char_p,
+            c_size_t,
         )
         lib.pm3r_ref_forward_kinematics.restype = c_int
         lib.pm3r_ref_id_name.argtypes, lib.pm3r_ref_id_name.restype = (c_int,), c_char_p
         lib.pm3r_ref_id_vector.argtypes = (ctypes.POINTER(ParamsStruct), d3)
         lib.pm3r_ref_id_vector.restype = c_int
         lib.pm3r_ref_id_regressor.argtypes = (
-            ctypes.POINTER(ParamsStruct), d3, d3, d3, d3, c_char_p, c_size_t,
+            ctypes.POINTER(ParamsStruct),
+            d3,
+            d3,
+            d3,
+            d3,
+            c_char_p,
+            c_size_t,
         )
         lib.pm3r_ref_id_regressor.restype = c_int
         lib.pm3r_ref_id_base_describe.argtypes = (ctypes.POINTER(IdBaseStruct), c_char_p, c_size_t)
         lib.pm3r_ref_id_base_describe.restype = c_int
         lib.pm3r_ref_id_fit_run.argtypes = (
-            ctypes.POINTER(ParamsStruct), ctypes.POINTER(IdSampleStruct), c_size_t,
-            ctypes.c_double, ctypes.POINTER(IdFitStruct), c_char_p, c_size_t,
+            ctypes.POINTER(ParamsStruct),
+            ctypes.POINTER(IdSampleStruct),
+            c_size_t,
+            ctypes.c_double,
+            ctypes.POINTER(IdFitStruct),
+            c_char_p,
+            c_size_t,
         )
         lib.pm3r_ref_id_fit_run.restype = c_int
         lib.pm3r_ref_id_physical.argtypes = (
-            ctypes.POINTER(ParamsStruct), ctypes.POINTER(IdFitStruct), ctypes.POINTER(ParamsStruct),
-            ctypes.POINTER(c_int), c_char_p, c_size_t,
+            ctypes.POINTER(ParamsStruct),
+            ctypes.POINTER(IdFitStruct),
+            ctypes.POINTER(ParamsStruct),
+            ctypes.POINTER(c_int),
+            c_char_p,
+            c_size_t,
         )
         lib.pm3r_ref_id_physical.restype = c_int
         lib.pm3r_ref_id_write_machine.argtypes = (
-            c_char_p, ctypes.POINTER(ParamsStruct), c_char_p, c_char_p, c_size_t,
+            c_char_p,
+            ctypes.POINTER(ParamsStruct),
+            c_char_p,
+            c_char_p,
+            c_size_t,
         )
         lib.pm3r_ref_id_write_machine.restype = c_int
         lib.pm3r_ref_excitation_new.argtypes = (
-            ctypes.POINTER(ParamsStruct), ctypes.POINTER(ExcitationOptionsStruct),
-            ctypes.POINTER(c_void_p), ctypes.POINTER(ctypes.c_double), c_char_p, c_size_t,
+            ctypes.POINTER(ParamsStruct),
+            ctypes.POINTER(ExcitationOptionsStruct),
+            ctypes.POINTER(c_void_p),
+            ctypes.POINTER(ctypes.c_double),
+            c_char_p,
+            c_size_t,
         )
         lib.pm3r_ref_excitation_new.restype = c_int
 
@@ -529,8 +559,8 @@ class Reference:
     def forward_kinematics(
         self,
         params: ParamsStruct,
-        q: Sequence[float],
-        phi_start: Sequence[float],
+        q: Sequence[float] | FloatArray,
+        phi_start: Sequence[float] | FloatArray,
         tol: float = 1e-13,
         max_iter: int = 50,
     ) -> FloatArray:
@@ -549,9 +579,7 @@ class Reference:
 
     def id_names(self) -> list[str]:
         """The names of the ID_PARAMS dynamic parameters ("platform.Ixx", ...)."""
-        return [
-            (self.lib.pm3r_ref_id_name(j) or b"?").decode() for j in range(ID_PARAMS)
-        ]
+        return [(self.lib.pm3r_ref_id_name(j) or b"?").decode() for j in range(ID_PARAMS)]
 
     def id_vector(self, params: ParamsStruct) -> FloatArray:
         """p of a machine (pm3r_ref.h's PM3R_REF_ID_* order)."""
@@ -564,9 +592,9 @@ class Reference:
     def id_regressor(
         self,
         params: ParamsStruct,
-        phi: Sequence[float],
-        dphi: Sequence[float],
-        ddphi: Sequence[float],
+        phi: Sequence[float] | FloatArray,
+        dphi: Sequence[float] | FloatArray,
+        ddphi: Sequence[float] | FloatArray,
     ) -> FloatArray:
         """Y (3 x ID_PARAMS) at one state: the motor torques are Y p, friction included."""
         y = (ctypes.c_double * (3 * ID_PARAMS))()
@@ -611,9 +639,7 @@ class Reference:
         buf = (IdSampleStruct * len(rows)).from_buffer_copy(rows.tobytes())
         out, err = IdFitStruct(), ctypes.create_string_buffer(ERR_LEN)
         code = int(
-            self.lib.pm3r_ref_id_fit_run(
-                nominal, buf, len(rows), condition_max, out, err, ERR_LEN
-            )
+            self.lib.pm3r_ref_id_fit_run(nominal, buf, len(rows), condition_max, out, err, ERR_LEN)
         )
         if code != 0:
             raise ReferenceError(code, err.value.decode(errors="replace"))
