@@ -152,3 +152,22 @@ def test_cli_not_physical_writes_no_machine(excitation_log: Path, tmp_path: Path
     assert not out.exists()
     assert "NOT PHYSICAL" in done.stdout
     assert '"physical": false' in report.read_text(encoding="utf-8")
+
+
+def test_ident_true_machine_is_current() -> None:
+    # host/params/ident_true.json is what tools/gen_mismatch.py --spread 0.2,0.2 makes of
+    # default.json (no hand edits), so the 20 % the docs state is the file's.
+    done = subprocess.run(
+        [
+            sys.executable,
+            str(TOP / "tools" / "gen_mismatch.py"),
+            "--spread",
+            "0.2,0.2",
+            "--check",
+            str(TRUE),
+        ],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert done.returncode == 0, done.stderr
