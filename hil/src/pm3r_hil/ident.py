@@ -444,6 +444,7 @@ def run_excitation(  # noqa: PLR0913
     duration: float,
     sim: str | None,
     evaluations: int,
+    cycle_rate: float,
 ) -> Path:
     """Excitation designed and run in closed loop; returns the run's folder (servo.csv in it)."""
     work.mkdir(parents=True, exist_ok=True)
@@ -477,6 +478,8 @@ def run_excitation(  # noqa: PLR0913
             str(traj),
             "--servo-log",
             str(run / "servo.csv"),
+            "--cycle-rate",
+            f"{cycle_rate:g}",
         ]
     else:
         cmd = [
@@ -496,6 +499,8 @@ def run_excitation(  # noqa: PLR0913
             str(run),
             "--no-plots",
             "--quiet",
+            "--cycle-rate",
+            f"{cycle_rate:g}",
         ]
     done = subprocess.run(cmd, capture_output=True, text=True, check=False, env=dict(os.environ))
     if not (run / "servo.csv").is_file():
@@ -566,6 +571,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         ap.add_argument("--duration", type=float, default=5.0, help="excitation period, s")
         ap.add_argument("--evaluations", type=int, default=3000, help="excitation design budget")
         ap.add_argument("--sim", help="closed_loop_sim program instead of pm3r-hil run")
+        ap.add_argument(
+            "--cycle-rate",
+            type=float,
+            help="drives' control cycle, Hz (default 10000 with --sim, else 2000: what the VM's "
+            "bus carries at a useful speed, docs/closed_loop.md)",
+        )
     args = ap.parse_args(args_in)
     if not (args.cutoff > 0.0 and args.torque_noise >= 0.0 and args.condition_max > 0.0):
         print(
@@ -589,6 +600,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 duration=args.duration,
                 sim=args.sim,
                 evaluations=args.evaluations,
+                cycle_rate=args.cycle_rate or (10000.0 if args.sim else 2000.0),
             )
         result = fit_log(
             ref,
