@@ -769,6 +769,7 @@ def _sweep_plot(rows: Sequence[Mapping[str, Any]], path: Path) -> None:
 def _ratios_text(ratio: Sequence[float | None]) -> str:
     return ", ".join("-" if x is None else f"1/{1 / x:.0f}" if x > 0 else "0" for x in ratio)
 
+
 IDENT_TRUE: Final = TOP / "host" / "params" / "ident_true.json"
 IDENT_NOISE: Final = (0.0, 1e-4, 1e-3)  # N*m, Gaussian torque noise added to the logged torques
 IDENT_TRAJECTORIES: Final = ("coning", "random_sines")  # not the excitation
@@ -792,7 +793,14 @@ def identification(out: Path, args: argparse.Namespace) -> dict[str, Any]:
     t0 = time.monotonic()
     cmd = [sys.executable, "-m", "pm3r_hil.ident", "--params", str(DEFAULT_MACHINE)]
     cmd += ["--plant-params", str(IDENT_TRUE), "--out", str(folder / "identified.json")]
-    cmd += ["--report", str(folder / "report.json"), "--work", str(folder), "--sim", str(args.cl_sim)]
+    cmd += [
+        "--report",
+        str(folder / "report.json"),
+        "--work",
+        str(folder),
+        "--sim",
+        str(args.cl_sim),
+    ]
     res = run(cmd, timeout=1800)
     wall = time.monotonic() - t0
     if res.returncode != 0:
@@ -807,28 +815,52 @@ def identification(out: Path, args: argparse.Namespace) -> dict[str, Any]:
         if result.machine is None:
             noise_rows.append({"noise_nm": sigma, "physical": False})
             continue
-        row: dict[str, Any] = {"noise_nm": sigma, "physical": True,
-                               "condition": result.fit.condition}
+        row: dict[str, Any] = {
+            "noise_nm": sigma,
+            "physical": True,
+            "condition": result.fit.condition,
+        }
         for t, st in states.items():
             e_id = ident.prediction_error(ref, truth, result.machine, st)
             e_nom = ident.prediction_error(ref, truth, nominal, st)
             row[t] = {"identified": e_id, "nominal": e_nom, "ratio": e_nom / e_id}
         noise_rows.append(row)
     fe: dict[str, Any] = {}
-    for name, machine in (("identified", folder / "identified.json"), ("true", IDENT_TRUE),
-                          ("nominal", DEFAULT_MACHINE)):
-        r = run([str(args.cl_sim), "--params", str(machine), "--plant-params", str(IDENT_TRUE),
-                 "--trajectory", "coning", "--cycle-rate", repr(args.cl_cycle_rate)], timeout=1800)
+    for name, machine in (
+        ("identified", folder / "identified.json"),
+        ("true", IDENT_TRUE),
+        ("nominal", DEFAULT_MACHINE),
+    ):
+        r = run(
+            [
+                str(args.cl_sim),
+                "--params",
+                str(machine),
+                "--plant-params",
+                str(IDENT_TRUE),
+                "--trajectory",
+                "coning",
+                "--cycle-rate",
+                repr(args.cl_cycle_rate),
+            ],
+            timeout=1800,
+        )
         try:
             fe[name] = json.loads(r.stdout)["following_error_settled_rad"]["rms"]
         except (ValueError, KeyError) as exc:
             raise BenchError(f"closed_loop_sim ({name}): exit {r.returncode}") from exc
     ratio = [a / b for a, b in zip(fe["identified"], fe["true"], strict=True)]
     doc = json.loads((folder / "report.json").read_text(encoding="utf-8"))
-    return {"measured": True, "how": "tests/bench/closed_loop_sim, 5 s excitation, 10 kHz cycle",
-            "wall_s": round(wall, 1), "condition": doc["condition_number"],
-            "samples": doc["samples"], "noise": noise_rows, "following_error_rms": fe,
-            "following_error_ratio": ratio}
+    return {
+        "measured": True,
+        "how": "tests/bench/closed_loop_sim, 5 s excitation, 10 kHz cycle",
+        "wall_s": round(wall, 1),
+        "condition": doc["condition_number"],
+        "samples": doc["samples"],
+        "noise": noise_rows,
+        "following_error_rms": fe,
+        "following_error_ratio": ratio,
+    }
 
 
 def render_identification(doc: Mapping[str, Any]) -> list[str]:
@@ -836,8 +868,10 @@ def render_identification(doc: Mapping[str, Any]) -> list[str]:
     lines = ["", "## Identification (pm3r-ident, plant ident_true.json, drives default.json)", ""]
     if not c.get("measured"):
         return [*lines, f"not measured: {c.get('reason')}"]
-    lines.append(f"{c['how']}; identification {c['wall_s']} s wall, {c['samples']} samples, "
-                 f"condition number {c['condition']:.4g}.")
+    lines.append(
+        f"{c['how']}; identification {c['wall_s']} s wall, {c['samples']} samples, "
+        f"condition number {c['condition']:.4g}."
+    )
     lines.append("")
     rows = []
     for r in c["noise"]:
@@ -846,15 +880,28 @@ def render_identification(doc: Mapping[str, Any]) -> list[str]:
             continue
         cells = [f"{r['noise_nm']:g}"]
         for t in IDENT_TRAJECTORIES:
-            cells += [f"{100 * r[t]['identified']:.3f} % (nominal {100 * r[t]['nominal']:.2f} %)",
-                      f"{r[t]['ratio']:.0f}x"]
+            cells += [
+                f"{100 * r[t]['identified']:.3f} % (nominal {100 * r[t]['nominal']:.2f} %)",
+                f"{r[t]['ratio']:.0f}x",
+            ]
         rows.append(cells)
-    lines += table(["torque noise [N*m]", "coning: RMS error / peak", "closer",
-                    "random_sines: RMS error / peak", "closer"], rows)
+    lines += table(
+        [
+            "torque noise [N*m]",
+            "coning: RMS error / peak",
+            "closer",
+            "random_sines: RMS error / peak",
+            "closer",
+        ],
+        rows,
+    )
     lines.append("")
-    lines.append("Goal: <= 0.5 % of peak and >= 5x closer than nominal. Following error on coning "
-                 "(RMS from 0.1 s), identified / true machine in the drives: "
-                 + ", ".join(f"{v:.3f}" for v in c["following_error_ratio"]) + " (goal <= 1.5).")
+    lines.append(
+        "Goal: <= 0.5 % of peak and >= 5x closer than nominal. Following error on coning "
+        "(RMS from 0.1 s), identified / true machine in the drives: "
+        + ", ".join(f"{v:.3f}" for v in c["following_error_ratio"])
+        + " (goal <= 1.5)."
+    )
     return lines
 
 
@@ -1625,14 +1672,13 @@ def collect(args: argparse.Namespace) -> dict[str, Any]:
         doc["hil"] = {"measured": False, "reason": skip["hil"]}
     else:
         doc["hil"] = part("hil", hil, out, args)
-    if "closed-loop" in skip:
-        doc["closed_loop"] = {"measured": False, "reason": skip["closed-loop"]}
-    else:
-        doc["closed_loop"] = part("closed-loop", closed_loop, out, args)
-    if "identification" in skip:
-        doc["identification"] = {"measured": False, "reason": skip["identification"]}
-    else:
-        doc["identification"] = part("identification", identification, out, args)
+    for key, name, fn in (
+        ("closed_loop", "closed-loop", closed_loop),
+        ("identification", "identification", identification),
+    ):
+        doc[key] = (
+            {"measured": False, "reason": skip[name]} if name in skip else part(name, fn, out, args)
+        )
     can = part("can", bench_canload.analyse, bench_canload.DEFAULT_DBC)
     if can is not None:
         hil_doc = doc.get("hil") or {}
