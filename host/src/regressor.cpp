@@ -96,8 +96,9 @@ Matrix random_stack(const pm3r_ref_params &p, uint64_t seed, int states) {
 }
 
 // Columns closer than this (relative, on unit columns) to the span of the ones before them are
-// taken as combinations of them. Exact merges leave residuals near 1e-15; the smallest
-// independent one on the test machines is above 1e-4 (docs/identification.md).
+// taken as combinations of them. Exact merges leave residuals below 1e-14 on the test machines;
+// the smallest independent one is 3e-3 (the point-mass combination with the A_i out of plane),
+// the others above 5e-2 (docs/identification.md).
 constexpr double kRankTol = 1e-9;
 
 // 2-norm condition number of a matrix with unit columns, by the eigenvalues of its normal
