@@ -348,6 +348,8 @@ Fit fit(const pm3r_ref_params &nominal, const double *samples, size_t n, double 
         f.sigma[i] = std::sqrt(3.0 * ss / dof);  // each motor's share of the degrees of freedom
         tau_rms_max = std::max(tau_rms_max, std::sqrt(tt / static_cast<double>(n)));
     }
+    if (!(tau_rms_max > 0.0) || !std::isfinite(tau_rms_max))
+        throw std::invalid_argument("fit refused: the measured torques are all zero (or too large to square)");
     // Noise-free data leave round-off residuals: a floor keeps the weights finite and alike.
     const double floor = 1e-12 * tau_rms_max + DBL_MIN;
     for (int i = 0; i < 3; ++i) f.sigma[i] = std::max(f.sigma[i], floor);
@@ -405,6 +407,8 @@ Fit fit(const pm3r_ref_params &nominal, const double *samples, size_t n, double 
         f.held[static_cast<size_t>(worst)] = 1;
         f.estimate[worst] = f.nominal[worst];
     }
+    if (!f.estimate.allFinite() || !f.std_dev.allFinite())
+        throw std::invalid_argument("fit refused: the least-squares solution is not finite");
     const Vector res = tau - w * f.estimate;
     for (int i = 0; i < 3; ++i) {
         double ss = 0.0;

@@ -445,6 +445,12 @@ static void test_refuses_poor_excitation(void **state) {
     t = excitation(&p, 100, NULL);
     const size_t j = measure(&p, t, kSamples, quiet, x);
     pm3r_ref_trajectory_free(t);
+    /* no torque at all: nothing to weigh the motors by */
+    static pm3r_ref_id_sample zero[kSamples + 1];
+    memcpy(zero, x, sizeof zero);
+    for (size_t s = 0; s < j; ++s) memset(zero[s].tau, 0, sizeof zero[s].tau);
+    assert_int_equal(pm3r_ref_id_fit_run(&p, zero, j, 0.0, &f, err, sizeof err), PM3R_REF_ERR_ARG);
+    assert_non_null(strstr(err, "all zero"));
     x[17].phi[0] = NAN;
     assert_int_equal(pm3r_ref_id_fit_run(&p, x, j, 0.0, &f, err, sizeof err), PM3R_REF_ERR_NOT_FINITE);
     assert_non_null(strstr(err, "sample 17"));

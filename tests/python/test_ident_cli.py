@@ -1,0 +1,89 @@
+"""pm3r-ref's identification commands (excitation, base-params): help, bad options, and the
+excitation trajectory file accepted by the reference itself.
+
+`make test-python` passes the CLI's path in PM3R_REF_CLI and the default machine in
+PM3R_REF_PARAMS.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+from pathlib import Path
+
+import pytest
+
+REF_CLI = os.environ.get("PM3R_REF_CLI", "")
+REF_PARAMS = os.environ.get("PM3R_REF_PARAMS", "")
+
+pytestmark = pytest.mark.skipif(
+    not (REF_CLI and REF_PARAMS), reason="PM3R_REF_CLI / PM3R_REF_PARAMS not set (run via make)"
+)
+
+
+def run(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([REF_CLI, *args], capture_output=True, text=True, check=False)
+
+
+def has_friction() -> bool:
+    doc = json.loads(Path(REF_PARAMS).read_text())
+    return all("friction" in chain for chain in doc["chains"])
+
+
+def test_help() -> None:
+    for cmd in ("excitation", "base-params"):
+        done = run(cmd, "--help")
+        assert done.returncode == 0, done.stderr
+        assert f"usage: pm3r-ref {cmd}" in done.stdout
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        (["--harmonics", "0"], "--harmonics needs a positive whole number"),
+        (["--seed", "x"], "--seed needs a number"),
+        (["--duration", "-1"], "the period must be positive"),
+        (["--rate", "0"], "--rate must lie in"),
+    ],
+)
+def test_bad_options_are_refused(tmp_path: Path, extra: list[str], message: str) -> None:
+    out = tmp_path / "traj.csv"
+    done = run("excitation", "--params", REF_PARAMS, "--out", str(out), *extra)
+    assert done.returncode == 1
+    assert message in done.stderr
+    assert not out.exists()
+
+
+def test_out_is_required() -> None:
+    done = run("excitation", "--params", REF_PARAMS)
+    assert done.returncode == 1
+    assert "--out is required" in done.stderr
+
+
+@pytest.mark.skipif(not has_friction(), reason="the machine file has no friction section yet")
+def test_excitation_file_is_a_trajectory_the_guard_accepts(tmp_path: Path) -> None:
+    out = tmp_path / "traj.csv"
+    done = run("excitation", "--params", REF_PARAMS, "--out", str(out), "--evaluations", "200")
+    assert done.returncode == 0, done.stderr
+    cond = float(done.stdout.split("condition number ")[1].split()[0])
+    assert 1.0 < cond < 1000.0
+    rows = [line.split(",") for line in out.read_text().splitlines()]
+    assert rows[0][:4] == ["t", "phi_x", "phi_y", "phi_z"]
+    home = json.loads(Path(REF_PARAMS).read_text())["home"]
+    for row in (rows[1], rows[-1]):  # at rest at home at both ends
+        values = [float(v) for v in row]
+        assert all(abs(values[1 + k] - home[k]) < 1e-12 for k in range(3))
+        assert all(abs(v) < 1e-9 for v in values[4:])
+    assert abs(float(rows[-1][0]) - 5.0) < 1e-12
+    # The reference samples it through its own file reader; the guard refuses nothing on the way.
+    sim = run(
+        "simulate",
+        "--params",
+        REF_PARAMS,
+        "--trajectory",
+        str(out),
+        "--out",
+        str(tmp_path / "r.csv"),
+    )
+    assert sim.returncode == 0, sim.stderr
