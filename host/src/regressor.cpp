@@ -96,8 +96,9 @@ Matrix random_stack(const pm3r_ref_params &p, uint64_t seed, int states) {
 }
 
 // Columns closer than this (relative, on unit columns) to the span of the ones before them are
-// taken as combinations of them. Exact merges leave residuals near 1e-15; the smallest
-// independent one on the test machines is above 1e-4 (docs/identification.md).
+// taken as combinations of them. Exact merges leave residuals below 1e-14 on the test machines;
+// the smallest independent one is 3e-3 (the point-mass combination with the A_i out of plane),
+// the others above 5e-2 (docs/identification.md).
 constexpr double kRankTol = 1e-9;
 
 // 2-norm condition number of a matrix with unit columns, by the eigenvalues of its normal
@@ -345,6 +346,8 @@ Fit fit(const pm3r_ref_params &nominal, const double *samples, size_t n, double 
         f.sigma[i] = std::sqrt(3.0 * ss / dof);  // each motor's share of the degrees of freedom
         tau_rms_max = std::max(tau_rms_max, std::sqrt(tt / static_cast<double>(n)));
     }
+    if (!(tau_rms_max > 0.0) || !std::isfinite(tau_rms_max))
+        throw std::invalid_argument("fit refused: the measured torques are all zero (or too large to square)");
     // Noise-free data leave round-off residuals: a floor keeps the weights finite and alike.
     const double floor = 1e-12 * tau_rms_max + DBL_MIN;
     for (int i = 0; i < 3; ++i) f.sigma[i] = std::max(f.sigma[i], floor);
@@ -402,6 +405,8 @@ Fit fit(const pm3r_ref_params &nominal, const double *samples, size_t n, double 
         f.held[static_cast<size_t>(worst)] = 1;
         f.estimate[worst] = f.nominal[worst];
     }
+    if (!f.estimate.allFinite() || !f.std_dev.allFinite())
+        throw std::invalid_argument("fit refused: the least-squares solution is not finite");
     const Vector res = tau - w * f.estimate;
     for (int i = 0; i < 3; ++i) {
         double ss = 0.0;
