@@ -1,5 +1,5 @@
 /* test_drive_cli.c: pm3r-drive builds and starts here, and fails clearly where it cannot run:
- * this machine's kernel has no CAN (TESTBED.md), so any channel is either missing or not a CAN
+ * this machine's kernel has no CAN (docs/testbed.md), so any channel is either missing or not a CAN
  * interface. Exit statuses (pm3r_drive_main.c): 0 for --help, 64 for a usage error, 1 for an
  * error, each with its message on stderr. The drive itself is run on vcan0 in the VM by the
  * bridge's tests. */
@@ -110,6 +110,7 @@ static void test_closed_loop_options(void **s)
         {"--ff maybe", "--ff maybe: expected on, off, torque or friction"},
         {"--following-error-max 0", "--following-error-max 0: expected 0 < RAD <= 256"},
         {"--following-error-max 300", "--following-error-max 300: expected 0 < RAD <= 256"},
+        {"--plant-timeout-ms 0", "--plant-timeout-ms 0: expected 1..60000"},
     };
     for (size_t k = 0; k < sizeof cases / sizeof cases[0]; ++k) {
         char args[256];
@@ -121,7 +122,7 @@ static void test_closed_loop_options(void **s)
     expect("--channel pm3rnone0 --node 1 --closed-loop --cycle-rate 100000 --fv 2500 --kp 1000", 1,
            "pm3rnone0: no such CAN interface");
     expect("--channel pm3rnone0 --node 2 --closed-loop --plant-channel pm3rnone1 --encoder-cpr 65536 --kp 80 "
-           "--fv 150 --fi 30 --ff torque --following-error-max 2",
+           "--fv 150 --fi 30 --ff torque --following-error-max 2 --plant-timeout-ms 5000",
            1, "pm3rnone0: no such CAN interface");
 }
 

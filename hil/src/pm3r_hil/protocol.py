@@ -302,7 +302,7 @@ class Protocol:
         output_mode: OutputMode = OutputMode.FEEDFORWARD,
         decomp_stream: bool = False,
     ) -> can.Message:
-        """Command_N; SET_FF's switches are set_ff_frame's (0 here: read by SET_FF only)."""
+        """A command; for SET_FF use set_ff_frame (this one sends both switches off)."""
         values = {
             "command": int(command),
             "output_mode": int(output_mode),
@@ -314,11 +314,10 @@ class Protocol:
         return self._encode(self.command[self._node(node)], values)
 
     def set_ff_frame(self, node: int, token: int, torque: bool, friction: bool) -> can.Message:
-        """Command_N SET_FF: the torque and the friction feedforward on or off (closed loop;
-        any state, bumpless); the output mode and decomposition bits are not SET_FF's."""
+        """SET_FF (closed loop, any state): the torque and the friction feedforward on or off."""
         values = {
             "command": int(Command.SET_FF),
-            "output_mode": int(OutputMode.FEEDFORWARD),
+            "output_mode": 0,
             "decomp_stream": 0,
             "token": token & 0xFF,
             "ff_torque": int(torque),
