@@ -314,6 +314,20 @@ def _torque_shift(
     return float(np.sqrt(np.mean(np.square(shifts))))
 
 
+def base_prediction_error(
+    ref: Reference, truth: ParamsStruct, nominal: ParamsStruct, fit: IdFitStruct, states: FloatArray
+) -> float:
+    """prediction_error of the fitted base parameters themselves (tau = sum_k Y[:, column_k]
+    b_k, Y of the nominal machine), whether or not a physical machine carries them."""
+    cols = [fit.base.column[k] for k in range(fit.base.rank)]
+    b = np.array(fit.estimate[: fit.base.rank])
+    true_tau = predict(ref, truth, states)
+    model = np.array(
+        [ref.id_regressor(nominal, s[0:3], s[3:6], s[6:9])[:, cols] @ b for s in states]
+    )
+    return float(np.sqrt(np.mean((model - true_tau) ** 2)) / np.max(np.abs(true_tau)))
+
+
 @dataclass
 class FitResult:
     fit: IdFitStruct
