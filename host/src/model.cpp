@@ -37,27 +37,6 @@ Mat3 strut_inertia(const pm3r_ref_chain &ch, const Vec3 &w) {
     return ch.strut_inertia_t * (Mat3::Identity() - w * w.transpose()) + ch.strut_inertia_a * w * w.transpose();
 }
 
-// The motion-dependent part of one chain, at a pose, for a given omega and alpha.
-struct ChainMotion {
-    double qd, qdd;
-    Vec3 ud, udd;
-};
-
-ChainMotion chain_motion(const pm3r_ref_chain &ch, const Pose &pose, int i, const Vec3 &omega,
-                         const Vec3 &alpha) {
-    const Vec3 e = vec(ch.e);
-    const Vec3 &r = pose.r[i], &u = pose.u[i];
-    const double ue = u.dot(e);
-    ChainMotion m;
-    const Vec3 sd = omega.cross(r);
-    m.qd = u.dot(sd) / ue;
-    m.ud = sd - m.qd * e;
-    const Vec3 sdd = alpha.cross(r) + omega.cross(omega.cross(r));
-    m.qdd = (m.ud.dot(m.ud) + u.dot(sdd)) / ue;
-    m.udd = sdd - m.qdd * e;
-    return m;
-}
-
 // Sum over each body of J_b^T W_b (the generalised force in omega-space), docs/model.md
 // "Rigid-body dynamics by virtual work" and "Link Jacobians", for the given omega, alpha, gravity
 // and external wrench at a fixed pose. Columns: pm3r_body order.
@@ -113,6 +92,21 @@ bool finite_input(const pm3r_ref_input &in) {
 }
 
 }  // namespace
+
+ChainMotion chain_motion(const pm3r_ref_chain &ch, const Pose &pose, int i, const Vec3 &omega,
+                         const Vec3 &alpha) {
+    const Vec3 e = vec(ch.e);
+    const Vec3 &r = pose.r[i], &u = pose.u[i];
+    const double ue = u.dot(e);
+    ChainMotion m;
+    const Vec3 sd = omega.cross(r);
+    m.qd = u.dot(sd) / ue;
+    m.ud = sd - m.qd * e;
+    const Vec3 sdd = alpha.cross(r) + omega.cross(omega.cross(r));
+    m.qdd = (m.ud.dot(m.ud) + u.dot(sdd)) / ue;
+    m.udd = sdd - m.qdd * e;
+    return m;
+}
 
 Attitude attitude(const double phi[3], const double dphi[3], const double ddphi[3],
                   const double dddphi[3], int map) {
