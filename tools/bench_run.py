@@ -1086,6 +1086,55 @@ def goal_verdict(value: float, goal: float) -> str:
     return f"**MISSED** ({100 * (value - goal) / goal:.0f}% over)"
 
 
+def _drive_goal_rows(doc: Mapping[str, Any]) -> list[list[str]]:
+    """The drive images' whole-control-cycle goals: the mean cycle and the cycle at a setpoint."""
+    rows: list[list[str]] = []
+    drives = (doc.get("cortex_m") or {}).get("drives") or {}
+    for target, goal in DRIVE_CYCLE_GOALS.items():
+        if target not in drives:
+            continue
+        ic = drives[target]["icount"]
+        for key, what in (
+            ("cycle_mean", "mean of all cycles"),
+            ("cycle_status_mean", "a cycle at a setpoint, with the status"),
+        ):
+            rows.append(
+                [
+                    f"drive_{target} whole control cycle <= {fmt_int(goal)} instructions ({what})",
+                    fmt_int(ic[key]),
+                    goal_verdict(ic[key], goal),
+                ]
+            )
+    return rows
+
+
+def _closed_loop_goal_rows(doc: Mapping[str, Any]) -> list[list[str]]:
+    """The closed loop's goals: the FF ratios per case and the plant-step halving."""
+    rows: list[list[str]] = []
+    c = doc.get("closed_loop") or {}
+    if not c.get("measured"):
+        return rows
+    for r in c["goals"]:
+        rows.append(
+            [
+                f"closed loop, {r['trajectory']}, plant {r['plant']}: RMS following error "
+                f"with FF <= 1/{1 / r['goal']:.0f} of without, every axis",
+                _ratios_text(r["ratio"]),
+                "met" if r["met"] else "**MISSED**",
+            ]
+        )
+    for hv in c["step_halving"]:
+        worst = max((x for x in hv["change"] if x is not None), default=math.nan)
+        rows.append(
+            [
+                f"closed loop, {hv['trajectory']}: plant step halved moves the ratios < 1%",
+                f"{100 * worst:.2f}%",
+                "met" if hv["met"] else "**MISSED**",
+            ]
+        )
+    return rows
+
+
 def render_goals(doc: Mapping[str, Any]) -> list[str]:
     """Every goal of the firmware issue that this run measured: met or missed, plainly."""
     rows: list[list[str]] = []
@@ -1121,22 +1170,7 @@ def render_goals(doc: Mapping[str, Any]) -> list[str]:
                 goal_verdict(sz["ram"], RAM_GOAL),
             ]
         )
-    drives = (doc.get("cortex_m") or {}).get("drives") or {}
-    for target, goal in DRIVE_CYCLE_GOALS.items():
-        if target not in drives:
-            continue
-        ic = drives[target]["icount"]
-        for key, what in (
-            ("cycle_mean", "mean of all cycles"),
-            ("cycle_status_mean", "a cycle at a setpoint, with the status"),
-        ):
-            rows.append(
-                [
-                    f"drive_{target} whole control cycle <= {fmt_int(goal)} instructions ({what})",
-                    fmt_int(ic[key]),
-                    goal_verdict(ic[key], goal),
-                ]
-            )
+    rows += _drive_goal_rows(doc)
     for key, a in (doc.get("accuracy") or {}).items():
         worst = max(g["ratio"] for g in a["groups"].values())
         rows.append(
@@ -1150,26 +1184,7 @@ def render_goals(doc: Mapping[str, Any]) -> list[str]:
     if h.get("measured"):
         lost = h["frames_lost"]
         rows.append(["HIL: no frame lost", str(lost), "met" if lost == 0 else "**MISSED**"])
-    c = doc.get("closed_loop") or {}
-    if c.get("measured"):
-        for r in c["goals"]:
-            rows.append(
-                [
-                    f"closed loop, {r['trajectory']}, plant {r['plant']}: RMS following error "
-                    f"with FF <= 1/{1 / r['goal']:.0f} of without, every axis",
-                    _ratios_text(r["ratio"]),
-                    "met" if r["met"] else "**MISSED**",
-                ]
-            )
-        for hv in c["step_halving"]:
-            worst = max((x for x in hv["change"] if x is not None), default=math.nan)
-            rows.append(
-                [
-                    f"closed loop, {hv['trajectory']}: plant step halved moves the ratios < 1%",
-                    f"{100 * worst:.2f}%",
-                    "met" if hv["met"] else "**MISSED**",
-                ]
-            )
+    rows += _closed_loop_goal_rows(doc)
     if not rows:
         return []
     return [
