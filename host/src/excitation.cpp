@@ -4,7 +4,9 @@
 // regressor, within the machine's limits, strokes, guard thresholds and motor peak torques.
 // GCC 12's false "may be used uninitialized" inside Eigen 3.4's dynamic-size products, as in
 // regressor.cpp.
+#if defined(__GNUC__) && !defined(__clang__)
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#endif
 
 #include "excitation.hpp"
 

@@ -6,7 +6,9 @@
 // from the same link Jacobians as model.cpp's generalised_forces, and Y = -Jtheta^-T G as there.
 // GCC 12 reports "may be used uninitialized" inside Eigen 3.4's dynamic-size triangular and
 // self-adjoint products (a known false positive of its inliner); the file's own code is clean.
+#if defined(__GNUC__) && !defined(__clang__)
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#endif
 
 #include <algorithm>
 #include <cfloat>
