@@ -257,8 +257,13 @@ static void op_other_node(pm3r_drive *d, harness *h, fuzz_reader *r, int via_pol
     memcpy(&before, d, sizeof before);
     const size_t writes = h->writes, sends = h->sends;
     deliver(d, h, &f, via_poll);
-    FUZZ_CHECK(memcmp(&before, d, sizeof before) == 0 && writes == h->writes && sends == h->sends,
-               "node %u changed on node %u's frame 0x%x", (unsigned)node, (unsigned)other, (unsigned)f.id);
+    /* With group stop on, a peer's Status, Heartbeat and Fault frames are the peer watch's input
+     * (a peer's fault stops this drive too): only with it off must they leave the drive alone. */
+    if (d->config.peer_timeout_periods == 0u) {
+        FUZZ_CHECK(memcmp(&before, d, sizeof before) == 0 && writes == h->writes && sends == h->sends,
+                   "node %u changed on node %u's frame 0x%x", (unsigned)node, (unsigned)other,
+                   (unsigned)f.id);
+    }
 }
 
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size);
@@ -272,6 +277,9 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     config.variant = (head & 1u) ? PM3R_DRIVE_Q31 : PM3R_DRIVE_F32;
     config.timing = (head & 2u) ? PM3R_DRIVE_REALTIME : PM3R_DRIVE_LOCKSTEP;
     config.node = (uint8_t)(1u + ((head >> 2) & 3u) % PM3R_DRIVE_NODE_MAX);
+    /* Group stop on only where the node bits say 3 (node 1 again): a lone drive hears no peer,
+     * so with it on most inputs would end in FAULT PEER and reach little else. */
+    config.peer_timeout_periods = ((head >> 2) & 3u) == 3u ? config.peer_timeout_periods : 0u;
     config.output_mode = (head & 0x10u) ? PM3R_DRIVE_MODE_POSITION : PM3R_DRIVE_MODE_FEEDFORWARD;
     static const uint32_t periods_us[4] = {100u, 1000u, 50u, 200u};
     config.cycle_period_us = periods_us[(head >> 5) & 3u];
