@@ -676,6 +676,14 @@ static void point_mid(pm3r_drive *d, uint32_t t, cycle_point *pt)
     }
 }
 
+/* A cycle with no core step behind it: the loops hold (FAULT, or before the first setpoint).
+ * Returns 0, run_step's "no valid step". */
+static int hold_cycle(pm3r_drive *d)
+{
+    (void)loop_step(d, NULL);
+    return 0;
+}
+
 /* One closed-loop cycle at t: read the encoder, run the loops (following the core at the
  * cycle's mid-point when ENABLED and streaming, else holding, or off in IDLE), write the
  * torque. Returns 1 if a valid core step stands behind the outputs. */
@@ -707,12 +715,10 @@ static int closed_step(pm3r_drive *d, uint32_t t, int status)
             loop_hold(d);
             servo_write(d);
         }
-        (void)loop_step(d, NULL);
-        return 0;
+        return hold_cycle(d);
     }
     if (d->state == PM3R_DRIVE_FAULT) {
-        (void)loop_step(d, NULL);
-        return 0;
+        return hold_cycle(d);
     }
     drop_passed(d, t);
     const int32_t behind = time_diff(t, knot_newest(d)->t_us);
@@ -721,8 +727,7 @@ static int closed_step(pm3r_drive *d, uint32_t t, int status)
         d->flag_underrun = 1u;
         if (behind > (int32_t)d->config.watchdog_us) {
             raise_fault(d, PM3R_DRIVE_FAULT_WATCHDOG, 0, behind);
-            (void)loop_step(d, NULL);
-            return 0;
+            return hold_cycle(d);
         }
     }
     cycle_point pt;
@@ -732,8 +737,7 @@ static int closed_step(pm3r_drive *d, uint32_t t, int status)
     const int crc = core_step(d, &pt, full, status, &mid);
     if (crc != (int)PM3R_OK) {
         raise_fault(d, PM3R_DRIVE_FAULT_CORE, crc, 0);
-        (void)loop_step(d, NULL);
-        return 0;
+        return hold_cycle(d);
     }
     if (!d->loop_armed || !d->loop_tracking) {
         /* The first cycle that follows: from the angle just read, integral 0. */
