@@ -22,6 +22,8 @@ HIL_ENV := PM3R_REF_LIB=$(CURDIR)/$(REF_LIB) PM3R_DRIVE=$(CURDIR)/$(DRIVE_BIN) \
 # natural 2 s), and the control cycle where the bus is in the VM (10 kHz on a native bus).
 HIL_CL_DURATION ?= 1
 HIL_VM_CYCLE_RATE ?= 2000
+# What make test-hil runs: the whole suite, or a file or node id (HIL_TESTS=tests/hil/test_vcan.py).
+HIL_TESTS ?= tests/hil
 
 .PHONY: hil test-python lint-python test-hil
 # The main job: coning through three float drives over vcan (native, else in the VM); prints
@@ -53,6 +55,6 @@ test-hil: lint-python $(HIL_DEPS)
 	@rm -rf $(HIL_TEST_OUT) && mkdir -p $(HIL_TEST_OUT)
 	$(HIL_ENV) PM3R_HIL_RESULTS=$(CURDIR)/$(HIL_TEST_OUT)/results.jsonl \
 	  $(PY) -m pm3r_hil vm --native-if-possible --rwdir $(HIL_TEST_OUT) --timeout 2400 -- \
-	  $(CURDIR)/$(PY) -m pytest -c $(HIL_CONFIG) --rootdir=. -p no:cacheprovider -q -rfE --durations=0 tests/hil
+	  $(CURDIR)/$(PY) -m pytest -c $(HIL_CONFIG) --rootdir=. -p no:cacheprovider -q -rfE --durations=0 $(HIL_TESTS)
 
 TEST_TARGETS += test-python test-hil
