@@ -43,7 +43,7 @@ include tests/bench/bench.mk
 include tests/fuzz/fuzz.mk
 include tests/hil/san.mk
 
-.PHONY: help test clean
+.PHONY: help test clean deps test-build
 help:
 	@echo "make hil       the main job: coning through three float drives over vcan, checked (build/hil/run/)"
 	@echo "make sim       simulate the default trajectory on the default machine into build/sim/"
@@ -52,6 +52,12 @@ help:
 	@echo "make firmware  cross-build the Cortex-M images and print their sizes"
 	@echo "make bench     benchmarks into build/bench/"
 	@echo "make clean     remove build/"
+
+# CI's first two stages (.ci/run): every dependency group once, one at a time (apt-get holds one
+# lock), then every program the suites run, built in parallel; `make test` then only runs them.
+deps: $(addprefix $(BUILD)/.deps-,host firmware hil bench fuzz venv)
+test-build: $(UT_BINS) $(FUZZ_BINS) $(QEMU_TEST) $(FW_SMOKE_ELFS) $(FW_ELFS) $(DRIVE_ELFS) \
+  $(REF_LIB) $(REF_CLI) $(PLANT_BIN) $(DRIVE_BIN) $(BENCH_HOST) $(BENCH_CL_SIM)
 
 test: $(TEST_TARGETS)
 	@echo "make test: all suites passed ($(words $(TEST_TARGETS)) groups)"
