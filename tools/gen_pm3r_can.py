@@ -81,9 +81,10 @@ PROTOCOLS = {
             "Status": 0x100,
             "Decomp": 0x110,
             "Servo": 0x120,
+            "Compact": 0x130,
             "Heartbeat": 0x700,
         },
-        broadcast={"Setpoint": 0x080, "Wrench": 0x081},
+        broadcast={"Setpoint": 0x080, "Wrench": 0x081, "SetpointCompact": 0x082},
         banner=PM3R_BANNER,
     ),
     "pm3r_plant": Spec(

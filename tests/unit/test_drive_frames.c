@@ -237,7 +237,7 @@ static void test_unknown_and_foreign_ids(void **s)
     streaming_drive();
     pm3r_can_frame f;
     assert_int_equal(fake_setpoint(&f, 1u, 1000u, kZero, kZero, kZero, kZero), 0);
-    const uint32_t unknown[] = {0x000u, 0x014u, 0x082u, 0x124u, 0x104u, 0x700u, 0x7FFu};
+    const uint32_t unknown[] = {0x000u, 0x014u, 0x083u, 0x124u, 0x104u, 0x134u, 0x700u, 0x7FFu};
     for (size_t k = 0; k < sizeof unknown / sizeof unknown[0]; ++k) {
         pm3r_can_frame g = f;
         g.id = unknown[k];
@@ -254,7 +254,8 @@ static void test_unknown_and_foreign_ids(void **s)
     const uint32_t foreign[] = {PM3R_CAN_COMMAND_2_FRAME_ID, PM3R_CAN_COMMAND_3_FRAME_ID,
                                 PM3R_CAN_STATUS_2_FRAME_ID, PM3R_CAN_HEARTBEAT_3_FRAME_ID,
                                 PM3R_CAN_FAULT_2_FRAME_ID, PM3R_CAN_DECOMP_3_FRAME_ID,
-                                PM3R_CAN_SERVO_2_FRAME_ID, PM3R_CAN_STATUS_1_FRAME_ID};
+                                PM3R_CAN_SERVO_2_FRAME_ID, PM3R_CAN_STATUS_1_FRAME_ID,
+                                PM3R_CAN_COMPACT_3_FRAME_ID};
     for (size_t k = 0; k < sizeof foreign / sizeof foreign[0]; ++k) {
         fake_command(&g, NODE, PM3R_DRIVE_CMD_DISABLE, 0u, 0u, 9u);
         g.id = foreign[k];

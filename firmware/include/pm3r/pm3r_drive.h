@@ -150,7 +150,8 @@ typedef enum pm3r_drive_command {
     PM3R_DRIVE_CMD_CLEAR_FAULT = 3,
     PM3R_DRIVE_CMD_SET_MODE = 4,
     PM3R_DRIVE_CMD_REQUEST_DECOMP = 5,
-    PM3R_DRIVE_CMD_SET_FF = 6 /* any state: ff_torque, ff_friction (closed loop; bumpless) */
+    PM3R_DRIVE_CMD_SET_FF = 6, /* any state: ff_torque, ff_friction (closed loop; bumpless) */
+    PM3R_DRIVE_CMD_REQUEST_STATUS = 7 /* ENABLED: the next answer is the full Status */
 } pm3r_drive_command;
 
 typedef enum pm3r_drive_result {
@@ -164,14 +165,22 @@ typedef enum pm3r_drive_output_mode {
     PM3R_DRIVE_MODE_FEEDFORWARD = 1 /* theta, omega and the feedforward torque */
 } pm3r_drive_output_mode;
 
+/* What the drive answers each setpoint with (SET_MODE profile). */
+typedef enum pm3r_drive_profile {
+    PM3R_DRIVE_PROFILE_VERIFICATION = 0, /* Status (and Servo in closed loop): every value */
+    PM3R_DRIVE_PROFILE_COMPACT = 1       /* Compact: what a controller needs each period */
+} pm3r_drive_profile;
+
 /* Frame bases: a node's frame ID is base + node (the DBC's messages). */
 #define PM3R_DRIVE_ID_FAULT 0x010u
 #define PM3R_DRIVE_ID_COMMAND 0x020u
 #define PM3R_DRIVE_ID_SETPOINT 0x080u
 #define PM3R_DRIVE_ID_WRENCH 0x081u
+#define PM3R_DRIVE_ID_SETPOINT_COMPACT 0x082u
 #define PM3R_DRIVE_ID_STATUS 0x100u
 #define PM3R_DRIVE_ID_DECOMP 0x110u
 #define PM3R_DRIVE_ID_SERVO 0x120u
+#define PM3R_DRIVE_ID_COMPACT 0x130u
 #define PM3R_DRIVE_ID_HEARTBEAT 0x700u
 #define PM3R_DRIVE_NODE_MIN 1u
 #define PM3R_DRIVE_NODE_MAX 3u
@@ -389,6 +398,8 @@ typedef struct pm3r_drive {
     uint8_t output_mode;      /* pm3r_drive_output_mode */
     uint8_t decomp_stream;    /* 1: a Decomp after every status */
     uint8_t decomp_once;      /* REQUEST_DECOMP pending */
+    uint8_t profile;          /* pm3r_drive_profile */
+    uint8_t status_once;      /* REQUEST_STATUS pending */
     uint8_t last_command, last_result, token;
 
     union {

@@ -1,6 +1,7 @@
 /* pm3r_peer.h: group stop. The three drives move one closed mechanism: one axis stopped while
  * the other two keep moving makes the struts fight. So each drive watches its two peers on the
- * bus (their Status, Heartbeat and Fault frames, firmware/protocol/pm3r.dbc) and stops when one
+ * bus (their Status, Heartbeat and Fault frames, firmware/protocol/pm3r.dbc; a Compact frame
+ * counts as a Status at the time of the setpoint whose seq it echoes) and stops when one
  * of them stops: the drive (pm3r_drive.h) asks this module for a verdict at the points listed
  * below and raises fault PEER, with the peer's node as the Fault frame's detail.
  *
@@ -21,8 +22,8 @@
  * own watchdog within the clocks' skew): it is recorded, and stops this drive only if another
  * setpoint comes.
  *
- * Time: uint32 microseconds compared modulo 2^32, as the drive's. Every call is O(2), no heap,
- * no globals: the watch lives in the pm3r_drive. periods 0 turns group stop off (a drive alone
+ * Time: uint32 microseconds compared modulo 2^32, as the drive's. Every call is bounded (two
+ * peers; a Compact frame looks through PM3R_PEER_RECENT setpoints), no heap, no globals: the watch lives in the pm3r_drive. periods 0 turns group stop off (a drive alone
  * on its bus): every verdict is then 0. */
 #ifndef PM3R_PEER_H
 #define PM3R_PEER_H
@@ -37,6 +38,10 @@
 #define PM3R_PEER_FAULT_CODE 5u
 #define PM3R_PEER_FAULT_WATCHDOG 2u
 #define PM3R_PEER_STATE_FAULT 3u
+
+/* Setpoints remembered for the Compact frames: more than a real-time drive buffers (8), and
+ * fewer than 256, so that the low 8 bits of a seq name one of them. */
+#define PM3R_PEER_RECENT 16u
 
 typedef struct pm3r_peer {
     uint8_t node;       /* 1..3 */
@@ -60,6 +65,11 @@ typedef struct pm3r_peer_watch {
     uint32_t step_us;      /* the newest step between two accepted setpoints, 0: none yet */
     uint32_t newest_us;    /* the newest accepted setpoint's time ... */
     uint16_t newest_seq;   /* ... and seq */
+    /* The newest accepted setpoints' times and seqs (a ring), for the Compact frames, which
+     * carry the low 8 bits of the seq they answer and no time. */
+    uint32_t recent_us[PM3R_PEER_RECENT];
+    uint16_t recent_seq[PM3R_PEER_RECENT];
+    uint8_t recent_next, recent_count;
     pm3r_peer peer[PM3R_PEER_COUNT];
 } pm3r_peer_watch;
 
@@ -68,8 +78,8 @@ void pm3r_peer_init(pm3r_peer_watch *w, unsigned self, unsigned periods, uint32_
                     unsigned hb_periods, uint32_t hb_period_us, int realtime);
 
 /* A frame with another node's ID (the drive's router calls this for those only). Takes a
- * peer's Status, Heartbeat or Fault of the DBC's exact length (CAN FD); anything else is
- * ignored. Returns a node if this frame says the peer is faulted and the drive should stop now
+ * peer's Status, Compact, Heartbeat or Fault of the DBC's exact length (CAN FD); anything
+ * else is ignored. Returns a node if this frame says the peer is faulted and the drive should stop now
  * (not the stopped-stream case above), else 0: the peer's, or, when its Fault frame is PEER
  * naming the third drive, that one's (where the group stop began). */
 unsigned pm3r_peer_frame(pm3r_peer_watch *w, const pm3r_can_frame *f, uint32_t now_us);

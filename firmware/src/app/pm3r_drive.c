@@ -92,6 +92,7 @@ static void clear_stream(pm3r_drive *d)
     d->streaming = 0u;
     d->reported_any = 0u;
     d->decomp_once = 0u;
+    d->status_once = 0u;
     pm3r_peer_stream_end(&d->peers);
 }
 
@@ -115,6 +116,7 @@ static void send_heartbeat(pm3r_drive *d)
     hb.output_mode = d->output_mode;
     hb.decomp_stream = d->decomp_stream;
     hb.variant = (uint8_t)d->config.variant;
+    hb.profile = d->profile;
     hb.fault = (uint8_t)d->fault;
     hb.core_status = d->core_status;
     hb.last_command = d->last_command;
@@ -148,7 +150,7 @@ static void heartbeat_if_due(pm3r_drive *d)
     }
 }
 
-static void send_status(pm3r_drive *d, uint16_t seq)
+static void send_status_full(pm3r_drive *d, uint16_t seq)
 {
     struct pm3r_can_status_1_t st;
     memset(&st, 0, sizeof st);
@@ -175,6 +177,50 @@ static void send_status(pm3r_drive *d, uint16_t seq)
     send(d, PM3R_DRIVE_ID_STATUS, buf, (uint8_t)sizeof buf);
     d->flag_seq_gap = 0u;
     d->flag_underrun = 0u;
+}
+
+/* The Compact frame: the Status's tau, theta_cmd and omega_cmd as they are, and the closed
+ * loop's following error narrowed from 2^-28 to 2^-15 rad (rounded, clamped to +-1 rad). */
+static void send_compact(pm3r_drive *d, uint16_t seq)
+{
+    struct pm3r_can_compact_1_t c;
+    memset(&c, 0, sizeof c);
+    uint8_t saturated = (uint8_t)(d->last.saturated | (d->servo.saturated != 0u ? 1u : 0u));
+    c.seq = (uint8_t)seq;
+    c.state = (uint8_t)d->state;
+    c.fault = (uint8_t)d->fault;
+    c.flag_seq_gap = d->flag_seq_gap;
+    c.flag_underrun = d->flag_underrun;
+    c.tau = d->last.tau;
+    c.theta_cmd = d->servo.theta_raw;
+    c.omega_cmd = d->servo.omega_raw;
+    if (d->config.closed_loop != 0u) {
+        const int32_t e = (int32_t)(((int64_t)d->following_error + 4096) >> 13);
+        if (e > INT16_MAX || e < -INT16_MAX) {
+            saturated = 1u;
+        }
+        c.following_error = (int16_t)(e > INT16_MAX ? INT16_MAX : e < -INT16_MAX ? -INT16_MAX : e);
+    }
+    c.flag_saturated = saturated;
+    uint8_t buf[PM3R_CAN_COMPACT_1_LENGTH];
+    (void)pm3r_can_compact_1_pack(buf, &c, sizeof buf);
+    send(d, PM3R_DRIVE_ID_COMPACT, buf, (uint8_t)sizeof buf);
+    d->flag_seq_gap = 0u;
+    d->flag_underrun = 0u;
+}
+
+/* The answer to one setpoint in the profile in force: the full Status (VERIFICATION, or a
+ * REQUEST_STATUS pending) or the Compact frame. Returns 1 if the full Status went out (the
+ * Servo frame goes with it in closed loop). */
+static int send_status(pm3r_drive *d, uint16_t seq)
+{
+    if (d->profile == (uint8_t)PM3R_DRIVE_PROFILE_COMPACT && !d->status_once) {
+        send_compact(d, seq);
+        return 0;
+    }
+    d->status_once = 0u;
+    send_status_full(d, seq);
+    return 1;
 }
 
 static void send_decomp(pm3r_drive *d, uint16_t seq)
@@ -827,8 +873,9 @@ static void lockstep_closed(pm3r_drive *d, uint32_t t, uint16_t seq)
         d->next_cycle_us += period;
         (void)run_step(d, tc, time_diff(t, d->next_cycle_us) < 0);
     }
-    send_status(d, seq);
-    send_servo(d, seq);
+    if (send_status(d, seq)) {
+        send_servo(d, seq);
+    }
     decomp_if_wanted(d, seq);
     heartbeat_if_due(d);
 }
@@ -851,7 +898,7 @@ static void lockstep_advance(pm3r_drive *d, uint32_t t, uint16_t seq)
             d->next_cycle_us += period;
         }
     }
-    send_status(d, seq);
+    (void)send_status(d, seq);
     decomp_if_wanted(d, seq);
     heartbeat_if_due(d);
 }
@@ -879,10 +926,37 @@ static int within(int32_t raw, int32_t limit)
     return raw >= -limit && raw <= limit;
 }
 
-static void on_setpoint(pm3r_drive *d, const uint8_t *data)
+/* The Setpoint a frame stands for. SetpointCompact has Setpoint's fields with dddphi in
+ * 2^-1 rad/s^3 instead of 2^-17: x 2^16 is exact, and Setpoint's range check on the product
+ * is SetpointCompact's own (+-1e4 rad/s^3 either way). */
+static void unpack_setpoint(struct pm3r_can_setpoint_t *s, const uint8_t *data, int compact)
+{
+    if (!compact) {
+        (void)pm3r_can_setpoint_unpack(s, data, PM3R_CAN_SETPOINT_LENGTH);
+        return;
+    }
+    struct pm3r_can_setpoint_compact_t c;
+    (void)pm3r_can_setpoint_compact_unpack(&c, data, PM3R_CAN_SETPOINT_COMPACT_LENGTH);
+    s->seq = c.seq;
+    s->time_us = c.time_us;
+    s->phi_x = c.phi_x;
+    s->phi_y = c.phi_y;
+    s->phi_z = c.phi_z;
+    s->dphi_x = c.dphi_x;
+    s->dphi_y = c.dphi_y;
+    s->dphi_z = c.dphi_z;
+    s->ddphi_x = c.ddphi_x;
+    s->ddphi_y = c.ddphi_y;
+    s->ddphi_z = c.ddphi_z;
+    s->dddphi_x = (int32_t)c.dddphi_x * 65536;
+    s->dddphi_y = (int32_t)c.dddphi_y * 65536;
+    s->dddphi_z = (int32_t)c.dddphi_z * 65536;
+}
+
+static void on_setpoint(pm3r_drive *d, const uint8_t *data, int compact)
 {
     struct pm3r_can_setpoint_t s;
-    (void)pm3r_can_setpoint_unpack(&s, data, PM3R_CAN_SETPOINT_LENGTH);
+    unpack_setpoint(&s, data, compact);
     pm3r_drive_knot k;
     k.t_us = s.time_us;
     k.seq = s.seq;
@@ -934,7 +1008,7 @@ static void on_setpoint(pm3r_drive *d, const uint8_t *data)
             /* A hole in the stream longer than the watchdog allows. */
             raise_fault(d, PM3R_DRIVE_FAULT_WATCHDOG, 0, step);
             if (d->config.timing == PM3R_DRIVE_LOCKSTEP) {
-                send_status(d, k.seq);
+                (void)send_status(d, k.seq);
             }
             return;
         }
@@ -958,7 +1032,7 @@ static void on_setpoint(pm3r_drive *d, const uint8_t *data)
         if (lockstep && closed_loop(d)) {
             lockstep_advance(d, k.t_us, k.seq); /* the hold's cycles up to t; Status, Servo */
         } else if (lockstep) {
-            send_status(d, k.seq);
+            (void)send_status(d, k.seq);
         }
         return;
     }
@@ -1064,6 +1138,13 @@ static pm3r_drive_result command(pm3r_drive *d, const struct pm3r_can_command_1_
         }
         d->output_mode = c->output_mode;
         d->decomp_stream = c->decomp_stream;
+        d->profile = c->profile;
+        return PM3R_DRIVE_RESULT_OK;
+    case PM3R_DRIVE_CMD_REQUEST_STATUS:
+        if (d->state != PM3R_DRIVE_ENABLED) {
+            break;
+        }
+        d->status_once = 1u;
         return PM3R_DRIVE_RESULT_OK;
     case PM3R_DRIVE_CMD_REQUEST_DECOMP:
         if (d->state != PM3R_DRIVE_ENABLED) {
@@ -1092,6 +1173,7 @@ static void on_command(pm3r_drive *d, const uint8_t *data)
     if (!pm3r_can_command_1_command_is_in_range(c.command) ||
         !pm3r_can_command_1_output_mode_is_in_range(c.output_mode) ||
         !pm3r_can_command_1_decomp_stream_is_in_range(c.decomp_stream) ||
+        !pm3r_can_command_1_profile_is_in_range(c.profile) ||
         !pm3r_can_command_1_ff_torque_is_in_range(c.ff_torque) ||
         !pm3r_can_command_1_ff_friction_is_in_range(c.ff_friction)) {
         count(&d->cnt.bad_range);
@@ -1104,7 +1186,14 @@ static void on_command(pm3r_drive *d, const uint8_t *data)
 
 /* Which frame an ID is: its expected length, or 0 for one this node ignores quietly (another
  * node's), or -1 for one not in the DBC. */
-typedef enum { FRAME_SETPOINT, FRAME_WRENCH, FRAME_COMMAND, FRAME_OTHER_NODE, FRAME_UNKNOWN } frame_kind;
+typedef enum {
+    FRAME_SETPOINT,
+    FRAME_SETPOINT_COMPACT,
+    FRAME_WRENCH,
+    FRAME_COMMAND,
+    FRAME_OTHER_NODE,
+    FRAME_UNKNOWN
+} frame_kind;
 
 static frame_kind classify(const pm3r_drive *d, uint32_t id)
 {
@@ -1114,12 +1203,15 @@ static frame_kind classify(const pm3r_drive *d, uint32_t id)
     if (id == PM3R_DRIVE_ID_WRENCH) {
         return FRAME_WRENCH;
     }
+    if (id == PM3R_DRIVE_ID_SETPOINT_COMPACT) {
+        return FRAME_SETPOINT_COMPACT;
+    }
     if (id == PM3R_DRIVE_ID_COMMAND + d->config.node) {
         return FRAME_COMMAND;
     }
     static const uint32_t bases[] = {PM3R_DRIVE_ID_FAULT, PM3R_DRIVE_ID_COMMAND, PM3R_DRIVE_ID_STATUS,
                                      PM3R_DRIVE_ID_DECOMP, PM3R_DRIVE_ID_SERVO,
-                                     PM3R_DRIVE_ID_HEARTBEAT};
+                                     PM3R_DRIVE_ID_COMPACT, PM3R_DRIVE_ID_HEARTBEAT};
     for (size_t b = 0; b < sizeof bases / sizeof bases[0]; ++b) {
         if (id >= bases[b] + PM3R_DRIVE_NODE_MIN && id <= bases[b] + PM3R_DRIVE_NODE_MAX) {
             return FRAME_OTHER_NODE;
@@ -1146,9 +1238,10 @@ void pm3r_drive_handle_frame(pm3r_drive *d, const pm3r_can_frame *f)
         (void)peer_fault(d, pm3r_peer_frame(&d->peers, f, d->now_us));
         return;
     }
-    const uint8_t expected = kind == FRAME_SETPOINT ? (uint8_t)PM3R_CAN_SETPOINT_LENGTH
-                             : kind == FRAME_WRENCH ? (uint8_t)PM3R_CAN_WRENCH_LENGTH
-                                                    : (uint8_t)PM3R_CAN_COMMAND_1_LENGTH;
+    const uint8_t expected = kind == FRAME_SETPOINT           ? (uint8_t)PM3R_CAN_SETPOINT_LENGTH
+                             : kind == FRAME_SETPOINT_COMPACT ? (uint8_t)PM3R_CAN_SETPOINT_COMPACT_LENGTH
+                             : kind == FRAME_WRENCH           ? (uint8_t)PM3R_CAN_WRENCH_LENGTH
+                                                              : (uint8_t)PM3R_CAN_COMMAND_1_LENGTH;
     if ((f->flags & PM3R_CAN_FLAG_FD) == 0u || (f->flags & PM3R_CAN_FLAG_RTR) != 0u ||
         f->len != expected) {
         count(&d->cnt.bad_length);
@@ -1156,7 +1249,10 @@ void pm3r_drive_handle_frame(pm3r_drive *d, const pm3r_can_frame *f)
     }
     switch (kind) {
     case FRAME_SETPOINT:
-        on_setpoint(d, f->data);
+        on_setpoint(d, f->data, 0);
+        break;
+    case FRAME_SETPOINT_COMPACT:
+        on_setpoint(d, f->data, 1);
         break;
     case FRAME_WRENCH:
         on_wrench(d, f->data);
@@ -1225,8 +1321,7 @@ int pm3r_drive_tick(pm3r_drive *d)
         }
     }
     if (run_step(d, t, report) && report) {
-        send_status(d, seq);
-        if (closed_loop(d)) {
+        if (send_status(d, seq) && closed_loop(d)) {
             send_servo(d, seq);
         }
         decomp_if_wanted(d, seq);

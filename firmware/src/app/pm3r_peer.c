@@ -10,6 +10,7 @@
 /* The frame bases of pm3r.dbc (pm3r_drive.h has them too; this module stands alone). */
 #define ID_FAULT 0x010u
 #define ID_STATUS 0x100u
+#define ID_COMPACT 0x130u
 #define ID_HEARTBEAT 0x700u
 
 static int32_t time_diff(uint32_t a, uint32_t b)
@@ -67,6 +68,21 @@ static int stream_stopped(const pm3r_peer_watch *w, const pm3r_peer *p)
            ahead < 0x8000u;
 }
 
+/* The time of the newest remembered setpoint whose seq has these low 8 bits: 1 if there is
+ * one. A Compact frame answers a setpoint this drive received first (the bus orders frames,
+ * and a drive answers a setpoint only after it came), unless this drive refused it. */
+static int recent_time(const pm3r_peer_watch *w, uint8_t seq8, uint32_t *t_us)
+{
+    for (unsigned k = 1u; k <= w->recent_count; ++k) {
+        const unsigned i = (w->recent_next + PM3R_PEER_RECENT - k) % PM3R_PEER_RECENT;
+        if ((uint8_t)w->recent_seq[i] == seq8) {
+            *t_us = w->recent_us[i];
+            return 1;
+        }
+    }
+    return 0;
+}
+
 unsigned pm3r_peer_frame(pm3r_peer_watch *w, const pm3r_can_frame *f, uint32_t now_us)
 {
     if (w->periods == 0u || (f->flags & PM3R_CAN_FLAG_FD) == 0u ||
@@ -84,6 +100,14 @@ unsigned pm3r_peer_frame(pm3r_peer_watch *w, const pm3r_can_frame *f, uint32_t n
         heard(p, st.state, st.fault, now_us);
         if (w->streaming && time_diff(st.time_us, p->status_us) > 0) {
             p->status_us = st.time_us;
+        }
+    } else if (base == ID_COMPACT && f->len == PM3R_CAN_COMPACT_1_LENGTH) {
+        struct pm3r_can_compact_1_t st;
+        (void)pm3r_can_compact_1_unpack(&st, f->data, f->len);
+        heard(p, st.state, st.fault, now_us);
+        uint32_t t_us = 0u;
+        if (w->streaming && recent_time(w, st.seq, &t_us) && time_diff(t_us, p->status_us) > 0) {
+            p->status_us = t_us;
         }
     } else if (base == ID_HEARTBEAT && f->len == PM3R_CAN_HEARTBEAT_1_LENGTH) {
         struct pm3r_can_heartbeat_1_t hb;
@@ -122,6 +146,7 @@ void pm3r_peer_setpoint(pm3r_peer_watch *w, uint32_t t_us, uint16_t seq)
          * counted from it. */
         w->streaming = 1u;
         w->step_us = 0u;
+        w->recent_count = 0u;
         for (unsigned k = 0; k < PM3R_PEER_COUNT; ++k) {
             w->peer[k].status_us = t_us;
             w->peer[k].heard_us = t_us;
@@ -131,6 +156,12 @@ void pm3r_peer_setpoint(pm3r_peer_watch *w, uint32_t t_us, uint16_t seq)
     }
     w->newest_us = t_us;
     w->newest_seq = seq;
+    w->recent_us[w->recent_next] = t_us;
+    w->recent_seq[w->recent_next] = seq;
+    w->recent_next = (uint8_t)((w->recent_next + 1u) % PM3R_PEER_RECENT);
+    if (w->recent_count < PM3R_PEER_RECENT) {
+        ++w->recent_count;
+    }
 }
 
 void pm3r_peer_stream_end(pm3r_peer_watch *w)

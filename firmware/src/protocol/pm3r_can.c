@@ -743,6 +743,7 @@ int pm3r_can_command_1_pack(
     dst_p[3] |= pack_left_shift_u8(src_p->token, 0u, 0xffu);
     dst_p[4] |= pack_left_shift_u8(src_p->ff_torque, 0u, 0x01u);
     dst_p[4] |= pack_left_shift_u8(src_p->ff_friction, 1u, 0x02u);
+    dst_p[5] |= pack_left_shift_u8(src_p->profile, 0u, 0xffu);
 
     return (8);
 }
@@ -762,6 +763,7 @@ int pm3r_can_command_1_unpack(
     dst_p->token = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
     dst_p->ff_torque = unpack_right_shift_u8(src_p[4], 0u, 0x01u);
     dst_p->ff_friction = unpack_right_shift_u8(src_p[4], 1u, 0x02u);
+    dst_p->profile = unpack_right_shift_u8(src_p[5], 0u, 0xffu);
 
     return (0);
 }
@@ -787,12 +789,12 @@ double pm3r_can_command_1_command_decode(uint8_t value)
 
 bool pm3r_can_command_1_command_is_in_range(uint8_t value)
 {
-    return (value <= 6u);
+    return (value <= 7u);
 }
 
 bool pm3r_can_command_1_command_is_in_phys_range(double value)
 {
-    return ((value >= 0.0) && (value <= 6.0));
+    return ((value >= 0.0) && (value <= 7.0));
 }
 
 uint8_t pm3r_can_command_1_output_mode_encode(double value)
@@ -897,6 +899,26 @@ bool pm3r_can_command_1_ff_friction_is_in_phys_range(double value)
     return ((value >= 0.0) && (value <= 1.0));
 }
 
+uint8_t pm3r_can_command_1_profile_encode(double value)
+{
+    return (uint8_t)(cantools_unsigned_from_double(round(value)));
+}
+
+double pm3r_can_command_1_profile_decode(uint8_t value)
+{
+    return ((double)value);
+}
+
+bool pm3r_can_command_1_profile_is_in_range(uint8_t value)
+{
+    return (value <= 1u);
+}
+
+bool pm3r_can_command_1_profile_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1.0));
+}
+
 int pm3r_can_command_2_pack(
     uint8_t *dst_p,
     const struct pm3r_can_command_2_t *src_p,
@@ -914,6 +936,7 @@ int pm3r_can_command_2_pack(
     dst_p[3] |= pack_left_shift_u8(src_p->token, 0u, 0xffu);
     dst_p[4] |= pack_left_shift_u8(src_p->ff_torque, 0u, 0x01u);
     dst_p[4] |= pack_left_shift_u8(src_p->ff_friction, 1u, 0x02u);
+    dst_p[5] |= pack_left_shift_u8(src_p->profile, 0u, 0xffu);
 
     return (8);
 }
@@ -933,6 +956,7 @@ int pm3r_can_command_2_unpack(
     dst_p->token = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
     dst_p->ff_torque = unpack_right_shift_u8(src_p[4], 0u, 0x01u);
     dst_p->ff_friction = unpack_right_shift_u8(src_p[4], 1u, 0x02u);
+    dst_p->profile = unpack_right_shift_u8(src_p[5], 0u, 0xffu);
 
     return (0);
 }
@@ -958,12 +982,12 @@ double pm3r_can_command_2_command_decode(uint8_t value)
 
 bool pm3r_can_command_2_command_is_in_range(uint8_t value)
 {
-    return (value <= 6u);
+    return (value <= 7u);
 }
 
 bool pm3r_can_command_2_command_is_in_phys_range(double value)
 {
-    return ((value >= 0.0) && (value <= 6.0));
+    return ((value >= 0.0) && (value <= 7.0));
 }
 
 uint8_t pm3r_can_command_2_output_mode_encode(double value)
@@ -1068,6 +1092,26 @@ bool pm3r_can_command_2_ff_friction_is_in_phys_range(double value)
     return ((value >= 0.0) && (value <= 1.0));
 }
 
+uint8_t pm3r_can_command_2_profile_encode(double value)
+{
+    return (uint8_t)(cantools_unsigned_from_double(round(value)));
+}
+
+double pm3r_can_command_2_profile_decode(uint8_t value)
+{
+    return ((double)value);
+}
+
+bool pm3r_can_command_2_profile_is_in_range(uint8_t value)
+{
+    return (value <= 1u);
+}
+
+bool pm3r_can_command_2_profile_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1.0));
+}
+
 int pm3r_can_command_3_pack(
     uint8_t *dst_p,
     const struct pm3r_can_command_3_t *src_p,
@@ -1085,6 +1129,7 @@ int pm3r_can_command_3_pack(
     dst_p[3] |= pack_left_shift_u8(src_p->token, 0u, 0xffu);
     dst_p[4] |= pack_left_shift_u8(src_p->ff_torque, 0u, 0x01u);
     dst_p[4] |= pack_left_shift_u8(src_p->ff_friction, 1u, 0x02u);
+    dst_p[5] |= pack_left_shift_u8(src_p->profile, 0u, 0xffu);
 
     return (8);
 }
@@ -1104,6 +1149,7 @@ int pm3r_can_command_3_unpack(
     dst_p->token = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
     dst_p->ff_torque = unpack_right_shift_u8(src_p[4], 0u, 0x01u);
     dst_p->ff_friction = unpack_right_shift_u8(src_p[4], 1u, 0x02u);
+    dst_p->profile = unpack_right_shift_u8(src_p[5], 0u, 0xffu);
 
     return (0);
 }
@@ -1129,12 +1175,12 @@ double pm3r_can_command_3_command_decode(uint8_t value)
 
 bool pm3r_can_command_3_command_is_in_range(uint8_t value)
 {
-    return (value <= 6u);
+    return (value <= 7u);
 }
 
 bool pm3r_can_command_3_command_is_in_phys_range(double value)
 {
-    return ((value >= 0.0) && (value <= 6.0));
+    return ((value >= 0.0) && (value <= 7.0));
 }
 
 uint8_t pm3r_can_command_3_output_mode_encode(double value)
@@ -1235,6 +1281,26 @@ bool pm3r_can_command_3_ff_friction_is_in_range(uint8_t value)
 }
 
 bool pm3r_can_command_3_ff_friction_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1.0));
+}
+
+uint8_t pm3r_can_command_3_profile_encode(double value)
+{
+    return (uint8_t)(cantools_unsigned_from_double(round(value)));
+}
+
+double pm3r_can_command_3_profile_decode(uint8_t value)
+{
+    return ((double)value);
+}
+
+bool pm3r_can_command_3_profile_is_in_range(uint8_t value)
+{
+    return (value <= 1u);
+}
+
+bool pm3r_can_command_3_profile_is_in_phys_range(double value)
 {
     return ((value >= 0.0) && (value <= 1.0));
 }
@@ -6079,6 +6145,7 @@ int pm3r_can_heartbeat_1_pack(
     dst_p[0] |= pack_left_shift_u8(src_p->output_mode, 4u, 0x10u);
     dst_p[0] |= pack_left_shift_u8(src_p->decomp_stream, 5u, 0x20u);
     dst_p[0] |= pack_left_shift_u8(src_p->variant, 6u, 0x40u);
+    dst_p[0] |= pack_left_shift_u8(src_p->profile, 7u, 0x80u);
     dst_p[1] |= pack_left_shift_u8(src_p->fault, 0u, 0xffu);
     core_status = (uint8_t)src_p->core_status;
     dst_p[2] |= pack_left_shift_u8(core_status, 0u, 0xffu);
@@ -6125,6 +6192,7 @@ int pm3r_can_heartbeat_1_unpack(
     dst_p->output_mode = unpack_right_shift_u8(src_p[0], 4u, 0x10u);
     dst_p->decomp_stream = unpack_right_shift_u8(src_p[0], 5u, 0x20u);
     dst_p->variant = unpack_right_shift_u8(src_p[0], 6u, 0x40u);
+    dst_p->profile = unpack_right_shift_u8(src_p[0], 7u, 0x80u);
     dst_p->fault = unpack_right_shift_u8(src_p[1], 0u, 0xffu);
     core_status = unpack_right_shift_u8(src_p[2], 0u, 0xffu);
     dst_p->core_status = (int8_t)core_status;
@@ -6241,6 +6309,26 @@ bool pm3r_can_heartbeat_1_variant_is_in_range(uint8_t value)
 }
 
 bool pm3r_can_heartbeat_1_variant_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1.0));
+}
+
+uint8_t pm3r_can_heartbeat_1_profile_encode(double value)
+{
+    return (uint8_t)(cantools_unsigned_from_double(round(value)));
+}
+
+double pm3r_can_heartbeat_1_profile_decode(uint8_t value)
+{
+    return ((double)value);
+}
+
+bool pm3r_can_heartbeat_1_profile_is_in_range(uint8_t value)
+{
+    return (value <= 1u);
+}
+
+bool pm3r_can_heartbeat_1_profile_is_in_phys_range(double value)
 {
     return ((value >= 0.0) && (value <= 1.0));
 }
@@ -6584,6 +6672,7 @@ int pm3r_can_heartbeat_2_pack(
     dst_p[0] |= pack_left_shift_u8(src_p->output_mode, 4u, 0x10u);
     dst_p[0] |= pack_left_shift_u8(src_p->decomp_stream, 5u, 0x20u);
     dst_p[0] |= pack_left_shift_u8(src_p->variant, 6u, 0x40u);
+    dst_p[0] |= pack_left_shift_u8(src_p->profile, 7u, 0x80u);
     dst_p[1] |= pack_left_shift_u8(src_p->fault, 0u, 0xffu);
     core_status = (uint8_t)src_p->core_status;
     dst_p[2] |= pack_left_shift_u8(core_status, 0u, 0xffu);
@@ -6630,6 +6719,7 @@ int pm3r_can_heartbeat_2_unpack(
     dst_p->output_mode = unpack_right_shift_u8(src_p[0], 4u, 0x10u);
     dst_p->decomp_stream = unpack_right_shift_u8(src_p[0], 5u, 0x20u);
     dst_p->variant = unpack_right_shift_u8(src_p[0], 6u, 0x40u);
+    dst_p->profile = unpack_right_shift_u8(src_p[0], 7u, 0x80u);
     dst_p->fault = unpack_right_shift_u8(src_p[1], 0u, 0xffu);
     core_status = unpack_right_shift_u8(src_p[2], 0u, 0xffu);
     dst_p->core_status = (int8_t)core_status;
@@ -6746,6 +6836,26 @@ bool pm3r_can_heartbeat_2_variant_is_in_range(uint8_t value)
 }
 
 bool pm3r_can_heartbeat_2_variant_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1.0));
+}
+
+uint8_t pm3r_can_heartbeat_2_profile_encode(double value)
+{
+    return (uint8_t)(cantools_unsigned_from_double(round(value)));
+}
+
+double pm3r_can_heartbeat_2_profile_decode(uint8_t value)
+{
+    return ((double)value);
+}
+
+bool pm3r_can_heartbeat_2_profile_is_in_range(uint8_t value)
+{
+    return (value <= 1u);
+}
+
+bool pm3r_can_heartbeat_2_profile_is_in_phys_range(double value)
 {
     return ((value >= 0.0) && (value <= 1.0));
 }
@@ -7089,6 +7199,7 @@ int pm3r_can_heartbeat_3_pack(
     dst_p[0] |= pack_left_shift_u8(src_p->output_mode, 4u, 0x10u);
     dst_p[0] |= pack_left_shift_u8(src_p->decomp_stream, 5u, 0x20u);
     dst_p[0] |= pack_left_shift_u8(src_p->variant, 6u, 0x40u);
+    dst_p[0] |= pack_left_shift_u8(src_p->profile, 7u, 0x80u);
     dst_p[1] |= pack_left_shift_u8(src_p->fault, 0u, 0xffu);
     core_status = (uint8_t)src_p->core_status;
     dst_p[2] |= pack_left_shift_u8(core_status, 0u, 0xffu);
@@ -7135,6 +7246,7 @@ int pm3r_can_heartbeat_3_unpack(
     dst_p->output_mode = unpack_right_shift_u8(src_p[0], 4u, 0x10u);
     dst_p->decomp_stream = unpack_right_shift_u8(src_p[0], 5u, 0x20u);
     dst_p->variant = unpack_right_shift_u8(src_p[0], 6u, 0x40u);
+    dst_p->profile = unpack_right_shift_u8(src_p[0], 7u, 0x80u);
     dst_p->fault = unpack_right_shift_u8(src_p[1], 0u, 0xffu);
     core_status = unpack_right_shift_u8(src_p[2], 0u, 0xffu);
     dst_p->core_status = (int8_t)core_status;
@@ -7251,6 +7363,26 @@ bool pm3r_can_heartbeat_3_variant_is_in_range(uint8_t value)
 }
 
 bool pm3r_can_heartbeat_3_variant_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1.0));
+}
+
+uint8_t pm3r_can_heartbeat_3_profile_encode(double value)
+{
+    return (uint8_t)(cantools_unsigned_from_double(round(value)));
+}
+
+double pm3r_can_heartbeat_3_profile_decode(uint8_t value)
+{
+    return ((double)value);
+}
+
+bool pm3r_can_heartbeat_3_profile_is_in_range(uint8_t value)
+{
+    return (value <= 1u);
+}
+
+bool pm3r_can_heartbeat_3_profile_is_in_phys_range(double value)
 {
     return ((value >= 0.0) && (value <= 1.0));
 }
@@ -7575,4 +7707,1386 @@ bool pm3r_can_heartbeat_3_cnt_tx_error_is_in_range(uint16_t value)
 bool pm3r_can_heartbeat_3_cnt_tx_error_is_in_phys_range(double value)
 {
     return ((value >= 0.0) && (value <= 65535.0));
+}
+
+int pm3r_can_setpoint_compact_pack(
+    uint8_t *dst_p,
+    const struct pm3r_can_setpoint_compact_t *src_p,
+    size_t size)
+{
+    uint16_t dddphi_x;
+    uint16_t dddphi_y;
+    uint16_t dddphi_z;
+    uint32_t ddphi_x;
+    uint32_t ddphi_y;
+    uint32_t ddphi_z;
+    uint32_t dphi_x;
+    uint32_t dphi_y;
+    uint32_t dphi_z;
+    uint32_t phi_x;
+    uint32_t phi_y;
+    uint32_t phi_z;
+
+    if (size < 48u) {
+        return (-EINVAL);
+    }
+
+    memset(&dst_p[0], 0, 48);
+
+    dst_p[0] |= pack_left_shift_u16(src_p->seq, 0u, 0xffu);
+    dst_p[1] |= pack_right_shift_u16(src_p->seq, 8u, 0xffu);
+    dst_p[2] |= pack_left_shift_u32(src_p->time_us, 0u, 0xffu);
+    dst_p[3] |= pack_right_shift_u32(src_p->time_us, 8u, 0xffu);
+    dst_p[4] |= pack_right_shift_u32(src_p->time_us, 16u, 0xffu);
+    dst_p[5] |= pack_right_shift_u32(src_p->time_us, 24u, 0xffu);
+    phi_x = (uint32_t)src_p->phi_x;
+    dst_p[6] |= pack_left_shift_u32(phi_x, 0u, 0xffu);
+    dst_p[7] |= pack_right_shift_u32(phi_x, 8u, 0xffu);
+    dst_p[8] |= pack_right_shift_u32(phi_x, 16u, 0xffu);
+    dst_p[9] |= pack_right_shift_u32(phi_x, 24u, 0xffu);
+    phi_y = (uint32_t)src_p->phi_y;
+    dst_p[10] |= pack_left_shift_u32(phi_y, 0u, 0xffu);
+    dst_p[11] |= pack_right_shift_u32(phi_y, 8u, 0xffu);
+    dst_p[12] |= pack_right_shift_u32(phi_y, 16u, 0xffu);
+    dst_p[13] |= pack_right_shift_u32(phi_y, 24u, 0xffu);
+    phi_z = (uint32_t)src_p->phi_z;
+    dst_p[14] |= pack_left_shift_u32(phi_z, 0u, 0xffu);
+    dst_p[15] |= pack_right_shift_u32(phi_z, 8u, 0xffu);
+    dst_p[16] |= pack_right_shift_u32(phi_z, 16u, 0xffu);
+    dst_p[17] |= pack_right_shift_u32(phi_z, 24u, 0xffu);
+    dphi_x = (uint32_t)src_p->dphi_x;
+    dst_p[18] |= pack_left_shift_u32(dphi_x, 0u, 0xffu);
+    dst_p[19] |= pack_right_shift_u32(dphi_x, 8u, 0xffu);
+    dst_p[20] |= pack_right_shift_u32(dphi_x, 16u, 0xffu);
+    dst_p[21] |= pack_right_shift_u32(dphi_x, 24u, 0xffu);
+    dphi_y = (uint32_t)src_p->dphi_y;
+    dst_p[22] |= pack_left_shift_u32(dphi_y, 0u, 0xffu);
+    dst_p[23] |= pack_right_shift_u32(dphi_y, 8u, 0xffu);
+    dst_p[24] |= pack_right_shift_u32(dphi_y, 16u, 0xffu);
+    dst_p[25] |= pack_right_shift_u32(dphi_y, 24u, 0xffu);
+    dphi_z = (uint32_t)src_p->dphi_z;
+    dst_p[26] |= pack_left_shift_u32(dphi_z, 0u, 0xffu);
+    dst_p[27] |= pack_right_shift_u32(dphi_z, 8u, 0xffu);
+    dst_p[28] |= pack_right_shift_u32(dphi_z, 16u, 0xffu);
+    dst_p[29] |= pack_right_shift_u32(dphi_z, 24u, 0xffu);
+    ddphi_x = (uint32_t)src_p->ddphi_x;
+    dst_p[30] |= pack_left_shift_u32(ddphi_x, 0u, 0xffu);
+    dst_p[31] |= pack_right_shift_u32(ddphi_x, 8u, 0xffu);
+    dst_p[32] |= pack_right_shift_u32(ddphi_x, 16u, 0xffu);
+    dst_p[33] |= pack_right_shift_u32(ddphi_x, 24u, 0xffu);
+    ddphi_y = (uint32_t)src_p->ddphi_y;
+    dst_p[34] |= pack_left_shift_u32(ddphi_y, 0u, 0xffu);
+    dst_p[35] |= pack_right_shift_u32(ddphi_y, 8u, 0xffu);
+    dst_p[36] |= pack_right_shift_u32(ddphi_y, 16u, 0xffu);
+    dst_p[37] |= pack_right_shift_u32(ddphi_y, 24u, 0xffu);
+    ddphi_z = (uint32_t)src_p->ddphi_z;
+    dst_p[38] |= pack_left_shift_u32(ddphi_z, 0u, 0xffu);
+    dst_p[39] |= pack_right_shift_u32(ddphi_z, 8u, 0xffu);
+    dst_p[40] |= pack_right_shift_u32(ddphi_z, 16u, 0xffu);
+    dst_p[41] |= pack_right_shift_u32(ddphi_z, 24u, 0xffu);
+    dddphi_x = (uint16_t)src_p->dddphi_x;
+    dst_p[42] |= pack_left_shift_u16(dddphi_x, 0u, 0xffu);
+    dst_p[43] |= pack_right_shift_u16(dddphi_x, 8u, 0xffu);
+    dddphi_y = (uint16_t)src_p->dddphi_y;
+    dst_p[44] |= pack_left_shift_u16(dddphi_y, 0u, 0xffu);
+    dst_p[45] |= pack_right_shift_u16(dddphi_y, 8u, 0xffu);
+    dddphi_z = (uint16_t)src_p->dddphi_z;
+    dst_p[46] |= pack_left_shift_u16(dddphi_z, 0u, 0xffu);
+    dst_p[47] |= pack_right_shift_u16(dddphi_z, 8u, 0xffu);
+
+    return (48);
+}
+
+int pm3r_can_setpoint_compact_unpack(
+    struct pm3r_can_setpoint_compact_t *dst_p,
+    const uint8_t *src_p,
+    size_t size)
+{
+    uint16_t dddphi_x;
+    uint16_t dddphi_y;
+    uint16_t dddphi_z;
+    uint32_t ddphi_x;
+    uint32_t ddphi_y;
+    uint32_t ddphi_z;
+    uint32_t dphi_x;
+    uint32_t dphi_y;
+    uint32_t dphi_z;
+    uint32_t phi_x;
+    uint32_t phi_y;
+    uint32_t phi_z;
+
+    if (size < 48u) {
+        return (-EINVAL);
+    }
+
+    dst_p->seq = unpack_right_shift_u16(src_p[0], 0u, 0xffu);
+    dst_p->seq |= unpack_left_shift_u16(src_p[1], 8u, 0xffu);
+    dst_p->time_us = unpack_right_shift_u32(src_p[2], 0u, 0xffu);
+    dst_p->time_us |= unpack_left_shift_u32(src_p[3], 8u, 0xffu);
+    dst_p->time_us |= unpack_left_shift_u32(src_p[4], 16u, 0xffu);
+    dst_p->time_us |= unpack_left_shift_u32(src_p[5], 24u, 0xffu);
+    phi_x = unpack_right_shift_u32(src_p[6], 0u, 0xffu);
+    phi_x |= unpack_left_shift_u32(src_p[7], 8u, 0xffu);
+    phi_x |= unpack_left_shift_u32(src_p[8], 16u, 0xffu);
+    phi_x |= unpack_left_shift_u32(src_p[9], 24u, 0xffu);
+    dst_p->phi_x = (int32_t)phi_x;
+    phi_y = unpack_right_shift_u32(src_p[10], 0u, 0xffu);
+    phi_y |= unpack_left_shift_u32(src_p[11], 8u, 0xffu);
+    phi_y |= unpack_left_shift_u32(src_p[12], 16u, 0xffu);
+    phi_y |= unpack_left_shift_u32(src_p[13], 24u, 0xffu);
+    dst_p->phi_y = (int32_t)phi_y;
+    phi_z = unpack_right_shift_u32(src_p[14], 0u, 0xffu);
+    phi_z |= unpack_left_shift_u32(src_p[15], 8u, 0xffu);
+    phi_z |= unpack_left_shift_u32(src_p[16], 16u, 0xffu);
+    phi_z |= unpack_left_shift_u32(src_p[17], 24u, 0xffu);
+    dst_p->phi_z = (int32_t)phi_z;
+    dphi_x = unpack_right_shift_u32(src_p[18], 0u, 0xffu);
+    dphi_x |= unpack_left_shift_u32(src_p[19], 8u, 0xffu);
+    dphi_x |= unpack_left_shift_u32(src_p[20], 16u, 0xffu);
+    dphi_x |= unpack_left_shift_u32(src_p[21], 24u, 0xffu);
+    dst_p->dphi_x = (int32_t)dphi_x;
+    dphi_y = unpack_right_shift_u32(src_p[22], 0u, 0xffu);
+    dphi_y |= unpack_left_shift_u32(src_p[23], 8u, 0xffu);
+    dphi_y |= unpack_left_shift_u32(src_p[24], 16u, 0xffu);
+    dphi_y |= unpack_left_shift_u32(src_p[25], 24u, 0xffu);
+    dst_p->dphi_y = (int32_t)dphi_y;
+    dphi_z = unpack_right_shift_u32(src_p[26], 0u, 0xffu);
+    dphi_z |= unpack_left_shift_u32(src_p[27], 8u, 0xffu);
+    dphi_z |= unpack_left_shift_u32(src_p[28], 16u, 0xffu);
+    dphi_z |= unpack_left_shift_u32(src_p[29], 24u, 0xffu);
+    dst_p->dphi_z = (int32_t)dphi_z;
+    ddphi_x = unpack_right_shift_u32(src_p[30], 0u, 0xffu);
+    ddphi_x |= unpack_left_shift_u32(src_p[31], 8u, 0xffu);
+    ddphi_x |= unpack_left_shift_u32(src_p[32], 16u, 0xffu);
+    ddphi_x |= unpack_left_shift_u32(src_p[33], 24u, 0xffu);
+    dst_p->ddphi_x = (int32_t)ddphi_x;
+    ddphi_y = unpack_right_shift_u32(src_p[34], 0u, 0xffu);
+    ddphi_y |= unpack_left_shift_u32(src_p[35], 8u, 0xffu);
+    ddphi_y |= unpack_left_shift_u32(src_p[36], 16u, 0xffu);
+    ddphi_y |= unpack_left_shift_u32(src_p[37], 24u, 0xffu);
+    dst_p->ddphi_y = (int32_t)ddphi_y;
+    ddphi_z = unpack_right_shift_u32(src_p[38], 0u, 0xffu);
+    ddphi_z |= unpack_left_shift_u32(src_p[39], 8u, 0xffu);
+    ddphi_z |= unpack_left_shift_u32(src_p[40], 16u, 0xffu);
+    ddphi_z |= unpack_left_shift_u32(src_p[41], 24u, 0xffu);
+    dst_p->ddphi_z = (int32_t)ddphi_z;
+    dddphi_x = unpack_right_shift_u16(src_p[42], 0u, 0xffu);
+    dddphi_x |= unpack_left_shift_u16(src_p[43], 8u, 0xffu);
+    dst_p->dddphi_x = (int16_t)dddphi_x;
+    dddphi_y = unpack_right_shift_u16(src_p[44], 0u, 0xffu);
+    dddphi_y |= unpack_left_shift_u16(src_p[45], 8u, 0xffu);
+    dst_p->dddphi_y = (int16_t)dddphi_y;
+    dddphi_z = unpack_right_shift_u16(src_p[46], 0u, 0xffu);
+    dddphi_z |= unpack_left_shift_u16(src_p[47], 8u, 0xffu);
+    dst_p->dddphi_z = (int16_t)dddphi_z;
+
+    return (0);
+}
+
+int pm3r_can_setpoint_compact_init(struct pm3r_can_setpoint_compact_t *msg_p)
+{
+    if (msg_p == NULL) return -1;
+
+    memset(msg_p, 0, sizeof(struct pm3r_can_setpoint_compact_t));
+
+    return 0;
+}
+
+uint16_t pm3r_can_setpoint_compact_seq_encode(double value)
+{
+    return (uint16_t)(cantools_unsigned_from_double(round(value)));
+}
+
+double pm3r_can_setpoint_compact_seq_decode(uint16_t value)
+{
+    return ((double)value);
+}
+
+bool pm3r_can_setpoint_compact_seq_is_in_range(uint16_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool pm3r_can_setpoint_compact_seq_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 65535.0));
+}
+
+uint32_t pm3r_can_setpoint_compact_time_us_encode(double value)
+{
+    return (uint32_t)(cantools_unsigned_from_double(round(value)));
+}
+
+double pm3r_can_setpoint_compact_time_us_decode(uint32_t value)
+{
+    return ((double)value);
+}
+
+bool pm3r_can_setpoint_compact_time_us_is_in_range(uint32_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool pm3r_can_setpoint_compact_time_us_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 4294967295.0));
+}
+
+int32_t pm3r_can_setpoint_compact_phi_x_encode(double value)
+{
+    return (int32_t)(round(value / 4.656612873077393e-10));
+}
+
+double pm3r_can_setpoint_compact_phi_x_decode(int32_t value)
+{
+    return ((double)value * 4.656612873077393e-10);
+}
+
+bool pm3r_can_setpoint_compact_phi_x_is_in_range(int32_t value)
+{
+    return ((value >= -1073741824) && (value <= 1073741824));
+}
+
+bool pm3r_can_setpoint_compact_phi_x_is_in_phys_range(double value)
+{
+    return ((value >= -0.5) && (value <= 0.5));
+}
+
+int32_t pm3r_can_setpoint_compact_phi_y_encode(double value)
+{
+    return (int32_t)(round(value / 4.656612873077393e-10));
+}
+
+double pm3r_can_setpoint_compact_phi_y_decode(int32_t value)
+{
+    return ((double)value * 4.656612873077393e-10);
+}
+
+bool pm3r_can_setpoint_compact_phi_y_is_in_range(int32_t value)
+{
+    return ((value >= -1073741824) && (value <= 1073741824));
+}
+
+bool pm3r_can_setpoint_compact_phi_y_is_in_phys_range(double value)
+{
+    return ((value >= -0.5) && (value <= 0.5));
+}
+
+int32_t pm3r_can_setpoint_compact_phi_z_encode(double value)
+{
+    return (int32_t)(round(value / 4.656612873077393e-10));
+}
+
+double pm3r_can_setpoint_compact_phi_z_decode(int32_t value)
+{
+    return ((double)value * 4.656612873077393e-10);
+}
+
+bool pm3r_can_setpoint_compact_phi_z_is_in_range(int32_t value)
+{
+    return ((value >= -1073741824) && (value <= 1073741824));
+}
+
+bool pm3r_can_setpoint_compact_phi_z_is_in_phys_range(double value)
+{
+    return ((value >= -0.5) && (value <= 0.5));
+}
+
+int32_t pm3r_can_setpoint_compact_dphi_x_encode(double value)
+{
+    return (int32_t)(round(value / 7.450580596923828e-09));
+}
+
+double pm3r_can_setpoint_compact_dphi_x_decode(int32_t value)
+{
+    return ((double)value * 7.450580596923828e-09);
+}
+
+bool pm3r_can_setpoint_compact_dphi_x_is_in_range(int32_t value)
+{
+    return ((value >= -1342177280) && (value <= 1342177280));
+}
+
+bool pm3r_can_setpoint_compact_dphi_x_is_in_phys_range(double value)
+{
+    return ((value >= -10.0) && (value <= 10.0));
+}
+
+int32_t pm3r_can_setpoint_compact_dphi_y_encode(double value)
+{
+    return (int32_t)(round(value / 7.450580596923828e-09));
+}
+
+double pm3r_can_setpoint_compact_dphi_y_decode(int32_t value)
+{
+    return ((double)value * 7.450580596923828e-09);
+}
+
+bool pm3r_can_setpoint_compact_dphi_y_is_in_range(int32_t value)
+{
+    return ((value >= -1342177280) && (value <= 1342177280));
+}
+
+bool pm3r_can_setpoint_compact_dphi_y_is_in_phys_range(double value)
+{
+    return ((value >= -10.0) && (value <= 10.0));
+}
+
+int32_t pm3r_can_setpoint_compact_dphi_z_encode(double value)
+{
+    return (int32_t)(round(value / 7.450580596923828e-09));
+}
+
+double pm3r_can_setpoint_compact_dphi_z_decode(int32_t value)
+{
+    return ((double)value * 7.450580596923828e-09);
+}
+
+bool pm3r_can_setpoint_compact_dphi_z_is_in_range(int32_t value)
+{
+    return ((value >= -1342177280) && (value <= 1342177280));
+}
+
+bool pm3r_can_setpoint_compact_dphi_z_is_in_phys_range(double value)
+{
+    return ((value >= -10.0) && (value <= 10.0));
+}
+
+int32_t pm3r_can_setpoint_compact_ddphi_x_encode(double value)
+{
+    return (int32_t)(round(value / 1.1920928955078125e-07));
+}
+
+double pm3r_can_setpoint_compact_ddphi_x_decode(int32_t value)
+{
+    return ((double)value * 1.1920928955078125e-07);
+}
+
+bool pm3r_can_setpoint_compact_ddphi_x_is_in_range(int32_t value)
+{
+    return ((value >= -1677721600) && (value <= 1677721600));
+}
+
+bool pm3r_can_setpoint_compact_ddphi_x_is_in_phys_range(double value)
+{
+    return ((value >= -200.0) && (value <= 200.0));
+}
+
+int32_t pm3r_can_setpoint_compact_ddphi_y_encode(double value)
+{
+    return (int32_t)(round(value / 1.1920928955078125e-07));
+}
+
+double pm3r_can_setpoint_compact_ddphi_y_decode(int32_t value)
+{
+    return ((double)value * 1.1920928955078125e-07);
+}
+
+bool pm3r_can_setpoint_compact_ddphi_y_is_in_range(int32_t value)
+{
+    return ((value >= -1677721600) && (value <= 1677721600));
+}
+
+bool pm3r_can_setpoint_compact_ddphi_y_is_in_phys_range(double value)
+{
+    return ((value >= -200.0) && (value <= 200.0));
+}
+
+int32_t pm3r_can_setpoint_compact_ddphi_z_encode(double value)
+{
+    return (int32_t)(round(value / 1.1920928955078125e-07));
+}
+
+double pm3r_can_setpoint_compact_ddphi_z_decode(int32_t value)
+{
+    return ((double)value * 1.1920928955078125e-07);
+}
+
+bool pm3r_can_setpoint_compact_ddphi_z_is_in_range(int32_t value)
+{
+    return ((value >= -1677721600) && (value <= 1677721600));
+}
+
+bool pm3r_can_setpoint_compact_ddphi_z_is_in_phys_range(double value)
+{
+    return ((value >= -200.0) && (value <= 200.0));
+}
+
+int16_t pm3r_can_setpoint_compact_dddphi_x_encode(double value)
+{
+    return (int16_t)(round(value / 0.5));
+}
+
+double pm3r_can_setpoint_compact_dddphi_x_decode(int16_t value)
+{
+    return ((double)value * 0.5);
+}
+
+bool pm3r_can_setpoint_compact_dddphi_x_is_in_range(int16_t value)
+{
+    return ((value >= -20000) && (value <= 20000));
+}
+
+bool pm3r_can_setpoint_compact_dddphi_x_is_in_phys_range(double value)
+{
+    return ((value >= -10000.0) && (value <= 10000.0));
+}
+
+int16_t pm3r_can_setpoint_compact_dddphi_y_encode(double value)
+{
+    return (int16_t)(round(value / 0.5));
+}
+
+double pm3r_can_setpoint_compact_dddphi_y_decode(int16_t value)
+{
+    return ((double)value * 0.5);
+}
+
+bool pm3r_can_setpoint_compact_dddphi_y_is_in_range(int16_t value)
+{
+    return ((value >= -20000) && (value <= 20000));
+}
+
+bool pm3r_can_setpoint_compact_dddphi_y_is_in_phys_range(double value)
+{
+    return ((value >= -10000.0) && (value <= 10000.0));
+}
+
+int16_t pm3r_can_setpoint_compact_dddphi_z_encode(double value)
+{
+    return (int16_t)(round(value / 0.5));
+}
+
+double pm3r_can_setpoint_compact_dddphi_z_decode(int16_t value)
+{
+    return ((double)value * 0.5);
+}
+
+bool pm3r_can_setpoint_compact_dddphi_z_is_in_range(int16_t value)
+{
+    return ((value >= -20000) && (value <= 20000));
+}
+
+bool pm3r_can_setpoint_compact_dddphi_z_is_in_phys_range(double value)
+{
+    return ((value >= -10000.0) && (value <= 10000.0));
+}
+
+int pm3r_can_compact_1_pack(
+    uint8_t *dst_p,
+    const struct pm3r_can_compact_1_t *src_p,
+    size_t size)
+{
+    uint16_t following_error;
+    uint32_t omega_cmd;
+    uint32_t tau;
+    uint32_t theta_cmd;
+
+    if (size < 16u) {
+        return (-EINVAL);
+    }
+
+    memset(&dst_p[0], 0, 16);
+
+    dst_p[0] |= pack_left_shift_u8(src_p->seq, 0u, 0xffu);
+    dst_p[1] |= pack_left_shift_u8(src_p->state, 0u, 0x03u);
+    dst_p[1] |= pack_left_shift_u8(src_p->fault, 2u, 0x1cu);
+    dst_p[1] |= pack_left_shift_u8(src_p->flag_saturated, 5u, 0x20u);
+    dst_p[1] |= pack_left_shift_u8(src_p->flag_seq_gap, 6u, 0x40u);
+    dst_p[1] |= pack_left_shift_u8(src_p->flag_underrun, 7u, 0x80u);
+    tau = (uint32_t)src_p->tau;
+    dst_p[2] |= pack_left_shift_u32(tau, 0u, 0xffu);
+    dst_p[3] |= pack_right_shift_u32(tau, 8u, 0xffu);
+    dst_p[4] |= pack_right_shift_u32(tau, 16u, 0xffu);
+    dst_p[5] |= pack_right_shift_u32(tau, 24u, 0xffu);
+    theta_cmd = (uint32_t)src_p->theta_cmd;
+    dst_p[6] |= pack_left_shift_u32(theta_cmd, 0u, 0xffu);
+    dst_p[7] |= pack_right_shift_u32(theta_cmd, 8u, 0xffu);
+    dst_p[8] |= pack_right_shift_u32(theta_cmd, 16u, 0xffu);
+    dst_p[9] |= pack_right_shift_u32(theta_cmd, 24u, 0xffu);
+    omega_cmd = (uint32_t)src_p->omega_cmd;
+    dst_p[10] |= pack_left_shift_u32(omega_cmd, 0u, 0xffu);
+    dst_p[11] |= pack_right_shift_u32(omega_cmd, 8u, 0xffu);
+    dst_p[12] |= pack_right_shift_u32(omega_cmd, 16u, 0xffu);
+    dst_p[13] |= pack_right_shift_u32(omega_cmd, 24u, 0xffu);
+    following_error = (uint16_t)src_p->following_error;
+    dst_p[14] |= pack_left_shift_u16(following_error, 0u, 0xffu);
+    dst_p[15] |= pack_right_shift_u16(following_error, 8u, 0xffu);
+
+    return (16);
+}
+
+int pm3r_can_compact_1_unpack(
+    struct pm3r_can_compact_1_t *dst_p,
+    const uint8_t *src_p,
+    size_t size)
+{
+    uint16_t following_error;
+    uint32_t omega_cmd;
+    uint32_t tau;
+    uint32_t theta_cmd;
+
+    if (size < 16u) {
+        return (-EINVAL);
+    }
+
+    dst_p->seq = unpack_right_shift_u8(src_p[0], 0u, 0xffu);
+    dst_p->state = unpack_right_shift_u8(src_p[1], 0u, 0x03u);
+    dst_p->fault = unpack_right_shift_u8(src_p[1], 2u, 0x1cu);
+    dst_p->flag_saturated = unpack_right_shift_u8(src_p[1], 5u, 0x20u);
+    dst_p->flag_seq_gap = unpack_right_shift_u8(src_p[1], 6u, 0x40u);
+    dst_p->flag_underrun = unpack_right_shift_u8(src_p[1], 7u, 0x80u);
+    tau = unpack_right_shift_u32(src_p[2], 0u, 0xffu);
+    tau |= unpack_left_shift_u32(src_p[3], 8u, 0xffu);
+    tau |= unpack_left_shift_u32(src_p[4], 16u, 0xffu);
+    tau |= unpack_left_shift_u32(src_p[5], 24u, 0xffu);
+    dst_p->tau = (int32_t)tau;
+    theta_cmd = unpack_right_shift_u32(src_p[6], 0u, 0xffu);
+    theta_cmd |= unpack_left_shift_u32(src_p[7], 8u, 0xffu);
+    theta_cmd |= unpack_left_shift_u32(src_p[8], 16u, 0xffu);
+    theta_cmd |= unpack_left_shift_u32(src_p[9], 24u, 0xffu);
+    dst_p->theta_cmd = (int32_t)theta_cmd;
+    omega_cmd = unpack_right_shift_u32(src_p[10], 0u, 0xffu);
+    omega_cmd |= unpack_left_shift_u32(src_p[11], 8u, 0xffu);
+    omega_cmd |= unpack_left_shift_u32(src_p[12], 16u, 0xffu);
+    omega_cmd |= unpack_left_shift_u32(src_p[13], 24u, 0xffu);
+    dst_p->omega_cmd = (int32_t)omega_cmd;
+    following_error = unpack_right_shift_u16(src_p[14], 0u, 0xffu);
+    following_error |= unpack_left_shift_u16(src_p[15], 8u, 0xffu);
+    dst_p->following_error = (int16_t)following_error;
+
+    return (0);
+}
+
+int pm3r_can_compact_1_init(struct pm3r_can_compact_1_t *msg_p)
+{
+    if (msg_p == NULL) return -1;
+
+    memset(msg_p, 0, sizeof(struct pm3r_can_compact_1_t));
+
+    return 0;
+}
+
+uint8_t pm3r_can_compact_1_seq_encode(double value)
+{
+    return (uint8_t)(cantools_unsigned_from_double(round(value)));
+}
+
+double pm3r_can_compact_1_seq_decode(uint8_t value)
+{
+    return ((double)value);
+}
+
+bool pm3r_can_compact_1_seq_is_in_range(uint8_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool pm3r_can_compact_1_seq_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 255.0));
+}
+
+uint8_t pm3r_can_compact_1_state_encode(double value)
+{
+    return (uint8_t)(cantools_unsigned_from_double(round(value)));
+}
+
+double pm3r_can_compact_1_state_decode(uint8_t value)
+{
+    return ((double)value);
+}
+
+bool pm3r_can_compact_1_state_is_in_range(uint8_t value)
+{
+    return (value <= 3u);
+}
+
+bool pm3r_can_compact_1_state_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 3.0));
+}
+
+uint8_t pm3r_can_compact_1_fault_encode(double value)
+{
+    return (uint8_t)(cantools_unsigned_from_double(round(value)));
+}
+
+double pm3r_can_compact_1_fault_decode(uint8_t value)
+{
+    return ((double)value);
+}
+
+bool pm3r_can_compact_1_fault_is_in_range(uint8_t value)
+{
+    return (value <= 5u);
+}
+
+bool pm3r_can_compact_1_fault_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 5.0));
+}
+
+uint8_t pm3r_can_compact_1_flag_saturated_encode(double value)
+{
+    return (uint8_t)(cantools_unsigned_from_double(round(value)));
+}
+
+double pm3r_can_compact_1_flag_saturated_decode(uint8_t value)
+{
+    return ((double)value);
+}
+
+bool pm3r_can_compact_1_flag_saturated_is_in_range(uint8_t value)
+{
+    return (value <= 1u);
+}
+
+bool pm3r_can_compact_1_flag_saturated_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1.0));
+}
+
+uint8_t pm3r_can_compact_1_flag_seq_gap_encode(double value)
+{
+    return (uint8_t)(cantools_unsigned_from_double(round(value)));
+}
+
+double pm3r_can_compact_1_flag_seq_gap_decode(uint8_t value)
+{
+    return ((double)value);
+}
+
+bool pm3r_can_compact_1_flag_seq_gap_is_in_range(uint8_t value)
+{
+    return (value <= 1u);
+}
+
+bool pm3r_can_compact_1_flag_seq_gap_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1.0));
+}
+
+uint8_t pm3r_can_compact_1_flag_underrun_encode(double value)
+{
+    return (uint8_t)(cantools_unsigned_from_double(round(value)));
+}
+
+double pm3r_can_compact_1_flag_underrun_decode(uint8_t value)
+{
+    return ((double)value);
+}
+
+bool pm3r_can_compact_1_flag_underrun_is_in_range(uint8_t value)
+{
+    return (value <= 1u);
+}
+
+bool pm3r_can_compact_1_flag_underrun_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1.0));
+}
+
+int32_t pm3r_can_compact_1_tau_encode(double value)
+{
+    return (int32_t)(round(value / 7.450580596923828e-09));
+}
+
+double pm3r_can_compact_1_tau_decode(int32_t value)
+{
+    return ((double)value * 7.450580596923828e-09);
+}
+
+bool pm3r_can_compact_1_tau_is_in_range(int32_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool pm3r_can_compact_1_tau_is_in_phys_range(double value)
+{
+    return ((value >= -16.0) && (value <= 15.99999999254942));
+}
+
+int32_t pm3r_can_compact_1_theta_cmd_encode(double value)
+{
+    return (int32_t)(round(value / 9.5367431640625e-07));
+}
+
+double pm3r_can_compact_1_theta_cmd_decode(int32_t value)
+{
+    return ((double)value * 9.5367431640625e-07);
+}
+
+bool pm3r_can_compact_1_theta_cmd_is_in_range(int32_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool pm3r_can_compact_1_theta_cmd_is_in_phys_range(double value)
+{
+    return ((value >= -2048.0) && (value <= 2047.9999990463257));
+}
+
+int32_t pm3r_can_compact_1_omega_cmd_encode(double value)
+{
+    return (int32_t)(round(value / 7.62939453125e-06));
+}
+
+double pm3r_can_compact_1_omega_cmd_decode(int32_t value)
+{
+    return ((double)value * 7.62939453125e-06);
+}
+
+bool pm3r_can_compact_1_omega_cmd_is_in_range(int32_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool pm3r_can_compact_1_omega_cmd_is_in_phys_range(double value)
+{
+    return ((value >= -16384.0) && (value <= 16383.999992370605));
+}
+
+int16_t pm3r_can_compact_1_following_error_encode(double value)
+{
+    return (int16_t)(round(value / 3.0517578125e-05));
+}
+
+double pm3r_can_compact_1_following_error_decode(int16_t value)
+{
+    return ((double)value * 3.0517578125e-05);
+}
+
+bool pm3r_can_compact_1_following_error_is_in_range(int16_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool pm3r_can_compact_1_following_error_is_in_phys_range(double value)
+{
+    return ((value >= -1.0) && (value <= 0.999969482421875));
+}
+
+int pm3r_can_compact_2_pack(
+    uint8_t *dst_p,
+    const struct pm3r_can_compact_2_t *src_p,
+    size_t size)
+{
+    uint16_t following_error;
+    uint32_t omega_cmd;
+    uint32_t tau;
+    uint32_t theta_cmd;
+
+    if (size < 16u) {
+        return (-EINVAL);
+    }
+
+    memset(&dst_p[0], 0, 16);
+
+    dst_p[0] |= pack_left_shift_u8(src_p->seq, 0u, 0xffu);
+    dst_p[1] |= pack_left_shift_u8(src_p->state, 0u, 0x03u);
+    dst_p[1] |= pack_left_shift_u8(src_p->fault, 2u, 0x1cu);
+    dst_p[1] |= pack_left_shift_u8(src_p->flag_saturated, 5u, 0x20u);
+    dst_p[1] |= pack_left_shift_u8(src_p->flag_seq_gap, 6u, 0x40u);
+    dst_p[1] |= pack_left_shift_u8(src_p->flag_underrun, 7u, 0x80u);
+    tau = (uint32_t)src_p->tau;
+    dst_p[2] |= pack_left_shift_u32(tau, 0u, 0xffu);
+    dst_p[3] |= pack_right_shift_u32(tau, 8u, 0xffu);
+    dst_p[4] |= pack_right_shift_u32(tau, 16u, 0xffu);
+    dst_p[5] |= pack_right_shift_u32(tau, 24u, 0xffu);
+    theta_cmd = (uint32_t)src_p->theta_cmd;
+    dst_p[6] |= pack_left_shift_u32(theta_cmd, 0u, 0xffu);
+    dst_p[7] |= pack_right_shift_u32(theta_cmd, 8u, 0xffu);
+    dst_p[8] |= pack_right_shift_u32(theta_cmd, 16u, 0xffu);
+    dst_p[9] |= pack_right_shift_u32(theta_cmd, 24u, 0xffu);
+    omega_cmd = (uint32_t)src_p->omega_cmd;
+    dst_p[10] |= pack_left_shift_u32(omega_cmd, 0u, 0xffu);
+    dst_p[11] |= pack_right_shift_u32(omega_cmd, 8u, 0xffu);
+    dst_p[12] |= pack_right_shift_u32(omega_cmd, 16u, 0xffu);
+    dst_p[13] |= pack_right_shift_u32(omega_cmd, 24u, 0xffu);
+    following_error = (uint16_t)src_p->following_error;
+    dst_p[14] |= pack_left_shift_u16(following_error, 0u, 0xffu);
+    dst_p[15] |= pack_right_shift_u16(following_error, 8u, 0xffu);
+
+    return (16);
+}
+
+int pm3r_can_compact_2_unpack(
+    struct pm3r_can_compact_2_t *dst_p,
+    const uint8_t *src_p,
+    size_t size)
+{
+    uint16_t following_error;
+    uint32_t omega_cmd;
+    uint32_t tau;
+    uint32_t theta_cmd;
+
+    if (size < 16u) {
+        return (-EINVAL);
+    }
+
+    dst_p->seq = unpack_right_shift_u8(src_p[0], 0u, 0xffu);
+    dst_p->state = unpack_right_shift_u8(src_p[1], 0u, 0x03u);
+    dst_p->fault = unpack_right_shift_u8(src_p[1], 2u, 0x1cu);
+    dst_p->flag_saturated = unpack_right_shift_u8(src_p[1], 5u, 0x20u);
+    dst_p->flag_seq_gap = unpack_right_shift_u8(src_p[1], 6u, 0x40u);
+    dst_p->flag_underrun = unpack_right_shift_u8(src_p[1], 7u, 0x80u);
+    tau = unpack_right_shift_u32(src_p[2], 0u, 0xffu);
+    tau |= unpack_left_shift_u32(src_p[3], 8u, 0xffu);
+    tau |= unpack_left_shift_u32(src_p[4], 16u, 0xffu);
+    tau |= unpack_left_shift_u32(src_p[5], 24u, 0xffu);
+    dst_p->tau = (int32_t)tau;
+    theta_cmd = unpack_right_shift_u32(src_p[6], 0u, 0xffu);
+    theta_cmd |= unpack_left_shift_u32(src_p[7], 8u, 0xffu);
+    theta_cmd |= unpack_left_shift_u32(src_p[8], 16u, 0xffu);
+    theta_cmd |= unpack_left_shift_u32(src_p[9], 24u, 0xffu);
+    dst_p->theta_cmd = (int32_t)theta_cmd;
+    omega_cmd = unpack_right_shift_u32(src_p[10], 0u, 0xffu);
+    omega_cmd |= unpack_left_shift_u32(src_p[11], 8u, 0xffu);
+    omega_cmd |= unpack_left_shift_u32(src_p[12], 16u, 0xffu);
+    omega_cmd |= unpack_left_shift_u32(src_p[13], 24u, 0xffu);
+    dst_p->omega_cmd = (int32_t)omega_cmd;
+    following_error = unpack_right_shift_u16(src_p[14], 0u, 0xffu);
+    following_error |= unpack_left_shift_u16(src_p[15], 8u, 0xffu);
+    dst_p->following_error = (int16_t)following_error;
+
+    return (0);
+}
+
+int pm3r_can_compact_2_init(struct pm3r_can_compact_2_t *msg_p)
+{
+    if (msg_p == NULL) return -1;
+
+    memset(msg_p, 0, sizeof(struct pm3r_can_compact_2_t));
+
+    return 0;
+}
+
+uint8_t pm3r_can_compact_2_seq_encode(double value)
+{
+    return (uint8_t)(cantools_unsigned_from_double(round(value)));
+}
+
+double pm3r_can_compact_2_seq_decode(uint8_t value)
+{
+    return ((double)value);
+}
+
+bool pm3r_can_compact_2_seq_is_in_range(uint8_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool pm3r_can_compact_2_seq_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 255.0));
+}
+
+uint8_t pm3r_can_compact_2_state_encode(double value)
+{
+    return (uint8_t)(cantools_unsigned_from_double(round(value)));
+}
+
+double pm3r_can_compact_2_state_decode(uint8_t value)
+{
+    return ((double)value);
+}
+
+bool pm3r_can_compact_2_state_is_in_range(uint8_t value)
+{
+    return (value <= 3u);
+}
+
+bool pm3r_can_compact_2_state_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 3.0));
+}
+
+uint8_t pm3r_can_compact_2_fault_encode(double value)
+{
+    return (uint8_t)(cantools_unsigned_from_double(round(value)));
+}
+
+double pm3r_can_compact_2_fault_decode(uint8_t value)
+{
+    return ((double)value);
+}
+
+bool pm3r_can_compact_2_fault_is_in_range(uint8_t value)
+{
+    return (value <= 5u);
+}
+
+bool pm3r_can_compact_2_fault_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 5.0));
+}
+
+uint8_t pm3r_can_compact_2_flag_saturated_encode(double value)
+{
+    return (uint8_t)(cantools_unsigned_from_double(round(value)));
+}
+
+double pm3r_can_compact_2_flag_saturated_decode(uint8_t value)
+{
+    return ((double)value);
+}
+
+bool pm3r_can_compact_2_flag_saturated_is_in_range(uint8_t value)
+{
+    return (value <= 1u);
+}
+
+bool pm3r_can_compact_2_flag_saturated_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1.0));
+}
+
+uint8_t pm3r_can_compact_2_flag_seq_gap_encode(double value)
+{
+    return (uint8_t)(cantools_unsigned_from_double(round(value)));
+}
+
+double pm3r_can_compact_2_flag_seq_gap_decode(uint8_t value)
+{
+    return ((double)value);
+}
+
+bool pm3r_can_compact_2_flag_seq_gap_is_in_range(uint8_t value)
+{
+    return (value <= 1u);
+}
+
+bool pm3r_can_compact_2_flag_seq_gap_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1.0));
+}
+
+uint8_t pm3r_can_compact_2_flag_underrun_encode(double value)
+{
+    return (uint8_t)(cantools_unsigned_from_double(round(value)));
+}
+
+double pm3r_can_compact_2_flag_underrun_decode(uint8_t value)
+{
+    return ((double)value);
+}
+
+bool pm3r_can_compact_2_flag_underrun_is_in_range(uint8_t value)
+{
+    return (value <= 1u);
+}
+
+bool pm3r_can_compact_2_flag_underrun_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1.0));
+}
+
+int32_t pm3r_can_compact_2_tau_encode(double value)
+{
+    return (int32_t)(round(value / 7.450580596923828e-09));
+}
+
+double pm3r_can_compact_2_tau_decode(int32_t value)
+{
+    return ((double)value * 7.450580596923828e-09);
+}
+
+bool pm3r_can_compact_2_tau_is_in_range(int32_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool pm3r_can_compact_2_tau_is_in_phys_range(double value)
+{
+    return ((value >= -16.0) && (value <= 15.99999999254942));
+}
+
+int32_t pm3r_can_compact_2_theta_cmd_encode(double value)
+{
+    return (int32_t)(round(value / 9.5367431640625e-07));
+}
+
+double pm3r_can_compact_2_theta_cmd_decode(int32_t value)
+{
+    return ((double)value * 9.5367431640625e-07);
+}
+
+bool pm3r_can_compact_2_theta_cmd_is_in_range(int32_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool pm3r_can_compact_2_theta_cmd_is_in_phys_range(double value)
+{
+    return ((value >= -2048.0) && (value <= 2047.9999990463257));
+}
+
+int32_t pm3r_can_compact_2_omega_cmd_encode(double value)
+{
+    return (int32_t)(round(value / 7.62939453125e-06));
+}
+
+double pm3r_can_compact_2_omega_cmd_decode(int32_t value)
+{
+    return ((double)value * 7.62939453125e-06);
+}
+
+bool pm3r_can_compact_2_omega_cmd_is_in_range(int32_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool pm3r_can_compact_2_omega_cmd_is_in_phys_range(double value)
+{
+    return ((value >= -16384.0) && (value <= 16383.999992370605));
+}
+
+int16_t pm3r_can_compact_2_following_error_encode(double value)
+{
+    return (int16_t)(round(value / 3.0517578125e-05));
+}
+
+double pm3r_can_compact_2_following_error_decode(int16_t value)
+{
+    return ((double)value * 3.0517578125e-05);
+}
+
+bool pm3r_can_compact_2_following_error_is_in_range(int16_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool pm3r_can_compact_2_following_error_is_in_phys_range(double value)
+{
+    return ((value >= -1.0) && (value <= 0.999969482421875));
+}
+
+int pm3r_can_compact_3_pack(
+    uint8_t *dst_p,
+    const struct pm3r_can_compact_3_t *src_p,
+    size_t size)
+{
+    uint16_t following_error;
+    uint32_t omega_cmd;
+    uint32_t tau;
+    uint32_t theta_cmd;
+
+    if (size < 16u) {
+        return (-EINVAL);
+    }
+
+    memset(&dst_p[0], 0, 16);
+
+    dst_p[0] |= pack_left_shift_u8(src_p->seq, 0u, 0xffu);
+    dst_p[1] |= pack_left_shift_u8(src_p->state, 0u, 0x03u);
+    dst_p[1] |= pack_left_shift_u8(src_p->fault, 2u, 0x1cu);
+    dst_p[1] |= pack_left_shift_u8(src_p->flag_saturated, 5u, 0x20u);
+    dst_p[1] |= pack_left_shift_u8(src_p->flag_seq_gap, 6u, 0x40u);
+    dst_p[1] |= pack_left_shift_u8(src_p->flag_underrun, 7u, 0x80u);
+    tau = (uint32_t)src_p->tau;
+    dst_p[2] |= pack_left_shift_u32(tau, 0u, 0xffu);
+    dst_p[3] |= pack_right_shift_u32(tau, 8u, 0xffu);
+    dst_p[4] |= pack_right_shift_u32(tau, 16u, 0xffu);
+    dst_p[5] |= pack_right_shift_u32(tau, 24u, 0xffu);
+    theta_cmd = (uint32_t)src_p->theta_cmd;
+    dst_p[6] |= pack_left_shift_u32(theta_cmd, 0u, 0xffu);
+    dst_p[7] |= pack_right_shift_u32(theta_cmd, 8u, 0xffu);
+    dst_p[8] |= pack_right_shift_u32(theta_cmd, 16u, 0xffu);
+    dst_p[9] |= pack_right_shift_u32(theta_cmd, 24u, 0xffu);
+    omega_cmd = (uint32_t)src_p->omega_cmd;
+    dst_p[10] |= pack_left_shift_u32(omega_cmd, 0u, 0xffu);
+    dst_p[11] |= pack_right_shift_u32(omega_cmd, 8u, 0xffu);
+    dst_p[12] |= pack_right_shift_u32(omega_cmd, 16u, 0xffu);
+    dst_p[13] |= pack_right_shift_u32(omega_cmd, 24u, 0xffu);
+    following_error = (uint16_t)src_p->following_error;
+    dst_p[14] |= pack_left_shift_u16(following_error, 0u, 0xffu);
+    dst_p[15] |= pack_right_shift_u16(following_error, 8u, 0xffu);
+
+    return (16);
+}
+
+int pm3r_can_compact_3_unpack(
+    struct pm3r_can_compact_3_t *dst_p,
+    const uint8_t *src_p,
+    size_t size)
+{
+    uint16_t following_error;
+    uint32_t omega_cmd;
+    uint32_t tau;
+    uint32_t theta_cmd;
+
+    if (size < 16u) {
+        return (-EINVAL);
+    }
+
+    dst_p->seq = unpack_right_shift_u8(src_p[0], 0u, 0xffu);
+    dst_p->state = unpack_right_shift_u8(src_p[1], 0u, 0x03u);
+    dst_p->fault = unpack_right_shift_u8(src_p[1], 2u, 0x1cu);
+    dst_p->flag_saturated = unpack_right_shift_u8(src_p[1], 5u, 0x20u);
+    dst_p->flag_seq_gap = unpack_right_shift_u8(src_p[1], 6u, 0x40u);
+    dst_p->flag_underrun = unpack_right_shift_u8(src_p[1], 7u, 0x80u);
+    tau = unpack_right_shift_u32(src_p[2], 0u, 0xffu);
+    tau |= unpack_left_shift_u32(src_p[3], 8u, 0xffu);
+    tau |= unpack_left_shift_u32(src_p[4], 16u, 0xffu);
+    tau |= unpack_left_shift_u32(src_p[5], 24u, 0xffu);
+    dst_p->tau = (int32_t)tau;
+    theta_cmd = unpack_right_shift_u32(src_p[6], 0u, 0xffu);
+    theta_cmd |= unpack_left_shift_u32(src_p[7], 8u, 0xffu);
+    theta_cmd |= unpack_left_shift_u32(src_p[8], 16u, 0xffu);
+    theta_cmd |= unpack_left_shift_u32(src_p[9], 24u, 0xffu);
+    dst_p->theta_cmd = (int32_t)theta_cmd;
+    omega_cmd = unpack_right_shift_u32(src_p[10], 0u, 0xffu);
+    omega_cmd |= unpack_left_shift_u32(src_p[11], 8u, 0xffu);
+    omega_cmd |= unpack_left_shift_u32(src_p[12], 16u, 0xffu);
+    omega_cmd |= unpack_left_shift_u32(src_p[13], 24u, 0xffu);
+    dst_p->omega_cmd = (int32_t)omega_cmd;
+    following_error = unpack_right_shift_u16(src_p[14], 0u, 0xffu);
+    following_error |= unpack_left_shift_u16(src_p[15], 8u, 0xffu);
+    dst_p->following_error = (int16_t)following_error;
+
+    return (0);
+}
+
+int pm3r_can_compact_3_init(struct pm3r_can_compact_3_t *msg_p)
+{
+    if (msg_p == NULL) return -1;
+
+    memset(msg_p, 0, sizeof(struct pm3r_can_compact_3_t));
+
+    return 0;
+}
+
+uint8_t pm3r_can_compact_3_seq_encode(double value)
+{
+    return (uint8_t)(cantools_unsigned_from_double(round(value)));
+}
+
+double pm3r_can_compact_3_seq_decode(uint8_t value)
+{
+    return ((double)value);
+}
+
+bool pm3r_can_compact_3_seq_is_in_range(uint8_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool pm3r_can_compact_3_seq_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 255.0));
+}
+
+uint8_t pm3r_can_compact_3_state_encode(double value)
+{
+    return (uint8_t)(cantools_unsigned_from_double(round(value)));
+}
+
+double pm3r_can_compact_3_state_decode(uint8_t value)
+{
+    return ((double)value);
+}
+
+bool pm3r_can_compact_3_state_is_in_range(uint8_t value)
+{
+    return (value <= 3u);
+}
+
+bool pm3r_can_compact_3_state_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 3.0));
+}
+
+uint8_t pm3r_can_compact_3_fault_encode(double value)
+{
+    return (uint8_t)(cantools_unsigned_from_double(round(value)));
+}
+
+double pm3r_can_compact_3_fault_decode(uint8_t value)
+{
+    return ((double)value);
+}
+
+bool pm3r_can_compact_3_fault_is_in_range(uint8_t value)
+{
+    return (value <= 5u);
+}
+
+bool pm3r_can_compact_3_fault_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 5.0));
+}
+
+uint8_t pm3r_can_compact_3_flag_saturated_encode(double value)
+{
+    return (uint8_t)(cantools_unsigned_from_double(round(value)));
+}
+
+double pm3r_can_compact_3_flag_saturated_decode(uint8_t value)
+{
+    return ((double)value);
+}
+
+bool pm3r_can_compact_3_flag_saturated_is_in_range(uint8_t value)
+{
+    return (value <= 1u);
+}
+
+bool pm3r_can_compact_3_flag_saturated_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1.0));
+}
+
+uint8_t pm3r_can_compact_3_flag_seq_gap_encode(double value)
+{
+    return (uint8_t)(cantools_unsigned_from_double(round(value)));
+}
+
+double pm3r_can_compact_3_flag_seq_gap_decode(uint8_t value)
+{
+    return ((double)value);
+}
+
+bool pm3r_can_compact_3_flag_seq_gap_is_in_range(uint8_t value)
+{
+    return (value <= 1u);
+}
+
+bool pm3r_can_compact_3_flag_seq_gap_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1.0));
+}
+
+uint8_t pm3r_can_compact_3_flag_underrun_encode(double value)
+{
+    return (uint8_t)(cantools_unsigned_from_double(round(value)));
+}
+
+double pm3r_can_compact_3_flag_underrun_decode(uint8_t value)
+{
+    return ((double)value);
+}
+
+bool pm3r_can_compact_3_flag_underrun_is_in_range(uint8_t value)
+{
+    return (value <= 1u);
+}
+
+bool pm3r_can_compact_3_flag_underrun_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1.0));
+}
+
+int32_t pm3r_can_compact_3_tau_encode(double value)
+{
+    return (int32_t)(round(value / 7.450580596923828e-09));
+}
+
+double pm3r_can_compact_3_tau_decode(int32_t value)
+{
+    return ((double)value * 7.450580596923828e-09);
+}
+
+bool pm3r_can_compact_3_tau_is_in_range(int32_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool pm3r_can_compact_3_tau_is_in_phys_range(double value)
+{
+    return ((value >= -16.0) && (value <= 15.99999999254942));
+}
+
+int32_t pm3r_can_compact_3_theta_cmd_encode(double value)
+{
+    return (int32_t)(round(value / 9.5367431640625e-07));
+}
+
+double pm3r_can_compact_3_theta_cmd_decode(int32_t value)
+{
+    return ((double)value * 9.5367431640625e-07);
+}
+
+bool pm3r_can_compact_3_theta_cmd_is_in_range(int32_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool pm3r_can_compact_3_theta_cmd_is_in_phys_range(double value)
+{
+    return ((value >= -2048.0) && (value <= 2047.9999990463257));
+}
+
+int32_t pm3r_can_compact_3_omega_cmd_encode(double value)
+{
+    return (int32_t)(round(value / 7.62939453125e-06));
+}
+
+double pm3r_can_compact_3_omega_cmd_decode(int32_t value)
+{
+    return ((double)value * 7.62939453125e-06);
+}
+
+bool pm3r_can_compact_3_omega_cmd_is_in_range(int32_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool pm3r_can_compact_3_omega_cmd_is_in_phys_range(double value)
+{
+    return ((value >= -16384.0) && (value <= 16383.999992370605));
+}
+
+int16_t pm3r_can_compact_3_following_error_encode(double value)
+{
+    return (int16_t)(round(value / 3.0517578125e-05));
+}
+
+double pm3r_can_compact_3_following_error_decode(int16_t value)
+{
+    return ((double)value * 3.0517578125e-05);
+}
+
+bool pm3r_can_compact_3_following_error_is_in_range(int16_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool pm3r_can_compact_3_following_error_is_in_phys_range(double value)
+{
+    return ((value >= -1.0) && (value <= 0.999969482421875));
 }

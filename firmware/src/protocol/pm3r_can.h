@@ -71,6 +71,10 @@ extern "C" {
 #define PM3R_CAN_HEARTBEAT_1_FRAME_ID (0x701u)
 #define PM3R_CAN_HEARTBEAT_2_FRAME_ID (0x702u)
 #define PM3R_CAN_HEARTBEAT_3_FRAME_ID (0x703u)
+#define PM3R_CAN_SETPOINT_COMPACT_FRAME_ID (0x82u)
+#define PM3R_CAN_COMPACT_1_FRAME_ID (0x131u)
+#define PM3R_CAN_COMPACT_2_FRAME_ID (0x132u)
+#define PM3R_CAN_COMPACT_3_FRAME_ID (0x133u)
 
 /* Frame lengths in bytes. */
 #define PM3R_CAN_FAULT_1_LENGTH (16u)
@@ -93,6 +97,10 @@ extern "C" {
 #define PM3R_CAN_HEARTBEAT_1_LENGTH (32u)
 #define PM3R_CAN_HEARTBEAT_2_LENGTH (32u)
 #define PM3R_CAN_HEARTBEAT_3_LENGTH (32u)
+#define PM3R_CAN_SETPOINT_COMPACT_LENGTH (48u)
+#define PM3R_CAN_COMPACT_1_LENGTH (16u)
+#define PM3R_CAN_COMPACT_2_LENGTH (16u)
+#define PM3R_CAN_COMPACT_3_LENGTH (16u)
 
 /* Extended or standard frame types. */
 #define PM3R_CAN_FAULT_1_IS_EXTENDED (0)
@@ -115,12 +123,17 @@ extern "C" {
 #define PM3R_CAN_HEARTBEAT_1_IS_EXTENDED (0)
 #define PM3R_CAN_HEARTBEAT_2_IS_EXTENDED (0)
 #define PM3R_CAN_HEARTBEAT_3_IS_EXTENDED (0)
+#define PM3R_CAN_SETPOINT_COMPACT_IS_EXTENDED (0)
+#define PM3R_CAN_COMPACT_1_IS_EXTENDED (0)
+#define PM3R_CAN_COMPACT_2_IS_EXTENDED (0)
+#define PM3R_CAN_COMPACT_3_IS_EXTENDED (0)
 
 /* Frame cycle times in milliseconds. */
 #define PM3R_CAN_SETPOINT_CYCLE_TIME_MS (1u)
 #define PM3R_CAN_HEARTBEAT_1_CYCLE_TIME_MS (100u)
 #define PM3R_CAN_HEARTBEAT_2_CYCLE_TIME_MS (100u)
 #define PM3R_CAN_HEARTBEAT_3_CYCLE_TIME_MS (100u)
+#define PM3R_CAN_SETPOINT_COMPACT_CYCLE_TIME_MS (1u)
 
 /* Signal choices. */
 #define PM3R_CAN_FAULT_1_FAULT_NONE_CHOICE (0u)
@@ -166,9 +179,13 @@ extern "C" {
 #define PM3R_CAN_COMMAND_1_COMMAND_SET_MODE_CHOICE (4u)
 #define PM3R_CAN_COMMAND_1_COMMAND_REQUEST_DECOMP_CHOICE (5u)
 #define PM3R_CAN_COMMAND_1_COMMAND_SET_FF_CHOICE (6u)
+#define PM3R_CAN_COMMAND_1_COMMAND_REQUEST_STATUS_CHOICE (7u)
 
 #define PM3R_CAN_COMMAND_1_OUTPUT_MODE_POSITION_CHOICE (0u)
 #define PM3R_CAN_COMMAND_1_OUTPUT_MODE_FEEDFORWARD_CHOICE (1u)
+
+#define PM3R_CAN_COMMAND_1_PROFILE_VERIFICATION_CHOICE (0u)
+#define PM3R_CAN_COMMAND_1_PROFILE_COMPACT_CHOICE (1u)
 
 #define PM3R_CAN_COMMAND_2_COMMAND_PING_CHOICE (0u)
 #define PM3R_CAN_COMMAND_2_COMMAND_ENABLE_CHOICE (1u)
@@ -177,9 +194,13 @@ extern "C" {
 #define PM3R_CAN_COMMAND_2_COMMAND_SET_MODE_CHOICE (4u)
 #define PM3R_CAN_COMMAND_2_COMMAND_REQUEST_DECOMP_CHOICE (5u)
 #define PM3R_CAN_COMMAND_2_COMMAND_SET_FF_CHOICE (6u)
+#define PM3R_CAN_COMMAND_2_COMMAND_REQUEST_STATUS_CHOICE (7u)
 
 #define PM3R_CAN_COMMAND_2_OUTPUT_MODE_POSITION_CHOICE (0u)
 #define PM3R_CAN_COMMAND_2_OUTPUT_MODE_FEEDFORWARD_CHOICE (1u)
+
+#define PM3R_CAN_COMMAND_2_PROFILE_VERIFICATION_CHOICE (0u)
+#define PM3R_CAN_COMMAND_2_PROFILE_COMPACT_CHOICE (1u)
 
 #define PM3R_CAN_COMMAND_3_COMMAND_PING_CHOICE (0u)
 #define PM3R_CAN_COMMAND_3_COMMAND_ENABLE_CHOICE (1u)
@@ -188,9 +209,13 @@ extern "C" {
 #define PM3R_CAN_COMMAND_3_COMMAND_SET_MODE_CHOICE (4u)
 #define PM3R_CAN_COMMAND_3_COMMAND_REQUEST_DECOMP_CHOICE (5u)
 #define PM3R_CAN_COMMAND_3_COMMAND_SET_FF_CHOICE (6u)
+#define PM3R_CAN_COMMAND_3_COMMAND_REQUEST_STATUS_CHOICE (7u)
 
 #define PM3R_CAN_COMMAND_3_OUTPUT_MODE_POSITION_CHOICE (0u)
 #define PM3R_CAN_COMMAND_3_OUTPUT_MODE_FEEDFORWARD_CHOICE (1u)
+
+#define PM3R_CAN_COMMAND_3_PROFILE_VERIFICATION_CHOICE (0u)
+#define PM3R_CAN_COMMAND_3_PROFILE_COMPACT_CHOICE (1u)
 
 #define PM3R_CAN_STATUS_1_STATE_BOOT_CHOICE (0u)
 #define PM3R_CAN_STATUS_1_STATE_IDLE_CHOICE (1u)
@@ -248,6 +273,9 @@ extern "C" {
 #define PM3R_CAN_HEARTBEAT_1_VARIANT_F32_CHOICE (0u)
 #define PM3R_CAN_HEARTBEAT_1_VARIANT_Q31_CHOICE (1u)
 
+#define PM3R_CAN_HEARTBEAT_1_PROFILE_VERIFICATION_CHOICE (0u)
+#define PM3R_CAN_HEARTBEAT_1_PROFILE_COMPACT_CHOICE (1u)
+
 #define PM3R_CAN_HEARTBEAT_1_FAULT_NONE_CHOICE (0u)
 #define PM3R_CAN_HEARTBEAT_1_FAULT_CORE_CHOICE (1u)
 #define PM3R_CAN_HEARTBEAT_1_FAULT_WATCHDOG_CHOICE (2u)
@@ -269,6 +297,9 @@ extern "C" {
 
 #define PM3R_CAN_HEARTBEAT_2_VARIANT_F32_CHOICE (0u)
 #define PM3R_CAN_HEARTBEAT_2_VARIANT_Q31_CHOICE (1u)
+
+#define PM3R_CAN_HEARTBEAT_2_PROFILE_VERIFICATION_CHOICE (0u)
+#define PM3R_CAN_HEARTBEAT_2_PROFILE_COMPACT_CHOICE (1u)
 
 #define PM3R_CAN_HEARTBEAT_2_FAULT_NONE_CHOICE (0u)
 #define PM3R_CAN_HEARTBEAT_2_FAULT_CORE_CHOICE (1u)
@@ -292,6 +323,9 @@ extern "C" {
 #define PM3R_CAN_HEARTBEAT_3_VARIANT_F32_CHOICE (0u)
 #define PM3R_CAN_HEARTBEAT_3_VARIANT_Q31_CHOICE (1u)
 
+#define PM3R_CAN_HEARTBEAT_3_PROFILE_VERIFICATION_CHOICE (0u)
+#define PM3R_CAN_HEARTBEAT_3_PROFILE_COMPACT_CHOICE (1u)
+
 #define PM3R_CAN_HEARTBEAT_3_FAULT_NONE_CHOICE (0u)
 #define PM3R_CAN_HEARTBEAT_3_FAULT_CORE_CHOICE (1u)
 #define PM3R_CAN_HEARTBEAT_3_FAULT_WATCHDOG_CHOICE (2u)
@@ -302,6 +336,42 @@ extern "C" {
 #define PM3R_CAN_HEARTBEAT_3_LAST_RESULT_OK_CHOICE (0u)
 #define PM3R_CAN_HEARTBEAT_3_LAST_RESULT_REFUSED_STATE_CHOICE (1u)
 #define PM3R_CAN_HEARTBEAT_3_LAST_RESULT_INVALID_CHOICE (2u)
+
+#define PM3R_CAN_COMPACT_1_STATE_BOOT_CHOICE (0u)
+#define PM3R_CAN_COMPACT_1_STATE_IDLE_CHOICE (1u)
+#define PM3R_CAN_COMPACT_1_STATE_ENABLED_CHOICE (2u)
+#define PM3R_CAN_COMPACT_1_STATE_FAULT_CHOICE (3u)
+
+#define PM3R_CAN_COMPACT_1_FAULT_NONE_CHOICE (0u)
+#define PM3R_CAN_COMPACT_1_FAULT_CORE_CHOICE (1u)
+#define PM3R_CAN_COMPACT_1_FAULT_WATCHDOG_CHOICE (2u)
+#define PM3R_CAN_COMPACT_1_FAULT_ENCODER_CHOICE (3u)
+#define PM3R_CAN_COMPACT_1_FAULT_FOLLOWING_ERROR_CHOICE (4u)
+#define PM3R_CAN_COMPACT_1_FAULT_PEER_CHOICE (5u)
+
+#define PM3R_CAN_COMPACT_2_STATE_BOOT_CHOICE (0u)
+#define PM3R_CAN_COMPACT_2_STATE_IDLE_CHOICE (1u)
+#define PM3R_CAN_COMPACT_2_STATE_ENABLED_CHOICE (2u)
+#define PM3R_CAN_COMPACT_2_STATE_FAULT_CHOICE (3u)
+
+#define PM3R_CAN_COMPACT_2_FAULT_NONE_CHOICE (0u)
+#define PM3R_CAN_COMPACT_2_FAULT_CORE_CHOICE (1u)
+#define PM3R_CAN_COMPACT_2_FAULT_WATCHDOG_CHOICE (2u)
+#define PM3R_CAN_COMPACT_2_FAULT_ENCODER_CHOICE (3u)
+#define PM3R_CAN_COMPACT_2_FAULT_FOLLOWING_ERROR_CHOICE (4u)
+#define PM3R_CAN_COMPACT_2_FAULT_PEER_CHOICE (5u)
+
+#define PM3R_CAN_COMPACT_3_STATE_BOOT_CHOICE (0u)
+#define PM3R_CAN_COMPACT_3_STATE_IDLE_CHOICE (1u)
+#define PM3R_CAN_COMPACT_3_STATE_ENABLED_CHOICE (2u)
+#define PM3R_CAN_COMPACT_3_STATE_FAULT_CHOICE (3u)
+
+#define PM3R_CAN_COMPACT_3_FAULT_NONE_CHOICE (0u)
+#define PM3R_CAN_COMPACT_3_FAULT_CORE_CHOICE (1u)
+#define PM3R_CAN_COMPACT_3_FAULT_WATCHDOG_CHOICE (2u)
+#define PM3R_CAN_COMPACT_3_FAULT_ENCODER_CHOICE (3u)
+#define PM3R_CAN_COMPACT_3_FAULT_FOLLOWING_ERROR_CHOICE (4u)
+#define PM3R_CAN_COMPACT_3_FAULT_PEER_CHOICE (5u)
 
 /* Frame Names. */
 #define PM3R_CAN_FAULT_1_NAME "Fault_1"
@@ -324,6 +394,10 @@ extern "C" {
 #define PM3R_CAN_HEARTBEAT_1_NAME "Heartbeat_1"
 #define PM3R_CAN_HEARTBEAT_2_NAME "Heartbeat_2"
 #define PM3R_CAN_HEARTBEAT_3_NAME "Heartbeat_3"
+#define PM3R_CAN_SETPOINT_COMPACT_NAME "SetpointCompact"
+#define PM3R_CAN_COMPACT_1_NAME "Compact_1"
+#define PM3R_CAN_COMPACT_2_NAME "Compact_2"
+#define PM3R_CAN_COMPACT_3_NAME "Compact_3"
 
 /* Signal Names. */
 #define PM3R_CAN_FAULT_1_FAULT_NAME "fault"
@@ -350,18 +424,21 @@ extern "C" {
 #define PM3R_CAN_COMMAND_1_TOKEN_NAME "token"
 #define PM3R_CAN_COMMAND_1_FF_TORQUE_NAME "ff_torque"
 #define PM3R_CAN_COMMAND_1_FF_FRICTION_NAME "ff_friction"
+#define PM3R_CAN_COMMAND_1_PROFILE_NAME "profile"
 #define PM3R_CAN_COMMAND_2_COMMAND_NAME "command"
 #define PM3R_CAN_COMMAND_2_OUTPUT_MODE_NAME "output_mode"
 #define PM3R_CAN_COMMAND_2_DECOMP_STREAM_NAME "decomp_stream"
 #define PM3R_CAN_COMMAND_2_TOKEN_NAME "token"
 #define PM3R_CAN_COMMAND_2_FF_TORQUE_NAME "ff_torque"
 #define PM3R_CAN_COMMAND_2_FF_FRICTION_NAME "ff_friction"
+#define PM3R_CAN_COMMAND_2_PROFILE_NAME "profile"
 #define PM3R_CAN_COMMAND_3_COMMAND_NAME "command"
 #define PM3R_CAN_COMMAND_3_OUTPUT_MODE_NAME "output_mode"
 #define PM3R_CAN_COMMAND_3_DECOMP_STREAM_NAME "decomp_stream"
 #define PM3R_CAN_COMMAND_3_TOKEN_NAME "token"
 #define PM3R_CAN_COMMAND_3_FF_TORQUE_NAME "ff_torque"
 #define PM3R_CAN_COMMAND_3_FF_FRICTION_NAME "ff_friction"
+#define PM3R_CAN_COMMAND_3_PROFILE_NAME "profile"
 #define PM3R_CAN_SETPOINT_SEQ_NAME "seq"
 #define PM3R_CAN_SETPOINT_TIME_US_NAME "time_us"
 #define PM3R_CAN_SETPOINT_PHI_X_NAME "phi_x"
@@ -512,6 +589,7 @@ extern "C" {
 #define PM3R_CAN_HEARTBEAT_1_OUTPUT_MODE_NAME "output_mode"
 #define PM3R_CAN_HEARTBEAT_1_DECOMP_STREAM_NAME "decomp_stream"
 #define PM3R_CAN_HEARTBEAT_1_VARIANT_NAME "variant"
+#define PM3R_CAN_HEARTBEAT_1_PROFILE_NAME "profile"
 #define PM3R_CAN_HEARTBEAT_1_FAULT_NAME "fault"
 #define PM3R_CAN_HEARTBEAT_1_CORE_STATUS_NAME "core_status"
 #define PM3R_CAN_HEARTBEAT_1_LAST_COMMAND_NAME "last_command"
@@ -531,6 +609,7 @@ extern "C" {
 #define PM3R_CAN_HEARTBEAT_2_OUTPUT_MODE_NAME "output_mode"
 #define PM3R_CAN_HEARTBEAT_2_DECOMP_STREAM_NAME "decomp_stream"
 #define PM3R_CAN_HEARTBEAT_2_VARIANT_NAME "variant"
+#define PM3R_CAN_HEARTBEAT_2_PROFILE_NAME "profile"
 #define PM3R_CAN_HEARTBEAT_2_FAULT_NAME "fault"
 #define PM3R_CAN_HEARTBEAT_2_CORE_STATUS_NAME "core_status"
 #define PM3R_CAN_HEARTBEAT_2_LAST_COMMAND_NAME "last_command"
@@ -550,6 +629,7 @@ extern "C" {
 #define PM3R_CAN_HEARTBEAT_3_OUTPUT_MODE_NAME "output_mode"
 #define PM3R_CAN_HEARTBEAT_3_DECOMP_STREAM_NAME "decomp_stream"
 #define PM3R_CAN_HEARTBEAT_3_VARIANT_NAME "variant"
+#define PM3R_CAN_HEARTBEAT_3_PROFILE_NAME "profile"
 #define PM3R_CAN_HEARTBEAT_3_FAULT_NAME "fault"
 #define PM3R_CAN_HEARTBEAT_3_CORE_STATUS_NAME "core_status"
 #define PM3R_CAN_HEARTBEAT_3_LAST_COMMAND_NAME "last_command"
@@ -565,6 +645,50 @@ extern "C" {
 #define PM3R_CAN_HEARTBEAT_3_CNT_SEQ_GAP_NAME "cnt_seq_gap"
 #define PM3R_CAN_HEARTBEAT_3_CNT_UNDERRUN_NAME "cnt_underrun"
 #define PM3R_CAN_HEARTBEAT_3_CNT_TX_ERROR_NAME "cnt_tx_error"
+#define PM3R_CAN_SETPOINT_COMPACT_SEQ_NAME "seq"
+#define PM3R_CAN_SETPOINT_COMPACT_TIME_US_NAME "time_us"
+#define PM3R_CAN_SETPOINT_COMPACT_PHI_X_NAME "phi_x"
+#define PM3R_CAN_SETPOINT_COMPACT_PHI_Y_NAME "phi_y"
+#define PM3R_CAN_SETPOINT_COMPACT_PHI_Z_NAME "phi_z"
+#define PM3R_CAN_SETPOINT_COMPACT_DPHI_X_NAME "dphi_x"
+#define PM3R_CAN_SETPOINT_COMPACT_DPHI_Y_NAME "dphi_y"
+#define PM3R_CAN_SETPOINT_COMPACT_DPHI_Z_NAME "dphi_z"
+#define PM3R_CAN_SETPOINT_COMPACT_DDPHI_X_NAME "ddphi_x"
+#define PM3R_CAN_SETPOINT_COMPACT_DDPHI_Y_NAME "ddphi_y"
+#define PM3R_CAN_SETPOINT_COMPACT_DDPHI_Z_NAME "ddphi_z"
+#define PM3R_CAN_SETPOINT_COMPACT_DDDPHI_X_NAME "dddphi_x"
+#define PM3R_CAN_SETPOINT_COMPACT_DDDPHI_Y_NAME "dddphi_y"
+#define PM3R_CAN_SETPOINT_COMPACT_DDDPHI_Z_NAME "dddphi_z"
+#define PM3R_CAN_COMPACT_1_SEQ_NAME "seq"
+#define PM3R_CAN_COMPACT_1_STATE_NAME "state"
+#define PM3R_CAN_COMPACT_1_FAULT_NAME "fault"
+#define PM3R_CAN_COMPACT_1_FLAG_SATURATED_NAME "flag_saturated"
+#define PM3R_CAN_COMPACT_1_FLAG_SEQ_GAP_NAME "flag_seq_gap"
+#define PM3R_CAN_COMPACT_1_FLAG_UNDERRUN_NAME "flag_underrun"
+#define PM3R_CAN_COMPACT_1_TAU_NAME "tau"
+#define PM3R_CAN_COMPACT_1_THETA_CMD_NAME "theta_cmd"
+#define PM3R_CAN_COMPACT_1_OMEGA_CMD_NAME "omega_cmd"
+#define PM3R_CAN_COMPACT_1_FOLLOWING_ERROR_NAME "following_error"
+#define PM3R_CAN_COMPACT_2_SEQ_NAME "seq"
+#define PM3R_CAN_COMPACT_2_STATE_NAME "state"
+#define PM3R_CAN_COMPACT_2_FAULT_NAME "fault"
+#define PM3R_CAN_COMPACT_2_FLAG_SATURATED_NAME "flag_saturated"
+#define PM3R_CAN_COMPACT_2_FLAG_SEQ_GAP_NAME "flag_seq_gap"
+#define PM3R_CAN_COMPACT_2_FLAG_UNDERRUN_NAME "flag_underrun"
+#define PM3R_CAN_COMPACT_2_TAU_NAME "tau"
+#define PM3R_CAN_COMPACT_2_THETA_CMD_NAME "theta_cmd"
+#define PM3R_CAN_COMPACT_2_OMEGA_CMD_NAME "omega_cmd"
+#define PM3R_CAN_COMPACT_2_FOLLOWING_ERROR_NAME "following_error"
+#define PM3R_CAN_COMPACT_3_SEQ_NAME "seq"
+#define PM3R_CAN_COMPACT_3_STATE_NAME "state"
+#define PM3R_CAN_COMPACT_3_FAULT_NAME "fault"
+#define PM3R_CAN_COMPACT_3_FLAG_SATURATED_NAME "flag_saturated"
+#define PM3R_CAN_COMPACT_3_FLAG_SEQ_GAP_NAME "flag_seq_gap"
+#define PM3R_CAN_COMPACT_3_FLAG_UNDERRUN_NAME "flag_underrun"
+#define PM3R_CAN_COMPACT_3_TAU_NAME "tau"
+#define PM3R_CAN_COMPACT_3_THETA_CMD_NAME "theta_cmd"
+#define PM3R_CAN_COMPACT_3_OMEGA_CMD_NAME "omega_cmd"
+#define PM3R_CAN_COMPACT_3_FOLLOWING_ERROR_NAME "following_error"
 
 /**
  * Signals in message Fault_1.
@@ -740,9 +864,9 @@ struct pm3r_can_fault_3_t {
  */
 struct pm3r_can_command_1_t {
     /**
-     * PING (any state, no change), ENABLE (IDLE to ENABLED), DISABLE (ENABLED to IDLE), CLEAR_FAULT (FAULT to IDLE), SET_MODE (IDLE only: takes output_mode and decomp_stream), REQUEST_DECOMP (ENABLED only: one Decomp frame after the next status), SET_FF (any state: takes ff_torque and ff_friction, closed-loop mode; bumpless, each term ramps over 10 ms). Any other state: refused, state unchanged.
+     * PING (any state, no change), ENABLE (IDLE to ENABLED), DISABLE (ENABLED to IDLE), CLEAR_FAULT (FAULT to IDLE), SET_MODE (IDLE only: takes output_mode, decomp_stream and profile), REQUEST_DECOMP (ENABLED only: one Decomp frame after the next status), SET_FF (any state: takes ff_torque and ff_friction, closed-loop mode; bumpless, each term ramps over 10 ms), REQUEST_STATUS (ENABLED only: the next answer is the full Status_N, and Servo_N in closed loop, whatever the profile). Any other state: refused, state unchanged.
      *
-     * Range: 0..6 (0..6 -)
+     * Range: 0..7 (0..7 -)
      * Scale: 1
      * Offset: 0
      */
@@ -792,6 +916,15 @@ struct pm3r_can_command_1_t {
      * Offset: 0
      */
     uint8_t ff_friction;
+
+    /**
+     * SET_MODE only. What the drive answers each setpoint with. VERIFICATION (default): Status_N (and Servo_N in closed loop), every value for the checks. COMPACT: Compact_N only, what a controller needs each period (16 bytes instead of 48, or 80 with Servo_N); the full Status_N on REQUEST_STATUS, Decomp_N as in VERIFICATION. Either profile accepts Setpoint and SetpointCompact.
+     *
+     * Range: 0..1 (0..1 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t profile;
 };
 
 /**
@@ -803,7 +936,7 @@ struct pm3r_can_command_1_t {
  */
 struct pm3r_can_command_2_t {
     /**
-     * Range: 0..6 (0..6 -)
+     * Range: 0..7 (0..7 -)
      * Scale: 1
      * Offset: 0
      */
@@ -843,6 +976,13 @@ struct pm3r_can_command_2_t {
      * Offset: 0
      */
     uint8_t ff_friction;
+
+    /**
+     * Range: 0..1 (0..1 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t profile;
 };
 
 /**
@@ -854,7 +994,7 @@ struct pm3r_can_command_2_t {
  */
 struct pm3r_can_command_3_t {
     /**
-     * Range: 0..6 (0..6 -)
+     * Range: 0..7 (0..7 -)
      * Scale: 1
      * Offset: 0
      */
@@ -894,6 +1034,13 @@ struct pm3r_can_command_3_t {
      * Offset: 0
      */
     uint8_t ff_friction;
+
+    /**
+     * Range: 0..1 (0..1 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t profile;
 };
 
 /**
@@ -2152,6 +2299,15 @@ struct pm3r_can_heartbeat_1_t {
     uint8_t variant;
 
     /**
+     * The answer profile in force: VERIFICATION or COMPACT (see Command_1 profile).
+     *
+     * Range: 0..1 (0..1 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t profile;
+
+    /**
      * Range: 0..5 (0..5 -)
      * Scale: 1
      * Offset: 0
@@ -2322,6 +2478,13 @@ struct pm3r_can_heartbeat_2_t {
     uint8_t variant;
 
     /**
+     * Range: 0..1 (0..1 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t profile;
+
+    /**
      * Range: 0..5 (0..5 -)
      * Scale: 1
      * Offset: 0
@@ -2464,6 +2627,13 @@ struct pm3r_can_heartbeat_3_t {
     uint8_t variant;
 
     /**
+     * Range: 0..1 (0..1 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t profile;
+
+    /**
      * Range: 0..5 (0..5 -)
      * Scale: 1
      * Offset: 0
@@ -2567,6 +2737,382 @@ struct pm3r_can_heartbeat_3_t {
      * Offset: 0
      */
     uint16_t cnt_tx_error;
+};
+
+/**
+ * Signals in message SetpointCompact.
+ *
+ * Setpoint in 48 bytes instead of 64, broadcast to all drives, for higher stream rates (docs/protocol.md: the compact profile): seq, time_us, phi, dphi and ddphi exactly as in Setpoint (same bits, same scales), dddphi in 16 bits. A drive treats it as the Setpoint it stands for (dddphi x 2^16 in Setpoint's units), with the same frame checks, in either profile.
+ *
+ * All signal values are as on the CAN bus.
+ */
+struct pm3r_can_setpoint_compact_t {
+    /**
+     * As Setpoint seq.
+     *
+     * Range: 0..65535 (0..65535 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint16_t seq;
+
+    /**
+     * As Setpoint time_us.
+     *
+     * Range: 0..4294967295 (0..4294967295 us)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint32_t time_us;
+
+    /**
+     * As Setpoint phi_x (each of phi, dphi, ddphi: as in Setpoint).
+     *
+     * Range: -1073741824..1073741824 (-0.5..0.5 rad)
+     * Scale: 4.656612873077393e-10
+     * Offset: 0
+     */
+    int32_t phi_x;
+
+    /**
+     * Range: -1073741824..1073741824 (-0.5..0.5 rad)
+     * Scale: 4.656612873077393e-10
+     * Offset: 0
+     */
+    int32_t phi_y;
+
+    /**
+     * Range: -1073741824..1073741824 (-0.5..0.5 rad)
+     * Scale: 4.656612873077393e-10
+     * Offset: 0
+     */
+    int32_t phi_z;
+
+    /**
+     * Range: -1342177280..1342177280 (-10..10 rad/s)
+     * Scale: 7.450580596923828e-09
+     * Offset: 0
+     */
+    int32_t dphi_x;
+
+    /**
+     * Range: -1342177280..1342177280 (-10..10 rad/s)
+     * Scale: 7.450580596923828e-09
+     * Offset: 0
+     */
+    int32_t dphi_y;
+
+    /**
+     * Range: -1342177280..1342177280 (-10..10 rad/s)
+     * Scale: 7.450580596923828e-09
+     * Offset: 0
+     */
+    int32_t dphi_z;
+
+    /**
+     * Range: -1677721600..1677721600 (-200..200 rad/s^2)
+     * Scale: 1.1920928955078125e-07
+     * Offset: 0
+     */
+    int32_t ddphi_x;
+
+    /**
+     * Range: -1677721600..1677721600 (-200..200 rad/s^2)
+     * Scale: 1.1920928955078125e-07
+     * Offset: 0
+     */
+    int32_t ddphi_y;
+
+    /**
+     * Range: -1677721600..1677721600 (-200..200 rad/s^2)
+     * Scale: 1.1920928955078125e-07
+     * Offset: 0
+     */
+    int32_t ddphi_z;
+
+    /**
+     * LSB 2^-1 rad/s^3 (0.5), holds +-16384, limit +-1e4. Enters only the interpolation between setpoints (never the values at a setpoint's time): the cubic Hermite of ddphi moves by at most 4/27 h dLSB/2, 1.5e-5 rad/s^2 at h = 0.4 ms (qdd <= 5.3e-6 m/s^2 between setpoints on the default machine).
+     *
+     * Range: -20000..20000 (-10000..10000 rad/s^3)
+     * Scale: 0.5
+     * Offset: 0
+     */
+    int16_t dddphi_x;
+
+    /**
+     * As dddphi_x.
+     *
+     * Range: -20000..20000 (-10000..10000 rad/s^3)
+     * Scale: 0.5
+     * Offset: 0
+     */
+    int16_t dddphi_y;
+
+    /**
+     * As dddphi_x.
+     *
+     * Range: -20000..20000 (-10000..10000 rad/s^3)
+     * Scale: 0.5
+     * Offset: 0
+     */
+    int16_t dddphi_z;
+};
+
+/**
+ * Signals in message Compact_1.
+ *
+ * Compact status of drive 1 (profile COMPACT): sent instead of Status_1 and Servo_1 (one per setpoint, at the same moments), with what a controller needs each period. tau, theta_cmd and omega_cmd have Status_1's bits and scales; the time is the setpoint's whose seq this echoes (lockstep: exactly; real time: the cycle that passed it). Values past a range are clamped and flag_saturated is set.
+ *
+ * All signal values are as on the CAN bus.
+ */
+struct pm3r_can_compact_1_t {
+    /**
+     * Low 8 bits of the seq of the setpoint this answers.
+     *
+     * Range: 0..255 (0..255 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t seq;
+
+    /**
+     * As Status_1 state (BOOT, IDLE, ENABLED, FAULT).
+     *
+     * Range: 0..3 (0..3 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t state;
+
+    /**
+     * As Status_1 fault.
+     *
+     * Range: 0..5 (0..5 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t fault;
+
+    /**
+     * As Status_1 flag_saturated (a value of this frame, or one the full status would carry, was clamped).
+     *
+     * Range: 0..1 (0..1 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t flag_saturated;
+
+    /**
+     * As Status_1.
+     *
+     * Range: 0..1 (0..1 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t flag_seq_gap;
+
+    /**
+     * As Status_1.
+     *
+     * Range: 0..1 (0..1 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t flag_underrun;
+
+    /**
+     * The core's feedforward torque, as Status_1 tau (the servo gets it in FEEDFORWARD mode, 0 in POSITION; the heartbeat says the mode).
+     *
+     * Range: -2147483648..2147483647 (-16..16.0 N*m)
+     * Scale: 7.450580596923828e-09
+     * Offset: 0
+     */
+    int32_t tau;
+
+    /**
+     * As Status_1 theta_cmd.
+     *
+     * Range: -2147483648..2147483647 (-2048..2048.0 rad)
+     * Scale: 9.5367431640625e-07
+     * Offset: 0
+     */
+    int32_t theta_cmd;
+
+    /**
+     * As Status_1 omega_cmd.
+     *
+     * Range: -2147483648..2147483647 (-16384..16383.99999 rad/s)
+     * Scale: 7.62939453125e-06
+     * Offset: 0
+     */
+    int32_t omega_cmd;
+
+    /**
+     * Closed loop: theta_cmd - theta_meas, rad, LSB 2^-15 (3.1e-5), holds +-1 rad (clamped, flag_saturated); 0 in open loop. Servo_1 has it to 2^-28.
+     *
+     * Range: -32768..32767 (-1..0.99997 rad)
+     * Scale: 3.0517578125e-05
+     * Offset: 0
+     */
+    int16_t following_error;
+};
+
+/**
+ * Signals in message Compact_2.
+ *
+ * Same layout as Compact_1, sent by drive 2.
+ *
+ * All signal values are as on the CAN bus.
+ */
+struct pm3r_can_compact_2_t {
+    /**
+     * Range: 0..255 (0..255 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t seq;
+
+    /**
+     * Range: 0..3 (0..3 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t state;
+
+    /**
+     * Range: 0..5 (0..5 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t fault;
+
+    /**
+     * Range: 0..1 (0..1 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t flag_saturated;
+
+    /**
+     * Range: 0..1 (0..1 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t flag_seq_gap;
+
+    /**
+     * Range: 0..1 (0..1 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t flag_underrun;
+
+    /**
+     * Range: -2147483648..2147483647 (-16..16.0 N*m)
+     * Scale: 7.450580596923828e-09
+     * Offset: 0
+     */
+    int32_t tau;
+
+    /**
+     * Range: -2147483648..2147483647 (-2048..2048.0 rad)
+     * Scale: 9.5367431640625e-07
+     * Offset: 0
+     */
+    int32_t theta_cmd;
+
+    /**
+     * Range: -2147483648..2147483647 (-16384..16383.99999 rad/s)
+     * Scale: 7.62939453125e-06
+     * Offset: 0
+     */
+    int32_t omega_cmd;
+
+    /**
+     * Range: -32768..32767 (-1..0.99997 rad)
+     * Scale: 3.0517578125e-05
+     * Offset: 0
+     */
+    int16_t following_error;
+};
+
+/**
+ * Signals in message Compact_3.
+ *
+ * Same layout as Compact_1, sent by drive 3.
+ *
+ * All signal values are as on the CAN bus.
+ */
+struct pm3r_can_compact_3_t {
+    /**
+     * Range: 0..255 (0..255 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t seq;
+
+    /**
+     * Range: 0..3 (0..3 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t state;
+
+    /**
+     * Range: 0..5 (0..5 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t fault;
+
+    /**
+     * Range: 0..1 (0..1 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t flag_saturated;
+
+    /**
+     * Range: 0..1 (0..1 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t flag_seq_gap;
+
+    /**
+     * Range: 0..1 (0..1 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t flag_underrun;
+
+    /**
+     * Range: -2147483648..2147483647 (-16..16.0 N*m)
+     * Scale: 7.450580596923828e-09
+     * Offset: 0
+     */
+    int32_t tau;
+
+    /**
+     * Range: -2147483648..2147483647 (-2048..2048.0 rad)
+     * Scale: 9.5367431640625e-07
+     * Offset: 0
+     */
+    int32_t theta_cmd;
+
+    /**
+     * Range: -2147483648..2147483647 (-16384..16383.99999 rad/s)
+     * Scale: 7.62939453125e-06
+     * Offset: 0
+     */
+    int32_t omega_cmd;
+
+    /**
+     * Range: -32768..32767 (-1..0.99997 rad)
+     * Scale: 3.0517578125e-05
+     * Offset: 0
+     */
+    int16_t following_error;
 };
 
 /**
@@ -3678,6 +4224,46 @@ bool pm3r_can_command_1_ff_friction_is_in_range(uint8_t value);
 bool pm3r_can_command_1_ff_friction_is_in_phys_range(double value);
 
 /**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint8_t pm3r_can_command_1_profile_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_command_1_profile_decode(uint8_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_command_1_profile_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_command_1_profile_is_in_phys_range(double value);
+
+/**
  * Pack message Command_2.
  *
  * @param[out] dst_p Buffer to pack the message into.
@@ -3955,6 +4541,46 @@ bool pm3r_can_command_2_ff_friction_is_in_range(uint8_t value);
 bool pm3r_can_command_2_ff_friction_is_in_phys_range(double value);
 
 /**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint8_t pm3r_can_command_2_profile_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_command_2_profile_decode(uint8_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_command_2_profile_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_command_2_profile_is_in_phys_range(double value);
+
+/**
  * Pack message Command_3.
  *
  * @param[out] dst_p Buffer to pack the message into.
@@ -4230,6 +4856,46 @@ bool pm3r_can_command_3_ff_friction_is_in_range(uint8_t value);
  * @return true if in range, false otherwise.
  */
 bool pm3r_can_command_3_ff_friction_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint8_t pm3r_can_command_3_profile_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_command_3_profile_decode(uint8_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_command_3_profile_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_command_3_profile_is_in_phys_range(double value);
 
 /**
  * Pack message Setpoint.
@@ -10682,6 +11348,46 @@ bool pm3r_can_heartbeat_1_variant_is_in_phys_range(double value);
  *
  * @return Encoded signal.
  */
+uint8_t pm3r_can_heartbeat_1_profile_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_heartbeat_1_profile_decode(uint8_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_heartbeat_1_profile_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_heartbeat_1_profile_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
 uint8_t pm3r_can_heartbeat_1_fault_encode(double value);
 
 /**
@@ -11471,6 +12177,46 @@ bool pm3r_can_heartbeat_2_variant_is_in_range(uint8_t value);
  * @return true if in range, false otherwise.
  */
 bool pm3r_can_heartbeat_2_variant_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint8_t pm3r_can_heartbeat_2_profile_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_heartbeat_2_profile_decode(uint8_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_heartbeat_2_profile_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_heartbeat_2_profile_is_in_phys_range(double value);
 
 /**
  * Encode given signal by applying scaling and offset.
@@ -12276,6 +13022,46 @@ bool pm3r_can_heartbeat_3_variant_is_in_phys_range(double value);
  *
  * @return Encoded signal.
  */
+uint8_t pm3r_can_heartbeat_3_profile_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_heartbeat_3_profile_decode(uint8_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_heartbeat_3_profile_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_heartbeat_3_profile_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
 uint8_t pm3r_can_heartbeat_3_fault_encode(double value);
 
 /**
@@ -12868,6 +13654,1914 @@ bool pm3r_can_heartbeat_3_cnt_tx_error_is_in_range(uint16_t value);
  * @return true if in range, false otherwise.
  */
 bool pm3r_can_heartbeat_3_cnt_tx_error_is_in_phys_range(double value);
+
+/**
+ * Pack message SetpointCompact.
+ *
+ * @param[out] dst_p Buffer to pack the message into.
+ * @param[in] src_p Data to pack.
+ * @param[in] size Size of dst_p.
+ *
+ * @return Size of packed data, or negative error code.
+ */
+int pm3r_can_setpoint_compact_pack(
+    uint8_t *dst_p,
+    const struct pm3r_can_setpoint_compact_t *src_p,
+    size_t size);
+
+/**
+ * Unpack message SetpointCompact.
+ *
+ * @param[out] dst_p Object to unpack the message into.
+ * @param[in] src_p Message to unpack.
+ * @param[in] size Size of src_p.
+ *
+ * @return zero(0) or negative error code.
+ */
+int pm3r_can_setpoint_compact_unpack(
+    struct pm3r_can_setpoint_compact_t *dst_p,
+    const uint8_t *src_p,
+    size_t size);
+
+/**
+ * Init message fields to default values from SetpointCompact.
+ *
+ * @param[in] msg_p Message to init.
+ *
+ * @return zero(0) on success or (-1) in case of nullptr argument.
+ */
+int pm3r_can_setpoint_compact_init(struct pm3r_can_setpoint_compact_t *msg_p);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint16_t pm3r_can_setpoint_compact_seq_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_setpoint_compact_seq_decode(uint16_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_setpoint_compact_seq_is_in_range(uint16_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_setpoint_compact_seq_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint32_t pm3r_can_setpoint_compact_time_us_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_setpoint_compact_time_us_decode(uint32_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_setpoint_compact_time_us_is_in_range(uint32_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_setpoint_compact_time_us_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+int32_t pm3r_can_setpoint_compact_phi_x_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_setpoint_compact_phi_x_decode(int32_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_setpoint_compact_phi_x_is_in_range(int32_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_setpoint_compact_phi_x_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+int32_t pm3r_can_setpoint_compact_phi_y_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_setpoint_compact_phi_y_decode(int32_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_setpoint_compact_phi_y_is_in_range(int32_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_setpoint_compact_phi_y_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+int32_t pm3r_can_setpoint_compact_phi_z_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_setpoint_compact_phi_z_decode(int32_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_setpoint_compact_phi_z_is_in_range(int32_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_setpoint_compact_phi_z_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+int32_t pm3r_can_setpoint_compact_dphi_x_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_setpoint_compact_dphi_x_decode(int32_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_setpoint_compact_dphi_x_is_in_range(int32_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_setpoint_compact_dphi_x_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+int32_t pm3r_can_setpoint_compact_dphi_y_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_setpoint_compact_dphi_y_decode(int32_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_setpoint_compact_dphi_y_is_in_range(int32_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_setpoint_compact_dphi_y_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+int32_t pm3r_can_setpoint_compact_dphi_z_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_setpoint_compact_dphi_z_decode(int32_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_setpoint_compact_dphi_z_is_in_range(int32_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_setpoint_compact_dphi_z_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+int32_t pm3r_can_setpoint_compact_ddphi_x_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_setpoint_compact_ddphi_x_decode(int32_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_setpoint_compact_ddphi_x_is_in_range(int32_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_setpoint_compact_ddphi_x_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+int32_t pm3r_can_setpoint_compact_ddphi_y_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_setpoint_compact_ddphi_y_decode(int32_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_setpoint_compact_ddphi_y_is_in_range(int32_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_setpoint_compact_ddphi_y_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+int32_t pm3r_can_setpoint_compact_ddphi_z_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_setpoint_compact_ddphi_z_decode(int32_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_setpoint_compact_ddphi_z_is_in_range(int32_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_setpoint_compact_ddphi_z_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+int16_t pm3r_can_setpoint_compact_dddphi_x_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_setpoint_compact_dddphi_x_decode(int16_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_setpoint_compact_dddphi_x_is_in_range(int16_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_setpoint_compact_dddphi_x_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+int16_t pm3r_can_setpoint_compact_dddphi_y_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_setpoint_compact_dddphi_y_decode(int16_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_setpoint_compact_dddphi_y_is_in_range(int16_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_setpoint_compact_dddphi_y_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+int16_t pm3r_can_setpoint_compact_dddphi_z_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_setpoint_compact_dddphi_z_decode(int16_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_setpoint_compact_dddphi_z_is_in_range(int16_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_setpoint_compact_dddphi_z_is_in_phys_range(double value);
+
+/**
+ * Pack message Compact_1.
+ *
+ * @param[out] dst_p Buffer to pack the message into.
+ * @param[in] src_p Data to pack.
+ * @param[in] size Size of dst_p.
+ *
+ * @return Size of packed data, or negative error code.
+ */
+int pm3r_can_compact_1_pack(
+    uint8_t *dst_p,
+    const struct pm3r_can_compact_1_t *src_p,
+    size_t size);
+
+/**
+ * Unpack message Compact_1.
+ *
+ * @param[out] dst_p Object to unpack the message into.
+ * @param[in] src_p Message to unpack.
+ * @param[in] size Size of src_p.
+ *
+ * @return zero(0) or negative error code.
+ */
+int pm3r_can_compact_1_unpack(
+    struct pm3r_can_compact_1_t *dst_p,
+    const uint8_t *src_p,
+    size_t size);
+
+/**
+ * Init message fields to default values from Compact_1.
+ *
+ * @param[in] msg_p Message to init.
+ *
+ * @return zero(0) on success or (-1) in case of nullptr argument.
+ */
+int pm3r_can_compact_1_init(struct pm3r_can_compact_1_t *msg_p);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint8_t pm3r_can_compact_1_seq_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_compact_1_seq_decode(uint8_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_compact_1_seq_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_compact_1_seq_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint8_t pm3r_can_compact_1_state_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_compact_1_state_decode(uint8_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_compact_1_state_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_compact_1_state_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint8_t pm3r_can_compact_1_fault_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_compact_1_fault_decode(uint8_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_compact_1_fault_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_compact_1_fault_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint8_t pm3r_can_compact_1_flag_saturated_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_compact_1_flag_saturated_decode(uint8_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_compact_1_flag_saturated_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_compact_1_flag_saturated_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint8_t pm3r_can_compact_1_flag_seq_gap_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_compact_1_flag_seq_gap_decode(uint8_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_compact_1_flag_seq_gap_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_compact_1_flag_seq_gap_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint8_t pm3r_can_compact_1_flag_underrun_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_compact_1_flag_underrun_decode(uint8_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_compact_1_flag_underrun_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_compact_1_flag_underrun_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+int32_t pm3r_can_compact_1_tau_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_compact_1_tau_decode(int32_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_compact_1_tau_is_in_range(int32_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_compact_1_tau_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+int32_t pm3r_can_compact_1_theta_cmd_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_compact_1_theta_cmd_decode(int32_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_compact_1_theta_cmd_is_in_range(int32_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_compact_1_theta_cmd_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+int32_t pm3r_can_compact_1_omega_cmd_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_compact_1_omega_cmd_decode(int32_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_compact_1_omega_cmd_is_in_range(int32_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_compact_1_omega_cmd_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+int16_t pm3r_can_compact_1_following_error_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_compact_1_following_error_decode(int16_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_compact_1_following_error_is_in_range(int16_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_compact_1_following_error_is_in_phys_range(double value);
+
+/**
+ * Pack message Compact_2.
+ *
+ * @param[out] dst_p Buffer to pack the message into.
+ * @param[in] src_p Data to pack.
+ * @param[in] size Size of dst_p.
+ *
+ * @return Size of packed data, or negative error code.
+ */
+int pm3r_can_compact_2_pack(
+    uint8_t *dst_p,
+    const struct pm3r_can_compact_2_t *src_p,
+    size_t size);
+
+/**
+ * Unpack message Compact_2.
+ *
+ * @param[out] dst_p Object to unpack the message into.
+ * @param[in] src_p Message to unpack.
+ * @param[in] size Size of src_p.
+ *
+ * @return zero(0) or negative error code.
+ */
+int pm3r_can_compact_2_unpack(
+    struct pm3r_can_compact_2_t *dst_p,
+    const uint8_t *src_p,
+    size_t size);
+
+/**
+ * Init message fields to default values from Compact_2.
+ *
+ * @param[in] msg_p Message to init.
+ *
+ * @return zero(0) on success or (-1) in case of nullptr argument.
+ */
+int pm3r_can_compact_2_init(struct pm3r_can_compact_2_t *msg_p);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint8_t pm3r_can_compact_2_seq_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_compact_2_seq_decode(uint8_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_compact_2_seq_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_compact_2_seq_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint8_t pm3r_can_compact_2_state_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_compact_2_state_decode(uint8_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_compact_2_state_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_compact_2_state_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint8_t pm3r_can_compact_2_fault_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_compact_2_fault_decode(uint8_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_compact_2_fault_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_compact_2_fault_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint8_t pm3r_can_compact_2_flag_saturated_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_compact_2_flag_saturated_decode(uint8_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_compact_2_flag_saturated_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_compact_2_flag_saturated_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint8_t pm3r_can_compact_2_flag_seq_gap_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_compact_2_flag_seq_gap_decode(uint8_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_compact_2_flag_seq_gap_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_compact_2_flag_seq_gap_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint8_t pm3r_can_compact_2_flag_underrun_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_compact_2_flag_underrun_decode(uint8_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_compact_2_flag_underrun_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_compact_2_flag_underrun_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+int32_t pm3r_can_compact_2_tau_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_compact_2_tau_decode(int32_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_compact_2_tau_is_in_range(int32_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_compact_2_tau_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+int32_t pm3r_can_compact_2_theta_cmd_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_compact_2_theta_cmd_decode(int32_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_compact_2_theta_cmd_is_in_range(int32_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_compact_2_theta_cmd_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+int32_t pm3r_can_compact_2_omega_cmd_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_compact_2_omega_cmd_decode(int32_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_compact_2_omega_cmd_is_in_range(int32_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_compact_2_omega_cmd_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+int16_t pm3r_can_compact_2_following_error_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_compact_2_following_error_decode(int16_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_compact_2_following_error_is_in_range(int16_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_compact_2_following_error_is_in_phys_range(double value);
+
+/**
+ * Pack message Compact_3.
+ *
+ * @param[out] dst_p Buffer to pack the message into.
+ * @param[in] src_p Data to pack.
+ * @param[in] size Size of dst_p.
+ *
+ * @return Size of packed data, or negative error code.
+ */
+int pm3r_can_compact_3_pack(
+    uint8_t *dst_p,
+    const struct pm3r_can_compact_3_t *src_p,
+    size_t size);
+
+/**
+ * Unpack message Compact_3.
+ *
+ * @param[out] dst_p Object to unpack the message into.
+ * @param[in] src_p Message to unpack.
+ * @param[in] size Size of src_p.
+ *
+ * @return zero(0) or negative error code.
+ */
+int pm3r_can_compact_3_unpack(
+    struct pm3r_can_compact_3_t *dst_p,
+    const uint8_t *src_p,
+    size_t size);
+
+/**
+ * Init message fields to default values from Compact_3.
+ *
+ * @param[in] msg_p Message to init.
+ *
+ * @return zero(0) on success or (-1) in case of nullptr argument.
+ */
+int pm3r_can_compact_3_init(struct pm3r_can_compact_3_t *msg_p);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint8_t pm3r_can_compact_3_seq_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_compact_3_seq_decode(uint8_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_compact_3_seq_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_compact_3_seq_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint8_t pm3r_can_compact_3_state_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_compact_3_state_decode(uint8_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_compact_3_state_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_compact_3_state_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint8_t pm3r_can_compact_3_fault_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_compact_3_fault_decode(uint8_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_compact_3_fault_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_compact_3_fault_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint8_t pm3r_can_compact_3_flag_saturated_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_compact_3_flag_saturated_decode(uint8_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_compact_3_flag_saturated_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_compact_3_flag_saturated_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint8_t pm3r_can_compact_3_flag_seq_gap_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_compact_3_flag_seq_gap_decode(uint8_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_compact_3_flag_seq_gap_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_compact_3_flag_seq_gap_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint8_t pm3r_can_compact_3_flag_underrun_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_compact_3_flag_underrun_decode(uint8_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_compact_3_flag_underrun_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_compact_3_flag_underrun_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+int32_t pm3r_can_compact_3_tau_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_compact_3_tau_decode(int32_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_compact_3_tau_is_in_range(int32_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_compact_3_tau_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+int32_t pm3r_can_compact_3_theta_cmd_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_compact_3_theta_cmd_decode(int32_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_compact_3_theta_cmd_is_in_range(int32_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_compact_3_theta_cmd_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+int32_t pm3r_can_compact_3_omega_cmd_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_compact_3_omega_cmd_decode(int32_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_compact_3_omega_cmd_is_in_range(int32_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_compact_3_omega_cmd_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+int16_t pm3r_can_compact_3_following_error_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_compact_3_following_error_decode(int16_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_compact_3_following_error_is_in_range(int16_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_compact_3_following_error_is_in_phys_range(double value);
 
 
 #ifdef __cplusplus
