@@ -33,7 +33,9 @@ data_bits / f_data; the load of a set of frames sent at their rates is the sum o
 Frames per setpoint (the DBC's comment and its GenMsgCycleTime attributes): the Setpoint
 broadcast once, the three drives' Status frames once each, and each drive's Heartbeat at its
 cycle time (100 ms), independent of the setpoint rate; optionally the three Decomp frames after
-the statuses (SET_MODE decomp_stream 1).
+the statuses (SET_MODE decomp_stream 1). The compact profile (SET_MODE profile COMPACT) streams
+SetpointCompact and the three drives' Compact frames instead; the full Status it sends on
+REQUEST_STATUS is on demand, not part of the stream.
 
     .venv/bin/python tools/bench_canload.py [--dbc FILE] [--json FILE]
 """
@@ -55,7 +57,9 @@ DEFAULT_DBC: Final = default_dbc_path()
 NOMINAL_BPS: Final = 1_000_000.0  # arbitration phase, bit/s
 DATA_BPS: Final = 5_000_000.0  # data phase, bit/s
 LOAD_LIMIT: Final = 0.70  # the most of the bus the protocol may take
-RATES_HZ: Final = (250.0, 500.0, 1000.0, 2000.0, 4000.0)
+RATES_HZ: Final = (250.0, 500.0, 1000.0, 2000.0, 2500.0, 4000.0)
+GOAL_RATE_HZ: Final = 2500.0  # three drives at this setpoint rate under LOAD_LIMIT: the goal
+PROFILES: Final = ("verification", "compact")
 STUFF_RUN: Final = 5  # equal bits that force a stuff bit
 # Fixed field lengths (bits) of an FD base-format frame; see the module docstring.
 HEADER_BITS: Final = 17  # SOF .. BRS
@@ -188,10 +192,17 @@ class FrameUse:
     worst: FrameBits
 
 
-def protocol_frames(protocol: Protocol, decomp: bool = False) -> list[FrameUse]:
-    """The frames the protocol sends while streaming, from the DBC (commands, faults and the
-    wrench are not part of the steady stream)."""
-    streamed = [protocol.setpoint, *protocol.status.values()]
+def protocol_frames(
+    protocol: Protocol, decomp: bool = False, profile: str = "verification"
+) -> list[FrameUse]:
+    """The frames the protocol sends while streaming in a profile, from the DBC (commands,
+    faults, the wrench and requested statuses are not part of the steady stream)."""
+    if profile not in PROFILES:
+        raise ValueError(f"profile {profile!r}: one of {', '.join(PROFILES)}")
+    if profile == "compact":
+        streamed = [protocol.setpoint_compact, *protocol.compact.values()]
+    else:
+        streamed = [protocol.setpoint, *protocol.status.values()]
     if decomp:
         streamed += protocol.decomp.values()
     uses: list[FrameUse] = []
@@ -239,8 +250,12 @@ def analyse(dbc: Path, rates: Sequence[float] = RATES_HZ) -> dict[str, object]:
         "data_bps": DATA_BPS,
         "limit": LOAD_LIMIT,
     }
-    for mode, decomp in (("status", False), ("status_decomp", True)):
-        uses = protocol_frames(protocol, decomp)
+    for mode, decomp, profile in (
+        ("status", False, "verification"),
+        ("status_decomp", True, "verification"),
+        ("compact", False, "compact"),
+    ):
+        uses = protocol_frames(protocol, decomp, profile)
         result[mode] = {
             "frames": [
                 {
@@ -267,6 +282,12 @@ def analyse(dbc: Path, rates: Sequence[float] = RATES_HZ) -> dict[str, object]:
             ],
             "max_rate_hz": {"best": max_rate(uses, worst=False), "worst": max_rate(uses)},
         }
+    goal: dict[str, object] = {"rate_hz": GOAL_RATE_HZ, "limit": LOAD_LIMIT}
+    for mode in ("status", "compact"):
+        uses = protocol_frames(protocol, False, "compact" if mode == "compact" else "verification")
+        load = load_at(uses, GOAL_RATE_HZ)
+        goal[mode] = {"load_worst": load, "met": load <= LOAD_LIMIT}
+    result["goal"] = goal
     return result
 
 
@@ -282,14 +303,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 1
     if args.json:
         args.json.write_text(json.dumps(res, indent=2) + "\n", encoding="utf-8")
-    status = res["status"]
-    assert isinstance(status, dict)
-    for row in status["loads"]:
-        print(
-            f"{row['rate_hz']:>7.0f} Hz: load {100 * row['best']:5.1f}% .. "
-            f"{100 * row['worst']:5.1f}% (payload stuffing none .. worst case)"
-        )
-    print(f"highest rate under {100 * LOAD_LIMIT:.0f}%: {status['max_rate_hz']}")
+    for mode, title in (("status", "verification profile"), ("compact", "compact profile")):
+        status = res[mode]
+        assert isinstance(status, dict)
+        print(title)
+        for row in status["loads"]:
+            print(
+                f"{row['rate_hz']:>7.0f} Hz: load {100 * row['best']:5.1f}% .. "
+                f"{100 * row['worst']:5.1f}% (payload stuffing none .. worst case)"
+            )
+        print(f"highest rate under {100 * LOAD_LIMIT:.0f}%: {status['max_rate_hz']}")
     return 0
 
 

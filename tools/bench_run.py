@@ -1135,6 +1135,25 @@ def _closed_loop_goal_rows(doc: Mapping[str, Any]) -> list[list[str]]:
     return rows
 
 
+def _bus_goal_rows(doc: Mapping[str, Any]) -> list[list[str]]:
+    """The bus goal: three drives at 2.5 kHz under 70% with worst-case stuffing, per profile."""
+    goal = (doc.get("can") or {}).get("goal")
+    if not goal:
+        return []
+    rows: list[list[str]] = []
+    for mode, name in (("status", "verification"), ("compact", "compact")):
+        load = goal[mode]["load_worst"]
+        rows.append(
+            [
+                f"bus, {name} profile: three drives at {goal['rate_hz']:,.0f} Hz under "
+                f"{100 * goal['limit']:.0f}% load (worst-case stuffing)",
+                f"{100 * load:.1f}%",
+                goal_verdict(load, goal["limit"]),
+            ]
+        )
+    return rows
+
+
 def render_goals(doc: Mapping[str, Any]) -> list[str]:
     """Every goal of the firmware issue that this run measured: met or missed, plainly."""
     rows: list[list[str]] = []
@@ -1185,6 +1204,7 @@ def render_goals(doc: Mapping[str, Any]) -> list[str]:
         lost = h["frames_lost"]
         rows.append(["HIL: no frame lost", str(lost), "met" if lost == 0 else "**MISSED**"])
     rows += _closed_loop_goal_rows(doc)
+    rows += _bus_goal_rows(doc)
     if not rows:
         return []
     return [
@@ -1567,7 +1587,42 @@ def render_can(doc: Mapping[str, Any]) -> list[str]:
             f"{st['per_setpoint_us']['worst']:.1f}): {rate:,} Hz at 70%."
         )
     summary.append("")
+    summary += _render_can_compact(can)
     return summary
+
+
+def _render_can_compact(can: Mapping[str, Any]) -> list[str]:
+    """The compact profile's bus load beside the verification profile's."""
+    cp = can.get("compact")
+    if not cp:
+        return []
+    st = can["status"]
+    per = [f for f in cp["frames"] if f["per_setpoint"]]
+    rows = [
+        [
+            f"{r['rate_hz']:,.0f}",
+            f"{100 * rv['best']:.1f}% - {100 * rv['worst']:.1f}%",
+            f"{100 * r['best']:.1f}% - {100 * r['worst']:.1f}%"
+            + (" (over 70%)" if r["worst"] > can["limit"] else ""),
+        ]
+        for r, rv in zip(cp["loads"], st["loads"], strict=True)
+    ]
+    names = ", ".join(f"{f['name']} ({f['bytes']} B)" for f in per)
+    return [
+        f"**Compact profile** (SET_MODE profile COMPACT; per setpoint: "
+        f"{names}; the full Status on "
+        f"REQUEST_STATUS only): one setpoint takes {cp['per_setpoint_us']['best']:.1f} .. "
+        f"{cp['per_setpoint_us']['worst']:.1f} us of bus (verification "
+        f"{st['per_setpoint_us']['best']:.1f} .. {st['per_setpoint_us']['worst']:.1f}).",
+        "",
+        *table(["setpoints/s", "verification", "compact"], rows),
+        "",
+        f"Highest setpoint rate at or under 70% in the compact profile: "
+        f"**{cp['max_rate_hz']['worst']:,.0f} Hz** with worst-case payload stuffing "
+        f"({cp['max_rate_hz']['best']:,.0f} Hz with none). docs/protocol.md says why 2.5 kHz "
+        "does not fit with three drives at these frames' resolutions.",
+        "",
+    ]
 
 
 def method_text(doc: Mapping[str, Any]) -> list[str]:

@@ -23,6 +23,13 @@ reference's guard refuses a sample, raised exactly that CORE fault at exactly th
 counted no bad, refused or missing frame, set no saturation, gap or underrun flag, and ran to
 the end; and nothing outside the DBC appeared on the bus.
 
+Compact profile (RunConfig.profile COMPACT, lockstep): the Compact_N frames stand for the
+statuses. Their q and qd are theta_cmd and omega_cmd times the chain's lead / 2 pi (the frame
+carries the motor's angle and speed commands, 2 pi q / lead and 2 pi qd / lead, with the Status's
+bits), tau as it is, all at the setpoint's time, with the tolerances above; qdd is checked on the
+full statuses the bridge requests (REQUEST_STATUS every full_status_every setpoints), which must
+come, one per request. Every other rule holds as for the statuses.
+
 Closed loop (RunConfig.closed_loop) adds: per drive, one Servo_N per status, with the status's
 seq and time and the feedforward flags SET_FF asked for ("servo"); the plant ran to the end,
 exited 0 and refused or missed no frame ("plant"); and the plant's log against the reference's
@@ -36,6 +43,7 @@ the reference at t + T/2.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Final
@@ -43,7 +51,7 @@ from typing import Final
 import numpy as np
 
 from pm3r_hil.closed_loop import DynamicsCheck
-from pm3r_hil.protocol import DriveState, FaultCode, Variant
+from pm3r_hil.protocol import Compact, DriveState, FaultCode, OutputMode, Profile, Status, Variant
 from pm3r_hil.reference import BODY_NAMES, CAUSE_NAMES, Expected
 from pm3r_hil.results import FloatArray
 from pm3r_hil.runner import RunRecord, fault_summary
@@ -132,6 +140,43 @@ def _valid_indices(record: RunRecord) -> list[int]:
     return [k for k in range(record.sent) if k != guard]
 
 
+def answers(record: RunRecord, node: int) -> dict[int, Status]:
+    """Drive node's answer to each setpoint: its Status, or a Compact frame as the Status it
+    stands for (q and qd from the motor commands through the lead; qdd and power NaN, not
+    carried; time the setpoint's)."""
+    rec = record.nodes[node]
+    if not rec.compact:
+        return rec.status
+    plan = record.plan
+    per_rad = plan.leads[node - 1] / (2.0 * math.pi)  # m/rad
+    out = {k: _from_compact(c, k, plan.time_us[k], per_rad) for k, c in rec.compact.items()}
+    out.update(rec.status)
+    return dict(sorted(out.items()))
+
+
+def _from_compact(c: Compact, k: int, time_us: int, per_rad: float) -> Status:
+    return Status(
+        node=c.node,
+        seq=k & 0xFFFF,
+        time_us=time_us & 0xFFFFFFFF,
+        state=c.state,
+        output_mode=OutputMode.FEEDFORWARD,
+        flag_saturated=c.flag_saturated,
+        flag_seq_gap=c.flag_seq_gap,
+        flag_underrun=c.flag_underrun,
+        fault=c.fault,
+        q=c.theta_cmd * per_rad,
+        qd=c.omega_cmd * per_rad,
+        qdd=math.nan,
+        tau=c.tau,
+        power=math.nan,
+        theta_cmd=c.theta_cmd,
+        omega_cmd=c.omega_cmd,
+        tau_cmd=c.tau,
+        compute_ns=0,
+    )
+
+
 def peaks(expected: Expected, indices: Sequence[int]) -> dict[str, float]:
     rows = np.asarray(indices, dtype=np.intp)
     out = {}
@@ -157,11 +202,12 @@ def check(
     peak = peaks(expected, valid)
     rows: list[Row] = []
     series: dict[tuple[int, str], Series] = {}
-    for node, rec in record.nodes.items():
+    for node in record.nodes:
         axis = node - 1
-        ks = [k for k in valid if k in rec.status and rec.status[k].state == DriveState.ENABLED]
+        status = answers(record, node)
+        ks = [k for k in valid if k in status and status[k].state == DriveState.ENABLED]
         t_set = np.array([plan.time_us[k] / 1e6 for k in ks])
-        t_got = np.array([rec.status[k].time_us / 1e6 for k in ks])
+        t_got = np.array([status[k].time_us / 1e6 for k in ks])
         off_time = np.flatnonzero(np.abs(t_got - t_set) > 0.5e-6)
         expected_rows = {name: getattr(expected, name)[ks, axis] for name in QUANTITIES}
         t_eval = t_set
@@ -178,10 +224,12 @@ def check(
             expected_rows = {name: getattr(at, name)[:, axis] for name in QUANTITIES}
             t_eval = t_got
         for name in QUANTITIES:
-            measured = np.array([getattr(rec.status[k], name) for k in ks], dtype=np.float64)
+            measured = np.array([getattr(status[k], name) for k in ks], dtype=np.float64)
             want = np.asarray(expected_rows[name], dtype=np.float64)
             limit = tol.limit(name, peak[name])
-            series[(node, name)] = Series(t_eval, measured, want, limit)
+            # Compact profile: qdd only where a full status came (a Compact frame has none).
+            have = ~np.isnan(measured)
+            series[(node, name)] = Series(t_eval[have], measured[have], want[have], limit)
             rows.append(_error_row(node, name, series[(node, name)], UNITS[name]))
         rows.append(_status_row(record, node, off_time.size if reference_at is None else 0))
         if plan.config.decomp:
@@ -335,13 +383,22 @@ def plant_dynamics_row(dc: DynamicsCheck | None) -> Row:
 def _status_row(record: RunRecord, node: int, off_time: int) -> Row:
     rec = record.nodes[node]
     plan = record.plan
-    missing = [k for k in range(record.sent) if k not in rec.status]
+    status = answers(record, node)
+    missing = [k for k in range(record.sent) if k not in status]
     flags = {
-        "saturated": sum(s.flag_saturated for s in rec.status.values()),
-        "seq_gap": sum(s.flag_seq_gap for s in rec.status.values()),
-        "underrun": sum(s.flag_underrun for s in rec.status.values()),
+        "saturated": sum(s.flag_saturated for s in status.values()),
+        "seq_gap": sum(s.flag_seq_gap for s in status.values()),
+        "underrun": sum(s.flag_underrun for s in status.values()),
     }
     problems = list(rec.problems)
+    cfg = plan.config
+    if cfg.profile == Profile.COMPACT:
+        every = cfg.full_status_every
+        asked = [k for k in range(record.sent) if every > 0 and k % every == 0]
+        if sorted(rec.status) != asked:
+            problems.append(
+                f"full statuses for setpoints {sorted(rec.status)[:5]}, requested {asked[:5]}"
+            )
     if missing:
         shown = ", ".join(str(k) for k in missing[:5]) + (" ..." if len(missing) > 5 else "")
         problems.append(f"{len(missing)} missing (setpoint {shown})")
@@ -354,7 +411,8 @@ def _status_row(record: RunRecord, node: int, off_time: int) -> Row:
     problems += [f"{n} flagged {name}" for name, n in flags.items() if n]
     if off_time:
         problems.append(f"{off_time} not at their setpoint's time")
-    detail = f"{len(rec.status)}/{record.sent} received" + (
+    full = f" ({len(rec.status)} full)" if cfg.profile == Profile.COMPACT else ""
+    detail = f"{len(status)}/{record.sent} received{full}" + (
         "; " + "; ".join(problems) if problems else ""
     )
     return Row(str(node), "statuses", not problems, detail=detail)
@@ -362,10 +420,11 @@ def _status_row(record: RunRecord, node: int, off_time: int) -> Row:
 
 def _fault_row(record: RunRecord, node: int) -> Row:
     rec = record.nodes[node]
+    status = answers(record, node)
     plan = record.plan
     gi = plan.guard_index
     if gi is None:
-        if not rec.faults and all(s.state != DriveState.FAULT for s in rec.status.values()):
+        if not rec.faults and all(s.state != DriveState.FAULT for s in status.values()):
             return Row(str(node), "faults", True, detail="none")
         last = record.sent - 1
         if (
@@ -373,8 +432,8 @@ def _fault_row(record: RunRecord, node: int) -> Row:
             and len(rec.faults) == 1
             and rec.faults[0].fault == FaultCode.WATCHDOG
             and rec.faults[0].seq == last & 0xFFFF
-            and all(k in rec.status for k in range(record.sent))
-            and all(s.state != DriveState.FAULT for s in rec.status.values())
+            and all(k in status for k in range(record.sent))
+            and all(s.state != DriveState.FAULT for s in status.values())
         ):
             # Real time: a stopped stream is a watchdog fault by design (firmware/protocol/
             # README.md); after every status of the run came, it is the stream's end.
@@ -393,8 +452,8 @@ def _fault_row(record: RunRecord, node: int) -> Row:
         and got[0].fault == FaultCode.CORE
         and got[0].core_status == plan.guard_status
         and got[0].seq == gi & 0xFFFF
-        and gi in rec.status
-        and rec.status[gi].state == DriveState.FAULT
+        and gi in status
+        and status[gi].state == DriveState.FAULT
     )
     seen = "; ".join(fault_summary(f) for f in got) or "no fault"
     return Row(

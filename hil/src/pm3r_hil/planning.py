@@ -14,7 +14,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from pm3r_hil.protocol import Protocol, ProtocolError, Wrench
+from pm3r_hil.protocol import Profile, Protocol, ProtocolError, Wrench
 from pm3r_hil.reference import Expected, ParamsStruct, Reference, Setpoint, Trajectory
 from pm3r_hil.runner import Plan, RunConfig, RunError
 
@@ -87,7 +87,10 @@ def make_plan(
     for k in range(count):
         sp = Setpoint(expected.phi[k], expected.dphi[k], expected.ddphi[k], expected.dddphi[k])
         try:
-            frames.append(protocol.setpoint_frame(k, us[k], sp))
+            if cfg.profile == Profile.COMPACT:
+                frames.append(protocol.setpoint_compact_frame(k, us[k], sp))
+            else:
+                frames.append(protocol.setpoint_frame(k, us[k], sp))
         except ProtocolError as exc:
             raise RunError(
                 f"{cfg.trajectory}: the setpoint at t = {us[k] / 1e6:.6f} s does not fit the "
@@ -102,6 +105,7 @@ def make_plan(
         wrench_frame=wrench_frame,
         phi0=_vec3(expected.phi[0]),
         dphi0=_vec3(expected.dphi[0]),
+        leads=(params.chain[0].lead, params.chain[1].lead, params.chain[2].lead),
     )
     return plan, expected
 

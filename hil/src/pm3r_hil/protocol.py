@@ -87,11 +87,19 @@ class Command(enum.IntEnum):
     SET_MODE = 4
     REQUEST_DECOMP = 5
     SET_FF = 6  # closed loop: torque and friction feedforward on/off, any state, bumpless
+    REQUEST_STATUS = 7  # ENABLED: the next answer is the full Status, whatever the profile
 
 
 class OutputMode(enum.IntEnum):
     POSITION = 0
     FEEDFORWARD = 1
+
+
+class Profile(enum.IntEnum):
+    """What the drives answer each setpoint with (SET_MODE profile)."""
+
+    VERIFICATION = 0  # Status_N (and Servo_N in closed loop): every value, for the checks
+    COMPACT = 1  # Compact_N: what a controller needs each period; the setpoint SetpointCompact
 
 
 class Variant(enum.IntEnum):
@@ -111,6 +119,8 @@ _TABLES: Final[tuple[tuple[type[enum.IntEnum], str, str], ...]] = (
     (FaultCode, "Status_1", "fault"),
     (Command, "Command_1", "command"),
     (OutputMode, "Command_1", "output_mode"),
+    (Profile, "Command_1", "profile"),
+    (Profile, "Heartbeat_1", "profile"),
     (Variant, "Heartbeat_1", "variant"),
     (CommandResult, "Heartbeat_1", "last_result"),
 )
@@ -149,6 +159,24 @@ class Status:
 
 
 @dataclass(frozen=True)
+class Compact:
+    """Compact_N (profile COMPACT): sent instead of Status_N, one per setpoint. tau, theta_cmd
+    and omega_cmd as in Status_N; no time (the one of the setpoint whose seq it echoes)."""
+
+    node: int
+    seq8: int  # the low 8 bits of the setpoint's seq
+    state: DriveState
+    fault: FaultCode
+    flag_saturated: bool
+    flag_seq_gap: bool
+    flag_underrun: bool
+    tau: float  # N*m at motor N's shaft (the core's feedforward torque)
+    theta_cmd: float  # rad
+    omega_cmd: float  # rad/s
+    following_error: float  # rad (closed loop; 0 in open loop)
+
+
+@dataclass(frozen=True)
 class Heartbeat:
     node: int
     state: DriveState
@@ -162,6 +190,7 @@ class Heartbeat:
     token: int
     time_us: int
     counters: Mapping[str, int]  # cnt_* without the prefix: setpoints, bad_length, ...
+    profile: Profile = Profile.VERIFICATION
 
 
 @dataclass(frozen=True)
@@ -212,7 +241,7 @@ class HostFrame:
     signals: Mapping[str, float | int]
 
 
-DriveFrame = Status | Heartbeat | Fault | Decomp | Servo
+DriveFrame = Status | Heartbeat | Fault | Decomp | Servo | Compact
 
 
 class Protocol:
@@ -236,6 +265,8 @@ class Protocol:
         self.decomp = {n: self._message(f"Decomp_{n}") for n in NODES}
         self.command = {n: self._message(f"Command_{n}") for n in NODES}
         self.servo = {n: self._message(f"Servo_{n}") for n in NODES}
+        self.setpoint_compact = self._message("SetpointCompact")
+        self.compact = {n: self._message(f"Compact_{n}") for n in NODES}
         self._node_of: dict[int, tuple[str, int]] = {}
         for kind, table in (
             ("status", self.status),
@@ -244,6 +275,7 @@ class Protocol:
             ("decomp", self.decomp),
             ("command", self.command),
             ("servo", self.servo),
+            ("compact", self.compact),
         ):
             for node, msg in table.items():
                 self._node_of[msg.frame_id] = (kind, node)
@@ -288,6 +320,10 @@ class Protocol:
         ProtocolError if a value is outside its signal's range."""
         return self._encode(self.setpoint, self.setpoint_values(seq, time_us, sp))
 
+    def setpoint_compact_frame(self, seq: int, time_us: int, sp: SetpointLike) -> can.Message:
+        """SetpointCompact (broadcast): Setpoint's values, dddphi to 0.5 rad/s^3."""
+        return self._encode(self.setpoint_compact, self.setpoint_values(seq, time_us, sp))
+
     def raw_setpoint(self, values: Mapping[str, float | int], length: int = 64) -> can.Message:
         """A Setpoint with no range check, padded or cut to `length` bytes: for tests of the
         drives' frame checks (bad length, out-of-range value)."""
@@ -295,13 +331,15 @@ class Protocol:
         data = data[:length] + bytes(max(0, length - len(data)))
         return self._frame(self.setpoint, bytes(data))
 
-    def command_frame(
+    def command_frame(  # noqa: PLR0913
         self,
         node: int,
         command: Command,
         token: int,
         output_mode: OutputMode = OutputMode.FEEDFORWARD,
         decomp_stream: bool = False,
+        *,
+        profile: Profile = Profile.VERIFICATION,
     ) -> can.Message:
         """A command; for SET_FF use set_ff_frame (this one sends both switches off)."""
         values = {
@@ -311,6 +349,7 @@ class Protocol:
             "token": token & 0xFF,
             "ff_torque": 0,
             "ff_friction": 0,
+            "profile": int(profile),
         }
         return self._encode(self.command[self._node(node)], values)
 
@@ -323,6 +362,7 @@ class Protocol:
             "token": token & 0xFF,
             "ff_torque": int(torque),
             "ff_friction": int(friction),
+            "profile": 0,
         }
         return self._encode(self.command[self._node(node)], values)
 
@@ -458,6 +498,29 @@ def _heartbeat(node: int, sig: Mapping[str, object]) -> Heartbeat:
         token=i("token"),
         time_us=i("time_us"),
         counters={k.removeprefix("cnt_"): i(k) for k in sig if k.startswith("cnt_")},
+        profile=Profile(i("profile")),
+    )
+
+
+def _compact(node: int, sig: Mapping[str, object]) -> Compact:
+    def f(key: str) -> float:
+        return float(_number(sig[key]))
+
+    def i(key: str) -> int:
+        return _int(sig, key)
+
+    return Compact(
+        node=node,
+        seq8=i("seq"),
+        state=DriveState(i("state")),
+        fault=FaultCode(i("fault")),
+        flag_saturated=bool(i("flag_saturated")),
+        flag_seq_gap=bool(i("flag_seq_gap")),
+        flag_underrun=bool(i("flag_underrun")),
+        tau=f("tau"),
+        theta_cmd=f("theta_cmd"),
+        omega_cmd=f("omega_cmd"),
+        following_error=f("following_error"),
     )
 
 
@@ -490,4 +553,5 @@ _DECODERS: Final[Mapping[str, Callable[[int, Mapping[str, object]], DriveFrame]]
     "status": _status,
     "heartbeat": _heartbeat,
     "servo": _servo,
+    "compact": _compact,
 }

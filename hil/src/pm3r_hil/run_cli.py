@@ -36,7 +36,7 @@ from pm3r_hil.bus import (
 )
 from pm3r_hil.exchange import error_file, exchange, read_record, write_logs, write_pickle
 from pm3r_hil.planning import expected_at, make_plan
-from pm3r_hil.protocol import Protocol, ProtocolError, Variant, Vec3, Wrench
+from pm3r_hil.protocol import Profile, Protocol, ProtocolError, Variant, Vec3, Wrench
 from pm3r_hil.reference import (
     Expected,
     ParamsStruct,
@@ -233,6 +233,21 @@ def add_run_parser(commands: argparse._SubParsersAction[argparse.ArgumentParser]
         help="stream the drives' torque decomposition (Decomp_N after every status) and check "
         "every part, by cause and by body, against the reference with the tau tolerance",
     )
+    run.add_argument(
+        "--profile",
+        choices=("verification", "compact"),
+        default="verification",
+        help="the drives' answer profile (SET_MODE): verification (default) the full Status_N "
+        "per setpoint; compact SetpointCompact and Compact_N frames (lockstep), checked the same "
+        "way, with a full status requested every --full-status-every setpoints",
+    )
+    run.add_argument(
+        "--full-status-every",
+        type=int,
+        default=100,
+        metavar="N",
+        help="compact profile: REQUEST_STATUS before every N-th setpoint (default 100)",
+    )
     add_closed_loop_options(run)
     run.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     run.add_argument("--quiet", action="store_true", help="no progress lines")
@@ -369,6 +384,11 @@ def _config(args: argparse.Namespace, out_dir: Path | None = None) -> RunConfig:
     timing: Timing = "realtime" if args.timing == "realtime" else "lockstep"
     if not (math.isfinite(args.step_timeout) and args.step_timeout > 0.0):
         raise RunError(f"--step-timeout must be positive, got {args.step_timeout}")
+    profile = Profile[str(args.profile).upper()]
+    if profile == Profile.COMPACT and timing != "lockstep":
+        raise RunError("--profile compact: lockstep only (a Compact frame carries no time)")
+    if args.full_status_every < 1:
+        raise RunError(f"--full-status-every must be at least 1, got {args.full_status_every}")
     closed = closed_loop_config(args, float(args.rate))
     if closed is not None and closed.log is None and out_dir is not None:
         closed = replace(closed, log=out_dir / "plant.csv")
@@ -384,6 +404,8 @@ def _config(args: argparse.Namespace, out_dir: Path | None = None) -> RunConfig:
         wrench=_wrench(args),
         decomp=bool(args.decomp),
         closed_loop=closed,
+        profile=profile,
+        full_status_every=int(args.full_status_every),
     )
 
 

@@ -38,6 +38,7 @@ from pm3r_hil.protocol import (
     NODES,
     Command,
     CommandResult,
+    Compact,
     Decomp,
     DriveFrame,
     DriveState,
@@ -46,6 +47,7 @@ from pm3r_hil.protocol import (
     Heartbeat,
     HostFrame,
     OutputMode,
+    Profile,
     Protocol,
     ProtocolError,
     Servo,
@@ -129,6 +131,11 @@ class RunConfig:
     wrench: Wrench | None = None
     decomp: bool = False  # SET_MODE with decomp_stream: a Decomp_N after every status
     closed_loop: ClosedLoop | None = None  # None: open loop (the drives' default)
+    # SET_MODE profile. COMPACT: SetpointCompact frames, Compact_N answers (lockstep only: a
+    # Compact frame has no time, and a real-time drive's values are at its cycle's), and a
+    # REQUEST_STATUS to every drive before every full_status_every-th setpoint (0: none).
+    profile: Profile = Profile.VERIFICATION
+    full_status_every: int = 100
 
 
 @dataclass(frozen=True)
@@ -144,6 +151,7 @@ class Plan:
     # The trajectory at its first sample: where the plant starts (closed loop).
     phi0: Vec3 = (0.0, 0.0, 0.0)  # rad
     dphi0: Vec3 = (0.0, 0.0, 0.0)  # rad/s
+    leads: Vec3 = (0.0, 0.0, 0.0)  # m/rev per chain: the Compact frames' angles as travel
 
     @property
     def count(self) -> int:
@@ -160,6 +168,7 @@ class NodeRecord:
     baseline: Heartbeat | None = None  # the ENABLE acknowledgement: counters start here
     final: Heartbeat | None = None  # the acknowledgement of the closing PING
     status: dict[int, Status] = field(default_factory=dict)  # by setpoint index
+    compact: dict[int, Compact] = field(default_factory=dict)  # profile COMPACT: by index
     decomp: dict[int, Decomp] = field(default_factory=dict)
     servo: dict[int, Servo] = field(default_factory=dict)  # closed loop: by setpoint index
     faults: list[Fault] = field(default_factory=list)
@@ -246,10 +255,16 @@ class Link:
         command: Command,
         output_mode: OutputMode = OutputMode.FEEDFORWARD,
         decomp_stream: bool = False,
+        *,
+        profile: Profile = Profile.VERIFICATION,
     ) -> int:
         """Sends a command with a fresh token; returns the token its acknowledgement carries."""
         token = self.next_token()
-        self.send(self.protocol.command_frame(node, command, token, output_mode, decomp_stream))
+        self.send(
+            self.protocol.command_frame(
+                node, command, token, output_mode, decomp_stream, profile=profile
+            )
+        )
         self._token_epoch[(node, token)] = self.epoch
         return token
 
@@ -297,6 +312,8 @@ class Link:
         node = frame.node
         if isinstance(frame, Status):
             self._node_epoch[node] = max(self._node_epoch[node], self.epoch_of_seq(frame.seq))
+        elif isinstance(frame, Compact):
+            self._node_epoch[node] = max(self._node_epoch[node], self.epoch_of_seq8(frame.seq8))
         epoch = self._node_epoch[node]
         if isinstance(frame, Heartbeat):
             epoch = max(epoch, self._token_epoch.get((node, frame.token), -1))
@@ -306,6 +323,11 @@ class Link:
         """The setpoint index of a sequence number: the newest sent index with that seq."""
         newest = max(self.epoch, 0)
         return newest - ((newest - seq) & 0xFFFF)
+
+    def epoch_of_seq8(self, seq8: int) -> int:
+        """The setpoint index of a Compact frame's seq (its low 8 bits), as epoch_of_seq."""
+        newest = max(self.epoch, 0)
+        return newest - ((newest - seq8) & 0xFF)
 
     def canonical(self, time_us: Sequence[int], rate_hz: float) -> list[LoggedFrame]:
         """The canonical log: per epoch, the host's frames, then drive 1's, 2's, 3's."""
@@ -529,6 +551,14 @@ def store_frame(record: RunRecord, link: Link, frame: DriveFrame) -> None:
     node = record.nodes[frame.node]
     if isinstance(frame, Status):
         _store_per_setpoint(record, link, node.status, frame, "status")
+    elif isinstance(frame, Compact):
+        k = link.epoch_of_seq8(frame.seq8)
+        if k < 0 or k >= record.sent:
+            node.problems.append(f"compact status for seq {frame.seq8} (8 bits), never sent")
+        elif k in node.compact or k in node.status:
+            node.problems.append(f"a second status for setpoint {k} (compact)")
+        else:
+            node.compact[k] = frame
     elif isinstance(frame, Decomp):
         _store_per_setpoint(record, link, node.decomp, frame, "decomposition")
     elif isinstance(frame, Servo):
@@ -577,15 +607,18 @@ def await_heartbeats(
     return got
 
 
-def command_all(
+def command_all(  # noqa: PLR0913
     record: RunRecord,
     link: Link,
     command: Command,
     timeout_s: float = COMMAND_TIMEOUT_S,
     decomp_stream: bool = False,
+    *,
+    profile: Profile = Profile.VERIFICATION,
 ) -> dict[int, Heartbeat]:
     tokens = {
-        node: link.send_command(node, command, decomp_stream=decomp_stream) for node in record.nodes
+        node: link.send_command(node, command, decomp_stream=decomp_stream, profile=profile)
+        for node in record.nodes
     }
     return await_acks(record, link, command, tokens, timeout_s)
 
@@ -627,8 +660,8 @@ def open_session(
                 break
     if any(hb.state == DriveState.ENABLED for hb in pings.values()):
         command_all(record, link, Command.DISABLE)
-    if record.plan.config.decomp:
-        set_decomp_stream(record, link)
+    if record.plan.config.decomp or record.plan.config.profile != Profile.VERIFICATION:
+        set_mode(record, link)
     acks = command_all(record, link, Command.ENABLE)
     for node, hb in acks.items():
         if hb.last_result != CommandResult.OK or hb.state != DriveState.ENABLED:
@@ -654,15 +687,22 @@ def set_ff(record: RunRecord, link: Link, ff: FfMode) -> None:
             )
 
 
-def set_decomp_stream(record: RunRecord, link: Link) -> None:
-    """SET_MODE with decomp_stream (IDLE only); it sets the output mode too, to FEEDFORWARD
-    (the drives' default, in which the statuses' tau_cmd is checked)."""
-    modes = command_all(record, link, Command.SET_MODE, decomp_stream=True)
+def set_mode(record: RunRecord, link: Link) -> None:
+    """SET_MODE with the run's decomp_stream and profile (IDLE only); it sets the output mode
+    too, to FEEDFORWARD (the drives' default, in which the statuses' tau_cmd is checked)."""
+    cfg = record.plan.config
+    modes = command_all(
+        record, link, Command.SET_MODE, decomp_stream=cfg.decomp, profile=cfg.profile
+    )
     for node, hb in modes.items():
-        if hb.last_result != CommandResult.OK or not hb.decomp_stream:
+        if (
+            hb.last_result != CommandResult.OK
+            or hb.decomp_stream != cfg.decomp
+            or hb.profile != cfg.profile
+        ):
             raise RunError(
-                f"drive {node} refused the decomposition stream: {hb.last_result.name}, "
-                f"state {hb.state.name}"
+                f"drive {node} refused SET_MODE (decomp_stream {int(cfg.decomp)}, profile "
+                f"{cfg.profile.name}): {hb.last_result.name}, state {hb.state.name}"
             )
 
 
@@ -729,9 +769,31 @@ class Progress:
 
 def _fault_seen(record: RunRecord, k: int) -> bool:
     return any(
-        n.faults or (k in n.status and n.status[k].state == DriveState.FAULT)
+        n.faults
+        or (k in n.status and n.status[k].state == DriveState.FAULT)
+        or (k in n.compact and n.compact[k].state == DriveState.FAULT)
         for n in record.nodes.values()
     )
+
+
+def answered(node: NodeRecord, k: int) -> bool:
+    """Setpoint k has this drive's answer: its Status or, in the compact profile, Compact."""
+    return k in node.status or k in node.compact
+
+
+def request_full_status(record: RunRecord, link: Link, k: int) -> None:
+    """Compact profile: REQUEST_STATUS to every drive before every full_status_every-th
+    setpoint, acknowledged OK, so that its answer is the full Status."""
+    cfg = record.plan.config
+    if cfg.profile != Profile.COMPACT or cfg.full_status_every <= 0:
+        return
+    if k % cfg.full_status_every != 0:
+        return
+    for node, hb in command_all(record, link, Command.REQUEST_STATUS).items():
+        if hb.last_result != CommandResult.OK:
+            record.nodes[node].problems.append(
+                f"REQUEST_STATUS before setpoint {k}: {hb.last_result.name}"
+            )
 
 
 def stream_lockstep(record: RunRecord, link: Link, progress: Progress | None) -> None:
@@ -739,11 +801,12 @@ def stream_lockstep(record: RunRecord, link: Link, progress: Progress | None) ->
     cfg = plan.config
     for k, frame in enumerate(plan.frames):
         link.epoch = k
+        request_full_status(record, link, k)
         link.send(frame)
         sent_at = link.now()
         record.sent = k + 1
         deadline = sent_at + cfg.step_timeout_s
-        while not all(k in n.status for n in record.nodes.values()):
+        while not all(answered(n, k) for n in record.nodes.values()):
             got = link.receive(deadline)
             if got is None:
                 record.timeout_at = k
@@ -833,6 +896,11 @@ def execute(  # noqa: PLR0913
     """The whole exchange on an open bus; drives=None attaches to drives already running.
     plant: closed loop, started here before the drives (the caller stops it)."""
     cfg = plan.config
+    if cfg.profile != Profile.VERIFICATION and cfg.timing != "lockstep":
+        raise RunError(
+            "the compact profile runs in lockstep only: a Compact frame carries no time, and a "
+            "real-time drive's values are at its own cycle's"
+        )
     record = RunRecord(plan=plan, in_vm=in_vm(), nodes={n: NodeRecord(n) for n in cfg.nodes})
     link = Link(bus, protocol, record.nodes)
     started = time.monotonic()
