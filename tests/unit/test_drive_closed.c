@@ -302,7 +302,7 @@ static void test_set_ff_every_state(void **s)
     /* An ff value past its 1-bit range cannot be packed; a raw byte with the command out of
      * range is refused as INVALID, the switches unchanged. */
     pm3r_can_frame f;
-    fake_command(&f, 1u, PM3R_DRIVE_CMD_SET_FF + 1u, 0u, 0u, 30u);
+    fake_command(&f, 1u, PM3R_DRIVE_CMD_REQUEST_STATUS + 1u, 0u, 0u, 30u);
     fake_send_frame(&drive, &port, &f);
     assert_int_equal(last_heartbeat(&port).last_result, PM3R_DRIVE_RESULT_INVALID);
     assert_int_equal(drive.ff_torque, 1u);
@@ -591,6 +591,72 @@ static void test_q31_torque_matches_f32(void **s)
                   cycles, worst_abs, peak_tau, worst);
 }
 
+/* The compact profile in closed loop: Compact_1 carries the following error that Servo_1
+ * carries in the verification profile (the same deterministic run twice), to half an LSB of
+ * its 2^-15 rad; no Servo_1 but after the requested full status. */
+static void test_compact_following_error(void **s)
+{
+    (void)s;
+    enum { N = 120, ASK = 60 };
+    for (int v = 0; v < 2; ++v) {
+        const pm3r_drive_variant variant = v ? PM3R_DRIVE_Q31 : PM3R_DRIVE_F32;
+        double full[N];
+        for (int profile = 0; profile < 2; ++profile) {
+            (void)closed_drive(variant, PM3R_DRIVE_LOCKSTEP);
+            if (profile == PM3R_DRIVE_PROFILE_COMPACT) {
+                const struct pm3r_can_command_1_t c = {
+                    .command = PM3R_DRIVE_CMD_SET_MODE,
+                    .output_mode = PM3R_DRIVE_MODE_FEEDFORWARD,
+                    .profile = PM3R_DRIVE_PROFILE_COMPACT,
+                    .token = 3u,
+                };
+                pm3r_can_frame f;
+                memset(&f, 0, sizeof f);
+                f.id = PM3R_CAN_COMMAND_1_FRAME_ID;
+                f.len = PM3R_CAN_COMMAND_1_LENGTH;
+                f.flags = PM3R_CAN_FLAG_FD;
+                (void)pm3r_can_command_1_pack(f.data, &c, sizeof f.data);
+                fake_send_frame(&drive, &port, &f);
+                assert_int_equal(last_heartbeat(&port).last_result, PM3R_DRIVE_RESULT_OK);
+            }
+            fake_send_command(&drive, &port, PM3R_DRIVE_CMD_ENABLE, 2u);
+            double worst = 0.0;
+            for (uint16_t k = 0; k < N; ++k) {
+                if (profile == PM3R_DRIVE_PROFILE_COMPACT && k == ASK) {
+                    fake_send_command(&drive, &port, PM3R_DRIVE_CMD_REQUEST_STATUS, 4u);
+                }
+                coning_setpoint(k, 1000u * k);
+                if (profile == PM3R_DRIVE_PROFILE_VERIFICATION) {
+                    full[k] = ldexp((double)servo_frame(k).following_error, -28);
+                    continue;
+                }
+                if (k == ASK) {
+                    assert_int_equal(fake_port_count_id(&port, PM3R_CAN_SERVO_1_FRAME_ID), 1u);
+                    assert_true(fabs(ldexp((double)servo_frame(0).following_error, -28) - full[k]) == 0.0);
+                    continue;
+                }
+                const size_t n = fake_port_count_id(&port, PM3R_CAN_COMPACT_1_FRAME_ID);
+                const pm3r_can_frame *f = fake_port_find_id(&port, PM3R_CAN_COMPACT_1_FRAME_ID, n - 1u);
+                struct pm3r_can_compact_1_t c;
+                assert_int_equal(pm3r_can_compact_1_unpack(&c, f->data, f->len), 0);
+                assert_int_equal(c.seq, k & 0xFFu);
+                const double e = ldexp((double)c.following_error, -15);
+                if (!(fabs(e - full[k]) <= ldexp(1.0, -16))) {
+                    fail_msg("variant %d, setpoint %u: %.9g rad, Servo_1 had %.9g", v, k, e, full[k]);
+                }
+                worst = fmax(worst, fabs(full[k]));
+            }
+            if (profile == PM3R_DRIVE_PROFILE_COMPACT) {
+                assert_int_equal(fake_port_count_id(&port, PM3R_CAN_STATUS_1_FRAME_ID), 1u);
+                assert_int_equal(fake_port_count_id(&port, PM3R_CAN_SERVO_1_FRAME_ID), 1u);
+                assert_int_equal(fake_port_count_id(&port, PM3R_CAN_COMPACT_1_FRAME_ID), N - 1u);
+                /* Not a comparison of zeros: the loops had an error of many LSBs to carry. */
+                assert_true(worst > ldexp(1.0, -11));
+            }
+        }
+    }
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -601,6 +667,7 @@ int main(void)
         cmocka_unit_test(test_set_ff_bumpless),
         cmocka_unit_test(test_encoder_loss_and_hold),
         cmocka_unit_test(test_following_error),
+        cmocka_unit_test(test_compact_following_error),
         cmocka_unit_test(test_realtime_and_open_loop),
         cmocka_unit_test(test_q31_torque_matches_f32),
     };

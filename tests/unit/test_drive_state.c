@@ -258,7 +258,8 @@ static void test_invalid_command(void **s)
     drive_in_state(PM3R_DRIVE_IDLE);
     pm3r_can_frame f;
     /* A command value past the table, and an output mode past its range. */
-    const unsigned bad[2][2] = {{PM3R_DRIVE_CMD_SET_FF + 1u, 0u}, {PM3R_DRIVE_CMD_SET_MODE, 2u}};
+    const unsigned bad[2][2] = {{PM3R_DRIVE_CMD_REQUEST_STATUS + 1u, 0u},
+                                {PM3R_DRIVE_CMD_SET_MODE, 2u}};
     for (int k = 0; k < 2; ++k) {
         const pm3r_drive before = drive;
         fake_command(&f, NODE, bad[k][0], bad[k][1], 0u, 77u);
