@@ -40,9 +40,10 @@
     X(wrench, moment_x, int32_t, -500, 500) X(wrench, moment_y, int32_t, -500, 500)          \
     X(wrench, moment_z, int32_t, -500, 500)
 #define COMMAND(X)                                                                           \
-    X(command_1, command, uint8_t, 0, 6) X(command_1, output_mode, uint8_t, 0, 1)            \
+    X(command_1, command, uint8_t, 0, 7) X(command_1, output_mode, uint8_t, 0, 1)            \
     X(command_1, decomp_stream, uint8_t, 0, 1) X(command_1, token, uint8_t, 0, 255)          \
-    X(command_1, ff_torque, uint8_t, 0, 1) X(command_1, ff_friction, uint8_t, 0, 1)
+    X(command_1, ff_torque, uint8_t, 0, 1) X(command_1, ff_friction, uint8_t, 0, 1)          \
+    X(command_1, profile, uint8_t, 0, 1)
 /* Status values hold their whole int32 range: [-2^(31-fb), 2^(31-fb) - 2^-fb]. */
 #define FULL_LO(fb) (-P2(31 - (fb)))
 #define FULL_HI(fb) (P2(31 - (fb)) - P2(-(fb)))
@@ -66,6 +67,7 @@
 #define HEARTBEAT(X)                                                                         \
     X(heartbeat_1, state, uint8_t, 0, 3) X(heartbeat_1, output_mode, uint8_t, 0, 1)          \
     X(heartbeat_1, decomp_stream, uint8_t, 0, 1) X(heartbeat_1, variant, uint8_t, 0, 1)      \
+    X(heartbeat_1, profile, uint8_t, 0, 1)                                                   \
     X(heartbeat_1, fault, uint8_t, 0, 5) X(heartbeat_1, core_status, int8_t, -8, 0)          \
     X(heartbeat_1, last_command, uint8_t, 0, 255) X(heartbeat_1, last_result, uint8_t, 0, 2) \
     X(heartbeat_1, token, uint8_t, 0, 255) X(heartbeat_1, node, uint8_t, 1, 3)               \
@@ -93,7 +95,29 @@
     X(servo_1, tau_motor, int32_t, FULL_LO(27), FULL_HI(27))                                 \
     X(servo_1, tau_ff, int32_t, FULL_LO(27), FULL_HI(27))                                    \
     X(servo_1, tau_mean, int32_t, FULL_LO(27), FULL_HI(27))
-#define ALL(X) SETPOINT(X) WRENCH(X) COMMAND(X) STATUS(X) DECOMP(X) HEARTBEAT(X) FAULT(X) SERVO(X)
+#define SETPOINT_COMPACT(X)                                                                  \
+    X(setpoint_compact, seq, uint16_t, 0, 65535)                                             \
+    X(setpoint_compact, time_us, uint32_t, 0, 4294967295.0)                                  \
+    X(setpoint_compact, phi_x, int32_t, -0.5, 0.5) X(setpoint_compact, phi_y, int32_t, -0.5, 0.5) \
+    X(setpoint_compact, phi_z, int32_t, -0.5, 0.5) X(setpoint_compact, dphi_x, int32_t, -10, 10) \
+    X(setpoint_compact, dphi_y, int32_t, -10, 10) X(setpoint_compact, dphi_z, int32_t, -10, 10) \
+    X(setpoint_compact, ddphi_x, int32_t, -200, 200)                                         \
+    X(setpoint_compact, ddphi_y, int32_t, -200, 200)                                         \
+    X(setpoint_compact, ddphi_z, int32_t, -200, 200)                                         \
+    X(setpoint_compact, dddphi_x, int16_t, -1e4, 1e4)                                        \
+    X(setpoint_compact, dddphi_y, int16_t, -1e4, 1e4)                                        \
+    X(setpoint_compact, dddphi_z, int16_t, -1e4, 1e4)
+#define COMPACT(X)                                                                           \
+    X(compact_1, seq, uint8_t, 0, 255) X(compact_1, state, uint8_t, 0, 3)                    \
+    X(compact_1, fault, uint8_t, 0, 5) X(compact_1, flag_saturated, uint8_t, 0, 1)           \
+    X(compact_1, flag_seq_gap, uint8_t, 0, 1) X(compact_1, flag_underrun, uint8_t, 0, 1)     \
+    X(compact_1, tau, int32_t, FULL_LO(27), FULL_HI(27))                                     \
+    X(compact_1, theta_cmd, int32_t, FULL_LO(20), FULL_HI(20))                               \
+    X(compact_1, omega_cmd, int32_t, FULL_LO(17), FULL_HI(17))                               \
+    X(compact_1, following_error, int16_t, -1.0, 1.0 - P2(-15))
+#define ALL(X)                                                                               \
+    SETPOINT(X) WRENCH(X) COMMAND(X) STATUS(X) DECOMP(X) HEARTBEAT(X) FAULT(X) SERVO(X)      \
+    SETPOINT_COMPACT(X) COMPACT(X)
 
 /* Wrappers with one signature per signal. */
 #define WRAP(m, s, T, lo, hi)                                                                \
@@ -111,10 +135,11 @@ typedef struct signal_case {
     int64_t type_lo, type_hi; /* the C type's */
 } signal_case;
 
-#define TYPE_LO(T) ((int64_t)_Generic((T)0, int8_t: INT8_MIN, int32_t: INT32_MIN, default: 0))
+#define TYPE_LO(T)                                                                           \
+    ((int64_t)_Generic((T)0, int8_t: INT8_MIN, int16_t: INT16_MIN, int32_t: INT32_MIN, default: 0))
 #define TYPE_HI(T)                                                                           \
     ((int64_t)_Generic((T)0, uint8_t: UINT8_MAX, uint16_t: UINT16_MAX, uint32_t: UINT32_MAX, \
-                       int8_t: INT8_MAX, int32_t: INT32_MAX))
+                       int8_t: INT8_MAX, int16_t: INT16_MAX, int32_t: INT32_MAX))
 #define ENTRY(m, s, T, lo, hi) {#m "." #s, enc_##m##_##s, dec_##m##_##s, rng_##m##_##s, lo, hi, TYPE_LO(T), TYPE_HI(T)},
 static const signal_case kSignals[] = {ALL(ENTRY)};
 #define N_SIGNALS (sizeof kSignals / sizeof kSignals[0])
@@ -131,7 +156,7 @@ static double uniform(double lo, double hi)
 static void test_half_lsb_round_trip(void **s)
 {
     (void)s;
-    assert_int_equal(N_SIGNALS, 14u + 9u + 6u + 17u + 12u + 19u + 6u + 12u);
+    assert_int_equal(N_SIGNALS, 14u + 9u + 7u + 17u + 12u + 20u + 6u + 12u + 14u + 10u);
     for (size_t k = 0; k < N_SIGNALS; ++k) {
         const signal_case *c = &kSignals[k];
         const double lsb = c->dec(1) - c->dec(0);
@@ -187,6 +212,8 @@ static void fill_decomp(struct pm3r_can_decomp_1_t *msg) { DECOMP(FILL) }
 static void fill_heartbeat(struct pm3r_can_heartbeat_1_t *msg) { HEARTBEAT(FILL) }
 static void fill_fault(struct pm3r_can_fault_1_t *msg) { FAULT(FILL) }
 static void fill_servo(struct pm3r_can_servo_1_t *msg) { SERVO(FILL) }
+static void fill_setpoint_compact(struct pm3r_can_setpoint_compact_t *msg) { SETPOINT_COMPACT(FILL) }
+static void fill_compact(struct pm3r_can_compact_1_t *msg) { COMPACT(FILL) }
 
 /* pack -> unpack gives the struct back; a buffer one byte short is refused. */
 #define ROUND_TRIP(m, fill, len)                                                             \
@@ -215,6 +242,8 @@ static void test_pack_unpack(void **s)
         ROUND_TRIP(heartbeat_1, fill_heartbeat, PM3R_CAN_HEARTBEAT_1_LENGTH);
         ROUND_TRIP(fault_1, fill_fault, PM3R_CAN_FAULT_1_LENGTH);
         ROUND_TRIP(servo_1, fill_servo, PM3R_CAN_SERVO_1_LENGTH);
+        ROUND_TRIP(setpoint_compact, fill_setpoint_compact, PM3R_CAN_SETPOINT_COMPACT_LENGTH);
+        ROUND_TRIP(compact_1, fill_compact, PM3R_CAN_COMPACT_1_LENGTH);
     }
 }
 
@@ -247,20 +276,24 @@ static void test_nodes_share_layouts(void **s)
         SAME_LAYOUT(heartbeat, fill_heartbeat, PM3R_CAN_HEARTBEAT_1_LENGTH);
         SAME_LAYOUT(fault, fill_fault, PM3R_CAN_FAULT_1_LENGTH);
         SAME_LAYOUT(servo, fill_servo, PM3R_CAN_SERVO_1_LENGTH);
+        SAME_LAYOUT(compact, fill_compact, PM3R_CAN_COMPACT_1_LENGTH);
     }
     /* IDs: base + node, as the application computes them. */
     assert_int_equal(PM3R_CAN_SETPOINT_FRAME_ID, PM3R_DRIVE_ID_SETPOINT);
     assert_int_equal(PM3R_CAN_WRENCH_FRAME_ID, PM3R_DRIVE_ID_WRENCH);
-    const uint32_t ids[6][3] = {
+    assert_int_equal(PM3R_CAN_SETPOINT_COMPACT_FRAME_ID, PM3R_DRIVE_ID_SETPOINT_COMPACT);
+    const uint32_t ids[7][3] = {
         {PM3R_CAN_FAULT_1_FRAME_ID, PM3R_CAN_FAULT_2_FRAME_ID, PM3R_CAN_FAULT_3_FRAME_ID},
         {PM3R_CAN_COMMAND_1_FRAME_ID, PM3R_CAN_COMMAND_2_FRAME_ID, PM3R_CAN_COMMAND_3_FRAME_ID},
         {PM3R_CAN_STATUS_1_FRAME_ID, PM3R_CAN_STATUS_2_FRAME_ID, PM3R_CAN_STATUS_3_FRAME_ID},
         {PM3R_CAN_DECOMP_1_FRAME_ID, PM3R_CAN_DECOMP_2_FRAME_ID, PM3R_CAN_DECOMP_3_FRAME_ID},
         {PM3R_CAN_HEARTBEAT_1_FRAME_ID, PM3R_CAN_HEARTBEAT_2_FRAME_ID, PM3R_CAN_HEARTBEAT_3_FRAME_ID},
-        {PM3R_CAN_SERVO_1_FRAME_ID, PM3R_CAN_SERVO_2_FRAME_ID, PM3R_CAN_SERVO_3_FRAME_ID}};
-    const uint32_t bases[6] = {PM3R_DRIVE_ID_FAULT, PM3R_DRIVE_ID_COMMAND, PM3R_DRIVE_ID_STATUS,
-                               PM3R_DRIVE_ID_DECOMP, PM3R_DRIVE_ID_HEARTBEAT, PM3R_DRIVE_ID_SERVO};
-    for (int f = 0; f < 6; ++f) {
+        {PM3R_CAN_SERVO_1_FRAME_ID, PM3R_CAN_SERVO_2_FRAME_ID, PM3R_CAN_SERVO_3_FRAME_ID},
+        {PM3R_CAN_COMPACT_1_FRAME_ID, PM3R_CAN_COMPACT_2_FRAME_ID, PM3R_CAN_COMPACT_3_FRAME_ID}};
+    const uint32_t bases[7] = {PM3R_DRIVE_ID_FAULT, PM3R_DRIVE_ID_COMMAND, PM3R_DRIVE_ID_STATUS,
+                               PM3R_DRIVE_ID_DECOMP, PM3R_DRIVE_ID_HEARTBEAT, PM3R_DRIVE_ID_SERVO,
+                               PM3R_DRIVE_ID_COMPACT};
+    for (int f = 0; f < 7; ++f) {
         for (unsigned n = 1; n <= 3; ++n) {
             assert_int_equal(ids[f][n - 1], bases[f] + n);
         }
