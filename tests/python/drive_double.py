@@ -16,7 +16,10 @@ so its only errors are the protocol's rounding, plus whatever a test injects:
 
 Like the drive (firmware/protocol/README.md), it keeps the newest Wrench frame (any state) and
 uses it from the next setpoint on, takes SET_MODE in IDLE only, and with decomp_stream sends a
-Decomp_N after every status in ENABLED, its parts the reference's tau_cause / tau_body.
+Decomp_N after every status in ENABLED, its parts the reference's tau_cause / tau_body. In the
+compact profile (SET_MODE profile COMPACT) it answers with Compact_N instead of Status_N, but
+with the full Status_N after a REQUEST_STATUS (ENABLED only); it takes SetpointCompact as a
+Setpoint in either profile. q_offset moves the Compact frame's theta_cmd by 2 pi / lead as much.
 
 Its guard is the reference's verdict (PM3R_REF_ERR_* = pm3r_status): a refused sample gives a
 Fault frame, then a status in FAULT.
@@ -24,6 +27,7 @@ Fault frame, then a status in FAULT.
 
 from __future__ import annotations
 
+import math
 import threading
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -37,6 +41,7 @@ from pm3r_hil.protocol import (
     DriveState,
     FaultCode,
     HostFrame,
+    Profile,
     Protocol,
 )
 from pm3r_hil.reference import (
@@ -82,6 +87,8 @@ class DriveDouble:
         self.counters = {n: dict.fromkeys(("setpoints", "refused"), 0) for n in (1, 2, 3)}
         self.held_q = dict.fromkeys((1, 2, 3), 0.0)
         self.decomp_stream = dict.fromkeys((1, 2, 3), False)
+        self.profile = dict.fromkeys((1, 2, 3), Profile.VERIFICATION)
+        self.status_once = dict.fromkeys((1, 2, 3), False)
         # The newest Wrench frame's values as decoded (force N, point m, moment N*m).
         self.wrench: dict[str, tuple[float, float, float]] = {}
         self.index = 0  # setpoints accepted since the start, to find injections by index
@@ -124,6 +131,7 @@ class DriveDouble:
                 "output_mode": 1,
                 "decomp_stream": int(self.decomp_stream[node]),
                 "variant": 0,
+                "profile": int(self.profile[node]),
                 "fault": int(self.fault[node]),
                 "core_status": self.core_status[node],
                 "last_command": cmd,
@@ -145,7 +153,7 @@ class DriveDouble:
                 continue
             if frame.name.startswith("Command_"):
                 self._command(int(frame.name[-1]), frame.signals)
-            elif frame.name == "Setpoint":
+            elif frame.name in ("Setpoint", "SetpointCompact"):
                 self._setpoint(frame.signals)
             elif frame.name == "Wrench":
                 self.wrench = {
@@ -165,6 +173,7 @@ class DriveDouble:
             Command.DISABLE: {DriveState.ENABLED},
             Command.CLEAR_FAULT: {DriveState.FAULT},
             Command.SET_MODE: {DriveState.IDLE},
+            Command.REQUEST_STATUS: {DriveState.ENABLED},
         }.get(command, set())
         result = CommandResult.OK
         if self.state[node] not in allowed:
@@ -174,6 +183,9 @@ class DriveDouble:
             self.state[node] = DriveState.ENABLED
         elif command == Command.SET_MODE:
             self.decomp_stream[node] = bool(sig["decomp_stream"])
+            self.profile[node] = Profile(int(sig["profile"]))
+        elif command == Command.REQUEST_STATUS:
+            self.status_once[node] = True
         elif command in (Command.DISABLE, Command.CLEAR_FAULT):
             self.state[node] = DriveState.IDLE
             self.fault[node] = FaultCode.NONE
@@ -239,9 +251,33 @@ class DriveDouble:
                 "tau_cmd": 0.0 if faulted else float(ev.tau[axis]),
                 "compute_ns": 0,
             }
-            self._send(f"Status_{node}", values)
+            if self.profile[node] == Profile.COMPACT and not self.status_once[node]:
+                self._compact(node, values)
+            else:
+                self.status_once[node] = False
+                self._send(f"Status_{node}", values)
             if self.decomp_stream[node] and not faulted:
                 self._decomp(node, k, sig, ev)
+
+    def _compact(self, node: int, status: Mapping[str, float | int]) -> None:
+        """Compact_N from the Status_N values it stands for; theta_cmd carries q_offset."""
+        lead = float(self.params.chain[node - 1].lead)
+        offset = self.inj.q_offset.get(node, 0.0) * 2.0 * math.pi / lead
+        self._send(
+            f"Compact_{node}",
+            {
+                "seq": int(status["seq"]) & 0xFF,
+                "state": int(status["state"]),
+                "fault": int(status["fault"]),
+                "flag_saturated": 0,
+                "flag_seq_gap": 0,
+                "flag_underrun": 0,
+                "tau": status["tau"],
+                "theta_cmd": float(status["theta_cmd"]) + offset,
+                "omega_cmd": status["omega_cmd"],
+                "following_error": 0.0,
+            },
+        )
 
     def _decomp(self, node: int, k: int, sig: Mapping[str, float | int], ev: OutputStruct) -> None:
         if k in self.inj.drop_decomp.get(node, set()):

@@ -27,7 +27,7 @@ from pm3r_hil.cli import _build_parser
 from pm3r_hil.protocol import Protocol, Wrench
 from pm3r_hil.reference import ParamsStruct, Reference, default_library_path
 from pm3r_hil.run_cli import _config, conclude, prepare
-from pm3r_hil.runner import execute
+from pm3r_hil.runner import RunError, execute
 
 LIB = default_library_path()
 
@@ -427,3 +427,32 @@ def test_frames_lost_counts_the_missing_statuses(
     setpoints = report["setpoints"]
     assert isinstance(setpoints, dict) and setpoints["sent"] == 4
     assert report["frames_lost"] == 1
+
+
+def test_the_compact_profile_checks_what_the_compact_frames_carry(
+    tmp_path: Path, channel: str, make_double: MakeDouble
+) -> None:
+    """--profile compact: SetpointCompact out, Compact_N back, a full status every 5 setpoints;
+    a clean double passes (the motor angle's 2^-20 rad is 7.6e-10 m of travel at a 5 mm lead,
+    its half LSB far inside 1e-7 m) and a drive 2e-7 m off fails its q row only."""
+    extra = ("--profile", "compact", "--full-status-every", "5")
+    status, report = _run(tmp_path / "clean", channel, make_double(), *extra)
+    assert status == 0, report
+    rows = _rows(report)
+    for node in "123":
+        assert rows[(node, "statuses")]["detail"] == "21/21 received (5 full)"
+        q = rows[(node, "q")]
+        assert isinstance(q["worst"], float)
+        assert q["worst"] <= 3.2e-10 + 2.0**-21 * 0.005 / (2.0 * np.pi)
+    inj = Injections(q_offset={3: 2e-7})
+    status, report = _run(tmp_path / "off", channel, make_double(inj), *extra)
+    assert status == 1
+    failed = {key for key, row in _rows(report).items() if not row["passed"]}
+    assert failed == {("3", "q")}
+
+
+def test_the_compact_profile_is_lockstep_only(tmp_path: Path) -> None:
+    argv = ["run", "--attach", "--quiet", "--trajectory", "coning", "--realtime"]
+    argv += ["--profile", "compact", "--out", str(tmp_path)]
+    with pytest.raises(RunError, match="lockstep only"):
+        _config(_build_parser().parse_args(argv))
