@@ -18,7 +18,9 @@
  *            on the watchdog (fault WATCHDOG) or when a peer drive stops (fault PEER, group
  *            stop: pm3r_peer.h); left only by CLEAR_FAULT, to IDLE.
  * Commands: PING in any state; ENABLE from IDLE; DISABLE from ENABLED; CLEAR_FAULT from FAULT;
- * SET_MODE in IDLE; REQUEST_DECOMP in ENABLED; SET_FF in any state. Anything else is refused
+ * SET_MODE in IDLE; REQUEST_DECOMP and REQUEST_STATUS in ENABLED; SET_FF in any state. The
+ * profile (SET_MODE) chooses the answer to a setpoint: Status (VERIFICATION, the default) or
+ * Compact (COMPACT; the full Status when a REQUEST_STATUS is pending). Anything else is refused
  * (counted, state unchanged, acknowledged as REFUSED_STATE), and so are ENABLE while a peer is
  * missing or faulted and CLEAR_FAULT while pm3r_peer_blocks_clear says so.
  *
