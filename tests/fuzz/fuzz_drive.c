@@ -348,10 +348,11 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
             break;
         }
         case 5: {
-            static const uint32_t ids[3] = {PM3R_DRIVE_ID_SETPOINT, PM3R_DRIVE_ID_WRENCH, PM3R_DRIVE_ID_COMMAND};
-            static const uint8_t lens[3] = {PM3R_CAN_SETPOINT_LENGTH, PM3R_CAN_WRENCH_LENGTH,
-                                            PM3R_CAN_COMMAND_1_LENGTH};
-            const unsigned k = (unsigned)(op >> 4) % 3u;
+            static const uint32_t ids[4] = {PM3R_DRIVE_ID_SETPOINT, PM3R_DRIVE_ID_WRENCH, PM3R_DRIVE_ID_COMMAND,
+                                            PM3R_DRIVE_ID_SETPOINT_COMPACT};
+            static const uint8_t lens[4] = {PM3R_CAN_SETPOINT_LENGTH, PM3R_CAN_WRENCH_LENGTH,
+                                            PM3R_CAN_COMMAND_1_LENGTH, PM3R_CAN_SETPOINT_COMPACT_LENGTH};
+            const unsigned k = (unsigned)(op >> 4) % 4u;
             uint8_t buf[PM3R_CAN_MAX_LEN];
             for (unsigned b = 0; b < lens[k]; ++b) {
                 buf[b] = fuzz_u8(&r);
