@@ -103,6 +103,10 @@ def test_smoke_report_has_every_part() -> None:
         assert entry["size"]["flash"] > 0 and entry["size"]["stack_full"] > 0
     assert doc["hil"]["measured"] is False
     assert doc["can"]["status"]["max_rate_hz"]["worst"] > 0
+    # The compact profile carries fewer bytes per setpoint: a higher rate fits.
+    can = doc["can"]
+    assert can["compact"]["max_rate_hz"]["worst"] > can["status"]["max_rate_hz"]["worst"]
+    assert set(can["goal"]) >= {"status", "compact", "rate_hz"}
     md = (Path(os.environ["BENCH_SMOKE_DIR"]) / "report.md").read_text(encoding="utf-8")
     for heading in (
         "**Host**",
@@ -110,6 +114,7 @@ def test_smoke_report_has_every_part() -> None:
         "**Accuracy**",
         "**HIL bridge**",
         "**CAN FD bus load**",
+        "**Compact profile**",
         "## CAN FD bus load: the formulas",
     ):
         assert heading in md
