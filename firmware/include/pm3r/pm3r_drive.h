@@ -459,7 +459,7 @@ typedef struct pm3r_drive {
     /* The last cycle's values in the Servo frame's wire units: rad 2^-20, rad 2^-28,
      * rad/s 2^-17, N*m 2^-27 (pm3r.dbc). */
     int32_t theta_meas, following_error, omega_meas, tau_motor, tau_ff;
-    int64_t tau_sum;          /* sum of tau_motor since the previous Servo frame ... */
+    int64_t tau_sum;          /* sum of tau_motor since the previous Servo or Compact ... */
     uint32_t tau_cycles;      /* ... over this many cycles */
 } pm3r_drive;
 

@@ -202,6 +202,10 @@ static void send_compact(pm3r_drive *d, uint16_t seq)
         c.following_error = (int16_t)(e > INT16_MAX ? INT16_MAX : e < -INT16_MAX ? -INT16_MAX : e);
     }
     c.flag_saturated = saturated;
+    /* Servo's tau_mean covers the cycles since the previous answer: it stays bounded however
+     * long the stream runs without a full status. */
+    d->tau_sum = 0;
+    d->tau_cycles = 0u;
     uint8_t buf[PM3R_CAN_COMPACT_1_LENGTH];
     (void)pm3r_can_compact_1_pack(buf, &c, sizeof buf);
     send(d, PM3R_DRIVE_ID_COMPACT, buf, (uint8_t)sizeof buf);

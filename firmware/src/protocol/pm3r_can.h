@@ -1976,7 +1976,7 @@ struct pm3r_can_decomp_3_t {
 /**
  * Signals in message Servo_1.
  *
- * Servo loops of drive 1 (closed-loop mode only): sent right after each Status_1, with its seq and time_us. theta_meas is the encoder angle the cycle read, following_error theta_cmd - theta_meas at that angle's time, omega_meas the speed estimate (one-cycle difference of the encoder angle), tau_motor the torque written (after the limit), tau_ff its feedforward part (core torque plus friction compensation, as switched by SET_FF), tau_mean the mean of tau_motor over the cycles since the previous Servo_1. Values past a range are clamped.
+ * Servo loops of drive 1 (closed-loop mode only): sent right after each Status_1, with its seq and time_us. theta_meas is the encoder angle the cycle read, following_error theta_cmd - theta_meas at that angle's time, omega_meas the speed estimate (one-cycle difference of the encoder angle), tau_motor the torque written (after the limit), tau_ff its feedforward part (core torque plus friction compensation, as switched by SET_FF), tau_mean the mean of tau_motor over the cycles since the previous Servo_1 (profile COMPACT: since the previous Compact_1 or Servo_1). Values past a range are clamped.
  *
  * All signal values are as on the CAN bus.
  */
