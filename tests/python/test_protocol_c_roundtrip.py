@@ -184,7 +184,8 @@ def test_every_frame_python_c_python(echo_program: Path) -> None:
     lines = proc.stdout.splitlines()
     assert len(lines) == len(cases)
     names = {m.name for m, _, _ in cases}
-    assert len(names) == len(protocol.db.messages) == 20  # 3 x 6 per-node, Setpoint, Wrench
+    # 3 x 7 per-node, Setpoint, Wrench, SetpointCompact
+    assert len(names) == len(protocol.db.messages) == 24
     for (msg, values, data), line in zip(cases, lines, strict=True):
         assert not line.startswith("ERROR"), f"{msg.name}: the C refused {data.hex()}"
         hex_out, *fields = line.split(" ")
