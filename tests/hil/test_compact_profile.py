@@ -19,8 +19,8 @@ from conftest import Hil
 from pm3r_hil.protocol import Profile, Variant
 
 RATE = 2500.0  # setpoints per second: the rate the profile is for
-DURATION = 0.04  # s of coning: 101 setpoints (one VM boot runs the suite: keep it short)
-FULL_EVERY = 25
+DURATION = 0.02  # s of coning: 51 setpoints (one VM boot runs the suite: keep it short)
+FULL_EVERY = 10
 
 
 @pytest.mark.parametrize("variant", [Variant.F32, Variant.Q31], ids=["f32", "q31"])
