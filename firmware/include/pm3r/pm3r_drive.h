@@ -18,7 +18,9 @@
  *            on the watchdog (fault WATCHDOG) or when a peer drive stops (fault PEER, group
  *            stop: pm3r_peer.h); left only by CLEAR_FAULT, to IDLE.
  * Commands: PING in any state; ENABLE from IDLE; DISABLE from ENABLED; CLEAR_FAULT from FAULT;
- * SET_MODE in IDLE; REQUEST_DECOMP in ENABLED; SET_FF in any state. Anything else is refused
+ * SET_MODE in IDLE; REQUEST_DECOMP and REQUEST_STATUS in ENABLED; SET_FF in any state. The
+ * profile (SET_MODE) chooses the answer to a setpoint: Status (VERIFICATION, the default) or
+ * Compact (COMPACT; the full Status when a REQUEST_STATUS is pending). Anything else is refused
  * (counted, state unchanged, acknowledged as REFUSED_STATE), and so are ENABLE while a peer is
  * missing or faulted and CLEAR_FAULT while pm3r_peer_blocks_clear says so.
  *
@@ -150,7 +152,8 @@ typedef enum pm3r_drive_command {
     PM3R_DRIVE_CMD_CLEAR_FAULT = 3,
     PM3R_DRIVE_CMD_SET_MODE = 4,
     PM3R_DRIVE_CMD_REQUEST_DECOMP = 5,
-    PM3R_DRIVE_CMD_SET_FF = 6 /* any state: ff_torque, ff_friction (closed loop; bumpless) */
+    PM3R_DRIVE_CMD_SET_FF = 6, /* any state: ff_torque, ff_friction (closed loop; bumpless) */
+    PM3R_DRIVE_CMD_REQUEST_STATUS = 7 /* ENABLED: the next answer is the full Status */
 } pm3r_drive_command;
 
 typedef enum pm3r_drive_result {
@@ -164,14 +167,22 @@ typedef enum pm3r_drive_output_mode {
     PM3R_DRIVE_MODE_FEEDFORWARD = 1 /* theta, omega and the feedforward torque */
 } pm3r_drive_output_mode;
 
+/* What the drive answers each setpoint with (SET_MODE profile). */
+typedef enum pm3r_drive_profile {
+    PM3R_DRIVE_PROFILE_VERIFICATION = 0, /* Status (and Servo in closed loop): every value */
+    PM3R_DRIVE_PROFILE_COMPACT = 1       /* Compact: what a controller needs each period */
+} pm3r_drive_profile;
+
 /* Frame bases: a node's frame ID is base + node (the DBC's messages). */
 #define PM3R_DRIVE_ID_FAULT 0x010u
 #define PM3R_DRIVE_ID_COMMAND 0x020u
 #define PM3R_DRIVE_ID_SETPOINT 0x080u
 #define PM3R_DRIVE_ID_WRENCH 0x081u
+#define PM3R_DRIVE_ID_SETPOINT_COMPACT 0x082u
 #define PM3R_DRIVE_ID_STATUS 0x100u
 #define PM3R_DRIVE_ID_DECOMP 0x110u
 #define PM3R_DRIVE_ID_SERVO 0x120u
+#define PM3R_DRIVE_ID_COMPACT 0x130u
 #define PM3R_DRIVE_ID_HEARTBEAT 0x700u
 #define PM3R_DRIVE_NODE_MIN 1u
 #define PM3R_DRIVE_NODE_MAX 3u
@@ -389,6 +400,8 @@ typedef struct pm3r_drive {
     uint8_t output_mode;      /* pm3r_drive_output_mode */
     uint8_t decomp_stream;    /* 1: a Decomp after every status */
     uint8_t decomp_once;      /* REQUEST_DECOMP pending */
+    uint8_t profile;          /* pm3r_drive_profile */
+    uint8_t status_once;      /* REQUEST_STATUS pending */
     uint8_t last_command, last_result, token;
 
     union {
@@ -446,7 +459,7 @@ typedef struct pm3r_drive {
     /* The last cycle's values in the Servo frame's wire units: rad 2^-20, rad 2^-28,
      * rad/s 2^-17, N*m 2^-27 (pm3r.dbc). */
     int32_t theta_meas, following_error, omega_meas, tau_motor, tau_ff;
-    int64_t tau_sum;          /* sum of tau_motor since the previous Servo frame ... */
+    int64_t tau_sum;          /* sum of tau_motor since the previous Servo or Compact ... */
     uint32_t tau_cycles;      /* ... over this many cycles */
 } pm3r_drive;
 
