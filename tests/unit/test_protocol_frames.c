@@ -339,6 +339,28 @@ static void test_drive_conversions(void **s)
     assert_int_equal(pm3r_wire_from_float(3.5f, 0, &sat), 4);
     assert_int_equal(pm3r_wire_from_float(-2.5f, 0, &sat), -2);
     assert_int_equal(sat, 0u);
+    /* The inline rounding against libm's lrintf (default mode, ties to even): every half
+     * integer and its neighbours around 0, 2^22, 2^23 and 2^24 either side, where float's LSB
+     * changes, and random values over the whole range. */
+    const float around[] = {0.0f, 4194304.0f, 8388608.0f, 16777216.0f};
+    for (size_t a = 0; a < sizeof around / sizeof around[0]; ++a) {
+        for (int sign = -1; sign <= 1; sign += 2) {
+            float x = (float)sign * around[a];
+            for (int n = 0; n < 64; ++n) {
+                x = nextafterf(x, -INFINITY);
+            }
+            for (int n = 0; n < 128; ++n, x = nextafterf(x, INFINITY)) {
+                const float cases[] = {x, x + 0.5f, x - 0.5f};
+                for (size_t c = 0; c < 3; ++c) {
+                    assert_int_equal(pm3r_wire_round_f(cases[c]), (int32_t)lrintf(cases[c]));
+                }
+            }
+        }
+    }
+    for (int n = 0; n < 20000; ++n) {
+        const float x = (float)uniform(-2147483520.0, 2147483520.0) * (float)ldexp(1.0, -(n % 31));
+        assert_int_equal(pm3r_wire_round_f(x), (int32_t)lrintf(x));
+    }
 
     /* Wire -> Q (right shift by 2, rounding to nearest, ties up): 5/4 = 1.25 -> 1,
      * 6/4 = 1.5 -> 2, -6/4 = -1.5 -> -1, -7/4 = -1.75 -> -2. */

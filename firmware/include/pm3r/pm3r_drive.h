@@ -410,12 +410,17 @@ typedef struct pm3r_drive {
     int32_t limit_raw[4];     /* the machine's phi..dddphi limits in wire units */
     int32_t wrench_limit_raw[3]; /* force, point, moment limits in wire units */
 
-    /* The stream: knots in a ring, oldest first; seg spans knot[first] and the next. */
+    /* The stream: knots in a ring, oldest first. Two segment slots in the running variant's
+     * form: seg[seg_cur] spans knot[first] and the next, seg[seg_cur ^ 1] the pair after it.
+     * Each is set up when the setpoint that completes it is received, so that no control cycle
+     * pays for a set-up unless its setpoint came late; bit s of seg_valid: slot s is set up. */
     pm3r_drive_knot knot[PM3R_DRIVE_KNOTS];
     uint8_t knot_first, knot_count;
-    uint8_t seg_valid;
-    pm3r_drive_segment seg;
-    pm3r_drive_segment_q31 seg_q31; /* the q31 drive's (seg is the float drive's) */
+    uint8_t seg_cur, seg_valid;
+    union {
+        pm3r_drive_segment f32;
+        pm3r_drive_segment_q31 q31;
+    } seg[2];
     uint8_t streaming;        /* a setpoint has been accepted since ENABLE */
     uint8_t reported_any;     /* real time: a knot has been reported since ENABLE ... */
     uint32_t reported_t_us;   /* ... the last one, by its time */

@@ -24,8 +24,14 @@
  *                        cycles of interpolation and core (the last with the status), status
  *   cycle                one real-time control cycle, mean over all
  *   cycle_interp         a cycle between setpoints: interpolation, core fast path, servo
- *   cycle_status         a cycle at a setpoint's time: segment set-up, core fast path, servo,
- *                        status packed and queued (the longest kind; also its max)
+ *   cycle_status         a cycle at a setpoint's time: core fast path, servo, status packed and
+ *                        queued (also its max)
+ *   cycle_max            the worst cycle while setpoints still arrive (each completes the
+ *                        segment after the current one, set up on its reception)
+ *   cycle_tail_max       the worst cycle of the stream's tail, after the last setpoint came:
+ *                        those cycles set up the queued segments themselves
+ *   rx_setpoint          one setpoint's reception in real time: unpack, checks, queue, the
+ *                        set-up of the segment it completes
  *   interp_setup         the interpolation's set-up of one segment (once per setpoint)
  *   interp_eval          one interpolated point in the core's setpoint format
  * Exit status 0 when every check passed. */
@@ -262,7 +268,8 @@ static uint32_t realtime_run(pm3r_drive *drive, pm3r_cortexm_port *port_state, p
     const uint8_t node = drive->config.node;
     uint16_t next = 0u;
     uint32_t cycles = 0u, n_status = 0u, n_interp = 0u, status_max = 0u, faults = 0u;
-    uint64_t sum = 0u, sum_status = 0u, sum_interp = 0u;
+    uint32_t streaming_max = 0u, tail_max = 0u, n_rx = 0u, rx_max = 0u;
+    uint64_t sum = 0u, sum_status = 0u, sum_interp = 0u, sum_rx = 0u;
     /* The first setpoint starts the clock; then one cycle per 100 us up to the last one. */
     push_setpoint(port_state, next++);
     (void)pm3r_drive_poll(drive);
@@ -271,8 +278,17 @@ static uint32_t realtime_run(pm3r_drive *drive, pm3r_cortexm_port *port_state, p
         while (next < PM3R_DRIVE_FRAMES &&
                (uint32_t)next * PM3R_DRIVE_FRAME_PERIOD_US <= drive->next_cycle_us + LEAD_US) {
             push_setpoint(port_state, next++);
+            /* One setpoint's reception: unpack, checks, queued, the segments it completes. */
+            const uint32_t r0 = port->clock_ns(port->context);
             (void)pm3r_drive_poll(drive);
+            const uint32_t rx = port->clock_ns(port->context) - r0;
+            ++n_rx;
+            sum_rx += rx;
+            rx_max = rx > rx_max ? rx : rx_max;
         }
+        /* The stream's tail: no setpoint is left to arrive and set up the segments after the
+         * queued ones, so the cycles that reach them do. */
+        const int tail = next >= PM3R_DRIVE_FRAMES;
         const uint32_t t0 = port->clock_ns(port->context);
         (void)pm3r_drive_tick(drive);
         const uint32_t spent = port->clock_ns(port->context) - t0;
@@ -284,6 +300,11 @@ static uint32_t realtime_run(pm3r_drive *drive, pm3r_cortexm_port *port_state, p
         }
         ++cycles;
         sum += spent;
+        if (tail) {
+            tail_max = spent > tail_max ? spent : tail_max;
+        } else {
+            streaming_max = spent > streaming_max ? spent : streaming_max;
+        }
         if (had_status) {
             ++n_status;
             sum_status += spent;
@@ -305,6 +326,10 @@ static uint32_t realtime_run(pm3r_drive *drive, pm3r_cortexm_port *port_state, p
     measure("cycle_interp_mean", net(sum_interp, n_interp, overhead));
     measure("cycle_status_mean", net(sum_status, n_status, overhead));
     measure("cycle_status_max", status_max > overhead ? status_max - overhead : 0u);
+    measure("cycle_max", streaming_max > overhead ? streaming_max - overhead : 0u);
+    measure("cycle_tail_max", tail_max > overhead ? tail_max - overhead : 0u);
+    measure("rx_setpoint_mean", net(sum_rx, n_rx, overhead));
+    measure("rx_setpoint_max", rx_max > overhead ? rx_max - overhead : 0u);
     return failures;
 }
 

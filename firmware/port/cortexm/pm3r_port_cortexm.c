@@ -62,15 +62,19 @@ static int can_recv(void *context, pm3r_can_frame *frame)
     return pm3r_mailbox_pop(&p->rx, frame);
 }
 
-/* ns = ticks * 1e9 / cpu_hz. Reads must come less than 2^24 ticks apart to count every tick
- * (0.67 s at 25 MHz); the drive reads it twice around one step. */
+/* ns = ticks * 1e9 / cpu_hz, as the elapsed ticks times ns_per_tick_q16 (1e9 / cpu_hz in
+ * units of 2^-16 ns) summed in ns_q16: a 32x32 -> 64 multiply per read instead of a 64-bit
+ * division (the drive reads the clock twice around a reported step). Exact for a clock that
+ * divides 2^16 * 1e9 (the mps2 boards' 25 MHz, the micro:bit's 16 MHz); else within
+ * 2^-17 ns per tick. Reads must come less than 2^24 ticks apart to count every tick (0.67 s
+ * at 25 MHz). */
 static uint32_t clock_ns(void *context)
 {
     pm3r_cortexm_port *p = context;
     const uint32_t now = pm3r_systick_now();
-    p->ticks += pm3r_systick_elapsed(p->last_count, now);
+    p->ns_q16 += (uint64_t)pm3r_systick_elapsed(p->last_count, now) * p->ns_per_tick_q16;
     p->last_count = now;
-    return (uint32_t)(p->ticks * UINT64_C(1000000000) / p->cpu_hz);
+    return (uint32_t)(p->ns_q16 >> 16);
 }
 
 static void servo_write(void *context, const pm3r_servo_cmd *cmd)
@@ -85,7 +89,10 @@ void pm3r_cortexm_port_init(pm3r_cortexm_port *p, uint32_t cpu_hz, pm3r_port *po
     pm3r_mailbox_init(&p->rx);
     pm3r_mailbox_init(&p->tx);
     p->cpu_hz = cpu_hz;
-    p->ticks = 0u;
+    /* 2^16 * 1e9 / cpu_hz rounded, held in 32 bits for any clock from 15.3 kHz up. */
+    const uint64_t q16 = cpu_hz > 0u ? ((UINT64_C(1000000000) << 16) + cpu_hz / 2u) / cpu_hz : 0u;
+    p->ns_per_tick_q16 = q16 > UINT32_MAX ? UINT32_MAX : (uint32_t)q16;
+    p->ns_q16 = 0u;
     pm3r_systick_start();
     p->last_count = pm3r_systick_now();
     p->servo = (pm3r_servo_cmd){0};

@@ -33,7 +33,8 @@ typedef struct pm3r_cortexm_port {
     pm3r_mailbox tx;        /* drive -> controller */
     uint32_t cpu_hz;        /* SysTick's clock */
     uint32_t last_count;    /* SysTick value at the previous clock read */
-    uint64_t ticks;         /* SysTick ticks counted so far */
+    uint32_t ns_per_tick_q16; /* ns per SysTick tick, units of 2^-16 ns */
+    uint64_t ns_q16;        /* ns counted so far, units of 2^-16 ns */
     pm3r_servo_cmd servo;   /* the last cycle's setpoints */
     /* Closed loop: the encoder register (written by the board's encoder interface, read by
      * the drive once a cycle) and the torque register (written by the drive, read by the

@@ -88,6 +88,7 @@ static void clear_stream(pm3r_drive *d)
 {
     d->knot_first = 0u;
     d->knot_count = 0u;
+    d->seg_cur = 0u;
     d->seg_valid = 0u;
     d->streaming = 0u;
     d->reported_any = 0u;
@@ -437,29 +438,42 @@ typedef union {
 #endif
 } cycle_point;
 
-static void cycle_setup(pm3r_drive *d, const pm3r_drive_knot *k0, const pm3r_drive_knot *k1)
+/* Sets up segment j of the stream (0: knot[first] to the next, 1: the pair after it) in its
+ * slot, unless it is set up or its second knot has not arrived. */
+static void segment_ready(pm3r_drive *d, unsigned j)
 {
+    const unsigned slot = d->seg_cur ^ j;
+    if (d->knot_count < j + 2u || (d->seg_valid >> slot & 1u) != 0u) {
+        return;
+    }
+    const pm3r_drive_knot *k0 = knot_at(d, j);
+    const pm3r_drive_knot *k1 = knot_at(d, j + 1u);
 #if PM3R_DRIVE_HAVE_Q31
     if (running_q31(d)) {
-        pm3r_drive_segment_setup_q31(&d->seg_q31, k0, k1);
-        return;
+        pm3r_drive_segment_setup_q31(&d->seg[slot].q31, k0, k1);
     }
 #endif
 #if PM3R_DRIVE_HAVE_F32
-    pm3r_drive_segment_setup(&d->seg, k0, k1);
+    if (!running_q31(d)) {
+        pm3r_drive_segment_setup(&d->seg[slot].f32, k0, k1);
+    }
 #endif
+    d->seg_valid = (uint8_t)(d->seg_valid | 1u << slot);
 }
 
-static void cycle_eval(const pm3r_drive *d, uint32_t t, cycle_point *pt)
+/* The point at t of the segment from knot[first] to the next (set up here only if its
+ * setpoint's reception did not). */
+static void cycle_eval(pm3r_drive *d, uint32_t t, cycle_point *pt)
 {
+    segment_ready(d, 0u);
 #if PM3R_DRIVE_HAVE_Q31
     if (running_q31(d)) {
-        pm3r_drive_segment_eval_q31(&d->seg_q31, t, &pt->q31);
+        pm3r_drive_segment_eval_q31(&d->seg[d->seg_cur].q31, t, &pt->q31);
         return;
     }
 #endif
 #if PM3R_DRIVE_HAVE_F32
-    pm3r_drive_segment_eval(&d->seg, t, &pt->f32);
+    pm3r_drive_segment_eval(&d->seg[d->seg_cur].f32, t, &pt->f32);
 #endif
 }
 
@@ -646,7 +660,9 @@ static void drop_passed(pm3r_drive *d, uint32_t t)
     while (d->knot_count >= 2u && time_diff(knot_at(d, 1u)->t_us, t) <= 0) {
         d->knot_first = (uint8_t)((d->knot_first + 1u) % PM3R_DRIVE_KNOTS);
         --d->knot_count;
-        d->seg_valid = 0u;
+        /* The next pair's slot becomes the current one; the passed one's is free. */
+        d->seg_valid = (uint8_t)(d->seg_valid & ~(1u << d->seg_cur));
+        d->seg_cur ^= 1u;
     }
 }
 
@@ -660,10 +676,6 @@ static void point_mid(pm3r_drive *d, uint32_t t, cycle_point *pt)
     const uint32_t t_mid = t + half;
     const pm3r_drive_knot *k0 = knot_at(d, 0u);
     if (d->knot_count >= 2u && time_diff(knot_at(d, 1u)->t_us, t_mid) >= 0) {
-        if (!d->seg_valid) {
-            cycle_setup(d, k0, knot_at(d, 1u));
-            d->seg_valid = 1u;
-        }
         cycle_eval(d, t_mid, pt);
         return;
     }
@@ -781,10 +793,6 @@ static int run_step(pm3r_drive *d, uint32_t t, int status)
     cycle_point pt;
     const pm3r_drive_knot *k0 = knot_at(d, 0u);
     if (d->knot_count >= 2u) {
-        if (!d->seg_valid) {
-            cycle_setup(d, k0, knot_at(d, 1u));
-            d->seg_valid = 1u;
-        }
         cycle_eval(d, t, &pt);
     } else {
         const int32_t behind = time_diff(t, k0->t_us);
@@ -918,6 +926,7 @@ static void on_setpoint(pm3r_drive *d, const uint8_t *data)
         d->knot[0] = k;
         d->knot_first = 0u;
         d->knot_count = 1u;
+        d->seg_cur = 0u;
         d->seg_valid = 0u;
         d->streaming = 1u;
         d->now_us = k.t_us;
@@ -963,6 +972,9 @@ static void on_setpoint(pm3r_drive *d, const uint8_t *data)
         return;
     }
     count(&d->cnt.setpoints);
+    /* The segments this knot completes, here rather than in the cycle that reaches them. */
+    segment_ready(d, 0u);
+    segment_ready(d, 1u);
     if (d->config.timing == PM3R_DRIVE_LOCKSTEP) {
         lockstep_advance(d, k.t_us, k.seq);
     }
@@ -1224,15 +1236,21 @@ int pm3r_drive_tick(pm3r_drive *d)
             d->reported_t_us = k0->t_us;
         }
     }
+    int reported = 0;
     if (run_step(d, t, report) && report) {
         send_status(d, seq);
         if (closed_loop(d)) {
             send_servo(d, seq);
         }
         decomp_if_wanted(d, seq);
+        reported = 1;
     }
     d->next_cycle_us = t + d->config.cycle_period_us;
-    heartbeat_if_due(d);
+    /* A heartbeat that falls due in a cycle that reported waits for the next cycle, so that no
+     * cycle packs both frames; one cycle at most (it goes out then, report or not). */
+    if (!reported || time_diff(t, d->next_heartbeat_us) >= (int32_t)d->config.cycle_period_us) {
+        heartbeat_if_due(d);
+    }
     return PM3R_DRIVE_OK;
 }
 

@@ -55,6 +55,25 @@ static inline float pm3r_wire_to_float(int32_t raw, int fb)
     return (float)raw * pm3r_wire_pow2f_neg(fb);
 }
 
+/* y (|y| < 2^31) rounded to nearest, ties to even, as lrintf in the default rounding mode but
+ * inline (newlib's lrintf is a library call of some 27 instructions on the M4F, called eight
+ * times a control cycle): below 2^23 in magnitude, adding 2^23 of y's sign puts the sum where
+ * float's LSB is 1, so that addition rounds y to an integer and taking 2^23 away again is
+ * exact; from 2^23 up every float is an integer already. */
+static inline int32_t pm3r_wire_round_f(float y)
+{
+    const float two23 = 8388608.0f;
+    float r = y;
+    if (y >= 0.0f) {
+        if (y < two23) {
+            r = (y + two23) - two23;
+        }
+    } else if (y > -two23) {
+        r = (y - two23) + two23;
+    }
+    return (int32_t)r;
+}
+
 /* x in units of 2^-fb, rounded to nearest (ties to even), clamped to int32; *saturated is set
  * to 1 on a clamp (NaN clamps to 0), left alone otherwise. */
 static inline int32_t pm3r_wire_from_float(float x, int fb, uint8_t *saturated)
@@ -73,7 +92,7 @@ static inline int32_t pm3r_wire_from_float(float x, int fb, uint8_t *saturated)
         *saturated = 1u;
         return 0;
     }
-    return (int32_t)lrintf(y);
+    return pm3r_wire_round_f(y);
 }
 
 /* A Q-format value with q_fb fraction bits in units of 2^-wire_fb (wire_fb >= q_fb), clamped. */
