@@ -60,6 +60,10 @@ static void cubic(float step, float d0h, float d1h, float c[3])
     c[2] = B - 2.0f * A;
 }
 
+/* The knots' raw values are scaled by h^n 2^-F_q in one multiply each: h^n 2^-F_q is exact
+ * (a power of two times h^n), so each product is the same float as h^n times the knot's value
+ * in its unit, with no call per value (-Os keeps a helper with the quantity as an argument
+ * out of line, and 27 such calls are a third of the set-up on the M4F). */
 void pm3r_drive_segment_setup(pm3r_drive_segment *seg, const pm3r_drive_knot *k0,
                               const pm3r_drive_knot *k1)
 {
@@ -69,15 +73,22 @@ void pm3r_drive_segment_setup(pm3r_drive_segment *seg, const pm3r_drive_knot *k0
     seg->h_s = (float)seg->h_us * 1e-6f;
     const float h = seg->h_s;
     const float h2 = h * h;
+    const float h_dphi = h * pm3r_wire_pow2f_neg(PM3R_WIRE_FB_DPHI);
+    const float h_ddphi = h * pm3r_wire_pow2f_neg(PM3R_WIRE_FB_DDPHI);
+    const float h_dddphi = h * pm3r_wire_pow2f_neg(PM3R_WIRE_FB_DDDPHI);
+    const float h2_ddphi = h2 * pm3r_wire_pow2f_neg(PM3R_WIRE_FB_DDPHI);
+    const float h2_dddphi = h2 * pm3r_wire_pow2f_neg(PM3R_WIRE_FB_DDDPHI);
+    const int32_t(*r0)[3] = k0->raw;
+    const int32_t(*r1)[3] = k1->raw;
     for (int i = 0; i < 3; ++i) {
-        quintic(knot_step(k0, k1, PM3R_DRIVE_PHI, i), h * knot_value(k0, PM3R_DRIVE_DPHI, i),
-                h * knot_value(k1, PM3R_DRIVE_DPHI, i), h2 * knot_value(k0, PM3R_DRIVE_DDPHI, i),
-                h2 * knot_value(k1, PM3R_DRIVE_DDPHI, i), seg->phi[i]);
-        quintic(knot_step(k0, k1, PM3R_DRIVE_DPHI, i), h * knot_value(k0, PM3R_DRIVE_DDPHI, i),
-                h * knot_value(k1, PM3R_DRIVE_DDPHI, i), h2 * knot_value(k0, PM3R_DRIVE_DDDPHI, i),
-                h2 * knot_value(k1, PM3R_DRIVE_DDDPHI, i), seg->dphi[i]);
-        cubic(knot_step(k0, k1, PM3R_DRIVE_DDPHI, i), h * knot_value(k0, PM3R_DRIVE_DDDPHI, i),
-              h * knot_value(k1, PM3R_DRIVE_DDDPHI, i), seg->ddphi[i]);
+        quintic(knot_step(k0, k1, PM3R_DRIVE_PHI, i), h_dphi * (float)r0[PM3R_DRIVE_DPHI][i],
+                h_dphi * (float)r1[PM3R_DRIVE_DPHI][i], h2_ddphi * (float)r0[PM3R_DRIVE_DDPHI][i],
+                h2_ddphi * (float)r1[PM3R_DRIVE_DDPHI][i], seg->phi[i]);
+        quintic(knot_step(k0, k1, PM3R_DRIVE_DPHI, i), h_ddphi * (float)r0[PM3R_DRIVE_DDPHI][i],
+                h_ddphi * (float)r1[PM3R_DRIVE_DDPHI][i], h2_dddphi * (float)r0[PM3R_DRIVE_DDDPHI][i],
+                h2_dddphi * (float)r1[PM3R_DRIVE_DDDPHI][i], seg->dphi[i]);
+        cubic(knot_step(k0, k1, PM3R_DRIVE_DDPHI, i), h_dddphi * (float)r0[PM3R_DRIVE_DDDPHI][i],
+              h_dddphi * (float)r1[PM3R_DRIVE_DDDPHI][i], seg->ddphi[i]);
     }
 }
 
