@@ -77,7 +77,8 @@ test-unit: $(BUILD)/.deps-venv $(DRIVE_BIN)
 -include $(wildcard $(APP_HOST_DIR)/*/*.d)
 
 # ---------------------------------------------------------------------------------------------
-# The Cortex-M drive images (firmware/port/cortexm/pm3r_drive_image.c), one per shipped target:
+# The Cortex-M drive images (firmware/port/cortexm/pm3r_drive_image.c), one per CPU whose
+# firmware/targets/CPU/target.mk names a TARGET_DRIVE variant:
 #   drive_m4f_f32.elf  float core, hard float      QEMU mps2-an386
 #   drive_m3_q31.elf   fixed-point core, no float  QEMU mps2-an385
 #   drive_m0p_q31.elf  fixed-point core, no float  QEMU microbit (an M0: ARMv6-M, 16 KiB RAM)
@@ -88,14 +89,10 @@ test-unit: $(BUILD)/.deps-venv $(DRIVE_BIN)
 # main plays the bus through the mailbox port, on the setpoints of tools/gen_drive_frames.py.
 # `make test-drive-qemu` runs them and judges their statuses against the reference
 # (tests/qemu/test_qemu.c --drive).
-DRIVE_ALL_TARGETS := m4f_f32 m3_q31 m0p_q31
+DRIVE_ALL_TARGETS := $(foreach c,$(FW_CPUS),$(if $(FW_DRIVE_$(c)),$(c)_$(FW_DRIVE_$(c))))
 DRIVE_TARGETS := $(filter $(DRIVE_ALL_TARGETS),$(FW_TARGETS))
 DRIVE_FRAMES_C := $(APP_GEN_DIR)/pm3r_drive_frames.c
 APP_FW_SRC := $(APP_SRC) $(wildcard firmware/port/cortexm/*.c)
-# SysTick's clock per CPU's board (mps2: 25 MHz; micro:bit: 16 MHz).
-DRIVE_CPU_HZ_m4f := 25000000u
-DRIVE_CPU_HZ_m3 := 25000000u
-DRIVE_CPU_HZ_m0p := 16000000u
 
 $(DRIVE_FRAMES_C): tools/gen_drive_frames.py
 	@mkdir -p $(@D)
@@ -109,7 +106,7 @@ DRIVE_CFLAGS_$(1) := $(FW_CPU_$(call fw_cpu,$(1))) $(FW_OPT_$(call fw_cpu,$(1)))
   -Ifirmware/port/cortexm -DPM3R_DRIVE_HAVE_Q31=$(if $(filter q31,$(call fw_variant,$(1))),1,0) \
   -DPM3R_DRIVE_HAVE_F32=$(if $(filter f32,$(call fw_variant,$(1))),1,0) \
   -DPM3R_DRIVE_IMAGE_VARIANT=$(if $(filter q31,$(call fw_variant,$(1))),PM3R_DRIVE_Q31,PM3R_DRIVE_F32) \
-  -DPM3R_DRIVE_IMAGE_NAME='"drive_$(1)"' -DPM3R_DRIVE_IMAGE_CPU_HZ=$(DRIVE_CPU_HZ_$(call fw_cpu,$(1)))
+  -DPM3R_DRIVE_IMAGE_NAME='"drive_$(1)"' -DPM3R_DRIVE_IMAGE_CPU_HZ=$(FW_HZ_$(call fw_cpu,$(1)))u
 $$(DRIVE_DIR_$(1))/%.o: %.c $(BUILD)/.deps-firmware firmware/app.mk $(FW_DIR)/flags-$(call fw_cpu,$(1))
 	@mkdir -p $$(@D)
 	$(FW_CC) $$(DRIVE_CFLAGS_$(1)) -c $$< -o $$@

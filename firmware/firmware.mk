@@ -27,43 +27,48 @@ $(FW_HOST_LIB_SAN): $(patsubst firmware/src/core/%.c,$(FW_HOST_DIR)/san/%.o,$(FW
 
 # ---------------------------------------------------------------------------------------------
 # Cortex-M images (`make firmware`): see firmware/README.md.
-# A target is CPU_VARIANT: the core variant (f32 float, q31 fixed point) built for one CPU.
-#   m4f_f32  Cortex-M4F, hard float       QEMU mps2-an386   the float core as shipped
-#   m3_q31   Cortex-M3, fixed point       QEMU mps2-an385   the fixed-point core as shipped
-#   m0p_q31  Cortex-M0+, fixed point      QEMU microbit (an M0: ARMv6-M, same instruction set)
-#   m3_f32, m0p_f32: the float core in soft float, for comparison
-# For each: build/fw/TARGET/libpm3r_core.a (the shipped library), vecrun_TARGET.elf (the QEMU
-# test and timing application, linked against that very archive) and sizeprobe_TARGET.elf (the
-# core alone, to measure it). Every target is built: none is dropped for a missing source.
+# A target is CPU_VARIANT: the core variant (f32 float, q31 fixed point) built for one CPU. Each
+# CPU is a folder firmware/targets/CPU/ holding target.mk (its compiler flags, QEMU machine,
+# SysTick clock, core variants, drive image variant and goals) and target.ld (its memory map):
+# the CPUs and the targets are those folders, nothing else lists them.
+#   m4f  Cortex-M4F, hard float     QEMU mps2-an386   f32 (the float core as shipped)
+#   m3   Cortex-M3, no FPU          QEMU mps2-an385   q31, and f32 in soft float to compare
+#   m0p  Cortex-M0+, no FPU         QEMU microbit     q31, and f32 in soft float to compare
+# For each target: build/fw/TARGET/libpm3r_core.a (the shipped library), vecrun_TARGET.elf (the
+# QEMU test and timing application, linked against that very archive) and sizeprobe_TARGET.elf
+# (the core alone, to measure it). Every target is built: none is dropped for a missing source.
 FW_DIR := $(BUILD)/fw
 FW_CC := arm-none-eabi-gcc
 FW_AR := arm-none-eabi-ar
 FW_SIZE := arm-none-eabi-size
 # -Os, not -O2: as fast or faster on M4F and M0+, a fifth slower on M3 (q31), and a third to
 # three fifths of the code; measurements in firmware/README.md. `make firmware FW_OPT=-O2` for
-# the other (everything, the core included, is rebuilt with it).
+# the other (everything, the core included, is rebuilt with it); FW_OPT_CPU for one CPU.
 FW_OPT ?= -Os
-# Per CPU, should one be worth the other choice later (FW_OPT_m3=-O2 trades 50% more core
-# flash for 20% fewer instructions there).
-FW_OPT_m4f ?= $(FW_OPT)
-FW_OPT_m3 ?= $(FW_OPT)
-FW_OPT_m0p ?= $(FW_OPT)
-FW_CPU_m4f := -mcpu=cortex-m4 -mthumb -mfpu=fpv4-sp-d16 -mfloat-abi=hard
-FW_CPU_m3 := -mcpu=cortex-m3 -mthumb -mfloat-abi=soft
-# -masm-syntax-unified: inline asm in unified syntax on Thumb-1 too (as on ARMv7-M).
-FW_CPU_m0p := -mcpu=cortex-m0plus -mthumb -mfloat-abi=soft -masm-syntax-unified
-FW_LDS_m4f := mps2/mps2.ld
-FW_LDS_m3 := mps2/mps2.ld
-FW_LDS_m0p := microbit/microbit.ld
-FW_BOARD_m4f := mps2-an386
-FW_BOARD_m3 := mps2-an385
-FW_BOARD_m0p := microbit
-# vecrun's batch of records in RAM (the micro:bit has 16 KiB).
-FW_BATCH_m4f := 64
-FW_BATCH_m3 := 64
-FW_BATCH_m0p := 4
-FW_CPUS := m4f m3 m0p
-FW_ALL_TARGETS := m4f_f32 m3_q31 m0p_q31 m3_f32 m0p_f32
+FW_TARGET_DIRS := $(sort $(dir $(wildcard firmware/targets/*/target.mk)))
+FW_CPUS := $(patsubst firmware/targets/%/,%,$(FW_TARGET_DIRS))
+$(if $(FW_CPUS),,$(error firmware/firmware.mk: no firmware/targets/*/target.mk))
+# The keys every target.mk sets (TARGET_DRIVE may be empty: no drive image for that CPU).
+FW_TARGET_KEYS := NAME CFLAGS QEMU_MACHINE CPU_HZ VARIANTS VECRUN_BATCH
+define FW_LOAD_TARGET
+$(foreach k,$(FW_TARGET_KEYS) DRIVE,TARGET_$(k) :=
+)
+include firmware/targets/$(1)/target.mk
+$$(foreach k,$(FW_TARGET_KEYS),$$(if $$(TARGET_$$(k)),,$$(error firmware/targets/$(1)/target.mk: TARGET_$$(k) is not set)))
+$$(if $$(filter-out f32 q31,$$(TARGET_VARIANTS) $$(TARGET_DRIVE)),$$(error firmware/targets/$(1)/target.mk: variants are f32 and q31))
+$$(if $$(wildcard firmware/targets/$(1)/target.ld),,$$(error firmware/targets/$(1)/target.ld is missing))
+FW_CPU_$(1) := $$(TARGET_CFLAGS)
+FW_LDS_$(1) := $(1)/target.ld
+FW_BOARD_$(1) := $$(TARGET_QEMU_MACHINE)
+FW_BATCH_$(1) := $$(TARGET_VECRUN_BATCH)
+FW_HZ_$(1) := $$(TARGET_CPU_HZ)
+FW_VARIANTS_$(1) := $$(TARGET_VARIANTS)
+FW_DRIVE_$(1) := $$(TARGET_DRIVE)
+FW_OPT_$(1) ?= $$(FW_OPT)
+endef
+$(foreach c,$(FW_CPUS),$(eval $(call FW_LOAD_TARGET,$(c))))
+FW_TARGET_MKS := $(addsuffix target.mk,$(FW_TARGET_DIRS))
+FW_ALL_TARGETS := $(foreach c,$(FW_CPUS),$(addprefix $(c)_,$(FW_VARIANTS_$(c))))
 # Flags of every target object. The core's objects also write their stack use (.su) and call
 # graph with stack use (.ci), which tools/fw_report.py reads.
 FW_CFLAGS := $(CWARN) -g -ffunction-sections -fdata-sections -fno-common \

@@ -60,25 +60,37 @@ IMPL_LABEL: Final = {
 # tools/NAME.py (the firmware engineers' scripts, not typed): imported by name.
 FW_ICOUNT: Final[ModuleType] = importlib.import_module("fw_icount")
 FW_REPORT: Final[ModuleType] = importlib.import_module("fw_report")
+FW_TARGETS: Final[ModuleType] = importlib.import_module("fw_targets")
+# Each CPU's folder, firmware/targets/CPU/target.mk: its name, variants and goals.
+TARGET_FOLDERS: Final[dict[str, Any]] = dict(FW_TARGETS.load())
 # Goals of the firmware issue, as those scripts hold them: instructions per step on the
 # Cortex-M targets, flash of the core and its static data plus stack.
 ICOUNT_GOALS: Final[dict[tuple[str, str], float]] = {
     key: float(goal) for key, goal in FW_ICOUNT.GOALS.items()
 }
-GOAL_TARGETS: Final[tuple[str, ...]] = tuple(FW_REPORT.GOAL_TARGETS)
-FLASH_GOAL: Final[int] = int(FW_REPORT.FLASH_GOAL)
-RAM_GOAL: Final[int] = int(FW_REPORT.RAM_GOAL)
-CPU_NAME: Final = {"m4f": "Cortex-M4F", "m3": "Cortex-M3", "m0p": "Cortex-M0+"}
-# Goals of the fixed-point drive issue: instructions of one whole control cycle of the drive
-# image (interpolation, core fast path, servo setpoints, status packing).
-DRIVE_CYCLE_GOALS: Final[dict[str, float]] = {"m4f_f32": 2500.0, "m3_q31": 7000.0}
+FLASH_GOALS: Final[dict[str, int]] = {k: int(v) for k, v in FW_REPORT.FLASH_GOALS.items()}
+RAM_GOALS: Final[dict[str, int]] = {k: int(v) for k, v in FW_REPORT.RAM_GOALS.items()}
+# The targets with both size goals.
+GOAL_TARGETS: Final[tuple[str, ...]] = tuple(t for t in FLASH_GOALS if t in RAM_GOALS)
+CPU_NAME: Final[dict[str, str]] = {cpu: str(t.name) for cpu, t in TARGET_FOLDERS.items()}
+# Instructions of one whole control cycle of each drive image (interpolation, core fast path,
+# servo setpoints, status packing): TARGET_GOAL_CYCLE of its CPU's folder.
+DRIVE_CYCLE_GOALS: Final[dict[str, float]] = {
+    str(t.drive): float(t.goal("CYCLE"))
+    for t in TARGET_FOLDERS.values()
+    if t.drive is not None and t.goal("CYCLE") is not None
+}
 # What the drive image's "measure KEY VALUE" lines mean (firmware/port/cortexm/
 # pm3r_drive_image.c), in the report's words.
 DRIVE_MEASURES: Final[tuple[tuple[str, str], ...]] = (
     ("cycle_mean", "control cycle, mean of all (10 kHz, setpoints at 1 kHz)"),
     ("cycle_interp_mean", "cycle between setpoints: interpolation, core fast path, servo"),
-    ("cycle_status_mean", "cycle at a setpoint: segment set-up, core, servo, status packed"),
-    ("cycle_status_max", "the same, worst"),
+    ("cycle_status_mean", "cycle at a setpoint: core, servo, status packed"),
+    ("cycle_status_max", "the same, worst (in the stream's tail: with a segment set-up)"),
+    ("cycle_max", "worst cycle while setpoints arrive"),
+    ("cycle_tail_max", "worst cycle after the last setpoint (sets up the queued segments)"),
+    ("rx_setpoint_mean", "one setpoint's handling, real time (unpack, checks, segment set-up)"),
+    ("rx_setpoint_max", "the same, worst"),
     ("setpoint_mean", "one setpoint's handling, lockstep (unpack, checks, 10 cycles, status)"),
     ("status_step_mean", "core call of a status step (lockstep, fast path)"),
     ("interp_setup_mean", "interpolation: one segment's set-up"),
@@ -304,6 +316,8 @@ def drive_image(spec: str) -> dict[str, Any]:
     try:
         dis = report.Disassembly("arm-none-eabi-objdump", "arm-none-eabi-nm", str(elf))
         entry["stack"] = dis.depth("pm3r_target_main")
+        # What the board's cycle interrupt runs (pm3r_cortexm_cycle: poll, then tick).
+        entry["stack_cycle"] = max(dis.depth("pm3r_drive_poll"), dis.depth("pm3r_drive_tick"))
     except (ValueError, OSError, KeyError, RecursionError) as exc:
         entry["stack"] = None
         entry["stack_note"] = f"not measured: {exc}"
@@ -1097,7 +1111,11 @@ def _drive_goal_rows(doc: Mapping[str, Any]) -> list[list[str]]:
         for key, what in (
             ("cycle_mean", "mean of all cycles"),
             ("cycle_status_mean", "a cycle at a setpoint, with the status"),
+            ("cycle_max", "worst cycle while setpoints arrive"),
+            ("cycle_tail_max", "worst cycle after the last setpoint"),
         ):
+            if key not in ic:
+                continue
             rows.append(
                 [
                     f"drive_{target} whole control cycle <= {fmt_int(goal)} instructions ({what})",
@@ -1149,6 +1167,22 @@ def render_goals(doc: Mapping[str, Any]) -> list[str]:
                     goal_verdict(v, goal),
                 ]
             )
+    for folder in TARGET_FOLDERS.values():
+        speedup = folder.goal("SOFT_SPEEDUP")
+        fixed, soft = targets.get(folder.shipped), targets.get(f"{folder.cpu}_f32")
+        if speedup is None or fixed is None or soft is None or folder.shipped.endswith("_f32"):
+            continue
+        ratio = soft["icount"]["full"] / fixed["icount"]["full"]
+        rows.append(
+            [
+                f"{folder.shipped} full path >= {speedup:g}x faster than the float core in "
+                "soft float",
+                f"{ratio:.2f}x",
+                "met"
+                if ratio >= speedup
+                else f"**MISSED** ({100 * (1 - ratio / speedup):.0f}% short)",
+            ]
+        )
     sizes = (doc.get("host") or {}).get("sizeof", {})
     for target in GOAL_TARGETS:
         if target not in targets:
@@ -1156,18 +1190,19 @@ def render_goals(doc: Mapping[str, Any]) -> list[str]:
         sz = targets[target]["size"]
         rows.append(
             [
-                f"{target} core flash (with the libgcc/libm/libc it pulls in) <= 16 KiB",
+                f"{target} core flash (with the libgcc/libm/libc it pulls in) <= "
+                f"{fmt_int(FLASH_GOALS[target])} B",
                 fmt_int(sz["flash"]),
-                goal_verdict(sz["flash"], FLASH_GOAL),
+                goal_verdict(sz["flash"], FLASH_GOALS[target]),
             ]
         )
         inst = sizes.get(f"instance_{targets[target]['variant']}")
         extra = f" ({fmt_int(sz['ram'] + inst)} with the caller's instance)" if inst else ""
         rows.append(
             [
-                f"{target} static data + worst stack <= 2 KiB",
+                f"{target} static data + worst stack <= {fmt_int(RAM_GOALS[target])} B",
                 fmt_int(sz["ram"]) + extra,
-                goal_verdict(sz["ram"], RAM_GOAL),
+                goal_verdict(sz["ram"], RAM_GOALS[target]),
             ]
         )
     rows += _drive_goal_rows(doc)
@@ -1329,10 +1364,11 @@ def render_cortex_m(doc: Mapping[str, Any]) -> list[str]:
                 f"{ic['full']:,.0f}" + (f" ({goal_text(ic['full'], gf)})" if gf else ""),
                 f"{ic['fast']:,.0f}" + (f" ({goal_text(ic['fast'], gs)})" if gs else ""),
                 fmt_int(sz["flash"])
-                + (f" ({goal_text(sz['flash'], FLASH_GOAL)})" if in_goal else ""),
+                + (f" ({goal_text(sz['flash'], FLASH_GOALS[target])})" if in_goal else ""),
                 fmt_int(sz["static_ram"]),
                 f"{fmt_int(sz['stack_full'])} / {fmt_int(sz['stack_fast'])}",
-                fmt_int(sz["ram"]) + (f" ({goal_text(sz['ram'], RAM_GOAL)})" if in_goal else ""),
+                fmt_int(sz["ram"])
+                + (f" ({goal_text(sz['ram'], RAM_GOALS[target])})" if in_goal else ""),
             ]
         )
     summary += table(
@@ -1414,10 +1450,12 @@ def render_cortex_m(doc: Mapping[str, Any]) -> list[str]:
         names = list(drives)
         rows = [
             ["CPU, core"] + [f"{d['cpu']}, {d['variant']}" for d in drives.values()],
-            ["flash / static RAM / stack (bytes)"]
+            ["flash / static RAM / stack from main / stack of a cycle (bytes)"]
             + [
                 f"{fmt_int(d['flash'])} / {fmt_int(d['ram'])} / "
                 + (fmt_int(d["stack"]) if d.get("stack") is not None else "-")
+                + " / "
+                + (fmt_int(d["stack_cycle"]) if d.get("stack_cycle") is not None else "-")
                 for d in drives.values()
             ],
         ]

@@ -19,13 +19,15 @@ import re
 import subprocess
 import sys
 
-# Goals of the brief: (target, path) -> instructions per step; flash and RAM are in fw_report.
-GOALS = {("m4f_f32", "full"): 1500, ("m4f_f32", "fast"): 1000, ("m3_q31", "full"): 5000,
-         ("m3_q31", "fast"): 3500, ("m0p_q31", "full"): 25000}
+import fw_targets
+
+# Goals per step: (target, path) -> instructions, from each CPU's firmware/targets/CPU/target.mk
+# (TARGET_GOAL_FULL, TARGET_GOAL_FAST, for its first variant); flash and RAM are in fw_report.
+GOALS = {(t.shipped, path): g for t in fw_targets.load().values()
+         for path, g in (("full", t.goal("FULL")), ("fast", t.goal("FAST"))) if g is not None}
 TOP = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-# SysTick on the processor clock, at 1 instruction per ns: 25 MHz on QEMU's mps2 boards, 16 MHz
-# on its micro:bit. The calibration loop must find these, or the timing is not what we think.
-TICK = {"mps2-an385": 40.0, "mps2-an386": 40.0, "microbit": 62.5}
+TICK = {t.machine: fw_targets.instructions_per_tick(t.machine)
+        for t in fw_targets.load().values()}
 
 
 def run_one(elf, board, params, inputs, calls, timeout):

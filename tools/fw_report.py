@@ -23,12 +23,17 @@ import subprocess
 import sys
 from collections import defaultdict
 
+import fw_targets
+
 ROOTS = ("pm3r_ff_step_full", "pm3r_ff_step", "pm3r_ik_step", "pm3r_init")
-# The images the brief sets size goals for, and the goals (bytes): flash of the core with the
-# library code it pulls in, and its static data plus the worst stack.
-GOAL_TARGETS = ("m4f_f32", "m3_q31", "m0p_q31")
-FLASH_GOAL = 16 * 1024
-RAM_GOAL = 2 * 1024
+# The size goals (bytes) of each CPU's first variant, from firmware/targets/CPU/target.mk: flash
+# of the core with the library code it pulls in (TARGET_GOAL_FLASH), and its static data plus
+# the worst stack (TARGET_GOAL_RAM).
+FLASH_GOALS = {t.shipped: int(g) for t in fw_targets.load().values()
+               if (g := t.goal("FLASH")) is not None}
+RAM_GOALS = {t.shipped: int(g) for t in fw_targets.load().values()
+             if (g := t.goal("RAM")) is not None}
+GOAL_TARGETS = tuple(sorted(set(FLASH_GOALS) | set(RAM_GOALS)))
 
 
 def classify(path):
@@ -129,6 +134,10 @@ class Disassembly:
 
     RETURNS = re.compile(r"^(bx\s+lr|pop(\.w)?\s+\{[^}]*pc\}|ldmia(\.w)?\s+sp!,\s*\{[^}]*pc\}"
                          r"|b(\.n|\.w)?\s+[0-9a-f]+|ldr(\.w)?\s+pc,)")
+    # Alignment padding between functions: nop in either width, and the zero halfword (which
+    # reads as "movs r0, r0", an instruction gcc never emits as code). Taking it for the last
+    # instruction made a function fall through into the next one: a false recursion.
+    PADDING = re.compile(r"^(nop(\.[nw])?|movs r0, r0)$")
     BRANCH = re.compile(r"^(bl|blx|b|b[a-z][a-z])(\.n|\.w)?\s+([0-9a-f]+)\s+<")
 
     def __init__(self, objdump, nm, elf):
@@ -151,7 +160,7 @@ class Disassembly:
             insn = m.group(1).split(";")[0].split("@")[0].strip().replace("\t", " ")
             insn = re.sub(r"\s+", " ", insn)
             reg = self.regions[current]
-            if insn == "nop" or insn.startswith("."):
+            if self.PADDING.match(insn) or insn.startswith("."):
                 continue  # padding and literal pools after a return are not a fall-through
             reg["last"] = insn
             op, _, args = insn.partition(" ")
@@ -252,6 +261,13 @@ def arm_size(size_tool, elf):
     return text + data, data + bss
 
 
+def verdict(value, goal):
+    """met, or MISSED by how much, against a goal (None: no goal set)."""
+    if goal is None:
+        return "(no goal)"
+    return "met" if value <= goal else f"MISSED by {value - goal} ({100 * (value - goal) / goal:.0f}%)"
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--build", required=True, help="build/fw")
@@ -301,10 +317,9 @@ def main():
         s = map_sizes(os.path.join(args.build, f"sizeprobe_{t}.elf.map"))
         flash = sum(s[p]["flash"] for p in ("core", "libgcc", "libm", "libc"))
         ram = sum(s[p]["ram"] for p in ("core", "libgcc", "libm", "libc")) + worst_stack[t]
-        print(f"  {t:<8} flash {flash:>6} <= {FLASH_GOAL} "
-              f"{'met' if flash <= FLASH_GOAL else 'MISSED'};"
-              f"  static data + stack {ram:>5} <= {RAM_GOAL} "
-              f"{'met' if ram <= RAM_GOAL else 'MISSED'}")
+        fg, rg = FLASH_GOALS.get(t), RAM_GOALS.get(t)
+        print(f"  {t:<8} flash {flash:>6} <= {fg} {verdict(flash, fg)};"
+              f"  static data + stack {ram:>5} <= {rg} {verdict(ram, rg)}")
     return status
 
 

@@ -11,7 +11,7 @@
 BENCH_DIR := $(BUILD)/bench
 BENCH_HOST := $(BUILD)/tests/bench/bench_host
 BENCH_SUPPORT := tests/support/vectors.c tests/support/params_f32.c tests/support/params_q31.c
-BENCH_PY := tools/bench_run.py tools/bench_canload.py $(wildcard tests/bench/*.py)
+BENCH_PY := tools/bench_run.py tools/bench_canload.py tools/fw_targets.py $(wildcard tests/bench/*.py)
 # The drive program and image come from firmware/app.mk when it defines them; the HIL part and
 # the drive image's sizes are reported as not measured otherwise.
 BENCH_DRIVE := $(DRIVE_BIN)

@@ -1,5 +1,5 @@
-/* mps2.ld: the ARM MPS2 boards QEMU emulates (AN385: Cortex-M3, AN386: Cortex-M4F): 4 MiB of
- * flash-like memory at 0, 4 MiB of SRAM at 0x20000000. */
+/* Cortex-M4F on QEMU's mps2-an386 (ARM MPS2 AN386): 4 MiB of flash-like memory at 0, 4 MiB of
+ * SRAM at 0x20000000. */
 MEMORY
 {
     FLASH (rx) : ORIGIN = 0x00000000, LENGTH = 4M

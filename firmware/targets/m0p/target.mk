@@ -1,0 +1,16 @@
+# firmware/targets/m0p/target.mk: Cortex-M0+ (ARMv6-M, no FPU, no 32x32->64 multiply), run on
+# QEMU's micro:bit, an M0 with the same instruction set (firmware/README.md "Targets").
+TARGET_NAME := Cortex-M0+
+# -masm-syntax-unified: inline asm in unified syntax on Thumb-1 too (as on ARMv7-M).
+TARGET_CFLAGS := -mcpu=cortex-m0plus -mthumb -mfloat-abi=soft -masm-syntax-unified
+TARGET_QEMU_MACHINE := microbit
+TARGET_CPU_HZ := 16000000
+TARGET_VARIANTS := q31 f32
+TARGET_DRIVE := q31
+# vecrun's batch of records in RAM (the micro:bit has 16 KiB).
+TARGET_VECRUN_BATCH := 4
+TARGET_GOAL_FULL := 25000
+TARGET_GOAL_FLASH := 16384
+TARGET_GOAL_RAM := 2048
+# The q31 full path at least this many times faster than the float core in soft float.
+TARGET_GOAL_SOFT_SPEEDUP := 5
