@@ -37,11 +37,12 @@ static void count(uint32_t *counter)
 static void send(pm3r_drive *d, uint32_t base, const uint8_t *data, uint8_t len)
 {
     pm3r_can_frame f;
-    memset(&f, 0, sizeof f);
     f.id = base + d->config.node;
     f.len = len;
     f.flags = PM3R_CAN_FLAG_FD | PM3R_CAN_FLAG_BRS;
     memcpy(f.data, data, len);
+    /* Only the bytes past the payload need zeroing (pm3r_port.h), not the whole frame. */
+    memset(f.data + len, 0, sizeof f.data - len);
     if (d->port.can_send(d->port.context, &f) != 0) {
         count(&d->cnt.tx_error);
     }

@@ -34,10 +34,14 @@
 #define PM3R_WIRE_FB_THETA 20
 #define PM3R_WIRE_FB_OMEGA 17
 
-/* 2^fb as a float (exact for 0 <= fb <= 31). */
+/* 2^fb as a float, built from its bits (exponent 127 + fb, mantissa 0): exact for
+ * 0 <= fb <= 127, and no int-to-float conversion where fb is not a constant. */
 static inline float pm3r_wire_pow2f(int fb)
 {
-    return (float)(UINT32_C(1) << fb);
+    const uint32_t bits = (uint32_t)(127 + fb) << 23;
+    float f;
+    memcpy(&f, &bits, sizeof f);
+    return f;
 }
 
 /* 2^-fb as a float, built from its bits (exponent 127 - fb, mantissa 0): exact for
@@ -79,20 +83,16 @@ static inline int32_t pm3r_wire_round_f(float y)
 static inline int32_t pm3r_wire_from_float(float x, int fb, uint8_t *saturated)
 {
     const float y = x * pm3r_wire_pow2f(fb);
-    /* 2147483648.0f is 2^31 exactly; the largest float below it is 2^31 - 128. */
+    /* 2147483648.0f is 2^31 exactly; the largest float below it is 2^31 - 128. The in-range
+     * test first, once (NaN fails it), the clamps after. */
+    if (y < 2147483648.0f && y >= -2147483648.0f) {
+        return pm3r_wire_round_f(y);
+    }
+    *saturated = 1u;
     if (y >= 2147483648.0f) {
-        *saturated = 1u;
         return INT32_MAX;
     }
-    if (y < -2147483648.0f) {
-        *saturated = 1u;
-        return INT32_MIN;
-    }
-    if (!(y == y)) {
-        *saturated = 1u;
-        return 0;
-    }
-    return pm3r_wire_round_f(y);
+    return y < 0.0f ? INT32_MIN : 0;
 }
 
 /* A Q-format value with q_fb fraction bits in units of 2^-wire_fb (wire_fb >= q_fb), clamped. */
