@@ -47,7 +47,7 @@ static void inject(uint16_t k)
 /* Bit s of seg_valid for the segment from knot j to knot j + 1 (0: the current one). */
 static int segment_valid(unsigned j)
 {
-    return (drive.seg_valid >> (drive.seg_cur ^ j) & 1u) != 0u;
+    return ((unsigned)drive.seg_valid >> (drive.seg_cur ^ j) & 1u) != 0u;
 }
 
 static void run(pm3r_drive_variant variant, int burst, run_out *out)

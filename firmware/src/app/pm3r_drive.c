@@ -37,12 +37,11 @@ static void count(uint32_t *counter)
 static void send(pm3r_drive *d, uint32_t base, const uint8_t *data, uint8_t len)
 {
     pm3r_can_frame f;
+    memset(&f, 0, sizeof f);
     f.id = base + d->config.node;
     f.len = len;
     f.flags = PM3R_CAN_FLAG_FD | PM3R_CAN_FLAG_BRS;
     memcpy(f.data, data, len);
-    /* Only the bytes past the payload need zeroing (pm3r_port.h), not the whole frame. */
-    memset(f.data + len, 0, sizeof f.data - len);
     if (d->port.can_send(d->port.context, &f) != 0) {
         count(&d->cnt.tx_error);
     }
@@ -444,7 +443,7 @@ typedef union {
 static void segment_ready(pm3r_drive *d, unsigned j)
 {
     const unsigned slot = d->seg_cur ^ j;
-    if (d->knot_count < j + 2u || (d->seg_valid >> slot & 1u) != 0u) {
+    if (d->knot_count < j + 2u || ((unsigned)d->seg_valid >> slot & 1u) != 0u) {
         return;
     }
     const pm3r_drive_knot *k0 = knot_at(d, j);
@@ -663,7 +662,7 @@ static void drop_passed(pm3r_drive *d, uint32_t t)
         --d->knot_count;
         /* The next pair's slot becomes the current one; the passed one's is free. */
         d->seg_valid = (uint8_t)(d->seg_valid & ~(1u << d->seg_cur));
-        d->seg_cur ^= 1u;
+        d->seg_cur = (uint8_t)(d->seg_cur ^ 1u);
     }
 }
 
