@@ -23,7 +23,7 @@ import fw_targets
 
 # Goals per step: (target, path) -> instructions, from each CPU's firmware/targets/CPU/target.mk
 # (TARGET_GOAL_FULL, TARGET_GOAL_FAST, for its first variant); flash and RAM are in fw_report.
-GOALS = {(t.shipped, path): g for t in fw_targets.load().values()
+GOALS = {(t.shipped, path): int(g) for t in fw_targets.load().values()
          for path, g in (("full", t.goal("FULL")), ("fast", t.goal("FAST"))) if g is not None}
 TOP = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 TICK = {t.machine: fw_targets.instructions_per_tick(t.machine)
