@@ -58,3 +58,15 @@ test-hil: lint-python $(HIL_DEPS)
 	  $(CURDIR)/$(PY) -m pytest -c $(HIL_CONFIG) --rootdir=. -p no:cacheprovider -q -rfE --durations=0 $(HIL_TESTS)
 
 TEST_TARGETS += test-python test-hil
+
+# The fault scenarios (pm3r_hil.fault_run): a relay between the bridge's vcan0 and the drives'
+# vcan2 drops, duplicates, swaps, delays and alters frames; every scenario in one VM boot (or
+# none on native vcan), the table on stdout and $(FAULTS_OUT)/report.json. The fast subset runs
+# in the HIL suite (tests/hil/test_faults.py).
+FAULTS_OUT := $(BUILD)/faults
+.PHONY: faults
+faults: $(HIL_DEPS)
+	@rm -rf $(FAULTS_OUT) && mkdir -p $(FAULTS_OUT)
+	$(HIL_ENV) $(PY) -m pm3r_hil vm --native-if-possible --channel vcan0 --channel vcan2 \
+	  --rwdir $(FAULTS_OUT) --timeout 1200 -- \
+	  $(CURDIR)/$(PY) -m pm3r_hil.fault_run --out $(CURDIR)/$(FAULTS_OUT) --drive $(CURDIR)/$(DRIVE_BIN)

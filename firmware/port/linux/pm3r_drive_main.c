@@ -9,6 +9,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/socket.h>
 #include <sys/timerfd.h>
 #include <unistd.h>
 
@@ -116,6 +117,22 @@ static void print_counters(const pm3r_drive *d)
             c->bad_range, c->refused, c->unknown_id, c->seq_gap, c->underrun, c->tx_error);
 }
 
+/* An interface set down (ENETDOWN on the socket) is not the end of the drive: the socket stays
+ * bound and frames flow again once the interface is up; meanwhile the watchdog (real time) or
+ * the hole in the stream (lockstep) decides, as for any silent bus. Reading SO_ERROR clears
+ * the socket's error, so poll blocks again. Any other error (the interface deleted: ENODEV)
+ * ends the program. Says so on stderr once per down. */
+static int socket_down_only(int fd)
+{
+    int err = 0;
+    socklen_t len = sizeof err;
+    if (getsockopt(fd, SOL_SOCKET, SO_ERROR, &err, &len) != 0 || err != ENETDOWN) {
+        return 0;
+    }
+    fprintf(stderr, "pm3r-drive: the CAN interface is down; waiting for it\n");
+    return 1;
+}
+
 static int run_lockstep(pm3r_drive *d, int fd)
 {
     while (!stop_requested) {
@@ -128,14 +145,15 @@ static int run_lockstep(pm3r_drive *d, int fd)
             fprintf(stderr, "pm3r-drive: poll: %s\n", strerror(errno));
             return 1;
         }
-        if ((p.revents & (POLLERR | POLLHUP | POLLNVAL)) != 0) {
+        if ((p.revents & (POLLHUP | POLLNVAL)) != 0 ||
+            ((p.revents & POLLERR) != 0 && !socket_down_only(fd))) {
             fprintf(stderr, "pm3r-drive: the CAN socket failed (interface gone?)\n");
             return 1;
         }
         int rc;
         while ((rc = pm3r_drive_poll(d)) > 0) {
         }
-        if (rc < 0) {
+        if (rc < 0 && rc != PM3R_PORT_ERR_DOWN) {
             fprintf(stderr, "pm3r-drive: receive error (%d)\n", rc);
             return 1;
         }
@@ -170,12 +188,15 @@ static int run_realtime(pm3r_drive *d, int fd)
             status = 1;
             break;
         }
-        if ((p[0].revents & (POLLERR | POLLHUP | POLLNVAL)) != 0) {
+        if ((p[0].revents & (POLLHUP | POLLNVAL)) != 0 ||
+            ((p[0].revents & POLLERR) != 0 && !socket_down_only(fd))) {
             fprintf(stderr, "pm3r-drive: the CAN socket failed (interface gone?)\n");
             status = 1;
             break;
         }
-        if ((p[0].revents & POLLIN) != 0 && pm3r_drive_poll(d) < 0) {
+        int rc = 0;
+        if ((p[0].revents & POLLIN) != 0 && (rc = pm3r_drive_poll(d)) < 0 &&
+            rc != PM3R_PORT_ERR_DOWN) {
             fprintf(stderr, "pm3r-drive: receive error\n");
             status = 1;
             break;
