@@ -13,7 +13,12 @@ import pytest
 
 from pm3r_hil.fault_run import Outcome, format_rows
 from pm3r_hil.faults import (
+    BABBLE_ID,
+    SETPOINT_ID,
     SETPOINT_PHI_X_BIT,
+    SETPOINT_SEQ_BIT,
+    STATUS_IDS,
+    STATUS_SEQ_BIT,
     UNKNOWN_DRIVE_ID,
     Direction,
     FaultPlan,
@@ -41,13 +46,30 @@ def setpoint(protocol: Protocol, seq: int, phi_x: float = 0.01) -> can.Message:
     return protocol.setpoint_frame(seq, 1000 * seq, sp)
 
 
+_DBC = Protocol().db
+
+
 def status(node: int, seq: int) -> can.Message:
-    """A Status_N frame's shape: 48 bytes, seq at bytes 3..4 (the DBC's bits 24..39)."""
-    data = bytearray(48)
-    data[3] = seq & 0xFF
-    data[4] = seq >> 8
-    data[0] = node  # something to tell the copies by
-    return can.Message(arbitration_id=0x100 + node, is_fd=True, is_extended_id=False, data=data)
+    """A Status_N frame encoded from the DBC: seq, the rest zero (q set to tell nodes apart)."""
+    msg = _DBC.get_message_by_name(f"Status_{node}")
+    values: dict[str, float] = {sig.name: 0 for sig in msg.signals}
+    values.update(seq=seq, q=0.001 * node)
+    return can.Message(
+        arbitration_id=msg.frame_id, is_fd=True, is_extended_id=False, data=msg.encode(values)
+    )
+
+
+def test_the_offsets_are_the_dbcs() -> None:
+    setpoint_msg = _DBC.get_message_by_name("Setpoint")
+    assert setpoint_msg.frame_id == SETPOINT_ID
+    assert setpoint_msg.get_signal_by_name("seq").start == SETPOINT_SEQ_BIT
+    assert setpoint_msg.get_signal_by_name("phi_x").start == SETPOINT_PHI_X_BIT
+    for node in (1, 2, 3):
+        msg = _DBC.get_message_by_name(f"Status_{node}")
+        assert msg.frame_id in STATUS_IDS
+        assert msg.get_signal_by_name("seq").start == STATUS_SEQ_BIT
+    assert all(m.frame_id != UNKNOWN_DRIVE_ID for m in _DBC.messages)
+    assert all(m.frame_id > BABBLE_ID for m in _DBC.messages)
 
 
 def run_down(inj: Injector, frames: list[can.Message]) -> list[int | None]:

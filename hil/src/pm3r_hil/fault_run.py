@@ -329,7 +329,7 @@ class Bench:
         problems = [p for rec in self.record.nodes.values() for p in rec.problems]
         return out.check(
             "the bridge saw nothing outside the DBC, no duplicate",
-            not self.record.bad_frames and not problems,
+            not self.link.bad_frames and not problems,
         )
 
     def faults_of(self) -> dict[int, list[tuple[FaultCode, int, int]]]:
@@ -349,6 +349,18 @@ class Bench:
 
     def all_answered(self, ks: Iterable[int]) -> bool:
         return all(k in rec.status for rec in self.record.nodes.values() for k in ks)
+
+    def command(self, nodes: Sequence[int], command: Command) -> dict[int, Heartbeat]:
+        """A command to some of the drives; their acknowledgements (those that came)."""
+        tokens = {n: self.link.send_command(n, command) for n in nodes}
+
+        def ack(n: int) -> Heartbeat | None:
+            beats = self.record.nodes[n].heartbeats
+            mine = (h for h in beats if h.token == tokens[n] and h.last_command == command)
+            return next(mine, None)
+
+        self.collect(5.0, lambda: all(ack(n) is not None for n in nodes))
+        return {n: h for n in nodes if (h := ack(n)) is not None}
 
     def restart(self, node: int) -> int:
         """SIGKILL to that drive, and the same program started again at once (it boots in
@@ -622,19 +634,21 @@ def _flip_range(ctx: Context, out: Outcome) -> str:
 
 
 def _babble(ctx: Context, out: Outcome) -> str:
-    per = 25  # frames at ID 0x001 after each setpoint
+    per = 10  # frames at ID 0x001 after each of setpoints 10..29 (the VM's Python relays
+    # and logs each: about 20 ms apiece under TCG)
     sent = [0]
     with Bench(ctx, out.name) as b:
         babbler = b.bus(ctx.drive_channel)
 
-        def flood(_k: int) -> None:
-            sent[0] += babble(babbler, per, fd=bool(_k % 2))
+        def flood(k: int) -> None:
+            if 10 <= k < 30:
+                sent[0] += babble(babbler, per, fd=bool(k % 2))
 
         b.after_send = flood
         b.stream(range(COUNT))
         b.after_send = None
         b.finish()
-    n_bad = len(b.record.bad_frames)
+    n_bad = len(b.link.bad_frames)
     out.check(
         "every setpoint answered, within tolerance, no flag, no fault",
         b.all_answered(range(COUNT))
@@ -648,7 +662,7 @@ def _babble(ctx: Context, out: Outcome) -> str:
     )
     out.check(
         "the bridge logged each as not in the DBC and went on",
-        n_bad == sent[0] and all("not in the DBC" in x for x in b.record.bad_frames),
+        n_bad == sent[0] and all("not in the DBC" in x for x in b.link.bad_frames),
     )
     b.account(out)
     out.events = {**b.events(), "babble frames": sent[0]}
@@ -707,14 +721,19 @@ def _restart(ctx: Context, out: Outcome) -> str:
         b.answering.discard(gone)
         b.stream(range(10, 17))
         states_3 = [s.state for k, s in rec3.status.items() if k >= 10]
-        # Recovery: CLEAR_FAULT (the peers' PEER; the restarted drive answers REFUSED_STATE in
-        # IDLE), ENABLE all, a new stream whose first setpoint sets the clock anew.
-        command_all(b.record, b.link, Command.CLEAR_FAULT)
+        # Recovery: CLEAR_FAULT to the two in PEER (the restarted drive is IDLE: it would
+        # refuse it, and count that), ENABLE all, a new stream whose first setpoint sets the
+        # clock anew.
+        # PING first (protocol README, step 3): the restarted drive has been silent since its
+        # boot (a lockstep drive in IDLE has no clock for heartbeats), so its peers count it
+        # missing and would refuse CLEAR_FAULT; its answer is heard by both.
+        live = [n for n in b.record.nodes if n != gone]
+        b.command(list(b.record.nodes), Command.PING)
+        b.command(live, Command.CLEAR_FAULT)
         acks = command_all(b.record, b.link, Command.ENABLE)
         b.answering = set(b.record.nodes)
         b.stream(range(COUNT, COUNT + 10))
         b.finish()
-    live = [n for n in b.record.nodes if n != gone]
     final3 = b.record.nodes[gone].final
     out.check("the restarted drive booted IDLE", boot is not None and boot.state == DriveState.IDLE)
     out.check(
@@ -729,7 +748,7 @@ def _restart(ctx: Context, out: Outcome) -> str:
             for v in stops.values()
         )
         and all(
-            b.record.nodes[n].status[k].state == DriveState.ENABLED
+            (s := b.record.nodes[n].status.get(k)) is not None and s.state == DriveState.ENABLED
             for n in live
             for k in (10, 11, 12)
         ),
@@ -770,7 +789,7 @@ def _drive_frames(ctx: Context, out: Outcome) -> str:
         "3 duplicates reported as a second status, never filed twice",
         len(problems) == 3 and all("a second status for setpoint 5" in p for p in problems),
     )
-    bad = b.record.bad_frames
+    bad = b.link.bad_frames
     out.check(
         "3 truncated and 3 unknown-ID frames logged as bad frames",
         len(bad) == 6
@@ -797,7 +816,6 @@ SCENARIOS: Final = (
         "drop_one",
         "one setpoint lost: next flagged seq_gap, bridged, no fault",
         _drop_one,
-        fast=True,
     ),
     Scenario("drop_share", "10% lost (isolated): each next flagged, no fault", _drop_share),
     Scenario(

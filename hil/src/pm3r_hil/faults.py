@@ -12,8 +12,9 @@ The injector is pure (no sockets, no clock of its own: the relay hands it the ti
 unit tests drive it directly; the relay works on any two python-can buses (socketcan in the
 VM, python-can's virtual interface in the unit tests).
 
-Frames are picked by what they carry, not by their place in the stream: a Setpoint (0x080) by
-its seq (bits 0..15), a Status_N (0x101..0x103) by its seq (bits 24..39). So a plan says
+Frames are picked by what they carry, not by their place in the stream: a Setpoint (0x080) and
+a Status_N (0x101..0x103) by their seq (bits 0..15 of both; the unit tests hold these offsets
+against the DBC). So a plan says
 "drop setpoint 12", and the record says which frames were dropped, duplicated or altered, for
 the accounting that every setpoint sent is answered, refused and counted, or reported lost.
 """
@@ -36,7 +37,7 @@ SETPOINT_ID: Final = 0x080
 STATUS_IDS: Final = frozenset({0x101, 0x102, 0x103})
 # Bit offsets (little-endian signals, DBC start bits) of the fields the plan picks frames by.
 SETPOINT_SEQ_BIT: Final = 0
-STATUS_SEQ_BIT: Final = 24
+STATUS_SEQ_BIT: Final = 0
 SETPOINT_PHI_X_BIT: Final = 48  # phi_x: s32 at bits 48..79, 2^-31 rad
 # An ID below every pm3r frame (Fault_1 is 0x011): a babbler there wins every arbitration.
 BABBLE_ID: Final = 0x001
@@ -61,7 +62,7 @@ def setpoint_seq(msg: can.Message) -> int | None:
 
 
 def status_seq(msg: can.Message) -> int | None:
-    if msg.arbitration_id not in STATUS_IDS or msg.is_extended_id or len(msg.data) < 5:
+    if msg.arbitration_id not in STATUS_IDS or msg.is_extended_id or len(msg.data) < 2:
         return None
     return field_u16(msg.data, STATUS_SEQ_BIT)
 
