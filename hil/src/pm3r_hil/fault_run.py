@@ -721,15 +721,20 @@ def _restart(ctx: Context, out: Outcome) -> str:
         b.answering.discard(gone)
         b.stream(range(10, 17))
         states_3 = [s.state for k, s in rec3.status.items() if k >= 10]
-        # Recovery: CLEAR_FAULT to the two in PEER (the restarted drive is IDLE: it would
-        # refuse it, and count that), ENABLE all, a new stream whose first setpoint sets the
-        # clock anew.
-        # PING first (protocol README, step 3): the restarted drive has been silent since its
-        # boot (a lockstep drive in IDLE has no clock for heartbeats), so its peers count it
-        # missing and would refuse CLEAR_FAULT; its answer is heard by both.
+        faults_3 = list(rec3.faults)  # its peers' Fault frames stop it in IDLE too
+        # Recovery. PING first (protocol README, step 3): the restarted drive has been silent
+        # since its boot (a lockstep drive in IDLE has no clock for heartbeats), so its peers
+        # count it missing and would refuse CLEAR_FAULT. Then CLEAR_FAULT to each drive still
+        # in FAULT (all three are in PEER, none in a fault of its own, so each may clear; one
+        # sent to a drive not in FAULT would be refused and counted), at most one round per
+        # drive; then ENABLE all and a new stream whose first setpoint sets the clock anew.
         live = [n for n in b.record.nodes if n != gone]
-        b.command(list(b.record.nodes), Command.PING)
-        b.command(live, Command.CLEAR_FAULT)
+        states = {n: h.state for n, h in b.command(list(b.record.nodes), Command.PING).items()}
+        for _ in b.record.nodes:
+            faulted = [n for n, st in states.items() if st == DriveState.FAULT]
+            if not faulted:
+                break
+            states.update({n: h.state for n, h in b.command(faulted, Command.CLEAR_FAULT).items()})
         acks = command_all(b.record, b.link, Command.ENABLE)
         b.answering = set(b.record.nodes)
         b.stream(range(COUNT, COUNT + 10))
@@ -739,6 +744,11 @@ def _restart(ctx: Context, out: Outcome) -> str:
     out.check(
         "it answered no setpoint before ENABLE (each refused and counted)",
         not states_3 and final3 is not None and final3.counters["refused"] == 7,
+    )
+    out.check(
+        "it followed its peers' stop into FAULT (PEER) without moving",
+        [f.fault for f in faults_3] == [FaultCode.PEER]
+        and faults_3[0].state_before == DriveState.IDLE,
     )
     stops = {n: b.record.nodes[n].faults for n in live}
     out.check(
@@ -845,7 +855,7 @@ SCENARIOS: Final = (
     ),
     Scenario(
         "drive_restart",
-        "killed + restarted: back IDLE, never moves w/o ENABLE; peers PEER",
+        "killed + restarted: IDLE, no motion w/o ENABLE; group PEER, re-enabled",
         _restart,
     ),
     Scenario(
