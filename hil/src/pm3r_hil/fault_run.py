@@ -721,7 +721,6 @@ def _restart(ctx: Context, out: Outcome) -> str:
         b.answering.discard(gone)
         b.stream(range(10, 17))
         states_3 = [s.state for k, s in rec3.status.items() if k >= 10]
-        faults_3 = list(rec3.faults)  # its peers' Fault frames stop it in IDLE too
         # Recovery. PING first (protocol README, step 3): the restarted drive has been silent
         # since its boot (a lockstep drive in IDLE has no clock for heartbeats), so its peers
         # count it missing and would refuse CLEAR_FAULT. Then CLEAR_FAULT to each drive still
@@ -740,6 +739,7 @@ def _restart(ctx: Context, out: Outcome) -> str:
         b.stream(range(COUNT, COUNT + 10))
         b.finish()
     final3 = b.record.nodes[gone].final
+    faults_3 = b.record.nodes[gone].faults  # its peers' Fault frames stop it in IDLE too
     out.check("the restarted drive booted IDLE", boot is not None and boot.state == DriveState.IDLE)
     out.check(
         "it answered no setpoint before ENABLE (each refused and counted)",
