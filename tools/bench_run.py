@@ -890,7 +890,13 @@ def identification(out: Path, args: argparse.Namespace) -> dict[str, Any]:
         for t, st in states.items():
             e_id = ident.prediction_error(ref, truth, result.machine, st)
             e_nom = ident.prediction_error(ref, truth, nominal, st)
-            row[t] = {"identified": e_id, "nominal": e_nom, "ratio": e_nom / e_id}
+            e_unc = ident.base_prediction_error(ref, truth, nominal, result.fit, st)
+            row[t] = {
+                "identified": e_id,
+                "unconstrained": e_unc,
+                "nominal": e_nom,
+                "ratio": e_nom / e_id,
+            }
         noise_rows.append(row)
     fe: dict[str, Any] = {}
     for name, machine in (
@@ -948,7 +954,9 @@ def render_identification(doc: Mapping[str, Any]) -> list[str]:
         cells = [f"{r['noise_nm']:g}"]
         for t in IDENT_TRAJECTORIES:
             cells += [
-                f"{100 * r[t]['identified']:.3f} % (nominal {100 * r[t]['nominal']:.2f} %)",
+                f"{100 * r[t]['identified']:.3f} % (unconstrained "
+                f"{100 * r[t].get('unconstrained', float('nan')):.3f} %, "
+                f"nominal {100 * r[t]['nominal']:.2f} %)",
                 f"{r[t]['ratio']:.0f}x",
             ]
         rows.append(cells)
@@ -964,6 +972,8 @@ def render_identification(doc: Mapping[str, Any]) -> list[str]:
     )
     lines.append("")
     lines.append(
+        "The machine file is the fit constrained to physical values; unconstrained: the "
+        "base parameters' own prediction. "
         "Goal: <= 0.5 % of peak and >= 5x closer than nominal. Following error on coning "
         "(RMS from 0.1 s), identified / true machine in the drives: "
         + ", ".join(f"{v:.3f}" for v in c["following_error_ratio"])

@@ -35,6 +35,8 @@ $(BENCH_CL_SIM): tests/bench/closed_loop_sim.c $(APP_HOST_LIB) $(FW_HOST_LIB) $(
 	@mkdir -p $(@D)
 	$(CC) $(APP_HOST_CFLAGS) -Ifirmware/port/linux -O2 $< $(APP_HOST_LIB) $(FW_HOST_LIB) \
 	  -L$(REF_DIR) -lpm3r_ref -Wl,-rpath,$(CURDIR)/$(REF_DIR) -lpthread -lm -o $@
+# The HIL identification test measures the following error with it (tests/hil/test_identification.py).
+test-hil: $(BENCH_CL_SIM)
 
 $(BENCH_HOST): tests/bench/bench_host.c $(BENCH_SUPPORT) $(wildcard tests/support/*.h) \
     $(FW_HOST_LIB) $(REF_LIB) $(BUILD)/.deps-host $(BUILD)/.deps-bench

@@ -2,88 +2,136 @@
 Servo_N frames only (OUT/servo.csv: theta_meas and tau_mean), on a plant whose masses, inertias
 and friction are up to 20 % off the drives' machine (host/params/ident_true.json).
 
-Short to keep the suite's time: a 2 s excitation (3 harmonics of 0.5 Hz) at the suite's 2 kHz
-control cycle (the VM's TCG carries about 1,700 frames a second; docs/closed_loop.md). The goal
-is the issue's: the identified machine predicts the plant's motor torques on coning (not the
-excitation) to within 0.5 % of their peak, RMS, and at least 5x closer than the drives' nominal
-machine. The identified model is the fitted base parameters; at this short excitation and the
-2 kHz cycle the machine file's mapping is reported not physical (a strut's centre off the strut)
-and no file is written, which the test checks instead. The plant's torques are the true
-machine's (the closed-loop suite's plant_dynamics row checks the plant against the reference
-to 1e-6 of the peak torque).
+The tool's own default path end to end, in one go: `pm3r-ident --params default.json --out
+identified.json --plant-params ident_true.json --report report.json` (excitation design,
+`pm3r-hil run --closed-loop --lockstep` on this bus, fit), with a short excitation to keep the
+suite's time: 2 s (3 harmonics of 0.5 Hz) at the suite's 2 kHz control cycle (the VM's TCG
+carries about 1,700 frames a second; docs/closed_loop.md). The goals are the issue's, judged on
+the machine file pm3r-ident writes (the fit constrained to physical
+values): it predicts the plant's motor torques on coning and random_sines (not the excitation)
+to within 0.5 % of their peak, RMS, and at least 5x closer than the drives' nominal machine; and
+with it loaded into the drives the following error on coning is within 1.5x of that with the
+plant's true machine. The plant's torques are the true machine's (the closed-loop suite's
+plant_dynamics row checks the plant against the reference to 1e-6 of the peak torque). The
+following error is measured by tests/bench/closed_loop_sim (the same drive application and
+plant core as the bus run, without the bus: two more runs over vcan would double the test's
+time), at the same 2 kHz cycle.
 """
 
 from __future__ import annotations
 
+import json
+import os
+import subprocess
 import time
-from dataclasses import replace
+from pathlib import Path
 
 import pytest
 from conftest import PARAMS, TOP, Hil
-from test_closed_loop import CYCLE_RATE, RATE, _plant_program
+from test_closed_loop import CYCLE_RATE
 
 from pm3r_hil import ident
-from pm3r_hil.bus import PLANT_CHANNEL
-from pm3r_hil.exchange import write_servo_csv
-from pm3r_hil.protocol import Variant
-from pm3r_hil.runner import ClosedLoop
 
 TRUE = TOP / "host" / "params" / "ident_true.json"
 PERIOD_S = 2.0  # s, the excitation's period
 HARMONICS = 3
+EVALUATIONS = 600  # excitation design budget (about 0.3 s on the host)
 GOAL = 0.005  # RMS prediction error over peak torque
+CLOSER = 5.0  # the nominal machine's error over the identified one's, at least
+FE_GOAL = 1.5  # following error with the identified machine over that with the true one
+FE_DURATION_S = 1.0  # s of coning per following-error run (RMS from 0.1 s)
+
+
+def _cl_sim() -> Path:
+    env = os.environ.get("PM3R_CL_SIM")
+    return Path(env) if env else TOP / "build" / "tests" / "bench" / "closed_loop_sim"
+
+
+def _following_error(drives: Path) -> list[float]:
+    """RMS following error (rad at each motor, from 0.1 s) on coning, drives on `drives`."""
+    done = subprocess.run(
+        [
+            str(_cl_sim()),
+            "--params",
+            str(drives),
+            "--plant-params",
+            str(TRUE),
+            "--trajectory",
+            "coning",
+            "--duration",
+            f"{FE_DURATION_S:g}",
+            "--cycle-rate",
+            f"{CYCLE_RATE:g}",
+        ],
+        capture_output=True,
+        text=True,
+        check=False,
+        timeout=600,
+    )
+    assert done.returncode == 0, done.stderr
+    rms = json.loads(done.stdout)["following_error_settled_rad"]["rms"]
+    return [float(v) for v in rms]
 
 
 def test_identification_on_a_mismatched_plant(
     hil: Hil, tmp_path_factory: pytest.TempPathFactory
 ) -> None:
     out = tmp_path_factory.mktemp("ident")
-    nominal = hil.ref.load_params(PARAMS)
-    traj, _ = hil.ref.excitation(nominal, period=PERIOD_S, harmonics=HARMONICS, evaluations=600)
-    csv = out / "excitation.csv"
-    with traj:
-        rows = [
-            "t,phi_x,phi_y,phi_z,dphi_x,dphi_y,dphi_z,ddphi_x,ddphi_y,ddphi_z,"
-            "dddphi_x,dddphi_y,dddphi_z"
-        ]
-        n = int(PERIOD_S * RATE)
-        for k in range(n + 1):
-            sp = traj.sample(PERIOD_S * k / n)
-            vals = [PERIOD_S * k / n, *sp.phi, *sp.dphi, *sp.ddphi, *sp.dddphi]
-            rows.append(",".join(f"{v:.17g}" for v in vals))
-    csv.write_text("\n".join(rows) + "\n", encoding="utf-8")
-    cl = ClosedLoop(
-        plant=_plant_program(),
-        plant_params=TRUE,
-        ff="on",
-        channel=PLANT_CHANNEL,
-        cycle_us=round(1e6 / CYCLE_RATE),
-        log=out / "plant.csv",
-    )
-    cfg = replace(hil.config(str(csv), Variant.F32, RATE, PERIOD_S), closed_loop=cl)
+    machine, report_path = out / "identified.json", out / "report.json"
     started = time.monotonic()
-    run = hil.run(cfg, out)
-    assert write_servo_csv(out / "servo.csv", run.record), run.table
-    result = ident.fit_log(hil.ref, PARAMS, out, out / "identified.json")
-    wall = time.monotonic() - started
-    truth = hil.ref.load_params(TRUE)
-    states = ident.trajectory_states(hil.ref, "coning")[::4]
-    # The identified model: the fitted base parameters (all the torque depends on).
-    e_id = ident.base_prediction_error(hil.ref, truth, nominal, result.fit, states)
-    e_nom = ident.prediction_error(hil.ref, truth, nominal, states)
-    print(
-        f"identification over vcan: {wall:.1f} s, coning prediction {100 * e_id:.3f} % of "
-        f"peak (nominal {100 * e_nom:.2f} %), machine file "
-        f"{'written' if result.machine is not None else 'not written'}: "
-        f"{result.report.get('not_physical', 'physical')}"
+    status = ident.main(
+        [
+            "--params",
+            str(PARAMS),
+            "--out",
+            str(machine),
+            "--plant-params",
+            str(TRUE),
+            "--report",
+            str(report_path),
+            "--work",
+            str(out / "work"),
+            "--duration",
+            f"{PERIOD_S:g}",
+            "--harmonics",
+            str(HARMONICS),
+            "--evaluations",
+            str(EVALUATIONS),
+            "--cycle-rate",
+            f"{CYCLE_RATE:g}",
+        ]
     )
-    assert e_id < GOAL, (e_id, e_nom)
-    assert e_nom > 5.0 * e_id, (e_id, e_nom)
-    if result.machine is not None:
-        # The file carries them: it predicts as well.
-        identified = hil.ref.load_params(out / "identified.json")
-        assert ident.prediction_error(hil.ref, truth, identified, states) < GOAL
-    else:
-        # Not physical: said so with the reason, and no file.
-        assert not (out / "identified.json").exists()
-        assert result.report["physical"] is False and result.report["not_physical"]
+    wall = time.monotonic() - started
+    # Written, and physical: the fit constrained to physical values carries the data.
+    assert status == 0 and machine.is_file(), report_path.read_text(encoding="utf-8")
+    report = json.loads(report_path.read_text(encoding="utf-8"))
+    assert report["physical"] is True
+    assert report["torque_signal"] == "Servo_N tau_mean"  # the drives' data, not the plant's
+    truth, nominal = hil.ref.load_params(TRUE), hil.ref.load_params(PARAMS)
+    identified = hil.ref.load_params(machine)
+    errors = {}
+    for name in ("coning", "random_sines"):
+        states = ident.trajectory_states(hil.ref, name)[::4]
+        errors[name] = (
+            ident.prediction_error(hil.ref, truth, identified, states),
+            ident.prediction_error(hil.ref, truth, nominal, states),
+        )
+    fe_id = _following_error(machine)
+    fe_true = _following_error(TRUE)
+    fe_ratio = [a / b for a, b in zip(fe_id, fe_true, strict=True)]
+    unconstrained = report["prediction_vs_plant"]
+    print(
+        f"pm3r-ident over vcan: {wall:.1f} s, condition number {report['condition_number']:.4g}, "
+        f"{report['samples']} samples; "
+        + "; ".join(
+            f"{n} prediction {100 * e[0]:.3f} % of peak (unconstrained "
+            f"{100 * unconstrained[n]['unconstrained']:.3f} %, nominal {100 * e[1]:.2f} %)"
+            for n, e in errors.items()
+        )
+        + "; following error identified / true "
+        + ", ".join(f"{r:.3f}" for r in fe_ratio)
+    )
+    for name, (e_file, e_nom) in errors.items():
+        assert e_file < GOAL, (name, e_file, e_nom)
+        assert e_nom > CLOSER * e_file, (name, e_file, e_nom)
+    assert max(fe_ratio) < FE_GOAL, (fe_id, fe_true)

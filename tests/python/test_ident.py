@@ -17,9 +17,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pm3r_hil import ident
+from pm3r_hil import ident, physfit
 from pm3r_hil.exchange import SERVO_CSV_HEADER
-from pm3r_hil.reference import ParamsStruct, Reference, Trajectory
+from pm3r_hil.reference import ParamsStruct, Reference, ReferenceError, Trajectory
 
 TOP = Path(__file__).resolve().parents[2]
 NOMINAL = TOP / "host" / "params" / "default.json"
@@ -171,3 +171,108 @@ def test_ident_true_machine_is_current() -> None:
         check=False,
     )
     assert done.returncode == 0, done.stderr
+
+
+ASYMMETRIC = TOP / "host" / "params" / "asymmetric.json"
+
+
+@pytest.mark.parametrize("machine", [NOMINAL, ASYMMETRIC])
+def test_physical_coordinates(ref: Reference, machine: Path, tmp_path: Path) -> None:
+    # The coordinates of a machine give back its p (the reference's id_vector), their Jacobian
+    # by hand is the central difference's, and any coordinates give a machine the reference
+    # takes as physical (its own checks when it writes and reloads the file).
+    nominal = ref.load_params(machine)
+    layout = physfit.layout_of(nominal)
+    th0 = physfit.theta_of(nominal, layout)
+    p0 = ref.id_vector(nominal)
+    assert np.max(np.abs(physfit.p_of(th0, layout) - p0) / np.maximum(np.abs(p0), 1e-3)) < 1e-12
+    rng = np.random.default_rng(7)
+    for _ in range(3):
+        th = th0 + rng.normal(0.0, 1.0, th0.shape)
+        jac = physfit.dp_dtheta(th, layout)
+        for j in range(len(th)):
+            d = np.zeros_like(th)
+            d[j] = 1e-6
+            fd = (physfit.p_of(th + d, layout) - physfit.p_of(th - d, layout)) / 2e-6
+            assert np.allclose(jac[:, j], fd, rtol=1e-6, atol=1e-9 * np.max(np.abs(jac))), j
+        m = physfit.machine_of(nominal, th, layout)
+        assert np.allclose(ref.id_vector(m), physfit.p_of(th, layout), rtol=1e-12, atol=0.0)
+        ref.id_write_machine(machine, m, tmp_path / "m.json")  # checks it loads
+        assert np.allclose(ref.id_vector(ref.load_params(tmp_path / "m.json")), ref.id_vector(m))
+
+
+def _rows(ref: Reference, truth: ParamsStruct, traj: Trajectory, rate: float) -> ident.Samples:
+    """Noise-free fit rows: the trajectory's states and the true machine's torques (Y p)."""
+    p = ref.id_vector(truth)
+    t = np.arange(0.0, traj.duration, 1.0 / rate)
+    rows = []
+    for tk in t:
+        sp = traj.sample(float(tk))
+        tau = ref.id_regressor(truth, sp.phi, sp.dphi, sp.ddphi) @ p
+        rows.append([*sp.phi, *sp.dphi, *sp.ddphi, *tau])
+    return ident.Samples(t, np.array(rows, dtype=np.float64))
+
+
+def test_constrained_fit_where_the_mapping_is_not_physical(ref: Reference) -> None:
+    # A true machine whose third strut carries its mass far out (centre at 0.8 l) and whose
+    # first carries it near C_1 (0.2 l): the base parameter chain1.strut_first_moment -
+    # chain3.strut_first_moment is then below -chain3's nominal first moment, so the mapping
+    # that keeps chain 3 nominal puts chain 1's centre before the strut (refused). The
+    # constrained fit finds a physical machine with the same torques.
+    nominal = ref.load_params(NOMINAL)
+    truth = ref.load_params(NOMINAL)
+    truth.chain[0].strut_com = 0.2 * truth.chain[0].strut_length
+    truth.chain[2].strut_com = 0.8 * truth.chain[2].strut_length
+    truth.chain[2].strut_mass *= 1.2
+    traj, _ = ref.excitation(nominal, period=5.0, evaluations=300)
+    with traj:
+        samples = _rows(ref, truth, traj, 100.0)
+    fit = ref.id_fit(nominal, samples.rows)
+    with pytest.raises(ReferenceError, match="not physical"):
+        ref.id_physical(nominal, fit)
+    result = ident.identify(ref, NOMINAL, samples)
+    assert result.machine is not None, result.report.get("not_physical")
+    states = ident.trajectory_states(ref, "coning")[::4]
+    # Noise-free: the physical machine carries the base parameters to round-off of the LM's
+    # stop (1e-2 of the floor's variance), far below the 0.5 % goal.
+    assert ident.prediction_error(ref, truth, result.machine, states) < 1e-5
+    assert 0.0 < result.machine.chain[0].strut_com < result.machine.chain[0].strut_length
+
+
+@pytest.mark.parametrize("machine", [NOMINAL, ASYMMETRIC])
+def test_fit_on_both_machines_with_noise(ref: Reference, machine: Path, tmp_path: Path) -> None:
+    # The drives' machine (nominal) and a plant 20 % off it (tools/gen_mismatch.py); torque
+    # noise of 0.5 mN*m (1 % of the excitation's torque RMS) on every sample. The machine
+    # written predicts coning and random_sines within the goals.
+    true_path = tmp_path / "true.json"
+    done = subprocess.run(
+        [
+            sys.executable,
+            str(TOP / "tools" / "gen_mismatch.py"),
+            "--spread",
+            "0.2,0.2",
+            "--base",
+            str(machine),
+            "--out",
+            str(true_path),
+        ],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert done.returncode == 0, done.stderr
+    nominal, truth = ref.load_params(machine), ref.load_params(true_path)
+    traj, _ = ref.excitation(nominal, period=5.0, evaluations=300)
+    with traj:
+        samples = _rows(ref, truth, traj, 150.0)
+    noisy = samples.rows.copy()
+    noisy[:, 9:12] += np.random.default_rng(3).normal(0.0, 5e-4, (len(noisy), 3))
+    result = ident.identify(ref, machine, ident.Samples(samples.t, noisy))
+    assert result.machine is not None, result.report.get("not_physical")
+    for name in ("coning", "random_sines"):
+        states = ident.trajectory_states(ref, name)[::4]
+        e_id = ident.prediction_error(ref, truth, result.machine, states)
+        e_nom = ident.prediction_error(ref, truth, nominal, states)
+        print(f"{machine.name} {name}: {100 * e_id:.3f} % (nominal {100 * e_nom:.2f} %)")
+        assert e_id < 0.005, (name, e_id)
+        assert e_nom > 5.0 * e_id, (name, e_nom, e_id)

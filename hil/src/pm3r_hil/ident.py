@@ -33,6 +33,7 @@ from typing import Final
 import numpy as np
 from numpy.typing import NDArray
 
+from pm3r_hil import physfit
 from pm3r_hil.exchange import SERVO_CSV_HEADER
 from pm3r_hil.reference import (
     ID_CONDITION_MAX,
@@ -222,96 +223,14 @@ def prediction_error(
     return float(np.sqrt(np.mean(err**2)) / np.max(np.abs(true_tau)))
 
 
-def _machine_of(nominal: ParamsStruct, p: FloatArray) -> ParamsStruct:
-    """nominal with the dynamic parameters p; IdentError naming a value that is not physical."""
-    out = ParamsStruct.from_buffer_copy(nominal)
-    inertia = np.array([[p[0], p[1], p[2]], [p[1], p[3], p[4]], [p[2], p[4], p[5]]])
-    if not np.all(np.linalg.eigvalsh(inertia) > 0.0):
-        raise IdentError("platform inertia not positive definite")
-    for r in range(3):
-        for c in range(3):
-            out.platform_inertia[r][c] = float(inertia[r, c])
-    for i in range(3):
-        ch, base_i = out.chain[i], 6 + 6 * i
-        m, moment, i_c = p[base_i], p[base_i + 1], p[base_i + 2]
-        values = {
-            "strut_mass": m,
-            "strut_com": moment / m if m > 0.0 else -1.0,
-            "strut_inertia_t": i_c - moment**2 / m if m > 0.0 else -1.0,
-            "slider_mass": p[base_i + 3],
-            "screw_inertia": p[base_i + 4],
-            "rotor_inertia": p[base_i + 5],
-            "friction_coulomb": p[24 + 2 * i],
-            "friction_viscous": p[25 + 2 * i],
-        }
-        for name, v in values.items():
-            ok = v >= 0.0 if name.startswith("friction") else v > 0.0
-            if name == "strut_com":
-                ok = 0.0 <= v <= ch.strut_length
-            if not ok:
-                raise IdentError(f"chain {i + 1} {name} = {v:.6g}")
-            setattr(ch, name, float(v))
-    return out
-
-
-def spread_machine(
-    ref: Reference, nominal: ParamsStruct, fit: IdFitStruct
-) -> tuple[ParamsStruct, list[bool], list[int]]:
-    """A physical machine carrying the fit's base parameters, p the nearest to nominal in the
-    relative sense: p = p0 + D K_S^T (K_S D K_S^T)^-1 (b_S - K_S p0) with D = diag(scale_j^2)
-    (scale_j the size of p0_j, the platform's mean diagonal inertia for its zero products of
-    inertia), so that each base parameter's change is shared among the parameters it combines
-    in proportion to their sizes. S: the base parameters taken, the best determined first
-    (smallest relative std dev), each kept only if the machine stays physical with it; the
-    others stay at their nominal value and are returned (indices into the base set)."""
-    rank = fit.base.rank
-    k_mat = np.array([fit.base.combination[k][:] for k in range(rank)])
-    b = np.array(fit.estimate[:rank])
-    p0 = ref.id_vector(nominal)
-    scale = np.abs(p0)
-    scale[0:6] = np.where(scale[0:6] > 0.0, scale[0:6], np.mean(p0[[0, 3, 5]]))
-    d = scale**2
-    rel = [
-        fit.std_dev[k] / max(abs(fit.estimate[k]) + abs(fit.nominal[k]), 1e-300)
-        for k in range(rank)
-    ]
-    taken: list[int] = []
-    dropped: list[int] = []
-    machine = ParamsStruct.from_buffer_copy(nominal)
-    p_best = p0
-    for k in sorted(range(rank), key=lambda j: rel[j]):
-        trial = [*taken, k]
-        target = k_mat @ p0
-        target[trial] = b[trial]
-        p = p0 + d * (k_mat.T @ np.linalg.solve((k_mat * d) @ k_mat.T, target - k_mat @ p0))
-        try:
-            machine = _machine_of(nominal, p)
-        except IdentError:
-            dropped.append(k)
-            continue
-        taken, p_best = trial, p
-    machine = _machine_of(nominal, p_best)
-    changed = [
-        bool(abs(p_best[j] - p0[j]) > 1e-12 * max(1.0, abs(p0[j]))) for j in range(ID_PARAMS)
-    ]
-    return machine, changed, sorted(dropped)
-
-
 SIGNIFICANT: Final = 3.0  # a torque shift above this many residuals is not negligible ...
 NEGLIGIBLE: Final = 1e-3  # ... unless it is below this fraction of the peak torque
-
-
-def _torque_shift(
-    ref: Reference, nominal: ParamsStruct, fit: IdFitStruct, dropped: list[int], rows: FloatArray
-) -> float:
-    """RMS (N*m) over rows and motors of sum_k Y[:, column_k] (estimate_k - nominal_k), k in
-    dropped: what holding those base parameters at nominal changes in the torque."""
-    if not dropped:
-        return 0.0
-    cols = [fit.base.column[k] for k in dropped]
-    delta = np.array([fit.estimate[k] - fit.nominal[k] for k in dropped])
-    shifts = [ref.id_regressor(nominal, r[0:3], r[3:6], r[6:9])[:, cols] @ delta for r in rows]
-    return float(np.sqrt(np.mean(np.square(shifts))))
+# Fields of the machine file that no torque depends on: kept from the nominal file.
+NOT_IN_THE_MODEL: Final = (
+    "platform.mass (its centre is at O', so its weight does no work)",
+    "chains[i].strut.inertia_axial (a strut does not spin about its axis)",
+    "chains[i].friction.smoothing_speed (the model is not linear in it)",
+)
 
 
 def base_prediction_error(
@@ -328,6 +247,28 @@ def base_prediction_error(
     return float(np.sqrt(np.mean((model - true_tau) ** 2)) / np.max(np.abs(true_tau)))
 
 
+PREDICTION_TRAJECTORIES: Final = ("coning", "random_sines")  # built-ins that are not the excitation
+
+
+def prediction_report(
+    ref: Reference, truth: ParamsStruct, nominal: ParamsStruct, result: FitResult
+) -> dict[str, dict[str, float | None]]:
+    """Per trajectory (not the excitation): the RMS torque prediction error over the truth's
+    peak, of the nominal machine, of the unconstrained fit's base parameters and of the machine
+    file (None when none was written)."""
+    out: dict[str, dict[str, float | None]] = {}
+    for name in PREDICTION_TRAJECTORIES:
+        states = trajectory_states(ref, name)[::4]
+        out[name] = {
+            "nominal": prediction_error(ref, truth, nominal, states),
+            "unconstrained": base_prediction_error(ref, truth, nominal, result.fit, states),
+            "machine_file": None
+            if result.machine is None
+            else prediction_error(ref, truth, result.machine, states),
+        }
+    return out
+
+
 @dataclass
 class FitResult:
     fit: IdFitStruct
@@ -341,8 +282,10 @@ def identify(
     samples: Samples,
     *,
     condition_max: float = ID_CONDITION_MAX,
+    prior_width: float = physfit.PRIOR_WIDTH,
 ) -> FitResult:
-    """The fit and its report; IdentError when refused (short, poorly excited)."""
+    """The fit and its report; IdentError when refused (short, poorly excited). The machine is
+    None when no physical machine carries the fit (reported, with the reason)."""
     nominal = ref.load_params(nominal_path)
     try:
         fit = ref.id_fit(nominal, samples.rows, condition_max)
@@ -369,41 +312,54 @@ def identify(
         "torque_sigma_nm": list(fit.sigma),
         "base_parameters": base,
     }
-    machine: ParamsStruct | None = None
-    try:
-        machine, identified = ref.id_physical(nominal, fit)
-        report["mapping"] = "each base parameter's change on its own column's parameter"
-    except ReferenceError as exc:
-        # That rule can leave a strut's inertia about its centre negative where a base
-        # parameter mixes it with another chain's first moment; sharing the change is the
-        # second rule (the base parameters, all the feedforward depends on, are the same).
-        machine, identified, dropped = spread_machine(ref, nominal, fit)
-        report["mapping"] = f"changes shared in proportion to size ({exc})"
-        report["not_physical_kept_nominal"] = [base[k]["name"] for k in dropped]
-        # Kept at nominal, those base parameters change the torque the machine file predicts
-        # by this much over the fit's own samples: more than SIGNIFICANT times the residual and
-        # NEGLIGIBLE of the peak torque, and the file would not be the identified machine.
-        shift = _torque_shift(ref, nominal, fit, dropped, samples.rows[::10])
-        report["not_physical_torque_shift_nm"] = shift
-        peak = float(np.max(np.abs(samples.rows[:, 9:12])))
-        bound = max(SIGNIFICANT * float(np.mean(fit.residual_rms)), NEGLIGIBLE * peak)
-        if shift > bound:
-            report["physical"] = False
-            report["not_physical"] = (
-                f"{exc}; keeping {len(dropped)} base parameters at nominal would move the torque "
-                f"by {shift:.3g} N*m RMS, above {bound:.3g} ({SIGNIFICANT:g}x the residual or "
-                f"{100 * NEGLIGIBLE:g} % of the peak torque)"
-            )
-            machine = None
-    if machine is not None:
+    # The physical machine: the fit constrained to physical values (pm3r_hil.physfit), from
+    # the nominal machine, on the same weighted residual.
+    prob = physfit.problem_of(ref, nominal, fit, samples.rows)
+    con = physfit.constrained_fit(nominal, prob, prior_width=prior_width)
+    peak = float(np.max(np.abs(samples.rows[:, 9:12])))
+    bound = max(SIGNIFICANT * float(np.mean(con.ls_residual_rms)), NEGLIGIBLE * peak)
+    report["unconstrained_fit"] = {
+        "torque_residual_rms_nm": list(con.ls_residual_rms),
+        "note": "weighted least squares over every base parameter (none held)",
+    }
+    report["constrained_fit"] = {
+        "method": "physical coordinates (log-Cholesky pseudo-inertia, log masses and "
+        "inertias, strut centre on the strut, log friction), Levenberg-Marquardt on the "
+        f"weighted torque residual plus a prior toward nominal of width {prior_width:g} "
+        "(log units)",
+        "iterations": con.iterations,
+        "torque_residual_rms_nm": list(con.residual_rms),
+        "torque_shift_nm": con.shift_rms,
+        "torque_shift_bound_nm": bound,
+        "weighted_cost_increase": con.data_cost - con.ls_cost,
+        "prior_cost": con.prior_cost,
+    }
+    machine: ParamsStruct | None = con.machine
+    if con.shift_rms > bound:
+        # No physical machine predicts what the data say: the file would not be the machine
+        # identified.
+        report["physical"] = False
+        report["not_physical"] = (
+            f"the nearest physical machine predicts torques {con.shift_rms:.3g} N*m RMS away "
+            f"from the unconstrained fit over the samples, above {bound:.3g} "
+            f"({SIGNIFICANT:g}x its residual or {100 * NEGLIGIBLE:g} % of the peak torque)"
+        )
+        machine = None
+    else:
         report["physical"] = True
         pid = ref.id_names()
-        p_nom, p_id = ref.id_vector(nominal), ref.id_vector(machine)
-        report["kept_from_nominal"] = [pid[j] for j in range(ID_PARAMS) if not identified[j]]
+        p_nom = ref.id_vector(nominal)
+        base_cols = {fit.base.column[k] for k in range(rank)}
+        seen = np.any(prob.k_mat != 0.0, axis=0)
+        report["kept_from_nominal"] = [
+            *NOT_IN_THE_MODEL,
+            *(pid[j] for j in range(ID_PARAMS) if not seen[j]),
+        ]
+        report["only_in_combination"] = [
+            pid[j] for j in range(ID_PARAMS) if seen[j] and j not in base_cols
+        ]
         report["identified"] = {
-            pid[j]: {"value": float(p_id[j]), "nominal": float(p_nom[j])}
-            for j in range(ID_PARAMS)
-            if identified[j]
+            pid[j]: {"value": float(con.p[j]), "nominal": float(p_nom[j])} for j in range(ID_PARAMS)
         }
     return FitResult(fit, report, machine)
 
@@ -456,6 +412,7 @@ def run_excitation(  # noqa: PLR0913
     work: Path,
     *,
     duration: float,
+    harmonics: int,
     sim: str | None,
     evaluations: int,
     cycle_rate: float,
@@ -474,6 +431,8 @@ def run_excitation(  # noqa: PLR0913
         f"{duration:g}",
         "--evaluations",
         str(evaluations),
+        "--harmonics",
+        str(harmonics),
     ]
     done = subprocess.run(cmd, capture_output=True, text=True, check=False)
     if done.returncode != 0:
@@ -544,6 +503,23 @@ def _summary(result: FitResult) -> str:
             f"  {b['estimate']: .6g} +- {b['std_dev']:.2g} (nominal {b['nominal']:.6g}){held}  "
             f"{b['name']}"
         )
+    con = r["constrained_fit"]
+    assert isinstance(con, dict)
+    lines.append(
+        "physical machine (constrained fit): torque residual RMS "
+        f"{', '.join(f'{v:.3g}' for v in con['torque_residual_rms_nm'])} N*m, "
+        f"{con['torque_shift_nm']:.3g} N*m RMS from the unconstrained fit "
+        f"(bound {con['torque_shift_bound_nm']:.3g})"
+    )
+    pred = r.get("prediction_vs_plant")
+    if isinstance(pred, dict):
+        for name, e in pred.items():
+            file_e = "-" if e["machine_file"] is None else f"{100 * e['machine_file']:.3f} %"
+            lines.append(
+                f"{name}: RMS prediction error / peak torque: machine file {file_e}, "
+                f"unconstrained {100 * e['unconstrained']:.3f} %, "
+                f"nominal {100 * e['nominal']:.2f} %"
+            )
     if result.machine is None:
         lines.append(f"NOT PHYSICAL, no machine file written: {r['not_physical']}")
     return "\n".join(lines)
@@ -583,6 +559,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         ap.add_argument("--plant-params", type=Path, help="the plant's machine (default nominal)")
         ap.add_argument("--work", type=Path, help="folder for the excitation and the run")
         ap.add_argument("--duration", type=float, default=5.0, help="excitation period, s")
+        ap.add_argument("--harmonics", type=int, default=5, help="excitation harmonics per axis")
         ap.add_argument("--evaluations", type=int, default=3000, help="excitation design budget")
         ap.add_argument("--sim", help="closed_loop_sim program instead of pm3r-hil run")
         ap.add_argument(
@@ -612,6 +589,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 plant,
                 work,
                 duration=args.duration,
+                harmonics=args.harmonics,
                 sim=args.sim,
                 evaluations=args.evaluations,
                 cycle_rate=args.cycle_rate or (10000.0 if args.sim else 2000.0),
@@ -625,6 +603,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             torque_noise=args.torque_noise,
             condition_max=args.condition_max,
         )
+        if not fit_only:
+            # The plant's machine is known here: how well each model predicts its torques.
+            result.report["plant"] = str(plant)
+            result.report["prediction_vs_plant"] = prediction_report(
+                ref, ref.load_params(plant), ref.load_params(args.params), result
+            )
     except (IdentError, ReferenceError) as exc:
         print(f"pm3r-ident: {exc}", file=sys.stderr)
         return EXIT_REFUSED
