@@ -25,7 +25,7 @@ HIL_VM_CYCLE_RATE ?= 2000
 # What make test-hil runs: the whole suite, or a file or node id (HIL_TESTS=tests/hil/test_vcan.py).
 HIL_TESTS ?= tests/hil
 
-.PHONY: hil test-python lint-python test-hil
+.PHONY: hil ident test-python lint-python test-hil
 # The main job: coning through three float drives over vcan (native, else in the VM); prints
 # the table, writes report.json, the CAN logs and the plots into build/hil/run/; then the
 # closed-loop comparison through pm3r-plant, feedforward off and on (build/hil/coning-ff-*/,
@@ -33,6 +33,18 @@ HIL_TESTS ?= tests/hil
 hil: $(HIL_DEPS)
 	$(HIL_ENV) $(PY) -m pm3r_hil compare --trajectory coning --variant f32 --out $(HIL_OUT) \
 	  --duration $(HIL_CL_DURATION) --vm-cycle-rate $(HIL_VM_CYCLE_RATE)
+
+# pm3r-ident's default path on the default machine against the 20 % mismatched plant
+# (docs/identification.md): excitation, closed loop over vcan (native, else in the VM), fit;
+# the machine file and report.json in build/ident/. IDENT_ARGS adds options (--duration 2
+# --harmonics 3 for a shorter run).
+IDENT_OUT := $(BUILD)/ident
+IDENT_ARGS ?=
+ident: $(HIL_DEPS) $(REF_CLI)
+	@mkdir -p $(IDENT_OUT)
+	$(HIL_ENV) $(VENV)/bin/pm3r-ident --params host/params/default.json \
+	  --plant-params host/params/ident_true.json --out $(IDENT_OUT)/identified.json \
+	  --report $(IDENT_OUT)/report.json --work $(IDENT_OUT)/work $(IDENT_ARGS)
 
 lint-python: $(BUILD)/.deps-venv
 	$(VENV)/bin/ruff check --config $(HIL_CONFIG) $(HIL_PY_PATHS)

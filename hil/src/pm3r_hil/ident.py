@@ -317,10 +317,10 @@ def identify(
     prob = physfit.problem_of(ref, nominal, fit, samples.rows)
     con = physfit.constrained_fit(nominal, prob, prior_width=prior_width)
     peak = float(np.max(np.abs(samples.rows[:, 9:12])))
-    bound = max(SIGNIFICANT * float(np.mean(con.ls_residual_rms)), NEGLIGIBLE * peak)
+    bound = max(SIGNIFICANT * float(np.mean(con.fit_residual_rms)), NEGLIGIBLE * peak)
     report["unconstrained_fit"] = {
-        "torque_residual_rms_nm": list(con.ls_residual_rms),
-        "note": "weighted least squares over every base parameter (none held)",
+        "torque_residual_rms_nm": list(con.fit_residual_rms),
+        "note": "the two-step WLS of the base parameters above (held ones at nominal)",
     }
     report["constrained_fit"] = {
         "method": "physical coordinates (log-Cholesky pseudo-inertia, log masses and "
@@ -331,7 +331,7 @@ def identify(
         "torque_residual_rms_nm": list(con.residual_rms),
         "torque_shift_nm": con.shift_rms,
         "torque_shift_bound_nm": bound,
-        "weighted_cost_increase": con.data_cost - con.ls_cost,
+        "weighted_cost_increase": con.data_cost - con.fit_cost,
         "prior_cost": con.prior_cost,
     }
     machine: ParamsStruct | None = con.machine

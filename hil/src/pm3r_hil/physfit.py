@@ -42,6 +42,9 @@ FRICTION_FLOOR: Final = (1e-6, 1e-9)  # N*m, N*m*s/rad: a nominal zero starts he
 # variance (weighted rows): a change of 1 is one standard deviation of a combination, so 1e-2
 # is far below what the data can tell.
 COST_TOL: Final = 1e-2
+# The base parameters the unconstrained fit held at nominal (their std dev above 10 % of their
+# size: the data cannot tell them) stay there to within this many of their std devs.
+HELD_WIDTH: Final = 0.1
 
 
 @dataclass(frozen=True)
@@ -188,7 +191,9 @@ class Problem:
     y: FloatArray  # r, R^-T W_w^T t_w (= Q^T t_w)
     unweighted: FloatArray  # 3n x r, the base regressor in N*m per unit base parameter
     tau: FloatArray  # 3n, the measured torques, N*m
-    b_ls: FloatArray  # r, the unconstrained WLS minimiser (no parameter held)
+    b_fit: FloatArray  # r, the unconstrained fit's estimate (its held ones at nominal)
+    held: FloatArray  # indices into the base set of the fit's held parameters
+    held_width: FloatArray  # their tolerance in the constrained fit: HELD_WIDTH std devs
 
 
 def problem_of(
@@ -213,8 +218,10 @@ def problem_of(
     normal = np.einsum("ij,ik->jk", an, an)
     r_up = np.linalg.cholesky(normal).T  # normal = R^T R, R upper triangular
     y = np.linalg.solve(r_up.T, np.einsum("ij,i->j", an, tw))
-    b_ls = np.linalg.solve(r_up, y) / norms
-    return Problem(k_mat, r_up * norms, y, a, tau, b_ls)
+    held = np.array([k for k in range(rank) if fit.held[k]], dtype=np.int64)
+    held_width = np.array([HELD_WIDTH * fit.std_dev[k] for k in held], dtype=np.float64)
+    b_fit = np.array(fit.estimate[:rank], dtype=np.float64)
+    return Problem(k_mat, r_up * norms, y, a, tau, b_fit, held, held_width)
 
 
 @dataclass(frozen=True)
@@ -224,10 +231,10 @@ class ConstrainedFit:
     machine: ParamsStruct
     iterations: int
     data_cost: float  # |R K p - y|^2 (weighted, less the constant the fit cannot change)
-    ls_cost: float  # the same at the unconstrained minimiser
+    fit_cost: float  # the same at the unconstrained fit's estimate
     prior_cost: float  # |(theta - theta_0) / w|^2
     residual_rms: tuple[float, float, float]  # N*m per motor over the fit's samples
-    ls_residual_rms: tuple[float, float, float]  # the same for the unconstrained minimiser
+    fit_residual_rms: tuple[float, float, float]  # the same for the unconstrained fit
     shift_rms: float  # N*m, RMS of the torque this fit predicts less the unconstrained one's
 
 
@@ -248,9 +255,14 @@ def constrained_fit(
     layout = layout_of(nominal)
     th0 = theta_of(nominal, layout)
 
+    k_held = prob.k_mat[prob.held]
+    b_held = prob.b_fit[prob.held]
+
     def residual(th: FloatArray) -> FloatArray:
-        data = prob.r_mat @ (prob.k_mat @ p_of(th, layout)) - prob.y
-        return np.concatenate([data, (th - th0) / prior_width])
+        p = p_of(th, layout)
+        data = prob.r_mat @ (prob.k_mat @ p) - prob.y
+        hold = (k_held @ p - b_held) / prob.held_width
+        return np.concatenate([data, hold, (th - th0) / prior_width])
 
     th = th0.copy()
     f = residual(th)
@@ -260,7 +272,8 @@ def constrained_fit(
     eye = np.eye(ID_PARAMS)
     rk = prob.r_mat @ prob.k_mat
     for iterations in range(1, MAX_ITERATIONS + 1):  # noqa: B007 (reported after the loop)
-        jac = np.vstack([rk @ dp_dtheta(th, layout), eye / prior_width])
+        dp = dp_dtheta(th, layout)
+        jac = np.vstack([rk @ dp, (k_held @ dp) / prob.held_width[:, None], eye / prior_width])
         g = jac.T @ f
         h = jac.T @ jac
         scale = np.sqrt(np.diag(h))
@@ -287,7 +300,7 @@ def constrained_fit(
     p = p_of(th, layout)
     b = prob.k_mat @ p
     data = prob.r_mat @ b - prob.y
-    ls_data = prob.r_mat @ prob.b_ls - prob.y
+    fit_data = prob.r_mat @ prob.b_fit - prob.y
     prior = (th - th0) / prior_width
     return ConstrainedFit(
         theta=th,
@@ -295,9 +308,9 @@ def constrained_fit(
         machine=machine_of(nominal, th, layout),
         iterations=iterations,
         data_cost=float(data @ data),
-        ls_cost=float(ls_data @ ls_data),
+        fit_cost=float(fit_data @ fit_data),
         prior_cost=float(prior @ prior),
         residual_rms=_rms_per_motor(prob.tau - _times(prob.unweighted, b)),
-        ls_residual_rms=_rms_per_motor(prob.tau - _times(prob.unweighted, prob.b_ls)),
-        shift_rms=float(np.sqrt(np.mean(_times(prob.unweighted, b - prob.b_ls) ** 2))),
+        fit_residual_rms=_rms_per_motor(prob.tau - _times(prob.unweighted, prob.b_fit)),
+        shift_rms=float(np.sqrt(np.mean(_times(prob.unweighted, b - prob.b_fit) ** 2))),
     )
