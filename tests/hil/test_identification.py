@@ -103,7 +103,9 @@ def test_identification_on_a_mismatched_plant(
     )
     wall = time.monotonic() - started
     # Written, and physical: the fit constrained to physical values carries the data.
-    assert status == 0 and machine.is_file(), report_path.read_text(encoding="utf-8")
+    assert status == 0 and machine.is_file(), (
+        report_path.read_text(encoding="utf-8") if report_path.is_file() else "no report"
+    )
     report = json.loads(report_path.read_text(encoding="utf-8"))
     assert report["physical"] is True
     assert report["torque_signal"] == "Servo_N tau_mean"  # the drives' data, not the plant's

@@ -51,6 +51,9 @@ CUTOFF_HZ: Final = 50.0  # low-pass corner: far above the excitation's harmonics
 REVERSAL_SPEED: Final = 10.0  # samples with a motor slower than this many friction_omega_s left out
 EDGE_S: Final = 0.1  # s left out at each end (the filter's start and end transients)
 MIN_SAMPLES: Final = 200  # fewer rows than this: too short to fit
+RUN_STEP_TIMEOUT_S: Final = 10.0  # s, pm3r-hil run's lockstep wait for one setpoint's statuses:
+# a VM on a loaded machine was seen to need more than its default 2 s, and waiting costs nothing
+RUN_END_SLACK_S: Final = 0.01  # s: a log ending earlier than the excitation is a run cut short
 EXIT_REFUSED: Final = 1  # the log was refused or the set is not physical
 EXIT_USAGE: Final = 2
 TOP: Final = Path(__file__).resolve().parents[3]
@@ -474,12 +477,21 @@ def run_excitation(  # noqa: PLR0913
             "--quiet",
             "--cycle-rate",
             f"{cycle_rate:g}",
+            "--step-timeout",
+            f"{RUN_STEP_TIMEOUT_S:g}",
         ]
     done = subprocess.run(cmd, capture_output=True, text=True, check=False, env=dict(os.environ))
+    why = (done.stderr or done.stdout).strip()[-2000:]
     if not (run / "servo.csv").is_file():
+        raise IdentError(f"the closed-loop run wrote no servo log (exit {done.returncode}): {why}")
+    # A run that stopped early (a timeout, a fault) leaves a log of part of the excitation:
+    # said so here, rather than as a poorly excited fit.
+    logged = read_servo_csv(run / "servo.csv").t
+    if len(logged) == 0 or logged[-1] < duration - RUN_END_SLACK_S:
+        end = logged[-1] if len(logged) else 0.0
         raise IdentError(
-            f"the closed-loop run wrote no servo log (exit {done.returncode}): "
-            f"{(done.stderr or done.stdout).strip()[-2000:]}"
+            f"the closed-loop run ended at t = {end:.3f} s of the {duration:g} s excitation "
+            f"(exit {done.returncode}): {why}"
         )
     return run
 

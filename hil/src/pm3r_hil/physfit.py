@@ -192,13 +192,15 @@ class Problem:
     unweighted: FloatArray  # 3n x r, the base regressor in N*m per unit base parameter
     tau: FloatArray  # 3n, the measured torques, N*m
     b_fit: FloatArray  # r, the unconstrained fit's estimate (its held ones at nominal)
-    held: FloatArray  # indices into the base set of the fit's held parameters
+    held: NDArray[np.int64]  # indices into the base set of the fit's held parameters
     held_width: FloatArray  # their tolerance in the constrained fit: HELD_WIDTH std devs
 
 
 def problem_of(
     ref: Reference, nominal: ParamsStruct, fit: IdFitStruct, rows: FloatArray
 ) -> Problem:
+    """The fit's weighted problem at its samples (rows: phi, dphi, ddphi, tau), the base
+    regressor of the nominal machine (the fit's base set) and the fit's own weights."""
     rank = fit.base.rank
     cols = [fit.base.column[k] for k in range(rank)]
     k_mat = np.array([fit.base.combination[k][:] for k in range(rank)])
@@ -219,7 +221,12 @@ def problem_of(
     r_up = np.linalg.cholesky(normal).T  # normal = R^T R, R upper triangular
     y = np.linalg.solve(r_up.T, np.einsum("ij,i->j", an, tw))
     held = np.array([k for k in range(rank) if fit.held[k]], dtype=np.int64)
-    held_width = np.array([HELD_WIDTH * fit.std_dev[k] for k in held], dtype=np.float64)
+    # A held parameter was free (hence had a std dev) before it was held; the floor is for a
+    # std dev of round-off size only.
+    held_width = np.array(
+        [max(HELD_WIDTH * fit.std_dev[k], 1e-12 * abs(fit.nominal[k]), 1e-300) for k in held],
+        dtype=np.float64,
+    )
     b_fit = np.array(fit.estimate[:rank], dtype=np.float64)
     return Problem(k_mat, r_up * norms, y, a, tau, b_fit, held, held_width)
 
