@@ -13,6 +13,9 @@ BUILD := build
 VENV := .venv
 PY := $(VENV)/bin/python
 DEPS := tools/ensure-deps.sh
+# numpy's BLAS threads (identification fits, plots) cost more than they give on the small matrices
+# here, and oversubscribe a machine that is running a VM and the drives beside them.
+export OPENBLAS_NUM_THREADS ?= 1
 
 # Warnings every C translation unit of the project is built with (host and targets alike).
 CWARN := -std=c11 -Wall -Wextra -Wconversion -Wshadow -Wdouble-promotion -Werror
