@@ -18,7 +18,8 @@
  *            on the watchdog (fault WATCHDOG) or when a peer drive stops (fault PEER, group
  *            stop: pm3r_peer.h); left only by CLEAR_FAULT, to IDLE.
  * Commands: PING in any state; ENABLE from IDLE; DISABLE from ENABLED; CLEAR_FAULT from FAULT;
- * SET_MODE in IDLE; REQUEST_DECOMP in ENABLED; SET_FF in any state. Anything else is refused
+ * SET_MODE in IDLE (output mode, decomposition stream, watchdog and lead; INVALID and nothing
+ * changed if the watchdog or the lead does not fit the cycle); REQUEST_DECOMP in ENABLED; SET_FF in any state. Anything else is refused
  * (counted, state unchanged, acknowledged as REFUSED_STATE), and so are ENABLE while a peer is
  * missing or faulted and CLEAR_FAULT while pm3r_peer_blocks_clear says so.
  *
@@ -40,8 +41,12 @@
  * setpoint's own.
  *
  * Time. Drive time is in microseconds (uint32, compared modulo 2^32), on the setpoints' time
- * base once streaming: the first setpoint after ENABLE sets the clock to its time stamp, and
- * the control cycles fall at that time plus multiples of the cycle period.
+ * base once streaming: the first setpoint after ENABLE sets the clock to its time stamp (real
+ * time: minus config.lead_us, the lead the host streams with, so that the first setpoint
+ * arrives as far ahead as the later ones; until its time the drive gives the safe output), and
+ * the control cycles fall at that time plus multiples of the cycle period. After that the
+ * clock runs on the drive's own timer: it follows the stream by that one offset, with no slew
+ * (the drift this allows: docs/protocol.md).
  *   Lockstep (deterministic): an accepted setpoint at t runs the cycles due before t, then one
  *   step at exactly t, whose values the status reports; then the Decomp (if asked for) and a
  *   heartbeat if one is due. Output order for one setpoint: [Fault] Status [Decomp]
@@ -108,6 +113,8 @@
 
 /* Setpoints buffered (real time: the host streams this many ahead at most, less one). */
 #define PM3R_DRIVE_KNOTS 8u
+/* The largest lead_us (the DBC's lead_ms range). */
+#define PM3R_DRIVE_LEAD_MAX_US 250000u
 /* The largest peer_timeout_periods and peer_heartbeat_periods. */
 #define PM3R_DRIVE_PEER_PERIODS_MAX 100u
 /* Frames handled per pm3r_drive_poll call at most (a bounded loop). */
@@ -183,6 +190,11 @@ typedef struct pm3r_drive_config {
     uint32_t cycle_period_us;           /* control cycle, default 100 (10 kHz); 10..10000 */
     uint32_t watchdog_us;               /* default 5000 (five periods of the nominal 1 kHz
                                          * stream); at least 2 cycle periods, at most 10 s */
+    uint32_t lead_us;                   /* real time: the first setpoint after ENABLE sets the
+                                         * clock to its time minus this (how far ahead the host
+                                         * streams); default 0; a whole number of cycle periods,
+                                         * at most PM3R_DRIVE_LEAD_MAX_US. SET_MODE sets it and
+                                         * the watchdog (watchdog_ms, lead_ms) */
     uint32_t heartbeat_period_us;       /* default 100000; at least one cycle period */
     pm3r_drive_output_mode output_mode; /* at boot, default FEEDFORWARD */
     /* Group stop (pm3r_peer.h): setpoint periods a peer may stay silent while streaming,

@@ -30,7 +30,7 @@ static void on_signal(int sig)
 static void usage(FILE *out)
 {
     fputs("usage: pm3r-drive --channel IF --node N [--variant f32|q31] [--lockstep|--realtime]\n"
-          "                  [--params FILE] [--cycle-rate HZ] [--watchdog-ms MS]\n"
+          "                  [--params FILE] [--cycle-rate HZ] [--watchdog-ms MS] [--lead-ms MS]\n"
           "                  [--heartbeat-ms MS] [--output-mode feedforward|position] [--no-timing]\n"
           "                  [--peer-timeout-periods N]\n"
           "                  [--closed-loop [--plant-channel IF] [--encoder-cpr N] [--kp 1/S]\n"
@@ -53,6 +53,9 @@ static void usage(FILE *out)
           "                    uses that table; any other is read by libpm3r_ref's loader\n"
           "  --cycle-rate HZ   control cycles per second (default 10000; 1e6/HZ whole us)\n"
           "  --watchdog-ms MS  fault after MS without a valid setpoint (default 5)\n"
+          "  --lead-ms MS      real time: the host streams MS ahead of the drive clock; the\n"
+          "                    first setpoint sets the clock to its time less MS (0..250, a\n"
+          "                    whole number of cycles; default 0). SET_MODE sets both too\n"
           "  --heartbeat-ms MS heartbeat period of drive time (default 100)\n"
           "  --output-mode M   feedforward (default: angle, speed and torque) or position\n"
           "                    (torque feedforward 0)\n"
@@ -269,6 +272,13 @@ int main(int argc, char **argv)
                     return EXIT_USAGE;
                 }
                 config.watchdog_us = n * 1000u;
+            } else if (strcmp(a, "--lead-ms") == 0) {
+                if (parse_u32(v, 0u, PM3R_DRIVE_LEAD_MAX_US / 1000u, &n) != 0) {
+                    fprintf(stderr, "pm3r-drive: --lead-ms %s: expected 0..%u\n", v,
+                            (unsigned)(PM3R_DRIVE_LEAD_MAX_US / 1000u));
+                    return EXIT_USAGE;
+                }
+                config.lead_us = n * 1000u;
             } else if (strcmp(a, "--heartbeat-ms") == 0) {
                 if (parse_u32(v, 1u, 60000u, &n) != 0) {
                     fprintf(stderr, "pm3r-drive: --heartbeat-ms %s: expected 1..60000\n", v);
@@ -344,6 +354,11 @@ int main(int argc, char **argv)
         return EXIT_USAGE;
     }
     config.node = (uint8_t)node;
+    if (config.lead_us % config.cycle_period_us != 0u || config.watchdog_us < 2u * config.cycle_period_us) {
+        fprintf(stderr, "pm3r-drive: --lead-ms must be a whole number and --watchdog-ms at least two of "
+                        "the %u us cycles (--cycle-rate)\n", (unsigned)config.cycle_period_us);
+        return EXIT_USAGE;
+    }
     if (config.closed_loop) {
         /* The bounds that depend on each other or on the cycle (pm3r_drive_init checks them
          * too, without saying which). */
@@ -424,11 +439,11 @@ int main(int argc, char **argv)
     (void)sigaction(SIGTERM, &sa, NULL);
 
     fprintf(stderr,
-            "pm3r-drive: node %u on %s, %s core, %s, cycle %u us, watchdog %u us, group stop after %u "
+            "pm3r-drive: node %u on %s, %s core, %s, cycle %u us, watchdog %u us, lead %u us, group stop after %u "
             "periods, machine %s (%s)\n",
             (unsigned)config.node, channel, config.variant == PM3R_DRIVE_Q31 ? "q31" : "f32",
             config.timing == PM3R_DRIVE_LOCKSTEP ? "lockstep" : "real time",
-            (unsigned)config.cycle_period_us, (unsigned)config.watchdog_us,
+            (unsigned)config.cycle_period_us, (unsigned)config.watchdog_us, (unsigned)config.lead_us,
             (unsigned)config.peer_timeout_periods,
             params_path != NULL ? params_path : entry->source,
             entry != NULL ? "built-in table" : "loaded by libpm3r_ref");

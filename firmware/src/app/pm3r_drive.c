@@ -105,6 +105,22 @@ static const pm3r_drive_knot *knot_newest(const pm3r_drive *d)
     return knot_at(d, (unsigned)d->knot_count - 1u);
 }
 
+/* Real time, streaming, the clock still in the lead before the first setpoint's time (after
+ * it, the oldest knot kept is always at or before the clock). */
+static int before_stream(const pm3r_drive *d, uint32_t t)
+{
+    return d->streaming && d->knot_count > 0u && time_diff(t, knot_at(d, 0u)->t_us) < 0;
+}
+
+/* The watchdog and the lead (us) a cycle period allows: the watchdog at least two cycles and
+ * at most 10 s, the lead at most PM3R_DRIVE_LEAD_MAX_US and a whole number of cycles (so the
+ * cycles still fall on the setpoints' times). */
+static int timing_ok(uint32_t watchdog_us, uint32_t lead_us, uint32_t cycle_us)
+{
+    return cycle_us > 0u && watchdog_us >= 2u * cycle_us && watchdog_us <= 10000000u &&
+           lead_us <= PM3R_DRIVE_LEAD_MAX_US && lead_us % cycle_us == 0u;
+}
+
 /* ---- Frames out --------------------------------------------------------------------------- */
 
 static void send_heartbeat(pm3r_drive *d)
@@ -720,6 +736,12 @@ static int closed_step(pm3r_drive *d, uint32_t t, int status)
     if (d->state == PM3R_DRIVE_FAULT) {
         return hold_cycle(d);
     }
+    if (before_stream(d, t)) {
+        /* The lead before the first setpoint's time: hold, as before the first setpoint. */
+        loop_hold(d);
+        servo_write(d);
+        return hold_cycle(d);
+    }
     drop_passed(d, t);
     const int32_t behind = time_diff(t, knot_newest(d)->t_us);
     if (behind > 0) {
@@ -775,6 +797,11 @@ static int run_step(pm3r_drive *d, uint32_t t, int status)
         } else {
             servo_write(d);
         }
+        return 0;
+    }
+    if (before_stream(d, t)) {
+        /* The lead before the first setpoint's time: still the safe output. */
+        servo_write(d);
         return 0;
     }
     drop_passed(d, t);
@@ -920,9 +947,13 @@ static void on_setpoint(pm3r_drive *d, const uint8_t *data)
         d->knot_count = 1u;
         d->seg_valid = 0u;
         d->streaming = 1u;
-        d->now_us = k.t_us;
-        d->next_cycle_us = k.t_us;
-        d->next_heartbeat_us = k.t_us + d->config.heartbeat_period_us;
+        /* Real time: the clock starts lead_us short of this setpoint's time, so that it has
+         * arrived as far ahead of the clock as the host streams every later one. */
+        const uint32_t start = d->config.timing == PM3R_DRIVE_REALTIME ? k.t_us - d->config.lead_us
+                                                                       : k.t_us;
+        d->now_us = start;
+        d->next_cycle_us = start;
+        d->next_heartbeat_us = start + d->config.heartbeat_period_us;
     } else {
         const pm3r_drive_knot *newest = knot_newest(d);
         const int32_t step = time_diff(k.t_us, newest->t_us);
@@ -1062,6 +1093,17 @@ static pm3r_drive_result command(pm3r_drive *d, const struct pm3r_can_command_1_
         if (d->state != PM3R_DRIVE_IDLE) {
             break;
         }
+        {
+            /* ms -> us: watchdog 0 keeps the one in force; the lead is taken as sent. */
+            const uint32_t watchdog_us = c->watchdog_ms != 0u ? (uint32_t)c->watchdog_ms * 1000u
+                                                              : d->config.watchdog_us;
+            const uint32_t lead_us = (uint32_t)c->lead_ms * 1000u;
+            if (!timing_ok(watchdog_us, lead_us, d->config.cycle_period_us)) {
+                return PM3R_DRIVE_RESULT_INVALID;
+            }
+            d->config.watchdog_us = watchdog_us;
+            d->config.lead_us = lead_us;
+        }
         d->output_mode = c->output_mode;
         d->decomp_stream = c->decomp_stream;
         return PM3R_DRIVE_RESULT_OK;
@@ -1093,7 +1135,9 @@ static void on_command(pm3r_drive *d, const uint8_t *data)
         !pm3r_can_command_1_output_mode_is_in_range(c.output_mode) ||
         !pm3r_can_command_1_decomp_stream_is_in_range(c.decomp_stream) ||
         !pm3r_can_command_1_ff_torque_is_in_range(c.ff_torque) ||
-        !pm3r_can_command_1_ff_friction_is_in_range(c.ff_friction)) {
+        !pm3r_can_command_1_ff_friction_is_in_range(c.ff_friction) ||
+        !pm3r_can_command_1_watchdog_ms_is_in_range(c.watchdog_ms) ||
+        !pm3r_can_command_1_lead_ms_is_in_range(c.lead_ms)) {
         count(&d->cnt.bad_range);
         d->last_result = (uint8_t)PM3R_DRIVE_RESULT_INVALID;
     } else {
@@ -1248,6 +1292,7 @@ void pm3r_drive_config_default(pm3r_drive_config *config)
     config->timing = PM3R_DRIVE_LOCKSTEP;
     config->cycle_period_us = 100u;
     config->watchdog_us = 5000u;
+    config->lead_us = 0u;
     config->heartbeat_period_us = 100000u;
     config->output_mode = PM3R_DRIVE_MODE_FEEDFORWARD;
     config->peer_timeout_periods = 3u;
@@ -1275,7 +1320,7 @@ static int config_ok(const pm3r_drive_config *c)
            (c->variant == PM3R_DRIVE_F32 || c->variant == PM3R_DRIVE_Q31) &&
            (c->timing == PM3R_DRIVE_LOCKSTEP || c->timing == PM3R_DRIVE_REALTIME) &&
            c->cycle_period_us >= 10u && c->cycle_period_us <= 10000u &&
-           c->watchdog_us >= 2u * c->cycle_period_us && c->watchdog_us <= 10000000u &&
+           timing_ok(c->watchdog_us, c->lead_us, c->cycle_period_us) &&
            c->heartbeat_period_us >= c->cycle_period_us && c->heartbeat_period_us <= 60000000u &&
            (c->output_mode == PM3R_DRIVE_MODE_POSITION || c->output_mode == PM3R_DRIVE_MODE_FEEDFORWARD) &&
            c->peer_timeout_periods <= PM3R_DRIVE_PEER_PERIODS_MAX &&

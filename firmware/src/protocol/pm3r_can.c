@@ -743,6 +743,9 @@ int pm3r_can_command_1_pack(
     dst_p[3] |= pack_left_shift_u8(src_p->token, 0u, 0xffu);
     dst_p[4] |= pack_left_shift_u8(src_p->ff_torque, 0u, 0x01u);
     dst_p[4] |= pack_left_shift_u8(src_p->ff_friction, 1u, 0x02u);
+    dst_p[5] |= pack_left_shift_u16(src_p->watchdog_ms, 0u, 0xffu);
+    dst_p[6] |= pack_right_shift_u16(src_p->watchdog_ms, 8u, 0xffu);
+    dst_p[7] |= pack_left_shift_u8(src_p->lead_ms, 0u, 0xffu);
 
     return (8);
 }
@@ -762,6 +765,9 @@ int pm3r_can_command_1_unpack(
     dst_p->token = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
     dst_p->ff_torque = unpack_right_shift_u8(src_p[4], 0u, 0x01u);
     dst_p->ff_friction = unpack_right_shift_u8(src_p[4], 1u, 0x02u);
+    dst_p->watchdog_ms = unpack_right_shift_u16(src_p[5], 0u, 0xffu);
+    dst_p->watchdog_ms |= unpack_left_shift_u16(src_p[6], 8u, 0xffu);
+    dst_p->lead_ms = unpack_right_shift_u8(src_p[7], 0u, 0xffu);
 
     return (0);
 }
@@ -897,6 +903,46 @@ bool pm3r_can_command_1_ff_friction_is_in_phys_range(double value)
     return ((value >= 0.0) && (value <= 1.0));
 }
 
+uint16_t pm3r_can_command_1_watchdog_ms_encode(double value)
+{
+    return (uint16_t)(cantools_unsigned_from_double(round(value)));
+}
+
+double pm3r_can_command_1_watchdog_ms_decode(uint16_t value)
+{
+    return ((double)value);
+}
+
+bool pm3r_can_command_1_watchdog_ms_is_in_range(uint16_t value)
+{
+    return (value <= 10000u);
+}
+
+bool pm3r_can_command_1_watchdog_ms_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 10000.0));
+}
+
+uint8_t pm3r_can_command_1_lead_ms_encode(double value)
+{
+    return (uint8_t)(cantools_unsigned_from_double(round(value)));
+}
+
+double pm3r_can_command_1_lead_ms_decode(uint8_t value)
+{
+    return ((double)value);
+}
+
+bool pm3r_can_command_1_lead_ms_is_in_range(uint8_t value)
+{
+    return (value <= 250u);
+}
+
+bool pm3r_can_command_1_lead_ms_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 250.0));
+}
+
 int pm3r_can_command_2_pack(
     uint8_t *dst_p,
     const struct pm3r_can_command_2_t *src_p,
@@ -914,6 +960,9 @@ int pm3r_can_command_2_pack(
     dst_p[3] |= pack_left_shift_u8(src_p->token, 0u, 0xffu);
     dst_p[4] |= pack_left_shift_u8(src_p->ff_torque, 0u, 0x01u);
     dst_p[4] |= pack_left_shift_u8(src_p->ff_friction, 1u, 0x02u);
+    dst_p[5] |= pack_left_shift_u16(src_p->watchdog_ms, 0u, 0xffu);
+    dst_p[6] |= pack_right_shift_u16(src_p->watchdog_ms, 8u, 0xffu);
+    dst_p[7] |= pack_left_shift_u8(src_p->lead_ms, 0u, 0xffu);
 
     return (8);
 }
@@ -933,6 +982,9 @@ int pm3r_can_command_2_unpack(
     dst_p->token = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
     dst_p->ff_torque = unpack_right_shift_u8(src_p[4], 0u, 0x01u);
     dst_p->ff_friction = unpack_right_shift_u8(src_p[4], 1u, 0x02u);
+    dst_p->watchdog_ms = unpack_right_shift_u16(src_p[5], 0u, 0xffu);
+    dst_p->watchdog_ms |= unpack_left_shift_u16(src_p[6], 8u, 0xffu);
+    dst_p->lead_ms = unpack_right_shift_u8(src_p[7], 0u, 0xffu);
 
     return (0);
 }
@@ -1068,6 +1120,46 @@ bool pm3r_can_command_2_ff_friction_is_in_phys_range(double value)
     return ((value >= 0.0) && (value <= 1.0));
 }
 
+uint16_t pm3r_can_command_2_watchdog_ms_encode(double value)
+{
+    return (uint16_t)(cantools_unsigned_from_double(round(value)));
+}
+
+double pm3r_can_command_2_watchdog_ms_decode(uint16_t value)
+{
+    return ((double)value);
+}
+
+bool pm3r_can_command_2_watchdog_ms_is_in_range(uint16_t value)
+{
+    return (value <= 10000u);
+}
+
+bool pm3r_can_command_2_watchdog_ms_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 10000.0));
+}
+
+uint8_t pm3r_can_command_2_lead_ms_encode(double value)
+{
+    return (uint8_t)(cantools_unsigned_from_double(round(value)));
+}
+
+double pm3r_can_command_2_lead_ms_decode(uint8_t value)
+{
+    return ((double)value);
+}
+
+bool pm3r_can_command_2_lead_ms_is_in_range(uint8_t value)
+{
+    return (value <= 250u);
+}
+
+bool pm3r_can_command_2_lead_ms_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 250.0));
+}
+
 int pm3r_can_command_3_pack(
     uint8_t *dst_p,
     const struct pm3r_can_command_3_t *src_p,
@@ -1085,6 +1177,9 @@ int pm3r_can_command_3_pack(
     dst_p[3] |= pack_left_shift_u8(src_p->token, 0u, 0xffu);
     dst_p[4] |= pack_left_shift_u8(src_p->ff_torque, 0u, 0x01u);
     dst_p[4] |= pack_left_shift_u8(src_p->ff_friction, 1u, 0x02u);
+    dst_p[5] |= pack_left_shift_u16(src_p->watchdog_ms, 0u, 0xffu);
+    dst_p[6] |= pack_right_shift_u16(src_p->watchdog_ms, 8u, 0xffu);
+    dst_p[7] |= pack_left_shift_u8(src_p->lead_ms, 0u, 0xffu);
 
     return (8);
 }
@@ -1104,6 +1199,9 @@ int pm3r_can_command_3_unpack(
     dst_p->token = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
     dst_p->ff_torque = unpack_right_shift_u8(src_p[4], 0u, 0x01u);
     dst_p->ff_friction = unpack_right_shift_u8(src_p[4], 1u, 0x02u);
+    dst_p->watchdog_ms = unpack_right_shift_u16(src_p[5], 0u, 0xffu);
+    dst_p->watchdog_ms |= unpack_left_shift_u16(src_p[6], 8u, 0xffu);
+    dst_p->lead_ms = unpack_right_shift_u8(src_p[7], 0u, 0xffu);
 
     return (0);
 }
@@ -1237,6 +1335,46 @@ bool pm3r_can_command_3_ff_friction_is_in_range(uint8_t value)
 bool pm3r_can_command_3_ff_friction_is_in_phys_range(double value)
 {
     return ((value >= 0.0) && (value <= 1.0));
+}
+
+uint16_t pm3r_can_command_3_watchdog_ms_encode(double value)
+{
+    return (uint16_t)(cantools_unsigned_from_double(round(value)));
+}
+
+double pm3r_can_command_3_watchdog_ms_decode(uint16_t value)
+{
+    return ((double)value);
+}
+
+bool pm3r_can_command_3_watchdog_ms_is_in_range(uint16_t value)
+{
+    return (value <= 10000u);
+}
+
+bool pm3r_can_command_3_watchdog_ms_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 10000.0));
+}
+
+uint8_t pm3r_can_command_3_lead_ms_encode(double value)
+{
+    return (uint8_t)(cantools_unsigned_from_double(round(value)));
+}
+
+double pm3r_can_command_3_lead_ms_decode(uint8_t value)
+{
+    return ((double)value);
+}
+
+bool pm3r_can_command_3_lead_ms_is_in_range(uint8_t value)
+{
+    return (value <= 250u);
+}
+
+bool pm3r_can_command_3_lead_ms_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 250.0));
 }
 
 int pm3r_can_setpoint_pack(

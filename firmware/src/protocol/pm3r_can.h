@@ -350,18 +350,24 @@ extern "C" {
 #define PM3R_CAN_COMMAND_1_TOKEN_NAME "token"
 #define PM3R_CAN_COMMAND_1_FF_TORQUE_NAME "ff_torque"
 #define PM3R_CAN_COMMAND_1_FF_FRICTION_NAME "ff_friction"
+#define PM3R_CAN_COMMAND_1_WATCHDOG_MS_NAME "watchdog_ms"
+#define PM3R_CAN_COMMAND_1_LEAD_MS_NAME "lead_ms"
 #define PM3R_CAN_COMMAND_2_COMMAND_NAME "command"
 #define PM3R_CAN_COMMAND_2_OUTPUT_MODE_NAME "output_mode"
 #define PM3R_CAN_COMMAND_2_DECOMP_STREAM_NAME "decomp_stream"
 #define PM3R_CAN_COMMAND_2_TOKEN_NAME "token"
 #define PM3R_CAN_COMMAND_2_FF_TORQUE_NAME "ff_torque"
 #define PM3R_CAN_COMMAND_2_FF_FRICTION_NAME "ff_friction"
+#define PM3R_CAN_COMMAND_2_WATCHDOG_MS_NAME "watchdog_ms"
+#define PM3R_CAN_COMMAND_2_LEAD_MS_NAME "lead_ms"
 #define PM3R_CAN_COMMAND_3_COMMAND_NAME "command"
 #define PM3R_CAN_COMMAND_3_OUTPUT_MODE_NAME "output_mode"
 #define PM3R_CAN_COMMAND_3_DECOMP_STREAM_NAME "decomp_stream"
 #define PM3R_CAN_COMMAND_3_TOKEN_NAME "token"
 #define PM3R_CAN_COMMAND_3_FF_TORQUE_NAME "ff_torque"
 #define PM3R_CAN_COMMAND_3_FF_FRICTION_NAME "ff_friction"
+#define PM3R_CAN_COMMAND_3_WATCHDOG_MS_NAME "watchdog_ms"
+#define PM3R_CAN_COMMAND_3_LEAD_MS_NAME "lead_ms"
 #define PM3R_CAN_SETPOINT_SEQ_NAME "seq"
 #define PM3R_CAN_SETPOINT_TIME_US_NAME "time_us"
 #define PM3R_CAN_SETPOINT_PHI_X_NAME "phi_x"
@@ -740,7 +746,7 @@ struct pm3r_can_fault_3_t {
  */
 struct pm3r_can_command_1_t {
     /**
-     * PING (any state, no change), ENABLE (IDLE to ENABLED), DISABLE (ENABLED to IDLE), CLEAR_FAULT (FAULT to IDLE), SET_MODE (IDLE only: takes output_mode and decomp_stream), REQUEST_DECOMP (ENABLED only: one Decomp frame after the next status), SET_FF (any state: takes ff_torque and ff_friction, closed-loop mode; bumpless, each term ramps over 10 ms). Any other state: refused, state unchanged.
+     * PING (any state, no change), ENABLE (IDLE to ENABLED), DISABLE (ENABLED to IDLE), CLEAR_FAULT (FAULT to IDLE), SET_MODE (IDLE only: takes output_mode, decomp_stream, watchdog_ms and lead_ms), REQUEST_DECOMP (ENABLED only: one Decomp frame after the next status), SET_FF (any state: takes ff_torque and ff_friction, closed-loop mode; bumpless, each term ramps over 10 ms). Any other state: refused, state unchanged.
      *
      * Range: 0..6 (0..6 -)
      * Scale: 1
@@ -792,6 +798,24 @@ struct pm3r_can_command_1_t {
      * Offset: 0
      */
     uint8_t ff_friction;
+
+    /**
+     * SET_MODE only. The watchdog, ms (at least 2 control cycles); 0 keeps the one in force (pm3r-drive --watchdog-ms, default 5). INVALID, nothing changed, if out of range.
+     *
+     * Range: 0..10000 (0..10000 ms)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint16_t watchdog_ms;
+
+    /**
+     * SET_MODE only, real time. How far ahead of the drive clock the host streams, ms (a whole number of control cycles): the first setpoint after ENABLE sets the drive clock to its time_us minus this, so it arrives as far ahead as every later one. 0 (what SET_MODE without it sends): the clock starts at the first setpoint's own time.
+     *
+     * Range: 0..250 (0..250 ms)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t lead_ms;
 };
 
 /**
@@ -843,6 +867,20 @@ struct pm3r_can_command_2_t {
      * Offset: 0
      */
     uint8_t ff_friction;
+
+    /**
+     * Range: 0..10000 (0..10000 ms)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint16_t watchdog_ms;
+
+    /**
+     * Range: 0..250 (0..250 ms)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t lead_ms;
 };
 
 /**
@@ -894,6 +932,20 @@ struct pm3r_can_command_3_t {
      * Offset: 0
      */
     uint8_t ff_friction;
+
+    /**
+     * Range: 0..10000 (0..10000 ms)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint16_t watchdog_ms;
+
+    /**
+     * Range: 0..250 (0..250 ms)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t lead_ms;
 };
 
 /**
@@ -3678,6 +3730,86 @@ bool pm3r_can_command_1_ff_friction_is_in_range(uint8_t value);
 bool pm3r_can_command_1_ff_friction_is_in_phys_range(double value);
 
 /**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint16_t pm3r_can_command_1_watchdog_ms_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_command_1_watchdog_ms_decode(uint16_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_command_1_watchdog_ms_is_in_range(uint16_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_command_1_watchdog_ms_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint8_t pm3r_can_command_1_lead_ms_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_command_1_lead_ms_decode(uint8_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_command_1_lead_ms_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_command_1_lead_ms_is_in_phys_range(double value);
+
+/**
  * Pack message Command_2.
  *
  * @param[out] dst_p Buffer to pack the message into.
@@ -3955,6 +4087,86 @@ bool pm3r_can_command_2_ff_friction_is_in_range(uint8_t value);
 bool pm3r_can_command_2_ff_friction_is_in_phys_range(double value);
 
 /**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint16_t pm3r_can_command_2_watchdog_ms_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_command_2_watchdog_ms_decode(uint16_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_command_2_watchdog_ms_is_in_range(uint16_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_command_2_watchdog_ms_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint8_t pm3r_can_command_2_lead_ms_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_command_2_lead_ms_decode(uint8_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_command_2_lead_ms_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_command_2_lead_ms_is_in_phys_range(double value);
+
+/**
  * Pack message Command_3.
  *
  * @param[out] dst_p Buffer to pack the message into.
@@ -4230,6 +4442,86 @@ bool pm3r_can_command_3_ff_friction_is_in_range(uint8_t value);
  * @return true if in range, false otherwise.
  */
 bool pm3r_can_command_3_ff_friction_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint16_t pm3r_can_command_3_watchdog_ms_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_command_3_watchdog_ms_decode(uint16_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_command_3_watchdog_ms_is_in_range(uint16_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_command_3_watchdog_ms_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint8_t pm3r_can_command_3_lead_ms_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double pm3r_can_command_3_lead_ms_decode(uint8_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_command_3_lead_ms_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool pm3r_can_command_3_lead_ms_is_in_phys_range(double value);
 
 /**
  * Pack message Setpoint.

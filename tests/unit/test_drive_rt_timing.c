@@ -1,0 +1,293 @@
+/* test_drive_rt_timing.c: the real-time timing the host sets over the bus (SET_MODE's
+ * watchdog_ms and lead_ms, pm3r.dbc) and how the drive's clock follows the stream with it (the
+ * first setpoint after ENABLE sets the clock to its time less the lead), for both core
+ * variants, through the fake port with the test as the cycle timer. Default config: cycle
+ * 100 us, watchdog 5000 us, lead 0. Every expected time is worked out in the test's comment from
+ * the rules in pm3r_drive.h. */
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <string.h>
+
+#include <cmocka.h>
+
+#include "fake_port.h"
+#include "pm3r/pm3r_drive.h"
+#include "pm3r_can.h"
+
+static pm3r_drive drive;
+static fake_port port;
+
+static const pm3r_drive_variant VARIANTS[] = {PM3R_DRIVE_F32, PM3R_DRIVE_Q31};
+#define N_VARIANTS (sizeof VARIANTS / sizeof VARIANTS[0])
+
+static int init(pm3r_drive_variant v, pm3r_drive_timing timing, uint32_t cycle_us)
+{
+    pm3r_port p;
+    fake_port_init(&port, &p);
+    pm3r_drive_config c;
+    pm3r_drive_config_default(&c);
+    c.variant = v;
+    c.timing = timing;
+    c.cycle_period_us = cycle_us;
+    c.peer_timeout_periods = 0u; /* alone on its bus */
+    const pm3r_machine_entry *e = pm3r_machine_by_name("default");
+    assert_non_null(e);
+    const int rc = pm3r_drive_init(&drive, &c, &e->machine, &p);
+    return rc != PM3R_DRIVE_OK ? rc : pm3r_drive_start(&drive);
+}
+
+/* SET_MODE with the timing fields (raw, so out-of-range values can be sent too). */
+static void set_mode(unsigned output_mode, unsigned watchdog_ms, unsigned lead_ms, unsigned token)
+{
+    struct pm3r_can_command_1_t c;
+    memset(&c, 0, sizeof c);
+    c.command = (uint8_t)PM3R_DRIVE_CMD_SET_MODE;
+    c.output_mode = (uint8_t)output_mode;
+    c.token = (uint8_t)token;
+    c.watchdog_ms = (uint16_t)watchdog_ms;
+    c.lead_ms = (uint8_t)lead_ms;
+    pm3r_can_frame f;
+    memset(&f, 0, sizeof f);
+    f.id = PM3R_CAN_COMMAND_1_FRAME_ID;
+    f.len = (uint8_t)PM3R_CAN_COMMAND_1_LENGTH;
+    f.flags = PM3R_CAN_FLAG_FD | PM3R_CAN_FLAG_BRS;
+    assert_int_equal(pm3r_can_command_1_pack(f.data, &c, sizeof f.data), (int)PM3R_CAN_COMMAND_1_LENGTH);
+    fake_send_frame(&drive, &port, &f);
+}
+
+/* The newest heartbeat's last_result, with its token checked. */
+static unsigned last_result(unsigned token)
+{
+    const size_t n = fake_port_count_id(&port, PM3R_CAN_HEARTBEAT_1_FRAME_ID);
+    assert_true(n > 0u);
+    const pm3r_can_frame *f = fake_port_find_id(&port, PM3R_CAN_HEARTBEAT_1_FRAME_ID, n - 1u);
+    struct pm3r_can_heartbeat_1_t hb;
+    assert_int_equal(pm3r_can_heartbeat_1_unpack(&hb, f->data, f->len), 0);
+    assert_int_equal(hb.token, token);
+    return hb.last_result;
+}
+
+static void inject_setpoint(uint16_t seq, uint32_t t_us)
+{
+    double v[4][3];
+    fake_coning((double)t_us * 1e-6, v);
+    pm3r_can_frame f;
+    assert_int_equal(fake_setpoint(&f, seq, t_us, v[0], v[1], v[2], v[3]), 0);
+    fake_send_frame(&drive, &port, &f);
+}
+
+static struct pm3r_can_status_1_t status_at(size_t index)
+{
+    const pm3r_can_frame *f = fake_port_find_id(&port, PM3R_CAN_STATUS_1_FRAME_ID, index);
+    assert_non_null(f);
+    struct pm3r_can_status_1_t st;
+    assert_int_equal(pm3r_can_status_1_unpack(&st, f->data, f->len), 0);
+    return st;
+}
+
+/* SET_MODE in IDLE takes the watchdog and the lead (ms -> us); a watchdog of 0 keeps the one in
+ * force while the lead is taken as sent (0: the clock starts at the first setpoint's time). */
+static void test_set_mode_sets_watchdog_and_lead(void **s)
+{
+    (void)s;
+    for (size_t v = 0; v < N_VARIANTS; ++v) {
+        assert_int_equal(init(VARIANTS[v], PM3R_DRIVE_REALTIME, 100u), 0);
+        set_mode(PM3R_DRIVE_MODE_FEEDFORWARD, 60u, 50u, 7u);
+        assert_int_equal(last_result(7u), PM3R_DRIVE_RESULT_OK);
+        assert_int_equal(drive.config.watchdog_us, 60000u);
+        assert_int_equal(drive.config.lead_us, 50000u);
+        set_mode(PM3R_DRIVE_MODE_FEEDFORWARD, 0u, 0u, 8u);
+        assert_int_equal(last_result(8u), PM3R_DRIVE_RESULT_OK);
+        assert_int_equal(drive.config.watchdog_us, 60000u);
+        assert_int_equal(drive.config.lead_us, 0u);
+    }
+}
+
+/* What cannot work is INVALID and changes nothing (the output mode neither): values past the
+ * DBC's ranges (watchdog 10001 ms, lead 251 ms; also counted as bad range), a watchdog under two
+ * cycles (1 ms on a 1 ms cycle), a lead that is not whole cycles (1 ms on a 300 us cycle); and
+ * SET_MODE outside IDLE is refused. */
+static void test_set_mode_refuses_what_cannot_work(void **s)
+{
+    (void)s;
+    for (size_t v = 0; v < N_VARIANTS; ++v) {
+        assert_int_equal(init(VARIANTS[v], PM3R_DRIVE_REALTIME, 1000u), 0);
+        const uint32_t bad_range0 = drive.cnt.bad_range;
+        set_mode(PM3R_DRIVE_MODE_POSITION, 10001u, 0u, 1u);
+        assert_int_equal(last_result(1u), PM3R_DRIVE_RESULT_INVALID);
+        set_mode(PM3R_DRIVE_MODE_POSITION, 10u, 251u, 2u);
+        assert_int_equal(last_result(2u), PM3R_DRIVE_RESULT_INVALID);
+        assert_int_equal(drive.cnt.bad_range, bad_range0 + 2u);
+        set_mode(PM3R_DRIVE_MODE_POSITION, 1u, 0u, 3u);
+        assert_int_equal(last_result(3u), PM3R_DRIVE_RESULT_INVALID);
+        assert_int_equal(drive.config.watchdog_us, 5000u);
+        assert_int_equal(drive.config.lead_us, 0u);
+        assert_int_equal(drive.output_mode, PM3R_DRIVE_MODE_FEEDFORWARD);
+
+        assert_int_equal(init(VARIANTS[v], PM3R_DRIVE_REALTIME, 300u), 0);
+        set_mode(PM3R_DRIVE_MODE_FEEDFORWARD, 10u, 1u, 4u);
+        assert_int_equal(last_result(4u), PM3R_DRIVE_RESULT_INVALID);
+        set_mode(PM3R_DRIVE_MODE_FEEDFORWARD, 10u, 3u, 5u); /* 3000 us = 10 cycles */
+        assert_int_equal(last_result(5u), PM3R_DRIVE_RESULT_OK);
+        assert_int_equal(drive.config.lead_us, 3000u);
+
+        fake_send_command(&drive, &port, PM3R_DRIVE_CMD_ENABLE, 6u);
+        set_mode(PM3R_DRIVE_MODE_FEEDFORWARD, 20u, 0u, 9u);
+        assert_int_equal(last_result(9u), PM3R_DRIVE_RESULT_REFUSED_STATE);
+        assert_int_equal(drive.config.watchdog_us, 10000u);
+        assert_int_equal(drive.config.lead_us, 3000u);
+    }
+}
+
+/* Lead 3 ms, setpoints 0..4 at 10000 .. 14000 us, each sent 3 ms before its time on the drive's
+ * clock: setpoint 0 sets the clock to 7000; the host sends setpoint k when the clock reads
+ * 7000 + 1000 k. Cycles 7000 .. 9900 (30) give the safe output (hold, tau 0) and report nothing;
+ * the cycle at 10000 + 1000 k reports setpoint k at its own time; no cycle underruns, since the
+ * setpoint after the clock is always there. 71 cycles, 7000 .. 14000. */
+static void test_lead_sets_the_clock_before_the_first_setpoint(void **s)
+{
+    (void)s;
+    for (size_t v = 0; v < N_VARIANTS; ++v) {
+        assert_int_equal(init(VARIANTS[v], PM3R_DRIVE_REALTIME, 100u), 0);
+        set_mode(PM3R_DRIVE_MODE_FEEDFORWARD, 5u, 3u, 1u);
+        fake_send_command(&drive, &port, PM3R_DRIVE_CMD_ENABLE, 2u);
+        fake_port_clear_tx(&port);
+        uint16_t sent = 0u;
+        for (int n = 0; n <= 70; ++n) {
+            const uint32_t clock = 7000u + 100u * (uint32_t)n;
+            while (sent < 5u && 7000u + 1000u * sent <= clock) {
+                inject_setpoint(sent, 10000u + 1000u * sent);
+                ++sent;
+            }
+            if (n == 0) {
+                assert_int_equal(drive.next_cycle_us, 7000u);
+            }
+            assert_int_equal(pm3r_drive_tick(&drive), PM3R_DRIVE_OK);
+            assert_int_equal(drive.state, PM3R_DRIVE_ENABLED);
+            if (n < 30) {
+                assert_int_equal(port.servo.active, 1);
+                assert_int_equal(port.servo.hold, 1);
+                assert_int_equal(port.servo.tau_raw, 0);
+                assert_int_equal(fake_port_count_id(&port, PM3R_CAN_STATUS_1_FRAME_ID), 0u);
+            }
+        }
+        assert_int_equal(drive.cnt.underrun, 0u);
+        assert_int_equal(fake_port_count_id(&port, PM3R_CAN_STATUS_1_FRAME_ID), 5u);
+        for (size_t k = 0; k < 5u; ++k) {
+            const struct pm3r_can_status_1_t st = status_at(k);
+            assert_int_equal(st.seq, k);
+            assert_int_equal(st.time_us, 10000u + 1000u * k);
+            assert_int_equal(st.flag_underrun, 0u);
+        }
+        assert_int_equal(port.servo.hold, 0);
+    }
+}
+
+/* The same stream with lead 0 (the clock starts at setpoint 0's own time, 10000): the host's
+ * setpoint 1, sent 3 ms ahead as above, would have had to come at once; coming 100 us later
+ * (after the cycle at 10000), the cycle at 10100 finds no setpoint after its time: an underrun,
+ * flagged in the status of setpoint 1. This is what the lead is for. */
+static void test_no_lead_underruns_on_a_late_second_setpoint(void **s)
+{
+    (void)s;
+    for (size_t v = 0; v < N_VARIANTS; ++v) {
+        assert_int_equal(init(VARIANTS[v], PM3R_DRIVE_REALTIME, 100u), 0);
+        fake_send_command(&drive, &port, PM3R_DRIVE_CMD_ENABLE, 2u);
+        fake_port_clear_tx(&port);
+        inject_setpoint(0u, 10000u);
+        assert_int_equal(drive.next_cycle_us, 10000u);
+        (void)pm3r_drive_tick(&drive); /* 10000: reports setpoint 0 */
+        (void)pm3r_drive_tick(&drive); /* 10100: underrun */
+        inject_setpoint(1u, 11000u);
+        for (int n = 0; n < 9; ++n) {
+            (void)pm3r_drive_tick(&drive); /* 10200 .. 11000 */
+        }
+        assert_int_equal(drive.cnt.underrun, 1u);
+        assert_int_equal(fake_port_count_id(&port, PM3R_CAN_STATUS_1_FRAME_ID), 2u);
+        assert_int_equal(status_at(1).flag_underrun, 1u);
+    }
+}
+
+/* Lead 3 ms, watchdog 5 ms, only setpoint 0 (at 10000): the clock starts at 7000; the lead's
+ * cycles are no underruns and not under the stream's watchdog (the clock is before the newest
+ * setpoint); from 10100 each cycle holds setpoint 0 (an underrun) until the clock is more than
+ * 5000 us past it: the fault at 15100, detail 5100, after 50 underruns (10100 .. 15000) plus
+ * the faulting cycle's own. */
+static void test_watchdog_counts_from_the_newest_setpoint_not_the_lead(void **s)
+{
+    (void)s;
+    for (size_t v = 0; v < N_VARIANTS; ++v) {
+        assert_int_equal(init(VARIANTS[v], PM3R_DRIVE_REALTIME, 100u), 0);
+        set_mode(PM3R_DRIVE_MODE_FEEDFORWARD, 5u, 3u, 1u);
+        fake_send_command(&drive, &port, PM3R_DRIVE_CMD_ENABLE, 2u);
+        fake_port_clear_tx(&port);
+        inject_setpoint(0u, 10000u);
+        int n = 0;
+        while (drive.state == PM3R_DRIVE_ENABLED && n < 1000) {
+            (void)pm3r_drive_tick(&drive);
+            ++n;
+        }
+        assert_int_equal(drive.fault, PM3R_DRIVE_FAULT_WATCHDOG);
+        assert_int_equal(n, 82); /* 7000 .. 15100 */
+        assert_int_equal(drive.cnt.underrun, 51u);
+        const pm3r_can_frame *ff = fake_port_find_id(&port, PM3R_CAN_FAULT_1_FRAME_ID, 0u);
+        assert_non_null(ff);
+        struct pm3r_can_fault_1_t ft;
+        assert_int_equal(pm3r_can_fault_1_unpack(&ft, ff->data, ff->len), 0);
+        assert_int_equal(ft.time_us, 15100u);
+        assert_int_equal(ft.detail, 5100);
+    }
+}
+
+/* The watchdog set over the bus governs the wait for the first setpoint too: 20 ms, ENABLE at
+ * drive time 0 (no tick before it), the cycles 0 .. 20000 hold (201), the one at 20100 faults. */
+static void test_set_watchdog_governs_the_first_setpoint_wait(void **s)
+{
+    (void)s;
+    for (size_t v = 0; v < N_VARIANTS; ++v) {
+        assert_int_equal(init(VARIANTS[v], PM3R_DRIVE_REALTIME, 100u), 0);
+        set_mode(PM3R_DRIVE_MODE_FEEDFORWARD, 20u, 0u, 1u);
+        fake_send_command(&drive, &port, PM3R_DRIVE_CMD_ENABLE, 2u);
+        for (int n = 0; n < 201; ++n) {
+            (void)pm3r_drive_tick(&drive);
+            assert_int_equal(drive.state, PM3R_DRIVE_ENABLED);
+        }
+        (void)pm3r_drive_tick(&drive);
+        assert_int_equal(drive.state, PM3R_DRIVE_FAULT);
+        assert_int_equal(drive.fault, PM3R_DRIVE_FAULT_WATCHDOG);
+    }
+}
+
+/* Lockstep has no clock of its own: the lead is ignored there, and setpoint 0 is answered at
+ * once at its own time. */
+static void test_lockstep_ignores_the_lead(void **s)
+{
+    (void)s;
+    for (size_t v = 0; v < N_VARIANTS; ++v) {
+        assert_int_equal(init(VARIANTS[v], PM3R_DRIVE_LOCKSTEP, 100u), 0);
+        set_mode(PM3R_DRIVE_MODE_FEEDFORWARD, 5u, 3u, 1u);
+        assert_int_equal(last_result(1u), PM3R_DRIVE_RESULT_OK);
+        fake_send_command(&drive, &port, PM3R_DRIVE_CMD_ENABLE, 2u);
+        fake_port_clear_tx(&port);
+        inject_setpoint(0u, 10000u);
+        assert_int_equal(fake_port_count_id(&port, PM3R_CAN_STATUS_1_FRAME_ID), 1u);
+        assert_int_equal(status_at(0).time_us, 10000u);
+        assert_int_equal(drive.now_us, 10000u);
+    }
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_set_mode_sets_watchdog_and_lead),
+        cmocka_unit_test(test_set_mode_refuses_what_cannot_work),
+        cmocka_unit_test(test_lead_sets_the_clock_before_the_first_setpoint),
+        cmocka_unit_test(test_no_lead_underruns_on_a_late_second_setpoint),
+        cmocka_unit_test(test_watchdog_counts_from_the_newest_setpoint_not_the_lead),
+        cmocka_unit_test(test_set_watchdog_governs_the_first_setpoint_wait),
+        cmocka_unit_test(test_lockstep_ignores_the_lead),
+    };
+    return cmocka_run_group_tests(tests, NULL, NULL);
+}
