@@ -303,7 +303,9 @@ class Protocol:
         output_mode: OutputMode = OutputMode.FEEDFORWARD,
         decomp_stream: bool = False,
     ) -> can.Message:
-        """A command; for SET_FF use set_ff_frame (this one sends both switches off)."""
+        """A command; for SET_FF use set_ff_frame (this one sends both switches off), for
+        SET_MODE with a watchdog or lead set_mode_frame (this one sends 0: the watchdog kept,
+        no lead)."""
         values = {
             "command": int(command),
             "output_mode": int(output_mode),
@@ -311,6 +313,26 @@ class Protocol:
             "token": token & 0xFF,
             "ff_torque": 0,
             "ff_friction": 0,
+            "watchdog_ms": 0,
+            "lead_ms": 0,
+        }
+        return self._encode(self.command[self._node(node)], values)
+
+    def set_mode_frame(
+        self, node: int, token: int, decomp_stream: bool, timing: tuple[int, int]
+    ) -> can.Message:
+        """SET_MODE (IDLE; output mode FEEDFORWARD) with the real-time timing (watchdog_ms,
+        lead_ms): watchdog 0 keeps the drive's, lead 0 starts its clock at the first setpoint."""
+        watchdog_ms, lead_ms = timing
+        values = {
+            "command": int(Command.SET_MODE),
+            "output_mode": int(OutputMode.FEEDFORWARD),
+            "decomp_stream": int(decomp_stream),
+            "token": token & 0xFF,
+            "ff_torque": 0,
+            "ff_friction": 0,
+            "watchdog_ms": watchdog_ms,
+            "lead_ms": lead_ms,
         }
         return self._encode(self.command[self._node(node)], values)
 
@@ -323,6 +345,8 @@ class Protocol:
             "token": token & 0xFF,
             "ff_torque": int(torque),
             "ff_friction": int(friction),
+            "watchdog_ms": 0,
+            "lead_ms": 0,
         }
         return self._encode(self.command[self._node(node)], values)
 

@@ -97,6 +97,7 @@ def report_document(
             "step_timeout_s": cfg.step_timeout_s,
             "wrench": asdict(cfg.wrench) if cfg.wrench is not None else None,
             "decomp": cfg.decomp,
+            "realtime": asdict(record.realtime) if record.realtime is not None else None,
         },
         "setpoints": {
             "planned": plan.count,

@@ -37,6 +37,7 @@ from pm3r_hil.bus import (
 from pm3r_hil.exchange import error_file, exchange, read_record, write_logs, write_pickle
 from pm3r_hil.planning import expected_at, make_plan
 from pm3r_hil.protocol import Protocol, ProtocolError, Variant, Vec3, Wrench
+from pm3r_hil.realtime import JITTER_MS_MAX, JITTER_MS_NATIVE, JITTER_MS_VM
 from pm3r_hil.reference import (
     Expected,
     ParamsStruct,
@@ -51,6 +52,7 @@ from pm3r_hil.runner import (
     RunError,
     RunRecord,
     Timing,
+    realtime_of,
 )
 
 if TYPE_CHECKING:
@@ -171,6 +173,15 @@ def add_run_parser(commands: argparse._SubParsersAction[argparse.ArgumentParser]
         help="stream by the host's clock at --rate, the drives on their own cycle timers",
     )
     run.set_defaults(timing="lockstep")
+    run.add_argument(
+        "--jitter-ms",
+        type=float,
+        default=None,
+        metavar="MS",
+        help="real time: how late the host may send a setpoint; the lead and the drives' "
+        "watchdog follow from it and --rate, and a rate they cannot serve is refused with the "
+        f"reason (default {JITTER_MS_NATIVE:g} on a native bus, {JITTER_MS_VM:g} in the VM)",
+    )
     run.add_argument(
         "--out",
         type=Path,
@@ -384,7 +395,19 @@ def _config(args: argparse.Namespace, out_dir: Path | None = None) -> RunConfig:
         wrench=_wrench(args),
         decomp=bool(args.decomp),
         closed_loop=closed,
+        jitter_ms=_jitter(args, timing),
     )
+
+
+def _jitter(args: argparse.Namespace, timing: Timing) -> float | None:
+    if args.jitter_ms is None:
+        return None
+    if timing != "realtime":
+        raise RunError("--jitter-ms: only with --realtime")
+    jitter = float(args.jitter_ms)
+    if not (math.isfinite(jitter) and 0.0 <= jitter <= JITTER_MS_MAX):
+        raise RunError(f"--jitter-ms must be 0..{JITTER_MS_MAX:g} ms, got {args.jitter_ms}")
+    return jitter
 
 
 def _wrench(args: argparse.Namespace) -> Wrench | None:
@@ -456,6 +479,10 @@ def run_command(args: argparse.Namespace) -> int:
         return EXIT_CANNOT_RUN
     native = provision(cfg, args.bus)
     try:
+        if cfg.timing == "realtime":
+            # The lead and watchdog of where the exchange will run, refused before it starts.
+            vm = in_vm() or native is None or not native.usable
+            print(f"pm3r-hil run: {realtime_of(cfg, vm).describe()}", file=sys.stderr)
         out_dir.mkdir(parents=True, exist_ok=True)
         if native is not None and native.usable:
             if native.created:

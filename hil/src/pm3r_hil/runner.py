@@ -7,9 +7,10 @@ runs exactly this code inside it.
 
 Lockstep (the default): send setpoint k, wait for the Status of every drive with that sequence
 number (the drives answer one status per accepted setpoint, at exactly its time), then k + 1.
-Real time: setpoints go out by the host's clock at the rate, `lead` setpoints ahead of the
-drives' clock (which starts at the first setpoint's time), and statuses are matched to their
-setpoint by sequence number as they come.
+Real time: the lead and the drives' watchdog follow from the rate (pm3r_hil.realtime, set by
+SET_MODE in IDLE); setpoints go out by the host's clock at the rate, the lead ahead of the
+drives' clock (which the first setpoint sets to its time less the lead), and statuses are
+matched to their setpoint by sequence number as they come.
 
 Where the reference's guard refuses a sample (singularity_approach), the stream ends there: the
 drives must refuse that same setpoint with a CORE fault carrying the reference's verdict.
@@ -53,6 +54,13 @@ from pm3r_hil.protocol import (
     Variant,
     Vec3,
     Wrench,
+)
+from pm3r_hil.realtime import (
+    RealtimeTiming,
+    TimingError,
+    default_jitter_ms,
+    default_timing,
+    realtime_timing,
 )
 
 Timing = Literal["lockstep", "realtime"]
@@ -122,7 +130,9 @@ class RunConfig:
     timing: Timing = "lockstep"
     channel: str = "vcan0"
     step_timeout_s: float = 2.0  # lockstep: the longest wait for one setpoint's statuses
-    lead: int = 3  # real time: setpoints sent ahead of the drives' clock
+    # Real time: how late the host may send a setpoint, ms (None: pm3r_hil.realtime's default
+    # for where the exchange runs); the lead and the watchdog follow from it and the rate.
+    jitter_ms: float | None = None
     nodes: tuple[int, ...] = NODES
     # Sent once after ENABLE, before setpoint 0 (firmware/protocol/README.md: "before the
     # setpoint it should first apply to"); None sends no Wrench frame at all.
@@ -197,6 +207,7 @@ class RunRecord:
     setup_s: float = 0.0  # seconds from start to the first setpoint
     plant: PlantRecord | None = None  # closed loop
     hold_sent: int = 0  # closed loop: setpoints streamed after the fault (ClosedLoop.hold_s)
+    realtime: RealtimeTiming | None = None  # real time: the lead and watchdog used
 
 
 # --- The bus and what goes over it ---------------------------------------------------------
@@ -346,6 +357,7 @@ class DriveProcesses:
         self.log_dir = log_dir
         self.procs: dict[int, subprocess.Popen[bytes]] = {}
         self._logs: dict[int, TextIO] = {}
+        self.realtime: RealtimeTiming | None = None  # set by execute for a real-time run
 
     def argv(self, node: int) -> list[str]:
         return [
@@ -359,9 +371,18 @@ class DriveProcesses:
             f"--{self.cfg.timing}",
             "--params",
             str(self.launch.params or self.cfg.params),
+            *self._realtime_args(),
             *self._closed_loop_args(),
             *self.launch.extra_args,
         ]
+
+    def _realtime_args(self) -> list[str]:
+        rt = self.realtime
+        if rt is None:
+            return []
+        args = list(rt.drive_args())
+        # The closed loop gives its own --cycle-rate (the same cycle: realtime_of).
+        return args[2:] if self.cfg.closed_loop is not None else args
 
     def _closed_loop_args(self) -> list[str]:
         cl = self.cfg.closed_loop
@@ -627,8 +648,8 @@ def open_session(
                 break
     if any(hb.state == DriveState.ENABLED for hb in pings.values()):
         command_all(record, link, Command.DISABLE)
-    if record.plan.config.decomp:
-        set_decomp_stream(record, link)
+    if record.plan.config.decomp or record.realtime is not None:
+        set_mode(record, link)
     acks = command_all(record, link, Command.ENABLE)
     for node, hb in acks.items():
         if hb.last_result != CommandResult.OK or hb.state != DriveState.ENABLED:
@@ -654,15 +675,26 @@ def set_ff(record: RunRecord, link: Link, ff: FfMode) -> None:
             )
 
 
-def set_decomp_stream(record: RunRecord, link: Link) -> None:
-    """SET_MODE with decomp_stream (IDLE only); it sets the output mode too, to FEEDFORWARD
-    (the drives' default, in which the statuses' tau_cmd is checked)."""
-    modes = command_all(record, link, Command.SET_MODE, decomp_stream=True)
+def set_mode(record: RunRecord, link: Link) -> None:
+    """SET_MODE (IDLE only): decomp_stream as the plan asks, in real time the watchdog and
+    the lead (record.realtime); it sets the output mode too, to FEEDFORWARD (the drives'
+    default, in which the statuses' tau_cmd is checked)."""
+    decomp = record.plan.config.decomp
+    rt = record.realtime
+    tokens = {}
+    for node in record.nodes:
+        token = link.next_token()
+        timing = (rt.watchdog_ms, rt.lead_ms) if rt is not None else (0, 0)
+        link.send(link.protocol.set_mode_frame(node, token, decomp, timing))
+        tokens[node] = token
+    modes = await_acks(record, link, Command.SET_MODE, tokens, COMMAND_TIMEOUT_S)
     for node, hb in modes.items():
-        if hb.last_result != CommandResult.OK or not hb.decomp_stream:
+        if hb.last_result != CommandResult.OK or hb.decomp_stream != decomp:
+            what = "the decomposition stream" if decomp else "SET_MODE"
+            if rt is not None:
+                what += f" (watchdog {rt.watchdog_ms} ms, lead {rt.lead_ms} ms)"
             raise RunError(
-                f"drive {node} refused the decomposition stream: {hb.last_result.name}, "
-                f"state {hb.state.name}"
+                f"drive {node} refused {what}: {hb.last_result.name}, state {hb.state.name}"
             )
 
 
@@ -782,12 +814,13 @@ def stream_realtime(record: RunRecord, link: Link, progress: Progress | None) ->
     plan = record.plan
     cfg = plan.config
     t0 = plan.time_us[0]
-    # Setpoint k goes out when the drives' clock (started by setpoint 0) is `lead` setpoints
-    # short of its time.
-    lead_us = cfg.lead * 1e6 / cfg.rate_hz
+    rt = record.realtime
+    lead_us = rt.lead_us if rt is not None else 0
+    # Setpoint 0 sets the drives' clock to t0 - lead (SET_MODE's lead_ms), so setpoint k goes
+    # out when the host's clock, on that time base, reads t_k - lead.
     start = link.now()
     for k, frame in enumerate(plan.frames):
-        due = start + max(0.0, (plan.time_us[k] - t0 - lead_us) / 1e6)
+        due = start + (plan.time_us[k] - t0) / 1e6
         while True:
             got = link.receive(due)
             if got is None:
@@ -834,6 +867,10 @@ def execute(  # noqa: PLR0913
     plant: closed loop, started here before the drives (the caller stops it)."""
     cfg = plan.config
     record = RunRecord(plan=plan, in_vm=in_vm(), nodes={n: NodeRecord(n) for n in cfg.nodes})
+    if cfg.timing == "realtime":
+        record.realtime = realtime_of(cfg, record.in_vm)
+        if drives is not None:
+            drives.realtime = record.realtime
     link = Link(bus, protocol, record.nodes)
     started = time.monotonic()
     if plant is not None:
@@ -866,6 +903,19 @@ def execute(  # noqa: PLR0913
         if cfg.timing == "lockstep":
             record.canonical = link.canonical(plan.time_us, cfg.rate_hz)
     return record
+
+
+def realtime_of(cfg: RunConfig, vm: bool) -> RealtimeTiming:
+    """The real-time timing of a run (pm3r_hil.realtime) where the exchange runs (vm: in the
+    VM); a closed loop keeps its own control cycle. RunError with the reason if none works."""
+    try:
+        if cfg.closed_loop is not None:
+            jitter = cfg.jitter_ms if cfg.jitter_ms is not None else default_jitter_ms(vm)
+            return realtime_timing(cfg.rate_hz, cfg.closed_loop.cycle_us, jitter)
+        return default_timing(cfg.rate_hz, vm, cfg.jitter_ms)
+    except TimingError as exc:
+        where = "in the VM" if vm else "on a native bus"
+        raise RunError(f"--realtime {where}: {exc}") from exc
 
 
 def fault_summary(fault: Fault) -> str:

@@ -1,0 +1,148 @@
+"""Real time: the lead the bridge streams with and the watchdog it gives the drives, from the
+setpoint rate, the drives' control cycle and how late the host may be (docs/protocol.md, "Real
+time, end to end").
+
+The host sends setpoint k when its clock reads t_k - lead on the drives' time base; the first
+setpoint after ENABLE sets each drive's clock to its time minus the lead (SET_MODE's lead_ms), so
+every setpoint, the first included, arrives `lead` ahead of the drive clock. A drive interpolates
+between the setpoints around its clock, so it underruns once the host is more than lead - T late
+(T the setpoint period); it buffers PM3R_DRIVE_KNOTS setpoints (the one behind its clock, the
+ones ahead, one in transit), so the lead can be at most (KNOTS - 2) T. The watchdog must let the
+host's ENABLE-to-first-setpoint delay and a late setpoint through, and a stream step (T) with
+room to spare; past it the drives fault. Each bound that cannot be met is refused with the
+reason. The figures are whole milliseconds (the Command frame's units) and whole control cycles.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Final
+
+# The drive's setpoint buffer (pm3r_drive.h, PM3R_DRIVE_KNOTS).
+DRIVE_KNOTS: Final = 8
+# The DBC's ranges of Command_N watchdog_ms and lead_ms (pm3r.dbc) and pm3r-drive's
+# --peer-timeout-periods bound.
+WATCHDOG_MS_MAX: Final = 10000
+LEAD_MS_MAX: Final = 250
+PEER_PERIODS_MIN: Final = 3
+PEER_PERIODS_MAX: Final = 100
+# How late the host may send a setpoint (ms) without the run failing: on a native bus (a
+# Python process on a loaded Linux host) and inside the TCG VM of pm3r_hil.bus, where every
+# process stalls for tens of ms at a time (docs/protocol.md has the measurements).
+JITTER_MS_NATIVE: Final = 3.0
+JITTER_MS_VM: Final = 40.0
+JITTER_MS_MAX: Final = 1000.0  # --jitter-ms's bound (beyond, no rate has a watchdog in range)
+# The drives' control cycle in real time (us): pm3r-drive's default natively; in the VM 1 kHz,
+# since three drives at 10 kHz under TCG would not keep up with their own timers.
+CYCLE_US_NATIVE: Final = 100
+CYCLE_US_VM: Final = 1000
+
+
+class TimingError(ValueError):
+    """A rate, cycle and jitter allowance with which a real-time run cannot work (the reason)."""
+
+
+@dataclass(frozen=True)
+class RealtimeTiming:
+    rate_hz: float  # setpoints per second
+    cycle_us: int  # the drives' control cycle
+    jitter_ms: float  # how late the host may send a setpoint
+    lead_ms: int  # the host streams this far ahead of the drives' clock
+    watchdog_ms: int  # the drives fault this long past their newest setpoint
+    peer_periods: int  # group stop: setpoint periods a peer may stay silent
+
+    @property
+    def period_us(self) -> float:
+        return 1e6 / self.rate_hz
+
+    @property
+    def lead_us(self) -> int:
+        return self.lead_ms * 1000
+
+    def drive_args(self) -> tuple[str, ...]:
+        """pm3r-drive options for drives this run starts (what SET_MODE cannot set)."""
+        return (
+            "--cycle-rate",
+            f"{1e6 / self.cycle_us:g}",
+            "--peer-timeout-periods",
+            str(self.peer_periods),
+        )
+
+    def describe(self) -> str:
+        return (
+            f"real time at {self.rate_hz:g} Hz: lead {self.lead_ms} ms, watchdog "
+            f"{self.watchdog_ms} ms, cycle {self.cycle_us} us, host jitter allowed "
+            f"{self.jitter_ms:g} ms, group stop after {self.peer_periods} periods"
+        )
+
+
+def _ceil_ms(us: float) -> int:
+    return math.ceil(us / 1000.0 - 1e-9)
+
+
+def realtime_timing(rate_hz: float, cycle_us: int, jitter_ms: float) -> RealtimeTiming:
+    """The lead and watchdog for streaming at rate_hz to drives on a cycle_us control cycle,
+    the host up to jitter_ms late; TimingError with the reason when no lead and watchdog can
+    work."""
+    if not (math.isfinite(rate_hz) and rate_hz > 0.0):
+        raise TimingError(f"rate {rate_hz:g} Hz: expected a positive number")
+    if not (math.isfinite(jitter_ms) and jitter_ms >= 0.0):
+        raise TimingError(f"jitter {jitter_ms:g} ms: expected a number >= 0")
+    if cycle_us <= 0 or (1000 % cycle_us != 0 and cycle_us % 1000 != 0):
+        raise TimingError(
+            f"control cycle {cycle_us} us: the lead is whole ms, so the cycle must divide 1 ms "
+            "or be whole ms"
+        )
+    period_us = 1e6 / rate_hz
+    if period_us < cycle_us:
+        raise TimingError(
+            f"rate {rate_hz:g} Hz: a setpoint every {period_us:g} us is more than one per "
+            f"control cycle of {cycle_us} us (at most {1e6 / cycle_us:g} Hz)"
+        )
+    # The next setpoint must be in the drive before its clock passes the newest one: the
+    # host may be lead - T late; and at least two periods ahead in any case.
+    need_us = max(2.0 * period_us, period_us + jitter_ms * 1000.0)
+    lead_ms = _ceil_ms(need_us)
+    while (lead_ms * 1000) % cycle_us != 0:
+        lead_ms += 1
+    room_us = (DRIVE_KNOTS - 2) * period_us
+    if lead_ms * 1000 > room_us + 1e-6:
+        best = 1e6 * (DRIVE_KNOTS - 3) / (jitter_ms * 1000.0) if jitter_ms > 0.0 else math.inf
+        raise TimingError(
+            f"rate {rate_hz:g} Hz: the drives buffer {DRIVE_KNOTS} setpoints, so the lead can "
+            f"be at most {DRIVE_KNOTS - 2} periods ({room_us / 1000.0:g} ms), less than the "
+            f"{lead_ms} ms that a host up to {jitter_ms:g} ms late needs (one period plus that, "
+            f"in whole ms); at most about {best:.0f} Hz with this jitter"
+        )
+    if lead_ms > LEAD_MS_MAX:
+        raise TimingError(
+            f"rate {rate_hz:g} Hz: a lead of {lead_ms} ms is above the drives' {LEAD_MS_MAX} ms"
+        )
+    # Past the newest setpoint (itself about lead ahead): a late host, a step of the stream,
+    # and the wait from ENABLE to the first setpoint, each within jitter plus two periods.
+    watchdog_ms = max(_ceil_ms(2.0 * period_us + jitter_ms * 1000.0), _ceil_ms(2 * cycle_us))
+    if watchdog_ms > WATCHDOG_MS_MAX:
+        raise TimingError(
+            f"rate {rate_hz:g} Hz: the watchdog would be {watchdog_ms} ms, above the drives' "
+            f"{WATCHDOG_MS_MAX} ms"
+        )
+    # Group stop: a peer's statuses may come as late as the host's setpoints.
+    periods = max(PEER_PERIODS_MIN, math.ceil((jitter_ms * 1000.0 + period_us) / period_us))
+    if periods > PEER_PERIODS_MAX:
+        raise TimingError(
+            f"rate {rate_hz:g} Hz: group stop would need {periods} periods of silence, above "
+            f"the drives' {PEER_PERIODS_MAX}"
+        )
+    return RealtimeTiming(rate_hz, cycle_us, jitter_ms, lead_ms, watchdog_ms, periods)
+
+
+def default_jitter_ms(vm: bool) -> float:
+    return JITTER_MS_VM if vm else JITTER_MS_NATIVE
+
+
+def default_timing(rate_hz: float, vm: bool, jitter_ms: float | None = None) -> RealtimeTiming:
+    """realtime_timing with the cycle and jitter allowance of where the exchange runs."""
+    cycle = CYCLE_US_VM if vm else CYCLE_US_NATIVE
+    jitter = jitter_ms if jitter_ms is not None else default_jitter_ms(vm)
+    return realtime_timing(rate_hz, cycle, jitter)

@@ -1,0 +1,147 @@
+"""The bridge's real-time lead and watchdog (pm3r_hil.realtime): hand-derived values from the
+rules in its docstring, the refusals with their reasons, and what the runner sends and starts
+with them."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from pm3r_hil.protocol import Command, Protocol
+from pm3r_hil.realtime import (
+    DRIVE_KNOTS,
+    JITTER_MS_NATIVE,
+    JITTER_MS_VM,
+    TimingError,
+    default_timing,
+    realtime_timing,
+)
+from pm3r_hil.runner import DriveLaunch, DriveProcesses, RunConfig, RunError, realtime_of
+
+TOP = Path(__file__).resolve().parents[2]
+PARAMS = TOP / "host" / "params" / "default.json"
+
+
+def test_1khz_native_by_hand() -> None:
+    # T = 1 ms, jitter 3 ms: lead max(2 T, T + 3 ms) = 4 ms (<= 6 T = 6 ms); watchdog
+    # 2 T + 3 ms = 5 ms; group stop (3 ms + T) / T = 4 periods.
+    rt = realtime_timing(1000.0, 100, 3.0)
+    assert (rt.lead_ms, rt.watchdog_ms, rt.peer_periods) == (4, 5, 4)
+    assert rt.lead_us == 4000
+
+
+def test_vm_100hz_by_hand() -> None:
+    # T = 10 ms, jitter 40 ms, cycle 1 ms: lead 50 ms (<= 60 ms), watchdog 60 ms, group stop 5.
+    rt = realtime_timing(100.0, 1000, 40.0)
+    assert (rt.lead_ms, rt.watchdog_ms, rt.peer_periods) == (50, 60, 5)
+    assert rt.drive_args() == ("--cycle-rate", "1000", "--peer-timeout-periods", "5")
+
+
+def test_slow_rate_keeps_two_periods_of_lead() -> None:
+    # 10 Hz, no jitter: lead 2 T = 200 ms, watchdog 2 T = 200 ms.
+    rt = realtime_timing(10.0, 100, 0.0)
+    assert (rt.lead_ms, rt.watchdog_ms, rt.peer_periods) == (200, 200, 3)
+
+
+def test_lead_rounded_up_to_whole_cycles() -> None:
+    # T = 3333.3 us, 2 ms cycles, jitter 0: lead 2 T = 6667 us -> 7 ms, not whole cycles ->
+    # 8 ms (<= 6 T = 20 ms).
+    rt = realtime_timing(300.0, 2000, 0.0)
+    assert rt.lead_ms == 8
+
+
+@pytest.mark.parametrize(
+    ("rate", "cycle", "jitter", "reason"),
+    [
+        # 1 kHz in the VM: lead T + 40 ms = 41 ms > 6 T = 6 ms: the buffer.
+        (1000.0, 1000, 40.0, "the drives buffer 8 setpoints"),
+        # 200 Hz with 40 ms: 45 ms > 30 ms.
+        (200.0, 1000, 40.0, "at most about 125 Hz"),
+        # More setpoints than control cycles.
+        (2000.0, 1000, 0.0, "more than one per control cycle"),
+        # A 0.1 Hz stream would need a lead of 20 s.
+        (0.1, 100, 0.0, "above the drives' 250 ms"),
+        # A cycle the whole-ms lead cannot be made of.
+        (100.0, 300, 3.0, "the cycle must divide 1 ms"),
+        (0.0, 100, 3.0, "expected a positive number"),
+        (float("nan"), 100, 3.0, "expected a positive number"),
+        (100.0, 100, -1.0, "expected a number >= 0"),
+    ],
+)
+def test_refusals_say_why(rate: float, cycle: int, jitter: float, reason: str) -> None:
+    with pytest.raises(TimingError, match=reason):
+        realtime_timing(rate, cycle, jitter)
+
+
+def test_every_accepted_timing_fits_the_drive() -> None:
+    # Invariants over a sweep: the lead fits the buffer and covers the jitter, whole ms and
+    # whole cycles; the watchdog covers two steps and the jitter, at least two cycles.
+    accepted = 0
+    for cycle in (100, 500, 1000):
+        for jitter in (0.0, 3.0, 10.0, 40.0):
+            for rate in (5.0, 20.0, 50.0, 100.0, 125.0, 200.0, 500.0, 1000.0, 2000.0):
+                try:
+                    rt = realtime_timing(rate, cycle, jitter)
+                except TimingError:
+                    continue
+                accepted += 1
+                period = 1e6 / rate
+                assert rt.lead_us <= (DRIVE_KNOTS - 2) * period + 1e-6
+                assert rt.lead_us >= period + jitter * 1000.0 - 1e-6
+                assert rt.lead_us % cycle == 0
+                assert rt.watchdog_ms * 1000 >= 2 * period + jitter * 1000.0 - 1e-6
+                assert rt.watchdog_ms * 1000 >= 2 * cycle
+                assert rt.peer_periods * period >= jitter * 1000.0 + period - 1e-6
+    assert accepted > 20
+
+
+def test_highest_rate_in_the_vm_is_what_the_refusal_says() -> None:
+    # The refusal's "at most about N Hz" for the VM's default jitter is the last accepted rate.
+    best = 5000.0 / JITTER_MS_VM
+    default_timing(best, vm=True)
+    with pytest.raises(TimingError, match=f"at most about {best:.0f} Hz"):
+        default_timing(best * 1.1, vm=True)
+
+
+def test_defaults_by_place() -> None:
+    assert default_timing(1000.0, vm=False).jitter_ms == JITTER_MS_NATIVE
+    assert default_timing(1000.0, vm=False).cycle_us == 100
+    assert default_timing(50.0, vm=True).jitter_ms == JITTER_MS_VM
+    assert default_timing(50.0, vm=True).cycle_us == 1000
+    assert default_timing(50.0, vm=True, jitter_ms=10.0).jitter_ms == 10.0
+
+
+def _cfg(rate: float, jitter: float | None = None) -> RunConfig:
+    return RunConfig(
+        trajectory="coning", params=PARAMS, rate_hz=rate, timing="realtime", jitter_ms=jitter
+    )
+
+
+def test_runner_refuses_with_the_place_and_reason() -> None:
+    with pytest.raises(RunError, match="in the VM: rate 1000 Hz: the drives buffer"):
+        realtime_of(_cfg(1000.0), vm=True)
+    assert realtime_of(_cfg(1000.0), vm=False).lead_ms == 4
+    assert realtime_of(_cfg(1000.0, jitter=1.0), vm=True).lead_ms == 2
+
+
+def test_started_drives_get_the_cycle_and_group_stop(tmp_path: Path) -> None:
+    cfg = _cfg(100.0)
+    procs = DriveProcesses(DriveLaunch(Path("/bin/true"), ("--no-timing",)), cfg, tmp_path)
+    procs.realtime = realtime_of(cfg, vm=True)
+    argv = procs.argv(2)
+    i = argv.index("--cycle-rate")
+    assert argv[i + 1] == "1000"
+    assert argv[argv.index("--peer-timeout-periods") + 1] == "5"
+    assert argv[-1] == "--no-timing"  # extra arguments last: they win
+
+
+def test_set_mode_frame_carries_the_timing() -> None:
+    proto = Protocol()
+    msg = proto.set_mode_frame(3, 9, False, (60, 50))
+    decoded = proto.command[3].decode(bytes(msg.data), decode_choices=False)
+    assert isinstance(decoded, dict)
+    assert decoded["command"] == int(Command.SET_MODE)
+    assert decoded["watchdog_ms"] == 60
+    assert decoded["lead_ms"] == 50
+    assert msg.arbitration_id == 0x023
