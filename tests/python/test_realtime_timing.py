@@ -8,7 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from pm3r_hil.protocol import Command, Protocol
+from pm3r_hil.checker import _stream_end_counts
+from pm3r_hil.protocol import Command, DriveState, Fault, FaultCode, OutputMode, Protocol, Status
 from pm3r_hil.realtime import (
     DRIVE_KNOTS,
     JITTER_MS_NATIVE,
@@ -17,7 +18,17 @@ from pm3r_hil.realtime import (
     default_timing,
     realtime_timing,
 )
-from pm3r_hil.runner import DriveLaunch, DriveProcesses, RunConfig, RunError, realtime_of
+from pm3r_hil.runner import (
+    DriveLaunch,
+    DriveProcesses,
+    NodeRecord,
+    Plan,
+    RunConfig,
+    RunError,
+    RunRecord,
+    Timing,
+    realtime_of,
+)
 
 TOP = Path(__file__).resolve().parents[2]
 PARAMS = TOP / "host" / "params" / "default.json"
@@ -107,8 +118,8 @@ def test_highest_rate_in_the_vm_is_what_the_refusal_says() -> None:
 def test_defaults_by_place() -> None:
     assert default_timing(1000.0, vm=False).jitter_ms == JITTER_MS_NATIVE
     assert default_timing(1000.0, vm=False).cycle_us == 100
-    assert default_timing(50.0, vm=True).jitter_ms == JITTER_MS_VM
-    assert default_timing(50.0, vm=True).cycle_us == 1000
+    assert default_timing(20.0, vm=True).jitter_ms == JITTER_MS_VM
+    assert default_timing(20.0, vm=True).cycle_us == 2000
     assert default_timing(50.0, vm=True, jitter_ms=10.0).jitter_ms == 10.0
 
 
@@ -119,19 +130,22 @@ def _cfg(rate: float, jitter: float | None = None) -> RunConfig:
 
 
 def test_runner_refuses_with_the_place_and_reason() -> None:
-    with pytest.raises(RunError, match="in the VM: rate 1000 Hz: the drives buffer"):
+    with pytest.raises(RunError, match="in the VM: rate 1000 Hz: .* more than one per control"):
         realtime_of(_cfg(1000.0), vm=True)
+    with pytest.raises(RunError, match="in the VM: rate 400 Hz: the drives buffer"):
+        realtime_of(_cfg(400.0), vm=True)
     assert realtime_of(_cfg(1000.0), vm=False).lead_ms == 4
-    assert realtime_of(_cfg(1000.0, jitter=1.0), vm=True).lead_ms == 2
+    # 500 Hz on the VM's 2 ms cycle, 1 ms late at most: lead max(2 T, T + 1 ms) = 4 ms.
+    assert realtime_of(_cfg(500.0, jitter=1.0), vm=True).lead_ms == 4
 
 
 def test_started_drives_get_the_cycle_and_group_stop(tmp_path: Path) -> None:
-    cfg = _cfg(100.0)
+    cfg = _cfg(100.0, jitter=40.0)
     procs = DriveProcesses(DriveLaunch(Path("/bin/true"), ("--no-timing",)), cfg, tmp_path)
     procs.realtime = realtime_of(cfg, vm=True)
     argv = procs.argv(2)
     i = argv.index("--cycle-rate")
-    assert argv[i + 1] == "1000"
+    assert argv[i + 1] == "500"
     assert argv[argv.index("--peer-timeout-periods") + 1] == "5"
     assert argv[-1] == "--no-timing"  # extra arguments last: they win
 
@@ -145,3 +159,39 @@ def test_set_mode_frame_carries_the_timing() -> None:
     assert decoded["watchdog_ms"] == 60
     assert decoded["lead_ms"] == 50
     assert msg.arbitration_id == 0x023
+
+
+def _status(k: int, underrun: bool = False) -> Status:
+    return Status(
+        node=1, seq=k, time_us=1000 * k, state=DriveState.ENABLED,
+        output_mode=OutputMode.FEEDFORWARD, flag_saturated=False, flag_seq_gap=False,
+        flag_underrun=underrun, fault=FaultCode.NONE, q=0.0, qd=0.0, qdd=0.0, tau=0.0,
+        power=0.0, theta_cmd=0.0, omega_cmd=0.0, tau_cmd=0.0, compute_ns=0,
+    )  # fmt: skip
+
+
+def _record(timing: Timing, statuses: dict[int, Status], end_fault: bool) -> RunRecord:
+    cfg = RunConfig(trajectory="coning", params=PARAMS, timing=timing, nodes=(1,))
+    plan = Plan(config=cfg, time_us=(0, 1000, 2000), frames=(), guard_index=None, guard_status=0)
+    node = NodeRecord(1, status=dict(statuses))
+    if end_fault:
+        node.faults.append(Fault(1, FaultCode.WATCHDOG, 0, DriveState.ENABLED, 2, 7000, 5000))
+    return RunRecord(plan=plan, nodes={1: node}, sent=3)
+
+
+def test_stream_end_excuses_only_what_the_end_makes() -> None:
+    moved = {"underrun": 40, "refused": 1}
+    full = {k: _status(k) for k in range(3)}
+    # Real time, every status there and none flagged: the underruns came after the last one;
+    # the one refusal is the DISABLE after the end's watchdog fault.
+    assert _stream_end_counts(_record("realtime", full, True), 1, moved) == {"underrun", "refused"}
+    # Without the end's fault a refusal is a refusal.
+    assert _stream_end_counts(_record("realtime", full, False), 1, moved) == {"underrun"}
+    # Two refusals are more than the DISABLE.
+    assert "refused" not in _stream_end_counts(_record("realtime", full, True), 1, {"refused": 2})
+    # An underrun flagged in a status happened mid-stream: nothing excused.
+    flagged = {**full, 1: _status(1, underrun=True)}
+    assert _stream_end_counts(_record("realtime", flagged, False), 1, moved) == set()
+    # A missing status: nothing excused; lockstep: never.
+    assert _stream_end_counts(_record("realtime", {0: full[0]}, True), 1, moved) == set()
+    assert _stream_end_counts(_record("lockstep", full, True), 1, moved) == set()

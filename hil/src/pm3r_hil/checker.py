@@ -412,11 +412,35 @@ def _counter_row(record: RunRecord, node: int) -> Row:
     delta = {k: rec.final.counters[k] - rec.baseline.counters[k] for k in rec.final.counters}
     moved = {k: delta[k] for k in QUIET_COUNTERS if delta.get(k, 0)}
     accepted = delta.get("setpoints", 0)
-    problems = [f"{k} +{v}" for k, v in moved.items()]
+    excused = _stream_end_counts(record, node, moved)
+    problems = [f"{k} +{v}" for k, v in moved.items() if k not in excused]
     if accepted != record.sent:
         problems.append(f"{accepted} setpoints accepted of {record.sent} sent")
     detail = f"setpoints +{accepted}" + ("; " + ", ".join(problems) if problems else ", others 0")
     return Row(str(node), "counters", not problems, detail=detail)
+
+
+def _stream_end_counts(record: RunRecord, node: int, moved: dict[str, int]) -> set[str]:
+    """Real time, counts that the stream's end makes by design: the cycles after the last
+    setpoint's time hold it (underruns, until DISABLE comes; an underrun before a status would
+    be flagged in it, so with every status there and none flagged, each came after the last),
+    and a DISABLE that finds the drive past its watchdog already is refused (one)."""
+    rec = record.nodes[node]
+    if record.plan.config.timing != "realtime" or any(
+        k not in rec.status for k in range(record.sent)
+    ):
+        return set()
+    out: set[str] = set()
+    if not any(s.flag_underrun for s in rec.status.values()):
+        out.add("underrun")
+    end_fault = (
+        len(rec.faults) == 1
+        and rec.faults[0].fault == FaultCode.WATCHDOG
+        and rec.faults[0].seq == (record.sent - 1) & 0xFFFF
+    )
+    if end_fault and moved.get("refused", 0) == 1:
+        out.add("refused")
+    return out
 
 
 def _process_row(record: RunRecord) -> Row:

@@ -31,12 +31,12 @@ PEER_PERIODS_MAX: Final = 100
 # Python process on a loaded Linux host) and inside the TCG VM of pm3r_hil.bus, where every
 # process stalls for tens of ms at a time (docs/protocol.md has the measurements).
 JITTER_MS_NATIVE: Final = 3.0
-JITTER_MS_VM: Final = 40.0
+JITTER_MS_VM: Final = 150.0
 JITTER_MS_MAX: Final = 1000.0  # --jitter-ms's bound (beyond, no rate has a watchdog in range)
-# The drives' control cycle in real time (us): pm3r-drive's default natively; in the VM 1 kHz,
+# The drives' control cycle in real time (us): pm3r-drive's default natively; in the VM 500 Hz,
 # since three drives at 10 kHz under TCG would not keep up with their own timers.
 CYCLE_US_NATIVE: Final = 100
-CYCLE_US_VM: Final = 1000
+CYCLE_US_VM: Final = 2000
 
 
 class TimingError(ValueError):
