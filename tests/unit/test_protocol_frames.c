@@ -132,7 +132,7 @@ static double uniform(double lo, double hi)
 static void test_half_lsb_round_trip(void **s)
 {
     (void)s;
-    assert_int_equal(N_SIGNALS, 14u + 9u + 6u + 17u + 12u + 19u + 6u + 12u);
+    assert_int_equal(N_SIGNALS, 14u + 9u + 8u + 17u + 12u + 19u + 6u + 12u);
     for (size_t k = 0; k < N_SIGNALS; ++k) {
         const signal_case *c = &kSignals[k];
         const double lsb = c->dec(1) - c->dec(0);
