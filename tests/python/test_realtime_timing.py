@@ -130,9 +130,9 @@ def _cfg(rate: float, jitter: float | None = None) -> RunConfig:
 
 
 def test_runner_refuses_with_the_place_and_reason() -> None:
-    with pytest.raises(RunError, match="in the VM: rate 1000 Hz: .* more than one per control"):
+    with pytest.raises(RunError, match=r"in the VM: rate 1000 Hz: .* more than one per control"):
         realtime_of(_cfg(1000.0), vm=True)
-    with pytest.raises(RunError, match="in the VM: rate 400 Hz: the drives buffer"):
+    with pytest.raises(RunError, match=r"in the VM: rate 400 Hz: the drives buffer"):
         realtime_of(_cfg(400.0), vm=True)
     assert realtime_of(_cfg(1000.0), vm=False).lead_ms == 4
     # 500 Hz on the VM's 2 ms cycle, 1 ms late at most: lead max(2 T, T + 1 ms) = 4 ms.

@@ -208,6 +208,7 @@ class RunRecord:
     plant: PlantRecord | None = None  # closed loop
     hold_sent: int = 0  # closed loop: setpoints streamed after the fault (ClosedLoop.hold_s)
     realtime: RealtimeTiming | None = None  # real time: the lead and watchdog used
+    enable_tokens: dict[int, int] = field(default_factory=dict)  # real time: ENABLE's, per node
 
 
 # --- The bus and what goes over it ---------------------------------------------------------
@@ -650,6 +651,20 @@ def open_session(
         command_all(record, link, Command.DISABLE)
     if record.plan.config.decomp or record.realtime is not None:
         set_mode(record, link)
+    enable(record, link, attached=drives is None)
+
+
+def enable(record: RunRecord, link: Link, attached: bool) -> None:
+    """ENABLE every drive, SET_FF (closed loop), then the plan's Wrench (before setpoint 0)."""
+    if record.realtime is not None:
+        # Real time: setpoint 0 goes out right behind ENABLE (each drive takes its frames in
+        # order), so the wait for a slow drive's acknowledgement never runs a faster one's
+        # watchdog; stream_realtime checks the acknowledgements as they come.
+        if record.plan.config.closed_loop is not None:
+            set_ff(record, link, record.plan.config.closed_loop.ff)
+        record.enable_tokens = {n: link.send_command(n, Command.ENABLE) for n in record.nodes}
+        send_wrench(record, link, attached)
+        return
     acks = command_all(record, link, Command.ENABLE)
     for node, hb in acks.items():
         if hb.last_result != CommandResult.OK or hb.state != DriveState.ENABLED:
@@ -659,7 +674,7 @@ def open_session(
         record.nodes[node].baseline = hb
     if record.plan.config.closed_loop is not None:
         set_ff(record, link, record.plan.config.closed_loop.ff)
-    send_wrench(record, link, attached=drives is None)
+    send_wrench(record, link, attached)
 
 
 def set_ff(record: RunRecord, link: Link, ff: FfMode) -> None:
@@ -810,6 +825,29 @@ def stream_hold(record: RunRecord, link: Link, hold_s: float) -> None:
         command_all(record, link, Command.PING)
 
 
+def _enable_acks(record: RunRecord) -> None:
+    """Real time: each drive's acknowledgement of the ENABLE sent just before setpoint 0 (the
+    counters' baseline), among the heartbeats the stream collected; a problem where there is
+    none or it refused."""
+    for node, token in record.enable_tokens.items():
+        rec = record.nodes[node]
+        if rec.baseline is not None:
+            continue
+        acks = [
+            hb
+            for hb in rec.heartbeats
+            if hb.last_command == int(Command.ENABLE) and hb.token == token
+        ]
+        if not acks:
+            rec.problems.append("no acknowledgement of ENABLE")
+        elif acks[0].last_result != CommandResult.OK or acks[0].state != DriveState.ENABLED:
+            rec.problems.append(
+                f"did not enable: {acks[0].last_result.name}, state {acks[0].state.name}"
+            )
+        else:
+            rec.baseline = acks[0]
+
+
 def stream_realtime(record: RunRecord, link: Link, progress: Progress | None) -> None:
     plan = record.plan
     cfg = plan.config
@@ -831,6 +869,7 @@ def stream_realtime(record: RunRecord, link: Link, progress: Progress | None) ->
         record.sent = k + 1
         if _fault_seen(record, k):
             record.stopped_by_fault_at = k
+            _enable_acks(record)
             return
         if progress is not None:
             progress.update(k + 1)
@@ -844,10 +883,12 @@ def stream_realtime(record: RunRecord, link: Link, progress: Progress | None) ->
                 (k for n in record.nodes.values() for k in range(plan.count) if k not in n.status),
                 default=last,
             )
+            _enable_acks(record)
             return
         store_frame(record, link, got)
     # The stream has ended: the drives' watchdog trips watchdog_us past the last setpoint
     # unless they are disabled first, so DISABLE at once (acknowledged in close_session).
+    _enable_acks(record)
     link.epoch = plan.count
     for node in record.nodes:
         link.send_command(node, Command.DISABLE)
