@@ -3,7 +3,7 @@ the rate, SET_MODE, the stream by the host's clock, check) through the three rea
 check of the table passing.
 
 In the VM (TCG on a loaded host) the rate is VM_RATE_HZ, under the highest the bridge's rule
-accepts there (pm3r_hil.realtime: about 33 Hz with its 150 ms jitter allowance; docs/protocol.md
+accepts there (pm3r_hil.realtime: about 16 Hz with its 300 ms jitter allowance; docs/protocol.md
 has the runs that measured it), so a VM pause does not turn into a failure. Where the kernel
 has vcan the 1 kHz run must pass; in the VM that one is skipped with its reason (the bridge
 refuses 1 kHz there: tests/allowed_skips.txt lists it).
@@ -20,7 +20,7 @@ from pm3r_hil.bus import in_vm
 from pm3r_hil.protocol import Variant
 from pm3r_hil.realtime import default_timing
 
-VM_RATE_HZ = 20.0
+VM_RATE_HZ = 10.0
 VM_DURATION_S = 2.0
 NATIVE_RATE_HZ = 1000.0
 NATIVE_DURATION_S = 2.0

@@ -43,9 +43,10 @@ def test_1khz_native_by_hand() -> None:
 
 
 def test_vm_100hz_by_hand() -> None:
-    # T = 10 ms, jitter 40 ms, cycle 1 ms: lead 50 ms (<= 60 ms), watchdog 60 ms, group stop 5.
+    # T = 10 ms, jitter 40 ms, cycle 1 ms: lead 50 ms, up to the wire's 4 ms step 52 ms
+    # (<= 60 ms), watchdog 60 ms, group stop 5.
     rt = realtime_timing(100.0, 1000, 40.0)
-    assert (rt.lead_ms, rt.watchdog_ms, rt.peer_periods) == (50, 60, 5)
+    assert (rt.lead_ms, rt.watchdog_ms, rt.peer_periods) == (52, 60, 5)
     assert rt.drive_args() == ("--cycle-rate", "1000", "--peer-timeout-periods", "5")
 
 
@@ -72,7 +73,7 @@ def test_lead_rounded_up_to_whole_cycles() -> None:
         # More setpoints than control cycles.
         (2000.0, 1000, 0.0, "more than one per control cycle"),
         # A 0.1 Hz stream would need a lead of 20 s.
-        (0.1, 100, 0.0, "above the drives' 250 ms"),
+        (0.1, 100, 0.0, "above the drives' 1020 ms"),
         # A cycle the whole-ms lead cannot be made of.
         (100.0, 300, 3.0, "the cycle must divide 1 ms"),
         (0.0, 100, 3.0, "expected a positive number"),
@@ -101,6 +102,7 @@ def test_every_accepted_timing_fits_the_drive() -> None:
                 assert rt.lead_us <= (DRIVE_KNOTS - 2) * period + 1e-6
                 assert rt.lead_us >= period + jitter * 1000.0 - 1e-6
                 assert rt.lead_us % cycle == 0
+                assert rt.lead_ms % 4 == 0
                 assert rt.watchdog_ms * 1000 >= 2 * period + jitter * 1000.0 - 1e-6
                 assert rt.watchdog_ms * 1000 >= 2 * cycle
                 assert rt.peer_periods * period >= jitter * 1000.0 + period - 1e-6
@@ -118,8 +120,8 @@ def test_highest_rate_in_the_vm_is_what_the_refusal_says() -> None:
 def test_defaults_by_place() -> None:
     assert default_timing(1000.0, vm=False).jitter_ms == JITTER_MS_NATIVE
     assert default_timing(1000.0, vm=False).cycle_us == 100
-    assert default_timing(20.0, vm=True).jitter_ms == JITTER_MS_VM
-    assert default_timing(20.0, vm=True).cycle_us == 2000
+    assert default_timing(10.0, vm=True).jitter_ms == JITTER_MS_VM
+    assert default_timing(10.0, vm=True).cycle_us == 2000
     assert default_timing(50.0, vm=True, jitter_ms=10.0).jitter_ms == 10.0
 
 
@@ -152,12 +154,12 @@ def test_started_drives_get_the_cycle_and_group_stop(tmp_path: Path) -> None:
 
 def test_set_mode_frame_carries_the_timing() -> None:
     proto = Protocol()
-    msg = proto.set_mode_frame(3, 9, False, (60, 50))
+    msg = proto.set_mode_frame(3, 9, False, (60, 52))
     decoded = proto.command[3].decode(bytes(msg.data), decode_choices=False)
     assert isinstance(decoded, dict)
     assert decoded["command"] == int(Command.SET_MODE)
     assert decoded["watchdog_ms"] == 60
-    assert decoded["lead_ms"] == 50
+    assert decoded["lead_ms"] == 52
     assert msg.arbitration_id == 0x023
 
 

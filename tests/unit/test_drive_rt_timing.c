@@ -2,7 +2,8 @@
  * watchdog_ms and lead_ms, pm3r.dbc) and how the drive's clock follows the stream with it (the
  * first setpoint after ENABLE sets the clock to its time less the lead), for both core
  * variants, through the fake port with the test as the cycle timer. Default config: cycle
- * 100 us, watchdog 5000 us, lead 0. Every expected time is worked out in the test's comment from
+ * 100 us, watchdog 5000 us, lead 0. On the wire watchdog_ms is whole ms and lead_ms steps of
+ * 4 ms (raw 1 = 4 ms). Every expected time is worked out in the test's comment from
  * the rules in pm3r_drive.h. */
 #include <setjmp.h>
 #include <stdarg.h>
@@ -38,8 +39,9 @@ static int init(pm3r_drive_variant v, pm3r_drive_timing timing, uint32_t cycle_u
     return rc != PM3R_DRIVE_OK ? rc : pm3r_drive_start(&drive);
 }
 
-/* SET_MODE with the timing fields (raw, so out-of-range values can be sent too). */
-static void set_mode(unsigned output_mode, unsigned watchdog_ms, unsigned lead_ms, unsigned token)
+/* SET_MODE with the timing fields (raw: watchdog ms, lead in 4 ms steps; so out-of-range
+ * values can be sent too). */
+static void set_mode(unsigned output_mode, unsigned watchdog_ms, unsigned lead_raw, unsigned token)
 {
     struct pm3r_can_command_1_t c;
     memset(&c, 0, sizeof c);
@@ -47,7 +49,7 @@ static void set_mode(unsigned output_mode, unsigned watchdog_ms, unsigned lead_m
     c.output_mode = (uint8_t)output_mode;
     c.token = (uint8_t)token;
     c.watchdog_ms = (uint16_t)watchdog_ms;
-    c.lead_ms = (uint8_t)lead_ms;
+    c.lead_ms = (uint8_t)lead_raw;
     pm3r_can_frame f;
     memset(&f, 0, sizeof f);
     f.id = PM3R_CAN_COMMAND_1_FRAME_ID;
@@ -87,7 +89,7 @@ static struct pm3r_can_status_1_t status_at(size_t index)
     return st;
 }
 
-/* SET_MODE in IDLE takes the watchdog and the lead (ms -> us); a watchdog of 0 keeps the one in
+/* SET_MODE in IDLE takes the watchdog and the lead (raw 50 = 200 ms); a watchdog of 0 keeps the one in
  * force while the lead is taken as sent (0: the clock starts at the first setpoint's time). */
 static void test_set_mode_sets_watchdog_and_lead(void **s)
 {
@@ -97,7 +99,7 @@ static void test_set_mode_sets_watchdog_and_lead(void **s)
         set_mode(PM3R_DRIVE_MODE_FEEDFORWARD, 60u, 50u, 7u);
         assert_int_equal(last_result(7u), PM3R_DRIVE_RESULT_OK);
         assert_int_equal(drive.config.watchdog_us, 60000u);
-        assert_int_equal(drive.config.lead_us, 50000u);
+        assert_int_equal(drive.config.lead_us, 200000u);
         set_mode(PM3R_DRIVE_MODE_FEEDFORWARD, 0u, 0u, 8u);
         assert_int_equal(last_result(8u), PM3R_DRIVE_RESULT_OK);
         assert_int_equal(drive.config.watchdog_us, 60000u);
@@ -105,9 +107,9 @@ static void test_set_mode_sets_watchdog_and_lead(void **s)
     }
 }
 
-/* What cannot work is INVALID and changes nothing (the output mode neither): values past the
- * DBC's ranges (watchdog 10001 ms, lead 251 ms; also counted as bad range), a watchdog under two
- * cycles (1 ms on a 1 ms cycle), a lead that is not whole cycles (1 ms on a 300 us cycle); and
+/* What cannot work is INVALID and changes nothing (the output mode neither): a watchdog past
+ * the DBC's range (10001 ms; also counted as bad range), a watchdog under two cycles (1 ms on a
+ * 1 ms cycle), a lead that is not whole cycles (4 ms on a 300 us cycle, where 12 ms is); and
  * SET_MODE outside IDLE is refused. */
 static void test_set_mode_refuses_what_cannot_work(void **s)
 {
@@ -117,9 +119,7 @@ static void test_set_mode_refuses_what_cannot_work(void **s)
         const uint32_t bad_range0 = drive.cnt.bad_range;
         set_mode(PM3R_DRIVE_MODE_POSITION, 10001u, 0u, 1u);
         assert_int_equal(last_result(1u), PM3R_DRIVE_RESULT_INVALID);
-        set_mode(PM3R_DRIVE_MODE_POSITION, 10u, 251u, 2u);
-        assert_int_equal(last_result(2u), PM3R_DRIVE_RESULT_INVALID);
-        assert_int_equal(drive.cnt.bad_range, bad_range0 + 2u);
+        assert_int_equal(drive.cnt.bad_range, bad_range0 + 1u);
         set_mode(PM3R_DRIVE_MODE_POSITION, 1u, 0u, 3u);
         assert_int_equal(last_result(3u), PM3R_DRIVE_RESULT_INVALID);
         assert_int_equal(drive.config.watchdog_us, 5000u);
@@ -129,44 +129,44 @@ static void test_set_mode_refuses_what_cannot_work(void **s)
         assert_int_equal(init(VARIANTS[v], PM3R_DRIVE_REALTIME, 300u), 0);
         set_mode(PM3R_DRIVE_MODE_FEEDFORWARD, 10u, 1u, 4u);
         assert_int_equal(last_result(4u), PM3R_DRIVE_RESULT_INVALID);
-        set_mode(PM3R_DRIVE_MODE_FEEDFORWARD, 10u, 3u, 5u); /* 3000 us = 10 cycles */
+        set_mode(PM3R_DRIVE_MODE_FEEDFORWARD, 10u, 3u, 5u); /* 12000 us = 40 cycles */
         assert_int_equal(last_result(5u), PM3R_DRIVE_RESULT_OK);
-        assert_int_equal(drive.config.lead_us, 3000u);
+        assert_int_equal(drive.config.lead_us, 12000u);
 
         fake_send_command(&drive, &port, PM3R_DRIVE_CMD_ENABLE, 6u);
         set_mode(PM3R_DRIVE_MODE_FEEDFORWARD, 20u, 0u, 9u);
         assert_int_equal(last_result(9u), PM3R_DRIVE_RESULT_REFUSED_STATE);
         assert_int_equal(drive.config.watchdog_us, 10000u);
-        assert_int_equal(drive.config.lead_us, 3000u);
+        assert_int_equal(drive.config.lead_us, 12000u);
     }
 }
 
-/* Lead 3 ms, setpoints 0..4 at 10000 .. 14000 us, each sent 3 ms before its time on the drive's
- * clock: setpoint 0 sets the clock to 7000; the host sends setpoint k when the clock reads
- * 7000 + 1000 k. Cycles 7000 .. 9900 (30) give the safe output (hold, tau 0) and report nothing;
+/* Lead 4 ms, setpoints 0..4 at 10000 .. 14000 us, each sent 4 ms before its time on the drive's
+ * clock: setpoint 0 sets the clock to 6000; the host sends setpoint k when the clock reads
+ * 6000 + 1000 k. Cycles 6000 .. 9900 (40) give the safe output (hold, tau 0) and report nothing;
  * the cycle at 10000 + 1000 k reports setpoint k at its own time; no cycle underruns, since the
- * setpoint after the clock is always there. 71 cycles, 7000 .. 14000. */
+ * setpoint after the clock is always there. 81 cycles, 6000 .. 14000. */
 static void test_lead_sets_the_clock_before_the_first_setpoint(void **s)
 {
     (void)s;
     for (size_t v = 0; v < N_VARIANTS; ++v) {
         assert_int_equal(init(VARIANTS[v], PM3R_DRIVE_REALTIME, 100u), 0);
-        set_mode(PM3R_DRIVE_MODE_FEEDFORWARD, 5u, 3u, 1u);
+        set_mode(PM3R_DRIVE_MODE_FEEDFORWARD, 5u, 1u, 1u);
         fake_send_command(&drive, &port, PM3R_DRIVE_CMD_ENABLE, 2u);
         fake_port_clear_tx(&port);
         uint16_t sent = 0u;
-        for (int n = 0; n <= 70; ++n) {
-            const uint32_t clock = 7000u + 100u * (uint32_t)n;
-            while (sent < 5u && 7000u + 1000u * sent <= clock) {
+        for (int n = 0; n <= 80; ++n) {
+            const uint32_t clock = 6000u + 100u * (uint32_t)n;
+            while (sent < 5u && 6000u + 1000u * sent <= clock) {
                 inject_setpoint(sent, 10000u + 1000u * sent);
                 ++sent;
             }
             if (n == 0) {
-                assert_int_equal(drive.next_cycle_us, 7000u);
+                assert_int_equal(drive.next_cycle_us, 6000u);
             }
             assert_int_equal(pm3r_drive_tick(&drive), PM3R_DRIVE_OK);
             assert_int_equal(drive.state, PM3R_DRIVE_ENABLED);
-            if (n < 30) {
+            if (n < 40) {
                 assert_int_equal(port.servo.active, 1);
                 assert_int_equal(port.servo.hold, 1);
                 assert_int_equal(port.servo.tau_raw, 0);
@@ -186,7 +186,7 @@ static void test_lead_sets_the_clock_before_the_first_setpoint(void **s)
 }
 
 /* The same stream with lead 0 (the clock starts at setpoint 0's own time, 10000): the host's
- * setpoint 1, sent 3 ms ahead as above, would have had to come at once; coming 100 us later
+ * setpoint 1, sent 4 ms ahead as above, would have had to come at once; coming 100 us later
  * (after the cycle at 10000), the cycle at 10100 finds no setpoint after its time: an underrun,
  * flagged in the status of setpoint 1. This is what the lead is for. */
 static void test_no_lead_underruns_on_a_late_second_setpoint(void **s)
@@ -210,7 +210,7 @@ static void test_no_lead_underruns_on_a_late_second_setpoint(void **s)
     }
 }
 
-/* Lead 3 ms, watchdog 5 ms, only setpoint 0 (at 10000): the clock starts at 7000; the lead's
+/* Lead 4 ms, watchdog 5 ms, only setpoint 0 (at 10000): the clock starts at 6000; the lead's
  * cycles are no underruns and not under the stream's watchdog (the clock is before the newest
  * setpoint); from 10100 each cycle holds setpoint 0 (an underrun) until the clock is more than
  * 5000 us past it: the fault at 15100, detail 5100, after 50 underruns (10100 .. 15000) plus
@@ -220,7 +220,7 @@ static void test_watchdog_counts_from_the_newest_setpoint_not_the_lead(void **s)
     (void)s;
     for (size_t v = 0; v < N_VARIANTS; ++v) {
         assert_int_equal(init(VARIANTS[v], PM3R_DRIVE_REALTIME, 100u), 0);
-        set_mode(PM3R_DRIVE_MODE_FEEDFORWARD, 5u, 3u, 1u);
+        set_mode(PM3R_DRIVE_MODE_FEEDFORWARD, 5u, 1u, 1u);
         fake_send_command(&drive, &port, PM3R_DRIVE_CMD_ENABLE, 2u);
         fake_port_clear_tx(&port);
         inject_setpoint(0u, 10000u);
@@ -230,7 +230,7 @@ static void test_watchdog_counts_from_the_newest_setpoint_not_the_lead(void **s)
             ++n;
         }
         assert_int_equal(drive.fault, PM3R_DRIVE_FAULT_WATCHDOG);
-        assert_int_equal(n, 82); /* 7000 .. 15100 */
+        assert_int_equal(n, 92); /* 6000 .. 15100 */
         assert_int_equal(drive.cnt.underrun, 51u);
         const pm3r_can_frame *ff = fake_port_find_id(&port, PM3R_CAN_FAULT_1_FRAME_ID, 0u);
         assert_non_null(ff);
@@ -267,7 +267,7 @@ static void test_lockstep_ignores_the_lead(void **s)
     (void)s;
     for (size_t v = 0; v < N_VARIANTS; ++v) {
         assert_int_equal(init(VARIANTS[v], PM3R_DRIVE_LOCKSTEP, 100u), 0);
-        set_mode(PM3R_DRIVE_MODE_FEEDFORWARD, 5u, 3u, 1u);
+        set_mode(PM3R_DRIVE_MODE_FEEDFORWARD, 5u, 1u, 1u);
         assert_int_equal(last_result(1u), PM3R_DRIVE_RESULT_OK);
         fake_send_command(&drive, &port, PM3R_DRIVE_CMD_ENABLE, 2u);
         fake_port_clear_tx(&port);

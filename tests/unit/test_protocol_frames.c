@@ -43,7 +43,7 @@
     X(command_1, command, uint8_t, 0, 6) X(command_1, output_mode, uint8_t, 0, 1)            \
     X(command_1, decomp_stream, uint8_t, 0, 1) X(command_1, token, uint8_t, 0, 255)          \
     X(command_1, ff_torque, uint8_t, 0, 1) X(command_1, ff_friction, uint8_t, 0, 1)            \
-    X(command_1, watchdog_ms, uint16_t, 0, 10000) X(command_1, lead_ms, uint8_t, 0, 250)
+    X(command_1, watchdog_ms, uint16_t, 0, 10000) X(command_1, lead_ms, uint8_t, 0, 1020)
 /* Status values hold their whole int32 range: [-2^(31-fb), 2^(31-fb) - 2^-fb]. */
 #define FULL_LO(fb) (-P2(31 - (fb)))
 #define FULL_HI(fb) (P2(31 - (fb)) - P2(-(fb)))

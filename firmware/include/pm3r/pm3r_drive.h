@@ -113,8 +113,9 @@
 
 /* Setpoints buffered (real time: the host streams this many ahead at most, less one). */
 #define PM3R_DRIVE_KNOTS 8u
-/* The largest lead_us (the DBC's lead_ms range). */
-#define PM3R_DRIVE_LEAD_MAX_US 250000u
+/* The largest lead_us (the DBC's lead_ms range), and lead_ms's step on the wire. */
+#define PM3R_DRIVE_LEAD_MAX_US 1020000u
+#define PM3R_DRIVE_LEAD_LSB_US 4000u
 /* The largest peer_timeout_periods and peer_heartbeat_periods. */
 #define PM3R_DRIVE_PEER_PERIODS_MAX 100u
 /* Frames handled per pm3r_drive_poll call at most (a bounded loop). */

@@ -54,7 +54,7 @@ static void usage(FILE *out)
           "  --cycle-rate HZ   control cycles per second (default 10000; 1e6/HZ whole us)\n"
           "  --watchdog-ms MS  fault after MS without a valid setpoint (default 5)\n"
           "  --lead-ms MS      real time: the host streams MS ahead of the drive clock; the\n"
-          "                    first setpoint sets the clock to its time less MS (0..250, a\n"
+          "                    first setpoint sets the clock to its time less MS (0..1020, a\n"
           "                    whole number of cycles; default 0). SET_MODE sets both too\n"
           "  --heartbeat-ms MS heartbeat period of drive time (default 100)\n"
           "  --output-mode M   feedforward (default: angle, speed and torque) or position\n"

@@ -1094,10 +1094,10 @@ static pm3r_drive_result command(pm3r_drive *d, const struct pm3r_can_command_1_
             break;
         }
         {
-            /* ms -> us: watchdog 0 keeps the one in force; the lead is taken as sent. */
+            /* Wire -> us (watchdog 1 ms, lead 4 ms a step): watchdog 0 keeps the one in force; the lead is taken as sent. */
             const uint32_t watchdog_us = c->watchdog_ms != 0u ? (uint32_t)c->watchdog_ms * 1000u
                                                               : d->config.watchdog_us;
-            const uint32_t lead_us = (uint32_t)c->lead_ms * 1000u;
+            const uint32_t lead_us = (uint32_t)c->lead_ms * PM3R_DRIVE_LEAD_LSB_US;
             if (!timing_ok(watchdog_us, lead_us, d->config.cycle_period_us)) {
                 return PM3R_DRIVE_RESULT_INVALID;
             }

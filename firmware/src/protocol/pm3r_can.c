@@ -925,22 +925,24 @@ bool pm3r_can_command_1_watchdog_ms_is_in_phys_range(double value)
 
 uint8_t pm3r_can_command_1_lead_ms_encode(double value)
 {
-    return (uint8_t)(cantools_unsigned_from_double(round(value)));
+    return (uint8_t)(cantools_unsigned_from_double(round(value / 4.0)));
 }
 
 double pm3r_can_command_1_lead_ms_decode(uint8_t value)
 {
-    return ((double)value);
+    return ((double)value * 4.0);
 }
 
 bool pm3r_can_command_1_lead_ms_is_in_range(uint8_t value)
 {
-    return (value <= 250u);
+    (void)value;
+
+    return (true);
 }
 
 bool pm3r_can_command_1_lead_ms_is_in_phys_range(double value)
 {
-    return ((value >= 0.0) && (value <= 250.0));
+    return ((value >= 0.0) && (value <= 1020.0));
 }
 
 int pm3r_can_command_2_pack(
@@ -1142,22 +1144,24 @@ bool pm3r_can_command_2_watchdog_ms_is_in_phys_range(double value)
 
 uint8_t pm3r_can_command_2_lead_ms_encode(double value)
 {
-    return (uint8_t)(cantools_unsigned_from_double(round(value)));
+    return (uint8_t)(cantools_unsigned_from_double(round(value / 4.0)));
 }
 
 double pm3r_can_command_2_lead_ms_decode(uint8_t value)
 {
-    return ((double)value);
+    return ((double)value * 4.0);
 }
 
 bool pm3r_can_command_2_lead_ms_is_in_range(uint8_t value)
 {
-    return (value <= 250u);
+    (void)value;
+
+    return (true);
 }
 
 bool pm3r_can_command_2_lead_ms_is_in_phys_range(double value)
 {
-    return ((value >= 0.0) && (value <= 250.0));
+    return ((value >= 0.0) && (value <= 1020.0));
 }
 
 int pm3r_can_command_3_pack(
@@ -1359,22 +1363,24 @@ bool pm3r_can_command_3_watchdog_ms_is_in_phys_range(double value)
 
 uint8_t pm3r_can_command_3_lead_ms_encode(double value)
 {
-    return (uint8_t)(cantools_unsigned_from_double(round(value)));
+    return (uint8_t)(cantools_unsigned_from_double(round(value / 4.0)));
 }
 
 double pm3r_can_command_3_lead_ms_decode(uint8_t value)
 {
-    return ((double)value);
+    return ((double)value * 4.0);
 }
 
 bool pm3r_can_command_3_lead_ms_is_in_range(uint8_t value)
 {
-    return (value <= 250u);
+    (void)value;
+
+    return (true);
 }
 
 bool pm3r_can_command_3_lead_ms_is_in_phys_range(double value)
 {
-    return ((value >= 0.0) && (value <= 250.0));
+    return ((value >= 0.0) && (value <= 1020.0));
 }
 
 int pm3r_can_setpoint_pack(

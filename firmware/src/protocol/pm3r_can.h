@@ -809,10 +809,10 @@ struct pm3r_can_command_1_t {
     uint16_t watchdog_ms;
 
     /**
-     * SET_MODE only, real time. How far ahead of the drive clock the host streams, ms (a whole number of control cycles): the first setpoint after ENABLE sets the drive clock to its time_us minus this, so it arrives as far ahead as every later one. 0 (what SET_MODE without it sends): the clock starts at the first setpoint's own time.
+     * SET_MODE only, real time. How far ahead of the drive clock the host streams, ms in steps of 4 (a whole number of control cycles): the first setpoint after ENABLE sets the drive clock to its time_us minus this, so it arrives as far ahead as every later one. 0 (what SET_MODE without it sends): the clock starts at the first setpoint's own time.
      *
-     * Range: 0..250 (0..250 ms)
-     * Scale: 1
+     * Range: 0..255 (0..1020 ms)
+     * Scale: 4
      * Offset: 0
      */
     uint8_t lead_ms;
@@ -876,8 +876,8 @@ struct pm3r_can_command_2_t {
     uint16_t watchdog_ms;
 
     /**
-     * Range: 0..250 (0..250 ms)
-     * Scale: 1
+     * Range: 0..255 (0..1020 ms)
+     * Scale: 4
      * Offset: 0
      */
     uint8_t lead_ms;
@@ -941,8 +941,8 @@ struct pm3r_can_command_3_t {
     uint16_t watchdog_ms;
 
     /**
-     * Range: 0..250 (0..250 ms)
-     * Scale: 1
+     * Range: 0..255 (0..1020 ms)
+     * Scale: 4
      * Offset: 0
      */
     uint8_t lead_ms;

@@ -10,7 +10,8 @@ between the setpoints around its clock, so it underruns once the host is more th
 ones ahead, one in transit), so the lead can be at most (KNOTS - 2) T. The watchdog must let the
 host's ENABLE-to-first-setpoint delay and a late setpoint through, and a stream step (T) with
 room to spare; past it the drives fault. Each bound that cannot be met is refused with the
-reason. The figures are whole milliseconds (the Command frame's units) and whole control cycles.
+reason. The lead is a multiple of 4 ms (the Command frame's step) and of the control cycle,
+the watchdog whole ms.
 """
 
 from __future__ import annotations
@@ -24,14 +25,15 @@ DRIVE_KNOTS: Final = 8
 # The DBC's ranges of Command_N watchdog_ms and lead_ms (pm3r.dbc) and pm3r-drive's
 # --peer-timeout-periods bound.
 WATCHDOG_MS_MAX: Final = 10000
-LEAD_MS_MAX: Final = 250
+LEAD_MS_MAX: Final = 1020
+LEAD_MS_STEP: Final = 4  # lead_ms's resolution on the wire
 PEER_PERIODS_MIN: Final = 3
 PEER_PERIODS_MAX: Final = 100
 # How late the host may send a setpoint (ms) without the run failing: on a native bus (a
 # Python process on a loaded Linux host) and inside the TCG VM of pm3r_hil.bus, where every
 # process stalls for tens of ms at a time (docs/protocol.md has the measurements).
 JITTER_MS_NATIVE: Final = 3.0
-JITTER_MS_VM: Final = 150.0
+JITTER_MS_VM: Final = 300.0
 JITTER_MS_MAX: Final = 1000.0  # --jitter-ms's bound (beyond, no rate has a watchdog in range)
 # The drives' control cycle in real time (us): pm3r-drive's default natively; in the VM 500 Hz,
 # since three drives at 10 kHz under TCG would not keep up with their own timers.
@@ -104,7 +106,7 @@ def realtime_timing(rate_hz: float, cycle_us: int, jitter_ms: float) -> Realtime
     # host may be lead - T late; and at least two periods ahead in any case.
     need_us = max(2.0 * period_us, period_us + jitter_ms * 1000.0)
     lead_ms = _ceil_ms(need_us)
-    while (lead_ms * 1000) % cycle_us != 0:
+    while lead_ms % LEAD_MS_STEP != 0 or (lead_ms * 1000) % cycle_us != 0:
         lead_ms += 1
     room_us = (DRIVE_KNOTS - 2) * period_us
     if lead_ms * 1000 > room_us + 1e-6:
@@ -113,7 +115,7 @@ def realtime_timing(rate_hz: float, cycle_us: int, jitter_ms: float) -> Realtime
             f"rate {rate_hz:g} Hz: the drives buffer {DRIVE_KNOTS} setpoints, so the lead can "
             f"be at most {DRIVE_KNOTS - 2} periods ({room_us / 1000.0:g} ms), less than the "
             f"{lead_ms} ms that a host up to {jitter_ms:g} ms late needs (one period plus that, "
-            f"in whole ms); at most about {best:.0f} Hz with this jitter"
+            f"in whole cycles, 4 ms steps); at most about {best:.0f} Hz with this jitter"
         )
     if lead_ms > LEAD_MS_MAX:
         raise TimingError(
