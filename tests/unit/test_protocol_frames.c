@@ -42,8 +42,9 @@
 #define COMMAND(X)                                                                           \
     X(command_1, command, uint8_t, 0, 7) X(command_1, output_mode, uint8_t, 0, 1)            \
     X(command_1, decomp_stream, uint8_t, 0, 1) X(command_1, token, uint8_t, 0, 255)          \
-    X(command_1, ff_torque, uint8_t, 0, 1) X(command_1, ff_friction, uint8_t, 0, 1)          \
-    X(command_1, profile, uint8_t, 0, 1)
+    X(command_1, ff_torque, uint8_t, 0, 1) X(command_1, ff_friction, uint8_t, 0, 1)            \
+    X(command_1, profile, uint8_t, 0, 1)                                                      \
+    X(command_1, watchdog_ms, uint16_t, 0, 10000) X(command_1, lead_ms, uint8_t, 0, 1020)
 /* Status values hold their whole int32 range: [-2^(31-fb), 2^(31-fb) - 2^-fb]. */
 #define FULL_LO(fb) (-P2(31 - (fb)))
 #define FULL_HI(fb) (P2(31 - (fb)) - P2(-(fb)))
@@ -156,7 +157,7 @@ static double uniform(double lo, double hi)
 static void test_half_lsb_round_trip(void **s)
 {
     (void)s;
-    assert_int_equal(N_SIGNALS, 14u + 9u + 7u + 17u + 12u + 20u + 6u + 12u + 14u + 10u);
+    assert_int_equal(N_SIGNALS, 14u + 9u + 9u + 17u + 12u + 20u + 6u + 12u + 14u + 10u);
     for (size_t k = 0; k < N_SIGNALS; ++k) {
         const signal_case *c = &kSignals[k];
         const double lsb = c->dec(1) - c->dec(0);

@@ -743,7 +743,10 @@ int pm3r_can_command_1_pack(
     dst_p[3] |= pack_left_shift_u8(src_p->token, 0u, 0xffu);
     dst_p[4] |= pack_left_shift_u8(src_p->ff_torque, 0u, 0x01u);
     dst_p[4] |= pack_left_shift_u8(src_p->ff_friction, 1u, 0x02u);
-    dst_p[5] |= pack_left_shift_u8(src_p->profile, 0u, 0xffu);
+    dst_p[4] |= pack_left_shift_u8(src_p->profile, 2u, 0xfcu);
+    dst_p[5] |= pack_left_shift_u16(src_p->watchdog_ms, 0u, 0xffu);
+    dst_p[6] |= pack_right_shift_u16(src_p->watchdog_ms, 8u, 0xffu);
+    dst_p[7] |= pack_left_shift_u8(src_p->lead_ms, 0u, 0xffu);
 
     return (8);
 }
@@ -763,7 +766,10 @@ int pm3r_can_command_1_unpack(
     dst_p->token = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
     dst_p->ff_torque = unpack_right_shift_u8(src_p[4], 0u, 0x01u);
     dst_p->ff_friction = unpack_right_shift_u8(src_p[4], 1u, 0x02u);
-    dst_p->profile = unpack_right_shift_u8(src_p[5], 0u, 0xffu);
+    dst_p->profile = unpack_right_shift_u8(src_p[4], 2u, 0xfcu);
+    dst_p->watchdog_ms = unpack_right_shift_u16(src_p[5], 0u, 0xffu);
+    dst_p->watchdog_ms |= unpack_left_shift_u16(src_p[6], 8u, 0xffu);
+    dst_p->lead_ms = unpack_right_shift_u8(src_p[7], 0u, 0xffu);
 
     return (0);
 }
@@ -919,6 +925,48 @@ bool pm3r_can_command_1_profile_is_in_phys_range(double value)
     return ((value >= 0.0) && (value <= 1.0));
 }
 
+uint16_t pm3r_can_command_1_watchdog_ms_encode(double value)
+{
+    return (uint16_t)(cantools_unsigned_from_double(round(value)));
+}
+
+double pm3r_can_command_1_watchdog_ms_decode(uint16_t value)
+{
+    return ((double)value);
+}
+
+bool pm3r_can_command_1_watchdog_ms_is_in_range(uint16_t value)
+{
+    return (value <= 10000u);
+}
+
+bool pm3r_can_command_1_watchdog_ms_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 10000.0));
+}
+
+uint8_t pm3r_can_command_1_lead_ms_encode(double value)
+{
+    return (uint8_t)(cantools_unsigned_from_double(round(value / 4.0)));
+}
+
+double pm3r_can_command_1_lead_ms_decode(uint8_t value)
+{
+    return ((double)value * 4.0);
+}
+
+bool pm3r_can_command_1_lead_ms_is_in_range(uint8_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool pm3r_can_command_1_lead_ms_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1020.0));
+}
+
 int pm3r_can_command_2_pack(
     uint8_t *dst_p,
     const struct pm3r_can_command_2_t *src_p,
@@ -936,7 +984,10 @@ int pm3r_can_command_2_pack(
     dst_p[3] |= pack_left_shift_u8(src_p->token, 0u, 0xffu);
     dst_p[4] |= pack_left_shift_u8(src_p->ff_torque, 0u, 0x01u);
     dst_p[4] |= pack_left_shift_u8(src_p->ff_friction, 1u, 0x02u);
-    dst_p[5] |= pack_left_shift_u8(src_p->profile, 0u, 0xffu);
+    dst_p[4] |= pack_left_shift_u8(src_p->profile, 2u, 0xfcu);
+    dst_p[5] |= pack_left_shift_u16(src_p->watchdog_ms, 0u, 0xffu);
+    dst_p[6] |= pack_right_shift_u16(src_p->watchdog_ms, 8u, 0xffu);
+    dst_p[7] |= pack_left_shift_u8(src_p->lead_ms, 0u, 0xffu);
 
     return (8);
 }
@@ -956,7 +1007,10 @@ int pm3r_can_command_2_unpack(
     dst_p->token = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
     dst_p->ff_torque = unpack_right_shift_u8(src_p[4], 0u, 0x01u);
     dst_p->ff_friction = unpack_right_shift_u8(src_p[4], 1u, 0x02u);
-    dst_p->profile = unpack_right_shift_u8(src_p[5], 0u, 0xffu);
+    dst_p->profile = unpack_right_shift_u8(src_p[4], 2u, 0xfcu);
+    dst_p->watchdog_ms = unpack_right_shift_u16(src_p[5], 0u, 0xffu);
+    dst_p->watchdog_ms |= unpack_left_shift_u16(src_p[6], 8u, 0xffu);
+    dst_p->lead_ms = unpack_right_shift_u8(src_p[7], 0u, 0xffu);
 
     return (0);
 }
@@ -1112,6 +1166,48 @@ bool pm3r_can_command_2_profile_is_in_phys_range(double value)
     return ((value >= 0.0) && (value <= 1.0));
 }
 
+uint16_t pm3r_can_command_2_watchdog_ms_encode(double value)
+{
+    return (uint16_t)(cantools_unsigned_from_double(round(value)));
+}
+
+double pm3r_can_command_2_watchdog_ms_decode(uint16_t value)
+{
+    return ((double)value);
+}
+
+bool pm3r_can_command_2_watchdog_ms_is_in_range(uint16_t value)
+{
+    return (value <= 10000u);
+}
+
+bool pm3r_can_command_2_watchdog_ms_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 10000.0));
+}
+
+uint8_t pm3r_can_command_2_lead_ms_encode(double value)
+{
+    return (uint8_t)(cantools_unsigned_from_double(round(value / 4.0)));
+}
+
+double pm3r_can_command_2_lead_ms_decode(uint8_t value)
+{
+    return ((double)value * 4.0);
+}
+
+bool pm3r_can_command_2_lead_ms_is_in_range(uint8_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool pm3r_can_command_2_lead_ms_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1020.0));
+}
+
 int pm3r_can_command_3_pack(
     uint8_t *dst_p,
     const struct pm3r_can_command_3_t *src_p,
@@ -1129,7 +1225,10 @@ int pm3r_can_command_3_pack(
     dst_p[3] |= pack_left_shift_u8(src_p->token, 0u, 0xffu);
     dst_p[4] |= pack_left_shift_u8(src_p->ff_torque, 0u, 0x01u);
     dst_p[4] |= pack_left_shift_u8(src_p->ff_friction, 1u, 0x02u);
-    dst_p[5] |= pack_left_shift_u8(src_p->profile, 0u, 0xffu);
+    dst_p[4] |= pack_left_shift_u8(src_p->profile, 2u, 0xfcu);
+    dst_p[5] |= pack_left_shift_u16(src_p->watchdog_ms, 0u, 0xffu);
+    dst_p[6] |= pack_right_shift_u16(src_p->watchdog_ms, 8u, 0xffu);
+    dst_p[7] |= pack_left_shift_u8(src_p->lead_ms, 0u, 0xffu);
 
     return (8);
 }
@@ -1149,7 +1248,10 @@ int pm3r_can_command_3_unpack(
     dst_p->token = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
     dst_p->ff_torque = unpack_right_shift_u8(src_p[4], 0u, 0x01u);
     dst_p->ff_friction = unpack_right_shift_u8(src_p[4], 1u, 0x02u);
-    dst_p->profile = unpack_right_shift_u8(src_p[5], 0u, 0xffu);
+    dst_p->profile = unpack_right_shift_u8(src_p[4], 2u, 0xfcu);
+    dst_p->watchdog_ms = unpack_right_shift_u16(src_p[5], 0u, 0xffu);
+    dst_p->watchdog_ms |= unpack_left_shift_u16(src_p[6], 8u, 0xffu);
+    dst_p->lead_ms = unpack_right_shift_u8(src_p[7], 0u, 0xffu);
 
     return (0);
 }
@@ -1303,6 +1405,48 @@ bool pm3r_can_command_3_profile_is_in_range(uint8_t value)
 bool pm3r_can_command_3_profile_is_in_phys_range(double value)
 {
     return ((value >= 0.0) && (value <= 1.0));
+}
+
+uint16_t pm3r_can_command_3_watchdog_ms_encode(double value)
+{
+    return (uint16_t)(cantools_unsigned_from_double(round(value)));
+}
+
+double pm3r_can_command_3_watchdog_ms_decode(uint16_t value)
+{
+    return ((double)value);
+}
+
+bool pm3r_can_command_3_watchdog_ms_is_in_range(uint16_t value)
+{
+    return (value <= 10000u);
+}
+
+bool pm3r_can_command_3_watchdog_ms_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 10000.0));
+}
+
+uint8_t pm3r_can_command_3_lead_ms_encode(double value)
+{
+    return (uint8_t)(cantools_unsigned_from_double(round(value / 4.0)));
+}
+
+double pm3r_can_command_3_lead_ms_decode(uint8_t value)
+{
+    return ((double)value * 4.0);
+}
+
+bool pm3r_can_command_3_lead_ms_is_in_range(uint8_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool pm3r_can_command_3_lead_ms_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1020.0));
 }
 
 int pm3r_can_setpoint_pack(
