@@ -973,16 +973,7 @@ def execute(  # noqa: PLR0913
     """The whole exchange on an open bus; drives=None attaches to drives already running.
     plant: closed loop, started here before the drives (the caller stops it)."""
     cfg = plan.config
-    if cfg.profile != Profile.VERIFICATION and cfg.timing != "lockstep":
-        raise RunError(
-            "the compact profile runs in lockstep only: a Compact frame carries no time, and a "
-            "real-time drive's values are at its own cycle's"
-        )
-    record = RunRecord(plan=plan, in_vm=in_vm(), nodes={n: NodeRecord(n) for n in cfg.nodes})
-    if cfg.timing == "realtime":
-        record.realtime = realtime_of(cfg, record.in_vm)
-        if drives is not None:
-            drives.realtime = record.realtime
+    record = new_record(plan, drives)
     link = Link(bus, protocol, record.nodes)
     started = time.monotonic()
     if plant is not None:
@@ -1014,6 +1005,23 @@ def execute(  # noqa: PLR0913
         record.bad_frames = link.bad_frames
         if cfg.timing == "lockstep":
             record.canonical = link.canonical(plan.time_us, cfg.rate_hz)
+    return record
+
+
+def new_record(plan: Plan, drives: DriveProcesses | None) -> RunRecord:
+    """The run's record before anything is sent: the profile's timing checked, and in real time
+    the timing worked out where the exchange runs (and handed to the drives it starts)."""
+    cfg = plan.config
+    if cfg.profile != Profile.VERIFICATION and cfg.timing != "lockstep":
+        raise RunError(
+            "the compact profile runs in lockstep only: a Compact frame carries no time, and a "
+            "real-time drive's values are at its own cycle's"
+        )
+    record = RunRecord(plan=plan, in_vm=in_vm(), nodes={n: NodeRecord(n) for n in cfg.nodes})
+    if cfg.timing == "realtime":
+        record.realtime = realtime_of(cfg, record.in_vm)
+        if drives is not None:
+            drives.realtime = record.realtime
     return record
 
 
