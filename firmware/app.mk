@@ -30,7 +30,7 @@ DRIVE_BIN := $(BUILD)/drive/pm3r-drive
 APP_UT_CFLAGS := -Ifirmware/src/app -Ifirmware/src/protocol -Ifirmware/port/linux \
   -Ifirmware/port/cortexm -DPM3R_DRIVE_HAVE_Q31=$(APP_HAVE_Q31) -DPM3R_DRIVE_BIN='"$(CURDIR)/$(DRIVE_BIN)"'
 
-$(MACHINE_TABLE): tools/gen_machine.py $(MACHINE_JSON)
+$(MACHINE_TABLE): tools/gen_machine.py tools/machine_schema.py $(MACHINE_JSON)
 	@mkdir -p $(@D)
 	python3 tools/gen_machine.py --out $@ $(MACHINE_JSON)
 
@@ -55,15 +55,20 @@ $(APP_HOST_LIB_SAN): $(addprefix $(APP_HOST_DIR)/san/,$(APP_HOST_OBJ_NAMES))
 	@rm -f $@
 	$(AR) rcs $@ $^
 
-# pm3r-drive: the drive as a Linux program on SocketCAN. It links the reference library only
-# to load a --params file that is not one of the built-in machines.
-$(DRIVE_BIN): firmware/port/linux/pm3r_drive_main.c $(APP_HOST_LIB) $(FW_HOST_LIB) $(REF_LIB)
+# pm3r-drive: the drive as a Linux program on SocketCAN. It links the parameter library
+# (host/host.mk, not the reference model) to read a --params file that is not one of the
+# built-in machines.
+$(DRIVE_BIN): firmware/port/linux/pm3r_drive_main.c $(APP_HOST_LIB) $(FW_HOST_LIB) $(PARAMS_LIB)
 	@mkdir -p $(@D)
-	$(CC) $(APP_HOST_CFLAGS) -O2 $< $(APP_HOST_LIB) $(FW_HOST_LIB) -L$(REF_DIR) -lpm3r_ref \
-	  -Wl,-rpath,'$$ORIGIN/../host' -lm -o $@
+	$(CC) $(APP_HOST_CFLAGS) -O2 $< $(APP_HOST_LIB) $(FW_HOST_LIB) $(PARAMS_LIB) -lstdc++ -lm -o $@
 
-.PHONY: drive protocol-gen
+.PHONY: drive protocol-gen params-gen
 drive: $(DRIVE_BIN)
+
+# Rewrites the files generated from the machine schema (tools/gen_params.py; commit them with
+# it): the parameter structs and tables of host, firmware and the Python binding.
+params-gen:
+	python3 tools/gen_params.py
 
 # Rewrites firmware/src/protocol/pm3r_can.{c,h} and pm3r_plant_can.{c,h} from their DBCs
 # (commit them with it).

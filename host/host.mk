@@ -15,6 +15,13 @@ $(REF_DIR)/obj/%.o: host/src/%.cpp $(BUILD)/.deps-host
 $(REF_LIB): $(REF_OBJ)
 	$(CXX) -shared -o $@ $^
 
+# The parameter library (host/include/pm3r_params.h): the parser and the rules that need no
+# model, in the reference library and on their own for pm3r-drive (link with -lstdc++).
+PARAMS_LIB := $(REF_DIR)/libpm3r_params.a
+$(PARAMS_LIB): $(REF_DIR)/obj/params.o
+	@rm -f $@
+	$(AR) rcs $@ $^
+
 $(REF_CLI): host/src/cli.cpp $(REF_LIB)
 	$(CXX) $(REF_CXXFLAGS) $< -o $@ -L$(REF_DIR) -lpm3r_ref -Wl,-rpath,'$$ORIGIN'
 

@@ -6,13 +6,14 @@ from machine parameter files in the reference's JSON format (host/params/*.json)
 
 The drive carries no JSON parser: this table is what a firmware image holds. Each value is
 written with repr(), which round-trips, so the C compiler reads back exactly the double the
-JSON text denotes (as the reference's parser does). The structure is checked as strictly as the
-reference checks it (host/src/params.cpp: unknown or missing keys, wrong types and non-finite
-numbers are refused, naming the key); the values' ranges are checked by the core's init when a
-drive starts. Keys the drive has no use for (description, home, platform.mass, the continuous
-torque rating) are checked and left out; the friction and the peak torque are kept for the
-servo's friction feedforward and torque limit. Each entry records the file's size and FNV-1a 64
-hash, so that pm3r-drive --params FILE can tell which entry a file is.
+JSON text denotes (as the reference's parser does). The keys and their places come from the
+machine schema (tools/machine_schema.py), as the parameter library's do (host/src/params.cpp):
+unknown or missing keys, wrong types and non-finite numbers are refused, naming the key; the
+values' rules are the library's, which the unit tests run on every file this table is made
+from (test_drive_machine), and the core's init checks them again when a drive starts. Fields
+the drive has no use for (the schema's drive=False) are checked and left out. Each entry
+records the file's size and FNV-1a 64 hash, so that pm3r-drive --params FILE can tell which
+entry a file is.
 """
 
 from __future__ import annotations
@@ -20,9 +21,12 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import re
 import sys
 from pathlib import Path
 from typing import Any
+
+from machine_schema import CHAINS, CHAINS_KEY, LIMITS_KEY, OPTIONAL_TOP, Field, group
 
 TOP = Path(__file__).resolve().parent.parent
 
@@ -39,20 +43,6 @@ def fnv1a64(data: bytes) -> int:
     return h
 
 
-def obj(
-    j: Any, path: str, required: set[str], optional: frozenset[str] = frozenset()
-) -> dict[str, Any]:
-    if not isinstance(j, dict):
-        raise ParamError(f"{path or '(top level)'}: expected an object")
-    for key in j:
-        if key not in required and key not in optional:
-            raise ParamError(f"{join(path, key)}: unknown key")
-    for key in required:
-        if key not in j:
-            raise ParamError(f"{join(path, key)}: missing")
-    return j
-
-
 def join(path: str, key: str) -> str:
     return f"{path}.{key}" if path else key
 
@@ -66,91 +56,92 @@ def number(j: Any, path: str) -> float:
     return x
 
 
-def vector(j: Any, path: str, n: int = 3) -> list[float]:
-    if not isinstance(j, list) or len(j) != n:
-        raise ParamError(f"{path}: expected an array of {n} numbers")
+def head(rest: str) -> str:
+    return re.split(r"[.\[]", rest, maxsplit=1)[0]
+
+
+def leaf(j: Any, path: str, count: int) -> list[float]:
+    """A number, a vector of 3 or a 3x3 matrix (row-major)."""
+    if count == 1:
+        return [number(j, path)]
+    rows = 1 if count == 3 else 3
+    if rows == 3:
+        if not isinstance(j, list) or len(j) != 3:
+            raise ParamError(f"{path}: expected a 3x3 array")
+        return [x for r, row in enumerate(j) for x in leaf(row, f"{path}[{r}]", 3)]
+    if not isinstance(j, list) or len(j) != 3:
+        raise ParamError(f"{path}: expected an array of 3 numbers")
     return [number(x, f"{path}[{i}]") for i, x in enumerate(j)]
 
 
+def read_object(
+    j: Any,
+    path: str,
+    pending: list[tuple[Field, str]],
+    extra: frozenset[str] = frozenset(),
+    optional: frozenset[str] = frozenset(),
+) -> dict[str, list[float]]:
+    """The fields of pending (each with its place still to walk) from object j at path; the
+    keys in extra are required too, but read by the caller."""
+    out: dict[str, list[float]] = {}
+    keys = list(dict.fromkeys(head(rest) for _, rest in pending))
+    if not isinstance(j, dict):
+        raise ParamError(f"{path or '(top level)'}: expected an object")
+    for key in j:
+        if key not in keys and key not in extra and key not in optional:
+            raise ParamError(f"{join(path, key)}: unknown key")
+    for key in sorted({*keys, *extra}):
+        if key not in j:
+            raise ParamError(f"{join(path, key)}: missing")
+    for key in keys:
+        mine = [(f, rest) for f, rest in pending if head(rest) == key]
+        inner = [(f, rest[len(key) + 1 :]) for f, rest in mine if rest[len(key) :][:1] == "."]
+        slots = [(f, rest) for f, rest in mine if rest[len(key) :][:1] == "["]
+        for f, rest in mine:
+            if rest == key:
+                out[f.name] = leaf(j[key], join(path, key), f.count)
+        if inner:
+            out.update(read_object(j[key], join(path, key), inner))
+        if slots:
+            v = j[key]
+            if not isinstance(v, list) or len(v) != len(slots):
+                raise ParamError(f"{join(path, key)}: expected an array of {len(slots)} numbers")
+            for f, rest in slots:
+                at = int(rest[len(key) + 1 : -1])
+                out[f.name] = [number(v[at], f"{join(path, key)}[{at}]")]
+    return out
+
+
+def values(fields: tuple[Field, ...], got: dict[str, list[float]]) -> dict[str, Any]:
+    """The drive's fields of a group, as C initialiser values."""
+
+    def shaped(v: list[float], count: int) -> Any:
+        return v[0] if count == 1 else v if count == 3 else [v[0:3], v[3:6], v[6:9]]
+
+    return {f.name: shaped(got[f.name], f.count) for f in fields if f.drive}
+
+
 def machine(j: Any) -> dict[str, Any]:
-    top = obj(
-        j, "", {"gravity", "home", "platform", "chains", "limits"}, frozenset({"description"})
+    """The drive's machine (pm3r_machine) of a parsed JSON file, every key checked."""
+    top = read_object(
+        j,
+        "",
+        [(f, f.json) for f in group("params")],
+        frozenset({CHAINS_KEY, LIMITS_KEY}),
+        frozenset(OPTIONAL_TOP),
     )
-    if "description" in top and not isinstance(top["description"], str):
+    if "description" in j and not isinstance(j["description"], str):
         raise ParamError("description: expected a string")
-    vector(top["home"], "home")
-    plat = obj(top["platform"], "platform", {"center", "mass", "inertia"})
-    number(plat["mass"], "platform.mass")
-    inertia = plat["inertia"]
-    if not isinstance(inertia, list) or len(inertia) != 3:
-        raise ParamError("platform.inertia: expected a 3x3 array")
-    m: dict[str, Any] = {
-        "h": vector(plat["center"], "platform.center"),
-        "platform_inertia": [
-            vector(row, f"platform.inertia[{r}]") for r, row in enumerate(inertia)
-        ],
-        "gravity": vector(top["gravity"], "gravity"),
-        "chain": [],
-    }
-    chains = top["chains"]
-    if not isinstance(chains, list) or len(chains) != 3:
-        raise ParamError("chains: expected an array of 3 chains")
+    m = values(group("params"), top)
+    chains = j[CHAINS_KEY]
+    if not isinstance(chains, list) or len(chains) != CHAINS:
+        raise ParamError(f"chains: expected an array of {CHAINS} chains")
+    m["chain"] = []
     for i, chain in enumerate(chains):
-        at = f"chains[{i}]"
-        c = obj(chain, at, {"a", "b", "d", "e", "strut", "slider", "screw", "motor", "friction"})
-        strut = obj(
-            c["strut"],
-            f"{at}.strut",
-            {"length", "mass", "com", "inertia_transverse", "inertia_axial"},
-        )
-        slider = obj(c["slider"], f"{at}.slider", {"mass", "stroke"})
-        screw = obj(c["screw"], f"{at}.screw", {"lead", "inertia"})
-        motor = obj(
-            c["motor"], f"{at}.motor", {"rotor_inertia", "torque_continuous", "torque_peak"}
-        )
-        number(motor["torque_continuous"], f"{at}.motor.torque_continuous")
-        friction = obj(c["friction"], f"{at}.friction", {"coulomb", "viscous", "smoothing_speed"})
-        stroke = vector(slider["stroke"], f"{at}.slider.stroke", 2)
-        m["chain"].append(
-            {
-                "a": vector(c["a"], f"{at}.a"),
-                "b": vector(c["b"], f"{at}.b"),
-                "d": vector(c["d"], f"{at}.d"),
-                "e": vector(c["e"], f"{at}.e"),
-                "strut_length": number(strut["length"], f"{at}.strut.length"),
-                "strut_mass": number(strut["mass"], f"{at}.strut.mass"),
-                "strut_com": number(strut["com"], f"{at}.strut.com"),
-                "strut_inertia_t": number(
-                    strut["inertia_transverse"], f"{at}.strut.inertia_transverse"
-                ),
-                "strut_inertia_a": number(strut["inertia_axial"], f"{at}.strut.inertia_axial"),
-                "slider_mass": number(slider["mass"], f"{at}.slider.mass"),
-                "lead": number(screw["lead"], f"{at}.screw.lead"),
-                "screw_inertia": number(screw["inertia"], f"{at}.screw.inertia"),
-                "rotor_inertia": number(motor["rotor_inertia"], f"{at}.motor.rotor_inertia"),
-                "stroke_min": stroke[0],
-                "stroke_max": stroke[1],
-                "friction_coulomb": number(friction["coulomb"], f"{at}.friction.coulomb"),
-                "friction_viscous": number(friction["viscous"], f"{at}.friction.viscous"),
-                "friction_omega_s": number(
-                    friction["smoothing_speed"], f"{at}.friction.smoothing_speed"
-                ),
-                "torque_peak": number(motor["torque_peak"], f"{at}.motor.torque_peak"),
-            }
-        )
-    keys = (
-        "inverse_index_min",
-        "direct_index_min",
-        "phi_max",
-        "dphi_max",
-        "ddphi_max",
-        "dddphi_max",
-        "force_max",
-        "moment_max",
-        "point_max",
-    )
-    lim = obj(top["limits"], "limits", set(keys))
-    m["limits"] = {k: number(lim[k], f"limits.{k}") for k in keys}
+        got = read_object(chain, f"chains[{i}]", [(f, f.json) for f in group("chain")])
+        m["chain"].append(values(group("chain"), got))
+    lim = read_object(j[LIMITS_KEY], "limits", [(f, f.json) for f in group("limits")])
+    m["limits"] = values(group("limits"), lim)
     return m
 
 

@@ -11,81 +11,19 @@
 
 #include <stddef.h>
 
+/* The parameter structs, the return codes and the parameter library (generated from
+ * tools/machine_schema.py). */
+#include "pm3r_params.h"
+
 #ifdef __cplusplus
 extern "C" {
 #endif
 
-#define PM3R_REF_CHAINS 3
 #define PM3R_REF_CAUSES 4 /* acceleration, velocity, gravity, external: as pm3r_cause */
 #define PM3R_REF_BODIES 6 /* platform, strut, slider, screw, rotor, external: as pm3r_body */
 
-/* Return codes. The guard verdicts use the same numbers as the firmware's pm3r_status. */
-enum {
-    PM3R_REF_OK = 0,
-    PM3R_REF_ERR_PARAM = -1,          /* a bad parameter file or value */
-    PM3R_REF_ERR_NOT_FINITE = -2,
-    PM3R_REF_ERR_INPUT_LIMIT = -3,
-    PM3R_REF_ERR_UNREACHABLE = -4,
-    PM3R_REF_ERR_STROKE = -5,
-    PM3R_REF_ERR_INVERSE_SINGULAR = -6,
-    PM3R_REF_ERR_DIRECT_SINGULAR = -7,
-    PM3R_REF_ERR_TRAJECTORY = -20,    /* unknown trajectory name or malformed trajectory file */
-    PM3R_REF_ERR_IO = -21,            /* a file could not be read or written */
-    PM3R_REF_ERR_ARG = -22,           /* a bad argument (NULL, n = 0, ...) */
-    PM3R_REF_ERR_NO_CONVERGENCE = -23 /* forward kinematics: Newton-Raphson did not converge */
-};
-
 /* Angular-velocity map: exact (default) or the paper's Eq. 2, omega = dphi (valid near 0). */
 enum { PM3R_REF_MAP_EXACT = 0, PM3R_REF_MAP_PAPER = 1 };
-
-typedef struct pm3r_ref_chain {
-    double a[3];            /* m, platform frame: A_i relative to O' */
-    double b[3];            /* m, base frame: origin of slider travel */
-    double d[3];            /* m, base frame: C_i relative to the screw axis */
-    double e[3];            /* unit, base frame: slider direction */
-    double strut_length;    /* m */
-    double strut_mass;      /* kg */
-    double strut_com;       /* m, from C_i along the strut */
-    double strut_inertia_t; /* kg*m^2, transverse, about the strut's centre */
-    double strut_inertia_a; /* kg*m^2, axial */
-    double slider_mass;     /* kg */
-    double lead;            /* m/rev */
-    double screw_inertia;   /* kg*m^2 */
-    double rotor_inertia;   /* kg*m^2, rotor with coupler */
-    double stroke_min;      /* m */
-    double stroke_max;      /* m */
-    double torque_continuous; /* N*m, motor rating (reported against, never enforced) */
-    double torque_peak;       /* N*m: the motor's limit (the plant clamps to it) */
-    /* Friction of screw, nut and bearings referred to the motor shaft (JSON chains[i].friction):
-     * acting on the shaft, tau_friction = -(friction_coulomb tanh(omega / friction_omega_s)
-     * + friction_viscous omega), omega the motor speed (rad/s). Not part of the rigid-body
-     * model or its decomposition: reported as its own quantity. */
-    double friction_coulomb;  /* N*m, >= 0 */
-    double friction_viscous;  /* N*m*s/rad, >= 0 */
-    double friction_omega_s;  /* rad/s, > 0: the speed below which Coulomb friction is smoothed */
-} pm3r_ref_chain;
-
-typedef struct pm3r_ref_limits {
-    double inverse_index_min; /* guard thresholds, dimensionless */
-    double direct_index_min;
-    double phi_max;           /* rad, per component */
-    double dphi_max;          /* rad/s */
-    double ddphi_max;         /* rad/s^2 */
-    double dddphi_max;        /* rad/s^3 */
-    double force_max;         /* N, per component */
-    double moment_max;        /* N*m, per component */
-    double point_max;         /* m, per component */
-} pm3r_ref_limits;
-
-typedef struct pm3r_ref_params {
-    double h[3];                   /* m, base frame: O' */
-    double platform_mass;          /* kg (its centre is fixed: enters K and U only as constants) */
-    double platform_inertia[3][3]; /* kg*m^2, platform frame, about O' */
-    double gravity[3];             /* m/s^2, base frame */
-    double home[3];                /* rad, home orientation phi */
-    pm3r_ref_chain chain[PM3R_REF_CHAINS];
-    pm3r_ref_limits limits;
-} pm3r_ref_params;
 
 /* One evaluation's input: orientation, its derivatives, and the external wrench. */
 typedef struct pm3r_ref_input {
@@ -124,9 +62,9 @@ size_t pm3r_ref_sizeof_params(void);
 size_t pm3r_ref_sizeof_input(void);
 size_t pm3r_ref_sizeof_output(void);
 
-/* Parameters from a JSON file or text. Unknown or missing keys, wrong types, non-positive masses,
- * lengths or inertias, a non-unit e, an empty stroke and a home pose that cannot be assembled are
- * refused with a message naming the key. */
+/* Parameters from a JSON file or text: pm3r_params_load/_parse/_check (pm3r_params.h, the same
+ * rules and messages), and the home pose must assemble, inside the strokes, and pass the guard
+ * (refused naming "home"). */
 int pm3r_ref_params_load(const char *path, pm3r_ref_params *out, char *err, size_t err_len);
 int pm3r_ref_params_parse(const char *json, pm3r_ref_params *out, char *err, size_t err_len);
 /* Re-checks a params struct filled in by hand. */

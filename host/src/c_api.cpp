@@ -16,10 +16,7 @@ struct pm3r_ref_trajectory {
 
 namespace {
 
-int report(char *err, size_t err_len, int code, const char *what) {
-    if (err != nullptr && err_len > 0) std::snprintf(err, err_len, "%s", what);
-    return code;
-}
+using pm3r::report;
 
 template <class F>
 int guarded(char *err, size_t err_len, F &&body) {

@@ -13,6 +13,7 @@
 
 #include <Eigen/Dense>
 
+#include "params.hpp"
 #include "pm3r_ref.h"
 
 namespace pm3r {
@@ -41,10 +42,6 @@ struct Attitude {
 Attitude attitude(const double phi[3], const double dphi[3], const double ddphi[3],
                   const double dddphi[3], int map);
 
-// Thrown for a bad parameter file; the message names the key.
-struct ParamError : std::runtime_error {
-    using std::runtime_error::runtime_error;
-};
 // Thrown when the model has no value at a pose; code is a PM3R_REF_ERR_*.
 struct PoseError : std::runtime_error {
     int code;
@@ -85,6 +82,8 @@ Dynamics dynamics_at(const pm3r_ref_params &p, const Pose &pose, const Vec3 &ome
 // J, gravity, zero at z = 0 of the base (as pm3r_ref_output.potential_energy).
 double potential_energy(const pm3r_ref_params &p, const Pose &pose);
 
+// The parameter library's parser and rules (params.hpp), then the home pose: it must assemble,
+// inside the strokes, and pass the guard (ParamError naming "home"). params_home.cpp.
 pm3r_ref_params load_params_file(const std::string &path);
 pm3r_ref_params parse_params(const std::string &json_text);
 void check_params(const pm3r_ref_params &p);

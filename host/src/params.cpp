@@ -1,15 +1,21 @@
-// params.cpp: a machine's parameters from JSON, with every key checked.
+// params.cpp: the parameter library (pm3r_params.h): a machine's parameters from JSON, with
+// every key checked, and the rules on the values that need no model.
 //
-// The file's keys, units and frames are listed in README.md ("Machine parameters"); the default
-// machine is host/params/default.json. Every refusal names the key (as a JSON path) and the reason.
+// The keys, their places in the file and their rules come from the generated table
+// PM3R_PARAMS_FIELDS (tools/machine_schema.py); the default machine is
+// host/params/default.json. Every refusal names the key (as a JSON path) and the reason.
 #include <cmath>
+#include <cstddef>
+#include <cstdio>
 #include <fstream>
 #include <set>
 #include <sstream>
+#include <vector>
 
+#include <Eigen/Dense>
 #include <nlohmann/json.hpp>
 
-#include "model.hpp"
+#include "params.hpp"
 
 namespace pm3r {
 namespace {
@@ -90,151 +96,172 @@ private:
     std::string path_;
 };
 
-void read_chain(const json &j, const std::string &path, pm3r_ref_chain &c) {
-    const Object o(j, path, {"a", "b", "d", "e", "strut", "slider", "screw", "motor", "friction"});
-    o.vector3("a", c.a);
-    o.vector3("b", c.b);
-    o.vector3("d", c.d);
-    o.vector3("e", c.e);
-    const Object strut(o.at("strut"), o.child("strut"),
-                       {"length", "mass", "com", "inertia_transverse", "inertia_axial"});
-    c.strut_length = strut.positive("length");
-    c.strut_mass = strut.positive("mass");
-    c.strut_com = strut.positive("com");
-    c.strut_inertia_t = strut.positive("inertia_transverse");
-    c.strut_inertia_a = strut.positive("inertia_axial");
-    const Object slider(o.at("slider"), o.child("slider"), {"mass", "stroke"});
-    c.slider_mass = slider.positive("mass");
-    const json &stroke = slider.at("stroke");
-    if (!stroke.is_array() || stroke.size() != 2 || !stroke[0].is_number() || !stroke[1].is_number())
-        fail(slider.child("stroke"), "expected [min, max] in m");
-    c.stroke_min = stroke[0].get<double>();
-    c.stroke_max = stroke[1].get<double>();
-    const Object screw(o.at("screw"), o.child("screw"), {"lead", "inertia"});
-    c.lead = screw.positive("lead");
-    c.screw_inertia = screw.positive("inertia");
-    const Object motor(o.at("motor"), o.child("motor"),
-                       {"rotor_inertia", "torque_continuous", "torque_peak"});
-    c.rotor_inertia = motor.positive("rotor_inertia");
-    c.torque_continuous = motor.positive("torque_continuous");
-    c.torque_peak = motor.positive("torque_peak");
-    // At the motor shaft: screw, preloaded nut, support bearings and motor (docs/dynamics.md).
-    const Object friction(o.at("friction"), o.child("friction"), {"coulomb", "viscous", "smoothing_speed"});
-    c.friction_coulomb = friction.non_negative("coulomb");
-    c.friction_viscous = friction.non_negative("viscous");
-    c.friction_omega_s = friction.positive("smoothing_speed");
+enum class Rule { number, positive, non_negative };
+
+// One row of the generated table: the field's group, its place in its struct, its count and
+// where it stands in the file.
+struct Row {
+    std::string group;
+    size_t offset;
+    int count;
+    std::string json;
+    Rule rule;
+};
+
+#define PM3R_STRUCT_params pm3r_ref_params
+#define PM3R_STRUCT_chain pm3r_ref_chain
+#define PM3R_STRUCT_limits pm3r_ref_limits
+#define PM3R_ROW(group, member, count, json, rule) \
+    Row{#group, offsetof(PM3R_STRUCT_##group, member), count, json, Rule::rule},
+const std::vector<Row> &rows() {
+    static const std::vector<Row> table{PM3R_PARAMS_FIELDS(PM3R_ROW)};
+    return table;
+}
+#undef PM3R_ROW
+
+double checked(double x, Rule rule, const std::string &key) {
+    if (rule == Rule::positive && !(x > 0.0)) fail(key, "must be positive (got " + Object::fmt(x) + ")");
+    if (rule == Rule::non_negative && !(x >= 0.0))
+        fail(key, "must not be negative (got " + Object::fmt(x) + ")");
+    return x;
+}
+
+// A row and the part of its place still to walk ("strut.length" inside a chain object, then
+// "length" inside strut).
+struct Pending {
+    const Row *row;
+    std::string rest;
+};
+
+std::string head_of(const std::string &rest) { return rest.substr(0, rest.find_first_of(".[")); }
+
+// One field whose key names the whole value: a number, a vector of 3 or a 3x3 matrix.
+void read_whole(const Object &o, const std::string &k, const Row &r, double *out) {
+    const json &v = o.at(k);
+    const std::string key = o.child(k);
+    if (r.count == 1) {
+        out[0] = checked(o.number(k), r.rule, key);
+    } else if (r.count == 3) {
+        o.vector3(k, out);
+        for (int i = 0; i < 3; ++i) checked(out[i], r.rule, key);
+    } else {
+        if (!v.is_array() || v.size() != 3) fail(key, "expected a 3x3 array");
+        for (size_t row = 0; row < 3; ++row) {
+            if (!v[row].is_array() || v[row].size() != 3) fail(key, "expected a 3x3 array");
+            for (size_t c = 0; c < 3; ++c) {
+                if (!v[row][c].is_number()) fail(key, "expected a 3x3 array of numbers");
+                out[3 * row + c] = checked(v[row][c].get<double>(), r.rule, key);
+            }
+        }
+    }
+}
+
+// Reads the pending rows inside object j (at path) into the struct at base; extra keys are
+// required but read by the caller, optional ones allowed.
+void read_object(const json &j, const std::string &path, const std::vector<Pending> &pending, char *base,
+                 const std::set<std::string> &extra = {}, const std::set<std::string> &optional = {}) {
+    std::vector<std::string> order;
+    std::set<std::string> keys = extra;
+    for (const Pending &p : pending) {
+        const std::string k = head_of(p.rest);
+        if (keys.insert(k).second) order.push_back(k);
+    }
+    const Object o(j, path, keys, optional);
+    for (const std::string &k : order) {
+        std::vector<Pending> inner, slots;
+        for (const Pending &p : pending) {
+            if (head_of(p.rest) != k) continue;
+            auto *out = reinterpret_cast<double *>(base + p.row->offset);
+            if (p.rest == k) read_whole(o, k, *p.row, out);
+            else if (p.rest[k.size()] == '[') slots.push_back(p);
+            else inner.push_back({p.row, p.rest.substr(k.size() + 1)});
+        }
+        if (!inner.empty()) read_object(o.at(k), o.child(k), inner, base);
+        if (!slots.empty()) {
+            // An array whose slots are fields of their own ("stroke": [min, max]).
+            const json &v = o.at(k);
+            const std::string n = std::to_string(slots.size());
+            if (!v.is_array() || v.size() != slots.size()) fail(o.child(k), "expected an array of " + n + " numbers");
+            for (const Pending &p : slots) {
+                const size_t at = std::stoul(p.rest.substr(k.size() + 1));
+                if (at >= v.size() || !v[at].is_number()) fail(o.child(k), "expected an array of " + n + " numbers");
+                const double x = v[at].get<double>();
+                if (!std::isfinite(x)) fail(o.child(k), "expected finite numbers");
+                *reinterpret_cast<double *>(base + p.row->offset) = checked(x, p.row->rule, o.child(k));
+            }
+        }
+    }
+}
+
+std::vector<Pending> group_rows(const std::string &group) {
+    std::vector<Pending> out;
+    for (const Row &r : rows())
+        if (r.group == group) out.push_back({&r, r.json});
+    return out;
 }
 
 pm3r_ref_params from_json(const json &j) {
     pm3r_ref_params p{};
-    const Object top(j, "", {"gravity", "home", "platform", "chains", "limits"}, {"description"});
-    if (top.has("description") && !top.at("description").is_string())
-        fail("description", "expected a string");
-    top.vector3("gravity", p.gravity);
-    top.vector3("home", p.home);
-    const Object plat(top.at("platform"), "platform", {"center", "mass", "inertia"});
-    plat.vector3("center", p.h);
-    p.platform_mass = plat.positive("mass");
-    const json &inertia = plat.at("inertia");
-    if (!inertia.is_array() || inertia.size() != 3) fail("platform.inertia", "expected a 3x3 array");
-    for (size_t r = 0; r < 3; ++r) {
-        if (!inertia[r].is_array() || inertia[r].size() != 3) fail("platform.inertia", "expected a 3x3 array");
-        for (size_t c = 0; c < 3; ++c) {
-            if (!inertia[r][c].is_number()) fail("platform.inertia", "expected a 3x3 array of numbers");
-            p.platform_inertia[r][c] = inertia[r][c].get<double>();
-        }
-    }
-    const json &chains = top.at("chains");
-    if (!chains.is_array() || chains.size() != PM3R_REF_CHAINS)
-        fail("chains", "expected an array of 3 chains");
+    char *top = reinterpret_cast<char *>(&p);
+    read_object(j, "", group_rows("params"), top, {"chains", "limits"}, {"description"});
+    if (j.contains("description") && !j.at("description").is_string()) fail("description", "expected a string");
+    const json &chains = j.at("chains");
+    if (!chains.is_array() || chains.size() != PM3R_REF_CHAINS) fail("chains", "expected an array of 3 chains");
     for (size_t i = 0; i < PM3R_REF_CHAINS; ++i)
-        read_chain(chains[i], "chains[" + std::to_string(i) + "]", p.chain[i]);
-    const Object lim(top.at("limits"), "limits",
-                     {"inverse_index_min", "direct_index_min", "phi_max", "dphi_max", "ddphi_max",
-                      "dddphi_max", "force_max", "moment_max", "point_max"});
-    pm3r_ref_limits &l = p.limits;
-    l.inverse_index_min = lim.positive("inverse_index_min");
-    l.direct_index_min = lim.positive("direct_index_min");
-    l.phi_max = lim.positive("phi_max");
-    l.dphi_max = lim.positive("dphi_max");
-    l.ddphi_max = lim.positive("ddphi_max");
-    l.dddphi_max = lim.positive("dddphi_max");
-    l.force_max = lim.positive("force_max");
-    l.moment_max = lim.positive("moment_max");
-    l.point_max = lim.positive("point_max");
-    check_params(p);
+        read_object(chains[i], "chains[" + std::to_string(i) + "]", group_rows("chain"),
+                    reinterpret_cast<char *>(&p.chain[i]));
+    read_object(j.at("limits"), "limits", group_rows("limits"), reinterpret_cast<char *>(&p.limits));
+    check_fields(p);
     return p;
 }
 
 }  // namespace
 
-void check_params(const pm3r_ref_params &p) {
+void check_fields(const pm3r_ref_params &p) {
     const auto nonfinite = [](const double *v, size_t n) {
         for (size_t k = 0; k < n; ++k)
             if (!std::isfinite(v[k])) return true;
         return false;
     };
     if (nonfinite(&p.h[0], sizeof p / sizeof(double))) fail("(parameters)", "a value is not finite");
-    if (!(p.platform_mass > 0.0)) fail("platform.mass", "must be positive");
-    const Mat3 ip = Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(&p.platform_inertia[0][0]);
+    // Each field's own rule, as the parser applies it (a struct filled in by hand too).
+    for (const Row &r : rows()) {
+        const std::string place = r.json.substr(0, r.json.find('['));
+        std::vector<std::pair<const char *, std::string>> at;
+        if (r.group == "params") at.push_back({reinterpret_cast<const char *>(&p), place});
+        if (r.group == "limits") at.push_back({reinterpret_cast<const char *>(&p.limits), "limits." + place});
+        if (r.group == "chain")
+            for (int i = 0; i < PM3R_REF_CHAINS; ++i)
+                at.push_back({reinterpret_cast<const char *>(&p.chain[i]), "chains[" + std::to_string(i) + "]." + place});
+        for (const auto &[base, key] : at)
+            for (int k = 0; k < r.count; ++k)
+                checked(reinterpret_cast<const double *>(base + r.offset)[k], r.rule, key);
+    }
+    const Eigen::Matrix3d ip = Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(&p.platform_inertia[0][0]);
     if ((ip - ip.transpose()).cwiseAbs().maxCoeff() > 1e-12 * ip.cwiseAbs().maxCoeff())
         fail("platform.inertia", "must be symmetric");
-    const Eigen::SelfAdjointEigenSolver<Mat3> eig(ip);
-    const Vec3 ev = eig.eigenvalues();
+    const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(ip);
+    const Eigen::Vector3d ev = eig.eigenvalues();
     if (!(ev.minCoeff() > 0.0)) fail("platform.inertia", "must be positive definite");
     // Triangle inequality of the principal moments: a rigid body cannot violate it.
     if (ev[0] + ev[1] < ev[2] * (1.0 - 1e-12)) fail("platform.inertia", "principal moments violate the triangle inequality");
     for (int i = 0; i < PM3R_REF_CHAINS; ++i) {
         const pm3r_ref_chain &c = p.chain[i];
         const std::string at = "chains[" + std::to_string(i) + "]";
-        if (std::fabs(vec(c.e).norm() - 1.0) > 1e-9) fail(at + ".e", "must be a unit vector");
-        if (!(vec(c.a).norm() > 0.0)) fail(at + ".a", "must not be at the platform's centre");
-        if (!(c.strut_length > 0.0)) fail(at + ".strut.length", "must be positive");
-        if (!(c.strut_com > 0.0 && c.strut_com < c.strut_length))
+        if (std::fabs(Eigen::Vector3d(c.e[0], c.e[1], c.e[2]).norm() - 1.0) > 1e-9) fail(at + ".e", "must be a unit vector");
+        if (!(Eigen::Vector3d(c.a[0], c.a[1], c.a[2]).norm() > 0.0)) fail(at + ".a", "must not be at the platform's centre");
+        if (!(c.strut_com < c.strut_length))
             fail(at + ".strut.com", "must lie between the strut's ends (0, length)");
-        if (!(c.strut_mass > 0.0)) fail(at + ".strut.mass", "must be positive");
-        if (!(c.strut_inertia_t > 0.0)) fail(at + ".strut.inertia_transverse", "must be positive");
-        if (!(c.strut_inertia_a > 0.0)) fail(at + ".strut.inertia_axial", "must be positive");
-        if (!(c.slider_mass > 0.0)) fail(at + ".slider.mass", "must be positive");
         if (!(c.stroke_min < c.stroke_max)) fail(at + ".slider.stroke", "needs min < max");
-        if (!(c.lead > 0.0)) fail(at + ".screw.lead", "must be positive");
-        if (!(c.screw_inertia > 0.0)) fail(at + ".screw.inertia", "must be positive");
-        if (!(c.rotor_inertia > 0.0)) fail(at + ".motor.rotor_inertia", "must be positive");
-        if (!(c.torque_continuous > 0.0 && c.torque_continuous <= c.torque_peak))
+        if (!(c.torque_continuous <= c.torque_peak))
             fail(at + ".motor", "needs 0 < torque_continuous <= torque_peak");
-        if (!(c.friction_coulomb >= 0.0)) fail(at + ".friction.coulomb", "must not be negative");
-        if (!(c.friction_viscous >= 0.0)) fail(at + ".friction.viscous", "must not be negative");
-        if (!(c.friction_omega_s > 0.0)) fail(at + ".friction.smoothing_speed", "must be positive");
     }
     const pm3r_ref_limits &l = p.limits;
-    if (!(l.inverse_index_min > 0.0 && l.inverse_index_min < 1.0))
-        fail("limits.inverse_index_min", "must lie in (0, 1)");
-    if (!(l.direct_index_min > 0.0 && l.direct_index_min < 1.0))
-        fail("limits.direct_index_min", "must lie in (0, 1)");
-    for (double v : {l.phi_max, l.dphi_max, l.ddphi_max, l.dddphi_max, l.force_max, l.moment_max, l.point_max})
-        if (!(v > 0.0)) fail("limits", "every limit must be positive");
-    // The home pose must assemble, inside the strokes, and pass the guard.
-    pm3r_ref_input in{};
-    for (int k = 0; k < 3; ++k) in.phi[k] = p.home[k];
-    pm3r_ref_output out;
-    try {
-        out = evaluate(p, PM3R_REF_MAP_EXACT, in);
-    } catch (const PoseError &e) {
-        fail("home", std::string("the home pose cannot be assembled: ") + e.what());
-    }
-    switch (out.guard) {
-    case PM3R_REF_OK: break;
-    case PM3R_REF_ERR_INPUT_LIMIT: fail("home", "outside limits.phi_max");
-    case PM3R_REF_ERR_STROKE: fail("home", "a slider is outside its stroke at the home pose");
-    case PM3R_REF_ERR_INVERSE_SINGULAR:
-        fail("home", "inverse index " + Object::fmt(out.inverse_index) + " below limits.inverse_index_min");
-    case PM3R_REF_ERR_DIRECT_SINGULAR:
-        fail("home", "direct index " + Object::fmt(out.direct_index) + " below limits.direct_index_min");
-    default: fail("home", "refused by the guard");
-    }
+    if (!(l.inverse_index_min < 1.0)) fail("limits.inverse_index_min", "must lie in (0, 1)");
+    if (!(l.direct_index_min < 1.0)) fail("limits.direct_index_min", "must lie in (0, 1)");
 }
 
-pm3r_ref_params parse_params(const std::string &text) {
+pm3r_ref_params parse_fields(const std::string &text) {
     json j;
     try {
         j = json::parse(text);
@@ -244,16 +271,58 @@ pm3r_ref_params parse_params(const std::string &text) {
     return from_json(j);
 }
 
-pm3r_ref_params load_params_file(const std::string &path) {
+pm3r_ref_params load_fields_file(const std::string &path) {
     std::ifstream f(path);
     if (!f) throw ParamError(path + ": cannot be read");
     std::stringstream ss;
     ss << f.rdbuf();
     try {
-        return parse_params(ss.str());
+        return parse_fields(ss.str());
     } catch (const ParamError &e) {
         throw ParamError(path + ": " + e.what());
     }
 }
 
 }  // namespace pm3r
+
+int pm3r::report(char *err, size_t err_len, int code, const char *what) {
+    if (err != nullptr && err_len > 0) std::snprintf(err, err_len, "%s", what);
+    return code;
+}
+
+namespace {
+
+using pm3r::report;
+
+template <class F>
+int guarded(char *err, size_t err_len, F &&body) {
+    try {
+        body();
+        return report(err, err_len, PM3R_REF_OK, "");
+    } catch (const pm3r::ParamError &e) {
+        return report(err, err_len, PM3R_REF_ERR_PARAM, e.what());
+    } catch (const std::exception &e) {
+        return report(err, err_len, PM3R_REF_ERR_PARAM, e.what());
+    }
+}
+
+}  // namespace
+
+extern "C" {
+
+int pm3r_params_load(const char *path, pm3r_ref_params *out, char *err, size_t err_len) {
+    if (path == nullptr || out == nullptr) return report(err, err_len, PM3R_REF_ERR_ARG, "NULL argument");
+    return guarded(err, err_len, [&] { *out = pm3r::load_fields_file(path); });
+}
+
+int pm3r_params_parse(const char *json, pm3r_ref_params *out, char *err, size_t err_len) {
+    if (json == nullptr || out == nullptr) return report(err, err_len, PM3R_REF_ERR_ARG, "NULL argument");
+    return guarded(err, err_len, [&] { *out = pm3r::parse_fields(json); });
+}
+
+int pm3r_params_check(const pm3r_ref_params *params, char *err, size_t err_len) {
+    if (params == nullptr) return report(err, err_len, PM3R_REF_ERR_ARG, "NULL argument");
+    return guarded(err, err_len, [&] { pm3r::check_fields(*params); });
+}
+
+}  // extern "C"

@@ -37,9 +37,9 @@ $(BENCH_CL_SIM): tests/bench/closed_loop_sim.c $(APP_HOST_LIB) $(FW_HOST_LIB) $(
 	  -L$(REF_DIR) -lpm3r_ref -Wl,-rpath,$(CURDIR)/$(REF_DIR) -lpthread -lm -o $@
 
 $(BENCH_HOST): tests/bench/bench_host.c $(BENCH_SUPPORT) $(wildcard tests/support/*.h) \
-    $(FW_HOST_LIB) $(REF_LIB) $(BUILD)/.deps-host $(BUILD)/.deps-bench
+    $(APP_HOST_LIB) $(FW_HOST_LIB) $(REF_LIB) $(BUILD)/.deps-host $(BUILD)/.deps-bench
 	@mkdir -p $(@D)
-	$(CC) $(UT_CFLAGS) -O2 $< $(BENCH_SUPPORT) $(FW_HOST_LIB) -L$(REF_DIR) -lpm3r_ref \
+	$(CC) $(UT_CFLAGS) -O2 $< $(BENCH_SUPPORT) $(APP_HOST_LIB) $(FW_HOST_LIB) -L$(REF_DIR) -lpm3r_ref \
 	  -Wl,-rpath,$(CURDIR)/$(REF_DIR) -lm -o $@
 
 # Vector files for vecrun icount, in the bench's own folder (test-qemu's stay untouched).

@@ -491,15 +491,14 @@ int main(int argc, char **argv)
             nc->sv[k][0] = nc->sv[k][1] = nc->sv[k][2] = (double)NAN;
         }
         pm3r_drive_config cfg;
-        pm3r_drive_config_default(&cfg);
+        /* The drives here do not hear each other (no bus): group stop is the HIL suite's to
+         * test, the loop is what this program measures. */
+        pm3r_drive_config_alone(&cfg);
         cfg.node = (uint8_t)(i + 1);
         cfg.variant = o.q31 ? PM3R_DRIVE_Q31 : PM3R_DRIVE_F32;
         cfg.timing = PM3R_DRIVE_LOCKSTEP;
         cfg.cycle_period_us = (uint32_t)llround(1e6 / o.cycle_rate);
         cfg.closed_loop = 1u;
-        /* The drives here do not hear each other (no bus): group stop is the HIL suite's to
-         * test, the loop is what this program measures. */
-        cfg.peer_timeout_periods = 0u;
         if (o.have_kp) {
             cfg.kp = o.kp;
         }

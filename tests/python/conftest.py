@@ -15,7 +15,8 @@ from synthetic_run import (
     write_summary,
 )
 
-from pm3r_hil.reference import ParamsStruct, Reference
+from pm3r_hil.params_layout import ParamsStruct
+from pm3r_hil.reference import Reference
 
 DEFAULT_MACHINE = Path(__file__).resolve().parents[2] / "host" / "params" / "default.json"
 

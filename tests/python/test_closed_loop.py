@@ -36,9 +36,10 @@ from pm3r_hil.closed_loop import (
     rotations,
 )
 from pm3r_hil.compare_cli import format_comparison
+from pm3r_hil.params_layout import ParamsStruct
 from pm3r_hil.plots import GainPoint, write_following_error_plot, write_gain_sweep_plot
 from pm3r_hil.protocol import DriveState, FaultCode, OutputMode, Protocol, Servo, Status
-from pm3r_hil.reference import Expected, ParamsStruct, Reference, Setpoint, default_library_path
+from pm3r_hil.reference import Expected, Reference, Setpoint, default_library_path
 from pm3r_hil.results import FloatArray
 from pm3r_hil.run_cli import Prepared, analyse_closed_loop, closed_loop_config
 from pm3r_hil.runner import (

@@ -19,7 +19,8 @@ import pytest
 
 from pm3r_hil import ident
 from pm3r_hil.exchange import SERVO_CSV_HEADER
-from pm3r_hil.reference import ParamsStruct, Reference, Trajectory
+from pm3r_hil.params_layout import ParamsStruct
+from pm3r_hil.reference import Reference, Trajectory
 
 TOP = Path(__file__).resolve().parents[2]
 NOMINAL = TOP / "host" / "params" / "default.json"

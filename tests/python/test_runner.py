@@ -24,8 +24,9 @@ from drive_double import DriveDouble, Injections
 from pm3r_hil.bus import NativeVerdict
 from pm3r_hil.canlog import read_candump
 from pm3r_hil.cli import _build_parser
+from pm3r_hil.params_layout import ParamsStruct
 from pm3r_hil.protocol import Protocol, Wrench
-from pm3r_hil.reference import ParamsStruct, Reference, default_library_path
+from pm3r_hil.reference import Reference, default_library_path
 from pm3r_hil.run_cli import _config, conclude, prepare
 from pm3r_hil.runner import execute
 

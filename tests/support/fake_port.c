@@ -279,11 +279,10 @@ int fake_drive_init(pm3r_drive *d, fake_port *f, unsigned node, pm3r_drive_varia
     pm3r_port port;
     fake_port_init(f, &port);
     pm3r_drive_config config;
-    pm3r_drive_config_default(&config);
+    pm3r_drive_config_alone(&config);
     config.node = (uint8_t)node;
     config.variant = variant;
     config.timing = timing;
-    config.peer_timeout_periods = 0u; /* alone on its bus: fake_group_init has peers */
     const pm3r_machine_entry *e = pm3r_machine_by_name("default");
     if (e == NULL) {
         return PM3R_DRIVE_ERR_MACHINE;

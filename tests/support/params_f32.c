@@ -1,5 +1,9 @@
-/* params_f32.c: conversions between the reference's doubles and the float core (params_f32.h). */
+/* params_f32.c: conversions between the reference's doubles and the float core (params_f32.h);
+ * the parameters through the drive's own conversion. */
 #include "params_f32.h"
+
+#include "pm3r/pm3r_drive.h"
+#include "pm3r_linux_params.h"
 
 #include <stddef.h>
 #include <string.h>
@@ -37,41 +41,10 @@ static void d3(double out[3], const float in[3])
 
 void pm3r_params_f32_from_ref(const pm3r_ref_params *ref, pm3r_params_f32 *out)
 {
+    pm3r_machine m;
+    pm3r_machine_from_ref(ref, &m);
     memset(out, 0, sizeof *out);
-    f3(out->h, ref->h);
-    for (int r = 0; r < 3; ++r) {
-        f3(out->platform_inertia[r], ref->platform_inertia[r]);
-    }
-    f3(out->gravity, ref->gravity);
-    for (int i = 0; i < PM3R_NUM_CHAINS; ++i) {
-        const pm3r_ref_chain *c = &ref->chain[i];
-        pm3r_chain_params_f32 *o = &out->chain[i];
-        f3(o->a, c->a);
-        f3(o->b, c->b);
-        f3(o->d, c->d);
-        f3(o->e, c->e);
-        o->strut_length = (float)c->strut_length;
-        o->strut_mass = (float)c->strut_mass;
-        o->strut_com = (float)c->strut_com;
-        o->strut_inertia_t = (float)c->strut_inertia_t;
-        o->strut_inertia_a = (float)c->strut_inertia_a;
-        o->slider_mass = (float)c->slider_mass;
-        o->lead = (float)c->lead;
-        o->screw_inertia = (float)c->screw_inertia;
-        o->rotor_inertia = (float)c->rotor_inertia;
-        o->stroke_min = (float)c->stroke_min;
-        o->stroke_max = (float)c->stroke_max;
-    }
-    const pm3r_ref_limits *L = &ref->limits;
-    out->limits.inverse_index_min = (float)L->inverse_index_min;
-    out->limits.direct_index_min = (float)L->direct_index_min;
-    out->limits.phi_max = (float)L->phi_max;
-    out->limits.dphi_max = (float)L->dphi_max;
-    out->limits.ddphi_max = (float)L->ddphi_max;
-    out->limits.dddphi_max = (float)L->dddphi_max;
-    out->limits.force_max = (float)L->force_max;
-    out->limits.moment_max = (float)L->moment_max;
-    out->limits.point_max = (float)L->point_max;
+    (void)pm3r_machine_to_f32(&m, out); /* refused (beyond float): out stays zero */
 }
 
 void pm3r_input_f32_from_ref(const pm3r_ref_input *in, pm3r_setpoint_f32 *sp,

@@ -11,7 +11,9 @@
 #include "pm3r_ref.h"
 #include "vectors.h"
 
-/* Rounds every parameter to float. */
+/* Rounds every parameter to float by the drive's own conversion (pm3r_machine_from_ref, then
+ * pm3r_machine_to_f32); a machine it refuses (a value beyond float) leaves out zeroed, which
+ * the core's init refuses. */
 void pm3r_params_f32_from_ref(const pm3r_ref_params *ref, pm3r_params_f32 *out);
 
 /* Rounds a reference input to the float core's setpoint and wrench. */

@@ -1,6 +1,9 @@
 /* params_q31.c: double <-> Q conversion for the q31 core (see params_q31.h). */
 #include "params_q31.h"
 
+#include "pm3r/pm3r_drive.h"
+#include "pm3r_linux_params.h"
+
 #include <math.h>
 #include <stdio.h>
 #include <string.h>
@@ -10,7 +13,7 @@ int pm3r_q_from_double(double v, int frac, int32_t *out)
     if (!isfinite(v)) {
         return -1;
     }
-    const double r = nearbyint(ldexp(v, frac));
+    const double r = round(ldexp(v, frac)); /* half away from zero, as the drive rounds */
     if (!(r >= -(double)INT32_MAX && r <= (double)INT32_MAX)) {
         return -1;
     }
@@ -41,55 +44,14 @@ static int conv(const double *v, int n, int frac, int32_t *out, const char *name
 int pm3r_params_q31_from_ref(const pm3r_ref_params *ref, pm3r_params_q31 *out, char *err,
                              size_t err_len)
 {
-    pm3r_params_q31 p;
-    memset(&p, 0, sizeof p);
-    int bad = conv(ref->h, 3, PM3R_QF_LEN, p.h, "h", err, err_len);
-    bad = bad || conv(&ref->platform_inertia[0][0], 9, PM3R_QF_INERTIA, &p.platform_inertia[0][0],
-                      "platform_inertia", err, err_len);
-    bad = bad || conv(ref->gravity, 3, PM3R_QF_ACC, p.gravity, "gravity", err, err_len);
-    for (int i = 0; i < PM3R_NUM_CHAINS && !bad; ++i) {
-        const pm3r_ref_chain *c = &ref->chain[i];
-        pm3r_chain_params_q31 *q = &p.chain[i];
-        bad = conv(c->a, 3, PM3R_QF_LEN, q->a, "chain.a", err, err_len)
-              || conv(c->b, 3, PM3R_QF_LEN, q->b, "chain.b", err, err_len)
-              || conv(c->d, 3, PM3R_QF_LEN, q->d, "chain.d", err, err_len)
-              || conv(c->e, 3, PM3R_QF_UNIT, q->e, "chain.e", err, err_len)
-              || conv(&c->strut_length, 1, PM3R_QF_LEN, &q->strut_length, "strut_length", err,
-                      err_len)
-              || conv(&c->strut_mass, 1, PM3R_QF_MASS, &q->strut_mass, "strut_mass", err, err_len)
-              || conv(&c->strut_com, 1, PM3R_QF_LEN, &q->strut_com, "strut_com", err, err_len)
-              || conv(&c->strut_inertia_t, 1, PM3R_QF_INERTIA, &q->strut_inertia_t,
-                      "strut_inertia_t", err, err_len)
-              || conv(&c->strut_inertia_a, 1, PM3R_QF_INERTIA, &q->strut_inertia_a,
-                      "strut_inertia_a", err, err_len)
-              || conv(&c->slider_mass, 1, PM3R_QF_MASS, &q->slider_mass, "slider_mass", err,
-                      err_len)
-              || conv(&c->lead, 1, PM3R_QF_LEN, &q->lead, "lead", err, err_len)
-              || conv(&c->screw_inertia, 1, PM3R_QF_INERTIA, &q->screw_inertia, "screw_inertia",
-                      err, err_len)
-              || conv(&c->rotor_inertia, 1, PM3R_QF_INERTIA, &q->rotor_inertia, "rotor_inertia",
-                      err, err_len)
-              || conv(&c->stroke_min, 1, PM3R_QF_LEN, &q->stroke_min, "stroke_min", err, err_len)
-              || conv(&c->stroke_max, 1, PM3R_QF_LEN, &q->stroke_max, "stroke_max", err, err_len);
-    }
-    const pm3r_ref_limits *L = &ref->limits;
-    pm3r_limits_q31 *M = &p.limits;
-    bad = bad
-          || conv(&L->inverse_index_min, 1, PM3R_QF_UNIT, &M->inverse_index_min,
-                  "inverse_index_min", err, err_len)
-          || conv(&L->direct_index_min, 1, PM3R_QF_UNIT, &M->direct_index_min, "direct_index_min",
-                  err, err_len)
-          || conv(&L->phi_max, 1, PM3R_QF_ANGLE, &M->phi_max, "phi_max", err, err_len)
-          || conv(&L->dphi_max, 1, PM3R_QF_RATE, &M->dphi_max, "dphi_max", err, err_len)
-          || conv(&L->ddphi_max, 1, PM3R_QF_ANGACC, &M->ddphi_max, "ddphi_max", err, err_len)
-          || conv(&L->dddphi_max, 1, PM3R_QF_ANGJERK, &M->dddphi_max, "dddphi_max", err, err_len)
-          || conv(&L->force_max, 1, PM3R_QF_FORCE, &M->force_max, "force_max", err, err_len)
-          || conv(&L->moment_max, 1, PM3R_QF_MOMENT, &M->moment_max, "moment_max", err, err_len)
-          || conv(&L->point_max, 1, PM3R_QF_LEN, &M->point_max, "point_max", err, err_len);
-    if (bad) {
+    pm3r_machine m;
+    pm3r_machine_from_ref(ref, &m);
+    if (pm3r_machine_to_q31(&m, out) != PM3R_DRIVE_OK) {
+        if (err != NULL && err_len > 0) {
+            snprintf(err, err_len, "a parameter does not fit its Q format (pm3r_machine_to_q31)");
+        }
         return -1;
     }
-    *out = p;
     return 0;
 }
 

@@ -1,8 +1,8 @@
 /* params_q31.h: host-side conversion between double (SI units) and the q31 core's Q formats,
  * for tests and for generating a target image's const parameter table. Never in the firmware.
  *
- * double -> Q rounds to nearest and refuses a value that is not finite or does not fit its
- * format; Q -> double is exact (every int32 is a double). */
+ * double -> Q rounds to nearest (half away from zero, the drive's rule) and refuses a value that
+ * is not finite or does not fit its format; Q -> double is exact (every int32 is a double). */
 #ifndef PM3R_TEST_PARAMS_Q31_H
 #define PM3R_TEST_PARAMS_Q31_H
 
@@ -20,9 +20,8 @@ int pm3r_q_from_double(double v, int frac, int32_t *out);
 /* raw 2^-frac */
 double pm3r_q_to_double(int32_t raw, int frac);
 
-/* A reference parameter set in Q formats (the fields pm3r_params_q31 has: torque ratings and
- * the platform's mass and home are not used by the core). Returns 0, or -1 with a message
- * naming the field that does not fit. */
+/* A reference parameter set in Q formats by the drive's own conversion (pm3r_machine_from_ref,
+ * then pm3r_machine_to_q31). Returns 0, or -1 with a message when a value does not fit. */
 int pm3r_params_q31_from_ref(const pm3r_ref_params *ref, pm3r_params_q31 *out, char *err,
                              size_t err_len);
 

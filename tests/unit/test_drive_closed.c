@@ -70,11 +70,10 @@ static double closed_drive(pm3r_drive_variant variant, pm3r_drive_timing timing)
     pm3r_port p;
     fake_port_init(&port, &p);
     pm3r_drive_config c;
-    pm3r_drive_config_default(&c);
+    pm3r_drive_config_alone(&c);
     c.variant = variant;
     c.timing = timing;
     c.closed_loop = 1u;
-    c.peer_timeout_periods = 0u; /* alone on the fake bus */
     const pm3r_machine *m = &pm3r_machine_by_name("default")->machine;
     assert_int_equal(pm3r_drive_init(&drive, &c, m, &p), PM3R_DRIVE_OK);
     fake_port_plant(&port, pm3r_machine_axis_inertia(m, 0u), 1e-4, c.encoder_cpr, theta0);
@@ -267,9 +266,8 @@ static void test_set_ff_every_state(void **s)
     pm3r_port p;
     fake_port_init(&port, &p);
     pm3r_drive_config c;
-    pm3r_drive_config_default(&c);
+    pm3r_drive_config_alone(&c);
     c.closed_loop = 1u;
-    c.peer_timeout_periods = 0u; /* alone on the fake bus */
     assert_int_equal(pm3r_drive_init(&drive, &c, &pm3r_machine_by_name("default")->machine, &p), 0);
     send_set_ff(&drive, &port, 0u, 1u, 10u); /* BOOT */
     assert_int_equal(last_heartbeat(&port).last_result, PM3R_DRIVE_RESULT_OK);

@@ -165,8 +165,7 @@ static void test_machine_limits(void **s)
     pm3r_port p;
     fake_port_init(&port, &p);
     pm3r_drive_config config;
-    pm3r_drive_config_default(&config);
-    config.peer_timeout_periods = 0u; /* alone on the fake bus */
+    pm3r_drive_config_alone(&config);
     pm3r_machine m = pm3r_machine_by_name("default")->machine;
     m.limits.phi_max = 0.25;
     assert_int_equal(pm3r_drive_init(&drive, &config, &m, &p), 0);
@@ -283,10 +282,35 @@ static void test_receive_error(void **s)
     assert_int_equal(pm3r_drive_poll(&drive), 0);
 }
 
+/* One negative code, one meaning: a port's error handed on by pm3r_drive_poll is never one of
+ * the drive's own, and each code has its own text. */
+static void test_error_codes_distinct(void **s)
+{
+    (void)s;
+    assert_int_equal(pm3r_drive_poll(NULL), PM3R_DRIVE_ERR_ARG);
+    const int codes[] = {PM3R_DRIVE_ERR_ARG, PM3R_DRIVE_ERR_CONFIG, PM3R_DRIVE_ERR_MACHINE,
+                         PM3R_DRIVE_ERR_VARIANT, PM3R_DRIVE_ERR_PORT, PM3R_DRIVE_ERR_STATE,
+                         PM3R_PORT_ERR_AGAIN, PM3R_PORT_ERR_IO, PM3R_PORT_ERR_DOWN};
+    const size_t n = sizeof codes / sizeof codes[0];
+    for (size_t i = 0; i < n; ++i) {
+        assert_true(codes[i] < 0);
+        assert_string_not_equal(pm3r_drive_err_str(codes[i]), "unknown error");
+        for (size_t j = 0; j < i; ++j) {
+            assert_int_not_equal(codes[i], codes[j]);
+            assert_string_not_equal(pm3r_drive_err_str(codes[i]), pm3r_drive_err_str(codes[j]));
+        }
+    }
+    assert_non_null(strstr(pm3r_drive_err_str(PM3R_PORT_ERR_IO), "I/O"));
+    assert_non_null(strstr(pm3r_drive_err_str(PM3R_PORT_ERR_AGAIN), "queue full"));
+    assert_non_null(strstr(pm3r_drive_err_str(PM3R_DRIVE_ERR_CONFIG), "configuration"));
+    assert_string_equal(pm3r_drive_err_str(-100), "unknown error");
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_counter_order),
+        cmocka_unit_test(test_error_codes_distinct),
         cmocka_unit_test(test_bad_lengths),
         cmocka_unit_test(test_out_of_range),
         cmocka_unit_test(test_machine_limits),

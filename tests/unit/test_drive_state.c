@@ -82,9 +82,8 @@ static void drive_in_state(pm3r_drive_state state)
         pm3r_port p;
         fake_port_init(&port, &p);
         pm3r_drive_config config;
-        pm3r_drive_config_default(&config);
+        pm3r_drive_config_alone(&config);
         config.node = NODE;
-        config.peer_timeout_periods = 0u; /* alone on the fake bus */
         assert_int_equal(pm3r_drive_init(&drive, &config, &pm3r_machine_by_name("default")->machine, &p),
                          PM3R_DRIVE_OK);
         return;
@@ -396,9 +395,8 @@ static void test_send_failures_counted(void **s)
     port.fail_send_from = 0u;
     port.fail_send_count = 2u;
     pm3r_drive_config config;
-    pm3r_drive_config_default(&config);
+    pm3r_drive_config_alone(&config);
     config.node = NODE;
-    config.peer_timeout_periods = 0u; /* alone on the fake bus */
     assert_int_equal(pm3r_drive_init(&drive, &config, &pm3r_machine_by_name("default")->machine, &p), 0);
     assert_int_equal(pm3r_drive_start(&drive), 0);          /* boot heartbeat: send 0 fails */
     fake_send_command(&drive, &port, PM3R_DRIVE_CMD_ENABLE, 1u); /* its ack: send 1 fails */

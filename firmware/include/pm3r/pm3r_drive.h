@@ -120,7 +120,11 @@ typedef enum pm3r_drive_err {
     PM3R_DRIVE_ERR_MACHINE = -3, /* machine parameters the core refuses or its format cannot hold */
     PM3R_DRIVE_ERR_VARIANT = -4, /* the core variant asked for is not built into this program */
     PM3R_DRIVE_ERR_PORT = -5,    /* the port has no can_send or no can_recv */
-    PM3R_DRIVE_ERR_STATE = -6    /* the call does not fit the drive's state or timing mode */
+    PM3R_DRIVE_ERR_STATE = -6,   /* the call does not fit the drive's state or timing mode */
+    /* A port's own result, handed on (pm3r_drive_poll): the same numbers as pm3r_port_err. */
+    PM3R_DRIVE_ERR_PORT_AGAIN = PM3R_PORT_ERR_AGAIN,
+    PM3R_DRIVE_ERR_PORT_IO = PM3R_PORT_ERR_IO,
+    PM3R_DRIVE_ERR_PORT_DOWN = PM3R_PORT_ERR_DOWN
 } pm3r_drive_err;
 
 typedef enum pm3r_drive_variant { PM3R_DRIVE_F32 = 0, PM3R_DRIVE_Q31 = 1 } pm3r_drive_variant;
@@ -201,31 +205,9 @@ typedef struct pm3r_drive_config {
     uint8_t ff_torque, ff_friction;     /* the FF switches at boot, default 1 and 1 */
 } pm3r_drive_config;
 
-/* The machine in SI doubles, with the fields of pm3r_params_f32 (pm3r_core_f32.h, which says
- * what each means). pm3r_drive_init converts it to the core variant's parameters; the build
+/* The machine in SI doubles (pm3r_machine, generated from tools/machine_schema.py). The build
  * generates a const table of these from host/params/ *.json (tools/gen_machine.py). */
-typedef struct pm3r_machine_chain {
-    double a[3], b[3], d[3], e[3];
-    double strut_length, strut_mass, strut_com, strut_inertia_t, strut_inertia_a;
-    double slider_mass, lead, screw_inertia, rotor_inertia, stroke_min, stroke_max;
-    /* For the servo, not the core: friction at the motor shaft as the reference's
-     * (N*m, N*m*s/rad, rad/s: pm3r_ref_chain) and the motor's peak torque (N*m). */
-    double friction_coulomb, friction_viscous, friction_omega_s, torque_peak;
-} pm3r_machine_chain;
-
-typedef struct pm3r_machine_limits {
-    double inverse_index_min, direct_index_min;
-    double phi_max, dphi_max, ddphi_max, dddphi_max;
-    double force_max, moment_max, point_max;
-} pm3r_machine_limits;
-
-typedef struct pm3r_machine {
-    double h[3];
-    double platform_inertia[3][3];
-    double gravity[3];
-    pm3r_machine_chain chain[PM3R_NUM_CHAINS];
-    pm3r_machine_limits limits;
-} pm3r_machine;
+#include "pm3r_machine.h"
 
 /* One machine of the generated table. */
 typedef struct pm3r_machine_entry {
@@ -250,7 +232,8 @@ double pm3r_machine_axis_inertia(const pm3r_machine *m, unsigned axis);
 /* FNV-1a 64 of n bytes, as the table's source_fnv1a. */
 uint64_t pm3r_machine_fnv1a(const void *bytes, size_t n);
 
-/* Converts a machine to the float core's parameters (each double rounded to float). Returns
+/* Converts a machine to the float core's parameters (each double rounded to nearest float; the
+ * tests convert through this very function). Returns
  * PM3R_DRIVE_OK, or PM3R_DRIVE_ERR_MACHINE if a value is not finite or beyond float. */
 int pm3r_machine_to_f32(const pm3r_machine *m, pm3r_params_f32 *out);
 
@@ -453,6 +436,10 @@ typedef struct pm3r_drive {
 /* The defaults listed in pm3r_drive_config, with node 1. */
 void pm3r_drive_config_default(pm3r_drive_config *config);
 
+/* The same with group stop off (peer_timeout_periods 0): a drive alone on its bus, which has
+ * no peers to watch (a test's fake bus, an image that plays the bus itself). */
+void pm3r_drive_config_alone(pm3r_drive_config *config);
+
 /* Whether this program carries that core variant. */
 int pm3r_drive_variant_built(pm3r_drive_variant variant);
 
@@ -478,7 +465,7 @@ int pm3r_drive_poll(pm3r_drive *d);
  * cycle period. Returns PM3R_DRIVE_OK, or PM3R_DRIVE_ERR_STATE in lockstep (nothing done). */
 int pm3r_drive_tick(pm3r_drive *d);
 
-/* A short English text for a pm3r_drive_err; never NULL. */
+/* A short English text for a pm3r_drive_err (the port's codes among them); never NULL. */
 const char *pm3r_drive_err_str(int err);
 
 #endif

@@ -37,11 +37,13 @@ typedef struct pm3r_can_frame {
     uint8_t data[PM3R_CAN_MAX_LEN]; /* bytes past len are zero on send */
 } pm3r_can_frame;
 
-/* Negative results of the port's functions. */
+/* Negative results of the port's functions. Their numbers are apart from the drive's own
+ * (pm3r_drive_err, which lists these too), so that one negative code has one meaning wherever
+ * a drive call hands a port's result on; pm3r_drive_err_str names each. */
 typedef enum pm3r_port_err {
-    PM3R_PORT_ERR_AGAIN = -1, /* the transmit queue is full: try later (the frame is dropped) */
-    PM3R_PORT_ERR_IO = -2,    /* the controller or the OS reported an error */
-    PM3R_PORT_ERR_DOWN = -3   /* the interface is down or gone */
+    PM3R_PORT_ERR_AGAIN = -16, /* the transmit queue is full: try later (the frame is dropped) */
+    PM3R_PORT_ERR_IO = -17,    /* the controller or the OS reported an error */
+    PM3R_PORT_ERR_DOWN = -18   /* the interface is down or gone */
 } pm3r_port_err;
 
 /* What one control cycle hands to the axis' servo loops. */

@@ -139,11 +139,9 @@ static int start_drive(pm3r_drive *drive, pm3r_cortexm_port *port_state, pm3r_po
 {
     pm3r_cortexm_port_init(port_state, PM3R_DRIVE_IMAGE_CPU_HZ, port);
     pm3r_drive_config config;
-    pm3r_drive_config_default(&config);
+    pm3r_drive_config_alone(&config); /* this image plays the bus itself: no peer drives */
     config.variant = PM3R_DRIVE_IMAGE_VARIANT;
     config.timing = timing;
-    /* This image plays the bus itself, with no peer drives on it: group stop off. */
-    config.peer_timeout_periods = 0u;
     const pm3r_machine_entry *entry = pm3r_machine_by_name("default");
     if (entry == NULL) {
         put(PM3R_DRIVE_IMAGE_NAME ": no built-in machine 'default'\n");

@@ -50,7 +50,7 @@ static void usage(FILE *out)
           "  --realtime        a timerfd runs one control cycle per cycle period\n"
           "  --params FILE     machine parameters (the reference's JSON); default: the built-in\n"
           "                    host/params/default.json. A file identical to a built-in machine\n"
-          "                    uses that table; any other is read by libpm3r_ref's loader\n"
+          "                    uses that table; any other is read by the parameter library\n"
           "  --cycle-rate HZ   control cycles per second (default 10000; 1e6/HZ whole us)\n"
           "  --watchdog-ms MS  fault after MS without a valid setpoint (default 5)\n"
           "  --heartbeat-ms MS heartbeat period of drive time (default 100)\n"
@@ -431,7 +431,7 @@ int main(int argc, char **argv)
             (unsigned)config.cycle_period_us, (unsigned)config.watchdog_us,
             (unsigned)config.peer_timeout_periods,
             params_path != NULL ? params_path : entry->source,
-            entry != NULL ? "built-in table" : "loaded by libpm3r_ref");
+            entry != NULL ? "built-in table" : "read by libpm3r_params");
     if (config.closed_loop) {
         fprintf(stderr,
                 "pm3r-drive: closed loop on %s: %u counts/rev, Kp %g 1/s, fv %g Hz, fi %g Hz, "

@@ -11,42 +11,19 @@
 void pm3r_machine_from_ref(const pm3r_ref_params *ref, pm3r_machine *out)
 {
     memset(out, 0, sizeof *out);
-    memcpy(out->h, ref->h, sizeof out->h);
-    memcpy(out->platform_inertia, ref->platform_inertia, sizeof out->platform_inertia);
-    memcpy(out->gravity, ref->gravity, sizeof out->gravity);
+#define PM3R_COPY(src, dst, member) memcpy(&(dst)->member, &(src)->member, sizeof (dst)->member);
+#define PM3R_TOP(member, count) PM3R_COPY(ref, out, member)
+#define PM3R_CHAIN(member, count) PM3R_COPY(&ref->chain[i], &out->chain[i], member)
+#define PM3R_LIMITS(member, count) PM3R_COPY(&ref->limits, &out->limits, member)
+    PM3R_MACHINE_PARAMS_FIELDS(PM3R_TOP)
     for (int i = 0; i < PM3R_NUM_CHAINS; ++i) {
-        const pm3r_ref_chain *r = &ref->chain[i];
-        pm3r_machine_chain *c = &out->chain[i];
-        memcpy(c->a, r->a, sizeof c->a);
-        memcpy(c->b, r->b, sizeof c->b);
-        memcpy(c->d, r->d, sizeof c->d);
-        memcpy(c->e, r->e, sizeof c->e);
-        c->strut_length = r->strut_length;
-        c->strut_mass = r->strut_mass;
-        c->strut_com = r->strut_com;
-        c->strut_inertia_t = r->strut_inertia_t;
-        c->strut_inertia_a = r->strut_inertia_a;
-        c->slider_mass = r->slider_mass;
-        c->lead = r->lead;
-        c->screw_inertia = r->screw_inertia;
-        c->rotor_inertia = r->rotor_inertia;
-        c->stroke_min = r->stroke_min;
-        c->stroke_max = r->stroke_max;
-        c->friction_coulomb = r->friction_coulomb;
-        c->friction_viscous = r->friction_viscous;
-        c->friction_omega_s = r->friction_omega_s;
-        c->torque_peak = r->torque_peak;
+        PM3R_MACHINE_CHAIN_FIELDS(PM3R_CHAIN)
     }
-    const pm3r_ref_limits *l = &ref->limits;
-    out->limits.inverse_index_min = l->inverse_index_min;
-    out->limits.direct_index_min = l->direct_index_min;
-    out->limits.phi_max = l->phi_max;
-    out->limits.dphi_max = l->dphi_max;
-    out->limits.ddphi_max = l->ddphi_max;
-    out->limits.dddphi_max = l->dddphi_max;
-    out->limits.force_max = l->force_max;
-    out->limits.moment_max = l->moment_max;
-    out->limits.point_max = l->point_max;
+    PM3R_MACHINE_LIMITS_FIELDS(PM3R_LIMITS)
+#undef PM3R_COPY
+#undef PM3R_TOP
+#undef PM3R_CHAIN
+#undef PM3R_LIMITS
 }
 
 const pm3r_machine_entry *pm3r_machine_find(const void *bytes, size_t n)
@@ -85,8 +62,8 @@ int pm3r_linux_load_machine(const char *path, pm3r_machine *out, const pm3r_mach
     }
     pm3r_ref_params ref;
     char msg[256];
-    if (pm3r_ref_params_load(path, &ref, msg, sizeof msg) != 0) {
-        snprintf(err, err_len, "%s: %s", path, msg);
+    if (pm3r_params_load(path, &ref, msg, sizeof msg) != 0) {
+        snprintf(err, err_len, "%s", msg); /* the library's message starts with the path */
         return -1;
     }
     pm3r_machine_from_ref(&ref, out);

@@ -1,15 +1,16 @@
 /* pm3r_linux_params.h: the machine of pm3r-drive --params FILE. A file whose bytes are those
  * of one of the built-in machines (pm3r_machine_table, generated from the host/params JSON files at
  * build time) gets that entry, as a firmware image would carry it; any other file is read by
- * the reference model's own loader (pm3r_ref_params_load in libpm3r_ref.so, host only), so the
- * drive and the reference always agree on the machine, and the drive has no JSON parser. */
+ * the parameter library (pm3r_params_load, host/include/pm3r_params.h: the reference's own
+ * parser and rules, without the model), so the drive and the reference agree on the machine
+ * and its refusals. The home pose, which the drive does not use, is the reference's to check. */
 #ifndef PM3R_LINUX_PARAMS_H
 #define PM3R_LINUX_PARAMS_H
 
 #include <stddef.h>
 
 #include "pm3r/pm3r_drive.h"
-#include "pm3r_ref.h"
+#include "pm3r_params.h"
 
 /* The reference's parameters as the drive's machine (the fields the core uses). */
 void pm3r_machine_from_ref(const pm3r_ref_params *ref, pm3r_machine *out);

@@ -1263,6 +1263,14 @@ void pm3r_drive_config_default(pm3r_drive_config *config)
     config->ff_friction = 1u;
 }
 
+void pm3r_drive_config_alone(pm3r_drive_config *config)
+{
+    pm3r_drive_config_default(config);
+    if (config != NULL) {
+        config->peer_timeout_periods = 0u;
+    }
+}
+
 int pm3r_drive_variant_built(pm3r_drive_variant variant)
 {
     return (variant == PM3R_DRIVE_F32 && PM3R_DRIVE_HAVE_F32) ||
@@ -1476,6 +1484,9 @@ const char *pm3r_drive_err_str(int err)
     case PM3R_DRIVE_ERR_VARIANT: return "core variant not built into this program";
     case PM3R_DRIVE_ERR_PORT: return "the port lacks can_send or can_recv";
     case PM3R_DRIVE_ERR_STATE: return "not allowed in the drive's state or timing mode";
+    case PM3R_DRIVE_ERR_PORT_AGAIN: return "port: transmit queue full";
+    case PM3R_DRIVE_ERR_PORT_IO: return "port: I/O error";
+    case PM3R_DRIVE_ERR_PORT_DOWN: return "port: interface down";
     default: return "unknown error";
     }
 }

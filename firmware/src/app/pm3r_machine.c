@@ -43,9 +43,19 @@ static float to_f32(double x, int *ok)
     return (float)x;
 }
 
-static void vec_f32(const double in[3], float out[3], int *ok)
+/* The cores' structs hold exactly the schema's fields (pm3r_machine.h): one that is missing
+ * fails to compile below, one too many fails here. */
+_Static_assert(sizeof(pm3r_chain_params_f32) == PM3R_CORE_CHAIN_SCALARS * sizeof(float),
+               "pm3r_chain_params_f32 and tools/machine_schema.py disagree");
+_Static_assert(sizeof(pm3r_limits_f32) == PM3R_CORE_LIMITS_SCALARS * sizeof(float),
+               "pm3r_limits_f32 and tools/machine_schema.py disagree");
+_Static_assert(sizeof(pm3r_params_f32) == PM3R_CORE_PARAMS_SCALARS * sizeof(float),
+               "pm3r_params_f32 and tools/machine_schema.py disagree");
+
+/* count values of a field (a scalar, vector or row-major matrix: contiguous doubles). */
+static void field_f32(const double *in, float *out, int count, int *ok)
 {
-    for (int k = 0; k < 3; ++k) {
+    for (int k = 0; k < count; ++k) {
         out[k] = to_f32(in[k], ok);
     }
 }
@@ -57,40 +67,20 @@ int pm3r_machine_to_f32(const pm3r_machine *m, pm3r_params_f32 *out)
     }
     pm3r_params_f32 p;
     int ok = 1;
-    vec_f32(m->h, p.h, &ok);
-    for (int r = 0; r < 3; ++r) {
-        vec_f32(m->platform_inertia[r], p.platform_inertia[r], &ok);
-    }
-    vec_f32(m->gravity, p.gravity, &ok);
+#define PM3R_TO_F32(src, dst, member, count) \
+    field_f32((const double *)(const void *)&(src)->member, (float *)(void *)&(dst)->member, count, &ok);
+#define PM3R_TOP_F32(member, count, fb) PM3R_TO_F32(m, &p, member, count)
+#define PM3R_CHAIN_F32(member, count, fb) PM3R_TO_F32(&m->chain[i], &p.chain[i], member, count)
+#define PM3R_LIMITS_F32(member, count, fb) PM3R_TO_F32(&m->limits, &p.limits, member, count)
+    PM3R_CORE_PARAMS_FIELDS(PM3R_TOP_F32)
     for (int i = 0; i < PM3R_NUM_CHAINS; ++i) {
-        const pm3r_machine_chain *c = &m->chain[i];
-        pm3r_chain_params_f32 *o = &p.chain[i];
-        vec_f32(c->a, o->a, &ok);
-        vec_f32(c->b, o->b, &ok);
-        vec_f32(c->d, o->d, &ok);
-        vec_f32(c->e, o->e, &ok);
-        o->strut_length = to_f32(c->strut_length, &ok);
-        o->strut_mass = to_f32(c->strut_mass, &ok);
-        o->strut_com = to_f32(c->strut_com, &ok);
-        o->strut_inertia_t = to_f32(c->strut_inertia_t, &ok);
-        o->strut_inertia_a = to_f32(c->strut_inertia_a, &ok);
-        o->slider_mass = to_f32(c->slider_mass, &ok);
-        o->lead = to_f32(c->lead, &ok);
-        o->screw_inertia = to_f32(c->screw_inertia, &ok);
-        o->rotor_inertia = to_f32(c->rotor_inertia, &ok);
-        o->stroke_min = to_f32(c->stroke_min, &ok);
-        o->stroke_max = to_f32(c->stroke_max, &ok);
+        PM3R_CORE_CHAIN_FIELDS(PM3R_CHAIN_F32)
     }
-    const pm3r_machine_limits *l = &m->limits;
-    p.limits.inverse_index_min = to_f32(l->inverse_index_min, &ok);
-    p.limits.direct_index_min = to_f32(l->direct_index_min, &ok);
-    p.limits.phi_max = to_f32(l->phi_max, &ok);
-    p.limits.dphi_max = to_f32(l->dphi_max, &ok);
-    p.limits.ddphi_max = to_f32(l->ddphi_max, &ok);
-    p.limits.dddphi_max = to_f32(l->dddphi_max, &ok);
-    p.limits.force_max = to_f32(l->force_max, &ok);
-    p.limits.moment_max = to_f32(l->moment_max, &ok);
-    p.limits.point_max = to_f32(l->point_max, &ok);
+    PM3R_CORE_LIMITS_FIELDS(PM3R_LIMITS_F32)
+#undef PM3R_TO_F32
+#undef PM3R_TOP_F32
+#undef PM3R_CHAIN_F32
+#undef PM3R_LIMITS_F32
     if (!ok) {
         return PM3R_DRIVE_ERR_MACHINE;
     }
@@ -111,14 +101,17 @@ static int32_t to_q(double x, int fb, int *ok)
     return (int32_t)lround(y);
 }
 
-static void vec_q(const double in[3], int32_t out[3], int fb, int *ok)
+_Static_assert(sizeof(pm3r_params_q31) == PM3R_CORE_PARAMS_SCALARS * sizeof(int32_t),
+               "pm3r_params_q31 and tools/machine_schema.py disagree");
+
+static void field_q(const double *in, int32_t *out, int count, int fb, int *ok)
 {
-    for (int k = 0; k < 3; ++k) {
+    for (int k = 0; k < count; ++k) {
         out[k] = to_q(in[k], fb, ok);
     }
 }
 
-/* The Q format of every field, from the typedefs of pm3r_core_q31.h's params structs. */
+/* Each field in the Q format of its kind (pm3r_machine.h's lists, from the schema). */
 int pm3r_machine_to_q31(const pm3r_machine *m, pm3r_params_q31 *out)
 {
     if (m == NULL || out == NULL) {
@@ -126,40 +119,20 @@ int pm3r_machine_to_q31(const pm3r_machine *m, pm3r_params_q31 *out)
     }
     pm3r_params_q31 p;
     int ok = 1;
-    vec_q(m->h, p.h, PM3R_QF_LEN, &ok);
-    for (int r = 0; r < 3; ++r) {
-        vec_q(m->platform_inertia[r], p.platform_inertia[r], PM3R_QF_INERTIA, &ok);
-    }
-    vec_q(m->gravity, p.gravity, PM3R_QF_ACC, &ok);
+#define PM3R_TO_Q(src, dst, member, count, fb) \
+    field_q((const double *)(const void *)&(src)->member, (int32_t *)(void *)&(dst)->member, count, fb, &ok);
+#define PM3R_TOP_Q(member, count, fb) PM3R_TO_Q(m, &p, member, count, fb)
+#define PM3R_CHAIN_Q(member, count, fb) PM3R_TO_Q(&m->chain[i], &p.chain[i], member, count, fb)
+#define PM3R_LIMITS_Q(member, count, fb) PM3R_TO_Q(&m->limits, &p.limits, member, count, fb)
+    PM3R_CORE_PARAMS_FIELDS(PM3R_TOP_Q)
     for (int i = 0; i < PM3R_NUM_CHAINS; ++i) {
-        const pm3r_machine_chain *c = &m->chain[i];
-        pm3r_chain_params_q31 *o = &p.chain[i];
-        vec_q(c->a, o->a, PM3R_QF_LEN, &ok);
-        vec_q(c->b, o->b, PM3R_QF_LEN, &ok);
-        vec_q(c->d, o->d, PM3R_QF_LEN, &ok);
-        vec_q(c->e, o->e, PM3R_QF_UNIT, &ok);
-        o->strut_length = to_q(c->strut_length, PM3R_QF_LEN, &ok);
-        o->strut_mass = to_q(c->strut_mass, PM3R_QF_MASS, &ok);
-        o->strut_com = to_q(c->strut_com, PM3R_QF_LEN, &ok);
-        o->strut_inertia_t = to_q(c->strut_inertia_t, PM3R_QF_INERTIA, &ok);
-        o->strut_inertia_a = to_q(c->strut_inertia_a, PM3R_QF_INERTIA, &ok);
-        o->slider_mass = to_q(c->slider_mass, PM3R_QF_MASS, &ok);
-        o->lead = to_q(c->lead, PM3R_QF_LEN, &ok);
-        o->screw_inertia = to_q(c->screw_inertia, PM3R_QF_INERTIA, &ok);
-        o->rotor_inertia = to_q(c->rotor_inertia, PM3R_QF_INERTIA, &ok);
-        o->stroke_min = to_q(c->stroke_min, PM3R_QF_LEN, &ok);
-        o->stroke_max = to_q(c->stroke_max, PM3R_QF_LEN, &ok);
+        PM3R_CORE_CHAIN_FIELDS(PM3R_CHAIN_Q)
     }
-    const pm3r_machine_limits *l = &m->limits;
-    p.limits.inverse_index_min = to_q(l->inverse_index_min, PM3R_QF_UNIT, &ok);
-    p.limits.direct_index_min = to_q(l->direct_index_min, PM3R_QF_UNIT, &ok);
-    p.limits.phi_max = to_q(l->phi_max, PM3R_QF_ANGLE, &ok);
-    p.limits.dphi_max = to_q(l->dphi_max, PM3R_QF_RATE, &ok);
-    p.limits.ddphi_max = to_q(l->ddphi_max, PM3R_QF_ANGACC, &ok);
-    p.limits.dddphi_max = to_q(l->dddphi_max, PM3R_QF_ANGJERK, &ok);
-    p.limits.force_max = to_q(l->force_max, PM3R_QF_FORCE, &ok);
-    p.limits.moment_max = to_q(l->moment_max, PM3R_QF_MOMENT, &ok);
-    p.limits.point_max = to_q(l->point_max, PM3R_QF_LEN, &ok);
+    PM3R_CORE_LIMITS_FIELDS(PM3R_LIMITS_Q)
+#undef PM3R_TO_Q
+#undef PM3R_TOP_Q
+#undef PM3R_CHAIN_Q
+#undef PM3R_LIMITS_Q
     if (!ok) {
         return PM3R_DRIVE_ERR_MACHINE;
     }

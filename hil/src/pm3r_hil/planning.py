@@ -14,8 +14,9 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from pm3r_hil.params_layout import ParamsStruct
 from pm3r_hil.protocol import Protocol, ProtocolError, Wrench
-from pm3r_hil.reference import Expected, ParamsStruct, Reference, Setpoint, Trajectory
+from pm3r_hil.reference import Expected, Reference, Setpoint, Trajectory
 from pm3r_hil.runner import Plan, RunConfig, RunError
 
 

@@ -1,9 +1,10 @@
 """The reference model (host/, double precision) called through its C ABI with ctypes.
 
 This is the only way the Python side gets expected values: no copy of the model lives here. The
-ctypes structures below mirror host/include/pm3r_ref.h field by field; `Reference` refuses a
-library whose `pm3r_ref_sizeof_*` disagree with them, so a change to the header that is not
-made here too is an error at load, not garbage at run time.
+ctypes structures below mirror host/include/pm3r_ref.h field by field (the parameters' are
+generated from the machine schema: pm3r_hil.params_layout); `Reference` refuses a library
+whose `pm3r_ref_sizeof_*` disagree with them, so a change to the header that is not made here
+too is an error at load, not garbage at run time.
 
 Units and frames are the header's (SI; base frame O-xyz, platform frame O'-uvw). Arrays handed
 back are numpy float64, read-only; per-motor arrays hold motors 1..3 in that order (axis -1).
@@ -21,6 +22,7 @@ from typing import Final
 import numpy as np
 from numpy.typing import NDArray
 
+from pm3r_hil import params_layout
 from pm3r_hil.protocol import Wrench
 from pm3r_hil.results import FloatArray
 
@@ -51,68 +53,17 @@ CODES: Final = {
     -20: "bad trajectory",
     -21: "I/O error",
     -22: "bad argument",
+    -23: "no convergence",
 }
+
+#: The parameter structs, generated from the machine schema (tools/machine_schema.py).
+ChainStruct = params_layout.ChainStruct
+LimitsStruct = params_layout.LimitsStruct
+ParamsStruct = params_layout.ParamsStruct
 
 _D3 = ctypes.c_double * 3
 _D33 = _D3 * 3
 _D32 = (ctypes.c_double * 2) * 3
-
-
-class ChainStruct(ctypes.Structure):
-    """pm3r_ref_chain."""
-
-    _fields_ = (
-        ("a", _D3),  # m, platform frame: A_i relative to O'
-        ("b", _D3),  # m, base frame: origin of slider travel
-        ("d", _D3),  # m, base frame: C_i relative to the screw axis
-        ("e", _D3),  # unit, base frame: slider direction
-        ("strut_length", ctypes.c_double),  # m
-        ("strut_mass", ctypes.c_double),  # kg
-        ("strut_com", ctypes.c_double),  # m, from C_i along the strut
-        ("strut_inertia_t", ctypes.c_double),  # kg*m^2
-        ("strut_inertia_a", ctypes.c_double),  # kg*m^2
-        ("slider_mass", ctypes.c_double),  # kg
-        ("lead", ctypes.c_double),  # m/rev
-        ("screw_inertia", ctypes.c_double),  # kg*m^2
-        ("rotor_inertia", ctypes.c_double),  # kg*m^2
-        ("stroke_min", ctypes.c_double),  # m
-        ("stroke_max", ctypes.c_double),  # m
-        ("torque_continuous", ctypes.c_double),  # N*m
-        ("torque_peak", ctypes.c_double),  # N*m
-        ("friction_coulomb", ctypes.c_double),  # N*m
-        ("friction_viscous", ctypes.c_double),  # N*m*s/rad
-        ("friction_omega_s", ctypes.c_double),  # rad/s
-    )
-
-
-class LimitsStruct(ctypes.Structure):
-    """pm3r_ref_limits."""
-
-    _fields_ = (
-        ("inverse_index_min", ctypes.c_double),
-        ("direct_index_min", ctypes.c_double),
-        ("phi_max", ctypes.c_double),  # rad
-        ("dphi_max", ctypes.c_double),  # rad/s
-        ("ddphi_max", ctypes.c_double),  # rad/s^2
-        ("dddphi_max", ctypes.c_double),  # rad/s^3
-        ("force_max", ctypes.c_double),  # N
-        ("moment_max", ctypes.c_double),  # N*m
-        ("point_max", ctypes.c_double),  # m
-    )
-
-
-class ParamsStruct(ctypes.Structure):
-    """pm3r_ref_params."""
-
-    _fields_ = (
-        ("h", _D3),  # m, base frame: O'
-        ("platform_mass", ctypes.c_double),  # kg
-        ("platform_inertia", _D33),  # kg*m^2, platform frame, about O'
-        ("gravity", _D3),  # m/s^2, base frame
-        ("home", _D3),  # rad
-        ("chain", ChainStruct * CHAINS),
-        ("limits", LimitsStruct),
-    )
 
 
 class InputStruct(ctypes.Structure):
