@@ -25,6 +25,12 @@ TOP = Path(__file__).resolve().parents[2]
 DBC = TOP / "firmware/protocol/pm3r.dbc"
 
 
+def load_dbc() -> cantools.database.can.Database:
+    db = cantools.database.load_file(str(DBC))
+    assert isinstance(db, cantools.database.can.Database)
+    return db
+
+
 def tool(name: str) -> ModuleType:
     if str(TOP / "tools") not in sys.path:
         sys.path.insert(0, str(TOP / "tools"))
@@ -78,7 +84,7 @@ def test_status_codes_agree() -> None:
     fewer = {k: v for k, v in CODES.items() if k != -23}
     assert status_problems(status_h, params_h, fewer) != []
     # The DBC's core_status spans every pm3r_status.
-    db = cantools.database.load_file(str(DBC))
+    db = load_dbc()
     least = min(c_enum(status_h, "PM3R_ERR_").values())
     for msg in db.messages:
         for sig in msg.signals:
@@ -108,7 +114,7 @@ def id_problems(db: cantools.database.can.Database, drive_h: str) -> list[str]:
 
 
 def test_frame_ids_agree_with_the_dbc() -> None:
-    db = cantools.database.load_file(str(DBC))
+    db = load_dbc()
     drive_h = (TOP / "firmware/include/pm3r/pm3r_drive.h").read_text()
     assert id_problems(db, drive_h) == []
     moved = drive_h.replace(
