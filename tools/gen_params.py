@@ -54,6 +54,44 @@ def lists(
     ]
 
 
+#: The reference's return codes: name, value, what it means (the text the binding shows),
+#: and a comment for the header. The guard's are pm3r_status's (test_one_source checks).
+RETURN_CODES = (
+    ("OK", 0, "ok", ""),
+    ("ERR_PARAM", -1, "bad parameter", "a bad parameter file or value"),
+    ("ERR_NOT_FINITE", -2, "not finite", ""),
+    ("ERR_INPUT_LIMIT", -3, "input beyond its limit", ""),
+    ("ERR_UNREACHABLE", -4, "unreachable", ""),
+    ("ERR_STROKE", -5, "slider beyond its stroke", ""),
+    ("ERR_INVERSE_SINGULAR", -6, "inverse singularity", ""),
+    ("ERR_DIRECT_SINGULAR", -7, "direct singularity", ""),
+    (
+        "ERR_TRAJECTORY",
+        -20,
+        "bad trajectory",
+        "unknown trajectory name or malformed trajectory file",
+    ),
+    ("ERR_IO", -21, "I/O error", "a file could not be read or written"),
+    ("ERR_ARG", -22, "bad argument", "a bad argument (NULL, n = 0, ...)"),
+    (
+        "ERR_NO_CONVERGENCE",
+        -23,
+        "no convergence",
+        "forward kinematics: Newton-Raphson did not converge",
+    ),
+)
+
+
+def codes_enum() -> str:
+    rows = [
+        f"    PM3R_REF_{name} = {value}"
+        + ("," if k < len(RETURN_CODES) - 1 else "")
+        + (f" /* {doc} */" if doc else "")
+        for k, (name, value, _, doc) in enumerate(RETURN_CODES)
+    ]
+    return "enum {\n" + "\n".join(rows) + "\n};"
+
+
 def params_h() -> str:
     rows = [f'{f.group}, {f.name}, {f.count}, "{f.json}", {f.rule}' for f in FIELDS]
     return f"""/* pm3r_params.h: {STAMP}.
@@ -76,20 +114,7 @@ extern "C" {{
 
 /* Return codes of this library and of the reference. The guard verdicts -2..-7 are the
  * firmware's pm3r_status (firmware/include/pm3r/pm3r_status.h; tests/python checks both). */
-enum {{
-    PM3R_REF_OK = 0,
-    PM3R_REF_ERR_PARAM = -1,          /* a bad parameter file or value */
-    PM3R_REF_ERR_NOT_FINITE = -2,
-    PM3R_REF_ERR_INPUT_LIMIT = -3,
-    PM3R_REF_ERR_UNREACHABLE = -4,
-    PM3R_REF_ERR_STROKE = -5,
-    PM3R_REF_ERR_INVERSE_SINGULAR = -6,
-    PM3R_REF_ERR_DIRECT_SINGULAR = -7,
-    PM3R_REF_ERR_TRAJECTORY = -20,    /* unknown trajectory name or malformed trajectory file */
-    PM3R_REF_ERR_IO = -21,            /* a file could not be read or written */
-    PM3R_REF_ERR_ARG = -22,           /* a bad argument (NULL, n = 0, ...) */
-    PM3R_REF_ERR_NO_CONVERGENCE = -23 /* forward kinematics: Newton-Raphson did not converge */
-}};
+{codes_enum()}
 
 /* One chain. Friction of screw, nut and bearings referred to the motor shaft: acting on the
  * shaft, tau_friction = -(friction_coulomb tanh(omega / friction_omega_s) + friction_viscous
@@ -147,21 +172,36 @@ def machine_h() -> str:
 
 #include "pm3r_core.h"
 
-typedef struct pm3r_machine_chain {{
-{c_members(drive["chain"])}}} pm3r_machine_chain;
-
-typedef struct pm3r_machine_limits {{
-{c_members(drive["limits"])}}} pm3r_machine_limits;
-
-typedef struct pm3r_machine {{
-{c_members(drive["params"])}    pm3r_machine_chain chain[PM3R_NUM_CHAINS];
-    pm3r_machine_limits limits;
-}} pm3r_machine;
-
-/* Every field of pm3r_machine's structs, by group (count 9: a 3x3 matrix, row-major). */
+/* Every field of pm3r_machine's structs, by group: X(member, count, dims), count 9 a 3x3
+ * matrix (row-major), dims the member's array dimensions (empty for a scalar). The members'
+ * units and meanings are pm3r_params.h's. */
 """
     ]
-    out += lists("PM3R_MACHINE", "member, count", drive, lambda f: f"{f.name}, {f.count}")
+    out += lists(
+        "PM3R_MACHINE",
+        "member, count, dims",
+        drive,
+        lambda f: f"{f.name}, {f.count}, {c_decl(f)[len(f.name) :]}",
+    )
+    out.append(
+        """
+#define PM3R_MACHINE_MEMBER(member, count, dims) double member dims;
+typedef struct pm3r_machine_chain {
+    PM3R_MACHINE_CHAIN_FIELDS(PM3R_MACHINE_MEMBER)
+} pm3r_machine_chain;
+
+typedef struct pm3r_machine_limits {
+    PM3R_MACHINE_LIMITS_FIELDS(PM3R_MACHINE_MEMBER)
+} pm3r_machine_limits;
+
+typedef struct pm3r_machine {
+    PM3R_MACHINE_PARAMS_FIELDS(PM3R_MACHINE_MEMBER)
+    pm3r_machine_chain chain[PM3R_NUM_CHAINS];
+    pm3r_machine_limits limits;
+} pm3r_machine;
+#undef PM3R_MACHINE_MEMBER
+"""
+    )
     out.append(
         "\n/* The fields of the cores' parameter structs (pm3r_params_f32, pm3r_params_q31: the"
         " same\n * members in the same order), with the fraction bits of the q31 core's format"
@@ -189,6 +229,10 @@ def ctypes_fields(fields: tuple[Field, ...]) -> str:
     return "".join(f'        ("{f.name}", {kind[f.count]}),  # {f.unit}\n' for f in fields)
 
 
+def codes_py() -> str:
+    return "".join(f'    {value}: "{text}",\n' for _, value, text, _ in RETURN_CODES)
+
+
 def layout_py() -> str:
     return f'''"""The ctypes mirror of pm3r_ref_params (host/include/pm3r_params.h).
 
@@ -201,6 +245,9 @@ import ctypes
 from typing import Final
 
 CHAINS: Final = {CHAINS}
+#: The reference's return codes by number (pm3r_params.h).
+CODES: Final = {{
+{codes_py()}}}
 _D3 = ctypes.c_double * 3
 _D33 = _D3 * 3
 

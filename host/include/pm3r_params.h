@@ -20,16 +20,16 @@ extern "C" {
  * firmware's pm3r_status (firmware/include/pm3r/pm3r_status.h; tests/python checks both). */
 enum {
     PM3R_REF_OK = 0,
-    PM3R_REF_ERR_PARAM = -1,          /* a bad parameter file or value */
+    PM3R_REF_ERR_PARAM = -1, /* a bad parameter file or value */
     PM3R_REF_ERR_NOT_FINITE = -2,
     PM3R_REF_ERR_INPUT_LIMIT = -3,
     PM3R_REF_ERR_UNREACHABLE = -4,
     PM3R_REF_ERR_STROKE = -5,
     PM3R_REF_ERR_INVERSE_SINGULAR = -6,
     PM3R_REF_ERR_DIRECT_SINGULAR = -7,
-    PM3R_REF_ERR_TRAJECTORY = -20,    /* unknown trajectory name or malformed trajectory file */
-    PM3R_REF_ERR_IO = -21,            /* a file could not be read or written */
-    PM3R_REF_ERR_ARG = -22,           /* a bad argument (NULL, n = 0, ...) */
+    PM3R_REF_ERR_TRAJECTORY = -20, /* unknown trajectory name or malformed trajectory file */
+    PM3R_REF_ERR_IO = -21, /* a file could not be read or written */
+    PM3R_REF_ERR_ARG = -22, /* a bad argument (NULL, n = 0, ...) */
     PM3R_REF_ERR_NO_CONVERGENCE = -23 /* forward kinematics: Newton-Raphson did not converge */
 };
 

@@ -20,18 +20,11 @@ using pm3r::report;
 
 template <class F>
 int guarded(char *err, size_t err_len, F &&body) {
-    try {
-        body();
-        return report(err, err_len, PM3R_REF_OK, "");
-    } catch (const pm3r::ParamError &e) {
-        return report(err, err_len, PM3R_REF_ERR_PARAM, e.what());
-    } catch (const pm3r::PoseError &e) {
-        return report(err, err_len, e.code, e.what());
-    } catch (const pm3r::TrajectoryError &e) {
-        return report(err, err_len, PM3R_REF_ERR_TRAJECTORY, e.what());
-    } catch (const std::exception &e) {
-        return report(err, err_len, PM3R_REF_ERR_ARG, e.what());
-    }
+    return pm3r::guarded(err, err_len, body, [](const std::exception &e) {
+        if (const auto *pose = dynamic_cast<const pm3r::PoseError *>(&e)) return pose->code;
+        if (dynamic_cast<const pm3r::TrajectoryError *>(&e) != nullptr) return static_cast<int>(PM3R_REF_ERR_TRAJECTORY);
+        return static_cast<int>(PM3R_REF_ERR_ARG);
+    });
 }
 
 }  // namespace

@@ -296,14 +296,7 @@ using pm3r::report;
 
 template <class F>
 int guarded(char *err, size_t err_len, F &&body) {
-    try {
-        body();
-        return report(err, err_len, PM3R_REF_OK, "");
-    } catch (const pm3r::ParamError &e) {
-        return report(err, err_len, PM3R_REF_ERR_PARAM, e.what());
-    } catch (const std::exception &e) {
-        return report(err, err_len, PM3R_REF_ERR_PARAM, e.what());
-    }
+    return pm3r::guarded(err, err_len, body, [](const std::exception &) { return PM3R_REF_ERR_PARAM; });
 }
 
 }  // namespace

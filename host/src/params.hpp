@@ -26,4 +26,19 @@ void check_fields(const pm3r_ref_params &p);
 // returns code.
 int report(char *err, size_t err_len, int code, const char *what);
 
+// Runs body for a C ABI function: exceptions never cross it. Returns PM3R_REF_OK, or the code
+// of what body threw (PM3R_REF_ERR_PARAM for a ParamError, code_of(e) for any other) with its
+// message in err.
+template <class F, class C>
+int guarded(char *err, size_t err_len, F &&body, C &&code_of) {
+    try {
+        body();
+        return report(err, err_len, PM3R_REF_OK, "");
+    } catch (const ParamError &e) {
+        return report(err, err_len, PM3R_REF_ERR_PARAM, e.what());
+    } catch (const std::exception &e) {
+        return report(err, err_len, code_of(e), e.what());
+    }
+}
+
 }  // namespace pm3r

@@ -10,86 +10,62 @@
 
 #include "pm3r_core.h"
 
+/* Every field of pm3r_machine's structs, by group: X(member, count, dims), count 9 a 3x3
+ * matrix (row-major), dims the member's array dimensions (empty for a scalar). The members'
+ * units and meanings are pm3r_params.h's. */
+/* X(member, count, dims) */
+#define PM3R_MACHINE_PARAMS_FIELDS(X) \
+    X(h, 3, [3]) \
+    X(platform_inertia, 9, [3][3]) \
+    X(gravity, 3, [3])
+/* X(member, count, dims) */
+#define PM3R_MACHINE_CHAIN_FIELDS(X) \
+    X(a, 3, [3]) \
+    X(b, 3, [3]) \
+    X(d, 3, [3]) \
+    X(e, 3, [3]) \
+    X(strut_length, 1, ) \
+    X(strut_mass, 1, ) \
+    X(strut_com, 1, ) \
+    X(strut_inertia_t, 1, ) \
+    X(strut_inertia_a, 1, ) \
+    X(slider_mass, 1, ) \
+    X(lead, 1, ) \
+    X(screw_inertia, 1, ) \
+    X(rotor_inertia, 1, ) \
+    X(stroke_min, 1, ) \
+    X(stroke_max, 1, ) \
+    X(torque_peak, 1, ) \
+    X(friction_coulomb, 1, ) \
+    X(friction_viscous, 1, ) \
+    X(friction_omega_s, 1, )
+/* X(member, count, dims) */
+#define PM3R_MACHINE_LIMITS_FIELDS(X) \
+    X(inverse_index_min, 1, ) \
+    X(direct_index_min, 1, ) \
+    X(phi_max, 1, ) \
+    X(dphi_max, 1, ) \
+    X(ddphi_max, 1, ) \
+    X(dddphi_max, 1, ) \
+    X(force_max, 1, ) \
+    X(moment_max, 1, ) \
+    X(point_max, 1, )
+
+#define PM3R_MACHINE_MEMBER(member, count, dims) double member dims;
 typedef struct pm3r_machine_chain {
-    double a[3]; /* m, platform frame: A_i relative to O' */
-    double b[3]; /* m, base frame: origin of slider travel */
-    double d[3]; /* m, base frame: C_i from the screw axis */
-    double e[3]; /* 1, base frame: slider direction (unit) */
-    double strut_length; /* m, C_i to A_i */
-    double strut_mass; /* kg */
-    double strut_com; /* m, from C_i */
-    double strut_inertia_t; /* kg*m^2, transverse, about the strut's centre */
-    double strut_inertia_a; /* kg*m^2, axial */
-    double slider_mass; /* kg */
-    double lead; /* m/rev */
-    double screw_inertia; /* kg*m^2 */
-    double rotor_inertia; /* kg*m^2, rotor with coupler */
-    double stroke_min; /* m, least q_i */
-    double stroke_max; /* m, greatest q_i */
-    double torque_peak; /* N*m, the motor's limit (the plant and the servo clamp to it) */
-    double friction_coulomb; /* N*m, at the motor shaft (see pm3r_ref_chain) */
-    double friction_viscous; /* N*m*s/rad */
-    double friction_omega_s; /* rad/s, the speed below which Coulomb friction is smoothed */
+    PM3R_MACHINE_CHAIN_FIELDS(PM3R_MACHINE_MEMBER)
 } pm3r_machine_chain;
 
 typedef struct pm3r_machine_limits {
-    double inverse_index_min; /* 1, guard: refuse below */
-    double direct_index_min; /* 1, guard: refuse below */
-    double phi_max; /* rad, per component */
-    double dphi_max; /* rad/s */
-    double ddphi_max; /* rad/s^2 */
-    double dddphi_max; /* rad/s^3 */
-    double force_max; /* N, per component */
-    double moment_max; /* N*m, per component */
-    double point_max; /* m, per component */
+    PM3R_MACHINE_LIMITS_FIELDS(PM3R_MACHINE_MEMBER)
 } pm3r_machine_limits;
 
 typedef struct pm3r_machine {
-    double h[3]; /* m, base frame: O' */
-    double platform_inertia[3][3]; /* kg*m^2, platform frame, about O' */
-    double gravity[3]; /* m/s^2, base frame */
+    PM3R_MACHINE_PARAMS_FIELDS(PM3R_MACHINE_MEMBER)
     pm3r_machine_chain chain[PM3R_NUM_CHAINS];
     pm3r_machine_limits limits;
 } pm3r_machine;
-
-/* Every field of pm3r_machine's structs, by group (count 9: a 3x3 matrix, row-major). */
-/* X(member, count) */
-#define PM3R_MACHINE_PARAMS_FIELDS(X) \
-    X(h, 3) \
-    X(platform_inertia, 9) \
-    X(gravity, 3)
-/* X(member, count) */
-#define PM3R_MACHINE_CHAIN_FIELDS(X) \
-    X(a, 3) \
-    X(b, 3) \
-    X(d, 3) \
-    X(e, 3) \
-    X(strut_length, 1) \
-    X(strut_mass, 1) \
-    X(strut_com, 1) \
-    X(strut_inertia_t, 1) \
-    X(strut_inertia_a, 1) \
-    X(slider_mass, 1) \
-    X(lead, 1) \
-    X(screw_inertia, 1) \
-    X(rotor_inertia, 1) \
-    X(stroke_min, 1) \
-    X(stroke_max, 1) \
-    X(torque_peak, 1) \
-    X(friction_coulomb, 1) \
-    X(friction_viscous, 1) \
-    X(friction_omega_s, 1)
-/* X(member, count) */
-#define PM3R_MACHINE_LIMITS_FIELDS(X) \
-    X(inverse_index_min, 1) \
-    X(direct_index_min, 1) \
-    X(phi_max, 1) \
-    X(dphi_max, 1) \
-    X(ddphi_max, 1) \
-    X(dddphi_max, 1) \
-    X(force_max, 1) \
-    X(moment_max, 1) \
-    X(point_max, 1)
+#undef PM3R_MACHINE_MEMBER
 
 /* The fields of the cores' parameter structs (pm3r_params_f32, pm3r_params_q31: the same
  * members in the same order), with the fraction bits of the q31 core's format for each. */

@@ -9,6 +9,21 @@ import ctypes
 from typing import Final
 
 CHAINS: Final = 3
+#: The reference's return codes by number (pm3r_params.h).
+CODES: Final = {
+    0: "ok",
+    -1: "bad parameter",
+    -2: "not finite",
+    -3: "input beyond its limit",
+    -4: "unreachable",
+    -5: "slider beyond its stroke",
+    -6: "inverse singularity",
+    -7: "direct singularity",
+    -20: "bad trajectory",
+    -21: "I/O error",
+    -22: "bad argument",
+    -23: "no convergence",
+}
 _D3 = ctypes.c_double * 3
 _D33 = _D3 * 3
 

@@ -41,20 +41,7 @@ MAP_EXACT: Final = 0  # omega = dphi_z z + dphi_y Rz y + dphi_x Rz Ry x
 MAP_PAPER: Final = 1  # the paper's Eq. 2, omega = dphi
 
 #: The header's return codes by number (the guard verdicts are the firmware's pm3r_status).
-CODES: Final = {
-    0: "ok",
-    -1: "bad parameter",
-    -2: "not finite",
-    -3: "input beyond its limit",
-    -4: "unreachable",
-    -5: "slider beyond its stroke",
-    -6: "inverse singularity",
-    -7: "direct singularity",
-    -20: "bad trajectory",
-    -21: "I/O error",
-    -22: "bad argument",
-    -23: "no convergence",
-}
+CODES: Final = params_layout.CODES
 
 #: The parameter structs, generated from the machine schema (tools/machine_schema.py).
 ChainStruct = params_layout.ChainStruct
