@@ -19,7 +19,8 @@ import pytest
 
 from pm3r_hil import ident, physfit
 from pm3r_hil.exchange import SERVO_CSV_HEADER
-from pm3r_hil.reference import ParamsStruct, Reference, ReferenceError, Trajectory
+from pm3r_hil.params_layout import ParamsStruct
+from pm3r_hil.reference import Reference, ReferenceError, Trajectory
 
 TOP = Path(__file__).resolve().parents[2]
 NOMINAL = TOP / "host" / "params" / "default.json"
