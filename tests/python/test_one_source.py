@@ -92,12 +92,17 @@ def test_status_codes_agree() -> None:
                 assert sig.minimum == least and sig.maximum == 0, msg.name
 
 
+def dbc_stem(define: str) -> str:
+    """PM3R_DRIVE_ID_SETPOINT_COMPACT -> SetpointCompact, the DBC's name for it."""
+    return "".join(w.capitalize() for w in define.removeprefix("PM3R_DRIVE_ID_").split("_"))
+
+
 def id_problems(db: cantools.database.can.Database, drive_h: str) -> list[str]:
     bases = c_defines(drive_h, "PM3R_DRIVE_ID_")
     by_name = {m.name: m.frame_id for m in db.messages}
     out = []
     for name, base in bases.items():
-        stem = name.removeprefix("PM3R_DRIVE_ID_").capitalize()
+        stem = dbc_stem(name)
         if stem in by_name:
             if by_name[stem] != base:
                 out.append(f"{name} {base:#x}, DBC {stem} {by_name[stem]:#x}")
@@ -106,7 +111,7 @@ def id_problems(db: cantools.database.can.Database, drive_h: str) -> list[str]:
             got = by_name.get(f"{stem}_{node}")
             if got != base + node:
                 out.append(f"{name} {base:#x} + {node}, DBC {stem}_{node} {got}")
-    known = {n.removeprefix("PM3R_DRIVE_ID_").capitalize() for n in bases}
+    known = {dbc_stem(n) for n in bases}
     for msg in db.messages:
         if msg.name.rsplit("_", 1)[0] not in known and msg.name not in known:
             out.append(f"{msg.name}: no PM3R_DRIVE_ID_ base in pm3r_drive.h")
