@@ -15,6 +15,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from pm3r_hil import __version__
+from pm3r_hil.bounds import VM_BOUNDS, add_bounded
 from pm3r_hil.bus import (
     PLANT_CHANNEL,
     BusError,
@@ -111,12 +112,13 @@ def _build_parser() -> argparse.ArgumentParser:
         metavar="DIR",
         help="a folder the guest may write to (created; repeatable)",
     )
-    vm.add_argument(
+    add_bounded(
+        vm,
         "--timeout",
-        type=float,
+        VM_BOUNDS,
         default=600.0,
         metavar="S",
-        help="seconds COMMAND may take (the boot is allowed for on top; default 600)",
+        help_text="seconds COMMAND may take (the boot is allowed for on top; default 600)",
     )
     vm.add_argument(
         "--native-if-possible",

@@ -23,6 +23,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Final
 
+from pm3r_hil.bounds import COMPARE_BOUNDS as B
+from pm3r_hil.bounds import add_bounded
 from pm3r_hil.bus import PLANT_CHANNEL, NativeVerdict, in_vm, provision_native
 from pm3r_hil.exchange import exchange
 from pm3r_hil.protocol import ProtocolError
@@ -96,12 +98,13 @@ def add_compare_parser(commands: argparse._SubParsersAction[argparse.ArgumentPar
     cmp.add_argument(
         "--trajectory", action="append", metavar="NAME|FILE", help="repeatable (coning)"
     )
-    cmp.add_argument("--rate", type=float, default=1000.0, metavar="HZ", help="setpoints/s (1000)")
-    cmp.add_argument(
+    add_bounded(cmp, "--rate", B, "setpoints/s (1000)", default=1000.0, metavar="HZ")
+    add_bounded(
+        cmp,
         "--duration",
-        type=float,
+        B,
         metavar="S",
-        help="seconds of each closed-loop run (default: the trajectory's natural length; the "
+        help_text="seconds of each closed-loop run (default: the trajectory's natural length; the "
         "open-loop run always streams that)",
     )
     cmp.add_argument("--params", type=Path, default=DEFAULT_PARAMS, metavar="FILE")
@@ -113,58 +116,66 @@ def add_compare_parser(commands: argparse._SubParsersAction[argparse.ArgumentPar
         metavar="FILE",
         help="a plant machine (repeatable; default the drives' --params)",
     )
-    cmp.add_argument(
+    add_bounded(
+        cmp,
         "--kp",
-        type=float,
+        B,
         action="append",
         metavar="1/S",
-        help="a position loop gain for the drives (repeatable; default theirs)",
+        help_text="a position loop gain for the drives (repeatable; default theirs)",
     )
-    cmp.add_argument(
+    add_bounded(
+        cmp,
         "--substeps",
-        type=int,
+        B,
         action="append",
         metavar="N",
-        help="plant sub-steps per cycle (repeatable; default the plant's)",
+        help_text="plant sub-steps per cycle (repeatable; default the plant's)",
     )
-    cmp.add_argument(
+    add_bounded(
+        cmp,
         "--cycle-rate",
-        type=float,
+        B,
         default=CYCLE_RATE_DEFAULT,
         metavar="HZ",
-        help=f"control cycles per second on a native bus ({CYCLE_RATE_DEFAULT:g})",
+        help_text=f"control cycles per second on a native bus ({CYCLE_RATE_DEFAULT:g})",
     )
-    cmp.add_argument(
+    add_bounded(
+        cmp,
         "--vm-cycle-rate",
-        type=float,
+        B,
         default=VM_CYCLE_RATE,
         metavar="HZ",
-        help=f"control cycles per second when the bus is in the VM ({VM_CYCLE_RATE:g}: TCG "
+        help_text=f"control cycles per second when the bus is in the VM ({VM_CYCLE_RATE:g}: TCG "
         "carries about 1,700 frames/s and every cycle is four plant frames)",
     )
     cmp.add_argument("--plant", type=Path, metavar="PROGRAM", help="the pm3r-plant program")
     cmp.add_argument("--drive", type=Path, metavar="PROGRAM", help="the pm3r-drive program")
     cmp.add_argument("--drive-arg", action="append", default=[], metavar="ARG")
-    cmp.add_argument(
+    add_bounded(
+        cmp,
         "--settle",
-        type=float,
+        B,
         default=0.1,
         metavar="S",
-        help="the ratios leave out the first S seconds of each run, the loops' start on a "
+        help_text="the ratios leave out the first S seconds of each run, the loops' start on a "
         "machine already moving (0.1); the whole run's are shown beside them",
     )
     cmp.add_argument("--no-open-loop", action="store_true", help="skip the open-loop run")
-    cmp.add_argument(
+    add_bounded(
+        cmp,
         "--goal",
-        type=float,
+        B,
         default=GOAL_RATIO,
         metavar="RATIO",
-        help=f"the ratio (FF on / FF off) the table judges against ({GOAL_RATIO:g})",
+        help_text=f"the ratio (FF on / FF off) the table judges against ({GOAL_RATIO:g})",
     )
     cmp.add_argument(
         "--require-goal", action="store_true", help="a ratio beyond --goal fails the command"
     )
-    cmp.add_argument("--step-timeout", type=float, default=5.0, metavar="S")
+    add_bounded(
+        cmp, "--step-timeout", B, "lockstep: seconds per setpoint (5)", default=5.0, metavar="S"
+    )
     cmp.add_argument("--bus", choices=("auto", "native", "vm"), default="auto")
     cmp.add_argument("--out", type=Path, default=DEFAULT_OUT, metavar="DIR")
     cmp.add_argument("--no-plots", action="store_true", help="skip the PNG plots")

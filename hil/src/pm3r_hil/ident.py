@@ -33,6 +33,7 @@ from typing import Final
 import numpy as np
 from numpy.typing import NDArray
 
+from pm3r_hil.bounds import IDENT_BOUNDS, add_bounded
 from pm3r_hil.exchange import SERVO_CSV_HEADER
 from pm3r_hil.reference import (
     ID_CONDITION_MAX,
@@ -553,18 +554,20 @@ def _common(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--params", type=Path, required=True, help="the nominal machine (JSON)")
     ap.add_argument("--out", type=Path, required=True, help="the identified machine file")
     ap.add_argument("--report", type=Path, help="the fit's report (JSON)")
-    ap.add_argument("--cutoff", type=float, default=CUTOFF_HZ, help="low-pass corner, Hz")
-    ap.add_argument(
+    add_bounded(ap, "--cutoff", IDENT_BOUNDS, "low-pass corner, Hz", default=CUTOFF_HZ)
+    add_bounded(
+        ap,
         "--condition-max",
-        type=float,
+        IDENT_BOUNDS,
+        "refuse a fit whose condition number is above this",
         default=ID_CONDITION_MAX,
-        help="refuse a fit whose condition number is above this",
     )
-    ap.add_argument(
+    add_bounded(
+        ap,
         "--torque-noise",
-        type=float,
+        IDENT_BOUNDS,
         default=0.0,
-        help="N*m: Gaussian noise added to the logged torques (tests and bench only)",
+        help_text="N*m: Gaussian noise added to the logged torques (tests and bench only)",
     )
 
 
@@ -582,14 +585,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     else:
         ap.add_argument("--plant-params", type=Path, help="the plant's machine (default nominal)")
         ap.add_argument("--work", type=Path, help="folder for the excitation and the run")
-        ap.add_argument("--duration", type=float, default=5.0, help="excitation period, s")
-        ap.add_argument("--evaluations", type=int, default=3000, help="excitation design budget")
+        add_bounded(ap, "--duration", IDENT_BOUNDS, "excitation period, s", default=5.0)
+        add_bounded(ap, "--evaluations", IDENT_BOUNDS, "excitation design budget", default=3000)
         ap.add_argument("--sim", help="closed_loop_sim program instead of pm3r-hil run")
-        ap.add_argument(
+        add_bounded(
+            ap,
             "--cycle-rate",
-            type=float,
-            help="drives' control cycle, Hz (default 10000 with --sim, else 2000: what the VM's "
-            "bus carries at a useful speed, docs/closed_loop.md)",
+            IDENT_BOUNDS,
+            help_text="drives' control cycle, Hz (default 10000 with --sim, else 2000: what the "
+            "VM's bus carries at a useful speed, docs/closed_loop.md)",
         )
     args = ap.parse_args(args_in)
     if not (args.cutoff > 0.0 and args.torque_noise >= 0.0 and args.condition_max > 0.0):

@@ -14,6 +14,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from pm3r_hil.bounds import STREAM_S_MAX, check_setpoints
 from pm3r_hil.protocol import Protocol, ProtocolError, Wrench
 from pm3r_hil.reference import Expected, ParamsStruct, Reference, Setpoint, Trajectory
 from pm3r_hil.runner import Plan, RunConfig, RunError
@@ -25,7 +26,15 @@ def sample_times_us(rate_hz: float, duration_s: float) -> list[int]:
     if not (math.isfinite(duration_s) and duration_s > 0.0):
         raise RunError(f"--duration must be a positive number of seconds, got {duration_s}")
     # The same count as pm3r-ref simulate: floor(duration * rate) + 1, with its allowance.
-    n = math.floor(duration_s * rate_hz + 1e-9) + 1
+    try:
+        n = check_setpoints(rate_hz, duration_s)
+    except ValueError as exc:
+        raise RunError(str(exc)) from None
+    if (n - 1) / rate_hz > STREAM_S_MAX:
+        raise RunError(
+            f"{duration_s:g} s is longer than the {STREAM_S_MAX:g} s the frames' 32-bit "
+            "time stamps in us reach"
+        )
     if n < 2:
         raise RunError(f"{duration_s} s at {rate_hz} Hz is a single setpoint; need at least 2")
     us = [round(k * 1e6 / rate_hz) for k in range(n)]

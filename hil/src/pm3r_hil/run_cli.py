@@ -22,6 +22,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Final
 
+from pm3r_hil.bounds import RUN_BOUNDS, add_bounded
 from pm3r_hil.bus import (
     PLANT_CHANNEL,
     BusError,
@@ -133,14 +134,15 @@ def add_run_parser(commands: argparse._SubParsersAction[argparse.ArgumentParser]
         help="a built-in trajectory (pm3r-ref trajectories) or a CSV file in pm3r-ref's "
         "trajectory format (default coning)",
     )
-    run.add_argument(
-        "--rate", type=float, default=1000.0, metavar="HZ", help="setpoints per second (1000)"
+    add_bounded(
+        run, "--rate", RUN_BOUNDS, "setpoints per second (1000)", default=1000.0, metavar="HZ"
     )
-    run.add_argument(
+    add_bounded(
+        run,
         "--duration",
-        type=float,
+        RUN_BOUNDS,
+        "seconds of trajectory to stream (default: its natural length)",
         metavar="S",
-        help="seconds of trajectory to stream (default: its natural length)",
     )
     run.add_argument(
         "--params",
@@ -197,12 +199,13 @@ def add_run_parser(commands: argparse._SubParsersAction[argparse.ArgumentParser]
         metavar="ARG",
         help="an extra argument for every drive program (repeatable), e.g. --drive-arg=--no-timing",
     )
-    run.add_argument(
+    add_bounded(
+        run,
         "--step-timeout",
-        type=float,
+        RUN_BOUNDS,
+        "lockstep: seconds to wait for one setpoint's statuses (2)",
         default=2.0,
         metavar="S",
-        help="lockstep: seconds to wait for one setpoint's statuses (2)",
     )
     run.add_argument(
         "--bus",
@@ -276,15 +279,16 @@ def add_closed_loop_options(run: argparse.ArgumentParser) -> None:
         metavar="PROGRAM",
         help="the pm3r-plant program ($PM3R_PLANT, else build/host/pm3r-plant)",
     )
-    group.add_argument(
+    add_bounded(
+        group,
         "--cycle-rate",
-        type=float,
-        metavar="HZ",
-        help=f"control cycles per second, drives and plant ({CYCLE_RATE_DEFAULT:g}); a whole "
+        RUN_BOUNDS,
+        f"control cycles per second, drives and plant ({CYCLE_RATE_DEFAULT:g}); a whole "
         "number of microseconds that divides the setpoint period",
+        metavar="HZ",
     )
-    group.add_argument(
-        "--substeps", type=int, metavar="N", help="the plant's RK4 sub-steps per cycle (its 4)"
+    add_bounded(
+        group, "--substeps", RUN_BOUNDS, "the plant's RK4 sub-steps per cycle (its 4)", metavar="N"
     )
     group.add_argument(
         "--plant-arg",
@@ -293,19 +297,21 @@ def add_closed_loop_options(run: argparse.ArgumentParser) -> None:
         metavar="ARG",
         help="an extra plant option (repeatable), e.g. --plant-arg=--fault=jam:2@0.3",
     )
-    group.add_argument(
+    add_bounded(
+        group,
         "--settle",
-        type=float,
-        metavar="S",
-        help="report.json's closed_loop_settled leaves out the first S seconds (the loops' "
+        RUN_BOUNDS,
+        "report.json's closed_loop_settled leaves out the first S seconds (the loops' "
         "start on a machine already moving; default 0.1); closed_loop covers the whole run",
-    )
-    group.add_argument(
-        "--hold",
-        type=float,
         metavar="S",
-        help="after a fault, stream on for S seconds so that the drives' hold runs on the "
+    )
+    add_bounded(
+        group,
+        "--hold",
+        RUN_BOUNDS,
+        "after a fault, stream on for S seconds so that the drives' hold runs on the "
         "plant (default 0: stop at the fault)",
+        metavar="S",
     )
 
 
