@@ -4,7 +4,9 @@
 #include <cstdio>
 #include <cstring>
 #include <map>
+#include <new>
 #include <sstream>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -120,6 +122,76 @@ int map_of(const Args &a) {
     throw std::runtime_error("--map is exact or paper, got '" + it->second + "'");
 }
 
+// What each numeric option may be: the table the check and the help's bounds section both read.
+struct Bound {
+    const char *name;
+    double lo, hi;
+    bool lo_open, whole;
+    const char *unit, *why;
+};
+
+// Samples and rows a command makes at most: simulate holds every sample (about 1 kB) in memory
+// before it writes the table, excitation writes a row of 13 numbers each.
+constexpr double kRowsMax = 1e6;
+
+const Bound kSimulateBounds[] = {
+    {"rate", 0.0, 1e6, true, false, "Hz", "a sample per microsecond at most"},
+    {"duration", 0.0, 1e6, true, false, "s", "and rate * duration at most 1e6 samples, held in memory"},
+};
+const Bound kFkBounds[] = {
+    {"tol", 0.0, 1.0, false, false, "m", "0 runs every iteration; a metre is the whole stroke"},
+    {"max-iter", 0.0, 1e6, false, true, "", "Newton-Raphson converges in a few or not at all"},
+};
+const Bound kExcitationBounds[] = {
+    {"duration", 0.1, 600.0, false, false, "s", "the excitation's period"},
+    {"seed", 1.0, 1e12, false, true, "", "any start; whole numbers up to 1e12"},
+    {"harmonics", 3.0, 20.0, false, true, "", "fewer cannot excite every base parameter"},
+    {"evaluations", 1.0, 1e5, false, true, "", "each evaluation samples the regressor 100 times"},
+    {"rate", 0.0, 1e6, true, false, "Hz", "and rate * duration at most 1e6 rows"},
+};
+
+template <size_t N> const Bound &bound_of(const Bound (&table)[N], const std::string &name) {
+    for (const Bound &b : table)
+        if (name == b.name) return b;
+    throw std::logic_error("no bound for --" + name);
+}
+
+std::string bound_text(const Bound &b) {
+    std::ostringstream m;
+    m << b.lo << (b.lo_open ? " < " : " <= ") << "value <= " << b.hi << (b.unit[0] ? " " : "") << b.unit;
+    if (b.whole) m << ", whole";
+    return m.str();
+}
+
+template <size_t N> void print_bounds(const Bound (&table)[N]) {
+    std::fputs("\nbounds (checked before anything is read or written):\n", stdout);
+    for (const Bound &b : table)
+        std::printf("  --%-12s %s (%s)\n", b.name, bound_text(b).c_str(), b.why);
+}
+
+double number(const std::string &name, const std::string &text);
+
+// The option's value if given (else fallback), within the table's bound for it.
+template <size_t N> double bounded(const Args &a, const Bound (&table)[N], const std::string &name, double fallback) {
+    const auto it = a.opt.find(name);
+    if (it == a.opt.end()) return fallback;
+    const Bound &b = bound_of(table, name);
+    const double v = number(name, it->second);
+    const bool low_ok = b.lo_open ? v > b.lo : v >= b.lo;
+    if (!low_ok || v > b.hi || (b.whole && v != std::floor(v)))
+        throw std::runtime_error("--" + name + " " + it->second + ": outside " + bound_text(b) + " (" + b.why + ")");
+    return v;
+}
+
+void check_rows(double duration, double rate, const char *what) {
+    if (duration * rate + 1.0 > kRowsMax) {
+        std::ostringstream m;
+        m << duration << " s at " << rate << " Hz is more than the " << kRowsMax << " " << what
+          << " a run makes: a shorter --duration or a lower --rate";
+        throw std::runtime_error(m.str());
+    }
+}
+
 const std::string &required(const Args &a, const std::string &name) {
     const auto it = a.opt.find(name);
     if (it == a.opt.end()) throw std::runtime_error("--" + name + " is required");
@@ -170,14 +242,18 @@ int cmd_simulate(int argc, char **argv) {
     const Args a = parse(argc, argv, 2, {"params", "trajectory", "duration", "rate", "out", "summary", "map", "force", "point", "moment"});
     if (a.help) {
         std::fputs(kSimulateUsage, stdout);
+        print_bounds(kSimulateBounds);
         return 0;
     }
+    const double rate = bounded(a, kSimulateBounds, "rate", 1000.0);
+    const double given_duration = bounded(a, kSimulateBounds, "duration", 0.0);
+    if (given_duration > 0.0) check_rows(given_duration, rate, "samples");
     const pm3r_ref_params p = pm3r::load_params_file(required(a, "params"));
     const std::string tname = required(a, "trajectory");
     const auto traj = pm3r::make_trajectory(tname);
     const std::string out = required(a, "out");
-    const double rate = a.opt.count("rate") ? number("rate", a.opt.at("rate")) : 1000.0;
-    const double duration = a.opt.count("duration") ? number("duration", a.opt.at("duration")) : traj->duration();
+    const double duration = given_duration > 0.0 ? given_duration : traj->duration();
+    check_rows(duration, rate, "samples");
     pm3r_ref_input wrench{};
     triple(a, "force", wrench.force);
     triple(a, "point", wrench.point);
@@ -289,20 +365,16 @@ int cmd_fk(int argc, char **argv) {
     const Args a = parse(argc, argv, 2, {"params", "q", "start", "tol", "max-iter"});
     if (a.help) {
         std::fputs(kFkUsage, stdout);
+        print_bounds(kFkBounds);
         return 0;
     }
+    const double tol = bounded(a, kFkBounds, "tol", 1e-15);
+    const double max_iter = bounded(a, kFkBounds, "max-iter", 50.0);
     const pm3r_ref_params p = pm3r::load_params_file(required(a, "params"));
     double q[3], start[3] = {p.home[0], p.home[1], p.home[2]};
     required(a, "q");
     triple(a, "q", q);
     triple(a, "start", start);
-    const double tol = a.opt.count("tol") ? number("tol", a.opt.at("tol")) : 1e-15;
-    double max_iter = 50;
-    if (a.opt.count("max-iter")) {
-        max_iter = number("max-iter", a.opt.at("max-iter"));
-        if (max_iter != std::floor(max_iter) || max_iter < 0 || max_iter > 1e6)
-            throw std::runtime_error("--max-iter needs a whole number in [0, 1000000]");
-    }
     const pm3r::ForwardKinematics fk = pm3r::forward_kinematics(p, pm3r::vec(q), pm3r::vec(start), tol, int(max_iter));
     std::printf("phi [rad]   % .15e % .15e % .15e\niterations  %d\n", fk.phi[0], fk.phi[1], fk.phi[2], fk.iterations);
     return 0;
@@ -323,21 +395,18 @@ int cmd_excitation(int argc, char **argv) {
     const Args a = parse(argc, argv, 2, {"params", "out", "duration", "seed", "harmonics", "evaluations", "rate"});
     if (a.help) {
         std::fputs(kExcitationUsage, stdout);
+        print_bounds(kExcitationBounds);
         return 0;
     }
+    pm3r::ExcitationOptions o;
+    o.period = bounded(a, kExcitationBounds, "duration", o.period);
+    o.seed = static_cast<uint64_t>(bounded(a, kExcitationBounds, "seed", static_cast<double>(o.seed)));
+    o.harmonics = static_cast<int>(bounded(a, kExcitationBounds, "harmonics", o.harmonics));
+    o.evaluations = static_cast<int>(bounded(a, kExcitationBounds, "evaluations", o.evaluations));
+    const double rate = bounded(a, kExcitationBounds, "rate", 1000.0);
+    check_rows(o.period, rate, "rows");
     const pm3r_ref_params p = pm3r::load_params_file(required(a, "params"));
     const std::string out = required(a, "out");
-    pm3r::ExcitationOptions o;
-    const auto whole = [&](const std::string &name, double v) {
-        if (!(v >= 1.0) || v != std::floor(v) || v > 1e12) throw std::runtime_error("--" + name + " needs a positive whole number");
-        return v;
-    };
-    if (a.opt.count("duration")) o.period = number("duration", a.opt.at("duration"));
-    if (a.opt.count("seed")) o.seed = static_cast<uint64_t>(whole("seed", number("seed", a.opt.at("seed"))));
-    if (a.opt.count("harmonics")) o.harmonics = static_cast<int>(whole("harmonics", std::min(number("harmonics", a.opt.at("harmonics")), 1e6)));
-    if (a.opt.count("evaluations")) o.evaluations = static_cast<int>(whole("evaluations", std::min(number("evaluations", a.opt.at("evaluations")), 1e9)));
-    const double rate = a.opt.count("rate") ? number("rate", a.opt.at("rate")) : 1000.0;
-    if (!(rate > 0.0) || rate > 1e6) throw std::runtime_error("--rate must lie in (0, 1e6] Hz");
     const pm3r::Excitation e = pm3r::design_excitation(p, o);
     const long n = static_cast<long>(std::ceil(o.period * rate - 1e-9));
     std::FILE *f = std::fopen(out.c_str(), "w");
@@ -410,6 +479,9 @@ int main(int argc, char **argv) {
         }
         std::fprintf(stderr, "pm3r-ref: unknown command '%s'\n%s", cmd.c_str(), kUsage);
         return 2;
+    } catch (const std::bad_alloc &) {
+        std::fprintf(stderr, "pm3r-ref %s: out of memory\n", cmd.c_str());
+        return 1;
     } catch (const std::exception &e) {
         std::fprintf(stderr, "pm3r-ref %s: %s\n", cmd.c_str(), e.what());
         return 1;

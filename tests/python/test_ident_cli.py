@@ -41,10 +41,14 @@ def test_help() -> None:
 @pytest.mark.parametrize(
     ("extra", "message"),
     [
-        (["--harmonics", "0"], "--harmonics needs a positive whole number"),
+        (["--harmonics", "0"], "--harmonics 0: outside 3 <= value <= 20, whole"),
+        (["--harmonics", "4.5"], "--harmonics 4.5: outside 3 <= value <= 20, whole"),
         (["--seed", "x"], "--seed needs a number"),
-        (["--duration", "-1"], "the period must be positive"),
-        (["--rate", "0"], "--rate must lie in"),
+        (["--duration", "-1"], "--duration -1: outside 0.1 <= value <= 600 s"),
+        (["--evaluations", "1e9"], "--evaluations 1e9: outside 1 <= value <= 100000, whole"),
+        (["--rate", "0"], "--rate 0: outside 0 < value <= 1e+06 Hz"),
+        # 600 s at 1e4 Hz: 6e6 rows, past the 1e6 a run writes.
+        (["--duration", "600", "--rate", "1e4"], "more than the 1e+06 rows"),
     ],
 )
 def test_bad_options_are_refused(tmp_path: Path, extra: list[str], message: str) -> None:

@@ -112,3 +112,39 @@ def test_yaw_sweep_keeps_the_chains_alike(tmp_path: Path) -> None:
             a, b, c = (row[f"{name}_{i}"] for i in (1, 2, 3))
             assert abs(a - b) <= 1e-12 * max(1.0, abs(a)) + 1e-15
             assert abs(a - c) <= 1e-12 * max(1.0, abs(a)) + 1e-15
+
+
+# Bounds of the numeric options, hand-derived: a sample per microsecond at most, at most 1e6
+# samples held in memory; checked before the machine file is read (a missing one here).
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["simulate", "--rate", "0"], "--rate 0: outside 0 < value <= 1e+06 Hz"),
+        (["simulate", "--rate", "2e6"], "--rate 2e6: outside 0 < value <= 1e+06 Hz"),
+        (["simulate", "--duration", "-1"], "--duration -1: outside 0 < value <= 1e+06 s"),
+        (["simulate", "--duration", "inf"], "--duration needs a number"),
+        # 2000 s at 1 kHz: 2,000,001 samples.
+        (["simulate", "--duration", "2000"], "more than the 1e+06 samples"),
+        (["fk", "--tol", "-1e-9"], "--tol -1e-9: outside 0 <= value <= 1 m"),
+        (["fk", "--max-iter", "1e7"], "--max-iter 1e7: outside 0 <= value <= 1e+06, whole"),
+        (["excitation", "--evaluations", "1e9"], "--evaluations 1e9: outside 1 <= value"),
+        (["excitation", "--duration", "1e9"], "--duration 1e9: outside 0.1 <= value <= 600 s"),
+        (["excitation", "--seed", "-3"], "--seed -3: outside 1 <= value <= 1e+12, whole"),
+    ],
+)
+def test_numeric_option_outside_its_bound(tmp_path: Path, argv: list[str], message: str) -> None:
+    out = tmp_path / "out.csv"
+    where = [] if argv[0] == "fk" else ["--out", str(out)]
+    done = run(*argv, "--params", str(tmp_path / "missing.json"), *where)
+    assert done.returncode == 1
+    assert message in done.stderr
+    assert "missing.json" not in done.stderr  # refused before the file was looked at
+    assert not out.exists()
+
+
+def test_bounds_are_in_the_help() -> None:
+    for cmd, option in (("simulate", "--rate"), ("fk", "--tol"), ("excitation", "--harmonics")):
+        done = run(cmd, "--help")
+        assert done.returncode == 0
+        bounds = done.stdout.split("bounds (checked before anything is read or written):")[1]
+        assert option in bounds and "value <=" in bounds
