@@ -6,6 +6,7 @@
 #include <fstream>
 #include <set>
 #include <sstream>
+#include <vector>
 
 #include <nlohmann/json.hpp>
 
@@ -234,19 +235,108 @@ void check_params(const pm3r_ref_params &p) {
     }
 }
 
+namespace {
+
+// The library's message without its "[json.exception.parse_error.101] " tag.
+std::string untagged(const char *what) {
+    const std::string m = what;
+    const size_t close = m.rfind("] ", m.find(' '));
+    return m.compare(0, 1, "[") == 0 && close != std::string::npos ? m.substr(close + 2) : m;
+}
+
+// What JSON itself allows and a machine file may not have (docs/input.md): a key twice in one
+// object (the parser would keep the last silently), nesting deeper than any machine's, and
+// numbers beyond a double (1e999, which the parser refuses as out of range).
+class Strict final : public nlohmann::json_sax<json> {
+public:
+    static constexpr size_t kMaxDepth = 16;
+    std::string error;
+
+    bool null() override { return value(); }
+    bool boolean(bool) override { return value(); }
+    bool number_integer(number_integer_t) override { return value(); }
+    bool number_unsigned(number_unsigned_t) override { return value(); }
+    bool number_float(number_float_t, const string_t &) override { return value(); }
+    bool string(string_t &) override { return value(); }
+    bool binary(binary_t &) override { return value(); }
+    bool start_object(std::size_t) override { return open(true); }
+    bool start_array(std::size_t) override { return open(false); }
+    bool end_object() override { return close(); }
+    bool end_array() override { return close(); }
+    bool key(string_t &k) override {
+        Level &top = stack_.back();
+        if (!top.keys.insert(k).second) {
+            error = (top.path.empty() ? "" : top.path + ".") + printable(k) + ": key given twice";
+            return false;
+        }
+        top.key = printable(k);
+        return true;
+    }
+    bool parse_error(std::size_t, const std::string &, const nlohmann::detail::exception &e) override {
+        error = "not valid JSON: " + untagged(e.what());
+        return false;
+    }
+
+private:
+    struct Level {
+        bool object;
+        std::string path, key;
+        size_t index = 0;
+        std::set<std::string> keys;
+    };
+    std::vector<Level> stack_;
+
+    std::string here() {
+        if (stack_.empty()) return "";
+        Level &top = stack_.back();
+        if (top.object) return top.path.empty() ? top.key : top.path + "." + top.key;
+        return top.path + "[" + std::to_string(top.index++) + "]";
+    }
+    bool value() {
+        if (!stack_.empty() && !stack_.back().object) ++stack_.back().index;
+        return true;
+    }
+    bool open(bool object) {
+        const std::string path = here();
+        if (stack_.size() >= kMaxDepth) {
+            error = (path.empty() ? "(top level)" : path) + ": nested deeper than " + std::to_string(kMaxDepth) + " levels";
+            return false;
+        }
+        stack_.push_back(Level{object, path, "", 0, {}});
+        return true;
+    }
+    bool close() {
+        stack_.pop_back();
+        return true;
+    }
+};
+
+// Bytes a machine file may have: the default machine is about 3 kB.
+constexpr std::streamoff kMaxParamsBytes = 1000000;
+
+}  // namespace
+
 pm3r_ref_params parse_params(const std::string &text) {
+    Strict strict;
+    if (!json::sax_parse(text, &strict)) throw ParamError(strict.error);
     json j;
     try {
         j = json::parse(text);
     } catch (const json::exception &e) {  // parse_error, and out_of_range for a number like 1e999
-        throw ParamError(std::string("not valid JSON: ") + e.what());
+        throw ParamError("not valid JSON: " + untagged(e.what()));
     }
     return from_json(j);
 }
 
 pm3r_ref_params load_params_file(const std::string &path) {
-    std::ifstream f(path);
+    std::ifstream f(path, std::ios::binary);
     if (!f) throw ParamError(path + ": cannot be read");
+    f.seekg(0, std::ios::end);
+    const std::streamoff size = f.tellg();
+    if (size > kMaxParamsBytes)
+        throw ParamError(path + ": " + std::to_string(size) + " bytes, more than the " + std::to_string(kMaxParamsBytes) +
+                         " a machine file may have");
+    f.seekg(0, std::ios::beg);
     std::stringstream ss;
     ss << f.rdbuf();
     try {

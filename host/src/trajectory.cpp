@@ -146,23 +146,43 @@ public:
 class FileTrajectory final : public Trajectory {
 public:
     explicit FileTrajectory(const std::string &path) {
-        std::ifstream f(path);
-        if (!f) throw TrajectoryError(path + ": cannot be read");
         static const char *cols[13] = {"t",        "phi_x",    "phi_y",    "phi_z",   "dphi_x",
                                        "dphi_y",   "dphi_z",   "ddphi_x",  "ddphi_y", "ddphi_z",
                                        "dddphi_x", "dddphi_y", "dddphi_z"};
-        std::string line;
+        // The rules for files as spreadsheets and other systems write them (docs/input.md):
+        // a UTF-8 byte order mark is skipped; lines end in LF, CRLF or CR alone; blank lines
+        // and spaces or tabs around a field are ignored; fields are separated by commas only,
+        // with a point as the decimal sign (';' or tab separators, the export of a locale with
+        // decimal commas, are refused with that said).
+        const std::string text = read_bounded(path);
+        size_t pos = text.compare(0, 3, "\xEF\xBB\xBF") == 0 ? 3 : 0;
         int lineno = 0;
-        while (std::getline(f, line)) {
+        while (pos < text.size()) {
+            const size_t eol = text.find_first_of("\r\n", pos);
+            const size_t stop = eol == std::string::npos ? text.size() : eol;
+            std::string line = text.substr(pos, stop - pos);
+            pos = stop == text.size() ? stop : stop + (text.compare(stop, 2, "\r\n") == 0 ? 2 : 1);
             ++lineno;
-            if (!line.empty() && line.back() == '\r') line.pop_back();
-            if (line.empty()) continue;
-            std::vector<std::string> fields;
-            std::stringstream ss(line);
-            std::string cell;
-            while (std::getline(ss, cell, ',')) fields.push_back(cell);
+            if (line.find_first_not_of(" \t") == std::string::npos) continue;
             const std::string where = path + ":" + std::to_string(lineno) + ": ";
-            if (fields.size() != 13) throw TrajectoryError(where + "expected 13 comma-separated fields, got " + std::to_string(fields.size()));
+            if (line.find(',') == std::string::npos && (line.find(';') != std::string::npos || line.find('\t') != std::string::npos))
+                throw TrajectoryError(where + "fields separated by '" + (line.find(';') != std::string::npos ? ";" : "tab") +
+                                      "': this format takes commas between fields and a point as the decimal sign "
+                                      "(export the sheet as CSV in an English locale)");
+            std::vector<std::string> fields;
+            for (size_t b = 0;;) {
+                const size_t comma = line.find(',', b);
+                const std::string cell = line.substr(b, comma == std::string::npos ? std::string::npos : comma - b);
+                const size_t first = cell.find_first_not_of(" \t"), last = cell.find_last_not_of(" \t");
+                fields.push_back(first == std::string::npos ? std::string() : cell.substr(first, last - first + 1));
+                if (comma == std::string::npos) break;
+                b = comma + 1;
+            }
+            if (fields.size() != 13)
+                throw TrajectoryError(where + "expected 13 comma-separated fields, got " + std::to_string(fields.size()) +
+                                      (header_seen_ && fields.size() > 13 ? " (a decimal comma? this format takes a point)" : ""));
+            if (rows_.size() >= kMaxRows)
+                throw TrajectoryError(where + "more than " + std::to_string(kMaxRows) + " rows of samples");
             if (!header_seen_) {
                 for (int c = 0; c < 13; ++c)
                     if (fields[c] != cols[c])
@@ -230,6 +250,25 @@ public:
 
 private:
     static constexpr double kMaxTime = 1e6;  // s, |t|
+    // Rows of samples a file may hold, and its size: the host's runs take at most 1e6 setpoints,
+    // and a row of 13 numbers at full precision is under 320 bytes.
+    static constexpr size_t kMaxRows = 1000000;
+    static constexpr std::streamoff kMaxBytes = 400000000;
+
+    static std::string read_bounded(const std::string &path) {
+        std::ifstream f(path, std::ios::binary);
+        if (!f) throw TrajectoryError(path + ": cannot be read");
+        f.seekg(0, std::ios::end);
+        const std::streamoff size = f.tellg();
+        if (size < 0) throw TrajectoryError(path + ": cannot be read");
+        if (size > kMaxBytes)
+            throw TrajectoryError(path + ": " + std::to_string(size) + " bytes, more than the " +
+                                  std::to_string(kMaxBytes) + " a trajectory file may have");
+        f.seekg(0, std::ios::beg);
+        std::string text(static_cast<size_t>(size), '\0');
+        if (!f.read(&text[0], size)) throw TrajectoryError(path + ": cannot be read");
+        return text;
+    }
     static constexpr double kMaxValue = 1e9; // rad, rad/s, rad/s^2, rad/s^3
     static constexpr double kMinStep = 1e-6; // s, between rows
     struct Row {
