@@ -2,9 +2,9 @@
 
 `pm3r-hil run` plans on the host (reference model, encoding), then calls runner.execute either
 in its own process (native vcan) or through this module inside the VM, and judges the record on
-the host either way. Here: read the plan (a pickle written by `pm3r-hil run` in its own output
-folder), start the drives or attach to them, stream, and write the record (a pickle) next to
-it. Only python-can and cantools are imported, because Python under the VM's TCG is slow.
+the host either way. Here: read the plan (JSON written by `pm3r-hil run` in its own output
+folder, pm3r_hil.wire), start the drives or attach to them, stream, and write the record (JSON)
+next to it. Only python-can and cantools are imported, because Python under the VM's TCG is slow.
 
 Exit status: 0 when the exchange was carried out (whatever its checks will say), 3 when it could
 not be (the message says why), 2 for a bad command line.
@@ -13,14 +13,14 @@ not be (the message says why), 2 for a bad command line.
 from __future__ import annotations
 
 import argparse
-import pickle
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Final, TypeVar
+from typing import Final
 
 import can
 
+from pm3r_hil import wire
 from pm3r_hil.canlog import write_candump
 from pm3r_hil.protocol import Protocol, ProtocolError
 from pm3r_hil.runner import (
@@ -34,30 +34,18 @@ from pm3r_hil.runner import (
 )
 
 EXIT_CANNOT_RUN: Final = 3
-_Pickled = TypeVar("_Pickled", Plan, RunRecord)
 
 
-def write_pickle(path: Path, obj: object) -> None:
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    with tmp.open("wb") as f:
-        pickle.dump(obj, f, protocol=pickle.HIGHEST_PROTOCOL)
-    tmp.replace(path)
-
-
-def _read_pickle(path: Path, kind: type[_Pickled], what: str) -> _Pickled:
-    with path.open("rb") as f:
-        obj = pickle.load(f)
-    if not isinstance(obj, kind):
-        raise RunError(f"{path}: not {what}")
-    return obj
+def write_json(path: Path, obj: Plan | RunRecord) -> None:
+    wire.write(path, obj)
 
 
 def read_plan(path: Path) -> Plan:
-    return _read_pickle(path, Plan, "a plan written by pm3r-hil run")
+    return wire.read(path, Plan, "a plan written by pm3r-hil run")
 
 
 def read_record(path: Path) -> RunRecord:
-    return _read_pickle(path, RunRecord, "a record written by pm3r_hil.exchange")
+    return wire.read(path, RunRecord, "a record written by pm3r_hil.exchange")
 
 
 def write_logs(record: RunRecord, out_dir: Path) -> dict[str, str]:
@@ -165,7 +153,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         type=Path,
         action="append",
         required=True,
-        help="plan pickle from pm3r-hil run (repeatable: the runs go one after the other)",
+        help="plan (JSON) from pm3r-hil run (repeatable: the runs go one after the other)",
     )
     parser.add_argument(
         "--record",
@@ -196,8 +184,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         try:
             plan = read_plan(plan_path)
             record = exchange(plan, protocol, launch, record_path.parent, progress=not args.quiet)
-            write_pickle(record_path, record)
-        except (RunError, OSError, pickle.UnpicklingError) as exc:
+            write_json(record_path, record)
+        except (RunError, OSError) as exc:
             print(f"pm3r-hil run (exchange): error: {exc}", file=sys.stderr)
             error_path.write_text(f"{exc}\n", encoding="utf-8")
             status = EXIT_CANNOT_RUN

@@ -35,7 +35,7 @@ from pm3r_hil.bus import (
     provision_native,
     run_in_vm,
 )
-from pm3r_hil.exchange import error_file, exchange, read_record, write_logs, write_pickle
+from pm3r_hil.exchange import error_file, exchange, read_record, write_json, write_logs
 from pm3r_hil.planning import expected_at, make_plan
 from pm3r_hil.protocol import Protocol, ProtocolError, Variant, Vec3, Wrench
 from pm3r_hil.reference import (
@@ -518,11 +518,11 @@ def exchange_in_vm(
     extra_channels: list[str] = []
     paths = []
     for prep, out_dir in runs:
-        plan_path, record_path = out_dir / "plan.pickle", out_dir / "record.pickle"
+        plan_path, record_path = out_dir / "plan.json", out_dir / "record.json"
         record_path.unlink(missing_ok=True)
         error_file(record_path).unlink(missing_ok=True)
         out_dir.mkdir(parents=True, exist_ok=True)
-        write_pickle(plan_path, prep.plan)
+        write_json(plan_path, prep.plan)
         argv += ["--plan", str(plan_path), "--record", str(record_path)]
         paths.append((plan_path, record_path))
         rwdirs.append(out_dir)
