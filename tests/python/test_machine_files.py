@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from pm3r_hil.reference import Reference, ReferenceError
+from pm3r_hil.reference import Reference, ReferenceModelError
 
 TOP = Path(__file__).resolve().parents[2]
 DEFAULT = (TOP / "host" / "params" / "default.json").read_text()
@@ -37,7 +37,7 @@ def _with_twice(text: str, key: str, first: str, value: str) -> str:
     ],
 )
 def test_refused_with_its_path(ref: Reference, text: str, message: str) -> None:
-    with pytest.raises(ReferenceError, match=re.escape(message)) as info:
+    with pytest.raises(ReferenceModelError, match=re.escape(message)) as info:
         ref.parse_params(text)
     assert "json.exception" not in str(info.value)
 
@@ -45,7 +45,7 @@ def test_refused_with_its_path(ref: Reference, text: str, message: str) -> None:
 def test_a_file_over_a_megabyte_is_refused_unread(ref: Reference, tmp_path: Path) -> None:
     path = tmp_path / "big.json"
     path.write_text(DEFAULT + " " * 1_000_000)
-    with pytest.raises(ReferenceError, match="more than the 1000000 a machine file may have"):
+    with pytest.raises(ReferenceModelError, match="more than the 1000000 a machine file may have"):
         ref.load_params(path)
 
 

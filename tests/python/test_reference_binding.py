@@ -25,7 +25,7 @@ from pm3r_hil.reference import (
     OutputStruct,
     ParamsStruct,
     Reference,
-    ReferenceError,
+    ReferenceModelError,
     Setpoint,
     default_library_path,
 )
@@ -179,17 +179,17 @@ def test_built_in_names(ref: Reference) -> None:
 
 
 def test_errors_are_clear(tmp_path: Path, ref: Reference) -> None:
-    with pytest.raises(ReferenceError, match="no_such") as info:
+    with pytest.raises(ReferenceModelError, match="no_such") as info:
         ref.trajectory("no_such_trajectory")
     assert info.value.code == -20
     bad = tmp_path / "bad.json"
     bad.write_text('{"gravity": [0, 0]}')
-    with pytest.raises(ReferenceError) as pinfo:
+    with pytest.raises(ReferenceModelError) as pinfo:
         ref.load_params(bad)
     assert pinfo.value.code in (-1, -21)
-    with pytest.raises(ReferenceError, match="not found"):
+    with pytest.raises(ReferenceModelError, match="not found"):
         Reference(tmp_path / "missing.so")
     traj = ref.trajectory("coning")
     traj.close()
-    with pytest.raises(ReferenceError, match="closed"):
+    with pytest.raises(ReferenceModelError, match="closed"):
         traj.sample(0.0)

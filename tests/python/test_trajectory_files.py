@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from pm3r_hil.reference import Reference, ReferenceError
+from pm3r_hil.reference import Reference, ReferenceModelError
 
 HEADER = ",".join(["t"] + [f"{d}phi_{a}" for d in ("", "d", "dd", "ddd") for a in "xyz"])
 
@@ -82,7 +82,7 @@ def test_written_elsewhere_reads_as_the_plain_file(
 def test_refused_with_the_reason(ref: Reference, tmp_path: Path, data: str, message: str) -> None:
     path = tmp_path / "traj.csv"
     path.write_bytes(data.encode())
-    with pytest.raises(ReferenceError, match=re.escape(message)):
+    with pytest.raises(ReferenceModelError, match=re.escape(message)):
         ref.trajectory(path)
 
 
@@ -90,5 +90,7 @@ def test_too_large_a_file_is_refused_before_it_is_read(ref: Reference, tmp_path:
     path = tmp_path / "huge.csv"
     with path.open("wb") as f:  # sparse: 400 MB + 1 byte of zeros takes no disk
         f.truncate(400_000_001)
-    with pytest.raises(ReferenceError, match="more than the 400000000 a trajectory file may have"):
+    with pytest.raises(
+        ReferenceModelError, match="more than the 400000000 a trajectory file may have"
+    ):
         ref.trajectory(path)

@@ -27,6 +27,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Final
 
+from pm3r_hil.errors import Pm3rHilError
+
 ARPHRD_CAN: Final = 280  # include/uapi/linux/if_arp.h: the link type of every CAN interface
 IFF_UP: Final = 0x1
 CAN_FD_MTU: Final = 72  # bytes: struct canfd_frame
@@ -49,7 +51,7 @@ PLANT_CHANNEL: Final = "vcan1"
 IN_VM_ENV: Final = "PM3R_HIL_IN_VM"
 
 
-class BusError(RuntimeError):
+class BusError(Pm3rHilError, RuntimeError):
     """No bus can be had; the message says what to install or run."""
 
 

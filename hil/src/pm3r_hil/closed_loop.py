@@ -32,6 +32,7 @@ from typing import Final
 import numpy as np
 from numpy.typing import NDArray
 
+from pm3r_hil.errors import Pm3rHilError
 from pm3r_hil.protocol import NODES, DriveState
 from pm3r_hil.reference import (
     ERR_LEN,
@@ -55,7 +56,7 @@ PLANT_LOG_HEADER: Final = [
 PLANT_DYNAMICS_REL: Final = 1e-6
 
 
-class PlantLogError(ValueError):
+class PlantLogError(Pm3rHilError, ValueError):
     """A plant log that cannot be read; the message names the file and the problem."""
 
 

@@ -28,7 +28,7 @@ from pm3r_hil.bounds import add_bounded
 from pm3r_hil.bus import PLANT_CHANNEL, NativeVerdict, in_vm, provision_native
 from pm3r_hil.exchange import exchange
 from pm3r_hil.protocol import ProtocolError
-from pm3r_hil.reference import ReferenceError
+from pm3r_hil.reference import ReferenceModelError
 from pm3r_hil.run_cli import (
     CYCLE_RATE_DEFAULT,
     DEFAULT_PARAMS,
@@ -265,7 +265,7 @@ def compare_command(args: argparse.Namespace) -> int:
                 )
         launch = _launch(planned[0].namespace)
         assert launch is not None
-    except (ReferenceError, ProtocolError, RunError) as exc:
+    except (ReferenceModelError, ProtocolError, RunError) as exc:
         print(f"pm3r-hil compare: error: {exc}", file=sys.stderr)
         return EXIT_CANNOT_RUN
     try:

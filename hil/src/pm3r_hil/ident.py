@@ -34,6 +34,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pm3r_hil.bounds import IDENT_BOUNDS, add_bounded
+from pm3r_hil.errors import Pm3rHilError
 from pm3r_hil.exchange import SERVO_CSV_HEADER
 from pm3r_hil.reference import (
     ID_CONDITION_MAX,
@@ -41,7 +42,7 @@ from pm3r_hil.reference import (
     IdFitStruct,
     ParamsStruct,
     Reference,
-    ReferenceError,
+    ReferenceModelError,
 )
 
 FloatArray = NDArray[np.float64]
@@ -56,7 +57,7 @@ EXIT_USAGE: Final = 2
 TOP: Final = Path(__file__).resolve().parents[3]
 
 
-class IdentError(RuntimeError):
+class IdentError(Pm3rHilError, RuntimeError):
     """A refusal: the reason is the message."""
 
 
@@ -160,7 +161,7 @@ def samples_from_log(  # noqa: PLR0913
     for k in range(n):
         try:
             phi[k] = ref.forward_kinematics(nominal, q[k], start)
-        except ReferenceError as exc:
+        except ReferenceModelError as exc:
             raise IdentError(
                 f"sample {k} (t = {log.t[k]:.4f} s): forward kinematics: {exc}"
             ) from exc
@@ -347,7 +348,7 @@ def identify(
     nominal = ref.load_params(nominal_path)
     try:
         fit = ref.id_fit(nominal, samples.rows, condition_max)
-    except ReferenceError as exc:
+    except ReferenceModelError as exc:
         raise IdentError(f"fit refused: {exc}") from exc
     rank = fit.base.rank
     names = ref.id_describe(fit.base)
@@ -374,7 +375,7 @@ def identify(
     try:
         machine, identified = ref.id_physical(nominal, fit)
         report["mapping"] = "each base parameter's change on its own column's parameter"
-    except ReferenceError as exc:
+    except ReferenceModelError as exc:
         # That rule can leave a strut's inertia about its centre negative where a base
         # parameter mixes it with another chain's first moment; sharing the change is the
         # second rule (the base parameters, all the feedforward depends on, are the same).
@@ -435,7 +436,7 @@ def fit_log(  # noqa: PLR0913
     if result.machine is not None:
         try:
             ref.id_write_machine(nominal_path, result.machine, out)
-        except ReferenceError as exc:
+        except ReferenceModelError as exc:
             raise IdentError(f"{out}: {exc}") from exc
         result.report["out"] = str(out)
     return result
@@ -629,7 +630,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             torque_noise=args.torque_noise,
             condition_max=args.condition_max,
         )
-    except (IdentError, ReferenceError) as exc:
+    except (IdentError, ReferenceModelError) as exc:
         print(f"pm3r-ident: {exc}", file=sys.stderr)
         return EXIT_REFUSED
     _write_report(args.report, result.report)

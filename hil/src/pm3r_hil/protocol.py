@@ -27,6 +27,8 @@ import cantools
 from cantools.database.can import Database, Message
 from cantools.database.errors import UnsupportedDatabaseFormatError
 
+from pm3r_hil.errors import Pm3rHilError
+
 NODES: Final = (1, 2, 3)
 AXES: Final = ("x", "y", "z")
 Vec3 = tuple[float, float, float]
@@ -59,7 +61,7 @@ class Wrench:
         return not any((*self.force, *self.point, *self.moment))
 
 
-class ProtocolError(ValueError):
+class ProtocolError(Pm3rHilError, ValueError):
     """A frame that cannot be built or read; the message says which and why."""
 
 

@@ -21,6 +21,7 @@ from typing import Final
 import numpy as np
 from numpy.typing import NDArray
 
+from pm3r_hil.errors import Pm3rHilError
 from pm3r_hil.protocol import Wrench
 from pm3r_hil.results import FloatArray
 
@@ -216,7 +217,7 @@ class ExcitationOptionsStruct(ctypes.Structure):
     )
 
 
-class ReferenceError(RuntimeError):
+class ReferenceModelError(Pm3rHilError, RuntimeError):
     """A call into the reference failed, or the library cannot be used; carries its code."""
 
     def __init__(self, code: int, message: str) -> None:
@@ -302,7 +303,7 @@ class Trajectory:
 
     def _live(self) -> ctypes.c_void_p:
         if self._handle is None:
-            raise ReferenceError(-22, f"trajectory {self.name!r} was closed")
+            raise ReferenceModelError(-22, f"trajectory {self.name!r} was closed")
         return self._handle
 
     @property
@@ -315,7 +316,7 @@ class Trajectory:
         bufs = [_D3() for _ in range(4)]
         code = int(self._ref.lib.pm3r_ref_trajectory_sample(self._live(), float(t), *bufs))
         if code != 0:
-            raise ReferenceError(code, f"trajectory {self.name!r}: sample at t = {t} s failed")
+            raise ReferenceModelError(code, f"trajectory {self.name!r}: sample at t = {t} s failed")
         phi, dphi, ddphi, dddphi = (_array(b, (3,)) for b in bufs)
         return Setpoint(phi, dphi, ddphi, dddphi)
 
@@ -337,13 +338,13 @@ class Reference:
     def __init__(self, path: str | Path | None = None) -> None:
         self.path = Path(path) if path is not None else default_library_path()
         if not self.path.is_file():
-            raise ReferenceError(
+            raise ReferenceModelError(
                 -21, f"{self.path}: reference library not found (build it with `make host`)"
             )
         try:
             self.lib = ctypes.CDLL(str(self.path))
         except OSError as exc:
-            raise ReferenceError(-21, f"{self.path}: cannot load: {exc}") from exc
+            raise ReferenceModelError(-21, f"{self.path}: cannot load: {exc}") from exc
         self._declare()
         for name, struct in (
             ("params", ParamsStruct),
@@ -353,7 +354,7 @@ class Reference:
             theirs = int(getattr(self.lib, f"pm3r_ref_sizeof_{name}")())
             ours = ctypes.sizeof(struct)
             if theirs != ours:
-                raise ReferenceError(
+                raise ReferenceModelError(
                     -22,
                     f"{self.path}: sizeof(pm3r_ref_{name}) is {theirs} bytes, the ctypes mirror "
                     f"in pm3r_hil/reference.py has {ours}: pm3r_ref.h changed, update the mirror",
@@ -477,18 +478,18 @@ class Reference:
     # -- parameters ---------------------------------------------------------------------------
 
     def load_params(self, path: str | Path) -> ParamsStruct:
-        """A machine parameter file (JSON), checked by the reference; ReferenceError if bad."""
+        """A machine parameter file (JSON), checked by the reference; ReferenceModelError if bad."""
         out, err = ParamsStruct(), ctypes.create_string_buffer(ERR_LEN)
         code = int(self.lib.pm3r_ref_params_load(os.fsencode(path), out, err, ERR_LEN))
         if code != 0:
-            raise ReferenceError(code, f"{path}: {err.value.decode(errors='replace')}")
+            raise ReferenceModelError(code, f"{path}: {err.value.decode(errors='replace')}")
         return out
 
     def parse_params(self, text: str) -> ParamsStruct:
         out, err = ParamsStruct(), ctypes.create_string_buffer(ERR_LEN)
         code = int(self.lib.pm3r_ref_params_parse(text.encode(), out, err, ERR_LEN))
         if code != 0:
-            raise ReferenceError(code, f"parameters: {err.value.decode(errors='replace')}")
+            raise ReferenceModelError(code, f"parameters: {err.value.decode(errors='replace')}")
         return out
 
     # -- the model ----------------------------------------------------------------------------
@@ -496,11 +497,11 @@ class Reference:
     def evaluate_raw(
         self, params: ParamsStruct, inp: InputStruct, model_map: int = MAP_EXACT
     ) -> OutputStruct:
-        """pm3r_ref_evaluate as it is; ReferenceError where the model has no value."""
+        """pm3r_ref_evaluate as it is; ReferenceModelError where the model has no value."""
         out, err = OutputStruct(), ctypes.create_string_buffer(ERR_LEN)
         code = int(self.lib.pm3r_ref_evaluate(params, model_map, inp, out, err, ERR_LEN))
         if code != 0:
-            raise ReferenceError(code, err.value.decode(errors="replace"))
+            raise ReferenceModelError(code, err.value.decode(errors="replace"))
         return out
 
     def evaluate(
@@ -511,7 +512,7 @@ class Reference:
         for field in ("phi", "dphi", "ddphi", "dddphi"):
             vec = [float(v) for v in getattr(setpoint, field)]
             if len(vec) != 3:
-                raise ReferenceError(-22, f"{field} must have 3 components, got {len(vec)}")
+                raise ReferenceModelError(-22, f"{field} must have 3 components, got {len(vec)}")
             getattr(inp, field)[:] = vec
         out = self.evaluate_raw(params, inp, model_map)
         return Evaluation(
@@ -551,7 +552,7 @@ class Reference:
             )
         )
         if code != 0 or not handle.value:
-            raise ReferenceError(code, err.value.decode(errors="replace"))
+            raise ReferenceModelError(code, err.value.decode(errors="replace"))
         return Trajectory(self, handle, str(name_or_path))
 
     # -- identification -----------------------------------------------------------------------
@@ -564,7 +565,7 @@ class Reference:
         tol: float = 1e-13,
         max_iter: int = 50,
     ) -> FloatArray:
-        """phi (rad) of slider positions q (m), Newton from phi_start; ReferenceError if none."""
+        """phi (rad) of slider positions q (m), Newton from phi_start; error if none."""
         qa, start = (ctypes.c_double * 3)(*q), (ctypes.c_double * 3)(*phi_start)
         phi, its = (ctypes.c_double * 3)(), ctypes.c_int()
         err = ctypes.create_string_buffer(ERR_LEN)
@@ -574,7 +575,7 @@ class Reference:
             )
         )
         if code != 0:
-            raise ReferenceError(code, err.value.decode(errors="replace"))
+            raise ReferenceModelError(code, err.value.decode(errors="replace"))
         return np.array(phi[:], dtype=np.float64)
 
     def id_names(self) -> list[str]:
@@ -586,7 +587,7 @@ class Reference:
         out = (ctypes.c_double * ID_PARAMS)()
         code = int(self.lib.pm3r_ref_id_vector(params, out))
         if code != 0:
-            raise ReferenceError(code, "pm3r_ref_id_vector refused the machine")
+            raise ReferenceModelError(code, "pm3r_ref_id_vector refused the machine")
         return np.array(out[:], dtype=np.float64)
 
     def id_regressor(
@@ -611,14 +612,14 @@ class Reference:
             )
         )
         if code != 0:
-            raise ReferenceError(code, err.value.decode(errors="replace"))
+            raise ReferenceModelError(code, err.value.decode(errors="replace"))
         return np.array(y[:], dtype=np.float64).reshape(3, ID_PARAMS)
 
     def id_describe(self, base: IdBaseStruct) -> list[str]:
         """The base set in words, one base parameter a line."""
         n = int(self.lib.pm3r_ref_id_base_describe(base, None, 0))
         if n < 0:
-            raise ReferenceError(n, "pm3r_ref_id_base_describe refused the base set")
+            raise ReferenceModelError(n, "pm3r_ref_id_base_describe refused the base set")
         buf = ctypes.create_string_buffer(n + 1)
         self.lib.pm3r_ref_id_base_describe(base, buf, n + 1)
         return buf.value.decode(errors="replace").splitlines()
@@ -631,30 +632,30 @@ class Reference:
     ) -> IdFitStruct:
         """Two-step WLS of the base parameters from samples (n x 12: phi, dphi, ddphi, tau).
 
-        ReferenceError (PM3R_REF_ERR_ARG with the reason) when refused: too few samples, the
+        ReferenceModelError (PM3R_REF_ERR_ARG with the reason) when refused: too few samples, the
         condition number above condition_max, a sample where the model has no value."""
         rows = np.ascontiguousarray(samples, dtype=np.float64)
         if rows.ndim != 2 or rows.shape[1] != 12:
-            raise ReferenceError(-22, f"samples must be n x 12, got {rows.shape}")
+            raise ReferenceModelError(-22, f"samples must be n x 12, got {rows.shape}")
         buf = (IdSampleStruct * len(rows)).from_buffer_copy(rows.tobytes())
         out, err = IdFitStruct(), ctypes.create_string_buffer(ERR_LEN)
         code = int(
             self.lib.pm3r_ref_id_fit_run(nominal, buf, len(rows), condition_max, out, err, ERR_LEN)
         )
         if code != 0:
-            raise ReferenceError(code, err.value.decode(errors="replace"))
+            raise ReferenceModelError(code, err.value.decode(errors="replace"))
         return out
 
     def id_physical(
         self, nominal: ParamsStruct, fit: IdFitStruct
     ) -> tuple[ParamsStruct, list[bool]]:
-        """The machine of a fit and which entries of p it identified; ReferenceError naming
+        """The machine of a fit and which entries of p it identified; ReferenceModelError naming
         the value when it is not physical."""
         out, ident = ParamsStruct(), (ctypes.c_int * ID_PARAMS)()
         err = ctypes.create_string_buffer(ERR_LEN)
         code = int(self.lib.pm3r_ref_id_physical(nominal, fit, out, ident, err, ERR_LEN))
         if code != 0:
-            raise ReferenceError(code, err.value.decode(errors="replace"))
+            raise ReferenceModelError(code, err.value.decode(errors="replace"))
         return out, [bool(v) for v in ident[:]]
 
     def id_write_machine(
@@ -668,7 +669,7 @@ class Reference:
             )
         )
         if code != 0:
-            raise ReferenceError(code, err.value.decode(errors="replace"))
+            raise ReferenceModelError(code, err.value.decode(errors="replace"))
 
     def excitation(
         self,
@@ -688,7 +689,7 @@ class Reference:
             )
         )
         if code != 0 or not handle.value:
-            raise ReferenceError(code, err.value.decode(errors="replace"))
+            raise ReferenceModelError(code, err.value.decode(errors="replace"))
         return Trajectory(self, handle, "excitation"), float(cond.value)
 
     def expected(
@@ -722,10 +723,10 @@ class Reference:
                 lib.pm3r_ref_trajectory_sample(handle, tk, inp.phi, inp.dphi, inp.ddphi, inp.dddphi)
             )
             if code != 0:
-                raise ReferenceError(code, f"trajectory {trajectory.name!r}: t = {tk} s")
+                raise ReferenceModelError(code, f"trajectory {trajectory.name!r}: t = {tk} s")
             code = int(lib.pm3r_ref_evaluate(params, model_map, inp, out, err, ERR_LEN))
             if code != 0:
-                raise ReferenceError(code, f"t = {tk} s: {err.value.decode(errors='replace')}")
+                raise ReferenceModelError(code, f"t = {tk} s: {err.value.decode(errors='replace')}")
             for key, arr in cols.items():
                 arr[k] = getattr(inp, key)
             for key, arr in outs.items():

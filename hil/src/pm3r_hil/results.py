@@ -24,6 +24,8 @@ from typing import Final
 import numpy as np
 from numpy.typing import NDArray
 
+from pm3r_hil.errors import Pm3rHilError
+
 FloatArray = NDArray[np.float64]
 
 MOTORS: Final = (1, 2, 3)
@@ -58,7 +60,7 @@ REQUIRED_COLUMNS: Final[tuple[str, ...]] = (
 )
 
 
-class ResultsFormatError(ValueError):
+class ResultsFormatError(Pm3rHilError, ValueError):
     """A results CSV or energy summary that cannot be used; the message says where and why."""
 
 

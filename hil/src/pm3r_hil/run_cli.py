@@ -42,7 +42,7 @@ from pm3r_hil.reference import (
     Expected,
     ParamsStruct,
     Reference,
-    ReferenceError,
+    ReferenceModelError,
 )
 from pm3r_hil.runner import (
     ClosedLoop,
@@ -457,7 +457,7 @@ def run_command(args: argparse.Namespace) -> int:
         launch = _launch(args)
         if launch is not None and not os.access(launch.program, os.X_OK):
             raise RunError(f"{launch.program}: no drive program there (build it: make drive)")
-    except (ReferenceError, ProtocolError, RunError) as exc:
+    except (ReferenceModelError, ProtocolError, RunError) as exc:
         print(f"pm3r-hil run: error: {exc}", file=sys.stderr)
         return EXIT_CANNOT_RUN
     native = provision(cfg, args.bus)

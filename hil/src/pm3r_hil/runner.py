@@ -34,6 +34,7 @@ import can
 
 from pm3r_hil.bus import in_vm
 from pm3r_hil.canlog import LoggedFrame
+from pm3r_hil.errors import Pm3rHilError
 from pm3r_hil.protocol import (
     NODES,
     Command,
@@ -76,7 +77,7 @@ DRIVE_PLANT_TIMEOUT_MS: Final = 20000
 PLANT_STOP_TIMEOUT_S: Final = 30.0
 
 
-class RunError(RuntimeError):
+class RunError(Pm3rHilError, RuntimeError):
     """The run could not be carried out (not a check failing: a setup that cannot work)."""
 
 
