@@ -31,7 +31,7 @@ TOP = Path(__file__).resolve().parents[2]
 # table (or a table entry with no option) fails.
 EXPECTED_OPTIONS = {
     "run": {"--rate", "--duration", "--step-timeout", "--cycle-rate", "--substeps", "--settle",
-            "--hold"},
+            "--hold", "--bitrate", "--data-bitrate"},
     "compare": {"--rate", "--duration", "--step-timeout", "--cycle-rate", "--vm-cycle-rate",
                 "--substeps", "--settle", "--kp", "--goal"},
     "vm": {"--timeout"},

@@ -94,7 +94,16 @@ _KP: Final = Bound(
     0.0, 1e5, "1/s", "pm3r-drive --kp's range (and at most pi times its --fv)", lo_open=True
 )
 
+_BITRATE: Final = Bound(
+    10_000, 1_000_000, "bit/s", "the arbitration phase of CAN and CAN FD", integer=True
+)
+_DATA_BITRATE: Final = Bound(
+    125_000, 12_000_000, "bit/s", "the CAN FD data phase adapters reach", integer=True
+)
+
 RUN_BOUNDS: Final[Mapping[str, Bound]] = {
+    "--bitrate": _BITRATE,
+    "--data-bitrate": _DATA_BITRATE,
     "--rate": _RATE,
     "--duration": _DURATION,
     "--step-timeout": _STEP_TIMEOUT,

@@ -15,8 +15,9 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Final
+from typing import Any, Final
 
 import can
 
@@ -89,17 +90,32 @@ def write_servo_csv(path: Path, record: RunRecord) -> bool:
     return True
 
 
-def socketcan_bus(channel: str) -> can.BusABC:
-    return can.Bus(interface="socketcan", channel=channel, fd=True)
+@dataclass(frozen=True)
+class BusSpec:
+    """A CAN adapter as python-can names it: interface (socketcan, pcan, kvaser, gs_usb, slcan,
+    virtual, ...), its channel, and the bit rates where the adapter sets them itself (SocketCAN
+    takes them from `ip link`). None: the adapter's own setting."""
+
+    interface: str = "socketcan"
+    bitrate: int | None = None  # bit/s, arbitration phase
+    data_bitrate: int | None = None  # bit/s, CAN FD data phase
 
 
-def exchange(
+def open_bus(channel: str, spec: BusSpec | None = None) -> can.BusABC:
+    spec = spec or BusSpec()
+    rates = {"bitrate": spec.bitrate, "data_bitrate": spec.data_bitrate}
+    given: dict[str, Any] = {k: v for k, v in rates.items() if v is not None}
+    return can.Bus(interface=spec.interface, channel=channel, fd=True, **given)
+
+
+def exchange(  # noqa: PLR0913
     plan: Plan,
     protocol: Protocol,
     launch: DriveLaunch | None,
     log_dir: Path,
     *,
     progress: bool,
+    bus_spec: BusSpec | None = None,
 ) -> RunRecord:
     """Drives started (launch) or attached to (None), the plan streamed on SocketCAN; in closed
     loop the plant started first and stopped last. On a RunError the message ends with what
@@ -108,7 +124,7 @@ def exchange(
     plant = PlantProcess(plan, log_dir) if plan.config.closed_loop is not None else None
     record: RunRecord | None = None
     try:
-        with socketcan_bus(plan.config.channel) as bus:
+        with open_bus(plan.config.channel, bus_spec) as bus:
             record = execute(plan, protocol, bus, drives, progress=progress, plant=plant)
     except (OSError, can.CanError) as exc:
         raise RunError(f"{plan.config.channel}: {exc}{_drive_output(drives, plant)}") from exc

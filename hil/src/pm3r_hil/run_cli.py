@@ -22,6 +22,8 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Final
 
+import can
+
 from pm3r_hil.bounds import RUN_BOUNDS, add_bounded
 from pm3r_hil.bus import (
     PLANT_CHANNEL,
@@ -35,7 +37,14 @@ from pm3r_hil.bus import (
     provision_native,
     run_in_vm,
 )
-from pm3r_hil.exchange import error_file, exchange, read_record, write_json, write_logs
+from pm3r_hil.exchange import (
+    BusSpec,
+    error_file,
+    exchange,
+    read_record,
+    write_json,
+    write_logs,
+)
 from pm3r_hil.planning import expected_at, make_plan
 from pm3r_hil.protocol import Protocol, ProtocolError, Variant, Vec3, Wrench
 from pm3r_hil.reference import (
@@ -126,7 +135,32 @@ def add_run_parser(commands: argparse._SubParsersAction[argparse.ArgumentParser]
             "3 the run could not be made (the message says why and what to install)."
         ),
     )
-    run.add_argument("--channel", default="vcan0", help="CAN interface (default vcan0)")
+    run.add_argument(
+        "--channel", default="vcan0", help="the adapter's channel, e.g. vcan0, PCAN_USBBUS1 (vcan0)"
+    )
+    run.add_argument(
+        "--interface",
+        default="socketcan",
+        choices=sorted(can.VALID_INTERFACES),
+        metavar="NAME",
+        help="the CAN adapter as python-can names it: socketcan (default; the only one on which "
+        "drives and the plant are started here), pcan, kvaser, gs_usb, slcan, virtual, ... "
+        "(others need --attach)",
+    )
+    add_bounded(
+        run,
+        "--bitrate",
+        RUN_BOUNDS,
+        "arbitration bit rate, for adapters that set it themselves (socketcan: `ip link`)",
+        metavar="BPS",
+    )
+    add_bounded(
+        run,
+        "--data-bitrate",
+        RUN_BOUNDS,
+        "CAN FD data bit rate, likewise",
+        metavar="BPS",
+    )
     run.add_argument(
         "--trajectory",
         default="coning",
@@ -453,8 +487,11 @@ def run_command(args: argparse.Namespace) -> int:
     out_dir = Path(args.out).absolute()
     try:
         cfg = _config(args, out_dir)
+        spec = bus_spec(args)
         prep = prepare(cfg)
         launch = _launch(args)
+        if spec.interface != "socketcan":
+            return _run_on_adapter(args, prep, launch, out_dir, spec)
         if launch is not None and not os.access(launch.program, os.X_OK):
             raise RunError(f"{launch.program}: no drive program there (build it: make drive)")
     except (ReferenceModelError, ProtocolError, RunError) as exc:
@@ -480,6 +517,48 @@ def run_command(args: argparse.Namespace) -> int:
             if isinstance(result, RunError):
                 raise result
             record = result
+    except RunError as exc:
+        print(f"pm3r-hil run: error: {exc}", file=sys.stderr)
+        return EXIT_CANNOT_RUN
+    return conclude(args, prep, record, out_dir)
+
+
+def bus_spec(args: argparse.Namespace) -> BusSpec:
+    """The adapter of --interface, --bitrate and --data-bitrate; RunError for a combination
+    that cannot work."""
+    interface = str(getattr(args, "interface", "socketcan"))
+    bitrate, data_bitrate = getattr(args, "bitrate", None), getattr(args, "data_bitrate", None)
+    if interface == "socketcan" and (bitrate is not None or data_bitrate is not None):
+        raise RunError(
+            "--bitrate/--data-bitrate: a SocketCAN interface's bit rates are set on it "
+            "(ip link set IF type can bitrate N dbitrate M fd on), not by pm3r-hil"
+        )
+    if bitrate is not None and data_bitrate is not None and data_bitrate < bitrate:
+        raise RunError(f"--data-bitrate {data_bitrate} is below --bitrate {bitrate}")
+    return BusSpec(interface, bitrate, data_bitrate)
+
+
+def _run_on_adapter(
+    args: argparse.Namespace,
+    prep: Prepared,
+    launch: DriveLaunch | None,
+    out_dir: Path,
+    spec: BusSpec,
+) -> int:
+    """A run through a python-can adapter other than SocketCAN: drives already on its bus."""
+    try:
+        if launch is not None or prep.plan.config.closed_loop is not None:
+            raise RunError(
+                f"--interface {spec.interface}: pm3r-drive and pm3r-plant run on SocketCAN only, "
+                "so only socketcan starts local drives; on this adapter, use --attach with the "
+                "drives already on its bus (and no --closed-loop)"
+            )
+        if args.bus == "vm":
+            raise RunError(f"--interface {spec.interface}: the VM has SocketCAN only")
+        out_dir.mkdir(parents=True, exist_ok=True)
+        record = exchange(
+            prep.plan, prep.protocol, None, out_dir, progress=not args.quiet, bus_spec=spec
+        )
     except RunError as exc:
         print(f"pm3r-hil run: error: {exc}", file=sys.stderr)
         return EXIT_CANNOT_RUN
