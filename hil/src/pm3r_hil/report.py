@@ -20,11 +20,13 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Final
 
+import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from pm3r_hil import __version__
 from pm3r_hil.checker import QUANTITIES, UNITS, Verdict, expected_decomps
+from pm3r_hil.results import FloatArray
 from pm3r_hil.runner import RunRecord, fault_summary
 
 REPORT_FORMAT: Final = 1
@@ -126,9 +128,22 @@ def write_report(path: Path, document: Mapping[str, object]) -> None:
     path.write_text(json.dumps(document, indent=2, allow_nan=False) + "\n", encoding="utf-8")
 
 
+# The smallest error drawn, in tolerances: a log axis has no zero, and an error a million times
+# inside its tolerance is as good as none.
+RATIO_FLOOR: Final = 1e-6
+
+
+def error_in_tolerances(measured: FloatArray, expected: FloatArray, tolerance: float) -> FloatArray:
+    """|measured - expected| / tolerance, at least RATIO_FLOOR (for a log axis); nan stays nan
+    (a value that is not there is not drawn)."""
+    ratio = np.abs(np.asarray(measured, dtype=np.float64) - expected) / tolerance
+    return np.where(np.isnan(ratio), ratio, np.maximum(ratio, RATIO_FLOOR))
+
+
 def write_plots(verdict: Verdict, out_dir: Path, title: str) -> list[Path]:
     """One PNG per quantity: left, expected (line) and measured (dots) per drive; right, the
-    error measured - expected with the tolerance band."""
+    error |measured - expected| in units of its tolerance on a log axis, so that a pass (below
+    1) and by how much are both seen whatever the tolerance's size."""
     out_dir.mkdir(parents=True, exist_ok=True)
     nodes = sorted({node for node, _ in verdict.series})
     written = []
@@ -144,10 +159,13 @@ def write_plots(verdict: Verdict, out_dir: Path, title: str) -> list[Path]:
             left.plot(s.t, s.measured, ".", color=colour, markersize=2.5, label=f"drive {node}")
             left.set_ylabel(f"{name} [{UNITS[name]}]")
             left.legend(loc="best", fontsize="small", framealpha=0.9)
-            right.plot(s.t, s.measured - s.expected, color=colour, linewidth=0.9)
-            right.axhline(s.tolerance, color="tab:red", linestyle="--", linewidth=0.8)
-            right.axhline(-s.tolerance, color="tab:red", linestyle="--", linewidth=0.8)
-            right.set_ylabel(f"error [{UNITS[name]}]")
+            ratio = error_in_tolerances(s.measured, s.expected, s.tolerance)
+            right.plot(s.t, ratio, color=colour, linewidth=0.9)
+            right.axhline(1.0, color="tab:red", linestyle="--", linewidth=0.8)
+            right.set_yscale("log")
+            top = float(np.max(ratio)) if ratio.size else 1.0
+            right.set_ylim(RATIO_FLOOR / 2.0, max(2.0, 2.0 * top))
+            right.set_ylabel(f"|error| / {s.tolerance:.3g} {UNITS[name]}")
             for ax in (left, right):
                 ax.grid(visible=True, alpha=0.35)
             if s.t.size == 0:
@@ -155,7 +173,7 @@ def write_plots(verdict: Verdict, out_dir: Path, title: str) -> list[Path]:
         for ax in axes[-1]:
             ax.set_xlabel("time t [s]")
         axes[0, 0].set_title(f"{title}: {LABELS[name]}, reference and drives")
-        axes[0, 1].set_title("measured - reference, tolerance dashed")
+        axes[0, 1].set_title("|measured - reference| in tolerances: a pass is below the dashed 1")
         path = out_dir / f"{name}.png"
         fig.savefig(path)
         written.append(path)
