@@ -1250,6 +1250,7 @@ def render(doc: Mapping[str, Any]) -> tuple[list[str], list[str]]:
         ("closed_loop", render_closed_loop),
         ("identification", render_identification),
         ("can", render_can),
+        ("safety", render_safety),
     ):
         if doc.get(key) is not None:
             summary += part(doc)
@@ -1745,6 +1746,100 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     return ap.parse_args(argv)
 
 
+# Lines of a harness's log that are a sanitizer's finding (libFuzzer runs them under both).
+SANITIZER_MARKS: Final = ("ERROR: AddressSanitizer", "ERROR: LeakSanitizer", "runtime error:")
+
+
+def _fuzz_part(build: Path) -> dict[str, Any] | None:
+    """Executions and crashes per harness, and sanitizer findings in their logs, from the last
+    `make fuzz` (build/fuzz) or, failing that, `make test-fuzz` (build/fuzz/test)."""
+    for folder, source in (
+        (build / "fuzz", "make fuzz"),
+        (build / "fuzz" / "test", "make test-fuzz"),
+    ):
+        report = folder / "report.json"
+        if not report.is_file():
+            continue
+        harnesses = json.loads(report.read_text())
+        rows = {}
+        for name, r in sorted(harnesses.items()):
+            log = folder / f"{name}.log"
+            text = log.read_text(errors="replace") if log.is_file() else ""
+            findings = sum(text.count(m) for m in SANITIZER_MARKS)
+            rows[name] = {
+                "execs": int(r["execs"]),
+                "seconds": float(r["seconds"]),
+                "crashes": int(r["crashes"]),
+                "sanitizer_findings": findings,
+            }
+        return {"source": source, "report": str(report), "harnesses": rows}
+    return None
+
+
+def safety(build: Path) -> dict[str, Any]:
+    """The safety figures from what the other runs left in build/: fuzzing (goal 0 crashes, 0
+    sanitizer findings), the group stop's reaction in the HIL suite, the fault scenarios."""
+    doc: dict[str, Any] = {"fuzz": _fuzz_part(build), "group_stop": [], "faults": None}
+    results = build / "hil-test" / "results.jsonl"
+    if results.is_file():
+        for line in results.read_text().splitlines():
+            item = json.loads(line) if line.strip() else {}
+            if isinstance(item, dict) and "group_stop" in item:
+                doc["group_stop"].append(item)
+    faults = build / "faults" / "report.json"
+    if faults.is_file():
+        f = json.loads(faults.read_text())
+        scenarios = f.get("scenarios", []) if isinstance(f, dict) else []
+        passed = sum(1 for x in scenarios if str(x.get("verdict", "")).upper() == "PASS")
+        doc["faults"] = {"run": len(scenarios), "survived": passed, "report": str(faults)}
+    return doc
+
+
+def render_safety(doc: Mapping[str, Any]) -> list[str]:
+    s = doc["safety"]
+    lines = ["**Safety**", ""]
+    fuzz = s.get("fuzz")
+    if fuzz is None:
+        lines += [
+            "fuzzing: no report (run `make fuzz` or `make test-fuzz` before `make bench`)",
+            "",
+        ]
+    else:
+        rows = [
+            [name, fmt_int(r["execs"]), f"{r['seconds']:.0f}", str(r["crashes"]),
+             str(r["sanitizer_findings"])]
+            for name, r in fuzz["harnesses"].items()
+        ]  # fmt: skip
+        crashes = sum(r["crashes"] for r in fuzz["harnesses"].values())
+        findings = sum(r["sanitizer_findings"] for r in fuzz["harnesses"].values())
+        rows.append(["all", "", "", f"{crashes} (goal 0)", f"{findings} (goal 0)"])
+        head = ["harness", "executions", "s", "crashes", "sanitizer findings"]
+        lines += [f"fuzzing ({fuzz['source']}):", "", *table(head, rows, "lrrrr"), ""]
+    for g in s.get("group_stop", []):
+        if g.get("group_stop") == "lockstep":
+            lines.append(
+                f"group stop, lockstep: the others in FAULT {g.get('periods_after_first_missed')} "
+                "setpoint periods after the first one the killed drive missed"
+            )
+        else:
+            lines.append(
+                f"group stop, real time at {g.get('rate_hz')} Hz: drive clock "
+                f"{g.get('drive_clock_us_after_last_status')} us after the last status; host "
+                f"clock {g.get('host_s_after_kill')} s after the kill"
+            )
+    if not s.get("group_stop"):
+        lines.append(
+            "group stop: no HIL results (make test-hil writes build/hil-test/results.jsonl)"
+        )
+    f = s.get("faults")
+    lines.append(
+        f"fault scenarios survived: {f['survived']} of {f['run']}"
+        if f
+        else "fault scenarios: no report (make faults)"
+    )
+    return [*lines, ""]
+
+
 def collect(args: argparse.Namespace) -> dict[str, Any]:
     """Runs every part that is not skipped; the document of report.json."""
     skip = dict(s.split("=", 1) if "=" in s else (s, "skipped") for s in args.skip)
@@ -1830,6 +1925,7 @@ def collect(args: argparse.Namespace) -> dict[str, Any]:
         if hil_doc.get("measured"):
             can["observed"] = observed_bus_bits(Path(hil_doc["capture_log"]))
         doc["can"] = can
+    doc["safety"] = part("safety", safety, TOP / "build")
     doc["meta"]["seconds"] = round(time.monotonic() - started, 1)
     doc["meta"]["load_end"] = f"{os.getloadavg()[0]:.2f}"
     doc["problems"] = problems

@@ -113,3 +113,35 @@ def test_smoke_report_has_every_part() -> None:
         "## CAN FD bus load: the formulas",
     ):
         assert heading in md
+
+
+def test_safety_figures_from_what_the_runs_left(tmp_path: Path) -> None:
+    fuzz = tmp_path / "fuzz" / "test"
+    fuzz.mkdir(parents=True)
+    report = {
+        "drive": {"execs": 1200, "seconds": 5.0, "crashes": 0, "regressions_replayed": 3},
+        "plant": {"execs": 900, "seconds": 5.0, "crashes": 1, "regressions_replayed": 0},
+    }
+    (fuzz / "report.json").write_text(json.dumps(report))
+    (fuzz / "drive.log").write_text("#1200 DONE\n")
+    (fuzz / "plant.log").write_text("x.c:3:5: runtime error: signed integer overflow\n")
+    hil = tmp_path / "hil-test"
+    hil.mkdir()
+    (hil / "results.jsonl").write_text(
+        json.dumps({"group_stop": "lockstep", "periods_after_first_missed": 3})
+        + "\n"
+        + json.dumps({"other": 1})
+        + "\n"
+    )
+    doc = br.safety(tmp_path)
+    assert doc["fuzz"]["source"] == "make test-fuzz"
+    assert doc["fuzz"]["harnesses"]["plant"] == {
+        "execs": 900, "seconds": 5.0, "crashes": 1, "sanitizer_findings": 1,
+    }  # fmt: skip
+    assert doc["fuzz"]["harnesses"]["drive"]["sanitizer_findings"] == 0
+    assert doc["group_stop"] == [{"group_stop": "lockstep", "periods_after_first_missed": 3}]
+    assert doc["faults"] is None
+    text = "\n".join(br.render_safety({"safety": doc}))
+    assert (
+        "1 (goal 0)" in text and "3 setpoint periods" in text and "no report (make faults)" in text
+    )
