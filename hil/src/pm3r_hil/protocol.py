@@ -15,6 +15,7 @@ frame checks.
 from __future__ import annotations
 
 import enum
+import importlib.resources
 import os
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
@@ -119,11 +120,17 @@ _TABLES: Final[tuple[tuple[type[enum.IntEnum], str, str], ...]] = (
 
 
 def default_dbc_path() -> Path:
-    """$PM3R_DBC if set, else firmware/protocol/pm3r.dbc of this source tree."""
+    """$PM3R_DBC if set, else the package's copy of firmware/protocol/pm3r.dbc."""
     env = os.environ.get("PM3R_DBC")
     if env:
         return Path(env)
-    return Path(__file__).resolve().parents[3] / "firmware" / "protocol" / "pm3r.dbc"
+    return package_data("pm3r.dbc")
+
+
+def package_data(name: str) -> Path:
+    """A file of pm3r_hil.data (installed with the package, or linked in the source tree)."""
+    # resolve(): in the source tree, the linked file itself (host/params/default.json, ...).
+    return Path(str(importlib.resources.files("pm3r_hil") / "data" / name)).resolve()
 
 
 @dataclass(frozen=True)

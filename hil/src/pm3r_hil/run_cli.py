@@ -46,7 +46,7 @@ from pm3r_hil.exchange import (
     write_logs,
 )
 from pm3r_hil.planning import expected_at, make_plan
-from pm3r_hil.protocol import Protocol, ProtocolError, Variant, Vec3, Wrench
+from pm3r_hil.protocol import Protocol, ProtocolError, Variant, Vec3, Wrench, package_data
 from pm3r_hil.reference import (
     Expected,
     ParamsStruct,
@@ -70,7 +70,7 @@ if TYPE_CHECKING:
 EXIT_FAILED: Final = 1
 EXIT_CANNOT_RUN: Final = 3
 TOP: Final = Path(__file__).resolve().parents[3]
-DEFAULT_PARAMS: Final = TOP / "host" / "params" / "default.json"
+DEFAULT_PARAMS: Final = package_data("default.json")
 DEFAULT_OUT: Final = TOP / "build" / "hil" / "run"
 # Where the drive programs' make targets put pm3r-drive (first found wins); $PM3R_DRIVE first.
 DRIVE_CANDIDATES: Final = (
@@ -269,6 +269,19 @@ def add_run_parser(commands: argparse._SubParsersAction[argparse.ArgumentParser]
         action="store_true",
         help="stream the drives' torque decomposition (Decomp_N after every status) and check "
         "every part, by cause and by body, against the reference with the tau tolerance",
+    )
+    run.add_argument(
+        "--ref-lib",
+        type=Path,
+        metavar="FILE",
+        help="the reference library libpm3r_ref.so ($PM3R_REF_LIB, else the source tree's "
+        "build/host/libpm3r_ref.so: give it where pm3r-hil is installed on its own)",
+    )
+    run.add_argument(
+        "--dbc",
+        type=Path,
+        metavar="FILE",
+        help="the protocol's DBC ($PM3R_DBC, else the copy installed with pm3r_hil)",
     )
     add_closed_loop_options(run)
     run.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
@@ -483,7 +496,17 @@ def _launch(args: argparse.Namespace) -> DriveLaunch | None:
     return DriveLaunch(Path(args.drive or default_drive_path()).absolute(), tuple(args.drive_arg))
 
 
+def use_locations(args: argparse.Namespace) -> None:
+    """--ref-lib and --dbc through the variables every part reads, the VM's included (it takes
+    the PM3R_* variables along)."""
+    for option, variable in (("ref_lib", "PM3R_REF_LIB"), ("dbc", "PM3R_DBC")):
+        value = getattr(args, option, None)
+        if value is not None:
+            os.environ[variable] = str(Path(value).absolute())
+
+
 def run_command(args: argparse.Namespace) -> int:
+    use_locations(args)
     out_dir = Path(args.out).absolute()
     try:
         cfg = _config(args, out_dir)
