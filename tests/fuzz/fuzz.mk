@@ -11,7 +11,7 @@ FUZZ_S ?= 60
 FUZZ_TEST_S ?= 5
 FUZZ_CC := clang
 FUZZ_CXX := clang++
-FUZZ_TARGETS := drive core params trajectory
+FUZZ_TARGETS := drive core params trajectory plant
 FUZZ_SAN := -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer
 # Instrumented for coverage but not linked with libFuzzer's main: the product's objects.
 FUZZ_CFLAGS := $(CWARN) -g -O1 $(FUZZ_SAN) -fsanitize=fuzzer-no-link -fno-math-errno \
@@ -47,7 +47,7 @@ $(FUZZ_DIR)/bin/fuzz_drive $(FUZZ_DIR)/bin/fuzz_core: $(FUZZ_DIR)/bin/fuzz_%: te
     tests/fuzz/fuzz_common.h $(FUZZ_FW_OBJ)
 	@mkdir -p $(@D)
 	$(FUZZ_CC) $(FUZZ_CFLAGS) -fsanitize=fuzzer $< $(FUZZ_FW_OBJ) -lm -o $@
-$(FUZZ_DIR)/bin/fuzz_params $(FUZZ_DIR)/bin/fuzz_trajectory: $(FUZZ_DIR)/bin/fuzz_%: tests/fuzz/fuzz_%.c \
+$(FUZZ_DIR)/bin/fuzz_params $(FUZZ_DIR)/bin/fuzz_trajectory $(FUZZ_DIR)/bin/fuzz_plant: $(FUZZ_DIR)/bin/fuzz_%: tests/fuzz/fuzz_%.c \
     tests/fuzz/fuzz_common.h $(FUZZ_REF_OBJ)
 	@mkdir -p $(@D)
 	$(FUZZ_CC) $(FUZZ_CFLAGS) -c $< -o $(FUZZ_DIR)/obj/fuzz_$*.o

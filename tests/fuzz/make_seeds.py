@@ -155,17 +155,48 @@ def trajectory_seeds() -> dict[str, bytes]:
         "coning_lf.csv": lf.encode(),
         "coning_crlf.csv": lf.replace("\n", "\r\n").encode(),
         "short.csv": ("\n".join(rows[:3]) + "\n").encode(),
+        # As spreadsheets and other systems write them (docs/input.md): accepted ...
+        "bom_crlf.csv": b"\xef\xbb\xbf" + lf.replace("\n", "\r\n").encode(),
+        "cr_blank.csv": (lf.replace("\n", "\r") + "\r\r").encode(),
+        # ... and refused: semicolons with decimal commas.
+        "semicolon.csv": lf.replace(",", ";").replace(".", ",").encode(),
     }
+
+
+def params_seeds() -> dict[str, bytes]:
+    seeds = {p.name: p.read_bytes() for p in sorted((TOP / "host" / "params").glob("*.json"))}
+    default = seeds["default.json"].decode()
+    # A key twice (refused), and the same machine with a BOM and CRLF (accepted).
+    seeds["duplicate_key.json"] = default.replace('"mass": ', '"mass": 1.0, "mass": ', 1).encode()
+    seeds["bom_crlf.json"] = b"\xef\xbb\xbf" + default.replace("\n", "\r\n").encode()
+    return seeds
+
+
+def plant_seeds() -> dict[str, bytes]:
+    """fuzz_plant.c's input: header (bit 0 real time), the start cycle, operations."""
+    seeds = {}
+    for mode, name in ((0, "lockstep"), (1, "realtime")):
+        head = bytes([mode]) + struct.pack("<I", 7)
+        # Three drives' torques for cycle 7 (tau = 0.5 * 128 N*m scaled), the next cycle, a
+        # duplicate, one from the future, a query, an encoder frame round trip.
+        ops = b"".join(bytes([1, n, 0, 0]) + struct.pack("<h", 16384) for n in range(3))
+        ops += bytes([2]) + bytes([1, 0, 1, 0]) + struct.pack("<h", -100) * 2
+        ops += bytes([1, 1, 5, 6]) + struct.pack("<h", 1000) + bytes([4, 2])
+        ops += bytes([3]) + struct.pack("<iiiII", 1, -2, 3, 8, 800)
+        # A raw PlantTorque_1 (ID 513) of the wrong length, and an extended-ID one.
+        ops += bytes([0]) + struct.pack("<I", 513) + bytes([1, 11]) + bytes(11)
+        ops += bytes([0]) + struct.pack("<I", 513) + bytes([3, 12]) + bytes(12)
+        seeds[f"{name}.bin"] = head + ops
+    return seeds
 
 
 def main() -> None:
     sets = {
         "drive": drive_seeds(),
         "core": core_seeds(),
-        "params": {
-            p.name: p.read_bytes() for p in sorted((TOP / "host" / "params").glob("*.json"))
-        },
+        "params": params_seeds(),
         "trajectory": trajectory_seeds(),
+        "plant": plant_seeds(),
     }
     for target, seeds in sets.items():
         d = OUT / target

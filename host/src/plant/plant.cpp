@@ -504,9 +504,10 @@ void pm3r_plant_encoder_frame(uint32_t cycle, const int32_t count[3], uint32_t t
 
 int pm3r_plant_torque_frame(int node, uint32_t cycle, double tau, int active, int hold,
                             pm3r_plant_frame *out) {
-    if (out == nullptr || node < 1 || node > 3 || !std::isfinite(tau) ||
-        !pm3r_plant_can_plant_torque_1_tau_is_in_range(pm3r_plant_can_plant_torque_1_tau_encode(tau)) ||
-        std::fabs(tau) > PM3R_PLANT_TORQUE_LIMIT_MAX)
+    // The magnitude first: encoding a torque far outside the frame's range would convert a double
+    // beyond int32_t, which is undefined behaviour.
+    if (out == nullptr || node < 1 || node > 3 || !std::isfinite(tau) || std::fabs(tau) > PM3R_PLANT_TORQUE_LIMIT_MAX ||
+        !pm3r_plant_can_plant_torque_1_tau_is_in_range(pm3r_plant_can_plant_torque_1_tau_encode(tau)))
         return PM3R_REF_ERR_ARG;
     *out = pm3r_plant_frame{};
     pm3r_plant_can_plant_torque_1_t v{};
