@@ -439,6 +439,15 @@ static void test_torque_frame_layout(void **s)
     assert_int_equal(pm3r_plant_torque_frame(4, 0, 1.0, 1, 0, &f), PM3R_REF_ERR_ARG);
     assert_int_equal(pm3r_plant_torque_frame(1, 0, 200.0, 1, 0, &f), PM3R_REF_ERR_ARG);
     assert_int_equal(pm3r_plant_torque_frame(1, 0, NAN, 1, 0, &f), PM3R_REF_ERR_ARG);
+    /* The frame's edges, by hand: tau in steps of 128 / 2^31 = 2^-24 N*m in an int32_t, so
+     * -128 is -2^31 (taken), 128 - 2^-24 is 2^31 - 1 (taken), 128 - 2^-26 rounds to 2^31 and
+     * 128 and 1e300 are past it (refused, with no conversion beyond int32_t on the way). */
+    assert_int_equal(pm3r_plant_torque_frame(1, 0, -128.0, 1, 0, &f), 0);
+    assert_int_equal(pm3r_plant_torque_frame(1, 0, 128.0 - 0x1p-24, 1, 0, &f), 0);
+    assert_int_equal(pm3r_plant_torque_frame(1, 0, 128.0 - 0x1p-26, 1, 0, &f), PM3R_REF_ERR_ARG);
+    assert_int_equal(pm3r_plant_torque_frame(1, 0, 128.0, 1, 0, &f), PM3R_REF_ERR_ARG);
+    assert_int_equal(pm3r_plant_torque_frame(1, 0, 1e300, 1, 0, &f), PM3R_REF_ERR_ARG);
+    assert_int_equal(pm3r_plant_torque_frame(1, 0, -1e300, 1, 0, &f), PM3R_REF_ERR_ARG);
 }
 
 static void test_encoder_frame_layout(void **s)

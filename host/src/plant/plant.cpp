@@ -504,9 +504,12 @@ void pm3r_plant_encoder_frame(uint32_t cycle, const int32_t count[3], uint32_t t
 
 int pm3r_plant_torque_frame(int node, uint32_t cycle, double tau, int active, int hold,
                             pm3r_plant_frame *out) {
-    // The magnitude first: encoding a torque far outside the frame's range would convert a double
-    // beyond int32_t, which is undefined behaviour.
-    if (out == nullptr || node < 1 || node > 3 || !std::isfinite(tau) || std::fabs(tau) > PM3R_PLANT_TORQUE_LIMIT_MAX ||
+    // The range first: encoding a torque that rounds past the frame's int32_t (128 N*m in 2^31
+    // steps, so from 128 N*m less half a step up) would convert a double beyond int32_t, which is
+    // undefined behaviour.
+    const double half_step = 0.5 * PM3R_PLANT_TORQUE_LIMIT_MAX / 2147483648.0;  // N*m
+    if (out == nullptr || node < 1 || node > 3 ||
+        !(tau >= -PM3R_PLANT_TORQUE_LIMIT_MAX && tau < PM3R_PLANT_TORQUE_LIMIT_MAX - half_step) ||
         !pm3r_plant_can_plant_torque_1_tau_is_in_range(pm3r_plant_can_plant_torque_1_tau_encode(tau)))
         return PM3R_REF_ERR_ARG;
     *out = pm3r_plant_frame{};
