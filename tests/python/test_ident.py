@@ -20,7 +20,7 @@ import pytest
 from pm3r_hil import ident, physfit
 from pm3r_hil.exchange import SERVO_CSV_HEADER
 from pm3r_hil.params_layout import ParamsStruct
-from pm3r_hil.reference import Reference, ReferenceError, Trajectory
+from pm3r_hil.reference import Reference, ReferenceModelError, Trajectory
 
 TOP = Path(__file__).resolve().parents[2]
 NOMINAL = TOP / "host" / "params" / "default.json"
@@ -229,7 +229,7 @@ def test_constrained_fit_where_the_mapping_is_not_physical(ref: Reference) -> No
     with traj:
         samples = _rows(ref, truth, traj, 100.0)
     fit = ref.id_fit(nominal, samples.rows)
-    with pytest.raises(ReferenceError, match="not physical"):
+    with pytest.raises(ReferenceModelError, match="not physical"):
         ref.id_physical(nominal, fit)
     result = ident.identify(ref, NOMINAL, samples)
     assert result.machine is not None, result.report.get("not_physical")

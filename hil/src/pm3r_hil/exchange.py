@@ -2,9 +2,9 @@
 
 `pm3r-hil run` plans on the host (reference model, encoding), then calls runner.execute either
 in its own process (native vcan) or through this module inside the VM, and judges the record on
-the host either way. Here: read the plan (a pickle written by `pm3r-hil run` in its own output
-folder), start the drives or attach to them, stream, and write the record (a pickle) next to
-it. Only python-can and cantools are imported, because Python under the VM's TCG is slow.
+the host either way. Here: read the plan (JSON written by `pm3r-hil run` in its own output
+folder, pm3r_hil.wire), start the drives or attach to them, stream, and write the record (JSON)
+next to it. Only python-can and cantools are imported, because Python under the VM's TCG is slow.
 
 Exit status: 0 when the exchange was carried out (whatever its checks will say), 3 when it could
 not be (the message says why), 2 for a bad command line.
@@ -13,14 +13,15 @@ not be (the message says why), 2 for a bad command line.
 from __future__ import annotations
 
 import argparse
-import pickle
 import sys
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Final, TypeVar
+from typing import Any, Final
 
 import can
 
+from pm3r_hil import wire
 from pm3r_hil.canlog import write_candump
 from pm3r_hil.protocol import Protocol, ProtocolError
 from pm3r_hil.runner import (
@@ -34,30 +35,18 @@ from pm3r_hil.runner import (
 )
 
 EXIT_CANNOT_RUN: Final = 3
-_Pickled = TypeVar("_Pickled", Plan, RunRecord)
 
 
-def write_pickle(path: Path, obj: object) -> None:
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    with tmp.open("wb") as f:
-        pickle.dump(obj, f, protocol=pickle.HIGHEST_PROTOCOL)
-    tmp.replace(path)
-
-
-def _read_pickle(path: Path, kind: type[_Pickled], what: str) -> _Pickled:
-    with path.open("rb") as f:
-        obj = pickle.load(f)
-    if not isinstance(obj, kind):
-        raise RunError(f"{path}: not {what}")
-    return obj
+def write_json(path: Path, obj: Plan | RunRecord) -> None:
+    wire.write(path, obj)
 
 
 def read_plan(path: Path) -> Plan:
-    return _read_pickle(path, Plan, "a plan written by pm3r-hil run")
+    return wire.read(path, Plan, "a plan written by pm3r-hil run")
 
 
 def read_record(path: Path) -> RunRecord:
-    return _read_pickle(path, RunRecord, "a record written by pm3r_hil.exchange")
+    return wire.read(path, RunRecord, "a record written by pm3r_hil.exchange")
 
 
 def write_logs(record: RunRecord, out_dir: Path) -> dict[str, str]:
@@ -101,17 +90,32 @@ def write_servo_csv(path: Path, record: RunRecord) -> bool:
     return True
 
 
-def socketcan_bus(channel: str) -> can.BusABC:
-    return can.Bus(interface="socketcan", channel=channel, fd=True)
+@dataclass(frozen=True)
+class BusSpec:
+    """A CAN adapter as python-can names it: interface (socketcan, pcan, kvaser, gs_usb, slcan,
+    virtual, ...), its channel, and the bit rates where the adapter sets them itself (SocketCAN
+    takes them from `ip link`). None: the adapter's own setting."""
+
+    interface: str = "socketcan"
+    bitrate: int | None = None  # bit/s, arbitration phase
+    data_bitrate: int | None = None  # bit/s, CAN FD data phase
 
 
-def exchange(
+def open_bus(channel: str, spec: BusSpec | None = None) -> can.BusABC:
+    spec = spec or BusSpec()
+    rates = {"bitrate": spec.bitrate, "data_bitrate": spec.data_bitrate}
+    given: dict[str, Any] = {k: v for k, v in rates.items() if v is not None}
+    return can.Bus(interface=spec.interface, channel=channel, fd=True, **given)
+
+
+def exchange(  # noqa: PLR0913
     plan: Plan,
     protocol: Protocol,
     launch: DriveLaunch | None,
     log_dir: Path,
     *,
     progress: bool,
+    bus_spec: BusSpec | None = None,
 ) -> RunRecord:
     """Drives started (launch) or attached to (None), the plan streamed on SocketCAN; in closed
     loop the plant started first and stopped last. On a RunError the message ends with what
@@ -120,7 +124,7 @@ def exchange(
     plant = PlantProcess(plan, log_dir) if plan.config.closed_loop is not None else None
     record: RunRecord | None = None
     try:
-        with socketcan_bus(plan.config.channel) as bus:
+        with open_bus(plan.config.channel, bus_spec) as bus:
             record = execute(plan, protocol, bus, drives, progress=progress, plant=plant)
     except (OSError, can.CanError) as exc:
         raise RunError(f"{plan.config.channel}: {exc}{_drive_output(drives, plant)}") from exc
@@ -165,7 +169,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         type=Path,
         action="append",
         required=True,
-        help="plan pickle from pm3r-hil run (repeatable: the runs go one after the other)",
+        help="plan (JSON) from pm3r-hil run (repeatable: the runs go one after the other)",
     )
     parser.add_argument(
         "--record",
@@ -196,8 +200,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         try:
             plan = read_plan(plan_path)
             record = exchange(plan, protocol, launch, record_path.parent, progress=not args.quiet)
-            write_pickle(record_path, record)
-        except (RunError, OSError, pickle.UnpicklingError) as exc:
+            write_json(record_path, record)
+        except (RunError, OSError) as exc:
             print(f"pm3r-hil run (exchange): error: {exc}", file=sys.stderr)
             error_path.write_text(f"{exc}\n", encoding="utf-8")
             status = EXIT_CANNOT_RUN

@@ -34,6 +34,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pm3r_hil import physfit
+from pm3r_hil.bounds import IDENT_BOUNDS, add_bounded
+from pm3r_hil.errors import Pm3rHilError
 from pm3r_hil.exchange import SERVO_CSV_HEADER
 from pm3r_hil.reference import (
     ID_CONDITION_MAX,
@@ -41,7 +43,7 @@ from pm3r_hil.reference import (
     IdFitStruct,
     ParamsStruct,
     Reference,
-    ReferenceError,
+    ReferenceModelError,
 )
 
 FloatArray = NDArray[np.float64]
@@ -59,7 +61,7 @@ EXIT_USAGE: Final = 2
 TOP: Final = Path(__file__).resolve().parents[3]
 
 
-class IdentError(RuntimeError):
+class IdentError(Pm3rHilError, RuntimeError):
     """A refusal: the reason is the message."""
 
 
@@ -163,7 +165,7 @@ def samples_from_log(  # noqa: PLR0913
     for k in range(n):
         try:
             phi[k] = ref.forward_kinematics(nominal, q[k], start)
-        except ReferenceError as exc:
+        except ReferenceModelError as exc:
             raise IdentError(
                 f"sample {k} (t = {log.t[k]:.4f} s): forward kinematics: {exc}"
             ) from exc
@@ -292,7 +294,7 @@ def identify(
     nominal = ref.load_params(nominal_path)
     try:
         fit = ref.id_fit(nominal, samples.rows, condition_max)
-    except ReferenceError as exc:
+    except ReferenceModelError as exc:
         raise IdentError(f"fit refused: {exc}") from exc
     rank = fit.base.rank
     names = ref.id_describe(fit.base)
@@ -393,7 +395,7 @@ def fit_log(  # noqa: PLR0913
     if result.machine is not None:
         try:
             ref.id_write_machine(nominal_path, result.machine, out)
-        except ReferenceError as exc:
+        except ReferenceModelError as exc:
             raise IdentError(f"{out}: {exc}") from exc
         result.report["out"] = str(out)
     return result
@@ -541,18 +543,20 @@ def _common(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--params", type=Path, required=True, help="the nominal machine (JSON)")
     ap.add_argument("--out", type=Path, required=True, help="the identified machine file")
     ap.add_argument("--report", type=Path, help="the fit's report (JSON)")
-    ap.add_argument("--cutoff", type=float, default=CUTOFF_HZ, help="low-pass corner, Hz")
-    ap.add_argument(
+    add_bounded(ap, "--cutoff", IDENT_BOUNDS, "low-pass corner, Hz", default=CUTOFF_HZ)
+    add_bounded(
+        ap,
         "--condition-max",
-        type=float,
+        IDENT_BOUNDS,
+        "refuse a fit whose condition number is above this",
         default=ID_CONDITION_MAX,
-        help="refuse a fit whose condition number is above this",
     )
-    ap.add_argument(
+    add_bounded(
+        ap,
         "--torque-noise",
-        type=float,
+        IDENT_BOUNDS,
         default=0.0,
-        help="N*m: Gaussian noise added to the logged torques (tests and bench only)",
+        help_text="N*m: Gaussian noise added to the logged torques (tests and bench only)",
     )
 
 
@@ -570,15 +574,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     else:
         ap.add_argument("--plant-params", type=Path, help="the plant's machine (default nominal)")
         ap.add_argument("--work", type=Path, help="folder for the excitation and the run")
-        ap.add_argument("--duration", type=float, default=5.0, help="excitation period, s")
-        ap.add_argument("--harmonics", type=int, default=5, help="excitation harmonics per axis")
-        ap.add_argument("--evaluations", type=int, default=3000, help="excitation design budget")
+        add_bounded(ap, "--duration", IDENT_BOUNDS, "excitation period, s", default=5.0)
+        add_bounded(ap, "--evaluations", IDENT_BOUNDS, "excitation design budget", default=3000)
+        add_bounded(ap, "--harmonics", IDENT_BOUNDS, "excitation harmonics per axis", default=5)
         ap.add_argument("--sim", help="closed_loop_sim program instead of pm3r-hil run")
-        ap.add_argument(
+        add_bounded(
+            ap,
             "--cycle-rate",
-            type=float,
-            help="drives' control cycle, Hz (default 10000 with --sim, else 2000: what the VM's "
-            "bus carries at a useful speed, docs/closed_loop.md)",
+            IDENT_BOUNDS,
+            help_text="drives' control cycle, Hz (default 10000 with --sim, else 2000: what the "
+            "VM's bus carries at a useful speed, docs/closed_loop.md)",
         )
     args = ap.parse_args(args_in)
     if not (args.cutoff > 0.0 and args.torque_noise >= 0.0 and args.condition_max > 0.0):
@@ -621,7 +626,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             result.report["prediction_vs_plant"] = prediction_report(
                 ref, ref.load_params(plant), ref.load_params(args.params), result
             )
-    except (IdentError, ReferenceError) as exc:
+    except (IdentError, ReferenceModelError) as exc:
         print(f"pm3r-ident: {exc}", file=sys.stderr)
         return EXIT_REFUSED
     _write_report(args.report, result.report)

@@ -22,6 +22,9 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Final
 
+import can
+
+from pm3r_hil.bounds import RUN_BOUNDS, add_bounded
 from pm3r_hil.bus import (
     PLANT_CHANNEL,
     BusError,
@@ -34,15 +37,22 @@ from pm3r_hil.bus import (
     provision_native,
     run_in_vm,
 )
-from pm3r_hil.exchange import error_file, exchange, read_record, write_logs, write_pickle
+from pm3r_hil.exchange import (
+    BusSpec,
+    error_file,
+    exchange,
+    read_record,
+    write_json,
+    write_logs,
+)
 from pm3r_hil.planning import expected_at, make_plan
-from pm3r_hil.protocol import Profile, Protocol, ProtocolError, Variant, Vec3, Wrench
+from pm3r_hil.protocol import Profile, Protocol, ProtocolError, Variant, Vec3, Wrench, package_data
 from pm3r_hil.realtime import JITTER_MS_MAX, JITTER_MS_NATIVE, JITTER_MS_VM
 from pm3r_hil.reference import (
     Expected,
     ParamsStruct,
     Reference,
-    ReferenceError,
+    ReferenceModelError,
 )
 from pm3r_hil.runner import (
     ClosedLoop,
@@ -62,7 +72,7 @@ if TYPE_CHECKING:
 EXIT_FAILED: Final = 1
 EXIT_CANNOT_RUN: Final = 3
 TOP: Final = Path(__file__).resolve().parents[3]
-DEFAULT_PARAMS: Final = TOP / "host" / "params" / "default.json"
+DEFAULT_PARAMS: Final = package_data("default.json")
 DEFAULT_OUT: Final = TOP / "build" / "hil" / "run"
 # Where the drive programs' make targets put pm3r-drive (first found wins); $PM3R_DRIVE first.
 DRIVE_CANDIDATES: Final = (
@@ -127,7 +137,32 @@ def add_run_parser(commands: argparse._SubParsersAction[argparse.ArgumentParser]
             "3 the run could not be made (the message says why and what to install)."
         ),
     )
-    run.add_argument("--channel", default="vcan0", help="CAN interface (default vcan0)")
+    run.add_argument(
+        "--channel", default="vcan0", help="the adapter's channel, e.g. vcan0, PCAN_USBBUS1 (vcan0)"
+    )
+    run.add_argument(
+        "--interface",
+        default="socketcan",
+        choices=sorted(can.VALID_INTERFACES),
+        metavar="NAME",
+        help="the CAN adapter as python-can names it: socketcan (default; the only one on which "
+        "drives and the plant are started here), pcan, kvaser, gs_usb, slcan, virtual, ... "
+        "(others need --attach)",
+    )
+    add_bounded(
+        run,
+        "--bitrate",
+        RUN_BOUNDS,
+        "arbitration bit rate, for adapters that set it themselves (socketcan: `ip link`)",
+        metavar="BPS",
+    )
+    add_bounded(
+        run,
+        "--data-bitrate",
+        RUN_BOUNDS,
+        "CAN FD data bit rate, likewise",
+        metavar="BPS",
+    )
     run.add_argument(
         "--trajectory",
         default="coning",
@@ -135,14 +170,15 @@ def add_run_parser(commands: argparse._SubParsersAction[argparse.ArgumentParser]
         help="a built-in trajectory (pm3r-ref trajectories) or a CSV file in pm3r-ref's "
         "trajectory format (default coning)",
     )
-    run.add_argument(
-        "--rate", type=float, default=1000.0, metavar="HZ", help="setpoints per second (1000)"
+    add_bounded(
+        run, "--rate", RUN_BOUNDS, "setpoints per second (1000)", default=1000.0, metavar="HZ"
     )
-    run.add_argument(
+    add_bounded(
+        run,
         "--duration",
-        type=float,
+        RUN_BOUNDS,
+        "seconds of trajectory to stream (default: its natural length)",
         metavar="S",
-        help="seconds of trajectory to stream (default: its natural length)",
     )
     run.add_argument(
         "--params",
@@ -208,12 +244,13 @@ def add_run_parser(commands: argparse._SubParsersAction[argparse.ArgumentParser]
         metavar="ARG",
         help="an extra argument for every drive program (repeatable), e.g. --drive-arg=--no-timing",
     )
-    run.add_argument(
+    add_bounded(
+        run,
         "--step-timeout",
-        type=float,
+        RUN_BOUNDS,
+        "lockstep: seconds to wait for one setpoint's statuses (2)",
         default=2.0,
         metavar="S",
-        help="lockstep: seconds to wait for one setpoint's statuses (2)",
     )
     run.add_argument(
         "--bus",
@@ -252,12 +289,26 @@ def add_run_parser(commands: argparse._SubParsersAction[argparse.ArgumentParser]
         "per setpoint; compact SetpointCompact and Compact_N frames (lockstep), checked the same "
         "way, with a full status requested every --full-status-every setpoints",
     )
-    run.add_argument(
+    add_bounded(
+        run,
         "--full-status-every",
-        type=int,
+        RUN_BOUNDS,
+        "compact profile: REQUEST_STATUS before every N-th setpoint (default 100)",
         default=100,
         metavar="N",
-        help="compact profile: REQUEST_STATUS before every N-th setpoint (default 100)",
+    )
+    run.add_argument(
+        "--ref-lib",
+        type=Path,
+        metavar="FILE",
+        help="the reference library libpm3r_ref.so ($PM3R_REF_LIB, else the source tree's "
+        "build/host/libpm3r_ref.so: give it where pm3r-hil is installed on its own)",
+    )
+    run.add_argument(
+        "--dbc",
+        type=Path,
+        metavar="FILE",
+        help="the protocol's DBC ($PM3R_DBC, else the copy installed with pm3r_hil)",
     )
     add_closed_loop_options(run)
     run.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
@@ -302,15 +353,16 @@ def add_closed_loop_options(run: argparse.ArgumentParser) -> None:
         metavar="PROGRAM",
         help="the pm3r-plant program ($PM3R_PLANT, else build/host/pm3r-plant)",
     )
-    group.add_argument(
+    add_bounded(
+        group,
         "--cycle-rate",
-        type=float,
-        metavar="HZ",
-        help=f"control cycles per second, drives and plant ({CYCLE_RATE_DEFAULT:g}); a whole "
+        RUN_BOUNDS,
+        f"control cycles per second, drives and plant ({CYCLE_RATE_DEFAULT:g}); a whole "
         "number of microseconds that divides the setpoint period",
+        metavar="HZ",
     )
-    group.add_argument(
-        "--substeps", type=int, metavar="N", help="the plant's RK4 sub-steps per cycle (its 4)"
+    add_bounded(
+        group, "--substeps", RUN_BOUNDS, "the plant's RK4 sub-steps per cycle (its 4)", metavar="N"
     )
     group.add_argument(
         "--plant-arg",
@@ -319,19 +371,21 @@ def add_closed_loop_options(run: argparse.ArgumentParser) -> None:
         metavar="ARG",
         help="an extra plant option (repeatable), e.g. --plant-arg=--fault=jam:2@0.3",
     )
-    group.add_argument(
+    add_bounded(
+        group,
         "--settle",
-        type=float,
-        metavar="S",
-        help="report.json's closed_loop_settled leaves out the first S seconds (the loops' "
+        RUN_BOUNDS,
+        "report.json's closed_loop_settled leaves out the first S seconds (the loops' "
         "start on a machine already moving; default 0.1); closed_loop covers the whole run",
-    )
-    group.add_argument(
-        "--hold",
-        type=float,
         metavar="S",
-        help="after a fault, stream on for S seconds so that the drives' hold runs on the "
+    )
+    add_bounded(
+        group,
+        "--hold",
+        RUN_BOUNDS,
+        "after a fault, stream on for S seconds so that the drives' hold runs on the "
         "plant (default 0: stop at the fault)",
+        metavar="S",
     )
 
 
@@ -488,15 +542,28 @@ def _launch(args: argparse.Namespace) -> DriveLaunch | None:
     return DriveLaunch(Path(args.drive or default_drive_path()).absolute(), tuple(args.drive_arg))
 
 
+def use_locations(args: argparse.Namespace) -> None:
+    """--ref-lib and --dbc through the variables every part reads, the VM's included (it takes
+    the PM3R_* variables along)."""
+    for option, variable in (("ref_lib", "PM3R_REF_LIB"), ("dbc", "PM3R_DBC")):
+        value = getattr(args, option, None)
+        if value is not None:
+            os.environ[variable] = str(Path(value).absolute())
+
+
 def run_command(args: argparse.Namespace) -> int:
+    use_locations(args)
     out_dir = Path(args.out).absolute()
     try:
         cfg = _config(args, out_dir)
+        spec = bus_spec(args)
         prep = prepare(cfg)
         launch = _launch(args)
+        if spec.interface != "socketcan":
+            return _run_on_adapter(args, prep, launch, out_dir, spec)
         if launch is not None and not os.access(launch.program, os.X_OK):
             raise RunError(f"{launch.program}: no drive program there (build it: make drive)")
-    except (ReferenceError, ProtocolError, RunError) as exc:
+    except (ReferenceModelError, ProtocolError, RunError) as exc:
         print(f"pm3r-hil run: error: {exc}", file=sys.stderr)
         return EXIT_CANNOT_RUN
     native = provision(cfg, args.bus)
@@ -523,6 +590,48 @@ def run_command(args: argparse.Namespace) -> int:
             if isinstance(result, RunError):
                 raise result
             record = result
+    except RunError as exc:
+        print(f"pm3r-hil run: error: {exc}", file=sys.stderr)
+        return EXIT_CANNOT_RUN
+    return conclude(args, prep, record, out_dir)
+
+
+def bus_spec(args: argparse.Namespace) -> BusSpec:
+    """The adapter of --interface, --bitrate and --data-bitrate; RunError for a combination
+    that cannot work."""
+    interface = str(getattr(args, "interface", "socketcan"))
+    bitrate, data_bitrate = getattr(args, "bitrate", None), getattr(args, "data_bitrate", None)
+    if interface == "socketcan" and (bitrate is not None or data_bitrate is not None):
+        raise RunError(
+            "--bitrate/--data-bitrate: a SocketCAN interface's bit rates are set on it "
+            "(ip link set IF type can bitrate N dbitrate M fd on), not by pm3r-hil"
+        )
+    if bitrate is not None and data_bitrate is not None and data_bitrate < bitrate:
+        raise RunError(f"--data-bitrate {data_bitrate} is below --bitrate {bitrate}")
+    return BusSpec(interface, bitrate, data_bitrate)
+
+
+def _run_on_adapter(
+    args: argparse.Namespace,
+    prep: Prepared,
+    launch: DriveLaunch | None,
+    out_dir: Path,
+    spec: BusSpec,
+) -> int:
+    """A run through a python-can adapter other than SocketCAN: drives already on its bus."""
+    try:
+        if launch is not None or prep.plan.config.closed_loop is not None:
+            raise RunError(
+                f"--interface {spec.interface}: pm3r-drive and pm3r-plant run on SocketCAN only, "
+                "so only socketcan starts local drives; on this adapter, use --attach with the "
+                "drives already on its bus (and no --closed-loop)"
+            )
+        if args.bus == "vm":
+            raise RunError(f"--interface {spec.interface}: the VM has SocketCAN only")
+        out_dir.mkdir(parents=True, exist_ok=True)
+        record = exchange(
+            prep.plan, prep.protocol, None, out_dir, progress=not args.quiet, bus_spec=spec
+        )
     except RunError as exc:
         print(f"pm3r-hil run: error: {exc}", file=sys.stderr)
         return EXIT_CANNOT_RUN
@@ -561,11 +670,11 @@ def exchange_in_vm(
     extra_channels: list[str] = []
     paths = []
     for prep, out_dir in runs:
-        plan_path, record_path = out_dir / "plan.pickle", out_dir / "record.pickle"
+        plan_path, record_path = out_dir / "plan.json", out_dir / "record.json"
         record_path.unlink(missing_ok=True)
         error_file(record_path).unlink(missing_ok=True)
         out_dir.mkdir(parents=True, exist_ok=True)
-        write_pickle(plan_path, prep.plan)
+        write_json(plan_path, prep.plan)
         argv += ["--plan", str(plan_path), "--record", str(record_path)]
         paths.append((plan_path, record_path))
         rwdirs.append(out_dir)
