@@ -31,12 +31,12 @@ TOP = Path(__file__).resolve().parents[2]
 # table (or a table entry with no option) fails.
 EXPECTED_OPTIONS = {
     "run": {"--rate", "--duration", "--step-timeout", "--cycle-rate", "--substeps", "--settle",
-            "--hold", "--bitrate", "--data-bitrate"},
+            "--hold", "--bitrate", "--data-bitrate", "--full-status-every"},
     "compare": {"--rate", "--duration", "--step-timeout", "--cycle-rate", "--vm-cycle-rate",
                 "--substeps", "--settle", "--kp", "--goal"},
     "vm": {"--timeout"},
     "ident": {"--cutoff", "--condition-max", "--torque-noise", "--duration", "--evaluations",
-              "--cycle-rate"},
+              "--cycle-rate", "--harmonics"},
 }  # fmt: skip
 TABLES: Mapping[str, Mapping[str, Bound]] = {
     "run": RUN_BOUNDS,

@@ -20,6 +20,8 @@ import math
 from dataclasses import dataclass
 from typing import Final
 
+from pm3r_hil.errors import Pm3rHilError
+
 # The drive's setpoint buffer (pm3r_drive.h, PM3R_DRIVE_KNOTS).
 DRIVE_KNOTS: Final = 8
 # The DBC's ranges of Command_N watchdog_ms and lead_ms (pm3r.dbc) and pm3r-drive's
@@ -41,7 +43,7 @@ CYCLE_US_NATIVE: Final = 100
 CYCLE_US_VM: Final = 2000
 
 
-class TimingError(ValueError):
+class TimingError(Pm3rHilError, ValueError):
     """A rate, cycle and jitter allowance with which a real-time run cannot work (the reason)."""
 
 

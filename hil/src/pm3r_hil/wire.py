@@ -23,17 +23,20 @@ from pm3r_hil.canlog import LoggedFrame
 from pm3r_hil.protocol import (
     Command,
     CommandResult,
+    Compact,
     Decomp,
     DriveState,
     Fault,
     FaultCode,
     Heartbeat,
     OutputMode,
+    Profile,
     Servo,
     Status,
     Variant,
     Wrench,
 )
+from pm3r_hil.realtime import RealtimeTiming
 from pm3r_hil.runner import (
     ClosedLoop,
     NodeRecord,
@@ -59,11 +62,14 @@ _DATACLASSES: Final[dict[str, type[Any]]] = {
         Fault,
         Decomp,
         Servo,
+        Compact,
+        RealtimeTiming,
         LoggedFrame,
     )
 }
 _ENUMS: Final[dict[str, type[enum.IntEnum]]] = {
-    c.__name__: c for c in (Variant, DriveState, FaultCode, OutputMode, CommandResult, Command)
+    c.__name__: c
+    for c in (Variant, DriveState, FaultCode, OutputMode, CommandResult, Command, Profile)
 }
 _CAN_FIELDS: Final = (
     "timestamp",
