@@ -74,7 +74,10 @@ FW_ALL_TARGETS := $(foreach c,$(FW_CPUS),$(addprefix $(c)_,$(FW_VARIANTS_$(c))))
 FW_CFLAGS := $(CWARN) -g -ffunction-sections -fdata-sections -fno-common \
   -fno-math-errno -Ifirmware/include -Ifirmware/src/core -MMD -MP
 FW_CORE_CFLAGS := $(FW_CFLAGS) -fstack-usage -fcallgraph-info=su
-FW_APP_CFLAGS := $(FW_CFLAGS) -Ifirmware/targets/common -Ifirmware/app/common
+FW_APP_CFLAGS := $(FW_CFLAGS) -Ifirmware/targets/common
+# The QEMU test applications (tests/qemu/apps/: vecrun, sizeprobe, smoke), not the drive.
+FW_TESTAPP_DIR := tests/qemu/apps
+FW_TESTAPP_CFLAGS := $(FW_APP_CFLAGS) -I$(FW_TESTAPP_DIR)/common
 FW_LDFLAGS := -nostartfiles -Wl,--gc-sections -Wl,--fatal-warnings -Lfirmware/targets
 
 fw_cpu = $(word 1,$(subst _, ,$(1)))
@@ -88,7 +91,7 @@ FW_COMMON_SRC := firmware/targets/common/startup.c firmware/targets/common/semih
 
 # One file per CPU holding its compiler flags, rewritten only when they change (make
 # FW_OPT=-O2 ...): every object depends on it, so no object built with other flags survives.
-fw_flags = $(FW_CPU_$(1)) $(FW_OPT_$(1)) $(FW_CORE_CFLAGS) $(FW_APP_CFLAGS)
+fw_flags = $(FW_CPU_$(1)) $(FW_OPT_$(1)) $(FW_CORE_CFLAGS) $(FW_TESTAPP_CFLAGS)
 $(foreach c,$(FW_CPUS),$(shell mkdir -p $(FW_DIR) && echo '$(call fw_flags,$(c))' | cmp -s - $(FW_DIR)/flags-$(c) || echo '$(call fw_flags,$(c))' > $(FW_DIR)/flags-$(c)))
 
 # Per CPU: startup and semihosting glue, and the smoke test application (no core).
@@ -96,9 +99,9 @@ define FW_CPU_RULES
 $(FW_DIR)/$(1)/common/%.o: firmware/targets/common/%.c $(BUILD)/.deps-firmware firmware/firmware.mk $(FW_DIR)/flags-$(1)
 	@mkdir -p $$(@D)
 	$(FW_CC) $(FW_CPU_$(1)) $(FW_OPT_$(1)) $(FW_APP_CFLAGS) -c $$< -o $$@
-$(FW_DIR)/$(1)/smoke/smoke.o: firmware/app/smoke/smoke.c $(BUILD)/.deps-firmware firmware/firmware.mk $(FW_DIR)/flags-$(1)
+$(FW_DIR)/$(1)/smoke/smoke.o: $(FW_TESTAPP_DIR)/smoke/smoke.c $(BUILD)/.deps-firmware firmware/firmware.mk $(FW_DIR)/flags-$(1)
 	@mkdir -p $$(@D)
-	$(FW_CC) $(FW_CPU_$(1)) $(FW_OPT_$(1)) $(FW_APP_CFLAGS) -c $$< -o $$@
+	$(FW_CC) $(FW_CPU_$(1)) $(FW_OPT_$(1)) $(FW_TESTAPP_CFLAGS) -c $$< -o $$@
 $(FW_DIR)/smoke_$(1).elf: $(FW_DIR)/$(1)/smoke/smoke.o $(FW_DIR)/$(1)/common/rdimon_main.o \
     $(patsubst firmware/targets/common/%.c,$(FW_DIR)/$(1)/common/%.o,$(FW_COMMON_SRC)) \
     firmware/targets/$(FW_LDS_$(1)) firmware/targets/common/sections.ld
@@ -116,13 +119,13 @@ $(FW_DIR)/$(1)/core/%.o: firmware/src/core/%.c $(BUILD)/.deps-firmware firmware/
 $(FW_DIR)/$(1)/libpm3r_core.a: $$(FW_CORE_OBJ_$(1))
 	@rm -f $$@
 	$(FW_AR) rcs $$@ $$^
-$(FW_DIR)/$(1)/app/%.o: firmware/app/vecrun/%.c $(BUILD)/.deps-firmware firmware/firmware.mk $(FW_DIR)/flags-$(call fw_cpu,$(1))
+$(FW_DIR)/$(1)/app/%.o: $(FW_TESTAPP_DIR)/vecrun/%.c $(BUILD)/.deps-firmware firmware/firmware.mk $(FW_DIR)/flags-$(call fw_cpu,$(1))
 	@mkdir -p $$(@D)
-	$(FW_CC) $(FW_CPU_$(call fw_cpu,$(1))) $(FW_OPT_$(call fw_cpu,$(1))) $(FW_APP_CFLAGS) $(if $(filter q31,$(call fw_variant,$(1))),-DPM3R_VARIANT_Q31) \
+	$(FW_CC) $(FW_CPU_$(call fw_cpu,$(1))) $(FW_OPT_$(call fw_cpu,$(1))) $(FW_TESTAPP_CFLAGS) $(if $(filter q31,$(call fw_variant,$(1))),-DPM3R_VARIANT_Q31) \
 	  -DVECRUN_BATCH=$(FW_BATCH_$(call fw_cpu,$(1))) -c $$< -o $$@
-$(FW_DIR)/$(1)/app/sizeprobe.o: firmware/app/sizeprobe/sizeprobe.c $(BUILD)/.deps-firmware firmware/firmware.mk $(FW_DIR)/flags-$(call fw_cpu,$(1))
+$(FW_DIR)/$(1)/app/sizeprobe.o: $(FW_TESTAPP_DIR)/sizeprobe/sizeprobe.c $(BUILD)/.deps-firmware firmware/firmware.mk $(FW_DIR)/flags-$(call fw_cpu,$(1))
 	@mkdir -p $$(@D)
-	$(FW_CC) $(FW_CPU_$(call fw_cpu,$(1))) $(FW_OPT_$(call fw_cpu,$(1))) $(FW_APP_CFLAGS) $(if $(filter q31,$(call fw_variant,$(1))),-DPM3R_VARIANT_Q31) -c $$< -o $$@
+	$(FW_CC) $(FW_CPU_$(call fw_cpu,$(1))) $(FW_OPT_$(call fw_cpu,$(1))) $(FW_TESTAPP_CFLAGS) $(if $(filter q31,$(call fw_variant,$(1))),-DPM3R_VARIANT_Q31) -c $$< -o $$@
 $(FW_DIR)/vecrun_$(1).elf: $(FW_DIR)/$(1)/app/vecrun.o $(FW_DIR)/$(1)/app/vecrun_null.o \
     $(FW_DIR)/$(call fw_cpu,$(1))/common/rdimon_main.o \
     $(patsubst firmware/targets/common/%.c,$(FW_DIR)/$(call fw_cpu,$(1))/common/%.o,$(FW_COMMON_SRC)) \

@@ -6,7 +6,7 @@
  * with the status of each step; variant-specific conversion lives beside the variant
  * (tests/support/params_f32.h, params_q31.h).
  *
- * Raw vector files, shared with the QEMU runner (firmware/app/vecrun). Every field of every
+ * Raw vector files, shared with the QEMU runner (tests/qemu/apps/vecrun). Every field of every
  * struct involved is 4 bytes (float, int32, q31), so the layout is the same on x86-64 and ARM;
  * the variant's support file asserts the struct sizes.
  *   params file:  the raw bytes of one pm3r_params_f32 (or pm3r_params_q31);
