@@ -11,13 +11,14 @@
  * shift each. Every wide value is held within +-2^56 (saturated beyond), which no segment of
  * h < 2^24 us (16.7 s, beyond the longest watchdog) reaches with wire-range knots, so that the
  * sums of the Hermite weights (at most 54 times that) cannot overflow int64. */
+#include "pm3r/pm3r_compiler.h"
 #include "pm3r/pm3r_drive.h"
 
 #include <string.h>
 
 #include "pm3r_wire.h"
 
-#pragma GCC poison float double
+PM3R_POISON_FLOAT
 
 #define GUARD 4
 /* 1e-6 in Q51: round(2^51 / 10^6). */

@@ -23,7 +23,7 @@
 
 #include <stddef.h>
 
-#pragma GCC poison float double
+PM3R_POISON_FLOAT
 
 /* -h_i (Q30, dimensionless: N*m of torque per N*m of V; negated here once so that each
  * torque of a moment is a plain rounded dot), |h_i| < 1 (checked), so that h . V fits int64

@@ -5,7 +5,7 @@
 
 #include <stddef.h>
 
-#pragma GCC poison float double
+PM3R_POISON_FLOAT
 
 #define LEN_1M ((int32_t)1 << PM3R_QF_LEN)          /* 1 m, Q28 */
 #define LEN_1CM ((int32_t)2684355)                  /* 1 cm, Q28 (0.01 * 2^28, rounded up) */

@@ -6,14 +6,14 @@
 
 #include <stddef.h>
 
-#pragma GCC poison float double
+PM3R_POISON_FLOAT
 
 /* A chain's rates as a function of its own on ARMv6-M: inlined into the kinematics, their
  * values spill from its eight low registers in one large frame (measured: out of line, the
  * M0+ full path 28,176 -> 27,986 instructions, 276 bytes less flash, 68 less stack); on
  * ARMv7-M inlined is faster (out of line +24, and 116 bytes more stack). */
 #if defined(__ARM_ARCH_6M__)
-#define PM3R_V6M_NOINLINE __attribute__((noinline))
+#define PM3R_V6M_NOINLINE PM3R_NOINLINE
 #else
 #define PM3R_V6M_NOINLINE
 #endif

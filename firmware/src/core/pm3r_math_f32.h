@@ -9,6 +9,8 @@
 
 #include <stdint.h>
 
+#include "pm3r/pm3r_compiler.h"
+
 /* 2 pi in float (nearest to 6.283185307...). */
 #define PM3R_TWO_PI_F32 6.28318530717958647692f
 
@@ -18,19 +20,9 @@
  * measures the whole range). pm3r_init_f32 refuses a larger limits.phi_max. */
 #define PM3R_PHI_RANGE_F32 64.0f
 
-/* Helpers are forced inline where the compiler allows it: the step functions are straight-line
- * code per chain, and a call per 3-vector operation would cost more than the operation. */
-#if defined(__GNUC__)
-#define PM3R_INLINE static inline __attribute__((always_inline))
-#else
-#define PM3R_INLINE static inline
-#endif
-
-#if defined(__GNUC__)
-#define PM3R_NOINLINE __attribute__((noinline))
-#else
-#define PM3R_NOINLINE
-#endif
+/* Helpers are forced inline where the compiler allows it (PM3R_INLINE, pm3r/pm3r_compiler.h):
+ * the step functions are straight-line code per chain, and a call per 3-vector operation would
+ * cost more than the operation. */
 
 /* a*b + c as one fused instruction where the FPU has one (Cortex-M4F/M7: vfma.f32, signalled by
  * __FP_FAST_FMAF), else as a multiply and an add. The build's -std=c11 sets -ffp-contract=off,

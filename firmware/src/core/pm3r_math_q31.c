@@ -2,7 +2,7 @@
 #include "pm3r_math_q31.h"
 
 /* Any float in this file would be a compile error, not a soft-float call on the M0+/M3. */
-#pragma GCC poison float double
+PM3R_POISON_FLOAT
 
 #if defined(__ARM_ARCH_6M__) && defined(__GNUC__)
 __attribute__((noinline)) int64_t pm3r_mul64_v6m_call(int32_t a, int32_t b)

@@ -17,6 +17,7 @@
 
 #include <stdint.h>
 
+#include "pm3r/pm3r_compiler.h"
 #include "pm3r/pm3r_core_q31.h"
 
 /* A positive factor as mantissa and exponent: value = m * 2^-e, m in [2^30, 2^31]. Init's
@@ -27,8 +28,8 @@ typedef struct pm3r_scale_q31 {
 } pm3r_scale_q31;
 
 /* Helpers of the hot path are always inlined, so that their shifts are constants (a variable
- * 64-bit shift costs eight instructions on the M3, a constant one two or three). */
-#define PM3R_INLINE static inline __attribute__((always_inline))
+ * 64-bit shift costs eight instructions on the M3, a constant one two or three): PM3R_INLINE
+ * of pm3r/pm3r_compiler.h. */
 
 /* PM3R_UNROLL3 goes before the loops over vector components and the dynamics' loops over
  * chains, PM3R_UNROLL_CHAINS before the kinematics' small loops over chains. -Os keeps loops

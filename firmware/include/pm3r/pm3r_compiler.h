@@ -1,0 +1,28 @@
+/* pm3r_compiler.h: the compiler-specific spellings of the core and the drive application, in
+ * one place, so that they build alike with GCC (the host and arm-none-eabi) and clang (the host
+ * tests of make test-unit-clang, the fuzzers), and without the hints on any other C11 compiler.
+ * restrict needs no macro: it is a C11 keyword, and no public header that C++ includes uses it. */
+#ifndef PM3R_COMPILER_H
+#define PM3R_COMPILER_H
+
+/* PM3R_INLINE: a helper of the hot path, inlined even at -Os so that its shifts and indices
+ * stay constants; PM3R_NOINLINE: kept out of line where a measured call is cheaper. GCC and
+ * clang both define __GNUC__ and take these attributes. */
+#if defined(__GNUC__)
+#define PM3R_INLINE static inline __attribute__((always_inline))
+#define PM3R_NOINLINE __attribute__((noinline))
+#else
+#define PM3R_INLINE static inline
+#define PM3R_NOINLINE
+#endif
+
+/* PM3R_POISON_FLOAT, after a file's includes: any float or double in the rest of that file is
+ * a compile error, not a soft-float call on an FPU-less core. GCC and clang both know the
+ * pragma; another compiler only loses the check. */
+#if defined(__GNUC__)
+#define PM3R_POISON_FLOAT _Pragma("GCC poison float double")
+#else
+#define PM3R_POISON_FLOAT
+#endif
+
+#endif
