@@ -132,12 +132,12 @@ static void test_home_pose(void **state)
     const double alpha = 0.12 * sqrt(0.06);
     const double direct = alpha * alpha * 0.006 * (3.0 * sqrt(3.0) / 2.0) / pow(0.12 * 0.25, 3);
     for (int i = 0; i < 3; ++i) {
-        assert_close(k.q[i], 0.30 - sqrt(0.06), kTolQ, "home q");
+        assert_close((double)k.q[i], 0.30 - sqrt(0.06), kTolQ, "home q");
         assert_true(fabsf(k.qd[i]) == 0.0f && fabsf(k.qdd[i]) == 0.0f && fabsf(k.qddd[i]) == 0.0f);
     }
     /* indices: float rounding of a few 1e-7 relative */
-    assert_close(k.inverse_index, sqrt(0.06) / 0.25, 1e-6, "home inverse index");
-    assert_close(k.direct_index, direct, 1e-5, "home direct index");
+    assert_close((double)k.inverse_index, sqrt(0.06) / 0.25, 1e-6, "home inverse index");
+    assert_close((double)k.direct_index, direct, 1e-5, "home direct index");
 }
 
 /* The radial layout (docs/model.md) at home: s = h + a - b - d = (-0.05 n, 0.30), so
@@ -172,10 +172,10 @@ static void check_yaw(const pm3r_params_f32 *p, double c_n, double c_t, double p
                       - 2.0 * 0.12 * (c_n * cos(psi) + c_t * sin(psi));
     const double q = 0.30 - sqrt(0.25 * 0.25 - sxy2);
     for (int i = 0; i < 3; ++i) {
-        assert_close(k.q[i], q, kTolQ, "pure yaw q");
+        assert_close((double)k.q[i], q, kTolQ, "pure yaw q");
     }
-    assert_close(k.q[1], k.q[0], kTolQ, "pure yaw: chains alike");
-    assert_close(k.q[2], k.q[0], kTolQ, "pure yaw: chains alike");
+    assert_close((double)k.q[1], (double)k.q[0], kTolQ, "pure yaw: chains alike");
+    assert_close((double)k.q[2], (double)k.q[0], kTolQ, "pure yaw: chains alike");
 }
 
 static void test_pure_yaw(void **state)
@@ -223,15 +223,15 @@ static void check_static(const pm3r_instance_f32 *S, double px, double py, doubl
     assert_int_equal(pm3r_ff_step_full_f32(S, &sp, NULL, &o), PM3R_OK);
     assert_int_equal(pm3r_ff_step_f32(S, &sp, NULL, &f), PM3R_OK);
     for (int i = 0; i < 3; ++i) {
-        assert_close(o.tau[i], tau, tol, "static tau");
-        assert_close(f.tau[i], tau, tol, "static tau, fast path");
-        assert_close(o.tau_cause[PM3R_CAUSE_GRAV][i], tau, tol, "static: gravity part");
+        assert_close((double)o.tau[i], tau, tol, "static tau");
+        assert_close((double)f.tau[i], tau, tol, "static tau, fast path");
+        assert_close((double)o.tau_cause[PM3R_CAUSE_GRAV][i], tau, tol, "static: gravity part");
         /* no rate, no acceleration, no wrench: those parts vanish exactly */
         assert_true(fabsf(o.tau_cause[PM3R_CAUSE_ACC][i]) == 0.0f);
         assert_true(fabsf(o.tau_cause[PM3R_CAUSE_VEL][i]) == 0.0f);
         assert_true(fabsf(o.tau_cause[PM3R_CAUSE_EXT][i]) == 0.0f);
-        assert_close(o.tau_body[PM3R_BODY_STRUT][i], tau_strut, tol, "static: strut");
-        assert_close(o.tau_body[PM3R_BODY_SLIDER][i], tau_slider, tol, "static: slider");
+        assert_close((double)o.tau_body[PM3R_BODY_STRUT][i], tau_strut, tol, "static: strut");
+        assert_close((double)o.tau_body[PM3R_BODY_SLIDER][i], tau_slider, tol, "static: slider");
         assert_true(fabsf(o.tau_body[PM3R_BODY_PLATFORM][i]) == 0.0f);
         assert_true(fabsf(o.tau_body[PM3R_BODY_SCREW][i]) == 0.0f);
         assert_true(fabsf(o.tau_body[PM3R_BODY_ROTOR][i]) == 0.0f);
@@ -293,16 +293,16 @@ static void test_parts_sum_to_total(void **state)
         for (int b = 0; b < PM3R_NUM_BODIES; ++b) {
             assert_true(fabsf(o.tau_body[b][i]) > 1e-6f);
         }
-        assert_close(sc, o.tau[i], 1e-6 * mc, "sum by cause");
-        assert_close(sb, o.tau[i], 1e-6 * mb, "sum by body");
+        assert_close(sc, (double)o.tau[i], 1e-6 * mc, "sum by cause");
+        assert_close(sb, (double)o.tau[i], 1e-6 * mb, "sum by body");
         assert_true(o.tau_cause[PM3R_CAUSE_EXT][i] == o.tau_body[PM3R_BODY_EXT][i]);
-        assert_close(f.tau[i], o.tau[i], 1e-6 * mb, "fast path tau");
+        assert_close((double)f.tau[i], (double)o.tau[i], 1e-6 * mb, "fast path tau");
         const double dtheta = 2.0 * kPi / kLead * (double)o.kin.qd[i];
         const double p_full = (double)o.tau[i] * dtheta, p_fast = (double)f.tau[i] * dtheta;
-        assert_close(o.power[i], p_full, 1e-6 * fabs(p_full), "power");
-        assert_close(f.power[i], p_fast, 1e-6 * fabs(p_fast), "fast power");
-        assert_close(pc, o.power[i], 1e-6 * mp, "power by cause");
-        assert_close(pb, o.power[i], 1e-6 * mp * 2.0, "power by body");
+        assert_close((double)o.power[i], p_full, 1e-6 * fabs(p_full), "power");
+        assert_close((double)f.power[i], p_fast, 1e-6 * fabs(p_fast), "fast power");
+        assert_close(pc, (double)o.power[i], 1e-6 * mp, "power by cause");
+        assert_close(pb, (double)o.power[i], 1e-6 * mp * 2.0, "power by body");
         /* the two paths run the same kinematics, operation for operation */
         assert_true(o.kin.q[i] == f.kin.q[i] && o.kin.qd[i] == f.kin.qd[i]);
         assert_true(o.kin.qdd[i] == f.kin.qdd[i] && o.kin.qddd[i] == f.kin.qddd[i]);
@@ -361,9 +361,9 @@ static void test_finite_differences(void **state)
         c = k[2];
         for (int i = 0; i < 3; ++i) {
 #define D1(f) (((double)k[0].f[i] - 8.0 * (double)k[1].f[i] + 8.0 * (double)k[3].f[i] - (double)k[4].f[i]) / (12.0 * h))
-            assert_close(D1(q), c.qd[i], 2e-5, "d/dt q vs qd");
-            assert_close(D1(qd), c.qdd[i], 2e-5, "d/dt qd vs qdd");
-            assert_close(D1(qdd), c.qddd[i], 1e-4, "d/dt qdd vs qddd");
+            assert_close(D1(q), (double)c.qd[i], 2e-5, "d/dt q vs qd");
+            assert_close(D1(qd), (double)c.qdd[i], 2e-5, "d/dt qd vs qdd");
+            assert_close(D1(qdd), (double)c.qddd[i], 1e-4, "d/dt qdd vs qddd");
 #undef D1
             peak_qddd = fmax(peak_qddd, fabs((double)c.qddd[i]));
         }
@@ -377,7 +377,7 @@ static void test_finite_differences(void **state)
             const double d2 = (-(double)kk[0].q[i] + 16.0 * (double)kk[1].q[i]
                                - 30.0 * (double)kk[2].q[i] + 16.0 * (double)kk[3].q[i]
                                - (double)kk[4].q[i]) / (12.0 * h2 * h2);
-            assert_close(d2, kk[2].qdd[i], 2e-3, "d2/dt2 q vs qdd");
+            assert_close(d2, (double)kk[2].qdd[i], 2e-3, "d2/dt2 q vs qdd");
         }
     }
     /* the motion is not trivially slow: the third derivative is well above its bound */

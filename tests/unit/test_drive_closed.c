@@ -165,7 +165,7 @@ static void test_init(void **s)
     c.closed_loop = 0u;
     assert_int_equal(pm3r_drive_init(&drive, &c, m, &no_torque), PM3R_DRIVE_OK);
     c.closed_loop = 1u;
-    const double bad_kp[3] = {0.0, 400.0, NAN}; /* 400 > pi fv */
+    const double bad_kp[3] = {0.0, 400.0, nan("")}; /* 400 > pi fv */
     for (int i = 0; i < 3; ++i) {
         pm3r_drive_config b = c;
         b.kp = bad_kp[i];

@@ -145,7 +145,7 @@ static void test_f32_conversion(void **s)
     assert_true(p.limits.point_max == (float)m.limits.point_max);
     const pm3r_params_f32 kept = p;
     pm3r_machine bad = pm3r_machine_by_name("default")->machine;
-    bad.chain[2].screw_inertia = INFINITY;
+    bad.chain[2].screw_inertia = HUGE_VAL;
     assert_int_equal(pm3r_machine_to_f32(&bad, &p), PM3R_DRIVE_ERR_MACHINE);
     bad.chain[2].screw_inertia = 1e39; /* beyond float */
     assert_int_equal(pm3r_machine_to_f32(&bad, &p), PM3R_DRIVE_ERR_MACHINE);

@@ -141,7 +141,7 @@ static void test_bad_leads_refused(void **s)
     (void)s;
     int32_t rpm = 7;
     uint8_t fb = 3u;
-    const double bad[] = {0.0, -0.005, NAN, INFINITY, 1e-12};
+    const double bad[] = {0.0, -0.005, nan(""), HUGE_VAL, 1e-12};
     for (size_t k = 0; k < sizeof bad / sizeof bad[0]; ++k) {
         assert_int_equal(pm3r_drive_rev_per_m_q31(bad[k], &rpm, &fb), -1);
         assert_int_equal(rpm, 7); /* unchanged */

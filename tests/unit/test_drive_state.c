@@ -365,7 +365,7 @@ static void test_init_refusals(void **s)
     bad.chain[0].lead = 0.0;
     assert_int_equal(pm3r_drive_init(&drive, &good, &bad, &p), PM3R_DRIVE_ERR_MACHINE);
     bad = *m;
-    bad.h[2] = NAN;
+    bad.h[2] = nan("");
     assert_int_equal(pm3r_drive_init(&drive, &good, &bad, &p), PM3R_DRIVE_ERR_MACHINE);
     bad = *m;
     bad.platform_inertia[0][0] = 1e300;

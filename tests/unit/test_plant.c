@@ -324,7 +324,7 @@ static void test_init_refuses_bad_settings(void **s)
     c.jam_at[2] = -1.0;
     assert_int_equal(pm3r_plant_init(&plant, &p, &c, err, sizeof err), PM3R_REF_ERR_ARG);
     pm3r_plant_config_default(&p, &c);
-    c.phi0[0] = NAN;
+    c.phi0[0] = nan("");
     assert_int_equal(pm3r_plant_init(&plant, &p, &c, err, sizeof err), PM3R_REF_ERR_NOT_FINITE);
     /* A start with slider 3 below its stroke (q_3 = -0.0114 m by pm3r-ref pose). */
     pm3r_plant_config_default(&p, &c);
@@ -375,7 +375,7 @@ static void test_quantise_to_nearest_count(void **s)
     assert_int_equal(n, INT32_MIN);
     n = 7;
     assert_int_equal(pm3r_plant_quantise(2.0 * TWO_PI, 1L << 30, &n), PM3R_REF_ERR_INPUT_LIMIT);
-    assert_int_equal(pm3r_plant_quantise(NAN, 4, &n), PM3R_REF_ERR_INPUT_LIMIT);
+    assert_int_equal(pm3r_plant_quantise(nan(""), 4, &n), PM3R_REF_ERR_INPUT_LIMIT);
     assert_int_equal(pm3r_plant_quantise(1.0, 1, &n), PM3R_REF_ERR_ARG);
     assert_int_equal(n, 7);
 }
@@ -438,7 +438,7 @@ static void test_torque_frame_layout(void **s)
     /* Out of the frame's range or a bad node: refused. */
     assert_int_equal(pm3r_plant_torque_frame(4, 0, 1.0, 1, 0, &f), PM3R_REF_ERR_ARG);
     assert_int_equal(pm3r_plant_torque_frame(1, 0, 200.0, 1, 0, &f), PM3R_REF_ERR_ARG);
-    assert_int_equal(pm3r_plant_torque_frame(1, 0, NAN, 1, 0, &f), PM3R_REF_ERR_ARG);
+    assert_int_equal(pm3r_plant_torque_frame(1, 0, nan(""), 1, 0, &f), PM3R_REF_ERR_ARG);
     /* The frame's edges, by hand: tau in steps of 128 / 2^31 = 2^-24 N*m in an int32_t, so
      * -128 is -2^31 (taken), 128 - 2^-24 is 2^31 - 1 (taken), 128 - 2^-26 rounds to 2^31 and
      * 128 and 1e300 are past it (refused, with no conversion beyond int32_t on the way). */

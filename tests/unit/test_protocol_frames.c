@@ -24,7 +24,11 @@
 
 /* ---- Signals: (message, signal, C type, DBC minimum, DBC maximum) ----------------------- */
 
-#define P2(n) ldexp(1.0, (n))
+/* 2^n for |n| <= 63 as a constant expression (the table below is a static initializer, where
+ * a call such as ldexp is not one). */
+#define P2(n)                                                                                \
+    ((n) >= 0 ? (double)(UINT64_C(1) << ((n) >= 0 ? (n) : 0))                               \
+              : 1.0 / (double)(UINT64_C(1) << ((n) < 0 ? -(n) : 0)))
 #define SETPOINT(X)                                                                          \
     X(setpoint, seq, uint16_t, 0, 65535) X(setpoint, time_us, uint32_t, 0, 4294967295.0)     \
     X(setpoint, phi_x, int32_t, -0.5, 0.5) X(setpoint, phi_y, int32_t, -0.5, 0.5)            \

@@ -292,7 +292,7 @@ static void test_friction_torque(void **state) {
     assert_true(tf[0] == 0.0);
     assert_true(fabs(tf[1] - -(0.04 * tanh(1.0) + 1e-4)) <= 1e-17);
     assert_true(fabs(tf[2] - (0.04 * tanh(200.0) + 0.02)) <= 1e-17);
-    const double bad[3] = {0.0, NAN, 0.0};
+    const double bad[3] = {0.0, nan(""), 0.0};
     assert_int_equal(pm3r_ref_friction(&p, bad, tf), PM3R_REF_ERR_NOT_FINITE);
     assert_int_equal(pm3r_ref_friction(NULL, dtheta, tf), PM3R_REF_ERR_ARG);
 }
@@ -317,7 +317,7 @@ static void test_forward_dynamics_refusals(void **state) {
     in.friction = 2;
     assert_fd_refused(&p, PM3R_REF_MAP_EXACT, &in, PM3R_REF_ERR_ARG, "friction");
     in.friction = 0;
-    in.tau[1] = INFINITY;
+    in.tau[1] = HUGE_VAL;
     assert_fd_refused(&p, PM3R_REF_MAP_EXACT, &in, PM3R_REF_ERR_NOT_FINITE, "not finite");
     in.tau[1] = 0.0;
     in.phi[1] = 1.5707963267948966; /* pi/2: E singular */
@@ -451,7 +451,7 @@ static void test_fk_failures(void **state) {
                      PM3R_REF_ERR_ARG);
     assert_int_equal(pm3r_ref_forward_kinematics(&p, o.q, p.home, 1e-14, -1, phi, &iter, err, sizeof err),
                      PM3R_REF_ERR_ARG);
-    const double nan_q[3] = {0.05, NAN, 0.05};
+    const double nan_q[3] = {0.05, nan(""), 0.05};
     assert_int_equal(pm3r_ref_forward_kinematics(&p, nan_q, p.home, 1e-14, 50, phi, &iter, err, sizeof err),
                      PM3R_REF_ERR_NOT_FINITE);
     assert_int_equal(pm3r_ref_forward_kinematics(&p, o.q, p.home, 1e-14, 50, NULL, &iter, err, sizeof err),

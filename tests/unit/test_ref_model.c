@@ -390,7 +390,7 @@ static void test_bad_evaluate_input(void **state) {
     pm3r_ref_input in = {0};
     pm3r_ref_output o;
     char err[256];
-    in.dphi[1] = NAN;
+    in.dphi[1] = nan("");
     assert_int_equal(pm3r_ref_evaluate(&p, PM3R_REF_MAP_EXACT, &in, &o, err, sizeof err), PM3R_REF_ERR_NOT_FINITE);
     assert_non_null(strstr(err, "not finite"));
     in.dphi[1] = 0;

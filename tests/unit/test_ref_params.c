@@ -141,7 +141,7 @@ static void test_zero_friction_allowed(void **state) {
     assert_int_equal(pm3r_ref_params_check(&p, err, sizeof err), PM3R_REF_ERR_PARAM);
     assert_non_null(strstr(err, "chains[2].friction.viscous"));
     p.chain[2].friction_viscous = 2.0e-4;
-    p.chain[2].friction_omega_s = INFINITY;
+    p.chain[2].friction_omega_s = HUGE_VAL;
     assert_int_equal(pm3r_ref_params_check(&p, err, sizeof err), PM3R_REF_ERR_PARAM);
     assert_non_null(strstr(err, "not finite"));
 }

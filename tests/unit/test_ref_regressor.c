@@ -451,11 +451,11 @@ static void test_refuses_poor_excitation(void **state) {
     for (size_t s = 0; s < j; ++s) memset(zero[s].tau, 0, sizeof zero[s].tau);
     assert_int_equal(pm3r_ref_id_fit_run(&p, zero, j, 0.0, &f, err, sizeof err), PM3R_REF_ERR_ARG);
     assert_non_null(strstr(err, "all zero"));
-    x[17].phi[0] = NAN;
+    x[17].phi[0] = nan("");
     assert_int_equal(pm3r_ref_id_fit_run(&p, x, j, 0.0, &f, err, sizeof err), PM3R_REF_ERR_NOT_FINITE);
     assert_non_null(strstr(err, "sample 17"));
     x[17].phi[0] = 0.0;
-    x[17].tau[1] = INFINITY;
+    x[17].tau[1] = HUGE_VAL;
     assert_int_equal(pm3r_ref_id_fit_run(&p, x, j, 0.0, &f, err, sizeof err), PM3R_REF_ERR_NOT_FINITE);
     assert_non_null(strstr(err, "sample 17"));
     assert_memory_equal(&f, &before, sizeof f);

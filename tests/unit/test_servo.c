@@ -679,7 +679,7 @@ static void test_init_refusals(void **s)
     bad[5].torque_peak = -1.0;
     bad[6].friction_omega_s = 0.0; /* with a Coulomb term */
     bad[6].friction_coulomb = 0.04;
-    bad[7].following_error_max = NAN;
+    bad[7].following_error_max = nan("");
     bad[8].ff_ramp = 0.5 * good.period;
     bad[9].period = 0.5;
     for (int i = 0; i < 10; ++i) {
