@@ -59,7 +59,7 @@ help:
 # CI's first two stages (.ci/run): every dependency group once, one at a time (apt-get holds one
 # lock), then every program the suites run, built in parallel; `make test` then only runs them.
 deps: $(addprefix $(BUILD)/.deps-,host firmware hil bench fuzz venv)
-test-build: $(UT_BINS) $(FUZZ_BINS) $(QEMU_TEST) $(FW_SMOKE_ELFS) $(FW_ELFS) $(DRIVE_ELFS) \
+test-build: $(UT_BINS) $(UT_CLANG_BINS) $(FUZZ_BINS) $(QEMU_TEST) $(FW_SMOKE_ELFS) $(FW_ELFS) $(DRIVE_ELFS) \
   $(REF_LIB) $(REF_CLI) $(PLANT_BIN) $(DRIVE_BIN) $(BENCH_HOST) $(BENCH_CL_SIM)
 
 test: $(TEST_TARGETS)

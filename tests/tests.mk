@@ -1,5 +1,6 @@
-# tests/: every tests/unit/test_*.c is a cmocka program, built twice (plain -O2 and under
-# ASan/UBSan) against the host build of the firmware core, tests/support/*.c and the reference.
+# tests/: every tests/unit/test_*.c is a cmocka program, built with gcc twice (plain -O2 and under
+# ASan/UBSan: make test-unit) and with clang once (make test-unit-clang, below), against the host
+# build of the firmware core, tests/support/*.c and the reference.
 UT_DIR := $(BUILD)/tests
 UT_SRC := $(wildcard tests/unit/test_*.c)
 UT_SUPPORT := $(wildcard tests/support/*.c)
@@ -22,3 +23,49 @@ test-unit: $(UT_BINS)
 	@set -eo pipefail; for t in $(UT_BINS); do echo "== $$t"; $$t 2>&1 | python3 tests/cmocka_skips.py $$t; done
 
 TEST_TARGETS += test-unit
+
+# The same programs built with clang (plain -O2, CWARN), against clang builds of the core and the
+# drive application, so that the C builds and stays warning-free with a second compiler. The
+# reference library (C++, a C ABI) is linked as gcc built it. clang comes with the fuzz group.
+UT_CLANG := clang
+UT_CLANG_DEPS := $(BUILD)/.deps-fuzz $(BUILD)/.deps-host tests/tests.mk
+UT_CLANG_OBJ := $(UT_DIR)/clang-obj
+UT_CLANG_FW_LIB := $(UT_CLANG_OBJ)/libpm3r_core.a
+UT_CLANG_APP_LIB := $(UT_CLANG_OBJ)/libpm3r_drive.a
+
+$(UT_CLANG_OBJ)/core/%.o: firmware/src/core/%.c $(UT_CLANG_DEPS)
+	@mkdir -p $(@D)
+	$(UT_CLANG) $(FW_HOST_CFLAGS) -O2 -c $< -o $@
+$(UT_CLANG_OBJ)/app/%.o: %.c $(UT_CLANG_DEPS)
+	@mkdir -p $(@D)
+	$(UT_CLANG) $(APP_HOST_CFLAGS) -O2 -c $< -o $@
+$(UT_CLANG_OBJ)/app/pm3r_machine_table.o: $(MACHINE_TABLE) $(UT_CLANG_DEPS)
+	@mkdir -p $(@D)
+	$(UT_CLANG) $(APP_HOST_CFLAGS) -O2 -c $< -o $@
+$(UT_CLANG_FW_LIB): $(patsubst firmware/src/core/%.c,$(UT_CLANG_OBJ)/core/%.o,$(FW_CORE_SRC))
+	@rm -f $@
+	$(AR) rcs $@ $^
+$(UT_CLANG_APP_LIB): $(addprefix $(UT_CLANG_OBJ)/app/,$(APP_HOST_OBJ_NAMES))
+	@rm -f $@
+	$(AR) rcs $@ $^
+
+# tests/support/*.c compiled once, not once per program: this group's build time counts in CI.
+UT_CLANG_SUPPORT_OBJ := $(patsubst tests/support/%.c,$(UT_CLANG_OBJ)/support/%.o,$(UT_SUPPORT))
+$(UT_CLANG_OBJ)/support/%.o: tests/support/%.c $(UT_CLANG_DEPS)
+	@mkdir -p $(@D)
+	$(UT_CLANG) $(UT_CFLAGS) -MMD -MP -O2 -c $< -o $@
+
+$(UT_DIR)/clang/%: tests/unit/%.c $(wildcard tests/support/*.h) $(UT_CLANG_SUPPORT_OBJ) $(UT_CLANG_APP_LIB) \
+    $(UT_CLANG_FW_LIB) $(REF_LIB)
+	@mkdir -p $(@D)
+	$(UT_CLANG) $(UT_CFLAGS) -O2 $< $(UT_CLANG_SUPPORT_OBJ) $(UT_CLANG_APP_LIB) $(UT_CLANG_FW_LIB) \
+	  $(UT_LIBS) -o $@
+
+UT_CLANG_BINS := $(addprefix $(UT_DIR)/clang/,$(UT_NAMES))
+
+.PHONY: test-unit-clang
+test-unit-clang: $(UT_CLANG_BINS) $(BUILD)/.deps-venv $(DRIVE_BIN)
+	@set -eo pipefail; for t in $(UT_CLANG_BINS); do echo "== $$t"; $$t 2>&1 | python3 tests/cmocka_skips.py $$t; done
+
+TEST_TARGETS += test-unit-clang
+-include $(wildcard $(UT_CLANG_OBJ)/*/*.d)
