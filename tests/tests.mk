@@ -51,6 +51,8 @@ $(UT_CLANG_APP_LIB): $(addprefix $(UT_CLANG_OBJ)/app/,$(APP_HOST_OBJ_NAMES))
 
 # tests/support/*.c compiled once, not once per program: this group's build time counts in CI.
 UT_CLANG_SUPPORT_OBJ := $(patsubst tests/support/%.c,$(UT_CLANG_OBJ)/support/%.o,$(UT_SUPPORT))
+# Kept between builds, not deleted as intermediates of the programs.
+.SECONDARY: $(UT_CLANG_SUPPORT_OBJ)
 $(UT_CLANG_OBJ)/support/%.o: tests/support/%.c $(UT_CLANG_DEPS)
 	@mkdir -p $(@D)
 	$(UT_CLANG) $(UT_CFLAGS) -MMD -MP -O2 -c $< -o $@
