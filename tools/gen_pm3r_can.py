@@ -15,9 +15,16 @@
                                                       stem unless --protocol says)
 
 Before generating it checks what the C code relies on and the DBC cannot express: the
-per-node messages (pm3r: Fault, Command, Status, Decomp, Servo, Heartbeat; pm3r_plant:
-PlantTorque; _1 to _3) sit at their base ID + node and have the same layout, so that node-1
-functions pack every node's frames at the node's ID; every frame is CAN FD with a standard ID.
+per-node messages (pm3r: Fault, Command, Status, Decomp, Servo, Compact, Heartbeat;
+pm3r_plant: PlantTorque; _1 to _3) sit at their base ID + node and have the same layout, so
+that node-1 functions pack every node's frames at the node's ID; every frame is CAN FD with a
+standard ID. A DBC that fails a check generates nothing.
+
+The generated C holds one copy per message family: the broadcast messages and node 1's
+message of each per-node family (pm3r_can_status_1_pack, struct pm3r_can_status_1_t, ...),
+which the drives use for every node. Of nodes 2 and 3 only the frame IDs are written
+(PM3R_CAN_STATUS_2_FRAME_ID, ..., beside node 1's), so that code and tests can name a node's
+frame; no pack/unpack function, struct or signal macro of theirs exists.
 
 cantools (pinned in hil/requirements.txt) writes the generation time into the files; it is
 removed so that the output depends on the DBC and the cantools version only. Signals are
@@ -34,7 +41,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import cantools
-from cantools.database.can.c_source import generate
+from cantools.database.can.c_source import camel_to_snake_case, generate
 
 TOP = Path(__file__).resolve().parent.parent
 OUT = TOP / "firmware/src/protocol"
@@ -58,8 +65,9 @@ PM3R_BANNER = """\
  * (cantools {version}, pinned in hil/requirements.txt). Do not edit: change the DBC, then
  * regenerate with `make protocol-gen` (or .venv/bin/python tools/gen_pm3r_can.py) and commit
  * the DBC and both files together. tests/unit/test_protocol_regen.c regenerates them and fails
- * on any difference. The application packs every node's frames with the node-1 functions
- * (the generator checks that the layouts are identical) at ID base + node. */
+ * on any difference. One copy per message family: the application packs every node's frames
+ * with the node-1 functions (the generator checks that the layouts are identical) at ID
+ * base + node; of nodes 2 and 3 only the frame IDs are here. */
 """
 
 PLANT_BANNER = """\
@@ -68,7 +76,8 @@ PLANT_BANNER = """\
  * regenerate with `make protocol-gen` (or .venv/bin/python tools/gen_pm3r_can.py) and commit
  * the DBC and both files together. tests/unit/test_plant_protocol_regen.c regenerates them and
  * fails on any difference. The plant bus: drives and pm3r-plant pack PlantTorque_N with the
- * node-1 functions (the generator checks that the layouts are identical) at ID 0x200 + node. */
+ * node-1 functions (the generator checks that the layouts are identical) at ID 0x200 + node;
+ * of nodes 2 and 3 only the frame IDs are here. */
 """
 
 PROTOCOLS = {
@@ -152,6 +161,28 @@ def check_database(db: cantools.database.can.Database, spec: Spec) -> list[str]:
     return errors
 
 
+def node_one_only(db: cantools.database.can.Database, spec: Spec) -> None:
+    """Drops the messages of nodes 2 and 3 from db (checked identical to node 1's)."""
+    others = {f"{stem}_{node}" for stem in spec.node_families for node in NODES[1:]}
+    db.messages[:] = [m for m in db.messages if m.name not in others]
+    db.refresh()
+
+
+def add_node_frame_ids(header: str, spec: Spec) -> str:
+    """Writes the frame IDs of nodes 2 and 3 beside node 1's (base + node)."""
+    prefix = spec.name.upper()
+    for stem, base in spec.node_families.items():
+        macro = f"{prefix}_{camel_to_snake_case(stem).upper()}"
+        line = re.compile(rf"^#define {macro}_1_FRAME_ID \(0x[0-9a-f]+u\)\n", re.MULTILINE)
+        extra = "".join(
+            f"#define {macro}_{node}_FRAME_ID ({base + node:#x}u)\n" for node in NODES[1:]
+        )
+        header, count = line.subn(r"\g<0>" + extra, header)
+        if count != 1:
+            raise SystemExit(f"gen_pm3r_can: {macro}_1_FRAME_ID: not found once in the header")
+    return header
+
+
 def generate_files(dbc: Path, spec: Spec) -> dict[str, str]:
     name = spec.name
     db = cantools.database.load_file(str(dbc))
@@ -160,6 +191,7 @@ def generate_files(dbc: Path, spec: Spec) -> dict[str, str]:
     errors = check_database(db, spec)
     if errors:
         raise SystemExit("gen_pm3r_can: " + dbc.name + ":\n  " + "\n  ".join(errors))
+    node_one_only(db, spec)
     header, source, _, _ = generate(
         db,
         name,
@@ -169,6 +201,7 @@ def generate_files(dbc: Path, spec: Spec) -> dict[str, str]:
         floating_point_numbers=True,
         use_round=True,
     )
+    header = add_node_frame_ids(header, spec)
     files = {}
     for file, generated in ((f"{name}.h", header), (f"{name}.c", source)):
         text, count = DATE_RE.subn(r"\1.", generated)

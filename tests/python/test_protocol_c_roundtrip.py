@@ -2,6 +2,10 @@
 (firmware/src/protocol/pm3r_can.c, what the drives link) unpacks, decodes each signal to its
 physical value and packs again; Python checks the C's values and bytes.
 
+The generated C holds node 1's functions only: node 2's and 3's frames (Status_2, ...) go
+through them here as they do in the drives, checked against cantools' encoding of the node's
+own message in the DBC.
+
 The C program is written here from the DBC (one case per message, every signal) and compiled
 with the project's warnings (CWARN). It reads lines `ID HEX` and answers `HEX name=value ...`,
 values printed with %.17g so that they survive the trip exactly. Test values per message:
@@ -48,12 +52,19 @@ def _c_type(sig: Signal) -> str:
     return f"{'int' if sig.is_signed else 'uint'}{width}_t"
 
 
+def c_message(name: str) -> str:
+    """The generated C's message for a DBC message: node 1's for every node (Status_3 ->
+    status_1), the message itself for a broadcast one."""
+    stem, _, node = name.rpartition("_")
+    return camel_to_snake_case(f"{stem}_1" if stem and node in ("2", "3") else name)
+
+
 def echo_source(messages: list[Message], prefix: str = PREFIX) -> str:
     """C: for each input line `ID HEX`, unpack, print the decoded signals, pack again (the
     generated code `prefix`.{c,h}; the plant bus's test uses it with pm3r_plant_can)."""
     cases = []
     for msg in messages:
-        m = f"{prefix}_{camel_to_snake_case(msg.name)}"
+        m = f"{prefix}_{c_message(msg.name)}"
         prints = []
         for sig in msg.signals:
             s = camel_to_snake_case(sig.name)

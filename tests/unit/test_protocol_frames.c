@@ -4,8 +4,8 @@
  *     values of its whole range, and every frame packs and unpacks to the same struct;
  *   - a raw value one LSB outside a signal's range is refused by its _is_in_range, the range's
  *     ends are accepted (the ranges below are the DBC's, typed again here as the spec);
- *   - the per-node messages have identical layouts, and the application's IDs, lengths and
- *     scales are the DBC's (so pm3r_wire.h is not a second definition);
+ *   - every node's frame is at base + node (one copy of the functions serves all nodes), and
+ *     the application's IDs, lengths and scales are the DBC's (so pm3r_wire.h is not a second definition);
  *   - the drive's float-to-wire conversion is within half an LSB and clamps (cantools' _encode
  *     casts an out-of-range value instead: undefined behaviour), and its Q-format shifts round
  *     to nearest (cases by hand). */
@@ -248,37 +248,12 @@ static void test_pack_unpack(void **s)
     }
 }
 
-/* The same content packed by the node-1 and node-N functions gives the same bytes. */
-#define SAME_LAYOUT(stem, fill, len)                                                         \
-    do {                                                                                     \
-        struct pm3r_can_##stem##_1_t a;                                                      \
-        struct pm3r_can_##stem##_2_t b;                                                      \
-        struct pm3r_can_##stem##_3_t c;                                                      \
-        _Static_assert(sizeof a == sizeof b && sizeof a == sizeof c, "layouts");             \
-        memset(&a, 0, sizeof a);                                                             \
-        fill(&a);                                                                            \
-        memcpy(&b, &a, sizeof b);                                                            \
-        memcpy(&c, &a, sizeof c);                                                            \
-        uint8_t ba[64], bb[64], bc[64];                                                      \
-        assert_int_equal(pm3r_can_##stem##_1_pack(ba, &a, sizeof ba), (int)(len));           \
-        assert_int_equal(pm3r_can_##stem##_2_pack(bb, &b, sizeof bb), (int)(len));           \
-        assert_int_equal(pm3r_can_##stem##_3_pack(bc, &c, sizeof bc), (int)(len));           \
-        assert_memory_equal(ba, bb, (len));                                                  \
-        assert_memory_equal(ba, bc, (len));                                                  \
-    } while (0)
-
-static void test_nodes_share_layouts(void **s)
+/* One copy per message family: the node-1 functions serve every node (the generator refuses a
+ * DBC whose per-node layouts differ; tests/python/test_protocol_c_roundtrip.py decodes node 2's
+ * and 3's frames as cantools encodes them with these functions). Only the IDs differ. */
+static void test_node_ids_are_base_plus_node(void **s)
 {
     (void)s;
-    for (int n = 0; n < 200; ++n) {
-        SAME_LAYOUT(command, fill_command, PM3R_CAN_COMMAND_1_LENGTH);
-        SAME_LAYOUT(status, fill_status, PM3R_CAN_STATUS_1_LENGTH);
-        SAME_LAYOUT(decomp, fill_decomp, PM3R_CAN_DECOMP_1_LENGTH);
-        SAME_LAYOUT(heartbeat, fill_heartbeat, PM3R_CAN_HEARTBEAT_1_LENGTH);
-        SAME_LAYOUT(fault, fill_fault, PM3R_CAN_FAULT_1_LENGTH);
-        SAME_LAYOUT(servo, fill_servo, PM3R_CAN_SERVO_1_LENGTH);
-        SAME_LAYOUT(compact, fill_compact, PM3R_CAN_COMPACT_1_LENGTH);
-    }
     /* IDs: base + node, as the application computes them. */
     assert_int_equal(PM3R_CAN_SETPOINT_FRAME_ID, PM3R_DRIVE_ID_SETPOINT);
     assert_int_equal(PM3R_CAN_WRENCH_FRAME_ID, PM3R_DRIVE_ID_WRENCH);
@@ -301,7 +276,7 @@ static void test_nodes_share_layouts(void **s)
     }
     /* Every frame is CAN FD with a standard ID (the generator checks the DBC says so too). */
     assert_int_equal(PM3R_CAN_SETPOINT_IS_EXTENDED, 0);
-    assert_int_equal(PM3R_CAN_STATUS_3_IS_EXTENDED, 0);
+    assert_int_equal(PM3R_CAN_STATUS_1_IS_EXTENDED, 0);
 }
 
 /* pm3r_wire.h's fraction bits are the DBC's scales, exactly. */
@@ -420,7 +395,7 @@ int main(void)
         cmocka_unit_test(test_half_lsb_round_trip),
         cmocka_unit_test(test_range_ends),
         cmocka_unit_test(test_pack_unpack),
-        cmocka_unit_test(test_nodes_share_layouts),
+        cmocka_unit_test(test_node_ids_are_base_plus_node),
         cmocka_unit_test(test_wire_scales_are_the_dbc),
         cmocka_unit_test(test_drive_conversions),
     };
