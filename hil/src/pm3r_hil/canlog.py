@@ -30,21 +30,24 @@ class LoggedFrame:
     sent: bool  # True: the host sent it; False: received from the bus
 
 
-def candump_line(timestamp: float, channel: str, msg: can.Message) -> str:
-    """One frame as candump -l writes it (without the newline)."""
+def frame_text(msg: can.Message) -> str:
+    """One frame as candump writes it, ID#DATA (ID##FDATA for CAN FD), no time or channel."""
     ident = f"{msg.arbitration_id:08X}" if msg.is_extended_id else f"{msg.arbitration_id:03X}"
     data = bytes(msg.data).hex().upper()
     if msg.is_fd:
         flags = (CANFD_BRS if msg.bitrate_switch else 0) | (
             CANFD_ESI if msg.error_state_indicator else 0
         )
-        body = f"{ident}##{flags:X}{data}"
-    elif msg.is_remote_frame:
-        body = f"{ident}#R"
-    else:
-        body = f"{ident}#{data}"
+        return f"{ident}##{flags:X}{data}"
+    if msg.is_remote_frame:
+        return f"{ident}#R"
+    return f"{ident}#{data}"
+
+
+def candump_line(timestamp: float, channel: str, msg: can.Message) -> str:
+    """One frame as candump -l writes it (without the newline)."""
     # Negative times (none are written here) would not parse; clamp defensively.
-    return f"({max(timestamp, 0.0):.6f}) {channel} {body}"
+    return f"({max(timestamp, 0.0):.6f}) {channel} {frame_text(msg)}"
 
 
 def write_candump(path: Path, channel: str, frames: Iterable[LoggedFrame]) -> int:

@@ -21,10 +21,10 @@ Nothing here judges the values: pm3r_hil.checker does, on the RunRecord this ret
 from __future__ import annotations
 
 import json
+import logging
 import os
 import signal
 import subprocess
-import sys
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -34,7 +34,7 @@ from typing import Final, Literal, TextIO, TypeVar
 import can
 
 from pm3r_hil.bus import in_vm
-from pm3r_hil.canlog import LoggedFrame
+from pm3r_hil.canlog import LoggedFrame, frame_text
 from pm3r_hil.errors import Pm3rHilError
 from pm3r_hil.protocol import (
     NODES,
@@ -69,6 +69,11 @@ from pm3r_hil.realtime import (
 Timing = Literal["lockstep", "realtime"]
 FfMode = Literal["on", "off"]
 _PerSetpoint = TypeVar("_PerSetpoint", Status, Decomp, Servo)
+
+log = logging.getLogger(__name__)
+# Every frame the host sends (.tx) and receives (.rx), at DEBUG (pm3r-hil run -vv).
+log_tx = log.getChild("tx")
+log_rx = log.getChild("rx")
 
 # Seconds a drive may take from its start to its boot heartbeat, and to acknowledge a command
 # (generous: under QEMU's TCG a process start takes a second or two).
@@ -260,6 +265,8 @@ class Link:
         except can.CanError as exc:
             raise RunError(f"cannot send on the bus: {exc}") from exc
         self.capture.append(LoggedFrame(self.now(), msg, sent=True))
+        if log_tx.isEnabledFor(logging.DEBUG):
+            log_tx.debug("t = %.6f s %s", self.now(), frame_text(msg))
         self._groups.setdefault(self.epoch, []).append((0, msg))
 
     def send_command(
@@ -302,6 +309,8 @@ class Link:
                 return None
             stamp = self.now()
             self.capture.append(LoggedFrame(stamp, msg, sent=False))
+            if log_rx.isEnabledFor(logging.DEBUG):
+                log_rx.debug("t = %.6f s %s", stamp, frame_text(msg))
             try:
                 decoded = self.protocol.decode(msg)
             except ProtocolError as exc:
@@ -791,13 +800,11 @@ def close_session(record: RunRecord, link: Link) -> None:
 
 
 class Progress:
-    """One line every PROGRESS_PERIOD_S on stderr (rewritten in place on a terminal)."""
+    """A progress line every PROGRESS_PERIOD_S, at INFO on this module's logger."""
 
-    def __init__(self, total: int, label: str, stream: TextIO = sys.stderr) -> None:
+    def __init__(self, total: int, label: str) -> None:
         self.total = total
         self.label = label
-        self.stream = stream
-        self.tty = stream.isatty()
         self.start = time.monotonic()
         self.last = self.start
 
@@ -807,15 +814,14 @@ class Progress:
             return
         self.last = now
         rate = done / max(now - self.start, 1e-9)
-        text = (
-            f"{self.label}: {done}/{self.total} setpoints ({100.0 * done / self.total:.0f}%), "
-            f"{rate:.0f}/s"
+        log.info(
+            "%s: %d/%d setpoints (%.0f%%), %.0f/s",
+            self.label,
+            done,
+            self.total,
+            100.0 * done / self.total,
+            rate,
         )
-        if self.tty:
-            self.stream.write("\r" + text + ("\n" if force else ""))
-        else:
-            self.stream.write(text + "\n")
-        self.stream.flush()
 
 
 def _fault_seen(record: RunRecord, k: int) -> bool:
