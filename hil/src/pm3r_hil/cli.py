@@ -8,9 +8,9 @@ is wrong, and nothing has been written) or an output cannot be written, 2 for a 
 from __future__ import annotations
 
 import argparse
+import logging
 import shutil
 import subprocess
-import sys
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -27,6 +27,7 @@ from pm3r_hil.bus import (
 )
 from pm3r_hil.compare_cli import add_compare_parser
 from pm3r_hil.energy import cumulative_work, summary_mismatches
+from pm3r_hil.logs import add_verbosity_options, configure
 from pm3r_hil.results import (
     EnergySummary,
     GuardLimits,
@@ -38,6 +39,7 @@ from pm3r_hil.results import (
 from pm3r_hil.run_cli import add_run_parser
 
 PROG = "pm3r-hil"
+log = logging.getLogger(__name__)
 
 
 def _build_parser() -> argparse.ArgumentParser:
@@ -84,6 +86,7 @@ def _build_parser() -> argparse.ArgumentParser:
         metavar="NAME",
         help="trajectory name for the titles (default: the summary's, else the CSV's file name)",
     )
+    add_verbosity_options(plot)
     plot.set_defaults(run=_run_plot)
 
     vm = commands.add_parser(
@@ -126,6 +129,7 @@ def _build_parser() -> argparse.ArgumentParser:
         help="where this kernel has (or, as root, can create) the vcan interface, run COMMAND "
         "here instead, without a VM",
     )
+    add_verbosity_options(vm)
     vm.add_argument("argv", nargs=argparse.REMAINDER, metavar="-- COMMAND ...")
     vm.set_defaults(run=_run_vm)
     add_run_parser(commands)
@@ -149,15 +153,12 @@ def _run_plot(args: argparse.Namespace) -> int:
     if summary is not None:
         if summary.quadrature == "trapezoid":
             for line in summary_mismatches(results, work, summary):
-                print(
-                    f"{PROG} plot: warning: {summary.source} vs {results.source}: {line}",
-                    file=sys.stderr,
-                )
+                log.warning("%s vs %s: %s", summary.source, results.source, line)
         else:
-            print(
-                f"{PROG} plot: warning: the summary uses the {summary.quadrature!r} rule; "
-                "its end values were not checked against the CSV's trapezoid integral",
-                file=sys.stderr,
+            log.warning(
+                "the summary uses the %r rule; its end values were not checked against the "
+                "CSV's trapezoid integral",
+                summary.quadrature,
             )
 
     # Imported here so that reading and checking inputs never pays for matplotlib.
@@ -189,7 +190,7 @@ def _run_vm(args: argparse.Namespace) -> int:
         verdicts = [provision_native(c) for c in channels]
         if all(v.usable for v in verdicts):
             reasons = ", ".join(v.reason for v in verdicts)
-            print(f"{PROG} vm: {reasons}: running here, no VM", file=sys.stderr)
+            log.info("%s: running here, no VM", reasons)
             return subprocess.run(argv, check=False).returncode
     setup, missing = find_vm()
     if setup is None:
@@ -207,13 +208,14 @@ def _run_vm(args: argparse.Namespace) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = _build_parser().parse_args(argv)
+    configure(f"{PROG} {args.command}", args.verbose, args.quiet)
     try:
         status: int = args.run(args)
     except (ResultsFormatError, BusError) as exc:
-        print(f"{PROG} {args.command}: error: {exc}", file=sys.stderr)
+        log.error("%s", exc)
         return 1
     except OSError as exc:  # an output that cannot be written (permissions, full disk)
         where = f"{exc.filename}: " if exc.filename else ""
-        print(f"{PROG} {args.command}: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        log.error("%s%s", where, exc.strerror or exc)
         return 1
     return status

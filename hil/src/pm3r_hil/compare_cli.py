@@ -17,8 +17,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import math
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Final
@@ -27,6 +27,7 @@ from pm3r_hil.bounds import COMPARE_BOUNDS as B
 from pm3r_hil.bounds import add_bounded
 from pm3r_hil.bus import PLANT_CHANNEL, NativeVerdict, in_vm, provision_native
 from pm3r_hil.exchange import exchange
+from pm3r_hil.logs import add_verbosity_options
 from pm3r_hil.protocol import ProtocolError
 from pm3r_hil.reference import ReferenceModelError
 from pm3r_hil.run_cli import (
@@ -45,6 +46,7 @@ from pm3r_hil.run_cli import (
 from pm3r_hil.runner import DriveLaunch, RunError, RunRecord
 
 DEFAULT_OUT: Final = TOP / "build" / "hil"
+log = logging.getLogger(__name__)
 # The goal: RMS following error with the feedforward at most this fraction of without.
 GOAL_RATIO: Final = 1.0 / 20.0
 # The control cycle when the bus is in the VM: 10 kHz lockstep there is some 40,000 plant
@@ -179,7 +181,7 @@ def add_compare_parser(commands: argparse._SubParsersAction[argparse.ArgumentPar
     cmp.add_argument("--bus", choices=("auto", "native", "vm"), default="auto")
     cmp.add_argument("--out", type=Path, default=DEFAULT_OUT, metavar="DIR")
     cmp.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
-    cmp.add_argument("--quiet", action="store_true", help="no progress lines")
+    add_verbosity_options(cmp)
     cmp.set_defaults(run=compare_command)
 
 
@@ -229,6 +231,7 @@ def run_namespace(
         settle=args.settle if closed else None,
         no_plots=args.no_plots,
         quiet=args.quiet,
+        verbose=args.verbose,
         kp_args=drive_args,
     )
 
@@ -266,18 +269,18 @@ def compare_command(args: argparse.Namespace) -> int:
         launch = _launch(planned[0].namespace)
         assert launch is not None
     except (ReferenceModelError, ProtocolError, RunError) as exc:
-        print(f"pm3r-hil compare: error: {exc}", file=sys.stderr)
+        log.error("%s", exc)
         return EXIT_CANNOT_RUN
     try:
         records = _exchange_all(args, planned, launch, native)
     except RunError as exc:
-        print(f"pm3r-hil compare: error: {exc}", file=sys.stderr)
+        log.error("%s", exc)
         return EXIT_CANNOT_RUN
     statuses: dict[str, int] = {}
     for item, rec in zip(planned, records, strict=True):
         print(f"\n== {item.label} ({item.out_dir})")
         if isinstance(rec, RunError):
-            print(f"pm3r-hil compare: {item.label}: error: {rec}", file=sys.stderr)
+            log.error("%s: %s", item.label, rec)
             statuses[item.label] = EXIT_CANNOT_RUN
         else:
             statuses[item.label] = conclude(item.namespace, item.prep, rec, item.out_dir)

@@ -13,6 +13,7 @@ not be (the message says why), 2 for a bad command line.
 from __future__ import annotations
 
 import argparse
+import logging
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -23,6 +24,7 @@ import can
 
 from pm3r_hil import wire
 from pm3r_hil.canlog import write_candump
+from pm3r_hil.logs import add_verbosity_options, configure
 from pm3r_hil.protocol import Protocol, ProtocolError
 from pm3r_hil.runner import (
     DriveLaunch,
@@ -35,6 +37,8 @@ from pm3r_hil.runner import (
 )
 
 EXIT_CANNOT_RUN: Final = 3
+PROG: Final = "pm3r-hil run (exchange)"
+log = logging.getLogger(__name__)
 
 
 def write_json(path: Path, obj: Plan | RunRecord) -> None:
@@ -181,14 +185,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--dbc", type=Path, required=True, help="the protocol's DBC")
     parser.add_argument("--drive", type=Path, help="the pm3r-drive program (else: --attach)")
     parser.add_argument("--drive-arg", action="append", default=[], metavar="ARG")
-    parser.add_argument("--quiet", action="store_true", help="no progress lines")
+    add_verbosity_options(parser)
     args = parser.parse_args(argv)
+    configure(PROG, args.verbose, args.quiet)
     if len(args.plan) != len(args.record):
         parser.error(f"{len(args.plan)} --plan but {len(args.record)} --record")
     try:
         protocol = Protocol(args.dbc)
     except ProtocolError as exc:
-        print(f"pm3r-hil run (exchange): error: {exc}", file=sys.stderr)
+        log.error("%s", exc)
         return EXIT_CANNOT_RUN
     launch = DriveLaunch(args.drive, tuple(args.drive_arg)) if args.drive else None
     status = 0
@@ -202,7 +207,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             record = exchange(plan, protocol, launch, record_path.parent, progress=not args.quiet)
             write_json(record_path, record)
         except (RunError, OSError) as exc:
-            print(f"pm3r-hil run (exchange): error: {exc}", file=sys.stderr)
+            log.error("%s", exc)
             error_path.write_text(f"{exc}\n", encoding="utf-8")
             status = EXIT_CANNOT_RUN
     return status

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import math
 import os
 import shutil
@@ -37,6 +38,7 @@ from pm3r_hil import physfit
 from pm3r_hil.bounds import IDENT_BOUNDS, add_bounded
 from pm3r_hil.errors import Pm3rHilError
 from pm3r_hil.exchange import SERVO_CSV_HEADER
+from pm3r_hil.logs import add_verbosity_options, configure
 from pm3r_hil.reference import (
     ID_CONDITION_MAX,
     ID_PARAMS,
@@ -58,6 +60,7 @@ RUN_STEP_TIMEOUT_S: Final = 10.0  # s, pm3r-hil run's lockstep wait for one setp
 RUN_END_SLACK_S: Final = 0.01  # s: a log ending earlier than the excitation is a run cut short
 EXIT_REFUSED: Final = 1  # the log was refused or the set is not physical
 EXIT_USAGE: Final = 2
+log = logging.getLogger(__name__)
 TOP: Final = Path(__file__).resolve().parents[3]
 
 
@@ -442,7 +445,7 @@ def run_excitation(  # noqa: PLR0913
     done = subprocess.run(cmd, capture_output=True, text=True, check=False)
     if done.returncode != 0:
         raise IdentError(f"pm3r-ref excitation failed: {done.stderr.strip()}")
-    print(done.stdout.strip())
+    log.info("%s", done.stdout.strip())
     run = work / "run"
     run.mkdir(exist_ok=True)
     if sim is not None:
@@ -558,6 +561,7 @@ def _common(ap: argparse.ArgumentParser) -> None:
         default=0.0,
         help_text="N*m: Gaussian noise added to the logged torques (tests and bench only)",
     )
+    add_verbosity_options(ap)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -586,11 +590,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             "VM's bus carries at a useful speed, docs/closed_loop.md)",
         )
     args = ap.parse_args(args_in)
+    configure(ap.prog, args.verbose, args.quiet)
     if not (args.cutoff > 0.0 and args.torque_noise >= 0.0 and args.condition_max > 0.0):
-        print(
-            "pm3r-ident: --cutoff and --condition-max must be > 0, --torque-noise >= 0",
-            file=sys.stderr,
-        )
+        log.error("--cutoff and --condition-max must be > 0, --torque-noise >= 0")
         return EXIT_USAGE
     try:
         ref = Reference()
@@ -627,7 +629,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 ref, ref.load_params(plant), ref.load_params(args.params), result
             )
     except (IdentError, ReferenceModelError) as exc:
-        print(f"pm3r-ident: {exc}", file=sys.stderr)
+        log.error("%s", exc)
         return EXIT_REFUSED
     _write_report(args.report, result.report)
     print(_summary(result))

@@ -13,6 +13,7 @@ and no VM, the drives did not start or answer, a trajectory that does not fit th
 from __future__ import annotations
 
 import argparse
+import logging
 import math
 import os
 import sys
@@ -45,6 +46,7 @@ from pm3r_hil.exchange import (
     write_json,
     write_logs,
 )
+from pm3r_hil.logs import add_verbosity_options, verbosity_argv
 from pm3r_hil.planning import expected_at, make_plan
 from pm3r_hil.protocol import Profile, Protocol, ProtocolError, Variant, Vec3, Wrench, package_data
 from pm3r_hil.realtime import JITTER_MS_MAX, JITTER_MS_NATIVE, JITTER_MS_VM
@@ -69,6 +71,7 @@ if TYPE_CHECKING:
     # Numpy comes with these; --help and the VM's exchange never import them.
     from pm3r_hil.closed_loop import ClosedLoopResult, DynamicsCheck, Hold
 
+log = logging.getLogger(__name__)
 EXIT_FAILED: Final = 1
 EXIT_CANNOT_RUN: Final = 3
 TOP: Final = Path(__file__).resolve().parents[3]
@@ -312,7 +315,7 @@ def add_run_parser(commands: argparse._SubParsersAction[argparse.ArgumentParser]
     )
     add_closed_loop_options(run)
     run.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
-    run.add_argument("--quiet", action="store_true", help="no progress lines")
+    add_verbosity_options(run)
     run.set_defaults(run=run_command)
 
 
@@ -564,18 +567,18 @@ def run_command(args: argparse.Namespace) -> int:
         if launch is not None and not os.access(launch.program, os.X_OK):
             raise RunError(f"{launch.program}: no drive program there (build it: make drive)")
     except (ReferenceModelError, ProtocolError, RunError) as exc:
-        print(f"pm3r-hil run: error: {exc}", file=sys.stderr)
+        log.error("%s", exc)
         return EXIT_CANNOT_RUN
     native = provision(cfg, args.bus)
     try:
         if cfg.timing == "realtime":
             # The lead and watchdog of where the exchange will run, refused before it starts.
             vm = in_vm() or native is None or not native.usable
-            print(f"pm3r-hil run: {realtime_of(cfg, vm).describe()}", file=sys.stderr)
+            log.info("%s", realtime_of(cfg, vm).describe())
         out_dir.mkdir(parents=True, exist_ok=True)
         if native is not None and native.usable:
             if native.created:
-                print(f"pm3r-hil run: {native.reason}", file=sys.stderr)
+                log.info("%s", native.reason)
             record = exchange(prep.plan, prep.protocol, launch, out_dir, progress=not args.quiet)
         elif args.bus == "native" or in_vm():
             reason = native.reason if native is not None else "not asked for"
@@ -591,7 +594,7 @@ def run_command(args: argparse.Namespace) -> int:
                 raise result
             record = result
     except RunError as exc:
-        print(f"pm3r-hil run: error: {exc}", file=sys.stderr)
+        log.error("%s", exc)
         return EXIT_CANNOT_RUN
     return conclude(args, prep, record, out_dir)
 
@@ -633,7 +636,7 @@ def _run_on_adapter(
             prep.plan, prep.protocol, None, out_dir, progress=not args.quiet, bus_spec=spec
         )
     except RunError as exc:
-        print(f"pm3r-hil run: error: {exc}", file=sys.stderr)
+        log.error("%s", exc)
         return EXIT_CANNOT_RUN
     return conclude(args, prep, record, out_dir)
 
@@ -664,7 +667,7 @@ def exchange_in_vm(
         verdict = native or NativeVerdict(False, False, "not tried (--bus vm)")
         raise RunError(no_bus_message(channel, verdict, missing))
     if native is not None:
-        print(f"pm3r-hil run: {native.reason}: the bus is in a VM", file=sys.stderr)
+        log.info("%s: the bus is in a VM", native.reason)
     argv = [sys.executable, "-m", "pm3r_hil.exchange", "--dbc", str(runs[0][0].protocol.path)]
     rwdirs: list[Path] = []
     extra_channels: list[str] = []
@@ -686,7 +689,7 @@ def exchange_in_vm(
     if launch is not None:
         argv += ["--drive", str(launch.program)]
         argv += [f"--drive-arg={a}" for a in launch.extra_args]
-    argv += ["--quiet"] * bool(args.quiet)
+    argv += verbosity_argv(args.verbose, args.quiet)
     job = VmJob(
         argv,
         channel=channel,
@@ -701,7 +704,7 @@ def exchange_in_vm(
         status = run_in_vm(setup, job)
     except BusError as exc:
         raise RunError(str(exc)) from exc
-    print(f"pm3r-hil run: the VM ran for {time.monotonic() - started:.1f} s", file=sys.stderr)
+    log.info("the VM ran for %.1f s", time.monotonic() - started)
     results: list[RunRecord | RunError] = []
     for plan_path, record_path in paths:
         if record_path.is_file():
