@@ -233,6 +233,10 @@ def run_namespace(
         quiet=args.quiet,
         verbose=args.verbose,
         kp_args=drive_args,
+        # run's defaults for what compare does not vary (its lockstep verification runs).
+        profile="verification",
+        full_status_every=100,
+        jitter_ms=None,
     )
 
 
