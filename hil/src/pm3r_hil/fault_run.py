@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import os
 import subprocess
 import sys
@@ -41,6 +42,7 @@ from pm3r_hil.faults import (
     Relay,
     babble,
 )
+from pm3r_hil.logs import add_verbosity_options, configure
 from pm3r_hil.protocol import Command, DriveState, FaultCode, Heartbeat, Protocol, Variant
 from pm3r_hil.reference import Expected, ParamsStruct, Reference, Setpoint
 from pm3r_hil.runner import (
@@ -58,6 +60,7 @@ from pm3r_hil.runner import (
     store_frame,
 )
 
+log = logging.getLogger(__name__)
 TOP: Final = Path(__file__).resolve().parents[3]
 PARAMS: Final = TOP / "host" / "params" / "default.json"
 RATE_HZ: Final = 1000.0  # setpoints per second: a period of 1 ms
@@ -944,9 +947,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         help=f"run only these (repeatable): {', '.join(names)}",
     )
     parser.add_argument("--fast", action="store_true", help="only the fast subset")
+    add_verbosity_options(parser)
     args = parser.parse_args(argv)
+    configure("fault_run", args.verbose, args.quiet)
     if not os.access(args.drive, os.X_OK):
-        print(f"fault_run: error: {args.drive}: no drive program (make drive)", file=sys.stderr)
+        log.error("%s: no drive program (make drive)", args.drive)
         return EXIT_CANNOT_RUN
     args.out.mkdir(parents=True, exist_ok=True)
     chosen = [
@@ -957,14 +962,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         ctx = make_context(args.out, args.drive, args.host_channel, args.drive_channel)
     except (OSError, RuntimeError) as exc:
-        print(f"fault_run: error: {exc}", file=sys.stderr)
+        log.error("%s", exc)
         return EXIT_CANNOT_RUN
     outcomes = []
     for sc in chosen:
         o = run_scenario(ctx, sc)
-        print(
-            f"{sc.name}: {'survived' if o.survived else 'FAILED'} ({o.seconds:.1f} s)",
-            file=sys.stderr,
+        # A failed scenario is a warning here as it comes; the table says so again at the end.
+        log.log(
+            logging.INFO if o.survived else logging.WARNING,
+            "%s: %s (%.1f s)",
+            sc.name,
+            "survived" if o.survived else "FAILED",
+            o.seconds,
         )
         outcomes.append(o)
     print(format_rows(outcomes))
