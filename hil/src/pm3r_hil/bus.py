@@ -25,7 +25,7 @@ import threading
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Final
+from typing import BinaryIO, Final
 
 from pm3r_hil.errors import Pm3rHilError
 
@@ -278,6 +278,9 @@ class VmJob:
     timeout_s: float = 600.0  # the command's own time; the boot is allowed for on top
     cwd: Path | None = None
     env: Mapping[str, str] | None = None
+    # Where the guest's output goes here: stdout when it is the command's output (pm3r-hil vm),
+    # stderr when it is only messages (pm3r-hil run's exchange, whose table comes after).
+    to_stderr: bool = False
 
 
 def run_in_vm(setup: VmSetup, job: VmJob) -> int:
@@ -307,7 +310,8 @@ def run_in_vm(setup: VmSetup, job: VmJob) -> int:
         cwd=here,
         start_new_session=True,
     )
-    pump = threading.Thread(target=_copy_output, args=(proc,), daemon=True)
+    sink = sys.stderr if job.to_stderr else sys.stdout
+    pump = threading.Thread(target=_copy_output, args=(proc, sink.buffer), daemon=True)
     pump.start()
     try:
         status = proc.wait(timeout=limit)
@@ -323,11 +327,10 @@ def run_in_vm(setup: VmSetup, job: VmJob) -> int:
         raise
 
 
-def _copy_output(proc: subprocess.Popen[bytes]) -> None:
-    """Copies the VM's output to this process's stdout as it comes."""
+def _copy_output(proc: subprocess.Popen[bytes], out: BinaryIO) -> None:
+    """Copies the VM's output to out as it comes."""
     assert proc.stdout is not None
     fd = proc.stdout.fileno()
-    out = sys.stdout.buffer
     while chunk := os.read(fd, 65536):
         out.write(chunk)
         out.flush()

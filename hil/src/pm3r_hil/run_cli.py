@@ -698,6 +698,7 @@ def exchange_in_vm(
         timeout_s=sum(vm_time_limit(prep.plan) for prep, _ in runs),
         cwd=TOP,
         env=project_env(),
+        to_stderr=True,
     )
     started = time.monotonic()
     try:
