@@ -31,7 +31,7 @@ HIL_TESTS ?= tests/hil
 # closed-loop comparison through pm3r-plant, feedforward off and on (build/hil/coning-ff-*/,
 # the table of following error and ratio per axis, build/hil/compare.json), one VM boot in all.
 hil: $(HIL_DEPS)
-	$(HIL_ENV) $(PY) -m pm3r_hil compare --trajectory coning --variant f32 --out $(HIL_OUT) \
+	$(HIL_ENV) $(PY) -m pm3r_hil compare -v --trajectory coning --variant f32 --out $(HIL_OUT) \
 	  --duration $(HIL_CL_DURATION) --vm-cycle-rate $(HIL_VM_CYCLE_RATE)
 
 # pm3r-ident's default path on the default machine against the 20 % mismatched plant
