@@ -212,11 +212,12 @@ static void send_compact(pm3r_drive *d, uint16_t seq)
     c.theta_cmd = d->servo.theta_raw;
     c.omega_cmd = d->servo.omega_raw;
     if (d->config.closed_loop != 0u) {
-        const int32_t e = (int32_t)(((int64_t)d->following_error + 4096) >> 13);
+        int32_t e = (int32_t)(((int64_t)d->following_error + 4096) >> 13);
         if (e > INT16_MAX || e < -INT16_MAX) {
+            e = e > 0 ? INT16_MAX : -INT16_MAX;
             saturated = 1u;
         }
-        c.following_error = (int16_t)(e > INT16_MAX ? INT16_MAX : e < -INT16_MAX ? -INT16_MAX : e);
+        c.following_error = (int16_t)e;
     }
     c.flag_saturated = saturated;
     /* Servo's tau_mean covers the cycles since the previous answer: it stays bounded however
@@ -628,19 +629,18 @@ static int core_step_f32(pm3r_drive *d, const pm3r_drive_point *pt, int full, ui
 
 #if PM3R_DRIVE_HAVE_Q31
 /* The q31 twin of core_step_f32, on the setpoint already in the core's formats. */
-static int core_step_q31(pm3r_drive *d, const pm3r_setpoint_q31 *sp_in, int full, uint32_t *ns,
+static int core_step_q31(pm3r_drive *d, const pm3r_setpoint_q31 *sp, int full, uint32_t *ns,
                          axis_step *out)
 {
     const unsigned a = d->axis;
-    const pm3r_setpoint_q31 sp = *sp_in;
     const pm3r_wrench_q31 *ext = d->wrench_active ? &d->wrench.q31 : NULL;
     union {
         pm3r_ff_q31 fast;
         pm3r_ff_full_q31 full;
     } ff;
     const uint32_t t0 = ns != NULL ? clock_ns(d) : 0u;
-    const pm3r_status rc = full ? pm3r_ff_step_full_q31(&d->core.q31, &sp, ext, &ff.full)
-                                : pm3r_ff_step_q31(&d->core.q31, &sp, ext, &ff.fast);
+    const pm3r_status rc = full ? pm3r_ff_step_full_q31(&d->core.q31, sp, ext, &ff.full)
+                                : pm3r_ff_step_q31(&d->core.q31, sp, ext, &ff.fast);
     const uint32_t t1 = ns != NULL ? clock_ns(d) : 0u;
     if (rc != PM3R_OK) {
         return (int)rc;
