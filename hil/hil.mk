@@ -24,6 +24,7 @@ HIL_CL_DURATION ?= 1
 HIL_VM_CYCLE_RATE ?= 2000
 # What make test-hil runs: the whole suite, or a file or node id (HIL_TESTS=tests/hil/test_vcan.py).
 HIL_TESTS ?= tests/hil
+HIL_PYTEST_OPTIONS := -c $(HIL_CONFIG) --rootdir=. -p no:cacheprovider -q -rfE
 
 .PHONY: hil ident test-python lint-python test-hil
 # The main job: coning through three float drives over vcan (native, else in the VM); prints
@@ -60,14 +61,15 @@ test-python: lint-python $(REF_CLI) $(REF_LIB) $(BUILD)/.deps-host
 	PM3R_REF_CLI=$(CURDIR)/$(REF_CLI) PM3R_REF_LIB=$(CURDIR)/$(REF_LIB) PM3R_REF_PARAMS=$(CURDIR)/host/params/default.json \
 	  $(PYTEST) -q tests/python
 
-# One VM boot for the whole HIL session (or none where the kernel has vcan). Each run's numbers
-# go to $(HIL_TEST_OUT)/results.jsonl. The closed-loop tests (tests/hil/test_closed_loop.py)
+# One VM boot for the whole HIL session (or none where the kernel has vcan): the main pass, then
+# the sanitizer pass (tests/hil/san.mk: HIL_SAN_ARGS). Each run's numbers go to
+# $(HIL_TEST_OUT)/results.jsonl. The closed-loop tests (tests/hil/test_closed_loop.py)
 # took about 9 of the session's minutes in the VM on a loaded machine, hence the limit.
 test-hil: lint-python $(HIL_DEPS)
 	@rm -rf $(HIL_TEST_OUT) && mkdir -p $(HIL_TEST_OUT)
 	$(HIL_ENV) PM3R_HIL_RESULTS=$(CURDIR)/$(HIL_TEST_OUT)/results.jsonl \
 	  $(PY) -m pm3r_hil vm --native-if-possible --rwdir $(HIL_TEST_OUT) --timeout 2400 -- \
-	  $(CURDIR)/$(PY) -m pytest -c $(HIL_CONFIG) --rootdir=. -p no:cacheprovider -q -rfE --durations=0 $(HIL_TESTS)
+	  $(CURDIR)/$(PY) tests/hil/passes.py $(HIL_SAN_ARGS) -- $(HIL_PYTEST_OPTIONS) -- --durations=0 $(HIL_TESTS)
 
 TEST_TARGETS += test-python test-hil
 

@@ -1883,6 +1883,17 @@ def safety(build: Path) -> dict[str, Any]:
     """The safety figures from what the other runs left in build/: fuzzing (goal 0 crashes, 0
     sanitizer findings), the group stop's reaction in the HIL suite, the fault scenarios."""
     doc: dict[str, Any] = {"fuzz": _fuzz_part(build), "group_stop": [], "faults": None}
+    doc["sanitized_hil"] = None
+    san = build / "hil-test" / "san" / "sanitizer.json"  # tests/hil/passes.py
+    if san.is_file():
+        s = json.loads(san.read_text())
+        doc["sanitized_hil"] = {
+            "tests": len(s.get("tests", [])),
+            "seconds": float(s.get("seconds", 0.0)),
+            "passed": s.get("pytest_status") == 0,
+            "sanitizer_findings": int(s.get("sanitizer_findings", 0)),
+            "report": str(san),
+        }
     results = build / "hil-test" / "results.jsonl"
     if results.is_file():
         for line in results.read_text().splitlines():
@@ -1918,6 +1929,14 @@ def render_safety(doc: Mapping[str, Any]) -> list[str]:
         rows.append(["all", "", "", f"{crashes} (goal 0)", f"{findings} (goal 0)"])
         head = ["harness", "executions", "s", "crashes", "sanitizer findings"]
         lines += [f"fuzzing ({fuzz['source']}):", "", *table(head, rows, "lrrrr"), ""]
+    h = s.get("sanitized_hil")
+    lines.append(
+        f"HIL under ASan/UBSan (make test-hil's sanitizer pass): {h['tests']} tests in "
+        f"{h['seconds']:.0f} s, {'passed' if h['passed'] else 'FAILED'}, "
+        f"{h['sanitizer_findings']} sanitizer findings (goal 0)"
+        if h
+        else "HIL under ASan/UBSan: no report (make test-hil writes build/hil-test/san/)"
+    )
     for g in s.get("group_stop", []):
         if g.get("group_stop") == "lockstep":
             lines.append(

@@ -138,8 +138,16 @@ def test_safety_figures_from_what_the_runs_left(tmp_path: Path) -> None:
         + json.dumps({"other": 1})
         + "\n"
     )
+    (hil / "san").mkdir()
+    (hil / "san" / "sanitizer.json").write_text(
+        json.dumps({"tests": ["a", "b"], "seconds": 61.5, "pytest_status": 0,
+                    "sanitizer_findings": 2})
+    )  # fmt: skip
     doc = br.safety(tmp_path)
     assert doc["fuzz"]["source"] == "make test-fuzz"
+    assert doc["sanitized_hil"] is not None
+    assert doc["sanitized_hil"]["tests"] == 2 and doc["sanitized_hil"]["passed"] is True
+    assert doc["sanitized_hil"]["sanitizer_findings"] == 2
     assert doc["fuzz"]["harnesses"]["plant"] == {
         "execs": 900, "seconds": 5.0, "crashes": 1, "sanitizer_findings": 1,
     }  # fmt: skip
@@ -150,3 +158,7 @@ def test_safety_figures_from_what_the_runs_left(tmp_path: Path) -> None:
     assert (
         "1 (goal 0)" in text and "3 setpoint periods" in text and "no report (make faults)" in text
     )
+    assert "2 tests in 62 s, passed, 2 sanitizer findings (goal 0)" in text
+    (hil / "san" / "sanitizer.json").unlink()
+    text = "\n".join(br.render_safety({"safety": br.safety(tmp_path)}))
+    assert "HIL under ASan/UBSan: no report" in text

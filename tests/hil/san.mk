@@ -1,38 +1,68 @@
-# tests/hil/san.mk: the reference library and pm3r-drive built once more under ASan and UBSan
-# (into build/san-hil/), and `make test-hil-san`: one HIL test (coning through three f32 drives)
-# by the route of test-hil, with PM3R_REF_LIB and PM3R_DRIVE pointing at those builds.
+# tests/hil/san.mk: the reference library, pm3r-drive and pm3r-plant built once more under ASan
+# and UBSan (into build/san-hil/; part of test-build, so CI builds them in parallel with the
+# rest), and the sanitizer pass of the HIL session: a few HIL tests run with those builds, in
+# the same VM boot as the main pass (tests/hil/passes.py runs both; make test-hil).
 # The library is loaded by Python (ctypes), so the sanitizer runtimes must be in the process
 # from its start: LD_PRELOAD of gcc's libasan and libubsan, and leak detection off (Python's
-# own allocations outlive it). The VM takes only PM3R_* variables from this shell, hence the
-# settings go on the guest's command line (/usr/bin/env ...). A sanitizer report aborts the
-# process that has it: the test (the library) or a drive (it then stops answering) fails.
+# own allocations outlive it). Every report goes to a log file (log_path) and ends the process
+# that has it (halt_on_error); passes.py counts the reports after the pass, and any report or
+# failed test fails make test-hil. build/hil-test/san/sanitizer.json has the figures (make bench
+# reports them).
 SAN_HIL_DIR := $(BUILD)/san-hil
 SAN_REF_LIB := $(SAN_HIL_DIR)/libpm3r_ref.so
 SAN_DRIVE_BIN := $(SAN_HIL_DIR)/pm3r-drive
+SAN_PLANT_BIN := $(SAN_HIL_DIR)/pm3r-plant
 SAN_REF_OBJ := $(patsubst host/src/%.cpp,$(SAN_HIL_DIR)/obj/%.o,$(REF_SRC))
-SAN_HIL_OUT := $(BUILD)/hil-san-test
-SAN_HIL_TEST := tests/hil/test_trajectories.py::test_trajectory_through_three_drives[coning-f32]
+SAN_PLANT_CAN_OBJ := $(SAN_HIL_DIR)/obj/protocol/pm3r_plant_can.o
 SAN_PRELOAD = $(shell $(CC) -print-file-name=libasan.so):$(shell $(CC) -print-file-name=libubsan.so)
-SAN_ENV = LD_PRELOAD=$(SAN_PRELOAD) ASAN_OPTIONS=detect_leaks=0:abort_on_error=1 \
-  UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
+
+# The sanitizer pass of make test-hil, one test of each kind, each run there only (the main
+# pass deselects them): a lockstep stream with the decomposition and a wrench (f32), one with a
+# wrench on the q31 core, a closed loop through pm3r-plant with a jammed axis (the plant's fault,
+# the drive's FOLLOWING_ERROR and hold), a fault scenario through the injector (an in-range bit
+# flip) and the bad frames. About 25 s of calls natively, a minute or two in the VM.
+# Run only with the whole suite (HIL_TESTS at its default); HIL_SAN_TESTS= turns it off.
+SAN_HIL_TESTS := \
+  tests/hil/test_wrench_decomp.py::test_the_decomposition_with_a_wrench \
+  tests/hil/test_wrench_decomp.py::test_a_wrench_reaches_the_drives_torque[q31] \
+  tests/hil/test_closed_loop.py::test_a_fault_of_one_axis_faults_its_drive_and_the_hold_runs_on_the_plant[jam] \
+  tests/hil/test_faults.py::test_fault_scenario_survived[flip_in_range] \
+  tests/hil/test_frame_checks.py::test_bad_length_and_out_of_range_setpoints_are_rejected
+HIL_SAN_TESTS ?= $(if $(filter tests/hil,$(HIL_TESTS)),$(SAN_HIL_TESTS))
+SAN_HIL_LOGS = $(CURDIR)/$(HIL_TEST_OUT)/san/logs
+SAN_HIL_ENV = PM3R_REF_LIB=$(CURDIR)/$(SAN_REF_LIB) PM3R_DRIVE=$(CURDIR)/$(SAN_DRIVE_BIN) \
+  PM3R_PLANT=$(CURDIR)/$(SAN_PLANT_BIN) LD_PRELOAD=$(SAN_PRELOAD) \
+  ASAN_OPTIONS=detect_leaks=0:halt_on_error=1:abort_on_error=1:log_path=$(SAN_HIL_LOGS)/asan \
+  UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1:log_path=$(SAN_HIL_LOGS)/ubsan
+# What hil/hil.mk's test-hil hands tests/hil/passes.py (quoted: node ids have brackets).
+HIL_SAN_ARGS = --san-out $(CURDIR)/$(HIL_TEST_OUT)/san $(foreach t,$(HIL_SAN_TESTS),--san-test '$(t)') \
+  $(if $(HIL_SAN_TESTS),$(foreach e,$(SAN_HIL_ENV),--san-env '$(e)'))
 
 $(SAN_HIL_DIR)/obj/%.o: host/src/%.cpp $(BUILD)/.deps-host tests/hil/san.mk
 	@mkdir -p $(@D)
-	$(CXX) $(REF_CXXFLAGS) -O1 $(SANITIZE) -c $< -o $@
-$(SAN_REF_LIB): $(SAN_REF_OBJ)
+	$(CXX) $(REF_CXXFLAGS) -Ifirmware/src/protocol -O1 $(SANITIZE) -c $< -o $@
+$(SAN_PLANT_CAN_OBJ): firmware/src/protocol/pm3r_plant_can.c firmware/src/protocol/pm3r_plant_can.h
+	@mkdir -p $(@D)
+	$(CC) $(CWARN) -O1 -g -fPIC $(SANITIZE) -c $< -o $@
+$(SAN_REF_LIB): $(SAN_REF_OBJ) $(SAN_PLANT_CAN_OBJ)
 	$(CXX) -shared $(SANITIZE) -o $@ $^
 $(SAN_DRIVE_BIN): firmware/port/linux/pm3r_drive_main.c $(APP_HOST_LIB_SAN) $(FW_HOST_LIB_SAN) $(SAN_REF_LIB)
 	@mkdir -p $(@D)
 	$(CC) $(APP_HOST_CFLAGS) -O1 $(SANITIZE) $< $(APP_HOST_LIB_SAN) $(FW_HOST_LIB_SAN) -L$(SAN_HIL_DIR) \
 	  -lpm3r_ref -Wl,-rpath,'$$ORIGIN' -lm -o $@
+$(SAN_PLANT_BIN): host/src/plant/main.cpp $(SAN_REF_LIB)
+	$(CXX) $(REF_CXXFLAGS) -Ifirmware/src/protocol -O1 $(SANITIZE) $< -o $@ -L$(SAN_HIL_DIR) -lpm3r_ref \
+	  -Wl,-rpath,'$$ORIGIN'
 
 .PHONY: san-hil test-hil-san
-san-hil: $(SAN_REF_LIB) $(SAN_DRIVE_BIN)
+san-hil: $(SAN_REF_LIB) $(SAN_DRIVE_BIN) $(SAN_PLANT_BIN)
+test-build test-hil: san-hil
 
-test-hil-san: $(BUILD)/.deps-venv $(BUILD)/.deps-hil $(SAN_REF_LIB) $(SAN_DRIVE_BIN)
-	@rm -rf $(SAN_HIL_OUT) && mkdir -p $(SAN_HIL_OUT)
-	PM3R_REF_LIB=$(CURDIR)/$(SAN_REF_LIB) PM3R_DRIVE=$(CURDIR)/$(SAN_DRIVE_BIN) \
-	  PM3R_HIL_RESULTS=$(CURDIR)/$(SAN_HIL_OUT)/results.jsonl \
-	  $(PY) -m pm3r_hil vm --native-if-possible --rwdir $(SAN_HIL_OUT) --timeout 600 -- \
-	  /usr/bin/env $(SAN_ENV) $(CURDIR)/$(PY) -m pytest -c $(HIL_CONFIG) --rootdir=. -p no:cacheprovider \
-	  -q -rfE '$(SAN_HIL_TEST)'
+# The whole HIL suite under the sanitizers (long: several times the main pass; the VM's boot
+# once), or a part of it: make test-hil-san SAN_HIL_ALL=tests/hil/test_x.py.
+SAN_HIL_ALL ?= tests/hil
+test-hil-san: HIL_SAN_TESTS = $(SAN_HIL_ALL)
+test-hil-san: $(HIL_DEPS) san-hil
+	@rm -rf $(HIL_TEST_OUT)/san && mkdir -p $(HIL_TEST_OUT)/san
+	$(PY) -m pm3r_hil vm --native-if-possible --rwdir $(HIL_TEST_OUT) --timeout 3600 -- \
+	  $(CURDIR)/$(PY) tests/hil/passes.py $(HIL_SAN_ARGS) -- $(HIL_PYTEST_OPTIONS) --

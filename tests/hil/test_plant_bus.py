@@ -289,3 +289,27 @@ def test_frozen_encoder_stops_its_count(
     rows = plant.rows()
     assert round(rows[10]["theta_3"] * CPR / (2 * math.pi)) == frames[10]["count_3"]
     assert round(rows[19]["theta_3"] * CPR / (2 * math.pi)) != frames[19]["count_3"]
+
+
+def test_the_log_stops_at_its_bound_and_says_so(
+    bus: can.BusABC, db: cantools.database.can.Database, tmp_path: Path
+) -> None:
+    # Real time needs no drive: 3000 cycles of 50 us, a row each of 22 values at %.17g (about
+    # 400 bytes): well past 1 MB, so the log must stop there, whole rows only, and say so, while
+    # the run goes on to its duration.
+    drain(bus)
+    plant = start(
+        tmp_path, "--realtime", "--cycle-us", "50", "--duration", "0.15", "--log-max-mb", "1"
+    )
+    code, summary, err = plant.finish(timeout=120.0)
+    assert code == 0, err
+    assert summary["cycles"] == 3000
+    assert summary["log_full"] is True
+    size = plant.log.stat().st_size
+    longest = 22 * 25  # 22 values of at most 24 characters and a separator each
+    assert 1_000_000 - longest < size <= 1_000_000
+    rows = plant.rows()
+    assert len(rows) == summary["log_rows"] and 0 < len(rows) < 3000
+    assert all(len(r) == 22 for r in rows)  # csv.DictReader: every row complete
+    assert "reached --log-max-mb 1 MB" in err and "the run goes on" in err
+    drain(bus)

@@ -52,8 +52,8 @@ static void test_usage_errors(void **s)
     (void)s;
     expect("", 64, "--channel and --node are required");
     expect("--channel vcan0", 64, "--channel and --node are required");
-    expect("--channel vcan0 --node 0", 64, "--node 0: expected 1, 2 or 3");
-    expect("--channel vcan0 --node 4", 64, "--node 4: expected 1, 2 or 3");
+    expect("--channel vcan0 --node 0", 64, "--node 0: expected 1..3");
+    expect("--channel vcan0 --node 4", 64, "--node 4: expected 1..3");
     expect("--channel vcan0 --node 1 --variant f64", 64, "--variant f64: expected f32 or q31");
     expect("--channel vcan0 --node 1 --cycle-rate 3000", 64, "--cycle-rate 3000");
     expect("--channel vcan0 --node 1 --bogus 1", 64, "--bogus: unknown option");
@@ -106,14 +106,14 @@ static void test_closed_loop_options(void **s)
     const char *cases[][2] = {
         {"--encoder-cpr 100", "--encoder-cpr 100: expected 256..16777216"},
         {"--encoder-cpr 2x", "--encoder-cpr 2x: expected 256..16777216"},
-        {"--kp 0", "--kp 0: expected 0 < KP <= pi FV"},
+        {"--kp 0", "--kp 0: expected 0 < KP <= 78539.8 1/s (and KP <= pi FV)"},
         {"--kp 400", "--kp 400: above pi FV (314.159 1/s)"},
-        {"--fv -1", "--fv -1: expected 0 < FV <= cycle rate / 4"},
+        {"--fv -1", "--fv -1: expected 0 < FV <= 25000 Hz (and FV <= cycle rate / 4)"},
         {"--fv 3000", "--fv 3000: above the cycle rate / 4 (2500 Hz)"},
         {"--fv 100 --fi 60", "--fi 60: above FV / 2 (50 Hz)"},
-        {"--fi nan", "--fi nan: expected 0 <= FI <= FV / 2"},
+        {"--fi nan", "--fi nan: expected 0 <= FI <= 12500 Hz (and FI <= FV / 2)"},
         {"--ff maybe", "--ff maybe: expected on, off, torque or friction"},
-        {"--following-error-max 0", "--following-error-max 0: expected 0 < RAD <= 256"},
+        {"--following-error-max 0", "--following-error-max 0: expected 0 < RAD <= 256 rad"},
         {"--following-error-max 300", "--following-error-max 300: expected 0 < RAD <= 256"},
         {"--plant-timeout-ms 0", "--plant-timeout-ms 0: expected 1..60000"},
     };

@@ -30,8 +30,9 @@
  * counted; another node's frames: only the peer watch reads them), CAN FD with the exact
  * length of its message (else counted as bad length), every field within its DBC range and the setpoint and wrench
  * within the machine's limits (else bad range), then the state: setpoints only when ENABLED,
- * with a time stamp after the newest one (else refused). A sequence gap is counted and
- * flagged in the next status; that setpoint is still used.
+ * with a time stamp after the newest one (else refused), and a step from the newest one that
+ * a trajectory within the machine's jerk limit can make (else bad range: pm3r_plausible.h). A
+ * sequence gap is counted and flagged in the next status; that setpoint is still used.
  *
  * Interpolation. Between two setpoints each quantity is interpolated from its own samples and
  * those of its next derivatives, never by differentiating a lower one (which would amplify the

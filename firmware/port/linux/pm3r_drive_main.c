@@ -28,6 +28,79 @@ static void on_signal(int sig)
     stop_requested = 1;
 }
 
+/* The numeric options, the one table their parsing, their messages and --help read. Each is
+ * checked while the command line is read, before anything is opened; the bounds are what the
+ * drive can take (pm3r_drive.h's config rules: the cycle, the watchdog's 10 s, the heartbeat's
+ * 60 s, the lead, the group stop's periods, the servo's cpr; the closed loop's gains at the
+ * fastest cycle), and the rules between options (rule) are checked once all are read. */
+typedef enum {
+    OPT_NODE, OPT_CYCLE_RATE, OPT_WATCHDOG_MS, OPT_LEAD_MS, OPT_HEARTBEAT_MS, OPT_PEER_PERIODS,
+    OPT_ENCODER_CPR, OPT_KP, OPT_FV, OPT_FI, OPT_FOLLOWING_ERROR_MAX, OPT_PLANT_TIMEOUT_MS, OPT_COUNT
+} numeric_id;
+
+typedef struct numeric_option {
+    const char *name, *metavar;
+    double lo, hi;
+    int integer, open_lo; /* a whole number; lo itself excluded */
+    const char *symbol;   /* reals: the value's name in the bound, "0 < KP <= ..." */
+    const char *unit;
+    const char *rule;     /* a bound that depends on other options, or NULL */
+    const char *help;
+} numeric_option;
+
+#define FV_MAX 25000.0 /* Hz: the fastest cycle (100 kHz) / 4 */
+static const numeric_option kNumeric[OPT_COUNT] = {
+    [OPT_NODE] = {"--node", "N", PM3R_DRIVE_NODE_MIN, PM3R_DRIVE_NODE_MAX, 1, 0, NULL, "", NULL,
+                  "node number: drives chain N, frames at base + N"},
+    [OPT_CYCLE_RATE] = {"--cycle-rate", "HZ", 100.0, 100000.0, 1, 0, NULL, "Hz", "dividing 1e6",
+                        "control cycles per second (default 10000; 1e6/HZ whole us)"},
+    [OPT_WATCHDOG_MS] = {"--watchdog-ms", "MS", 1.0, 10000.0, 1, 0, NULL, "ms",
+                         "at least two cycles",
+                         "fault after MS without a valid setpoint (default 5)"},
+    [OPT_LEAD_MS] = {"--lead-ms", "MS", 0.0, PM3R_DRIVE_LEAD_MAX_US / 1000u, 1, 0, NULL, "ms",
+                     "a whole number of cycles",
+                     "real time: the host streams MS ahead of the drive clock; the first\n"
+                     "                    setpoint sets the clock to its time less MS (default 0).\n"
+                     "                    SET_MODE sets both too"},
+    [OPT_HEARTBEAT_MS] = {"--heartbeat-ms", "MS", 1.0, 60000.0, 1, 0, NULL, "ms", NULL,
+                          "heartbeat period of drive time (default 100)"},
+    [OPT_PEER_PERIODS] = {"--peer-timeout-periods", "N", 0.0, PM3R_DRIVE_PEER_PERIODS_MAX, 1, 0, NULL,
+                          "setpoint periods", NULL,
+                          "group stop: FAULT (PEER) when a peer drive faults, or\n"
+                          "                    sends no status for N setpoint periods of the stream while\n"
+                          "                    streaming (or, real time, no heartbeat for 10 heartbeat periods);\n"
+                          "                    ENABLE is refused until both peers have been heard. Default 3;\n"
+                          "                    0: no peers watched (a drive alone on its bus)"},
+    [OPT_ENCODER_CPR] = {"--encoder-cpr", "N", PM3R_SERVO_CPR_MIN, PM3R_SERVO_CPR_MAX, 1, 0, NULL, "counts",
+                         NULL, "encoder counts per revolution (default 1048576)"},
+    [OPT_KP] = {"--kp", "1/S", 0.0, 3.141592653589793 * FV_MAX, 0, 1, "KP", "1/s", "and KP <= pi FV",
+                "position loop gain (default 50)"},
+    [OPT_FV] = {"--fv", "HZ", 0.0, FV_MAX, 0, 1, "FV", "Hz", "and FV <= cycle rate / 4",
+                "velocity loop crossover (default 100)"},
+    [OPT_FI] = {"--fi", "HZ", 0.0, FV_MAX / 2.0, 0, 0, "FI", "Hz", "and FI <= FV / 2",
+                "integral corner (default 20)"},
+    [OPT_FOLLOWING_ERROR_MAX] = {"--following-error-max", "RAD", 0.0, 256.0, 0, 1, "RAD", "rad", NULL,
+                                 "fault FOLLOWING_ERROR above it (default 1)"},
+    [OPT_PLANT_TIMEOUT_MS] = {"--plant-timeout-ms", "MS", 1.0, 60000.0, 1, 0, NULL, "ms", NULL,
+                              "lockstep: how long a cycle waits for the plant's encoder\n"
+                              "                    frame before the drive faults ENCODER (default 1000;\n"
+                              "                    real time waits one cycle)"},
+};
+
+/* The bound as messages and --help give it: "256..16777216 counts", "0 < KP <= 78539.8 1/s
+ * (and KP <= pi FV)". */
+static void bound_text(const numeric_option *o, char *buf, size_t n)
+{
+    const char *sp = o->unit[0] != '\0' ? " " : "";
+    const char *r0 = o->rule != NULL ? " (" : "", *r = o->rule != NULL ? o->rule : "", *r1 = o->rule != NULL ? ")" : "";
+    if (o->integer) {
+        (void)snprintf(buf, n, "%.0f..%.0f%s%s%s%s%s", o->lo, o->hi, sp, o->unit, r0, r, r1);
+    } else {
+        (void)snprintf(buf, n, "%g %s %s <= %g%s%s%s%s%s", o->lo, o->open_lo ? "<" : "<=", o->symbol, o->hi, sp,
+                       o->unit, r0, r, r1);
+    }
+}
+
 static void usage(FILE *out)
 {
     fputs("usage: pm3r-drive --channel IF --node N [--variant f32|q31] [--lockstep|--realtime]\n"
@@ -43,7 +116,6 @@ static void usage(FILE *out)
           "stream and Command_N, answers with Status_N, Decomp_N, Heartbeat_N and Fault_N.\n"
           "\n"
           "  --channel IF      the CAN interface, e.g. vcan0\n"
-          "  --node N          node number 1..3: drives chain N, frames at base + N\n"
           "  --variant V       core: f32 (float, default) or q31 (fixed point)\n"
           "  --lockstep        (default) time advances with the setpoints' time stamps: each\n"
           "                    setpoint runs the cycles up to its time and is answered by the\n"
@@ -52,37 +124,25 @@ static void usage(FILE *out)
           "  --params FILE     machine parameters (the reference's JSON); default: the built-in\n"
           "                    host/params/default.json. A file identical to a built-in machine\n"
           "                    uses that table; any other is read by the parameter library\n"
-          "  --cycle-rate HZ   control cycles per second (default 10000; 1e6/HZ whole us)\n"
-          "  --watchdog-ms MS  fault after MS without a valid setpoint (default 5)\n"
-          "  --lead-ms MS      real time: the host streams MS ahead of the drive clock; the\n"
-          "                    first setpoint sets the clock to its time less MS (0..1020, a\n"
-          "                    whole number of cycles; default 0). SET_MODE sets both too\n"
-          "  --heartbeat-ms MS heartbeat period of drive time (default 100)\n"
           "  --output-mode M   feedforward (default: angle, speed and torque) or position\n"
           "                    (torque feedforward 0)\n"
-          "  --peer-timeout-periods N  group stop: FAULT (PEER) when a peer drive faults, or\n"
-          "                    sends no status for N setpoint periods of the stream while\n"
-          "                    streaming (or, real time, no heartbeat for 10 heartbeat periods);\n"
-          "                    ENABLE is refused until both peers have been heard. 0..100,\n"
-          "                    default 3; 0: no peers watched (a drive alone on its bus)\n"
           "  --no-timing       report compute_ns 0, so that two lockstep runs of the same input\n"
           "                    give byte-identical frames\n"
           "  --closed-loop     run the servo loops in the drive on the plant bus's encoder and\n"
           "                    send the motor torque there (docs/servo.md); default: open loop\n"
           "  --plant-channel IF the plant bus (firmware/protocol/pm3r_plant.dbc), default vcan1\n"
-          "  --encoder-cpr N   encoder counts per revolution, 256..16777216 (default 1048576)\n"
-          "  --kp 1/S          position loop gain, 0 < KP <= pi FV (default 50)\n"
-          "  --fv HZ           velocity loop crossover, 0 < FV <= cycle rate / 4 (default 100)\n"
-          "  --fi HZ           integral corner, 0 <= FI <= FV / 2 (default 20)\n"
           "  --ff F            feedforward at start: on (torque and friction, default), off\n"
           "                    (speed feedforward only), torque, friction; SET_FF changes it\n"
-          "  --following-error-max RAD  fault FOLLOWING_ERROR above it, 0 < RAD <= 256\n"
-          "                    (default 1)\n"
-          "  --plant-timeout-ms MS  lockstep: how long a cycle waits for the plant's encoder\n"
-          "                    frame before the drive faults ENCODER, 1..60000 (default 1000;\n"
-          "                    real time waits one cycle)\n"
-          "  --help            this text\n",
+          "  --help            this text\n"
+          "\n"
+          "Numeric options (each checked before anything starts; the closed loop's with --closed-loop):\n",
           out);
+    for (int k = 0; k < OPT_COUNT; ++k) {
+        char bound[160];
+        bound_text(&kNumeric[k], bound, sizeof bound);
+        fprintf(out, "  %s %s\n                    %s;\n                    %s\n", kNumeric[k].name,
+                kNumeric[k].metavar, kNumeric[k].help, bound);
+    }
 }
 
 static int parse_u32(const char *text, uint32_t lo, uint32_t hi, uint32_t *out)
@@ -108,6 +168,38 @@ static int parse_double(const char *text, double lo, double hi, int open_lo, dou
     }
     *out = v;
     return 0;
+}
+
+/* kNumeric's index of an option, or -1. */
+static int numeric_of(const char *name)
+{
+    for (int k = 0; k < OPT_COUNT; ++k) {
+        if (strcmp(name, kNumeric[k].name) == 0) {
+            return k;
+        }
+    }
+    return -1;
+}
+
+/* A checked value (n for the whole numbers, x for the reals) into its setting. */
+static void set_numeric(numeric_id k, uint32_t n, double x, pm3r_drive_config *config, uint32_t *node,
+                        uint32_t *plant_timeout_ms)
+{
+    switch (k) {
+    case OPT_NODE: *node = n; break;
+    case OPT_CYCLE_RATE: config->cycle_period_us = 1000000u / n; break;
+    case OPT_WATCHDOG_MS: config->watchdog_us = n * 1000u; break;
+    case OPT_LEAD_MS: config->lead_us = n * 1000u; break;
+    case OPT_HEARTBEAT_MS: config->heartbeat_period_us = n * 1000u; break;
+    case OPT_PEER_PERIODS: config->peer_timeout_periods = (uint8_t)n; break;
+    case OPT_ENCODER_CPR: config->encoder_cpr = n; break;
+    case OPT_KP: config->kp = x; break;
+    case OPT_FV: config->fv = x; break;
+    case OPT_FI: config->fi = x; break;
+    case OPT_FOLLOWING_ERROR_MAX: config->following_error_max = x; break;
+    case OPT_PLANT_TIMEOUT_MS: *plant_timeout_ms = n; break;
+    case OPT_COUNT: break;
+    }
 }
 
 static void print_counters(const pm3r_drive *d)
@@ -246,7 +338,6 @@ int main(int argc, char **argv)
     for (int i = 1; i < argc; ++i) {
         const char *a = argv[i];
         const char *v = i + 1 < argc ? argv[i + 1] : NULL;
-        uint32_t n = 0u;
         if (strcmp(a, "--help") == 0 || strcmp(a, "-h") == 0) {
             usage(stdout);
             return 0;
@@ -263,13 +354,22 @@ int main(int argc, char **argv)
             return EXIT_USAGE;
         } else {
             ++i;
-            if (strcmp(a, "--channel") == 0) {
-                channel = v;
-            } else if (strcmp(a, "--node") == 0) {
-                if (parse_u32(v, PM3R_DRIVE_NODE_MIN, PM3R_DRIVE_NODE_MAX, &node) != 0) {
-                    fprintf(stderr, "pm3r-drive: --node %s: expected 1, 2 or 3\n", v);
+            const int k = numeric_of(a);
+            if (k >= 0) {
+                const numeric_option *o = &kNumeric[k];
+                uint32_t n = 0u;
+                double x = 0.0;
+                const int bad = o->integer ? parse_u32(v, (uint32_t)o->lo, (uint32_t)o->hi, &n) != 0
+                                           : parse_double(v, o->lo, o->hi, o->open_lo, &x) != 0;
+                if (bad || (k == OPT_CYCLE_RATE && 1000000u % n != 0u)) {
+                    char bound[160];
+                    bound_text(o, bound, sizeof bound);
+                    fprintf(stderr, "pm3r-drive: %s %s: expected %s\n", a, v, bound);
                     return EXIT_USAGE;
                 }
+                set_numeric((numeric_id)k, n, x, &config, &node, &plant_timeout_ms);
+            } else if (strcmp(a, "--channel") == 0) {
+                channel = v;
             } else if (strcmp(a, "--variant") == 0) {
                 if (strcmp(v, "f32") == 0) {
                     config.variant = PM3R_DRIVE_F32;
@@ -281,38 +381,6 @@ int main(int argc, char **argv)
                 }
             } else if (strcmp(a, "--params") == 0) {
                 params_path = v;
-            } else if (strcmp(a, "--cycle-rate") == 0) {
-                if (parse_u32(v, 100u, 100000u, &n) != 0 || 1000000u % n != 0u) {
-                    fprintf(stderr, "pm3r-drive: --cycle-rate %s: expected 100..100000 Hz dividing 1e6\n", v);
-                    return EXIT_USAGE;
-                }
-                config.cycle_period_us = 1000000u / n;
-            } else if (strcmp(a, "--watchdog-ms") == 0) {
-                if (parse_u32(v, 1u, 10000u, &n) != 0) {
-                    fprintf(stderr, "pm3r-drive: --watchdog-ms %s: expected 1..10000\n", v);
-                    return EXIT_USAGE;
-                }
-                config.watchdog_us = n * 1000u;
-            } else if (strcmp(a, "--lead-ms") == 0) {
-                if (parse_u32(v, 0u, PM3R_DRIVE_LEAD_MAX_US / 1000u, &n) != 0) {
-                    fprintf(stderr, "pm3r-drive: --lead-ms %s: expected 0..%u\n", v,
-                            (unsigned)(PM3R_DRIVE_LEAD_MAX_US / 1000u));
-                    return EXIT_USAGE;
-                }
-                config.lead_us = n * 1000u;
-            } else if (strcmp(a, "--heartbeat-ms") == 0) {
-                if (parse_u32(v, 1u, 60000u, &n) != 0) {
-                    fprintf(stderr, "pm3r-drive: --heartbeat-ms %s: expected 1..60000\n", v);
-                    return EXIT_USAGE;
-                }
-                config.heartbeat_period_us = n * 1000u;
-            } else if (strcmp(a, "--peer-timeout-periods") == 0) {
-                if (parse_u32(v, 0u, PM3R_DRIVE_PEER_PERIODS_MAX, &n) != 0) {
-                    fprintf(stderr, "pm3r-drive: --peer-timeout-periods %s: expected 0..%u setpoint periods\n", v,
-                            (unsigned)PM3R_DRIVE_PEER_PERIODS_MAX);
-                    return EXIT_USAGE;
-                }
-                config.peer_timeout_periods = (uint8_t)n;
             } else if (strcmp(a, "--output-mode") == 0) {
                 if (strcmp(v, "feedforward") == 0) {
                     config.output_mode = PM3R_DRIVE_MODE_FEEDFORWARD;
@@ -324,37 +392,6 @@ int main(int argc, char **argv)
                 }
             } else if (strcmp(a, "--plant-channel") == 0) {
                 plant_channel = v;
-            } else if (strcmp(a, "--encoder-cpr") == 0) {
-                if (parse_u32(v, PM3R_SERVO_CPR_MIN, PM3R_SERVO_CPR_MAX, &n) != 0) {
-                    fprintf(stderr, "pm3r-drive: --encoder-cpr %s: expected 256..16777216 counts\n", v);
-                    return EXIT_USAGE;
-                }
-                config.encoder_cpr = n;
-            } else if (strcmp(a, "--kp") == 0) {
-                if (parse_double(v, 0.0, 1e5, 1, &config.kp) != 0) {
-                    fprintf(stderr, "pm3r-drive: --kp %s: expected 0 < KP <= pi FV (1/s)\n", v);
-                    return EXIT_USAGE;
-                }
-            } else if (strcmp(a, "--fv") == 0) {
-                if (parse_double(v, 0.0, 25000.0, 1, &config.fv) != 0) {
-                    fprintf(stderr, "pm3r-drive: --fv %s: expected 0 < FV <= cycle rate / 4 (Hz)\n", v);
-                    return EXIT_USAGE;
-                }
-            } else if (strcmp(a, "--fi") == 0) {
-                if (parse_double(v, 0.0, 12500.0, 0, &config.fi) != 0) {
-                    fprintf(stderr, "pm3r-drive: --fi %s: expected 0 <= FI <= FV / 2 (Hz)\n", v);
-                    return EXIT_USAGE;
-                }
-            } else if (strcmp(a, "--plant-timeout-ms") == 0) {
-                if (parse_u32(v, 1u, 60000u, &plant_timeout_ms) != 0) {
-                    fprintf(stderr, "pm3r-drive: --plant-timeout-ms %s: expected 1..60000\n", v);
-                    return EXIT_USAGE;
-                }
-            } else if (strcmp(a, "--following-error-max") == 0) {
-                if (parse_double(v, 0.0, 256.0, 1, &config.following_error_max) != 0) {
-                    fprintf(stderr, "pm3r-drive: --following-error-max %s: expected 0 < RAD <= 256\n", v);
-                    return EXIT_USAGE;
-                }
             } else if (strcmp(a, "--ff") == 0) {
                 const int on = strcmp(v, "on") == 0, off = strcmp(v, "off") == 0;
                 const int torque = strcmp(v, "torque") == 0, friction = strcmp(v, "friction") == 0;

@@ -9,6 +9,7 @@
 
 #include "pm3r_can.h"
 #include "pm3r_drive_q31.h"
+#include "pm3r_plausible.h"
 #include "pm3r_wire.h"
 
 #define TWO_PI 6.283185307179586
@@ -1054,6 +1055,13 @@ static void on_setpoint(pm3r_drive *d, const uint8_t *data, int compact)
             if (d->config.timing == PM3R_DRIVE_LOCKSTEP) {
                 (void)send_status(d, k.seq);
             }
+            return;
+        }
+        /* A step no trajectory within the machine's jerk limit can make (pm3r_plausible.h):
+         * a value altered on the way, or a stream that jumped. Refused like a value out of
+         * range, before it can be used. */
+        if (!pm3r_setpoint_plausible(newest, &k, (uint32_t)step, d->limit_raw[PM3R_DRIVE_DDDPHI])) {
+            count(&d->cnt.bad_range);
             return;
         }
         if (k.seq != (uint16_t)(newest->seq + 1u)) {

@@ -128,6 +128,26 @@ struct Run {
     int fd = -1;
     std::FILE *log = nullptr;
     std::string error;  // a run-time error (exit 1)
+    uint64_t log_bytes = 0;
+
+    // One row, unless it would take the log past --log-max-mb: then the log ends there (the
+    // header and every row before stay whole), stderr says so once, and the summary's log_full.
+    void write_log(const pm3r_plant_row &row) {
+        if (c.log_full) return;
+        const std::string text = pm3r::plant::log_row(row);
+        const uint64_t limit = static_cast<uint64_t>(o.log_max_mb) * 1000000u;
+        if (log_bytes + text.size() > limit) {
+            c.log_full = true;
+            std::fprintf(stderr,
+                         "pm3r-plant: %s: reached --log-max-mb %ld MB at t = %.9g s after %" PRIu64
+                         " rows; no more rows are written, the run goes on\n",
+                         o.log.c_str(), o.log_max_mb, row.t, c.log_rows);
+            return;
+        }
+        std::fputs(text.c_str(), log);
+        log_bytes += text.size();
+        ++c.log_rows;
+    }
 
     uint32_t cycle() const { return static_cast<uint32_t>(plant.cycles); }
 
@@ -160,7 +180,7 @@ struct Run {
             error = err;
             return false;
         }
-        if (log != nullptr) pm3r::plant::write_log_row(log, row);
+        if (log != nullptr) write_log(row);
         ++c.cycles;
         return broadcast();
     }
@@ -290,7 +310,7 @@ int main(int argc, char **argv) {
         return 2;
     }
     if (o.help) {
-        std::fputs(pm3r::plant::kUsage, stdout);
+        std::fputs(pm3r::plant::usage().c_str(), stdout);
         return 0;
     }
     pm3r_ref_params params;
@@ -345,7 +365,7 @@ int main(int argc, char **argv) {
         std::setvbuf(log, nullptr, _IOFBF, 1 << 20);
         std::fputs(pm3r::plant::kLogHeader, log);
     }
-    Run run{o, plant, Counters{}, fd, log, ""};
+    Run run{o, plant, Counters{}, fd, log, "", std::strlen(pm3r::plant::kLogHeader)};
     struct sigaction sa {};
     sa.sa_handler = on_signal;
     sigemptyset(&sa.sa_mask);

@@ -4,6 +4,7 @@
 #pragma once
 
 #include <array>
+#include <cstddef>
 #include <cstdint>
 #include <cstdio>
 #include <stdexcept>
@@ -41,13 +42,34 @@ struct Options {
     double torque_limit = 0.0;          // N*m; 0: each motor's torque_peak
     std::vector<Fault> faults;
     bool friction = true;
+    long log_max_mb = 1024;             // the log stops growing here (MB of 10^6 bytes)
 };
 
-extern const char *const kUsage;
 // Bounds of the options that the core does not already bound (pm3r_plant.h).
 constexpr double kDurationMax = 1e6;        // s
 constexpr double kLockstepTimeoutMax = 3600; // s
 constexpr double kFaultTimeMax = 1e6;       // s
+constexpr long kLogMaxMb = 1000000;         // MB: a terabyte of log
+// The start state's bounds: what the drives' setpoint wire can carry (pm3r.dbc's phi and dphi
+// raw ranges, 2^31 LSBs of 2^-31 rad and 2^-27 rad/s): a plant elsewhere no drive can follow.
+constexpr double kPhi0Max = 1.0;            // rad
+constexpr double kDphi0Max = 16.0;          // rad/s
+
+// One numeric option's bound, the one table the parser, its messages and --help read.
+struct Bound {
+    const char *option;
+    double lo, hi;
+    bool lo_open;   // lo itself excluded
+    bool integer;
+    const char *unit;
+};
+extern const Bound kBounds[];
+extern const size_t kBoundCount;
+// The bound as the messages and --help give it: "10..100000 us", "> 0 and <= 1e+06 s".
+std::string bound_text(const Bound &b);
+
+// The --help text (the bounds from kBounds).
+std::string usage();
 
 // argv[1..] to options; throws UsageError naming the option.
 Options parse_options(int argc, const char *const *argv);
@@ -57,7 +79,7 @@ pm3r_plant_config make_config(const pm3r_ref_params &params, const Options &o);
 
 // The log (CSV): its header line and one row per cycle, both with the newline.
 extern const char *const kLogHeader;
-void write_log_row(std::FILE *f, const pm3r_plant_row &row);
+std::string log_row(const pm3r_plant_row &row);
 
 // What the plant counts, for the summary line.
 struct Counters {
@@ -69,6 +91,8 @@ struct Counters {
     uint64_t hold[3] = {};      // cycles integrated with drive i's hold flag set (its safe state)
     uint64_t overruns = 0;      // real time: periods the plant finished late
     uint64_t tx_errors = 0;     // frames that could not be sent
+    uint64_t log_rows = 0;      // rows written to --log
+    bool log_full = false;      // the log reached --log-max-mb; later rows were not written
 };
 
 // One JSON line (no newline): {"cycles": N, "refused": {...}, "missing": {...}, ...}.

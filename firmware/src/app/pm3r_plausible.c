@@ -1,0 +1,63 @@
+/* pm3r_plausible.c: a setpoint checked against the one before it (pm3r_plausible.h). In
+ * integers on the wire values: the q31 images' frame path has no floating point. */
+#include "pm3r_plausible.h"
+
+#include "pm3r_wire.h"
+
+/* x dt_us / 1e6 (x in some unit per second), within one unit (the last division truncates).
+ * No overflow for |x| <= 2^58 and dt_us < 2^24: |x / 1e6| dt_us < 2^62, |x mod 1e6| dt_us < 2^44. */
+static int64_t per_us(int64_t x, uint32_t dt_us)
+{
+    const int64_t q = x / 1000000, r = x % 1000000;
+    return q * (int64_t)dt_us + r * (int64_t)dt_us / 1000000;
+}
+
+static int64_t abs64(int64_t x)
+{
+    return x < 0 ? -x : x;
+}
+
+int pm3r_setpoint_plausible(const pm3r_drive_knot *prev, const pm3r_drive_knot *next,
+                            uint32_t dt_us, int32_t jerk_raw)
+{
+    if (dt_us == 0u || dt_us > PM3R_PLAUSIBLE_DT_MAX_US || jerk_raw < 0) {
+        return 0;
+    }
+    /* Wire LSBs: phi 2^-31 rad, dphi 2^-27 rad/s, ddphi 2^-23 rad/s^2, dddphi 2^-17 rad/s^3
+     * (pm3r_wire.h); each conversion below is a shift of the difference of those. */
+    enum {
+        DPHI_TO_PHI = PM3R_WIRE_FB_PHI - PM3R_WIRE_FB_DPHI,       /* 4 */
+        DDPHI_TO_PHI = PM3R_WIRE_FB_PHI - PM3R_WIRE_FB_DDPHI,     /* 8 */
+        DDPHI_TO_DPHI = PM3R_WIRE_FB_DPHI - PM3R_WIRE_FB_DDPHI,   /* 4 */
+        J_TO_PHI = PM3R_WIRE_FB_PHI - PM3R_WIRE_FB_DDDPHI,        /* 14 */
+        J_TO_DPHI = PM3R_WIRE_FB_DPHI - PM3R_WIRE_FB_DDDPHI,      /* 10 */
+        J_TO_DDPHI = PM3R_WIRE_FB_DDPHI - PM3R_WIRE_FB_DDDPHI     /* 6 */
+    };
+    const int64_t j = jerk_raw;
+    /* Twice the Taylor remainders: 2 J dt^3 / 6 in 2^-31 rad (|.| < 2^58), 2 J dt^2 / 2 in
+     * 2^-27 rad/s, 2 J dt in 2^-23 rad/s^2. */
+    const int64_t bound_phi = per_us(per_us(per_us(j * (INT64_C(1) << J_TO_PHI), dt_us), dt_us), dt_us) / 3;
+    const int64_t bound_dphi = per_us(per_us(j * (INT64_C(1) << J_TO_DPHI), dt_us), dt_us);
+    const int64_t bound_ddphi = per_us(2 * j * (INT64_C(1) << J_TO_DDPHI), dt_us);
+    /* Rounding: 8 LSBs for the two values compared (one LSB each, twice) and the truncations
+     * of per_us; twice an LSB of dphi0 over dt and of ddphi0 over dt^2 / 2. */
+    const int64_t slack_phi = 8 + per_us(INT64_C(2) << DPHI_TO_PHI, dt_us) +
+                              per_us(per_us(INT64_C(1) << DDPHI_TO_PHI, dt_us), dt_us);
+    const int64_t slack_dphi = 8 + per_us(INT64_C(2) << DDPHI_TO_DPHI, dt_us);
+    const int64_t slack_ddphi = 8;
+    for (int i = 0; i < 3; ++i) {
+        const int64_t phi0 = prev->raw[PM3R_DRIVE_PHI][i], phi1 = next->raw[PM3R_DRIVE_PHI][i];
+        const int64_t v0 = prev->raw[PM3R_DRIVE_DPHI][i], v1 = next->raw[PM3R_DRIVE_DPHI][i];
+        const int64_t a0 = prev->raw[PM3R_DRIVE_DDPHI][i], a1 = next->raw[PM3R_DRIVE_DDPHI][i];
+        /* dphi0 dt in 2^-31 rad: |dphi0 2^4| <= 2^35; ddphi0 dt^2 / 2: |ddphi0 2^7| <= 2^38. */
+        const int64_t phi_pred = phi0 + per_us(v0 * (INT64_C(1) << DPHI_TO_PHI), dt_us) +
+                                 per_us(per_us(a0 * (INT64_C(1) << (DDPHI_TO_PHI - 1)), dt_us), dt_us);
+        const int64_t dphi_pred = v0 + per_us(a0 * (INT64_C(1) << DDPHI_TO_DPHI), dt_us);
+        if (abs64(phi1 - phi_pred) > bound_phi + slack_phi ||
+            abs64(v1 - dphi_pred) > bound_dphi + slack_dphi ||
+            abs64(a1 - a0) > bound_ddphi + slack_ddphi) {
+            return 0;
+        }
+    }
+    return 1;
+}

@@ -1,0 +1,99 @@
+"""tests/hil/passes.py, the HIL session's main and sanitizer passes: each sanitizer test runs
+once, in the sanitizer pass with its environment; a report in the sanitizers' log folder fails
+the run and is counted; a clean pass writes 0 findings."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+from pathlib import Path
+from types import ModuleType
+
+import pytest
+
+TOP = Path(__file__).resolve().parents[2]
+
+# Two tests: "plain" passes anywhere; "san" notes which pass ran it and, when FAKE_REPORT is set,
+# writes what a sanitizer would (a UBSan report) there.
+TESTS = """
+import os
+from pathlib import Path
+
+def _note(name):
+    with open(os.environ["RAN_LOG"], "a") as f:
+        f.write(name + ":" + os.environ.get("PASS_NAME", "main") + "\\n")
+
+def test_plain():
+    _note("plain")
+
+def test_san():
+    _note("san")
+    report = os.environ.get("FAKE_REPORT")
+    if report:
+        Path(report).write_text("x.c:3:5: runtime error: signed integer overflow\\n")
+"""
+
+
+def _passes() -> ModuleType:
+    spec = importlib.util.spec_from_file_location("passes", TOP / "tests" / "hil" / "passes.py")
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _run(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, report: bool
+) -> tuple[int, list[str], Path]:
+    suite = tmp_path / "suite"
+    suite.mkdir()
+    (suite / "test_x.py").write_text(TESTS)
+    (suite / "pytest.ini").write_text("[pytest]\n")
+    ran = tmp_path / "ran.log"
+    out = tmp_path / "san"
+    monkeypatch.setenv("RAN_LOG", str(ran))
+    monkeypatch.chdir(suite)  # node ids are relative to the rootdir, as make test-hil's
+    env = ["PASS_NAME=san"]
+    if report:
+        env.append(f"FAKE_REPORT={out / 'logs' / 'ubsan.4242'}")
+    argv = [
+        "--san-out",
+        str(out),
+        "--san-test",
+        "test_x.py::test_san",
+        *[a for e in env for a in ("--san-env", e)],
+        "--",
+        "-c",
+        str(suite / "pytest.ini"),
+        "--rootdir=.",
+        "-p",
+        "no:cacheprovider",
+        "-q",
+        "--",
+        "test_x.py",
+    ]
+    status: int = _passes().main(argv)
+    return status, ran.read_text().split(), out
+
+
+def test_a_clean_sanitizer_pass_runs_each_test_once_and_counts_nothing(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    status, ran, out = _run(tmp_path, monkeypatch, report=False)
+    assert status == 0
+    # The sanitizer test is deselected from the main pass: it ran once, with the pass's env.
+    assert sorted(ran) == ["plain:main", "san:san"]
+    doc = json.loads((out / "sanitizer.json").read_text())
+    assert doc["sanitizer_findings"] == 0 and doc["pytest_status"] == 0
+    assert doc["tests"] == ["test_x.py::test_san"]
+
+
+def test_a_sanitizer_report_fails_the_run_and_is_counted(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    status, ran, out = _run(tmp_path, monkeypatch, report=True)
+    assert status == 1  # every test passed: the report alone fails it
+    assert sorted(ran) == ["plain:main", "san:san"]
+    doc = json.loads((out / "sanitizer.json").read_text())
+    assert doc["sanitizer_findings"] == 1
+    assert doc["reports"] == [str(out / "logs" / "ubsan.4242")]
