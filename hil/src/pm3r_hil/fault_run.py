@@ -599,23 +599,25 @@ def _flip_lsb(ctx: Context, out: Outcome) -> str:
 
 
 def _flip_mid(ctx: Context, out: Outcome) -> str:
-    b = _flip(ctx, out, 25)  # 2^25 x 2^-31 rad = 1/64 rad: in range
+    b = _flip(ctx, out, 25)  # 2^25 x 2^-31 rad = 1/64 rad: in range, within the limits
     others = [k for k in range(COUNT) if k != 10]
-    err = b.q_error(10)
+    # The drives' plausibility check (pm3r_plausible.h): from setpoint 9, 1 ms earlier, no
+    # trajectory within the machine's jerk limit moves phi_x by 1/64 rad (at most about
+    # 3.3e-6 rad beyond the Taylor prediction), so 10 is refused like a value out of range.
     out.check(
-        "all answered, none flagged, nothing counted (in range: the drive cannot tell)",
-        b.all_answered(range(COUNT))
-        and not any(b.flags().values())
-        and all(b.delta(n, c) == 0 for n in b.record.nodes for c in ("refused", "bad_range")),
+        "10 refused as implausible: cnt_bad_range +1 on every drive, no status",
+        all(b.delta(n, "bad_range") == 1 for n in b.record.nodes)
+        and all(b.delta(n, "refused") == 0 for n in b.record.nodes)
+        and not any(10 in r.status for r in b.record.nodes.values()),
     )
     out.check(
-        "status 10 off the reference by > 100 tolerances (the bridge sees it)", err > 100 * Q_TOL_M
+        "11 gap-flagged, every other answered within tolerance (the flip never reached a servo)",
+        b.gap_flagged_at() == {11} and b.all_answered(others) and b.values_ok(others),
     )
-    out.check("every other status within tolerance (11 is 11's own)", b.values_ok(others))
     out.check("no fault", not any(b.faults_of().values()))
     b.account(out)
     b.clean_bridge(out)
-    return _rest(out, b, f"used: q error at 10 {1e3 * err:.3f} mm, 11 exact again")
+    return _rest(out, b, "implausible step: counted bad_range, 11 gap-flagged, no fault")
 
 
 def _flip_range(ctx: Context, out: Outcome) -> str:
@@ -843,7 +845,7 @@ SCENARIOS: Final = (
     Scenario("flip_lsb", "phi_x LSB flipped: in range, used, within tolerance", _flip_lsb),
     Scenario(
         "flip_in_range",
-        "phi_x bit 25 flipped: in range, used; status off, bridge sees it",
+        "phi_x bit 25 flipped: in range, refused by the step check (bad_range), like a drop",
         _flip_mid,
         fast=True,
     ),
