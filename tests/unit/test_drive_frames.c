@@ -130,16 +130,20 @@ static void test_out_of_range(void **s)
             }
         }
     }
-    /* At the limit exactly: accepted (the interpolation from home to there may well fault the
-     * drive; here only the frame check is judged). */
+    assert_int_equal(drive.cnt.bad_range, 24u);
+    /* At the limit exactly: accepted (the core on it may well fault the drive; here only the
+     * frame check is judged). As the first setpoint after ENABLE: a step from home to 10 rad/s
+     * in 1 ms is one no trajectory within the jerk limit makes (the step check refuses it). */
+    assert_int_equal(fake_drive_init(&drive, &port, NODE, PM3R_DRIVE_F32, PM3R_DRIVE_LOCKSTEP), 0);
+    fake_send_command(&drive, &port, PM3R_DRIVE_CMD_ENABLE, 1u);
     int32_t raw[4][3];
     memset(raw, 0, sizeof raw);
     raw[1][2] = (int32_t)ldexp(10.0, PM3R_WIRE_FB_DPHI);
     pm3r_can_frame f;
     fake_setpoint_raw(&f, 1u, 1000u, raw);
     fake_send_frame(&drive, &port, &f);
-    assert_int_equal(drive.cnt.bad_range, 24u);
-    assert_int_equal(drive.cnt.setpoints, 2u);
+    assert_int_equal(drive.cnt.bad_range, 0u);
+    assert_int_equal(drive.cnt.setpoints, 1u);
 
     /* Wrench: force +-5000 N, point +-0.5 m, moment +-500 N*m. */
     streaming_drive();

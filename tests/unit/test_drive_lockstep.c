@@ -197,11 +197,13 @@ static void test_status_is_the_knot(void **s)
     static pm3r_instance_f32 core;
     assert_int_equal(pm3r_init_f32(&core, &params), PM3R_OK);
     const int fb[4] = {PM3R_WIRE_FB_PHI, PM3R_WIRE_FB_DPHI, PM3R_WIRE_FB_DDPHI, PM3R_WIRE_FB_DDDPHI};
+    /* 0.2 s of coning at 4 ms (within the 5 ms watchdog), as a real stream: its steps pass the
+     * step check. */
     for (uint32_t k = 0; k < 50u; ++k) {
         double v[4][3];
-        fake_coning(0.0137 * (double)k, v);
+        fake_coning(0.004 * (double)k, v);
         pm3r_can_frame f;
-        assert_int_equal(fake_setpoint(&f, (uint16_t)k, 1000u * k, v[0], v[1], v[2], v[3]), 0);
+        assert_int_equal(fake_setpoint(&f, (uint16_t)k, 4000u * k, v[0], v[1], v[2], v[3]), 0);
         fake_send_frame(&drive_a, &port_a, &f);
         struct pm3r_can_setpoint_t sp;
         assert_int_equal(pm3r_can_setpoint_unpack(&sp, f.data, f.len), 0);

@@ -135,12 +135,13 @@ static void usage(FILE *out)
           "                    (speed feedforward only), torque, friction; SET_FF changes it\n"
           "  --help            this text\n"
           "\n"
-          "Numeric options (each checked before anything starts; the closed loop's with --closed-loop):\n",
+          "Numeric options, each checked against its bound before anything starts (the rules in\n"
+          "parentheses once every option is read; the closed loop's with --closed-loop):\n",
           out);
     for (int k = 0; k < OPT_COUNT; ++k) {
         char bound[160];
         bound_text(&kNumeric[k], bound, sizeof bound);
-        fprintf(out, "  %s %s\n                    %s;\n                    %s\n", kNumeric[k].name,
+        fprintf(out, "  %s %s\n                    %s\n                    bound: %s\n", kNumeric[k].name,
                 kNumeric[k].metavar, kNumeric[k].help, bound);
     }
 }
