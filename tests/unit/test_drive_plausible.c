@@ -1,6 +1,6 @@
 /* test_drive_plausible.c: the plausibility check of each setpoint against the newest one
- * (pm3r_plausible.h), through the drive on the fake port, both core variants, both setpoint
- * frames. The rule: per component, the step from the newest setpoint (dt later) may differ
+ * (pm3r_plausible.h), through the drive on the fake port, both core variants (SetpointCompact,
+ * decoded into the same setpoint first: test_drive_profile.c). The rule: per component, the step from the newest setpoint (dt later) may differ
  * from its Taylor prediction by at most twice the remainder a jerk of the machine's limit J
  * gives (phi: 2 J dt^3 / 6, dphi: 2 J dt^2 / 2, ddphi: 2 J dt), plus the wire's rounding;
  * else the setpoint is refused and counted in bad range, and nothing else changes.
@@ -51,40 +51,10 @@ static void to_raw(const double v[4][3], int32_t raw[4][3])
     }
 }
 
-/* The same values as SetpointCompact (dddphi in its 2^-1 rad/s^3, rounded to nearest). */
-static void compact_frame(pm3r_can_frame *f, uint16_t seq, uint32_t t_us, const int32_t raw[4][3])
-{
-    struct pm3r_can_setpoint_compact_t s;
-    memset(&s, 0, sizeof s);
-    s.seq = seq;
-    s.time_us = t_us;
-    s.phi_x = raw[0][0];
-    s.phi_y = raw[0][1];
-    s.phi_z = raw[0][2];
-    s.dphi_x = raw[1][0];
-    s.dphi_y = raw[1][1];
-    s.dphi_z = raw[1][2];
-    s.ddphi_x = raw[2][0];
-    s.ddphi_y = raw[2][1];
-    s.ddphi_z = raw[2][2];
-    s.dddphi_x = (int16_t)lround((double)raw[3][0] / 65536.0);
-    s.dddphi_y = (int16_t)lround((double)raw[3][1] / 65536.0);
-    s.dddphi_z = (int16_t)lround((double)raw[3][2] / 65536.0);
-    memset(f, 0, sizeof *f);
-    f->id = PM3R_CAN_SETPOINT_COMPACT_FRAME_ID;
-    f->len = PM3R_CAN_SETPOINT_COMPACT_LENGTH;
-    f->flags = PM3R_CAN_FLAG_FD | PM3R_CAN_FLAG_BRS;
-    (void)pm3r_can_setpoint_compact_pack(f->data, &s, sizeof f->data);
-}
-
-static void send_raw(uint16_t seq, uint32_t t_us, const int32_t raw[4][3], int compact)
+static void send_raw(uint16_t seq, uint32_t t_us, const int32_t raw[4][3])
 {
     pm3r_can_frame f;
-    if (compact) {
-        compact_frame(&f, seq, t_us, raw);
-    } else {
-        fake_setpoint_raw(&f, seq, t_us, raw);
-    }
+    fake_setpoint_raw(&f, seq, t_us, raw);
     fake_send_frame(&drive, &port, &f);
 }
 
@@ -111,17 +81,16 @@ static void coning_raw(uint32_t t_us, int32_t raw[4][3])
 }
 
 /* One step dt_us from rest at t = 0 along the cubic of factors c: taken or refused. */
-static void expect_step(pm3r_drive_variant variant, int compact, uint32_t dt_us, const double c[3],
-                        int taken)
+static void expect_step(pm3r_drive_variant variant, uint32_t dt_us, const double c[3], int taken)
 {
     enabled(variant);
     int32_t raw[4][3];
     cubic(0.0, c, raw);
-    send_raw(0u, 0u, raw, compact);
+    send_raw(0u, 0u, raw);
     assert_int_equal(drive.cnt.setpoints, 1u);
     cubic(1e-6 * (double)dt_us, c, raw);
     const pm3r_drive before = drive;
-    send_raw(1u, dt_us, raw, compact);
+    send_raw(1u, dt_us, raw);
     if (taken) {
         assert_int_equal(drive.cnt.setpoints, 2u);
         assert_int_equal(drive.cnt.bad_range, 0u);
@@ -168,38 +137,34 @@ static void test_a_step_within_twice_the_jerk_limit_is_plausible(void **s)
     }
 }
 
-/* Through the drive: a step along the limit itself (jerk J, as its frame says) is taken and
- * answered, both variants, both frames, every step length. */
-static void test_a_step_at_the_jerk_limit_is_taken(void **s)
+/* Each case's step at 0.4, 1 and 4 ms, through a drive of each variant. */
+static void expect_steps(const double c[][3], size_t n, int taken)
 {
-    (void)s;
     const uint32_t steps[3] = {1000u, 400u, 4000u};
     for (int v = 0; v < 2; ++v) {
-        for (int compact = 0; compact <= 1; ++compact) {
-            for (int k = 0; k < 3; ++k) {
-                const double up[3] = {1.0, -1.0, 0.5}, down[3] = {-1.0, 0.5, -1.0};
-                expect_step(kVariants[v], compact, steps[k], up, 1);
-                expect_step(kVariants[v], compact, steps[k], down, 1);
+        for (int k = 0; k < 3; ++k) {
+            for (size_t m = 0; m < n; ++m) {
+                expect_step(kVariants[v], steps[k], c[m], taken);
             }
         }
     }
 }
 
+/* Through the drive: a step along the limit itself (jerk J, as its frame says) is taken and
+ * answered. */
+static void test_a_step_at_the_jerk_limit_is_taken(void **s)
+{
+    (void)s;
+    const double c[2][3] = {{1.0, -1.0, 0.5}, {-1.0, 0.5, -1.0}};
+    expect_steps(c, 2u, 1);
+}
+
+/* One axis past twice the limit is enough, either sign, any axis. */
 static void test_a_step_past_twice_the_jerk_limit_is_refused(void **s)
 {
     (void)s;
-    const uint32_t steps[3] = {1000u, 400u, 4000u};
-    for (int v = 0; v < 2; ++v) {
-        for (int compact = 0; compact <= 1; ++compact) {
-            for (int k = 0; k < 3; ++k) {
-                /* One axis past the bound is enough, either sign, any axis. */
-                const double x[3] = {2.1, 0.0, 0.0}, y[3] = {0.0, -2.1, 0.0}, z[3] = {1.0, 1.0, 2.2};
-                expect_step(kVariants[v], compact, steps[k], x, 0);
-                expect_step(kVariants[v], compact, steps[k], y, 0);
-                expect_step(kVariants[v], compact, steps[k], z, 0);
-            }
-        }
-    }
+    const double c[3][3] = {{2.1, 0.0, 0.0}, {0.0, -2.1, 0.0}, {1.0, 1.0, 2.2}};
+    expect_steps(c, 3u, 0);
 }
 
 /* Each derivative on its own: the cubic of J with one quantity (phi, dphi or ddphi) replaced by
@@ -213,13 +178,13 @@ static void test_each_derivative_is_checked(void **s)
             enabled(kVariants[v]);
             int32_t raw[4][3], bad[4][3];
             cubic(0.0, one, raw);
-            send_raw(0u, 0u, raw, 0);
+            send_raw(0u, 0u, raw);
             cubic(1e-3, one, raw);
             cubic(1e-3, far, bad);
             for (int i = 0; i < 3; ++i) {
                 raw[q][i] = bad[q][i];
             }
-            send_raw(1u, 1000u, raw, 0);
+            send_raw(1u, 1000u, raw);
             assert_int_equal(drive.cnt.bad_range, 1u);
             assert_int_equal(drive.cnt.setpoints, 1u);
         }
@@ -232,17 +197,15 @@ static void test_coning_is_taken_at_every_rate(void **s)
     const uint32_t steps[4] = {100u, 400u, 1000u, 4000u};
     for (int v = 0; v < 2; ++v) {
         for (int k = 0; k < 4; ++k) {
-            for (int compact = 0; compact <= 1; ++compact) {
-                enabled(kVariants[v]);
-                const unsigned n = 1000u;
-                for (unsigned i = 0; i < n; ++i) {
-                    int32_t raw[4][3];
-                    coning_raw(i * steps[k], raw);
-                    send_raw((uint16_t)i, i * steps[k], raw, compact);
-                }
-                assert_int_equal(drive.cnt.bad_range, 0u);
-                assert_int_equal(drive.cnt.setpoints, n);
+            enabled(kVariants[v]);
+            const unsigned n = 1000u;
+            for (unsigned i = 0; i < n; ++i) {
+                int32_t raw[4][3];
+                coning_raw(i * steps[k], raw);
+                send_raw((uint16_t)i, i * steps[k], raw);
             }
+            assert_int_equal(drive.cnt.bad_range, 0u);
+            assert_int_equal(drive.cnt.setpoints, n);
         }
     }
 }
@@ -256,47 +219,39 @@ static void test_an_in_range_bit_flip_is_refused(void **s)
     static pm3r_drive ref;
     static fake_port ref_port;
     for (int v = 0; v < 2; ++v) {
-        for (int compact = 0; compact <= 1; ++compact) {
-            assert_int_equal(fake_drive_init(&ref, &ref_port, NODE, kVariants[v], PM3R_DRIVE_LOCKSTEP), 0);
-            fake_send_command(&ref, &ref_port, PM3R_DRIVE_CMD_ENABLE, 1u);
-            enabled(kVariants[v]);
-            for (unsigned k = 0; k < 20u; ++k) {
-                int32_t raw[4][3];
-                coning_raw(k * 1000u, raw);
-                pm3r_can_frame f;
-                if (compact) {
-                    compact_frame(&f, (uint16_t)k, k * 1000u, raw);
-                } else {
-                    fake_setpoint_raw(&f, (uint16_t)k, k * 1000u, raw);
-                }
-                if (k != 10u) {
-                    fake_send_frame(&ref, &ref_port, &f);
-                }
-                if (k == 10u) {
-                    raw[0][0] ^= INT32_C(1) << 25;
-                    send_raw((uint16_t)k, k * 1000u, raw, compact);
-                } else {
-                    fake_send_frame(&drive, &port, &f);
-                }
+        assert_int_equal(fake_drive_init(&ref, &ref_port, NODE, kVariants[v], PM3R_DRIVE_LOCKSTEP), 0);
+        fake_send_command(&ref, &ref_port, PM3R_DRIVE_CMD_ENABLE, 1u);
+        enabled(kVariants[v]);
+        for (unsigned k = 0; k < 20u; ++k) {
+            int32_t raw[4][3];
+            coning_raw(k * 1000u, raw);
+            pm3r_can_frame f;
+            fake_setpoint_raw(&f, (uint16_t)k, k * 1000u, raw);
+            if (k == 10u) {
+                raw[0][0] ^= INT32_C(1) << 25;
+                send_raw((uint16_t)k, k * 1000u, raw);
+                continue;
             }
-            assert_int_equal(drive.cnt.bad_range, 1u);
-            assert_int_equal(drive.cnt.setpoints, 19u);
-            assert_int_equal(drive.cnt.seq_gap, 1u);
-            assert_int_equal(drive.state, PM3R_DRIVE_ENABLED);
-            const size_t n = fake_port_count_id(&port, PM3R_CAN_STATUS_1_FRAME_ID);
-            assert_int_equal(n, 19u);
-            assert_int_equal(fake_port_count_id(&ref_port, PM3R_CAN_STATUS_1_FRAME_ID), n);
-            for (size_t k = 0; k < n; ++k) {
-                const pm3r_can_frame *a = fake_port_find_id(&port, PM3R_CAN_STATUS_1_FRAME_ID, k);
-                const pm3r_can_frame *b = fake_port_find_id(&ref_port, PM3R_CAN_STATUS_1_FRAME_ID, k);
-                struct pm3r_can_status_1_t sa, sb;
-                assert_int_equal(pm3r_can_status_1_unpack(&sa, a->data, a->len), 0);
-                assert_int_equal(pm3r_can_status_1_unpack(&sb, b->data, b->len), 0);
-                assert_int_equal(sa.seq, sb.seq);
-                assert_int_equal(sa.q, sb.q);
-                assert_int_equal(sa.qd, sb.qd);
-                assert_int_equal(sa.tau_cmd, sb.tau_cmd);
-            }
+            fake_send_frame(&ref, &ref_port, &f);
+            fake_send_frame(&drive, &port, &f);
+        }
+        assert_int_equal(drive.cnt.bad_range, 1u);
+        assert_int_equal(drive.cnt.setpoints, 19u);
+        assert_int_equal(drive.cnt.seq_gap, 1u);
+        assert_int_equal(drive.state, PM3R_DRIVE_ENABLED);
+        const size_t n = fake_port_count_id(&port, PM3R_CAN_STATUS_1_FRAME_ID);
+        assert_int_equal(n, 19u);
+        assert_int_equal(fake_port_count_id(&ref_port, PM3R_CAN_STATUS_1_FRAME_ID), n);
+        for (size_t k = 0; k < n; ++k) {
+            const pm3r_can_frame *a = fake_port_find_id(&port, PM3R_CAN_STATUS_1_FRAME_ID, k);
+            const pm3r_can_frame *b = fake_port_find_id(&ref_port, PM3R_CAN_STATUS_1_FRAME_ID, k);
+            struct pm3r_can_status_1_t sa, sb;
+            assert_int_equal(pm3r_can_status_1_unpack(&sa, a->data, a->len), 0);
+            assert_int_equal(pm3r_can_status_1_unpack(&sb, b->data, b->len), 0);
+            assert_int_equal(sa.seq, sb.seq);
+            assert_int_equal(sa.q, sb.q);
+            assert_int_equal(sa.qd, sb.qd);
+            assert_int_equal(sa.tau_cmd, sb.tau_cmd);
         }
     }
 }

@@ -342,6 +342,40 @@ static void test_group_in_compact(void **s)
     }
 }
 
+/* The step check (pm3r_plausible.h) holds for SetpointCompact as for Setpoint (both are decoded
+ * into one setpoint first): phi_x bit 25 (1/64 rad, in range) of setpoint 10 flipped is refused
+ * and counted in bad range, and 11 is taken with the gap flagged; the same stream in Setpoint
+ * frames is refused alike. */
+static void test_setpoint_compact_step_check(void **s)
+{
+    (void)s;
+    for (int v = 0; v < 2; ++v) {
+        for (int compact = 0; compact <= 1; ++compact) {
+            enabled(&drive[0], &port[0], kVariants[v], PM3R_DRIVE_PROFILE_VERIFICATION);
+            for (unsigned k = 0; k < 20u; ++k) {
+                pm3r_can_frame f;
+                coning_setpoint(&f, (uint16_t)k, k * STEP_US, compact);
+                if (k == 10u && compact) {
+                    struct pm3r_can_setpoint_compact_t c;
+                    assert_int_equal(pm3r_can_setpoint_compact_unpack(&c, f.data, f.len), 0);
+                    c.phi_x ^= INT32_C(1) << 25;
+                    (void)pm3r_can_setpoint_compact_pack(f.data, &c, sizeof f.data);
+                } else if (k == 10u) {
+                    struct pm3r_can_setpoint_t c;
+                    assert_int_equal(pm3r_can_setpoint_unpack(&c, f.data, f.len), 0);
+                    c.phi_x ^= INT32_C(1) << 25;
+                    (void)pm3r_can_setpoint_pack(f.data, &c, sizeof f.data);
+                }
+                fake_send_frame(&drive[0], &port[0], &f);
+            }
+            assert_int_equal(drive[0].cnt.bad_range, 1u);
+            assert_int_equal(drive[0].cnt.setpoints, 19u);
+            assert_int_equal(drive[0].cnt.seq_gap, 1u);
+            assert_int_equal(drive[0].state, PM3R_DRIVE_ENABLED);
+        }
+    }
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -351,6 +385,7 @@ int main(void)
         cmocka_unit_test(test_request_status),
         cmocka_unit_test(test_setpoint_compact),
         cmocka_unit_test(test_group_in_compact),
+        cmocka_unit_test(test_setpoint_compact_step_check),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
