@@ -67,9 +67,11 @@ test-python: lint-python $(REF_CLI) $(REF_LIB) $(BUILD)/.deps-host
 # took about 9 of the session's minutes in the VM on a loaded machine, hence the limit.
 test-hil: lint-python $(HIL_DEPS)
 	@rm -rf $(HIL_TEST_OUT) && mkdir -p $(HIL_TEST_OUT)
+	@printf '%s\n' $(HIL_SAN_ARGS) > $(HIL_TEST_OUT)/passes.args
 	$(HIL_ENV) PM3R_HIL_RESULTS=$(CURDIR)/$(HIL_TEST_OUT)/results.jsonl \
 	  $(PY) -m pm3r_hil vm --native-if-possible --rwdir $(HIL_TEST_OUT) --timeout 2400 -- \
-	  $(CURDIR)/$(PY) tests/hil/passes.py $(HIL_SAN_ARGS) -- $(HIL_PYTEST_OPTIONS) -- --durations=0 $(HIL_TESTS)
+	  $(CURDIR)/$(PY) tests/hil/passes.py @$(CURDIR)/$(HIL_TEST_OUT)/passes.args -- $(HIL_PYTEST_OPTIONS) -- \
+	  --durations=0 $(HIL_TESTS)
 
 TEST_TARGETS += test-python test-hil
 

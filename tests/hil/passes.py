@@ -1,7 +1,7 @@
 """The HIL session's two pytest passes, in one VM boot (make test-hil; tests/hil/san.mk).
 
     python tests/hil/passes.py [--san-test NODE ...] [--san-env K=V ...] --san-out DIR
-        -- OPTIONS ... -- MAIN ...
+        -- OPTIONS ... -- MAIN ...        (or @FILE for the first three: one argument a line)
 
 First the main pass: `python -m pytest OPTIONS MAIN` (MAIN: its tests and options of its own;
 none: no main pass), with every --san-test deselected (each runs once, in the second pass).
@@ -54,7 +54,10 @@ def _env_pairs(pairs: Sequence[str]) -> dict[str, str]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="passes.py", description=__doc__.split("\n\n")[0])
+    # @FILE: arguments from FILE, one a line (make test-hil's: a VM's command line is short).
+    parser = argparse.ArgumentParser(
+        prog="passes.py", description=__doc__.split("\n\n")[0], fromfile_prefix_chars="@"
+    )
     parser.add_argument("--san-test", action="append", default=[], metavar="NODE")
     parser.add_argument("--san-env", action="append", default=[], metavar="K=V")
     parser.add_argument("--san-out", type=Path, required=True, metavar="DIR")

@@ -34,7 +34,9 @@ SAN_HIL_ENV = PM3R_REF_LIB=$(CURDIR)/$(SAN_REF_LIB) PM3R_DRIVE=$(CURDIR)/$(SAN_D
   PM3R_PLANT=$(CURDIR)/$(SAN_PLANT_BIN) LD_PRELOAD=$(SAN_PRELOAD) \
   ASAN_OPTIONS=detect_leaks=0:halt_on_error=1:abort_on_error=1:log_path=$(SAN_HIL_LOGS)/asan \
   UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1:log_path=$(SAN_HIL_LOGS)/ubsan
-# What hil/hil.mk's test-hil hands tests/hil/passes.py (quoted: node ids have brackets).
+# What hil/hil.mk's test-hil hands tests/hil/passes.py (quoted: node ids have brackets), in a
+# file (passes.py @FILE, one argument a line): the VM takes its command on the kernel's command
+# line (virtme-ng, base64), which holds 2048 bytes on x86; past them the guest hangs.
 HIL_SAN_ARGS = --san-out $(CURDIR)/$(HIL_TEST_OUT)/san $(foreach t,$(HIL_SAN_TESTS),--san-test '$(t)') \
   $(if $(HIL_SAN_TESTS),$(foreach e,$(SAN_HIL_ENV),--san-env '$(e)'))
 
@@ -64,5 +66,6 @@ SAN_HIL_ALL ?= tests/hil
 test-hil-san: HIL_SAN_TESTS = $(SAN_HIL_ALL)
 test-hil-san: $(HIL_DEPS) san-hil
 	@rm -rf $(HIL_TEST_OUT)/san && mkdir -p $(HIL_TEST_OUT)/san
+	@printf '%s\n' $(HIL_SAN_ARGS) > $(HIL_TEST_OUT)/san/passes.args
 	$(PY) -m pm3r_hil vm --native-if-possible --rwdir $(HIL_TEST_OUT) --timeout 3600 -- \
-	  $(CURDIR)/$(PY) tests/hil/passes.py $(HIL_SAN_ARGS) -- $(HIL_PYTEST_OPTIONS) --
+	  $(CURDIR)/$(PY) tests/hil/passes.py @$(CURDIR)/$(HIL_TEST_OUT)/san/passes.args -- $(HIL_PYTEST_OPTIONS) --

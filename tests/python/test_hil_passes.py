@@ -56,12 +56,18 @@ def _run(
     env = ["PASS_NAME=san"]
     if report:
         env.append(f"FAKE_REPORT={out / 'logs' / 'ubsan.4242'}")
-    argv = [
+    san = [
         "--san-out",
         str(out),
         "--san-test",
         "test_x.py::test_san",
         *[a for e in env for a in ("--san-env", e)],
+    ]
+    if report:  # as make test-hil hands them over: in a file, one argument a line
+        (tmp_path / "passes.args").write_text("".join(f"{a}\n" for a in san))
+        san = [f"@{tmp_path / 'passes.args'}"]
+    argv = [
+        *san,
         "--",
         "-c",
         str(suite / "pytest.ini"),
