@@ -24,6 +24,7 @@ import os
 import subprocess
 import sys
 import time
+import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -41,6 +42,14 @@ def count_findings(logs: Path) -> tuple[int, list[str]]:
         text = p.read_text(errors="replace")
         found += sum(text.count(m) for m in MARKS)
     return found, [str(p) for p in files]
+
+
+def test_seconds(junit: Path) -> float:
+    """The sum of the test cases' times in a pytest junit report (0 without one)."""
+    if not junit.is_file():
+        return 0.0
+    root = ET.parse(junit).getroot()
+    return sum(float(case.get("time", "0")) for case in root.iter("testcase"))
 
 
 def _env_pairs(pairs: Sequence[str]) -> dict[str, str]:
@@ -85,8 +94,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     for old in logs.glob("*"):
         old.unlink()
     started = time.monotonic()
+    junit = out / "junit.xml"
     san_status = subprocess.run(
-        [*pytest, *san_tests],
+        [*pytest, "--durations=0", f"--junitxml={junit}", *san_tests],
         check=False,
         env={**os.environ, **san_env},
     ).returncode
@@ -95,6 +105,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     doc = {
         "tests": san_tests,
         "seconds": round(seconds, 1),
+        # The tests' own time (pytest's, from its junit report); the rest of "seconds" is the
+        # interpreter's start, collection and teardown under the preloaded runtimes.
+        "test_seconds": round(test_seconds(junit), 1),
         "pytest_status": san_status,
         "sanitizer_findings": findings,
         "reports": files,
@@ -103,7 +116,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     (out / "sanitizer.json").write_text(json.dumps(doc, indent=1) + "\n")
     verdict = "PASS" if san_status == 0 and findings == 0 else "FAIL"
     print(
-        f"sanitizer pass: {len(san_tests)} tests in {seconds:.0f} s, pytest status {san_status}, "
+        f"sanitizer pass: {len(san_tests)} tests in {seconds:.0f} s ({doc['test_seconds']} s in "
+        f"the tests), pytest status {san_status}, "
         f"{findings} sanitizer findings (goal 0){': ' + ', '.join(files) if files else ''}: "
         f"{verdict}",
         flush=True,

@@ -1,6 +1,7 @@
 # tests/hil/san.mk: the reference library, pm3r-drive and pm3r-plant built once more under ASan
 # and UBSan (into build/san-hil/; part of test-build, so CI builds them in parallel with the
-# rest), and the sanitizer pass of the HIL session: a few HIL tests run with those builds, in
+# rest; the library and the plant at the -O2 of their plain builds, for Eigen's speed under
+# UBSan, the drive on the app's and core's sanitized archives of the unit tests), and the sanitizer pass of the HIL session: a few HIL tests run with those builds, in
 # the same VM boot as the main pass (tests/hil/passes.py runs both; make test-hil).
 # The library is loaded by Python (ctypes), so the sanitizer runtimes must be in the process
 # from its start: LD_PRELOAD of gcc's libasan and libubsan, and leak detection off (Python's
@@ -17,14 +18,14 @@ SAN_PLANT_CAN_OBJ := $(SAN_HIL_DIR)/obj/protocol/pm3r_plant_can.o
 SAN_PRELOAD = $(shell $(CC) -print-file-name=libasan.so):$(shell $(CC) -print-file-name=libubsan.so)
 
 # The sanitizer pass of make test-hil, one test of each kind, each run there only (the main
-# pass deselects them): a lockstep stream with the decomposition and a wrench (f32), one with a
-# wrench on the q31 core, a closed loop through pm3r-plant with a jammed axis (the plant's fault,
-# the drive's FOLLOWING_ERROR and hold), a fault scenario through the injector (an in-range bit
-# flip) and the bad frames. About 25 s of calls natively, a minute or two in the VM.
-# Run only with the whole suite (HIL_TESTS at its default); HIL_SAN_TESTS= turns it off.
+# pass deselects them): a lockstep stream with the decomposition and a wrench (f32 drives), a
+# closed loop through pm3r-plant with a jammed axis (the plant's fault, the drive's
+# FOLLOWING_ERROR and hold), a fault scenario through the injector (an in-range bit flip) and the
+# bad frames. The q31 drive runs sanitized in the unit tests and fuzz_drive (the same code; only
+# the Linux port and main are the HIL pass's own). Run only with the whole suite (HIL_TESTS at
+# its default); HIL_SAN_TESTS= turns it off.
 SAN_HIL_TESTS := \
   tests/hil/test_wrench_decomp.py::test_the_decomposition_with_a_wrench \
-  tests/hil/test_wrench_decomp.py::test_a_wrench_reaches_the_drives_torque[q31] \
   tests/hil/test_closed_loop.py::test_a_fault_of_one_axis_faults_its_drive_and_the_hold_runs_on_the_plant[jam] \
   tests/hil/test_faults.py::test_fault_scenario_survived[flip_in_range] \
   tests/hil/test_frame_checks.py::test_bad_length_and_out_of_range_setpoints_are_rejected
@@ -42,7 +43,7 @@ HIL_SAN_ARGS = --san-out $(CURDIR)/$(HIL_TEST_OUT)/san $(foreach t,$(HIL_SAN_TES
 
 $(SAN_HIL_DIR)/obj/%.o: host/src/%.cpp $(BUILD)/.deps-host tests/hil/san.mk
 	@mkdir -p $(@D)
-	$(CXX) $(REF_CXXFLAGS) -Ifirmware/src/protocol -O1 $(SANITIZE) -c $< -o $@
+	$(CXX) $(REF_CXXFLAGS) -Ifirmware/src/protocol $(SANITIZE) -c $< -o $@
 $(SAN_PLANT_CAN_OBJ): firmware/src/protocol/pm3r_plant_can.c firmware/src/protocol/pm3r_plant_can.h
 	@mkdir -p $(@D)
 	$(CC) $(CWARN) -O1 -g -fPIC $(SANITIZE) -c $< -o $@
@@ -53,7 +54,7 @@ $(SAN_DRIVE_BIN): firmware/port/linux/pm3r_drive_main.c $(APP_HOST_LIB_SAN) $(FW
 	$(CC) $(APP_HOST_CFLAGS) -O1 $(SANITIZE) $< $(APP_HOST_LIB_SAN) $(FW_HOST_LIB_SAN) -L$(SAN_HIL_DIR) \
 	  -lpm3r_ref -Wl,-rpath,'$$ORIGIN' -lm -o $@
 $(SAN_PLANT_BIN): host/src/plant/main.cpp $(SAN_REF_LIB)
-	$(CXX) $(REF_CXXFLAGS) -Ifirmware/src/protocol -O1 $(SANITIZE) $< -o $@ -L$(SAN_HIL_DIR) -lpm3r_ref \
+	$(CXX) $(REF_CXXFLAGS) -Ifirmware/src/protocol $(SANITIZE) $< -o $@ -L$(SAN_HIL_DIR) -lpm3r_ref \
 	  -Wl,-rpath,'$$ORIGIN'
 
 .PHONY: san-hil test-hil-san

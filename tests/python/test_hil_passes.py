@@ -92,6 +92,7 @@ def test_a_clean_sanitizer_pass_runs_each_test_once_and_counts_nothing(
     doc = json.loads((out / "sanitizer.json").read_text())
     assert doc["sanitizer_findings"] == 0 and doc["pytest_status"] == 0
     assert doc["tests"] == ["test_x.py::test_san"]
+    assert 0.0 <= doc["test_seconds"] <= doc["seconds"]  # from pytest's junit report
 
 
 def test_a_sanitizer_report_fails_the_run_and_is_counted(
