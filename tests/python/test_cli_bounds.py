@@ -4,7 +4,8 @@ usage error (exit 2) whose message gives the bound, and nothing is read, started
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import argparse
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import cantools
@@ -21,23 +22,44 @@ from pm3r_hil.bounds import (
     Bound,
     check_setpoints,
 )
-from pm3r_hil.cli import main
+from pm3r_hil.cli import _build_parser, main
 from pm3r_hil.planning import sample_times_us
 from pm3r_hil.runner import RunError
 
 TOP = Path(__file__).resolve().parents[2]
 
-# The options each table must cover: written out here, so that a numeric option dropped from a
-# table (or a table entry with no option) fails.
-EXPECTED_OPTIONS = {
-    "run": {"--rate", "--duration", "--step-timeout", "--cycle-rate", "--substeps", "--settle",
-            "--hold", "--bitrate", "--data-bitrate", "--full-status-every"},
-    "compare": {"--rate", "--duration", "--step-timeout", "--cycle-rate", "--vm-cycle-rate",
-                "--substeps", "--settle", "--kp", "--goal"},
-    "vm": {"--timeout"},
-    "ident": {"--cutoff", "--condition-max", "--torque-noise", "--duration", "--evaluations",
-              "--cycle-rate", "--harmonics"},
-}  # fmt: skip
+# The module of every bounded option's type (bounds.add_bounded).
+BOUNDED = Bound.__module__
+
+
+def _subparser(name: str) -> argparse.ArgumentParser:
+    commands = next(
+        a for a in _build_parser()._actions if isinstance(a, argparse._SubParsersAction)
+    )
+    parser = commands.choices[name]
+    assert isinstance(parser, argparse.ArgumentParser)
+    return parser
+
+
+def numeric_options(*parsers: argparse.ArgumentParser) -> set[str]:
+    """The options of the parsers that take a number: argparse's int or float, or a bounded
+    type (pm3r_hil.bounds), read from the parsers themselves, so that a numeric option added
+    without a bound (or a table entry with no option) fails."""
+    return {
+        action.option_strings[-1]
+        for parser in parsers
+        for action in parser._actions
+        if action.option_strings
+        and (action.type in (int, float) or getattr(action.type, "__module__", "") == BOUNDED)
+    }
+
+
+PARSERS: Mapping[str, Sequence[argparse.ArgumentParser]] = {
+    "run": [_subparser("run")],
+    "compare": [_subparser("compare")],
+    "vm": [_subparser("vm")],
+    "ident": [ident.build_parser(fit_only=False), ident.build_parser(fit_only=True)],
+}
 TABLES: Mapping[str, Mapping[str, Bound]] = {
     "run": RUN_BOUNDS,
     "compare": COMPARE_BOUNDS,
@@ -74,9 +96,16 @@ def _base(program: str, tmp_path: Path) -> list[str]:
     return ["--out", str(tmp_path / "out")]
 
 
-@pytest.mark.parametrize("program", sorted(EXPECTED_OPTIONS))
+@pytest.mark.parametrize("program", sorted(PARSERS))
 def test_every_numeric_option_has_a_bound(program: str) -> None:
-    assert set(TABLES[program]) == EXPECTED_OPTIONS[program]
+    assert set(TABLES[program]) == numeric_options(*PARSERS[program])
+    plain = {
+        a.option_strings[-1]
+        for p in PARSERS[program]
+        for a in p._actions
+        if a.option_strings and a.type in (int, float)
+    }
+    assert not plain  # a number without its bound
 
 
 CASES = [

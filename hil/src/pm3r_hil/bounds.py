@@ -11,6 +11,8 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any, Final
 
+from pm3r_hil.realtime import JITTER_MS_MAX
+
 # us: the largest time stamp a Setpoint or Status frame carries (32-bit time_us, pm3r.dbc).
 TIME_US_MAX: Final = 2**32 - 1
 STREAM_S_MAX: Final = TIME_US_MAX / 1e6
@@ -111,12 +113,15 @@ RUN_BOUNDS: Final[Mapping[str, Bound]] = {
     "--substeps": _SUBSTEPS,
     "--settle": _SETTLE,
     "--hold": _HOLD,
+    "--jitter-ms": Bound(0.0, JITTER_MS_MAX, "ms", "beyond, no rate has a watchdog in range"),
     "--full-status-every": Bound(
         1, SETPOINTS_MAX, "", "once per run at the least: a run holds this many", integer=True
     ),
 }
 
 COMPARE_BOUNDS: Final[Mapping[str, Bound]] = {
+    "--bitrate": _BITRATE,
+    "--data-bitrate": _DATA_BITRATE,
     "--rate": _RATE,
     "--duration": _DURATION,
     "--step-timeout": _STEP_TIMEOUT,

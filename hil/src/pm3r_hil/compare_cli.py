@@ -27,25 +27,25 @@ from pm3r_hil.bounds import COMPARE_BOUNDS as B
 from pm3r_hil.bounds import add_bounded
 from pm3r_hil.bus import PLANT_CHANNEL, NativeVerdict, in_vm, provision_native
 from pm3r_hil.exchange import exchange
-from pm3r_hil.logs import add_verbosity_options
+from pm3r_hil.locations import LocationError
 from pm3r_hil.protocol import ProtocolError
 from pm3r_hil.reference import ReferenceModelError
 from pm3r_hil.run_cli import (
     CYCLE_RATE_DEFAULT,
-    DEFAULT_PARAMS,
     EXIT_CANNOT_RUN,
     EXIT_FAILED,
-    TOP,
     Prepared,
     _config,
     _launch,
+    add_shared_options,
+    bus_spec,
     conclude,
     exchange_in_vm,
     prepare,
+    use_locations,
 )
 from pm3r_hil.runner import DriveLaunch, RunError, RunRecord
 
-DEFAULT_OUT: Final = TOP / "build" / "hil"
 log = logging.getLogger(__name__)
 # The issue's goal: RMS following error with the feedforward at most this fraction of without.
 GOAL_RATIO: Final = 1.0 / 20.0
@@ -109,8 +109,7 @@ def add_compare_parser(commands: argparse._SubParsersAction[argparse.ArgumentPar
         help_text="seconds of each closed-loop run (default: the trajectory's natural length; the "
         "open-loop run always streams that)",
     )
-    cmp.add_argument("--params", type=Path, default=DEFAULT_PARAMS, metavar="FILE")
-    cmp.add_argument("--variant", choices=("f32", "q31"), default="f32")
+    add_shared_options(cmp, B, out=("build/hil", "compare.json and a folder per run"))
     cmp.add_argument(
         "--plant-params",
         type=Path,
@@ -151,9 +150,12 @@ def add_compare_parser(commands: argparse._SubParsersAction[argparse.ArgumentPar
         help_text=f"control cycles per second when the bus is in the VM ({VM_CYCLE_RATE:g}: TCG "
         "carries about 1,700 frames/s and every cycle is four plant frames)",
     )
-    cmp.add_argument("--plant", type=Path, metavar="PROGRAM", help="the pm3r-plant program")
-    cmp.add_argument("--drive", type=Path, metavar="PROGRAM", help="the pm3r-drive program")
-    cmp.add_argument("--drive-arg", action="append", default=[], metavar="ARG")
+    cmp.add_argument(
+        "--plant",
+        type=Path,
+        metavar="PROGRAM",
+        help="the pm3r-plant program ($PM3R_PLANT, else the source tree's build/host/pm3r-plant)",
+    )
     add_bounded(
         cmp,
         "--settle",
@@ -178,10 +180,6 @@ def add_compare_parser(commands: argparse._SubParsersAction[argparse.ArgumentPar
     add_bounded(
         cmp, "--step-timeout", B, "lockstep: seconds per setpoint (5)", default=5.0, metavar="S"
     )
-    cmp.add_argument("--bus", choices=("auto", "native", "vm"), default="auto")
-    cmp.add_argument("--out", type=Path, default=DEFAULT_OUT, metavar="DIR")
-    cmp.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
-    add_verbosity_options(cmp)
     cmp.set_defaults(run=compare_command)
 
 
@@ -209,7 +207,10 @@ def run_namespace(
         params=args.params,
         variant=args.variant,
         timing="lockstep",
-        channel="vcan0",
+        channel=args.channel,
+        interface=args.interface,
+        bitrate=args.bitrate,
+        data_bitrate=args.data_bitrate,
         step_timeout=args.step_timeout,
         force=None,
         point=None,
@@ -251,13 +252,14 @@ class Planned:
 
 
 def compare_command(args: argparse.Namespace) -> int:
+    use_locations(args)
     out = Path(args.out).absolute()
     all_cases = cases(args)
-    native = _native(args)
-    if native is None or not native.usable:
-        # The bus will be in the VM: its slower control cycle (the table says which).
-        args.cycle_rate = args.vm_cycle_rate
     try:
+        native = _native(args)
+        if native is None or not native.usable:
+            # The bus will be in the VM: its slower control cycle (the table says which).
+            args.cycle_rate = args.vm_cycle_rate
         if not (math.isfinite(args.goal) and args.goal > 0.0):
             raise RunError(f"--goal must be a positive ratio, got {args.goal}")
         planned: list[Planned] = []
@@ -272,7 +274,7 @@ def compare_command(args: argparse.Namespace) -> int:
                 )
         launch = _launch(planned[0].namespace)
         assert launch is not None
-    except (ReferenceModelError, ProtocolError, RunError) as exc:
+    except (ReferenceModelError, ProtocolError, RunError, LocationError) as exc:
         log.error("%s", exc)
         return EXIT_CANNOT_RUN
     try:
@@ -316,10 +318,17 @@ def _plan(
 
 
 def _native(args: argparse.Namespace) -> NativeVerdict | None:
-    """The native buses (drives' and plant's), or None with --bus vm."""
+    """The native buses (drives' and plant's), or None with --bus vm; RunError for an adapter
+    other than SocketCAN or bit rates that cannot be set (run's rules)."""
+    spec = bus_spec(args)
+    if spec.interface != "socketcan":
+        raise RunError(
+            f"--interface {spec.interface}: compare starts pm3r-drive and pm3r-plant, which "
+            "run on SocketCAN only (pm3r-hil run --attach drives other adapters, open loop)"
+        )
     if args.bus == "vm":
         return None
-    verdicts = [provision_native(c) for c in ("vcan0", PLANT_CHANNEL)]
+    verdicts = [provision_native(c) for c in dict.fromkeys((args.channel, PLANT_CHANNEL))]
     bad = [v for v in verdicts if not v.usable]
     return bad[0] if bad else NativeVerdict(True, False, "; ".join(v.reason for v in verdicts))
 

@@ -42,8 +42,17 @@ from pm3r_hil.faults import (
     Relay,
     babble,
 )
+from pm3r_hil.locations import LocationError, default_drive_path
 from pm3r_hil.logs import add_verbosity_options, configure
-from pm3r_hil.protocol import Command, DriveState, FaultCode, Heartbeat, Protocol, Variant
+from pm3r_hil.protocol import (
+    Command,
+    DriveState,
+    FaultCode,
+    Heartbeat,
+    Protocol,
+    Variant,
+    package_data,
+)
 from pm3r_hil.reference import Expected, ParamsStruct, Reference, Setpoint
 from pm3r_hil.runner import (
     DriveLaunch,
@@ -61,8 +70,7 @@ from pm3r_hil.runner import (
 )
 
 log = logging.getLogger(__name__)
-TOP: Final = Path(__file__).resolve().parents[3]
-PARAMS: Final = TOP / "host" / "params" / "default.json"
+PARAMS: Final = package_data("default.json")
 RATE_HZ: Final = 1000.0  # setpoints per second: a period of 1 ms
 COUNT: Final = 40  # setpoints per scenario (40 ms of coning)
 WATCHDOG_US: Final = 5000  # the drives' default (--watchdog-ms 5)
@@ -936,7 +944,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     names = [s.name for s in SCENARIOS]
     parser.add_argument("--out", type=Path, required=True, metavar="DIR")
-    parser.add_argument("--drive", type=Path, default=TOP / "build" / "drive" / "pm3r-drive")
+    parser.add_argument(
+        "--drive",
+        type=Path,
+        metavar="PROGRAM",
+        help="the pm3r-drive program ($PM3R_DRIVE, else the source tree's build)",
+    )
     parser.add_argument("--host-channel", default="vcan0", metavar="IF")
     parser.add_argument("--drive-channel", default="vcan2", metavar="IF")
     parser.add_argument(
@@ -950,6 +963,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     add_verbosity_options(parser)
     args = parser.parse_args(argv)
     configure("fault_run", args.verbose, args.quiet)
+    try:
+        args.drive = args.drive or default_drive_path()
+    except LocationError as exc:
+        log.error("%s", exc)
+        return EXIT_CANNOT_RUN
     if not os.access(args.drive, os.X_OK):
         log.error("%s: no drive program (make drive)", args.drive)
         return EXIT_CANNOT_RUN

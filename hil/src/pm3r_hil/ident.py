@@ -38,6 +38,7 @@ from pm3r_hil import physfit
 from pm3r_hil.bounds import IDENT_BOUNDS, add_bounded
 from pm3r_hil.errors import Pm3rHilError
 from pm3r_hil.exchange import SERVO_CSV_HEADER
+from pm3r_hil.locations import source_tree
 from pm3r_hil.logs import add_verbosity_options, configure
 from pm3r_hil.reference import (
     ID_CONDITION_MAX,
@@ -61,7 +62,6 @@ RUN_END_SLACK_S: Final = 0.01  # s: a log ending earlier than the excitation is 
 EXIT_REFUSED: Final = 1  # the log was refused or the set is not physical
 EXIT_USAGE: Final = 2
 log = logging.getLogger(__name__)
-TOP: Final = Path(__file__).resolve().parents[3]
 
 
 class IdentError(Pm3rHilError, RuntimeError):
@@ -404,13 +404,19 @@ def fit_log(  # noqa: PLR0913
     return result
 
 
-def _tool(name: str, rel: str) -> str:
-    built = TOP / rel
-    if built.is_file():
-        return str(built)
-    found = shutil.which(name)
+def _ref_cli() -> str:
+    """pm3r-ref: $PM3R_REF_CLI, else the source tree's build, else the one on PATH."""
+    env = os.environ.get("PM3R_REF_CLI")
+    if env:
+        return env
+    top = source_tree()
+    if top is not None and (top / "build/host/pm3r-ref").is_file():
+        return str(top / "build/host/pm3r-ref")
+    found = shutil.which("pm3r-ref")
     if found is None:
-        raise IdentError(f"{name} not found (build it: make {rel})")
+        raise IdentError(
+            "pm3r-ref not found: set PM3R_REF_CLI or put it on PATH (make host builds it)"
+        )
     return found
 
 
@@ -429,7 +435,7 @@ def run_excitation(  # noqa: PLR0913
     work.mkdir(parents=True, exist_ok=True)
     traj = work / "excitation.csv"
     cmd = [
-        _tool("pm3r-ref", "build/host/pm3r-ref"),
+        _ref_cli(),
         "excitation",
         "--params",
         str(nominal_path),
@@ -564,9 +570,8 @@ def _common(ap: argparse.ArgumentParser) -> None:
     add_verbosity_options(ap)
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    args_in = list(sys.argv[1:] if argv is None else argv)
-    fit_only = bool(args_in) and args_in[0] == "fit"
+def build_parser(fit_only: bool) -> argparse.ArgumentParser:
+    """pm3r-ident's options, or with fit_only those of `pm3r-ident fit` (a run's log only)."""
     ap = argparse.ArgumentParser(
         prog="pm3r-ident fit" if fit_only else "pm3r-ident",
         description=(__doc__ or "").splitlines()[0],
@@ -574,7 +579,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     _common(ap)
     if fit_only:
         ap.add_argument("--log", type=Path, required=True, help="a run's folder (servo.csv)")
-        args_in = args_in[1:]
     else:
         ap.add_argument("--plant-params", type=Path, help="the plant's machine (default nominal)")
         ap.add_argument("--work", type=Path, help="folder for the excitation and the run")
@@ -589,7 +593,14 @@ def main(argv: Sequence[str] | None = None) -> int:
             help_text="drives' control cycle, Hz (default 10000 with --sim, else 2000: what the "
             "VM's bus carries at a useful speed, docs/closed_loop.md)",
         )
-    args = ap.parse_args(args_in)
+    return ap
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args_in = list(sys.argv[1:] if argv is None else argv)
+    fit_only = bool(args_in) and args_in[0] == "fit"
+    ap = build_parser(fit_only)
+    args = ap.parse_args(args_in[1:] if fit_only else args_in)
     configure(ap.prog, args.verbose, args.quiet)
     if not (args.cutoff > 0.0 and args.torque_noise >= 0.0 and args.condition_max > 0.0):
         log.error("--cutoff and --condition-max must be > 0, --torque-noise >= 0")

@@ -24,6 +24,7 @@ from numpy.typing import NDArray
 
 from pm3r_hil import params_layout
 from pm3r_hil.errors import Pm3rHilError
+from pm3r_hil.locations import LocationError, built
 from pm3r_hil.protocol import Wrench
 from pm3r_hil.results import FloatArray
 
@@ -164,12 +165,9 @@ class ReferenceModelError(Pm3rHilError, RuntimeError):
 
 
 def default_library_path() -> Path:
-    """$PM3R_REF_LIB if set, else build/host/libpm3r_ref.so of this source tree (`make host`)."""
-    env = os.environ.get("PM3R_REF_LIB")
-    if env:
-        return Path(env)
-    # hil/src/pm3r_hil/reference.py -> the repository's top folder
-    return Path(__file__).resolve().parents[3] / "build" / "host" / "libpm3r_ref.so"
+    """$PM3R_REF_LIB if set, else build/host/libpm3r_ref.so of the source tree (`make host`);
+    LocationError for an installed package without either."""
+    return built("PM3R_REF_LIB", "--ref-lib", ("build/host/libpm3r_ref.so",), "host")
 
 
 def _array(values: object, shape: tuple[int, ...]) -> FloatArray:
@@ -274,7 +272,10 @@ class Reference:
     """libpm3r_ref.so, loaded and checked: the struct sizes agree with the mirrors above."""
 
     def __init__(self, path: str | Path | None = None) -> None:
-        self.path = Path(path) if path is not None else default_library_path()
+        try:
+            self.path = Path(path) if path is not None else default_library_path()
+        except LocationError as exc:
+            raise ReferenceModelError(-21, str(exc)) from exc
         if not self.path.is_file():
             raise ReferenceModelError(
                 -21, f"{self.path}: reference library not found (build it with `make host`)"

@@ -18,14 +18,14 @@ import math
 import os
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Final
 
 import can
 
-from pm3r_hil.bounds import RUN_BOUNDS, add_bounded
+from pm3r_hil.bounds import RUN_BOUNDS, Bound, add_bounded
 from pm3r_hil.bus import (
     PLANT_CHANNEL,
     BusError,
@@ -46,6 +46,7 @@ from pm3r_hil.exchange import (
     write_json,
     write_logs,
 )
+from pm3r_hil.locations import LocationError, default_drive_path, default_plant_path
 from pm3r_hil.logs import add_verbosity_options, verbosity_argv
 from pm3r_hil.planning import expected_at, make_plan
 from pm3r_hil.protocol import Profile, Protocol, ProtocolError, Variant, Vec3, Wrench, package_data
@@ -74,17 +75,7 @@ if TYPE_CHECKING:
 log = logging.getLogger(__name__)
 EXIT_FAILED: Final = 1
 EXIT_CANNOT_RUN: Final = 3
-TOP: Final = Path(__file__).resolve().parents[3]
 DEFAULT_PARAMS: Final = package_data("default.json")
-DEFAULT_OUT: Final = TOP / "build" / "hil" / "run"
-# Where the drive programs' make targets put pm3r-drive (first found wins); $PM3R_DRIVE first.
-DRIVE_CANDIDATES: Final = (
-    TOP / "build" / "fw-host" / "pm3r-drive",
-    TOP / "build" / "drive" / "pm3r-drive",
-    TOP / "build" / "firmware" / "pm3r-drive",
-)
-# Where the plant's make target puts pm3r-plant; $PM3R_PLANT first.
-PLANT_DEFAULT: Final = TOP / "build" / "host" / "pm3r-plant"
 # The drives' control cycle in a closed-loop run unless --cycle-rate says otherwise (Hz).
 CYCLE_RATE_DEFAULT: Final = 10000.0
 # A VM run's time limit: boot aside (bus.VM_BOOT_ALLOWANCE_S), the drives' start and this many
@@ -94,21 +85,6 @@ VM_SECONDS_PER_SETPOINT: Final = 0.05
 # Closed loop in the VM, on top: per control cycle (four plant-bus frames, about 1,700 frames
 # per second under TCG).
 VM_SECONDS_PER_CYCLE: Final = 0.004
-
-
-def default_plant_path() -> Path:
-    env = os.environ.get("PM3R_PLANT")
-    return Path(env) if env else PLANT_DEFAULT
-
-
-def default_drive_path() -> Path:
-    env = os.environ.get("PM3R_DRIVE")
-    if env:
-        return Path(env)
-    for path in DRIVE_CANDIDATES:
-        if path.is_file():
-            return path
-    return DRIVE_CANDIDATES[0]
 
 
 def vector3(text: str) -> Vec3:
@@ -140,32 +116,7 @@ def add_run_parser(commands: argparse._SubParsersAction[argparse.ArgumentParser]
             "3 the run could not be made (the message says why and what to install)."
         ),
     )
-    run.add_argument(
-        "--channel", default="vcan0", help="the adapter's channel, e.g. vcan0, PCAN_USBBUS1 (vcan0)"
-    )
-    run.add_argument(
-        "--interface",
-        default="socketcan",
-        choices=sorted(can.VALID_INTERFACES),
-        metavar="NAME",
-        help="the CAN adapter as python-can names it: socketcan (default; the only one on which "
-        "drives and the plant are started here), pcan, kvaser, gs_usb, slcan, virtual, ... "
-        "(others need --attach)",
-    )
-    add_bounded(
-        run,
-        "--bitrate",
-        RUN_BOUNDS,
-        "arbitration bit rate, for adapters that set it themselves (socketcan: `ip link`)",
-        metavar="BPS",
-    )
-    add_bounded(
-        run,
-        "--data-bitrate",
-        RUN_BOUNDS,
-        "CAN FD data bit rate, likewise",
-        metavar="BPS",
-    )
+    add_shared_options(run, RUN_BOUNDS, out=("build/hil/run", "report.json, bus.log, plots/"))
     run.add_argument(
         "--trajectory",
         default="coning",
@@ -183,19 +134,6 @@ def add_run_parser(commands: argparse._SubParsersAction[argparse.ArgumentParser]
         "seconds of trajectory to stream (default: its natural length)",
         metavar="S",
     )
-    run.add_argument(
-        "--params",
-        type=Path,
-        default=DEFAULT_PARAMS,
-        metavar="FILE",
-        help="machine parameters, for the reference and the drives (host/params/default.json)",
-    )
-    run.add_argument(
-        "--variant",
-        choices=("f32", "q31"),
-        default="f32",
-        help="the drives' core: float or fixed point (f32)",
-    )
     timing = run.add_mutually_exclusive_group()
     timing.add_argument(
         "--lockstep",
@@ -212,40 +150,19 @@ def add_run_parser(commands: argparse._SubParsersAction[argparse.ArgumentParser]
         help="stream by the host's clock at --rate, the drives on their own cycle timers",
     )
     run.set_defaults(timing="lockstep")
-    run.add_argument(
+    add_bounded(
+        run,
         "--jitter-ms",
-        type=float,
-        default=None,
-        metavar="MS",
-        help="real time: how late the host may send a setpoint; the lead and the drives' "
+        RUN_BOUNDS,
+        "real time: how late the host may send a setpoint; the lead and the drives' "
         "watchdog follow from it and --rate, and a rate they cannot serve is refused with the "
         f"reason (default {JITTER_MS_NATIVE:g} on a native bus, {JITTER_MS_VM:g} in the VM)",
-    )
-    run.add_argument(
-        "--out",
-        type=Path,
-        default=DEFAULT_OUT,
-        metavar="DIR",
-        help="output folder: report.json, bus.log, plots/ (build/hil/run)",
-    )
-    run.add_argument(
-        "--drive",
-        type=Path,
-        default=None,
-        metavar="PROGRAM",
-        help="the pm3r-drive program ($PM3R_DRIVE, else the firmware build's)",
+        metavar="MS",
     )
     run.add_argument(
         "--attach",
         action="store_true",
         help="use drives already running on the bus instead of starting them",
-    )
-    run.add_argument(
-        "--drive-arg",
-        action="append",
-        default=[],
-        metavar="ARG",
-        help="an extra argument for every drive program (repeatable), e.g. --drive-arg=--no-timing",
     )
     add_bounded(
         run,
@@ -254,13 +171,6 @@ def add_run_parser(commands: argparse._SubParsersAction[argparse.ArgumentParser]
         "lockstep: seconds to wait for one setpoint's statuses (2)",
         default=2.0,
         metavar="S",
-    )
-    run.add_argument(
-        "--bus",
-        choices=("auto", "native", "vm"),
-        default="auto",
-        help="where the bus comes from: auto (native vcan if possible, else the VM), native "
-        "only, or the VM only",
     )
     wrench = run.add_argument_group(
         "external wrench",
@@ -300,23 +210,92 @@ def add_run_parser(commands: argparse._SubParsersAction[argparse.ArgumentParser]
         default=100,
         metavar="N",
     )
-    run.add_argument(
+    add_closed_loop_options(run)
+    run.set_defaults(run=run_command)
+
+
+def add_shared_options(
+    parser: argparse.ArgumentParser, table: Mapping[str, Bound], out: tuple[str, str]
+) -> None:
+    """The options `run` and `compare` share, alike in both: the bus (--channel, and
+    --interface, --bitrate, --data-bitrate as python-can names them), the machine and the
+    drives, where the bus comes from, the locations of what is not package data, the output
+    (out: its default folder and what goes in) and the verbosity."""
+    parser.add_argument(
+        "--channel", default="vcan0", help="the adapter's channel, e.g. vcan0, PCAN_USBBUS1 (vcan0)"
+    )
+    parser.add_argument(
+        "--interface",
+        default="socketcan",
+        choices=sorted(can.VALID_INTERFACES),
+        metavar="NAME",
+        help="the CAN adapter as python-can names it: socketcan (default; the only one on which "
+        "drives and the plant are started here), pcan, kvaser, gs_usb, slcan, virtual, ... "
+        "(others need --attach)",
+    )
+    add_bounded(
+        parser,
+        "--bitrate",
+        table,
+        "arbitration bit rate, for adapters that set it themselves (socketcan: `ip link`)",
+        metavar="BPS",
+    )
+    add_bounded(parser, "--data-bitrate", table, "CAN FD data bit rate, likewise", metavar="BPS")
+    parser.add_argument(
+        "--params",
+        type=Path,
+        default=DEFAULT_PARAMS,
+        metavar="FILE",
+        help="machine parameters, for the reference and the drives (host/params/default.json)",
+    )
+    parser.add_argument(
+        "--variant",
+        choices=("f32", "q31"),
+        default="f32",
+        help="the drives' core: float or fixed point (f32)",
+    )
+    parser.add_argument(
+        "--drive",
+        type=Path,
+        metavar="PROGRAM",
+        help="the pm3r-drive program ($PM3R_DRIVE, else the source tree's build)",
+    )
+    parser.add_argument(
+        "--drive-arg",
+        action="append",
+        default=[],
+        metavar="ARG",
+        help="an extra argument for every drive program (repeatable), e.g. --drive-arg=--no-timing",
+    )
+    parser.add_argument(
+        "--bus",
+        choices=("auto", "native", "vm"),
+        default="auto",
+        help="where the bus comes from: auto (native vcan if possible, else the VM), native "
+        "only, or the VM only",
+    )
+    parser.add_argument(
         "--ref-lib",
         type=Path,
         metavar="FILE",
         help="the reference library libpm3r_ref.so ($PM3R_REF_LIB, else the source tree's "
         "build/host/libpm3r_ref.so: give it where pm3r-hil is installed on its own)",
     )
-    run.add_argument(
+    parser.add_argument(
         "--dbc",
         type=Path,
         metavar="FILE",
         help="the protocol's DBC ($PM3R_DBC, else the copy installed with pm3r_hil)",
     )
-    add_closed_loop_options(run)
-    run.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
-    add_verbosity_options(run)
-    run.set_defaults(run=run_command)
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=Path(out[0]),
+        metavar="DIR",
+        help=f"output folder: {out[1]} ({out[0]}, below the current folder)",
+    )
+    parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    add_verbosity_options(parser)
 
 
 def add_closed_loop_options(run: argparse.ArgumentParser) -> None:
@@ -354,7 +333,7 @@ def add_closed_loop_options(run: argparse.ArgumentParser) -> None:
         "--plant",
         type=Path,
         metavar="PROGRAM",
-        help="the pm3r-plant program ($PM3R_PLANT, else build/host/pm3r-plant)",
+        help="the pm3r-plant program ($PM3R_PLANT, else the source tree's build/host/pm3r-plant)",
     )
     add_bounded(
         group,
@@ -566,7 +545,7 @@ def run_command(args: argparse.Namespace) -> int:
             return _run_on_adapter(args, prep, launch, out_dir, spec)
         if launch is not None and not os.access(launch.program, os.X_OK):
             raise RunError(f"{launch.program}: no drive program there (build it: make drive)")
-    except (ReferenceModelError, ProtocolError, RunError) as exc:
+    except (ReferenceModelError, ProtocolError, RunError, LocationError) as exc:
         log.error("%s", exc)
         return EXIT_CANNOT_RUN
     native = provision(cfg, args.bus)
@@ -696,7 +675,6 @@ def exchange_in_vm(
         extra_channels=[c for c in dict.fromkeys(extra_channels) if c != channel],
         rwdirs=list(dict.fromkeys(rwdirs)),
         timeout_s=sum(vm_time_limit(prep.plan) for prep, _ in runs),
-        cwd=TOP,
         env=project_env(),
         to_stderr=True,
     )
