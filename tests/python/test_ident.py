@@ -10,19 +10,17 @@ shift a sine; a constant passes unchanged), never from the code under test.
 from __future__ import annotations
 
 import math
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from programs import TOP, module, needs_ref_cli, run, run_ok, tool
 
 from pm3r_hil import ident, physfit
 from pm3r_hil.exchange import SERVO_CSV_HEADER
 from pm3r_hil.params_layout import ParamsStruct
 from pm3r_hil.reference import Reference, ReferenceModelError, Trajectory
 
-TOP = Path(__file__).resolve().parents[2]
 NOMINAL = TOP / "host" / "params" / "default.json"
 TRUE = TOP / "host" / "params" / "ident_true.json"
 CPR = 2**20  # counts per motor turn (the plant's default)
@@ -119,6 +117,25 @@ def test_poor_excitation_is_refused(ref: Reference, tmp_path: Path) -> None:
     assert not out.exists()
 
 
+@needs_ref_cli
+def test_a_run_that_cannot_be_made_says_why(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # pm3r-ident runs pm3r-hil run --quiet: its error still reaches the refusal.
+    monkeypatch.setenv("PM3R_PLANT", str(tmp_path / "no-plant"))
+    with pytest.raises(ident.IdentError, match=r"\(exit 3\): .*no-plant: no plant program there"):
+        ident.run_excitation(
+            NOMINAL,
+            NOMINAL,
+            tmp_path / "work",
+            duration=0.5,
+            harmonics=3,
+            sim=None,
+            evaluations=10,
+            cycle_rate=2000.0,
+        )
+
+
 def test_cli_not_physical_writes_no_machine(excitation_log: Path, tmp_path: Path) -> None:
     # The same log with every torque negated: the masses and inertias it implies are negative.
     lines = (excitation_log / "servo.csv").read_text(encoding="utf-8").splitlines()
@@ -130,25 +147,8 @@ def test_cli_not_physical_writes_no_machine(excitation_log: Path, tmp_path: Path
     log.mkdir()
     (log / "servo.csv").write_text("\n".join(flipped) + "\n", encoding="utf-8")
     out, report = tmp_path / "identified.json", tmp_path / "report.json"
-    done = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "pm3r_hil.ident",
-            "fit",
-            "--params",
-            str(NOMINAL),
-            "--log",
-            str(log),
-            "--out",
-            str(out),
-            "--report",
-            str(report),
-        ],
-        capture_output=True,
-        text=True,
-        check=False,
-    )
+    fit = module("pm3r_hil.ident", "fit", "--params", NOMINAL, "--log", log)
+    done = run([*fit, "--out", out, "--report", report])
     assert done.returncode == ident.EXIT_REFUSED, done.stderr
     assert not out.exists()
     assert "NOT PHYSICAL" in done.stdout
@@ -158,20 +158,7 @@ def test_cli_not_physical_writes_no_machine(excitation_log: Path, tmp_path: Path
 def test_ident_true_machine_is_current() -> None:
     # host/params/ident_true.json is what tools/gen_mismatch.py --spread 0.2,0.2 makes of
     # default.json (no hand edits), so the 20 % the docs state is the file's.
-    done = subprocess.run(
-        [
-            sys.executable,
-            str(TOP / "tools" / "gen_mismatch.py"),
-            "--spread",
-            "0.2,0.2",
-            "--check",
-            str(TRUE),
-        ],
-        capture_output=True,
-        text=True,
-        check=False,
-    )
-    assert done.returncode == 0, done.stderr
+    run_ok(tool("gen_mismatch.py", "--spread", "0.2,0.2", "--check", TRUE))
 
 
 ASYMMETRIC = TOP / "host" / "params" / "asymmetric.json"
@@ -246,22 +233,7 @@ def test_fit_on_both_machines_with_noise(ref: Reference, machine: Path, tmp_path
     # noise of 0.5 mN*m (1 % of the excitation's torque RMS) on every sample. The machine
     # written predicts coning and random_sines within the goals.
     true_path = tmp_path / "true.json"
-    done = subprocess.run(
-        [
-            sys.executable,
-            str(TOP / "tools" / "gen_mismatch.py"),
-            "--spread",
-            "0.2,0.2",
-            "--base",
-            str(machine),
-            "--out",
-            str(true_path),
-        ],
-        capture_output=True,
-        text=True,
-        check=False,
-    )
-    assert done.returncode == 0, done.stderr
+    run_ok(tool("gen_mismatch.py", "--spread", "0.2,0.2", "--base", machine, "--out", true_path))
     nominal, truth = ref.load_params(machine), ref.load_params(true_path)
     traj, _ = ref.excitation(nominal, period=5.0, evaluations=300)
     with traj:

@@ -8,22 +8,13 @@ PM3R_REF_PARAMS.
 from __future__ import annotations
 
 import json
-import os
-import subprocess
 from pathlib import Path
 
 import pytest
+from programs import REF_PARAMS, needs_ref_cli
+from programs import ref_cli as run
 
-REF_CLI = os.environ.get("PM3R_REF_CLI", "")
-REF_PARAMS = os.environ.get("PM3R_REF_PARAMS", "")
-
-pytestmark = pytest.mark.skipif(
-    not (REF_CLI and REF_PARAMS), reason="PM3R_REF_CLI / PM3R_REF_PARAMS not set (run via make)"
-)
-
-
-def run(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([REF_CLI, *args], capture_output=True, text=True, check=False)
+pytestmark = needs_ref_cli
 
 
 def has_friction() -> bool:

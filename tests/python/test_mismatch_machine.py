@@ -6,32 +6,21 @@ nothing else differs; the reference accepts it."""
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 from typing import Any
 
 import pytest
+from programs import TOP, load_tool, run_ok, tool
 
 from pm3r_hil.reference import Reference, default_library_path
 
-TOP = Path(__file__).resolve().parents[2]
 BASE = TOP / "host" / "params" / "default.json"
 MISMATCH = TOP / "host" / "params" / "mismatch.json"
+# The masses and inertias, by their units in the machine schema: (object, key) in the file.
 MASS_KEYS = {
-    ("platform", "mass"),
-    ("platform", "inertia"),
-    *(
-        (group, key)
-        for group, key in (
-            ("strut", "mass"),
-            ("strut", "inertia_transverse"),
-            ("strut", "inertia_axial"),
-            ("slider", "mass"),
-            ("screw", "inertia"),
-            ("motor", "rotor_inertia"),
-        )
-    ),
+    tuple(f.json.split(".")[:2])
+    for f in load_tool("machine_schema").FIELDS
+    if f.unit in ("kg", "kg*m^2")
 }
 
 
@@ -53,13 +42,7 @@ def _leaves(doc: Any, path: tuple[str, ...] = ()) -> dict[tuple[str, ...], float
 
 
 def test_committed_file_is_the_generators() -> None:
-    proc = subprocess.run(
-        [sys.executable, str(TOP / "tools" / "gen_mismatch.py"), "--check", str(MISMATCH)],
-        capture_output=True,
-        text=True,
-        check=False,
-    )
-    assert proc.returncode == 0, proc.stderr
+    run_ok(tool("gen_mismatch.py", "--check", MISMATCH))
 
 
 def test_only_masses_inertias_and_friction_differ_and_by_how_much() -> None:

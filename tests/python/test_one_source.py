@@ -11,13 +11,11 @@ Each check is also run on a copy with one number changed, to show that it can fa
 
 from __future__ import annotations
 
-import importlib.util
 import re
-import sys
 from pathlib import Path
-from types import ModuleType
 
 import cantools
+from programs import load_tool
 
 from pm3r_hil.reference import CODES
 
@@ -29,17 +27,6 @@ def load_dbc() -> cantools.database.can.Database:
     db = cantools.database.load_file(str(DBC))
     assert isinstance(db, cantools.database.can.Database)
     return db
-
-
-def tool(name: str) -> ModuleType:
-    if str(TOP / "tools") not in sys.path:
-        sys.path.insert(0, str(TOP / "tools"))
-    spec = importlib.util.spec_from_file_location(name, TOP / "tools" / f"{name}.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module  # dataclasses look their module up there
-    spec.loader.exec_module(module)
-    return module
 
 
 def c_enum(text: str, prefix: str) -> dict[str, int]:
@@ -127,12 +114,12 @@ def test_frame_ids_agree_with_the_dbc() -> None:
     )
     assert id_problems(db, moved) != []
     # The protocol generator's expectations and the bench's IDs.
-    spec = tool("gen_pm3r_can").PROTOCOLS["pm3r"]
+    spec = load_tool("gen_pm3r_can").PROTOCOLS["pm3r"]
     by_name = {m.name: m.frame_id for m in db.messages}
     for stem, base in spec.node_families.items():
         assert by_name[f"{stem}_1"] == base + 1, stem
     for name, fid in spec.broadcast.items():
         assert by_name[name] == fid, name
-    bench = tool("bench_run")
+    bench = load_tool("bench_run")
     assert by_name["Setpoint"] == bench.HIL_SETPOINT_ID
     assert tuple(bench.HIL_STATUS_IDS) == tuple(by_name[f"Status_{n}"] for n in (1, 2, 3))

@@ -9,35 +9,22 @@ is refused naming the key.
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import shutil
 import subprocess
 import sys
 from pathlib import Path
-from types import ModuleType
 
 import pytest
+from programs import load_tool
 
 TOP = Path(__file__).resolve().parents[2]
 TOOLS = TOP / "tools"
 
 
-def tool(name: str) -> ModuleType:
-    """A script of tools/ as a module (they import each other by their bare names)."""
-    if str(TOOLS) not in sys.path:
-        sys.path.insert(0, str(TOOLS))
-    spec = importlib.util.spec_from_file_location(name, TOOLS / f"{name}.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module  # dataclasses look their module up there
-    spec.loader.exec_module(module)
-    return module
-
-
-gen_machine = tool("gen_machine")
-gen_params = tool("gen_params")
-machine_schema = tool("machine_schema")
+gen_machine = load_tool("gen_machine")
+gen_params = load_tool("gen_params")
+machine_schema = load_tool("machine_schema")
 
 
 def check(top: Path) -> subprocess.CompletedProcess[str]:

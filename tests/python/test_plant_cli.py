@@ -10,7 +10,6 @@ pm3r-ref's path in PM3R_REF_CLI.
 
 from __future__ import annotations
 
-import copy
 import json
 import os
 import subprocess
@@ -109,25 +108,29 @@ def machine() -> dict[str, Any]:
     return doc
 
 
+# (id, the place in the file, the value put there; None: the key removed): one error each.
+BREAKS: list[tuple[str, tuple[str | int, ...], float | None]] = [
+    ("friction missing", ("chains", 1, "friction"), None),
+    ("negative coulomb", ("chains", 2, "friction", "coulomb"), -0.1),
+    ("zero smoothing speed", ("chains", 0, "friction", "smoothing_speed"), 0.0),
+    ("negative slider mass", ("chains", 0, "slider", "mass"), -1.2),
+    ("unknown key", ("chains", 0, "motor", "torque_peek"), 3.8),
+]
+
+
 def broken_machines() -> list[tuple[str, str]]:
     """(id, file text) of machine files with one error each."""
     out: list[tuple[str, str]] = [("not json", '{"gravity": [0, 0, -9.81],')]
-    doc = machine()
-    no_friction = copy.deepcopy(doc)
-    del no_friction["chains"][1]["friction"]
-    out.append(("friction missing", json.dumps(no_friction)))
-    bad_coulomb = copy.deepcopy(doc)
-    bad_coulomb["chains"][2]["friction"]["coulomb"] = -0.1
-    out.append(("negative coulomb", json.dumps(bad_coulomb)))
-    bad_speed = copy.deepcopy(doc)
-    bad_speed["chains"][0]["friction"]["smoothing_speed"] = 0.0
-    out.append(("zero smoothing speed", json.dumps(bad_speed)))
-    bad_mass = copy.deepcopy(doc)
-    bad_mass["chains"][0]["slider"]["mass"] = -1.2
-    out.append(("negative slider mass", json.dumps(bad_mass)))
-    unknown = copy.deepcopy(doc)
-    unknown["chains"][0]["motor"]["torque_peek"] = 3.8
-    out.append(("unknown key", json.dumps(unknown)))
+    for name, place, value in BREAKS:
+        doc = machine()
+        parent: Any = doc
+        for key in place[:-1]:
+            parent = parent[key]
+        if value is None:
+            del parent[place[-1]]
+        else:
+            parent[place[-1]] = value
+        out.append((name, json.dumps(doc)))
     return out
 
 

@@ -8,13 +8,12 @@ from __future__ import annotations
 
 import random
 import shutil
-import subprocess
 from pathlib import Path
 
 import cantools
 import pytest
 from cantools.database.can import Message
-from test_protocol_c_roundtrip import CWARN, GEN, echo_source, value_sets
+from test_protocol_c_roundtrip import GEN, build_echo, check_echo, echo_cases
 
 TOP = Path(__file__).resolve().parents[2]
 DBC = TOP / "firmware" / "protocol" / "pm3r_plant.dbc"
@@ -34,51 +33,8 @@ def messages() -> list[Message]:
 
 def test_every_plant_frame_python_c_python(tmp_path: Path) -> None:
     msgs = messages()
-    src = tmp_path / "echo.c"
-    src.write_text(echo_source(msgs, PREFIX))
-    exe = tmp_path / "echo"
-    build = subprocess.run(
-        [
-            "cc",
-            *CWARN,
-            "-O1",
-            f"-I{GEN}",
-            str(src),
-            str(GEN / f"{PREFIX}.c"),
-            "-o",
-            str(exe),
-            "-lm",
-        ],
-        capture_output=True,
-        text=True,
-        check=False,
-        timeout=300,
-    )
-    assert build.returncode == 0, build.stderr
-    rng = random.Random(20261217)
-    cases: list[tuple[Message, dict[str, float | int], bytes]] = []
-    for msg in msgs:
-        assert msg.is_fd and not msg.is_extended_frame
-        for values in value_sets(msg, rng):
-            cases.append((msg, values, bytes(msg.encode(values, strict=True))))
-    stdin = "".join(f"{m.frame_id:x} {data.hex()}\n" for m, _, data in cases)
-    proc = subprocess.run(
-        [str(exe)], input=stdin, capture_output=True, text=True, check=True, timeout=60
-    )
-    lines = proc.stdout.splitlines()
-    assert len(lines) == len(cases)
+    assert all(msg.is_fd and not msg.is_extended_frame for msg in msgs)
     # PlantTorque_1..3, PlantEncoder, PlantQuery.
     assert sorted(m.frame_id for m in msgs) == [0x201, 0x202, 0x203, 0x210, 0x21F]
-    for (msg, values, data), line in zip(cases, lines, strict=True):
-        assert not line.startswith("ERROR"), f"{msg.name}: the C refused {data.hex()}"
-        hex_out, *fields = line.split(" ")
-        assert bytes.fromhex(hex_out) == data, f"{msg.name}: C repacked different bytes"
-        c_values = {k: float(v) for k, v in (f.split("=", 1) for f in fields)}
-        py_values = msg.decode(data, decode_choices=False)
-        assert isinstance(py_values, dict)
-        assert set(c_values) == {s.name for s in msg.signals}
-        for sig in msg.signals:
-            py_value = py_values[sig.name]
-            assert isinstance(py_value, int | float)
-            assert c_values[sig.name] == float(py_value), (msg.name, sig.name)
-            assert abs(c_values[sig.name] - float(values[sig.name])) <= 0.5 * sig.scale
+    exe = build_echo(msgs, tmp_path, PREFIX)
+    check_echo(exe, echo_cases(msgs, random.Random(20261217)))

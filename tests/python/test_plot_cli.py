@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import struct
-import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 from matplotlib.image import imread
+from programs import module, run_ok
 from synthetic_run import columns, summary_document, times, write_csv, write_summary
 
 from pm3r_hil.cli import main
@@ -60,40 +60,24 @@ def test_module_command_writes_every_figure(
     good_csv: Path, good_summary: Path, good_params: Path, tmp_path: Path
 ) -> None:
     out = tmp_path / "plots" / "nested"
-    proc = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "pm3r_hil",
-            "plot",
-            "--results",
-            str(good_csv),
-            "--params",
-            str(good_params),
-            "--summary",
-            str(good_summary),
-            "--out",
-            str(out),
-        ],
-        capture_output=True,
-        text=True,
-        check=False,
-        timeout=300,
-    )
-    assert proc.returncode == 0, proc.stderr
+    files: list[str | Path] = ["--results", good_csv, "--params", good_params]
+    files += ["--summary", good_summary, "--out", out]
+    proc = run_ok(module("pm3r_hil", "plot", *files), timeout=300)
     assert proc.stderr == ""  # the summary agrees with the CSV: no warning
     assert proc.stdout.split() == [str(out / name) for name in EXPECTED_PNGS]
     _check_figures(out)
+
+
+def plot(results: Path, summary: Path, out: Path) -> int:
+    """pm3r-hil plot in this process; its exit status."""
+    return main(["plot", "--results", str(results), "--summary", str(summary), "--out", str(out)])
 
 
 def test_console_script_runs() -> None:
     script = Path(sys.executable).parent / "pm3r-hil"
     assert script.exists(), "pm3r-hil is not installed in this venv"
     for args in ([], ["plot"]):
-        proc = subprocess.run(
-            [str(script), *args, "--help"], capture_output=True, text=True, check=False
-        )
-        assert proc.returncode == 0, proc.stderr
+        proc = run_ok([script, *args, "--help"])
         assert proc.stdout.startswith(f"usage: pm3r-hil {' '.join(args)}".rstrip())
     assert "--results CSV" in proc.stdout and "--out DIR" in proc.stdout
 
@@ -111,10 +95,7 @@ def test_missing_column_is_refused_and_nothing_written(
     del col["tau_slider_3"]
     csv = write_csv(tmp_path / "results.csv", col)
     out = tmp_path / "plots"
-    status = main(
-        ["plot", "--results", str(csv), "--summary", str(good_summary), "--out", str(out)]
-    )
-    assert status == 1
+    assert plot(csv, good_summary, out) == 1
     err = capsys.readouterr().err
     assert "pm3r-hil plot: error:" in err
     assert "missing column 'tau_slider_3'" in err
@@ -128,7 +109,7 @@ def test_malformed_summary_is_refused_and_nothing_written(
     del doc["trajectory"]
     bad = write_summary(tmp_path / "energy.json", doc)
     out = tmp_path / "plots"
-    assert main(["plot", "--results", str(good_csv), "--summary", str(bad), "--out", str(out)]) == 1
+    assert plot(good_csv, bad, out) == 1
     assert "energy.json: the summary has no key 'trajectory'" in capsys.readouterr().err
     assert not out.exists()
 
@@ -152,10 +133,7 @@ def test_summary_that_disagrees_is_warned_about(
     motors[0]["work_J"] += 1.0
     summary = write_summary(tmp_path / "energy.json", doc)
     out = tmp_path / "plots"
-    status = main(
-        ["plot", "--results", str(good_csv), "--summary", str(summary), "--out", str(out)]
-    )
-    assert status == 0
+    assert plot(good_csv, summary, out) == 0
     err = capsys.readouterr().err
     assert "warning:" in err and "motor 1 net work: summary" in err
     assert err.count("\n") == 1

@@ -163,40 +163,38 @@ def value_sets(msg: Message, rng: random.Random) -> list[dict[str, float | int]]
     return sets
 
 
-@pytest.fixture(scope="module")
-def echo_program(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    protocol = Protocol()
-    work = tmp_path_factory.mktemp("can_echo")
+def build_echo(messages: list[Message], work: Path, prefix: str = PREFIX) -> Path:
+    """echo_source of the messages compiled with CWARN against the generated prefix.c."""
     src = work / "echo.c"
-    src.write_text(echo_source(list(protocol.db.messages)))
+    src.write_text(echo_source(messages, prefix))
     exe = work / "echo"
-    proc = subprocess.run(
-        ["cc", *CWARN, "-O1", f"-I{GEN}", str(src), str(GEN / "pm3r_can.c"), "-o", str(exe), "-lm"],
-        capture_output=True,
-        text=True,
-        check=False,
-        timeout=300,
-    )
+    argv = ["cc", *CWARN, "-O1", f"-I{GEN}", str(src), str(GEN / f"{prefix}.c"), "-o", str(exe)]
+    proc = subprocess.run([*argv, "-lm"], capture_output=True, text=True, check=False, timeout=300)
     assert proc.returncode == 0, proc.stderr
     return exe
 
 
-def test_every_frame_python_c_python(echo_program: Path) -> None:
-    protocol = Protocol()
-    rng = random.Random(20240601)
-    cases: list[tuple[Message, dict[str, float | int], bytes]] = []
-    for msg in protocol.db.messages:
-        for values in value_sets(msg, rng):
-            cases.append((msg, values, bytes(msg.encode(values, strict=True))))
+Case = tuple[Message, dict[str, float | int], bytes]
+
+
+def echo_cases(messages: list[Message], rng: random.Random) -> list[Case]:
+    """Every message with each of its value sets, and cantools' bytes of them."""
+    return [
+        (msg, values, bytes(msg.encode(values, strict=True)))
+        for msg in messages
+        for values in value_sets(msg, rng)
+    ]
+
+
+def check_echo(exe: Path, cases: list[Case]) -> None:
+    """The echo program's answer to every case: the same bytes packed again, and each signal
+    decoded by the C as cantools decodes it, within half an LSB of the value sent."""
     stdin = "".join(f"{m.frame_id:x} {data.hex()}\n" for m, _, data in cases)
     proc = subprocess.run(
-        [str(echo_program)], input=stdin, capture_output=True, text=True, check=True, timeout=60
+        [str(exe)], input=stdin, capture_output=True, text=True, check=True, timeout=60
     )
     lines = proc.stdout.splitlines()
     assert len(lines) == len(cases)
-    names = {m.name for m, _, _ in cases}
-    # 3 x 7 per-node, Setpoint, Wrench, SetpointCompact
-    assert len(names) == len(protocol.db.messages) == 24
     for (msg, values, data), line in zip(cases, lines, strict=True):
         assert not line.startswith("ERROR"), f"{msg.name}: the C refused {data.hex()}"
         hex_out, *fields = line.split(" ")
@@ -212,3 +210,17 @@ def test_every_frame_python_c_python(echo_program: Path) -> None:
             assert isinstance(py_value, int | float)
             assert c_values[sig.name] == float(py_value), (msg.name, sig.name)
             assert abs(c_values[sig.name] - float(values[sig.name])) <= 0.5 * sig.scale
+
+
+@pytest.fixture(scope="module")
+def echo_program(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return build_echo(list(Protocol().db.messages), tmp_path_factory.mktemp("can_echo"))
+
+
+def test_every_frame_python_c_python(echo_program: Path) -> None:
+    protocol = Protocol()
+    cases = echo_cases(list(protocol.db.messages), random.Random(20240601))
+    names = {m.name for m, _, _ in cases}
+    # 3 x 7 per-node, Setpoint, Wrench, SetpointCompact
+    assert len(names) == len(protocol.db.messages) == 24
+    check_echo(echo_program, cases)

@@ -6,50 +6,24 @@ in PM3R_REF_PARAMS); run outside make without them, these tests are skipped with
 
 from __future__ import annotations
 
-import os
-import subprocess
 from pathlib import Path
 
 import numpy as np
 import pytest
+from programs import REF_CLI, REF_PARAMS, needs_ref_cli, run_ok
 
 from pm3r_hil.cli import main
 from pm3r_hil.energy import cumulative_work, summary_mismatches
 from pm3r_hil.results import CAUSES, read_results, read_summary
 
-REF_CLI = os.environ.get("PM3R_REF_CLI", "")
-REF_PARAMS = os.environ.get("PM3R_REF_PARAMS", "")
-
-pytestmark = pytest.mark.skipif(
-    not (REF_CLI and REF_PARAMS), reason="PM3R_REF_CLI / PM3R_REF_PARAMS not set (run via make)"
-)
+pytestmark = needs_ref_cli
 
 
 def _simulate(tmp_path: Path, trajectory: str, duration: float) -> tuple[Path, Path]:
     results, summary = tmp_path / "results.csv", tmp_path / "energy.json"
-    proc = subprocess.run(
-        [
-            REF_CLI,
-            "simulate",
-            "--params",
-            REF_PARAMS,
-            "--trajectory",
-            trajectory,
-            "--duration",
-            str(duration),
-            "--rate",
-            "500",
-            "--out",
-            str(results),
-            "--summary",
-            str(summary),
-        ],
-        capture_output=True,
-        text=True,
-        check=False,
-        timeout=120,
-    )
-    assert proc.returncode == 0, proc.stderr
+    simulate = [REF_CLI, "simulate", "--params", REF_PARAMS, "--trajectory", trajectory]
+    rate = ["--duration", str(duration), "--rate", "500"]
+    run_ok([*simulate, *rate, "--out", results, "--summary", summary], timeout=120)
     return results, summary
 
 

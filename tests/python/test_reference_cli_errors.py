@@ -7,22 +7,19 @@ PM3R_REF_PARAMS.
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 from pathlib import Path
 
 import pytest
+from programs import REF_PARAMS, needs_ref_cli
+from programs import ref_cli as run
 
-REF_CLI = os.environ.get("PM3R_REF_CLI", "")
-REF_PARAMS = os.environ.get("PM3R_REF_PARAMS", "")
-
-pytestmark = pytest.mark.skipif(
-    not (REF_CLI and REF_PARAMS), reason="PM3R_REF_CLI / PM3R_REF_PARAMS not set (run via make)"
-)
+pytestmark = needs_ref_cli
 
 
-def run(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([REF_CLI, *args], capture_output=True, text=True, check=False)
+def simulate(trajectory: str | Path, *options: str | Path) -> subprocess.CompletedProcess[str]:
+    """pm3r-ref simulate on the default machine."""
+    return run("simulate", "--params", REF_PARAMS, "--trajectory", trajectory, *options)
 
 
 def test_every_command_has_help() -> None:
@@ -34,15 +31,7 @@ def test_every_command_has_help() -> None:
 
 def test_singularity_approach_stops_before_the_singularity(tmp_path: Path) -> None:
     out = tmp_path / "results.csv"
-    done = run(
-        "simulate",
-        "--params",
-        REF_PARAMS,
-        "--trajectory",
-        "singularity_approach",
-        "--out",
-        str(out),
-    )
+    done = simulate("singularity_approach", "--out", out)
     assert done.returncode == 1
     assert "stopped: direct index" in done.stderr
     assert "below its threshold 0.1" in done.stderr
@@ -53,15 +42,7 @@ def test_malformed_trajectory_file_names_its_line(tmp_path: Path) -> None:
     header = ",".join(["t"] + [f"{d}phi_{k}" for d in ("", "d", "dd", "ddd") for k in "xyz"])
     traj = tmp_path / "move.csv"
     traj.write_text(header + "\n" + ",".join(["0"] * 13) + "\n0.01,0,0,oops,0,0,0,0,0,0,0,0,0\n")
-    done = run(
-        "simulate",
-        "--params",
-        REF_PARAMS,
-        "--trajectory",
-        str(traj),
-        "--out",
-        str(tmp_path / "r.csv"),
-    )
+    done = simulate(traj, "--out", tmp_path / "r.csv")
     assert done.returncode == 1
     assert f"{traj}:3: column phi_z is not a finite number" in done.stderr
 
@@ -77,12 +58,10 @@ def test_bad_parameter_file_names_the_key(tmp_path: Path) -> None:
 
 
 def test_bad_options_are_refused() -> None:
-    done = run(
-        "simulate", "--params", REF_PARAMS, "--trajectory", "coning", "--rate", "fast", "--out", "x"
-    )
+    done = simulate("coning", "--rate", "fast", "--out", "x")
     assert done.returncode == 1
     assert "--rate needs a number" in done.stderr
-    done = run("simulate", "--params", REF_PARAMS, "--trajectory", "coning", "--bogus", "1")
+    done = simulate("coning", "--bogus", "1")
     assert "unknown option '--bogus'" in done.stderr
     done = run("frobnicate")
     assert done.returncode == 2
@@ -91,17 +70,7 @@ def test_bad_options_are_refused() -> None:
 def test_yaw_sweep_keeps_the_chains_alike(tmp_path: Path) -> None:
     """Pure yaw: the three chains are alike by the machine's threefold symmetry."""
     out = tmp_path / "yaw.csv"
-    done = run(
-        "simulate",
-        "--params",
-        REF_PARAMS,
-        "--trajectory",
-        "yaw_sweep",
-        "--rate",
-        "200",
-        "--out",
-        str(out),
-    )
+    done = simulate("yaw_sweep", "--rate", "200", "--out", out)
     assert done.returncode == 0, done.stderr
     lines = out.read_text().splitlines()
     head = lines[0].split(",")

@@ -24,6 +24,7 @@ from drive_double import DriveDouble, Injections
 from pm3r_hil.bus import NativeVerdict
 from pm3r_hil.canlog import read_candump
 from pm3r_hil.cli import _build_parser
+from pm3r_hil.logs import configure
 from pm3r_hil.params_layout import ParamsStruct
 from pm3r_hil.protocol import Protocol, Wrench
 from pm3r_hil.reference import Reference, default_library_path
@@ -59,10 +60,25 @@ def make_double(
     return make
 
 
+@pytest.fixture(autouse=True)
+def _messages_on_stderr() -> None:
+    # The tests that call run_command read its errors on stderr, where pm3r-hil's main puts
+    # them; here, without main, as it would (else they depend on a test that ran main first).
+    configure("pm3r-hil run")
+
+
 @pytest.fixture
 def channel() -> Iterator[str]:
     # A fresh virtual channel per test, so that no frame of one test reaches another.
     yield f"double-{os.getpid()}-{next(_channels)}"
+
+
+# s: the wait for one setpoint's statuses. Only a lost frame waits it out, so it is generous
+# (a loaded machine delays the double's answers), but for the tests that lose frames on purpose,
+# which wait LOSS_TIMEOUT_S once a loss (LOSSY: the option that says so, after the default).
+STEP_TIMEOUT_S = 5.0
+LOSS_TIMEOUT_S = 1.5
+LOSSY = ("--step-timeout", f"{LOSS_TIMEOUT_S:g}")
 
 
 def _run(
@@ -75,7 +91,7 @@ def _run(
 ) -> tuple[int, dict[str, object]]:
     argv = ["run", "--attach", "--quiet", "--no-plots", "--trajectory", trajectory]
     argv += ["--rate", "200", "--duration", duration, "--out", str(tmp_path / "out")]
-    argv += ["--step-timeout", "0.5", *extra]
+    argv += ["--step-timeout", f"{STEP_TIMEOUT_S:g}", *extra]
     args = _build_parser().parse_args(argv)
     # `pm3r-hil run`'s own steps, with python-can's virtual bus in place of SocketCAN.
     prep = prepare(_config(args))
@@ -130,7 +146,7 @@ def test_a_drive_off_by_more_than_the_tolerance_fails_that_row_only(
 
 def test_a_lost_status_is_a_timeout(tmp_path: Path, channel: str, make_double: MakeDouble) -> None:
     inj = Injections(drop_status={3: {7}})
-    status, report = _run(tmp_path, channel, make_double(inj))
+    status, report = _run(tmp_path, channel, make_double(inj), *LOSSY)
     assert status == 1
     rows = _rows(report)
     detail = str(rows[("3", "statuses")]["detail"])
@@ -373,33 +389,39 @@ def test_decomposition_with_a_wrench_passes_on_every_part(
     assert report["frames_lost"] == 0
 
 
-def test_a_wrong_decomposition_part_fails_that_row_only(
-    tmp_path: Path, channel: str, make_double: MakeDouble
+@pytest.mark.parametrize(
+    ("inj", "expected"),
+    [
+        # 1e-4 N*m on drive 1's strut part: coning's peak torque is far below 1 N*m, so the
+        # tolerance (1e-4 of it) is far below the offset.
+        (Injections(decomp_offset={1: ("strut", 1e-4)}), (("1", "tau_strut"), None, 0)),
+        (
+            Injections(drop_decomp={3: {4, 9}}),
+            (("3", "decomps"), "19/21 received; 2 missing (setpoint 4, 9)", 2),
+        ),
+    ],
+    ids=["wrong part fails that row only", "lost decomposition fails and counts as lost"],
+)
+def test_a_bad_decomposition_fails_its_row(
+    tmp_path: Path,
+    channel: str,
+    make_double: MakeDouble,
+    inj: Injections,
+    expected: tuple[tuple[str, str], str | None, int],
 ) -> None:
-    # 1e-4 N*m on drive 1's strut part: coning's peak torque is far below 1 N*m, so the
-    # tolerance (1e-4 of it) is far below the offset.
-    inj = Injections(decomp_offset={1: ("strut", 1e-4)})
-    double = make_double(inj)
-    status, report = _run(tmp_path, channel, double, "--decomp")
+    """The failed row (drive, check), its detail (None: the worst error is the offset) and
+    the frames lost."""
+    failed_row, detail, lost = expected
+    lossy = LOSSY if lost else ()
+    status, report = _run(tmp_path, channel, make_double(inj), "--decomp", *lossy)
     assert status == 1
     rows = _rows(report)
-    failed = {key for key, row in rows.items() if not row["passed"]}
-    assert failed == {("1", "tau_strut")}
-    assert rows[("1", "tau_strut")]["worst"] == pytest.approx(1e-4, abs=1e-8)
-
-
-def test_a_lost_decomposition_fails_and_counts_as_lost(
-    tmp_path: Path, channel: str, make_double: MakeDouble
-) -> None:
-    inj = Injections(drop_decomp={3: {4, 9}})
-    double = make_double(inj)
-    status, report = _run(tmp_path, channel, double, "--decomp")
-    assert status == 1
-    rows = _rows(report)
-    failed = {key for key, row in rows.items() if not row["passed"]}
-    assert failed == {("3", "decomps")}
-    assert rows[("3", "decomps")]["detail"] == "19/21 received; 2 missing (setpoint 4, 9)"
-    assert report["frames_lost"] == 2
+    assert {key for key, row in rows.items() if not row["passed"]} == {failed_row}
+    if detail is None:
+        assert rows[failed_row]["worst"] == pytest.approx(1e-4, abs=1e-8)
+    else:
+        assert rows[failed_row]["detail"] == detail
+    assert report["frames_lost"] == lost
 
 
 def test_report_carries_latency_frames_lost_and_where_the_bus_was(
@@ -409,10 +431,10 @@ def test_report_carries_latency_frames_lost_and_where_the_bus_was(
     assert status == 0
     latency = report["latency_s"]
     assert isinstance(latency, dict)
-    # One round trip per setpoint (21), each under the step timeout (0.5 s) or it would have
-    # been a timeout; percentiles ordered.
+    # One round trip per setpoint (21), each under the step timeout or it would have been a
+    # timeout; percentiles ordered.
     assert latency["count"] == 21
-    assert 0.0 < latency["p50"] <= latency["p99"] <= latency["max"] < 0.5
+    assert 0.0 < latency["p50"] <= latency["p99"] <= latency["max"] < STEP_TIMEOUT_S
     assert report["frames_lost"] == 0
     assert report["in_vm"] is False  # python-can's virtual bus, in this process
 
@@ -423,7 +445,7 @@ def test_frames_lost_counts_the_missing_statuses(
     # Drive 1 drops setpoint 3's status: the stream stops there (timeout), so of 4 setpoints
     # sent x 3 drives, exactly one status is missing.
     inj = Injections(drop_status={1: {3}})
-    status, report = _run(tmp_path, channel, make_double(inj))
+    status, report = _run(tmp_path, channel, make_double(inj), *LOSSY)
     assert status == 1
     setpoints = report["setpoints"]
     assert isinstance(setpoints, dict) and setpoints["sent"] == 4

@@ -1,5 +1,7 @@
 """The plan and the record across the VM boundary as JSON, not pickle: reading a file builds
-only the types listed here (no code runs from it), and the files can be read by anything.
+only the types of the registry: the dataclasses and IntEnums the Plan and RunRecord fields
+hold, read from their type hints (no code runs from a file), and the files can be read by
+anything.
 
 Each value is plain JSON where JSON has it (str, int, finite float, bool, None, list, dict with
 str keys); the rest is an object with one tag key: {"~dc": name, "f": {...}} a dataclass of the
@@ -13,64 +15,47 @@ import dataclasses
 import enum
 import json
 import math
+import sys
+import typing
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, Final, TypeVar
 
 import can
 
-from pm3r_hil.canlog import LoggedFrame
-from pm3r_hil.protocol import (
-    Command,
-    CommandResult,
-    Compact,
-    Decomp,
-    DriveState,
-    Fault,
-    FaultCode,
-    Heartbeat,
-    OutputMode,
-    Profile,
-    Servo,
-    Status,
-    Variant,
-    Wrench,
-)
-from pm3r_hil.realtime import RealtimeTiming
-from pm3r_hil.runner import (
-    ClosedLoop,
-    NodeRecord,
-    Plan,
-    PlantRecord,
-    RunConfig,
-    RunError,
-    RunRecord,
-)
+from pm3r_hil.runner import Plan, RunError, RunRecord
 
-_DATACLASSES: Final[dict[str, type[Any]]] = {
-    c.__name__: c
-    for c in (
-        ClosedLoop,
-        RunConfig,
-        Plan,
-        NodeRecord,
-        PlantRecord,
-        RunRecord,
-        Wrench,
-        Status,
-        Heartbeat,
-        Fault,
-        Decomp,
-        Servo,
-        Compact,
-        RealtimeTiming,
-        LoggedFrame,
-    )
-}
-_ENUMS: Final[dict[str, type[enum.IntEnum]]] = {
-    c.__name__: c
-    for c in (Variant, DriveState, FaultCode, OutputMode, CommandResult, Command, Profile)
-}
+
+def _registry(
+    roots: tuple[type[Any], ...],
+) -> tuple[dict[str, type[Any]], dict[str, type[enum.IntEnum]]]:
+    """Every dataclass and IntEnum that the roots' fields can hold, by name, read from their
+    type hints (through list, dict, tuple and unions), so that a type added to a record's
+    fields is in the registry without a second list."""
+    classes: dict[str, type[Any]] = {}
+    enums: dict[str, type[enum.IntEnum]] = {}
+
+    def visit(tp: object) -> None:
+        if typing.get_origin(tp) is not None:
+            for arg in typing.get_args(tp):
+                visit(arg)
+        elif isinstance(tp, type) and issubclass(tp, enum.IntEnum):
+            enums[tp.__name__] = tp
+        elif isinstance(tp, type) and dataclasses.is_dataclass(tp):
+            if tp.__name__ in classes:
+                if classes[tp.__name__] is not tp:
+                    raise TypeError(f"two dataclasses named {tp.__name__} on the wire")
+                return
+            classes[tp.__name__] = tp
+            for hint in typing.get_type_hints(tp, vars(sys.modules[tp.__module__])).values():
+                visit(hint)
+
+    for root in roots:
+        visit(root)
+    return classes, enums
+
+
+_DATACLASSES, _ENUMS = _registry((Plan, RunRecord))
 _CAN_FIELDS: Final = (
     "timestamp",
     "arbitration_id",
