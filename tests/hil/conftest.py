@@ -41,9 +41,9 @@ from pm3r_hil.runner import (
     RunConfig,
     RunRecord,
     Timing,
+    collect_frames,
     command_all,
     open_session,
-    store_frame,
 )
 
 CHANNEL = os.environ.get("PM3R_HIL_CHANNEL", "vcan0")
@@ -98,12 +98,7 @@ class Session:
 
     def collect(self, seconds: float, until: Callable[[], bool] | None = None) -> None:
         """Files what arrives for that long, or until `until()` holds."""
-        deadline = self.link.now() + seconds
-        while until is None or not until():
-            got = self.link.receive(deadline)
-            if got is None:
-                return
-            store_frame(self.record, self.link, got)
+        collect_frames(self.record, self.link, seconds, until)
 
     def step(self, frame: can.Message, k: int, timeout_s: float = 5.0) -> dict[int, Status]:
         """Sends setpoint k and waits for every drive's status of it; returns those that came."""

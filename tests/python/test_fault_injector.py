@@ -162,13 +162,7 @@ def test_delay_with_jitter_keeps_order_and_bounds(protocol: Protocol) -> None:
 
 
 def test_status_faults_on_the_way_back() -> None:
-    plan = FaultPlan(
-        up_drop=frozenset({1}),
-        up_duplicate=frozenset({2}),
-        up_truncate=frozenset({3}),
-        up_unknown=frozenset({4}),
-        up_swap=frozenset({5}),
-    )
+    plan = FaultPlan.once(up_drop=1, up_duplicate=2, up_truncate=3, up_unknown=4, up_swap=5)
     inj = Injector(plan)
     for seq in range(1, 6):
         for node in (1, 2, 3):

@@ -103,7 +103,8 @@ _DATA_BITRATE: Final = Bound(
     125_000, 12_000_000, "bit/s", "the CAN FD data phase adapters reach", integer=True
 )
 
-RUN_BOUNDS: Final[Mapping[str, Bound]] = {
+# The bounds of the options pm3r-hil run and compare share (alike in both).
+_RUN_AND_COMPARE: Final[Mapping[str, Bound]] = {
     "--bitrate": _BITRATE,
     "--data-bitrate": _DATA_BITRATE,
     "--rate": _RATE,
@@ -112,6 +113,10 @@ RUN_BOUNDS: Final[Mapping[str, Bound]] = {
     "--cycle-rate": _CYCLE_RATE,
     "--substeps": _SUBSTEPS,
     "--settle": _SETTLE,
+}
+
+RUN_BOUNDS: Final[Mapping[str, Bound]] = {
+    **_RUN_AND_COMPARE,
     "--hold": _HOLD,
     "--jitter-ms": Bound(0.0, JITTER_MS_MAX, "ms", "beyond, no rate has a watchdog in range"),
     "--full-status-every": Bound(
@@ -120,15 +125,8 @@ RUN_BOUNDS: Final[Mapping[str, Bound]] = {
 }
 
 COMPARE_BOUNDS: Final[Mapping[str, Bound]] = {
-    "--bitrate": _BITRATE,
-    "--data-bitrate": _DATA_BITRATE,
-    "--rate": _RATE,
-    "--duration": _DURATION,
-    "--step-timeout": _STEP_TIMEOUT,
-    "--cycle-rate": _CYCLE_RATE,
+    **_RUN_AND_COMPARE,
     "--vm-cycle-rate": _CYCLE_RATE,
-    "--substeps": _SUBSTEPS,
-    "--settle": _SETTLE,
     "--kp": _KP,
     "--goal": Bound(
         0.0,

@@ -37,11 +37,13 @@ from pm3r_hil.run_cli import (
     Prepared,
     _config,
     _launch,
+    add_run_parser,
     add_shared_options,
     bus_spec,
     conclude,
     exchange_in_vm,
     prepare,
+    shared_option_names,
     use_locations,
 )
 from pm3r_hil.runner import DriveLaunch, RunError, RunRecord
@@ -82,21 +84,21 @@ class Case:
         }
 
 
+_EPILOG: Final = (
+    "Exit status: 0 every run passed (and every ratio is within --goal with --require-goal), "
+    "1 otherwise, 2 bad command line, 3 a run could not be made."
+)
+
+
 def add_compare_parser(commands: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    cmp = commands.add_parser(
-        "compare",
-        help="the open-loop check, then closed loop with the feedforward off and on",
-        description=(
-            "Runs `pm3r-hil run` on the trajectory (open loop), then with --closed-loop --ff "
-            "off and --ff on for every case (the product of --trajectory, --plant-params, --kp "
-            "and --substeps), and prints the RMS following error per axis off and on and the "
-            "ratio against the goal. One VM boot for all runs where the bus needs a VM."
-        ),
-        epilog=(
-            "Exit status: 0 every run passed (and every ratio is within --goal with "
-            "--require-goal), 1 otherwise, 2 bad command line, 3 a run could not be made."
-        ),
+    description = (
+        "Runs `pm3r-hil run` on the trajectory (open loop), then with --closed-loop --ff off and "
+        "--ff on for every case (the product of --trajectory, --plant-params, --kp and "
+        "--substeps), and prints the RMS following error per axis off and on and the ratio "
+        "against the goal. One VM boot for all runs where the bus needs a VM."
     )
+    helps = "the open-loop check, then closed loop with the feedforward off and on"
+    cmp = commands.add_parser("compare", help=helps, description=description, epilog=_EPILOG)
     cmp.add_argument(
         "--trajectory", action="append", metavar="NAME|FILE", help="repeatable (coning)"
     )
@@ -196,49 +198,23 @@ def cases(args: argparse.Namespace) -> list[Case]:
 def run_namespace(
     args: argparse.Namespace, trajectory: str, case: Case | None, ff: str | None
 ) -> argparse.Namespace:
-    """The `pm3r-hil run` options of one run (case None: the open-loop one)."""
-    closed = case is not None
-    duration = args.duration if closed else None
-    drive_args = ("--kp", f"{case.kp:g}") if case is not None and case.kp is not None else ()
-    return argparse.Namespace(
-        trajectory=trajectory,
-        rate=args.rate,
-        duration=duration,
-        params=args.params,
-        variant=args.variant,
-        timing="lockstep",
-        channel=args.channel,
-        interface=args.interface,
-        bitrate=args.bitrate,
-        data_bitrate=args.data_bitrate,
-        step_timeout=args.step_timeout,
-        force=None,
-        point=None,
-        moment=None,
-        decomp=False,
-        attach=False,
-        drive=args.drive,
-        drive_arg=list(args.drive_arg),
-        closed_loop=closed,
-        plant_params=case.plant_params if case is not None else None,
-        ff=ff,
-        plant_channel=None,
-        plant_log=None,
-        plant=args.plant if closed else None,
-        cycle_rate=args.cycle_rate if closed else None,
-        substeps=case.substeps if case is not None else None,
-        plant_arg=None,
-        hold=None,
-        settle=args.settle if closed else None,
-        no_plots=args.no_plots,
-        quiet=args.quiet,
-        verbose=args.verbose,
-        kp_args=drive_args,
-        # run's defaults for what compare does not vary (its lockstep verification runs).
-        profile="verification",
-        full_status_every=100,
-        jitter_ms=None,
-    )
+    """The `pm3r-hil run` options of one run (case None: the open-loop one): run's defaults
+    (its parser's: lockstep, verification profile, no wrench), compare's values of the options
+    both have, and the case's."""
+    parser = argparse.ArgumentParser()
+    add_run_parser(parser.add_subparsers())
+    ns = parser.parse_args(["run"])
+    for name in [*shared_option_names(), "rate", "step_timeout"]:
+        setattr(ns, name, getattr(args, name))
+    ns.trajectory, ns.drive_arg, ns.kp_args = trajectory, list(args.drive_arg), ()
+    if case is not None:
+        for name in ("duration", "plant", "cycle_rate", "settle"):  # closed loop only
+            setattr(ns, name, getattr(args, name))
+        ns.closed_loop, ns.ff = True, ff
+        ns.plant_params, ns.substeps = case.plant_params, case.substeps
+        if case.kp is not None:
+            ns.kp_args = ("--kp", f"{case.kp:g}")
+    return ns
 
 
 @dataclass

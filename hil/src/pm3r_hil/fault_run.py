@@ -64,9 +64,9 @@ from pm3r_hil.runner import (
     RunError,
     RunRecord,
     close_session,
+    collect_frames,
     command_all,
     open_session,
-    store_frame,
 )
 
 log = logging.getLogger(__name__)
@@ -222,12 +222,7 @@ class Bench:
                 self.answering.discard(n)
 
     def collect(self, seconds: float, until: Callable[[], bool] | None = None) -> None:
-        deadline = self.link.now() + seconds
-        while until is None or not until():
-            got = self.link.receive(deadline)
-            if got is None:
-                return
-            store_frame(self.record, self.link, got)
+        collect_frames(self.record, self.link, seconds, until)
 
     def stream(self, ks: Iterable[int], together: Iterable[int] = ()) -> None:
         """Sends setpoints ks in order; after each (or after each pair k, k + 1 for k in
@@ -336,6 +331,15 @@ class Bench:
                 out.lost[n] = lost
         return out.check("nothing lost: frames in = statuses + counted refusals", ok)
 
+    def conclude(self, out: Outcome, observed: str, *, clean: bool = True) -> str:
+        """A scenario's closing checks (every frame accounted for; unless clean is False, the
+        bridge saw nothing outside the DBC), its events filed; returns observed."""
+        self.account(out)
+        if clean:
+            self.clean_bridge(out)
+        out.events = self.events()
+        return observed
+
     def clean_bridge(self, out: Outcome) -> bool:
         problems = [p for rec in self.record.nodes.values() for p in rec.problems]
         return out.check(
@@ -401,11 +405,6 @@ class Scenario:
     fast: bool = False  # also in make test's HIL suite (tests/hil/test_faults.py)
 
 
-def _rest(out: Outcome, b: Bench, observed: str) -> str:
-    out.events = b.events()
-    return observed
-
-
 def _drop_one(ctx: Context, out: Outcome) -> str:
     with Bench(ctx, out.name) as b:
         b.relay.set_plan(FaultPlan(drop=frozenset({10})))
@@ -423,11 +422,8 @@ def _drop_one(ctx: Context, out: Outcome) -> str:
     )
     out.check("values within tolerance", b.values_ok(others))
     out.check("no fault", not any(b.faults_of().values()))
-    b.account(out)
-    b.clean_bridge(out)
-    return _rest(
+    return b.conclude(
         out,
-        b,
         f"10 lost at the relay, 11 gap-flagged x{len(b.flags()['seq_gap'])}, "
         f"{'no fault' if not any(b.faults_of().values()) else 'FAULT'}",
     )
@@ -462,10 +458,8 @@ def _drop_share(ctx: Context, out: Outcome) -> str:
     )
     out.check("values within tolerance", b.values_ok(answered))
     out.check("no fault", not any(b.faults_of().values()))
-    b.account(out)
-    b.clean_bridge(out)
-    return _rest(
-        out, b, f"{len(drops)} of {COUNT} dropped {sorted(drops)}, each next flagged, no fault"
+    return b.conclude(
+        out, f"{len(drops)} of {COUNT} dropped {sorted(drops)}, each next flagged, no fault"
     )
 
 
@@ -502,10 +496,10 @@ def _burst(ctx: Context, out: Outcome) -> str:
         "all three in FAULT at the end",
         all(f is not None and f.state == DriveState.FAULT for f in finals),
     )
-    b.account(out)
-    b.clean_bridge(out)
     codes = sorted({f[0].name for v in faults.values() for f in v})
-    return _rest(out, b, f"6 dropped; faults {codes} x{sum(len(v) for v in faults.values())} at 16")
+    return b.conclude(
+        out, f"6 dropped; faults {codes} x{sum(len(v) for v in faults.values())} at 16"
+    )
 
 
 def _duplicate(ctx: Context, out: Outcome) -> str:
@@ -520,10 +514,8 @@ def _duplicate(ctx: Context, out: Outcome) -> str:
     )
     out.check("no flag, no fault", not any(b.flags().values()) and not any(b.faults_of().values()))
     out.check("values within tolerance", b.values_ok(range(COUNT)))
-    b.account(out)
-    b.clean_bridge(out)
-    return _rest(
-        out, b, f"2 copies, refused {[b.delta(n, 'refused') for n in b.record.nodes]}, all answered"
+    return b.conclude(
+        out, f"2 copies, refused {[b.delta(n, 'refused') for n in b.record.nodes]}, all answered"
     )
 
 
@@ -546,9 +538,7 @@ def _swap(ctx: Context, out: Outcome) -> str:
         b.all_answered(others) and b.values_ok(others),
     )
     out.check("no fault", not any(b.faults_of().values()))
-    b.account(out)
-    b.clean_bridge(out)
-    return _rest(out, b, "11 before 10: 11 gap-flagged, 10 refused (counted), no fault")
+    return b.conclude(out, "11 before 10: 11 gap-flagged, 10 refused (counted), no fault")
 
 
 def _delay(ctx: Context, out: Outcome) -> str:
@@ -574,10 +564,10 @@ def _delay(ctx: Context, out: Outcome) -> str:
         ),
     )
     out.check("every round trip at least 2 x 2 ms (the delay both ways)", min(rtts) >= 2 * delay)
-    b.account(out)
-    b.clean_bridge(out)
     rtts.sort()
-    return _rest(out, b, f"all answered; round trip {1e3 * rtts[0]:.1f} .. {1e3 * rtts[-1]:.1f} ms")
+    return b.conclude(
+        out, f"all answered; round trip {1e3 * rtts[0]:.1f} .. {1e3 * rtts[-1]:.1f} ms"
+    )
 
 
 def _flip(ctx: Context, out: Outcome, bit: int) -> Bench:
@@ -601,9 +591,7 @@ def _flip_lsb(ctx: Context, out: Outcome) -> str:
         b.values_ok(range(COUNT)),
     )
     out.check("no fault", not any(b.faults_of().values()))
-    b.account(out)
-    b.clean_bridge(out)
-    return _rest(out, b, f"used unnoticed; q error at 10 {b.q_error(10):.1e} m")
+    return b.conclude(out, f"used unnoticed; q error at 10 {b.q_error(10):.1e} m")
 
 
 def _flip_mid(ctx: Context, out: Outcome) -> str:
@@ -621,9 +609,7 @@ def _flip_mid(ctx: Context, out: Outcome) -> str:
     )
     out.check("every other status within tolerance (11 is 11's own)", b.values_ok(others))
     out.check("no fault", not any(b.faults_of().values()))
-    b.account(out)
-    b.clean_bridge(out)
-    return _rest(out, b, f"used: q error at 10 {1e3 * err:.3f} mm, 11 exact again")
+    return b.conclude(out, f"used: q error at 10 {1e3 * err:.3f} mm, 11 exact again")
 
 
 def _flip_range(ctx: Context, out: Outcome) -> str:
@@ -639,9 +625,7 @@ def _flip_range(ctx: Context, out: Outcome) -> str:
         b.gap_flagged_at() == {11} and b.all_answered(others) and b.values_ok(others),
     )
     out.check("no fault", not any(b.faults_of().values()))
-    b.account(out)
-    b.clean_bridge(out)
-    return _rest(out, b, "out of range: counted bad_range, 11 gap-flagged, no fault")
+    return b.conclude(out, "out of range: counted bad_range, 11 gap-flagged, no fault")
 
 
 def _babble(ctx: Context, out: Outcome) -> str:
@@ -711,11 +695,8 @@ def _link_down_up(ctx: Context, out: Outcome) -> str:
         all(v == [(FaultCode.WATCHDOG, 9, 7000)] for v in faults.values()),
     )
     out.check("17..19 refused and counted", all(b.delta(n, "refused") == 3 for n in b.record.nodes))
-    b.account(out)
-    b.clean_bridge(out)
-    return _rest(
+    return b.conclude(
         out,
-        b,
         f"exited {exited or 'none'}; faults "
         f"{sorted({f[0].name for v in faults.values() for f in v})}",
     )
@@ -780,26 +761,17 @@ def _restart(ctx: Context, out: Outcome) -> str:
         and b.all_answered(range(COUNT, COUNT + 10))
         and b.values_ok(range(COUNT, COUNT + 10)),
     )
-    b.account(out)
-    b.clean_bridge(out)
     peer_at = sorted({f.seq for v in stops.values() for f in v})
     refused = final3.counters["refused"] if final3 is not None else "?"
-    return _rest(
+    return b.conclude(
         out,
-        b,
         f"drive 3 back IDLE, refused {refused}; "
         f"peers PEER at {peer_at}; re-enabled, new stream answered",
     )
 
 
 def _drive_frames(ctx: Context, out: Outcome) -> str:
-    plan = FaultPlan(
-        up_duplicate=frozenset({5}),
-        up_truncate=frozenset({10}),
-        up_unknown=frozenset({15}),
-        up_swap=frozenset({20}),
-        up_drop=frozenset({25}),
-    )
+    plan = FaultPlan.once(up_duplicate=5, up_truncate=10, up_unknown=15, up_swap=20, up_drop=25)
     with Bench(ctx, out.name) as b:
         b.relay.set_plan(plan)
         b.stream(range(COUNT))
@@ -826,9 +798,11 @@ def _drive_frames(ctx: Context, out: Outcome) -> str:
         not any(25 in r.status for r in b.record.nodes.values())
         and all(b.delta(n, "setpoints") == COUNT for n in b.record.nodes),
     )
-    b.account(out)
-    return _rest(
-        out, b, f"{len(problems)} duplicates, {len(bad)} bad frames, 25 lost on the way back"
+    # The duplicates and bad frames are this scenario's point: no clean-bridge check.
+    return b.conclude(
+        out,
+        f"{len(problems)} duplicates, {len(bad)} bad frames, 25 lost on the way back",
+        clean=False,
     )
 
 

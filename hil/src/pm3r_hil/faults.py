@@ -28,7 +28,7 @@ import select
 import threading
 import time
 from collections.abc import Iterable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Final
 
 import can
@@ -110,6 +110,14 @@ class FaultPlan:
     up_unknown: frozenset[int] = frozenset()  # after the status, a copy at an unknown ID
     up_swap: frozenset[int] = frozenset()  # node 1's status s held back behind node 2's
 
+    @classmethod
+    def once(cls, **seqs: int) -> FaultPlan:
+        """A plan of set faults, each at one seq: FaultPlan.once(drop=10, up_swap=20)."""
+        sets = {f.name for f in fields(cls) if f.type == "frozenset[int]"}
+        if not set(seqs) <= sets:
+            raise TypeError(f"not a set of seqs: {sorted(set(seqs) - sets)}")
+        return cls(**{kind: frozenset({seq}) for kind, seq in seqs.items()})  # type: ignore[arg-type]
+
 
 @dataclass(frozen=True)
 class Event:
@@ -161,20 +169,19 @@ class Injector:
         self._order += 1
 
     def accept(self, direction: Direction, msg: can.Message, now: float) -> None:
-        if direction is Direction.DOWN:
-            self._down(msg, now)
+        down = direction is Direction.DOWN
+        seq = setpoint_seq(msg) if down else status_seq(msg)
+        if seq is None:  # not a frame of the stream: passed on as it is
+            self._queue_out(direction, msg, now)
+        elif seq in (self.plan.drop if down else self.plan.up_drop):
+            self._log("dropped", direction, seq, msg)
+        elif down:
+            self._down(seq, msg, now)
         else:
-            self._up(msg, now)
+            self._up(seq, msg, now)
 
-    def _down(self, msg: can.Message, now: float) -> None:
+    def _down(self, seq: int, msg: can.Message, now: float) -> None:
         p = self.plan
-        seq = setpoint_seq(msg)
-        if seq is None:
-            self._queue_out(Direction.DOWN, msg, now)
-            return
-        if seq in p.drop:
-            self._log("dropped", Direction.DOWN, seq, msg)
-            return
         if seq in p.flip:
             msg = copy_frame(msg, flip_bits(msg.data, p.flip[seq]))
             self._log("flipped", Direction.DOWN, seq, msg)
@@ -191,15 +198,8 @@ class Injector:
             self._held[Direction.DOWN] = None
             self._queue_out(Direction.DOWN, held, now)
 
-    def _up(self, msg: can.Message, now: float) -> None:
+    def _up(self, seq: int, msg: can.Message, now: float) -> None:
         p = self.plan
-        seq = status_seq(msg)
-        if seq is None:
-            self._queue_out(Direction.UP, msg, now)
-            return
-        if seq in p.up_drop:
-            self._log("dropped", Direction.UP, seq, msg)
-            return
         if seq in p.up_swap and msg.arbitration_id == min(STATUS_IDS):
             self._held[Direction.UP] = msg
             self._log("swapped", Direction.UP, seq, msg)

@@ -434,63 +434,25 @@ def run_excitation(  # noqa: PLR0913
     """Excitation designed and run in closed loop; returns the run's folder (servo.csv in it)."""
     work.mkdir(parents=True, exist_ok=True)
     traj = work / "excitation.csv"
-    cmd = [
-        _ref_cli(),
-        "excitation",
-        "--params",
-        str(nominal_path),
-        "--out",
-        str(traj),
-        "--duration",
-        f"{duration:g}",
-        "--evaluations",
-        str(evaluations),
-        "--harmonics",
-        str(harmonics),
-    ]
+    cmd = [_ref_cli(), "excitation", "--params", str(nominal_path), "--out", str(traj)]
+    cmd += ["--duration", f"{duration:g}", "--evaluations", str(evaluations)]
+    cmd += ["--harmonics", str(harmonics)]
     done = subprocess.run(cmd, capture_output=True, text=True, check=False)
     if done.returncode != 0:
         raise IdentError(f"pm3r-ref excitation failed: {done.stderr.strip()}")
     log.info("%s", done.stdout.strip())
     run = work / "run"
     run.mkdir(exist_ok=True)
+    # The same machines, trajectory and control cycle for either loop.
+    loop = ["--params", str(nominal_path), "--plant-params", str(plant_path)]
+    loop += ["--trajectory", str(traj), "--cycle-rate", f"{cycle_rate:g}"]
     if sim is not None:
-        cmd = [
-            sim,
-            "--params",
-            str(nominal_path),
-            "--plant-params",
-            str(plant_path),
-            "--trajectory",
-            str(traj),
-            "--servo-log",
-            str(run / "servo.csv"),
-            "--cycle-rate",
-            f"{cycle_rate:g}",
-        ]
+        cmd = [sim, *loop, "--servo-log", str(run / "servo.csv")]
     else:
-        cmd = [
-            sys.executable,
-            "-m",
-            "pm3r_hil",
-            "run",
-            "--closed-loop",
-            "--lockstep",
-            "--params",
-            str(nominal_path),
-            "--plant-params",
-            str(plant_path),
-            "--trajectory",
-            str(traj),
-            "--out",
-            str(run),
-            "--no-plots",
-            "--quiet",
-            "--cycle-rate",
-            f"{cycle_rate:g}",
-            "--step-timeout",
-            f"{RUN_STEP_TIMEOUT_S:g}",
-        ]
+        # --quiet: no progress lines; its errors still come on stderr, into the refusal below.
+        cmd = [sys.executable, "-m", "pm3r_hil", "run", "--closed-loop", "--lockstep", *loop]
+        cmd += ["--out", str(run), "--no-plots", "--quiet"]
+        cmd += ["--step-timeout", f"{RUN_STEP_TIMEOUT_S:g}"]
     done = subprocess.run(cmd, capture_output=True, text=True, check=False, env=dict(os.environ))
     why = (done.stderr or done.stdout).strip()[-2000:]
     if not (run / "servo.csv").is_file():

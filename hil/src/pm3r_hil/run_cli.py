@@ -298,6 +298,13 @@ def add_shared_options(
     add_verbosity_options(parser)
 
 
+def shared_option_names() -> list[str]:
+    """The namespace names of add_shared_options' options but --out (its own per command)."""
+    parser = argparse.ArgumentParser(add_help=False)
+    add_shared_options(parser, RUN_BOUNDS, ("", ""))
+    return [a.dest for a in parser._actions if a.dest != "out"]
+
+
 def add_closed_loop_options(run: argparse.ArgumentParser) -> None:
     group = run.add_argument_group(
         "closed loop",

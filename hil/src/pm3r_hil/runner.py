@@ -618,6 +618,19 @@ def _store_per_setpoint(
         table[k] = frame
 
 
+def collect_frames(
+    record: RunRecord, link: Link, seconds: float, until: Callable[[], bool] | None = None
+) -> None:
+    """Files what arrives for that long, or until `until()` holds (scenarios that send their
+    own frames: the fault bench, the HIL sessions)."""
+    deadline = link.now() + seconds
+    while until is None or not until():
+        got = link.receive(deadline)
+        if got is None:
+            return
+        store_frame(record, link, got)
+
+
 def await_heartbeats(
     record: RunRecord,
     link: Link,
