@@ -83,6 +83,16 @@ def start(tmp_path: Path, *args: str) -> Plant:
     return Plant(proc, log)
 
 
+def started(
+    bus: can.BusABC, db: cantools.database.can.Database, tmp_path: Path, *args: str
+) -> tuple[Plant, dict[str, int]]:
+    """A lockstep plant at 1 kHz (and args) started on a drained bus, and its first encoder
+    frame."""
+    drain(bus)
+    plant = start(tmp_path, "--cycle-us", "1000", *args)
+    return plant, encoder(bus, db)
+
+
 def drain(bus: can.BusABC) -> None:
     while bus.recv(timeout=0.0) is not None:
         pass
@@ -142,9 +152,7 @@ def torques(
 def test_lockstep_advances_on_three_torques_and_logs_what_it_sent(
     bus: can.BusABC, db: cantools.database.can.Database, tmp_path: Path
 ) -> None:
-    drain(bus)
-    plant = start(tmp_path, "--cycle-us", "1000", "--duration", "0.03", "--torque-limit", "0.5")
-    first = encoder(bus, db)
+    plant, first = started(bus, db, tmp_path, "--duration", "0.03", "--torque-limit", "0.5")
     assert first["cycle"] == 0 and first["time_us"] == 0
     send(bus, db, "PlantQuery", node=2)
     again = encoder(bus, db)
@@ -182,9 +190,7 @@ def test_lockstep_advances_on_three_torques_and_logs_what_it_sent(
 def test_refused_frames_are_counted_by_reason(
     bus: can.BusABC, db: cantools.database.can.Database, tmp_path: Path
 ) -> None:
-    drain(bus)
-    plant = start(tmp_path, "--cycle-us", "1000", "--duration", "0.002")
-    encoder(bus, db)
+    plant, _ = started(bus, db, tmp_path, "--duration", "0.002")
     good = db.get_message_by_name("PlantTorque_1")
     data = good.encode({"cycle": 0, "tau": 0.0, "active": 1, "hold": 0})
     bus.send(
@@ -209,9 +215,7 @@ def test_refused_frames_are_counted_by_reason(
 def test_missing_drive_is_named_and_exit_3(
     bus: can.BusABC, db: cantools.database.can.Database, tmp_path: Path
 ) -> None:
-    drain(bus)
-    plant = start(tmp_path, "--cycle-us", "1000", "--lockstep-timeout", "0.5")
-    encoder(bus, db)
+    plant, _ = started(bus, db, tmp_path, "--lockstep-timeout", "0.5")
     torques(bus, db, 0, [0, 0, 0])
     encoder(bus, db)
     began = time.monotonic()

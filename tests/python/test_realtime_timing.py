@@ -7,7 +7,9 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from programs import DEFAULT_MACHINE
 
+from pm3r_hil import runner
 from pm3r_hil.checker import _stream_end_counts
 from pm3r_hil.protocol import Command, DriveState, Fault, FaultCode, OutputMode, Protocol, Status
 from pm3r_hil.realtime import (
@@ -18,20 +20,9 @@ from pm3r_hil.realtime import (
     default_timing,
     realtime_timing,
 )
-from pm3r_hil.runner import (
-    DriveLaunch,
-    DriveProcesses,
-    NodeRecord,
-    Plan,
-    RunConfig,
-    RunError,
-    RunRecord,
-    Timing,
-    realtime_of,
-)
+from pm3r_hil.runner import RunConfig, RunError, realtime_of
 
-TOP = Path(__file__).resolve().parents[2]
-PARAMS = TOP / "host" / "params" / "default.json"
+PARAMS = DEFAULT_MACHINE
 
 
 def test_1khz_native_by_hand() -> None:
@@ -143,7 +134,9 @@ def test_runner_refuses_with_the_place_and_reason() -> None:
 
 def test_started_drives_get_the_cycle_and_group_stop(tmp_path: Path) -> None:
     cfg = _cfg(100.0, jitter=40.0)
-    procs = DriveProcesses(DriveLaunch(Path("/bin/true"), ("--no-timing",)), cfg, tmp_path)
+    procs = runner.DriveProcesses(
+        runner.DriveLaunch(Path("/bin/true"), ("--no-timing",)), cfg, tmp_path
+    )
     procs.realtime = realtime_of(cfg, vm=True)
     argv = procs.argv(2)
     i = argv.index("--cycle-rate")
@@ -172,13 +165,17 @@ def _status(k: int, underrun: bool = False) -> Status:
     )  # fmt: skip
 
 
-def _record(timing: Timing, statuses: dict[int, Status], end_fault: bool) -> RunRecord:
+def _record(
+    timing: runner.Timing, statuses: dict[int, Status], end_fault: bool
+) -> runner.RunRecord:
     cfg = RunConfig(trajectory="coning", params=PARAMS, timing=timing, nodes=(1,))
-    plan = Plan(config=cfg, time_us=(0, 1000, 2000), frames=(), guard_index=None, guard_status=0)
-    node = NodeRecord(1, status=dict(statuses))
+    plan = runner.Plan(
+        config=cfg, time_us=(0, 1000, 2000), frames=(), guard_index=None, guard_status=0
+    )
+    node = runner.NodeRecord(1, status=dict(statuses))
     if end_fault:
         node.faults.append(Fault(1, FaultCode.WATCHDOG, 0, DriveState.ENABLED, 2, 7000, 5000))
-    return RunRecord(plan=plan, nodes={1: node}, sent=3)
+    return runner.RunRecord(plan=plan, nodes={1: node}, sent=3)
 
 
 def test_stream_end_excuses_only_what_the_end_makes() -> None:

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from programs import DEFAULT_MACHINE
 
 from pm3r_hil.reference import (
     MAP_EXACT,
@@ -31,8 +32,7 @@ from pm3r_hil.reference import (
 )
 from pm3r_hil.results import CAUSES, read_results
 
-TOP = Path(__file__).resolve().parents[2]
-PARAMS = TOP / "host" / "params" / "default.json"
+PARAMS = DEFAULT_MACHINE
 REF_CLI = os.environ.get("PM3R_REF_CLI", "")
 LIB = default_library_path()
 
