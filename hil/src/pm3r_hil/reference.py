@@ -17,7 +17,7 @@ import os
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Final
+from typing import Any, Final
 
 import numpy as np
 from numpy.typing import NDArray
@@ -268,6 +268,45 @@ class Trajectory:
         self.close()
 
 
+def _signatures() -> dict[str, tuple[tuple[Any, ...], Any]]:
+    """The argument and return types of every function of pm3r_ref.h this binding calls."""
+    ptr, dbl, i, sz = ctypes.POINTER, ctypes.c_double, ctypes.c_int, ctypes.c_size_t
+    s, v, params = ctypes.c_char_p, ctypes.c_void_p, ctypes.POINTER(ParamsStruct)
+    d3 = ptr(dbl)
+    # The calls that can fail: an int status, the message into the buffer (char *, size_t)
+    # that ends their arguments.
+    fallible: dict[str, tuple[Any, ...]] = {
+        "pm3r_ref_params_load": (s, params),
+        "pm3r_ref_params_parse": (s, params),
+        "pm3r_ref_params_check": (params,),
+        "pm3r_ref_evaluate": (params, i, ptr(InputStruct), ptr(OutputStruct)),
+        "pm3r_ref_trajectory_new": (s, ptr(v)),
+        "pm3r_ref_forward_kinematics": (params, d3, d3, dbl, i, d3, ptr(i)),
+        "pm3r_ref_id_regressor": (params, d3, d3, d3, d3),
+        "pm3r_ref_id_base_describe": (ptr(IdBaseStruct),),
+        "pm3r_ref_id_fit_run": (params, ptr(IdSampleStruct), sz, dbl, ptr(IdFitStruct)),
+        "pm3r_ref_id_physical": (params, ptr(IdFitStruct), params, ptr(i)),
+        "pm3r_ref_id_write_machine": (s, params, s),
+        "pm3r_ref_excitation_new": (params, ptr(ExcitationOptionsStruct), ptr(v), d3),
+    }
+    table: dict[str, tuple[tuple[Any, ...], Any]] = {
+        name: ((*args, s, sz), i) for name, args in fallible.items()
+    }
+    table.update({f"pm3r_ref_sizeof_{n}": ((), sz) for n in ("params", "input", "output")})
+    table.update({f"pm3r_ref_trajectory_{n}": ((i,), s) for n in ("name", "description")})
+    table.update(
+        {
+            "pm3r_ref_trajectory_count": ((), i),
+            "pm3r_ref_trajectory_free": ((v,), None),
+            "pm3r_ref_trajectory_duration": ((v,), dbl),
+            "pm3r_ref_trajectory_sample": ((v, dbl, d3, d3, d3, d3), i),
+            "pm3r_ref_id_name": ((i,), s),
+            "pm3r_ref_id_vector": ((params, d3), i),
+        }
+    )
+    return table
+
+
 class Reference:
     """libpm3r_ref.so, loaded and checked: the struct sizes agree with the mirrors above."""
 
@@ -300,119 +339,9 @@ class Reference:
                 )
 
     def _declare(self) -> None:
-        lib = self.lib
-        c_char_p, c_int, c_size_t, c_void_p = (
-            ctypes.c_char_p,
-            ctypes.c_int,
-            ctypes.c_size_t,
-            ctypes.c_void_p,
-        )
-        d3 = ctypes.POINTER(ctypes.c_double)
-        for name in ("params", "input", "output"):
-            fn = getattr(lib, f"pm3r_ref_sizeof_{name}")
-            fn.argtypes, fn.restype = (), c_size_t
-        lib.pm3r_ref_params_load.argtypes = (
-            c_char_p,
-            ctypes.POINTER(ParamsStruct),
-            c_char_p,
-            c_size_t,
-        )
-        lib.pm3r_ref_params_load.restype = c_int
-        lib.pm3r_ref_params_parse.argtypes = lib.pm3r_ref_params_load.argtypes
-        lib.pm3r_ref_params_parse.restype = c_int
-        lib.pm3r_ref_params_check.argtypes = (ctypes.POINTER(ParamsStruct), c_char_p, c_size_t)
-        lib.pm3r_ref_params_check.restype = c_int
-        lib.pm3r_ref_evaluate.argtypes = (
-            ctypes.POINTER(ParamsStruct),
-            c_int,
-            ctypes.POINTER(InputStruct),
-            ctypes.POINTER(OutputStruct),
-            c_char_p,
-            c_size_t,
-        )
-        lib.pm3r_ref_evaluate.restype = c_int
-        lib.pm3r_ref_trajectory_count.argtypes, lib.pm3r_ref_trajectory_count.restype = (), c_int
-        for name in ("name", "description"):
-            fn = getattr(lib, f"pm3r_ref_trajectory_{name}")
-            fn.argtypes, fn.restype = (c_int,), c_char_p
-        lib.pm3r_ref_trajectory_new.argtypes = (
-            c_char_p,
-            ctypes.POINTER(c_void_p),
-            c_char_p,
-            c_size_t,
-        )
-        lib.pm3r_ref_trajectory_new.restype = c_int
-        lib.pm3r_ref_trajectory_free.argtypes, lib.pm3r_ref_trajectory_free.restype = (
-            (c_void_p,),
-            None,
-        )
-        lib.pm3r_ref_trajectory_duration.argtypes = (c_void_p,)
-        lib.pm3r_ref_trajectory_duration.restype = ctypes.c_double
-        lib.pm3r_ref_trajectory_sample.argtypes = (c_void_p, ctypes.c_double, d3, d3, d3, d3)
-        lib.pm3r_ref_trajectory_sample.restype = c_int
-        lib.pm3r_ref_forward_kinematics.argtypes = (
-            ctypes.POINTER(ParamsStruct),
-            d3,
-            d3,
-            ctypes.c_double,
-            c_int,
-            d3,
-            ctypes.POINTER(c_int),
-            c_char_p,
-            c_size_t,
-        )
-        lib.pm3r_ref_forward_kinematics.restype = c_int
-        lib.pm3r_ref_id_name.argtypes, lib.pm3r_ref_id_name.restype = (c_int,), c_char_p
-        lib.pm3r_ref_id_vector.argtypes = (ctypes.POINTER(ParamsStruct), d3)
-        lib.pm3r_ref_id_vector.restype = c_int
-        lib.pm3r_ref_id_regressor.argtypes = (
-            ctypes.POINTER(ParamsStruct),
-            d3,
-            d3,
-            d3,
-            d3,
-            c_char_p,
-            c_size_t,
-        )
-        lib.pm3r_ref_id_regressor.restype = c_int
-        lib.pm3r_ref_id_base_describe.argtypes = (ctypes.POINTER(IdBaseStruct), c_char_p, c_size_t)
-        lib.pm3r_ref_id_base_describe.restype = c_int
-        lib.pm3r_ref_id_fit_run.argtypes = (
-            ctypes.POINTER(ParamsStruct),
-            ctypes.POINTER(IdSampleStruct),
-            c_size_t,
-            ctypes.c_double,
-            ctypes.POINTER(IdFitStruct),
-            c_char_p,
-            c_size_t,
-        )
-        lib.pm3r_ref_id_fit_run.restype = c_int
-        lib.pm3r_ref_id_physical.argtypes = (
-            ctypes.POINTER(ParamsStruct),
-            ctypes.POINTER(IdFitStruct),
-            ctypes.POINTER(ParamsStruct),
-            ctypes.POINTER(c_int),
-            c_char_p,
-            c_size_t,
-        )
-        lib.pm3r_ref_id_physical.restype = c_int
-        lib.pm3r_ref_id_write_machine.argtypes = (
-            c_char_p,
-            ctypes.POINTER(ParamsStruct),
-            c_char_p,
-            c_char_p,
-            c_size_t,
-        )
-        lib.pm3r_ref_id_write_machine.restype = c_int
-        lib.pm3r_ref_excitation_new.argtypes = (
-            ctypes.POINTER(ParamsStruct),
-            ctypes.POINTER(ExcitationOptionsStruct),
-            ctypes.POINTER(c_void_p),
-            ctypes.POINTER(ctypes.c_double),
-            c_char_p,
-            c_size_t,
-        )
-        lib.pm3r_ref_excitation_new.restype = c_int
+        for name, (argtypes, restype) in _signatures().items():
+            fn = getattr(self.lib, name)
+            fn.argtypes, fn.restype = argtypes, restype
 
     # -- parameters ---------------------------------------------------------------------------
 
