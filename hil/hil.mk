@@ -6,8 +6,9 @@
 # test-python); tests/hil runs the real drives over real SocketCAN (make test-hil), inside one VM
 # boot here.
 HIL_CONFIG := hil/pyproject.toml
-HIL_PY_PATHS := hil/src tests/python tests/hil tools/gen_machine.py tools/gen_params.py tools/machine_schema.py tools/gen_pm3r_can.py \
-  tools/gen_mismatch.py tools/gen_drive_frames.py tools/fw_nofloat.py tests/conftest.py \
+# Every Python file of tools/ (they import each other by their bare names, as scripts do).
+HIL_TOOLS_PY := $(sort $(wildcard tools/*.py))
+HIL_PY_PATHS := hil/src tests/python tests/hil $(HIL_TOOLS_PY) tests/conftest.py \
   tests/cmocka_skips.py tests/fuzz/fuzz_run.py tests/fuzz/make_seeds.py
 HIL_OUT := $(BUILD)/hil
 HIL_TEST_OUT := $(BUILD)/hil-test
@@ -49,8 +50,7 @@ ident: $(HIL_DEPS) $(REF_CLI)
 lint-python: $(BUILD)/.deps-venv
 	$(VENV)/bin/ruff check --config $(HIL_CONFIG) $(HIL_PY_PATHS)
 	$(VENV)/bin/ruff format --check --config $(HIL_CONFIG) $(HIL_PY_PATHS)
-	$(VENV)/bin/mypy --config-file $(HIL_CONFIG) --cache-dir $(BUILD)/mypy-cache hil/src/pm3r_hil tests/python tools/gen_machine.py tools/gen_params.py tools/machine_schema.py tools/gen_pm3r_can.py \
-	  tools/gen_mismatch.py tools/gen_drive_frames.py tools/fw_nofloat.py
+	$(VENV)/bin/mypy --config-file $(HIL_CONFIG) --cache-dir $(BUILD)/mypy-cache hil/src/pm3r_hil tests/python $(HIL_TOOLS_PY)
 	$(VENV)/bin/mypy --config-file $(HIL_CONFIG) --cache-dir $(BUILD)/mypy-cache tests/hil
 	$(VENV)/bin/mypy --config-file $(HIL_CONFIG) --cache-dir $(BUILD)/mypy-cache tests/conftest.py tests/cmocka_skips.py tests/fuzz/fuzz_run.py tests/fuzz/make_seeds.py
 

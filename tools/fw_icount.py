@@ -13,70 +13,107 @@ instruction counts from QEMU's model, not cycles of a real chip (no wait states,
 with DIR/VARIANT.params and DIR/VARIANT_all.inputs (every built-in trajectory of the reference
 in turn: `test_qemu --write VARIANT` writes them).
 """
+
+from __future__ import annotations
+
 import argparse
-import os
 import re
 import subprocess
 import sys
+from dataclasses import dataclass
+from pathlib import Path
 
 import fw_targets
 
 # Goals per step: (target, path) -> instructions, from each CPU's firmware/targets/CPU/target.mk
 # (TARGET_GOAL_FULL, TARGET_GOAL_FAST, for its first variant); flash and RAM are in fw_report.
-GOALS = {(t.shipped, path): int(g) for t in fw_targets.load().values()
-         for path, g in (("full", t.goal("FULL")), ("fast", t.goal("FAST"))) if g is not None}
-TOP = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-TICK = {t.machine: fw_targets.instructions_per_tick(t.machine)
-        for t in fw_targets.load().values()}
+GOALS = {
+    (t.shipped, path): int(g)
+    for t in fw_targets.load().values()
+    for path, g in (("full", t.goal("FULL")), ("fast", t.goal("FAST")))
+    if g is not None
+}
+TOP = Path(__file__).resolve().parents[1]
+TICK = {t.machine: fw_targets.instructions_per_tick(t.machine) for t in fw_targets.load().values()}
 
 
-def run_one(elf, board, params, inputs, calls, timeout):
-    cmd = [os.path.join(TOP, "tools", "qemu-run.sh"), "--icount", board, elf, str(timeout),
-           "icount", params, inputs, str(calls)]
-    res = subprocess.run(cmd, capture_output=True, text=True, cwd=os.path.dirname(params) or ".")
+@dataclass(frozen=True)
+class Image:
+    """One vecrun image and what it runs on: its ELF, the QEMU board, the vector files."""
+
+    elf: Path
+    board: str
+    params: Path
+    inputs: Path
+
+
+def run_one(image: Image, calls: int, timeout: int) -> dict[str, float]:
+    """The image's instructions per step (full and fast path), per tick and the records."""
+    cmd = [TOP / "tools" / "qemu-run.sh", "--icount", image.board, image.elf, str(timeout)]
+    cmd += ["icount", image.params, image.inputs, str(calls)]
+    res = subprocess.run(
+        [str(c) for c in cmd], capture_output=True, text=True, check=False, cwd=image.params.parent
+    )
+    name = image.elf.name
     if res.returncode != 0:
-        raise RuntimeError(f"{os.path.basename(elf)}: exit {res.returncode}: "
-                           f"{res.stderr.strip() or res.stdout.strip()}")
-    m = re.search(r"^icount (.*)$", res.stdout, re.M)
+        why = res.stderr.strip() or res.stdout.strip()
+        raise RuntimeError(f"{name}: exit {res.returncode}: {why}")
+    m = re.search(r"^icount (.*)$", res.stdout, re.MULTILINE)
     if not m:
-        raise RuntimeError(f"{os.path.basename(elf)}: no icount line in {res.stdout!r}")
+        raise RuntimeError(f"{name}: no icount line in {res.stdout!r}")
     fields = dict(kv.split("=", 1) for kv in m.group(1).split())
     num = {k: int(v) for k, v in fields.items() if k != "variant"}
     per_tick = num["spin_instructions"] / num["spin_ticks"]
-    expected = TICK.get(board)
+    expected = TICK.get(image.board)
     if expected is not None and abs(per_tick - expected) > 1e-3 * expected:
-        raise RuntimeError(f"{os.path.basename(elf)}: {per_tick:.4f} instructions per tick, "
-                           f"expected {expected} on {board}")
+        raise RuntimeError(
+            f"{name}: {per_tick:.4f} instructions per tick, expected {expected} on {image.board}"
+        )
     full = (num["full_ticks"] - num["null_full_ticks"]) * per_tick / num["calls"]
     fast = (num["fast_ticks"] - num["null_fast_ticks"]) * per_tick / num["calls"]
     overhead = num["null_full_ticks"] * per_tick / num["calls"]
     # One tick of resolution over the whole loop, spread over the calls.
     resolution = per_tick / num["calls"]
-    return {"full": full, "fast": fast, "overhead": overhead, "per_tick": per_tick,
-            "records": num["records"], "of": num["of"], "calls": num["calls"],
-            "resolution": resolution}
+    counts = {k: float(num[k]) for k in ("records", "of", "calls")}
+    return {
+        "full": full,
+        "fast": fast,
+        "overhead": overhead,
+        "per_tick": per_tick,
+        "resolution": resolution,
+        **counts,
+    }
 
 
-def main():
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--vectors", required=True, help="folder of the vector files")
+def main() -> int:
+    ap = argparse.ArgumentParser(description=(__doc__ or "").split("\n")[0])
+    ap.add_argument("--vectors", required=True, type=Path, help="folder of the vector files")
     ap.add_argument("--calls", type=int, default=2000)
     ap.add_argument("--timeout", type=int, default=120)
     ap.add_argument("images", nargs="+", help="path/vecrun_TARGET.elf:BOARD:VARIANT")
     args = ap.parse_args()
-    print(f"pm3r core, instructions per step under QEMU -icount shift=0 "
-          f"(means over {args.calls} calls cycling through the records both paths accept;"
-          f" loop and call overhead subtracted)")
-    print(f"{'target':<10}{'board':<13}{'full path':>10}{'fast path':>11}  {'goal full':<12}"
-          f"{'goal fast':<12}{'insn/tick':>9} {'records':>9}")
+    print(
+        "pm3r core, instructions per step under QEMU -icount shift=0 "
+        f"(means over {args.calls} calls cycling through the records both paths accept;"
+        " loop and call overhead subtracted)"
+    )
+    print(
+        f"{'target':<10}{'board':<13}{'full path':>10}{'fast path':>11}  {'goal full':<12}"
+        f"{'goal fast':<12}{'insn/tick':>9} {'records':>9}"
+    )
     status = 0
+    vectors = args.vectors.resolve()
     for spec in args.images:
         elf, board, variant = spec.rsplit(":", 2)
-        target = os.path.basename(elf)[len("vecrun_"):-len(".elf")]
-        params = os.path.join(os.path.abspath(args.vectors), variant + ".params")
-        inputs = os.path.join(os.path.abspath(args.vectors), variant + "_all.inputs")
+        target = Path(elf).name[len("vecrun_") : -len(".elf")]
+        image = Image(
+            Path(elf).resolve(),
+            board,
+            vectors / f"{variant}.params",
+            vectors / f"{variant}_all.inputs",
+        )
         try:
-            r = run_one(os.path.abspath(elf), board, params, inputs, args.calls, args.timeout)
+            r = run_one(image, args.calls, args.timeout)
         except RuntimeError as err:
             print(f"{target:<10}{board:<13} failed: {err}")
             status = 1
@@ -85,8 +122,11 @@ def main():
         for path in ("full", "fast"):
             g = GOALS.get((target, path))
             goals.append("-" if g is None else f"{g} {'met' if r[path] <= g else 'MISSED'}")
-        print(f"{target:<10}{board:<13}{r['full']:>10.1f}{r['fast']:>11.1f}  {goals[0]:<12}"
-              f"{goals[1]:<12}{r['per_tick']:>9.2f} {r['records']:>4}/{r['of']:<4}")
+        records = f"{int(r['records']):>4}/{int(r['of']):<4}"
+        print(
+            f"{target:<10}{board:<13}{r['full']:>10.1f}{r['fast']:>11.1f}  {goals[0]:<12}"
+            f"{goals[1]:<12}{r['per_tick']:>9.2f} {records}"
+        )
     return status
 
 
