@@ -40,6 +40,12 @@ def xmacro(name: str, args: str, rows: list[str]) -> str:
     return f"/* X({args}) */\n#define {name}(X) \\\n{body}\n"
 
 
+def c_struct(name: str, members: list[str]) -> str:
+    """typedef struct name { members } name; one member a line."""
+    body = "".join(f"    {m}\n" for m in members)
+    return f"typedef struct {name} {{\n{body}}} {name};\n"
+
+
 def scalars(fields: tuple[Field, ...]) -> int:
     return sum(f.count for f in fields)
 
@@ -183,25 +189,22 @@ def machine_h() -> str:
         drive,
         lambda f: f"{f.name}, {f.count}, {c_decl(f)[len(f.name) :]}",
     )
-    out.append(
-        """
-#define PM3R_MACHINE_MEMBER(member, count, dims) double member dims;
-typedef struct pm3r_machine_chain {
-    PM3R_MACHINE_CHAIN_FIELDS(PM3R_MACHINE_MEMBER)
-} pm3r_machine_chain;
-
-typedef struct pm3r_machine_limits {
-    PM3R_MACHINE_LIMITS_FIELDS(PM3R_MACHINE_MEMBER)
-} pm3r_machine_limits;
-
-typedef struct pm3r_machine {
-    PM3R_MACHINE_PARAMS_FIELDS(PM3R_MACHINE_MEMBER)
-    pm3r_machine_chain chain[PM3R_NUM_CHAINS];
-    pm3r_machine_limits limits;
-} pm3r_machine;
-#undef PM3R_MACHINE_MEMBER
-"""
-    )
+    # One struct per group, its members from the group's X-macro list.
+    members = {g: [f"PM3R_MACHINE_{g.upper()}_FIELDS(PM3R_MACHINE_MEMBER)"] for g in drive}
+    members["params"] += [
+        "pm3r_machine_chain chain[PM3R_NUM_CHAINS];",
+        "pm3r_machine_limits limits;",
+    ]
+    structs = [
+        c_struct(name, members[g])
+        for g, name in (
+            ("chain", "pm3r_machine_chain"),
+            ("limits", "pm3r_machine_limits"),
+            ("params", "pm3r_machine"),
+        )
+    ]
+    member = "#define PM3R_MACHINE_MEMBER(member, count, dims) double member dims;"
+    out.append(f"\n{member}\n" + "\n".join(structs) + "#undef PM3R_MACHINE_MEMBER\n")
     out.append(
         "\n/* The fields of the cores' parameter structs (pm3r_params_f32, pm3r_params_q31: the"
         " same\n * members in the same order), with the fraction bits of the q31 core's format"

@@ -34,6 +34,7 @@ from typing import Final, TextIO
 
 import can
 
+from pm3r_hil import runner
 from pm3r_hil.bus import in_vm
 from pm3r_hil.faults import (
     SETPOINT_PHI_X_BIT,
@@ -55,14 +56,8 @@ from pm3r_hil.protocol import (
 )
 from pm3r_hil.reference import Expected, ParamsStruct, Reference, Setpoint
 from pm3r_hil.runner import (
-    DriveLaunch,
-    DriveProcesses,
     Link,
-    NodeRecord,
-    Plan,
-    RunConfig,
     RunError,
-    RunRecord,
     close_session,
     collect_frames,
     command_all,
@@ -149,7 +144,7 @@ class Bench:
             j = k % COUNT
             frames.append(ctx.protocol.setpoint_frame(k, us[j], self.setpoint(j)))
             times.append(us[j])
-        self.cfg = RunConfig(
+        self.cfg = runner.RunConfig(
             trajectory="coning",
             params=PARAMS,
             rate_hz=RATE_HZ,
@@ -157,15 +152,19 @@ class Bench:
             timing="lockstep",
             channel=ctx.drive_channel,
         )
-        self.plan = Plan(
+        self.plan = runner.Plan(
             config=self.cfg,
             time_us=tuple(times),
             frames=tuple(frames),
             guard_index=None,
             guard_status=0,
         )
-        self.record = RunRecord(plan=self.plan, nodes={n: NodeRecord(n) for n in self.cfg.nodes})
-        self.drives = DriveProcesses(DriveLaunch(ctx.drive, ("--no-timing",)), self.cfg, self.dir)
+        self.record = runner.RunRecord(
+            plan=self.plan, nodes={n: runner.NodeRecord(n) for n in self.cfg.nodes}
+        )
+        self.drives = runner.DriveProcesses(
+            runner.DriveLaunch(ctx.drive, ("--no-timing",)), self.cfg, self.dir
+        )
         self.sent: list[int] = []  # setpoint indices sent after ENABLE, in order, with repeats
         self.answering: set[int] = set(self.cfg.nodes)  # nodes whose statuses are awaited
         self.after_send: Callable[[int], None] | None = None
@@ -242,7 +241,7 @@ class Bench:
                     self.after_send(k)
             waiting = [self.record.nodes[n] for n in sorted(self.answering)]
 
-            def answered(w: list[NodeRecord] = waiting, b: list[int] = batch) -> bool:
+            def answered(w: list[runner.NodeRecord] = waiting, b: list[int] = batch) -> bool:
                 return all(k in n.status for n in w for k in b)
 
             self.collect(WAIT_S, answered)
@@ -578,14 +577,20 @@ def _flip(ctx: Context, out: Outcome, bit: int) -> Bench:
     return b
 
 
-def _flip_lsb(ctx: Context, out: Outcome) -> str:
-    b = _flip(ctx, out, 0)
+def _unnoticed(b: Bench, out: Outcome, why: str) -> None:
+    """The check that a flipped setpoint went through the drives unnoticed."""
+    counted = ("refused", "bad_range")
     out.check(
-        "all answered, none flagged, nothing counted",
+        f"all answered, none flagged, nothing counted{why}",
         b.all_answered(range(COUNT))
         and not any(b.flags().values())
-        and all(b.delta(n, c) == 0 for n in b.record.nodes for c in ("refused", "bad_range")),
+        and all(b.delta(n, c) == 0 for n in b.record.nodes for c in counted),
     )
+
+
+def _flip_lsb(ctx: Context, out: Outcome) -> str:
+    b = _flip(ctx, out, 0)
+    _unnoticed(b, out, "")
     out.check(
         "setpoint 10 used: within tolerance (4.7e-10 rad moves q < 1e-10 m)",
         b.values_ok(range(COUNT)),
@@ -598,12 +603,7 @@ def _flip_mid(ctx: Context, out: Outcome) -> str:
     b = _flip(ctx, out, 25)  # 2^25 x 2^-31 rad = 1/64 rad: in range
     others = [k for k in range(COUNT) if k != 10]
     err = b.q_error(10)
-    out.check(
-        "all answered, none flagged, nothing counted (in range: the drive cannot tell)",
-        b.all_answered(range(COUNT))
-        and not any(b.flags().values())
-        and all(b.delta(n, c) == 0 for n in b.record.nodes for c in ("refused", "bad_range")),
-    )
+    _unnoticed(b, out, " (in range: the drive cannot tell)")
     out.check(
         "status 10 off the reference by > 100 tolerances (the bridge sees it)", err > 100 * Q_TOL_M
     )

@@ -185,29 +185,41 @@ class Injector:
         if seq in p.flip:
             msg = copy_frame(msg, flip_bits(msg.data, p.flip[seq]))
             self._log("flipped", Direction.DOWN, seq, msg)
-        if seq in p.swap:
-            self._held[Direction.DOWN] = msg
-            self._log("swapped", Direction.DOWN, seq, msg)
+        twice = seq in p.duplicate
+        if not self._forward(Direction.DOWN, seq, msg, now, swap=seq in p.swap, twice=twice):
             return
-        self._queue_out(Direction.DOWN, msg, now)
-        if seq in p.duplicate:
-            self._log("duplicated", Direction.DOWN, seq, msg)
-            self._queue_out(Direction.DOWN, copy_frame(msg), now)
         held = self._held[Direction.DOWN]
         if held is not None:
             self._held[Direction.DOWN] = None
             self._queue_out(Direction.DOWN, held, now)
 
+    def _forward(  # noqa: PLR0913
+        self,
+        direction: Direction,
+        seq: int,
+        msg: can.Message,
+        now: float,
+        *,
+        swap: bool,
+        twice: bool,
+    ) -> bool:
+        """msg held back to go after the next frame (swap), or queued, twice if so; False if
+        held back."""
+        if swap:
+            self._held[direction] = msg
+            self._log("swapped", direction, seq, msg)
+            return False
+        self._queue_out(direction, msg, now)
+        if twice:
+            self._log("duplicated", direction, seq, msg)
+            self._queue_out(direction, copy_frame(msg), now)
+        return True
+
     def _up(self, seq: int, msg: can.Message, now: float) -> None:
         p = self.plan
-        if seq in p.up_swap and msg.arbitration_id == min(STATUS_IDS):
-            self._held[Direction.UP] = msg
-            self._log("swapped", Direction.UP, seq, msg)
+        swap = seq in p.up_swap and msg.arbitration_id == min(STATUS_IDS)
+        if not self._forward(Direction.UP, seq, msg, now, swap=swap, twice=seq in p.up_duplicate):
             return
-        self._queue_out(Direction.UP, msg, now)
-        if seq in p.up_duplicate:
-            self._log("duplicated", Direction.UP, seq, msg)
-            self._queue_out(Direction.UP, copy_frame(msg), now)
         if seq in p.up_truncate:
             self._log("truncated", Direction.UP, seq, msg)
             self._queue_out(Direction.UP, copy_frame(msg, bytes(msg.data[:8])), now)
