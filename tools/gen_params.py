@@ -60,40 +60,38 @@ def lists(
     ]
 
 
-#: The reference's return codes: name, value, what it means (the text the binding shows),
-#: and a comment for the header. The guard's are pm3r_status's (test_one_source checks).
+#: The reference's return codes: name, value and what it means (the text the binding shows).
+#: The guard's are pm3r_status's (test_one_source checks).
 RETURN_CODES = (
-    ("OK", 0, "ok", ""),
-    ("ERR_PARAM", -1, "bad parameter", "a bad parameter file or value"),
-    ("ERR_NOT_FINITE", -2, "not finite", ""),
-    ("ERR_INPUT_LIMIT", -3, "input beyond its limit", ""),
-    ("ERR_UNREACHABLE", -4, "unreachable", ""),
-    ("ERR_STROKE", -5, "slider beyond its stroke", ""),
-    ("ERR_INVERSE_SINGULAR", -6, "inverse singularity", ""),
-    ("ERR_DIRECT_SINGULAR", -7, "direct singularity", ""),
-    (
-        "ERR_TRAJECTORY",
-        -20,
-        "bad trajectory",
-        "unknown trajectory name or malformed trajectory file",
-    ),
-    ("ERR_IO", -21, "I/O error", "a file could not be read or written"),
-    ("ERR_ARG", -22, "bad argument", "a bad argument (NULL, n = 0, ...)"),
-    (
-        "ERR_NO_CONVERGENCE",
-        -23,
-        "no convergence",
-        "forward kinematics: Newton-Raphson did not converge",
-    ),
+    ("OK", 0, "ok"),
+    ("ERR_PARAM", -1, "bad parameter"),
+    ("ERR_NOT_FINITE", -2, "not finite"),
+    ("ERR_INPUT_LIMIT", -3, "input beyond its limit"),
+    ("ERR_UNREACHABLE", -4, "unreachable"),
+    ("ERR_STROKE", -5, "slider beyond its stroke"),
+    ("ERR_INVERSE_SINGULAR", -6, "inverse singularity"),
+    ("ERR_DIRECT_SINGULAR", -7, "direct singularity"),
+    ("ERR_TRAJECTORY", -20, "bad trajectory"),
+    ("ERR_IO", -21, "I/O error"),
+    ("ERR_ARG", -22, "bad argument"),
+    ("ERR_NO_CONVERGENCE", -23, "no convergence"),
 )
+#: The header's comment on a code, where its name alone does not say it.
+CODE_NOTES = {
+    "ERR_PARAM": "a bad parameter file or value",
+    "ERR_TRAJECTORY": "unknown trajectory name or malformed trajectory file",
+    "ERR_IO": "a file could not be read or written",
+    "ERR_ARG": "a bad argument (NULL, n = 0, ...)",
+    "ERR_NO_CONVERGENCE": "forward kinematics: Newton-Raphson did not converge",
+}
 
 
 def codes_enum() -> str:
     rows = [
         f"    PM3R_REF_{name} = {value}"
         + ("," if k < len(RETURN_CODES) - 1 else "")
-        + (f" /* {doc} */" if doc else "")
-        for k, (name, value, _, doc) in enumerate(RETURN_CODES)
+        + (f" /* {CODE_NOTES[name]} */" if name in CODE_NOTES else "")
+        for k, (name, value, _) in enumerate(RETURN_CODES)
     ]
     return "enum {\n" + "\n".join(rows) + "\n};"
 
@@ -233,7 +231,7 @@ def ctypes_fields(fields: tuple[Field, ...]) -> str:
 
 
 def codes_py() -> str:
-    return "".join(f'    {value}: "{text}",\n' for _, value, text, _ in RETURN_CODES)
+    return "".join(f'    {value}: "{text}",\n' for _, value, text in RETURN_CODES)
 
 
 def layout_py() -> str:

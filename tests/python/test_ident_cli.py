@@ -30,21 +30,22 @@ def test_help() -> None:
 
 
 @pytest.mark.parametrize(
-    ("extra", "message"),
+    ("options", "message"),
     [
-        (["--harmonics", "0"], "--harmonics 0: outside 3 <= value <= 20, whole"),
-        (["--harmonics", "4.5"], "--harmonics 4.5: outside 3 <= value <= 20, whole"),
-        (["--seed", "x"], "--seed needs a number"),
-        (["--duration", "-1"], "--duration -1: outside 0.1 <= value <= 600 s"),
-        (["--evaluations", "1e9"], "--evaluations 1e9: outside 1 <= value <= 100000, whole"),
-        (["--rate", "0"], "--rate 0: outside 0 < value <= 1e+06 Hz"),
+        # The options (split at spaces), and what pm3r-ref says of them.
+        ("--harmonics 0", "--harmonics 0: outside 3 <= value <= 20, whole"),
+        ("--harmonics 4.5", "--harmonics 4.5: outside 3 <= value <= 20, whole"),
+        ("--seed x", "--seed needs a number"),
+        ("--duration -1", "--duration -1: outside 0.1 <= value <= 600 s"),
+        ("--evaluations 1e9", "--evaluations 1e9: outside 1 <= value <= 100000, whole"),
+        ("--rate 0", "--rate 0: outside 0 < value <= 1e+06 Hz"),
         # 600 s at 1e4 Hz: 6e6 rows, past the 1e6 a run writes.
-        (["--duration", "600", "--rate", "1e4"], "more than the 1e+06 rows"),
+        ("--duration 600 --rate 1e4", "more than the 1e+06 rows"),
     ],
 )
-def test_bad_options_are_refused(tmp_path: Path, extra: list[str], message: str) -> None:
+def test_bad_options_are_refused(tmp_path: Path, options: str, message: str) -> None:
     out = tmp_path / "traj.csv"
-    done = run("excitation", "--params", REF_PARAMS, "--out", str(out), *extra)
+    done = run("excitation", "--params", REF_PARAMS, "--out", str(out), *options.split())
     assert done.returncode == 1
     assert message in done.stderr
     assert not out.exists()
