@@ -231,7 +231,7 @@ def add_shared_options(
         metavar="NAME",
         help="the CAN adapter as python-can names it: socketcan (default; the only one on which "
         "drives and the plant are started here), pcan, kvaser, gs_usb, slcan, virtual, ... "
-        "(others need --attach)",
+        "(the others only with `run --attach`)",
     )
     add_bounded(
         parser,
