@@ -11,6 +11,8 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any, Final
 
+from pm3r_hil.realtime import JITTER_MS_MAX
+
 # us: the largest time stamp a Setpoint or Status frame carries (32-bit time_us, pm3r.dbc).
 TIME_US_MAX: Final = 2**32 - 1
 STREAM_S_MAX: Final = TIME_US_MAX / 1e6
@@ -101,7 +103,8 @@ _DATA_BITRATE: Final = Bound(
     125_000, 12_000_000, "bit/s", "the CAN FD data phase adapters reach", integer=True
 )
 
-RUN_BOUNDS: Final[Mapping[str, Bound]] = {
+# The bounds of the options pm3r-hil run and compare share (alike in both).
+_RUN_AND_COMPARE: Final[Mapping[str, Bound]] = {
     "--bitrate": _BITRATE,
     "--data-bitrate": _DATA_BITRATE,
     "--rate": _RATE,
@@ -110,20 +113,20 @@ RUN_BOUNDS: Final[Mapping[str, Bound]] = {
     "--cycle-rate": _CYCLE_RATE,
     "--substeps": _SUBSTEPS,
     "--settle": _SETTLE,
+}
+
+RUN_BOUNDS: Final[Mapping[str, Bound]] = {
+    **_RUN_AND_COMPARE,
     "--hold": _HOLD,
+    "--jitter-ms": Bound(0.0, JITTER_MS_MAX, "ms", "beyond, no rate has a watchdog in range"),
     "--full-status-every": Bound(
         1, SETPOINTS_MAX, "", "once per run at the least: a run holds this many", integer=True
     ),
 }
 
 COMPARE_BOUNDS: Final[Mapping[str, Bound]] = {
-    "--rate": _RATE,
-    "--duration": _DURATION,
-    "--step-timeout": _STEP_TIMEOUT,
-    "--cycle-rate": _CYCLE_RATE,
+    **_RUN_AND_COMPARE,
     "--vm-cycle-rate": _CYCLE_RATE,
-    "--substeps": _SUBSTEPS,
-    "--settle": _SETTLE,
     "--kp": _KP,
     "--goal": Bound(
         0.0,
