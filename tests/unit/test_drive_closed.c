@@ -591,7 +591,8 @@ static void test_q31_torque_matches_f32(void **s)
 
 /* The compact profile in closed loop: Compact_1 carries the following error that Servo_1
  * carries in the verification profile (the same deterministic run twice), to half an LSB of
- * its 2^-15 rad; no Servo_1 but after the requested full status. */
+ * its 2^-11 rad; no Servo_1 but after the requested full status, whose tau_mean is the
+ * verification run's (the mean since the previous answer, one setpoint period). */
 static void test_compact_following_error(void **s)
 {
     (void)s;
@@ -599,6 +600,7 @@ static void test_compact_following_error(void **s)
     for (int v = 0; v < 2; ++v) {
         const pm3r_drive_variant variant = v ? PM3R_DRIVE_Q31 : PM3R_DRIVE_F32;
         double full[N];
+        int32_t full_mean[N];
         for (int profile = 0; profile < 2; ++profile) {
             (void)closed_drive(variant, PM3R_DRIVE_LOCKSTEP);
             if (profile == PM3R_DRIVE_PROFILE_COMPACT) {
@@ -626,11 +628,16 @@ static void test_compact_following_error(void **s)
                 coning_setpoint(k, 1000u * k);
                 if (profile == PM3R_DRIVE_PROFILE_VERIFICATION) {
                     full[k] = ldexp((double)servo_frame(k).following_error, -28);
+                    full_mean[k] = servo_frame(k).tau_mean;
                     continue;
                 }
                 if (k == ASK) {
                     assert_int_equal(fake_port_count_id(&port, PM3R_CAN_SERVO_1_FRAME_ID), 1u);
                     assert_true(fabs(ldexp((double)servo_frame(0).following_error, -28) - full[k]) == 0.0);
+                    /* tau_mean over the cycles since the previous answer (a Compact frame
+                     * here): the very mean the verification run's Servo_1 had. */
+                    assert_int_equal(servo_frame(0).tau_mean, full_mean[k]);
+                    assert_true(full_mean[k] != full_mean[k - 1]);
                     continue;
                 }
                 const size_t n = fake_port_count_id(&port, PM3R_CAN_COMPACT_1_FRAME_ID);
@@ -638,8 +645,8 @@ static void test_compact_following_error(void **s)
                 struct pm3r_can_compact_1_t c;
                 assert_int_equal(pm3r_can_compact_1_unpack(&c, f->data, f->len), 0);
                 assert_int_equal(c.seq, k & 0xFFu);
-                const double e = ldexp((double)c.following_error, -15);
-                if (!(fabs(e - full[k]) <= ldexp(1.0, -16))) {
+                const double e = ldexp((double)c.following_error, -11);
+                if (!(fabs(e - full[k]) <= ldexp(1.0, -12))) {
                     fail_msg("variant %d, setpoint %u: %.9g rad, Servo_1 had %.9g", v, k, e, full[k]);
                 }
                 worst = fmax(worst, fabs(full[k]));
@@ -648,8 +655,8 @@ static void test_compact_following_error(void **s)
                 assert_int_equal(fake_port_count_id(&port, PM3R_CAN_STATUS_1_FRAME_ID), 1u);
                 assert_int_equal(fake_port_count_id(&port, PM3R_CAN_SERVO_1_FRAME_ID), 1u);
                 assert_int_equal(fake_port_count_id(&port, PM3R_CAN_COMPACT_1_FRAME_ID), N - 1u);
-                /* Not a comparison of zeros: the loops had an error of many LSBs to carry. */
-                assert_true(worst > ldexp(1.0, -11));
+                /* Not a comparison of zeros: the loops had an error of several LSBs to carry. */
+                assert_true(worst > ldexp(1.0, -9));
             }
         }
     }

@@ -101,25 +101,25 @@
     X(servo_1, tau_ff, int32_t, FULL_LO(27), FULL_HI(27))                                    \
     X(servo_1, tau_mean, int32_t, FULL_LO(27), FULL_HI(27))
 #define SETPOINT_COMPACT(X)                                                                  \
-    X(setpoint_compact, seq, uint16_t, 0, 65535)                                             \
-    X(setpoint_compact, time_us, uint32_t, 0, 4294967295.0)                                  \
+    X(setpoint_compact, seq, uint8_t, 0, 255)                                                \
+    X(setpoint_compact, time_us, uint16_t, 0, 65535)                                         \
     X(setpoint_compact, phi_x, int32_t, -0.5, 0.5) X(setpoint_compact, phi_y, int32_t, -0.5, 0.5) \
-    X(setpoint_compact, phi_z, int32_t, -0.5, 0.5) X(setpoint_compact, dphi_x, int32_t, -10, 10) \
-    X(setpoint_compact, dphi_y, int32_t, -10, 10) X(setpoint_compact, dphi_z, int32_t, -10, 10) \
-    X(setpoint_compact, ddphi_x, int32_t, -200, 200)                                         \
-    X(setpoint_compact, ddphi_y, int32_t, -200, 200)                                         \
-    X(setpoint_compact, ddphi_z, int32_t, -200, 200)                                         \
-    X(setpoint_compact, dddphi_x, int16_t, -1e4, 1e4)                                        \
-    X(setpoint_compact, dddphi_y, int16_t, -1e4, 1e4)                                        \
-    X(setpoint_compact, dddphi_z, int16_t, -1e4, 1e4)
+    X(setpoint_compact, phi_z, int32_t, -0.5, 0.5) X(setpoint_compact, dphi_x, int16_t, -10, 10) \
+    X(setpoint_compact, dphi_y, int16_t, -10, 10) X(setpoint_compact, dphi_z, int16_t, -10, 10) \
+    X(setpoint_compact, ddphi_x, int16_t, -200, 200)                                         \
+    X(setpoint_compact, ddphi_y, int16_t, -200, 200)                                         \
+    X(setpoint_compact, ddphi_z, int16_t, -200, 200)
+/* Compact values hold their whole field: [-2^(bits-1-fb), 2^(bits-1-fb) - 2^-fb]. */
+#define FIELD_LO(bits, fb) (-P2((bits) - 1 - (fb)))
+#define FIELD_HI(bits, fb) (P2((bits) - 1 - (fb)) - P2(-(fb)))
 #define COMPACT(X)                                                                           \
     X(compact_1, seq, uint8_t, 0, 255) X(compact_1, state, uint8_t, 0, 3)                    \
     X(compact_1, fault, uint8_t, 0, 5) X(compact_1, flag_saturated, uint8_t, 0, 1)           \
     X(compact_1, flag_seq_gap, uint8_t, 0, 1) X(compact_1, flag_underrun, uint8_t, 0, 1)     \
-    X(compact_1, tau, int32_t, FULL_LO(27), FULL_HI(27))                                     \
-    X(compact_1, theta_cmd, int32_t, FULL_LO(20), FULL_HI(20))                               \
-    X(compact_1, omega_cmd, int32_t, FULL_LO(17), FULL_HI(17))                               \
-    X(compact_1, following_error, int16_t, -1.0, 1.0 - P2(-15))
+    X(compact_1, tau, int32_t, FIELD_LO(24, 19), FIELD_HI(24, 19))                           \
+    X(compact_1, theta_cmd, int32_t, FIELD_LO(24, 20), FIELD_HI(24, 20))                     \
+    X(compact_1, omega_cmd, int32_t, FIELD_LO(20, 7), FIELD_HI(20, 7))                       \
+    X(compact_1, following_error, int16_t, FIELD_LO(12, 11), FIELD_HI(12, 11))
 #define ALL(X)                                                                               \
     SETPOINT(X) WRENCH(X) COMMAND(X) STATUS(X) DECOMP(X) HEARTBEAT(X) FAULT(X) SERVO(X)      \
     SETPOINT_COMPACT(X) COMPACT(X)
@@ -161,7 +161,7 @@ static double uniform(double lo, double hi)
 static void test_half_lsb_round_trip(void **s)
 {
     (void)s;
-    assert_int_equal(N_SIGNALS, 14u + 9u + 9u + 17u + 12u + 20u + 6u + 12u + 14u + 10u);
+    assert_int_equal(N_SIGNALS, 14u + 9u + 9u + 17u + 12u + 20u + 6u + 12u + 11u + 10u);
     for (size_t k = 0; k < N_SIGNALS; ++k) {
         const signal_case *c = &kSignals[k];
         const double lsb = c->dec(1) - c->dec(0);
@@ -308,6 +308,15 @@ static void test_wire_scales_are_the_dbc(void **s)
         {"power", pm3r_can_status_1_power_decode(1), PM3R_WIRE_FB_POWER},
         {"theta_cmd", pm3r_can_status_1_theta_cmd_decode(1), PM3R_WIRE_FB_THETA},
         {"omega_cmd", pm3r_can_status_1_omega_cmd_decode(1), PM3R_WIRE_FB_OMEGA},
+        {"servo following_error", pm3r_can_servo_1_following_error_decode(1), PM3R_WIRE_FB_FOLLOWING},
+        {"compact phi", pm3r_can_setpoint_compact_phi_x_decode(1), PM3R_WIRE_FB_C_PHI},
+        {"compact dphi", pm3r_can_setpoint_compact_dphi_y_decode(1), PM3R_WIRE_FB_C_DPHI},
+        {"compact ddphi", pm3r_can_setpoint_compact_ddphi_z_decode(1), PM3R_WIRE_FB_C_DDPHI},
+        {"compact tau", pm3r_can_compact_1_tau_decode(1), PM3R_WIRE_FB_C_TAU},
+        {"compact theta_cmd", pm3r_can_compact_1_theta_cmd_decode(1), PM3R_WIRE_FB_THETA},
+        {"compact omega_cmd", pm3r_can_compact_1_omega_cmd_decode(1), PM3R_WIRE_FB_C_OMEGA},
+        {"compact following_error", pm3r_can_compact_1_following_error_decode(1),
+         PM3R_WIRE_FB_C_FOLLOWING},
     };
     for (size_t i = 0; i < sizeof k / sizeof k[0]; ++i) {
         if (k[i].scale != ldexp(1.0, -k[i].fb)) {

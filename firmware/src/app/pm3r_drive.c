@@ -196,8 +196,23 @@ static void send_status_full(pm3r_drive *d, uint16_t seq)
     d->flag_underrun = 0u;
 }
 
-/* The Compact frame: the Status's tau, theta_cmd and omega_cmd as they are, and the closed
- * loop's following error narrowed from 2^-28 to 2^-15 rad (rounded, clamped to +-1 rad). */
+/* A raw value of 2^-from in 2^-(from - shift) units (shift > 0), rounded to nearest (halves
+ * up), clamped to a signed field of `bits` bits; *saturated set on a clamp. */
+static int32_t narrow_field(int32_t raw, int shift, int bits, uint8_t *saturated)
+{
+    const int64_t v = ((int64_t)raw + (INT64_C(1) << (shift - 1))) >> shift;
+    const int64_t hi = (INT64_C(1) << (bits - 1)) - 1;
+    if (v > hi || v < -hi - 1) {
+        *saturated = 1u;
+        return (int32_t)(v > hi ? hi : -hi - 1);
+    }
+    return (int32_t)v;
+}
+
+/* The Compact frame (pm3r.dbc, Compact_1): the Status's tau (2^-27 N*m) in 24 bits of 2^-19,
+ * theta_cmd's low 24 bits (2^-20 rad, wrapping every 16 rad), omega_cmd (2^-17 rad/s) in 20
+ * bits of 2^-7, the closed loop's following error (2^-28 rad) in 12 bits of 2^-11; integers
+ * only, the same for both variants. */
 static void send_compact(pm3r_drive *d, uint16_t seq)
 {
     struct pm3r_can_compact_1_t c;
@@ -208,20 +223,17 @@ static void send_compact(pm3r_drive *d, uint16_t seq)
     c.fault = (uint8_t)d->fault;
     c.flag_seq_gap = d->flag_seq_gap;
     c.flag_underrun = d->flag_underrun;
-    c.tau = d->last.tau;
+    c.tau = narrow_field(d->last.tau, PM3R_WIRE_FB_TAU - PM3R_WIRE_FB_C_TAU, 24, &saturated);
+    /* The generated pack keeps the low 24 bits: the wrap. */
     c.theta_cmd = d->servo.theta_raw;
-    c.omega_cmd = d->servo.omega_raw;
+    c.omega_cmd = narrow_field(d->servo.omega_raw, PM3R_WIRE_FB_OMEGA - PM3R_WIRE_FB_C_OMEGA, 20, &saturated);
     if (d->config.closed_loop != 0u) {
-        int32_t e = (int32_t)(((int64_t)d->following_error + 4096) >> 13);
-        if (e > INT16_MAX || e < -INT16_MAX) {
-            e = e > 0 ? INT16_MAX : -INT16_MAX;
-            saturated = 1u;
-        }
-        c.following_error = (int16_t)e;
+        c.following_error = (int16_t)narrow_field(d->following_error, PM3R_WIRE_FB_FOLLOWING - PM3R_WIRE_FB_C_FOLLOWING,
+                                                    12, &saturated);
     }
     c.flag_saturated = saturated;
-    /* Servo's tau_mean covers the cycles since the previous answer: it stays bounded however
-     * long the stream runs without a full status. */
+    /* Servo's tau_mean covers the cycles since the previous answer (Compact or Servo), so a
+     * requested Servo frame averages over one setpoint period as in the verification profile. */
     d->tau_sum = 0;
     d->tau_cycles = 0u;
     uint8_t buf[PM3R_CAN_COMPACT_1_LENGTH];
@@ -965,10 +977,24 @@ static int within(int32_t raw, int32_t limit)
     return raw >= -limit && raw <= limit;
 }
 
-/* The Setpoint a frame stands for. SetpointCompact has Setpoint's fields with dddphi in
- * 2^-1 rad/s^3 instead of 2^-17: x 2^16 is exact, and Setpoint's range check on the product
- * is SetpointCompact's own (+-1e4 rad/s^3 either way). */
-static void unpack_setpoint(struct pm3r_can_setpoint_t *s, const uint8_t *data, int compact)
+/* x / h rounded to nearest (halves away from 0), h > 0. */
+static int64_t div_round(int64_t x, int64_t h)
+{
+    return x >= 0 ? (x + h / 2) / h : -((-x + h / 2) / h);
+}
+
+/* The Setpoint a frame stands for. SetpointCompact (pm3r.dbc) carries the low bits of seq and
+ * time_us, phi in 2^-23 rad, dphi in 2^-11 rad/s, ddphi in 2^-7 rad/s^2 and no dddphi:
+ *  - seq and time are unwrapped against the newest setpoint of the stream (the time's
+ *    difference taken in -2^15..2^15 - 1 us, so a step back or a repeat stays one and is
+ *    refused), or for the first of a stream the time nearest the drive's clock, seq high 0;
+ *  - phi x 2^8, dphi and ddphi x 2^16 are the Setpoint's raw values exactly, so Setpoint's
+ *    range checks are SetpointCompact's own (+-0.5 rad, +-10 rad/s, +-200 rad/s^2);
+ *  - dddphi is the difference quotient of ddphi from the newest setpoint: 2^-23 rad/s^2 per us
+ *    is 10^6 2^-23 rad/s^3 = 15625 x 2^-17, so raw = round(d_raw 15625 / h_us) (|d_raw| < 2^32:
+ *    no overflow), clamped to the machine's limit and Setpoint's range; 0 for the first. */
+static void unpack_setpoint(const pm3r_drive *d, struct pm3r_can_setpoint_t *s, const uint8_t *data,
+                            int compact)
 {
     if (!compact) {
         (void)pm3r_can_setpoint_unpack(s, data, PM3R_CAN_SETPOINT_LENGTH);
@@ -976,26 +1002,50 @@ static void unpack_setpoint(struct pm3r_can_setpoint_t *s, const uint8_t *data, 
     }
     struct pm3r_can_setpoint_compact_t c;
     (void)pm3r_can_setpoint_compact_unpack(&c, data, PM3R_CAN_SETPOINT_COMPACT_LENGTH);
-    s->seq = c.seq;
-    s->time_us = c.time_us;
-    s->phi_x = c.phi_x;
-    s->phi_y = c.phi_y;
-    s->phi_z = c.phi_z;
-    s->dphi_x = c.dphi_x;
-    s->dphi_y = c.dphi_y;
-    s->dphi_z = c.dphi_z;
-    s->ddphi_x = c.ddphi_x;
-    s->ddphi_y = c.ddphi_y;
-    s->ddphi_z = c.ddphi_z;
-    s->dddphi_x = (int32_t)c.dddphi_x * 65536;
-    s->dddphi_y = (int32_t)c.dddphi_y * 65536;
-    s->dddphi_z = (int32_t)c.dddphi_z * 65536;
+    const int have = d->streaming && d->knot_count > 0u;
+    const pm3r_drive_knot *newest = have ? knot_newest(d) : NULL;
+    const uint32_t ref_us = newest != NULL ? newest->t_us : d->now_us;
+    const uint16_t low = (uint16_t)(c.time_us - (uint16_t)ref_us);
+    const int32_t dt = low < 32768u ? (int32_t)low : (int32_t)low - 65536;
+    s->time_us = (uint32_t)((int64_t)ref_us + dt);
+    s->seq = newest != NULL ? (uint16_t)(newest->seq + (uint8_t)(c.seq - (uint8_t)newest->seq)) : c.seq;
+    const int32_t phi[3] = {c.phi_x, c.phi_y, c.phi_z};
+    const int16_t dphi[3] = {c.dphi_x, c.dphi_y, c.dphi_z};
+    const int16_t ddphi[3] = {c.ddphi_x, c.ddphi_y, c.ddphi_z};
+    int32_t raw[4][3];
+    /* 1e4 rad/s^3 in 2^-17: Setpoint's dddphi range. */
+    const int32_t jerk_max = d->limit_raw[PM3R_DRIVE_DDDPHI] < 1310720000 ? d->limit_raw[PM3R_DRIVE_DDDPHI]
+                                                                         : 1310720000;
+    for (int i = 0; i < 3; ++i) {
+        raw[PM3R_DRIVE_PHI][i] = phi[i] * (1 << (PM3R_WIRE_FB_PHI - PM3R_WIRE_FB_C_PHI));
+        raw[PM3R_DRIVE_DPHI][i] = (int32_t)dphi[i] * (1 << (PM3R_WIRE_FB_DPHI - PM3R_WIRE_FB_C_DPHI));
+        raw[PM3R_DRIVE_DDPHI][i] = (int32_t)ddphi[i] * (1 << (PM3R_WIRE_FB_DDPHI - PM3R_WIRE_FB_C_DDPHI));
+        int64_t j = 0;
+        if (newest != NULL && dt > 0) {
+            const int64_t step = (int64_t)raw[PM3R_DRIVE_DDPHI][i] - newest->raw[PM3R_DRIVE_DDPHI][i];
+            j = div_round(step * 15625, dt);
+            j = j > jerk_max ? jerk_max : j < -jerk_max ? -jerk_max : j;
+        }
+        raw[PM3R_DRIVE_DDDPHI][i] = (int32_t)j;
+    }
+    s->phi_x = raw[0][0];
+    s->phi_y = raw[0][1];
+    s->phi_z = raw[0][2];
+    s->dphi_x = raw[1][0];
+    s->dphi_y = raw[1][1];
+    s->dphi_z = raw[1][2];
+    s->ddphi_x = raw[2][0];
+    s->ddphi_y = raw[2][1];
+    s->ddphi_z = raw[2][2];
+    s->dddphi_x = raw[3][0];
+    s->dddphi_y = raw[3][1];
+    s->dddphi_z = raw[3][2];
 }
 
 static void on_setpoint(pm3r_drive *d, const uint8_t *data, int compact)
 {
     struct pm3r_can_setpoint_t s;
-    unpack_setpoint(&s, data, compact);
+    unpack_setpoint(d, &s, data, compact);
     pm3r_drive_knot k;
     k.t_us = s.time_us;
     k.seq = s.seq;

@@ -33,6 +33,16 @@
 #define PM3R_WIRE_FB_POWER 20
 #define PM3R_WIRE_FB_THETA 20
 #define PM3R_WIRE_FB_OMEGA 17
+/* Servo */
+#define PM3R_WIRE_FB_FOLLOWING 28
+/* SetpointCompact: phi, dphi, ddphi (Setpoint's raw = these x 2^(Setpoint's fb - these)) */
+#define PM3R_WIRE_FB_C_PHI 23
+#define PM3R_WIRE_FB_C_DPHI 11
+#define PM3R_WIRE_FB_C_DDPHI 7
+/* Compact: tau, omega_cmd, following_error (theta_cmd is PM3R_WIRE_FB_THETA, wrapping) */
+#define PM3R_WIRE_FB_C_TAU 19
+#define PM3R_WIRE_FB_C_OMEGA 7
+#define PM3R_WIRE_FB_C_FOLLOWING 11
 
 /* 2^fb as a float, built from its bits (exponent 127 + fb, mantissa 0): exact for
  * 0 <= fb <= 127, and no int-to-float conversion where fb is not a constant. */

@@ -3247,87 +3247,57 @@ int pm3r_can_setpoint_compact_pack(
     const struct pm3r_can_setpoint_compact_t *src_p,
     size_t size)
 {
-    uint16_t dddphi_x;
-    uint16_t dddphi_y;
-    uint16_t dddphi_z;
-    uint32_t ddphi_x;
-    uint32_t ddphi_y;
-    uint32_t ddphi_z;
-    uint32_t dphi_x;
-    uint32_t dphi_y;
-    uint32_t dphi_z;
+    uint16_t ddphi_x;
+    uint16_t ddphi_y;
+    uint16_t ddphi_z;
+    uint16_t dphi_x;
+    uint16_t dphi_y;
+    uint16_t dphi_z;
     uint32_t phi_x;
     uint32_t phi_y;
     uint32_t phi_z;
 
-    if (size < 48u) {
+    if (size < 24u) {
         return (-EINVAL);
     }
 
-    memset(&dst_p[0], 0, 48);
+    memset(&dst_p[0], 0, 24);
 
-    dst_p[0] |= pack_left_shift_u16(src_p->seq, 0u, 0xffu);
-    dst_p[1] |= pack_right_shift_u16(src_p->seq, 8u, 0xffu);
-    dst_p[2] |= pack_left_shift_u32(src_p->time_us, 0u, 0xffu);
-    dst_p[3] |= pack_right_shift_u32(src_p->time_us, 8u, 0xffu);
-    dst_p[4] |= pack_right_shift_u32(src_p->time_us, 16u, 0xffu);
-    dst_p[5] |= pack_right_shift_u32(src_p->time_us, 24u, 0xffu);
+    dst_p[0] |= pack_left_shift_u8(src_p->seq, 0u, 0xffu);
+    dst_p[1] |= pack_left_shift_u16(src_p->time_us, 0u, 0xffu);
+    dst_p[2] |= pack_right_shift_u16(src_p->time_us, 8u, 0xffu);
     phi_x = (uint32_t)src_p->phi_x;
-    dst_p[6] |= pack_left_shift_u32(phi_x, 0u, 0xffu);
-    dst_p[7] |= pack_right_shift_u32(phi_x, 8u, 0xffu);
-    dst_p[8] |= pack_right_shift_u32(phi_x, 16u, 0xffu);
-    dst_p[9] |= pack_right_shift_u32(phi_x, 24u, 0xffu);
+    dst_p[3] |= pack_left_shift_u32(phi_x, 0u, 0xffu);
+    dst_p[4] |= pack_right_shift_u32(phi_x, 8u, 0xffu);
+    dst_p[5] |= pack_right_shift_u32(phi_x, 16u, 0xffu);
     phi_y = (uint32_t)src_p->phi_y;
-    dst_p[10] |= pack_left_shift_u32(phi_y, 0u, 0xffu);
-    dst_p[11] |= pack_right_shift_u32(phi_y, 8u, 0xffu);
-    dst_p[12] |= pack_right_shift_u32(phi_y, 16u, 0xffu);
-    dst_p[13] |= pack_right_shift_u32(phi_y, 24u, 0xffu);
+    dst_p[6] |= pack_left_shift_u32(phi_y, 0u, 0xffu);
+    dst_p[7] |= pack_right_shift_u32(phi_y, 8u, 0xffu);
+    dst_p[8] |= pack_right_shift_u32(phi_y, 16u, 0xffu);
     phi_z = (uint32_t)src_p->phi_z;
-    dst_p[14] |= pack_left_shift_u32(phi_z, 0u, 0xffu);
-    dst_p[15] |= pack_right_shift_u32(phi_z, 8u, 0xffu);
-    dst_p[16] |= pack_right_shift_u32(phi_z, 16u, 0xffu);
-    dst_p[17] |= pack_right_shift_u32(phi_z, 24u, 0xffu);
-    dphi_x = (uint32_t)src_p->dphi_x;
-    dst_p[18] |= pack_left_shift_u32(dphi_x, 0u, 0xffu);
-    dst_p[19] |= pack_right_shift_u32(dphi_x, 8u, 0xffu);
-    dst_p[20] |= pack_right_shift_u32(dphi_x, 16u, 0xffu);
-    dst_p[21] |= pack_right_shift_u32(dphi_x, 24u, 0xffu);
-    dphi_y = (uint32_t)src_p->dphi_y;
-    dst_p[22] |= pack_left_shift_u32(dphi_y, 0u, 0xffu);
-    dst_p[23] |= pack_right_shift_u32(dphi_y, 8u, 0xffu);
-    dst_p[24] |= pack_right_shift_u32(dphi_y, 16u, 0xffu);
-    dst_p[25] |= pack_right_shift_u32(dphi_y, 24u, 0xffu);
-    dphi_z = (uint32_t)src_p->dphi_z;
-    dst_p[26] |= pack_left_shift_u32(dphi_z, 0u, 0xffu);
-    dst_p[27] |= pack_right_shift_u32(dphi_z, 8u, 0xffu);
-    dst_p[28] |= pack_right_shift_u32(dphi_z, 16u, 0xffu);
-    dst_p[29] |= pack_right_shift_u32(dphi_z, 24u, 0xffu);
-    ddphi_x = (uint32_t)src_p->ddphi_x;
-    dst_p[30] |= pack_left_shift_u32(ddphi_x, 0u, 0xffu);
-    dst_p[31] |= pack_right_shift_u32(ddphi_x, 8u, 0xffu);
-    dst_p[32] |= pack_right_shift_u32(ddphi_x, 16u, 0xffu);
-    dst_p[33] |= pack_right_shift_u32(ddphi_x, 24u, 0xffu);
-    ddphi_y = (uint32_t)src_p->ddphi_y;
-    dst_p[34] |= pack_left_shift_u32(ddphi_y, 0u, 0xffu);
-    dst_p[35] |= pack_right_shift_u32(ddphi_y, 8u, 0xffu);
-    dst_p[36] |= pack_right_shift_u32(ddphi_y, 16u, 0xffu);
-    dst_p[37] |= pack_right_shift_u32(ddphi_y, 24u, 0xffu);
-    ddphi_z = (uint32_t)src_p->ddphi_z;
-    dst_p[38] |= pack_left_shift_u32(ddphi_z, 0u, 0xffu);
-    dst_p[39] |= pack_right_shift_u32(ddphi_z, 8u, 0xffu);
-    dst_p[40] |= pack_right_shift_u32(ddphi_z, 16u, 0xffu);
-    dst_p[41] |= pack_right_shift_u32(ddphi_z, 24u, 0xffu);
-    dddphi_x = (uint16_t)src_p->dddphi_x;
-    dst_p[42] |= pack_left_shift_u16(dddphi_x, 0u, 0xffu);
-    dst_p[43] |= pack_right_shift_u16(dddphi_x, 8u, 0xffu);
-    dddphi_y = (uint16_t)src_p->dddphi_y;
-    dst_p[44] |= pack_left_shift_u16(dddphi_y, 0u, 0xffu);
-    dst_p[45] |= pack_right_shift_u16(dddphi_y, 8u, 0xffu);
-    dddphi_z = (uint16_t)src_p->dddphi_z;
-    dst_p[46] |= pack_left_shift_u16(dddphi_z, 0u, 0xffu);
-    dst_p[47] |= pack_right_shift_u16(dddphi_z, 8u, 0xffu);
+    dst_p[9] |= pack_left_shift_u32(phi_z, 0u, 0xffu);
+    dst_p[10] |= pack_right_shift_u32(phi_z, 8u, 0xffu);
+    dst_p[11] |= pack_right_shift_u32(phi_z, 16u, 0xffu);
+    dphi_x = (uint16_t)src_p->dphi_x;
+    dst_p[12] |= pack_left_shift_u16(dphi_x, 0u, 0xffu);
+    dst_p[13] |= pack_right_shift_u16(dphi_x, 8u, 0xffu);
+    dphi_y = (uint16_t)src_p->dphi_y;
+    dst_p[14] |= pack_left_shift_u16(dphi_y, 0u, 0xffu);
+    dst_p[15] |= pack_right_shift_u16(dphi_y, 8u, 0xffu);
+    dphi_z = (uint16_t)src_p->dphi_z;
+    dst_p[16] |= pack_left_shift_u16(dphi_z, 0u, 0xffu);
+    dst_p[17] |= pack_right_shift_u16(dphi_z, 8u, 0xffu);
+    ddphi_x = (uint16_t)src_p->ddphi_x;
+    dst_p[18] |= pack_left_shift_u16(ddphi_x, 0u, 0xffu);
+    dst_p[19] |= pack_right_shift_u16(ddphi_x, 8u, 0xffu);
+    ddphi_y = (uint16_t)src_p->ddphi_y;
+    dst_p[20] |= pack_left_shift_u16(ddphi_y, 0u, 0xffu);
+    dst_p[21] |= pack_right_shift_u16(ddphi_y, 8u, 0xffu);
+    ddphi_z = (uint16_t)src_p->ddphi_z;
+    dst_p[22] |= pack_left_shift_u16(ddphi_z, 0u, 0xffu);
+    dst_p[23] |= pack_right_shift_u16(ddphi_z, 8u, 0xffu);
 
-    return (48);
+    return (24);
 }
 
 int pm3r_can_setpoint_compact_unpack(
@@ -3335,83 +3305,68 @@ int pm3r_can_setpoint_compact_unpack(
     const uint8_t *src_p,
     size_t size)
 {
-    uint16_t dddphi_x;
-    uint16_t dddphi_y;
-    uint16_t dddphi_z;
-    uint32_t ddphi_x;
-    uint32_t ddphi_y;
-    uint32_t ddphi_z;
-    uint32_t dphi_x;
-    uint32_t dphi_y;
-    uint32_t dphi_z;
+    uint16_t ddphi_x;
+    uint16_t ddphi_y;
+    uint16_t ddphi_z;
+    uint16_t dphi_x;
+    uint16_t dphi_y;
+    uint16_t dphi_z;
     uint32_t phi_x;
     uint32_t phi_y;
     uint32_t phi_z;
 
-    if (size < 48u) {
+    if (size < 24u) {
         return (-EINVAL);
     }
 
-    dst_p->seq = unpack_right_shift_u16(src_p[0], 0u, 0xffu);
-    dst_p->seq |= unpack_left_shift_u16(src_p[1], 8u, 0xffu);
-    dst_p->time_us = unpack_right_shift_u32(src_p[2], 0u, 0xffu);
-    dst_p->time_us |= unpack_left_shift_u32(src_p[3], 8u, 0xffu);
-    dst_p->time_us |= unpack_left_shift_u32(src_p[4], 16u, 0xffu);
-    dst_p->time_us |= unpack_left_shift_u32(src_p[5], 24u, 0xffu);
-    phi_x = unpack_right_shift_u32(src_p[6], 0u, 0xffu);
-    phi_x |= unpack_left_shift_u32(src_p[7], 8u, 0xffu);
-    phi_x |= unpack_left_shift_u32(src_p[8], 16u, 0xffu);
-    phi_x |= unpack_left_shift_u32(src_p[9], 24u, 0xffu);
+    dst_p->seq = unpack_right_shift_u8(src_p[0], 0u, 0xffu);
+    dst_p->time_us = unpack_right_shift_u16(src_p[1], 0u, 0xffu);
+    dst_p->time_us |= unpack_left_shift_u16(src_p[2], 8u, 0xffu);
+    phi_x = unpack_right_shift_u32(src_p[3], 0u, 0xffu);
+    phi_x |= unpack_left_shift_u32(src_p[4], 8u, 0xffu);
+    phi_x |= unpack_left_shift_u32(src_p[5], 16u, 0xffu);
+
+    if ((phi_x & (1u << 23)) != 0u) {
+        phi_x |= 0xff000000u;
+    }
+
     dst_p->phi_x = (int32_t)phi_x;
-    phi_y = unpack_right_shift_u32(src_p[10], 0u, 0xffu);
-    phi_y |= unpack_left_shift_u32(src_p[11], 8u, 0xffu);
-    phi_y |= unpack_left_shift_u32(src_p[12], 16u, 0xffu);
-    phi_y |= unpack_left_shift_u32(src_p[13], 24u, 0xffu);
+    phi_y = unpack_right_shift_u32(src_p[6], 0u, 0xffu);
+    phi_y |= unpack_left_shift_u32(src_p[7], 8u, 0xffu);
+    phi_y |= unpack_left_shift_u32(src_p[8], 16u, 0xffu);
+
+    if ((phi_y & (1u << 23)) != 0u) {
+        phi_y |= 0xff000000u;
+    }
+
     dst_p->phi_y = (int32_t)phi_y;
-    phi_z = unpack_right_shift_u32(src_p[14], 0u, 0xffu);
-    phi_z |= unpack_left_shift_u32(src_p[15], 8u, 0xffu);
-    phi_z |= unpack_left_shift_u32(src_p[16], 16u, 0xffu);
-    phi_z |= unpack_left_shift_u32(src_p[17], 24u, 0xffu);
+    phi_z = unpack_right_shift_u32(src_p[9], 0u, 0xffu);
+    phi_z |= unpack_left_shift_u32(src_p[10], 8u, 0xffu);
+    phi_z |= unpack_left_shift_u32(src_p[11], 16u, 0xffu);
+
+    if ((phi_z & (1u << 23)) != 0u) {
+        phi_z |= 0xff000000u;
+    }
+
     dst_p->phi_z = (int32_t)phi_z;
-    dphi_x = unpack_right_shift_u32(src_p[18], 0u, 0xffu);
-    dphi_x |= unpack_left_shift_u32(src_p[19], 8u, 0xffu);
-    dphi_x |= unpack_left_shift_u32(src_p[20], 16u, 0xffu);
-    dphi_x |= unpack_left_shift_u32(src_p[21], 24u, 0xffu);
-    dst_p->dphi_x = (int32_t)dphi_x;
-    dphi_y = unpack_right_shift_u32(src_p[22], 0u, 0xffu);
-    dphi_y |= unpack_left_shift_u32(src_p[23], 8u, 0xffu);
-    dphi_y |= unpack_left_shift_u32(src_p[24], 16u, 0xffu);
-    dphi_y |= unpack_left_shift_u32(src_p[25], 24u, 0xffu);
-    dst_p->dphi_y = (int32_t)dphi_y;
-    dphi_z = unpack_right_shift_u32(src_p[26], 0u, 0xffu);
-    dphi_z |= unpack_left_shift_u32(src_p[27], 8u, 0xffu);
-    dphi_z |= unpack_left_shift_u32(src_p[28], 16u, 0xffu);
-    dphi_z |= unpack_left_shift_u32(src_p[29], 24u, 0xffu);
-    dst_p->dphi_z = (int32_t)dphi_z;
-    ddphi_x = unpack_right_shift_u32(src_p[30], 0u, 0xffu);
-    ddphi_x |= unpack_left_shift_u32(src_p[31], 8u, 0xffu);
-    ddphi_x |= unpack_left_shift_u32(src_p[32], 16u, 0xffu);
-    ddphi_x |= unpack_left_shift_u32(src_p[33], 24u, 0xffu);
-    dst_p->ddphi_x = (int32_t)ddphi_x;
-    ddphi_y = unpack_right_shift_u32(src_p[34], 0u, 0xffu);
-    ddphi_y |= unpack_left_shift_u32(src_p[35], 8u, 0xffu);
-    ddphi_y |= unpack_left_shift_u32(src_p[36], 16u, 0xffu);
-    ddphi_y |= unpack_left_shift_u32(src_p[37], 24u, 0xffu);
-    dst_p->ddphi_y = (int32_t)ddphi_y;
-    ddphi_z = unpack_right_shift_u32(src_p[38], 0u, 0xffu);
-    ddphi_z |= unpack_left_shift_u32(src_p[39], 8u, 0xffu);
-    ddphi_z |= unpack_left_shift_u32(src_p[40], 16u, 0xffu);
-    ddphi_z |= unpack_left_shift_u32(src_p[41], 24u, 0xffu);
-    dst_p->ddphi_z = (int32_t)ddphi_z;
-    dddphi_x = unpack_right_shift_u16(src_p[42], 0u, 0xffu);
-    dddphi_x |= unpack_left_shift_u16(src_p[43], 8u, 0xffu);
-    dst_p->dddphi_x = (int16_t)dddphi_x;
-    dddphi_y = unpack_right_shift_u16(src_p[44], 0u, 0xffu);
-    dddphi_y |= unpack_left_shift_u16(src_p[45], 8u, 0xffu);
-    dst_p->dddphi_y = (int16_t)dddphi_y;
-    dddphi_z = unpack_right_shift_u16(src_p[46], 0u, 0xffu);
-    dddphi_z |= unpack_left_shift_u16(src_p[47], 8u, 0xffu);
-    dst_p->dddphi_z = (int16_t)dddphi_z;
+    dphi_x = unpack_right_shift_u16(src_p[12], 0u, 0xffu);
+    dphi_x |= unpack_left_shift_u16(src_p[13], 8u, 0xffu);
+    dst_p->dphi_x = (int16_t)dphi_x;
+    dphi_y = unpack_right_shift_u16(src_p[14], 0u, 0xffu);
+    dphi_y |= unpack_left_shift_u16(src_p[15], 8u, 0xffu);
+    dst_p->dphi_y = (int16_t)dphi_y;
+    dphi_z = unpack_right_shift_u16(src_p[16], 0u, 0xffu);
+    dphi_z |= unpack_left_shift_u16(src_p[17], 8u, 0xffu);
+    dst_p->dphi_z = (int16_t)dphi_z;
+    ddphi_x = unpack_right_shift_u16(src_p[18], 0u, 0xffu);
+    ddphi_x |= unpack_left_shift_u16(src_p[19], 8u, 0xffu);
+    dst_p->ddphi_x = (int16_t)ddphi_x;
+    ddphi_y = unpack_right_shift_u16(src_p[20], 0u, 0xffu);
+    ddphi_y |= unpack_left_shift_u16(src_p[21], 8u, 0xffu);
+    dst_p->ddphi_y = (int16_t)ddphi_y;
+    ddphi_z = unpack_right_shift_u16(src_p[22], 0u, 0xffu);
+    ddphi_z |= unpack_left_shift_u16(src_p[23], 8u, 0xffu);
+    dst_p->ddphi_z = (int16_t)ddphi_z;
 
     return (0);
 }
@@ -3425,17 +3380,17 @@ int pm3r_can_setpoint_compact_init(struct pm3r_can_setpoint_compact_t *msg_p)
     return 0;
 }
 
-uint16_t pm3r_can_setpoint_compact_seq_encode(double value)
+uint8_t pm3r_can_setpoint_compact_seq_encode(double value)
 {
-    return (uint16_t)(cantools_unsigned_from_double(round(value)));
+    return (uint8_t)(cantools_unsigned_from_double(round(value)));
 }
 
-double pm3r_can_setpoint_compact_seq_decode(uint16_t value)
+double pm3r_can_setpoint_compact_seq_decode(uint8_t value)
 {
     return ((double)value);
 }
 
-bool pm3r_can_setpoint_compact_seq_is_in_range(uint16_t value)
+bool pm3r_can_setpoint_compact_seq_is_in_range(uint8_t value)
 {
     (void)value;
 
@@ -3444,20 +3399,20 @@ bool pm3r_can_setpoint_compact_seq_is_in_range(uint16_t value)
 
 bool pm3r_can_setpoint_compact_seq_is_in_phys_range(double value)
 {
-    return ((value >= 0.0) && (value <= 65535.0));
+    return ((value >= 0.0) && (value <= 255.0));
 }
 
-uint32_t pm3r_can_setpoint_compact_time_us_encode(double value)
+uint16_t pm3r_can_setpoint_compact_time_us_encode(double value)
 {
-    return (uint32_t)(cantools_unsigned_from_double(round(value)));
+    return (uint16_t)(cantools_unsigned_from_double(round(value)));
 }
 
-double pm3r_can_setpoint_compact_time_us_decode(uint32_t value)
+double pm3r_can_setpoint_compact_time_us_decode(uint16_t value)
 {
     return ((double)value);
 }
 
-bool pm3r_can_setpoint_compact_time_us_is_in_range(uint32_t value)
+bool pm3r_can_setpoint_compact_time_us_is_in_range(uint16_t value)
 {
     (void)value;
 
@@ -3466,22 +3421,22 @@ bool pm3r_can_setpoint_compact_time_us_is_in_range(uint32_t value)
 
 bool pm3r_can_setpoint_compact_time_us_is_in_phys_range(double value)
 {
-    return ((value >= 0.0) && (value <= 4294967295.0));
+    return ((value >= 0.0) && (value <= 65535.0));
 }
 
 int32_t pm3r_can_setpoint_compact_phi_x_encode(double value)
 {
-    return (int32_t)(round(value / 4.656612873077393e-10));
+    return (int32_t)(round(value / 1.1920928955078125e-07));
 }
 
 double pm3r_can_setpoint_compact_phi_x_decode(int32_t value)
 {
-    return ((double)value * 4.656612873077393e-10);
+    return ((double)value * 1.1920928955078125e-07);
 }
 
 bool pm3r_can_setpoint_compact_phi_x_is_in_range(int32_t value)
 {
-    return ((value >= -1073741824) && (value <= 1073741824));
+    return ((value >= -4194304) && (value <= 4194304));
 }
 
 bool pm3r_can_setpoint_compact_phi_x_is_in_phys_range(double value)
@@ -3491,17 +3446,17 @@ bool pm3r_can_setpoint_compact_phi_x_is_in_phys_range(double value)
 
 int32_t pm3r_can_setpoint_compact_phi_y_encode(double value)
 {
-    return (int32_t)(round(value / 4.656612873077393e-10));
+    return (int32_t)(round(value / 1.1920928955078125e-07));
 }
 
 double pm3r_can_setpoint_compact_phi_y_decode(int32_t value)
 {
-    return ((double)value * 4.656612873077393e-10);
+    return ((double)value * 1.1920928955078125e-07);
 }
 
 bool pm3r_can_setpoint_compact_phi_y_is_in_range(int32_t value)
 {
-    return ((value >= -1073741824) && (value <= 1073741824));
+    return ((value >= -4194304) && (value <= 4194304));
 }
 
 bool pm3r_can_setpoint_compact_phi_y_is_in_phys_range(double value)
@@ -3511,17 +3466,17 @@ bool pm3r_can_setpoint_compact_phi_y_is_in_phys_range(double value)
 
 int32_t pm3r_can_setpoint_compact_phi_z_encode(double value)
 {
-    return (int32_t)(round(value / 4.656612873077393e-10));
+    return (int32_t)(round(value / 1.1920928955078125e-07));
 }
 
 double pm3r_can_setpoint_compact_phi_z_decode(int32_t value)
 {
-    return ((double)value * 4.656612873077393e-10);
+    return ((double)value * 1.1920928955078125e-07);
 }
 
 bool pm3r_can_setpoint_compact_phi_z_is_in_range(int32_t value)
 {
-    return ((value >= -1073741824) && (value <= 1073741824));
+    return ((value >= -4194304) && (value <= 4194304));
 }
 
 bool pm3r_can_setpoint_compact_phi_z_is_in_phys_range(double value)
@@ -3529,19 +3484,19 @@ bool pm3r_can_setpoint_compact_phi_z_is_in_phys_range(double value)
     return ((value >= -0.5) && (value <= 0.5));
 }
 
-int32_t pm3r_can_setpoint_compact_dphi_x_encode(double value)
+int16_t pm3r_can_setpoint_compact_dphi_x_encode(double value)
 {
-    return (int32_t)(round(value / 7.450580596923828e-09));
+    return (int16_t)(round(value / 0.00048828125));
 }
 
-double pm3r_can_setpoint_compact_dphi_x_decode(int32_t value)
+double pm3r_can_setpoint_compact_dphi_x_decode(int16_t value)
 {
-    return ((double)value * 7.450580596923828e-09);
+    return ((double)value * 0.00048828125);
 }
 
-bool pm3r_can_setpoint_compact_dphi_x_is_in_range(int32_t value)
+bool pm3r_can_setpoint_compact_dphi_x_is_in_range(int16_t value)
 {
-    return ((value >= -1342177280) && (value <= 1342177280));
+    return ((value >= -20480) && (value <= 20480));
 }
 
 bool pm3r_can_setpoint_compact_dphi_x_is_in_phys_range(double value)
@@ -3549,19 +3504,19 @@ bool pm3r_can_setpoint_compact_dphi_x_is_in_phys_range(double value)
     return ((value >= -10.0) && (value <= 10.0));
 }
 
-int32_t pm3r_can_setpoint_compact_dphi_y_encode(double value)
+int16_t pm3r_can_setpoint_compact_dphi_y_encode(double value)
 {
-    return (int32_t)(round(value / 7.450580596923828e-09));
+    return (int16_t)(round(value / 0.00048828125));
 }
 
-double pm3r_can_setpoint_compact_dphi_y_decode(int32_t value)
+double pm3r_can_setpoint_compact_dphi_y_decode(int16_t value)
 {
-    return ((double)value * 7.450580596923828e-09);
+    return ((double)value * 0.00048828125);
 }
 
-bool pm3r_can_setpoint_compact_dphi_y_is_in_range(int32_t value)
+bool pm3r_can_setpoint_compact_dphi_y_is_in_range(int16_t value)
 {
-    return ((value >= -1342177280) && (value <= 1342177280));
+    return ((value >= -20480) && (value <= 20480));
 }
 
 bool pm3r_can_setpoint_compact_dphi_y_is_in_phys_range(double value)
@@ -3569,19 +3524,19 @@ bool pm3r_can_setpoint_compact_dphi_y_is_in_phys_range(double value)
     return ((value >= -10.0) && (value <= 10.0));
 }
 
-int32_t pm3r_can_setpoint_compact_dphi_z_encode(double value)
+int16_t pm3r_can_setpoint_compact_dphi_z_encode(double value)
 {
-    return (int32_t)(round(value / 7.450580596923828e-09));
+    return (int16_t)(round(value / 0.00048828125));
 }
 
-double pm3r_can_setpoint_compact_dphi_z_decode(int32_t value)
+double pm3r_can_setpoint_compact_dphi_z_decode(int16_t value)
 {
-    return ((double)value * 7.450580596923828e-09);
+    return ((double)value * 0.00048828125);
 }
 
-bool pm3r_can_setpoint_compact_dphi_z_is_in_range(int32_t value)
+bool pm3r_can_setpoint_compact_dphi_z_is_in_range(int16_t value)
 {
-    return ((value >= -1342177280) && (value <= 1342177280));
+    return ((value >= -20480) && (value <= 20480));
 }
 
 bool pm3r_can_setpoint_compact_dphi_z_is_in_phys_range(double value)
@@ -3589,19 +3544,19 @@ bool pm3r_can_setpoint_compact_dphi_z_is_in_phys_range(double value)
     return ((value >= -10.0) && (value <= 10.0));
 }
 
-int32_t pm3r_can_setpoint_compact_ddphi_x_encode(double value)
+int16_t pm3r_can_setpoint_compact_ddphi_x_encode(double value)
 {
-    return (int32_t)(round(value / 1.1920928955078125e-07));
+    return (int16_t)(round(value / 0.0078125));
 }
 
-double pm3r_can_setpoint_compact_ddphi_x_decode(int32_t value)
+double pm3r_can_setpoint_compact_ddphi_x_decode(int16_t value)
 {
-    return ((double)value * 1.1920928955078125e-07);
+    return ((double)value * 0.0078125);
 }
 
-bool pm3r_can_setpoint_compact_ddphi_x_is_in_range(int32_t value)
+bool pm3r_can_setpoint_compact_ddphi_x_is_in_range(int16_t value)
 {
-    return ((value >= -1677721600) && (value <= 1677721600));
+    return ((value >= -25600) && (value <= 25600));
 }
 
 bool pm3r_can_setpoint_compact_ddphi_x_is_in_phys_range(double value)
@@ -3609,19 +3564,19 @@ bool pm3r_can_setpoint_compact_ddphi_x_is_in_phys_range(double value)
     return ((value >= -200.0) && (value <= 200.0));
 }
 
-int32_t pm3r_can_setpoint_compact_ddphi_y_encode(double value)
+int16_t pm3r_can_setpoint_compact_ddphi_y_encode(double value)
 {
-    return (int32_t)(round(value / 1.1920928955078125e-07));
+    return (int16_t)(round(value / 0.0078125));
 }
 
-double pm3r_can_setpoint_compact_ddphi_y_decode(int32_t value)
+double pm3r_can_setpoint_compact_ddphi_y_decode(int16_t value)
 {
-    return ((double)value * 1.1920928955078125e-07);
+    return ((double)value * 0.0078125);
 }
 
-bool pm3r_can_setpoint_compact_ddphi_y_is_in_range(int32_t value)
+bool pm3r_can_setpoint_compact_ddphi_y_is_in_range(int16_t value)
 {
-    return ((value >= -1677721600) && (value <= 1677721600));
+    return ((value >= -25600) && (value <= 25600));
 }
 
 bool pm3r_can_setpoint_compact_ddphi_y_is_in_phys_range(double value)
@@ -3629,84 +3584,24 @@ bool pm3r_can_setpoint_compact_ddphi_y_is_in_phys_range(double value)
     return ((value >= -200.0) && (value <= 200.0));
 }
 
-int32_t pm3r_can_setpoint_compact_ddphi_z_encode(double value)
+int16_t pm3r_can_setpoint_compact_ddphi_z_encode(double value)
 {
-    return (int32_t)(round(value / 1.1920928955078125e-07));
+    return (int16_t)(round(value / 0.0078125));
 }
 
-double pm3r_can_setpoint_compact_ddphi_z_decode(int32_t value)
+double pm3r_can_setpoint_compact_ddphi_z_decode(int16_t value)
 {
-    return ((double)value * 1.1920928955078125e-07);
+    return ((double)value * 0.0078125);
 }
 
-bool pm3r_can_setpoint_compact_ddphi_z_is_in_range(int32_t value)
+bool pm3r_can_setpoint_compact_ddphi_z_is_in_range(int16_t value)
 {
-    return ((value >= -1677721600) && (value <= 1677721600));
+    return ((value >= -25600) && (value <= 25600));
 }
 
 bool pm3r_can_setpoint_compact_ddphi_z_is_in_phys_range(double value)
 {
     return ((value >= -200.0) && (value <= 200.0));
-}
-
-int16_t pm3r_can_setpoint_compact_dddphi_x_encode(double value)
-{
-    return (int16_t)(round(value / 0.5));
-}
-
-double pm3r_can_setpoint_compact_dddphi_x_decode(int16_t value)
-{
-    return ((double)value * 0.5);
-}
-
-bool pm3r_can_setpoint_compact_dddphi_x_is_in_range(int16_t value)
-{
-    return ((value >= -20000) && (value <= 20000));
-}
-
-bool pm3r_can_setpoint_compact_dddphi_x_is_in_phys_range(double value)
-{
-    return ((value >= -10000.0) && (value <= 10000.0));
-}
-
-int16_t pm3r_can_setpoint_compact_dddphi_y_encode(double value)
-{
-    return (int16_t)(round(value / 0.5));
-}
-
-double pm3r_can_setpoint_compact_dddphi_y_decode(int16_t value)
-{
-    return ((double)value * 0.5);
-}
-
-bool pm3r_can_setpoint_compact_dddphi_y_is_in_range(int16_t value)
-{
-    return ((value >= -20000) && (value <= 20000));
-}
-
-bool pm3r_can_setpoint_compact_dddphi_y_is_in_phys_range(double value)
-{
-    return ((value >= -10000.0) && (value <= 10000.0));
-}
-
-int16_t pm3r_can_setpoint_compact_dddphi_z_encode(double value)
-{
-    return (int16_t)(round(value / 0.5));
-}
-
-double pm3r_can_setpoint_compact_dddphi_z_decode(int16_t value)
-{
-    return ((double)value * 0.5);
-}
-
-bool pm3r_can_setpoint_compact_dddphi_z_is_in_range(int16_t value)
-{
-    return ((value >= -20000) && (value <= 20000));
-}
-
-bool pm3r_can_setpoint_compact_dddphi_z_is_in_phys_range(double value)
-{
-    return ((value >= -10000.0) && (value <= 10000.0));
 }
 
 int pm3r_can_compact_1_pack(
@@ -3719,11 +3614,11 @@ int pm3r_can_compact_1_pack(
     uint32_t tau;
     uint32_t theta_cmd;
 
-    if (size < 16u) {
+    if (size < 12u) {
         return (-EINVAL);
     }
 
-    memset(&dst_p[0], 0, 16);
+    memset(&dst_p[0], 0, 12);
 
     dst_p[0] |= pack_left_shift_u8(src_p->seq, 0u, 0xffu);
     dst_p[1] |= pack_left_shift_u8(src_p->state, 0u, 0x03u);
@@ -3735,22 +3630,19 @@ int pm3r_can_compact_1_pack(
     dst_p[2] |= pack_left_shift_u32(tau, 0u, 0xffu);
     dst_p[3] |= pack_right_shift_u32(tau, 8u, 0xffu);
     dst_p[4] |= pack_right_shift_u32(tau, 16u, 0xffu);
-    dst_p[5] |= pack_right_shift_u32(tau, 24u, 0xffu);
     theta_cmd = (uint32_t)src_p->theta_cmd;
-    dst_p[6] |= pack_left_shift_u32(theta_cmd, 0u, 0xffu);
-    dst_p[7] |= pack_right_shift_u32(theta_cmd, 8u, 0xffu);
-    dst_p[8] |= pack_right_shift_u32(theta_cmd, 16u, 0xffu);
-    dst_p[9] |= pack_right_shift_u32(theta_cmd, 24u, 0xffu);
+    dst_p[5] |= pack_left_shift_u32(theta_cmd, 0u, 0xffu);
+    dst_p[6] |= pack_right_shift_u32(theta_cmd, 8u, 0xffu);
+    dst_p[7] |= pack_right_shift_u32(theta_cmd, 16u, 0xffu);
     omega_cmd = (uint32_t)src_p->omega_cmd;
-    dst_p[10] |= pack_left_shift_u32(omega_cmd, 0u, 0xffu);
-    dst_p[11] |= pack_right_shift_u32(omega_cmd, 8u, 0xffu);
-    dst_p[12] |= pack_right_shift_u32(omega_cmd, 16u, 0xffu);
-    dst_p[13] |= pack_right_shift_u32(omega_cmd, 24u, 0xffu);
+    dst_p[8] |= pack_left_shift_u32(omega_cmd, 0u, 0xffu);
+    dst_p[9] |= pack_right_shift_u32(omega_cmd, 8u, 0xffu);
+    dst_p[10] |= pack_right_shift_u32(omega_cmd, 16u, 0x0fu);
     following_error = (uint16_t)src_p->following_error;
-    dst_p[14] |= pack_left_shift_u16(following_error, 0u, 0xffu);
-    dst_p[15] |= pack_right_shift_u16(following_error, 8u, 0xffu);
+    dst_p[10] |= pack_left_shift_u16(following_error, 4u, 0xf0u);
+    dst_p[11] |= pack_right_shift_u16(following_error, 4u, 0xffu);
 
-    return (16);
+    return (12);
 }
 
 int pm3r_can_compact_1_unpack(
@@ -3763,7 +3655,7 @@ int pm3r_can_compact_1_unpack(
     uint32_t tau;
     uint32_t theta_cmd;
 
-    if (size < 16u) {
+    if (size < 12u) {
         return (-EINVAL);
     }
 
@@ -3776,20 +3668,37 @@ int pm3r_can_compact_1_unpack(
     tau = unpack_right_shift_u32(src_p[2], 0u, 0xffu);
     tau |= unpack_left_shift_u32(src_p[3], 8u, 0xffu);
     tau |= unpack_left_shift_u32(src_p[4], 16u, 0xffu);
-    tau |= unpack_left_shift_u32(src_p[5], 24u, 0xffu);
+
+    if ((tau & (1u << 23)) != 0u) {
+        tau |= 0xff000000u;
+    }
+
     dst_p->tau = (int32_t)tau;
-    theta_cmd = unpack_right_shift_u32(src_p[6], 0u, 0xffu);
-    theta_cmd |= unpack_left_shift_u32(src_p[7], 8u, 0xffu);
-    theta_cmd |= unpack_left_shift_u32(src_p[8], 16u, 0xffu);
-    theta_cmd |= unpack_left_shift_u32(src_p[9], 24u, 0xffu);
+    theta_cmd = unpack_right_shift_u32(src_p[5], 0u, 0xffu);
+    theta_cmd |= unpack_left_shift_u32(src_p[6], 8u, 0xffu);
+    theta_cmd |= unpack_left_shift_u32(src_p[7], 16u, 0xffu);
+
+    if ((theta_cmd & (1u << 23)) != 0u) {
+        theta_cmd |= 0xff000000u;
+    }
+
     dst_p->theta_cmd = (int32_t)theta_cmd;
-    omega_cmd = unpack_right_shift_u32(src_p[10], 0u, 0xffu);
-    omega_cmd |= unpack_left_shift_u32(src_p[11], 8u, 0xffu);
-    omega_cmd |= unpack_left_shift_u32(src_p[12], 16u, 0xffu);
-    omega_cmd |= unpack_left_shift_u32(src_p[13], 24u, 0xffu);
+    omega_cmd = unpack_right_shift_u32(src_p[8], 0u, 0xffu);
+    omega_cmd |= unpack_left_shift_u32(src_p[9], 8u, 0xffu);
+    omega_cmd |= unpack_left_shift_u32(src_p[10], 16u, 0x0fu);
+
+    if ((omega_cmd & (1u << 19)) != 0u) {
+        omega_cmd |= 0xfff00000u;
+    }
+
     dst_p->omega_cmd = (int32_t)omega_cmd;
-    following_error = unpack_right_shift_u16(src_p[14], 0u, 0xffu);
-    following_error |= unpack_left_shift_u16(src_p[15], 8u, 0xffu);
+    following_error = unpack_right_shift_u16(src_p[10], 4u, 0xf0u);
+    following_error |= unpack_left_shift_u16(src_p[11], 4u, 0xffu);
+
+    if ((following_error & (1u << 11)) != 0u) {
+        following_error |= 0xf000u;
+    }
+
     dst_p->following_error = (int16_t)following_error;
 
     return (0);
@@ -3928,24 +3837,22 @@ bool pm3r_can_compact_1_flag_underrun_is_in_phys_range(double value)
 
 int32_t pm3r_can_compact_1_tau_encode(double value)
 {
-    return (int32_t)(round(value / 7.450580596923828e-09));
+    return (int32_t)(round(value / 1.9073486328125e-06));
 }
 
 double pm3r_can_compact_1_tau_decode(int32_t value)
 {
-    return ((double)value * 7.450580596923828e-09);
+    return ((double)value * 1.9073486328125e-06);
 }
 
 bool pm3r_can_compact_1_tau_is_in_range(int32_t value)
 {
-    (void)value;
-
-    return (true);
+    return ((value >= -8388608) && (value <= 8388607));
 }
 
 bool pm3r_can_compact_1_tau_is_in_phys_range(double value)
 {
-    return ((value >= -16.0) && (value <= 15.99999999254942));
+    return ((value >= -16.0) && (value <= 15.999998092651367));
 }
 
 int32_t pm3r_can_compact_1_theta_cmd_encode(double value)
@@ -3960,56 +3867,50 @@ double pm3r_can_compact_1_theta_cmd_decode(int32_t value)
 
 bool pm3r_can_compact_1_theta_cmd_is_in_range(int32_t value)
 {
-    (void)value;
-
-    return (true);
+    return ((value >= -8388608) && (value <= 8388607));
 }
 
 bool pm3r_can_compact_1_theta_cmd_is_in_phys_range(double value)
 {
-    return ((value >= -2048.0) && (value <= 2047.9999990463257));
+    return ((value >= -8.0) && (value <= 7.999999046325684));
 }
 
 int32_t pm3r_can_compact_1_omega_cmd_encode(double value)
 {
-    return (int32_t)(round(value / 7.62939453125e-06));
+    return (int32_t)(round(value / 0.0078125));
 }
 
 double pm3r_can_compact_1_omega_cmd_decode(int32_t value)
 {
-    return ((double)value * 7.62939453125e-06);
+    return ((double)value * 0.0078125);
 }
 
 bool pm3r_can_compact_1_omega_cmd_is_in_range(int32_t value)
 {
-    (void)value;
-
-    return (true);
+    return ((value >= -524288) && (value <= 524287));
 }
 
 bool pm3r_can_compact_1_omega_cmd_is_in_phys_range(double value)
 {
-    return ((value >= -16384.0) && (value <= 16383.999992370605));
+    return ((value >= -4096.0) && (value <= 4095.9921875));
 }
 
 int16_t pm3r_can_compact_1_following_error_encode(double value)
 {
-    return (int16_t)(round(value / 3.0517578125e-05));
+    return (int16_t)(round(value / 0.00048828125));
 }
 
 double pm3r_can_compact_1_following_error_decode(int16_t value)
 {
-    return ((double)value * 3.0517578125e-05);
+    return ((double)value * 0.00048828125);
 }
 
 bool pm3r_can_compact_1_following_error_is_in_range(int16_t value)
 {
-    (void)value;
-
-    return (true);
+    return ((value >= -2048) && (value <= 2047));
 }
 
 bool pm3r_can_compact_1_following_error_is_in_phys_range(double value)
 {
-    return ((value >= -1.0) && (value <= 0.999969482421875));
+    return ((value >= -1.0) && (value <= 0.99951171875));
 }

@@ -86,8 +86,8 @@ extern "C" {
 #define PM3R_CAN_DECOMP_1_LENGTH (48u)
 #define PM3R_CAN_SERVO_1_LENGTH (32u)
 #define PM3R_CAN_HEARTBEAT_1_LENGTH (32u)
-#define PM3R_CAN_SETPOINT_COMPACT_LENGTH (48u)
-#define PM3R_CAN_COMPACT_1_LENGTH (16u)
+#define PM3R_CAN_SETPOINT_COMPACT_LENGTH (24u)
+#define PM3R_CAN_COMPACT_1_LENGTH (12u)
 
 /* Extended or standard frame types. */
 #define PM3R_CAN_FAULT_1_IS_EXTENDED (0)
@@ -309,9 +309,6 @@ extern "C" {
 #define PM3R_CAN_SETPOINT_COMPACT_DDPHI_X_NAME "ddphi_x"
 #define PM3R_CAN_SETPOINT_COMPACT_DDPHI_Y_NAME "ddphi_y"
 #define PM3R_CAN_SETPOINT_COMPACT_DDPHI_Z_NAME "ddphi_z"
-#define PM3R_CAN_SETPOINT_COMPACT_DDDPHI_X_NAME "dddphi_x"
-#define PM3R_CAN_SETPOINT_COMPACT_DDDPHI_Y_NAME "dddphi_y"
-#define PM3R_CAN_SETPOINT_COMPACT_DDDPHI_Z_NAME "dddphi_z"
 #define PM3R_CAN_COMPACT_1_SEQ_NAME "seq"
 #define PM3R_CAN_COMPACT_1_STATE_NAME "state"
 #define PM3R_CAN_COMPACT_1_FAULT_NAME "fault"
@@ -449,7 +446,7 @@ struct pm3r_can_command_1_t {
     uint8_t ff_friction;
 
     /**
-     * SET_MODE only. What the drive answers each setpoint with. VERIFICATION (default): Status_N (and Servo_N in closed loop), every value for the checks. COMPACT: Compact_N only, what a controller needs each period (16 bytes instead of 48, or 80 with Servo_N); the full Status_N on REQUEST_STATUS, Decomp_N as in VERIFICATION. Either profile accepts Setpoint and SetpointCompact.
+     * SET_MODE only. What the drive answers each setpoint with. VERIFICATION (default): Status_N (and Servo_N in closed loop), every value for the checks. COMPACT: Compact_N only, what a controller needs each period (12 bytes instead of 48, or 80 with Servo_N); the full Status_N on REQUEST_STATUS, Decomp_N as in VERIFICATION. Either profile accepts Setpoint and SetpointCompact.
      *
      * Range: 0..1 (0..1 -)
      * Scale: 1
@@ -1249,126 +1246,115 @@ struct pm3r_can_heartbeat_1_t {
 /**
  * Signals in message SetpointCompact.
  *
- * Setpoint in 48 bytes instead of 64, broadcast to all drives, for higher stream rates (docs/protocol.md: the compact profile): seq, time_us, phi, dphi and ddphi exactly as in Setpoint (same bits, same scales), dddphi in 16 bits. A drive treats it as the Setpoint it stands for (dddphi x 2^16 in Setpoint's units), with the same frame checks, in either profile.
+ * Setpoint in 24 bytes instead of 64, broadcast to all drives, for stream rates up to 2.5 kHz with three drives (docs/protocol.md: the compact profile). Its resolutions are command resolutions, as an encoder's count is: the drive's job is to compute correctly from the values it received, and the host checks it against the reference at the setpoint as decoded from this frame, not at the ideal trajectory (what the rounding costs against the ideal trajectory is in docs/protocol.md). A drive turns it into the Setpoint it stands for: phi, dphi and ddphi shifted exactly into Setpoint's units, seq and time_us unwrapped (below), dddphi derived (below); then the same frame checks as Setpoint, in either profile.
  *
  * All signal values are as on the CAN bus.
  */
 struct pm3r_can_setpoint_compact_t {
     /**
-     * As Setpoint seq.
+     * Low 8 bits of the setpoint's seq. The drive unwraps it against its newest setpoint: seq = newest + ((this - newest) mod 256), so a step other than 1 is a gap (counted and flagged); the first setpoint of a stream takes the high bits 0.
      *
-     * Range: 0..65535 (0..65535 -)
+     * Range: 0..255 (0..255 -)
      * Scale: 1
      * Offset: 0
      */
-    uint16_t seq;
+    uint8_t seq;
 
     /**
-     * As Setpoint time_us.
+     * Low 16 bits of the setpoint's time in us. The drive unwraps it against its newest setpoint: t = newest + d, d the difference of the low bits taken in -32768..32767 us; d <= 0 is a setpoint not later than the newest (refused), so a compact stream's steps must be 1..32767 us (a hole of 32.768 ms or more reads as a shorter step). The first setpoint of a stream takes the time nearest the drive's clock with these low bits (lockstep: the clock is the previous stream's last time, 0 after boot).
      *
-     * Range: 0..4294967295 (0..4294967295 us)
+     * Range: 0..65535 (0..65535 us)
      * Scale: 1
      * Offset: 0
      */
-    uint32_t time_us;
+    uint16_t time_us;
 
     /**
-     * As Setpoint phi_x (each of phi, dphi, ddphi: as in Setpoint).
+     * LSB 2^-23 rad (1.2e-7 rad, 0.025 arcsec), holds +-1 rad, limit +-0.5. Setpoint's raw value x 2^8.
      *
-     * Range: -1073741824..1073741824 (-0.5..0.5 rad)
-     * Scale: 4.656612873077393e-10
+     * Range: -4194304..4194304 (-0.5..0.5 rad)
+     * Scale: 1.1920928955078125e-07
      * Offset: 0
      */
     int32_t phi_x;
 
     /**
-     * Range: -1073741824..1073741824 (-0.5..0.5 rad)
-     * Scale: 4.656612873077393e-10
+     * As phi_x.
+     *
+     * Range: -4194304..4194304 (-0.5..0.5 rad)
+     * Scale: 1.1920928955078125e-07
      * Offset: 0
      */
     int32_t phi_y;
 
     /**
-     * Range: -1073741824..1073741824 (-0.5..0.5 rad)
-     * Scale: 4.656612873077393e-10
+     * As phi_x.
+     *
+     * Range: -4194304..4194304 (-0.5..0.5 rad)
+     * Scale: 1.1920928955078125e-07
      * Offset: 0
      */
     int32_t phi_z;
 
     /**
-     * Range: -1342177280..1342177280 (-10..10 rad/s)
-     * Scale: 7.450580596923828e-09
-     * Offset: 0
-     */
-    int32_t dphi_x;
-
-    /**
-     * Range: -1342177280..1342177280 (-10..10 rad/s)
-     * Scale: 7.450580596923828e-09
-     * Offset: 0
-     */
-    int32_t dphi_y;
-
-    /**
-     * Range: -1342177280..1342177280 (-10..10 rad/s)
-     * Scale: 7.450580596923828e-09
-     * Offset: 0
-     */
-    int32_t dphi_z;
-
-    /**
-     * Range: -1677721600..1677721600 (-200..200 rad/s^2)
-     * Scale: 1.1920928955078125e-07
-     * Offset: 0
-     */
-    int32_t ddphi_x;
-
-    /**
-     * Range: -1677721600..1677721600 (-200..200 rad/s^2)
-     * Scale: 1.1920928955078125e-07
-     * Offset: 0
-     */
-    int32_t ddphi_y;
-
-    /**
-     * Range: -1677721600..1677721600 (-200..200 rad/s^2)
-     * Scale: 1.1920928955078125e-07
-     * Offset: 0
-     */
-    int32_t ddphi_z;
-
-    /**
-     * LSB 2^-1 rad/s^3 (0.5), holds +-16384, limit +-1e4. Enters only the interpolation between setpoints (never the values at a setpoint's time): the cubic Hermite of ddphi moves by at most 4/27 h dLSB/2, 1.5e-5 rad/s^2 at h = 0.4 ms (qdd <= 5.3e-6 m/s^2 between setpoints on the default machine).
+     * LSB 2^-11 rad/s (4.9e-4 rad/s, 0.028 deg/s), holds +-16 rad/s, limit +-10. Setpoint's raw value x 2^16.
      *
-     * Range: -20000..20000 (-10000..10000 rad/s^3)
-     * Scale: 0.5
+     * Range: -20480..20480 (-10..10 rad/s)
+     * Scale: 0.00048828125
      * Offset: 0
      */
-    int16_t dddphi_x;
+    int16_t dphi_x;
 
     /**
-     * As dddphi_x.
+     * As dphi_x.
      *
-     * Range: -20000..20000 (-10000..10000 rad/s^3)
-     * Scale: 0.5
+     * Range: -20480..20480 (-10..10 rad/s)
+     * Scale: 0.00048828125
      * Offset: 0
      */
-    int16_t dddphi_y;
+    int16_t dphi_y;
 
     /**
-     * As dddphi_x.
+     * As dphi_x.
      *
-     * Range: -20000..20000 (-10000..10000 rad/s^3)
-     * Scale: 0.5
+     * Range: -20480..20480 (-10..10 rad/s)
+     * Scale: 0.00048828125
      * Offset: 0
      */
-    int16_t dddphi_z;
+    int16_t dphi_z;
+
+    /**
+     * LSB 2^-7 rad/s^2 (7.8e-3 rad/s^2), holds +-256 rad/s^2, limit +-200. Setpoint's raw value x 2^16. dddphi is not sent: the drive takes each compact setpoint's dddphi as the difference quotient of ddphi from its newest setpoint, (ddphi - ddphi_newest) / (t - t_newest), rounded to Setpoint's 2^-17 rad/s^3 and clamped to the machine's limit (0 for the first of a stream). dddphi enters no value at a setpoint's time (q, qd, qdd, tau do not depend on it), only the interpolation between setpoints, where ddphi then follows a cubic whose end slopes are these quotients.
+     *
+     * Range: -25600..25600 (-200..200 rad/s^2)
+     * Scale: 0.0078125
+     * Offset: 0
+     */
+    int16_t ddphi_x;
+
+    /**
+     * As ddphi_x.
+     *
+     * Range: -25600..25600 (-200..200 rad/s^2)
+     * Scale: 0.0078125
+     * Offset: 0
+     */
+    int16_t ddphi_y;
+
+    /**
+     * As ddphi_x.
+     *
+     * Range: -25600..25600 (-200..200 rad/s^2)
+     * Scale: 0.0078125
+     * Offset: 0
+     */
+    int16_t ddphi_z;
 };
 
 /**
  * Signals in message Compact_1.
  *
- * Compact status of drive 1 (profile COMPACT): sent instead of Status_1 and Servo_1 (one per setpoint, at the same moments), with what a controller needs each period. tau, theta_cmd and omega_cmd have Status_1's bits and scales; the time is the setpoint's whose seq this echoes (lockstep: exactly; real time: the cycle that passed it). Values past a range are clamped and flag_saturated is set.
+ * Compact status of drive 1 (profile COMPACT): sent instead of Status_1 and Servo_1 (one per setpoint, at the same moments), with what a controller needs each period, in 12 bytes. Its fields are Status_1's raw values narrowed (rounded to nearest, clamped with flag_saturated), except theta_cmd, which keeps Status_1's LSB and wraps. The time is the setpoint's whose seq this echoes (lockstep: exactly; real time: the cycle that passed it). A field coarser than the Status's is checked against the reference with the Status's tolerance plus half of its own LSB.
  *
  * All signal values are as on the CAN bus.
  */
@@ -1428,37 +1414,37 @@ struct pm3r_can_compact_1_t {
     uint8_t flag_underrun;
 
     /**
-     * The core's feedforward torque, as Status_1 tau (the servo gets it in FEEDFORWARD mode, 0 in POSITION; the heartbeat says the mode).
+     * The core's feedforward torque, N*m at the motor shaft, LSB 2^-19 (1.9e-6 N*m), holds +-16 N*m as Status_1 tau (the servo gets it in FEEDFORWARD mode, 0 in POSITION; the heartbeat says the mode).
      *
-     * Range: -2147483648..2147483647 (-16..16.0 N*m)
-     * Scale: 7.450580596923828e-09
+     * Range: -8388608..8388607 (-16..16.0 N*m)
+     * Scale: 1.9073486328125e-06
      * Offset: 0
      */
     int32_t tau;
 
     /**
-     * As Status_1 theta_cmd.
+     * The motor angle command, Status_1 theta_cmd's low 24 bits: LSB 2^-20 rad (9.5e-7), wraps every 16 rad (the value is theta_cmd modulo 16 rad, in -8..8). The host unwraps it against the drive's previous answer (the nearest value to it), which holds while the motor turns less than 8 rad per setpoint (20000 rad/s at 2.5 kHz, beyond omega_cmd's range); a full Status_1 carries the whole angle.
      *
-     * Range: -2147483648..2147483647 (-2048..2048.0 rad)
+     * Range: -8388608..8388607 (-8..8.0 rad)
      * Scale: 9.5367431640625e-07
      * Offset: 0
      */
     int32_t theta_cmd;
 
     /**
-     * As Status_1 omega_cmd.
+     * The motor speed command, rad/s, LSB 2^-7 (7.8e-3 rad/s), holds +-4096 rad/s (39000 rpm; clamped, flag_saturated).
      *
-     * Range: -2147483648..2147483647 (-16384..16383.99999 rad/s)
-     * Scale: 7.62939453125e-06
+     * Range: -524288..524287 (-4096..4095.99219 rad/s)
+     * Scale: 0.0078125
      * Offset: 0
      */
     int32_t omega_cmd;
 
     /**
-     * Closed loop: theta_cmd - theta_meas, rad, LSB 2^-15 (3.1e-5), holds +-1 rad (clamped, flag_saturated); 0 in open loop. Servo_1 has it to 2^-28.
+     * Closed loop: theta_cmd - theta_meas, rad, LSB 2^-11 (4.9e-4), holds +-1 rad (clamped, flag_saturated); 0 in open loop. Servo_1 has it to 2^-28.
      *
-     * Range: -32768..32767 (-1..0.99997 rad)
-     * Scale: 3.0517578125e-05
+     * Range: -2048..2047 (-1..0.99951 rad)
+     * Scale: 0.00048828125
      * Offset: 0
      */
     int16_t following_error;
@@ -5764,7 +5750,7 @@ int pm3r_can_setpoint_compact_init(struct pm3r_can_setpoint_compact_t *msg_p);
  *
  * @return Encoded signal.
  */
-uint16_t pm3r_can_setpoint_compact_seq_encode(double value);
+uint8_t pm3r_can_setpoint_compact_seq_encode(double value);
 
 /**
  * Decode given signal by applying scaling and offset.
@@ -5773,7 +5759,7 @@ uint16_t pm3r_can_setpoint_compact_seq_encode(double value);
  *
  * @return Decoded signal.
  */
-double pm3r_can_setpoint_compact_seq_decode(uint16_t value);
+double pm3r_can_setpoint_compact_seq_decode(uint8_t value);
 
 /**
  * Check that given signal is in allowed range.
@@ -5782,7 +5768,7 @@ double pm3r_can_setpoint_compact_seq_decode(uint16_t value);
  *
  * @return true if in range, false otherwise.
  */
-bool pm3r_can_setpoint_compact_seq_is_in_range(uint16_t value);
+bool pm3r_can_setpoint_compact_seq_is_in_range(uint8_t value);
 
 /**
  * Check that given physical value is in allowed range before encoding.
@@ -5804,7 +5790,7 @@ bool pm3r_can_setpoint_compact_seq_is_in_phys_range(double value);
  *
  * @return Encoded signal.
  */
-uint32_t pm3r_can_setpoint_compact_time_us_encode(double value);
+uint16_t pm3r_can_setpoint_compact_time_us_encode(double value);
 
 /**
  * Decode given signal by applying scaling and offset.
@@ -5813,7 +5799,7 @@ uint32_t pm3r_can_setpoint_compact_time_us_encode(double value);
  *
  * @return Decoded signal.
  */
-double pm3r_can_setpoint_compact_time_us_decode(uint32_t value);
+double pm3r_can_setpoint_compact_time_us_decode(uint16_t value);
 
 /**
  * Check that given signal is in allowed range.
@@ -5822,7 +5808,7 @@ double pm3r_can_setpoint_compact_time_us_decode(uint32_t value);
  *
  * @return true if in range, false otherwise.
  */
-bool pm3r_can_setpoint_compact_time_us_is_in_range(uint32_t value);
+bool pm3r_can_setpoint_compact_time_us_is_in_range(uint16_t value);
 
 /**
  * Check that given physical value is in allowed range before encoding.
@@ -5964,7 +5950,7 @@ bool pm3r_can_setpoint_compact_phi_z_is_in_phys_range(double value);
  *
  * @return Encoded signal.
  */
-int32_t pm3r_can_setpoint_compact_dphi_x_encode(double value);
+int16_t pm3r_can_setpoint_compact_dphi_x_encode(double value);
 
 /**
  * Decode given signal by applying scaling and offset.
@@ -5973,7 +5959,7 @@ int32_t pm3r_can_setpoint_compact_dphi_x_encode(double value);
  *
  * @return Decoded signal.
  */
-double pm3r_can_setpoint_compact_dphi_x_decode(int32_t value);
+double pm3r_can_setpoint_compact_dphi_x_decode(int16_t value);
 
 /**
  * Check that given signal is in allowed range.
@@ -5982,7 +5968,7 @@ double pm3r_can_setpoint_compact_dphi_x_decode(int32_t value);
  *
  * @return true if in range, false otherwise.
  */
-bool pm3r_can_setpoint_compact_dphi_x_is_in_range(int32_t value);
+bool pm3r_can_setpoint_compact_dphi_x_is_in_range(int16_t value);
 
 /**
  * Check that given physical value is in allowed range before encoding.
@@ -6004,7 +5990,7 @@ bool pm3r_can_setpoint_compact_dphi_x_is_in_phys_range(double value);
  *
  * @return Encoded signal.
  */
-int32_t pm3r_can_setpoint_compact_dphi_y_encode(double value);
+int16_t pm3r_can_setpoint_compact_dphi_y_encode(double value);
 
 /**
  * Decode given signal by applying scaling and offset.
@@ -6013,7 +5999,7 @@ int32_t pm3r_can_setpoint_compact_dphi_y_encode(double value);
  *
  * @return Decoded signal.
  */
-double pm3r_can_setpoint_compact_dphi_y_decode(int32_t value);
+double pm3r_can_setpoint_compact_dphi_y_decode(int16_t value);
 
 /**
  * Check that given signal is in allowed range.
@@ -6022,7 +6008,7 @@ double pm3r_can_setpoint_compact_dphi_y_decode(int32_t value);
  *
  * @return true if in range, false otherwise.
  */
-bool pm3r_can_setpoint_compact_dphi_y_is_in_range(int32_t value);
+bool pm3r_can_setpoint_compact_dphi_y_is_in_range(int16_t value);
 
 /**
  * Check that given physical value is in allowed range before encoding.
@@ -6044,7 +6030,7 @@ bool pm3r_can_setpoint_compact_dphi_y_is_in_phys_range(double value);
  *
  * @return Encoded signal.
  */
-int32_t pm3r_can_setpoint_compact_dphi_z_encode(double value);
+int16_t pm3r_can_setpoint_compact_dphi_z_encode(double value);
 
 /**
  * Decode given signal by applying scaling and offset.
@@ -6053,7 +6039,7 @@ int32_t pm3r_can_setpoint_compact_dphi_z_encode(double value);
  *
  * @return Decoded signal.
  */
-double pm3r_can_setpoint_compact_dphi_z_decode(int32_t value);
+double pm3r_can_setpoint_compact_dphi_z_decode(int16_t value);
 
 /**
  * Check that given signal is in allowed range.
@@ -6062,7 +6048,7 @@ double pm3r_can_setpoint_compact_dphi_z_decode(int32_t value);
  *
  * @return true if in range, false otherwise.
  */
-bool pm3r_can_setpoint_compact_dphi_z_is_in_range(int32_t value);
+bool pm3r_can_setpoint_compact_dphi_z_is_in_range(int16_t value);
 
 /**
  * Check that given physical value is in allowed range before encoding.
@@ -6084,7 +6070,7 @@ bool pm3r_can_setpoint_compact_dphi_z_is_in_phys_range(double value);
  *
  * @return Encoded signal.
  */
-int32_t pm3r_can_setpoint_compact_ddphi_x_encode(double value);
+int16_t pm3r_can_setpoint_compact_ddphi_x_encode(double value);
 
 /**
  * Decode given signal by applying scaling and offset.
@@ -6093,7 +6079,7 @@ int32_t pm3r_can_setpoint_compact_ddphi_x_encode(double value);
  *
  * @return Decoded signal.
  */
-double pm3r_can_setpoint_compact_ddphi_x_decode(int32_t value);
+double pm3r_can_setpoint_compact_ddphi_x_decode(int16_t value);
 
 /**
  * Check that given signal is in allowed range.
@@ -6102,7 +6088,7 @@ double pm3r_can_setpoint_compact_ddphi_x_decode(int32_t value);
  *
  * @return true if in range, false otherwise.
  */
-bool pm3r_can_setpoint_compact_ddphi_x_is_in_range(int32_t value);
+bool pm3r_can_setpoint_compact_ddphi_x_is_in_range(int16_t value);
 
 /**
  * Check that given physical value is in allowed range before encoding.
@@ -6124,7 +6110,7 @@ bool pm3r_can_setpoint_compact_ddphi_x_is_in_phys_range(double value);
  *
  * @return Encoded signal.
  */
-int32_t pm3r_can_setpoint_compact_ddphi_y_encode(double value);
+int16_t pm3r_can_setpoint_compact_ddphi_y_encode(double value);
 
 /**
  * Decode given signal by applying scaling and offset.
@@ -6133,7 +6119,7 @@ int32_t pm3r_can_setpoint_compact_ddphi_y_encode(double value);
  *
  * @return Decoded signal.
  */
-double pm3r_can_setpoint_compact_ddphi_y_decode(int32_t value);
+double pm3r_can_setpoint_compact_ddphi_y_decode(int16_t value);
 
 /**
  * Check that given signal is in allowed range.
@@ -6142,7 +6128,7 @@ double pm3r_can_setpoint_compact_ddphi_y_decode(int32_t value);
  *
  * @return true if in range, false otherwise.
  */
-bool pm3r_can_setpoint_compact_ddphi_y_is_in_range(int32_t value);
+bool pm3r_can_setpoint_compact_ddphi_y_is_in_range(int16_t value);
 
 /**
  * Check that given physical value is in allowed range before encoding.
@@ -6164,7 +6150,7 @@ bool pm3r_can_setpoint_compact_ddphi_y_is_in_phys_range(double value);
  *
  * @return Encoded signal.
  */
-int32_t pm3r_can_setpoint_compact_ddphi_z_encode(double value);
+int16_t pm3r_can_setpoint_compact_ddphi_z_encode(double value);
 
 /**
  * Decode given signal by applying scaling and offset.
@@ -6173,7 +6159,7 @@ int32_t pm3r_can_setpoint_compact_ddphi_z_encode(double value);
  *
  * @return Decoded signal.
  */
-double pm3r_can_setpoint_compact_ddphi_z_decode(int32_t value);
+double pm3r_can_setpoint_compact_ddphi_z_decode(int16_t value);
 
 /**
  * Check that given signal is in allowed range.
@@ -6182,7 +6168,7 @@ double pm3r_can_setpoint_compact_ddphi_z_decode(int32_t value);
  *
  * @return true if in range, false otherwise.
  */
-bool pm3r_can_setpoint_compact_ddphi_z_is_in_range(int32_t value);
+bool pm3r_can_setpoint_compact_ddphi_z_is_in_range(int16_t value);
 
 /**
  * Check that given physical value is in allowed range before encoding.
@@ -6196,126 +6182,6 @@ bool pm3r_can_setpoint_compact_ddphi_z_is_in_range(int32_t value);
  * @return true if in range, false otherwise.
  */
 bool pm3r_can_setpoint_compact_ddphi_z_is_in_phys_range(double value);
-
-/**
- * Encode given signal by applying scaling and offset.
- *
- * @param[in] value Signal to encode.
- *
- * @return Encoded signal.
- */
-int16_t pm3r_can_setpoint_compact_dddphi_x_encode(double value);
-
-/**
- * Decode given signal by applying scaling and offset.
- *
- * @param[in] value Signal to decode.
- *
- * @return Decoded signal.
- */
-double pm3r_can_setpoint_compact_dddphi_x_decode(int16_t value);
-
-/**
- * Check that given signal is in allowed range.
- *
- * @param[in] value Signal to check.
- *
- * @return true if in range, false otherwise.
- */
-bool pm3r_can_setpoint_compact_dddphi_x_is_in_range(int16_t value);
-
-/**
- * Check that given physical value is in allowed range before encoding.
- *
- * Use this BEFORE calling _encode() to avoid silent integer overflow:
- *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
- *   is_in_phys_range(-1.0) correctly returns false.
- *
- * @param[in] value Physical signal value to check.
- *
- * @return true if in range, false otherwise.
- */
-bool pm3r_can_setpoint_compact_dddphi_x_is_in_phys_range(double value);
-
-/**
- * Encode given signal by applying scaling and offset.
- *
- * @param[in] value Signal to encode.
- *
- * @return Encoded signal.
- */
-int16_t pm3r_can_setpoint_compact_dddphi_y_encode(double value);
-
-/**
- * Decode given signal by applying scaling and offset.
- *
- * @param[in] value Signal to decode.
- *
- * @return Decoded signal.
- */
-double pm3r_can_setpoint_compact_dddphi_y_decode(int16_t value);
-
-/**
- * Check that given signal is in allowed range.
- *
- * @param[in] value Signal to check.
- *
- * @return true if in range, false otherwise.
- */
-bool pm3r_can_setpoint_compact_dddphi_y_is_in_range(int16_t value);
-
-/**
- * Check that given physical value is in allowed range before encoding.
- *
- * Use this BEFORE calling _encode() to avoid silent integer overflow:
- *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
- *   is_in_phys_range(-1.0) correctly returns false.
- *
- * @param[in] value Physical signal value to check.
- *
- * @return true if in range, false otherwise.
- */
-bool pm3r_can_setpoint_compact_dddphi_y_is_in_phys_range(double value);
-
-/**
- * Encode given signal by applying scaling and offset.
- *
- * @param[in] value Signal to encode.
- *
- * @return Encoded signal.
- */
-int16_t pm3r_can_setpoint_compact_dddphi_z_encode(double value);
-
-/**
- * Decode given signal by applying scaling and offset.
- *
- * @param[in] value Signal to decode.
- *
- * @return Decoded signal.
- */
-double pm3r_can_setpoint_compact_dddphi_z_decode(int16_t value);
-
-/**
- * Check that given signal is in allowed range.
- *
- * @param[in] value Signal to check.
- *
- * @return true if in range, false otherwise.
- */
-bool pm3r_can_setpoint_compact_dddphi_z_is_in_range(int16_t value);
-
-/**
- * Check that given physical value is in allowed range before encoding.
- *
- * Use this BEFORE calling _encode() to avoid silent integer overflow:
- *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
- *   is_in_phys_range(-1.0) correctly returns false.
- *
- * @param[in] value Physical signal value to check.
- *
- * @return true if in range, false otherwise.
- */
-bool pm3r_can_setpoint_compact_dddphi_z_is_in_phys_range(double value);
 
 /**
  * Pack message Compact_1.
