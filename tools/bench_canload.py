@@ -37,7 +37,15 @@ the statuses (SET_MODE decomp_stream 1). The compact profile (SET_MODE profile C
 SetpointCompact and the three drives' Compact frames instead; the full Status it sends on
 REQUEST_STATUS is on demand, not part of the stream.
 
-    .venv/bin/python tools/bench_canload.py [--dbc FILE] [--json FILE]
+What the compact profile's resolutions cost against the ideal trajectory (`quantisation_cost`,
+with the reference library): every built-in trajectory sampled at GOAL_RATE_HZ, the reference at
+each ideal setpoint against the reference at the setpoint as the drives decode it from its
+SetpointCompact frame (pm3r_hil.planning.compact_stream), the largest |difference| of q, qd,
+qdd and tau over the samples and motors, each as a share of that quantity's peak over the
+trajectory (q: of its peak travel from the first sample), on each machine given. A trajectory
+stops at its first setpoint the frame cannot carry or the guard refuses.
+
+    .venv/bin/python tools/bench_canload.py [--dbc FILE] [--json FILE] [--ref LIB PARAMS...]
 """
 
 from __future__ import annotations
@@ -275,12 +283,22 @@ def analyse(dbc: Path, rates: Sequence[float] = RATES_HZ) -> dict[str, object]:
                 "best": (load_at(uses, 1.0, False) - load_at(uses, 0.0, False)) * 1e6,
                 "worst": (load_at(uses, 1.0, True) - load_at(uses, 0.0, True)) * 1e6,
             },
-            "cyclic_load": {"best": load_at(uses, 0.0, False), "worst": load_at(uses, 0.0, True)},
+            "cyclic_load": {
+                "best": load_at(uses, 0.0, False),
+                "worst": load_at(uses, 0.0, True),
+            },
             "loads": [
-                {"rate_hz": r, "best": load_at(uses, r, False), "worst": load_at(uses, r, True)}
+                {
+                    "rate_hz": r,
+                    "best": load_at(uses, r, False),
+                    "worst": load_at(uses, r, True),
+                }
                 for r in rates
             ],
-            "max_rate_hz": {"best": max_rate(uses, worst=False), "worst": max_rate(uses)},
+            "max_rate_hz": {
+                "best": max_rate(uses, worst=False),
+                "worst": max_rate(uses),
+            },
         }
     goal: dict[str, object] = {"rate_hz": GOAL_RATE_HZ, "limit": LOAD_LIMIT}
     for mode in ("status", "compact"):
@@ -291,19 +309,94 @@ def analyse(dbc: Path, rates: Sequence[float] = RATES_HZ) -> dict[str, object]:
     return result
 
 
+COST_QUANTITIES: Final = ("q", "qd", "qdd", "tau")
+
+
+def quantisation_cost(
+    dbc: Path, library: Path, machines: Sequence[Path], rate_hz: float = GOAL_RATE_HZ
+) -> dict[str, object]:
+    """Per machine and trajectory: the compact setpoint's cost against the ideal trajectory
+    (see the module docstring), and the worst over the trajectories."""
+    import numpy as np  # noqa: PLC0415 (only this part needs numpy and the reference)
+
+    from pm3r_hil.planning import compact_stream  # noqa: PLC0415
+    from pm3r_hil.protocol import ProtocolError  # noqa: PLC0415
+    from pm3r_hil.reference import Reference, Setpoint  # noqa: PLC0415
+
+    protocol = Protocol(dbc)
+    ref = Reference(library)
+    out: dict[str, object] = {"rate_hz": rate_hz, "machines": {}}
+    machines_doc: dict[str, object] = {}
+    for path in machines:
+        params = ref.load_params(path)
+        per_traj: dict[str, dict[str, float]] = {}
+        for name, _ in ref.trajectory_names():
+            with ref.trajectory(name) as traj:
+                n = math.floor(traj.duration * rate_hz) + 1
+                us = [round(k * 1e6 / rate_hz) for k in range(n)]
+                ideal = ref.expected(params, traj, [u / 1e6 for u in us])
+            sps = [Setpoint(ideal.phi[k], ideal.dphi[k], ideal.ddphi[k]) for k in range(n)]
+            try:
+                _, dec = compact_stream(protocol, params.limits.dddphi_max, us, sps)
+            except ProtocolError as exc:
+                n = int(exc.args[1]) if len(exc.args) > 1 else 0
+                _, dec = compact_stream(protocol, params.limits.dddphi_max, us[:n], sps[:n])
+            got = ref.expected_at_setpoints(
+                params,
+                [u / 1e6 for u in us[:n]],
+                phi=dec["phi"],
+                dphi=dec["dphi"],
+                ddphi=dec["ddphi"],
+                dddphi=dec["dddphi"],
+            )
+            bad = np.flatnonzero((ideal.guard[:n] != 0) | (got.guard != 0))
+            rows = np.arange(int(bad[0]) if bad.size else n)
+            if rows.size < 2:
+                continue
+            doc: dict[str, float] = {"samples": float(rows.size)}
+            for q in COST_QUANTITIES:
+                a, b = getattr(ideal, q)[rows], getattr(got, q)[rows]
+                base = a - a[0] if q == "q" else a
+                peak = float(np.max(np.abs(base)))
+                worst = float(np.max(np.abs(b - a)))
+                doc[f"{q}_worst"] = worst
+                doc[f"{q}_share"] = worst / peak if peak > 0.0 else 0.0
+            per_traj[name] = doc
+        shares = {
+            q: max((d[f"{q}_share"] for d in per_traj.values()), default=0.0)
+            for q in COST_QUANTITIES
+        }
+        machines_doc[path.name] = {"trajectories": per_traj, "worst_share": shares}
+    out["machines"] = machines_doc
+    return out
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n", 1)[0])
     ap.add_argument("--dbc", type=Path, default=DEFAULT_DBC)
     ap.add_argument("--json", type=Path, default=None, help="write the analysis here")
+    ap.add_argument(
+        "--ref",
+        nargs="+",
+        metavar=("LIB", "PARAMS"),
+        default=None,
+        help="also the compact profile's quantisation cost: the reference library, machines",
+    )
     args = ap.parse_args(argv)
     try:
         res = analyse(args.dbc)
+        if args.ref:
+            lib, *machines = (Path(p) for p in args.ref)
+            res["quantisation"] = quantisation_cost(args.dbc, lib, machines)
     except (OSError, ValueError) as exc:
         print(f"bench_canload: {exc}", file=sys.stderr)
         return 1
     if args.json:
         args.json.write_text(json.dumps(res, indent=2) + "\n", encoding="utf-8")
-    for mode, title in (("status", "verification profile"), ("compact", "compact profile")):
+    for mode, title in (
+        ("status", "verification profile"),
+        ("compact", "compact profile"),
+    ):
         status = res[mode]
         assert isinstance(status, dict)
         print(title)
@@ -313,6 +406,21 @@ def main(argv: Sequence[str] | None = None) -> int:
                 f"{100 * row['worst']:5.1f}% (payload stuffing none .. worst case)"
             )
         print(f"highest rate under {100 * LOAD_LIMIT:.0f}%: {status['max_rate_hz']}")
+    goal = res["goal"]
+    assert isinstance(goal, dict)
+    for mode in ("status", "compact"):
+        g = goal[mode]
+        print(
+            f"goal, three drives at {goal['rate_hz']:.0f} Hz under {100 * LOAD_LIMIT:.0f}%: "
+            f"{'compact' if mode == 'compact' else 'verification'} "
+            f"{100 * g['load_worst']:.1f}% ({'met' if g['met'] else 'not met'})"
+        )
+    cost = res.get("quantisation")
+    if isinstance(cost, dict):
+        for machine, doc in cost["machines"].items():
+            w = doc["worst_share"]
+            shares = ", ".join(f"{q} {w[q]:.2e}" for q in COST_QUANTITIES)
+            print(f"compact setpoint vs ideal, {machine}: worst share of peak {shares}")
     return 0
 
 

@@ -1668,10 +1668,52 @@ def _render_can_compact(can: Mapping[str, Any]) -> list[str]:
         "",
         f"Highest setpoint rate at or under 70% in the compact profile: "
         f"**{cp['max_rate_hz']['worst']:,.0f} Hz** with worst-case payload stuffing "
-        f"({cp['max_rate_hz']['best']:,.0f} Hz with none). docs/protocol.md says why 2.5 kHz "
-        "does not fit with three drives at these frames' resolutions.",
+        f"({cp['max_rate_hz']['best']:,.0f} Hz with none).",
+        "",
+        *_render_can_quantisation(can.get("quantisation")),
+    ]
+
+
+def _render_can_quantisation(cost: Mapping[str, Any] | None) -> list[str]:
+    """What the compact setpoint's resolutions cost against the ideal trajectory."""
+    if not cost:
+        return []
+    rows = [
+        [machine, name]
+        + [
+            f"{t[f'{q}_worst']:.2e} ({100 * t[f'{q}_share']:.3f}%)"
+            for q in ("q", "qd", "qdd", "tau")
+        ]
+        for machine, doc in cost["machines"].items()
+        for name, t in doc["trajectories"].items()
+    ]
+    return [
+        f"Compact setpoint against the ideal trajectory at {cost['rate_hz']:,.0f} Hz (the "
+        "reference at the setpoint as decoded minus at the ideal one; worst over the samples "
+        "and motors, and its share of the peak: q of the peak travel; the drives are checked "
+        "at the decoded setpoint, docs/protocol.md):",
+        "",
+        *table(
+            ["machine", "trajectory", "q [m]", "qd [m/s]", "qdd [m/s^2]", "tau [N*m]"],
+            rows,
+            "llllll",
+        ),
         "",
     ]
+
+
+def can_analysis() -> dict[str, Any]:
+    """bench_canload's bus load of the DBC and, where the reference library is known
+    (PM3R_REF_LIB, as make bench sets it), the compact setpoint's quantisation cost on the
+    default and the asymmetric machine."""
+    can = bench_canload.analyse(bench_canload.DEFAULT_DBC)
+    lib = os.environ.get("PM3R_REF_LIB")
+    if lib:
+        machines = [TOP / "host/params/default.json", TOP / "host/params/asymmetric.json"]
+        can["quantisation"] = bench_canload.quantisation_cost(
+            bench_canload.DEFAULT_DBC, Path(lib), machines
+        )
+    return can
 
 
 def method_text(doc: Mapping[str, Any]) -> list[str]:
@@ -2022,7 +2064,7 @@ def collect(args: argparse.Namespace) -> dict[str, Any]:
         doc[key] = (
             {"measured": False, "reason": skip[name]} if name in skip else part(name, fn, out, args)
         )
-    can = part("can", bench_canload.analyse, bench_canload.DEFAULT_DBC)
+    can = part("can", can_analysis)
     if can is not None:
         hil_doc = doc.get("hil") or {}
         if hil_doc.get("measured"):

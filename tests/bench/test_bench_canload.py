@@ -114,35 +114,37 @@ def test_load_is_linear_and_the_rate_solves_it() -> None:
 
 
 def test_compact_profile_counted_by_hand() -> None:
-    """The compact profile: SetpointCompact (0x082, 48 bytes) and Compact_1..3 (0x131..0x133,
-    16 bytes) per setpoint.
+    """The compact profile: SetpointCompact (0x082, 24 bytes) and Compact_1..3 (0x131..0x133,
+    12 bytes) per setpoint.
 
     SetpointCompact header: SOF 0, ID 000 1000 0010: SOF and three 0s (four), 1, five 0s
     (stuff 1 after the fifth), 1, 0, RRS 0, IDE 0, FDF 1, res 0, BRS 1: 1 nominal stuff bit,
-    31 nominal bits. ESI 0, DLC 14 = 1110; 48 bytes: 21-bit CRC, 7 fixed stuff bits. Best data
-    phase 1 + 4 + 384 + 4 + 21 + 7 = 421 bits: 31 + 421 / 5 = 115.2 us. Worst: DLC ends in one
-    0, so the first stuff bit can come after 4 data bits, then every 4: 1 + (384 - 4) / 4 = 96
-    more: 31 + 517 / 5 = 134.4 us.
+    31 nominal bits. ESI 0, DLC 12 = 1100; 24 bytes: 21-bit CRC, 7 fixed stuff bits. Best data
+    phase 1 + 4 + 192 + 4 + 21 + 7 = 229 bits: 31 + 229 / 5 = 76.8 us. Worst: DLC ends in two
+    0s, so the first stuff bit can come after 3 data bits, then every 4: 1 + (192 - 3) // 4 =
+    48 more: 31 + 277 / 5 = 86.4 us.
     Compact_1, ID 001 0011 0001: runs of at most three (SOF and 00, then 1, 00, 11, 000, 1, RRS
     and IDE 00, 1, 0, 1): no stuff bit, 30 nominal bits; Compact_2 (...0010) and Compact_3
-    (...0011) likewise. DLC 10 = 1010, 16 bytes: 17-bit CRC, 6 fixed stuff bits. Best data
-    phase 1 + 4 + 128 + 4 + 17 + 6 = 160 bits: 30 + 32 = 62 us; worst, DLC ending in one 0:
-    1 + (128 - 4) / 4 = 32 more, 30 + 192 / 5 = 68.4 us.
-    Per setpoint: best 115.2 + 3 x 62 = 301.2 us, worst 134.4 + 3 x 68.4 = 339.6 us, so at
-    2.5 kHz the worst case is 84.9% plus the heartbeats: over 70%."""
+    (...0011) likewise. DLC 9 = 1001, 12 bytes: 17-bit CRC, 6 fixed stuff bits. Best data
+    phase 1 + 4 + 96 + 4 + 17 + 6 = 128 bits: 30 + 25.6 = 55.6 us; worst, DLC ending in one 1:
+    1 + (96 - 4) // 4 = 24 more, 30 + 152 / 5 = 60.4 us.
+    Per setpoint: best 76.8 + 3 x 55.6 = 243.6 us, worst 86.4 + 3 x 60.4 = 267.6 us, so at
+    2.5 kHz the worst case is 66.9% plus the heartbeats (3 x 32 bytes each 100 ms, about
+    0.3%): under 70%, the goal."""
     uses = cl.protocol_frames(Protocol(cl.DEFAULT_DBC), profile="compact")
     names = sorted(u.name for u in uses if u.per_setpoint)
     assert names == ["Compact_1", "Compact_2", "Compact_3", "SetpointCompact"]
-    best, worst = cl.frame_bits_bounds(0x082, 48)
-    assert (best.nominal, best.data, worst.data) == (31, 421, 517)
+    best, worst = cl.frame_bits_bounds(0x082, 24)
+    assert (best.nominal, best.data, worst.data) == (31, 229, 277)
     for ident in (0x131, 0x132, 0x133):
-        best, worst = cl.frame_bits_bounds(ident, 16)
-        assert (best.nominal, best.data, worst.data) == (30, 160, 192)
+        best, worst = cl.frame_bits_bounds(ident, 12)
+        assert (best.nominal, best.data, worst.data) == (30, 128, 152)
     t_best = cl.load_at(uses, 1.0, worst=False) - cl.load_at(uses, 0.0, worst=False)
     t_worst = cl.load_at(uses, 1.0) - cl.load_at(uses, 0.0)
-    assert t_best == pytest.approx(301.2e-6, rel=1e-12)
-    assert t_worst == pytest.approx(339.6e-6, rel=1e-12)
-    assert cl.load_at(uses, 2500.0) > cl.LOAD_LIMIT
-    assert cl.load_at(uses, 2500.0) == pytest.approx(2500.0 * 339.6e-6 + cl.load_at(uses, 0.0))
+    assert t_best == pytest.approx(243.6e-6, rel=1e-12)
+    assert t_worst == pytest.approx(267.6e-6, rel=1e-12)
+    assert cl.load_at(uses, 0.0) == pytest.approx(0.003, abs=0.0005)
+    assert cl.load_at(uses, 2500.0) <= cl.LOAD_LIMIT
+    assert cl.load_at(uses, 2500.0) == pytest.approx(2500.0 * 267.6e-6 + cl.load_at(uses, 0.0))
     with pytest.raises(ValueError, match="profile"):
         cl.protocol_frames(Protocol(cl.DEFAULT_DBC), profile="fast")

@@ -18,8 +18,10 @@ Like the drive (firmware/protocol/README.md), it keeps the newest Wrench frame (
 uses it from the next setpoint on, takes SET_MODE in IDLE only, and with decomp_stream sends a
 Decomp_N after every status in ENABLED, its parts the reference's tau_cause / tau_body. In the
 compact profile (SET_MODE profile COMPACT) it answers with Compact_N instead of Status_N, but
-with the full Status_N after a REQUEST_STATUS (ENABLED only); it takes SetpointCompact as a
-Setpoint in either profile. q_offset moves the Compact frame's theta_cmd by 2 pi / lead as much.
+with the full Status_N after a REQUEST_STATUS (ENABLED only); it takes SetpointCompact in
+either profile, as the Setpoint that pm3r_hil.protocol.CompactDecoder makes of it (the drive's
+rules: seq and time unwrapped, a time not after the newest refused, dddphi derived), restarted
+at each ENABLE. q_offset moves the Compact frame's theta_cmd by 2 pi / lead as much.
 
 Its guard is the reference's verdict (PM3R_REF_ERR_* = pm3r_status): a refused sample gives a
 Fault frame, then a status in FAULT.
@@ -92,6 +94,8 @@ class DriveDouble:
         # The newest Wrench frame's values as decoded (force N, point m, moment N*m).
         self.wrench: dict[str, tuple[float, float, float]] = {}
         self.index = 0  # setpoints accepted since the start, to find injections by index
+        self.decoder = protocol.compact_decoder(float(params.limits.dddphi_max))
+        self.clock_us = 0  # the newest setpoint's time: where a new compact stream starts
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._serve, daemon=True)
 
@@ -153,8 +157,19 @@ class DriveDouble:
                 continue
             if frame.name.startswith("Command_"):
                 self._command(int(frame.name[-1]), frame.signals)
-            elif frame.name in ("Setpoint", "SetpointCompact"):
+            elif frame.name == "Setpoint":
                 self._setpoint(frame.signals)
+            elif frame.name == "SetpointCompact":
+                got = self.decoder.take(bytes(msg.data))
+                if got is None:
+                    for node in (1, 2, 3):
+                        self.counters[node]["refused"] += 1
+                    continue
+                values: dict[str, float | int] = {"seq": got.seq, "time_us": got.time_us}
+                for name in ("phi", "dphi", "ddphi", "dddphi"):
+                    for axis, v in zip(AXES, getattr(got, name), strict=True):
+                        values[f"{name}_{axis}"] = v
+                self._setpoint(values)
             elif frame.name == "Wrench":
                 self.wrench = {
                     name: (
@@ -181,6 +196,7 @@ class DriveDouble:
             self.counters[node]["refused"] += 1
         elif command == Command.ENABLE:
             self.state[node] = DriveState.ENABLED
+            self.decoder.restart(self.clock_us)
         elif command == Command.SET_MODE:
             self.decomp_stream[node] = bool(sig["decomp_stream"])
             self.profile[node] = Profile(int(sig["profile"]))
@@ -194,6 +210,7 @@ class DriveDouble:
 
     def _setpoint(self, sig: Mapping[str, float | int]) -> None:
         k = self.index
+        self.clock_us = int(sig["time_us"])
         self.index += 1
         inp = InputStruct()
         for name in ("phi", "dphi", "ddphi", "dddphi"):
@@ -273,7 +290,7 @@ class DriveDouble:
                 "flag_seq_gap": 0,
                 "flag_underrun": 0,
                 "tau": status["tau"],
-                "theta_cmd": float(status["theta_cmd"]) + offset,
+                "theta_cmd": _wrapped_theta(float(status["theta_cmd"]) + offset),
                 "omega_cmd": status["omega_cmd"],
                 "following_error": 0.0,
             },
@@ -301,3 +318,9 @@ class DriveDouble:
                 **{f"tau_{name}": v for name, v in parts.items()},
             },
         )
+
+
+def _wrapped_theta(theta: float) -> float:
+    """Compact_N's theta_cmd: the angle in 2^-20 rad, its low 24 bits (modulo 16 rad)."""
+    raw = round(theta * 2.0**20)
+    return (((raw + 2**23) % 2**24) - 2**23) * 2.0**-20

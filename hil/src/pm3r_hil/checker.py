@@ -23,12 +23,19 @@ reference's guard refuses a sample, raised exactly that CORE fault at exactly th
 counted no bad, refused or missing frame, set no saturation, gap or underrun flag, and ran to
 the end; and nothing outside the DBC appeared on the bus.
 
-Compact profile (RunConfig.profile COMPACT, lockstep): the Compact_N frames stand for the
-statuses. Their q and qd are theta_cmd and omega_cmd times the chain's lead / 2 pi (the frame
-carries the motor's angle and speed commands, 2 pi q / lead and 2 pi qd / lead, with the Status's
-bits), tau as it is, all at the setpoint's time, with the tolerances above; qdd is checked on the
-full statuses the bridge requests (REQUEST_STATUS every full_status_every setpoints), which must
-come, one per request. Every other rule holds as for the statuses.
+Compact profile (RunConfig.profile COMPACT, lockstep, open loop): the Compact_N frames stand for
+the statuses, and the reference is evaluated at the setpoints as the drives decoded them from the
+SetpointCompact frames (the plan's `expected`, pm3r_hil.planning): that frame's resolutions are
+command resolutions, and a drive's job is to compute right from what it received. A Compact
+frame's q and qd are theta_cmd (unwrapped against the drive's previous answer: the frame carries
+it modulo 16 rad) and omega_cmd times the chain's lead / 2 pi, tau as it is, all at the
+setpoint's time; each is judged with the tolerance above plus half an LSB of the Compact field it
+comes from (theta_cmd 2^-20 rad, omega_cmd 2^-7 rad/s, tau 2^-19 N*m, the first two through the
+lead): a stated rule for fields coarser than the Status's, not a tuned allowance. qdd is checked
+on the full statuses the bridge requests (REQUEST_STATUS every full_status_every setpoints),
+which must come, one per request, and whose time_us must agree with the setpoint's in its low 16
+bits (the drive unwraps the compact time against its own clock). Every other rule holds as for
+the statuses.
 
 Closed loop (RunConfig.closed_loop) adds: per drive, one Servo_N per status, with the status's
 seq and time and the feedforward flags SET_FF asked for ("servo"); the plant ran to the end,
@@ -44,7 +51,7 @@ the reference at t + T/2.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Final
 
@@ -142,19 +149,36 @@ def _valid_indices(record: RunRecord) -> list[int]:
 
 def answers(record: RunRecord, node: int) -> dict[int, Status]:
     """Drive node's answer to each setpoint: its Status, or a Compact frame as the Status it
-    stands for (q and qd from the motor commands through the lead; qdd and power NaN, not
-    carried; time the setpoint's)."""
+    stands for (theta_cmd unwrapped against the answer before; q and qd from the motor commands
+    through the lead; qdd and power NaN, not carried; time the setpoint's)."""
     rec = record.nodes[node]
     if not rec.compact:
         return rec.status
     plan = record.plan
     per_rad = plan.leads[node - 1] / (2.0 * math.pi)  # m/rad
-    out = {k: _from_compact(c, k, plan.time_us[k], per_rad) for k, c in rec.compact.items()}
-    out.update(rec.status)
-    return dict(sorted(out.items()))
+    out: dict[int, Status] = {}
+    theta = 0.0  # rad, the previous answer's motor angle
+    for k in sorted({*rec.compact, *rec.status}):
+        full = rec.status.get(k)
+        if full is not None:
+            out[k] = full
+            theta = full.theta_cmd
+            continue
+        c = rec.compact[k]
+        theta = unwrap_theta(c.theta_cmd, theta)
+        out[k] = _from_compact(c, k, plan.time_us[k], theta, per_rad)
+    return out
 
 
-def _from_compact(c: Compact, k: int, time_us: int, per_rad: float) -> Status:
+THETA_WRAP: Final = 16.0  # rad: Compact_N's theta_cmd holds its low 24 bits of 2^-20 rad
+
+
+def unwrap_theta(wrapped: float, previous: float) -> float:
+    """The motor angle nearest `previous` that is `wrapped` modulo THETA_WRAP."""
+    return previous + (wrapped - previous + THETA_WRAP / 2) % THETA_WRAP - THETA_WRAP / 2
+
+
+def _from_compact(c: Compact, k: int, time_us: int, theta: float, per_rad: float) -> Status:
     return Status(
         node=c.node,
         seq=k & 0xFFFF,
@@ -165,16 +189,29 @@ def _from_compact(c: Compact, k: int, time_us: int, per_rad: float) -> Status:
         flag_seq_gap=c.flag_seq_gap,
         flag_underrun=c.flag_underrun,
         fault=c.fault,
-        q=c.theta_cmd * per_rad,
+        q=theta * per_rad,
         qd=c.omega_cmd * per_rad,
         qdd=math.nan,
         tau=c.tau,
         power=math.nan,
-        theta_cmd=c.theta_cmd,
+        theta_cmd=theta,
         omega_cmd=c.omega_cmd,
         tau_cmd=c.tau,
         compute_ns=0,
     )
+
+
+def compact_allowance(lsb: Mapping[str, float], lead: float) -> dict[str, float]:
+    """Half an LSB of the Compact_N field each checked quantity comes from, in its unit: q from
+    theta_cmd and qd from omega_cmd through lead / 2 pi (m/rad), tau as it is. lsb: the
+    fields' LSBs (theta_cmd, omega_cmd, tau), from the DBC."""
+    per_rad = lead / (2.0 * math.pi)
+    return {
+        "q": 0.5 * lsb["theta_cmd"] * per_rad,
+        "qd": 0.5 * lsb["omega_cmd"] * per_rad,
+        "qdd": 0.0,
+        "tau": 0.5 * lsb["tau"],
+    }
 
 
 def peaks(expected: Expected, indices: Sequence[int]) -> dict[str, float]:
@@ -192,10 +229,11 @@ def check(
     reference_at: ReferenceAt | None = None,
     plant_dynamics: DynamicsCheck | None = None,
 ) -> Verdict:
-    """All rows of the table. expected is the reference at the plan's setpoint times;
-    reference_at evaluates it at other times, for statuses whose time is not their setpoint's
-    (real time); without it such a status fails. plant_dynamics: a closed-loop run's plant
-    log against the reference (its row fails if a closed-loop run has none)."""
+    """All rows of the table. expected is the reference at the plan's setpoint times (the
+    compact profile: at the setpoints as decoded); reference_at evaluates it at other times, for
+    statuses whose time is not their setpoint's (real time); without it such a status fails.
+    plant_dynamics: a closed-loop run's plant log against the reference (its row fails if a
+    closed-loop run has none)."""
     plan = record.plan
     tol = TOLERANCES[plan.config.variant]
     valid = _valid_indices(record)
@@ -208,6 +246,15 @@ def check(
         ks = [k for k in valid if k in status and status[k].state == DriveState.ENABLED]
         t_set = np.array([plan.time_us[k] / 1e6 for k in ks])
         t_got = np.array([status[k].time_us / 1e6 for k in ks])
+        compact = plan.config.profile == Profile.COMPACT
+        if compact:
+            # The drive unwraps SetpointCompact's 16-bit time against its own clock.
+            t_got = np.array(
+                [
+                    (plan.time_us[k] + ((status[k].time_us - plan.time_us[k]) & 0xFFFF)) / 1e6
+                    for k in ks
+                ]
+            )
         off_time = np.flatnonzero(np.abs(t_got - t_set) > 0.5e-6)
         expected_rows = {name: getattr(expected, name)[ks, axis] for name in QUANTITIES}
         t_eval = t_set
@@ -227,6 +274,10 @@ def check(
             measured = np.array([getattr(status[k], name) for k in ks], dtype=np.float64)
             want = np.asarray(expected_rows[name], dtype=np.float64)
             limit = tol.limit(name, peak[name])
+            if compact:
+                if plan.compact_lsb is None:
+                    raise ValueError("check: a compact plan without the Compact frame's LSBs")
+                limit += compact_allowance(plan.compact_lsb, plan.leads[axis])[name]
             # Compact profile: qdd only where a full status came (a Compact frame has none).
             have = ~np.isnan(measured)
             series[(node, name)] = Series(t_eval[have], measured[have], want[have], limit)

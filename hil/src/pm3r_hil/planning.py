@@ -4,7 +4,10 @@ The setpoints are the reference trajectory sampled at t_k = time_us_k / 1e6, tim
 round(k * 1e6 / rate) (so the time on the wire and the time the reference is evaluated at are
 the same number), k = 0 .. floor(duration * rate), as `pm3r-ref simulate` samples. Expected
 values come from the reference at those times (pm3r_hil.reference: no copy of the model here),
-with the run's constant external wrench, if any, as the drives get it in the Wrench frame.
+with the run's constant external wrench, if any, as the drives get it in the Wrench frame. In
+the compact profile they come from the reference at the setpoints as the drives decode them
+from the SetpointCompact frames (pm3r_hil.protocol.CompactDecoder): that frame's resolutions are
+command resolutions (docs/protocol.md, "Profiles").
 """
 
 from __future__ import annotations
@@ -12,12 +15,14 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
+import can
 import numpy as np
 
 from pm3r_hil.bounds import STREAM_S_MAX, check_setpoints
 from pm3r_hil.params_layout import ParamsStruct
-from pm3r_hil.protocol import Profile, Protocol, ProtocolError, Wrench
+from pm3r_hil.protocol import Profile, Protocol, ProtocolError, SetpointLike, Wrench
 from pm3r_hil.reference import Expected, Reference, Setpoint, Trajectory
+from pm3r_hil.results import FloatArray
 from pm3r_hil.runner import Plan, RunConfig, RunError
 
 
@@ -89,23 +94,33 @@ def make_plan(
     with ref.trajectory(cfg.trajectory) as traj:
         duration = cfg.duration_s if cfg.duration_s is not None else traj.duration
         us = sample_times_us(cfg.rate_hz, duration)
-        expected = expected_at(ref, params, traj, [u / 1e6 for u in us], cfg.wrench)
+        if cfg.profile == Profile.COMPACT:
+            compact = _compact_frames(protocol, params, cfg, traj, us)
+            dec = compact[1]
+            expected = ref.expected_at_setpoints(
+                params,
+                [u / 1e6 for u in us],
+                phi=dec["phi"],
+                dphi=dec["dphi"],
+                ddphi=dec["ddphi"],
+                dddphi=dec["dddphi"],
+                wrench=cfg.wrench,
+            )
+        else:
+            expected = expected_at(ref, params, traj, [u / 1e6 for u in us], cfg.wrench)
     refused = np.flatnonzero(expected.guard != 0)
     guard_index = int(refused[0]) if refused.size else None
     count = guard_index + 1 if guard_index is not None else len(us)
     frames = []
     for k in range(count):
+        if cfg.profile == Profile.COMPACT:
+            frames.append(compact[0][k])
+            continue
         sp = Setpoint(expected.phi[k], expected.dphi[k], expected.ddphi[k], expected.dddphi[k])
         try:
-            if cfg.profile == Profile.COMPACT:
-                frames.append(protocol.setpoint_compact_frame(k, us[k], sp))
-            else:
-                frames.append(protocol.setpoint_frame(k, us[k], sp))
+            frames.append(protocol.setpoint_frame(k, us[k], sp))
         except ProtocolError as exc:
-            raise RunError(
-                f"{cfg.trajectory}: the setpoint at t = {us[k] / 1e6:.6f} s does not fit the "
-                f"protocol: {exc}"
-            ) from exc
+            raise _unfit(cfg, us[k], exc) from exc
     plan = Plan(
         config=cfg,
         time_us=tuple(us[:count]),
@@ -116,8 +131,59 @@ def make_plan(
         phi0=_vec3(expected.phi[0]),
         dphi0=_vec3(expected.dphi[0]),
         leads=(params.chain[0].lead, params.chain[1].lead, params.chain[2].lead),
+        compact_lsb=protocol.compact_lsb() if cfg.profile == Profile.COMPACT else None,
     )
     return plan, expected
+
+
+def _unfit(cfg: RunConfig, time_us: int, exc: ProtocolError) -> RunError:
+    return RunError(
+        f"{cfg.trajectory}: the setpoint at t = {time_us / 1e6:.6f} s does not fit the "
+        f"protocol: {exc.args[0] if exc.args else exc}"
+    )
+
+
+def compact_stream(
+    protocol: Protocol, dddphi_max: float, us: Sequence[int], setpoints: Sequence[SetpointLike]
+) -> tuple[list[can.Message], dict[str, FloatArray]]:
+    """The SetpointCompact frames of the setpoints at the times us (setpoint k with seq k), and
+    the setpoints each drive decodes from them (phi, dphi, ddphi, dddphi: (n, 3) each), on a
+    machine whose dddphi limit is dddphi_max. ProtocolError (its args[1] the index) for a
+    setpoint that does not fit the frame."""
+    decoder = protocol.compact_decoder(dddphi_max)
+    frames = []
+    rows: dict[str, list[tuple[float, float, float]]] = {
+        k: [] for k in ("phi", "dphi", "ddphi", "dddphi")
+    }
+    for k, (t, sp) in enumerate(zip(us, setpoints, strict=True)):
+        try:
+            frame = protocol.setpoint_compact_frame(k, t, sp)
+        except ProtocolError as exc:
+            raise ProtocolError(str(exc), k) from exc
+        got = decoder.take(bytes(frame.data))
+        if got is None:
+            raise ProtocolError(
+                f"setpoint {k}: its time is not 1..32767 us after the one before", k
+            )
+        frames.append(frame)
+        for key, vec in rows.items():
+            vec.append(getattr(got, key))
+    return frames, {k: np.array(v, dtype=np.float64).reshape(-1, 3) for k, v in rows.items()}
+
+
+def _compact_frames(
+    protocol: Protocol, params: ParamsStruct, cfg: RunConfig, traj: Trajectory, us: Sequence[int]
+) -> tuple[list[can.Message], dict[str, FloatArray]]:
+    """The compact profile's stream of the trajectory (compact_stream): its resolutions are
+    the commands', so the drives are checked against the reference at the setpoints as decoded
+    (docs/protocol.md, "Profiles")."""
+    try:
+        return compact_stream(
+            protocol, params.limits.dddphi_max, us, [traj.sample(t / 1e6) for t in us]
+        )
+    except ProtocolError as exc:
+        k = int(exc.args[1]) if len(exc.args) > 1 else 0
+        raise _unfit(cfg, us[k], exc) from exc
 
 
 def _vec3(row: Sequence[float]) -> tuple[float, float, float]:

@@ -170,7 +170,8 @@ class Status:
 @dataclass(frozen=True)
 class Compact:
     """Compact_N (profile COMPACT): sent instead of Status_N, one per setpoint. tau, theta_cmd
-    and omega_cmd as in Status_N; no time (the one of the setpoint whose seq it echoes)."""
+    and omega_cmd as in Status_N at coarser LSBs (pm3r.dbc), theta_cmd wrapped; no time (the
+    one of the setpoint whose seq it echoes)."""
 
     node: int
     seq8: int  # the low 8 bits of the setpoint's seq
@@ -180,9 +181,22 @@ class Compact:
     flag_seq_gap: bool
     flag_underrun: bool
     tau: float  # N*m at motor N's shaft (the core's feedforward torque)
-    theta_cmd: float  # rad
+    theta_cmd: float  # rad, modulo 16 rad (in -8..8): unwrap against the previous answer
     omega_cmd: float  # rad/s
     following_error: float  # rad (closed loop; 0 in open loop)
+
+
+@dataclass(frozen=True)
+class DecodedSetpoint:
+    """A setpoint as a drive holds it once a frame is decoded (pm3r.dbc): seq and time_us
+    unwrapped, the values in SI, each an exact binary fraction of its raw integer."""
+
+    seq: int
+    time_us: int
+    phi: Vec3  # rad
+    dphi: Vec3  # rad/s
+    ddphi: Vec3  # rad/s^2
+    dddphi: Vec3  # rad/s^3 (SetpointCompact: derived by the drive)
 
 
 @dataclass(frozen=True)
@@ -330,8 +344,25 @@ class Protocol:
         return self._encode(self.setpoint, self.setpoint_values(seq, time_us, sp))
 
     def setpoint_compact_frame(self, seq: int, time_us: int, sp: SetpointLike) -> can.Message:
-        """SetpointCompact (broadcast): Setpoint's values, dddphi to 0.5 rad/s^3."""
-        return self._encode(self.setpoint_compact, self.setpoint_values(seq, time_us, sp))
+        """SetpointCompact (broadcast): the low 8 bits of seq and 16 of time_us, phi, dphi and
+        ddphi at the frame's own LSBs (pm3r.dbc), no dddphi (the drive derives it)."""
+        values = self.setpoint_values(seq, time_us, sp)
+        values["seq"] = seq & 0xFF
+        values["time_us"] = time_us & 0xFFFF
+        for axis in AXES:
+            del values[f"dddphi_{axis}"]
+        return self._encode(self.setpoint_compact, values)
+
+    def compact_lsb(self) -> dict[str, float]:
+        """The LSBs of Compact_N's theta_cmd (rad), omega_cmd (rad/s) and tau (N*m)."""
+        msg = self.compact[1]
+        return {
+            k: float(msg.get_signal_by_name(k).scale) for k in ("theta_cmd", "omega_cmd", "tau")
+        }
+
+    def compact_decoder(self, dddphi_max: float, clock_us: int = 0) -> CompactDecoder:
+        """What a drive makes of a stream of SetpointCompact frames (see CompactDecoder)."""
+        return CompactDecoder(self.setpoint_compact, self.setpoint, dddphi_max, clock_us)
 
     def raw_setpoint(self, values: Mapping[str, float | int], length: int = 64) -> can.Message:
         """A Setpoint with no range check, padded or cut to `length` bytes: for tests of the
@@ -481,6 +512,84 @@ class Protocol:
                 },
             )
         return HostFrame(name=msg.name, signals={k: _number(v) for k, v in sig.items()})
+
+
+class CompactDecoder:
+    """A drive's decoding of SetpointCompact frames (pm3r.dbc, SetpointCompact's comments), in
+    the drive's integers, so that the bridge knows the setpoint each drive computed from:
+
+    - seq: unwrapped against the newest setpoint (+ the low 8 bits' difference mod 256); the
+      first of a stream takes the high bits 0;
+    - time_us: the newest's plus the low 16 bits' difference taken in -32768..32767 us, a
+      difference <= 0 refused (None); the first of a stream at the time nearest clock_us;
+    - phi, dphi, ddphi: the raw values times their scales;
+    - dddphi: the difference quotient of ddphi from the newest, in the Setpoint's LSB (2^-17
+      rad/s^3) rounded to nearest (halves away from 0), clamped to the machine's limit and the
+      Setpoint's range; 0 for the first of a stream.
+    """
+
+    def __init__(self, compact: Message, setpoint: Message, dddphi_max: float, clock_us: int = 0):
+        self._msg = compact
+        sig = {s.name: s for s in compact.signals}
+        self._scale = {name: float(sig[f"{name}_x"].scale) for name in ("phi", "dphi", "ddphi")}
+        jerk = setpoint.get_signal_by_name("dddphi_x")
+        self._jerk_scale = float(jerk.scale)
+        # ddphi raw per us in the Setpoint's dddphi LSB: scale_ddphi 1e6 / scale_dddphi, whole.
+        ratio = self._scale["ddphi"] * 1e6 / self._jerk_scale
+        if ratio != int(ratio):
+            raise ProtocolError(f"{compact.name}: ddphi's scale / dddphi's is not a whole number")
+        self._per_us = int(ratio)
+        top = float(jerk.maximum if jerk.maximum is not None else 0.0)
+        self._jerk_max = int(min(dddphi_max, top) / self._jerk_scale)
+        self._clock_us = clock_us & 0xFFFFFFFF
+        self.newest: DecodedSetpoint | None = None
+        self._newest_ddphi: tuple[int, int, int] = (0, 0, 0)
+
+    def restart(self, clock_us: int) -> None:
+        """A new stream (the drive ENABLEd again), its clock at clock_us."""
+        self.newest = None
+        self._clock_us = clock_us & 0xFFFFFFFF
+
+    def take(self, data: bytes) -> DecodedSetpoint | None:
+        """The setpoint a frame's payload stands for, or None if a drive refuses it as not
+        later than its newest (nothing changes then)."""
+        raw = self._msg.decode(bytes(data), decode_choices=False, scaling=False)
+        if not isinstance(raw, dict):
+            raise ProtocolError(f"{self._msg.name}: not a plain message")
+        r = {k: int(_number(v)) for k, v in raw.items()}
+        newest = self.newest
+        ref = newest.time_us if newest is not None else self._clock_us
+        dt = (r["time_us"] - ref) & 0xFFFF
+        dt = dt - 0x10000 if dt >= 0x8000 else dt
+        if newest is not None and dt <= 0:
+            return None
+        seq = newest.seq + ((r["seq"] - newest.seq) & 0xFF) if newest is not None else r["seq"]
+        dd = (r["ddphi_x"], r["ddphi_y"], r["ddphi_z"])
+        jerk = [0, 0, 0]
+        if newest is not None:
+            for i in range(3):
+                n = (dd[i] - self._newest_ddphi[i]) * self._per_us
+                q = (abs(n) + dt // 2) // dt
+                jerk[i] = max(-self._jerk_max, min(self._jerk_max, q if n >= 0 else -q))
+
+        def vec(name: str) -> Vec3:
+            x, y, z = (r[f"{name}_{a}"] * self._scale[name] for a in AXES)
+            return (x, y, z)
+
+        out = DecodedSetpoint(
+            seq=seq & 0xFFFF,
+            time_us=(ref + dt) & 0xFFFFFFFF,
+            phi=vec("phi"),
+            dphi=vec("dphi"),
+            ddphi=vec("ddphi"),
+            dddphi=(
+                jerk[0] * self._jerk_scale,
+                jerk[1] * self._jerk_scale,
+                jerk[2] * self._jerk_scale,
+            ),
+        )
+        self.newest, self._newest_ddphi = out, dd
+        return out
 
 
 def _number(v: object) -> float | int:

@@ -645,6 +645,38 @@ class Reference:
         times = np.array(t, dtype=np.float64).reshape(-1)
         n = times.shape[0]
         cols = {k: np.empty((n, 3)) for k in ("phi", "dphi", "ddphi", "dddphi")}
+        bufs = [_D3() for _ in range(4)]
+        handle = trajectory._live()
+        for k in range(n):
+            tk = float(times[k])
+            code = int(self.lib.pm3r_ref_trajectory_sample(handle, tk, *bufs))
+            if code != 0:
+                raise ReferenceModelError(code, f"trajectory {trajectory.name!r}: t = {tk} s")
+            for arr, buf in zip(cols.values(), bufs, strict=True):
+                arr[k] = buf
+        return self.expected_at_setpoints(params, times, model_map=model_map, wrench=wrench, **cols)
+
+    def expected_at_setpoints(  # noqa: PLR0913
+        self,
+        params: ParamsStruct,
+        t: Sequence[float] | FloatArray,
+        *,
+        phi: FloatArray,
+        dphi: FloatArray,
+        ddphi: FloatArray,
+        dddphi: FloatArray,
+        model_map: int = MAP_EXACT,
+        wrench: Wrench | None = None,
+    ) -> Expected:
+        """The model evaluated at given setpoints ((n, 3) arrays, row k at the time t[k] s):
+        e.g. the setpoints as a drive decodes them from the compact profile's frames. A pose
+        where the model has no value raises."""
+        times = np.array(t, dtype=np.float64).reshape(-1)
+        n = times.shape[0]
+        cols = {
+            k: np.array(v, dtype=np.float64).reshape(n, 3)
+            for k, v in (("phi", phi), ("dphi", dphi), ("ddphi", ddphi), ("dddphi", dddphi))
+        }
         outs = {k: np.empty((n, 3)) for k in ("q", "qd", "qdd", "tau")}
         tau_cause: FloatArray = np.empty((n, CAUSES, 3))
         tau_body: FloatArray = np.empty((n, BODIES, 3))
@@ -653,20 +685,15 @@ class Reference:
         if wrench is not None:
             inp.force[:], inp.point[:], inp.moment[:] = wrench.force, wrench.point, wrench.moment
         err = ctypes.create_string_buffer(ERR_LEN)
-        handle = trajectory._live()
         lib = self.lib
         for k in range(n):
-            tk = float(times[k])
-            code = int(
-                lib.pm3r_ref_trajectory_sample(handle, tk, inp.phi, inp.dphi, inp.ddphi, inp.dddphi)
-            )
-            if code != 0:
-                raise ReferenceModelError(code, f"trajectory {trajectory.name!r}: t = {tk} s")
+            for key, arr in cols.items():
+                getattr(inp, key)[:] = [float(v) for v in arr[k]]
             code = int(lib.pm3r_ref_evaluate(params, model_map, inp, out, err, ERR_LEN))
             if code != 0:
-                raise ReferenceModelError(code, f"t = {tk} s: {err.value.decode(errors='replace')}")
-            for key, arr in cols.items():
-                arr[k] = getattr(inp, key)
+                raise ReferenceModelError(
+                    code, f"t = {float(times[k])} s: {err.value.decode(errors='replace')}"
+                )
             for key, arr in outs.items():
                 arr[k] = getattr(out, key)
             guard[k] = int(out.guard)

@@ -26,7 +26,7 @@ import os
 import signal
 import subprocess
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Final, Literal, TextIO, TypeVar
@@ -168,6 +168,9 @@ class Plan:
     phi0: Vec3 = (0.0, 0.0, 0.0)  # rad
     dphi0: Vec3 = (0.0, 0.0, 0.0)  # rad/s
     leads: Vec3 = (0.0, 0.0, 0.0)  # m/rev per chain: the Compact frames' angles as travel
+    # Compact profile: the LSBs of Compact_N's theta_cmd (rad), omega_cmd (rad/s) and tau
+    # (N*m), from the DBC: the checker's half-LSB allowance.
+    compact_lsb: Mapping[str, float] | None = None
 
     @property
     def count(self) -> int:
@@ -1023,6 +1026,12 @@ def new_record(plan: Plan, drives: DriveProcesses | None) -> RunRecord:
         raise RunError(
             "the compact profile runs in lockstep only: a Compact frame carries no time, and a "
             "real-time drive's values are at its own cycle's"
+        )
+    if cfg.profile != Profile.VERIFICATION and cfg.closed_loop is not None:
+        raise RunError(
+            "the compact profile is checked in open loop only: a closed-loop status holds the "
+            "values at the middle of a control cycle, between the coarse compact setpoints, "
+            "where the check would need the drive's extrapolation of them"
         )
     record = RunRecord(plan=plan, in_vm=in_vm(), nodes={n: NodeRecord(n) for n in cfg.nodes})
     if cfg.timing == "realtime":
