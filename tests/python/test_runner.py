@@ -452,6 +452,32 @@ def test_the_compact_profile_checks_what_the_compact_frames_carry(
     assert failed == {("3", "q")}
 
 
+def test_the_compact_profile_streams_at_2500_hz_on_an_asymmetric_machine(
+    tmp_path: Path, channel: str, protocol: Protocol, ref: Reference
+) -> None:
+    """The compact profile's design rate (2.5 kHz: 400 us steps, the interpolation's h) in
+    lockstep, on host/params/asymmetric.json (unequal chains and leads): 51 setpoints, every
+    one answered, the checks passed against the reference at the decoded setpoints."""
+    machine = Path(__file__).resolve().parents[2] / "host" / "params" / "asymmetric.json"
+    double = DriveDouble(channel, protocol, ref, ref.load_params(machine))
+    extra = ("--profile", "compact", "--full-status-every", "10", "--rate", "2500")
+    status, report = _run(
+        tmp_path, channel, double, *extra, "--params", str(machine), duration="0.02"
+    )
+    assert status == 0, report
+    rows = _rows(report)
+    for node in "123":
+        assert rows[(node, "statuses")]["detail"] == "51/51 received (6 full)"
+        assert rows[(node, "qd")]["passed"] is True
+
+
+def test_the_compact_profile_is_open_loop_only(tmp_path: Path) -> None:
+    argv = ["run", "--attach", "--quiet", "--trajectory", "coning", "--closed-loop"]
+    argv += ["--profile", "compact", "--out", str(tmp_path)]
+    with pytest.raises(RunError, match="open loop only"):
+        prepare(_config(_build_parser().parse_args(argv)))
+
+
 def test_the_compact_profile_is_lockstep_only(tmp_path: Path) -> None:
     argv = ["run", "--attach", "--quiet", "--trajectory", "coning", "--realtime"]
     argv += ["--profile", "compact", "--out", str(tmp_path)]

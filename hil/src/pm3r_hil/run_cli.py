@@ -289,8 +289,9 @@ def add_run_parser(commands: argparse._SubParsersAction[argparse.ArgumentParser]
         choices=("verification", "compact"),
         default="verification",
         help="the drives' answer profile (SET_MODE): verification (default) the full Status_N "
-        "per setpoint; compact SetpointCompact and Compact_N frames (lockstep), checked the same "
-        "way, with a full status requested every --full-status-every setpoints",
+        "per setpoint; compact SetpointCompact and Compact_N frames (lockstep, open loop), "
+        "checked against the reference at the setpoints as the drives decode them, with a full "
+        "status requested every --full-status-every setpoints",
     )
     add_bounded(
         run,
@@ -455,6 +456,10 @@ def _config(args: argparse.Namespace, out_dir: Path | None = None) -> RunConfig:
     profile = Profile[str(args.profile).upper()]
     if profile == Profile.COMPACT and timing != "lockstep":
         raise RunError("--profile compact: lockstep only (a Compact frame carries no time)")
+    if profile == Profile.COMPACT and args.closed_loop:
+        raise RunError(
+            "--profile compact: open loop only (a closed-loop status is between the setpoints)"
+        )
     if args.full_status_every < 1:
         raise RunError(f"--full-status-every must be at least 1, got {args.full_status_every}")
     closed = closed_loop_config(args, float(args.rate))
