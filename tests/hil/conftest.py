@@ -155,21 +155,23 @@ class Hil:
         drive_args: tuple[str, ...] = (),
         drive_params: Path | None = None,
     ) -> Run:
-        """`pm3r-hil run`'s own steps: plan, exchange with started drives, check."""
-        plan, expected = make_plan(self.ref, self.params, self.protocol, cfg)
+        """`pm3r-hil run`'s own steps: plan, exchange with started drives, check. The reference
+        runs on cfg.params' machine, the drives on drive_params' (default: theirs)."""
+        params = self.params if cfg.params == PARAMS else self.ref.load_params(cfg.params)
+        plan, expected = make_plan(self.ref, params, self.protocol, cfg)
         out_dir.mkdir(parents=True, exist_ok=True)
         launch = DriveLaunch(self.drive, drive_args, drive_params)
         record = exchange(plan, self.protocol, launch, out_dir, progress=False)
 
         def reference_at(times: Sequence[float]) -> Expected:
             with self.ref.trajectory(cfg.trajectory) as traj:
-                return expected_at(self.ref, self.params, traj, times, cfg.wrench)
+                return expected_at(self.ref, params, traj, times, cfg.wrench)
 
         if cfg.closed_loop is None:
             return Run(plan, expected, record, check(record, expected, reference_at))
         # Closed loop: `pm3r-hil run --closed-loop`'s analysis of the plant's log.
         plant_params = self.ref.load_params(cfg.closed_loop.plant_params)
-        prep = Prepared(self.ref, self.params, self.protocol, plan, expected, plant_params)
+        prep = Prepared(self.ref, params, self.protocol, plan, expected, plant_params)
         closed = analyse_closed_loop(prep, record)
         verdict = check(record, expected, reference_at, closed.dynamics)
         return Run(plan, expected, record, verdict, closed)
