@@ -983,23 +983,35 @@ static int64_t div_round(int64_t x, int64_t h)
     return x >= 0 ? (x + h / 2) / h : -((-x + h / 2) / h);
 }
 
-/* The Setpoint a frame stands for. SetpointCompact (pm3r.dbc) carries the low bits of seq and
- * time_us, phi in 2^-23 rad, dphi in 2^-11 rad/s, ddphi in 2^-7 rad/s^2 and no dddphi:
+/* The knot a Setpoint frame stands for; returns 1 if every value is in its DBC range. */
+static int knot_from_setpoint(pm3r_drive_knot *k, const uint8_t *data)
+{
+    struct pm3r_can_setpoint_t s;
+    (void)pm3r_can_setpoint_unpack(&s, data, PM3R_CAN_SETPOINT_LENGTH);
+    k->t_us = s.time_us;
+    k->seq = s.seq;
+    const int32_t values[4][3] = {{s.phi_x, s.phi_y, s.phi_z},
+                                  {s.dphi_x, s.dphi_y, s.dphi_z},
+                                  {s.ddphi_x, s.ddphi_y, s.ddphi_z},
+                                  {s.dddphi_x, s.dddphi_y, s.dddphi_z}};
+    memcpy(k->raw, values, sizeof k->raw);
+    return setpoint_in_range(&s);
+}
+
+/* The knot a SetpointCompact frame (pm3r.dbc) stands for, in the Setpoint's units; returns 1
+ * if every value is in its DBC range. The frame carries the low bits of seq and time_us, phi
+ * in 2^-23 rad, dphi in 2^-11 rad/s, ddphi in 2^-7 rad/s^2 and no dddphi:
  *  - seq and time are unwrapped against the newest setpoint of the stream (the time's
  *    difference taken in -2^15..2^15 - 1 us, so a step back or a repeat stays one and is
  *    refused), or for the first of a stream the time nearest the drive's clock, seq high 0;
- *  - phi x 2^8, dphi and ddphi x 2^16 are the Setpoint's raw values exactly, so Setpoint's
- *    range checks are SetpointCompact's own (+-0.5 rad, +-10 rad/s, +-200 rad/s^2);
+ *  - phi x 2^8, dphi and ddphi x 2^16 are the Setpoint's raw values exactly, and the ranges
+ *    the same (+-0.5 rad, +-10 rad/s, +-200 rad/s^2; x, y and z alike), so the Setpoint's
+ *    range checks are SetpointCompact's own;
  *  - dddphi is the difference quotient of ddphi from the newest setpoint: 2^-23 rad/s^2 per us
  *    is 10^6 2^-23 rad/s^3 = 15625 x 2^-17, so raw = round(d_raw 15625 / h_us) (|d_raw| < 2^32:
  *    no overflow), clamped to the machine's limit and Setpoint's range; 0 for the first. */
-static void unpack_setpoint(const pm3r_drive *d, struct pm3r_can_setpoint_t *s, const uint8_t *data,
-                            int compact)
+static int knot_from_compact(const pm3r_drive *d, pm3r_drive_knot *k, const uint8_t *data)
 {
-    if (!compact) {
-        (void)pm3r_can_setpoint_unpack(s, data, PM3R_CAN_SETPOINT_LENGTH);
-        return;
-    }
     struct pm3r_can_setpoint_compact_t c;
     (void)pm3r_can_setpoint_compact_unpack(&c, data, PM3R_CAN_SETPOINT_COMPACT_LENGTH);
     const int have = d->streaming && d->knot_count > 0u;
@@ -1007,57 +1019,41 @@ static void unpack_setpoint(const pm3r_drive *d, struct pm3r_can_setpoint_t *s, 
     const uint32_t ref_us = newest != NULL ? newest->t_us : d->now_us;
     const uint16_t low = (uint16_t)(c.time_us - (uint16_t)ref_us);
     const int32_t dt = low < 32768u ? (int32_t)low : (int32_t)low - 65536;
-    s->time_us = (uint32_t)((int64_t)ref_us + dt);
-    s->seq = newest != NULL ? (uint16_t)(newest->seq + (uint8_t)(c.seq - (uint8_t)newest->seq)) : c.seq;
+    k->t_us = (uint32_t)((int64_t)ref_us + dt);
+    k->seq = newest != NULL ? (uint16_t)(newest->seq + (uint8_t)(c.seq - (uint8_t)newest->seq)) : c.seq;
     const int32_t phi[3] = {c.phi_x, c.phi_y, c.phi_z};
     const int16_t dphi[3] = {c.dphi_x, c.dphi_y, c.dphi_z};
     const int16_t ddphi[3] = {c.ddphi_x, c.ddphi_y, c.ddphi_z};
-    int32_t raw[4][3];
     /* 1e4 rad/s^3 in 2^-17: Setpoint's dddphi range. */
     const int32_t jerk_max = d->limit_raw[PM3R_DRIVE_DDDPHI] < 1310720000 ? d->limit_raw[PM3R_DRIVE_DDDPHI]
                                                                          : 1310720000;
+    int ok = 1;
+    int32_t(*r)[3] = k->raw;
     for (int i = 0; i < 3; ++i) {
-        raw[PM3R_DRIVE_PHI][i] = phi[i] * (1 << (PM3R_WIRE_FB_PHI - PM3R_WIRE_FB_C_PHI));
-        raw[PM3R_DRIVE_DPHI][i] = (int32_t)dphi[i] * (1 << (PM3R_WIRE_FB_DPHI - PM3R_WIRE_FB_C_DPHI));
-        raw[PM3R_DRIVE_DDPHI][i] = (int32_t)ddphi[i] * (1 << (PM3R_WIRE_FB_DDPHI - PM3R_WIRE_FB_C_DDPHI));
+        r[PM3R_DRIVE_PHI][i] = phi[i] * (1 << (PM3R_WIRE_FB_PHI - PM3R_WIRE_FB_C_PHI));
+        r[PM3R_DRIVE_DPHI][i] = (int32_t)dphi[i] * (1 << (PM3R_WIRE_FB_DPHI - PM3R_WIRE_FB_C_DPHI));
+        r[PM3R_DRIVE_DDPHI][i] = (int32_t)ddphi[i] * (1 << (PM3R_WIRE_FB_DDPHI - PM3R_WIRE_FB_C_DDPHI));
+        ok = ok && pm3r_can_setpoint_phi_x_is_in_range(r[PM3R_DRIVE_PHI][i]) &&
+             pm3r_can_setpoint_dphi_x_is_in_range(r[PM3R_DRIVE_DPHI][i]) &&
+             pm3r_can_setpoint_ddphi_x_is_in_range(r[PM3R_DRIVE_DDPHI][i]);
         int64_t j = 0;
         if (newest != NULL && dt > 0) {
-            const int64_t step = (int64_t)raw[PM3R_DRIVE_DDPHI][i] - newest->raw[PM3R_DRIVE_DDPHI][i];
+            const int64_t step = (int64_t)r[PM3R_DRIVE_DDPHI][i] - newest->raw[PM3R_DRIVE_DDPHI][i];
             j = div_round(step * 15625, dt);
             j = j > jerk_max ? jerk_max : j < -jerk_max ? -jerk_max : j;
         }
-        raw[PM3R_DRIVE_DDDPHI][i] = (int32_t)j;
+        r[PM3R_DRIVE_DDDPHI][i] = (int32_t)j;
     }
-    s->phi_x = raw[0][0];
-    s->phi_y = raw[0][1];
-    s->phi_z = raw[0][2];
-    s->dphi_x = raw[1][0];
-    s->dphi_y = raw[1][1];
-    s->dphi_z = raw[1][2];
-    s->ddphi_x = raw[2][0];
-    s->ddphi_y = raw[2][1];
-    s->ddphi_z = raw[2][2];
-    s->dddphi_x = raw[3][0];
-    s->dddphi_y = raw[3][1];
-    s->dddphi_z = raw[3][2];
+    return ok;
 }
 
 static void on_setpoint(pm3r_drive *d, const uint8_t *data, int compact)
 {
-    struct pm3r_can_setpoint_t s;
-    unpack_setpoint(d, &s, data, compact);
     pm3r_drive_knot k;
-    k.t_us = s.time_us;
-    k.seq = s.seq;
-    const int32_t values[4][3] = {{s.phi_x, s.phi_y, s.phi_z},
-                                  {s.dphi_x, s.dphi_y, s.dphi_z},
-                                  {s.ddphi_x, s.ddphi_y, s.ddphi_z},
-                                  {s.dddphi_x, s.dddphi_y, s.dddphi_z}};
-    int ok = setpoint_in_range(&s);
+    int ok = compact ? knot_from_compact(d, &k, data) : knot_from_setpoint(&k, data);
     for (int q = 0; q < 4; ++q) {
         for (int i = 0; i < 3; ++i) {
-            ok = ok && within(values[q][i], d->limit_raw[q]);
-            k.raw[q][i] = values[q][i];
+            ok = ok && within(k.raw[q][i], d->limit_raw[q]);
         }
     }
     if (!ok) {
