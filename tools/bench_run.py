@@ -1680,18 +1680,15 @@ def _render_can_quantisation(cost: Mapping[str, Any] | None) -> list[str]:
         return []
     rows = [
         [machine, name]
-        + [
-            f"{t[f'{q}_worst']:.2e} ({100 * t[f'{q}_share']:.3f}%)"
-            for q in ("q", "qd", "qdd", "tau")
-        ]
+        + [f"{t[f'{q}_worst']:.2e} ({t[f'{q}_share']:.1e})" for q in ("q", "qd", "qdd", "tau")]
         for machine, doc in cost["machines"].items()
         for name, t in doc["trajectories"].items()
     ]
     return [
         f"Compact setpoint against the ideal trajectory at {cost['rate_hz']:,.0f} Hz (the "
         "reference at the setpoint as decoded minus at the ideal one; worst over the samples "
-        "and motors, and its share of the peak: q of the peak travel; the drives are checked "
-        "at the decoded setpoint, docs/protocol.md):",
+        "and motors, and in brackets as a share of the peak, q of the peak travel; the drives "
+        "are checked at the decoded setpoint, docs/protocol.md):",
         "",
         *table(
             ["machine", "trajectory", "q [m]", "qd [m/s]", "qdd [m/s^2]", "tau [N*m]"],
@@ -1702,16 +1699,19 @@ def _render_can_quantisation(cost: Mapping[str, Any] | None) -> list[str]:
     ]
 
 
-def can_analysis() -> dict[str, Any]:
+def can_analysis(args: argparse.Namespace) -> dict[str, Any]:
     """bench_canload's bus load of the DBC and, where the reference library is known
     (PM3R_REF_LIB, as make bench sets it), the compact setpoint's quantisation cost on the
-    default and the asymmetric machine."""
+    default and the asymmetric machine: at the design rate (2.5 kHz), or at 100 Hz where the
+    run samples more coarsely than 1 kHz (the smoke test), to stay quick there (a compact
+    stream's steps must be under 32.768 ms, so not at the smoke test's 20 Hz)."""
     can = bench_canload.analyse(bench_canload.DEFAULT_DBC)
     lib = os.environ.get("PM3R_REF_LIB")
     if lib:
+        rate = bench_canload.GOAL_RATE_HZ if args.rate >= 1000.0 else 100.0
         machines = [TOP / "host/params/default.json", TOP / "host/params/asymmetric.json"]
         can["quantisation"] = bench_canload.quantisation_cost(
-            bench_canload.DEFAULT_DBC, Path(lib), machines
+            bench_canload.DEFAULT_DBC, Path(lib), machines, rate
         )
     return can
 
@@ -2064,7 +2064,7 @@ def collect(args: argparse.Namespace) -> dict[str, Any]:
         doc[key] = (
             {"measured": False, "reason": skip[name]} if name in skip else part(name, fn, out, args)
         )
-    can = part("can", can_analysis)
+    can = part("can", can_analysis, args)
     if can is not None:
         hil_doc = doc.get("hil") or {}
         if hil_doc.get("measured"):
