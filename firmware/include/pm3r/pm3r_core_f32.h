@@ -84,12 +84,12 @@ typedef struct pm3r_chain_const_f32 {
     float q_offset;        /* m, e_i.(h - b_i - d_i) - l_i */
     float strut_length;    /* m, l_i */
     float inv_l;           /* 1/m */
-    float grav_strut;      /* N, (1 - l_g/l) m_strut (e_i.g): gravity on the strut, along e_i */
-    float grav_slider;     /* N, m_slider (e_i.g) */
+    float strut_grav_c;      /* N, (1 - l_g/l) m_strut (e_i.g): gravity on the strut, along e_i */
+    float slider_grav_c;     /* N, m_slider (e_i.g) */
     float strut_rot_mass_l2; /* kg/m^2, B / l^2 (B = I_t / l^2: the strut's rotary inertia seen
                               * at its ends) */
     /* The strut's d'Alembert force and moment reduce, per chain, to a scalar c along e_i and a
-     * force P at A_i (pm3r_step_f32.c): with k = l_g/l and uu = (u.udd)/l^2,
+     * force P at A_i (pm3r_ff_f32.c): with k = l_g/l and uu = (u.udd)/l^2,
      *   P = strut_p_qdd qdd e + strut_p_udd udd + B uu u,
      *   c = strut_c_qdd qdd + strut_c_eudd (e.udd) - B uu (u.e). */
     float strut_p_qdd;     /* kg, -m_strut k */
@@ -100,8 +100,8 @@ typedef struct pm3r_chain_const_f32 {
     float spin_rotor;      /* kg, (2 pi/lead)^2 I_rotor */
     float c_qdd_all;       /* kg, the qdd coefficient of the four chain bodies' c together:
                             * strut_c_qdd - m_slider - spin_screw - spin_rotor */
-    float grav_all;        /* N, grav_strut + grav_slider */
-    float strut_p_grav[3]; /* N, base frame: k m_strut g, the strut's weight carried at A_i */
+    float grav_c_all;        /* N, strut_grav_c + slider_grav_c */
+    float strut_grav_f[3]; /* N, base frame: k m_strut g, the strut's weight carried at A_i */
 } pm3r_chain_const_f32;
 
 typedef struct pm3r_instance_f32 {

@@ -152,7 +152,7 @@ typedef struct pm3r_chain_const_q31 {
     pm3r_q_unit e[3];
     pm3r_q_len hbd[3];            /* m, h - b_i - d_i */
     pm3r_q_len stroke_min, stroke_max;
-    pm3r_q_len l;                 /* m */
+    pm3r_q_len strut_length;      /* m, l_i */
     int32_t inv_l;                /* 1/m, Q11.20: 1 / l_i (<= 50) */
     int32_t inv_l2;               /* 1/m^2, Q13.18: 1 / l_i^2 (<= 2500) */
     int32_t inv_al;               /* 1/m^2, Q13.18: 1 / (|a_i| l_i) (<= 5000) */

@@ -25,12 +25,12 @@
 
 PM3R_POISON_FLOAT
 
-/* -h_i (Q30, dimensionless: N*m of torque per N*m of V; negated here once so that each
- * torque of a moment is a plain rounded dot), |h_i| < 1 (checked), so that h . V fits int64
- * for any V. With s1 = ue / (|a| l) <= 1/|a| <= 100 /m (Q24) and
+/* tau_per_v_i = -h_i (Q30, dimensionless: N*m of torque per N*m of V, as in the float core;
+ * negated here once so that each torque of a moment is a plain rounded dot), |h_i| < 1
+ * (checked), so that h . V fits int64 for any V. With s1 = ue / (|a| l) <= 1/|a| <= 100 /m (Q24) and
  * s3 = s1 / det <= 6400 /m (Q18, det >= 1/64): t = (lead / 2 pi) s3. */
-static void solve_rows(const pm3r_instance_q31 *S, const pm3r_state_q31 *st, int32_t hn[3][3],
-                       uint32_t *ovf_out)
+static void solve_rows(const pm3r_instance_q31 *S, const pm3r_kin_state_q31 *st,
+                       int32_t tau_per_v[3][3], uint32_t *ovf_out)
 {
     /* overflow flags gathered in a register, written out once */
     uint32_t o_ = 0u;
@@ -41,29 +41,30 @@ static void solve_rows(const pm3r_instance_q31 *S, const pm3r_state_q31 *st, int
     PM3R_UNROLL3
     for (int i = 0; i < PM3R_NUM_CHAINS; ++i) {
         const pm3r_chain_const_q31 *C = &S->chain[i];
-        const int32_t s1 = pm3r_mulq_leaf(st->ch[i].ue, C->inv_al, 22); /* Q28 x Q18 -> Q24 */
+        const int32_t s1 = pm3r_mulq_leaf(st->chain[i].ue, C->inv_al, 22); /* Q28 x Q18 -> Q24 */
         const int32_t s3 = pm3r_mulq_leaf(s1, inv_det, 30);             /* Q24 x Q24 -> Q18 */
         const int64_t t64 = pm3r_mul64_leaf(s3, C->m_per_rev) >> 22;    /* Q18 x Q34 -> Q30 */
         const int32_t tn = pm3r_narrow_half(det < 0 ? t64 : -t64, ovf); /* -t */
         PM3R_UNROLL3
         for (int k = 0; k < 3; ++k) {
-            hn[i][k] = pm3r_mulq_leaf(tn, st->ncross[i][k], 30); /* |t| < 1, |n_j x n_k| <= 1 */
+            /* |t| < 1, |n_j x n_k| <= 1 */
+            tau_per_v[i][k] = pm3r_mulq_leaf(tn, st->ncross[i][k], 30);
         }
     }
     *ovf_out |= o_;
 }
 
-/* -h . V from hn = -h: Q30 x Q17 = Q47 -> Q21 rounded (|h| < 2^30 per component: the dot
+/* -h . V from tau_per_v = -h: Q30 x Q17 = Q47 -> Q21 rounded (|h| < 2^30 per component: the dot
  * fits) */
-PM3R_INLINE int32_t torque_of_moment(const int32_t hn[3], const int32_t v[3], uint32_t *ovf)
+PM3R_INLINE int32_t torque_of_moment(const int32_t tau_per_v[3], const int32_t v[3], uint32_t *ovf)
 {
-    return pm3r_rnd_chk(pm3r_dot3_64(hn, v), 26, ovf);
+    return pm3r_rnd_chk(pm3r_dot3_64(tau_per_v, v), 26, ovf);
 }
 
 /* The platform's inertial moments, base frame, N*m Q17: acc = -R I_b R^T alpha,
  * vel = -R (omega_b x I_b omega_b); with n_vel NULL (the fast path), their sum into n_acc,
  * summed in platform axes and turned to base axes once. */
-static void platform_moments(const pm3r_instance_q31 *S, const pm3r_state_q31 *st,
+static void platform_moments(const pm3r_instance_q31 *S, const pm3r_kin_state_q31 *st,
                              int32_t n_acc[3], int32_t n_vel[3], uint32_t *ovf_out)
 {
     /* overflow flags gathered in a register, written out once */
@@ -103,7 +104,7 @@ static void platform_moments(const pm3r_instance_q31 *S, const pm3r_state_q31 *s
 }
 
 /* (R p) x F + M, N*m Q17 */
-static void external_moment(const pm3r_state_q31 *st, const pm3r_wrench_q31 *ext,
+static void external_moment(const pm3r_kin_state_q31 *st, const pm3r_wrench_q31 *ext,
                             int32_t v[3], uint32_t *ovf_out)
 {
     /* overflow flags gathered in a register, written out once */
@@ -216,13 +217,13 @@ PM3R_INLINE int32_t power_of(int32_t tau, int32_t dtheta)
 
 /* sum_i r_i x f_i, N*m Q17 (Q28 x Q14 -> Q42 summed, then Q17). |r_i| <= 1 m, so each
  * product is at most 2^59 and the six of a component fit int64. */
-PM3R_INLINE void moment_sum(const pm3r_state_q31 *st, const int32_t f[PM3R_NUM_CHAINS][3],
+PM3R_INLINE void moment_sum(const pm3r_kin_state_q31 *st, const int32_t f[PM3R_NUM_CHAINS][3],
                             int32_t v[3], uint32_t *ovf)
 {
     int64_t x = 0, y = 0, z = 0;
     PM3R_UNROLL3
     for (int i = 0; i < PM3R_NUM_CHAINS; ++i) {
-        const int32_t *r = st->ch[i].r;
+        const int32_t *r = st->chain[i].r;
         x += pm3r_mul64_diff(r[1], f[i][2], r[2], f[i][1]);
         y += pm3r_mul64_diff(r[2], f[i][0], r[0], f[i][2]);
         z += pm3r_mul64_diff(r[0], f[i][1], r[1], f[i][0]);
@@ -235,15 +236,15 @@ PM3R_INLINE void moment_sum(const pm3r_state_q31 *st, const int32_t f[PM3R_NUM_C
 pm3r_status pm3r_ff_step_q31(const pm3r_instance_q31 *S, const pm3r_setpoint_q31 *in,
                              const pm3r_wrench_q31 *ext, pm3r_ff_q31 *out)
 {
-    pm3r_state_q31 st;
+    pm3r_kin_state_q31 st;
     const pm3r_status status = pm3r_kin_run_q31(S, in, ext, &st);
     if (status != PM3R_OK) {
         return status;
     }
     /* flags of the inlined arithmetic (ovf, in a register) and of the calls (ovf_calls) */
     uint32_t ovf = 0u, ovf_calls = 0u;
-    int32_t hn[3][3], n_plat[3], v_ext[3] = { 0, 0, 0 };
-    solve_rows(S, &st, hn, &ovf_calls);
+    int32_t tau_per_v[3][3], n_plat[3], v_ext[3] = { 0, 0, 0 };
+    solve_rows(S, &st, tau_per_v, &ovf_calls);
     platform_moments(S, &st, n_plat, NULL, &ovf_calls);
     if (ext != NULL) {
         external_moment(&st, ext, v_ext, &ovf_calls);
@@ -252,9 +253,9 @@ pm3r_status pm3r_ff_step_q31(const pm3r_instance_q31 *S, const pm3r_setpoint_q31
     int32_t f[PM3R_NUM_CHAINS][3];
     for (int i = 0; i < PM3R_NUM_CHAINS; ++i) {
         const pm3r_chain_const_q31 *C = &S->chain[i];
-        const pm3r_chain_state_q31 *cs = &st.ch[i];
+        const pm3r_chain_state_q31 *cs = &st.chain[i];
         const int32_t qdd = st.kin.qdd[i];
-        /* chain_rates formed this sum checked (the step is refused as OVERFLOW otherwise):
+        /* pm3r_chain_rates_q31 formed this sum checked (the step is refused as OVERFLOW otherwise):
          * it fits, and is not checked again */
         int32_t sdd[3];
         PM3R_UNROLL3
@@ -281,7 +282,7 @@ pm3r_status pm3r_ff_step_q31(const pm3r_instance_q31 *S, const pm3r_setpoint_q31
     int32_t tau[PM3R_NUM_CHAINS], dtheta[PM3R_NUM_CHAINS];
     PM3R_UNROLL3
     for (int i = 0; i < PM3R_NUM_CHAINS; ++i) {
-        tau[i] = pm3r_narrow32(tau64[i] + torque_of_moment(hn[i], v, &ovf), &ovf);
+        tau[i] = pm3r_narrow32(tau64[i] + torque_of_moment(tau_per_v[i], v, &ovf), &ovf);
         dtheta[i] = motor_rate(&S->chain[i], st.kin.qd[i], &ovf);
     }
     if ((ovf | ovf_calls) != 0u) {
@@ -297,7 +298,7 @@ pm3r_status pm3r_ff_step_q31(const pm3r_instance_q31 *S, const pm3r_setpoint_q31
 }
 
 /* The full path stages its torques over the dead state, past the kinematics both begin with. */
-_Static_assert(offsetof(pm3r_state_q31, kin) == 0 && offsetof(pm3r_ff_full_q31, kin) == 0,
+_Static_assert(offsetof(pm3r_kin_state_q31, kin) == 0 && offsetof(pm3r_ff_full_q31, kin) == 0,
                "the kinematics lead both the state and the full results");
 
 pm3r_status pm3r_ff_step_full_q31(const pm3r_instance_q31 *S, const pm3r_setpoint_q31 *in,
@@ -306,18 +307,18 @@ pm3r_status pm3r_ff_step_full_q31(const pm3r_instance_q31 *S, const pm3r_setpoin
     /* The kinematic state is dead once the pieces are formed: the results take its place on
      * the stack (320 bytes fewer on a 2 KiB part). */
     union {
-        pm3r_state_q31 st;
+        pm3r_kin_state_q31 st;
         pm3r_ff_full_q31 res;
     } u;
-    pm3r_state_q31 *const stp = &u.st;
+    pm3r_kin_state_q31 *const stp = &u.st;
     const pm3r_status status = pm3r_kin_run_q31(S, in, ext, stp);
     if (status != PM3R_OK) {
         return status;
     }
     /* flags of the inlined arithmetic (ovf, in a register) and of the calls (ovf_calls) */
     uint32_t ovf = 0u, ovf_calls = 0u;
-    int32_t hn[3][3], n_acc[3], n_vel[3], v_ext[3] = { 0, 0, 0 };
-    solve_rows(S, stp, hn, &ovf_calls);
+    int32_t tau_per_v[3][3], n_acc[3], n_vel[3], v_ext[3] = { 0, 0, 0 };
+    solve_rows(S, stp, tau_per_v, &ovf_calls);
     platform_moments(S, stp, n_acc, n_vel, &ovf_calls);
     if (ext != NULL) {
         external_moment(stp, ext, v_ext, &ovf_calls);
@@ -333,7 +334,7 @@ pm3r_status pm3r_ff_step_full_q31(const pm3r_instance_q31 *S, const pm3r_setpoin
     int32_t f[PM3R_NUM_CHAINS][3];  /* one cause's strut forces at a time */
     for (int i = 0; i < PM3R_NUM_CHAINS; ++i) {
         const pm3r_chain_const_q31 *C = &S->chain[i];
-        const pm3r_chain_state_q31 *cs = &stp->ch[i];
+        const pm3r_chain_state_q31 *cs = &stp->chain[i];
         strut[0][i] = strut_part_acc(C, cs, cs->qdd_acc, cs->sdd_acc, f[i], &ovf_calls);
         slider_acc[i] = torque_of_acc(C->slider_tau_per_acc, cs->qdd_acc, &ovf);
         slider_vel[i] = torque_of_acc(C->slider_tau_per_acc, cs->qdd_vel, &ovf);
@@ -345,7 +346,7 @@ pm3r_status pm3r_ff_step_full_q31(const pm3r_instance_q31 *S, const pm3r_setpoin
     moment_sum(stp, (const int32_t(*)[3])f, vs[0], &ovf);
     PM3R_UNROLL3
     for (int i = 0; i < PM3R_NUM_CHAINS; ++i) {
-        const pm3r_chain_state_q31 *cs = &stp->ch[i];
+        const pm3r_chain_state_q31 *cs = &stp->chain[i];
         strut[1][i] = strut_part(&S->chain[i], cs, cs->qdd_vel, cs->sdd_vel, cs->ws2, f[i],
                                  &ovf_calls);
     }
@@ -372,12 +373,13 @@ pm3r_status pm3r_ff_step_full_q31(const pm3r_instance_q31 *S, const pm3r_setpoin
     }
     for (int i = 0; i < PM3R_NUM_CHAINS; ++i) {
         const pm3r_chain_const_q31 *C = &S->chain[i];
-        const int64_t plat_acc = torque_of_moment(hn[i], n_acc, &ovf);
-        const int64_t plat_vel = torque_of_moment(hn[i], n_vel, &ovf);
-        const int64_t st_acc = (int64_t)strut[0][i] + torque_of_moment(hn[i], vs[0], &ovf);
-        const int64_t st_vel = (int64_t)strut[1][i] + torque_of_moment(hn[i], vs[1], &ovf);
-        const int64_t st_grav = (int64_t)C->strut_grav_tau + torque_of_moment(hn[i], vs[2], &ovf);
-        const int32_t ext_t = torque_of_moment(hn[i], v_ext, &ovf);
+        const int64_t plat_acc = torque_of_moment(tau_per_v[i], n_acc, &ovf);
+        const int64_t plat_vel = torque_of_moment(tau_per_v[i], n_vel, &ovf);
+        const int64_t st_acc = (int64_t)strut[0][i] + torque_of_moment(tau_per_v[i], vs[0], &ovf);
+        const int64_t st_vel = (int64_t)strut[1][i] + torque_of_moment(tau_per_v[i], vs[1], &ovf);
+        const int64_t st_grav =
+            (int64_t)C->strut_grav_tau + torque_of_moment(tau_per_v[i], vs[2], &ovf);
+        const int32_t ext_t = torque_of_moment(tau_per_v[i], v_ext, &ovf);
         /* every piece is one (cause, body) pair; the tables are their exact sums, each
          * narrowed as it is formed (no table of 64-bit sums on the stack) */
         const int64_t c_acc = plat_acc + st_acc + slider_acc[i] + screw_acc[i] + rotor_acc[i];

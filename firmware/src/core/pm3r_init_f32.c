@@ -164,8 +164,8 @@ pm3r_status pm3r_init_f32(pm3r_instance_f32 *S, const pm3r_params_f32 *params)
         C->stroke_min = c->stroke_min;
         C->stroke_max = c->stroke_max;
         const float e_g = pm3r_dot3_f32(C->e, P->gravity); /* m/s^2 */
-        C->grav_strut = (1.0f - k_g) * c->strut_mass * e_g;
-        C->grav_slider = c->slider_mass * e_g;
+        C->strut_grav_c = (1.0f - k_g) * c->strut_mass * e_g;
+        C->slider_grav_c = c->slider_mass * e_g;
         const float rot_mass = c->strut_inertia_t * inv_l2; /* kg, B = I_t / l^2 */
         C->strut_rot_mass_l2 = rot_mass * inv_l2;
         C->strut_p_qdd = -c->strut_mass * k_g;
@@ -175,10 +175,10 @@ pm3r_status pm3r_init_f32(pm3r_instance_f32 *S, const pm3r_params_f32 *params)
         C->spin_screw = C->rev_per_m * C->rev_per_m * c->screw_inertia;
         C->spin_rotor = C->rev_per_m * C->rev_per_m * c->rotor_inertia;
         C->c_qdd_all = C->strut_c_qdd - (c->slider_mass + (C->spin_screw + C->spin_rotor));
-        C->grav_all = C->grav_strut + C->grav_slider;
+        C->grav_c_all = C->strut_grav_c + C->slider_grav_c;
         pm3r_axpy3_f32(S->strut_first_moment, k_g * c->strut_mass, c->a);
         for (int k = 0; k < 3; ++k) {
-            C->strut_p_grav[k] = k_g * c->strut_mass * P->gravity[k];
+            C->strut_grav_f[k] = k_g * c->strut_mass * P->gravity[k];
         }
     }
     S->inv_direct_scale = 1.0f / direct_scale;

@@ -93,7 +93,7 @@ static int chain_const(const pm3r_params_q31 *P, const pm3r_chain_params_q31 *c,
     }
     C->stroke_min = c->stroke_min;
     C->stroke_max = c->stroke_max;
-    C->l = c->strut_length;
+    C->strut_length = c->strut_length;
     /* u.e >= l inverse_index_min >= 1/64 m at every pose the guard passes: 1/(u.e) <= 64 /m */
     if (pm3r_mul64(c->strut_length, P->limits.inverse_index_min) < (int64_t)LEN_64TH << 30) {
         return 0;

@@ -13,7 +13,7 @@
 
 /* The sign bit is set when one of |v[k]| is beyond the limit whose bits are lim (or NaN, or
  * infinite): lim - bits(|v[k]|) is negative exactly then (both are below 2^31). */
-PM3R_INLINE uint32_t excess3(const float v[3], uint32_t lim)
+PM3R_INLINE uint32_t exceeds3(const float v[3], uint32_t lim)
 {
     return (lim - pm3r_abs_bits_f32(v[0])) | (lim - pm3r_abs_bits_f32(v[1]))
          | (lim - pm3r_abs_bits_f32(v[2]));
@@ -22,7 +22,7 @@ PM3R_INLINE uint32_t excess3(const float v[3], uint32_t lim)
 /* The sign bit is set when one of v[k] is a NaN or an infinity. */
 PM3R_INLINE uint32_t nonfinite3(const float v[3])
 {
-    return excess3(v, EXP_ALL_ONES - 1u);
+    return exceeds3(v, EXP_ALL_ONES - 1u);
 }
 
 /* Which refusal a failed input check is: NOT_FINITE if any input is a NaN or an infinity,
@@ -45,14 +45,14 @@ PM3R_NOINLINE static pm3r_status classify_refusal(const pm3r_setpoint_f32 *in,
 PM3R_INLINE pm3r_status check_inputs(const pm3r_limits_f32 *lim, const pm3r_setpoint_f32 *in,
                                      const pm3r_wrench_f32 *ext)
 {
-    uint32_t bad = excess3(in->phi, pm3r_bits_f32(lim->phi_max))
-                 | excess3(in->dphi, pm3r_bits_f32(lim->dphi_max))
-                 | excess3(in->ddphi, pm3r_bits_f32(lim->ddphi_max))
-                 | excess3(in->dddphi, pm3r_bits_f32(lim->dddphi_max));
+    uint32_t bad = exceeds3(in->phi, pm3r_bits_f32(lim->phi_max))
+                 | exceeds3(in->dphi, pm3r_bits_f32(lim->dphi_max))
+                 | exceeds3(in->ddphi, pm3r_bits_f32(lim->ddphi_max))
+                 | exceeds3(in->dddphi, pm3r_bits_f32(lim->dddphi_max));
     if (ext != NULL) {
-        bad |= excess3(ext->force, pm3r_bits_f32(lim->force_max))
-             | excess3(ext->point, pm3r_bits_f32(lim->point_max))
-             | excess3(ext->moment, pm3r_bits_f32(lim->moment_max));
+        bad |= exceeds3(ext->force, pm3r_bits_f32(lim->force_max))
+             | exceeds3(ext->point, pm3r_bits_f32(lim->point_max))
+             | exceeds3(ext->moment, pm3r_bits_f32(lim->moment_max));
     }
     if ((bad & 0x80000000u) == 0u) {
         return PM3R_OK;
@@ -70,7 +70,7 @@ PM3R_INLINE pm3r_status check_inputs(const pm3r_limits_f32 *lim, const pm3r_setp
  * with z x v = [-v_y, v_x, 0], dx = dphi_x etc.; d/dt(Rz v) = Rz (dv/dt + dz z x v).
  * In platform axes, omega_b = R^T omega = Rx^T Ry^T (w + dz z) = [dx - sy dz,
  * cx dy + sx cy dz, -sx dy + cx cy dz] and alpha_b = R^T alpha = Rx^T Ry^T (a + ddz z). */
-PM3R_INLINE void orientation(const pm3r_setpoint_f32 *in, pm3r_pose_state_f32 *st, float jerk[3])
+PM3R_INLINE void attitude(const pm3r_setpoint_f32 *in, pm3r_kin_state_f32 *st, float jerk[3])
 {
     float *omega = st->omega, *alpha = st->alpha;
     float sn[3], cs[3];
@@ -133,15 +133,15 @@ PM3R_INLINE void orientation(const pm3r_setpoint_f32 *in, pm3r_pose_state_f32 *s
  * docs/model.md's q = e.s - sqrt((e.s)^2 - s.s + l^2) is the same root; this form never subtracts
  * two numbers near l, so q keeps the relative accuracy of its inputs. The discriminant
  * l^2 - |s_perp|^2 is negative when the chain cannot be assembled. */
-typedef struct chain_pos_f32 {
+typedef struct chain_pos {
     float er;      /* m, e.r */
     float sp[3];   /* m, s_perp */
     float p2;      /* m^2, |s_perp|^2 */
     float disc;    /* m^2, l^2 - |s_perp|^2 */
-} chain_pos_f32;
+} chain_pos;
 
 PM3R_INLINE void chain_position(const pm3r_chain_const_f32 *C, const float R[3][3],
-                                pm3r_chain_pose_f32 *ch, chain_pos_f32 *p)
+                                pm3r_chain_state_f32 *ch, chain_pos *p)
 {
     pm3r_mat3_mul_f32(ch->r, R, C->a);
     p->er = pm3r_dot3_f32(C->e, ch->r);
@@ -152,21 +152,21 @@ PM3R_INLINE void chain_position(const pm3r_chain_const_f32 *C, const float R[3][
     p->disc = C->l2 - p->p2;
 }
 
-pm3r_status pm3r_pose_f32(const pm3r_instance_f32 *restrict S,
-                          const pm3r_setpoint_f32 *restrict in,
-                          const pm3r_wrench_f32 *restrict ext, pm3r_pose_state_f32 *restrict st,
-                          pm3r_kin_f32 *restrict kin)
+pm3r_status pm3r_kin_run_f32(const pm3r_instance_f32 *restrict S,
+                             const pm3r_setpoint_f32 *restrict in,
+                             const pm3r_wrench_f32 *restrict ext, pm3r_kin_state_f32 *restrict st,
+                             pm3r_kin_f32 *restrict kin)
 {
     const pm3r_status status = check_inputs(&S->limits, in, ext);
     if (status != PM3R_OK) {
         return status;
     }
     float jerk[3]; /* rad/s^3 */
-    orientation(in, st, jerk);
+    attitude(in, st, jerk);
 
-    pm3r_chain_pose_f32 *ch0 = &st->chain[0], *ch1 = &st->chain[1], *ch2 = &st->chain[2];
+    pm3r_chain_state_f32 *ch0 = &st->chain[0], *ch1 = &st->chain[1], *ch2 = &st->chain[2];
     const pm3r_chain_const_f32 *C0 = &S->chain[0], *C1 = &S->chain[1], *C2 = &S->chain[2];
-    chain_pos_f32 p0, p1, p2;
+    chain_pos p0, p1, p2;
     chain_position(C0, st->R, ch0, &p0);
     chain_position(C1, st->R, ch1, &p1);
     chain_position(C2, st->R, ch2, &p2);
@@ -258,14 +258,14 @@ pm3r_status pm3r_pose_f32(const pm3r_instance_f32 *restrict S,
 pm3r_status pm3r_ik_step_f32(const pm3r_instance_f32 *restrict S,
                              const pm3r_setpoint_f32 *restrict in, pm3r_kin_f32 *restrict out)
 {
-    pm3r_pose_state_f32 st;
-    const pm3r_status status = pm3r_pose_f32(S, in, NULL, &st, out);
+    pm3r_kin_state_f32 st;
+    const pm3r_status status = pm3r_kin_run_f32(S, in, NULL, &st, out);
     if (status != PM3R_OK) {
         return status;
     }
     pm3r_motion_f32 mo;
-    pm3r_chain_motion_f32(&S->chain[0], &st, 0, 0, &mo, out);
-    pm3r_chain_motion_f32(&S->chain[1], &st, 1, 0, &mo, out);
-    pm3r_chain_motion_f32(&S->chain[2], &st, 2, 0, &mo, out);
+    pm3r_chain_rates_f32(&S->chain[0], &st, 0, 0, &mo, out);
+    pm3r_chain_rates_f32(&S->chain[1], &st, 1, 0, &mo, out);
+    pm3r_chain_rates_f32(&S->chain[2], &st, 2, 0, &mo, out);
     return PM3R_OK;
 }

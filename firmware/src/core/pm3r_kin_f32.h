@@ -1,8 +1,8 @@
 /* pm3r_kin_f32.h: internal to the float core. Its one kinematics routine, in two stages that
  * pm3r_ik_step_f32, pm3r_ff_step_f32 and pm3r_ff_step_full_f32 all run:
- *  - pm3r_pose_f32 (pm3r_kin_f32.c): input checks, the exact angular-velocity map, positions,
+ *  - pm3r_kin_run_f32 (pm3r_kin_f32.c): input checks, the exact angular-velocity map, positions,
  *    the singularity guard, the slider speeds, and the rows of Jq^-T scaled to motor torque;
- *  - pm3r_chain_motion_f32 (inline, below): one chain's acceleration and jerk.
+ *  - pm3r_chain_rates_f32 (inline, below): one chain's acceleration and jerk.
  * The second stage is inline so that the dynamics can consume a chain's motion while it is
  * still in registers, instead of storing and reloading some fifty floats. */
 #ifndef PM3R_KIN_F32_H
@@ -12,7 +12,7 @@
 #include "pm3r_math_f32.h"
 
 /* Chain i at the pose, base frame. */
-typedef struct pm3r_chain_pose_f32 {
+typedef struct pm3r_chain_state_f32 {
     float r[3];         /* m, R a_i: joint A_i relative to O' */
     float u[3];         /* m, A_i - C_i = l_i w_i */
     float ue;           /* m, u.e_i > 0 on the branch taken */
@@ -23,22 +23,22 @@ typedef struct pm3r_chain_pose_f32 {
      * tau_i = -(lead_i/2 pi)(c_i + x_i), Jq^T x = v, x_i = u_i.e_i (m_j x m_k).v / det M,
      * (i, j, k) cyclic. */
     float tau_per_v[3]; /* dimensionless (N*m of torque per N*m of moment) */
-} pm3r_chain_pose_f32;
+} pm3r_chain_state_f32;
 
-typedef struct pm3r_pose_state_f32 {
+typedef struct pm3r_kin_state_f32 {
     float R[3][3];     /* platform frame to base frame */
     float omega[3];    /* rad/s, base frame */
     float alpha[3];    /* rad/s^2 */
     float omega_b[3];  /* rad/s, R^T omega: the angular velocity in platform axes */
     float alpha_b[3];  /* rad/s^2, R^T alpha */
-    pm3r_chain_pose_f32 chain[PM3R_NUM_CHAINS];
-} pm3r_pose_state_f32;
+    pm3r_chain_state_f32 chain[PM3R_NUM_CHAINS];
+} pm3r_kin_state_f32;
 
 /* Runs the checks and the guard in pm3r_ik_step_f32's order over in and ext (ext may be NULL).
  * If they pass, fills *st and kin->q, qd, inverse_index and direct_index, and returns PM3R_OK;
  * otherwise returns the refusal with *kin untouched (*st is scratch, partly written). */
-pm3r_status pm3r_pose_f32(const pm3r_instance_f32 *S, const pm3r_setpoint_f32 *in,
-                          const pm3r_wrench_f32 *ext, pm3r_pose_state_f32 *st, pm3r_kin_f32 *kin);
+pm3r_status pm3r_kin_run_f32(const pm3r_instance_f32 *S, const pm3r_setpoint_f32 *in,
+                             const pm3r_wrench_f32 *ext, pm3r_kin_state_f32 *st, pm3r_kin_f32 *kin);
 
 /* Chain i's motion, split by cause. The model is linear in alpha and quadratic in omega with no
  * cross term; with sd = omega x r,
@@ -55,16 +55,16 @@ typedef struct pm3r_motion_f32 {
     float ud2;              /* m^2/s^2, ud.ud */
 } pm3r_motion_f32;
 
-/* Acceleration and jerk of chain i (pm3r_pose_f32 has found qd): fills *mo (the parts by
+/* Acceleration and jerk of chain i (pm3r_kin_run_f32 has found qd): fills *mo (the parts by
  * cause only with split) and kin->qdd[i], qddd[i].
  *   qd = u.sd / ue = omega.m / ue,   ud = sd - qd e,
  *   qdd = (ud.ud + u.sdd) / ue,
  *   qddd = (3 ud.udd + u.sddd) / ue,  sddd = jerk x r + 2 alpha x sd + omega x sdd,
  * with u.(jerk x r) = jerk.m. */
-PM3R_INLINE void pm3r_chain_motion_f32(const pm3r_chain_const_f32 *C, const pm3r_pose_state_f32 *st,
-                                       int i, int split, pm3r_motion_f32 *mo, pm3r_kin_f32 *kin)
+PM3R_INLINE void pm3r_chain_rates_f32(const pm3r_chain_const_f32 *C, const pm3r_kin_state_f32 *st,
+                                      int i, int split, pm3r_motion_f32 *mo, pm3r_kin_f32 *kin)
 {
-    const pm3r_chain_pose_f32 *ch = &st->chain[i];
+    const pm3r_chain_state_f32 *ch = &st->chain[i];
     const float *r = ch->r, *u = ch->u, *e = C->e;
     const float *omega = st->omega, *alpha = st->alpha;
     float sd[3], ud[3], udd[3], t1[3], t2[3];

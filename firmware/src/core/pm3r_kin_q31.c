@@ -29,8 +29,10 @@ PM3R_INLINE uint32_t exceeds3(const int32_t v[3], int32_t lim)
            | (uint32_t)((uint32_t)v[2] + l > w);
 }
 
-static int inputs_exceed(const pm3r_limits_q31 *L, const pm3r_setpoint_q31 *in,
-                         const pm3r_wrench_q31 *ext)
+/* The input checks, branch-free on the way through: PM3R_OK or INPUT_LIMIT (an int32 is
+ * always finite). */
+static pm3r_status check_inputs(const pm3r_limits_q31 *L, const pm3r_setpoint_q31 *in,
+                                const pm3r_wrench_q31 *ext)
 {
     uint32_t bad = exceeds3(in->phi, L->phi_max) | exceeds3(in->dphi, L->dphi_max)
                    | exceeds3(in->ddphi, L->ddphi_max) | exceeds3(in->dddphi, L->dddphi_max);
@@ -38,7 +40,7 @@ static int inputs_exceed(const pm3r_limits_q31 *L, const pm3r_setpoint_q31 *in,
         bad |= exceeds3(ext->force, L->force_max) | exceeds3(ext->moment, L->moment_max)
                | exceeds3(ext->point, L->point_max);
     }
-    return bad != 0u;
+    return bad != 0u ? PM3R_ERR_INPUT_LIMIT : PM3R_OK;
 }
 
 /* omega, alpha and jerk by the exact map. With ex = Rz Ry x (R's first column), ey = Rz y,
@@ -53,7 +55,7 @@ static int inputs_exceed(const pm3r_limits_q31 *L, const pm3r_setpoint_q31 *in,
  * (z x ex = cy ey, xz x ex = sy ey, ey x B = -ex, z x B = -sy ey). The inputs are within half
  * their formats (init's envelope), so each rate or acceleration product is <= 2^60 and sums of
  * five fit int64. */
-static void attitude(const pm3r_setpoint_q31 *in, pm3r_state_q31 *st, pm3r_q_angjerk jerk[3],
+static void attitude(const pm3r_setpoint_q31 *in, pm3r_kin_state_q31 *st, pm3r_q_angjerk jerk[3],
                      uint32_t *ovf_out)
 {
     /* overflow flags gathered in a register, written out once */
@@ -140,11 +142,12 @@ static int chain_position(const pm3r_chain_const_q31 *C, const pm3r_q_unit R[3][
     PM3R_UNROLL3
     for (int k = 0; k < 3; ++k) {
         sp[k] = s[k] - pm3r_mulq(es, C->e[k], 30);
-        if (sp[k] > C->l || sp[k] < -C->l) {
+        if (sp[k] > C->strut_length || sp[k] < -C->strut_length) {
             return 1;
         }
     }
-    const int64_t disc = pm3r_mul64(C->l, C->l) - pm3r_dot3_64(sp, sp); /* Q56 */
+    const int64_t disc =
+        pm3r_mul64(C->strut_length, C->strut_length) - pm3r_dot3_64(sp, sp); /* Q56 */
     if (disc < 0) {
         return 1;
     }
@@ -163,9 +166,11 @@ static int chain_position(const pm3r_chain_const_q31 *C, const pm3r_q_unit R[3][
  *   qd = omega.m / ue,  qdd = (alpha.m + ud.ud + omega.(sd x u)) / ue,
  *   qddd = (3 ud.udd + jerk.m + 2 alpha.(sd x u) + omega.(sdd x u)) / ue,
  * so that the numerators come from the inputs and m with few roundings. */
-PM3R_V6M_NOINLINE static void chain_rates(const pm3r_chain_const_q31 *C, const pm3r_state_q31 *st,
-                        const pm3r_q_angjerk jerk[3], pm3r_chain_state_q31 *cs, int i,
-                        pm3r_kin_q31 *kin, uint32_t *ovf_out)
+PM3R_V6M_NOINLINE static void pm3r_chain_rates_q31(const pm3r_chain_const_q31 *C,
+                                                   const pm3r_kin_state_q31 *st,
+                                                   const pm3r_q_angjerk jerk[3],
+                                                   pm3r_chain_state_q31 *cs, int i,
+                                                   pm3r_kin_q31 *kin, uint32_t *ovf_out)
 {
     /* overflow flags gathered in a register, written out once */
     uint32_t o_ = 0u;
@@ -235,9 +240,9 @@ PM3R_V6M_NOINLINE static void chain_rates(const pm3r_chain_const_q31 *C, const p
 }
 
 pm3r_status pm3r_kin_run_q31(const pm3r_instance_q31 *S, const pm3r_setpoint_q31 *in,
-                             const pm3r_wrench_q31 *ext, pm3r_state_q31 *st)
+                             const pm3r_wrench_q31 *ext, pm3r_kin_state_q31 *st)
 {
-    if (inputs_exceed(&S->limits, in, ext)) {
+    if (check_inputs(&S->limits, in, ext) != PM3R_OK) {
         return PM3R_ERR_INPUT_LIMIT;
     }
     /* flags of the inlined arithmetic stay in a register (ovf); the called functions' go to
@@ -250,7 +255,7 @@ pm3r_status pm3r_kin_run_q31(const pm3r_instance_q31 *S, const pm3r_setpoint_q31
     int unreachable = 0;
     PM3R_UNROLL_CHAINS
     for (int i = 0; i < PM3R_NUM_CHAINS; ++i) {
-        unreachable |= chain_position(&S->chain[i], (const int32_t(*)[3])st->R, &st->ch[i],
+        unreachable |= chain_position(&S->chain[i], (const int32_t(*)[3])st->R, &st->chain[i],
                                       &st->kin.q[i]);
     }
     if (unreachable) {
@@ -267,7 +272,7 @@ pm3r_status pm3r_kin_run_q31(const pm3r_instance_q31 *S, const pm3r_setpoint_q31
     PM3R_UNROLL_CHAINS
     for (int i = 0; i < PM3R_NUM_CHAINS; ++i) {
         /* ue <= l, so ue / l <= 1 (Q28 x Q20 -> Q30) */
-        const int32_t w_e = pm3r_mulq(st->ch[i].ue, S->chain[i].inv_l, 18);
+        const int32_t w_e = pm3r_mulq(st->chain[i].ue, S->chain[i].inv_l, 18);
         inv_index = w_e < inv_index ? w_e : inv_index;
     }
     if (inv_index < S->limits.inverse_index_min) {
@@ -278,7 +283,7 @@ pm3r_status pm3r_kin_run_q31(const pm3r_instance_q31 *S, const pm3r_setpoint_q31
     pm3r_q_unit n[PM3R_NUM_CHAINS][3];
     PM3R_UNROLL_CHAINS
     for (int i = 0; i < PM3R_NUM_CHAINS; ++i) {
-        pm3r_chain_state_q31 *cs = &st->ch[i];
+        pm3r_chain_state_q31 *cs = &st->chain[i];
         pm3r_cross_chk(cs->r, cs->u, 26, cs->m, &ovf);
         PM3R_UNROLL3
         for (int k = 0; k < 3; ++k) {
@@ -298,7 +303,7 @@ pm3r_status pm3r_kin_run_q31(const pm3r_instance_q31 *S, const pm3r_setpoint_q31
         return PM3R_ERR_DIRECT_SINGULAR;
     }
     for (int i = 0; i < PM3R_NUM_CHAINS; ++i) {
-        chain_rates(&S->chain[i], st, jerk, &st->ch[i], i, &st->kin, &ovf_calls);
+        pm3r_chain_rates_q31(&S->chain[i], st, jerk, &st->chain[i], i, &st->kin, &ovf_calls);
     }
     if ((ovf | ovf_calls) != 0u) {
         return PM3R_ERR_OVERFLOW;
@@ -311,7 +316,7 @@ pm3r_status pm3r_kin_run_q31(const pm3r_instance_q31 *S, const pm3r_setpoint_q31
 pm3r_status pm3r_ik_step_q31(const pm3r_instance_q31 *S, const pm3r_setpoint_q31 *in,
                              pm3r_kin_q31 *out)
 {
-    pm3r_state_q31 st;
+    pm3r_kin_state_q31 st;
     const pm3r_status status = pm3r_kin_run_q31(S, in, NULL, &st);
     if (status == PM3R_OK) {
         *out = st.kin;

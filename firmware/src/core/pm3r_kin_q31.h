@@ -25,7 +25,7 @@ typedef struct pm3r_chain_state_q31 {
     int32_t ws2;               /* 1/s^2, Q11.20: ud.ud / l^2 = |omega_strut|^2 */
 } pm3r_chain_state_q31;
 
-typedef struct pm3r_state_q31 {
+typedef struct pm3r_kin_state_q31 {
     pm3r_kin_q31 kin;
     pm3r_q_unit R[3][3];       /* platform rotation, base <- platform */
     pm3r_q_rate omega[3];      /* rad/s, base frame */
@@ -33,14 +33,14 @@ typedef struct pm3r_state_q31 {
     /* with n_i = (r_i x u_i) / (|a_i| l_i), row i of M normalised: */
     pm3r_q_unit ncross[3][3];  /* n_j x n_k for (i, j, k) cyclic: M^-T's columns, scaled */
     pm3r_q_unit det;           /* det of the normalised rows n_i (signed) */
-    pm3r_chain_state_q31 ch[PM3R_NUM_CHAINS];
-} pm3r_state_q31;
+    pm3r_chain_state_q31 chain[PM3R_NUM_CHAINS];
+} pm3r_kin_state_q31;
 
 /* Runs the checks and the kinematics into *st. ext may be NULL; when given, its components are
  * checked against the limits with the setpoint's. Returns PM3R_OK, or the first refusal in the
  * order of pm3r_ik_step_q31 (INPUT_LIMIT, UNREACHABLE, STROKE, INVERSE_SINGULAR,
  * DIRECT_SINGULAR, then OVERFLOW); *st is then partly written and must not be used. */
 pm3r_status pm3r_kin_run_q31(const pm3r_instance_q31 *S, const pm3r_setpoint_q31 *in,
-                             const pm3r_wrench_q31 *ext, pm3r_state_q31 *st);
+                             const pm3r_wrench_q31 *ext, pm3r_kin_state_q31 *st);
 
 #endif

@@ -1,4 +1,4 @@
-/* pm3r_step_f32.c: feedforward torque of the float core by virtual work (docs/model.md,
+/* pm3r_ff_f32.c: feedforward torque of the float core by virtual work (docs/model.md,
  * "Rigid-body dynamics by virtual work"), in the cheap form that forms no 3x3 link Jacobian:
  *
  * Every body's velocity is linear in omega through Jq_i (slider travel) and Ju_i = -[r_i]x - e_i Jq_i
@@ -7,7 +7,7 @@
  *     G = sum_i Jq_i^T c_i + v      (c_i in N along e_i, v in N*m, base frame),
  * and Jtheta^T tau + G = 0 with Jtheta = diag(2 pi/lead) Jq gives
  *     tau_i = -(lead_i/2 pi)(c_i + x_i),  Jq^T x = v,
- * which pm3r_pose_f32 has reduced to tau_i = -(lead_i/2 pi) c_i + tau_per_v_i . v.
+ * which pm3r_kin_run_f32 has reduced to tau_i = -(lead_i/2 pi) c_i + tau_per_v_i . v.
  * G is linear in the bodies' wrenches, so every part of the decomposition is solved the same way.
  *
  * Both step functions run the same kinematics and the same body routines below, chain by chain
@@ -37,14 +37,14 @@
  * their sum to *c_all, from the coefficients pm3r_init_f32 summed (one multiply for the four
  * qdd terms). With gravity (the fast path), the share k m_s g of the strut's weight that acts
  * at A_i joins P, so its moment r x (k m_s g) comes with r x P (the full path, which keeps
- * gravity apart, sums those moments in closed form instead: chains_gravity_moment_f32). */
-typedef struct chain_c_f32 {
+ * gravity apart, sums those moments in closed form instead: strut_gravity_moment). */
+typedef struct chain_c {
     float strut, slider, screw, rotor; /* N, along e_i */
-} chain_c_f32;
+} chain_c;
 
-PM3R_INLINE void chain_inertial(const pm3r_chain_const_f32 *C, const pm3r_chain_pose_f32 *ch,
+PM3R_INLINE void chain_inertial(const pm3r_chain_const_f32 *C, const pm3r_chain_state_f32 *ch,
                                 float qdd, const float sdd[3], int uu, float u_udd,
-                                int split, int gravity, chain_c_f32 *c, float *c_all,
+                                int split, int gravity, chain_c *c, float *c_all,
                                 float v_strut[3])
 {
     const float *e = C->e, *u = ch->u;
@@ -58,14 +58,14 @@ PM3R_INLINE void chain_inertial(const pm3r_chain_const_f32 *C, const pm3r_chain_
         float P0[3];
         const float b_uu = C->strut_rot_mass_l2 * u_udd;        /* kg/s^2 */
         if (gravity) {
-            pm3r_madd3_f32(P0, C->strut_p_grav, b_uu, u);
+            pm3r_madd3_f32(P0, C->strut_grav_f, b_uu, u);
         } else {
             pm3r_scale3_f32(P0, b_uu, u);
         }
         P[0] = PM3R_FMA_F32(C->strut_p_udd, udd[0], PM3R_FMA_F32(p_qdd, e[0], P0[0]));
         P[1] = PM3R_FMA_F32(C->strut_p_udd, udd[1], PM3R_FMA_F32(p_qdd, e[1], P0[1]));
         P[2] = PM3R_FMA_F32(C->strut_p_udd, udd[2], PM3R_FMA_F32(p_qdd, e[2], P0[2]));
-        c_base = PM3R_FMA_F32(-b_uu, ch->ue, gravity ? C->grav_all : 0.0f);
+        c_base = PM3R_FMA_F32(-b_uu, ch->ue, gravity ? C->grav_c_all : 0.0f);
     } else {
         P[0] = PM3R_FMA_F32(C->strut_p_udd, udd[0], p_qdd * e[0]);
         P[1] = PM3R_FMA_F32(C->strut_p_udd, udd[1], p_qdd * e[1]);
@@ -86,9 +86,9 @@ PM3R_INLINE void chain_inertial(const pm3r_chain_const_f32 *C, const pm3r_chain_
 }
 
 /* Gravity on the struts and sliders (the platform's centre is fixed: its weight does no work).
- * Strut: F = m_s g at velocity e Jq + k Ju: c = (1-k) m_s (e.g) (precomputed, grav_strut), and
- * v = sum_i r_i x (k m_s g) = (R sum_i k m_s a_i) x g. Slider: c = m_sl (e.g) (grav_slider). */
-PM3R_INLINE void chains_gravity_moment_f32(const pm3r_instance_f32 *S, const pm3r_pose_state_f32 *st,
+ * Strut: F = m_s g at velocity e Jq + k Ju: c = (1-k) m_s (e.g) (precomputed, strut_grav_c), and
+ * v = sum_i r_i x (k m_s g) = (R sum_i k m_s a_i) x g. Slider: c = m_sl (e.g) (slider_grav_c). */
+PM3R_INLINE void strut_gravity_moment(const pm3r_instance_f32 *S, const pm3r_kin_state_f32 *st,
                                       float v[3])
 {
     float moment_arm[3]; /* kg*m, base frame */
@@ -100,8 +100,8 @@ PM3R_INLINE void chains_gravity_moment_f32(const pm3r_instance_f32 *S, const pm3
  * axes (N*m): -I_body alpha_b + (I_body omega_b) x omega_b. With split, its alpha part into
  * n_acc and its omega part into n_vel; without, their sum into n_acc. The caller turns them to
  * base axes with R. */
-PM3R_INLINE void platform_moments_f32(const pm3r_instance_f32 *S, const pm3r_pose_state_f32 *st,
-                                      int split, float n_acc[3], float n_vel[3])
+PM3R_INLINE void platform_moments(const pm3r_instance_f32 *S, const pm3r_kin_state_f32 *st,
+                                  int split, float n_acc[3], float n_vel[3])
 {
     const float (*I)[3] = S->platform_inertia;
     const float *ab = st->alpha_b;
@@ -120,8 +120,8 @@ PM3R_INLINE void platform_moments_f32(const pm3r_instance_f32 *S, const pm3r_pos
 /* The external wrench's moment about O' but for its free moment M, in platform axes (N*m):
  * R^T ((R point) x F) = point x (R^T F), added to n_b. The callers turn it to base axes with R
  * (together with the platform's own moment on the fast path) and add M. */
-PM3R_INLINE void external_moment_body_f32(const pm3r_pose_state_f32 *st,
-                                          const pm3r_wrench_f32 *ext, float n_b[3])
+PM3R_INLINE void external_moment(const pm3r_kin_state_f32 *st,
+                                 const pm3r_wrench_f32 *ext, float n_b[3])
 {
     float fb[3]; /* N, platform axes */
     pm3r_mat3t_mul_f32(fb, st->R, ext->force);
@@ -130,18 +130,18 @@ PM3R_INLINE void external_moment_body_f32(const pm3r_pose_state_f32 *st,
 
 /* Fast path, chain i: its motion, then its bodies' whole c (N) and the strut's v (into v),
  * gravity included. */
-PM3R_INLINE float chain_fast(const pm3r_chain_const_f32 *C, const pm3r_pose_state_f32 *st, int i,
+PM3R_INLINE float chain_fast(const pm3r_chain_const_f32 *C, const pm3r_kin_state_f32 *st, int i,
                              float v[3], pm3r_kin_f32 *kin)
 {
     pm3r_motion_f32 mo;
-    pm3r_chain_motion_f32(C, st, i, 0, &mo, kin);
+    pm3r_chain_rates_f32(C, st, i, 0, &mo, kin);
     float c;
     chain_inertial(C, &st->chain[i], mo.qdd, mo.sdd, 1, -mo.ud2, 0, 1, NULL, &c, v);
     return c;
 }
 
 /* Fast path, motor i: tau_i = -(lead_i/2 pi) c_i + tau_per_v_i . v, and its power. */
-PM3R_INLINE void chain_solve(const pm3r_chain_const_f32 *C, const pm3r_chain_pose_f32 *ch, int i,
+PM3R_INLINE void chain_solve(const pm3r_chain_const_f32 *C, const pm3r_chain_state_f32 *ch, int i,
                              float c, const float v[3], pm3r_ff_f32 *out)
 {
     const float tau = PM3R_FMA_F32(-C->m_per_rev, c, pm3r_dot3_f32(ch->tau_per_v, v));
@@ -153,17 +153,17 @@ pm3r_status pm3r_ff_step_f32(const pm3r_instance_f32 *restrict S,
                              const pm3r_setpoint_f32 *restrict in,
                              const pm3r_wrench_f32 *restrict ext, pm3r_ff_f32 *restrict out)
 {
-    pm3r_pose_state_f32 st;
-    const pm3r_status status = pm3r_pose_f32(S, in, ext, &st, &out->kin);
+    pm3r_kin_state_f32 st;
+    const pm3r_status status = pm3r_kin_run_f32(S, in, ext, &st, &out->kin);
     if (status != PM3R_OK) {
         return status;
     }
     /* v (N*m, base frame): the platform's moment and the wrench's, in platform axes, turned to
      * base axes at once, plus the wrench's free moment; then each strut's */
     float n_b[3], v[3];
-    platform_moments_f32(S, &st, 0, n_b, NULL);
+    platform_moments(S, &st, 0, n_b, NULL);
     if (ext != NULL) {
-        external_moment_body_f32(&st, ext, n_b);
+        external_moment(&st, ext, n_b);
         pm3r_mat3_mul_f32(v, st.R, n_b);
         pm3r_add3_f32(v, ext->moment);
     } else {
@@ -180,19 +180,19 @@ pm3r_status pm3r_ff_step_f32(const pm3r_instance_f32 *restrict S,
 
 /* The full path's generalised forces, per (cause, body) cell: the c of the chain bodies, the
  * v of the struts (per cause), of the platform (alpha and omega parts) and of the wrench. */
-typedef struct full_gen_f32 {
-    chain_c_f32 acc[PM3R_NUM_CHAINS], vel[PM3R_NUM_CHAINS]; /* N */
+typedef struct full_gen {
+    chain_c acc[PM3R_NUM_CHAINS], vel[PM3R_NUM_CHAINS]; /* N */
     float strut_acc[3], strut_vel[3], strut_grav[3];         /* N*m */
     float plat_acc[3], plat_vel[3], ext[3];                  /* N*m */
-} full_gen_f32;
+} full_gen;
 
 /* Full path, chain i: its motion, then its bodies' forces for the alpha part and for the omega
  * part. */
-PM3R_INLINE void chain_full(const pm3r_chain_const_f32 *C, const pm3r_pose_state_f32 *st, int i,
-                            full_gen_f32 *g, pm3r_kin_f32 *kin)
+PM3R_INLINE void chain_full(const pm3r_chain_const_f32 *C, const pm3r_kin_state_f32 *st, int i,
+                            full_gen *g, pm3r_kin_f32 *kin)
 {
     pm3r_motion_f32 mo;
-    pm3r_chain_motion_f32(C, st, i, 1, &mo, kin);
+    pm3r_chain_rates_f32(C, st, i, 1, &mo, kin);
     chain_inertial(C, &st->chain[i], mo.qdd_acc, mo.sdd_acc, 0, 0.0f, 1, 0, &g->acc[i], NULL,
                    g->strut_acc);
     chain_inertial(C, &st->chain[i], mo.qdd_vel, mo.sdd_vel, 1, -mo.ud2, 1, 0, &g->vel[i], NULL,
@@ -200,20 +200,20 @@ PM3R_INLINE void chain_full(const pm3r_chain_const_f32 *C, const pm3r_pose_state
 }
 
 /* Full path, motor i: one solve per (cause, body) cell, then the sums and the powers. */
-PM3R_INLINE void chain_torque_full(const pm3r_chain_const_f32 *C, const pm3r_chain_pose_f32 *ch,
-                                   int i, const full_gen_f32 *g, pm3r_ff_full_f32 *out)
+PM3R_INLINE void chain_torque_full(const pm3r_chain_const_f32 *C, const pm3r_chain_state_f32 *ch,
+                                   int i, const full_gen *g, pm3r_ff_full_f32 *out)
 {
     const float *tv = ch->tau_per_v;
     const float kc = -C->m_per_rev; /* N*m of torque per N of c */
-    const chain_c_f32 *acc = &g->acc[i], *vel = &g->vel[i];
+    const chain_c *acc = &g->acc[i], *vel = &g->vel[i];
     /* N*m at motor i */
     const float pl_acc = pm3r_dot3_f32(tv, g->plat_acc);
     const float pl_vel = pm3r_dot3_f32(tv, g->plat_vel);
     const float st_acc = PM3R_FMA_F32(kc, acc->strut, pm3r_dot3_f32(tv, g->strut_acc));
     const float st_vel = PM3R_FMA_F32(kc, vel->strut, pm3r_dot3_f32(tv, g->strut_vel));
-    const float st_grav = PM3R_FMA_F32(kc, C->grav_strut, pm3r_dot3_f32(tv, g->strut_grav));
+    const float st_grav = PM3R_FMA_F32(kc, C->strut_grav_c, pm3r_dot3_f32(tv, g->strut_grav));
     const float sl_acc = kc * acc->slider, sl_vel = kc * vel->slider;
-    const float sl_grav = kc * C->grav_slider;
+    const float sl_grav = kc * C->slider_grav_c;
     const float sc_acc = kc * acc->screw, sc_vel = kc * vel->screw;
     const float ro_acc = kc * acc->rotor, ro_vel = kc * vel->rotor;
     const float ex = pm3r_dot3_f32(tv, g->ext);
@@ -256,26 +256,26 @@ pm3r_status pm3r_ff_step_full_f32(const pm3r_instance_f32 *restrict S,
                                   const pm3r_wrench_f32 *restrict ext,
                                   pm3r_ff_full_f32 *restrict out)
 {
-    pm3r_pose_state_f32 st;
-    const pm3r_status status = pm3r_pose_f32(S, in, ext, &st, &out->kin);
+    pm3r_kin_state_f32 st;
+    const pm3r_status status = pm3r_kin_run_f32(S, in, ext, &st, &out->kin);
     if (status != PM3R_OK) {
         return status;
     }
-    full_gen_f32 g;
+    full_gen g;
     g.strut_acc[0] = g.strut_acc[1] = g.strut_acc[2] = 0.0f;
     g.strut_vel[0] = g.strut_vel[1] = g.strut_vel[2] = 0.0f;
     g.ext[0] = g.ext[1] = g.ext[2] = 0.0f;
     chain_full(&S->chain[0], &st, 0, &g, &out->kin);
     chain_full(&S->chain[1], &st, 1, &g, &out->kin);
     chain_full(&S->chain[2], &st, 2, &g, &out->kin);
-    chains_gravity_moment_f32(S, &st, g.strut_grav);
+    strut_gravity_moment(S, &st, g.strut_grav);
     float n_acc_b[3], n_vel_b[3];
-    platform_moments_f32(S, &st, 1, n_acc_b, n_vel_b);
+    platform_moments(S, &st, 1, n_acc_b, n_vel_b);
     pm3r_mat3_mul_f32(g.plat_acc, st.R, n_acc_b);
     pm3r_mat3_mul_f32(g.plat_vel, st.R, n_vel_b);
     if (ext != NULL) {
         float n_ext_b[3] = { 0.0f, 0.0f, 0.0f };
-        external_moment_body_f32(&st, ext, n_ext_b);
+        external_moment(&st, ext, n_ext_b);
         pm3r_mat3_mul_f32(g.ext, st.R, n_ext_b);
         pm3r_add3_f32(g.ext, ext->moment);
     }
