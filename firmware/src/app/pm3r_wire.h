@@ -16,6 +16,8 @@
 #include <stdint.h>
 #include <string.h>
 
+#include "pm3r/pm3r_compiler.h"
+
 /* Setpoint */
 #define PM3R_WIRE_FB_PHI 31
 #define PM3R_WIRE_FB_DPHI 27
@@ -64,8 +66,16 @@ static inline float pm3r_wire_to_float(int32_t raw, int fb)
  * times a control cycle): below 2^23 in magnitude, adding 2^23 of y's sign puts the sum where
  * float's LSB is 1, so that addition rounds y to an integer and taking 2^23 away again is
  * exact; from 2^23 up every float is an integer already. */
-static inline int32_t pm3r_wire_round_f(float y)
+PM3R_INLINE int32_t pm3r_wire_round_f(float y)
 {
+#if defined(__GNUC__) && defined(__ARM_FP) && (__ARM_FP & 4) && !defined(__aarch64__)
+    /* An FPU (Cortex-M4F/M7): vcvtr rounds by FPSCR's mode, to nearest ties to even as the
+     * reset leaves it, in one instruction (the same integer as below for |y| < 2^31). */
+    int32_t out;
+    float t = y;
+    __asm__("vcvtr.s32.f32 %1, %1\n\tvmov %0, %1" : "=r"(out), "+t"(t));
+    return out;
+#else
     const float two23 = 8388608.0f;
     float r = y;
     if (y >= 0.0f) {
@@ -76,11 +86,13 @@ static inline int32_t pm3r_wire_round_f(float y)
         r = (y - two23) + two23;
     }
     return (int32_t)r;
+#endif
 }
 
 /* x in units of 2^-fb, rounded to nearest (ties to even), clamped to int32; *saturated is set
- * to 1 on a clamp (NaN clamps to 0), left alone otherwise. */
-static inline int32_t pm3r_wire_from_float(float x, int fb, uint8_t *saturated)
+ * to 1 on a clamp (NaN clamps to 0), left alone otherwise. Forced inline: called with a
+ * constant fb eight times a control cycle, where a call costs more than the conversion. */
+PM3R_INLINE int32_t pm3r_wire_from_float(float x, int fb, uint8_t *saturated)
 {
     const float y = x * pm3r_wire_pow2f(fb);
     /* 2147483648.0f is 2^31 exactly; the largest float below it is 2^31 - 128. The in-range
