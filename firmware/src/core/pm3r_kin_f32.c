@@ -9,20 +9,18 @@
 
 #include <stddef.h>
 
-#define EXP_ALL_ONES 0x7f800000u /* the bits of +infinity; above it, NaNs */
+/* The bits of the largest finite float, shifted left by one: the bound of within3 that a NaN
+ * or an infinity exceeds. */
+#define FINITE_MAX_2 (0x7f7fffffu << 1)
 
-/* The sign bit is set when one of |v[k]| is beyond the limit whose bits are lim (or NaN, or
- * infinite): lim - bits(|v[k]|) is negative exactly then (both are below 2^31). */
-PM3R_INLINE uint32_t exceeds3(const float v[3], uint32_t lim)
+/* |v[k]| <= the limit whose bits shifted left by one are lim2, for every k: shifting the bits
+ * left by one drops the sign, and IEEE 754 orders non-negative floats like their bit patterns,
+ * with an infinity and every NaN above each finite limit. The && chain is one load, compare and
+ * branch a value on ARMv7-M (a compare of a shifted register). */
+PM3R_INLINE int within3(const float v[3], uint32_t lim2)
 {
-    return (lim - pm3r_abs_bits_f32(v[0])) | (lim - pm3r_abs_bits_f32(v[1]))
-         | (lim - pm3r_abs_bits_f32(v[2]));
-}
-
-/* The sign bit is set when one of v[k] is a NaN or an infinity. */
-PM3R_INLINE uint32_t nonfinite3(const float v[3])
-{
-    return exceeds3(v, EXP_ALL_ONES - 1u);
+    return (pm3r_bits_f32(v[0]) << 1) <= lim2 && (pm3r_bits_f32(v[1]) << 1) <= lim2
+        && (pm3r_bits_f32(v[2]) << 1) <= lim2;
 }
 
 /* Which refusal a failed input check is: NOT_FINITE if any input is a NaN or an infinity,
@@ -31,30 +29,31 @@ PM3R_INLINE uint32_t nonfinite3(const float v[3])
 PM3R_NOINLINE static pm3r_status classify_refusal(const pm3r_setpoint_f32 *in,
                                                   const pm3r_wrench_f32 *ext)
 {
-    uint32_t nonfinite = nonfinite3(in->phi) | nonfinite3(in->dphi) | nonfinite3(in->ddphi)
-                       | nonfinite3(in->dddphi);
+    int finite = within3(in->phi, FINITE_MAX_2) && within3(in->dphi, FINITE_MAX_2)
+              && within3(in->ddphi, FINITE_MAX_2) && within3(in->dddphi, FINITE_MAX_2);
     if (ext != NULL) {
-        nonfinite |= nonfinite3(ext->force) | nonfinite3(ext->point) | nonfinite3(ext->moment);
+        finite = finite && within3(ext->force, FINITE_MAX_2)
+              && within3(ext->point, FINITE_MAX_2) && within3(ext->moment, FINITE_MAX_2);
     }
-    return (nonfinite & 0x80000000u) ? PM3R_ERR_NOT_FINITE : PM3R_ERR_INPUT_LIMIT;
+    return finite ? PM3R_ERR_INPUT_LIMIT : PM3R_ERR_NOT_FINITE;
 }
 
-/* The input checks: integer compares of the bit patterns, branch-free on the way through
- * (NOT_FINITE and INPUT_LIMIT are told apart only on refusal). The limits were checked positive
- * and finite by pm3r_init_f32, so their bits need no masking. */
+/* The input checks: integer compares of the bit patterns, stopping at the first value past
+ * its limit (NOT_FINITE and INPUT_LIMIT are told apart only on refusal). The limits were
+ * checked positive and finite by pm3r_init_f32, so their bits need no masking. */
 PM3R_INLINE pm3r_status check_inputs(const pm3r_limits_f32 *lim, const pm3r_setpoint_f32 *in,
                                      const pm3r_wrench_f32 *ext)
 {
-    uint32_t bad = exceeds3(in->phi, pm3r_bits_f32(lim->phi_max))
-                 | exceeds3(in->dphi, pm3r_bits_f32(lim->dphi_max))
-                 | exceeds3(in->ddphi, pm3r_bits_f32(lim->ddphi_max))
-                 | exceeds3(in->dddphi, pm3r_bits_f32(lim->dddphi_max));
+    int ok = within3(in->phi, pm3r_bits_f32(lim->phi_max) << 1)
+          && within3(in->dphi, pm3r_bits_f32(lim->dphi_max) << 1)
+          && within3(in->ddphi, pm3r_bits_f32(lim->ddphi_max) << 1)
+          && within3(in->dddphi, pm3r_bits_f32(lim->dddphi_max) << 1);
     if (ext != NULL) {
-        bad |= exceeds3(ext->force, pm3r_bits_f32(lim->force_max))
-             | exceeds3(ext->point, pm3r_bits_f32(lim->point_max))
-             | exceeds3(ext->moment, pm3r_bits_f32(lim->moment_max));
+        ok = ok && within3(ext->force, pm3r_bits_f32(lim->force_max) << 1)
+          && within3(ext->point, pm3r_bits_f32(lim->point_max) << 1)
+          && within3(ext->moment, pm3r_bits_f32(lim->moment_max) << 1);
     }
-    if ((bad & 0x80000000u) == 0u) {
+    if (ok) {
         return PM3R_OK;
     }
     return classify_refusal(in, ext);

@@ -18,29 +18,28 @@ PM3R_POISON_FLOAT
 #define PM3R_V6M_NOINLINE
 #endif
 
-/* Nonzero when |v_k| > lim for some k. init keeps every limit in [1, 2^30], so 2 lim fits
- * uint32 and |v| <= lim <=> v + lim in [0, 2 lim], tested as one unsigned compare: v + lim
- * as an integer lies in (-2^31, 2^31 + 2^30), so its value mod 2^32 falls in [0, 2 lim] only
- * when the integer itself does (negative sums map above 2^31 >= 2 lim). No branch per value. */
-PM3R_INLINE uint32_t exceeds3(const int32_t v[3], int32_t lim)
+/* |v_k| <= lim for every k. init keeps every limit in [1, 2^30], so 2 lim fits uint32 and
+ * |v| <= lim <=> v + lim in [0, 2 lim], tested as one unsigned compare: v + lim as an integer
+ * lies in (-2^31, 2^31 + 2^30), so its value mod 2^32 falls in [0, 2 lim] only when the
+ * integer itself does (negative sums map above 2^31 >= 2 lim). The && chain stops at the first
+ * value past its limit (a load, an add, a compare and a branch a value). */
+PM3R_INLINE int within3(const int32_t v[3], int32_t lim)
 {
     const uint32_t l = (uint32_t)lim, w = 2u * l;
-    return (uint32_t)((uint32_t)v[0] + l > w) | (uint32_t)((uint32_t)v[1] + l > w)
-           | (uint32_t)((uint32_t)v[2] + l > w);
+    return (uint32_t)v[0] + l <= w && (uint32_t)v[1] + l <= w && (uint32_t)v[2] + l <= w;
 }
 
-/* The input checks, branch-free on the way through: PM3R_OK or INPUT_LIMIT (an int32 is
- * always finite). */
+/* The input checks: PM3R_OK or INPUT_LIMIT (an int32 is always finite). */
 static pm3r_status check_inputs(const pm3r_limits_q31 *L, const pm3r_setpoint_q31 *in,
                                 const pm3r_wrench_q31 *ext)
 {
-    uint32_t bad = exceeds3(in->phi, L->phi_max) | exceeds3(in->dphi, L->dphi_max)
-                   | exceeds3(in->ddphi, L->ddphi_max) | exceeds3(in->dddphi, L->dddphi_max);
+    int ok = within3(in->phi, L->phi_max) && within3(in->dphi, L->dphi_max)
+          && within3(in->ddphi, L->ddphi_max) && within3(in->dddphi, L->dddphi_max);
     if (ext != NULL) {
-        bad |= exceeds3(ext->force, L->force_max) | exceeds3(ext->moment, L->moment_max)
-               | exceeds3(ext->point, L->point_max);
+        ok = ok && within3(ext->force, L->force_max) && within3(ext->moment, L->moment_max)
+          && within3(ext->point, L->point_max);
     }
-    return bad != 0u ? PM3R_ERR_INPUT_LIMIT : PM3R_OK;
+    return ok ? PM3R_OK : PM3R_ERR_INPUT_LIMIT;
 }
 
 /* omega, alpha and jerk by the exact map. With ex = Rz Ry x (R's first column), ey = Rz y,
