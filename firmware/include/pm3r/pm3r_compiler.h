@@ -16,6 +16,16 @@
 #define PM3R_NOINLINE
 #endif
 
+/* PM3R_OPT_O2: GCC's -O2 without instruction scheduling for one function of an -Os build,
+ * where measured both faster and smaller (the float core's kinematics on the M4F:
+ * 1,178 -> 1,163 instructions a fast step, 140 bytes less). clang has no per-function
+ * optimisation level and builds the function with the file's. */
+#if defined(__GNUC__) && !defined(__clang__)
+#define PM3R_OPT_O2 __attribute__((optimize("O2", "no-schedule-insns", "no-schedule-insns2")))
+#else
+#define PM3R_OPT_O2
+#endif
+
 /* PM3R_POISON_FLOAT, after a file's includes: any float or double in the rest of that file is
  * a compile error, not a soft-float call on an FPU-less core. GCC and clang both know the
  * pragma; another compiler only loses the check. */

@@ -237,7 +237,7 @@ pm3r_status pm3r_ff_step_q31(const pm3r_instance_q31 *S, const pm3r_setpoint_q31
                              const pm3r_wrench_q31 *ext, pm3r_ff_q31 *out)
 {
     pm3r_kin_state_q31 st;
-    const pm3r_status status = pm3r_kin_run_q31(S, in, ext, &st);
+    const pm3r_status status = pm3r_kin_run_q31(S, in, ext, 0, &st);
     if (status != PM3R_OK) {
         return status;
     }
@@ -311,7 +311,7 @@ pm3r_status pm3r_ff_step_full_q31(const pm3r_instance_q31 *S, const pm3r_setpoin
         pm3r_ff_full_q31 res;
     } u;
     pm3r_kin_state_q31 *const stp = &u.st;
-    const pm3r_status status = pm3r_kin_run_q31(S, in, ext, stp);
+    const pm3r_status status = pm3r_kin_run_q31(S, in, ext, 1, stp);
     if (status != PM3R_OK) {
         return status;
     }

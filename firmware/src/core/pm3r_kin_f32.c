@@ -151,6 +151,7 @@ PM3R_INLINE void chain_position(const pm3r_chain_const_f32 *C, const float R[3][
     p->disc = C->l2 - p->p2;
 }
 
+PM3R_OPT_O2
 pm3r_status pm3r_kin_run_f32(const pm3r_instance_f32 *restrict S,
                              const pm3r_setpoint_f32 *restrict in,
                              const pm3r_wrench_f32 *restrict ext, pm3r_kin_state_f32 *restrict st,

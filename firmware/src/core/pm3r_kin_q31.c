@@ -14,8 +14,10 @@ PM3R_POISON_FLOAT
  * ARMv7-M inlined is faster (out of line +24, and 116 bytes more stack). */
 #if defined(__ARM_ARCH_6M__)
 #define PM3R_V6M_NOINLINE PM3R_NOINLINE
+#define PM3R_V6M_SPLIT 1
 #else
 #define PM3R_V6M_NOINLINE
+#define PM3R_V6M_SPLIT 0
 #endif
 
 /* |v_k| <= lim for every k. init keeps every limit in [1, 2^30], so 2 lim fits uint32 and
@@ -168,7 +170,7 @@ static int chain_position(const pm3r_chain_const_q31 *C, const pm3r_q_unit R[3][
 PM3R_V6M_NOINLINE static void pm3r_chain_rates_q31(const pm3r_chain_const_q31 *C,
                                                    const pm3r_kin_state_q31 *st,
                                                    const pm3r_q_angjerk jerk[3],
-                                                   pm3r_chain_state_q31 *cs, int i,
+                                                   pm3r_chain_state_q31 *cs, int i, int split,
                                                    pm3r_kin_q31 *kin, uint32_t *ovf_out)
 {
     /* overflow flags gathered in a register, written out once */
@@ -204,8 +206,13 @@ PM3R_V6M_NOINLINE static void pm3r_chain_rates_q31(const pm3r_chain_const_q31 *C
     /* Q26 x Q24 = Q50 -> Q22 */
     const int32_t num = pm3r_narrow32((int64_t)num_acc + num_vel, ovf);
     const int32_t qdd = pm3r_rnd_chk(pm3r_mul64(num, inv_ue), 28, ovf);
-    cs->qdd_acc = pm3r_rnd_chk(pm3r_mul64(num_acc, inv_ue), 28, ovf);
-    cs->qdd_vel = pm3r_narrow32((int64_t)qdd - cs->qdd_acc, ovf);
+    if (split || !PM3R_V6M_SPLIT) {
+        /* the parts by cause, for the full path's decomposition: left out of the fast path on
+         * ARMv6-M, where the product is a call (measured: the M0+ fast path 19,323 -> 19,190);
+         * on ARMv7-M the test cost more than it saved (M3 full path +37, fast -18) */
+        cs->qdd_acc = pm3r_rnd_chk(pm3r_mul64(num_acc, inv_ue), 28, ovf);
+        cs->qdd_vel = pm3r_narrow32((int64_t)qdd - cs->qdd_acc, ovf);
+    }
     /* |omega_strut|^2 = ud.ud / l^2 (u.ud = 0), 1/s^2 in Q22 */
     const int32_t udud22 = pm3r_shr_chk(udud, 28, ovf);
     cs->ws2 = pm3r_shr_chk(pm3r_mul64(udud22, C->inv_l2), 18, ovf); /* Q22 x Q18 -> Q22 */
@@ -239,7 +246,7 @@ PM3R_V6M_NOINLINE static void pm3r_chain_rates_q31(const pm3r_chain_const_q31 *C
 }
 
 pm3r_status pm3r_kin_run_q31(const pm3r_instance_q31 *S, const pm3r_setpoint_q31 *in,
-                             const pm3r_wrench_q31 *ext, pm3r_kin_state_q31 *st)
+                             const pm3r_wrench_q31 *ext, int split, pm3r_kin_state_q31 *st)
 {
     if (check_inputs(&S->limits, in, ext) != PM3R_OK) {
         return PM3R_ERR_INPUT_LIMIT;
@@ -302,7 +309,8 @@ pm3r_status pm3r_kin_run_q31(const pm3r_instance_q31 *S, const pm3r_setpoint_q31
         return PM3R_ERR_DIRECT_SINGULAR;
     }
     for (int i = 0; i < PM3R_NUM_CHAINS; ++i) {
-        pm3r_chain_rates_q31(&S->chain[i], st, jerk, &st->chain[i], i, &st->kin, &ovf_calls);
+        pm3r_chain_rates_q31(&S->chain[i], st, jerk, &st->chain[i], i, split, &st->kin,
+                             &ovf_calls);
     }
     if ((ovf | ovf_calls) != 0u) {
         return PM3R_ERR_OVERFLOW;
@@ -316,7 +324,7 @@ pm3r_status pm3r_ik_step_q31(const pm3r_instance_q31 *S, const pm3r_setpoint_q31
                              pm3r_kin_q31 *out)
 {
     pm3r_kin_state_q31 st;
-    const pm3r_status status = pm3r_kin_run_q31(S, in, NULL, &st);
+    const pm3r_status status = pm3r_kin_run_q31(S, in, NULL, 0, &st);
     if (status == PM3R_OK) {
         *out = st.kin;
     }

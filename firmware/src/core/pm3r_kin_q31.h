@@ -37,10 +37,11 @@ typedef struct pm3r_kin_state_q31 {
 } pm3r_kin_state_q31;
 
 /* Runs the checks and the kinematics into *st. ext may be NULL; when given, its components are
- * checked against the limits with the setpoint's. Returns PM3R_OK, or the first refusal in the
+ * checked against the limits with the setpoint's. qdd_acc and qdd_vel are formed (and
+ * checked) only with split, for the full path. Returns PM3R_OK, or the first refusal in the
  * order of pm3r_ik_step_q31 (INPUT_LIMIT, UNREACHABLE, STROKE, INVERSE_SINGULAR,
  * DIRECT_SINGULAR, then OVERFLOW); *st is then partly written and must not be used. */
 pm3r_status pm3r_kin_run_q31(const pm3r_instance_q31 *S, const pm3r_setpoint_q31 *in,
-                             const pm3r_wrench_q31 *ext, pm3r_kin_state_q31 *st);
+                             const pm3r_wrench_q31 *ext, int split, pm3r_kin_state_q31 *st);
 
 #endif

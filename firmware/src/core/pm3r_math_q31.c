@@ -143,29 +143,29 @@ void pm3r_sincos_q31(pm3r_q_angle x, pm3r_q_unit *s, pm3r_q_unit *c)
      * 32 bits from z cut by a few bits (0 <= z < 0.65 2^31 < 2^31; each product below 2^32 as
      * stated); they differ from the exact floor(z c / 2^31) by at most 1, far below the LSB of
      * the terms they scale (z^3 and z^2 times smaller than the result's), and save a 64-bit
-     * product each (a call on the M0+). */
-    const uint32_t zu = (uint32_t)z;
-    /* Every Horner step below is non-negative (each coefficient is far above z times the
-     * next), so z p / 2^31 is the high word of the unsigned product (2 z) p: one UMULL on the
-     * M3 instead of a product, a shift and an OR, and the same floor (2 z < 2^32). */
-    const uint32_t z2u = zu << 1;
+     * product each (a call on the M0+). Every Horner step is non-negative (each coefficient is
+     * far above z times the next), so floor(z p / 2^31) is the high word of the unsigned
+     * product (2 z) p: one UMULL on the M3 instead of a product, a shift and an OR. The
+     * steps read z as z2 = 2 z (exact: z < 2^31), z >> n as z2 >> (n + 1). */
+    const uint32_t z2u = (uint32_t)z << 1;
     /* sin r = r - r z (1/6 - z/120 + z^2/5040 - z^3/362880 + z^4/39916800), tail in Q31:
      * (z >> 5) 54 < 2^26 54 < 2^32, (z >> 11) 5918 < 2^20 5918 < 2^32 */
-    uint32_t pu = 5918u - (((zu >> 5) * 54u) >> 26);
-    pu = 426088u - (((zu >> 11) * pu) >> 20);
+    uint32_t pu = 5918u - (((z2u >> 6) * 54u) >> 26);
+    pu = 426088u - (((z2u >> 12) * pu) >> 20);
     pu = 17895697u - (uint32_t)(pm3r_umul64(z2u, pu) >> 32);
-    const int32_t p = (int32_t)(357913941u - (uint32_t)(pm3r_umul64(z2u, pu) >> 32));
+    const int32_t p = 357913941 - (int32_t)(pm3r_umul64(z2u, pu) >> 32);
     const int32_t rz = pm3r_mulq_leaf(r, z, 31);
     const int64_t sin31 = (int64_t)r - pm3r_asr64(pm3r_mul64_leaf(rz, p), 31);
 
     /* cos r = 1 - z/2 + z^2 (1/24 - z/720 + z^2/40320 - z^3/3628800 + z^4/479001600) */
     /* z 4 / 2^31 = z >> 29 exactly; (z >> 8) 592 < 2^23 592 < 2^32 */
-    uint32_t qu = 592u - (zu >> 29);
-    qu = 53261u - (((zu >> 8) * qu) >> 23);
+    uint32_t qu = 592u - (z2u >> 30);
+    qu = 53261u - (((z2u >> 9) * qu) >> 23);
     qu = 2982616u - (uint32_t)(pm3r_umul64(z2u, qu) >> 32);
-    const int32_t q = (int32_t)(89478485u - (uint32_t)(pm3r_umul64(z2u, qu) >> 32));
-    const int32_t z2 = (int32_t)(pm3r_umul64(z2u, zu) >> 32);
-    const int64_t cos31 = ((int64_t)1 << 31) - (z >> 1) + pm3r_asr64(pm3r_mul64_leaf(z2, q), 31);
+    const int32_t q = 89478485 - (int32_t)(pm3r_umul64(z2u, qu) >> 32);
+    const int32_t zz = (int32_t)(pm3r_umul64(z2u, z2u >> 1) >> 32); /* z^2, Q31 */
+    const int64_t cos31 =
+        ((int64_t)1 << 31) - (int32_t)(z2u >> 2) + pm3r_asr64(pm3r_mul64_leaf(zz, q), 31);
 
     const int32_t sr = (int32_t)pm3r_rnd64(sin31, 1); /* Q30 */
     const int32_t cr = (int32_t)pm3r_rnd64(cos31, 1);
