@@ -1107,7 +1107,9 @@ def render_meta(doc: Mapping[str, Any]) -> list[str]:
 def goal_verdict(value: float, goal: float) -> str:
     if value <= goal:
         return f"met ({100 * (goal - value) / goal:.0f}% to spare)"
-    return f"**MISSED** ({100 * (value - goal) / goal:.0f}% over)"
+    over = value - goal
+    amount = f"{over:.3g}" if abs(over) < 1 else fmt_int(over)
+    return f"**MISSED** by {amount} ({100 * over / goal:.0f}% over)"
 
 
 def _drive_goal_rows(doc: Mapping[str, Any]) -> list[list[str]]:
@@ -1252,11 +1254,22 @@ def render_goals(doc: Mapping[str, Any]) -> list[str]:
     rows += _bus_goal_rows(doc)
     if not rows:
         return []
+    missed = any("MISSED" in r[2] for r in rows)
+    why = (
+        [
+            "Why a core goal is missed, with the per-function measurements and what was tried:"
+            " firmware/README.md, \"Where the instructions go\".",
+            "",
+        ]
+        if missed
+        else []
+    )
     return [
         "**Goals** of the firmware issue",
         "",
         *table(["goal", "measured", "verdict"], rows, "lrl"),
         "",
+        *why,
     ]
 
 

@@ -67,8 +67,8 @@ def main():
     print(f"pm3r core, instructions per step under QEMU -icount shift=0 "
           f"(means over {args.calls} calls cycling through the records both paths accept;"
           f" loop and call overhead subtracted)")
-    print(f"{'target':<10}{'board':<13}{'full path':>10}{'fast path':>11}  {'goal full':<12}"
-          f"{'goal fast':<12}{'insn/tick':>9} {'records':>9}")
+    print(f"{'target':<10}{'board':<13}{'full path':>10}{'fast path':>11}  {'goal full':<22}"
+          f"{'goal fast':<22}{'insn/tick':>9} {'records':>9}")
     status = 0
     for spec in args.images:
         elf, board, variant = spec.rsplit(":", 2)
@@ -84,9 +84,10 @@ def main():
         goals = []
         for path in ("full", "fast"):
             g = GOALS.get((target, path))
-            goals.append("-" if g is None else f"{g} {'met' if r[path] <= g else 'MISSED'}")
-        print(f"{target:<10}{board:<13}{r['full']:>10.1f}{r['fast']:>11.1f}  {goals[0]:<12}"
-              f"{goals[1]:<12}{r['per_tick']:>9.2f} {r['records']:>4}/{r['of']:<4}")
+            goals.append("-" if g is None else f"{g} met" if r[path] <= g
+                         else f"{g} MISSED by {r[path] - g:.0f}")
+        print(f"{target:<10}{board:<13}{r['full']:>10.1f}{r['fast']:>11.1f}  {goals[0]:<22}"
+              f"{goals[1]:<22}{r['per_tick']:>9.2f} {r['records']:>4}/{r['of']:<4}")
     return status
 
 
