@@ -68,7 +68,7 @@ static mant normalise(uint64_t x, int e)
 
 /* raw 2^-fb_raw times the duration d, in wide units of the quantity with fb_out (its wire
  * fraction bits), halved when half is 1. |raw| < 2^31 and m < 2^32: the product is exact. */
-static int64_t scale(int32_t raw, int fb_raw, mant d, int fb_out, int half)
+PM3R_INLINE int64_t scale(int32_t raw, int fb_raw, mant d, int fb_out, int half)
 {
     const int64_t p = (int64_t)raw * (int64_t)d.m;
     return shift_wide(p, d.e - fb_raw + fb_out + GUARD - half);
@@ -198,7 +198,7 @@ static int32_t mul_s(int32_t a, int32_t s)
 
 /* Knot raw value plus an increment of inc wide units (|inc| <= 2^62), in the core's Q format
  * with qf fraction bits: one rounding (ties up), saturated to int32. */
-static int32_t core_from_wide(int32_t raw, int fb, int64_t inc, int qf)
+PM3R_INLINE int32_t core_from_wide(int32_t raw, int fb, int64_t inc, int qf)
 {
     const int sh = fb + GUARD - qf;
     const int64_t wide = (int64_t)raw * (INT64_C(1) << GUARD) + inc;
@@ -208,7 +208,7 @@ static int32_t core_from_wide(int32_t raw, int fb, int64_t inc, int qf)
 
 /* Knot raw value plus an increment of delta 2^shift wide units, in the core's Q format with
  * qf fraction bits: one rounding (ties up), saturated to int32. */
-static int32_t to_core(int32_t raw, int fb, int32_t delta, int shift, int qf)
+PM3R_INLINE int32_t to_core(int32_t raw, int fb, int32_t delta, int shift, int qf)
 {
     /* delta 2^shift exactly while that stays within 2^62, else saturated there (beyond any
      * format the core takes). */
@@ -276,7 +276,6 @@ void pm3r_drive_segment_eval_q31(const pm3r_drive_segment_q31 *seg, uint32_t t_u
     }
     /* dt < h_us: dt rs_q63 < 2^63, and s < 2^31. */
     const int32_t s = (int32_t)(((uint64_t)dt * seg->rs_q63) >> 32);
-    int32_t *dst[4] = {out->phi, out->dphi, out->ddphi, out->dddphi};
     for (int i = 0; i < 3; ++i) {
         const int32_t *p = seg->phi[i];
         const int32_t *v = seg->dphi[i];
@@ -287,9 +286,17 @@ void pm3r_drive_segment_eval_q31(const pm3r_drive_segment_q31 *seg, uint32_t t_u
         delta[PM3R_DRIVE_DPHI] = mul_s(v[0] + mul_s(v[1] + mul_s(v[2] + mul_s(v[3] + mul_s(v[4], s), s), s), s), s);
         delta[PM3R_DRIVE_DDPHI] = mul_s(a[0] + mul_s(a[1] + mul_s(a[2], s), s), s);
         delta[PM3R_DRIVE_DDDPHI] = mul_s(j[0] + mul_s(j[1], s), s);
-        for (int q = 0; q < 4; ++q) {
-            dst[q][i] = to_core(seg->k0.raw[q][i], kFb[q], delta[q], seg->shift[q][i], kQf[q]);
-        }
+        /* one call per quantity, so that each one's formats are constants */
+        out->phi[i] = to_core(seg->k0.raw[PM3R_DRIVE_PHI][i], PM3R_WIRE_FB_PHI,
+                              delta[PM3R_DRIVE_PHI], seg->shift[PM3R_DRIVE_PHI][i], PM3R_QF_ANGLE);
+        out->dphi[i] = to_core(seg->k0.raw[PM3R_DRIVE_DPHI][i], PM3R_WIRE_FB_DPHI,
+                               delta[PM3R_DRIVE_DPHI], seg->shift[PM3R_DRIVE_DPHI][i], PM3R_QF_RATE);
+        out->ddphi[i] = to_core(seg->k0.raw[PM3R_DRIVE_DDPHI][i], PM3R_WIRE_FB_DDPHI,
+                                delta[PM3R_DRIVE_DDPHI], seg->shift[PM3R_DRIVE_DDPHI][i],
+                                PM3R_QF_ANGACC);
+        out->dddphi[i] = to_core(seg->k0.raw[PM3R_DRIVE_DDDPHI][i], PM3R_WIRE_FB_DDDPHI,
+                                 delta[PM3R_DRIVE_DDDPHI], seg->shift[PM3R_DRIVE_DDDPHI][i],
+                                 PM3R_QF_ANGJERK);
     }
 }
 #endif
