@@ -40,6 +40,12 @@ def xmacro(name: str, args: str, rows: list[str]) -> str:
     return f"/* X({args}) */\n#define {name}(X) \\\n{body}\n"
 
 
+def c_struct(name: str, members: list[str]) -> str:
+    """typedef struct name { members } name; one member a line."""
+    body = "".join(f"    {m}\n" for m in members)
+    return f"typedef struct {name} {{\n{body}}} {name};\n"
+
+
 def scalars(fields: tuple[Field, ...]) -> int:
     return sum(f.count for f in fields)
 
@@ -54,40 +60,38 @@ def lists(
     ]
 
 
-#: The reference's return codes: name, value, what it means (the text the binding shows),
-#: and a comment for the header. The guard's are pm3r_status's (test_one_source checks).
+#: The reference's return codes: name, value and what it means (the text the binding shows).
+#: The guard's are pm3r_status's (test_one_source checks).
 RETURN_CODES = (
-    ("OK", 0, "ok", ""),
-    ("ERR_PARAM", -1, "bad parameter", "a bad parameter file or value"),
-    ("ERR_NOT_FINITE", -2, "not finite", ""),
-    ("ERR_INPUT_LIMIT", -3, "input beyond its limit", ""),
-    ("ERR_UNREACHABLE", -4, "unreachable", ""),
-    ("ERR_STROKE", -5, "slider beyond its stroke", ""),
-    ("ERR_INVERSE_SINGULAR", -6, "inverse singularity", ""),
-    ("ERR_DIRECT_SINGULAR", -7, "direct singularity", ""),
-    (
-        "ERR_TRAJECTORY",
-        -20,
-        "bad trajectory",
-        "unknown trajectory name or malformed trajectory file",
-    ),
-    ("ERR_IO", -21, "I/O error", "a file could not be read or written"),
-    ("ERR_ARG", -22, "bad argument", "a bad argument (NULL, n = 0, ...)"),
-    (
-        "ERR_NO_CONVERGENCE",
-        -23,
-        "no convergence",
-        "forward kinematics: Newton-Raphson did not converge",
-    ),
+    ("OK", 0, "ok"),
+    ("ERR_PARAM", -1, "bad parameter"),
+    ("ERR_NOT_FINITE", -2, "not finite"),
+    ("ERR_INPUT_LIMIT", -3, "input beyond its limit"),
+    ("ERR_UNREACHABLE", -4, "unreachable"),
+    ("ERR_STROKE", -5, "slider beyond its stroke"),
+    ("ERR_INVERSE_SINGULAR", -6, "inverse singularity"),
+    ("ERR_DIRECT_SINGULAR", -7, "direct singularity"),
+    ("ERR_TRAJECTORY", -20, "bad trajectory"),
+    ("ERR_IO", -21, "I/O error"),
+    ("ERR_ARG", -22, "bad argument"),
+    ("ERR_NO_CONVERGENCE", -23, "no convergence"),
 )
+#: The header's comment on a code, where its name alone does not say it.
+CODE_NOTES = {
+    "ERR_PARAM": "a bad parameter file or value",
+    "ERR_TRAJECTORY": "unknown trajectory name or malformed trajectory file",
+    "ERR_IO": "a file could not be read or written",
+    "ERR_ARG": "a bad argument (NULL, n = 0, ...)",
+    "ERR_NO_CONVERGENCE": "forward kinematics: Newton-Raphson did not converge",
+}
 
 
 def codes_enum() -> str:
     rows = [
         f"    PM3R_REF_{name} = {value}"
         + ("," if k < len(RETURN_CODES) - 1 else "")
-        + (f" /* {doc} */" if doc else "")
-        for k, (name, value, _, doc) in enumerate(RETURN_CODES)
+        + (f" /* {CODE_NOTES[name]} */" if name in CODE_NOTES else "")
+        for k, (name, value, _) in enumerate(RETURN_CODES)
     ]
     return "enum {\n" + "\n".join(rows) + "\n};"
 
@@ -183,25 +187,22 @@ def machine_h() -> str:
         drive,
         lambda f: f"{f.name}, {f.count}, {c_decl(f)[len(f.name) :]}",
     )
-    out.append(
-        """
-#define PM3R_MACHINE_MEMBER(member, count, dims) double member dims;
-typedef struct pm3r_machine_chain {
-    PM3R_MACHINE_CHAIN_FIELDS(PM3R_MACHINE_MEMBER)
-} pm3r_machine_chain;
-
-typedef struct pm3r_machine_limits {
-    PM3R_MACHINE_LIMITS_FIELDS(PM3R_MACHINE_MEMBER)
-} pm3r_machine_limits;
-
-typedef struct pm3r_machine {
-    PM3R_MACHINE_PARAMS_FIELDS(PM3R_MACHINE_MEMBER)
-    pm3r_machine_chain chain[PM3R_NUM_CHAINS];
-    pm3r_machine_limits limits;
-} pm3r_machine;
-#undef PM3R_MACHINE_MEMBER
-"""
-    )
+    # One struct per group, its members from the group's X-macro list.
+    members = {g: [f"PM3R_MACHINE_{g.upper()}_FIELDS(PM3R_MACHINE_MEMBER)"] for g in drive}
+    members["params"] += [
+        "pm3r_machine_chain chain[PM3R_NUM_CHAINS];",
+        "pm3r_machine_limits limits;",
+    ]
+    structs = [
+        c_struct(name, members[g])
+        for g, name in (
+            ("chain", "pm3r_machine_chain"),
+            ("limits", "pm3r_machine_limits"),
+            ("params", "pm3r_machine"),
+        )
+    ]
+    member = "#define PM3R_MACHINE_MEMBER(member, count, dims) double member dims;"
+    out.append(f"\n{member}\n" + "\n".join(structs) + "#undef PM3R_MACHINE_MEMBER\n")
     out.append(
         "\n/* The fields of the cores' parameter structs (pm3r_params_f32, pm3r_params_q31: the"
         " same\n * members in the same order), with the fraction bits of the q31 core's format"
@@ -230,7 +231,7 @@ def ctypes_fields(fields: tuple[Field, ...]) -> str:
 
 
 def codes_py() -> str:
-    return "".join(f'    {value}: "{text}",\n' for _, value, text, _ in RETURN_CODES)
+    return "".join(f'    {value}: "{text}",\n' for _, value, text in RETURN_CODES)
 
 
 def layout_py() -> str:
