@@ -1258,7 +1258,7 @@ def render_goals(doc: Mapping[str, Any]) -> list[str]:
     why = (
         [
             "Why a core goal is missed, with the per-function measurements and what was tried:"
-            " firmware/README.md, \"Where the instructions go\".",
+            ' firmware/README.md, "Where the instructions go".',
             "",
         ]
         if missed
