@@ -680,8 +680,21 @@ static int core_step_q31(pm3r_drive *d, const pm3r_setpoint_q31 *sp, int full, u
  * core's status (on a refusal nothing is kept). */
 static int core_step(pm3r_drive *d, const cycle_point *pt, int full, int timed, axis_step *keep)
 {
+    /* What the running variant's step does not write, zeroed here field by field: a memset of
+     * the whole was a hundred instructions a cycle. */
     axis_step s;
-    memset(&s, 0, sizeof s);
+    s.v.saturated = 0u;
+    s.v.decomp_saturated = 0u;
+    if (!full) {
+        for (int c = 0; c < PM3R_NUM_CAUSES; ++c) {
+            s.v.tau_cause[c] = 0;
+        }
+        for (int b = 0; b < PM3R_NUM_BODIES; ++b) {
+            s.v.tau_body[b] = 0;
+        }
+    }
+    s.q = s.qd = s.qdd = s.tau = 0.0f;
+    s.q_q31 = s.qd_q31 = s.qdd_q31 = s.tau_q31 = 0;
     uint32_t *ns = timed ? &d->compute_ns : NULL;
     /* pm3r_drive_init refuses a variant that is not built. */
 #if PM3R_DRIVE_HAVE_Q31
