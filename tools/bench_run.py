@@ -303,7 +303,7 @@ def drive_image(spec: str) -> dict[str, Any]:
     elf = Path(elf_s)
     target = elf.name[len("drive_") : -len(".elf")]
     flash, ram = report.arm_size("arm-none-eabi-size", str(elf))
-    pieces = report.map_sizes(str(elf) + ".map")
+    pieces = report.map_sizes(Path(f"{elf}.map"))
     entry: dict[str, Any] = {
         "elf": str(elf.relative_to(TOP)) if elf.is_relative_to(TOP) else str(elf),
         "board": board,
@@ -363,9 +363,8 @@ def cortex_m(
         params = vectors.absolute() / f"{variant}.params"
         inputs = vectors.absolute() / f"{variant}_all.inputs"
         try:
-            r = icount.run_one(
-                str(Path(elf).absolute()), board, str(params), str(inputs), calls, 600
-            )
+            image = icount.Image(Path(elf).absolute(), board, params, inputs)
+            r = icount.run_one(image, calls, 600)
         except RuntimeError as exc:
             raise BenchError(f"icount {target}: {exc}") from exc
         entry["icount"] = {
@@ -382,12 +381,12 @@ def cortex_m(
             )
         }
         probe = fw_build / f"sizeprobe_{target}.elf"
-        sizes = report.map_sizes(str(probe) + ".map")
+        sizes = report.map_sizes(Path(f"{probe}.map"))
         pieces = ("core", "libgcc", "libm", "libc")
         stacks = {
             func: depth
             for func, depth, _ in report.stack_report(
-                str(fw_build / target), str(probe), "arm-none-eabi-objdump", "arm-none-eabi-nm"
+                fw_build / target, probe, "arm-none-eabi-objdump", "arm-none-eabi-nm"
             )
         }
         full = max(d for f, d in stacks.items() if f.startswith("pm3r_ff_step_full"))
@@ -412,7 +411,7 @@ def cortex_m(
     result: dict[str, Any] = {"targets": targets, "calls": calls}
     if drive_elf is not None and drive_elf.is_file():
         flash, ram = report.arm_size("arm-none-eabi-size", str(drive_elf))
-        pieces_all = report.map_sizes(str(drive_elf) + ".map")
+        pieces_all = report.map_sizes(Path(f"{drive_elf}.map"))
         drive: dict[str, Any] = {
             "elf": str(drive_elf.relative_to(TOP))
             if drive_elf.is_relative_to(TOP)
@@ -1108,7 +1107,8 @@ def goal_verdict(value: float, goal: float) -> str:
     if value <= goal:
         return f"met ({100 * (goal - value) / goal:.0f}% to spare)"
     over = value - goal
-    amount = f"{over:.3g}" if abs(over) < 1 else fmt_int(over)
+    # a fraction (a bus load) in percentage points, a count or a size as it is
+    amount = f"{100 * over:.1f} points" if goal <= 1.0 else fmt_int(over)
     return f"**MISSED** by {amount} ({100 * over / goal:.0f}% over)"
 
 
@@ -1257,8 +1257,9 @@ def render_goals(doc: Mapping[str, Any]) -> list[str]:
     missed = any("MISSED" in r[2] for r in rows)
     why = (
         [
-            "Why a core goal is missed, with the per-function measurements and what was tried:"
-            ' firmware/README.md, "Where the instructions go".',
+            "Why a core or drive goal is missed, with the per-function measurements and what was"
+            ' tried: firmware/README.md, "The second step, and why the goals are still missed",'
+            ' and docs/fixed_point_drive.md, "Measurements".',
             "",
         ]
         if missed
