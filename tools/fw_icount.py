@@ -98,8 +98,8 @@ def main() -> int:
         " loop and call overhead subtracted)"
     )
     print(
-        f"{'target':<10}{'board':<13}{'full path':>10}{'fast path':>11}  {'goal full':<12}"
-        f"{'goal fast':<12}{'insn/tick':>9} {'records':>9}"
+        f"{'target':<10}{'board':<13}{'full path':>10}{'fast path':>11}  {'goal full':<22}"
+        f"{'goal fast':<22}{'insn/tick':>9} {'records':>9}"
     )
     status = 0
     vectors = args.vectors.resolve()
@@ -121,11 +121,16 @@ def main() -> int:
         goals = []
         for path in ("full", "fast"):
             g = GOALS.get((target, path))
-            goals.append("-" if g is None else f"{g} {'met' if r[path] <= g else 'MISSED'}")
+            if g is None:
+                goals.append("-")
+            elif r[path] <= g:
+                goals.append(f"{g} met")
+            else:
+                goals.append(f"{g} MISSED by {r[path] - g:.0f}")
         records = f"{int(r['records']):>4}/{int(r['of']):<4}"
         print(
-            f"{target:<10}{board:<13}{r['full']:>10.1f}{r['fast']:>11.1f}  {goals[0]:<12}"
-            f"{goals[1]:<12}{r['per_tick']:>9.2f} {records}"
+            f"{target:<10}{board:<13}{r['full']:>10.1f}{r['fast']:>11.1f}  {goals[0]:<22}"
+            f"{goals[1]:<22}{r['per_tick']:>9.2f} {records}"
         )
     return status
 

@@ -14,31 +14,34 @@ PM3R_POISON_FLOAT
  * ARMv7-M inlined is faster (out of line +24, and 116 bytes more stack). */
 #if defined(__ARM_ARCH_6M__)
 #define PM3R_V6M_NOINLINE PM3R_NOINLINE
+#define PM3R_V6M_SPLIT 1
 #else
 #define PM3R_V6M_NOINLINE
+#define PM3R_V6M_SPLIT 0
 #endif
 
-/* Nonzero when |v_k| > lim for some k. init keeps every limit in [1, 2^30], so 2 lim fits
- * uint32 and |v| <= lim <=> v + lim in [0, 2 lim], tested as one unsigned compare: v + lim
- * as an integer lies in (-2^31, 2^31 + 2^30), so its value mod 2^32 falls in [0, 2 lim] only
- * when the integer itself does (negative sums map above 2^31 >= 2 lim). No branch per value. */
-PM3R_INLINE uint32_t exceeds3(const int32_t v[3], int32_t lim)
+/* |v_k| <= lim for every k. init keeps every limit in [1, 2^30], so 2 lim fits uint32 and
+ * |v| <= lim <=> v + lim in [0, 2 lim], tested as one unsigned compare: v + lim as an integer
+ * lies in (-2^31, 2^31 + 2^30), so its value mod 2^32 falls in [0, 2 lim] only when the
+ * integer itself does (negative sums map above 2^31 >= 2 lim). The && chain stops at the first
+ * value past its limit (a load, an add, a compare and a branch a value). */
+PM3R_INLINE int within3(const int32_t v[3], int32_t lim)
 {
     const uint32_t l = (uint32_t)lim, w = 2u * l;
-    return (uint32_t)((uint32_t)v[0] + l > w) | (uint32_t)((uint32_t)v[1] + l > w)
-           | (uint32_t)((uint32_t)v[2] + l > w);
+    return (uint32_t)v[0] + l <= w && (uint32_t)v[1] + l <= w && (uint32_t)v[2] + l <= w;
 }
 
-static int inputs_exceed(const pm3r_limits_q31 *L, const pm3r_setpoint_q31 *in,
-                         const pm3r_wrench_q31 *ext)
+/* The input checks: PM3R_OK or INPUT_LIMIT (an int32 is always finite). */
+static pm3r_status check_inputs(const pm3r_limits_q31 *L, const pm3r_setpoint_q31 *in,
+                                const pm3r_wrench_q31 *ext)
 {
-    uint32_t bad = exceeds3(in->phi, L->phi_max) | exceeds3(in->dphi, L->dphi_max)
-                   | exceeds3(in->ddphi, L->ddphi_max) | exceeds3(in->dddphi, L->dddphi_max);
+    int ok = within3(in->phi, L->phi_max) && within3(in->dphi, L->dphi_max)
+          && within3(in->ddphi, L->ddphi_max) && within3(in->dddphi, L->dddphi_max);
     if (ext != NULL) {
-        bad |= exceeds3(ext->force, L->force_max) | exceeds3(ext->moment, L->moment_max)
-               | exceeds3(ext->point, L->point_max);
+        ok = ok && within3(ext->force, L->force_max) && within3(ext->moment, L->moment_max)
+          && within3(ext->point, L->point_max);
     }
-    return bad != 0u;
+    return ok ? PM3R_OK : PM3R_ERR_INPUT_LIMIT;
 }
 
 /* omega, alpha and jerk by the exact map. With ex = Rz Ry x (R's first column), ey = Rz y,
@@ -53,7 +56,7 @@ static int inputs_exceed(const pm3r_limits_q31 *L, const pm3r_setpoint_q31 *in,
  * (z x ex = cy ey, xz x ex = sy ey, ey x B = -ex, z x B = -sy ey). The inputs are within half
  * their formats (init's envelope), so each rate or acceleration product is <= 2^60 and sums of
  * five fit int64. */
-static void attitude(const pm3r_setpoint_q31 *in, pm3r_state_q31 *st, pm3r_q_angjerk jerk[3],
+static void attitude(const pm3r_setpoint_q31 *in, pm3r_kin_state_q31 *st, pm3r_q_angjerk jerk[3],
                      uint32_t *ovf_out)
 {
     /* overflow flags gathered in a register, written out once */
@@ -140,11 +143,12 @@ static int chain_position(const pm3r_chain_const_q31 *C, const pm3r_q_unit R[3][
     PM3R_UNROLL3
     for (int k = 0; k < 3; ++k) {
         sp[k] = s[k] - pm3r_mulq(es, C->e[k], 30);
-        if (sp[k] > C->l || sp[k] < -C->l) {
+        if (sp[k] > C->strut_length || sp[k] < -C->strut_length) {
             return 1;
         }
     }
-    const int64_t disc = pm3r_mul64(C->l, C->l) - pm3r_dot3_64(sp, sp); /* Q56 */
+    const int64_t disc =
+        pm3r_mul64(C->strut_length, C->strut_length) - pm3r_dot3_64(sp, sp); /* Q56 */
     if (disc < 0) {
         return 1;
     }
@@ -163,9 +167,11 @@ static int chain_position(const pm3r_chain_const_q31 *C, const pm3r_q_unit R[3][
  *   qd = omega.m / ue,  qdd = (alpha.m + ud.ud + omega.(sd x u)) / ue,
  *   qddd = (3 ud.udd + jerk.m + 2 alpha.(sd x u) + omega.(sdd x u)) / ue,
  * so that the numerators come from the inputs and m with few roundings. */
-PM3R_V6M_NOINLINE static void chain_rates(const pm3r_chain_const_q31 *C, const pm3r_state_q31 *st,
-                        const pm3r_q_angjerk jerk[3], pm3r_chain_state_q31 *cs, int i,
-                        pm3r_kin_q31 *kin, uint32_t *ovf_out)
+PM3R_V6M_NOINLINE static void pm3r_chain_rates_q31(const pm3r_chain_const_q31 *C,
+                                                   const pm3r_kin_state_q31 *st,
+                                                   const pm3r_q_angjerk jerk[3],
+                                                   pm3r_chain_state_q31 *cs, int i, int split,
+                                                   pm3r_kin_q31 *kin, uint32_t *ovf_out)
 {
     /* overflow flags gathered in a register, written out once */
     uint32_t o_ = 0u;
@@ -200,8 +206,13 @@ PM3R_V6M_NOINLINE static void chain_rates(const pm3r_chain_const_q31 *C, const p
     /* Q26 x Q24 = Q50 -> Q22 */
     const int32_t num = pm3r_narrow32((int64_t)num_acc + num_vel, ovf);
     const int32_t qdd = pm3r_rnd_chk(pm3r_mul64(num, inv_ue), 28, ovf);
-    cs->qdd_acc = pm3r_rnd_chk(pm3r_mul64(num_acc, inv_ue), 28, ovf);
-    cs->qdd_vel = pm3r_narrow32((int64_t)qdd - cs->qdd_acc, ovf);
+    if (split || !PM3R_V6M_SPLIT) {
+        /* the parts by cause, for the full path's decomposition: left out of the fast path on
+         * ARMv6-M, where the product is a call (measured: the M0+ fast path 19,323 -> 19,190);
+         * on ARMv7-M the test cost more than it saved (M3 full path +37, fast -18) */
+        cs->qdd_acc = pm3r_rnd_chk(pm3r_mul64(num_acc, inv_ue), 28, ovf);
+        cs->qdd_vel = pm3r_narrow32((int64_t)qdd - cs->qdd_acc, ovf);
+    }
     /* |omega_strut|^2 = ud.ud / l^2 (u.ud = 0), 1/s^2 in Q22 */
     const int32_t udud22 = pm3r_shr_chk(udud, 28, ovf);
     cs->ws2 = pm3r_shr_chk(pm3r_mul64(udud22, C->inv_l2), 18, ovf); /* Q22 x Q18 -> Q22 */
@@ -235,9 +246,9 @@ PM3R_V6M_NOINLINE static void chain_rates(const pm3r_chain_const_q31 *C, const p
 }
 
 pm3r_status pm3r_kin_run_q31(const pm3r_instance_q31 *S, const pm3r_setpoint_q31 *in,
-                             const pm3r_wrench_q31 *ext, pm3r_state_q31 *st)
+                             const pm3r_wrench_q31 *ext, int split, pm3r_kin_state_q31 *st)
 {
-    if (inputs_exceed(&S->limits, in, ext)) {
+    if (check_inputs(&S->limits, in, ext) != PM3R_OK) {
         return PM3R_ERR_INPUT_LIMIT;
     }
     /* flags of the inlined arithmetic stay in a register (ovf); the called functions' go to
@@ -250,7 +261,7 @@ pm3r_status pm3r_kin_run_q31(const pm3r_instance_q31 *S, const pm3r_setpoint_q31
     int unreachable = 0;
     PM3R_UNROLL_CHAINS
     for (int i = 0; i < PM3R_NUM_CHAINS; ++i) {
-        unreachable |= chain_position(&S->chain[i], (const int32_t(*)[3])st->R, &st->ch[i],
+        unreachable |= chain_position(&S->chain[i], (const int32_t(*)[3])st->R, &st->chain[i],
                                       &st->kin.q[i]);
     }
     if (unreachable) {
@@ -267,7 +278,7 @@ pm3r_status pm3r_kin_run_q31(const pm3r_instance_q31 *S, const pm3r_setpoint_q31
     PM3R_UNROLL_CHAINS
     for (int i = 0; i < PM3R_NUM_CHAINS; ++i) {
         /* ue <= l, so ue / l <= 1 (Q28 x Q20 -> Q30) */
-        const int32_t w_e = pm3r_mulq(st->ch[i].ue, S->chain[i].inv_l, 18);
+        const int32_t w_e = pm3r_mulq(st->chain[i].ue, S->chain[i].inv_l, 18);
         inv_index = w_e < inv_index ? w_e : inv_index;
     }
     if (inv_index < S->limits.inverse_index_min) {
@@ -278,7 +289,7 @@ pm3r_status pm3r_kin_run_q31(const pm3r_instance_q31 *S, const pm3r_setpoint_q31
     pm3r_q_unit n[PM3R_NUM_CHAINS][3];
     PM3R_UNROLL_CHAINS
     for (int i = 0; i < PM3R_NUM_CHAINS; ++i) {
-        pm3r_chain_state_q31 *cs = &st->ch[i];
+        pm3r_chain_state_q31 *cs = &st->chain[i];
         pm3r_cross_chk(cs->r, cs->u, 26, cs->m, &ovf);
         PM3R_UNROLL3
         for (int k = 0; k < 3; ++k) {
@@ -298,7 +309,8 @@ pm3r_status pm3r_kin_run_q31(const pm3r_instance_q31 *S, const pm3r_setpoint_q31
         return PM3R_ERR_DIRECT_SINGULAR;
     }
     for (int i = 0; i < PM3R_NUM_CHAINS; ++i) {
-        chain_rates(&S->chain[i], st, jerk, &st->ch[i], i, &st->kin, &ovf_calls);
+        pm3r_chain_rates_q31(&S->chain[i], st, jerk, &st->chain[i], i, split, &st->kin,
+                             &ovf_calls);
     }
     if ((ovf | ovf_calls) != 0u) {
         return PM3R_ERR_OVERFLOW;
@@ -311,8 +323,8 @@ pm3r_status pm3r_kin_run_q31(const pm3r_instance_q31 *S, const pm3r_setpoint_q31
 pm3r_status pm3r_ik_step_q31(const pm3r_instance_q31 *S, const pm3r_setpoint_q31 *in,
                              pm3r_kin_q31 *out)
 {
-    pm3r_state_q31 st;
-    const pm3r_status status = pm3r_kin_run_q31(S, in, NULL, &st);
+    pm3r_kin_state_q31 st;
+    const pm3r_status status = pm3r_kin_run_q31(S, in, NULL, 0, &st);
     if (status == PM3R_OK) {
         *out = st.kin;
     }
