@@ -1,40 +1,60 @@
 # firmware/app.mk: the drive application and its ports (included from the top Makefile after
 # firmware/firmware.mk, whose variables it reuses, and before tests/tests.mk, which links the
 # host archive into every unit test).
-#   firmware/protocol/pm3r.dbc   the CAN protocol; firmware/src/protocol/pm3r_can.{c,h} are
-#                                generated from it (`make protocol-gen`) and committed
+#   firmware/protocol/pm3r.dbc   the CAN protocol; $(PROTO_DIR)/pm3r_can.{c,h} are generated
+#                                from it at build time (below), likewise pm3r_plant_can.{c,h}
 #   firmware/src/app/            the portable drive application (pm3r/pm3r_drive.h)
 #   build/gen/pm3r_machine_table.c  the built-in machines, generated from host/params/*.json
 #   firmware/port/linux/         SocketCAN port and the pm3r-drive program (`make drive`)
 #   firmware/port/cortexm/       mailbox port and the Cortex-M drive images (`make firmware`)
-APP_SRC := $(wildcard firmware/src/app/*.c) firmware/src/protocol/pm3r_can.c
+APP_SRC := $(wildcard firmware/src/app/*.c) $(PROTO_DIR)/pm3r_can.c
 APP_GEN_DIR := $(BUILD)/gen
 MACHINE_JSON := $(wildcard host/params/*.json)
 MACHINE_TABLE := $(APP_GEN_DIR)/pm3r_machine_table.c
 # Both cores are built into the host drive (firmware.mk lists their sources); a build without
 # the q31 core (PM3R_DRIVE_HAVE_Q31=0, as the M4F image) refuses --variant q31 with "not built".
 APP_HAVE_Q31 := 1
-APP_INC := -Ifirmware/include -Ifirmware/src/app -Ifirmware/src/protocol
+APP_INC := -Ifirmware/include -Ifirmware/src/app -I$(PROTO_DIR)
 APP_HOST_DIR := $(BUILD)/app-host
 APP_HOST_CFLAGS := $(CWARN) -g $(APP_INC) -Ihost/include -DPM3R_DRIVE_HAVE_Q31=$(APP_HAVE_Q31) -MMD -MP
 # Into the host archive: the application, the generated code, the machine table and the Linux
 # port's pieces that need no socket to be tested (not its main).
 APP_HOST_SRC := $(APP_SRC) $(filter-out %/pm3r_drive_main.c,$(wildcard firmware/port/linux/*.c)) \
-  firmware/port/cortexm/pm3r_mailbox.c firmware/src/protocol/pm3r_plant_can.c
+  firmware/port/cortexm/pm3r_mailbox.c $(PROTO_DIR)/pm3r_plant_can.c
 APP_HOST_OBJ_NAMES := $(notdir $(APP_HOST_SRC:.c=.o)) pm3r_machine_table.o
 APP_HOST_LIB := $(APP_HOST_DIR)/plain/libpm3r_drive.a
 APP_HOST_LIB_SAN := $(APP_HOST_DIR)/san/libpm3r_drive.a
 DRIVE_BIN := $(BUILD)/drive/pm3r-drive
 # What the unit tests (tests/tests.mk) add to their flags: the app's private headers, the same
 # q31 switch as the archive, and where pm3r-drive is.
-APP_UT_CFLAGS := -Ifirmware/src/app -Ifirmware/src/protocol -Ifirmware/port/linux \
-  -Ifirmware/port/cortexm -DPM3R_DRIVE_HAVE_Q31=$(APP_HAVE_Q31) -DPM3R_DRIVE_BIN='"$(CURDIR)/$(DRIVE_BIN)"'
+APP_UT_CFLAGS := -Ifirmware/src/app -I$(PROTO_DIR) -Ifirmware/port/linux \
+  -Ifirmware/port/cortexm -DPM3R_DRIVE_HAVE_Q31=$(APP_HAVE_Q31) -DPM3R_DRIVE_BIN='"$(CURDIR)/$(DRIVE_BIN)"' \
+  -DPM3R_PROTO_DIR='"$(CURDIR)/$(PROTO_DIR)"'
 
 $(MACHINE_TABLE): tools/gen_machine.py tools/machine_schema.py $(MACHINE_JSON)
 	@mkdir -p $(@D)
 	python3 tools/gen_machine.py --out $@ $(MACHINE_JSON)
 
-vpath %.c firmware/src/app firmware/src/protocol firmware/port/linux firmware/port/cortexm
+# The pack/unpack C of each DBC, written by cantools from the venv (make installs it): the DBC
+# is the one source, the C a build product like the machine table (docs/design.md).
+$(PROTO_DIR)/pm3r_can.c $(PROTO_DIR)/pm3r_can.h &: firmware/protocol/pm3r.dbc tools/gen_pm3r_can.py \
+    $(BUILD)/.deps-venv
+	$(PY) tools/gen_pm3r_can.py --protocol pm3r --out $(PROTO_DIR)
+$(PROTO_DIR)/pm3r_plant_can.c $(PROTO_DIR)/pm3r_plant_can.h &: firmware/protocol/pm3r_plant.dbc \
+    tools/gen_pm3r_can.py $(BUILD)/.deps-venv
+	$(PY) tools/gen_pm3r_can.py --protocol pm3r_plant --out $(PROTO_DIR)
+
+vpath %.c firmware/src/app firmware/port/linux firmware/port/cortexm
+# The sources include the generated headers: they exist before the first compile (-MMD tracks
+# them from then on).
+$(addprefix $(APP_HOST_DIR)/plain/,$(APP_HOST_OBJ_NAMES)) \
+  $(addprefix $(APP_HOST_DIR)/san/,$(APP_HOST_OBJ_NAMES)): | $(PROTO_HDR)
+$(APP_HOST_DIR)/plain/%.o: $(PROTO_DIR)/%.c $(BUILD)/.deps-host firmware/app.mk
+	@mkdir -p $(@D)
+	$(CC) $(APP_HOST_CFLAGS) -O2 -c $< -o $@
+$(APP_HOST_DIR)/san/%.o: $(PROTO_DIR)/%.c $(BUILD)/.deps-host firmware/app.mk
+	@mkdir -p $(@D)
+	$(CC) $(APP_HOST_CFLAGS) -O1 $(SANITIZE) -c $< -o $@
 $(APP_HOST_DIR)/plain/%.o: %.c $(BUILD)/.deps-host firmware/app.mk
 	@mkdir -p $(@D)
 	$(CC) $(APP_HOST_CFLAGS) -O2 -c $< -o $@
@@ -70,14 +90,15 @@ drive: $(DRIVE_BIN)
 params-gen:
 	python3 tools/gen_params.py
 
-# Rewrites firmware/src/protocol/pm3r_can.{c,h} and pm3r_plant_can.{c,h} from their DBCs
-# (commit them with it).
-protocol-gen: $(BUILD)/.deps-venv
-	$(PY) tools/gen_pm3r_can.py
+# Writes $(PROTO_DIR)/pm3r_can.{c,h} and pm3r_plant_can.{c,h} from their DBCs (every build
+# that needs them does it too).
+protocol-gen: $(PROTO_HDR)
 
 # The unit tests run pm3r-drive (test_drive_cli) and regenerate the protocol code with
 # cantools from the venv (test_protocol_regen).
 test-unit: $(BUILD)/.deps-venv $(DRIVE_BIN)
+# tests/python/test_protocol_c_roundtrip.py compiles the generated C.
+test-python: $(PROTO_HDR)
 
 -include $(wildcard $(APP_HOST_DIR)/*/*.d)
 
@@ -115,6 +136,9 @@ DRIVE_CFLAGS_$(1) := $(FW_CPU_$(call fw_cpu,$(1))) $(FW_OPT_$(call fw_cpu,$(1)))
 $$(DRIVE_DIR_$(1))/%.o: %.c $(BUILD)/.deps-firmware firmware/app.mk $(FW_DIR)/flags-$(call fw_cpu,$(1))
 	@mkdir -p $$(@D)
 	$(FW_CC) $$(DRIVE_CFLAGS_$(1)) -c $$< -o $$@
+$$(DRIVE_DIR_$(1))/%.o: $(PROTO_DIR)/%.c $(BUILD)/.deps-firmware firmware/app.mk $(FW_DIR)/flags-$(call fw_cpu,$(1))
+	$(FW_CC) $$(DRIVE_CFLAGS_$(1)) -c $$< -o $$@
+$$(DRIVE_OBJ_$(1)): | $(PROTO_HDR)
 $$(DRIVE_DIR_$(1))/pm3r_machine_table.o: $(MACHINE_TABLE) $(BUILD)/.deps-firmware $(FW_DIR)/flags-$(call fw_cpu,$(1))
 	@mkdir -p $$(@D)
 	$(FW_CC) $$(DRIVE_CFLAGS_$(1)) -c $$< -o $$@

@@ -28,17 +28,18 @@ $(REF_CLI): host/src/cli.cpp $(REF_LIB)
 -include $(REF_OBJ:.o=.d)
 
 # pm3r-plant: the simulated machine on its own CAN FD bus (docs/plant.md). Its core is in the
-# library with the plant bus code generated from firmware/protocol/pm3r_plant.dbc; main.cpp adds
-# the socket, the clock and the log.
+# library with the plant bus code generated from firmware/protocol/pm3r_plant.dbc (into
+# $(PROTO_DIR), firmware/app.mk); main.cpp adds the socket, the clock and the log.
 PLANT_BIN := $(REF_DIR)/pm3r-plant
 PLANT_CAN_OBJ := $(REF_DIR)/obj/protocol/pm3r_plant_can.o
-$(REF_DIR)/obj/plant/%.o: REF_CXXFLAGS += -Ifirmware/src/protocol
-$(PLANT_CAN_OBJ): firmware/src/protocol/pm3r_plant_can.c firmware/src/protocol/pm3r_plant_can.h
+$(REF_DIR)/obj/plant/%.o: REF_CXXFLAGS += -I$(PROTO_DIR)
+$(filter $(REF_DIR)/obj/plant/%.o,$(REF_OBJ)): | $(PROTO_HDR)
+$(PLANT_CAN_OBJ): $(PROTO_DIR)/pm3r_plant_can.c $(PROTO_DIR)/pm3r_plant_can.h
 	@mkdir -p $(@D)
 	$(CC) $(CWARN) -O2 -g -fPIC -c $< -o $@
 $(REF_LIB): $(PLANT_CAN_OBJ)
 $(PLANT_BIN): host/src/plant/main.cpp $(REF_LIB)
-	$(CXX) $(REF_CXXFLAGS) -Ifirmware/src/protocol $< -o $@ -L$(REF_DIR) -lpm3r_ref -Wl,-rpath,'$$ORIGIN'
+	$(CXX) $(REF_CXXFLAGS) -I$(PROTO_DIR) $< -o $@ -L$(REF_DIR) -lpm3r_ref -Wl,-rpath,'$$ORIGIN'
 .PHONY: plant
 plant: $(PLANT_BIN)
 # tests/python/test_plant_cli.py and tests/hil/test_plant_bus.py run it.

@@ -39,6 +39,9 @@ $(UT_CLANG_OBJ)/core/%.o: firmware/src/core/%.c $(UT_CLANG_DEPS)
 $(UT_CLANG_OBJ)/app/%.o: %.c $(UT_CLANG_DEPS)
 	@mkdir -p $(@D)
 	$(UT_CLANG) $(APP_HOST_CFLAGS) -O2 -c $< -o $@
+$(UT_CLANG_OBJ)/app/%.o: $(PROTO_DIR)/%.c $(UT_CLANG_DEPS)
+	@mkdir -p $(@D)
+	$(UT_CLANG) $(APP_HOST_CFLAGS) -O2 -c $< -o $@
 $(UT_CLANG_OBJ)/app/pm3r_machine_table.o: $(MACHINE_TABLE) $(UT_CLANG_DEPS)
 	@mkdir -p $(@D)
 	$(UT_CLANG) $(APP_HOST_CFLAGS) -O2 -c $< -o $@
@@ -53,6 +56,7 @@ $(UT_CLANG_APP_LIB): $(addprefix $(UT_CLANG_OBJ)/app/,$(APP_HOST_OBJ_NAMES))
 UT_CLANG_SUPPORT_OBJ := $(patsubst tests/support/%.c,$(UT_CLANG_OBJ)/support/%.o,$(UT_SUPPORT))
 # Kept between builds, not deleted as intermediates of the programs.
 .SECONDARY: $(UT_CLANG_SUPPORT_OBJ)
+$(UT_CLANG_SUPPORT_OBJ) $(addprefix $(UT_CLANG_OBJ)/app/,$(APP_HOST_OBJ_NAMES)): | $(PROTO_HDR)
 $(UT_CLANG_OBJ)/support/%.o: tests/support/%.c $(UT_CLANG_DEPS)
 	@mkdir -p $(@D)
 	$(UT_CLANG) $(UT_CFLAGS) -MMD -MP -O2 -c $< -o $@

@@ -1,13 +1,16 @@
 #!/usr/bin/env python3
 """Generates the C pack/unpack code of the project's CAN protocols from their DBCs with cantools.
 
-    firmware/protocol/pm3r.dbc        -> firmware/src/protocol/pm3r_can.{c,h}   (host <-> drives)
-    firmware/protocol/pm3r_plant.dbc  -> firmware/src/protocol/pm3r_plant_can.{c,h}
+    firmware/protocol/pm3r.dbc        -> build/gen/protocol/pm3r_can.{c,h}   (host <-> drives)
+    firmware/protocol/pm3r_plant.dbc  -> build/gen/protocol/pm3r_plant_can.{c,h}
                                          (drives <-> pm3r-plant, the simulated machine)
 
-    .venv/bin/python tools/gen_pm3r_can.py            rewrite the committed files (both)
+The C is a build product, not committed: the make rules (firmware/app.mk) run this script
+whenever a DBC or the script changes, before anything that includes the headers compiles.
+
+    .venv/bin/python tools/gen_pm3r_can.py            write both into build/gen/protocol
     .venv/bin/python tools/gen_pm3r_can.py --check    regenerate in memory, compare byte for
-                                                      byte with the committed files, exit 1
+                                                      byte with the files in --out, exit 1
                                                       and print a diff on any difference
     .venv/bin/python tools/gen_pm3r_can.py --out DIR  write into DIR instead
     --protocol pm3r|pm3r_plant                        one protocol only; --dbc FILE reads that
@@ -44,7 +47,7 @@ import cantools
 from cantools.database.can.c_source import camel_to_snake_case, generate
 
 TOP = Path(__file__).resolve().parent.parent
-OUT = TOP / "firmware/src/protocol"
+OUT = TOP / "build/gen/protocol"
 NODES = (1, 2, 3)
 
 
@@ -62,22 +65,18 @@ class Spec:
 
 PM3R_BANNER = """\
 /* {file}: GENERATED from firmware/protocol/pm3r.dbc by tools/gen_pm3r_can.py
- * (cantools {version}, pinned in hil/requirements.txt). Do not edit: change the DBC, then
- * regenerate with `make protocol-gen` (or .venv/bin/python tools/gen_pm3r_can.py) and commit
- * the DBC and both files together. tests/unit/test_protocol_regen.c regenerates them and fails
- * on any difference. One copy per message family: the application packs every node's frames
- * with the node-1 functions (the generator checks that the layouts are identical) at ID
- * base + node; of nodes 2 and 3 only the frame IDs are here. */
+ * (cantools {version}, pinned in hil/requirements.txt) at build time. Do not edit: change the
+ * DBC; make regenerates this file. One copy per message family: the application packs every
+ * node's frames with the node-1 functions (the generator checks that the layouts are
+ * identical) at ID base + node; of nodes 2 and 3 only the frame IDs are here. */
 """
 
 PLANT_BANNER = """\
 /* {file}: GENERATED from firmware/protocol/pm3r_plant.dbc by tools/gen_pm3r_can.py
- * (cantools {version}, pinned in hil/requirements.txt). Do not edit: change the DBC, then
- * regenerate with `make protocol-gen` (or .venv/bin/python tools/gen_pm3r_can.py) and commit
- * the DBC and both files together. tests/unit/test_plant_protocol_regen.c regenerates them and
- * fails on any difference. The plant bus: drives and pm3r-plant pack PlantTorque_N with the
- * node-1 functions (the generator checks that the layouts are identical) at ID 0x200 + node;
- * of nodes 2 and 3 only the frame IDs are here. */
+ * (cantools {version}, pinned in hil/requirements.txt) at build time. Do not edit: change the
+ * DBC; make regenerates this file. The plant bus: drives and pm3r-plant pack PlantTorque_N
+ * with the node-1 functions (the generator checks that the layouts are identical) at ID
+ * 0x200 + node; of nodes 2 and 3 only the frame IDs are here. */
 """
 
 PROTOCOLS = {
@@ -244,7 +243,7 @@ def check(files: dict[str, str], out: Path, dbc: Path) -> int:
     if status:
         print(
             f"gen_pm3r_can: {out} differs from what {dbc} generates;"
-            " run `make protocol-gen` and commit",
+            " run `make protocol-gen`",
             file=sys.stderr,
         )
     return status

@@ -18,7 +18,7 @@ FUZZ_CFLAGS := $(CWARN) -g -O1 $(FUZZ_SAN) -fsanitize=fuzzer-no-link -fno-math-e
   $(APP_INC) -Ifirmware/src/core -Ihost/include -Itests/support -Itests/fuzz \
   -DPM3R_DRIVE_HAVE_Q31=$(APP_HAVE_Q31) -MMD -MP
 FUZZ_CXXFLAGS := $(CXXWARN) -g -O1 $(FUZZ_SAN) -fsanitize=fuzzer-no-link -Ihost/include -Ihost/src \
-  -I/usr/include/eigen3 -Ifirmware/src/protocol -MMD -MP
+  -I/usr/include/eigen3 -I$(PROTO_DIR) -MMD -MP
 FUZZ_FW_SRC := $(FW_CORE_SRC) $(APP_SRC) tests/support/fake_port.c
 FUZZ_FW_OBJ := $(addprefix $(FUZZ_DIR)/obj/fw/,$(notdir $(FUZZ_FW_SRC:.c=.o))) $(FUZZ_DIR)/obj/fw/pm3r_machine_table.o
 # The reference library's objects, with the plant bus code its plant core packs frames with.
@@ -32,6 +32,10 @@ $(FUZZ_DIR)/obj/fw/%.o: %.c $(FUZZ_DEPS) tests/fuzz/fuzz.mk
 $(FUZZ_DIR)/obj/fw/%.o: firmware/src/core/%.c $(FUZZ_DEPS) tests/fuzz/fuzz.mk
 	@mkdir -p $(@D)
 	$(FUZZ_CC) $(FUZZ_CFLAGS) -c $< -o $@
+$(FUZZ_DIR)/obj/fw/%.o: $(PROTO_DIR)/%.c $(FUZZ_DEPS) tests/fuzz/fuzz.mk
+	@mkdir -p $(@D)
+	$(FUZZ_CC) $(FUZZ_CFLAGS) -c $< -o $@
+$(FUZZ_FW_OBJ) $(FUZZ_REF_OBJ): | $(PROTO_HDR)
 $(FUZZ_DIR)/obj/fw/%.o: tests/support/%.c $(FUZZ_DEPS) tests/fuzz/fuzz.mk
 	@mkdir -p $(@D)
 	$(FUZZ_CC) $(FUZZ_CFLAGS) -c $< -o $@

@@ -1,5 +1,5 @@
 """Every frame of the plant bus's DBC (firmware/protocol/pm3r_plant.dbc), Python -> C -> Python:
-cantools encodes, the generated firmware/src/protocol/pm3r_plant_can.c (what pm3r-plant and the
+cantools encodes, the generated build/gen/protocol/pm3r_plant_can.c (what pm3r-plant and the
 drives' plant port link) unpacks, decodes each signal and packs again; Python checks the C's
 values and bytes. The same echo program and value sets as test_protocol_c_roundtrip.py's.
 """

@@ -1,5 +1,5 @@
 """Every frame of the DBC, Python -> C -> Python: cantools encodes, the generated C
-(firmware/src/protocol/pm3r_can.c, what the drives link) unpacks, decodes each signal to its
+(build/gen/protocol/pm3r_can.c, what the drives link; make writes it from the DBC) unpacks, decodes each signal to its
 physical value and packs again; Python checks the C's values and bytes.
 
 The generated C holds node 1's functions only: node 2's and 3's frames (Status_2, ...) go
@@ -27,7 +27,7 @@ from cantools.database.can.c_source import camel_to_snake_case
 from pm3r_hil.protocol import Protocol
 
 TOP = Path(__file__).resolve().parents[2]
-GEN = TOP / "firmware" / "src" / "protocol"
+GEN = TOP / "build" / "gen" / "protocol"
 # The Makefile's CWARN.
 CWARN = [
     "-std=c11",

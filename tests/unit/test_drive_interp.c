@@ -851,10 +851,10 @@ static void test_q31_no_float(void **s)
             }
             snprintf(cmd, sizeof cmd,
                      "arm-none-eabi-gcc -mcpu=%s -mthumb -mfloat-abi=soft -Os -std=c11 -DPM3R_DRIVE_HAVE_Q31=1 "
-                     "-I%s/firmware/include -I%s/firmware/src/app -I%s/firmware/src/protocol -c %s -o %s/obj.o && "
+                     "-I%s/firmware/include -I%s/firmware/src/app -c %s -o %s/obj.o && "
                      "arm-none-eabi-nm -u %s/obj.o | awk '{print $2}' > %s/undef.txt && "
                      "! grep -Ev '%s' %s/undef.txt",
-                     cpus[k], PM3R_TOP, PM3R_TOP, PM3R_TOP, src, dir, dir, dir, allowed, dir);
+                     cpus[k], PM3R_TOP, PM3R_TOP, src, dir, dir, dir, allowed, dir);
             const int rc = system(cmd);
             if (control) {
                 assert_int_not_equal(rc, 0); /* __aeabi_fmul listed */
