@@ -163,15 +163,6 @@ static void deliver(pm3r_drive *d, harness *h, const pm3r_can_frame *f, int via_
     }
 }
 
-static void fd_frame(pm3r_can_frame *f, uint32_t id, const uint8_t *buf, uint8_t len)
-{
-    memset(f, 0, sizeof *f);
-    f->id = id;
-    f->len = len;
-    f->flags = PM3R_CAN_FLAG_FD | PM3R_CAN_FLAG_BRS;
-    memcpy(f->data, buf, len);
-}
-
 typedef struct stream {
     uint32_t t_us;
     uint16_t seq;
@@ -202,15 +193,8 @@ static void op_wrench(pm3r_drive *d, harness *h, fuzz_reader *r, int via_poll)
     for (int k = 0; k < 9; ++k) {
         v[k] = (flags & 1u) ? fuzz_i32(r) : fuzz_scaled(r, d->wrench_limit_raw[k / 3]);
     }
-    const struct pm3r_can_wrench_t w = {
-        .force_x = v[0], .force_y = v[1], .force_z = v[2],
-        .point_x = v[3], .point_y = v[4], .point_z = v[5],
-        .moment_x = v[6], .moment_y = v[7], .moment_z = v[8],
-    };
-    uint8_t buf[PM3R_CAN_WRENCH_LENGTH];
-    (void)pm3r_can_wrench_pack(buf, &w, sizeof buf);
     pm3r_can_frame f;
-    fd_frame(&f, PM3R_CAN_WRENCH_FRAME_ID, buf, (uint8_t)sizeof buf);
+    fake_wrench_raw(&f, v);
     deliver(d, h, &f, via_poll);
 }
 
@@ -357,7 +341,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
             for (unsigned b = 0; b < lens[k]; ++b) {
                 buf[b] = fuzz_u8(&r);
             }
-            fd_frame(&f, ids[k] + (k == 2u ? d.config.node : 0u), buf, lens[k]);
+            fake_fd_frame(&f, ids[k] + (k == 2u ? d.config.node : 0u), buf, lens[k]);
             deliver(&d, &h, &f, via_poll);
             break;
         }

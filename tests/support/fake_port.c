@@ -134,13 +134,14 @@ void fake_port_init(fake_port *f, pm3r_port *port)
     memset(f, 0, sizeof *f);
     f->fail_send_code = PM3R_PORT_ERR_AGAIN;
     f->clock_step_ns = 1000u;
-    port->context = f;
-    port->can_send = fake_send;
-    port->can_recv = fake_recv;
-    port->clock_ns = fake_clock;
-    port->servo_write = fake_servo;
-    port->encoder_read = fake_encoder;
-    port->torque_write = fake_torque;
+    *port = (pm3r_port){.context = f, .can_send = fake_send, .can_recv = fake_recv, .clock_ns = fake_clock,
+                        .servo_write = fake_servo, .encoder_read = fake_encoder, .torque_write = fake_torque};
+}
+
+void fake_port_alone(fake_port *f, pm3r_port *port, pm3r_drive_config *config)
+{
+    fake_port_init(f, port);
+    pm3r_drive_config_alone(config);
 }
 
 int fake_port_inject(fake_port *f, const pm3r_can_frame *frame)
@@ -177,6 +178,23 @@ const pm3r_can_frame *fake_port_find_id(const fake_port *f, uint32_t id, size_t 
     return NULL;
 }
 
+static const pm3r_can_frame *sent(const fake_port *f, uint32_t id, size_t index)
+{
+    const size_t n = fake_port_count_id(f, id);
+    return index == FAKE_LAST ? (n > 0u ? fake_port_find_id(f, id, n - 1u) : NULL) : fake_port_find_id(f, id, index);
+}
+
+/* One decoder per message the tests read back; node 1's layout serves every node. */
+#define FAKE_PORT_DECODER(name, message)                                                          \
+    int fake_port_##name(const fake_port *f, uint32_t id, size_t index, struct message##_t *out) \
+    {                                                                                             \
+        const pm3r_can_frame *fr = sent(f, id, index);                                            \
+        return fr != NULL && message##_unpack(out, fr->data, fr->len) == 0 ? 0 : -1;             \
+    }
+FAKE_PORT_DECODER(status, pm3r_can_status_1)
+FAKE_PORT_DECODER(fault, pm3r_can_fault_1)
+FAKE_PORT_DECODER(heartbeat, pm3r_can_heartbeat_1)
+
 void fake_coning(double t, double v[4][3])
 {
     const double a = 0.15, w = 2.0 * 3.14159265358979323846;
@@ -198,7 +216,7 @@ int fake_to_raw(double x, int fb, int32_t *out)
     return 0;
 }
 
-static void fd_frame(pm3r_can_frame *f, uint32_t id, const uint8_t *data, uint8_t len)
+void fake_fd_frame(pm3r_can_frame *f, uint32_t id, const uint8_t *data, uint8_t len)
 {
     memset(f, 0, sizeof *f);
     f->id = id;
@@ -218,7 +236,7 @@ void fake_setpoint_raw(pm3r_can_frame *f, uint16_t seq, uint32_t t_us, const int
     };
     uint8_t buf[PM3R_CAN_SETPOINT_LENGTH];
     (void)pm3r_can_setpoint_pack(buf, &s, sizeof buf);
-    fd_frame(f, PM3R_CAN_SETPOINT_FRAME_ID, buf, (uint8_t)sizeof buf);
+    fake_fd_frame(f, PM3R_CAN_SETPOINT_FRAME_ID, buf, (uint8_t)sizeof buf);
 }
 
 int fake_setpoint(pm3r_can_frame *f, uint16_t seq, uint32_t t_us, const double phi[3],
@@ -248,7 +266,19 @@ void fake_command(pm3r_can_frame *f, unsigned node, unsigned command, unsigned o
     };
     uint8_t buf[PM3R_CAN_COMMAND_1_LENGTH];
     (void)pm3r_can_command_1_pack(buf, &c, sizeof buf);
-    fd_frame(f, PM3R_CAN_COMMAND_1_FRAME_ID - 1u + node, buf, (uint8_t)sizeof buf);
+    fake_fd_frame(f, PM3R_CAN_COMMAND_1_FRAME_ID - 1u + node, buf, (uint8_t)sizeof buf);
+}
+
+void fake_wrench_raw(pm3r_can_frame *f, const int32_t raw[9])
+{
+    const struct pm3r_can_wrench_t w = {
+        .force_x = raw[0], .force_y = raw[1], .force_z = raw[2],
+        .point_x = raw[3], .point_y = raw[4], .point_z = raw[5],
+        .moment_x = raw[6], .moment_y = raw[7], .moment_z = raw[8],
+    };
+    uint8_t buf[PM3R_CAN_WRENCH_LENGTH];
+    (void)pm3r_can_wrench_pack(buf, &w, sizeof buf);
+    fake_fd_frame(f, PM3R_CAN_WRENCH_FRAME_ID, buf, (uint8_t)sizeof buf);
 }
 
 int fake_wrench(pm3r_can_frame *f, const double force[3], const double point[3],
@@ -262,14 +292,7 @@ int fake_wrench(pm3r_can_frame *f, const double force[3], const double point[3],
             return -1;
         }
     }
-    const struct pm3r_can_wrench_t w = {
-        .force_x = r[0], .force_y = r[1], .force_z = r[2],
-        .point_x = r[3], .point_y = r[4], .point_z = r[5],
-        .moment_x = r[6], .moment_y = r[7], .moment_z = r[8],
-    };
-    uint8_t buf[PM3R_CAN_WRENCH_LENGTH];
-    (void)pm3r_can_wrench_pack(buf, &w, sizeof buf);
-    fd_frame(f, PM3R_CAN_WRENCH_FRAME_ID, buf, (uint8_t)sizeof buf);
+    fake_wrench_raw(f, r);
     return 0;
 }
 
@@ -277,9 +300,8 @@ int fake_drive_init(pm3r_drive *d, fake_port *f, unsigned node, pm3r_drive_varia
                     pm3r_drive_timing timing)
 {
     pm3r_port port;
-    fake_port_init(f, &port);
     pm3r_drive_config config;
-    pm3r_drive_config_alone(&config);
+    fake_port_alone(f, &port, &config);
     config.node = (uint8_t)node;
     config.variant = variant;
     config.timing = timing;

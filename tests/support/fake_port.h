@@ -72,6 +72,10 @@ double fake_port_torque(const fake_port *f, size_t index);
 /* Empties f, sets the clock step to 1000 ns, and fills *port with f's functions. */
 void fake_port_init(fake_port *f, pm3r_port *port);
 
+/* fake_port_init, and *config the config of a drive alone on its bus
+ * (pm3r_drive_config_alone), for the caller to change before pm3r_drive_init. */
+void fake_port_alone(fake_port *f, pm3r_port *port, pm3r_drive_config *config);
+
 /* Queues a frame to be received. Returns 0, or -1 when the queue is full. */
 int fake_port_inject(fake_port *f, const pm3r_can_frame *frame);
 
@@ -82,7 +86,20 @@ void fake_port_clear_tx(fake_port *f);
 size_t fake_port_count_id(const fake_port *f, uint32_t id);
 const pm3r_can_frame *fake_port_find_id(const fake_port *f, uint32_t id, size_t index);
 
+/* The index-th captured frame with this ID (FAKE_LAST: the newest), unpacked into *out by the
+ * generated code: 0, or -1 when there is no such frame or it does not unpack. */
+#define FAKE_LAST SIZE_MAX
+struct pm3r_can_status_1_t;
+struct pm3r_can_fault_1_t;
+struct pm3r_can_heartbeat_1_t;
+int fake_port_status(const fake_port *f, uint32_t id, size_t index, struct pm3r_can_status_1_t *out);
+int fake_port_fault(const fake_port *f, uint32_t id, size_t index, struct pm3r_can_fault_1_t *out);
+int fake_port_heartbeat(const fake_port *f, uint32_t id, size_t index, struct pm3r_can_heartbeat_1_t *out);
+
 /* Frame builders (CAN FD, standard ID, the DBC's length). */
+
+/* Frame `id` of `len` bytes from data, CAN FD with bit-rate switch. */
+void fake_fd_frame(pm3r_can_frame *f, uint32_t id, const uint8_t *data, uint8_t len);
 
 /* A setpoint from raw wire values [phi, dphi, ddphi, dddphi][x, y, z]. */
 void fake_setpoint_raw(pm3r_can_frame *f, uint16_t seq, uint32_t t_us, const int32_t raw[4][3]);
@@ -94,6 +111,8 @@ void fake_command(pm3r_can_frame *f, unsigned node, unsigned command, unsigned o
                   unsigned decomp_stream, unsigned token);
 int fake_wrench(pm3r_can_frame *f, const double force[3], const double point[3],
                 const double moment[3]);
+/* A wrench from raw wire values [force, point, moment][x, y, z] (fake_wrench rounds SI ones). */
+void fake_wrench_raw(pm3r_can_frame *f, const int32_t raw[9]);
 
 /* The coning motion of the reference's built-in "coning" trajectory, by hand: phi_x = A sin wt,
  * phi_y = A cos wt, phi_z = 0 (A = 0.15 rad, w = 2 pi rad/s), and its derivatives at t seconds,

@@ -68,9 +68,8 @@ static double closed_drive(pm3r_drive_variant variant, pm3r_drive_timing timing)
     double theta0, tau0;
     home(variant, &theta0, &tau0);
     pm3r_port p;
-    fake_port_init(&port, &p);
     pm3r_drive_config c;
-    pm3r_drive_config_alone(&c);
+    fake_port_alone(&port, &p, &c);
     c.variant = variant;
     c.timing = timing;
     c.closed_loop = 1u;
@@ -136,11 +135,8 @@ static void send_set_ff(pm3r_drive *d, fake_port *f, unsigned torque, unsigned f
 
 static struct pm3r_can_heartbeat_1_t last_heartbeat(const fake_port *f)
 {
-    const size_t n = fake_port_count_id(f, PM3R_CAN_HEARTBEAT_1_FRAME_ID);
-    assert_true(n > 0u);
-    const pm3r_can_frame *fr = fake_port_find_id(f, PM3R_CAN_HEARTBEAT_1_FRAME_ID, n - 1u);
     struct pm3r_can_heartbeat_1_t hb;
-    assert_int_equal(pm3r_can_heartbeat_1_unpack(&hb, fr->data, fr->len), 0);
+    assert_int_equal(fake_port_heartbeat(f, PM3R_CAN_HEARTBEAT_1_FRAME_ID, FAKE_LAST, &hb), 0);
     return hb;
 }
 
@@ -155,15 +151,15 @@ static void test_init(void **s)
     pm3r_drive_config_default(&c);
     assert_int_equal(c.closed_loop, 0u); /* open loop is the default */
     c.closed_loop = 1u;
-    pm3r_port no_encoder = p;
-    no_encoder.encoder_read = NULL;
-    assert_int_equal(pm3r_drive_init(&drive, &c, m, &no_encoder), PM3R_DRIVE_ERR_PORT);
-    pm3r_port no_torque = p;
-    no_torque.torque_write = NULL;
-    assert_int_equal(pm3r_drive_init(&drive, &c, m, &no_torque), PM3R_DRIVE_ERR_PORT);
+    pm3r_port missing[2] = {p, p}; /* without the encoder, without the torque output */
+    missing[0].encoder_read = NULL;
+    missing[1].torque_write = NULL;
+    for (size_t i = 0; i < 2; ++i) {
+        assert_int_equal(pm3r_drive_init(&drive, &c, m, &missing[i]), PM3R_DRIVE_ERR_PORT);
+    }
     /* Open loop does without them. */
     c.closed_loop = 0u;
-    assert_int_equal(pm3r_drive_init(&drive, &c, m, &no_torque), PM3R_DRIVE_OK);
+    assert_int_equal(pm3r_drive_init(&drive, &c, m, &missing[1]), PM3R_DRIVE_OK);
     c.closed_loop = 1u;
     const double bad_kp[3] = {0.0, 400.0, nan("")}; /* 400 > pi fv */
     for (int i = 0; i < 3; ++i) {
@@ -264,9 +260,8 @@ static void test_set_ff_every_state(void **s)
 {
     (void)s;
     pm3r_port p;
-    fake_port_init(&port, &p);
     pm3r_drive_config c;
-    pm3r_drive_config_alone(&c);
+    fake_port_alone(&port, &p, &c);
     c.closed_loop = 1u;
     assert_int_equal(pm3r_drive_init(&drive, &c, &pm3r_machine_by_name("default")->machine, &p), 0);
     send_set_ff(&drive, &port, 0u, 1u, 10u); /* BOOT */
@@ -382,9 +377,8 @@ static void test_encoder_loss_and_hold(void **s)
         assert_int_equal(drive.state, PM3R_DRIVE_FAULT);
         assert_int_equal(drive.fault, PM3R_DRIVE_FAULT_ENCODER);
         assert_int_equal(fake_port_count_id(&port, PM3R_CAN_FAULT_1_FRAME_ID), 1u);
-        const pm3r_can_frame *ff = fake_port_find_id(&port, PM3R_CAN_FAULT_1_FRAME_ID, 0u);
         struct pm3r_can_fault_1_t ft;
-        assert_int_equal(pm3r_can_fault_1_unpack(&ft, ff->data, ff->len), 0);
+        assert_int_equal(fake_port_fault(&port, PM3R_CAN_FAULT_1_FRAME_ID, 0u, &ft), 0);
         assert_int_equal(ft.fault, PM3R_DRIVE_FAULT_ENCODER);
         assert_int_equal(ft.detail, 0);
         /* The faulted setpoint still ran its cycles: the hold writes on. */
@@ -436,10 +430,8 @@ static void test_following_error(void **s)
     }
     assert_int_equal(drive.state, PM3R_DRIVE_FAULT);
     assert_int_equal(drive.fault, PM3R_DRIVE_FAULT_FOLLOWING_ERROR);
-    const pm3r_can_frame *ff = fake_port_find_id(&port, PM3R_CAN_FAULT_1_FRAME_ID, 0u);
-    assert_non_null(ff);
     struct pm3r_can_fault_1_t ft;
-    assert_int_equal(pm3r_can_fault_1_unpack(&ft, ff->data, ff->len), 0);
+    assert_int_equal(fake_port_fault(&port, PM3R_CAN_FAULT_1_FRAME_ID, 0u, &ft), 0);
     const double e = ldexp((double)ft.detail, -20);
     assert_true(fabs(e) > 1.0 && fabs(e) < 1.1); /* just over: one cycle's motion past it */
     /* The torque was at the motor's peak (and never past it) while running away. */

@@ -163,9 +163,8 @@ static void test_machine_limits(void **s)
 {
     (void)s;
     pm3r_port p;
-    fake_port_init(&port, &p);
     pm3r_drive_config config;
-    pm3r_drive_config_alone(&config);
+    fake_port_alone(&port, &p, &config);
     pm3r_machine m = pm3r_machine_by_name("default")->machine;
     m.limits.phi_max = 0.25;
     assert_int_equal(pm3r_drive_init(&drive, &config, &m, &p), 0);
@@ -196,19 +195,15 @@ static void test_time_and_sequence(void **s)
     assert_int_equal(drive.cnt.seq_gap, 1u);
     assert_int_equal(drive.cnt.setpoints, 2u);
     assert_int_equal(drive.state, PM3R_DRIVE_ENABLED);
-    const pm3r_can_frame *sf = fake_port_find_id(&port, PM3R_CAN_STATUS_1_FRAME_ID, 0u);
-    assert_non_null(sf);
     struct pm3r_can_status_1_t st;
-    assert_int_equal(pm3r_can_status_1_unpack(&st, sf->data, sf->len), 0);
+    assert_int_equal(fake_port_status(&port, PM3R_CAN_STATUS_1_FRAME_ID, 0u, &st), 0);
     assert_int_equal(st.seq, 3u);
     assert_int_equal(st.time_us, 1000u);
     assert_int_equal(st.flag_seq_gap, 1u);
     /* The next one in sequence: no flag. */
     assert_int_equal(fake_setpoint(&f, 4u, 2000u, kZero, kZero, kZero, kZero), 0);
     fake_send_frame(&drive, &port, &f);
-    sf = fake_port_find_id(&port, PM3R_CAN_STATUS_1_FRAME_ID, 1u);
-    assert_non_null(sf);
-    assert_int_equal(pm3r_can_status_1_unpack(&st, sf->data, sf->len), 0);
+    assert_int_equal(fake_port_status(&port, PM3R_CAN_STATUS_1_FRAME_ID, 1u, &st), 0);
     assert_int_equal(st.flag_seq_gap, 0u);
     assert_int_equal(drive.cnt.seq_gap, 1u);
     /* Sequence wraps from 65535 to 0 without a gap. */

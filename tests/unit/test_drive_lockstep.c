@@ -176,10 +176,8 @@ static void test_cycle_grid(void **s)
             fail_msg("setpoint at %u us: %zu servo writes, want %zu", times[k], port_a.servo_writes - before,
                      writes[k]);
         }
-        const pm3r_can_frame *sf = fake_port_find_id(&port_a, PM3R_CAN_STATUS_1_FRAME_ID, k);
-        assert_non_null(sf);
         struct pm3r_can_status_1_t st;
-        assert_int_equal(pm3r_can_status_1_unpack(&st, sf->data, sf->len), 0);
+        assert_int_equal(fake_port_status(&port_a, PM3R_CAN_STATUS_1_FRAME_ID, k, &st), 0);
         assert_int_equal(st.time_us, times[k]);
     }
 }
@@ -216,10 +214,8 @@ static void test_status_is_the_knot(void **s)
         }
         pm3r_ff_f32 out;
         assert_int_equal(pm3r_ff_step_f32(&core, &in, NULL, &out), PM3R_OK);
-        const pm3r_can_frame *sf = fake_port_find_id(&port_a, PM3R_CAN_STATUS_2_FRAME_ID, k);
-        assert_non_null(sf);
         struct pm3r_can_status_1_t st;
-        assert_int_equal(pm3r_can_status_1_unpack(&st, sf->data, sf->len), 0);
+        assert_int_equal(fake_port_status(&port_a, PM3R_CAN_STATUS_2_FRAME_ID, k, &st), 0);
         /* Chain 2 (index 1); the wire values rounded to nearest from the float results. */
         assert_int_equal(st.q, (int32_t)lrint(ldexp((double)out.kin.q[1], PM3R_WIRE_FB_Q)));
         assert_int_equal(st.qd, (int32_t)lrint(ldexp((double)out.kin.qd[1], PM3R_WIRE_FB_QD)));

@@ -56,10 +56,8 @@ static size_t fault_count(unsigned node)
 
 static struct pm3r_can_fault_1_t fault_frame(unsigned node)
 {
-    const pm3r_can_frame *f = fake_port_find_id(port(node), PM3R_DRIVE_ID_FAULT + node, 0u);
-    assert_non_null(f);
     struct pm3r_can_fault_1_t ft;
-    assert_int_equal(pm3r_can_fault_1_unpack(&ft, f->data, f->len), 0);
+    assert_int_equal(fake_port_fault(port(node), PM3R_DRIVE_ID_FAULT + node, 0u, &ft), 0);
     return ft;
 }
 
@@ -68,9 +66,8 @@ static struct pm3r_can_status_1_t status_of(unsigned node, uint16_t seq)
 {
     const uint32_t id = PM3R_DRIVE_ID_STATUS + node;
     for (size_t i = fake_port_count_id(port(node), id); i-- > 0u;) {
-        const pm3r_can_frame *f = fake_port_find_id(port(node), id, i);
         struct pm3r_can_status_1_t st;
-        assert_int_equal(pm3r_can_status_1_unpack(&st, f->data, f->len), 0);
+        assert_int_equal(fake_port_status(port(node), id, i, &st), 0);
         if (st.seq == seq) {
             return st;
         }
@@ -85,9 +82,8 @@ static int has_status(unsigned node, uint16_t seq)
 {
     const uint32_t id = PM3R_DRIVE_ID_STATUS + node;
     for (size_t i = 0; i < fake_port_count_id(port(node), id); ++i) {
-        const pm3r_can_frame *f = fake_port_find_id(port(node), id, i);
         struct pm3r_can_status_1_t st;
-        assert_int_equal(pm3r_can_status_1_unpack(&st, f->data, f->len), 0);
+        assert_int_equal(fake_port_status(port(node), id, i, &st), 0);
         if (st.seq == seq) {
             return 1;
         }
@@ -99,11 +95,8 @@ static int has_status(unsigned node, uint16_t seq)
 static unsigned last_result(unsigned node)
 {
     const uint32_t id = PM3R_DRIVE_ID_HEARTBEAT + node;
-    const size_t n = fake_port_count_id(port(node), id);
-    assert_true(n > 0u);
-    const pm3r_can_frame *f = fake_port_find_id(port(node), id, n - 1u);
     struct pm3r_can_heartbeat_1_t hb;
-    assert_int_equal(pm3r_can_heartbeat_1_unpack(&hb, f->data, f->len), 0);
+    assert_int_equal(fake_port_heartbeat(port(node), id, FAKE_LAST, &hb), 0);
     return hb.last_result;
 }
 
@@ -295,11 +288,8 @@ static void test_peer_silent_realtime(void **s)
     enable_all();
     fake_group_clear_tx(&g);
     run_realtime(20000u, 9500u, 40u);
-    const size_t n3 = fake_port_count_id(port(3u), PM3R_DRIVE_ID_STATUS + 3u);
-    assert_true(n3 > 0u);
     struct pm3r_can_status_1_t last3;
-    const pm3r_can_frame *f = fake_port_find_id(port(3u), PM3R_DRIVE_ID_STATUS + 3u, n3 - 1u);
-    assert_int_equal(pm3r_can_status_1_unpack(&last3, f->data, f->len), 0);
+    assert_int_equal(fake_port_status(port(3u), PM3R_DRIVE_ID_STATUS + 3u, FAKE_LAST, &last3), 0);
     assert_int_equal(last3.time_us, 9000u);
     for (unsigned n = 1u; n <= 2u; ++n) {
         assert_int_equal(drive(n)->state, PM3R_DRIVE_FAULT);

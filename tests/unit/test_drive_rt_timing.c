@@ -9,7 +9,6 @@
 #include <stdarg.h>
 #include <stddef.h>
 #include <stdint.h>
-#include <string.h>
 
 #include <cmocka.h>
 
@@ -26,13 +25,11 @@ static const pm3r_drive_variant VARIANTS[] = {PM3R_DRIVE_F32, PM3R_DRIVE_Q31};
 static int init(pm3r_drive_variant v, pm3r_drive_timing timing, uint32_t cycle_us)
 {
     pm3r_port p;
-    fake_port_init(&port, &p);
     pm3r_drive_config c;
-    pm3r_drive_config_default(&c);
+    fake_port_alone(&port, &p, &c);
     c.variant = v;
     c.timing = timing;
     c.cycle_period_us = cycle_us;
-    c.peer_timeout_periods = 0u; /* alone on its bus */
     const pm3r_machine_entry *e = pm3r_machine_by_name("default");
     assert_non_null(e);
     const int rc = pm3r_drive_init(&drive, &c, &e->machine, &p);
@@ -43,32 +40,30 @@ static int init(pm3r_drive_variant v, pm3r_drive_timing timing, uint32_t cycle_u
  * values can be sent too). */
 static void set_mode(unsigned output_mode, unsigned watchdog_ms, unsigned lead_raw, unsigned token)
 {
-    struct pm3r_can_command_1_t c;
-    memset(&c, 0, sizeof c);
-    c.command = (uint8_t)PM3R_DRIVE_CMD_SET_MODE;
-    c.output_mode = (uint8_t)output_mode;
-    c.token = (uint8_t)token;
-    c.watchdog_ms = (uint16_t)watchdog_ms;
-    c.lead_ms = (uint8_t)lead_raw;
+    const struct pm3r_can_command_1_t c = {.command = (uint8_t)PM3R_DRIVE_CMD_SET_MODE,
+                                           .output_mode = (uint8_t)output_mode, .token = (uint8_t)token,
+                                           .watchdog_ms = (uint16_t)watchdog_ms, .lead_ms = (uint8_t)lead_raw};
+    uint8_t buf[PM3R_CAN_COMMAND_1_LENGTH];
+    assert_int_equal(pm3r_can_command_1_pack(buf, &c, sizeof buf), (int)PM3R_CAN_COMMAND_1_LENGTH);
     pm3r_can_frame f;
-    memset(&f, 0, sizeof f);
-    f.id = PM3R_CAN_COMMAND_1_FRAME_ID;
-    f.len = (uint8_t)PM3R_CAN_COMMAND_1_LENGTH;
-    f.flags = PM3R_CAN_FLAG_FD | PM3R_CAN_FLAG_BRS;
-    assert_int_equal(pm3r_can_command_1_pack(f.data, &c, sizeof f.data), (int)PM3R_CAN_COMMAND_1_LENGTH);
+    fake_fd_frame(&f, PM3R_CAN_COMMAND_1_FRAME_ID, buf, (uint8_t)sizeof buf);
     fake_send_frame(&drive, &port, &f);
 }
 
 /* The newest heartbeat's last_result, with its token checked. */
 static unsigned last_result(unsigned token)
 {
-    const size_t n = fake_port_count_id(&port, PM3R_CAN_HEARTBEAT_1_FRAME_ID);
-    assert_true(n > 0u);
-    const pm3r_can_frame *f = fake_port_find_id(&port, PM3R_CAN_HEARTBEAT_1_FRAME_ID, n - 1u);
     struct pm3r_can_heartbeat_1_t hb;
-    assert_int_equal(pm3r_can_heartbeat_1_unpack(&hb, f->data, f->len), 0);
+    assert_int_equal(fake_port_heartbeat(&port, PM3R_CAN_HEARTBEAT_1_FRAME_ID, FAKE_LAST, &hb), 0);
     assert_int_equal(hb.token, token);
     return hb.last_result;
+}
+
+static struct pm3r_can_status_1_t status_at(size_t index)
+{
+    struct pm3r_can_status_1_t st;
+    assert_int_equal(fake_port_status(&port, PM3R_CAN_STATUS_1_FRAME_ID, index, &st), 0);
+    return st;
 }
 
 static void inject_setpoint(uint16_t seq, uint32_t t_us)
@@ -78,15 +73,6 @@ static void inject_setpoint(uint16_t seq, uint32_t t_us)
     pm3r_can_frame f;
     assert_int_equal(fake_setpoint(&f, seq, t_us, v[0], v[1], v[2], v[3]), 0);
     fake_send_frame(&drive, &port, &f);
-}
-
-static struct pm3r_can_status_1_t status_at(size_t index)
-{
-    const pm3r_can_frame *f = fake_port_find_id(&port, PM3R_CAN_STATUS_1_FRAME_ID, index);
-    assert_non_null(f);
-    struct pm3r_can_status_1_t st;
-    assert_int_equal(pm3r_can_status_1_unpack(&st, f->data, f->len), 0);
-    return st;
 }
 
 /* SET_MODE in IDLE takes the watchdog and the lead (raw 50 = 200 ms); a watchdog of 0 keeps the one in
@@ -232,10 +218,8 @@ static void test_watchdog_counts_from_the_newest_setpoint_not_the_lead(void **s)
         assert_int_equal(drive.fault, PM3R_DRIVE_FAULT_WATCHDOG);
         assert_int_equal(n, 92); /* 6000 .. 15100 */
         assert_int_equal(drive.cnt.underrun, 51u);
-        const pm3r_can_frame *ff = fake_port_find_id(&port, PM3R_CAN_FAULT_1_FRAME_ID, 0u);
-        assert_non_null(ff);
         struct pm3r_can_fault_1_t ft;
-        assert_int_equal(pm3r_can_fault_1_unpack(&ft, ff->data, ff->len), 0);
+        assert_int_equal(fake_port_fault(&port, PM3R_CAN_FAULT_1_FRAME_ID, 0u, &ft), 0);
         assert_int_equal(ft.time_us, 15100u);
         assert_int_equal(ft.detail, 5100);
     }

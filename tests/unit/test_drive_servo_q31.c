@@ -102,11 +102,8 @@ static void test_drive_hands_fixed_point(void **s)
             assert_int_equal(fake_setpoint(&fr, k, k * 1000u, c[0], c[1], c[2], c[3]), 0);
             fake_port_clear_tx(&f);
             fake_send_frame(&d, &f, &fr);
-            const size_t n = fake_port_count_id(&f, PM3R_DRIVE_ID_STATUS + 1u);
-            assert_true(n > 0u);
-            const pm3r_can_frame *sf = fake_port_find_id(&f, PM3R_DRIVE_ID_STATUS + 1u, n - 1u);
             struct pm3r_can_status_1_t st;
-            assert_int_equal(pm3r_can_status_1_unpack(&st, sf->data, sf->len), 0);
+            assert_int_equal(fake_port_status(&f, PM3R_DRIVE_ID_STATUS + 1u, FAKE_LAST, &st), 0);
             assert_int_equal(st.state, PM3R_DRIVE_ENABLED);
             assert_int_equal(f.servo.theta_raw, st.theta_cmd);
             assert_int_equal(f.servo.omega_raw, st.omega_cmd);

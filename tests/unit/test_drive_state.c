@@ -30,21 +30,15 @@ static fake_port port;
 
 static struct pm3r_can_heartbeat_1_t last_heartbeat(void)
 {
-    const size_t n = fake_port_count_id(&port, ID(PM3R_CAN_HEARTBEAT_1_FRAME_ID));
-    assert_true(n > 0u);
-    const pm3r_can_frame *f = fake_port_find_id(&port, ID(PM3R_CAN_HEARTBEAT_1_FRAME_ID), n - 1u);
     struct pm3r_can_heartbeat_1_t hb;
-    assert_int_equal(pm3r_can_heartbeat_1_unpack(&hb, f->data, f->len), 0);
+    assert_int_equal(fake_port_heartbeat(&port, ID(PM3R_CAN_HEARTBEAT_1_FRAME_ID), FAKE_LAST, &hb), 0);
     return hb;
 }
 
 static struct pm3r_can_status_1_t last_status(void)
 {
-    const size_t n = fake_port_count_id(&port, ID(PM3R_CAN_STATUS_1_FRAME_ID));
-    assert_true(n > 0u);
-    const pm3r_can_frame *f = fake_port_find_id(&port, ID(PM3R_CAN_STATUS_1_FRAME_ID), n - 1u);
     struct pm3r_can_status_1_t st;
-    assert_int_equal(pm3r_can_status_1_unpack(&st, f->data, f->len), 0);
+    assert_int_equal(fake_port_status(&port, ID(PM3R_CAN_STATUS_1_FRAME_ID), FAKE_LAST, &st), 0);
     return st;
 }
 
@@ -80,9 +74,8 @@ static void drive_in_state(pm3r_drive_state state)
 {
     if (state == PM3R_DRIVE_BOOT) {
         pm3r_port p;
-        fake_port_init(&port, &p);
         pm3r_drive_config config;
-        pm3r_drive_config_alone(&config);
+        fake_port_alone(&port, &p, &config);
         config.node = NODE;
         assert_int_equal(pm3r_drive_init(&drive, &config, &pm3r_machine_by_name("default")->machine, &p),
                          PM3R_DRIVE_OK);

@@ -37,10 +37,8 @@ static void realtime_enabled(void)
 
 static struct pm3r_can_status_1_t status_at(size_t index)
 {
-    const pm3r_can_frame *f = fake_port_find_id(&port, PM3R_CAN_STATUS_1_FRAME_ID, index);
-    assert_non_null(f);
     struct pm3r_can_status_1_t st;
-    assert_int_equal(pm3r_can_status_1_unpack(&st, f->data, f->len), 0);
+    assert_int_equal(fake_port_status(&port, PM3R_CAN_STATUS_1_FRAME_ID, index, &st), 0);
     return st;
 }
 
@@ -78,9 +76,8 @@ static void test_stream_stops(void **s)
         assert_int_equal(st.state, PM3R_DRIVE_ENABLED);
     }
     assert_int_equal(fake_port_count_id(&port, PM3R_CAN_FAULT_1_FRAME_ID), 1u);
-    const pm3r_can_frame *ff = fake_port_find_id(&port, PM3R_CAN_FAULT_1_FRAME_ID, 0u);
     struct pm3r_can_fault_1_t ft;
-    assert_int_equal(pm3r_can_fault_1_unpack(&ft, ff->data, ff->len), 0);
+    assert_int_equal(fake_port_fault(&port, PM3R_CAN_FAULT_1_FRAME_ID, 0u, &ft), 0);
     assert_int_equal(ft.fault, PM3R_DRIVE_FAULT_WATCHDOG);
     assert_int_equal(ft.time_us, 9100u);
     assert_int_equal(ft.detail, 5100);
@@ -99,9 +96,8 @@ static void test_stream_stops(void **s)
     }
     const size_t hbs = fake_port_count_id(&port, PM3R_CAN_HEARTBEAT_1_FRAME_ID);
     assert_true(hbs >= 1u);
-    const pm3r_can_frame *hf = fake_port_find_id(&port, PM3R_CAN_HEARTBEAT_1_FRAME_ID, hbs - 1u);
     struct pm3r_can_heartbeat_1_t hb;
-    assert_int_equal(pm3r_can_heartbeat_1_unpack(&hb, hf->data, hf->len), 0);
+    assert_int_equal(fake_port_heartbeat(&port, PM3R_CAN_HEARTBEAT_1_FRAME_ID, hbs - 1u, &hb), 0);
     assert_int_equal(hb.state, PM3R_DRIVE_FAULT);
     assert_int_equal(hb.fault, PM3R_DRIVE_FAULT_WATCHDOG);
     assert_int_equal(hb.cnt_underrun, 51u);
@@ -128,10 +124,8 @@ static void test_no_first_setpoint(void **s)
     }
     (void)pm3r_drive_tick(&drive);
     assert_int_equal(drive.state, PM3R_DRIVE_FAULT);
-    const pm3r_can_frame *ff = fake_port_find_id(&port, PM3R_CAN_FAULT_1_FRAME_ID, 0u);
-    assert_non_null(ff);
     struct pm3r_can_fault_1_t ft;
-    assert_int_equal(pm3r_can_fault_1_unpack(&ft, ff->data, ff->len), 0);
+    assert_int_equal(fake_port_fault(&port, PM3R_CAN_FAULT_1_FRAME_ID, 0u, &ft), 0);
     assert_int_equal(ft.time_us, 5300u);
     assert_int_equal(ft.detail, 5100);
 }

@@ -101,13 +101,8 @@ void pm3r_cortexm_port_init(pm3r_cortexm_port *p, uint32_t cpu_hz, pm3r_port *po
     p->encoder_seq_used = 0u;
     p->torque_raw = 0;
     p->torque_flags = 0u;
-    port->context = p;
-    port->can_send = can_send;
-    port->can_recv = can_recv;
-    port->clock_ns = clock_ns;
-    port->servo_write = servo_write;
-    port->encoder_read = encoder_read;
-    port->torque_write = torque_write;
+    *port = (pm3r_port){.context = p, .can_send = can_send, .can_recv = can_recv, .clock_ns = clock_ns,
+                        .servo_write = servo_write, .encoder_read = encoder_read, .torque_write = torque_write};
 }
 
 int pm3r_cortexm_can_received(pm3r_cortexm_port *p, const pm3r_can_frame *frame)

@@ -267,13 +267,8 @@ static void torque_write(void *context, int32_t tau_raw, uint8_t flags)
 
 void pm3r_linux_port(pm3r_linux_can *c, pm3r_port *port)
 {
-    port->context = c;
-    port->can_send = can_send;
-    port->can_recv = can_recv;
-    port->clock_ns = clock_ns;
-    port->servo_write = servo_write;
-    port->encoder_read = encoder_read;
-    port->torque_write = torque_write;
+    *port = (pm3r_port){.context = c, .can_send = can_send, .can_recv = can_recv, .clock_ns = clock_ns,
+                        .servo_write = servo_write, .encoder_read = encoder_read, .torque_write = torque_write};
 }
 
 /* A raw CAN FD socket bound to channel after the interface checks; -1 with err. */
