@@ -94,7 +94,7 @@ params-gen:
 # that needs them does it too).
 protocol-gen: $(PROTO_HDR)
 
-# The unit tests run pm3r-drive (test_drive_cli) and regenerate the protocol code with
+# The unit tests run pm3r-drive (test_drive_cli) and regenerate the protocol code in memory with
 # cantools from the venv (test_protocol_regen).
 test-unit: $(BUILD)/.deps-venv $(DRIVE_BIN)
 # tests/python/test_protocol_c_roundtrip.py compiles the generated C.

@@ -104,17 +104,11 @@ static unsigned last_result(unsigned node)
 static void fault_frame_of(pm3r_can_frame *f, unsigned node, unsigned fault, int core_status,
                            uint16_t seq)
 {
-    struct pm3r_can_fault_1_t ft;
-    memset(&ft, 0, sizeof ft);
-    ft.fault = (uint8_t)fault;
-    ft.core_status = (int8_t)core_status;
-    ft.state_before = PM3R_DRIVE_ENABLED;
-    ft.seq = seq;
-    memset(f, 0, sizeof *f);
-    f->id = PM3R_DRIVE_ID_FAULT + node;
-    f->len = PM3R_CAN_FAULT_1_LENGTH;
-    f->flags = PM3R_CAN_FLAG_FD | PM3R_CAN_FLAG_BRS;
-    assert_int_equal(pm3r_can_fault_1_pack(f->data, &ft, sizeof f->data), PM3R_CAN_FAULT_1_LENGTH);
+    const struct pm3r_can_fault_1_t ft = {.fault = (uint8_t)fault, .core_status = (int8_t)core_status,
+                                          .state_before = PM3R_DRIVE_ENABLED, .seq = seq};
+    uint8_t buf[PM3R_CAN_FAULT_1_LENGTH];
+    assert_int_equal(pm3r_can_fault_1_pack(buf, &ft, sizeof buf), PM3R_CAN_FAULT_1_LENGTH);
+    fake_fd_frame(f, PM3R_DRIVE_ID_FAULT + node, buf, (uint8_t)sizeof buf);
 }
 
 /* Drive `node` restarted: a fresh pm3r_drive on a fresh port, booted (it has heard no one). */

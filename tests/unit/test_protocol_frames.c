@@ -1,5 +1,5 @@
 /* test_protocol_frames.c: the frames of firmware/protocol/pm3r.dbc through the C generated from
- * it (firmware/src/protocol/pm3r_can.c) and the drive's own conversions (pm3r_wire.h).
+ * it (build/gen/protocol/pm3r_can.c) and the drive's own conversions (pm3r_wire.h).
  *   - every signal of every frame encodes and decodes to within half an LSB, over random
  *     values of its whole range, and every frame packs and unpacks to the same struct;
  *   - a raw value one LSB outside a signal's range is refused by its _is_in_range, the range's

@@ -119,11 +119,9 @@ static void test_inverse_of_forward(void **state) {
 
 static void test_inverse_of_forward_with_friction_and_wrench(void **state) {
     (void)state;
-    pm3r_ref_input w = {0};
-    const double f[3] = {40.0, -25.0, -300.0}, pt[3] = {0.05, -0.02, 0.08}, mo[3] = {1.5, -0.5, 2.0};
-    memcpy(w.force, f, sizeof f);
-    memcpy(w.point, pt, sizeof pt);
-    memcpy(w.moment, mo, sizeof mo);
+    /* N, m, N*m */
+    const pm3r_ref_input w = {.force = {40.0, -25.0, -300.0}, .point = {0.05, -0.02, 0.08},
+                              .moment = {1.5, -0.5, 2.0}};
     for (size_t m = 0; m < N_MACHINES; ++m) roundtrip_along_trajectories(kMachines[m], &w, 1);
 }
 

@@ -308,11 +308,9 @@ static void test_invariants_along_trajectories(void **state) {
 /* The same with an external wrench: a force at a point off O' and a moment, so that P_ext != 0. */
 static void test_invariants_with_wrench(void **state) {
     (void)state;
-    pm3r_ref_input w = {0};
-    const double f[3] = {40.0, -25.0, -300.0}, pt[3] = {0.05, -0.02, 0.08}, m[3] = {1.5, -0.5, 2.0};
-    memcpy(w.force, f, sizeof f);
-    memcpy(w.point, pt, sizeof pt);
-    memcpy(w.moment, m, sizeof m);
+    /* N, m, N*m */
+    const pm3r_ref_input w = {.force = {40.0, -25.0, -300.0}, .point = {0.05, -0.02, 0.08},
+                              .moment = {1.5, -0.5, 2.0}};
     check_all_trajectories(&w);
 }
 

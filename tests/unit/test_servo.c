@@ -57,6 +57,15 @@ static pm3r_servo_params params(double J, uint32_t cpr)
     return p;
 }
 
+/* p with friction: Coulomb 0.04 N*m (its speed scale 0.5 rad/s) and viscous 2e-4 N*m*s/rad. */
+static pm3r_servo_params with_friction(pm3r_servo_params p)
+{
+    p.friction_coulomb = 0.04;
+    p.friction_viscous = 2e-4;
+    p.friction_omega_s = 0.5;
+    return p;
+}
+
 /* ---- The hand-derived closed loop ---------------------------------------------------------- */
 
 /* c = a * b, polynomials highest power first. */
@@ -455,10 +464,7 @@ static void test_bumpless_ff(void **s)
 static void test_hold(void **s)
 {
     (void)s;
-    pm3r_servo_params p = params(5.25e-5, 1048576u);
-    p.friction_coulomb = 0.04;
-    p.friction_viscous = 2e-4;
-    p.friction_omega_s = 0.5;
+    pm3r_servo_params p = with_friction(params(5.25e-5, 1048576u));
     pm3r_servo_instance_f32 sf;
     assert_int_equal(pm3r_servo_init_f32(&sf, &p), PM3R_SERVO_OK);
     axis a = {p.inertia, p.period, 0.0, 0.0, 0.0, p.encoder_cpr};
@@ -637,10 +643,7 @@ static void test_q31_tanh(void **s)
 static void test_f32_q31_agree(void **s)
 {
     (void)s;
-    pm3r_servo_params p = params(5.25e-5, 1048576u);
-    p.friction_coulomb = 0.04;
-    p.friction_viscous = 2e-4;
-    p.friction_omega_s = 0.5;
+    const pm3r_servo_params p = with_friction(params(5.25e-5, 1048576u));
     static double tau_core[N_STEPS];
     for (size_t k = 0; k < N_STEPS; ++k) {
         const double t = (double)k * p.period;

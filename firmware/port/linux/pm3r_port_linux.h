@@ -45,7 +45,7 @@ typedef struct pm3r_linux_can {
 int pm3r_linux_plant_open(pm3r_linux_can *c, const char *channel, uint8_t node, uint32_t wait_us,
                           char *err, size_t err_len);
 
-/* The plant frames, by the code generated from pm3r_plant.dbc (firmware/src/protocol/
+/* The plant frames, by the code generated from pm3r_plant.dbc (build/gen/protocol/
  * pm3r_plant_can.{c,h}), as CAN FD frames. unpack_encoder returns 0 with the cycle and this
  * node's count, -1 for a frame that is not a PlantEncoder of the right length. */
 void pm3r_plant_pack_torque(pm3r_can_frame *f, uint8_t node, uint32_t cycle, int32_t tau_raw,

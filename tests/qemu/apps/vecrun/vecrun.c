@@ -126,16 +126,27 @@ static int read_records(FILE *f, pm3r_v_input_record *records, size_t max, size_
     return VECRUN_OK;
 }
 
-static int run_vectors(const char *params_path, const char *inputs_path, const char *outputs_path)
+/* The instance from params_path, and inputs_path opened for reading into *in. */
+static int start(const char *params_path, const char *inputs_path, FILE **in)
 {
-    int status = load_instance(params_path);
+    const int status = load_instance(params_path);
     if (status != VECRUN_OK) {
         return status;
     }
-    FILE *in = fopen(inputs_path, "rb");
-    if (in == NULL) {
+    *in = fopen(inputs_path, "rb");
+    if (*in == NULL) {
         fprintf(stderr, "vecrun: cannot open %s\n", inputs_path);
         return VECRUN_ERR_FILE;
+    }
+    return VECRUN_OK;
+}
+
+static int run_vectors(const char *params_path, const char *inputs_path, const char *outputs_path)
+{
+    FILE *in = NULL;
+    int status = start(params_path, inputs_path, &in);
+    if (status != VECRUN_OK) {
+        return status;
     }
     FILE *out = fopen(outputs_path, "wb");
     if (out == NULL) {
@@ -215,14 +226,10 @@ static int run_icount(const char *params_path, const char *inputs_path, const ch
         return VECRUN_ERR_USAGE;
     }
     const uint32_t calls = (uint32_t)calls_arg;
-    int status = load_instance(params_path);
+    FILE *in = NULL;
+    int status = start(params_path, inputs_path, &in);
     if (status != VECRUN_OK) {
         return status;
-    }
-    FILE *in = fopen(inputs_path, "rb");
-    if (in == NULL) {
-        fprintf(stderr, "vecrun: cannot open %s\n", inputs_path);
-        return VECRUN_ERR_FILE;
     }
     /* Every stride-th record, of those both paths accept: a refused record returns early and
      * would make the step look cheaper than it is. */
