@@ -172,47 +172,50 @@ def machine_h() -> str:
 
 #include "pm3r_core.h"
 
-/* Every field of pm3r_machine's structs, by group: X(member, count, dims), count 9 a 3x3
- * matrix (row-major), dims the member's array dimensions (empty for a scalar). The members'
- * units and meanings are pm3r_params.h's. */
+/* The fields by group, X(member, count, dims, fraction_bits): count 9 a 3x3 matrix
+ * (row-major), dims the member's array dimensions (empty for a scalar), fraction_bits the
+ * q31 core's format. PM3R_CORE_*: the fields of the cores' parameter structs (pm3r_params_f32,
+ * pm3r_params_q31: the same members in the same order); PM3R_MACHINE_*: those of
+ * pm3r_machine's structs, the cores' and then the drive's own (fraction_bits 0: no core
+ * format). The members' units and meanings are pm3r_params.h's. */
 """
     ]
-    out += lists(
-        "PM3R_MACHINE",
-        "member, count, dims",
-        drive,
-        lambda f: f"{f.name}, {f.count}, {c_decl(f)[len(f.name) :]}",
-    )
-    out.append(
-        """
-#define PM3R_MACHINE_MEMBER(member, count, dims) double member dims;
-typedef struct pm3r_machine_chain {
-    PM3R_MACHINE_CHAIN_FIELDS(PM3R_MACHINE_MEMBER)
-} pm3r_machine_chain;
-
-typedef struct pm3r_machine_limits {
-    PM3R_MACHINE_LIMITS_FIELDS(PM3R_MACHINE_MEMBER)
-} pm3r_machine_limits;
-
-typedef struct pm3r_machine {
-    PM3R_MACHINE_PARAMS_FIELDS(PM3R_MACHINE_MEMBER)
-    pm3r_machine_chain chain[PM3R_NUM_CHAINS];
-    pm3r_machine_limits limits;
-} pm3r_machine;
-#undef PM3R_MACHINE_MEMBER
-"""
-    )
-    out.append(
-        "\n/* The fields of the cores' parameter structs (pm3r_params_f32, pm3r_params_q31: the"
-        " same\n * members in the same order), with the fraction bits of the q31 core's format"
-        " for each. */\n"
-    )
+    args = "member, count, dims, fraction_bits"
     out += lists(
         "PM3R_CORE",
-        "member, count, fraction_bits",
+        args,
         core,
-        lambda f: f"{f.name}, {f.count}, PM3R_QF_{f.q31}",
+        lambda f: f"{f.name}, {f.count}, {c_decl(f)[len(f.name) :]}, PM3R_QF_{f.q31}",
     )
+    for g in ("params", "chain", "limits"):
+        if drive[g][: len(core[g])] != core[g]:
+            raise SystemExit(f"gen_params: {g}: the core's fields must lead the drive's")
+        own = [
+            f"{f.name}, {f.count}, {c_decl(f)[len(f.name) :]}, 0" for f in drive[g][len(core[g]) :]
+        ]
+        body = "".join(f" \\\n    X({r})" for r in own)
+        out.append(
+            f"/* X({args}) */\n#define PM3R_MACHINE_{g.upper()}_FIELDS(X)"
+            f" PM3R_CORE_{g.upper()}_FIELDS(X){body}\n"
+        )
+    out.append(f"\n#define PM3R_MACHINE_MEMBER({args}) double member dims;\n")
+    structs = (
+        ("pm3r_machine_chain", "chain", ""),
+        ("pm3r_machine_limits", "limits", ""),
+        (
+            "pm3r_machine",
+            "params",
+            "    pm3r_machine_chain chain[PM3R_NUM_CHAINS];\n    pm3r_machine_limits limits;\n",
+        ),
+    )
+    out.append(
+        "\n".join(
+            f"typedef struct {name} {{\n    PM3R_MACHINE_{g.upper()}_FIELDS(PM3R_MACHINE_MEMBER)\n"
+            f"{extra}}} {name};\n"
+            for name, g, extra in structs
+        )
+    )
+    out.append("#undef PM3R_MACHINE_MEMBER\n")
     chain_n, limits_n = scalars(core["chain"]), scalars(core["limits"])
     total = scalars(core["params"]) + CHAINS * chain_n + limits_n
     out.append(

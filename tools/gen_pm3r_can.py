@@ -242,8 +242,7 @@ def check(files: dict[str, str], out: Path, dbc: Path) -> int:
             )
     if status:
         print(
-            f"gen_pm3r_can: {out} differs from what {dbc} generates;"
-            " run `make protocol-gen`",
+            f"gen_pm3r_can: {out} differs from what {dbc} generates; run `make protocol-gen`",
             file=sys.stderr,
         )
     return status

@@ -30,10 +30,12 @@ BENCH_RUN = PM3R_REF_LIB=$(CURDIR)/$(REF_LIB) MPLCONFIGDIR=$(CURDIR)/$(BENCH_DIR
   $(addprefix --vecrun ,$(QEMU_VECRUNS))
 
 BENCH_CL_SIM := $(BUILD)/tests/bench/closed_loop_sim
-$(BENCH_CL_SIM): tests/bench/closed_loop_sim.c $(APP_HOST_LIB) $(FW_HOST_LIB) $(REF_LIB) \
-    $(BUILD)/.deps-host
+# It builds its frames with the unit tests' frame builders (tests/support/fake_port.c).
+$(BENCH_CL_SIM): tests/bench/closed_loop_sim.c tests/support/fake_port.c tests/support/fake_port.h \
+    $(APP_HOST_LIB) $(FW_HOST_LIB) $(REF_LIB) $(BUILD)/.deps-host
 	@mkdir -p $(@D)
-	$(CC) $(APP_HOST_CFLAGS) -Ifirmware/port/linux -O2 $< $(APP_HOST_LIB) $(FW_HOST_LIB) \
+	$(CC) $(APP_HOST_CFLAGS) -Ifirmware/port/linux -Itests/support -O2 $< tests/support/fake_port.c \
+	  $(APP_HOST_LIB) $(FW_HOST_LIB) \
 	  -L$(REF_DIR) -lpm3r_ref -Wl,-rpath,$(CURDIR)/$(REF_DIR) -lpthread -lm -o $@
 # The HIL identification test measures the following error with it (tests/hil/test_identification.py).
 test-hil: $(BENCH_CL_SIM)

@@ -40,6 +40,7 @@
 #include <string.h>
 #include <time.h>
 
+#include "fake_port.h"
 #include "pm3r/pm3r_drive.h"
 #include "pm3r_can.h"
 #include "pm3r_linux_params.h"
@@ -231,48 +232,15 @@ static void *drive_thread(void *arg)
 
 /* ---- Frames in ------------------------------------------------------------------------ */
 
-static int pack_setpoint(size_t k, uint32_t t_us, const double v[4][3], pm3r_can_frame *f)
-{
-    struct pm3r_can_setpoint_t sp;
-    memset(&sp, 0, sizeof sp);
-    sp.seq = (uint16_t)k;
-    sp.time_us = t_us;
-    sp.phi_x = pm3r_can_setpoint_phi_x_encode(v[0][0]);
-    sp.phi_y = pm3r_can_setpoint_phi_y_encode(v[0][1]);
-    sp.phi_z = pm3r_can_setpoint_phi_z_encode(v[0][2]);
-    sp.dphi_x = pm3r_can_setpoint_dphi_x_encode(v[1][0]);
-    sp.dphi_y = pm3r_can_setpoint_dphi_y_encode(v[1][1]);
-    sp.dphi_z = pm3r_can_setpoint_dphi_z_encode(v[1][2]);
-    sp.ddphi_x = pm3r_can_setpoint_ddphi_x_encode(v[2][0]);
-    sp.ddphi_y = pm3r_can_setpoint_ddphi_y_encode(v[2][1]);
-    sp.ddphi_z = pm3r_can_setpoint_ddphi_z_encode(v[2][2]);
-    sp.dddphi_x = pm3r_can_setpoint_dddphi_x_encode(v[3][0]);
-    sp.dddphi_y = pm3r_can_setpoint_dddphi_y_encode(v[3][1]);
-    sp.dddphi_z = pm3r_can_setpoint_dddphi_z_encode(v[3][2]);
-    memset(f, 0, sizeof *f);
-    f->id = PM3R_DRIVE_ID_SETPOINT;
-    f->len = (uint8_t)PM3R_CAN_SETPOINT_LENGTH;
-    f->flags = PM3R_CAN_FLAG_FD | PM3R_CAN_FLAG_BRS;
-    return pm3r_can_setpoint_pack(f->data, &sp, sizeof f->data) == (int)PM3R_CAN_SETPOINT_LENGTH
-               ? 0
-               : -1;
-}
-
 static void command(pm3r_drive *d, int node, unsigned cmd, int ff)
 {
-    struct pm3r_can_command_1_t c;
-    memset(&c, 0, sizeof c);
-    c.command = (uint8_t)cmd;
-    c.output_mode = PM3R_DRIVE_MODE_FEEDFORWARD;
-    c.token = (uint8_t)(cmd + 1u);
-    c.ff_torque = (uint8_t)ff;
-    c.ff_friction = (uint8_t)ff;
+    const struct pm3r_can_command_1_t c = {.command = (uint8_t)cmd, .output_mode = PM3R_DRIVE_MODE_FEEDFORWARD,
+                                           .token = (uint8_t)(cmd + 1u), .ff_torque = (uint8_t)ff,
+                                           .ff_friction = (uint8_t)ff};
+    uint8_t buf[PM3R_CAN_COMMAND_1_LENGTH];
+    (void)pm3r_can_command_1_pack(buf, &c, sizeof buf);
     pm3r_can_frame f;
-    memset(&f, 0, sizeof f);
-    f.id = PM3R_DRIVE_ID_COMMAND + (uint32_t)node;
-    f.len = (uint8_t)PM3R_CAN_COMMAND_1_LENGTH;
-    f.flags = PM3R_CAN_FLAG_FD | PM3R_CAN_FLAG_BRS;
-    (void)pm3r_can_command_1_pack(f.data, &c, sizeof f.data);
+    fake_fd_frame(&f, PM3R_DRIVE_ID_COMMAND + (uint32_t)node, buf, (uint8_t)sizeof buf);
     pm3r_drive_handle_frame(d, &f);
 }
 
@@ -449,7 +417,7 @@ int main(int argc, char **argv)
         t_us[k] = (uint32_t)llround((double)k * 1e6 / o.rate);
         double v[4][3];
         if (pm3r_ref_trajectory_sample(traj, t_us[k] * 1e-6, v[0], v[1], v[2], v[3]) != 0 ||
-            pack_setpoint(k, t_us[k], v, &s.setpoints[k]) != 0) {
+            fake_setpoint(&s.setpoints[k], (uint16_t)k, t_us[k], v[0], v[1], v[2], v[3]) != 0) {
             fprintf(stderr, "closed_loop_sim: the setpoint at %.6f s does not fit\n", t_us[k] * 1e-6);
             return 2;
         }

@@ -1,6 +1,7 @@
 """Every frame of the DBC, Python -> C -> Python: cantools encodes, the generated C
-(build/gen/protocol/pm3r_can.c, what the drives link; make writes it from the DBC) unpacks, decodes each signal to its
-physical value and packs again; Python checks the C's values and bytes.
+(build/gen/protocol/pm3r_can.c, what the drives link; make writes it from the DBC) unpacks,
+decodes each signal to its physical value and packs again; Python checks the C's values and
+bytes.
 
 The generated C holds node 1's functions only: node 2's and 3's frames (Status_2, ...) go
 through them here as they do in the drives, checked against cantools' encoding of the node's

@@ -62,20 +62,47 @@ static void init_plant(pm3r_plant *plant, const pm3r_ref_params *p, const pm3r_p
     }
 }
 
-/* A free motion: a tilted start, rates about every axis (scale 1: a few tenths of a rad/s). */
-static void moving_start_scaled(pm3r_plant_config *c, double scale)
+/* Machine m, its gravity off unless `gravity`. */
+static pm3r_ref_params machine(int m, int gravity)
 {
-    c->phi0[0] = 0.03;
-    c->phi0[1] = -0.02;
-    c->phi0[2] = 0.05;
-    c->dphi0[0] = 0.4 * scale;
-    c->dphi0[1] = -0.3 * scale;
-    c->dphi0[2] = 0.6 * scale;
+    pm3r_ref_params p;
+    machines[m](&p);
+    if (!gravity) {
+        no_gravity(&p);
+    }
+    return p;
 }
 
-static void moving_start(pm3r_plant_config *c)
+/* The default config on p (friction on) but for friction and cycles of cycle_s seconds (0: the
+ * default's), in a free motion: a tilted start, rates about every axis (scale 1: a few tenths
+ * of a rad/s). */
+static pm3r_plant_config moving(const pm3r_ref_params *p, int friction, double cycle_s, double scale)
 {
-    moving_start_scaled(c, 1.0);
+    pm3r_plant_config c;
+    pm3r_plant_config_default(p, &c);
+    c.friction = friction;
+    if (cycle_s > 0.0) {
+        c.cycle_s = cycle_s;
+    }
+    const double phi0[3] = {0.03, -0.02, 0.05}, dphi0[3] = {0.4, -0.3, 0.6}; /* rad, rad/s */
+    for (int i = 0; i < 3; ++i) {
+        c.phi0[i] = phi0[i];
+        c.dphi0[i] = dphi0[i] * scale;
+    }
+    return c;
+}
+
+/* The reference at a logged row's phi, dphi and ddphi (no wrench). */
+static pm3r_ref_output at_row(const pm3r_ref_params *p, const pm3r_plant_row *row)
+{
+    pm3r_ref_input in;
+    memset(&in, 0, sizeof in);
+    memcpy(in.phi, row->phi, sizeof in.phi);
+    memcpy(in.dphi, row->dphi, sizeof in.dphi);
+    memcpy(in.ddphi, row->ddphi, sizeof in.ddphi);
+    pm3r_ref_output out;
+    assert_int_equal(pm3r_ref_evaluate(p, PM3R_REF_MAP_EXACT, &in, &out, err, sizeof err), 0);
+    return out;
 }
 
 static void run(pm3r_plant *plant, const double tau[3], int cycles, pm3r_plant_row *rows)
@@ -107,16 +134,10 @@ static void test_rk4_is_fourth_order(void **s)
 {
     (void)s;
     for (int m = 0; m < 2; ++m) {
-        pm3r_ref_params p;
-        machines[m](&p);
-        no_gravity(&p);
+        pm3r_ref_params p = machine(m, 0);
         const double zero[3] = {0, 0, 0};
         pm3r_plant fine, coarse[3];
-        pm3r_plant_config c;
-        pm3r_plant_config_default(&p, &c);
-        c.friction = 0;
-        c.cycle_s = 0.05;
-        moving_start(&c);
+        pm3r_plant_config c = moving(&p, 0, 0.05, 1.0);
         c.substeps = 64;
         init_plant(&fine, &p, &c);
         run(&fine, zero, 10, NULL); /* 0.5 s */
@@ -142,14 +163,8 @@ static void test_free_motion_conserves_kinetic_energy(void **s)
 {
     (void)s;
     for (int m = 0; m < 2; ++m) {
-        pm3r_ref_params p;
-        machines[m](&p);
-        no_gravity(&p);
-        pm3r_plant_config c;
-        pm3r_plant_config_default(&p, &c);
-        c.friction = 0;
-        c.cycle_s = 1e-3;
-        moving_start_scaled(&c, 0.3); /* 2 s inside the strokes */
+        pm3r_ref_params p = machine(m, 0);
+        const pm3r_plant_config c = moving(&p, 0, 1e-3, 0.3); /* 2 s inside the strokes */
         pm3r_plant plant;
         init_plant(&plant, &p, &c);
         static pm3r_plant_row rows[2001];
@@ -175,16 +190,11 @@ static void test_energy_balance_with_gravity_and_friction(void **s)
 {
     (void)s;
     for (int m = 0; m < 2; ++m) {
-        pm3r_ref_params p;
-        machines[m](&p);
-        pm3r_plant_config c;
-        pm3r_plant_config_default(&p, &c);
-        c.friction = 1;
-        c.cycle_s = 1e-3;
+        pm3r_ref_params p = machine(m, 1);
+        pm3r_plant_config c = moving(&p, 1, 1e-3, 1.0);
         /* 125 us steps: the residual is RK4's (1.1e-9 J at 250 us, /16 per halving), here
          * ~6e-11 J; at the default 25 us it is below rounding. */
         c.substeps = 8;
-        moving_start(&c);
         pm3r_plant plant;
         init_plant(&plant, &p, &c);
         enum { N = 1000 };
@@ -229,13 +239,8 @@ static void test_gravity_conserves_total_energy(void **s)
 {
     (void)s;
     for (int m = 0; m < 2; ++m) {
-        pm3r_ref_params p;
-        machines[m](&p);
-        pm3r_plant_config c;
-        pm3r_plant_config_default(&p, &c);
-        c.friction = 0;
-        c.cycle_s = 1e-3;
-        moving_start(&c);
+        pm3r_ref_params p = machine(m, 1);
+        const pm3r_plant_config c = moving(&p, 0, 1e-3, 1.0);
         pm3r_plant plant;
         init_plant(&plant, &p, &c);
         static pm3r_plant_row rows[501];
@@ -260,24 +265,15 @@ static void test_row_matches_the_inverse_dynamics(void **s)
 {
     (void)s;
     for (int m = 0; m < 2; ++m) {
-        pm3r_ref_params p;
-        machines[m](&p);
-        pm3r_plant_config c;
-        pm3r_plant_config_default(&p, &c);
-        moving_start(&c);
+        pm3r_ref_params p = machine(m, 1);
+        const pm3r_plant_config c = moving(&p, 1, 0.0, 1.0);
         pm3r_plant plant;
         init_plant(&plant, &p, &c);
         const double tau[3] = {0.3, -0.2, 0.1};
         pm3r_plant_row rows[50];
         run(&plant, tau, 50, rows);
         for (int k = 0; k < 50; k += 7) {
-            pm3r_ref_input in;
-            memset(&in, 0, sizeof in);
-            memcpy(in.phi, rows[k].phi, sizeof in.phi);
-            memcpy(in.dphi, rows[k].dphi, sizeof in.dphi);
-            memcpy(in.ddphi, rows[k].ddphi, sizeof in.ddphi);
-            pm3r_ref_output out;
-            assert_int_equal(pm3r_ref_evaluate(&p, PM3R_REF_MAP_EXACT, &in, &out, err, sizeof err), 0);
+            const pm3r_ref_output out = at_row(&p, &rows[k]);
             double fr[3];
             assert_int_equal(pm3r_ref_friction(&p, out.dtheta, fr), 0);
             for (int i = 0; i < 3; ++i) {
@@ -385,8 +381,7 @@ static void test_encoder_counts_are_the_reference_angles(void **s)
 {
     (void)s;
     for (int m = 0; m < 2; ++m) {
-        pm3r_ref_params p;
-        machines[m](&p);
+        pm3r_ref_params p = machine(m, 1);
         pm3r_plant_config c;
         pm3r_plant_config_default(&p, &c);
         c.phi0[0] = 0.05;
@@ -663,8 +658,7 @@ static void test_limit_below_the_static_torque_lets_it_fall(void **s)
 {
     (void)s;
     for (int m = 0; m < 2; ++m) {
-        pm3r_ref_params p;
-        machines[m](&p);
+        pm3r_ref_params p = machine(m, 1);
         pm3r_ref_input in;
         memset(&in, 0, sizeof in);
         in.phi[0] = 0.04;
@@ -716,11 +710,7 @@ static void test_frozen_encoder(void **s)
     pm3r_ref_params p;
     load_default(&p);
     no_gravity(&p);
-    pm3r_plant_config c;
-    pm3r_plant_config_default(&p, &c);
-    c.friction = 0;
-    c.cycle_s = 1e-3;
-    moving_start(&c);
+    pm3r_plant_config c = moving(&p, 0, 1e-3, 1.0);
     c.frozen_at[1] = 0.0095; /* acts at the boundary of cycle 10 */
     pm3r_plant plant;
     init_plant(&plant, &p, &c);
@@ -749,13 +739,8 @@ static void test_jam_holds_the_slider(void **s)
 {
     (void)s;
     for (int m = 0; m < 2; ++m) {
-        pm3r_ref_params p;
-        machines[m](&p);
-        pm3r_plant_config c;
-        pm3r_plant_config_default(&p, &c);
-        c.friction = 0;
-        c.cycle_s = 1e-3;
-        moving_start(&c);
+        pm3r_ref_params p = machine(m, 1);
+        pm3r_plant_config c = moving(&p, 0, 1e-3, 1.0);
         c.jam_at[0] = 0.01;
         pm3r_plant plant;
         init_plant(&plant, &p, &c);
@@ -773,13 +758,7 @@ static void test_jam_holds_the_slider(void **s)
         assert_true(fabs(rows[59].theta[1] - rows[10].theta[1]) > 1e-2);
         assert_true(fabs(rows[59].theta[2] - rows[10].theta[2]) > 1e-2);
         /* The held shaft's balance: applied + reaction = the model's torque at the row. */
-        pm3r_ref_input in;
-        memset(&in, 0, sizeof in);
-        memcpy(in.phi, rows[30].phi, sizeof in.phi);
-        memcpy(in.dphi, rows[30].dphi, sizeof in.dphi);
-        memcpy(in.ddphi, rows[30].ddphi, sizeof in.ddphi);
-        pm3r_ref_output out;
-        assert_int_equal(pm3r_ref_evaluate(&p, PM3R_REF_MAP_EXACT, &in, &out, err, sizeof err), 0);
+        const pm3r_ref_output out = at_row(&p, &rows[30]);
         for (int i = 0; i < 3; ++i) {
             assert_true(fabs(out.tau[i] - (rows[30].tau[i] + rows[30].tau_reaction[i])) < 1e-9);
         }
@@ -816,10 +795,7 @@ static void test_jam_impact_is_plastic(void **s)
     pm3r_ref_params p;
     load_asymmetric(&p);
     no_gravity(&p);
-    pm3r_plant_config c;
-    pm3r_plant_config_default(&p, &c);
-    c.friction = 0;
-    moving_start(&c);
+    pm3r_plant_config c = moving(&p, 0, 0.0, 1.0);
     pm3r_plant before;
     init_plant(&before, &p, &c);
     c.jam_at[0] = 0.0;

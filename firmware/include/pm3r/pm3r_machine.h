@@ -10,48 +10,57 @@
 
 #include "pm3r_core.h"
 
-/* Every field of pm3r_machine's structs, by group: X(member, count, dims), count 9 a 3x3
- * matrix (row-major), dims the member's array dimensions (empty for a scalar). The members'
- * units and meanings are pm3r_params.h's. */
-/* X(member, count, dims) */
-#define PM3R_MACHINE_PARAMS_FIELDS(X) \
-    X(h, 3, [3]) \
-    X(platform_inertia, 9, [3][3]) \
-    X(gravity, 3, [3])
-/* X(member, count, dims) */
-#define PM3R_MACHINE_CHAIN_FIELDS(X) \
-    X(a, 3, [3]) \
-    X(b, 3, [3]) \
-    X(d, 3, [3]) \
-    X(e, 3, [3]) \
-    X(strut_length, 1, ) \
-    X(strut_mass, 1, ) \
-    X(strut_com, 1, ) \
-    X(strut_inertia_t, 1, ) \
-    X(strut_inertia_a, 1, ) \
-    X(slider_mass, 1, ) \
-    X(lead, 1, ) \
-    X(screw_inertia, 1, ) \
-    X(rotor_inertia, 1, ) \
-    X(stroke_min, 1, ) \
-    X(stroke_max, 1, ) \
-    X(torque_peak, 1, ) \
-    X(friction_coulomb, 1, ) \
-    X(friction_viscous, 1, ) \
-    X(friction_omega_s, 1, )
-/* X(member, count, dims) */
-#define PM3R_MACHINE_LIMITS_FIELDS(X) \
-    X(inverse_index_min, 1, ) \
-    X(direct_index_min, 1, ) \
-    X(phi_max, 1, ) \
-    X(dphi_max, 1, ) \
-    X(ddphi_max, 1, ) \
-    X(dddphi_max, 1, ) \
-    X(force_max, 1, ) \
-    X(moment_max, 1, ) \
-    X(point_max, 1, )
+/* The fields by group, X(member, count, dims, fraction_bits): count 9 a 3x3 matrix
+ * (row-major), dims the member's array dimensions (empty for a scalar), fraction_bits the
+ * q31 core's format. PM3R_CORE_*: the fields of the cores' parameter structs (pm3r_params_f32,
+ * pm3r_params_q31: the same members in the same order); PM3R_MACHINE_*: those of
+ * pm3r_machine's structs, the cores' and then the drive's own (fraction_bits 0: no core
+ * format). The members' units and meanings are pm3r_params.h's. */
+/* X(member, count, dims, fraction_bits) */
+#define PM3R_CORE_PARAMS_FIELDS(X) \
+    X(h, 3, [3], PM3R_QF_LEN) \
+    X(platform_inertia, 9, [3][3], PM3R_QF_INERTIA) \
+    X(gravity, 3, [3], PM3R_QF_ACC)
+/* X(member, count, dims, fraction_bits) */
+#define PM3R_CORE_CHAIN_FIELDS(X) \
+    X(a, 3, [3], PM3R_QF_LEN) \
+    X(b, 3, [3], PM3R_QF_LEN) \
+    X(d, 3, [3], PM3R_QF_LEN) \
+    X(e, 3, [3], PM3R_QF_UNIT) \
+    X(strut_length, 1, , PM3R_QF_LEN) \
+    X(strut_mass, 1, , PM3R_QF_MASS) \
+    X(strut_com, 1, , PM3R_QF_LEN) \
+    X(strut_inertia_t, 1, , PM3R_QF_INERTIA) \
+    X(strut_inertia_a, 1, , PM3R_QF_INERTIA) \
+    X(slider_mass, 1, , PM3R_QF_MASS) \
+    X(lead, 1, , PM3R_QF_LEN) \
+    X(screw_inertia, 1, , PM3R_QF_INERTIA) \
+    X(rotor_inertia, 1, , PM3R_QF_INERTIA) \
+    X(stroke_min, 1, , PM3R_QF_LEN) \
+    X(stroke_max, 1, , PM3R_QF_LEN)
+/* X(member, count, dims, fraction_bits) */
+#define PM3R_CORE_LIMITS_FIELDS(X) \
+    X(inverse_index_min, 1, , PM3R_QF_UNIT) \
+    X(direct_index_min, 1, , PM3R_QF_UNIT) \
+    X(phi_max, 1, , PM3R_QF_ANGLE) \
+    X(dphi_max, 1, , PM3R_QF_RATE) \
+    X(ddphi_max, 1, , PM3R_QF_ANGACC) \
+    X(dddphi_max, 1, , PM3R_QF_ANGJERK) \
+    X(force_max, 1, , PM3R_QF_FORCE) \
+    X(moment_max, 1, , PM3R_QF_MOMENT) \
+    X(point_max, 1, , PM3R_QF_LEN)
+/* X(member, count, dims, fraction_bits) */
+#define PM3R_MACHINE_PARAMS_FIELDS(X) PM3R_CORE_PARAMS_FIELDS(X)
+/* X(member, count, dims, fraction_bits) */
+#define PM3R_MACHINE_CHAIN_FIELDS(X) PM3R_CORE_CHAIN_FIELDS(X) \
+    X(torque_peak, 1, , 0) \
+    X(friction_coulomb, 1, , 0) \
+    X(friction_viscous, 1, , 0) \
+    X(friction_omega_s, 1, , 0)
+/* X(member, count, dims, fraction_bits) */
+#define PM3R_MACHINE_LIMITS_FIELDS(X) PM3R_CORE_LIMITS_FIELDS(X)
 
-#define PM3R_MACHINE_MEMBER(member, count, dims) double member dims;
+#define PM3R_MACHINE_MEMBER(member, count, dims, fraction_bits) double member dims;
 typedef struct pm3r_machine_chain {
     PM3R_MACHINE_CHAIN_FIELDS(PM3R_MACHINE_MEMBER)
 } pm3r_machine_chain;
@@ -66,42 +75,6 @@ typedef struct pm3r_machine {
     pm3r_machine_limits limits;
 } pm3r_machine;
 #undef PM3R_MACHINE_MEMBER
-
-/* The fields of the cores' parameter structs (pm3r_params_f32, pm3r_params_q31: the same
- * members in the same order), with the fraction bits of the q31 core's format for each. */
-/* X(member, count, fraction_bits) */
-#define PM3R_CORE_PARAMS_FIELDS(X) \
-    X(h, 3, PM3R_QF_LEN) \
-    X(platform_inertia, 9, PM3R_QF_INERTIA) \
-    X(gravity, 3, PM3R_QF_ACC)
-/* X(member, count, fraction_bits) */
-#define PM3R_CORE_CHAIN_FIELDS(X) \
-    X(a, 3, PM3R_QF_LEN) \
-    X(b, 3, PM3R_QF_LEN) \
-    X(d, 3, PM3R_QF_LEN) \
-    X(e, 3, PM3R_QF_UNIT) \
-    X(strut_length, 1, PM3R_QF_LEN) \
-    X(strut_mass, 1, PM3R_QF_MASS) \
-    X(strut_com, 1, PM3R_QF_LEN) \
-    X(strut_inertia_t, 1, PM3R_QF_INERTIA) \
-    X(strut_inertia_a, 1, PM3R_QF_INERTIA) \
-    X(slider_mass, 1, PM3R_QF_MASS) \
-    X(lead, 1, PM3R_QF_LEN) \
-    X(screw_inertia, 1, PM3R_QF_INERTIA) \
-    X(rotor_inertia, 1, PM3R_QF_INERTIA) \
-    X(stroke_min, 1, PM3R_QF_LEN) \
-    X(stroke_max, 1, PM3R_QF_LEN)
-/* X(member, count, fraction_bits) */
-#define PM3R_CORE_LIMITS_FIELDS(X) \
-    X(inverse_index_min, 1, PM3R_QF_UNIT) \
-    X(direct_index_min, 1, PM3R_QF_UNIT) \
-    X(phi_max, 1, PM3R_QF_ANGLE) \
-    X(dphi_max, 1, PM3R_QF_RATE) \
-    X(ddphi_max, 1, PM3R_QF_ANGACC) \
-    X(dddphi_max, 1, PM3R_QF_ANGJERK) \
-    X(force_max, 1, PM3R_QF_FORCE) \
-    X(moment_max, 1, PM3R_QF_MOMENT) \
-    X(point_max, 1, PM3R_QF_LEN)
 
 /* Scalars in each core struct: the cores' headers are checked against these. */
 #define PM3R_CORE_CHAIN_SCALARS 23

@@ -12,9 +12,9 @@ void pm3r_machine_from_ref(const pm3r_ref_params *ref, pm3r_machine *out)
 {
     memset(out, 0, sizeof *out);
 #define PM3R_COPY(src, dst, member) memcpy(&(dst)->member, &(src)->member, sizeof (dst)->member);
-#define PM3R_TOP(member, count, dims) PM3R_COPY(ref, out, member)
-#define PM3R_CHAIN(member, count, dims) PM3R_COPY(&ref->chain[i], &out->chain[i], member)
-#define PM3R_LIMITS(member, count, dims) PM3R_COPY(&ref->limits, &out->limits, member)
+#define PM3R_TOP(member, count, dims, fb) PM3R_COPY(ref, out, member)
+#define PM3R_CHAIN(member, count, dims, fb) PM3R_COPY(&ref->chain[i], &out->chain[i], member)
+#define PM3R_LIMITS(member, count, dims, fb) PM3R_COPY(&ref->limits, &out->limits, member)
     PM3R_MACHINE_PARAMS_FIELDS(PM3R_TOP)
     for (int i = 0; i < PM3R_NUM_CHAINS; ++i) {
         PM3R_MACHINE_CHAIN_FIELDS(PM3R_CHAIN)

@@ -69,9 +69,9 @@ int pm3r_machine_to_f32(const pm3r_machine *m, pm3r_params_f32 *out)
     int ok = 1;
 #define PM3R_TO_F32(src, dst, member, count) \
     field_f32((const double *)(const void *)&(src)->member, (float *)(void *)&(dst)->member, count, &ok);
-#define PM3R_TOP_F32(member, count, fb) PM3R_TO_F32(m, &p, member, count)
-#define PM3R_CHAIN_F32(member, count, fb) PM3R_TO_F32(&m->chain[i], &p.chain[i], member, count)
-#define PM3R_LIMITS_F32(member, count, fb) PM3R_TO_F32(&m->limits, &p.limits, member, count)
+#define PM3R_TOP_F32(member, count, dims, fb) PM3R_TO_F32(m, &p, member, count)
+#define PM3R_CHAIN_F32(member, count, dims, fb) PM3R_TO_F32(&m->chain[i], &p.chain[i], member, count)
+#define PM3R_LIMITS_F32(member, count, dims, fb) PM3R_TO_F32(&m->limits, &p.limits, member, count)
     PM3R_CORE_PARAMS_FIELDS(PM3R_TOP_F32)
     for (int i = 0; i < PM3R_NUM_CHAINS; ++i) {
         PM3R_CORE_CHAIN_FIELDS(PM3R_CHAIN_F32)
@@ -121,9 +121,9 @@ int pm3r_machine_to_q31(const pm3r_machine *m, pm3r_params_q31 *out)
     int ok = 1;
 #define PM3R_TO_Q(src, dst, member, count, fb) \
     field_q((const double *)(const void *)&(src)->member, (int32_t *)(void *)&(dst)->member, count, fb, &ok);
-#define PM3R_TOP_Q(member, count, fb) PM3R_TO_Q(m, &p, member, count, fb)
-#define PM3R_CHAIN_Q(member, count, fb) PM3R_TO_Q(&m->chain[i], &p.chain[i], member, count, fb)
-#define PM3R_LIMITS_Q(member, count, fb) PM3R_TO_Q(&m->limits, &p.limits, member, count, fb)
+#define PM3R_TOP_Q(member, count, dims, fb) PM3R_TO_Q(m, &p, member, count, fb)
+#define PM3R_CHAIN_Q(member, count, dims, fb) PM3R_TO_Q(&m->chain[i], &p.chain[i], member, count, fb)
+#define PM3R_LIMITS_Q(member, count, dims, fb) PM3R_TO_Q(&m->limits, &p.limits, member, count, fb)
     PM3R_CORE_PARAMS_FIELDS(PM3R_TOP_Q)
     for (int i = 0; i < PM3R_NUM_CHAINS; ++i) {
         PM3R_CORE_CHAIN_FIELDS(PM3R_CHAIN_Q)

@@ -195,6 +195,27 @@ struct Run {
 
     bool done(uint64_t target) const { return g_stop != 0 || plant.cycles >= target; }
 
+    // Takes every frame waiting: answers each query with the encoder frame (and sets *queried),
+    // hands each torque to offer(msg, &reason), counting what it refuses. False on a socket error.
+    template <class Offer>
+    bool drain(bool *queried, Offer offer) {
+        pm3r_plant_msg m;
+        int r;
+        while ((r = next(&m)) != 0) {
+            if (r < 0) return false;
+            if (r == 2) continue;
+            if (m.kind == PM3R_PLANT_MSG_QUERY) {
+                ++c.queries;
+                if (!broadcast()) return false;
+                *queried = true;
+                continue;
+            }
+            int reason = 0;
+            if (offer(&m, &reason) != 0) ++c.refused[reason];
+        }
+        return true;
+    }
+
     // Returns the exit status and sets stop.
     int lockstep(uint64_t target, std::string *stop) {
         pm3r_plant_lockstep ls;
@@ -203,21 +224,13 @@ struct Run {
         double deadline = now_s() + o.lockstep_timeout;
         while (!done(target)) {
             wait(deadline);
-            pm3r_plant_msg m;
-            int r;
-            while ((r = next(&m)) != 0) {
-                if (r < 0) return 1;
-                if (r == 2) continue;
-                if (m.kind == PM3R_PLANT_MSG_QUERY) {
-                    ++c.queries;
-                    if (!broadcast()) return 1;
-                    // Cycle 0 waits for the drives to come up: each one's first query restarts it.
-                    if (plant.cycles == 0) deadline = now_s() + o.lockstep_timeout;
-                    continue;
-                }
-                int reason = 0;
-                if (pm3r_plant_lockstep_offer(&ls, &m, &reason) != 0) ++c.refused[reason];
-            }
+            bool queried = false;
+            if (!drain(&queried, [&](const pm3r_plant_msg *m, int *reason) {
+                    return pm3r_plant_lockstep_offer(&ls, m, reason);
+                }))
+                return 1;
+            // Cycle 0 waits for the drives to come up: each one's first query restarts it.
+            if (queried && plant.cycles == 0) deadline = now_s() + o.lockstep_timeout;
             if (pm3r_plant_lockstep_ready(&ls)) {
                 if (!advance(ls.tau, ls.active, ls.hold)) return 1;
                 pm3r_plant_lockstep_start(&ls, cycle());
@@ -249,19 +262,11 @@ struct Run {
         double due = now_s() + period;
         while (!done(target)) {
             wait(due);
-            pm3r_plant_msg m;
-            int r;
-            while ((r = next(&m)) != 0) {
-                if (r < 0) return 1;
-                if (r == 2) continue;
-                if (m.kind == PM3R_PLANT_MSG_QUERY) {
-                    ++c.queries;
-                    if (!broadcast()) return 1;
-                    continue;
-                }
-                int reason = 0;
-                if (pm3r_plant_realtime_offer(&rt, &m, cycle(), &reason) != 0) ++c.refused[reason];
-            }
+            bool queried = false;
+            if (!drain(&queried, [&](const pm3r_plant_msg *m, int *reason) {
+                    return pm3r_plant_realtime_offer(&rt, m, cycle(), reason);
+                }))
+                return 1;
             if (now_s() < due) continue;
             int missing[3];
             pm3r_plant_realtime_take(&rt, missing);
