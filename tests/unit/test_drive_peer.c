@@ -61,6 +61,15 @@ static struct pm3r_can_fault_1_t fault_frame(unsigned node)
     return ft;
 }
 
+/* Drive `node`'s Fault frame, checked to name a peer fault of drive `peer`. */
+static struct pm3r_can_fault_1_t peer_fault(unsigned node, int peer)
+{
+    const struct pm3r_can_fault_1_t ft = fault_frame(node);
+    assert_int_equal(ft.fault, PM3R_DRIVE_FAULT_PEER);
+    assert_int_equal(ft.detail, peer);
+    return ft;
+}
+
 /* The status node sent for seq; fails if there is none. */
 static struct pm3r_can_status_1_t status_of(unsigned node, uint16_t seq)
 {
@@ -135,6 +144,31 @@ static void assert_safe_output(unsigned node, float theta)
     assert_true(s->theta == theta);
 }
 
+/* A lockstep group (peer timeout `periods`), every drive enabled, setpoints 0 .. n - 1 streamed
+ * at 1 kHz. */
+static void lockstep_streamed(unsigned periods, uint16_t n)
+{
+    assert_int_equal(fake_group_init(&g, PM3R_DRIVE_F32, PM3R_DRIVE_LOCKSTEP, periods), 0);
+    enable_all();
+    for (uint16_t k = 0; k < n; ++k) {
+        stream(k, k * 1000u);
+    }
+}
+
+/* Every drive enabled again, setpoints from .. to - 1 at 1 kHz: each answered ENABLED by all
+ * three. */
+static void streams_again(uint16_t from, uint16_t to)
+{
+    enable_all();
+    fake_group_clear_tx(&g);
+    for (uint16_t k = from; k < to; ++k) {
+        stream(k, k * 1000u);
+        for (unsigned n = 1u; n <= 3u; ++n) {
+            assert_int_equal(status_of(n, k).state, PM3R_DRIVE_ENABLED);
+        }
+    }
+}
+
 /* Three drives streaming together never stop one another. */
 static void test_group_streams_clean(void **s)
 {
@@ -156,11 +190,7 @@ static void test_group_streams_clean(void **s)
 static void test_peer_fault_frame_enabled(void **s)
 {
     (void)s;
-    assert_int_equal(fake_group_init(&g, PM3R_DRIVE_F32, PM3R_DRIVE_LOCKSTEP, 3u), 0);
-    enable_all();
-    for (uint16_t k = 0; k < 5u; ++k) {
-        stream(k, k * 1000u);
-    }
+    lockstep_streamed(3u, 5u);
     const float theta1 = port(1)->servo.theta, theta2 = port(2)->servo.theta;
     g.alive[2] = 0;
     fake_group_clear_tx(&g);
@@ -171,9 +201,7 @@ static void test_peer_fault_frame_enabled(void **s)
         assert_int_equal(drive(n)->state, PM3R_DRIVE_FAULT);
         assert_int_equal(drive(n)->fault, PM3R_DRIVE_FAULT_PEER);
         assert_int_equal(fault_count(n), 1u);
-        const struct pm3r_can_fault_1_t ft = fault_frame(n);
-        assert_int_equal(ft.fault, PM3R_DRIVE_FAULT_PEER);
-        assert_int_equal(ft.detail, 3);
+        const struct pm3r_can_fault_1_t ft = peer_fault(n, 3);
         assert_int_equal(ft.state_before, PM3R_DRIVE_ENABLED);
         assert_int_equal(ft.seq, 4u);
     }
@@ -193,9 +221,7 @@ static void test_peer_fault_frame_idle(void **s)
     fake_group_send(&g, &f);
     for (unsigned n = 1u; n <= 3u; n += 2u) {
         assert_int_equal(drive(n)->state, PM3R_DRIVE_FAULT);
-        const struct pm3r_can_fault_1_t ft = fault_frame(n);
-        assert_int_equal(ft.fault, PM3R_DRIVE_FAULT_PEER);
-        assert_int_equal(ft.detail, 2);
+        const struct pm3r_can_fault_1_t ft = peer_fault(n, 2);
         assert_int_equal(ft.state_before, PM3R_DRIVE_IDLE);
         assert_safe_output(n, 0.0f);
         /* ENABLE is refused in FAULT, and CLEAR_FAULT while the peer is still faulted. */
@@ -211,11 +237,7 @@ static void test_peer_fault_frame_idle(void **s)
  * ENABLED and setpoint 13 in FAULT: N periods after setpoint 10, the first the peer missed. */
 static void silent_lockstep(unsigned periods)
 {
-    assert_int_equal(fake_group_init(&g, PM3R_DRIVE_F32, PM3R_DRIVE_LOCKSTEP, periods), 0);
-    enable_all();
-    for (uint16_t k = 0; k < 10u; ++k) {
-        stream(k, k * 1000u);
-    }
+    lockstep_streamed(periods, 10u);
     assert_true(has_status(3u, 9u));
     g.alive[2] = 0;
     fake_group_clear_tx(&g);
@@ -229,9 +251,7 @@ static void silent_lockstep(unsigned periods)
         }
     }
     for (unsigned n = 1u; n <= 2u; ++n) {
-        const struct pm3r_can_fault_1_t ft = fault_frame(n);
-        assert_int_equal(ft.fault, PM3R_DRIVE_FAULT_PEER);
-        assert_int_equal(ft.detail, 3);
+        const struct pm3r_can_fault_1_t ft = peer_fault(n, 3);
         assert_int_equal(ft.time_us, fault_at * 1000u);
         assert_int_equal(status_of(n, fault_at).fault, PM3R_DRIVE_FAULT_PEER);
         assert_int_equal(status_of(n, fault_at).tau_cmd, 0);
@@ -287,9 +307,7 @@ static void test_peer_silent_realtime(void **s)
     assert_int_equal(last3.time_us, 9000u);
     for (unsigned n = 1u; n <= 2u; ++n) {
         assert_int_equal(drive(n)->state, PM3R_DRIVE_FAULT);
-        const struct pm3r_can_fault_1_t ft = fault_frame(n);
-        assert_int_equal(ft.fault, PM3R_DRIVE_FAULT_PEER);
-        assert_int_equal(ft.detail, 3);
+        const struct pm3r_can_fault_1_t ft = peer_fault(n, 3);
         assert_int_equal(ft.time_us, last3.time_us + (n == 1u ? 3100u : 3000u));
         assert_int_equal(fault_count(n), 1u);
     }
@@ -337,9 +355,7 @@ static void test_peer_heartbeat_timeout_idle(void **s)
     }
     for (unsigned n = 1u; n <= 3u; n += 2u) {
         assert_int_equal(drive(n)->state, PM3R_DRIVE_FAULT);
-        const struct pm3r_can_fault_1_t ft = fault_frame(n);
-        assert_int_equal(ft.fault, PM3R_DRIVE_FAULT_PEER);
-        assert_int_equal(ft.detail, 2);
+        const struct pm3r_can_fault_1_t ft = peer_fault(n, 2);
         assert_int_equal(ft.state_before, PM3R_DRIVE_IDLE);
         assert_int_equal(ft.time_us, 600000u);
         assert_safe_output(n, 0.0f);
@@ -352,11 +368,7 @@ static void test_peer_heartbeat_timeout_idle(void **s)
 static void test_missing_peer_comes_back(void **s)
 {
     (void)s;
-    assert_int_equal(fake_group_init(&g, PM3R_DRIVE_F32, PM3R_DRIVE_LOCKSTEP, 3u), 0);
-    enable_all();
-    for (uint16_t k = 0; k < 10u; ++k) {
-        stream(k, k * 1000u);
-    }
+    lockstep_streamed(3u, 10u);
     g.alive[2] = 0;
     for (uint16_t k = 10; k <= 13u; ++k) {
         stream(k, k * 1000u);
@@ -376,14 +388,7 @@ static void test_missing_peer_comes_back(void **s)
         assert_int_equal(drive(n)->state, PM3R_DRIVE_IDLE);
         assert_int_equal(last_result(n), PM3R_DRIVE_RESULT_OK);
     }
-    enable_all();
-    fake_group_clear_tx(&g);
-    for (uint16_t k = 100; k < 110u; ++k) {
-        stream(k, k * 1000u);
-        for (unsigned n = 1u; n <= 3u; ++n) {
-            assert_int_equal(status_of(n, k).state, PM3R_DRIVE_ENABLED);
-        }
-    }
+    streams_again(100, 110u);
 }
 
 /* Drive 1 alone trips its watchdog (a hole only it received) at its newest setpoint 4, the
@@ -393,11 +398,7 @@ static void test_missing_peer_comes_back(void **s)
 static void test_faulted_peer_blocks_enable_and_clear(void **s)
 {
     (void)s;
-    assert_int_equal(fake_group_init(&g, PM3R_DRIVE_F32, PM3R_DRIVE_LOCKSTEP, 3u), 0);
-    enable_all();
-    for (uint16_t k = 0; k < 5u; ++k) {
-        stream(k, k * 1000u);
-    }
+    lockstep_streamed(3u, 5u);
     pm3r_can_frame f;
     setpoint_frame(&f, 5u, 4000u + 20000u);
     assert_int_equal(fake_port_inject(port(1u), &f), 0);
@@ -410,9 +411,7 @@ static void test_faulted_peer_blocks_enable_and_clear(void **s)
     stream(5u, 5000u);
     for (unsigned n = 2u; n <= 3u; ++n) {
         assert_int_equal(status_of(n, 5u).state, PM3R_DRIVE_FAULT);
-        const struct pm3r_can_fault_1_t ft = fault_frame(n);
-        assert_int_equal(ft.fault, PM3R_DRIVE_FAULT_PEER);
-        assert_int_equal(ft.detail, 1);
+        (void)peer_fault(n, 1);
     }
     fake_group_command(&g, 2u, PM3R_DRIVE_CMD_CLEAR_FAULT, 30u);
     assert_int_equal(drive(2u)->state, PM3R_DRIVE_FAULT);
@@ -426,14 +425,7 @@ static void test_faulted_peer_blocks_enable_and_clear(void **s)
         fake_group_command(&g, n, PM3R_DRIVE_CMD_CLEAR_FAULT, 33u);
         assert_int_equal(drive(n)->state, PM3R_DRIVE_IDLE);
     }
-    enable_all();
-    fake_group_clear_tx(&g);
-    for (uint16_t k = 50; k < 55u; ++k) {
-        stream(k, k * 1000u);
-        for (unsigned n = 1u; n <= 3u; ++n) {
-            assert_int_equal(status_of(n, k).state, PM3R_DRIVE_ENABLED);
-        }
-    }
+    streams_again(50, 55u);
 }
 
 /* A peer's WATCHDOG fault holding setpoint s, this drive's newest being 4 (lockstep, the
@@ -443,11 +435,7 @@ static void test_faulted_peer_blocks_enable_and_clear(void **s)
  * peer lost setpoints this drive has) stops it at once. */
 static void watchdog_peer(uint16_t s, int stops_at_once)
 {
-    assert_int_equal(fake_group_init(&g, PM3R_DRIVE_F32, PM3R_DRIVE_LOCKSTEP, 3u), 0);
-    enable_all();
-    for (uint16_t k = 0; k < 5u; ++k) {
-        stream(k, k * 1000u);
-    }
+    lockstep_streamed(3u, 5u);
     g.alive[2] = 0;
     pm3r_can_frame f;
     fault_frame_of(&f, 3u, PM3R_DRIVE_FAULT_WATCHDOG, 0, s);

@@ -59,11 +59,36 @@ static unsigned last_result(unsigned token)
     return hb.last_result;
 }
 
+/* SET_MODE, answered with `result` (the acknowledging heartbeat's, token checked). */
+static void set_mode_answered(unsigned output_mode, unsigned watchdog_ms, unsigned lead_raw, unsigned token,
+                              unsigned result)
+{
+    set_mode(output_mode, watchdog_ms, lead_raw, token);
+    assert_int_equal(last_result(token), result);
+}
+
 static struct pm3r_can_status_1_t status_at(size_t index)
 {
     struct pm3r_can_status_1_t st;
     assert_int_equal(fake_port_status(&port, PM3R_CAN_STATUS_1_FRAME_ID, index, &st), 0);
     return st;
+}
+
+/* The drive's watchdog and lead now, us. */
+static void expect_timing(uint32_t watchdog_us, uint32_t lead_us)
+{
+    assert_int_equal(drive.config.watchdog_us, watchdog_us);
+    assert_int_equal(drive.config.lead_us, lead_us);
+}
+
+/* A drive on a 100 us cycle, SET_MODE with watchdog_ms and lead_raw answered OK (0, 0: the
+ * default watchdog, no lead), ENABLE, the captured frames forgotten. */
+static void enabled(pm3r_drive_variant v, pm3r_drive_timing timing, unsigned watchdog_ms, unsigned lead_raw)
+{
+    assert_int_equal(init(v, timing, 100u), 0);
+    set_mode_answered(PM3R_DRIVE_MODE_FEEDFORWARD, watchdog_ms, lead_raw, 1u, PM3R_DRIVE_RESULT_OK);
+    fake_send_command(&drive, &port, PM3R_DRIVE_CMD_ENABLE, 2u);
+    fake_port_clear_tx(&port);
 }
 
 static void inject_setpoint(uint16_t seq, uint32_t t_us)
@@ -82,14 +107,10 @@ static void test_set_mode_sets_watchdog_and_lead(void **s)
     (void)s;
     for (size_t v = 0; v < N_VARIANTS; ++v) {
         assert_int_equal(init(VARIANTS[v], PM3R_DRIVE_REALTIME, 100u), 0);
-        set_mode(PM3R_DRIVE_MODE_FEEDFORWARD, 60u, 50u, 7u);
-        assert_int_equal(last_result(7u), PM3R_DRIVE_RESULT_OK);
-        assert_int_equal(drive.config.watchdog_us, 60000u);
-        assert_int_equal(drive.config.lead_us, 200000u);
-        set_mode(PM3R_DRIVE_MODE_FEEDFORWARD, 0u, 0u, 8u);
-        assert_int_equal(last_result(8u), PM3R_DRIVE_RESULT_OK);
-        assert_int_equal(drive.config.watchdog_us, 60000u);
-        assert_int_equal(drive.config.lead_us, 0u);
+        set_mode_answered(PM3R_DRIVE_MODE_FEEDFORWARD, 60u, 50u, 7u, PM3R_DRIVE_RESULT_OK);
+        expect_timing(60000u, 200000u);
+        set_mode_answered(PM3R_DRIVE_MODE_FEEDFORWARD, 0u, 0u, 8u, PM3R_DRIVE_RESULT_OK);
+        expect_timing(60000u, 0u);
     }
 }
 
@@ -103,27 +124,20 @@ static void test_set_mode_refuses_what_cannot_work(void **s)
     for (size_t v = 0; v < N_VARIANTS; ++v) {
         assert_int_equal(init(VARIANTS[v], PM3R_DRIVE_REALTIME, 1000u), 0);
         const uint32_t bad_range0 = drive.cnt.bad_range;
-        set_mode(PM3R_DRIVE_MODE_POSITION, 10001u, 0u, 1u);
-        assert_int_equal(last_result(1u), PM3R_DRIVE_RESULT_INVALID);
+        set_mode_answered(PM3R_DRIVE_MODE_POSITION, 10001u, 0u, 1u, PM3R_DRIVE_RESULT_INVALID);
         assert_int_equal(drive.cnt.bad_range, bad_range0 + 1u);
-        set_mode(PM3R_DRIVE_MODE_POSITION, 1u, 0u, 3u);
-        assert_int_equal(last_result(3u), PM3R_DRIVE_RESULT_INVALID);
-        assert_int_equal(drive.config.watchdog_us, 5000u);
-        assert_int_equal(drive.config.lead_us, 0u);
+        set_mode_answered(PM3R_DRIVE_MODE_POSITION, 1u, 0u, 3u, PM3R_DRIVE_RESULT_INVALID);
+        expect_timing(5000u, 0u);
         assert_int_equal(drive.output_mode, PM3R_DRIVE_MODE_FEEDFORWARD);
 
         assert_int_equal(init(VARIANTS[v], PM3R_DRIVE_REALTIME, 300u), 0);
-        set_mode(PM3R_DRIVE_MODE_FEEDFORWARD, 10u, 1u, 4u);
-        assert_int_equal(last_result(4u), PM3R_DRIVE_RESULT_INVALID);
-        set_mode(PM3R_DRIVE_MODE_FEEDFORWARD, 10u, 3u, 5u); /* 12000 us = 40 cycles */
-        assert_int_equal(last_result(5u), PM3R_DRIVE_RESULT_OK);
+        set_mode_answered(PM3R_DRIVE_MODE_FEEDFORWARD, 10u, 1u, 4u, PM3R_DRIVE_RESULT_INVALID);
+        set_mode_answered(PM3R_DRIVE_MODE_FEEDFORWARD, 10u, 3u, 5u, PM3R_DRIVE_RESULT_OK); /* 12000 us = 40 cycles */
         assert_int_equal(drive.config.lead_us, 12000u);
 
         fake_send_command(&drive, &port, PM3R_DRIVE_CMD_ENABLE, 6u);
-        set_mode(PM3R_DRIVE_MODE_FEEDFORWARD, 20u, 0u, 9u);
-        assert_int_equal(last_result(9u), PM3R_DRIVE_RESULT_REFUSED_STATE);
-        assert_int_equal(drive.config.watchdog_us, 10000u);
-        assert_int_equal(drive.config.lead_us, 12000u);
+        set_mode_answered(PM3R_DRIVE_MODE_FEEDFORWARD, 20u, 0u, 9u, PM3R_DRIVE_RESULT_REFUSED_STATE);
+        expect_timing(10000u, 12000u);
     }
 }
 
@@ -136,10 +150,7 @@ static void test_lead_sets_the_clock_before_the_first_setpoint(void **s)
 {
     (void)s;
     for (size_t v = 0; v < N_VARIANTS; ++v) {
-        assert_int_equal(init(VARIANTS[v], PM3R_DRIVE_REALTIME, 100u), 0);
-        set_mode(PM3R_DRIVE_MODE_FEEDFORWARD, 5u, 1u, 1u);
-        fake_send_command(&drive, &port, PM3R_DRIVE_CMD_ENABLE, 2u);
-        fake_port_clear_tx(&port);
+        enabled(VARIANTS[v], PM3R_DRIVE_REALTIME, 5u, 1u);
         uint16_t sent = 0u;
         for (int n = 0; n <= 80; ++n) {
             const uint32_t clock = 6000u + 100u * (uint32_t)n;
@@ -179,9 +190,7 @@ static void test_no_lead_underruns_on_a_late_second_setpoint(void **s)
 {
     (void)s;
     for (size_t v = 0; v < N_VARIANTS; ++v) {
-        assert_int_equal(init(VARIANTS[v], PM3R_DRIVE_REALTIME, 100u), 0);
-        fake_send_command(&drive, &port, PM3R_DRIVE_CMD_ENABLE, 2u);
-        fake_port_clear_tx(&port);
+        enabled(VARIANTS[v], PM3R_DRIVE_REALTIME, 0u, 0u);
         inject_setpoint(0u, 10000u);
         assert_int_equal(drive.next_cycle_us, 10000u);
         (void)pm3r_drive_tick(&drive); /* 10000: reports setpoint 0 */
@@ -205,10 +214,7 @@ static void test_watchdog_counts_from_the_newest_setpoint_not_the_lead(void **s)
 {
     (void)s;
     for (size_t v = 0; v < N_VARIANTS; ++v) {
-        assert_int_equal(init(VARIANTS[v], PM3R_DRIVE_REALTIME, 100u), 0);
-        set_mode(PM3R_DRIVE_MODE_FEEDFORWARD, 5u, 1u, 1u);
-        fake_send_command(&drive, &port, PM3R_DRIVE_CMD_ENABLE, 2u);
-        fake_port_clear_tx(&port);
+        enabled(VARIANTS[v], PM3R_DRIVE_REALTIME, 5u, 1u);
         inject_setpoint(0u, 10000u);
         int n = 0;
         while (drive.state == PM3R_DRIVE_ENABLED && n < 1000) {
@@ -231,9 +237,7 @@ static void test_set_watchdog_governs_the_first_setpoint_wait(void **s)
 {
     (void)s;
     for (size_t v = 0; v < N_VARIANTS; ++v) {
-        assert_int_equal(init(VARIANTS[v], PM3R_DRIVE_REALTIME, 100u), 0);
-        set_mode(PM3R_DRIVE_MODE_FEEDFORWARD, 20u, 0u, 1u);
-        fake_send_command(&drive, &port, PM3R_DRIVE_CMD_ENABLE, 2u);
+        enabled(VARIANTS[v], PM3R_DRIVE_REALTIME, 20u, 0u);
         for (int n = 0; n < 201; ++n) {
             (void)pm3r_drive_tick(&drive);
             assert_int_equal(drive.state, PM3R_DRIVE_ENABLED);
@@ -250,11 +254,7 @@ static void test_lockstep_ignores_the_lead(void **s)
 {
     (void)s;
     for (size_t v = 0; v < N_VARIANTS; ++v) {
-        assert_int_equal(init(VARIANTS[v], PM3R_DRIVE_LOCKSTEP, 100u), 0);
-        set_mode(PM3R_DRIVE_MODE_FEEDFORWARD, 5u, 1u, 1u);
-        assert_int_equal(last_result(1u), PM3R_DRIVE_RESULT_OK);
-        fake_send_command(&drive, &port, PM3R_DRIVE_CMD_ENABLE, 2u);
-        fake_port_clear_tx(&port);
+        enabled(VARIANTS[v], PM3R_DRIVE_LOCKSTEP, 5u, 1u);
         inject_setpoint(0u, 10000u);
         assert_int_equal(fake_port_count_id(&port, PM3R_CAN_STATUS_1_FRAME_ID), 1u);
         assert_int_equal(status_at(0).time_us, 10000u);

@@ -303,36 +303,21 @@ static void test_init_refusals(void **s)
         int expect;
     } cases[12];
     size_t n = 0;
-    pm3r_drive_config c = good;
-    c.node = 0u;
-    cases[n++] = (struct init_case){"node 0", c, PM3R_DRIVE_ERR_CONFIG};
-    c = good;
-    c.node = 4u;
-    cases[n++] = (struct init_case){"node 4", c, PM3R_DRIVE_ERR_CONFIG};
-    c = good;
-    c.cycle_period_us = 5u;
-    cases[n++] = (struct init_case){"cycle 5 us", c, PM3R_DRIVE_ERR_CONFIG};
-    c = good;
-    c.watchdog_us = 150u;
-    cases[n++] = (struct init_case){"watchdog under two cycles", c, PM3R_DRIVE_ERR_CONFIG};
-    c = good;
-    c.heartbeat_period_us = 50u;
-    cases[n++] = (struct init_case){"heartbeat under a cycle", c, PM3R_DRIVE_ERR_CONFIG};
-    c = good;
-    c.output_mode = (pm3r_drive_output_mode)2;
-    cases[n++] = (struct init_case){"output mode 2", c, PM3R_DRIVE_ERR_CONFIG};
-    c = good;
-    c.peer_timeout_periods = PM3R_DRIVE_PEER_PERIODS_MAX + 1u;
-    cases[n++] = (struct init_case){"peer timeout 101 periods", c, PM3R_DRIVE_ERR_CONFIG};
-    c = good;
-    c.peer_heartbeat_periods = 0u;
-    cases[n++] = (struct init_case){"peer heartbeat 0 periods", c, PM3R_DRIVE_ERR_CONFIG};
-    c = good;
-    c.peer_period_us = 10000001u;
-    cases[n++] = (struct init_case){"peer period over 10 s", c, PM3R_DRIVE_ERR_CONFIG};
-    c = good;
-    c.variant = (pm3r_drive_variant)7;
-    cases[n++] = (struct init_case){"variant 7", c, PM3R_DRIVE_ERR_CONFIG};
+    pm3r_drive_config c;
+    /* Each a good config with one field out of its range. */
+#define REFUSED(field, value, what)                                                                \
+    (c = good, c.field = (value), cases[n++] = (struct init_case){what, c, PM3R_DRIVE_ERR_CONFIG})
+    REFUSED(node, 0u, "node 0");
+    REFUSED(node, 4u, "node 4");
+    REFUSED(cycle_period_us, 5u, "cycle 5 us");
+    REFUSED(watchdog_us, 150u, "watchdog under two cycles");
+    REFUSED(heartbeat_period_us, 50u, "heartbeat under a cycle");
+    REFUSED(output_mode, (pm3r_drive_output_mode)2, "output mode 2");
+    REFUSED(peer_timeout_periods, PM3R_DRIVE_PEER_PERIODS_MAX + 1u, "peer timeout 101 periods");
+    REFUSED(peer_heartbeat_periods, 0u, "peer heartbeat 0 periods");
+    REFUSED(peer_period_us, 10000001u, "peer period over 10 s");
+    REFUSED(variant, (pm3r_drive_variant)7, "variant 7");
+#undef REFUSED
     c = good;
     c.variant = PM3R_DRIVE_Q31;
     cases[n++] = (struct init_case){"q31", c,
