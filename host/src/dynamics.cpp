@@ -19,8 +19,6 @@ bool finite(const double *v, size_t n) {
 // phi_y = +-pi/2 (the x and z axes of the Rz Ry Rx sequence align).
 constexpr double kEulerDetMin = 1e-12;
 
-constexpr double kTwoPi = 6.283185307179586476925286766559;
-
 }  // namespace
 
 Vec3 friction(const pm3r_ref_params &p, const Vec3 &dtheta) {

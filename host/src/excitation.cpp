@@ -17,8 +17,6 @@
 namespace pm3r {
 namespace {
 
-constexpr double kTwoPi = 6.283185307179586476925286766559;
-
 // Margins the design keeps from each limit, so that the trajectory between the design samples
 // and after the final check's rescaling stays inside: 90% of phi/dphi/ddphi/dddphi_max, 80% of
 // the motors' peak torque (the plant clamps there, and a clamped torque is not the model's),
@@ -26,17 +24,6 @@ constexpr double kTwoPi = 6.283185307179586476925286766559;
 constexpr double kLimitMargin = 0.9, kTorqueMargin = 0.8, kStrokeMargin = 0.05, kIndexMargin = 1.1;
 constexpr int kDesignSamples = 100;  // per period, for the objective
 constexpr double kCheckRate = 1000.0; // Hz, the final check with the reference's evaluate
-
-struct Draw {  // splitmix64 in [0, 1), as regressor.cpp
-    uint64_t state;
-    double operator()() {
-        uint64_t z = (state += 0x9E3779B97F4A7C15ull);
-        z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-        z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-        z ^= z >> 31;
-        return static_cast<double>(z >> 11) * 0x1.0p-53;
-    }
-};
 
 // An orthonormal basis of the null space of c (rows: constraints on one axis's coefficients).
 Matrix null_basis(const Matrix &c) {

@@ -8,8 +8,6 @@ namespace pm3r {
 
 namespace {
 
-constexpr double kTwoPi = 6.283185307179586476925286766559;
-
 Mat3 rot_x(double t) {
     Mat3 m;
     m << 1, 0, 0, 0, std::cos(t), -std::sin(t), 0, std::sin(t), std::cos(t);

@@ -18,6 +18,21 @@
 
 namespace pm3r {
 
+constexpr double kTwoPi = 6.283185307179586476925286766559;
+
+// splitmix64 in [0, 1), as trajectory.cpp's random_sines: the same draws on every platform
+// (the identification's random states, the excitation design's starting points).
+struct Draw {
+    uint64_t state;
+    double operator()() {
+        uint64_t z = (state += 0x9E3779B97F4A7C15ull);
+        z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+        z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+        z ^= z >> 31;
+        return static_cast<double>(z >> 11) * 0x1.0p-53;
+    }
+};
+
 using Vec3 = Eigen::Vector3d;
 using Mat3 = Eigen::Matrix3d;
 

@@ -24,8 +24,6 @@
 namespace pm3r {
 namespace {
 
-constexpr double kTwoPi = 6.283185307179586476925286766559;
-
 const char *const kNames[kIdentParams] = {
     "platform.Ixx", "platform.Ixy", "platform.Ixz", "platform.Iyy", "platform.Iyz", "platform.Izz",
     "chain1.strut_mass", "chain1.strut_first_moment", "chain1.strut_inertia_c", "chain1.slider_mass",
@@ -56,18 +54,6 @@ std::array<int, kIdentParams> preference() {
             order[n++] = chain_col(i, k);
     return order;
 }
-
-// splitmix64 in [0, 1), as trajectory.cpp's random_sines: the same draws on every platform.
-struct Draw {
-    uint64_t state;
-    double operator()() {
-        uint64_t z = (state += 0x9E3779B97F4A7C15ull);
-        z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-        z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-        z ^= z >> 31;
-        return static_cast<double>(z >> 11) * 0x1.0p-53;
-    }
-};
 
 // Rows of Y at `states` random states that the guard accepts (orientation, rate and
 // acceleration each uniform within +-its limit).

@@ -358,9 +358,8 @@ int pm3r_linux_plant_open(pm3r_linux_can *c, const char *channel, uint8_t node, 
     c->plant_open = 1u;
     c->node = node;
     c->plant_wait_us = wait_us;
-    c->queried = 0u;
-    c->plant_lost = 0u;
-    c->have_cycle = 0u;
+    /* No query sent, no wait timed out, no encoder cycle heard yet. */
+    c->queried = c->plant_lost = c->have_cycle = 0u;
     c->cycle = 0u;
     return 0;
 }
