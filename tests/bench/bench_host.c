@@ -94,54 +94,35 @@ static double run_steps(const bench_ctx *cx, int impl, size_t steps)
     const bench_inputs *in = &cx->in;
     double sum = 0.0;
     size_t k = 0;
+/* `steps` calls of `step` (an expression that fills `out`, a T, and returns `ok` when it did),
+ * cycling k through the set; out.tau[0] summed. */
+#define RUN_STEPS(T, step, ok)                                                                    \
+    for (size_t s = 0; s < steps; ++s) {                                                         \
+        T out;                                                                                     \
+        if ((step) == (ok)) {                                                                      \
+            sum += (double)out.tau[0];                                                             \
+        }                                                                                          \
+        k = k + 1 == in->n ? 0 : k + 1;                                                            \
+    }
     switch (impl) {
     case IMPL_F32_FULL:
-        for (size_t s = 0; s < steps; ++s) {
-            pm3r_ff_full_f32 out;
-            if (pm3r_ff_step_full_f32(&cx->f32, &in->f32[k], NULL, &out) == PM3R_OK) {
-                sum += (double)out.tau[0];
-            }
-            k = k + 1 == in->n ? 0 : k + 1;
-        }
+        RUN_STEPS(pm3r_ff_full_f32, pm3r_ff_step_full_f32(&cx->f32, &in->f32[k], NULL, &out), PM3R_OK);
         break;
     case IMPL_F32_FAST:
-        for (size_t s = 0; s < steps; ++s) {
-            pm3r_ff_f32 out;
-            if (pm3r_ff_step_f32(&cx->f32, &in->f32[k], NULL, &out) == PM3R_OK) {
-                sum += (double)out.tau[0];
-            }
-            k = k + 1 == in->n ? 0 : k + 1;
-        }
+        RUN_STEPS(pm3r_ff_f32, pm3r_ff_step_f32(&cx->f32, &in->f32[k], NULL, &out), PM3R_OK);
         break;
     case IMPL_Q31_FULL:
-        for (size_t s = 0; s < steps; ++s) {
-            pm3r_ff_full_q31 out;
-            if (pm3r_ff_step_full_q31(&cx->q31, &in->q31[k], NULL, &out) == PM3R_OK) {
-                sum += (double)out.tau[0];
-            }
-            k = k + 1 == in->n ? 0 : k + 1;
-        }
+        RUN_STEPS(pm3r_ff_full_q31, pm3r_ff_step_full_q31(&cx->q31, &in->q31[k], NULL, &out), PM3R_OK);
         break;
     case IMPL_Q31_FAST:
-        for (size_t s = 0; s < steps; ++s) {
-            pm3r_ff_q31 out;
-            if (pm3r_ff_step_q31(&cx->q31, &in->q31[k], NULL, &out) == PM3R_OK) {
-                sum += (double)out.tau[0];
-            }
-            k = k + 1 == in->n ? 0 : k + 1;
-        }
+        RUN_STEPS(pm3r_ff_q31, pm3r_ff_step_q31(&cx->q31, &in->q31[k], NULL, &out), PM3R_OK);
         break;
     default:
-        for (size_t s = 0; s < steps; ++s) {
-            pm3r_ref_output out;
-            if (pm3r_ref_evaluate(&cx->params, PM3R_REF_MAP_EXACT, &in->ref[k], &out, NULL, 0)
-                == PM3R_REF_OK) {
-                sum += out.tau[0];
-            }
-            k = k + 1 == in->n ? 0 : k + 1;
-        }
+        RUN_STEPS(pm3r_ref_output, pm3r_ref_evaluate(&cx->params, PM3R_REF_MAP_EXACT, &in->ref[k], &out, NULL, 0),
+                  PM3R_REF_OK);
         break;
     }
+#undef RUN_STEPS
     return sum;
 }
 
@@ -155,16 +136,19 @@ static int step_all(const bench_ctx *cx, const pm3r_vec_set *set, size_t k, pm3r
     pm3r_ff_full_f32 ff;
     pm3r_ff_f32 fs;
     pm3r_vec_result r;
-    const pm3r_status s_ff = pm3r_ff_step_full_f32(&cx->f32, sp_f32, NULL, &ff);
-    if (s_ff == PM3R_OK) {
-        pm3r_result_from_full_f32(&ff, &r);
-    }
-    pm3r_vec_cmp_step(&cmp[0], k, (int)s_ff, s_ff == PM3R_OK ? &r : NULL);
-    const pm3r_status s_fs = pm3r_ff_step_f32(&cx->f32, sp_f32, NULL, &fs);
-    if (s_fs == PM3R_OK) {
-        pm3r_result_from_fast_f32(&fs, &r);
-    }
-    pm3r_vec_cmp_step(&cmp[1], k, (int)s_fs, s_fs == PM3R_OK ? &r : NULL);
+    int all = 1;
+/* One core call (`status`, filling `out`); its result, converted by to_result, to cmp[c]. */
+#define COMPARE(c, status, to_result, out)                                                         \
+    do {                                                                                           \
+        const pm3r_status st = (status);                                                           \
+        if (st == PM3R_OK) {                                                                       \
+            to_result(&(out), &r);                                                                 \
+        }                                                                                          \
+        pm3r_vec_cmp_step(&cmp[c], k, (int)st, st == PM3R_OK ? &r : NULL);                         \
+        all &= st == PM3R_OK;                                                                      \
+    } while (0)
+    COMPARE(0, pm3r_ff_step_full_f32(&cx->f32, sp_f32, NULL, &ff), pm3r_result_from_full_f32, ff);
+    COMPARE(1, pm3r_ff_step_f32(&cx->f32, sp_f32, NULL, &fs), pm3r_result_from_fast_f32, fs);
 
     pm3r_vec_input_q31 rec;
     if (pm3r_vec_to_input_q31(&set->in[k], 0, &rec, NULL) != 0) {
@@ -176,17 +160,10 @@ static int step_all(const bench_ctx *cx, const pm3r_vec_set *set, size_t k, pm3r
     *sp_q31 = rec.setpoint;
     pm3r_ff_full_q31 qf;
     pm3r_ff_q31 qs;
-    const pm3r_status s_qf = pm3r_ff_step_full_q31(&cx->q31, sp_q31, NULL, &qf);
-    if (s_qf == PM3R_OK) {
-        pm3r_result_from_full_q31(&qf, &r);
-    }
-    pm3r_vec_cmp_step(&cmp[2], k, (int)s_qf, s_qf == PM3R_OK ? &r : NULL);
-    const pm3r_status s_qs = pm3r_ff_step_q31(&cx->q31, sp_q31, NULL, &qs);
-    if (s_qs == PM3R_OK) {
-        pm3r_result_from_fast_q31(&qs, &r);
-    }
-    pm3r_vec_cmp_step(&cmp[3], k, (int)s_qs, s_qs == PM3R_OK ? &r : NULL);
-    return s_ff == PM3R_OK && s_fs == PM3R_OK && s_qf == PM3R_OK && s_qs == PM3R_OK;
+    COMPARE(2, pm3r_ff_step_full_q31(&cx->q31, sp_q31, NULL, &qf), pm3r_result_from_full_q31, qf);
+    COMPARE(3, pm3r_ff_step_q31(&cx->q31, sp_q31, NULL, &qs), pm3r_result_from_fast_q31, qs);
+#undef COMPARE
+    return all;
 }
 
 static void json_cmp(FILE *f, const pm3r_vec_cmp *c, const char *variant, const char *path,

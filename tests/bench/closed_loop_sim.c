@@ -315,38 +315,51 @@ static int parse(int argc, char **argv, options *o)
     o->cycle_rate = 10000.0;
     o->ff_on = 1;
     o->settle = 0.1;
+    const struct {
+        const char *name;
+        const char **dst;
+    } texts[] = {
+        {"--params", &o->params},       {"--plant-params", &o->plant_params}, {"--series", &o->series},
+        {"--servo-log", &o->servo_log}, {"--trajectory", &o->trajectory},
+    };
+    /* Numbers: the range each must be in, and the flag that says it was given (or NULL). */
+    const struct {
+        const char *name;
+        double lo, hi;
+        double *dst;
+        int *given;
+    } numbers[] = {
+        {"--rate", 1.0, 100000.0, &o->rate, NULL},
+        {"--duration", 1e-3, 3600.0, &o->duration, &o->have_duration},
+        {"--cycle-rate", 100.0, 100000.0, &o->cycle_rate, NULL},
+        {"--substeps", 1.0, PM3R_PLANT_SUBSTEPS_MAX, &o->substeps, &o->have_substeps}, /* whole */
+        {"--settle", 0.0, 3600.0, &o->settle, NULL},
+        {"--kp", 1e-3, 1e6, &o->kp, &o->have_kp},
+    };
     for (int i = 1; i < argc; ++i) {
         const char *a = argv[i];
         if (i + 1 >= argc) {
             return usage("every option takes a value");
         }
         const char *v = argv[++i];
-        int bad = 0;
-        if (strcmp(a, "--params") == 0) {
-            o->params = v;
-        } else if (strcmp(a, "--plant-params") == 0) {
-            o->plant_params = v;
-        } else if (strcmp(a, "--series") == 0) {
-            o->series = v;
-        } else if (strcmp(a, "--servo-log") == 0) {
-            o->servo_log = v;
-        } else if (strcmp(a, "--trajectory") == 0) {
-            o->trajectory = v;
-        } else if (strcmp(a, "--rate") == 0) {
-            bad = number(v, 1.0, 100000.0, &o->rate);
-        } else if (strcmp(a, "--duration") == 0) {
-            bad = number(v, 1e-3, 3600.0, &o->duration);
-            o->have_duration = 1;
-        } else if (strcmp(a, "--cycle-rate") == 0) {
-            bad = number(v, 100.0, 100000.0, &o->cycle_rate);
-        } else if (strcmp(a, "--substeps") == 0) {
-            bad = number(v, 1.0, PM3R_PLANT_SUBSTEPS_MAX, &o->substeps) || o->substeps != floor(o->substeps);
-            o->have_substeps = 1;
-        } else if (strcmp(a, "--settle") == 0) {
-            bad = number(v, 0.0, 3600.0, &o->settle);
-        } else if (strcmp(a, "--kp") == 0) {
-            bad = number(v, 1e-3, 1e6, &o->kp);
-            o->have_kp = 1;
+        int bad = 0, known = 0;
+        for (size_t k = 0; k < sizeof texts / sizeof texts[0]; ++k) {
+            if (strcmp(a, texts[k].name) == 0) {
+                *texts[k].dst = v;
+                known = 1;
+            }
+        }
+        for (size_t k = 0; k < sizeof numbers / sizeof numbers[0]; ++k) {
+            if (strcmp(a, numbers[k].name) == 0) {
+                bad = number(v, numbers[k].lo, numbers[k].hi, numbers[k].dst);
+                if (numbers[k].given != NULL) {
+                    *numbers[k].given = 1;
+                }
+                known = 1;
+            }
+        }
+        if (known) {
+            bad = bad || (strcmp(a, "--substeps") == 0 && o->substeps != floor(o->substeps));
         } else if (strcmp(a, "--ff") == 0) {
             bad = strcmp(v, "on") != 0 && strcmp(v, "off") != 0;
             o->ff_on = strcmp(v, "on") == 0;

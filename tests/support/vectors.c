@@ -72,21 +72,15 @@ int pm3r_vec_expected(const pm3r_ref_params *params, const pm3r_ref_input *in,
 {
     const pm3r_ref_limits *L = &params->limits;
     int beyond = 0;
-    double mi = HUGE_VAL, m;
-    m = limit_margin(in->phi, L->phi_max, &beyond);
-    mi = m < mi ? m : mi;
-    m = limit_margin(in->dphi, L->dphi_max, &beyond);
-    mi = m < mi ? m : mi;
-    m = limit_margin(in->ddphi, L->ddphi_max, &beyond);
-    mi = m < mi ? m : mi;
-    m = limit_margin(in->dddphi, L->dddphi_max, &beyond);
-    mi = m < mi ? m : mi;
-    m = limit_margin(in->force, L->force_max, &beyond);
-    mi = m < mi ? m : mi;
-    m = limit_margin(in->point, L->point_max, &beyond);
-    mi = m < mi ? m : mi;
-    m = limit_margin(in->moment, L->moment_max, &beyond);
-    mi = m < mi ? m : mi;
+    /* Each input group against its limit. */
+    const double *group[7] = {in->phi, in->dphi, in->ddphi, in->dddphi, in->force, in->point, in->moment};
+    const double limit[7] = {L->phi_max,   L->dphi_max,  L->ddphi_max, L->dddphi_max,
+                             L->force_max, L->point_max, L->moment_max};
+    double mi = HUGE_VAL;
+    for (int g = 0; g < 7; ++g) {
+        const double m = limit_margin(group[g], limit[g], &beyond);
+        mi = m < mi ? m : mi;
+    }
     margin->input_rel = mi;
     margin->q = HUGE_VAL;
     margin->inverse = HUGE_VAL;

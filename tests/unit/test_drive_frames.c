@@ -26,14 +26,20 @@ static pm3r_drive snapshot;
 
 static const double kZero[3] = {0.0, 0.0, 0.0};
 
+/* A setpoint at rest (every value 0), sent. */
+static void send_still(uint16_t seq, uint32_t t_us)
+{
+    pm3r_can_frame f;
+    assert_int_equal(fake_setpoint(&f, seq, t_us, kZero, kZero, kZero, kZero), 0);
+    fake_send_frame(&drive, &port, &f);
+}
+
 /* ENABLEd and streaming: one setpoint at home (seq 0, t 0) accepted. */
 static void streaming_drive(void)
 {
     assert_int_equal(fake_drive_init(&drive, &port, NODE, PM3R_DRIVE_F32, PM3R_DRIVE_LOCKSTEP), 0);
     fake_send_command(&drive, &port, PM3R_DRIVE_CMD_ENABLE, 1u);
-    pm3r_can_frame f;
-    assert_int_equal(fake_setpoint(&f, 0u, 0u, kZero, kZero, kZero, kZero), 0);
-    fake_send_frame(&drive, &port, &f);
+    send_still(0u, 0u);
     assert_int_equal(drive.cnt.setpoints, 1u);
     fake_port_clear_tx(&port);
 }
@@ -62,6 +68,14 @@ static void expect_rejected(const pm3r_can_frame *f, size_t which, const char *w
     if (memcmp(&masked, &snapshot, sizeof masked) != 0) {
         fail_msg("%s: the drive changed", what);
     }
+}
+
+/* A setpoint at rest, rejected as expect_rejected says. */
+static void still_rejected(uint16_t seq, uint32_t t_us, size_t which, const char *what)
+{
+    pm3r_can_frame f;
+    assert_int_equal(fake_setpoint(&f, seq, t_us, kZero, kZero, kZero, kZero), 0);
+    expect_rejected(&f, which, what);
 }
 
 enum { C_SETPOINTS, C_BAD_LENGTH, C_BAD_RANGE, C_REFUSED, C_UNKNOWN_ID, C_SEQ_GAP, C_UNDERRUN, C_TX_ERROR };
@@ -181,17 +195,13 @@ static void test_time_and_sequence(void **s)
 {
     (void)s;
     streaming_drive();
-    pm3r_can_frame f;
     /* The same time again, and a time before it: refused. */
-    assert_int_equal(fake_setpoint(&f, 1u, 0u, kZero, kZero, kZero, kZero), 0);
-    expect_rejected(&f, C_REFUSED, "setpoint at the newest one's time");
-    assert_int_equal(fake_setpoint(&f, 1u, 0xFFFFFF00u, kZero, kZero, kZero, kZero), 0);
-    expect_rejected(&f, C_REFUSED, "setpoint 256 us before the newest one");
+    still_rejected(1u, 0u, C_REFUSED, "setpoint at the newest one's time");
+    still_rejected(1u, 0xFFFFFF00u, C_REFUSED, "setpoint 256 us before the newest one");
 
     /* A gap: seq 0 then seq 3. Counted, flagged in the status it gets, and used (the status
      * answers seq 3 at its time). */
-    assert_int_equal(fake_setpoint(&f, 3u, 1000u, kZero, kZero, kZero, kZero), 0);
-    fake_send_frame(&drive, &port, &f);
+    send_still(3u, 1000u);
     assert_int_equal(drive.cnt.seq_gap, 1u);
     assert_int_equal(drive.cnt.setpoints, 2u);
     assert_int_equal(drive.state, PM3R_DRIVE_ENABLED);
@@ -201,17 +211,14 @@ static void test_time_and_sequence(void **s)
     assert_int_equal(st.time_us, 1000u);
     assert_int_equal(st.flag_seq_gap, 1u);
     /* The next one in sequence: no flag. */
-    assert_int_equal(fake_setpoint(&f, 4u, 2000u, kZero, kZero, kZero, kZero), 0);
-    fake_send_frame(&drive, &port, &f);
+    send_still(4u, 2000u);
     assert_int_equal(fake_port_status(&port, PM3R_CAN_STATUS_1_FRAME_ID, 1u, &st), 0);
     assert_int_equal(st.flag_seq_gap, 0u);
     assert_int_equal(drive.cnt.seq_gap, 1u);
     /* Sequence wraps from 65535 to 0 without a gap. */
     streaming_drive();
-    assert_int_equal(fake_setpoint(&f, 65535u, 1000u, kZero, kZero, kZero, kZero), 0);
-    fake_send_frame(&drive, &port, &f);
-    assert_int_equal(fake_setpoint(&f, 0u, 2000u, kZero, kZero, kZero, kZero), 0);
-    fake_send_frame(&drive, &port, &f);
+    send_still(65535u, 1000u);
+    send_still(0u, 2000u);
     assert_int_equal(drive.cnt.seq_gap, 1u); /* 0 -> 65535 is the one gap */
 }
 
@@ -220,9 +227,7 @@ static void test_setpoints_when_not_enabled(void **s)
     (void)s;
     assert_int_equal(fake_drive_init(&drive, &port, NODE, PM3R_DRIVE_F32, PM3R_DRIVE_LOCKSTEP), 0);
     fake_port_clear_tx(&port);
-    pm3r_can_frame f;
-    assert_int_equal(fake_setpoint(&f, 0u, 0u, kZero, kZero, kZero, kZero), 0);
-    expect_rejected(&f, C_REFUSED, "setpoint in IDLE");
+    still_rejected(0u, 0u, C_REFUSED, "setpoint in IDLE");
 }
 
 static void test_unknown_and_foreign_ids(void **s)

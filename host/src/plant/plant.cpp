@@ -117,6 +117,19 @@ int jam_response(const pm3r_plant &p, const double phi[3], const double dphi[3],
     return 0;
 }
 
+// The multipliers c on the held shafts that cancel their rates `rate` (H c = -rate_S): impulses
+// for speeds, reaction torques for accelerations.
+using Held = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, 3, 1>;
+int held_multipliers(const JamResponse &r, const double rate[3], Held *c, char *err, size_t err_len) {
+    Held rhs(r.n);
+    for (int s = 0; s < r.n; ++s) rhs(s) = -rate[r.idx[s]];
+    const auto lu = r.H.fullPivLu();
+    if (!lu.isInvertible())
+        return fail(err, err_len, PM3R_REF_ERR_DIRECT_SINGULAR, "jam: the held sliders' constraint is singular here");
+    *c = lu.solve(rhs);
+    return 0;
+}
+
 // The plastic impact of the jammed sliders at a state: the impulses on their shafts that bring
 // their speeds to 0, and the velocity jump they give (dphi += G c, H c = -dtheta_S). Also run at
 // every later boundary while jammed, where it only removes rounding drift.
@@ -129,12 +142,9 @@ int jam_impact(const pm3r_plant &p, const double phi[3], double dphi[3], char *e
     double dtheta[3];
     rc = motor_rates(p, phi, dphi, zero, dtheta, nullptr, err, err_len);
     if (rc != 0) return rc;
-    Eigen::Matrix<double, Eigen::Dynamic, 1, 0, 3, 1> rhs(r.n);
-    for (int s = 0; s < r.n; ++s) rhs(s) = -dtheta[r.idx[s]];
-    const auto lu = r.H.fullPivLu();
-    if (!lu.isInvertible())
-        return fail(err, err_len, PM3R_REF_ERR_DIRECT_SINGULAR, "jam: the held sliders' constraint is singular here");
-    const Eigen::Matrix<double, Eigen::Dynamic, 1, 0, 3, 1> c = lu.solve(rhs);
+    Held c;
+    rc = held_multipliers(r, dtheta, &c, err, err_len);
+    if (rc != 0) return rc;
     const Eigen::Vector3d dv = r.G * c;
     for (int k = 0; k < 3; ++k) dphi[k] += dv[k];
     return 0;
@@ -304,12 +314,9 @@ int pm3r_plant_accel(const pm3r_plant *plant, const double phi[3], const double 
         double ddtheta[3];
         rc = motor_rates(*plant, phi, dphi, fd.ddphi, nullptr, ddtheta, err, err_len);
         if (rc != 0) return rc;
-        Eigen::Matrix<double, Eigen::Dynamic, 1, 0, 3, 1> rhs(r.n);
-        for (int s = 0; s < r.n; ++s) rhs(s) = -ddtheta[r.idx[s]];
-        const auto lu = r.H.fullPivLu();
-        if (!lu.isInvertible())
-            return fail(err, err_len, PM3R_REF_ERR_DIRECT_SINGULAR, "jam: the held sliders' constraint is singular here");
-        const Eigen::Matrix<double, Eigen::Dynamic, 1, 0, 3, 1> lambda = lu.solve(rhs);
+        Held lambda;
+        rc = held_multipliers(r, ddtheta, &lambda, err, err_len);
+        if (rc != 0) return rc;
         const Eigen::Vector3d dv = r.G * lambda;
         for (int k = 0; k < 3; ++k) fd.ddphi[k] += dv[k];
         for (int s = 0; s < r.n; ++s) reaction[r.idx[s]] = lambda(s);
