@@ -60,7 +60,9 @@ def test_check_names_a_file_that_differs(tmp_path: Path) -> None:
         shutil.copy(TOP / rel, tmp_path / rel)
     assert check(tmp_path).returncode == 0
     edited = tmp_path / "firmware/include/pm3r/pm3r_machine.h"
-    edited.write_text(edited.read_text().replace("X(lead, 1, )", "X(lead_m, 1, )"))
+    edited.write_text(
+        edited.read_text().replace("X(lead, 1, , PM3R_QF_LEN)", "X(lead_m, 1, , PM3R_QF_LEN)")
+    )
     done = check(tmp_path)
     assert done.returncode == 1
     assert "firmware/include/pm3r/pm3r_machine.h" in done.stderr
