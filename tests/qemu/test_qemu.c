@@ -273,6 +273,21 @@ static int split_spec(char *spec, char **fields, int max)
     return n;
 }
 
+/* Whether argv[*i] is option `opt` with a value (then *i moves onto it): 1 with the value's
+ * `want` fields in fields (ELF:BOARD, or ELF:BOARD:VARIANT for 3), 0 for another option, -1
+ * (said) for a value with another number of fields. */
+static int spec_option(int argc, char **argv, int *i, const char *opt, int want, char *fields[3])
+{
+    if (strcmp(argv[*i], opt) != 0 || *i + 1 >= argc) {
+        return 0;
+    }
+    if (split_spec(argv[++*i], fields, 3) != want) {
+        fprintf(stderr, "test_qemu: %s wants ELF:BOARD%s\n", opt, want == 3 ? ":VARIANT" : "");
+        return -1;
+    }
+    return 1;
+}
+
 static test_case *add_case(const qemu_image *image, const char *what)
 {
     if (case_count == MAX_CASES) {
@@ -318,11 +333,12 @@ int main(int argc, char **argv)
     }
     for (int i = 1; i < argc; ++i) {
         char *fields[3];
-        if (strcmp(argv[i], "--smoke") == 0 && i + 1 < argc) {
-            if (split_spec(argv[++i], fields, 3) != 2) {
-                fprintf(stderr, "test_qemu: --smoke wants ELF:BOARD\n");
-                return 2;
-            }
+        const int smoke_spec = spec_option(argc, argv, &i, "--smoke", 2, fields);
+        const int vecrun_spec = smoke_spec == 0 ? spec_option(argc, argv, &i, "--vecrun", 3, fields) : 0;
+        if (smoke_spec < 0 || vecrun_spec < 0) {
+            return 2;
+        }
+        if (smoke_spec) {
             const qemu_image image = {fields[0], fields[1]};
             static const struct {
                 const char *what;
@@ -341,11 +357,7 @@ int main(int argc, char **argv)
                 tests[n_tests++] = (struct CMUnitTest){tc->name, test_smoke_hang, NULL, NULL, tc};
                 hang_added = 1;
             }
-        } else if (strcmp(argv[i], "--vecrun") == 0 && i + 1 < argc) {
-            if (split_spec(argv[++i], fields, 3) != 3) {
-                fprintf(stderr, "test_qemu: --vecrun wants ELF:BOARD:VARIANT\n");
-                return 2;
-            }
+        } else if (vecrun_spec) {
             const qemu_image image = {fields[0], fields[1]};
             if (qemu_vectors_init(top_dir, rate) != 0) {
                 fprintf(stderr, "test_qemu: the reference could not be set up\n");
@@ -367,11 +379,11 @@ int main(int argc, char **argv)
     }
     for (int i = 1; i < argc; ++i) {
         char *fields[3];
-        if (strcmp(argv[i], "--drive") == 0 && i + 1 < argc) {
-            if (split_spec(argv[++i], fields, 3) != 3) {
-                fprintf(stderr, "test_qemu: --drive wants ELF:BOARD:VARIANT\n");
-                return 2;
-            }
+        const int drive_spec = spec_option(argc, argv, &i, "--drive", 3, fields);
+        if (drive_spec < 0) {
+            return 2;
+        }
+        if (drive_spec) {
             const qemu_image image = {fields[0], fields[1]};
             test_case *tc = add_case(&image, "drive vs reference");
             tc->variant = fields[2];

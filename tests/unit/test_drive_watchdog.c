@@ -42,6 +42,18 @@ static struct pm3r_can_status_1_t status_at(size_t index)
     return st;
 }
 
+/* The first Fault frame: a watchdog fault at time_us (drive time), detail us past the newest
+ * setpoint. */
+static struct pm3r_can_fault_1_t watchdog_fault(uint32_t time_us, int32_t detail)
+{
+    struct pm3r_can_fault_1_t ft;
+    assert_int_equal(fake_port_fault(&port, PM3R_CAN_FAULT_1_FRAME_ID, 0u, &ft), 0);
+    assert_int_equal(ft.fault, PM3R_DRIVE_FAULT_WATCHDOG);
+    assert_int_equal(ft.time_us, time_us);
+    assert_int_equal(ft.detail, detail);
+    return ft;
+}
+
 /* Five setpoints streamed ahead (t = 0 .. 4000 us), then silence. The cycles run at 0, 100, ...:
  * each setpoint is reported by the cycle at its time (its own values, on the grid). From 4100 on
  * no setpoint lies at or after the cycle: each such cycle holds the newest one (an underrun)
@@ -76,11 +88,7 @@ static void test_stream_stops(void **s)
         assert_int_equal(st.state, PM3R_DRIVE_ENABLED);
     }
     assert_int_equal(fake_port_count_id(&port, PM3R_CAN_FAULT_1_FRAME_ID), 1u);
-    struct pm3r_can_fault_1_t ft;
-    assert_int_equal(fake_port_fault(&port, PM3R_CAN_FAULT_1_FRAME_ID, 0u, &ft), 0);
-    assert_int_equal(ft.fault, PM3R_DRIVE_FAULT_WATCHDOG);
-    assert_int_equal(ft.time_us, 9100u);
-    assert_int_equal(ft.detail, 5100);
+    const struct pm3r_can_fault_1_t ft = watchdog_fault(9100u, 5100);
     assert_int_equal(ft.seq, 4u);
     assert_int_equal(ft.state_before, PM3R_DRIVE_ENABLED);
     assert_int_equal(ft.core_status, 0);
@@ -124,10 +132,7 @@ static void test_no_first_setpoint(void **s)
     }
     (void)pm3r_drive_tick(&drive);
     assert_int_equal(drive.state, PM3R_DRIVE_FAULT);
-    struct pm3r_can_fault_1_t ft;
-    assert_int_equal(fake_port_fault(&port, PM3R_CAN_FAULT_1_FRAME_ID, 0u, &ft), 0);
-    assert_int_equal(ft.time_us, 5300u);
-    assert_int_equal(ft.detail, 5100);
+    (void)watchdog_fault(5300u, 5100);
 }
 
 /* A late setpoint: two setpoints (0, 1000), cycles to 1500 (five underruns, 1100 .. 1500), then
