@@ -115,6 +115,16 @@ void triple(const Args &a, const std::string &name, double out[3]) {
     if (k != 3 || ss.rdbuf()->in_avail() != 0) throw std::runtime_error("--" + name + " needs three comma-separated numbers");
 }
 
+// One line per vector: its name left-aligned in `width` columns, then its three components.
+void print_rows(int width, std::initializer_list<std::pair<const char *, const double *>> rows) {
+    for (const auto &r : rows) std::printf("%-*s % .10e % .10e % .10e\n", width, r.first, r.second[0], r.second[1], r.second[2]);
+}
+
+// triple() for each option named, in order.
+void triples(const Args &a, std::initializer_list<std::pair<const char *, double *>> options) {
+    for (const auto &o : options) triple(a, o.first, o.second);
+}
+
 int map_of(const Args &a) {
     const auto it = a.opt.find("map");
     if (it == a.opt.end() || it->second == "exact") return PM3R_REF_MAP_EXACT;
@@ -167,6 +177,19 @@ template <size_t N> void print_bounds(const Bound (&table)[N]) {
     std::fputs("\nbounds (checked before anything is read or written):\n", stdout);
     for (const Bound &b : table)
         std::printf("  --%-12s %s (%s)\n", b.name, bound_text(b).c_str(), b.why);
+}
+
+// --help: prints the usage (and the bounds table, if given) and says so.
+bool help(const Args &a, const char *usage) {
+    if (a.help) std::fputs(usage, stdout);
+    return a.help;
+}
+template <size_t N> bool help(const Args &a, const char *usage, const Bound (&bounds)[N]) {
+    if (a.help) {
+        std::fputs(usage, stdout);
+        print_bounds(bounds);
+    }
+    return a.help;
 }
 
 double number(const std::string &name, const std::string &text);
@@ -240,11 +263,7 @@ void write_csv(const std::string &path, const std::vector<pm3r::Sample> &rows) {
 
 int cmd_simulate(int argc, char **argv) {
     const Args a = parse(argc, argv, 2, {"params", "trajectory", "duration", "rate", "out", "summary", "map", "force", "point", "moment"});
-    if (a.help) {
-        std::fputs(kSimulateUsage, stdout);
-        print_bounds(kSimulateBounds);
-        return 0;
-    }
+    if (help(a, kSimulateUsage, kSimulateBounds)) return 0;
     const double rate = bounded(a, kSimulateBounds, "rate", 1000.0);
     const double given_duration = bounded(a, kSimulateBounds, "duration", 0.0);
     if (given_duration > 0.0) check_rows(given_duration, rate, "samples");
@@ -255,9 +274,7 @@ int cmd_simulate(int argc, char **argv) {
     const double duration = given_duration > 0.0 ? given_duration : traj->duration();
     check_rows(duration, rate, "samples");
     pm3r_ref_input wrench{};
-    triple(a, "force", wrench.force);
-    triple(a, "point", wrench.point);
-    triple(a, "moment", wrench.moment);
+    triples(a, {{"force", wrench.force}, {"point", wrench.point}, {"moment", wrench.moment}});
     const auto rows = pm3r::simulate(p, *traj, map_of(a), duration, rate, wrench);
     write_csv(out, rows);
 
@@ -294,30 +311,18 @@ int cmd_simulate(int argc, char **argv) {
 
 int cmd_pose(int argc, char **argv) {
     const Args a = parse(argc, argv, 2, {"params", "phi", "dphi", "ddphi", "dddphi", "map"});
-    if (a.help) {
-        std::fputs(kPoseUsage, stdout);
-        return 0;
-    }
+    if (help(a, kPoseUsage)) return 0;
     const pm3r_ref_params p = pm3r::load_params_file(required(a, "params"));
     pm3r_ref_input in{};
     required(a, "phi");
-    triple(a, "phi", in.phi);
-    triple(a, "dphi", in.dphi);
-    triple(a, "ddphi", in.ddphi);
-    triple(a, "dddphi", in.dddphi);
+    triples(a, {{"phi", in.phi}, {"dphi", in.dphi}, {"ddphi", in.ddphi}, {"dddphi", in.dddphi}});
     const pm3r_ref_output o = pm3r::evaluate(p, map_of(a), in);
-    const auto row = [](const char *name, const double v[3]) {
-        std::printf("%-14s % .10e % .10e % .10e\n", name, v[0], v[1], v[2]);
-    };
-    row("q [m]", o.q);
-    row("qd [m/s]", o.qd);
-    row("qdd [m/s^2]", o.qdd);
-    row("qddd [m/s^3]", o.qddd);
-    row("tau [N*m]", o.tau);
+    print_rows(14, {{"q [m]", o.q}, {"qd [m/s]", o.qd}, {"qdd [m/s^2]", o.qdd}, {"qddd [m/s^3]", o.qddd},
+                    {"tau [N*m]", o.tau}});
     static const char *cause[] = {"tau_acc", "tau_vel", "tau_grav", "tau_ext"};
-    for (int c = 0; c < PM3R_REF_CAUSES; ++c) row(cause[c], o.tau_cause[c]);
+    for (int c = 0; c < PM3R_REF_CAUSES; ++c) print_rows(14, {{cause[c], o.tau_cause[c]}});
     static const char *body[] = {"tau_platform", "tau_strut", "tau_slider", "tau_screw", "tau_rotor", "tau_extbody"};
-    for (int b = 0; b < PM3R_REF_BODIES; ++b) row(body[b], o.tau_body[b]);
+    for (int b = 0; b < PM3R_REF_BODIES; ++b) print_rows(14, {{body[b], o.tau_body[b]}});
     std::printf("inverse_index  %.10f\ndirect_index   %.10f\njq_condition   %.6f\nguard          %s\n",
                 o.inverse_index, o.direct_index, o.jq_condition,
                 o.guard == 0 ? "accepts" : pm3r::verdict_text(p, o, o.guard).c_str());
@@ -326,19 +331,12 @@ int cmd_pose(int argc, char **argv) {
 
 int cmd_forward(int argc, char **argv) {
     const Args a = parse(argc, argv, 2, {"params", "phi", "dphi", "tau", "no-friction", "map", "force", "point", "moment"});
-    if (a.help) {
-        std::fputs(kForwardUsage, stdout);
-        return 0;
-    }
+    if (help(a, kForwardUsage)) return 0;
     const pm3r_ref_params p = pm3r::load_params_file(required(a, "params"));
     pm3r_ref_fd_input in{};
     required(a, "phi");
-    triple(a, "phi", in.phi);
-    triple(a, "dphi", in.dphi);
-    triple(a, "tau", in.tau);
-    triple(a, "force", in.force);
-    triple(a, "point", in.point);
-    triple(a, "moment", in.moment);
+    triples(a, {{"phi", in.phi}, {"dphi", in.dphi}, {"tau", in.tau}, {"force", in.force}, {"point", in.point},
+                {"moment", in.moment}});
     in.friction = 1;
     if (a.opt.count("no-friction")) {
         const std::string &v = a.opt.at("no-friction");
@@ -346,15 +344,8 @@ int cmd_forward(int argc, char **argv) {
         in.friction = v == "1" ? 0 : 1;
     }
     const pm3r_ref_fd_output o = pm3r::forward_dynamics(p, map_of(a), in);
-    const auto row = [](const char *name, const double v[3]) {
-        std::printf("%-20s % .10e % .10e % .10e\n", name, v[0], v[1], v[2]);
-    };
-    row("ddphi [rad/s^2]", o.ddphi);
-    row("alpha [rad/s^2]", o.alpha);
-    row("omega [rad/s]", o.omega);
-    row("q [m]", o.q);
-    row("dtheta [rad/s]", o.dtheta);
-    row("tau_friction [N*m]", o.tau_friction);
+    print_rows(20, {{"ddphi [rad/s^2]", o.ddphi}, {"alpha [rad/s^2]", o.alpha}, {"omega [rad/s]", o.omega},
+                    {"q [m]", o.q}, {"dtheta [rad/s]", o.dtheta}, {"tau_friction [N*m]", o.tau_friction}});
     std::printf("K [J]                % .10e\nU [J]                % .10e\n", o.kinetic_energy, o.potential_energy);
     std::printf("inverse_index        %.10f\ndirect_index         %.10f\na_condition          %.6f\n",
                 o.inverse_index, o.direct_index, o.a_condition);
@@ -363,11 +354,7 @@ int cmd_forward(int argc, char **argv) {
 
 int cmd_fk(int argc, char **argv) {
     const Args a = parse(argc, argv, 2, {"params", "q", "start", "tol", "max-iter"});
-    if (a.help) {
-        std::fputs(kFkUsage, stdout);
-        print_bounds(kFkBounds);
-        return 0;
-    }
+    if (help(a, kFkUsage, kFkBounds)) return 0;
     const double tol = bounded(a, kFkBounds, "tol", 1e-15);
     const double max_iter = bounded(a, kFkBounds, "max-iter", 50.0);
     const pm3r_ref_params p = pm3r::load_params_file(required(a, "params"));
@@ -393,11 +380,7 @@ const char *kExcitationUsage =
 
 int cmd_excitation(int argc, char **argv) {
     const Args a = parse(argc, argv, 2, {"params", "out", "duration", "seed", "harmonics", "evaluations", "rate"});
-    if (a.help) {
-        std::fputs(kExcitationUsage, stdout);
-        print_bounds(kExcitationBounds);
-        return 0;
-    }
+    if (help(a, kExcitationUsage, kExcitationBounds)) return 0;
     pm3r::ExcitationOptions o;
     o.period = bounded(a, kExcitationBounds, "duration", o.period);
     o.seed = static_cast<uint64_t>(bounded(a, kExcitationBounds, "seed", static_cast<double>(o.seed)));
