@@ -26,15 +26,11 @@ double pm3r_q_to_double(int32_t raw, int frac)
     return ldexp((double)raw, -frac);
 }
 
-/* Converts n values; on failure writes "<name>[k]" into err. */
-static int conv(const double *v, int n, int frac, int32_t *out, const char *name, char *err,
-                size_t err_len)
+/* Converts the three components of v to Q(frac): 0, or -1 when one does not fit. */
+static int conv3(const double v[3], int frac, int32_t out[3])
 {
-    for (int k = 0; k < n; ++k) {
+    for (int k = 0; k < 3; ++k) {
         if (pm3r_q_from_double(v[k], frac, &out[k]) != 0) {
-            if (err != NULL && err_len > 0) {
-                snprintf(err, err_len, "%s[%d] = %g does not fit Q%d", name, k, v[k], frac);
-            }
             return -1;
         }
     }
@@ -58,10 +54,10 @@ int pm3r_params_q31_from_ref(const pm3r_ref_params *ref, pm3r_params_q31 *out, c
 int pm3r_setpoint_q31_from_ref(const pm3r_ref_input *in, pm3r_setpoint_q31 *out)
 {
     pm3r_setpoint_q31 s;
-    if (conv(in->phi, 3, PM3R_QF_ANGLE, s.phi, "phi", NULL, 0)
-        || conv(in->dphi, 3, PM3R_QF_RATE, s.dphi, "dphi", NULL, 0)
-        || conv(in->ddphi, 3, PM3R_QF_ANGACC, s.ddphi, "ddphi", NULL, 0)
-        || conv(in->dddphi, 3, PM3R_QF_ANGJERK, s.dddphi, "dddphi", NULL, 0)) {
+    if (conv3(in->phi, PM3R_QF_ANGLE, s.phi)
+        || conv3(in->dphi, PM3R_QF_RATE, s.dphi)
+        || conv3(in->ddphi, PM3R_QF_ANGACC, s.ddphi)
+        || conv3(in->dddphi, PM3R_QF_ANGJERK, s.dddphi)) {
         return -1;
     }
     *out = s;
@@ -71,9 +67,9 @@ int pm3r_setpoint_q31_from_ref(const pm3r_ref_input *in, pm3r_setpoint_q31 *out)
 int pm3r_wrench_q31_from_ref(const pm3r_ref_input *in, pm3r_wrench_q31 *out)
 {
     pm3r_wrench_q31 w;
-    if (conv(in->force, 3, PM3R_QF_FORCE, w.force, "force", NULL, 0)
-        || conv(in->point, 3, PM3R_QF_LEN, w.point, "point", NULL, 0)
-        || conv(in->moment, 3, PM3R_QF_MOMENT, w.moment, "moment", NULL, 0)) {
+    if (conv3(in->force, PM3R_QF_FORCE, w.force)
+        || conv3(in->point, PM3R_QF_LEN, w.point)
+        || conv3(in->moment, PM3R_QF_MOMENT, w.moment)) {
         return -1;
     }
     *out = w;
