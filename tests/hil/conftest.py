@@ -41,9 +41,9 @@ from pm3r_hil.runner import (
     RunConfig,
     RunRecord,
     Timing,
+    collect_frames,
     command_all,
     open_session,
-    store_frame,
 )
 
 CHANNEL = os.environ.get("PM3R_HIL_CHANNEL", "vcan0")
@@ -98,12 +98,7 @@ class Session:
 
     def collect(self, seconds: float, until: Callable[[], bool] | None = None) -> None:
         """Files what arrives for that long, or until `until()` holds."""
-        deadline = self.link.now() + seconds
-        while until is None or not until():
-            got = self.link.receive(deadline)
-            if got is None:
-                return
-            store_frame(self.record, self.link, got)
+        collect_frames(self.record, self.link, seconds, until)
 
     def step(self, frame: can.Message, k: int, timeout_s: float = 5.0) -> dict[int, Status]:
         """Sends setpoint k and waits for every drive's status of it; returns those that came."""
@@ -155,21 +150,23 @@ class Hil:
         drive_args: tuple[str, ...] = (),
         drive_params: Path | None = None,
     ) -> Run:
-        """`pm3r-hil run`'s own steps: plan, exchange with started drives, check."""
-        plan, expected = make_plan(self.ref, self.params, self.protocol, cfg)
+        """`pm3r-hil run`'s own steps: plan, exchange with started drives, check. The reference
+        runs on cfg.params' machine, the drives on drive_params' (default: theirs)."""
+        params = self.params if cfg.params == PARAMS else self.ref.load_params(cfg.params)
+        plan, expected = make_plan(self.ref, params, self.protocol, cfg)
         out_dir.mkdir(parents=True, exist_ok=True)
         launch = DriveLaunch(self.drive, drive_args, drive_params)
         record = exchange(plan, self.protocol, launch, out_dir, progress=False)
 
         def reference_at(times: Sequence[float]) -> Expected:
             with self.ref.trajectory(cfg.trajectory) as traj:
-                return expected_at(self.ref, self.params, traj, times, cfg.wrench)
+                return expected_at(self.ref, params, traj, times, cfg.wrench)
 
         if cfg.closed_loop is None:
             return Run(plan, expected, record, check(record, expected, reference_at))
         # Closed loop: `pm3r-hil run --closed-loop`'s analysis of the plant's log.
         plant_params = self.ref.load_params(cfg.closed_loop.plant_params)
-        prep = Prepared(self.ref, self.params, self.protocol, plan, expected, plant_params)
+        prep = Prepared(self.ref, params, self.protocol, plan, expected, plant_params)
         closed = analyse_closed_loop(prep, record)
         verdict = check(record, expected, reference_at, closed.dynamics)
         return Run(plan, expected, record, verdict, closed)

@@ -34,6 +34,7 @@ from typing import Final, TextIO
 
 import can
 
+from pm3r_hil import runner
 from pm3r_hil.bus import in_vm
 from pm3r_hil.faults import (
     SETPOINT_PHI_X_BIT,
@@ -42,27 +43,29 @@ from pm3r_hil.faults import (
     Relay,
     babble,
 )
+from pm3r_hil.locations import LocationError, default_drive_path
 from pm3r_hil.logs import add_verbosity_options, configure
-from pm3r_hil.protocol import Command, DriveState, FaultCode, Heartbeat, Protocol, Variant
+from pm3r_hil.protocol import (
+    Command,
+    DriveState,
+    FaultCode,
+    Heartbeat,
+    Protocol,
+    Variant,
+    package_data,
+)
 from pm3r_hil.reference import Expected, ParamsStruct, Reference, Setpoint
 from pm3r_hil.runner import (
-    DriveLaunch,
-    DriveProcesses,
     Link,
-    NodeRecord,
-    Plan,
-    RunConfig,
     RunError,
-    RunRecord,
     close_session,
+    collect_frames,
     command_all,
     open_session,
-    store_frame,
 )
 
 log = logging.getLogger(__name__)
-TOP: Final = Path(__file__).resolve().parents[3]
-PARAMS: Final = TOP / "host" / "params" / "default.json"
+PARAMS: Final = package_data("default.json")
 RATE_HZ: Final = 1000.0  # setpoints per second: a period of 1 ms
 COUNT: Final = 40  # setpoints per scenario (40 ms of coning)
 WATCHDOG_US: Final = 5000  # the drives' default (--watchdog-ms 5)
@@ -141,7 +144,7 @@ class Bench:
             j = k % COUNT
             frames.append(ctx.protocol.setpoint_frame(k, us[j], self.setpoint(j)))
             times.append(us[j])
-        self.cfg = RunConfig(
+        self.cfg = runner.RunConfig(
             trajectory="coning",
             params=PARAMS,
             rate_hz=RATE_HZ,
@@ -149,15 +152,19 @@ class Bench:
             timing="lockstep",
             channel=ctx.drive_channel,
         )
-        self.plan = Plan(
+        self.plan = runner.Plan(
             config=self.cfg,
             time_us=tuple(times),
             frames=tuple(frames),
             guard_index=None,
             guard_status=0,
         )
-        self.record = RunRecord(plan=self.plan, nodes={n: NodeRecord(n) for n in self.cfg.nodes})
-        self.drives = DriveProcesses(DriveLaunch(ctx.drive, ("--no-timing",)), self.cfg, self.dir)
+        self.record = runner.RunRecord(
+            plan=self.plan, nodes={n: runner.NodeRecord(n) for n in self.cfg.nodes}
+        )
+        self.drives = runner.DriveProcesses(
+            runner.DriveLaunch(ctx.drive, ("--no-timing",)), self.cfg, self.dir
+        )
         self.sent: list[int] = []  # setpoint indices sent after ENABLE, in order, with repeats
         self.answering: set[int] = set(self.cfg.nodes)  # nodes whose statuses are awaited
         self.after_send: Callable[[int], None] | None = None
@@ -214,12 +221,7 @@ class Bench:
                 self.answering.discard(n)
 
     def collect(self, seconds: float, until: Callable[[], bool] | None = None) -> None:
-        deadline = self.link.now() + seconds
-        while until is None or not until():
-            got = self.link.receive(deadline)
-            if got is None:
-                return
-            store_frame(self.record, self.link, got)
+        collect_frames(self.record, self.link, seconds, until)
 
     def stream(self, ks: Iterable[int], together: Iterable[int] = ()) -> None:
         """Sends setpoints ks in order; after each (or after each pair k, k + 1 for k in
@@ -239,7 +241,7 @@ class Bench:
                     self.after_send(k)
             waiting = [self.record.nodes[n] for n in sorted(self.answering)]
 
-            def answered(w: list[NodeRecord] = waiting, b: list[int] = batch) -> bool:
+            def answered(w: list[runner.NodeRecord] = waiting, b: list[int] = batch) -> bool:
                 return all(k in n.status for n in w for k in b)
 
             self.collect(WAIT_S, answered)
@@ -328,6 +330,15 @@ class Bench:
                 out.lost[n] = lost
         return out.check("nothing lost: frames in = statuses + counted refusals", ok)
 
+    def conclude(self, out: Outcome, observed: str, *, clean: bool = True) -> str:
+        """A scenario's closing checks (every frame accounted for; unless clean is False, the
+        bridge saw nothing outside the DBC), its events filed; returns observed."""
+        self.account(out)
+        if clean:
+            self.clean_bridge(out)
+        out.events = self.events()
+        return observed
+
     def clean_bridge(self, out: Outcome) -> bool:
         problems = [p for rec in self.record.nodes.values() for p in rec.problems]
         return out.check(
@@ -393,11 +404,6 @@ class Scenario:
     fast: bool = False  # also in make test's HIL suite (tests/hil/test_faults.py)
 
 
-def _rest(out: Outcome, b: Bench, observed: str) -> str:
-    out.events = b.events()
-    return observed
-
-
 def _drop_one(ctx: Context, out: Outcome) -> str:
     with Bench(ctx, out.name) as b:
         b.relay.set_plan(FaultPlan(drop=frozenset({10})))
@@ -415,11 +421,8 @@ def _drop_one(ctx: Context, out: Outcome) -> str:
     )
     out.check("values within tolerance", b.values_ok(others))
     out.check("no fault", not any(b.faults_of().values()))
-    b.account(out)
-    b.clean_bridge(out)
-    return _rest(
+    return b.conclude(
         out,
-        b,
         f"10 lost at the relay, 11 gap-flagged x{len(b.flags()['seq_gap'])}, "
         f"{'no fault' if not any(b.faults_of().values()) else 'FAULT'}",
     )
@@ -454,10 +457,8 @@ def _drop_share(ctx: Context, out: Outcome) -> str:
     )
     out.check("values within tolerance", b.values_ok(answered))
     out.check("no fault", not any(b.faults_of().values()))
-    b.account(out)
-    b.clean_bridge(out)
-    return _rest(
-        out, b, f"{len(drops)} of {COUNT} dropped {sorted(drops)}, each next flagged, no fault"
+    return b.conclude(
+        out, f"{len(drops)} of {COUNT} dropped {sorted(drops)}, each next flagged, no fault"
     )
 
 
@@ -494,10 +495,10 @@ def _burst(ctx: Context, out: Outcome) -> str:
         "all three in FAULT at the end",
         all(f is not None and f.state == DriveState.FAULT for f in finals),
     )
-    b.account(out)
-    b.clean_bridge(out)
     codes = sorted({f[0].name for v in faults.values() for f in v})
-    return _rest(out, b, f"6 dropped; faults {codes} x{sum(len(v) for v in faults.values())} at 16")
+    return b.conclude(
+        out, f"6 dropped; faults {codes} x{sum(len(v) for v in faults.values())} at 16"
+    )
 
 
 def _duplicate(ctx: Context, out: Outcome) -> str:
@@ -512,10 +513,8 @@ def _duplicate(ctx: Context, out: Outcome) -> str:
     )
     out.check("no flag, no fault", not any(b.flags().values()) and not any(b.faults_of().values()))
     out.check("values within tolerance", b.values_ok(range(COUNT)))
-    b.account(out)
-    b.clean_bridge(out)
-    return _rest(
-        out, b, f"2 copies, refused {[b.delta(n, 'refused') for n in b.record.nodes]}, all answered"
+    return b.conclude(
+        out, f"2 copies, refused {[b.delta(n, 'refused') for n in b.record.nodes]}, all answered"
     )
 
 
@@ -538,9 +537,7 @@ def _swap(ctx: Context, out: Outcome) -> str:
         b.all_answered(others) and b.values_ok(others),
     )
     out.check("no fault", not any(b.faults_of().values()))
-    b.account(out)
-    b.clean_bridge(out)
-    return _rest(out, b, "11 before 10: 11 gap-flagged, 10 refused (counted), no fault")
+    return b.conclude(out, "11 before 10: 11 gap-flagged, 10 refused (counted), no fault")
 
 
 def _delay(ctx: Context, out: Outcome) -> str:
@@ -566,10 +563,10 @@ def _delay(ctx: Context, out: Outcome) -> str:
         ),
     )
     out.check("every round trip at least 2 x 2 ms (the delay both ways)", min(rtts) >= 2 * delay)
-    b.account(out)
-    b.clean_bridge(out)
     rtts.sort()
-    return _rest(out, b, f"all answered; round trip {1e3 * rtts[0]:.1f} .. {1e3 * rtts[-1]:.1f} ms")
+    return b.conclude(
+        out, f"all answered; round trip {1e3 * rtts[0]:.1f} .. {1e3 * rtts[-1]:.1f} ms"
+    )
 
 
 def _flip(ctx: Context, out: Outcome, bit: int) -> Bench:
@@ -580,42 +577,39 @@ def _flip(ctx: Context, out: Outcome, bit: int) -> Bench:
     return b
 
 
-def _flip_lsb(ctx: Context, out: Outcome) -> str:
-    b = _flip(ctx, out, 0)
+def _unnoticed(b: Bench, out: Outcome, why: str) -> None:
+    """The check that a flipped setpoint went through the drives unnoticed."""
+    counted = ("refused", "bad_range")
     out.check(
-        "all answered, none flagged, nothing counted",
+        f"all answered, none flagged, nothing counted{why}",
         b.all_answered(range(COUNT))
         and not any(b.flags().values())
-        and all(b.delta(n, c) == 0 for n in b.record.nodes for c in ("refused", "bad_range")),
+        and all(b.delta(n, c) == 0 for n in b.record.nodes for c in counted),
     )
+
+
+def _flip_lsb(ctx: Context, out: Outcome) -> str:
+    b = _flip(ctx, out, 0)
+    _unnoticed(b, out, "")
     out.check(
         "setpoint 10 used: within tolerance (4.7e-10 rad moves q < 1e-10 m)",
         b.values_ok(range(COUNT)),
     )
     out.check("no fault", not any(b.faults_of().values()))
-    b.account(out)
-    b.clean_bridge(out)
-    return _rest(out, b, f"used unnoticed; q error at 10 {b.q_error(10):.1e} m")
+    return b.conclude(out, f"used unnoticed; q error at 10 {b.q_error(10):.1e} m")
 
 
 def _flip_mid(ctx: Context, out: Outcome) -> str:
     b = _flip(ctx, out, 25)  # 2^25 x 2^-31 rad = 1/64 rad: in range
     others = [k for k in range(COUNT) if k != 10]
     err = b.q_error(10)
-    out.check(
-        "all answered, none flagged, nothing counted (in range: the drive cannot tell)",
-        b.all_answered(range(COUNT))
-        and not any(b.flags().values())
-        and all(b.delta(n, c) == 0 for n in b.record.nodes for c in ("refused", "bad_range")),
-    )
+    _unnoticed(b, out, " (in range: the drive cannot tell)")
     out.check(
         "status 10 off the reference by > 100 tolerances (the bridge sees it)", err > 100 * Q_TOL_M
     )
     out.check("every other status within tolerance (11 is 11's own)", b.values_ok(others))
     out.check("no fault", not any(b.faults_of().values()))
-    b.account(out)
-    b.clean_bridge(out)
-    return _rest(out, b, f"used: q error at 10 {1e3 * err:.3f} mm, 11 exact again")
+    return b.conclude(out, f"used: q error at 10 {1e3 * err:.3f} mm, 11 exact again")
 
 
 def _flip_range(ctx: Context, out: Outcome) -> str:
@@ -631,9 +625,7 @@ def _flip_range(ctx: Context, out: Outcome) -> str:
         b.gap_flagged_at() == {11} and b.all_answered(others) and b.values_ok(others),
     )
     out.check("no fault", not any(b.faults_of().values()))
-    b.account(out)
-    b.clean_bridge(out)
-    return _rest(out, b, "out of range: counted bad_range, 11 gap-flagged, no fault")
+    return b.conclude(out, "out of range: counted bad_range, 11 gap-flagged, no fault")
 
 
 def _babble(ctx: Context, out: Outcome) -> str:
@@ -703,11 +695,8 @@ def _link_down_up(ctx: Context, out: Outcome) -> str:
         all(v == [(FaultCode.WATCHDOG, 9, 7000)] for v in faults.values()),
     )
     out.check("17..19 refused and counted", all(b.delta(n, "refused") == 3 for n in b.record.nodes))
-    b.account(out)
-    b.clean_bridge(out)
-    return _rest(
+    return b.conclude(
         out,
-        b,
         f"exited {exited or 'none'}; faults "
         f"{sorted({f[0].name for v in faults.values() for f in v})}",
     )
@@ -772,26 +761,17 @@ def _restart(ctx: Context, out: Outcome) -> str:
         and b.all_answered(range(COUNT, COUNT + 10))
         and b.values_ok(range(COUNT, COUNT + 10)),
     )
-    b.account(out)
-    b.clean_bridge(out)
     peer_at = sorted({f.seq for v in stops.values() for f in v})
     refused = final3.counters["refused"] if final3 is not None else "?"
-    return _rest(
+    return b.conclude(
         out,
-        b,
         f"drive 3 back IDLE, refused {refused}; "
         f"peers PEER at {peer_at}; re-enabled, new stream answered",
     )
 
 
 def _drive_frames(ctx: Context, out: Outcome) -> str:
-    plan = FaultPlan(
-        up_duplicate=frozenset({5}),
-        up_truncate=frozenset({10}),
-        up_unknown=frozenset({15}),
-        up_swap=frozenset({20}),
-        up_drop=frozenset({25}),
-    )
+    plan = FaultPlan.once(up_duplicate=5, up_truncate=10, up_unknown=15, up_swap=20, up_drop=25)
     with Bench(ctx, out.name) as b:
         b.relay.set_plan(plan)
         b.stream(range(COUNT))
@@ -818,9 +798,11 @@ def _drive_frames(ctx: Context, out: Outcome) -> str:
         not any(25 in r.status for r in b.record.nodes.values())
         and all(b.delta(n, "setpoints") == COUNT for n in b.record.nodes),
     )
-    b.account(out)
-    return _rest(
-        out, b, f"{len(problems)} duplicates, {len(bad)} bad frames, 25 lost on the way back"
+    # The duplicates and bad frames are this scenario's point: no clean-bridge check.
+    return b.conclude(
+        out,
+        f"{len(problems)} duplicates, {len(bad)} bad frames, 25 lost on the way back",
+        clean=False,
     )
 
 
@@ -936,7 +918,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     names = [s.name for s in SCENARIOS]
     parser.add_argument("--out", type=Path, required=True, metavar="DIR")
-    parser.add_argument("--drive", type=Path, default=TOP / "build" / "drive" / "pm3r-drive")
+    parser.add_argument(
+        "--drive",
+        type=Path,
+        metavar="PROGRAM",
+        help="the pm3r-drive program ($PM3R_DRIVE, else the source tree's build)",
+    )
     parser.add_argument("--host-channel", default="vcan0", metavar="IF")
     parser.add_argument("--drive-channel", default="vcan2", metavar="IF")
     parser.add_argument(
@@ -950,6 +937,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     add_verbosity_options(parser)
     args = parser.parse_args(argv)
     configure("fault_run", args.verbose, args.quiet)
+    try:
+        args.drive = args.drive or default_drive_path()
+    except LocationError as exc:
+        log.error("%s", exc)
+        return EXIT_CANNOT_RUN
     if not os.access(args.drive, os.X_OK):
         log.error("%s: no drive program (make drive)", args.drive)
         return EXIT_CANNOT_RUN
