@@ -176,17 +176,32 @@ def machine_h() -> str:
 
 #include "pm3r_core.h"
 
-/* Every field of pm3r_machine's structs, by group: X(member, count, dims), count 9 a 3x3
- * matrix (row-major), dims the member's array dimensions (empty for a scalar). The members'
- * units and meanings are pm3r_params.h's. */
+/* The fields by group, X(member, count, dims, fraction_bits): count 9 a 3x3 matrix
+ * (row-major), dims the member's array dimensions (empty for a scalar), fraction_bits the
+ * q31 core's format. PM3R_CORE_*: the fields of the cores' parameter structs (pm3r_params_f32,
+ * pm3r_params_q31: the same members in the same order); PM3R_MACHINE_*: those of
+ * pm3r_machine's structs, the cores' and then the drive's own (fraction_bits 0: no core
+ * format). The members' units and meanings are pm3r_params.h's. */
 """
     ]
+    args = "member, count, dims, fraction_bits"
     out += lists(
-        "PM3R_MACHINE",
-        "member, count, dims",
-        drive,
-        lambda f: f"{f.name}, {f.count}, {c_decl(f)[len(f.name) :]}",
+        "PM3R_CORE",
+        args,
+        core,
+        lambda f: f"{f.name}, {f.count}, {c_decl(f)[len(f.name) :]}, PM3R_QF_{f.q31}",
     )
+    for g in ("params", "chain", "limits"):
+        if drive[g][: len(core[g])] != core[g]:
+            raise SystemExit(f"gen_params: {g}: the core's fields must lead the drive's")
+        own = [
+            f"{f.name}, {f.count}, {c_decl(f)[len(f.name) :]}, 0" for f in drive[g][len(core[g]) :]
+        ]
+        body = "".join(f" \\\n    X({r})" for r in own)
+        out.append(
+            f"/* X({args}) */\n#define PM3R_MACHINE_{g.upper()}_FIELDS(X)"
+            f" PM3R_CORE_{g.upper()}_FIELDS(X){body}\n"
+        )
     # One struct per group, its members from the group's X-macro list.
     members = {g: [f"PM3R_MACHINE_{g.upper()}_FIELDS(PM3R_MACHINE_MEMBER)"] for g in drive}
     members["params"] += [
@@ -201,19 +216,8 @@ def machine_h() -> str:
             ("params", "pm3r_machine"),
         )
     ]
-    member = "#define PM3R_MACHINE_MEMBER(member, count, dims) double member dims;"
+    member = f"#define PM3R_MACHINE_MEMBER({args}) double member dims;"
     out.append(f"\n{member}\n" + "\n".join(structs) + "#undef PM3R_MACHINE_MEMBER\n")
-    out.append(
-        "\n/* The fields of the cores' parameter structs (pm3r_params_f32, pm3r_params_q31: the"
-        " same\n * members in the same order), with the fraction bits of the q31 core's format"
-        " for each. */\n"
-    )
-    out += lists(
-        "PM3R_CORE",
-        "member, count, fraction_bits",
-        core,
-        lambda f: f"{f.name}, {f.count}, PM3R_QF_{f.q31}",
-    )
     chain_n, limits_n = scalars(core["chain"]), scalars(core["limits"])
     total = scalars(core["params"]) + CHAINS * chain_n + limits_n
     out.append(

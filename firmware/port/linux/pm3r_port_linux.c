@@ -267,13 +267,8 @@ static void torque_write(void *context, int32_t tau_raw, uint8_t flags)
 
 void pm3r_linux_port(pm3r_linux_can *c, pm3r_port *port)
 {
-    port->context = c;
-    port->can_send = can_send;
-    port->can_recv = can_recv;
-    port->clock_ns = clock_ns;
-    port->servo_write = servo_write;
-    port->encoder_read = encoder_read;
-    port->torque_write = torque_write;
+    *port = (pm3r_port){.context = c, .can_send = can_send, .can_recv = can_recv, .clock_ns = clock_ns,
+                        .servo_write = servo_write, .encoder_read = encoder_read, .torque_write = torque_write};
 }
 
 /* A raw CAN FD socket bound to channel after the interface checks; -1 with err. */
@@ -363,9 +358,8 @@ int pm3r_linux_plant_open(pm3r_linux_can *c, const char *channel, uint8_t node, 
     c->plant_open = 1u;
     c->node = node;
     c->plant_wait_us = wait_us;
-    c->queried = 0u;
-    c->plant_lost = 0u;
-    c->have_cycle = 0u;
+    /* No query sent, no wait timed out, no encoder cycle heard yet. */
+    c->queried = c->plant_lost = c->have_cycle = 0u;
     c->cycle = 0u;
     return 0;
 }
