@@ -303,7 +303,7 @@ def drive_image(spec: str) -> dict[str, Any]:
     elf = Path(elf_s)
     target = elf.name[len("drive_") : -len(".elf")]
     flash, ram = report.arm_size("arm-none-eabi-size", str(elf))
-    pieces = report.map_sizes(str(elf) + ".map")
+    pieces = report.map_sizes(Path(f"{elf}.map"))
     entry: dict[str, Any] = {
         "elf": str(elf.relative_to(TOP)) if elf.is_relative_to(TOP) else str(elf),
         "board": board,
@@ -363,9 +363,8 @@ def cortex_m(
         params = vectors.absolute() / f"{variant}.params"
         inputs = vectors.absolute() / f"{variant}_all.inputs"
         try:
-            r = icount.run_one(
-                str(Path(elf).absolute()), board, str(params), str(inputs), calls, 600
-            )
+            image = icount.Image(Path(elf).absolute(), board, params, inputs)
+            r = icount.run_one(image, calls, 600)
         except RuntimeError as exc:
             raise BenchError(f"icount {target}: {exc}") from exc
         entry["icount"] = {
@@ -382,12 +381,12 @@ def cortex_m(
             )
         }
         probe = fw_build / f"sizeprobe_{target}.elf"
-        sizes = report.map_sizes(str(probe) + ".map")
+        sizes = report.map_sizes(Path(f"{probe}.map"))
         pieces = ("core", "libgcc", "libm", "libc")
         stacks = {
             func: depth
             for func, depth, _ in report.stack_report(
-                str(fw_build / target), str(probe), "arm-none-eabi-objdump", "arm-none-eabi-nm"
+                fw_build / target, probe, "arm-none-eabi-objdump", "arm-none-eabi-nm"
             )
         }
         full = max(d for f, d in stacks.items() if f.startswith("pm3r_ff_step_full"))
@@ -412,7 +411,7 @@ def cortex_m(
     result: dict[str, Any] = {"targets": targets, "calls": calls}
     if drive_elf is not None and drive_elf.is_file():
         flash, ram = report.arm_size("arm-none-eabi-size", str(drive_elf))
-        pieces_all = report.map_sizes(str(drive_elf) + ".map")
+        pieces_all = report.map_sizes(Path(f"{drive_elf}.map"))
         drive: dict[str, Any] = {
             "elf": str(drive_elf.relative_to(TOP))
             if drive_elf.is_relative_to(TOP)
@@ -1107,7 +1106,10 @@ def render_meta(doc: Mapping[str, Any]) -> list[str]:
 def goal_verdict(value: float, goal: float) -> str:
     if value <= goal:
         return f"met ({100 * (goal - value) / goal:.0f}% to spare)"
-    return f"**MISSED** ({100 * (value - goal) / goal:.0f}% over)"
+    over = value - goal
+    # a fraction (a bus load) in percentage points, a count or a size as it is
+    amount = f"{100 * over:.1f} points" if goal <= 1.0 else fmt_int(over)
+    return f"**MISSED** by {amount} ({100 * over / goal:.0f}% over)"
 
 
 def _drive_goal_rows(doc: Mapping[str, Any]) -> list[list[str]]:
@@ -1252,11 +1254,23 @@ def render_goals(doc: Mapping[str, Any]) -> list[str]:
     rows += _bus_goal_rows(doc)
     if not rows:
         return []
+    missed = any("MISSED" in r[2] for r in rows)
+    why = (
+        [
+            "Why a core or drive goal is missed, with the per-function measurements and what was"
+            ' tried: firmware/README.md, "The second step, and why the goals are still missed",'
+            ' and docs/fixed_point_drive.md, "Measurements".',
+            "",
+        ]
+        if missed
+        else []
+    )
     return [
         "**Goals** of the firmware issue",
         "",
         *table(["goal", "measured", "verdict"], rows, "lrl"),
         "",
+        *why,
     ]
 
 
@@ -1668,10 +1682,52 @@ def _render_can_compact(can: Mapping[str, Any]) -> list[str]:
         "",
         f"Highest setpoint rate at or under 70% in the compact profile: "
         f"**{cp['max_rate_hz']['worst']:,.0f} Hz** with worst-case payload stuffing "
-        f"({cp['max_rate_hz']['best']:,.0f} Hz with none). docs/protocol.md says why 2.5 kHz "
-        "does not fit with three drives at these frames' resolutions.",
+        f"({cp['max_rate_hz']['best']:,.0f} Hz with none).",
+        "",
+        *_render_can_quantisation(can.get("quantisation")),
+    ]
+
+
+def _render_can_quantisation(cost: Mapping[str, Any] | None) -> list[str]:
+    """What the compact setpoint's resolutions cost against the ideal trajectory."""
+    if not cost:
+        return []
+    rows = [
+        [machine, name]
+        + [f"{t[f'{q}_worst']:.2e} ({t[f'{q}_share']:.1e})" for q in ("q", "qd", "qdd", "tau")]
+        for machine, doc in cost["machines"].items()
+        for name, t in doc["trajectories"].items()
+    ]
+    return [
+        f"Compact setpoint against the ideal trajectory at {cost['rate_hz']:,.0f} Hz (the "
+        "reference at the setpoint as decoded minus at the ideal one; worst over the samples "
+        "and motors, and in brackets as a share of the peak, q of the peak travel; the drives "
+        "are checked at the decoded setpoint, docs/protocol.md):",
+        "",
+        *table(
+            ["machine", "trajectory", "q [m]", "qd [m/s]", "qdd [m/s^2]", "tau [N*m]"],
+            rows,
+            "llllll",
+        ),
         "",
     ]
+
+
+def can_analysis(args: argparse.Namespace) -> dict[str, Any]:
+    """bench_canload's bus load of the DBC and, where the reference library is known
+    (PM3R_REF_LIB, as make bench sets it), the compact setpoint's quantisation cost on the
+    default and the asymmetric machine: at the design rate (2.5 kHz), or at 100 Hz where the
+    run samples more coarsely than 1 kHz (the smoke test), to stay quick there (a compact
+    stream's steps must be under 32.768 ms, so not at the smoke test's 20 Hz)."""
+    can = bench_canload.analyse(bench_canload.DEFAULT_DBC)
+    lib = os.environ.get("PM3R_REF_LIB")
+    if lib:
+        rate = bench_canload.GOAL_RATE_HZ if args.rate >= 1000.0 else 100.0
+        machines = [TOP / "host/params/default.json", TOP / "host/params/asymmetric.json"]
+        can["quantisation"] = bench_canload.quantisation_cost(
+            bench_canload.DEFAULT_DBC, Path(lib), machines, rate
+        )
+    return can
 
 
 def method_text(doc: Mapping[str, Any]) -> list[str]:
@@ -2041,7 +2097,7 @@ def collect(args: argparse.Namespace) -> dict[str, Any]:
         doc[key] = (
             {"measured": False, "reason": skip[name]} if name in skip else part(name, fn, out, args)
         )
-    can = part("can", bench_canload.analyse, bench_canload.DEFAULT_DBC)
+    can = part("can", can_analysis, args)
     if can is not None:
         hil_doc = doc.get("hil") or {}
         if hil_doc.get("measured"):

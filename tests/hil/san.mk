@@ -41,10 +41,10 @@ SAN_HIL_ENV = PM3R_REF_LIB=$(CURDIR)/$(SAN_REF_LIB) PM3R_DRIVE=$(CURDIR)/$(SAN_D
 HIL_SAN_ARGS = --san-out $(CURDIR)/$(HIL_TEST_OUT)/san $(foreach t,$(HIL_SAN_TESTS),--san-test '$(t)') \
   $(if $(HIL_SAN_TESTS),$(foreach e,$(SAN_HIL_ENV),--san-env '$(e)'))
 
-$(SAN_HIL_DIR)/obj/%.o: host/src/%.cpp $(BUILD)/.deps-host tests/hil/san.mk
+$(SAN_HIL_DIR)/obj/%.o: host/src/%.cpp $(BUILD)/.deps-host tests/hil/san.mk | $(PROTO_HDR)
 	@mkdir -p $(@D)
-	$(CXX) $(REF_CXXFLAGS) -Ifirmware/src/protocol $(SANITIZE) -c $< -o $@
-$(SAN_PLANT_CAN_OBJ): firmware/src/protocol/pm3r_plant_can.c firmware/src/protocol/pm3r_plant_can.h
+	$(CXX) $(REF_CXXFLAGS) -I$(PROTO_DIR) $(SANITIZE) -c $< -o $@
+$(SAN_PLANT_CAN_OBJ): $(PROTO_DIR)/pm3r_plant_can.c $(PROTO_DIR)/pm3r_plant_can.h
 	@mkdir -p $(@D)
 	$(CC) $(CWARN) -O1 -g -fPIC $(SANITIZE) -c $< -o $@
 $(SAN_REF_LIB): $(SAN_REF_OBJ) $(SAN_PLANT_CAN_OBJ)
@@ -54,7 +54,7 @@ $(SAN_DRIVE_BIN): firmware/port/linux/pm3r_drive_main.c $(APP_HOST_LIB_SAN) $(FW
 	$(CC) $(APP_HOST_CFLAGS) -O1 $(SANITIZE) $< $(APP_HOST_LIB_SAN) $(FW_HOST_LIB_SAN) -L$(SAN_HIL_DIR) \
 	  -lpm3r_ref -Wl,-rpath,'$$ORIGIN' -lm -o $@
 $(SAN_PLANT_BIN): host/src/plant/main.cpp $(SAN_REF_LIB)
-	$(CXX) $(REF_CXXFLAGS) -Ifirmware/src/protocol $(SANITIZE) $< -o $@ -L$(SAN_HIL_DIR) -lpm3r_ref \
+	$(CXX) $(REF_CXXFLAGS) -I$(PROTO_DIR) $(SANITIZE) $< -o $@ -L$(SAN_HIL_DIR) -lpm3r_ref \
 	  -Wl,-rpath,'$$ORIGIN'
 
 .PHONY: san-hil test-hil-san

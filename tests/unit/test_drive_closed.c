@@ -68,9 +68,8 @@ static double closed_drive(pm3r_drive_variant variant, pm3r_drive_timing timing)
     double theta0, tau0;
     home(variant, &theta0, &tau0);
     pm3r_port p;
-    fake_port_init(&port, &p);
     pm3r_drive_config c;
-    pm3r_drive_config_alone(&c);
+    fake_port_alone(&port, &p, &c);
     c.variant = variant;
     c.timing = timing;
     c.closed_loop = 1u;
@@ -136,11 +135,8 @@ static void send_set_ff(pm3r_drive *d, fake_port *f, unsigned torque, unsigned f
 
 static struct pm3r_can_heartbeat_1_t last_heartbeat(const fake_port *f)
 {
-    const size_t n = fake_port_count_id(f, PM3R_CAN_HEARTBEAT_1_FRAME_ID);
-    assert_true(n > 0u);
-    const pm3r_can_frame *fr = fake_port_find_id(f, PM3R_CAN_HEARTBEAT_1_FRAME_ID, n - 1u);
     struct pm3r_can_heartbeat_1_t hb;
-    assert_int_equal(pm3r_can_heartbeat_1_unpack(&hb, fr->data, fr->len), 0);
+    assert_int_equal(fake_port_heartbeat(f, PM3R_CAN_HEARTBEAT_1_FRAME_ID, FAKE_LAST, &hb), 0);
     return hb;
 }
 
@@ -155,15 +151,15 @@ static void test_init(void **s)
     pm3r_drive_config_default(&c);
     assert_int_equal(c.closed_loop, 0u); /* open loop is the default */
     c.closed_loop = 1u;
-    pm3r_port no_encoder = p;
-    no_encoder.encoder_read = NULL;
-    assert_int_equal(pm3r_drive_init(&drive, &c, m, &no_encoder), PM3R_DRIVE_ERR_PORT);
-    pm3r_port no_torque = p;
-    no_torque.torque_write = NULL;
-    assert_int_equal(pm3r_drive_init(&drive, &c, m, &no_torque), PM3R_DRIVE_ERR_PORT);
+    pm3r_port missing[2] = {p, p}; /* without the encoder, without the torque output */
+    missing[0].encoder_read = NULL;
+    missing[1].torque_write = NULL;
+    for (size_t i = 0; i < 2; ++i) {
+        assert_int_equal(pm3r_drive_init(&drive, &c, m, &missing[i]), PM3R_DRIVE_ERR_PORT);
+    }
     /* Open loop does without them. */
     c.closed_loop = 0u;
-    assert_int_equal(pm3r_drive_init(&drive, &c, m, &no_torque), PM3R_DRIVE_OK);
+    assert_int_equal(pm3r_drive_init(&drive, &c, m, &missing[1]), PM3R_DRIVE_OK);
     c.closed_loop = 1u;
     const double bad_kp[3] = {0.0, 400.0, nan("")}; /* 400 > pi fv */
     for (int i = 0; i < 3; ++i) {
@@ -264,9 +260,8 @@ static void test_set_ff_every_state(void **s)
 {
     (void)s;
     pm3r_port p;
-    fake_port_init(&port, &p);
     pm3r_drive_config c;
-    pm3r_drive_config_alone(&c);
+    fake_port_alone(&port, &p, &c);
     c.closed_loop = 1u;
     assert_int_equal(pm3r_drive_init(&drive, &c, &pm3r_machine_by_name("default")->machine, &p), 0);
     send_set_ff(&drive, &port, 0u, 1u, 10u); /* BOOT */
@@ -382,9 +377,8 @@ static void test_encoder_loss_and_hold(void **s)
         assert_int_equal(drive.state, PM3R_DRIVE_FAULT);
         assert_int_equal(drive.fault, PM3R_DRIVE_FAULT_ENCODER);
         assert_int_equal(fake_port_count_id(&port, PM3R_CAN_FAULT_1_FRAME_ID), 1u);
-        const pm3r_can_frame *ff = fake_port_find_id(&port, PM3R_CAN_FAULT_1_FRAME_ID, 0u);
         struct pm3r_can_fault_1_t ft;
-        assert_int_equal(pm3r_can_fault_1_unpack(&ft, ff->data, ff->len), 0);
+        assert_int_equal(fake_port_fault(&port, PM3R_CAN_FAULT_1_FRAME_ID, 0u, &ft), 0);
         assert_int_equal(ft.fault, PM3R_DRIVE_FAULT_ENCODER);
         assert_int_equal(ft.detail, 0);
         /* The faulted setpoint still ran its cycles: the hold writes on. */
@@ -436,10 +430,8 @@ static void test_following_error(void **s)
     }
     assert_int_equal(drive.state, PM3R_DRIVE_FAULT);
     assert_int_equal(drive.fault, PM3R_DRIVE_FAULT_FOLLOWING_ERROR);
-    const pm3r_can_frame *ff = fake_port_find_id(&port, PM3R_CAN_FAULT_1_FRAME_ID, 0u);
-    assert_non_null(ff);
     struct pm3r_can_fault_1_t ft;
-    assert_int_equal(pm3r_can_fault_1_unpack(&ft, ff->data, ff->len), 0);
+    assert_int_equal(fake_port_fault(&port, PM3R_CAN_FAULT_1_FRAME_ID, 0u, &ft), 0);
     const double e = ldexp((double)ft.detail, -20);
     assert_true(fabs(e) > 1.0 && fabs(e) < 1.1); /* just over: one cycle's motion past it */
     /* The torque was at the motor's peak (and never past it) while running away. */
@@ -591,7 +583,8 @@ static void test_q31_torque_matches_f32(void **s)
 
 /* The compact profile in closed loop: Compact_1 carries the following error that Servo_1
  * carries in the verification profile (the same deterministic run twice), to half an LSB of
- * its 2^-15 rad; no Servo_1 but after the requested full status. */
+ * its 2^-11 rad; no Servo_1 but after the requested full status, whose tau_mean is the
+ * verification run's (the mean since the previous answer, one setpoint period). */
 static void test_compact_following_error(void **s)
 {
     (void)s;
@@ -599,6 +592,7 @@ static void test_compact_following_error(void **s)
     for (int v = 0; v < 2; ++v) {
         const pm3r_drive_variant variant = v ? PM3R_DRIVE_Q31 : PM3R_DRIVE_F32;
         double full[N];
+        int32_t full_mean[N];
         for (int profile = 0; profile < 2; ++profile) {
             (void)closed_drive(variant, PM3R_DRIVE_LOCKSTEP);
             if (profile == PM3R_DRIVE_PROFILE_COMPACT) {
@@ -626,11 +620,16 @@ static void test_compact_following_error(void **s)
                 coning_setpoint(k, 1000u * k);
                 if (profile == PM3R_DRIVE_PROFILE_VERIFICATION) {
                     full[k] = ldexp((double)servo_frame(k).following_error, -28);
+                    full_mean[k] = servo_frame(k).tau_mean;
                     continue;
                 }
                 if (k == ASK) {
                     assert_int_equal(fake_port_count_id(&port, PM3R_CAN_SERVO_1_FRAME_ID), 1u);
                     assert_true(fabs(ldexp((double)servo_frame(0).following_error, -28) - full[k]) == 0.0);
+                    /* tau_mean over the cycles since the previous answer (a Compact frame
+                     * here): the very mean the verification run's Servo_1 had. */
+                    assert_int_equal(servo_frame(0).tau_mean, full_mean[k]);
+                    assert_true(full_mean[k] != full_mean[k - 1]);
                     continue;
                 }
                 const size_t n = fake_port_count_id(&port, PM3R_CAN_COMPACT_1_FRAME_ID);
@@ -638,8 +637,8 @@ static void test_compact_following_error(void **s)
                 struct pm3r_can_compact_1_t c;
                 assert_int_equal(pm3r_can_compact_1_unpack(&c, f->data, f->len), 0);
                 assert_int_equal(c.seq, k & 0xFFu);
-                const double e = ldexp((double)c.following_error, -15);
-                if (!(fabs(e - full[k]) <= ldexp(1.0, -16))) {
+                const double e = ldexp((double)c.following_error, -11);
+                if (!(fabs(e - full[k]) <= ldexp(1.0, -12))) {
                     fail_msg("variant %d, setpoint %u: %.9g rad, Servo_1 had %.9g", v, k, e, full[k]);
                 }
                 worst = fmax(worst, fabs(full[k]));
@@ -648,8 +647,8 @@ static void test_compact_following_error(void **s)
                 assert_int_equal(fake_port_count_id(&port, PM3R_CAN_STATUS_1_FRAME_ID), 1u);
                 assert_int_equal(fake_port_count_id(&port, PM3R_CAN_SERVO_1_FRAME_ID), 1u);
                 assert_int_equal(fake_port_count_id(&port, PM3R_CAN_COMPACT_1_FRAME_ID), N - 1u);
-                /* Not a comparison of zeros: the loops had an error of many LSBs to carry. */
-                assert_true(worst > ldexp(1.0, -11));
+                /* Not a comparison of zeros: the loops had an error of several LSBs to carry. */
+                assert_true(worst > ldexp(1.0, -9));
             }
         }
     }

@@ -5,11 +5,13 @@
  * gives (phi: 2 J dt^3 / 6, dphi: 2 J dt^2 / 2, ddphi: 2 J dt), plus the wire's rounding;
  * else the setpoint is refused and counted in bad range, and nothing else changes.
  * Hand-derived cases: a cubic phi = c J t^3 / 6 from rest has exactly the remainders c J dt^3 / 6,
- * c J dt^2 / 2, c J dt at the step from t = 0, so c = 1.9 must pass and c = 2.1 must not
- * (0.1 J dt^3 / 6 is 358 phi LSBs at 1 ms and 23 at 400 us, above the rounding allowance of 8;
- * at 100 us it is 0.4 LSB, but 0.1 J dt^2 / 2 is 671 dphi LSBs). The coning
- * motion (jerk 0.15 (2 pi)^3 = 37 rad/s^3, far below J = 1e4) passes at every rate; a bit flip
- * in range (phi_x bit 25, 1/64 rad) is refused, and the next setpoint is taken with a gap. */
+ * c J dt^2 / 2, c J dt at the step from t = 0, so c = 1.9 must pass and c = 2.1 must not: its
+ * excess in ddphi, 0.1 J dt, is 0.1 rad/s^2 at 100 us, above the rounding allowance of
+ * SetpointCompact's LSBs (4 x 2^-7 rad/s^2 = 0.031). Each quantity on its own takes a larger
+ * excess (c = 4: phi's 2 J dt^3 / 6 at 1 ms is 7158 LSBs of 2^-31 rad against an allowance of
+ * about 3142). The coning motion (jerk 0.15 (2 pi)^3 = 37 rad/s^3, far below J = 1e4) passes at
+ * every rate; a bit flip in range (phi_x bit 25, 1/64 rad) is refused, and the next setpoint is
+ * taken with a gap. */
 #include <math.h>
 #include <setjmp.h>
 #include <stdarg.h>
@@ -126,9 +128,8 @@ static void test_a_step_within_twice_the_jerk_limit_is_plausible(void **s)
             memset(&b, 0, sizeof b);
             cubic(0.0, c[m], a.raw);
             cubic(1e-6 * (double)steps[k], c[m], b.raw);
-            /* 2.1 J is past the bound at every step length: at 100 us its excess in phi
-             * (0.1 J dt^3 / 6, 0.4 LSB) is inside the rounding allowance, but that in dphi
-             * (0.1 J dt^2 / 2, 671 LSBs of 2^-27 rad/s) is not. */
+            /* 2.1 J is past the bound at every step length: at 100 us its excesses in phi and
+             * dphi are inside the rounding allowance, that in ddphi (0.1 J dt) is not. */
             const int want = m < 3;
             if (pm3r_setpoint_plausible(&a, &b, steps[k], j) != want) {
                 fail_msg("dt %u us, case %d: plausible %d, want %d", (unsigned)steps[k], m, !want, want);
@@ -168,11 +169,11 @@ static void test_a_step_past_twice_the_jerk_limit_is_refused(void **s)
 }
 
 /* Each derivative on its own: the cubic of J with one quantity (phi, dphi or ddphi) replaced by
- * that of 2.1 J, so that only that one's step is past its bound. */
+ * that of 4 J, so that only that one's step is past its bound (by 2 J's remainder). */
 static void test_each_derivative_is_checked(void **s)
 {
     (void)s;
-    const double one[3] = {1.0, 1.0, 1.0}, far[3] = {2.1, 2.1, 2.1};
+    const double one[3] = {1.0, 1.0, 1.0}, far[3] = {4.0, 4.0, 4.0};
     for (int v = 0; v < 2; ++v) {
         for (int q = 0; q < 3; ++q) {
             enabled(kVariants[v]);

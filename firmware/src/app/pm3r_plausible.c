@@ -39,12 +39,18 @@ int pm3r_setpoint_plausible(const pm3r_drive_knot *prev, const pm3r_drive_knot *
     const int64_t bound_phi = per_us(per_us(per_us(j * (INT64_C(1) << J_TO_PHI), dt_us), dt_us), dt_us) / 3;
     const int64_t bound_dphi = per_us(per_us(j * (INT64_C(1) << J_TO_DPHI), dt_us), dt_us);
     const int64_t bound_ddphi = per_us(2 * j * (INT64_C(1) << J_TO_DDPHI), dt_us);
-    /* Rounding: 8 LSBs for the two values compared (one LSB each, twice) and the truncations
-     * of per_us; twice an LSB of dphi0 over dt and of ddphi0 over dt^2 / 2. */
-    const int64_t slack_phi = 8 + per_us(INT64_C(2) << DPHI_TO_PHI, dt_us) +
-                              per_us(per_us(INT64_C(1) << DDPHI_TO_PHI, dt_us), dt_us);
-    const int64_t slack_dphi = 8 + per_us(INT64_C(2) << DDPHI_TO_DPHI, dt_us);
-    const int64_t slack_ddphi = 8;
+    /* Rounding: a value is taken as precise to one LSB of the coarser setpoint frame
+     * (SetpointCompact: phi 2^-23 rad, dphi 2^-11 rad/s, ddphi 2^-7 rad/s^2) whichever frame
+     * it came in (a host may round a Setpoint's values that far too), counted twice: the two
+     * values compared, dphi0 over dt, ddphi0 over dt^2 / 2; and 4 LSBs for per_us's
+     * truncations. In Setpoint units: */
+    const int64_t lsb_phi = INT64_C(1) << (PM3R_WIRE_FB_PHI - PM3R_WIRE_FB_C_PHI);       /* 2^8 */
+    const int64_t lsb_dphi = INT64_C(1) << (PM3R_WIRE_FB_DPHI - PM3R_WIRE_FB_C_DPHI);    /* 2^16 */
+    const int64_t lsb_ddphi = INT64_C(1) << (PM3R_WIRE_FB_DDPHI - PM3R_WIRE_FB_C_DDPHI); /* 2^16 */
+    const int64_t slack_phi = 4 + 4 * lsb_phi + per_us(2 * lsb_dphi * (INT64_C(1) << DPHI_TO_PHI), dt_us) +
+                              per_us(per_us(lsb_ddphi * (INT64_C(1) << DDPHI_TO_PHI), dt_us), dt_us);
+    const int64_t slack_dphi = 4 + 4 * lsb_dphi + per_us(2 * lsb_ddphi * (INT64_C(1) << DDPHI_TO_DPHI), dt_us);
+    const int64_t slack_ddphi = 4 + 4 * lsb_ddphi;
     for (int i = 0; i < 3; ++i) {
         const int64_t phi0 = prev->raw[PM3R_DRIVE_PHI][i], phi1 = next->raw[PM3R_DRIVE_PHI][i];
         const int64_t v0 = prev->raw[PM3R_DRIVE_DPHI][i], v1 = next->raw[PM3R_DRIVE_DPHI][i];

@@ -8,14 +8,16 @@
  *   |dphi1 - dphi0 - ddphi0 dt|                <= J dt^2 / 2
  *   |ddphi1 - ddphi0|                          <= J dt
  * The check allows twice these (a trajectory that keeps the machine's jerk limit at its
- * samples may exceed it a little between them) plus the wire's rounding (each value within one
- * LSB, counted twice, and the integer arithmetic's own). J is the machine's dddphi limit.
+ * samples may exceed it a little between them) plus rounding: each value is taken as precise to
+ * one LSB of the coarser setpoint frame, SetpointCompact (phi 2^-23 rad, dphi 2^-11 rad/s,
+ * ddphi 2^-7 rad/s^2), whichever frame it came in, counted twice. J is the machine's dddphi
+ * limit.
  * What it catches: a value altered on the way (a bit flip that the CAN CRC passes) or a stream
  * that jumps, wherever the change is more than twice that allowance: at 1 kHz and
- * J = 1e4 rad/s^3 (the default machine's limit) a change of phi above 6.7e-6 rad (bit 14 of its
- * 2^-31 rad LSB and up), of dphi above 2e-2 rad/s (bit 22 of 2^-27 and up), of ddphi above
- * 40 rad/s^2 (bit 29 of 2^-23 and up). It cannot check dddphi (no derivative of it is sent) nor
- * the first setpoint after ENABLE (none before it). */
+ * J = 1e4 rad/s^3 (the default machine's limit) a change of phi above 9.6e-6 rad (bit 15 of
+ * Setpoint's 2^-31 rad LSB and up), of dphi above 2.4e-2 rad/s (bit 22 of 2^-27 and up), of
+ * ddphi above 40 rad/s^2 (bit 29 of 2^-23 and up). It cannot check dddphi (no derivative of it
+ * is sent) nor the first setpoint after ENABLE (none before it). */
 #ifndef PM3R_PLAUSIBLE_H
 #define PM3R_PLAUSIBLE_H
 

@@ -9,20 +9,18 @@
 
 #include <stddef.h>
 
-#define EXP_ALL_ONES 0x7f800000u /* the bits of +infinity; above it, NaNs */
+/* The bits of the largest finite float, shifted left by one: the bound of within3 that a NaN
+ * or an infinity exceeds. */
+#define FINITE_MAX_2 (0x7f7fffffu << 1)
 
-/* The sign bit is set when one of |v[k]| is beyond the limit whose bits are lim (or NaN, or
- * infinite): lim - bits(|v[k]|) is negative exactly then (both are below 2^31). */
-PM3R_INLINE uint32_t excess3(const float v[3], uint32_t lim)
+/* |v[k]| <= the limit whose bits shifted left by one are lim2, for every k: shifting the bits
+ * left by one drops the sign, and IEEE 754 orders non-negative floats like their bit patterns,
+ * with an infinity and every NaN above each finite limit. The && chain is one load, compare and
+ * branch a value on ARMv7-M (a compare of a shifted register). */
+PM3R_INLINE int within3(const float v[3], uint32_t lim2)
 {
-    return (lim - pm3r_abs_bits_f32(v[0])) | (lim - pm3r_abs_bits_f32(v[1]))
-         | (lim - pm3r_abs_bits_f32(v[2]));
-}
-
-/* The sign bit is set when one of v[k] is a NaN or an infinity. */
-PM3R_INLINE uint32_t nonfinite3(const float v[3])
-{
-    return excess3(v, EXP_ALL_ONES - 1u);
+    return (pm3r_bits_f32(v[0]) << 1) <= lim2 && (pm3r_bits_f32(v[1]) << 1) <= lim2
+        && (pm3r_bits_f32(v[2]) << 1) <= lim2;
 }
 
 /* Which refusal a failed input check is: NOT_FINITE if any input is a NaN or an infinity,
@@ -31,30 +29,31 @@ PM3R_INLINE uint32_t nonfinite3(const float v[3])
 PM3R_NOINLINE static pm3r_status classify_refusal(const pm3r_setpoint_f32 *in,
                                                   const pm3r_wrench_f32 *ext)
 {
-    uint32_t nonfinite = nonfinite3(in->phi) | nonfinite3(in->dphi) | nonfinite3(in->ddphi)
-                       | nonfinite3(in->dddphi);
+    int finite = within3(in->phi, FINITE_MAX_2) && within3(in->dphi, FINITE_MAX_2)
+              && within3(in->ddphi, FINITE_MAX_2) && within3(in->dddphi, FINITE_MAX_2);
     if (ext != NULL) {
-        nonfinite |= nonfinite3(ext->force) | nonfinite3(ext->point) | nonfinite3(ext->moment);
+        finite = finite && within3(ext->force, FINITE_MAX_2)
+              && within3(ext->point, FINITE_MAX_2) && within3(ext->moment, FINITE_MAX_2);
     }
-    return (nonfinite & 0x80000000u) ? PM3R_ERR_NOT_FINITE : PM3R_ERR_INPUT_LIMIT;
+    return finite ? PM3R_ERR_INPUT_LIMIT : PM3R_ERR_NOT_FINITE;
 }
 
-/* The input checks: integer compares of the bit patterns, branch-free on the way through
- * (NOT_FINITE and INPUT_LIMIT are told apart only on refusal). The limits were checked positive
- * and finite by pm3r_init_f32, so their bits need no masking. */
+/* The input checks: integer compares of the bit patterns, stopping at the first value past
+ * its limit (NOT_FINITE and INPUT_LIMIT are told apart only on refusal). The limits were
+ * checked positive and finite by pm3r_init_f32, so their bits need no masking. */
 PM3R_INLINE pm3r_status check_inputs(const pm3r_limits_f32 *lim, const pm3r_setpoint_f32 *in,
                                      const pm3r_wrench_f32 *ext)
 {
-    uint32_t bad = excess3(in->phi, pm3r_bits_f32(lim->phi_max))
-                 | excess3(in->dphi, pm3r_bits_f32(lim->dphi_max))
-                 | excess3(in->ddphi, pm3r_bits_f32(lim->ddphi_max))
-                 | excess3(in->dddphi, pm3r_bits_f32(lim->dddphi_max));
+    int ok = within3(in->phi, pm3r_bits_f32(lim->phi_max) << 1)
+          && within3(in->dphi, pm3r_bits_f32(lim->dphi_max) << 1)
+          && within3(in->ddphi, pm3r_bits_f32(lim->ddphi_max) << 1)
+          && within3(in->dddphi, pm3r_bits_f32(lim->dddphi_max) << 1);
     if (ext != NULL) {
-        bad |= excess3(ext->force, pm3r_bits_f32(lim->force_max))
-             | excess3(ext->point, pm3r_bits_f32(lim->point_max))
-             | excess3(ext->moment, pm3r_bits_f32(lim->moment_max));
+        ok = ok && within3(ext->force, pm3r_bits_f32(lim->force_max) << 1)
+          && within3(ext->point, pm3r_bits_f32(lim->point_max) << 1)
+          && within3(ext->moment, pm3r_bits_f32(lim->moment_max) << 1);
     }
-    if ((bad & 0x80000000u) == 0u) {
+    if (ok) {
         return PM3R_OK;
     }
     return classify_refusal(in, ext);
@@ -70,7 +69,7 @@ PM3R_INLINE pm3r_status check_inputs(const pm3r_limits_f32 *lim, const pm3r_setp
  * with z x v = [-v_y, v_x, 0], dx = dphi_x etc.; d/dt(Rz v) = Rz (dv/dt + dz z x v).
  * In platform axes, omega_b = R^T omega = Rx^T Ry^T (w + dz z) = [dx - sy dz,
  * cx dy + sx cy dz, -sx dy + cx cy dz] and alpha_b = R^T alpha = Rx^T Ry^T (a + ddz z). */
-PM3R_INLINE void orientation(const pm3r_setpoint_f32 *in, pm3r_pose_state_f32 *st, float jerk[3])
+PM3R_INLINE void attitude(const pm3r_setpoint_f32 *in, pm3r_kin_state_f32 *st, float jerk[3])
 {
     float *omega = st->omega, *alpha = st->alpha;
     float sn[3], cs[3];
@@ -133,15 +132,15 @@ PM3R_INLINE void orientation(const pm3r_setpoint_f32 *in, pm3r_pose_state_f32 *s
  * docs/model.md's q = e.s - sqrt((e.s)^2 - s.s + l^2) is the same root; this form never subtracts
  * two numbers near l, so q keeps the relative accuracy of its inputs. The discriminant
  * l^2 - |s_perp|^2 is negative when the chain cannot be assembled. */
-typedef struct chain_pos_f32 {
+typedef struct chain_pos {
     float er;      /* m, e.r */
     float sp[3];   /* m, s_perp */
     float p2;      /* m^2, |s_perp|^2 */
     float disc;    /* m^2, l^2 - |s_perp|^2 */
-} chain_pos_f32;
+} chain_pos;
 
 PM3R_INLINE void chain_position(const pm3r_chain_const_f32 *C, const float R[3][3],
-                                pm3r_chain_pose_f32 *ch, chain_pos_f32 *p)
+                                pm3r_chain_state_f32 *ch, chain_pos *p)
 {
     pm3r_mat3_mul_f32(ch->r, R, C->a);
     p->er = pm3r_dot3_f32(C->e, ch->r);
@@ -152,21 +151,22 @@ PM3R_INLINE void chain_position(const pm3r_chain_const_f32 *C, const float R[3][
     p->disc = C->l2 - p->p2;
 }
 
-pm3r_status pm3r_pose_f32(const pm3r_instance_f32 *restrict S,
-                          const pm3r_setpoint_f32 *restrict in,
-                          const pm3r_wrench_f32 *restrict ext, pm3r_pose_state_f32 *restrict st,
-                          pm3r_kin_f32 *restrict kin)
+PM3R_OPT_O2
+pm3r_status pm3r_kin_run_f32(const pm3r_instance_f32 *restrict S,
+                             const pm3r_setpoint_f32 *restrict in,
+                             const pm3r_wrench_f32 *restrict ext, pm3r_kin_state_f32 *restrict st,
+                             pm3r_kin_f32 *restrict kin)
 {
     const pm3r_status status = check_inputs(&S->limits, in, ext);
     if (status != PM3R_OK) {
         return status;
     }
     float jerk[3]; /* rad/s^3 */
-    orientation(in, st, jerk);
+    attitude(in, st, jerk);
 
-    pm3r_chain_pose_f32 *ch0 = &st->chain[0], *ch1 = &st->chain[1], *ch2 = &st->chain[2];
+    pm3r_chain_state_f32 *ch0 = &st->chain[0], *ch1 = &st->chain[1], *ch2 = &st->chain[2];
     const pm3r_chain_const_f32 *C0 = &S->chain[0], *C1 = &S->chain[1], *C2 = &S->chain[2];
-    chain_pos_f32 p0, p1, p2;
+    chain_pos p0, p1, p2;
     chain_position(C0, st->R, ch0, &p0);
     chain_position(C1, st->R, ch1, &p1);
     chain_position(C2, st->R, ch2, &p2);
@@ -258,14 +258,14 @@ pm3r_status pm3r_pose_f32(const pm3r_instance_f32 *restrict S,
 pm3r_status pm3r_ik_step_f32(const pm3r_instance_f32 *restrict S,
                              const pm3r_setpoint_f32 *restrict in, pm3r_kin_f32 *restrict out)
 {
-    pm3r_pose_state_f32 st;
-    const pm3r_status status = pm3r_pose_f32(S, in, NULL, &st, out);
+    pm3r_kin_state_f32 st;
+    const pm3r_status status = pm3r_kin_run_f32(S, in, NULL, &st, out);
     if (status != PM3R_OK) {
         return status;
     }
     pm3r_motion_f32 mo;
-    pm3r_chain_motion_f32(&S->chain[0], &st, 0, 0, &mo, out);
-    pm3r_chain_motion_f32(&S->chain[1], &st, 1, 0, &mo, out);
-    pm3r_chain_motion_f32(&S->chain[2], &st, 2, 0, &mo, out);
+    pm3r_chain_rates_f32(&S->chain[0], &st, 0, 0, &mo, out);
+    pm3r_chain_rates_f32(&S->chain[1], &st, 1, 0, &mo, out);
+    pm3r_chain_rates_f32(&S->chain[2], &st, 2, 0, &mo, out);
     return PM3R_OK;
 }

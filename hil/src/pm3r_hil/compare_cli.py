@@ -27,25 +27,27 @@ from pm3r_hil.bounds import COMPARE_BOUNDS as B
 from pm3r_hil.bounds import add_bounded
 from pm3r_hil.bus import PLANT_CHANNEL, NativeVerdict, in_vm, provision_native
 from pm3r_hil.exchange import exchange
-from pm3r_hil.logs import add_verbosity_options
+from pm3r_hil.locations import LocationError
 from pm3r_hil.protocol import ProtocolError
 from pm3r_hil.reference import ReferenceModelError
 from pm3r_hil.run_cli import (
     CYCLE_RATE_DEFAULT,
-    DEFAULT_PARAMS,
     EXIT_CANNOT_RUN,
     EXIT_FAILED,
-    TOP,
     Prepared,
     _config,
     _launch,
+    add_run_parser,
+    add_shared_options,
+    bus_spec,
     conclude,
     exchange_in_vm,
     prepare,
+    shared_option_names,
+    use_locations,
 )
 from pm3r_hil.runner import DriveLaunch, RunError, RunRecord
 
-DEFAULT_OUT: Final = TOP / "build" / "hil"
 log = logging.getLogger(__name__)
 # The issue's goal: RMS following error with the feedforward at most this fraction of without.
 GOAL_RATIO: Final = 1.0 / 20.0
@@ -82,21 +84,21 @@ class Case:
         }
 
 
+_EPILOG: Final = (
+    "Exit status: 0 every run passed (and every ratio is within --goal with --require-goal), "
+    "1 otherwise, 2 bad command line, 3 a run could not be made."
+)
+
+
 def add_compare_parser(commands: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    cmp = commands.add_parser(
-        "compare",
-        help="the open-loop check, then closed loop with the feedforward off and on",
-        description=(
-            "Runs `pm3r-hil run` on the trajectory (open loop), then with --closed-loop --ff "
-            "off and --ff on for every case (the product of --trajectory, --plant-params, --kp "
-            "and --substeps), and prints the RMS following error per axis off and on and the "
-            "ratio against the goal. One VM boot for all runs where the bus needs a VM."
-        ),
-        epilog=(
-            "Exit status: 0 every run passed (and every ratio is within --goal with "
-            "--require-goal), 1 otherwise, 2 bad command line, 3 a run could not be made."
-        ),
+    description = (
+        "Runs `pm3r-hil run` on the trajectory (open loop), then with --closed-loop --ff off and "
+        "--ff on for every case (the product of --trajectory, --plant-params, --kp and "
+        "--substeps), and prints the RMS following error per axis off and on and the ratio "
+        "against the goal. One VM boot for all runs where the bus needs a VM."
     )
+    helps = "the open-loop check, then closed loop with the feedforward off and on"
+    cmp = commands.add_parser("compare", help=helps, description=description, epilog=_EPILOG)
     cmp.add_argument(
         "--trajectory", action="append", metavar="NAME|FILE", help="repeatable (coning)"
     )
@@ -109,8 +111,7 @@ def add_compare_parser(commands: argparse._SubParsersAction[argparse.ArgumentPar
         help_text="seconds of each closed-loop run (default: the trajectory's natural length; the "
         "open-loop run always streams that)",
     )
-    cmp.add_argument("--params", type=Path, default=DEFAULT_PARAMS, metavar="FILE")
-    cmp.add_argument("--variant", choices=("f32", "q31"), default="f32")
+    add_shared_options(cmp, B, out=("build/hil", "compare.json and a folder per run"))
     cmp.add_argument(
         "--plant-params",
         type=Path,
@@ -151,9 +152,12 @@ def add_compare_parser(commands: argparse._SubParsersAction[argparse.ArgumentPar
         help_text=f"control cycles per second when the bus is in the VM ({VM_CYCLE_RATE:g}: TCG "
         "carries about 1,700 frames/s and every cycle is four plant frames)",
     )
-    cmp.add_argument("--plant", type=Path, metavar="PROGRAM", help="the pm3r-plant program")
-    cmp.add_argument("--drive", type=Path, metavar="PROGRAM", help="the pm3r-drive program")
-    cmp.add_argument("--drive-arg", action="append", default=[], metavar="ARG")
+    cmp.add_argument(
+        "--plant",
+        type=Path,
+        metavar="PROGRAM",
+        help="the pm3r-plant program ($PM3R_PLANT, else the source tree's build/host/pm3r-plant)",
+    )
     add_bounded(
         cmp,
         "--settle",
@@ -178,10 +182,6 @@ def add_compare_parser(commands: argparse._SubParsersAction[argparse.ArgumentPar
     add_bounded(
         cmp, "--step-timeout", B, "lockstep: seconds per setpoint (5)", default=5.0, metavar="S"
     )
-    cmp.add_argument("--bus", choices=("auto", "native", "vm"), default="auto")
-    cmp.add_argument("--out", type=Path, default=DEFAULT_OUT, metavar="DIR")
-    cmp.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
-    add_verbosity_options(cmp)
     cmp.set_defaults(run=compare_command)
 
 
@@ -198,46 +198,23 @@ def cases(args: argparse.Namespace) -> list[Case]:
 def run_namespace(
     args: argparse.Namespace, trajectory: str, case: Case | None, ff: str | None
 ) -> argparse.Namespace:
-    """The `pm3r-hil run` options of one run (case None: the open-loop one)."""
-    closed = case is not None
-    duration = args.duration if closed else None
-    drive_args = ("--kp", f"{case.kp:g}") if case is not None and case.kp is not None else ()
-    return argparse.Namespace(
-        trajectory=trajectory,
-        rate=args.rate,
-        duration=duration,
-        params=args.params,
-        variant=args.variant,
-        timing="lockstep",
-        channel="vcan0",
-        step_timeout=args.step_timeout,
-        force=None,
-        point=None,
-        moment=None,
-        decomp=False,
-        attach=False,
-        drive=args.drive,
-        drive_arg=list(args.drive_arg),
-        closed_loop=closed,
-        plant_params=case.plant_params if case is not None else None,
-        ff=ff,
-        plant_channel=None,
-        plant_log=None,
-        plant=args.plant if closed else None,
-        cycle_rate=args.cycle_rate if closed else None,
-        substeps=case.substeps if case is not None else None,
-        plant_arg=None,
-        hold=None,
-        settle=args.settle if closed else None,
-        no_plots=args.no_plots,
-        quiet=args.quiet,
-        verbose=args.verbose,
-        kp_args=drive_args,
-        # run's defaults for what compare does not vary (its lockstep verification runs).
-        profile="verification",
-        full_status_every=100,
-        jitter_ms=None,
-    )
+    """The `pm3r-hil run` options of one run (case None: the open-loop one): run's defaults
+    (its parser's: lockstep, verification profile, no wrench), compare's values of the options
+    both have, and the case's."""
+    parser = argparse.ArgumentParser()
+    add_run_parser(parser.add_subparsers())
+    ns = parser.parse_args(["run"])
+    for name in [*shared_option_names(), "rate", "step_timeout"]:
+        setattr(ns, name, getattr(args, name))
+    ns.trajectory, ns.drive_arg, ns.kp_args = trajectory, list(args.drive_arg), ()
+    if case is not None:
+        for name in ("duration", "plant", "cycle_rate", "settle"):  # closed loop only
+            setattr(ns, name, getattr(args, name))
+        ns.closed_loop, ns.ff = True, ff
+        ns.plant_params, ns.substeps = case.plant_params, case.substeps
+        if case.kp is not None:
+            ns.kp_args = ("--kp", f"{case.kp:g}")
+    return ns
 
 
 @dataclass
@@ -251,13 +228,14 @@ class Planned:
 
 
 def compare_command(args: argparse.Namespace) -> int:
+    use_locations(args)
     out = Path(args.out).absolute()
     all_cases = cases(args)
-    native = _native(args)
-    if native is None or not native.usable:
-        # The bus will be in the VM: its slower control cycle (the table says which).
-        args.cycle_rate = args.vm_cycle_rate
     try:
+        native = _native(args)
+        if native is None or not native.usable:
+            # The bus will be in the VM: its slower control cycle (the table says which).
+            args.cycle_rate = args.vm_cycle_rate
         if not (math.isfinite(args.goal) and args.goal > 0.0):
             raise RunError(f"--goal must be a positive ratio, got {args.goal}")
         planned: list[Planned] = []
@@ -272,7 +250,7 @@ def compare_command(args: argparse.Namespace) -> int:
                 )
         launch = _launch(planned[0].namespace)
         assert launch is not None
-    except (ReferenceModelError, ProtocolError, RunError) as exc:
+    except (ReferenceModelError, ProtocolError, RunError, LocationError) as exc:
         log.error("%s", exc)
         return EXIT_CANNOT_RUN
     try:
@@ -316,10 +294,17 @@ def _plan(
 
 
 def _native(args: argparse.Namespace) -> NativeVerdict | None:
-    """The native buses (drives' and plant's), or None with --bus vm."""
+    """The native buses (drives' and plant's), or None with --bus vm; RunError for an adapter
+    other than SocketCAN or bit rates that cannot be set (run's rules)."""
+    spec = bus_spec(args)
+    if spec.interface != "socketcan":
+        raise RunError(
+            f"--interface {spec.interface}: compare starts pm3r-drive and pm3r-plant, which "
+            "run on SocketCAN only (pm3r-hil run --attach drives other adapters, open loop)"
+        )
     if args.bus == "vm":
         return None
-    verdicts = [provision_native(c) for c in ("vcan0", PLANT_CHANNEL)]
+    verdicts = [provision_native(c) for c in dict.fromkeys((args.channel, PLANT_CHANNEL))]
     bad = [v for v in verdicts if not v.usable]
     return bad[0] if bad else NativeVerdict(True, False, "; ".join(v.reason for v in verdicts))
 
