@@ -4,12 +4,18 @@
 
 #include "pm3r_wire.h"
 
-/* x dt_us / 1e6 (x in some unit per second), within one unit (the last division truncates).
- * No overflow for |x| <= 2^58 and dt_us < 2^24: |x / 1e6| dt_us < 2^62, |x mod 1e6| dt_us < 2^44. */
-static int64_t per_us(int64_t x, uint32_t dt_us)
+/* x h 2^-32, x in some unit per second and h a time step in 2^-32 s: x times that step,
+ * truncated towards zero. By 32-bit halves, so that no product overflows and no division is
+ * needed (a Cortex-M0+ divides 64-bit numbers in software, some 2,000 instructions each): for
+ * |x| <= 2^58 and h < 2^37 (a step below 32 s) every partial product is below 2^63 and so is the
+ * result (at most 2^58 x 2^5). */
+static int64_t per_s(int64_t x, uint64_t h)
 {
-    const int64_t q = x / 1000000, r = x % 1000000;
-    return q * (int64_t)dt_us + r * (int64_t)dt_us / 1000000;
+    const uint64_t ux = x < 0 ? (uint64_t)(-x) : (uint64_t)x;
+    const uint64_t xh = ux >> 32, xl = ux & UINT64_C(0xFFFFFFFF);
+    const uint64_t hh = h >> 32, hl = h & UINT64_C(0xFFFFFFFF);
+    const uint64_t y = ((xh * hh) << 32) + xh * hl + xl * hh + ((xl * hl) >> 32);
+    return x < 0 ? -(int64_t)y : (int64_t)y;
 }
 
 static int64_t abs64(int64_t x)
@@ -34,31 +40,34 @@ int pm3r_setpoint_plausible(const pm3r_drive_knot *prev, const pm3r_drive_knot *
         J_TO_DDPHI = PM3R_WIRE_FB_DDPHI - PM3R_WIRE_FB_DDDPHI     /* 6 */
     };
     const int64_t j = jerk_raw;
+    /* The step in 2^-32 s, rounded to nearest (dt_us < 2^24: no overflow): its relative error,
+     * below 2^-33, is far inside the rounding allowance below. The one division here. */
+    const uint64_t h = (((uint64_t)dt_us << 32) + 500000u) / 1000000u;
     /* Twice the Taylor remainders: 2 J dt^3 / 6 in 2^-31 rad (|.| < 2^58), 2 J dt^2 / 2 in
      * 2^-27 rad/s, 2 J dt in 2^-23 rad/s^2. */
-    const int64_t bound_phi = per_us(per_us(per_us(j * (INT64_C(1) << J_TO_PHI), dt_us), dt_us), dt_us) / 3;
-    const int64_t bound_dphi = per_us(per_us(j * (INT64_C(1) << J_TO_DPHI), dt_us), dt_us);
-    const int64_t bound_ddphi = per_us(2 * j * (INT64_C(1) << J_TO_DDPHI), dt_us);
+    const int64_t bound_phi = per_s(per_s(per_s(j * (INT64_C(1) << J_TO_PHI), h), h), h) / 3;
+    const int64_t bound_dphi = per_s(per_s(j * (INT64_C(1) << J_TO_DPHI), h), h);
+    const int64_t bound_ddphi = per_s(2 * j * (INT64_C(1) << J_TO_DDPHI), h);
     /* Rounding: a value is taken as precise to one LSB of the coarser setpoint frame
      * (SetpointCompact: phi 2^-23 rad, dphi 2^-11 rad/s, ddphi 2^-7 rad/s^2) whichever frame
      * it came in (a host may round a Setpoint's values that far too), counted twice: the two
-     * values compared, dphi0 over dt, ddphi0 over dt^2 / 2; and 4 LSBs for per_us's
-     * truncations. In Setpoint units: */
+     * values compared, dphi0 over dt, ddphi0 over dt^2 / 2; and 16 LSBs for per_s's
+     * truncations and the step's rounding. In Setpoint units: */
     const int64_t lsb_phi = INT64_C(1) << (PM3R_WIRE_FB_PHI - PM3R_WIRE_FB_C_PHI);       /* 2^8 */
     const int64_t lsb_dphi = INT64_C(1) << (PM3R_WIRE_FB_DPHI - PM3R_WIRE_FB_C_DPHI);    /* 2^16 */
     const int64_t lsb_ddphi = INT64_C(1) << (PM3R_WIRE_FB_DDPHI - PM3R_WIRE_FB_C_DDPHI); /* 2^16 */
-    const int64_t slack_phi = 4 + 4 * lsb_phi + per_us(2 * lsb_dphi * (INT64_C(1) << DPHI_TO_PHI), dt_us) +
-                              per_us(per_us(lsb_ddphi * (INT64_C(1) << DDPHI_TO_PHI), dt_us), dt_us);
-    const int64_t slack_dphi = 4 + 4 * lsb_dphi + per_us(2 * lsb_ddphi * (INT64_C(1) << DDPHI_TO_DPHI), dt_us);
-    const int64_t slack_ddphi = 4 + 4 * lsb_ddphi;
+    const int64_t slack_phi = 16 + 4 * lsb_phi + per_s(2 * lsb_dphi * (INT64_C(1) << DPHI_TO_PHI), h) +
+                              per_s(per_s(lsb_ddphi * (INT64_C(1) << DDPHI_TO_PHI), h), h);
+    const int64_t slack_dphi = 16 + 4 * lsb_dphi + per_s(2 * lsb_ddphi * (INT64_C(1) << DDPHI_TO_DPHI), h);
+    const int64_t slack_ddphi = 16 + 4 * lsb_ddphi;
     for (int i = 0; i < 3; ++i) {
         const int64_t phi0 = prev->raw[PM3R_DRIVE_PHI][i], phi1 = next->raw[PM3R_DRIVE_PHI][i];
         const int64_t v0 = prev->raw[PM3R_DRIVE_DPHI][i], v1 = next->raw[PM3R_DRIVE_DPHI][i];
         const int64_t a0 = prev->raw[PM3R_DRIVE_DDPHI][i], a1 = next->raw[PM3R_DRIVE_DDPHI][i];
         /* dphi0 dt in 2^-31 rad: |dphi0 2^4| <= 2^35; ddphi0 dt^2 / 2: |ddphi0 2^7| <= 2^38. */
-        const int64_t phi_pred = phi0 + per_us(v0 * (INT64_C(1) << DPHI_TO_PHI), dt_us) +
-                                 per_us(per_us(a0 * (INT64_C(1) << (DDPHI_TO_PHI - 1)), dt_us), dt_us);
-        const int64_t dphi_pred = v0 + per_us(a0 * (INT64_C(1) << DDPHI_TO_DPHI), dt_us);
+        const int64_t phi_pred = phi0 + per_s(v0 * (INT64_C(1) << DPHI_TO_PHI), h) +
+                                 per_s(per_s(a0 * (INT64_C(1) << (DDPHI_TO_PHI - 1)), h), h);
+        const int64_t dphi_pred = v0 + per_s(a0 * (INT64_C(1) << DDPHI_TO_DPHI), h);
         if (abs64(phi1 - phi_pred) > bound_phi + slack_phi ||
             abs64(v1 - dphi_pred) > bound_dphi + slack_dphi ||
             abs64(a1 - a0) > bound_ddphi + slack_ddphi) {
