@@ -428,8 +428,10 @@ static void test_setpoint_compact_checks(void **s)
             compact_frame(&g, 1u, bad_t[i], c);
             assert_refused(d, p, &g, &d->cnt.refused);
         }
-        /* The longest step, 2^15 - 1 us, is taken; then a ddphi step of 200 rad/s^2 in 1 us:
-         * dddphi clamped to +1e4 rad/s^3 (the default machine's limit, 1e4 2^17). */
+        /* The longest step, 2^15 - 1 us, is taken; then a ddphi step of 2 LSBs (2^-6 rad/s^2)
+         * in 1 us, a quotient of 15625 rad/s^3: dddphi clamped to +1e4 rad/s^3 (the default
+         * machine's limit, 1e4 2^17). A larger step would be one no trajectory within the
+         * limit makes, refused by the step check (pm3r_plausible.h). */
         pm3r_can_frame g;
         compact_frame(&g, 1u, 32767u, c);
         fake_send_frame(d, p, &g);
@@ -438,8 +440,12 @@ static void test_setpoint_compact_checks(void **s)
         assert_int_equal(newest_knot(d)->seq, 1u);
         int32_t b[3][3];
         memcpy(b, c, sizeof b);
-        b[2][0] = c[2][0] + 25600 > 25600 ? 25600 : c[2][0] + 25600;
-        b[2][1] = c[2][1] - 25600 < -25600 ? -25600 : c[2][1] - 25600;
+        for (int i = 0; i < 3; ++i) {
+            /* phi moved on by dphi x 1 us (2^-11 rad/s x 1e-6 s = 2^12 1e-6 of 2^-23 rad). */
+            b[0][i] = c[0][i] + (int32_t)lround((double)c[1][i] * 4096.0 / 1e6);
+        }
+        b[2][0] = c[2][0] + 2;
+        b[2][1] = c[2][1] - 2;
         compact_frame(&g, 2u, 32768u, b);
         fake_send_frame(d, p, &g);
         assert_int_equal(d->cnt.setpoints, 3u);
@@ -508,6 +514,45 @@ static void test_group_in_compact(void **s)
     }
 }
 
+/* The step check (pm3r_plausible.h) holds for SetpointCompact as for Setpoint (both are decoded
+ * into one setpoint first): phi_x bit 25 (1/64 rad, in range) of setpoint 10 flipped is refused
+ * and counted in bad range, and 11 is taken with the gap flagged; the same stream in Setpoint
+ * frames is refused alike. */
+static void test_setpoint_compact_step_check(void **s)
+{
+    (void)s;
+    for (int v = 0; v < 2; ++v) {
+        for (int compact = 0; compact <= 1; ++compact) {
+            enabled(&drive[0], &port[0], kVariants[v], PM3R_DRIVE_PROFILE_VERIFICATION);
+            for (unsigned k = 0; k < 20u; ++k) {
+                pm3r_can_frame f;
+                if (compact) {
+                    coning_compact(&f, k, k * STEP_US);
+                } else {
+                    coning_setpoint(&f, (uint16_t)k, k * STEP_US);
+                }
+                if (k == 10u && compact) {
+                    /* Bit 17 of its 2^-23 rad: the same 1/64 rad. */
+                    struct pm3r_can_setpoint_compact_t c;
+                    assert_int_equal(pm3r_can_setpoint_compact_unpack(&c, f.data, f.len), 0);
+                    c.phi_x ^= INT32_C(1) << 17;
+                    (void)pm3r_can_setpoint_compact_pack(f.data, &c, sizeof f.data);
+                } else if (k == 10u) {
+                    struct pm3r_can_setpoint_t c;
+                    assert_int_equal(pm3r_can_setpoint_unpack(&c, f.data, f.len), 0);
+                    c.phi_x ^= INT32_C(1) << 25;
+                    (void)pm3r_can_setpoint_pack(f.data, &c, sizeof f.data);
+                }
+                fake_send_frame(&drive[0], &port[0], &f);
+            }
+            assert_int_equal(drive[0].cnt.bad_range, 1u);
+            assert_int_equal(drive[0].cnt.setpoints, 19u);
+            assert_int_equal(drive[0].cnt.seq_gap, 1u);
+            assert_int_equal(drive[0].state, PM3R_DRIVE_ENABLED);
+        }
+    }
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -518,6 +563,7 @@ int main(void)
         cmocka_unit_test(test_setpoint_compact),
         cmocka_unit_test(test_setpoint_compact_checks),
         cmocka_unit_test(test_group_in_compact),
+        cmocka_unit_test(test_setpoint_compact_step_check),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

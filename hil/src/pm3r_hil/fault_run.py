@@ -599,33 +599,35 @@ def _flip_lsb(ctx: Context, out: Outcome) -> str:
     return b.conclude(out, f"used unnoticed; q error at 10 {b.q_error(10):.1e} m")
 
 
-def _flip_mid(ctx: Context, out: Outcome) -> str:
-    b = _flip(ctx, out, 25)  # 2^25 x 2^-31 rad = 1/64 rad: in range
-    others = [k for k in range(COUNT) if k != 10]
-    err = b.q_error(10)
-    _unnoticed(b, out, " (in range: the drive cannot tell)")
-    out.check(
-        "status 10 off the reference by > 100 tolerances (the bridge sees it)", err > 100 * Q_TOL_M
-    )
-    out.check("every other status within tolerance (11 is 11's own)", b.values_ok(others))
-    out.check("no fault", not any(b.faults_of().values()))
-    return b.conclude(out, f"used: q error at 10 {1e3 * err:.3f} mm, 11 exact again")
-
-
-def _flip_range(ctx: Context, out: Outcome) -> str:
-    b = _flip(ctx, out, 31)  # the sign bit: phi_x moves by 1 rad, past +-0.5
+def _flip_refused(ctx: Context, out: Outcome, bit: int, why: str) -> str:
+    """A flip the drives refuse before use: counted in bad_range, like a drop otherwise."""
+    b = _flip(ctx, out, bit)
     others = [k for k in range(COUNT) if k != 10]
     out.check(
-        "10 refused: cnt_bad_range +1, no status",
+        "10 refused: cnt_bad_range +1 on every drive (not refused as late), no status",
         all(b.delta(n, "bad_range") == 1 for n in b.record.nodes)
+        and all(b.delta(n, "refused") == 0 for n in b.record.nodes)
         and not any(10 in r.status for r in b.record.nodes.values()),
     )
     out.check(
-        "11 gap-flagged, every other answered within tolerance",
+        "11 gap-flagged, every other answered within tolerance (the flip reached no servo)",
         b.gap_flagged_at() == {11} and b.all_answered(others) and b.values_ok(others),
     )
     out.check("no fault", not any(b.faults_of().values()))
-    return b.conclude(out, "out of range: counted bad_range, 11 gap-flagged, no fault")
+    return b.conclude(out, f"{why}: counted bad_range, 11 gap-flagged, no fault")
+
+
+def _flip_mid(ctx: Context, out: Outcome) -> str:
+    # 2^25 x 2^-31 rad = 1/64 rad: in range and within the limits, but from setpoint 9, 1 ms
+    # earlier, no trajectory within the machine's jerk limit moves phi_x that far (about
+    # 3.3e-6 rad beyond the Taylor prediction at most): the drives' step check
+    # (pm3r_plausible.h) refuses it.
+    return _flip_refused(ctx, out, 25, "implausible step")
+
+
+def _flip_range(ctx: Context, out: Outcome) -> str:
+    # The sign bit: phi_x moves by 1 rad, past +-0.5.
+    return _flip_refused(ctx, out, 31, "out of range")
 
 
 def _babble(ctx: Context, out: Outcome) -> str:
@@ -825,7 +827,7 @@ SCENARIOS: Final = (
     Scenario("flip_lsb", "phi_x LSB flipped: in range, used, within tolerance", _flip_lsb),
     Scenario(
         "flip_in_range",
-        "phi_x bit 25 flipped: in range, used; status off, bridge sees it",
+        "phi_x bit 25 flipped: in range, refused by the step check (bad_range), like a drop",
         _flip_mid,
         fast=True,
     ),
