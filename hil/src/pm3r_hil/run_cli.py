@@ -50,7 +50,7 @@ from pm3r_hil.locations import LocationError, default_drive_path, default_plant_
 from pm3r_hil.logs import add_verbosity_options, verbosity_argv
 from pm3r_hil.planning import expected_at, make_plan
 from pm3r_hil.protocol import Profile, Protocol, ProtocolError, Variant, Vec3, Wrench, package_data
-from pm3r_hil.realtime import JITTER_MS_MAX, JITTER_MS_NATIVE, JITTER_MS_VM
+from pm3r_hil.realtime import JITTER_MS_NATIVE, JITTER_MS_VM
 from pm3r_hil.reference import (
     Expected,
     ParamsStruct,
@@ -474,10 +474,8 @@ def _jitter(args: argparse.Namespace, timing: Timing) -> float | None:
         return None
     if timing != "realtime":
         raise RunError("--jitter-ms: only with --realtime")
-    jitter = float(args.jitter_ms)
-    if not (math.isfinite(jitter) and 0.0 <= jitter <= JITTER_MS_MAX):
-        raise RunError(f"--jitter-ms must be 0..{JITTER_MS_MAX:g} ms, got {args.jitter_ms}")
-    return jitter
+    # Its range is the parser's (bounds.py): refused before anything starts.
+    return float(args.jitter_ms)
 
 
 def _wrench(args: argparse.Namespace) -> Wrench | None:
