@@ -18,10 +18,10 @@ whenever a DBC or the script changes, before anything that includes the headers 
                                                       stem unless --protocol says)
 
 Before generating it checks what the C code relies on and the DBC cannot express: the
-per-node messages (pm3r: Fault, Command, Status, Decomp, Servo, Compact, Heartbeat;
-pm3r_plant: PlantTorque; _1 to _3) sit at their base ID + node and have the same layout, so
-that node-1 functions pack every node's frames at the node's ID; every frame is CAN FD with a
-standard ID. A DBC that fails a check generates nothing.
+per-node messages (pm3r: Fault, Command, Status, Decomp, Servo, Compact, Heartbeat,
+ParamReply, ParamRequest; pm3r_plant: PlantTorque; _1 to _3) sit at their base ID + node and
+have the same layout, so that node-1 functions pack every node's frames at the node's ID; every
+frame is CAN FD with a standard ID. A DBC that fails a check generates nothing.
 
 The generated C holds one copy per message family: the broadcast messages and node 1's
 message of each per-node family (pm3r_can_status_1_pack, struct pm3r_can_status_1_t, ...),
@@ -91,6 +91,8 @@ PROTOCOLS = {
             "Servo": 0x120,
             "Compact": 0x130,
             "Heartbeat": 0x700,
+            "ParamReply": 0x580,
+            "ParamRequest": 0x600,
         },
         broadcast={"Setpoint": 0x080, "Wrench": 0x081, "SetpointCompact": 0x082},
         banner=PM3R_BANNER,

@@ -182,5 +182,25 @@ LIMITS_KEY: Final = "limits"
 CHAINS: Final = 3
 
 
+@dataclass(frozen=True)
+class Gain:
+    """A servo gain the parameter service reads and writes by index (after the machine's
+    fields): a member of pm3r_drive_config and pm3r_servo_params, checked by the servo's own
+    rules (pm3r_servo_params_ok) as a whole."""
+
+    name: str
+    rule: str
+    unit: str
+    doc: str
+
+
+GAINS: Final = (
+    Gain("kp", "positive", "1/s", "position loop gain: (0, pi fv]"),
+    Gain("fv", "positive", "Hz", "velocity loop crossover: fv T <= 1/4"),
+    Gain("fi", "non_negative", "Hz", "integral corner: [0, fv / 2]"),
+    Gain("following_error_max", "positive", "rad", "fault threshold: (0, 256]"),
+)
+
+
 def group(name: str) -> tuple[Field, ...]:
     return tuple(f for f in FIELDS if f.group == name)

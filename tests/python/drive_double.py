@@ -143,6 +143,7 @@ class DriveDouble:
                 "token": token,
                 "node": node,
                 "time_us": 0,
+                "param_id": 0,
                 **counters,
             },
         )
@@ -241,6 +242,8 @@ class DriveDouble:
                         "seq": int(sig["seq"]),
                         "time_us": int(sig["time_us"]),
                         "detail": 0,
+                        "param_id": 0,
+                        "peer_param_id": 0,
                     },
                 )
             if k in self.inj.drop_status.get(node, set()):

@@ -19,6 +19,8 @@ def _fault_frame(node: int, fault: int, detail: int, seq: int, time_us: int) -> 
             "seq": seq,
             "time_us": time_us,
             "detail": detail,
+            "param_id": 0,
+            "peer_param_id": 0,
         }
     )
     return can.Message(arbitration_id=msg.frame_id, data=data, is_fd=True, is_extended_id=False)
@@ -39,4 +41,5 @@ def test_the_dbc_value_table_has_peer() -> None:
         signal = msg.get_signal_by_name("fault")
         assert signal.choices is not None
         assert str(signal.choices[5]) == "PEER"
-        assert signal.maximum == 5
+        assert str(signal.choices[6]) == "PARAMS"  # the last: ENABLE with another set
+        assert signal.maximum == 6

@@ -222,6 +222,6 @@ def test_every_frame_python_c_python(echo_program: Path) -> None:
     protocol = Protocol()
     cases = echo_cases(list(protocol.db.messages), random.Random(20240601))
     names = {m.name for m, _, _ in cases}
-    # 3 x 7 per-node, Setpoint, Wrench, SetpointCompact
-    assert len(names) == len(protocol.db.messages) == 24
+    # 3 x 9 per-node, Setpoint, Wrench, SetpointCompact
+    assert len(names) == len(protocol.db.messages) == 30
     check_echo(echo_program, cases)

@@ -320,6 +320,7 @@ void fake_send_frame(pm3r_drive *d, fake_port *f, const pm3r_can_frame *frame)
 {
     (void)fake_port_inject(f, frame);
     (void)pm3r_drive_poll(d);
+    (void)pm3r_param_work(d); /* as a port's main loop, outside the control cycle */
 }
 
 void fake_send_command(pm3r_drive *d, fake_port *f, unsigned command, unsigned token)
@@ -390,6 +391,7 @@ void fake_group_settle(fake_group *g)
                 continue;
             }
             (void)pm3r_drive_poll(&g->drive[n]);
+            (void)pm3r_param_work(&g->drive[n]);
             moved += route(g, n);
         }
         if (moved == 0u) {

@@ -129,7 +129,8 @@ int fake_to_raw(double x, int fb, int32_t *out);
 int fake_drive_init(pm3r_drive *d, fake_port *f, unsigned node, pm3r_drive_variant variant,
                     pm3r_drive_timing timing);
 
-/* Injects one frame and lets the drive take it (pm3r_drive_poll). */
+/* Injects one frame and lets the drive take it (pm3r_drive_poll), then carries out the
+ * parameter service's queued work (pm3r_param_work), as a port's main loop does. */
 void fake_send_frame(pm3r_drive *d, fake_port *f, const pm3r_can_frame *frame);
 
 /* Sends the drive a command (output_mode and decomp_stream 0). */

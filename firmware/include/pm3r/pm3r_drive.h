@@ -156,7 +156,8 @@ typedef enum pm3r_drive_fault {
     PM3R_DRIVE_FAULT_WATCHDOG = 2,
     PM3R_DRIVE_FAULT_ENCODER = 3,        /* closed loop: no new encoder count in a cycle */
     PM3R_DRIVE_FAULT_FOLLOWING_ERROR = 4, /* closed loop: |theta_cmd - theta| > the maximum */
-    PM3R_DRIVE_FAULT_PEER = 5 /* group stop (pm3r_peer.h): detail names the peer */
+    PM3R_DRIVE_FAULT_PEER = 5, /* group stop (pm3r_peer.h): detail names the peer */
+    PM3R_DRIVE_FAULT_PARAMS = 6 /* ENABLE while a peer holds another parameter set (pm3r_param.h) */
 } pm3r_drive_fault;
 
 typedef enum pm3r_drive_command {
@@ -198,6 +199,8 @@ typedef enum pm3r_drive_profile {
 #define PM3R_DRIVE_ID_SERVO 0x120u
 #define PM3R_DRIVE_ID_COMPACT 0x130u
 #define PM3R_DRIVE_ID_HEARTBEAT 0x700u
+#define PM3R_DRIVE_ID_PARAM_REPLY 0x580u
+#define PM3R_DRIVE_ID_PARAM_REQUEST 0x600u
 #define PM3R_DRIVE_NODE_MIN 1u
 #define PM3R_DRIVE_NODE_MAX 3u
 
@@ -234,6 +237,7 @@ typedef struct pm3r_drive_config {
 /* The machine in SI doubles (pm3r_machine, generated from tools/machine_schema.py). The build
  * generates a const table of these from host/params/ *.json (tools/gen_machine.py). */
 #include "pm3r_machine.h"
+#include "pm3r_param.h"
 
 /* One machine of the generated table. */
 typedef struct pm3r_machine_entry {
@@ -464,7 +468,15 @@ typedef struct pm3r_drive {
     int32_t theta_meas, following_error, omega_meas, tau_motor, tau_ff;
     int64_t tau_sum;          /* sum of tau_motor since the previous Servo or Compact ... */
     uint32_t tau_cycles;      /* ... over this many cycles */
+
+    pm3r_param_state param;   /* the parameter service (pm3r_param.h) */
 } pm3r_drive;
+
+/* For the parameter service (pm3r_param.c): takes the machine-dependent part of `from`, a
+ * drive initialised with d's port and configuration but another machine or gains (the core,
+ * the servo loops and their gains, the wire limits), and sends a heartbeat with the new set's
+ * ID. Only in IDLE. */
+void pm3r_drive_take_machine(pm3r_drive *d, const pm3r_drive *from);
 
 /* The defaults listed in pm3r_drive_config, with node 1. */
 void pm3r_drive_config_default(pm3r_drive_config *config);

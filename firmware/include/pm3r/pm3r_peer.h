@@ -52,6 +52,8 @@ typedef struct pm3r_peer {
     uint16_t fault_seq; /* ... with this seq: the newest setpoint it had */
     uint32_t heard_us;  /* drive clock when it was last heard */
     uint32_t status_us; /* streaming: time_us of its newest Status, or the stream's start */
+    uint8_t param_id_heard; /* a Heartbeat came: param_id is its parameter set's ID */
+    uint32_t param_id;
 } pm3r_peer;
 
 typedef struct pm3r_peer_watch {

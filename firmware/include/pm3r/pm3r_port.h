@@ -17,6 +17,7 @@
 #ifndef PM3R_PORT_H
 #define PM3R_PORT_H
 
+#include <stddef.h>
 #include <stdint.h>
 
 /* Largest CAN FD payload, bytes. */
@@ -96,6 +97,12 @@ typedef struct pm3r_port {
     /* The torque to hold over this cycle: tau_raw in units of 2^-24 N*m (the plant bus's
      * PlantTorque.tau), flags PM3R_TORQUE_ACTIVE | PM3R_TORQUE_HOLD. */
     void (*torque_write)(void *context, int32_t tau_raw, uint8_t flags);
+
+    /* Optional (NULL: sets live in RAM only). Stores a parameter set about to be put in force
+     * (pm3r_param.h: n bytes, its ID), so that the drive boots with it. Returns 0, or
+     * negative: the set is refused (STORE_FAILED) and nothing changes, the store's old set
+     * included. Called by pm3r_param_work, outside the control cycle. */
+    int (*param_store)(void *context, const uint8_t *set, size_t n, uint32_t id);
 } pm3r_port;
 
 /* torque_write flags */

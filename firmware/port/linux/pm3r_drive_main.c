@@ -15,6 +15,7 @@
 
 #include "pm3r/pm3r_drive.h"
 #include "pm3r_linux_params.h"
+#include "pm3r_linux_store.h"
 #include "pm3r_port_linux.h"
 
 enum { EXIT_USAGE = 64 };
@@ -104,7 +105,8 @@ static void bound_text(const numeric_option *o, char *buf, size_t n)
 static void usage(FILE *out)
 {
     fputs("usage: pm3r-drive --channel IF --node N [--variant f32|q31] [--lockstep|--realtime]\n"
-          "                  [--params FILE] [--cycle-rate HZ] [--watchdog-ms MS] [--lead-ms MS]\n"
+          "                  [--params FILE] [--param-store FILE] [--cycle-rate HZ] [--watchdog-ms MS]\n"
+          "                  [--lead-ms MS]\n"
           "                  [--heartbeat-ms MS] [--output-mode feedforward|position] [--no-timing]\n"
           "                  [--peer-timeout-periods N]\n"
           "                  [--closed-loop [--plant-channel IF] [--encoder-cpr N] [--kp 1/S]\n"
@@ -124,6 +126,9 @@ static void usage(FILE *out)
           "  --params FILE     machine parameters (the reference's JSON); default: the built-in\n"
           "                    host/params/default.json. A file identical to a built-in machine\n"
           "                    uses that table; any other is read by the parameter library\n"
+          "  --param-store FILE where the parameter set pushed over the bus is kept (written\n"
+          "                    atomically); if FILE exists at start, its set replaces --params\n"
+          "                    (a corrupt FILE is reported and --params kept)\n"
           "  --output-mode M   feedforward (default: angle, speed and torque) or position\n"
           "                    (torque feedforward 0)\n"
           "  --no-timing       report compute_ns 0, so that two lockstep runs of the same input\n"
@@ -248,6 +253,7 @@ static int run_lockstep(pm3r_drive *d, int fd)
         }
         int rc;
         while ((rc = pm3r_drive_poll(d)) > 0) {
+            (void)pm3r_param_work(d); /* a parameter write or set, outside the cycle */
         }
         if (rc < 0 && rc != PM3R_PORT_ERR_DOWN) {
             fprintf(stderr, "pm3r-drive: receive error (%d)\n", rc);
@@ -310,6 +316,7 @@ static int run_realtime(pm3r_drive *d, int fd)
                 (void)pm3r_drive_tick(d);
             }
         }
+        (void)pm3r_param_work(d); /* a parameter write or set, between cycles */
     }
     (void)close(tfd);
     if (late_cycles > 0u) {
@@ -323,6 +330,8 @@ int main(int argc, char **argv)
 {
     const char *channel = NULL;
     const char *params_path = NULL;
+    const char *store_path = NULL;
+    int store_loaded = 0;
     uint32_t node = 0u;
     pm3r_drive_config config;
     pm3r_drive_config_default(&config);
@@ -382,6 +391,8 @@ int main(int argc, char **argv)
                 }
             } else if (strcmp(a, "--params") == 0) {
                 params_path = v;
+            } else if (strcmp(a, "--param-store") == 0) {
+                store_path = v;
             } else if (strcmp(a, "--output-mode") == 0) {
                 if (strcmp(v, "feedforward") == 0) {
                     config.output_mode = PM3R_DRIVE_MODE_FEEDFORWARD;
@@ -456,12 +467,31 @@ int main(int argc, char **argv)
     } else {
         machine = entry->machine;
     }
+    if (store_path != NULL) {
+        /* A stored set replaces the machine above; a corrupt one is reported and the drive
+         * keeps that machine (a push writes a good set over it). */
+        uint32_t id = 0u;
+        const int loaded = pm3r_linux_store_load(store_path, &machine, &id, err, sizeof err);
+        if (loaded < 0) {
+            fprintf(stderr, "pm3r-drive: --param-store %s; keeping the machine of %s\n", err,
+                    params_path != NULL ? params_path : entry->source);
+        } else if (loaded > 0) {
+            fprintf(stderr, "pm3r-drive: parameter set 0x%08x from %s\n", (unsigned)id, store_path);
+            params_path = store_path;
+            entry = NULL;
+            store_loaded = 1;
+        }
+        pm3r_linux_store_use(store_path);
+    }
 
     static pm3r_drive drive;
     static pm3r_linux_can can = {.fd = -1, .timing = 1, .plant_fd = -1};
     can.timing = timing;
     pm3r_port port;
     pm3r_linux_port(&can, &port);
+    if (store_path != NULL) {
+        port.param_store = pm3r_linux_store_write;
+    }
     const int rc = pm3r_drive_init(&drive, &config, &machine, &port);
     if (rc == PM3R_DRIVE_ERR_VARIANT) {
         fprintf(stderr, "pm3r-drive: --variant %s: not built into this program (the %s core's sources "
@@ -505,7 +535,7 @@ int main(int argc, char **argv)
             (unsigned)config.cycle_period_us, (unsigned)config.watchdog_us, (unsigned)config.lead_us,
             (unsigned)config.peer_timeout_periods,
             params_path != NULL ? params_path : entry->source,
-            entry != NULL ? "built-in table" : "read by libpm3r_params");
+            entry != NULL ? "built-in table" : store_loaded ? "stored parameter set" : "read by libpm3r_params");
     if (config.closed_loop) {
         fprintf(stderr,
                 "pm3r-drive: closed loop on %s: %u counts/rev, Kp %g 1/s, fv %g Hz, fi %g Hz, "

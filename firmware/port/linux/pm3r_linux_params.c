@@ -66,7 +66,16 @@ int pm3r_linux_load_machine(const char *path, pm3r_machine *out, const pm3r_mach
         snprintf(err, err_len, "%s", msg); /* the library's message starts with the path */
         return -1;
     }
-    pm3r_machine_from_ref(&ref, out);
+    /* The drive's own rules, the ones a set from the bus meets (pm3r_param_check): the
+     * library has applied its own, so a refusal here means the two disagree. */
+    pm3r_machine m;
+    pm3r_machine_from_ref(&ref, &m);
+    pm3r_param_verdict v;
+    if (pm3r_param_check(&m, &v) != 0) {
+        snprintf(err, err_len, "%s: %s %s", path, pm3r_param_name(v.index), pm3r_param_reason_str(v.reason));
+        return -1;
+    }
+    *out = m;
     *entry = NULL;
     return 0;
 }

@@ -150,6 +150,7 @@ static void send_heartbeat(pm3r_drive *d)
     hb.cnt_seq_gap = sat16(d->cnt.seq_gap);
     hb.cnt_underrun = sat16(d->cnt.underrun);
     hb.cnt_tx_error = sat16(d->cnt.tx_error);
+    hb.param_id = d->param.id;
     uint8_t buf[PM3R_CAN_HEARTBEAT_1_LENGTH];
     (void)pm3r_can_heartbeat_1_pack(buf, &hb, sizeof buf);
     send(d, PM3R_DRIVE_ID_HEARTBEAT, buf, (uint8_t)sizeof buf);
@@ -481,6 +482,8 @@ static void raise_fault(pm3r_drive *d, pm3r_drive_fault fault, int core_status, 
     ft.seq = d->knot_count > 0u ? knot_newest(d)->seq : 0u;
     ft.time_us = d->now_us;
     ft.detail = detail;
+    ft.param_id = d->param.id;
+    ft.peer_param_id = fault == PM3R_DRIVE_FAULT_PARAMS ? d->param.fault_peer_id : 0u;
 
     d->state = PM3R_DRIVE_FAULT;
     d->fault = fault;
@@ -1215,6 +1218,14 @@ static pm3r_drive_result command(pm3r_drive *d, const struct pm3r_can_command_1_
         if (d->state != PM3R_DRIVE_IDLE || pm3r_peer_blocks_enable(&d->peers) != 0u) {
             break;
         }
+        {
+            /* The three drives must hold one parameter set: a fault naming both IDs. */
+            const unsigned peer = pm3r_param_peer_mismatch(d, &d->param.fault_peer_id);
+            if (peer != 0u) {
+                raise_fault(d, PM3R_DRIVE_FAULT_PARAMS, 0, (int32_t)peer);
+                break;
+            }
+        }
         d->state = PM3R_DRIVE_ENABLED;
         clear_stream(d);
         d->flag_seq_gap = 0u;
@@ -1318,6 +1329,7 @@ typedef enum {
     FRAME_SETPOINT_COMPACT,
     FRAME_WRENCH,
     FRAME_COMMAND,
+    FRAME_PARAM,
     FRAME_OTHER_NODE,
     FRAME_UNKNOWN
 } frame_kind;
@@ -1336,9 +1348,13 @@ static frame_kind classify(const pm3r_drive *d, uint32_t id)
     if (id == PM3R_DRIVE_ID_COMMAND + d->config.node) {
         return FRAME_COMMAND;
     }
+    if (id == PM3R_DRIVE_ID_PARAM_REQUEST + d->config.node) {
+        return FRAME_PARAM;
+    }
     static const uint32_t bases[] = {PM3R_DRIVE_ID_FAULT, PM3R_DRIVE_ID_COMMAND, PM3R_DRIVE_ID_STATUS,
                                      PM3R_DRIVE_ID_DECOMP, PM3R_DRIVE_ID_SERVO,
-                                     PM3R_DRIVE_ID_COMPACT, PM3R_DRIVE_ID_HEARTBEAT};
+                                     PM3R_DRIVE_ID_COMPACT, PM3R_DRIVE_ID_HEARTBEAT,
+                                     PM3R_DRIVE_ID_PARAM_REPLY, PM3R_DRIVE_ID_PARAM_REQUEST};
     for (size_t b = 0; b < sizeof bases / sizeof bases[0]; ++b) {
         if (id >= bases[b] + PM3R_DRIVE_NODE_MIN && id <= bases[b] + PM3R_DRIVE_NODE_MAX) {
             return FRAME_OTHER_NODE;
@@ -1368,6 +1384,7 @@ void pm3r_drive_handle_frame(pm3r_drive *d, const pm3r_can_frame *f)
     const uint8_t expected = kind == FRAME_SETPOINT           ? (uint8_t)PM3R_CAN_SETPOINT_LENGTH
                              : kind == FRAME_SETPOINT_COMPACT ? (uint8_t)PM3R_CAN_SETPOINT_COMPACT_LENGTH
                              : kind == FRAME_WRENCH           ? (uint8_t)PM3R_CAN_WRENCH_LENGTH
+                             : kind == FRAME_PARAM            ? (uint8_t)PM3R_CAN_PARAM_REQUEST_1_LENGTH
                                                               : (uint8_t)PM3R_CAN_COMMAND_1_LENGTH;
     if ((f->flags & PM3R_CAN_FLAG_FD) == 0u || (f->flags & PM3R_CAN_FLAG_RTR) != 0u ||
         f->len != expected) {
@@ -1386,6 +1403,9 @@ void pm3r_drive_handle_frame(pm3r_drive *d, const pm3r_can_frame *f)
         break;
     case FRAME_COMMAND:
         on_command(d, f->data);
+        break;
+    case FRAME_PARAM:
+        pm3r_param_on_request(d, f->data);
         break;
     case FRAME_OTHER_NODE:
     case FRAME_UNKNOWN:
@@ -1644,6 +1664,7 @@ int pm3r_drive_init(pm3r_drive *d, const pm3r_drive_config *config, const pm3r_m
     d->state = PM3R_DRIVE_BOOT;
     d->axis = (uint8_t)axis;
     d->output_mode = (uint8_t)config->output_mode;
+    pm3r_param_init(&d->param, machine);
 #if PM3R_DRIVE_HAVE_F32
     if (config->variant == PM3R_DRIVE_F32) {
         d->core.f32 = inst_f32;
@@ -1718,4 +1739,26 @@ const char *pm3r_drive_err_str(int err)
     case PM3R_DRIVE_ERR_PORT_DOWN: return "port: interface down";
     default: return "unknown error";
     }
+}
+
+void pm3r_drive_take_machine(pm3r_drive *d, const pm3r_drive *from)
+{
+    if (d == NULL || from == NULL || d->state != PM3R_DRIVE_IDLE) {
+        return;
+    }
+    d->config.kp = from->config.kp;
+    d->config.fv = from->config.fv;
+    d->config.fi = from->config.fi;
+    d->config.following_error_max = from->config.following_error_max;
+    d->core = from->core;
+    d->rev_per_m = from->rev_per_m;
+    d->rev_per_m_q = from->rev_per_m_q;
+    d->rev_per_m_fb = from->rev_per_m_fb;
+    memcpy(d->limit_raw, from->limit_raw, sizeof d->limit_raw);
+    memcpy(d->wrench_limit_raw, from->wrench_limit_raw, sizeof d->wrench_limit_raw);
+    if (d->config.closed_loop) {
+        d->loop = from->loop;
+        loop_set_ff(d);
+    }
+    send_heartbeat(d);
 }

@@ -116,6 +116,8 @@ unsigned pm3r_peer_frame(pm3r_peer_watch *w, const pm3r_can_frame *f, uint32_t n
             return 0u;
         }
         heard(p, hb.state, hb.fault, now_us);
+        p->param_id = hb.param_id;
+        p->param_id_heard = 1u;
     } else if (base == ID_FAULT && f->len == PM3R_CAN_FAULT_1_LENGTH) {
         struct pm3r_can_fault_1_t ft;
         (void)pm3r_can_fault_1_unpack(&ft, f->data, f->len);

@@ -80,6 +80,48 @@ class FaultCode(enum.IntEnum):
     ENCODER = 3  # closed loop: no new encoder count in a control cycle
     FOLLOWING_ERROR = 4  # closed loop: |theta_cmd - theta_meas| above its maximum
     PEER = 5  # group stop: a peer drive faulted, fell silent or is missing (detail: its node)
+    PARAMS = 6  # ENABLE while a peer holds another parameter set (detail: its node)
+
+
+class ParamOp(enum.IntEnum):
+    """ParamRequest_N op (docs/params.md: the parameter service)."""
+
+    READ = 0
+    WRITE = 1
+    SET_BEGIN = 2
+    SET_DATA = 3
+    SET_COMMIT = 4
+    SET_ABORT = 5
+
+
+class ParamResult(enum.IntEnum):
+    OK = 0
+    REFUSED_STATE = 1  # a write or a set while not IDLE
+    BAD_INDEX = 2
+    INVALID = 3  # against a rule: reason and index say which
+    BAD_CRC = 4
+    INCOMPLETE = 5
+    BAD_OP = 6
+    STORE_FAILED = 7
+    BUSY = 8
+
+
+class ParamReason(enum.IntEnum):
+    NONE = 0
+    NOT_FINITE = 1
+    NOT_POSITIVE = 2
+    NEGATIVE = 3
+    NOT_SYMMETRIC = 4
+    NOT_POSITIVE_DEFINITE = 5
+    TRIANGLE = 6
+    NOT_UNIT = 7
+    AT_CENTRE = 8
+    COM_OUTSIDE = 9
+    STROKE_ORDER = 10
+    INDEX_MIN = 11
+    CORE = 12
+    SERVO = 13
+    SCHEMA = 14
 
 
 class Command(enum.IntEnum):
@@ -126,6 +168,9 @@ _TABLES: Final[tuple[tuple[type[enum.IntEnum], str, str], ...]] = (
     (Profile, "Heartbeat_1", "profile"),
     (Variant, "Heartbeat_1", "variant"),
     (CommandResult, "Heartbeat_1", "last_result"),
+    (ParamOp, "ParamRequest_1", "op"),
+    (ParamResult, "ParamReply_1", "result"),
+    (ParamReason, "ParamReply_1", "reason"),
 )
 
 
@@ -214,6 +259,7 @@ class Heartbeat:
     time_us: int
     counters: Mapping[str, int]  # cnt_* without the prefix: setpoints, bad_length, ...
     profile: Profile = Profile.VERIFICATION
+    param_id: int = 0  # the ID (CRC-32) of the parameter set in force
 
 
 @dataclass(frozen=True)
@@ -225,6 +271,25 @@ class Fault:
     seq: int
     time_us: int
     detail: int  # WATCHDOG: microseconds without a valid setpoint; CORE: 0
+    param_id: int = 0  # this drive's parameter set
+    peer_param_id: int = 0  # PARAMS: the set of the peer named in detail
+
+
+@dataclass(frozen=True)
+class ParamReply:
+    """ParamReply_N: drive N's answer to a ParamRequest_N."""
+
+    node: int
+    op: ParamOp
+    token: int
+    result: ParamResult
+    reason: ParamReason
+    index: int  # the request's index or segment; INVALID: the first index of the field
+    count: int  # the drive's number of indices
+    value: float  # READ, WRITE: the value in force
+    set_id: int  # the set in force after the request
+    cnt_refused: int
+    segments: int  # segments of the set being received
 
 
 @dataclass(frozen=True)
@@ -264,7 +329,7 @@ class HostFrame:
     signals: Mapping[str, float | int]
 
 
-DriveFrame = Status | Heartbeat | Fault | Decomp | Servo | Compact
+DriveFrame = Status | Heartbeat | Fault | Decomp | Servo | Compact | ParamReply
 
 
 class Protocol:
@@ -290,6 +355,8 @@ class Protocol:
         self.servo = {n: self._message(f"Servo_{n}") for n in NODES}
         self.setpoint_compact = self._message("SetpointCompact")
         self.compact = {n: self._message(f"Compact_{n}") for n in NODES}
+        self.param_request = {n: self._message(f"ParamRequest_{n}") for n in NODES}
+        self.param_reply = {n: self._message(f"ParamReply_{n}") for n in NODES}
         self._node_of: dict[int, tuple[str, int]] = {}
         for kind, table in (
             ("status", self.status),
@@ -299,6 +366,7 @@ class Protocol:
             ("command", self.command),
             ("servo", self.servo),
             ("compact", self.compact),
+            ("param_reply", self.param_reply),
         ):
             for node, msg in table.items():
                 self._node_of[msg.frame_id] = (kind, node)
@@ -396,6 +464,31 @@ class Protocol:
             "lead_ms": 0,
         }
         return self._encode(self.command[self._node(node)], values)
+
+    def param_request_frame(  # noqa: PLR0913
+        self,
+        node: int,
+        op: ParamOp,
+        token: int,
+        *,
+        index: int = 0,
+        set_id: int = 0,
+        values: Iterable[float] = (),
+    ) -> can.Message:
+        """A ParamRequest_N: index (READ, WRITE) or segment (SET_DATA), set_id (SET_BEGIN,
+        SET_COMMIT), values value_0.. (WRITE: one; SET_DATA: up to 7, the rest 0)."""
+        vals = list(values)
+        if len(vals) > 7:
+            raise ProtocolError(f"ParamRequest: {len(vals)} values, at most 7")
+        sig: dict[str, float | int] = {
+            "op": int(op),
+            "token": token & 0xFF,
+            "index": index,
+            "set_id": set_id,
+        }
+        for k in range(7):
+            sig[f"value_{k}"] = float(vals[k]) if k < len(vals) else 0.0
+        return self._encode(self.param_request[self._node(node)], sig)
 
     def set_mode_frame(
         self,
@@ -498,6 +591,8 @@ class Protocol:
                 seq=_int(sig, "seq"),
                 time_us=_int(sig, "time_us"),
                 detail=_int(sig, "detail"),
+                param_id=_int(sig, "param_id"),
+                peer_param_id=_int(sig, "peer_param_id"),
             )
         if kind == "decomp":
             return Decomp(
@@ -649,6 +744,26 @@ def _heartbeat(node: int, sig: Mapping[str, object]) -> Heartbeat:
         time_us=i("time_us"),
         counters={k.removeprefix("cnt_"): i(k) for k in sig if k.startswith("cnt_")},
         profile=Profile(i("profile")),
+        param_id=i("param_id"),
+    )
+
+
+def _param_reply(node: int, sig: Mapping[str, object]) -> ParamReply:
+    def i(key: str) -> int:
+        return _int(sig, key)
+
+    return ParamReply(
+        node=node,
+        op=ParamOp(i("op")),
+        token=i("token"),
+        result=ParamResult(i("result")),
+        reason=ParamReason(i("reason")),
+        index=i("index"),
+        count=i("count"),
+        value=float(_number(sig["value"])),
+        set_id=i("set_id"),
+        cnt_refused=i("cnt_refused"),
+        segments=i("segments"),
     )
 
 
@@ -701,6 +816,7 @@ def _servo(node: int, sig: Mapping[str, object]) -> Servo:
 # The drive frames decoded by a function of (node, signals) alone, by kind.
 _DECODERS: Final[Mapping[str, Callable[[int, Mapping[str, object]], DriveFrame]]] = {
     "status": _status,
+    "param_reply": _param_reply,
     "heartbeat": _heartbeat,
     "servo": _servo,
     "compact": _compact,

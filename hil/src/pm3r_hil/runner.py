@@ -600,7 +600,7 @@ def store_frame(record: RunRecord, link: Link, frame: DriveFrame) -> None:
         _store_per_setpoint(record, link, node.servo, frame, "servo frame")
     elif isinstance(frame, Fault):
         node.faults.append(frame)
-    else:
+    elif isinstance(frame, Heartbeat):  # a ParamReply is not a run's
         node.heartbeats.append(frame)
 
 
