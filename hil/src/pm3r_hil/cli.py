@@ -28,6 +28,7 @@ from pm3r_hil.bus import (
 from pm3r_hil.compare_cli import add_compare_parser
 from pm3r_hil.energy import cumulative_work, summary_mismatches
 from pm3r_hil.logs import add_verbosity_options, configure
+from pm3r_hil.params_cli import add_params_parser
 from pm3r_hil.results import (
     EnergySummary,
     GuardLimits,
@@ -134,6 +135,7 @@ def _build_parser() -> argparse.ArgumentParser:
     vm.set_defaults(run=_run_vm)
     add_run_parser(commands)
     add_compare_parser(commands)
+    add_params_parser(commands)
     return parser
 
 
