@@ -20,7 +20,7 @@ APP_HOST_CFLAGS := $(CWARN) -g $(APP_INC) -Ihost/include -DPM3R_DRIVE_HAVE_Q31=$
 # Into the host archive: the application, the generated code, the machine table and the Linux
 # port's pieces that need no socket to be tested (not its main).
 APP_HOST_SRC := $(APP_SRC) $(filter-out %/pm3r_drive_main.c,$(wildcard firmware/port/linux/*.c)) \
-  firmware/port/cortexm/pm3r_mailbox.c $(PROTO_DIR)/pm3r_plant_can.c
+  firmware/port/cortexm/pm3r_mailbox.c firmware/port/cortexm/pm3r_param_flash.c $(PROTO_DIR)/pm3r_plant_can.c
 APP_HOST_OBJ_NAMES := $(notdir $(APP_HOST_SRC:.c=.o)) pm3r_machine_table.o
 APP_HOST_LIB := $(APP_HOST_DIR)/plain/libpm3r_drive.a
 APP_HOST_LIB_SAN := $(APP_HOST_DIR)/san/libpm3r_drive.a

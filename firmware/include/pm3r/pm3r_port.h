@@ -99,10 +99,12 @@ typedef struct pm3r_port {
     void (*torque_write)(void *context, int32_t tau_raw, uint8_t flags);
 
     /* Optional (NULL: sets live in RAM only). Stores a parameter set about to be put in force
-     * (pm3r_param.h: n bytes, its ID), so that the drive boots with it. Returns 0, or
-     * negative: the set is refused (STORE_FAILED) and nothing changes, the store's old set
-     * included. Called by pm3r_param_work, outside the control cycle. */
+     * (pm3r_param.h: n bytes, its ID), so that the drive boots with it; context is
+     * param_context, the store's own state. Returns 0, or negative: the set is refused
+     * (STORE_FAILED) and nothing changes, the store's old set included. Called by
+     * pm3r_param_work, outside the control cycle. */
     int (*param_store)(void *context, const uint8_t *set, size_t n, uint32_t id);
+    void *param_context;
 } pm3r_port;
 
 /* torque_write flags */

@@ -280,7 +280,7 @@ static void reply(pm3r_drive *d, uint8_t op, uint8_t token, pm3r_param_result re
     r.cnt_refused = s->cnt_refused > 0xFFFFu ? (uint16_t)0xFFFFu : (uint16_t)s->cnt_refused;
     unsigned n = 0u;
     for (unsigned b = 0; b < PM3R_PARAM_SEGMENTS; ++b) {
-        n += (s->segments >> b) & 1u;
+        n += ((unsigned)s->segments >> b) & 1u;
     }
     r.segments = s->receiving ? (uint8_t)n : 0u;
     pm3r_can_frame f;
@@ -432,7 +432,7 @@ static pm3r_param_result apply(pm3r_drive *d, const pm3r_machine *m, const pm3r_
     if (d->port.param_store != NULL && id != d->param.id) {
         uint8_t bytes[PM3R_PARAM_SET_BYTES];
         pm3r_param_encode(m, bytes);
-        if (d->port.param_store(d->port.context, bytes, sizeof bytes, id) != 0) {
+        if (d->port.param_store(d->port.param_context, bytes, sizeof bytes, id) != 0) {
             return PM3R_PARAM_STORE_FAILED;
         }
     }
