@@ -3,6 +3,8 @@
     pm3r-ident --params NOMINAL.json --out IDENTIFIED.json [--plant-params TRUE.json]
                [--report R.json] [--work DIR] [--duration S] [--sim PROGRAM]
     pm3r-ident fit --params NOMINAL.json --log DIR --out IDENTIFIED.json [--report R.json]
+    either with --push [--channel IF] [--interface NAME]: the identified machine then goes to
+    the running drives (pm3r_hil.params_bus, as `pm3r-hil params push`)
 
 The first designs an excitation (`pm3r-ref excitation`), runs it in closed loop (`pm3r-hil run
 --closed-loop`, or with --sim the host-side closed_loop_sim of the bench, same drives and plant
@@ -529,6 +531,15 @@ def _common(ap: argparse.ArgumentParser) -> None:
         default=0.0,
         help_text="N*m: Gaussian noise added to the logged torques (tests and bench only)",
     )
+    ap.add_argument(
+        "--push",
+        action="store_true",
+        help="push the identified machine to the running drives (they must be IDLE)",
+    )
+    ap.add_argument("--channel", default="vcan0", help="--push: the drives' bus (vcan0)")
+    ap.add_argument(
+        "--interface", default="socketcan", help="--push: the python-can interface (socketcan)"
+    )
     add_verbosity_options(ap)
 
 
@@ -604,8 +615,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (IdentError, ReferenceModelError) as exc:
         log.error("%s", exc)
         return EXIT_REFUSED
+    if args.push and result.machine is not None:
+        from pm3r_hil.params_bus import ParamsError, push_file  # noqa: PLC0415
+
+        try:
+            result.report["pushed_id"] = (
+                f"0x{push_file(args.out, args.channel, args.interface):08x}"
+            )
+        except ParamsError as exc:
+            _write_report(args.report, result.report)
+            log.error("%s: not pushed: %s", args.out, exc)
+            return EXIT_REFUSED
     _write_report(args.report, result.report)
     print(_summary(result))
+    if "pushed_id" in result.report:
+        print(f"pushed to the drives: set {result.report['pushed_id']}")
     return 0 if result.machine is not None else EXIT_REFUSED
 
 

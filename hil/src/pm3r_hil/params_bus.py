@@ -265,7 +265,28 @@ class ParamClient:
         return ident
 
 
-def push(bus: can.BusABC, params: Path, nodes: Sequence[int] = NODES) -> int:
+def push(
+    bus: can.BusABC, params: Path, nodes: Sequence[int] = NODES, timeout_s: float = TIMEOUT_S
+) -> int:
     """Pushes a machine file's set to the running drives on bus; returns its ID (the one their
     Heartbeat param_id now reports). ParamsError as ParamClient.push."""
-    return ParamClient(bus, Protocol()).push(machine_set(params), nodes)
+    return ParamClient(bus, Protocol(), timeout_s).push(machine_set(params), nodes)
+
+
+def push_file(
+    params: Path,
+    channel: str = "vcan0",
+    interface: str = "socketcan",
+    nodes: Sequence[int] = NODES,
+    timeout_s: float = TIMEOUT_S,
+) -> int:
+    """push on a bus of its own (python-can interface and channel); ParamsError also for a bus
+    that cannot be opened."""
+    from pm3r_hil.exchange import BusSpec, open_bus  # noqa: PLC0415 (exchange pulls in the runner)
+
+    values = machine_set(params)
+    try:
+        with open_bus(channel, BusSpec(interface)) as bus:
+            return ParamClient(bus, Protocol(), timeout_s).push(values, nodes)
+    except (OSError, can.CanError) as exc:
+        raise ParamsError(f"{channel}: {exc}") from exc
