@@ -209,6 +209,13 @@ static void test_drive_image(void **state)
     const char *summary = strstr(out, ": all checks passed");
     assert_int_equal(status, 0);
     assert_non_null(summary);
+    /* The parameter phase ran: a set pushed through the port, and the reboot from the port's
+     * store came up with it (the image checks it too; here that the phase was not skipped). */
+    unsigned pushed = 0u, booted = 1u;
+    const char *params = strstr(out, "params pushed 0x");
+    assert_non_null(params);
+    assert_int_equal(sscanf(params, "params pushed 0x%x booted 0x%x", &pushed, &booted), 2);
+    assert_int_equal(pushed, booted);
     const char *base = strrchr(tc->image.elf, '/');
     assert_int_equal(qemu_drive_check(top_dir, base != NULL ? base + 1 : tc->image.elf, tc->variant, out), 0);
 }

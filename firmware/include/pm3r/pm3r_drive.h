@@ -472,11 +472,36 @@ typedef struct pm3r_drive {
     pm3r_param_state param;   /* the parameter service (pm3r_param.h) */
 } pm3r_drive;
 
-/* For the parameter service (pm3r_param.c): takes the machine-dependent part of `from`, a
- * drive initialised with d's port and configuration but another machine or gains (the core,
- * the servo loops and their gains, the wire limits), and sends a heartbeat with the new set's
- * ID. Only in IDLE. */
-void pm3r_drive_take_machine(pm3r_drive *d, const pm3r_drive *from);
+/* The part of a drive a machine (and the servo gains) determine: made and checked by
+ * pm3r_drive_prepare_machine without touching a drive (pm3r_drive_init's first half), put in
+ * force by pm3r_drive_init or, for a parameter set from the bus, pm3r_drive_take_machine. */
+typedef struct pm3r_drive_machine_parts {
+    union {
+        pm3r_instance_f32 f32;
+#if PM3R_DRIVE_Q31_HEADER
+        pm3r_instance_q31 q31;
+#endif
+    } core;
+    union {
+        pm3r_servo_instance_f32 f32;
+        pm3r_servo_instance_q31 q31;
+    } loop;
+    float rev_per_m;
+    int32_t rev_per_m_q;
+    uint8_t rev_per_m_fb;
+} pm3r_drive_machine_parts;
+
+/* PM3R_DRIVE_OK, or PM3R_DRIVE_ERR_MACHINE (the core, its number format or the servo refuses
+ * the machine) or PM3R_DRIVE_ERR_CONFIG (the servo refuses the gains); config must have passed
+ * pm3r_drive_init's checks (a running drive's config with other gains). */
+int pm3r_drive_prepare_machine(const pm3r_drive_config *config, const pm3r_machine *machine,
+                               pm3r_drive_machine_parts *parts);
+
+/* For the parameter service (pm3r_param.c), in IDLE only: puts in force the parts prepared
+ * for machine with config (d's, with other gains perhaps: those are taken), and sends a
+ * heartbeat with the new set's ID (d->param.id, set by the caller first). */
+void pm3r_drive_take_machine(pm3r_drive *d, const pm3r_machine *machine, const pm3r_drive_config *config,
+                             const pm3r_drive_machine_parts *parts);
 
 /* The defaults listed in pm3r_drive_config, with node 1. */
 void pm3r_drive_config_default(pm3r_drive_config *config);

@@ -16,6 +16,11 @@
  *     integers) for the QEMU test to judge against the reference at those very setpoints.
  *   real time: the same setpoints streamed ahead of a 10 kHz control cycle (pm3r_drive_tick),
  *     each cycle timed on its own.
+ *   parameters: a drive booted from the port's parameter store (two banks behind pm3r_flash.h,
+ *     here in RAM: QEMU's boards emulate no flash writes) is pushed another built-in machine's
+ *     set over the bus (SET_BEGIN, 15 SET_DATA, SET_COMMIT; pm3r_param_work between frames, as
+ *     a main loop calls it), is rebooted from the store and must come up with that set: its
+ *     boot heartbeat's param_id the pushed ID ("params pushed 0x... booted 0x...").
  * It prints "measure KEY VALUE" lines (nanoseconds of the port's SysTick clock, the clock's own
  * read overhead subtracted): under `qemu-run.sh --icount` (one instruction per virtual ns)
  * they count instructions; without it they mean little. tools/bench_run.py reads them:
@@ -41,6 +46,7 @@
 #include "pm3r/pm3r_drive.h"
 #include "pm3r_can.h"
 #include "pm3r_drive_frames.h"
+#include "pm3r_param_flash.h"
 #include "pm3r_port_cortexm.h"
 #include "pm3r_wire.h"
 #include "semihost.h"
@@ -373,6 +379,146 @@ static void interp_run(const pm3r_port *port, uint32_t overhead)
     measure("interp_sink", (uint32_t)sink & 1u);
 }
 
+/* The parameter store's two banks, in RAM. */
+static uint8_t flash_banks[2][PM3R_PARAM_FLASH_RECORD_BYTES];
+
+static int ram_erase(void *context, unsigned bank)
+{
+    (void)context;
+    memset(flash_banks[bank & 1u], 0xFF, sizeof flash_banks[0]);
+    return 0;
+}
+
+static int ram_program(void *context, unsigned bank, uint32_t offset, const uint8_t *data, uint32_t n)
+{
+    (void)context;
+    if (offset > sizeof flash_banks[0] || n > sizeof flash_banks[0] - offset) {
+        return -1;
+    }
+    uint8_t *cell = &flash_banks[bank & 1u][offset];
+    for (uint32_t i = 0; i < n; ++i) {
+        cell[i] &= data[i]; /* flash programs 1 -> 0 only */
+    }
+    return 0;
+}
+
+static int ram_read(void *context, unsigned bank, uint32_t offset, uint8_t *data, uint32_t n)
+{
+    (void)context;
+    if (offset > sizeof flash_banks[0] || n > sizeof flash_banks[0] - offset) {
+        return -1;
+    }
+    memcpy(data, &flash_banks[bank & 1u][offset], n);
+    return 0;
+}
+
+static const pm3r_flash ram_flash = {NULL, sizeof flash_banks[0], ram_erase, ram_program, ram_read};
+
+/* A boot: the store's set (or the compiled default), the drive initialised and started with
+ * the store as its port's. Returns the boot heartbeat's param_id, 0 on failure. */
+static uint32_t params_boot(pm3r_drive *drive, pm3r_cortexm_port *port_state, pm3r_port *port,
+                            pm3r_param_flash *store)
+{
+    pm3r_cortexm_port_init(port_state, PM3R_DRIVE_IMAGE_CPU_HZ, port);
+    port->param_store = pm3r_param_flash_store;
+    port->param_context = store;
+    pm3r_drive_config config;
+    pm3r_drive_config_alone(&config);
+    config.variant = PM3R_DRIVE_IMAGE_VARIANT;
+    static pm3r_machine machine;
+    uint32_t id = 0u;
+    if (pm3r_param_flash_load(store, &ram_flash, &machine, &id) != 1) {
+        machine = pm3r_machine_by_name("default")->machine;
+    }
+    if (pm3r_drive_init(drive, &config, &machine, port) != PM3R_DRIVE_OK ||
+        pm3r_drive_start(drive) != PM3R_DRIVE_OK) {
+        return 0u;
+    }
+    pm3r_can_frame f;
+    uint32_t hb_id = 0u;
+    while (pm3r_cortexm_can_next_tx(port_state, &f)) {
+        if (f.id == PM3R_DRIVE_ID_HEARTBEAT + config.node) {
+            struct pm3r_can_heartbeat_1_t hb;
+            (void)pm3r_can_heartbeat_1_unpack(&hb, f.data, f.len);
+            hb_id = hb.param_id;
+        }
+    }
+    return hb_id;
+}
+
+/* One ParamRequest and its answer's result (-1: no answer). */
+static int param_request(pm3r_drive *drive, pm3r_cortexm_port *port_state,
+                         const struct pm3r_can_param_request_1_t *q, uint32_t *set_id)
+{
+    uint8_t buf[PM3R_CAN_PARAM_REQUEST_1_LENGTH];
+    (void)pm3r_can_param_request_1_pack(buf, q, sizeof buf);
+    push_frame(port_state, PM3R_DRIVE_ID_PARAM_REQUEST + drive->config.node, buf, (uint8_t)sizeof buf);
+    (void)pm3r_drive_poll(drive);
+    (void)pm3r_param_work(drive);
+    int result = -1;
+    pm3r_can_frame f;
+    while (pm3r_cortexm_can_next_tx(port_state, &f)) {
+        if (f.id == PM3R_DRIVE_ID_PARAM_REPLY + drive->config.node) {
+            struct pm3r_can_param_reply_1_t r;
+            (void)pm3r_can_param_reply_1_unpack(&r, f.data, f.len);
+            result = r.result;
+            *set_id = r.set_id;
+        }
+    }
+    return result;
+}
+
+static uint32_t params_run(pm3r_drive *drive, pm3r_cortexm_port *port_state, pm3r_port *port)
+{
+    static pm3r_param_flash store;
+    uint32_t failures = 0u;
+    (void)ram_erase(NULL, 0u);
+    (void)ram_erase(NULL, 1u);
+    const pm3r_machine_entry *def = pm3r_machine_by_name("default");
+    const pm3r_machine_entry *next = pm3r_machine_by_name("asymmetric");
+    check(def != NULL && next != NULL, "params: built-in machines", &failures);
+    if (failures != 0u) {
+        return failures;
+    }
+    const uint32_t first = params_boot(drive, port_state, port, &store);
+    check(first == pm3r_param_id(&def->machine), "params: first boot with the compiled machine", &failures);
+    const uint32_t id = pm3r_param_id(&next->machine);
+    const double *v = (const double *)(const void *)&next->machine;
+    struct pm3r_can_param_request_1_t q;
+    memset(&q, 0, sizeof q);
+    q.set_id = id;
+    uint32_t held = 0u;
+    q.op = (uint8_t)PM3R_PARAM_OP_SET_BEGIN;
+    int ok = param_request(drive, port_state, &q, &held) == PM3R_PARAM_OK;
+    for (uint16_t s = 0; s < PM3R_PARAM_SEGMENTS; ++s) {
+        double x[PM3R_PARAM_SEGMENT_SCALARS];
+        for (unsigned j = 0; j < PM3R_PARAM_SEGMENT_SCALARS; ++j) {
+            const unsigned k = PM3R_PARAM_SEGMENT_SCALARS * s + j;
+            x[j] = k < PM3R_PARAM_MACHINE_COUNT ? v[k] : 0.0;
+        }
+        q.op = (uint8_t)PM3R_PARAM_OP_SET_DATA;
+        q.index = s;
+        q.value_0 = x[0], q.value_1 = x[1], q.value_2 = x[2], q.value_3 = x[3];
+        q.value_4 = x[4], q.value_5 = x[5], q.value_6 = x[6];
+        ok = ok && param_request(drive, port_state, &q, &held) == PM3R_PARAM_OK;
+    }
+    q.op = (uint8_t)PM3R_PARAM_OP_SET_COMMIT;
+    ok = ok && param_request(drive, port_state, &q, &held) == PM3R_PARAM_OK && held == id;
+    check(ok, "params: the pushed set taken", &failures);
+    const uint32_t booted = params_boot(drive, port_state, port, &store);
+    check(booted == id, "params: reboot with the pushed set", &failures);
+    put("params pushed 0x");
+    for (int sh = 28; sh >= 0; sh -= 4) {
+        put((const char[2]){"0123456789abcdef"[(id >> sh) & 15u], '\0'});
+    }
+    put(" booted 0x");
+    for (int sh = 28; sh >= 0; sh -= 4) {
+        put((const char[2]){"0123456789abcdef"[(booted >> sh) & 15u], '\0'});
+    }
+    put("\n");
+    return failures;
+}
+
 int pm3r_target_main(void)
 {
     static pm3r_cortexm_port port_state;
@@ -392,6 +538,7 @@ int pm3r_target_main(void)
     }
     failures += realtime_run(&drive, &port_state, &port, overhead);
     interp_run(&port, overhead);
+    failures += params_run(&drive, &port_state, &port);
     measure("sizeof_drive", (uint32_t)sizeof drive);
     put(failures == 0u ? PM3R_DRIVE_IMAGE_NAME ": all checks passed\n" : PM3R_DRIVE_IMAGE_NAME ": CHECKS FAILED\n");
     return failures == 0u ? 0 : 1;

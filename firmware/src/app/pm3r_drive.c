@@ -1574,37 +1574,18 @@ static int32_t limit_raw(double limit, int fb)
     return y >= 2147483647.0 ? INT32_MAX : (int32_t)y;
 }
 
-int pm3r_drive_init(pm3r_drive *d, const pm3r_drive_config *config, const pm3r_machine *machine,
-                    const pm3r_port *port)
+/* The machine-dependent part of a drive (pm3r_drive.h), made and checked before anything of
+ * the drive is touched: the core's instance, the closed loop's servo (of the core's variant:
+ * only the running one is set up), the q31 drive's rad/m. */
+int pm3r_drive_prepare_machine(const pm3r_drive_config *config, const pm3r_machine *machine,
+                               pm3r_drive_machine_parts *p)
 {
-    if (d == NULL || config == NULL || machine == NULL || port == NULL) {
-        return PM3R_DRIVE_ERR_ARG;
-    }
-    if (port->can_send == NULL || port->can_recv == NULL ||
-        (config->closed_loop && (port->encoder_read == NULL || port->torque_write == NULL))) {
-        return PM3R_DRIVE_ERR_PORT;
-    }
-    if (!config_ok(config)) {
-        return PM3R_DRIVE_ERR_CONFIG;
-    }
-    if (!pm3r_drive_variant_built(config->variant)) {
-        return PM3R_DRIVE_ERR_VARIANT;
-    }
     const unsigned axis = (unsigned)config->node - 1u;
     const double lead = machine->chain[axis].lead;
     if (!(lead > 0.0) || !(TWO_PI / lead < 1e30)) {
         return PM3R_DRIVE_ERR_MACHINE;
     }
-    /* Everything is checked into locals first, so that a refusal leaves *d alone. */
-    /* The closed loop's servo, of the core's variant (only the running one is set up). */
-#if PM3R_DRIVE_HAVE_F32
-    pm3r_servo_instance_f32 loop_f32;
-    memset(&loop_f32, 0, sizeof loop_f32);
-#endif
-#if PM3R_DRIVE_HAVE_Q31
-    pm3r_servo_instance_q31 loop_q31;
-    memset(&loop_q31, 0, sizeof loop_q31);
-#endif
+    memset(p, 0, sizeof *p);
     if (config->closed_loop) {
         pm3r_servo_params sp;
         servo_params(config, machine, axis, &sp);
@@ -1622,12 +1603,12 @@ int pm3r_drive_init(pm3r_drive *d, const pm3r_drive_config *config, const pm3r_m
         int src = PM3R_SERVO_ERR_ARG;
 #if PM3R_DRIVE_HAVE_Q31
         if (config->variant == PM3R_DRIVE_Q31) {
-            src = pm3r_servo_init_q31(&loop_q31, &sp);
+            src = pm3r_servo_init_q31(&p->loop.q31, &sp);
         }
 #endif
 #if PM3R_DRIVE_HAVE_F32
         if (config->variant == PM3R_DRIVE_F32) {
-            src = pm3r_servo_init_f32(&loop_f32, &sp);
+            src = pm3r_servo_init_f32(&p->loop.f32, &sp);
         }
 #endif
         if (src != PM3R_SERVO_OK) {
@@ -1635,62 +1616,41 @@ int pm3r_drive_init(pm3r_drive *d, const pm3r_drive_config *config, const pm3r_m
         }
     }
 #if PM3R_DRIVE_HAVE_F32
-    pm3r_instance_f32 inst_f32;
     if (config->variant == PM3R_DRIVE_F32) {
         pm3r_params_f32 params;
         if (pm3r_machine_to_f32(machine, &params) != PM3R_DRIVE_OK ||
-            pm3r_init_f32(&inst_f32, &params) != PM3R_OK) {
+            pm3r_init_f32(&p->core.f32, &params) != PM3R_OK) {
             return PM3R_DRIVE_ERR_MACHINE;
         }
+        p->rev_per_m = (float)(TWO_PI / lead);
     }
 #endif
 #if PM3R_DRIVE_HAVE_Q31
-    pm3r_instance_q31 inst_q31;
-    int32_t rev_per_m_q = 0;
-    uint8_t rev_per_m_fb = 0u;
     if (config->variant == PM3R_DRIVE_Q31) {
         pm3r_params_q31 params;
         if (pm3r_machine_to_q31(machine, &params) != PM3R_DRIVE_OK ||
-            pm3r_init_q31(&inst_q31, &params) != PM3R_OK ||
-            pm3r_drive_rev_per_m_q31(lead, &rev_per_m_q, &rev_per_m_fb) != 0) {
+            pm3r_init_q31(&p->core.q31, &params) != PM3R_OK ||
+            pm3r_drive_rev_per_m_q31(lead, &p->rev_per_m_q, &p->rev_per_m_fb) != 0) {
             return PM3R_DRIVE_ERR_MACHINE;
         }
     }
 #endif
+    return PM3R_DRIVE_OK;
+}
 
-    memset(d, 0, sizeof *d);
-    d->config = *config;
-    d->port = *port;
-    d->state = PM3R_DRIVE_BOOT;
-    d->axis = (uint8_t)axis;
-    d->output_mode = (uint8_t)config->output_mode;
-    pm3r_param_init(&d->param, machine);
-#if PM3R_DRIVE_HAVE_F32
-    if (config->variant == PM3R_DRIVE_F32) {
-        d->core.f32 = inst_f32;
-        d->rev_per_m = (float)(TWO_PI / lead);
-    }
-#endif
-#if PM3R_DRIVE_HAVE_Q31
-    if (config->variant == PM3R_DRIVE_Q31) {
-        d->core.q31 = inst_q31;
-        d->rev_per_m_q = rev_per_m_q;
-        d->rev_per_m_fb = rev_per_m_fb;
-    }
-#endif
-    d->ff_torque = config->ff_torque;
-    d->ff_friction = config->ff_friction;
-    if (config->closed_loop) {
-#if PM3R_DRIVE_HAVE_Q31
-        if (config->variant == PM3R_DRIVE_Q31) {
-            d->loop.q31 = loop_q31;
-        }
-#endif
-#if PM3R_DRIVE_HAVE_F32
-        if (config->variant == PM3R_DRIVE_F32) {
-            d->loop.f32 = loop_f32;
-        }
-#endif
+/* Puts the prepared parts and the machine's wire limits in force (d->config the one they were
+ * prepared with). */
+static void put_machine(pm3r_drive *d, const pm3r_machine *machine, const pm3r_drive_machine_parts *p)
+{
+    /* The same members as pm3r_drive's unions (two anonymous unions are distinct types). */
+    _Static_assert(sizeof d->core == sizeof p->core && sizeof d->loop == sizeof p->loop,
+                   "pm3r_drive_machine_parts and pm3r_drive disagree");
+    memcpy(&d->core, &p->core, sizeof d->core);
+    d->rev_per_m = p->rev_per_m;
+    d->rev_per_m_q = p->rev_per_m_q;
+    d->rev_per_m_fb = p->rev_per_m_fb;
+    if (d->config.closed_loop) {
+        memcpy(&d->loop, &p->loop, sizeof d->loop);
         loop_set_ff(d);
     }
     const pm3r_machine_limits *l = &machine->limits;
@@ -1701,6 +1661,41 @@ int pm3r_drive_init(pm3r_drive *d, const pm3r_drive_config *config, const pm3r_m
     d->wrench_limit_raw[0] = limit_raw(l->force_max, PM3R_WIRE_FB_FORCE);
     d->wrench_limit_raw[1] = limit_raw(l->point_max, PM3R_WIRE_FB_POINT);
     d->wrench_limit_raw[2] = limit_raw(l->moment_max, PM3R_WIRE_FB_MOMENT);
+}
+
+int pm3r_drive_init(pm3r_drive *d, const pm3r_drive_config *config, const pm3r_machine *machine,
+                    const pm3r_port *port)
+{
+    if (d == NULL || config == NULL || machine == NULL || port == NULL) {
+        return PM3R_DRIVE_ERR_ARG;
+    }
+    if (port->can_send == NULL || port->can_recv == NULL ||
+        (config->closed_loop && (port->encoder_read == NULL || port->torque_write == NULL))) {
+        return PM3R_DRIVE_ERR_PORT;
+    }
+    if (!config_ok(config)) {
+        return PM3R_DRIVE_ERR_CONFIG;
+    }
+    if (!pm3r_drive_variant_built(config->variant)) {
+        return PM3R_DRIVE_ERR_VARIANT;
+    }
+    /* Everything is checked into locals first, so that a refusal leaves *d alone. */
+    pm3r_drive_machine_parts parts;
+    const int rc = pm3r_drive_prepare_machine(config, machine, &parts);
+    if (rc != PM3R_DRIVE_OK) {
+        return rc;
+    }
+
+    memset(d, 0, sizeof *d);
+    d->config = *config;
+    d->port = *port;
+    d->state = PM3R_DRIVE_BOOT;
+    d->axis = (uint8_t)(config->node - 1u);
+    d->output_mode = (uint8_t)config->output_mode;
+    pm3r_param_init(&d->param, machine);
+    d->ff_torque = config->ff_torque;
+    d->ff_friction = config->ff_friction;
+    put_machine(d, machine, &parts);
     d->next_heartbeat_us = config->heartbeat_period_us;
     pm3r_peer_init(&d->peers, config->node, config->peer_timeout_periods, config->peer_period_us,
                    config->peer_heartbeat_periods, config->heartbeat_period_us,
@@ -1741,24 +1736,16 @@ const char *pm3r_drive_err_str(int err)
     }
 }
 
-void pm3r_drive_take_machine(pm3r_drive *d, const pm3r_drive *from)
+void pm3r_drive_take_machine(pm3r_drive *d, const pm3r_machine *machine, const pm3r_drive_config *config,
+                             const pm3r_drive_machine_parts *parts)
 {
-    if (d == NULL || from == NULL || d->state != PM3R_DRIVE_IDLE) {
+    if (d == NULL || machine == NULL || config == NULL || parts == NULL || d->state != PM3R_DRIVE_IDLE) {
         return;
     }
-    d->config.kp = from->config.kp;
-    d->config.fv = from->config.fv;
-    d->config.fi = from->config.fi;
-    d->config.following_error_max = from->config.following_error_max;
-    d->core = from->core;
-    d->rev_per_m = from->rev_per_m;
-    d->rev_per_m_q = from->rev_per_m_q;
-    d->rev_per_m_fb = from->rev_per_m_fb;
-    memcpy(d->limit_raw, from->limit_raw, sizeof d->limit_raw);
-    memcpy(d->wrench_limit_raw, from->wrench_limit_raw, sizeof d->wrench_limit_raw);
-    if (d->config.closed_loop) {
-        d->loop = from->loop;
-        loop_set_ff(d);
-    }
+    d->config.kp = config->kp;
+    d->config.fv = config->fv;
+    d->config.fi = config->fi;
+    d->config.following_error_max = config->following_error_max;
+    put_machine(d, machine, parts);
     send_heartbeat(d);
 }

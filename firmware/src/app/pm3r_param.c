@@ -27,9 +27,20 @@ uint32_t pm3r_param_crc32(uint32_t crc, const void *bytes, size_t n)
 }
 
 /* pm3r_machine is doubles alone, in index order (pm3r_param_table.h lists them in its memory
- * order): scalar k is ((const double *)m)[k]. */
+ * order): scalar k is scalars(m)[k]. By pointer, not a copy: 840 bytes of stack matter on a
+ * 16 KiB part. */
 _Static_assert(sizeof(pm3r_machine) == PM3R_PARAM_MACHINE_COUNT * sizeof(double),
                "pm3r_machine and the parameter index table disagree");
+
+static const double *scalars(const pm3r_machine *m)
+{
+    return (const double *)(const void *)m;
+}
+
+static double *scalars_mut(pm3r_machine *m)
+{
+    return (double *)(void *)m;
+}
 
 static void put64(uint8_t *out, double x)
 {
@@ -53,8 +64,7 @@ static double get64(const uint8_t *in)
 
 void pm3r_param_encode(const pm3r_machine *m, uint8_t out[PM3R_PARAM_SET_BYTES])
 {
-    double v[PM3R_PARAM_MACHINE_COUNT];
-    memcpy(v, m, sizeof v);
+    const double *v = scalars(m);
     for (unsigned k = 0; k < PM3R_PARAM_MACHINE_COUNT; ++k) {
         put64(out + 8u * k, v[k]);
     }
@@ -62,18 +72,22 @@ void pm3r_param_encode(const pm3r_machine *m, uint8_t out[PM3R_PARAM_SET_BYTES])
 
 void pm3r_param_decode(const uint8_t in[PM3R_PARAM_SET_BYTES], pm3r_machine *m)
 {
-    double v[PM3R_PARAM_MACHINE_COUNT];
+    double *v = scalars_mut(m);
     for (unsigned k = 0; k < PM3R_PARAM_MACHINE_COUNT; ++k) {
         v[k] = get64(in + 8u * k);
     }
-    memcpy(m, v, sizeof v);
 }
 
 uint32_t pm3r_param_id(const pm3r_machine *m)
 {
-    uint8_t bytes[PM3R_PARAM_SET_BYTES];
-    pm3r_param_encode(m, bytes);
-    return pm3r_param_crc32(0u, bytes, sizeof bytes);
+    /* Scalar by scalar: no 840-byte buffer. */
+    uint32_t crc = 0u;
+    for (unsigned k = 0; k < PM3R_PARAM_MACHINE_COUNT; ++k) {
+        uint8_t b[8];
+        put64(b, scalars(m)[k]);
+        crc = pm3r_param_crc32(crc, b, sizeof b);
+    }
+    return crc;
 }
 
 /* ---- The rules ----------------------------------------------------------------------------- */
@@ -178,8 +192,7 @@ static void eigenvalues_sym3(const double a_in[3][3], double ev[3])
 
 int pm3r_param_check(const pm3r_machine *m, pm3r_param_verdict *v)
 {
-    double x[PM3R_PARAM_MACHINE_COUNT];
-    memcpy(x, m, sizeof x);
+    const double *x = scalars(m);
     for (uint16_t k = 0; k < PM3R_PARAM_MACHINE_COUNT; ++k) {
         if (!isfinite(x[k])) {
             return refuse(v, PM3R_PARAM_REASON_NOT_FINITE, k);
@@ -298,9 +311,7 @@ static void reply(pm3r_drive *d, uint8_t op, uint8_t token, pm3r_param_result re
 static void value_at(pm3r_drive *d, unsigned k, uint8_t out[8])
 {
     if (k < PM3R_PARAM_MACHINE_COUNT) {
-        double v[PM3R_PARAM_MACHINE_COUNT];
-        memcpy(v, &d->param.machine, sizeof v);
-        put64(out, v[k]);
+        put64(out, scalars(&d->param.machine)[k]);
     } else {
         put64(out, *gain_slot(&d->config, k));
     }
@@ -411,10 +422,6 @@ void pm3r_param_on_request(pm3r_drive *d, const uint8_t *data)
     reply(d, q.op, q.token, PM3R_PARAM_BAD_OP, NULL, q.index, NULL);
 }
 
-/* A drive initialised with d's port and config (or cfg) and machine m, to take the core, the
- * servo and the limits from; static: one drive's worth of RAM, no heap, no deep stack. */
-static pm3r_drive scratch;
-
 /* Checks m (and cfg's gains) and, if the rules, the core and the servo take them, stores the
  * set through the port and puts it in force. */
 static pm3r_param_result apply(pm3r_drive *d, const pm3r_machine *m, const pm3r_drive_config *cfg,
@@ -423,22 +430,29 @@ static pm3r_param_result apply(pm3r_drive *d, const pm3r_machine *m, const pm3r_
     if (pm3r_param_check(m, v) != 0) {
         return PM3R_PARAM_INVALID;
     }
-    const int rc = pm3r_drive_init(&scratch, cfg, m, &d->port);
+    /* The core's and the servo's own checks, into parts on the stack (pm3r_drive_init's
+     * first half): nothing of d changes yet. */
+    pm3r_drive_machine_parts parts;
+    const int rc = pm3r_drive_prepare_machine(cfg, m, &parts);
     if (rc != PM3R_DRIVE_OK) {
         v->reason = (uint8_t)(rc == PM3R_DRIVE_ERR_CONFIG ? PM3R_PARAM_REASON_SERVO : PM3R_PARAM_REASON_CORE);
         v->index = 0u;
         return PM3R_PARAM_INVALID;
     }
     if (d->port.param_store != NULL && id != d->param.id) {
-        uint8_t bytes[PM3R_PARAM_SET_BYTES];
-        pm3r_param_encode(m, bytes);
-        if (d->port.param_store(d->port.param_context, bytes, sizeof bytes, id) != 0) {
+        /* The receive buffer holds the set's bytes now (a commit's, or a write's encoded
+         * here): no second 840 bytes. A set being received when a write comes is dropped
+         * (its commit is then INCOMPLETE). */
+        pm3r_param_encode(m, d->param.set);
+        d->param.receiving = 0u;
+        d->param.segments = 0u;
+        if (d->port.param_store(d->port.param_context, d->param.set, PM3R_PARAM_SET_BYTES, id) != 0) {
             return PM3R_PARAM_STORE_FAILED;
         }
     }
     d->param.machine = *m;
     d->param.id = id;
-    pm3r_drive_take_machine(d, &scratch);
+    pm3r_drive_take_machine(d, m, cfg, &parts);
     return PM3R_PARAM_OK;
 }
 
@@ -470,10 +484,7 @@ int pm3r_param_work(pm3r_drive *d)
         pm3r_drive_config cfg = d->config;
         const double x = get64(s->work_value);
         if (k < PM3R_PARAM_MACHINE_COUNT) {
-            double vals[PM3R_PARAM_MACHINE_COUNT];
-            memcpy(vals, &m, sizeof vals);
-            vals[k] = x;
-            memcpy(&m, vals, sizeof vals);
+            scalars_mut(&m)[k] = x;
         } else if (!isfinite(x) || !rule_ok(rules[k], x)) {
             v.reason = (uint8_t)(!isfinite(x) ? PM3R_PARAM_REASON_NOT_FINITE
                                  : rules[k] == PM3R_PARAM_RULE_POSITIVE ? PM3R_PARAM_REASON_NOT_POSITIVE
