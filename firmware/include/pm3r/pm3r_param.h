@@ -5,9 +5,10 @@
  * index (pm3r_param_table.h, generated from tools/machine_schema.py), and takes a whole set of
  * the machine's scalars as a segmented transfer named by its CRC-32, the set's ID (Heartbeat
  * param_id). A write or a set is applied only in IDLE, atomically: it is checked by
- * pm3r_param_check (the rules), tried on a scratch drive (the core's and the servo's own
- * checks), stored by the port if it stores sets (pm3r_port.param_store), and only then put in
- * force; a refusal at any step changes nothing and is counted.
+ * pm3r_param_check (the rules), prepared by pm3r_drive_prepare_machine (the core's and the
+ * servo's own checks, nothing of the drive touched), stored by the port if it stores sets
+ * (pm3r_port.param_store), and only then put in force; a refusal at any step changes nothing
+ * and is counted.
  *
  * Two halves, so that a q31 drive's control cycle stays free of floating point: the frame
  * handler (pm3r_param_on_request, called by pm3r_drive_handle_frame) only copies bytes and
@@ -130,8 +131,8 @@ void pm3r_param_init(pm3r_param_state *s, const pm3r_machine *m);
 void pm3r_param_on_request(struct pm3r_drive *d, const uint8_t *data);
 
 /* Carries out a queued write or commit and answers it; returns 1 if there was one, else 0.
- * The port calls it outside the control cycle. Bounded time (one drive init on a scratch
- * drive, one CRC over a set). */
+ * The port calls it outside the control cycle. Bounded time (the rules, one preparation of
+ * the core and the servo as pm3r_drive_init's, one CRC over a set, the port's store). */
 int pm3r_param_work(struct pm3r_drive *d);
 
 /* The node of the first peer heard with a set other than this drive's (its ID in *peer_id),
