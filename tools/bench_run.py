@@ -865,6 +865,10 @@ def identification(out: Path, args: argparse.Namespace) -> dict[str, Any]:
     drives over that with the true one."""
     if args.cl_sim is None or not Path(args.cl_sim).is_file():
         return {"measured": False, "reason": "closed_loop_sim is not built"}
+    # pm3r-ident's excitation comes from pm3r-ref: the bench is given it (make bench builds it
+    # first), so that no run depends on one left in the tree by an earlier make target.
+    if args.ref_cli is None or not Path(args.ref_cli).is_file():
+        return {"measured": False, "reason": "pm3r-ref is not built (--ref-cli)"}
     from pm3r_hil import ident  # noqa: PLC0415
     from pm3r_hil.reference import Reference  # noqa: PLC0415
 
@@ -881,7 +885,7 @@ def identification(out: Path, args: argparse.Namespace) -> dict[str, Any]:
         "--sim",
         str(args.cl_sim),
     ]
-    res = run(cmd, timeout=1800)
+    res = run(cmd, timeout=1800, env={**os.environ, "PM3R_REF_CLI": str(args.ref_cli)})
     wall = time.monotonic() - t0
     if res.returncode != 0:
         raise BenchError(f"pm3r-ident: exit {res.returncode}: {res.stderr.strip()[-400:]}")
@@ -1884,6 +1888,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     ap.add_argument("--hil-rate", type=float, default=1000.0, help="setpoints per s of trajectory")
     ap.add_argument("--hil-bus", choices=("auto", "native", "vm"), default="auto")
     ap.add_argument("--plant", type=Path, default=None, help="pm3r-plant (closed loop)")
+    ap.add_argument("--ref-cli", type=Path, default=None, help="pm3r-ref (identification)")
     ap.add_argument("--cl-duration", type=float, default=1.0, help="closed loop: s per run")
     ap.add_argument("--cl-cycle-rate", type=float, default=10000.0, help="closed loop: Hz")
     ap.add_argument(

@@ -52,12 +52,12 @@ bench_vectors = mkdir -p $(1) && $(QEMU_TEST) --top $(CURDIR) --work $(CURDIR)/$
 
 .PHONY: bench test-bench-smoke lint-bench
 bench: $(BENCH_HOST) $(QEMU_TEST) $(FW_ELFS) $(BENCH_DRIVE) $(BENCH_DRIVE_ELF) $(DRIVE_ELFS) $(REF_LIB) \
-    $(BUILD)/.deps-bench $(BUILD)/.deps-venv $(BUILD)/.deps-hil $(PLANT_BIN) $(BENCH_CL_SIM)
+    $(BUILD)/.deps-bench $(BUILD)/.deps-venv $(BUILD)/.deps-hil $(PLANT_BIN) $(BENCH_CL_SIM) $(REF_CLI)
 	@$(call bench_vectors,$(BENCH_DIR)/vectors)
 	$(BENCH_RUN) --out $(BENCH_DIR) --vectors $(BENCH_DIR)/vectors \
 	  $(if $(BENCH_DRIVE_ELF),--drive-elf $(BENCH_DRIVE_ELF)) $(BENCH_DRIVE_RUNS) $(if $(BENCH_DRIVE),--drive $(BENCH_DRIVE)) \
 	  --hil-duration $(BENCH_HIL_DURATION) --plant $(PLANT_BIN) --cl-duration $(BENCH_CL_DURATION) \
-	  --cl-cycle-rate $(BENCH_CL_CYCLE_RATE) --cl-sim $(BENCH_CL_SIM)
+	  --cl-cycle-rate $(BENCH_CL_CYCLE_RATE) --cl-sim $(BENCH_CL_SIM) --ref-cli $(REF_CLI)
 
 lint-bench: $(BUILD)/.deps-venv
 	$(VENV)/bin/ruff check --config $(HIL_CONFIG) $(BENCH_PY)
