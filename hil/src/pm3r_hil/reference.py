@@ -4,7 +4,8 @@ This is the only way the Python side gets expected values: no copy of the model 
 ctypes structures below mirror host/include/pm3r_ref.h field by field (the parameters' are
 generated from the machine schema: pm3r_hil.params_layout); `Reference` refuses a library
 whose `pm3r_ref_sizeof_*` disagree with them, so a change to the header that is not made here
-too is an error at load, not garbage at run time.
+too is an error at load, not garbage at run time; tests/python/test_reference_layout.py holds
+them to the header field by field (offset, type and size of each, from the C compiler).
 
 Units and frames are the header's (SI; base frame O-xyz, platform frame O'-uvw). Arrays handed
 back are numpy float64, read-only; per-motor arrays hold motors 1..3 in that order (axis -1).
