@@ -5,7 +5,9 @@ the guard's verdicts; the reference's return codes (host/include/pm3r_params.h) 
 numbers under the same names, the Python binding names every reference code
 (pm3r_hil.reference.CODES), and the DBC's core_status signal spans every pm3r_status.
 Frame IDs: the DBC (firmware/protocol/pm3r.dbc) is the source; the drive's bases
-(PM3R_DRIVE_ID_* in pm3r_drive.h), the protocol generator's and the bench's IDs agree with it.
+(PM3R_DRIVE_ID_* in pm3r_drive.h), the protocol generator's, the bench's and the fault
+injector's IDs agree with it. In C, firmware/src/app/pm3r_protocol_ids.c holds the drive's IDs and
+value tables to the generated code at compile time.
 Each check is also run on a copy with one number changed, to show that it can fail.
 """
 
@@ -17,6 +19,7 @@ from pathlib import Path
 import cantools
 from programs import load_tool
 
+from pm3r_hil import faults
 from pm3r_hil.reference import CODES
 
 TOP = Path(__file__).resolve().parents[2]
@@ -123,3 +126,10 @@ def test_frame_ids_agree_with_the_dbc() -> None:
     bench = load_tool("bench_run")
     assert by_name["Setpoint"] == bench.HIL_SETPOINT_ID
     assert tuple(bench.HIL_STATUS_IDS) == tuple(by_name[f"Status_{n}"] for n in (1, 2, 3))
+    # The fault injector's: the frames it picks by ID, and two IDs it needs outside the DBC (a
+    # babbler below every frame, a Status of a fourth node).
+    assert by_name["Setpoint"] == faults.SETPOINT_ID
+    assert frozenset(by_name[f"Status_{n}"] for n in (1, 2, 3)) == faults.STATUS_IDS
+    assert min(by_name.values()) > faults.BABBLE_ID
+    assert by_name["Status_3"] + 1 == faults.UNKNOWN_DRIVE_ID
+    assert faults.UNKNOWN_DRIVE_ID not in by_name.values()

@@ -7,11 +7,11 @@
 
 #include "pm3r_can.h"
 
-/* The frame bases of pm3r.dbc (pm3r_drive.h has them too; this module stands alone). */
-#define ID_FAULT 0x010u
-#define ID_STATUS 0x100u
-#define ID_COMPACT 0x130u
-#define ID_HEARTBEAT 0x700u
+/* The frame bases of pm3r.dbc, from the generated code: a node's frame is base + node. */
+#define ID_FAULT (PM3R_CAN_FAULT_1_FRAME_ID - 1u)
+#define ID_STATUS (PM3R_CAN_STATUS_1_FRAME_ID - 1u)
+#define ID_COMPACT (PM3R_CAN_COMPACT_1_FRAME_ID - 1u)
+#define ID_HEARTBEAT (PM3R_CAN_HEARTBEAT_1_FRAME_ID - 1u)
 
 static int32_t time_diff(uint32_t a, uint32_t b)
 {
