@@ -53,7 +53,9 @@ const char *kSimulateUsage =
     "                     frame, from O') and a moment (N*m, base frame)\n"
     "\n"
     "The run stops, with the time and the reason, at the first sample the guard refuses\n"
-    "(stroke, singularity index below its threshold, input beyond its limit).\n";
+    "(stroke, singularity index below its threshold, input beyond its limit): the rows before\n"
+    "it are written, the table ends with '# stopped: t = T s: REASON', the summary says it in\n"
+    "\"stopped\" (null for a complete run), and the exit status is 1.\n";
 
 const char *kPoseUsage =
     "usage: pm3r-ref pose --params FILE --phi X,Y,Z [--dphi X,Y,Z] [--ddphi X,Y,Z] [--dddphi X,Y,Z]\n"
@@ -222,7 +224,9 @@ const std::string &required(const Args &a, const std::string &name) {
 }
 
 // Columns of the results table: name, then a getter from one sample for motor i (or none).
-void write_csv(const std::string &path, const std::vector<pm3r::Sample> &rows) {
+// The results table; a run the guard stopped ends with one comment line that says where and why
+// ("# stopped: t = T s: REASON"), after the last row it kept.
+void write_csv(const std::string &path, const std::vector<pm3r::Sample> &rows, const pm3r::Stop &stop) {
     std::FILE *f = std::fopen(path.c_str(), "w");
     if (f == nullptr) throw std::runtime_error(path + ": cannot be written");
     static const char *cause[PM3R_REF_CAUSES] = {"acc", "vel", "grav", "ext"};
@@ -258,7 +262,18 @@ void write_csv(const std::string &path, const std::vector<pm3r::Sample> &rows) {
         for (size_t c = 0; c < v.size(); ++c) std::fprintf(f, "%s%.17g", c ? "," : "", v[c]);
         std::fputc('\n', f);
     }
+    if (stop.stopped) std::fprintf(f, "# stopped: t = %.17g s: %s\n", stop.t, stop.reason.c_str());
     if (std::fclose(f) != 0) throw std::runtime_error(path + ": write failed");
+}
+
+// A JSON string's body: quotes and backslashes escaped, control characters as spaces.
+std::string json_text(const std::string &s) {
+    std::string r;
+    for (char c : s) {
+        if (c == '"' || c == '\\') r += '\\';
+        r += static_cast<unsigned char>(c) < 0x20 ? ' ' : c;
+    }
+    return r;
 }
 
 int cmd_simulate(int argc, char **argv) {
@@ -275,8 +290,9 @@ int cmd_simulate(int argc, char **argv) {
     check_rows(duration, rate, "samples");
     pm3r_ref_input wrench{};
     triples(a, {{"force", wrench.force}, {"point", wrench.point}, {"moment", wrench.moment}});
-    const auto rows = pm3r::simulate(p, *traj, map_of(a), duration, rate, wrench);
-    write_csv(out, rows);
+    const pm3r::Simulation sim = pm3r::simulate(p, *traj, map_of(a), duration, rate, wrench);
+    const auto &rows = sim.rows;
+    write_csv(out, rows, sim.stop);
 
     std::vector<double> t, power, tau;
     for (const auto &s : rows) {
@@ -303,8 +319,18 @@ int cmd_simulate(int argc, char **argv) {
                             "\"torque_continuous_rated_Nm\": %.17g}%s\n",
                          i + 1, e.work[i], e.work_no_regen[i], e.tau_peak[i], e.tau_rms[i], e.power_peak[i],
                          p.chain[i].torque_peak, p.chain[i].torque_continuous, i < 2 ? "," : "");
-        std::fprintf(f, "  ]\n}\n");
+        std::fprintf(f, "  ],\n");
+        if (sim.stop.stopped)
+            std::fprintf(f, "  \"stopped\": {\"t_s\": %.17g, \"reason\": \"%s\"}\n}\n", sim.stop.t,
+                         json_text(sim.stop.reason).c_str());
+        else
+            std::fprintf(f, "  \"stopped\": null\n}\n");
         if (std::fclose(f) != 0) throw std::runtime_error(path + ": write failed");
+    }
+    if (sim.stop.stopped) {
+        std::fprintf(stderr, "pm3r-ref simulate: t = %g s: stopped: %s (the %zu rows before it are in %s)\n",
+                     sim.stop.t, sim.stop.reason.c_str(), rows.size(), out.c_str());
+        return 1;
     }
     return 0;
 }

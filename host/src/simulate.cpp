@@ -26,14 +26,14 @@ std::string verdict_text(const pm3r_ref_params &p, const pm3r_ref_output &out, i
     return s.str();
 }
 
-std::vector<Sample> simulate(const pm3r_ref_params &p, const Trajectory &traj, int map,
-                             double duration, double rate, const pm3r_ref_input &wrench) {
+Simulation simulate(const pm3r_ref_params &p, const Trajectory &traj, int map, double duration,
+                    double rate, const pm3r_ref_input &wrench) {
     if (!(rate > 0.0) || !std::isfinite(rate)) throw PoseError(PM3R_REF_ERR_ARG, "rate must be positive");
     if (!(duration > 0.0) || !std::isfinite(duration)) throw PoseError(PM3R_REF_ERR_ARG, "duration must be positive");
     // A small allowance so that duration * rate = 2000.0000000001 still gives 2001 samples.
     const long n = static_cast<long>(std::floor(duration * rate + 1e-9)) + 1;
-    std::vector<Sample> rows;
-    rows.reserve(static_cast<size_t>(n));
+    Simulation sim;
+    sim.rows.reserve(static_cast<size_t>(n));
     for (long k = 0; k < n; ++k) {
         Sample s;
         s.t = static_cast<double>(k) / rate;
@@ -42,18 +42,16 @@ std::vector<Sample> simulate(const pm3r_ref_params &p, const Trajectory &traj, i
         try {
             s.out = evaluate(p, map, s.in);
         } catch (const PoseError &e) {
-            std::ostringstream m;
-            m << "t = " << s.t << " s: " << e.what();
-            throw PoseError(e.code, m.str());
+            sim.stop = {true, s.t, e.code, e.what()};
+            break;
         }
         if (s.out.guard != PM3R_REF_OK) {
-            std::ostringstream m;
-            m << "t = " << s.t << " s: stopped: " << verdict_text(p, s.out, s.out.guard);
-            throw PoseError(s.out.guard, m.str());
+            sim.stop = {true, s.t, s.out.guard, verdict_text(p, s.out, s.out.guard)};
+            break;
         }
-        rows.push_back(s);
+        sim.rows.push_back(s);
     }
-    return rows;
+    return sim;
 }
 
 pm3r_ref_energy energy(const std::vector<double> &t, const std::vector<double> &power,

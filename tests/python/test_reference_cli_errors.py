@@ -7,6 +7,7 @@ PM3R_REF_PARAMS.
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 from pathlib import Path
 
@@ -29,13 +30,36 @@ def test_every_command_has_help() -> None:
         assert "usage: pm3r-ref" in done.stdout
 
 
-def test_singularity_approach_stops_before_the_singularity(tmp_path: Path) -> None:
-    out = tmp_path / "results.csv"
-    done = simulate("singularity_approach", "--out", out)
+def test_singularity_approach_keeps_the_rows_up_to_the_stop(tmp_path: Path) -> None:
+    out, summary = tmp_path / "results.csv", tmp_path / "energy.json"
+    done = simulate("singularity_approach", "--out", out, "--summary", summary)
     assert done.returncode == 1
     assert "stopped: direct index" in done.stderr
     assert "below its threshold 0.1" in done.stderr
-    assert not out.exists()  # no table with a row computed past the limit
+    # The rows before the stop, each within the guard's threshold (the machine file's), and one
+    # final line that says where and why it stopped; no row computed past the limit.
+    threshold = json.loads(Path(REF_PARAMS).read_text())["limits"]["direct_index_min"]
+    lines = out.read_text().splitlines()
+    header, rows, mark = lines[0].split(","), lines[1:-1], lines[-1]
+    assert len(rows) > 100 and not any(r.startswith("#") for r in rows)
+    direct = [float(r.split(",")[header.index("direct_index")]) for r in rows]
+    assert min(direct) >= threshold
+    assert direct[-1] < direct[0]  # the approach: the index falls towards the threshold
+    m = re.fullmatch(r"# stopped: t = (\S+) s: direct index (\S+) below its threshold (\S+)", mark)
+    assert m is not None, mark
+    t_stop, index, limit = (float(g) for g in m.groups())
+    t_last = float(rows[-1].split(",")[0])
+    assert t_stop == pytest.approx(t_last + 1e-3)  # the next sample at the default 1 kHz
+    assert index < limit == threshold
+    doc = json.loads(summary.read_text())
+    assert doc["samples"] == len(rows)
+    assert doc["stopped"]["t_s"] == t_stop
+    assert "direct index" in doc["stopped"]["reason"]
+    # The rows kept are those of a run that ends just before the stop, which completes.
+    before = tmp_path / "before.csv"
+    done = simulate("singularity_approach", "--out", before, "--duration", f"{t_last:.6f}")
+    assert done.returncode == 0, done.stderr
+    assert before.read_text().splitlines() == lines[:-1]
 
 
 def test_malformed_trajectory_file_names_its_line(tmp_path: Path) -> None:

@@ -127,6 +127,26 @@ def test_short_row_is_refused(tmp_path: Path) -> None:
         read_results(path)
 
 
+def test_stopped_table_reads_with_where_it_stopped(tmp_path: Path) -> None:
+    # pm3r-ref simulate's final line for a run the guard stopped: read, not taken for a row.
+    path = write_csv(tmp_path / "r.csv", _small_columns())
+    mark = "t = 4 s: direct index 0.09 below its threshold 0.1"
+    with path.open("a", encoding="utf-8") as f:
+        f.write(f"# stopped: {mark}\n")
+    r = read_results(path)
+    assert r.samples == 4 and r.stopped == mark
+    assert read_results(write_csv(tmp_path / "whole.csv", _small_columns())).stopped is None
+
+
+def test_stop_mark_among_the_rows_is_refused(tmp_path: Path) -> None:
+    path = write_csv(tmp_path / "r.csv", _small_columns())
+    lines = path.read_text(encoding="utf-8").splitlines()
+    lines.insert(3, "# stopped: t = 2 s: direct index 0.09 below its threshold 0.1")
+    _write_text(path, "\n".join(lines) + "\n")
+    with pytest.raises(ResultsFormatError, match=r"data row 3 has 1 fields"):
+        read_results(path)
+
+
 def test_time_must_increase(tmp_path: Path) -> None:
     col = _small_columns()
     col["t"] = np.array([0.0, 0.1, 0.1, 0.3])

@@ -143,6 +143,8 @@ def _run_plot(args: argparse.Namespace) -> int:
     out_dir: Path = args.out
 
     results = read_results(results_path)
+    if results.stopped is not None:
+        log.warning("%s: the guard stopped the run at %s", results.source, results.stopped)
     summary: EnergySummary | None = read_summary(summary_path) if summary_path else None
     params_path: Path | None = args.params
     limits: GuardLimits | None = read_guard_limits(params_path) if params_path else None

@@ -4,7 +4,9 @@ The results CSV has one header row of column names and one row per sample, in SI
 orientation phi (docs/model.md: R = Rz(phi_z) Ry(phi_y) Rx(phi_x)) in rad, slider travel q_i in m,
 its derivatives, motor torques in N*m at the motor shafts, powers in W. Columns are found by name;
 columns this module does not know are kept in `Results.columns` and otherwise ignored. Motors are
-numbered 1..3 in the file and indexed 0..2 in the arrays (axis 1 of every (n, 3) array).
+numbered 1..3 in the file and indexed 0..2 in the arrays (axis 1 of every (n, 3) array). A table
+the guard stopped ends with one line "# stopped: t = T s: REASON" after its last row
+(`Results.stopped`).
 
 Both readers check everything before returning and raise `ResultsFormatError`, whose message names
 the file and the offending column, row or key. They never modify their input.
@@ -29,6 +31,8 @@ from pm3r_hil.errors import Pm3rHilError
 FloatArray = NDArray[np.float64]
 
 MOTORS: Final = (1, 2, 3)
+#: How `pm3r-ref simulate` ends a table the guard stopped: this, then "t = T s: REASON".
+STOPPED_MARK: Final = "# stopped:"
 #: Torque and power components by cause (docs/model.md, "Decomposition"): their sum is the total.
 CAUSES: Final = ("acc", "vel", "grav", "ext")
 #: Torque components by body. The external force's share equals the cause "ext", so the file has
@@ -83,6 +87,9 @@ class Results:
     inverse_index: FloatArray  # dimensionless, (n,): min_i w_i.e_i
     direct_index: FloatArray  # dimensionless, (n,): normalised |det| of the direct Jacobian
     columns: Mapping[str, FloatArray]  # every column of the file by name, known or not
+    # Where the guard stopped the run, from the table's final "# stopped: ..." line: "t = T s:
+    # REASON"; None for a run that went to its end.
+    stopped: str | None = None
 
     @property
     def samples(self) -> int:
@@ -165,6 +172,9 @@ def read_results(path: str | Path) -> Results:
         )
 
     body = [line for line in lines[1:] if line.strip()]
+    stopped = None
+    if body and body[-1].startswith(STOPPED_MARK):
+        stopped = body.pop()[len(STOPPED_MARK) :].strip()
     if len(body) < 2:
         raise ResultsFormatError(f"{src}: {len(body)} data rows, at least 2 are needed")
     data = _parse_rows(src, header, body)
@@ -207,6 +217,7 @@ def read_results(path: str | Path) -> Results:
         inverse_index=col["inverse_index"],
         direct_index=col["direct_index"],
         columns=MappingProxyType(col),
+        stopped=stopped,
     )
 
 
