@@ -36,6 +36,14 @@ $(BUILD)/.deps-venv: $(DEPS) hil/requirements.txt hil/pyproject.toml
 	@bash $(DEPS) venv
 	@touch $@
 
+# The wheels of pm3r-hil's dependencies at hil/requirements.txt's pins, and of its build backend:
+# the install tests put ./hil into a fresh venv from them, offline (tests/conftest.py).
+WHEELS := $(BUILD)/wheels
+$(BUILD)/.deps-wheels: $(BUILD)/.deps-venv hil/requirements.txt hil/pyproject.toml
+	@rm -rf $(WHEELS)
+	$(PY) -m pip download -q --disable-pip-version-check -d $(WHEELS) -c hil/requirements.txt setuptools ./hil
+	@touch $@
+
 # The stamps are real files: keep make from deleting them as intermediates.
 .PRECIOUS: $(BUILD)/.deps-%
 
@@ -61,9 +69,11 @@ help:
 
 # CI's first two stages (.ci/run): every dependency group once, one at a time (apt-get holds one
 # lock), then every program the suites run, built in parallel; `make test` then only runs them.
-deps: $(addprefix $(BUILD)/.deps-,host firmware hil bench fuzz venv)
+deps: $(addprefix $(BUILD)/.deps-,host firmware hil bench fuzz venv wheels)
 test-build: $(UT_BINS) $(UT_CLANG_BINS) $(FUZZ_BINS) $(QEMU_TEST) $(FW_SMOKE_ELFS) $(FW_ELFS) $(DRIVE_ELFS) \
   $(REF_LIB) $(REF_CLI) $(PLANT_BIN) $(DRIVE_BIN) $(BENCH_HOST) $(BENCH_CL_SIM)
+
+test-python test-hil: $(BUILD)/.deps-wheels
 
 test: $(TEST_TARGETS)
 	@echo "make test: all suites passed ($(words $(TEST_TARGETS)) groups)"

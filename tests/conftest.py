@@ -1,4 +1,5 @@
-"""Shared by the pytest suites below tests/ (tests/python, tests/hil): no silent skip in CI.
+"""Shared by the pytest suites below tests/ (tests/python, tests/hil): no silent skip in CI, and
+pm3r-hil installed on its own (the fixture installed_hil).
 
 With CI=true in the environment, a test that is skipped (a skip mark, pytest.skip, a module
 skipped at collection) fails instead, unless its node id is listed in tests/allowed_skips.txt
@@ -9,12 +10,19 @@ skip stays a skip, so that a run outside make, without the programs it sets, sti
 from __future__ import annotations
 
 import os
+import shutil
+import subprocess
+import sys
 from collections.abc import Generator
 from pathlib import Path
 
 import pytest
 
 ALLOWED_SKIPS = Path(__file__).resolve().parent / "allowed_skips.txt"
+TOP = Path(__file__).resolve().parents[1]
+# The wheels of pm3r-hil's dependencies (and setuptools, its build backend), as pinned by
+# hil/requirements.txt: `make deps` downloads them (build/.deps-wheels in the top Makefile).
+WHEELS = Path(os.environ.get("PM3R_WHEELS", TOP / "build" / "wheels"))
 
 
 def in_ci() -> bool:
@@ -77,3 +85,32 @@ def pytest_make_collect_report(
     report = yield
     _refuse(report, collector.config.stash[_ALLOWED])
     return report
+
+
+@pytest.fixture(scope="session")
+def installed_hil(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A fresh venv with `pip install ./hil` in it, dependencies and all, offline from WHEELS:
+    no .pth and no system site-packages, so it sees nothing of the project venv, and what
+    hil/pyproject.toml does not declare is missing. Returns the venv's folder."""
+    if not any(WHEELS.glob("*.whl")):
+        pytest.fail(f"no wheels in {WHEELS}: make build/.deps-wheels downloads them")
+    work = tmp_path_factory.mktemp("install")
+    source = work / "hil"
+    # A copy with its data links resolved (as an sdist would be), without the editable
+    # install's metadata.
+    shutil.copytree(
+        TOP / "hil", source, ignore=shutil.ignore_patterns("*.egg-info", "__pycache__", "build")
+    )
+    venv = work / "venv"
+    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True)
+    pip = [sys.executable, "-m", "pip", "--python", str(venv / "bin" / "python")]
+    pip += ["--disable-pip-version-check", "--no-cache-dir"]
+    done = subprocess.run(
+        [*pip, "install", "-q", "--no-index", "--find-links", str(WHEELS), str(source)],
+        capture_output=True,
+        text=True,
+        check=False,
+        timeout=900,
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    return venv

@@ -1,22 +1,25 @@
-"""`pip install ./hil` into a fresh venv gives a working pm3r-hil: the DBC and the default machine
-come along as package data, and what is not package data (the reference library, pm3r-drive) is
-asked for by option or variable with an error that says so.
+"""`pip install ./hil` into a fresh venv gives a working pm3r-hil: its dependencies come along
+(declared in hil/pyproject.toml, within hil/requirements.txt's pins), the DBC and the default
+machine come along as package data, and what is not package data (the reference library,
+pm3r-drive) is asked for by option or variable with an error that says so.
 
-Offline and in a few seconds: the venv is made without pip, sees the project venv's packages
-(numpy, python-can, cantools, setuptools as the build backend) through a .pth file, and the
-project venv's pip installs a copy of hil/ (its data links resolved) into it with --no-deps
---no-build-isolation --no-index. Every command runs from a folder outside the source tree."""
+Offline: the venv (tests/conftest.py, installed_hil) sees nothing of the project venv, and pip
+takes the dependencies from the wheels `make deps` downloads into build/wheels. Every command
+runs from a folder outside the source tree. tests/hil/test_installed.py runs the installed
+pm3r-hil on a bus."""
 
 from __future__ import annotations
 
+import ast
+import importlib.metadata
 import os
-import shutil
 import subprocess
 import sys
-import sysconfig
+import tomllib
 from pathlib import Path
 
 import pytest
+from packaging.requirements import Requirement
 
 from pm3r_hil.reference import default_library_path
 
@@ -25,35 +28,9 @@ LIB = default_library_path()
 
 
 @pytest.fixture(scope="module")
-def installed(tmp_path_factory: pytest.TempPathFactory) -> Path:
+def installed(installed_hil: Path) -> Path:
     """The fresh venv's folder, pm3r-hil installed in it."""
-    work = tmp_path_factory.mktemp("install")
-    source = work / "hil"
-    shutil.copytree(
-        TOP / "hil",
-        source,
-        ignore=shutil.ignore_patterns("*.egg-info", "__pycache__", "build"),
-    )
-    venv = work / "venv"
-    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True)
-    python = venv / "bin" / "python"
-    site = subprocess.run(
-        [python, "-c", "import sysconfig; print(sysconfig.get_path('purelib'))"],
-        capture_output=True,
-        text=True,
-        check=True,
-    ).stdout.strip()
-    Path(site, "project_venv.pth").write_text(sysconfig.get_path("purelib") + "\n")
-    pip = [sys.executable, "-m", "pip", "--python", str(python), "--disable-pip-version-check"]
-    done = subprocess.run(
-        [*pip, "install", "-q", "--no-deps", "--no-build-isolation", "--no-index", str(source)],
-        capture_output=True,
-        text=True,
-        check=False,
-        timeout=300,
-    )
-    assert done.returncode == 0, done.stderr
-    return venv
+    return installed_hil
 
 
 def _run(venv: Path, cwd: Path, *argv: str) -> subprocess.CompletedProcess[str]:
@@ -119,3 +96,63 @@ def test_run_plans_from_package_data(installed: Path, tmp_path: Path) -> None:
     assert done.returncode == 3, done.stderr
     assert "no pm3r-drive: give --drive or set PM3R_DRIVE" in done.stderr
     assert not (tmp_path / "o").exists()
+
+
+def test_dependencies_come_from_the_fresh_venv(installed: Path) -> None:
+    # What the bridge imports at run time resolves inside the fresh venv, and nothing of the
+    # project venv is on its path.
+    code = (
+        "import sys, can, cantools, numpy, matplotlib; "
+        "print(*(m.__file__ for m in (can, cantools, numpy, matplotlib))); print(*sys.path)"
+    )
+    done = subprocess.run(
+        [installed / "bin" / "python", "-c", code],
+        capture_output=True,
+        text=True,
+        check=False,
+        cwd=installed,
+    )
+    assert done.returncode == 0, done.stderr
+    modules, path = done.stdout.splitlines()
+    assert all(Path(m).is_relative_to(installed) for m in modules.split()), modules
+    project_venv = Path(sys.prefix).resolve()
+    assert not any(Path(p).resolve().is_relative_to(project_venv) for p in path.split() if p)
+
+
+def _third_party_imports() -> set[str]:
+    """The top-level modules pm3r_hil imports that are neither its own nor the standard
+    library's."""
+    names: set[str] = set()
+    for file in (TOP / "hil" / "src" / "pm3r_hil").rglob("*.py"):
+        for node in ast.walk(ast.parse(file.read_text())):
+            if isinstance(node, ast.Import):
+                names.update(a.name.split(".")[0] for a in node.names)
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                names.add(node.module.split(".")[0])
+    return names - set(sys.stdlib_module_names) - {"pm3r_hil", "__future__"}
+
+
+def _pins() -> dict[str, str]:
+    pins = {}
+    for line in (TOP / "hil" / "requirements.txt").read_text().splitlines():
+        if line.strip() and not line.startswith("#"):
+            name, _, version = line.partition("==")
+            pins[name.strip().lower().replace("_", "-")] = version.strip()
+    return pins
+
+
+def test_every_import_is_declared_within_the_pins() -> None:
+    # The check that the install above makes at run time, for every module: each third-party
+    # import belongs to a declared dependency, and each declared range holds the venv's pin.
+    project = tomllib.loads((TOP / "hil" / "pyproject.toml").read_text())["project"]
+    declared = {Requirement(r).name.lower(): Requirement(r) for r in project["dependencies"]}
+    dists = importlib.metadata.packages_distributions()
+    imports = _third_party_imports()
+    assert {"can", "cantools", "numpy", "matplotlib"} <= imports
+    for module in sorted(imports):
+        names = {d.lower() for d in dists.get(module, [])}
+        assert names & declared.keys(), f"pm3r_hil imports {module} ({names}): not declared"
+    pins = _pins()
+    for name, req in declared.items():
+        assert name in pins, f"{name}: declared but not pinned in hil/requirements.txt"
+        assert req.specifier.contains(pins[name]), f"{name}: pin {pins[name]} not in {req}"
