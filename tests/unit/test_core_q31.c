@@ -452,6 +452,15 @@ static void test_init_refuses_bad_params(void **state)
     REFUSE(p.chain[0].strut_length = one_m + 1, "l beyond 1 m");
     REFUSE(p.chain[0].strut_com = p.chain[0].strut_length + 1, "l_g beyond l");
     REFUSE(p.chain[0].strut_com = -1, "l_g < 0");
+    /* (0, l), open, as in the float core and the reference: the ends are refused, one LSB
+     * inside each is taken */
+    REFUSE(p.chain[0].strut_com = 0, "l_g = 0 (at C_i)");
+    REFUSE(p.chain[0].strut_com = p.chain[0].strut_length, "l_g = l (at A_i)");
+    p = good;
+    p.chain[0].strut_com = 1;
+    assert_int_equal(pm3r_init_q31(&S, &p), PM3R_OK);
+    p.chain[0].strut_com = p.chain[0].strut_length - 1;
+    assert_int_equal(pm3r_init_q31(&S, &p), PM3R_OK);
     REFUSE(p.chain[2].strut_mass = 0, "strut mass 0");
     REFUSE(p.chain[2].slider_mass = -1, "slider mass < 0");
     REFUSE(p.chain[1].strut_inertia_t = 0, "strut I_t 0");
@@ -475,7 +484,7 @@ static void test_init_refuses_bad_params(void **state)
            "l inverse_index_min = 12.5 mm < 1/64 m (1/(u.e) past Q7.24)");
     REFUSE(p.limits.direct_index_min = q_of(0.01, PM3R_QF_UNIT), "direct threshold below 1/64");
     /* (lead / 2 pi) m_s (1 - k) = (0.7 / 2 pi) 200 (1 - 0.5) = 11.1 kg m: within 16, taken;
-     * with l_g = 0 (k = 0) it is 22.3 kg m, past the 16 kg m of Q5.26's half: refused. The
+     * with l_g one LSB (k = 0) it is 22.3 kg m, past the 16 kg m of Q5.26's half: refused. The
      * other coefficient, (lead / 2 pi)(m_s k (1 - k) - I_t / l^2), is 5.6 kg m less the
      * default I_t's share (below 0.01 kg m) in the first case, and below it in the second. */
     p = good;
@@ -484,7 +493,7 @@ static void test_init_refuses_bad_params(void **state)
     p.chain[1].strut_com = p.chain[1].strut_length / 2;
     assert_int_equal(pm3r_init_q31(&S, &p), PM3R_OK);
     REFUSE(p.chain[1].strut_mass = q_of(200.0, PM3R_QF_MASS);
-           p.chain[1].lead = q_of(0.7, PM3R_QF_LEN); p.chain[1].strut_com = 0,
+           p.chain[1].lead = q_of(0.7, PM3R_QF_LEN); p.chain[1].strut_com = 1,
            "strut torque per qdd 22 kg m, past 16 kg m");
     REFUSE(p.platform_inertia[1][1] = 0, "platform inertia diagonal 0");
     REFUSE(p.platform_inertia[0][2] = (1 << 30) + 1, "platform inertia past 2 kg m^2");

@@ -1,4 +1,4 @@
-/* test_drive_servo_q31.c: the q31 drive's integer servo setpoints (firmware/src/app/
+/* test_drive_q31.c: the q31 drive's integer servo setpoints (firmware/src/app/
  * pm3r_drive_q31.c): theta = 2 pi q / lead and omega = 2 pi qd / lead in the Status frame's
  * units (2^-20 rad, 2^-17 rad/s), the torque shifted into 2^-27 N*m, clamps flagged per field.
  * Expected values are computed here in double from the definitions. */

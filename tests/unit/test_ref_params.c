@@ -86,6 +86,9 @@ static void test_bad_files(void **state) {
     assert_refused(edited("\"stroke\": [0.0, 0.12]", "\"stroke\": [0.12, 0.0]"), "chains[0].slider.stroke",
                    "min < max");
     assert_refused(edited("\"com\": 0.125", "\"com\": 0.3"), "chains[0].strut.com", "between");
+    /* (0, l), open, as the cores require: both ends refused (l = 0.25 m) */
+    assert_refused(edited("\"com\": 0.125", "\"com\": 0.25"), "chains[0].strut.com", "between");
+    assert_refused(edited("\"com\": 0.125", "\"com\": 0.0"), "chains[0].strut.com", "positive");
     assert_refused(edited("\"inertia\": [[0.05, 0.0, 0.0]", "\"inertia\": [[0.05, 0.01, 0.0]"),
                    "platform.inertia", "symmetric");
     assert_refused(edited("\"direct_index_min\": 0.1", "\"direct_index_min\": 1.5"),

@@ -57,8 +57,9 @@ static int chain_ok(const pm3r_chain_params_q31 *c)
         || c->slider_mass <= 0 || c->screw_inertia <= 0 || c->rotor_inertia <= 0) {
         return 0;
     }
-    /* the strut's centre of mass lies on the strut, from C_i (0) to A_i (l) */
-    if (c->strut_com < 0 || c->strut_com > c->strut_length) {
+    /* the strut's centre of mass lies strictly between its ends C_i (0) and A_i (l), as the
+     * float core and the reference require (docs/params.md) */
+    if (c->strut_com <= 0 || c->strut_com >= c->strut_length) {
         return 0;
     }
     return c->stroke_min < c->stroke_max;
