@@ -76,9 +76,9 @@ static void test_basis_at_midpoint(void **s)
     set_knot(&k0, 5000u, v0);
     set_knot(&k1, 6000u, v1);
     pm3r_drive_segment seg;
-    pm3r_drive_segment_setup(&seg, &k0, &k1);
+    pm3r_drive_segment_setup_f32(&seg, &k0, &k1);
     pm3r_drive_point p;
-    pm3r_drive_segment_eval(&seg, 5500u, &p);
+    pm3r_drive_segment_eval_f32(&seg, 5500u, &p);
     const double h = 1e-3;
     for (int i = 0; i < 3; ++i) {
         const double phi = 0.5 * v0[0][i] + 5.0 / 32.0 * h * v0[1][i] + h * h / 64.0 * v0[2][i] +
@@ -109,17 +109,17 @@ static void test_exact_at_knots(void **s)
     set_knot(&k0, 0xFFFFFE0Cu, v0); /* 500 us before the 32-bit wrap: t1 lies after it */
     set_knot(&k1, 0xFFFFFE0Cu + 1000u, v1);
     pm3r_drive_segment seg;
-    pm3r_drive_segment_setup(&seg, &k0, &k1);
+    pm3r_drive_segment_setup_f32(&seg, &k0, &k1);
     assert_int_equal(seg.h_us, 1000u);
     pm3r_drive_point p;
-    pm3r_drive_segment_eval(&seg, k0.t_us, &p);
+    pm3r_drive_segment_eval_f32(&seg, k0.t_us, &p);
     assert_memory_equal(p.base, k0.raw, sizeof p.base);
     for (int q = 0; q < 4; ++q) {
         for (int i = 0; i < 3; ++i) {
             assert_true(p.delta[q][i] == 0.0f);
         }
     }
-    pm3r_drive_segment_eval(&seg, k1.t_us, &p);
+    pm3r_drive_segment_eval_f32(&seg, k1.t_us, &p);
     assert_memory_equal(p.base, k1.raw, sizeof p.base);
     for (int q = 0; q < 4; ++q) {
         for (int i = 0; i < 3; ++i) {
@@ -127,7 +127,7 @@ static void test_exact_at_knots(void **s)
         }
     }
     /* Just before t1 it is close to knot 1 (continuity across the wrap). */
-    pm3r_drive_segment_eval(&seg, k1.t_us - 1u, &p);
+    pm3r_drive_segment_eval_f32(&seg, k1.t_us - 1u, &p);
     for (int i = 0; i < 3; ++i) {
         assert_true(fabs(value(&p, 0, i) - knot_value(&k1, 0, i)) < 2e-5);
     }
@@ -189,11 +189,11 @@ static void test_reproduces_quintic(void **s)
     set_knot(&k0, t0, v0);
     set_knot(&k1, t1, v1);
     pm3r_drive_segment seg;
-    pm3r_drive_segment_setup(&seg, &k0, &k1);
+    pm3r_drive_segment_setup_f32(&seg, &k0, &k1);
     const double h = 1e-3;
     for (uint32_t t = t0 + 100u; t < t1; t += 100u) {
         pm3r_drive_point p;
-        pm3r_drive_segment_eval(&seg, t, &p);
+        pm3r_drive_segment_eval_f32(&seg, t, &p);
         for (int i = 0; i < 3; ++i) {
             quintic_at(c[i], tc, (double)t * 1e-6, y);
             for (int q = 0; q < 4; ++q) {
@@ -227,12 +227,12 @@ static void test_no_differentiation(void **s)
         m0.raw[1][i] -= 77;   /* rates moved */
     }
     pm3r_drive_segment a, b;
-    pm3r_drive_segment_setup(&a, &k0, &k1);
-    pm3r_drive_segment_setup(&b, &m0, &m1);
+    pm3r_drive_segment_setup_f32(&a, &k0, &k1);
+    pm3r_drive_segment_setup_f32(&b, &m0, &m1);
     for (uint32_t t = 1100u; t < 2000u; t += 100u) {
         pm3r_drive_point pa, pb;
-        pm3r_drive_segment_eval(&a, t, &pa);
-        pm3r_drive_segment_eval(&b, t, &pb);
+        pm3r_drive_segment_eval_f32(&a, t, &pa);
+        pm3r_drive_segment_eval_f32(&b, t, &pb);
         assert_memory_equal(pa.delta[2], pb.delta[2], sizeof pa.delta[2]);
         assert_memory_equal(pa.delta[3], pb.delta[3], sizeof pa.delta[3]);
         assert_memory_not_equal(pa.delta[0], pb.delta[0], sizeof pa.delta[0]);
@@ -265,12 +265,12 @@ static void test_matches_reference_trajectories(void **s)
                                                         v[2], v[3]), 0);
             set_knot(&k1, t_us + 1000u, v);
             pm3r_drive_segment seg;
-            pm3r_drive_segment_setup(&seg, &k0, &k1);
+            pm3r_drive_segment_setup_f32(&seg, &k0, &k1);
             for (uint32_t t = t_us + 100u; t < t_us + 1000u; t += 100u) {
                 double e[4][3];
                 assert_int_equal(pm3r_ref_trajectory_sample(traj, (double)t * 1e-6, e[0], e[1], e[2], e[3]), 0);
                 pm3r_drive_point p;
-                pm3r_drive_segment_eval(&seg, t, &p);
+                pm3r_drive_segment_eval_f32(&seg, t, &p);
                 for (int q = 0; q < 4; ++q) {
                     for (int i = 0; i < 3; ++i) {
                         double scale = fabs(knot_value(&k1, q, i) - knot_value(&k0, q, i));
@@ -307,9 +307,9 @@ static void test_point_conversions(void **s)
     set_knot(&k0, 0u, v0);
     set_knot(&k1, 1000u, v1);
     pm3r_drive_segment seg;
-    pm3r_drive_segment_setup(&seg, &k0, &k1);
+    pm3r_drive_segment_setup_f32(&seg, &k0, &k1);
     pm3r_drive_point p;
-    pm3r_drive_segment_eval(&seg, 300u, &p);
+    pm3r_drive_segment_eval_f32(&seg, 300u, &p);
     pm3r_setpoint_f32 sp;
     pm3r_drive_point_to_f32(&p, &sp);
     const float *out[4] = {sp.phi, sp.dphi, sp.ddphi, sp.dddphi};
@@ -580,14 +580,14 @@ static void test_q31_matches_f32(void **s)
         set_knot(&k1, 7u + hs[n], v1);
         pm3r_drive_segment seg;
         pm3r_drive_segment_q31 sq;
-        pm3r_drive_segment_setup(&seg, &k0, &k1);
+        pm3r_drive_segment_setup_f32(&seg, &k0, &k1);
         pm3r_drive_segment_setup_q31(&sq, &k0, &k1);
         const double h = (double)hs[n] * 1e-6;
         double worst = 0.0;
         for (uint32_t t = k0.t_us; t <= k1.t_us; ++t) {
             pm3r_drive_point pf;
             pm3r_setpoint_q31 pq;
-            pm3r_drive_segment_eval(&seg, t, &pf);
+            pm3r_drive_segment_eval_f32(&seg, t, &pf);
             pm3r_drive_segment_eval_q31(&sq, t, &pq);
             for (int q = 0; q < 4; ++q) {
                 for (int i = 0; i < 3; ++i) {
@@ -736,7 +736,7 @@ static void test_q31_saturation(void **s)
     assert_true(q31_part(&seg, 0, 0, h, scale) < 0.01);
 }
 
-/* The closed loop's step past the newest knot (pm3r_drive_knot_extrapolate and its q31 twin):
+/* The closed loop's step past the newest knot (pm3r_drive_knot_extrapolate_f32 and its q31 twin):
  * against the knot's Taylor series in double from the knot's exact values, for steps from 0 to
  * 5 ms (half the longest cycle) and beyond (2^24 us), on ordinary knots and on knots at the
  * wire's ends. phi + v dt + a dt^2/2 + j dt^3/6, dphi + a dt + j dt^2/2, ddphi + j dt, dddphi.
@@ -768,7 +768,7 @@ static void test_knot_extrapolate(void **s)
         for (size_t m = 0; m < sizeof dts / sizeof dts[0]; ++m) {
             const double dt = (double)dts[m] * 1e-6;
             pm3r_drive_point pf;
-            pm3r_drive_knot_extrapolate(k, (float)dts[m] * 1e-6f, &pf);
+            pm3r_drive_knot_extrapolate_f32(k, (float)dts[m] * 1e-6f, &pf);
             pm3r_setpoint_q31 pq;
             pm3r_drive_knot_extrapolate_q31(k, dts[m], &pq);
             for (int i = 0; i < 3; ++i) {

@@ -294,20 +294,22 @@ typedef struct pm3r_drive_point {
 } pm3r_drive_point;
 
 /* Sets up the interpolant between k0 and k1 (k1 later than k0). */
-void pm3r_drive_segment_setup(pm3r_drive_segment *seg, const pm3r_drive_knot *k0,
-                              const pm3r_drive_knot *k1);
+void pm3r_drive_segment_setup_f32(pm3r_drive_segment *seg, const pm3r_drive_knot *k0,
+                                  const pm3r_drive_knot *k1);
 
 /* The interpolated setpoint at t_us, which must lie in [t0, t1] (modulo 2^32). At t0 and t1
  * exactly it is that knot itself (delta 0). */
-void pm3r_drive_segment_eval(const pm3r_drive_segment *seg, uint32_t t_us, pm3r_drive_point *out);
+void pm3r_drive_segment_eval_f32(const pm3r_drive_segment *seg, uint32_t t_us,
+                                 pm3r_drive_point *out);
 
 /* The point dt_s seconds after knot k (0 <= dt_s, a fraction of a cycle) by the knot's own
  * Taylor series: phi + dphi dt + ddphi dt^2 / 2 + dddphi dt^3 / 6 and so on (exact for a
  * cubic; the closed loop's mid-cycle step past the newest setpoint in lockstep). */
-void pm3r_drive_knot_extrapolate(const pm3r_drive_knot *k, float dt_s, pm3r_drive_point *out);
+void pm3r_drive_knot_extrapolate_f32(const pm3r_drive_knot *k, float dt_s,
+                                     pm3r_drive_point *out);
 
 /* A knot as a point (delta 0). */
-void pm3r_drive_point_from_knot(const pm3r_drive_knot *k, pm3r_drive_point *out);
+void pm3r_drive_point_from_knot_f32(const pm3r_drive_knot *k, pm3r_drive_point *out);
 
 /* A point as the float core's setpoint: base * LSB + delta, in float. */
 void pm3r_drive_point_to_f32(const pm3r_drive_point *p, pm3r_setpoint_f32 *out);
@@ -323,8 +325,8 @@ void pm3r_drive_point_to_q31(const pm3r_drive_point *p, pm3r_setpoint_q31 *out);
 int pm3r_machine_to_q31(const pm3r_machine *m, pm3r_params_q31 *out);
 #endif
 
-/* The fixed-point twin of pm3r_drive_segment (the functions above without a suffix are the
- * float ones): the same interpolants, set up and evaluated in integers only
+/* The fixed-point twin of pm3r_drive_segment (the functions above with _f32 are the float
+ * ones): the same interpolants, set up and evaluated in integers only
  * (firmware/src/app/pm3r_interp_q31.c), for a drive with no FPU.
  *
  * Formats. Quantity q (phi..dddphi) has the wire's fraction bits F_q = 31, 27, 23, 17
@@ -362,10 +364,10 @@ void pm3r_drive_segment_eval_q31(const pm3r_drive_segment_q31 *seg, uint32_t t_u
                                  pm3r_setpoint_q31 *out);
 
 /* A knot as the q31 core's setpoint: each raw value rounded to nearest into the core's Q
- * format (the twin of pm3r_drive_point_from_knot then pm3r_drive_point_to_f32). */
+ * format (the twin of pm3r_drive_point_from_knot_f32 then pm3r_drive_point_to_f32). */
 void pm3r_drive_knot_to_q31(const pm3r_drive_knot *k, pm3r_setpoint_q31 *out);
 
-/* The q31 twin of pm3r_drive_knot_extrapolate (dt_us, 0..2^24 us, a fraction of a cycle in
+/* The q31 twin of pm3r_drive_knot_extrapolate_f32 (dt_us, 0..2^24 us, a fraction of a cycle in
  * use): the knot's Taylor series in integers, each quantity knot value plus increment rounded
  * once into the core's format and saturated to int32; dddphi is the knot's. */
 void pm3r_drive_knot_extrapolate_q31(const pm3r_drive_knot *k, uint32_t dt_us,

@@ -349,9 +349,9 @@ static void interp_run(const pm3r_port *port, uint32_t overhead)
         pm3r_drive_point pt;
         pm3r_setpoint_f32 sp;
         uint32_t t0 = port->clock_ns(port->context);
-        pm3r_drive_segment_setup(&seg, &k[0], &k[1]);
+        pm3r_drive_segment_setup_f32(&seg, &k[0], &k[1]);
         uint32_t t1 = port->clock_ns(port->context);
-        pm3r_drive_segment_eval(&seg, 100u + 10u * n, &pt);
+        pm3r_drive_segment_eval_f32(&seg, 100u + 10u * n, &pt);
         pm3r_drive_point_to_f32(&pt, &sp);
         uint32_t t2 = port->clock_ns(port->context);
         sink += pt.base[0][0];

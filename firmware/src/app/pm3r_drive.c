@@ -535,7 +535,7 @@ static void segment_ready(pm3r_drive *d, unsigned j)
 #endif
 #if PM3R_DRIVE_HAVE_F32
     if (!running_q31(d)) {
-        pm3r_drive_segment_setup(&d->seg[slot].f32, k0, k1);
+        pm3r_drive_segment_setup_f32(&d->seg[slot].f32, k0, k1);
     }
 #endif
     d->seg_valid = (uint8_t)(d->seg_valid | 1u << slot);
@@ -553,7 +553,7 @@ static void cycle_eval(pm3r_drive *d, uint32_t t, cycle_point *pt)
     }
 #endif
 #if PM3R_DRIVE_HAVE_F32
-    pm3r_drive_segment_eval(&d->seg[d->seg_cur].f32, t, &pt->f32);
+    pm3r_drive_segment_eval_f32(&d->seg[d->seg_cur].f32, t, &pt->f32);
 #endif
 }
 
@@ -567,7 +567,7 @@ static void cycle_hold(const pm3r_drive *d, const pm3r_drive_knot *k, cycle_poin
     }
 #endif
 #if PM3R_DRIVE_HAVE_F32
-    pm3r_drive_point_from_knot(k, &pt->f32);
+    pm3r_drive_point_from_knot_f32(k, &pt->f32);
 #endif
 }
 
@@ -585,7 +585,7 @@ static void cycle_extrapolate(const pm3r_drive *d, const pm3r_drive_knot *k, uin
     }
 #endif
 #if PM3R_DRIVE_HAVE_F32
-    pm3r_drive_knot_extrapolate(k, (float)dt_us * 1e-6f, &pt->f32);
+    pm3r_drive_knot_extrapolate_f32(k, (float)dt_us * 1e-6f, &pt->f32);
 #endif
 }
 

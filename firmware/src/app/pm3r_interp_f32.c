@@ -64,8 +64,8 @@ static void cubic(float step, float d0h, float d1h, float c[3])
  * (a power of two times h^n), so each product is the same float as h^n times the knot's value
  * in its unit, with no call per value (-Os keeps a helper with the quantity as an argument
  * out of line, and 27 such calls are a third of the set-up on the M4F). */
-void pm3r_drive_segment_setup(pm3r_drive_segment *seg, const pm3r_drive_knot *k0,
-                              const pm3r_drive_knot *k1)
+void pm3r_drive_segment_setup_f32(pm3r_drive_segment *seg, const pm3r_drive_knot *k0,
+                                  const pm3r_drive_knot *k1)
 {
     seg->k0 = *k0;
     seg->k1 = *k1;
@@ -92,13 +92,14 @@ void pm3r_drive_segment_setup(pm3r_drive_segment *seg, const pm3r_drive_knot *k0
     }
 }
 
-void pm3r_drive_point_from_knot(const pm3r_drive_knot *k, pm3r_drive_point *out)
+void pm3r_drive_point_from_knot_f32(const pm3r_drive_knot *k, pm3r_drive_point *out)
 {
     memcpy(out->base, k->raw, sizeof out->base);
     memset(out->delta, 0, sizeof out->delta);
 }
 
-void pm3r_drive_knot_extrapolate(const pm3r_drive_knot *k, float dt_s, pm3r_drive_point *out)
+void pm3r_drive_knot_extrapolate_f32(const pm3r_drive_knot *k, float dt_s,
+                                     pm3r_drive_point *out)
 {
     memcpy(out->base, k->raw, sizeof out->base);
     const float dt = dt_s;
@@ -113,16 +114,17 @@ void pm3r_drive_knot_extrapolate(const pm3r_drive_knot *k, float dt_s, pm3r_driv
     }
 }
 
-void pm3r_drive_segment_eval(const pm3r_drive_segment *seg, uint32_t t_us, pm3r_drive_point *out)
+void pm3r_drive_segment_eval_f32(const pm3r_drive_segment *seg, uint32_t t_us,
+                                 pm3r_drive_point *out)
 {
     const uint32_t dt = t_us - seg->k0.t_us;
     if (dt == 0u) {
-        pm3r_drive_point_from_knot(&seg->k0, out);
+        pm3r_drive_point_from_knot_f32(&seg->k0, out);
         return;
     }
     /* At t1, or past it (not a caller's use; held at t1 rather than extrapolated). */
     if (dt >= seg->h_us) {
-        pm3r_drive_point_from_knot(&seg->k1, out);
+        pm3r_drive_point_from_knot_f32(&seg->k1, out);
         return;
     }
     const float s = (float)dt / (float)seg->h_us;
@@ -152,28 +154,3 @@ void pm3r_drive_point_to_f32(const pm3r_drive_point *p, pm3r_setpoint_f32 *out)
                          p->delta[PM3R_DRIVE_DDDPHI][i];
     }
 }
-
-#if PM3R_DRIVE_HAVE_Q31
-/* base in the Q format plus the rounded increment, clamped (the core refuses a clamped value
- * as beyond its limits). */
-static int32_t q_value(int32_t base, int wire_fb, float delta, int q_fb)
-{
-    const int64_t sum = (int64_t)pm3r_wire_to_q(base, wire_fb, q_fb) +
-                        (int64_t)pm3r_wire_float_to_q(delta, q_fb);
-    return sum > INT32_MAX ? INT32_MAX : sum < INT32_MIN ? INT32_MIN : (int32_t)sum;
-}
-
-void pm3r_drive_point_to_q31(const pm3r_drive_point *p, pm3r_setpoint_q31 *out)
-{
-    for (int i = 0; i < 3; ++i) {
-        out->phi[i] = q_value(p->base[PM3R_DRIVE_PHI][i], PM3R_WIRE_FB_PHI,
-                              p->delta[PM3R_DRIVE_PHI][i], PM3R_QF_ANGLE);
-        out->dphi[i] = q_value(p->base[PM3R_DRIVE_DPHI][i], PM3R_WIRE_FB_DPHI,
-                               p->delta[PM3R_DRIVE_DPHI][i], PM3R_QF_RATE);
-        out->ddphi[i] = q_value(p->base[PM3R_DRIVE_DDPHI][i], PM3R_WIRE_FB_DDPHI,
-                                p->delta[PM3R_DRIVE_DDPHI][i], PM3R_QF_ANGACC);
-        out->dddphi[i] = q_value(p->base[PM3R_DRIVE_DDDPHI][i], PM3R_WIRE_FB_DDDPHI,
-                                 p->delta[PM3R_DRIVE_DDDPHI][i], PM3R_QF_ANGJERK);
-    }
-}
-#endif
