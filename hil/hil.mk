@@ -14,11 +14,11 @@ HIL_OUT := $(BUILD)/hil
 HIL_TEST_OUT := $(BUILD)/hil-test
 PYTEST := $(PY) -m pytest -c $(HIL_CONFIG) --rootdir=. -p no:cacheprovider
 # What the HIL runs need: the venv (python-can, cantools, virtme-ng), the VM's Debian packages
-# (group hil; unused where the kernel has vcan), the reference library, the drive program and
-# the plant (closed loop).
-HIL_DEPS := $(BUILD)/.deps-venv $(BUILD)/.deps-hil $(REF_LIB) $(DRIVE_BIN) $(PLANT_BIN)
+# (group hil; unused where the kernel has vcan), the reference library, the drive program, the
+# plant (closed loop) and pm3r-ref (pm3r-ident's excitation, tests/hil/test_identification.py).
+HIL_DEPS := $(BUILD)/.deps-venv $(BUILD)/.deps-hil $(REF_LIB) $(DRIVE_BIN) $(PLANT_BIN) $(REF_CLI)
 HIL_ENV := PM3R_REF_LIB=$(CURDIR)/$(REF_LIB) PM3R_DRIVE=$(CURDIR)/$(DRIVE_BIN) \
-  PM3R_PLANT=$(CURDIR)/$(PLANT_BIN)
+  PM3R_PLANT=$(CURDIR)/$(PLANT_BIN) PM3R_REF_CLI=$(CURDIR)/$(REF_CLI)
 # make hil's closed-loop comparison: seconds of coning per run (the open-loop check streams its
 # natural 2 s), and the control cycle where the bus is in the VM (10 kHz on a native bus).
 HIL_CL_DURATION ?= 1
@@ -42,7 +42,7 @@ hil: $(HIL_DEPS)
 # --harmonics 3 for a shorter run).
 IDENT_OUT := $(BUILD)/ident
 IDENT_ARGS ?=
-ident: $(HIL_DEPS) $(REF_CLI)
+ident: $(HIL_DEPS)
 	@mkdir -p $(IDENT_OUT)
 	$(HIL_ENV) $(VENV)/bin/pm3r-ident --params host/params/default.json \
 	  --plant-params host/params/ident_true.json --out $(IDENT_OUT)/identified.json \
