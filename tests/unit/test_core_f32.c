@@ -829,6 +829,13 @@ static void test_init_refuses_bad_parameters(void **state)
     pm3r_params_f32 flat = good;
     flat.platform_inertia[2][2] = 0.1f;
     assert_int_equal(pm3r_init_f32(&S, &flat), PM3R_OK);
+    /* the strut's centre of mass in (0, l), open (docs/params.md): the ends are refused above
+     * (m_com0, m_com_l); 1 um inside each end is taken */
+    pm3r_params_f32 inside = good;
+    inside.chain[0].strut_com = 1e-6f;
+    assert_int_equal(pm3r_init_f32(&S, &inside), PM3R_OK);
+    inside.chain[0].strut_com = inside.chain[0].strut_length - 1e-6f;
+    assert_int_equal(pm3r_init_f32(&S, &inside), PM3R_OK);
 }
 
 /* The core's sine and cosine against the C library's in double, over the whole range it

@@ -86,7 +86,14 @@ static void test_bad_files(void **state) {
     assert_refused(edited("\"stroke\": [0.0, 0.12]", "\"stroke\": [0.12, 0.0]"), "chains[0].slider.stroke",
                    "min < max");
     assert_refused(edited("\"com\": 0.125", "\"com\": 0.3"), "chains[0].strut.com", "between");
-    /* (0, l), open, as the cores require: both ends refused (l = 0.25 m) */
+    /* (0, l), open, as the cores require: both ends refused (l = 0.25 m), 1 um inside each
+     * taken */
+    for (int k = 0; k < 2; ++k) {
+        pm3r_ref_params p;
+        char err[512];
+        const char *json = edited("\"com\": 0.125", k ? "\"com\": 0.249999" : "\"com\": 0.000001");
+        assert_int_equal(pm3r_ref_params_parse(json, &p, err, sizeof err), 0);
+    }
     assert_refused(edited("\"com\": 0.125", "\"com\": 0.25"), "chains[0].strut.com", "between");
     assert_refused(edited("\"com\": 0.125", "\"com\": 0.0"), "chains[0].strut.com", "positive");
     assert_refused(edited("\"inertia\": [[0.05, 0.0, 0.0]", "\"inertia\": [[0.05, 0.01, 0.0]"),
