@@ -20,7 +20,8 @@
  * of IDLE, ENABLED, FAULT, with a fault code exactly in FAULT and the hold in place; counters
  * never decrease; a frame counted as refused, bad or unknown writes nothing to the servo and
  * changes neither the state nor the servo command; setpoints are counted only when ENABLED;
- * frames sent are the node's own, at most 64 bytes. */
+ * frames sent are the node's own, at most 64 bytes (a ParamReply among them: a parameter
+ * request queued by a frame is carried out after it, pm3r_param_work). */
 #include <math.h>
 #include <stdint.h>
 #include <string.h>
@@ -84,7 +85,8 @@ static int port_send(void *context, const pm3r_can_frame *f)
     const uint32_t node = h->d->config.node;
     FUZZ_CHECK(f->len <= PM3R_CAN_MAX_LEN, "sent length %u", f->len);
     FUZZ_CHECK(f->id == PM3R_DRIVE_ID_FAULT + node || f->id == PM3R_DRIVE_ID_STATUS + node ||
-                   f->id == PM3R_DRIVE_ID_DECOMP + node || f->id == PM3R_DRIVE_ID_HEARTBEAT + node,
+                   f->id == PM3R_DRIVE_ID_DECOMP + node || f->id == PM3R_DRIVE_ID_HEARTBEAT + node ||
+                   f->id == PM3R_DRIVE_ID_PARAM_REPLY + node,
                "sent ID 0x%x from node %u", (unsigned)f->id, (unsigned)node);
     ++h->sends;
     return 0;
@@ -151,6 +153,8 @@ static void deliver(pm3r_drive *d, harness *h, const pm3r_can_frame *f, int via_
     } else {
         pm3r_drive_handle_frame(d, f);
     }
+    /* A parameter write or set the frame queued, as the port's main loop carries it out. */
+    (void)pm3r_param_work(d);
     check_counters(&cnt, &d->cnt);
     if (rejected(&cnt, &d->cnt)) {
         FUZZ_CHECK(h->writes == writes, "a refused frame wrote the servo");

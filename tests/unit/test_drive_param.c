@@ -205,7 +205,7 @@ static pm3r_ref_params ref_default(void)
 }
 
 typedef void (*edit_fn)(pm3r_ref_params *p);
-static void e_nan(pm3r_ref_params *p) { p->chain[1].lead = NAN; }
+static void e_nan(pm3r_ref_params *p) { p->chain[1].lead = (double)NAN; }
 static void e_mass(pm3r_ref_params *p) { p->chain[0].strut_mass = 0.0; }
 static void e_friction(pm3r_ref_params *p) { p->chain[2].friction_viscous = -1e-6; }
 static void e_asym(pm3r_ref_params *p) { p->platform_inertia[0][1] += 1e-3; }
