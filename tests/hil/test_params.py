@@ -82,12 +82,15 @@ class Drives:
         return out
 
 
-def _start(hil: Hil, store: Path, params: Path = PARAMS) -> dict[int, subprocess.Popen[bytes]]:
+def _start(
+    hil: Hil, store: Path, stores: dict[int, Path] | None = None
+) -> dict[int, subprocess.Popen[bytes]]:
     procs = {}
     for n in NODES:
         log = (store / f"drive-{n}.log").open("ab")
+        where = (stores or {}).get(n, store / f"set-{n}.bin")
         argv = [str(hil.drive), "--channel", hil.channel, "--node", str(n), "--lockstep"]
-        argv += ["--params", str(params), "--param-store", str(store / f"set-{n}.bin")]
+        argv += ["--params", str(PARAMS), "--param-store", str(where)]
         procs[n] = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=log, stderr=log)
     return procs
 
@@ -104,9 +107,10 @@ def _stop(procs: dict[int, subprocess.Popen[bytes]]) -> None:
 
 
 @contextmanager
-def drives(hil: Hil, store: Path) -> Iterator[Drives]:
+def drives(hil: Hil, store: Path, stores: dict[int, Path] | None = None) -> Iterator[Drives]:
+    """The drives, each storing its set in store/set-N.bin or stores[N]."""
     with can.Bus(interface="socketcan", channel=hil.channel, fd=True) as bus:
-        procs = _start(hil, store)
+        procs = _start(hil, store, stores)
         try:
             d = Drives(hil, bus, procs)
             deadline = time.monotonic() + 10.0
@@ -243,3 +247,21 @@ def test_ident_push(hil: Hil, tmp_path: Path) -> None:
         for n in NODES:
             d.command(n, Command.ENABLE)
         assert ident.main(argv) == ident.EXIT_REFUSED
+
+
+def test_a_drive_that_cannot_store_is_named_and_the_mismatch_reported(
+    hil: Hil, tmp_path: Path
+) -> None:
+    """Drive 3's store is in a folder that does not exist: it refuses the set (STORE_FAILED) and
+    keeps its own; the push names it and the IDs the three now hold; ENABLE is then refused."""
+    values = machine_set(OTHER)
+    with drives(hil, tmp_path, {3: tmp_path / "missing" / "set-3.bin"}) as d:
+        old = d.ids()[3]
+        with pytest.raises(ParamsError) as err:
+            d.client.push(values)
+        new = set_id(values)
+        text = str(err.value)
+        assert "drive 3 refused the set" in text and "STORE_FAILED" in text
+        assert f"drive 1 0x{new:08x}, drive 2 0x{new:08x}, drive 3 0x{old:08x}" in text
+        assert d.ids() == {1: new, 2: new, 3: old}
+        assert d.command(3, Command.ENABLE).fault == FaultCode.PARAMS
