@@ -6,7 +6,7 @@ from __future__ import annotations
 import can
 
 from pm3r_hil.protocol import Fault, FaultCode, Protocol
-from pm3r_hil.runner import fault_summary
+from pm3r_hil.runner import fault_summary, stream_time_s
 
 
 def _fault_frame(node: int, fault: int, detail: int, seq: int, time_us: int) -> can.Message:
@@ -40,3 +40,15 @@ def test_the_dbc_value_table_has_peer() -> None:
         assert signal.choices is not None
         assert str(signal.choices[5]) == "PEER"
         assert signal.maximum == 5
+
+
+def test_a_fault_in_the_lead_is_before_setpoint_0_not_at_2_pow_32() -> None:
+    # A real-time drive's clock starts the lead (4 ms) short of setpoint 0's time 0: modulo
+    # 2^32 us, 4294963296. On the stream's base that is -4 ms.
+    decoded = Protocol().decode(_fault_frame(2, 5, 1, 2, 2**32 - 4000))
+    assert isinstance(decoded, Fault)
+    assert fault_summary(decoded) == "PEER (drive 1) at seq 2, t = -0.004000 s"
+    # Around a later setpoint 0 the same rule: nearest to it modulo 2^32.
+    assert stream_time_s(2**32 - 4000, 1_000_000) == -0.004
+    assert stream_time_s(1_500_000, 1_000_000) == 1.5
+    assert stream_time_s(3_000_000_000, 0) == (3_000_000_000 - 2**32) / 1e6

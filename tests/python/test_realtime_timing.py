@@ -4,6 +4,7 @@ with them."""
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import pytest
@@ -18,6 +19,7 @@ from pm3r_hil.realtime import (
     JITTER_MS_VM,
     TimingError,
     default_timing,
+    in_uml_guest,
     realtime_timing,
 )
 from pm3r_hil.runner import RunConfig, RunError, realtime_of
@@ -57,10 +59,10 @@ def test_lead_rounded_up_to_whole_cycles() -> None:
 @pytest.mark.parametrize(
     ("rate", "cycle", "jitter", "reason"),
     [
-        # 1 kHz in the VM: lead T + 40 ms = 41 ms > 6 T = 6 ms: the buffer.
-        (1000.0, 1000, 40.0, "the drives buffer 8 setpoints"),
-        # 200 Hz with 40 ms: 45 ms > 30 ms.
-        (200.0, 1000, 40.0, "at most about 125 Hz"),
+        # 1 kHz, 40 ms late: lead T + 40 ms = 41 ms, in 4 ms steps 44 ms > 30 T = 30 ms.
+        (1000.0, 1000, 40.0, "the drives buffer 32 setpoints"),
+        # 1 kHz, 28 ms late: lead 29 ms -> 32 ms > 30 ms.
+        (1000.0, 1000, 28.0, "the lead can be at most 30 periods"),
         # More setpoints than control cycles.
         (2000.0, 1000, 0.0, "more than one per control cycle"),
         # A 0.1 Hz stream would need a lead of 20 s.
@@ -100,19 +102,47 @@ def test_every_accepted_timing_fits_the_drive() -> None:
     assert accepted > 20
 
 
-def test_highest_rate_in_the_vm_is_what_the_refusal_says() -> None:
-    # The refusal's "at most about N Hz" for the VM's default jitter is the last accepted rate.
-    best = 5000.0 / JITTER_MS_VM
-    default_timing(best, vm=True)
-    with pytest.raises(TimingError, match=f"at most about {best:.0f} Hz"):
-        default_timing(best * 1.1, vm=True)
+def test_the_refusals_rate_is_served_and_below_the_refused_one() -> None:
+    # The rate a refusal names is lower than the refused one and accepted with the same cycle
+    # and jitter (the 4 ms steps once made it contradict itself: "8 ms ... at most about
+    # 1000 Hz", refusing 1000 Hz).
+    for cycle, jitter, rate in ((1000, 40.0, 1000.0), (1000, 28.0, 1000.0), (100, 300.0, 200.0)):
+        with pytest.raises(TimingError) as exc:
+            realtime_timing(rate, cycle, jitter)
+        named = float(str(exc.value).rsplit(": ", 1)[1].removesuffix(" Hz"))
+        assert named < rate
+        realtime_timing(named, cycle, jitter)
+
+
+def test_the_drive_buffer_depth_is_the_headers() -> None:
+    header = Path(__file__).parents[2] / "firmware/include/pm3r/pm3r_drive.h"
+    m = re.search(r"^#define PM3R_DRIVE_KNOTS (\d+)u$", header.read_text(), re.MULTILINE)
+    assert m is not None
+    assert int(m.group(1)) == DRIVE_KNOTS
+
+
+def test_1khz_in_the_guest_by_hand() -> None:
+    # The guest: 1 ms cycles, 20 ms late at most. T = 1 ms: lead T + 20 ms = 21 ms -> 24 ms
+    # (<= 30 T); watchdog 2 T + 20 ms = 22 ms; group stop (20 + 1) / 1 = 21 periods.
+    rt = default_timing(1000.0, vm=True)
+    assert (rt.cycle_us, rt.lead_ms, rt.watchdog_ms, rt.peer_periods) == (1000, 24, 22, 21)
+
+
+def test_a_uml_kernel_is_a_guest(tmp_path: Path) -> None:
+    uml = tmp_path / "uml"
+    uml.write_text("processor\t: 0\nvendor_id\t: User Mode Linux\nmodel name\t: UML\n")
+    other = tmp_path / "other"
+    other.write_text("processor\t: 0\nvendor_id\t: AuthenticAMD\n")
+    assert in_uml_guest(str(uml))
+    assert not in_uml_guest(str(other))
+    assert not in_uml_guest(str(tmp_path / "none"))
 
 
 def test_defaults_by_place() -> None:
     assert default_timing(1000.0, vm=False).jitter_ms == JITTER_MS_NATIVE
     assert default_timing(1000.0, vm=False).cycle_us == 100
     assert default_timing(10.0, vm=True).jitter_ms == JITTER_MS_VM
-    assert default_timing(10.0, vm=True).cycle_us == 2000
+    assert default_timing(10.0, vm=True).cycle_us == 1000
     assert default_timing(50.0, vm=True, jitter_ms=10.0).jitter_ms == 10.0
 
 
@@ -123,12 +153,12 @@ def _cfg(rate: float, jitter: float | None = None) -> RunConfig:
 
 
 def test_runner_refuses_with_the_place_and_reason() -> None:
-    with pytest.raises(RunError, match=r"in the VM: rate 1000 Hz: .* more than one per control"):
-        realtime_of(_cfg(1000.0), vm=True)
-    with pytest.raises(RunError, match=r"in the VM: rate 400 Hz: the drives buffer"):
-        realtime_of(_cfg(400.0), vm=True)
+    with pytest.raises(RunError, match=r"in the guest: rate 2000 Hz: .* more than one per control"):
+        realtime_of(_cfg(2000.0), vm=True)
+    with pytest.raises(RunError, match=r"in the guest: rate 1000 Hz: the drives buffer"):
+        realtime_of(_cfg(1000.0, jitter=40.0), vm=True)
     assert realtime_of(_cfg(1000.0), vm=False).lead_ms == 4
-    # 500 Hz on the VM's 2 ms cycle, 1 ms late at most: lead max(2 T, T + 1 ms) = 4 ms.
+    # 500 Hz on the guest's 1 ms cycle, 1 ms late at most: lead max(2 T, T + 1 ms) = 4 ms.
     assert realtime_of(_cfg(500.0, jitter=1.0), vm=True).lead_ms == 4
 
 
@@ -140,7 +170,7 @@ def test_started_drives_get_the_cycle_and_group_stop(tmp_path: Path) -> None:
     procs.realtime = realtime_of(cfg, vm=True)
     argv = procs.argv(2)
     i = argv.index("--cycle-rate")
-    assert argv[i + 1] == "500"
+    assert argv[i + 1] == "1000"
     assert argv[argv.index("--peer-timeout-periods") + 1] == "5"
     assert argv[-1] == "--no-timing"  # extra arguments last: they win
 

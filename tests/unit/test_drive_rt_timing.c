@@ -182,6 +182,41 @@ static void test_lead_sets_the_clock_before_the_first_setpoint(void **s)
     }
 }
 
+/* The lead a host without a real-time kernel needs at 1 kHz (docs/protocol.md: a host up to
+ * 20 ms late, lead 24 ms = raw 6, watchdog 22 ms): setpoint k (time 30000 + 1000 k) comes when
+ * the clock reads its time less 24 ms, so 25 are in the drive at once (the one behind the
+ * clock, 24 ahead). Every one is taken (none refused for a full buffer), each answered at its
+ * time, no underrun. With 8 knots the ninth was refused. */
+static void test_a_24_ms_lead_at_1_khz_fits_the_buffer(void **s)
+{
+    (void)s;
+    for (size_t v = 0; v < N_VARIANTS; ++v) {
+        enabled(VARIANTS[v], PM3R_DRIVE_REALTIME, 22u, 6u);
+        const uint16_t total = 60u;
+        uint16_t sent = 0u;
+        inject_setpoint(sent++, 30000u);
+        assert_int_equal(drive.next_cycle_us, 6000u); /* 30000 - 24000 */
+        while (drive.next_cycle_us <= 30000u + 1000u * (total - 1u)) {
+            const uint32_t clock = drive.next_cycle_us;
+            while (sent < total && 30000u + 1000u * sent <= clock + 24000u) {
+                inject_setpoint(sent, 30000u + 1000u * sent);
+                ++sent;
+            }
+            assert_int_equal(pm3r_drive_tick(&drive), PM3R_DRIVE_OK);
+            assert_int_equal(drive.state, PM3R_DRIVE_ENABLED);
+        }
+        assert_int_equal(drive.cnt.refused, 0u);
+        assert_int_equal(drive.cnt.setpoints, total);
+        assert_int_equal(drive.cnt.underrun, 0u);
+        assert_int_equal(fake_port_count_id(&port, PM3R_CAN_STATUS_1_FRAME_ID), total);
+        for (size_t k = 0; k < total; ++k) {
+            const struct pm3r_can_status_1_t st = status_at(k);
+            assert_int_equal(st.seq, k);
+            assert_int_equal(st.time_us, 30000u + 1000u * k);
+        }
+    }
+}
+
 /* The same stream with lead 0 (the clock starts at setpoint 0's own time, 10000): the host's
  * setpoint 1, sent 4 ms ahead as above, would have had to come at once; coming 100 us later
  * (after the cycle at 10000), the cycle at 10100 finds no setpoint after its time: an underrun,
@@ -268,6 +303,7 @@ int main(void)
         cmocka_unit_test(test_set_mode_sets_watchdog_and_lead),
         cmocka_unit_test(test_set_mode_refuses_what_cannot_work),
         cmocka_unit_test(test_lead_sets_the_clock_before_the_first_setpoint),
+        cmocka_unit_test(test_a_24_ms_lead_at_1_khz_fits_the_buffer),
         cmocka_unit_test(test_no_lead_underruns_on_a_late_second_setpoint),
         cmocka_unit_test(test_watchdog_counts_from_the_newest_setpoint_not_the_lead),
         cmocka_unit_test(test_set_watchdog_governs_the_first_setpoint_wait),

@@ -23,7 +23,8 @@
 /* As many as the drive queues (PM3R_DRIVE_KNOTS), so that a burst of all of them is taken. */
 #define N_SETPOINTS PM3R_DRIVE_KNOTS
 #define LEAD_US 3000u
-#define MAX_CYCLES 128u
+/* Ten 100 us cycles per 1 ms setpoint period, and a few to spare. */
+#define MAX_CYCLES (10u * N_SETPOINTS + 16u)
 
 typedef struct {
     int32_t theta[MAX_CYCLES], omega[MAX_CYCLES], tau[MAX_CYCLES];

@@ -115,8 +115,13 @@
 #error "PM3R_DRIVE_HAVE_Q31 set but pm3r/pm3r_core_q31.h is missing"
 #endif
 
-/* Setpoints buffered (real time: the host streams this many ahead at most, less one). */
-#define PM3R_DRIVE_KNOTS 8u
+/* Setpoints buffered: the one behind the clock, those ahead, one in transit, so real time can
+ * stream at most KNOTS - 2 periods ahead (the lead). A Linux host without a real-time kernel
+ * sends a setpoint a few ms late now and then (tens of ms in a guest under load), and the lead
+ * must cover a period plus that: 32 gives 30 periods, 30 ms at 1 kHz (28 ms as the lead's 4 ms
+ * steps go). A power of two, so that the ring's % is a mask on every CPU. 56 bytes a knot:
+ * 1,792 bytes in the pm3r_drive struct (8 knots: 448). */
+#define PM3R_DRIVE_KNOTS 32u
 /* The largest lead_us (the DBC's lead_ms range), and lead_ms's step on the wire. */
 #define PM3R_DRIVE_LEAD_MAX_US 1020000u
 #define PM3R_DRIVE_LEAD_LSB_US 4000u

@@ -39,9 +39,10 @@
 #define PM3R_PEER_FAULT_WATCHDOG 2u
 #define PM3R_PEER_STATE_FAULT 3u
 
-/* Setpoints remembered for the Compact frames: more than a real-time drive buffers (8), and
- * fewer than 256, so that the low 8 bits of a seq name one of them. */
-#define PM3R_PEER_RECENT 16u
+/* Setpoints remembered for the Compact frames: more than a real-time drive buffers
+ * (PM3R_DRIVE_KNOTS, 32: a peer answers the setpoint at its clock, up to the lead behind the
+ * newest), and fewer than 256, so that the low 8 bits of a seq name one of them. */
+#define PM3R_PEER_RECENT 40u
 
 typedef struct pm3r_peer {
     uint8_t node;       /* 1..3 */

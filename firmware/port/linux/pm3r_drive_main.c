@@ -257,16 +257,39 @@ static int run_lockstep(pm3r_drive *d, int fd)
     return 0;
 }
 
-static int run_realtime(pm3r_drive *d, int fd)
+/* Real time: frames up to the horizon (the next cycle's time) handed to the drive; the port
+ * keeps a later one for after that cycle. Bounded: POLL_ROUNDS * PM3R_DRIVE_POLL_MAX frames. */
+enum { POLL_ROUNDS = 8 };
+static int take_frames(pm3r_drive *d, pm3r_linux_can *can, int64_t horizon_ns)
 {
+    can->horizon_ns = horizon_ns;
+    for (int r = 0; r < POLL_ROUNDS; ++r) {
+        const int rc = pm3r_drive_poll(d);
+        if (rc < 0) {
+            return rc;
+        }
+        if (rc < (int)PM3R_DRIVE_POLL_MAX) {
+            break;
+        }
+    }
+    return 0;
+}
+
+static int run_realtime(pm3r_drive *d, pm3r_linux_can *can)
+{
+    const int fd = can->fd;
     const int tfd = timerfd_create(CLOCK_MONOTONIC, TFD_NONBLOCK | TFD_CLOEXEC);
     if (tfd < 0) {
         fprintf(stderr, "pm3r-drive: timerfd_create: %s\n", strerror(errno));
         return 1;
     }
-    const long period_ns = (long)d->config.cycle_period_us * 1000L;
-    struct itimerspec its = {.it_interval = {0, period_ns}, .it_value = {0, period_ns}};
-    if (timerfd_settime(tfd, 0, &its, NULL) != 0) {
+    /* An absolute grid: cycle k runs at first + k periods of CLOCK_MONOTONIC (timerfd keeps
+     * the grid when expiries are read late), the times frames are ordered against. */
+    const int64_t period_ns = (int64_t)d->config.cycle_period_us * 1000;
+    int64_t next_ns = pm3r_linux_mono_ns() + period_ns;
+    struct itimerspec its = {.it_interval = {0, (long)period_ns},
+                             .it_value = {(time_t)(next_ns / 1000000000), (long)(next_ns % 1000000000)}};
+    if (timerfd_settime(tfd, TFD_TIMER_ABSTIME, &its, NULL) != 0) {
         fprintf(stderr, "pm3r-drive: timerfd_settime: %s\n", strerror(errno));
         (void)close(tfd);
         return 1;
@@ -274,9 +297,11 @@ static int run_realtime(pm3r_drive *d, int fd)
     uint64_t late_cycles = 0u;
     int status = 0;
     while (!stop_requested) {
-        struct pollfd p[2] = {{.fd = fd, .events = POLLIN, .revents = 0},
-                              {.fd = tfd, .events = POLLIN, .revents = 0}};
-        if (poll(p, 2, -1) < 0) {
+        /* A frame kept for a later cycle: wait for the timer only (the socket would wake the
+         * loop at once and again until that cycle). */
+        struct pollfd p[2] = {{.fd = tfd, .events = POLLIN, .revents = 0},
+                              {.fd = fd, .events = POLLIN, .revents = 0}};
+        if (poll(p, can->have_pending ? 1u : 2u, -1) < 0) {
             if (errno == EINTR) {
                 continue;
             }
@@ -284,31 +309,37 @@ static int run_realtime(pm3r_drive *d, int fd)
             status = 1;
             break;
         }
-        if ((p[0].revents & (POLLHUP | POLLNVAL)) != 0 ||
-            ((p[0].revents & POLLERR) != 0 && !socket_down_only(fd))) {
+        if ((p[1].revents & (POLLHUP | POLLNVAL)) != 0 ||
+            ((p[1].revents & POLLERR) != 0 && !socket_down_only(fd))) {
             fprintf(stderr, "pm3r-drive: the CAN socket failed (interface gone?)\n");
             status = 1;
             break;
         }
+        pm3r_linux_can_sync_clock(can);
+        uint64_t expirations = 0u;
+        if ((p[0].revents & POLLIN) != 0 &&
+            read(tfd, &expirations, sizeof expirations) != (ssize_t)sizeof expirations) {
+            expirations = 0u;
+        }
+        /* Every expiry is one cycle of drive time: cycles missed while the process was not
+         * scheduled are run now, so that the drive clock keeps wall-clock time, each after
+         * the frames that came before its time. */
+        if (expirations > 0u) {
+            late_cycles += expirations - 1u;
+        }
         int rc = 0;
-        if ((p[0].revents & POLLIN) != 0 && (rc = pm3r_drive_poll(d)) < 0 &&
-            rc != PM3R_PORT_ERR_DOWN) {
-            fprintf(stderr, "pm3r-drive: receive error\n");
+        for (uint64_t k = 0; k < expirations && rc == 0; ++k) {
+            rc = take_frames(d, can, next_ns);
+            (void)pm3r_drive_tick(d);
+            next_ns += period_ns;
+        }
+        if (rc == 0) {
+            rc = take_frames(d, can, next_ns);
+        }
+        if (rc < 0 && rc != PM3R_PORT_ERR_DOWN) {
+            fprintf(stderr, "pm3r-drive: receive error (%d)\n", rc);
             status = 1;
             break;
-        }
-        if ((p[1].revents & POLLIN) != 0) {
-            uint64_t expirations = 0u;
-            if (read(tfd, &expirations, sizeof expirations) != (ssize_t)sizeof expirations) {
-                continue;
-            }
-            /* Every expiry is one cycle of drive time: cycles missed while the process was not
-             * scheduled are run now, so that the drive clock keeps wall-clock time. */
-            late_cycles += expirations - 1u;
-            for (uint64_t k = 0; k < expirations; ++k) {
-                (void)pm3r_drive_poll(d);
-                (void)pm3r_drive_tick(d);
-            }
         }
     }
     (void)close(tfd);
@@ -316,6 +347,8 @@ static int run_realtime(pm3r_drive *d, int fd)
         fprintf(stderr, "pm3r-drive: %llu cycles ran late (timer expiries that queued up)\n",
                 (unsigned long long)late_cycles);
     }
+    fprintf(stderr, "pm3r-drive: %llu frames with the kernel's receive time, %llu without\n",
+            (unsigned long long)can->rx_stamped, (unsigned long long)can->rx_unstamped);
     return status;
 }
 
@@ -326,11 +359,11 @@ int main(int argc, char **argv)
     uint32_t node = 0u;
     pm3r_drive_config config;
     pm3r_drive_config_default(&config);
-    /* A peer's heartbeat is stamped when this process takes it: after this process was not
-     * scheduled for a while, frames that came meanwhile carry the time it stalled at, and the
-     * catch-up cycles would see the peer silent that long. Hosts stall processes for hundreds
-     * of ms (a VM, a program starting beside), so in IDLE allow 10 heartbeat periods (1 s at
-     * the default), not the 3 of a drive that takes every frame as it comes. */
+    /* A peer's heartbeat counts at its kernel receive time (real time: frames and catch-up
+     * cycles in the order of their times, run_realtime), so this drive's own stalls do not
+     * make a peer silent; a peer's stall does, for as long as it lasts. Hosts stall processes
+     * for hundreds of ms (a VM, a program starting beside), so in IDLE allow 10 heartbeat
+     * periods (1 s at the default), not the 3 of a drive on a real-time kernel. */
     config.peer_heartbeat_periods = 10u;
     int timing = 1;
     const char *plant_channel = "vcan1";
@@ -516,7 +549,7 @@ int main(int argc, char **argv)
     }
     (void)pm3r_drive_start(&drive);
     const int status = config.timing == PM3R_DRIVE_LOCKSTEP ? run_lockstep(&drive, can.fd)
-                                                            : run_realtime(&drive, can.fd);
+                                                            : run_realtime(&drive, &can);
     print_counters(&drive);
     if (config.closed_loop) {
         fprintf(stderr, "pm3r-drive: plant bus: %llu encoder frames, %llu timeouts, %llu torques, %llu errors\n",

@@ -19,6 +19,9 @@
 
 #include "pm3r_plant_can.h"
 
+/* Bytes of socket receive buffer asked for (the kernel counts about 1 KiB a CAN FD frame). */
+#define PM3R_LINUX_RCVBUF (4 * 1024 * 1024)
+
 int pm3r_linux_frame_from_kernel(const void *kernel, size_t nbytes, pm3r_can_frame *out)
 {
     struct canfd_frame k;
@@ -89,11 +92,43 @@ static int can_send(void *context, const pm3r_can_frame *frame)
     return PM3R_PORT_ERR_IO;
 }
 
-static int can_recv(void *context, pm3r_can_frame *frame)
+int64_t pm3r_linux_mono_ns(void)
 {
-    pm3r_linux_can *c = context;
+    struct timespec ts;
+    (void)clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (int64_t)ts.tv_sec * INT64_C(1000000000) + (int64_t)ts.tv_nsec;
+}
+
+void pm3r_linux_can_sync_clock(pm3r_linux_can *c)
+{
+    struct timespec rt;
+    (void)clock_gettime(CLOCK_REALTIME, &rt);
+    const int64_t mono = pm3r_linux_mono_ns();
+    c->realtime_off_ns = (int64_t)rt.tv_sec * INT64_C(1000000000) + (int64_t)rt.tv_nsec - mono;
+}
+
+int pm3r_linux_frame_due(int64_t rx_ns, int64_t horizon_ns)
+{
+    return rx_ns < horizon_ns;
+}
+
+/* One frame from the socket with its receive time: 1, 0 (none waiting) or a pm3r_port_err. */
+static int read_stamped(pm3r_linux_can *c, pm3r_can_frame *frame, int64_t *rx_ns)
+{
     unsigned char buf[CANFD_MTU];
-    const ssize_t r = read(c->fd, buf, sizeof buf);
+    /* Room for one SCM_TIMESTAMPNS (struct timespec), aligned as cmsg needs. */
+    union {
+        struct cmsghdr align;
+        unsigned char space[CMSG_SPACE(sizeof(struct timespec))];
+    } control;
+    struct iovec iov = {.iov_base = buf, .iov_len = sizeof buf};
+    struct msghdr msg;
+    memset(&msg, 0, sizeof msg);
+    msg.msg_iov = &iov;
+    msg.msg_iovlen = 1;
+    msg.msg_control = control.space;
+    msg.msg_controllen = sizeof control.space;
+    const ssize_t r = recvmsg(c->fd, &msg, 0);
     if (r < 0) {
         if (errno == EAGAIN || errno == EWOULDBLOCK || errno == EINTR) {
             return 0;
@@ -103,6 +138,38 @@ static int can_recv(void *context, pm3r_can_frame *frame)
     if (pm3r_linux_frame_from_kernel(buf, (size_t)r, frame) != 0) {
         return PM3R_PORT_ERR_IO;
     }
+    for (struct cmsghdr *cm = CMSG_FIRSTHDR(&msg); cm != NULL; cm = CMSG_NXTHDR(&msg, cm)) {
+        if (cm->cmsg_level == SOL_SOCKET && cm->cmsg_type == SCM_TIMESTAMPNS &&
+            cm->cmsg_len >= CMSG_LEN(sizeof(struct timespec))) {
+            struct timespec ts;
+            memcpy(&ts, CMSG_DATA(cm), sizeof ts);
+            *rx_ns = (int64_t)ts.tv_sec * INT64_C(1000000000) + (int64_t)ts.tv_nsec - c->realtime_off_ns;
+            ++c->rx_stamped;
+            return 1;
+        }
+    }
+    /* No stamp (a kernel without it): the time it is read, the best there is. */
+    *rx_ns = pm3r_linux_mono_ns();
+    ++c->rx_unstamped;
+    return 1;
+}
+
+static int can_recv(void *context, pm3r_can_frame *frame)
+{
+    pm3r_linux_can *c = context;
+    if (!c->have_pending) {
+        const int rc = read_stamped(c, &c->pending, &c->pending_ns);
+        if (rc != 1) {
+            return rc;
+        }
+        c->have_pending = 1u;
+    }
+    if (!pm3r_linux_frame_due(c->pending_ns, c->horizon_ns)) {
+        return 0; /* it came after the next cycle's time: that cycle runs first */
+    }
+    *frame = c->pending;
+    c->rx_ns = c->pending_ns;
+    c->have_pending = 0u;
     return 1;
 }
 
@@ -320,6 +387,17 @@ static int open_socket(const char *channel, char *err, size_t err_len)
         (void)close(fd);
         return -1;
     }
+    /* The kernel's receive time on every frame (can_recv orders frames and cycles by it). A
+     * kernel that refuses gives none: frames are then stamped when read. */
+    (void)setsockopt(fd, SOL_SOCKET, SO_TIMESTAMPNS, &on, sizeof on);
+    /* Room for a stall: a 1 kHz stream brings four frames a millisecond, and a process that
+     * is not scheduled for 100 ms (a loaded host, a guest's one CPU) must find them all when
+     * it runs (the default, about 200 frames' worth, overflowed: seq gaps). FORCE needs
+     * CAP_NET_ADMIN; without, the plain request is capped at net.core.rmem_max. */
+    const int rcvbuf = PM3R_LINUX_RCVBUF;
+    if (setsockopt(fd, SOL_SOCKET, SO_RCVBUFFORCE, &rcvbuf, sizeof rcvbuf) != 0) {
+        (void)setsockopt(fd, SOL_SOCKET, SO_RCVBUF, &rcvbuf, sizeof rcvbuf);
+    }
     struct sockaddr_can addr;
     memset(&addr, 0, sizeof addr);
     addr.can_family = AF_CAN;
@@ -335,6 +413,9 @@ static int open_socket(const char *channel, char *err, size_t err_len)
 int pm3r_linux_can_open(pm3r_linux_can *c, const char *channel, char *err, size_t err_len)
 {
     c->fd = open_socket(channel, err, err_len);
+    c->horizon_ns = INT64_MAX;
+    c->have_pending = 0u;
+    pm3r_linux_can_sync_clock(c);
     return c->fd >= 0 ? 0 : -1;
 }
 

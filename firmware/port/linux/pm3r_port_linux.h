@@ -30,6 +30,22 @@ typedef struct pm3r_linux_can {
     uint8_t plant_lost;        /* the last wait timed out: no more waits until a frame comes */
     uint32_t cycle;            /* the PlantEncoder cycle last used */
     uint64_t encoder_frames, encoder_timeouts, torque_writes, plant_errors;
+    /* Receive times (SO_TIMESTAMPNS, the kernel's CLOCK_REALTIME stamp taken as the frame came
+     * in, moved to CLOCK_MONOTONIC by realtime_off_ns): can_recv hands a frame on only if it
+     * came before horizon_ns (ns of CLOCK_MONOTONIC; INT64_MAX: no limit), else keeps it in
+     * `pending` for the call after the horizon has moved. In real time pm3r-drive sets the
+     * horizon to the time of the next control cycle, so that a frame is handled after the
+     * cycles before it came and before those after it, however late the process reads it: a
+     * stalled drive catches up on its own clock as if it had taken every frame as it came
+     * (the ENABLE to first setpoint wait, a peer's silence). rx_ns: the stamp of the frame
+     * can_recv returned last. */
+    int64_t horizon_ns;
+    int64_t realtime_off_ns;   /* CLOCK_REALTIME - CLOCK_MONOTONIC (pm3r_linux_can_sync_clock) */
+    int64_t rx_ns;
+    uint8_t have_pending;
+    int64_t pending_ns;
+    pm3r_can_frame pending;
+    uint64_t rx_stamped, rx_unstamped; /* frames with and without the kernel's stamp */
 } pm3r_linux_can;
 
 /* Plant bus IDs and lengths (pm3r_plant.dbc). */
@@ -60,6 +76,15 @@ int pm3r_plant_unpack_encoder(const pm3r_can_frame *f, uint8_t node, uint32_t *c
 int pm3r_linux_can_open(pm3r_linux_can *c, const char *channel, char *err, size_t err_len);
 
 void pm3r_linux_can_close(pm3r_linux_can *c);
+
+/* CLOCK_MONOTONIC in ns, and realtime_off_ns taken anew (before each batch of frames: a step
+ * of the wall clock moves the stamps of the frames after it only). */
+int64_t pm3r_linux_mono_ns(void);
+void pm3r_linux_can_sync_clock(pm3r_linux_can *c);
+
+/* Whether a frame stamped rx_ns (CLOCK_MONOTONIC ns) is handed on under horizon_ns: it came
+ * before the horizon. */
+int pm3r_linux_frame_due(int64_t rx_ns, int64_t horizon_ns);
 
 /* Fills *port with this port's functions and c as their context (c need not be open yet). */
 void pm3r_linux_port(pm3r_linux_can *c, pm3r_port *port);

@@ -14,6 +14,11 @@
 
 #define TWO_PI 6.283185307179586
 
+/* A peer's Compact answers a setpoint up to the buffer's depth behind the newest: the peer
+ * watch must remember more setpoints than the drive buffers (and the ring stays a mask). */
+_Static_assert(PM3R_PEER_RECENT > PM3R_DRIVE_KNOTS, "the peer watch remembers too few setpoints");
+_Static_assert((PM3R_DRIVE_KNOTS & (PM3R_DRIVE_KNOTS - 1u)) == 0u, "PM3R_DRIVE_KNOTS a power of two");
+
 /* ---- Small helpers ------------------------------------------------------------------------ */
 
 /* Signed difference a - b of two wrapping microsecond times. */

@@ -60,6 +60,51 @@ def write_candump(path: Path, channel: str, frames: Iterable[LoggedFrame]) -> in
     return count
 
 
+def parse_candump_line(line: str) -> can.Message | None:
+    """One candump -l/-L line, `(SECONDS.MICROS) CHANNEL ID#DATA` or `ID##FDATA`, as a message
+    with that time stamp; None for a line of another shape (candump's drop reports)."""
+    parts = line.split()
+    if len(parts) != 3 or not (parts[0].startswith("(") and parts[0].endswith(")")):
+        return None
+    try:
+        stamp = float(parts[0][1:-1])
+        ident, sep, rest = parts[2].partition("#")
+        if not sep:
+            return None
+        arb = int(ident, 16)
+        extended = len(ident) > 3
+        if rest.startswith("#"):
+            flags = int(rest[1], 16)
+            data = bytes.fromhex(rest[2:])
+            return can.Message(
+                timestamp=stamp,
+                arbitration_id=arb,
+                is_extended_id=extended,
+                is_fd=True,
+                bitrate_switch=bool(flags & CANFD_BRS),
+                error_state_indicator=bool(flags & CANFD_ESI),
+                data=data,
+                channel=parts[1],
+            )
+        if rest.startswith("R"):
+            return can.Message(
+                timestamp=stamp,
+                arbitration_id=arb,
+                is_extended_id=extended,
+                is_remote_frame=True,
+                channel=parts[1],
+            )
+        return can.Message(
+            timestamp=stamp,
+            arbitration_id=arb,
+            is_extended_id=extended,
+            data=bytes.fromhex(rest),
+            channel=parts[1],
+        )
+    except (ValueError, IndexError):
+        return None
+
+
 def read_candump(path: Path) -> list[can.Message]:
     """The frames of a candump log, by python-can's own reader."""
     return list(can.CanutilsLogReader(str(path)))

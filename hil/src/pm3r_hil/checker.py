@@ -492,9 +492,10 @@ def _fault_row(record: RunRecord, node: int) -> Row:
                 str(node),
                 "faults",
                 True,
-                detail=f"only the end of the stream: {fault_summary(rec.faults[0])}",
+                detail="only the end of the stream: "
+                + fault_summary(rec.faults[0], plan.time_us[0]),
             )
-        text = "; ".join(fault_summary(f) for f in rec.faults) or "status in FAULT"
+        text = "; ".join(fault_summary(f, plan.time_us[0]) for f in rec.faults) or "status in FAULT"
         return Row(str(node), "faults", False, detail=text)
     want = f"CORE (pm3r_status {plan.guard_status}) at seq {gi & 0xFFFF}"
     got = [f for f in rec.faults if f.fault != FaultCode.NONE]
@@ -506,7 +507,7 @@ def _fault_row(record: RunRecord, node: int) -> Row:
         and gi in status
         and status[gi].state == DriveState.FAULT
     )
-    seen = "; ".join(fault_summary(f) for f in got) or "no fault"
+    seen = "; ".join(fault_summary(f, plan.time_us[0]) for f in got) or "no fault"
     return Row(
         str(node),
         "faults",

@@ -18,12 +18,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Final
 
 from pm3r_hil.errors import Pm3rHilError
 
-# The drive's setpoint buffer (pm3r_drive.h, PM3R_DRIVE_KNOTS).
-DRIVE_KNOTS: Final = 8
+# The drive's setpoint buffer (pm3r_drive.h, PM3R_DRIVE_KNOTS; a test holds the two equal).
+DRIVE_KNOTS: Final = 32
 # The DBC's ranges of Command_N watchdog_ms and lead_ms (pm3r.dbc) and pm3r-drive's
 # --peer-timeout-periods bound.
 WATCHDOG_MS_MAX: Final = 10000
@@ -32,15 +33,28 @@ LEAD_MS_STEP: Final = 4  # lead_ms's resolution on the wire
 PEER_PERIODS_MIN: Final = 3
 PEER_PERIODS_MAX: Final = 100
 # How late the host may send a setpoint (ms) without the run failing: on a native bus (a
-# Python process on a loaded Linux host) and inside the TCG VM of pm3r_hil.bus, where every
-# process stalls for tens of ms at a time (docs/protocol.md has the measurements).
+# Python process on a loaded Linux host), and in a guest (the User-mode Linux bus of
+# pm3r_hil.bus, one virtual CPU that the bridge, three drives and the kernel share: the bridge
+# was measured sending up to JITTER_MS_VM late there, docs/protocol.md "Measured in the guest").
 JITTER_MS_NATIVE: Final = 3.0
-JITTER_MS_VM: Final = 300.0
+JITTER_MS_VM: Final = 20.0
 JITTER_MS_MAX: Final = 1000.0  # --jitter-ms's bound (beyond, no rate has a watchdog in range)
-# The drives' control cycle in real time (us): pm3r-drive's default natively; in the VM 500 Hz,
-# since three drives at 10 kHz under TCG would not keep up with their own timers.
+# The drives' control cycle in real time (us): pm3r-drive's default natively; in the guest
+# 1 kHz: three drives at 10 kHz on the guest's one CPU fell seconds behind their timers
+# (about 49,000 of 20,000 cycles late in a 2 s run), at 1 kHz they keep up (docs/protocol.md).
 CYCLE_US_NATIVE: Final = 100
-CYCLE_US_VM: Final = 2000
+CYCLE_US_VM: Final = 1000
+UML_CPUINFO: Final = "/proc/cpuinfo"
+
+
+def in_uml_guest(cpuinfo: str = UML_CPUINFO) -> bool:
+    """Whether this process runs in a User-mode Linux kernel (its /proc/cpuinfo says "User Mode
+    Linux"): there the bus is native vcan, but the drives share the guest's one CPU."""
+    try:
+        with Path(cpuinfo).open(encoding="utf-8", errors="replace") as f:
+            return "User Mode Linux" in f.read(4096)
+    except OSError:
+        return False
 
 
 class TimingError(Pm3rHilError, ValueError):
@@ -106,18 +120,20 @@ def realtime_timing(rate_hz: float, cycle_us: int, jitter_ms: float) -> Realtime
         )
     # The next setpoint must be in the drive before its clock passes the newest one: the
     # host may be lead - T late; and at least two periods ahead in any case.
-    need_us = max(2.0 * period_us, period_us + jitter_ms * 1000.0)
-    lead_ms = _ceil_ms(need_us)
-    while lead_ms % LEAD_MS_STEP != 0 or (lead_ms * 1000) % cycle_us != 0:
-        lead_ms += 1
+    lead_ms = _lead_ms(period_us, cycle_us, jitter_ms)
     room_us = (DRIVE_KNOTS - 2) * period_us
     if lead_ms * 1000 > room_us + 1e-6:
-        best = 1e6 * (DRIVE_KNOTS - 3) / (jitter_ms * 1000.0) if jitter_ms > 0.0 else math.inf
+        best = _best_rate_hz(period_us, cycle_us, jitter_ms)
         raise TimingError(
             f"rate {rate_hz:g} Hz: the drives buffer {DRIVE_KNOTS} setpoints, so the lead can "
             f"be at most {DRIVE_KNOTS - 2} periods ({room_us / 1000.0:g} ms), less than the "
             f"{lead_ms} ms that a host up to {jitter_ms:g} ms late needs (one period plus that, "
-            f"in whole cycles, 4 ms steps); at most about {best:.0f} Hz with this jitter"
+            f"in whole cycles, 4 ms steps); "
+            + (
+                f"the highest rate under it that does with this jitter: {best:.4g} Hz"
+                if best > 0.0
+                else "no lower rate does with this jitter"
+            )
         )
     if lead_ms > LEAD_MS_MAX:
         raise TimingError(
@@ -139,6 +155,27 @@ def realtime_timing(rate_hz: float, cycle_us: int, jitter_ms: float) -> Realtime
             f"the drives' {PEER_PERIODS_MAX}"
         )
     return RealtimeTiming(rate_hz, cycle_us, jitter_ms, lead_ms, watchdog_ms, periods)
+
+
+def _lead_ms(period_us: float, cycle_us: int, jitter_ms: float) -> int:
+    """The lead rule alone: max(2 T, T + J) in whole ms, 4 ms steps and whole cycles."""
+    lead_ms = _ceil_ms(max(2.0 * period_us, period_us + jitter_ms * 1000.0))
+    while lead_ms % LEAD_MS_STEP != 0 or (lead_ms * 1000) % cycle_us != 0:
+        lead_ms += 1
+    return lead_ms
+
+
+def _best_rate_hz(period_us: float, cycle_us: int, jitter_ms: float) -> float:
+    """The highest rate below 1 / period_us (to 0.1 %) whose lead, rounded as realtime_timing
+    rounds it, fits the buffer: the figure a refusal names. Searched, not estimated, so that
+    the rounding cannot make it contradict the refusal (the 4 ms steps make the rates that fit
+    no interval). 0: none up to 10 s periods."""
+    period = max(float(cycle_us), period_us)
+    while period <= 1e7:
+        if _lead_ms(period, cycle_us, jitter_ms) * 1000 <= (DRIVE_KNOTS - 2) * period + 1e-6:
+            return 1e6 / period
+        period *= 1.001
+    return 0.0
 
 
 def default_jitter_ms(vm: bool) -> float:

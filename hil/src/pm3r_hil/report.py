@@ -77,7 +77,7 @@ def report_document(
         nodes[str(node)] = {
             "statuses": len(rec.status),
             "decomps": len(rec.decomp),
-            "faults": [fault_summary(f) for f in rec.faults],
+            "faults": [fault_summary(f, plan.time_us[0]) for f in rec.faults],
             "counters_start": dict(rec.baseline.counters) if rec.baseline else None,
             "counters_end": dict(rec.final.counters) if rec.final else None,
             "variant": rec.final.variant.name if rec.final else None,

@@ -66,6 +66,7 @@ from pm3r_hil.runner import (
     RunRecord,
     Timing,
     realtime_of,
+    stream_time_s,
 )
 
 if TYPE_CHECKING:
@@ -852,6 +853,7 @@ def analyse_closed_loop(prep: Prepared, record: RunRecord) -> ClosedLoopAnalysis
         return ClosedLoopAnalysis(None, None, None, str(exc))
     result = closed_loop_result(record, prep.expected.phi, log)
     dynamics = check_plant_dynamics(prep.ref, prep.plant_params, log, jam_time(cl.plant_args))
-    faults = [f.time_us / 1e6 for n in record.nodes.values() for f in n.faults]
+    t0 = record.plan.time_us[0]
+    faults = [stream_time_s(f.time_us, t0) for n in record.nodes.values() for f in n.faults]
     hold = hold_after(log, min(faults)) if faults else None
     return ClosedLoopAnalysis(result, dynamics, hold, None)

@@ -25,6 +25,7 @@ import logging
 import os
 import signal
 import subprocess
+import tempfile
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -32,9 +33,10 @@ from pathlib import Path
 from typing import Final, Literal, TextIO, TypeVar
 
 import can
+from can.typechecking import CanFilter
 
 from pm3r_hil.bus import in_vm
-from pm3r_hil.canlog import LoggedFrame, frame_text
+from pm3r_hil.canlog import LoggedFrame, frame_text, parse_candump_line, write_candump
 from pm3r_hil.errors import Pm3rHilError
 from pm3r_hil.protocol import (
     NODES,
@@ -63,6 +65,7 @@ from pm3r_hil.realtime import (
     TimingError,
     default_jitter_ms,
     default_timing,
+    in_uml_guest,
     realtime_timing,
 )
 
@@ -227,6 +230,13 @@ class RunRecord:
     hold_sent: int = 0  # closed loop: setpoints streamed after the fault (ClosedLoop.hold_s)
     realtime: RealtimeTiming | None = None  # real time: the lead and watchdog used
     enable_tokens: dict[int, int] = field(default_factory=dict)  # real time: ENABLE's, per node
+    enable_attached: bool = False  # real time: the drives were attached (wrench_frame)
+    # Real time, from the record's kernel time stamps (s): each setpoint's departure less its
+    # schedule (setpoint 0's departure plus its time), and the drives' statuses' lateness past
+    # the time their clock reached the setpoint (stream_realtime; None: not measured).
+    departure_late_s: list[float] = field(default_factory=list)
+    status_late_s: dict[int, list[float]] = field(default_factory=dict)
+    record_drops: int = 0  # frames candump reported dropped
 
 
 # --- The bus and what goes over it ---------------------------------------------------------
@@ -291,6 +301,48 @@ class Link:
         self._token_epoch[(node, token)] = self.epoch
         return token
 
+    def command_frame(self, node: int, command: Command) -> tuple[can.Message, int]:
+        """A command with a fresh token, not sent (the real-time player sends it): the frame
+        and the token its acknowledgement carries."""
+        token = self.next_token()
+        self._token_epoch[(node, token)] = self.epoch
+        return self.protocol.command_frame(node, command, token), token
+
+    def recorded(self, msg: can.Message, stamp: float) -> DriveFrame | None:
+        """A frame of the real-time record (candump's, kernel time stamp in s since the
+        stream's first frame): logged as sent by the host (its own setpoints and commands,
+        by ID) or taken as received."""
+        decoded = self._decoded(msg, stamp, sent_ok=True)
+        if decoded is None:
+            self.capture.append(LoggedFrame(stamp, msg, sent=True))
+            self._groups.setdefault(self.epoch, []).append((0, msg))
+            return None
+        self.capture.append(LoggedFrame(stamp, msg, sent=False))
+        self._group_drive_frame(decoded, msg)
+        return decoded
+
+    def _decoded(self, msg: can.Message, stamp: float, sent_ok: bool = False) -> DriveFrame | None:
+        """A drive frame of this run, or None (a problem noted unless it is a host frame and
+        sent_ok: the record holds the host's own frames too)."""
+        try:
+            decoded = self.protocol.decode(msg)
+        except ProtocolError as exc:
+            self.bad_frames.append(f"t = {stamp:.3f} s: {exc}")
+            return None
+        if decoded is None:
+            self.bad_frames.append(
+                f"t = {stamp:.3f} s: ID 0x{msg.arbitration_id:x} is not in the DBC"
+            )
+            return None
+        if isinstance(decoded, HostFrame):
+            if not sent_ok:
+                # Another host on the bus (or our own frame echoed): logged, not used.
+                self.bad_frames.append(f"t = {stamp:.3f} s: a host frame {decoded.name} seen")
+            return None
+        if decoded.node not in self.records:
+            return None
+        return decoded
+
     def send_set_ff(self, node: int, torque: bool, friction: bool) -> int:
         """SET_FF with a fresh token; returns the token its acknowledgement carries."""
         token = self.next_token()
@@ -314,21 +366,8 @@ class Link:
             self.capture.append(LoggedFrame(stamp, msg, sent=False))
             if log_rx.isEnabledFor(logging.DEBUG):
                 log_rx.debug("t = %.6f s %s", stamp, frame_text(msg))
-            try:
-                decoded = self.protocol.decode(msg)
-            except ProtocolError as exc:
-                self.bad_frames.append(f"t = {stamp:.3f} s: {exc}")
-                continue
+            decoded = self._decoded(msg, stamp)
             if decoded is None:
-                self.bad_frames.append(
-                    f"t = {stamp:.3f} s: ID 0x{msg.arbitration_id:x} is not in the DBC"
-                )
-                continue
-            if isinstance(decoded, HostFrame):
-                # Another host on the bus (or our own frame echoed): logged, not used.
-                self.bad_frames.append(f"t = {stamp:.3f} s: a host frame {decoded.name} seen")
-                continue
-            if decoded.node not in self.records:
                 continue
             self._group_drive_frame(decoded, msg)
             return decoded
@@ -725,8 +764,8 @@ def enable(record: RunRecord, link: Link, attached: bool) -> None:
         # watchdog; stream_realtime checks the acknowledgements as they come.
         if record.plan.config.closed_loop is not None:
             set_ff(record, link, record.plan.config.closed_loop.ff)
-        record.enable_tokens = {n: link.send_command(n, Command.ENABLE) for n in record.nodes}
-        send_wrench(record, link, attached)
+        # The player sends them (stream_realtime): ENABLE, the Wrench, setpoint 0 back to back.
+        record.enable_attached = attached
         return
     acks = command_all(record, link, Command.ENABLE)
     for node, hb in acks.items():
@@ -786,13 +825,21 @@ def send_wrench(record: RunRecord, link: Link, attached: bool) -> None:
     """The plan's Wrench, after ENABLE and before setpoint 0. Not acknowledged: a refused one
     shows as cnt_bad_range at the closing PING (the counters' baseline is the ENABLE
     acknowledgement, before it)."""
+    frame = wrench_frame(record, link, attached)
+    if frame is not None:
+        link.send(frame)
+
+
+def wrench_frame(record: RunRecord, link: Link, attached: bool) -> can.Message | None:
+    """The Wrench frame send_wrench sends, if any."""
     if record.plan.wrench_frame is not None:
-        link.send(record.plan.wrench_frame)
-    elif attached:
+        return record.plan.wrench_frame
+    if attached:
         # Attached drives keep the last wrench they were sent (any state): all zeros clears it,
         # so that they compute what the reference does, with none.
         zero = (0.0, 0.0, 0.0)
-        link.send(link.protocol.wrench_frame(zero, zero, zero))
+        return link.protocol.wrench_frame(zero, zero, zero)
+    return None
 
 
 def close_session(record: RunRecord, link: Link) -> None:
@@ -937,50 +984,180 @@ def _enable_acks(record: RunRecord) -> None:
             rec.baseline = acks[0]
 
 
-def stream_realtime(record: RunRecord, link: Link, progress: Progress | None) -> None:
+# The real-time player and recorder (can-utils): a generated candump log replayed by its time
+# stamps, the bus recorded with the kernel's receive times. python-can's send and receive loop
+# carried about 3,700 frames/s in the guest, less than a 1 kHz stream's four frames a
+# millisecond, and lost the schedule by seconds (docs/protocol.md, "Streaming").
+PLAYER: Final = "canplayer"
+RECORDER: Final = "candump"
+RECORDER_RCVBUF: Final = 8 * 1024 * 1024  # bytes: a stall of the recorder loses nothing
+RECORDER_READY_S: Final = 0.3  # candump's socket is bound within this (it says nothing)
+# A filter that takes no frame: the bridge's own socket does not read during the player's run.
+_NOTHING: Final[list[CanFilter]] = [
+    {"can_id": 0x7FF, "can_mask": 0x1FFFFFFF, "extended": True}
+]
+
+
+def _disable_after_us(rt: RealtimeTiming | None) -> int:
+    """How long past the last setpoint's time the player's DISABLE goes out: after the drives'
+    clocks pass it (the lead) and its status is out (a period and two cycles), well within
+    the watchdog that trips past it (half of it at most)."""
+    if rt is None:
+        return 0
+    margin = min(round(rt.period_us) + 2 * rt.cycle_us, rt.watchdog_ms * 500)
+    return rt.lead_us + margin
+
+
+def player_log(record: RunRecord, link: Link) -> list[LoggedFrame]:
+    """The frames the player sends, each at its time (s) from the first: ENABLE to every drive,
+    the Wrench and setpoint 0 back to back at 0 (so that no wait between them runs a drive's
+    watchdog), setpoint k at t_k - t_0, DISABLE once the stream has ended (_disable_after_us)."""
     plan = record.plan
-    cfg = plan.config
     t0 = plan.time_us[0]
-    rt = record.realtime
-    lead_us = rt.lead_us if rt is not None else 0
-    # Setpoint 0 sets the drives' clock to t0 - lead (SET_MODE's lead_ms), so setpoint k goes
-    # out when the host's clock, on that time base, reads t_k - lead.
-    start = link.now()
+    out: list[LoggedFrame] = []
+    for node in record.nodes:
+        msg, token = link.command_frame(node, Command.ENABLE)
+        record.enable_tokens[node] = token
+        out.append(LoggedFrame(0.0, msg, sent=True))
+    wrench = wrench_frame(record, link, record.enable_attached)
+    if wrench is not None:
+        out.append(LoggedFrame(0.0, wrench, sent=True))
     for k, frame in enumerate(plan.frames):
-        due = start + (plan.time_us[k] - t0) / 1e6
-        while True:
-            got = link.receive(due)
-            if got is None:
-                break
-            store_frame(record, link, got)
-        link.epoch = k
-        link.send(frame)
-        record.sent = k + 1
-        if _fault_seen(record, k):
-            record.stopped_by_fault_at = k
-            _enable_acks(record)
-            return
-        if progress is not None:
-            progress.update(k + 1)
-    # The last statuses come when the drives' clock passes the last setpoint's time.
-    deadline = link.now() + lead_us / 1e6 + cfg.step_timeout_s
-    last = plan.count - 1
-    while not all(last in n.status for n in record.nodes.values()):
-        got = link.receive(deadline)
-        if got is None:
-            record.timeout_at = min(
-                (k for n in record.nodes.values() for k in range(plan.count) if k not in n.status),
-                default=last,
-            )
-            _enable_acks(record)
-            return
-        store_frame(record, link, got)
-    # The stream has ended: the drives' watchdog trips watchdog_us past the last setpoint
-    # unless they are disabled first, so DISABLE at once (acknowledged in close_session).
-    _enable_acks(record)
+        out.append(LoggedFrame((plan.time_us[k] - t0) / 1e6, frame, sent=True))
+    end = (plan.time_us[-1] - t0 + _disable_after_us(record.realtime)) / 1e6
     link.epoch = plan.count
     for node in record.nodes:
-        link.send_command(node, Command.DISABLE)
+        msg, _ = link.command_frame(node, Command.DISABLE)
+        out.append(LoggedFrame(end, msg, sent=True))
+    link.epoch = -1
+    return out
+
+
+def _read_record(path: Path) -> tuple[list[tuple[float, can.Message]], int]:
+    """candump -L's lines (kernel time stamps, s) and the frames it reported dropped."""
+    frames: list[tuple[float, can.Message]] = []
+    drops = 0
+    with path.open(encoding="ascii", errors="replace") as f:
+        for line in f:
+            if line.startswith("("):
+                msg = parse_candump_line(line)
+                if msg is not None:
+                    frames.append((msg.timestamp, msg))
+            elif "DROPCOUNT" in line:
+                drops += 1
+    return frames, drops
+
+
+def stream_realtime(record: RunRecord, link: Link, progress: Progress | None) -> None:
+    """The stream by canplayer from player_log, recorded by candump; then the record is taken
+    as the exchange: statuses, faults, acknowledgements, and the timing figures."""
+    plan = record.plan
+    cfg = plan.config
+    channel = cfg.channel
+    with tempfile.TemporaryDirectory(prefix="pm3r-rt-") as work:
+        play = Path(work) / "play.log"
+        rec = Path(work) / "record.log"
+        write_candump(play, channel, player_log(record, link))
+        link.bus.set_filters(_NOTHING)
+        with rec.open("w") as out:
+            recorder = subprocess.Popen(
+                [RECORDER, "-L", "-d", "-r", str(RECORDER_RCVBUF), channel], stdout=out
+            )
+        try:
+            time.sleep(RECORDER_READY_S)
+            span = (plan.time_us[-1] - plan.time_us[0]) / 1e6
+            subprocess.run(
+                [PLAYER, "-I", str(play)],
+                check=True,
+                timeout=span + _disable_after_us(record.realtime) / 1e6 + 60.0,
+            )
+            _settle(rec)
+        except (OSError, subprocess.SubprocessError) as exc:
+            raise RunError(f"the real-time player failed: {exc}") from exc
+        finally:
+            recorder.send_signal(signal.SIGINT)
+            try:
+                recorder.wait(timeout=5.0)
+            except subprocess.TimeoutExpired:
+                recorder.kill()
+                recorder.wait()
+            link.bus.set_filters(None)
+            _drain(link)
+        frames, record.record_drops = _read_record(rec)
+    take_record(record, link, frames)
+    if progress is not None:
+        progress.update(record.sent, force=True)
+
+
+def _settle(path: Path, limit_s: float = 20.0) -> None:
+    """Waits until the recorder has written what it has (its file no longer grows for
+    RECORDER_READY_S): a recorder that was not scheduled for a while is behind the bus, and
+    stopping it then would cut the record short."""
+    deadline = time.monotonic() + limit_s
+    size = -1
+    while time.monotonic() < deadline:
+        now = path.stat().st_size
+        if now == size:
+            return
+        size = now
+        time.sleep(RECORDER_READY_S)
+
+
+def _drain(link: Link) -> None:
+    """Frames the bridge's socket queued before its filter took hold: the record has them."""
+    while link.bus.recv(timeout=0.0) is not None:
+        pass
+
+
+def take_record(record: RunRecord, link: Link, frames: Sequence[tuple[float, can.Message]]) -> None:
+    """The record in bus order: the k-th setpoint sets the epoch (as when the host sent it),
+    drive frames are stored; departure and status lateness from the kernel's time stamps."""
+    plan = record.plan
+    t0 = plan.time_us[0]
+    setpoint_ids = {plan.frames[0].arbitration_id} if plan.frames else set()
+    start: float | None = None
+    start0 = 0.0  # setpoint 0's departure
+    lead_s = record.realtime.lead_us / 1e6 if record.realtime is not None else 0.0
+    for node in record.nodes:
+        record.status_late_s[node] = []
+    for stamp, msg in frames:
+        if start is None:
+            start = stamp
+        rel = stamp - start
+        if (
+            not msg.is_extended_id
+            and msg.arbitration_id in setpoint_ids
+            and record.sent < plan.count
+        ):
+            k = record.sent
+            link.epoch = k
+            record.sent = k + 1
+            if k == 0:
+                start0 = stamp
+            record.departure_late_s.append(stamp - start0 - (plan.time_us[k] - t0) / 1e6)
+        got = link.recorded(msg, rel)
+        if got is None:
+            continue
+        store_frame(record, link, got)
+        if isinstance(got, Status) and record.sent > 0:
+            k = link.epoch_of_seq(got.seq)
+            if 0 <= k < plan.count:
+                due = start0 + (plan.time_us[k] - t0) / 1e6 + lead_s
+                record.status_late_s[got.node].append(stamp - due)
+        if (
+            record.stopped_by_fault_at is None
+            and record.sent > 0
+            and _fault_seen(record, record.sent - 1)
+        ):
+            record.stopped_by_fault_at = record.sent - 1
+    link.epoch = plan.count
+    _enable_acks(record)
+    last = plan.count - 1
+    if not all(last in n.status for n in record.nodes.values()):
+        record.timeout_at = min(
+            (k for n in record.nodes.values() for k in range(plan.count) if k not in n.status),
+            default=last,
+        )
 
 
 # The exchange's parts, each of its own kind (a bundle of them would only rename them).
@@ -1048,26 +1225,37 @@ def new_record(plan: Plan, drives: DriveProcesses | None) -> RunRecord:
         )
     record = RunRecord(plan=plan, in_vm=in_vm(), nodes={n: NodeRecord(n) for n in cfg.nodes})
     if cfg.timing == "realtime":
-        record.realtime = realtime_of(cfg, record.in_vm)
+        record.realtime = realtime_of(cfg, record.in_vm or in_uml_guest())
         if drives is not None:
             drives.realtime = record.realtime
     return record
 
 
 def realtime_of(cfg: RunConfig, vm: bool) -> RealtimeTiming:
-    """The real-time timing of a run (pm3r_hil.realtime) where the exchange runs (vm: in the
-    VM); a closed loop keeps its own control cycle. RunError with the reason if none works."""
+    """The real-time timing of a run (pm3r_hil.realtime) where the exchange runs (vm: in a
+    guest, the VM of pm3r_hil.bus or any User-mode Linux kernel); a closed loop keeps its own
+    control cycle. RunError with the reason if none works."""
     try:
         if cfg.closed_loop is not None:
             jitter = cfg.jitter_ms if cfg.jitter_ms is not None else default_jitter_ms(vm)
             return realtime_timing(cfg.rate_hz, cfg.closed_loop.cycle_us, jitter)
         return default_timing(cfg.rate_hz, vm, cfg.jitter_ms)
     except TimingError as exc:
-        where = "in the VM" if vm else "on a native bus"
+        where = "in the guest" if vm else "on a native bus"
         raise RunError(f"--realtime {where}: {exc}") from exc
 
 
-def fault_summary(fault: Fault) -> str:
+def stream_time_s(time_us: int, t0_us: int = 0) -> float:
+    """A drive's 32-bit time stamp in s on the stream's time base: the time nearest t0_us
+    (setpoint 0's) modulo 2^32. A drive clock runs modulo 2^32 us, and in real time it starts
+    the lead short of setpoint 0's time, so a fault in the lead of a stream that starts at 0
+    is stamped 2^32 - lead (not 4294.96 s but -lead)."""
+    d = (time_us - t0_us) & 0xFFFFFFFF
+    return (t0_us + (d - (1 << 32) if d >= 1 << 31 else d)) / 1e6
+
+
+def fault_summary(fault: Fault, t0_us: int = 0) -> str:
+    """One fault in words, its time on the stream's base (stream_time_s; t0_us setpoint 0's)."""
     what = fault.fault.name
     if fault.fault == FaultCode.CORE:
         what += f" (pm3r_status {fault.core_status})"
@@ -1077,4 +1265,4 @@ def fault_summary(fault: Fault) -> str:
         what += f" (detail {fault.detail})"
     elif fault.fault == FaultCode.PEER:
         what += f" (drive {fault.detail})"
-    return f"{what} at seq {fault.seq}, t = {fault.time_us / 1e6:.6f} s"
+    return f"{what} at seq {fault.seq}, t = {stream_time_s(fault.time_us, t0_us):.6f} s"
