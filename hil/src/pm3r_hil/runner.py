@@ -993,9 +993,7 @@ RECORDER: Final = "candump"
 RECORDER_RCVBUF: Final = 8 * 1024 * 1024  # bytes: a stall of the recorder loses nothing
 RECORDER_READY_S: Final = 0.3  # candump's socket is bound within this (it says nothing)
 # A filter that takes no frame: the bridge's own socket does not read during the player's run.
-_NOTHING: Final[list[CanFilter]] = [
-    {"can_id": 0x7FF, "can_mask": 0x1FFFFFFF, "extended": True}
-]
+_NOTHING: Final[list[CanFilter]] = [{"can_id": 0x7FF, "can_mask": 0x1FFFFFFF, "extended": True}]
 
 
 def _disable_after_us(rt: RealtimeTiming | None) -> int:
