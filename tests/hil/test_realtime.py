@@ -1,55 +1,39 @@
-"""Real time end to end: `pm3r-hil run --realtime`'s own steps (plan, the lead and watchdog from
-the rate, SET_MODE, the stream by the host's clock, check) through the three real drives, every
-check of the table passing.
-
-In the VM (TCG on a loaded host) the rate is VM_RATE_HZ, under the highest the bridge's rule
-accepts there (pm3r_hil.realtime: about 16 Hz with its 300 ms jitter allowance; docs/protocol.md
-has the runs that measured it), so a VM pause does not turn into a failure. Where the kernel
-has vcan the 1 kHz run must pass; in the VM that one is skipped with its reason (the bridge
-refuses 1 kHz there: tests/allowed_skips.txt lists it).
+"""Real time end to end: `pm3r-hil run --realtime --rate 1000`'s own steps (plan, the lead and
+watchdog from the rate, SET_MODE, the stream by canplayer on its schedule recorded by candump,
+check) through the three real drives, every check of the table passing, natively and in the
+guest alike. In the guest (User-mode Linux, one CPU for everything) the bridge gives the
+drives a 1 kHz control cycle and allows the host 20 ms of lateness (pm3r_hil.realtime; the
+figures that chose them are in docs/protocol.md); natively 10 kHz and 3 ms.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
-import pytest
 from conftest import Hil
 
 from pm3r_hil.bus import in_vm
 from pm3r_hil.protocol import Variant
-from pm3r_hil.realtime import default_timing
+from pm3r_hil.realtime import default_timing, in_uml_guest
 
-VM_RATE_HZ = 10.0
-VM_DURATION_S = 2.0
-NATIVE_RATE_HZ = 1000.0
-NATIVE_DURATION_S = 2.0
+RATE_HZ = 1000.0
+DURATION_S = 2.0
 
 
-def _run_and_check(hil: Hil, tmp_path: Path, rate: float, duration: float) -> None:
-    cfg = hil.config("coning", Variant.F32, rate, duration, timing="realtime")
+def test_realtime_1khz_passes(hil: Hil, tmp_path: Path) -> None:
+    cfg = hil.config("coning", Variant.F32, RATE_HZ, DURATION_S, timing="realtime")
     run = hil.run(cfg, tmp_path)
     rt = run.record.realtime
     assert rt is not None
-    assert rt == default_timing(rate, vm=in_vm())
+    assert rt == default_timing(RATE_HZ, vm=in_vm() or in_uml_guest())
     assert run.verdict.passed, f"{rt.describe()}\n{run.table}"
     # Every setpoint streamed, each answered once by every drive, at its time.
-    assert run.record.sent == run.plan.count == round(duration * rate) + 1
+    assert run.record.sent == run.plan.count == round(DURATION_S * RATE_HZ) + 1
     for node in run.record.nodes.values():
         assert sorted(node.status) == list(range(run.plan.count)), node.node
-
-
-def test_realtime_run_passes(hil: Hil, tmp_path: Path) -> None:
-    if in_vm():
-        _run_and_check(hil, tmp_path, VM_RATE_HZ, VM_DURATION_S)
-    else:
-        _run_and_check(hil, tmp_path, NATIVE_RATE_HZ, NATIVE_DURATION_S)
-
-
-def test_realtime_1khz_native(hil: Hil, tmp_path: Path) -> None:
-    if in_vm():
-        pytest.skip(
-            "1 kHz real time needs native vcan: in the VM the bridge refuses it (the drives' "
-            "8-setpoint buffer holds 6 ms of lead, the VM stalls for tens of ms)"
-        )
-    _run_and_check(hil, tmp_path, NATIVE_RATE_HZ, NATIVE_DURATION_S)
+    # The schedule, from the record's kernel time stamps: no setpoint left later than the
+    # lead allows (a period short of it), and the recorder lost nothing.
+    late = run.record.departure_late_s
+    assert len(late) == run.plan.count
+    assert max(late) < (rt.lead_us - rt.period_us) / 1e6, max(late)
+    assert run.record.record_drops == 0

@@ -13,6 +13,7 @@ plots/*.png     per quantity: expected and measured for each drive, and the erro
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 from collections.abc import Mapping
@@ -54,6 +55,34 @@ def _latency(rtt: list[float]) -> dict[str, float] | None:
         return ordered[min(len(ordered) - 1, round(p / 100.0 * (len(ordered) - 1)))]
 
     return {"p50": pick(50.0), "p99": pick(99.0), "max": ordered[-1], "count": len(ordered)}
+
+
+def realtime_figures(record: RunRecord) -> dict[str, object] | None:
+    """Real time, from the record's kernel time stamps (s, _latency's percentiles): each
+    setpoint's departure less its schedule; the arrival jitter, each step between two arrivals
+    less the period (on vcan every socket, the drives' too, stamps a frame when the one
+    delivery reaches it); each drive's statuses' lateness past the time its clock reached the
+    setpoint (its own scheduling); setpoints late (departed more than lead - T behind: a drive
+    underruns on it), missed (not answered by every drive), and frames the recorder dropped."""
+    rt = record.realtime
+    late = record.departure_late_s
+    if rt is None or not late:
+        return None
+    # Arrival k - arrival k-1 less the period is late_k - late_k-1 (the schedule cancels).
+    steps = [abs(b - a) for a, b in itertools.pairwise(late)]
+    allowed = (rt.lead_us - rt.period_us) / 1e6
+    missed = sum(
+        1 for k in range(record.sent) if not all(k in n.status for n in record.nodes.values())
+    )
+    return {
+        "departure_late": _latency(late),
+        "arrival_jitter": _latency(steps),
+        "status_late": {str(n): _latency(v) for n, v in record.status_late_s.items()},
+        "late": sum(1 for x in late if x > allowed),
+        "late_allowed": allowed,
+        "missed": missed,
+        "record_drops": record.record_drops,
+    }
 
 
 def frames_lost(record: RunRecord) -> int:
@@ -120,6 +149,7 @@ def report_document(
         "in_vm": record.in_vm,
         "frames_lost": frames_lost(record),
         "latency_s": _latency(record.step_rtt_s),
+        "realtime_s": realtime_figures(record),
         "files": dict(files),
         **extra,
     }

@@ -1057,6 +1057,7 @@ def stream_realtime(record: RunRecord, link: Link, progress: Progress | None) ->
         rec = Path(work) / "record.log"
         write_candump(play, channel, player_log(record, link))
         link.bus.set_filters(_NOTHING)
+        base = link.now()  # the record's first frame, on the capture's clock (about)
         with rec.open("w") as out:
             recorder = subprocess.Popen(
                 [RECORDER, "-L", "-d", "-r", str(RECORDER_RCVBUF), channel], stdout=out
@@ -1082,7 +1083,7 @@ def stream_realtime(record: RunRecord, link: Link, progress: Progress | None) ->
             link.bus.set_filters(None)
             _drain(link)
         frames, record.record_drops = _read_record(rec)
-    take_record(record, link, frames)
+    take_record(record, link, frames, base)
     if progress is not None:
         progress.update(record.sent, force=True)
 
@@ -1107,7 +1108,9 @@ def _drain(link: Link) -> None:
         pass
 
 
-def take_record(record: RunRecord, link: Link, frames: Sequence[tuple[float, can.Message]]) -> None:
+def take_record(
+    record: RunRecord, link: Link, frames: Sequence[tuple[float, can.Message]], base: float = 0.0
+) -> None:
     """The record in bus order: the k-th setpoint sets the epoch (as when the host sent it),
     drive frames are stored; departure and status lateness from the kernel's time stamps."""
     plan = record.plan
@@ -1121,7 +1124,7 @@ def take_record(record: RunRecord, link: Link, frames: Sequence[tuple[float, can
     for stamp, msg in frames:
         if start is None:
             start = stamp
-        rel = stamp - start
+        rel = base + stamp - start
         if (
             not msg.is_extended_id
             and msg.arbitration_id in setpoint_ids
