@@ -17,13 +17,16 @@ from __future__ import annotations
 
 import json
 import os
+import threading
 import time
 from pathlib import Path
 
+import can
 from conftest import Hil, Session
 
-from pm3r_hil.protocol import DriveState, Fault, FaultCode, Status
-from pm3r_hil.runner import NodeRecord, store_frame
+from pm3r_hil.planning import make_plan
+from pm3r_hil.protocol import DriveState, Fault, FaultCode, Status, Variant
+from pm3r_hil.runner import DriveLaunch, DriveProcesses, NodeRecord, execute, store_frame
 
 LIVE = (1, 2)
 KILLED = 3
@@ -149,3 +152,57 @@ def test_a_killed_drive_stops_the_other_two_in_real_time(hil: Hil, tmp_path: Pat
         f"group stop, real time at {rate:g} Hz: drive clock {drive_clock_us} us after the "
         f"killed drive's last status; host clock {host_s} s after the kill"
     )
+
+
+def test_a_killed_drive_stops_the_other_two_at_1khz_in_real_time(hil: Hil, tmp_path: Path) -> None:
+    """`pm3r-hil run --realtime --rate 1000`'s stream (canplayer, recorded by candump) with
+    drive 3 killed half a second in: drives 1 and 2 fault PEER naming it, on their own clocks
+    past the group stop's periods after its last status (the bridge sets them to cover the
+    host's allowed lateness J, pm3r_hil.realtime: (J + T) / T periods, 21 in the guest, 4
+    natively), and within 3 T + J plus the stream's measured lateness and a control cycle."""
+    cfg = hil.config("coning", Variant.F32, 1000.0, 2.0, timing="realtime")
+    plan, _ = make_plan(hil.ref, hil.params, hil.protocol, cfg)
+    drives = DriveProcesses(DriveLaunch(hil.drive, ()), cfg, tmp_path)
+    timers: list[threading.Timer] = []
+
+    def playing() -> None:
+        timers.append(threading.Timer(0.5, drives.procs[KILLED].kill))
+        timers[0].start()
+
+    try:
+        with can.Bus(interface="socketcan", channel=cfg.channel, fd=True) as bus:
+            record = execute(plan, hil.protocol, bus, drives, progress=False, playing=playing)
+    finally:
+        for t in timers:
+            t.cancel()
+        drives.stop()
+    rt = record.realtime
+    assert rt is not None and timers
+    early = {n: r.faults for n, r in record.nodes.items() if n != KILLED and r.faults}
+    assert record.nodes[KILLED].status, f"drive {KILLED} answered nothing before the kill: {early}"
+    last3 = max(st.time_us for st in record.nodes[KILLED].status.values())
+    reaction_us = {}
+    for node in LIVE:
+        faults = [f for f in record.nodes[node].faults if f.fault != FaultCode.NONE]
+        assert faults, f"drive {node} did not stop"
+        first = faults[0]
+        assert first.fault == FaultCode.PEER, (node, first)
+        assert first.detail == KILLED, (node, first)
+        reaction_us[node] = (first.time_us - last3) & 0xFFFFFFFF
+    # The first to stop decided on its own clock, by the rule; the other may have stopped on
+    # its Fault frame, sooner. Silence is judged up to the newest setpoint only, so a stream
+    # that ran late (its departures' worst, measured) moves the stop by as much.
+    late_us = max(0.0, max(record.departure_late_s, default=0.0)) * 1e6
+    bound_us = 3 * rt.period_us + rt.jitter_ms * 1000.0 + late_us + rt.cycle_us
+    assert min(reaction_us.values()) > rt.peer_periods * rt.period_us, reaction_us
+    assert max(reaction_us.values()) <= bound_us, (reaction_us, bound_us)
+    _note(
+        {
+            "group_stop": "realtime_1khz",
+            "rate_hz": 1000.0,
+            "periods": rt.peer_periods,
+            "drive_clock_us_after_last_status": reaction_us,
+            "departure_late_max_us": round(late_us),
+        }
+    )
+    print(f"group stop, real time at 1 kHz: {reaction_us} us after the killed drive's last status")

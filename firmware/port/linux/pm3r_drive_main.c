@@ -259,7 +259,7 @@ static int run_lockstep(pm3r_drive *d, int fd)
 
 /* Real time: frames up to the horizon (the next cycle's time) handed to the drive; the port
  * keeps a later one for after that cycle. Bounded: POLL_ROUNDS * PM3R_DRIVE_POLL_MAX frames. */
-enum { POLL_ROUNDS = 8 };
+enum { POLL_ROUNDS = 8, SYNC_CYCLES = 256 };
 static int take_frames(pm3r_drive *d, pm3r_linux_can *can, int64_t horizon_ns)
 {
     can->horizon_ns = horizon_ns;
@@ -296,12 +296,15 @@ static int run_realtime(pm3r_drive *d, pm3r_linux_can *can)
     }
     uint64_t late_cycles = 0u;
     int status = 0;
+    uint32_t since_sync = 0u;
     while (!stop_requested) {
-        /* A frame kept for a later cycle: wait for the timer only (the socket would wake the
-         * loop at once and again until that cycle). */
+        /* The timer alone wakes the loop: each cycle first takes the frames that came before
+         * its time (take_frames), so a frame waits at most one cycle, as it would for the
+         * cycle that uses it, and a drive does one wake-up a cycle however busy the bus (a
+         * guest's one CPU carries three drives). The socket is polled for its errors only. */
         struct pollfd p[2] = {{.fd = tfd, .events = POLLIN, .revents = 0},
-                              {.fd = fd, .events = POLLIN, .revents = 0}};
-        if (poll(p, can->have_pending ? 1u : 2u, -1) < 0) {
+                              {.fd = fd, .events = 0, .revents = 0}};
+        if (poll(p, 2u, -1) < 0) {
             if (errno == EINTR) {
                 continue;
             }
@@ -315,7 +318,12 @@ static int run_realtime(pm3r_drive *d, pm3r_linux_can *can)
             status = 1;
             break;
         }
-        pm3r_linux_can_sync_clock(can);
+        /* The wall clock's offset moves only when it is stepped or slewed: taken anew every
+         * SYNC_CYCLES wake-ups (two clock reads fewer a cycle). */
+        if (since_sync == 0u) {
+            pm3r_linux_can_sync_clock(can);
+        }
+        since_sync = (since_sync + 1u) % SYNC_CYCLES;
         uint64_t expirations = 0u;
         if ((p[0].revents & POLLIN) != 0 &&
             read(tfd, &expirations, sizeof expirations) != (ssize_t)sizeof expirations) {
@@ -332,9 +340,6 @@ static int run_realtime(pm3r_drive *d, pm3r_linux_can *can)
             rc = take_frames(d, can, next_ns);
             (void)pm3r_drive_tick(d);
             next_ns += period_ns;
-        }
-        if (rc == 0) {
-            rc = take_frames(d, can, next_ns);
         }
         if (rc < 0 && rc != PM3R_PORT_ERR_DOWN) {
             fprintf(stderr, "pm3r-drive: receive error (%d)\n", rc);

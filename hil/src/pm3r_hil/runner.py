@@ -1046,9 +1046,15 @@ def _read_record(path: Path) -> tuple[list[tuple[float, can.Message]], int]:
     return frames, drops
 
 
-def stream_realtime(record: RunRecord, link: Link, progress: Progress | None) -> None:
+def stream_realtime(
+    record: RunRecord,
+    link: Link,
+    progress: Progress | None,
+    playing: Callable[[], None] | None = None,
+) -> None:
     """The stream by canplayer from player_log, recorded by candump; then the record is taken
-    as the exchange: statuses, faults, acknowledgements, and the timing figures."""
+    as the exchange: statuses, faults, acknowledgements, and the timing figures. playing: called
+    once the player has started (a test's hook: a drive killed mid-stream)."""
     plan = record.plan
     cfg = plan.config
     channel = cfg.channel
@@ -1065,11 +1071,12 @@ def stream_realtime(record: RunRecord, link: Link, progress: Progress | None) ->
         try:
             time.sleep(RECORDER_READY_S)
             span = (plan.time_us[-1] - plan.time_us[0]) / 1e6
-            subprocess.run(
-                [PLAYER, "-I", str(play)],
-                check=True,
-                timeout=span + _disable_after_us(record.realtime) / 1e6 + 60.0,
-            )
+            player = subprocess.Popen([PLAYER, "-I", str(play)])
+            if playing is not None:
+                playing()
+            status = player.wait(timeout=span + _disable_after_us(record.realtime) / 1e6 + 60.0)
+            if status != 0:
+                raise RunError(f"the real-time player ({PLAYER}) failed: exit status {status}")
             _settle(rec)
         except (OSError, subprocess.SubprocessError) as exc:
             raise RunError(f"the real-time player failed: {exc}") from exc
@@ -1170,9 +1177,11 @@ def execute(  # noqa: PLR0913
     *,
     progress: bool = True,
     plant: PlantProcess | None = None,
+    playing: Callable[[], None] | None = None,
 ) -> RunRecord:
     """The whole exchange on an open bus; drives=None attaches to drives already running.
-    plant: closed loop, started here before the drives (the caller stops it)."""
+    plant: closed loop, started here before the drives (the caller stops it). playing: real
+    time, called once the stream has started (stream_realtime)."""
     cfg = plan.config
     record = new_record(plan, drives)
     link = Link(bus, protocol, record.nodes)
@@ -1189,7 +1198,7 @@ def execute(  # noqa: PLR0913
         if cfg.timing == "lockstep":
             stream_lockstep(record, link, meter)
         else:
-            stream_realtime(record, link, meter)
+            stream_realtime(record, link, meter, playing)
         cl = cfg.closed_loop
         if cl is not None and cl.hold_s > 0.0 and record.stopped_by_fault_at is not None:
             stream_hold(record, link, cl.hold_s)
