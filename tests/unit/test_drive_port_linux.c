@@ -13,6 +13,10 @@
 /* After net/if.h (linux/can.h must not pull linux/if.h in first). */
 #include <linux/can.h>
 
+#include <sys/socket.h>
+#include <time.h>
+#include <unistd.h>
+
 #include <cmocka.h>
 
 #include "pm3r_port_linux.h"
@@ -150,6 +154,60 @@ static void test_plant_open_refusal(void **s)
     assert_int_equal(c.plant_open, 0u);
 }
 
+/* The receive side's clock (real time): a frame is stamped with the kernel's receive time
+ * (SO_TIMESTAMPNS) and handed on only under a horizon after it. A datagram socket pair stands
+ * in for the CAN socket (the same recvmsg and control message). The frame is written, then
+ * read 100 ms later: its stamp is the write's time, not the read's (bounds wide enough for a
+ * loaded machine: the offset between the two clocks is read in two calls); under a
+ * horizon before the write it is kept (0), and handed on once the horizon is past it. */
+static void test_frames_carry_their_receive_time(void **s)
+{
+    (void)s;
+    int sv[2];
+    assert_int_equal(socketpair(AF_UNIX, SOCK_DGRAM | SOCK_NONBLOCK, 0, sv), 0);
+    const int on = 1;
+    assert_int_equal(setsockopt(sv[0], SOL_SOCKET, SO_TIMESTAMPNS, &on, sizeof on), 0);
+    pm3r_linux_can c;
+    memset(&c, 0, sizeof c);
+    c.fd = sv[0];
+    c.plant_fd = -1;
+    c.horizon_ns = INT64_MAX;
+    pm3r_linux_can_sync_clock(&c);
+    pm3r_port port;
+    pm3r_linux_port(&c, &port);
+
+    pm3r_can_frame in = {.id = 0x080u, .len = 64u, .flags = PM3R_CAN_FLAG_FD};
+    in.data[0] = 0x5Au;
+    unsigned char buf[CANFD_MTU];
+    const size_t n = pm3r_linux_frame_to_kernel(&in, buf, sizeof buf);
+    const int64_t before = pm3r_linux_mono_ns();
+    assert_int_equal(write(sv[1], buf, n), (ssize_t)n);
+    const int64_t after = pm3r_linux_mono_ns();
+    const struct timespec pause = {0, 100000000L};
+    (void)nanosleep(&pause, NULL);
+
+    pm3r_can_frame out;
+    c.horizon_ns = before; /* a cycle before the frame came: that cycle runs first */
+    assert_int_equal(port.can_recv(port.context, &out), 0);
+    assert_int_equal(c.have_pending, 1u);
+    const int64_t read_at = pm3r_linux_mono_ns();
+    c.horizon_ns = read_at;
+    assert_int_equal(port.can_recv(port.context, &out), 1);
+    assert_int_equal(out.id, 0x080u);
+    assert_int_equal(out.data[0], 0x5Au);
+    assert_int_equal(c.rx_stamped, 1u);
+    /* The stamp: within 40 ms of the write (the clocks' offset read in two calls), so
+     * well before the read (at least 100 ms later); a stamp taken at the read fails. */
+    assert_true(c.rx_ns >= before - 40000000);
+    assert_true(c.rx_ns <= after + 40000000);
+    assert_true(c.rx_ns < read_at - 50000000);
+    assert_int_equal(port.can_recv(port.context, &out), 0); /* nothing more */
+    assert_int_equal(pm3r_linux_frame_due(100, 101), 1);
+    assert_int_equal(pm3r_linux_frame_due(101, 101), 0);
+    (void)close(sv[0]);
+    (void)close(sv[1]);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -158,6 +216,7 @@ int main(void)
         cmocka_unit_test(test_open_refusals),
         cmocka_unit_test(test_plant_frames),
         cmocka_unit_test(test_plant_open_refusal),
+        cmocka_unit_test(test_frames_carry_their_receive_time),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
