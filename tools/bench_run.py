@@ -9,6 +9,8 @@ Runs, in order, and keeps every raw result under --out (build/bench):
             instructions per step, and tools/fw_report.py's sizes and stack of the core and
             the drive image
   hil       `pm3r-hil run` (lockstep, three float drives) and its capture log (hil/)
+  realtime  tools/bench_realtime.py: the 1 kHz real-time run's lateness, jitter, late and
+            missed setpoints, the group stop's reaction, the bus's raw capacity (realtime/)
   closed-loop  the closed-loop goals with pm3r-plant (`pm3r-hil compare`, closed-loop/): RMS
             following error with feedforward over without, per axis, on coning and
             random_sines with the exact plant (goal 1/20) and the mismatched one (1/4); the
@@ -48,6 +50,7 @@ if str(TOOLS) not in sys.path:
     sys.path.insert(0, str(TOOLS))
 
 import bench_canload  # noqa: E402
+import bench_realtime  # noqa: E402
 
 IMPLS: Final = ("f32_full", "f32_fast", "q31_full", "q31_fast", "ref")
 IMPL_LABEL: Final = {
@@ -1326,6 +1329,7 @@ def render(doc: Mapping[str, Any]) -> tuple[list[str], list[str]]:
         ("cortex_m", render_cortex_m),
         ("accuracy", render_accuracy),
         ("hil", render_hil),
+        ("realtime", bench_realtime.render),
         ("closed_loop", render_closed_loop),
         ("identification", render_identification),
         ("can", render_can),
@@ -1883,6 +1887,8 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     ap.add_argument("--hil-duration", type=float, default=2.0, help="s of trajectory")
     ap.add_argument("--hil-rate", type=float, default=1000.0, help="setpoints per s of trajectory")
     ap.add_argument("--hil-bus", choices=("auto", "native", "vm"), default="auto")
+    ap.add_argument("--rt-rate", type=float, default=1000.0, help="real time: setpoints per s")
+    ap.add_argument("--rt-duration", type=float, default=2.0, help="real time: s of stream")
     ap.add_argument("--plant", type=Path, default=None, help="pm3r-plant (closed loop)")
     ap.add_argument("--cl-duration", type=float, default=1.0, help="closed loop: s per run")
     ap.add_argument("--cl-cycle-rate", type=float, default=10000.0, help="closed loop: Hz")
@@ -1900,7 +1906,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         action="append",
         default=[],
         metavar="PART=REASON",
-        help="leave a part (host, callgrind, cortex-m, hil, closed-loop) out, saying why",
+        help="leave a part (host, callgrind, cortex-m, hil, realtime, closed-loop) out, saying why",
     )
     return ap.parse_args(argv)
 
@@ -2091,6 +2097,7 @@ def collect(args: argparse.Namespace) -> dict[str, Any]:
     else:
         doc["hil"] = part("hil", hil, out, args)
     for key, name, fn in (
+        ("realtime", "realtime", bench_realtime.collect),
         ("closed_loop", "closed-loop", closed_loop),
         ("identification", "identification", identification),
     ):

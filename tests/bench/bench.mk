@@ -11,7 +11,7 @@
 BENCH_DIR := $(BUILD)/bench
 BENCH_HOST := $(BUILD)/tests/bench/bench_host
 BENCH_SUPPORT := tests/support/vectors.c tests/support/params_f32.c tests/support/params_q31.c
-BENCH_PY := tools/bench_run.py tools/bench_canload.py tools/fw_targets.py $(wildcard tests/bench/*.py)
+BENCH_PY := tools/bench_run.py tools/bench_realtime.py tools/bench_canload.py tools/fw_targets.py $(wildcard tests/bench/*.py)
 # The drive program and image come from firmware/app.mk when it defines them; the HIL part and
 # the drive image's sizes are reported as not measured otherwise.
 BENCH_DRIVE := $(DRIVE_BIN)
@@ -72,7 +72,7 @@ test-bench-smoke: lint-bench $(BENCH_HOST) $(QEMU_TEST) $(FW_ELFS) $(BENCH_DRIVE
 	@$(call bench_vectors,$(BENCH_DIR)/smoke/vectors)
 	$(BENCH_RUN) --out $(BENCH_DIR)/smoke --vectors $(BENCH_DIR)/smoke/vectors \
 	  $(if $(BENCH_DRIVE_ELF),--drive-elf $(BENCH_DRIVE_ELF)) $(BENCH_DRIVE_RUNS) --rate 20 --reps 3 --warmup 1 \
-	  --icount-calls 100 --skip hil="not run by the smoke test" \
+	  --icount-calls 100 --skip hil="not run by the smoke test" --skip realtime="not run by the smoke test" \
 	  --skip closed-loop="not run by the smoke test" >/dev/null
 	BENCH_SMOKE_DIR=$(CURDIR)/$(BENCH_DIR)/smoke PM3R_CL_SIM=$(CURDIR)/$(BENCH_CL_SIM) $(PY) -m pytest -q -c $(HIL_CONFIG) --rootdir=. \
 	  -p no:cacheprovider tests/bench
