@@ -8,7 +8,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tools"))
 
-import bench_realtime as br  # noqa: E402
+import bench_realtime as br
 
 
 def _stats(p50: float, p99: float, mx: float) -> dict[str, float]:
