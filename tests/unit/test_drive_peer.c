@@ -13,6 +13,7 @@
 
 #include "fake_port.h"
 #include "pm3r/pm3r_drive.h"
+#include "pm3r/pm3r_peer.h"
 #include "pm3r_can.h"
 
 static fake_group g;
@@ -484,6 +485,30 @@ static void test_group_stop_off(void **s)
     assert_int_equal(drive(2u)->state, PM3R_DRIVE_ENABLED);
 }
 
+/* A peer's Compact answer names its setpoint by the low 8 bits of its seq only; in real time
+ * it answers the setpoint at its clock, up to the buffer's depth (PM3R_DRIVE_KNOTS - 1 = 31)
+ * behind the newest the watch has seen. Setpoints 0..34 at 1 ms; drive 2's Compact for
+ * setpoint 3 (31 behind 34) is that setpoint: its status time becomes 3000 us. With 16
+ * remembered setpoints it was not found and the peer stayed silent since the stream's start. */
+static void test_compact_answers_the_oldest_buffered_setpoint(void **s)
+{
+    (void)s;
+    pm3r_peer_watch w;
+    pm3r_peer_init(&w, 1u, 3u, 0u, 3u, 100000u, 1);
+    for (uint16_t k = 0; k <= 34u; ++k) {
+        pm3r_peer_setpoint(&w, 1000u * k, k);
+    }
+    const struct pm3r_can_compact_1_t c = {.seq = 3u, .state = 2u};
+    pm3r_can_frame f;
+    uint8_t buf[PM3R_CAN_COMPACT_1_LENGTH];
+    assert_int_equal(pm3r_can_compact_1_pack(buf, &c, sizeof buf), (int)PM3R_CAN_COMPACT_1_LENGTH);
+    fake_fd_frame(&f, PM3R_CAN_COMPACT_1_FRAME_ID + 1u, buf, (uint8_t)sizeof buf);
+    assert_int_equal(pm3r_peer_frame(&w, &f, 0u), 0u);
+    const pm3r_peer *p2 = w.peer[0].node == 2u ? &w.peer[0] : &w.peer[1];
+    assert_int_equal(p2->node, 2u);
+    assert_int_equal(p2->status_us, 3000u);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -499,6 +524,7 @@ int main(void)
         cmocka_unit_test(test_faulted_peer_blocks_enable_and_clear),
         cmocka_unit_test(test_peer_watchdog_at_the_stream_end),
         cmocka_unit_test(test_group_stop_off),
+        cmocka_unit_test(test_compact_answers_the_oldest_buffered_setpoint),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
