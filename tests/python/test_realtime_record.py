@@ -113,3 +113,13 @@ def test_a_candump_line_reads_back(tmp_path: Path) -> None:
     assert back.is_fd and back.bitrate_switch
     assert parse_candump_line("DROPCOUNT: dropped 3 CAN frames on 'vcan0'") is None
     del tmp_path
+
+
+def test_a_record_that_lost_setpoints_is_refused() -> None:
+    record, link = _record()
+    runner.player_log(record, link)
+    # Setpoint 0 missing from the record (the recorder bound late): the first recorded one is
+    # setpoint 1, which must not be taken as setpoint 0.
+    rec = [(10.001, record.plan.frames[1]), (10.002, record.plan.frames[2])]
+    with pytest.raises(runner.RunError, match="setpoint 0 is not the plan's"):
+        runner.take_record(record, link, rec)

@@ -991,7 +991,7 @@ def _enable_acks(record: RunRecord) -> None:
 PLAYER: Final = "canplayer"
 RECORDER: Final = "candump"
 RECORDER_RCVBUF: Final = 8 * 1024 * 1024  # bytes: a stall of the recorder loses nothing
-RECORDER_READY_S: Final = 0.3  # candump's socket is bound within this (it says nothing)
+RECORDER_READY_S: Final = 0.5  # candump's socket is bound within this (it says nothing)
 # A filter that takes no frame: the bridge's own socket does not read during the player's run.
 _NOTHING: Final[list[CanFilter]] = [{"can_id": 0x7FF, "can_mask": 0x1FFFFFFF, "extended": True}]
 
@@ -1079,7 +1079,10 @@ def stream_realtime(
                 raise RunError(f"the real-time player ({PLAYER}) failed: exit status {status}")
             _settle(rec)
         except (OSError, subprocess.SubprocessError) as exc:
-            raise RunError(f"the real-time player failed: {exc}") from exc
+            raise RunError(
+                f"the real-time player or recorder failed ({PLAYER}, {RECORDER}: can-utils, "
+                f"tools/ensure-deps.sh hil): {exc}"
+            ) from exc
         finally:
             recorder.send_signal(signal.SIGINT)
             try:
@@ -1138,6 +1141,13 @@ def take_record(
             and record.sent < plan.count
         ):
             k = record.sent
+            if bytes(msg.data) != bytes(plan.frames[k].data):
+                # The player sends the plan's frames in order: another one here means the
+                # record lost some (the recorder started late, or dropped them).
+                raise RunError(
+                    f"the real-time record's setpoint {k} is not the plan's: the recorder "
+                    f"({RECORDER}) missed frames of the stream"
+                )
             link.epoch = k
             record.sent = k + 1
             if k == 0:
