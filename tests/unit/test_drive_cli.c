@@ -116,6 +116,8 @@ static void test_closed_loop_options(void **s)
         {"--following-error-max 0", "--following-error-max 0: expected 0 < RAD <= 256 rad"},
         {"--following-error-max 300", "--following-error-max 300: expected 0 < RAD <= 256"},
         {"--plant-timeout-ms 0", "--plant-timeout-ms 0: expected 1..60000"},
+        {"--encoder-hold-cycles 101", "--encoder-hold-cycles 101: expected 0..100 cycles"},
+        {"--encoder-hold-cycles -1", "--encoder-hold-cycles -1: expected 0..100 cycles"},
     };
     for (size_t k = 0; k < sizeof cases / sizeof cases[0]; ++k) {
         char args[256];
@@ -127,7 +129,7 @@ static void test_closed_loop_options(void **s)
     expect("--channel pm3rnone0 --node 1 --closed-loop --cycle-rate 100000 --fv 2500 --kp 1000", 1,
            "pm3rnone0: no such CAN interface");
     expect("--channel pm3rnone0 --node 2 --closed-loop --plant-channel pm3rnone1 --encoder-cpr 65536 --kp 80 "
-           "--fv 150 --fi 30 --ff torque --following-error-max 2 --plant-timeout-ms 5000",
+           "--fv 150 --fi 30 --ff torque --following-error-max 2 --plant-timeout-ms 5000 --encoder-hold-cycles 100",
            1, "pm3rnone0: no such CAN interface");
 }
 

@@ -32,6 +32,9 @@ static const double kZero[3] = {0.0, 0.0, 0.0};
  * force through the fixed point would load none). */
 static double moment_x = 0.0;
 
+/* The drives' encoder_hold_cycles (closed_drive's configuration). */
+static uint16_t hold_cycles = 0u;
+
 static void send_wrench(pm3r_drive *d, fake_port *f)
 {
     const double moment[3] = {moment_x, 0.0, 0.0};
@@ -73,6 +76,7 @@ static double closed_drive(pm3r_drive_variant variant, pm3r_drive_timing timing)
     c.variant = variant;
     c.timing = timing;
     c.closed_loop = 1u;
+    c.encoder_hold_cycles = hold_cycles;
     const pm3r_machine *m = &pm3r_machine_by_name("default")->machine;
     assert_int_equal(pm3r_drive_init(&drive, &c, m, &p), PM3R_DRIVE_OK);
     fake_port_plant(&port, pm3r_machine_axis_inertia(m, 0u), 1e-4, c.encoder_cpr, theta0);
@@ -501,6 +505,93 @@ static void test_realtime_and_open_loop(void **s)
     assert_int_equal(fake_port_count_id(&open_port, PM3R_CAN_SERVO_1_FRAME_ID), 0u);
 }
 
+/* The last count the fake port gave, and the one before. */
+static void last_reads(int32_t *last, int32_t *before)
+{
+    assert_true(port.encoder_logged >= 2u && port.encoder_logged <= FAKE_PORT_TORQUE_MAX);
+    *last = port.encoder_log[port.encoder_logged - 1u];
+    *before = port.encoder_log[port.encoder_logged - 2u];
+}
+
+/* encoder_hold_cycles = 3, real time, both variants: with the axis turning, up to 3 silent
+ * cycles in a row run on the count predicted from the last speed (the last count read plus
+ * one step, the difference of the last two reads, per silent cycle), each counted, no fault;
+ * a count read again ends the run (the next step is the motion since the last read over the
+ * 4 cycles, rounded toward zero), and the next run may again be 3 long; the 4th silent cycle
+ * in a row faults ENCODER. A port error is no missing count: it faults at once. 0 (the
+ * default) faults in the first silent cycle (test_realtime_and_open_loop); above
+ * PM3R_DRIVE_ENCODER_HOLD_MAX the configuration is refused. */
+static void test_encoder_hold(void **s)
+{
+    (void)s;
+    hold_cycles = 3u;
+    for (int v = 0; v < 2; ++v) {
+        (void)closed_drive(v ? PM3R_DRIVE_Q31 : PM3R_DRIVE_F32, PM3R_DRIVE_REALTIME);
+        fake_send_command(&drive, &port, PM3R_DRIVE_CMD_ENABLE, 1u);
+        port.plant_omega = 200.0; /* rad/s: about 3,300 counts of 2^20 a 100 us cycle */
+        for (int k = 0; k < 3; ++k) {
+            assert_int_equal(pm3r_drive_tick(&drive), PM3R_DRIVE_OK);
+        }
+        int32_t last, before;
+        last_reads(&last, &before);
+        const int32_t step = (int32_t)((uint32_t)last - (uint32_t)before);
+        assert_true(step > 1000);
+        port.encoder_silent = 1;
+        for (uint32_t k = 1u; k <= 3u; ++k) {
+            assert_int_equal(pm3r_drive_tick(&drive), PM3R_DRIVE_OK);
+            assert_int_equal(drive.state, PM3R_DRIVE_ENABLED);
+            assert_int_equal(drive.count, (int32_t)((uint32_t)last + k * (uint32_t)step));
+            assert_int_equal(drive.encoder_held, k);
+        }
+        port.encoder_silent = 0;
+        assert_int_equal(pm3r_drive_tick(&drive), PM3R_DRIVE_OK);
+        const int32_t fresh = port.encoder_log[port.encoder_logged - 1u];
+        assert_int_equal(drive.count, fresh);
+        const int32_t moved = (int32_t)((uint32_t)fresh - (uint32_t)last);
+        const int32_t step4 = moved / 4; /* C rounds toward zero */
+        port.encoder_silent = 1;
+        for (uint32_t k = 1u; k <= 3u; ++k) {
+            assert_int_equal(pm3r_drive_tick(&drive), PM3R_DRIVE_OK);
+            assert_int_equal(drive.state, PM3R_DRIVE_ENABLED);
+            assert_int_equal(drive.count, (int32_t)((uint32_t)fresh + k * (uint32_t)step4));
+        }
+        assert_int_equal(drive.encoder_held, 6u);
+        assert_int_equal(drive.held_longest, 3u);
+        assert_int_equal(fake_port_count_id(&port, PM3R_CAN_FAULT_1_FRAME_ID), 0u);
+        assert_int_equal(pm3r_drive_tick(&drive), PM3R_DRIVE_OK);
+        assert_int_equal(drive.state, PM3R_DRIVE_FAULT);
+        assert_int_equal(drive.fault, PM3R_DRIVE_FAULT_ENCODER);
+        assert_int_equal(drive.encoder_held, 6u);
+        port.encoder_silent = 0;
+
+        /* A port error: ENCODER at once, nothing held. */
+        (void)closed_drive(v ? PM3R_DRIVE_Q31 : PM3R_DRIVE_F32, PM3R_DRIVE_REALTIME);
+        fake_send_command(&drive, &port, PM3R_DRIVE_CMD_ENABLE, 1u);
+        for (int k = 0; k < 3; ++k) {
+            assert_int_equal(pm3r_drive_tick(&drive), PM3R_DRIVE_OK);
+        }
+        port.encoder_silent = 1;
+        port.encoder_error = PM3R_PORT_ERR_IO;
+        assert_int_equal(pm3r_drive_tick(&drive), PM3R_DRIVE_OK);
+        assert_int_equal(drive.state, PM3R_DRIVE_FAULT);
+        assert_int_equal(drive.fault, PM3R_DRIVE_FAULT_ENCODER);
+        assert_int_equal(drive.encoder_held, 0u);
+        port.encoder_silent = 0;
+        port.encoder_error = 0;
+    }
+    /* The bound. */
+    pm3r_port p;
+    pm3r_drive_config c;
+    fake_port_alone(&port, &p, &c);
+    c.closed_loop = 1u;
+    c.encoder_hold_cycles = (uint16_t)(PM3R_DRIVE_ENCODER_HOLD_MAX + 1u);
+    const pm3r_machine *m = &pm3r_machine_by_name("default")->machine;
+    assert_int_equal(pm3r_drive_init(&drive, &c, m, &p), PM3R_DRIVE_ERR_CONFIG);
+    c.encoder_hold_cycles = (uint16_t)PM3R_DRIVE_ENCODER_HOLD_MAX;
+    assert_int_equal(pm3r_drive_init(&drive, &c, m, &p), PM3R_DRIVE_OK);
+    hold_cycles = 0u;
+}
+
 /* The q31 drive's closed-loop cycle against the float one's on the same counts: the float
  * drive follows the slow coning on the fake port's rigid axis, every count it reads logged;
  * a q31 drive on a port without a plant is handed those very counts, cycle by cycle, and the
@@ -666,6 +757,7 @@ int main(void)
         cmocka_unit_test(test_following_error),
         cmocka_unit_test(test_compact_following_error),
         cmocka_unit_test(test_realtime_and_open_loop),
+        cmocka_unit_test(test_encoder_hold),
         cmocka_unit_test(test_q31_torque_matches_f32),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);

@@ -127,6 +127,9 @@
 #define PM3R_DRIVE_LEAD_LSB_US 4000u
 /* The largest peer_timeout_periods and peer_heartbeat_periods. */
 #define PM3R_DRIVE_PEER_PERIODS_MAX 100u
+/* The largest encoder_hold_cycles: a prediction from the last speed stays near the truth for a
+ * few cycles only (docs/servo.md). */
+#define PM3R_DRIVE_ENCODER_HOLD_MAX 100u
 /* Frames handled per pm3r_drive_poll call at most (a bounded loop). */
 #define PM3R_DRIVE_POLL_MAX 64u
 
@@ -236,6 +239,12 @@ typedef struct pm3r_drive_config {
     double fv;                          /* Hz, velocity loop crossover, default 100; fv T <= 1/4 */
     double fi;                          /* Hz, integral corner, default 20; [0, fv / 2] */
     double following_error_max;         /* rad, default 1; (0, 256] */
+    /* ENABLED cycles in a row that may find no new encoder count (encoder_read 0: none came;
+     * a port error faults at once) and run on the count predicted from the last speed, each
+     * counted (encoder_held), before the next one faults ENCODER. Default 0: the first faults.
+     * At most PM3R_DRIVE_ENCODER_HOLD_MAX. For an encoder sampled by another process or bus
+     * whose frames may come a cycle late (docs/servo.md, "A late count"). */
+    uint16_t encoder_hold_cycles;
     uint8_t ff_torque, ff_friction;     /* the FF switches at boot, default 1 and 1 */
 } pm3r_drive_config;
 
@@ -467,7 +476,12 @@ typedef struct pm3r_drive {
     uint8_t ff_torque, ff_friction; /* SET_FF's switches */
     uint8_t loop_armed;       /* the loops took a count since ENABLE */
     uint8_t loop_limited;     /* the last cycle's torque was clamped */
-    int32_t count;            /* the last encoder count read */
+    int32_t count;            /* the count the loops ran on last: read, or predicted */
+    int32_t count_read;       /* the last count encoder_read gave */
+    int32_t count_step;       /* counts per cycle over the last read's interval (prediction) */
+    uint16_t held_run;        /* cycles since count_read that ran on a prediction */
+    uint16_t held_longest;    /* the longest such run */
+    uint32_t encoder_held;    /* cycles that ran on a predicted count (encoder_hold_cycles) */
     uint8_t loop_tracking;    /* the loops follow the core (else they hold) */
     uint8_t have_count;       /* a count has been read since init */
     /* The last cycle's values in the Servo frame's wire units: rad 2^-20, rad 2^-28,

@@ -36,7 +36,8 @@ static void on_signal(int sig)
  * fastest cycle), and the rules between options (rule) are checked once all are read. */
 typedef enum {
     OPT_NODE, OPT_CYCLE_RATE, OPT_WATCHDOG_MS, OPT_LEAD_MS, OPT_HEARTBEAT_MS, OPT_PEER_PERIODS,
-    OPT_ENCODER_CPR, OPT_KP, OPT_FV, OPT_FI, OPT_FOLLOWING_ERROR_MAX, OPT_PLANT_TIMEOUT_MS, OPT_COUNT
+    OPT_ENCODER_CPR, OPT_KP, OPT_FV, OPT_FI, OPT_FOLLOWING_ERROR_MAX, OPT_PLANT_TIMEOUT_MS,
+    OPT_ENCODER_HOLD, OPT_COUNT
 } numeric_id;
 
 typedef struct numeric_option {
@@ -85,7 +86,12 @@ static const numeric_option kNumeric[OPT_COUNT] = {
     [OPT_PLANT_TIMEOUT_MS] = {"--plant-timeout-ms", "MS", 1.0, 60000.0, 1, 0, NULL, "ms", NULL,
                               "lockstep: how long a cycle waits for the plant's encoder\n"
                               "                    frame before the drive faults ENCODER (default 1000;\n"
-                              "                    real time waits one cycle)"},
+                              "                    real time: until the next cycle is due)"},
+    [OPT_ENCODER_HOLD] = {"--encoder-hold-cycles", "N", 0.0, PM3R_DRIVE_ENCODER_HOLD_MAX, 1, 0, NULL, "cycles",
+                          NULL,
+                          "closed loop: ENABLED cycles in a row that may find no new\n"
+                          "                    encoder frame and run on the count predicted from the last\n"
+                          "                    speed (counted) before ENCODER (default 0: the first faults)"},
 };
 
 /* The bound as messages and --help give it: "256..16777216 counts", "0 < KP <= 78539.8 1/s
@@ -111,7 +117,8 @@ static void usage(FILE *out)
           "                  [--peer-timeout-periods N]\n"
           "                  [--closed-loop [--plant-channel IF] [--encoder-cpr N] [--kp 1/S]\n"
           "                   [--fv HZ] [--fi HZ] [--ff on|off|torque|friction]\n"
-          "                   [--following-error-max RAD] [--plant-timeout-ms MS]]\n"
+          "                   [--following-error-max RAD] [--plant-timeout-ms MS]\n"
+          "                   [--encoder-hold-cycles N]]\n"
           "\n"
           "One axis drive of the pm3r rotary table on a SocketCAN interface (CAN FD, MTU 72).\n"
           "It speaks the protocol of firmware/protocol/pm3r.dbc as node N: takes the Setpoint\n"
@@ -204,6 +211,7 @@ static void set_numeric(numeric_id k, uint32_t n, double x, pm3r_drive_config *c
     case OPT_FI: config->fi = x; break;
     case OPT_FOLLOWING_ERROR_MAX: config->following_error_max = x; break;
     case OPT_PLANT_TIMEOUT_MS: *plant_timeout_ms = n; break;
+    case OPT_ENCODER_HOLD: config->encoder_hold_cycles = (uint16_t)n; break;
     case OPT_COUNT: break;
     }
 }
@@ -590,6 +598,9 @@ int main(int argc, char **argv)
         fprintf(stderr, "pm3r-drive: plant bus: %llu encoder frames, %llu timeouts, %llu torques, %llu errors\n",
                 (unsigned long long)can.encoder_frames, (unsigned long long)can.encoder_timeouts,
                 (unsigned long long)can.torque_writes, (unsigned long long)can.plant_errors);
+        fprintf(stderr, "pm3r-drive: encoder held %u cycles on a predicted count (longest run %u, allowed %u)\n",
+                (unsigned)drive.encoder_held, (unsigned)drive.held_longest,
+                (unsigned)drive.config.encoder_hold_cycles);
     }
     pm3r_linux_can_close(&can);
     return status;

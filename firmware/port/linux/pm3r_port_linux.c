@@ -298,9 +298,18 @@ static int encoder_read(void *context, int32_t *count)
         (void)plant_send(c, &q);
         c->queried = 1u;
     }
-    /* Once the plant has missed a wait, the drive is in FAULT (ENCODER) and holds: the next
-     * cycles take what is there without waiting again, until a frame comes. */
-    const uint64_t deadline = now_us() + (c->plant_lost ? 0u : c->plant_wait_us);
+    /* Real time (a horizon set: the time of the cycle being run): the wait ends when the next
+     * cycle is due, one plant_wait_us (the cycle period) past it, on the drive's own grid; a
+     * cycle run late, catching up after the process was not scheduled, takes what is there
+     * without waiting (the drive may run it on a predicted count: encoder_hold_cycles), so
+     * that it catches up instead of waiting out a plant period for each missed cycle.
+     * Lockstep: up to plant_wait_us from now; once the plant has missed a wait, the drive is
+     * in FAULT (ENCODER) and holds: the next cycles take what is there without waiting again,
+     * until a frame comes. */
+    const uint64_t deadline =
+        c->horizon_ns != INT64_MAX
+            ? (uint64_t)(c->horizon_ns / 1000) + c->plant_wait_us
+            : now_us() + (c->plant_lost ? 0u : c->plant_wait_us);
     for (;;) {
         const int rc = plant_take(c, count);
         if (rc != 0) {

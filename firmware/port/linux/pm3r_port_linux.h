@@ -19,8 +19,9 @@ typedef struct pm3r_linux_can {
     /* Closed loop: the plant bus (firmware/protocol/pm3r_plant.dbc), a second raw CAN FD
      * socket that receives PlantEncoder only. encoder_read sends PlantQuery on its first call,
      * then waits up to plant_wait_us for a PlantEncoder newer than the last one used (the
-     * lockstep's bounded wait; in real time one cycle) and returns 0 when none came (then it
- * waits no more until a frame comes again: the drive holds in FAULT without stalling).
+     * lockstep's bounded wait; in real time until the next cycle is due on the drive's grid,
+     * the horizon plus plant_wait_us, one cycle) and returns 0 when none came (lockstep: then
+     * it waits no more until a frame comes again: the drive holds in FAULT without stalling).
      * torque_write sends PlantTorque_node with the cycle of the encoder frame used. */
     uint8_t plant_open;        /* 1: plant_fd is the plant bus socket */
     int plant_fd;

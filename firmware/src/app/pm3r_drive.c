@@ -796,16 +796,49 @@ static int hold_cycle(pm3r_drive *d)
     return 0;
 }
 
+/* A count encoder_read gave. The step per cycle for a later prediction: the motion since the
+ * last count read over the cycles between (1, or 1 plus the predicted ones), rounded toward
+ * zero; 0 for the first. Differences in uint32: counts wrap modulo 2^32. */
+static void take_count(pm3r_drive *d, int32_t fresh)
+{
+    if (d->have_count) {
+        const int32_t moved = (int32_t)((uint32_t)fresh - (uint32_t)d->count_read);
+        d->count_step = moved / ((int32_t)d->held_run + 1);
+    }
+    d->count_read = fresh;
+    d->count = fresh;
+    d->have_count = 1u;
+    d->held_run = 0u;
+}
+
+/* ENABLED and no new count this cycle: within encoder_hold_cycles in a row the loops run on
+ * the count predicted from the last speed (the last count plus one step per cycle since), each
+ * such cycle counted; 1 if so, 0 when the bound is spent (the caller faults ENCODER). */
+static int hold_count(pm3r_drive *d)
+{
+    if (d->state != PM3R_DRIVE_ENABLED || !d->have_count || d->held_run >= d->config.encoder_hold_cycles) {
+        return 0;
+    }
+    ++d->held_run;
+    if (d->held_run > d->held_longest) {
+        d->held_longest = d->held_run;
+    }
+    count(&d->encoder_held);
+    d->count = (int32_t)((uint32_t)d->count + (uint32_t)d->count_step);
+    return 1;
+}
+
 /* One closed-loop cycle at t: read the encoder, run the loops (following the core at the
  * cycle's mid-point when ENABLED and streaming, else holding, or off in IDLE), write the
  * torque. Returns 1 if a valid core step stands behind the outputs. */
 static int closed_step(pm3r_drive *d, uint32_t t, int status)
 {
     int32_t fresh = d->count;
-    const int rc = d->port.encoder_read(d->port.context, &fresh);
+    int rc = d->port.encoder_read(d->port.context, &fresh);
     if (rc == 1) {
-        d->count = fresh;
-        d->have_count = 1u;
+        take_count(d, fresh);
+    } else if (rc == 0 && hold_count(d)) {
+        rc = 1;
     }
     if (d->state != PM3R_DRIVE_ENABLED && d->state != PM3R_DRIVE_FAULT) {
         servo_write(d);
@@ -1513,6 +1546,7 @@ void pm3r_drive_config_default(pm3r_drive_config *config)
     config->fv = 100.0;
     config->fi = 20.0;
     config->following_error_max = 1.0;
+    config->encoder_hold_cycles = 0u;
     config->ff_torque = 1u;
     config->ff_friction = 1u;
 }
@@ -1544,6 +1578,7 @@ static int config_ok(const pm3r_drive_config *c)
            c->peer_heartbeat_periods >= 1u && c->peer_heartbeat_periods <= PM3R_DRIVE_PEER_PERIODS_MAX &&
            c->peer_period_us <= 10000000u &&
            c->closed_loop <= 1u && c->ff_torque <= 1u && c->ff_friction <= 1u &&
+           c->encoder_hold_cycles <= PM3R_DRIVE_ENCODER_HOLD_MAX &&
            (!c->closed_loop || c->cycle_period_us % 2u == 0u);
 }
 
