@@ -149,7 +149,9 @@ struct Run {
         ++c.log_rows;
     }
 
-    uint32_t cycle() const { return static_cast<uint32_t>(plant.cycles); }
+    // The cycle number of the frames: the cycles integrated plus, in real time, the periods the
+    // machine was held at its start (a new number each, so that a drive takes every broadcast).
+    uint32_t cycle() const { return static_cast<uint32_t>(plant.cycles + c.braked); }
 
     bool broadcast() {
         int32_t count[3];
@@ -280,6 +282,7 @@ struct Run {
         if (!broadcast()) return 1;
         const double period = static_cast<double>(o.cycle_us) * 1e-6;
         double due = now_s() + period;
+        bool released = false;
         while (!done(target)) {
             wait(due);
             bool queried = false;
@@ -290,8 +293,17 @@ struct Run {
             if (now_s() < due) continue;
             int missing[3];
             pm3r_plant_realtime_take(&rt, missing);
-            for (int i = 0; i < 3; ++i) c.missing[i] += static_cast<uint64_t>(missing[i]);
-            if (!advance(rt.tau, rt.active, rt.hold)) return 1;
+            // The holding brake: until every drive's torque is active (its servo on), the
+            // machine stays at its start and its time does not run, as a lockstep plant waits
+            // for the drives' first torques; the encoders go out every period meanwhile.
+            released = released || (rt.active[0] && rt.active[1] && rt.active[2]);
+            if (released) {
+                for (int i = 0; i < 3; ++i) c.missing[i] += static_cast<uint64_t>(missing[i]);
+                if (!advance(rt.tau, rt.active, rt.hold)) return 1;
+            } else {
+                ++c.braked;
+                if (!broadcast()) return 1;
+            }
             due += period;
             const double now = now_s();
             if (now > due) {  // finished after the next period began: count it, restart the clock

@@ -276,7 +276,8 @@ std::string summary_json(const Counters &c, const pm3r_plant &plant, const std::
     char t[64];
     std::snprintf(t, sizeof t, "%.9g", plant.t);
     s << "}, \"log_rows\": " << c.log_rows << ", \"log_full\": " << (c.log_full ? "true" : "false")
-      << ", \"queries\": " << c.queries << ", \"overruns\": " << c.overruns << ", \"tx_errors\": " << c.tx_errors
+      << ", \"queries\": " << c.queries << ", \"overruns\": " << c.overruns
+      << ", \"braked\": " << c.braked << ", \"tx_errors\": " << c.tx_errors
       << ", \"t\": " << t << ", \"jammed\": [" << plant.jammed[0] << ", " << plant.jammed[1] << ", "
       << plant.jammed[2] << "], \"frozen\": [" << plant.frozen[0] << ", " << plant.frozen[1] << ", "
       << plant.frozen[2] << "], \"stop\": \"" << stop << "\"}";

@@ -90,6 +90,7 @@ struct Counters {
     uint64_t limited[3] = {};   // cycles where motor i's torque was clamped
     uint64_t hold[3] = {};      // cycles integrated with drive i's hold flag set (its safe state)
     uint64_t overruns = 0;      // real time: periods the plant finished late
+    uint64_t braked = 0;        // real time: periods held at the start before every drive was active
     uint64_t tx_errors = 0;     // frames that could not be sent
     uint64_t log_rows = 0;      // rows written to --log
     bool log_full = false;      // the log reached --log-max-mb; later rows were not written
