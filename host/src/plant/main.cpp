@@ -282,7 +282,6 @@ struct Run {
         if (!broadcast()) return 1;
         const double period = static_cast<double>(o.cycle_us) * 1e-6;
         double due = now_s() + period;
-        bool released = false;
         while (!done(target)) {
             wait(due);
             bool queried = false;
@@ -293,11 +292,10 @@ struct Run {
             if (now_s() < due) continue;
             int missing[3];
             pm3r_plant_realtime_take(&rt, missing);
-            // The holding brake: until every drive's torque is active (its servo on), the
-            // machine stays at its start and its time does not run, as a lockstep plant waits
-            // for the drives' first torques; the encoders go out every period meanwhile.
-            released = released || (rt.active[0] && rt.active[1] && rt.active[2]);
-            if (released) {
+            // The holding brake: while a drive's torque is not active (its servo off: before
+            // ENABLE, after DISABLE), the machine is held, its state and time frozen, as a
+            // lockstep plant waits for the drives' torques; the encoders go out every period.
+            if (rt.active[0] && rt.active[1] && rt.active[2]) {
                 for (int i = 0; i < 3; ++i) c.missing[i] += static_cast<uint64_t>(missing[i]);
                 if (!advance(rt.tau, rt.active, rt.hold)) return 1;
             } else {
