@@ -15,6 +15,7 @@ from pm3r_hil.checker import _stream_end_counts
 from pm3r_hil.protocol import Command, DriveState, Fault, FaultCode, OutputMode, Protocol, Status
 from pm3r_hil.realtime import (
     DRIVE_KNOTS,
+    ENCODER_HOLD_MAX,
     JITTER_MS_NATIVE,
     JITTER_MS_VM,
     TimingError,
@@ -119,6 +120,22 @@ def test_the_drive_buffer_depth_is_the_headers() -> None:
     m = re.search(r"^#define PM3R_DRIVE_KNOTS (\d+)u$", header.read_text(), re.MULTILINE)
     assert m is not None
     assert int(m.group(1)) == DRIVE_KNOTS
+
+
+def test_the_encoder_hold_bound_is_the_headers() -> None:
+    header = Path(__file__).parents[2] / "firmware/include/pm3r/pm3r_drive.h"
+    m = re.search(r"^#define PM3R_DRIVE_ENCODER_HOLD_MAX (\d+)u$", header.read_text(), re.MULTILINE)
+    assert m is not None
+    assert int(m.group(1)) == ENCODER_HOLD_MAX
+
+
+def test_the_encoder_hold_is_the_jitter_in_cycles() -> None:
+    # By hand: 20 ms at 1 ms cycles is 20 cycles; 3 ms at 100 us, 30; 2.5 ms at 1 ms, 3 (a
+    # part cycle is a whole one); 20 ms at 100 us would be 200, held to the drives' 100.
+    assert realtime_timing(1000.0, 1000, 20.0).encoder_hold_cycles == 20
+    assert realtime_timing(1000.0, 100, 3.0).encoder_hold_cycles == 30
+    assert realtime_timing(100.0, 1000, 2.5).encoder_hold_cycles == 3
+    assert realtime_timing(100.0, 100, 20.0).encoder_hold_cycles == ENCODER_HOLD_MAX
 
 
 def test_1khz_in_the_guest_by_hand() -> None:

@@ -45,6 +45,9 @@ JITTER_MS_MAX: Final = 1000.0  # --jitter-ms's bound (beyond, no rate has a watc
 CYCLE_US_NATIVE: Final = 100
 CYCLE_US_VM: Final = 1000
 UML_CPUINFO: Final = "/proc/cpuinfo"
+# pm3r-drive --encoder-hold-cycles's bound (PM3R_DRIVE_ENCODER_HOLD_MAX, pm3r_drive.h; a test
+# holds the two equal).
+ENCODER_HOLD_MAX: Final = 100
 
 
 def in_uml_guest(cpuinfo: str = UML_CPUINFO) -> bool:
@@ -77,6 +80,14 @@ class RealtimeTiming:
     @property
     def lead_us(self) -> int:
         return self.lead_ms * 1000
+
+    @property
+    def encoder_hold_cycles(self) -> int:
+        """A closed loop's bound on cycles in a row without a new plant count (pm3r-drive
+        --encoder-hold-cycles, docs/servo.md "A late count"): the plant is a process on the
+        host like the streamer, so it may be as late as the host, the jitter allowance in
+        whole cycles, at most ENCODER_HOLD_MAX."""
+        return min(ENCODER_HOLD_MAX, math.ceil(self.jitter_ms * 1000.0 / self.cycle_us - 1e-9))
 
     def drive_args(self) -> tuple[str, ...]:
         """pm3r-drive options for drives this run starts (what SET_MODE cannot set)."""

@@ -469,6 +469,9 @@ class DriveProcesses:
             # A drive process in the VM can stall for over a second on a loaded machine; the
             # plant's own lockstep timeout is longer still (PLANT_LOCKSTEP_TIMEOUT_S).
             argv += ["--plant-timeout-ms", str(DRIVE_PLANT_TIMEOUT_MS)]
+        elif self.realtime is not None:
+            # Real time: a plant count may come as late as the host may be (realtime.py).
+            argv += ["--encoder-hold-cycles", str(self.realtime.encoder_hold_cycles)]
         return [*argv, *cl.drive_args]
 
     def start(self) -> None:
