@@ -20,6 +20,7 @@ from pm3r_hil.realtime import (
     JITTER_MS_VM,
     TimingError,
     default_timing,
+    guest_cycle_us,
     in_uml_guest,
     realtime_timing,
 )
@@ -69,7 +70,7 @@ def test_lead_rounded_up_to_whole_cycles() -> None:
         # A 0.1 Hz stream would need a lead of 20 s.
         (0.1, 100, 0.0, "above the drives' 1020 ms"),
         # A cycle the whole-ms lead cannot be made of.
-        (100.0, 300, 3.0, "the cycle must divide 1 ms"),
+        (100.0, 300, 3.0, "the cycle must divide 4 ms"),
         (0.0, 100, 3.0, "expected a positive number"),
         (float("nan"), 100, 3.0, "expected a positive number"),
         (100.0, 100, -1.0, "expected a number >= 0"),
@@ -170,13 +171,48 @@ def _cfg(rate: float, jitter: float | None = None) -> RunConfig:
 
 
 def test_runner_refuses_with_the_place_and_reason() -> None:
-    with pytest.raises(RunError, match=r"in the guest: rate 2000 Hz: .* more than one per control"):
+    # 2 kHz in the guest: a 500 us cycle serves the rate, but 20 ms of lateness needs a lead
+    # of 24 ms, more than the 30 periods (15 ms) the buffer holds.
+    with pytest.raises(RunError, match=r"in the guest: rate 2000 Hz: the drives buffer 32"):
         realtime_of(_cfg(2000.0), vm=True)
+    with pytest.raises(RunError, match=r"on a native bus: rate 20000 Hz: .* more than one per"):
+        realtime_of(_cfg(20000.0), vm=False)
     with pytest.raises(RunError, match=r"in the guest: rate 1000 Hz: the drives buffer"):
         realtime_of(_cfg(1000.0, jitter=40.0), vm=True)
     assert realtime_of(_cfg(1000.0), vm=False).lead_ms == 4
     # 500 Hz on the guest's 1 ms cycle, 1 ms late at most: lead max(2 T, T + 1 ms) = 4 ms.
     assert realtime_of(_cfg(500.0, jitter=1.0), vm=True).lead_ms == 4
+
+
+@pytest.mark.parametrize(
+    ("rate", "cycle"),
+    [
+        # By hand: the guest's 1 ms up to 1 kHz; faster, the slowest whole-us cycle dividing
+        # the period and 4 ms (2.5 kHz: 400 us; 2 kHz: 500; 5 kHz: 200); 3 kHz has no
+        # whole-us period, so the drives' own 100 us.
+        (10.0, 1000),
+        (1000.0, 1000),
+        (2000.0, 500),
+        (2500.0, 400),
+        (5000.0, 200),
+        (3000.0, 100),
+    ],
+)
+def test_the_guest_cycle_and_its_reason(rate: float, cycle: int) -> None:
+    got, why = guest_cycle_us(rate)
+    assert got == cycle
+    assert why.startswith("in the guest: its one CPU carries three drives")
+    assert f"{rate:g} Hz" in why
+
+
+def test_the_cycle_reason_is_printed() -> None:
+    rt = default_timing(1000.0, vm=True)
+    assert "cycle 1000 us (in the guest: its one CPU carries three drives" in rt.describe()
+    assert "cycle 100 us (the drives' own)" in default_timing(1000.0, vm=False).describe()
+    # 2.5 kHz compact in the guest with 11 ms allowed: the lead is 12 ms, 30 periods, all the
+    # buffer holds, on a 400 us cycle.
+    rt = default_timing(2500.0, vm=True, jitter_ms=11.0)
+    assert (rt.cycle_us, rt.lead_ms) == (400, 12)
 
 
 def test_started_drives_get_the_cycle_and_group_stop(tmp_path: Path) -> None:

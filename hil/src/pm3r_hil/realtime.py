@@ -17,7 +17,7 @@ the watchdog whole ms.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Final
 
@@ -72,6 +72,7 @@ class RealtimeTiming:
     lead_ms: int  # the host streams this far ahead of the drives' clock
     watchdog_ms: int  # the drives fault this long past their newest setpoint
     peer_periods: int  # group stop: setpoint periods a peer may stay silent
+    cycle_reason: str = ""  # why this cycle (default_timing's choice), for the log
 
     @property
     def period_us(self) -> float:
@@ -101,8 +102,10 @@ class RealtimeTiming:
     def describe(self) -> str:
         return (
             f"real time at {self.rate_hz:g} Hz: lead {self.lead_ms} ms, watchdog "
-            f"{self.watchdog_ms} ms, cycle {self.cycle_us} us, host jitter allowed "
-            f"{self.jitter_ms:g} ms, group stop after {self.peer_periods} periods"
+            f"{self.watchdog_ms} ms, cycle {self.cycle_us} us"
+            + (f" ({self.cycle_reason})" if self.cycle_reason else "")
+            + f", host jitter allowed {self.jitter_ms:g} ms, group stop after "
+            f"{self.peer_periods} periods"
         )
 
 
@@ -118,10 +121,10 @@ def realtime_timing(rate_hz: float, cycle_us: int, jitter_ms: float) -> Realtime
         raise TimingError(f"rate {rate_hz:g} Hz: expected a positive number")
     if not (math.isfinite(jitter_ms) and jitter_ms >= 0.0):
         raise TimingError(f"jitter {jitter_ms:g} ms: expected a number >= 0")
-    if cycle_us <= 0 or (1000 % cycle_us != 0 and cycle_us % 1000 != 0):
+    if cycle_us <= 0 or ((LEAD_MS_STEP * 1000) % cycle_us != 0 and cycle_us % 1000 != 0):
         raise TimingError(
-            f"control cycle {cycle_us} us: the lead is whole ms, so the cycle must divide 1 ms "
-            "or be whole ms"
+            f"control cycle {cycle_us} us: the lead is whole cycles in {LEAD_MS_STEP} ms steps, "
+            f"so the cycle must divide {LEAD_MS_STEP} ms or be whole ms"
         )
     period_us = 1e6 / rate_hz
     if period_us < cycle_us:
@@ -193,8 +196,28 @@ def default_jitter_ms(vm: bool) -> float:
     return JITTER_MS_VM if vm else JITTER_MS_NATIVE
 
 
+def guest_cycle_us(rate_hz: float) -> tuple[int, str]:
+    """The drives' cycle in a guest and why: CYCLE_US_VM, or for a faster stream the slowest
+    cycle that still runs one per setpoint and that the lead can be made of (a whole number of
+    us dividing the period and 4 ms), so that each setpoint's time is a cycle's."""
+    why = (
+        f"in the guest: its one CPU carries three drives, and at the drives' {CYCLE_US_NATIVE} "
+        'us they fell seconds behind their timers (docs/protocol.md, "Measured in the guest")'
+    )
+    period_us = 1e6 / rate_hz if math.isfinite(rate_hz) and rate_hz > 0.0 else 0.0
+    if period_us >= CYCLE_US_VM:
+        return CYCLE_US_VM, why + f"; {CYCLE_US_VM} us serves {rate_hz:g} Hz"
+    whole = round(period_us)
+    if abs(period_us - whole) < 1e-6:
+        for c in range(min(whole, CYCLE_US_VM), CYCLE_US_NATIVE - 1, -1):
+            if whole % c == 0 and (LEAD_MS_STEP * 1000) % c == 0:
+                return c, why + f"; {rate_hz:g} Hz needs a cycle of at most {whole} us"
+    return CYCLE_US_NATIVE, why + f"; {rate_hz:g} Hz has no slower cycle than {CYCLE_US_NATIVE} us"
+
+
 def default_timing(rate_hz: float, vm: bool, jitter_ms: float | None = None) -> RealtimeTiming:
-    """realtime_timing with the cycle and jitter allowance of where the exchange runs."""
-    cycle = CYCLE_US_VM if vm else CYCLE_US_NATIVE
+    """realtime_timing with the cycle and jitter allowance of where the exchange runs: the
+    drives' own cycle natively, guest_cycle_us in a guest (the reason kept for the log)."""
+    cycle, why = guest_cycle_us(rate_hz) if vm else (CYCLE_US_NATIVE, "the drives' own")
     jitter = jitter_ms if jitter_ms is not None else default_jitter_ms(vm)
-    return realtime_timing(rate_hz, cycle, jitter)
+    return replace(realtime_timing(rate_hz, cycle, jitter), cycle_reason=why)

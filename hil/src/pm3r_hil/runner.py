@@ -28,7 +28,7 @@ import subprocess
 import tempfile
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Final, Literal, TextIO, TypeVar
 
@@ -1261,7 +1261,8 @@ def realtime_of(cfg: RunConfig, vm: bool) -> RealtimeTiming:
     try:
         if cfg.closed_loop is not None:
             jitter = cfg.jitter_ms if cfg.jitter_ms is not None else default_jitter_ms(vm)
-            return realtime_timing(cfg.rate_hz, cfg.closed_loop.cycle_us, jitter)
+            rt = realtime_timing(cfg.rate_hz, cfg.closed_loop.cycle_us, jitter)
+            return replace(rt, cycle_reason="the closed loop's --cycle-rate")
         return default_timing(cfg.rate_hz, vm, cfg.jitter_ms)
     except TimingError as exc:
         where = "in the guest" if vm else "on a native bus"
