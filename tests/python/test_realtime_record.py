@@ -12,7 +12,7 @@ from programs import DEFAULT_MACHINE
 
 from pm3r_hil import runner
 from pm3r_hil.canlog import candump_line, parse_candump_line
-from pm3r_hil.protocol import Command, HostFrame, Protocol
+from pm3r_hil.protocol import Command, HostFrame, Profile, Protocol
 from pm3r_hil.realtime import realtime_timing
 from pm3r_hil.report import realtime_figures
 
@@ -63,6 +63,39 @@ def test_the_player_sends_enable_setpoint_0_at_once_and_disable_after_the_end() 
     enable = PROTO.decode(log[0].msg)
     assert isinstance(enable, HostFrame)
     assert enable.signals["command"] == int(Command.ENABLE)
+
+
+def test_compact_the_player_requests_full_statuses_with_every_nth_setpoint() -> None:
+    record, link = _record()
+    cfg = runner.RunConfig(
+        trajectory="coning",
+        params=DEFAULT_MACHINE,
+        timing="realtime",
+        nodes=(1, 2),
+        profile=Profile.COMPACT,
+        full_status_every=2,
+    )
+    record.plan = runner.Plan(
+        config=cfg,
+        time_us=record.plan.time_us,
+        frames=record.plan.frames,
+        guard_index=None,
+        guard_status=0,
+    )
+    log = runner.player_log(record, link)
+    kinds = [(round(f.timestamp * 1e6), f.msg.arbitration_id) for f in log]
+    # Every 2nd setpoint (0 and 2) has a REQUEST_STATUS to each drive just before it.
+    assert kinds == [
+        (0, 0x021), (0, 0x022), (0, 0x021), (0, 0x022), (0, 0x080), (1000, 0x080),
+        (2000, 0x021), (2000, 0x022), (2000, 0x080), (3000, 0x080),
+        (30000, 0x021), (30000, 0x022),
+    ]  # fmt: skip
+    commands = [PROTO.decode(log[i].msg) for i in (2, 3, 6, 7)]
+    assert all(isinstance(c, HostFrame) for c in commands)
+    assert [c.signals["command"] for c in commands if isinstance(c, HostFrame)] == [
+        int(Command.REQUEST_STATUS)
+    ] * 4
+    assert record.full_requests == 2
 
 
 def test_the_record_is_the_exchange_and_gives_the_lateness() -> None:

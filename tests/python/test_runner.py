@@ -26,7 +26,7 @@ from pm3r_hil.canlog import read_candump
 from pm3r_hil.cli import _build_parser
 from pm3r_hil.logs import configure
 from pm3r_hil.params_layout import ParamsStruct
-from pm3r_hil.protocol import Protocol, Wrench
+from pm3r_hil.protocol import Profile, Protocol, Wrench
 from pm3r_hil.reference import Reference, default_library_path
 from pm3r_hil.run_cli import _config, conclude, prepare
 from pm3r_hil.runner import RunError, execute
@@ -500,8 +500,8 @@ def test_the_compact_profile_is_open_loop_only(tmp_path: Path) -> None:
         prepare(_config(_build_parser().parse_args(argv)))
 
 
-def test_the_compact_profile_is_lockstep_only(tmp_path: Path) -> None:
+def test_the_compact_profile_runs_in_real_time_too(tmp_path: Path) -> None:
     argv = ["run", "--attach", "--quiet", "--trajectory", "coning", "--realtime"]
-    argv += ["--profile", "compact", "--out", str(tmp_path)]
-    with pytest.raises(RunError, match="lockstep only"):
-        _config(_build_parser().parse_args(argv))
+    argv += ["--profile", "compact", "--rate", "2500", "--out", str(tmp_path)]
+    cfg = _config(_build_parser().parse_args(argv))
+    assert (cfg.timing, cfg.profile, cfg.rate_hz) == ("realtime", Profile.COMPACT, 2500.0)

@@ -443,7 +443,14 @@ def _status_row(record: RunRecord, node: int, off_time: int) -> Row:
     }
     problems = list(rec.problems)
     cfg = plan.config
-    if cfg.profile == Profile.COMPACT:
+    if cfg.profile == Profile.COMPACT and cfg.timing == "realtime":
+        # Real time: each request goes out with a setpoint the drive's clock is the lead
+        # behind, so it makes an earlier setpoint's answer full: one full status per request.
+        if len(rec.status) != record.full_requests:
+            problems.append(
+                f"{len(rec.status)} full statuses for {record.full_requests} REQUEST_STATUS"
+            )
+    elif cfg.profile == Profile.COMPACT:
         every = cfg.full_status_every
         asked = [k for k in range(record.sent) if every > 0 and k % every == 0]
         if sorted(rec.status) != asked:

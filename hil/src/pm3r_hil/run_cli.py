@@ -200,7 +200,7 @@ def add_run_parser(commands: argparse._SubParsersAction[argparse.ArgumentParser]
         choices=("verification", "compact"),
         default="verification",
         help="the drives' answer profile (SET_MODE): verification (default) the full Status_N "
-        "per setpoint; compact SetpointCompact and Compact_N frames (lockstep, open loop), "
+        "per setpoint; compact SetpointCompact and Compact_N frames (open loop; real time too), "
         "checked against the reference at the setpoints as the drives decode them, with a full "
         "status requested every --full-status-every setpoints",
     )
@@ -441,8 +441,6 @@ def _config(args: argparse.Namespace, out_dir: Path | None = None) -> RunConfig:
     if not (math.isfinite(args.step_timeout) and args.step_timeout > 0.0):
         raise RunError(f"--step-timeout must be positive, got {args.step_timeout}")
     profile = Profile[str(args.profile).upper()]
-    if profile == Profile.COMPACT and timing != "lockstep":
-        raise RunError("--profile compact: lockstep only (a Compact frame carries no time)")
     if profile == Profile.COMPACT and args.closed_loop:
         raise RunError(
             "--profile compact: open loop only (a closed-loop status is between the setpoints)"

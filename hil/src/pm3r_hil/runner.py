@@ -237,6 +237,8 @@ class RunRecord:
     departure_late_s: list[float] = field(default_factory=list)
     status_late_s: dict[int, list[float]] = field(default_factory=dict)
     record_drops: int = 0  # frames candump reported dropped
+    # Real time, compact profile: the REQUEST_STATUS commands the player sends each drive.
+    full_requests: int = 0
 
 
 # --- The bus and what goes over it ---------------------------------------------------------
@@ -1023,8 +1025,20 @@ def player_log(record: RunRecord, link: Link) -> list[LoggedFrame]:
     wrench = wrench_frame(record, link, record.enable_attached)
     if wrench is not None:
         out.append(LoggedFrame(0.0, wrench, sent=True))
+    cfg = plan.config
+    every = cfg.full_status_every if cfg.profile == Profile.COMPACT else 0
     for k, frame in enumerate(plan.frames):
-        out.append(LoggedFrame((plan.time_us[k] - t0) / 1e6, frame, sent=True))
+        at = (plan.time_us[k] - t0) / 1e6
+        if every > 0 and k % every == 0:
+            # Compact: the next answer of each drive after this is the full Status. Its
+            # clock is the lead behind, so that is an earlier setpoint's (the checker counts
+            # one full status per request, each at its setpoint's time).
+            link.epoch = k
+            for node in record.nodes:
+                msg, _ = link.command_frame(node, Command.REQUEST_STATUS)
+                out.append(LoggedFrame(at, msg, sent=True))
+            record.full_requests += 1
+        out.append(LoggedFrame(at, frame, sent=True))
     end = (plan.time_us[-1] - t0 + _disable_after_us(record.realtime)) / 1e6
     link.epoch = plan.count
     for node in record.nodes:
@@ -1235,11 +1249,6 @@ def new_record(plan: Plan, drives: DriveProcesses | None) -> RunRecord:
     """The run's record before anything is sent: the profile's timing checked, and in real time
     the timing worked out where the exchange runs (and handed to the drives it starts)."""
     cfg = plan.config
-    if cfg.profile != Profile.VERIFICATION and cfg.timing != "lockstep":
-        raise RunError(
-            "the compact profile runs in lockstep only: a Compact frame carries no time, and a "
-            "real-time drive's values are at its own cycle's"
-        )
     if cfg.profile != Profile.VERIFICATION and cfg.closed_loop is not None:
         raise RunError(
             "the compact profile is checked in open loop only: a closed-loop status holds the "
