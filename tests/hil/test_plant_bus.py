@@ -23,6 +23,7 @@ import subprocess
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
+from itertools import pairwise
 from pathlib import Path
 
 import can
@@ -263,6 +264,37 @@ def test_realtime_runs_on_its_clock_and_counts_the_missing(
     while (m := bus.recv(timeout=0.0)) is not None:
         seen += m.arbitration_id == ENCODER
     assert seen == 101  # cycle 0 and one per period
+
+
+def test_realtime_brake_holds_until_every_torque_is_active(
+    bus: can.BusABC, db: cantools.database.can.Database, tmp_path: Path
+) -> None:
+    # --brake, moving at the start (dphi0): with no torque, then with drive 3's inactive, the
+    # machine stays where it started, its time at 0, yet every period's encoder frame has a
+    # new cycle number; once all three torques are active it runs (the counts move).
+    drain(bus)
+    plant = start(tmp_path, "--realtime", "--brake", "--cycle-us", "2000", "--dphi0", "0.3,0,0")
+    held = [encoder(bus, db) for _ in range(10)]
+    assert all(b["cycle"] > a["cycle"] for a, b in pairwise(held))
+    assert {(f["count_1"], f["count_2"], f["count_3"], f["time_us"]) for f in held} == {
+        (held[0]["count_1"], held[0]["count_2"], held[0]["count_3"], 0)
+    }
+    for _ in range(5):
+        torques(bus, db, encoder(bus, db)["cycle"], [0.0, 0.0, 0.0], Who(inactive=(3,)))
+    still = encoder(bus, db)
+    assert (still["count_1"], still["time_us"]) == (held[0]["count_1"], 0)
+    moving = []
+    for _ in range(10):
+        torques(bus, db, encoder(bus, db)["cycle"], [0.0, 0.0, 0.0])
+        moving.append(encoder(bus, db))
+    assert moving[-1]["time_us"] > 0
+    assert moving[-1]["count_1"] != held[0]["count_1"]
+    plant.proc.terminate()
+    code, summary, err = plant.finish()
+    assert code == 0, err
+    braked = summary["braked"]
+    assert isinstance(braked, int) and braked >= 15
+    assert summary["cycles"] == summary["log_rows"]
 
 
 def test_frozen_encoder_stops_its_count(

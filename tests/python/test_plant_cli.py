@@ -81,6 +81,7 @@ BAD_OPTIONS = [
     (["--fault", "jam:2@1", "--fault", "jam:2@3"], "node 2 already has this fault"),
     (["--substeps", "4", "--substeps", "8"], "--substeps given twice"),
     (["--lockstep", "--realtime"], "--lockstep and --realtime exclude each other"),
+    (["--brake"], "--brake: real time only"),
     (["--frobnicate"], "unknown option '--frobnicate'"),
     (["--log"], "--log needs a value"),
     (["--channel", "a" * 16], "not an interface name (1..15 characters)"),

@@ -558,6 +558,10 @@ class PlantProcess:
         ]
         if timing == "lockstep":
             argv += ["--lockstep-timeout", f"{PLANT_LOCKSTEP_TIMEOUT_S:g}"]
+        else:
+            # Held while a drive's servo is off (before ENABLE, after DISABLE), as the
+            # lockstep plant waits: without, the machine falls under gravity meanwhile.
+            argv.append("--brake")
         if cl.substeps is not None:
             argv += ["--substeps", str(cl.substeps)]
         return [*argv, *cl.plant_args]

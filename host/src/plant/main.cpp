@@ -187,15 +187,15 @@ struct Run {
         return broadcast();
     }
 
-    // Waits for a frame until the monotonic time `until` (s) or a signal.
-    void wait(double until) {
+    // Waits until the monotonic time `until` (s) or a signal; with frames: or a frame.
+    void wait(double until, bool frames = true) {
         const double dt = until - now_s();
         if (dt <= 0.0) return;
         timespec ts{};
         ts.tv_sec = static_cast<time_t>(dt);
         ts.tv_nsec = static_cast<long>((dt - static_cast<double>(ts.tv_sec)) * 1e9);
         pollfd p{fd, POLLIN, 0};
-        ppoll(&p, 1, &ts, nullptr);
+        ppoll(frames ? &p : nullptr, frames ? 1 : 0, &ts, nullptr);
     }
 
     // Next frame waiting: 1 with msg (or a refusal counted and 2), 0 none, -1 socket error.
@@ -283,7 +283,10 @@ struct Run {
         const double period = static_cast<double>(o.cycle_us) * 1e-6;
         double due = now_s() + period;
         while (!done(target)) {
-            wait(due);
+            // Woken by the period alone: a torque counts at the period's end whenever it came
+            // and every period broadcasts (a query's answer too), so a wake-up per frame (three
+            // a cycle) would buy nothing; in a guest the three drives share the plant's CPU.
+            wait(due, false);
             bool queried = false;
             if (!drain(&queried, [&](const pm3r_plant_msg *m, int *reason) {
                     return pm3r_plant_realtime_offer(&rt, m, cycle(), reason);
@@ -292,10 +295,10 @@ struct Run {
             if (now_s() < due) continue;
             int missing[3];
             pm3r_plant_realtime_take(&rt, missing);
-            // The holding brake: while a drive's torque is not active (its servo off: before
-            // ENABLE, after DISABLE), the machine is held, its state and time frozen, as a
+            // --brake: while a drive's torque is not active (its servo off: before ENABLE,
+            // after DISABLE), the machine is held, its state and time frozen, as a
             // lockstep plant waits for the drives' torques; the encoders go out every period.
-            if (rt.active[0] && rt.active[1] && rt.active[2]) {
+            if (!o.brake || (rt.active[0] && rt.active[1] && rt.active[2])) {
                 for (int i = 0; i < 3; ++i) c.missing[i] += static_cast<uint64_t>(missing[i]);
                 if (!advance(rt.tau, rt.active, rt.hold)) return 1;
             } else {

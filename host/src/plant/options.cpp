@@ -55,7 +55,7 @@ std::string usage() {
         "                  [--substeps 4] [--encoder-cpr 1048576] [--phi0 X,Y,Z] [--dphi0 X,Y,Z]\n"
         "                  [--log FILE] [--log-max-mb 1024] [--duration S] [--lockstep-timeout S]\n"
         "                  [--torque-limit NM] [--fault frozen-encoder:NODE@T] [--fault jam:NODE@T]\n"
-        "                  [--no-friction]\n"
+        "                  [--no-friction] [--brake]\n"
         "\n"
         "The simulated machine for closed-loop drives: three motors, lead screws, encoders and the\n"
         "parallel mechanism, integrated with RK4 on the reference's forward dynamics, on its own CAN FD\n"
@@ -85,6 +85,8 @@ std::string usage() {
     u += "  --fault frozen-encoder:NODE@T   encoder NODE's count stops changing at T s (T 0..1e6)\n"
          "  --fault jam:NODE@T     slider NODE is held fixed from T s (the others move on, constrained)\n"
          "  --no-friction          no friction on the shafts\n"
+         "  --brake                real time: a holding brake while any drive's torque is not active\n"
+         "                         (state and time frozen; the encoders still go out every period)\n"
          "\n"
          "On exit it prints one JSON line: {\"cycles\": N, \"refused\": {...}, \"missing\": {...}, ...}.\n"
          "Exit status: 0 done (duration, SIGINT, SIGTERM), 1 a run-time error, 2 bad options or machine\n"
@@ -171,7 +173,7 @@ Options parse_options(int argc, const char *const *argv) {
     static const std::set<std::string> with_value = {
         "--params", "--channel", "--cycle-us", "--substeps", "--encoder-cpr", "--phi0", "--dphi0",
         "--log", "--log-max-mb", "--duration", "--lockstep-timeout", "--torque-limit", "--fault"};
-    static const std::set<std::string> flags = {"--lockstep", "--realtime", "--no-friction"};
+    static const std::set<std::string> flags = {"--lockstep", "--realtime", "--no-friction", "--brake"};
     std::set<std::string> seen;
     for (int k = 1; k < argc; ++k) {
         const std::string s = argv[k];
@@ -186,6 +188,7 @@ Options parse_options(int argc, const char *const *argv) {
             if (s == "--lockstep") o.realtime = false;
             if (s == "--realtime") o.realtime = true;
             if (s == "--no-friction") o.friction = false;
+            if (s == "--brake") o.brake = true;
             continue;
         }
         if (k + 1 >= argc) throw UsageError(s + " needs a value");
@@ -229,6 +232,7 @@ Options parse_options(int argc, const char *const *argv) {
         }
     }
     if (seen.count("--lockstep") && seen.count("--realtime")) throw UsageError("--lockstep and --realtime exclude each other");
+    if (o.brake && !o.realtime) throw UsageError("--brake: real time only (a lockstep plant waits for the torques)");
     if (!o.help && o.params.empty()) throw UsageError("--params is required");
     return o;
 }

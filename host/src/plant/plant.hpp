@@ -31,6 +31,7 @@ struct Options {
     std::string params;
     std::string channel = "vcan1";
     bool realtime = false;              // default: lockstep
+    bool brake = false;                 // real time: held while a drive's torque is not active
     long cycle_us = 100;
     int substeps = 4;
     long encoder_cpr = 1L << 20;
