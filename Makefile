@@ -16,6 +16,9 @@ DEPS := tools/ensure-deps.sh
 # The CAN pack/unpack C, generated at build time from firmware/protocol/*.dbc (firmware/app.mk).
 PROTO_DIR := $(BUILD)/gen/protocol
 PROTO_HDR := $(PROTO_DIR)/pm3r_can.h $(PROTO_DIR)/pm3r_plant_can.h
+# The tolerances and goals' C header, generated from their one table (tests/tests.mk).
+GOALS_TABLE := hil/src/pm3r_hil/data/goals.toml
+GOALS_HDR := $(BUILD)/gen/pm3r_goals.h
 # numpy's BLAS threads (identification fits, plots) cost more than they give on the small matrices
 # here, and oversubscribe a machine that is running a VM and the drives beside them.
 export OPENBLAS_NUM_THREADS ?= 1

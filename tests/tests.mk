@@ -5,16 +5,23 @@ UT_DIR := $(BUILD)/tests
 UT_SRC := $(wildcard tests/unit/test_*.c)
 UT_SUPPORT := $(wildcard tests/support/*.c)
 UT_NAMES := $(patsubst tests/unit/%.c,%,$(UT_SRC))
-UT_CFLAGS := $(CWARN) -g -Ifirmware/include -Ihost/include -Itests/support -DPM3R_TOP='"$(CURDIR)"' $(APP_UT_CFLAGS)
+UT_CFLAGS := $(CWARN) -g -Ifirmware/include -Ihost/include -Itests/support -I$(BUILD)/gen -DPM3R_TOP='"$(CURDIR)"' $(APP_UT_CFLAGS)
 UT_LIBS := -L$(REF_DIR) -lpm3r_ref -Wl,-rpath,$(CURDIR)/$(REF_DIR) -lcmocka -lm
 
-$(UT_DIR)/plain/%: tests/unit/%.c $(UT_SUPPORT) $(wildcard tests/support/*.h) $(APP_HOST_LIB) $(FW_HOST_LIB) $(REF_LIB)
+$(UT_DIR)/plain/%: tests/unit/%.c $(UT_SUPPORT) $(wildcard tests/support/*.h) $(GOALS_HDR) $(APP_HOST_LIB) $(FW_HOST_LIB) $(REF_LIB)
 	@mkdir -p $(@D)
 	$(CC) $(UT_CFLAGS) -O2 $< $(UT_SUPPORT) $(APP_HOST_LIB) $(FW_HOST_LIB) $(UT_LIBS) -o $@
 
-$(UT_DIR)/san/%: tests/unit/%.c $(UT_SUPPORT) $(wildcard tests/support/*.h) $(APP_HOST_LIB_SAN) $(FW_HOST_LIB_SAN) $(REF_LIB)
+$(UT_DIR)/san/%: tests/unit/%.c $(UT_SUPPORT) $(wildcard tests/support/*.h) $(GOALS_HDR) $(APP_HOST_LIB_SAN) $(FW_HOST_LIB_SAN) $(REF_LIB)
 	@mkdir -p $(@D)
 	$(CC) $(UT_CFLAGS) -O1 $(SANITIZE) $< $(UT_SUPPORT) $(APP_HOST_LIB_SAN) $(FW_HOST_LIB_SAN) $(UT_LIBS) -o $@
+
+# tests/support/vectors.c's tolerances, from the one table of tolerances and goals (the bridge and
+# the bench read it through pm3r_hil.goals).
+$(GOALS_HDR): $(GOALS_TABLE) tools/gen_goals.py hil/src/pm3r_hil/goals.py $(BUILD)/.deps-venv
+	$(PY) tools/gen_goals.py --out $@
+# The QEMU test links tests/support/*.c too (firmware/firmware.mk).
+$(QEMU_TEST): $(GOALS_HDR)
 
 UT_BINS := $(addprefix $(UT_DIR)/plain/,$(UT_NAMES)) $(addprefix $(UT_DIR)/san/,$(UT_NAMES))
 
@@ -57,6 +64,7 @@ UT_CLANG_SUPPORT_OBJ := $(patsubst tests/support/%.c,$(UT_CLANG_OBJ)/support/%.o
 # Kept between builds, not deleted as intermediates of the programs.
 .SECONDARY: $(UT_CLANG_SUPPORT_OBJ)
 $(UT_CLANG_SUPPORT_OBJ) $(addprefix $(UT_CLANG_OBJ)/app/,$(APP_HOST_OBJ_NAMES)): | $(PROTO_HDR)
+$(UT_CLANG_SUPPORT_OBJ): $(GOALS_HDR)
 $(UT_CLANG_OBJ)/support/%.o: tests/support/%.c $(UT_CLANG_DEPS)
 	@mkdir -p $(@D)
 	$(UT_CLANG) $(UT_CFLAGS) -MMD -MP -O2 -c $< -o $@

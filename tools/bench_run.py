@@ -41,6 +41,7 @@ from types import ModuleType
 from typing import Any, Final
 
 from pm3r_hil.canlog import read_candump
+from pm3r_hil.goals import CLOSED_LOOP, TOLERANCES
 
 TOOLS: Final = Path(__file__).resolve().parent
 TOP: Final = TOOLS.parent
@@ -107,14 +108,14 @@ ACC_GROUPS: Final = (
     ("tau parts", "tau", "of peak tau"),
     ("power", "power", "of peak tau x peak dtheta"),
 )
+# The tolerances and the closed-loop goals come from their one table (pm3r_hil.goals).
 TOLERANCE: Final = {
-    "f32": {"q": 1e-7, "kin": 1e-5, "tau": 1e-4},
-    "q31": {"q": 5e-7, "kin": 1e-4, "tau": 1e-3},
+    v: {"q": t.q_abs_m, "kin": t.kin_rel, "tau": t.tau_rel} for v, t in TOLERANCES.items()
 }
 # The closed-loop goals (issue 8): RMS following error with FF over without, every axis.
-CL_GOAL: Final = 1.0 / 20.0
-CL_GOAL_MISMATCH: Final = 1.0 / 4.0
-CL_STEP_GOAL: Final = 0.01  # relative change of a ratio when the plant's step is halved
+CL_GOAL: Final = CLOSED_LOOP.ratio
+CL_GOAL_MISMATCH: Final = CLOSED_LOOP.ratio_mismatch
+CL_STEP_GOAL: Final = CLOSED_LOOP.step_change  # relative change when the step is halved
 CL_TRAJECTORIES: Final = ("coning", "random_sines")
 CL_KP: Final = (20.0, 35.0, 50.0, 100.0, 200.0)  # 1/s; the drives' default is 50
 CL_SUBSTEPS: Final = (4, 8)  # the plant's default and its step halved

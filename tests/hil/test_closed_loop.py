@@ -30,6 +30,7 @@ from conftest import PARAMS, TOP, Hil, Run
 
 from pm3r_hil.bus import PLANT_CHANNEL
 from pm3r_hil.closed_loop import read_plant_log
+from pm3r_hil.goals import CLOSED_LOOP
 from pm3r_hil.protocol import DriveState, FaultCode, Variant
 from pm3r_hil.runner import ClosedLoop
 
@@ -37,8 +38,8 @@ MISMATCH = TOP / "host" / "params" / "mismatch.json"
 CYCLE_RATE = 2000.0  # Hz: the control cycle in this suite (see above)
 RATE = 1000.0  # setpoints per second
 DURATION_S = 0.3
-GOAL = 1.0 / 20.0
-GOAL_MISMATCH = 1.0 / 4.0
+GOAL = CLOSED_LOOP.ratio  # pm3r_hil/data/goals.toml
+GOAL_MISMATCH = CLOSED_LOOP.ratio_mismatch
 FAULT_AT_S = 0.15  # s of plant time
 FAULT_WITHIN_S = 0.05  # the drive must fault this soon after (stated in docs/closed_loop.md)
 HOLD_S = 0.1

@@ -8,18 +8,24 @@ Frame IDs: the DBC (firmware/protocol/pm3r.dbc) is the source; the drive's bases
 (PM3R_DRIVE_ID_* in pm3r_drive.h), the protocol generator's, the bench's and the fault
 injector's IDs agree with it. In C, firmware/src/app/pm3r_protocol_ids.c holds the drive's IDs and
 value tables to the generated code at compile time.
+Tolerances and goals: hil/src/pm3r_hil/data/goals.toml is the source; no reader types one of its
+numbers again, and the C header generated from it holds the same numbers.
 Each check is also run on a copy with one number changed, to show that it can fail.
 """
 
 from __future__ import annotations
 
+import ast
+import math
 import re
+from dataclasses import asdict
 from pathlib import Path
 
 import cantools
+import pytest
 from programs import load_tool
 
-from pm3r_hil import faults
+from pm3r_hil import faults, goals
 from pm3r_hil.reference import CODES
 
 TOP = Path(__file__).resolve().parents[2]
@@ -133,3 +139,130 @@ def test_frame_ids_agree_with_the_dbc() -> None:
     assert min(by_name.values()) > faults.BABBLE_ID
     assert by_name["Status_3"] + 1 == faults.UNKNOWN_DRIVE_ID
     assert faults.UNKNOWN_DRIVE_ID not in by_name.values()
+
+
+# --- Tolerances and goals: pm3r_hil/data/goals.toml ----------------------------------------
+# Its readers: tests/support/vectors.c (through build/gen/pm3r_goals.h, tools/gen_goals.py),
+# pm3r_hil.checker, pm3r_hil.compare_cli, tools/bench_run.py and tests/hil/test_closed_loop.py
+# (through pm3r_hil.goals). A reader that types a number of the table again is a copy.
+
+# The names whose value is a tolerance or a goal, in Python (TOLERANCES, CL_GOAL, GOAL_RATIO,
+# tol, ...) and in C (pm3r_vec_tol's fields).
+GOAL_NAME = re.compile(r"tol|goal", re.IGNORECASE)
+# Names that match but hold another fact: physfit's convergence test on its cost.
+OTHER_FACTS = {("hil/src/pm3r_hil/physfit.py", "COST_TOL")}
+C_TOL_LITERAL = re.compile(
+    r"\.(q_abs|kin_rel|tau_rel|band_q|band_index|band_input_rel)\s*=\s*[-+]?[0-9.]"
+)
+
+
+def table_values() -> set[float]:
+    tolerances, closed_loop = goals.read_table(goals.table_text())
+    out = {float(v) for t in tolerances.values() for v in asdict(t).values()}
+    return out | {float(v) for v in asdict(closed_loop).values()}
+
+
+def _literal(node: ast.expr) -> float | None:
+    """The number a literal or an arithmetic of literals (1.0 / 20.0) stands for."""
+    if isinstance(node, ast.Constant) and isinstance(node.value, int | float):
+        return None if isinstance(node.value, bool) else float(node.value)
+    if isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.USub):
+        v = _literal(node.operand)
+        return None if v is None else -v
+    if isinstance(node, ast.BinOp) and isinstance(node.op, ast.Div | ast.Mult):
+        a, b = _literal(node.left), _literal(node.right)
+        if a is None or b is None or (isinstance(node.op, ast.Div) and b == 0.0):
+            return None
+        return a / b if isinstance(node.op, ast.Div) else a * b
+    return None
+
+
+def python_copies(text: str, where: str, values: set[float]) -> list[str]:
+    """Assignments to a tolerance or goal name whose value holds one of the table's numbers."""
+    out = []
+    for node in ast.walk(ast.parse(text)):
+        if isinstance(node, ast.Assign):
+            targets, value = node.targets, node.value
+        elif isinstance(node, ast.AnnAssign) and node.value is not None:
+            targets, value = [node.target], node.value
+        else:
+            continue
+        names = [t.id if isinstance(t, ast.Name) else getattr(t, "attr", "") for t in targets]
+        if not any(GOAL_NAME.search(n) and (where, n) not in OTHER_FACTS for n in names):
+            continue
+        for sub in ast.walk(value):
+            v = _literal(sub) if isinstance(sub, ast.expr) else None
+            if v is not None and any(math.isclose(v, x, rel_tol=1e-12) for x in values):
+                out.append(f"{where}:{node.lineno}: {', '.join(names)} types {v:g} again")
+                break
+    return out
+
+
+def c_copies(text: str, where: str) -> list[str]:
+    return [
+        f"{where}:{text.count(chr(10), 0, m.start()) + 1}: .{m.group(1)} typed as a number"
+        for m in C_TOL_LITERAL.finditer(text)
+    ]
+
+
+def _sources(suffixes: tuple[str, ...], folders: tuple[str, ...]) -> list[Path]:
+    return sorted(p for f in folders for p in (TOP / f).rglob("*") if p.suffix in suffixes)
+
+
+def test_goals_have_one_table() -> None:
+    values = table_values()
+    own = TOP / "hil/src/pm3r_hil/goals.py"
+    problems = []
+    for path in _sources((".py",), ("hil/src", "tools", "tests")):
+        if path != own:
+            problems += python_copies(path.read_text(), str(path.relative_to(TOP)), values)
+    for path in _sources((".c", ".h"), ("tests", "firmware", "host")):
+        problems += c_copies(path.read_text(errors="replace"), str(path.relative_to(TOP)))
+    assert problems == []
+    # Can fail: the copies as they were typed before the table.
+    assert python_copies('TOLERANCE: Final = {"f32": {"q": 1e-7}}\n', "x", values) != []
+    assert python_copies("CL_GOAL: Final = 1.0 / 20.0\n", "x", values) != []
+    assert python_copies("GOAL_MISMATCH = 1.0 / 4.0\n", "x", values) != []
+    assert python_copies("TOLERANCES = {F32: Tolerance(q_m=5e-7)}\n", "x", values) != []
+    assert python_copies("FAULT_WITHIN_S = 0.05\n", "x", values) == []  # not a goal's name
+    assert c_copies("const pm3r_vec_tol t = {.q_abs = 1e-7};\n", "x") != []
+
+
+def header_problems(header: str, text: str) -> list[str]:
+    """The generated header's macros against the table's text, number by number."""
+    tolerances, closed_loop = goals.read_table(text)
+    want = {
+        f"PM3R_GOAL_TOLERANCE_{v.upper()}_{k.upper()}": x
+        for v, t in tolerances.items()
+        for k, x in asdict(t).items()
+    } | {f"PM3R_GOAL_CLOSED_LOOP_{k.upper()}": x for k, x in asdict(closed_loop).items()}
+    got = {m.group(1): float(m.group(2)) for m in re.finditer(r"#define (\w+) (\S+)", header)}
+    got.pop("PM3R_GOALS_H", None)
+    return [
+        f"{k}: header {got.get(k)}, table {want.get(k)}"
+        for k in want.keys() | got.keys()
+        if got.get(k) != want.get(k)
+    ]
+
+
+def test_goals_header_is_the_table() -> None:
+    text = goals.table_text()
+    header = load_tool("gen_goals").header(text)
+    assert header_problems(header, text) == []
+    # The readers see the table: the checker's f32 row, the bench's and compare's goals.
+    from pm3r_hil.checker import TOLERANCES  # noqa: PLC0415
+    from pm3r_hil.protocol import Variant  # noqa: PLC0415
+
+    f32 = goals.TOLERANCES["f32"]
+    assert TOLERANCES[Variant.F32].q_m == f32.q_abs_m
+    assert TOLERANCES[Variant.Q31].qdd_rel == goals.TOLERANCES["q31"].kin_rel
+    bench = load_tool("bench_run")
+    assert bench.TOLERANCE["q31"]["tau"] == goals.TOLERANCES["q31"].tau_rel
+    assert goals.CLOSED_LOOP.ratio_mismatch == bench.CL_GOAL_MISMATCH
+    # Can fail: a header made from another table disagrees with this one.
+    moved = text.replace("q_abs_m = 1e-7", "q_abs_m = 2e-7")
+    assert moved != text
+    assert header_problems(load_tool("gen_goals").header(moved), text) != []
+    # A malformed table is refused, naming the entry.
+    with pytest.raises(ValueError, match="band_q_m"):
+        goals.read_table(text.replace("band_q_m = 4e-7", "band_q_m = 0.0"))

@@ -24,6 +24,7 @@ from drive_double import DriveDouble, Injections
 from pm3r_hil.bus import NativeVerdict
 from pm3r_hil.canlog import read_candump
 from pm3r_hil.cli import _build_parser
+from pm3r_hil.goals import TOLERANCES
 from pm3r_hil.logs import configure
 from pm3r_hil.params_layout import ParamsStruct
 from pm3r_hil.protocol import Protocol, Wrench
@@ -287,7 +288,7 @@ def test_a_wrench_changes_the_expected_torque_and_a_drive_with_it_passes(
     with ref.trajectory("coning") as traj:
         bare = ref.expected(params, traj, times)
         loaded = ref.expected(params, traj, times, wrench=wrench)
-    tolerance = 1e-4 * float(np.max(np.abs(loaded.tau)))
+    tolerance = TOLERANCES["f32"].tau_rel * float(np.max(np.abs(loaded.tau)))
     assert float(np.max(np.abs(loaded.tau - bare.tau))) > 100.0 * tolerance
     # The wrench moves no kinematic quantity.
     assert np.array_equal(loaded.q, bare.q) and np.array_equal(loaded.qdd, bare.qdd)

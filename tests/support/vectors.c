@@ -1,25 +1,34 @@
 /* vectors.c: golden vectors from the reference and the comparator (see vectors.h). */
 #include "vectors.h"
 
+#include "pm3r_goals.h"
+
 #include <math.h>
 #include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
 
-/* Float variant: MODEL-level accuracy the brief sets (q to 0.1 um; rates to 1e-5 of their peaks;
- * torques to 1e-4 of the peak torque). Bands: 4x the q tolerance; 1e-5 of an index (the float
- * core's indices are good to ~1e-7); 1e-6 relative on an input limit (float rounding of an input
- * or a limit is 6e-8 relative). */
+/* The tolerances and guard bands of each variant: goals.toml's [tolerance.f32] and
+ * [tolerance.q31] (hil/src/pm3r_hil/data/goals.toml says what each is and why), through the
+ * header tools/gen_goals.py writes from it at build time. */
 const pm3r_vec_tol pm3r_vec_tol_f32 = {
-    .variant = "f32", .q_abs = 1e-7, .kin_rel = 1e-5, .tau_rel = 1e-4,
-    .band_q = 4e-7, .band_index = 1e-5, .band_input_rel = 1e-6,
+    .variant = "f32",
+    .q_abs = PM3R_GOAL_TOLERANCE_F32_Q_ABS_M,
+    .kin_rel = PM3R_GOAL_TOLERANCE_F32_KIN_REL,
+    .tau_rel = PM3R_GOAL_TOLERANCE_F32_TAU_REL,
+    .band_q = PM3R_GOAL_TOLERANCE_F32_BAND_Q_M,
+    .band_index = PM3R_GOAL_TOLERANCE_F32_BAND_INDEX,
+    .band_input_rel = PM3R_GOAL_TOLERANCE_F32_BAND_INPUT_REL,
 };
 
-/* Fixed-point variant: q to 0.5 um; rates to 1e-4 of peak; torques to 1e-3 of peak. Bands scaled
- * alike; the input band covers a Q-format step of the inputs' scaling. */
 const pm3r_vec_tol pm3r_vec_tol_q31 = {
-    .variant = "q31", .q_abs = 5e-7, .kin_rel = 1e-4, .tau_rel = 1e-3,
-    .band_q = 2e-6, .band_index = 1e-4, .band_input_rel = 1e-5,
+    .variant = "q31",
+    .q_abs = PM3R_GOAL_TOLERANCE_Q31_Q_ABS_M,
+    .kin_rel = PM3R_GOAL_TOLERANCE_Q31_KIN_REL,
+    .tau_rel = PM3R_GOAL_TOLERANCE_Q31_TAU_REL,
+    .band_q = PM3R_GOAL_TOLERANCE_Q31_BAND_Q_M,
+    .band_index = PM3R_GOAL_TOLERANCE_Q31_BAND_INDEX,
+    .band_input_rel = PM3R_GOAL_TOLERANCE_Q31_BAND_INPUT_REL,
 };
 
 int pm3r_vec_load_params(const char *top, const char *path, pm3r_ref_params *params)

@@ -2,11 +2,8 @@
 
 Tolerances (the firmware's, against the reference at the setpoint's time; "peak" is the
 largest |value| of that quantity over the streamed samples and the three motors, from the
-reference):
-
-    variant  q         qd            qdd           tau
-    f32      1e-7 m    1e-5 peak     1e-5 peak     1e-4 peak
-    q31      5e-7 m    1e-4 peak     1e-4 peak     1e-3 peak
+reference): each variant's row of the one table, pm3r_hil/data/goals.toml (pm3r_hil.goals):
+q to q_abs_m, qd and qdd to kin_rel of their peak, tau to tau_rel of its peak.
 
 The protocol's quantisation is meant to stay well below these (firmware/protocol/pm3r.dbc says
 by how much per signal), so it is not allowed for separately.
@@ -58,6 +55,7 @@ from typing import Final
 import numpy as np
 
 from pm3r_hil.closed_loop import DynamicsCheck
+from pm3r_hil.goals import TOLERANCES as GOAL_TOLERANCES
 from pm3r_hil.protocol import Compact, DriveState, FaultCode, OutputMode, Profile, Status, Variant
 from pm3r_hil.reference import BODY_NAMES, CAUSE_NAMES, Expected
 from pm3r_hil.results import FloatArray
@@ -97,9 +95,10 @@ class Tolerance:
         return rel * peak
 
 
+# From the one table of tolerances (pm3r_hil/data/goals.toml): qd and qdd take its kin_rel.
 TOLERANCES: Final = {
-    Variant.F32: Tolerance(q_m=1e-7, qd_rel=1e-5, qdd_rel=1e-5, tau_rel=1e-4),
-    Variant.Q31: Tolerance(q_m=5e-7, qd_rel=1e-4, qdd_rel=1e-4, tau_rel=1e-3),
+    v: Tolerance(q_m=t.q_abs_m, qd_rel=t.kin_rel, qdd_rel=t.kin_rel, tau_rel=t.tau_rel)
+    for v, t in ((v, GOAL_TOLERANCES[v.name.lower()]) for v in Variant)
 }
 
 

@@ -27,6 +27,7 @@ from pm3r_hil.bounds import COMPARE_BOUNDS as B
 from pm3r_hil.bounds import add_bounded
 from pm3r_hil.bus import PLANT_CHANNEL, NativeVerdict, in_vm, provision_native
 from pm3r_hil.exchange import exchange
+from pm3r_hil.goals import CLOSED_LOOP
 from pm3r_hil.locations import LocationError
 from pm3r_hil.protocol import ProtocolError
 from pm3r_hil.reference import ReferenceModelError
@@ -50,7 +51,7 @@ from pm3r_hil.runner import DriveLaunch, RunError, RunRecord
 
 log = logging.getLogger(__name__)
 # The goal: RMS following error with the feedforward at most this fraction of without.
-GOAL_RATIO: Final = 1.0 / 20.0
+GOAL_RATIO: Final = CLOSED_LOOP.ratio  # pm3r_hil/data/goals.toml
 # The control cycle when the bus is in the VM: 10 kHz lockstep there is some 40,000 plant
 # frames per second of trajectory, about 25 s of TCG each.
 VM_CYCLE_RATE: Final = 2000.0

@@ -43,6 +43,7 @@ from pm3r_hil.faults import (
     Relay,
     babble,
 )
+from pm3r_hil.goals import TOLERANCES as GOAL_TOLERANCES
 from pm3r_hil.locations import LocationError, default_drive_path
 from pm3r_hil.logs import add_verbosity_options, configure
 from pm3r_hil.protocol import (
@@ -74,9 +75,10 @@ PEER_PERIODS: Final = 3  # the drives' default group-stop silence (--peer-timeou
 # (the VM's round trip through the relay is tens of ms at worst; a status that comes later is
 # still filed under its setpoint, and the closing PING is a barrier behind all of them).
 WAIT_S: Final = 0.5
-# Float core tolerances (pm3r-hil run's: q 1e-7 m, tau 1e-4 of the run's peak torque).
-Q_TOL_M: Final = 1e-7
-TAU_TOL_REL: Final = 1e-4
+# Float core tolerances (pm3r-hil run's, from pm3r_hil/data/goals.toml: q in m, tau of the run's
+# peak torque).
+Q_TOL_M: Final = GOAL_TOLERANCES["f32"].q_abs_m
+TAU_TOL_REL: Final = GOAL_TOLERANCES["f32"].tau_rel
 EXIT_FAILED: Final = 1
 EXIT_CANNOT_RUN: Final = 3
 
