@@ -45,6 +45,7 @@ from pm3r_hil.protocol import (
     HostFrame,
     Profile,
     Protocol,
+    wrap_theta,
 )
 from pm3r_hil.reference import (
     BODY_NAMES,
@@ -290,7 +291,7 @@ class DriveDouble:
                 "flag_seq_gap": 0,
                 "flag_underrun": 0,
                 "tau": status["tau"],
-                "theta_cmd": _wrapped_theta(float(status["theta_cmd"]) + offset),
+                "theta_cmd": wrap_theta(float(status["theta_cmd"]) + offset),
                 "omega_cmd": status["omega_cmd"],
                 "following_error": 0.0,
             },
@@ -318,9 +319,3 @@ class DriveDouble:
                 **{f"tau_{name}": v for name, v in parts.items()},
             },
         )
-
-
-def _wrapped_theta(theta: float) -> float:
-    """Compact_N's theta_cmd: the angle in 2^-20 rad, its low 24 bits (modulo 16 rad)."""
-    raw = round(theta * 2.0**20)
-    return (((raw + 2**23) % 2**24) - 2**23) * 2.0**-20

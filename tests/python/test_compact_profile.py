@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pm3r_hil.checker import THETA_WRAP, TOLERANCES, compact_allowance, unwrap_theta
+from pm3r_hil.checker import THETA_WRAP, TOLERANCES, compact_allowance
 from pm3r_hil.planning import make_plan
 from pm3r_hil.protocol import (
     CompactDecoder,
@@ -24,6 +24,7 @@ from pm3r_hil.protocol import (
     Protocol,
     ProtocolError,
     Variant,
+    unwrap_theta,
 )
 from pm3r_hil.reference import Reference, Setpoint, default_library_path
 from pm3r_hil.runner import RunConfig

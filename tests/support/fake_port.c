@@ -239,6 +239,19 @@ void fake_setpoint_raw(pm3r_can_frame *f, uint16_t seq, uint32_t t_us, const int
     fake_fd_frame(f, PM3R_CAN_SETPOINT_FRAME_ID, buf, (uint8_t)sizeof buf);
 }
 
+void fake_setpoint_compact_raw(pm3r_can_frame *f, unsigned seq, uint32_t t_us, const int32_t raw[3][3])
+{
+    const struct pm3r_can_setpoint_compact_t s = {
+        .seq = (uint8_t)(seq & 0xFFu), .time_us = (uint16_t)(t_us & 0xFFFFu),
+        .phi_x = raw[0][0], .phi_y = raw[0][1], .phi_z = raw[0][2],
+        .dphi_x = (int16_t)raw[1][0], .dphi_y = (int16_t)raw[1][1], .dphi_z = (int16_t)raw[1][2],
+        .ddphi_x = (int16_t)raw[2][0], .ddphi_y = (int16_t)raw[2][1], .ddphi_z = (int16_t)raw[2][2],
+    };
+    uint8_t buf[PM3R_CAN_SETPOINT_COMPACT_LENGTH];
+    (void)pm3r_can_setpoint_compact_pack(buf, &s, sizeof buf);
+    fake_fd_frame(f, PM3R_CAN_SETPOINT_COMPACT_FRAME_ID, buf, (uint8_t)sizeof buf);
+}
+
 int fake_setpoint(pm3r_can_frame *f, uint16_t seq, uint32_t t_us, const double phi[3],
                   const double dphi[3], const double ddphi[3], const double dddphi[3])
 {

@@ -103,6 +103,9 @@ void fake_fd_frame(pm3r_can_frame *f, uint32_t id, const uint8_t *data, uint8_t 
 
 /* A setpoint from raw wire values [phi, dphi, ddphi, dddphi][x, y, z]. */
 void fake_setpoint_raw(pm3r_can_frame *f, uint16_t seq, uint32_t t_us, const int32_t raw[4][3]);
+/* A SetpointCompact from raw wire values [phi, dphi, ddphi][x, y, z] (2^-23 rad, 2^-11 rad/s,
+ * 2^-7 rad/s^2); seq and t_us cut to their low 8 and 16 bits, as the frame carries them. */
+void fake_setpoint_compact_raw(pm3r_can_frame *f, unsigned seq, uint32_t t_us, const int32_t raw[3][3]);
 /* A setpoint from SI values, each rounded to nearest at its LSB; returns -1 (frame untouched)
  * when a value does not fit its int32, 0 otherwise. */
 int fake_setpoint(pm3r_can_frame *f, uint16_t seq, uint32_t t_us, const double phi[3],

@@ -56,7 +56,18 @@ import numpy as np
 
 from pm3r_hil.closed_loop import DynamicsCheck
 from pm3r_hil.goals import TOLERANCES as GOAL_TOLERANCES
-from pm3r_hil.protocol import Compact, DriveState, FaultCode, OutputMode, Profile, Status, Variant
+from pm3r_hil.protocol import (
+    COMPACT_THETA_BITS,
+    COMPACT_THETA_LSB,
+    Compact,
+    DriveState,
+    FaultCode,
+    OutputMode,
+    Profile,
+    Status,
+    Variant,
+    unwrap_theta,
+)
 from pm3r_hil.reference import BODY_NAMES, CAUSE_NAMES, Expected
 from pm3r_hil.results import FloatArray
 from pm3r_hil.runner import RunRecord, fault_summary
@@ -169,12 +180,7 @@ def answers(record: RunRecord, node: int) -> dict[int, Status]:
     return out
 
 
-THETA_WRAP: Final = 16.0  # rad: Compact_N's theta_cmd holds its low 24 bits of 2^-20 rad
-
-
-def unwrap_theta(wrapped: float, previous: float) -> float:
-    """The motor angle nearest `previous` that is `wrapped` modulo THETA_WRAP."""
-    return previous + (wrapped - previous + THETA_WRAP / 2) % THETA_WRAP - THETA_WRAP / 2
+THETA_WRAP: Final = 2**COMPACT_THETA_BITS * COMPACT_THETA_LSB  # rad (16): pm3r_hil.protocol
 
 
 def _from_compact(c: Compact, k: int, time_us: int, theta: float, per_rad: float) -> Status:

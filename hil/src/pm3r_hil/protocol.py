@@ -514,6 +514,37 @@ class Protocol:
         return HostFrame(name=msg.name, signals={k: _number(v) for k, v in sig.items()})
 
 
+# Compact_N's theta_cmd (pm3r.dbc): the low COMPACT_THETA_BITS bits of the drive's angle in
+# COMPACT_THETA_LSB rad, so the field holds it modulo 2^24 2^-20 = 16 rad.
+COMPACT_THETA_BITS: Final = 24
+COMPACT_THETA_LSB: Final = 2.0**-20
+
+
+def unwrap_low(low: int, near: int, bits: int) -> int:
+    """The compact profile's unwrap rule, the one for every cut field: the integer nearest `near`
+    whose low `bits` bits are those of `low`, i.e. near plus the low bits' difference taken in
+    -2^(bits-1)..2^(bits-1) - 1. The drive's (pm3r_drive.c, knot_from_compact) for
+    SetpointCompact's 16-bit time against its newest setpoint or its clock; Compact_N's 24-bit
+    theta_cmd is the drive's angle cut so, unwrap_low(raw, 0, 24) (the generated pack keeps its
+    low bits), which the bridge unwraps against the answer before. tests/support/compact_unwrap.txt
+    holds the edge cases that the C and this rule must both give."""
+    half = 1 << (bits - 1)
+    return near + ((low - near + half) & ((1 << bits) - 1)) - half
+
+
+def wrap_theta(theta: float) -> float:
+    """Compact_N's theta_cmd for a drive's angle theta (rad): its LSB's low 24 bits, in -8..8."""
+    return unwrap_low(round(theta / COMPACT_THETA_LSB), 0, COMPACT_THETA_BITS) * COMPACT_THETA_LSB
+
+
+def unwrap_theta(wrapped: float, previous: float) -> float:
+    """The motor angle nearest `previous` (rad) that Compact_N's theta_cmd `wrapped` stands for
+    (both on theta_cmd's LSB, as the Status and the Compact frame carry them)."""
+    near = round(previous / COMPACT_THETA_LSB)
+    low = round(wrapped / COMPACT_THETA_LSB)
+    return unwrap_low(low, near, COMPACT_THETA_BITS) * COMPACT_THETA_LSB
+
+
 class CompactDecoder:
     """A drive's decoding of SetpointCompact frames (pm3r.dbc, SetpointCompact's comments), in
     the drive's integers, so that the bridge knows the setpoint each drive computed from:
@@ -559,8 +590,7 @@ class CompactDecoder:
         r = {k: int(_number(v)) for k, v in raw.items()}
         newest = self.newest
         ref = newest.time_us if newest is not None else self._clock_us
-        dt = (r["time_us"] - ref) & 0xFFFF
-        dt = dt - 0x10000 if dt >= 0x8000 else dt
+        dt = unwrap_low(r["time_us"], ref, 16) - ref
         if newest is not None and dt <= 0:
             return None
         seq = newest.seq + ((r["seq"] - newest.seq) & 0xFF) if newest is not None else r["seq"]
