@@ -11,25 +11,18 @@
 /* The tolerances and guard bands of each variant: goals.toml's [tolerance.f32] and
  * [tolerance.q31] (hil/src/pm3r_hil/data/goals.toml says what each is and why), through the
  * header tools/gen_goals.py writes from it at build time. */
-const pm3r_vec_tol pm3r_vec_tol_f32 = {
-    .variant = "f32",
-    .q_abs = PM3R_GOAL_TOLERANCE_F32_Q_ABS_M,
-    .kin_rel = PM3R_GOAL_TOLERANCE_F32_KIN_REL,
-    .tau_rel = PM3R_GOAL_TOLERANCE_F32_TAU_REL,
-    .band_q = PM3R_GOAL_TOLERANCE_F32_BAND_Q_M,
-    .band_index = PM3R_GOAL_TOLERANCE_F32_BAND_INDEX,
-    .band_input_rel = PM3R_GOAL_TOLERANCE_F32_BAND_INPUT_REL,
-};
-
-const pm3r_vec_tol pm3r_vec_tol_q31 = {
-    .variant = "q31",
-    .q_abs = PM3R_GOAL_TOLERANCE_Q31_Q_ABS_M,
-    .kin_rel = PM3R_GOAL_TOLERANCE_Q31_KIN_REL,
-    .tau_rel = PM3R_GOAL_TOLERANCE_Q31_TAU_REL,
-    .band_q = PM3R_GOAL_TOLERANCE_Q31_BAND_Q_M,
-    .band_index = PM3R_GOAL_TOLERANCE_Q31_BAND_INDEX,
-    .band_input_rel = PM3R_GOAL_TOLERANCE_Q31_BAND_INPUT_REL,
-};
+#define VEC_TOL(name, V)                                            \
+    {                                                               \
+        .variant = name,                                            \
+        .q_abs = PM3R_GOAL_TOLERANCE_##V##_Q_ABS_M,                 \
+        .kin_rel = PM3R_GOAL_TOLERANCE_##V##_KIN_REL,               \
+        .tau_rel = PM3R_GOAL_TOLERANCE_##V##_TAU_REL,               \
+        .band_q = PM3R_GOAL_TOLERANCE_##V##_BAND_Q_M,               \
+        .band_index = PM3R_GOAL_TOLERANCE_##V##_BAND_INDEX,         \
+        .band_input_rel = PM3R_GOAL_TOLERANCE_##V##_BAND_INPUT_REL, \
+    }
+const pm3r_vec_tol pm3r_vec_tol_f32 = VEC_TOL("f32", F32);
+const pm3r_vec_tol pm3r_vec_tol_q31 = VEC_TOL("q31", Q31);
 
 int pm3r_vec_load_params(const char *top, const char *path, pm3r_ref_params *params)
 {

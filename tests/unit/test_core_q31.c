@@ -283,6 +283,14 @@ static void test_mul64_portable(void **state)
     }
 }
 
+/* f(v, sh), a checked shift, flags an overflow. */
+static void assert_overflows(int32_t (*f)(int64_t, unsigned, uint32_t *), int64_t v, unsigned sh)
+{
+    uint32_t ovf = 0u;
+    (void)f(v, sh, &ovf);
+    assert_int_not_equal(ovf, 0u);
+}
+
 /* Rounding and checked narrowing by hand. */
 static void test_round_and_narrow(void **state)
 {
@@ -338,20 +346,11 @@ static void test_round_and_narrow(void **state)
                          INT32_MAX);
         assert_int_equal(pm3r_rnd_chk(bottom - unit / 2, sh, &ovf), INT32_MIN);
         assert_int_equal(ovf, 0u);
-        (void)pm3r_shr_chk(top + 1, sh, &ovf);
-        assert_int_not_equal(ovf, 0u);
-        ovf = 0u;
-        (void)pm3r_shr_chk(bottom - 1, sh, &ovf);
-        assert_int_not_equal(ovf, 0u);
-        ovf = 0u;
-        (void)pm3r_rnd_chk((int64_t)INT32_MAX * unit + unit / 2, sh, &ovf);
-        assert_int_not_equal(ovf, 0u);
-        ovf = 0u;
-        (void)pm3r_rnd_chk(bottom - unit / 2 - 1, sh, &ovf);
-        assert_int_not_equal(ovf, 0u);
-        ovf = 0u;
-        (void)pm3r_shr_chk(INT64_MIN, sh, &ovf);
-        assert_int_not_equal(ovf, 0u);
+        assert_overflows(pm3r_shr_chk, top + 1, sh);
+        assert_overflows(pm3r_shr_chk, bottom - 1, sh);
+        assert_overflows(pm3r_rnd_chk, (int64_t)INT32_MAX * unit + unit / 2, sh);
+        assert_overflows(pm3r_rnd_chk, bottom - unit / 2 - 1, sh);
+        assert_overflows(pm3r_shr_chk, INT64_MIN, sh);
         if (sh >= 2u) {
             const int64_t half_top = ((int64_t)1 << 30) * unit - 1;
             const int64_t half_bottom = -((int64_t)1 << 30) * unit;
@@ -359,11 +358,8 @@ static void test_round_and_narrow(void **state)
             assert_int_equal(pm3r_shr_chk_half(half_top, sh, &ovf), (1 << 30) - 1);
             assert_int_equal(pm3r_shr_chk_half(half_bottom, sh, &ovf), -(1 << 30));
             assert_int_equal(ovf, 0u);
-            (void)pm3r_shr_chk_half(half_top + 1, sh, &ovf);
-            assert_int_not_equal(ovf, 0u);
-            ovf = 0u;
-            (void)pm3r_shr_chk_half(half_bottom - 1, sh, &ovf);
-            assert_int_not_equal(ovf, 0u);
+            assert_overflows(pm3r_shr_chk_half, half_top + 1, sh);
+            assert_overflows(pm3r_shr_chk_half, half_bottom - 1, sh);
         }
     }
     /* 33 bits: any int64 fits, -2^63 / 2^33 = -2^30 */
