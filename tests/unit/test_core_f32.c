@@ -111,6 +111,14 @@ static pm3r_setpoint_f32 at_rest(double px, double py, double pz)
     return sp;
 }
 
+/* The inverse kinematics step of machine p at home, at rest. */
+static pm3r_status ik_at_home(pm3r_params_f32 p, pm3r_kin_f32 *k)
+{
+    const pm3r_instance_f32 S = instance(&p);
+    const pm3r_setpoint_f32 sp = at_rest(0.0, 0.0, 0.0);
+    return pm3r_ik_step_f32(&S, &sp, k);
+}
+
 /* Home (phi = 0) of default.json's machine. s = h + a - b - d = (0.12 n - 0.12 n - 0.05 t,
  * 0.30) = (-0.05 t, 0.30): e.s = 0.30, s.s = 0.0925, so the discriminant is
  * 0.09 - 0.0925 + 0.0625 = 0.06, q = 0.30 - sqrt(0.06) = 0.0550510 m on all three chains and
@@ -124,11 +132,8 @@ static pm3r_setpoint_f32 at_rest(double px, double py, double pz)
 static void test_home_pose(void **state)
 {
     (void)state;
-    const pm3r_params_f32 p = machine_json();
-    const pm3r_instance_f32 S = instance(&p);
-    const pm3r_setpoint_f32 sp = at_rest(0.0, 0.0, 0.0);
     pm3r_kin_f32 k;
-    assert_int_equal(pm3r_ik_step_f32(&S, &sp, &k), PM3R_OK);
+    assert_int_equal(ik_at_home(machine_json(), &k), PM3R_OK);
     const double alpha = 0.12 * sqrt(0.06);
     const double direct = alpha * alpha * 0.006 * (3.0 * sqrt(3.0) / 2.0) / pow(0.12 * 0.25, 3);
     for (int i = 0; i < 3; ++i) {
@@ -147,11 +152,8 @@ static void test_home_pose(void **state)
 static void test_home_of_model_table_is_direct_singular(void **state)
 {
     (void)state;
-    const pm3r_params_f32 p = machine_table();
-    const pm3r_instance_f32 S = instance(&p);
-    const pm3r_setpoint_f32 sp = at_rest(0.0, 0.0, 0.0);
     pm3r_kin_f32 k;
-    assert_int_equal(pm3r_ik_step_f32(&S, &sp, &k), PM3R_ERR_DIRECT_SINGULAR);
+    assert_int_equal(ik_at_home(machine_table(), &k), PM3R_ERR_DIRECT_SINGULAR);
 }
 
 /* Pure yaw psi (rest): R a_i = 0.12 n_i(psi), n_i(psi) = cos(psi) n_i + sin(psi) t_i, and the
