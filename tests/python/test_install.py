@@ -66,6 +66,7 @@ def test_installed_package_is_not_the_source_tree(installed: Path) -> None:
     for name, source in (
         ("pm3r.dbc", TOP / "firmware" / "protocol" / "pm3r.dbc"),
         ("default.json", TOP / "host" / "params" / "default.json"),
+        ("goals.toml", TOP / "hil" / "src" / "pm3r_hil" / "data" / "goals.toml"),
     ):
         assert not (data / name).is_symlink()
         assert (data / name).read_bytes() == source.read_bytes()
