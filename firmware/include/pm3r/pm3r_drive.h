@@ -115,8 +115,13 @@
 #error "PM3R_DRIVE_HAVE_Q31 set but pm3r/pm3r_core_q31.h is missing"
 #endif
 
-/* Setpoints buffered (real time: the host streams this many ahead at most, less one). */
-#define PM3R_DRIVE_KNOTS 8u
+/* Setpoints buffered: the one behind the clock, those ahead, one in transit, so real time can
+ * stream at most KNOTS - 2 periods ahead (the lead). A Linux host without a real-time kernel
+ * sends a setpoint a few ms late now and then (tens of ms in a guest under load), and the lead
+ * must cover a period plus that: 32 gives 30 periods, 30 ms at 1 kHz (28 ms as the lead's 4 ms
+ * steps go). A power of two, so that the ring's % is a mask on every CPU. 56 bytes a knot:
+ * 1,792 bytes in the pm3r_drive struct (8 knots: 448). */
+#define PM3R_DRIVE_KNOTS 32u
 /* The largest lead_us (the DBC's lead_ms range), and lead_ms's step on the wire. */
 #define PM3R_DRIVE_LEAD_MAX_US 1020000u
 #define PM3R_DRIVE_LEAD_LSB_US 4000u
@@ -156,7 +161,8 @@ typedef enum pm3r_drive_fault {
     PM3R_DRIVE_FAULT_WATCHDOG = 2,
     PM3R_DRIVE_FAULT_ENCODER = 3,        /* closed loop: no new encoder count in a cycle */
     PM3R_DRIVE_FAULT_FOLLOWING_ERROR = 4, /* closed loop: |theta_cmd - theta| > the maximum */
-    PM3R_DRIVE_FAULT_PEER = 5 /* group stop (pm3r_peer.h): detail names the peer */
+    PM3R_DRIVE_FAULT_PEER = 5, /* group stop (pm3r_peer.h): detail names the peer */
+    PM3R_DRIVE_FAULT_PARAMS = 6 /* ENABLE while a peer holds another parameter set (pm3r_param.h) */
 } pm3r_drive_fault;
 
 typedef enum pm3r_drive_command {
@@ -198,6 +204,8 @@ typedef enum pm3r_drive_profile {
 #define PM3R_DRIVE_ID_SERVO 0x120u
 #define PM3R_DRIVE_ID_COMPACT 0x130u
 #define PM3R_DRIVE_ID_HEARTBEAT 0x700u
+#define PM3R_DRIVE_ID_PARAM_REPLY 0x580u
+#define PM3R_DRIVE_ID_PARAM_REQUEST 0x600u
 #define PM3R_DRIVE_NODE_MIN 1u
 #define PM3R_DRIVE_NODE_MAX 3u
 
@@ -234,6 +242,7 @@ typedef struct pm3r_drive_config {
 /* The machine in SI doubles (pm3r_machine, generated from tools/machine_schema.py). The build
  * generates a const table of these from host/params/ *.json (tools/gen_machine.py). */
 #include "pm3r_machine.h"
+#include "pm3r_param.h"
 
 /* One machine of the generated table. */
 typedef struct pm3r_machine_entry {
@@ -466,7 +475,40 @@ typedef struct pm3r_drive {
     int32_t theta_meas, following_error, omega_meas, tau_motor, tau_ff;
     int64_t tau_sum;          /* sum of tau_motor since the previous Servo or Compact ... */
     uint32_t tau_cycles;      /* ... over this many cycles */
+
+    pm3r_param_state param;   /* the parameter service (pm3r_param.h) */
 } pm3r_drive;
+
+/* The part of a drive a machine (and the servo gains) determine: made and checked by
+ * pm3r_drive_prepare_machine without touching a drive (pm3r_drive_init's first half), put in
+ * force by pm3r_drive_init or, for a parameter set from the bus, pm3r_drive_take_machine. */
+typedef struct pm3r_drive_machine_parts {
+    union {
+        pm3r_instance_f32 f32;
+#if PM3R_DRIVE_Q31_HEADER
+        pm3r_instance_q31 q31;
+#endif
+    } core;
+    union {
+        pm3r_servo_instance_f32 f32;
+        pm3r_servo_instance_q31 q31;
+    } loop;
+    float rev_per_m;
+    int32_t rev_per_m_q;
+    uint8_t rev_per_m_fb;
+} pm3r_drive_machine_parts;
+
+/* PM3R_DRIVE_OK, or PM3R_DRIVE_ERR_MACHINE (the core, its number format or the servo refuses
+ * the machine) or PM3R_DRIVE_ERR_CONFIG (the servo refuses the gains); config must have passed
+ * pm3r_drive_init's checks (a running drive's config with other gains). */
+int pm3r_drive_prepare_machine(const pm3r_drive_config *config, const pm3r_machine *machine,
+                               pm3r_drive_machine_parts *parts);
+
+/* For the parameter service (pm3r_param.c), in IDLE only: puts in force the parts prepared
+ * for machine with config (d's, with other gains perhaps: those are taken), and sends a
+ * heartbeat with the new set's ID (d->param.id, set by the caller first). */
+void pm3r_drive_take_machine(pm3r_drive *d, const pm3r_machine *machine, const pm3r_drive_config *config,
+                             const pm3r_drive_machine_parts *parts);
 
 /* The defaults listed in pm3r_drive_config, with node 1. */
 void pm3r_drive_config_default(pm3r_drive_config *config);

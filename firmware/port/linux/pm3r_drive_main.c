@@ -15,6 +15,7 @@
 
 #include "pm3r/pm3r_drive.h"
 #include "pm3r_linux_params.h"
+#include "pm3r_linux_store.h"
 #include "pm3r_port_linux.h"
 
 enum { EXIT_USAGE = 64 };
@@ -104,7 +105,8 @@ static void bound_text(const numeric_option *o, char *buf, size_t n)
 static void usage(FILE *out)
 {
     fputs("usage: pm3r-drive --channel IF --node N [--variant f32|q31] [--lockstep|--realtime]\n"
-          "                  [--params FILE] [--cycle-rate HZ] [--watchdog-ms MS] [--lead-ms MS]\n"
+          "                  [--params FILE] [--param-store FILE] [--cycle-rate HZ] [--watchdog-ms MS]\n"
+          "                  [--lead-ms MS]\n"
           "                  [--heartbeat-ms MS] [--output-mode feedforward|position] [--no-timing]\n"
           "                  [--peer-timeout-periods N]\n"
           "                  [--closed-loop [--plant-channel IF] [--encoder-cpr N] [--kp 1/S]\n"
@@ -124,6 +126,9 @@ static void usage(FILE *out)
           "  --params FILE     machine parameters (the reference's JSON); default: the built-in\n"
           "                    host/params/default.json. A file identical to a built-in machine\n"
           "                    uses that table; any other is read by the parameter library\n"
+          "  --param-store FILE where the parameter set pushed over the bus is kept (written\n"
+          "                    atomically); if FILE exists at start, its set replaces --params\n"
+          "                    (a corrupt FILE is reported and --params kept)\n"
           "  --output-mode M   feedforward (default: angle, speed and torque) or position\n"
           "                    (torque feedforward 0)\n"
           "  --no-timing       report compute_ns 0, so that two lockstep runs of the same input\n"
@@ -248,6 +253,7 @@ static int run_lockstep(pm3r_drive *d, int fd)
         }
         int rc;
         while ((rc = pm3r_drive_poll(d)) > 0) {
+            (void)pm3r_param_work(d); /* a parameter write or set, outside the cycle */
         }
         if (rc < 0 && rc != PM3R_PORT_ERR_DOWN) {
             fprintf(stderr, "pm3r-drive: receive error (%d)\n", rc);
@@ -257,26 +263,54 @@ static int run_lockstep(pm3r_drive *d, int fd)
     return 0;
 }
 
-static int run_realtime(pm3r_drive *d, int fd)
+/* Real time: frames up to the horizon (the next cycle's time) handed to the drive; the port
+ * keeps a later one for after that cycle. Bounded: POLL_ROUNDS * PM3R_DRIVE_POLL_MAX frames. */
+enum { POLL_ROUNDS = 8, SYNC_CYCLES = 256 };
+static int take_frames(pm3r_drive *d, pm3r_linux_can *can, int64_t horizon_ns)
 {
+    can->horizon_ns = horizon_ns;
+    for (int r = 0; r < POLL_ROUNDS; ++r) {
+        const int rc = pm3r_drive_poll(d);
+        if (rc < 0) {
+            return rc;
+        }
+        if (rc < (int)PM3R_DRIVE_POLL_MAX) {
+            break;
+        }
+    }
+    return 0;
+}
+
+static int run_realtime(pm3r_drive *d, pm3r_linux_can *can)
+{
+    const int fd = can->fd;
     const int tfd = timerfd_create(CLOCK_MONOTONIC, TFD_NONBLOCK | TFD_CLOEXEC);
     if (tfd < 0) {
         fprintf(stderr, "pm3r-drive: timerfd_create: %s\n", strerror(errno));
         return 1;
     }
-    const long period_ns = (long)d->config.cycle_period_us * 1000L;
-    struct itimerspec its = {.it_interval = {0, period_ns}, .it_value = {0, period_ns}};
-    if (timerfd_settime(tfd, 0, &its, NULL) != 0) {
+    /* An absolute grid: cycle k runs at first + k periods of CLOCK_MONOTONIC (timerfd keeps
+     * the grid when expiries are read late), the times frames are ordered against. */
+    const int64_t period_ns = (int64_t)d->config.cycle_period_us * 1000;
+    int64_t next_ns = pm3r_linux_mono_ns() + period_ns;
+    struct itimerspec its = {.it_interval = {0, (long)period_ns},
+                             .it_value = {(time_t)(next_ns / 1000000000), (long)(next_ns % 1000000000)}};
+    if (timerfd_settime(tfd, TFD_TIMER_ABSTIME, &its, NULL) != 0) {
         fprintf(stderr, "pm3r-drive: timerfd_settime: %s\n", strerror(errno));
         (void)close(tfd);
         return 1;
     }
     uint64_t late_cycles = 0u;
     int status = 0;
+    uint32_t since_sync = 0u;
     while (!stop_requested) {
-        struct pollfd p[2] = {{.fd = fd, .events = POLLIN, .revents = 0},
-                              {.fd = tfd, .events = POLLIN, .revents = 0}};
-        if (poll(p, 2, -1) < 0) {
+        /* The timer alone wakes the loop: each cycle first takes the frames that came before
+         * its time (take_frames), so a frame waits at most one cycle, as it would for the
+         * cycle that uses it, and a drive does one wake-up a cycle however busy the bus (a
+         * guest's one CPU carries three drives). The socket is polled for its errors only. */
+        struct pollfd p[2] = {{.fd = tfd, .events = POLLIN, .revents = 0},
+                              {.fd = fd, .events = 0, .revents = 0}};
+        if (poll(p, 2u, -1) < 0) {
             if (errno == EINTR) {
                 continue;
             }
@@ -284,38 +318,49 @@ static int run_realtime(pm3r_drive *d, int fd)
             status = 1;
             break;
         }
-        if ((p[0].revents & (POLLHUP | POLLNVAL)) != 0 ||
-            ((p[0].revents & POLLERR) != 0 && !socket_down_only(fd))) {
+        if ((p[1].revents & (POLLHUP | POLLNVAL)) != 0 ||
+            ((p[1].revents & POLLERR) != 0 && !socket_down_only(fd))) {
             fprintf(stderr, "pm3r-drive: the CAN socket failed (interface gone?)\n");
             status = 1;
             break;
         }
+        /* The wall clock's offset moves only when it is stepped or slewed: taken anew every
+         * SYNC_CYCLES wake-ups (two clock reads fewer a cycle). */
+        if (since_sync == 0u) {
+            pm3r_linux_can_sync_clock(can);
+        }
+        since_sync = (since_sync + 1u) % SYNC_CYCLES;
+        uint64_t expirations = 0u;
+        if ((p[0].revents & POLLIN) != 0 &&
+            read(tfd, &expirations, sizeof expirations) != (ssize_t)sizeof expirations) {
+            expirations = 0u;
+        }
+        /* Every expiry is one cycle of drive time: cycles missed while the process was not
+         * scheduled are run now, so that the drive clock keeps wall-clock time, each after
+         * the frames that came before its time. */
+        if (expirations > 0u) {
+            late_cycles += expirations - 1u;
+        }
         int rc = 0;
-        if ((p[0].revents & POLLIN) != 0 && (rc = pm3r_drive_poll(d)) < 0 &&
-            rc != PM3R_PORT_ERR_DOWN) {
-            fprintf(stderr, "pm3r-drive: receive error\n");
+        for (uint64_t k = 0; k < expirations && rc == 0; ++k) {
+            rc = take_frames(d, can, next_ns);
+            (void)pm3r_drive_tick(d);
+            next_ns += period_ns;
+        }
+        if (rc < 0 && rc != PM3R_PORT_ERR_DOWN) {
+            fprintf(stderr, "pm3r-drive: receive error (%d)\n", rc);
             status = 1;
             break;
         }
-        if ((p[1].revents & POLLIN) != 0) {
-            uint64_t expirations = 0u;
-            if (read(tfd, &expirations, sizeof expirations) != (ssize_t)sizeof expirations) {
-                continue;
-            }
-            /* Every expiry is one cycle of drive time: cycles missed while the process was not
-             * scheduled are run now, so that the drive clock keeps wall-clock time. */
-            late_cycles += expirations - 1u;
-            for (uint64_t k = 0; k < expirations; ++k) {
-                (void)pm3r_drive_poll(d);
-                (void)pm3r_drive_tick(d);
-            }
-        }
+        (void)pm3r_param_work(d); /* a parameter write or set, between cycles */
     }
     (void)close(tfd);
     if (late_cycles > 0u) {
         fprintf(stderr, "pm3r-drive: %llu cycles ran late (timer expiries that queued up)\n",
                 (unsigned long long)late_cycles);
     }
+    fprintf(stderr, "pm3r-drive: %llu frames with the kernel's receive time, %llu without\n",
+            (unsigned long long)can->rx_stamped, (unsigned long long)can->rx_unstamped);
     return status;
 }
 
@@ -323,14 +368,16 @@ int main(int argc, char **argv)
 {
     const char *channel = NULL;
     const char *params_path = NULL;
+    const char *store_path = NULL;
+    int store_loaded = 0;
     uint32_t node = 0u;
     pm3r_drive_config config;
     pm3r_drive_config_default(&config);
-    /* A peer's heartbeat is stamped when this process takes it: after this process was not
-     * scheduled for a while, frames that came meanwhile carry the time it stalled at, and the
-     * catch-up cycles would see the peer silent that long. Hosts stall processes for hundreds
-     * of ms (a VM, a program starting beside), so in IDLE allow 10 heartbeat periods (1 s at
-     * the default), not the 3 of a drive that takes every frame as it comes. */
+    /* A peer's heartbeat counts at its kernel receive time (real time: frames and catch-up
+     * cycles in the order of their times, run_realtime), so this drive's own stalls do not
+     * make a peer silent; a peer's stall does, for as long as it lasts. Hosts stall processes
+     * for hundreds of ms (a VM, a program starting beside), so in IDLE allow 10 heartbeat
+     * periods (1 s at the default), not the 3 of a drive on a real-time kernel. */
     config.peer_heartbeat_periods = 10u;
     int timing = 1;
     const char *plant_channel = "vcan1";
@@ -382,6 +429,8 @@ int main(int argc, char **argv)
                 }
             } else if (strcmp(a, "--params") == 0) {
                 params_path = v;
+            } else if (strcmp(a, "--param-store") == 0) {
+                store_path = v;
             } else if (strcmp(a, "--output-mode") == 0) {
                 if (strcmp(v, "feedforward") == 0) {
                     config.output_mode = PM3R_DRIVE_MODE_FEEDFORWARD;
@@ -456,12 +505,31 @@ int main(int argc, char **argv)
     } else {
         machine = entry->machine;
     }
+    if (store_path != NULL) {
+        /* A stored set replaces the machine above; a corrupt one is reported and the drive
+         * keeps that machine (a push writes a good set over it). */
+        uint32_t id = 0u;
+        const int loaded = pm3r_linux_store_load(store_path, &machine, &id, err, sizeof err);
+        if (loaded < 0) {
+            fprintf(stderr, "pm3r-drive: --param-store %s; keeping the machine of %s\n", err,
+                    params_path != NULL ? params_path : entry->source);
+        } else if (loaded > 0) {
+            fprintf(stderr, "pm3r-drive: parameter set 0x%08x from %s\n", (unsigned)id, store_path);
+            params_path = store_path;
+            entry = NULL;
+            store_loaded = 1;
+        }
+        pm3r_linux_store_use(store_path);
+    }
 
     static pm3r_drive drive;
     static pm3r_linux_can can = {.fd = -1, .timing = 1, .plant_fd = -1};
     can.timing = timing;
     pm3r_port port;
     pm3r_linux_port(&can, &port);
+    if (store_path != NULL) {
+        port.param_store = pm3r_linux_store_write;
+    }
     const int rc = pm3r_drive_init(&drive, &config, &machine, &port);
     if (rc == PM3R_DRIVE_ERR_VARIANT) {
         fprintf(stderr, "pm3r-drive: --variant %s: not built into this program (the %s core's sources "
@@ -505,7 +573,7 @@ int main(int argc, char **argv)
             (unsigned)config.cycle_period_us, (unsigned)config.watchdog_us, (unsigned)config.lead_us,
             (unsigned)config.peer_timeout_periods,
             params_path != NULL ? params_path : entry->source,
-            entry != NULL ? "built-in table" : "read by libpm3r_params");
+            entry != NULL ? "built-in table" : store_loaded ? "stored parameter set" : "read by libpm3r_params");
     if (config.closed_loop) {
         fprintf(stderr,
                 "pm3r-drive: closed loop on %s: %u counts/rev, Kp %g 1/s, fv %g Hz, fi %g Hz, "
@@ -516,7 +584,7 @@ int main(int argc, char **argv)
     }
     (void)pm3r_drive_start(&drive);
     const int status = config.timing == PM3R_DRIVE_LOCKSTEP ? run_lockstep(&drive, can.fd)
-                                                            : run_realtime(&drive, can.fd);
+                                                            : run_realtime(&drive, &can);
     print_counters(&drive);
     if (config.closed_loop) {
         fprintf(stderr, "pm3r-drive: plant bus: %llu encoder frames, %llu timeouts, %llu torques, %llu errors\n",
