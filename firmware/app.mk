@@ -132,7 +132,8 @@ DRIVE_CFLAGS_$(1) := $(FW_CPU_$(call fw_cpu,$(1))) $(FW_OPT_$(call fw_cpu,$(1)))
   -Ifirmware/port/cortexm -DPM3R_DRIVE_HAVE_Q31=$(if $(filter q31,$(call fw_variant,$(1))),1,0) \
   -DPM3R_DRIVE_HAVE_F32=$(if $(filter f32,$(call fw_variant,$(1))),1,0) \
   -DPM3R_DRIVE_IMAGE_VARIANT=$(if $(filter q31,$(call fw_variant,$(1))),PM3R_DRIVE_Q31,PM3R_DRIVE_F32) \
-  -DPM3R_DRIVE_IMAGE_NAME='"drive_$(1)"' -DPM3R_DRIVE_IMAGE_CPU_HZ=$(FW_HZ_$(call fw_cpu,$(1)))u
+  -DPM3R_DRIVE_IMAGE_NAME='"drive_$(1)"' -DPM3R_DRIVE_IMAGE_CPU_HZ=$(FW_HZ_$(call fw_cpu,$(1)))u \
+  $(if $(FW_KNOTS_$(call fw_cpu,$(1))),-DPM3R_DRIVE_KNOTS=$(FW_KNOTS_$(call fw_cpu,$(1)))u)
 $$(DRIVE_DIR_$(1))/%.o: %.c $(BUILD)/.deps-firmware firmware/app.mk $(FW_DIR)/flags-$(call fw_cpu,$(1))
 	@mkdir -p $$(@D)
 	$(FW_CC) $$(DRIVE_CFLAGS_$(1)) -c $$< -o $$@

@@ -48,10 +48,11 @@ FW_OPT ?= -Os
 FW_TARGET_DIRS := $(sort $(dir $(wildcard firmware/targets/*/target.mk)))
 FW_CPUS := $(patsubst firmware/targets/%/,%,$(FW_TARGET_DIRS))
 $(if $(FW_CPUS),,$(error firmware/firmware.mk: no firmware/targets/*/target.mk))
-# The keys every target.mk sets (TARGET_DRIVE may be empty: no drive image for that CPU).
+# The keys every target.mk sets (TARGET_DRIVE may be empty: no drive image for that CPU;
+# TARGET_DRIVE_KNOTS, the drive image's setpoint buffer, empty for pm3r_drive.h's default).
 FW_TARGET_KEYS := NAME CFLAGS QEMU_MACHINE CPU_HZ VARIANTS VECRUN_BATCH
 define FW_LOAD_TARGET
-$(foreach k,$(FW_TARGET_KEYS) DRIVE,TARGET_$(k) :=
+$(foreach k,$(FW_TARGET_KEYS) DRIVE DRIVE_KNOTS,TARGET_$(k) :=
 )
 include firmware/targets/$(1)/target.mk
 $$(foreach k,$(FW_TARGET_KEYS),$$(if $$(TARGET_$$(k)),,$$(error firmware/targets/$(1)/target.mk: TARGET_$$(k) is not set)))
@@ -64,6 +65,7 @@ FW_BATCH_$(1) := $$(TARGET_VECRUN_BATCH)
 FW_HZ_$(1) := $$(TARGET_CPU_HZ)
 FW_VARIANTS_$(1) := $$(TARGET_VARIANTS)
 FW_DRIVE_$(1) := $$(TARGET_DRIVE)
+FW_KNOTS_$(1) := $$(TARGET_DRIVE_KNOTS)
 FW_OPT_$(1) ?= $$(FW_OPT)
 endef
 $(foreach c,$(FW_CPUS),$(eval $(call FW_LOAD_TARGET,$(c))))

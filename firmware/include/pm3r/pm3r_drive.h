@@ -120,8 +120,12 @@
  * sends a setpoint a few ms late now and then (tens of ms in a guest under load), and the lead
  * must cover a period plus that: 32 gives 30 periods, 30 ms at 1 kHz (28 ms as the lead's 4 ms
  * steps go). A power of two, so that the ring's % is a mask on every CPU. 56 bytes a knot:
- * 1,792 bytes in the pm3r_drive struct (8 knots: 448). */
+ * 1,792 bytes in the pm3r_drive struct (8 knots: 448). A build may set another power of two
+ * (a target.mk's TARGET_DRIVE_KNOTS): the M0+ image, in 16 KiB of RAM, takes 16, so its host may
+ * lead by at most 14 periods. */
+#ifndef PM3R_DRIVE_KNOTS
 #define PM3R_DRIVE_KNOTS 32u
+#endif
 /* The largest lead_us (the DBC's lead_ms range), and lead_ms's step on the wire. */
 #define PM3R_DRIVE_LEAD_MAX_US 1020000u
 #define PM3R_DRIVE_LEAD_LSB_US 4000u

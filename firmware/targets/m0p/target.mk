@@ -7,6 +7,10 @@ TARGET_QEMU_MACHINE := microbit
 TARGET_CPU_HZ := 16000000
 TARGET_VARIANTS := q31 f32
 TARGET_DRIVE := q31
+# 16 setpoints buffered, not pm3r_drive.h's 32: with 32 the image's static data and its 4 KiB
+# stack exceed the 16 KiB of RAM (by 128 bytes, with the parameter service's set and the QEMU
+# store's two banks in RAM). A host may then lead this drive by at most 14 periods.
+TARGET_DRIVE_KNOTS := 16
 # vecrun's batch of records in RAM (the micro:bit has 16 KiB).
 TARGET_VECRUN_BATCH := 4
 TARGET_GOAL_FULL := 25000
