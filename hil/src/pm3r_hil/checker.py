@@ -2,11 +2,8 @@
 
 Tolerances (the firmware's, against the reference at the setpoint's time; "peak" is the
 largest |value| of that quantity over the streamed samples and the three motors, from the
-reference):
-
-    variant  q         qd            qdd           tau
-    f32      1e-7 m    1e-5 peak     1e-5 peak     1e-4 peak
-    q31      5e-7 m    1e-4 peak     1e-4 peak     1e-3 peak
+reference): each variant's row of the one table, pm3r_hil/data/goals.toml (pm3r_hil.goals):
+q to q_abs_m, qd and qdd to kin_rel of their peak, tau to tau_rel of its peak.
 
 The protocol's quantisation is meant to stay well below these (firmware/protocol/pm3r.dbc says
 by how much per signal), so it is not allowed for separately.
@@ -58,7 +55,19 @@ from typing import Final
 import numpy as np
 
 from pm3r_hil.closed_loop import DynamicsCheck
-from pm3r_hil.protocol import Compact, DriveState, FaultCode, OutputMode, Profile, Status, Variant
+from pm3r_hil.goals import TOLERANCES as GOAL_TOLERANCES
+from pm3r_hil.protocol import (
+    COMPACT_THETA_BITS,
+    COMPACT_THETA_LSB,
+    Compact,
+    DriveState,
+    FaultCode,
+    OutputMode,
+    Profile,
+    Status,
+    Variant,
+    unwrap_theta,
+)
 from pm3r_hil.reference import BODY_NAMES, CAUSE_NAMES, Expected
 from pm3r_hil.results import FloatArray
 from pm3r_hil.runner import RunRecord, fault_summary
@@ -97,9 +106,10 @@ class Tolerance:
         return rel * peak
 
 
+# From the one table of tolerances (pm3r_hil/data/goals.toml): qd and qdd take its kin_rel.
 TOLERANCES: Final = {
-    Variant.F32: Tolerance(q_m=1e-7, qd_rel=1e-5, qdd_rel=1e-5, tau_rel=1e-4),
-    Variant.Q31: Tolerance(q_m=5e-7, qd_rel=1e-4, qdd_rel=1e-4, tau_rel=1e-3),
+    v: Tolerance(q_m=t.q_abs_m, qd_rel=t.kin_rel, qdd_rel=t.kin_rel, tau_rel=t.tau_rel)
+    for v, t in ((v, GOAL_TOLERANCES[v.name.lower()]) for v in Variant)
 }
 
 
@@ -170,12 +180,7 @@ def answers(record: RunRecord, node: int) -> dict[int, Status]:
     return out
 
 
-THETA_WRAP: Final = 16.0  # rad: Compact_N's theta_cmd holds its low 24 bits of 2^-20 rad
-
-
-def unwrap_theta(wrapped: float, previous: float) -> float:
-    """The motor angle nearest `previous` that is `wrapped` modulo THETA_WRAP."""
-    return previous + (wrapped - previous + THETA_WRAP / 2) % THETA_WRAP - THETA_WRAP / 2
+THETA_WRAP: Final = 2**COMPACT_THETA_BITS * COMPACT_THETA_LSB  # rad (16): pm3r_hil.protocol
 
 
 def _from_compact(c: Compact, k: int, time_us: int, theta: float, per_rad: float) -> Status:
