@@ -205,6 +205,13 @@ def test_the_guest_cycle_and_its_reason(rate: float, cycle: int) -> None:
     assert f"{rate:g} Hz" in why
 
 
+def test_guest_drives_do_not_time_their_steps() -> None:
+    # In the guest a clock read is a system call (about 30 us), so the drives report no
+    # compute_ns there; natively they do.
+    assert default_timing(1000.0, vm=True).drive_args()[-1] == "--no-timing"
+    assert "--no-timing" not in default_timing(1000.0, vm=False).drive_args()
+
+
 def test_the_cycle_reason_is_printed() -> None:
     rt = default_timing(1000.0, vm=True)
     assert "cycle 1000 us (in the guest: its one CPU carries three drives" in rt.describe()

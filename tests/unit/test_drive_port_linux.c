@@ -208,11 +208,65 @@ static void test_frames_carry_their_receive_time(void **s)
     (void)close(sv[1]);
 }
 
+/* Frames in one receive call: three waiting frames are read by one recvmmsg (rx_calls 1)
+ * and handed on in order, each under its own receive time: a horizon between the second's
+ * write and the third's hands on two, then holds the third (0) until it moves past. A
+ * datagram that is no CAN frame is PORT_ERR_IO in its turn, after the good ones before it. */
+static void test_frames_are_read_in_one_call(void **s)
+{
+    (void)s;
+    int sv[2];
+    assert_int_equal(socketpair(AF_UNIX, SOCK_DGRAM | SOCK_NONBLOCK, 0, sv), 0);
+    const int on = 1;
+    assert_int_equal(setsockopt(sv[0], SOL_SOCKET, SO_TIMESTAMPNS, &on, sizeof on), 0);
+    pm3r_linux_can c;
+    memset(&c, 0, sizeof c);
+    c.fd = sv[0];
+    c.plant_fd = -1;
+    c.horizon_ns = INT64_MAX;
+    pm3r_linux_can_sync_clock(&c);
+    pm3r_port port;
+    pm3r_linux_port(&c, &port);
+    unsigned char buf[CANFD_MTU];
+    int64_t between = 0;
+    for (uint8_t k = 0; k < 3u; ++k) {
+        pm3r_can_frame in = {.id = 0x080u, .len = 64u, .flags = PM3R_CAN_FLAG_FD};
+        in.data[0] = k;
+        const size_t n = pm3r_linux_frame_to_kernel(&in, buf, sizeof buf);
+        if (k == 2u) {
+            const struct timespec pause = {0, 50000000L};
+            (void)nanosleep(&pause, NULL);
+            between = pm3r_linux_mono_ns();
+            (void)nanosleep(&pause, NULL);
+        }
+        assert_int_equal(write(sv[1], buf, n), (ssize_t)n);
+    }
+    assert_int_equal(write(sv[1], buf, 3u), 3); /* no CAN frame */
+    pm3r_can_frame out;
+    c.horizon_ns = between;
+    for (uint8_t k = 0; k < 2u; ++k) {
+        assert_int_equal(port.can_recv(port.context, &out), 1);
+        assert_int_equal(out.data[0], k);
+    }
+    assert_int_equal(port.can_recv(port.context, &out), 0);
+    assert_int_equal(c.rx_calls, 1u);
+    c.horizon_ns = INT64_MAX;
+    assert_int_equal(port.can_recv(port.context, &out), 1);
+    assert_int_equal(out.data[0], 2u);
+    assert_int_equal(port.can_recv(port.context, &out), PM3R_PORT_ERR_IO);
+    assert_int_equal(port.can_recv(port.context, &out), 0);
+    assert_int_equal(c.rx_calls, 1u);
+    assert_int_equal(c.rx_stamped, 4u);
+    (void)close(sv[0]);
+    (void)close(sv[1]);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_fd_frame_both_ways),
         cmocka_unit_test(test_classic_extended_remote_error),
+        cmocka_unit_test(test_frames_are_read_in_one_call),
         cmocka_unit_test(test_open_refusals),
         cmocka_unit_test(test_plant_frames),
         cmocka_unit_test(test_plant_open_refusal),

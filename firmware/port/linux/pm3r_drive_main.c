@@ -291,8 +291,7 @@ static int take_frames(pm3r_drive *d, pm3r_linux_can *can, int64_t horizon_ns)
 
 static int run_realtime(pm3r_drive *d, pm3r_linux_can *can)
 {
-    const int fd = can->fd;
-    const int tfd = timerfd_create(CLOCK_MONOTONIC, TFD_NONBLOCK | TFD_CLOEXEC);
+    const int tfd = timerfd_create(CLOCK_MONOTONIC, TFD_CLOEXEC);
     if (tfd < 0) {
         fprintf(stderr, "pm3r-drive: timerfd_create: %s\n", strerror(errno));
         return 1;
@@ -312,23 +311,19 @@ static int run_realtime(pm3r_drive *d, pm3r_linux_can *can)
     int status = 0;
     uint32_t since_sync = 0u;
     while (!stop_requested) {
-        /* The timer alone wakes the loop: each cycle first takes the frames that came before
-         * its time (take_frames), so a frame waits at most one cycle, as it would for the
-         * cycle that uses it, and a drive does one wake-up a cycle however busy the bus (a
-         * guest's one CPU carries three drives). The socket is polled for its errors only. */
-        struct pollfd p[2] = {{.fd = tfd, .events = POLLIN, .revents = 0},
-                              {.fd = fd, .events = 0, .revents = 0}};
-        if (poll(p, 2u, -1) < 0) {
-            if (errno == EINTR) {
+        /* The timer alone wakes the loop, in one blocking read: each cycle first takes the
+         * frames that came before its time (take_frames), so a frame waits at most one cycle,
+         * as it would for the cycle that uses it, and a drive does one wake-up a cycle however
+         * busy the bus (a guest's one CPU carries three drives, and each system call costs
+         * tens of us there). The socket's errors come with its reads: ENETDOWN (the interface
+         * set down) waits for it, anything else (deleted: ENODEV) ends the program. */
+        uint64_t expirations = 0u;
+        const ssize_t got = read(tfd, &expirations, sizeof expirations);
+        if (got != (ssize_t)sizeof expirations) {
+            if (got < 0 && errno == EINTR) {
                 continue;
             }
-            fprintf(stderr, "pm3r-drive: poll: %s\n", strerror(errno));
-            status = 1;
-            break;
-        }
-        if ((p[1].revents & (POLLHUP | POLLNVAL)) != 0 ||
-            ((p[1].revents & POLLERR) != 0 && !socket_down_only(fd))) {
-            fprintf(stderr, "pm3r-drive: the CAN socket failed (interface gone?)\n");
+            fprintf(stderr, "pm3r-drive: timerfd read: %s\n", got < 0 ? strerror(errno) : "short");
             status = 1;
             break;
         }
@@ -338,11 +333,6 @@ static int run_realtime(pm3r_drive *d, pm3r_linux_can *can)
             pm3r_linux_can_sync_clock(can);
         }
         since_sync = (since_sync + 1u) % SYNC_CYCLES;
-        uint64_t expirations = 0u;
-        if ((p[0].revents & POLLIN) != 0 &&
-            read(tfd, &expirations, sizeof expirations) != (ssize_t)sizeof expirations) {
-            expirations = 0u;
-        }
         /* Every expiry is one cycle of drive time: cycles missed while the process was not
          * scheduled are run now, so that the drive clock keeps wall-clock time, each after
          * the frames that came before its time. */
@@ -355,8 +345,10 @@ static int run_realtime(pm3r_drive *d, pm3r_linux_can *can)
             (void)pm3r_drive_tick(d);
             next_ns += period_ns;
         }
-        if (rc < 0 && rc != PM3R_PORT_ERR_DOWN) {
-            fprintf(stderr, "pm3r-drive: receive error (%d)\n", rc);
+        if (rc == PM3R_PORT_ERR_DOWN) {
+            fprintf(stderr, "pm3r-drive: the CAN interface is down; waiting for it\n");
+        } else if (rc < 0) {
+            fprintf(stderr, "pm3r-drive: receive error (%d: the CAN socket failed, interface gone?)\n", rc);
             status = 1;
             break;
         }

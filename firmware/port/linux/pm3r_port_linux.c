@@ -112,64 +112,82 @@ int pm3r_linux_frame_due(int64_t rx_ns, int64_t horizon_ns)
     return rx_ns < horizon_ns;
 }
 
-/* One frame from the socket with its receive time: 1, 0 (none waiting) or a pm3r_port_err. */
-static int read_stamped(pm3r_linux_can *c, pm3r_can_frame *frame, int64_t *rx_ns)
+/* The receive time of a datagram from its control messages (SO_TIMESTAMPNS, moved to
+ * CLOCK_MONOTONIC); without a stamp (a kernel without it) the time it is read, the best there is. */
+static int64_t rx_time(pm3r_linux_can *c, struct msghdr *msg)
 {
-    unsigned char buf[CANFD_MTU];
-    /* Room for one SCM_TIMESTAMPNS (struct timespec), aligned as cmsg needs. */
-    union {
-        struct cmsghdr align;
-        unsigned char space[CMSG_SPACE(sizeof(struct timespec))];
-    } control;
-    struct iovec iov = {.iov_base = buf, .iov_len = sizeof buf};
-    struct msghdr msg;
-    memset(&msg, 0, sizeof msg);
-    msg.msg_iov = &iov;
-    msg.msg_iovlen = 1;
-    msg.msg_control = control.space;
-    msg.msg_controllen = sizeof control.space;
-    const ssize_t r = recvmsg(c->fd, &msg, 0);
-    if (r < 0) {
-        if (errno == EAGAIN || errno == EWOULDBLOCK || errno == EINTR) {
-            return 0;
-        }
-        return errno == ENETDOWN || errno == ENODEV ? PM3R_PORT_ERR_DOWN : PM3R_PORT_ERR_IO;
-    }
-    if (pm3r_linux_frame_from_kernel(buf, (size_t)r, frame) != 0) {
-        return PM3R_PORT_ERR_IO;
-    }
-    for (struct cmsghdr *cm = CMSG_FIRSTHDR(&msg); cm != NULL; cm = CMSG_NXTHDR(&msg, cm)) {
+    for (struct cmsghdr *cm = CMSG_FIRSTHDR(msg); cm != NULL; cm = CMSG_NXTHDR(msg, cm)) {
         if (cm->cmsg_level == SOL_SOCKET && cm->cmsg_type == SCM_TIMESTAMPNS &&
             cm->cmsg_len >= CMSG_LEN(sizeof(struct timespec))) {
             struct timespec ts;
             memcpy(&ts, CMSG_DATA(cm), sizeof ts);
-            *rx_ns = (int64_t)ts.tv_sec * INT64_C(1000000000) + (int64_t)ts.tv_nsec - c->realtime_off_ns;
             ++c->rx_stamped;
-            return 1;
+            return (int64_t)ts.tv_sec * INT64_C(1000000000) + (int64_t)ts.tv_nsec - c->realtime_off_ns;
         }
     }
-    /* No stamp (a kernel without it): the time it is read, the best there is. */
-    *rx_ns = pm3r_linux_mono_ns();
     ++c->rx_unstamped;
-    return 1;
+    return pm3r_linux_mono_ns();
+}
+
+/* Fills the empty queue with the frames waiting, up to PM3R_LINUX_RX_BATCH, in one call:
+ * 1 (some), 0 (none waiting) or a pm3r_port_err. */
+static int read_batch(pm3r_linux_can *c)
+{
+    unsigned char buf[PM3R_LINUX_RX_BATCH][CANFD_MTU];
+    /* Room for one SCM_TIMESTAMPNS (struct timespec) each, aligned as cmsg needs. */
+    union {
+        struct cmsghdr align;
+        unsigned char space[CMSG_SPACE(sizeof(struct timespec))];
+    } control[PM3R_LINUX_RX_BATCH];
+    struct iovec iov[PM3R_LINUX_RX_BATCH];
+    struct mmsghdr msgs[PM3R_LINUX_RX_BATCH];
+    memset(msgs, 0, sizeof msgs);
+    for (unsigned k = 0; k < PM3R_LINUX_RX_BATCH; ++k) {
+        iov[k] = (struct iovec){.iov_base = buf[k], .iov_len = sizeof buf[k]};
+        msgs[k].msg_hdr.msg_iov = &iov[k];
+        msgs[k].msg_hdr.msg_iovlen = 1;
+        msgs[k].msg_hdr.msg_control = control[k].space;
+        msgs[k].msg_hdr.msg_controllen = sizeof control[k].space;
+    }
+    const int n = recvmmsg(c->fd, msgs, PM3R_LINUX_RX_BATCH, MSG_DONTWAIT, NULL);
+    if (n < 0) {
+        if (errno == EAGAIN || errno == EWOULDBLOCK || errno == EINTR) {
+            return 0;
+        }
+        /* Set down: frames flow again once it is up. Deleted (ENODEV): they never will. */
+        return errno == ENETDOWN ? PM3R_PORT_ERR_DOWN : PM3R_PORT_ERR_IO;
+    }
+    ++c->rx_calls;
+    for (int k = 0; k < n; ++k) {
+        c->rx_bad[k] = (int8_t)(pm3r_linux_frame_from_kernel(buf[k], (size_t)msgs[k].msg_len, &c->rx_frame[k]) != 0);
+        c->rx_at[k] = rx_time(c, &msgs[k].msg_hdr);
+    }
+    c->rx_head = 0u;
+    c->rx_count = (uint8_t)n;
+    c->have_pending = (uint8_t)(n > 0);
+    return n > 0 ? 1 : 0;
 }
 
 static int can_recv(void *context, pm3r_can_frame *frame)
 {
     pm3r_linux_can *c = context;
     if (!c->have_pending) {
-        const int rc = read_stamped(c, &c->pending, &c->pending_ns);
+        const int rc = read_batch(c);
         if (rc != 1) {
             return rc;
         }
-        c->have_pending = 1u;
     }
-    if (!pm3r_linux_frame_due(c->pending_ns, c->horizon_ns)) {
+    const unsigned h = c->rx_head;
+    if (!pm3r_linux_frame_due(c->rx_at[h], c->horizon_ns)) {
         return 0; /* it came after the next cycle's time: that cycle runs first */
     }
-    *frame = c->pending;
-    c->rx_ns = c->pending_ns;
-    c->have_pending = 0u;
+    ++c->rx_head;
+    c->have_pending = (uint8_t)(c->rx_head < c->rx_count);
+    if (c->rx_bad[h]) {
+        return PM3R_PORT_ERR_IO;
+    }
+    *frame = c->rx_frame[h];
+    c->rx_ns = c->rx_at[h];
     return 1;
 }
 
@@ -424,6 +442,7 @@ int pm3r_linux_can_open(pm3r_linux_can *c, const char *channel, char *err, size_
     c->fd = open_socket(channel, err, err_len);
     c->horizon_ns = INT64_MAX;
     c->have_pending = 0u;
+    c->rx_head = c->rx_count = 0u;
     pm3r_linux_can_sync_clock(c);
     return c->fd >= 0 ? 0 : -1;
 }

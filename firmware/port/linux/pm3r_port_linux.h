@@ -11,6 +11,9 @@
 
 #include "pm3r/pm3r_port.h"
 
+/* Frames one receive call takes at most (pm3r_linux_can's queue). */
+#define PM3R_LINUX_RX_BATCH 16u
+
 typedef struct pm3r_linux_can {
     int fd;                /* the raw CAN socket, or -1 */
     int timing;            /* 1: clock_ns reads CLOCK_MONOTONIC; 0: reads 0 (--no-timing) */
@@ -43,10 +46,16 @@ typedef struct pm3r_linux_can {
     int64_t horizon_ns;
     int64_t realtime_off_ns;   /* CLOCK_REALTIME - CLOCK_MONOTONIC (pm3r_linux_can_sync_clock) */
     int64_t rx_ns;
+    /* Frames read but not yet handed on, oldest first: one recvmmsg takes up to
+     * PM3R_LINUX_RX_BATCH waiting (a system call costs tens of us in a User-mode Linux guest,
+     * where a drive gets a setpoint and two peers' statuses a cycle). have_pending: some. */
     uint8_t have_pending;
-    int64_t pending_ns;
-    pm3r_can_frame pending;
+    uint8_t rx_head, rx_count;
+    int8_t rx_bad[PM3R_LINUX_RX_BATCH]; /* 1: that datagram was no CAN frame (PORT_ERR_IO) */
+    int64_t rx_at[PM3R_LINUX_RX_BATCH];
+    pm3r_can_frame rx_frame[PM3R_LINUX_RX_BATCH];
     uint64_t rx_stamped, rx_unstamped; /* frames with and without the kernel's stamp */
+    uint64_t rx_calls;                 /* recvmmsg calls that returned frames */
 } pm3r_linux_can;
 
 /* Plant bus IDs and lengths (pm3r_plant.dbc). */

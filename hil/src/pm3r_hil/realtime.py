@@ -73,6 +73,9 @@ class RealtimeTiming:
     watchdog_ms: int  # the drives fault this long past their newest setpoint
     peer_periods: int  # group stop: setpoint periods a peer may stay silent
     cycle_reason: str = ""  # why this cycle (default_timing's choice), for the log
+    # In a User-mode Linux guest: every clock read is a system call there (about 30 us),
+    # longer than the core step compute_ns would time, so the drives report 0 (--no-timing).
+    guest: bool = False
 
     @property
     def period_us(self) -> float:
@@ -97,7 +100,7 @@ class RealtimeTiming:
             f"{1e6 / self.cycle_us:g}",
             "--peer-timeout-periods",
             str(self.peer_periods),
-        )
+        ) + (("--no-timing",) if self.guest else ())
 
     def describe(self) -> str:
         return (
@@ -220,4 +223,4 @@ def default_timing(rate_hz: float, vm: bool, jitter_ms: float | None = None) -> 
     drives' own cycle natively, guest_cycle_us in a guest (the reason kept for the log)."""
     cycle, why = guest_cycle_us(rate_hz) if vm else (CYCLE_US_NATIVE, "the drives' own")
     jitter = jitter_ms if jitter_ms is not None else default_jitter_ms(vm)
-    return replace(realtime_timing(rate_hz, cycle, jitter), cycle_reason=why)
+    return replace(realtime_timing(rate_hz, cycle, jitter), cycle_reason=why, guest=vm)

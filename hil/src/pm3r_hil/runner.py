@@ -1001,6 +1001,10 @@ PLAYER: Final = "canplayer"
 RECORDER: Final = "candump"
 RECORDER_RCVBUF: Final = 8 * 1024 * 1024  # bytes: a stall of the recorder loses nothing
 RECORDER_READY_S: Final = 0.5  # candump's socket is bound within this (it says nothing)
+# The recorder's nice value: it has no deadline (its 8 MiB buffer holds seconds of the bus, and
+# the record is taken once its file stops growing), while the player and the drives have the
+# lead's; in a guest they all share one CPU, and candump wakes for every frame (four a ms).
+RECORDER_NICE: Final = 10
 # A filter that takes no frame: the bridge's own socket does not read during the player's run.
 _NOTHING: Final[list[CanFilter]] = [{"can_id": 0x7FF, "can_mask": 0x1FFFFFFF, "extended": True}]
 
@@ -1053,7 +1057,7 @@ def player_log(record: RunRecord, link: Link) -> list[LoggedFrame]:
 
 
 def _read_record(path: Path) -> tuple[list[tuple[float, can.Message]], int]:
-    """candump -L's lines (kernel time stamps, s) and the frames it reported dropped."""
+    """candump -l's lines (kernel time stamps, s) and the frames it reported dropped."""
     frames: list[tuple[float, can.Message]] = []
     drops = 0
     with path.open(encoding="ascii", errors="replace") as f:
@@ -1081,16 +1085,28 @@ def stream_realtime(
     channel = cfg.channel
     with tempfile.TemporaryDirectory(prefix="pm3r-rt-") as work:
         play = Path(work) / "play.log"
-        rec = Path(work) / "record.log"
+        rec_dir = Path(work) / "record"
+        rec_dir.mkdir()
         write_candump(play, channel, player_log(record, link))
         link.bus.set_filters(_NOTHING)
         base = link.now()  # the record's first frame, on the capture's clock (about)
-        with rec.open("w") as out:
-            recorder = subprocess.Popen(
-                [RECORDER, "-L", "-d", "-r", str(RECORDER_RCVBUF), channel], stdout=out
-            )
+        # -l: candump writes its log file (candump-DATE.log in its folder) through stdio's
+        # buffer, one write per some 25 frames, where -L to stdout flushes every frame: a
+        # system call each, tens of us in a User-mode Linux guest at four frames a ms.
+        recorder = subprocess.Popen(
+            [RECORDER, "-l", "-d", "-r", str(RECORDER_RCVBUF), channel],
+            cwd=rec_dir,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+        rec = rec_dir / "none"
         try:
+            os.setpriority(os.PRIO_PROCESS, recorder.pid, RECORDER_NICE)
             time.sleep(RECORDER_READY_S)
+            logs = sorted(rec_dir.glob("candump-*.log"))
+            if len(logs) != 1:
+                raise RunError(f"the recorder ({RECORDER} -l) wrote {len(logs)} log files, not 1")
+            rec = logs[0]
             span = (plan.time_us[-1] - plan.time_us[0]) / 1e6
             player = subprocess.Popen([PLAYER, "-I", str(play)])
             if playing is not None:
@@ -1275,7 +1291,7 @@ def realtime_of(cfg: RunConfig, vm: bool) -> RealtimeTiming:
         if cfg.closed_loop is not None:
             jitter = cfg.jitter_ms if cfg.jitter_ms is not None else default_jitter_ms(vm)
             rt = realtime_timing(cfg.rate_hz, cfg.closed_loop.cycle_us, jitter)
-            return replace(rt, cycle_reason="the closed loop's --cycle-rate")
+            return replace(rt, cycle_reason="the closed loop's --cycle-rate", guest=vm)
         return default_timing(cfg.rate_hz, vm, cfg.jitter_ms)
     except TimingError as exc:
         where = "in the guest" if vm else "on a native bus"
