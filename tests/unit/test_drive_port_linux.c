@@ -211,7 +211,8 @@ static void test_frames_carry_their_receive_time(void **s)
 /* Frames in one receive call: three waiting frames are read by one recvmmsg (rx_calls 1)
  * and handed on in order, each under its own receive time: a horizon between the second's
  * write and the third's hands on two, then holds the third (0) until it moves past. A
- * datagram that is no CAN frame is PORT_ERR_IO in its turn, after the good ones before it. */
+ * datagram that is no CAN frame is PORT_ERR_IO in its turn, after the good ones before it.
+ * Real time reads a drained socket once per wake-up (pm3r_linux_can_woke). */
 static void test_frames_are_read_in_one_call(void **s)
 {
     (void)s;
@@ -257,6 +258,14 @@ static void test_frames_are_read_in_one_call(void **s)
     assert_int_equal(port.can_recv(port.context, &out), 0);
     assert_int_equal(c.rx_calls, 1u);
     assert_int_equal(c.rx_stamped, 4u);
+    /* Real time: once drained, the socket is not read again until the next wake-up; a frame
+     * that came since waits for it. */
+    pm3r_linux_can_woke(&c);
+    assert_int_equal(port.can_recv(port.context, &out), 0);
+    assert_int_equal(write(sv[1], buf, 3u), 3);
+    assert_int_equal(port.can_recv(port.context, &out), 0);
+    pm3r_linux_can_woke(&c);
+    assert_int_equal(port.can_recv(port.context, &out), PM3R_PORT_ERR_IO);
     (void)close(sv[0]);
     (void)close(sv[1]);
 }

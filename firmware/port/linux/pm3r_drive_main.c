@@ -297,9 +297,12 @@ static int run_realtime(pm3r_drive *d, pm3r_linux_can *can)
         return 1;
     }
     /* An absolute grid: cycle k runs at first + k periods of CLOCK_MONOTONIC (timerfd keeps
-     * the grid when expiries are read late), the times frames are ordered against. */
+     * the grid when expiries are read late), the times frames are ordered against. The grid
+     * is whole periods of CLOCK_MONOTONIC, so that drives of one cycle on one machine expire
+     * together: in a User-mode Linux guest one timer interrupt (a host signal) then wakes all
+     * three instead of three a cycle. */
     const int64_t period_ns = (int64_t)d->config.cycle_period_us * 1000;
-    int64_t next_ns = pm3r_linux_mono_ns() + period_ns;
+    int64_t next_ns = (pm3r_linux_mono_ns() / period_ns + 1) * period_ns;
     struct itimerspec its = {.it_interval = {0, (long)period_ns},
                              .it_value = {(time_t)(next_ns / 1000000000), (long)(next_ns % 1000000000)}};
     if (timerfd_settime(tfd, TFD_TIMER_ABSTIME, &its, NULL) != 0) {
@@ -327,6 +330,7 @@ static int run_realtime(pm3r_drive *d, pm3r_linux_can *can)
             status = 1;
             break;
         }
+        pm3r_linux_can_woke(can);
         /* The wall clock's offset moves only when it is stepped or slewed: taken anew every
          * SYNC_CYCLES wake-ups (two clock reads fewer a cycle). */
         if (since_sync == 0u) {

@@ -150,6 +150,7 @@ static int read_batch(pm3r_linux_can *c)
         msgs[k].msg_hdr.msg_controllen = sizeof control[k].space;
     }
     const int n = recvmmsg(c->fd, msgs, PM3R_LINUX_RX_BATCH, MSG_DONTWAIT, NULL);
+    c->rx_drained = (uint8_t)(c->rx_per_wake && n < (int)PM3R_LINUX_RX_BATCH);
     if (n < 0) {
         if (errno == EAGAIN || errno == EWOULDBLOCK || errno == EINTR) {
             return 0;
@@ -168,10 +169,19 @@ static int read_batch(pm3r_linux_can *c)
     return n > 0 ? 1 : 0;
 }
 
+void pm3r_linux_can_woke(pm3r_linux_can *c)
+{
+    c->rx_per_wake = 1u;
+    c->rx_drained = 0u;
+}
+
 static int can_recv(void *context, pm3r_can_frame *frame)
 {
     pm3r_linux_can *c = context;
     if (!c->have_pending) {
+        if (c->rx_drained) {
+            return 0;
+        }
         const int rc = read_batch(c);
         if (rc != 1) {
             return rc;
@@ -443,6 +453,7 @@ int pm3r_linux_can_open(pm3r_linux_can *c, const char *channel, char *err, size_
     c->horizon_ns = INT64_MAX;
     c->have_pending = 0u;
     c->rx_head = c->rx_count = 0u;
+    c->rx_per_wake = c->rx_drained = 0u;
     pm3r_linux_can_sync_clock(c);
     return c->fd >= 0 ? 0 : -1;
 }

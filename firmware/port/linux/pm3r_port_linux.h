@@ -56,6 +56,11 @@ typedef struct pm3r_linux_can {
     pm3r_can_frame rx_frame[PM3R_LINUX_RX_BATCH];
     uint64_t rx_stamped, rx_unstamped; /* frames with and without the kernel's stamp */
     uint64_t rx_calls;                 /* recvmmsg calls that returned frames */
+    /* Real time: the socket is read at most until it is found drained once per wake-up
+     * (pm3r_linux_can_woke): every frame stamped before the cycles of this wake-up was in the
+     * socket when it was read (they are all in the past), so a second read would find only
+     * later ones, which the next wake-up's cycles take. 0 (lockstep): no such limit. */
+    uint8_t rx_per_wake, rx_drained;
 } pm3r_linux_can;
 
 /* Plant bus IDs and lengths (pm3r_plant.dbc). */
@@ -95,6 +100,9 @@ void pm3r_linux_can_sync_clock(pm3r_linux_can *c);
 /* Whether a frame stamped rx_ns (CLOCK_MONOTONIC ns) is handed on under horizon_ns: it came
  * before the horizon. */
 int pm3r_linux_frame_due(int64_t rx_ns, int64_t horizon_ns);
+
+/* Real time: the timer woke the loop (its expiries read); the socket may be read again. */
+void pm3r_linux_can_woke(pm3r_linux_can *c);
 
 /* Fills *port with this port's functions and c as their context (c need not be open yet). */
 void pm3r_linux_port(pm3r_linux_can *c, pm3r_port *port);
