@@ -425,6 +425,28 @@ class DriveLaunch:
     params: Path | None = None
 
 
+# Real time in a guest (User-mode Linux: one CPU for the player, the recorder, three drives,
+# the plant and the bridge; every process root): the CPU goes to the stream's processes in the
+# order of their deadlines. The player first (a late setpoint is late for every drive), then the
+# drives and the plant (SCHED_FIFO below it: a drive not scheduled runs its missed cycles on
+# resumption, but its statuses come late for its peers' group stop meanwhile); the recorder
+# (nice 10, RECORDER_NICE) and the bridge, which only collect, after them. Not natively: there
+# the bridge need not be root, and the processes have cores of their own.
+PLAYER_FIFO: Final = 2
+DRIVE_FIFO: Final = 1
+
+
+def guest_priority(rt: RealtimeTiming | None, pid: int, priority: int) -> None:
+    """SCHED_FIFO at priority for process pid when rt runs in a guest (else nothing); a
+    refusal is logged, the run goes on as it would natively."""
+    if rt is None or not rt.guest:
+        return
+    try:
+        os.sched_setscheduler(pid, os.SCHED_FIFO, os.sched_param(priority))
+    except OSError as exc:
+        log.warning("SCHED_FIFO %d for process %d in the guest refused: %s", priority, pid, exc)
+
+
 class DriveProcesses:
     """The drive programs this run started (one per node); stops them and keeps their output."""
 
@@ -489,6 +511,7 @@ class DriveProcesses:
                 )
             except OSError as exc:
                 raise RunError(f"cannot start {self.launch.program}: {exc}") from exc
+            guest_priority(self.realtime, self.procs[node].pid, DRIVE_FIFO)
 
     def exited(self) -> dict[int, int]:
         """Nodes whose process has ended, with the exit status."""
@@ -1109,6 +1132,7 @@ def stream_realtime(
             rec = logs[0]
             span = (plan.time_us[-1] - plan.time_us[0]) / 1e6
             player = subprocess.Popen([PLAYER, "-I", str(play)])
+            guest_priority(record.realtime, player.pid, PLAYER_FIFO)
             if playing is not None:
                 playing()
             status = player.wait(timeout=span + _disable_after_us(record.realtime) / 1e6 + 60.0)
@@ -1238,6 +1262,8 @@ def execute(  # noqa: PLR0913
     try:
         if plant is not None:
             plant.start()
+            if plant.proc is not None:
+                guest_priority(record.realtime, plant.proc.pid, DRIVE_FIFO)
         open_session(record, link, drives, cfg.variant)
         record.setup_s = time.monotonic() - started
         meter = Progress(plan.count, cfg.trajectory) if progress else None
