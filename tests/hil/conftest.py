@@ -22,7 +22,7 @@ import pytest
 from pm3r_hil.bus import channel_is_can, channel_is_up
 from pm3r_hil.checker import Verdict, check, format_table
 from pm3r_hil.exchange import exchange
-from pm3r_hil.planning import expected_at, make_plan
+from pm3r_hil.planning import SetpointsEvaluator, expected_at, make_plan
 from pm3r_hil.protocol import Command, Fault, Heartbeat, Protocol, Status, Variant
 from pm3r_hil.reference import (
     Expected,
@@ -168,7 +168,8 @@ class Hil:
         plant_params = self.ref.load_params(cfg.closed_loop.plant_params)
         prep = Prepared(self.ref, params, self.protocol, plan, expected, plant_params)
         closed = analyse_closed_loop(prep, record)
-        verdict = check(record, expected, reference_at, closed.dynamics)
+        setpoints_at = SetpointsEvaluator(self.ref, params, cfg.wrench)
+        verdict = check(record, expected, reference_at, closed.dynamics, setpoints_at)
         return Run(plan, expected, record, verdict, closed)
 
     def coning_frames(self, count: int, rate: float) -> tuple[list[can.Message], Expected]:

@@ -20,6 +20,7 @@ chain is carried along by the mechanism: its loop, blind, neither stops nor figh
 
 from __future__ import annotations
 
+import math
 import os
 from dataclasses import replace
 from pathlib import Path
@@ -34,6 +35,7 @@ from pm3r_hil.protocol import DriveState, FaultCode, Variant
 from pm3r_hil.runner import ClosedLoop
 
 MISMATCH = TOP / "host" / "params" / "mismatch.json"
+ASYMMETRIC = TOP / "host" / "params" / "asymmetric.json"
 CYCLE_RATE = 2000.0  # Hz: the control cycle in this suite (see above)
 RATE = 1000.0  # setpoints per second
 DURATION_S = 0.3
@@ -60,6 +62,8 @@ def closed_run(  # noqa: PLR0913
     plant_params: Path = PARAMS,
     plant_args: tuple[str, ...] = (),
     hold_s: float = 0.0,
+    trajectory: str = "coning",
+    params: Path = PARAMS,
 ) -> Run:
     plant = _plant_program()
     if not os.access(plant, os.X_OK):
@@ -74,7 +78,8 @@ def closed_run(  # noqa: PLR0913
         plant_args=plant_args,
         hold_s=hold_s,
     )
-    cfg = replace(hil.config("coning", variant, RATE, DURATION_S), closed_loop=cl)
+    base_cfg = hil.config(trajectory, variant, RATE, DURATION_S)
+    cfg = replace(base_cfg, params=params, closed_loop=cl)
     return hil.run(cfg, out)
 
 
@@ -187,3 +192,63 @@ def test_a_fault_of_one_axis_faults_its_drive_and_the_hold_runs_on_the_plant(
         assert len({s.theta_meas for s in held}) == 1, [s.theta_meas for s in held][:5]
     # The drive says so: its Servo_N frames after the fault carry the hold flag, FF off.
     assert held and all(s.hold and not s.ff_torque for s in held), run.table
+
+
+def faded_sines_file(path: Path, duration_s: float, rate_hz: float = RATE) -> Path:
+    """A trajectory file of three sines per axis times the septic fade-in s(t / 0.1 s) =
+    35 x^4 - 84 x^5 + 70 x^6 - 20 x^7 (from rest: phi and its first three derivatives 0 at
+    t = 0), its derivatives by the product rule, one row per setpoint."""
+    amp = ((0.02, 0.015, 0.01), (0.018, 0.012, 0.01), (0.04, 0.03, 0.02))  # rad
+    freq = ((0.7, 1.3, 2.1), (0.9, 1.7, 2.5), (0.5, 1.1, 1.9))  # Hz
+    phase = ((0.3, 1.1, 2.0), (0.7, 2.3, 0.4), (1.5, 0.2, 2.9))  # rad
+    fade = 0.1  # s
+    head = ["t"] + [f"{d}phi_{a}" for d in ("", "d", "dd", "ddd") for a in "xyz"]
+    lines = [",".join(head)]
+    for k in range(round(duration_s * rate_hz) + 1):
+        t = k / rate_hz
+        x = min(t / fade, 1.0)
+        s = (
+            x**4 * (35 - 84 * x + 70 * x**2 - 20 * x**3),
+            x**3 * (140 - 420 * x + 420 * x**2 - 140 * x**3) / fade,
+            x**2 * (420 - 1680 * x + 2100 * x**2 - 840 * x**3) / fade**2,
+            x * (840 - 5040 * x + 8400 * x**2 - 4200 * x**3) / fade**3,
+        )
+        cols: list[list[float]] = [[], [], [], []]
+        for axis in range(3):
+            g = [0.0, 0.0, 0.0, 0.0]
+            for a, f, p in zip(amp[axis], freq[axis], phase[axis], strict=True):
+                w = 2.0 * math.pi * f
+                sn, cs = math.sin(w * t + p), math.cos(w * t + p)
+                g = [g[0] + a * sn, g[1] + a * w * cs, g[2] - a * w**2 * sn, g[3] - a * w**3 * cs]
+            cols[0].append(s[0] * g[0])
+            cols[1].append(s[1] * g[0] + s[0] * g[1])
+            cols[2].append(s[2] * g[0] + 2 * s[1] * g[1] + s[0] * g[2])
+            cols[3].append(s[3] * g[0] + 3 * s[2] * g[1] + 3 * s[1] * g[2] + s[0] * g[3])
+        lines.append(",".join([f"{t:.6f}"] + [f"{v:.17g}" for c in cols for v in c]))
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return path
+
+
+@pytest.mark.parametrize(
+    ("variant", "params"),
+    [(Variant.F32, PARAMS), (Variant.Q31, ASYMMETRIC)],
+    ids=["f32-default", "q31-asymmetric"],
+)
+def test_a_trajectory_file_passes_every_check_to_its_last_setpoint(
+    hil: Hil, tmp_path: Path, variant: Variant, params: Path
+) -> None:
+    # The stream's end: the last status is the drive's extrapolation half a cycle past the
+    # last knot (docs/servo.md), which the checker expects; a file's reference holds its last
+    # row there, so before the checker knew the rule, q, qd, qdd and tau failed at that status.
+    traj = faded_sines_file(tmp_path / "faded.csv", DURATION_S)
+    run = closed_run(
+        hil, tmp_path / "run", "off", variant, trajectory=str(traj), params=params,
+        plant_params=params,
+    )  # fmt: skip
+    assert run.verdict.passed, run.table
+    last = (len(run.plan.time_us) - 1) * 1e-3 + 0.5 / CYCLE_RATE
+    q_rows = [r for r in run.verdict.rows if r.check == "q"]
+    assert len(q_rows) == 3
+    # The last status is among those judged: its time is in every series.
+    for node in (1, 2, 3):
+        assert run.verdict.series[(node, "q")].t[-1] == pytest.approx(last, abs=1e-9)

@@ -43,9 +43,17 @@ exited 0 and refused or missed no frame ("plant"); and the plant's log against t
 inverse dynamics ("plant_dynamics", pm3r_hil.closed_loop: applied plus friction torque equals
 the model's torque at the logged state, to 1e-6 of the motor's peak torque). The values above
 are those of the drives' core at the commanded state, which the closed loop does not change,
-except in time: the core runs at the middle of each control cycle (t + T/2, T the cycle), where
-the torque held over the cycle serves best, so a closed-loop status at t is checked against
-the reference at t + T/2.
+except in time: the core runs at the middle of each control cycle (t + T/2, T the cycle, T/2 in
+whole microseconds as the drive takes it), where the torque held over the cycle serves best, so
+a closed-loop status at t is checked against the reference at t + T/2. Past its newest knot a
+drive does not know the trajectory: it computes that knot's own Taylor series to its jerk
+(`past_newest_knot`; further than T/2 past it, an underrun, it holds the knot). In lockstep the
+newest knot at a status is always its own setpoint, so every closed-loop status is checked
+against the reference at that setpoint so extrapolated to t + T/2 (`setpoints_at`); in real
+time, at the trajectory's t + T/2 inside the stream and at the last setpoint's extrapolation
+past it. (The trajectory itself is no stand-in there: a trajectory file holds its last row
+beyond its end, and next to a sharp start the Taylor series and the file's interpolation
+part by more than the tolerance at a 2 kHz cycle.)
 """
 
 from __future__ import annotations
@@ -59,9 +67,9 @@ import numpy as np
 
 from pm3r_hil.closed_loop import DynamicsCheck
 from pm3r_hil.protocol import Compact, DriveState, FaultCode, OutputMode, Profile, Status, Variant
-from pm3r_hil.reference import BODY_NAMES, CAUSE_NAMES, Expected
+from pm3r_hil.reference import BODY_NAMES, CAUSE_NAMES, Expected, Setpoint
 from pm3r_hil.results import FloatArray
-from pm3r_hil.runner import RunRecord, fault_summary
+from pm3r_hil.runner import Plan, RunRecord, fault_summary
 
 QUANTITIES: Final = ("q", "qd", "qdd", "tau")
 UNITS: Final = {"q": "m", "qd": "m/s", "qdd": "m/s^2", "tau": "N*m"}
@@ -139,6 +147,81 @@ class Verdict:
 
 
 ReferenceAt = Callable[[Sequence[float]], Expected]
+# The reference at given setpoints: times (s) and phi, dphi, ddphi, dddphi as (n, 3) arrays.
+SetpointsAt = Callable[[Sequence[float], FloatArray, FloatArray, FloatArray, FloatArray], Expected]
+
+
+def past_newest_knot(knot: Setpoint, dt_s: float) -> Setpoint:
+    """What a drive computes dt_s past its newest knot (pm3r_drive_knot_extrapolate and its q31
+    twin, docs/servo.md): the knot's Taylor series with its jerk held, phi to dt^3, dphi to
+    dt^2, ddphi to dt, dddphi the knot's. Exact for a cubic phi(t)."""
+    phi, v, a, j = (
+        np.asarray(x, dtype=np.float64) for x in (knot.phi, knot.dphi, knot.ddphi, knot.dddphi)
+    )
+    return Setpoint(
+        phi + dt_s * (v + dt_s * (a / 2.0 + dt_s * j / 6.0)),
+        v + dt_s * (a + dt_s * j / 2.0),
+        a + dt_s * j,
+        j.copy(),
+    )
+
+
+def _wrapped_diff(a_us: int, b_us: int) -> int:
+    """a - b for a status's 32-bit time_us against a setpoint's time: the nearest difference
+    modulo 2^32 (signed)."""
+    return (a_us - b_us + 0x80000000) % 0x100000000 - 0x80000000
+
+
+def _closed_loop_expected(
+    plan: Plan,
+    status: Mapping[int, Status],
+    ks: Sequence[int],
+    expected: Expected,
+    models: tuple[ReferenceAt, SetpointsAt | None],
+) -> tuple[FloatArray, dict[str, FloatArray]]:
+    """The times (s) and the reference each closed-loop status of ks must carry, (n, 3) per
+    quantity, at its t + T/2 (T/2 in whole us, the drive's cycle_period_us / 2), by the drive's
+    rule past its newest knot (past_newest_knot up to T/2 past it, the knot held beyond).
+    Lockstep: the newest knot is the status's own setpoint (the next is not sent before the
+    statuses came), so every status is judged so. Real time: the drive has the setpoints of
+    its lead, and t + T/2 lies inside the stream, where its interpolation is the trajectory
+    (the reference at t + T/2); only past the last setpoint does the rule apply."""
+    cl = plan.config.closed_loop
+    assert cl is not None
+    reference_at, setpoints_at = models
+    half_us = cl.cycle_us // 2
+    mids = np.array(
+        [plan.time_us[k] + _wrapped_diff(status[k].time_us, plan.time_us[k]) + half_us for k in ks],
+        dtype=np.int64,
+    )
+    lockstep = plan.config.timing == "lockstep"
+    last = len(plan.time_us) - 1
+    knots = np.array([k if lockstep else last for k in ks], dtype=np.intp)
+    knot_us = np.array([plan.time_us[i] for i in knots], dtype=np.int64)
+    past = np.flatnonzero(mids > knot_us)
+    inside = np.flatnonzero(mids <= knot_us)
+    out = {name: np.empty((mids.size, 3)) for name in QUANTITIES}
+    if inside.size:
+        at = reference_at([float(mids[i]) / 1e6 for i in inside])
+        for name in QUANTITIES:
+            out[name][inside] = getattr(at, name)
+    if past.size:
+        if setpoints_at is None:
+            raise ValueError("check: a closed-loop status past its newest knot needs setpoints_at")
+        sps = []
+        for i in past:
+            k, dt_us = int(knots[i]), int(mids[i] - knot_us[i])
+            knot = Setpoint(
+                expected.phi[k], expected.dphi[k], expected.ddphi[k], expected.dddphi[k]
+            )
+            sps.append(past_newest_knot(knot, dt_us / 1e6 if dt_us <= half_us else 0.0))
+        cols = [
+            np.array([getattr(sp, f) for sp in sps]) for f in ("phi", "dphi", "ddphi", "dddphi")
+        ]
+        at = setpoints_at([float(mids[i]) / 1e6 for i in past], *cols)
+        for name in QUANTITIES:
+            out[name][past] = getattr(at, name)
+    return mids.astype(np.float64) / 1e6, out
 
 
 def _valid_indices(record: RunRecord) -> list[int]:
@@ -228,12 +311,14 @@ def check(
     expected: Expected,
     reference_at: ReferenceAt | None = None,
     plant_dynamics: DynamicsCheck | None = None,
+    setpoints_at: SetpointsAt | None = None,
 ) -> Verdict:
     """All rows of the table. expected is the reference at the plan's setpoint times (the
     compact profile: at the setpoints as decoded); reference_at evaluates it at other times, for
     statuses whose time is not their setpoint's (real time); without it such a status fails.
     plant_dynamics: a closed-loop run's plant log against the reference (its row fails if a
-    closed-loop run has none)."""
+    closed-loop run has none). setpoints_at: the reference at given setpoints, for closed-loop
+    statuses past the stream's last setpoint (ValueError if one is and it is not given)."""
     plan = record.plan
     tol = TOLERANCES[plan.config.variant]
     valid = _valid_indices(record)
@@ -261,10 +346,12 @@ def check(
         cl = plan.config.closed_loop
         if cl is not None and reference_at is not None:
             # Closed loop: the core runs at the middle of each control cycle (the torque is
-            # held over the cycle), so a status at t carries the values at t + T/2.
-            t_eval = t_got + cl.cycle_us / 2e6
-            at = reference_at(list(t_eval))
-            expected_rows = {name: getattr(at, name)[:, axis] for name in QUANTITIES}
+            # held over the cycle), so a status at t carries the values at t + T/2; past the
+            # last setpoint, those of the drive's extrapolation.
+            t_eval, cols = _closed_loop_expected(
+                plan, status, ks, expected, (reference_at, setpoints_at)
+            )
+            expected_rows = {name: cols[name][:, axis] for name in QUANTITIES}
         elif off_time.size and reference_at is not None:
             # Real time: the drive's values are at its own cycle's time.
             at = reference_at(list(t_got))

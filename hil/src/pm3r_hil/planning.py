@@ -77,6 +77,32 @@ def expected_at(
     return ref.expected(params, traj, times, wrench=wrench)
 
 
+class SetpointsEvaluator:
+    """The reference at given setpoints with the run's wrench (the checker's setpoints_at: the
+    closed loop's statuses past the last setpoint, at the drive's extrapolation of it)."""
+
+    def __init__(self, ref: Reference, params: ParamsStruct, wrench: Wrench | None) -> None:
+        self._ref, self._params, self._wrench = ref, params, wrench
+
+    def __call__(
+        self,
+        times: Sequence[float],
+        phi: FloatArray,
+        dphi: FloatArray,
+        ddphi: FloatArray,
+        dddphi: FloatArray,
+    ) -> Expected:
+        return self._ref.expected_at_setpoints(
+            self._params,
+            times,
+            phi=phi,
+            dphi=dphi,
+            ddphi=ddphi,
+            dddphi=dddphi,
+            wrench=self._wrench,
+        )
+
+
 def make_plan(
     ref: Reference, params: ParamsStruct, protocol: Protocol, cfg: RunConfig
 ) -> tuple[Plan, Expected]:

@@ -48,7 +48,7 @@ from pm3r_hil.exchange import (
 )
 from pm3r_hil.locations import LocationError, default_drive_path, default_plant_path
 from pm3r_hil.logs import add_verbosity_options, verbosity_argv
-from pm3r_hil.planning import expected_at, make_plan
+from pm3r_hil.planning import SetpointsEvaluator, expected_at, make_plan
 from pm3r_hil.protocol import Profile, Protocol, ProtocolError, Variant, Vec3, Wrench, package_data
 from pm3r_hil.realtime import JITTER_MS_NATIVE, JITTER_MS_VM
 from pm3r_hil.reference import (
@@ -723,7 +723,11 @@ def conclude(args: argparse.Namespace, prep: Prepared, record: RunRecord, out_di
 
     closed = analyse_closed_loop(prep, record) if cfg.closed_loop is not None else None
     verdict = check(
-        record, prep.expected, reference_at, closed.dynamics if closed is not None else None
+        record,
+        prep.expected,
+        reference_at,
+        closed.dynamics if closed is not None else None,
+        SetpointsEvaluator(prep.ref, prep.params, cfg.wrench),
     )
     files = write_logs(record, out_dir)
     if not args.no_plots:
