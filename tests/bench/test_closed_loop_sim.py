@@ -62,3 +62,24 @@ def test_bad_options_are_refused_with_exit_2(args: tuple[str, ...]) -> None:
     code, doc, err = _sim(*args)
     assert code == 2 and doc == {}
     assert err.strip()
+
+
+@pytest.mark.parametrize(
+    ("variant", "params"), [("f32", "default"), ("q31", "asymmetric")], ids=["f32", "q31"]
+)
+def test_arming_on_a_moving_axis_is_bumpless(variant: str, params: str) -> None:
+    # The plant starts at coning's first sample, at its speed (the motors at up to 145 rad/s);
+    # the drives arm on it with their speed estimate and integral seeded (pm3r_servo_arm). The
+    # whole run's RMS following error must be within 2x of that from 0.1 s on (before the
+    # seeding it was 85x: the first cycles' estimate of 0 kicked the torque to its limit).
+    machine = TOP / "host" / "params" / f"{params}.json"
+    code, doc, err = _sim(
+        "--params", str(machine), "--trajectory", "coning", "--duration", "0.3",
+        "--ff", "on", "--variant", variant, "--settle", "0.1",
+    )  # fmt: skip
+    assert code == 0, err
+    whole, settled = doc["following_error_rad"]["rms"], doc["following_error_settled_rad"]["rms"]
+    assert all(w <= 2.0 * s for w, s in zip(whole, settled, strict=True)), (whole, settled)
+    # ... and the loop follows at all (not a vacuous ratio of two large errors): within 50
+    # encoder counts (2 pi / 2^20 rad each) over the whole run.
+    assert max(whole) < 50 * 6.0e-6, whole

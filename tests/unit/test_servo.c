@@ -703,6 +703,108 @@ static void test_init_refusals(void **s)
     assert_int_equal(pm3r_servo_init_q31(&sq, &big), PM3R_SERVO_ERR_RANGE);
 }
 
+/* Arming on a moving axis (bumpless transfer). One case: arm (1) or plain reset (0), f32 or
+ * q31, the axis starting at theta0 = 0 and omega0, the reference of that motion exactly
+ * (theta_cmd = omega0 t, omega_cmd = omega0), FF as given with tau_core, a constant load.
+ * Returns the first cycle's torque; *worst the largest |following error| over n cycles. */
+static double arm_case(int arm, int q31, double omega0, int ff_torque, double tau_core, double load,
+                       int n, double *worst)
+{
+    const pm3r_servo_params p = params(5.25e-5, PM3R_SERVO_CPR_MAX);
+    axis a = {p.inertia, p.period, 0.0, omega0, load, p.encoder_cpr};
+    pm3r_servo_instance_f32 sf;
+    pm3r_servo_instance_q31 sq;
+    assert_int_equal(pm3r_servo_init_f32(&sf, &p), PM3R_SERVO_OK);
+    assert_int_equal(pm3r_servo_init_q31(&sq, &p), PM3R_SERVO_OK);
+    pm3r_servo_set_ff_f32(&sf, (uint8_t)ff_torque, 0u);
+    pm3r_servo_set_ff_q31(&sq, (uint8_t)ff_torque, 0u);
+    if (arm) {
+        pm3r_servo_arm_f32(&sf, axis_count(&a));
+        pm3r_servo_arm_q31(&sq, axis_count(&a));
+    } else {
+        pm3r_servo_reset_f32(&sf, axis_count(&a));
+        pm3r_servo_reset_q31(&sq, axis_count(&a));
+    }
+    double first = 0.0;
+    *worst = 0.0;
+    for (int k = 0; k < n; ++k) {
+        const double t = (double)k * p.period;
+        double tau, err;
+        if (q31) {
+            const pm3r_servo_ref_q31 r = {(int32_t)nearbyint(ldexp(omega0 * t, PM3R_SQF_ANGLE)),
+                                          (int32_t)nearbyint(ldexp(omega0, PM3R_SQF_SPEED)),
+                                          (int32_t)nearbyint(ldexp(omega0, PM3R_SQF_SPEED)),
+                                          (int32_t)nearbyint(ldexp(tau_core, PM3R_SQF_TORQUE))};
+            pm3r_servo_out_q31 o;
+            pm3r_servo_step_q31(&sq, &r, axis_count(&a), &o);
+            tau = ldexp((double)o.tau, -PM3R_SQF_TORQUE);
+            err = ldexp((double)o.following_error, -PM3R_SQF_ANGLE);
+        } else {
+            const pm3r_servo_ref_f32 r = {(float)(omega0 * t), (float)omega0, (float)omega0,
+                                          (float)tau_core};
+            pm3r_servo_out_f32 o;
+            pm3r_servo_step_f32(&sf, &r, axis_count(&a), &o);
+            tau = (double)o.tau;
+            err = (double)o.following_error;
+        }
+        if (k == 0) {
+            first = tau;
+        }
+        *worst = fmax(*worst, fabs(err));
+        axis_hold(&a, tau);
+    }
+    return first;
+}
+
+/* Armed on an axis already turning at 20 rad/s along its reference (no load, tau_core 0, FF
+ * on): the seeded speed estimate is the axis' own, so the loops see no error and the axis goes
+ * on as it was; the torque stays at the encoder's noise (a speed quantum of 2 pi / (2^24 T) =
+ * 3.7e-3 rad/s times Kv = 0.033 N*m*s/rad is 1.2e-4 N*m) and the error within a few counts
+ * (3.7e-7 rad each). With a plain reset the first estimate is 0: the velocity loop sees
+ * 20 rad/s of error, a kick of Kv 20 = 0.66 N*m, and the axis is jerked off its path. */
+static void test_arm_on_a_moving_axis(void **s)
+{
+    (void)s;
+    for (int q31 = 0; q31 <= 1; ++q31) {
+        double worst_arm, worst_reset;
+        const double first_arm = arm_case(1, q31, 20.0, 1, 0.0, 0.0, 2000, &worst_arm);
+        const double first_reset = arm_case(0, q31, 20.0, 1, 0.0, 0.0, 2000, &worst_reset);
+        if (!(fabs(first_arm) < 1e-3 && worst_arm < 2e-6)) {
+            fail_msg("%s armed: first torque %.3g N*m, worst error %.3g rad", q31 ? "q31" : "f32",
+                     first_arm, worst_arm);
+        }
+        if (!(fabs(first_reset) > 0.5 && worst_reset > 100.0 * worst_arm)) {
+            fail_msg("%s reset: first torque %.3g N*m, worst error %.3g rad", q31 ? "q31" : "f32",
+                     first_reset, worst_reset);
+        }
+    }
+}
+
+/* Armed with the torque FF off on an axis at rest under a constant 0.5 N*m load that the core's
+ * tau (0.5 N*m) stands for: the integral starts at that tau (the model torque the switched-off
+ * FF does not carry), so the first torque holds the load and the axis does not sag (error
+ * within a few counts); a plain reset starts the integral at 0 and the load drops the axis
+ * until the integral has taken it over. With the FF on, the FF carries it and the seed is 0:
+ * the first torque is the FF's 0.5 N*m either way. */
+static void test_arm_seeds_the_integral(void **s)
+{
+    (void)s;
+    for (int q31 = 0; q31 <= 1; ++q31) {
+        double worst_arm, worst_reset, worst_on;
+        const double first_arm = arm_case(1, q31, 0.0, 0, 0.5, -0.5, 2000, &worst_arm);
+        (void)arm_case(0, q31, 0.0, 0, 0.5, -0.5, 2000, &worst_reset);
+        const double first_on = arm_case(1, q31, 0.0, 1, 0.5, -0.5, 2000, &worst_on);
+        if (!(fabs(first_arm - 0.5) < 1e-4 && worst_arm < 2e-6 && worst_reset > 100.0 * worst_arm)) {
+            fail_msg("%s FF off: armed first torque %.6g N*m, worst %.3g rad; reset worst %.3g rad",
+                     q31 ? "q31" : "f32", first_arm, worst_arm, worst_reset);
+        }
+        if (!(fabs(first_on - 0.5) < 1e-4 && worst_on < 2e-6)) {
+            fail_msg("%s FF on: first torque %.6g N*m, worst %.3g rad", q31 ? "q31" : "f32", first_on,
+                     worst_on);
+        }
+    }
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -720,6 +822,8 @@ int main(void)
         cmocka_unit_test(test_q31_tanh),
         cmocka_unit_test(test_f32_q31_agree),
         cmocka_unit_test(test_init_refusals),
+        cmocka_unit_test(test_arm_on_a_moving_axis),
+        cmocka_unit_test(test_arm_seeds_the_integral),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -155,6 +155,7 @@ typedef struct pm3r_servo_instance_f32 {
     float s_torque, s_friction; /* the FF switches' positions, 0..1 */
     uint8_t ff_torque, ff_friction; /* their targets */
     uint8_t hold;              /* 1: holding theta_hold, FF off */
+    uint8_t seed;              /* 1: armed, the next following step seeds (pm3r_servo_arm) */
     float theta_hold;          /* rad */
 } pm3r_servo_instance_f32;
 
@@ -178,6 +179,7 @@ typedef struct pm3r_servo_instance_q31 {
     pm3r_q_unit s_torque, s_friction;
     uint8_t ff_torque, ff_friction;
     uint8_t hold;
+    uint8_t seed;
     pm3r_q_sangle theta_hold;
 } pm3r_servo_instance_q31;
 
@@ -198,6 +200,16 @@ int pm3r_servo_init_q31(pm3r_servo_instance_q31 *s, const pm3r_servo_params *p);
  * hold, each FF switch at its target. */
 void pm3r_servo_reset_f32(pm3r_servo_instance_f32 *s, int32_t count);
 void pm3r_servo_reset_q31(pm3r_servo_instance_q31 *s, int32_t count);
+
+/* Bumpless transfer: reset, and the next step, if it follows a reference (not a hold), takes
+ * the reference's speed omega (at t_k - T/2) for its speed estimate, where one count has no
+ * difference yet and an estimate of 0 on an axis already turning would kick the torque
+ * towards the limit; and it starts the integral at the model torque that the feedforward as
+ * switched does not carry, (1 - s_t) tau + (1 - s_f) friction (0 with both on), within the
+ * peak, so that the first torque is the model's whatever the switches. A step in the hold
+ * drops the seed. The drive arms with it (docs/servo.md). */
+void pm3r_servo_arm_f32(pm3r_servo_instance_f32 *s, int32_t count);
+void pm3r_servo_arm_q31(pm3r_servo_instance_q31 *s, int32_t count);
 
 /* The safe state: from now on the loops hold the angle of the last count read, at rest, with
  * both FF terms off at once (the integral is kept: it holds the load). */

@@ -313,12 +313,12 @@ static void loop_reset(pm3r_drive *d, int32_t count)
 {
 #if PM3R_DRIVE_HAVE_Q31
     if (running_q31(d)) {
-        pm3r_servo_reset_q31(&d->loop.q31, count);
+        pm3r_servo_arm_q31(&d->loop.q31, count);
         return;
     }
 #endif
 #if PM3R_DRIVE_HAVE_F32
-    pm3r_servo_reset_f32(&d->loop.f32, count);
+    pm3r_servo_arm_f32(&d->loop.f32, count);
 #endif
 }
 
@@ -850,7 +850,8 @@ static int closed_step(pm3r_drive *d, uint32_t t, int status)
         return hold_cycle(d);
     }
     if (!d->loop_armed || !d->loop_tracking) {
-        /* The first cycle that follows: from the angle just read, integral 0. */
+        /* The first cycle that follows: from the angle just read, armed bumplessly (its speed
+         * estimate and integral seeded from the reference: pm3r_servo_arm). */
         loop_reset(d, d->count);
         d->loop_armed = 1u;
         d->loop_tracking = 1u;

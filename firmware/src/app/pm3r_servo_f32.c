@@ -46,7 +46,14 @@ void pm3r_servo_reset_f32(pm3r_servo_instance_f32 *s, int32_t count)
     s->s_torque = s->ff_torque ? 1.0f : 0.0f;
     s->s_friction = s->ff_friction ? 1.0f : 0.0f;
     s->hold = 0u;
+    s->seed = 0u;
     s->theta_hold = 0.0f;
+}
+
+void pm3r_servo_arm_f32(pm3r_servo_instance_f32 *s, int32_t count)
+{
+    pm3r_servo_reset_f32(s, count);
+    s->seed = 1u;
 }
 
 void pm3r_servo_hold_f32(pm3r_servo_instance_f32 *s)
@@ -91,7 +98,9 @@ void pm3r_servo_step_f32(pm3r_servo_instance_f32 *s, const pm3r_servo_ref_f32 *r
     const int32_t dcount = (int32_t)((uint32_t)count - (uint32_t)s->count_prev);
     s->count_prev = count;
     const float theta = (float)count * s->rad_per_count;
-    const float omega = (float)dcount * s->speed_per_count;
+    float omega = (float)dcount * s->speed_per_count;
+    const uint8_t seed = s->seed;
+    s->seed = 0u;
 
     float theta_cmd, omega_cmd, tau_ff = 0.0f;
     if (s->hold || ref == NULL) {
@@ -105,6 +114,10 @@ void pm3r_servo_step_f32(pm3r_servo_instance_f32 *s, const pm3r_servo_ref_f32 *r
         const float w = ref->omega_mid;
         const float friction = s->coulomb * tanhf(w * s->inv_omega_s) + s->viscous * w;
         tau_ff = s->s_torque * ref->tau + s->s_friction * friction;
+        if (seed) {
+            omega = ref->omega;
+            s->integral = clampf(ref->tau + friction - tau_ff, s->torque_peak);
+        }
     }
     const float e_cmd = theta_cmd - theta;
     const uint8_t over = (uint8_t)(!s->hold && ref != NULL && fabsf(e_cmd) > s->following_error_max);

@@ -116,7 +116,14 @@ void pm3r_servo_reset_q31(pm3r_servo_instance_q31 *s, int32_t count)
     s->s_torque = s->ff_torque ? (INT32_C(1) << PM3R_SQF_UNIT) : 0;
     s->s_friction = s->ff_friction ? (INT32_C(1) << PM3R_SQF_UNIT) : 0;
     s->hold = 0u;
+    s->seed = 0u;
     s->theta_hold = 0;
+}
+
+void pm3r_servo_arm_q31(pm3r_servo_instance_q31 *s, int32_t count)
+{
+    pm3r_servo_reset_q31(s, count);
+    s->seed = 1u;
 }
 
 void pm3r_servo_hold_q31(pm3r_servo_instance_q31 *s)
@@ -161,7 +168,9 @@ void pm3r_servo_step_q31(pm3r_servo_instance_q31 *s, const pm3r_servo_ref_q31 *r
     const int32_t dcount = (int32_t)((uint32_t)count - (uint32_t)s->count_prev);
     s->count_prev = count;
     const int32_t theta = sat32(mul_scale(count, s->angle_per_count));
-    const int32_t omega = sat32(mul_scale(dcount, s->speed_per_count));
+    int32_t omega = sat32(mul_scale(dcount, s->speed_per_count));
+    const uint8_t seed = s->seed;
+    s->seed = 0u;
 
     int32_t theta_cmd, omega_cmd;
     int64_t tau_ff = 0;
@@ -180,6 +189,13 @@ void pm3r_servo_step_q31(pm3r_servo_instance_q31 *s, const pm3r_servo_ref_q31 *r
                                  mul_shift(s->viscous, ref->omega_mid, 25);
         tau_ff = mul_shift(s->s_torque, ref->tau, 30) +
                  mul_shift(s->s_friction, sat32(friction), 30);
+        if (seed) {
+            /* The model torque the switches leave out, Q10.21, into the integral's 2^-45. */
+            const int64_t rest = (int64_t)ref->tau + sat32(friction) - tau_ff;
+            const int64_t peak = s->torque_peak;
+            omega = ref->omega;
+            s->integral = (rest > peak ? peak : rest < -peak ? -peak : rest) * (INT64_C(1) << 24);
+        }
     }
     const int32_t e_cmd = sat32((int64_t)theta_cmd - (int64_t)theta);
     const uint8_t over = (uint8_t)(!s->hold && ref != NULL &&
