@@ -41,6 +41,7 @@ from types import ModuleType
 from typing import Any, Final
 
 from pm3r_hil.canlog import read_candump
+from pm3r_hil.runner import FROM_REST_S, from_rest
 
 TOOLS: Final = Path(__file__).resolve().parent
 TOP: Final = TOOLS.parent
@@ -658,10 +659,10 @@ def _case_row(case: Mapping[str, Any]) -> dict[str, Any]:
         "plant": Path(case["plant_params"]).name if case.get("plant_params") else "default.json",
         "kp": case.get("kp"),
         "substeps": case.get("substeps"),
-        "rms_off": rms("off_settled"),
-        "rms_on": rms("on_settled"),
+        "rms_off": rms("off"),
+        "rms_on": rms("on"),
         "ratio": case["ratio"],
-        "ratio_whole_run": case.get("ratio_whole_run") or [None] * 3,
+        "ratio_settled": case.get("ratio_settled") or [None] * 3,
         "checks_passed": bool(case["passed"]),
     }
 
@@ -721,12 +722,13 @@ def _sim_cases(
                 **case,
                 **docs,
                 **settled,
+                # The headline: the whole run, from rest.
                 "ratio": _ratio(
+                    rms(docs["off"], "following_error_rad"), rms(docs["on"], "following_error_rad")
+                ),
+                "ratio_settled": _ratio(
                     rms(docs["off"], "following_error_settled_rad"),
                     rms(docs["on"], "following_error_settled_rad"),
-                ),
-                "ratio_whole_run": _ratio(
-                    rms(docs["off"], "following_error_rad"), rms(docs["on"], "following_error_rad")
                 ),
                 "passed": all(d["exit"] == 0 for d in docs.values()),
             }
@@ -749,16 +751,18 @@ def closed_loop(out: Path, args: argparse.Namespace) -> dict[str, Any]:
     compare` (three calls, one VM boot each)."""
     if args.drive is None or not Path(args.drive).is_file():
         return {"measured": False, "reason": "pm3r-drive is not built in this tree"}
+    # Every closed-loop run starts from rest at home: the trajectory faded in (from_rest).
     goal_cases = [
-        {"trajectory": t, "plant_params": str(p), "kp": None, "substeps": None}
+        {"trajectory": from_rest(t), "plant_params": str(p), "kp": None, "substeps": None}
         for t in CL_TRAJECTORIES
         for p in (DEFAULT_MACHINE, MISMATCH)
     ]
     kp_cases = [
-        {"trajectory": "coning", "plant_params": None, "kp": k, "substeps": None} for k in CL_KP
+        {"trajectory": from_rest("coning"), "plant_params": None, "kp": k, "substeps": None}
+        for k in CL_KP
     ]
     step_cases = [
-        {"trajectory": t, "plant_params": None, "kp": None, "substeps": n}
+        {"trajectory": from_rest(t), "plant_params": None, "kp": None, "substeps": n}
         for t in CL_TRAJECTORIES
         for n in CL_SUBSTEPS
     ]
@@ -1005,9 +1009,8 @@ def render_closed_loop(doc: Mapping[str, Any]) -> list[str]:
         f"**Closed loop** ({c['how']}: three {c['variant']} drives on the plant, "
         f"{c['rate_hz']:g} Hz setpoints, control cycle {c['cycle_us']} us, "
         f"{c['duration_s']:g} s per run, default gains; {where}). RMS following error (rad at "
-        f"the motor) with feedforward over without, per axis, from t = {c['settle_s']:g} s on "
-        "(after the loops' start on a machine already moving at the trajectory's speed); the "
-        "whole run's beside it:",
+        f"the motor) with feedforward over without, per axis, over the whole run from rest (the "
+        f"trajectory faded in over {FROM_REST_S:g} s); from t = {c['settle_s']:g} s on beside it:",
         "",
     ]
     rows = []
@@ -1017,13 +1020,13 @@ def render_closed_loop(doc: Mapping[str, Any]) -> list[str]:
                 r["trajectory"],
                 r["plant"],
                 _ratios_text(r["ratio"]),
-                _ratios_text(r["ratio_whole_run"]),
+                _ratios_text(r["ratio_settled"]),
                 f"1/{1 / r['goal']:.0f}",
                 "met" if r["met"] else "**MISSED**",
             ]
         )
     lines += table(
-        ["trajectory", "plant", "ratio per axis", "whole run", "goal", "verdict"], rows, "llllll"
+        ["trajectory", "plant", "ratio per axis", "settled", "goal", "verdict"], rows, "llllll"
     )
     lines.append("")
     sweep = [

@@ -4,8 +4,10 @@
 
 #include <cmath>
 #include <cstdint>
+#include <cstdlib>
 #include <fstream>
 #include <sstream>
+#include <utility>
 #include <vector>
 #include <algorithm>
 
@@ -304,6 +306,33 @@ const Builtin kBuiltins[] = {
     {"singularity_approach", "septic yaw from home towards 0.6 rad in 2 s: crosses the direct singularity at 0.395 rad, the guard must trip first"},
 };
 
+// "from_rest:S:SPEC": SPEC faded in from rest at phi = 0 (the home orientation of every machine
+// file here) over S seconds, phi(t) = s(t / S) phi_SPEC(t) with the septic s above (0 to 1, its
+// first three derivatives 0 at both ends), the derivatives by the product rule: at t = 0 phi
+// and its first three derivatives are 0, from t = S on the trajectory is SPEC's own, and the
+// jerk is continuous throughout. A closed-loop run from rest: the plant starts at home, still.
+class FromRest final : public Trajectory {
+public:
+    FromRest(std::unique_ptr<Trajectory> inner, double fade) : inner_(std::move(inner)), fade_(fade) {}
+    double duration() const override { return inner_->duration(); }
+    double start() const override { return inner_->start(); }
+    void sample(double t, double d[4][3]) const override {
+        double g[4][3] = {};
+        inner_->sample(t, g);
+        double s[4];
+        septic(t / fade_, s);
+        for (int n = 1; n < 4; ++n) s[n] *= std::pow(fade_, -n);
+        static const double binom[4][4] = {{1, 0, 0, 0}, {1, 1, 0, 0}, {1, 2, 1, 0}, {1, 3, 3, 1}};
+        for (int n = 0; n < 4; ++n)
+            for (int k = 0; k < 3; ++k)
+                for (int m = 0; m <= n; ++m) d[n][k] += binom[n][m] * s[m] * g[n - m][k];
+    }
+
+private:
+    std::unique_ptr<Trajectory> inner_;
+    double fade_;
+};
+
 }  // namespace
 
 int builtin_count() { return static_cast<int>(sizeof kBuiltins / sizeof kBuiltins[0]); }
@@ -324,6 +353,16 @@ void Trajectory::at(double t, double phi[3], double dphi[3], double ddphi[3], do
 }
 
 std::unique_ptr<Trajectory> make_trajectory(const std::string &spec) {
+    const std::string fr = "from_rest:";
+    if (spec.compare(0, fr.size(), fr) == 0) {
+        const size_t colon = spec.find(':', fr.size());
+        const std::string num = spec.substr(fr.size(), colon == std::string::npos ? std::string::npos : colon - fr.size());
+        char *end = nullptr;
+        const double fade = std::strtod(num.c_str(), &end);
+        if (colon == std::string::npos || num.empty() || *end != '\0' || !(fade >= 1e-3 && fade <= 1e3))
+            throw TrajectoryError("from_rest:S:SPEC needs a fade time S of 0.001 to 1000 s and a trajectory, got '" + spec + "'");
+        return std::make_unique<FromRest>(make_trajectory(spec.substr(colon + 1)), fade);
+    }
     if (spec == "coning") return std::make_unique<Coning>();
     if (spec == "yaw_sweep") return std::make_unique<YawSweep>();
     if (spec == "point_to_point") return std::make_unique<PointToPoint>();
@@ -341,7 +380,8 @@ std::unique_ptr<Trajectory> make_trajectory(const std::string &spec) {
         return std::make_unique<FileTrajectory>(spec);
     std::string names;
     for (int i = 0; i < builtin_count(); ++i) names += std::string(i ? ", " : "") + kBuiltins[i].name;
-    throw TrajectoryError("unknown trajectory '" + spec + "' (built-ins: " + names + "; or a CSV file path)");
+    throw TrajectoryError("unknown trajectory '" + spec + "' (built-ins: " + names +
+                          "; or a CSV file path; from_rest:S:SPEC fades SPEC in from rest over S s)");
 }
 
 }  // namespace pm3r

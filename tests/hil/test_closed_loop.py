@@ -1,13 +1,12 @@
 """Closed loop over vcan: the drives' servo loops on pm3r-plant's encoders (its own bus, vcan1).
 
-Short runs (0.3 s of coning at 1 kHz setpoints) to keep the suite's time: the VM's TCG
+Short runs (0.3 s of coning from rest at 1 kHz setpoints) to keep the suite's time: the VM's TCG
 carries about 1,700 frames a second and every control cycle is four plant frames, so the
 control cycle here is CYCLE_RATE (slower than the drives' 10 kHz default; make bench measures
 the goals at 10 kHz). The goals are the issue's: RMS following error with the feedforward at
 most 1/20 of without on every axis, with a mismatched plant (tools/gen_mismatch.py: masses and
-inertias up to 10 % off, friction 30 %) at most 1/4; measured from SETTLE_S on, as
-closed_loop_settled in report.json (the plant starts at the trajectory's speed while the
-drives' loops start from rest: docs/closed_loop.md).
+inertias up to 10 % off, friction 30 %) at most 1/4; measured over the whole run, which starts
+from rest at home (coning faded in over FROM_REST_S: docs/closed_loop.md).
 
 Faults: a jammed chain and a frozen encoder each make the drive of that axis fault
 (FOLLOWING_ERROR) within FAULT_WITHIN_S of the fault's time; the stream then goes on for HOLD_S
@@ -32,7 +31,7 @@ from conftest import PARAMS, TOP, Hil, Run
 from pm3r_hil.bus import PLANT_CHANNEL
 from pm3r_hil.closed_loop import read_plant_log
 from pm3r_hil.protocol import DriveState, FaultCode, Variant
-from pm3r_hil.runner import ClosedLoop
+from pm3r_hil.runner import ClosedLoop, from_rest
 
 MISMATCH = TOP / "host" / "params" / "mismatch.json"
 ASYMMETRIC = TOP / "host" / "params" / "asymmetric.json"
@@ -44,7 +43,6 @@ GOAL_MISMATCH = 1.0 / 4.0
 FAULT_AT_S = 0.15  # s of plant time
 FAULT_WITHIN_S = 0.05  # the drive must fault this soon after (stated in docs/closed_loop.md)
 HOLD_S = 0.1
-SETTLE_S = 0.1  # the runs' closed_loop_settled (ClosedLoop.settle_s's default)
 
 
 def _plant_program() -> Path:
@@ -62,7 +60,7 @@ def closed_run(  # noqa: PLR0913
     plant_params: Path = PARAMS,
     plant_args: tuple[str, ...] = (),
     hold_s: float = 0.0,
-    trajectory: str = "coning",
+    trajectory: str = from_rest("coning"),
     params: Path = PARAMS,
 ) -> Run:
     plant = _plant_program()
@@ -84,10 +82,9 @@ def closed_run(  # noqa: PLR0913
 
 
 def rms(run: Run) -> list[float]:
-    """RMS following error per axis from SETTLE_S on."""
+    """RMS following error per axis over the whole run (from rest)."""
     assert run.closed is not None and run.closed.result is not None, run.table
-    settled = run.closed.result.since(SETTLE_S)
-    return [settled.following[n].rms for n in (1, 2, 3)]
+    return [run.closed.result.following[n].rms for n in (1, 2, 3)]
 
 
 def _ratios(off: Run, on: Run) -> list[float]:

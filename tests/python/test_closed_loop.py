@@ -499,10 +499,10 @@ def test_comparison_table() -> None:
         "cases": [
             {
                 "name": "coning",
-                "off_settled": {"following_error_rad": {"rms": [1e-3, 1e-3, 1e-3]}},
-                "on_settled": {"following_error_rad": {"rms": [1e-5, 4e-5, 6e-5]}},
+                "off": {"following_error_rad": {"rms": [1e-3, 1e-3, 1e-3]}},
+                "on": {"following_error_rad": {"rms": [1e-5, 4e-5, 6e-5]}},
                 "ratio": [0.01, 0.04, 0.06],
-                "ratio_whole_run": [0.5, 0.6, 0.7],
+                "ratio_settled": [0.5, 0.6, 0.7],
             }
         ],
     }

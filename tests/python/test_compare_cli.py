@@ -26,6 +26,8 @@ def test_each_run_is_the_run_of_the_same_options(tmp_path: Path) -> None:
     for ff in ("off", "on"):
         loop = ["--closed-loop", "--ff", ff, "--settle", "0.2", "--cycle-rate", "10000"]
         closed = parser.parse_args(["run", *common, *case_options, *loop])
+        # compare's closed-loop runs start from rest: the trajectory faded in over 0.2 s.
+        closed.trajectory = "from_rest:0.2:point_to_point"
         ns = run_namespace(args, case.trajectory, case, ff)
         assert _config(ns, tmp_path) == _config(closed, tmp_path)
 
@@ -43,3 +45,14 @@ def test_bus_options_follow_runs_rules(
     assert main(["compare", "--out", str(tmp_path / "out"), *options]) == 3
     assert message in capsys.readouterr().err
     assert not (tmp_path / "out").exists()
+
+
+def test_from_rest_zero_runs_the_trajectory_as_it_is(tmp_path: Path) -> None:
+    parser = _build_parser()
+    args = parser.parse_args(["compare", "--trajectory", "coning", "--from-rest", "0"])
+    (case,) = cases(args)
+    ns = run_namespace(args, case.trajectory, case, "on")
+    assert _config(ns, tmp_path).trajectory == "coning"
+    args = parser.parse_args(["compare", "--trajectory", "coning", "--from-rest", "0.5"])
+    ns = run_namespace(args, case.trajectory, case, "on")
+    assert _config(ns, tmp_path).trajectory == "from_rest:0.5:coning"

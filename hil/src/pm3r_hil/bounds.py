@@ -128,6 +128,7 @@ COMPARE_BOUNDS: Final[Mapping[str, Bound]] = {
     **_RUN_AND_COMPARE,
     "--vm-cycle-rate": _CYCLE_RATE,
     "--kp": _KP,
+    "--from-rest": Bound(0.0, 1000.0, "s", "from_rest:S:SPEC's fade time (0: no fade)"),
     "--goal": Bound(
         0.0,
         1.0,

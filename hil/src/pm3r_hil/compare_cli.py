@@ -46,7 +46,7 @@ from pm3r_hil.run_cli import (
     shared_option_names,
     use_locations,
 )
-from pm3r_hil.runner import DriveLaunch, RunError, RunRecord
+from pm3r_hil.runner import FROM_REST_S, DriveLaunch, RunError, RunRecord, from_rest
 
 log = logging.getLogger(__name__)
 # The issue's goal: RMS following error with the feedforward at most this fraction of without.
@@ -164,8 +164,18 @@ def add_compare_parser(commands: argparse._SubParsersAction[argparse.ArgumentPar
         B,
         default=0.1,
         metavar="S",
-        help_text="the ratios leave out the first S seconds of each run, the loops' start on a "
-        "machine already moving (0.1); the whole run's are shown beside them",
+        help_text="the settled ratios beside the whole run's leave out the first S seconds of "
+        "each run (0.1)",
+    )
+    add_bounded(
+        cmp,
+        "--from-rest",
+        B,
+        default=FROM_REST_S,
+        metavar="S",
+        help_text="the closed-loop runs start from rest: each trajectory faded in over S seconds "
+        f"(from_rest:S:NAME; {FROM_REST_S:g}; 0 runs it as it is, the plant starting at its "
+        "speed); the open-loop check streams the trajectory itself",
     )
     cmp.add_argument("--no-open-loop", action="store_true", help="skip the open-loop run")
     add_bounded(
@@ -210,6 +220,7 @@ def run_namespace(
     if case is not None:
         for name in ("duration", "plant", "cycle_rate", "settle"):  # closed loop only
             setattr(ns, name, getattr(args, name))
+        ns.trajectory = from_rest(trajectory, args.from_rest)
         ns.closed_loop, ns.ff = True, ff
         ns.plant_params, ns.substeps = case.plant_params, case.substeps
         if case.kp is not None:
@@ -364,7 +375,8 @@ def comparison(
         in_vm_seen = in_vm_seen or bool(off.get("in_vm")) or bool(on.get("in_vm"))
         cl_off, cl_on = _doc(off, "closed_loop"), _doc(on, "closed_loop")
         st_off, st_on = _doc(off, "closed_loop_settled"), _doc(on, "closed_loop_settled")
-        ratio = ratios(st_off, st_on)
+        # The headline is the whole run (from rest); the settled figure beside it.
+        ratio = ratios(cl_off, cl_on)
         case = pair["off"].case
         assert case is not None
         rows.append(
@@ -376,7 +388,7 @@ def comparison(
                 "off_settled": st_off or None,
                 "on_settled": st_on or None,
                 "ratio": ratio,
-                "ratio_whole_run": ratios(cl_off, cl_on),
+                "ratio_settled": ratios(st_off, st_on),
                 "goal_met": all(r is not None and r <= args.goal for r in ratio),
                 "passed": statuses[pair["off"].label] == 0 and statuses[pair["on"].label] == 0,
                 "dirs": {
@@ -396,6 +408,7 @@ def comparison(
         "in_vm": in_vm_seen,
         "goal": args.goal,
         "settle_s": args.settle,
+        "from_rest_s": args.from_rest,
         "goal_met": all(bool(r["goal_met"]) for r in rows),
         "open_loop": open_loop,
         "cases": rows,
@@ -403,32 +416,35 @@ def comparison(
 
 
 def format_comparison(doc: dict[str, object]) -> str:
-    """The comparison table: RMS following error per axis, FF off and on, ratio, goal; the
-    ratio is from the settle time on, the whole run's beside it."""
+    """The comparison table: RMS following error per axis over the whole run, FF off and on,
+    ratio, goal; the ratio from the settle time on beside it."""
     goal = float(doc["goal"])  # type: ignore[arg-type]
     settle = float(doc.get("settle_s") or 0.0)  # type: ignore[arg-type]
+    fade = float(doc.get("from_rest_s") or 0.0)  # type: ignore[arg-type]
     where = "bus in the VM" if doc.get("in_vm") else "native bus"
+    start = f"from rest (faded in over {fade:g} s)" if fade > 0 else "the plant at speed"
     lines = [
-        f"closed loop: RMS following error (rad at the motor) from t = {settle:g} s on, "
+        f"closed loop: RMS following error (rad at the motor) over the whole run, {start}, "
         f"feedforward off and on; control cycle {doc['cycle_us']} us, {doc['variant']} drives, "
         f"{where}; goal on/off <= {goal:.3g}"
     ]
     header = (
-        f"{'case':<34}{'axis':>5}{'FF off':>13}{'FF on':>13}{'on/off':>10}{'whole run':>11}  result"
+        f"{'case':<34}{'axis':>5}{'FF off':>13}{'FF on':>13}{'on/off':>10}"
+        f"{f'from {settle:g} s':>11}  result"
     )
     lines += [header, "-" * len(header)]
     cases_ = doc.get("cases")
     assert isinstance(cases_, list)
     for row in cases_:
-        off_rms = _rms_of(row.get("off_settled"))
-        on_rms = _rms_of(row.get("on_settled"))
-        whole = row.get("ratio_whole_run") or [None] * 3
+        off_rms = _rms_of(row.get("off"))
+        on_rms = _rms_of(row.get("on"))
+        settled = row.get("ratio_settled") or [None] * 3
         for axis in range(3):
             r = row["ratio"][axis]
             verdict = "PASS" if r is not None and r <= goal else "MISS"
             lines.append(
                 f"{row['name'] if axis == 0 else '':<34}{axis + 1:>5}{_num(off_rms[axis]):>13}"
-                f"{_num(on_rms[axis]):>13}{_num(r, '.4f'):>10}{_num(whole[axis], '.4f'):>11}"
+                f"{_num(on_rms[axis]):>13}{_num(r, '.4f'):>10}{_num(settled[axis], '.4f'):>11}"
                 f"  {verdict}"
             )
     ol = doc.get("open_loop")

@@ -96,6 +96,18 @@ class RunError(Pm3rHilError, RuntimeError):
     """The run could not be carried out (not a check failing: a setup that cannot work)."""
 
 
+# s: the fade-in of the closed-loop runs of make hil, make bench and the HIL suite, which start
+# from rest at home (the reference library's from_rest:S:SPEC, which every consumer of the
+# trajectory, the reference included, reads alike); 0.2 s keeps the fade's acceleration and
+# jerk on coning (28 rad/s^2, 1e3 rad/s^3) well inside the machines' limits.
+FROM_REST_S: Final = 0.2
+
+
+def from_rest(spec: str, fade_s: float = FROM_REST_S) -> str:
+    """The trajectory spec of `spec` faded in from rest over fade_s seconds (0: spec itself)."""
+    return f"from_rest:{fade_s:g}:{spec}" if fade_s > 0.0 else spec
+
+
 @dataclass(frozen=True)
 class ClosedLoop:
     """A closed-loop run: pm3r-plant on its own bus stands in for the motors, screws, encoders
