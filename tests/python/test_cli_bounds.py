@@ -13,6 +13,7 @@ import pytest
 
 from pm3r_hil import ident
 from pm3r_hil.bounds import (
+    COMMISSION_BOUNDS,
     COMPARE_BOUNDS,
     IDENT_BOUNDS,
     RUN_BOUNDS,
@@ -57,12 +58,14 @@ def numeric_options(*parsers: argparse.ArgumentParser) -> set[str]:
 PARSERS: Mapping[str, Sequence[argparse.ArgumentParser]] = {
     "run": [_subparser("run")],
     "compare": [_subparser("compare")],
+    "commission": [_subparser("commission")],
     "vm": [_subparser("vm")],
     "ident": [ident.build_parser(fit_only=False), ident.build_parser(fit_only=True)],
 }
 TABLES: Mapping[str, Mapping[str, Bound]] = {
     "run": RUN_BOUNDS,
     "compare": COMPARE_BOUNDS,
+    "commission": COMMISSION_BOUNDS,
     "vm": VM_BOUNDS,
     "ident": IDENT_BOUNDS,
 }

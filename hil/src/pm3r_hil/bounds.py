@@ -157,6 +157,18 @@ IDENT_BOUNDS: Final[Mapping[str, Bound]] = {
 }
 
 
+COMMISSION_BOUNDS: Final[Mapping[str, Bound]] = {
+    "--from-rest": COMPARE_BOUNDS["--from-rest"],
+    "--rate": _RATE,
+    "--duration": _DURATION,
+    "--cycle-rate": _CYCLE_RATE,
+    "--ident-duration": IDENT_BOUNDS["--duration"],
+    "--harmonics": IDENT_BOUNDS["--harmonics"],
+    "--evaluations": IDENT_BOUNDS["--evaluations"],
+    "--goal": Bound(1.0, 1e9, "", "a ratio FF off / FF on below 1 is feedforward making it worse"),
+}
+
+
 def check_setpoints(rate_hz: float, duration_s: float) -> int:
     """The number of setpoints of duration_s at rate_hz (floor(duration * rate) + 1, as pm3r-ref
     simulate counts them), or ValueError past SETPOINTS_MAX, before any is made."""

@@ -25,6 +25,7 @@ from pm3r_hil.bus import (
     provision_native,
     run_in_vm,
 )
+from pm3r_hil.commission import add_commission_parser
 from pm3r_hil.compare_cli import add_compare_parser
 from pm3r_hil.energy import cumulative_work, summary_mismatches
 from pm3r_hil.logs import add_verbosity_options, configure
@@ -134,6 +135,7 @@ def _build_parser() -> argparse.ArgumentParser:
     vm.set_defaults(run=_run_vm)
     add_run_parser(commands)
     add_compare_parser(commands)
+    add_commission_parser(commands)
     return parser
 
 
