@@ -953,6 +953,86 @@ def identification(out: Path, args: argparse.Namespace) -> dict[str, Any]:
     }
 
 
+COMMISSION_GOAL: Final = 50.0  # FF off / FF on after identification, every axis (issue 18)
+
+
+def commissioning(out: Path, args: argparse.Namespace) -> dict[str, Any]:
+    """`pm3r-hil commission` on closed_loop_sim, in full (2 s measuring runs from rest, the 5 s
+    excitation at the 10 kHz cycle): the FF on/off ratio before identification, after it with
+    the identified machine in the drives. Plants: mismatch.json (drives default.json, f32) and
+    one the tests do not tune to (tools/gen_mismatch.py on asymmetric.json, spread 0.15,0.5;
+    q31 drives)."""
+    if args.cl_sim is None or not Path(args.cl_sim).is_file():
+        return {"measured": False, "reason": "closed_loop_sim is not built"}
+    folder = out / "commission"
+    shutil.rmtree(folder, ignore_errors=True)
+    folder.mkdir(parents=True)
+    other = folder / "asymmetric-mismatch.json"
+    gen = [sys.executable, str(TOOLS / "gen_mismatch.py"), "--base"]
+    gen += [str(TOP / "host/params/asymmetric.json"), "--spread", "0.15,0.5", "--out", str(other)]
+    if run(gen, timeout=60).returncode != 0:
+        raise BenchError("gen_mismatch.py failed")
+    rows = []
+    for nominal, plant, variant in (
+        (DEFAULT_MACHINE, MISMATCH, "f32"),
+        (TOP / "host/params/asymmetric.json", other, "q31"),
+    ):
+        case = folder / plant.stem
+        cmd = [sys.executable, "-m", "pm3r_hil", "commission", "--params", str(nominal)]
+        cmd += ["--plant-params", str(plant), "--out", str(case), "--sim", str(args.cl_sim)]
+        cmd += ["--duration", repr(float(args.cl_duration)), "--rate", repr(args.hil_rate)]
+        cmd += ["--cycle-rate", repr(args.cl_cycle_rate), "--variant", variant]
+        t0 = time.monotonic()
+        res = run(cmd, timeout=3600)
+        try:
+            rep = json.loads((case / "report.json").read_text(encoding="utf-8"))
+        except (OSError, ValueError) as exc:
+            raise BenchError(
+                f"pm3r-hil commission: exit {res.returncode}: {res.stderr[-400:]}"
+            ) from exc
+        rows.append(
+            {
+                "drives": nominal.name,
+                "plant": plant.name,
+                "variant": variant,
+                "trajectory": rep["trajectory"],
+                "before": rep["before"]["ff_ratio"],
+                "after": rep["after"]["ff_ratio"],
+                "push": rep["push"]["method"],
+                "met": bool(rep["goal_met"]),
+                "wall_s": round(time.monotonic() - t0, 1),
+            }
+        )
+    return {"measured": True, "goal": COMMISSION_GOAL, "cases": rows}
+
+
+def render_commissioning(doc: Mapping[str, Any]) -> list[str]:
+    c = doc["commissioning"]
+    lines = ["", "## Commissioning (pm3r-hil commission: identification in the loop)", ""]
+    if not c.get("measured"):
+        return [*lines, f"not measured: {c.get('reason')}"]
+    lines.append(
+        "FF ratio = RMS following error with the feedforward off over with it on, per axis, "
+        "whole run from rest, before and after identification (tests/bench/closed_loop_sim, "
+        f"10 kHz cycle, 1 kHz setpoints); goal after >= {c['goal']:g} on every axis."
+    )
+    lines.append("")
+    rows = [
+        [
+            f"{r['drives']} ({r['variant']})",
+            r["plant"],
+            ", ".join(f"{x:.1f}" for x in r["before"]),
+            ", ".join(f"{x:.0f}" for x in r["after"]),
+            "met" if r["met"] else "**MISSED**",
+        ]
+        for r in c["cases"]
+    ]
+    lines += table(["drives", "plant", "before", "after", "goal"], rows)
+    lines.append("")
+    lines.append(f"Push: {c['cases'][0]['push'] if c['cases'] else '-'}.")
+    return lines
+
+
 def render_identification(doc: Mapping[str, Any]) -> list[str]:
     c = doc["identification"]
     lines = ["", "## Identification (pm3r-ident, plant ident_true.json, drives default.json)", ""]
@@ -1331,6 +1411,7 @@ def render(doc: Mapping[str, Any]) -> tuple[list[str], list[str]]:
         ("hil", render_hil),
         ("closed_loop", render_closed_loop),
         ("identification", render_identification),
+        ("commissioning", render_commissioning),
         ("can", render_can),
         ("safety", render_safety),
     ):
@@ -2096,6 +2177,7 @@ def collect(args: argparse.Namespace) -> dict[str, Any]:
     for key, name, fn in (
         ("closed_loop", "closed-loop", closed_loop),
         ("identification", "identification", identification),
+        ("commissioning", "commissioning", commissioning),
     ):
         doc[key] = (
             {"measured": False, "reason": skip[name]} if name in skip else part(name, fn, out, args)

@@ -73,7 +73,8 @@ test-bench-smoke: lint-bench $(BENCH_HOST) $(QEMU_TEST) $(FW_ELFS) $(BENCH_DRIVE
 	$(BENCH_RUN) --out $(BENCH_DIR)/smoke --vectors $(BENCH_DIR)/smoke/vectors \
 	  $(if $(BENCH_DRIVE_ELF),--drive-elf $(BENCH_DRIVE_ELF)) $(BENCH_DRIVE_RUNS) --rate 20 --reps 3 --warmup 1 \
 	  --icount-calls 100 --skip hil="not run by the smoke test" \
-	  --skip closed-loop="not run by the smoke test" >/dev/null
+	  --skip closed-loop="not run by the smoke test" \
+	  --skip commissioning="not run by the smoke test (tests/bench/test_commission.py runs it short)" >/dev/null
 	BENCH_SMOKE_DIR=$(CURDIR)/$(BENCH_DIR)/smoke PM3R_CL_SIM=$(CURDIR)/$(BENCH_CL_SIM) $(PY) -m pytest -q -c $(HIL_CONFIG) --rootdir=. \
 	  -p no:cacheprovider tests/bench
 TEST_TARGETS += test-bench-smoke
