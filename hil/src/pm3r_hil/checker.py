@@ -152,7 +152,7 @@ SetpointsAt = Callable[[Sequence[float], FloatArray, FloatArray, FloatArray, Flo
 
 
 def past_newest_knot(knot: Setpoint, dt_s: float) -> Setpoint:
-    """What a drive computes dt_s past its newest knot (pm3r_drive_knot_extrapolate and its q31
+    """What a drive computes dt_s past its newest knot (pm3r_drive_knot_extrapolate_f32 and its q31
     twin, docs/servo.md): the knot's Taylor series with its jerk held, phi to dt^3, dphi to
     dt^2, ddphi to dt, dddphi the knot's. Exact for a cubic phi(t)."""
     phi, v, a, j = (
