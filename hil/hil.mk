@@ -32,6 +32,8 @@ HIL_PYTEST_OPTIONS := -c $(HIL_CONFIG) --rootdir=. -p no:cacheprovider -q -rfE
 # the table, writes report.json, the CAN logs and the plots into build/hil/run/; then the
 # closed-loop comparison through pm3r-plant, feedforward off and on (build/hil/coning-ff-*/,
 # the table of following error and ratio per axis, build/hil/compare.json), one VM boot in all.
+# The closed-loop runs start from rest (coning faded in over 0.2 s: compare's --from-rest) and
+# their ratio is the whole run's.
 hil: $(HIL_DEPS)
 	$(HIL_ENV) $(PY) -m pm3r_hil compare -v --trajectory coning --variant f32 --out $(HIL_OUT) \
 	  --duration $(HIL_CL_DURATION) --vm-cycle-rate $(HIL_VM_CYCLE_RATE)
