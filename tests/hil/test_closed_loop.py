@@ -249,3 +249,17 @@ def test_a_trajectory_file_passes_every_check_to_its_last_setpoint(
     # The last status is among those judged: its time is in every series.
     for node in (1, 2, 3):
         assert run.verdict.series[(node, "q")].t[-1] == pytest.approx(last, abs=1e-9)
+
+
+@pytest.mark.parametrize("variant", [Variant.F32, Variant.Q31])
+def test_arming_on_a_moving_plant_is_bumpless(hil: Hil, tmp_path: Path, variant: Variant) -> None:
+    # Coning as it is: the plant starts at its first sample and speed (the motors at up to
+    # 145 rad/s), the drives arm on it with their speed estimate and integral seeded
+    # (docs/servo.md). The whole run's RMS following error is within 2x of that from 0.1 s on
+    # (before the seeding it was 85x on the bench's 10 kHz runs).
+    run = closed_run(hil, tmp_path, "on", variant, trajectory="coning")
+    assert run.verdict.passed, run.table
+    assert run.closed is not None and run.closed.result is not None
+    settled = [run.closed.result.since(0.1).following[n].rms for n in (1, 2, 3)]
+    whole = rms(run)
+    assert all(w <= 2.0 * s for w, s in zip(whole, settled, strict=True)), (whole, settled)
