@@ -38,6 +38,7 @@ from typing import Final
 
 from pm3r_hil.bounds import COMMISSION_BOUNDS as B
 from pm3r_hil.bounds import add_bounded
+from pm3r_hil.errors import Pm3rHilError
 from pm3r_hil.logs import add_verbosity_options
 from pm3r_hil.runner import FROM_REST_S, from_rest
 
@@ -47,7 +48,7 @@ EXIT_MISSED: Final = 1
 EXIT_CANNOT: Final = 3
 
 
-class CommissionError(RuntimeError):
+class CommissionError(Pm3rHilError, RuntimeError):
     """A step could not be made (its reason)."""
 
 
