@@ -1,7 +1,7 @@
 """`pm3r-hil commission` end to end on tests/bench/closed_loop_sim (short: 0.5 s measuring runs,
 a 2 s excitation of 3 harmonics): the FF on/off ratio before identification, identification
-from a closed-loop run, the machine to the drives (the stand-in restart until the parameter
-service is on main), the ratio after. Plants: host/params/mismatch.json and one the tests do
+from a closed-loop run, the machine to the drives (closed_loop_sim has no bus: its drives take
+the file), the ratio after. Plants: host/params/mismatch.json and one the tests do
 not tune to (tools/gen_mismatch.py with another base and spread, q31 drives). The goal is the
 issue's: after identification the RMS following error with the feedforward off over that
 with it on is at least 50 on every axis, over the whole run from rest."""
@@ -15,6 +15,8 @@ import sys
 from pathlib import Path
 
 import pytest
+
+from pm3r_hil.params_bus import machine_set, set_id
 
 TOP = Path(__file__).resolve().parents[2]
 SIM = Path(os.environ.get("PM3R_CL_SIM", TOP / "build" / "tests" / "bench" / "closed_loop_sim"))
@@ -63,4 +65,5 @@ def test_identification_in_the_loop_takes_the_ratio_past_the_goal(
     assert Path(doc["identified"]).is_file()
     assert doc["after"]["drive_params"] == doc["identified"]
     assert doc["before"]["drive_params"] == str(nominal)
-    assert doc["push"]["set_id"] is None and "stand-in" in doc["push"]["method"]
+    # No bus here: the set's ID is that of the file the drives took (zlib.crc32 of its set).
+    assert doc["push"]["set_id"] == set_id(machine_set(Path(doc["identified"])))

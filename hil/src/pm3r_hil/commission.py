@@ -7,10 +7,11 @@
    following error with the feedforward off over the RMS with it on, over the whole run.
 2. **Identify**: pm3r-ident from a closed-loop run of its excitation (same drives, same plant),
    into DIR/identified.json.
-3. **Push** the identified machine to the drives: one call, `push_machine`. STAND-IN until the
-   parameter service (`pm3r-hil params push`) is on main: the drives are restarted with
-   `--params DIR/identified.json` for the runs after (each run starts its drives), so there is
-   no pushed set and report.json's `push.set_id` is null, `push.method` says "restart".
+3. **Push** the identified machine to the drives: one call, `push_machine`: over the bus the
+   parameter service's push (`pm3r-hil params push`) to three running drives, their IDs read
+   back; the runs after start their drives on the file of the pushed set (pm3r-hil run starts
+   its drives per run: closed-loop runs cannot attach to running drives yet). report.json's
+   `push.set_id` is the set's ID (its CRC-32, as Heartbeat param_id).
 4. **After**: the runs of 1 again, the drives on the identified machine.
 
 DIR/report.json: `before` and `after` (each `ff_ratio` [3], `rms_off` and `rms_on` [3] in rad,
@@ -32,15 +33,19 @@ import math
 import os
 import subprocess
 import sys
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Final
+from typing import TYPE_CHECKING, Final
 
 from pm3r_hil.bounds import COMMISSION_BOUNDS as B
 from pm3r_hil.bounds import add_bounded
 from pm3r_hil.errors import Pm3rHilError
 from pm3r_hil.logs import add_verbosity_options
 from pm3r_hil.runner import FROM_REST_S, from_rest
+
+if TYPE_CHECKING:
+    from pm3r_hil.params_bus import ParamClient
 
 log = logging.getLogger(__name__)
 GOAL_RATIO: Final = 50.0  # FF off / FF on after identification, every axis (issue 18)
@@ -65,6 +70,7 @@ class Loop:
     variant: str
     sim: str | None
     bus: str
+    nominal: Path = field(default=Path())  # the drives' nominal machine
     drive_params: Path = field(default=Path())  # the drives' machine for the next runs
 
     def run(self, name: str, ff: str) -> tuple[list[float], bool, Path]:
@@ -141,11 +147,82 @@ def identify(loop: Loop, nominal: Path, args: argparse.Namespace) -> Path:
 
 
 def push_machine(loop: Loop, machine: Path) -> dict[str, object]:
-    """The identified machine to the drives, in one call. STAND-IN for `pm3r-hil params push`
-    (the parameter service, not yet on main): the next runs start their drives with
-    --params machine, a restart; no set is pushed, so there is no set ID."""
+    """The identified machine to the drives, in one call: over the bus, `pm3r-hil params
+    push`'s ParamClient.push to three running pm3r-drive processes (started on the nominal
+    machine, IDLE, each with its own --param-store), then each drive's ID read back from it;
+    the set ID is returned. The measuring runs after start their drives (pm3r-hil run starts
+    its own per run, and a closed-loop run cannot attach to running drives) with the machine
+    file whose set that is, the same ID (checked). With --sim there is no bus: the runs after
+    use the file, and the ID is the set's own."""
+    from pm3r_hil.params_bus import ParamClient, ParamsError, machine_set, set_id  # noqa: PLC0415
+
+    values = machine_set(machine)
+    ident = set_id(values)
     loop.drive_params = machine
-    return {"method": "restart with --params (stand-in for pm3r-hil params push)", "set_id": None}
+    if loop.sim is not None:
+        return {"method": "closed_loop_sim: the drives take the file (no bus)", "set_id": ident}
+    try:
+        pushed, held = _push_to_running_drives(loop, ParamClient, values)
+    except (ParamsError, OSError) as exc:
+        raise CommissionError(f"push: {exc}") from exc
+    if pushed != ident or set(held.values()) != {ident}:
+        raise CommissionError(
+            f"push: set 0x{ident:08x} sent, 0x{pushed:08x} committed, the drives hold "
+            + ", ".join(f"{n}: 0x{i:08x}" for n, i in held.items())
+        )
+    return {
+        "method": "pm3r-hil params push to three running drives (IDLE); the runs after start "
+        "their drives on the file of that set",
+        "set_id": ident,
+        "held": {str(n): i for n, i in held.items()},
+    }
+
+
+def _push_to_running_drives(
+    loop: Loop, client: type[ParamClient], values: tuple[float, ...]
+) -> tuple[int, dict[int, int]]:
+    """Three pm3r-drive processes on the nominal machine, up and IDLE on the drives' bus; the
+    set pushed to them while they run; (the committed ID, each drive's ID read back)."""
+    import can  # noqa: PLC0415
+
+    from pm3r_hil.locations import default_drive_path  # noqa: PLC0415
+    from pm3r_hil.params_bus import ParamsError  # noqa: PLC0415
+    from pm3r_hil.protocol import NODES, Protocol  # noqa: PLC0415
+
+    folder = loop.out / "push"
+    folder.mkdir(parents=True, exist_ok=True)
+    procs = []
+    with can.Bus(interface="socketcan", channel="vcan0", fd=True) as bus:
+        try:
+            for n in NODES:
+                logf = (folder / f"drive-{n}.log").open("ab")
+                argv = [str(default_drive_path()), "--channel", "vcan0", "--node", str(n)]
+                argv += ["--lockstep", "--params", str(loop.nominal)]
+                argv += ["--param-store", str(folder / f"set-{n}.bin")]
+                procs.append(
+                    subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=logf, stderr=logf)
+                )
+            c = client(bus, Protocol(), timeout_s=2.0)
+            deadline = time.monotonic() + 10.0
+            while True:  # up: each answers a read
+                try:
+                    for n in NODES:
+                        c.set_id_of(n)
+                    break
+                except ParamsError:
+                    if time.monotonic() > deadline:
+                        raise
+            pushed = c.push(values)
+            return pushed, {n: c.set_id_of(n) for n in NODES}
+        finally:
+            for p in procs:
+                p.terminate()
+            for p in procs:
+                try:
+                    p.wait(timeout=5.0)
+                except subprocess.TimeoutExpired:
+                    p.kill()
+                    p.wait()
 
 
 def commission(args: argparse.Namespace) -> int:
@@ -165,6 +242,7 @@ def commission(args: argparse.Namespace) -> int:
         variant=args.variant,
         sim=args.sim,
         bus=args.bus,
+        nominal=Path(args.params).absolute(),
         drive_params=Path(args.params).absolute(),
     )
     try:
