@@ -961,7 +961,8 @@ def identification(out: Path, args: argparse.Namespace) -> dict[str, Any]:
     }
 
 
-COMMISSION_GOAL: Final = 50.0  # FF off / FF on after identification, every axis (issue 18)
+# FF off / FF on after identification, every axis (the table's FF on / FF off inverted).
+COMMISSION_GOAL: Final = 1.0 / CLOSED_LOOP.ratio_identified
 
 
 def commissioning(out: Path, args: argparse.Namespace) -> dict[str, Any]:

@@ -16,12 +16,13 @@ from pathlib import Path
 
 import pytest
 
+from pm3r_hil.goals import CLOSED_LOOP
 from pm3r_hil.params_bus import machine_set, set_id
 
 TOP = Path(__file__).resolve().parents[2]
 SIM = Path(os.environ.get("PM3R_CL_SIM", TOP / "build" / "tests" / "bench" / "closed_loop_sim"))
 PARAMS = TOP / "host" / "params"
-GOAL = 50.0
+GOAL = 1.0 / CLOSED_LOOP.ratio_identified  # 50: FF off / FF on, every axis
 
 pytestmark = pytest.mark.skipif(not SIM.is_file(), reason=f"{SIM} not built (make bench)")
 

@@ -41,6 +41,7 @@ from typing import TYPE_CHECKING, Final
 from pm3r_hil.bounds import COMMISSION_BOUNDS as B
 from pm3r_hil.bounds import add_bounded
 from pm3r_hil.errors import Pm3rHilError
+from pm3r_hil.goals import CLOSED_LOOP
 from pm3r_hil.logs import add_verbosity_options
 from pm3r_hil.runner import FROM_REST_S, from_rest
 
@@ -48,7 +49,8 @@ if TYPE_CHECKING:
     from pm3r_hil.params_bus import ParamClient
 
 log = logging.getLogger(__name__)
-GOAL_RATIO: Final = 50.0  # FF off / FF on after identification, every axis (issue 18)
+# FF off / FF on after identification, every axis: the goals table's FF on / FF off inverted.
+GOAL_RATIO: Final = 1.0 / CLOSED_LOOP.ratio_identified
 EXIT_MISSED: Final = 1
 EXIT_CANNOT: Final = 3
 

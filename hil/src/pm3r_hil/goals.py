@@ -36,6 +36,7 @@ class ClosedLoopGoals:
 
     ratio: float  # every axis, the exact plant
     ratio_mismatch: float  # every axis, the mismatched plant
+    ratio_identified: float  # every axis, that plant with the identified machine in the drives
     step_change: float  # relative change of a ratio when the plant's step is halved
 
 
