@@ -44,6 +44,7 @@ from typing import Any, Final
 
 from pm3r_hil.canlog import read_candump
 from pm3r_hil.goals import CLOSED_LOOP, TOLERANCES
+from pm3r_hil.runner import FROM_REST_S, from_rest
 
 TOOLS: Final = Path(__file__).resolve().parent
 TOP: Final = TOOLS.parent
@@ -662,10 +663,10 @@ def _case_row(case: Mapping[str, Any]) -> dict[str, Any]:
         "plant": Path(case["plant_params"]).name if case.get("plant_params") else "default.json",
         "kp": case.get("kp"),
         "substeps": case.get("substeps"),
-        "rms_off": rms("off_settled"),
-        "rms_on": rms("on_settled"),
+        "rms_off": rms("off"),
+        "rms_on": rms("on"),
         "ratio": case["ratio"],
-        "ratio_whole_run": case.get("ratio_whole_run") or [None] * 3,
+        "ratio_settled": case.get("ratio_settled") or [None] * 3,
         "checks_passed": bool(case["passed"]),
     }
 
@@ -725,12 +726,13 @@ def _sim_cases(
                 **case,
                 **docs,
                 **settled,
+                # The headline: the whole run, from rest.
                 "ratio": _ratio(
+                    rms(docs["off"], "following_error_rad"), rms(docs["on"], "following_error_rad")
+                ),
+                "ratio_settled": _ratio(
                     rms(docs["off"], "following_error_settled_rad"),
                     rms(docs["on"], "following_error_settled_rad"),
-                ),
-                "ratio_whole_run": _ratio(
-                    rms(docs["off"], "following_error_rad"), rms(docs["on"], "following_error_rad")
                 ),
                 "passed": all(d["exit"] == 0 for d in docs.values()),
             }
@@ -753,16 +755,18 @@ def closed_loop(out: Path, args: argparse.Namespace) -> dict[str, Any]:
     compare` (three calls, one VM boot each)."""
     if args.drive is None or not Path(args.drive).is_file():
         return {"measured": False, "reason": "pm3r-drive is not built in this tree"}
+    # Every closed-loop run starts from rest at home: the trajectory faded in (from_rest).
     goal_cases = [
-        {"trajectory": t, "plant_params": str(p), "kp": None, "substeps": None}
+        {"trajectory": from_rest(t), "plant_params": str(p), "kp": None, "substeps": None}
         for t in CL_TRAJECTORIES
         for p in (DEFAULT_MACHINE, MISMATCH)
     ]
     kp_cases = [
-        {"trajectory": "coning", "plant_params": None, "kp": k, "substeps": None} for k in CL_KP
+        {"trajectory": from_rest("coning"), "plant_params": None, "kp": k, "substeps": None}
+        for k in CL_KP
     ]
     step_cases = [
-        {"trajectory": t, "plant_params": None, "kp": None, "substeps": n}
+        {"trajectory": from_rest(t), "plant_params": None, "kp": None, "substeps": n}
         for t in CL_TRAJECTORIES
         for n in CL_SUBSTEPS
     ]
@@ -957,6 +961,87 @@ def identification(out: Path, args: argparse.Namespace) -> dict[str, Any]:
     }
 
 
+# FF off / FF on after identification, every axis (the table's FF on / FF off inverted).
+COMMISSION_GOAL: Final = 1.0 / CLOSED_LOOP.ratio_identified
+
+
+def commissioning(out: Path, args: argparse.Namespace) -> dict[str, Any]:
+    """`pm3r-hil commission` on closed_loop_sim, in full (2 s measuring runs from rest, the 5 s
+    excitation at the 10 kHz cycle): the FF on/off ratio before identification, after it with
+    the identified machine in the drives. Plants: mismatch.json (drives default.json, f32) and
+    one the tests do not tune to (tools/gen_mismatch.py on asymmetric.json, spread 0.15,0.5;
+    q31 drives)."""
+    if args.cl_sim is None or not Path(args.cl_sim).is_file():
+        return {"measured": False, "reason": "closed_loop_sim is not built"}
+    folder = out / "commission"
+    shutil.rmtree(folder, ignore_errors=True)
+    folder.mkdir(parents=True)
+    other = folder / "asymmetric-mismatch.json"
+    gen = [sys.executable, str(TOOLS / "gen_mismatch.py"), "--base"]
+    gen += [str(TOP / "host/params/asymmetric.json"), "--spread", "0.15,0.5", "--out", str(other)]
+    if run(gen, timeout=60).returncode != 0:
+        raise BenchError("gen_mismatch.py failed")
+    rows = []
+    for nominal, plant, variant in (
+        (DEFAULT_MACHINE, MISMATCH, "f32"),
+        (TOP / "host/params/asymmetric.json", other, "q31"),
+    ):
+        case = folder / plant.stem
+        cmd = [sys.executable, "-m", "pm3r_hil", "commission", "--params", str(nominal)]
+        cmd += ["--plant-params", str(plant), "--out", str(case), "--sim", str(args.cl_sim)]
+        cmd += ["--duration", repr(float(args.cl_duration)), "--rate", repr(args.hil_rate)]
+        cmd += ["--cycle-rate", repr(args.cl_cycle_rate), "--variant", variant]
+        t0 = time.monotonic()
+        res = run(cmd, timeout=3600)
+        try:
+            rep = json.loads((case / "report.json").read_text(encoding="utf-8"))
+        except (OSError, ValueError) as exc:
+            raise BenchError(
+                f"pm3r-hil commission: exit {res.returncode}: {res.stderr[-400:]}"
+            ) from exc
+        rows.append(
+            {
+                "drives": nominal.name,
+                "plant": plant.name,
+                "variant": variant,
+                "trajectory": rep["trajectory"],
+                "before": rep["before"]["ff_ratio"],
+                "after": rep["after"]["ff_ratio"],
+                "push": rep["push"]["method"],
+                "met": bool(rep["goal_met"]),
+                "wall_s": round(time.monotonic() - t0, 1),
+            }
+        )
+    return {"measured": True, "goal": COMMISSION_GOAL, "cases": rows}
+
+
+def render_commissioning(doc: Mapping[str, Any]) -> list[str]:
+    c = doc["commissioning"]
+    lines = ["", "## Commissioning (pm3r-hil commission: identification in the loop)", ""]
+    if not c.get("measured"):
+        return [*lines, f"not measured: {c.get('reason')}"]
+    lines.append(
+        "FF ratio = RMS following error with the feedforward off over with it on, per axis, "
+        "whole run from rest, before and after identification (tests/bench/closed_loop_sim, "
+        f"10 kHz cycle, 1 kHz setpoints); goal after >= {c['goal']:g} on every axis."
+    )
+    lines.append("")
+    rows = [
+        [
+            f"{r['drives']} ({r['variant']})",
+            r["plant"],
+            ", ".join(f"{x:.1f}" for x in r["before"]),
+            ", ".join(f"{x:.0f}" for x in r["after"]),
+            "met" if r["met"] else "**MISSED**",
+        ]
+        for r in c["cases"]
+    ]
+    lines += table(["drives", "plant", "before", "after", "goal"], rows)
+    lines.append("")
+    lines.append(f"Push: {c['cases'][0]['push'] if c['cases'] else '-'}.")
+    return lines
+
+
 def render_identification(doc: Mapping[str, Any]) -> list[str]:
     c = doc["identification"]
     lines = ["", "## Identification (pm3r-ident, plant ident_true.json, drives default.json)", ""]
@@ -1013,9 +1098,8 @@ def render_closed_loop(doc: Mapping[str, Any]) -> list[str]:
         f"**Closed loop** ({c['how']}: three {c['variant']} drives on the plant, "
         f"{c['rate_hz']:g} Hz setpoints, control cycle {c['cycle_us']} us, "
         f"{c['duration_s']:g} s per run, default gains; {where}). RMS following error (rad at "
-        f"the motor) with feedforward over without, per axis, from t = {c['settle_s']:g} s on "
-        "(after the loops' start on a machine already moving at the trajectory's speed); the "
-        "whole run's beside it:",
+        f"the motor) with feedforward over without, per axis, over the whole run from rest (the "
+        f"trajectory faded in over {FROM_REST_S:g} s); from t = {c['settle_s']:g} s on beside it:",
         "",
     ]
     rows = []
@@ -1025,13 +1109,13 @@ def render_closed_loop(doc: Mapping[str, Any]) -> list[str]:
                 r["trajectory"],
                 r["plant"],
                 _ratios_text(r["ratio"]),
-                _ratios_text(r["ratio_whole_run"]),
+                _ratios_text(r["ratio_settled"]),
                 f"1/{1 / r['goal']:.0f}",
                 "met" if r["met"] else "**MISSED**",
             ]
         )
     lines += table(
-        ["trajectory", "plant", "ratio per axis", "whole run", "goal", "verdict"], rows, "llllll"
+        ["trajectory", "plant", "ratio per axis", "settled", "goal", "verdict"], rows, "llllll"
     )
     lines.append("")
     sweep = [
@@ -1337,6 +1421,7 @@ def render(doc: Mapping[str, Any]) -> tuple[list[str], list[str]]:
         ("realtime", bench_realtime.render),
         ("closed_loop", render_closed_loop),
         ("identification", render_identification),
+        ("commissioning", render_commissioning),
         ("can", render_can),
         ("safety", render_safety),
     ):
@@ -2106,6 +2191,7 @@ def collect(args: argparse.Namespace) -> dict[str, Any]:
         ("realtime", "realtime", bench_realtime.collect),
         ("closed_loop", "closed-loop", closed_loop),
         ("identification", "identification", identification),
+        ("commissioning", "commissioning", commissioning),
     ):
         doc[key] = (
             {"measured": False, "reason": skip[name]} if name in skip else part(name, fn, out, args)
