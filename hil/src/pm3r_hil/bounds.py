@@ -128,6 +128,7 @@ COMPARE_BOUNDS: Final[Mapping[str, Bound]] = {
     **_RUN_AND_COMPARE,
     "--vm-cycle-rate": _CYCLE_RATE,
     "--kp": _KP,
+    "--from-rest": Bound(0.0, 1000.0, "s", "from_rest:S:SPEC's fade time (0: no fade)"),
     "--goal": Bound(
         0.0,
         1.0,
@@ -153,6 +154,18 @@ IDENT_BOUNDS: Final[Mapping[str, Bound]] = {
     ),
     "--harmonics": Bound(3, 20, "", "pm3r-ref excitation --harmonics' range", integer=True),
     "--cycle-rate": _CYCLE_RATE,
+}
+
+
+COMMISSION_BOUNDS: Final[Mapping[str, Bound]] = {
+    "--from-rest": COMPARE_BOUNDS["--from-rest"],
+    "--rate": _RATE,
+    "--duration": _DURATION,
+    "--cycle-rate": _CYCLE_RATE,
+    "--ident-duration": IDENT_BOUNDS["--duration"],
+    "--harmonics": IDENT_BOUNDS["--harmonics"],
+    "--evaluations": IDENT_BOUNDS["--evaluations"],
+    "--goal": Bound(1.0, 1e9, "", "a ratio FF off / FF on below 1 is feedforward making it worse"),
 }
 
 
