@@ -282,34 +282,50 @@ static uint64_t now_us(void)
     return (uint64_t)ts.tv_sec * UINT64_C(1000000) + (uint64_t)ts.tv_nsec / 1000u;
 }
 
-/* The newest PlantEncoder waiting that is newer than the last one used, if any. */
+/* The newest PlantEncoder waiting that is newer than the last one used, if any: the frames
+ * waiting read PLANT_BATCH at a time (one system call for the cycle's frame and the check that
+ * no newer one waits, which costs tens of us in a User-mode Linux guest). */
+enum { PLANT_BATCH = 8 };
 static int plant_take(pm3r_linux_can *c, int32_t *count)
 {
     int got = 0;
     for (;;) {
-        unsigned char buf[CANFD_MTU];
-        const ssize_t r = read(c->plant_fd, buf, sizeof buf);
-        if (r < 0) {
+        unsigned char buf[PLANT_BATCH][CANFD_MTU];
+        struct iovec iov[PLANT_BATCH];
+        struct mmsghdr msgs[PLANT_BATCH];
+        memset(msgs, 0, sizeof msgs);
+        for (unsigned k = 0; k < PLANT_BATCH; ++k) {
+            iov[k] = (struct iovec){.iov_base = buf[k], .iov_len = sizeof buf[k]};
+            msgs[k].msg_hdr.msg_iov = &iov[k];
+            msgs[k].msg_hdr.msg_iovlen = 1;
+        }
+        const int n = recvmmsg(c->plant_fd, msgs, PLANT_BATCH, MSG_DONTWAIT, NULL);
+        if (n < 0) {
             if (errno == EAGAIN || errno == EWOULDBLOCK || errno == EINTR) {
                 return got;
             }
             ++c->plant_errors;
             return errno == ENETDOWN || errno == ENODEV ? PM3R_PORT_ERR_DOWN : PM3R_PORT_ERR_IO;
         }
-        pm3r_can_frame f;
-        uint32_t cycle = 0u;
-        int32_t value = 0;
-        if (pm3r_linux_frame_from_kernel(buf, (size_t)r, &f) != 0 ||
-            pm3r_plant_unpack_encoder(&f, c->node, &cycle, &value) != 0) {
-            continue;
+        for (int k = 0; k < n; ++k) {
+            pm3r_can_frame f;
+            uint32_t cycle = 0u;
+            int32_t value = 0;
+            if (pm3r_linux_frame_from_kernel(buf[k], (size_t)msgs[k].msg_len, &f) != 0 ||
+                pm3r_plant_unpack_encoder(&f, c->node, &cycle, &value) != 0) {
+                continue;
+            }
+            ++c->encoder_frames;
+            /* Newer: cycles compared modulo 2^32. */
+            if (!c->have_cycle || (int32_t)(cycle - c->cycle) > 0) {
+                c->cycle = cycle;
+                c->have_cycle = 1u;
+                *count = value;
+                got = 1;
+            }
         }
-        ++c->encoder_frames;
-        /* Newer: cycles compared modulo 2^32. */
-        if (!c->have_cycle || (int32_t)(cycle - c->cycle) > 0) {
-            c->cycle = cycle;
-            c->have_cycle = 1u;
-            *count = value;
-            got = 1;
+        if (n < (int)PLANT_BATCH) {
+            return got; /* drained */
         }
     }
 }

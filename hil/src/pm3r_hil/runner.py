@@ -1035,7 +1035,11 @@ def _enable_acks(record: RunRecord) -> None:
 PLAYER: Final = "canplayer"
 RECORDER: Final = "candump"
 RECORDER_RCVBUF: Final = 8 * 1024 * 1024  # bytes: a stall of the recorder loses nothing
-RECORDER_READY_S: Final = 0.5  # candump's socket is bound within this (it says nothing)
+# candump -l opens its log file once its socket is bound: the file is the sign that it records
+# (waited for up to RECORDER_START_S: a guest busy with real-time drives starts it slowly), and
+# a file that grows no more for RECORDER_READY_S has what the recorder took (_settle).
+RECORDER_READY_S: Final = 0.5
+RECORDER_START_S: Final = 20.0
 # The recorder's nice value: it has no deadline (its 8 MiB buffer holds seconds of the bus, and
 # the record is taken once its file stops growing), while the player and the drives have the
 # lead's; in a guest they all share one CPU, and candump wakes for every frame (four a ms).
@@ -1137,11 +1141,7 @@ def stream_realtime(
         rec = rec_dir / "none"
         try:
             os.setpriority(os.PRIO_PROCESS, recorder.pid, RECORDER_NICE)
-            time.sleep(RECORDER_READY_S)
-            logs = sorted(rec_dir.glob("candump-*.log"))
-            if len(logs) != 1:
-                raise RunError(f"the recorder ({RECORDER} -l) wrote {len(logs)} log files, not 1")
-            rec = logs[0]
+            rec = _recorder_log(rec_dir, recorder)
             span = (plan.time_us[-1] - plan.time_us[0]) / 1e6
             player = subprocess.Popen([PLAYER, "-I", str(play)])
             guest_priority(record.realtime, player.pid, PLAYER_FIFO)
@@ -1169,6 +1169,22 @@ def stream_realtime(
     take_record(record, link, frames, base)
     if progress is not None:
         progress.update(record.sent, force=True)
+
+
+def _recorder_log(folder: Path, recorder: subprocess.Popen[bytes]) -> Path:
+    """The log file candump -l opened in folder (its socket bound by then), waited for up to
+    RECORDER_START_S; RunError if it exited or wrote none."""
+    deadline = time.monotonic() + RECORDER_START_S
+    while True:
+        logs = sorted(folder.glob("candump-*.log"))
+        if len(logs) == 1:
+            return logs[0]
+        if len(logs) > 1 or recorder.poll() is not None or time.monotonic() > deadline:
+            raise RunError(
+                f"the recorder ({RECORDER} -l) wrote {len(logs)} log files within "
+                f"{RECORDER_START_S:g} s (exit status {recorder.poll()})"
+            )
+        time.sleep(0.02)
 
 
 def _settle(path: Path, limit_s: float = 20.0) -> None:
