@@ -82,10 +82,35 @@ int open_bus(const std::string &channel, std::string *err) {
 }
 
 // 1: a frame, 0: none waiting, -1: a socket error (errno).
-int recv_frame(int fd, pm3r_plant_frame *out) {
-    canfd_frame k{};
-    const ssize_t r = read(fd, &k, sizeof k);
-    if (r < 0) return errno == EAGAIN || errno == EWOULDBLOCK || errno == EINTR ? 0 : -1;
+// Frames read but not yet handed on: recvmmsg takes up to kBatch waiting in one system call (a
+// cycle brings three torques; in a User-mode Linux guest a call costs tens of us).
+struct RxQueue {
+    static constexpr unsigned kBatch = 16;
+    canfd_frame k[kBatch]{};
+    ssize_t len[kBatch]{};
+    unsigned head = 0, count = 0;
+};
+
+int recv_frame(int fd, RxQueue *q, pm3r_plant_frame *out) {
+    if (q->head == q->count) {
+        iovec iov[RxQueue::kBatch];
+        mmsghdr msgs[RxQueue::kBatch];
+        std::memset(msgs, 0, sizeof msgs);
+        for (unsigned i = 0; i < RxQueue::kBatch; ++i) {
+            iov[i] = iovec{&q->k[i], sizeof q->k[i]};
+            msgs[i].msg_hdr.msg_iov = &iov[i];
+            msgs[i].msg_hdr.msg_iovlen = 1;
+        }
+        const int n = recvmmsg(fd, msgs, RxQueue::kBatch, MSG_DONTWAIT, nullptr);
+        if (n < 0) return errno == EAGAIN || errno == EWOULDBLOCK || errno == EINTR ? 0 : -1;
+        if (n == 0) return 0;
+        for (int i = 0; i < n; ++i) q->len[i] = static_cast<ssize_t>(msgs[i].msg_len);
+        q->head = 0;
+        q->count = static_cast<unsigned>(n);
+    }
+    const canfd_frame &k = q->k[q->head];
+    const ssize_t r = q->len[q->head];
+    ++q->head;
     *out = pm3r_plant_frame{};
     if (r != static_cast<ssize_t>(CAN_MTU) && r != static_cast<ssize_t>(CANFD_MTU)) {
         out->flags = PM3R_PLANT_FRAME_ERR;  // not a frame: refused by id
@@ -126,6 +151,7 @@ struct Run {
     pm3r_plant &plant;
     Counters c;
     int fd = -1;
+    RxQueue rx;
     std::FILE *log = nullptr;
     std::string error;  // a run-time error (exit 1)
     uint64_t log_bytes = 0;
@@ -201,7 +227,7 @@ struct Run {
     // Next frame waiting: 1 with msg (or a refusal counted and 2), 0 none, -1 socket error.
     int next(pm3r_plant_msg *msg) {
         pm3r_plant_frame f;
-        const int r = recv_frame(fd, &f);
+        const int r = recv_frame(fd, &rx, &f);
         if (r < 0) {
             error = o.channel + ": " + std::strerror(errno);
             return -1;
@@ -383,7 +409,7 @@ int main(int argc, char **argv) {
         std::setvbuf(log, nullptr, _IOFBF, 1 << 20);
         std::fputs(pm3r::plant::kLogHeader, log);
     }
-    Run run{o, plant, Counters{}, fd, log, "", std::strlen(pm3r::plant::kLogHeader)};
+    Run run{o, plant, Counters{}, fd, RxQueue{}, log, "", std::strlen(pm3r::plant::kLogHeader)};
     struct sigaction sa {};
     sa.sa_handler = on_signal;
     sigemptyset(&sa.sa_mask);
