@@ -1,10 +1,10 @@
 # hil/: the Python package pm3r_hil: `pm3r-hil run` (the hardware-in-the-loop check of the three
-# drives over CAN), `pm3r-hil vm` (a command inside a VM with vcan, for kernels without CAN) and
-# `pm3r-hil plot` (figures of a reference simulation).
+# drives over CAN), `pm3r-hil vm` (a command inside a User-mode Linux guest with vcan, for kernels
+# without CAN) and `pm3r-hil plot` (figures of a reference simulation).
 # Installed editable into $(VENV) by tools/ensure-deps.sh venv ($(BUILD)/.deps-venv). Ruff, mypy
 # and pytest read their settings from hil/pyproject.toml. tests/python is the host suite (make
-# test-python); tests/hil runs the real drives over real SocketCAN (make test-hil), inside one VM
-# boot here.
+# test-python); tests/hil runs the real drives over real SocketCAN (make test-hil), inside one
+# guest boot here.
 HIL_CONFIG := hil/pyproject.toml
 # Every Python file of tools/ (they import each other by their bare names, as scripts do).
 HIL_TOOLS_PY := $(sort $(wildcard tools/*.py))
@@ -13,31 +13,31 @@ HIL_PY_PATHS := hil/src tests/python tests/hil $(HIL_TOOLS_PY) tests/conftest.py
 HIL_OUT := $(BUILD)/hil
 HIL_TEST_OUT := $(BUILD)/hil-test
 PYTEST := $(PY) -m pytest -c $(HIL_CONFIG) --rootdir=. -p no:cacheprovider
-# What the HIL runs need: the venv (python-can, cantools, virtme-ng), the VM's Debian packages
-# (group hil; unused where the kernel has vcan), the reference library, the drive program and
-# the plant (closed loop).
+# What the HIL runs need: the venv (python-can, cantools), the guest's Debian packages (group
+# hil: user-mode-linux; unused where the kernel has vcan), the reference library, the drive
+# program and the plant (closed loop).
 HIL_DEPS := $(BUILD)/.deps-venv $(BUILD)/.deps-hil $(REF_LIB) $(DRIVE_BIN) $(PLANT_BIN)
 HIL_ENV := PM3R_REF_LIB=$(CURDIR)/$(REF_LIB) PM3R_DRIVE=$(CURDIR)/$(DRIVE_BIN) \
   PM3R_PLANT=$(CURDIR)/$(PLANT_BIN)
 # make hil's closed-loop comparison: seconds of coning per run (the open-loop check streams its
-# natural 2 s), and the control cycle where the bus is in the VM (10 kHz on a native bus).
+# natural 2 s), at the drives' 10 kHz control cycle in lockstep, in the guest as on native vcan.
 HIL_CL_DURATION ?= 1
-HIL_VM_CYCLE_RATE ?= 2000
 # What make test-hil runs: the whole suite, or a file or node id (HIL_TESTS=tests/hil/test_vcan.py).
 HIL_TESTS ?= tests/hil
 HIL_PYTEST_OPTIONS := -c $(HIL_CONFIG) --rootdir=. -p no:cacheprovider -q -rfE
 
 .PHONY: hil ident test-python lint-python test-hil
-# The main job: coning through three float drives over vcan (native, else in the VM); prints
+# The main job: coning through three float drives over vcan (native, else in the guest); prints
 # the table, writes report.json, the CAN logs and the plots into build/hil/run/; then the
-# closed-loop comparison through pm3r-plant, feedforward off and on (build/hil/coning-ff-*/,
-# the table of following error and ratio per axis, build/hil/compare.json), one VM boot in all.
+# closed-loop comparison through pm3r-plant at 10 kHz, feedforward off and on
+# (build/hil/coning-ff-*/, the table of following error and ratio per axis,
+# build/hil/compare.json), one guest boot in all.
 hil: $(HIL_DEPS)
 	$(HIL_ENV) $(PY) -m pm3r_hil compare -v --trajectory coning --variant f32 --out $(HIL_OUT) \
-	  --duration $(HIL_CL_DURATION) --vm-cycle-rate $(HIL_VM_CYCLE_RATE)
+	  --duration $(HIL_CL_DURATION)
 
 # pm3r-ident's default path on the default machine against the 20 % mismatched plant
-# (docs/identification.md): excitation, closed loop over vcan (native, else in the VM), fit;
+# (docs/identification.md): excitation, closed loop over vcan (native, else in the guest), fit;
 # the machine file and report.json in build/ident/. IDENT_ARGS adds options (--duration 2
 # --harmonics 3 for a shorter run).
 IDENT_OUT := $(BUILD)/ident
@@ -61,10 +61,10 @@ test-python: lint-python $(REF_CLI) $(REF_LIB) $(BUILD)/.deps-host
 	PM3R_REF_CLI=$(CURDIR)/$(REF_CLI) PM3R_REF_LIB=$(CURDIR)/$(REF_LIB) PM3R_REF_PARAMS=$(CURDIR)/host/params/default.json \
 	  $(PYTEST) -q tests/python
 
-# One VM boot for the whole HIL session (or none where the kernel has vcan): the main pass, then
-# the sanitizer pass (tests/hil/san.mk: HIL_SAN_ARGS). Each run's numbers go to
-# $(HIL_TEST_OUT)/results.jsonl. The closed-loop tests (tests/hil/test_closed_loop.py)
-# took about 9 of the session's minutes in the VM on a loaded machine, hence the limit.
+# One guest boot for the whole HIL session (or none where the kernel has vcan): the main pass,
+# then the sanitizer pass (tests/hil/san.mk: HIL_SAN_ARGS). Each run's numbers go to
+# $(HIL_TEST_OUT)/results.jsonl. The limit: several times the session's measured time in the
+# guest on a loaded machine (docs/testbed.md).
 test-hil: lint-python $(HIL_DEPS)
 	@rm -rf $(HIL_TEST_OUT) && mkdir -p $(HIL_TEST_OUT)
 	@printf '%s\n' $(HIL_SAN_ARGS) > $(HIL_TEST_OUT)/passes.args
@@ -76,7 +76,7 @@ test-hil: lint-python $(HIL_DEPS)
 TEST_TARGETS += test-python test-hil
 
 # The fault scenarios (pm3r_hil.fault_run): a relay between the bridge's vcan0 and the drives'
-# vcan2 drops, duplicates, swaps, delays and alters frames; every scenario in one VM boot (or
+# vcan2 drops, duplicates, swaps, delays and alters frames; every scenario in one guest boot (or
 # none on native vcan), the table on stdout and $(FAULTS_OUT)/report.json. The fast subset runs
 # in the HIL suite (tests/hil/test_faults.py).
 FAULTS_OUT := $(BUILD)/faults

@@ -568,10 +568,10 @@ def hil(out: Path, args: argparse.Namespace) -> dict[str, Any]:
     )
     # where the bus was: report.json's in_vm when the bridge writes it, else what it printed
     said = doc.get("in_vm")
-    in_vm = bool(said) if said is not None else "in the VM" in res.stdout + res.stderr
+    in_vm = bool(said) if said is not None else "bus in the guest" in res.stdout + res.stderr
     return {
         "measured": True,
-        "where": "VM (virtme-ng, TCG, vcan inside)" if in_vm else "native vcan",
+        "where": "User-mode Linux guest (vcan inside)" if in_vm else "native vcan",
         "in_vm": in_vm,
         "where_from": "report.json" if said is not None else "pm3r-hil run's output",
         "passed": bool(doc["passed"]),
@@ -617,8 +617,6 @@ def _compare(
         repr(float(args.cl_duration)),
         "--cycle-rate",
         repr(float(args.cl_cycle_rate)),
-        "--vm-cycle-rate",
-        repr(float(args.cl_vm_cycle_rate)),
         "--bus",
         str(args.hil_bus),
         "--drive",
@@ -1888,12 +1886,6 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     ap.add_argument("--cl-cycle-rate", type=float, default=10000.0, help="closed loop: Hz")
     ap.add_argument(
         "--cl-sim", type=Path, default=None, help="tests/bench/closed_loop_sim (closed loop)"
-    )
-    ap.add_argument(
-        "--cl-vm-cycle-rate",
-        type=float,
-        default=10000.0,
-        help="closed loop: the control cycle when the bus is in the VM (Hz)",
     )
     ap.add_argument(
         "--skip",

@@ -11,7 +11,7 @@ declare -A groups=(
   [host]="g++ make pkg-config libeigen3-dev nlohmann-json3-dev libcmocka-dev"
   [firmware]="gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm python3"
   [bench]="valgrind"
-  [hil]="qemu-system-x86 linux-image-amd64 busybox-static can-utils"
+  [hil]="user-mode-linux iproute2 kmod can-utils"
   [fuzz]="clang libclang-rt-14-dev"
 )
 

@@ -48,7 +48,7 @@ def test_attach_through_the_virtual_interface(
     [
         (["--interface", "pcan"], "only socketcan starts local drives"),
         (["--interface", "virtual", "--attach", "--closed-loop"], "only socketcan starts"),
-        (["--interface", "kvaser", "--attach", "--bus", "vm"], "the VM has SocketCAN only"),
+        (["--interface", "kvaser", "--attach", "--bus", "vm"], "the guest has SocketCAN only"),
         (["--bitrate", "500000"], "a SocketCAN interface's bit rates are set on it"),
         (
             ["--interface", "gs_usb", "--attach", "--bitrate", "1000000", "--data-bitrate",

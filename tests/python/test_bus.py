@@ -1,6 +1,7 @@
 """pm3r_hil.bus on the host: names, the guest's command, the message when there is no bus.
 
-The VM itself is exercised by the HIL suite (tests/hil, `make test-hil`), which runs inside it.
+The guest itself boots in tests/python/test_guest.py, and the HIL suite (tests/hil, `make
+test-hil`) runs inside one.
 """
 
 from __future__ import annotations
@@ -11,13 +12,17 @@ from pathlib import Path
 import pytest
 
 from pm3r_hil.bus import (
+    GUEST_PRIVATE,
     IN_VM_ENV,
+    UML_DIR_ENV,
     BusError,
     NativeVerdict,
+    VmJob,
     VmSetup,
     check_channel_name,
     no_bus_message,
     provision_native,
+    uml_base,
     vm_command,
     vm_script,
 )
@@ -31,45 +36,103 @@ def test_bad_channel_names_are_refused(bad: str) -> None:
         provision_native(bad)
 
 
-def test_guest_script_raises_vcan_then_runs_the_command() -> None:
+SETUP = VmSetup(kernel=Path("/usr/bin/linux.uml"), modules=Path("/usr/lib/uml/modules/6.1.9"))
+
+
+def test_guest_init_mounts_raises_vcan_runs_the_command_and_hands_back_its_status() -> None:
     argv = ["/venv/bin/python", "-m", "pm3r_hil", "run", "--out", "/tmp/a b"]
-    script = vm_script("vcan1", argv, Path("/work/x y"), {"PM3R_REF_LIB": "/l/lib.so"})
-    steps = script.split(" && ")
-    # The vcan set-up of docs/testbed.md, in that order, then the command in the folder given.
-    assert steps[:4] == [
-        "modprobe vcan",
+    job = VmJob(
+        argv,
+        channel="vcan1",
+        extra_channels=["vcan2", "vcan1"],
+        rwdirs=[Path("/out/r w")],
+        cwd=Path("/work/x y"),
+        env={"PM3R_REF_LIB": "/l/lib.so"},
+    )
+    lines = vm_script(SETUP, job, Path("/b/uml/guest-1")).splitlines()
+    assert lines[0] == "#!/bin/sh"
+
+    def at(line: str) -> int:
+        assert line in lines, f"{line!r} not in the init"
+        return lines.index(line)
+
+    # Throw-away tmpfs where processes write; the modules of this UML release, read-only.
+    for d in ("/tmp", "/dev/shm", "/run"):
+        at(f"mount -t tmpfs -o mode=1777 tmpfs {d}")
+    modules = at("mount -t hostfs -o ro,/usr/lib/uml/modules/6.1.9 hostfs /lib/modules/6.1.9")
+    private = at(
+        f"mount -t hostfs -o /b/uml/guest-1 hostfs {GUEST_PRIVATE}"
+        f" || die 'cannot mount {GUEST_PRIVATE}'"
+    )
+    # The rwdir read-write over itself, after the tmpfs (it may lie under /tmp).
+    rw = at(
+        "mkdir -p '/out/r w' && mount -t hostfs -o '/out/r w' hostfs '/out/r w'"
+        " || die cannot mount '/out/r w'"
+    )
+    assert at("mount -t tmpfs -o mode=1777 tmpfs /tmp") < rw
+    # Each channel once, in order, with docs/testbed.md's set-up, before the command.
+    vcan = at("modprobe vcan")
+    assert lines[vcan + 1 : vcan + 7] == [
         "ip link add dev vcan1 type vcan",
         "ip link set vcan1 mtu 72",
         "ip link set up vcan1",
+        "ip link add dev vcan2 type vcan",
+        "ip link set vcan2 mtu 72",
+        "ip link set up vcan2",
     ]
-    assert shlex.split(steps[4]) == ["cd", "/work/x y"]
-    words = shlex.split(steps[5])
-    assert words[:2] == ["exec", "env"]
-    assert f"{IN_VM_ENV}=1" in words
-    assert "PM3R_REF_LIB=/l/lib.so" in words
-    assert words[-len(argv) :] == argv
+    run = next(k for k, line in enumerate(lines) if line.startswith("cd "))
+    assert max(modules, private, rw, vcan) < run
+    words = shlex.split(lines[run])
+    assert words[:4] == ["cd", "/work/x y", "&&", "env"]
+    assert words[4] == "-i"  # nothing of init's own environment
+    assert words[-1] == "</dev/null"  # standard input closed
+    assignments = words[5 : -1 - len(argv)]
+    assert words[-1 - len(argv) : -1] == argv
+    assert f"{IN_VM_ENV}=1" in assignments
+    assert "PM3R_REF_LIB=/l/lib.so" in assignments
+    assert any(a.startswith("PATH=") and "/usr/bin" in a[5:].split(":") for a in assignments)
+    # The status to the private folder, then the shared folders flushed and off.
+    assert lines[run + 1] == f"echo $? > {GUEST_PRIVATE}/status"
+    assert lines.index("umount '/out/r w' 2>/dev/null") > run + 1
+    assert lines[-1] == "off"
 
 
-def test_vng_command_line() -> None:
-    setup = VmSetup(
-        vng=Path("/v/vng"), kernel=Path("/boot/vmlinuz-6.1.0-58-amd64"), qemu=Path("/q")
-    )
-    argv = vm_command(setup, "true", [Path("/out/1"), Path("/out/2")])
-    assert argv[0] == "/v/vng"
-    assert "--disable-kvm" in argv  # nested KVM does not boot here (docs/testbed.md)
-    assert argv[argv.index("--run") + 1] == "/boot/vmlinuz-6.1.0-58-amd64"
-    assert argv[argv.index("--exec") + 1] == "true"
-    rw = [argv[k + 1] for k, a in enumerate(argv) if a == "--rwdir"]
-    assert rw == ["/out/1", "/out/2"]
+def test_guest_init_refuses_what_hostfs_or_the_script_cannot_carry() -> None:
+    with pytest.raises(BusError, match="interface name"):
+        vm_script(SETUP, VmJob(["/bin/true"], channel="vcan0;x"), Path("/p"))
+    with pytest.raises(BusError, match="without , or newlines"):
+        vm_script(SETUP, VmJob(["/bin/true"], rwdirs=[Path("/out/a,b")]), Path("/p"))
+
+
+def test_uml_command_line() -> None:
+    argv = vm_command(SETUP, Path("/b/uml/guest-1/init"), Path("/b/uml/guest-1"))
+    assert argv[0] == "/usr/bin/linux.uml"
+    # The host's / as the root, read-only, through hostfs; init the job's script.
+    for word in ("root=/dev/root", "rootfstype=hostfs", "rootflags=/", "ro"):
+        assert word in argv
+    assert "rw" not in argv
+    assert "init=/b/uml/guest-1/init" in argv
+    # UML's own files in the build tree, not ~/.uml; the console on stdout, no input.
+    assert "uml_dir=/b/uml/guest-1" in argv
+    assert "con0=null,fd:1" in argv
+    assert "con=null" in argv
+
+
+def test_uml_files_go_to_the_build_tree_by_default(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.delenv(UML_DIR_ENV, raising=False)
+    top = Path(__file__).resolve().parents[2]
+    assert uml_base() == top / "build" / "uml"
+    monkeypatch.setenv(UML_DIR_ENV, "/elsewhere/uml")
+    assert uml_base() == Path("/elsewhere/uml")
 
 
 def test_no_bus_message_says_what_to_install() -> None:
     text = no_bus_message(
         "vcan0",
         NativeVerdict(False, False, "this kernel has no vcan"),
-        ["qemu-system-x86_64: apt-get install qemu-system-x86"],
+        ["linux.uml: apt-get install user-mode-linux"],
     )
     assert "this kernel has no vcan" in text
-    assert "apt-get install qemu-system-x86" in text
+    assert "apt-get install user-mode-linux" in text
     assert "tools/ensure-deps.sh apt hil" in text
     assert "sudo ip link add dev vcan0 type vcan" in text

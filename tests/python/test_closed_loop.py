@@ -507,7 +507,7 @@ def test_comparison_table() -> None:
         ],
     }
     lines = format_comparison(doc).splitlines()
-    assert "control cycle 500 us" in lines[0] and "bus in the VM" in lines[0]
+    assert "control cycle 500 us" in lines[0] and "bus in the guest" in lines[0]
     axis_lines = [ln for ln in lines if ln.strip().startswith(("coning", "2", "3"))]
     assert [ln.split()[-1] for ln in axis_lines] == ["PASS", "PASS", "MISS"]
     assert lines[-1] == "open-loop check: PASS (run)"

@@ -252,7 +252,7 @@ def test_no_bus_and_no_vm_says_what_to_install(
         lambda ch: NativeVerdict(False, False, "this kernel has no vcan"),
     )
     monkeypatch.setattr(
-        run_cli, "find_vm", lambda: (None, ["busybox: apt-get install busybox-static"])
+        run_cli, "find_vm", lambda: (None, ["linux.uml: apt-get install user-mode-linux"])
     )
     drive = tmp_path / "pm3r-drive"
     drive.write_text("#!/bin/sh\n")
@@ -263,7 +263,7 @@ def test_no_bus_and_no_vm_says_what_to_install(
     assert run_cli.run_command(args) == 3
     err = capsys.readouterr().err
     assert "this kernel has no vcan" in err
-    assert "apt-get install busybox-static" in err
+    assert "apt-get install user-mode-linux" in err
     assert "tools/ensure-deps.sh apt hil" in err
     assert "sudo ip link add dev vcan0 type vcan" in err
     assert not (tmp_path / "out" / "report.json").exists()

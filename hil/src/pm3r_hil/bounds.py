@@ -126,7 +126,6 @@ RUN_BOUNDS: Final[Mapping[str, Bound]] = {
 
 COMPARE_BOUNDS: Final[Mapping[str, Bound]] = {
     **_RUN_AND_COMPARE,
-    "--vm-cycle-rate": _CYCLE_RATE,
     "--kp": _KP,
     "--goal": Bound(
         0.0,

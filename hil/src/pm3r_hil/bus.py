@@ -1,19 +1,21 @@
-"""Where the HIL runs find a SocketCAN bus: native vcan, or a small VM that has one.
+"""Where the HIL runs find a SocketCAN bus: native vcan, or a User-mode Linux guest that has one.
 
 Native first: a CAN interface of that name that is up (ARPHRD_CAN in /sys/class/net), or, as root
 on a kernel with the vcan module, one created here (`modprobe vcan`, `ip link add ... type vcan`,
-mtu 72 for CAN FD, up). Otherwise a VM (docs/testbed.md): virtme-ng from the project
-venv boots Debian's kernel (linux-image-amd64 ships vcan.ko) under QEMU with TCG
-(`--disable-kvm`: nested KVM does not boot here), sharing this machine's files read-only; one
-folder (the run's output) is mounted read-write. The command given runs inside, after the same
-vcan set-up, with the guest's exit status handed back.
+mtu 72 for CAN FD, up). Otherwise a guest (docs/testbed.md): Debian's User-mode Linux
+(`linux.uml`, a Linux kernel that runs as an ordinary host process, no emulator; its modules
+include vcan.ko and can-raw.ko) boots with this machine's / as its root through hostfs, read-only;
+the folders the caller names (the run's output) are mounted read-write over themselves, /tmp and
+the like are tmpfs. The command given runs inside, after the same vcan set-up, with its exit
+status handed back (through a file in the guest's private folder, build/uml/).
 
-Nothing here is specific to one command: `pm3r-hil run` re-runs itself inside the VM, and the HIL
-test suite runs one pytest session inside one VM.
+Nothing here is specific to one command: `pm3r-hil run` re-runs its exchange inside the guest, and
+the HIL test suite runs one pytest session inside one guest.
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
 import re
 import shlex
@@ -21,7 +23,9 @@ import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import threading
+import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -35,19 +39,39 @@ CAN_FD_MTU: Final = 72  # bytes: struct canfd_frame
 # An interface name: at most IFNAMSIZ - 1 = 15 characters, nothing the shell would read.
 _CHANNEL_RE: Final = re.compile(r"[A-Za-z0-9_.-]{1,15}")
 
-#: Debian packages the VM needs (tools/ensure-deps.sh group "hil") and what each provides.
+#: Debian packages the guest needs (tools/ensure-deps.sh group "hil") and what each provides.
 VM_PACKAGES: Final = {
-    "qemu-system-x86": "qemu-system-x86_64",
-    "linux-image-amd64": "a kernel with vcan.ko (/boot/vmlinuz-*-amd64)",
-    "busybox-static": "busybox for virtme-ng's initramfs",
+    "user-mode-linux": "linux.uml, a Linux kernel run as a process, and its modules (vcan.ko)",
 }
-# Seconds a VM boot took on these machines under TCG (docs/testbed.md: 25-40 s); allowed on top of a
-# command's own time limit.
-VM_BOOT_ALLOWANCE_S: Final = 120.0
+UML_KERNEL: Final = "linux.uml"
+UML_MODULES: Final = Path("/usr/lib/uml/modules")  # one folder per release, as the package has it
+# Seconds allowed for the guest's boot and power-off on top of a command's own time limit: they
+# take 2 to 4 s on these machines with the other core busy (docs/testbed.md).
+VM_BOOT_ALLOWANCE_S: Final = 30.0
+# The guest's memory: UML takes it from a host tmpfs file as it is touched, not all at boot.
+GUEST_MEMORY: Final = "2G"
+# Throw-away folders in the guest (tmpfs); everything else of the host's / is read-only there.
+GUEST_TMPFS: Final = ("/tmp", "/var/tmp", "/dev/shm", "/run")
+# The job's private folder (the init, the status) in the guest, mounted read-write under /run.
+GUEST_PRIVATE: Final = "/run/pm3r-guest"
+# The command's environment besides the project's (PM3R_*): what a shell there needs.
+GUEST_BASE_ENV: Final = {
+    "PATH": "/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin",
+    "HOME": "/tmp",
+    "LANG": "C.UTF-8",
+    "TERM": "dumb",  # the console is a tty; no colours or cursor moves into a log
+}
+# Where UML's own files go (uml_dir; default: uml_base()).
+UML_DIR_ENV: Final = "PM3R_UML_DIR"
+# What UML itself prints on every boot and power-off (not the guest's): left out of the output.
+_UML_NOISE: Final = re.compile(
+    rb"SELinux: |mmapper_init - find_iomem failed|Failed to initialize ubd device 0 |"
+    rb"sysrq: Power Off|reboot: Power down"
+)
 # The plant's own bus in a closed-loop run (pm3r-plant's and pm3r-drive's default), raised
 # beside the drives' wherever a bus is provisioned.
 PLANT_CHANNEL: Final = "vcan1"
-# The environment variable that tells a process it runs inside the VM this module started.
+# The environment variable that tells a process it runs inside the guest this module started.
 IN_VM_ENV: Final = "PM3R_HIL_IN_VM"
 
 
@@ -150,71 +174,45 @@ def _create_vcan(channel: str) -> NativeVerdict:
 
 @dataclass(frozen=True)
 class VmSetup:
-    """What a VM boot needs, all found."""
+    """What a guest boot needs, all found."""
 
-    vng: Path  # virtme-ng's `vng`, in the venv of the running interpreter
-    kernel: Path  # /boot/vmlinuz-VERSION with vcan.ko in /lib/modules/VERSION
-    qemu: Path
-
-
-def _venv_bin() -> Path:
-    # The interpreter's own folder, not resolved: .venv/bin/python is a symlink to the system
-    # python, and vng is installed beside the symlink.
-    return Path(sys.executable).parent
+    kernel: Path  # linux.uml: User-mode Linux, a Linux kernel that runs as a host process
+    modules: Path  # its modules, /usr/lib/uml/modules/VERSION (vcan.ko, can-raw.ko, can-gw.ko)
 
 
-def _kernels() -> list[tuple[Path, str]]:
-    """(image, version) of the kernels in /boot whose modules include vcan, newest first."""
-    found = []
-    for image in sorted(Path("/boot").glob("vmlinuz-*"), reverse=True):
-        version = image.name.removeprefix("vmlinuz-")
-        can_dir = Path("/lib/modules") / version / "kernel" / "drivers" / "net" / "can"
-        if any(can_dir.glob("vcan.ko*")):
-            found.append((image, version))
-    return found
+def _kernel_version(kernel: Path) -> str | None:
+    """The release `linux.uml --version` prints (its first line, e.g. 6.1.176)."""
+    code, text = _run_quiet([str(kernel), "--version"])
+    first = text.splitlines()[0].strip() if text else ""
+    return first if code == 0 and re.fullmatch(r"[0-9][0-9A-Za-z.+~_-]*", first) else None
 
 
 def find_vm() -> tuple[VmSetup | None, list[str]]:
-    """The VM's parts, or None and one line per missing part saying how to get it."""
-    missing: list[str] = []
-    vng = _venv_bin() / "vng"
-    if not os.access(vng, os.X_OK):
-        missing.append(
-            f"virtme-ng: not in {_venv_bin()} (tools/ensure-deps.sh venv, which installs "
-            "hil/requirements.txt)"
-        )
-    qemu = shutil.which("qemu-system-x86_64")
-    if qemu is None:
-        missing.append("qemu-system-x86_64: apt-get install qemu-system-x86")
-    if shutil.which("busybox") is None:
-        missing.append("busybox: apt-get install busybox-static")
-    env_kernel = os.environ.get("PM3R_HIL_KERNEL")
-    kernel: Path | None = None
-    if env_kernel:
-        kernel = Path(env_kernel)
-        if not kernel.is_file():
-            missing.append(f"PM3R_HIL_KERNEL={env_kernel}: no such file")
-    else:
-        kernels = _kernels()
-        if kernels:
-            kernel = kernels[0][0]
-        else:
-            missing.append(
-                "a kernel with vcan.ko in /boot and /lib/modules: apt-get install linux-image-amd64"
-            )
-    if missing or kernel is None or qemu is None:
-        return None, missing
-    return VmSetup(vng=vng, kernel=kernel, qemu=Path(qemu)), []
+    """The guest's parts, or None and one line per missing part saying how to get it."""
+    found = shutil.which(UML_KERNEL)
+    if found is None:
+        return None, [f"{UML_KERNEL}: apt-get install user-mode-linux"]
+    kernel = Path(found)
+    version = _kernel_version(kernel)
+    if version is None:
+        return None, [f"{kernel} --version did not name its release: reinstall user-mode-linux"]
+    modules = UML_MODULES / version
+    if not any((modules / "kernel" / "drivers" / "net" / "can").glob("vcan.ko*")):
+        return None, [
+            f"{modules}: no vcan.ko for {kernel}'s release {version} "
+            "(apt-get install --reinstall user-mode-linux)"
+        ]
+    return VmSetup(kernel=kernel, modules=modules), []
 
 
 def no_bus_message(channel: str, native: NativeVerdict, missing: Sequence[str]) -> str:
-    """What to install or run when neither a native bus nor the VM can be had."""
+    """What to install or run when neither a native bus nor the guest can be had."""
     lines = [
-        f"no CAN bus for {channel}: native: {native.reason}; the VM lacks:",
+        f"no CAN bus for {channel}: native: {native.reason}; the guest lacks:",
         *(f"  - {m}" for m in missing),
-        "Install the VM's parts with (as root):",
-        "  tools/ensure-deps.sh apt hil && tools/ensure-deps.sh venv",
-        f"  (Debian packages: {' '.join(VM_PACKAGES)}; virtme-ng from hil/requirements.txt)",
+        "Install the guest's parts with (as root):",
+        "  tools/ensure-deps.sh apt hil",
+        f"  (Debian packages: {' '.join(VM_PACKAGES)})",
         "or, on a kernel with CAN support:",
         f"  sudo modprobe vcan && sudo ip link add dev {channel} type vcan"
         f" && sudo ip link set {channel} mtu {CAN_FD_MTU} up",
@@ -228,43 +226,17 @@ def project_env() -> dict[str, str]:
     return {k: v for k, v in os.environ.items() if k.startswith("PM3R_")}
 
 
-def vm_script(
-    channels: str | Sequence[str], argv: Sequence[str], cwd: Path, env: Mapping[str, str]
-) -> str:
-    """The guest's shell command: each vcan up (the drives' bus, and the plant's for a closed
-    loop), then argv in cwd with env (its status is the VM's)."""
-    names = [channels] if isinstance(channels, str) else list(dict.fromkeys(channels))
-    steps = ["modprobe vcan"]
-    for channel in names:
-        check_channel_name(channel)
-        steps += [
-            f"ip link add dev {channel} type vcan",
-            f"ip link set {channel} mtu {CAN_FD_MTU}",
-            f"ip link set up {channel}",
-        ]
-    assignments = [f"{k}={v}" for k, v in sorted({**env, IN_VM_ENV: "1"}.items())]
-    steps += [f"cd {shlex.quote(str(cwd))}", "exec env " + shlex.join([*assignments, *argv])]
-    return " && ".join(steps)
-
-
-def vm_command(
-    setup: VmSetup,
-    script: str,
-    rwdirs: Sequence[Path],
-    cpus: int = 2,
-    memory: str = "2G",
-) -> list[str]:
-    """The vng command line (docs/testbed.md's, with the rwdirs this run writes to)."""
-    argv = [str(setup.vng), "--disable-kvm", "--cpus", str(cpus), "--memory", memory]
-    for d in rwdirs:
-        argv += ["--rwdir", str(d)]
-    argv += ["--user", "root", "--run", str(setup.kernel), "--exec", script]
-    return argv
+def _hostfs_path(path: Path) -> str:
+    # mount(8) splits -o at commas, and the init script is line-based.
+    text = str(path)
+    if not path.is_absolute() or any(c in text for c in ",\n\r"):
+        raise BusError(f"{text}: the guest can share only absolute paths without , or newlines")
+    return text
 
 
 @dataclass(frozen=True)
 class VmJob:
-    """One command to run in the VM.
+    """One command to run in the guest.
 
     argv[0] must be an absolute path: the guest's PATH is not this shell's. rwdirs are the only
     places the guest can write to that outlive it (created first). env is set for the command
@@ -283,59 +255,192 @@ class VmJob:
     to_stderr: bool = False
 
 
-def run_in_vm(setup: VmSetup, job: VmJob) -> int:
-    """Boots the VM, runs the job inside (output passed through), returns its exit status.
+def vm_script(setup: VmSetup, job: VmJob, private: Path) -> str:
+    """The guest's init, a /bin/sh script run as PID 1 (the root is the host's / read-only).
 
-    On timeout the VM is killed and BusError raised.
+    It mounts what processes need (proc, sysfs, devtmpfs, devpts, a tmpfs on each of
+    GUEST_TMPFS), the kernel's modules (hostfs of setup.modules, read-only, at
+    /lib/modules/VERSION), the job's private folder read-write at GUEST_PRIVATE and each rwdir
+    read-write over itself; raises each vcan (the drives' bus, and the plant's for a closed
+    loop); runs argv in cwd with env only (plus IN_VM_ENV=1 and GUEST_BASE_ENV), its standard
+    input closed; writes its exit status to GUEST_PRIVATE/status; unmounts the shared folders
+    (their writes are on the host's disk once umount returns) and powers off."""
+    names = list(dict.fromkeys([job.channel, *job.extra_channels]))
+    for channel in names:
+        check_channel_name(channel)
+    q = shlex.quote
+    modules = f"/lib/modules/{q(setup.modules.name)}"
+    shared = [_hostfs_path(d.resolve()) for d in dict.fromkeys(job.rwdirs)]
+    cwd = (job.cwd or Path.cwd()).resolve()
+    env = {**GUEST_BASE_ENV, **(job.env or {}), IN_VM_ENV: "1"}
+    lines = [
+        "#!/bin/sh",
+        "# pm3r's guest init (pm3r_hil.bus.vm_script), run as PID 1 by linux.uml.",
+        # Power off at once (sysrq o); init must not return (the kernel would panic), so wait.
+        "off() { echo o > /proc/sysrq-trigger; while :; do sleep 1; done; }",
+        'die() { echo "pm3r guest: $*" >&2; off; }',
+        "mount -t proc proc /proc",
+        "mount -t sysfs sysfs /sys",
+        "mountpoint -q /dev || mount -t devtmpfs devtmpfs /dev",
+        "mkdir -p /dev/pts /dev/shm",
+        "mount -t devpts devpts /dev/pts",
+        "ln -sf /proc/self/fd /dev/fd && ln -sf fd/0 /dev/stdin",
+        "ln -sf fd/1 /dev/stdout && ln -sf fd/2 /dev/stderr",
+        *(f"mount -t tmpfs -o mode=1777 tmpfs {d}" for d in GUEST_TMPFS),
+        "mount -t tmpfs -o mode=755 tmpfs /lib/modules",
+        f"mkdir -p {modules} {GUEST_PRIVATE}",
+        f"mount -t hostfs -o ro,{q(_hostfs_path(setup.modules))} hostfs {modules}",
+        f"mount -t hostfs -o {q(_hostfs_path(private))} hostfs {GUEST_PRIVATE}"
+        f" || die 'cannot mount {GUEST_PRIVATE}'",
+        # A folder under one of the tmpfs (pytest's under /tmp) needs its mount point made there.
+        *(
+            f"mkdir -p {q(d)} && mount -t hostfs -o {q(d)} hostfs {q(d)} || die cannot mount {q(d)}"
+            for d in shared
+        ),
+        # The console is a tty: no CR before each LF in what comes out.
+        "stty -onlcr 2>/dev/null",
+        "ip link set up lo",
+        "modprobe vcan",
+    ]
+    for channel in names:
+        lines += [
+            f"ip link add dev {channel} type vcan",
+            f"ip link set {channel} mtu {CAN_FD_MTU}",
+            f"ip link set up {channel}",
+        ]
+    assignments = [f"{k}={v}" for k, v in sorted(env.items())]
+    lines += [
+        f"cd {q(str(cwd))} && env -i {shlex.join([*assignments, *job.argv])} </dev/null",
+        f"echo $? > {GUEST_PRIVATE}/status",
+        "sync",
+        *(f"umount {q(d)} 2>/dev/null" for d in reversed(shared)),
+        f"umount {GUEST_PRIVATE}",
+        "off",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def vm_command(setup: VmSetup, init: Path, uml_dir: Path, memory: str = GUEST_MEMORY) -> list[str]:
+    """The linux.uml command line: the host's / as the root (hostfs, read-only), init the job's
+    script, UML's own files in uml_dir, the console (con0) on standard output and nothing read
+    from standard input (docs/testbed.md)."""
+    return [
+        str(setup.kernel),
+        f"mem={memory}",
+        "root=/dev/root",
+        "rootfstype=hostfs",
+        "rootflags=/",
+        "ro",
+        "quiet",
+        f"init={init}",
+        f"uml_dir={uml_dir}",
+        "con=null",
+        "con0=null,fd:1",
+    ]
+
+
+def uml_base() -> Path:
+    """Where each guest's private folder goes: $PM3R_UML_DIR, else build/uml of the source tree
+    this package runs from, else pm3r-uml in the temporary folder (never the home folder's
+    ~/.uml, UML's default)."""
+    env = os.environ.get(UML_DIR_ENV)
+    if env:
+        return Path(env).absolute()
+    top = Path(__file__).resolve().parents[3]
+    if (top / "Makefile").is_file() and (top / "hil" / "hil.mk").is_file():
+        return top / "build" / "uml"
+    return Path(tempfile.gettempdir()) / "pm3r-uml"
+
+
+def run_in_vm(setup: VmSetup, job: VmJob) -> int:
+    """Boots the guest, runs the job inside (output passed through), returns its exit status.
+
+    On timeout every process of the guest is killed and BusError raised; BusError too when the
+    guest ends without the command's status (its output says why).
     """
     if not job.argv or not Path(job.argv[0]).is_absolute():
-        raise BusError(f"{job.argv[:1]}: the VM needs an absolute path (its PATH is not ours)")
+        raise BusError(f"{job.argv[:1]}: the guest needs an absolute path (its PATH is not ours)")
     for d in job.rwdirs:
+        _hostfs_path(d.resolve())
         d.mkdir(parents=True, exist_ok=True)
     here = (job.cwd or Path.cwd()).resolve()
-    script = vm_script([job.channel, *job.extra_channels], job.argv, here, job.env or {})
-    command = vm_command(setup, script, [d.resolve() for d in job.rwdirs])
-    # vng runs virtme-run and friends by name: put the venv's bin first on PATH.
-    child_env = {**os.environ, "PATH": f"{_venv_bin()}{os.pathsep}{os.environ.get('PATH', '')}"}
+    base = uml_base()
+    base.mkdir(parents=True, exist_ok=True)
+    private = Path(tempfile.mkdtemp(prefix="guest-", dir=base))
+    try:
+        init = private / "init"
+        init.write_text(vm_script(setup, job, private))
+        init.chmod(0o755)
+        command = vm_command(setup, init, private)
+        status = _boot(command, job, here)
+        try:
+            return int((private / "status").read_text().strip())
+        except (OSError, ValueError):
+            raise BusError(
+                f"the guest ended (linux.uml status {status}) without the command's exit "
+                "status; its output above says why"
+            ) from None
+    finally:
+        shutil.rmtree(private, ignore_errors=True)
+
+
+def _boot(command: Sequence[str], job: VmJob, here: Path) -> int:
+    """Runs linux.uml to its end (or the job's limit, boot allowed for) and returns its status."""
     limit = job.timeout_s + VM_BOOT_ALLOWANCE_S
-    # Its own session, so that a timeout kills QEMU with it (and nothing else). Its output comes
-    # through a pipe and is copied to ours: QEMU handed our stdout itself reopens it and, where
-    # that is a file (a CI log), truncates everything written to it before.
+    # Its own session: UML is a process per guest address space plus helpers, all in the process
+    # group of the first, so a timeout kills the whole guest with one killpg (and nothing else).
+    # Its output comes through a pipe and is copied to ours without UML's own boot messages.
     proc = subprocess.Popen(
         command,
         stdin=subprocess.DEVNULL,
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
-        env=child_env,
         cwd=here,
         start_new_session=True,
     )
     sink = sys.stderr if job.to_stderr else sys.stdout
     pump = threading.Thread(target=_copy_output, args=(proc, sink.buffer), daemon=True)
     pump.start()
+    deadline = time.monotonic() + limit
     try:
-        status = proc.wait(timeout=limit)
+        # Waited for without reaping (WNOWAIT): while the first process is a zombie, its process
+        # group cannot be another's, so the killpg below reaches only what is left of the guest.
+        while os.waitid(os.P_PID, proc.pid, os.WEXITED | os.WNOHANG | os.WNOWAIT) is None:
+            if time.monotonic() > deadline:
+                raise BusError(f"the guest did not finish within {limit:.0f} s; killed")
+            time.sleep(0.05)
+    finally:
+        _kill_guest(proc)
         pump.join(timeout=5.0)
-        return status
-    except subprocess.TimeoutExpired:
+        if proc.stdout is not None:
+            proc.stdout.close()
+    assert proc.returncode is not None
+    return proc.returncode
+
+
+def _kill_guest(proc: subprocess.Popen[bytes]) -> None:
+    """SIGKILL to every process of the guest (its process group), then the first one reaped."""
+    with contextlib.suppress(ProcessLookupError):
         os.killpg(proc.pid, signal.SIGKILL)
-        proc.wait()
-        raise BusError(f"the VM did not finish within {limit:.0f} s; killed") from None
-    except KeyboardInterrupt:
-        os.killpg(proc.pid, signal.SIGTERM)
-        proc.wait()
-        raise
+    proc.wait()
 
 
 def _copy_output(proc: subprocess.Popen[bytes], out: BinaryIO) -> None:
-    """Copies the VM's output to out as it comes."""
+    """Copies the guest's console to out as it comes, line by line, without UML's own lines."""
     assert proc.stdout is not None
     fd = proc.stdout.fileno()
+    pending = b""
     while chunk := os.read(fd, 65536):
-        out.write(chunk)
+        *lines, pending = (pending + chunk).split(b"\n")
+        kept = [line + b"\n" for line in lines if not _UML_NOISE.match(line)]
+        if kept:
+            out.write(b"".join(kept))
+            out.flush()
+    if pending and not _UML_NOISE.match(pending):
+        out.write(pending)
         out.flush()
 
 
 def in_vm() -> bool:
-    """Whether this process runs inside a VM started by run_in_vm."""
+    """Whether this process runs inside a guest started by run_in_vm."""
     return os.environ.get(IN_VM_ENV) == "1"

@@ -47,7 +47,7 @@ def _build_parser() -> argparse.ArgumentParser:
         prog=PROG,
         description=(
             "pm3r host tools: the hardware-in-the-loop check of the drives over CAN (run), "
-            "a command inside a VM with vcan (vm), plots of a reference simulation (plot)."
+            "a command inside a guest with vcan (vm), plots of a reference simulation (plot)."
         ),
     )
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
@@ -91,11 +91,12 @@ def _build_parser() -> argparse.ArgumentParser:
 
     vm = commands.add_parser(
         "vm",
-        help="run a command inside a VM that has a vcan bus",
+        help="run a command inside a guest that has a vcan bus",
         description=(
-            "Boots a small VM (virtme-ng, QEMU without KVM, Debian's kernel; about 30 s), "
-            "raises a vcan interface in it (CAN FD, mtu 72) and runs COMMAND there, in this "
-            "folder. The guest sees this machine's files read-only, except the --rwdir folders. "
+            "Boots a User-mode Linux guest (Debian's linux.uml, a kernel run as a process; "
+            "about 3 s), raises the vcan interfaces in it (CAN FD, mtu 72) and runs COMMAND "
+            "there as root, in this folder, standard input closed. The guest sees this "
+            "machine's files read-only, except the --rwdir folders and a throw-away /tmp. "
             "Exits with COMMAND's status. For a machine whose kernel has no CAN."
         ),
     )
@@ -127,7 +128,7 @@ def _build_parser() -> argparse.ArgumentParser:
         "--native-if-possible",
         action="store_true",
         help="where this kernel has (or, as root, can create) the vcan interface, run COMMAND "
-        "here instead, without a VM",
+        "here instead, without a guest",
     )
     add_verbosity_options(vm)
     vm.add_argument("argv", nargs=argparse.REMAINDER, metavar="-- COMMAND ...")
@@ -190,11 +191,11 @@ def _run_vm(args: argparse.Namespace) -> int:
         verdicts = [provision_native(c) for c in channels]
         if all(v.usable for v in verdicts):
             reasons = ", ".join(v.reason for v in verdicts)
-            log.info("%s: running here, no VM", reasons)
+            log.info("%s: running here, no guest", reasons)
             return subprocess.run(argv, check=False).returncode
     setup, missing = find_vm()
     if setup is None:
-        raise BusError("cannot start the VM:\n" + "\n".join(f"  - {m}" for m in missing))
+        raise BusError("cannot start the guest:\n" + "\n".join(f"  - {m}" for m in missing))
     job = VmJob(
         argv,
         channel=channels[0],

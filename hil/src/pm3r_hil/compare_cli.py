@@ -1,7 +1,7 @@
 """`pm3r-hil compare`: what the feedforward is for, measured. The open-loop check of `pm3r-hil
 run`, then closed-loop runs of the same trajectory with the feedforward off and on, and a table
-of the RMS following error per axis, off and on, and their ratio; all in one VM boot where the
-bus needs a VM.
+of the RMS following error per axis, off and on, and their ratio; all in one guest boot where
+the bus needs a guest (pm3r_hil.bus), at the same control cycle either way.
 
 Cases are the product of --trajectory, --plant-params (the drives' machine by default), --kp
 (the drives' default by default) and --substeps (the plant's default by default), each run
@@ -51,9 +51,6 @@ from pm3r_hil.runner import DriveLaunch, RunError, RunRecord
 log = logging.getLogger(__name__)
 # The issue's goal: RMS following error with the feedforward at most this fraction of without.
 GOAL_RATIO: Final = 1.0 / 20.0
-# The control cycle when the bus is in the VM: 10 kHz lockstep there is some 40,000 plant
-# frames per second of trajectory, about 25 s of TCG each.
-VM_CYCLE_RATE: Final = 2000.0
 
 
 @dataclass(frozen=True)
@@ -95,7 +92,7 @@ def add_compare_parser(commands: argparse._SubParsersAction[argparse.ArgumentPar
         "Runs `pm3r-hil run` on the trajectory (open loop), then with --closed-loop --ff off and "
         "--ff on for every case (the product of --trajectory, --plant-params, --kp and "
         "--substeps), and prints the RMS following error per axis off and on and the ratio "
-        "against the goal. One VM boot for all runs where the bus needs a VM."
+        "against the goal. One guest boot (User-mode Linux) for all runs where the bus needs one."
     )
     helps = "the open-loop check, then closed loop with the feedforward off and on"
     cmp = commands.add_parser("compare", help=helps, description=description, epilog=_EPILOG)
@@ -141,16 +138,7 @@ def add_compare_parser(commands: argparse._SubParsersAction[argparse.ArgumentPar
         B,
         default=CYCLE_RATE_DEFAULT,
         metavar="HZ",
-        help_text=f"control cycles per second on a native bus ({CYCLE_RATE_DEFAULT:g})",
-    )
-    add_bounded(
-        cmp,
-        "--vm-cycle-rate",
-        B,
-        default=VM_CYCLE_RATE,
-        metavar="HZ",
-        help_text=f"control cycles per second when the bus is in the VM ({VM_CYCLE_RATE:g}: TCG "
-        "carries about 1,700 frames/s and every cycle is four plant frames)",
+        help_text=f"the drives' and plant's control cycles per second ({CYCLE_RATE_DEFAULT:g})",
     )
     cmp.add_argument(
         "--plant",
@@ -233,9 +221,6 @@ def compare_command(args: argparse.Namespace) -> int:
     all_cases = cases(args)
     try:
         native = _native(args)
-        if native is None or not native.usable:
-            # The bus will be in the VM: its slower control cycle (the table says which).
-            args.cycle_rate = args.vm_cycle_rate
         if not (math.isfinite(args.goal) and args.goal > 0.0):
             raise RunError(f"--goal must be a positive ratio, got {args.goal}")
         planned: list[Planned] = []
@@ -407,7 +392,7 @@ def format_comparison(doc: dict[str, object]) -> str:
     ratio is from the settle time on, the whole run's beside it."""
     goal = float(doc["goal"])  # type: ignore[arg-type]
     settle = float(doc.get("settle_s") or 0.0)  # type: ignore[arg-type]
-    where = "bus in the VM" if doc.get("in_vm") else "native bus"
+    where = "bus in the guest" if doc.get("in_vm") else "native bus"
     lines = [
         f"closed loop: RMS following error (rad at the motor) from t = {settle:g} s on, "
         f"feedforward off and on; control cycle {doc['cycle_us']} us, {doc['variant']} drives, "

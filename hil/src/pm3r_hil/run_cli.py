@@ -1,13 +1,13 @@
 """`pm3r-hil run`: the hardware-in-the-loop check of the three drives over CAN.
 
 Provisions the bus first (pm3r_hil.bus): a native vcan when this kernel has one (created, as
-root, if missing); otherwise the same command runs inside the VM, with the output folder
-mounted read-write, and its report, logs and plots come back there. The checking code path is
-the same in both cases: the inner run is this very command with --bus native.
+root, if missing); otherwise the bus exchange (pm3r_hil.exchange) runs inside a User-mode Linux
+guest with the output folder mounted read-write, and its record comes back there. The plan
+before it and the checks, report and plots after it run here in both cases.
 
 Exit status: 0 when every check passed; 1 when a check failed (a value out of tolerance, a lost
 frame, a fault, a timeout); 2 for a bad command line; 3 when the run could not be made (no bus
-and no VM, the drives did not start or answer, a trajectory that does not fit the protocol).
+and no guest, the drives did not start or answer, a trajectory that does not fit the protocol).
 """
 
 from __future__ import annotations
@@ -69,7 +69,7 @@ from pm3r_hil.runner import (
 )
 
 if TYPE_CHECKING:
-    # Numpy comes with these; --help and the VM's exchange never import them.
+    # Numpy comes with these; --help and the guest's exchange never import them.
     from pm3r_hil.closed_loop import ClosedLoopResult, DynamicsCheck, Hold
 
 log = logging.getLogger(__name__)
@@ -78,12 +78,13 @@ EXIT_CANNOT_RUN: Final = 3
 DEFAULT_PARAMS: Final = package_data("default.json")
 # The drives' control cycle in a closed-loop run unless --cycle-rate says otherwise (Hz).
 CYCLE_RATE_DEFAULT: Final = 10000.0
-# A VM run's time limit: boot aside (bus.VM_BOOT_ALLOWANCE_S), the drives' start and this many
-# seconds per setpoint; TCG managed about 1,700 frames/s (docs/testbed.md), i.e. 400 steps of four.
-VM_SETUP_S: Final = 120.0
-VM_SECONDS_PER_SETPOINT: Final = 0.05
-# Closed loop in the VM, on top: per control cycle (four plant-bus frames, about 1,700 frames
-# per second under TCG).
+# A guest run's time limit: boot aside (bus.VM_BOOT_ALLOWANCE_S), the drives' start and this many
+# seconds per setpoint. The guest carries some 25,000 frames/s (docs/testbed.md), a lockstep
+# step of four frames in about 1 ms: ten times that, for a machine busy with other work.
+VM_SETUP_S: Final = 60.0
+VM_SECONDS_PER_SETPOINT: Final = 0.01
+# Closed loop in the guest, on top: per control cycle (four plant-bus frames and the drive's and
+# plant's turns, about 1 ms at 10 kHz in the guest: four times that).
 VM_SECONDS_PER_CYCLE: Final = 0.004
 
 
@@ -109,7 +110,8 @@ def add_run_parser(commands: argparse._SubParsersAction[argparse.ArgumentParser]
             "computes the expected values with the reference model (libpm3r_ref.so) and prints "
             "a table per drive and quantity: worst error, tolerance, PASS/FAIL. Writes "
             "report.json, the CAN logs (candump -l format) and plots into --out. Where this "
-            "kernel has no CAN, the same run goes inside a small VM (about 30 s to boot)."
+            "kernel has no CAN, the bus exchange goes inside a User-mode Linux guest (about 3 s "
+            "to boot)."
         ),
         epilog=(
             "Exit status: 0 all checks passed, 1 a check failed, 2 bad command line, "
@@ -156,7 +158,7 @@ def add_run_parser(commands: argparse._SubParsersAction[argparse.ArgumentParser]
         RUN_BOUNDS,
         "real time: how late the host may send a setpoint; the lead and the drives' "
         "watchdog follow from it and --rate, and a rate they cannot serve is refused with the "
-        f"reason (default {JITTER_MS_NATIVE:g} on a native bus, {JITTER_MS_VM:g} in the VM)",
+        f"reason (default {JITTER_MS_NATIVE:g} on a native bus, {JITTER_MS_VM:g} in the guest)",
         metavar="MS",
     )
     run.add_argument(
@@ -272,8 +274,8 @@ def add_shared_options(
         "--bus",
         choices=("auto", "native", "vm"),
         default="auto",
-        help="where the bus comes from: auto (native vcan if possible, else the VM), native "
-        "only, or the VM only",
+        help="where the bus comes from: auto (native vcan if possible, else the User-mode Linux "
+        "guest), native only, or the guest only",
     )
     parser.add_argument(
         "--ref-lib",
@@ -535,7 +537,7 @@ def _launch(args: argparse.Namespace) -> DriveLaunch | None:
 
 
 def use_locations(args: argparse.Namespace) -> None:
-    """--ref-lib and --dbc through the variables every part reads, the VM's included (it takes
+    """--ref-lib and --dbc through the variables every part reads, the guest's included (it takes
     the PM3R_* variables along)."""
     for option, variable in (("ref_lib", "PM3R_REF_LIB"), ("dbc", "PM3R_DBC")):
         value = getattr(args, option, None)
@@ -574,7 +576,7 @@ def run_command(args: argparse.Namespace) -> int:
             raise RunError(f"no usable {cfg.channel}: {reason}")
         elif args.attach:
             raise RunError(
-                f"--attach needs drives already on a native {cfg.channel}; a fresh VM has none "
+                f"--attach needs drives already on a native {cfg.channel}; a fresh guest has none "
                 f"({native.reason if native is not None else '--bus vm'})"
             )
         else:
@@ -619,7 +621,7 @@ def _run_on_adapter(
                 "drives already on its bus (and no --closed-loop)"
             )
         if args.bus == "vm":
-            raise RunError(f"--interface {spec.interface}: the VM has SocketCAN only")
+            raise RunError(f"--interface {spec.interface}: the guest has SocketCAN only")
         out_dir.mkdir(parents=True, exist_ok=True)
         record = exchange(
             prep.plan, prep.protocol, None, out_dir, progress=not args.quiet, bus_spec=spec
@@ -631,7 +633,7 @@ def _run_on_adapter(
 
 
 def vm_time_limit(plan: Plan) -> float:
-    """Seconds a run may take inside the VM, its setup included, boot aside."""
+    """Seconds a run may take inside the guest, its setup included, boot aside."""
     limit = VM_SECONDS_PER_SETPOINT * plan.count
     cl = plan.config.closed_loop
     if cl is not None and plan.time_us:
@@ -646,17 +648,17 @@ def exchange_in_vm(
     launch: DriveLaunch | None,
     native: NativeVerdict | None,
 ) -> list[RunRecord | RunError]:
-    """The exchanges of the runs, one after the other, inside one VM (python -m
+    """The exchanges of the runs, one after the other, inside one guest (python -m
     pm3r_hil.exchange), with each run's output folder shared read-write; per run its record or
     the RunError saying why it could not be made. RunError with what to install when there is
-    no VM at all."""
+    no guest at all."""
     channel = runs[0][0].plan.config.channel
     setup, missing = find_vm()
     if setup is None:
         verdict = native or NativeVerdict(False, False, "not tried (--bus vm)")
         raise RunError(no_bus_message(channel, verdict, missing))
     if native is not None:
-        log.info("%s: the bus is in a VM", native.reason)
+        log.info("%s: the bus is in a User-mode Linux guest", native.reason)
     argv = [sys.executable, "-m", "pm3r_hil.exchange", "--dbc", str(runs[0][0].protocol.path)]
     rwdirs: list[Path] = []
     extra_channels: list[str] = []
@@ -693,7 +695,7 @@ def exchange_in_vm(
         status = run_in_vm(setup, job)
     except BusError as exc:
         raise RunError(str(exc)) from exc
-    log.info("the VM ran for %.1f s", time.monotonic() - started)
+    log.info("the guest ran for %.1f s", time.monotonic() - started)
     results: list[RunRecord | RunError] = []
     for plan_path, record_path in paths:
         if record_path.is_file():
@@ -701,9 +703,9 @@ def exchange_in_vm(
             record_path.unlink(missing_ok=True)
         elif error_file(record_path).is_file():
             why = error_file(record_path).read_text(encoding="utf-8").strip()
-            results.append(RunError(f"the exchange in the VM failed: {why}"))
+            results.append(RunError(f"the exchange in the guest failed: {why}"))
         else:
-            results.append(RunError(f"the exchange in the VM failed (exit status {status})"))
+            results.append(RunError(f"the exchange in the guest failed (exit status {status})"))
         plan_path.unlink(missing_ok=True)
     return results
 
@@ -735,7 +737,7 @@ def conclude(args: argparse.Namespace, prep: Prepared, record: RunRecord, out_di
     if closed is not None:
         extra.update(closed.documents(record))
     write_report(out_dir / "report.json", report_document(record, verdict, files, extra))
-    where = " (bus in the VM)" if record.in_vm else ""
+    where = " (bus in the guest)" if record.in_vm else ""
     print(
         f"{cfg.trajectory}: {record.sent} setpoints at {cfg.rate_hz:g} Hz, "
         f"{cfg.variant.name.lower()} drives, {cfg.timing}, {cfg.channel}{where}; "
