@@ -57,7 +57,7 @@ lint-python: $(BUILD)/.deps-venv
 
 # The suite also runs the real pm3r-ref (tests/python/test_reference_cli.py), hence $(REF_CLI);
 # test_protocol_c_roundtrip.py compiles the generated protocol C ($(BUILD)/.deps-host).
-test-python: lint-python $(REF_CLI) $(REF_LIB) $(BUILD)/.deps-host
+test-python: lint-python $(REF_CLI) $(REF_LIB) $(BUILD)/.deps-host $(BUILD)/.deps-hil
 	PM3R_REF_CLI=$(CURDIR)/$(REF_CLI) PM3R_REF_LIB=$(CURDIR)/$(REF_LIB) PM3R_REF_PARAMS=$(CURDIR)/host/params/default.json \
 	  $(PYTEST) -q tests/python
 

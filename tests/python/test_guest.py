@@ -8,6 +8,10 @@ group, which make test-python installs): without it these tests fail, they are n
 
 from __future__ import annotations
 
+import os
+import signal
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -125,3 +129,41 @@ def test_a_command_that_hangs_is_cut_and_nothing_of_the_guest_remains(
     assert _guest_processes(base) == []
     assert list(base.iterdir()) == []
     assert 13.0 <= took < 13.0 + 5.0
+
+
+def test_a_caller_told_to_stop_takes_its_guest_with_it(tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    base = tmp_path / "uml"
+    # pm3r-hil vm in a process of its own, its guest hanging; then SIGTERM to that process.
+    caller = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "pm3r_hil",
+            "vm",
+            "--channel",
+            "vcan0",
+            "--rwdir",
+            str(out),
+            "--",
+            "/bin/sh",
+            "-c",
+            f"touch {out}/started; sleep 1000",
+        ],
+        env={**os.environ, UML_DIR_ENV: str(base)},
+        stdin=subprocess.DEVNULL,
+    )
+    try:
+        deadline = time.monotonic() + 60.0
+        while not (out / "started").exists():
+            assert caller.poll() is None, "pm3r-hil vm ended before its command started"
+            assert time.monotonic() < deadline, "the guest's command did not start in 60 s"
+            time.sleep(0.1)
+        assert _guest_processes(base) != []
+        caller.send_signal(signal.SIGTERM)
+        assert caller.wait(timeout=10.0) == 1  # BusError: the guest was killed
+    finally:
+        caller.kill()
+        caller.wait()
+    assert _guest_processes(base) == []
+    assert list(base.iterdir()) == []

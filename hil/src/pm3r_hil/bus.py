@@ -26,7 +26,7 @@ import sys
 import tempfile
 import threading
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import BinaryIO, Final
@@ -403,12 +403,13 @@ def _boot(command: Sequence[str], job: VmJob, here: Path) -> int:
     pump.start()
     deadline = time.monotonic() + limit
     try:
-        # Waited for without reaping (WNOWAIT): while the first process is a zombie, its process
-        # group cannot be another's, so the killpg below reaches only what is left of the guest.
-        while os.waitid(os.P_PID, proc.pid, os.WEXITED | os.WNOHANG | os.WNOWAIT) is None:
-            if time.monotonic() > deadline:
-                raise BusError(f"the guest did not finish within {limit:.0f} s; killed")
-            time.sleep(0.05)
+        with _signals_raise():
+            # Waited for without reaping (WNOWAIT): while the first process is a zombie, its
+            # group cannot be another's, so the killpg below reaches only what is left of it.
+            while os.waitid(os.P_PID, proc.pid, os.WEXITED | os.WNOHANG | os.WNOWAIT) is None:
+                if time.monotonic() > deadline:
+                    raise BusError(f"the guest did not finish within {limit:.0f} s; killed")
+                time.sleep(0.05)
     finally:
         _kill_guest(proc)
         pump.join(timeout=5.0)
@@ -416,6 +417,26 @@ def _boot(command: Sequence[str], job: VmJob, here: Path) -> int:
             proc.stdout.close()
     assert proc.returncode is not None
     return proc.returncode
+
+
+@contextlib.contextmanager
+def _signals_raise() -> Iterator[None]:
+    """SIGTERM and SIGHUP raise BusError while the guest runs, so that a caller that is told to
+    stop takes its guest with it (the guest is in a session of its own and would otherwise run
+    on to its time limit). Only the main thread can have signal handlers; elsewhere, nothing."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def stop(signum: int, _frame: object) -> None:
+        raise BusError(f"{signal.Signals(signum).name} received: the guest was killed")
+
+    previous = {s: signal.signal(s, stop) for s in (signal.SIGTERM, signal.SIGHUP)}
+    try:
+        yield
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
 
 
 def _kill_guest(proc: subprocess.Popen[bytes]) -> None:
