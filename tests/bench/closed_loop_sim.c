@@ -531,7 +531,10 @@ int main(int argc, char **argv)
             continue;
         }
         ++used;
-        const int settled = t_us[k] * 1e-6 >= o.settle;
+        /* Divided, not multiplied by 1e-6: 100000 * 1e-6 is just below 0.1, so the setpoint at
+         * exactly the settle time would be left out here and kept by the bridge (pm3r_hil's
+         * closed_loop: time_us / 1e6), and the two would disagree by that sample. */
+        const int settled = (double)t_us[k] / 1e6 >= o.settle;
         used_s += (size_t)settled;
         for (int i = 0; i < NODES; ++i) {
             const double e = s.node[i].fe[k];

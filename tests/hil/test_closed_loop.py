@@ -1,9 +1,9 @@
 """Closed loop over vcan: the drives' servo loops on pm3r-plant's encoders (its own bus, vcan1).
 
-Short runs (0.3 s of coning at 1 kHz setpoints) to keep the suite's time: the VM's TCG
-carries about 1,700 frames a second and every control cycle is four plant frames, so the
-control cycle here is CYCLE_RATE (slower than the drives' 10 kHz default; make bench measures
-the goals at 10 kHz). The goals are the issue's: RMS following error with the feedforward at
+Short runs (0.3 s of coning at 1 kHz setpoints) to keep the suite's time, at the drives' own
+10 kHz control cycle in lockstep (CYCLE_RATE), in the guest as on native vcan: four plant-bus
+frames a cycle, which the User-mode Linux guest carries at about a millisecond a cycle
+(docs/testbed.md). The goals are the issue's: RMS following error with the feedforward at
 most 1/20 of without on every axis, with a mismatched plant (tools/gen_mismatch.py: masses and
 inertias up to 10 % off, friction 30 %) at most 1/4; measured from SETTLE_S on, as
 closed_loop_settled in report.json (the plant starts at the trajectory's speed while the
@@ -20,7 +20,9 @@ chain is carried along by the mechanism: its loop, blind, neither stops nor figh
 
 from __future__ import annotations
 
+import json
 import os
+import subprocess
 from dataclasses import replace
 from pathlib import Path
 
@@ -34,7 +36,7 @@ from pm3r_hil.protocol import DriveState, FaultCode, Variant
 from pm3r_hil.runner import ClosedLoop
 
 MISMATCH = TOP / "host" / "params" / "mismatch.json"
-CYCLE_RATE = 2000.0  # Hz: the control cycle in this suite (see above)
+CYCLE_RATE = 10000.0  # Hz: the drives' default control cycle (see above)
 RATE = 1000.0  # setpoints per second
 DURATION_S = 0.3
 GOAL = 1.0 / 20.0
@@ -43,6 +45,7 @@ FAULT_AT_S = 0.15  # s of plant time
 FAULT_WITHIN_S = 0.05  # the drive must fault this soon after (stated in docs/closed_loop.md)
 HOLD_S = 0.1
 SETTLE_S = 0.1  # the runs' closed_loop_settled (ClosedLoop.settle_s's default)
+SIM_AGREEMENT = 0.01  # relative: the bus run against tests/bench/closed_loop_sim (issue 17)
 
 
 def _plant_program() -> Path:
@@ -116,6 +119,35 @@ def test_closed_loop_coning_meets_the_ratio(hil: Hil, base: Path, variant: Varia
     assert all(r <= GOAL for r in ratios), f"on/off {ratios}\n{off.table}\n{on.table}"
     # The feedforward is what moved: without it the error is large enough to matter.
     assert min(rms(off)) > 10.0 * max(rms(on))
+
+
+def _cl_sim() -> Path:
+    env = os.environ.get("PM3R_CL_SIM")
+    return Path(env) if env else TOP / "build" / "tests" / "bench" / "closed_loop_sim"
+
+
+@pytest.mark.parametrize("ff", ["off", "on"])
+def test_the_bus_run_and_closed_loop_sim_agree(hil: Hil, base: Path, ff: str) -> None:
+    # make bench's cross-check, short: tests/bench/closed_loop_sim runs the same drive library
+    # and plant core without the bus, so its RMS following error from SETTLE_S on must agree
+    # with the bus run's to SIM_AGREEMENT on every axis (in lockstep they are the same loop).
+    bus = rms(coning(hil, base, Variant.F32, ff))
+    done = subprocess.run(
+        [
+            str(_cl_sim()),
+            *("--params", str(PARAMS), "--trajectory", "coning", "--ff", ff),
+            *("--rate", f"{RATE:g}", "--duration", f"{DURATION_S:g}"),
+            *("--cycle-rate", f"{CYCLE_RATE:g}", "--settle", f"{SETTLE_S:g}"),
+        ],
+        capture_output=True,
+        text=True,
+        check=False,
+        timeout=600,
+    )
+    assert done.returncode == 0, done.stderr
+    sim = [float(v) for v in json.loads(done.stdout)["following_error_settled_rad"]["rms"]]
+    deviation = [abs(b - s) / s for b, s in zip(bus, sim, strict=True)]
+    assert max(deviation) <= SIM_AGREEMENT, f"bus {bus}, closed_loop_sim {sim}"
 
 
 def test_the_plant_log_obeys_the_inverse_dynamics(hil: Hil, base: Path) -> None:

@@ -5,8 +5,8 @@ and friction are up to 20 % off the drives' machine (host/params/ident_true.json
 The tool's own default path end to end, in one go: `pm3r-ident --params default.json --out
 identified.json --plant-params ident_true.json --report report.json` (excitation design,
 `pm3r-hil run --closed-loop --lockstep` on this bus, fit), with a short excitation to keep the
-suite's time: 2 s (3 harmonics of 0.5 Hz) at the suite's 2 kHz control cycle (the VM's TCG
-carries about 1,700 frames a second; docs/closed_loop.md). The goals are the issue's, judged on
+suite's time: 2 s (3 harmonics of 0.5 Hz) at the suite's control cycle, the drives' 10 kHz
+(test_closed_loop.CYCLE_RATE). The goals are the issue's, judged on
 the machine file pm3r-ident writes (the fit constrained to physical
 values): it predicts the plant's motor torques on coning and random_sines (not the excitation)
 to within 0.5 % of their peak, RMS, and at least 5x closer than the drives' nominal machine; and
@@ -15,7 +15,7 @@ plant's true machine. The plant's torques are the true machine's (the closed-loo
 plant_dynamics row checks the plant against the reference to 1e-6 of the peak torque). The
 following error is measured by tests/bench/closed_loop_sim (the same drive application and
 plant core as the bus run, without the bus: two more runs over vcan would double the test's
-time), at the same 2 kHz cycle.
+time), at the same 10 kHz cycle.
 """
 
 from __future__ import annotations
