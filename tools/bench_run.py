@@ -118,6 +118,8 @@ CL_STEP_GOAL: Final = 0.01  # relative change of a ratio when the plant's step i
 CL_TRAJECTORIES: Final = ("coning", "random_sines")
 CL_KP: Final = (20.0, 35.0, 50.0, 100.0, 200.0)  # 1/s; the drives' default is 50
 CL_SUBSTEPS: Final = (4, 8)  # the plant's default and its step halved
+# The bus runs against closed_loop_sim's (same drive library, same plant): relative, at most.
+CL_SIM_AGREEMENT: Final = 0.01
 MISMATCH: Final = TOP / "host" / "params" / "mismatch.json"
 DEFAULT_MACHINE: Final = TOP / "host" / "params" / "default.json"
 HIL_STATUS_IDS: Final = (0x101, 0x102, 0x103)
@@ -741,50 +743,83 @@ def _sim_cases(
     }
 
 
+def _case_key(case: Mapping[str, Any]) -> tuple[str, str, float | None, int | None]:
+    plant = Path(case["plant_params"]).name if case.get("plant_params") else DEFAULT_MACHINE.name
+    kp, substeps = case.get("kp"), case.get("substeps")
+    return (
+        str(case["trajectory"]),
+        plant,
+        float(kp) if kp is not None else None,
+        int(substeps) if substeps is not None else None,
+    )
+
+
+def cross_check(bus: Mapping[str, Any], sim: Mapping[str, Any]) -> dict[str, Any]:
+    """The bus runs' RMS following errors (FF off and on, every axis, from the settle time on)
+    against closed_loop_sim's of the same cases: the same drive library and plant core without
+    the bus, so in lockstep they must agree to CL_SIM_AGREEMENT (relative)."""
+    sim_by = {_case_key(c): _case_row(c) for c in sim["cases"]}
+    rows = []
+    for case in bus["cases"]:
+        b, key = _case_row(case), _case_key(case)
+        s = sim_by.get(key)
+        if s is None:
+            continue
+        pairs = [
+            (x, y) for side in ("rms_off", "rms_on") for x, y in zip(b[side], s[side], strict=True)
+        ]
+        dev = [abs(x - y) / abs(y) if x is not None and y else None for x, y in pairs]
+        worst = max((d for d in dev if d is not None), default=None)
+        rows.append(
+            {
+                "trajectory": key[0],
+                "plant": key[1],
+                "worst_deviation": worst,
+                "met": worst is not None and None not in dev and worst <= CL_SIM_AGREEMENT,
+            }
+        )
+    worst_all = max(
+        (r["worst_deviation"] for r in rows if r["worst_deviation"] is not None), default=None
+    )
+    return {
+        "goal": CL_SIM_AGREEMENT,
+        "cases": rows,
+        "worst_deviation": worst_all,
+        "met": bool(rows) and all(r["met"] for r in rows),
+    }
+
+
 def closed_loop(out: Path, args: argparse.Namespace) -> dict[str, Any]:
-    """The closed-loop goals: with tests/bench/closed_loop_sim (--cl-sim: the drive application
-    and the plant core without CAN, at the 10 kHz control cycle), else through `pm3r-hil
-    compare` (three calls, one VM boot each)."""
+    """The closed-loop goals over the bus: `pm3r-hil compare` (the drives and pm3r-plant over
+    vcan, native or in the guest, at the 10 kHz control cycle in lockstep; three calls, one
+    guest boot each). With --cl-sim, tests/bench/closed_loop_sim runs the goal cases again
+    without the bus, as the cross-check the bus runs must agree with."""
     if args.drive is None or not Path(args.drive).is_file():
         return {"measured": False, "reason": "pm3r-drive is not built in this tree"}
+    if not Path(args.hil_cli).is_file():
+        return {"measured": False, "reason": f"{args.hil_cli} is not there"}
     goal_cases = [
         {"trajectory": t, "plant_params": str(p), "kp": None, "substeps": None}
         for t in CL_TRAJECTORIES
         for p in (DEFAULT_MACHINE, MISMATCH)
     ]
-    kp_cases = [
-        {"trajectory": "coning", "plant_params": None, "kp": k, "substeps": None} for k in CL_KP
-    ]
-    step_cases = [
-        {"trajectory": t, "plant_params": None, "kp": None, "substeps": n}
-        for t in CL_TRAJECTORIES
-        for n in CL_SUBSTEPS
-    ]
+    how = "pm3r-hil compare (the drives and pm3r-plant over vcan)"
+    traj = [a for t in CL_TRAJECTORIES for a in ("--trajectory", t)]
+    goals = _compare(
+        out,
+        args,
+        "goals",
+        [*traj, "--plant-params", str(DEFAULT_MACHINE), "--plant-params", str(MISMATCH)],
+    )
+    kp = _compare(
+        out, args, "kp", ["--trajectory", "coning", *[a for k in CL_KP for a in ("--kp", f"{k:g}")]]
+    )
+    step = _compare(
+        out, args, "step", [*traj, *[a for n in CL_SUBSTEPS for a in ("--substeps", str(n))]]
+    )
+    check: dict[str, Any] = {"measured": False, "reason": "no --cl-sim"}
     if args.cl_sim is not None and Path(args.cl_sim).is_file():
-        how = "tests/bench/closed_loop_sim (no CAN: the drive application and the plant core)"
-        goals = _sim_cases(out, args, "goals", goal_cases)
-        kp = _sim_cases(out, args, "kp", kp_cases)
-        step = _sim_cases(out, args, "step", step_cases)
-    else:
-        if not Path(args.hil_cli).is_file():
-            return {"measured": False, "reason": f"{args.hil_cli} is not there"}
-        how = "pm3r-hil compare (the drives and pm3r-plant over vcan)"
-        traj = [a for t in CL_TRAJECTORIES for a in ("--trajectory", t)]
-        goals = _compare(
-            out,
-            args,
-            "goals",
-            [*traj, "--plant-params", str(DEFAULT_MACHINE), "--plant-params", str(MISMATCH)],
-        )
-        kp = _compare(
-            out,
-            args,
-            "kp",
-            ["--trajectory", "coning", *[a for k in CL_KP for a in ("--kp", f"{k:g}")]],
-        )
-        step = _compare(
-            out, args, "step", [*traj, *[a for n in CL_SUBSTEPS for a in ("--substeps", str(n))]]
-        )
+        check = {"measured": True, **cross_check(goals, _sim_cases(out, args, "sim", goal_cases))}
     rows = [_case_row(c) for c in goals["cases"]]
     for r in rows:
         goal = CL_GOAL_MISMATCH if r["plant"] == MISMATCH.name else CL_GOAL
@@ -828,6 +863,7 @@ def closed_loop(out: Path, args: argparse.Namespace) -> dict[str, Any]:
         "kp_sweep": sweep,
         "step_halving": halving,
         "kp_plot": str(plot),
+        "cross_check": check,
         "checks_passed": all(bool(c["passed"]) for d in (goals, kp, step) for c in d["cases"]),
     }
 
@@ -998,7 +1034,7 @@ def render_closed_loop(doc: Mapping[str, Any]) -> list[str]:
     c = doc["closed_loop"]
     if not c.get("measured"):
         return [f"**Closed loop**: not measured: {c['reason']}.", ""]
-    where = "bus in the VM (TCG)" if c["in_vm"] else "no bus"
+    where = "bus in the User-mode Linux guest" if c["in_vm"] else "native vcan"
     lines = [
         f"**Closed loop** ({c['how']}: three {c['variant']} drives on the plant, "
         f"{c['rate_hz']:g} Hz setpoints, control cycle {c['cycle_us']} us, "
@@ -1039,6 +1075,19 @@ def render_closed_loop(doc: Mapping[str, Any]) -> list[str]:
         *table(["Kp [1/s]", "RMS FF off [rad]", "RMS FF on [rad]", "ratio"], sweep, "rlll"),
         "",
     ]
+    x = c.get("cross_check") or {}
+    if x.get("measured"):
+        worst = x["worst_deviation"]
+        lines += [
+            "Cross-check: tests/bench/closed_loop_sim (the same drive library and plant core, no "
+            f"bus) on the {len(x['cases'])} goal cases: the RMS following errors, FF off and on, "
+            "every axis, differ from the bus runs' by at most "
+            f"{'-' if worst is None else f'{100 * worst:.3f}%'} (goal <= "
+            f"{100 * x['goal']:g}%: {'met' if x['met'] else '**MISSED**'}).",
+            "",
+        ]
+    else:
+        lines += [f"Cross-check with closed_loop_sim: not run ({x.get('reason', '-')}).", ""]
     for h in c["step_halving"]:
         change = ", ".join("-" if x is None else f"{100 * x:.2f}%" for x in h["change"])
         lines.append(
@@ -1149,6 +1198,16 @@ def _closed_loop_goal_rows(doc: Mapping[str, Any]) -> list[list[str]]:
                 f"with FF <= 1/{1 / r['goal']:.0f} of without, every axis",
                 _ratios_text(r["ratio"]),
                 "met" if r["met"] else "**MISSED**",
+            ]
+        )
+    x = c.get("cross_check") or {}
+    if x.get("measured"):
+        worst_x = x["worst_deviation"]
+        rows.append(
+            [
+                "closed loop: the bus runs and closed_loop_sim agree to 1%",
+                "-" if worst_x is None else f"{100 * worst_x:.3f}%",
+                "met" if x["met"] else "**MISSED**",
             ]
         )
     for hv in c["step_halving"]:

@@ -7,7 +7,8 @@
 #   tools/bench_run.py         runs every part and writes the report
 #   tools/bench_canload.py     CAN FD bus load from the DBC
 #   tests/bench/closed_loop_sim.c  the closed loop without CAN (drive application + plant core,
-#                              one thread per drive), for the closed-loop goals at 10 kHz
+#                              one thread per drive): the cross-check of the closed-loop runs
+#                              over the bus (they must agree to 1%) and the identification part
 BENCH_DIR := $(BUILD)/bench
 BENCH_HOST := $(BUILD)/tests/bench/bench_host
 BENCH_SUPPORT := tests/support/vectors.c tests/support/params_f32.c tests/support/params_q31.c
@@ -18,12 +19,13 @@ BENCH_DRIVE := $(DRIVE_BIN)
 BENCH_DRIVE_ELF := $(DRIVE_ELF)
 # Every drive image (firmware/app.mk: M4F float, M3 and M0+ fixed point), measured each.
 BENCH_DRIVE_RUNS := $(addprefix --drive-run ,$(DRIVE_RUNS))
-# Seconds of the coning trajectory streamed in lockstep through the bridge (1 kHz): about 15 s
-# of streaming inside the VM, plus its boot.
+# Seconds of the coning trajectory streamed in lockstep through the bridge (1 kHz): a few
+# seconds of streaming in the guest, plus its boot.
 BENCH_HIL_DURATION ?= 2
-# Closed loop (tests/bench/closed_loop_sim, no CAN: 8 + 10 + 8 runs, about 2 s each per second
-# of trajectory): seconds of trajectory per run and the control cycle (the goals' 10 kHz).
-BENCH_CL_DURATION ?= 2
+# Closed loop over the bus (pm3r-hil compare, 8 + 10 + 8 runs of 10,000 lockstep cycles per
+# second of trajectory, about a millisecond each in the guest): seconds of trajectory per run and
+# the control cycle (the goals' 10 kHz).
+BENCH_CL_DURATION ?= 1
 BENCH_CL_CYCLE_RATE ?= 10000
 BENCH_RUN = PM3R_REF_LIB=$(CURDIR)/$(REF_LIB) MPLCONFIGDIR=$(CURDIR)/$(BENCH_DIR)/mplconfig \
   $(PY) tools/bench_run.py --bench-host $(BENCH_HOST) --fw-build $(FW_DIR) \
@@ -64,7 +66,8 @@ lint-bench: $(BUILD)/.deps-venv
 	$(VENV)/bin/ruff format --check --config $(HIL_CONFIG) $(BENCH_PY)
 	$(VENV)/bin/mypy --config-file $(HIL_CONFIG) --cache-dir $(BUILD)/mypy-cache-bench $(BENCH_PY)
 
-# Every part but the HIL run (its VM boot alone takes half a minute), on small inputs: 20 Hz
+# Every part but the runs over the bus (the HIL suite has them, and the short cross-check of
+# the bus against closed_loop_sim: tests/hil/test_closed_loop.py), on small inputs: 20 Hz
 # sampling, 3 samples, 100 calls per path under QEMU; then the bit-counting and report tests
 # against what it wrote.
 test-bench-smoke: lint-bench $(BENCH_HOST) $(QEMU_TEST) $(FW_ELFS) $(BENCH_DRIVE_ELF) $(DRIVE_ELFS) $(REF_LIB) \

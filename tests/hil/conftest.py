@@ -1,8 +1,9 @@
 """The HIL suite: the real pm3r-drive programs on a real SocketCAN bus.
 
-It runs where a CAN interface is up: inside the VM of `make test-hil`, which boots once for the
-whole session (pm3r-hil vm), or directly on a machine with native vcan. Without a bus every
-test fails with that reason rather than being skipped: this suite exists only to run on one.
+It runs where a CAN interface is up: inside the User-mode Linux guest of `make test-hil`, which
+boots once for the whole session (pm3r-hil vm), or directly on a machine with native vcan.
+Without a bus every test fails with that reason rather than being skipped: this suite exists
+only to run on one.
 
 Paths come from the environment `make test-hil` sets: PM3R_DRIVE (the drive program),
 PM3R_REF_LIB (the reference library); the DBC and the machine are this tree's.

@@ -1,4 +1,4 @@
-"""The HIL session's two pytest passes, in one VM boot (make test-hil; tests/hil/san.mk).
+"""The HIL session's two pytest passes, in one guest boot (make test-hil; tests/hil/san.mk).
 
     python tests/hil/passes.py [--san-test NODE ...] [--san-env K=V ...] --san-out DIR
         -- OPTIONS ... -- MAIN ...        (or @FILE for the first three: one argument a line)
@@ -63,7 +63,8 @@ def _env_pairs(pairs: Sequence[str]) -> dict[str, str]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    # @FILE: arguments from FILE, one a line (make test-hil's: a VM's command line is short).
+    # @FILE: arguments from FILE, one a line (make test-hil's: node ids with brackets and the
+    # sanitizer settings, written once by make rather than quoted through two shells).
     parser = argparse.ArgumentParser(
         prog="passes.py", description=__doc__.split("\n\n")[0], fromfile_prefix_chars="@"
     )

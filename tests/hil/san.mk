@@ -2,7 +2,7 @@
 # and UBSan (into build/san-hil/; part of test-build, so CI builds them in parallel with the
 # rest; the library and the plant at the -O2 of their plain builds, for Eigen's speed under
 # UBSan, the drive on the app's and core's sanitized archives of the unit tests), and the sanitizer pass of the HIL session: a few HIL tests run with those builds, in
-# the same VM boot as the main pass (tests/hil/passes.py runs both; make test-hil).
+# the same guest boot as the main pass (tests/hil/passes.py runs both; make test-hil).
 # The library is loaded by Python (ctypes), so the sanitizer runtimes must be in the process
 # from its start: LD_PRELOAD of gcc's libasan and libubsan, and leak detection off (Python's
 # own allocations outlive it). Every report goes to a log file (log_path) and ends the process
@@ -36,8 +36,8 @@ SAN_HIL_ENV = PM3R_REF_LIB=$(CURDIR)/$(SAN_REF_LIB) PM3R_DRIVE=$(CURDIR)/$(SAN_D
   ASAN_OPTIONS=detect_leaks=0:halt_on_error=1:abort_on_error=1:log_path=$(SAN_HIL_LOGS)/asan \
   UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1:log_path=$(SAN_HIL_LOGS)/ubsan
 # What hil/hil.mk's test-hil hands tests/hil/passes.py (quoted: node ids have brackets), in a
-# file (passes.py @FILE, one argument a line): the VM takes its command on the kernel's command
-# line (virtme-ng, base64), which holds 2048 bytes on x86; past them the guest hangs.
+# file (passes.py @FILE, one argument a line), so that the brackets and '=' of node ids and
+# settings need no quoting through make, pm3r-hil vm and the guest's shell.
 HIL_SAN_ARGS = --san-out $(CURDIR)/$(HIL_TEST_OUT)/san $(foreach t,$(HIL_SAN_TESTS),--san-test '$(t)') \
   $(if $(HIL_SAN_TESTS),$(foreach e,$(SAN_HIL_ENV),--san-env '$(e)'))
 
@@ -61,7 +61,7 @@ $(SAN_PLANT_BIN): host/src/plant/main.cpp $(SAN_REF_LIB)
 san-hil: $(SAN_REF_LIB) $(SAN_DRIVE_BIN) $(SAN_PLANT_BIN)
 test-build test-hil: san-hil
 
-# The whole HIL suite under the sanitizers (long: several times the main pass; the VM's boot
+# The whole HIL suite under the sanitizers (long: several times the main pass; the guest's boot
 # once), or a part of it: make test-hil-san SAN_HIL_ALL=tests/hil/test_x.py.
 SAN_HIL_ALL ?= tests/hil
 test-hil-san: HIL_SAN_TESTS = $(SAN_HIL_ALL)

@@ -1,10 +1,10 @@
 """`python -m pm3r_hil.exchange`: the bus half of `pm3r-hil run`, run where the bus is.
 
 `pm3r-hil run` plans on the host (reference model, encoding), then calls runner.execute either
-in its own process (native vcan) or through this module inside the VM, and judges the record on
+in its own process (native vcan) or through this module inside the guest, and judges the record on
 the host either way. Here: read the plan (JSON written by `pm3r-hil run` in its own output
 folder, pm3r_hil.wire), start the drives or attach to them, stream, and write the record (JSON)
-next to it. Only python-can and cantools are imported, because Python under the VM's TCG is slow.
+next to it. Only python-can and cantools are imported (not numpy), so that it starts quickly.
 
 Exit status: 0 when the exchange was carried out (whatever its checks will say), 3 when it could
 not be (the message says why), 2 for a bad command line.
@@ -164,7 +164,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m pm3r_hil.exchange",
         description=(
-            "The bus half of `pm3r-hil run` (which calls it inside the VM): reads its plan, "
+            "The bus half of `pm3r-hil run` (which calls it inside the guest): reads its plan, "
             "starts or attaches to the drives, streams, writes the record."
         ),
     )
