@@ -8,13 +8,27 @@ UT_NAMES := $(patsubst tests/unit/%.c,%,$(UT_SRC))
 UT_CFLAGS := $(CWARN) -g -Ifirmware/include -Ihost/include -Itests/support -DPM3R_TOP='"$(CURDIR)"' $(APP_UT_CFLAGS)
 UT_LIBS := -L$(REF_DIR) -lpm3r_ref -Wl,-rpath,$(CURDIR)/$(REF_DIR) -lcmocka -lm
 
-$(UT_DIR)/plain/%: tests/unit/%.c $(UT_SUPPORT) $(wildcard tests/support/*.h) $(APP_HOST_LIB) $(FW_HOST_LIB) $(REF_LIB)
+# tests/support/*.c compiled once per build (plain, sanitized), not once per program: 30
+# programs each compiled the four files again, twice (CI's build time).
+UT_PLAIN_SUPPORT_OBJ := $(patsubst tests/support/%.c,$(UT_DIR)/plain-obj/support/%.o,$(UT_SUPPORT))
+UT_SAN_SUPPORT_OBJ := $(patsubst tests/support/%.c,$(UT_DIR)/san-obj/support/%.o,$(UT_SUPPORT))
+.SECONDARY: $(UT_PLAIN_SUPPORT_OBJ) $(UT_SAN_SUPPORT_OBJ)
+$(UT_PLAIN_SUPPORT_OBJ) $(UT_SAN_SUPPORT_OBJ): | $(PROTO_HDR)
+$(UT_DIR)/plain-obj/support/%.o: tests/support/%.c tests/tests.mk
 	@mkdir -p $(@D)
-	$(CC) $(UT_CFLAGS) -O2 $< $(UT_SUPPORT) $(APP_HOST_LIB) $(FW_HOST_LIB) $(UT_LIBS) -o $@
+	$(CC) $(UT_CFLAGS) -MMD -MP -O2 -c $< -o $@
+$(UT_DIR)/san-obj/support/%.o: tests/support/%.c tests/tests.mk
+	@mkdir -p $(@D)
+	$(CC) $(UT_CFLAGS) -MMD -MP -O1 $(SANITIZE) -c $< -o $@
+-include $(wildcard $(UT_DIR)/plain-obj/support/*.d $(UT_DIR)/san-obj/support/*.d)
 
-$(UT_DIR)/san/%: tests/unit/%.c $(UT_SUPPORT) $(wildcard tests/support/*.h) $(APP_HOST_LIB_SAN) $(FW_HOST_LIB_SAN) $(REF_LIB)
+$(UT_DIR)/plain/%: tests/unit/%.c $(UT_PLAIN_SUPPORT_OBJ) $(wildcard tests/support/*.h) $(APP_HOST_LIB) $(FW_HOST_LIB) $(REF_LIB)
 	@mkdir -p $(@D)
-	$(CC) $(UT_CFLAGS) -O1 $(SANITIZE) $< $(UT_SUPPORT) $(APP_HOST_LIB_SAN) $(FW_HOST_LIB_SAN) $(UT_LIBS) -o $@
+	$(CC) $(UT_CFLAGS) -O2 $< $(UT_PLAIN_SUPPORT_OBJ) $(APP_HOST_LIB) $(FW_HOST_LIB) $(UT_LIBS) -o $@
+
+$(UT_DIR)/san/%: tests/unit/%.c $(UT_SAN_SUPPORT_OBJ) $(wildcard tests/support/*.h) $(APP_HOST_LIB_SAN) $(FW_HOST_LIB_SAN) $(REF_LIB)
+	@mkdir -p $(@D)
+	$(CC) $(UT_CFLAGS) -O1 $(SANITIZE) $< $(UT_SAN_SUPPORT_OBJ) $(APP_HOST_LIB_SAN) $(FW_HOST_LIB_SAN) $(UT_LIBS) -o $@
 
 UT_BINS := $(addprefix $(UT_DIR)/plain/,$(UT_NAMES)) $(addprefix $(UT_DIR)/san/,$(UT_NAMES))
 
