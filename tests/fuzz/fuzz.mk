@@ -22,7 +22,12 @@ FUZZ_CXXFLAGS := $(CXXWARN) -g -O1 $(FUZZ_SAN) -fsanitize=fuzzer-no-link -Ihost/
 FUZZ_FW_SRC := $(FW_CORE_SRC) $(APP_SRC) tests/support/fake_port.c
 FUZZ_FW_OBJ := $(addprefix $(FUZZ_DIR)/obj/fw/,$(notdir $(FUZZ_FW_SRC:.c=.o))) $(FUZZ_DIR)/obj/fw/pm3r_machine_table.o
 # The reference library's objects, with the plant bus code its plant core packs frames with.
-FUZZ_REF_OBJ := $(patsubst host/src/%.cpp,$(FUZZ_DIR)/obj/host/%.o,$(REF_SRC)) $(FUZZ_DIR)/obj/fw/pm3r_plant_can.o
+# The identification code (regressor, excitation design) is reached by no harness: it is
+# compiled by clang with the warnings but without the sanitizers and coverage (minutes of
+# compiling for nothing), and linked last, so that shared templates come from the others.
+FUZZ_REF_PLAIN_SRC := host/src/regressor.cpp host/src/excitation.cpp
+FUZZ_REF_OBJ := $(patsubst host/src/%.cpp,$(FUZZ_DIR)/obj/host/%.o,$(filter-out $(FUZZ_REF_PLAIN_SRC),$(REF_SRC))) \
+  $(FUZZ_DIR)/obj/fw/pm3r_plant_can.o $(patsubst host/src/%.cpp,$(FUZZ_DIR)/obj/host-plain/%.o,$(FUZZ_REF_PLAIN_SRC))
 FUZZ_BINS := $(addprefix $(FUZZ_DIR)/bin/fuzz_,$(FUZZ_TARGETS))
 FUZZ_DEPS := $(BUILD)/.deps-fuzz $(BUILD)/.deps-host
 
@@ -45,6 +50,9 @@ $(FUZZ_DIR)/obj/fw/pm3r_machine_table.o: $(MACHINE_TABLE) $(FUZZ_DEPS)
 $(FUZZ_DIR)/obj/host/%.o: host/src/%.cpp $(FUZZ_DEPS) tests/fuzz/fuzz.mk
 	@mkdir -p $(@D)
 	$(FUZZ_CXX) $(FUZZ_CXXFLAGS) -c $< -o $@
+$(FUZZ_DIR)/obj/host-plain/%.o: host/src/%.cpp $(FUZZ_DEPS) tests/fuzz/fuzz.mk
+	@mkdir -p $(@D)
+	$(FUZZ_CXX) $(CXXWARN) -g -O1 -Ihost/include -Ihost/src -I/usr/include/eigen3 -MMD -MP -c $< -o $@
 
 # The firmware harnesses link the core and the app; the host ones the reference's objects.
 $(FUZZ_DIR)/bin/fuzz_drive $(FUZZ_DIR)/bin/fuzz_core: $(FUZZ_DIR)/bin/fuzz_%: tests/fuzz/fuzz_%.c \

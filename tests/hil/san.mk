@@ -13,7 +13,13 @@ SAN_HIL_DIR := $(BUILD)/san-hil
 SAN_REF_LIB := $(SAN_HIL_DIR)/libpm3r_ref.so
 SAN_DRIVE_BIN := $(SAN_HIL_DIR)/pm3r-drive
 SAN_PLANT_BIN := $(SAN_HIL_DIR)/pm3r-plant
-SAN_REF_OBJ := $(patsubst host/src/%.cpp,$(SAN_HIL_DIR)/obj/%.o,$(REF_SRC))
+# The identification code (the regressor and the excitation design: Eigen at its heaviest, each
+# minutes of compiling under the sanitizers) goes in as the plain build compiled it: none of the
+# sanitizer pass's tests reaches it (SAN_HIL_TESTS: no identification). Linked after the
+# sanitized objects, so that the templates they share come from those.
+SAN_REF_PLAIN_SRC := host/src/regressor.cpp host/src/excitation.cpp
+SAN_REF_OBJ := $(patsubst host/src/%.cpp,$(SAN_HIL_DIR)/obj/%.o,$(filter-out $(SAN_REF_PLAIN_SRC),$(REF_SRC))) \
+  $(patsubst host/src/%.cpp,$(REF_DIR)/obj/%.o,$(SAN_REF_PLAIN_SRC))
 SAN_PLANT_CAN_OBJ := $(SAN_HIL_DIR)/obj/protocol/pm3r_plant_can.o
 SAN_PRELOAD = $(shell $(CC) -print-file-name=libasan.so):$(shell $(CC) -print-file-name=libubsan.so)
 
