@@ -6,7 +6,9 @@ test-hil`) runs inside one.
 
 from __future__ import annotations
 
+import io
 import shlex
+import subprocess
 from pathlib import Path
 
 import pytest
@@ -19,6 +21,7 @@ from pm3r_hil.bus import (
     NativeVerdict,
     VmJob,
     VmSetup,
+    _copy_output,
     check_channel_name,
     no_bus_message,
     provision_native,
@@ -136,3 +139,24 @@ def test_no_bus_message_says_what_to_install() -> None:
     assert "apt-get install user-mode-linux" in text
     assert "tools/ensure-deps.sh apt hil" in text
     assert "sudo ip link add dev vcan0 type vcan" in text
+
+
+def test_the_guest_output_loses_only_umls_own_lines() -> None:
+    # UML's boot and power-off lines go; the guest's lines, a line that only starts like one of
+    # UML's and a last line without its newline (a progress line) come through as they were.
+    text = (
+        "SELinux: CONFIG_SECURITY_SELINUX_CHECKREQPROT_VALUE is non-zero.\n"
+        "mmapper_init - find_iomem failed\n"
+        "guest line 1\n"
+        "SELinux\n"
+        "sysrq: Power Off\n"
+        "reboot: Power down\n"
+        "....."
+    )
+    proc = subprocess.Popen(["/bin/sh", "-c", 'printf "%s" "$0"', text], stdout=subprocess.PIPE)
+    out = io.BytesIO()
+    _copy_output(proc, out)
+    proc.wait()
+    assert proc.stdout is not None
+    proc.stdout.close()
+    assert out.getvalue() == b"guest line 1\nSELinux\n....."

@@ -63,10 +63,14 @@ GUEST_BASE_ENV: Final = {
 }
 # Where UML's own files go (uml_dir; default: uml_base()).
 UML_DIR_ENV: Final = "PM3R_UML_DIR"
-# What UML itself prints on every boot and power-off (not the guest's): left out of the output.
-_UML_NOISE: Final = re.compile(
-    rb"SELinux: |mmapper_init - find_iomem failed|Failed to initialize ubd device 0 |"
-    rb"sysrq: Power Off|reboot: Power down"
+# What UML itself prints on every boot and power-off (not the guest's): the lines starting so are
+# left out of the output.
+_UML_NOISE: Final = (
+    b"SELinux: ",
+    b"mmapper_init - find_iomem failed",
+    b"Failed to initialize ubd device 0 ",
+    b"sysrq: Power Off",
+    b"reboot: Power down",
 )
 # The plant's own bus in a closed-loop run (pm3r-plant's and pm3r-drive's default), raised
 # beside the drives' wherever a bus is provisioned.
@@ -447,18 +451,36 @@ def _kill_guest(proc: subprocess.Popen[bytes]) -> None:
 
 
 def _copy_output(proc: subprocess.Popen[bytes], out: BinaryIO) -> None:
-    """Copies the guest's console to out as it comes, line by line, without UML's own lines."""
+    """Copies the guest's console to out as it comes, without UML's own lines (_UML_NOISE).
+
+    A line is held back only while it may still be one of those; the rest of a line (pytest's
+    progress dots, a prompt) goes through at once."""
     assert proc.stdout is not None
     fd = proc.stdout.fileno()
-    pending = b""
+    held = b""  # the start of a line that may yet be one of UML's
+    passing = False  # a part of the current line was written: the rest follows as it comes
     while chunk := os.read(fd, 65536):
-        *lines, pending = (pending + chunk).split(b"\n")
-        kept = [line + b"\n" for line in lines if not _UML_NOISE.match(line)]
+        kept = []
+        for piece in chunk.splitlines(keepends=True):
+            complete = piece.endswith(b"\n")
+            if passing:
+                kept.append(piece)
+            else:
+                held += piece
+                if complete:
+                    if not held.startswith(_UML_NOISE):
+                        kept.append(held)
+                    held = b""
+                elif not any(n.startswith(held) or held.startswith(n) for n in _UML_NOISE):
+                    kept.append(held)
+                    held, passing = b"", True
+            if complete:
+                passing = False
         if kept:
             out.write(b"".join(kept))
             out.flush()
-    if pending and not _UML_NOISE.match(pending):
-        out.write(pending)
+    if held and not held.startswith(_UML_NOISE):
+        out.write(held)
         out.flush()
 
 
