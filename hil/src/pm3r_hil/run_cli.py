@@ -79,13 +79,13 @@ DEFAULT_PARAMS: Final = package_data("default.json")
 # The drives' control cycle in a closed-loop run unless --cycle-rate says otherwise (Hz).
 CYCLE_RATE_DEFAULT: Final = 10000.0
 # A guest run's time limit: boot aside (bus.VM_BOOT_ALLOWANCE_S), the drives' start and this many
-# seconds per setpoint. The guest carries some 25,000 frames/s (docs/testbed.md), a lockstep
-# step of four frames in about 1 ms: ten times that, for a machine busy with other work.
+# seconds per setpoint. A lockstep step (four frames) takes about 1 ms in a guest on a quiet
+# machine and 10 ms at load average 10 (docs/testbed.md): three times that.
 VM_SETUP_S: Final = 60.0
-VM_SECONDS_PER_SETPOINT: Final = 0.01
+VM_SECONDS_PER_SETPOINT: Final = 0.03
 # Closed loop in the guest, on top: per control cycle (four plant-bus frames and the drive's and
-# plant's turns, about 1 ms at 10 kHz in the guest: four times that).
-VM_SECONDS_PER_CYCLE: Final = 0.004
+# plant's turns: about 1 ms in a guest on a quiet machine, 4.5 ms at load average 10; twice that).
+VM_SECONDS_PER_CYCLE: Final = 0.01
 
 
 def vector3(text: str) -> Vec3:
