@@ -1,14 +1,19 @@
-# tests/hil/san.mk: the reference library, pm3r-drive and pm3r-plant built once more under ASan
-# and UBSan (into build/san-hil/; part of test-build, so CI builds them in parallel with the
-# rest; the library and the plant at the -O2 of their plain builds, for Eigen's speed under
-# UBSan, the drive on the app's and core's sanitized archives of the unit tests), and the sanitizer pass of the HIL session: a few HIL tests run with those builds, in
-# the same guest boot as the main pass (tests/hil/passes.py runs both; make test-hil).
-# The library is loaded by Python (ctypes), so the sanitizer runtimes must be in the process
-# from its start: LD_PRELOAD of gcc's libasan and libubsan, and leak detection off (Python's
-# own allocations outlive it). Every report goes to a log file (log_path) and ends the process
-# that has it (halt_on_error); passes.py counts the reports after the pass, and any report or
-# failed test fails make test-hil. build/hil-test/san/sanitizer.json has the figures (make bench
-# reports them).
+# tests/hil/san.mk: the reference library, pm3r-drive and pm3r-plant built once more under
+# UBSan (into build/san-hil/; part of test-build, so CI builds them in parallel with the rest; the
+# library and the plant at the -O2 of their plain builds, for Eigen's speed under UBSan, the
+# drive on UBSan builds of the app and core of its own), and the sanitizer pass of the HIL
+# session: a few HIL tests run with those builds, in the same guest boot as the main pass
+# (tests/hil/passes.py runs both; make test-hil).
+# UBSan only, not ASan: the bus is in a User-mode Linux guest here, whose processes have 512 GB
+# of address space (TASK_SIZE 0x7fc0000000), and ASan's x86-64 shadow alone needs the range from
+# 0x7fff8000 to 0x10007fff7fff: every ASan program aborts there ("Shadow memory range interleaves
+# with an existing memory mapping"). ASan covers the same C code in the unit tests (test-unit's
+# sanitized programs) and the fuzzers; only the Linux port's socket code and the plant's main run
+# under ASan nowhere (docs/testbed.md).
+# Every report goes to a log file (log_path) and ends the process that has it (halt_on_error);
+# passes.py counts the reports after the pass, and any report or failed test fails make
+# test-hil. build/hil-test/san/sanitizer.json has the figures (make bench reports them).
+SAN_HIL_SANITIZE := -fsanitize=undefined -fno-sanitize-recover=all -fno-omit-frame-pointer
 SAN_HIL_DIR := $(BUILD)/san-hil
 SAN_REF_LIB := $(SAN_HIL_DIR)/libpm3r_ref.so
 SAN_DRIVE_BIN := $(SAN_HIL_DIR)/pm3r-drive
@@ -21,7 +26,13 @@ SAN_REF_PLAIN_SRC := host/src/regressor.cpp host/src/excitation.cpp
 SAN_REF_OBJ := $(patsubst host/src/%.cpp,$(SAN_HIL_DIR)/obj/%.o,$(filter-out $(SAN_REF_PLAIN_SRC),$(REF_SRC))) \
   $(patsubst host/src/%.cpp,$(REF_DIR)/obj/%.o,$(SAN_REF_PLAIN_SRC))
 SAN_PLANT_CAN_OBJ := $(SAN_HIL_DIR)/obj/protocol/pm3r_plant_can.o
-SAN_PRELOAD = $(shell $(CC) -print-file-name=libasan.so):$(shell $(CC) -print-file-name=libubsan.so)
+# The drive's own UBSan builds of the app and the core (the unit tests' sanitized archives have
+# ASan in them too).
+SAN_APP_DIR := $(SAN_HIL_DIR)/app
+SAN_APP_LIB := $(SAN_APP_DIR)/libpm3r_drive.a
+SAN_CORE_LIB := $(SAN_APP_DIR)/libpm3r_core.a
+SAN_APP_OBJ := $(addprefix $(SAN_APP_DIR)/,$(APP_HOST_OBJ_NAMES))
+SAN_CORE_OBJ := $(patsubst firmware/src/core/%.c,$(SAN_APP_DIR)/core/%.o,$(FW_CORE_SRC))
 
 # The sanitizer pass of make test-hil, one test of each kind, each run there only (the main
 # pass deselects them): a lockstep stream with the decomposition and a wrench (f32 drives), a
@@ -37,9 +48,9 @@ SAN_HIL_TESTS := \
   tests/hil/test_frame_checks.py::test_bad_length_and_out_of_range_setpoints_are_rejected
 HIL_SAN_TESTS ?= $(if $(filter tests/hil,$(HIL_TESTS)),$(SAN_HIL_TESTS))
 SAN_HIL_LOGS = $(CURDIR)/$(HIL_TEST_OUT)/san/logs
+# The library's UBSan runtime comes with it when Python loads it (ctypes); no preload needed.
 SAN_HIL_ENV = PM3R_REF_LIB=$(CURDIR)/$(SAN_REF_LIB) PM3R_DRIVE=$(CURDIR)/$(SAN_DRIVE_BIN) \
-  PM3R_PLANT=$(CURDIR)/$(SAN_PLANT_BIN) LD_PRELOAD=$(SAN_PRELOAD) \
-  ASAN_OPTIONS=detect_leaks=0:halt_on_error=1:abort_on_error=1:log_path=$(SAN_HIL_LOGS)/asan \
+  PM3R_PLANT=$(CURDIR)/$(SAN_PLANT_BIN) \
   UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1:log_path=$(SAN_HIL_LOGS)/ubsan
 # What hil/hil.mk's test-hil hands tests/hil/passes.py (quoted: node ids have brackets), in a
 # file (passes.py @FILE, one argument a line), so that the brackets and '=' of node ids and
@@ -49,18 +60,38 @@ HIL_SAN_ARGS = --san-out $(CURDIR)/$(HIL_TEST_OUT)/san $(foreach t,$(HIL_SAN_TES
 
 $(SAN_HIL_DIR)/obj/%.o: host/src/%.cpp $(BUILD)/.deps-host tests/hil/san.mk | $(PROTO_HDR)
 	@mkdir -p $(@D)
-	$(CXX) $(REF_CXXFLAGS) -I$(PROTO_DIR) $(SANITIZE) -c $< -o $@
+	$(CXX) $(REF_CXXFLAGS) -I$(PROTO_DIR) $(SAN_HIL_SANITIZE) -c $< -o $@
 $(SAN_PLANT_CAN_OBJ): $(PROTO_DIR)/pm3r_plant_can.c $(PROTO_DIR)/pm3r_plant_can.h
 	@mkdir -p $(@D)
-	$(CC) $(CWARN) -O1 -g -fPIC $(SANITIZE) -c $< -o $@
+	$(CC) $(CWARN) -O1 -g -fPIC $(SAN_HIL_SANITIZE) -c $< -o $@
 $(SAN_REF_LIB): $(SAN_REF_OBJ) $(SAN_PLANT_CAN_OBJ)
-	$(CXX) -shared $(SANITIZE) -o $@ $^
-$(SAN_DRIVE_BIN): firmware/port/linux/pm3r_drive_main.c $(APP_HOST_LIB_SAN) $(FW_HOST_LIB_SAN) $(SAN_REF_LIB)
+	$(CXX) -shared $(SAN_HIL_SANITIZE) -o $@ $^
+$(SAN_APP_OBJ): | $(PROTO_HDR)
+$(SAN_APP_DIR)/%.o: $(PROTO_DIR)/%.c $(BUILD)/.deps-host tests/hil/san.mk
 	@mkdir -p $(@D)
-	$(CC) $(APP_HOST_CFLAGS) -O1 $(SANITIZE) $< $(APP_HOST_LIB_SAN) $(FW_HOST_LIB_SAN) -L$(SAN_HIL_DIR) \
+	$(CC) $(APP_HOST_CFLAGS) -O1 $(SAN_HIL_SANITIZE) -c $< -o $@
+$(SAN_APP_DIR)/%.o: %.c $(BUILD)/.deps-host tests/hil/san.mk
+	@mkdir -p $(@D)
+	$(CC) $(APP_HOST_CFLAGS) -O1 $(SAN_HIL_SANITIZE) -c $< -o $@
+$(SAN_APP_DIR)/pm3r_machine_table.o: $(MACHINE_TABLE) $(BUILD)/.deps-host tests/hil/san.mk
+	@mkdir -p $(@D)
+	$(CC) $(APP_HOST_CFLAGS) -O1 $(SAN_HIL_SANITIZE) -c $< -o $@
+$(SAN_APP_DIR)/core/%.o: firmware/src/core/%.c $(BUILD)/.deps-host tests/hil/san.mk
+	@mkdir -p $(@D)
+	$(CC) $(FW_HOST_CFLAGS) -O1 $(SAN_HIL_SANITIZE) -c $< -o $@
+$(SAN_APP_LIB): $(SAN_APP_OBJ)
+	@rm -f $@
+	$(AR) rcs $@ $^
+$(SAN_CORE_LIB): $(SAN_CORE_OBJ)
+	@rm -f $@
+	$(AR) rcs $@ $^
+-include $(wildcard $(SAN_APP_DIR)/*.d $(SAN_APP_DIR)/core/*.d)
+$(SAN_DRIVE_BIN): firmware/port/linux/pm3r_drive_main.c $(SAN_APP_LIB) $(SAN_CORE_LIB) $(SAN_REF_LIB)
+	@mkdir -p $(@D)
+	$(CC) $(APP_HOST_CFLAGS) -O1 $(SAN_HIL_SANITIZE) $< $(SAN_APP_LIB) $(SAN_CORE_LIB) -L$(SAN_HIL_DIR) \
 	  -lpm3r_ref -Wl,-rpath,'$$ORIGIN' -lm -o $@
 $(SAN_PLANT_BIN): host/src/plant/main.cpp $(SAN_REF_LIB)
-	$(CXX) $(REF_CXXFLAGS) -I$(PROTO_DIR) $(SANITIZE) $< -o $@ -L$(SAN_HIL_DIR) -lpm3r_ref \
+	$(CXX) $(REF_CXXFLAGS) -I$(PROTO_DIR) $(SAN_HIL_SANITIZE) $< -o $@ -L$(SAN_HIL_DIR) -lpm3r_ref \
 	  -Wl,-rpath,'$$ORIGIN'
 
 .PHONY: san-hil test-hil-san
