@@ -9,6 +9,8 @@ Runs, in order, and keeps every raw result under --out (build/bench):
             instructions per step, and tools/fw_report.py's sizes and stack of the core and
             the drive image
   hil       `pm3r-hil run` (lockstep, three float drives) and its capture log (hil/)
+  realtime  tools/bench_realtime.py: the 1 kHz real-time run's lateness, jitter, late and
+            missed setpoints, the group stop's reaction, the bus's raw capacity (realtime/)
   closed-loop  the closed-loop goals with pm3r-plant (`pm3r-hil compare`, closed-loop/): RMS
             following error with feedforward over without, per axis, on coning and
             random_sines with the exact plant (goal 1/20) and the mismatched one (1/4); the
@@ -48,6 +50,7 @@ if str(TOOLS) not in sys.path:
     sys.path.insert(0, str(TOOLS))
 
 import bench_canload  # noqa: E402
+import bench_realtime  # noqa: E402
 
 IMPLS: Final = ("f32_full", "f32_fast", "q31_full", "q31_fast", "ref")
 IMPL_LABEL: Final = {
@@ -899,6 +902,10 @@ def identification(out: Path, args: argparse.Namespace) -> dict[str, Any]:
     drives over that with the true one."""
     if args.cl_sim is None or not Path(args.cl_sim).is_file():
         return {"measured": False, "reason": "closed_loop_sim is not built"}
+    # pm3r-ident's excitation comes from pm3r-ref: the bench is given it (make bench builds it
+    # first), so that no run depends on one left in the tree by an earlier make target.
+    if args.ref_cli is None or not Path(args.ref_cli).is_file():
+        return {"measured": False, "reason": "pm3r-ref is not built (--ref-cli)"}
     from pm3r_hil import ident  # noqa: PLC0415
     from pm3r_hil.reference import Reference  # noqa: PLC0415
 
@@ -915,7 +922,7 @@ def identification(out: Path, args: argparse.Namespace) -> dict[str, Any]:
         "--sim",
         str(args.cl_sim),
     ]
-    res = run(cmd, timeout=1800)
+    res = run(cmd, timeout=1800, env={**os.environ, "PM3R_REF_CLI": str(args.ref_cli)})
     wall = time.monotonic() - t0
     if res.returncode != 0:
         raise BenchError(f"pm3r-ident: exit {res.returncode}: {res.stderr.strip()[-400:]}")
@@ -1383,6 +1390,7 @@ def render(doc: Mapping[str, Any]) -> tuple[list[str], list[str]]:
         ("cortex_m", render_cortex_m),
         ("accuracy", render_accuracy),
         ("hil", render_hil),
+        ("realtime", bench_realtime.render),
         ("closed_loop", render_closed_loop),
         ("identification", render_identification),
         ("can", render_can),
@@ -1940,7 +1948,10 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     ap.add_argument("--hil-duration", type=float, default=2.0, help="s of trajectory")
     ap.add_argument("--hil-rate", type=float, default=1000.0, help="setpoints per s of trajectory")
     ap.add_argument("--hil-bus", choices=("auto", "native", "vm"), default="auto")
+    ap.add_argument("--rt-rate", type=float, default=1000.0, help="real time: setpoints per s")
+    ap.add_argument("--rt-duration", type=float, default=2.0, help="real time: s of stream")
     ap.add_argument("--plant", type=Path, default=None, help="pm3r-plant (closed loop)")
+    ap.add_argument("--ref-cli", type=Path, default=None, help="pm3r-ref (identification)")
     ap.add_argument("--cl-duration", type=float, default=1.0, help="closed loop: s per run")
     ap.add_argument("--cl-cycle-rate", type=float, default=10000.0, help="closed loop: Hz")
     ap.add_argument(
@@ -1951,7 +1962,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         action="append",
         default=[],
         metavar="PART=REASON",
-        help="leave a part (host, callgrind, cortex-m, hil, closed-loop) out, saying why",
+        help="leave a part (host, callgrind, cortex-m, hil, realtime, closed-loop) out, saying why",
     )
     return ap.parse_args(argv)
 
@@ -2142,6 +2153,7 @@ def collect(args: argparse.Namespace) -> dict[str, Any]:
     else:
         doc["hil"] = part("hil", hil, out, args)
     for key, name, fn in (
+        ("realtime", "realtime", bench_realtime.collect),
         ("closed_loop", "closed-loop", closed_loop),
         ("identification", "identification", identification),
     ):

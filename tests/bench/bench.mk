@@ -12,7 +12,7 @@
 BENCH_DIR := $(BUILD)/bench
 BENCH_HOST := $(BUILD)/tests/bench/bench_host
 BENCH_SUPPORT := tests/support/vectors.c tests/support/params_f32.c tests/support/params_q31.c
-BENCH_PY := tools/bench_run.py tools/bench_canload.py tools/fw_targets.py $(wildcard tests/bench/*.py)
+BENCH_PY := tools/bench_run.py tools/bench_realtime.py tools/bench_canload.py tools/fw_targets.py $(wildcard tests/bench/*.py)
 # The drive program and image come from firmware/app.mk when it defines them; the HIL part and
 # the drive image's sizes are reported as not measured otherwise.
 BENCH_DRIVE := $(DRIVE_BIN)
@@ -54,12 +54,12 @@ bench_vectors = mkdir -p $(1) && $(QEMU_TEST) --top $(CURDIR) --work $(CURDIR)/$
 
 .PHONY: bench test-bench-smoke lint-bench
 bench: $(BENCH_HOST) $(QEMU_TEST) $(FW_ELFS) $(BENCH_DRIVE) $(BENCH_DRIVE_ELF) $(DRIVE_ELFS) $(REF_LIB) \
-    $(BUILD)/.deps-bench $(BUILD)/.deps-venv $(BUILD)/.deps-hil $(PLANT_BIN) $(BENCH_CL_SIM)
+    $(BUILD)/.deps-bench $(BUILD)/.deps-venv $(BUILD)/.deps-hil $(PLANT_BIN) $(BENCH_CL_SIM) $(REF_CLI)
 	@$(call bench_vectors,$(BENCH_DIR)/vectors)
 	$(BENCH_RUN) --out $(BENCH_DIR) --vectors $(BENCH_DIR)/vectors \
 	  $(if $(BENCH_DRIVE_ELF),--drive-elf $(BENCH_DRIVE_ELF)) $(BENCH_DRIVE_RUNS) $(if $(BENCH_DRIVE),--drive $(BENCH_DRIVE)) \
 	  --hil-duration $(BENCH_HIL_DURATION) --plant $(PLANT_BIN) --cl-duration $(BENCH_CL_DURATION) \
-	  --cl-cycle-rate $(BENCH_CL_CYCLE_RATE) --cl-sim $(BENCH_CL_SIM)
+	  --cl-cycle-rate $(BENCH_CL_CYCLE_RATE) --cl-sim $(BENCH_CL_SIM) --ref-cli $(REF_CLI)
 
 lint-bench: $(BUILD)/.deps-venv
 	$(VENV)/bin/ruff check --config $(HIL_CONFIG) $(BENCH_PY)
@@ -75,7 +75,7 @@ test-bench-smoke: lint-bench $(BENCH_HOST) $(QEMU_TEST) $(FW_ELFS) $(BENCH_DRIVE
 	@$(call bench_vectors,$(BENCH_DIR)/smoke/vectors)
 	$(BENCH_RUN) --out $(BENCH_DIR)/smoke --vectors $(BENCH_DIR)/smoke/vectors \
 	  $(if $(BENCH_DRIVE_ELF),--drive-elf $(BENCH_DRIVE_ELF)) $(BENCH_DRIVE_RUNS) --rate 20 --reps 3 --warmup 1 \
-	  --icount-calls 100 --skip hil="not run by the smoke test" \
+	  --icount-calls 100 --skip hil="not run by the smoke test" --skip realtime="not run by the smoke test" \
 	  --skip closed-loop="not run by the smoke test" >/dev/null
 	BENCH_SMOKE_DIR=$(CURDIR)/$(BENCH_DIR)/smoke PM3R_CL_SIM=$(CURDIR)/$(BENCH_CL_SIM) $(PY) -m pytest -q -c $(HIL_CONFIG) --rootdir=. \
 	  -p no:cacheprovider tests/bench

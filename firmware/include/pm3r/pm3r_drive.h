@@ -115,8 +115,13 @@
 #error "PM3R_DRIVE_HAVE_Q31 set but pm3r/pm3r_core_q31.h is missing"
 #endif
 
-/* Setpoints buffered (real time: the host streams this many ahead at most, less one). */
-#define PM3R_DRIVE_KNOTS 8u
+/* Setpoints buffered: the one behind the clock, those ahead, one in transit, so real time can
+ * stream at most KNOTS - 2 periods ahead (the lead). A Linux host without a real-time kernel
+ * sends a setpoint a few ms late now and then (tens of ms in a guest under load), and the lead
+ * must cover a period plus that: 32 gives 30 periods, 30 ms at 1 kHz (28 ms as the lead's 4 ms
+ * steps go). A power of two, so that the ring's % is a mask on every CPU. 56 bytes a knot:
+ * 1,792 bytes in the pm3r_drive struct (8 knots: 448). */
+#define PM3R_DRIVE_KNOTS 32u
 /* The largest lead_us (the DBC's lead_ms range), and lead_ms's step on the wire. */
 #define PM3R_DRIVE_LEAD_MAX_US 1020000u
 #define PM3R_DRIVE_LEAD_LSB_US 4000u
@@ -156,7 +161,8 @@ typedef enum pm3r_drive_fault {
     PM3R_DRIVE_FAULT_WATCHDOG = 2,
     PM3R_DRIVE_FAULT_ENCODER = 3,        /* closed loop: no new encoder count in a cycle */
     PM3R_DRIVE_FAULT_FOLLOWING_ERROR = 4, /* closed loop: |theta_cmd - theta| > the maximum */
-    PM3R_DRIVE_FAULT_PEER = 5 /* group stop (pm3r_peer.h): detail names the peer */
+    PM3R_DRIVE_FAULT_PEER = 5, /* group stop (pm3r_peer.h): detail names the peer */
+    PM3R_DRIVE_FAULT_PARAMS = 6 /* ENABLE while a peer holds another parameter set (pm3r_param.h) */
 } pm3r_drive_fault;
 
 typedef enum pm3r_drive_command {
@@ -198,6 +204,8 @@ typedef enum pm3r_drive_profile {
 #define PM3R_DRIVE_ID_SERVO 0x120u
 #define PM3R_DRIVE_ID_COMPACT 0x130u
 #define PM3R_DRIVE_ID_HEARTBEAT 0x700u
+#define PM3R_DRIVE_ID_PARAM_REPLY 0x580u
+#define PM3R_DRIVE_ID_PARAM_REQUEST 0x600u
 #define PM3R_DRIVE_NODE_MIN 1u
 #define PM3R_DRIVE_NODE_MAX 3u
 
@@ -234,6 +242,7 @@ typedef struct pm3r_drive_config {
 /* The machine in SI doubles (pm3r_machine, generated from tools/machine_schema.py). The build
  * generates a const table of these from host/params/ *.json (tools/gen_machine.py). */
 #include "pm3r_machine.h"
+#include "pm3r_param.h"
 
 /* One machine of the generated table. */
 typedef struct pm3r_machine_entry {
@@ -294,20 +303,22 @@ typedef struct pm3r_drive_point {
 } pm3r_drive_point;
 
 /* Sets up the interpolant between k0 and k1 (k1 later than k0). */
-void pm3r_drive_segment_setup(pm3r_drive_segment *seg, const pm3r_drive_knot *k0,
-                              const pm3r_drive_knot *k1);
+void pm3r_drive_segment_setup_f32(pm3r_drive_segment *seg, const pm3r_drive_knot *k0,
+                                  const pm3r_drive_knot *k1);
 
 /* The interpolated setpoint at t_us, which must lie in [t0, t1] (modulo 2^32). At t0 and t1
  * exactly it is that knot itself (delta 0). */
-void pm3r_drive_segment_eval(const pm3r_drive_segment *seg, uint32_t t_us, pm3r_drive_point *out);
+void pm3r_drive_segment_eval_f32(const pm3r_drive_segment *seg, uint32_t t_us,
+                                 pm3r_drive_point *out);
 
 /* The point dt_s seconds after knot k (0 <= dt_s, a fraction of a cycle) by the knot's own
  * Taylor series: phi + dphi dt + ddphi dt^2 / 2 + dddphi dt^3 / 6 and so on (exact for a
  * cubic; the closed loop's mid-cycle step past the newest setpoint in lockstep). */
-void pm3r_drive_knot_extrapolate(const pm3r_drive_knot *k, float dt_s, pm3r_drive_point *out);
+void pm3r_drive_knot_extrapolate_f32(const pm3r_drive_knot *k, float dt_s,
+                                     pm3r_drive_point *out);
 
 /* A knot as a point (delta 0). */
-void pm3r_drive_point_from_knot(const pm3r_drive_knot *k, pm3r_drive_point *out);
+void pm3r_drive_point_from_knot_f32(const pm3r_drive_knot *k, pm3r_drive_point *out);
 
 /* A point as the float core's setpoint: base * LSB + delta, in float. */
 void pm3r_drive_point_to_f32(const pm3r_drive_point *p, pm3r_setpoint_f32 *out);
@@ -323,8 +334,8 @@ void pm3r_drive_point_to_q31(const pm3r_drive_point *p, pm3r_setpoint_q31 *out);
 int pm3r_machine_to_q31(const pm3r_machine *m, pm3r_params_q31 *out);
 #endif
 
-/* The fixed-point twin of pm3r_drive_segment (the functions above without a suffix are the
- * float ones): the same interpolants, set up and evaluated in integers only
+/* The fixed-point twin of pm3r_drive_segment (the functions above with _f32 are the float
+ * ones): the same interpolants, set up and evaluated in integers only
  * (firmware/src/app/pm3r_interp_q31.c), for a drive with no FPU.
  *
  * Formats. Quantity q (phi..dddphi) has the wire's fraction bits F_q = 31, 27, 23, 17
@@ -362,10 +373,10 @@ void pm3r_drive_segment_eval_q31(const pm3r_drive_segment_q31 *seg, uint32_t t_u
                                  pm3r_setpoint_q31 *out);
 
 /* A knot as the q31 core's setpoint: each raw value rounded to nearest into the core's Q
- * format (the twin of pm3r_drive_point_from_knot then pm3r_drive_point_to_f32). */
+ * format (the twin of pm3r_drive_point_from_knot_f32 then pm3r_drive_point_to_f32). */
 void pm3r_drive_knot_to_q31(const pm3r_drive_knot *k, pm3r_setpoint_q31 *out);
 
-/* The q31 twin of pm3r_drive_knot_extrapolate (dt_us, 0..2^24 us, a fraction of a cycle in
+/* The q31 twin of pm3r_drive_knot_extrapolate_f32 (dt_us, 0..2^24 us, a fraction of a cycle in
  * use): the knot's Taylor series in integers, each quantity knot value plus increment rounded
  * once into the core's format and saturated to int32; dddphi is the knot's. */
 void pm3r_drive_knot_extrapolate_q31(const pm3r_drive_knot *k, uint32_t dt_us,
@@ -464,7 +475,40 @@ typedef struct pm3r_drive {
     int32_t theta_meas, following_error, omega_meas, tau_motor, tau_ff;
     int64_t tau_sum;          /* sum of tau_motor since the previous Servo or Compact ... */
     uint32_t tau_cycles;      /* ... over this many cycles */
+
+    pm3r_param_state param;   /* the parameter service (pm3r_param.h) */
 } pm3r_drive;
+
+/* The part of a drive a machine (and the servo gains) determine: made and checked by
+ * pm3r_drive_prepare_machine without touching a drive (pm3r_drive_init's first half), put in
+ * force by pm3r_drive_init or, for a parameter set from the bus, pm3r_drive_take_machine. */
+typedef struct pm3r_drive_machine_parts {
+    union {
+        pm3r_instance_f32 f32;
+#if PM3R_DRIVE_Q31_HEADER
+        pm3r_instance_q31 q31;
+#endif
+    } core;
+    union {
+        pm3r_servo_instance_f32 f32;
+        pm3r_servo_instance_q31 q31;
+    } loop;
+    float rev_per_m;
+    int32_t rev_per_m_q;
+    uint8_t rev_per_m_fb;
+} pm3r_drive_machine_parts;
+
+/* PM3R_DRIVE_OK, or PM3R_DRIVE_ERR_MACHINE (the core, its number format or the servo refuses
+ * the machine) or PM3R_DRIVE_ERR_CONFIG (the servo refuses the gains); config must have passed
+ * pm3r_drive_init's checks (a running drive's config with other gains). */
+int pm3r_drive_prepare_machine(const pm3r_drive_config *config, const pm3r_machine *machine,
+                               pm3r_drive_machine_parts *parts);
+
+/* For the parameter service (pm3r_param.c), in IDLE only: puts in force the parts prepared
+ * for machine with config (d's, with other gains perhaps: those are taken), and sends a
+ * heartbeat with the new set's ID (d->param.id, set by the caller first). */
+void pm3r_drive_take_machine(pm3r_drive *d, const pm3r_machine *machine, const pm3r_drive_config *config,
+                             const pm3r_drive_machine_parts *parts);
 
 /* The defaults listed in pm3r_drive_config, with node 1. */
 void pm3r_drive_config_default(pm3r_drive_config *config);

@@ -28,6 +28,7 @@ from pm3r_hil.bus import (
 from pm3r_hil.compare_cli import add_compare_parser
 from pm3r_hil.energy import cumulative_work, summary_mismatches
 from pm3r_hil.logs import add_verbosity_options, configure
+from pm3r_hil.params_cli import add_params_parser
 from pm3r_hil.results import (
     EnergySummary,
     GuardLimits,
@@ -135,6 +136,7 @@ def _build_parser() -> argparse.ArgumentParser:
     vm.set_defaults(run=_run_vm)
     add_run_parser(commands)
     add_compare_parser(commands)
+    add_params_parser(commands)
     return parser
 
 
@@ -144,6 +146,8 @@ def _run_plot(args: argparse.Namespace) -> int:
     out_dir: Path = args.out
 
     results = read_results(results_path)
+    if results.stopped is not None:
+        log.warning("%s: the guard stopped the run at %s", results.source, results.stopped)
     summary: EnergySummary | None = read_summary(summary_path) if summary_path else None
     params_path: Path | None = args.params
     limits: GuardLimits | None = read_guard_limits(params_path) if params_path else None
