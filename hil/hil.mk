@@ -70,7 +70,7 @@ test-hil: lint-python $(HIL_DEPS)
 	@rm -rf $(HIL_TEST_OUT) && mkdir -p $(HIL_TEST_OUT)
 	@printf '%s\n' $(HIL_SAN_ARGS) > $(HIL_TEST_OUT)/passes.args
 	$(HIL_ENV) PM3R_HIL_RESULTS=$(CURDIR)/$(HIL_TEST_OUT)/results.jsonl \
-	  $(PY) -m pm3r_hil vm --native-if-possible --rwdir $(HIL_TEST_OUT) --timeout 2400 -- \
+	  $(PY) -m pm3r_hil vm --native-if-possible --rwdir $(HIL_TEST_OUT) --timeout 1500 -- \
 	  $(CURDIR)/$(PY) tests/hil/passes.py @$(CURDIR)/$(HIL_TEST_OUT)/passes.args -- $(HIL_PYTEST_OPTIONS) -- \
 	  --durations=0 $(HIL_TESTS)
 
@@ -85,5 +85,5 @@ FAULTS_OUT := $(BUILD)/faults
 faults: $(HIL_DEPS)
 	@rm -rf $(FAULTS_OUT) && mkdir -p $(FAULTS_OUT)
 	$(HIL_ENV) $(PY) -m pm3r_hil vm --native-if-possible --channel vcan0 --channel vcan2 \
-	  --rwdir $(FAULTS_OUT) --timeout 1200 -- \
+	  --rwdir $(FAULTS_OUT) --timeout 900 -- \
 	  $(CURDIR)/$(PY) -m pm3r_hil.fault_run --out $(CURDIR)/$(FAULTS_OUT) --drive $(CURDIR)/$(DRIVE_BIN)

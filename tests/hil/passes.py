@@ -7,10 +7,10 @@ First the main pass: `python -m pytest OPTIONS MAIN` (MAIN: its tests and option
 none: no main pass), with every --san-test deselected (each runs once, in the second pass).
 Then the sanitizer pass: `python -m pytest OPTIONS` on the --san-test node ids, in a fresh
 process whose environment adds the --san-env settings (PM3R_DRIVE, PM3R_REF_LIB, PM3R_PLANT of
-the ASan/UBSan builds, LD_PRELOAD of the sanitizer runtimes for the ctypes-loaded library, and
-ASAN_OPTIONS/UBSAN_OPTIONS with log_path under DIR/logs). After it, every report the sanitizers
-wrote under DIR/logs is counted; DIR/sanitizer.json gets the tests, the seconds, the pytest
-status and the findings (make bench reports them), and one line says the same on stdout.
+the sanitizer builds, and the sanitizer's options with log_path under DIR/logs: UBSan's in the
+User-mode Linux guest, where ASan cannot run; tests/hil/san.mk). After it, every report the
+sanitizers wrote under DIR/logs is counted; DIR/sanitizer.json gets the tests, the seconds, the
+pytest status and the findings (make bench reports them), and one line says the same on stdout.
 
 Exit status: 0 when both passes passed and the sanitizers reported nothing; else 1 (or the main
 pass's own status when only it failed).
