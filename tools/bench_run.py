@@ -2049,11 +2049,12 @@ def render_safety(doc: Mapping[str, Any]) -> list[str]:
         lines += [f"fuzzing ({fuzz['source']}):", "", *table(head, rows, "lrrrr"), ""]
     h = s.get("sanitized_hil")
     lines.append(
-        f"HIL under ASan/UBSan (make test-hil's sanitizer pass): {h['tests']} tests in "
+        "HIL under UBSan (make test-hil's sanitizer pass; ASan cannot run in the guest): "
+        f"{h['tests']} tests in "
         f"{h['seconds']:.0f} s, {'passed' if h['passed'] else 'FAILED'}, "
         f"{h['sanitizer_findings']} sanitizer findings (goal 0)"
         if h
-        else "HIL under ASan/UBSan: no report (make test-hil writes build/hil-test/san/)"
+        else "HIL under UBSan: no report (make test-hil writes build/hil-test/san/)"
     )
     for g in s.get("group_stop", []):
         if g.get("group_stop") == "lockstep":
