@@ -87,11 +87,12 @@ def _start(
 ) -> dict[int, subprocess.Popen[bytes]]:
     procs = {}
     for n in NODES:
-        log = (store / f"drive-{n}.log").open("ab")
         where = (stores or {}).get(n, store / f"set-{n}.bin")
         argv = [str(hil.drive), "--channel", hil.channel, "--node", str(n), "--lockstep"]
         argv += ["--params", str(PARAMS), "--param-store", str(where)]
-        procs[n] = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=log, stderr=log)
+        # The drive has its own descriptor of the log; this process's is closed at once.
+        with (store / f"drive-{n}.log").open("ab") as log:
+            procs[n] = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=log, stderr=log)
     return procs
 
 
