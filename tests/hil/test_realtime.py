@@ -1,9 +1,10 @@
 """Real time end to end: `pm3r-hil run --realtime --rate 1000`'s own steps (plan, the lead and
 watchdog from the rate, SET_MODE, the stream by canplayer on its schedule recorded by candump,
 check) through the three real drives, every check of the table passing, natively and in the
-guest alike. In the guest (User-mode Linux, one CPU for everything) the bridge gives the
-drives a 1 kHz control cycle and allows the host 20 ms of lateness (pm3r_hil.realtime; the
-figures that chose them are in docs/protocol.md); natively 10 kHz and 3 ms.
+guest alike; and the same with the loop closed through pm3r-plant in real time. In the guest
+(User-mode Linux, one CPU for everything) the bridge gives the drives a 1 kHz control cycle and
+allows the host 20 ms of lateness (pm3r_hil.realtime; the figures that chose them are in
+docs/protocol.md); natively 10 kHz and 3 ms.
 """
 
 from __future__ import annotations
