@@ -70,11 +70,15 @@ def test_compact_profile_passes_its_checks(
 
 # Real time: `pm3r-hil run --realtime --profile compact --rate 2500`'s steps, streamed by
 # canplayer and recorded by candump (test_realtime.py). The drives buffer 32 setpoints, so at
-# 2.5 kHz the lead is at most 30 periods, 12 ms: the host may be at most 11 ms late (lead
-# T + J in 4 ms steps), not the 20 ms a 1 kHz run in the guest allows; in the guest the drives
-# run a 400 us cycle (one per setpoint: pm3r_hil.realtime.guest_cycle_us), natively their 100 us.
+# 2.5 kHz the lead is at most 30 periods, 12 ms (J up to 11 ms), but that fills the buffer: a
+# drive's clock starts at setpoint 0's arrival, so when setpoint 0 leaves late every later one
+# arrives early by as much, beyond the buffer (in the guest at J = 11 ms: 287 of 2501 refused
+# so, with seq gaps after them). The run allows J = 7 ms: lead 8 ms, 20 periods, 10 to spare
+# for a late setpoint 0, 7.6 ms for a late host; in the guest the drives run a 400 us cycle
+# (one per setpoint: pm3r_hil.realtime.guest_cycle_us), natively their 100 us.
 RT_DURATION = 1.0
-RT_JITTER_MS = 11.0
+RT_JITTER_MS = 7.0
+RT_LEAD_MS = 8
 RT_FULL_EVERY = 100
 
 
@@ -89,7 +93,7 @@ def test_compact_profile_in_real_time_at_2_5_khz(hil: Hil, tmp_path: Path) -> No
     rt = run.record.realtime
     assert rt is not None
     assert rt == default_timing(RATE, vm=in_vm() or in_uml_guest(), jitter_ms=RT_JITTER_MS)
-    assert rt.lead_ms == 12
+    assert rt.lead_ms == RT_LEAD_MS
     assert run.verdict.passed, f"{rt.describe()}\n{run.table}"
     sent = run.record.sent
     assert sent == run.plan.count == round(RT_DURATION * RATE) + 1
