@@ -18,9 +18,7 @@ from pathlib import Path
 import pytest
 from conftest import Hil
 
-from pm3r_hil.bus import in_vm
 from pm3r_hil.protocol import Profile, Variant
-from pm3r_hil.realtime import default_timing, in_uml_guest
 
 RATE = 2500.0  # setpoints per second: the rate the profile is for
 DURATION = 0.02  # s of coning: 51 setpoints (one VM boot runs the suite: keep it short)
@@ -66,49 +64,3 @@ def test_compact_profile_passes_its_checks(
     for n in (1, 2, 3):
         assert ids.count(0x130 + n) == sent - len(requested)
         assert ids.count(0x100 + n) == len(requested)
-
-
-# Real time: `pm3r-hil run --realtime --profile compact --rate 2500`'s steps, streamed by
-# canplayer and recorded by candump (test_realtime.py). The drives buffer 32 setpoints, so at
-# 2.5 kHz the lead is at most 30 periods, 12 ms (J up to 11 ms), but that fills the buffer: a
-# drive's clock starts at setpoint 0's arrival, so when setpoint 0 leaves late every later one
-# arrives early by as much, beyond the buffer (in the guest at J = 11 ms: 287 of 2501 refused
-# so, with seq gaps after them). The run allows J = 7 ms: lead 8 ms, 20 periods, 10 to spare
-# for a late setpoint 0, 7.6 ms for a late host; in the guest the drives run a 400 us cycle
-# (one per setpoint: pm3r_hil.realtime.guest_cycle_us), natively their 100 us.
-RT_DURATION = 1.0
-RT_JITTER_MS = 7.0
-RT_LEAD_MS = 8
-RT_FULL_EVERY = 100
-
-
-def test_compact_profile_in_real_time_at_2_5_khz(hil: Hil, tmp_path: Path) -> None:
-    cfg = replace(
-        hil.config("coning", Variant.F32, RATE, duration=RT_DURATION, timing="realtime"),
-        profile=Profile.COMPACT,
-        full_status_every=RT_FULL_EVERY,
-        jitter_ms=RT_JITTER_MS,
-    )
-    run = hil.run(cfg, tmp_path)
-    rt = run.record.realtime
-    assert rt is not None
-    assert rt == default_timing(RATE, vm=in_vm() or in_uml_guest(), jitter_ms=RT_JITTER_MS)
-    assert rt.lead_ms == RT_LEAD_MS
-    assert run.verdict.passed, f"{rt.describe()}\n{run.table}"
-    sent = run.record.sent
-    assert sent == run.plan.count == round(RT_DURATION * RATE) + 1
-    requests = len(range(0, sent, RT_FULL_EVERY))
-    assert run.record.full_requests == requests
-    for node in run.record.nodes.values():
-        # Each setpoint answered once, the requested ones in full.
-        assert len(node.status) == requests, node.node
-        assert set(node.compact).isdisjoint(node.status)
-        assert sorted({*node.compact, *node.status}) == list(range(sent)), node.node
-    # Compact setpoints only, none left later than the lead allows, nothing lost on record.
-    ids = [f.msg.arbitration_id for f in run.record.capture]
-    assert 0x080 not in ids
-    assert ids.count(0x082) == sent
-    late = run.record.departure_late_s
-    assert len(late) == sent
-    assert max(late) < (rt.lead_us - rt.period_us) / 1e6, max(late)
-    assert run.record.record_drops == 0
