@@ -48,6 +48,7 @@ include tests/tests.mk
 include tests/bench/bench.mk
 include tests/fuzz/fuzz.mk
 include tests/hil/san.mk
+include linuxcnc/linuxcnc.mk
 
 .PHONY: help test clean deps test-build
 help:

@@ -1,7 +1,7 @@
 # firmware/: the portable core, built for the host (tests) and for Cortex-M targets.
 # Core sources: firmware/src/core/*_f32.c (float), *_q31.c (fixed point), the rest shared.
 # Listed, not globbed: a source that goes missing is an error here, never a smaller build.
-FW_CORE_SRC := $(addprefix firmware/src/core/,pm3r_ff_f32.c pm3r_ff_q31.c pm3r_init_f32.c \
+FW_CORE_SRC := $(addprefix firmware/src/core/,pm3r_ff_f32.c pm3r_ff_q31.c pm3r_fk_f32.c pm3r_init_f32.c \
   pm3r_init_q31.c pm3r_kin_f32.c pm3r_kin_q31.c pm3r_math_q31.c pm3r_status.c)
 $(foreach f,$(FW_CORE_SRC),$(if $(wildcard $(f)),,$(error firmware/firmware.mk: $(f) is listed in FW_CORE_SRC but missing)))
 FW_HOST_DIR := $(BUILD)/fw-host

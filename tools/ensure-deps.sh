@@ -13,6 +13,7 @@ declare -A groups=(
   [bench]="valgrind"
   [hil]="qemu-system-x86 linux-image-amd64 busybox-static can-utils"
   [fuzz]="clang libclang-rt-14-dev"
+  [linuxcnc]="linuxcnc-uspace linuxcnc-uspace-dev"
 )
 
 apt_group() {

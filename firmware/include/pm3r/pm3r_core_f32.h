@@ -186,4 +186,37 @@ pm3r_status pm3r_ff_step_f32(const pm3r_instance_f32 *S, const pm3r_setpoint_f32
 pm3r_status pm3r_ff_step_full_f32(const pm3r_instance_f32 *S, const pm3r_setpoint_f32 *in,
                                   const pm3r_wrench_f32 *ext, pm3r_ff_full_f32 *out);
 
+/* Forward kinematics: the orientation whose slider travels are q, by Newton's method on
+ * pm3r_ik_step_f32 (the same geometry, guard and limits as every step), from phi_start.
+ * Each iteration evaluates q(phi) and the Jacobian dq/dphi (three inverse-kinematics calls
+ * with unit rates: qd = Jq E dphi), solves J dphi = q - q(phi) by Cramer's rule and steps,
+ * each step cut to PM3R_FK_STEP_MAX_F32 rad (largest component). It stops as soon as
+ * max_i |q_i(phi) - q_i| <= tol (m); at most PM3R_FK_MAX_ITER iterations, so the time is
+ * bounded (4 inverse-kinematics calls per iteration at most; no heap, no recursion).
+ * One q may have several orientations (across a direct singularity): the one Newton reaches
+ * from phi_start, which a caller tracking a moving platform gives as the previous answer.
+ * Returns PM3R_FK_OK with phi (rad) and *iterations (the steps taken; 0: phi_start was the
+ * answer; iterations may be NULL), or, with phi untouched:
+ *   PM3R_FK_BAD_INPUT       q, phi_start or tol not finite, or tol <= 0;
+ *   PM3R_FK_REFUSED         an iterate the inverse kinematics refuses (*core_status says why:
+ *                           beyond phi_max, unreachable, out of stroke, near a singularity);
+ *   PM3R_FK_SINGULAR        the Jacobian's determinant is not a normal float;
+ *   PM3R_FK_NO_CONVERGENCE  not within tol after PM3R_FK_MAX_ITER iterations.
+ * core_status (may be NULL) is PM3R_OK except after PM3R_FK_REFUSED. */
+#define PM3R_FK_MAX_ITER 12
+#define PM3R_FK_STEP_MAX_F32 0.2f
+typedef enum pm3r_fk_status {
+    PM3R_FK_OK = 0,
+    PM3R_FK_BAD_INPUT = -1,
+    PM3R_FK_REFUSED = -2,
+    PM3R_FK_SINGULAR = -3,
+    PM3R_FK_NO_CONVERGENCE = -4
+} pm3r_fk_status;
+
+pm3r_fk_status pm3r_fk_f32(const pm3r_instance_f32 *S, const float q[3], const float phi_start[3],
+                           float tol, float phi[3], int *iterations, pm3r_status *core_status);
+
+/* A short English text for a pm3r_fk_status, for logs; never NULL. */
+const char *pm3r_fk_status_str(pm3r_fk_status status);
+
 #endif

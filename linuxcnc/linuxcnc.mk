@@ -1,0 +1,65 @@
+# linuxcnc/: LinuxCNC drives the pm3r table (docs/linuxcnc.md).
+#   pm3r_can.comp   the HAL realtime component (halcompile preprocesses it; built here, not
+#                   installed: LinuxCNC loads it from build/linuxcnc/modules)
+#   pm3r_cnc.c      its logic, plain C (setpoints, statuses, enable, faults, feedback)
+#   gen_config.py   the machine configuration from a machine file (INI values from its limits)
+#   run.py          LinuxCNC headless with three drives and the plant: `make linuxcnc`
+# The module links the float core (with its forward kinematics), the drives' machine loader
+# and the protocol C generated from the DBC, every object built position-independent.
+CNC_DIR := $(BUILD)/linuxcnc
+CNC_OBJ := $(CNC_DIR)/obj
+CNC_MOD := $(CNC_DIR)/modules/pm3r_can.so
+CNC_DEPS := $(BUILD)/.deps-linuxcnc $(BUILD)/.deps-host
+CNC_INC := -Ilinuxcnc -Ifirmware/include -Ifirmware/src/core -Ifirmware/src/app -Ifirmware/port/linux \
+  -Ihost/include -I$(PROTO_DIR)
+CNC_CFLAGS := $(CWARN) -O2 -g -fPIC -fno-math-errno $(CNC_INC) -MMD -MP
+# What Makefile.modinc (halcompile --print-modinc) gives a uspace module: the RTAPI defines.
+CNC_RTFLAGS := -O2 -g -fPIC -I/usr/include/linuxcnc -DRTAPI -D_GNU_SOURCE -Drealtime -D__MODULE__ \
+  -DSIM -DUSPACE -fno-fast-math -fno-unsafe-math-optimizations -Wall -Werror -Ilinuxcnc
+CNC_CORE := pm3r_fk_f32 pm3r_init_f32 pm3r_kin_f32 pm3r_ff_f32 pm3r_status
+CNC_APP := pm3r_machine pm3r_linux_params
+CNC_OBJS := $(addprefix $(CNC_OBJ)/,$(addsuffix .o,pm3r_cnc pm3r_hal $(CNC_CORE) $(CNC_APP) pm3r_can \
+  pm3r_machine_table))
+
+$(CNC_OBJ)/%.o: linuxcnc/%.c $(CNC_DEPS) | $(PROTO_HDR)
+	@mkdir -p $(@D)
+	$(CC) $(CNC_CFLAGS) -c $< -o $@
+$(CNC_OBJ)/%.o: firmware/src/core/%.c $(CNC_DEPS)
+	@mkdir -p $(@D)
+	$(CC) $(CNC_CFLAGS) -c $< -o $@
+$(CNC_OBJ)/%.o: firmware/src/app/%.c $(CNC_DEPS) | $(PROTO_HDR)
+	@mkdir -p $(@D)
+	$(CC) $(CNC_CFLAGS) -c $< -o $@
+$(CNC_OBJ)/%.o: firmware/port/linux/%.c $(CNC_DEPS) | $(PROTO_HDR)
+	@mkdir -p $(@D)
+	$(CC) $(CNC_CFLAGS) -c $< -o $@
+$(CNC_OBJ)/pm3r_can.o: $(PROTO_DIR)/pm3r_can.c $(CNC_DEPS)
+	@mkdir -p $(@D)
+	$(CC) $(CNC_CFLAGS) -c $< -o $@
+$(CNC_OBJ)/pm3r_machine_table.o: $(MACHINE_TABLE) $(CNC_DEPS)
+	@mkdir -p $(@D)
+	$(CC) $(CNC_CFLAGS) -c $< -o $@
+# The component: halcompile writes the C (pins, parameters, rtapi_app_main) from the .comp.
+$(CNC_DIR)/gen/pm3r_can_comp.c: linuxcnc/pm3r_can.comp $(CNC_DEPS)
+	@mkdir -p $(@D)
+	cp $< $(@D)/pm3r_can.comp
+	cd $(@D) && halcompile --preprocess pm3r_can.comp
+	mv $(@D)/pm3r_can.c $@
+$(CNC_OBJ)/pm3r_can_comp.o: $(CNC_DIR)/gen/pm3r_can_comp.c linuxcnc/pm3r_hal.h | $(PROTO_HDR)
+	@mkdir -p $(@D)
+	$(CC) $(CNC_RTFLAGS) -c $< -o $@
+# Linked as Makefile.modinc links a uspace module: only the symbols the module exports
+# (.rtapi_export) are global; the reference's parameter parser (C++) comes with libstdc++.
+$(CNC_MOD): $(CNC_OBJ)/pm3r_can_comp.o $(CNC_OBJS) $(REF_DIR)/obj/params.o
+	@mkdir -p $(@D)
+	ld -d -r -o $(CNC_DIR)/pm3r_can.tmp $(CNC_OBJ)/pm3r_can_comp.o
+	objcopy -j .rtapi_export -O binary $(CNC_DIR)/pm3r_can.tmp $(CNC_DIR)/pm3r_can.sym
+	(echo '{ global : '; tr -s '\0' < $(CNC_DIR)/pm3r_can.sym | xargs -r0 printf '%s;\n' | grep .; \
+	  echo 'local : * ; };') > $(CNC_DIR)/pm3r_can.ver
+	$(CXX) -shared -Bsymbolic -Wl,--version-script,$(CNC_DIR)/pm3r_can.ver -o $@ $^ -lm
+	rm -f $(CNC_DIR)/pm3r_can.tmp $(CNC_DIR)/pm3r_can.sym
+
+.PHONY: linuxcnc-module
+linuxcnc-module: $(CNC_MOD)
+
+-include $(wildcard $(CNC_OBJ)/*.d)
