@@ -91,7 +91,7 @@ def values(machine: Path, period_us: int, jitter_ms: float, cycle_us: int) -> di
         "ACC_DEG": f"{acc * deg:.4f}",
         "FERROR_DEG": f"{ferror * deg:.4f}",
         "MIN_FERROR_DEG": f"{ferror * deg / 20.0:.4f}",
-        "MODULE": str((TOP / "build/linuxcnc/modules/pm3r_can").resolve()),
+        "MODULE": "pm3r_can",
         "CONFIG_DIR": str(HERE / "config"),
     }
 

@@ -1,0 +1,121 @@
+"""LinuxCNC drives the simulated pm3r table (docs/linuxcnc.md): three pm3r-drive processes in
+real time and closed loop on the drives' bus, pm3r-plant in real time on its own bus, candump
+recording the drives' bus, and LinuxCNC headless with the pm3r_can component. Runs where the
+buses are (inside the test bed's guest, as root); prints a summary and writes OUT/result.json.
+
+    run.py --out DIR [--gcode FILE] [--mdi CMD]... [--ff on|off] [--estop-after S]
+           [--jam NODE@T] [--machine FILE]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+TOP = HERE.parent
+sys.path.insert(0, str(HERE))
+
+import gen_config  # noqa: E402
+
+DRIVE = TOP / "build/drive/pm3r-drive"
+PLANT = TOP / "build/host/pm3r-plant"
+DRIVES_BUS = "vcan0"
+PLANT_BUS = "vcan1"
+# The drives' control cycle in the guest (us): the plant integrates every cycle in real time,
+# one Runge-Kutta step (about 40 us here), so 2 kHz leaves the cores room for LinuxCNC.
+CYCLE_US = 500
+
+
+def start(cmd: list[str], log: Path) -> subprocess.Popen[bytes]:
+    return subprocess.Popen(cmd, stdout=open(log, "wb"), stderr=subprocess.STDOUT,
+                            stdin=subprocess.DEVNULL)
+
+
+def rtlib_dir() -> None:
+    """rtapi_app loads modules from /usr/lib/linuxcnc/modules only (no paths): inside the guest
+    (root, a mount namespace of its own) that folder becomes a tmpfs copy with pm3r_can.so
+    added, so the product's build is loaded without installing it into the system."""
+    lib = Path("/usr/lib/linuxcnc/modules")
+    if (lib / "pm3r_can.so").exists():
+        return
+    tmp = Path("/dev/shm/pm3r-rtlib")
+    subprocess.run(["cp", "-a", f"{lib}/.", str(tmp)], check=True)
+    subprocess.run(["cp", str(TOP / "build/linuxcnc/modules/pm3r_can.so"), str(tmp)], check=True)
+    subprocess.run(["mount", "--bind", str(tmp), str(lib)], check=True)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--gcode", type=Path, default=HERE / "programs/pm3r_demo.ngc")
+    ap.add_argument("--mdi", action="append", default=None)
+    ap.add_argument("--machine", type=Path, default=TOP / "host/params/default.json")
+    ap.add_argument("--ff", choices=("on", "off"), default="on")
+    ap.add_argument("--estop-after", type=float, default=None)
+    ap.add_argument("--jam", default=None, help="NODE@T: pm3r-plant --fault jam:NODE@T")
+    ap.add_argument("--profile", choices=("full", "compact"), default="full")
+    ap.add_argument("--timeout", type=float, default=120.0)
+    a = ap.parse_args(argv)
+    out = a.out.resolve()
+    out.mkdir(parents=True, exist_ok=True)
+    cfg = out / "config"
+    vals = gen_config.values(a.machine, 1000, 3.0, CYCLE_US)
+    ini = gen_config.write(cfg, vals, {"IFACE": DRIVES_BUS, "PROFILE": a.profile,
+                                       "DISPLAY": f"/usr/bin/python3 {HERE / 'headless.py'}"})
+    mdi = a.mdi if a.mdi is not None else ["G0 A2 B-2 C5", "G0 A0 B0 C0"]
+    plan = {"program": str(a.gcode.resolve()), "mdi": mdi, "estop_after_s": a.estop_after,
+            "timeout_s": a.timeout, "log": str(out / "linuxcnc.json")}
+    (out / "plan.json").write_text(json.dumps(plan, indent=1))
+    procs: list[subprocess.Popen[bytes]] = []
+    plant_cmd = [str(PLANT), "--params", str(a.machine), "--channel", PLANT_BUS, "--realtime",
+                 "--cycle-us", str(CYCLE_US), "--substeps", "1", "--log", str(out / "plant.csv")]
+    if a.jam:
+        plant_cmd += ["--fault", f"jam:{a.jam}"]
+    procs.append(start(plant_cmd, out / "plant.log"))
+    bus = open(out / "bus.log", "wb")
+    procs.append(subprocess.Popen(["candump", "-L", f"{DRIVES_BUS},0:0"], stdout=bus,
+                                  stderr=subprocess.DEVNULL, stdin=subprocess.DEVNULL))
+    for node in (1, 2, 3):
+        procs.append(start([str(DRIVE), "--channel", DRIVES_BUS, "--node", str(node),
+                            "--realtime", "--params", str(a.machine),
+                            "--cycle-rate", f"{1e6 / CYCLE_US:g}", "--closed-loop",
+                            "--plant-channel", PLANT_BUS, "--ff", a.ff,
+                            "--peer-timeout-periods", vals["PEER_PERIODS"]],
+                           out / f"drive-{node}.log"))
+    time.sleep(1.0)
+    env = dict(os.environ, PM3R_CNC_PLAN=str(out / "plan.json"), RTAPI_UID="65534",
+               RTAPI_FIFO_PATH="/dev/shm/rtapi.fifo", LINUXCNC_FORCE_REALTIME="1",
+               HOME=os.environ.get("HOME", "/root"))
+    rtlib_dir()
+    t0 = time.time()
+    with open(out / "linuxcnc.log", "wb") as lg:
+        rc = subprocess.run(["linuxcnc", str(ini)], stdout=lg, stderr=subprocess.STDOUT,
+                            stdin=subprocess.DEVNULL, env=env, cwd=cfg,
+                            timeout=a.timeout + 60).returncode
+    elapsed = time.time() - t0
+    time.sleep(0.2)
+    for p in reversed(procs):
+        p.send_signal(signal.SIGTERM)
+    for p in procs:
+        try:
+            p.wait(5)
+        except subprocess.TimeoutExpired:
+            p.kill()
+    bus.close()
+    res = json.loads((out / "linuxcnc.json").read_text()) if (out / "linuxcnc.json").exists() else {}
+    summary = {"linuxcnc_rc": rc, "elapsed_s": elapsed, "outcome": res.get("outcome"),
+               "errors": res.get("errors"), "joints": res.get("joints")}
+    (out / "result.json").write_text(json.dumps(summary, indent=1))
+    print(json.dumps(summary, indent=1))
+    return 0 if res.get("outcome") in ("program done", "mdi done") else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
