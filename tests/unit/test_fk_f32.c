@@ -4,7 +4,7 @@
  * kinematics at known orientations, so the expected answer is that orientation, which both
  * forward solvers must find; the core must also agree with the reference's forward solution
  * from the same start. Tolerances: q to 1e-7 m (the float core's q tolerance), which through
- * dq/dphi of about 0.1 m/rad is about 1e-6 rad; the test allows 5e-6 rad. */
+ * dq/dphi of about 0.1 m/rad is about 1e-6 rad (see kTolPhi). */
 #include <math.h>
 #include <setjmp.h>
 #include <stdarg.h>
@@ -20,7 +20,11 @@
 #include "pm3r_ref.h"
 
 static const float kTolQ = 1e-7f;   /* m, the Newton tolerance given to the core */
-static const double kTolPhi = 5e-6; /* rad */
+/* rad: where q is least sensitive (pure yaw on asymmetric.json, about 0.02 m/rad) the q
+ * tolerance allows about 5e-6 rad; the orientation check allows 2e-5 rad and the q check below
+ * holds the core's answer to the reference's own model at 2e-7 m (tolerance plus rounding). */
+static const double kTolPhi = 2e-5;
+static const double kTolQResidual = 2e-7; /* m */
 
 typedef struct fx {
     pm3r_ref_params ref;
@@ -101,6 +105,16 @@ static void check_machine(const char *name)
                 fabs((double)phi_n[i] - phi_ref[i]) > kTolPhi) {
                 fail_msg("%s pose %zu axis %d: core %.9g / %.9g, reference %.9g", name, k, i,
                          (double)phi_c[i], (double)phi_n[i], phi_ref[i]);
+            }
+        }
+        /* the core's answer, put through the reference's inverse kinematics, gives q back */
+        const double phi_cd[3] = {(double)phi_c[0], (double)phi_c[1], (double)phi_c[2]};
+        double q_back[3];
+        ref_q(&f, phi_cd, q_back);
+        for (int i = 0; i < 3; ++i) {
+            if (fabs(q_back[i] - q[i]) > kTolQResidual) {
+                fail_msg("%s pose %zu chain %d: q(core's phi) %.10g, q %.10g", name, k, i,
+                         q_back[i], q[i]);
             }
         }
         ++checked;
