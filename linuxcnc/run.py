@@ -29,8 +29,8 @@ PLANT = TOP / "build/host/pm3r-plant"
 DRIVES_BUS = "vcan0"
 PLANT_BUS = "vcan1"
 # The drives' control cycle in the guest (us): the plant integrates every cycle in real time,
-# one Runge-Kutta step (about 40 us here), so 2 kHz leaves the cores room for LinuxCNC.
-CYCLE_US = 500
+# one Runge-Kutta step (about 40 us here); 1 kHz leaves the two cores room for LinuxCNC.
+CYCLE_US = 1000
 
 
 def start(cmd: list[str], log: Path) -> subprocess.Popen[bytes]:
@@ -57,6 +57,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--gcode", type=Path, default=HERE / "programs/pm3r_demo.ngc")
     ap.add_argument("--mdi", action="append", default=None)
     ap.add_argument("--machine", type=Path, default=TOP / "host/params/default.json")
+    ap.add_argument("--closed-loop", action="store_true",
+                    help="the drives close their loops on pm3r-plant (vcan1)")
     ap.add_argument("--ff", choices=("on", "off"), default="on")
     ap.add_argument("--estop-after", type=float, default=None)
     ap.add_argument("--jam", default=None, help="NODE@T: pm3r-plant --fault jam:NODE@T")
@@ -68,7 +70,7 @@ def main(argv: list[str] | None = None) -> int:
     cfg = out / "config"
     vals = gen_config.values(a.machine, 1000, 3.0, CYCLE_US)
     ini = gen_config.write(cfg, vals, {"IFACE": DRIVES_BUS, "PROFILE": a.profile,
-                                       "DISPLAY": f"/usr/bin/python3 {HERE / 'headless.py'}"})
+                                       "DISPLAY": str(HERE / 'headless.py')})
     mdi = a.mdi if a.mdi is not None else ["G0 A2 B-2 C5", "G0 A0 B0 C0"]
     plan = {"program": str(a.gcode.resolve()), "mdi": mdi, "estop_after_s": a.estop_after,
             "timeout_s": a.timeout, "log": str(out / "linuxcnc.json")}
@@ -78,16 +80,18 @@ def main(argv: list[str] | None = None) -> int:
                  "--cycle-us", str(CYCLE_US), "--substeps", "1", "--log", str(out / "plant.csv")]
     if a.jam:
         plant_cmd += ["--fault", f"jam:{a.jam}"]
-    procs.append(start(plant_cmd, out / "plant.log"))
+    if a.closed_loop:
+        procs.append(start(plant_cmd, out / "plant.log"))
     bus = open(out / "bus.log", "wb")
     procs.append(subprocess.Popen(["candump", "-L", f"{DRIVES_BUS},0:0"], stdout=bus,
                                   stderr=subprocess.DEVNULL, stdin=subprocess.DEVNULL))
     for node in (1, 2, 3):
         procs.append(start([str(DRIVE), "--channel", DRIVES_BUS, "--node", str(node),
                             "--realtime", "--params", str(a.machine),
-                            "--cycle-rate", f"{1e6 / CYCLE_US:g}", "--closed-loop",
-                            "--plant-channel", PLANT_BUS, "--ff", a.ff,
-                            "--peer-timeout-periods", vals["PEER_PERIODS"]],
+                            "--cycle-rate", f"{1e6 / CYCLE_US:g}",
+                            "--peer-timeout-periods", vals["PEER_PERIODS"]]
+                           + (["--closed-loop", "--plant-channel", PLANT_BUS, "--ff", a.ff]
+                              if a.closed_loop else []),
                            out / f"drive-{node}.log"))
     time.sleep(1.0)
     env = dict(os.environ, PM3R_CNC_PLAN=str(out / "plan.json"), RTAPI_UID="65534",
