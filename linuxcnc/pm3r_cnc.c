@@ -389,6 +389,7 @@ size_t pm3r_cnc_period(pm3r_cnc *c, const double pos_cmd[3], const int amp_enabl
                 for (int i = 0; i < PM3R_CNC_NODES; ++i) {
                     if (!c->drive[i].compact_anchor) {
                         c->drive[i].theta_cmd = (double)kin.q[i] * c->rev_per_m[i];
+                        c->drive[i].theta_meas = c->drive[i].theta_cmd;
                         c->drive[i].compact_anchor = 1;
                     }
                 }
@@ -402,9 +403,11 @@ size_t pm3r_cnc_period(pm3r_cnc *c, const double pos_cmd[3], const int amp_enabl
 
 int pm3r_cnc_feedback(pm3r_cnc *c, const double pos_cmd[3], double pos_fb[3])
 {
-    int have = 1;
+    /* measured angles from all three drives since the stream began: before, the feedback is
+     * the command (LinuxCNC's following error 0 while the drives start) */
+    int have = c->streaming;
     for (int i = 0; i < PM3R_CNC_NODES; ++i) {
-        have &= c->drive[i].compact_anchor;
+        have &= c->drive[i].status_us > c->stream_us;
     }
     if (!have) {
         for (int k = 0; k < 3; ++k) {

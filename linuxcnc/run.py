@@ -22,7 +22,7 @@ HERE = Path(__file__).resolve().parent
 TOP = HERE.parent
 sys.path.insert(0, str(HERE))
 
-import gen_config  # noqa: E402
+import gen_config
 
 DRIVE = TOP / "build/drive/pm3r-drive"
 PLANT = TOP / "build/host/pm3r-plant"
@@ -82,7 +82,7 @@ def main(argv: list[str] | None = None) -> int:
         plant_cmd += ["--fault", f"jam:{a.jam}"]
     if a.closed_loop:
         procs.append(start(plant_cmd, out / "plant.log"))
-    bus = open(out / "bus.log", "wb")
+    bus = open(out / "bus.log", "wb")  # noqa: SIM115 (held by candump until the end)
     procs.append(subprocess.Popen(["candump", "-L", f"{DRIVES_BUS},0:0"], stdout=bus,
                                   stderr=subprocess.DEVNULL, stdin=subprocess.DEVNULL))
     for node in (1, 2, 3):
@@ -100,7 +100,7 @@ def main(argv: list[str] | None = None) -> int:
     rtlib_dir()
     t0 = time.time()
     with open(out / "linuxcnc.log", "wb") as lg:
-        rc = subprocess.run(["linuxcnc", str(ini)], stdout=lg, stderr=subprocess.STDOUT,
+        rc = subprocess.run(["linuxcnc", str(ini)], check=False, stdout=lg, stderr=subprocess.STDOUT,
                             stdin=subprocess.DEVNULL, env=env, cwd=cfg,
                             timeout=a.timeout + 60).returncode
     elapsed = time.time() - t0
