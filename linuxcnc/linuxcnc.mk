@@ -63,3 +63,16 @@ $(CNC_MOD): $(CNC_OBJ)/pm3r_can_comp.o $(CNC_OBJS) $(REF_DIR)/obj/params.o
 linuxcnc-module: $(CNC_MOD)
 
 -include $(wildcard $(CNC_OBJ)/*.d)
+
+# `make linuxcnc [GCODE=FILE]`: LinuxCNC headless runs the program (default the built-in
+# linuxcnc/programs/pm3r_demo.ngc, after an MDI jog) through the three drives in the test bed's
+# guest; then every status on the bus is checked against the reference at the setpoints the
+# drives decoded, and the table printed. Output in build/linuxcnc/run/.
+CNC_RUN := $(CNC_DIR)/run
+CNC_MACHINE ?= host/params/default.json
+.PHONY: linuxcnc
+linuxcnc: $(CNC_MOD) $(DRIVE_BIN) $(PLANT_BIN) $(BUILD)/.deps-venv $(BUILD)/.deps-linuxcnc $(BUILD)/.deps-hil
+	rm -rf $(CNC_RUN)
+	$(VENV)/bin/pm3r-hil vm --rwdir $(CNC_RUN) -- $(CURDIR)/$(PY) linuxcnc/run.py --out $(CURDIR)/$(CNC_RUN) \
+	  --machine $(CURDIR)/$(CNC_MACHINE) $(if $(GCODE),--gcode $(abspath $(GCODE)))
+	$(PY) -m pm3r_hil.cnc_check --log $(CNC_RUN)/bus.log --params $(CNC_MACHINE) --json $(CNC_RUN)/check.json

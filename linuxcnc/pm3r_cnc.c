@@ -272,10 +272,13 @@ static void update_faults(pm3r_cnc *c)
         if (d->heard && d->state == PM3R_DRIVE_FAULT && (!c->enabled || c->streaming)) {
             d->why = PM3R_CNC_DRIVE_FAULT;
         } else if (c->streaming) {
+            /* a drive that has not answered the new stream within the enable timeout never
+             * started; one that answered and then stops for silent_us has gone silent */
             const uint64_t since = c->now_us - c->stream_us;
-            if (since > c->cfg.enable_timeout_us && d->state != PM3R_DRIVE_ENABLED) {
+            const int answered = d->status_us > c->stream_us;
+            if (!answered && since > c->cfg.enable_timeout_us) {
                 d->why = PM3R_CNC_NO_ENABLE;
-            } else if (since > c->cfg.silent_us && c->now_us - d->status_us > c->cfg.silent_us) {
+            } else if (answered && c->now_us - d->status_us > c->cfg.silent_us) {
                 d->why = PM3R_CNC_SILENT;
             }
         } else if (c->now_us > IDLE_SILENT_US && (!d->heard || c->now_us - d->heard_us > IDLE_SILENT_US)) {
