@@ -98,6 +98,8 @@ static double unwrap16(double prev, double wrapped)
 void pm3r_cnc_rx(pm3r_cnc *c, const pm3r_can_frame *f)
 {
     int n;
+    /* frames are taken at the start of the coming period: they count at its time */
+    const uint64_t now_us = c->now_us + c->cfg.period_us;
     ++c->cnt_rx;
     if ((n = node_of(f->id, PM3R_DRIVE_ID_STATUS)) != 0 && f->len == PM3R_CAN_STATUS_1_LENGTH) {
         struct pm3r_can_status_1_t s;
@@ -115,7 +117,7 @@ void pm3r_cnc_rx(pm3r_cnc *c, const pm3r_can_frame *f)
             d->tau_ff = pm3r_can_status_1_tau_decode(s.tau);
         }
         d->heard = 1;
-        d->heard_us = d->status_us = c->now_us;
+        d->heard_us = d->status_us = now_us;
     } else if ((n = node_of(f->id, PM3R_DRIVE_ID_SERVO)) != 0 && f->len == PM3R_CAN_SERVO_1_LENGTH) {
         struct pm3r_can_servo_1_t s;
         if (pm3r_can_servo_1_unpack(&s, f->data, f->len) != 0) {
@@ -128,7 +130,7 @@ void pm3r_cnc_rx(pm3r_cnc *c, const pm3r_can_frame *f)
         d->following_error = pm3r_can_servo_1_following_error_decode(s.following_error);
         d->tau_ff = pm3r_can_servo_1_tau_ff_decode(s.tau_ff);
         d->heard = 1;
-        d->heard_us = c->now_us;
+        d->heard_us = now_us;
     } else if ((n = node_of(f->id, PM3R_DRIVE_ID_COMPACT)) != 0 &&
                f->len == PM3R_CAN_COMPACT_1_LENGTH) {
         struct pm3r_can_compact_1_t s;
@@ -147,7 +149,7 @@ void pm3r_cnc_rx(pm3r_cnc *c, const pm3r_can_frame *f)
         d->theta_meas = d->theta_cmd - d->following_error;
         d->tau_ff = pm3r_can_compact_1_tau_decode(s.tau);
         d->heard = 1;
-        d->heard_us = d->status_us = c->now_us;
+        d->heard_us = d->status_us = now_us;
     } else if ((n = node_of(f->id, PM3R_DRIVE_ID_HEARTBEAT)) != 0 &&
                f->len == PM3R_CAN_HEARTBEAT_1_LENGTH) {
         struct pm3r_can_heartbeat_1_t h;
@@ -159,7 +161,7 @@ void pm3r_cnc_rx(pm3r_cnc *c, const pm3r_can_frame *f)
         d->state = h.state;
         d->fault = h.fault;
         d->heard = 1;
-        d->heard_us = c->now_us;
+        d->heard_us = now_us;
     } else if ((n = node_of(f->id, PM3R_DRIVE_ID_FAULT)) != 0 && f->len == PM3R_CAN_FAULT_1_LENGTH) {
         struct pm3r_can_fault_1_t ft;
         if (pm3r_can_fault_1_unpack(&ft, f->data, f->len) != 0) {
@@ -170,7 +172,7 @@ void pm3r_cnc_rx(pm3r_cnc *c, const pm3r_can_frame *f)
         d->state = PM3R_DRIVE_FAULT;
         d->fault = ft.fault;
         d->heard = 1;
-        d->heard_us = c->now_us;
+        d->heard_us = now_us;
     }
     /* anything else on the bus (the setpoints' echo, Decomp, other nodes) is not the
      * controller's business */
@@ -379,6 +381,9 @@ size_t pm3r_cnc_period(pm3r_cnc *c, const double pos_cmd[3], const int amp_enabl
         c->ff = ff != 0;
     }
     update_faults(c);
+    for (int i = 0; i < PM3R_CNC_NODES; ++i) {
+        any_fault |= c->drive[i].why != PM3R_CNC_OK; /* a fault found now stops this period */
+    }
     if (c->streaming && !any_fault) {
         if (c->cnt_setpoints == 0u) {
             /* anchor a compact stream's 24-bit angles on the commanded ones */
