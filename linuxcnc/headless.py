@@ -69,6 +69,11 @@ try:
     event("start")
     c.state(linuxcnc.STATE_ESTOP_RESET)
     wait(lambda: s.task_state == linuxcnc.STATE_ESTOP_RESET, 10, "estop reset") or fail("no estop reset")
+    if plan.get("ready_file"):
+        # closed loop: the plant starts now (a platform without torque falls), then machine on
+        open(plan["ready_file"], "w").close()
+        event("ready")
+        wait(lambda: os.path.exists(plan["go_file"]), 30, "plant start") or fail("no plant")
     c.state(linuxcnc.STATE_ON)
     wait(lambda: s.task_state == linuxcnc.STATE_ON, 10, "machine on") or fail("no machine on")
     event("machine on")

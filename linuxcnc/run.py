@@ -31,6 +31,13 @@ PLANT_BUS = "vcan1"
 # The drives' control cycle in the guest (us): the plant integrates every cycle in real time,
 # one Runge-Kutta step (about 40 us here); 1 kHz leaves the two cores room for LinuxCNC.
 CYCLE_US = 1000
+# The servo period and the lateness allowed in the guest. At 1 kHz the drives' 8-setpoint
+# buffer allows a lead of 6 ms, so 3 ms of lateness (4 ms lead in the wire's 4 ms steps) and a
+# 4-period group stop; drive processes in the UML guest on this shared machine stall for tens of
+# ms (docs/linuxcnc.md, "Measured here"), so the test bed runs LinuxCNC at 100 Hz with 50 ms
+# allowed (lead 60 ms, watchdog 70 ms, group stop after 6 periods).
+PERIOD_US = 10000
+JITTER_MS = 50.0
 
 
 def start(cmd: list[str], log: Path) -> subprocess.Popen[bytes]:
@@ -64,24 +71,30 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--jam", default=None, help="NODE@T: pm3r-plant --fault jam:NODE@T")
     ap.add_argument("--profile", choices=("full", "compact"), default="full")
     ap.add_argument("--timeout", type=float, default=120.0)
+    ap.add_argument("--period-us", type=int, default=PERIOD_US, help="LinuxCNC's servo period")
+    ap.add_argument("--jitter-ms", type=float, default=JITTER_MS,
+                    help="how late the servo thread and the drives may be")
     a = ap.parse_args(argv)
     out = a.out.resolve()
     out.mkdir(parents=True, exist_ok=True)
     cfg = out / "config"
-    vals = gen_config.values(a.machine, 1000, 3.0, CYCLE_US)
+    vals = gen_config.values(a.machine, a.period_us, a.jitter_ms, CYCLE_US)
     ini = gen_config.write(cfg, vals, {"IFACE": DRIVES_BUS, "PROFILE": a.profile,
                                        "DISPLAY": str(HERE / 'headless.py')})
     mdi = a.mdi if a.mdi is not None else ["G0 A2 B-2 C5", "G0 A0 B0 C0"]
     plan = {"program": str(a.gcode.resolve()), "mdi": mdi, "estop_after_s": a.estop_after,
             "timeout_s": a.timeout, "log": str(out / "linuxcnc.json")}
+    ready, go = out / "ready", out / "go"
+    for f in (ready, go):
+        f.unlink(missing_ok=True)
+    if a.closed_loop:
+        plan.update(ready_file=str(ready), go_file=str(go))
     (out / "plan.json").write_text(json.dumps(plan, indent=1))
     procs: list[subprocess.Popen[bytes]] = []
     plant_cmd = [str(PLANT), "--params", str(a.machine), "--channel", PLANT_BUS, "--realtime",
                  "--cycle-us", str(CYCLE_US), "--substeps", "1", "--log", str(out / "plant.csv")]
     if a.jam:
         plant_cmd += ["--fault", f"jam:{a.jam}"]
-    if a.closed_loop:
-        procs.append(start(plant_cmd, out / "plant.log"))
     bus = open(out / "bus.log", "wb")  # noqa: SIM115 (held by candump until the end)
     procs.append(subprocess.Popen(["candump", "-L", f"{DRIVES_BUS},0:0"], stdout=bus,
                                   stderr=subprocess.DEVNULL, stdin=subprocess.DEVNULL))
@@ -100,9 +113,19 @@ def main(argv: list[str] | None = None) -> int:
     rtlib_dir()
     t0 = time.time()
     with open(out / "linuxcnc.log", "wb") as lg:
-        rc = subprocess.run(["linuxcnc", str(ini)], check=False, stdout=lg, stderr=subprocess.STDOUT,
-                            stdin=subprocess.DEVNULL, env=env, cwd=cfg,
-                            timeout=a.timeout + 60).returncode
+        cnc = subprocess.Popen(["linuxcnc", str(ini)], stdout=lg, stderr=subprocess.STDOUT,
+                               stdin=subprocess.DEVNULL, env=env, cwd=cfg)
+        end = time.time() + a.timeout + 120
+        while cnc.poll() is None and time.time() < end:
+            if a.closed_loop and ready.exists() and not go.exists():
+                # the plant starts at rest at home just before machine on
+                procs.append(start(plant_cmd, out / "plant.log"))
+                time.sleep(0.3)
+                go.touch()
+            time.sleep(0.05)
+        if cnc.poll() is None:
+            cnc.terminate()
+        rc = cnc.wait(30)
     elapsed = time.time() - t0
     time.sleep(0.2)
     for p in reversed(procs):
