@@ -29,15 +29,16 @@ PLANT = TOP / "build/host/pm3r-plant"
 DRIVES_BUS = "vcan0"
 PLANT_BUS = "vcan1"
 # The drives' control cycle in the guest (us): the plant integrates every cycle in real time,
-# one Runge-Kutta step (about 40 us here); 1 kHz leaves the two cores room for LinuxCNC.
-CYCLE_US = 1000
+# one Runge-Kutta step (about 40 us here); 500 Hz leaves the guest's one CPU room for LinuxCNC.
+CYCLE_US = 2000
 # The servo period and the lateness allowed in the guest. At 1 kHz the drives' 8-setpoint
 # buffer allows a lead of 6 ms, so 3 ms of lateness (4 ms lead in the wire's 4 ms steps) and a
 # 4-period group stop; drive processes in the UML guest on this shared machine stall for tens of
-# ms (docs/linuxcnc.md, "Measured here"), so the test bed runs LinuxCNC at 100 Hz with 50 ms
-# allowed (lead 60 ms, watchdog 70 ms, group stop after 6 periods).
-PERIOD_US = 10000
-JITTER_MS = 50.0
+# ms (up to 76 ms seen at 100 Hz: docs/linuxcnc.md, "Measured here"), so the test bed runs
+# LinuxCNC at 50 Hz with 100 ms allowed (lead 120 ms, watchdog 140 ms, group stop after 6
+# periods) and the drives on a 500 Hz cycle.
+PERIOD_US = 20000
+JITTER_MS = 100.0
 
 
 def start(cmd: list[str], log: Path) -> subprocess.Popen[bytes]:
