@@ -118,7 +118,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--machine", type=Path, default=TOP / "host/params/default.json")
     ap.add_argument("--period-us", type=int, default=1000, help="the servo period (us)")
     ap.add_argument("--jitter-ms", type=float, default=3.0, help="how late the servo thread may be")
-    ap.add_argument("--cycle-us", type=int, default=CYCLE_US_NATIVE, help="the drives' control cycle")
+    ap.add_argument(
+        "--cycle-us", type=int, default=CYCLE_US_NATIVE, help="the drives' control cycle"
+    )
     ap.add_argument("--iface", default="can0")
     ap.add_argument("--profile", choices=("full", "compact"), default="full")
     ap.add_argument("--display", default="axis", help="axis, or a headless script")

@@ -59,8 +59,10 @@ def wait(cond, timeout, what):
 def fail(outcome):
     log["outcome"] = outcome
     s.poll()
-    log["joints"] = [dict(fault=j["fault"], enabled=j["enabled"], ferror=j["ferror_current"],
-                          homed=j["homed"]) for j in s.joint[:3]]
+    log["joints"] = [
+        dict(fault=j["fault"], enabled=j["enabled"], ferror=j["ferror_current"], homed=j["homed"])
+        for j in s.joint[:3]
+    ]
     save()
     sys.exit(0)
 
@@ -68,7 +70,9 @@ def fail(outcome):
 try:
     event("start")
     c.state(linuxcnc.STATE_ESTOP_RESET)
-    wait(lambda: s.task_state == linuxcnc.STATE_ESTOP_RESET, 10, "estop reset") or fail("no estop reset")
+    wait(lambda: s.task_state == linuxcnc.STATE_ESTOP_RESET, 10, "estop reset") or fail(
+        "no estop reset"
+    )
     if plan.get("ready_file"):
         # closed loop: the plant starts now (a platform without torque falls), then machine on
         open(plan["ready_file"], "w").close()
@@ -88,8 +92,17 @@ try:
         event("mdi", command=cmd)
         c.mdi(cmd)
         c.wait_complete(60)
-        wait(lambda: s.interp_state == linuxcnc.INTERP_IDLE and s.queue == 0 and
-             not s.inpos is False, 60, "mdi")
+        time.sleep(0.2)
+        wait(
+            lambda: (
+                s.interp_state == linuxcnc.INTERP_IDLE
+                and s.queue == 0
+                and s.inpos
+                and s.current_vel == 0.0
+            ),
+            60,
+            "mdi",
+        )
         if s.task_state != linuxcnc.STATE_ON:
             fail("stopped during MDI")
     event("mdi done", position=list(s.actual_position[3:6]))
@@ -129,13 +142,18 @@ try:
         s.poll()
         if any(s.joint[k]["fault"] for k in range(3)):
             event("amp fault", joints=[k for k in range(3) if s.joint[k]["fault"]])
-        log["outcome"] = ("program done" if s.task_state == linuxcnc.STATE_ON
-                          and s.interp_state == linuxcnc.INTERP_IDLE else "stopped")
+        log["outcome"] = (
+            "program done"
+            if s.task_state == linuxcnc.STATE_ON and s.interp_state == linuxcnc.INTERP_IDLE
+            else "stopped"
+        )
     else:
         log["outcome"] = "mdi done"
     s.poll()
-    log["joints"] = [dict(fault=j["fault"], enabled=j["enabled"], ferror=j["ferror_highmark"],
-                          homed=j["homed"]) for j in s.joint[:3]]
+    log["joints"] = [
+        dict(fault=j["fault"], enabled=j["enabled"], ferror=j["ferror_highmark"], homed=j["homed"])
+        for j in s.joint[:3]
+    ]
     log["position"] = list(s.actual_position[3:6])
     time.sleep(0.2)
     poll_errors()

@@ -36,14 +36,18 @@ CYCLE_US = 2000
 # 4-period group stop; drive processes in the UML guest on this shared machine stall for tens of
 # ms (up to 76 ms seen at 100 Hz: docs/linuxcnc.md, "Measured here"), so the test bed runs
 # LinuxCNC at 50 Hz with 100 ms allowed (lead 120 ms, watchdog 140 ms, group stop after 6
-# periods) and the drives on a 500 Hz cycle.
+# periods; with 60 ms a drive stalled past the 4-period group stop) and the drives on a 500 Hz
+# cycle, each under SCHED_FIFO 80 in the guest (chrt), below LinuxCNC's servo thread (98) and
+# above LinuxCNC's user-space programs, which otherwise take the guest's one CPU for 100 ms at a
+# time.
 PERIOD_US = 20000
 JITTER_MS = 100.0
 
 
 def start(cmd: list[str], log: Path) -> subprocess.Popen[bytes]:
-    return subprocess.Popen(cmd, stdout=open(log, "wb"), stderr=subprocess.STDOUT,
-                            stdin=subprocess.DEVNULL)
+    return subprocess.Popen(
+        cmd, stdout=open(log, "wb"), stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL
+    )
 
 
 def rtlib_dir() -> None:
@@ -65,26 +69,39 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--gcode", type=Path, default=HERE / "programs/pm3r_demo.ngc")
     ap.add_argument("--mdi", action="append", default=None)
     ap.add_argument("--machine", type=Path, default=TOP / "host/params/default.json")
-    ap.add_argument("--closed-loop", action="store_true",
-                    help="the drives close their loops on pm3r-plant (vcan1)")
+    ap.add_argument(
+        "--closed-loop",
+        action="store_true",
+        help="the drives close their loops on pm3r-plant (vcan1)",
+    )
     ap.add_argument("--ff", choices=("on", "off"), default="on")
     ap.add_argument("--estop-after", type=float, default=None)
     ap.add_argument("--jam", default=None, help="NODE@T: pm3r-plant --fault jam:NODE@T")
     ap.add_argument("--profile", choices=("full", "compact"), default="full")
     ap.add_argument("--timeout", type=float, default=120.0)
     ap.add_argument("--period-us", type=int, default=PERIOD_US, help="LinuxCNC's servo period")
-    ap.add_argument("--jitter-ms", type=float, default=JITTER_MS,
-                    help="how late the servo thread and the drives may be")
+    ap.add_argument(
+        "--jitter-ms",
+        type=float,
+        default=JITTER_MS,
+        help="how late the servo thread and the drives may be",
+    )
     a = ap.parse_args(argv)
     out = a.out.resolve()
     out.mkdir(parents=True, exist_ok=True)
     cfg = out / "config"
     vals = gen_config.values(a.machine, a.period_us, a.jitter_ms, CYCLE_US)
-    ini = gen_config.write(cfg, vals, {"IFACE": DRIVES_BUS, "PROFILE": a.profile,
-                                       "DISPLAY": str(HERE / 'headless.py')})
+    ini = gen_config.write(
+        cfg, vals, {"IFACE": DRIVES_BUS, "PROFILE": a.profile, "DISPLAY": str(HERE / "headless.py")}
+    )
     mdi = a.mdi if a.mdi is not None else ["G0 A2 B-2 C5", "G0 A0 B0 C0"]
-    plan = {"program": str(a.gcode.resolve()), "mdi": mdi, "estop_after_s": a.estop_after,
-            "timeout_s": a.timeout, "log": str(out / "linuxcnc.json")}
+    plan = {
+        "program": str(a.gcode.resolve()),
+        "mdi": mdi,
+        "estop_after_s": a.estop_after,
+        "timeout_s": a.timeout,
+        "log": str(out / "linuxcnc.json"),
+    }
     ready, go = out / "ready", out / "go"
     for f in (ready, go):
         f.unlink(missing_ok=True)
@@ -92,30 +109,76 @@ def main(argv: list[str] | None = None) -> int:
         plan.update(ready_file=str(ready), go_file=str(go))
     (out / "plan.json").write_text(json.dumps(plan, indent=1))
     procs: list[subprocess.Popen[bytes]] = []
-    plant_cmd = [str(PLANT), "--params", str(a.machine), "--channel", PLANT_BUS, "--realtime",
-                 "--cycle-us", str(CYCLE_US), "--substeps", "1", "--log", str(out / "plant.csv")]
+    plant_cmd = [
+        str(PLANT),
+        "--params",
+        str(a.machine),
+        "--channel",
+        PLANT_BUS,
+        "--realtime",
+        "--cycle-us",
+        str(CYCLE_US),
+        "--substeps",
+        "1",
+        "--log",
+        str(out / "plant.csv"),
+    ]
     if a.jam:
         plant_cmd += ["--fault", f"jam:{a.jam}"]
     bus = open(out / "bus.log", "wb")  # noqa: SIM115 (held by candump until the end)
-    procs.append(subprocess.Popen(["candump", "-L", f"{DRIVES_BUS},0:0"], stdout=bus,
-                                  stderr=subprocess.DEVNULL, stdin=subprocess.DEVNULL))
+    procs.append(
+        subprocess.Popen(
+            ["candump", "-L", f"{DRIVES_BUS},0:0"],
+            stdout=bus,
+            stderr=subprocess.DEVNULL,
+            stdin=subprocess.DEVNULL,
+        )
+    )
     for node in (1, 2, 3):
-        procs.append(start([str(DRIVE), "--channel", DRIVES_BUS, "--node", str(node),
-                            "--realtime", "--params", str(a.machine),
-                            "--cycle-rate", f"{1e6 / CYCLE_US:g}",
-                            "--peer-timeout-periods", vals["PEER_PERIODS"]]
-                           + (["--closed-loop", "--plant-channel", PLANT_BUS, "--ff", a.ff]
-                              if a.closed_loop else []),
-                           out / f"drive-{node}.log"))
+        procs.append(
+            start(
+                [
+                    str(DRIVE),
+                    "--channel",
+                    DRIVES_BUS,
+                    "--node",
+                    str(node),
+                    "--realtime",
+                    "--params",
+                    str(a.machine),
+                    "--cycle-rate",
+                    f"{1e6 / CYCLE_US:g}",
+                    "--peer-timeout-periods",
+                    vals["PEER_PERIODS"],
+                ]
+                + (
+                    ["--closed-loop", "--plant-channel", PLANT_BUS, "--ff", a.ff]
+                    if a.closed_loop
+                    else []
+                ),
+                out / f"drive-{node}.log",
+            )
+        )
     time.sleep(1.0)
-    env = dict(os.environ, PM3R_CNC_PLAN=str(out / "plan.json"), RTAPI_UID="65534",
-               RTAPI_FIFO_PATH="/dev/shm/rtapi.fifo", LINUXCNC_FORCE_REALTIME="1",
-               HOME=os.environ.get("HOME", "/root"))
+    env = dict(
+        os.environ,
+        PM3R_CNC_PLAN=str(out / "plan.json"),
+        RTAPI_UID="65534",
+        RTAPI_FIFO_PATH="/dev/shm/rtapi.fifo",
+        LINUXCNC_FORCE_REALTIME="1",
+        HOME=os.environ.get("HOME", "/root"),
+    )
     rtlib_dir()
     t0 = time.time()
     with open(out / "linuxcnc.log", "wb") as lg:
-        cnc = subprocess.Popen(["linuxcnc", str(ini)], stdout=lg, stderr=subprocess.STDOUT,
-                               stdin=subprocess.DEVNULL, env=env, cwd=cfg)
+        cnc = subprocess.Popen(
+            ["linuxcnc", str(ini)],
+            stdout=lg,
+            stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL,
+            env=env,
+            cwd=cfg,
+        )
         end = time.time() + a.timeout + 120
         while cnc.poll() is None and time.time() < end:
             if a.closed_loop and ready.exists() and not go.exists():
@@ -137,12 +200,78 @@ def main(argv: list[str] | None = None) -> int:
         except subprocess.TimeoutExpired:
             p.kill()
     bus.close()
-    res = json.loads((out / "linuxcnc.json").read_text()) if (out / "linuxcnc.json").exists() else {}
-    summary = {"linuxcnc_rc": rc, "elapsed_s": elapsed, "outcome": res.get("outcome"),
-               "errors": res.get("errors"), "joints": res.get("joints")}
+    res = (
+        json.loads((out / "linuxcnc.json").read_text()) if (out / "linuxcnc.json").exists() else {}
+    )
+    summary: dict[str, object] = {
+        "linuxcnc_rc": rc,
+        "elapsed_s": round(elapsed, 1),
+        "outcome": res.get("outcome"),
+        "errors": res.get("errors"),
+        "joints": res.get("joints"),
+        "timing": vals,
+    }
+    summary.update(bus_figures(out / "bus.log", res, int(vals["PERIOD_US"])))
     (out / "result.json").write_text(json.dumps(summary, indent=1))
-    print(json.dumps(summary, indent=1))
-    return 0 if res.get("outcome") in ("program done", "mdi done") else 1
+    print(json.dumps({k: v for k, v in summary.items() if k != "timing"}, indent=1))
+    want = "stopped" if (a.estop_after is not None or a.jam) else "program done"
+    return 0 if res.get("outcome") == want else 1
+
+
+def bus_figures(log: Path, res: dict[str, object], period_us: int) -> dict[str, object]:
+    """From the drives' bus: setpoints sent, the largest following error per drive (closed
+    loop, Servo_N), and after an E-stop the time from the press to the last drive's IDLE
+    heartbeat (ms and servo periods) with the setpoints sent after it."""
+    from pm3r_hil.canlog import read_candump
+    from pm3r_hil.protocol import (
+        DriveState,
+        Heartbeat,
+        HostFrame,
+        Protocol,
+        ProtocolError,
+        Servo,
+    )
+
+    proto = Protocol()
+    events = res.get("events") if isinstance(res.get("events"), list) else []
+    press = next(
+        (
+            e["t"]
+            for e in events  # type: ignore[union-attr]
+            if isinstance(e, dict) and e.get("what") == "estop press"
+        ),
+        None,
+    )
+    ferr = {1: 0.0, 2: 0.0, 3: 0.0}
+    setpoints = after = 0
+    idle_at: dict[int, float] = {}
+    for msg in read_candump(log):
+        try:
+            f = proto.decode(msg)
+        except ProtocolError:  # a malformed frame: the check (cnc_check) reports those
+            f = None
+        if isinstance(f, HostFrame) and f.name == "Setpoint":
+            setpoints += 1
+            after += int(press is not None and msg.timestamp > press)
+        elif isinstance(f, Servo):
+            ferr[f.node] = max(ferr[f.node], abs(f.following_error))
+        elif (
+            isinstance(f, Heartbeat)
+            and press is not None
+            and msg.timestamp > press
+            and f.state != DriveState.ENABLED
+            and f.node not in idle_at
+        ):
+            idle_at[f.node] = msg.timestamp
+    out: dict[str, object] = {"setpoints": setpoints, "following_error_max_rad": ferr}
+    if press is not None:
+        stop = max(idle_at.values()) - press if len(idle_at) == 3 else None
+        out["estop"] = {
+            "drives_stopped_ms": None if stop is None else round(stop * 1e3, 2),
+            "servo_periods": None if stop is None else round(stop * 1e6 / period_us, 2),
+            "setpoints_after_press": after,
+        }
+    return out
 
 
 if __name__ == "__main__":
