@@ -40,6 +40,7 @@ CYCLE_US = 2000
 # cycle, each under SCHED_FIFO 80 in the guest (chrt), below LinuxCNC's servo thread (98) and
 # above LinuxCNC's user-space programs, which otherwise take the guest's one CPU for 100 ms at a
 # time.
+RT_PRIO = ("chrt", "-f", "80")
 PERIOD_US = 20000
 JITTER_MS = 100.0
 
@@ -110,6 +111,7 @@ def main(argv: list[str] | None = None) -> int:
     (out / "plan.json").write_text(json.dumps(plan, indent=1))
     procs: list[subprocess.Popen[bytes]] = []
     plant_cmd = [
+        *RT_PRIO,
         str(PLANT),
         "--params",
         str(a.machine),
@@ -138,6 +140,7 @@ def main(argv: list[str] | None = None) -> int:
         procs.append(
             start(
                 [
+                    *RT_PRIO,
                     str(DRIVE),
                     "--channel",
                     DRIVES_BUS,
