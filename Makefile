@@ -58,6 +58,7 @@ help:
 	@echo "make test      run every test (cmocka, pytest, QEMU, HIL over vcan)"
 	@echo "make firmware  cross-build the Cortex-M images and print their sizes"
 	@echo "make bench     benchmarks into build/bench/"
+	@echo "make linuxcnc  LinuxCNC headless drives the table through the three drives [GCODE=FILE] (docs/linuxcnc.md)"
 	@echo "make clean     remove build/"
 
 # CI's first two stages (.ci/run): every dependency group once, one at a time (apt-get holds one

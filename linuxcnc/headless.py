@@ -155,7 +155,12 @@ try:
         for j in s.joint[:3]
     ]
     log["position"] = list(s.actual_position[3:6])
-    time.sleep(0.2)
+    # machine off: amp-enable falls and the component DISABLEs the drives before LinuxCNC
+    # stops (an unloaded component would leave them to their watchdog)
+    c.state(linuxcnc.STATE_OFF)
+    wait(lambda: s.task_state == linuxcnc.STATE_OFF, 5, "machine off")
+    event("machine off at the end")
+    time.sleep(0.5)
     poll_errors()
     save()
 except Exception as exc:  # the log must say what went wrong

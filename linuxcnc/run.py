@@ -35,14 +35,16 @@ CYCLE_US = 2000
 # buffer allows a lead of 6 ms, so 3 ms of lateness (4 ms lead in the wire's 4 ms steps) and a
 # 4-period group stop; drive processes in the UML guest on this shared machine stall for tens of
 # ms (up to 76 ms seen at 100 Hz: docs/linuxcnc.md, "Measured here"), so the test bed runs
-# LinuxCNC at 50 Hz with 100 ms allowed (lead 120 ms, watchdog 140 ms, group stop after 6
-# periods; with 60 ms a drive stalled past the 4-period group stop) and the drives on a 500 Hz
-# cycle, each under SCHED_FIFO 80 in the guest (chrt), below LinuxCNC's servo thread (98) and
+# LinuxCNC at 50 Hz with 80 ms allowed (lead 100 ms = 5 periods, one period of room before a
+# drive that took the first setpoint late finds its 8-setpoint buffer full; watchdog 120 ms,
+# group stop after 5 periods; with 60 ms a drive stalled past the 4-period group stop, with
+# 100 ms the 6-period lead left no room and each drive refused about 20 setpoints of 640) and
+# the drives on a 500 Hz cycle, each under SCHED_FIFO 80 in the guest (chrt), below LinuxCNC's servo thread (98) and
 # above LinuxCNC's user-space programs, which otherwise take the guest's one CPU for 100 ms at a
 # time.
 RT_PRIO = ("chrt", "-f", "80")
 PERIOD_US = 20000
-JITTER_MS = 100.0
+JITTER_MS = 80.0
 
 
 def start(cmd: list[str], log: Path) -> subprocess.Popen[bytes]:
@@ -130,7 +132,7 @@ def main(argv: list[str] | None = None) -> int:
     bus = open(out / "bus.log", "wb")  # noqa: SIM115 (held by candump until the end)
     procs.append(
         subprocess.Popen(
-            ["candump", "-L", f"{DRIVES_BUS},0:0"],
+            [*RT_PRIO, "candump", "-L", f"{DRIVES_BUS},0:0"],
             stdout=bus,
             stderr=subprocess.DEVNULL,
             stdin=subprocess.DEVNULL,
