@@ -39,9 +39,10 @@
 #define PM3R_PEER_FAULT_WATCHDOG 2u
 #define PM3R_PEER_STATE_FAULT 3u
 
-/* Setpoints remembered for the Compact frames: more than a real-time drive buffers (8), and
- * fewer than 256, so that the low 8 bits of a seq name one of them. */
-#define PM3R_PEER_RECENT 16u
+/* Setpoints remembered for the Compact frames: more than a real-time drive buffers
+ * (PM3R_DRIVE_KNOTS, 32: a peer answers the setpoint at its clock, up to the lead behind the
+ * newest), and fewer than 256, so that the low 8 bits of a seq name one of them. */
+#define PM3R_PEER_RECENT 40u
 
 typedef struct pm3r_peer {
     uint8_t node;       /* 1..3 */
@@ -52,6 +53,8 @@ typedef struct pm3r_peer {
     uint16_t fault_seq; /* ... with this seq: the newest setpoint it had */
     uint32_t heard_us;  /* drive clock when it was last heard */
     uint32_t status_us; /* streaming: time_us of its newest Status, or the stream's start */
+    uint8_t param_id_heard; /* a Heartbeat came: param_id is its parameter set's ID */
+    uint32_t param_id;
 } pm3r_peer;
 
 typedef struct pm3r_peer_watch {

@@ -14,6 +14,11 @@
 
 #define TWO_PI 6.283185307179586
 
+/* A peer's Compact answers a setpoint up to the buffer's depth behind the newest: the peer
+ * watch must remember more setpoints than the drive buffers (and the ring stays a mask). */
+_Static_assert(PM3R_PEER_RECENT > PM3R_DRIVE_KNOTS, "the peer watch remembers too few setpoints");
+_Static_assert((PM3R_DRIVE_KNOTS & (PM3R_DRIVE_KNOTS - 1u)) == 0u, "PM3R_DRIVE_KNOTS a power of two");
+
 /* ---- Small helpers ------------------------------------------------------------------------ */
 
 /* Signed difference a - b of two wrapping microsecond times. */
@@ -150,6 +155,7 @@ static void send_heartbeat(pm3r_drive *d)
     hb.cnt_seq_gap = sat16(d->cnt.seq_gap);
     hb.cnt_underrun = sat16(d->cnt.underrun);
     hb.cnt_tx_error = sat16(d->cnt.tx_error);
+    hb.param_id = d->param.id;
     uint8_t buf[PM3R_CAN_HEARTBEAT_1_LENGTH];
     (void)pm3r_can_heartbeat_1_pack(buf, &hb, sizeof buf);
     send(d, PM3R_DRIVE_ID_HEARTBEAT, buf, (uint8_t)sizeof buf);
@@ -481,6 +487,8 @@ static void raise_fault(pm3r_drive *d, pm3r_drive_fault fault, int core_status, 
     ft.seq = d->knot_count > 0u ? knot_newest(d)->seq : 0u;
     ft.time_us = d->now_us;
     ft.detail = detail;
+    ft.param_id = d->param.id;
+    ft.peer_param_id = fault == PM3R_DRIVE_FAULT_PARAMS ? d->param.fault_peer_id : 0u;
 
     d->state = PM3R_DRIVE_FAULT;
     d->fault = fault;
@@ -535,7 +543,7 @@ static void segment_ready(pm3r_drive *d, unsigned j)
 #endif
 #if PM3R_DRIVE_HAVE_F32
     if (!running_q31(d)) {
-        pm3r_drive_segment_setup(&d->seg[slot].f32, k0, k1);
+        pm3r_drive_segment_setup_f32(&d->seg[slot].f32, k0, k1);
     }
 #endif
     d->seg_valid = (uint8_t)(d->seg_valid | 1u << slot);
@@ -553,7 +561,7 @@ static void cycle_eval(pm3r_drive *d, uint32_t t, cycle_point *pt)
     }
 #endif
 #if PM3R_DRIVE_HAVE_F32
-    pm3r_drive_segment_eval(&d->seg[d->seg_cur].f32, t, &pt->f32);
+    pm3r_drive_segment_eval_f32(&d->seg[d->seg_cur].f32, t, &pt->f32);
 #endif
 }
 
@@ -567,7 +575,7 @@ static void cycle_hold(const pm3r_drive *d, const pm3r_drive_knot *k, cycle_poin
     }
 #endif
 #if PM3R_DRIVE_HAVE_F32
-    pm3r_drive_point_from_knot(k, &pt->f32);
+    pm3r_drive_point_from_knot_f32(k, &pt->f32);
 #endif
 }
 
@@ -585,7 +593,7 @@ static void cycle_extrapolate(const pm3r_drive *d, const pm3r_drive_knot *k, uin
     }
 #endif
 #if PM3R_DRIVE_HAVE_F32
-    pm3r_drive_knot_extrapolate(k, (float)dt_us * 1e-6f, &pt->f32);
+    pm3r_drive_knot_extrapolate_f32(k, (float)dt_us * 1e-6f, &pt->f32);
 #endif
 }
 
@@ -1215,6 +1223,14 @@ static pm3r_drive_result command(pm3r_drive *d, const struct pm3r_can_command_1_
         if (d->state != PM3R_DRIVE_IDLE || pm3r_peer_blocks_enable(&d->peers) != 0u) {
             break;
         }
+        {
+            /* The three drives must hold one parameter set: a fault naming both IDs. */
+            const unsigned peer = pm3r_param_peer_mismatch(d, &d->param.fault_peer_id);
+            if (peer != 0u) {
+                raise_fault(d, PM3R_DRIVE_FAULT_PARAMS, 0, (int32_t)peer);
+                break;
+            }
+        }
         d->state = PM3R_DRIVE_ENABLED;
         clear_stream(d);
         d->flag_seq_gap = 0u;
@@ -1318,6 +1334,7 @@ typedef enum {
     FRAME_SETPOINT_COMPACT,
     FRAME_WRENCH,
     FRAME_COMMAND,
+    FRAME_PARAM,
     FRAME_OTHER_NODE,
     FRAME_UNKNOWN
 } frame_kind;
@@ -1336,9 +1353,13 @@ static frame_kind classify(const pm3r_drive *d, uint32_t id)
     if (id == PM3R_DRIVE_ID_COMMAND + d->config.node) {
         return FRAME_COMMAND;
     }
+    if (id == PM3R_DRIVE_ID_PARAM_REQUEST + d->config.node) {
+        return FRAME_PARAM;
+    }
     static const uint32_t bases[] = {PM3R_DRIVE_ID_FAULT, PM3R_DRIVE_ID_COMMAND, PM3R_DRIVE_ID_STATUS,
                                      PM3R_DRIVE_ID_DECOMP, PM3R_DRIVE_ID_SERVO,
-                                     PM3R_DRIVE_ID_COMPACT, PM3R_DRIVE_ID_HEARTBEAT};
+                                     PM3R_DRIVE_ID_COMPACT, PM3R_DRIVE_ID_HEARTBEAT,
+                                     PM3R_DRIVE_ID_PARAM_REPLY, PM3R_DRIVE_ID_PARAM_REQUEST};
     for (size_t b = 0; b < sizeof bases / sizeof bases[0]; ++b) {
         if (id >= bases[b] + PM3R_DRIVE_NODE_MIN && id <= bases[b] + PM3R_DRIVE_NODE_MAX) {
             return FRAME_OTHER_NODE;
@@ -1368,6 +1389,7 @@ void pm3r_drive_handle_frame(pm3r_drive *d, const pm3r_can_frame *f)
     const uint8_t expected = kind == FRAME_SETPOINT           ? (uint8_t)PM3R_CAN_SETPOINT_LENGTH
                              : kind == FRAME_SETPOINT_COMPACT ? (uint8_t)PM3R_CAN_SETPOINT_COMPACT_LENGTH
                              : kind == FRAME_WRENCH           ? (uint8_t)PM3R_CAN_WRENCH_LENGTH
+                             : kind == FRAME_PARAM            ? (uint8_t)PM3R_CAN_PARAM_REQUEST_1_LENGTH
                                                               : (uint8_t)PM3R_CAN_COMMAND_1_LENGTH;
     if ((f->flags & PM3R_CAN_FLAG_FD) == 0u || (f->flags & PM3R_CAN_FLAG_RTR) != 0u ||
         f->len != expected) {
@@ -1386,6 +1408,9 @@ void pm3r_drive_handle_frame(pm3r_drive *d, const pm3r_can_frame *f)
         break;
     case FRAME_COMMAND:
         on_command(d, f->data);
+        break;
+    case FRAME_PARAM:
+        pm3r_param_on_request(d, f->data);
         break;
     case FRAME_OTHER_NODE:
     case FRAME_UNKNOWN:
@@ -1554,37 +1579,18 @@ static int32_t limit_raw(double limit, int fb)
     return y >= 2147483647.0 ? INT32_MAX : (int32_t)y;
 }
 
-int pm3r_drive_init(pm3r_drive *d, const pm3r_drive_config *config, const pm3r_machine *machine,
-                    const pm3r_port *port)
+/* The machine-dependent part of a drive (pm3r_drive.h), made and checked before anything of
+ * the drive is touched: the core's instance, the closed loop's servo (of the core's variant:
+ * only the running one is set up), the q31 drive's rad/m. */
+int pm3r_drive_prepare_machine(const pm3r_drive_config *config, const pm3r_machine *machine,
+                               pm3r_drive_machine_parts *p)
 {
-    if (d == NULL || config == NULL || machine == NULL || port == NULL) {
-        return PM3R_DRIVE_ERR_ARG;
-    }
-    if (port->can_send == NULL || port->can_recv == NULL ||
-        (config->closed_loop && (port->encoder_read == NULL || port->torque_write == NULL))) {
-        return PM3R_DRIVE_ERR_PORT;
-    }
-    if (!config_ok(config)) {
-        return PM3R_DRIVE_ERR_CONFIG;
-    }
-    if (!pm3r_drive_variant_built(config->variant)) {
-        return PM3R_DRIVE_ERR_VARIANT;
-    }
     const unsigned axis = (unsigned)config->node - 1u;
     const double lead = machine->chain[axis].lead;
     if (!(lead > 0.0) || !(TWO_PI / lead < 1e30)) {
         return PM3R_DRIVE_ERR_MACHINE;
     }
-    /* Everything is checked into locals first, so that a refusal leaves *d alone. */
-    /* The closed loop's servo, of the core's variant (only the running one is set up). */
-#if PM3R_DRIVE_HAVE_F32
-    pm3r_servo_instance_f32 loop_f32;
-    memset(&loop_f32, 0, sizeof loop_f32);
-#endif
-#if PM3R_DRIVE_HAVE_Q31
-    pm3r_servo_instance_q31 loop_q31;
-    memset(&loop_q31, 0, sizeof loop_q31);
-#endif
+    memset(p, 0, sizeof *p);
     if (config->closed_loop) {
         pm3r_servo_params sp;
         servo_params(config, machine, axis, &sp);
@@ -1602,12 +1608,12 @@ int pm3r_drive_init(pm3r_drive *d, const pm3r_drive_config *config, const pm3r_m
         int src = PM3R_SERVO_ERR_ARG;
 #if PM3R_DRIVE_HAVE_Q31
         if (config->variant == PM3R_DRIVE_Q31) {
-            src = pm3r_servo_init_q31(&loop_q31, &sp);
+            src = pm3r_servo_init_q31(&p->loop.q31, &sp);
         }
 #endif
 #if PM3R_DRIVE_HAVE_F32
         if (config->variant == PM3R_DRIVE_F32) {
-            src = pm3r_servo_init_f32(&loop_f32, &sp);
+            src = pm3r_servo_init_f32(&p->loop.f32, &sp);
         }
 #endif
         if (src != PM3R_SERVO_OK) {
@@ -1615,61 +1621,41 @@ int pm3r_drive_init(pm3r_drive *d, const pm3r_drive_config *config, const pm3r_m
         }
     }
 #if PM3R_DRIVE_HAVE_F32
-    pm3r_instance_f32 inst_f32;
     if (config->variant == PM3R_DRIVE_F32) {
         pm3r_params_f32 params;
         if (pm3r_machine_to_f32(machine, &params) != PM3R_DRIVE_OK ||
-            pm3r_init_f32(&inst_f32, &params) != PM3R_OK) {
+            pm3r_init_f32(&p->core.f32, &params) != PM3R_OK) {
             return PM3R_DRIVE_ERR_MACHINE;
         }
+        p->rev_per_m = (float)(TWO_PI / lead);
     }
 #endif
 #if PM3R_DRIVE_HAVE_Q31
-    pm3r_instance_q31 inst_q31;
-    int32_t rev_per_m_q = 0;
-    uint8_t rev_per_m_fb = 0u;
     if (config->variant == PM3R_DRIVE_Q31) {
         pm3r_params_q31 params;
         if (pm3r_machine_to_q31(machine, &params) != PM3R_DRIVE_OK ||
-            pm3r_init_q31(&inst_q31, &params) != PM3R_OK ||
-            pm3r_drive_rev_per_m_q31(lead, &rev_per_m_q, &rev_per_m_fb) != 0) {
+            pm3r_init_q31(&p->core.q31, &params) != PM3R_OK ||
+            pm3r_drive_rev_per_m_q31(lead, &p->rev_per_m_q, &p->rev_per_m_fb) != 0) {
             return PM3R_DRIVE_ERR_MACHINE;
         }
     }
 #endif
+    return PM3R_DRIVE_OK;
+}
 
-    memset(d, 0, sizeof *d);
-    d->config = *config;
-    d->port = *port;
-    d->state = PM3R_DRIVE_BOOT;
-    d->axis = (uint8_t)axis;
-    d->output_mode = (uint8_t)config->output_mode;
-#if PM3R_DRIVE_HAVE_F32
-    if (config->variant == PM3R_DRIVE_F32) {
-        d->core.f32 = inst_f32;
-        d->rev_per_m = (float)(TWO_PI / lead);
-    }
-#endif
-#if PM3R_DRIVE_HAVE_Q31
-    if (config->variant == PM3R_DRIVE_Q31) {
-        d->core.q31 = inst_q31;
-        d->rev_per_m_q = rev_per_m_q;
-        d->rev_per_m_fb = rev_per_m_fb;
-    }
-#endif
-    d->ff_torque = config->ff_torque;
-    d->ff_friction = config->ff_friction;
-    if (config->closed_loop) {
-#if PM3R_DRIVE_HAVE_Q31
-        if (config->variant == PM3R_DRIVE_Q31) {
-            d->loop.q31 = loop_q31;
-        }
-#endif
-#if PM3R_DRIVE_HAVE_F32
-        if (config->variant == PM3R_DRIVE_F32) {
-            d->loop.f32 = loop_f32;
-        }
-#endif
+/* Puts the prepared parts and the machine's wire limits in force (d->config the one they were
+ * prepared with). */
+static void put_machine(pm3r_drive *d, const pm3r_machine *machine, const pm3r_drive_machine_parts *p)
+{
+    /* The same members as pm3r_drive's unions (two anonymous unions are distinct types). */
+    _Static_assert(sizeof d->core == sizeof p->core && sizeof d->loop == sizeof p->loop,
+                   "pm3r_drive_machine_parts and pm3r_drive disagree");
+    memcpy(&d->core, &p->core, sizeof d->core);
+    d->rev_per_m = p->rev_per_m;
+    d->rev_per_m_q = p->rev_per_m_q;
+    d->rev_per_m_fb = p->rev_per_m_fb;
+    if (d->config.closed_loop) {
+        memcpy(&d->loop, &p->loop, sizeof d->loop);
         loop_set_ff(d);
     }
     const pm3r_machine_limits *l = &machine->limits;
@@ -1680,6 +1666,41 @@ int pm3r_drive_init(pm3r_drive *d, const pm3r_drive_config *config, const pm3r_m
     d->wrench_limit_raw[0] = limit_raw(l->force_max, PM3R_WIRE_FB_FORCE);
     d->wrench_limit_raw[1] = limit_raw(l->point_max, PM3R_WIRE_FB_POINT);
     d->wrench_limit_raw[2] = limit_raw(l->moment_max, PM3R_WIRE_FB_MOMENT);
+}
+
+int pm3r_drive_init(pm3r_drive *d, const pm3r_drive_config *config, const pm3r_machine *machine,
+                    const pm3r_port *port)
+{
+    if (d == NULL || config == NULL || machine == NULL || port == NULL) {
+        return PM3R_DRIVE_ERR_ARG;
+    }
+    if (port->can_send == NULL || port->can_recv == NULL ||
+        (config->closed_loop && (port->encoder_read == NULL || port->torque_write == NULL))) {
+        return PM3R_DRIVE_ERR_PORT;
+    }
+    if (!config_ok(config)) {
+        return PM3R_DRIVE_ERR_CONFIG;
+    }
+    if (!pm3r_drive_variant_built(config->variant)) {
+        return PM3R_DRIVE_ERR_VARIANT;
+    }
+    /* Everything is checked into locals first, so that a refusal leaves *d alone. */
+    pm3r_drive_machine_parts parts;
+    const int rc = pm3r_drive_prepare_machine(config, machine, &parts);
+    if (rc != PM3R_DRIVE_OK) {
+        return rc;
+    }
+
+    memset(d, 0, sizeof *d);
+    d->config = *config;
+    d->port = *port;
+    d->state = PM3R_DRIVE_BOOT;
+    d->axis = (uint8_t)(config->node - 1u);
+    d->output_mode = (uint8_t)config->output_mode;
+    pm3r_param_init(&d->param, machine);
+    d->ff_torque = config->ff_torque;
+    d->ff_friction = config->ff_friction;
+    put_machine(d, machine, &parts);
     d->next_heartbeat_us = config->heartbeat_period_us;
     pm3r_peer_init(&d->peers, config->node, config->peer_timeout_periods, config->peer_period_us,
                    config->peer_heartbeat_periods, config->heartbeat_period_us,
@@ -1718,4 +1739,18 @@ const char *pm3r_drive_err_str(int err)
     case PM3R_DRIVE_ERR_PORT_DOWN: return "port: interface down";
     default: return "unknown error";
     }
+}
+
+void pm3r_drive_take_machine(pm3r_drive *d, const pm3r_machine *machine, const pm3r_drive_config *config,
+                             const pm3r_drive_machine_parts *parts)
+{
+    if (d == NULL || machine == NULL || config == NULL || parts == NULL || d->state != PM3R_DRIVE_IDLE) {
+        return;
+    }
+    d->config.kp = config->kp;
+    d->config.fv = config->fv;
+    d->config.fi = config->fi;
+    d->config.following_error_max = config->following_error_max;
+    put_machine(d, machine, parts);
+    send_heartbeat(d);
 }
