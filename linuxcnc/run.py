@@ -28,23 +28,16 @@ DRIVE = TOP / "build/drive/pm3r-drive"
 PLANT = TOP / "build/host/pm3r-plant"
 DRIVES_BUS = "vcan0"
 PLANT_BUS = "vcan1"
-# The drives' control cycle in the guest (us): the plant integrates every cycle in real time,
-# one Runge-Kutta step (about 40 us here); 500 Hz leaves the guest's one CPU room for LinuxCNC.
-CYCLE_US = 2000
-# The servo period and the lateness allowed in the guest. At 1 kHz the drives' 8-setpoint
-# buffer allows a lead of 6 ms, so 3 ms of lateness (4 ms lead in the wire's 4 ms steps) and a
-# 4-period group stop; drive processes in the UML guest on this shared machine stall for tens of
-# ms (up to 76 ms seen at 100 Hz: docs/linuxcnc.md, "Measured here"), so the test bed runs
-# LinuxCNC at 50 Hz with 80 ms allowed (lead 100 ms = 5 periods, one period of room before a
-# drive that took the first setpoint late finds its 8-setpoint buffer full; watchdog 120 ms,
-# group stop after 5 periods; with 60 ms a drive stalled past the 4-period group stop, with
-# 100 ms the 6-period lead left no room and each drive refused about 20 setpoints of 640) and
-# the drives on a 500 Hz cycle, each under SCHED_FIFO 80 in the guest (chrt), below LinuxCNC's servo thread (98) and
-# above LinuxCNC's user-space programs, which otherwise take the guest's one CPU for 100 ms at a
-# time.
+# The guest's timing is the bridge's (pm3r_hil.realtime): the drives' control cycle and how
+# late a process there may be (CYCLE_US_VM, JITTER_MS_VM), at LinuxCNC's usual 1 kHz servo
+# period; the lead, watchdog and group stop follow by the same rule. Drives, plant and candump
+# run under SCHED_FIFO 80 in the guest (chrt): below LinuxCNC's servo thread (98), above
+# LinuxCNC's user-space programs, which otherwise take the guest's one CPU for 100 ms at a time
+# (docs/linuxcnc.md, "Measured here").
+CYCLE_US = CYCLE_US_VM
+PERIOD_US = 1000
+JITTER_MS = JITTER_MS_VM
 RT_PRIO = ("chrt", "-f", "80")
-PERIOD_US = 20000
-JITTER_MS = 80.0
 
 
 def start(cmd: list[str], log: Path) -> subprocess.Popen[bytes]:

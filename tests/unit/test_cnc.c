@@ -262,10 +262,16 @@ static void test_bad_configuration(void **state)
     cfg.lead_ms = 6;
     assert_int_equal(pm3r_cnc_init(&c, &e->machine, &cfg, err, sizeof err), -1);
     assert_non_null(strstr(err, "steps of 4"));
+    /* the drives buffer PM3R_DRIVE_KNOTS setpoints: the lead may be KNOTS - 2 periods; the
+     * next multiple of 4 ms above that, at 1 ms, is refused, the one below taken */
     cfg = config();
-    cfg.lead_ms = 8; /* more than 6 periods of 1 ms */
+    cfg.lead_ms = 4u * ((PM3R_DRIVE_KNOTS - 2u) / 4u + 1u);
     assert_int_equal(pm3r_cnc_init(&c, &e->machine, &cfg, err, sizeof err), -1);
-    assert_non_null(strstr(err, "at most 6 periods"));
+    char want[64];
+    snprintf(want, sizeof want, "at most %u periods", PM3R_DRIVE_KNOTS - 2u);
+    assert_non_null(strstr(err, want));
+    cfg.lead_ms -= 4u;
+    assert_int_equal(pm3r_cnc_init(&c, &e->machine, &cfg, err, sizeof err), 0);
     cfg = config();
     cfg.profile = PM3R_CNC_COMPACT;
     cfg.period_us = 40000u; /* beyond the compact time's 32767 us */
