@@ -22,7 +22,8 @@ HERE = Path(__file__).resolve().parent
 TOP = HERE.parent
 sys.path.insert(0, str(HERE))
 
-import gen_config
+import gen_config  # noqa: E402
+from pm3r_hil.realtime import CYCLE_US_VM, JITTER_MS_VM  # noqa: E402
 
 DRIVE = TOP / "build/drive/pm3r-drive"
 PLANT = TOP / "build/host/pm3r-plant"
