@@ -12,12 +12,15 @@ CNC_MOD := $(CNC_DIR)/modules/pm3r_can.so
 CNC_DEPS := $(BUILD)/.deps-linuxcnc $(BUILD)/.deps-host
 CNC_INC := -Ilinuxcnc -Ifirmware/include -Ifirmware/src/core -Ifirmware/src/app -Ifirmware/port/linux \
   -Ihost/include -I$(PROTO_DIR)
-CNC_CFLAGS := $(CWARN) -O2 -g -fPIC -fno-math-errno $(CNC_INC) -MMD -MP
+CNC_CFLAGS := $(CWARN) -O2 -g -fPIC -fno-math-errno $(CNC_INC) -DPM3R_DRIVE_HAVE_Q31=0 -MMD -MP
 # What Makefile.modinc (halcompile --print-modinc) gives a uspace module: the RTAPI defines.
 CNC_RTFLAGS := -O2 -g -fPIC -I/usr/include/linuxcnc -DRTAPI -D_GNU_SOURCE -Drealtime -D__MODULE__ \
   -DSIM -DUSPACE -fno-fast-math -fno-unsafe-math-optimizations -Wall -Werror -Ilinuxcnc
 CNC_CORE := pm3r_fk_f32 pm3r_init_f32 pm3r_kin_f32 pm3r_ff_f32 pm3r_status
-CNC_APP := pm3r_machine pm3r_linux_params
+# The drives' machine loader checks a machine as the drive does (pm3r_param.c through
+# pm3r_drive.c), so the module links the drive application's float side with it (no q31:
+# PM3R_DRIVE_HAVE_Q31=0, its objects left out).
+CNC_APP := $(filter-out %_q31,$(notdir $(basename $(wildcard firmware/src/app/*.c)))) pm3r_linux_params
 CNC_OBJS := $(addprefix $(CNC_OBJ)/,$(addsuffix .o,pm3r_cnc pm3r_hal $(CNC_CORE) $(CNC_APP) pm3r_can \
   pm3r_machine_table))
 
@@ -58,6 +61,11 @@ $(CNC_MOD): $(CNC_OBJ)/pm3r_can_comp.o $(CNC_OBJS) $(REF_DIR)/obj/params.o
 	  echo 'local : * ; };') > $(CNC_DIR)/pm3r_can.ver
 	$(CXX) -shared -Bsymbolic -Wl,--version-script,$(CNC_DIR)/pm3r_can.ver -o $@ $^ -lm
 	rm -f $(CNC_DIR)/pm3r_can.tmp $(CNC_DIR)/pm3r_can.sym
+	@# a shared object links with undefined symbols; rtapi_app provides hal_* and rtapi_*, and
+	@# any other of the project's own would fail only at loadrt
+	@if nm -D --undefined-only $@ | grep -w -e 'pm3r_[a-z0-9_]*'; then \
+	  echo "$@: the project's symbols above are not linked in (linuxcnc/linuxcnc.mk, CNC_APP)" >&2; \
+	  rm -f $@; exit 1; fi
 
 .PHONY: linuxcnc-module
 linuxcnc-module: $(CNC_MOD)
