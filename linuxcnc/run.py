@@ -23,21 +23,23 @@ TOP = HERE.parent
 sys.path.insert(0, str(HERE))
 
 import gen_config  # noqa: E402
-from pm3r_hil.realtime import CYCLE_US_VM, JITTER_MS_VM  # noqa: E402
+from pm3r_hil.realtime import CYCLE_US_VM  # noqa: E402
 
 DRIVE = TOP / "build/drive/pm3r-drive"
 PLANT = TOP / "build/host/pm3r-plant"
 DRIVES_BUS = "vcan0"
 PLANT_BUS = "vcan1"
-# The guest's timing is the bridge's (pm3r_hil.realtime): the drives' control cycle and how
-# late a process there may be (CYCLE_US_VM, JITTER_MS_VM), at LinuxCNC's usual 1 kHz servo
-# period; the lead, watchdog and group stop follow by the same rule. Drives, plant and candump
-# run under SCHED_FIFO 80 in the guest (chrt): below LinuxCNC's servo thread (98), above
-# LinuxCNC's user-space programs, which otherwise take the guest's one CPU for 100 ms at a time
-# (docs/linuxcnc.md, "Measured here").
+# The guest's timing: the drives' control cycle is the bridge's (CYCLE_US_VM); LinuxCNC runs at
+# 50 Hz with 200 ms of lateness allowed (lead 220 ms, watchdog 240 ms, group stop after 11
+# periods, by pm3r_hil.realtime's rule). At 1 kHz with the bridge's JITTER_MS_VM (20 ms; lead
+# 24 ms, group stop after 21 periods) the drives stopped each other on PEER within 60 ms of the
+# stream in the UML guest on this shared machine: its processes stall longer than that
+# (docs/linuxcnc.md, "Measured here"). Drives, plant and candump run under SCHED_FIFO 80 in the
+# guest (chrt): below LinuxCNC's servo thread (98), above LinuxCNC's user-space programs, which
+# otherwise take the guest's one CPU for 100 ms at a time.
 CYCLE_US = CYCLE_US_VM
-PERIOD_US = 1000
-JITTER_MS = JITTER_MS_VM
+PERIOD_US = 20000
+JITTER_MS = 200.0
 RT_PRIO = ("chrt", "-f", "80")
 
 
