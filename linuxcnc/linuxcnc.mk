@@ -87,3 +87,17 @@ linuxcnc: $(CNC_MOD) $(DRIVE_BIN) $(PLANT_BIN) $(BUILD)/.deps-venv $(BUILD)/.dep
 
 # tests/unit/test_cnc.c builds the component's logic into itself.
 $(UT_DIR)/plain/test_cnc $(UT_DIR)/san/test_cnc $(UT_DIR)/clang/test_cnc: linuxcnc/pm3r_cnc.c linuxcnc/pm3r_cnc.h
+
+# The three scenarios of docs/linuxcnc.md in the guest: the program to completion with every
+# status checked, an E-stop mid-program (the drives stopped within three servo periods), a
+# jammed axis in closed loop (amp-fault, motion stopped). Not yet in TEST_TARGETS: it needs the
+# UML guest (issue 17) to be the product's `pm3r-hil vm`; run by hand meanwhile.
+.PHONY: test-linuxcnc
+test-linuxcnc: $(CNC_MOD) $(DRIVE_BIN) $(PLANT_BIN) $(BUILD)/.deps-venv $(BUILD)/.deps-linuxcnc $(BUILD)/.deps-hil
+	rm -rf $(CNC_DIR)/test
+	$(VENV)/bin/pm3r-hil vm --rwdir $(CNC_DIR)/test -- /bin/sh -c '\
+	  $(CURDIR)/$(PY) linuxcnc/run.py --out $(CURDIR)/$(CNC_DIR)/test/program && \
+	  $(CURDIR)/$(PY) linuxcnc/run.py --out $(CURDIR)/$(CNC_DIR)/test/estop --estop-after 4 && \
+	  $(CURDIR)/$(PY) linuxcnc/run.py --out $(CURDIR)/$(CNC_DIR)/test/jam --closed-loop --jam 2@4'
+	$(PY) -m pm3r_hil.cnc_check --log $(CNC_DIR)/test/program/bus.log --params $(CNC_MACHINE)
+	$(PY) linuxcnc/run.py --judge $(CNC_DIR)/test/estop $(CNC_DIR)/test/jam

@@ -62,7 +62,38 @@ def rtlib_dir() -> None:
     subprocess.run(["mount", "--bind", str(tmp), str(lib)], check=True)
 
 
+def judge(dirs: list[str]) -> int:
+    """The E-stop and fault runs' verdicts from their result.json: an E-stop run must have
+    stopped all three drives within three servo periods of the press, with at most one setpoint
+    after it (the one of the period the press fell in); a jam run must have ended with an
+    amp-fault and the program stopped."""
+    bad = 0
+    for d in dirs:
+        res = json.loads((Path(d) / "result.json").read_text())
+        cnc = json.loads((Path(d) / "linuxcnc.json").read_text())
+        whats = [e["what"] for e in cnc["events"]]
+        if "estop" in res:
+            e = res["estop"]
+            ok = (e["servo_periods"] is not None and e["servo_periods"] <= 3.0
+                  and e["setpoints_after_press"] <= 1)
+            print(f"{d}: E-stop: drives stopped {e['drives_stopped_ms']} ms "
+                  f"({e['servo_periods']} servo periods) after the press, "
+                  f"{e['setpoints_after_press']} setpoints after it: {'PASS' if ok else 'FAIL'}")
+        else:
+            amp = "amp fault" in whats or any(
+                "amplifier fault" in e["text"] for e in cnc.get("errors", [])
+            )
+            ok = res["outcome"] == "stopped" and amp
+            print(f"{d}: fault: outcome {res['outcome']}, events {whats}: "
+                  f"{'PASS' if ok else 'FAIL'}")
+        bad += not ok
+    return 1 if bad else 0
+
+
 def main(argv: list[str] | None = None) -> int:
+    args = sys.argv[1:] if argv is None else argv
+    if args[:1] == ["--judge"]:
+        return judge(args[1:])
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, required=True)
     ap.add_argument("--gcode", type=Path, default=HERE / "programs/pm3r_demo.ngc")
