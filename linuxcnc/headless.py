@@ -70,7 +70,7 @@ def fail(outcome):
 try:
     event("start")
     c.state(linuxcnc.STATE_ESTOP_RESET)
-    wait(lambda: s.task_state == linuxcnc.STATE_ESTOP_RESET, 10, "estop reset") or fail(
+    wait(lambda: s.task_state == linuxcnc.STATE_ESTOP_RESET, 60, "estop reset") or fail(
         "no estop reset"
     )
     if plan.get("ready_file"):
@@ -79,7 +79,7 @@ try:
         event("ready")
         wait(lambda: os.path.exists(plan["go_file"]), 30, "plant start") or fail("no plant")
     c.state(linuxcnc.STATE_ON)
-    wait(lambda: s.task_state == linuxcnc.STATE_ON, 10, "machine on") or fail("no machine on")
+    wait(lambda: s.task_state == linuxcnc.STATE_ON, 30, "machine on") or fail("no machine on")
     event("machine on")
     c.mode(linuxcnc.MODE_MANUAL)
     c.wait_complete()
