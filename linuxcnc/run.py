@@ -221,7 +221,11 @@ def main(argv: list[str] | None = None) -> int:
             time.sleep(0.05)
         if cnc.poll() is None:
             cnc.terminate()
-        rc = cnc.wait(30)
+        try:
+            rc = cnc.wait(30)
+        except subprocess.TimeoutExpired:
+            cnc.kill()
+            rc = cnc.wait(10)
     elapsed = time.time() - t0
     time.sleep(0.2)
     for p in reversed(procs):
