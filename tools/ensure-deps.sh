@@ -13,6 +13,7 @@ declare -A groups=(
   [bench]="valgrind"
   [hil]="user-mode-linux iproute2 kmod can-utils"
   [fuzz]="clang libclang-rt-14-dev"
+  [linuxcnc]="linuxcnc-uspace linuxcnc-uspace-dev"
 )
 
 apt_group() {
