@@ -22,7 +22,7 @@ import time
 from pathlib import Path
 
 import can
-from conftest import Hil, Session
+from conftest import SKIP_REALTIME_IN_GUEST, Hil, Session
 
 from pm3r_hil.planning import make_plan
 from pm3r_hil.protocol import DriveState, Fault, FaultCode, Status, Variant
@@ -154,6 +154,7 @@ def test_a_killed_drive_stops_the_other_two_in_real_time(hil: Hil, tmp_path: Pat
     )
 
 
+@SKIP_REALTIME_IN_GUEST
 def test_a_killed_drive_stops_the_other_two_at_1khz_in_real_time(hil: Hil, tmp_path: Path) -> None:
     """`pm3r-hil run --realtime --rate 1000`'s stream (canplayer, recorded by candump) with
     drive 3 killed half a second in: drives 1 and 2 fault PEER naming it, on their own clocks

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from conftest import Hil
+from conftest import SKIP_REALTIME_IN_GUEST, Hil
 
 from pm3r_hil.bus import in_vm
 from pm3r_hil.protocol import Variant
@@ -20,6 +20,7 @@ RATE_HZ = 1000.0
 DURATION_S = 2.0
 
 
+@SKIP_REALTIME_IN_GUEST
 def test_realtime_1khz_passes(hil: Hil, tmp_path: Path) -> None:
     cfg = hil.config("coning", Variant.F32, RATE_HZ, DURATION_S, timing="realtime")
     run = hil.run(cfg, tmp_path)
