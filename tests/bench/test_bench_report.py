@@ -161,4 +161,4 @@ def test_safety_figures_from_what_the_runs_left(tmp_path: Path) -> None:
     assert "2 tests in 62 s, passed, 2 sanitizer findings (goal 0)" in text
     (hil / "san" / "sanitizer.json").unlink()
     text = "\n".join(br.render_safety({"safety": br.safety(tmp_path)}))
-    assert "HIL under ASan/UBSan: no report" in text
+    assert "HIL under UBSan: no report" in text
