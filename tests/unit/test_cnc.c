@@ -49,6 +49,23 @@ static void heartbeat(pm3r_cnc *c, int node, int state, int fault)
     pm3r_cnc_rx(c, &f);
 }
 
+/* All three drives heard IDLE (their heartbeats), as before amp-enable. */
+static void all_idle(pm3r_cnc *c)
+{
+    for (int n = 1; n <= 3; ++n) {
+        heartbeat(c, n, PM3R_DRIVE_IDLE, 0);
+    }
+}
+
+/* amp-enable on every joint for two periods at position p: the edge, then the first setpoint
+ * with ENABLE (the drives were IDLE). */
+static void enable(pm3r_cnc *c, const double p[3], pm3r_can_frame *tx)
+{
+    const int on[3] = {1, 1, 1};
+    (void)pm3r_cnc_period(c, p, on, 0, 1, tx);
+    (void)pm3r_cnc_period(c, p, on, 0, 1, tx);
+}
+
 static void status(pm3r_cnc *c, int node, int state, double theta)
 {
     struct pm3r_can_status_1_t s;
@@ -90,9 +107,7 @@ static void test_enable_and_stream(void **state)
     (void)state;
     pm3r_cnc c;
     init(&c);
-    for (int n = 1; n <= 3; ++n) {
-        heartbeat(&c, n, PM3R_DRIVE_IDLE, 0);
-    }
+    all_idle(&c);
     pm3r_can_frame tx[PM3R_CNC_TX_MAX];
     const double p0[3] = {1.0, -2.0, 3.0};
     const int off[3] = {0, 0, 0}, on[3] = {1, 1, 1};
@@ -133,9 +148,7 @@ static void test_derivatives_of_a_quadratic(void **state)
     (void)state;
     pm3r_cnc c;
     init(&c);
-    for (int n = 1; n <= 3; ++n) {
-        heartbeat(&c, n, PM3R_DRIVE_IDLE, 0);
-    }
+    all_idle(&c);
     pm3r_can_frame tx[PM3R_CNC_TX_MAX];
     const int on[3] = {1, 1, 1};
     const double p0[3] = {0.5, -1.0, 2.0}, v[3] = {10.0, -20.0, 5.0}, a[3] = {50.0, 30.0, -80.0};
@@ -177,14 +190,11 @@ static void test_fault_and_estop(void **state)
     (void)state;
     pm3r_cnc c;
     init(&c);
-    for (int n = 1; n <= 3; ++n) {
-        heartbeat(&c, n, PM3R_DRIVE_IDLE, 0);
-    }
+    all_idle(&c);
     pm3r_can_frame tx[PM3R_CNC_TX_MAX];
     const double p[3] = {0.0, 0.0, 0.0};
     const int on[3] = {1, 1, 1};
-    (void)pm3r_cnc_period(&c, p, on, 0, 1, tx);
-    (void)pm3r_cnc_period(&c, p, on, 0, 1, tx);
+    enable(&c, p, tx);
     for (int n = 1; n <= 3; ++n) {
         status(&c, n, PM3R_DRIVE_ENABLED, 0.0);
     }
@@ -225,14 +235,11 @@ static void test_silent_drive(void **state)
     (void)state;
     pm3r_cnc c;
     init(&c);
-    for (int n = 1; n <= 3; ++n) {
-        heartbeat(&c, n, PM3R_DRIVE_IDLE, 0);
-    }
+    all_idle(&c);
     pm3r_can_frame tx[PM3R_CNC_TX_MAX];
     const double p[3] = {0.0, 0.0, 0.0};
     const int on[3] = {1, 1, 1};
-    (void)pm3r_cnc_period(&c, p, on, 0, 1, tx);
-    (void)pm3r_cnc_period(&c, p, on, 0, 1, tx);
+    enable(&c, p, tx);
     int raised_at = -1;
     for (int k = 0; k < 30; ++k) {
         status(&c, 1, PM3R_DRIVE_ENABLED, 0.0);
@@ -307,14 +314,11 @@ static void test_feedback(void **state)
     }
     pm3r_ref_output out;
     assert_int_equal(pm3r_ref_evaluate(&ref, PM3R_REF_MAP_EXACT, &in, &out, err, sizeof err), 0);
-    for (int n = 1; n <= 3; ++n) {
-        heartbeat(&c, n, PM3R_DRIVE_IDLE, 0);
-    }
+    all_idle(&c);
     pm3r_can_frame tx[PM3R_CNC_TX_MAX];
     const int on[3] = {1, 1, 1};
     const double cmd[3] = {3.9, -3.1, 10.2}; /* near, not equal: the start of Newton */
-    (void)pm3r_cnc_period(&c, cmd, on, 0, 1, tx);
-    (void)pm3r_cnc_period(&c, cmd, on, 0, 1, tx);
+    enable(&c, cmd, tx);
     double fb[3];
     assert_int_equal(pm3r_cnc_feedback(&c, cmd, fb), PM3R_FK_OK);
     for (int i = 0; i < 3; ++i) {
