@@ -169,6 +169,10 @@ class Bench:
         )
         self.sent: list[int] = []  # setpoint indices sent after ENABLE, in order, with repeats
         self.answering: set[int] = set(self.cfg.nodes)  # nodes whose statuses are awaited
+        # What decides that a drive stopped answering: its statuses from this setpoint index
+        # on, and Fault frames beyond these counts (a new stream after a recovery: resume).
+        self._since = 0
+        self._faults_before = dict.fromkeys(self.cfg.nodes, 0)
         self.after_send: Callable[[int], None] | None = None
         self._buses: list[can.BusABC] = []
         self._extra_logs: list[TextIO] = []
@@ -216,11 +220,20 @@ class Bench:
     def _note_stops(self) -> None:
         for n in list(self.answering):
             rec = self.record.nodes[n]
-            newest = max(rec.status) if rec.status else None
-            if rec.faults or (
+            newest = max((k for k in rec.status if k >= self._since), default=None)
+            if len(rec.faults) > self._faults_before[n] or (
                 newest is not None and rec.status[newest].state != DriveState.ENABLED
             ):
                 self.answering.discard(n)
+
+    def resume(self, first: int) -> None:
+        """Every drive answering again, for a new stream from setpoint index `first` (after
+        CLEAR_FAULT and ENABLE): the faults and statuses before it no longer say it stopped.
+        Counting them made stream() wait for no one and send the new stream without lockstep's
+        pacing, and the drives then judged each other silent (make faults, drive_restart)."""
+        self.answering = set(self.cfg.nodes)
+        self._since = first
+        self._faults_before = {n: len(rec.faults) for n, rec in self.record.nodes.items()}
 
     def collect(self, seconds: float, until: Callable[[], bool] | None = None) -> None:
         collect_frames(self.record, self.link, seconds, until)
@@ -731,7 +744,7 @@ def _restart(ctx: Context, out: Outcome) -> str:
                 break
             states.update({n: h.state for n, h in b.command(faulted, Command.CLEAR_FAULT).items()})
         acks = command_all(b.record, b.link, Command.ENABLE)
-        b.answering = set(b.record.nodes)
+        b.resume(COUNT)
         b.stream(range(COUNT, COUNT + 10))
         b.finish()
     final3 = b.record.nodes[gone].final
