@@ -78,10 +78,40 @@ deps: $(addprefix $(BUILD)/.deps-,host firmware hil bench fuzz venv wheels)
 test-build: $(UT_BINS) $(UT_CLANG_BINS) $(FUZZ_BINS) $(QEMU_TEST) $(FW_SMOKE_ELFS) $(FW_ELFS) $(DRIVE_ELFS) \
   $(REF_LIB) $(REF_CLI) $(PLANT_BIN) $(DRIVE_BIN) $(BENCH_HOST) $(BENCH_CL_SIM)
 
-test-python test-hil: $(BUILD)/.deps-wheels
+test-python test-hil-1 test-hil-2: $(BUILD)/.deps-wheels
 
-test: $(TEST_TARGETS)
-	@echo "make test: all suites passed ($(words $(TEST_TARGETS)) groups)"
+# make test: every group of TEST_TARGETS, TEST_JOBS at a time, in a make of its own
+# (TEST_GROUPS=1): the HIL suite runs in two guests at once, one CPU each (hil/hil.mk), and the
+# other groups beside them. The longest start first (TEST_FIRST). Each group's output is
+# printed whole when it ends (--output-sync), so that the groups' lines do not mix; a failing
+# group stops the run (the groups already running finish; with make -k every group runs), and
+# the last line names every group that failed. The whole output is also in $(TEST_LOG).
+TEST_JOBS ?= 3
+TEST_FIRST := test-hil test-linuxcnc test-python
+TEST_ORDER = $(foreach t,$(TEST_FIRST),$(filter $t,$(TEST_TARGETS))) $(filter-out $(TEST_FIRST),$(TEST_TARGETS))
+TEST_LOG := $(BUILD)/test.log
+test: deps
+	@set -o pipefail; mkdir -p $(BUILD); \
+	if $(MAKE) --no-print-directory -j$(TEST_JOBS) --output-sync=target TEST_GROUPS=1 $(TEST_ORDER) 2>&1 | tee $(TEST_LOG); then \
+	  echo "make test: all suites passed ($(words $(TEST_TARGETS)) groups)"; \
+	else \
+	  echo "make test: FAILED: $$(sed -n 's/^make\[[0-9]*\]: \*\*\* \[[^]]*: \([^]]*\)\] Error.*/\1/p' $(TEST_LOG) | sort -u | tr '\n' ' ')(the lines above have each group's output)"; \
+	  exit 1; \
+	fi
+
+# Beside the guests: the groups that boot no guest and time nothing run under nice
+# (TEST_NICE), so that the guests' drives, whose real-time tests allow 100 ms of silence in a
+# guest (tests/hil/test_group_stop.py), get the CPU first. test-python boots guests of its own
+# with a time limit (tests/python/test_guest.py), test-linuxcnc runs LinuxCNC in real time in
+# one: neither is niced, and test-linuxcnc waits for the first HIL guest, so that at most two
+# guests run at once.
+TEST_NICE ?= 10
+TEST_NOT_NICE := test-hil test-linuxcnc test-python
+ifeq ($(TEST_GROUPS),1)
+$(filter-out $(TEST_NOT_NICE),$(TEST_TARGETS)): SHELL := /usr/bin/nice
+$(filter-out $(TEST_NOT_NICE),$(TEST_TARGETS)): .SHELLFLAGS := -n $(TEST_NICE) /bin/bash -c
+$(filter test-linuxcnc,$(TEST_TARGETS)): | $(firstword $(addprefix test-hil-,$(HIL_SHARDS)))
+endif
 
 clean:
 	rm -rf $(BUILD)

@@ -63,17 +63,35 @@ test-python: lint-python $(REF_CLI) $(REF_LIB) $(BUILD)/.deps-host $(BUILD)/.dep
 	PM3R_REF_CLI=$(CURDIR)/$(REF_CLI) PM3R_REF_LIB=$(CURDIR)/$(REF_LIB) PM3R_REF_PARAMS=$(CURDIR)/host/params/default.json \
 	  $(PYTEST) -q tests/python
 
-# One guest boot for the whole HIL session (or none where the kernel has vcan): the main pass,
-# then the sanitizer pass (tests/hil/san.mk: HIL_SAN_ARGS). Each run's numbers go to
-# $(HIL_TEST_OUT)/results.jsonl. The limit: several times the session's measured time in the
-# guest on a loaded machine (docs/testbed.md).
-test-hil: lint-python $(HIL_DEPS)
-	@rm -rf $(HIL_TEST_OUT) && mkdir -p $(HIL_TEST_OUT)
-	@printf '%s\n' $(HIL_SAN_ARGS) > $(HIL_TEST_OUT)/passes.args
-	$(HIL_ENV) PM3R_HIL_RESULTS=$(CURDIR)/$(HIL_TEST_OUT)/results.jsonl \
+# The HIL session in two guests at once (or on native vcan with --native-if-possible): a guest
+# is one CPU (User-mode Linux has no SMP) and the machine has two. Shard 1 runs the files of
+# HIL_SHARD_1, shard 2 the rest of tests/hil (a new file lands there: none is left out) and the
+# sanitizer pass (tests/hil/san.mk: HIL_SAN_ARGS), whose tests shard 1 only deselects; the two
+# halves balanced by the files' measured times (docs/testbed.md). Each guest has its own vcan0
+# and vcan1, /tmp and build/uml/guest-* folder. Each shard's numbers go to
+# $(HIL_TEST_OUT)/N/results.jsonl, joined into $(HIL_TEST_OUT)/results.jsonl (make bench reads
+# it) when both passed. The limit: several times a shard's measured time in the guest on a
+# loaded machine. A HIL_TESTS other than tests/hil runs in one guest (shard 2). Linting is
+# test-python's (make test runs both).
+HIL_SHARD_1 := tests/hil/test_identification.py tests/hil/test_installed.py tests/hil/test_params.py \
+  tests/hil/test_trajectories.py
+HIL_SHARD_TESTS_1 := $(if $(filter tests/hil,$(HIL_TESTS)),$(HIL_SHARD_1))
+HIL_SHARD_TESTS_2 := $(HIL_TESTS) $(if $(filter tests/hil,$(HIL_TESTS)),$(addprefix --ignore=,$(HIL_SHARD_1)))
+HIL_SHARDS := $(if $(HIL_SHARD_TESTS_1),1) 2
+HIL_SHARD_ARGS_1 = $(HIL_SAN_TEST_ARGS) --san-elsewhere
+HIL_SHARD_ARGS_2 = $(HIL_SAN_ARGS)
+.PHONY: hil-test-out $(addprefix test-hil-,1 2)
+hil-test-out:
+	@rm -rf $(HIL_TEST_OUT) && mkdir -p $(addprefix $(HIL_TEST_OUT)/,$(HIL_SHARDS))
+test-hil-1 test-hil-2: test-hil-%: $(HIL_DEPS) hil-test-out
+	@printf '%s\n' $(HIL_SHARD_ARGS_$*) > $(HIL_TEST_OUT)/$*/passes.args
+	$(HIL_ENV) PM3R_HIL_RESULTS=$(CURDIR)/$(HIL_TEST_OUT)/$*/results.jsonl \
 	  $(PY) -m pm3r_hil vm --native-if-possible --rwdir $(HIL_TEST_OUT) --timeout 1500 -- \
-	  $(CURDIR)/$(PY) tests/hil/passes.py @$(CURDIR)/$(HIL_TEST_OUT)/passes.args -- $(HIL_PYTEST_OPTIONS) -- \
-	  --durations=0 $(HIL_TESTS)
+	  $(CURDIR)/$(PY) tests/hil/passes.py @$(CURDIR)/$(HIL_TEST_OUT)/$*/passes.args -- $(HIL_PYTEST_OPTIONS) -- \
+	  --durations=0 $(HIL_SHARD_TESTS_$*)
+test-hil: $(addprefix test-hil-,$(HIL_SHARDS))
+	@cat $(wildcard $(addsuffix /results.jsonl,$(addprefix $(HIL_TEST_OUT)/,$(HIL_SHARDS)))) /dev/null \
+	  > $(HIL_TEST_OUT)/results.jsonl
 
 TEST_TARGETS += test-python test-hil
 

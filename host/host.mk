@@ -43,7 +43,7 @@ $(PLANT_BIN): host/src/plant/main.cpp $(REF_LIB)
 .PHONY: plant
 plant: $(PLANT_BIN)
 # tests/python/test_plant_cli.py and tests/hil/test_plant_bus.py run it.
-test-python test-hil: $(PLANT_BIN)
+test-python test-hil-1 test-hil-2: $(PLANT_BIN)
 
 .PHONY: host sim
 host: $(REF_LIB) $(REF_CLI) $(PLANT_BIN)

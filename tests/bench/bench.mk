@@ -40,7 +40,7 @@ $(BENCH_CL_SIM): tests/bench/closed_loop_sim.c tests/support/fake_port.c tests/s
 	  $(APP_HOST_LIB) $(FW_HOST_LIB) \
 	  -L$(REF_DIR) -lpm3r_ref -Wl,-rpath,$(CURDIR)/$(REF_DIR) -lpthread -lm -o $@
 # The HIL identification test measures the following error with it (tests/hil/test_identification.py).
-test-hil: $(BENCH_CL_SIM)
+test-hil-1 test-hil-2: $(BENCH_CL_SIM)
 
 $(BENCH_HOST): tests/bench/bench_host.c $(BENCH_SUPPORT) $(wildcard tests/support/*.h) $(GOALS_HDR) \
     $(APP_HOST_LIB) $(FW_HOST_LIB) $(REF_LIB) $(BUILD)/.deps-host $(BUILD)/.deps-bench

@@ -12,6 +12,9 @@ User-mode Linux guest, where ASan cannot run; tests/hil/san.mk). After it, every
 sanitizers wrote under DIR/logs is counted; DIR/sanitizer.json gets the tests, the seconds, the
 pytest status and the findings (make bench reports them), and one line says the same on stdout.
 
+With --san-elsewhere the sanitizer pass is another guest's (make test-hil runs the suite in two
+guests at once, hil/hil.mk): the --san-test nodes are only deselected from this main pass.
+
 Exit status: 0 when both passes passed and the sanitizers reported nothing; else 1 (or the main
 pass's own status when only it failed).
 """
@@ -71,6 +74,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--san-test", action="append", default=[], metavar="NODE")
     parser.add_argument("--san-env", action="append", default=[], metavar="K=V")
     parser.add_argument("--san-out", type=Path, required=True, metavar="DIR")
+    parser.add_argument("--san-elsewhere", action="store_true")
     parser.add_argument("rest", nargs=argparse.REMAINDER, metavar="-- OPTIONS -- MAIN")
     args = parser.parse_args(argv)
     rest: list[str] = list(args.rest)
@@ -87,7 +91,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     main_status = (
         subprocess.run([*pytest, *main_args, *deselect], check=False).returncode if main_args else 0
     )
-    if not san_tests:
+    if not san_tests or args.san_elsewhere:
         return main_status
 
     logs = out / "logs"

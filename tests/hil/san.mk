@@ -55,8 +55,9 @@ SAN_HIL_ENV = PM3R_REF_LIB=$(CURDIR)/$(SAN_REF_LIB) PM3R_DRIVE=$(CURDIR)/$(SAN_D
 # What hil/hil.mk's test-hil hands tests/hil/passes.py (quoted: node ids have brackets), in a
 # file (passes.py @FILE, one argument a line), so that the brackets and '=' of node ids and
 # settings need no quoting through make, pm3r-hil vm and the guest's shell.
-HIL_SAN_ARGS = --san-out $(CURDIR)/$(HIL_TEST_OUT)/san $(foreach t,$(HIL_SAN_TESTS),--san-test '$(t)') \
-  $(if $(HIL_SAN_TESTS),$(foreach e,$(SAN_HIL_ENV),--san-env '$(e)'))
+# The HIL guest that does not run the sanitizer pass gets the tests only, to deselect them.
+HIL_SAN_TEST_ARGS = --san-out $(CURDIR)/$(HIL_TEST_OUT)/san $(foreach t,$(HIL_SAN_TESTS),--san-test '$(t)')
+HIL_SAN_ARGS = $(HIL_SAN_TEST_ARGS) $(if $(HIL_SAN_TESTS),$(foreach e,$(SAN_HIL_ENV),--san-env '$(e)'))
 
 $(SAN_HIL_DIR)/obj/%.o: host/src/%.cpp $(BUILD)/.deps-host tests/hil/san.mk | $(PROTO_HDR)
 	@mkdir -p $(@D)
@@ -96,7 +97,7 @@ $(SAN_PLANT_BIN): host/src/plant/main.cpp $(SAN_REF_LIB)
 
 .PHONY: san-hil test-hil-san
 san-hil: $(SAN_REF_LIB) $(SAN_DRIVE_BIN) $(SAN_PLANT_BIN)
-test-build test-hil: san-hil
+test-build test-hil-2: san-hil
 
 # The whole HIL suite under the sanitizers (long: several times the main pass; the guest's boot
 # once), or a part of it: make test-hil-san SAN_HIL_ALL=tests/hil/test_x.py.

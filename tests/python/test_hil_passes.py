@@ -43,7 +43,7 @@ def _passes() -> ModuleType:
 
 
 def _run(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, report: bool
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, report: bool, elsewhere: bool = False
 ) -> tuple[int, list[str], Path]:
     suite = tmp_path / "suite"
     suite.mkdir()
@@ -62,6 +62,7 @@ def _run(
         "--san-test",
         "test_x.py::test_san",
         *[a for e in env for a in ("--san-env", e)],
+        *(["--san-elsewhere"] if elsewhere else []),
     ]
     if report:  # as make test-hil hands them over: in a file, one argument a line
         (tmp_path / "passes.args").write_text("".join(f"{a}\n" for a in san))
@@ -104,3 +105,14 @@ def test_a_sanitizer_report_fails_the_run_and_is_counted(
     doc = json.loads((out / "sanitizer.json").read_text())
     assert doc["sanitizer_findings"] == 1
     assert doc["reports"] == [str(out / "logs" / "ubsan.4242")]
+
+
+def test_with_the_sanitizer_pass_elsewhere_its_tests_are_only_deselected(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # make test-hil's other guest: its main pass leaves the sanitizer test to the guest that
+    # runs the sanitizer pass, so that it runs once in all, not twice, and not here.
+    status, ran, out = _run(tmp_path, monkeypatch, report=False, elsewhere=True)
+    assert status == 0
+    assert ran == ["plain:main"]
+    assert not (out / "sanitizer.json").exists()
