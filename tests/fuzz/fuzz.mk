@@ -22,12 +22,15 @@ FUZZ_CXXFLAGS := $(CXXWARN) -g -O1 $(FUZZ_SAN) -fsanitize=fuzzer-no-link -Ihost/
 FUZZ_FW_SRC := $(FW_CORE_SRC) $(APP_SRC) tests/support/fake_port.c
 FUZZ_FW_OBJ := $(addprefix $(FUZZ_DIR)/obj/fw/,$(notdir $(FUZZ_FW_SRC:.c=.o))) $(FUZZ_DIR)/obj/fw/pm3r_machine_table.o
 # The reference library's objects, with the plant bus code its plant core packs frames with.
-# The identification code (regressor, excitation design) is reached by no harness: it is
-# compiled by clang with the warnings but without the sanitizers and coverage (minutes of
-# compiling for nothing), and linked last, so that shared templates come from the others.
+# The identification code (regressor, excitation design) is reached by no harness: it goes in as
+# the plain build compiled it (gcc, host/host.mk; the two slowest files of the project, so not
+# compiled again here, as tests/hil/san.mk does), linked last, so that shared templates come
+# from the instrumented objects. clang still checks the two files' warnings, without making
+# code (-fsyntax-only: 17 s of CPU here against 55 s for clang -O1 objects).
 FUZZ_REF_PLAIN_SRC := host/src/regressor.cpp host/src/excitation.cpp
 FUZZ_REF_OBJ := $(patsubst host/src/%.cpp,$(FUZZ_DIR)/obj/host/%.o,$(filter-out $(FUZZ_REF_PLAIN_SRC),$(REF_SRC))) \
-  $(FUZZ_DIR)/obj/fw/pm3r_plant_can.o $(patsubst host/src/%.cpp,$(FUZZ_DIR)/obj/host-plain/%.o,$(FUZZ_REF_PLAIN_SRC))
+  $(FUZZ_DIR)/obj/fw/pm3r_plant_can.o $(patsubst host/src/%.cpp,$(REF_DIR)/obj/%.o,$(FUZZ_REF_PLAIN_SRC))
+FUZZ_REF_PLAIN_CHECKED := $(patsubst host/src/%.cpp,$(FUZZ_DIR)/obj/host-plain/%.checked,$(FUZZ_REF_PLAIN_SRC))
 FUZZ_BINS := $(addprefix $(FUZZ_DIR)/bin/fuzz_,$(FUZZ_TARGETS))
 FUZZ_DEPS := $(BUILD)/.deps-fuzz $(BUILD)/.deps-host
 
@@ -50,9 +53,11 @@ $(FUZZ_DIR)/obj/fw/pm3r_machine_table.o: $(MACHINE_TABLE) $(FUZZ_DEPS)
 $(FUZZ_DIR)/obj/host/%.o: host/src/%.cpp $(FUZZ_DEPS) tests/fuzz/fuzz.mk
 	@mkdir -p $(@D)
 	$(FUZZ_CXX) $(FUZZ_CXXFLAGS) -c $< -o $@
-$(FUZZ_DIR)/obj/host-plain/%.o: host/src/%.cpp $(FUZZ_DEPS) tests/fuzz/fuzz.mk
+$(FUZZ_DIR)/obj/host-plain/%.checked: host/src/%.cpp $(FUZZ_DEPS) tests/fuzz/fuzz.mk
 	@mkdir -p $(@D)
-	$(FUZZ_CXX) $(CXXWARN) -g -O1 -Ihost/include -Ihost/src -I/usr/include/eigen3 -MMD -MP -c $< -o $@
+	$(FUZZ_CXX) $(CXXWARN) -Ihost/include -Ihost/src -I/usr/include/eigen3 -MMD -MP -MF $(@:.checked=.d) -MT $@ \
+	  -fsyntax-only $<
+	@touch $@
 
 # The firmware harnesses link the core and the app; the host ones the reference's objects.
 $(FUZZ_DIR)/bin/fuzz_drive $(FUZZ_DIR)/bin/fuzz_core: $(FUZZ_DIR)/bin/fuzz_%: tests/fuzz/fuzz_%.c \
@@ -60,7 +65,7 @@ $(FUZZ_DIR)/bin/fuzz_drive $(FUZZ_DIR)/bin/fuzz_core: $(FUZZ_DIR)/bin/fuzz_%: te
 	@mkdir -p $(@D)
 	$(FUZZ_CC) $(FUZZ_CFLAGS) -fsanitize=fuzzer $< $(FUZZ_FW_OBJ) -lm -o $@
 $(FUZZ_DIR)/bin/fuzz_params $(FUZZ_DIR)/bin/fuzz_trajectory $(FUZZ_DIR)/bin/fuzz_plant: $(FUZZ_DIR)/bin/fuzz_%: tests/fuzz/fuzz_%.c \
-    tests/fuzz/fuzz_common.h $(FUZZ_REF_OBJ)
+    tests/fuzz/fuzz_common.h $(FUZZ_REF_OBJ) $(FUZZ_REF_PLAIN_CHECKED)
 	@mkdir -p $(@D)
 	$(FUZZ_CC) $(FUZZ_CFLAGS) -c $< -o $(FUZZ_DIR)/obj/fuzz_$*.o
 	$(FUZZ_CXX) $(FUZZ_SAN) -fsanitize=fuzzer $(FUZZ_DIR)/obj/fuzz_$*.o $(FUZZ_REF_OBJ) -lm -o $@
