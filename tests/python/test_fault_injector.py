@@ -7,11 +7,12 @@ from __future__ import annotations
 import itertools
 import time
 from collections.abc import Iterator
+from pathlib import Path
 
 import can
 import pytest
 
-from pm3r_hil.fault_run import Outcome, format_rows
+from pm3r_hil.fault_run import Bench, Outcome, format_rows, make_context
 from pm3r_hil.faults import (
     BABBLE_ID,
     SETPOINT_ID,
@@ -29,7 +30,15 @@ from pm3r_hil.faults import (
     setpoint_seq,
     status_seq,
 )
-from pm3r_hil.protocol import Command, Protocol
+from pm3r_hil.protocol import (
+    Command,
+    DriveState,
+    Fault,
+    FaultCode,
+    OutputMode,
+    Protocol,
+    Status,
+)
 from pm3r_hil.reference import Setpoint
 
 _names = itertools.count()
@@ -275,3 +284,36 @@ def test_a_new_plan_keeps_the_frames_in_flight(protocol: Protocol) -> None:
     assert [setpoint_seq(m) for _, m in inj.due(1.0)] == [0]
     assert [setpoint_seq(m) for _, m in inj.flush_held()] == [1]
     assert inj.seqs("dropped") == {3} and inj.seqs("swapped") == {1}
+
+
+def _status(node: int, k: int, state: DriveState) -> Status:
+    fault = FaultCode.PEER if state == DriveState.FAULT else FaultCode.NONE
+    return Status(node, k, 1000 * k, state, OutputMode.FEEDFORWARD, False, False, False, fault,
+                  0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0)  # fmt: skip
+
+
+def _peer_fault(node: int, k: int) -> Fault:
+    return Fault(node, FaultCode.PEER, 0, DriveState.ENABLED, k, 1000 * k, 3)
+
+
+def test_a_stream_after_a_recovery_waits_for_every_drive_again(tmp_path: Path) -> None:
+    # drive_restart's second stream (make faults): the three drives stopped on PEER at 13,
+    # were cleared and enabled, and stream again from index 40. Their faults and statuses of
+    # the first stream must not count as a stop of the second, or the bench awaits no status
+    # and sends the stream without lockstep's pacing (the drives then saw each other silent).
+    b = Bench(make_context(tmp_path, Path("/bin/true"), "vcan0", "vcan2"), "resume")
+    for n, rec in b.record.nodes.items():
+        rec.status.update({k: _status(n, k, DriveState.ENABLED) for k in range(13)})
+        rec.status[13] = _status(n, 13, DriveState.FAULT)
+        rec.faults.append(_peer_fault(n, 13))
+    b._note_stops()
+    assert b.answering == set()
+    b.resume(40)
+    b._note_stops()
+    assert b.answering == {1, 2, 3}
+    # A fault of the new stream stops its drive, and so does a status of it not ENABLED.
+    b.record.nodes[2].faults.append(_peer_fault(2, 44))
+    b.record.nodes[3].status[44] = _status(3, 44, DriveState.FAULT)
+    b.record.nodes[1].status[44] = _status(1, 44, DriveState.ENABLED)
+    b._note_stops()
+    assert b.answering == {1}
