@@ -104,12 +104,13 @@ def installed_hil(tmp_path_factory: pytest.TempPathFactory) -> Path:
     venv = work / "venv"
     subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True)
     pip = [sys.executable, "-m", "pip", "--python", str(venv / "bin" / "python")]
+    pip += ["--disable-pip-version-check", "--no-cache-dir"]
     # --no-compile: byte-compiling every module of the dependencies (numpy, matplotlib) was
     # two thirds of the install's time (20 s against 7 s here; 100 s in the guest), and none
     # of it is checked: the interpreter compiles what the tests import.
-    pip += ["--disable-pip-version-check", "--no-cache-dir", "--no-compile"]
+    install = ["install", "-q", "--no-compile", "--no-index", "--find-links", str(WHEELS)]
     done = subprocess.run(
-        [*pip, "install", "-q", "--no-index", "--find-links", str(WHEELS), str(source)],
+        [*pip, *install, str(source)],
         capture_output=True,
         text=True,
         check=False,
