@@ -591,9 +591,12 @@ int main(int argc, char **argv)
                                                             : run_realtime(&drive, &can);
     print_counters(&drive);
     if (config.closed_loop) {
-        fprintf(stderr, "pm3r-drive: plant bus: %llu encoder frames, %llu timeouts, %llu torques, %llu errors\n",
+        fprintf(stderr,
+                "pm3r-drive: plant bus: %llu encoder frames, %llu timeouts, %llu torques, %llu errors, "
+                "%llu plant restarts\n",
                 (unsigned long long)can.encoder_frames, (unsigned long long)can.encoder_timeouts,
-                (unsigned long long)can.torque_writes, (unsigned long long)can.plant_errors);
+                (unsigned long long)can.torque_writes, (unsigned long long)can.plant_errors,
+                (unsigned long long)can.plant_restarts);
         fprintf(stderr, "pm3r-drive: encoder held %u cycles on a predicted count (longest run %u, allowed %u)\n",
                 (unsigned)drive.encoder_held, (unsigned)drive.held_longest,
                 (unsigned)drive.config.encoder_hold_cycles);

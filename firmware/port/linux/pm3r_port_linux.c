@@ -316,8 +316,15 @@ static int plant_take(pm3r_linux_can *c, int32_t *count)
                 continue;
             }
             ++c->encoder_frames;
-            /* Newer: cycles compared modulo 2^32. */
-            if (!c->have_cycle || (int32_t)(cycle - c->cycle) > 0) {
+            /* Newer: cycles compared modulo 2^32. One plant's cycles only go forward, so an
+             * older one is a plant started again on drives that stayed up (the next run of a
+             * host that keeps its drives): taken, and the cycles followed from there. The same
+             * cycle again (a PlantQuery's answer) is not news. */
+            const int32_t ahead = (int32_t)(cycle - c->cycle);
+            if (c->have_cycle && ahead < 0) {
+                ++c->plant_restarts;
+            }
+            if (!c->have_cycle || ahead != 0) {
                 c->cycle = cycle;
                 c->have_cycle = 1u;
                 *count = value;

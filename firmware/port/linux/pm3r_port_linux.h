@@ -33,7 +33,9 @@ typedef struct pm3r_linux_can {
     uint8_t queried, have_cycle;
     uint8_t plant_lost;        /* the last wait timed out: no more waits until a frame comes */
     uint32_t cycle;            /* the PlantEncoder cycle last used */
-    uint64_t encoder_frames, encoder_timeouts, torque_writes, plant_errors;
+    /* plant_restarts: PlantEncoder frames of a cycle before the last one used, from a plant
+     * started again (its cycles begin at 0 again); the drive follows it from there. */
+    uint64_t encoder_frames, encoder_timeouts, torque_writes, plant_errors, plant_restarts;
     /* Receive times (SO_TIMESTAMPNS, the kernel's CLOCK_REALTIME stamp taken as the frame came
      * in, moved to CLOCK_MONOTONIC by realtime_off_ns): can_recv hands a frame on only if it
      * came before horizon_ns (ns of CLOCK_MONOTONIC; INT64_MAX: no limit), else keeps it in

@@ -1,27 +1,38 @@
 """`pm3r-hil commission`: identification in the loop, end to end (docs/closed_loop.md).
 
-    pm3r-hil commission --params NOMINAL --plant-params PLANT --out DIR [--sim PROGRAM] ...
+    pm3r-hil commission --params NOMINAL --plant-params PLANT --out DIR [--attach | --sim PROGRAM]
+
+Over the bus every step runs on the same three drive processes, which stay up from the first
+run to the last: closed-loop drives (lockstep, at --cycle-rate, --variant) that commission
+starts on NOMINAL (each with its own --param-store), or with --attach drives already running
+(on NOMINAL; the caller's). Each run is `pm3r-hil run --closed-loop --attach`, with a plant of
+its own (the drives' plant port follows a plant started again, docs/plant.md).
 
 1. **Before**: closed-loop runs from rest (the trajectory faded in, from_rest) with the drives
    on NOMINAL and the plant on PLANT, the feedforward off and on; ff_ratio per axis is the RMS
    following error with the feedforward off over the RMS with it on, over the whole run.
 2. **Identify**: pm3r-ident from a closed-loop run of its excitation (same drives, same plant),
    into DIR/identified.json.
-3. **Push** the identified machine to the drives: one call, `push_machine`: over the bus the
-   parameter service's push (`pm3r-hil params push`) to three running drives, their IDs read
-   back; the runs after start their drives on the file of the pushed set (pm3r-hil run starts
-   its drives per run: closed-loop runs cannot attach to running drives yet). report.json's
-   `push.set_id` is the set's ID (its CRC-32, as Heartbeat param_id).
-4. **After**: the runs of 1 again, the drives on the identified machine.
+3. **Push** the identified machine to the running drives (`push_machine`: the parameter
+   service's push, as `pm3r-hil params push`), without restarting them; each drive's set ID
+   read back. report.json's `push.set_id` is the set's ID (its CRC-32, as Heartbeat param_id).
+4. **After**: the runs of 1 again, on the same drives, now holding the identified machine.
+
+Between the steps each drive's set ID is read and its process checked (report.json's `drives`:
+the processes' IDs, or "attached", and the set IDs before and after); a drive that ended, or a
+set ID that is not the one expected, stops the sequence.
 
 DIR/report.json: `before` and `after` (each `ff_ratio` [3], `rms_off` and `rms_on` [3] in rad,
-the runs' folders and whether their checks passed), `identified` (the machine file), `push`
-(`method`, `set_id`), `goal` and `goal_met` (every axis' ff_ratio after at least the goal).
+the runs' folders, whether their checks passed and, over the bus, `set_ids`: the set each drive
+held during those runs), `identified` (the machine file), `push` (`method`, `set_id`, `held`),
+`drives`, `goal` and `goal_met` (every axis' ff_ratio after at least the goal).
 
-Where the loop runs: over the bus (`pm3r-hil run --closed-loop`, native vcan; --bus as run's)
-or, with --sim, tests/bench/closed_loop_sim (the same drive application and plant core without
-CAN). Exit status: 0 the sequence ran and met the goal, 1 it ran and missed it (or a run's
-checks failed), 2 bad command line, 3 a step could not be made.
+Where the loop runs: over the bus on native vcan (vcan0 the drives' bus, vcan1 the plant's; in
+the User-mode Linux guest run the whole command there: pm3r-hil vm -- ...), or, with --sim,
+tests/bench/closed_loop_sim (the same drive application and plant core without CAN; its drives
+take the file, there is no bus to push over). Exit status: 0 the sequence ran and met the goal,
+1 it ran and missed it (or a run's checks failed), 2 bad command line, 3 a step could not be
+made.
 """
 
 from __future__ import annotations
@@ -34,9 +45,10 @@ import os
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Final
+from typing import TYPE_CHECKING, Final, TypeVar
 
 from pm3r_hil.bounds import COMMISSION_BOUNDS as B
 from pm3r_hil.bounds import add_bounded
@@ -49,6 +61,7 @@ if TYPE_CHECKING:
     from pm3r_hil.params_bus import ParamClient
 
 log = logging.getLogger(__name__)
+T = TypeVar("T")
 # FF off / FF on after identification, every axis: the goals table's FF on / FF off inverted.
 GOAL_RATIO: Final = 1.0 / CLOSED_LOOP.ratio_identified
 EXIT_MISSED: Final = 1
@@ -71,9 +84,9 @@ class Loop:
     cycle_rate_hz: float
     variant: str
     sim: str | None
-    bus: str
     nominal: Path = field(default=Path())  # the drives' nominal machine
     drive_params: Path = field(default=Path())  # the drives' machine for the next runs
+    drives: BusDrives | None = None  # over the bus: the drives every run attaches to
 
     def run(self, name: str, ff: str) -> tuple[list[float], bool, Path]:
         """One closed-loop run: the RMS following error per axis over the whole run (rad),
@@ -94,8 +107,8 @@ class Loop:
             rms = doc["following_error_rad"]["rms"]
             ok = done.returncode == 0 and not doc.get("faults") and doc.get("error") is None
             return [float(x) for x in rms], ok, folder
-        cmd = [sys.executable, "-m", "pm3r_hil", "run", "--closed-loop", *common]
-        cmd += ["--bus", self.bus, "--out", str(folder), "--no-plots", "--quiet"]
+        cmd = [sys.executable, "-m", "pm3r_hil", "run", "--closed-loop", "--attach", *common]
+        cmd += ["--bus", "native", "--out", str(folder), "--no-plots", "--quiet"]
         done = _call(cmd)
         try:
             report = json.loads((folder / "report.json").read_text(encoding="utf-8"))
@@ -117,11 +130,15 @@ def _why(done: subprocess.CompletedProcess[str]) -> str:
 
 
 def measure(loop: Loop, label: str) -> dict[str, object]:
-    """FF off and on with the drives on loop.drive_params: ff_ratio = RMS off / RMS on."""
+    """FF off and on with the drives on loop.drive_params: ff_ratio = RMS off / RMS on. Over
+    the bus the drives must hold that file's set, before the runs and after."""
+    ids = loop.drives.expect(loop.drive_params, label) if loop.drives is not None else None
     off, ok_off, dir_off = loop.run(f"{label}-ff-off", "off")
     on, ok_on, dir_on = loop.run(f"{label}-ff-on", "on")
+    if loop.drives is not None:
+        loop.drives.expect(loop.drive_params, f"{label} (after its runs)")
     ratio = [a / b if b > 0.0 else math.inf for a, b in zip(off, on, strict=True)]
-    return {
+    doc: dict[str, object] = {
         "drive_params": str(loop.drive_params),
         "ff_ratio": ratio,
         "rms_off": off,
@@ -129,6 +146,9 @@ def measure(loop: Loop, label: str) -> dict[str, object]:
         "checks_passed": ok_off and ok_on,
         "dirs": {"off": str(dir_off), "on": str(dir_on)},
     }
+    if ids is not None:
+        doc["set_ids"] = {str(n): i for n, i in ids.items()}
+    return doc
 
 
 def identify(loop: Loop, nominal: Path, args: argparse.Namespace) -> Path:
@@ -141,6 +161,8 @@ def identify(loop: Loop, nominal: Path, args: argparse.Namespace) -> Path:
     cmd += ["--evaluations", str(args.evaluations), "--cycle-rate", f"{loop.cycle_rate_hz:g}"]
     if loop.sim is not None:
         cmd += ["--sim", loop.sim]
+    else:
+        cmd.append("--attach")
     done = _call(cmd)
     (loop.out / "ident.log").write_text(done.stdout + done.stderr, encoding="utf-8")
     if done.returncode != 0 or not out.is_file():
@@ -149,82 +171,136 @@ def identify(loop: Loop, nominal: Path, args: argparse.Namespace) -> Path:
 
 
 def push_machine(loop: Loop, machine: Path) -> dict[str, object]:
-    """The identified machine to the drives, in one call: over the bus, `pm3r-hil params
-    push`'s ParamClient.push to three running pm3r-drive processes (started on the nominal
-    machine, IDLE, each with its own --param-store), then each drive's ID read back from it;
-    the set ID is returned. The measuring runs after start their drives (pm3r-hil run starts
-    its own per run, and a closed-loop run cannot attach to running drives) with the machine
-    file whose set that is, the same ID (checked). With --sim there is no bus: the runs after
-    use the file, and the ID is the set's own."""
-    from pm3r_hil.params_bus import ParamClient, ParamsError, machine_set, set_id  # noqa: PLC0415
+    """The identified machine to the drives, in one call: over the bus the parameter service's
+    push (`pm3r-hil params push`'s ParamClient.push) to the running drives every run attaches
+    to, each drive's ID read back; the set ID is returned. With --sim there is no bus: the runs
+    after use the file, and the ID is the set's own."""
+    from pm3r_hil.params_bus import machine_set, set_id  # noqa: PLC0415
 
     values = machine_set(machine)
     ident = set_id(values)
     loop.drive_params = machine
-    if loop.sim is not None:
+    if loop.drives is None:
         return {"method": "closed_loop_sim: the drives take the file (no bus)", "set_id": ident}
     try:
-        pushed, held = _push_to_running_drives(loop, ParamClient, values)
-    except (ParamsError, OSError) as exc:
+        pushed = loop.drives.service(lambda c: c.push(values))
+    except CommissionError as exc:
         raise CommissionError(f"push: {exc}") from exc
-    if pushed != ident or set(held.values()) != {ident}:
-        raise CommissionError(
-            f"push: set 0x{ident:08x} sent, 0x{pushed:08x} committed, the drives hold "
-            + ", ".join(f"{n}: 0x{i:08x}" for n, i in held.items())
-        )
+    held = loop.drives.expect(machine, "after the push")
+    if pushed != ident:
+        raise CommissionError(f"push: set 0x{ident:08x} sent, 0x{pushed:08x} committed")
     return {
-        "method": "pm3r-hil params push to three running drives (IDLE); the runs after start "
-        "their drives on the file of that set",
+        "method": "pm3r-hil params push to the running drives (IDLE, not restarted)",
         "set_id": ident,
         "held": {str(n): i for n, i in held.items()},
     }
 
 
-def _push_to_running_drives(
-    loop: Loop, client: type[ParamClient], values: tuple[float, ...]
-) -> tuple[int, dict[int, int]]:
-    """Three pm3r-drive processes on the nominal machine, up and IDLE on the drives' bus; the
-    set pushed to them while they run; (the committed ID, each drive's ID read back)."""
-    import can  # noqa: PLC0415
+class BusDrives:
+    """The three drives of the sequence, on the drives' bus (vcan0), up from the first run to
+    the last: started here (closed loop, lockstep, the runs' cycle rate and variant, on the
+    nominal machine, each with its own --param-store in DIR/drives) or, attached, the caller's.
+    The parameter service between the runs goes through a socket opened for the purpose (one
+    open through the runs would fill with their frames)."""
 
-    from pm3r_hil.locations import default_drive_path  # noqa: PLC0415
-    from pm3r_hil.params_bus import ParamsError  # noqa: PLC0415
-    from pm3r_hil.protocol import NODES, Protocol  # noqa: PLC0415
+    def __init__(self, loop: Loop, attached: bool) -> None:
+        from pm3r_hil.protocol import Protocol  # noqa: PLC0415
 
-    folder = loop.out / "push"
-    folder.mkdir(parents=True, exist_ok=True)
-    procs = []
-    with can.Bus(interface="socketcan", channel="vcan0", fd=True) as bus:
-        try:
-            for n in NODES:
-                logf = (folder / f"drive-{n}.log").open("ab")
-                argv = [str(default_drive_path()), "--channel", "vcan0", "--node", str(n)]
-                argv += ["--lockstep", "--params", str(loop.nominal)]
-                argv += ["--param-store", str(folder / f"set-{n}.bin")]
-                procs.append(
-                    subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=logf, stderr=logf)
+        self.loop = loop
+        self.attached = attached
+        self.procs: dict[int, subprocess.Popen[bytes]] = {}
+        self.protocol = Protocol()
+
+    def start(self) -> None:
+        from pm3r_hil.locations import default_drive_path, default_plant_path  # noqa: PLC0415
+        from pm3r_hil.protocol import NODES, Variant  # noqa: PLC0415
+        from pm3r_hil.runner import ClosedLoop, DriveLaunch, DriveProcesses, RunConfig  # noqa: PLC0415
+
+        folder = self.loop.out / "drives"
+        folder.mkdir(parents=True, exist_ok=True)
+        cycle = ClosedLoop(
+            plant=default_plant_path(),
+            plant_params=self.loop.plant_params,
+            cycle_us=round(1e6 / self.loop.cycle_rate_hz),
+        )
+        cfg = RunConfig(
+            trajectory=self.loop.trajectory,
+            params=self.loop.nominal,
+            variant=Variant[self.loop.variant.upper()],
+            closed_loop=cycle,
+        )
+        # The argv pm3r-hil run gives its own closed-loop drives, and a store per drive.
+        argv = DriveProcesses(DriveLaunch(default_drive_path().absolute()), cfg, folder).argv
+        for n in NODES:
+            store = folder / f"set-{n}.bin"
+            store.unlink(missing_ok=True)  # a set from an earlier sequence would win
+            with (folder / f"drive-{n}.log").open("ab") as logf:
+                self.procs[n] = subprocess.Popen(
+                    [*argv(n), "--param-store", str(store)],
+                    stdin=subprocess.DEVNULL,
+                    stdout=logf,
+                    stderr=logf,
                 )
-            c = client(bus, Protocol(), timeout_s=2.0)
-            deadline = time.monotonic() + 10.0
-            while True:  # up: each answers a read
-                try:
-                    for n in NODES:
-                        c.set_id_of(n)
-                    break
-                except ParamsError:
-                    if time.monotonic() > deadline:
-                        raise
-            pushed = c.push(values)
-            return pushed, {n: c.set_id_of(n) for n in NODES}
-        finally:
-            for p in procs:
-                p.terminate()
-            for p in procs:
-                try:
-                    p.wait(timeout=5.0)
-                except subprocess.TimeoutExpired:
-                    p.kill()
-                    p.wait()
+        deadline = time.monotonic() + 20.0
+        while True:  # up: each answers a read
+            try:
+                self.ids()
+                return
+            except CommissionError:
+                if time.monotonic() > deadline:
+                    raise
+
+    def service(self, call: Callable[[ParamClient], T]) -> T:
+        """call with a ParamClient on a fresh socket on vcan0; CommissionError when a drive has
+        ended, does not answer or refuses."""
+        import can  # noqa: PLC0415
+
+        from pm3r_hil.params_bus import ParamClient, ParamsError  # noqa: PLC0415
+
+        ended = {n: p.returncode for n, p in self.procs.items() if p.poll() is not None}
+        if ended:
+            raise CommissionError(f"drives ended (node: exit status): {ended}; see DIR/drives")
+        try:
+            with can.Bus(interface="socketcan", channel="vcan0", fd=True) as bus:
+                return call(ParamClient(bus, self.protocol, timeout_s=2.0))
+        except (OSError, can.CanError, ParamsError) as exc:
+            raise CommissionError(str(exc)) from exc
+
+    def ids(self) -> dict[int, int]:
+        """Each drive's set ID (a READ's answer)."""
+        from pm3r_hil.protocol import NODES  # noqa: PLC0415
+
+        return self.service(lambda c: {n: c.set_id_of(n) for n in NODES})
+
+    def expect(self, machine: Path, when: str) -> dict[int, int]:
+        """The drives' set IDs, each checked to be machine's set's."""
+        from pm3r_hil.params_bus import machine_set, set_id  # noqa: PLC0415
+
+        want = set_id(machine_set(machine))
+        ids = self.ids()
+        if set(ids.values()) != {want}:
+            raise CommissionError(
+                f"{when}: the drives should hold {machine.name}'s set 0x{want:08x}, they hold "
+                + ", ".join(f"{n}: 0x{i:08x}" for n, i in ids.items())
+            )
+        return ids
+
+    def document(self) -> dict[str, object]:
+        return {
+            "started": "attached" if self.attached else "by commission",
+            "pids": {str(n): p.pid for n, p in self.procs.items()},
+            "alive_at_end": all(p.poll() is None for p in self.procs.values()),
+        }
+
+    def close(self) -> None:
+        for p in self.procs.values():
+            p.terminate()
+        for p in self.procs.values():
+            try:
+                p.wait(timeout=5.0)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
 
 
 def commission(args: argparse.Namespace) -> int:
@@ -243,18 +319,28 @@ def commission(args: argparse.Namespace) -> int:
         cycle_rate_hz=args.cycle_rate,
         variant=args.variant,
         sim=args.sim,
-        bus=args.bus,
         nominal=Path(args.params).absolute(),
         drive_params=Path(args.params).absolute(),
     )
+    if args.sim is not None and args.attach:
+        log.error("--attach is for drives on a bus; --sim has none")
+        return 2
+    drives_doc: dict[str, object] | None = None
     try:
+        if args.sim is None:
+            loop.drives = _bus_drives(loop, args.attach)
         before = measure(loop, "before")
         identified = identify(loop, Path(args.params).absolute(), args)
         push = push_machine(loop, identified)
         after = measure(loop, "after")
+        if loop.drives is not None:
+            drives_doc = loop.drives.document()
     except CommissionError as exc:
         log.error("%s", exc)
         return EXIT_CANNOT
+    finally:
+        if loop.drives is not None:
+            loop.drives.close()
     after_ratio = after["ff_ratio"]
     assert isinstance(after_ratio, list)
     met = all(r >= args.goal for r in after_ratio)
@@ -272,6 +358,7 @@ def commission(args: argparse.Namespace) -> int:
         "identified": str(identified),
         "push": push,
         "after": after,
+        "drives": drives_doc,
         "goal": args.goal,
         "goal_met": met,
     }
@@ -279,6 +366,30 @@ def commission(args: argparse.Namespace) -> int:
     print(format_report(report))
     passed = bool(before["checks_passed"]) and bool(after["checks_passed"])
     return 0 if met and passed else EXIT_MISSED
+
+
+def _bus_drives(loop: Loop, attached: bool) -> BusDrives:
+    """The drives every run attaches to: vcan0 and vcan1 native and up, the drives started (or
+    found, attached) and answering."""
+    from pm3r_hil.bus import provision_native  # noqa: PLC0415
+
+    for channel in ("vcan0", "vcan1"):
+        verdict = provision_native(channel)
+        if not verdict.usable:
+            raise CommissionError(
+                f"{channel}: {verdict.reason} (over the bus commission needs native vcan; in "
+                "the guest: pm3r-hil vm --rwdir DIR -- PYTHON -m pm3r_hil commission ...)"
+            )
+    drives = BusDrives(loop, attached)
+    try:
+        if attached:
+            drives.ids()
+        else:
+            drives.start()
+    except BaseException:
+        drives.close()
+        raise
+    return drives
 
 
 def format_report(doc: dict[str, object]) -> str:
@@ -317,7 +428,12 @@ def add_commission_parser(commands: argparse._SubParsersAction[argparse.Argument
     add_bounded(cm, "--cycle-rate", B, "drives' control cycle, Hz (10000)", default=10000.0)
     cm.add_argument("--variant", choices=("f32", "q31"), default="f32")
     cm.add_argument("--sim", help="tests/bench/closed_loop_sim instead of the bus")
-    cm.add_argument("--bus", choices=("auto", "native", "vm"), default="native")
+    cm.add_argument(
+        "--attach",
+        action="store_true",
+        help="the drives are running already (closed loop, lockstep, at --cycle-rate, on "
+        "NOMINAL): every step runs on them",
+    )
     add_bounded(cm, "--ident-duration", B, "excitation period, s (5)", default=5.0)
     add_bounded(cm, "--harmonics", B, "excitation harmonics per axis (5)", default=5)
     add_bounded(cm, "--evaluations", B, "excitation design budget (3000)", default=3000)

@@ -432,8 +432,10 @@ def run_excitation(  # noqa: PLR0913
     sim: str | None,
     evaluations: int,
     cycle_rate: float,
+    attach: bool = False,
 ) -> Path:
-    """Excitation designed and run in closed loop; returns the run's folder (servo.csv in it)."""
+    """Excitation designed and run in closed loop; returns the run's folder (servo.csv in it).
+    attach: on closed-loop drives already running at cycle_rate (pm3r-hil run --attach)."""
     work.mkdir(parents=True, exist_ok=True)
     traj = work / "excitation.csv"
     cmd = [_ref_cli(), "excitation", "--params", str(nominal_path), "--out", str(traj)]
@@ -455,6 +457,7 @@ def run_excitation(  # noqa: PLR0913
         cmd = [sys.executable, "-m", "pm3r_hil", "run", "--closed-loop", "--lockstep", *loop]
         cmd += ["--out", str(run), "--no-plots", "--quiet"]
         cmd += ["--step-timeout", f"{RUN_STEP_TIMEOUT_S:g}"]
+        cmd += ["--attach"] if attach else []
     done = subprocess.run(cmd, capture_output=True, text=True, check=False, env=dict(os.environ))
     why = (done.stderr or done.stdout).strip()[-2000:]
     if not (run / "servo.csv").is_file():
@@ -559,6 +562,12 @@ def build_parser(fit_only: bool) -> argparse.ArgumentParser:
         add_bounded(ap, "--evaluations", IDENT_BOUNDS, "excitation design budget", default=3000)
         add_bounded(ap, "--harmonics", IDENT_BOUNDS, "excitation harmonics per axis", default=5)
         ap.add_argument("--sim", help="closed_loop_sim program instead of pm3r-hil run")
+        ap.add_argument(
+            "--attach",
+            action="store_true",
+            help="run the excitation on closed-loop drives already running at --cycle-rate "
+            "(pm3r-hil run --attach), the drives --push then pushes to",
+        )
         add_bounded(
             ap,
             "--cycle-rate",
@@ -578,6 +587,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not (args.cutoff > 0.0 and args.torque_noise >= 0.0 and args.condition_max > 0.0):
         log.error("--cutoff and --condition-max must be > 0, --torque-noise >= 0")
         return EXIT_USAGE
+    if not fit_only and args.attach and args.sim:
+        log.error("--attach is for drives on a bus; --sim has none")
+        return EXIT_USAGE
     try:
         ref = Reference()
         ref.load_params(args.params)
@@ -596,6 +608,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 sim=args.sim,
                 evaluations=args.evaluations,
                 cycle_rate=args.cycle_rate or (10000.0 if args.sim else 2000.0),
+                attach=args.attach,
             )
         result = fit_log(
             ref,

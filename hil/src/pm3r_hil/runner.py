@@ -93,6 +93,8 @@ PLANT_LOCKSTEP_TIMEOUT_S: Final = 120.0
 DRIVE_PLANT_TIMEOUT_MS: Final = 20000
 # Seconds the plant may take to write its log and exit after SIGTERM.
 PLANT_STOP_TIMEOUT_S: Final = 30.0
+# PlantEncoder's frame ID (firmware/protocol/pm3r_plant.dbc, docs/plant.md).
+PLANT_ENCODER_ID: Final = 0x210
 
 
 class RunError(Pm3rHilError, RuntimeError):
@@ -601,18 +603,38 @@ class PlantProcess:
             argv += ["--substeps", str(cl.substeps)]
         return [*argv, *cl.plant_args]
 
-    def start(self) -> None:
+    def start(self, await_up: bool = False) -> None:
+        """Started; with await_up, returns once its first PlantEncoder is on its bus (drives
+        attached: a drive takes the newest frame there, which until then is the previous run's
+        plant's last)."""
         if not os.access(self.cl.plant, os.X_OK):
             raise RunError(f"{self.cl.plant}: no plant program there (make plant?)")
         self.log_dir.mkdir(parents=True, exist_ok=True)
         self._out = (self.log_dir / "plant.out").open("w", encoding="utf-8")
         self._err = (self.log_dir / "plant.log").open("w", encoding="utf-8")
+        only: list[CanFilter] = [{"can_id": PLANT_ENCODER_ID, "can_mask": 0x7FF, "extended": False}]
+        watch = (
+            can.Bus(interface="socketcan", channel=self.cl.channel, fd=True, can_filters=only)
+            if await_up
+            else None
+        )
         try:
-            self.proc = subprocess.Popen(
-                self.argv(), stdin=subprocess.DEVNULL, stdout=self._out, stderr=self._err
-            )
-        except OSError as exc:
-            raise RunError(f"cannot start {self.cl.plant}: {exc}") from exc
+            try:
+                self.proc = subprocess.Popen(
+                    self.argv(), stdin=subprocess.DEVNULL, stdout=self._out, stderr=self._err
+                )
+            except OSError as exc:
+                raise RunError(f"cannot start {self.cl.plant}: {exc}") from exc
+            deadline = time.monotonic() + BOOT_TIMEOUT_S
+            while watch is not None and watch.recv(timeout=0.1) is None:
+                if self.proc.poll() is not None or time.monotonic() > deadline:
+                    raise RunError(
+                        f"the plant sent no PlantEncoder on {self.cl.channel} within "
+                        f"{BOOT_TIMEOUT_S:g} s (exit {self.proc.poll()}): {self.output()[-800:]}"
+                    )
+        finally:
+            if watch is not None:
+                watch.shutdown()
 
     def exited(self) -> bool:
         return self.proc is not None and self.proc.poll() is not None
@@ -1289,7 +1311,7 @@ def execute(  # noqa: PLR0913
         record.plant = plant.record
     try:
         if plant is not None:
-            plant.start()
+            plant.start(await_up=drives is None)
             if plant.proc is not None:
                 guest_priority(record.realtime, plant.proc.pid, DRIVE_FIFO)
         open_session(record, link, drives, cfg.variant)
