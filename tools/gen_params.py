@@ -334,13 +334,16 @@ def param_table_h() -> str:
  * drive's machine (pm3r_machine, in its memory order: the top level, chains 0..2, the limits)
  * and then the servo gains (pm3r_drive_config's kp, fv, fi, following_error_max), each with
  * the rule of its field (number: finite; positive: > 0; non_negative: >= 0) and its place in
- * a machine file (a JSON path). A whole set is the machine's scalars alone, in this order. */
+ * a machine file (a JSON path; the gains' "servo.*" are not in machine files). A whole set is
+ * every index in this order: the machine's scalars, then the gains. */
 #ifndef PM3R_PARAM_TABLE_H
 #define PM3R_PARAM_TABLE_H
 
 #define PM3R_PARAM_MACHINE_COUNT {machine_n}
 #define PM3R_PARAM_GAIN_COUNT {len(GAINS)}
 #define PM3R_PARAM_COUNT {len(rows)}
+/* The gains' defaults, in index order: pm3r_drive_config_default's. */
+#define PM3R_PARAM_GAIN_DEFAULTS {{{", ".join(repr(g.default) for g in GAINS)}}}
 
 /* lvalue: a member of pm3r_machine. */
 {machine}
@@ -357,7 +360,8 @@ def param_table_py() -> str:
 
 {STAMP}.
 Entry k is index k: (JSON path in a machine file, rule, unit). The machine's scalars come
-first (MACHINE_COUNT of them: a whole set), then the servo gains ("servo.kp", ...).
+first (MACHINE_COUNT of them), then the servo gains ("servo.kp", ...; not in machine files);
+a whole set is every entry.
 """
 
 from __future__ import annotations
@@ -366,6 +370,8 @@ from typing import Final
 
 MACHINE_COUNT: Final = {len(rows) - len(GAINS)}
 GAIN_COUNT: Final = {len(GAINS)}
+#: The gains' defaults, in index order (the drives' pm3r_drive_config_default).
+GAIN_DEFAULTS: Final = ({", ".join(repr(g.default) for g in GAINS)})
 ENTRIES: Final[tuple[tuple[str, str, str], ...]] = (
 {body})
 '''

@@ -192,13 +192,14 @@ class Gain:
     rule: str
     unit: str
     doc: str
+    default: float  # pm3r_drive_config_default's (test_drive_param.c holds them together)
 
 
 GAINS: Final = (
-    Gain("kp", "positive", "1/s", "position loop gain: (0, pi fv]"),
-    Gain("fv", "positive", "Hz", "velocity loop crossover: fv T <= 1/4"),
-    Gain("fi", "non_negative", "Hz", "integral corner: [0, fv / 2]"),
-    Gain("following_error_max", "positive", "rad", "fault threshold: (0, 256]"),
+    Gain("kp", "positive", "1/s", "position loop gain: (0, pi fv]", 50.0),
+    Gain("fv", "positive", "Hz", "velocity loop crossover: fv T <= 1/4", 100.0),
+    Gain("fi", "non_negative", "Hz", "integral corner: [0, fv / 2]", 20.0),
+    Gain("following_error_max", "positive", "rad", "fault threshold: (0, 256]", 1.0),
 )
 
 

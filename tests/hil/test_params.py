@@ -2,8 +2,9 @@
 bus, each with its own --param-store file, pushed to with pm3r_hil.params_bus as
 `pm3r-hil params push` does.
 
-Expected values: a set's ID is zlib.crc32 of its scalars (the drives' CRC is their own C); the
-values a drive holds after a push are the machine file's, read back by index.
+Expected values: a set's ID is zlib.crc32 of its scalars, the machine's and the servo gains'
+(the drives' CRC is their own C); the values a drive holds after a push are the machine file's
+and the gains sent, read back by index.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from conftest import PARAMS, Hil
 from pm3r_hil import ident
 from pm3r_hil.cli import main
 from pm3r_hil.exchange import SERVO_CSV_HEADER
+from pm3r_hil.param_table import MACHINE_COUNT
 from pm3r_hil.params_bus import (
     SEGMENTS,
     ParamClient,
@@ -148,6 +150,28 @@ def test_push_changes_the_heartbeat_id(hil: Hil, tmp_path: Path) -> None:
         with pytest.raises(ParamsError, match=r"drive 1 refused .*REFUSED_STATE.*not IDLE"):
             d.client.push(machine_set(PARAMS))
         assert d.ids() == dict.fromkeys(NODES, ident)
+
+
+def test_a_push_of_other_gains_alone_changes_the_id_and_persists(hil: Hil, tmp_path: Path) -> None:
+    """A set is the machine and the servo gains: the same machine with other gains is another
+    set, with another ID, kept in the store; the drives restarted with the command line's
+    default gains come up with the stored ones."""
+    gains = (40.0, 100.0, 10.0, 1.0)  # kp 1/s, fv Hz, fi Hz, following_error_max rad
+    values = machine_set(PARAMS, gains)
+    machine_part = machine_set(PARAMS)[:MACHINE_COUNT]
+    assert values[:MACHINE_COUNT] == machine_part
+    want = {"servo.kp": 40.0, "servo.fv": 100.0, "servo.fi": 10.0, "servo.following_error_max": 1.0}
+    with drives(hil, tmp_path) as d:
+        before = d.ids()
+        assert before == dict.fromkeys(NODES, set_id(machine_set(PARAMS)))
+        ident = d.client.push(values)
+        assert ident == set_id(values) != before[1]
+        assert d.ids() == dict.fromkeys(NODES, ident)
+        assert d.client.read_gains(3) == want
+        assert d.client.read_set(1)[:MACHINE_COUNT] == machine_part
+    with drives(hil, tmp_path) as d:
+        assert d.ids() == dict.fromkeys(NODES, ident)
+        assert d.client.read_gains(2) == want
 
 
 def test_push_cut_off_changes_nothing(hil: Hil, tmp_path: Path) -> None:

@@ -83,6 +83,20 @@ static struct pm3r_can_param_reply_1_t ask(unsigned op, unsigned index, uint32_t
     return r;
 }
 
+/* The gains of the sets built here: pm3r_drive_config_default's (the test drives'). */
+static const pm3r_drive_config *gains(void)
+{
+    static pm3r_drive_config c;
+    pm3r_drive_config_default(&c);
+    return &c;
+}
+
+/* The ID of m's set with those gains. */
+static uint32_t set_id(const pm3r_machine *m)
+{
+    return pm3r_param_id(m, gains());
+}
+
 static double scalar(const pm3r_machine *m, unsigned k)
 {
     double v[PM3R_PARAM_MACHINE_COUNT];
@@ -98,14 +112,14 @@ static void set_scalar(pm3r_machine *m, unsigned k, double x)
     memcpy(m, v, sizeof v);
 }
 
-/* Segments first..last - 1 of m's set. */
-static void send_segments(const pm3r_machine *m, unsigned first, unsigned last)
+/* Segments first..last - 1 of the set of m and the gains of g. */
+static void send_segments_gains(const pm3r_machine *m, const pm3r_drive_config *g, unsigned first,
+                                unsigned last)
 {
     for (unsigned s = first; s < last; ++s) {
         double v[7] = {0};
         for (unsigned j = 0; j < 7u; ++j) {
-            const unsigned k = 7u * s + j;
-            v[j] = k < PM3R_PARAM_MACHINE_COUNT ? scalar(m, k) : 0.0;
+            v[j] = pm3r_param_value(m, g, 7u * s + j);
         }
         const struct pm3r_can_param_reply_1_t r = ask(PM3R_PARAM_OP_SET_DATA, s, 0u, v);
         assert_int_equal(r.result, PM3R_PARAM_OK);
@@ -113,12 +127,24 @@ static void send_segments(const pm3r_machine *m, unsigned first, unsigned last)
     }
 }
 
+/* Segments first..last - 1 of m's set (the default gains). */
+static void send_segments(const pm3r_machine *m, unsigned first, unsigned last)
+{
+    send_segments_gains(m, gains(), first, last);
+}
+
 /* A whole set: BEGIN (id), every segment, COMMIT (id); the commit's answer. */
-static struct pm3r_can_param_reply_1_t push(const pm3r_machine *m, uint32_t id)
+static struct pm3r_can_param_reply_1_t push_gains(const pm3r_machine *m, const pm3r_drive_config *g,
+                                                  uint32_t id)
 {
     assert_int_equal(ask(PM3R_PARAM_OP_SET_BEGIN, 0u, id, NULL).result, PM3R_PARAM_OK);
-    send_segments(m, 0u, PM3R_PARAM_SEGMENTS);
+    send_segments_gains(m, g, 0u, PM3R_PARAM_SEGMENTS);
     return ask(PM3R_PARAM_OP_SET_COMMIT, 0u, id, NULL);
+}
+
+static struct pm3r_can_param_reply_1_t push(const pm3r_machine *m, uint32_t id)
+{
+    return push_gains(m, gains(), id);
 }
 
 static uint32_t heartbeat_id(void)
@@ -183,15 +209,26 @@ static void test_set_bytes_little_endian(void **state)
     (void)state;
     pm3r_machine m = *machine("default");
     set_scalar(&m, 0u, 1.0); /* binary64 1.0: 0x3FF0000000000000 */
+    pm3r_drive_config g = *gains();
+    g.fi = 0.0; /* binary64 0.0: eight zero bytes */
     uint8_t b[PM3R_PARAM_SET_BYTES];
-    pm3r_param_encode(&m, b);
+    pm3r_param_encode(&m, &g, b);
     static const uint8_t one[8] = {0, 0, 0, 0, 0, 0, 0xF0, 0x3F};
     assert_memory_equal(b, one, 8u);
+    /* The gains follow the machine, in index order: kp 50 is 0x4049000000000000. */
+    static const uint8_t fifty[8] = {0, 0, 0, 0, 0, 0, 0x49, 0x40}, zero[8] = {0};
+    assert_memory_equal(b + 8u * PM3R_PARAM_MACHINE_COUNT, fifty, 8u);
+    assert_memory_equal(b + 8u * (PM3R_PARAM_MACHINE_COUNT + 2u), zero, 8u);
     pm3r_machine back;
-    pm3r_param_decode(b, &back);
+    pm3r_drive_config gback = *gains();
+    pm3r_param_decode(b, &back, &gback);
     assert_memory_equal(&back, &m, sizeof m);
-    assert_int_equal(pm3r_param_id(&m), pm3r_param_crc32(0u, b, sizeof b));
-    assert_int_equal(PM3R_PARAM_SEGMENTS, 15);
+    assert_true(gback.kp == g.kp && gback.fv == g.fv && gback.fi == 0.0 &&
+                gback.following_error_max == g.following_error_max);
+    assert_int_equal(pm3r_param_id(&m, &g), pm3r_param_crc32(0u, b, sizeof b));
+    /* 105 machine scalars and 4 gains, 7 to a segment. */
+    assert_int_equal(PM3R_PARAM_SET_BYTES, 8u * 109u);
+    assert_int_equal(PM3R_PARAM_SEGMENTS, 16);
 }
 
 /* ---- The rules, against the parameter library's ------------------------------------------- */
@@ -301,17 +338,20 @@ static void test_read_each_index(void **state)
         assert_memory_equal(&r.value, &(double){scalar(m, k)}, sizeof(double));
     }
     /* The servo gains: pm3r_drive_config's defaults (kp 50 1/s, fv 100 Hz, fi 20 Hz, 1 rad). */
-    const double gains[4] = {50.0, 100.0, 20.0, 1.0};
+    const double want[4] = {50.0, 100.0, 20.0, 1.0};
     for (unsigned g = 0; g < 4u; ++g) {
         const struct pm3r_can_param_reply_1_t r = ask(PM3R_PARAM_OP_READ, PM3R_PARAM_MACHINE_COUNT + g, 0u, NULL);
         assert_int_equal(r.result, PM3R_PARAM_OK);
-        assert_true(r.value == gains[g]);
+        assert_true(r.value == want[g]);
     }
+    /* The schema's defaults (the host tools' set of a machine file) are those very values. */
+    const double schema[PM3R_PARAM_GAIN_COUNT] = PM3R_PARAM_GAIN_DEFAULTS;
+    assert_memory_equal(schema, want, sizeof want);
     assert_string_equal(pm3r_param_name(PM3R_PARAM_MACHINE_COUNT), "servo.kp");
     const struct pm3r_can_param_reply_1_t bad = ask(PM3R_PARAM_OP_READ, PM3R_PARAM_COUNT, 0u, NULL);
     assert_int_equal(bad.result, PM3R_PARAM_BAD_INDEX);
     assert_int_equal(bad.cnt_refused, 1);
-    assert_int_equal(bad.set_id, pm3r_param_id(m));
+    assert_int_equal(bad.set_id, set_id(m));
 }
 
 static void test_write_one_field(void **state)
@@ -328,8 +368,8 @@ static void test_write_one_field(void **state)
     const struct pm3r_can_param_reply_1_t r = ask(PM3R_PARAM_OP_WRITE, k, 0u, v);
     assert_int_equal(r.result, PM3R_PARAM_OK);
     assert_true(r.value == 0.0123);
-    assert_int_equal(r.set_id, pm3r_param_id(&want));
-    assert_int_equal(heartbeat_id(), pm3r_param_id(&want));
+    assert_int_equal(r.set_id, set_id(&want));
+    assert_int_equal(heartbeat_id(), set_id(&want));
     assert_memory_equal(&d.param.machine, &want, sizeof want);
     /* A negative friction: refused, naming the rule and the index; nothing changes. */
     const snapshot before = snap();
@@ -347,7 +387,10 @@ static void test_write_one_field(void **state)
     const double kp40[7] = {40.0, 0, 0, 0, 0, 0, 0};
     assert_int_equal(ask(PM3R_PARAM_OP_WRITE, PM3R_PARAM_MACHINE_COUNT, 0u, kp40).result, PM3R_PARAM_OK);
     assert_true(d.config.kp == 40.0);
-    assert_int_equal(d.param.id, pm3r_param_id(&want)); /* gains are not part of the set */
+    /* A gain is part of the set: a new ID, the set with kp 40. */
+    assert_int_not_equal(d.param.id, set_id(&want));
+    assert_int_equal(d.param.id, pm3r_param_id(&want, &d.config));
+    assert_int_equal(heartbeat_id(), d.param.id);
 }
 
 /* ---- Whole sets ------------------------------------------------------------------------------ */
@@ -356,7 +399,7 @@ static void test_push_set(void **state)
 {
     (void)state;
     const pm3r_machine *m = machine("asymmetric");
-    const uint32_t id = pm3r_param_id(m);
+    const uint32_t id = set_id(m);
     assert_int_not_equal(id, d.param.id);
     const struct pm3r_can_param_reply_1_t r = push(m, id);
     assert_int_equal(r.result, PM3R_PARAM_OK);
@@ -381,7 +424,7 @@ static void test_refused_sets_change_nothing(void **state)
 {
     (void)state;
     const pm3r_machine *m = machine("asymmetric");
-    const uint32_t id = pm3r_param_id(m);
+    const uint32_t id = set_id(m);
     const snapshot before = snap();
     /* Half a set, then COMMIT: incomplete. */
     assert_int_equal(ask(PM3R_PARAM_OP_SET_BEGIN, 0u, id, NULL).result, PM3R_PARAM_OK);
@@ -412,7 +455,7 @@ static void test_refused_sets_change_nothing(void **state)
     /* A set against the rules, its CRC right: invalid, naming the rule and the field. */
     pm3r_machine bad = *m;
     bad.chain[2].strut_com = bad.chain[2].strut_length * 1.5;
-    const struct pm3r_can_param_reply_1_t r = push(&bad, pm3r_param_id(&bad));
+    const struct pm3r_can_param_reply_1_t r = push(&bad, set_id(&bad));
     assert_int_equal(r.result, PM3R_PARAM_INVALID);
     assert_int_equal(r.reason, PM3R_PARAM_REASON_COM_OUTSIDE);
     assert_string_equal(pm3r_param_name(r.index), "chains[2].strut.com");
@@ -421,7 +464,7 @@ static void test_refused_sets_change_nothing(void **state)
      * whose 2 pi / lead overflows float): refused as CORE. */
     pm3r_machine huge = *m;
     huge.chain[d.axis].lead = 1e-40;
-    const struct pm3r_can_param_reply_1_t rc = push(&huge, pm3r_param_id(&huge));
+    const struct pm3r_can_param_reply_1_t rc = push(&huge, set_id(&huge));
     assert_int_equal(rc.result, PM3R_PARAM_INVALID);
     assert_int_equal(rc.reason, PM3R_PARAM_REASON_CORE);
     assert_unchanged(&before);
@@ -444,7 +487,7 @@ static void test_refused_while_enabled(void **state)
 {
     (void)state;
     const pm3r_machine *m = machine("asymmetric");
-    const uint32_t id = pm3r_param_id(m);
+    const uint32_t id = set_id(m);
     const snapshot before = snap();
     fake_send_command(&d, &fp, PM3R_DRIVE_CMD_ENABLE, 1u);
     assert_int_equal(d.state, PM3R_DRIVE_ENABLED);
@@ -495,7 +538,7 @@ static void test_store(void **state)
 {
     (void)state;
     const pm3r_machine *m = machine("asymmetric");
-    const uint32_t id = pm3r_param_id(m);
+    const uint32_t id = set_id(m);
     const snapshot before = snap();
     d.port.param_store = store_fails;
     assert_int_equal(push(m, id).result, PM3R_PARAM_STORE_FAILED);
@@ -504,6 +547,45 @@ static void test_store(void **state)
     assert_int_equal(push(m, id).result, PM3R_PARAM_OK);
     assert_int_equal(stored_id, id);
     assert_int_equal(stored_n, PM3R_PARAM_SET_BYTES);
+}
+
+/* A set that differs from the one in force in its gains alone: a new ID, the gains in force,
+ * the machine as it was, the store given every scalar; a gain against its rule refused. */
+static void test_push_gains_only(void **state)
+{
+    (void)state;
+    d.port.param_store = store_ok;
+    const snapshot before = snap();
+    pm3r_drive_config g = *gains();
+    g.kp = 40.0;
+    g.fi = 10.0;
+    const pm3r_machine m = d.param.machine;
+    const uint32_t id = pm3r_param_id(&m, &g);
+    assert_int_not_equal(id, d.param.id);
+    const struct pm3r_can_param_reply_1_t r = push_gains(&m, &g, id);
+    assert_int_equal(r.result, PM3R_PARAM_OK);
+    assert_int_equal(r.set_id, id);
+    assert_int_equal(heartbeat_id(), id);
+    assert_int_equal(stored_id, id);
+    assert_int_equal(stored_n, PM3R_PARAM_SET_BYTES);
+    assert_true(d.config.kp == 40.0 && d.config.fi == 10.0 && d.config.fv == gains()->fv);
+    assert_memory_equal(&d.param.machine, &before.machine, sizeof before.machine);
+    assert_memory_equal(&d.core, before.core, sizeof before.core);
+    /* READ answers the set's gains. */
+    assert_true(ask(PM3R_PARAM_OP_READ, PM3R_PARAM_MACHINE_COUNT, 0u, NULL).value == 40.0);
+    /* kp 0 in a set: invalid, naming servo.kp; nothing changes. */
+    const snapshot now = snap();
+    pm3r_drive_config bad = g;
+    bad.kp = 0.0;
+    const struct pm3r_can_param_reply_1_t rb = push_gains(&m, &bad, pm3r_param_id(&m, &bad));
+    assert_int_equal(rb.result, PM3R_PARAM_INVALID);
+    assert_int_equal(rb.reason, PM3R_PARAM_REASON_NOT_POSITIVE);
+    assert_string_equal(pm3r_param_name(rb.index), "servo.kp");
+    assert_unchanged(&now);
+    assert_true(d.config.kp == 40.0);
+    /* Back to the defaults: the first ID again. */
+    assert_int_equal(push(&m, before.id).result, PM3R_PARAM_OK);
+    assert_int_equal(d.param.id, before.id);
 }
 
 /* ---- Three drives: ENABLE refused while their sets differ ---------------------------------- */
@@ -515,7 +597,7 @@ static void test_enable_refused_on_mismatch(void **state)
     (void)state;
     assert_int_equal(fake_group_init(&g, PM3R_DRIVE_F32, PM3R_DRIVE_LOCKSTEP, 3u), 0);
     const pm3r_machine *m = machine("asymmetric");
-    const uint32_t old_id = pm3r_param_id(machine("default")), new_id = pm3r_param_id(m);
+    const uint32_t old_id = set_id(machine("default")), new_id = set_id(m);
     /* Drive 1 alone gets the new set (its heartbeat tells the others). */
     struct pm3r_can_param_request_1_t q;
     memset(&q, 0, sizeof q);
@@ -527,7 +609,7 @@ static void test_enable_refused_on_mismatch(void **state)
     for (unsigned s = 0; s < PM3R_PARAM_SEGMENTS; ++s) {
         double v[7] = {0};
         for (unsigned j = 0; j < 7u; ++j) {
-            v[j] = 7u * s + j < PM3R_PARAM_MACHINE_COUNT ? scalar(m, 7u * s + j) : 0.0;
+            v[j] = pm3r_param_value(m, gains(), 7u * s + j);
         }
         q.op = PM3R_PARAM_OP_SET_DATA;
         q.index = (uint16_t)s;
@@ -566,7 +648,7 @@ static void test_enable_refused_on_mismatch(void **state)
         for (unsigned s = 0; s < PM3R_PARAM_SEGMENTS; ++s) {
             double v[7] = {0};
             for (unsigned j = 0; j < 7u; ++j) {
-                v[j] = 7u * s + j < PM3R_PARAM_MACHINE_COUNT ? scalar(m, 7u * s + j) : 0.0;
+                v[j] = pm3r_param_value(m, gains(), 7u * s + j);
             }
             q.op = PM3R_PARAM_OP_SET_DATA;
             q.index = (uint16_t)s;
@@ -601,6 +683,8 @@ int main(void)
         cmocka_unit_test_setup(test_refused_sets_change_nothing, setup_q31),
         cmocka_unit_test_setup(test_refused_while_enabled, setup_f32),
         cmocka_unit_test_setup(test_store, setup_q31),
+        cmocka_unit_test_setup(test_push_gains_only, setup_f32),
+        cmocka_unit_test_setup(test_push_gains_only, setup_q31),
         cmocka_unit_test(test_enable_refused_on_mismatch),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);

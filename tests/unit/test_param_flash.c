@@ -3,8 +3,9 @@
  *
  * The property: whatever step of a store the power goes at, the drive boots (load, then
  * pm3r_drive_init) with the old set or the new one, bit for bit, never a mix and never none;
- * and only a store that ran to its end boots with the new one. Old and new are two built-in
- * machines (host/params/default.json and asymmetric.json). */
+ * and only a store that ran to its end boots with the new one. A set is a machine and the servo
+ * gains: old is host/params/default.json with the default gains, new asymmetric.json with
+ * other gains, or default.json with other gains alone (a set that differs in its gains only). */
 #include <setjmp.h>
 #include <stdarg.h>
 #include <stddef.h>
@@ -29,20 +30,55 @@ static const pm3r_machine *machine(const char *name)
     return &e->machine;
 }
 
-static int store(pm3r_param_flash *s, const pm3r_machine *m)
+/* A set as this test handles it: a machine, and the gains of a configuration (the rest of it
+ * the drives' default, alone on its bus). */
+typedef struct {
+    pm3r_machine m;
+    pm3r_drive_config g;
+} set;
+
+static set make(const char *name, double kp)
 {
-    uint8_t bytes[PM3R_PARAM_SET_BYTES];
-    pm3r_param_encode(m, bytes);
-    return pm3r_param_flash_store(s, bytes, sizeof bytes, pm3r_param_id(m));
+    set x;
+    x.m = *machine(name);
+    pm3r_drive_config_default(&x.g);
+    pm3r_drive_config_alone(&x.g);
+    x.g.kp = kp;
+    return x;
 }
 
-/* A boot: the stored set, or the compiled default when none; the drive initialised with it.
- * Returns the ID in force and copies the machine to *m. */
-static uint32_t boot(pm3r_param_flash *s, pm3r_machine *m)
+/* Bit for bit the same set: the machine, and every gain. */
+static int same(const set *a, const set *b)
 {
+    for (unsigned k = 0; k < PM3R_PARAM_SET_COUNT; ++k) {
+        const double x = pm3r_param_value(&a->m, &a->g, k), y = pm3r_param_value(&b->m, &b->g, k);
+        if (memcmp(&x, &y, sizeof x) != 0) {
+            return 0;
+        }
+    }
+    return 1;
+}
+
+static uint32_t id_of(const set *x)
+{
+    return pm3r_param_id(&x->m, &x->g);
+}
+
+static int store(pm3r_param_flash *s, const set *x)
+{
+    uint8_t bytes[PM3R_PARAM_SET_BYTES];
+    pm3r_param_encode(&x->m, &x->g, bytes);
+    return pm3r_param_flash_store(s, bytes, sizeof bytes, id_of(x));
+}
+
+/* A boot: the stored set, or the compiled default (machine and gains) when none; the drive
+ * initialised with it. Returns the ID in force and copies the set to *x. */
+static uint32_t boot(pm3r_param_flash *s, set *x)
+{
+    *x = make("default", 50.0);
     uint32_t id = 0u;
-    if (pm3r_param_flash_load(s, &flash, m, &id) != 1) {
-        *m = *machine("default");
+    if (pm3r_param_flash_load(s, &flash, &x->m, &x->g, &id) != 1) {
+        *x = make("default", 50.0);
         id = 0u;
     }
     static pm3r_drive d;
@@ -51,11 +87,9 @@ static uint32_t boot(pm3r_param_flash *s, pm3r_machine *m)
     fake_port_init(&fp, &port);
     port.param_store = pm3r_param_flash_store;
     port.param_context = s;
-    pm3r_drive_config cfg;
-    pm3r_drive_config_default(&cfg);
-    pm3r_drive_config_alone(&cfg);
-    assert_int_equal(pm3r_drive_init(&d, &cfg, m, &port), PM3R_DRIVE_OK);
-    assert_int_equal(d.param.id, pm3r_param_id(m));
+    assert_int_equal(pm3r_drive_init(&d, &x->g, &x->m, &port), PM3R_DRIVE_OK);
+    assert_int_equal(d.param.id, id_of(x));
+    assert_true(d.config.kp == x->g.kp);
     if (id != 0u) {
         assert_int_equal(id, d.param.id);
     }
@@ -69,7 +103,7 @@ static void test_record_fits_and_empty_flash_boots_compiled(void **state)
     assert_int_equal(PM3R_PARAM_FLASH_RECORD_BYTES % PM3R_FLASH_UNIT, 0u);
     fake_flash_init(&ff, &flash);
     pm3r_param_flash s;
-    pm3r_machine m;
+    set m;
     assert_int_equal(boot(&s, &m), 0u);
     assert_int_equal(s.newest_bank, -1);
 }
@@ -79,21 +113,21 @@ static void test_stores_alternate_banks(void **state)
     (void)state;
     fake_flash_init(&ff, &flash);
     pm3r_param_flash s;
-    pm3r_machine m;
+    set m;
     (void)boot(&s, &m);
-    const pm3r_machine *a = machine("default"), *b = machine("asymmetric");
-    assert_int_equal(store(&s, a), 0);
+    const set a = make("default", 50.0), b = make("asymmetric", 40.0);
+    assert_int_equal(store(&s, &a), 0);
     assert_int_equal(s.newest_bank, 0);
-    assert_int_equal(store(&s, b), 0);
+    assert_int_equal(store(&s, &b), 0);
     assert_int_equal(s.newest_bank, 1);
     pm3r_param_flash again;
-    assert_int_equal(boot(&again, &m), pm3r_param_id(b));
-    assert_memory_equal(&m, b, sizeof m);
+    assert_int_equal(boot(&again, &m), id_of(&b));
+    assert_true(same(&m, &b));
     assert_int_equal(again.newest_seq, 2u);
     /* The newest bank damaged by one bit: the boot takes the other. */
     ff.bank[1][100] ^= 0x10u;
-    assert_int_equal(boot(&again, &m), pm3r_param_id(a));
-    assert_memory_equal(&m, a, sizeof m);
+    assert_int_equal(boot(&again, &m), id_of(&a));
+    assert_true(same(&m, &a));
     /* Both damaged: none, the compiled machine. */
     ff.bank[0][500] ^= 0x01u;
     assert_int_equal(boot(&again, &m), 0u);
@@ -101,12 +135,11 @@ static void test_stores_alternate_banks(void **state)
 
 /* One store of `next` over a flash whose newest record is `old` (in bank `old_bank`), the power
  * cut at step `cut`; then a boot. */
-static long cut_case(unsigned old_bank, long cut, const pm3r_machine *old, const pm3r_machine *next,
-                     int *got_new)
+static long cut_case(unsigned old_bank, long cut, const set *old, const set *next, int *got_new)
 {
     fake_flash_init(&ff, &flash);
     pm3r_param_flash s;
-    pm3r_machine m;
+    set m;
     (void)boot(&s, &m);
     if (old_bank == 1u) { /* bank 0 holds an older record still */
         assert_int_equal(store(&s, next), 0);
@@ -121,7 +154,7 @@ static long cut_case(unsigned old_bank, long cut, const pm3r_machine *old, const
     pm3r_param_flash after;
     const uint32_t id = boot(&after, &m);
     /* Never none, never a mix: exactly one of the two. */
-    const int is_old = memcmp(&m, old, sizeof m) == 0, is_new = memcmp(&m, next, sizeof m) == 0;
+    const int is_old = same(&m, old), is_new = same(&m, next);
     if (!(is_old || is_new) || id == 0u) {
         fail_msg("cut at step %ld (old in bank %u): booted with neither set (id 0x%08x)", cut,
                  old_bank, (unsigned)id);
@@ -137,25 +170,30 @@ static long cut_case(unsigned old_bank, long cut, const pm3r_machine *old, const
     *got_new += is_new;
     /* After the cut, a store runs through again. */
     assert_int_equal(store(&after, next), 0);
-    assert_int_equal(boot(&after, &m), pm3r_param_id(next));
+    assert_int_equal(boot(&after, &m), id_of(next));
     return taken;
 }
 
 static void test_power_cut_at_every_step(void **state)
 {
     (void)state;
-    const pm3r_machine *old = machine("default"), *next = machine("asymmetric");
+    const set old = make("default", 50.0);
+    /* Another machine and gain; the same machine, another gain alone. */
+    const set nexts[2] = {make("asymmetric", 40.0), make("default", 40.0)};
     /* Steps of one store: the erase, then one per programming unit. */
     const long steps = 1 + (long)(PM3R_PARAM_FLASH_RECORD_BYTES / PM3R_FLASH_UNIT);
-    for (unsigned old_bank = 0; old_bank < 2u; ++old_bank) {
-        int got_new = 0;
-        for (long cut = 0; cut < steps; ++cut) {
-            (void)cut_case(old_bank, cut, old, next, &got_new);
+    for (unsigned n = 0; n < 2u; ++n) {
+        assert_int_not_equal(id_of(&old), id_of(&nexts[n]));
+        for (unsigned old_bank = 0; old_bank < 2u; ++old_bank) {
+            int got_new = 0;
+            for (long cut = 0; cut < steps; ++cut) {
+                (void)cut_case(old_bank, cut, &old, &nexts[n], &got_new);
+            }
+            assert_int_equal(got_new, 0); /* every one of them cut */
+            /* The step after the last: no cut, the new set. */
+            assert_int_equal(cut_case(old_bank, steps, &old, &nexts[n], &got_new), steps);
+            assert_int_equal(got_new, 1);
         }
-        assert_int_equal(got_new, 0); /* every one of them cut */
-        /* The step after the last: no cut, the new set. */
-        assert_int_equal(cut_case(old_bank, steps, old, next, &got_new), steps);
-        assert_int_equal(got_new, 1);
     }
 }
 
@@ -166,22 +204,20 @@ static void test_pushed_set_survives_a_reboot(void **state)
     (void)state;
     fake_flash_init(&ff, &flash);
     pm3r_param_flash s;
-    pm3r_machine m;
+    set m;
     (void)boot(&s, &m);
     static pm3r_drive d;
     static fake_port fp;
     assert_int_equal(fake_drive_init(&d, &fp, 1u, PM3R_DRIVE_Q31, PM3R_DRIVE_LOCKSTEP), 0);
     d.port.param_store = pm3r_param_flash_store;
     d.port.param_context = &s;
-    const pm3r_machine *next = machine("asymmetric");
-    const uint32_t id = pm3r_param_id(next);
+    const set next = make("asymmetric", 40.0);
+    const uint32_t id = id_of(&next);
     struct pm3r_can_param_request_1_t q;
     memset(&q, 0, sizeof q);
     q.set_id = id;
     pm3r_can_frame f;
     uint8_t data[PM3R_CAN_PARAM_REQUEST_1_LENGTH];
-    double v[PM3R_PARAM_MACHINE_COUNT];
-    memcpy(v, next, sizeof v);
     for (unsigned step = 0; step < PM3R_PARAM_SEGMENTS + 2u; ++step) {
         q.op = step == 0u ? PM3R_PARAM_OP_SET_BEGIN
                : step <= PM3R_PARAM_SEGMENTS ? PM3R_PARAM_OP_SET_DATA
@@ -191,7 +227,7 @@ static void test_pushed_set_survives_a_reboot(void **state)
         double *slot[7] = {&q.value_0, &q.value_1, &q.value_2, &q.value_3, &q.value_4, &q.value_5, &q.value_6};
         for (unsigned j = 0; j < 7u; ++j) {
             const unsigned k = 7u * seg + j;
-            *slot[j] = q.op == PM3R_PARAM_OP_SET_DATA && k < PM3R_PARAM_MACHINE_COUNT ? v[k] : 0.0;
+            *slot[j] = q.op == PM3R_PARAM_OP_SET_DATA ? pm3r_param_value(&next.m, &next.g, k) : 0.0;
         }
         assert_int_equal(pm3r_can_param_request_1_pack(data, &q, sizeof data), (int)sizeof data);
         fake_fd_frame(&f, PM3R_DRIVE_ID_PARAM_REQUEST + 1u, data, (uint8_t)sizeof data);
@@ -200,7 +236,8 @@ static void test_pushed_set_survives_a_reboot(void **state)
     assert_int_equal(d.param.id, id);
     pm3r_param_flash after;
     assert_int_equal(boot(&after, &m), id);
-    assert_memory_equal(&m, next, sizeof m);
+    assert_true(same(&m, &next));
+    assert_true(d.config.kp == 40.0);
 }
 
 int main(void)

@@ -49,11 +49,26 @@ static const pm3r_machine *machine(const char *name)
     return &e->machine;
 }
 
-static void write_set(const pm3r_machine *m)
+/* The gains of the sets written here: pm3r_drive_config_default's, kp as given. */
+static pm3r_drive_config gains(double kp)
+{
+    pm3r_drive_config c;
+    pm3r_drive_config_default(&c);
+    c.kp = kp;
+    return c;
+}
+
+static void write_set_gains(const pm3r_machine *m, const pm3r_drive_config *g)
 {
     uint8_t bytes[PM3R_PARAM_SET_BYTES];
-    pm3r_param_encode(m, bytes);
-    assert_int_equal(pm3r_linux_store_write(NULL, bytes, sizeof bytes, pm3r_param_id(m)), 0);
+    pm3r_param_encode(m, g, bytes);
+    assert_int_equal(pm3r_linux_store_write(NULL, bytes, sizeof bytes, pm3r_param_id(m, g)), 0);
+}
+
+static void write_set(const pm3r_machine *m)
+{
+    const pm3r_drive_config g = gains(50.0);
+    write_set_gains(m, &g);
 }
 
 static void put_file(const uint8_t *b, size_t n)
@@ -77,22 +92,25 @@ static void test_write_and_load(void **state)
 {
     (void)state;
     pm3r_machine m;
+    pm3r_drive_config loaded = gains(50.0);
     uint32_t id = 0u;
     char err[256];
-    assert_int_equal(pm3r_linux_store_load(path, &m, &id, err, sizeof err), 0); /* none yet */
+    assert_int_equal(pm3r_linux_store_load(path, &m, &loaded, &id, err, sizeof err), 0); /* none yet */
     write_set(machine("default"));
-    write_set(machine("asymmetric")); /* replaces the first whole */
+    const pm3r_drive_config kp40 = gains(40.0);
+    write_set_gains(machine("asymmetric"), &kp40); /* replaces the first whole */
     char tmp[160];
     snprintf(tmp, sizeof tmp, "%s.tmp", path);
     assert_int_not_equal(access(tmp, F_OK), 0);
-    assert_int_equal(pm3r_linux_store_load(path, &m, &id, err, sizeof err), 1);
+    assert_int_equal(pm3r_linux_store_load(path, &m, &loaded, &id, err, sizeof err), 1);
     assert_memory_equal(&m, machine("asymmetric"), sizeof m);
-    assert_int_equal(id, pm3r_param_id(machine("asymmetric")));
+    assert_true(loaded.kp == 40.0); /* the gains are the set's too */
+    assert_int_equal(id, pm3r_param_id(machine("asymmetric"), &kp40));
     /* The documented layout: "PM3RSET1", count, ID (uint32 LE), the set. */
     uint8_t b[PM3R_LINUX_STORE_BYTES + 8u];
     assert_int_equal(get_file(b, sizeof b), PM3R_LINUX_STORE_BYTES);
     assert_memory_equal(b, "PM3RSET1", 8u);
-    assert_int_equal(b[8] | b[9] << 8, PM3R_PARAM_MACHINE_COUNT);
+    assert_int_equal(b[8] | b[9] << 8, PM3R_PARAM_MACHINE_COUNT + PM3R_PARAM_GAIN_COUNT);
     const uint32_t file_id = (uint32_t)b[12] | (uint32_t)b[13] << 8 | (uint32_t)b[14] << 16 | (uint32_t)b[15] << 24;
     assert_int_equal(file_id, id);
     assert_int_equal(pm3r_param_crc32(0u, b + 16, PM3R_PARAM_SET_BYTES), id);
@@ -105,10 +123,12 @@ static void refused(const uint8_t *b, size_t n, const char *says)
     pm3r_machine m;
     memset(&m, 0x5A, sizeof m);
     const pm3r_machine untouched = m;
+    pm3r_drive_config g = gains(50.0);
     uint32_t id = 7u;
     char err[256];
-    assert_int_equal(pm3r_linux_store_load(path, &m, &id, err, sizeof err), -1);
+    assert_int_equal(pm3r_linux_store_load(path, &m, &g, &id, err, sizeof err), -1);
     assert_memory_equal(&m, &untouched, sizeof m);
+    assert_true(g.kp == 50.0);
     assert_int_equal(id, 7u);
     assert_non_null(strstr(err, path));
     if (strstr(err, says) == NULL) {
@@ -139,6 +159,11 @@ static void test_bad_files_refused(void **state)
     write_set(&bad);
     assert_int_equal(get_file(b, sizeof b), sizeof b);
     refused(b, sizeof b, "chains[0].strut.com must lie between");
+    /* A gain against its rule, its CRC right: kp 0. */
+    const pm3r_drive_config kp0 = gains(0.0);
+    write_set_gains(machine("default"), &kp0);
+    assert_int_equal(get_file(b, sizeof b), sizeof b);
+    refused(b, sizeof b, "servo.kp must be positive");
 }
 
 int main(void)

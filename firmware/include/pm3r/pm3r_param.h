@@ -2,9 +2,9 @@
  * ParamRequest_N / ParamReply_N) and the rules a machine obeys.
  *
  * The service reads and writes each scalar of the drive's machine and each servo gain by
- * index (pm3r_param_table.h, generated from tools/machine_schema.py), and takes a whole set of
- * the machine's scalars as a segmented transfer named by its CRC-32, the set's ID (Heartbeat
- * param_id). A write or a set is applied only in IDLE, atomically: it is checked by
+ * index (pm3r_param_table.h, generated from tools/machine_schema.py), and takes a whole set
+ * (the machine's scalars, then the servo gains) as a segmented transfer named by its CRC-32,
+ * the set's ID (Heartbeat param_id), which therefore covers both. A write or a set is applied only in IDLE, atomically: it is checked by
  * pm3r_param_check (the rules), prepared by pm3r_drive_prepare_machine (the core's and the
  * servo's own checks, nothing of the drive touched), stored by the port if it stores sets
  * (pm3r_port.param_store), and only then put in force; a refusal at any step changes nothing
@@ -23,11 +23,13 @@
 #include "pm3r_machine.h"
 #include "pm3r_param_table.h"
 
-/* A set: the machine's scalars as IEEE-754 binary64, little-endian, in index order. */
-#define PM3R_PARAM_SET_BYTES (PM3R_PARAM_MACHINE_COUNT * 8u)
+/* A set: every index, the machine's scalars and then the servo gains, as IEEE-754 binary64,
+ * little-endian, in index order. */
+#define PM3R_PARAM_SET_COUNT PM3R_PARAM_COUNT
+#define PM3R_PARAM_SET_BYTES (PM3R_PARAM_SET_COUNT * 8u)
 /* SET_DATA carries 7 scalars (value_0..value_6); the last segment's unused ones are 0. */
 #define PM3R_PARAM_SEGMENT_SCALARS 7u
-#define PM3R_PARAM_SEGMENTS ((PM3R_PARAM_MACHINE_COUNT + PM3R_PARAM_SEGMENT_SCALARS - 1u) / PM3R_PARAM_SEGMENT_SCALARS)
+#define PM3R_PARAM_SEGMENTS ((PM3R_PARAM_SET_COUNT + PM3R_PARAM_SEGMENT_SCALARS - 1u) / PM3R_PARAM_SEGMENT_SCALARS)
 
 /* The DBC's value tables (ParamRequest op, ParamReply result and reason). */
 typedef enum pm3r_param_op {
@@ -81,8 +83,9 @@ typedef struct pm3r_param_verdict {
 
 /* The service's state, a member of pm3r_drive. */
 typedef struct pm3r_param_state {
-    pm3r_machine machine;  /* the set in force, as it was received or loaded */
-    uint32_t id;           /* its ID: pm3r_param_id(&machine) */
+    pm3r_machine machine;  /* the set's machine in force, as it was received or loaded (its
+                            * gains are the drive's config's) */
+    uint32_t id;           /* the set's ID: pm3r_param_id(&machine, &drive's config) */
     uint8_t set[PM3R_PARAM_SET_BYTES]; /* the set being received */
     uint32_t set_id;       /* SET_BEGIN's ID */
     uint16_t segments;     /* bit s: segment s arrived */
@@ -100,11 +103,23 @@ typedef struct pm3r_param_state {
  * 0xCBF43926. */
 uint32_t pm3r_param_crc32(uint32_t crc, const void *bytes, size_t n);
 
-/* A machine as a set's bytes and back (binary64 little-endian, whatever the target's order). */
-void pm3r_param_encode(const pm3r_machine *m, uint8_t out[PM3R_PARAM_SET_BYTES]);
-void pm3r_param_decode(const uint8_t in[PM3R_PARAM_SET_BYTES], pm3r_machine *m);
+struct pm3r_drive_config;
+
+/* A set is a machine and the servo gains of a drive configuration (its kp, fv, fi,
+ * following_error_max; nothing else of it). Scalar k of that set (k < PM3R_PARAM_SET_COUNT). */
+double pm3r_param_value(const pm3r_machine *m, const struct pm3r_drive_config *gains, unsigned k);
+/* The set as bytes and back (binary64 little-endian, whatever the target's order); decode
+ * writes the machine and the gains of *gains, nothing else of it. */
+void pm3r_param_encode(const pm3r_machine *m, const struct pm3r_drive_config *gains,
+                       uint8_t out[PM3R_PARAM_SET_BYTES]);
+void pm3r_param_decode(const uint8_t in[PM3R_PARAM_SET_BYTES], pm3r_machine *m,
+                       struct pm3r_drive_config *gains);
 /* The set's ID: the CRC-32 of its bytes. */
-uint32_t pm3r_param_id(const pm3r_machine *m);
+uint32_t pm3r_param_id(const pm3r_machine *m, const struct pm3r_drive_config *gains);
+/* Each gain's own rule (finite, and its field's: positive or non-negative), as a WRITE's; the
+ * servo's rules on the gains as a whole come with pm3r_drive_prepare_machine. 0, or -1 with
+ * the gain's index in v. */
+int pm3r_param_check_gains(const struct pm3r_drive_config *gains, pm3r_param_verdict *v);
 
 /* The rules on the drive's machine, the parameter library's (host/src/params.cpp,
  * pm3r_params_check) on the fields the drive carries: every value finite; each field's own
@@ -123,8 +138,8 @@ const char *pm3r_param_reason_str(unsigned reason);
 
 struct pm3r_drive;
 
-/* The machine in force at init (pm3r_drive_init). */
-void pm3r_param_init(pm3r_param_state *s, const pm3r_machine *m);
+/* The machine and gains in force at init (pm3r_drive_init). */
+void pm3r_param_init(pm3r_param_state *s, const pm3r_machine *m, const struct pm3r_drive_config *gains);
 
 /* A ParamRequest_N of this drive (its length checked): answered at once, or queued for
  * pm3r_param_work. No floating point, bounded time. */

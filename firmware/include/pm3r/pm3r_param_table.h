@@ -4,13 +4,16 @@
  * drive's machine (pm3r_machine, in its memory order: the top level, chains 0..2, the limits)
  * and then the servo gains (pm3r_drive_config's kp, fv, fi, following_error_max), each with
  * the rule of its field (number: finite; positive: > 0; non_negative: >= 0) and its place in
- * a machine file (a JSON path). A whole set is the machine's scalars alone, in this order. */
+ * a machine file (a JSON path; the gains' "servo.*" are not in machine files). A whole set is
+ * every index in this order: the machine's scalars, then the gains. */
 #ifndef PM3R_PARAM_TABLE_H
 #define PM3R_PARAM_TABLE_H
 
 #define PM3R_PARAM_MACHINE_COUNT 105
 #define PM3R_PARAM_GAIN_COUNT 4
 #define PM3R_PARAM_COUNT 109
+/* The gains' defaults, in index order: pm3r_drive_config_default's. */
+#define PM3R_PARAM_GAIN_DEFAULTS {50.0, 100.0, 20.0, 1.0}
 
 /* lvalue: a member of pm3r_machine. */
 /* X(index, lvalue, rule, name) */

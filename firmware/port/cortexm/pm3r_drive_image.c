@@ -18,7 +18,7 @@
  *     each cycle timed on its own.
  *   parameters: a drive booted from the port's parameter store (two banks behind pm3r_flash.h,
  *     here in RAM: QEMU's boards emulate no flash writes) is pushed another built-in machine's
- *     set over the bus (SET_BEGIN, 15 SET_DATA, SET_COMMIT; pm3r_param_work between frames, as
+ *     set over the bus (SET_BEGIN, 16 SET_DATA, SET_COMMIT; pm3r_param_work between frames, as
  *     a main loop calls it), is rebooted from the store and must come up with that set: its
  *     boot heartbeat's param_id the pushed ID ("params pushed 0x... booted 0x...").
  * It prints "measure KEY VALUE" lines (nanoseconds of the port's SysTick clock, the clock's own
@@ -427,7 +427,7 @@ static uint32_t params_boot(pm3r_drive *drive, pm3r_cortexm_port *port_state, pm
     config.variant = PM3R_DRIVE_IMAGE_VARIANT;
     static pm3r_machine machine;
     uint32_t id = 0u;
-    if (pm3r_param_flash_load(store, &ram_flash, &machine, &id) != 1) {
+    if (pm3r_param_flash_load(store, &ram_flash, &machine, &config, &id) != 1) {
         machine = pm3r_machine_by_name("default")->machine;
     }
     if (pm3r_drive_init(drive, &config, &machine, port) != PM3R_DRIVE_OK ||
@@ -481,9 +481,12 @@ static uint32_t params_run(pm3r_drive *drive, pm3r_cortexm_port *port_state, pm3
         return failures;
     }
     const uint32_t first = params_boot(drive, port_state, port, &store);
-    check(first == pm3r_param_id(&def->machine), "params: first boot with the compiled machine", &failures);
-    const uint32_t id = pm3r_param_id(&next->machine);
-    const double *v = (const double *)(const void *)&next->machine;
+    check(first == pm3r_param_id(&def->machine, &drive->config), "params: first boot with the compiled machine",
+          &failures);
+    /* Another machine and another gain: both are the set, and the reboot must have both. */
+    pm3r_drive_config gains = drive->config;
+    gains.kp = 0.5 * gains.kp;
+    const uint32_t id = pm3r_param_id(&next->machine, &gains);
     struct pm3r_can_param_request_1_t q;
     memset(&q, 0, sizeof q);
     q.set_id = id;
@@ -494,7 +497,7 @@ static uint32_t params_run(pm3r_drive *drive, pm3r_cortexm_port *port_state, pm3
         double x[PM3R_PARAM_SEGMENT_SCALARS];
         for (unsigned j = 0; j < PM3R_PARAM_SEGMENT_SCALARS; ++j) {
             const unsigned k = PM3R_PARAM_SEGMENT_SCALARS * s + j;
-            x[j] = k < PM3R_PARAM_MACHINE_COUNT ? v[k] : 0.0;
+            x[j] = pm3r_param_value(&next->machine, &gains, k);
         }
         q.op = (uint8_t)PM3R_PARAM_OP_SET_DATA;
         q.index = s;
@@ -506,7 +509,8 @@ static uint32_t params_run(pm3r_drive *drive, pm3r_cortexm_port *port_state, pm3
     ok = ok && param_request(drive, port_state, &q, &held) == PM3R_PARAM_OK && held == id;
     check(ok, "params: the pushed set taken", &failures);
     const uint32_t booted = params_boot(drive, port_state, port, &store);
-    check(booted == id, "params: reboot with the pushed set", &failures);
+    check(booted == id && drive->config.kp == gains.kp, "params: reboot with the pushed set, its gains too",
+          &failures);
     put("params pushed 0x");
     for (int sh = 28; sh >= 0; sh -= 4) {
         put((const char[2]){"0123456789abcdef"[(id >> sh) & 15u], '\0'});

@@ -29,7 +29,7 @@ static uint8_t rec[PM3R_PARAM_FLASH_RECORD_BYTES];
 static int read_valid(const pm3r_flash *f, unsigned b, uint32_t *seq)
 {
     if (f->read(f->context, b, 0u, rec, sizeof rec) != 0 || memcmp(rec, magic, sizeof magic) != 0 ||
-        get32(rec + 8) != PM3R_PARAM_MACHINE_COUNT ||
+        get32(rec + 8) != PM3R_PARAM_SET_COUNT ||
         pm3r_param_crc32(0u, rec, REC_CRC) != get32(rec + REC_CRC) ||
         pm3r_param_crc32(0u, rec + REC_SET, PM3R_PARAM_SET_BYTES) != get32(rec + 12)) {
         return 0;
@@ -38,7 +38,8 @@ static int read_valid(const pm3r_flash *f, unsigned b, uint32_t *seq)
     return 1;
 }
 
-int pm3r_param_flash_load(pm3r_param_flash *s, const pm3r_flash *flash, pm3r_machine *out, uint32_t *id)
+int pm3r_param_flash_load(pm3r_param_flash *s, const pm3r_flash *flash, pm3r_machine *out,
+                          pm3r_drive_config *gains, uint32_t *id)
 {
     s->flash = flash;
     s->newest_bank = -1;
@@ -59,14 +60,16 @@ int pm3r_param_flash_load(pm3r_param_flash *s, const pm3r_flash *flash, pm3r_mac
         return 0;
     }
     pm3r_machine m;
-    pm3r_param_decode(rec + REC_SET, &m);
+    pm3r_drive_config g = *gains;
+    pm3r_param_decode(rec + REC_SET, &m, &g);
     pm3r_param_verdict v;
-    if (pm3r_param_check(&m, &v) != 0) {
+    if (pm3r_param_check(&m, &v) != 0 || pm3r_param_check_gains(&g, &v) != 0) {
         return 0;
     }
     s->newest_bank = (int)b;
     s->newest_seq = seq[b];
     *out = m;
+    *gains = g;
     *id = get32(rec + 12);
     return 1;
 }
@@ -84,7 +87,7 @@ int pm3r_param_flash_store(void *context, const uint8_t *set, size_t n, uint32_t
     memset(rec, 0xFF, sizeof rec);
     memcpy(rec, magic, sizeof magic);
     put32(rec + 4, seq);
-    put32(rec + 8, PM3R_PARAM_MACHINE_COUNT);
+    put32(rec + 8, PM3R_PARAM_SET_COUNT);
     put32(rec + 12, id);
     memcpy(rec + REC_SET, set, n);
     put32(rec + REC_CRC, pm3r_param_crc32(0u, rec, REC_CRC));

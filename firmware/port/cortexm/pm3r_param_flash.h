@@ -2,7 +2,7 @@
  * in two flash banks behind pm3r_flash.h, so that a drive boots with the set last pushed.
  *
  * Each bank holds one record: a 16-byte header ("PM3R", a sequence number, the set's scalar
- * count, its ID), the set (PM3R_PARAM_SET_BYTES), and a CRC-32 of header and set, padded to
+ * count, its ID), the set (PM3R_PARAM_SET_BYTES: the machine and the servo gains), and a CRC-32 of header and set, padded to
  * the programming unit with 0xFF. A record is valid when its magic and count are this
  * drive's, its CRC-32 matches and the set's CRC is its ID. A store writes the bank that does
  * not hold the newest valid record (erase, then program in order, the CRC last) with the next
@@ -29,10 +29,12 @@ typedef struct pm3r_param_flash {
     uint32_t newest_seq;
 } pm3r_param_flash;
 
-/* Reads both banks: 1 with *out and *id the newest valid record's set, 0 when neither holds a
- * valid one (or the flash cannot be read: the drive then keeps its compiled machine). The
- * set also meets the machine's rules (pm3r_param_check), else it is not taken. */
-int pm3r_param_flash_load(pm3r_param_flash *s, const pm3r_flash *flash, pm3r_machine *out, uint32_t *id);
+/* Reads both banks: 1 with *out, the gains of *gains and *id the newest valid record's set, 0
+ * when neither holds a valid one (or the flash cannot be read: the drive then keeps its
+ * compiled machine and gains). The set also meets the rules (pm3r_param_check,
+ * pm3r_param_check_gains), else it is not taken. */
+int pm3r_param_flash_load(pm3r_param_flash *s, const pm3r_flash *flash, pm3r_machine *out,
+                          pm3r_drive_config *gains, uint32_t *id);
 
 /* pm3r_port.param_store with context a pm3r_param_flash that pm3r_param_flash_load set up:
  * writes the set as the next record. 0, or -1 when the flash failed (the old record stays). */

@@ -510,10 +510,11 @@ int main(int argc, char **argv)
         machine = entry->machine;
     }
     if (store_path != NULL) {
-        /* A stored set replaces the machine above; a corrupt one is reported and the drive
-         * keeps that machine (a push writes a good set over it). */
+        /* A stored set replaces the machine above and the servo gains of the command line
+         * (both are the set); a corrupt one is reported and the drive keeps those (a push
+         * writes a good set over it). */
         uint32_t id = 0u;
-        const int loaded = pm3r_linux_store_load(store_path, &machine, &id, err, sizeof err);
+        const int loaded = pm3r_linux_store_load(store_path, &machine, &config, &id, err, sizeof err);
         if (loaded < 0) {
             fprintf(stderr, "pm3r-drive: --param-store %s; keeping the machine of %s\n", err,
                     params_path != NULL ? params_path : entry->source);

@@ -28,7 +28,8 @@ static uint32_t get32(const uint8_t *p)
     return (uint32_t)p[0] | (uint32_t)p[1] << 8 | (uint32_t)p[2] << 16 | (uint32_t)p[3] << 24;
 }
 
-int pm3r_linux_store_load(const char *path, pm3r_machine *out, uint32_t *id, char *err, size_t err_len)
+int pm3r_linux_store_load(const char *path, pm3r_machine *out, pm3r_drive_config *gains, uint32_t *id,
+                          char *err, size_t err_len)
 {
     FILE *f = fopen(path, "rb");
     if (f == NULL) {
@@ -51,9 +52,9 @@ int pm3r_linux_store_load(const char *path, pm3r_machine *out, uint32_t *id, cha
                  path, n, (unsigned)PM3R_LINUX_STORE_BYTES);
         return -1;
     }
-    if (get32(b + 8) != PM3R_PARAM_MACHINE_COUNT) {
+    if (get32(b + 8) != PM3R_PARAM_SET_COUNT) {
         snprintf(err, err_len, "%s: a set of %u scalars, this drive's have %u", path,
-                 (unsigned)get32(b + 8), (unsigned)PM3R_PARAM_MACHINE_COUNT);
+                 (unsigned)get32(b + 8), (unsigned)PM3R_PARAM_SET_COUNT);
         return -1;
     }
     const uint32_t crc = pm3r_param_crc32(0u, b + 16, PM3R_PARAM_SET_BYTES);
@@ -63,13 +64,15 @@ int pm3r_linux_store_load(const char *path, pm3r_machine *out, uint32_t *id, cha
         return -1;
     }
     pm3r_machine m;
-    pm3r_param_decode(b + 16, &m);
+    pm3r_drive_config g = *gains;
+    pm3r_param_decode(b + 16, &m, &g);
     pm3r_param_verdict v;
-    if (pm3r_param_check(&m, &v) != 0) {
+    if (pm3r_param_check(&m, &v) != 0 || pm3r_param_check_gains(&g, &v) != 0) {
         snprintf(err, err_len, "%s: %s %s", path, pm3r_param_name(v.index), pm3r_param_reason_str(v.reason));
         return -1;
     }
     *out = m;
+    *gains = g;
     *id = crc;
     return 1;
 }
@@ -99,7 +102,7 @@ int pm3r_linux_store_write(void *context, const uint8_t *set, size_t n, uint32_t
     }
     uint8_t b[PM3R_LINUX_STORE_BYTES];
     memcpy(b, magic, sizeof magic);
-    put32(b + 8, PM3R_PARAM_MACHINE_COUNT);
+    put32(b + 8, PM3R_PARAM_SET_COUNT);
     put32(b + 12, id);
     memcpy(b + 16, set, n);
     char tmp[4096];

@@ -1733,7 +1733,7 @@ int pm3r_drive_init(pm3r_drive *d, const pm3r_drive_config *config, const pm3r_m
     d->state = PM3R_DRIVE_BOOT;
     d->axis = (uint8_t)(config->node - 1u);
     d->output_mode = (uint8_t)config->output_mode;
-    pm3r_param_init(&d->param, machine);
+    pm3r_param_init(&d->param, machine, config);
     d->ff_torque = config->ff_torque;
     d->ff_friction = config->ff_friction;
     put_machine(d, machine, &parts);

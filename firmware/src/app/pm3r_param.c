@@ -27,8 +27,8 @@ uint32_t pm3r_param_crc32(uint32_t crc, const void *bytes, size_t n)
 }
 
 /* pm3r_machine is doubles alone, in index order (pm3r_param_table.h lists them in its memory
- * order): scalar k is scalars(m)[k]. By pointer, not a copy: 840 bytes of stack matter on a
- * 16 KiB part. */
+ * order): scalar k is scalars(m)[k]; the gains follow it in a set (pm3r_param_value). By
+ * pointer, not a copy: 840 bytes of stack matter on a 16 KiB part. */
 _Static_assert(sizeof(pm3r_machine) == PM3R_PARAM_MACHINE_COUNT * sizeof(double),
                "pm3r_machine and the parameter index table disagree");
 
@@ -62,29 +62,57 @@ static double get64(const uint8_t *in)
     return x;
 }
 
-void pm3r_param_encode(const pm3r_machine *m, uint8_t out[PM3R_PARAM_SET_BYTES])
+/* The gains' slots in a configuration (index k of the table, k >= PM3R_PARAM_MACHINE_COUNT). */
+static const double *gain_of(const pm3r_drive_config *c, unsigned k)
 {
-    const double *v = scalars(m);
-    for (unsigned k = 0; k < PM3R_PARAM_MACHINE_COUNT; ++k) {
-        put64(out + 8u * k, v[k]);
+#define PM3R_GAIN_OF(index, lvalue, rule, name) if (k == (index)) { return &c->lvalue; }
+    PM3R_PARAM_GAIN_INDEX(PM3R_GAIN_OF)
+#undef PM3R_GAIN_OF
+    return NULL;
+}
+
+static double *gain_slot(pm3r_drive_config *c, unsigned k)
+{
+#define PM3R_GAIN_SLOT(index, lvalue, rule, name) if (k == (index)) { return &c->lvalue; }
+    PM3R_PARAM_GAIN_INDEX(PM3R_GAIN_SLOT)
+#undef PM3R_GAIN_SLOT
+    return NULL;
+}
+
+double pm3r_param_value(const pm3r_machine *m, const pm3r_drive_config *gains, unsigned k)
+{
+    if (k < PM3R_PARAM_MACHINE_COUNT) {
+        return scalars(m)[k];
+    }
+    const double *g = k < PM3R_PARAM_SET_COUNT ? gain_of(gains, k) : NULL;
+    return g != NULL ? *g : 0.0;
+}
+
+void pm3r_param_encode(const pm3r_machine *m, const pm3r_drive_config *gains, uint8_t out[PM3R_PARAM_SET_BYTES])
+{
+    for (unsigned k = 0; k < PM3R_PARAM_SET_COUNT; ++k) {
+        put64(out + 8u * k, pm3r_param_value(m, gains, k));
     }
 }
 
-void pm3r_param_decode(const uint8_t in[PM3R_PARAM_SET_BYTES], pm3r_machine *m)
+void pm3r_param_decode(const uint8_t in[PM3R_PARAM_SET_BYTES], pm3r_machine *m, pm3r_drive_config *gains)
 {
     double *v = scalars_mut(m);
     for (unsigned k = 0; k < PM3R_PARAM_MACHINE_COUNT; ++k) {
         v[k] = get64(in + 8u * k);
     }
+    for (unsigned k = PM3R_PARAM_MACHINE_COUNT; k < PM3R_PARAM_SET_COUNT; ++k) {
+        *gain_slot(gains, k) = get64(in + 8u * k);
+    }
 }
 
-uint32_t pm3r_param_id(const pm3r_machine *m)
+uint32_t pm3r_param_id(const pm3r_machine *m, const pm3r_drive_config *gains)
 {
-    /* Scalar by scalar: no 840-byte buffer. */
+    /* Scalar by scalar: no 872-byte buffer. */
     uint32_t crc = 0u;
-    for (unsigned k = 0; k < PM3R_PARAM_MACHINE_COUNT; ++k) {
+    for (unsigned k = 0; k < PM3R_PARAM_SET_COUNT; ++k) {
         uint8_t b[8];
-        put64(b, scalars(m)[k]);
+        put64(b, pm3r_param_value(m, gains, k));
         crc = pm3r_param_crc32(crc, b, sizeof b);
     }
     return crc;
@@ -253,19 +281,32 @@ int pm3r_param_check(const pm3r_machine *m, pm3r_param_verdict *v)
 
 /* ---- The service --------------------------------------------------------------------------- */
 
-void pm3r_param_init(pm3r_param_state *s, const pm3r_machine *m)
+void pm3r_param_init(pm3r_param_state *s, const pm3r_machine *m, const pm3r_drive_config *gains)
 {
     memset(s, 0, sizeof *s);
     s->machine = *m;
-    s->id = pm3r_param_id(m);
+    s->id = pm3r_param_id(m, gains);
 }
 
-static double *gain_slot(pm3r_drive_config *c, unsigned k)
+static pm3r_param_reason rule_broken(uint8_t rule, double x)
 {
-#define PM3R_GAIN_SLOT(index, lvalue, rule, name) if (k == (index)) { return &c->lvalue; }
-    PM3R_PARAM_GAIN_INDEX(PM3R_GAIN_SLOT)
-#undef PM3R_GAIN_SLOT
-    return NULL;
+    return !isfinite(x)                         ? PM3R_PARAM_REASON_NOT_FINITE
+           : rule_ok(rule, x)                   ? PM3R_PARAM_REASON_NONE
+           : rule == PM3R_PARAM_RULE_POSITIVE   ? PM3R_PARAM_REASON_NOT_POSITIVE
+                                                : PM3R_PARAM_REASON_NEGATIVE;
+}
+
+int pm3r_param_check_gains(const pm3r_drive_config *gains, pm3r_param_verdict *v)
+{
+    for (uint16_t k = PM3R_PARAM_MACHINE_COUNT; k < PM3R_PARAM_SET_COUNT; ++k) {
+        const pm3r_param_reason r = rule_broken(rules[k], *gain_of(gains, k));
+        if (r != PM3R_PARAM_REASON_NONE) {
+            return refuse(v, r, k);
+        }
+    }
+    v->reason = PM3R_PARAM_REASON_NONE;
+    v->index = 0u;
+    return 0;
 }
 
 static void reply(pm3r_drive *d, uint8_t op, uint8_t token, pm3r_param_result result,
@@ -310,11 +351,7 @@ static void reply(pm3r_drive *d, uint8_t op, uint8_t token, pm3r_param_result re
 /* The value in force at index k, binary64 little-endian (k < PM3R_PARAM_COUNT). */
 static void value_at(pm3r_drive *d, unsigned k, uint8_t out[8])
 {
-    if (k < PM3R_PARAM_MACHINE_COUNT) {
-        put64(out, scalars(&d->param.machine)[k]);
-    } else {
-        put64(out, *gain_slot(&d->config, k));
-    }
+    put64(out, pm3r_param_value(&d->param.machine, &d->config, k));
 }
 
 void pm3r_param_on_request(pm3r_drive *d, const uint8_t *data)
@@ -376,7 +413,7 @@ void pm3r_param_on_request(pm3r_drive *d, const uint8_t *data)
                                                          q.value_4, q.value_5, q.value_6};
         for (unsigned j = 0; j < PM3R_PARAM_SEGMENT_SCALARS; ++j) {
             const unsigned k = PM3R_PARAM_SEGMENT_SCALARS * q.index + j;
-            if (k < PM3R_PARAM_MACHINE_COUNT) {
+            if (k < PM3R_PARAM_SET_COUNT) {
                 put64(s->set + 8u * k, vals[j]);
             }
         }
@@ -427,7 +464,7 @@ void pm3r_param_on_request(pm3r_drive *d, const uint8_t *data)
 static pm3r_param_result apply(pm3r_drive *d, const pm3r_machine *m, const pm3r_drive_config *cfg,
                                uint32_t id, pm3r_param_verdict *v)
 {
-    if (pm3r_param_check(m, v) != 0) {
+    if (pm3r_param_check(m, v) != 0 || pm3r_param_check_gains(cfg, v) != 0) {
         return PM3R_PARAM_INVALID;
     }
     /* The core's and the servo's own checks, into parts on the stack (pm3r_drive_init's
@@ -441,9 +478,9 @@ static pm3r_param_result apply(pm3r_drive *d, const pm3r_machine *m, const pm3r_
     }
     if (d->port.param_store != NULL && id != d->param.id) {
         /* The receive buffer holds the set's bytes now (a commit's, or a write's encoded
-         * here): no second 840 bytes. A set being received when a write comes is dropped
+         * here): no second 872 bytes. A set being received when a write comes is dropped
          * (its commit is then INCOMPLETE). */
-        pm3r_param_encode(m, d->param.set);
+        pm3r_param_encode(m, cfg, d->param.set);
         d->param.receiving = 0u;
         d->param.segments = 0u;
         if (d->port.param_store(d->port.param_context, d->param.set, PM3R_PARAM_SET_BYTES, id) != 0) {
@@ -470,9 +507,10 @@ int pm3r_param_work(pm3r_drive *d)
         s->receiving = 0u;
         if (d->state == PM3R_DRIVE_IDLE) {
             pm3r_machine m;
-            pm3r_param_decode(s->set, &m);
+            pm3r_drive_config cfg = d->config;
+            pm3r_param_decode(s->set, &m, &cfg);
             const uint32_t id = pm3r_param_crc32(0u, s->set, sizeof s->set);
-            r = id != s->set_id ? PM3R_PARAM_BAD_CRC : apply(d, &m, &d->config, id, &v);
+            r = id != s->set_id ? PM3R_PARAM_BAD_CRC : apply(d, &m, &cfg, id, &v);
         }
         s->segments = 0u;
         reply(d, op, s->work_token, r, &v, 0u, NULL);
@@ -485,15 +523,11 @@ int pm3r_param_work(pm3r_drive *d)
         const double x = get64(s->work_value);
         if (k < PM3R_PARAM_MACHINE_COUNT) {
             scalars_mut(&m)[k] = x;
-        } else if (!isfinite(x) || !rule_ok(rules[k], x)) {
-            v.reason = (uint8_t)(!isfinite(x) ? PM3R_PARAM_REASON_NOT_FINITE
-                                 : rules[k] == PM3R_PARAM_RULE_POSITIVE ? PM3R_PARAM_REASON_NOT_POSITIVE
-                                                                        : PM3R_PARAM_REASON_NEGATIVE);
-            v.index = (uint16_t)k;
         } else {
             *gain_slot(&cfg, k) = x;
         }
-        r = v.reason != PM3R_PARAM_REASON_NONE ? PM3R_PARAM_INVALID : apply(d, &m, &cfg, pm3r_param_id(&m), &v);
+        /* A gain is part of the set: a write of one is a new set, with its own ID, stored. */
+        r = apply(d, &m, &cfg, pm3r_param_id(&m, &cfg), &v);
     }
     uint8_t value[8];
     value_at(d, k, value);

@@ -1,10 +1,12 @@
 """The drives' parameter service from the host (docs/params.md: the parameter service).
 
-A machine file's set: the scalars the drives carry, in the order of the index table
-(pm3r_hil.param_table, generated from tools/machine_schema.py), and its ID, the CRC-32
-(zlib.crc32) of those scalars as IEEE-754 binary64 little-endian. ParamClient speaks
-ParamRequest_N / ParamReply_N over any python-can bus: it reads and writes by index and pushes a
-whole set (SET_BEGIN, 15 SET_DATA, SET_COMMIT) to each drive. Every refusal, a drive that does
+A set: every index of the table (pm3r_hil.param_table, generated from tools/machine_schema.py)
+in its order, the machine's scalars the drives carry and then the servo gains; a machine file's
+set has the file's machine and the gains given (the drives' defaults unless said: machine files
+have no gains). Its ID is the CRC-32 (zlib.crc32) of those scalars as IEEE-754 binary64
+little-endian, so it covers the gains too. ParamClient speaks ParamRequest_N / ParamReply_N over
+any python-can bus: it reads and writes by index and pushes a whole set (SET_BEGIN, 16 SET_DATA,
+SET_COMMIT) to each drive. Every refusal, a drive that does
 not answer and drives that end up with different sets are a ParamsError whose message says
 which drive and why.
 
@@ -27,12 +29,13 @@ from typing import Any, Final
 import can
 
 from pm3r_hil.errors import Pm3rHilError
-from pm3r_hil.param_table import ENTRIES, MACHINE_COUNT
+from pm3r_hil.param_table import ENTRIES, GAIN_DEFAULTS, MACHINE_COUNT
 from pm3r_hil.protocol import NODES, ParamOp, ParamReason, ParamReply, ParamResult, Protocol
 
 #: Scalars per SET_DATA frame, and the frames of a set.
 SEGMENT: Final = 7
-SEGMENTS: Final = (MACHINE_COUNT + SEGMENT - 1) // SEGMENT
+SET_COUNT: Final = len(ENTRIES)
+SEGMENTS: Final = (SET_COUNT + SEGMENT - 1) // SEGMENT
 #: What a drive needs to answer, as a default: its main loop answers within a cycle or two.
 TIMEOUT_S: Final = 1.0
 
@@ -80,10 +83,14 @@ def _put(doc: Any, name: str, value: float) -> None:
     node[last] = value
 
 
-def machine_set(path: Path) -> tuple[float, ...]:
-    """The set of a machine file (MACHINE_COUNT scalars). ParamsError for a file that cannot be
-    read, is not JSON, or lacks a key or a number the drives carry (named). The drives check the
-    values themselves, with the parameter library's rules."""
+def machine_set(path: Path, gains: Sequence[float] = GAIN_DEFAULTS) -> tuple[float, ...]:
+    """The set of a machine file and the servo gains (SET_COUNT scalars: the file's machine,
+    then gains in index order, the drives' defaults unless given). ParamsError for a file that
+    cannot be read, is not JSON, or lacks a key or a number the drives carry (named), and for
+    gains that are not GAIN_COUNT. The drives check the values themselves, with the parameter
+    library's rules and the servo's."""
+    if len(gains) != len(GAIN_DEFAULTS):
+        raise ParamsError(f"{len(GAIN_DEFAULTS)} gains in a set, got {len(gains)}")
     try:
         doc = json.loads(path.read_text(encoding="utf-8"))
     except OSError as exc:
@@ -98,13 +105,13 @@ def machine_set(path: Path) -> tuple[float, ...]:
             raise ParamsError(f"{path}: {name}: missing") from None
         except TypeError:
             raise ParamsError(f"{path}: {name}: expected a number") from None
-    return tuple(values)
+    return (*values, *(float(g) for g in gains))
 
 
 def set_bytes(values: Sequence[float]) -> bytes:
-    if len(values) != MACHINE_COUNT:
-        raise ParamsError(f"a set has {MACHINE_COUNT} scalars, got {len(values)}")
-    return struct.pack(f"<{MACHINE_COUNT}d", *values)
+    if len(values) != SET_COUNT:
+        raise ParamsError(f"a set has {SET_COUNT} scalars, got {len(values)}")
+    return struct.pack(f"<{SET_COUNT}d", *values)
 
 
 def set_id(values: Sequence[float]) -> int:
@@ -113,13 +120,15 @@ def set_id(values: Sequence[float]) -> int:
 
 
 def write_machine(template: Path, values: Sequence[float], out: Path) -> None:
-    """A machine file: template's, with the scalars the drives carry replaced by values; written
-    atomically (temporary file, rename)."""
+    """A machine file: template's, with the machine's scalars the drives carry replaced by the
+    set's (values; its gains have no place in a machine file); written atomically (temporary
+    file, rename)."""
     try:
         doc = json.loads(template.read_text(encoding="utf-8"))
     except (OSError, json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise ParamsError(f"{template}: cannot read it as a machine file: {exc}") from exc
-    for (name, _rule, _unit), v in zip(ENTRIES[:MACHINE_COUNT], values, strict=True):
+    machine = values[:MACHINE_COUNT]
+    for (name, _rule, _unit), v in zip(ENTRIES[:MACHINE_COUNT], machine, strict=True):
         try:
             _put(doc, name, v)
         except (KeyError, IndexError, TypeError):
@@ -209,7 +218,7 @@ class ParamClient:
         return self.read(node, 0).set_id
 
     def read_set(self, node: int) -> tuple[float, ...]:
-        return tuple(self.read(node, k).value for k in range(MACHINE_COUNT))
+        return tuple(self.read(node, k).value for k in range(SET_COUNT))
 
     def read_gains(self, node: int) -> dict[str, float]:
         return {ENTRIES[k][0]: self.read(node, k).value for k in range(MACHINE_COUNT, len(ENTRIES))}
