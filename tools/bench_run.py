@@ -1009,7 +1009,9 @@ def commissioning(out: Path, args: argparse.Namespace) -> dict[str, Any]:
     excitation at the 10 kHz cycle): the FF on/off ratio before identification, after it with
     the identified machine in the drives. Plants: mismatch.json (drives default.json, f32) and
     one the tests do not tune to (tools/gen_mismatch.py on asymmetric.json, spread 0.15,0.5;
-    q31 drives)."""
+    q31 drives); and over the bus (pm3r-hil commission in one User-mode Linux guest, or native
+    vcan: every step on the same three drive processes, the push to them running) on
+    mismatch.json, when pm3r-drive and pm3r-plant are built."""
     if args.cl_sim is None or not Path(args.cl_sim).is_file():
         return {"measured": False, "reason": "closed_loop_sim is not built"}
     folder = out / "commission"
@@ -1021,13 +1023,16 @@ def commissioning(out: Path, args: argparse.Namespace) -> dict[str, Any]:
     if run(gen, timeout=60).returncode != 0:
         raise BenchError("gen_mismatch.py failed")
     rows = []
-    for nominal, plant, variant in (
-        (DEFAULT_MACHINE, MISMATCH, "f32"),
-        (TOP / "host/params/asymmetric.json", other, "q31"),
-    ):
-        case = folder / plant.stem
+    cases = [
+        (DEFAULT_MACHINE, MISMATCH, "f32", ["--sim", str(args.cl_sim)]),
+        (TOP / "host/params/asymmetric.json", other, "q31", ["--sim", str(args.cl_sim)]),
+    ]
+    if args.drive is not None and args.drive.is_file() and args.plant is not None:
+        cases.append((DEFAULT_MACHINE, MISMATCH, "f32", ["--bus", str(args.hil_bus)]))
+    for nominal, plant, variant, loop in cases:
+        case = folder / f"{plant.stem}-{'sim' if '--sim' in loop else 'bus'}"
         cmd = [sys.executable, "-m", "pm3r_hil", "commission", "--params", str(nominal)]
-        cmd += ["--plant-params", str(plant), "--out", str(case), "--sim", str(args.cl_sim)]
+        cmd += ["--plant-params", str(plant), "--out", str(case), *loop]
         cmd += ["--duration", repr(float(args.cl_duration)), "--rate", repr(args.hil_rate)]
         cmd += ["--cycle-rate", repr(args.cl_cycle_rate), "--variant", variant]
         t0 = time.monotonic()
@@ -1043,6 +1048,7 @@ def commissioning(out: Path, args: argparse.Namespace) -> dict[str, Any]:
                 "drives": nominal.name,
                 "plant": plant.name,
                 "variant": variant,
+                "loop": rep["loop"],
                 "trajectory": rep["trajectory"],
                 "before": rep["before"]["ff_ratio"],
                 "after": rep["after"]["ff_ratio"],
@@ -1062,22 +1068,25 @@ def render_commissioning(doc: Mapping[str, Any]) -> list[str]:
     lines.append(
         "FF ratio = RMS following error with the feedforward off over with it on, per axis, "
         "whole run from rest, before and after identification (tests/bench/closed_loop_sim, "
-        f"10 kHz cycle, 1 kHz setpoints); goal after >= {c['goal']:g} on every axis."
+        "or the bus: the pushed drives measured without a restart; 10 kHz cycle, 1 kHz "
+        f"setpoints); goal after >= {c['goal']:g} on every axis."
     )
     lines.append("")
     rows = [
         [
             f"{r['drives']} ({r['variant']})",
             r["plant"],
+            r.get("loop", "closed_loop_sim"),
             ", ".join(f"{x:.1f}" for x in r["before"]),
             ", ".join(f"{x:.0f}" for x in r["after"]),
             "met" if r["met"] else "**MISSED**",
         ]
         for r in c["cases"]
     ]
-    lines += table(["drives", "plant", "before", "after", "goal"], rows)
+    lines += table(["drives", "plant", "loop", "before", "after", "goal"], rows)
     lines.append("")
-    lines.append(f"Push: {c['cases'][0]['push'] if c['cases'] else '-'}.")
+    pushes = dict.fromkeys((r.get("loop", "closed_loop_sim"), r["push"]) for r in c["cases"])
+    lines += [f"Push ({loop}): {push}." for loop, push in pushes]
     return lines
 
 

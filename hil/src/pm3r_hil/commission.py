@@ -27,8 +27,9 @@ the runs' folders, whether their checks passed and, over the bus, `set_ids`: the
 held during those runs), `identified` (the machine file), `push` (`method`, `set_id`, `held`),
 `drives`, `goal` and `goal_met` (every axis' ff_ratio after at least the goal).
 
-Where the loop runs: over the bus on native vcan (vcan0 the drives' bus, vcan1 the plant's; in
-the User-mode Linux guest run the whole command there: pm3r-hil vm -- ...), or, with --sim,
+Where the loop runs: over the bus on native vcan (vcan0 the drives' bus, vcan1 the plant's), or,
+without it (--bus auto) or with --bus vm, the whole command again inside one User-mode Linux
+guest (pm3r_hil.bus), DIR shared; or, with --sim,
 tests/bench/closed_loop_sim (the same drive application and plant core without CAN; its drives
 take the file, there is no bus to push over). Exit status: 0 the sequence ran and met the goal,
 1 it ran and missed it (or a run's checks failed), 2 bad command line, 3 a step could not be
@@ -159,6 +160,7 @@ def identify(loop: Loop, nominal: Path, args: argparse.Namespace) -> Path:
     cmd += ["--report", str(loop.out / "ident-report.json"), "--work", str(loop.out / "ident")]
     cmd += ["--duration", f"{args.ident_duration:g}", "--harmonics", str(args.harmonics)]
     cmd += ["--evaluations", str(args.evaluations), "--cycle-rate", f"{loop.cycle_rate_hz:g}"]
+    cmd += ["--variant", loop.variant]
     if loop.sim is not None:
         cmd += ["--sim", loop.sim]
     else:
@@ -325,6 +327,9 @@ def commission(args: argparse.Namespace) -> int:
     if args.sim is not None and args.attach:
         log.error("--attach is for drives on a bus; --sim has none")
         return 2
+    guest = _in_guest(args, out)
+    if guest is not None:
+        return guest
     drives_doc: dict[str, object] | None = None
     try:
         if args.sim is None:
@@ -366,6 +371,67 @@ def commission(args: argparse.Namespace) -> int:
     print(format_report(report))
     passed = bool(before["checks_passed"]) and bool(after["checks_passed"])
     return 0 if met and passed else EXIT_MISSED
+
+
+# Seconds of guest time per control cycle of the sequence's runs, generously (about 1 ms
+# measured in the guest at load average 9, docs/closed_loop.md), and for the rest (boot,
+# identification's design and fit).
+GUEST_S_PER_CYCLE: Final = 6e-3
+GUEST_SETUP_S: Final = 600.0
+
+
+def _in_guest(args: argparse.Namespace, out: Path) -> int | None:
+    """Over the bus without native vcan (--bus auto) or with --bus vm: the whole command again
+    inside one User-mode Linux guest (drives that outlive each run cannot be in a guest of
+    their own per run), with --bus native and DIR shared; its exit status. None: run here."""
+    from pm3r_hil.bus import (  # noqa: PLC0415
+        BusError,
+        VmJob,
+        find_vm,
+        in_vm,
+        no_bus_message,
+        project_env,
+        provision_native,
+        run_in_vm,
+    )
+    from pm3r_hil.logs import verbosity_argv  # noqa: PLC0415
+
+    if args.sim is not None or args.bus == "native" or in_vm():
+        return None
+    if args.bus == "auto":
+        verdicts = [provision_native(c) for c in ("vcan0", "vcan1")]
+        if all(v.usable for v in verdicts):
+            return None
+    if args.attach:
+        log.error("--attach: the drives run here, where there is no native vcan; --bus native")
+        return 2
+    setup, missing = find_vm()
+    if setup is None:
+        log.error("%s", no_bus_message("vcan0", provision_native("vcan0"), missing))
+        return EXIT_CANNOT
+    argv = [sys.executable, "-m", "pm3r_hil", "commission", "--bus", "native"]
+    for option in ("params", "plant_params"):
+        argv += [f"--{option.replace('_', '-')}", str(Path(getattr(args, option)).absolute())]
+    argv += ["--out", str(out), "--trajectory", args.trajectory, "--variant", args.variant]
+    for option in ("from_rest", "rate", "duration", "cycle_rate", "ident_duration", "goal"):
+        argv += [f"--{option.replace('_', '-')}", repr(float(getattr(args, option)))]
+    argv += ["--harmonics", str(args.harmonics), "--evaluations", str(args.evaluations)]
+    argv += verbosity_argv(args.verbose, args.quiet)
+    cycles = (4.0 * args.duration + args.ident_duration) * args.cycle_rate
+    job = VmJob(
+        argv,
+        channel="vcan0",
+        extra_channels=["vcan1"],
+        rwdirs=[out],
+        timeout_s=GUEST_SETUP_S + GUEST_S_PER_CYCLE * cycles,
+        env=project_env(),
+    )
+    log.info("no native vcan: the sequence runs inside a User-mode Linux guest")
+    try:
+        return run_in_vm(setup, job)
+    except BusError as exc:
+        log.error("%s", exc)
+        return EXIT_CANNOT
 
 
 def _bus_drives(loop: Loop, attached: bool) -> BusDrives:
@@ -433,6 +499,13 @@ def add_commission_parser(commands: argparse._SubParsersAction[argparse.Argument
         action="store_true",
         help="the drives are running already (closed loop, lockstep, at --cycle-rate, on "
         "NOMINAL): every step runs on them",
+    )
+    cm.add_argument(
+        "--bus",
+        choices=("auto", "native", "vm"),
+        default="auto",
+        help="over the bus: native vcan, or the whole sequence in one User-mode Linux guest "
+        "(auto: native where usable)",
     )
     add_bounded(cm, "--ident-duration", B, "excitation period, s (5)", default=5.0)
     add_bounded(cm, "--harmonics", B, "excitation harmonics per axis (5)", default=5)

@@ -433,6 +433,7 @@ def run_excitation(  # noqa: PLR0913
     evaluations: int,
     cycle_rate: float,
     attach: bool = False,
+    variant: str = "f32",
 ) -> Path:
     """Excitation designed and run in closed loop; returns the run's folder (servo.csv in it).
     attach: on closed-loop drives already running at cycle_rate (pm3r-hil run --attach)."""
@@ -449,7 +450,7 @@ def run_excitation(  # noqa: PLR0913
     run.mkdir(exist_ok=True)
     # The same machines, trajectory and control cycle for either loop.
     loop = ["--params", str(nominal_path), "--plant-params", str(plant_path)]
-    loop += ["--trajectory", str(traj), "--cycle-rate", f"{cycle_rate:g}"]
+    loop += ["--trajectory", str(traj), "--cycle-rate", f"{cycle_rate:g}", "--variant", variant]
     if sim is not None:
         cmd = [sim, *loop, "--servo-log", str(run / "servo.csv")]
     else:
@@ -563,6 +564,12 @@ def build_parser(fit_only: bool) -> argparse.ArgumentParser:
         add_bounded(ap, "--harmonics", IDENT_BOUNDS, "excitation harmonics per axis", default=5)
         ap.add_argument("--sim", help="closed_loop_sim program instead of pm3r-hil run")
         ap.add_argument(
+            "--variant",
+            choices=("f32", "q31"),
+            default="f32",
+            help="the drives' core for the excitation's run (f32)",
+        )
+        ap.add_argument(
             "--attach",
             action="store_true",
             help="run the excitation on closed-loop drives already running at --cycle-rate "
@@ -609,6 +616,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 evaluations=args.evaluations,
                 cycle_rate=args.cycle_rate or (10000.0 if args.sim else 2000.0),
                 attach=args.attach,
+                variant=args.variant,
             )
         result = fit_log(
             ref,
