@@ -384,30 +384,21 @@ def _in_guest(args: argparse.Namespace, out: Path) -> int | None:
     """Over the bus without native vcan (--bus auto) or with --bus vm: the whole command again
     inside one User-mode Linux guest (drives that outlive each run cannot be in a guest of
     their own per run), with --bus native and DIR shared; its exit status. None: run here."""
-    from pm3r_hil.bus import (  # noqa: PLC0415
-        BusError,
-        VmJob,
-        find_vm,
-        in_vm,
-        no_bus_message,
-        project_env,
-        provision_native,
-        run_in_vm,
-    )
+    from pm3r_hil import bus  # noqa: PLC0415
     from pm3r_hil.logs import verbosity_argv  # noqa: PLC0415
 
-    if args.sim is not None or args.bus == "native" or in_vm():
+    if args.sim is not None or args.bus == "native" or bus.in_vm():
         return None
     if args.bus == "auto":
-        verdicts = [provision_native(c) for c in ("vcan0", "vcan1")]
+        verdicts = [bus.provision_native(c) for c in ("vcan0", "vcan1")]
         if all(v.usable for v in verdicts):
             return None
     if args.attach:
         log.error("--attach: the drives run here, where there is no native vcan; --bus native")
         return 2
-    setup, missing = find_vm()
+    setup, missing = bus.find_vm()
     if setup is None:
-        log.error("%s", no_bus_message("vcan0", provision_native("vcan0"), missing))
+        log.error("%s", bus.no_bus_message("vcan0", bus.provision_native("vcan0"), missing))
         return EXIT_CANNOT
     argv = [sys.executable, "-m", "pm3r_hil", "commission", "--bus", "native"]
     for option in ("params", "plant_params"):
@@ -418,18 +409,18 @@ def _in_guest(args: argparse.Namespace, out: Path) -> int | None:
     argv += ["--harmonics", str(args.harmonics), "--evaluations", str(args.evaluations)]
     argv += verbosity_argv(args.verbose, args.quiet)
     cycles = (4.0 * args.duration + args.ident_duration) * args.cycle_rate
-    job = VmJob(
+    job = bus.VmJob(
         argv,
         channel="vcan0",
         extra_channels=["vcan1"],
         rwdirs=[out],
         timeout_s=GUEST_SETUP_S + GUEST_S_PER_CYCLE * cycles,
-        env=project_env(),
+        env=bus.project_env(),
     )
     log.info("no native vcan: the sequence runs inside a User-mode Linux guest")
     try:
-        return run_in_vm(setup, job)
-    except BusError as exc:
+        return bus.run_in_vm(setup, job)
+    except bus.BusError as exc:
         log.error("%s", exc)
         return EXIT_CANNOT
 
@@ -500,13 +491,8 @@ def add_commission_parser(commands: argparse._SubParsersAction[argparse.Argument
         help="the drives are running already (closed loop, lockstep, at --cycle-rate, on "
         "NOMINAL): every step runs on them",
     )
-    cm.add_argument(
-        "--bus",
-        choices=("auto", "native", "vm"),
-        default="auto",
-        help="over the bus: native vcan, or the whole sequence in one User-mode Linux guest "
-        "(auto: native where usable)",
-    )
+    where = "native vcan, or the whole sequence in one User-mode Linux guest (auto: either)"
+    cm.add_argument("--bus", choices=("auto", "native", "vm"), default="auto", help=where)
     add_bounded(cm, "--ident-duration", B, "excitation period, s (5)", default=5.0)
     add_bounded(cm, "--harmonics", B, "excitation harmonics per axis (5)", default=5)
     add_bounded(cm, "--evaluations", B, "excitation design budget (3000)", default=3000)

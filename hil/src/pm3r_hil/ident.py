@@ -564,10 +564,7 @@ def build_parser(fit_only: bool) -> argparse.ArgumentParser:
         add_bounded(ap, "--harmonics", IDENT_BOUNDS, "excitation harmonics per axis", default=5)
         ap.add_argument("--sim", help="closed_loop_sim program instead of pm3r-hil run")
         ap.add_argument(
-            "--variant",
-            choices=("f32", "q31"),
-            default="f32",
-            help="the drives' core for the excitation's run (f32)",
+            "--variant", choices=("f32", "q31"), default="f32", help="the excitation run's core"
         )
         ap.add_argument(
             "--attach",
