@@ -1005,13 +1005,13 @@ COMMISSION_GOAL: Final = 1.0 / CLOSED_LOOP.ratio_identified
 
 
 def commissioning(out: Path, args: argparse.Namespace) -> dict[str, Any]:
-    """`pm3r-hil commission` on closed_loop_sim, in full (2 s measuring runs from rest, the 5 s
-    excitation at the 10 kHz cycle): the FF on/off ratio before identification, after it with
-    the identified machine in the drives. Plants: mismatch.json (drives default.json, f32) and
-    one the tests do not tune to (tools/gen_mismatch.py on asymmetric.json, spread 0.15,0.5;
-    q31 drives); and over the bus (pm3r-hil commission in one User-mode Linux guest, or native
-    vcan: every step on the same three drive processes, the push to them running) on
-    mismatch.json, when pm3r-drive and pm3r-plant are built."""
+    """`pm3r-hil commission` on closed_loop_sim, in full (--cl-duration measuring runs from rest,
+    1 s in make bench, the 5 s excitation at the 10 kHz cycle): the FF on/off ratio before
+    identification, after it with the identified machine in the drives. Plants: mismatch.json
+    (drives default.json, f32) and one the tests do not tune to (tools/gen_mismatch.py on
+    asymmetric.json, spread 0.15,0.5; q31 drives); and over the bus (pm3r-hil commission in
+    one User-mode Linux guest, or native vcan: every step on the same three drive processes,
+    the push to them running) on mismatch.json, when pm3r-drive and pm3r-plant are built."""
     if args.cl_sim is None or not Path(args.cl_sim).is_file():
         return {"measured": False, "reason": "closed_loop_sim is not built"}
     folder = out / "commission"
