@@ -16,6 +16,7 @@
 
 #include "params_f32.h"
 #include "pm3r/pm3r_core_f32.h"
+#include "vec_case.h"
 #include "vectors.h"
 
 /* Sampling rate of the trajectories: 1 kHz, a drive's feedforward rate, fine enough to pass
@@ -57,60 +58,25 @@ static int teardown(void **state)
     return 0;
 }
 
-/* Runs both paths over the set and feeds both comparators. */
-static void run_set(const pm3r_instance_f32 *S, const pm3r_vec_set *set, pm3r_vec_cmp *full,
-                    pm3r_vec_cmp *fast)
+/* Both paths of the float core on one vector record (vec_case.h). */
+static void step(const void *core, const void *input, int has_wrench, void *output)
 {
-    for (size_t k = 0; k < set->n; ++k) {
-        pm3r_setpoint_f32 sp;
-        pm3r_wrench_f32 w;
-        pm3r_input_f32_from_ref(&set->in[k], &sp, &w);
-        const pm3r_wrench_f32 *ext = set->has_wrench ? &w : NULL;
-        pm3r_ff_full_f32 of;
-        pm3r_ff_f32 os;
-        pm3r_vec_result rf, rs;
-        const pm3r_status sf = pm3r_ff_step_full_f32(S, &sp, ext, &of);
-        const pm3r_status ss = pm3r_ff_step_f32(S, &sp, ext, &os);
-        if (sf == PM3R_OK) {
-            pm3r_result_from_full_f32(&of, &rf);
-        }
-        if (ss == PM3R_OK) {
-            pm3r_result_from_fast_f32(&os, &rs);
-        }
-        pm3r_vec_cmp_step(full, k, (int)sf, sf == PM3R_OK ? &rf : NULL);
-        pm3r_vec_cmp_step(fast, k, (int)ss, ss == PM3R_OK ? &rs : NULL);
-    }
+    const pm3r_vec_input_f32 *in = input;
+    pm3r_vec_output_f32 *out = output;
+    const pm3r_wrench_f32 *ext = has_wrench ? &in->wrench : NULL;
+    out->status_full = pm3r_ff_step_full_f32(core, &in->setpoint, ext, &out->full);
+    out->status_fast = pm3r_ff_step_f32(core, &in->setpoint, ext, &out->fast);
 }
+
+static const pm3r_vec_variant variant = {
+    .tol = &pm3r_vec_tol_f32, .input_size = sizeof(pm3r_vec_input_f32),
+    .output_size = sizeof(pm3r_vec_output_f32), .to_input = pm3r_vec_to_input_f32,
+    .step = step, .from_output = pm3r_vec_from_output_f32,
+};
 
 static void check_trajectory(const fixture *fx, const char *name, const pm3r_vec_wrench *w)
 {
-    pm3r_vec_set set;
-    const int rc = pm3r_vec_build(&fx->ref, name, RATE_HZ, w, &set);
-    assert_int_equal(rc, 0);
-    assert_true(set.n > 100);
-    pm3r_vec_cmp full, fast;
-    pm3r_vec_cmp_init(&full, &set, &pm3r_vec_tol_f32, 1, "f32 full path");
-    pm3r_vec_cmp_init(&fast, &set, &pm3r_vec_tol_f32, 0, "f32 fast path");
-    run_set(&fx->S, &set, &full, &fast);
-    const int full_ok = pm3r_vec_cmp_print(&full, stdout);
-    const int fast_ok = pm3r_vec_cmp_print(&fast, stdout);
-    /* every step judged or skipped within a band; at least most of them accepted and compared */
-    assert_int_equal(full.steps, set.n);
-    assert_true(full.accepted + full.refused + full.skipped == set.n);
-    assert_true(full.accepted > set.n / 2);
-    if (strcmp(name, "singularity_approach") == 0) {
-        /* the reason this trajectory exists: the guard must have tripped where the reference
-         * says, and the comparison above holds the float core to the same steps */
-        size_t ref_refusals = 0;
-        for (size_t k = 0; k < set.n; ++k) {
-            ref_refusals += set.expect[k] == PM3R_REF_ERR_DIRECT_SINGULAR;
-        }
-        assert_true(ref_refusals > 0);
-        assert_true(full.refused > 0 && fast.refused > 0);
-    }
-    pm3r_vec_free(&set);
-    assert_true(full_ok);
-    assert_true(fast_ok);
+    pm3r_vec_check_trajectory(&variant, &fx->S, &fx->ref, name, RATE_HZ, w);
 }
 
 static void test_every_builtin_trajectory(void **state)
@@ -145,30 +111,10 @@ static size_t run_files(const char *params_path, const char *inputs_path,
                         const char *outputs_path)
 {
     pm3r_params_f32 p;
-    FILE *f = fopen(params_path, "rb");
-    assert_non_null(f);
-    assert_int_equal(fread(&p, 1, sizeof p, f), sizeof p);
-    assert_int_equal(fgetc(f), EOF);
-    fclose(f);
+    pm3r_vec_read_exact(params_path, &p, sizeof p);
     pm3r_instance_f32 S;
     assert_int_equal(pm3r_init_f32(&S, &p), PM3R_OK);
-    FILE *fi = fopen(inputs_path, "rb");
-    FILE *fo = fopen(outputs_path, "wb");
-    assert_non_null(fi);
-    assert_non_null(fo);
-    size_t records = 0;
-    pm3r_vec_input_f32 rin;
-    while (fread(&rin, 1, sizeof rin, fi) == sizeof rin) {
-        pm3r_vec_output_f32 rout;
-        memset(&rout, 0, sizeof rout);
-        rout.status_full = pm3r_ff_step_full_f32(&S, &rin.setpoint, &rin.wrench, &rout.full);
-        rout.status_fast = pm3r_ff_step_f32(&S, &rin.setpoint, &rin.wrench, &rout.fast);
-        assert_int_equal(fwrite(&rout, 1, sizeof rout, fo), sizeof rout);
-        ++records;
-    }
-    fclose(fi);
-    assert_int_equal(fclose(fo), 0);
-    return records;
+    return pm3r_vec_run_records(&variant, &S, inputs_path, outputs_path);
 }
 
 static void test_vector_files_round_trip(void **state)

@@ -20,6 +20,7 @@
 
 #include "params_q31.h"
 #include "pm3r/pm3r_core_q31.h"
+#include "vec_case.h"
 #include "vectors.h"
 
 /* 1 kHz, a drive's feedforward rate, as for the float core. */
@@ -58,59 +59,25 @@ static int teardown(void **state)
     return 0;
 }
 
-/* Runs both paths over the set and feeds both comparators. */
-static void run_set(const pm3r_instance_q31 *S, const pm3r_vec_set *set, pm3r_vec_cmp *full,
-                    pm3r_vec_cmp *fast)
+/* Both paths of the fixed-point core on one vector record (vec_case.h). */
+static void step(const void *core, const void *input, int has_wrench, void *output)
 {
-    for (size_t k = 0; k < set->n; ++k) {
-        pm3r_vec_input_q31 rec;
-        if (pm3r_vec_to_input_q31(&set->in[k], set->has_wrench, &rec, NULL) != 0) {
-            fail_msg("%s step %zu: an input does not fit its Q format", set->name, k);
-        }
-        const pm3r_wrench_q31 *ext = set->has_wrench ? &rec.wrench : NULL;
-        pm3r_ff_full_q31 of;
-        pm3r_ff_q31 os;
-        pm3r_vec_result rf, rs;
-        const pm3r_status sf = pm3r_ff_step_full_q31(S, &rec.setpoint, ext, &of);
-        const pm3r_status ss = pm3r_ff_step_q31(S, &rec.setpoint, ext, &os);
-        if (sf == PM3R_OK) {
-            pm3r_result_from_full_q31(&of, &rf);
-        }
-        if (ss == PM3R_OK) {
-            pm3r_result_from_fast_q31(&os, &rs);
-        }
-        pm3r_vec_cmp_step(full, k, (int)sf, sf == PM3R_OK ? &rf : NULL);
-        pm3r_vec_cmp_step(fast, k, (int)ss, ss == PM3R_OK ? &rs : NULL);
-    }
+    const pm3r_vec_input_q31 *in = input;
+    pm3r_vec_output_q31 *out = output;
+    const pm3r_wrench_q31 *ext = has_wrench ? &in->wrench : NULL;
+    out->status_full = pm3r_ff_step_full_q31(core, &in->setpoint, ext, &out->full);
+    out->status_fast = pm3r_ff_step_q31(core, &in->setpoint, ext, &out->fast);
 }
+
+static const pm3r_vec_variant variant = {
+    .tol = &pm3r_vec_tol_q31, .input_size = sizeof(pm3r_vec_input_q31),
+    .output_size = sizeof(pm3r_vec_output_q31), .to_input = pm3r_vec_to_input_q31,
+    .step = step, .from_output = pm3r_vec_from_output_q31,
+};
 
 static void check_trajectory(const fixture *fx, const char *name, const pm3r_vec_wrench *w)
 {
-    pm3r_vec_set set;
-    const int rc = pm3r_vec_build(&fx->ref, name, RATE_HZ, w, &set);
-    assert_int_equal(rc, 0);
-    assert_true(set.n > 100);
-    pm3r_vec_cmp full, fast;
-    pm3r_vec_cmp_init(&full, &set, &pm3r_vec_tol_q31, 1, "q31 full path");
-    pm3r_vec_cmp_init(&fast, &set, &pm3r_vec_tol_q31, 0, "q31 fast path");
-    run_set(&fx->S, &set, &full, &fast);
-    const int full_ok = pm3r_vec_cmp_print(&full, stdout);
-    const int fast_ok = pm3r_vec_cmp_print(&fast, stdout);
-    assert_int_equal(full.steps, set.n);
-    assert_true(full.accepted + full.refused + full.skipped == set.n);
-    assert_true(full.accepted > set.n / 2);
-    if (strcmp(name, "singularity_approach") == 0) {
-        /* the guard must trip where the reference says */
-        size_t ref_refusals = 0;
-        for (size_t k = 0; k < set.n; ++k) {
-            ref_refusals += set.expect[k] == PM3R_REF_ERR_DIRECT_SINGULAR;
-        }
-        assert_true(ref_refusals > 0);
-        assert_true(full.refused > 0 && fast.refused > 0);
-    }
-    pm3r_vec_free(&set);
-    assert_true(full_ok);
-    assert_true(fast_ok);
+    pm3r_vec_check_trajectory(&variant, &fx->S, &fx->ref, name, RATE_HZ, w);
 }
 
 static void test_every_builtin_trajectory(void **state)
@@ -151,30 +118,10 @@ static size_t run_files(const char *params_path, const char *inputs_path,
                         const char *outputs_path)
 {
     pm3r_params_q31 p;
-    FILE *f = fopen(params_path, "rb");
-    assert_non_null(f);
-    assert_int_equal(fread(&p, 1, sizeof p, f), sizeof p);
-    assert_int_equal(fgetc(f), EOF);
-    fclose(f);
+    pm3r_vec_read_exact(params_path, &p, sizeof p);
     pm3r_instance_q31 S;
     assert_int_equal(pm3r_init_q31(&S, &p), PM3R_OK);
-    FILE *fi = fopen(inputs_path, "rb");
-    FILE *fo = fopen(outputs_path, "wb");
-    assert_non_null(fi);
-    assert_non_null(fo);
-    size_t records = 0;
-    pm3r_vec_input_q31 rin;
-    while (fread(&rin, 1, sizeof rin, fi) == sizeof rin) {
-        pm3r_vec_output_q31 rout;
-        memset(&rout, 0, sizeof rout);
-        rout.status_full = pm3r_ff_step_full_q31(&S, &rin.setpoint, &rin.wrench, &rout.full);
-        rout.status_fast = pm3r_ff_step_q31(&S, &rin.setpoint, &rin.wrench, &rout.fast);
-        assert_int_equal(fwrite(&rout, 1, sizeof rout, fo), sizeof rout);
-        ++records;
-    }
-    fclose(fi);
-    assert_int_equal(fclose(fo), 0);
-    return records;
+    return pm3r_vec_run_records(&variant, &S, inputs_path, outputs_path);
 }
 
 static void test_vector_files_round_trip(void **state)
