@@ -19,6 +19,7 @@
 
 #include <cmocka.h>
 
+#include "check.h"
 #include "pm3r/pm3r_core_f32.h"
 /* The core's internal sine/cosine, tested for accuracy on its own (it is static inline). */
 #include "../../firmware/src/core/pm3r_math_f32.h"
@@ -93,14 +94,6 @@ static pm3r_instance_f32 instance(const pm3r_params_f32 *p)
     return S;
 }
 
-static void assert_close(double got, double want, double tol, const char *what)
-{
-    if (!(fabs(got - want) <= tol)) {
-        fail_msg("%s: got %.10g, want %.10g (|diff| %.3g > %.3g)", what, got, want,
-                 fabs(got - want), tol);
-    }
-}
-
 static pm3r_setpoint_f32 at_rest(double px, double py, double pz)
 {
     pm3r_setpoint_f32 sp;
@@ -137,12 +130,12 @@ static void test_home_pose(void **state)
     const double alpha = 0.12 * sqrt(0.06);
     const double direct = alpha * alpha * 0.006 * (3.0 * sqrt(3.0) / 2.0) / pow(0.12 * 0.25, 3);
     for (int i = 0; i < 3; ++i) {
-        assert_close((double)k.q[i], 0.30 - sqrt(0.06), kTolQ, "home q");
+        check_close((double)k.q[i], 0.30 - sqrt(0.06), kTolQ, "home q");
         assert_true(fabsf(k.qd[i]) == 0.0f && fabsf(k.qdd[i]) == 0.0f && fabsf(k.qddd[i]) == 0.0f);
     }
     /* indices: float rounding of a few 1e-7 relative */
-    assert_close((double)k.inverse_index, sqrt(0.06) / 0.25, 1e-6, "home inverse index");
-    assert_close((double)k.direct_index, direct, 1e-5, "home direct index");
+    check_close((double)k.inverse_index, sqrt(0.06) / 0.25, 1e-6, "home inverse index");
+    check_close((double)k.direct_index, direct, 1e-5, "home direct index");
 }
 
 /* The radial layout (docs/model.md) at home: s = h + a - b - d = (-0.05 n, 0.30), so
@@ -174,10 +167,10 @@ static void check_yaw(const pm3r_params_f32 *p, double c_n, double c_t, double p
                       - 2.0 * 0.12 * (c_n * cos(psi) + c_t * sin(psi));
     const double q = 0.30 - sqrt(0.25 * 0.25 - sxy2);
     for (int i = 0; i < 3; ++i) {
-        assert_close((double)k.q[i], q, kTolQ, "pure yaw q");
+        check_close((double)k.q[i], q, kTolQ, "pure yaw q");
     }
-    assert_close((double)k.q[1], (double)k.q[0], kTolQ, "pure yaw: chains alike");
-    assert_close((double)k.q[2], (double)k.q[0], kTolQ, "pure yaw: chains alike");
+    check_close((double)k.q[1], (double)k.q[0], kTolQ, "pure yaw: chains alike");
+    check_close((double)k.q[2], (double)k.q[0], kTolQ, "pure yaw: chains alike");
 }
 
 static void test_pure_yaw(void **state)
@@ -225,15 +218,15 @@ static void check_static(const pm3r_instance_f32 *S, double px, double py, doubl
     assert_int_equal(pm3r_ff_step_full_f32(S, &sp, NULL, &o), PM3R_OK);
     assert_int_equal(pm3r_ff_step_f32(S, &sp, NULL, &f), PM3R_OK);
     for (int i = 0; i < 3; ++i) {
-        assert_close((double)o.tau[i], tau, tol, "static tau");
-        assert_close((double)f.tau[i], tau, tol, "static tau, fast path");
-        assert_close((double)o.tau_cause[PM3R_CAUSE_GRAV][i], tau, tol, "static: gravity part");
+        check_close((double)o.tau[i], tau, tol, "static tau");
+        check_close((double)f.tau[i], tau, tol, "static tau, fast path");
+        check_close((double)o.tau_cause[PM3R_CAUSE_GRAV][i], tau, tol, "static: gravity part");
         /* no rate, no acceleration, no wrench: those parts vanish exactly */
         assert_true(fabsf(o.tau_cause[PM3R_CAUSE_ACC][i]) == 0.0f);
         assert_true(fabsf(o.tau_cause[PM3R_CAUSE_VEL][i]) == 0.0f);
         assert_true(fabsf(o.tau_cause[PM3R_CAUSE_EXT][i]) == 0.0f);
-        assert_close((double)o.tau_body[PM3R_BODY_STRUT][i], tau_strut, tol, "static: strut");
-        assert_close((double)o.tau_body[PM3R_BODY_SLIDER][i], tau_slider, tol, "static: slider");
+        check_close((double)o.tau_body[PM3R_BODY_STRUT][i], tau_strut, tol, "static: strut");
+        check_close((double)o.tau_body[PM3R_BODY_SLIDER][i], tau_slider, tol, "static: slider");
         assert_true(fabsf(o.tau_body[PM3R_BODY_PLATFORM][i]) == 0.0f);
         assert_true(fabsf(o.tau_body[PM3R_BODY_SCREW][i]) == 0.0f);
         assert_true(fabsf(o.tau_body[PM3R_BODY_ROTOR][i]) == 0.0f);
@@ -295,16 +288,16 @@ static void test_parts_sum_to_total(void **state)
         for (int b = 0; b < PM3R_NUM_BODIES; ++b) {
             assert_true(fabsf(o.tau_body[b][i]) > 1e-6f);
         }
-        assert_close(sc, (double)o.tau[i], 1e-6 * mc, "sum by cause");
-        assert_close(sb, (double)o.tau[i], 1e-6 * mb, "sum by body");
+        check_close(sc, (double)o.tau[i], 1e-6 * mc, "sum by cause");
+        check_close(sb, (double)o.tau[i], 1e-6 * mb, "sum by body");
         assert_true(o.tau_cause[PM3R_CAUSE_EXT][i] == o.tau_body[PM3R_BODY_EXT][i]);
-        assert_close((double)f.tau[i], (double)o.tau[i], 1e-6 * mb, "fast path tau");
+        check_close((double)f.tau[i], (double)o.tau[i], 1e-6 * mb, "fast path tau");
         const double dtheta = 2.0 * kPi / kLead * (double)o.kin.qd[i];
         const double p_full = (double)o.tau[i] * dtheta, p_fast = (double)f.tau[i] * dtheta;
-        assert_close((double)o.power[i], p_full, 1e-6 * fabs(p_full), "power");
-        assert_close((double)f.power[i], p_fast, 1e-6 * fabs(p_fast), "fast power");
-        assert_close(pc, (double)o.power[i], 1e-6 * mp, "power by cause");
-        assert_close(pb, (double)o.power[i], 1e-6 * mp * 2.0, "power by body");
+        check_close((double)o.power[i], p_full, 1e-6 * fabs(p_full), "power");
+        check_close((double)f.power[i], p_fast, 1e-6 * fabs(p_fast), "fast power");
+        check_close(pc, (double)o.power[i], 1e-6 * mp, "power by cause");
+        check_close(pb, (double)o.power[i], 1e-6 * mp * 2.0, "power by body");
         /* the two paths run the same kinematics, operation for operation */
         assert_true(o.kin.q[i] == f.kin.q[i] && o.kin.qd[i] == f.kin.qd[i]);
         assert_true(o.kin.qdd[i] == f.kin.qdd[i] && o.kin.qddd[i] == f.kin.qddd[i]);
@@ -363,9 +356,9 @@ static void test_finite_differences(void **state)
         c = k[2];
         for (int i = 0; i < 3; ++i) {
 #define D1(f) (((double)k[0].f[i] - 8.0 * (double)k[1].f[i] + 8.0 * (double)k[3].f[i] - (double)k[4].f[i]) / (12.0 * h))
-            assert_close(D1(q), (double)c.qd[i], 2e-5, "d/dt q vs qd");
-            assert_close(D1(qd), (double)c.qdd[i], 2e-5, "d/dt qd vs qdd");
-            assert_close(D1(qdd), (double)c.qddd[i], 1e-4, "d/dt qdd vs qddd");
+            check_close(D1(q), (double)c.qd[i], 2e-5, "d/dt q vs qd");
+            check_close(D1(qd), (double)c.qdd[i], 2e-5, "d/dt qd vs qdd");
+            check_close(D1(qdd), (double)c.qddd[i], 1e-4, "d/dt qdd vs qddd");
 #undef D1
             peak_qddd = fmax(peak_qddd, fabs((double)c.qddd[i]));
         }
@@ -379,7 +372,7 @@ static void test_finite_differences(void **state)
             const double d2 = (-(double)kk[0].q[i] + 16.0 * (double)kk[1].q[i]
                                - 30.0 * (double)kk[2].q[i] + 16.0 * (double)kk[3].q[i]
                                - (double)kk[4].q[i]) / (12.0 * h2 * h2);
-            assert_close(d2, (double)kk[2].qdd[i], 2e-3, "d2/dt2 q vs qdd");
+            check_close(d2, (double)kk[2].qdd[i], 2e-3, "d2/dt2 q vs qdd");
         }
     }
     /* the motion is not trivially slow: the third derivative is well above its bound */
@@ -573,13 +566,8 @@ static void expect_refusal(const pm3r_instance_f32 *S, const pm3r_setpoint_f32 *
     const pm3r_status s_full = pm3r_ff_step_full_f32(S, sp, ext, &o.full);
     const pm3r_status s_fast = pm3r_ff_step_f32(S, sp, ext, &o.fast);
     const pm3r_status s_ik = ext == NULL ? pm3r_ik_step_f32(S, sp, &o.kin) : want;
-    if (s_full != want || s_fast != want || s_ik != want) {
-        fail_msg("%s: statuses full %d fast %d ik %d, want %d (%s)", what, (int)s_full,
-                 (int)s_fast, (int)s_ik, (int)want, pm3r_status_str(want));
-    }
-    if (memcmp(&o, &blank, sizeof o) != 0) {
-        fail_msg("%s: an output was written on refusal", what);
-    }
+    check_refused(what, (int)want, (int)s_full, (int)s_fast, (int)s_ik, &o, &blank,
+                  sizeof o);
 }
 
 /* All three accept. */

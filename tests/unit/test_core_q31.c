@@ -17,6 +17,7 @@
 
 #include <cmocka.h>
 
+#include "check.h"
 #include "params_q31.h"
 #include "pm3r/pm3r_core_q31.h"
 /* the core's internal arithmetic, tested directly */
@@ -73,14 +74,6 @@ static int32_t q_of(double v, int frac)
         fail_msg("%g does not fit Q%d", v, frac);
     }
     return raw;
-}
-
-static void assert_close(double got, double want, double tol, const char *what)
-{
-    if (!(fabs(got - want) <= tol)) {
-        fail_msg("%s: got %.12g, want %.12g (|diff| %.3g > %.3g)", what, got, want,
-                 fabs(got - want), tol);
-    }
 }
 
 static pm3r_setpoint_q31 setpoint_phi(double px, double py, double pz)
@@ -142,8 +135,8 @@ static void test_sincos(void **state)
     for (size_t n = 0; n < sizeof hand / sizeof hand[0]; ++n) {
         pm3r_sincos_q31(q_of(hand[n][0], PM3R_QF_ANGLE), &s, &c);
         /* the angle's own rounding (<= 2^-30 rad) moves sin and cos by < 1 LSB more */
-        assert_close(s, hand[n][1] * one, 4.0, "sin at a hand value");
-        assert_close(c, hand[n][2] * one, 4.0, "cos at a hand value");
+        check_close(s, hand[n][1] * one, 4.0, "sin at a hand value");
+        check_close(c, hand[n][2] * one, 4.0, "cos at a hand value");
     }
     double worst = 0.0;
     for (int64_t raw = INT32_MIN; raw <= INT32_MAX; raw += 1 << 14) {
@@ -186,7 +179,7 @@ static void test_isqrt(void **state)
     assert_int_equal(pm3r_isqrt_u64(4), 2);
     assert_int_equal(pm3r_isqrt_u64(UINT64_MAX), 0xFFFFFFFFu); /* (2^32 - 1)^2 < 2^64 - 1 */
     /* 0.06 m^2 in Q56 gives sqrt(0.06) m in Q28: the default machine's home u.e */
-    assert_close((double)pm3r_isqrt_u64((uint64_t)llround(ldexp(0.06, 56))),
+    check_close((double)pm3r_isqrt_u64((uint64_t)llround(ldexp(0.06, 56))),
                  sqrt(0.06) * ldexp(1.0, 28), 1.0, "sqrt(0.06)");
     uint64_t x = 0x9E3779B97F4A7C15u;
     for (int n = 0; n < 200000; ++n) {
@@ -247,7 +240,7 @@ static void test_recip(void **state)
     assert_int_equal(one.m, 1u << 31); /* 1/1 = 2^31 2^-31 */
     assert_int_equal(one.e, 31);
     const pm3r_scale_q31 three = pm3r_recip_u32(3); /* 1/3 = floor(2^62/(3 2^30)) 2^-62 ... */
-    assert_close(ldexp((double)three.m, -three.e), 1.0 / 3.0, ldexp(1.0, -three.e), "1/3");
+    check_close(ldexp((double)three.m, -three.e), 1.0 / 3.0, ldexp(1.0, -three.e), "1/3");
     check_recip(UINT32_MAX);
     check_recip(1u << 31);
     check_recip((1u << 31) + 1u);
@@ -387,7 +380,7 @@ static void test_recip_fixed(void **state)
     (void)state;
     uint32_t ovf = 0u;
     assert_int_equal(pm3r_recip_q_chk(1u << 28, 28, 24, &ovf), 1 << 24);
-    assert_close(pm3r_recip_q_chk((uint32_t)q_of(0.245, 28), 28, 24, &ovf),
+    check_close(pm3r_recip_q_chk((uint32_t)q_of(0.245, 28), 28, 24, &ovf),
                  ldexp(1.0, 52) / (double)q_of(0.245, 28), 3.0, "1/0.245");
     assert_int_equal(ovf, 0u);
     uint32_t x = 88172645u;
@@ -397,7 +390,7 @@ static void test_recip_fixed(void **state)
         x ^= x << 5;
         const uint32_t v = (x >> 8) | (1u << 22); /* [1/64 m, 1/16 m + ...) in Q28: fits Q24 */
         const double want = ldexp(1.0, 52) / (double)v;
-        assert_close(pm3r_recip_q_chk(v, 28, 24, &ovf), want, 3.0, "1/x in Q24");
+        check_close(pm3r_recip_q_chk(v, 28, 24, &ovf), want, 3.0, "1/x in Q24");
     }
     assert_int_equal(ovf, 0u);
     (void)pm3r_recip_q_chk(1u << 20, 28, 24, &ovf); /* 1/(1/256 m) = 256 /m > Q7.24's 128 */
@@ -514,12 +507,12 @@ static void test_home(void **state)
     pm3r_q31_kin_dbl d;
     pm3r_kin_q31_to_double(&k, &d);
     for (int i = 0; i < 3; ++i) {
-        assert_close(d.q[i], 0.3 - sqrt(0.06), 2e-8, "home q");
+        check_close(d.q[i], 0.3 - sqrt(0.06), 2e-8, "home q");
         assert_int_equal(k.qd[i], 0); /* no motion: exactly zero */
         assert_int_equal(k.qdd[i], 0);
         assert_int_equal(k.qddd[i], 0);
     }
-    assert_close(d.inverse_index, sqrt(0.06) / 0.25, 1e-8, "home inverse index");
+    check_close(d.inverse_index, sqrt(0.06) / 0.25, 1e-8, "home inverse index");
 }
 
 /* Pure yaw psi keeps the chains alike (the machine has three-fold symmetry). With n the chain's
@@ -549,8 +542,8 @@ static void test_pure_yaw(void **state)
         pm3r_q31_kin_dbl d;
         pm3r_kin_q31_to_double(&k, &d);
         for (int i = 0; i < 3; ++i) {
-            assert_close(d.q[i], q, 2e-8, "yaw q");
-            assert_close(d.qd[i], qd, 1e-7, "yaw qd");
+            check_close(d.q[i], q, 2e-8, "yaw q");
+            check_close(d.qd[i], qd, 1e-7, "yaw qd");
         }
     }
 }
@@ -585,11 +578,11 @@ static void test_static_yaw_torque(void **state)
         pm3r_ff_full_q31_to_double(&full, &d);
         pm3r_ff_q31_to_double(&fast, &df);
         for (int i = 0; i < 3; ++i) {
-            assert_close(d.tau[i], slider + strut, 2e-6, "static yaw torque (full)");
-            assert_close(df.tau[i], slider + strut, 2e-6, "static yaw torque (fast)");
-            assert_close(d.tau_body[PM3R_BODY_SLIDER][i], slider, 2e-6, "slider part");
-            assert_close(d.tau_body[PM3R_BODY_STRUT][i], strut, 2e-6, "strut part");
-            assert_close(d.tau_cause[PM3R_CAUSE_GRAV][i], slider + strut, 2e-6, "gravity part");
+            check_close(d.tau[i], slider + strut, 2e-6, "static yaw torque (full)");
+            check_close(df.tau[i], slider + strut, 2e-6, "static yaw torque (fast)");
+            check_close(d.tau_body[PM3R_BODY_SLIDER][i], slider, 2e-6, "slider part");
+            check_close(d.tau_body[PM3R_BODY_STRUT][i], strut, 2e-6, "strut part");
+            check_close(d.tau_cause[PM3R_CAUSE_GRAV][i], slider + strut, 2e-6, "gravity part");
             assert_int_equal(full.tau_cause[PM3R_CAUSE_ACC][i], 0);
             assert_int_equal(full.tau_cause[PM3R_CAUSE_VEL][i], 0);
             assert_int_equal(full.tau_cause[PM3R_CAUSE_EXT][i], 0);
@@ -678,13 +671,7 @@ static void expect_refusal(const pm3r_instance_q31 *S, const pm3r_setpoint_q31 *
     const pm3r_status a = ext == NULL ? pm3r_ik_step_q31(S, in, &o.kin) : want;
     const pm3r_status b = pm3r_ff_step_q31(S, in, ext, &o.fast);
     const pm3r_status c = pm3r_ff_step_full_q31(S, in, ext, &o.full);
-    if (a != want || b != want || c != want) {
-        fail_msg("%s: statuses ik %d fast %d full %d, want %d", what, (int)a, (int)b, (int)c,
-                 (int)want);
-    }
-    if (memcmp(&o, &before, sizeof o) != 0) {
-        fail_msg("%s: an output was written although the step refused", what);
-    }
+    check_refused(what, (int)want, (int)c, (int)b, (int)a, &o, &before, sizeof o);
 }
 
 static void expect_ok(const pm3r_instance_q31 *S, const pm3r_setpoint_q31 *in,
@@ -825,8 +812,8 @@ static void test_pure_yaw_model_md_machine(void **state)
         pm3r_q31_ff_full_dbl d;
         pm3r_ff_full_q31_to_double(&f, &d);
         for (int i = 0; i < 3; ++i) {
-            assert_close(d.kin.q[i], q, 2e-8, "radial layout yaw q");
-            assert_close(d.tau[i], tau, 2e-6, "radial layout static yaw torque");
+            check_close(d.kin.q[i], q, 2e-8, "radial layout yaw q");
+            check_close(d.tau[i], tau, 2e-6, "radial layout static yaw torque");
         }
     }
 }
@@ -880,7 +867,7 @@ static void test_overflow_is_reported(void **state)
             }
             const double want = ldexp((double)base[i], n);
             const double tol = ldexp(0.5, n) + 2.0 + ldexp(1.0, n); /* base's own rounding */
-            assert_close((double)t, want, tol, "external torque linear in the force");
+            check_close((double)t, want, tol, "external torque linear in the force");
         }
     }
     /* the sweep crosses the range of the formats: both outcomes were seen */
@@ -905,7 +892,7 @@ static void check_power(int32_t power, int32_t tau, int32_t qd, int *n_saturated
         assert_int_equal(power, p > 0 ? INT32_MAX : -INT32_MAX);
         ++*n_saturated;
     } else if (fabs(p) < full - margin) {
-        assert_close(pm3r_q_to_double(power, PM3R_QF_POWER), p, 2e-6 * fabs(p) + 2.5e-4,
+        check_close(pm3r_q_to_double(power, PM3R_QF_POWER), p, 2e-6 * fabs(p) + 2.5e-4,
                      "power = tau dtheta");
     }
 }

@@ -1,0 +1,16 @@
+/* check.h: small cmocka checks the unit tests share (link them into cmocka programs only). */
+#ifndef PM3R_TEST_CHECK_H
+#define PM3R_TEST_CHECK_H
+
+#include <stddef.h>
+
+/* Fails the test, naming what, unless |got - want| <= tol (a NaN never passes). */
+void check_close(double got, double want, double tol, const char *what);
+
+/* Judges one setpoint refused by a core's three entry points (full path, fast path, inverse
+ * kinematics): fails, naming what, unless every status is want (pm3r_status) and the outputs,
+ * size bytes, still equal before (the pattern they were filled with), byte for byte. */
+void check_refused(const char *what, int want, int s_full, int s_fast, int s_ik,
+                   const void *outputs, const void *before, size_t size);
+
+#endif
