@@ -52,6 +52,31 @@ static void set_knot(pm3r_drive_knot *k, uint32_t t_us, const double v[4][3])
     }
 }
 
+/* Knot data within the limits: exact in the wire's LSBs (multiples of small powers of two), for
+ * the hand-derived basis; plain decimals; and a wider pair for the conversions. */
+static const double kExactV0[4][3] = {{0.125, -0.0625, 0.25}, {2.0, -1.5, 0.75}, {64.0, -32.0, 16.0},
+                                      {4096.0, -2048.0, 1024.0}};
+static const double kExactV1[4][3] = {{0.1875, -0.03125, 0.2421875}, {2.5, -1.0, 0.5}, {96.0, 8.0, -24.0},
+                                      {-1024.0, 512.0, 3072.0}};
+static const double kPlainV0[4][3] = {{0.1, 0.2, -0.3}, {1.0, -2.0, 3.0}, {10.0, 20.0, -30.0}, {100.0, 0.0, -100.0}};
+static const double kPlainV1[4][3] = {{0.11, 0.19, -0.29}, {1.1, -2.1, 2.9}, {11.0, 19.0, -31.0}, {90.0, 10.0, -90.0}};
+static const double kWideV0[4][3] = {{0.3, -0.2, 0.1}, {3.0, -2.0, 1.0}, {30.0, -20.0, 10.0}, {300.0, -200.0, 100.0}};
+static const double kWideV1[4][3] = {{0.31, -0.19, 0.11}, {3.1, -1.9, 1.1}, {31.0, -19.0, 11.0}, {310.0, -190.0, 110.0}};
+
+/* The no-differentiation cases' knots: kPlain at 1 ms and 2 ms (k), and the same with knot 1's
+ * positions moved by 1000 LSB and knot 0's rates by -77 LSB (m). */
+static void moved_knots(pm3r_drive_knot k[2], pm3r_drive_knot m[2])
+{
+    set_knot(&k[0], 1000u, kPlainV0);
+    set_knot(&k[1], 2000u, kPlainV1);
+    m[0] = k[0];
+    m[1] = k[1];
+    for (int i = 0; i < 3; ++i) {
+        m[1].raw[0][i] += 1000;
+        m[0].raw[1][i] -= 77;
+    }
+}
+
 /* Hand-derived Hermite basis at s = 1/2 (s = (t - t0)/h):
  *   quintic, value and two derivatives at both ends:
  *     H0 = 1 - 10 s^3 + 15 s^4 - 6 s^5            -> 1/2
@@ -67,11 +92,7 @@ static void set_knot(pm3r_drive_knot *k, uint32_t t_us, const double v[4][3])
 static void test_basis_at_midpoint(void **s)
 {
     (void)s;
-    /* Data exact in the wire's LSBs: multiples of small powers of two, within the limits. */
-    const double v0[4][3] = {{0.125, -0.0625, 0.25}, {2.0, -1.5, 0.75}, {64.0, -32.0, 16.0},
-                             {4096.0, -2048.0, 1024.0}};
-    const double v1[4][3] = {{0.1875, -0.03125, 0.2421875}, {2.5, -1.0, 0.5}, {96.0, 8.0, -24.0},
-                             {-1024.0, 512.0, 3072.0}};
+    const double (*v0)[3] = kExactV0, (*v1)[3] = kExactV1;
     pm3r_drive_knot k0, k1;
     set_knot(&k0, 5000u, v0);
     set_knot(&k1, 6000u, v1);
@@ -103,8 +124,7 @@ static void test_basis_at_midpoint(void **s)
 static void test_exact_at_knots(void **s)
 {
     (void)s;
-    const double v0[4][3] = {{0.1, 0.2, -0.3}, {1.0, -2.0, 3.0}, {10.0, 20.0, -30.0}, {100.0, 0.0, -100.0}};
-    const double v1[4][3] = {{0.11, 0.19, -0.29}, {1.1, -2.1, 2.9}, {11.0, 19.0, -31.0}, {90.0, 10.0, -90.0}};
+    const double (*v0)[3] = kPlainV0, (*v1)[3] = kPlainV1;
     pm3r_drive_knot k0, k1;
     set_knot(&k0, 0xFFFFFE0Cu, v0); /* 500 us before the 32-bit wrap: t1 lies after it */
     set_knot(&k1, 0xFFFFFE0Cu + 1000u, v1);
@@ -164,11 +184,94 @@ static void quintic_at(const double c[6], double tc, double t, double out[4])
     out[3] = 6 * c[3] + x * (24 * c[4] + x * 60 * c[5]);
 }
 
-static void test_reproduces_quintic(void **s)
+/* The error scale of quantity `base`, axis i, between data a and b over a segment of h s: the
+ * increment of that quantity plus its next two derivatives' magnitudes weighted by h and h^2. */
+static double data_scale(const double a[4][3], const double b[4][3], int base, int i, double h)
 {
-    (void)s;
-    /* One quintic per axis, centred at tc so that every term matters over the segment; the
-     * magnitudes stay well inside the limits (phi < 0.5, dphi < 10, ddphi < 200, dddphi < 1e4). */
+    double scale = fabs(b[base][i] - a[base][i]);
+    for (int r = base + 1, pw = 1; r < 4 && r <= base + 2; ++r, ++pw) {
+        scale += pow(h, pw) * fmax(fabs(a[r][i]), fabs(b[r][i]));
+    }
+    return scale;
+}
+
+static void knot_values(const pm3r_drive_knot *k, double v[4][3])
+{
+    for (int q = 0; q < 4; ++q) {
+        for (int i = 0; i < 3; ++i) {
+            v[q][i] = knot_value(k, q, i);
+        }
+    }
+}
+
+/* One interpolation twin as the cases shared by both twins drive it: the float twin's is
+ * kF32 below, the q31 twin's kQ31 further down. */
+typedef union segment_any {
+    pm3r_drive_segment f32;
+#if PM3R_DRIVE_HAVE_Q31
+    pm3r_drive_segment_q31 q31;
+#endif
+} segment_any;
+
+typedef struct twin {
+    const char *label; /* prefix of the printed lines */
+    /* the quantity whose data scale the jerk's error: 3 for the float twin (the jerk is its own
+     * cubic's value), 2 for the q31 twin (its jerk's terms come from the ddphi scale) */
+    int jerk_base;
+    void (*setup)(segment_any *seg, const pm3r_drive_knot *k0, const pm3r_drive_knot *k1);
+    /* the point at t_us: quantity q, axis i in double */
+    void (*eval)(const segment_any *seg, uint32_t t_us, double v[4][3]);
+    /* the error bound of quantity q, axis i over a segment of h s, scale from data_scale */
+    double (*bound)(const segment_any *seg, int q, int i, double h, double scale);
+    /* the point at t_us as the twin stores it, quantity by quantity (three 4-byte values each):
+     * the float point's increments, the q31 setpoint's fields */
+    void (*stored)(const segment_any *seg, uint32_t t_us, unsigned char out[4][12]);
+    /* where the quintic's 1 ms segment is evaluated: t0 + first_us, then every step_us */
+    uint32_t quintic_first_us, quintic_step_us;
+} twin;
+
+static void f32_setup(segment_any *seg, const pm3r_drive_knot *k0, const pm3r_drive_knot *k1)
+{
+    pm3r_drive_segment_setup_f32(&seg->f32, k0, k1);
+}
+
+static void f32_eval(const segment_any *seg, uint32_t t_us, double v[4][3])
+{
+    pm3r_drive_point p;
+    pm3r_drive_segment_eval_f32(&seg->f32, t_us, &p);
+    for (int q = 0; q < 4; ++q) {
+        for (int i = 0; i < 3; ++i) {
+            v[q][i] = value(&p, q, i);
+        }
+    }
+}
+
+static double f32_bound(const segment_any *seg, int q, int i, double h, double scale)
+{
+    (void)seg;
+    (void)i;
+    return interp_bound(q, h, scale);
+}
+
+static void f32_stored(const segment_any *seg, uint32_t t_us, unsigned char out[4][12])
+{
+    pm3r_drive_point p;
+    pm3r_drive_segment_eval_f32(&seg->f32, t_us, &p);
+    _Static_assert(sizeof p.delta[0] == 12, "three floats a quantity");
+    memcpy(out, p.delta, sizeof p.delta);
+}
+
+/* cmocka's initial state of the shared cases (not const: cmocka takes a void *). */
+static twin kF32 = {.label = "", .jerk_base = 3, .setup = f32_setup, .eval = f32_eval,
+                    .bound = f32_bound, .stored = f32_stored, .quintic_first_us = 100u,
+                    .quintic_step_us = 100u};
+
+/* One quintic per axis, centred at tc so that every term matters over the segment; the
+ * magnitudes stay well inside the limits (phi < 0.5, dphi < 10, ddphi < 200, dddphi < 1e4).
+ * Shared by the twins (the state is the twin). */
+static void test_reproduces_quintic(void **state)
+{
+    const twin *tw = *state;
     const double c[3][6] = {{0.1, 1.5, -20.0, 300.0, -4.0e4, 3.0e6},
                             {-0.2, -0.8, 35.0, -900.0, 6.0e4, 2.0e6},
                             {0.05, 2.0, 5.0, 1200.0, -2.0e5, -5.0e6}};
@@ -188,21 +291,18 @@ static void test_reproduces_quintic(void **s)
     pm3r_drive_knot k0, k1;
     set_knot(&k0, t0, v0);
     set_knot(&k1, t1, v1);
-    pm3r_drive_segment seg;
-    pm3r_drive_segment_setup_f32(&seg, &k0, &k1);
+    segment_any seg;
+    tw->setup(&seg, &k0, &k1);
     const double h = 1e-3;
-    for (uint32_t t = t0 + 100u; t < t1; t += 100u) {
-        pm3r_drive_point p;
-        pm3r_drive_segment_eval_f32(&seg, t, &p);
+    for (uint32_t t = t0 + tw->quintic_first_us; t < t1; t += tw->quintic_step_us) {
+        double p[4][3];
+        tw->eval(&seg, t, p);
         for (int i = 0; i < 3; ++i) {
             quintic_at(c[i], tc, (double)t * 1e-6, y);
             for (int q = 0; q < 4; ++q) {
-                double scale = fabs(v1[q][i] - v0[q][i]);
-                for (int r = q + 1, p_ = 1; r < 4 && r <= q + 2; ++r, ++p_) {
-                    scale += pow(h, p_) * fmax(fabs(v0[r][i]), fabs(v1[r][i]));
-                }
-                const double bound = interp_bound(q, h, scale);
-                const double err = fabs(value(&p, q, i) - y[q]);
+                const double scale = data_scale(v0, v1, q == 3 ? tw->jerk_base : q, i, h);
+                const double bound = tw->bound(&seg, q, i, h, scale);
+                const double err = fabs(p[q][i] - y[q]);
                 if (!(err <= bound)) {
                     fail_msg("t %u us, quantity %d, axis %d: error %.3g > bound %.3g", t, q, i, err, bound);
                 }
@@ -211,40 +311,12 @@ static void test_reproduces_quintic(void **s)
     }
 }
 
-/* The acceleration and jerk come from the acceleration and jerk samples only: moving the
- * positions and rates of the knots changes them not at all. */
-static void test_no_differentiation(void **s)
-{
-    (void)s;
-    const double v0[4][3] = {{0.1, 0.2, -0.3}, {1.0, -2.0, 3.0}, {10.0, 20.0, -30.0}, {100.0, 0.0, -100.0}};
-    const double v1[4][3] = {{0.11, 0.19, -0.29}, {1.1, -2.1, 2.9}, {11.0, 19.0, -31.0}, {90.0, 10.0, -90.0}};
-    pm3r_drive_knot k0, k1;
-    set_knot(&k0, 1000u, v0);
-    set_knot(&k1, 2000u, v1);
-    pm3r_drive_knot m0 = k0, m1 = k1;
-    for (int i = 0; i < 3; ++i) {
-        m1.raw[0][i] += 1000; /* positions moved by 1000 LSB */
-        m0.raw[1][i] -= 77;   /* rates moved */
-    }
-    pm3r_drive_segment a, b;
-    pm3r_drive_segment_setup_f32(&a, &k0, &k1);
-    pm3r_drive_segment_setup_f32(&b, &m0, &m1);
-    for (uint32_t t = 1100u; t < 2000u; t += 100u) {
-        pm3r_drive_point pa, pb;
-        pm3r_drive_segment_eval_f32(&a, t, &pa);
-        pm3r_drive_segment_eval_f32(&b, t, &pb);
-        assert_memory_equal(pa.delta[2], pb.delta[2], sizeof pa.delta[2]);
-        assert_memory_equal(pa.delta[3], pb.delta[3], sizeof pa.delta[3]);
-        assert_memory_not_equal(pa.delta[0], pb.delta[0], sizeof pa.delta[0]);
-    }
-}
-
 /* The reference's trajectories, as 1 kHz knots (quantised), interpolated at 100 us: within the
- * bound above plus the truncation error of each Hermite, which is negligible at h = 1 ms (the
- * cubic's, the largest: max|y^(6)| h^4 / 384, 2.4e-11 rad/s^2 for coning). */
-static void test_matches_reference_trajectories(void **s)
+ * twin's bound plus the truncation error of each Hermite, which is negligible at h = 1 ms (the
+ * cubic's, the largest: max|y^(6)| h^4 / 384, 2.4e-11 rad/s^2 for coning). Shared by the twins. */
+static void test_matches_reference_trajectories(void **state)
 {
-    (void)s;
+    const twin *tw = *state;
     const char *names[] = {"coning", "yaw_sweep", "point_to_point", "random_sines"};
     for (size_t n = 0; n < sizeof names / sizeof names[0]; ++n) {
         pm3r_ref_trajectory *traj = NULL;
@@ -264,22 +336,22 @@ static void test_matches_reference_trajectories(void **s)
             assert_int_equal(pm3r_ref_trajectory_sample(traj, (double)(t_us + 1000u) * 1e-6, v[0], v[1],
                                                         v[2], v[3]), 0);
             set_knot(&k1, t_us + 1000u, v);
-            pm3r_drive_segment seg;
-            pm3r_drive_segment_setup_f32(&seg, &k0, &k1);
+            double kv0[4][3], kv1[4][3];
+            knot_values(&k0, kv0);
+            knot_values(&k1, kv1);
+            segment_any seg;
+            tw->setup(&seg, &k0, &k1);
             for (uint32_t t = t_us + 100u; t < t_us + 1000u; t += 100u) {
                 double e[4][3];
                 assert_int_equal(pm3r_ref_trajectory_sample(traj, (double)t * 1e-6, e[0], e[1], e[2], e[3]), 0);
-                pm3r_drive_point p;
-                pm3r_drive_segment_eval_f32(&seg, t, &p);
+                double p[4][3];
+                tw->eval(&seg, t, p);
                 for (int q = 0; q < 4; ++q) {
                     for (int i = 0; i < 3; ++i) {
-                        double scale = fabs(knot_value(&k1, q, i) - knot_value(&k0, q, i));
-                        for (int r = q + 1, pw = 1; r < 4 && r <= q + 2; ++r, ++pw) {
-                            scale += pow(1e-3, pw) * fmax(fabs(knot_value(&k0, r, i)), fabs(knot_value(&k1, r, i)));
-                        }
+                        const double scale = data_scale(kv0, kv1, q == 3 ? tw->jerk_base : q, i, 1e-3);
                         const double truncation = q == 3 ? 1e-5 : 1e-10;
-                        const double bound = interp_bound(q, 1e-3, scale) + truncation;
-                        const double error = fabs(value(&p, q, i) - e[q][i]);
+                        const double bound = tw->bound(&seg, q, i, 1e-3, scale) + truncation;
+                        const double error = fabs(p[q][i] - e[q][i]);
                         worst[q] = fmax(worst[q], error / bound);
                         if (!(error <= bound)) {
                             fail_msg("%s t %u us quantity %d axis %d: error %.3g > %.3g", names[n], t, q, i,
@@ -289,9 +361,29 @@ static void test_matches_reference_trajectories(void **s)
                 }
             }
         }
-        print_message("%-15s worst error / bound: phi %.2f dphi %.2f ddphi %.2f dddphi %.2f\n", names[n],
-                      worst[0], worst[1], worst[2], worst[3]);
+        print_message("%s%-15s worst error / bound: phi %.2f dphi %.2f ddphi %.2f dddphi %.2f\n", tw->label,
+                      names[n], worst[0], worst[1], worst[2], worst[3]);
         pm3r_ref_trajectory_free(traj);
+    }
+}
+
+/* The acceleration and jerk come from the acceleration and jerk samples only: moving the
+ * positions and rates of the knots changes them not at all (shared by the twins). */
+static void test_no_differentiation(void **state)
+{
+    const twin *tw = *state;
+    pm3r_drive_knot k[2], m[2];
+    moved_knots(k, m);
+    segment_any a, b;
+    tw->setup(&a, &k[0], &k[1]);
+    tw->setup(&b, &m[0], &m[1]);
+    for (uint32_t t = 1100u; t < 2000u; t += 100u) {
+        unsigned char pa[4][12], pb[4][12];
+        tw->stored(&a, t, pa);
+        tw->stored(&b, t, pb);
+        assert_memory_equal(pa[2], pb[2], sizeof pa[2]);
+        assert_memory_equal(pa[3], pb[3], sizeof pa[3]);
+        assert_memory_not_equal(pa[0], pb[0], sizeof pa[0]);
     }
 }
 
@@ -301,8 +393,7 @@ static void test_matches_reference_trajectories(void **s)
 static void test_point_conversions(void **s)
 {
     (void)s;
-    const double v0[4][3] = {{0.3, -0.2, 0.1}, {3.0, -2.0, 1.0}, {30.0, -20.0, 10.0}, {300.0, -200.0, 100.0}};
-    const double v1[4][3] = {{0.31, -0.19, 0.11}, {3.1, -1.9, 1.1}, {31.0, -19.0, 11.0}, {310.0, -190.0, 110.0}};
+    const double (*v0)[3] = kWideV0, (*v1)[3] = kWideV1;
     pm3r_drive_knot k0, k1;
     set_knot(&k0, 0u, v0);
     set_knot(&k1, 1000u, v1);
@@ -365,13 +456,47 @@ static double quant_bound(int q, double h)
     return interp_bound(q, h, 0.0);
 }
 
+static void q31_setup(segment_any *seg, const pm3r_drive_knot *k0, const pm3r_drive_knot *k1)
+{
+    pm3r_drive_segment_setup_q31(&seg->q31, k0, k1);
+}
+
+static void q31_eval(const segment_any *seg, uint32_t t_us, double v[4][3])
+{
+    pm3r_setpoint_q31 p;
+    pm3r_drive_segment_eval_q31(&seg->q31, t_us, &p);
+    for (int q = 0; q < 4; ++q) {
+        for (int i = 0; i < 3; ++i) {
+            v[q][i] = q31_value(&p, q, i);
+        }
+    }
+}
+
+/* The knots' quantisation plus the q31 evaluation's own part. */
+static double q31_bound(const segment_any *seg, int q, int i, double h, double scale)
+{
+    return quant_bound(q, h) + q31_part(&seg->q31, q, i, h, scale);
+}
+
+static void q31_stored(const segment_any *seg, uint32_t t_us, unsigned char out[4][12])
+{
+    pm3r_setpoint_q31 p;
+    pm3r_drive_segment_eval_q31(&seg->q31, t_us, &p);
+    _Static_assert(sizeof p.phi == 12, "three int32 a quantity");
+    memcpy(out[0], p.phi, sizeof p.phi);
+    memcpy(out[1], p.dphi, sizeof p.dphi);
+    memcpy(out[2], p.ddphi, sizeof p.ddphi);
+    memcpy(out[3], p.dddphi, sizeof p.dddphi);
+}
+
+static twin kQ31 = {.label = "q31 ", .jerk_base = 2, .setup = q31_setup, .eval = q31_eval,
+                    .bound = q31_bound, .stored = q31_stored, .quintic_first_us = 1u,
+                    .quintic_step_us = 37u};
+
 static void test_q31_basis_at_midpoint(void **s)
 {
     (void)s;
-    const double v0[4][3] = {{0.125, -0.0625, 0.25}, {2.0, -1.5, 0.75}, {64.0, -32.0, 16.0},
-                             {4096.0, -2048.0, 1024.0}};
-    const double v1[4][3] = {{0.1875, -0.03125, 0.2421875}, {2.5, -1.0, 0.5}, {96.0, 8.0, -24.0},
-                             {-1024.0, 512.0, 3072.0}};
+    const double (*v0)[3] = kExactV0, (*v1)[3] = kExactV1;
     pm3r_drive_knot k0, k1;
     set_knot(&k0, 5000u, v0);
     set_knot(&k1, 6000u, v1);
@@ -408,8 +533,7 @@ static void test_q31_basis_at_midpoint(void **s)
 static void test_q31_exact_at_knots(void **s)
 {
     (void)s;
-    const double v0[4][3] = {{0.1, 0.2, -0.3}, {1.0, -2.0, 3.0}, {10.0, 20.0, -30.0}, {100.0, 0.0, -100.0}};
-    const double v1[4][3] = {{0.11, 0.19, -0.29}, {1.1, -2.1, 2.9}, {11.0, 19.0, -31.0}, {90.0, 10.0, -90.0}};
+    const double (*v0)[3] = kPlainV0, (*v1)[3] = kPlainV1;
     pm3r_drive_knot k0, k1;
     set_knot(&k0, 0xFFFFFE0Cu, v0);
     set_knot(&k1, 0xFFFFFE0Cu + 1000u, v1);
@@ -440,139 +564,12 @@ static void test_q31_exact_at_knots(void **s)
     }
 }
 
-static void test_q31_reproduces_quintic(void **s)
-{
-    (void)s;
-    const double c[3][6] = {{0.1, 1.5, -20.0, 300.0, -4.0e4, 3.0e6},
-                            {-0.2, -0.8, 35.0, -900.0, 6.0e4, 2.0e6},
-                            {0.05, 2.0, 5.0, 1200.0, -2.0e5, -5.0e6}};
-    const double tc = 0.0025;
-    const uint32_t t0 = 2000u, t1 = 3000u;
-    double v0[4][3], v1[4][3], y[4];
-    for (int i = 0; i < 3; ++i) {
-        quintic_at(c[i], tc, 2e-3, y);
-        for (int q = 0; q < 4; ++q) {
-            v0[q][i] = y[q];
-        }
-        quintic_at(c[i], tc, 3e-3, y);
-        for (int q = 0; q < 4; ++q) {
-            v1[q][i] = y[q];
-        }
-    }
-    pm3r_drive_knot k0, k1;
-    set_knot(&k0, t0, v0);
-    set_knot(&k1, t1, v1);
-    pm3r_drive_segment_q31 seg;
-    pm3r_drive_segment_setup_q31(&seg, &k0, &k1);
-    const double h = 1e-3;
-    for (uint32_t t = t0 + 1u; t < t1; t += 37u) {
-        pm3r_setpoint_q31 p;
-        pm3r_drive_segment_eval_q31(&seg, t, &p);
-        for (int i = 0; i < 3; ++i) {
-            quintic_at(c[i], tc, (double)t * 1e-6, y);
-            for (int q = 0; q < 4; ++q) {
-                const int base = q == 3 ? 2 : q;
-                double scale = fabs(v1[base][i] - v0[base][i]);
-                for (int r = base + 1, p_ = 1; r < 4 && r <= base + 2; ++r, ++p_) {
-                    scale += pow(h, p_) * fmax(fabs(v0[r][i]), fabs(v1[r][i]));
-                }
-                const double bound = quant_bound(q, h) + q31_part(&seg, q, i, h, scale);
-                const double err = fabs(q31_value(&p, q, i) - y[q]);
-                if (!(err <= bound)) {
-                    fail_msg("t %u us, quantity %d, axis %d: error %.3g > bound %.3g", t, q, i, err, bound);
-                }
-            }
-        }
-    }
-}
-
-static void test_q31_no_differentiation(void **s)
-{
-    (void)s;
-    const double v0[4][3] = {{0.1, 0.2, -0.3}, {1.0, -2.0, 3.0}, {10.0, 20.0, -30.0}, {100.0, 0.0, -100.0}};
-    const double v1[4][3] = {{0.11, 0.19, -0.29}, {1.1, -2.1, 2.9}, {11.0, 19.0, -31.0}, {90.0, 10.0, -90.0}};
-    pm3r_drive_knot k0, k1;
-    set_knot(&k0, 1000u, v0);
-    set_knot(&k1, 2000u, v1);
-    pm3r_drive_knot m0 = k0, m1 = k1;
-    for (int i = 0; i < 3; ++i) {
-        m1.raw[0][i] += 1000;
-        m0.raw[1][i] -= 77;
-    }
-    pm3r_drive_segment_q31 a, b;
-    pm3r_drive_segment_setup_q31(&a, &k0, &k1);
-    pm3r_drive_segment_setup_q31(&b, &m0, &m1);
-    for (uint32_t t = 1100u; t < 2000u; t += 100u) {
-        pm3r_setpoint_q31 pa, pb;
-        pm3r_drive_segment_eval_q31(&a, t, &pa);
-        pm3r_drive_segment_eval_q31(&b, t, &pb);
-        assert_memory_equal(pa.ddphi, pb.ddphi, sizeof pa.ddphi);
-        assert_memory_equal(pa.dddphi, pb.dddphi, sizeof pa.dddphi);
-        assert_memory_not_equal(pa.phi, pb.phi, sizeof pa.phi);
-    }
-}
-
-static void test_q31_matches_reference_trajectories(void **s)
-{
-    (void)s;
-    const char *names[] = {"coning", "yaw_sweep", "point_to_point", "random_sines"};
-    for (size_t n = 0; n < sizeof names / sizeof names[0]; ++n) {
-        pm3r_ref_trajectory *traj = NULL;
-        char err[256];
-        assert_int_equal(pm3r_ref_trajectory_new(names[n], &traj, err, sizeof err), 0);
-        const double duration = pm3r_ref_trajectory_duration(traj);
-        double worst[4] = {0, 0, 0, 0};
-        pm3r_drive_knot k0, k1;
-        for (uint32_t t_us = 0; (double)(t_us + 1000u) * 1e-6 <= duration; t_us += 1000u) {
-            double v[4][3];
-            if (t_us == 0u) {
-                assert_int_equal(pm3r_ref_trajectory_sample(traj, 0.0, v[0], v[1], v[2], v[3]), 0);
-                set_knot(&k0, 0u, v);
-            } else {
-                k0 = k1;
-            }
-            assert_int_equal(pm3r_ref_trajectory_sample(traj, (double)(t_us + 1000u) * 1e-6, v[0], v[1],
-                                                        v[2], v[3]), 0);
-            set_knot(&k1, t_us + 1000u, v);
-            pm3r_drive_segment_q31 seg;
-            pm3r_drive_segment_setup_q31(&seg, &k0, &k1);
-            for (uint32_t t = t_us + 100u; t < t_us + 1000u; t += 100u) {
-                double e[4][3];
-                assert_int_equal(pm3r_ref_trajectory_sample(traj, (double)t * 1e-6, e[0], e[1], e[2], e[3]), 0);
-                pm3r_setpoint_q31 p;
-                pm3r_drive_segment_eval_q31(&seg, t, &p);
-                for (int q = 0; q < 4; ++q) {
-                    for (int i = 0; i < 3; ++i) {
-                        const int base = q == 3 ? 2 : q;
-                        double scale = fabs(knot_value(&k1, base, i) - knot_value(&k0, base, i));
-                        for (int r = base + 1, pw = 1; r < 4 && r <= base + 2; ++r, ++pw) {
-                            scale += pow(1e-3, pw) * fmax(fabs(knot_value(&k0, r, i)), fabs(knot_value(&k1, r, i)));
-                        }
-                        const double truncation = q == 3 ? 1e-5 : 1e-10;
-                        const double bound = quant_bound(q, 1e-3) + q31_part(&seg, q, i, 1e-3, scale) + truncation;
-                        const double error = fabs(q31_value(&p, q, i) - e[q][i]);
-                        worst[q] = fmax(worst[q], error / bound);
-                        if (!(error <= bound)) {
-                            fail_msg("%s t %u us quantity %d axis %d: error %.3g > %.3g", names[n], t, q, i,
-                                     error, bound);
-                        }
-                    }
-                }
-            }
-        }
-        print_message("q31 %-15s worst error / bound: phi %.2f dphi %.2f ddphi %.2f dddphi %.2f\n", names[n],
-                      worst[0], worst[1], worst[2], worst[3]);
-        pm3r_ref_trajectory_free(traj);
-    }
-}
-
 /* The two twins on the same knots: the quantisation is common, so they agree within the float
  * evaluation's part of interp_bound plus the q31 part, at every microsecond of a segment. */
 static void test_q31_matches_f32(void **s)
 {
     (void)s;
-    const double v0[4][3] = {{0.3, -0.2, 0.1}, {3.0, -2.0, 1.0}, {30.0, -20.0, 10.0}, {300.0, -200.0, 100.0}};
-    const double v1[4][3] = {{0.31, -0.19, 0.11}, {3.1, -1.9, 1.1}, {31.0, -19.0, 11.0}, {310.0, -190.0, 110.0}};
+    const double (*v0)[3] = kWideV0, (*v1)[3] = kWideV1;
     const uint32_t hs[3] = {1000u, 400u, 5000u};
     for (size_t n = 0; n < 3; ++n) {
         pm3r_drive_knot k0, k1;
@@ -870,21 +867,25 @@ static void test_q31_no_float(void **s)
 
 #endif
 
+/* A case shared by the twins, named as it was when each twin had its own: the state is the
+ * twin it runs on. */
+#define TWIN_CASE(name, f, tw) {#name, f, NULL, NULL, &(tw)}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_basis_at_midpoint),
         cmocka_unit_test(test_exact_at_knots),
-        cmocka_unit_test(test_reproduces_quintic),
-        cmocka_unit_test(test_no_differentiation),
-        cmocka_unit_test(test_matches_reference_trajectories),
+        TWIN_CASE(test_reproduces_quintic, test_reproduces_quintic, kF32),
+        TWIN_CASE(test_no_differentiation, test_no_differentiation, kF32),
+        TWIN_CASE(test_matches_reference_trajectories, test_matches_reference_trajectories, kF32),
         cmocka_unit_test(test_point_conversions),
 #if PM3R_DRIVE_HAVE_Q31
         cmocka_unit_test(test_q31_basis_at_midpoint),
         cmocka_unit_test(test_q31_exact_at_knots),
-        cmocka_unit_test(test_q31_reproduces_quintic),
-        cmocka_unit_test(test_q31_no_differentiation),
-        cmocka_unit_test(test_q31_matches_reference_trajectories),
+        TWIN_CASE(test_q31_reproduces_quintic, test_reproduces_quintic, kQ31),
+        TWIN_CASE(test_q31_no_differentiation, test_no_differentiation, kQ31),
+        TWIN_CASE(test_q31_matches_reference_trajectories, test_matches_reference_trajectories, kQ31),
         cmocka_unit_test(test_q31_matches_f32),
         cmocka_unit_test(test_q31_range_ends),
         cmocka_unit_test(test_q31_saturation),
