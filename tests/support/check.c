@@ -31,3 +31,10 @@ void check_refused(const char *what, int want, int s_full, int s_fast, int s_ik,
         fail_msg("%s: an output was written although the step refused", what);
     }
 }
+
+const pm3r_machine *check_machine(const char *name)
+{
+    const pm3r_machine_entry *e = pm3r_machine_by_name(name);
+    assert_non_null(e);
+    return &e->machine;
+}

@@ -4,6 +4,8 @@
 
 #include <stddef.h>
 
+#include "pm3r/pm3r_drive.h"
+
 /* Fails the test, naming what, unless |got - want| <= tol (a NaN never passes). */
 void check_close(double got, double want, double tol, const char *what);
 
@@ -12,5 +14,9 @@ void check_close(double got, double want, double tol, const char *what);
  * size bytes, still equal before (the pattern they were filled with), byte for byte. */
 void check_refused(const char *what, int want, int s_full, int s_fast, int s_ik,
                    const void *outputs, const void *before, size_t size);
+
+/* The compiled machine table's entry of that name (pm3r_machine_by_name); fails the test when
+ * there is none. */
+const pm3r_machine *check_machine(const char *name);
 
 #endif

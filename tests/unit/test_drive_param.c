@@ -13,6 +13,7 @@
 
 #include <cmocka.h>
 
+#include "check.h"
 #include "fake_port.h"
 #include "pm3r/pm3r_drive.h"
 #include "pm3r/pm3r_param.h"
@@ -22,13 +23,6 @@
 
 static pm3r_drive d;
 static fake_port fp;
-
-static const pm3r_machine *machine(const char *name)
-{
-    const pm3r_machine_entry *e = pm3r_machine_by_name(name);
-    assert_non_null(e);
-    return &e->machine;
-}
 
 static void request(pm3r_can_frame *f, unsigned node, const struct pm3r_can_param_request_1_t *q)
 {
@@ -98,15 +92,21 @@ static void set_scalar(pm3r_machine *m, unsigned k, double x)
     memcpy(m, v, sizeof v);
 }
 
+/* Segment s of m's set: its seven values, zero beyond the last field. */
+static void segment_values(const pm3r_machine *m, unsigned s, double v[7])
+{
+    for (unsigned j = 0; j < 7u; ++j) {
+        const unsigned k = 7u * s + j;
+        v[j] = k < PM3R_PARAM_MACHINE_COUNT ? scalar(m, k) : 0.0;
+    }
+}
+
 /* Segments first..last - 1 of m's set. */
 static void send_segments(const pm3r_machine *m, unsigned first, unsigned last)
 {
     for (unsigned s = first; s < last; ++s) {
-        double v[7] = {0};
-        for (unsigned j = 0; j < 7u; ++j) {
-            const unsigned k = 7u * s + j;
-            v[j] = k < PM3R_PARAM_MACHINE_COUNT ? scalar(m, k) : 0.0;
-        }
+        double v[7];
+        segment_values(m, s, v);
         const struct pm3r_can_param_reply_1_t r = ask(PM3R_PARAM_OP_SET_DATA, s, 0u, v);
         assert_int_equal(r.result, PM3R_PARAM_OK);
         assert_int_equal(r.segments, s - first + 1u);
@@ -181,7 +181,7 @@ static void test_crc32_check_value(void **state)
 static void test_set_bytes_little_endian(void **state)
 {
     (void)state;
-    pm3r_machine m = *machine("default");
+    pm3r_machine m = *check_machine("default");
     set_scalar(&m, 0u, 1.0); /* binary64 1.0: 0x3FF0000000000000 */
     uint8_t b[PM3R_PARAM_SET_BYTES];
     pm3r_param_encode(&m, b);
@@ -264,8 +264,8 @@ static void test_rules_match_the_library(void **state)
     pm3r_machine_from_ref(&base, &m);
     assert_int_equal(pm3r_param_check(&m, &v), 0);
     assert_int_equal(v.reason, PM3R_PARAM_REASON_NONE);
-    assert_int_equal(pm3r_param_check(machine("asymmetric"), &v), 0);
-    assert_int_equal(pm3r_param_check(machine("mismatch"), &v), 0);
+    assert_int_equal(pm3r_param_check(check_machine("asymmetric"), &v), 0);
+    assert_int_equal(pm3r_param_check(check_machine("mismatch"), &v), 0);
     for (size_t i = 0; i < sizeof cases / sizeof cases[0]; ++i) {
         pm3r_ref_params p = base;
         cases[i].edit(&p);
@@ -293,7 +293,7 @@ static void test_rules_match_the_library(void **state)
 static void test_read_each_index(void **state)
 {
     (void)state;
-    const pm3r_machine *m = machine("default");
+    const pm3r_machine *m = check_machine("default");
     for (unsigned k = 0; k < PM3R_PARAM_MACHINE_COUNT; ++k) {
         const struct pm3r_can_param_reply_1_t r = ask(PM3R_PARAM_OP_READ, k, 0u, NULL);
         assert_int_equal(r.result, PM3R_PARAM_OK);
@@ -322,7 +322,7 @@ static void test_write_one_field(void **state)
     while (strcmp(pm3r_param_name(k), "chains[1].friction.coulomb") != 0) {
         ++k;
     }
-    pm3r_machine want = *machine("default");
+    pm3r_machine want = *check_machine("default");
     set_scalar(&want, k, 0.0123);
     const double v[7] = {0.0123, 0, 0, 0, 0, 0, 0};
     const struct pm3r_can_param_reply_1_t r = ask(PM3R_PARAM_OP_WRITE, k, 0u, v);
@@ -355,7 +355,7 @@ static void test_write_one_field(void **state)
 static void test_push_set(void **state)
 {
     (void)state;
-    const pm3r_machine *m = machine("asymmetric");
+    const pm3r_machine *m = check_machine("asymmetric");
     const uint32_t id = pm3r_param_id(m);
     assert_int_not_equal(id, d.param.id);
     const struct pm3r_can_param_reply_1_t r = push(m, id);
@@ -380,7 +380,7 @@ static void test_push_set(void **state)
 static void test_refused_sets_change_nothing(void **state)
 {
     (void)state;
-    const pm3r_machine *m = machine("asymmetric");
+    const pm3r_machine *m = check_machine("asymmetric");
     const uint32_t id = pm3r_param_id(m);
     const snapshot before = snap();
     /* Half a set, then COMMIT: incomplete. */
@@ -443,7 +443,7 @@ static void test_refused_sets_change_nothing(void **state)
 static void test_refused_while_enabled(void **state)
 {
     (void)state;
-    const pm3r_machine *m = machine("asymmetric");
+    const pm3r_machine *m = check_machine("asymmetric");
     const uint32_t id = pm3r_param_id(m);
     const snapshot before = snap();
     fake_send_command(&d, &fp, PM3R_DRIVE_CMD_ENABLE, 1u);
@@ -494,7 +494,7 @@ static int store_ok(void *context, const uint8_t *set, size_t n, uint32_t id)
 static void test_store(void **state)
 {
     (void)state;
-    const pm3r_machine *m = machine("asymmetric");
+    const pm3r_machine *m = check_machine("asymmetric");
     const uint32_t id = pm3r_param_id(m);
     const snapshot before = snap();
     d.port.param_store = store_fails;
@@ -510,35 +510,39 @@ static void test_store(void **state)
 
 static fake_group g;
 
-static void test_enable_refused_on_mismatch(void **state)
+/* Pushes m as set set_id to drive `node` of the group: SET_BEGIN, every SET_DATA, SET_COMMIT. */
+static void group_push(unsigned node, const pm3r_machine *m, uint32_t set_id)
 {
-    (void)state;
-    assert_int_equal(fake_group_init(&g, PM3R_DRIVE_F32, PM3R_DRIVE_LOCKSTEP, 3u), 0);
-    const pm3r_machine *m = machine("asymmetric");
-    const uint32_t old_id = pm3r_param_id(machine("default")), new_id = pm3r_param_id(m);
-    /* Drive 1 alone gets the new set (its heartbeat tells the others). */
     struct pm3r_can_param_request_1_t q;
     memset(&q, 0, sizeof q);
     pm3r_can_frame f;
     q.op = PM3R_PARAM_OP_SET_BEGIN;
-    q.set_id = new_id;
-    request(&f, 1u, &q);
+    q.set_id = set_id;
+    request(&f, node, &q);
     fake_group_send(&g, &f);
     for (unsigned s = 0; s < PM3R_PARAM_SEGMENTS; ++s) {
-        double v[7] = {0};
-        for (unsigned j = 0; j < 7u; ++j) {
-            v[j] = 7u * s + j < PM3R_PARAM_MACHINE_COUNT ? scalar(m, 7u * s + j) : 0.0;
-        }
+        double v[7];
+        segment_values(m, s, v);
         q.op = PM3R_PARAM_OP_SET_DATA;
         q.index = (uint16_t)s;
         q.value_0 = v[0], q.value_1 = v[1], q.value_2 = v[2], q.value_3 = v[3];
         q.value_4 = v[4], q.value_5 = v[5], q.value_6 = v[6];
-        request(&f, 1u, &q);
+        request(&f, node, &q);
         fake_group_send(&g, &f);
     }
     q.op = PM3R_PARAM_OP_SET_COMMIT;
-    request(&f, 1u, &q);
+    request(&f, node, &q);
     fake_group_send(&g, &f);
+}
+
+static void test_enable_refused_on_mismatch(void **state)
+{
+    (void)state;
+    assert_int_equal(fake_group_init(&g, PM3R_DRIVE_F32, PM3R_DRIVE_LOCKSTEP, 3u), 0);
+    const pm3r_machine *m = check_machine("asymmetric");
+    const uint32_t old_id = pm3r_param_id(check_machine("default")), new_id = pm3r_param_id(m);
+    /* Drive 1 alone gets the new set (its heartbeat tells the others). */
+    group_push(1u, m, new_id);
     assert_int_equal(g.drive[0].param.id, new_id);
     assert_int_equal(g.drive[1].param.id, old_id);
     /* ENABLE on drive 2: a PARAMS fault naming drive 1 and both IDs; group stop follows. */
@@ -560,24 +564,7 @@ static void test_enable_refused_on_mismatch(void **state)
     fake_group_command(&g, 3u, PM3R_DRIVE_CMD_CLEAR_FAULT, 8u);
     for (unsigned n = 2u; n <= 3u; ++n) {
         assert_int_equal(g.drive[n - 1u].state, PM3R_DRIVE_IDLE);
-        q.op = PM3R_PARAM_OP_SET_BEGIN;
-        request(&f, n, &q);
-        fake_group_send(&g, &f);
-        for (unsigned s = 0; s < PM3R_PARAM_SEGMENTS; ++s) {
-            double v[7] = {0};
-            for (unsigned j = 0; j < 7u; ++j) {
-                v[j] = 7u * s + j < PM3R_PARAM_MACHINE_COUNT ? scalar(m, 7u * s + j) : 0.0;
-            }
-            q.op = PM3R_PARAM_OP_SET_DATA;
-            q.index = (uint16_t)s;
-            q.value_0 = v[0], q.value_1 = v[1], q.value_2 = v[2], q.value_3 = v[3];
-            q.value_4 = v[4], q.value_5 = v[5], q.value_6 = v[6];
-            request(&f, n, &q);
-            fake_group_send(&g, &f);
-        }
-        q.op = PM3R_PARAM_OP_SET_COMMIT;
-        request(&f, n, &q);
-        fake_group_send(&g, &f);
+        group_push(n, m, new_id);
         assert_int_equal(g.drive[n - 1u].param.id, new_id);
     }
     for (unsigned n = 1u; n <= 3u; ++n) {

@@ -14,6 +14,7 @@
 #include <cmocka.h>
 
 #include "fake_flash.h"
+#include "check.h"
 #include "fake_port.h"
 #include "pm3r/pm3r_drive.h"
 #include "pm3r_can.h"
@@ -21,13 +22,6 @@
 
 static fake_flash ff;
 static pm3r_flash flash;
-
-static const pm3r_machine *machine(const char *name)
-{
-    const pm3r_machine_entry *e = pm3r_machine_by_name(name);
-    assert_non_null(e);
-    return &e->machine;
-}
 
 static int store(pm3r_param_flash *s, const pm3r_machine *m)
 {
@@ -42,7 +36,7 @@ static uint32_t boot(pm3r_param_flash *s, pm3r_machine *m)
 {
     uint32_t id = 0u;
     if (pm3r_param_flash_load(s, &flash, m, &id) != 1) {
-        *m = *machine("default");
+        *m = *check_machine("default");
         id = 0u;
     }
     static pm3r_drive d;
@@ -62,26 +56,31 @@ static uint32_t boot(pm3r_param_flash *s, pm3r_machine *m)
     return id;
 }
 
+/* An erased flash and a boot from it. */
+static uint32_t erase_and_boot(pm3r_param_flash *s, pm3r_machine *m)
+{
+    fake_flash_init(&ff, &flash);
+    return boot(s, m);
+}
+
 static void test_record_fits_and_empty_flash_boots_compiled(void **state)
 {
     (void)state;
     assert_true(PM3R_PARAM_FLASH_RECORD_BYTES <= FAKE_FLASH_BANK_BYTES);
     assert_int_equal(PM3R_PARAM_FLASH_RECORD_BYTES % PM3R_FLASH_UNIT, 0u);
-    fake_flash_init(&ff, &flash);
     pm3r_param_flash s;
     pm3r_machine m;
-    assert_int_equal(boot(&s, &m), 0u);
+    assert_int_equal(erase_and_boot(&s, &m), 0u);
     assert_int_equal(s.newest_bank, -1);
 }
 
 static void test_stores_alternate_banks(void **state)
 {
     (void)state;
-    fake_flash_init(&ff, &flash);
     pm3r_param_flash s;
     pm3r_machine m;
-    (void)boot(&s, &m);
-    const pm3r_machine *a = machine("default"), *b = machine("asymmetric");
+    (void)erase_and_boot(&s, &m);
+    const pm3r_machine *a = check_machine("default"), *b = check_machine("asymmetric");
     assert_int_equal(store(&s, a), 0);
     assert_int_equal(s.newest_bank, 0);
     assert_int_equal(store(&s, b), 0);
@@ -104,10 +103,9 @@ static void test_stores_alternate_banks(void **state)
 static long cut_case(unsigned old_bank, long cut, const pm3r_machine *old, const pm3r_machine *next,
                      int *got_new)
 {
-    fake_flash_init(&ff, &flash);
     pm3r_param_flash s;
     pm3r_machine m;
-    (void)boot(&s, &m);
+    (void)erase_and_boot(&s, &m);
     if (old_bank == 1u) { /* bank 0 holds an older record still */
         assert_int_equal(store(&s, next), 0);
     }
@@ -144,7 +142,7 @@ static long cut_case(unsigned old_bank, long cut, const pm3r_machine *old, const
 static void test_power_cut_at_every_step(void **state)
 {
     (void)state;
-    const pm3r_machine *old = machine("default"), *next = machine("asymmetric");
+    const pm3r_machine *old = check_machine("default"), *next = check_machine("asymmetric");
     /* Steps of one store: the erase, then one per programming unit. */
     const long steps = 1 + (long)(PM3R_PARAM_FLASH_RECORD_BYTES / PM3R_FLASH_UNIT);
     for (unsigned old_bank = 0; old_bank < 2u; ++old_bank) {
@@ -164,16 +162,15 @@ static void test_power_cut_at_every_step(void **state)
 static void test_pushed_set_survives_a_reboot(void **state)
 {
     (void)state;
-    fake_flash_init(&ff, &flash);
     pm3r_param_flash s;
     pm3r_machine m;
-    (void)boot(&s, &m);
+    (void)erase_and_boot(&s, &m);
     static pm3r_drive d;
     static fake_port fp;
     assert_int_equal(fake_drive_init(&d, &fp, 1u, PM3R_DRIVE_Q31, PM3R_DRIVE_LOCKSTEP), 0);
     d.port.param_store = pm3r_param_flash_store;
     d.port.param_context = &s;
-    const pm3r_machine *next = machine("asymmetric");
+    const pm3r_machine *next = check_machine("asymmetric");
     const uint32_t id = pm3r_param_id(next);
     struct pm3r_can_param_request_1_t q;
     memset(&q, 0, sizeof q);
