@@ -114,23 +114,30 @@ static void test_bad_files(void **state) {
                       "\"d\": [-0.025980762113533, 0.015, 0.0]");
     assert_refused(radial, "home", "direct singularity");
     assert_refused(edited("\"chains\": [", "\"chains\": 3, \"x\": ["), "x", "unknown key");
-    /* friction (the first chain's) */
+    /* friction (the first chain's): the block replaced, what the error names, what it says */
     const char *fr = "\"friction\": {\"coulomb\": 0.04, \"viscous\": 2.0e-4, \"smoothing_speed\": 0.5}";
-    assert_refused(edited(fr, "\"friction\": {\"coulomb\": -0.01, \"viscous\": 2.0e-4, \"smoothing_speed\": 0.5}"),
-                   "chains[0].friction.coulomb", "must not be negative");
-    assert_refused(edited(fr, "\"friction\": {\"coulomb\": 0.04, \"viscous\": -1e-6, \"smoothing_speed\": 0.5}"),
-                   "chains[0].friction.viscous", "must not be negative");
-    assert_refused(edited(fr, "\"friction\": {\"coulomb\": 0.04, \"viscous\": 2.0e-4, \"smoothing_speed\": 0}"),
-                   "chains[0].friction.smoothing_speed", "must be positive");
-    assert_refused(edited(fr, "\"friction\": {\"coulomb\": 0.04, \"viscous\": 2.0e-4, \"smoothing_speed\": 1e999}"),
-                   "not valid JSON", "1e999"); /* JSON has no infinity: an overflow is refused as text */
-    assert_refused(edited(fr, "\"friction\": {\"coulomb\": \"0.04\", \"viscous\": 2.0e-4, \"smoothing_speed\": 0.5}"),
-                   "chains[0].friction.coulomb", "expected a number");
-    assert_refused(edited(fr, "\"friction\": {\"coulomb\": 0.04, \"smoothing_speed\": 0.5}"),
-                   "chains[0].friction.viscous", "missing");
-    assert_refused(edited(fr, "\"friction\": {\"coulomb\": 0.04, \"viscous\": 2.0e-4, \"smoothing_speed\": 0.5, \"stiction\": 0.1}"),
-                   "chains[0].friction.stiction", "unknown key");
-    assert_refused(edited(fr, "\"friction\": [0.04, 2.0e-4, 0.5]"), "chains[0].friction", "expected an object");
+    static const struct {
+        const char *to, *path, *said;
+    } friction[] = {
+        {"\"friction\": {\"coulomb\": -0.01, \"viscous\": 2.0e-4, \"smoothing_speed\": 0.5}",
+         "chains[0].friction.coulomb", "must not be negative"},
+        {"\"friction\": {\"coulomb\": 0.04, \"viscous\": -1e-6, \"smoothing_speed\": 0.5}",
+         "chains[0].friction.viscous", "must not be negative"},
+        {"\"friction\": {\"coulomb\": 0.04, \"viscous\": 2.0e-4, \"smoothing_speed\": 0}",
+         "chains[0].friction.smoothing_speed", "must be positive"},
+        {"\"friction\": {\"coulomb\": 0.04, \"viscous\": 2.0e-4, \"smoothing_speed\": 1e999}",
+         "not valid JSON", "1e999"}, /* JSON has no infinity: an overflow is refused as text */
+        {"\"friction\": {\"coulomb\": \"0.04\", \"viscous\": 2.0e-4, \"smoothing_speed\": 0.5}",
+         "chains[0].friction.coulomb", "expected a number"},
+        {"\"friction\": {\"coulomb\": 0.04, \"smoothing_speed\": 0.5}",
+         "chains[0].friction.viscous", "missing"},
+        {"\"friction\": {\"coulomb\": 0.04, \"viscous\": 2.0e-4, \"smoothing_speed\": 0.5, \"stiction\": 0.1}",
+         "chains[0].friction.stiction", "unknown key"},
+        {"\"friction\": [0.04, 2.0e-4, 0.5]", "chains[0].friction", "expected an object"},
+    };
+    for (size_t k = 0; k < sizeof friction / sizeof friction[0]; ++k) {
+        assert_refused(edited(fr, friction[k].to), friction[k].path, friction[k].said);
+    }
     assert_refused(edited(",\n      " "\"friction\": {\"coulomb\": 0.04, \"viscous\": 2.0e-4, \"smoothing_speed\": 0.5}", ""), "chains[0].friction", "missing");
 }
 
@@ -239,23 +246,25 @@ static void test_bad_trajectory_files(void **state) {
     assert_bad_trajectory("", "empty file");
     assert_bad_trajectory("t,phi_x,phi_y,phi_z,dphi_x,dphi_y,dphi_z,ddphi_x,ddphi_y,ddphi_z,dddphi_x,dddphi_y,jerk\n",
                           ":1: header");
-    snprintf(buf, sizeof buf, "%s%s0.01,0,0,0,0,0,0,0,0,0,0,0\n", head, row0);
-    assert_bad_trajectory(buf, ":3: expected 13");
-    snprintf(buf, sizeof buf, "%s%s0.01,0,zero,0,0,0,0,0,0,0,0,0,0\n", head, row0);
-    assert_bad_trajectory(buf, ":3: column phi_y is not a finite number");
-    snprintf(buf, sizeof buf, "%s%s0.01,0,nan,0,0,0,0,0,0,0,0,0,0\n", head, row0);
-    assert_bad_trajectory(buf, ":3: column phi_y");
-    snprintf(buf, sizeof buf, "%s%s%s", head, row0, row0);
-    assert_bad_trajectory(buf, ":3: t must increase");
-    snprintf(buf, sizeof buf, "%s%s", head, row0);
-    assert_bad_trajectory(buf, "at least two rows");
-    /* Bounds under which every sample is finite (found by tests/fuzz/fuzz_trajectory). */
-    snprintf(buf, sizeof buf, "%s%s1e200,0,0,0,0,0,0,0,0,0,0,0,0\n", head, row0);
-    assert_bad_trajectory(buf, ":3: column t is beyond +-1e6 s");
-    snprintf(buf, sizeof buf, "%s%s1,0,0,0,0,0,0,0,0,-2e9,0,0,0\n", head, row0);
-    assert_bad_trajectory(buf, ":3: column ddphi_z is beyond +-1e9");
-    snprintf(buf, sizeof buf, "%s%s1e-7,0,0,0,0,0,0,0,0,0,0,0,0\n", head, row0);
-    assert_bad_trajectory(buf, ":3: rows less than 1 us apart");
+    /* The header and a first row of zeros, then this third row (none: "") and what the error
+     * says. */
+    static const struct {
+        const char *third, *said;
+    } rows[] = {
+        {"0.01,0,0,0,0,0,0,0,0,0,0,0\n", ":3: expected 13"},
+        {"0.01,0,zero,0,0,0,0,0,0,0,0,0,0\n", ":3: column phi_y is not a finite number"},
+        {"0.01,0,nan,0,0,0,0,0,0,0,0,0,0\n", ":3: column phi_y"},
+        {"0,0,0,0,0,0,0,0,0,0,0,0,0\n", ":3: t must increase"}, /* the first row again */
+        {"", "at least two rows"},
+        /* Bounds under which every sample is finite (found by tests/fuzz/fuzz_trajectory). */
+        {"1e200,0,0,0,0,0,0,0,0,0,0,0,0\n", ":3: column t is beyond +-1e6 s"},
+        {"1,0,0,0,0,0,0,0,0,-2e9,0,0,0\n", ":3: column ddphi_z is beyond +-1e9"},
+        {"1e-7,0,0,0,0,0,0,0,0,0,0,0,0\n", ":3: rows less than 1 us apart"},
+    };
+    for (size_t k = 0; k < sizeof rows / sizeof rows[0]; ++k) {
+        snprintf(buf, sizeof buf, "%s%s%s", head, row0, rows[k].third);
+        assert_bad_trajectory(buf, rows[k].said);
+    }
     pm3r_ref_trajectory *t = NULL;
     char err[512];
     assert_int_equal(pm3r_ref_trajectory_new("wobble", &t, err, sizeof err), PM3R_REF_ERR_TRAJECTORY);
