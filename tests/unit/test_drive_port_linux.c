@@ -154,6 +154,22 @@ static void test_plant_open_refusal(void **s)
     assert_int_equal(c.plant_open, 0u);
 }
 
+/* A datagram socket pair standing in for the CAN socket (the same recvmsg and control message):
+ * c reads sv[0], stamped by the kernel (SO_TIMESTAMPNS), with no horizon yet and its clock
+ * offset read, behind *port; the test writes frames into sv[1]. */
+static void stamped_pair(int sv[2], pm3r_linux_can *c, pm3r_port *port)
+{
+    assert_int_equal(socketpair(AF_UNIX, SOCK_DGRAM | SOCK_NONBLOCK, 0, sv), 0);
+    const int on = 1;
+    assert_int_equal(setsockopt(sv[0], SOL_SOCKET, SO_TIMESTAMPNS, &on, sizeof on), 0);
+    memset(c, 0, sizeof *c);
+    c->fd = sv[0];
+    c->plant_fd = -1;
+    c->horizon_ns = INT64_MAX;
+    pm3r_linux_can_sync_clock(c);
+    pm3r_linux_port(c, port);
+}
+
 /* The receive side's clock (real time): a frame is stamped with the kernel's receive time
  * (SO_TIMESTAMPNS) and handed on only under a horizon after it. A datagram socket pair stands
  * in for the CAN socket (the same recvmsg and control message). The frame is written, then
@@ -164,17 +180,9 @@ static void test_frames_carry_their_receive_time(void **s)
 {
     (void)s;
     int sv[2];
-    assert_int_equal(socketpair(AF_UNIX, SOCK_DGRAM | SOCK_NONBLOCK, 0, sv), 0);
-    const int on = 1;
-    assert_int_equal(setsockopt(sv[0], SOL_SOCKET, SO_TIMESTAMPNS, &on, sizeof on), 0);
     pm3r_linux_can c;
-    memset(&c, 0, sizeof c);
-    c.fd = sv[0];
-    c.plant_fd = -1;
-    c.horizon_ns = INT64_MAX;
-    pm3r_linux_can_sync_clock(&c);
     pm3r_port port;
-    pm3r_linux_port(&c, &port);
+    stamped_pair(sv, &c, &port);
 
     pm3r_can_frame in = {.id = 0x080u, .len = 64u, .flags = PM3R_CAN_FLAG_FD};
     in.data[0] = 0x5Au;
@@ -217,17 +225,9 @@ static void test_frames_are_read_in_one_call(void **s)
 {
     (void)s;
     int sv[2];
-    assert_int_equal(socketpair(AF_UNIX, SOCK_DGRAM | SOCK_NONBLOCK, 0, sv), 0);
-    const int on = 1;
-    assert_int_equal(setsockopt(sv[0], SOL_SOCKET, SO_TIMESTAMPNS, &on, sizeof on), 0);
     pm3r_linux_can c;
-    memset(&c, 0, sizeof c);
-    c.fd = sv[0];
-    c.plant_fd = -1;
-    c.horizon_ns = INT64_MAX;
-    pm3r_linux_can_sync_clock(&c);
     pm3r_port port;
-    pm3r_linux_port(&c, &port);
+    stamped_pair(sv, &c, &port);
     unsigned char buf[CANFD_MTU];
     int64_t between = 0;
     for (uint8_t k = 0; k < 3u; ++k) {
