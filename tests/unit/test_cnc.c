@@ -33,6 +33,18 @@ static void init(pm3r_cnc *c)
     assert_int_equal(pm3r_cnc_init(c, &e->machine, &cfg, err, sizeof err), 0);
 }
 
+/* Hands the controller a CAN FD frame `id` of len bytes (a drive's, from the bus). */
+static void rx_fd(pm3r_cnc *c, uint32_t id, const uint8_t *data, uint8_t len)
+{
+    pm3r_can_frame f;
+    memset(&f, 0, sizeof f);
+    f.id = id;
+    f.len = len;
+    f.flags = PM3R_CAN_FLAG_FD;
+    memcpy(f.data, data, len);
+    pm3r_cnc_rx(c, &f);
+}
+
 static void heartbeat(pm3r_cnc *c, int node, int state, int fault)
 {
     struct pm3r_can_heartbeat_1_t h;
@@ -40,13 +52,9 @@ static void heartbeat(pm3r_cnc *c, int node, int state, int fault)
     h.state = (uint8_t)state;
     h.fault = (uint8_t)fault;
     h.node = (uint8_t)node;
-    pm3r_can_frame f;
-    memset(&f, 0, sizeof f);
-    f.id = PM3R_DRIVE_ID_HEARTBEAT + (uint32_t)node;
-    f.len = PM3R_CAN_HEARTBEAT_1_LENGTH;
-    f.flags = PM3R_CAN_FLAG_FD;
-    assert_true(pm3r_can_heartbeat_1_pack(f.data, &h, sizeof f.data) >= 0);
-    pm3r_cnc_rx(c, &f);
+    uint8_t data[PM3R_CAN_HEARTBEAT_1_LENGTH];
+    assert_true(pm3r_can_heartbeat_1_pack(data, &h, sizeof data) >= 0);
+    rx_fd(c, PM3R_DRIVE_ID_HEARTBEAT + (uint32_t)node, data, sizeof data);
 }
 
 /* All three drives heard IDLE (their heartbeats), as before amp-enable. */
@@ -66,19 +74,27 @@ static void enable(pm3r_cnc *c, const double p[3], pm3r_can_frame *tx)
     (void)pm3r_cnc_period(c, p, on, 0, 1, tx);
 }
 
+/* The group at home with amp-enable on every joint. */
+static const double kHome[3] = {0.0, 0.0, 0.0};
+static const int kOn[3] = {1, 1, 1};
+
+/* A controller whose three drives reported IDLE, enabled at home (enable). */
+static void enabled_at_home(pm3r_cnc *c, pm3r_can_frame *tx)
+{
+    init(c);
+    all_idle(c);
+    enable(c, kHome, tx);
+}
+
 static void status(pm3r_cnc *c, int node, int state, double theta)
 {
     struct pm3r_can_status_1_t s;
     memset(&s, 0, sizeof s);
     s.state = (uint8_t)state;
     s.theta_cmd = pm3r_can_status_1_theta_cmd_encode(theta);
-    pm3r_can_frame f;
-    memset(&f, 0, sizeof f);
-    f.id = PM3R_DRIVE_ID_STATUS + (uint32_t)node;
-    f.len = PM3R_CAN_STATUS_1_LENGTH;
-    f.flags = PM3R_CAN_FLAG_FD;
-    assert_true(pm3r_can_status_1_pack(f.data, &s, sizeof f.data) >= 0);
-    pm3r_cnc_rx(c, &f);
+    uint8_t data[PM3R_CAN_STATUS_1_LENGTH];
+    assert_true(pm3r_can_status_1_pack(data, &s, sizeof data) >= 0);
+    rx_fd(c, PM3R_DRIVE_ID_STATUS + (uint32_t)node, data, sizeof data);
 }
 
 static size_t count_id(const pm3r_can_frame *tx, size_t n, uint32_t id)
@@ -100,6 +116,16 @@ static const pm3r_can_frame *find_id(const pm3r_can_frame *tx, size_t n, uint32_
     return NULL;
 }
 
+/* The Command frame to drive `node` among the n frames sent, unpacked (fails when none). */
+static struct pm3r_can_command_1_t command_to(const pm3r_can_frame *tx, size_t n, uint32_t node)
+{
+    const pm3r_can_frame *f = find_id(tx, n, PM3R_DRIVE_ID_COMMAND + node);
+    assert_non_null(f);
+    struct pm3r_can_command_1_t m;
+    assert_int_equal(pm3r_can_command_1_unpack(&m, f->data, f->len), 0);
+    return m;
+}
+
 /* Drives IDLE, amp-enable rises: SET_MODE (the timing, the profile) and ENABLE to each, the
  * first setpoint right behind them; the stream's time and seq step by one period. */
 static void test_enable_and_stream(void **state)
@@ -116,10 +142,7 @@ static void test_enable_and_stream(void **state)
     assert_int_equal(count_id(tx, n, PM3R_DRIVE_ID_SETPOINT), 0);
     n = pm3r_cnc_period(&c, p0, on, 0, 1, tx); /* the drives were IDLE: start */
     for (uint32_t node = 1; node <= 3; ++node) {
-        const pm3r_can_frame *f = find_id(tx, n, PM3R_DRIVE_ID_COMMAND + node);
-        assert_non_null(f);
-        struct pm3r_can_command_1_t m;
-        assert_int_equal(pm3r_can_command_1_unpack(&m, f->data, f->len), 0);
+        const struct pm3r_can_command_1_t m = command_to(tx, n, node);
         assert_int_equal(m.command, PM3R_DRIVE_CMD_SET_MODE);
         assert_int_equal(m.watchdog_ms, 5);
         assert_int_equal(m.lead_ms, 1); /* 4 ms in the wire's 4 ms steps */
@@ -189,21 +212,17 @@ static void test_fault_and_estop(void **state)
 {
     (void)state;
     pm3r_cnc c;
-    init(&c);
-    all_idle(&c);
     pm3r_can_frame tx[PM3R_CNC_TX_MAX];
-    const double p[3] = {0.0, 0.0, 0.0};
-    const int on[3] = {1, 1, 1};
-    enable(&c, p, tx);
+    enabled_at_home(&c, tx);
     for (int n = 1; n <= 3; ++n) {
         status(&c, n, PM3R_DRIVE_ENABLED, 0.0);
     }
-    (void)pm3r_cnc_period(&c, p, on, 0, 1, tx);
+    (void)pm3r_cnc_period(&c, kHome, kOn, 0, 1, tx);
     for (int i = 0; i < 3; ++i) {
         assert_false(pm3r_cnc_amp_fault(&c, i));
     }
     heartbeat(&c, 2, PM3R_DRIVE_FAULT, PM3R_DRIVE_FAULT_FOLLOWING_ERROR);
-    size_t n = pm3r_cnc_period(&c, p, on, 0, 1, tx);
+    size_t n = pm3r_cnc_period(&c, kHome, kOn, 0, 1, tx);
     assert_false(pm3r_cnc_amp_fault(&c, 0));
     assert_true(pm3r_cnc_amp_fault(&c, 1));
     assert_int_equal(c.drive[1].why, PM3R_CNC_DRIVE_FAULT);
@@ -212,21 +231,15 @@ static void test_fault_and_estop(void **state)
 
     pm3r_cnc d;
     init(&d);
-    for (int k = 1; k <= 3; ++k) {
-        heartbeat(&d, k, PM3R_DRIVE_IDLE, 0);
-    }
-    (void)pm3r_cnc_period(&d, p, on, 0, 1, tx);
-    (void)pm3r_cnc_period(&d, p, on, 0, 1, tx);
-    n = pm3r_cnc_period(&d, p, on, 1, 1, tx); /* E-stop */
+    all_idle(&d);
+    enable(&d, kHome, tx);
+    n = pm3r_cnc_period(&d, kHome, kOn, 1, 1, tx); /* E-stop */
     assert_int_equal(n, 3);
     for (uint32_t node = 1; node <= 3; ++node) {
-        const pm3r_can_frame *f = find_id(tx, n, PM3R_DRIVE_ID_COMMAND + node);
-        assert_non_null(f);
-        struct pm3r_can_command_1_t m;
-        assert_int_equal(pm3r_can_command_1_unpack(&m, f->data, f->len), 0);
+        const struct pm3r_can_command_1_t m = command_to(tx, n, node);
         assert_int_equal(m.command, PM3R_DRIVE_CMD_DISABLE);
     }
-    assert_int_equal(pm3r_cnc_period(&d, p, on, 1, 1, tx), 0);
+    assert_int_equal(pm3r_cnc_period(&d, kHome, kOn, 1, 1, tx), 0);
 }
 
 /* A drive that answered and then stops for more than silent_us (9 ms) raises its amp-fault. */
@@ -234,12 +247,8 @@ static void test_silent_drive(void **state)
 {
     (void)state;
     pm3r_cnc c;
-    init(&c);
-    all_idle(&c);
     pm3r_can_frame tx[PM3R_CNC_TX_MAX];
-    const double p[3] = {0.0, 0.0, 0.0};
-    const int on[3] = {1, 1, 1};
-    enable(&c, p, tx);
+    enabled_at_home(&c, tx);
     int raised_at = -1;
     for (int k = 0; k < 30; ++k) {
         status(&c, 1, PM3R_DRIVE_ENABLED, 0.0);
@@ -247,7 +256,7 @@ static void test_silent_drive(void **state)
         if (k < 5) {
             status(&c, 3, PM3R_DRIVE_ENABLED, 0.0);
         }
-        (void)pm3r_cnc_period(&c, p, on, 0, 1, tx);
+        (void)pm3r_cnc_period(&c, kHome, kOn, 0, 1, tx);
         if (raised_at < 0 && pm3r_cnc_amp_fault(&c, 2)) {
             raised_at = k;
         }
