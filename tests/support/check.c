@@ -6,11 +6,14 @@
 #include <stdarg.h>
 #include <stddef.h>
 #include <stdint.h>
-
-#include <cmocka.h>
 #include <string.h>
 
+#include <cmocka.h>
+
 #include "pm3r/pm3r_status.h"
+#include "test_main.h"
+
+const char *pm3r_test_argv0 = "pm3r-test";
 
 void check_close(double got, double want, double tol, const char *what)
 {

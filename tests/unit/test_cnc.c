@@ -15,6 +15,7 @@
 
 #include "../../linuxcnc/pm3r_cnc.c" /* the component's logic is built into the module only */
 #include "pm3r_ref.h"
+#include "test_main.h"
 
 static const double kDeg = 57.295779513082320876798154814105;
 
@@ -345,15 +346,10 @@ static void test_feedback(void **state)
     }
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_enable_and_stream),
-        cmocka_unit_test(test_derivatives_of_a_quadratic),
-        cmocka_unit_test(test_fault_and_estop),
-        cmocka_unit_test(test_silent_drive),
-        cmocka_unit_test(test_bad_configuration),
-        cmocka_unit_test(test_feedback),
-    };
-    return cmocka_run_group_tests(tests, NULL, NULL);
-}
+PM3R_TEST_MAIN(NULL, NULL,
+               cmocka_unit_test(test_enable_and_stream),
+               cmocka_unit_test(test_derivatives_of_a_quadratic),
+               cmocka_unit_test(test_fault_and_estop),
+               cmocka_unit_test(test_silent_drive),
+               cmocka_unit_test(test_bad_configuration),
+               cmocka_unit_test(test_feedback))

@@ -17,6 +17,7 @@
 #include "fake_port.h"
 #include "pm3r/pm3r_drive.h"
 #include "pm3r_can.h"
+#include "test_main.h"
 
 #define NODE 1u
 #define MAX_CASES 64
@@ -177,10 +178,5 @@ static void test_c_rule_gives_the_vectors(void **s)
     assert_int_equal(wrong, 0);
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_c_rule_gives_the_vectors),
-    };
-    return cmocka_run_group_tests(tests, load_cases, NULL);
-}
+PM3R_TEST_MAIN(load_cases, NULL,
+               cmocka_unit_test(test_c_rule_gives_the_vectors))

@@ -21,6 +21,7 @@
 
 #include "check.h"
 #include "pm3r/pm3r_core_f32.h"
+#include "test_main.h"
 /* The core's internal sine/cosine, tested for accuracy on its own (it is static inline). */
 #include "../../firmware/src/core/pm3r_math_f32.h"
 
@@ -875,22 +876,17 @@ static void test_status_texts(void **state)
     assert_string_equal(pm3r_status_str((pm3r_status)-99), "unknown status");
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_home_pose),
-        cmocka_unit_test(test_home_of_model_table_is_direct_singular),
-        cmocka_unit_test(test_pure_yaw),
-        cmocka_unit_test(test_static_torque_is_gravity),
-        cmocka_unit_test(test_parts_sum_to_total),
-        cmocka_unit_test(test_finite_differences),
-        cmocka_unit_test(test_energy_rate),
-        cmocka_unit_test(test_not_finite_inputs),
-        cmocka_unit_test(test_input_limits),
-        cmocka_unit_test(test_guard_codes),
-        cmocka_unit_test(test_init_refuses_bad_parameters),
-        cmocka_unit_test(test_sincos_accuracy),
-        cmocka_unit_test(test_status_texts),
-    };
-    return cmocka_run_group_tests(tests, NULL, NULL);
-}
+PM3R_TEST_MAIN(NULL, NULL,
+               cmocka_unit_test(test_home_pose),
+               cmocka_unit_test(test_home_of_model_table_is_direct_singular),
+               cmocka_unit_test(test_pure_yaw),
+               cmocka_unit_test(test_static_torque_is_gravity),
+               cmocka_unit_test(test_parts_sum_to_total),
+               cmocka_unit_test(test_finite_differences),
+               cmocka_unit_test(test_energy_rate),
+               cmocka_unit_test(test_not_finite_inputs),
+               cmocka_unit_test(test_input_limits),
+               cmocka_unit_test(test_guard_codes),
+               cmocka_unit_test(test_init_refuses_bad_parameters),
+               cmocka_unit_test(test_sincos_accuracy),
+               cmocka_unit_test(test_status_texts))

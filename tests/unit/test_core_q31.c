@@ -20,6 +20,7 @@
 #include "check.h"
 #include "params_q31.h"
 #include "pm3r/pm3r_core_q31.h"
+#include "test_main.h"
 /* the core's internal arithmetic, tested directly */
 #include "../../firmware/src/core/pm3r_math_q31.h"
 #include "pm3r_ref.h"
@@ -1043,27 +1044,22 @@ static void test_no_float_in_q31_core(void **state)
     assert_int_equal(system(rm), 0);
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_sincos),
-        cmocka_unit_test(test_isqrt),
-        cmocka_unit_test(test_recip),
-        cmocka_unit_test(test_mul64_portable),
-        cmocka_unit_test(test_round_and_narrow),
-        cmocka_unit_test(test_recip_fixed),
-        cmocka_unit_test(test_init_refuses_bad_params),
-        cmocka_unit_test(test_home),
-        cmocka_unit_test(test_pure_yaw),
-        cmocka_unit_test(test_static_yaw_torque),
-        cmocka_unit_test(test_pure_yaw_model_md_machine),
-        cmocka_unit_test(test_parts_sum_to_total),
-        cmocka_unit_test(test_null_wrench_is_zero_wrench),
-        cmocka_unit_test(test_input_limits),
-        cmocka_unit_test(test_guard_codes_in_order),
-        cmocka_unit_test(test_overflow_is_reported),
-        cmocka_unit_test(test_default_envelope_never_overflows),
-        cmocka_unit_test(test_no_float_in_q31_core),
-    };
-    return cmocka_run_group_tests(tests, NULL, NULL);
-}
+PM3R_TEST_MAIN(NULL, NULL,
+               cmocka_unit_test(test_sincos),
+               cmocka_unit_test(test_isqrt),
+               cmocka_unit_test(test_recip),
+               cmocka_unit_test(test_mul64_portable),
+               cmocka_unit_test(test_round_and_narrow),
+               cmocka_unit_test(test_recip_fixed),
+               cmocka_unit_test(test_init_refuses_bad_params),
+               cmocka_unit_test(test_home),
+               cmocka_unit_test(test_pure_yaw),
+               cmocka_unit_test(test_static_yaw_torque),
+               cmocka_unit_test(test_pure_yaw_model_md_machine),
+               cmocka_unit_test(test_parts_sum_to_total),
+               cmocka_unit_test(test_null_wrench_is_zero_wrench),
+               cmocka_unit_test(test_input_limits),
+               cmocka_unit_test(test_guard_codes_in_order),
+               cmocka_unit_test(test_overflow_is_reported),
+               cmocka_unit_test(test_default_envelope_never_overflows),
+               cmocka_unit_test(test_no_float_in_q31_core))

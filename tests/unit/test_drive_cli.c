@@ -14,6 +14,8 @@
 
 #include <cmocka.h>
 
+#include "test_main.h"
+
 static char output[16384];
 
 /* Runs pm3r-drive with args, both streams captured into output. Returns its exit status. */
@@ -235,17 +237,12 @@ static void test_every_bound_is_in_the_help(void **s)
     }
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_help),
-        cmocka_unit_test(test_usage_errors),
-        cmocka_unit_test(test_missing_channel),
-        cmocka_unit_test(test_variant_and_params),
-        cmocka_unit_test(test_closed_loop_options),
-        cmocka_unit_test(test_a_value_outside_its_bound_is_refused_before_anything_starts),
-        cmocka_unit_test(test_each_end_is_accepted),
-        cmocka_unit_test(test_every_bound_is_in_the_help),
-    };
-    return cmocka_run_group_tests(tests, NULL, NULL);
-}
+PM3R_TEST_MAIN(NULL, NULL,
+               cmocka_unit_test(test_help),
+               cmocka_unit_test(test_usage_errors),
+               cmocka_unit_test(test_missing_channel),
+               cmocka_unit_test(test_variant_and_params),
+               cmocka_unit_test(test_closed_loop_options),
+               cmocka_unit_test(test_a_value_outside_its_bound_is_refused_before_anything_starts),
+               cmocka_unit_test(test_each_end_is_accepted),
+               cmocka_unit_test(test_every_bound_is_in_the_help))

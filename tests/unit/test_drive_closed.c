@@ -19,6 +19,7 @@
 #include "pm3r/pm3r_drive.h"
 #include "pm3r_can.h"
 #include "pm3r_wire.h"
+#include "test_main.h"
 #include "vectors.h"
 
 #define TWO_PI 6.283185307179586
@@ -745,20 +746,15 @@ static void test_compact_following_error(void **s)
     }
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_init),
-        cmocka_unit_test(test_axis_inertia),
-        cmocka_unit_test(test_lockstep_cycle),
-        cmocka_unit_test(test_set_ff_every_state),
-        cmocka_unit_test(test_set_ff_bumpless),
-        cmocka_unit_test(test_encoder_loss_and_hold),
-        cmocka_unit_test(test_following_error),
-        cmocka_unit_test(test_compact_following_error),
-        cmocka_unit_test(test_realtime_and_open_loop),
-        cmocka_unit_test(test_encoder_hold),
-        cmocka_unit_test(test_q31_torque_matches_f32),
-    };
-    return cmocka_run_group_tests(tests, NULL, NULL);
-}
+PM3R_TEST_MAIN(NULL, NULL,
+               cmocka_unit_test(test_init),
+               cmocka_unit_test(test_axis_inertia),
+               cmocka_unit_test(test_lockstep_cycle),
+               cmocka_unit_test(test_set_ff_every_state),
+               cmocka_unit_test(test_set_ff_bumpless),
+               cmocka_unit_test(test_encoder_loss_and_hold),
+               cmocka_unit_test(test_following_error),
+               cmocka_unit_test(test_compact_following_error),
+               cmocka_unit_test(test_realtime_and_open_loop),
+               cmocka_unit_test(test_encoder_hold),
+               cmocka_unit_test(test_q31_torque_matches_f32))

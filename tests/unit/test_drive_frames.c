@@ -17,6 +17,7 @@
 #include "pm3r/pm3r_drive.h"
 #include "pm3r_can.h"
 #include "pm3r_wire.h"
+#include "test_main.h"
 
 #define NODE 1u
 
@@ -311,18 +312,13 @@ static void test_error_codes_distinct(void **s)
     assert_string_equal(pm3r_drive_err_str(-100), "unknown error");
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_counter_order),
-        cmocka_unit_test(test_error_codes_distinct),
-        cmocka_unit_test(test_bad_lengths),
-        cmocka_unit_test(test_out_of_range),
-        cmocka_unit_test(test_machine_limits),
-        cmocka_unit_test(test_time_and_sequence),
-        cmocka_unit_test(test_setpoints_when_not_enabled),
-        cmocka_unit_test(test_unknown_and_foreign_ids),
-        cmocka_unit_test(test_receive_error),
-    };
-    return cmocka_run_group_tests(tests, NULL, NULL);
-}
+PM3R_TEST_MAIN(NULL, NULL,
+               cmocka_unit_test(test_counter_order),
+               cmocka_unit_test(test_error_codes_distinct),
+               cmocka_unit_test(test_bad_lengths),
+               cmocka_unit_test(test_out_of_range),
+               cmocka_unit_test(test_machine_limits),
+               cmocka_unit_test(test_time_and_sequence),
+               cmocka_unit_test(test_setpoints_when_not_enabled),
+               cmocka_unit_test(test_unknown_and_foreign_ids),
+               cmocka_unit_test(test_receive_error))

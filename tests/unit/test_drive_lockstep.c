@@ -18,6 +18,7 @@
 #include "pm3r_can.h"
 #include "pm3r_ref.h"
 #include "pm3r_wire.h"
+#include "test_main.h"
 
 static pm3r_drive drive_a, drive_b;
 static fake_port port_a, port_b;
@@ -227,14 +228,9 @@ static void test_status_is_the_knot(void **s)
     }
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_byte_identical),
-        cmocka_unit_test(test_clock_only_changes_compute_time),
-        cmocka_unit_test(test_frame_order),
-        cmocka_unit_test(test_cycle_grid),
-        cmocka_unit_test(test_status_is_the_knot),
-    };
-    return cmocka_run_group_tests(tests, NULL, NULL);
-}
+PM3R_TEST_MAIN(NULL, NULL,
+               cmocka_unit_test(test_byte_identical),
+               cmocka_unit_test(test_clock_only_changes_compute_time),
+               cmocka_unit_test(test_frame_order),
+               cmocka_unit_test(test_cycle_grid),
+               cmocka_unit_test(test_status_is_the_knot))

@@ -19,6 +19,7 @@
 #include "pm3r/pm3r_drive.h"
 #include "pm3r_linux_params.h"
 #include "pm3r_ref.h"
+#include "test_main.h"
 #include "vectors.h"
 
 static pm3r_ref_params load_ref(const char *path)
@@ -210,13 +211,8 @@ static void test_q31_conversion(void **s)
 #endif
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_table_equals_reference_loader),
-        cmocka_unit_test(test_file_matched_by_content),
-        cmocka_unit_test(test_f32_conversion),
-        cmocka_unit_test(test_q31_conversion),
-    };
-    return cmocka_run_group_tests(tests, NULL, NULL);
-}
+PM3R_TEST_MAIN(NULL, NULL,
+               cmocka_unit_test(test_table_equals_reference_loader),
+               cmocka_unit_test(test_file_matched_by_content),
+               cmocka_unit_test(test_f32_conversion),
+               cmocka_unit_test(test_q31_conversion))

@@ -10,6 +10,7 @@
 #include <cmocka.h>
 
 #include "pm3r_mailbox.h"
+#include "test_main.h"
 
 static pm3r_mailbox box;
 
@@ -57,10 +58,5 @@ static void test_fifo_full_and_wrap(void **s)
     assert_int_equal(next_out, next_in);
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_fifo_full_and_wrap),
-    };
-    return cmocka_run_group_tests(tests, NULL, NULL);
-}
+PM3R_TEST_MAIN(NULL, NULL,
+               cmocka_unit_test(test_fifo_full_and_wrap))

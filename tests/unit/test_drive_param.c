@@ -20,6 +20,7 @@
 #include "pm3r_can.h"
 #include "pm3r_linux_params.h"
 #include "pm3r_params.h"
+#include "test_main.h"
 
 static pm3r_drive d;
 static fake_port fp;
@@ -573,22 +574,17 @@ static void test_enable_refused_on_mismatch(void **state)
     }
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_crc32_check_value),
-        cmocka_unit_test(test_set_bytes_little_endian),
-        cmocka_unit_test(test_rules_match_the_library),
-        cmocka_unit_test_setup(test_read_each_index, setup_f32),
-        cmocka_unit_test_setup(test_write_one_field, setup_f32),
-        cmocka_unit_test_setup(test_write_one_field, setup_q31),
-        cmocka_unit_test_setup(test_push_set, setup_f32),
-        cmocka_unit_test_setup(test_push_set, setup_q31),
-        cmocka_unit_test_setup(test_refused_sets_change_nothing, setup_f32),
-        cmocka_unit_test_setup(test_refused_sets_change_nothing, setup_q31),
-        cmocka_unit_test_setup(test_refused_while_enabled, setup_f32),
-        cmocka_unit_test_setup(test_store, setup_q31),
-        cmocka_unit_test(test_enable_refused_on_mismatch),
-    };
-    return cmocka_run_group_tests(tests, NULL, NULL);
-}
+PM3R_TEST_MAIN(NULL, NULL,
+               cmocka_unit_test(test_crc32_check_value),
+               cmocka_unit_test(test_set_bytes_little_endian),
+               cmocka_unit_test(test_rules_match_the_library),
+               cmocka_unit_test_setup(test_read_each_index, setup_f32),
+               cmocka_unit_test_setup(test_write_one_field, setup_f32),
+               cmocka_unit_test_setup(test_write_one_field, setup_q31),
+               cmocka_unit_test_setup(test_push_set, setup_f32),
+               cmocka_unit_test_setup(test_push_set, setup_q31),
+               cmocka_unit_test_setup(test_refused_sets_change_nothing, setup_f32),
+               cmocka_unit_test_setup(test_refused_sets_change_nothing, setup_q31),
+               cmocka_unit_test_setup(test_refused_while_enabled, setup_f32),
+               cmocka_unit_test_setup(test_store, setup_q31),
+               cmocka_unit_test(test_enable_refused_on_mismatch))

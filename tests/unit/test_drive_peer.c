@@ -15,6 +15,7 @@
 #include "pm3r/pm3r_drive.h"
 #include "pm3r/pm3r_peer.h"
 #include "pm3r_can.h"
+#include "test_main.h"
 
 static fake_group g;
 
@@ -509,22 +510,17 @@ static void test_compact_answers_the_oldest_buffered_setpoint(void **s)
     assert_int_equal(p2->status_us, 3000u);
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_group_streams_clean),
-        cmocka_unit_test(test_peer_fault_frame_enabled),
-        cmocka_unit_test(test_peer_fault_frame_idle),
-        cmocka_unit_test(test_peer_silent_lockstep_3),
-        cmocka_unit_test(test_peer_silent_lockstep_5),
-        cmocka_unit_test(test_peer_silent_realtime),
-        cmocka_unit_test(test_stream_stop_is_the_watchdogs),
-        cmocka_unit_test(test_peer_heartbeat_timeout_idle),
-        cmocka_unit_test(test_missing_peer_comes_back),
-        cmocka_unit_test(test_faulted_peer_blocks_enable_and_clear),
-        cmocka_unit_test(test_peer_watchdog_at_the_stream_end),
-        cmocka_unit_test(test_group_stop_off),
-        cmocka_unit_test(test_compact_answers_the_oldest_buffered_setpoint),
-    };
-    return cmocka_run_group_tests(tests, NULL, NULL);
-}
+PM3R_TEST_MAIN(NULL, NULL,
+               cmocka_unit_test(test_group_streams_clean),
+               cmocka_unit_test(test_peer_fault_frame_enabled),
+               cmocka_unit_test(test_peer_fault_frame_idle),
+               cmocka_unit_test(test_peer_silent_lockstep_3),
+               cmocka_unit_test(test_peer_silent_lockstep_5),
+               cmocka_unit_test(test_peer_silent_realtime),
+               cmocka_unit_test(test_stream_stop_is_the_watchdogs),
+               cmocka_unit_test(test_peer_heartbeat_timeout_idle),
+               cmocka_unit_test(test_missing_peer_comes_back),
+               cmocka_unit_test(test_faulted_peer_blocks_enable_and_clear),
+               cmocka_unit_test(test_peer_watchdog_at_the_stream_end),
+               cmocka_unit_test(test_group_stop_off),
+               cmocka_unit_test(test_compact_answers_the_oldest_buffered_setpoint))

@@ -26,6 +26,7 @@
 #include "pm3r_can.h"
 #include "pm3r_plausible.h"
 #include "pm3r_wire.h"
+#include "test_main.h"
 
 #define NODE 1u
 #define J_MAX 10000.0 /* rad/s^3: host/params/default.json's dddphi_max */
@@ -288,16 +289,11 @@ static void test_the_edges_of_the_rule(void **s)
     assert_int_equal(pm3r_setpoint_plausible(&a, &b, 1000u, j), 0);
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_a_step_within_twice_the_jerk_limit_is_plausible),
-        cmocka_unit_test(test_a_step_at_the_jerk_limit_is_taken),
-        cmocka_unit_test(test_a_step_past_twice_the_jerk_limit_is_refused),
-        cmocka_unit_test(test_each_derivative_is_checked),
-        cmocka_unit_test(test_coning_is_taken_at_every_rate),
-        cmocka_unit_test(test_an_in_range_bit_flip_is_refused),
-        cmocka_unit_test(test_the_edges_of_the_rule),
-    };
-    return cmocka_run_group_tests(tests, NULL, NULL);
-}
+PM3R_TEST_MAIN(NULL, NULL,
+               cmocka_unit_test(test_a_step_within_twice_the_jerk_limit_is_plausible),
+               cmocka_unit_test(test_a_step_at_the_jerk_limit_is_taken),
+               cmocka_unit_test(test_a_step_past_twice_the_jerk_limit_is_refused),
+               cmocka_unit_test(test_each_derivative_is_checked),
+               cmocka_unit_test(test_coning_is_taken_at_every_rate),
+               cmocka_unit_test(test_an_in_range_bit_flip_is_refused),
+               cmocka_unit_test(test_the_edges_of_the_rule))

@@ -20,6 +20,7 @@
 #include <cmocka.h>
 
 #include "pm3r_port_linux.h"
+#include "test_main.h"
 
 static void test_fd_frame_both_ways(void **s)
 {
@@ -270,16 +271,11 @@ static void test_frames_are_read_in_one_call(void **s)
     (void)close(sv[1]);
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_fd_frame_both_ways),
-        cmocka_unit_test(test_classic_extended_remote_error),
-        cmocka_unit_test(test_frames_are_read_in_one_call),
-        cmocka_unit_test(test_open_refusals),
-        cmocka_unit_test(test_plant_frames),
-        cmocka_unit_test(test_plant_open_refusal),
-        cmocka_unit_test(test_frames_carry_their_receive_time),
-    };
-    return cmocka_run_group_tests(tests, NULL, NULL);
-}
+PM3R_TEST_MAIN(NULL, NULL,
+               cmocka_unit_test(test_fd_frame_both_ways),
+               cmocka_unit_test(test_classic_extended_remote_error),
+               cmocka_unit_test(test_frames_are_read_in_one_call),
+               cmocka_unit_test(test_open_refusals),
+               cmocka_unit_test(test_plant_frames),
+               cmocka_unit_test(test_plant_open_refusal),
+               cmocka_unit_test(test_frames_carry_their_receive_time))

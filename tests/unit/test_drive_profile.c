@@ -22,6 +22,7 @@
 #include "pm3r/pm3r_drive.h"
 #include "pm3r_can.h"
 #include "pm3r_wire.h"
+#include "test_main.h"
 
 #define NODE 1u
 #define STEP_US 400u /* 2.5 kHz, the rate the compact profile is for */
@@ -553,17 +554,12 @@ static void test_setpoint_compact_step_check(void **s)
     }
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_default_is_verification),
-        cmocka_unit_test(test_set_mode_profile),
-        cmocka_unit_test(test_compact_carries_the_status),
-        cmocka_unit_test(test_request_status),
-        cmocka_unit_test(test_setpoint_compact),
-        cmocka_unit_test(test_setpoint_compact_checks),
-        cmocka_unit_test(test_group_in_compact),
-        cmocka_unit_test(test_setpoint_compact_step_check),
-    };
-    return cmocka_run_group_tests(tests, NULL, NULL);
-}
+PM3R_TEST_MAIN(NULL, NULL,
+               cmocka_unit_test(test_default_is_verification),
+               cmocka_unit_test(test_set_mode_profile),
+               cmocka_unit_test(test_compact_carries_the_status),
+               cmocka_unit_test(test_request_status),
+               cmocka_unit_test(test_setpoint_compact),
+               cmocka_unit_test(test_setpoint_compact_checks),
+               cmocka_unit_test(test_group_in_compact),
+               cmocka_unit_test(test_setpoint_compact_step_check))

@@ -16,6 +16,7 @@
 #include "pm3r_can.h"
 #include "pm3r_drive_q31.h"
 #include "pm3r_wire.h"
+#include "test_main.h"
 
 #if PM3R_DRIVE_HAVE_Q31
 static const double kTwoPi = 6.283185307179586;
@@ -147,17 +148,15 @@ static void test_bad_leads_refused(void **s)
 }
 #endif
 
+#if PM3R_DRIVE_HAVE_Q31
+PM3R_TEST_MAIN(NULL, NULL,
+               cmocka_unit_test(test_theta_omega_match_definition),
+               cmocka_unit_test(test_clamps_are_flagged),
+               cmocka_unit_test(test_bad_leads_refused),
+               cmocka_unit_test(test_drive_hands_fixed_point))
+#else
 int main(void)
 {
-#if PM3R_DRIVE_HAVE_Q31
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_theta_omega_match_definition),
-        cmocka_unit_test(test_clamps_are_flagged),
-        cmocka_unit_test(test_bad_leads_refused),
-        cmocka_unit_test(test_drive_hands_fixed_point),
-    };
-    return cmocka_run_group_tests(tests, NULL, NULL);
-#else
     return 0;
-#endif
 }
+#endif

@@ -25,6 +25,7 @@
 #include "pm3r_can.h"
 #include "pm3r_ref.h"
 #include "pm3r_wire.h"
+#include "test_main.h"
 #include "vectors.h"
 
 static const double kPi = 3.14159265358979323846;
@@ -193,12 +194,7 @@ static void test_q31_builtin_trajectories(void **s)
     run("coning", PM3R_DRIVE_Q31, &pm3r_vec_tol_q31, &kWrench);
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_f32_builtin_trajectories),
-        cmocka_unit_test(test_f32_with_wrench),
-        cmocka_unit_test(test_q31_builtin_trajectories),
-    };
-    return cmocka_run_group_tests(tests, NULL, NULL);
-}
+PM3R_TEST_MAIN(NULL, NULL,
+               cmocka_unit_test(test_f32_builtin_trajectories),
+               cmocka_unit_test(test_f32_with_wrench),
+               cmocka_unit_test(test_q31_builtin_trajectories))

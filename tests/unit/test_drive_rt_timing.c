@@ -15,6 +15,7 @@
 #include "fake_port.h"
 #include "pm3r/pm3r_drive.h"
 #include "pm3r_can.h"
+#include "test_main.h"
 
 static pm3r_drive drive;
 static fake_port port;
@@ -297,17 +298,12 @@ static void test_lockstep_ignores_the_lead(void **s)
     }
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_set_mode_sets_watchdog_and_lead),
-        cmocka_unit_test(test_set_mode_refuses_what_cannot_work),
-        cmocka_unit_test(test_lead_sets_the_clock_before_the_first_setpoint),
-        cmocka_unit_test(test_a_24_ms_lead_at_1_khz_fits_the_buffer),
-        cmocka_unit_test(test_no_lead_underruns_on_a_late_second_setpoint),
-        cmocka_unit_test(test_watchdog_counts_from_the_newest_setpoint_not_the_lead),
-        cmocka_unit_test(test_set_watchdog_governs_the_first_setpoint_wait),
-        cmocka_unit_test(test_lockstep_ignores_the_lead),
-    };
-    return cmocka_run_group_tests(tests, NULL, NULL);
-}
+PM3R_TEST_MAIN(NULL, NULL,
+               cmocka_unit_test(test_set_mode_sets_watchdog_and_lead),
+               cmocka_unit_test(test_set_mode_refuses_what_cannot_work),
+               cmocka_unit_test(test_lead_sets_the_clock_before_the_first_setpoint),
+               cmocka_unit_test(test_a_24_ms_lead_at_1_khz_fits_the_buffer),
+               cmocka_unit_test(test_no_lead_underruns_on_a_late_second_setpoint),
+               cmocka_unit_test(test_watchdog_counts_from_the_newest_setpoint_not_the_lead),
+               cmocka_unit_test(test_set_watchdog_governs_the_first_setpoint_wait),
+               cmocka_unit_test(test_lockstep_ignores_the_lead))

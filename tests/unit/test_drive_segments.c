@@ -19,6 +19,7 @@
 #include "fake_port.h"
 #include "pm3r/pm3r_drive.h"
 #include "pm3r_can.h"
+#include "test_main.h"
 
 /* As many as the drive queues (PM3R_DRIVE_KNOTS), so that a burst of all of them is taken. */
 #define N_SETPOINTS PM3R_DRIVE_KNOTS
@@ -146,11 +147,6 @@ static void test_segments_q31(void **s)
     same_outputs(PM3R_DRIVE_Q31);
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_segments_f32),
-        cmocka_unit_test(test_segments_q31),
-    };
-    return cmocka_run_group_tests(tests, NULL, NULL);
-}
+PM3R_TEST_MAIN(NULL, NULL,
+               cmocka_unit_test(test_segments_f32),
+               cmocka_unit_test(test_segments_q31))

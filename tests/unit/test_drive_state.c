@@ -18,6 +18,7 @@
 #include "pm3r_can.h"
 #include "pm3r_ref.h"
 #include "pm3r_wire.h"
+#include "test_main.h"
 #include "vectors.h"
 
 static const double kPi = 3.14159265358979323846;
@@ -387,16 +388,11 @@ static void test_send_failures_counted(void **s)
     assert_int_equal(last_heartbeat().cnt_tx_error, 2u);
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_boot_to_idle),
-        cmocka_unit_test(test_full_cycle),
-        cmocka_unit_test(test_command_table),
-        cmocka_unit_test(test_invalid_command),
-        cmocka_unit_test(test_position_mode),
-        cmocka_unit_test(test_init_refusals),
-        cmocka_unit_test(test_send_failures_counted),
-    };
-    return cmocka_run_group_tests(tests, NULL, NULL);
-}
+PM3R_TEST_MAIN(NULL, NULL,
+               cmocka_unit_test(test_boot_to_idle),
+               cmocka_unit_test(test_full_cycle),
+               cmocka_unit_test(test_command_table),
+               cmocka_unit_test(test_invalid_command),
+               cmocka_unit_test(test_position_mode),
+               cmocka_unit_test(test_init_refusals),
+               cmocka_unit_test(test_send_failures_counted))

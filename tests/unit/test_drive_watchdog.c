@@ -15,6 +15,7 @@
 #include "pm3r/pm3r_drive.h"
 #include "pm3r_can.h"
 #include "pm3r_wire.h"
+#include "test_main.h"
 
 static pm3r_drive drive, other;
 static fake_port port, other_port;
@@ -236,15 +237,10 @@ static void test_lockstep_hole(void **s)
     assert_int_equal(pm3r_drive_tick(&drive), PM3R_DRIVE_ERR_STATE);
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_stream_stops),
-        cmocka_unit_test(test_no_first_setpoint),
-        cmocka_unit_test(test_underrun_flag),
-        cmocka_unit_test(test_realtime_matches_lockstep),
-        cmocka_unit_test(test_buffer_full),
-        cmocka_unit_test(test_lockstep_hole),
-    };
-    return cmocka_run_group_tests(tests, NULL, NULL);
-}
+PM3R_TEST_MAIN(NULL, NULL,
+               cmocka_unit_test(test_stream_stops),
+               cmocka_unit_test(test_no_first_setpoint),
+               cmocka_unit_test(test_underrun_flag),
+               cmocka_unit_test(test_realtime_matches_lockstep),
+               cmocka_unit_test(test_buffer_full),
+               cmocka_unit_test(test_lockstep_hole))

@@ -18,6 +18,7 @@
 #include "params_f32.h"
 #include "pm3r/pm3r_core_f32.h"
 #include "pm3r_ref.h"
+#include "test_main.h"
 
 static const float kTolQ = 1e-7f;   /* m, the Newton tolerance given to the core */
 /* rad: where q is least sensitive (pure yaw on asymmetric.json, about 0.02 m/rad) the q
@@ -174,12 +175,7 @@ static void test_refusals(void **state)
     assert_string_equal(pm3r_fk_status_str((pm3r_fk_status)5), "unknown forward-kinematics status");
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_default_against_reference),
-        cmocka_unit_test(test_asymmetric_against_reference),
-        cmocka_unit_test(test_refusals),
-    };
-    return cmocka_run_group_tests(tests, NULL, NULL);
-}
+PM3R_TEST_MAIN(NULL, NULL,
+               cmocka_unit_test(test_default_against_reference),
+               cmocka_unit_test(test_asymmetric_against_reference),
+               cmocka_unit_test(test_refusals))

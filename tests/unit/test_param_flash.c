@@ -19,6 +19,7 @@
 #include "pm3r/pm3r_drive.h"
 #include "pm3r_can.h"
 #include "pm3r_param_flash.h"
+#include "test_main.h"
 
 static fake_flash ff;
 static pm3r_flash flash;
@@ -200,13 +201,8 @@ static void test_pushed_set_survives_a_reboot(void **state)
     assert_memory_equal(&m, next, sizeof m);
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_record_fits_and_empty_flash_boots_compiled),
-        cmocka_unit_test(test_stores_alternate_banks),
-        cmocka_unit_test(test_power_cut_at_every_step),
-        cmocka_unit_test(test_pushed_set_survives_a_reboot),
-    };
-    return cmocka_run_group_tests(tests, NULL, NULL);
-}
+PM3R_TEST_MAIN(NULL, NULL,
+               cmocka_unit_test(test_record_fits_and_empty_flash_boots_compiled),
+               cmocka_unit_test(test_stores_alternate_banks),
+               cmocka_unit_test(test_power_cut_at_every_step),
+               cmocka_unit_test(test_pushed_set_survives_a_reboot))

@@ -16,6 +16,7 @@
 
 #include "pm3r/pm3r_drive.h"
 #include "pm3r_linux_store.h"
+#include "test_main.h"
 
 static char dir[64];
 static char path[128];
@@ -141,11 +142,6 @@ static void test_bad_files_refused(void **state)
     refused(b, sizeof b, "chains[0].strut.com must lie between");
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test_setup_teardown(test_write_and_load, setup, teardown),
-        cmocka_unit_test_setup_teardown(test_bad_files_refused, setup, teardown),
-    };
-    return cmocka_run_group_tests(tests, NULL, NULL);
-}
+PM3R_TEST_MAIN(NULL, NULL,
+               cmocka_unit_test_setup_teardown(test_write_and_load, setup, teardown),
+               cmocka_unit_test_setup_teardown(test_bad_files_refused, setup, teardown))

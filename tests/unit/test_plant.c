@@ -18,6 +18,7 @@
 
 #include "pm3r_plant.h"
 #include "pm3r_ref.h"
+#include "test_main.h"
 
 #define MACHINE PM3R_TOP "/host/params/default.json"
 #define ASYMMETRIC PM3R_TOP "/host/params/asymmetric.json"
@@ -838,27 +839,22 @@ static void test_jam_impact_is_plastic(void **s)
     assert_true(fabs(r.omega[0]) < 1e-9);
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_rk4_is_fourth_order),
-        cmocka_unit_test(test_free_motion_conserves_kinetic_energy),
-        cmocka_unit_test(test_energy_balance_with_gravity_and_friction),
-        cmocka_unit_test(test_gravity_conserves_total_energy),
-        cmocka_unit_test(test_row_matches_the_inverse_dynamics),
-        cmocka_unit_test(test_init_refuses_bad_settings),
-        cmocka_unit_test(test_quantise_to_nearest_count),
-        cmocka_unit_test(test_encoder_counts_are_the_reference_angles),
-        cmocka_unit_test(test_torque_frame_layout),
-        cmocka_unit_test(test_encoder_frame_layout),
-        cmocka_unit_test(test_frames_refused_and_counted),
-        cmocka_unit_test(test_lockstep_advances_only_with_all_three),
-        cmocka_unit_test(test_realtime_holds_the_latest_torque),
-        cmocka_unit_test(test_torque_limit),
-        cmocka_unit_test(test_limit_below_the_static_torque_lets_it_fall),
-        cmocka_unit_test(test_frozen_encoder),
-        cmocka_unit_test(test_jam_holds_the_slider),
-        cmocka_unit_test(test_jam_impact_is_plastic),
-    };
-    return cmocka_run_group_tests(tests, NULL, NULL);
-}
+PM3R_TEST_MAIN(NULL, NULL,
+               cmocka_unit_test(test_rk4_is_fourth_order),
+               cmocka_unit_test(test_free_motion_conserves_kinetic_energy),
+               cmocka_unit_test(test_energy_balance_with_gravity_and_friction),
+               cmocka_unit_test(test_gravity_conserves_total_energy),
+               cmocka_unit_test(test_row_matches_the_inverse_dynamics),
+               cmocka_unit_test(test_init_refuses_bad_settings),
+               cmocka_unit_test(test_quantise_to_nearest_count),
+               cmocka_unit_test(test_encoder_counts_are_the_reference_angles),
+               cmocka_unit_test(test_torque_frame_layout),
+               cmocka_unit_test(test_encoder_frame_layout),
+               cmocka_unit_test(test_frames_refused_and_counted),
+               cmocka_unit_test(test_lockstep_advances_only_with_all_three),
+               cmocka_unit_test(test_realtime_holds_the_latest_torque),
+               cmocka_unit_test(test_torque_limit),
+               cmocka_unit_test(test_limit_below_the_static_torque_lets_it_fall),
+               cmocka_unit_test(test_frozen_encoder),
+               cmocka_unit_test(test_jam_holds_the_slider),
+               cmocka_unit_test(test_jam_impact_is_plastic))

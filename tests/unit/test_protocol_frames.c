@@ -21,6 +21,7 @@
 #include "pm3r/pm3r_drive.h"
 #include "pm3r_can.h"
 #include "pm3r_wire.h"
+#include "test_main.h"
 
 /* ---- Signals: (message, signal, C type, DBC minimum, DBC maximum) ----------------------- */
 
@@ -405,15 +406,10 @@ static void test_drive_conversions(void **s)
     assert_int_equal(sat, 1u);
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_half_lsb_round_trip),
-        cmocka_unit_test(test_range_ends),
-        cmocka_unit_test(test_pack_unpack),
-        cmocka_unit_test(test_node_ids_are_base_plus_node),
-        cmocka_unit_test(test_wire_scales_are_the_dbc),
-        cmocka_unit_test(test_drive_conversions),
-    };
-    return cmocka_run_group_tests(tests, NULL, NULL);
-}
+PM3R_TEST_MAIN(NULL, NULL,
+               cmocka_unit_test(test_half_lsb_round_trip),
+               cmocka_unit_test(test_range_ends),
+               cmocka_unit_test(test_pack_unpack),
+               cmocka_unit_test(test_node_ids_are_base_plus_node),
+               cmocka_unit_test(test_wire_scales_are_the_dbc),
+               cmocka_unit_test(test_drive_conversions))

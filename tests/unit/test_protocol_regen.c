@@ -19,6 +19,8 @@
 
 #include <cmocka.h>
 
+#include "test_main.h"
+
 #define PY PM3R_TOP "/.venv/bin/python"
 #define GEN PM3R_TOP "/tools/gen_pm3r_can.py"
 
@@ -126,11 +128,6 @@ static void test_check_can_fail(void **s)
     assert_int_equal(run(cmd), 0);
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_generated_code_matches_the_dbc),
-        cmocka_unit_test(test_check_can_fail),
-    };
-    return cmocka_run_group_tests(tests, NULL, NULL);
-}
+PM3R_TEST_MAIN(NULL, NULL,
+               cmocka_unit_test(test_generated_code_matches_the_dbc),
+               cmocka_unit_test(test_check_can_fail))

@@ -15,6 +15,7 @@
 #include <cmocka.h>
 
 #include "pm3r_ref.h"
+#include "test_main.h"
 
 #define NP PM3R_REF_ID_PARAMS
 
@@ -695,15 +696,11 @@ static void test_excitation(void **state) {
     assert_non_null(strstr(err, "harmonics"));
 }
 
-int main(void) {
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_regressor_matches_inverse_dynamics),
-        cmocka_unit_test(test_base_set),
-        cmocka_unit_test(test_exact_recovery),
-        cmocka_unit_test(test_refuses_poor_excitation),
-        cmocka_unit_test(test_noisy_fit),
-        cmocka_unit_test(test_physical_and_file),
-        cmocka_unit_test(test_excitation),
-    };
-    return cmocka_run_group_tests(tests, NULL, NULL);
-}
+PM3R_TEST_MAIN(NULL, NULL,
+               cmocka_unit_test(test_regressor_matches_inverse_dynamics),
+               cmocka_unit_test(test_base_set),
+               cmocka_unit_test(test_exact_recovery),
+               cmocka_unit_test(test_refuses_poor_excitation),
+               cmocka_unit_test(test_noisy_fit),
+               cmocka_unit_test(test_physical_and_file),
+               cmocka_unit_test(test_excitation))

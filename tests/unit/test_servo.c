@@ -22,6 +22,7 @@
 #include <cmocka.h>
 
 #include "pm3r/pm3r_servo.h"
+#include "test_main.h"
 
 #define TWO_PI 6.283185307179586
 #define N_STEPS 3000
@@ -805,25 +806,20 @@ static void test_arm_seeds_the_integral(void **s)
     }
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_step_f32),
-        cmocka_unit_test(test_step_q31),
-        cmocka_unit_test(test_ramp),
-        cmocka_unit_test(test_torque_ff_removes_the_error),
-        cmocka_unit_test(test_mid_point_feedforward),
-        cmocka_unit_test(test_anti_windup),
-        cmocka_unit_test(test_torque_limit),
-        cmocka_unit_test(test_bumpless_ff),
-        cmocka_unit_test(test_hold),
-        cmocka_unit_test(test_ref_from_core),
-        cmocka_unit_test(test_q31_range_ends),
-        cmocka_unit_test(test_q31_tanh),
-        cmocka_unit_test(test_f32_q31_agree),
-        cmocka_unit_test(test_init_refusals),
-        cmocka_unit_test(test_arm_on_a_moving_axis),
-        cmocka_unit_test(test_arm_seeds_the_integral),
-    };
-    return cmocka_run_group_tests(tests, NULL, NULL);
-}
+PM3R_TEST_MAIN(NULL, NULL,
+               cmocka_unit_test(test_step_f32),
+               cmocka_unit_test(test_step_q31),
+               cmocka_unit_test(test_ramp),
+               cmocka_unit_test(test_torque_ff_removes_the_error),
+               cmocka_unit_test(test_mid_point_feedforward),
+               cmocka_unit_test(test_anti_windup),
+               cmocka_unit_test(test_torque_limit),
+               cmocka_unit_test(test_bumpless_ff),
+               cmocka_unit_test(test_hold),
+               cmocka_unit_test(test_ref_from_core),
+               cmocka_unit_test(test_q31_range_ends),
+               cmocka_unit_test(test_q31_tanh),
+               cmocka_unit_test(test_f32_q31_agree),
+               cmocka_unit_test(test_init_refusals),
+               cmocka_unit_test(test_arm_on_a_moving_axis),
+               cmocka_unit_test(test_arm_seeds_the_integral))

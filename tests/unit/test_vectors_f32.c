@@ -16,6 +16,7 @@
 
 #include "params_f32.h"
 #include "pm3r/pm3r_core_f32.h"
+#include "test_main.h"
 #include "vec_case.h"
 #include "vectors.h"
 
@@ -28,8 +29,6 @@ typedef struct fixture {
     pm3r_instance_f32 S;
     const char *file_stem; /* where the vector files go: next to this program */
 } fixture;
-
-static const char *g_argv0 = "test_vectors_f32";
 
 static int setup(void **state)
 {
@@ -47,7 +46,7 @@ static int setup(void **state)
         free(fx);
         return -1;
     }
-    fx->file_stem = g_argv0;
+    fx->file_stem = pm3r_test_argv0;
     *state = fx;
     return 0;
 }
@@ -182,16 +181,8 @@ static void test_comparator_can_fail(void **state)
     pm3r_vec_free(&set);
 }
 
-int main(int argc, char **argv)
-{
-    if (argc > 0) {
-        g_argv0 = argv[0];
-    }
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_comparator_can_fail),
-        cmocka_unit_test(test_every_builtin_trajectory),
-        cmocka_unit_test(test_external_wrench),
-        cmocka_unit_test(test_vector_files_round_trip),
-    };
-    return cmocka_run_group_tests(tests, setup, teardown);
-}
+PM3R_TEST_MAIN(setup, teardown,
+               cmocka_unit_test(test_comparator_can_fail),
+               cmocka_unit_test(test_every_builtin_trajectory),
+               cmocka_unit_test(test_external_wrench),
+               cmocka_unit_test(test_vector_files_round_trip))

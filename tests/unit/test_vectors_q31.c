@@ -20,6 +20,7 @@
 
 #include "params_q31.h"
 #include "pm3r/pm3r_core_q31.h"
+#include "test_main.h"
 #include "vec_case.h"
 #include "vectors.h"
 
@@ -31,8 +32,6 @@ typedef struct fixture {
     pm3r_instance_q31 S;
     const char *file_stem; /* where the vector files go: next to this program */
 } fixture;
-
-static const char *g_argv0 = "test_vectors_q31";
 
 static int setup(void **state)
 {
@@ -48,7 +47,7 @@ static int setup(void **state)
         free(fx);
         return -1;
     }
-    fx->file_stem = g_argv0;
+    fx->file_stem = pm3r_test_argv0;
     *state = fx;
     return 0;
 }
@@ -139,15 +138,7 @@ static void test_vector_files_round_trip(void **state)
     assert_int_equal(rc, 0);
 }
 
-int main(int argc, char **argv)
-{
-    if (argc > 0) {
-        g_argv0 = argv[0];
-    }
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_every_builtin_trajectory),
-        cmocka_unit_test(test_external_wrench),
-        cmocka_unit_test(test_vector_files_round_trip),
-    };
-    return cmocka_run_group_tests(tests, setup, teardown);
-}
+PM3R_TEST_MAIN(setup, teardown,
+               cmocka_unit_test(test_every_builtin_trajectory),
+               cmocka_unit_test(test_external_wrench),
+               cmocka_unit_test(test_vector_files_round_trip))
