@@ -83,7 +83,11 @@ static void vec_to_double(const int32_t *raw, int n, int frac, double *out)
     }
 }
 
-void pm3r_kin_q31_to_double(const pm3r_kin_q31 *in, pm3r_q31_kin_dbl *out)
+_Static_assert(PM3R_VEC_CAUSES == PM3R_NUM_CAUSES && PM3R_VEC_BODIES == PM3R_NUM_BODIES,
+               "the comparator's parts are the core's");
+
+/* The kinematics into out's fields, the rest left as they are. */
+static void kin_to_result(const pm3r_kin_q31 *in, pm3r_vec_result *out)
 {
     vec_to_double(in->q, 3, PM3R_QF_LEN, out->q);
     vec_to_double(in->qd, 3, PM3R_QF_VEL, out->qd);
@@ -93,17 +97,23 @@ void pm3r_kin_q31_to_double(const pm3r_kin_q31 *in, pm3r_q31_kin_dbl *out)
     out->direct_index = pm3r_q_to_double(in->direct_index, PM3R_QF_UNIT);
 }
 
-void pm3r_ff_q31_to_double(const pm3r_ff_q31 *in, pm3r_q31_ff_full_dbl *out)
+void pm3r_kin_q31_to_double(const pm3r_kin_q31 *in, pm3r_vec_result *out)
 {
     memset(out, 0, sizeof *out);
-    pm3r_kin_q31_to_double(&in->kin, &out->kin);
+    kin_to_result(in, out);
+}
+
+void pm3r_result_from_fast_q31(const pm3r_ff_q31 *in, pm3r_vec_result *out)
+{
+    memset(out, 0, sizeof *out);
+    kin_to_result(&in->kin, out);
     vec_to_double(in->tau, 3, PM3R_QF_TORQUE, out->tau);
     vec_to_double(in->power, 3, PM3R_QF_POWER, out->power);
 }
 
-void pm3r_ff_full_q31_to_double(const pm3r_ff_full_q31 *in, pm3r_q31_ff_full_dbl *out)
+void pm3r_result_from_full_q31(const pm3r_ff_full_q31 *in, pm3r_vec_result *out)
 {
-    pm3r_kin_q31_to_double(&in->kin, &out->kin);
+    kin_to_result(&in->kin, out);
     vec_to_double(in->tau, 3, PM3R_QF_TORQUE, out->tau);
     vec_to_double(&in->tau_cause[0][0], 3 * PM3R_NUM_CAUSES, PM3R_QF_TORQUE, &out->tau_cause[0][0]);
     vec_to_double(&in->tau_body[0][0], 3 * PM3R_NUM_BODIES, PM3R_QF_TORQUE, &out->tau_body[0][0]);
@@ -121,36 +131,6 @@ _Static_assert(sizeof(pm3r_vec_output_q31)
                "q31 output record has padding");
 _Static_assert(sizeof(pm3r_params_q31) % 4 == 0 && sizeof(pm3r_ff_full_q31) % 4 == 0,
                "q31 structs are arrays of 4-byte fields");
-
-static void result_from_dbl(const pm3r_q31_ff_full_dbl *in, pm3r_vec_result *out)
-{
-    memcpy(out->q, in->kin.q, sizeof out->q);
-    memcpy(out->qd, in->kin.qd, sizeof out->qd);
-    memcpy(out->qdd, in->kin.qdd, sizeof out->qdd);
-    memcpy(out->qddd, in->kin.qddd, sizeof out->qddd);
-    out->inverse_index = in->kin.inverse_index;
-    out->direct_index = in->kin.direct_index;
-    memcpy(out->tau, in->tau, sizeof out->tau);
-    memcpy(out->tau_cause, in->tau_cause, sizeof out->tau_cause);
-    memcpy(out->tau_body, in->tau_body, sizeof out->tau_body);
-    memcpy(out->power, in->power, sizeof out->power);
-    memcpy(out->power_cause, in->power_cause, sizeof out->power_cause);
-    memcpy(out->power_body, in->power_body, sizeof out->power_body);
-}
-
-void pm3r_result_from_full_q31(const pm3r_ff_full_q31 *in, pm3r_vec_result *out)
-{
-    pm3r_q31_ff_full_dbl d;
-    pm3r_ff_full_q31_to_double(in, &d);
-    result_from_dbl(&d, out);
-}
-
-void pm3r_result_from_fast_q31(const pm3r_ff_q31 *in, pm3r_vec_result *out)
-{
-    pm3r_q31_ff_full_dbl d;
-    pm3r_ff_q31_to_double(in, &d);
-    result_from_dbl(&d, out);
-}
 
 int pm3r_vec_to_input_q31(const pm3r_ref_input *in, int has_wrench, void *record, void *ctx)
 {

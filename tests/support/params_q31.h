@@ -29,29 +29,10 @@ int pm3r_params_q31_from_ref(const pm3r_ref_params *ref, pm3r_params_q31 *out, c
 int pm3r_setpoint_q31_from_ref(const pm3r_ref_input *in, pm3r_setpoint_q31 *out);
 int pm3r_wrench_q31_from_ref(const pm3r_ref_input *in, pm3r_wrench_q31 *out);
 
-/* The core's outputs in SI units, laid out like the float core's. */
-typedef struct pm3r_q31_kin_dbl {
-    double q[3], qd[3], qdd[3], qddd[3];
-    double inverse_index, direct_index;
-} pm3r_q31_kin_dbl;
-
-typedef struct pm3r_q31_ff_full_dbl {
-    pm3r_q31_kin_dbl kin;
-    double tau[3];
-    double tau_cause[PM3R_NUM_CAUSES][3];
-    double tau_body[PM3R_NUM_BODIES][3];
-    double power[3];
-    double power_cause[PM3R_NUM_CAUSES][3];
-    double power_body[PM3R_NUM_BODIES][3];
-} pm3r_q31_ff_full_dbl;
-
-void pm3r_kin_q31_to_double(const pm3r_kin_q31 *in, pm3r_q31_kin_dbl *out);
-/* Fast path: only kin, tau and power are filled; the rest is zeroed. */
-void pm3r_ff_q31_to_double(const pm3r_ff_q31 *in, pm3r_q31_ff_full_dbl *out);
-void pm3r_ff_full_q31_to_double(const pm3r_ff_full_q31 *in, pm3r_q31_ff_full_dbl *out);
-
-/* The same outputs in the comparator's struct (vectors.h); the fast path fills kinematics, tau
- * and power and zeroes the rest. */
+/* The core's outputs in SI units, in the comparator's struct (vectors.h): the kinematics alone
+ * (the rest zeroed); the fast path's kinematics, tau and power (the rest zeroed); the full
+ * path's every field. */
+void pm3r_kin_q31_to_double(const pm3r_kin_q31 *in, pm3r_vec_result *out);
 void pm3r_result_from_full_q31(const pm3r_ff_full_q31 *in, pm3r_vec_result *out);
 void pm3r_result_from_fast_q31(const pm3r_ff_q31 *in, pm3r_vec_result *out);
 

@@ -505,7 +505,7 @@ static void test_home(void **state)
     const pm3r_setpoint_q31 in = setpoint_phi(0.0, 0.0, 0.0);
     pm3r_kin_q31 k;
     assert_int_equal(pm3r_ik_step_q31(&S, &in, &k), PM3R_OK);
-    pm3r_q31_kin_dbl d;
+    pm3r_vec_result d;
     pm3r_kin_q31_to_double(&k, &d);
     for (int i = 0; i < 3; ++i) {
         check_close(d.q[i], 0.3 - sqrt(0.06), 2e-8, "home q");
@@ -540,7 +540,7 @@ static void test_pure_yaw(void **state)
         in.dphi[2] = q_of(dpsi, PM3R_QF_RATE);
         pm3r_kin_q31 k;
         assert_int_equal(pm3r_ik_step_q31(&S, &in, &k), PM3R_OK);
-        pm3r_q31_kin_dbl d;
+        pm3r_vec_result d;
         pm3r_kin_q31_to_double(&k, &d);
         for (int i = 0; i < 3; ++i) {
             check_close(d.q[i], q, 2e-8, "yaw q");
@@ -575,9 +575,9 @@ static void test_static_yaw_torque(void **state)
         pm3r_ff_q31 fast;
         assert_int_equal(pm3r_ff_step_full_q31(&S, &in, NULL, &full), PM3R_OK);
         assert_int_equal(pm3r_ff_step_q31(&S, &in, NULL, &fast), PM3R_OK);
-        pm3r_q31_ff_full_dbl d, df;
-        pm3r_ff_full_q31_to_double(&full, &d);
-        pm3r_ff_q31_to_double(&fast, &df);
+        pm3r_vec_result d, df;
+        pm3r_result_from_full_q31(&full, &d);
+        pm3r_result_from_fast_q31(&fast, &df);
         for (int i = 0; i < 3; ++i) {
             check_close(d.tau[i], slider + strut, 2e-6, "static yaw torque (full)");
             check_close(df.tau[i], slider + strut, 2e-6, "static yaw torque (fast)");
@@ -810,10 +810,10 @@ static void test_pure_yaw_model_md_machine(void **state)
         const pm3r_setpoint_q31 in = setpoint_phi(0.0, 0.0, psis[n]);
         pm3r_ff_full_q31 f;
         assert_int_equal(pm3r_ff_step_full_q31(&S, &in, NULL, &f), PM3R_OK);
-        pm3r_q31_ff_full_dbl d;
-        pm3r_ff_full_q31_to_double(&f, &d);
+        pm3r_vec_result d;
+        pm3r_result_from_full_q31(&f, &d);
         for (int i = 0; i < 3; ++i) {
-            check_close(d.kin.q[i], q, 2e-8, "radial layout yaw q");
+            check_close(d.q[i], q, 2e-8, "radial layout yaw q");
             check_close(d.tau[i], tau, 2e-6, "radial layout static yaw torque");
         }
     }
