@@ -23,6 +23,16 @@ void check_close(double got, double want, double tol, const char *what)
     }
 }
 
+void check_close3(const double got[3], double want, double tol, const char *what)
+{
+    for (int i = 0; i < 3; ++i) {
+        if (!(fabs(got[i] - want) <= tol)) {
+            fail_msg("%s, chain %d: got %.12g, want %.12g (|diff| %.3g > %.3g)", what, i, got[i],
+                     want, fabs(got[i] - want), tol);
+        }
+    }
+}
+
 void check_refused(const char *what, int want, int s_full, int s_fast, int s_ik,
                    const void *outputs, const void *before, size_t size)
 {

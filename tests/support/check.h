@@ -9,6 +9,9 @@
 /* Fails the test, naming what, unless |got - want| <= tol (a NaN never passes). */
 void check_close(double got, double want, double tol, const char *what);
 
+/* check_close on each of three values (one per chain) against the same want. */
+void check_close3(const double got[3], double want, double tol, const char *what);
+
 /* Judges one setpoint refused by a core's three entry points (full path, fast path, inverse
  * kinematics): fails, naming what, unless every status is want (pm3r_status) and the outputs,
  * size bytes, still equal before (the pattern they were filled with), byte for byte. */

@@ -97,10 +97,12 @@ static void kin_to_result(const pm3r_kin_q31 *in, pm3r_vec_result *out)
     out->direct_index = pm3r_q_to_double(in->direct_index, PM3R_QF_UNIT);
 }
 
-void pm3r_kin_q31_to_double(const pm3r_kin_q31 *in, pm3r_vec_result *out)
+pm3r_vec_result pm3r_result_from_kin_q31(const pm3r_kin_q31 *in)
 {
-    memset(out, 0, sizeof *out);
-    kin_to_result(in, out);
+    pm3r_vec_result out;
+    memset(&out, 0, sizeof out);
+    kin_to_result(in, &out);
+    return out;
 }
 
 void pm3r_result_from_fast_q31(const pm3r_ff_q31 *in, pm3r_vec_result *out)

@@ -30,9 +30,9 @@ int pm3r_setpoint_q31_from_ref(const pm3r_ref_input *in, pm3r_setpoint_q31 *out)
 int pm3r_wrench_q31_from_ref(const pm3r_ref_input *in, pm3r_wrench_q31 *out);
 
 /* The core's outputs in SI units, in the comparator's struct (vectors.h): the kinematics alone
- * (the rest zeroed); the fast path's kinematics, tau and power (the rest zeroed); the full
+ * (returned, the rest zeroed); the fast path's kinematics, tau and power (the rest zeroed); the full
  * path's every field. */
-void pm3r_kin_q31_to_double(const pm3r_kin_q31 *in, pm3r_vec_result *out);
+pm3r_vec_result pm3r_result_from_kin_q31(const pm3r_kin_q31 *in);
 void pm3r_result_from_full_q31(const pm3r_ff_full_q31 *in, pm3r_vec_result *out);
 void pm3r_result_from_fast_q31(const pm3r_ff_q31 *in, pm3r_vec_result *out);
 

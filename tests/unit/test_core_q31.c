@@ -505,8 +505,7 @@ static void test_home(void **state)
     const pm3r_setpoint_q31 in = setpoint_phi(0.0, 0.0, 0.0);
     pm3r_kin_q31 k;
     assert_int_equal(pm3r_ik_step_q31(&S, &in, &k), PM3R_OK);
-    pm3r_vec_result d;
-    pm3r_kin_q31_to_double(&k, &d);
+    const pm3r_vec_result d = pm3r_result_from_kin_q31(&k);
     for (int i = 0; i < 3; ++i) {
         check_close(d.q[i], 0.3 - sqrt(0.06), 2e-8, "home q");
         assert_int_equal(k.qd[i], 0); /* no motion: exactly zero */
@@ -540,12 +539,9 @@ static void test_pure_yaw(void **state)
         in.dphi[2] = q_of(dpsi, PM3R_QF_RATE);
         pm3r_kin_q31 k;
         assert_int_equal(pm3r_ik_step_q31(&S, &in, &k), PM3R_OK);
-        pm3r_vec_result d;
-        pm3r_kin_q31_to_double(&k, &d);
-        for (int i = 0; i < 3; ++i) {
-            check_close(d.q[i], q, 2e-8, "yaw q");
-            check_close(d.qd[i], qd, 1e-7, "yaw qd");
-        }
+        const pm3r_vec_result d = pm3r_result_from_kin_q31(&k);
+        check_close3(d.q, q, 2e-8, "yaw q");
+        check_close3(d.qd, qd, 1e-7, "yaw qd");
     }
 }
 
@@ -812,10 +808,8 @@ static void test_pure_yaw_model_md_machine(void **state)
         assert_int_equal(pm3r_ff_step_full_q31(&S, &in, NULL, &f), PM3R_OK);
         pm3r_vec_result d;
         pm3r_result_from_full_q31(&f, &d);
-        for (int i = 0; i < 3; ++i) {
-            check_close(d.q[i], q, 2e-8, "radial layout yaw q");
-            check_close(d.tau[i], tau, 2e-6, "radial layout static yaw torque");
-        }
+        check_close3(d.q, q, 2e-8, "radial layout yaw q");
+        check_close3(d.tau, tau, 2e-6, "radial layout static yaw torque");
     }
 }
 
