@@ -20,32 +20,9 @@ void pm3r_params_f32_from_ref(const pm3r_ref_params *ref, pm3r_params_f32 *out);
 void pm3r_input_f32_from_ref(const pm3r_ref_input *in, pm3r_setpoint_f32 *sp,
                              pm3r_wrench_f32 *wrench);
 
-/* The float core's outputs in the comparator's double struct (the fast path fills kinematics,
- * tau and power, and zeroes the rest). */
-void pm3r_result_from_full_f32(const pm3r_ff_full_f32 *in, pm3r_vec_result *out);
-void pm3r_result_from_fast_f32(const pm3r_ff_f32 *in, pm3r_vec_result *out);
-
-/* Raw records of the f32 vector files (layout in vectors.h). */
-typedef struct pm3r_vec_input_f32 {
-    pm3r_setpoint_f32 setpoint;
-    pm3r_wrench_f32 wrench;
-} pm3r_vec_input_f32;
-
-typedef struct pm3r_vec_output_f32 {
-    int32_t status_full;
-    pm3r_ff_full_f32 full;
-    int32_t status_fast;
-    pm3r_ff_f32 fast;
-} pm3r_vec_output_f32;
-
-/* Converters for pm3r_vec_write_inputs and pm3r_vec_read_outputs (ctx unused). */
-int pm3r_vec_to_input_f32(const pm3r_ref_input *in, int has_wrench, void *record, void *ctx);
-int pm3r_vec_from_output_f32(const void *record, int *status_full, pm3r_vec_result *full,
-                             int *status_fast, pm3r_vec_result *fast, void *ctx);
-
-/* Writes the f32 params file (the raw pm3r_params_f32 of ref) and inputs file of set.
- * Returns 0 or -1. */
-int pm3r_vec_write_files_f32(const char *params_path, const char *inputs_path,
-                             const pm3r_ref_params *ref, const pm3r_vec_set *set);
+/* pm3r_result_from_full_f32, _fast_f32; the f32 vector-file records pm3r_vec_input_f32 and
+ * pm3r_vec_output_f32 and their converters (to_input never fails); pm3r_vec_write_files_f32
+ * (vectors.h says what each is). */
+PM3R_VEC_VARIANT_DECLS(f32);
 
 #endif

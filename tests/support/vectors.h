@@ -19,6 +19,7 @@
 #define PM3R_TEST_VECTORS_H
 
 #include <stddef.h>
+#include <stdint.h>
 #include <stdio.h>
 
 #include "pm3r_ref.h"
@@ -202,5 +203,31 @@ int pm3r_vec_files_round_trip(const pm3r_ref_params *ref, const pm3r_vec_set *se
                               const char *stem, pm3r_vec_write_files_fn write_files,
                               pm3r_vec_run_files_fn run_files, const pm3r_vec_tol *tol,
                               size_t record_size, pm3r_vec_from_output_fn from_output);
+
+/* A variant's side, declared once for both (params_f32.h and params_q31.h expand it with f32
+ * and q31): its outputs in the comparator's struct (the fast path fills kinematics, tau and
+ * power and zeroes the rest); the raw records of its vector files (the layout above); the
+ * converters for pm3r_vec_write_inputs and pm3r_vec_read_outputs (ctx unused; to_input returns
+ * nonzero when an input does not fit the variant's format, and a set without a wrench gets a
+ * zero one); and the writer of its params file (the raw params struct of ref) and inputs file
+ * of set (0, or -1 with a message on stderr). */
+#define PM3R_VEC_VARIANT_DECLS(V)                                                                  \
+    void pm3r_result_from_full_##V(const pm3r_ff_full_##V *in, pm3r_vec_result *out);              \
+    void pm3r_result_from_fast_##V(const pm3r_ff_##V *in, pm3r_vec_result *out);                   \
+    typedef struct pm3r_vec_input_##V {                                                            \
+        pm3r_setpoint_##V setpoint;                                                                \
+        pm3r_wrench_##V wrench;                                                                    \
+    } pm3r_vec_input_##V;                                                                          \
+    typedef struct pm3r_vec_output_##V {                                                           \
+        int32_t status_full;                                                                       \
+        pm3r_ff_full_##V full;                                                                     \
+        int32_t status_fast;                                                                       \
+        pm3r_ff_##V fast;                                                                          \
+    } pm3r_vec_output_##V;                                                                         \
+    int pm3r_vec_to_input_##V(const pm3r_ref_input *in, int has_wrench, void *record, void *ctx);  \
+    int pm3r_vec_from_output_##V(const void *record, int *status_full, pm3r_vec_result *full,      \
+                                 int *status_fast, pm3r_vec_result *fast, void *ctx);              \
+    int pm3r_vec_write_files_##V(const char *params_path, const char *inputs_path,                 \
+                                 const pm3r_ref_params *ref, const pm3r_vec_set *set)
 
 #endif
