@@ -1,25 +1,21 @@
 /* vecrun_null.c: see vecrun_null.h. */
 #include "vecrun_null.h"
 
-pm3r_status vecrun_null_ff_step(const pm3r_v_instance *S, const pm3r_v_setpoint *in,
-                                const pm3r_v_wrench *ext, pm3r_v_ff *out)
-{
-    (void)S;
-    (void)in;
-    (void)ext;
-    (void)out;
-    return PM3R_OK;
-}
+/* One body for both null steps (they differ only in the output's type): every argument is
+ * ignored and the step reports success. */
+#define VECRUN_NULL_STEP(name, out_type)                                                       \
+    pm3r_status name(const pm3r_v_instance *S, const pm3r_v_setpoint *in,                      \
+                     const pm3r_v_wrench *ext, out_type *out)                                  \
+    {                                                                                          \
+        (void)S;                                                                               \
+        (void)in;                                                                              \
+        (void)ext;                                                                             \
+        (void)out;                                                                             \
+        return PM3R_OK;                                                                        \
+    }
 
-pm3r_status vecrun_null_ff_step_full(const pm3r_v_instance *S, const pm3r_v_setpoint *in,
-                                     const pm3r_v_wrench *ext, pm3r_v_ff_full *out)
-{
-    (void)S;
-    (void)in;
-    (void)ext;
-    (void)out;
-    return PM3R_OK;
-}
+VECRUN_NULL_STEP(vecrun_null_ff_step, pm3r_v_ff)
+VECRUN_NULL_STEP(vecrun_null_ff_step_full, pm3r_v_ff_full)
 
 void vecrun_spin(uint32_t iterations)
 {
