@@ -457,8 +457,9 @@ int pm3r_vec_read_outputs(const char *path, const pm3r_vec_set *set, size_t reco
 
 int pm3r_vec_files_round_trip(const pm3r_ref_params *ref, const pm3r_vec_set *set,
                               const char *stem, pm3r_vec_write_files_fn write_files,
-                              pm3r_vec_run_files_fn run_files, const pm3r_vec_tol *tol,
-                              size_t record_size, pm3r_vec_from_output_fn from_output)
+                              pm3r_vec_run_files_fn run_files, const void *run_ctx,
+                              const pm3r_vec_tol *tol, size_t record_size,
+                              pm3r_vec_from_output_fn from_output)
 {
     char params_path[1024], inputs_path[1024], outputs_path[1024];
     snprintf(params_path, sizeof params_path, "%s.params.bin", stem);
@@ -468,7 +469,7 @@ int pm3r_vec_files_round_trip(const pm3r_ref_params *ref, const pm3r_vec_set *se
         fprintf(stderr, "vectors: round trip: the %s files were not written\n", tol->variant);
         return -1;
     }
-    const size_t records = run_files(params_path, inputs_path, outputs_path);
+    const size_t records = run_files(run_ctx, params_path, inputs_path, outputs_path);
     if (records != set->n) {
         fprintf(stderr, "vectors: round trip: %zu records run, expected %zu\n", records, set->n);
         return -1;

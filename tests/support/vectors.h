@@ -190,18 +190,20 @@ int pm3r_vec_read_outputs(const char *path, const pm3r_vec_set *set, size_t reco
 /* The round trip of the raw vector files on the host, for either variant: write_files writes
  * the params and inputs files of set (pm3r_vec_write_files_f32 or _q31); run_files, a stand-in
  * for the QEMU runner, reads them, runs the variant's core on every record, writes the outputs
- * file (record_size bytes a record) and returns the number of records; from_output and tol are
- * the variant's. The files are named stem.params.bin, stem.inputs.bin, stem.outputs.bin.
+ * file (record_size bytes a record) and returns the number of records (run_ctx is handed to
+ * it); from_output and tol are the variant's. The files are named stem.params.bin,
+ * stem.inputs.bin, stem.outputs.bin.
  * Checks that every record came back, that both paths pass the comparator (tables printed) with
  * every step accepted on the full path, and that an emptied outputs file is refused, not
  * judged; then removes the files. Returns 0, or -1 with a message on stderr. */
 typedef int (*pm3r_vec_write_files_fn)(const char *params_path, const char *inputs_path,
                                        const pm3r_ref_params *ref, const pm3r_vec_set *set);
-typedef size_t (*pm3r_vec_run_files_fn)(const char *params_path, const char *inputs_path,
-                                        const char *outputs_path);
+typedef size_t (*pm3r_vec_run_files_fn)(const void *run_ctx, const char *params_path,
+                                        const char *inputs_path, const char *outputs_path);
 int pm3r_vec_files_round_trip(const pm3r_ref_params *ref, const pm3r_vec_set *set,
                               const char *stem, pm3r_vec_write_files_fn write_files,
-                              pm3r_vec_run_files_fn run_files, const pm3r_vec_tol *tol,
+                              pm3r_vec_run_files_fn run_files, const void *run_ctx,
+                              const pm3r_vec_tol *tol,
                               size_t record_size, pm3r_vec_from_output_fn from_output);
 
 /* A variant's side, declared once for both (params_f32.h and params_q31.h expand it with f32
