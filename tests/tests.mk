@@ -40,7 +40,7 @@ $(QEMU_TEST): $(GOALS_HDR)
 UT_BINS := $(addprefix $(UT_DIR)/plain/,$(UT_NAMES)) $(addprefix $(UT_DIR)/san/,$(UT_NAMES))
 
 .PHONY: test-unit
-test-unit: $(UT_BINS)
+test-unit: $(UT_BINS) $(DRIVE_BIN)
 	@set -eo pipefail; for t in $(UT_BINS); do echo "== $$t"; $$t 2>&1 | python3 tests/cmocka_skips.py $$t; done
 
 TEST_TARGETS += test-unit
