@@ -15,20 +15,15 @@
 #include <cmocka.h>
 
 #include "fake_flash.h"
+#include "check.h"
 #include "fake_port.h"
 #include "pm3r/pm3r_drive.h"
 #include "pm3r_can.h"
 #include "pm3r_param_flash.h"
+#include "test_main.h"
 
 static fake_flash ff;
 static pm3r_flash flash;
-
-static const pm3r_machine *machine(const char *name)
-{
-    const pm3r_machine_entry *e = pm3r_machine_by_name(name);
-    assert_non_null(e);
-    return &e->machine;
-}
 
 /* A set as this test handles it: a machine, and the gains of a configuration (the rest of it
  * the drives' default, alone on its bus). */
@@ -40,7 +35,7 @@ typedef struct {
 static set make(const char *name, double kp)
 {
     set x;
-    x.m = *machine(name);
+    x.m = *check_machine(name);
     pm3r_drive_config_default(&x.g);
     pm3r_drive_config_alone(&x.g);
     x.g.kp = kp;
@@ -96,25 +91,30 @@ static uint32_t boot(pm3r_param_flash *s, set *x)
     return id;
 }
 
+/* An erased flash and a boot from it. */
+static uint32_t erase_and_boot(pm3r_param_flash *s, set *x)
+{
+    fake_flash_init(&ff, &flash);
+    return boot(s, x);
+}
+
 static void test_record_fits_and_empty_flash_boots_compiled(void **state)
 {
     (void)state;
     assert_true(PM3R_PARAM_FLASH_RECORD_BYTES <= FAKE_FLASH_BANK_BYTES);
     assert_int_equal(PM3R_PARAM_FLASH_RECORD_BYTES % PM3R_FLASH_UNIT, 0u);
-    fake_flash_init(&ff, &flash);
     pm3r_param_flash s;
     set m;
-    assert_int_equal(boot(&s, &m), 0u);
+    assert_int_equal(erase_and_boot(&s, &m), 0u);
     assert_int_equal(s.newest_bank, -1);
 }
 
 static void test_stores_alternate_banks(void **state)
 {
     (void)state;
-    fake_flash_init(&ff, &flash);
     pm3r_param_flash s;
     set m;
-    (void)boot(&s, &m);
+    (void)erase_and_boot(&s, &m);
     const set a = make("default", 50.0), b = make("asymmetric", 40.0);
     assert_int_equal(store(&s, &a), 0);
     assert_int_equal(s.newest_bank, 0);
@@ -137,10 +137,9 @@ static void test_stores_alternate_banks(void **state)
  * cut at step `cut`; then a boot. */
 static long cut_case(unsigned old_bank, long cut, const set *old, const set *next, int *got_new)
 {
-    fake_flash_init(&ff, &flash);
     pm3r_param_flash s;
     set m;
-    (void)boot(&s, &m);
+    (void)erase_and_boot(&s, &m);
     if (old_bank == 1u) { /* bank 0 holds an older record still */
         assert_int_equal(store(&s, next), 0);
     }
@@ -202,10 +201,9 @@ static void test_power_cut_at_every_step(void **state)
 static void test_pushed_set_survives_a_reboot(void **state)
 {
     (void)state;
-    fake_flash_init(&ff, &flash);
     pm3r_param_flash s;
     set m;
-    (void)boot(&s, &m);
+    (void)erase_and_boot(&s, &m);
     static pm3r_drive d;
     static fake_port fp;
     assert_int_equal(fake_drive_init(&d, &fp, 1u, PM3R_DRIVE_Q31, PM3R_DRIVE_LOCKSTEP), 0);
@@ -240,13 +238,8 @@ static void test_pushed_set_survives_a_reboot(void **state)
     assert_true(d.config.kp == 40.0);
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_record_fits_and_empty_flash_boots_compiled),
-        cmocka_unit_test(test_stores_alternate_banks),
-        cmocka_unit_test(test_power_cut_at_every_step),
-        cmocka_unit_test(test_pushed_set_survives_a_reboot),
-    };
-    return cmocka_run_group_tests(tests, NULL, NULL);
-}
+PM3R_TEST_MAIN(NULL, NULL,
+               cmocka_unit_test(test_record_fits_and_empty_flash_boots_compiled),
+               cmocka_unit_test(test_stores_alternate_banks),
+               cmocka_unit_test(test_power_cut_at_every_step),
+               cmocka_unit_test(test_pushed_set_survives_a_reboot))
