@@ -3,8 +3,8 @@
 # without CAN) and `pm3r-hil plot` (figures of a reference simulation).
 # Installed editable into $(VENV) by tools/ensure-deps.sh venv ($(BUILD)/.deps-venv). Ruff, mypy
 # and pytest read their settings from hil/pyproject.toml. tests/python is the host suite (make
-# test-python); tests/hil runs the real drives over real SocketCAN (make test-hil), inside one
-# guest boot here.
+# test-python); tests/hil runs the real drives over real SocketCAN (make test-hil), in two
+# guests at once here.
 HIL_CONFIG := hil/pyproject.toml
 # Every Python file of tools/ (they import each other by their bare names, as scripts do).
 HIL_TOOLS_PY := $(sort $(wildcard tools/*.py))
@@ -73,7 +73,7 @@ test-python: lint-python $(REF_CLI) $(REF_LIB) $(BUILD)/.deps-host $(BUILD)/.dep
 # it) when both passed. The limit: several times a shard's measured time in the guest on a
 # loaded machine. A HIL_TESTS other than tests/hil runs in one guest (shard 2). Linting is
 # test-python's (make test runs both).
-HIL_SHARD_1 := tests/hil/test_identification.py tests/hil/test_installed.py tests/hil/test_params.py \
+HIL_SHARD_1 := tests/hil/test_identification.py tests/hil/test_commission.py tests/hil/test_installed.py \
   tests/hil/test_trajectories.py
 HIL_SHARD_TESTS_1 := $(if $(filter tests/hil,$(HIL_TESTS)),$(HIL_SHARD_1))
 HIL_SHARD_TESTS_2 := $(HIL_TESTS) $(if $(filter tests/hil,$(HIL_TESTS)),$(addprefix --ignore=,$(HIL_SHARD_1)))
