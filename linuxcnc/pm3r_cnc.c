@@ -59,7 +59,7 @@ int pm3r_cnc_init(pm3r_cnc *c, const pm3r_machine *m, const pm3r_cnc_config *cfg
     memset(c->drive, 0, sizeof c->drive);
     c->cfg = *cfg;
     for (int i = 0; i < PM3R_CNC_NODES; ++i) {
-        c->rev_per_m[i] = 2.0 * 3.14159265358979323846 / m->chain[i].lead;
+        c->rad_per_m[i] = 2.0 * 3.14159265358979323846 / m->chain[i].lead;
     }
     c->phi_max = m->limits.phi_max;
     c->dddphi_max = m->limits.dddphi_max;
@@ -396,7 +396,7 @@ size_t pm3r_cnc_period(pm3r_cnc *c, const double pos_cmd[3], const int amp_enabl
             if (pm3r_ik_step_f32(&c->S, &sp, &kin) == PM3R_OK) {
                 for (int i = 0; i < PM3R_CNC_NODES; ++i) {
                     if (!c->drive[i].compact_anchor) {
-                        c->drive[i].theta_cmd = (double)kin.q[i] * c->rev_per_m[i];
+                        c->drive[i].theta_cmd = (double)kin.q[i] * c->rad_per_m[i];
                         c->drive[i].theta_meas = c->drive[i].theta_cmd;
                         c->drive[i].compact_anchor = 1;
                     }
@@ -425,7 +425,7 @@ int pm3r_cnc_feedback(pm3r_cnc *c, const double pos_cmd[3], double pos_fb[3])
     }
     float q[3];
     for (int i = 0; i < PM3R_CNC_NODES; ++i) {
-        q[i] = (float)(c->drive[i].theta_meas / c->rev_per_m[i]);
+        q[i] = (float)(c->drive[i].theta_meas / c->rad_per_m[i]);
     }
     float start[3];
     for (int k = 0; k < 3; ++k) {

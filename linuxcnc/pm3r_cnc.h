@@ -75,7 +75,7 @@ typedef struct pm3r_cnc_config {
 typedef struct pm3r_cnc {
     pm3r_cnc_config cfg;
     pm3r_instance_f32 S;
-    double rev_per_m[PM3R_CNC_NODES]; /* 2 pi / lead of each chain: theta = q rev_per_m */
+    double rad_per_m[PM3R_CNC_NODES]; /* 2 pi / lead of each chain: theta = q rad_per_m */
     double phi_max, dddphi_max;
     pm3r_cnc_drive drive[PM3R_CNC_NODES];
     uint64_t now_us;      /* component time: periods times the period */

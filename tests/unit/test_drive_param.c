@@ -133,7 +133,7 @@ typedef struct {
     pm3r_machine machine;
     uint32_t id;
     int32_t limit_raw[4];
-    float rev_per_m;
+    float rad_per_m;
     uint8_t core[sizeof(((pm3r_drive *)0)->core)];
 } snapshot;
 
@@ -144,7 +144,7 @@ static snapshot snap(void)
     s.machine = d.param.machine;
     s.id = d.param.id;
     memcpy(s.limit_raw, d.limit_raw, sizeof s.limit_raw);
-    s.rev_per_m = d.rev_per_m;
+    s.rad_per_m = d.rad_per_m;
     memcpy(s.core, &d.core, sizeof s.core);
     return s;
 }
@@ -371,7 +371,7 @@ static void test_push_set(void **state)
     assert_int_equal(pm3r_drive_init(&fresh, &d.config, m, &port), PM3R_DRIVE_OK);
     assert_memory_equal(&d.core, &fresh.core, sizeof d.core);
     assert_memory_equal(d.limit_raw, fresh.limit_raw, sizeof d.limit_raw);
-    assert_true(d.rev_per_m == fresh.rev_per_m && d.rev_per_m_q == fresh.rev_per_m_q);
+    assert_true(d.rad_per_m == fresh.rad_per_m && d.rad_per_m_q == fresh.rad_per_m_q);
     /* And it streams with it. */
     fake_send_command(&d, &fp, PM3R_DRIVE_CMD_ENABLE, 9u);
     assert_int_equal(d.state, PM3R_DRIVE_ENABLED);

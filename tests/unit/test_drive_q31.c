@@ -21,7 +21,7 @@
 static const double kTwoPi = 6.283185307179586;
 
 /* Leads across the core's envelope (0.8 mm to 0.78 m per rev) and a few positions and speeds:
- * each output within the rounding of the product (half an LSB) plus rev_per_m's own rounding
+ * each output within the rounding of the product (half an LSB) plus rad_per_m's own rounding
  * (in [2^29, 2^30): relative 2^-30) times the value, of the exact product. */
 static void test_theta_omega_match_definition(void **s)
 {
@@ -32,7 +32,7 @@ static void test_theta_omega_match_definition(void **s)
     for (size_t l = 0; l < sizeof leads / sizeof leads[0]; ++l) {
         int32_t rpm = 0;
         uint8_t fb = 0u;
-        assert_int_equal(pm3r_drive_rev_per_m_q31(leads[l], &rpm, &fb), 0);
+        assert_int_equal(pm3r_drive_rad_per_m_q31(leads[l], &rpm, &fb), 0);
         assert_true(rpm >= (1 << 29) && rpm < (1 << 30));
         assert_true(fabs(ldexp((double)rpm, -(int)fb) - kTwoPi / leads[l]) <= ldexp(1.0, -(int)fb));
         for (size_t k = 0; k < sizeof qs / sizeof qs[0]; ++k) {
@@ -62,7 +62,7 @@ static void test_clamps_are_flagged(void **s)
     (void)s;
     int32_t rpm = 0;
     uint8_t fb = 0u;
-    assert_int_equal(pm3r_drive_rev_per_m_q31(0.0008, &rpm, &fb), 0);
+    assert_int_equal(pm3r_drive_rad_per_m_q31(0.0008, &rpm, &fb), 0);
     pm3r_servo_cmd cmd;
     memset(&cmd, 0, sizeof cmd);
     pm3r_drive_servo_from_q31(rpm, fb, (int32_t)ldexp(0.5, PM3R_QF_LEN), 0, (int32_t)ldexp(1.5, PM3R_QF_TORQUE), 1,
@@ -140,7 +140,7 @@ static void test_bad_leads_refused(void **s)
     uint8_t fb = 3u;
     const double bad[] = {0.0, -0.005, nan(""), HUGE_VAL, 1e-12};
     for (size_t k = 0; k < sizeof bad / sizeof bad[0]; ++k) {
-        assert_int_equal(pm3r_drive_rev_per_m_q31(bad[k], &rpm, &fb), -1);
+        assert_int_equal(pm3r_drive_rad_per_m_q31(bad[k], &rpm, &fb), -1);
         assert_int_equal(rpm, 7); /* unchanged */
         assert_int_equal(fb, 3u);
     }

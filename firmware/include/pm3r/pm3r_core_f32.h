@@ -73,7 +73,7 @@ typedef struct pm3r_chain_const_f32 {
     float a[3], e[3];
     float l2;              /* m^2, l_i^2 */
     float slider_mass;     /* kg */
-    float rev_per_m;       /* 2 pi / lead, rad per m */
+    float rad_per_m;       /* 2 pi / lead, rad per m */
     float m_per_rev;       /* lead / 2 pi, m per rad */
     float stroke_min, stroke_max;
     /* For a well-conditioned position solve: with s_perp the part of

@@ -170,7 +170,7 @@ typedef struct pm3r_chain_const_q31 {
     int32_t strut_tau_eu;         /* kg*m, Q5.26: (lead / 2 pi)(m_s k (1 - k) - I_t / l^2) */
     int32_t strut_tau_w2;         /* kg*m, Q5.26: -(lead / 2 pi) I_t / l^2 */
     int32_t m_per_rev;            /* m/rad, Q-3.34: lead / 2 pi */
-    int32_t rev_per_m;            /* rad/m, Q13.18: 2 pi / lead */
+    int32_t rad_per_m;            /* rad/m, Q13.18: 2 pi / lead */
     /* gravity's constant parts (the strut's weight W = m_s g does not depend on the pose):
      * the torque through c, -(lead/2 pi)(1 - k) e.W, the slider's -(lead/2 pi) m_sl e.g, and the
      * force k W whose moment r x k W enters V */

@@ -87,19 +87,11 @@
 #include "pm3r_port.h"
 #include "pm3r_servo.h"
 
-/* The fixed-point core's header, when the tree has it, so that pm3r_drive has the same layout
- * in every translation unit of a build. Whether its code is built in is a separate matter:
- * PM3R_DRIVE_HAVE_Q31 (firmware/app.mk sets it when firmware/src/core/ *_q31.c exist); without
- * it a drive asked for the q31 variant refuses with PM3R_DRIVE_ERR_VARIANT. */
-#if defined(__has_include)
-#if __has_include("pm3r_core_q31.h")
 #include "pm3r_core_q31.h"
-#define PM3R_DRIVE_Q31_HEADER 1
-#endif
-#endif
-#ifndef PM3R_DRIVE_Q31_HEADER
-#define PM3R_DRIVE_Q31_HEADER 0
-#endif
+
+/* Whether the fixed-point core's code is built in: firmware/app.mk sets PM3R_DRIVE_HAVE_Q31;
+ * without it a drive asked for the q31 variant refuses with PM3R_DRIVE_ERR_VARIANT. The
+ * structs below hold both variants' forms either way, so that pm3r_drive has one layout. */
 #ifndef PM3R_DRIVE_HAVE_Q31
 #define PM3R_DRIVE_HAVE_Q31 0
 #endif
@@ -110,9 +102,6 @@
 #endif
 #if !PM3R_DRIVE_HAVE_F32 && !PM3R_DRIVE_HAVE_Q31
 #error "a drive needs at least one core variant"
-#endif
-#if PM3R_DRIVE_HAVE_Q31 && !PM3R_DRIVE_Q31_HEADER
-#error "PM3R_DRIVE_HAVE_Q31 set but pm3r/pm3r_core_q31.h is missing"
 #endif
 
 /* Setpoints buffered: the one behind the clock, those ahead, one in transit, so real time can
@@ -377,7 +366,6 @@ typedef struct pm3r_drive_segment_q31 {
 void pm3r_drive_segment_setup_q31(pm3r_drive_segment_q31 *seg, const pm3r_drive_knot *k0,
                                   const pm3r_drive_knot *k1);
 
-#if PM3R_DRIVE_Q31_HEADER
 /* The interpolated setpoint at t_us in [t0, t1] (modulo 2^32; held at t1 past it), in the q31
  * core's formats: knot 0's raw value plus the increment, rounded once to nearest from the
  * wire's resolution and saturated to int32 (a saturated value is beyond every limit the core
@@ -394,7 +382,6 @@ void pm3r_drive_knot_to_q31(const pm3r_drive_knot *k, pm3r_setpoint_q31 *out);
  * once into the core's format and saturated to int32; dddphi is the knot's. */
 void pm3r_drive_knot_extrapolate_q31(const pm3r_drive_knot *k, uint32_t dt_us,
                                      pm3r_setpoint_q31 *out);
-#endif
 
 /* ---- The drive ----------------------------------------------------------------------------- */
 
@@ -412,6 +399,17 @@ typedef struct pm3r_drive_axis {
     uint8_t decomp_saturated; /* a part was clamped */
 } pm3r_drive_axis;
 
+/* The core's instance and the closed loop's servo, in the running variant's form (one named
+ * type each, for pm3r_drive and pm3r_drive_machine_parts alike). */
+typedef union pm3r_drive_core {
+    pm3r_instance_f32 f32;
+    pm3r_instance_q31 q31;
+} pm3r_drive_core;
+typedef union pm3r_drive_loop {
+    pm3r_servo_instance_f32 f32;
+    pm3r_servo_instance_q31 q31;
+} pm3r_drive_loop;
+
 typedef struct pm3r_drive {
     pm3r_drive_config config;
     pm3r_port port;
@@ -426,22 +424,15 @@ typedef struct pm3r_drive {
     uint8_t status_once;      /* REQUEST_STATUS pending */
     uint8_t last_command, last_result, token;
 
-    union {
-        pm3r_instance_f32 f32;
-#if PM3R_DRIVE_Q31_HEADER
-        pm3r_instance_q31 q31;
-#endif
-    } core;
+    pm3r_drive_core core;     /* the running variant's */
     union {
         pm3r_wrench_f32 f32;
-#if PM3R_DRIVE_Q31_HEADER
         pm3r_wrench_q31 q31;
-#endif
     } wrench;
     uint8_t wrench_active;    /* a non-zero Wrench is in force */
-    float rev_per_m;          /* rad/m, 2 pi / lead of this axis */
-    int32_t rev_per_m_q;      /* rad/m, the same for the q31 drive in units of 2^-rev_per_m_fb */
-    uint8_t rev_per_m_fb;     /* chosen at init so that rev_per_m_q lies in [2^29, 2^30) */
+    float rad_per_m;          /* rad/m, 2 pi / lead of this axis */
+    int32_t rad_per_m_q;      /* rad/m, the same for the q31 drive in units of 2^-rad_per_m_fb */
+    uint8_t rad_per_m_fb;     /* chosen at init so that rad_per_m_q lies in [2^29, 2^30) */
     int32_t limit_raw[4];     /* the machine's phi..dddphi limits in wire units */
     int32_t wrench_limit_raw[3]; /* force, point, moment limits in wire units */
 
@@ -473,10 +464,7 @@ typedef struct pm3r_drive {
     pm3r_peer_watch peers;    /* group stop */
 
     /* Closed loop (config.closed_loop). */
-    union {
-        pm3r_servo_instance_f32 f32;
-        pm3r_servo_instance_q31 q31;
-    } loop;
+    pm3r_drive_loop loop;     /* the running variant's */
     uint8_t ff_torque, ff_friction; /* SET_FF's switches */
     uint8_t loop_armed;       /* the loops took a count since ENABLE */
     uint8_t loop_limited;     /* the last cycle's torque was clamped */
@@ -501,19 +489,11 @@ typedef struct pm3r_drive {
  * pm3r_drive_prepare_machine without touching a drive (pm3r_drive_init's first half), put in
  * force by pm3r_drive_init or, for a parameter set from the bus, pm3r_drive_take_machine. */
 typedef struct pm3r_drive_machine_parts {
-    union {
-        pm3r_instance_f32 f32;
-#if PM3R_DRIVE_Q31_HEADER
-        pm3r_instance_q31 q31;
-#endif
-    } core;
-    union {
-        pm3r_servo_instance_f32 f32;
-        pm3r_servo_instance_q31 q31;
-    } loop;
-    float rev_per_m;
-    int32_t rev_per_m_q;
-    uint8_t rev_per_m_fb;
+    pm3r_drive_core core;
+    pm3r_drive_loop loop;
+    float rad_per_m;
+    int32_t rad_per_m_q;
+    uint8_t rad_per_m_fb;
 } pm3r_drive_machine_parts;
 
 /* PM3R_DRIVE_OK, or PM3R_DRIVE_ERR_MACHINE (the core, its number format or the servo refuses

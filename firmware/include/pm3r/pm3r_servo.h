@@ -143,7 +143,7 @@ typedef struct pm3r_servo_instance_f32 {
     float kp, kv, ki_t;        /* 1/s, N*m*s/rad, N*m/rad (Ki T) */
     float rad_per_count;       /* rad */
     float speed_per_count;     /* rad/s: 2 pi / (cpr T) */
-    float rev_per_m;           /* rad/m: 2 pi / lead */
+    float rad_per_m;           /* rad/m: 2 pi / lead */
     float half_period;         /* s, T / 2 */
     float torque_peak;         /* N*m */
     float coulomb, viscous, inv_omega_s; /* N*m, N*m*s/rad, s/rad */
@@ -165,7 +165,7 @@ typedef struct pm3r_servo_instance_q31 {
     pm3r_q_sgain_i ki_t;
     pm3r_q_sscale angle_per_count; /* count -> Q9.22 */
     pm3r_q_sscale speed_per_count; /* count difference -> Q12.19 */
-    pm3r_q_sscale rev_per_m;       /* Q3.28 m -> Q9.22 rad, and Q6.25 m/s -> Q12.19 rad/s */
+    pm3r_q_sscale rad_per_m;       /* Q3.28 m -> Q9.22 rad, and Q6.25 m/s -> Q12.19 rad/s */
     pm3r_q_sscale alpha_t;         /* Q9.22 m/s^2 -> Q12.19 rad/s: 2 pi T / lead */
     pm3r_q_sscale half_period;     /* Q12.19 rad/s -> Q9.22 rad: T / 2 */
     pm3r_q_torque torque_peak;

@@ -129,27 +129,41 @@ static int64_t rx_time(pm3r_linux_can *c, struct msghdr *msg)
     return pm3r_linux_mono_ns();
 }
 
-/* Fills the empty queue with the frames waiting, up to PM3R_LINUX_RX_BATCH, in one call:
- * 1 (some), 0 (none waiting) or a pm3r_port_err. */
-static int read_batch(pm3r_linux_can *c)
-{
+/* Datagrams read in one recvmmsg: the buffers, and for the drive's socket room for one
+ * SCM_TIMESTAMPNS (struct timespec) each, aligned as cmsg needs. */
+typedef struct rx_batch {
     unsigned char buf[PM3R_LINUX_RX_BATCH][CANFD_MTU];
-    /* Room for one SCM_TIMESTAMPNS (struct timespec) each, aligned as cmsg needs. */
     union {
         struct cmsghdr align;
         unsigned char space[CMSG_SPACE(sizeof(struct timespec))];
     } control[PM3R_LINUX_RX_BATCH];
     struct iovec iov[PM3R_LINUX_RX_BATCH];
     struct mmsghdr msgs[PM3R_LINUX_RX_BATCH];
-    memset(msgs, 0, sizeof msgs);
-    for (unsigned k = 0; k < PM3R_LINUX_RX_BATCH; ++k) {
-        iov[k] = (struct iovec){.iov_base = buf[k], .iov_len = sizeof buf[k]};
-        msgs[k].msg_hdr.msg_iov = &iov[k];
-        msgs[k].msg_hdr.msg_iovlen = 1;
-        msgs[k].msg_hdr.msg_control = control[k].space;
-        msgs[k].msg_hdr.msg_controllen = sizeof control[k].space;
+} rx_batch;
+
+/* Up to max (<= PM3R_LINUX_RX_BATCH) datagrams waiting on fd, without blocking, with their
+ * receive stamps if stamped: recvmmsg's result (-1 with errno set). */
+static int recv_batch(int fd, rx_batch *b, unsigned max, int stamped)
+{
+    memset(b->msgs, 0, sizeof b->msgs);
+    for (unsigned k = 0; k < max; ++k) {
+        b->iov[k] = (struct iovec){.iov_base = b->buf[k], .iov_len = sizeof b->buf[k]};
+        b->msgs[k].msg_hdr.msg_iov = &b->iov[k];
+        b->msgs[k].msg_hdr.msg_iovlen = 1;
+        if (stamped) {
+            b->msgs[k].msg_hdr.msg_control = b->control[k].space;
+            b->msgs[k].msg_hdr.msg_controllen = sizeof b->control[k].space;
+        }
     }
-    const int n = recvmmsg(c->fd, msgs, PM3R_LINUX_RX_BATCH, MSG_DONTWAIT, NULL);
+    return recvmmsg(fd, b->msgs, max, MSG_DONTWAIT, NULL);
+}
+
+/* Fills the empty queue with the frames waiting, up to PM3R_LINUX_RX_BATCH, in one call:
+ * 1 (some), 0 (none waiting) or a pm3r_port_err. */
+static int read_batch(pm3r_linux_can *c)
+{
+    rx_batch b;
+    const int n = recv_batch(c->fd, &b, PM3R_LINUX_RX_BATCH, 1);
     c->rx_drained = (uint8_t)(c->rx_per_wake && n < (int)PM3R_LINUX_RX_BATCH);
     if (n < 0) {
         if (errno == EAGAIN || errno == EWOULDBLOCK || errno == EINTR) {
@@ -160,8 +174,8 @@ static int read_batch(pm3r_linux_can *c)
     }
     ++c->rx_calls;
     for (int k = 0; k < n; ++k) {
-        c->rx_bad[k] = (int8_t)(pm3r_linux_frame_from_kernel(buf[k], (size_t)msgs[k].msg_len, &c->rx_frame[k]) != 0);
-        c->rx_at[k] = rx_time(c, &msgs[k].msg_hdr);
+        c->rx_bad[k] = (int8_t)(pm3r_linux_frame_from_kernel(b.buf[k], (size_t)b.msgs[k].msg_len, &c->rx_frame[k]) != 0);
+        c->rx_at[k] = rx_time(c, &b.msgs[k].msg_hdr);
     }
     c->rx_head = 0u;
     c->rx_count = (uint8_t)n;
@@ -286,20 +300,13 @@ static uint64_t now_us(void)
  * waiting read PLANT_BATCH at a time (one system call for the cycle's frame and the check that
  * no newer one waits, which costs tens of us in a User-mode Linux guest). */
 enum { PLANT_BATCH = 8 };
+_Static_assert(PLANT_BATCH <= PM3R_LINUX_RX_BATCH, "a plant batch fits an rx_batch");
 static int plant_take(pm3r_linux_can *c, int32_t *count)
 {
     int got = 0;
     for (;;) {
-        unsigned char buf[PLANT_BATCH][CANFD_MTU];
-        struct iovec iov[PLANT_BATCH];
-        struct mmsghdr msgs[PLANT_BATCH];
-        memset(msgs, 0, sizeof msgs);
-        for (unsigned k = 0; k < PLANT_BATCH; ++k) {
-            iov[k] = (struct iovec){.iov_base = buf[k], .iov_len = sizeof buf[k]};
-            msgs[k].msg_hdr.msg_iov = &iov[k];
-            msgs[k].msg_hdr.msg_iovlen = 1;
-        }
-        const int n = recvmmsg(c->plant_fd, msgs, PLANT_BATCH, MSG_DONTWAIT, NULL);
+        rx_batch b;
+        const int n = recv_batch(c->plant_fd, &b, PLANT_BATCH, 0);
         if (n < 0) {
             if (errno == EAGAIN || errno == EWOULDBLOCK || errno == EINTR) {
                 return got;
@@ -311,7 +318,7 @@ static int plant_take(pm3r_linux_can *c, int32_t *count)
             pm3r_can_frame f;
             uint32_t cycle = 0u;
             int32_t value = 0;
-            if (pm3r_linux_frame_from_kernel(buf[k], (size_t)msgs[k].msg_len, &f) != 0 ||
+            if (pm3r_linux_frame_from_kernel(b.buf[k], (size_t)b.msgs[k].msg_len, &f) != 0 ||
                 pm3r_plant_unpack_encoder(&f, c->node, &cycle, &value) != 0) {
                 continue;
             }

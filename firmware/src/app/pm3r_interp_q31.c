@@ -186,7 +186,6 @@ void pm3r_drive_segment_setup_q31(pm3r_drive_segment_q31 *seg, const pm3r_drive_
     }
 }
 
-#if PM3R_DRIVE_Q31_HEADER
 static const int kQf[4] = {PM3R_QF_ANGLE, PM3R_QF_RATE, PM3R_QF_ANGACC, PM3R_QF_ANGJERK};
 
 /* a s, s in Q0.31 (below 2^31, so a signed int32: one 32 x 32 -> 64-bit signed multiply),
@@ -299,4 +298,3 @@ void pm3r_drive_segment_eval_q31(const pm3r_drive_segment_q31 *seg, uint32_t t_u
                                  PM3R_QF_ANGJERK);
     }
 }
-#endif

@@ -25,7 +25,7 @@ int pm3r_servo_init_f32(pm3r_servo_instance_f32 *s, const pm3r_servo_params *p)
     s->ki_t = (float)(kv * TWO_PI * p->fi * p->period);
     s->rad_per_count = (float)(TWO_PI / (double)p->encoder_cpr);
     s->speed_per_count = (float)(TWO_PI / ((double)p->encoder_cpr * p->period));
-    s->rev_per_m = (float)(TWO_PI / p->lead);
+    s->rad_per_m = (float)(TWO_PI / p->lead);
     s->half_period = (float)(0.5 * p->period);
     s->torque_peak = (float)p->torque_peak;
     s->coulomb = (float)p->friction_coulomb;
@@ -73,9 +73,9 @@ void pm3r_servo_set_ff_f32(pm3r_servo_instance_f32 *s, uint8_t torque, uint8_t f
 void pm3r_servo_ref_core_f32(const pm3r_servo_instance_f32 *s, float q, float qd, float qdd,
                              float tau, pm3r_servo_ref_f32 *ref)
 {
-    const float theta = s->rev_per_m * q;
-    const float omega = s->rev_per_m * qd;
-    const float alpha_t = s->rev_per_m * qdd * (2.0f * s->half_period); /* rad/s */
+    const float theta = s->rad_per_m * q;
+    const float omega = s->rad_per_m * qd;
+    const float alpha_t = s->rad_per_m * qdd * (2.0f * s->half_period); /* rad/s */
     ref->theta = theta - (omega - 0.25f * alpha_t) * s->half_period;
     ref->omega = omega - alpha_t;
     ref->omega_mid = omega;

@@ -76,8 +76,8 @@ int pm3r_servo_init_q31(pm3r_servo_instance_q31 *s, const pm3r_servo_params *p)
         return PM3R_SERVO_ERR_PARAM;
     }
     const double kv = p->inertia * TWO_PI * p->fv;
-    const double rev_per_m = TWO_PI / p->lead;
-    int ok = rev_per_m * p->stroke_max_abs <= 256.0;
+    const double rad_per_m = TWO_PI / p->lead;
+    int ok = rad_per_m * p->stroke_max_abs <= 256.0;
     pm3r_servo_instance_q31 t;
     t.kp = to_q(p->kp, PM3R_SQF_GAIN_P, &ok);
     t.kv = to_q(kv, PM3R_SQF_GAIN_V, &ok);
@@ -86,9 +86,9 @@ int pm3r_servo_init_q31(pm3r_servo_instance_q31 *s, const pm3r_servo_params *p)
     t.speed_per_count =
         to_scale(ldexp(TWO_PI / ((double)p->encoder_cpr * p->period), PM3R_SQF_SPEED), &ok);
     /* Q3.28 m -> Q9.22 rad and Q6.25 m/s -> Q12.19 rad/s: both 2 pi / lead 2^-6. */
-    t.rev_per_m = to_scale(ldexp(rev_per_m, -6), &ok);
+    t.rad_per_m = to_scale(ldexp(rad_per_m, -6), &ok);
     /* Q9.22 m/s^2 -> Q12.19 rad/s: 2 pi T / lead 2^-3. */
-    t.alpha_t = to_scale(ldexp(rev_per_m * p->period, -3), &ok);
+    t.alpha_t = to_scale(ldexp(rad_per_m * p->period, -3), &ok);
     /* Q12.19 rad/s -> Q9.22 rad: T / 2 2^3. */
     t.half_period = to_scale(ldexp(0.5 * p->period, 3), &ok);
     t.torque_peak = to_q(p->torque_peak, PM3R_SQF_TORQUE, &ok);
@@ -143,8 +143,8 @@ void pm3r_servo_set_ff_q31(pm3r_servo_instance_q31 *s, uint8_t torque, uint8_t f
 void pm3r_servo_ref_core_q31(const pm3r_servo_instance_q31 *s, int32_t q, int32_t qd, int32_t qdd,
                              pm3r_q_torque tau, pm3r_servo_ref_q31 *ref)
 {
-    const int64_t theta = mul_scale(q, s->rev_per_m);
-    const int64_t omega = mul_scale(qd, s->rev_per_m);
+    const int64_t theta = mul_scale(q, s->rad_per_m);
+    const int64_t omega = mul_scale(qd, s->rad_per_m);
     const int64_t alpha_t = mul_scale(qdd, s->alpha_t);
     const int32_t lead_speed = sat32(omega - ((alpha_t + 2) >> 2));
     ref->theta = sat32(theta - mul_scale(lead_speed, s->half_period));

@@ -146,7 +146,7 @@ PM3R_INLINE void chain_solve(const pm3r_chain_const_f32 *C, const pm3r_chain_sta
 {
     const float tau = PM3R_FMA_F32(-C->m_per_rev, c, pm3r_dot3_f32(ch->tau_per_v, v));
     out->tau[i] = tau;
-    out->power[i] = tau * (C->rev_per_m * out->kin.qd[i]);
+    out->power[i] = tau * (C->rad_per_m * out->kin.qd[i]);
 }
 
 pm3r_status pm3r_ff_step_f32(const pm3r_instance_f32 *restrict S,
@@ -225,7 +225,7 @@ PM3R_INLINE void chain_torque_full(const pm3r_chain_const_f32 *C, const pm3r_cha
     const float b_slider = (sl_acc + sl_vel) + sl_grav;
     const float b_screw = sc_acc + sc_vel, b_rotor = ro_acc + ro_vel;
     const float tau = (t_acc + t_vel) + (t_grav + ex);
-    const float dtheta = C->rev_per_m * out->kin.qd[i]; /* rad/s */
+    const float dtheta = C->rad_per_m * out->kin.qd[i]; /* rad/s */
 
     out->tau[i] = tau;
     out->tau_cause[PM3R_CAUSE_ACC][i] = t_acc;

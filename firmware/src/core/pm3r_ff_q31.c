@@ -200,7 +200,7 @@ PM3R_INLINE int32_t torque_of_acc(int32_t tau_per_acc, int32_t acc, uint32_t *ov
  * rpm, is refused as OVERFLOW); then P = tau dtheta: Q21 x Q18 -> Q14 W */
 PM3R_INLINE int32_t motor_rate(const pm3r_chain_const_q31 *C, int32_t qd, uint32_t *ovf)
 {
-    return pm3r_rnd_chk(pm3r_mul64(C->rev_per_m, qd), 25, ovf);
+    return pm3r_rnd_chk(pm3r_mul64(C->rad_per_m, qd), 25, ovf);
 }
 
 /* Powers saturate at +-INT32_MAX (+-131 kW, 35 times the motors' rating) instead of refusing

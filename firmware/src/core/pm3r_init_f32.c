@@ -159,7 +159,7 @@ pm3r_status pm3r_init_f32(pm3r_instance_f32 *S, const pm3r_params_f32 *params)
         C->l2 = l * l;
         const float inv_l2 = 1.0f / C->l2;  /* 1/m^2 */
         C->slider_mass = c->slider_mass;
-        C->rev_per_m = PM3R_TWO_PI_F32 / c->lead;
+        C->rad_per_m = PM3R_TWO_PI_F32 / c->lead;
         C->m_per_rev = c->lead / PM3R_TWO_PI_F32;
         C->stroke_min = c->stroke_min;
         C->stroke_max = c->stroke_max;
@@ -172,8 +172,8 @@ pm3r_status pm3r_init_f32(pm3r_instance_f32 *S, const pm3r_params_f32 *params)
         C->strut_p_udd = -(c->strut_mass * k_g * k_g + rot_mass);
         C->strut_c_qdd = -c->strut_mass * (1.0f - k_g);
         C->strut_c_eudd = rot_mass - c->strut_mass * k_g * (1.0f - k_g);
-        C->spin_screw = C->rev_per_m * C->rev_per_m * c->screw_inertia;
-        C->spin_rotor = C->rev_per_m * C->rev_per_m * c->rotor_inertia;
+        C->spin_screw = C->rad_per_m * C->rad_per_m * c->screw_inertia;
+        C->spin_rotor = C->rad_per_m * C->rad_per_m * c->rotor_inertia;
         C->c_qdd_all = C->strut_c_qdd - (c->slider_mass + (C->spin_screw + C->spin_rotor));
         C->grav_c_all = C->strut_grav_c + C->slider_grav_c;
         pm3r_axpy3_f32(S->strut_first_moment, k_g * c->strut_mass, c->a);

@@ -129,14 +129,14 @@ static int chain_const(const pm3r_params_q31 *P, const pm3r_chain_params_q31 *c,
         pm3r_narrow_half(-pm3r_rnd64(pm3r_mul64(C->strut_it_over_l2, C->m_per_rev), 31), &ovf);
     /* 2 pi / lead in Q18: 1/lead_raw = m 2^-e, so 2 pi / lead = 2 pi 2^28 m 2^-e */
     const pm3r_scale_q31 inv_lead = pm3r_recip_u32((uint32_t)c->lead);
-    C->rev_per_m = pm3r_narrow32((TWO_PI_Q29 * (int64_t)inv_lead.m) >> (inv_lead.e - 17), &ovf);
+    C->rad_per_m = pm3r_narrow32((TWO_PI_Q29 * (int64_t)inv_lead.m) >> (inv_lead.e - 17), &ovf);
     /* kg x m/rad: Q23 x Q34 -> Q26; kg m^2 x rad/m: Q29 x Q18 -> Q26 */
     C->slider_tau_per_acc =
         pm3r_narrow32(pm3r_rnd64(pm3r_mul64(c->slider_mass, C->m_per_rev), 31), &ovf);
     C->screw_tau_per_acc =
-        pm3r_narrow32(pm3r_rnd64(pm3r_mul64(c->screw_inertia, C->rev_per_m), 21), &ovf);
+        pm3r_narrow32(pm3r_rnd64(pm3r_mul64(c->screw_inertia, C->rad_per_m), 21), &ovf);
     C->rotor_tau_per_acc =
-        pm3r_narrow32(pm3r_rnd64(pm3r_mul64(c->rotor_inertia, C->rev_per_m), 21), &ovf);
+        pm3r_narrow32(pm3r_rnd64(pm3r_mul64(c->rotor_inertia, C->rad_per_m), 21), &ovf);
     C->spin_tau_per_acc =
         pm3r_narrow32((int64_t)C->screw_tau_per_acc + C->rotor_tau_per_acc, &ovf);
     /* gravity: W = m_s g (kg x m/s^2: Q23 x Q22 -> Q14 N) */

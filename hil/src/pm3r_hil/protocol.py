@@ -618,7 +618,7 @@ COMPACT_THETA_LSB: Final = 2.0**-20
 def unwrap_low(low: int, near: int, bits: int) -> int:
     """The compact profile's unwrap rule, the one for every cut field: the integer nearest `near`
     whose low `bits` bits are those of `low`, i.e. near plus the low bits' difference taken in
-    -2^(bits-1)..2^(bits-1) - 1. The drive's (pm3r_drive.c, knot_from_compact) for
+    -2^(bits-1)..2^(bits-1) - 1. The drive's (pm3r_drive_rx.c, knot_from_compact) for
     SetpointCompact's 16-bit time against its newest setpoint or its clock; Compact_N's 24-bit
     theta_cmd is the drive's angle cut so, unwrap_low(raw, 0, 24) (the generated pack keeps its
     low bits), which the bridge unwraps against the answer before. tests/support/compact_unwrap.txt
