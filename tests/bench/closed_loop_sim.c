@@ -44,6 +44,7 @@
 #include "pm3r/pm3r_drive.h"
 #include "pm3r_can.h"
 #include "pm3r_linux_params.h"
+#include "pm3r_port_linux.h"
 #include "pm3r_plant.h"
 #include "pm3r_ref.h"
 
@@ -179,13 +180,27 @@ static int sim_encoder_read(void *context, int32_t *count)
     return rc;
 }
 
+/* The loops run in the drive: its setpoints go nowhere else, and the plant has no power
+ * stage of its own to fail. */
+static void sim_servo_write(void *context, const pm3r_servo_cmd *cmd)
+{
+    (void)context;
+    (void)cmd;
+}
+
+static int32_t sim_power_fault(void *context)
+{
+    (void)context;
+    return 0;
+}
+
 static void sim_torque_write(void *context, int32_t tau_raw, uint8_t flags)
 {
     node_ctx *nc = context;
     sim *s = nc->s;
     const int i = nc->node - 1;
     pthread_mutex_lock(&s->mu);
-    s->tau[i] = pm3r_plant_limit(&s->plant, nc->node, (double)tau_raw * PM3R_PLANT_TAU_LSB,
+    s->tau[i] = pm3r_plant_limit(&s->plant, nc->node, (double)pm3r_plant_tau_from_port(tau_raw) * PM3R_PLANT_TAU_LSB,
                                  (flags & PM3R_TORQUE_ACTIVE) != 0u, NULL);
     s->have[i] = 1;
     if (s->have[0] && s->have[1] && s->have[2] && !s->failed) {
@@ -483,13 +498,13 @@ int main(int argc, char **argv)
         if (o.have_kp) {
             cfg.kp = o.kp;
         }
-        const pm3r_port port = {.context = nc,
-                                .can_send = sim_can_send,
-                                .can_recv = sim_can_recv,
-                                .clock_ns = NULL,
-                                .servo_write = NULL,
-                                .encoder_read = sim_encoder_read,
-                                .torque_write = sim_torque_write};
+        const pm3r_port port = {
+            .bus = {.context = nc, .send = sim_can_send, .recv = sim_can_recv},
+            .clock = {.context = NULL, .ns = NULL},
+            .axis = {.context = nc, .servo_write = sim_servo_write, .fault = sim_power_fault,
+                     .encoder_read = sim_encoder_read, .torque_write = sim_torque_write},
+            .store = {.context = NULL, .write = NULL},
+        };
         const int rc = pm3r_drive_init(&nc->drive, &cfg, &machine, &port);
         if (rc != PM3R_DRIVE_OK || pm3r_drive_start(&nc->drive) != PM3R_DRIVE_OK) {
             fprintf(stderr, "closed_loop_sim: drive %d: pm3r_drive_init says %d\n", i + 1, rc);

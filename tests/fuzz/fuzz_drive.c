@@ -79,6 +79,13 @@ static void port_servo(void *context, const pm3r_servo_cmd *cmd)
     ++h->writes;
 }
 
+/* The power stage: sound (the harness fuzzes the bus, not the hardware). */
+static int32_t port_power(void *context)
+{
+    (void)context;
+    return 0;
+}
+
 static int port_send(void *context, const pm3r_can_frame *f)
 {
     harness *h = context;
@@ -279,11 +286,12 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     static pm3r_drive d;
     memset(&h, 0, sizeof h);
     h.d = &d;
-    const pm3r_port port = {.context = &h,
-                            .can_send = port_send,
-                            .can_recv = port_recv,
-                            .clock_ns = port_clock,
-                            .servo_write = port_servo};
+    const pm3r_port port = {
+        .bus = {.context = &h, .send = port_send, .recv = port_recv},
+        .clock = {.context = &h, .ns = port_clock},
+        .axis = {.context = &h, .servo_write = port_servo, .fault = port_power},
+        .store = {.context = NULL, .write = NULL},
+    };
     const pm3r_machine_entry *m = pm3r_machine_by_name("default");
     FUZZ_CHECK(m != NULL, "no default machine");
     FUZZ_CHECK(pm3r_drive_init(&d, &config, &m->machine, &port) == PM3R_DRIVE_OK, "init refused");

@@ -41,8 +41,9 @@ def test_the_dbc_value_table_has_peer() -> None:
         signal = msg.get_signal_by_name("fault")
         assert signal.choices is not None
         assert str(signal.choices[5]) == "PEER"
-        assert str(signal.choices[6]) == "PARAMS"  # the last: ENABLE with another set
-        assert signal.maximum == 6
+        assert str(signal.choices[6]) == "PARAMS"  # ENABLE with another set
+        assert str(signal.choices[7]) == "POWER_STAGE"  # the last: the power stage's fault
+        assert signal.maximum == 7
 
 
 def test_a_fault_in_the_lead_is_before_setpoint_0_not_at_2_pow_32() -> None:

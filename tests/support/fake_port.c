@@ -101,6 +101,13 @@ static void fake_torque(void *context, int32_t tau_raw, uint8_t flags)
     }
 }
 
+static int32_t fake_power_fault(void *context)
+{
+    fake_port *f = context;
+    ++f->power_reads;
+    return f->power_fault;
+}
+
 void fake_port_plant(fake_port *f, double inertia, double period, uint32_t cpr, double theta0)
 {
     f->plant_inertia = inertia;
@@ -134,8 +141,13 @@ void fake_port_init(fake_port *f, pm3r_port *port)
     memset(f, 0, sizeof *f);
     f->fail_send_code = PM3R_PORT_ERR_AGAIN;
     f->clock_step_ns = 1000u;
-    *port = (pm3r_port){.context = f, .can_send = fake_send, .can_recv = fake_recv, .clock_ns = fake_clock,
-                        .servo_write = fake_servo, .encoder_read = fake_encoder, .torque_write = fake_torque};
+    *port = (pm3r_port){
+        .bus = {.context = f, .send = fake_send, .recv = fake_recv},
+        .clock = {.context = f, .ns = fake_clock},
+        .axis = {.context = f, .servo_write = fake_servo, .fault = fake_power_fault, .encoder_read = fake_encoder,
+                 .torque_write = fake_torque},
+        .store = {.context = NULL, .write = NULL},
+    };
 }
 
 void fake_port_alone(fake_port *f, pm3r_port *port, pm3r_drive_config *config)

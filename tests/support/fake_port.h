@@ -36,6 +36,9 @@ typedef struct fake_port {
     /* The servo loops. */
     pm3r_servo_cmd servo;
     size_t servo_writes;
+    /* The power stage: fault() returns power_fault (0: fine), each read counted. */
+    int32_t power_fault;
+    size_t power_reads;
     /* Closed loop. encoder_read returns, in this order of precedence: 0 while encoder_silent
      * (or the port's error encoder_error, if set), the next queued count, the plant's count
      * (plant_inertia > 0), else encoder_count. */

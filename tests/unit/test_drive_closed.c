@@ -156,8 +156,8 @@ static void test_init(void **s)
     assert_int_equal(c.closed_loop, 0u); /* open loop is the default */
     c.closed_loop = 1u;
     pm3r_port missing[2] = {p, p}; /* without the encoder, without the torque output */
-    missing[0].encoder_read = NULL;
-    missing[1].torque_write = NULL;
+    missing[0].axis.encoder_read = NULL;
+    missing[1].axis.torque_write = NULL;
     for (size_t i = 0; i < 2; ++i) {
         assert_int_equal(pm3r_drive_init(&drive, &c, m, &missing[i]), PM3R_DRIVE_ERR_PORT);
     }
@@ -231,9 +231,8 @@ static void test_lockstep_cycle(void **s)
             /* The angle of the last count read, 2^-20 rad (within the rounding of its format). */
             const double theta = (double)drive.count * TWO_PI / (double)cpr;
             assert_true(fabs(ldexp((double)sv.theta_meas, -20) - theta) < (v ? 2e-6 : 1e-5));
-            /* The last torque written, 2^-27 against the port's 2^-24. */
-            const double written = fake_port_torque(&port, port.torque_writes - 1u);
-            assert_true(fabs(ldexp((double)sv.tau_motor, -27) - written) <= ldexp(1.0, -25));
+            /* The last torque written: the port's unit is the Servo frame's (2^-27 N*m). */
+            assert_int_equal(port.torque_raw[port.torque_writes - 1u], sv.tau_motor);
             double sum = 0.0;
             for (size_t i = before; i < port.torque_writes; ++i) {
                 sum += fake_port_torque(&port, i);
@@ -745,6 +744,46 @@ static void test_compact_following_error(void **s)
     }
 }
 
+/* The power stage faults mid-stream (pm3r_port_axis.fault): fault POWER_STAGE in the next
+ * cycle with the power stage's code as detail, and from that cycle on torque 0 with the motor
+ * off (no hold: there is no power to hold with), in every later cycle the setpoints in FAULT
+ * still run; the Servo frame says tau_motor 0. Both variants. */
+static void test_power_stage_fault(void **s)
+{
+    (void)s;
+    for (int v = 0; v < 2; ++v) {
+        (void)closed_drive(v ? PM3R_DRIVE_Q31 : PM3R_DRIVE_F32, PM3R_DRIVE_LOCKSTEP);
+        fake_send_command(&drive, &port, PM3R_DRIVE_CMD_ENABLE, 1u);
+        uint16_t seq = 0u;
+        for (; seq < 50u; ++seq) {
+            coning_setpoint(seq, 1000u * seq);
+        }
+        assert_true(port.torque_raw[port.torque_writes - 1u] != 0); /* the premise: a load */
+        const size_t writes = port.torque_writes;
+        port.power_fault = 77;
+        for (int k = 0; k < 5; ++k, ++seq) {
+            coning_setpoint(seq, 1000u * seq);
+        }
+        assert_int_equal(drive.state, PM3R_DRIVE_FAULT);
+        assert_int_equal(drive.fault, PM3R_DRIVE_FAULT_POWER_STAGE);
+        struct pm3r_can_fault_1_t ft;
+        assert_int_equal(fake_port_fault(&port, PM3R_CAN_FAULT_1_FRAME_ID, 0u, &ft), 0);
+        assert_int_equal(ft.fault, PM3R_DRIVE_FAULT_POWER_STAGE);
+        assert_int_equal(ft.detail, 77);
+        assert_int_equal(fake_port_count_id(&port, PM3R_CAN_FAULT_1_FRAME_ID), 1u);
+        /* Every cycle from the fault's on: torque 0, not active (the setpoints in FAULT still
+         * ran their 10 cycles each). */
+        assert_int_equal(port.torque_writes - writes, 50u);
+        for (size_t i = writes; i < port.torque_writes; ++i) {
+            assert_int_equal(port.torque_raw[i], 0);
+            assert_int_equal(port.torque_flags[i], 0u);
+        }
+        const struct pm3r_can_servo_1_t sv = servo_frame(fake_port_count_id(&port, PM3R_CAN_SERVO_1_FRAME_ID) - 1u);
+        assert_int_equal(sv.tau_motor, 0);
+        assert_int_equal(sv.hold, 1u);
+    }
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -759,6 +798,7 @@ int main(void)
         cmocka_unit_test(test_realtime_and_open_loop),
         cmocka_unit_test(test_encoder_hold),
         cmocka_unit_test(test_q31_torque_matches_f32),
+        cmocka_unit_test(test_power_stage_fault),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -497,10 +497,10 @@ static void test_store(void **state)
     const pm3r_machine *m = machine("asymmetric");
     const uint32_t id = pm3r_param_id(m);
     const snapshot before = snap();
-    d.port.param_store = store_fails;
+    d.port.store.write = store_fails;
     assert_int_equal(push(m, id).result, PM3R_PARAM_STORE_FAILED);
     assert_unchanged(&before);
-    d.port.param_store = store_ok;
+    d.port.store.write = store_ok;
     assert_int_equal(push(m, id).result, PM3R_PARAM_OK);
     assert_int_equal(stored_id, id);
     assert_int_equal(stored_n, PM3R_PARAM_SET_BYTES);

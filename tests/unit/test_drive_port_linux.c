@@ -188,11 +188,11 @@ static void test_frames_carry_their_receive_time(void **s)
 
     pm3r_can_frame out;
     c.horizon_ns = before; /* a cycle before the frame came: that cycle runs first */
-    assert_int_equal(port.can_recv(port.context, &out), 0);
+    assert_int_equal(port.bus.recv(port.bus.context, &out), 0);
     assert_int_equal(c.have_pending, 1u);
     const int64_t read_at = pm3r_linux_mono_ns();
     c.horizon_ns = read_at;
-    assert_int_equal(port.can_recv(port.context, &out), 1);
+    assert_int_equal(port.bus.recv(port.bus.context, &out), 1);
     assert_int_equal(out.id, 0x080u);
     assert_int_equal(out.data[0], 0x5Au);
     assert_int_equal(c.rx_stamped, 1u);
@@ -201,7 +201,7 @@ static void test_frames_carry_their_receive_time(void **s)
     assert_true(c.rx_ns >= before - 40000000);
     assert_true(c.rx_ns <= after + 40000000);
     assert_true(c.rx_ns < read_at - 50000000);
-    assert_int_equal(port.can_recv(port.context, &out), 0); /* nothing more */
+    assert_int_equal(port.bus.recv(port.bus.context, &out), 0); /* nothing more */
     assert_int_equal(pm3r_linux_frame_due(100, 101), 1);
     assert_int_equal(pm3r_linux_frame_due(101, 101), 0);
     (void)close(sv[0]);
@@ -246,26 +246,26 @@ static void test_frames_are_read_in_one_call(void **s)
     pm3r_can_frame out;
     c.horizon_ns = between;
     for (uint8_t k = 0; k < 2u; ++k) {
-        assert_int_equal(port.can_recv(port.context, &out), 1);
+        assert_int_equal(port.bus.recv(port.bus.context, &out), 1);
         assert_int_equal(out.data[0], k);
     }
-    assert_int_equal(port.can_recv(port.context, &out), 0);
+    assert_int_equal(port.bus.recv(port.bus.context, &out), 0);
     assert_int_equal(c.rx_calls, 1u);
     c.horizon_ns = INT64_MAX;
-    assert_int_equal(port.can_recv(port.context, &out), 1);
+    assert_int_equal(port.bus.recv(port.bus.context, &out), 1);
     assert_int_equal(out.data[0], 2u);
-    assert_int_equal(port.can_recv(port.context, &out), PM3R_PORT_ERR_IO);
-    assert_int_equal(port.can_recv(port.context, &out), 0);
+    assert_int_equal(port.bus.recv(port.bus.context, &out), PM3R_PORT_ERR_IO);
+    assert_int_equal(port.bus.recv(port.bus.context, &out), 0);
     assert_int_equal(c.rx_calls, 1u);
     assert_int_equal(c.rx_stamped, 4u);
     /* Real time: once drained, the socket is not read again until the next wake-up; a frame
      * that came since waits for it. */
     pm3r_linux_can_woke(&c);
-    assert_int_equal(port.can_recv(port.context, &out), 0);
+    assert_int_equal(port.bus.recv(port.bus.context, &out), 0);
     assert_int_equal(write(sv[1], buf, 3u), 3);
-    assert_int_equal(port.can_recv(port.context, &out), 0);
+    assert_int_equal(port.bus.recv(port.bus.context, &out), 0);
     pm3r_linux_can_woke(&c);
-    assert_int_equal(port.can_recv(port.context, &out), PM3R_PORT_ERR_IO);
+    assert_int_equal(port.bus.recv(port.bus.context, &out), PM3R_PORT_ERR_IO);
     (void)close(sv[0]);
     (void)close(sv[1]);
 }

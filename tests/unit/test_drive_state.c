@@ -352,10 +352,10 @@ static void test_init_refusals(void **s)
 
     /* A port without its CAN functions, and NULL arguments. */
     pm3r_port no_send = p;
-    no_send.can_send = NULL;
+    no_send.bus.send = NULL;
     assert_int_equal(pm3r_drive_init(&drive, &good, m, &no_send), PM3R_DRIVE_ERR_PORT);
     pm3r_port no_recv = p;
-    no_recv.can_recv = NULL;
+    no_recv.bus.recv = NULL;
     assert_int_equal(pm3r_drive_init(&drive, &good, m, &no_recv), PM3R_DRIVE_ERR_PORT);
     assert_int_equal(pm3r_drive_init(NULL, &good, m, &p), PM3R_DRIVE_ERR_ARG);
     assert_int_equal(pm3r_drive_init(&drive, NULL, m, &p), PM3R_DRIVE_ERR_ARG);

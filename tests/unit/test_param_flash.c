@@ -49,8 +49,8 @@ static uint32_t boot(pm3r_param_flash *s, pm3r_machine *m)
     static fake_port fp;
     pm3r_port port;
     fake_port_init(&fp, &port);
-    port.param_store = pm3r_param_flash_store;
-    port.param_context = s;
+    port.store.write = pm3r_param_flash_store;
+    port.store.context = s;
     pm3r_drive_config cfg;
     pm3r_drive_config_default(&cfg);
     pm3r_drive_config_alone(&cfg);
@@ -171,8 +171,8 @@ static void test_pushed_set_survives_a_reboot(void **state)
     static pm3r_drive d;
     static fake_port fp;
     assert_int_equal(fake_drive_init(&d, &fp, 1u, PM3R_DRIVE_Q31, PM3R_DRIVE_LOCKSTEP), 0);
-    d.port.param_store = pm3r_param_flash_store;
-    d.port.param_context = &s;
+    d.port.store.write = pm3r_param_flash_store;
+    d.port.store.context = &s;
     const pm3r_machine *next = machine("asymmetric");
     const uint32_t id = pm3r_param_id(next);
     struct pm3r_can_param_request_1_t q;

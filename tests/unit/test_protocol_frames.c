@@ -56,7 +56,7 @@
     X(status_1, seq, uint16_t, 0, 65535) X(status_1, time_us, uint32_t, 0, 4294967295.0)     \
     X(status_1, state, uint8_t, 0, 3) X(status_1, output_mode, uint8_t, 0, 1)                \
     X(status_1, flag_saturated, uint8_t, 0, 1) X(status_1, flag_seq_gap, uint8_t, 0, 1)      \
-    X(status_1, flag_underrun, uint8_t, 0, 1) X(status_1, fault, uint8_t, 0, 6)              \
+    X(status_1, flag_underrun, uint8_t, 0, 1) X(status_1, fault, uint8_t, 0, 7)              \
     X(status_1, q, int32_t, FULL_LO(31), FULL_HI(31)) X(status_1, qd, int32_t, FULL_LO(28), FULL_HI(28))                     \
     X(status_1, qdd, int32_t, FULL_LO(24), FULL_HI(24)) X(status_1, tau, int32_t, FULL_LO(27), FULL_HI(27))                  \
     X(status_1, power, int32_t, FULL_LO(20), FULL_HI(20)) X(status_1, theta_cmd, int32_t, FULL_LO(20), FULL_HI(20))          \
@@ -73,7 +73,7 @@
     X(heartbeat_1, state, uint8_t, 0, 3) X(heartbeat_1, output_mode, uint8_t, 0, 1)          \
     X(heartbeat_1, decomp_stream, uint8_t, 0, 1) X(heartbeat_1, variant, uint8_t, 0, 1)      \
     X(heartbeat_1, profile, uint8_t, 0, 1)                                                   \
-    X(heartbeat_1, fault, uint8_t, 0, 6) X(heartbeat_1, core_status, int8_t, -8, 0)          \
+    X(heartbeat_1, fault, uint8_t, 0, 7) X(heartbeat_1, core_status, int8_t, -8, 0)          \
     X(heartbeat_1, last_command, uint8_t, 0, 255) X(heartbeat_1, last_result, uint8_t, 0, 2) \
     X(heartbeat_1, token, uint8_t, 0, 255) X(heartbeat_1, node, uint8_t, 1, 3)               \
     X(heartbeat_1, time_us, uint32_t, 0, 4294967295.0)                                       \
@@ -87,7 +87,7 @@
     X(heartbeat_1, cnt_tx_error, uint16_t, 0, 65535)                                         \
     X(heartbeat_1, param_id, uint32_t, 0, 4294967295.0)
 #define FAULT(X)                                                                             \
-    X(fault_1, fault, uint8_t, 0, 6) X(fault_1, core_status, int8_t, -8, 0)                  \
+    X(fault_1, fault, uint8_t, 0, 7) X(fault_1, core_status, int8_t, -8, 0)                  \
     X(fault_1, state_before, uint8_t, 0, 3) X(fault_1, seq, uint16_t, 0, 65535)              \
     X(fault_1, time_us, uint32_t, 0, 4294967295.0)                                           \
     X(fault_1, detail, int32_t, -2147483648.0, 2147483647.0)                                 \
@@ -117,7 +117,7 @@
 #define FIELD_HI(bits, fb) (P2((bits) - 1 - (fb)) - P2(-(fb)))
 #define COMPACT(X)                                                                           \
     X(compact_1, seq, uint8_t, 0, 255) X(compact_1, state, uint8_t, 0, 3)                    \
-    X(compact_1, fault, uint8_t, 0, 6) X(compact_1, flag_saturated, uint8_t, 0, 1)           \
+    X(compact_1, fault, uint8_t, 0, 7) X(compact_1, flag_saturated, uint8_t, 0, 1)           \
     X(compact_1, flag_seq_gap, uint8_t, 0, 1) X(compact_1, flag_underrun, uint8_t, 0, 1)     \
     X(compact_1, tau, int32_t, FIELD_LO(24, 19), FIELD_HI(24, 19))                           \
     X(compact_1, theta_cmd, int32_t, FIELD_LO(24, 20), FIELD_HI(24, 20))                     \

@@ -15,8 +15,11 @@
  *            (POSITION mode). Before the first setpoint after ENABLE: the safe output.
  *   FAULT    the safe output: servo on, theta held at its last valid value, omega 0, tau 0
  *            (hold 1). Entered when a core step refuses (fault CORE, with its pm3r_status),
- *            on the watchdog (fault WATCHDOG) or when a peer drive stops (fault PEER, group
- *            stop: pm3r_peer.h); left only by CLEAR_FAULT, to IDLE.
+ *            on the watchdog (fault WATCHDOG), when a peer drive stops (fault PEER, group
+ *            stop: pm3r_peer.h) or when the power stage reports a fault (fault POWER_STAGE,
+ *            the port's axis fault(), read every control cycle in IDLE and ENABLED and at
+ *            ENABLE; detail its code; the closed loop's torque is then 0, motor off, not
+ *            held); left only by CLEAR_FAULT, to IDLE.
  * Commands: PING in any state; ENABLE from IDLE; DISABLE from ENABLED; CLEAR_FAULT from FAULT;
  * SET_MODE in IDLE (output mode, decomposition stream, profile, watchdog and lead; INVALID and
  * nothing changed if the watchdog or the lead does not fit the cycle); REQUEST_DECOMP and
@@ -132,7 +135,7 @@ typedef enum pm3r_drive_err {
     PM3R_DRIVE_ERR_CONFIG = -2,  /* a configuration field out of range */
     PM3R_DRIVE_ERR_MACHINE = -3, /* machine parameters the core refuses or its format cannot hold */
     PM3R_DRIVE_ERR_VARIANT = -4, /* the core variant asked for is not built into this program */
-    PM3R_DRIVE_ERR_PORT = -5,    /* the port has no can_send or no can_recv */
+    PM3R_DRIVE_ERR_PORT = -5,    /* the port lacks a required function (pm3r_port.h) */
     PM3R_DRIVE_ERR_STATE = -6,   /* the call does not fit the drive's state or timing mode */
     /* A port's own result, handed on (pm3r_drive_poll): the same numbers as pm3r_port_err. */
     PM3R_DRIVE_ERR_PORT_AGAIN = PM3R_PORT_ERR_AGAIN,
@@ -158,7 +161,8 @@ typedef enum pm3r_drive_fault {
     PM3R_DRIVE_FAULT_ENCODER = 3,        /* closed loop: no new encoder count in a cycle */
     PM3R_DRIVE_FAULT_FOLLOWING_ERROR = 4, /* closed loop: |theta_cmd - theta| > the maximum */
     PM3R_DRIVE_FAULT_PEER = 5, /* group stop (pm3r_peer.h): detail names the peer */
-    PM3R_DRIVE_FAULT_PARAMS = 6 /* ENABLE while a peer holds another parameter set (pm3r_param.h) */
+    PM3R_DRIVE_FAULT_PARAMS = 6, /* ENABLE while a peer holds another parameter set (pm3r_param.h) */
+    PM3R_DRIVE_FAULT_POWER_STAGE = 7 /* the port's power stage reports a fault: detail its code */
 } pm3r_drive_fault;
 
 typedef enum pm3r_drive_command {
@@ -532,7 +536,7 @@ int pm3r_drive_start(pm3r_drive *d);
 void pm3r_drive_handle_frame(pm3r_drive *d, const pm3r_can_frame *frame);
 
 /* Takes the frames waiting in the port (PM3R_DRIVE_POLL_MAX at most) and handles each. Returns
- * the number handled, or the port's negative pm3r_port_err if its can_recv failed (the frames
+ * the number handled, or the port's negative pm3r_port_err if its bus recv failed (the frames
  * before it are handled). */
 int pm3r_drive_poll(pm3r_drive *d);
 

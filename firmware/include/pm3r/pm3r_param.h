@@ -7,7 +7,7 @@
  * param_id). A write or a set is applied only in IDLE, atomically: it is checked by
  * pm3r_param_check (the rules), prepared by pm3r_drive_prepare_machine (the core's and the
  * servo's own checks, nothing of the drive touched), stored by the port if it stores sets
- * (pm3r_port.param_store), and only then put in force; a refusal at any step changes nothing
+ * (pm3r_port.store.write), and only then put in force; a refusal at any step changes nothing
  * and is counted.
  *
  * Two halves, so that a q31 drive's control cycle stays free of floating point: the frame

@@ -1,8 +1,9 @@
 /* pm3r_port.h: what the pm3r drive application (pm3r_drive.h) needs from the machine it runs
- * on: a CAN FD interface, a clock to time its steps, the axis' servo loops to hand its
- * setpoints to, and in closed-loop mode the axis' encoder and motor torque. One struct of
- * function pointers plus a context pointer, as littlefs's
- * lfs_config: the application never calls the hardware or the OS itself.
+ * on, by role: the bus (a CAN FD interface), the clock (to time its steps), the axis I/O (the
+ * servo loops to hand its setpoints to, the power stage's fault, and in closed-loop mode the
+ * axis' encoder and motor torque) and an optional parameter store. Each role is a struct of
+ * function pointers plus a context pointer, as littlefs's lfs_config: the application never
+ * calls the hardware or the OS itself.
  *
  * Ports in this repository:
  *   firmware/port/linux/    SocketCAN (raw CAN FD socket), timerfd, the pm3r-drive program
@@ -60,57 +61,77 @@ typedef struct pm3r_servo_cmd {
      * no float). */
     int32_t theta_raw;  /* rad, LSB 2^-20 */
     int32_t omega_raw;  /* rad/s, LSB 2^-17 */
-    int32_t tau_raw;    /* N*m, LSB 2^-27 */
+    int32_t tau_raw;    /* N*m, LSB 2^-PM3R_TORQUE_FB (2^-27) */
     uint8_t saturated;  /* bit 0, 1, 2: theta_raw, omega_raw, tau_raw was clamped to int32 */
 } pm3r_servo_cmd;
 
-typedef struct pm3r_port {
-    /* Passed back to every function below; the port's own state. */
-    void *context;
+/* The port by role. Each role has its own context, so that a port may keep them in different
+ * objects (a CAN driver, a timer, a motor controller board). */
 
+/* The bus: a CAN FD interface. Both functions required. */
+typedef struct pm3r_port_bus {
+    void *context;
     /* Queues one frame for transmission without blocking. Returns 0, or a negative
      * pm3r_port_err (the frame is dropped; the drive counts it in cnt_tx_error). */
-    int (*can_send)(void *context, const pm3r_can_frame *frame);
-
+    int (*send)(void *context, const pm3r_can_frame *frame);
     /* Takes the oldest received frame without blocking. Returns 1 with *frame filled, 0 when
      * none is waiting, or a negative pm3r_port_err. */
-    int (*can_recv)(void *context, pm3r_can_frame *frame);
+    int (*recv)(void *context, pm3r_can_frame *frame);
+} pm3r_port_bus;
 
-    /* A free-running nanosecond count (wraps at 2^32), read around each status step to
-     * report its compute time. May be NULL: compute times then read 0. */
-    uint32_t (*clock_ns)(void *context);
+/* The clock: a free-running nanosecond count (wraps at 2^32), read around each status step
+ * to report its compute time. ns may be NULL: compute times then read 0. */
+typedef struct pm3r_port_clock {
+    void *context;
+    uint32_t (*ns)(void *context);
+} pm3r_port_clock;
 
+/* The axis I/O: the actuator (the servo loops' setpoints, and in closed loop the motor
+ * torque), the encoder and the power stage of this axis. Every torque crosses the port in
+ * one unit, 2^-PM3R_TORQUE_FB N*m (the Status frame's tau). */
+typedef struct pm3r_port_axis {
+    void *context;
     /* Takes one cycle's setpoints for the servo loops; called once per control cycle and at
-     * once when a fault puts the safe output in place. May be NULL. */
+     * once when a fault puts the safe output in place. Required. */
     void (*servo_write)(void *context, const pm3r_servo_cmd *cmd);
-
+    /* The power stage's state, read every control cycle and at ENABLE: 0 when it can drive
+     * the motor, else its own nonzero fault code (overcurrent, undervoltage, a driver chip's
+     * fault register: the port's choice), which the drive reports as the detail of fault
+     * POWER_STAGE with torque 0 (pm3r_drive.h). Required. */
+    int32_t (*fault)(void *context);
     /* Closed loop only (pm3r_drive_config.closed_loop; both may be NULL in open loop, and
      * pm3r_drive_init refuses a closed-loop drive without them). Called once per control
      * cycle, encoder_read first. */
-
     /* This axis' encoder count (absolute, theta = count 2 pi / cpr; wraps modulo 2^32).
      * Returns 1 with *count set to a count newer than the last one returned, 0 when none new
      * came (in lockstep: within the port's bounded wait; the drive then faults ENCODER), or a
      * negative pm3r_port_err. */
     int (*encoder_read)(void *context, int32_t *count);
-
-    /* The torque to hold over this cycle: tau_raw in units of 2^-24 N*m (the plant bus's
-     * PlantTorque.tau), flags PM3R_TORQUE_ACTIVE | PM3R_TORQUE_HOLD. */
+    /* The torque to hold over this cycle, tau_raw in 2^-PM3R_TORQUE_FB N*m, flags
+     * PM3R_TORQUE_ACTIVE | PM3R_TORQUE_HOLD. */
     void (*torque_write)(void *context, int32_t tau_raw, uint8_t flags);
+} pm3r_port_axis;
 
-    /* Optional (NULL: sets live in RAM only). Stores a parameter set about to be put in force
-     * (pm3r_param.h: n bytes, its ID), so that the drive boots with it; context is
-     * param_context, the store's own state. Returns 0, or negative: the set is refused
-     * (STORE_FAILED) and nothing changes, the store's old set included. Called by
-     * pm3r_param_work, outside the control cycle. */
-    int (*param_store)(void *context, const uint8_t *set, size_t n, uint32_t id);
-    void *param_context;
+/* The parameter store. Optional (write NULL: sets live in RAM only). Stores a parameter set
+ * about to be put in force (pm3r_param.h: n bytes, its ID), so that the drive boots with it.
+ * Returns 0, or negative: the set is refused (STORE_FAILED) and nothing changes, the store's
+ * old set included. Called by pm3r_param_work, outside the control cycle. */
+typedef struct pm3r_port_store {
+    void *context;
+    int (*write)(void *context, const uint8_t *set, size_t n, uint32_t id);
+} pm3r_port_store;
+
+typedef struct pm3r_port {
+    pm3r_port_bus bus;
+    pm3r_port_clock clock;
+    pm3r_port_axis axis;
+    pm3r_port_store store;
 } pm3r_port;
 
 /* torque_write flags */
 #define PM3R_TORQUE_ACTIVE 0x01u /* the servo is on (else the motor is off: no torque) */
 #define PM3R_TORQUE_HOLD 0x02u   /* the safe state: holding the angle measured at a fault */
-/* torque_write's tau_raw LSB: 2^-24 N*m */
-#define PM3R_TORQUE_FB 24
+/* The port's torque LSB, 2^-27 N*m: pm3r_servo_cmd.tau_raw's and torque_write's. */
+#define PM3R_TORQUE_FB 27
 
 #endif

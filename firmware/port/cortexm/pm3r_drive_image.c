@@ -180,8 +180,8 @@ static uint32_t clock_overhead(const pm3r_port *port)
 {
     uint64_t sum = 0u;
     for (unsigned n = 0; n < 256u; ++n) {
-        const uint32_t t0 = port->clock_ns(port->context);
-        sum += port->clock_ns(port->context) - t0;
+        const uint32_t t0 = port->clock.ns(port->clock.context);
+        sum += port->clock.ns(port->clock.context) - t0;
     }
     return (uint32_t)(sum / 256u);
 }
@@ -205,9 +205,9 @@ static uint32_t lockstep_run(pm3r_drive *drive, pm3r_cortexm_port *port_state, p
             push_command(port_state, node, (uint8_t)PM3R_DRIVE_CMD_REQUEST_DECOMP, 8u);
         }
         push_setpoint(port_state, k);
-        const uint32_t t0 = port->clock_ns(port->context);
+        const uint32_t t0 = port->clock.ns(port->clock.context);
         (void)pm3r_drive_poll(drive);
-        const uint32_t spent = port->clock_ns(port->context) - t0;
+        const uint32_t spent = port->clock.ns(port->clock.context) - t0;
         poll_max = spent > poll_max ? spent : poll_max;
         poll_sum += spent;
         pm3r_can_frame f;
@@ -283,9 +283,9 @@ static uint32_t realtime_run(pm3r_drive *drive, pm3r_cortexm_port *port_state, p
                (uint32_t)next * PM3R_DRIVE_FRAME_PERIOD_US <= drive->next_cycle_us + LEAD_US) {
             push_setpoint(port_state, next++);
             /* One setpoint's reception: unpack, checks, queued, the segments it completes. */
-            const uint32_t r0 = port->clock_ns(port->context);
+            const uint32_t r0 = port->clock.ns(port->clock.context);
             (void)pm3r_drive_poll(drive);
-            const uint32_t rx = port->clock_ns(port->context) - r0;
+            const uint32_t rx = port->clock.ns(port->clock.context) - r0;
             ++n_rx;
             sum_rx += rx;
             rx_max = rx > rx_max ? rx : rx_max;
@@ -293,9 +293,9 @@ static uint32_t realtime_run(pm3r_drive *drive, pm3r_cortexm_port *port_state, p
         /* The stream's tail: no setpoint is left to arrive and set up the segments after the
          * queued ones, so the cycles that reach them do. */
         const int tail = next >= PM3R_DRIVE_FRAMES;
-        const uint32_t t0 = port->clock_ns(port->context);
+        const uint32_t t0 = port->clock.ns(port->clock.context);
         (void)pm3r_drive_tick(drive);
-        const uint32_t spent = port->clock_ns(port->context) - t0;
+        const uint32_t spent = port->clock.ns(port->clock.context) - t0;
         int had_status = 0;
         pm3r_can_frame f;
         while (pm3r_cortexm_can_next_tx(port_state, &f)) {
@@ -354,21 +354,21 @@ static void interp_run(const pm3r_port *port, uint32_t overhead)
         pm3r_drive_segment seg;
         pm3r_drive_point pt;
         pm3r_setpoint_f32 sp;
-        uint32_t t0 = port->clock_ns(port->context);
+        uint32_t t0 = port->clock.ns(port->clock.context);
         pm3r_drive_segment_setup_f32(&seg, &k[0], &k[1]);
-        uint32_t t1 = port->clock_ns(port->context);
+        uint32_t t1 = port->clock.ns(port->clock.context);
         pm3r_drive_segment_eval_f32(&seg, 100u + 10u * n, &pt);
         pm3r_drive_point_to_f32(&pt, &sp);
-        uint32_t t2 = port->clock_ns(port->context);
+        uint32_t t2 = port->clock.ns(port->clock.context);
         sink += pt.base[0][0];
 #else
         pm3r_drive_segment_q31 seg;
         pm3r_setpoint_q31 sp;
-        uint32_t t0 = port->clock_ns(port->context);
+        uint32_t t0 = port->clock.ns(port->clock.context);
         pm3r_drive_segment_setup_q31(&seg, &k[0], &k[1]);
-        uint32_t t1 = port->clock_ns(port->context);
+        uint32_t t1 = port->clock.ns(port->clock.context);
         pm3r_drive_segment_eval_q31(&seg, 100u + 10u * n, &sp);
-        uint32_t t2 = port->clock_ns(port->context);
+        uint32_t t2 = port->clock.ns(port->clock.context);
         sink += sp.phi[0];
 #endif
         setup += t1 - t0;
@@ -420,8 +420,8 @@ static uint32_t params_boot(pm3r_drive *drive, pm3r_cortexm_port *port_state, pm
                             pm3r_param_flash *store)
 {
     pm3r_cortexm_port_init(port_state, PM3R_DRIVE_IMAGE_CPU_HZ, port);
-    port->param_store = pm3r_param_flash_store;
-    port->param_context = store;
+    port->store.write = pm3r_param_flash_store;
+    port->store.context = store;
     pm3r_drive_config config;
     pm3r_drive_config_alone(&config);
     config.variant = PM3R_DRIVE_IMAGE_VARIANT;

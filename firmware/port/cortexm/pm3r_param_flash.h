@@ -34,7 +34,7 @@ typedef struct pm3r_param_flash {
  * set also meets the machine's rules (pm3r_param_check), else it is not taken. */
 int pm3r_param_flash_load(pm3r_param_flash *s, const pm3r_flash *flash, pm3r_machine *out, uint32_t *id);
 
-/* pm3r_port.param_store with context a pm3r_param_flash that pm3r_param_flash_load set up:
+/* pm3r_port.store.write with context a pm3r_param_flash that pm3r_param_flash_load set up:
  * writes the set as the next record. 0, or -1 when the flash failed (the old record stays). */
 int pm3r_param_flash_store(void *context, const uint8_t *set, size_t n, uint32_t id);
 

@@ -20,6 +20,17 @@ __attribute__((weak)) void pm3r_hal_torque_write(int32_t tau_raw, uint8_t flags)
     (void)flags;
 }
 
+__attribute__((weak)) int32_t pm3r_hal_power_fault(void)
+{
+    return 0;
+}
+
+static int32_t power_fault(void *context)
+{
+    (void)context;
+    return pm3r_hal_power_fault();
+}
+
 static int encoder_read(void *context, int32_t *count)
 {
     pm3r_cortexm_port *p = context;
@@ -101,8 +112,13 @@ void pm3r_cortexm_port_init(pm3r_cortexm_port *p, uint32_t cpu_hz, pm3r_port *po
     p->encoder_seq_used = 0u;
     p->torque_raw = 0;
     p->torque_flags = 0u;
-    *port = (pm3r_port){.context = p, .can_send = can_send, .can_recv = can_recv, .clock_ns = clock_ns,
-                        .servo_write = servo_write, .encoder_read = encoder_read, .torque_write = torque_write};
+    *port = (pm3r_port){
+        .bus = {.context = p, .send = can_send, .recv = can_recv},
+        .clock = {.context = p, .ns = clock_ns},
+        .axis = {.context = p, .servo_write = servo_write, .fault = power_fault, .encoder_read = encoder_read,
+                 .torque_write = torque_write},
+        .store = {.context = NULL, .write = NULL},
+    };
 }
 
 int pm3r_cortexm_can_received(pm3r_cortexm_port *p, const pm3r_can_frame *frame)

@@ -13,7 +13,9 @@
  * Closed loop (the drive's own servo loops): the encoder interface calls
  * pm3r_cortexm_encoder_update() with each new count; the drive's torque lands in torque_raw
  * and in pm3r_hal_torque_write() (weak default: none), for the current loop.
- * Timer: the drive's clock_ns comes from SysTick, free running at the CPU clock
+ * Power stage: the drive reads pm3r_hal_power_fault() every control cycle (0: fine, else
+ * the driver's own fault code, e.g. its fault register; weak default 0: a board without one).
+ * Timer: the drive's clock comes from SysTick, free running at the CPU clock
  * (firmware/targets/common/systick.h), so compute times are CPU cycles / cpu_hz. The control
  * cycle is the board's: its cycle timer interrupt calls pm3r_cortexm_cycle() (real-time
  * mode), which takes the received frames and runs one cycle.
@@ -42,7 +44,7 @@ typedef struct pm3r_cortexm_port {
     volatile int32_t encoder_count;
     volatile uint32_t encoder_seq;  /* bumped by each new count */
     uint32_t encoder_seq_used;      /* the seq of the count last returned */
-    volatile int32_t torque_raw;    /* 2^-24 N*m */
+    volatile int32_t torque_raw;    /* 2^-PM3R_TORQUE_FB (2^-27) N*m */
     volatile uint8_t torque_flags;  /* PM3R_TORQUE_ACTIVE | PM3R_TORQUE_HOLD */
 } pm3r_cortexm_port;
 
@@ -70,5 +72,6 @@ void pm3r_cortexm_cycle(pm3r_drive *d);
 void pm3r_hal_can_tx_kick(pm3r_cortexm_port *p);
 void pm3r_hal_servo_write(const pm3r_servo_cmd *cmd);
 void pm3r_hal_torque_write(int32_t tau_raw, uint8_t flags); /* to the current loop */
+int32_t pm3r_hal_power_fault(void);                          /* the power stage: 0 or its fault code */
 
 #endif

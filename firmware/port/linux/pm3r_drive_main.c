@@ -532,7 +532,7 @@ int main(int argc, char **argv)
     pm3r_port port;
     pm3r_linux_port(&can, &port);
     if (store_path != NULL) {
-        port.param_store = pm3r_linux_store_write;
+        port.store.write = pm3r_linux_store_write;
     }
     const int rc = pm3r_drive_init(&drive, &config, &machine, &port);
     if (rc == PM3R_DRIVE_ERR_VARIANT) {

@@ -26,7 +26,7 @@ void pm3r_linux_store_use(const char *path);
  * not match, a set against the machine's rules) in err; *out untouched unless 1. */
 int pm3r_linux_store_load(const char *path, pm3r_machine *out, uint32_t *id, char *err, size_t err_len);
 
-/* pm3r_port.param_store: writes the set to the path of pm3r_linux_store_use, atomically.
+/* pm3r_port.store.write: writes the set to the path of pm3r_linux_store_use, atomically.
  * Returns 0, or -1 (errno set; the old file is intact). */
 int pm3r_linux_store_write(void *context, const uint8_t *set, size_t n, uint32_t id);
 

@@ -386,16 +386,33 @@ static void torque_write(void *context, int32_t tau_raw, uint8_t flags)
         return;
     }
     pm3r_can_frame f;
-    pm3r_plant_pack_torque(&f, c->node, c->have_cycle ? c->cycle : 0u, tau_raw, flags);
+    pm3r_plant_pack_torque(&f, c->node, c->have_cycle ? c->cycle : 0u, pm3r_plant_tau_from_port(tau_raw), flags);
     if (plant_send(c, &f) == 0) {
         ++c->torque_writes;
     }
 }
 
+int32_t pm3r_plant_tau_from_port(int32_t tau_raw)
+{
+    _Static_assert(PM3R_TORQUE_FB == 27, "the plant's 2^-24 is three bits coarser");
+    return (int32_t)(((int64_t)tau_raw + 4) >> 3);
+}
+
+static int32_t power_fault(void *context)
+{
+    const pm3r_linux_can *c = context;
+    return c->power_fault;
+}
+
 void pm3r_linux_port(pm3r_linux_can *c, pm3r_port *port)
 {
-    *port = (pm3r_port){.context = c, .can_send = can_send, .can_recv = can_recv, .clock_ns = clock_ns,
-                        .servo_write = servo_write, .encoder_read = encoder_read, .torque_write = torque_write};
+    *port = (pm3r_port){
+        .bus = {.context = c, .send = can_send, .recv = can_recv},
+        .clock = {.context = c, .ns = clock_ns},
+        .axis = {.context = c, .servo_write = servo_write, .fault = power_fault, .encoder_read = encoder_read,
+                 .torque_write = torque_write},
+        .store = {.context = NULL, .write = NULL},
+    };
 }
 
 /* A raw CAN FD socket bound to channel after the interface checks; -1 with err. */

@@ -34,6 +34,9 @@ typedef struct pm3r_linux_can {
     uint8_t plant_lost;        /* the last wait timed out: no more waits until a frame comes */
     uint32_t cycle;            /* the PlantEncoder cycle last used */
     uint64_t encoder_frames, encoder_timeouts, torque_writes, plant_errors;
+    /* The power stage's fault code (the axis fault()): 0. A Linux host has no power stage of
+     * its own (pm3r-plant stands in for motor and driver); a program that watches one sets it. */
+    int32_t power_fault;
     /* Receive times (SO_TIMESTAMPNS, the kernel's CLOCK_REALTIME stamp taken as the frame came
      * in, moved to CLOCK_MONOTONIC by realtime_off_ns): can_recv hands a frame on only if it
      * came before horizon_ns (ns of CLOCK_MONOTONIC; INT64_MAX: no limit), else keeps it in
@@ -82,6 +85,9 @@ int pm3r_linux_plant_open(pm3r_linux_can *c, const char *channel, uint8_t node, 
 void pm3r_plant_pack_torque(pm3r_can_frame *f, uint8_t node, uint32_t cycle, int32_t tau_raw,
                             uint8_t flags);
 void pm3r_plant_pack_query(pm3r_can_frame *f, uint8_t node);
+/* The port's torque (2^-PM3R_TORQUE_FB N*m) in PlantTorque.tau's 2^-24 N*m, rounded to
+ * nearest (halves up). */
+int32_t pm3r_plant_tau_from_port(int32_t tau_raw);
 int pm3r_plant_unpack_encoder(const pm3r_can_frame *f, uint8_t node, uint32_t *cycle,
                               int32_t *count);
 

@@ -170,8 +170,9 @@ int pm3r_drive_init(pm3r_drive *d, const pm3r_drive_config *config, const pm3r_m
     if (d == NULL || config == NULL || machine == NULL || port == NULL) {
         return PM3R_DRIVE_ERR_ARG;
     }
-    if (port->can_send == NULL || port->can_recv == NULL ||
-        (config->closed_loop && (port->encoder_read == NULL || port->torque_write == NULL))) {
+    if (port->bus.send == NULL || port->bus.recv == NULL || port->axis.servo_write == NULL ||
+        port->axis.fault == NULL ||
+        (config->closed_loop && (port->axis.encoder_read == NULL || port->axis.torque_write == NULL))) {
         return PM3R_DRIVE_ERR_PORT;
     }
     if (!config_ok(config)) {
@@ -228,7 +229,7 @@ const char *pm3r_drive_err_str(int err)
     case PM3R_DRIVE_ERR_CONFIG: return "a configuration value out of range";
     case PM3R_DRIVE_ERR_MACHINE: return "machine parameters refused by the core (or beyond its number format)";
     case PM3R_DRIVE_ERR_VARIANT: return "core variant not built into this program";
-    case PM3R_DRIVE_ERR_PORT: return "the port lacks can_send or can_recv";
+    case PM3R_DRIVE_ERR_PORT: return "the port lacks a required function (bus send or recv, axis servo_write or fault; closed loop: encoder_read, torque_write)";
     case PM3R_DRIVE_ERR_STATE: return "not allowed in the drive's state or timing mode";
     case PM3R_DRIVE_ERR_PORT_AGAIN: return "port: transmit queue full";
     case PM3R_DRIVE_ERR_PORT_IO: return "port: I/O error";

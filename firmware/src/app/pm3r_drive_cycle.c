@@ -155,6 +155,11 @@ static int closed_step(pm3r_drive *d, uint32_t t, int status)
         pm3r_drive_loop_off(d);
         return 0;
     }
+    if (d->state == PM3R_DRIVE_FAULT && d->fault == PM3R_DRIVE_FAULT_POWER_STAGE) {
+        /* No power to hold the angle with: the motor off, torque 0. */
+        pm3r_drive_loop_off(d);
+        return 0;
+    }
     if (rc != 1 && d->state == PM3R_DRIVE_ENABLED) {
         pm3r_drive_raise_fault(d, PM3R_DRIVE_FAULT_ENCODER, 0, rc);
     }
@@ -203,6 +208,7 @@ static int closed_step(pm3r_drive *d, uint32_t t, int status)
 static int run_step(pm3r_drive *d, uint32_t t, int status)
 {
     d->now_us = t;
+    (void)pm3r_drive_power_fault(d);
     if (pm3r_drive_closed_loop(d)) {
         return closed_step(d, t, status);
     }

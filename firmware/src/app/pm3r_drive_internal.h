@@ -48,7 +48,7 @@ static inline const pm3r_drive_knot *pm3r_drive_knot_newest(const pm3r_drive *d)
 /* The port's nanosecond clock (0 without one): times the core step a status reports. */
 static inline uint32_t pm3r_drive_clock_ns(const pm3r_drive *d)
 {
-    return d->port.clock_ns != NULL ? d->port.clock_ns(d->port.context) : 0u;
+    return d->port.clock.ns != NULL ? d->port.clock.ns(d->port.clock.context) : 0u;
 }
 
 static inline int pm3r_drive_closed_loop(const pm3r_drive *d)
@@ -171,6 +171,9 @@ void pm3r_drive_raise_fault(pm3r_drive *d, pm3r_drive_fault fault, int core_stat
 /* Group stop: a peer's verdict (pm3r_peer.h, node 0: none) stops an IDLE or ENABLED drive;
  * returns 1 if it did. */
 int pm3r_drive_peer_fault(pm3r_drive *d, unsigned node);
+/* The power stage (the port's axis fault()), read in IDLE and ENABLED: a fault raises
+ * POWER_STAGE with its code as the detail; returns 1 if it did. */
+int pm3r_drive_power_fault(pm3r_drive *d);
 /* The state machine's answer to a command in range: the result, and the transition if any. */
 pm3r_drive_result pm3r_drive_answer(pm3r_drive *d, const struct pm3r_can_command_1_t *c);
 

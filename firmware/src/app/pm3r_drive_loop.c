@@ -3,6 +3,9 @@
  * servo loops' arm, hold and step on the running variant's twin (pm3r_drive_f32.c,
  * pm3r_drive_q31.c), and the torque written to the port. */
 #include "pm3r_drive_internal.h"
+#include "pm3r_wire.h"
+
+_Static_assert(PM3R_TORQUE_FB == PM3R_WIRE_FB_TAU, "the port's torque unit is the wire's");
 
 /* A count encoder_read gave. The step per cycle for a later prediction: the motion since the
  * last count read over the cycles between (1, or 1 plus the predicted ones), rounded toward
@@ -39,7 +42,7 @@ static int hold_count(pm3r_drive *d)
 int pm3r_drive_loop_read(pm3r_drive *d)
 {
     int32_t fresh = d->count;
-    const int rc = d->port.encoder_read(d->port.context, &fresh);
+    const int rc = d->port.axis.encoder_read(d->port.axis.context, &fresh);
     if (rc == 1) {
         take_count(d, fresh);
         return 1;
@@ -47,15 +50,14 @@ int pm3r_drive_loop_read(pm3r_drive *d)
     return rc == 0 && hold_count(d) ? 1 : rc;
 }
 
-/* Writes one cycle's torque (wire units of 2^-27 N*m, converted to the port's 2^-24) and
+/* Writes one cycle's torque (2^-27 N*m, the wire's and the port's unit: PM3R_TORQUE_FB) and
  * keeps it for the Servo frame's mean. */
 static void torque_out(pm3r_drive *d, int32_t tau_wire, uint8_t flags)
 {
     d->tau_motor = tau_wire;
     d->tau_sum += tau_wire;
     ++d->tau_cycles;
-    const int32_t raw = (int32_t)(((int64_t)tau_wire + 4) >> 3); /* 2^-27 -> 2^-24, rounded */
-    d->port.torque_write(d->port.context, raw, flags);
+    d->port.axis.torque_write(d->port.axis.context, tau_wire, flags);
 }
 
 /* One step of the loops on the last count: following the core's values at the cycle's

@@ -350,7 +350,7 @@ int pm3r_drive_poll(pm3r_drive *d)
     int handled = 0;
     for (unsigned n = 0; n < PM3R_DRIVE_POLL_MAX; ++n) {
         pm3r_can_frame f;
-        const int rc = d->port.can_recv(d->port.context, &f);
+        const int rc = d->port.bus.recv(d->port.bus.context, &f);
         if (rc < 0) {
             return rc;
         }

@@ -8,9 +8,7 @@
 
 void pm3r_drive_servo_write(pm3r_drive *d)
 {
-    if (d->port.servo_write != NULL) {
-        d->port.servo_write(d->port.context, &d->servo);
-    }
+    d->port.axis.servo_write(d->port.axis.context, &d->servo);
 }
 
 void pm3r_drive_servo_rest(pm3r_drive *d, uint8_t active, uint8_t hold)
@@ -85,6 +83,19 @@ int pm3r_drive_peer_fault(pm3r_drive *d, unsigned node)
     return 1;
 }
 
+int pm3r_drive_power_fault(pm3r_drive *d)
+{
+    if (d->state != PM3R_DRIVE_IDLE && d->state != PM3R_DRIVE_ENABLED) {
+        return 0;
+    }
+    const int32_t code = d->port.axis.fault(d->port.axis.context);
+    if (code == 0) {
+        return 0;
+    }
+    pm3r_drive_raise_fault(d, PM3R_DRIVE_FAULT_POWER_STAGE, 0, code);
+    return 1;
+}
+
 pm3r_drive_result pm3r_drive_answer(pm3r_drive *d, const struct pm3r_can_command_1_t *c)
 {
     switch ((pm3r_drive_command)c->command) {
@@ -101,6 +112,9 @@ pm3r_drive_result pm3r_drive_answer(pm3r_drive *d, const struct pm3r_can_command
                 pm3r_drive_raise_fault(d, PM3R_DRIVE_FAULT_PARAMS, 0, (int32_t)peer);
                 break;
             }
+        }
+        if (pm3r_drive_power_fault(d)) {
+            break; /* no motor to enable */
         }
         d->state = PM3R_DRIVE_ENABLED;
         pm3r_drive_clear_stream(d);

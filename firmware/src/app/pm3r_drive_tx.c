@@ -22,7 +22,7 @@ void pm3r_drive_send(pm3r_drive *d, uint32_t base, const uint8_t *data, uint8_t 
     f.len = len;
     f.flags = PM3R_CAN_FLAG_FD | PM3R_CAN_FLAG_BRS;
     memcpy(f.data, data, len);
-    if (d->port.can_send(d->port.context, &f) != 0) {
+    if (d->port.bus.send(d->port.bus.context, &f) != 0) {
         pm3r_drive_count(&d->cnt.tx_error);
     }
 }

@@ -302,7 +302,7 @@ static void reply(pm3r_drive *d, uint8_t op, uint8_t token, pm3r_param_result re
     f.len = (uint8_t)PM3R_CAN_PARAM_REPLY_1_LENGTH;
     f.flags = PM3R_CAN_FLAG_FD | PM3R_CAN_FLAG_BRS;
     (void)pm3r_can_param_reply_1_pack(f.data, &r, sizeof f.data);
-    if (d->port.can_send(d->port.context, &f) != 0 && d->cnt.tx_error != UINT32_MAX) {
+    if (d->port.bus.send(d->port.bus.context, &f) != 0 && d->cnt.tx_error != UINT32_MAX) {
         ++d->cnt.tx_error;
     }
 }
@@ -439,14 +439,14 @@ static pm3r_param_result apply(pm3r_drive *d, const pm3r_machine *m, const pm3r_
         v->index = 0u;
         return PM3R_PARAM_INVALID;
     }
-    if (d->port.param_store != NULL && id != d->param.id) {
+    if (d->port.store.write != NULL && id != d->param.id) {
         /* The receive buffer holds the set's bytes now (a commit's, or a write's encoded
          * here): no second 840 bytes. A set being received when a write comes is dropped
          * (its commit is then INCOMPLETE). */
         pm3r_param_encode(m, d->param.set);
         d->param.receiving = 0u;
         d->param.segments = 0u;
-        if (d->port.param_store(d->port.param_context, d->param.set, PM3R_PARAM_SET_BYTES, id) != 0) {
+        if (d->port.store.write(d->port.store.context, d->param.set, PM3R_PARAM_SET_BYTES, id) != 0) {
             return PM3R_PARAM_STORE_FAILED;
         }
     }

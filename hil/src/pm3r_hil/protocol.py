@@ -81,6 +81,7 @@ class FaultCode(enum.IntEnum):
     FOLLOWING_ERROR = 4  # closed loop: |theta_cmd - theta_meas| above its maximum
     PEER = 5  # group stop: a peer drive faulted, fell silent or is missing (detail: its node)
     PARAMS = 6  # ENABLE while a peer holds another parameter set (detail: its node)
+    POWER_STAGE = 7  # the power stage reports a fault (detail: its code); motor off
 
 
 class ParamOp(enum.IntEnum):

@@ -1368,7 +1368,7 @@ def fault_summary(fault: Fault, t0_us: int = 0) -> str:
         what += f" (pm3r_status {fault.core_status})"
     elif fault.fault == FaultCode.WATCHDOG:
         what += f" ({fault.detail} us)"
-    elif fault.fault == FaultCode.FOLLOWING_ERROR:
+    elif fault.fault in (FaultCode.FOLLOWING_ERROR, FaultCode.POWER_STAGE):
         what += f" (detail {fault.detail})"
     elif fault.fault == FaultCode.PEER:
         what += f" (drive {fault.detail})"
