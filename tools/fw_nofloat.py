@@ -9,8 +9,8 @@ and tail calls) is an edge of the call graph, by target address (so that two sta
 of one name stay apart). The control cycle is what the port calls: pm3r_drive_poll (frames in,
 setpoints, lockstep cycles), pm3r_drive_tick (a real-time cycle), pm3r_drive_handle_frame, and
 the port's own callbacks that the drive calls through function pointers (blx rN: can_send,
-can_recv, clock_ns, servo_write, and the closed loop's encoder_read and torque_write of
-pm3r_port_cortexm.c, and its weak board hooks), all roots. The closed-loop cycle is part of
+can_recv, clock_ns, servo_write, power_fault, and the closed loop's encoder_read and
+torque_write of pm3r_port_cortexm.c, and its weak board hooks), all roots. The closed-loop cycle is part of
 the walk: the walk must reach the q31 servo's step (pm3r_servo_step_q31), or the image fails
 (a walk that missed it would prove nothing about the closed loop).
 A function reachable from a root that is a soft-float or double routine of libgcc
@@ -39,9 +39,11 @@ ROOTS = (
     "servo_write",
     "encoder_read",
     "torque_write",
+    "power_fault",
     "pm3r_hal_can_tx_kick",
     "pm3r_hal_servo_write",
     "pm3r_hal_torque_write",
+    "pm3r_hal_power_fault",
 )
 # Must be reachable from the roots: the closed loop's servo step.
 REQUIRED = ("pm3r_servo_step_q31",)

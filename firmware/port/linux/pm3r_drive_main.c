@@ -158,6 +158,20 @@ static void usage(FILE *out)
     }
 }
 
+/* The value of option opt as one of two words: 0 for w0, 1 for w1, or -1 after saying what
+ * was expected. */
+static int choice2(const char *opt, const char *v, const char *w0, const char *w1)
+{
+    if (strcmp(v, w0) == 0) {
+        return 0;
+    }
+    if (strcmp(v, w1) == 0) {
+        return 1;
+    }
+    fprintf(stderr, "pm3r-drive: %s %s: expected %s or %s\n", opt, v, w0, w1);
+    return -1;
+}
+
 static int parse_u32(const char *text, uint32_t lo, uint32_t hi, uint32_t *out)
 {
     char *end = NULL;
@@ -423,27 +437,21 @@ int main(int argc, char **argv)
             } else if (strcmp(a, "--channel") == 0) {
                 channel = v;
             } else if (strcmp(a, "--variant") == 0) {
-                if (strcmp(v, "f32") == 0) {
-                    config.variant = PM3R_DRIVE_F32;
-                } else if (strcmp(v, "q31") == 0) {
-                    config.variant = PM3R_DRIVE_Q31;
-                } else {
-                    fprintf(stderr, "pm3r-drive: --variant %s: expected f32 or q31\n", v);
+                const int c = choice2(a, v, "f32", "q31");
+                if (c < 0) {
                     return EXIT_USAGE;
                 }
+                config.variant = c ? PM3R_DRIVE_Q31 : PM3R_DRIVE_F32;
             } else if (strcmp(a, "--params") == 0) {
                 params_path = v;
             } else if (strcmp(a, "--param-store") == 0) {
                 store_path = v;
             } else if (strcmp(a, "--output-mode") == 0) {
-                if (strcmp(v, "feedforward") == 0) {
-                    config.output_mode = PM3R_DRIVE_MODE_FEEDFORWARD;
-                } else if (strcmp(v, "position") == 0) {
-                    config.output_mode = PM3R_DRIVE_MODE_POSITION;
-                } else {
-                    fprintf(stderr, "pm3r-drive: --output-mode %s: expected feedforward or position\n", v);
+                const int c = choice2(a, v, "feedforward", "position");
+                if (c < 0) {
                     return EXIT_USAGE;
                 }
+                config.output_mode = c ? PM3R_DRIVE_MODE_POSITION : PM3R_DRIVE_MODE_FEEDFORWARD;
             } else if (strcmp(a, "--plant-channel") == 0) {
                 plant_channel = v;
             } else if (strcmp(a, "--ff") == 0) {
