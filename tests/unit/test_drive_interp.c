@@ -24,6 +24,7 @@
 
 #include "fake_port.h"
 #include "pm3r/pm3r_drive.h"
+#include "pm3r_interp.h"
 #include "pm3r_ref.h"
 #include "pm3r_wire.h"
 

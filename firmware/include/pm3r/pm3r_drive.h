@@ -278,7 +278,15 @@ uint64_t pm3r_machine_fnv1a(const void *bytes, size_t n);
  * PM3R_DRIVE_OK, or PM3R_DRIVE_ERR_MACHINE if a value is not finite or beyond float. */
 int pm3r_machine_to_f32(const pm3r_machine *m, pm3r_params_f32 *out);
 
+#if PM3R_DRIVE_HAVE_Q31
+/* Converts a machine to the fixed-point core's parameters: each value rounded to nearest in
+ * the Q format of its kind (pm3r_core_q31.h). Returns PM3R_DRIVE_OK, or
+ * PM3R_DRIVE_ERR_MACHINE if a value is not finite or its format cannot hold it. */
+int pm3r_machine_to_q31(const pm3r_machine *m, pm3r_params_q31 *out);
+#endif
+
 /* ---- Setpoint stream and interpolation ---------------------------------------------------- */
+/* The types the drive's stream is held in (its interpolation functions: src/app/pm3r_interp.h). */
 
 /* Quantities of a setpoint, in wire units (the DBC's raw integers). */
 enum { PM3R_DRIVE_PHI = 0, PM3R_DRIVE_DPHI = 1, PM3R_DRIVE_DDPHI = 2, PM3R_DRIVE_DDDPHI = 3 };
@@ -308,40 +316,8 @@ typedef struct pm3r_drive_point {
     float delta[4][3];
 } pm3r_drive_point;
 
-/* Sets up the interpolant between k0 and k1 (k1 later than k0). */
-void pm3r_drive_segment_setup_f32(pm3r_drive_segment *seg, const pm3r_drive_knot *k0,
-                                  const pm3r_drive_knot *k1);
-
-/* The interpolated setpoint at t_us, which must lie in [t0, t1] (modulo 2^32). At t0 and t1
- * exactly it is that knot itself (delta 0). */
-void pm3r_drive_segment_eval_f32(const pm3r_drive_segment *seg, uint32_t t_us,
-                                 pm3r_drive_point *out);
-
-/* The point dt_s seconds after knot k (0 <= dt_s, a fraction of a cycle) by the knot's own
- * Taylor series: phi + dphi dt + ddphi dt^2 / 2 + dddphi dt^3 / 6 and so on (exact for a
- * cubic; the closed loop's mid-cycle step past the newest setpoint in lockstep). */
-void pm3r_drive_knot_extrapolate_f32(const pm3r_drive_knot *k, float dt_s,
-                                     pm3r_drive_point *out);
-
-/* A knot as a point (delta 0). */
-void pm3r_drive_point_from_knot_f32(const pm3r_drive_knot *k, pm3r_drive_point *out);
-
-/* A point as the float core's setpoint: base * LSB + delta, in float. */
-void pm3r_drive_point_to_f32(const pm3r_drive_point *p, pm3r_setpoint_f32 *out);
-
-#if PM3R_DRIVE_HAVE_Q31
-/* A point as the fixed-point core's setpoint: the base shifted to the Q format (rounded) plus
- * the rounded increment. */
-void pm3r_drive_point_to_q31(const pm3r_drive_point *p, pm3r_setpoint_q31 *out);
-
-/* Converts a machine to the fixed-point core's parameters: each value rounded to nearest in
- * the Q format of its kind (pm3r_core_q31.h). Returns PM3R_DRIVE_OK, or
- * PM3R_DRIVE_ERR_MACHINE if a value is not finite or its format cannot hold it. */
-int pm3r_machine_to_q31(const pm3r_machine *m, pm3r_params_q31 *out);
-#endif
-
-/* The fixed-point twin of pm3r_drive_segment (the functions above with _f32 are the float
- * ones): the same interpolants, set up and evaluated in integers only
+/* The fixed-point twin of pm3r_drive_segment (pm3r_interp.h declares both variants'
+ * functions): the same interpolants, set up and evaluated in integers only
  * (firmware/src/app/pm3r_interp_q31.c), for a drive with no FPU.
  *
  * Formats. Quantity q (phi..dddphi) has the wire's fraction bits F_q = 31, 27, 23, 17
@@ -366,26 +342,6 @@ typedef struct pm3r_drive_segment_q31 {
     uint8_t shift[4][3];  /* the block exponent of each [quantity][axis] above */
 } pm3r_drive_segment_q31;
 
-/* Sets up the q31 interpolant between k0 and k1 (k1 later than k0, by at most 2^32 - 1 us). */
-void pm3r_drive_segment_setup_q31(pm3r_drive_segment_q31 *seg, const pm3r_drive_knot *k0,
-                                  const pm3r_drive_knot *k1);
-
-/* The interpolated setpoint at t_us in [t0, t1] (modulo 2^32; held at t1 past it), in the q31
- * core's formats: knot 0's raw value plus the increment, rounded once to nearest from the
- * wire's resolution and saturated to int32 (a saturated value is beyond every limit the core
- * accepts, so the core refuses it). At t0 and t1 exactly: that knot's own values. */
-void pm3r_drive_segment_eval_q31(const pm3r_drive_segment_q31 *seg, uint32_t t_us,
-                                 pm3r_setpoint_q31 *out);
-
-/* A knot as the q31 core's setpoint: each raw value rounded to nearest into the core's Q
- * format (the twin of pm3r_drive_point_from_knot_f32 then pm3r_drive_point_to_f32). */
-void pm3r_drive_knot_to_q31(const pm3r_drive_knot *k, pm3r_setpoint_q31 *out);
-
-/* The q31 twin of pm3r_drive_knot_extrapolate_f32 (dt_us, 0..2^24 us, a fraction of a cycle in
- * use): the knot's Taylor series in integers, each quantity knot value plus increment rounded
- * once into the core's format and saturated to int32; dddphi is the knot's. */
-void pm3r_drive_knot_extrapolate_q31(const pm3r_drive_knot *k, uint32_t dt_us,
-                                     pm3r_setpoint_q31 *out);
 
 /* ---- The drive ----------------------------------------------------------------------------- */
 
@@ -489,28 +445,6 @@ typedef struct pm3r_drive {
     pm3r_param_state param;   /* the parameter service (pm3r_param.h) */
 } pm3r_drive;
 
-/* The part of a drive a machine (and the servo gains) determine: made and checked by
- * pm3r_drive_prepare_machine without touching a drive (pm3r_drive_init's first half), put in
- * force by pm3r_drive_init or, for a parameter set from the bus, pm3r_drive_take_machine. */
-typedef struct pm3r_drive_machine_parts {
-    pm3r_drive_core core;
-    pm3r_drive_loop loop;
-    float rad_per_m;
-    int32_t rad_per_m_q;
-    uint8_t rad_per_m_fb;
-} pm3r_drive_machine_parts;
-
-/* PM3R_DRIVE_OK, or PM3R_DRIVE_ERR_MACHINE (the core, its number format or the servo refuses
- * the machine) or PM3R_DRIVE_ERR_CONFIG (the servo refuses the gains); config must have passed
- * pm3r_drive_init's checks (a running drive's config with other gains). */
-int pm3r_drive_prepare_machine(const pm3r_drive_config *config, const pm3r_machine *machine,
-                               pm3r_drive_machine_parts *parts);
-
-/* For the parameter service (pm3r_param.c), in IDLE only: puts in force the parts prepared
- * for machine with config (d's, with other gains perhaps: those are taken), and sends a
- * heartbeat with the new set's ID (d->param.id, set by the caller first). */
-void pm3r_drive_take_machine(pm3r_drive *d, const pm3r_machine *machine, const pm3r_drive_config *config,
-                             const pm3r_drive_machine_parts *parts);
 
 /* The defaults listed in pm3r_drive_config, with node 1. */
 void pm3r_drive_config_default(pm3r_drive_config *config);

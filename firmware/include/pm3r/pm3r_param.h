@@ -123,20 +123,9 @@ const char *pm3r_param_reason_str(unsigned reason);
 
 struct pm3r_drive;
 
-/* The machine in force at init (pm3r_drive_init). */
-void pm3r_param_init(pm3r_param_state *s, const pm3r_machine *m);
-
-/* A ParamRequest_N of this drive (its length checked): answered at once, or queued for
- * pm3r_param_work. No floating point, bounded time. */
-void pm3r_param_on_request(struct pm3r_drive *d, const uint8_t *data);
-
 /* Carries out a queued write or commit and answers it; returns 1 if there was one, else 0.
  * The port calls it outside the control cycle. Bounded time (the rules, one preparation of
  * the core and the servo as pm3r_drive_init's, one CRC over a set, the port's store). */
 int pm3r_param_work(struct pm3r_drive *d);
-
-/* The node of the first peer heard with a set other than this drive's (its ID in *peer_id),
- * or 0. */
-unsigned pm3r_param_peer_mismatch(const struct pm3r_drive *d, uint32_t *peer_id);
 
 #endif

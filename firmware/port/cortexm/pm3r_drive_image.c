@@ -46,6 +46,7 @@
 #include "pm3r/pm3r_drive.h"
 #include "pm3r_can.h"
 #include "pm3r_drive_frames.h"
+#include "pm3r_interp.h"
 #include "pm3r_param_flash.h"
 #include "pm3r_port_cortexm.h"
 #include "pm3r_wire.h"

@@ -15,8 +15,10 @@
 #include <stdint.h>
 
 #include "pm3r/pm3r_drive.h"
+#include "pm3r/pm3r_param.h"
 #include "pm3r_can.h"
 #include "pm3r_drive_q31.h"
+#include "pm3r_interp.h"
 
 /* ---- Small helpers ------------------------------------------------------------------------ */
 
@@ -106,6 +108,17 @@ typedef struct pm3r_drive_step {
     float q, qd, qdd, tau;                   /* the float core's (m, m/s, m/s^2, N*m) */
     int32_t q_q31, qd_q31, qdd_q31, tau_q31; /* the q31 core's (Q3.28, Q6.25, Q9.22, Q10.21) */
 } pm3r_drive_step;
+
+/* The part of a drive a machine (and the servo gains) determine: made and checked by
+ * pm3r_drive_prepare_machine without touching a drive (pm3r_drive_init's first half), put in
+ * force by pm3r_drive_init or, for a parameter set from the bus, pm3r_drive_take_machine. */
+typedef struct pm3r_drive_machine_parts {
+    pm3r_drive_core core;
+    pm3r_drive_loop loop;
+    float rad_per_m;
+    int32_t rad_per_m_q;
+    uint8_t rad_per_m_fb;
+} pm3r_drive_machine_parts;
 
 /* The twins, declared once for both variants (pm3r_drive_f32.c, pm3r_drive_q31.c):
  *   loop_arm        arms the servo loops bumplessly at count (pm3r_servo_arm)
@@ -201,5 +214,30 @@ void pm3r_drive_loop_step_holding(pm3r_drive *d);
 /* A cycle that follows the core step mid (arming the loops first if they were not following);
  * returns 1 if the following error went over its maximum. */
 int pm3r_drive_loop_follow(pm3r_drive *d, const pm3r_drive_step *mid);
+
+/* ---- The machine's parts and the parameter service (pm3r_drive.c, pm3r_param.c) ----------- */
+
+/* PM3R_DRIVE_OK, or PM3R_DRIVE_ERR_MACHINE (the core, its number format or the servo refuses
+ * the machine) or PM3R_DRIVE_ERR_CONFIG (the servo refuses the gains); config must have passed
+ * pm3r_drive_init's checks (a running drive's config with other gains). */
+int pm3r_drive_prepare_machine(const pm3r_drive_config *config, const pm3r_machine *machine,
+                               pm3r_drive_machine_parts *parts);
+
+/* For the parameter service (pm3r_param.c), in IDLE only: puts in force the parts prepared
+ * for machine with config (d's, with other gains perhaps: those are taken), and sends a
+ * heartbeat with the new set's ID (d->param.id, set by the caller first). */
+void pm3r_drive_take_machine(pm3r_drive *d, const pm3r_machine *machine, const pm3r_drive_config *config,
+                             const pm3r_drive_machine_parts *parts);
+
+/* The machine in force at init (pm3r_drive_init). */
+void pm3r_param_init(pm3r_param_state *s, const pm3r_machine *m);
+
+/* A ParamRequest_N of this drive (its length checked): answered at once, or queued for
+ * pm3r_param_work. No floating point, bounded time. */
+void pm3r_param_on_request(struct pm3r_drive *d, const uint8_t *data);
+
+/* The node of the first peer heard with a set other than this drive's (its ID in *peer_id),
+ * or 0. */
+unsigned pm3r_param_peer_mismatch(const struct pm3r_drive *d, uint32_t *peer_id);
 
 #endif

@@ -15,7 +15,7 @@
  * Increments keep the float arithmetic small: y1 - y0 is formed from the raw integers exactly
  * (int64) and only then scaled, and the knot's own value is added by the caller in the core's
  * format, so the knot's resolution is never lost to float's 24 bits. */
-#include "pm3r/pm3r_drive.h"
+#include "pm3r_interp.h"
 
 #include <string.h>
 

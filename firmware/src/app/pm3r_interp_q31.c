@@ -12,7 +12,7 @@
  * h < 2^24 us (16.7 s, beyond the longest watchdog) reaches with wire-range knots, so that the
  * sums of the Hermite weights (at most 54 times that) cannot overflow int64. */
 #include "pm3r/pm3r_compiler.h"
-#include "pm3r/pm3r_drive.h"
+#include "pm3r_interp.h"
 
 #include <string.h>
 

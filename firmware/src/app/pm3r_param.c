@@ -6,6 +6,7 @@
 
 #include "pm3r/pm3r_drive.h"
 #include "pm3r_can.h"
+#include "pm3r_drive_internal.h"
 
 /* ---- CRC-32 and the set's bytes ------------------------------------------------------------ */
 

@@ -3,6 +3,7 @@
  * interpolant meets the q31 core, kept apart from both twins (pm3r_interp_q31.c holds no float
  * at all). The q31 drive itself interpolates in integers and does not call it. */
 #include "pm3r/pm3r_drive.h"
+#include "pm3r_interp.h"
 
 #include "pm3r_wire.h"
 
