@@ -358,6 +358,18 @@ static void test_set_ff_bumpless(void **s)
     moment_x = 0.0;
 }
 
+/* A closed-loop lockstep drive of variant v (0 f32, 1 q31) on the rigid axis, enabled and
+ * following the slow coning for n setpoints at 1 kHz; returns the next seq. */
+static uint16_t streaming(int v, uint16_t n)
+{
+    (void)closed_drive(v ? PM3R_DRIVE_Q31 : PM3R_DRIVE_F32, PM3R_DRIVE_LOCKSTEP);
+    fake_send_command(&drive, &port, PM3R_DRIVE_CMD_ENABLE, 1u);
+    for (uint16_t seq = 0u; seq < n; ++seq) {
+        coning_setpoint(seq, 1000u * seq);
+    }
+    return n;
+}
+
 /* A silent encoder: fault ENCODER in that cycle (Fault frame, detail the port's 0); the drive
  * goes on writing the hold's torque, flagged HOLD, and in lockstep each setpoint in FAULT
  * still runs its 10 cycles and is answered by Status and Servo (hold 1, FF off). When the
@@ -366,12 +378,7 @@ static void test_encoder_loss_and_hold(void **s)
 {
     (void)s;
     for (int v = 0; v < 2; ++v) {
-        (void)closed_drive(v ? PM3R_DRIVE_Q31 : PM3R_DRIVE_F32, PM3R_DRIVE_LOCKSTEP);
-        fake_send_command(&drive, &port, PM3R_DRIVE_CMD_ENABLE, 1u);
-        uint16_t seq = 0u;
-        for (; seq < 100u; ++seq) {
-            coning_setpoint(seq, 1000u * seq);
-        }
+        uint16_t seq = streaming(v, 100u);
         const int32_t at_fault = drive.count;
         port.encoder_silent = 1;
         const size_t writes = port.torque_writes;
@@ -752,12 +759,7 @@ static void test_power_stage_fault(void **s)
 {
     (void)s;
     for (int v = 0; v < 2; ++v) {
-        (void)closed_drive(v ? PM3R_DRIVE_Q31 : PM3R_DRIVE_F32, PM3R_DRIVE_LOCKSTEP);
-        fake_send_command(&drive, &port, PM3R_DRIVE_CMD_ENABLE, 1u);
-        uint16_t seq = 0u;
-        for (; seq < 50u; ++seq) {
-            coning_setpoint(seq, 1000u * seq);
-        }
+        uint16_t seq = streaming(v, 50u);
         assert_true(port.torque_raw[port.torque_writes - 1u] != 0); /* the premise: a load */
         const size_t writes = port.torque_writes;
         port.power_fault = 77;

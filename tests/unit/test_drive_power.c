@@ -23,12 +23,12 @@ static fake_port port;
 /* A power stage's own code, as a driver chip's fault register might read (any nonzero). */
 #define POWER_CODE 0x35
 
-static void coning_setpoint(uint16_t seq, uint32_t t_us)
+/* A setpoint of the platform at rest, tilted 0.1 rad about x: the axes carry gravity. */
+static void tilted_setpoint(uint16_t seq, uint32_t t_us)
 {
-    double v[4][3];
-    fake_coning((double)t_us * 1e-6, v);
+    static const double phi[3] = {0.1, 0.0, 0.0}, zero[3] = {0.0, 0.0, 0.0};
     pm3r_can_frame f;
-    assert_int_equal(fake_setpoint(&f, seq, t_us, v[0], v[1], v[2], v[3]), 0);
+    assert_int_equal(fake_setpoint(&f, seq, t_us, phi, zero, zero, zero), 0);
     fake_send_frame(&drive, &port, &f);
 }
 
@@ -39,8 +39,8 @@ static struct pm3r_can_status_1_t last_status(void)
     return st;
 }
 
-/* Lockstep, open loop, both variants: ten setpoints stream with torque; the power stage faults
- * before the eleventh, whose first cycle stops the drive. */
+/* Lockstep, open loop, both variants: ten setpoints of a tilted platform stream with torque;
+ * the power stage faults before the eleventh, whose first cycle stops the drive. */
 static void test_mid_stream(void **s)
 {
     (void)s;
@@ -50,7 +50,7 @@ static void test_mid_stream(void **s)
                          0);
         fake_send_command(&drive, &port, PM3R_DRIVE_CMD_ENABLE, 1u);
         for (uint16_t k = 0; k < 10u; ++k) {
-            coning_setpoint(k, 1000u * k);
+            tilted_setpoint(k, 1000u * k);
         }
         /* The premise: a torque was being written, and the power stage was read every cycle. */
         assert_int_equal(drive.state, PM3R_DRIVE_ENABLED);
@@ -63,7 +63,7 @@ static void test_mid_stream(void **s)
 
         port.power_fault = POWER_CODE;
         fake_port_clear_tx(&port);
-        coning_setpoint(10u, 10000u);
+        tilted_setpoint(10u, 10000u);
         assert_int_equal(drive.state, PM3R_DRIVE_FAULT);
         assert_int_equal(drive.fault, PM3R_DRIVE_FAULT_POWER_STAGE);
         /* One Fault frame, naming the code, raised at the first cycle after setpoint 9. */
@@ -139,12 +139,15 @@ static void test_required(void **s)
     pm3r_drive_config c;
     fake_port_alone(&port, &p, &c);
     const pm3r_machine *m = &pm3r_machine_by_name("default")->machine;
-    pm3r_port no_fault = p;
-    no_fault.axis.fault = NULL;
-    assert_int_equal(pm3r_drive_init(&drive, &c, m, &no_fault), PM3R_DRIVE_ERR_PORT);
-    pm3r_port no_servo = p;
-    no_servo.axis.servo_write = NULL;
-    assert_int_equal(pm3r_drive_init(&drive, &c, m, &no_servo), PM3R_DRIVE_ERR_PORT);
+    for (int k = 0; k < 2; ++k) {
+        pm3r_port missing = p;
+        if (k == 0) {
+            missing.axis.fault = NULL;
+        } else {
+            missing.axis.servo_write = NULL;
+        }
+        assert_int_equal(pm3r_drive_init(&drive, &c, m, &missing), PM3R_DRIVE_ERR_PORT);
+    }
     assert_int_equal(pm3r_drive_init(&drive, &c, m, &p), PM3R_DRIVE_OK);
 }
 

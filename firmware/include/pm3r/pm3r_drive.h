@@ -129,14 +129,17 @@
 /* Frames handled per pm3r_drive_poll call at most (a bounded loop). */
 #define PM3R_DRIVE_POLL_MAX 64u
 
+/* One error space: each negative number has one meaning wherever it is returned, so the
+ * enums keep apart: pm3r_status -1..-8 (the core, pm3r_status.h), pm3r_port_err -16..-18,
+ * pm3r_drive_err -32..-37, pm3r_servo_err -48..-50 (pm3r_servo.h). */
 typedef enum pm3r_drive_err {
     PM3R_DRIVE_OK = 0,
-    PM3R_DRIVE_ERR_ARG = -1,     /* a NULL pointer */
-    PM3R_DRIVE_ERR_CONFIG = -2,  /* a configuration field out of range */
-    PM3R_DRIVE_ERR_MACHINE = -3, /* machine parameters the core refuses or its format cannot hold */
-    PM3R_DRIVE_ERR_VARIANT = -4, /* the core variant asked for is not built into this program */
-    PM3R_DRIVE_ERR_PORT = -5,    /* the port lacks a required function (pm3r_port.h) */
-    PM3R_DRIVE_ERR_STATE = -6,   /* the call does not fit the drive's state or timing mode */
+    PM3R_DRIVE_ERR_ARG = -32,     /* a NULL pointer */
+    PM3R_DRIVE_ERR_CONFIG = -33,  /* a configuration field out of range */
+    PM3R_DRIVE_ERR_MACHINE = -34, /* machine parameters the core refuses or its format cannot hold */
+    PM3R_DRIVE_ERR_VARIANT = -35, /* the core variant asked for is not built into this program */
+    PM3R_DRIVE_ERR_PORT = -36,    /* the port lacks a required function (pm3r_port.h) */
+    PM3R_DRIVE_ERR_STATE = -37,   /* the call does not fit the drive's state or timing mode */
     /* A port's own result, handed on (pm3r_drive_poll): the same numbers as pm3r_port_err. */
     PM3R_DRIVE_ERR_PORT_AGAIN = PM3R_PORT_ERR_AGAIN,
     PM3R_DRIVE_ERR_PORT_IO = PM3R_PORT_ERR_IO,
@@ -276,13 +279,13 @@ uint64_t pm3r_machine_fnv1a(const void *bytes, size_t n);
 /* Converts a machine to the float core's parameters (each double rounded to nearest float; the
  * tests convert through this very function). Returns
  * PM3R_DRIVE_OK, or PM3R_DRIVE_ERR_MACHINE if a value is not finite or beyond float. */
-int pm3r_machine_to_f32(const pm3r_machine *m, pm3r_params_f32 *out);
+pm3r_drive_err pm3r_machine_to_f32(const pm3r_machine *m, pm3r_params_f32 *out);
 
 #if PM3R_DRIVE_HAVE_Q31
 /* Converts a machine to the fixed-point core's parameters: each value rounded to nearest in
  * the Q format of its kind (pm3r_core_q31.h). Returns PM3R_DRIVE_OK, or
  * PM3R_DRIVE_ERR_MACHINE if a value is not finite or its format cannot hold it. */
-int pm3r_machine_to_q31(const pm3r_machine *m, pm3r_params_q31 *out);
+pm3r_drive_err pm3r_machine_to_q31(const pm3r_machine *m, pm3r_params_q31 *out);
 #endif
 
 /* ---- Setpoint stream and interpolation ---------------------------------------------------- */
@@ -459,12 +462,12 @@ int pm3r_drive_variant_built(pm3r_drive_variant variant);
 /* Checks the configuration and the port, converts the machine to the variant's parameters and
  * initialises the core, then fills *d in state BOOT. Returns PM3R_DRIVE_OK, or
  * PM3R_DRIVE_ERR_ARG, _CONFIG, _PORT, _VARIANT (not built) or _MACHINE with *d unchanged. */
-int pm3r_drive_init(pm3r_drive *d, const pm3r_drive_config *config, const pm3r_machine *machine,
-                    const pm3r_port *port);
+pm3r_drive_err pm3r_drive_init(pm3r_drive *d, const pm3r_drive_config *config, const pm3r_machine *machine,
+                               const pm3r_port *port);
 
 /* BOOT -> IDLE: sends the boot heartbeat. Returns PM3R_DRIVE_OK, or PM3R_DRIVE_ERR_STATE if
  * the drive is not in BOOT. */
-int pm3r_drive_start(pm3r_drive *d);
+pm3r_drive_err pm3r_drive_start(pm3r_drive *d);
 
 /* Handles one received frame (all the checks above, then its effect). */
 void pm3r_drive_handle_frame(pm3r_drive *d, const pm3r_can_frame *frame);
@@ -476,7 +479,7 @@ int pm3r_drive_poll(pm3r_drive *d);
 
 /* Real time: runs one control cycle at the next cycle time and advances the clock by one
  * cycle period. Returns PM3R_DRIVE_OK, or PM3R_DRIVE_ERR_STATE in lockstep (nothing done). */
-int pm3r_drive_tick(pm3r_drive *d);
+pm3r_drive_err pm3r_drive_tick(pm3r_drive *d);
 
 /* A short English text for a pm3r_drive_err (the port's codes among them); never NULL. */
 const char *pm3r_drive_err_str(int err);

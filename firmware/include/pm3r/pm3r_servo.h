@@ -76,12 +76,16 @@ typedef int64_t pm3r_q_sinteg;    /* N*m,       Q18.45 */
 #define PM3R_SERVO_CPR_MIN 256u
 #define PM3R_SERVO_CPR_MAX 16777216u
 
+/* Numbers apart from every other pm3r enum's (pm3r_drive.h lists the error space). */
 typedef enum pm3r_servo_err {
     PM3R_SERVO_OK = 0,
-    PM3R_SERVO_ERR_ARG = -1,   /* a NULL pointer */
-    PM3R_SERVO_ERR_PARAM = -2, /* a parameter out of its range (pm3r_servo_params) */
-    PM3R_SERVO_ERR_RANGE = -3  /* q31: a gain or the machine's stroke beyond its Q format */
+    PM3R_SERVO_ERR_ARG = -48,   /* a NULL pointer */
+    PM3R_SERVO_ERR_PARAM = -49, /* a parameter out of its range (pm3r_servo_params) */
+    PM3R_SERVO_ERR_RANGE = -50  /* q31: a gain or the machine's stroke beyond its Q format */
 } pm3r_servo_err;
+
+/* A short English text for a pm3r_servo_err; never NULL. */
+const char *pm3r_servo_err_str(int err);
 
 /* The design values, SI, shared by both variants' init. Ranges checked by init. */
 typedef struct pm3r_servo_params {
@@ -193,8 +197,8 @@ int pm3r_servo_params_ok(const pm3r_servo_params *p);
 /* Checks p, computes the gains and converts them; the instance starts reset at count 0 with
  * both FF targets on. Returns PM3R_SERVO_OK, or _ERR_ARG, _ERR_PARAM, _ERR_RANGE (q31) with
  * *s unchanged. */
-int pm3r_servo_init_f32(pm3r_servo_instance_f32 *s, const pm3r_servo_params *p);
-int pm3r_servo_init_q31(pm3r_servo_instance_q31 *s, const pm3r_servo_params *p);
+pm3r_servo_err pm3r_servo_init_f32(pm3r_servo_instance_f32 *s, const pm3r_servo_params *p);
+pm3r_servo_err pm3r_servo_init_q31(pm3r_servo_instance_q31 *s, const pm3r_servo_params *p);
 
 /* Starts following from the current count: integral 0, the speed estimate from count on, no
  * hold, each FF switch at its target. */

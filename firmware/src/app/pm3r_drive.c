@@ -111,8 +111,8 @@ static int32_t limit_raw(double limit, int fb)
 /* The machine-dependent part of a drive (pm3r_drive.h), made and checked before anything of
  * the drive is touched: the core's instance, the closed loop's servo (of the core's variant:
  * only the running one is set up), the q31 drive's rad/m. */
-int pm3r_drive_prepare_machine(const pm3r_drive_config *config, const pm3r_machine *machine,
-                               pm3r_drive_machine_parts *p)
+pm3r_drive_err pm3r_drive_prepare_machine(const pm3r_drive_config *config, const pm3r_machine *machine,
+                                          pm3r_drive_machine_parts *p)
 {
     const unsigned axis = (unsigned)config->node - 1u;
     const double lead = machine->chain[axis].lead;
@@ -138,7 +138,7 @@ int pm3r_drive_prepare_machine(const pm3r_drive_config *config, const pm3r_machi
                        : PM3R_DRIVE_ERR_MACHINE;
         }
     }
-    return PM3R_DRIVE_VARIANT(config->variant == PM3R_DRIVE_Q31, pm3r_drive_parts_make, machine, lead,
+    return (pm3r_drive_err)PM3R_DRIVE_VARIANT(config->variant == PM3R_DRIVE_Q31, pm3r_drive_parts_make, machine, lead,
                               config->closed_loop ? &sp : NULL, p);
 }
 
@@ -164,8 +164,8 @@ static void put_machine(pm3r_drive *d, const pm3r_machine *machine, const pm3r_d
     d->wrench_limit_raw[2] = limit_raw(l->moment_max, PM3R_WIRE_FB_MOMENT);
 }
 
-int pm3r_drive_init(pm3r_drive *d, const pm3r_drive_config *config, const pm3r_machine *machine,
-                    const pm3r_port *port)
+pm3r_drive_err pm3r_drive_init(pm3r_drive *d, const pm3r_drive_config *config, const pm3r_machine *machine,
+                               const pm3r_port *port)
 {
     if (d == NULL || config == NULL || machine == NULL || port == NULL) {
         return PM3R_DRIVE_ERR_ARG;
@@ -183,7 +183,7 @@ int pm3r_drive_init(pm3r_drive *d, const pm3r_drive_config *config, const pm3r_m
     }
     /* Everything is checked into locals first, so that a refusal leaves *d alone. */
     pm3r_drive_machine_parts parts;
-    const int rc = pm3r_drive_prepare_machine(config, machine, &parts);
+    const pm3r_drive_err rc = pm3r_drive_prepare_machine(config, machine, &parts);
     if (rc != PM3R_DRIVE_OK) {
         return rc;
     }
@@ -205,7 +205,7 @@ int pm3r_drive_init(pm3r_drive *d, const pm3r_drive_config *config, const pm3r_m
     return PM3R_DRIVE_OK;
 }
 
-int pm3r_drive_start(pm3r_drive *d)
+pm3r_drive_err pm3r_drive_start(pm3r_drive *d)
 {
     if (d == NULL) {
         return PM3R_DRIVE_ERR_ARG;

@@ -276,7 +276,7 @@ void pm3r_drive_lockstep_advance(pm3r_drive *d, uint32_t t, uint16_t seq)
     pm3r_drive_heartbeat_if_due(d);
 }
 
-int pm3r_drive_tick(pm3r_drive *d)
+pm3r_drive_err pm3r_drive_tick(pm3r_drive *d)
 {
     if (d == NULL) {
         return PM3R_DRIVE_ERR_ARG;

@@ -220,8 +220,8 @@ int pm3r_drive_loop_follow(pm3r_drive *d, const pm3r_drive_step *mid);
 /* PM3R_DRIVE_OK, or PM3R_DRIVE_ERR_MACHINE (the core, its number format or the servo refuses
  * the machine) or PM3R_DRIVE_ERR_CONFIG (the servo refuses the gains); config must have passed
  * pm3r_drive_init's checks (a running drive's config with other gains). */
-int pm3r_drive_prepare_machine(const pm3r_drive_config *config, const pm3r_machine *machine,
-                               pm3r_drive_machine_parts *parts);
+pm3r_drive_err pm3r_drive_prepare_machine(const pm3r_drive_config *config, const pm3r_machine *machine,
+                                          pm3r_drive_machine_parts *parts);
 
 /* For the parameter service (pm3r_param.c), in IDLE only: puts in force the parts prepared
  * for machine with config (d's, with other gains perhaps: those are taken), and sends a

@@ -60,7 +60,7 @@ static void field_f32(const double *in, float *out, int count, int *ok)
     }
 }
 
-int pm3r_machine_to_f32(const pm3r_machine *m, pm3r_params_f32 *out)
+pm3r_drive_err pm3r_machine_to_f32(const pm3r_machine *m, pm3r_params_f32 *out)
 {
     if (m == NULL || out == NULL) {
         return PM3R_DRIVE_ERR_ARG;
@@ -112,7 +112,7 @@ static void field_q(const double *in, int32_t *out, int count, int fb, int *ok)
 }
 
 /* Each field in the Q format of its kind (pm3r_machine.h's lists, from the schema). */
-int pm3r_machine_to_q31(const pm3r_machine *m, pm3r_params_q31 *out)
+pm3r_drive_err pm3r_machine_to_q31(const pm3r_machine *m, pm3r_params_q31 *out)
 {
     if (m == NULL || out == NULL) {
         return PM3R_DRIVE_ERR_ARG;

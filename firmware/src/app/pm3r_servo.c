@@ -44,3 +44,14 @@ int pm3r_servo_params_ok(const pm3r_servo_params *p)
             (p->friction_coulomb == 0.0 && p->friction_omega_s == 0.0)) && p->following_error_max > 0.0 &&
            p->following_error_max <= 256.0 && p->ff_ramp >= p->period && p->ff_ramp <= 1.0;
 }
+
+const char *pm3r_servo_err_str(int err)
+{
+    switch (err) {
+    case PM3R_SERVO_OK: return "ok";
+    case PM3R_SERVO_ERR_ARG: return "a NULL argument";
+    case PM3R_SERVO_ERR_PARAM: return "a servo parameter out of its range";
+    case PM3R_SERVO_ERR_RANGE: return "a gain or the stroke beyond the fixed-point format";
+    default: return "unknown error";
+    }
+}

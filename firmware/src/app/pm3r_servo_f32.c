@@ -11,7 +11,7 @@ static float clampf(float x, float lim)
     return x > lim ? lim : x < -lim ? -lim : x;
 }
 
-int pm3r_servo_init_f32(pm3r_servo_instance_f32 *s, const pm3r_servo_params *p)
+pm3r_servo_err pm3r_servo_init_f32(pm3r_servo_instance_f32 *s, const pm3r_servo_params *p)
 {
     if (s == NULL || p == NULL) {
         return PM3R_SERVO_ERR_ARG;

@@ -67,7 +67,7 @@ static pm3r_q_sscale to_scale(double x, int *ok)
     return (pm3r_q_sscale)y;
 }
 
-int pm3r_servo_init_q31(pm3r_servo_instance_q31 *s, const pm3r_servo_params *p)
+pm3r_servo_err pm3r_servo_init_q31(pm3r_servo_instance_q31 *s, const pm3r_servo_params *p)
 {
     if (s == NULL || p == NULL) {
         return PM3R_SERVO_ERR_ARG;
