@@ -10,9 +10,9 @@ of one name stay apart). The control cycle is what the port calls: pm3r_drive_po
 setpoints, lockstep cycles), pm3r_drive_tick (a real-time cycle), pm3r_drive_handle_frame, and
 the port's own callbacks that the drive calls through function pointers (blx rN: can_send,
 can_recv, clock_ns, servo_write, power_fault, and the closed loop's encoder_read and
-torque_write of pm3r_port_cortexm.c, and its weak board hooks), all roots. The closed-loop cycle is part of
-the walk: the walk must reach the q31 servo's step (pm3r_servo_step_q31), or the image fails
-(a walk that missed it would prove nothing about the closed loop).
+torque_write of pm3r_port_cortexm.c, and its weak board hooks), all roots. The closed-loop
+cycle is part of the walk: the walk must reach the q31 servo's step (pm3r_servo_step_q31), or
+the image fails (a walk that missed it would prove nothing about the closed loop).
 A function reachable from a root that is a soft-float or double routine of libgcc
 (__aeabi_f*, __aeabi_d*, __aeabi_[u]i2f/d, __aeabi_[u]l2f/d, __*sf*/__*df* helpers) or a libm
 function fails the check.
