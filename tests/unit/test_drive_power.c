@@ -16,6 +16,7 @@
 #include "pm3r/pm3r_drive.h"
 #include "pm3r_can.h"
 #include "pm3r_port_linux.h"
+#include "test_main.h"
 
 static pm3r_drive drive;
 static fake_port port;
@@ -172,13 +173,8 @@ static void test_linux_port(void **s)
     assert_int_equal(PM3R_TORQUE_FB, 27);
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_mid_stream),
-        cmocka_unit_test(test_idle_realtime),
-        cmocka_unit_test(test_required),
-        cmocka_unit_test(test_linux_port),
-    };
-    return cmocka_run_group_tests(tests, NULL, NULL);
-}
+PM3R_TEST_MAIN(NULL, NULL,
+               cmocka_unit_test(test_mid_stream),
+               cmocka_unit_test(test_idle_realtime),
+               cmocka_unit_test(test_required),
+               cmocka_unit_test(test_linux_port))

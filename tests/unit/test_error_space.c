@@ -13,6 +13,7 @@
 #include "pm3r/pm3r_port.h"
 #include "pm3r/pm3r_servo.h"
 #include "pm3r/pm3r_status.h"
+#include "test_main.h"
 
 typedef struct {
     int code;
@@ -94,11 +95,6 @@ static void test_texts(void **s)
     assert_string_equal(pm3r_drive_err_str(PM3R_ERR_PARAM), "unknown error");
 }
 
-int main(void)
-{
-    const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_numbers_apart),
-        cmocka_unit_test(test_texts),
-    };
-    return cmocka_run_group_tests(tests, NULL, NULL);
-}
+PM3R_TEST_MAIN(NULL, NULL,
+               cmocka_unit_test(test_numbers_apart),
+               cmocka_unit_test(test_texts))

@@ -33,7 +33,9 @@ typedef struct pm3r_linux_can {
     uint8_t queried, have_cycle;
     uint8_t plant_lost;        /* the last wait timed out: no more waits until a frame comes */
     uint32_t cycle;            /* the PlantEncoder cycle last used */
-    uint64_t encoder_frames, encoder_timeouts, torque_writes, plant_errors;
+    /* plant_restarts: PlantEncoder frames of a cycle before the last one used, from a plant
+     * started again (its cycles begin at 0 again); the drive follows it from there. */
+    uint64_t encoder_frames, encoder_timeouts, torque_writes, plant_errors, plant_restarts;
     /* The power stage's fault code (the axis fault()): 0. A Linux host has no power stage of
      * its own (pm3r-plant stands in for motor and driver); a program that watches one sets it. */
     int32_t power_fault;

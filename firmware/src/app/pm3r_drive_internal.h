@@ -229,8 +229,8 @@ pm3r_drive_err pm3r_drive_prepare_machine(const pm3r_drive_config *config, const
 void pm3r_drive_take_machine(pm3r_drive *d, const pm3r_machine *machine, const pm3r_drive_config *config,
                              const pm3r_drive_machine_parts *parts);
 
-/* The machine in force at init (pm3r_drive_init). */
-void pm3r_param_init(pm3r_param_state *s, const pm3r_machine *m);
+/* The machine and gains in force at init (pm3r_drive_init). */
+void pm3r_param_init(pm3r_param_state *s, const pm3r_machine *m, const struct pm3r_drive_config *gains);
 
 /* A ParamRequest_N of this drive (its length checked): answered at once, or queued for
  * pm3r_param_work. No floating point, bounded time. */
