@@ -160,7 +160,7 @@ typedef struct {
     pm3r_machine machine;
     uint32_t id;
     int32_t limit_raw[4];
-    float rev_per_m;
+    float rad_per_m;
     uint8_t core[sizeof(((pm3r_drive *)0)->core)];
 } snapshot;
 
@@ -171,7 +171,7 @@ static snapshot snap(void)
     s.machine = d.param.machine;
     s.id = d.param.id;
     memcpy(s.limit_raw, d.limit_raw, sizeof s.limit_raw);
-    s.rev_per_m = d.rev_per_m;
+    s.rad_per_m = d.rad_per_m;
     memcpy(s.core, &d.core, sizeof s.core);
     return s;
 }
@@ -415,7 +415,7 @@ static void test_push_set(void **state)
     assert_int_equal(pm3r_drive_init(&fresh, &d.config, m, &port), PM3R_DRIVE_OK);
     assert_memory_equal(&d.core, &fresh.core, sizeof d.core);
     assert_memory_equal(d.limit_raw, fresh.limit_raw, sizeof d.limit_raw);
-    assert_true(d.rev_per_m == fresh.rev_per_m && d.rev_per_m_q == fresh.rev_per_m_q);
+    assert_true(d.rad_per_m == fresh.rad_per_m && d.rad_per_m_q == fresh.rad_per_m_q);
     /* And it streams with it. */
     fake_send_command(&d, &fp, PM3R_DRIVE_CMD_ENABLE, 9u);
     assert_int_equal(d.state, PM3R_DRIVE_ENABLED);
@@ -541,10 +541,10 @@ static void test_store(void **state)
     const pm3r_machine *m = check_machine("asymmetric");
     const uint32_t id = set_id(m);
     const snapshot before = snap();
-    d.port.param_store = store_fails;
+    d.port.store.write = store_fails;
     assert_int_equal(push(m, id).result, PM3R_PARAM_STORE_FAILED);
     assert_unchanged(&before);
-    d.port.param_store = store_ok;
+    d.port.store.write = store_ok;
     assert_int_equal(push(m, id).result, PM3R_PARAM_OK);
     assert_int_equal(stored_id, id);
     assert_int_equal(stored_n, PM3R_PARAM_SET_BYTES);
@@ -555,7 +555,7 @@ static void test_store(void **state)
 static void test_push_gains_only(void **state)
 {
     (void)state;
-    d.port.param_store = store_ok;
+    d.port.store.write = store_ok;
     const snapshot before = snap();
     pm3r_drive_config g = *gains();
     g.kp = 40.0;
