@@ -6,8 +6,9 @@
 # test-python); tests/hil runs the real drives over real SocketCAN (make test-hil), inside one
 # guest boot here.
 HIL_CONFIG := hil/pyproject.toml
-# Every Python file of tools/ (they import each other by their bare names, as scripts do).
-HIL_TOOLS_PY := $(sort $(wildcard tools/*.py))
+# Every Python file of tools/ (they import each other by their bare names, as scripts do) and of
+# its packages (tools/bench/).
+HIL_TOOLS_PY := $(sort $(wildcard tools/*.py tools/*/*.py))
 HIL_PY_PATHS := hil/src tests/python tests/hil $(HIL_TOOLS_PY) tests/conftest.py \
   tests/cmocka_skips.py tests/fuzz/fuzz_run.py tests/fuzz/make_seeds.py
 HIL_OUT := $(BUILD)/hil

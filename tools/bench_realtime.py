@@ -29,7 +29,8 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any, Final
 
-TOP: Final = Path(__file__).resolve().parent.parent
+from bench.common import TOP, exit_text, pm3r_hil, run_logged
+
 RESULTS: Final = TOP / "build" / "hil-test" / "results.jsonl"
 CAPACITY_FRAMES: Final = 20000
 CAPACITY_CHANNEL: Final = "vcan2"
@@ -106,31 +107,12 @@ def capacity_here(channel: str, frames: int) -> dict[str, Any]:
 
 def _run(args: argparse.Namespace, out: Path) -> dict[str, Any]:
     folder = out / "realtime"
-    cmd = [
-        str(args.hil_cli),
-        "run",
-        "--realtime",
-        "--rate",
-        repr(float(args.rt_rate)),
-        "--duration",
-        repr(float(args.rt_duration)),
-        "--trajectory",
-        "coning",
-        "--bus",
-        str(args.hil_bus),
-        "--out",
-        str(folder),
-        "--no-plots",
-        "--quiet",
-    ]
-    if args.drive is not None:
-        cmd += ["--drive", str(args.drive)]
-    res = subprocess.run(cmd, capture_output=True, text=True, timeout=1800, check=False)
-    (out / "realtime.log").write_text(res.stdout + res.stderr, encoding="utf-8")
+    stream = (args.rt_rate, args.rt_duration)
+    cmd = pm3r_hil(args, "run", folder, stream, "--realtime", "--trajectory", "coning")
+    res = run_logged(cmd, "pm3r-hil run --realtime", out / "realtime.log", out, timeout=1800)
     report = folder / "report.json"
     if not report.is_file():
-        tail = (res.stderr.strip() or res.stdout.strip())[-800:]
-        return {"measured": False, "reason": f"pm3r-hil run exit {res.returncode}: {tail}"}
+        return {"measured": False, "reason": exit_text("pm3r-hil run", res)}
     doc: dict[str, Any] = json.loads(report.read_text(encoding="utf-8"))
     return {
         "measured": doc.get("realtime_s") is not None,

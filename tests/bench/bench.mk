@@ -4,7 +4,10 @@
 # Makefile after the other fragments, whose variables it reuses:
 #   tests/bench/bench_host.c   host timing, callgrind counts and accuracy (C, -O2, linked like
 #                              the unit tests against the cores' host archive and the reference)
-#   tools/bench_run.py         runs every part and writes the report
+#   tools/bench_run.py         runs every part and writes the report: its parts are tools/bench/
+#                              (collect.py the collectors, goals.py the goals and the judging,
+#                              render.py the Markdown, common.py what they share)
+#   tools/bench_realtime.py    the real-time part (collect and render; the bus's raw capacity)
 #   tools/bench_canload.py     CAN FD bus load from the DBC
 #   tests/bench/closed_loop_sim.c  the closed loop without CAN (drive application + plant core,
 #                              one thread per drive): the cross-check of the closed-loop runs
@@ -12,7 +15,7 @@
 BENCH_DIR := $(BUILD)/bench
 BENCH_HOST := $(BUILD)/tests/bench/bench_host
 BENCH_SUPPORT := tests/support/vectors.c tests/support/params_f32.c tests/support/params_q31.c
-BENCH_PY := tools/bench_run.py tools/bench_realtime.py tools/bench_canload.py tools/fw_targets.py $(wildcard tests/bench/*.py)
+BENCH_PY := tools/bench_run.py $(wildcard tools/bench/*.py) tools/bench_realtime.py tools/bench_canload.py tools/fw_targets.py $(wildcard tests/bench/*.py)
 # The drive program and image come from firmware/app.mk when it defines them; the HIL part and
 # the drive image's sizes are reported as not measured otherwise.
 BENCH_DRIVE := $(DRIVE_BIN)
@@ -69,9 +72,10 @@ lint-bench: $(BUILD)/.deps-venv
 # Every part but the runs over the bus (the HIL suite has them, and the short cross-check of
 # the bus against closed_loop_sim: tests/hil/test_closed_loop.py), on small inputs: 20 Hz
 # sampling, 3 samples, 100 calls per path under QEMU; then the bit-counting and report tests
-# against what it wrote.
+# against what it wrote (tests/bench/test_commission.py's pm3r-ident takes its excitation from
+# pm3r-ref, hence $(REF_CLI)).
 test-bench-smoke: lint-bench $(BENCH_HOST) $(QEMU_TEST) $(FW_ELFS) $(BENCH_DRIVE_ELF) $(DRIVE_ELFS) $(REF_LIB) \
-    $(BUILD)/.deps-bench $(BENCH_CL_SIM)
+    $(BUILD)/.deps-bench $(BENCH_CL_SIM) $(REF_CLI)
 	@$(call bench_vectors,$(BENCH_DIR)/smoke/vectors)
 	$(BENCH_RUN) --out $(BENCH_DIR)/smoke --vectors $(BENCH_DIR)/smoke/vectors \
 	  $(if $(BENCH_DRIVE_ELF),--drive-elf $(BENCH_DRIVE_ELF)) $(BENCH_DRIVE_RUNS) --rate 20 --reps 3 --warmup 1 \

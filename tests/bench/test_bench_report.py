@@ -1,5 +1,6 @@
-"""tools/bench_run.py: the HIL log reading and callgrind parsing on hand-made inputs, and the
-report the smoke run of `make test-bench-smoke` just wrote ($BENCH_SMOKE_DIR)."""
+"""make bench (tools/bench_run.py, its parts in tools/bench/): the HIL log reading, the one
+percentile rule and the callgrind parsing on hand-made inputs, the safety part from hand-made
+files, and the report the smoke run of `make test-bench-smoke` just wrote ($BENCH_SMOKE_DIR)."""
 
 from __future__ import annotations
 
@@ -10,11 +11,15 @@ import sys
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
+
+from pm3r_hil.report import percentile
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tools"))
 
-import bench_run as br
+from bench import collect, render
+from bench.common import IMPLS
 
 
 def _status(node: int, seq: int) -> str:
@@ -29,7 +34,8 @@ def test_latency_from_a_hand_made_log(tmp_path: Path) -> None:
     """Setpoint 0 sent at 1.000 s, its statuses at 1.001, 1.003, 1.002: round trip 3 ms.
     Setpoint 1 at 2.000 s, statuses at 2.005 and 2.001 only (drive 3's lost): not a round trip,
     one status missing. Setpoint 2 at 3.000, statuses 3.001 x3: 1 ms. Heartbeats ignored.
-    Round trips {3, 1} ms: nearest-rank p50 = the 1st of 2 = 1 ms, p99 = the 2nd = 3 ms."""
+    Round trips {1, 3} ms sorted: p50 at index round(0.5 x 1) = 0 (half to even): 1 ms; p99 at
+    round(0.99 x 1) = 1: 3 ms."""
     lines = [
         f"(1.000000) vcan0 {_setpoint(0)}",
         f"(1.001000) vcan0 {_status(1, 0)}",
@@ -44,7 +50,7 @@ def test_latency_from_a_hand_made_log(tmp_path: Path) -> None:
     ]
     log = tmp_path / "bus.log"
     log.write_text("\n".join(lines) + "\n", encoding="ascii")
-    lat = br.latency_from_log(log)
+    lat = collect.latency_from_log(log)
     assert lat["setpoints_logged"] == 3
     assert lat["statuses_matched"] == 8
     assert lat["statuses_missing"] == 1
@@ -53,12 +59,22 @@ def test_latency_from_a_hand_made_log(tmp_path: Path) -> None:
     assert lat["p99_s"] == pytest.approx(3e-3, abs=1e-9)
 
 
-def test_percentile_nearest_rank() -> None:
-    # 1..100: the p-th percentile by nearest rank is p itself; p99 of 1..10 is 10
-    values = [float(v) for v in range(100, 0, -1)]
-    assert br.percentile(values, 50) == 50.0
-    assert br.percentile(values, 99) == 99.0
-    assert br.percentile([float(v) for v in range(1, 11)], 99) == 10.0
+def test_one_percentile_rule() -> None:
+    """The bridge's reports' rule (pm3r_hil.report.percentile), which the bench uses too: the
+    sorted value at index round(p / 100 x (n - 1)), halves to the even index."""
+    values = [float(v) for v in range(100, 0, -1)]  # sorted: 1..100, index i holds i + 1
+    assert percentile(values, 50) == 51.0  # round(49.5) = 50 (even)
+    assert percentile(values, 99) == 99.0  # round(98.01) = 98
+    assert percentile(values, 0) == 1.0 and percentile(values, 100) == 100.0
+    assert percentile([float(v) for v in range(1, 11)], 99) == 10.0  # round(8.91) = 9
+    assert percentile([1.0, 2.0, 3.0, 4.0], 50) == 3.0  # round(1.5) = 2 (even)
+    assert percentile([1.0, 2.0, 3.0, 4.0, 5.0, 6.0], 50) == 3.0  # round(2.5) = 2 (even)
+    # The same as numpy's "nearest" method, on lengths 1 to 40.
+    rng = np.random.default_rng(7)
+    for n in range(1, 41):
+        sample = [float(x) for x in rng.normal(size=n)]
+        for p in (0.0, 10.0, 50.0, 90.0, 99.0, 100.0):
+            assert percentile(sample, p) == float(np.percentile(sample, p, method="nearest"))
 
 
 def test_callgrind_dumps_are_paired(tmp_path: Path) -> None:
@@ -71,7 +87,7 @@ def test_callgrind_dumps_are_paired(tmp_path: Path) -> None:
     (tmp_path / "callgrind.out").write_text(
         "desc: Trigger: Program termination\nsummary: 0\n", encoding="utf-8"
     )
-    assert br.parse_callgrind_dumps(tmp_path) == {"f32_full": {0: 40, 1000: 2000040}}
+    assert collect.parse_callgrind_dumps(tmp_path) == {"f32_full": {0: 40, 1000: 2000040}}
 
 
 def _smoke() -> dict[str, Any]:
@@ -86,7 +102,7 @@ def test_smoke_report_has_every_part() -> None:
     doc = _smoke()
     assert doc["problems"] == []
     stats = doc["host"]["timing"]["stats"]
-    for impl in br.IMPLS:
+    for impl in IMPLS:
         assert math.isfinite(stats[impl]["median"]) and stats[impl]["median"] > 0
         assert stats[impl]["min"] <= stats[impl]["median"] <= stats[impl]["max"]
         cg = doc["callgrind"][impl]
@@ -143,7 +159,7 @@ def test_safety_figures_from_what_the_runs_left(tmp_path: Path) -> None:
         json.dumps({"tests": ["a", "b"], "seconds": 61.5, "pytest_status": 0,
                     "sanitizer_findings": 2})
     )  # fmt: skip
-    doc = br.safety(tmp_path)
+    doc = collect.safety(tmp_path)
     assert doc["fuzz"]["source"] == "make test-fuzz"
     assert doc["sanitized_hil"] is not None
     assert doc["sanitized_hil"]["tests"] == 2 and doc["sanitized_hil"]["passed"] is True
@@ -154,11 +170,11 @@ def test_safety_figures_from_what_the_runs_left(tmp_path: Path) -> None:
     assert doc["fuzz"]["harnesses"]["drive"]["sanitizer_findings"] == 0
     assert doc["group_stop"] == [{"group_stop": "lockstep", "periods_after_first_missed": 3}]
     assert doc["faults"] is None
-    text = "\n".join(br.render_safety({"safety": doc}))
+    text = "\n".join(render.render_safety({"safety": doc}))
     assert (
         "1 (goal 0)" in text and "3 setpoint periods" in text and "no report (make faults)" in text
     )
     assert "2 tests in 62 s, passed, 2 sanitizer findings (goal 0)" in text
     (hil / "san" / "sanitizer.json").unlink()
-    text = "\n".join(br.render_safety({"safety": br.safety(tmp_path)}))
+    text = "\n".join(render.render_safety({"safety": collect.safety(tmp_path)}))
     assert "HIL under UBSan: no report" in text

@@ -59,12 +59,15 @@ def tool(name: str, *args: str | Path) -> list[str | Path]:
 
 
 def load_tool(name: str) -> ModuleType:
-    """tools/name.py as a module (the tools import each other by their bare names)."""
+    """tools/name.py, or a module of a package under tools/ (bench.goals), as a module (the
+    tools import each other by their bare names)."""
     if name in sys.modules:
         return sys.modules[name]
     tools = str(TOP / "tools")
     if tools not in sys.path:
         sys.path.insert(0, tools)
+    if "." in name:
+        return importlib.import_module(name)
     spec = importlib.util.spec_from_file_location(name, TOP / "tools" / f"{name}.py")
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)

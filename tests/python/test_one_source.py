@@ -5,9 +5,10 @@ the guard's verdicts; the reference's return codes (host/include/pm3r_params.h) 
 numbers under the same names, the Python binding names every reference code
 (pm3r_hil.reference.CODES), and the DBC's core_status signal spans every pm3r_status.
 Frame IDs: the DBC (firmware/protocol/pm3r.dbc) is the source; the drive's bases
-(PM3R_DRIVE_ID_* in pm3r_drive.h), the protocol generator's, the bench's and the fault
-injector's IDs agree with it. In C, firmware/src/app/pm3r_protocol_ids.c holds the drive's IDs and
-value tables to the generated code at compile time.
+(PM3R_DRIVE_ID_* in pm3r_drive.h), the protocol generator's and the fault injector's IDs agree
+with it (the bench takes its IDs from the DBC through pm3r_hil.protocol). In C,
+firmware/src/app/pm3r_protocol_ids.c holds the drive's IDs and value tables to the generated
+code at compile time.
 Tolerances and goals: hil/src/pm3r_hil/data/goals.toml is the source; no reader types one of its
 numbers again, and the C header generated from it holds the same numbers.
 Each check is also run on a copy with one number changed, to show that it can fail.
@@ -122,16 +123,13 @@ def test_frame_ids_agree_with_the_dbc() -> None:
         "#define PM3R_DRIVE_ID_DECOMP 0x110u", "#define PM3R_DRIVE_ID_DECOMP 0x114u"
     )
     assert id_problems(db, moved) != []
-    # The protocol generator's expectations and the bench's IDs.
+    # The protocol generator's expectations.
     spec = load_tool("gen_pm3r_can").PROTOCOLS["pm3r"]
     by_name = {m.name: m.frame_id for m in db.messages}
     for stem, base in spec.node_families.items():
         assert by_name[f"{stem}_1"] == base + 1, stem
     for name, fid in spec.broadcast.items():
         assert by_name[name] == fid, name
-    bench = load_tool("bench_run")
-    assert by_name["Setpoint"] == bench.HIL_SETPOINT_ID
-    assert tuple(bench.HIL_STATUS_IDS) == tuple(by_name[f"Status_{n}"] for n in (1, 2, 3))
     # The fault injector's: the frames it picks by ID, and two IDs it needs outside the DBC (a
     # babbler below every frame, a Status of a fourth node).
     assert by_name["Setpoint"] == faults.SETPOINT_ID
@@ -143,7 +141,7 @@ def test_frame_ids_agree_with_the_dbc() -> None:
 
 # --- Tolerances and goals: pm3r_hil/data/goals.toml ----------------------------------------
 # Its readers: tests/support/vectors.c (through build/gen/pm3r_goals.h, tools/gen_goals.py),
-# pm3r_hil.checker, pm3r_hil.compare_cli, tools/bench_run.py and tests/hil/test_closed_loop.py
+# pm3r_hil.checker, pm3r_hil.compare_cli, tools/bench/goals.py and tests/hil/test_closed_loop.py
 # (through pm3r_hil.goals). A reader that types a number of the table again is a copy.
 
 # The names whose value is a tolerance or a goal, in Python (TOLERANCES, CL_GOAL, GOAL_RATIO,
@@ -256,7 +254,7 @@ def test_goals_header_is_the_table() -> None:
     f32 = goals.TOLERANCES["f32"]
     assert TOLERANCES[Variant.F32].q_m == f32.q_abs_m
     assert TOLERANCES[Variant.Q31].qdd_rel == goals.TOLERANCES["q31"].kin_rel
-    bench = load_tool("bench_run")
+    bench = load_tool("bench.goals")
     assert bench.TOLERANCE["q31"]["tau"] == goals.TOLERANCES["q31"].tau_rel
     assert goals.CLOSED_LOOP.ratio_mismatch == bench.CL_GOAL_MISMATCH
     # Can fail: a header made from another table disagrees with this one.

@@ -16,7 +16,7 @@ from __future__ import annotations
 import itertools
 import json
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict
 from pathlib import Path
 from typing import Final
@@ -45,20 +45,28 @@ def _finite(x: float | None) -> float | None:
     return x if x is not None and math.isfinite(x) else None
 
 
-def _latency(rtt: list[float]) -> dict[str, float] | None:
-    """Lockstep round trip, setpoint sent to the last of its statuses received (s)."""
-    if not rtt:
+def percentile(values: Sequence[float], p: float) -> float:
+    """The p-th percentile (p in [0, 100]) of values, not empty: the sorted value at the index
+    nearest p / 100 x (n - 1), halves to the even index (Python's round), numpy's "nearest"
+    method. The one rule of the bridge's reports and of `make bench`."""
+    ordered = sorted(values)
+    return ordered[min(len(ordered) - 1, round(p / 100.0 * (len(ordered) - 1)))]
+
+
+def latency_stats(values: Sequence[float]) -> dict[str, float] | None:
+    """p50, p99 (percentile's rule), max and count of times in s; None if there are none."""
+    if not values:
         return None
-    ordered = sorted(rtt)
-
-    def pick(p: float) -> float:
-        return ordered[min(len(ordered) - 1, round(p / 100.0 * (len(ordered) - 1)))]
-
-    return {"p50": pick(50.0), "p99": pick(99.0), "max": ordered[-1], "count": len(ordered)}
+    return {
+        "p50": percentile(values, 50.0),
+        "p99": percentile(values, 99.0),
+        "max": max(values),
+        "count": len(values),
+    }
 
 
 def realtime_figures(record: RunRecord) -> dict[str, object] | None:
-    """Real time, from the record's kernel time stamps (s, _latency's percentiles): each
+    """Real time, from the record's kernel time stamps (s, latency_stats): each
     setpoint's departure less its schedule; the arrival jitter, each step between two arrivals
     less the period (on vcan every socket, the drives' too, stamps a frame when the one
     delivery reaches it); each drive's statuses' lateness past the time its clock reached the
@@ -75,9 +83,9 @@ def realtime_figures(record: RunRecord) -> dict[str, object] | None:
         1 for k in range(record.sent) if not all(k in n.status for n in record.nodes.values())
     )
     return {
-        "departure_late": _latency(late),
-        "arrival_jitter": _latency(steps),
-        "status_late": {str(n): _latency(v) for n, v in record.status_late_s.items()},
+        "departure_late": latency_stats(late),
+        "arrival_jitter": latency_stats(steps),
+        "status_late": {str(n): latency_stats(v) for n, v in record.status_late_s.items()},
         "late": sum(1 for x in late if x > allowed),
         "late_allowed": allowed,
         "missed": missed,
@@ -148,7 +156,7 @@ def report_document(
         "timing_s": {"setup": record.setup_s, "stream": record.wall_s},
         "in_vm": record.in_vm,
         "frames_lost": frames_lost(record),
-        "latency_s": _latency(record.step_rtt_s),
+        "latency_s": latency_stats(record.step_rtt_s),
         "realtime_s": realtime_figures(record),
         "files": dict(files),
         **extra,
