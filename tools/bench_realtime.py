@@ -1,5 +1,6 @@
-"""`make bench`'s real-time section (tools/bench_run.py calls collect and render; a part of its
-own so that the closed-loop part of bench_run.py stays apart).
+"""`make bench`'s real-time section (tools/bench/collect.py and render.py call its collect and
+render; a part of its own, as the command that measures the bus's raw capacity inside the guest
+is this file).
 
   run       `pm3r-hil run --realtime --rate 1000 --duration 2` (canplayer streams, candump
             records, kernel time stamps: docs/protocol.md "Real time, end to end") and its

@@ -2,7 +2,7 @@
 
 Each folder holds target.mk (plain `TARGET_KEY := value` lines, which the make rules include
 too) and target.ld. This module reads target.mk for the tools (fw_report.py, fw_icount.py,
-bench_run.py), so that a CPU's flags, QEMU machine, clock, variants and goals have one place.
+tools/bench/), so that a CPU's flags, QEMU machine, clock, variants and goals have one place.
 """
 
 from __future__ import annotations

@@ -4,7 +4,7 @@ the summary, the goals met or missed, each part's tables, and how each figure is
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any, Final
 
@@ -49,10 +49,20 @@ def verdict(met: bool) -> str:
     return "met" if met else "**MISSED**"
 
 
-def _section(title: str, part: Mapping[str, Any]) -> list[str]:
-    """A section's heading, and why there is nothing under it when the part was not measured."""
-    lines = ["", f"## {title}", ""]
-    return lines if part.get("measured") else [*lines, f"not measured: {part.get('reason')}"]
+def _section(
+    key: str, title: str, body: Callable[[Mapping[str, Any]], list[str]]
+) -> Callable[[Mapping[str, Any]], list[str]]:
+    """The renderer of a section with its own heading: the body of the document's part key, or
+    why there is none."""
+
+    def render_section(doc: Mapping[str, Any]) -> list[str]:
+        part = doc[key]
+        lines = ["", f"## {title}", ""]
+        if not part.get("measured"):
+            return [*lines, f"not measured: {part.get('reason')}"]
+        return [*lines, *body(part)]
+
+    return render_section
 
 
 def goal_text(value: float, goal: float | None) -> str:
@@ -791,17 +801,13 @@ def method_text(doc: Mapping[str, Any]) -> list[str]:
     return lines
 
 
-def render_commissioning(doc: Mapping[str, Any]) -> list[str]:
-    c = doc["commissioning"]
-    lines = _section("Commissioning (pm3r-hil commission: identification in the loop)", c)
-    if not c.get("measured"):
-        return lines
-    lines.append(
+def _commissioning(c: Mapping[str, Any]) -> list[str]:
+    lines = [
         "FF ratio = RMS following error with the feedforward off over with it on, per axis, "
         "whole run from rest, before and after identification (tests/bench/closed_loop_sim, "
-        f"10 kHz cycle, 1 kHz setpoints); goal after >= {c['goal']:g} on every axis."
-    )
-    lines.append("")
+        f"10 kHz cycle, 1 kHz setpoints); goal after >= {c['goal']:g} on every axis.",
+        "",
+    ]
     rows = [
         [
             f"{r['drives']} ({r['variant']})",
@@ -818,16 +824,12 @@ def render_commissioning(doc: Mapping[str, Any]) -> list[str]:
     return lines
 
 
-def render_identification(doc: Mapping[str, Any]) -> list[str]:
-    c = doc["identification"]
-    lines = _section("Identification (pm3r-ident, plant ident_true.json, drives default.json)", c)
-    if not c.get("measured"):
-        return lines
-    lines.append(
+def _identification(c: Mapping[str, Any]) -> list[str]:
+    lines = [
         f"{c['how']}; identification {c['wall_s']} s wall, {c['samples']} samples, "
-        f"condition number {c['condition']:.4g}."
-    )
-    lines.append("")
+        f"condition number {c['condition']:.4g}.",
+        "",
+    ]
     rows = []
     for r in c["noise"]:
         if not r["physical"]:
@@ -862,6 +864,19 @@ def render_identification(doc: Mapping[str, Any]) -> list[str]:
         + " (goal <= 1.5)."
     )
     return lines
+
+
+# The sections with a heading of their own.
+render_commissioning: Final = _section(
+    "commissioning",
+    "Commissioning (pm3r-hil commission: identification in the loop)",
+    _commissioning,
+)
+render_identification: Final = _section(
+    "identification",
+    "Identification (pm3r-ident, plant ident_true.json, drives default.json)",
+    _identification,
+)
 
 
 def render_closed_loop(doc: Mapping[str, Any]) -> list[str]:
