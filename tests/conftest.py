@@ -1,5 +1,6 @@
 """Shared by the pytest suites below tests/ (tests/python, tests/hil): no silent skip in CI, and
-pm3r-hil installed on its own (the fixture installed_hil).
+pm3r-hil installed on its own (the fixtures installed_hil and run_installed), and a synthetic
+servo log of a known machine (write_servo_log).
 
 With CI=true in the environment, a test that is skipped (a skip mark, pytest.skip, a module
 skipped at collection) fails instead, unless its node id is listed in tests/allowed_skips.txt
@@ -9,12 +10,14 @@ skip stays a skip, so that a run outside make, without the programs it sets, sti
 
 from __future__ import annotations
 
+import math
 import os
 import shutil
 import subprocess
 import sys
-from collections.abc import Generator
+from collections.abc import Callable, Generator
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -114,3 +117,62 @@ def installed_hil(tmp_path_factory: pytest.TempPathFactory) -> Path:
     )
     assert done.returncode == 0, done.stderr[-3000:]
     return venv
+
+
+# One command of the fresh venv: (cwd, program in its bin/, arguments..., timeout=s).
+InstalledRun = Callable[..., subprocess.CompletedProcess[str]]
+
+
+@pytest.fixture(scope="session")
+def run_installed(installed_hil: Path) -> InstalledRun:
+    """Runs a program of installed_hil's bin/ (pm3r-hil, python) in cwd as a user of the
+    installed package would, with none of the project's PM3R_ variables; whatever its exit."""
+
+    def run(
+        cwd: Path, program: str, *argv: str, timeout: float = 120.0
+    ) -> subprocess.CompletedProcess[str]:
+        env = {k: v for k, v in os.environ.items() if not k.startswith("PM3R_")}
+        cmd = [str(installed_hil / "bin" / program), *argv]
+        where: dict[str, Any] = {"cwd": cwd, "env": env, "timeout": timeout}
+        return subprocess.run(cmd, capture_output=True, text=True, check=False, **where)
+
+    return run
+
+
+# Writes FOLDER/servo.csv: (reference, true machine, trajectory, folder, n=samples or None).
+ServoLogWriter = Callable[..., None]
+
+
+@pytest.fixture(scope="session")
+def write_servo_log() -> ServoLogWriter:
+    """A synthetic servo log (pm3r-ident's input): what ideal drives would log on a known
+    machine at 1 kHz, each motor's encoder angle (the reference's theta, quantised to the
+    default 2^20 counts a turn) and the mean torque over each setpoint period (the true
+    machine's Y p at the period's middle), as the commanded and the motor torque alike. The
+    whole trajectory (n: its first n + 1 samples), into folder/servo.csv."""
+    import numpy as np  # noqa: PLC0415  (only the suites that write logs need it)
+
+    from pm3r_hil.exchange import SERVO_CSV_HEADER  # noqa: PLC0415
+    from pm3r_hil.params_layout import ParamsStruct  # noqa: PLC0415
+    from pm3r_hil.reference import Reference, Trajectory  # noqa: PLC0415
+
+    rate, cpr = 1000.0, 2**20  # Hz, setpoints; counts per motor turn (the plant's default)
+
+    def write(
+        ref: Reference, truth: ParamsStruct, traj: Trajectory, folder: Path, n: int | None = None
+    ) -> None:
+        p = ref.id_vector(truth)
+        count = int(traj.duration * rate) if n is None else n
+        lines = [SERVO_CSV_HEADER]
+        for k in range(count + 1):
+            t = k / rate
+            theta = ref.evaluate(truth, traj.sample(t)).theta
+            theta = np.round(theta * cpr / (2.0 * math.pi)) * 2.0 * math.pi / cpr
+            mid = traj.sample(max(t - 0.5 / rate, 0.0))
+            tau = ref.id_regressor(truth, mid.phi, mid.dphi, mid.ddphi) @ p
+            cells = [f"{t:.6f}", *(f"{v:.10g}" for v in theta), *(f"{v:.10g}" for v in tau)]
+            lines.append(",".join([*cells, *(f"{v:.10g}" for v in tau)]))
+        folder.mkdir(parents=True, exist_ok=True)
+        (folder / "servo.csv").write_text("\n".join(lines) + "\n", encoding="utf-8")
+
+    return write

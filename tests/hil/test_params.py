@@ -9,21 +9,18 @@ values a drive holds after a push are the machine file's, read back by index.
 from __future__ import annotations
 
 import json
-import math
 import subprocess
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
 import can
-import numpy as np
 import pytest
 from conftest import PARAMS, Hil
 
 from pm3r_hil import ident
 from pm3r_hil.cli import main
-from pm3r_hil.exchange import SERVO_CSV_HEADER
 from pm3r_hil.params_bus import (
     SEGMENTS,
     ParamClient,
@@ -215,27 +212,15 @@ def test_cli_push_and_diff(hil: Hil, tmp_path: Path) -> None:
         assert machine_set(out) == machine_set(OTHER)
 
 
-def test_ident_push(hil: Hil, tmp_path: Path) -> None:
+def test_ident_push(hil: Hil, tmp_path: Path, write_servo_log: Callable[..., None]) -> None:
     """`pm3r-ident fit ... --push`: the identified machine goes to the running drives. The log
-    is a synthetic one of a known machine (host/params/ident_true.json), as
-    tests/python/test_ident.py writes it: encoder angles and the model's torques."""
-    ref, rate, cpr = hil.ref, 1000.0, 2**20
-    truth = ref.load_params(PARAMS.with_name("ident_true.json"))
-    traj, _ = ref.excitation(hil.params, period=5.0, evaluations=600)
-    lines = [SERVO_CSV_HEADER]
-    with traj:
-        p = ref.id_vector(truth)
-        for k in range(int(traj.duration * rate) + 1):
-            t = k / rate
-            theta = ref.evaluate(truth, traj.sample(t)).theta
-            theta = np.round(theta * cpr / (2.0 * math.pi)) * 2.0 * math.pi / cpr
-            mid = traj.sample(max(t - 0.5 / rate, 0.0))
-            tau = ref.id_regressor(truth, mid.phi, mid.dphi, mid.ddphi) @ p
-            cells = [f"{t:.6f}", *(f"{v:.10g}" for v in theta), *(f"{v:.10g}" for v in tau)]
-            lines.append(",".join([*cells, *(f"{v:.10g}" for v in tau)]))
+    is a synthetic one of a known machine (host/params/ident_true.json, tests/conftest.py's
+    write_servo_log): encoder angles and the model's torques."""
+    truth = hil.ref.load_params(PARAMS.with_name("ident_true.json"))
+    traj, _ = hil.ref.excitation(hil.params, period=5.0, evaluations=600)
     log_dir = tmp_path / "log"
-    log_dir.mkdir()
-    (log_dir / "servo.csv").write_text("\n".join(lines) + "\n", encoding="utf-8")
+    with traj:
+        write_servo_log(hil.ref, truth, traj, log_dir)
     out, report = tmp_path / "identified.json", tmp_path / "report.json"
     argv = ["fit", "--params", str(PARAMS), "--log", str(log_dir), "--out", str(out)]
     argv += ["--report", str(report), "--push", "--channel", hil.channel, "--quiet"]

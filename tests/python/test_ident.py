@@ -1,8 +1,9 @@
 """pm3r-ident's fit path (pm3r_hil.ident) on logs made from the reference, without the loop.
 
-A synthetic servo log is what ideal drives would log on a machine: each motor's encoder angle
-(the reference's theta, quantised to the default 2^20 counts a turn) and the mean torque over
-each setpoint period (the true machine's Y p at the period's middle). Expected values come from
+A synthetic servo log (tests/conftest.py's write_servo_log) is what ideal drives would log on a
+machine: each motor's encoder angle (the reference's theta, quantised to the default 2^20 counts
+a turn) and the mean torque over each setpoint period (the true machine's Y p at the period's
+middle). Expected values come from
 the reference (the true machine's torques) and from invariants (a zero-phase filter does not
 shift a sine; a constant passes unchanged), never from the code under test.
 """
@@ -10,6 +11,7 @@ shift a sine; a constant passes unchanged), never from the code under test.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -17,33 +19,14 @@ import pytest
 from programs import TOP, module, needs_ref_cli, run, run_ok, tool
 
 from pm3r_hil import ident, physfit
-from pm3r_hil.exchange import SERVO_CSV_HEADER
 from pm3r_hil.params_layout import ParamsStruct
 from pm3r_hil.reference import Reference, ReferenceModelError, Trajectory
 
 NOMINAL = TOP / "host" / "params" / "default.json"
 TRUE = TOP / "host" / "params" / "ident_true.json"
-CPR = 2**20  # counts per motor turn (the plant's default)
-RATE = 1000.0  # Hz, setpoints
-
-
-def _write_log(
-    ref: Reference, truth: ParamsStruct, traj: Trajectory, path: Path, n: int | None = None
-) -> None:
-    p = ref.id_vector(truth)
-    count = int(traj.duration * RATE) if n is None else n
-    lines = [SERVO_CSV_HEADER]
-    for k in range(count + 1):
-        t = k / RATE
-        theta = ref.evaluate(truth, traj.sample(t)).theta
-        theta = np.round(theta * CPR / (2.0 * math.pi)) * 2.0 * math.pi / CPR
-        mid = traj.sample(max(t - 0.5 / RATE, 0.0))
-        tau = ref.id_regressor(truth, mid.phi, mid.dphi, mid.ddphi) @ p
-        cells = [f"{t:.6f}", *(f"{v:.10g}" for v in theta), *(f"{v:.10g}" for v in tau)]
-        cells += [f"{v:.10g}" for v in tau]
-        lines.append(",".join(cells))
-    path.mkdir(parents=True, exist_ok=True)
-    (path / "servo.csv").write_text("\n".join(lines) + "\n", encoding="utf-8")
+RATE = 1000.0  # Hz, setpoints (write_servo_log's)
+# tests/conftest.py's write_servo_log: (reference, true machine, trajectory, folder, n=None).
+ServoLogWriter = Callable[..., None]
 
 
 @pytest.fixture(scope="module")
@@ -52,12 +35,14 @@ def ref() -> Reference:
 
 
 @pytest.fixture(scope="module")
-def excitation_log(ref: Reference, tmp_path_factory: pytest.TempPathFactory) -> Path:
+def excitation_log(
+    ref: Reference, tmp_path_factory: pytest.TempPathFactory, write_servo_log: ServoLogWriter
+) -> Path:
     nominal, truth = ref.load_params(NOMINAL), ref.load_params(TRUE)
     traj, _ = ref.excitation(nominal, period=5.0, evaluations=600)
     folder = tmp_path_factory.mktemp("excitation")
     with traj:
-        _write_log(ref, truth, traj, folder)
+        write_servo_log(ref, truth, traj, folder)
     return folder
 
 
@@ -95,22 +80,26 @@ def test_fit_predicts_another_trajectory(
     assert float(str(report["condition_number"])) < float(str(report["condition_max"]))
 
 
-def test_too_short_log_is_refused(ref: Reference, tmp_path: Path) -> None:
+def test_too_short_log_is_refused(
+    ref: Reference, tmp_path: Path, write_servo_log: ServoLogWriter
+) -> None:
     truth = ref.load_params(TRUE)
     with ref.trajectory("coning") as traj:
-        _write_log(ref, truth, traj, tmp_path, n=150)
+        write_servo_log(ref, truth, traj, tmp_path, n=150)
     out = tmp_path / "identified.json"
     with pytest.raises(ident.IdentError, match="too short"):
         ident.fit_log(ref, NOMINAL, tmp_path, out)
     assert not out.exists()
 
 
-def test_poor_excitation_is_refused(ref: Reference, tmp_path: Path) -> None:
+def test_poor_excitation_is_refused(
+    ref: Reference, tmp_path: Path, write_servo_log: ServoLogWriter
+) -> None:
     # A yaw sweep moves all three motors alike: the strut and platform tilt terms are not
     # excited, so the condition number is far above the bound.
     truth = ref.load_params(TRUE)
     with ref.trajectory("yaw_sweep") as traj:
-        _write_log(ref, truth, traj, tmp_path)
+        write_servo_log(ref, truth, traj, tmp_path)
     out = tmp_path / "identified.json"
     with pytest.raises(ident.IdentError, match="refused"):
         ident.fit_log(ref, NOMINAL, tmp_path, out)

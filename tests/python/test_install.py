@@ -12,10 +12,10 @@ from __future__ import annotations
 
 import ast
 import importlib.metadata
-import os
 import subprocess
 import sys
 import tomllib
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -27,38 +27,22 @@ TOP = Path(__file__).resolve().parents[2]
 LIB = default_library_path()
 
 
+# A command of the fresh venv (tests/conftest.py's run_installed).
+Run = Callable[..., subprocess.CompletedProcess[str]]
+
+
 @pytest.fixture(scope="module")
 def installed(installed_hil: Path) -> Path:
     """The fresh venv's folder, pm3r-hil installed in it."""
     return installed_hil
 
 
-def _run(venv: Path, cwd: Path, *argv: str) -> subprocess.CompletedProcess[str]:
-    env = {k: v for k, v in os.environ.items() if not k.startswith("PM3R_")}
-    return subprocess.run(
-        [str(venv / "bin" / "pm3r-hil"), *argv],
-        capture_output=True,
-        text=True,
-        check=False,
-        cwd=cwd,
-        env=env,
-        timeout=120,
+def test_installed_package_is_not_the_source_tree(installed: Path, run_installed: Run) -> None:
+    code = (
+        "import pm3r_hil, pm3r_hil.locations as l; print(pm3r_hil.__file__); print(l.source_tree())"
     )
-
-
-def test_installed_package_is_not_the_source_tree(installed: Path) -> None:
-    done = subprocess.run(
-        [
-            installed / "bin" / "python",
-            "-c",
-            "import pm3r_hil, pm3r_hil.locations as l; print(pm3r_hil.__file__); "
-            "print(l.source_tree())",
-        ],
-        capture_output=True,
-        text=True,
-        check=True,
-        cwd=installed,
-    )
+    done = run_installed(installed, "python", "-c", code)
+    assert done.returncode == 0, done.stderr
     module, tree = done.stdout.split()
     assert Path(module).is_relative_to(installed)
     assert tree == "None"
@@ -72,47 +56,42 @@ def test_installed_package_is_not_the_source_tree(installed: Path) -> None:
         assert (data / name).read_bytes() == source.read_bytes()
 
 
-def test_help_runs(installed: Path, tmp_path: Path) -> None:
-    done = _run(installed, tmp_path, "--help")
+def test_help_runs(run_installed: Run, tmp_path: Path) -> None:
+    done = run_installed(tmp_path, "pm3r-hil", "--help")
     assert done.returncode == 0, done.stderr
     assert "run" in done.stdout and "compare" in done.stdout
-    done = _run(installed, tmp_path, "compare", "--help")
+    done = run_installed(tmp_path, "pm3r-hil", "compare", "--help")
     assert done.returncode == 0, done.stderr
     assert "--interface" in done.stdout and "--ref-lib" in done.stdout
 
 
-def test_missing_reference_library_names_its_option(installed: Path, tmp_path: Path) -> None:
-    done = _run(installed, tmp_path, "run", "--bus", "native", "--out", str(tmp_path / "o"))
+def test_missing_reference_library_names_its_option(run_installed: Run, tmp_path: Path) -> None:
+    argv = ["run", "--bus", "native", "--out", str(tmp_path / "o")]
+    done = run_installed(tmp_path, "pm3r-hil", *argv)
     assert done.returncode == 3
     assert "give --ref-lib or set PM3R_REF_LIB" in done.stderr
     assert not (tmp_path / "o").exists()
 
 
 @pytest.mark.skipif(not LIB.is_file(), reason="reference library not built (make host)")
-def test_run_plans_from_package_data(installed: Path, tmp_path: Path) -> None:
+def test_run_plans_from_package_data(run_installed: Run, tmp_path: Path) -> None:
     # With the library given, the run loads the default machine and the DBC from the package
     # and plans the trajectory; it stops at the drive program, which only a source tree has.
     argv = ["run", "--bus", "native", "--duration", "0.01", "--ref-lib", str(LIB)]
-    done = _run(installed, tmp_path, *argv, "--out", str(tmp_path / "o"))
+    done = run_installed(tmp_path, "pm3r-hil", *argv, "--out", str(tmp_path / "o"))
     assert done.returncode == 3, done.stderr
     assert "no pm3r-drive: give --drive or set PM3R_DRIVE" in done.stderr
     assert not (tmp_path / "o").exists()
 
 
-def test_dependencies_come_from_the_fresh_venv(installed: Path) -> None:
+def test_dependencies_come_from_the_fresh_venv(installed: Path, run_installed: Run) -> None:
     # What the bridge imports at run time resolves inside the fresh venv, and nothing of the
     # project venv is on its path.
     code = (
         "import sys, can, cantools, numpy, matplotlib; "
         "print(*(m.__file__ for m in (can, cantools, numpy, matplotlib))); print(*sys.path)"
     )
-    done = subprocess.run(
-        [installed / "bin" / "python", "-c", code],
-        capture_output=True,
-        text=True,
-        check=False,
-        cwd=installed,
-    )
+    done = run_installed(installed, "python", "-c", code)
     assert done.returncode == 0, done.stderr
     modules, path = done.stdout.splitlines()
     assert all(Path(m).is_relative_to(installed) for m in modules.split()), modules

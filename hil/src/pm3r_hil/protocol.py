@@ -17,10 +17,11 @@ from __future__ import annotations
 import enum
 import importlib.resources
 import os
-from collections.abc import Callable, Iterable, Mapping
+import typing
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Final
+from typing import Any, Final, TypeVar
 from typing import Protocol as TypingProtocol
 
 import can
@@ -330,6 +331,7 @@ class HostFrame:
 
 
 DriveFrame = Status | Heartbeat | Fault | Decomp | Servo | Compact | ParamReply
+_F = TypeVar("_F", bound=DriveFrame)
 
 
 class Protocol:
@@ -579,33 +581,21 @@ class Protocol:
             raise ProtocolError(f"{msg.name}: not a plain message")
         sig: dict[str, object] = dict(decoded)
         kind, node = self._node_of.get(msg.frame_id, ("host", 0))
-        simple = _DECODERS.get(kind)
-        if simple is not None:
-            return simple(node, sig)
-        if kind == "fault":
-            return Fault(
-                node=node,
-                fault=FaultCode(_int(sig, "fault")),
-                core_status=_int(sig, "core_status"),
-                state_before=DriveState(_int(sig, "state_before")),
-                seq=_int(sig, "seq"),
-                time_us=_int(sig, "time_us"),
-                detail=_int(sig, "detail"),
-                param_id=_int(sig, "param_id"),
-                peer_param_id=_int(sig, "peer_param_id"),
-            )
+        plain = _PLAIN_FRAMES.get(kind)
+        if plain is not None:
+            return _drive_frame(plain, node, sig)
+        if kind == "heartbeat":
+            counters = {k.removeprefix("cnt_"): _int(sig, k) for k in sig if k.startswith("cnt_")}
+            return _drive_frame(Heartbeat, node, sig, counters=counters)
+        if kind == "compact":
+            return _drive_frame(Compact, node, sig, seq8=_int(sig, "seq"))
         if kind == "decomp":
-            return Decomp(
-                node=node,
-                seq=_int(sig, "seq"),
-                time_us=_int(sig, "time_us"),
-                flag_saturated=bool(_int(sig, "flag_saturated")),
-                parts={
-                    k.removeprefix("tau_"): float(_number(v))
-                    for k, v in sig.items()
-                    if k.startswith("tau_")
-                },
-            )
+            parts = {
+                k.removeprefix("tau_"): float(_number(v))
+                for k, v in sig.items()
+                if k.startswith("tau_")
+            }
+            return _drive_frame(Decomp, node, sig, parts=parts)
         return HostFrame(name=msg.name, signals={k: _number(v) for k, v in sig.items()})
 
 
@@ -727,127 +717,30 @@ def _int(sig: Mapping[str, object], key: str) -> int:
     return int(_number(sig[key]))
 
 
-def _status(node: int, sig: Mapping[str, object]) -> Status:
-    def f(key: str) -> float:
-        return float(_number(sig[key]))
-
-    def i(key: str) -> int:
-        return _int(sig, key)
-
-    return Status(
-        node=node,
-        seq=i("seq"),
-        time_us=i("time_us"),
-        state=DriveState(i("state")),
-        output_mode=OutputMode(i("output_mode")),
-        flag_saturated=bool(i("flag_saturated")),
-        flag_seq_gap=bool(i("flag_seq_gap")),
-        flag_underrun=bool(i("flag_underrun")),
-        fault=FaultCode(i("fault")),
-        q=f("q"),
-        qd=f("qd"),
-        qdd=f("qdd"),
-        tau=f("tau"),
-        power=f("power"),
-        theta_cmd=f("theta_cmd"),
-        omega_cmd=f("omega_cmd"),
-        tau_cmd=f("tau_cmd"),
-        compute_ns=i("compute_ns"),
-    )
+# The fields of each drive frame's dataclass and their types (bool, int, float, a value table's
+# enum, or given whole).
+_FIELDS: Final[Mapping[type[Any], tuple[tuple[str, Any], ...]]] = {
+    cls: tuple(typing.get_type_hints(cls).items())
+    for cls in (Status, Heartbeat, Fault, Decomp, Servo, Compact, ParamReply)
+}
 
 
-def _heartbeat(node: int, sig: Mapping[str, object]) -> Heartbeat:
-    def i(key: str) -> int:
-        return _int(sig, key)
-
-    return Heartbeat(
-        node=node,
-        state=DriveState(i("state")),
-        output_mode=OutputMode(i("output_mode")),
-        decomp_stream=bool(i("decomp_stream")),
-        variant=Variant(i("variant")),
-        fault=FaultCode(i("fault")),
-        core_status=i("core_status"),
-        last_command=i("last_command"),
-        last_result=CommandResult(i("last_result")),
-        token=i("token"),
-        time_us=i("time_us"),
-        counters={k.removeprefix("cnt_"): i(k) for k in sig if k.startswith("cnt_")},
-        profile=Profile(i("profile")),
-        param_id=i("param_id"),
-    )
+def _drive_frame(cls: type[_F], node: int, sig: Mapping[str, object], **given: object) -> _F:
+    """cls from node, the given fields and the frame's signals: every other field is the signal
+    of its name as the field's type (a float, or the integer as an int, a bool or the value
+    table's enum)."""
+    values: dict[str, Any] = {"node": node, **given}
+    for name, kind in _FIELDS[cls]:
+        if name not in values:
+            v = _number(sig[name])
+            values[name] = float(v) if kind is float else kind(int(v))
+    return cls(**values)
 
 
-def _param_reply(node: int, sig: Mapping[str, object]) -> ParamReply:
-    def i(key: str) -> int:
-        return _int(sig, key)
-
-    return ParamReply(
-        node=node,
-        op=ParamOp(i("op")),
-        token=i("token"),
-        result=ParamResult(i("result")),
-        reason=ParamReason(i("reason")),
-        index=i("index"),
-        count=i("count"),
-        value=float(_number(sig["value"])),
-        set_id=i("set_id"),
-        cnt_refused=i("cnt_refused"),
-        segments=i("segments"),
-    )
-
-
-def _compact(node: int, sig: Mapping[str, object]) -> Compact:
-    def f(key: str) -> float:
-        return float(_number(sig[key]))
-
-    def i(key: str) -> int:
-        return _int(sig, key)
-
-    return Compact(
-        node=node,
-        seq8=i("seq"),
-        state=DriveState(i("state")),
-        fault=FaultCode(i("fault")),
-        flag_saturated=bool(i("flag_saturated")),
-        flag_seq_gap=bool(i("flag_seq_gap")),
-        flag_underrun=bool(i("flag_underrun")),
-        tau=f("tau"),
-        theta_cmd=f("theta_cmd"),
-        omega_cmd=f("omega_cmd"),
-        following_error=f("following_error"),
-    )
-
-
-def _servo(node: int, sig: Mapping[str, object]) -> Servo:
-    def f(key: str) -> float:
-        return float(_number(sig[key]))
-
-    def b(key: str) -> bool:
-        return bool(_int(sig, key))
-
-    return Servo(
-        node=node,
-        seq=_int(sig, "seq"),
-        time_us=_int(sig, "time_us"),
-        ff_torque=b("ff_torque"),
-        ff_friction=b("ff_friction"),
-        torque_limited=b("torque_limited"),
-        hold=b("hold"),
-        theta_meas=f("theta_meas"),
-        following_error=f("following_error"),
-        omega_meas=f("omega_meas"),
-        tau_motor=f("tau_motor"),
-        tau_ff=f("tau_ff"),
-        tau_mean=f("tau_mean"),
-    )
-
-
-# The drive frames decoded by a function of (node, signals) alone, by kind.
-_DECODERS: Final[Mapping[str, Callable[[int, Mapping[str, object]], DriveFrame]]] = {
-    "status": _status,
-    "param_reply": _param_reply,
-    "heartbeat": _heartbeat,
-    "servo": _servo,
-    "compact": _compact,
+# The drive frames, by kind, whose every field but node is the signal of its name.
+_PLAIN_FRAMES: Final[Mapping[str, type[DriveFrame]]] = {
+    "status": Status,
+    "param_reply": ParamReply,
+    "fault": Fault,
+    "servo": Servo,
 }
