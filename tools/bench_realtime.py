@@ -145,7 +145,9 @@ def _group_stop(path: Path) -> dict[str, Any] | None:
 def _capacity(args: argparse.Namespace) -> dict[str, Any]:
     py = sys.executable
     inner = [py, str(Path(__file__).resolve()), "capacity", "--channel", CAPACITY_CHANNEL]
-    cmd = [py, "-m", "pm3r_hil", "vm", "--native-if-possible", "--timeout", "600", "--", *inner]
+    # The guest has the interfaces it is given (vcan0 and vcan1 by default): this one.
+    vm = [py, "-m", "pm3r_hil", "vm", "--native-if-possible", "--channel", CAPACITY_CHANNEL]
+    cmd = [*vm, "--timeout", "600", "--", *inner]
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=900, check=False)
     for line in reversed(res.stdout.splitlines()):
         if line.startswith("{"):
