@@ -792,11 +792,13 @@ def identification(out: Path, args: argparse.Namespace) -> dict[str, Any]:
 
 
 def commissioning(out: Path, args: argparse.Namespace) -> dict[str, Any]:
-    """`pm3r-hil commission` on closed_loop_sim, in full (2 s measuring runs from rest, the 5 s
-    excitation at the 10 kHz cycle): the FF on/off ratio before identification, after it with
-    the identified machine in the drives. Plants: mismatch.json (drives default.json, f32) and
-    one the tests do not tune to (tools/gen_mismatch.py on asymmetric.json, spread 0.15,0.5;
-    q31 drives)."""
+    """`pm3r-hil commission` on closed_loop_sim, in full (--cl-duration measuring runs from rest,
+    1 s in make bench, the 5 s excitation at the 10 kHz cycle): the FF on/off ratio before
+    identification, after it with the identified machine in the drives. Plants: mismatch.json
+    (drives default.json, f32) and one the tests do not tune to (tools/gen_mismatch.py on
+    asymmetric.json, spread 0.15,0.5; q31 drives); and over the bus (pm3r-hil commission in
+    one User-mode Linux guest, or native vcan: every step on the same three drive processes,
+    the push to them running) on mismatch.json, when pm3r-drive and pm3r-plant are built."""
     if args.cl_sim is None or not Path(args.cl_sim).is_file():
         return {"measured": False, "reason": "closed_loop_sim is not built"}
     folder = out / "commission"
@@ -807,13 +809,16 @@ def commissioning(out: Path, args: argparse.Namespace) -> dict[str, Any]:
     gen += [str(PARAMS / "asymmetric.json"), "--spread", "0.15,0.5", "--out", str(other)]
     run(gen, timeout=60)
     rows = []
-    for nominal, plant, variant in (
-        (DEFAULT_MACHINE, MISMATCH, "f32"),
-        (PARAMS / "asymmetric.json", other, "q31"),
-    ):
-        case = folder / plant.stem
+    cases = [
+        (DEFAULT_MACHINE, MISMATCH, "f32", ["--sim", str(args.cl_sim)]),
+        (PARAMS / "asymmetric.json", other, "q31", ["--sim", str(args.cl_sim)]),
+    ]
+    if args.drive is not None and args.drive.is_file() and args.plant is not None:
+        cases.append((DEFAULT_MACHINE, MISMATCH, "f32", ["--bus", str(args.hil_bus)]))
+    for nominal, plant, variant, loop in cases:
+        case = folder / f"{plant.stem}-{'sim' if '--sim' in loop else 'bus'}"
         cmd = [sys.executable, "-m", "pm3r_hil", "commission", "--params", str(nominal)]
-        cmd += ["--plant-params", str(plant), "--out", str(case), "--sim", str(args.cl_sim)]
+        cmd += ["--plant-params", str(plant), "--out", str(case), *loop]
         cmd += ["--duration", repr(float(args.cl_duration)), "--rate", repr(args.hil_rate)]
         cmd += ["--cycle-rate", repr(args.cl_cycle_rate), "--variant", variant]
         t0 = time.monotonic()
@@ -827,6 +832,7 @@ def commissioning(out: Path, args: argparse.Namespace) -> dict[str, Any]:
                 "drives": nominal.name,
                 "plant": plant.name,
                 "variant": variant,
+                "loop": rep["loop"],
                 "trajectory": rep["trajectory"],
                 "before": rep["before"]["ff_ratio"],
                 "after": rep["after"]["ff_ratio"],

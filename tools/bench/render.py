@@ -805,22 +805,25 @@ def _commissioning(c: Mapping[str, Any]) -> list[str]:
     lines = [
         "FF ratio = RMS following error with the feedforward off over with it on, per axis, "
         "whole run from rest, before and after identification (tests/bench/closed_loop_sim, "
-        f"10 kHz cycle, 1 kHz setpoints); goal after >= {c['goal']:g} on every axis.",
+        "or the bus: the pushed drives measured without a restart; 10 kHz cycle, 1 kHz "
+        f"setpoints); goal after >= {c['goal']:g} on every axis.",
         "",
     ]
     rows = [
         [
             f"{r['drives']} ({r['variant']})",
             r["plant"],
+            r.get("loop", "closed_loop_sim"),
             ", ".join(f"{x:.1f}" for x in r["before"]),
             ", ".join(f"{x:.0f}" for x in r["after"]),
             verdict(r["met"]),
         ]
         for r in c["cases"]
     ]
-    lines += table(["drives", "plant", "before", "after", "goal"], rows)
+    lines += table(["drives", "plant", "loop", "before", "after", "goal"], rows)
     lines.append("")
-    lines.append(f"Push: {c['cases'][0]['push'] if c['cases'] else '-'}.")
+    pushes = dict.fromkeys((r.get("loop", "closed_loop_sim"), r["push"]) for r in c["cases"])
+    lines += [f"Push ({loop}): {push}." for loop, push in pushes]
     return lines
 
 

@@ -510,10 +510,11 @@ int main(int argc, char **argv)
         machine = entry->machine;
     }
     if (store_path != NULL) {
-        /* A stored set replaces the machine above; a corrupt one is reported and the drive
-         * keeps that machine (a push writes a good set over it). */
+        /* A stored set replaces the machine above and the servo gains of the command line
+         * (both are the set); a corrupt one is reported and the drive keeps those (a push
+         * writes a good set over it). */
         uint32_t id = 0u;
-        const int loaded = pm3r_linux_store_load(store_path, &machine, &id, err, sizeof err);
+        const int loaded = pm3r_linux_store_load(store_path, &machine, &config, &id, err, sizeof err);
         if (loaded < 0) {
             fprintf(stderr, "pm3r-drive: --param-store %s; keeping the machine of %s\n", err,
                     params_path != NULL ? params_path : entry->source);
@@ -591,9 +592,12 @@ int main(int argc, char **argv)
                                                             : run_realtime(&drive, &can);
     print_counters(&drive);
     if (config.closed_loop) {
-        fprintf(stderr, "pm3r-drive: plant bus: %llu encoder frames, %llu timeouts, %llu torques, %llu errors\n",
+        fprintf(stderr,
+                "pm3r-drive: plant bus: %llu encoder frames, %llu timeouts, %llu torques, %llu errors, "
+                "%llu plant restarts\n",
                 (unsigned long long)can.encoder_frames, (unsigned long long)can.encoder_timeouts,
-                (unsigned long long)can.torque_writes, (unsigned long long)can.plant_errors);
+                (unsigned long long)can.torque_writes, (unsigned long long)can.plant_errors,
+                (unsigned long long)can.plant_restarts);
         fprintf(stderr, "pm3r-drive: encoder held %u cycles on a predicted count (longest run %u, allowed %u)\n",
                 (unsigned)drive.encoder_held, (unsigned)drive.held_longest,
                 (unsigned)drive.config.encoder_hold_cycles);
