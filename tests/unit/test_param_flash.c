@@ -80,8 +80,8 @@ static uint32_t boot(pm3r_param_flash *s, set *x)
     static fake_port fp;
     pm3r_port port;
     fake_port_init(&fp, &port);
-    port.param_store = pm3r_param_flash_store;
-    port.param_context = s;
+    port.store.write = pm3r_param_flash_store;
+    port.store.context = s;
     assert_int_equal(pm3r_drive_init(&d, &x->g, &x->m, &port), PM3R_DRIVE_OK);
     assert_int_equal(d.param.id, id_of(x));
     assert_true(d.config.kp == x->g.kp);
@@ -207,8 +207,8 @@ static void test_pushed_set_survives_a_reboot(void **state)
     static pm3r_drive d;
     static fake_port fp;
     assert_int_equal(fake_drive_init(&d, &fp, 1u, PM3R_DRIVE_Q31, PM3R_DRIVE_LOCKSTEP), 0);
-    d.port.param_store = pm3r_param_flash_store;
-    d.port.param_context = &s;
+    d.port.store.write = pm3r_param_flash_store;
+    d.port.store.context = &s;
     const set next = make("asymmetric", 40.0);
     const uint32_t id = id_of(&next);
     struct pm3r_can_param_request_1_t q;
