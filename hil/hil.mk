@@ -78,7 +78,7 @@ test-hil: lint-python $(HIL_DEPS)
 
 TEST_TARGETS += test-python test-hil
 
-# The fault scenarios (pm3r_hil.fault_run): a relay between the bridge's vcan0 and the drives'
+# The fault scenarios (pm3r_hil.faults.scenarios): a relay between the bridge's vcan0 and the drives'
 # vcan2 drops, duplicates, swaps, delays and alters frames; every scenario in one guest boot (or
 # none on native vcan), the table on stdout and $(FAULTS_OUT)/report.json. The fast subset runs
 # in the HIL suite (tests/hil/test_faults.py).
@@ -88,4 +88,4 @@ faults: $(HIL_DEPS)
 	@rm -rf $(FAULTS_OUT) && mkdir -p $(FAULTS_OUT)
 	$(HIL_ENV) $(PY) -m pm3r_hil vm --native-if-possible --channel vcan0 --channel vcan2 \
 	  --rwdir $(FAULTS_OUT) --timeout 900 -- \
-	  $(CURDIR)/$(PY) -m pm3r_hil.fault_run --out $(CURDIR)/$(FAULTS_OUT) --drive $(CURDIR)/$(DRIVE_BIN)
+	  $(CURDIR)/$(PY) -m pm3r_hil.faults.scenarios --out $(CURDIR)/$(FAULTS_OUT) --drive $(CURDIR)/$(DRIVE_BIN)

@@ -17,7 +17,7 @@ number of the INI that is the machine's comes from the machine file or from a ru
 - following error: the feedback is the measured angle of the setpoint sent lead + T earlier,
   answered about one period later, so at full speed the error is about v (lead + 2 T); FERROR
   is 1.5 times v (lead + 3 T), MIN_FERROR that at 1/20 of full speed;
-- the drives' lead and watchdog from the servo period by pm3r_hil.realtime (the bridge's rule).
+- the drives' lead and watchdog from the servo period by pm3r_hil.run.realtime (the bridge's rule).
 """
 
 from __future__ import annotations
@@ -30,8 +30,8 @@ import sys
 from pathlib import Path
 
 from pm3r_hil.errors import Pm3rHilError
-from pm3r_hil.realtime import CYCLE_US_NATIVE, RealtimeTiming, realtime_timing
-from pm3r_hil.reference import Reference, ReferenceModelError, Setpoint
+from pm3r_hil.model.reference import Reference, ReferenceModelError, Setpoint
+from pm3r_hil.run.realtime import CYCLE_US_NATIVE, RealtimeTiming, realtime_timing
 
 HERE = Path(__file__).resolve().parent
 TOP = HERE.parent

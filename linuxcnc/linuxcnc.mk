@@ -83,7 +83,7 @@ linuxcnc: $(CNC_MOD) $(DRIVE_BIN) $(PLANT_BIN) $(BUILD)/.deps-venv $(BUILD)/.dep
 	rm -rf $(CNC_RUN)
 	$(VENV)/bin/pm3r-hil vm --rwdir $(CNC_RUN) -- $(CURDIR)/$(PY) linuxcnc/run.py --out $(CURDIR)/$(CNC_RUN) \
 	  --machine $(CURDIR)/$(CNC_MACHINE) $(if $(GCODE),--gcode $(abspath $(GCODE)))
-	$(PY) -m pm3r_hil.cnc_check --log $(CNC_RUN)/bus.log --params $(CNC_MACHINE) --json $(CNC_RUN)/check.json
+	$(PY) -m pm3r_hil.check.cnc --log $(CNC_RUN)/bus.log --params $(CNC_MACHINE) --json $(CNC_RUN)/check.json
 
 # tests/unit/test_cnc.c builds the component's logic into itself.
 $(UT_DIR)/plain/test_cnc $(UT_DIR)/san/test_cnc $(UT_DIR)/clang/test_cnc: linuxcnc/pm3r_cnc.c linuxcnc/pm3r_cnc.h
@@ -99,5 +99,5 @@ test-linuxcnc: $(CNC_MOD) $(DRIVE_BIN) $(PLANT_BIN) $(BUILD)/.deps-venv $(BUILD)
 	  $(CURDIR)/$(PY) linuxcnc/run.py --out $(CURDIR)/$(CNC_DIR)/test/program && \
 	  $(CURDIR)/$(PY) linuxcnc/run.py --out $(CURDIR)/$(CNC_DIR)/test/estop --estop-after 4 && \
 	  $(CURDIR)/$(PY) linuxcnc/run.py --out $(CURDIR)/$(CNC_DIR)/test/jam --closed-loop --jam 2@4'
-	$(PY) -m pm3r_hil.cnc_check --log $(CNC_DIR)/test/program/bus.log --params $(CNC_MACHINE)
+	$(PY) -m pm3r_hil.check.cnc --log $(CNC_DIR)/test/program/bus.log --params $(CNC_MACHINE)
 	$(PY) linuxcnc/run.py --judge $(CNC_DIR)/test/estop $(CNC_DIR)/test/jam

@@ -45,9 +45,9 @@ RTAPI_MP_STRING(profile, "full (Setpoint, Status/Servo) or compact (SetpointComp
 static int period_us = 1000;
 RTAPI_MP_INT(period_us, "the servo period (us): [EMCMOT]SERVO_PERIOD / 1000");
 static int lead_ms = 4;
-RTAPI_MP_INT(lead_ms, "the drives' lead (ms), from the servo period (pm3r_hil.realtime)");
+RTAPI_MP_INT(lead_ms, "the drives' lead (ms), from the servo period (pm3r_hil.run.realtime)");
 static int watchdog_ms = 5;
-RTAPI_MP_INT(watchdog_ms, "the drives' watchdog (ms), from the servo period (pm3r_hil.realtime)");
+RTAPI_MP_INT(watchdog_ms, "the drives' watchdog (ms), from the servo period (pm3r_hil.run.realtime)");
 
 static pm3r_hal_out hal_out;
 static int told;

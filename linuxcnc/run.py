@@ -23,7 +23,8 @@ TOP = HERE.parent
 sys.path.insert(0, str(HERE))
 
 import gen_config  # noqa: E402
-from pm3r_hil.realtime import CYCLE_US_VM  # noqa: E402
+
+from pm3r_hil.run.realtime import CYCLE_US_VM  # noqa: E402
 
 DRIVE = TOP / "build/drive/pm3r-drive"
 PLANT = TOP / "build/host/pm3r-plant"
@@ -31,7 +32,7 @@ DRIVES_BUS = "vcan0"
 PLANT_BUS = "vcan1"
 # The guest's timing: the drives' control cycle is the bridge's (CYCLE_US_VM); LinuxCNC runs at
 # 50 Hz with 200 ms of lateness allowed (lead 220 ms, watchdog 240 ms, group stop after 11
-# periods, by pm3r_hil.realtime's rule). At 1 kHz with the bridge's JITTER_MS_VM (20 ms; lead
+# periods, by pm3r_hil.run.realtime's rule). At 1 kHz with the bridge's JITTER_MS_VM (20 ms; lead
 # 24 ms, group stop after 21 periods) the drives stopped each other on PEER within 60 ms of the
 # stream in the UML guest on this shared machine: its processes stall longer than that
 # (docs/linuxcnc.md, "Measured here"). Drives, plant and candump run under SCHED_FIFO 80 in the
@@ -74,18 +75,24 @@ def judge(dirs: list[str]) -> int:
         whats = [e["what"] for e in cnc["events"]]
         if "estop" in res:
             e = res["estop"]
-            ok = (e["servo_periods"] is not None and e["servo_periods"] <= 3.0
-                  and e["setpoints_after_press"] <= 1)
-            print(f"{d}: E-stop: drives stopped {e['drives_stopped_ms']} ms "
-                  f"({e['servo_periods']} servo periods) after the press, "
-                  f"{e['setpoints_after_press']} setpoints after it: {'PASS' if ok else 'FAIL'}")
+            ok = (
+                e["servo_periods"] is not None
+                and e["servo_periods"] <= 3.0
+                and e["setpoints_after_press"] <= 1
+            )
+            print(
+                f"{d}: E-stop: drives stopped {e['drives_stopped_ms']} ms "
+                f"({e['servo_periods']} servo periods) after the press, "
+                f"{e['setpoints_after_press']} setpoints after it: {'PASS' if ok else 'FAIL'}"
+            )
         else:
             amp = "amp fault" in whats or any(
                 "amplifier fault" in e["text"] for e in cnc.get("errors", [])
             )
             ok = res["outcome"] == "stopped" and amp
-            print(f"{d}: fault: outcome {res['outcome']}, events {whats}: "
-                  f"{'PASS' if ok else 'FAIL'}")
+            print(
+                f"{d}: fault: outcome {res['outcome']}, events {whats}: {'PASS' if ok else 'FAIL'}"
+            )
         bad += not ok
     return 1 if bad else 0
 
@@ -258,8 +265,8 @@ def bus_figures(log: Path, res: dict[str, object], period_us: int) -> dict[str, 
     """From the drives' bus: setpoints sent, the largest following error per drive (closed
     loop, Servo_N), and after an E-stop the time from the press to the last drive's IDLE
     heartbeat (ms and servo periods) with the setpoints sent after it."""
-    from pm3r_hil.canlog import read_candump
-    from pm3r_hil.protocol import (
+    from pm3r_hil.can.candump import read_candump
+    from pm3r_hil.can.protocol import (
         DriveState,
         Heartbeat,
         HostFrame,

@@ -152,9 +152,9 @@ def write_servo_log() -> ServoLogWriter:
     whole trajectory (n: its first n + 1 samples), into folder/servo.csv."""
     import numpy as np  # noqa: PLC0415  (only the suites that write logs need it)
 
-    from pm3r_hil.exchange import SERVO_CSV_HEADER  # noqa: PLC0415
-    from pm3r_hil.params_layout import ParamsStruct  # noqa: PLC0415
-    from pm3r_hil.reference import Reference, Trajectory  # noqa: PLC0415
+    from pm3r_hil.model.params_layout import ParamsStruct  # noqa: PLC0415
+    from pm3r_hil.model.reference import Reference, Trajectory  # noqa: PLC0415
+    from pm3r_hil.run.exchange import SERVO_CSV_HEADER  # noqa: PLC0415
 
     rate, cpr = 1000.0, 2**20  # Hz, setpoints; counts per motor turn (the plant's default)
 

@@ -31,8 +31,8 @@ $(UT_DIR)/san/%: tests/unit/%.c $(UT_SAN_SUPPORT_OBJ) $(wildcard tests/support/*
 	$(CC) $(UT_CFLAGS) -O1 $(SANITIZE) $< $(UT_SAN_SUPPORT_OBJ) $(APP_HOST_LIB_SAN) $(FW_HOST_LIB_SAN) $(UT_LIBS) -o $@
 
 # tests/support/vectors.c's tolerances, from the one table of tolerances and goals (the bridge and
-# the bench read it through pm3r_hil.goals).
-$(GOALS_HDR): $(GOALS_TABLE) tools/gen_goals.py hil/src/pm3r_hil/goals.py $(BUILD)/.deps-venv
+# the bench read it through pm3r_hil.check.goals).
+$(GOALS_HDR): $(GOALS_TABLE) tools/gen_goals.py hil/src/pm3r_hil/check/goals.py $(BUILD)/.deps-venv
 	$(PY) tools/gen_goals.py --out $@
 # The QEMU test links tests/support/*.c too (firmware/firmware.mk).
 $(QEMU_TEST): $(GOALS_HDR)

@@ -40,7 +40,7 @@ REQUEST_STATUS is on demand, not part of the stream.
 What the compact profile's resolutions cost against the ideal trajectory (`quantisation_cost`,
 with the reference library): every built-in trajectory sampled at GOAL_RATE_HZ, the reference at
 each ideal setpoint against the reference at the setpoint as the drives decode it from its
-SetpointCompact frame (pm3r_hil.planning.compact_stream), the largest |difference| of q, qd,
+SetpointCompact frame (pm3r_hil.run.planning.compact_stream), the largest |difference| of q, qd,
 qdd and tau over the samples and motors, each as a share of that quantity's peak over the
 trajectory (q: of its peak travel from the first sample), on each machine given. A trajectory
 stops at its first setpoint the frame cannot carry or the guard refuses.
@@ -59,7 +59,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Final
 
-from pm3r_hil.protocol import Protocol, default_dbc_path
+from pm3r_hil.can.protocol import Protocol, default_dbc_path
 
 DEFAULT_DBC: Final = default_dbc_path()
 NOMINAL_BPS: Final = 1_000_000.0  # arbitration phase, bit/s
@@ -319,9 +319,9 @@ def quantisation_cost(
     (see the module docstring), and the worst over the trajectories."""
     import numpy as np  # noqa: PLC0415 (only this part needs numpy and the reference)
 
-    from pm3r_hil.planning import compact_stream  # noqa: PLC0415
-    from pm3r_hil.protocol import ProtocolError  # noqa: PLC0415
-    from pm3r_hil.reference import Reference, Setpoint  # noqa: PLC0415
+    from pm3r_hil.can.protocol import ProtocolError  # noqa: PLC0415
+    from pm3r_hil.model.reference import Reference, Setpoint  # noqa: PLC0415
+    from pm3r_hil.run.planning import compact_stream  # noqa: PLC0415
 
     protocol = Protocol(dbc)
     ref = Reference(library)

@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """Writes the C header of the tolerances and goals from their one table
-(hil/src/pm3r_hil/data/goals.toml, read through pm3r_hil.goals):
+(hil/src/pm3r_hil/data/goals.toml, read through pm3r_hil.check.goals):
 
     python tools/gen_goals.py --out build/gen/pm3r_goals.h
 
@@ -17,7 +17,7 @@ import sys
 from dataclasses import asdict
 from pathlib import Path
 
-from pm3r_hil.goals import TABLE_NAME, read_table, table_text
+from pm3r_hil.check.goals import TABLE_NAME, read_table, table_text
 
 
 def header(text: str) -> str:

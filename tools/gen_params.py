@@ -4,7 +4,7 @@
 host/include/pm3r_params.h, the reference's parameter structs, the parser's table and the API
 of the parameter library (libpm3r_params); firmware/include/pm3r/pm3r_machine.h, the drive's
 machine in SI doubles and the X-macro lists its conversions to the cores' parameters run over;
-hil/src/pm3r_hil/params_layout.py, the ctypes mirror of pm3r_ref_params.
+hil/src/pm3r_hil/model/params_layout.py, the ctypes mirror of pm3r_ref_params.
 `python3 tools/gen_params.py --check` writes nothing and exits 1 naming each file that differs
 (the drift test, tests/python/test_params_regen.py).
 """
@@ -380,9 +380,9 @@ ENTRIES: Final[tuple[tuple[str, str, str], ...]] = (
 OUTPUTS = {
     "host/include/pm3r_params.h": params_h,
     "firmware/include/pm3r/pm3r_machine.h": machine_h,
-    "hil/src/pm3r_hil/params_layout.py": layout_py,
+    "hil/src/pm3r_hil/model/params_layout.py": layout_py,
     "firmware/include/pm3r/pm3r_param_table.h": param_table_h,
-    "hil/src/pm3r_hil/param_table.py": param_table_py,
+    "hil/src/pm3r_hil/params/table.py": param_table_py,
 }
 
 

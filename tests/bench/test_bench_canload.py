@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from pm3r_hil.protocol import Protocol
+from pm3r_hil.can.protocol import Protocol
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tools"))
 

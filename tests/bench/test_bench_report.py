@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from pm3r_hil.report import percentile
+from pm3r_hil.check.report import percentile
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tools"))
 
@@ -60,7 +60,7 @@ def test_latency_from_a_hand_made_log(tmp_path: Path) -> None:
 
 
 def test_one_percentile_rule() -> None:
-    """The bridge's reports' rule (pm3r_hil.report.percentile), which the bench uses too: the
+    """The bridge's reports' rule (pm3r_hil.check.report.percentile), which the bench uses too: the
     sorted value at index round(p / 100 x (n - 1)), halves to the even index."""
     values = [float(v) for v in range(100, 0, -1)]  # sorted: 1..100, index i holds i + 1
     assert percentile(values, 50) == 51.0  # round(49.5) = 50 (even)

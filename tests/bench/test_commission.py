@@ -16,8 +16,8 @@ from pathlib import Path
 
 import pytest
 
-from pm3r_hil.goals import CLOSED_LOOP
-from pm3r_hil.params_bus import machine_set, set_id
+from pm3r_hil.check.goals import CLOSED_LOOP
+from pm3r_hil.params.service import machine_set, set_id
 
 TOP = Path(__file__).resolve().parents[2]
 SIM = Path(os.environ.get("PM3R_CL_SIM", TOP / "build" / "tests" / "bench" / "closed_loop_sim"))

@@ -20,33 +20,22 @@ from pathlib import Path
 import can
 import pytest
 
-from pm3r_hil.bus import channel_is_can, channel_is_up, in_vm
-from pm3r_hil.checker import Verdict, check, format_table
-from pm3r_hil.exchange import exchange
-from pm3r_hil.planning import SetpointsEvaluator, expected_at, make_plan
-from pm3r_hil.protocol import Command, Fault, Heartbeat, Protocol, Status, Variant
-from pm3r_hil.realtime import in_uml_guest
-from pm3r_hil.reference import (
+from pm3r_hil.can.protocol import Command, Fault, Heartbeat, Protocol, Status, Variant
+from pm3r_hil.check.checker import Verdict, check, format_table
+from pm3r_hil.cli.run import ClosedLoopAnalysis, Prepared, analyse_closed_loop
+from pm3r_hil.model.reference import (
     Expected,
     ParamsStruct,
     Reference,
     Setpoint,
     default_library_path,
 )
-from pm3r_hil.run_cli import ClosedLoopAnalysis, Prepared, analyse_closed_loop
-from pm3r_hil.runner import (
-    DriveLaunch,
-    DriveProcesses,
-    Link,
-    NodeRecord,
-    Plan,
-    RunConfig,
-    RunRecord,
-    Timing,
-    collect_frames,
-    command_all,
-    open_session,
-)
+from pm3r_hil.run.exchange import exchange
+from pm3r_hil.run.planning import SetpointsEvaluator, expected_at, make_plan
+from pm3r_hil.run.realtime import in_uml_guest
+from pm3r_hil.run.records import DriveLaunch, NodeRecord, Plan, RunConfig, RunRecord, Timing
+from pm3r_hil.run.runner import DriveProcesses, Link, collect_frames, command_all, open_session
+from pm3r_hil.testbed.guest import channel_is_can, channel_is_up, in_vm
 
 CHANNEL = os.environ.get("PM3R_HIL_CHANNEL", "vcan0")
 TOP = Path(__file__).resolve().parents[2]

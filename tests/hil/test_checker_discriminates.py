@@ -14,7 +14,7 @@ from pathlib import Path
 
 from conftest import PARAMS, Hil
 
-from pm3r_hil.protocol import Variant
+from pm3r_hil.can.protocol import Variant
 
 
 def test_drives_for_another_machine_fail_on_torque_only(hil: Hil, tmp_path: Path) -> None:

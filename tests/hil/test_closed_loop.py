@@ -30,11 +30,11 @@ import numpy as np
 import pytest
 from conftest import PARAMS, TOP, Hil, Run
 
-from pm3r_hil.bus import PLANT_CHANNEL
-from pm3r_hil.closed_loop import read_plant_log
-from pm3r_hil.goals import CLOSED_LOOP
-from pm3r_hil.protocol import DriveState, FaultCode, Variant
-from pm3r_hil.runner import ClosedLoop, from_rest
+from pm3r_hil.can.protocol import DriveState, FaultCode, Variant
+from pm3r_hil.check.closed_loop import read_plant_log
+from pm3r_hil.check.goals import CLOSED_LOOP
+from pm3r_hil.run.records import ClosedLoop, from_rest
+from pm3r_hil.testbed.guest import PLANT_CHANNEL
 
 MISMATCH = TOP / "host" / "params" / "mismatch.json"
 ASYMMETRIC = TOP / "host" / "params" / "asymmetric.json"

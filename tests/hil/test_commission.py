@@ -24,9 +24,9 @@ from conftest import PARAMS, Hil
 from test_closed_loop import CYCLE_RATE
 from test_params import Drives, _stop
 
-from pm3r_hil.goals import CLOSED_LOOP
-from pm3r_hil.params_bus import machine_set, set_id
-from pm3r_hil.protocol import NODES, Command
+from pm3r_hil.can.protocol import NODES, Command
+from pm3r_hil.check.goals import CLOSED_LOOP
+from pm3r_hil.params.service import machine_set, set_id
 
 PLANT = PARAMS.with_name("mismatch.json")
 GOAL = 1.0 / CLOSED_LOOP.ratio_identified  # 50: FF off / FF on, every axis

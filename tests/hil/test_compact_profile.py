@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 from conftest import Hil
 
-from pm3r_hil.protocol import Profile, Variant
+from pm3r_hil.can.protocol import Profile, Variant
 
 RATE = 2500.0  # setpoints per second: the rate the profile is for
 DURATION = 0.02  # s of coning: 51 setpoints (one VM boot runs the suite: keep it short)

@@ -1,7 +1,7 @@
 """The fault injector's fast subset over vcan (the whole set is `make faults`): the relay of
-pm3r_hil.faults between the bridge's interface and a second one the drives sit on, and the
+pm3r_hil.faults.injector between the bridge's interface and a second one the drives sit on, and the
 real drives in lockstep. Each scenario's expected outcome is written in
-pm3r_hil.fault_run.SCENARIOS and docs/safety.md; here every check of it must hold.
+pm3r_hil.faults.scenarios.SCENARIOS and docs/safety.md; here every check of it must hold.
 
 The drives' interface (vcan2) is created here when missing: the VM of make test-hil runs as
 root; on a native bus without it, create it first (ip link add dev vcan2 type vcan, mtu 72).
@@ -14,8 +14,8 @@ from pathlib import Path
 import pytest
 from conftest import Hil
 
-from pm3r_hil.bus import provision_native
-from pm3r_hil.fault_run import SCENARIOS, Context, Scenario, run_scenario
+from pm3r_hil.faults.scenarios import SCENARIOS, Context, Scenario, run_scenario
+from pm3r_hil.testbed.guest import provision_native
 
 DRIVE_CHANNEL = "vcan2"
 FAST = [s for s in SCENARIOS if s.fast]

@@ -15,8 +15,8 @@ from pathlib import Path
 import can
 from conftest import Hil, setpoint_of
 
-from pm3r_hil.checker import TOLERANCES
-from pm3r_hil.protocol import DriveState, Variant
+from pm3r_hil.can.protocol import DriveState, Variant
+from pm3r_hil.check.checker import TOLERANCES
 
 
 def test_bad_length_and_out_of_range_setpoints_are_rejected(hil: Hil, tmp_path: Path) -> None:

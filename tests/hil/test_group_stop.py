@@ -24,9 +24,10 @@ from pathlib import Path
 import can
 from conftest import SKIP_REALTIME_IN_GUEST, Hil, Session
 
-from pm3r_hil.planning import make_plan
-from pm3r_hil.protocol import DriveState, Fault, FaultCode, Status, Variant
-from pm3r_hil.runner import DriveLaunch, DriveProcesses, NodeRecord, execute, store_frame
+from pm3r_hil.can.protocol import DriveState, Fault, FaultCode, Status, Variant
+from pm3r_hil.run.planning import make_plan
+from pm3r_hil.run.records import DriveLaunch, NodeRecord
+from pm3r_hil.run.runner import DriveProcesses, execute, store_frame
 
 LIVE = (1, 2)
 KILLED = 3
@@ -159,7 +160,7 @@ def test_a_killed_drive_stops_the_other_two_at_1khz_in_real_time(hil: Hil, tmp_p
     """`pm3r-hil run --realtime --rate 1000`'s stream (canplayer, recorded by candump) with
     drive 3 killed half a second in: drives 1 and 2 fault PEER naming it, on their own clocks
     past the group stop's periods after its last status (the bridge sets them to cover the
-    host's allowed lateness J, pm3r_hil.realtime: (J + T) / T periods, 21 in the guest, 4
+    host's allowed lateness J, pm3r_hil.run.realtime: (J + T) / T periods, 21 in the guest, 4
     natively), and within 3 T + J plus the stream's measured lateness and a control cycle."""
     cfg = hil.config("coning", Variant.F32, 1000.0, 2.0, timing="realtime")
     plan, _ = make_plan(hil.ref, hil.params, hil.protocol, cfg)

@@ -30,7 +30,7 @@ import pytest
 from conftest import PARAMS, TOP, Hil
 from test_closed_loop import CYCLE_RATE
 
-from pm3r_hil import ident
+from pm3r_hil.ident import identify
 
 TRUE = TOP / "host" / "params" / "ident_true.json"
 PERIOD_S = 2.0  # s, the excitation's period
@@ -79,7 +79,7 @@ def test_identification_on_a_mismatched_plant(
     out = tmp_path_factory.mktemp("ident")
     machine, report_path = out / "identified.json", out / "report.json"
     started = time.monotonic()
-    status = ident.main(
+    status = identify.main(
         [
             "--params",
             str(PARAMS),
@@ -113,10 +113,10 @@ def test_identification_on_a_mismatched_plant(
     identified = hil.ref.load_params(machine)
     errors = {}
     for name in ("coning", "random_sines"):
-        states = ident.trajectory_states(hil.ref, name)[::4]
+        states = identify.trajectory_states(hil.ref, name)[::4]
         errors[name] = (
-            ident.prediction_error(hil.ref, truth, identified, states),
-            ident.prediction_error(hil.ref, truth, nominal, states),
+            identify.prediction_error(hil.ref, truth, identified, states),
+            identify.prediction_error(hil.ref, truth, nominal, states),
         )
     fe_id = _following_error(machine)
     fe_true = _following_error(TRUE)

@@ -13,7 +13,7 @@ from pathlib import Path
 
 from conftest import CHANNEL, _drive_program
 
-from pm3r_hil.reference import default_library_path
+from pm3r_hil.model.reference import default_library_path
 
 
 def test_installed_pm3r_hil_runs_on_the_bus(

@@ -1,7 +1,7 @@
 """Lockstep is deterministic: the same input twice gives byte-identical canonical logs.
 
 The drives run with --no-timing (compute_ns 0, the one field that measures the machine); the
-canonical log's order and time stamps are functions of the exchange (pm3r_hil.runner.Link).
+canonical log's order and time stamps are functions of the exchange (pm3r_hil.run.runner.Link).
 """
 
 from __future__ import annotations
@@ -10,9 +10,9 @@ from pathlib import Path
 
 from conftest import Hil
 
-from pm3r_hil.canlog import read_candump
-from pm3r_hil.exchange import write_logs
-from pm3r_hil.protocol import Variant
+from pm3r_hil.can.candump import read_candump
+from pm3r_hil.can.protocol import Variant
+from pm3r_hil.run.exchange import write_logs
 
 
 def test_two_lockstep_runs_give_identical_logs(hil: Hil, tmp_path: Path) -> None:

@@ -1,5 +1,5 @@
 """The parameter service (docs/params.md) with the real drives: three pm3r-drive processes on the
-bus, each with its own --param-store file, pushed to with pm3r_hil.params_bus as
+bus, each with its own --param-store file, pushed to with pm3r_hil.params.service as
 `pm3r-hil params push` does.
 
 Expected values: a set's ID is zlib.crc32 of its scalars, the machine's and the servo gains'
@@ -20,18 +20,18 @@ import can
 import pytest
 from conftest import PARAMS, Hil
 
-from pm3r_hil import ident
-from pm3r_hil.cli import main
-from pm3r_hil.param_table import MACHINE_COUNT
-from pm3r_hil.params_bus import (
+from pm3r_hil.can.protocol import NODES, Command, DriveState, Fault, FaultCode, Heartbeat
+from pm3r_hil.cli.main import main
+from pm3r_hil.cli.params import EXIT_DIFFERS
+from pm3r_hil.ident import identify
+from pm3r_hil.params.service import (
     SEGMENTS,
     ParamClient,
     ParamsError,
     machine_set,
     set_id,
 )
-from pm3r_hil.params_cli import EXIT_DIFFERS
-from pm3r_hil.protocol import NODES, Command, DriveState, Fault, FaultCode, Heartbeat
+from pm3r_hil.params.table import MACHINE_COUNT
 
 OTHER = PARAMS.with_name("asymmetric.json")
 
@@ -249,14 +249,14 @@ def test_ident_push(hil: Hil, tmp_path: Path, write_servo_log: Callable[..., Non
     argv = ["fit", "--params", str(PARAMS), "--log", str(log_dir), "--out", str(out)]
     argv += ["--report", str(report), "--push", "--channel", hil.channel, "--quiet"]
     with drives(hil, tmp_path) as d:
-        assert ident.main(argv) == 0
+        assert identify.main(argv) == 0
         ident_id = set_id(machine_set(out))
         assert d.ids() == dict.fromkeys(NODES, ident_id)
         assert json.loads(report.read_text(encoding="utf-8"))["pushed_id"] == f"0x{ident_id:08x}"
         # Enabled drives refuse it: pm3r-ident says so and fails.
         for n in NODES:
             d.command(n, Command.ENABLE)
-        assert ident.main(argv) == ident.EXIT_REFUSED
+        assert identify.main(argv) == identify.EXIT_REFUSED
 
 
 def test_a_drive_that_cannot_store_is_named_and_the_mismatch_reported(

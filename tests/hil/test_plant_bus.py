@@ -30,7 +30,7 @@ import can
 import cantools
 import pytest
 
-from pm3r_hil.bus import provision_native
+from pm3r_hil.testbed.guest import provision_native
 
 TOP = Path(__file__).resolve().parents[2]
 PLANT = Path(os.environ.get("PM3R_PLANT_CLI", str(TOP / "build" / "host" / "pm3r-plant")))

@@ -2,7 +2,7 @@
 watchdog from the rate, SET_MODE, the stream by canplayer on its schedule recorded by candump,
 check) through the three real drives, every check of the table passing, natively and in the
 guest alike. In the guest (User-mode Linux, one CPU for everything) the bridge gives the
-drives a 1 kHz control cycle and allows the host 20 ms of lateness (pm3r_hil.realtime; the
+drives a 1 kHz control cycle and allows the host 20 ms of lateness (pm3r_hil.run.realtime; the
 figures that chose them are in docs/protocol.md); natively 10 kHz and 3 ms.
 """
 
@@ -12,9 +12,9 @@ from pathlib import Path
 
 from conftest import SKIP_REALTIME_IN_GUEST, Hil
 
-from pm3r_hil.bus import in_vm
-from pm3r_hil.protocol import Variant
-from pm3r_hil.realtime import default_timing, in_uml_guest
+from pm3r_hil.can.protocol import Variant
+from pm3r_hil.run.realtime import default_timing, in_uml_guest
+from pm3r_hil.testbed.guest import in_vm
 
 RATE_HZ = 1000.0
 DURATION_S = 2.0

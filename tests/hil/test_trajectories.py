@@ -1,5 +1,5 @@
 """Every built-in trajectory through three real drives, both core variants, in lockstep:
-every drive within the firmware tolerances of pm3r_hil.checker (f32: q 1e-7 m, qd and qdd
+every drive within the firmware tolerances of pm3r_hil.check.checker (f32: q 1e-7 m, qd and qdd
 1e-5 of the peak, tau 1e-4 of the peak; q31: 5e-7 m, 1e-4, 1e-3), against the reference at
 the setpoint's time, and every other check of the run (no lost frame, fault, timeout, counter).
 
@@ -16,8 +16,8 @@ from pathlib import Path
 import pytest
 from conftest import Hil
 
-from pm3r_hil.checker import QUANTITIES
-from pm3r_hil.protocol import Variant
+from pm3r_hil.can.protocol import Variant
+from pm3r_hil.check.checker import QUANTITIES
 
 RATE = 250.0  # setpoints per second
 

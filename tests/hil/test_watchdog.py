@@ -13,8 +13,8 @@ from pathlib import Path
 
 from conftest import Hil
 
-from pm3r_hil.protocol import DriveState, FaultCode
-from pm3r_hil.reference import Setpoint
+from pm3r_hil.can.protocol import DriveState, FaultCode
+from pm3r_hil.model.reference import Setpoint
 
 WATCHDOG_MS = 500  # long enough that the VM's slow, loaded Python never starves the stream
 # Group stop's silence allowed as long as the watchdog (50 periods of the 100 Hz stream): the

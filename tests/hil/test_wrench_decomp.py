@@ -19,8 +19,8 @@ import numpy as np
 import pytest
 from conftest import Hil
 
-from pm3r_hil.checker import DECOMP_PARTS, QUANTITIES
-from pm3r_hil.protocol import Variant, Wrench
+from pm3r_hil.can.protocol import Variant, Wrench
+from pm3r_hil.check.checker import DECOMP_PARTS, QUANTITIES
 
 RATE = 250.0  # setpoints per second, as test_trajectories.py
 WRENCH = Wrench(force=(0.0, 0.0, -20.0), point=(0.05, 0.0, 0.0), moment=(0.0, 0.0, 0.5))

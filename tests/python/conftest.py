@@ -1,5 +1,6 @@
 """Fixtures: the analytic run of synthetic_run.py written as the reference CLI's files would be;
-the reference library (pm3r_hil.reference) and the default machine loaded by it, once a module."""
+the reference library (pm3r_hil.model.reference) and the default machine loaded by it, once a
+module."""
 
 from __future__ import annotations
 
@@ -15,8 +16,8 @@ from synthetic_run import (
     write_summary,
 )
 
-from pm3r_hil.params_layout import ParamsStruct
-from pm3r_hil.reference import Reference
+from pm3r_hil.model.params_layout import ParamsStruct
+from pm3r_hil.model.reference import Reference
 
 DEFAULT_MACHINE = Path(__file__).resolve().parents[2] / "host" / "params" / "default.json"
 

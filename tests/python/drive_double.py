@@ -1,4 +1,4 @@
-"""TEST DOUBLE of the drive, for the host-side tests of pm3r_hil.runner only. Not the drive.
+"""TEST DOUBLE of the drive, for the host-side tests of pm3r_hil.run.runner only. Not the drive.
 
 The real drive is firmware/src/app (the pm3r-drive program); the HIL suite (tests/hil) checks
 that one over real vcan. This stand-in speaks the DBC's protocol on python-can's in-process
@@ -19,7 +19,7 @@ uses it from the next setpoint on, takes SET_MODE in IDLE only, and with decomp_
 Decomp_N after every status in ENABLED, its parts the reference's tau_cause / tau_body. In the
 compact profile (SET_MODE profile COMPACT) it answers with Compact_N instead of Status_N, but
 with the full Status_N after a REQUEST_STATUS (ENABLED only); it takes SetpointCompact in
-either profile, as the Setpoint that pm3r_hil.protocol.CompactDecoder makes of it (the drive's
+either profile, as the Setpoint that pm3r_hil.can.protocol.CompactDecoder makes of it (the drive's
 rules: seq and time unwrapped, a time not after the newest refused, dddphi derived), restarted
 at each ENABLE. q_offset moves the Compact frame's theta_cmd by 2 pi / lead as much.
 
@@ -36,7 +36,7 @@ from dataclasses import dataclass, field
 
 import can
 
-from pm3r_hil.protocol import (
+from pm3r_hil.can.protocol import (
     AXES,
     Command,
     CommandResult,
@@ -47,7 +47,7 @@ from pm3r_hil.protocol import (
     Protocol,
     wrap_theta,
 )
-from pm3r_hil.reference import (
+from pm3r_hil.model.reference import (
     BODY_NAMES,
     CAUSE_NAMES,
     InputStruct,

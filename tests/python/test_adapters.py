@@ -12,9 +12,9 @@ from pathlib import Path
 import pytest
 from drive_double import DriveDouble
 
-from pm3r_hil.cli import main
-from pm3r_hil.protocol import Protocol
-from pm3r_hil.reference import ParamsStruct, Reference, default_library_path
+from pm3r_hil.can.protocol import Protocol
+from pm3r_hil.cli.main import main
+from pm3r_hil.model.reference import ParamsStruct, Reference, default_library_path
 
 LIB = default_library_path()
 pytestmark = pytest.mark.skipif(not LIB.is_file(), reason=f"{LIB} not built (run via make)")

@@ -1,4 +1,4 @@
-"""pm3r_hil.bus on the host: names, the guest's command, the message when there is no bus.
+"""pm3r_hil.testbed.guest on the host: names, the guest's command, the message when there is no bus.
 
 The guest itself boots in tests/python/test_guest.py, and the HIL suite (tests/hil, `make
 test-hil`) runs inside one.
@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from pm3r_hil.bus import (
+from pm3r_hil.testbed.guest import (
     GUEST_PRIVATE,
     IN_VM_ENV,
     UML_DIR_ENV,

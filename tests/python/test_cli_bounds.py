@@ -11,7 +11,6 @@ from pathlib import Path
 import cantools
 import pytest
 
-from pm3r_hil import ident
 from pm3r_hil.bounds import (
     COMMISSION_BOUNDS,
     COMPARE_BOUNDS,
@@ -23,9 +22,10 @@ from pm3r_hil.bounds import (
     Bound,
     check_setpoints,
 )
-from pm3r_hil.cli import _build_parser, main
-from pm3r_hil.planning import sample_times_us
-from pm3r_hil.runner import RunError
+from pm3r_hil.cli.main import _build_parser, main
+from pm3r_hil.ident import identify
+from pm3r_hil.run.planning import sample_times_us
+from pm3r_hil.run.records import RunError
 
 TOP = Path(__file__).resolve().parents[2]
 
@@ -60,7 +60,7 @@ PARSERS: Mapping[str, Sequence[argparse.ArgumentParser]] = {
     "compare": [_subparser("compare")],
     "commission": [_subparser("commission")],
     "vm": [_subparser("vm")],
-    "ident": [ident.build_parser(fit_only=False), ident.build_parser(fit_only=True)],
+    "ident": [identify.build_parser(fit_only=False), identify.build_parser(fit_only=True)],
 }
 TABLES: Mapping[str, Mapping[str, Bound]] = {
     "run": RUN_BOUNDS,
@@ -85,7 +85,7 @@ def _outside(b: Bound) -> list[str]:
 def _call(program: str, argv: list[str]) -> int:
     try:
         if program == "ident":
-            return ident.main(argv)
+            return identify.main(argv)
         return main([program, *argv])
     except SystemExit as exc:
         return int(exc.code or 0)

@@ -1,4 +1,4 @@
-"""The closed-loop figures (pm3r_hil.closed_loop), its checker rows, plots and the comparison
+"""The closed-loop figures (pm3r_hil.check.closed_loop), its checker rows, plots and the comparison
 table, on synthetic data: no CAN, no drive, no plant.
 
 Expected values are hand-derived (rotation angles of elementary rotations, RMS of a sine over
@@ -15,8 +15,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pm3r_hil.checker import _plant_row, _servo_row, plant_dynamics_row
-from pm3r_hil.closed_loop import (
+from pm3r_hil.can.protocol import DriveState, FaultCode, OutputMode, Protocol, Servo, Status
+from pm3r_hil.check.checker import _plant_row, _servo_row, plant_dynamics_row
+from pm3r_hil.check.closed_loop import (
     PLANT_DYNAMICS_REL,
     PLANT_LOG_HEADER,
     ClosedLoopResult,
@@ -35,14 +36,13 @@ from pm3r_hil.closed_loop import (
     read_plant_log,
     rotations,
 )
-from pm3r_hil.compare_cli import format_comparison
-from pm3r_hil.params_layout import ParamsStruct
-from pm3r_hil.plots import GainPoint, write_following_error_plot, write_gain_sweep_plot
-from pm3r_hil.protocol import DriveState, FaultCode, OutputMode, Protocol, Servo, Status
-from pm3r_hil.reference import Expected, Reference, Setpoint, default_library_path
-from pm3r_hil.results import FloatArray
-from pm3r_hil.run_cli import Prepared, analyse_closed_loop, closed_loop_config
-from pm3r_hil.runner import (
+from pm3r_hil.check.plots import GainPoint, write_following_error_plot, write_gain_sweep_plot
+from pm3r_hil.cli.compare import format_comparison
+from pm3r_hil.cli.run import Prepared, analyse_closed_loop, closed_loop_config
+from pm3r_hil.model.params_layout import ParamsStruct
+from pm3r_hil.model.reference import Expected, Reference, Setpoint, default_library_path
+from pm3r_hil.model.results import FloatArray
+from pm3r_hil.run.records import (
     ClosedLoop,
     NodeRecord,
     Plan,

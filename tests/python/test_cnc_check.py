@@ -1,4 +1,4 @@
-"""pm3r_hil.cnc_check on candump logs written here: statuses computed by the reference at each
+"""pm3r_hil.check.cnc on candump logs written here: statuses computed by the reference at each
 setpoint pass; one status off by 1e-6 m in q (ten times the f32 q tolerance) fails that drive's
 q row only; a status whose setpoint is not in the log is counted unmatched."""
 
@@ -9,10 +9,10 @@ from pathlib import Path
 
 import can
 
-from pm3r_hil.canlog import LoggedFrame, write_candump
-from pm3r_hil.cnc_check import check_log
-from pm3r_hil.protocol import Protocol
-from pm3r_hil.reference import Reference, Setpoint
+from pm3r_hil.can.candump import LoggedFrame, write_candump
+from pm3r_hil.can.protocol import Protocol
+from pm3r_hil.check.cnc import check_log
+from pm3r_hil.model.reference import Reference, Setpoint
 
 TOP = Path(__file__).resolve().parents[2]
 

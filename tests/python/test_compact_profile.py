@@ -15,9 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pm3r_hil.checker import THETA_WRAP, TOLERANCES, compact_allowance
-from pm3r_hil.planning import make_plan
-from pm3r_hil.protocol import (
+from pm3r_hil.can.protocol import (
     CompactDecoder,
     DecodedSetpoint,
     Profile,
@@ -26,8 +24,10 @@ from pm3r_hil.protocol import (
     Variant,
     unwrap_theta,
 )
-from pm3r_hil.reference import Reference, Setpoint, default_library_path
-from pm3r_hil.runner import RunConfig
+from pm3r_hil.check.checker import THETA_WRAP, TOLERANCES, compact_allowance
+from pm3r_hil.model.reference import Reference, Setpoint, default_library_path
+from pm3r_hil.run.planning import make_plan
+from pm3r_hil.run.records import RunConfig
 
 LIB = default_library_path()
 MACHINES = Path(__file__).resolve().parents[2] / "host" / "params"

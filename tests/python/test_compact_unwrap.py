@@ -2,7 +2,7 @@
 too (tests/support/compact_unwrap.txt; tests/unit/test_compact_unwrap.c runs the same file
 through the drive library and the generated protocol code): SetpointCompact's 16-bit time (a
 stream's first against the drive's clock, the next against the newest, a step <= 0 refused),
-its 8-bit seq, and Compact_N's 24-bit theta_cmd. The Python rule is pm3r_hil.protocol's
+its 8-bit seq, and Compact_N's 24-bit theta_cmd. The Python rule is pm3r_hil.can.protocol's
 unwrap_low, which CompactDecoder (the bridge's and the drive double's decoding) and wrap_theta /
 unwrap_theta (the drive double's Compact frames, the checker's reading of them) use."""
 
@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from pm3r_hil.protocol import (
+from pm3r_hil.can.protocol import (
     COMPACT_THETA_BITS,
     COMPACT_THETA_LSB,
     CompactDecoder,
@@ -21,7 +21,7 @@ from pm3r_hil.protocol import (
     unwrap_theta,
     wrap_theta,
 )
-from pm3r_hil.reference import Setpoint
+from pm3r_hil.model.reference import Setpoint
 
 VECTORS = Path(__file__).resolve().parents[1] / "support" / "compact_unwrap.txt"
 ZERO = Setpoint((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
@@ -111,6 +111,6 @@ def test_the_vectors_catch_a_moved_boundary(
         half = 1 << (bits - 1)
         return near + ((low - near + half - 1) & ((1 << bits) - 1)) - half + 1
 
-    monkeypatch.setattr("pm3r_hil.protocol.unwrap_low", moved)
+    monkeypatch.setattr("pm3r_hil.can.protocol.unwrap_low", moved)
     wrong = [(k, a) for k, a, w in cases() if python_rule(protocol, k, a) != w]
     assert ("next", [100000, 1696]) in wrong and ("theta", [8388608]) in wrong

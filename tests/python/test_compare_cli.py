@@ -7,9 +7,9 @@ from pathlib import Path
 
 import pytest
 
-from pm3r_hil.cli import _build_parser, main
-from pm3r_hil.compare_cli import cases, run_namespace
-from pm3r_hil.run_cli import _config
+from pm3r_hil.cli.compare import cases, run_namespace
+from pm3r_hil.cli.main import _build_parser, main
+from pm3r_hil.cli.run import _config
 
 MACHINE = Path(__file__).resolve().parents[2] / "host" / "params" / "asymmetric.json"
 

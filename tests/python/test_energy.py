@@ -18,8 +18,8 @@ from synthetic_run import (
     write_summary,
 )
 
-from pm3r_hil.energy import cumulative_trapezoid, cumulative_work, summary_mismatches
-from pm3r_hil.results import REQUIRED_COLUMNS, read_results, read_summary
+from pm3r_hil.model.energy import cumulative_trapezoid, cumulative_work, summary_mismatches
+from pm3r_hil.model.results import REQUIRED_COLUMNS, read_results, read_summary
 
 
 def test_trapezoid_is_exact_for_a_ramp_on_uneven_steps() -> None:

@@ -14,10 +14,10 @@ from pm3r_hil.errors import Pm3rHilError
 
 def _defined_exceptions() -> list[type[BaseException]]:
     found = []
-    for info in pkgutil.iter_modules(pm3r_hil.__path__):
-        if info.name == "__main__":
+    for info in pkgutil.walk_packages(pm3r_hil.__path__, "pm3r_hil."):
+        if info.name.endswith(".__main__"):
             continue
-        module = importlib.import_module(f"pm3r_hil.{info.name}")
+        module = importlib.import_module(info.name)
         for _, obj in inspect.getmembers(module, inspect.isclass):
             if issubclass(obj, BaseException) and obj.__module__ == module.__name__:
                 found.append(obj)

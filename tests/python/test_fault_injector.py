@@ -1,5 +1,5 @@
-"""The fault injector's own logic (pm3r_hil.faults), without CAN: the Injector fed frames by
-hand, and the Relay between two python-can virtual buses in this process. The scenarios with
+"""The fault injector's own logic (pm3r_hil.faults.injector), without CAN: the Injector fed frames
+by hand, and the Relay between two python-can virtual buses in this process. The scenarios with
 the real drives over vcan are tests/hil/test_faults.py and `make faults`."""
 
 from __future__ import annotations
@@ -11,8 +11,8 @@ from collections.abc import Iterator
 import can
 import pytest
 
-from pm3r_hil.fault_run import Outcome, format_rows
-from pm3r_hil.faults import (
+from pm3r_hil.can.protocol import Command, Protocol
+from pm3r_hil.faults.injector import (
     BABBLE_ID,
     SETPOINT_ID,
     SETPOINT_PHI_X_BIT,
@@ -29,8 +29,8 @@ from pm3r_hil.faults import (
     setpoint_seq,
     status_seq,
 )
-from pm3r_hil.protocol import Command, Protocol
-from pm3r_hil.reference import Setpoint
+from pm3r_hil.faults.scenarios import Outcome, format_rows
+from pm3r_hil.model.reference import Setpoint
 
 _names = itertools.count()
 ZERO = Setpoint((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))

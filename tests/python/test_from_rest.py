@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pm3r_hil.reference import Reference, ReferenceModelError
+from pm3r_hil.model.reference import Reference, ReferenceModelError
 
 FADE = 0.25
 

@@ -1,4 +1,4 @@
-"""The User-mode Linux guest of pm3r_hil.bus, booted for real (about 3 s a boot).
+"""The User-mode Linux guest of pm3r_hil.testbed.guest, booted for real (about 3 s a boot).
 
 What the guest promises its callers (docs/testbed.md): the host's files read-only except the
 folders named and a throw-away /tmp; the command's exit status back; standard input closed; and
@@ -17,8 +17,16 @@ from pathlib import Path
 
 import pytest
 
-from pm3r_hil import bus
-from pm3r_hil.bus import GUEST_PRIVATE, UML_DIR_ENV, BusError, VmJob, VmSetup, find_vm, run_in_vm
+from pm3r_hil.testbed import guest
+from pm3r_hil.testbed.guest import (
+    GUEST_PRIVATE,
+    UML_DIR_ENV,
+    BusError,
+    VmJob,
+    VmSetup,
+    find_vm,
+    run_in_vm,
+)
 
 TOP = Path(__file__).resolve().parents[2]
 
@@ -116,7 +124,7 @@ def test_a_command_that_hangs_is_cut_and_nothing_of_the_guest_remains(
     # private folder, which is in base, not ~/.uml), then hangs with a child beside it.
     script = f"ls -d {GUEST_PRIVATE}/*/ > {out}/umid; sleep 1000 & sleep 1000; echo never"
     # 13 s in all (the boot's allowance cut from 30 s): enough for a boot on a busy machine.
-    monkeypatch.setattr(bus, "VM_BOOT_ALLOWANCE_S", 3.0)
+    monkeypatch.setattr(guest, "VM_BOOT_ALLOWANCE_S", 3.0)
     job = VmJob(["/bin/sh", "-c", script], rwdirs=[out], timeout_s=10.0)
     started = time.monotonic()
     with pytest.raises(BusError, match="did not finish"):

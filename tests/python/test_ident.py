@@ -1,4 +1,5 @@
-"""pm3r-ident's fit path (pm3r_hil.ident) on logs made from the reference, without the loop.
+"""pm3r-ident's fit path (pm3r_hil.ident.identify) on logs made from the reference, without the
+loop.
 
 A synthetic servo log (tests/conftest.py's write_servo_log) is what ideal drives would log on a
 machine: each motor's encoder angle (the reference's theta, quantised to the default 2^20 counts
@@ -18,9 +19,9 @@ import numpy as np
 import pytest
 from programs import TOP, module, needs_ref_cli, run, run_ok, tool
 
-from pm3r_hil import ident, physfit
-from pm3r_hil.params_layout import ParamsStruct
-from pm3r_hil.reference import Reference, ReferenceModelError, Trajectory
+from pm3r_hil.ident import identify, physfit
+from pm3r_hil.model.params_layout import ParamsStruct
+from pm3r_hil.model.reference import Reference, ReferenceModelError, Trajectory
 
 NOMINAL = TOP / "host" / "params" / "default.json"
 TRUE = TOP / "host" / "params" / "ident_true.json"
@@ -49,27 +50,27 @@ def excitation_log(
 def test_filtfilt_is_zero_phase_and_keeps_constants() -> None:
     t = np.arange(0.0, 2.0, 1.0 / RATE)
     x = np.column_stack([np.sin(2.0 * math.pi * 2.0 * t), np.full_like(t, 3.5)])
-    y = ident.filtfilt(x, 50.0, RATE)
+    y = identify.filtfilt(x, 50.0, RATE)
     # 2 Hz through a 50 Hz corner twice: magnitude 1 - O((2/50)^4), no lag at all.
     assert np.max(np.abs(y[:, 0] - x[:, 0])) < 1e-4
     assert np.max(np.abs(y[:, 1] - 3.5)) < 1e-12
     # ... while 200 Hz is cut by (50/200)^4 or more.
     hf = np.sin(2.0 * math.pi * 200.0 * t)[:, None]
-    assert np.max(np.abs(ident.filtfilt(hf, 50.0, RATE)[200:-200])) < (50.0 / 200.0) ** 4
+    assert np.max(np.abs(identify.filtfilt(hf, 50.0, RATE)[200:-200])) < (50.0 / 200.0) ** 4
 
 
 def test_fit_predicts_another_trajectory(
     ref: Reference, excitation_log: Path, tmp_path: Path
 ) -> None:
     out = tmp_path / "identified.json"
-    result = ident.fit_log(ref, NOMINAL, excitation_log, out)
+    result = identify.fit_log(ref, NOMINAL, excitation_log, out)
     assert result.machine is not None and out.is_file()
     identified, truth = ref.load_params(out), ref.load_params(TRUE)
     nominal = ref.load_params(NOMINAL)
     for name in ("coning", "random_sines"):
-        states = ident.trajectory_states(ref, name)[::4]
-        e_id = ident.prediction_error(ref, truth, identified, states)
-        e_nom = ident.prediction_error(ref, truth, nominal, states)
+        states = identify.trajectory_states(ref, name)[::4]
+        e_id = identify.prediction_error(ref, truth, identified, states)
+        e_nom = identify.prediction_error(ref, truth, nominal, states)
         assert e_id < 0.005, (name, e_id)
         assert e_nom > 5.0 * e_id, (name, e_nom, e_id)
     report = result.report
@@ -87,8 +88,8 @@ def test_too_short_log_is_refused(
     with ref.trajectory("coning") as traj:
         write_servo_log(ref, truth, traj, tmp_path, n=150)
     out = tmp_path / "identified.json"
-    with pytest.raises(ident.IdentError, match="too short"):
-        ident.fit_log(ref, NOMINAL, tmp_path, out)
+    with pytest.raises(identify.IdentError, match="too short"):
+        identify.fit_log(ref, NOMINAL, tmp_path, out)
     assert not out.exists()
 
 
@@ -101,8 +102,8 @@ def test_poor_excitation_is_refused(
     with ref.trajectory("yaw_sweep") as traj:
         write_servo_log(ref, truth, traj, tmp_path)
     out = tmp_path / "identified.json"
-    with pytest.raises(ident.IdentError, match="refused"):
-        ident.fit_log(ref, NOMINAL, tmp_path, out)
+    with pytest.raises(identify.IdentError, match="refused"):
+        identify.fit_log(ref, NOMINAL, tmp_path, out)
     assert not out.exists()
 
 
@@ -112,8 +113,10 @@ def test_a_run_that_cannot_be_made_says_why(
 ) -> None:
     # pm3r-ident runs pm3r-hil run --quiet: its error still reaches the refusal.
     monkeypatch.setenv("PM3R_PLANT", str(tmp_path / "no-plant"))
-    with pytest.raises(ident.IdentError, match=r"\(exit 3\): .*no-plant: no plant program there"):
-        ident.run_excitation(
+    with pytest.raises(
+        identify.IdentError, match=r"\(exit 3\): .*no-plant: no plant program there"
+    ):
+        identify.run_excitation(
             NOMINAL,
             NOMINAL,
             tmp_path / "work",
@@ -136,9 +139,9 @@ def test_cli_not_physical_writes_no_machine(excitation_log: Path, tmp_path: Path
     log.mkdir()
     (log / "servo.csv").write_text("\n".join(flipped) + "\n", encoding="utf-8")
     out, report = tmp_path / "identified.json", tmp_path / "report.json"
-    fit = module("pm3r_hil.ident", "fit", "--params", NOMINAL, "--log", log)
+    fit = module("pm3r_hil.ident.identify", "fit", "--params", NOMINAL, "--log", log)
     done = run([*fit, "--out", out, "--report", report])
-    assert done.returncode == ident.EXIT_REFUSED, done.stderr
+    assert done.returncode == identify.EXIT_REFUSED, done.stderr
     assert not out.exists()
     assert "NOT PHYSICAL" in done.stdout
     assert '"physical": false' in report.read_text(encoding="utf-8")
@@ -178,7 +181,7 @@ def test_physical_coordinates(ref: Reference, machine: Path, tmp_path: Path) -> 
         assert np.allclose(ref.id_vector(ref.load_params(tmp_path / "m.json")), ref.id_vector(m))
 
 
-def _rows(ref: Reference, truth: ParamsStruct, traj: Trajectory, rate: float) -> ident.Samples:
+def _rows(ref: Reference, truth: ParamsStruct, traj: Trajectory, rate: float) -> identify.Samples:
     """Noise-free fit rows: the trajectory's states and the true machine's torques (Y p)."""
     p = ref.id_vector(truth)
     t = np.arange(0.0, traj.duration, 1.0 / rate)
@@ -187,7 +190,7 @@ def _rows(ref: Reference, truth: ParamsStruct, traj: Trajectory, rate: float) ->
         sp = traj.sample(float(tk))
         tau = ref.id_regressor(truth, sp.phi, sp.dphi, sp.ddphi) @ p
         rows.append([*sp.phi, *sp.dphi, *sp.ddphi, *tau])
-    return ident.Samples(t, np.array(rows, dtype=np.float64))
+    return identify.Samples(t, np.array(rows, dtype=np.float64))
 
 
 def test_constrained_fit_where_the_mapping_is_not_physical(ref: Reference) -> None:
@@ -207,12 +210,12 @@ def test_constrained_fit_where_the_mapping_is_not_physical(ref: Reference) -> No
     fit = ref.id_fit(nominal, samples.rows)
     with pytest.raises(ReferenceModelError, match="not physical"):
         ref.id_physical(nominal, fit)
-    result = ident.identify(ref, NOMINAL, samples)
+    result = identify.identify(ref, NOMINAL, samples)
     assert result.machine is not None, result.report.get("not_physical")
-    states = ident.trajectory_states(ref, "coning")[::4]
+    states = identify.trajectory_states(ref, "coning")[::4]
     # Noise-free: the physical machine carries the base parameters to round-off of the LM's
     # stop (1e-2 of the floor's variance), far below the 0.5 % goal.
-    assert ident.prediction_error(ref, truth, result.machine, states) < 1e-5
+    assert identify.prediction_error(ref, truth, result.machine, states) < 1e-5
     assert 0.0 < result.machine.chain[0].strut_com < result.machine.chain[0].strut_length
 
 
@@ -229,12 +232,12 @@ def test_fit_on_both_machines_with_noise(ref: Reference, machine: Path, tmp_path
         samples = _rows(ref, truth, traj, 150.0)
     noisy = samples.rows.copy()
     noisy[:, 9:12] += np.random.default_rng(3).normal(0.0, 5e-4, (len(noisy), 3))
-    result = ident.identify(ref, machine, ident.Samples(samples.t, noisy))
+    result = identify.identify(ref, machine, identify.Samples(samples.t, noisy))
     assert result.machine is not None, result.report.get("not_physical")
     for name in ("coning", "random_sines"):
-        states = ident.trajectory_states(ref, name)[::4]
-        e_id = ident.prediction_error(ref, truth, result.machine, states)
-        e_nom = ident.prediction_error(ref, truth, nominal, states)
+        states = identify.trajectory_states(ref, name)[::4]
+        e_id = identify.prediction_error(ref, truth, result.machine, states)
+        e_nom = identify.prediction_error(ref, truth, nominal, states)
         print(f"{machine.name} {name}: {100 * e_id:.3f} % (nominal {100 * e_nom:.2f} %)")
         assert e_id < 0.005, (name, e_id)
         assert e_nom > 5.0 * e_id, (name, e_nom, e_id)

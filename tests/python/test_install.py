@@ -21,7 +21,7 @@ from pathlib import Path
 import pytest
 from packaging.requirements import Requirement
 
-from pm3r_hil.reference import default_library_path
+from pm3r_hil.model.reference import default_library_path
 
 TOP = Path(__file__).resolve().parents[2]
 LIB = default_library_path()

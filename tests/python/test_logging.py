@@ -15,12 +15,13 @@ import can
 import pytest
 from drive_double import DriveDouble
 
-from pm3r_hil import ident, runner
-from pm3r_hil.canlog import frame_text
-from pm3r_hil.cli import main
+from pm3r_hil.can.candump import frame_text
+from pm3r_hil.can.protocol import Protocol
+from pm3r_hil.cli.main import main
+from pm3r_hil.ident import identify
 from pm3r_hil.logs import ROOT
-from pm3r_hil.protocol import Protocol
-from pm3r_hil.reference import ParamsStruct, Reference, default_library_path
+from pm3r_hil.model.reference import ParamsStruct, Reference, default_library_path
+from pm3r_hil.run import runner
 
 LIB = default_library_path()
 _channels = count()
@@ -54,7 +55,7 @@ def test_verbosity_options_set_the_level(
 ) -> None:
     missing = str(tmp_path / "missing.json")
     if program == "ident":
-        status = ident.main(["--params", missing, "--out", str(tmp_path / "m.json"), *flags])
+        status = identify.main(["--params", missing, "--out", str(tmp_path / "m.json"), *flags])
     elif program == "plot":
         status = main(["plot", "--results", missing, "--out", str(tmp_path / "o"), *flags])
     elif program == "vm":
@@ -135,12 +136,12 @@ def test_progress_goes_to_the_runners_logger(
 ) -> None:
     assert _run(tmp_path, ref, params, "-v") == 0
     progress = [r for r in caplog.records if "setpoints (" in r.getMessage()]
-    assert progress and all(r.name == "pm3r_hil.runner" for r in progress)
+    assert progress and all(r.name == "pm3r_hil.run.runner" for r in progress)
     assert all(r.levelno == logging.INFO for r in progress)
     # 0.05 s at 200 Hz: 11 setpoints, one line each, and the closing one forced.
     done = [int(r.getMessage().split(": ")[1].split("/")[0]) for r in progress]
     assert done == [*range(1, 12), 11]
-    assert not [r for r in caplog.records if r.name.startswith("pm3r_hil.runner.")]  # no -vv
+    assert not [r for r in caplog.records if r.name.startswith("pm3r_hil.run.runner.")]  # no -vv
 
 
 @needs_lib
@@ -148,8 +149,8 @@ def test_every_frame_is_a_debug_record_at_vv(
     tmp_path: Path, ref: Reference, params: ParamsStruct, caplog: pytest.LogCaptureFixture
 ) -> None:
     assert _run(tmp_path, ref, params, "-vv") == 0
-    tx = [r for r in caplog.records if r.name == "pm3r_hil.runner.tx"]
-    rx = [r for r in caplog.records if r.name == "pm3r_hil.runner.rx"]
+    tx = [r for r in caplog.records if r.name == "pm3r_hil.run.runner.tx"]
+    rx = [r for r in caplog.records if r.name == "pm3r_hil.run.runner.rx"]
     assert tx and rx and all(r.levelno == logging.DEBUG for r in tx + rx)
     # The frames logged are those of the capture log (bus.log), one record each.
     logged = sorted(r.getMessage().split(" s ", 1)[1] for r in tx + rx)

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from pm3r_hil.reference import Reference, ReferenceModelError
+from pm3r_hil.model.reference import Reference, ReferenceModelError
 
 TOP = Path(__file__).resolve().parents[2]
 DEFAULT = (TOP / "host" / "params" / "default.json").read_text()

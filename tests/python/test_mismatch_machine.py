@@ -12,7 +12,7 @@ from typing import Any
 import pytest
 from programs import TOP, load_tool, run_ok, tool
 
-from pm3r_hil.reference import Reference, default_library_path
+from pm3r_hil.model.reference import Reference, default_library_path
 
 BASE = TOP / "host" / "params" / "default.json"
 MISMATCH = TOP / "host" / "params" / "mismatch.json"

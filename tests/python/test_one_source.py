@@ -3,10 +3,10 @@
 Status codes: the firmware's pm3r_status (firmware/include/pm3r/pm3r_status.h) is the source of
 the guard's verdicts; the reference's return codes (host/include/pm3r_params.h) use the same
 numbers under the same names, the Python binding names every reference code
-(pm3r_hil.reference.CODES), and the DBC's core_status signal spans every pm3r_status.
+(pm3r_hil.model.reference.CODES), and the DBC's core_status signal spans every pm3r_status.
 Frame IDs: the DBC (firmware/protocol/pm3r.dbc) is the source; the drive's bases
 (PM3R_DRIVE_ID_* in pm3r_drive.h), the protocol generator's and the fault injector's IDs agree
-with it (the bench takes its IDs from the DBC through pm3r_hil.protocol). In C,
+with it (the bench takes its IDs from the DBC through pm3r_hil.can.protocol). In C,
 firmware/src/app/pm3r_protocol_ids.c holds the drive's IDs and value tables to the generated
 code at compile time.
 Tolerances and goals: hil/src/pm3r_hil/data/goals.toml is the source; no reader types one of its
@@ -26,8 +26,9 @@ import cantools
 import pytest
 from programs import load_tool
 
-from pm3r_hil import faults, goals
-from pm3r_hil.reference import CODES
+from pm3r_hil.check import goals
+from pm3r_hil.faults import injector
+from pm3r_hil.model.reference import CODES
 
 TOP = Path(__file__).resolve().parents[2]
 DBC = TOP / "firmware/protocol/pm3r.dbc"
@@ -132,23 +133,24 @@ def test_frame_ids_agree_with_the_dbc() -> None:
         assert by_name[name] == fid, name
     # The fault injector's: the frames it picks by ID, and two IDs it needs outside the DBC (a
     # babbler below every frame, a Status of a fourth node).
-    assert by_name["Setpoint"] == faults.SETPOINT_ID
-    assert frozenset(by_name[f"Status_{n}"] for n in (1, 2, 3)) == faults.STATUS_IDS
-    assert min(by_name.values()) > faults.BABBLE_ID
-    assert by_name["Status_3"] + 1 == faults.UNKNOWN_DRIVE_ID
-    assert faults.UNKNOWN_DRIVE_ID not in by_name.values()
+    assert by_name["Setpoint"] == injector.SETPOINT_ID
+    assert frozenset(by_name[f"Status_{n}"] for n in (1, 2, 3)) == injector.STATUS_IDS
+    assert min(by_name.values()) > injector.BABBLE_ID
+    assert by_name["Status_3"] + 1 == injector.UNKNOWN_DRIVE_ID
+    assert injector.UNKNOWN_DRIVE_ID not in by_name.values()
 
 
 # --- Tolerances and goals: pm3r_hil/data/goals.toml ----------------------------------------
 # Its readers: tests/support/vectors.c (through build/gen/pm3r_goals.h, tools/gen_goals.py),
-# pm3r_hil.checker, pm3r_hil.compare_cli, tools/bench/goals.py and tests/hil/test_closed_loop.py
-# (through pm3r_hil.goals). A reader that types a number of the table again is a copy.
+# pm3r_hil.check.checker, pm3r_hil.cli.compare, tools/bench/goals.py and
+# tests/hil/test_closed_loop.py (through pm3r_hil.check.goals). A reader that types a number of the
+# table again is a copy.
 
 # The names whose value is a tolerance or a goal, in Python (TOLERANCES, CL_GOAL, GOAL_RATIO,
 # tol, ...) and in C (pm3r_vec_tol's fields).
 GOAL_NAME = re.compile(r"tol|goal", re.IGNORECASE)
 # Names that match but hold another fact: physfit's convergence test on its cost.
-OTHER_FACTS = {("hil/src/pm3r_hil/physfit.py", "COST_TOL")}
+OTHER_FACTS = {("hil/src/pm3r_hil/ident/physfit.py", "COST_TOL")}
 C_TOL_LITERAL = re.compile(
     r"\.(q_abs|kin_rel|tau_rel|band_q|band_index|band_input_rel)\s*=\s*[-+]?[0-9.]"
 )
@@ -209,7 +211,7 @@ def _sources(suffixes: tuple[str, ...], folders: tuple[str, ...]) -> list[Path]:
 
 def test_goals_have_one_table() -> None:
     values = table_values()
-    own = TOP / "hil/src/pm3r_hil/goals.py"
+    own = TOP / "hil/src/pm3r_hil/check/goals.py"
     problems = []
     for path in _sources((".py",), ("hil/src", "tools", "tests")):
         if path != own:
@@ -248,8 +250,8 @@ def test_goals_header_is_the_table() -> None:
     header = load_tool("gen_goals").header(text)
     assert header_problems(header, text) == []
     # The readers see the table: the checker's f32 row, the bench's and compare's goals.
-    from pm3r_hil.checker import TOLERANCES  # noqa: PLC0415
-    from pm3r_hil.protocol import Variant  # noqa: PLC0415
+    from pm3r_hil.can.protocol import Variant  # noqa: PLC0415
+    from pm3r_hil.check.checker import TOLERANCES  # noqa: PLC0415
 
     f32 = goals.TOLERANCES["f32"]
     assert TOLERANCES[Variant.F32].q_m == f32.q_abs_m

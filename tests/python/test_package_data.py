@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from pm3r_hil.protocol import default_dbc_path, package_data
-from pm3r_hil.run_cli import DEFAULT_PARAMS
+from pm3r_hil.can.protocol import default_dbc_path, package_data
+from pm3r_hil.cli.run import DEFAULT_PARAMS
 
 TOP = Path(__file__).resolve().parents[2]
 

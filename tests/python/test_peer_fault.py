@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import can
 
-from pm3r_hil.protocol import Fault, FaultCode, Protocol
-from pm3r_hil.runner import fault_summary, stream_time_s
+from pm3r_hil.can.protocol import Fault, FaultCode, Protocol
+from pm3r_hil.run.records import fault_summary, stream_time_s
 
 
 def _fault_frame(node: int, fault: int, detail: int, seq: int, time_us: int) -> can.Message:

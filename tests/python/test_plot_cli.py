@@ -12,10 +12,10 @@ from matplotlib.image import imread
 from programs import module, run_ok
 from synthetic_run import columns, summary_document, times, write_csv, write_summary
 
-from pm3r_hil.cli import main
-from pm3r_hil.energy import cumulative_work
-from pm3r_hil.plots import FIGURES, PlotInput
-from pm3r_hil.results import read_guard_limits, read_results, read_summary
+from pm3r_hil.check.plots import FIGURES, PlotInput
+from pm3r_hil.cli.main import main
+from pm3r_hil.model.energy import cumulative_work
+from pm3r_hil.model.results import read_guard_limits, read_results, read_summary
 
 # The figures the command promises (the brief's list, after the paper's Section 5).
 EXPECTED_PNGS = (

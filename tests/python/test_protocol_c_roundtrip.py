@@ -25,7 +25,7 @@ import pytest
 from cantools.database.can import Message, Signal
 from cantools.database.can.c_source import camel_to_snake_case
 
-from pm3r_hil.protocol import Protocol
+from pm3r_hil.can.protocol import Protocol
 
 TOP = Path(__file__).resolve().parents[2]
 GEN = TOP / "build" / "gen" / "protocol"

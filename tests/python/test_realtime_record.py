@@ -1,4 +1,4 @@
-"""The real-time stream's record (pm3r_hil.runner.player_log, take_record): what the player is
+"""The real-time stream's record (pm3r_hil.run.runner.player_log, take_record): what the player is
 given, and how a candump record becomes the exchange and its timing figures, on hand-made
 frames with hand-derived times (no bus: the HIL suite plays and records on vcan)."""
 
@@ -10,11 +10,11 @@ import can
 import pytest
 from programs import DEFAULT_MACHINE
 
-from pm3r_hil import runner
-from pm3r_hil.canlog import candump_line, parse_candump_line
-from pm3r_hil.protocol import Command, HostFrame, Profile, Protocol
-from pm3r_hil.realtime import realtime_timing
-from pm3r_hil.report import realtime_figures
+from pm3r_hil.can.candump import candump_line, parse_candump_line
+from pm3r_hil.can.protocol import Command, HostFrame, Profile, Protocol
+from pm3r_hil.check.report import realtime_figures
+from pm3r_hil.run import records, runner
+from pm3r_hil.run.realtime import realtime_timing
 
 PROTO = Protocol()
 PERIOD_US = 1000
@@ -36,15 +36,15 @@ def _frame(name: str, node: int | None, values: dict[str, int]) -> can.Message:
     return can.Message(arbitration_id=msg.frame_id, data=data, is_fd=True, is_extended_id=False)
 
 
-def _record() -> tuple[runner.RunRecord, runner.Link]:
-    cfg = runner.RunConfig(
+def _record() -> tuple[records.RunRecord, runner.Link]:
+    cfg = records.RunConfig(
         trajectory="coning", params=DEFAULT_MACHINE, timing="realtime", nodes=(1, 2)
     )
     us = tuple(PERIOD_US * k for k in range(COUNT))
     frames = tuple(_frame("Setpoint", None, {"seq": k, "time_us": us[k]}) for k in range(COUNT))
-    plan = runner.Plan(config=cfg, time_us=us, frames=frames, guard_index=None, guard_status=0)
-    nodes = {n: runner.NodeRecord(n) for n in cfg.nodes}
-    record = runner.RunRecord(plan=plan, nodes=nodes)
+    plan = records.Plan(config=cfg, time_us=us, frames=frames, guard_index=None, guard_status=0)
+    nodes = {n: records.NodeRecord(n) for n in cfg.nodes}
+    record = records.RunRecord(plan=plan, nodes=nodes)
     record.realtime = realtime_timing(1000.0, 1000, 20.0)  # lead 24 ms, watchdog 22 ms
     return record, runner.Link(_NoBus(), PROTO, nodes)  # type: ignore[arg-type]
 
@@ -67,7 +67,7 @@ def test_the_player_sends_enable_setpoint_0_at_once_and_disable_after_the_end() 
 
 def test_compact_the_player_requests_full_statuses_with_every_nth_setpoint() -> None:
     record, link = _record()
-    cfg = runner.RunConfig(
+    cfg = records.RunConfig(
         trajectory="coning",
         params=DEFAULT_MACHINE,
         timing="realtime",
@@ -75,7 +75,7 @@ def test_compact_the_player_requests_full_statuses_with_every_nth_setpoint() -> 
         profile=Profile.COMPACT,
         full_status_every=2,
     )
-    record.plan = runner.Plan(
+    record.plan = records.Plan(
         config=cfg,
         time_us=record.plan.time_us,
         frames=record.plan.frames,
@@ -154,5 +154,5 @@ def test_a_record_that_lost_setpoints_is_refused() -> None:
     # Setpoint 0 missing from the record (the recorder bound late): the first recorded one is
     # setpoint 1, which must not be taken as setpoint 0.
     rec = [(10.001, record.plan.frames[1]), (10.002, record.plan.frames[2])]
-    with pytest.raises(runner.RunError, match="setpoint 0 is not the plan's"):
+    with pytest.raises(records.RunError, match="setpoint 0 is not the plan's"):
         runner.take_record(record, link, rec)

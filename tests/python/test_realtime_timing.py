@@ -1,4 +1,4 @@
-"""The bridge's real-time lead and watchdog (pm3r_hil.realtime): hand-derived values from the
+"""The bridge's real-time lead and watchdog (pm3r_hil.run.realtime): hand-derived values from the
 rules in its docstring, the refusals with their reasons, and what the runner sends and starts
 with them."""
 
@@ -10,10 +10,18 @@ from pathlib import Path
 import pytest
 from programs import DEFAULT_MACHINE
 
-from pm3r_hil import runner
-from pm3r_hil.checker import _stream_end_counts
-from pm3r_hil.protocol import Command, DriveState, Fault, FaultCode, OutputMode, Protocol, Status
-from pm3r_hil.realtime import (
+from pm3r_hil.can.protocol import (
+    Command,
+    DriveState,
+    Fault,
+    FaultCode,
+    OutputMode,
+    Protocol,
+    Status,
+)
+from pm3r_hil.check.checker import _stream_end_counts
+from pm3r_hil.run import records, runner
+from pm3r_hil.run.realtime import (
     DRIVE_KNOTS,
     ENCODER_HOLD_MAX,
     JITTER_MS_NATIVE,
@@ -24,7 +32,8 @@ from pm3r_hil.realtime import (
     in_uml_guest,
     realtime_timing,
 )
-from pm3r_hil.runner import RunConfig, RunError, realtime_of
+from pm3r_hil.run.records import RunConfig, RunError
+from pm3r_hil.run.runner import realtime_of
 
 PARAMS = DEFAULT_MACHINE
 
@@ -225,7 +234,7 @@ def test_the_cycle_reason_is_printed() -> None:
 def test_started_drives_get_the_cycle_and_group_stop(tmp_path: Path) -> None:
     cfg = _cfg(100.0, jitter=40.0)
     procs = runner.DriveProcesses(
-        runner.DriveLaunch(Path("/bin/true"), ("--no-timing",)), cfg, tmp_path
+        records.DriveLaunch(Path("/bin/true"), ("--no-timing",)), cfg, tmp_path
     )
     procs.realtime = realtime_of(cfg, vm=True)
     argv = procs.argv(2)
@@ -256,16 +265,16 @@ def _status(k: int, underrun: bool = False) -> Status:
 
 
 def _record(
-    timing: runner.Timing, statuses: dict[int, Status], end_fault: bool
-) -> runner.RunRecord:
+    timing: records.Timing, statuses: dict[int, Status], end_fault: bool
+) -> records.RunRecord:
     cfg = RunConfig(trajectory="coning", params=PARAMS, timing=timing, nodes=(1,))
-    plan = runner.Plan(
+    plan = records.Plan(
         config=cfg, time_us=(0, 1000, 2000), frames=(), guard_index=None, guard_status=0
     )
-    node = runner.NodeRecord(1, status=dict(statuses))
+    node = records.NodeRecord(1, status=dict(statuses))
     if end_fault:
         node.faults.append(Fault(1, FaultCode.WATCHDOG, 0, DriveState.ENABLED, 2, 7000, 5000))
-    return runner.RunRecord(plan=plan, nodes={1: node}, sent=3)
+    return records.RunRecord(plan=plan, nodes={1: node}, sent=3)
 
 
 def test_stream_end_excuses_only_what_the_end_makes() -> None:

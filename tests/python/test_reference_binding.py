@@ -1,4 +1,4 @@
-"""pm3r_hil.reference: the ctypes binding of libpm3r_ref.so, against hand values and pm3r-ref.
+"""pm3r_hil.model.reference: the ctypes binding of libpm3r_ref.so, against hand values and pm3r-ref.
 
 The library comes from $PM3R_REF_LIB (`make test-python` sets it) or build/host/ of this tree;
 with neither present (outside make, before `make host`) the tests are skipped with that reason.
@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 from programs import DEFAULT_MACHINE
 
-from pm3r_hil.reference import (
+from pm3r_hil.model.reference import (
     MAP_EXACT,
     MAP_PAPER,
     InputStruct,
@@ -30,7 +30,7 @@ from pm3r_hil.reference import (
     Setpoint,
     default_library_path,
 )
-from pm3r_hil.results import CAUSES, read_results
+from pm3r_hil.model.results import CAUSES, read_results
 
 PARAMS = DEFAULT_MACHINE
 REF_CLI = os.environ.get("PM3R_REF_CLI", "")

@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 from programs import REF_CLI, REF_PARAMS, needs_ref_cli, run_ok
 
-from pm3r_hil.cli import main
-from pm3r_hil.energy import cumulative_work, summary_mismatches
-from pm3r_hil.results import CAUSES, read_results, read_summary
+from pm3r_hil.cli.main import main
+from pm3r_hil.model.energy import cumulative_work, summary_mismatches
+from pm3r_hil.model.results import CAUSES, read_results, read_summary
 
 pytestmark = needs_ref_cli
 

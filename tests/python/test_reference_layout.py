@@ -1,8 +1,8 @@
-"""The ctypes mirrors of the reference's C structs (pm3r_hil.reference, pm3r_hil.params_layout)
-agree with host/include/pm3r_ref.h field by field: the same names in the same places (offsetof),
-of the same type (the C compiler is asked whether each field's type is the one the mirror
-declares) and the same size. A mirror with two double[3] fields swapped, a field of another
-type or one left out fails here, where comparing whole sizes would not see it.
+"""The ctypes mirrors of the reference's C structs (pm3r_hil.model.reference,
+pm3r_hil.model.params_layout) agree with host/include/pm3r_ref.h field by field: the same names in
+the same places (offsetof), of the same type (the C compiler is asked whether each field's type is
+the one the mirror declares) and the same size. A mirror with two double[3] fields swapped, a field
+of another type or one left out fails here, where comparing whole sizes would not see it.
 
 The C side is a small program generated from the mirrors and compiled against the header; a
 field name the header does not have stops the compile with the compiler's message."""
@@ -19,7 +19,7 @@ from typing import Any
 
 import pytest
 
-from pm3r_hil import params_layout, reference
+from pm3r_hil.model import params_layout, reference
 
 TOP = Path(__file__).resolve().parents[2]
 CC = shutil.which("cc")

@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 
-from pm3r_hil.report import RATIO_FLOOR, error_in_tolerances
+from pm3r_hil.check.report import RATIO_FLOOR, error_in_tolerances
 
 
 def test_error_in_tolerances_by_hand() -> None:

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from synthetic_run import columns, summary_document, times, write_csv, write_summary
 
-from pm3r_hil.results import (
+from pm3r_hil.model.results import (
     REQUIRED_COLUMNS,
     ResultsFormatError,
     read_guard_limits,

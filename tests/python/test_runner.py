@@ -21,16 +21,17 @@ import numpy as np
 import pytest
 from drive_double import DriveDouble, Injections
 
-from pm3r_hil.bus import NativeVerdict
-from pm3r_hil.canlog import read_candump
-from pm3r_hil.cli import _build_parser
-from pm3r_hil.goals import TOLERANCES
+from pm3r_hil.can.candump import read_candump
+from pm3r_hil.can.protocol import Profile, Protocol, Wrench
+from pm3r_hil.check.goals import TOLERANCES
+from pm3r_hil.cli.main import _build_parser
+from pm3r_hil.cli.run import _config, conclude, prepare
 from pm3r_hil.logs import configure
-from pm3r_hil.params_layout import ParamsStruct
-from pm3r_hil.protocol import Profile, Protocol, Wrench
-from pm3r_hil.reference import Reference, default_library_path
-from pm3r_hil.run_cli import _config, conclude, prepare
-from pm3r_hil.runner import RunError, execute
+from pm3r_hil.model.params_layout import ParamsStruct
+from pm3r_hil.model.reference import Reference, default_library_path
+from pm3r_hil.run.records import RunError
+from pm3r_hil.run.runner import execute
+from pm3r_hil.testbed.guest import NativeVerdict
 
 LIB = default_library_path()
 
@@ -245,15 +246,15 @@ def test_canonical_logs_of_two_runs_are_identical_and_readable(
 def test_no_bus_and_no_vm_says_what_to_install(
     monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], tmp_path: Path
 ) -> None:
-    from pm3r_hil import run_cli  # noqa: PLC0415
+    from pm3r_hil.cli import run  # noqa: PLC0415
 
     monkeypatch.setattr(
-        run_cli,
+        run,
         "provision_native",
         lambda ch: NativeVerdict(False, False, "this kernel has no vcan"),
     )
     monkeypatch.setattr(
-        run_cli, "find_vm", lambda: (None, ["linux.uml: apt-get install user-mode-linux"])
+        run, "find_vm", lambda: (None, ["linux.uml: apt-get install user-mode-linux"])
     )
     drive = tmp_path / "pm3r-drive"
     drive.write_text("#!/bin/sh\n")
@@ -261,7 +262,7 @@ def test_no_bus_and_no_vm_says_what_to_install(
     args = _build_parser().parse_args(
         ["run", "--duration", "0.01", "--drive", str(drive), "--out", str(tmp_path / "out")]
     )
-    assert run_cli.run_command(args) == 3
+    assert run.run_command(args) == 3
     err = capsys.readouterr().err
     assert "this kernel has no vcan" in err
     assert "apt-get install user-mode-linux" in err
@@ -340,9 +341,9 @@ def test_a_wrench_beyond_the_machine_limits_is_refused_before_the_bus(
     args = _build_parser().parse_args(
         ["run", "--attach", "--force", "0,6000,0", "--out", str(tmp_path / "out")]
     )
-    from pm3r_hil import run_cli  # noqa: PLC0415
+    from pm3r_hil.cli import run  # noqa: PLC0415
 
-    assert run_cli.run_command(args) == 3
+    assert run.run_command(args) == 3
     assert "force_y = 6000 N is beyond the machine's limit of 5000 N" in capsys.readouterr().err
     assert not (tmp_path / "out").exists()
 

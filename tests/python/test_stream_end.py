@@ -1,4 +1,4 @@
-"""The stream's end in closed loop (pm3r_hil.checker): a closed-loop status at t carries the
+"""The stream's end in closed loop (pm3r_hil.check.checker): a closed-loop status at t carries the
 drive's values at t + T/2; past the last setpoint the drive extrapolates that setpoint's Taylor
 series to its jerk (up to T/2 past it; further, an underrun, it holds the knot), and the checker
 expects the same.
@@ -16,11 +16,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pm3r_hil.checker import QUANTITIES, check, past_newest_knot
-from pm3r_hil.protocol import DriveState, FaultCode, OutputMode, Status
-from pm3r_hil.reference import BODIES, CAUSES, Expected, Setpoint
-from pm3r_hil.results import FloatArray
-from pm3r_hil.runner import ClosedLoop, NodeRecord, Plan, RunConfig, RunRecord, Timing
+from pm3r_hil.can.protocol import DriveState, FaultCode, OutputMode, Status
+from pm3r_hil.check.checker import QUANTITIES, check, past_newest_knot
+from pm3r_hil.model.reference import BODIES, CAUSES, Expected, Setpoint
+from pm3r_hil.model.results import FloatArray
+from pm3r_hil.run.records import ClosedLoop, NodeRecord, Plan, RunConfig, RunRecord, Timing
 
 CYCLE_US = 100
 HALF_S = 50e-6

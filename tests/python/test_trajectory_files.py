@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from pm3r_hil.reference import Reference, ReferenceModelError
+from pm3r_hil.model.reference import Reference, ReferenceModelError
 
 HEADER = ",".join(["t"] + [f"{d}phi_{a}" for d in ("", "d", "dd", "ddd") for a in "xyz"])
 

@@ -1,5 +1,5 @@
-"""The plan and the record cross the VM boundary as JSON (pm3r_hil.wire): what is written reads
-back equal, field for field and bit for bit; a file with anything else is refused."""
+"""The plan and the record cross the VM boundary as JSON (pm3r_hil.run.record_json): what is written
+reads back equal, field for field and bit for bit; a file with anything else is refused."""
 
 from __future__ import annotations
 
@@ -10,11 +10,8 @@ from pathlib import Path
 import can
 import pytest
 
-from pm3r_hil import wire
-from pm3r_hil.canlog import LoggedFrame
-from pm3r_hil.exchange import read_plan, read_record, write_json
-from pm3r_hil.planning import make_plan
-from pm3r_hil.protocol import (
+from pm3r_hil.can.candump import LoggedFrame
+from pm3r_hil.can.protocol import (
     CommandResult,
     DriveState,
     FaultCode,
@@ -24,8 +21,11 @@ from pm3r_hil.protocol import (
     Variant,
     Wrench,
 )
-from pm3r_hil.reference import ParamsStruct, Reference
-from pm3r_hil.runner import ClosedLoop, NodeRecord, Plan, PlantRecord, RunConfig, RunRecord
+from pm3r_hil.model.reference import ParamsStruct, Reference
+from pm3r_hil.run import record_json
+from pm3r_hil.run.exchange import read_plan, read_record, write_json
+from pm3r_hil.run.planning import make_plan
+from pm3r_hil.run.records import ClosedLoop, NodeRecord, Plan, PlantRecord, RunConfig, RunRecord
 
 TOP = Path(__file__).resolve().parents[2]
 
@@ -105,5 +105,5 @@ def test_record_reads_back_equal(tmp_path: Path, ref: Reference, params: ParamsS
 def test_anything_else_is_refused(tmp_path: Path, text: str) -> None:
     path = tmp_path / "plan.json"
     path.write_text(text)
-    with pytest.raises(wire.WireError, match="not a plan written by pm3r-hil run"):
+    with pytest.raises(record_json.WireError, match="not a plan written by pm3r-hil run"):
         read_plan(path)

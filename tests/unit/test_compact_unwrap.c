@@ -1,5 +1,5 @@
 /* test_compact_unwrap.c: the compact profile's unwrap rule in C over the edge cases of
- * tests/support/compact_unwrap.txt, which the Python rule (pm3r_hil.protocol.unwrap_low,
+ * tests/support/compact_unwrap.txt, which the Python rule (pm3r_hil.can.protocol.unwrap_low,
  * tests/python/test_compact_unwrap.py) must give too: SetpointCompact's 16-bit time and 8-bit
  * seq through the drive library (a drive on the fake port takes the frames; the knot it keeps,
  * or its refused count, is the answer), Compact_1's 24-bit theta_cmd through the generated

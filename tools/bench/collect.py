@@ -51,10 +51,10 @@ from bench.common import (
     run,
     run_logged,
 )
-from pm3r_hil.canlog import read_candump
-from pm3r_hil.protocol import NODES, Protocol
-from pm3r_hil.report import percentile
-from pm3r_hil.runner import from_rest
+from pm3r_hil.can.candump import read_candump
+from pm3r_hil.can.protocol import NODES, Protocol
+from pm3r_hil.check.report import percentile
+from pm3r_hil.run.records import from_rest
 
 # The frames of one setpoint in the verification profile, from the DBC.
 _PROTOCOL: Final = Protocol()
@@ -314,7 +314,7 @@ def cortex_m(
 
 
 def candump_frames(path: Path) -> list[tuple[float, int, bytes]]:
-    """The CAN FD frames of a candump log (pm3r_hil.canlog's reader): time, id, data."""
+    """The CAN FD frames of a candump log (pm3r_hil.can.candump's reader): time, id, data."""
     return [(m.timestamp, m.arbitration_id, bytes(m.data)) for m in read_candump(path) if m.is_fd]
 
 
@@ -678,7 +678,7 @@ def closed_loop(out: Path, args: argparse.Namespace) -> dict[str, Any]:
 
 
 def _sweep_plot(rows: Sequence[Mapping[str, Any]], path: Path) -> None:
-    from pm3r_hil.plots import GainPoint, write_gain_sweep_plot  # noqa: PLC0415
+    from pm3r_hil.check.plots import GainPoint, write_gain_sweep_plot  # noqa: PLC0415
 
     points = []
     for r in rows:
@@ -706,13 +706,13 @@ def identification(out: Path, args: argparse.Namespace) -> dict[str, Any]:
     # first), so that no run depends on one left in the tree by an earlier make target.
     if args.ref_cli is None or not Path(args.ref_cli).is_file():
         return {"measured": False, "reason": "pm3r-ref is not built (--ref-cli)"}
-    from pm3r_hil import ident  # noqa: PLC0415
-    from pm3r_hil.reference import Reference  # noqa: PLC0415
+    from pm3r_hil.ident import identify  # noqa: PLC0415
+    from pm3r_hil.model.reference import Reference  # noqa: PLC0415
 
     folder = out / "ident"
     folder.mkdir(parents=True, exist_ok=True)
     t0 = time.monotonic()
-    cmd = [sys.executable, "-m", "pm3r_hil.ident", "--params", str(DEFAULT_MACHINE)]
+    cmd = [sys.executable, "-m", "pm3r_hil.ident.identify", "--params", str(DEFAULT_MACHINE)]
     cmd += ["--plant-params", str(IDENT_TRUE), "--out", str(folder / "identified.json")]
     cmd += [
         "--report",
@@ -726,11 +726,11 @@ def identification(out: Path, args: argparse.Namespace) -> dict[str, Any]:
     wall = time.monotonic() - t0
     ref = Reference()
     truth, nominal = ref.load_params(IDENT_TRUE), ref.load_params(DEFAULT_MACHINE)
-    states = {t: ident.trajectory_states(ref, t)[::2] for t in IDENT_TRAJECTORIES}
+    states = {t: identify.trajectory_states(ref, t)[::2] for t in IDENT_TRAJECTORIES}
     noise_rows = []
     for sigma in IDENT_NOISE:
         path = folder / f"identified-noise-{sigma:g}.json"
-        result = ident.fit_log(ref, DEFAULT_MACHINE, folder / "run", path, torque_noise=sigma)
+        result = identify.fit_log(ref, DEFAULT_MACHINE, folder / "run", path, torque_noise=sigma)
         if result.machine is None:
             noise_rows.append({"noise_nm": sigma, "physical": False})
             continue
@@ -740,9 +740,9 @@ def identification(out: Path, args: argparse.Namespace) -> dict[str, Any]:
             "condition": result.fit.condition,
         }
         for t, st in states.items():
-            e_id = ident.prediction_error(ref, truth, result.machine, st)
-            e_nom = ident.prediction_error(ref, truth, nominal, st)
-            e_unc = ident.base_prediction_error(ref, truth, nominal, result.fit, st)
+            e_id = identify.prediction_error(ref, truth, result.machine, st)
+            e_nom = identify.prediction_error(ref, truth, nominal, st)
+            e_unc = identify.base_prediction_error(ref, truth, nominal, result.fit, st)
             row[t] = {
                 "identified": e_id,
                 "unconstrained": e_unc,

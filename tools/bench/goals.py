@@ -3,7 +3,7 @@
 The firmware's goals (instructions per step and per drive cycle, flash, static RAM plus stack,
 the fixed-point speed-up) are firmware/targets/CPU/target.mk's, as tools/fw_icount.py,
 tools/fw_report.py and tools/fw_targets.py read them. The accuracy tolerances and the
-closed-loop goals are pm3r_hil/data/goals.toml's (pm3r_hil.goals). The bus goal is
+closed-loop goals are pm3r_hil/data/goals.toml's (pm3r_hil.check.goals). The bus goal is
 tools/bench_canload.py's. Nothing here types one of their numbers again
 (tests/python/test_one_source.py). Judging returns numbers and verdicts (True: met); the words
 are render.py's.
@@ -16,7 +16,7 @@ from collections.abc import Mapping, Sequence
 from typing import Any, Final
 
 from bench.common import FW_ICOUNT, FW_REPORT, MISMATCH, TARGET_FOLDERS
-from pm3r_hil.goals import CLOSED_LOOP, TOLERANCES
+from pm3r_hil.check.goals import CLOSED_LOOP, TOLERANCES
 
 # Instructions per step on the Cortex-M targets, by (target, path).
 ICOUNT_GOALS: Final[dict[tuple[str, str], float]] = {

@@ -20,7 +20,7 @@ from bench.goals import (
     ICOUNT_GOALS,
     RAM_GOALS,
 )
-from pm3r_hil.runner import FROM_REST_S
+from pm3r_hil.run.records import FROM_REST_S
 
 # What the drive image's "measure KEY VALUE" lines mean (firmware/port/cortexm/
 # pm3r_drive_image.c), in the report's words.

@@ -2,6 +2,6 @@
 
 import sys
 
-from pm3r_hil.cli import main
+from pm3r_hil.cli.main import main
 
 sys.exit(main())

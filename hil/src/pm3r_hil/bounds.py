@@ -11,7 +11,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any, Final
 
-from pm3r_hil.realtime import JITTER_MS_MAX
+from pm3r_hil.run.realtime import JITTER_MS_MAX
 
 # us: the largest time stamp a Setpoint or Status frame carries (32-bit time_us, pm3r.dbc).
 TIME_US_MAX: Final = 2**32 - 1

@@ -3,7 +3,7 @@ pm3r-plant, pm3r-ref. Each comes from its option or its PM3R_* variable; where n
 and this package runs from a pm3r source tree (an editable install, `make`), from that tree's
 build/ folder; an installed package has no such tree, and a missing location is then an error
 that names the option and the variable. The DBC and the default machine are package data
-(pm3r_hil.protocol.package_data), never looked up here."""
+(pm3r_hil.can.protocol.package_data), never looked up here."""
 
 from __future__ import annotations
 
