@@ -42,13 +42,13 @@ from pm3r_hil.cli.run import Prepared, analyse_closed_loop, closed_loop_config
 from pm3r_hil.model.params_layout import ParamsStruct
 from pm3r_hil.model.reference import Expected, Reference, Setpoint, default_library_path
 from pm3r_hil.model.results import FloatArray
+from pm3r_hil.run import records
 from pm3r_hil.run.records import (
     ClosedLoop,
     NodeRecord,
     Plan,
     PlantRecord,
     RunConfig,
-    RunError,
     RunRecord,
 )
 
@@ -465,7 +465,7 @@ def test_closed_loop_defaults() -> None:
 def test_closed_loop_options_that_cannot_work(
     kw: dict[str, object], rate: float, message: str
 ) -> None:
-    with pytest.raises(RunError, match=message):
+    with pytest.raises(records.RunError, match=message):
         closed_loop_config(_ns(**kw), rate)
 
 
