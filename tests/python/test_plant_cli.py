@@ -82,6 +82,8 @@ BAD_OPTIONS = [
     (["--substeps", "4", "--substeps", "8"], "--substeps given twice"),
     (["--lockstep", "--realtime"], "--lockstep and --realtime exclude each other"),
     (["--brake"], "--brake: real time only"),
+    (["--fault", "jam:2@usr1"], "--fault ...@usr1: real time only"),
+    (["--fault", "jam:2@usr2"], "--fault is frozen-encoder:NODE@T or jam:NODE@T"),
     (["--frobnicate"], "unknown option '--frobnicate'"),
     (["--log"], "--log needs a value"),
     (["--channel", "a" * 16], "not an interface name (1..15 characters)"),

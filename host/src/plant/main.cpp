@@ -31,6 +31,10 @@ volatile std::sig_atomic_t g_stop = 0;  // set by SIGINT/SIGTERM: finish the log
 
 void on_signal(int) { g_stop = 1; }
 
+volatile std::sig_atomic_t g_usr1 = 0;  // set by SIGUSR1: the --fault ...@usr1 act from now
+
+void on_usr1(int) { g_usr1 = 1; }
+
 double now_s() {
     timespec ts{};
     clock_gettime(CLOCK_MONOTONIC, &ts);
@@ -319,6 +323,14 @@ struct Run {
                 }))
                 return 1;
             if (now_s() < due) continue;
+            if (g_usr1 != 0) {
+                // --fault ...@usr1: due at the next cycle boundary (the core latches it there)
+                g_usr1 = 0;
+                for (const auto &f : o.faults)
+                    if (f.on_signal)
+                        (f.kind == pm3r::plant::Fault::Jam ? plant.jam_cycle : plant.frozen_cycle)[f.node - 1] =
+                            plant.cycles;
+            }
             int missing[3];
             pm3r_plant_realtime_take(&rt, missing);
             // --brake: while a drive's torque is not active (its servo off: before ENABLE,
@@ -416,6 +428,11 @@ int main(int argc, char **argv) {
     sa.sa_flags = 0;  // no SA_RESTART: a signal ends the wait at once
     sigaction(SIGINT, &sa, nullptr);
     sigaction(SIGTERM, &sa, nullptr);
+    struct sigaction su {};
+    su.sa_handler = on_usr1;
+    sigemptyset(&su.sa_mask);
+    su.sa_flags = SA_RESTART;  // the wait goes on; the fault is taken at the period's end
+    sigaction(SIGUSR1, &su, nullptr);
 
     const uint64_t target = o.duration > 0.0
                                 ? static_cast<uint64_t>(std::ceil(o.duration / config.cycle_s - 1e-9))

@@ -84,6 +84,8 @@ std::string usage() {
          bounded("--torque-limit") + "\n";
     u += "  --fault frozen-encoder:NODE@T   encoder NODE's count stops changing at T s (T 0..1e6)\n"
          "  --fault jam:NODE@T     slider NODE is held fixed from T s (the others move on, constrained)\n"
+         "                         (either fault with T usr1, real time: from the first cycle\n"
+         "                         boundary after the plant gets SIGUSR1)\n"
          "  --no-friction          no friction on the shafts\n"
          "  --brake                real time: a holding brake while any drive's torque is not active\n"
          "                         (state and time frozen; the encoders still go out every period)\n"
@@ -144,7 +146,7 @@ std::array<double, 3> triple(const std::string &opt, const std::string &text) {
 }
 
 Fault fault(const std::string &text) {
-    const std::string usage = "--fault is frozen-encoder:NODE@T or jam:NODE@T (NODE 1..3, T >= 0 s), got '" + text + "'";
+    const std::string usage = "--fault is frozen-encoder:NODE@T or jam:NODE@T (NODE 1..3, T >= 0 s or usr1), got '" + text + "'";
     const auto colon = text.find(':');
     const auto at = text.find('@');
     if (colon == std::string::npos || at == std::string::npos || at < colon) throw UsageError(usage);
@@ -159,6 +161,10 @@ Fault fault(const std::string &text) {
         throw UsageError(usage);
     if (node.size() != 1 || node[0] < '1' || node[0] > '3') throw UsageError(usage);
     f.node = node[0] - '0';
+    if (t == "usr1") {
+        f.on_signal = true;
+        return f;
+    }
     char *end = nullptr;
     f.t = std::strtod(t.c_str(), &end);
     if (t.empty() || *end != '\0' || !std::isfinite(f.t) || f.t < 0.0 || f.t > kFaultTimeMax)
@@ -233,6 +239,9 @@ Options parse_options(int argc, const char *const *argv) {
     }
     if (seen.count("--lockstep") && seen.count("--realtime")) throw UsageError("--lockstep and --realtime exclude each other");
     if (o.brake && !o.realtime) throw UsageError("--brake: real time only (a lockstep plant waits for the torques)");
+    for (const Fault &f : o.faults)
+        if (f.on_signal && !o.realtime)
+            throw UsageError("--fault ...@usr1: real time only (a lockstep run's faults are at plant times)");
     if (!o.help && o.params.empty()) throw UsageError("--params is required");
     return o;
 }
@@ -249,7 +258,8 @@ pm3r_plant_config make_config(const pm3r_ref_params &params, const Options &o) {
         if (o.have_phi0) c.phi0[i] = o.phi0[static_cast<size_t>(i)];
         if (o.have_dphi0) c.dphi0[i] = o.dphi0[static_cast<size_t>(i)];
     }
-    for (const Fault &f : o.faults) (f.kind == Fault::Jam ? c.jam_at : c.frozen_at)[f.node - 1] = f.t;
+    for (const Fault &f : o.faults)
+        if (!f.on_signal) (f.kind == Fault::Jam ? c.jam_at : c.frozen_at)[f.node - 1] = f.t;
     return c;
 }
 

@@ -24,6 +24,7 @@ struct Fault {
     enum Kind { FrozenEncoder, Jam } kind;
     int node;   // 1..3
     double t;   // s of plant time
+    bool on_signal;  // NODE@usr1: from the first cycle boundary after SIGUSR1 instead (real time)
 };
 
 struct Options {
