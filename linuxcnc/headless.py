@@ -6,8 +6,12 @@ writes its own: every step with its time (CLOCK_REALTIME, as candump's stamps), 
 the error messages LinuxCNC reported. LinuxCNC shuts down when this exits.
 
 The plan is a JSON file named by $PM3R_CNC_PLAN: {"program": path or null, "mdi": [...],
-"estop_after_s": s or null (an E-stop that long into the program, by the HAL signal
-estop-button), "timeout_s": s, "log": path}.
+"runs": [{"ff": true, false or null (the component's ff pin set before the run, null: left),
+"estop_after_s": s or null (an E-stop that long into the run, by the HAL signal
+estop-button), "jam_after_s": s or null (that long into the run, the file "jam_file" made: the
+plant's jam then), "feed": the feed override 0..1 or null (1)}, ...] (the program run once
+per entry, one after the other while each ends with the machine ON; default one run with the
+plan's "estop_after_s"), "timeout_s": s, "log": path}.
 """
 
 import json
@@ -52,7 +56,7 @@ def wait(cond, timeout, what):
         if cond():
             return True
         time.sleep(0.01)
-    event("timeout", step=what)
+    event("timeout", step=what, task_state=s.task_state, task_mode=s.task_mode)
     return False
 
 
@@ -65,6 +69,67 @@ def fail(outcome):
     ]
     save()
     sys.exit(0)
+
+
+# This script's HAL component: the python hal module sets pins (the component's ff) only from
+# a process that has one, and its pin "ok" is the test's E-stop button (connected to the
+# signal estop-button by the first run that presses it).
+button = hal.component("pm3r-headless")
+button.newpin("ok", hal.HAL_BIT, hal.HAL_OUT)
+button["ok"] = True
+button.ready()
+button_wired = False
+
+
+def run_program(n, run):
+    """Program run n of the plan: the feedforward pin and the feed override set first when the
+    run names them (the component sends SET_FF on the change), an E-stop or the jam request
+    that long into it when it names one. Returns the outcome: "program done", or "stopped"
+    (the machine left ON: E-stop, amp fault)."""
+    global button_wired
+    if run.get("ff") is not None:
+        hal.set_p("pm3r-can.ff", "1" if run["ff"] else "0")
+        event("ff", on=bool(run["ff"]))
+        time.sleep(0.2)
+    estop_after = run.get("estop_after_s")
+    jam_after = run.get("jam_after_s")
+    # the feed override (1 unless the run names one): G1 moves at that fraction of their feed
+    c.feedrate(run.get("feed") or 1.0)
+    if estop_after is not None and not button_wired:
+        hal.connect("pm3r-headless.ok", "estop-button")
+        button_wired = True
+    event(
+        "program start", program=plan["program"], run=n, ff=run.get("ff"), feed=run.get("feed")
+    )
+    c.auto(linuxcnc.AUTO_RUN, 0)
+    t0 = time.time()
+    pressed = False
+    while time.time() - t0 < plan.get("timeout_s", 300):
+        s.poll()
+        poll_errors()
+        if estop_after is not None and not pressed and time.time() - t0 >= estop_after:
+            event("estop press", run=n)
+            button["ok"] = False
+            pressed = True
+        if jam_after is not None and not pressed and time.time() - t0 >= jam_after:
+            # run.py signals the plant (its --fault jam:NODE@usr1)
+            open(plan["jam_file"], "w").close()
+            event("jam request", run=n)
+            pressed = True
+        if s.task_state != linuxcnc.STATE_ON:
+            event("machine off", task_state=s.task_state, run=n)
+            break
+        if s.interp_state == linuxcnc.INTERP_IDLE and time.time() - t0 > 0.5:
+            event("program end", position=list(s.actual_position[3:6]), run=n)
+            break
+        time.sleep(0.005)
+    else:
+        event("timeout", step="program", run=n)
+    s.poll()
+    if any(s.joint[k]["fault"] for k in range(3)):
+        event("amp fault", joints=[k for k in range(3) if s.joint[k]["fault"]], run=n)
+    done = s.task_state == linuxcnc.STATE_ON and s.interp_state == linuxcnc.INTERP_IDLE
+    return "program done" if done else "stopped"
 
 
 try:
@@ -111,42 +176,11 @@ try:
         c.wait_complete()
         c.program_open(plan["program"])
         c.wait_complete()
-        event("program start", program=plan["program"])
-        c.auto(linuxcnc.AUTO_RUN, 0)
-        t0 = time.time()
-        estop_after = plan.get("estop_after_s")
-        button = None
-        if estop_after is not None:
-            button = hal.component("pm3r-test-estop")
-            button.newpin("ok", hal.HAL_BIT, hal.HAL_OUT)
-            button["ok"] = True
-            button.ready()
-            hal.connect("pm3r-test-estop.ok", "estop-button")
-        stopped = False
-        while time.time() - t0 < plan.get("timeout_s", 300):
-            s.poll()
-            poll_errors()
-            if button is not None and not stopped and time.time() - t0 >= estop_after:
-                event("estop press")
-                button["ok"] = False
-                stopped = True
-            if s.task_state != linuxcnc.STATE_ON:
-                event("machine off", task_state=s.task_state)
+        runs = plan.get("runs") or [{"estop_after_s": plan.get("estop_after_s")}]
+        for n, run in enumerate(runs):
+            log["outcome"] = run_program(n, run)
+            if log["outcome"] != "program done":
                 break
-            if s.interp_state == linuxcnc.INTERP_IDLE and time.time() - t0 > 0.5:
-                event("program end", position=list(s.actual_position[3:6]))
-                break
-            time.sleep(0.005)
-        else:
-            event("timeout", step="program")
-        s.poll()
-        if any(s.joint[k]["fault"] for k in range(3)):
-            event("amp fault", joints=[k for k in range(3) if s.joint[k]["fault"]])
-        log["outcome"] = (
-            "program done"
-            if s.task_state == linuxcnc.STATE_ON and s.interp_state == linuxcnc.INTERP_IDLE
-            else "stopped"
-        )
     else:
         log["outcome"] = "mdi done"
     s.poll()
@@ -158,7 +192,8 @@ try:
     # machine off: amp-enable falls and the component DISABLEs the drives before LinuxCNC
     # stops (an unloaded component would leave them to their watchdog)
     c.state(linuxcnc.STATE_OFF)
-    wait(lambda: s.task_state == linuxcnc.STATE_OFF, 5, "machine off")
+    # (LinuxCNC reports a machine turned off as STATE_ESTOP_RESET, not STATE_OFF)
+    wait(lambda: s.task_state != linuxcnc.STATE_ON, 5, "machine off")
     event("machine off at the end")
     time.sleep(0.5)
     poll_errors()

@@ -3,19 +3,26 @@ real time and closed loop on the drives' bus, pm3r-plant in real time on its own
 recording the drives' bus, and LinuxCNC headless with the pm3r_can component. Runs where the
 buses are (inside the test bed's guest, as root); prints a summary and writes OUT/result.json.
 
-    run.py --out DIR [--gcode FILE] [--mdi CMD]... [--ff on|off] [--estop-after S]
-           [--jam NODE@T] [--machine FILE]
+    run.py --out DIR [--gcode FILE] [--mdi CMD]... [--closed-loop] [--ff on|off]
+           [--run once|ff=on|off[,feed=F][,estop=S][,jam=S]]... [--estop-after S]
+           [--jam NODE@T|NODE@usr1] [--machine FILE]
+           [--period-us US] [--jitter-ms MS] [--cycle-us US]
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import math
 import os
 import signal
+import socket
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
+from dataclasses import replace
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
@@ -23,24 +30,77 @@ TOP = HERE.parent
 sys.path.insert(0, str(HERE))
 
 import gen_config  # noqa: E402
-from pm3r_hil.realtime import CYCLE_US_VM  # noqa: E402
+from pm3r_hil.realtime import CYCLE_US_VM, realtime_timing  # noqa: E402
 
 DRIVE = TOP / "build/drive/pm3r-drive"
 PLANT = TOP / "build/host/pm3r-plant"
 DRIVES_BUS = "vcan0"
 PLANT_BUS = "vcan1"
-# The guest's timing: the drives' control cycle is the bridge's (CYCLE_US_VM); LinuxCNC runs at
-# 50 Hz with 200 ms of lateness allowed (lead 220 ms, watchdog 240 ms, group stop after 11
-# periods, by pm3r_hil.realtime's rule). At 1 kHz with the bridge's JITTER_MS_VM (20 ms; lead
-# 24 ms, group stop after 21 periods) the drives stopped each other on PEER within 60 ms of the
-# stream in the UML guest on this shared machine: its processes stall longer than that
-# (docs/linuxcnc.md, "Measured here"). Drives, plant and candump run under SCHED_FIFO 80 in the
-# guest (chrt): below LinuxCNC's servo thread (98), above LinuxCNC's user-space programs, which
-# otherwise take the guest's one CPU for 100 ms at a time.
+# The guest's timing: the drives' control cycle is the bridge's (CYCLE_US_VM) in open loop; in
+# closed loop CYCLE_US_CLOSED where it divides the servo period: each cycle costs every drive
+# and the plant system calls (timer, encoder, torque), 36-85 us each in the guest, and at 1 and
+# 2 ms three drives and the plant fell behind their timers there (docs/linuxcnc.md, "Measured
+# here"). The drives' velocity loop then crosses over at CLOSED_FV_HZ (pm3r-drive allows a
+# quarter of the cycle rate; its default 100 Hz is for 10 kHz), the integral corner at a fifth
+# of it as the default's, the position gain CLOSED_KP: the starved guest delivers most torques
+# a cycle late (the plant holds the last), and at 50 Hz with Kp 50 the loop rang up to the
+# following-error limit.
+# LinuxCNC runs at PERIOD_US with JITTER_MS of lateness allowed (lead, watchdog and group stop
+# by pm3r_hil.realtime's rule). Drives, plant and candump run under SCHED_RR 80 in the guest
+# (chrt): below LinuxCNC's servo thread (98), above LinuxCNC's user-space programs, which
+# otherwise take the guest's one CPU for 100 ms at a time; round robin, not FIFO, because a
+# drive catching up after a stall of the guest runs its missed cycles back to back, and under
+# FIFO its peers at the same priority got no CPU meanwhile and stopped the group on PEER.
 CYCLE_US = CYCLE_US_VM
+CYCLE_US_CLOSED = 4000
+CLOSED_FV_HZ = 20.0
+CLOSED_KP = 20.0
+FERROR_MAX_RAD = 8.0
 PERIOD_US = 20000
-JITTER_MS = 200.0
-RT_PRIO = ("chrt", "-f", "80")
+JITTER_MS = 400.0
+HEARTBEAT_MS = 200
+RT_PRIO = ("chrt", "-r", "80")
+
+
+def parse_run(text: str) -> dict[str, object]:
+    """--run once|ff=on|off[,feed=F][,estop=S][,jam=S]: one program run of the plan
+    (headless.py)."""
+    run: dict[str, object] = {"ff": None, "estop_after_s": None, "jam_after_s": None, "feed": None}
+    for part in ([] if text == "once" else text.split(",")):
+        key, _, val = part.partition("=")
+        if key == "ff" and val in ("on", "off"):
+            run["ff"] = val == "on"
+        elif key in ("estop", "jam") and val.replace(".", "", 1).isdigit():
+            run[f"{key}_after_s"] = float(val)
+        elif key == "feed" and val.replace(".", "", 1).isdigit() and 0.0 < float(val) <= 1.0:
+            run["feed"] = float(val)
+        else:
+            raise SystemExit(
+                f"run.py: --run {text!r}: expected ff=on|off, feed=F (0 < F <= 1), estop=S, jam=S"
+            )
+    return run
+
+
+@contextlib.contextmanager
+def plant_bus() -> Iterator[socket.socket]:
+    """A raw CAN FD socket on the plant's bus (opened before the plant starts)."""
+    sock = socket.socket(socket.AF_CAN, socket.SOCK_RAW, socket.CAN_RAW)
+    try:
+        sock.setsockopt(socket.SOL_CAN_RAW, socket.CAN_RAW_FD_FRAMES, 1)
+        sock.bind((PLANT_BUS,))
+        yield sock
+    finally:
+        sock.close()
+
+
+def first_frame(sock: socket.socket, timeout_s: float) -> bool:
+    """Waits for any frame on sock (the plant's first encoder broadcast): whether one came."""
+    sock.settimeout(timeout_s)
+    try:
+        sock.recv(72)
+    except TimeoutError:
+        return False
+    return True
 
 
 def start(cmd: list[str], log: Path) -> subprocess.Popen[bytes]:
@@ -63,15 +123,27 @@ def rtlib_dir() -> None:
 
 
 def judge(dirs: list[str]) -> int:
-    """The E-stop and fault runs' verdicts from their result.json: an E-stop run must have
-    stopped all three drives within three servo periods of the press, with at most one setpoint
-    after it (the one of the period the press fell in); a jam run must have ended with an
-    amp-fault and the program stopped."""
+    """The runs' verdicts from their result.json and linuxcnc.json, by what each run was asked
+    (plan.json): every program run before the last must have ended with the program done; a
+    run with an E-stop must have stopped all three drives within three servo periods of the
+    press, with at most one setpoint after it (the one of the period the press fell in); a jam
+    run must have ended with an amp-fault and the program stopped; closed-loop runs print the
+    following error of each run (feedforward off and on)."""
     bad = 0
     for d in dirs:
         res = json.loads((Path(d) / "result.json").read_text())
         cnc = json.loads((Path(d) / "linuxcnc.json").read_text())
+        plan = json.loads((Path(d) / "plan.json").read_text())
         whats = [e["what"] for e in cnc["events"]]
+        runs = plan.get("runs") or [{"estop_after_s": plan.get("estop_after_s")}]
+        ends = [e.get("run", 0) for e in cnc["events"] if e["what"] == "program end"]
+        jam = plan.get("jam")
+        stops = jam is not None or runs[-1].get("estop_after_s") is not None
+        need = len(runs) - 1 if stops else len(runs)
+        ok = all(n in ends for n in range(need))
+        print(f"{d}: program runs ended {len(ends)} of {len(runs)}"
+              f" (want {need}{' and a stop' if stops else ''}): {'PASS' if ok else 'FAIL'}")
+        bad += not ok
         if "estop" in res:
             e = res["estop"]
             ok = (e["servo_periods"] is not None and e["servo_periods"] <= 3.0
@@ -79,15 +151,48 @@ def judge(dirs: list[str]) -> int:
             print(f"{d}: E-stop: drives stopped {e['drives_stopped_ms']} ms "
                   f"({e['servo_periods']} servo periods) after the press, "
                   f"{e['setpoints_after_press']} setpoints after it: {'PASS' if ok else 'FAIL'}")
-        else:
+            bad += not ok
+        elif stops:
             amp = "amp fault" in whats or any(
                 "amplifier fault" in e["text"] for e in cnc.get("errors", [])
             )
-            ok = res["outcome"] == "stopped" and amp
-            print(f"{d}: fault: outcome {res['outcome']}, events {whats}: "
+            after = res.get("setpoints_after_fault")
+            # a signalled jam (NODE@usr1) must come before the first fault: the fault is its
+            jam_t, fault_t = res.get("jam_signalled_at"), res.get("first_fault_at")
+            caused = "@usr1" not in str(jam) or (
+                jam_t is not None and fault_t is not None and fault_t > jam_t
+            )
+            ok = (res["outcome"] == "stopped" and amp and after is not None and after <= 1
+                  and caused)
+            since = (f" {fault_t - jam_t:.3f} s after the jam" if jam_t and fault_t else "")
+            print(f"{d}: jam {jam}: outcome {res['outcome']}, amp fault {amp}, first fault "
+                  f"{res.get('first_fault')}{since}, {after} setpoints after it: "
                   f"{'PASS' if ok else 'FAIL'}")
-        bad += not ok
+            bad += not ok
+        if plan.get("closed_loop"):
+            print(ff_table(d, res))
     return 1 if bad else 0
+
+
+def ff_table(d: str, res: dict[str, object]) -> str:
+    """The closed-loop following error (Servo_N, rad at the motor) of each program run."""
+    lines = [f"{d}: closed-loop following error per program run (rad at the motor)",
+             f"{'run':<5}{'ff':<5}{'feed':<6}"
+             + "".join(f"{'rms ' + str(n):>12}{'max ' + str(n):>12}" for n in (1, 2, 3))]
+    for r in res.get("runs") or []:  # type: ignore[union-attr]
+        rms, peak = r["following_error_rms_rad"], r["following_error_max_rad"]
+        ff = {True: "on", False: "off", None: "-"}[r["ff"]]
+        cells = "".join(
+            f"{_num(rms.get(str(n), rms.get(n))):>12}{_num(peak.get(str(n), peak.get(n))):>12}"
+            for n in (1, 2, 3)
+        )
+        feed = "-" if r.get("feed") is None else f"{r['feed']:g}"
+        lines.append(f"{r['run']:<5}{ff:<5}{feed:<6}{cells}")
+    return "\n".join(lines)
+
+
+def _num(x: object) -> str:
+    return "-" if x is None else f"{float(x):.3e}"  # type: ignore[arg-type]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -105,8 +210,21 @@ def main(argv: list[str] | None = None) -> int:
         help="the drives close their loops on pm3r-plant (vcan1)",
     )
     ap.add_argument("--ff", choices=("on", "off"), default="on")
+    ap.add_argument(
+        "--run",
+        action="append",
+        default=None,
+        metavar="once|ff=on|off[,feed=F][,estop=S][,jam=S]",
+        help="a run of the program (repeatable, one after the other; default once): the ff pin "
+        "and the feed override F set first, an E-stop S s into it, the plant's --jam fault S s "
+        "into it (--jam NODE@usr1)",
+    )
     ap.add_argument("--estop-after", type=float, default=None)
-    ap.add_argument("--jam", default=None, help="NODE@T: pm3r-plant --fault jam:NODE@T")
+    ap.add_argument(
+        "--jam",
+        default=None,
+        help="NODE@T: pm3r-plant --fault jam:NODE@T (T usr1: when a --run's jam=S asks)",
+    )
     ap.add_argument("--profile", choices=("full", "compact"), default="full")
     ap.add_argument("--timeout", type=float, default=120.0)
     ap.add_argument("--period-us", type=int, default=PERIOD_US, help="LinuxCNC's servo period")
@@ -116,11 +234,17 @@ def main(argv: list[str] | None = None) -> int:
         default=JITTER_MS,
         help="how late the servo thread and the drives may be",
     )
+    ap.add_argument("--cycle-us", type=int, default=None, help="the drives' control cycle")
     a = ap.parse_args(argv)
+    cycle_us = a.cycle_us or (
+        CYCLE_US_CLOSED if a.closed_loop and a.period_us % CYCLE_US_CLOSED == 0 else CYCLE_US
+    )
+    runs = [parse_run(r) for r in a.run] if a.run else None
     out = a.out.resolve()
     out.mkdir(parents=True, exist_ok=True)
     cfg = out / "config"
-    vals = gen_config.values(a.machine, a.period_us, a.jitter_ms, CYCLE_US)
+    vals = gen_config.values(a.machine, a.period_us, a.jitter_ms, cycle_us)
+    timing = realtime_timing(1e6 / a.period_us, cycle_us, a.jitter_ms)
     ini = gen_config.write(
         cfg, vals, {"IFACE": DRIVES_BUS, "PROFILE": a.profile, "DISPLAY": str(HERE / "headless.py")}
     )
@@ -129,16 +253,21 @@ def main(argv: list[str] | None = None) -> int:
         "program": str(a.gcode.resolve()),
         "mdi": mdi,
         "estop_after_s": a.estop_after,
+        "runs": runs,
+        "closed_loop": a.closed_loop,
+        "jam": a.jam,
         "timeout_s": a.timeout,
         "log": str(out / "linuxcnc.json"),
     }
-    ready, go = out / "ready", out / "go"
-    for f in (ready, go):
+    ready, go, jam = out / "ready", out / "go", out / "jam"
+    for f in (ready, go, jam):
         f.unlink(missing_ok=True)
     if a.closed_loop:
-        plan.update(ready_file=str(ready), go_file=str(go))
+        plan.update(ready_file=str(ready), go_file=str(go), jam_file=str(jam))
     (out / "plan.json").write_text(json.dumps(plan, indent=1))
     procs: list[subprocess.Popen[bytes]] = []
+    plant: subprocess.Popen[bytes] | None = None
+    jammed_at: float | None = None
     plant_cmd = [
         *RT_PRIO,
         str(PLANT),
@@ -148,9 +277,13 @@ def main(argv: list[str] | None = None) -> int:
         PLANT_BUS,
         "--realtime",
         "--cycle-us",
-        str(CYCLE_US),
+        str(cycle_us),
         "--substeps",
         "1",
+        # held while any drive's torque is off (before ENABLE, after DISABLE), as a parallel
+        # machine's brakes: it does not fall during the lead, and its time (a jam's T) runs
+        # only while the drives hold it
+        "--brake",
         "--log",
         str(out / "plant.csv"),
     ]
@@ -178,13 +311,43 @@ def main(argv: list[str] | None = None) -> int:
                     "--realtime",
                     "--params",
                     str(a.machine),
-                    "--cycle-rate",
-                    f"{1e6 / CYCLE_US:g}",
-                    "--peer-timeout-periods",
-                    vals["PEER_PERIODS"],
+                    # the bridge's options for drives in the guest: no compute timing there
+                    # (each clock read is a system call)
+                    *replace(timing, guest=True).drive_args(),
+                    # SET_MODE sets it; the boot default (5 ms) is under two cycles of 4 ms
+                    "--watchdog-ms",
+                    str(timing.watchdog_ms),
+                    # a peer is missing in IDLE after 10 heartbeats: 2 s, for stalls of the
+                    # guest up to about 1 s measured on a loaded host (docs/linuxcnc.md)
+                    "--heartbeat-ms",
+                    str(HEARTBEAT_MS),
                 ]
                 + (
-                    ["--closed-loop", "--plant-channel", PLANT_BUS, "--ff", a.ff]
+                    [
+                        "--closed-loop",
+                        "--plant-channel",
+                        PLANT_BUS,
+                        "--ff",
+                        a.ff,
+                        # the plant is a process in the guest like LinuxCNC: its count may be
+                        # as late as the servo thread (pm3r_hil.realtime)
+                        "--encoder-hold-cycles",
+                        str(timing.encoder_hold_cycles),
+                        *(
+                            [
+                                *("--fv", f"{CLOSED_FV_HZ:g}", "--fi", f"{CLOSED_FV_HZ / 5:g}"),
+                                *("--kp", f"{CLOSED_KP:g}"),
+                            ]
+                            if cycle_us == CYCLE_US_CLOSED
+                            else []
+                        ),
+                        # with the feedforward off, the slower loop and the torques the
+                        # starved guest holds over cycles, the demo program reached the
+                        # default 1 rad; a jammed motor passes FERROR_MAX_RAD within a fraction
+                        # of a second (the commanded motor speeds are tens of rad/s)
+                        "--following-error-max",
+                        f"{FERROR_MAX_RAD:g}",
+                    ]
                     if a.closed_loop
                     else []
                 ),
@@ -215,9 +378,19 @@ def main(argv: list[str] | None = None) -> int:
         while cnc.poll() is None and time.time() < end:
             if a.closed_loop and ready.exists() and not go.exists():
                 # the plant starts at rest at home just before machine on
-                procs.append(start(plant_cmd, out / "plant.log"))
-                time.sleep(0.3)
+                with plant_bus() as sock:
+                    plant = start(plant_cmd, out / "plant.log")
+                    procs.append(plant)
+                    # machine on only once the drives can have a count: a drive ENABLEd
+                    # before the plant's first encoder frame faults ENCODER (the plant took
+                    # longer than 0.3 s to start in a loaded guest)
+                    first_frame(sock, 30.0)
+                time.sleep(1.0)
                 go.touch()
+            if plant is not None and jammed_at is None and jam.exists():
+                # headless.py asks for the jam (a --run's jam=S): the plant's @usr1 fault
+                plant.send_signal(signal.SIGUSR1)
+                jammed_at = time.time()
             time.sleep(0.05)
         if cnc.poll() is None:
             cnc.terminate()
@@ -243,6 +416,7 @@ def main(argv: list[str] | None = None) -> int:
         "linuxcnc_rc": rc,
         "elapsed_s": round(elapsed, 1),
         "outcome": res.get("outcome"),
+        "jam_signalled_at": jammed_at,
         "errors": res.get("errors"),
         "joints": res.get("joints"),
         "timing": vals,
@@ -250,7 +424,10 @@ def main(argv: list[str] | None = None) -> int:
     summary.update(bus_figures(out / "bus.log", res, int(vals["PERIOD_US"])))
     (out / "result.json").write_text(json.dumps(summary, indent=1))
     print(json.dumps({k: v for k, v in summary.items() if k != "timing"}, indent=1))
-    want = "stopped" if (a.estop_after is not None or a.jam) else "program done"
+    stops = a.estop_after is not None or a.jam or any(
+        r.get("estop_after_s") is not None for r in runs or []
+    )
+    want = "stopped" if stops else "program done"
     return 0 if res.get("outcome") == want else 1
 
 
@@ -261,6 +438,7 @@ def bus_figures(log: Path, res: dict[str, object], period_us: int) -> dict[str, 
     from pm3r_hil.canlog import read_candump
     from pm3r_hil.protocol import (
         DriveState,
+        Fault,
         Heartbeat,
         HostFrame,
         Protocol,
@@ -279,9 +457,38 @@ def bus_figures(log: Path, res: dict[str, object], period_us: int) -> dict[str, 
         None,
     )
     ferr = {1: 0.0, 2: 0.0, 3: 0.0}
-    setpoints = after = 0
+    # each program run's window: from its start to its end (or stop), as headless.py logged
+    windows: list[dict[str, object]] = []
+    for e in events:  # type: ignore[union-attr]
+        if not isinstance(e, dict):
+            continue
+        if e.get("what") == "program start":
+            windows.append(
+                {
+                    "run": e.get("run", 0),
+                    "ff": e.get("ff"),
+                    "feed": e.get("feed"),
+                    "t0": e["t"],
+                    "t1": None,
+                }
+            )
+        elif (
+            e.get("what") in ("program end", "machine off", "timeout")
+            and windows
+            and windows[-1]["t1"] is None
+        ):
+            windows[-1]["t1"] = e["t"]
+    sq: list[dict[int, list[float]]] = [{1: [], 2: [], 3: []} for _ in windows]
+    setpoints = after = after_fault = 0
+    fault_at: float | None = None
+    first_fault = None
     idle_at: dict[int, float] = {}
+    prev_t: float | None = None
+    stall = 0.0
     for msg in read_candump(log):
+        if prev_t is not None and setpoints > 0:
+            stall = max(stall, msg.timestamp - prev_t)
+        prev_t = msg.timestamp
         try:
             f = proto.decode(msg)
         except ProtocolError:  # a malformed frame: the check (cnc_check) reports those
@@ -289,8 +496,17 @@ def bus_figures(log: Path, res: dict[str, object], period_us: int) -> dict[str, 
         if isinstance(f, HostFrame) and f.name == "Setpoint":
             setpoints += 1
             after += int(press is not None and msg.timestamp > press)
+            after_fault += int(fault_at is not None)
+        elif isinstance(f, Fault) and fault_at is None:
+            fault_at = msg.timestamp
+            first_fault = f"drive {f.node} {f.fault.name}"
         elif isinstance(f, Servo):
             ferr[f.node] = max(ferr[f.node], abs(f.following_error))
+            for w, acc in zip(windows, sq):
+                t1 = w["t1"]
+                t0 = w["t0"]
+                if t0 <= msg.timestamp and (t1 is None or msg.timestamp <= t1):  # type: ignore[operator]
+                    acc[f.node].append(f.following_error)
         elif (
             isinstance(f, Heartbeat)
             and press is not None
@@ -299,7 +515,32 @@ def bus_figures(log: Path, res: dict[str, object], period_us: int) -> dict[str, 
             and f.node not in idle_at
         ):
             idle_at[f.node] = msg.timestamp
-    out: dict[str, object] = {"setpoints": setpoints, "following_error_max_rad": ferr}
+    out: dict[str, object] = {
+        "setpoints": setpoints,
+        "following_error_max_rad": ferr,
+        "first_fault": first_fault,
+        "first_fault_at": fault_at,
+        # the longest the drives' bus was silent once streaming began (s): how long the
+        # guest stalled, all of its processes at once
+        "bus_silence_max_s": round(stall, 4),
+        "setpoints_after_fault": after_fault if fault_at is not None else None,
+    }
+    out["runs"] = [
+        {
+            "run": w["run"],
+            "ff": w["ff"],
+            "feed": w["feed"],
+            "servo_frames": {n: len(v) for n, v in acc.items()},
+            "following_error_rms_rad": {
+                n: math.sqrt(sum(x * x for x in v) / len(v)) if v else None
+                for n, v in acc.items()
+            },
+            "following_error_max_rad": {
+                n: max(abs(x) for x in v) if v else None for n, v in acc.items()
+            },
+        }
+        for w, acc in zip(windows, sq)
+    ]
     if press is not None:
         stop = max(idle_at.values()) - press if len(idle_at) == 3 else None
         out["estop"] = {
