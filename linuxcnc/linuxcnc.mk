@@ -72,32 +72,59 @@ linuxcnc-module: $(CNC_MOD)
 
 -include $(wildcard $(CNC_OBJ)/*.d)
 
+# CI's stages (Makefile: deps, test-build): the linuxcnc packages with the other groups, the
+# module with the other programs.
+deps: $(BUILD)/.deps-linuxcnc
+test-build: $(CNC_MOD)
+
 # `make linuxcnc [GCODE=FILE]`: LinuxCNC headless runs the program (default the built-in
 # linuxcnc/programs/pm3r_demo.ngc, after an MDI jog) through the three drives in the test bed's
-# guest; then every status on the bus is checked against the reference at the setpoints the
-# drives decoded, and the table printed. Output in build/linuxcnc/run/.
+# guest, once in open loop (every status on the bus then checked against the reference at the
+# setpoints the drives decoded, and the table printed) and twice in closed loop on pm3r-plant,
+# feedforward off then on at the feed override CNC_FF_FEED (the following error of each
+# printed). Output in build/linuxcnc/run/.
 CNC_RUN := $(CNC_DIR)/run
 CNC_MACHINE ?= host/params/default.json
+CNC_RUNPY = $(CURDIR)/$(PY) linuxcnc/run.py --machine $(CURDIR)/$(CNC_MACHINE)
+# The feed override of the closed-loop runs with the feedforward off and on: in the guest the
+# drives' loops are slow (docs/linuxcnc.md, "Running it"), and at full feed the run without
+# feedforward reached the drives' following-error limit.
+CNC_FF_FEED := 0.4
 .PHONY: linuxcnc
 linuxcnc: $(CNC_MOD) $(DRIVE_BIN) $(PLANT_BIN) $(BUILD)/.deps-venv $(BUILD)/.deps-linuxcnc $(BUILD)/.deps-hil
 	rm -rf $(CNC_RUN)
-	$(VENV)/bin/pm3r-hil vm --rwdir $(CNC_RUN) -- $(CURDIR)/$(PY) linuxcnc/run.py --out $(CURDIR)/$(CNC_RUN) \
-	  --machine $(CURDIR)/$(CNC_MACHINE) $(if $(GCODE),--gcode $(abspath $(GCODE)))
-	$(PY) -m pm3r_hil.cnc_check --log $(CNC_RUN)/bus.log --params $(CNC_MACHINE) --json $(CNC_RUN)/check.json
+	$(VENV)/bin/pm3r-hil vm --rwdir $(CNC_RUN) -- /bin/sh -c '\
+	  $(CNC_RUNPY) --out $(CURDIR)/$(CNC_RUN)/program $(if $(GCODE),--gcode $(abspath $(GCODE))); \
+	  $(CNC_RUNPY) --out $(CURDIR)/$(CNC_RUN)/ff --closed-loop \
+	    --run ff=off,feed=$(CNC_FF_FEED) --run ff=on,feed=$(CNC_FF_FEED) \
+	    $(if $(GCODE),--gcode $(abspath $(GCODE)))'
+	$(PY) -m pm3r_hil.cnc_check --log $(CNC_RUN)/program/bus.log --params $(CNC_MACHINE) \
+	  --json $(CNC_RUN)/program/check.json
+	$(PY) linuxcnc/run.py --judge $(CNC_RUN)/program $(CNC_RUN)/ff
 
 # tests/unit/test_cnc.c builds the component's logic into itself.
 $(UT_DIR)/plain/test_cnc $(UT_DIR)/san/test_cnc $(UT_DIR)/clang/test_cnc: linuxcnc/pm3r_cnc.c linuxcnc/pm3r_cnc.h
 
-# The three scenarios of docs/linuxcnc.md in the guest: the program to completion with every
-# status checked, an E-stop mid-program (the drives stopped within three servo periods), a
-# jammed axis in closed loop (amp-fault, motion stopped). Not yet in TEST_TARGETS: it needs the
-# UML guest (issue 17) to be the product's `pm3r-hil vm`; run by hand meanwhile.
-.PHONY: test-linuxcnc
+# The scenarios of docs/linuxcnc.md in the test bed's guest, open loop, one LinuxCNC session
+# (a session's start and end cost LinuxCNC's launcher 20 s or more in the guest): the program to
+# completion with every status checked, then the program again with an E-stop in the middle
+# (the drives stopped within three servo periods, no setpoint after the press).
+TEST_TARGETS += test-linuxcnc
+.PHONY: test-linuxcnc test-linuxcnc-closed
 test-linuxcnc: $(CNC_MOD) $(DRIVE_BIN) $(PLANT_BIN) $(BUILD)/.deps-venv $(BUILD)/.deps-linuxcnc $(BUILD)/.deps-hil
 	rm -rf $(CNC_DIR)/test
-	$(VENV)/bin/pm3r-hil vm --rwdir $(CNC_DIR)/test -- /bin/sh -c '\
-	  $(CURDIR)/$(PY) linuxcnc/run.py --out $(CURDIR)/$(CNC_DIR)/test/program && \
-	  $(CURDIR)/$(PY) linuxcnc/run.py --out $(CURDIR)/$(CNC_DIR)/test/estop --estop-after 4 && \
-	  $(CURDIR)/$(PY) linuxcnc/run.py --out $(CURDIR)/$(CNC_DIR)/test/jam --closed-loop --jam 2@4'
+	$(VENV)/bin/pm3r-hil vm --rwdir $(CNC_DIR)/test -- \
+	  $(CNC_RUNPY) --out $(CURDIR)/$(CNC_DIR)/test/program --run once --run estop=3
 	$(PY) -m pm3r_hil.cnc_check --log $(CNC_DIR)/test/program/bus.log --params $(CNC_MACHINE)
-	$(PY) linuxcnc/run.py --judge $(CNC_DIR)/test/estop $(CNC_DIR)/test/jam
+	$(PY) linuxcnc/run.py --judge $(CNC_DIR)/test/program
+
+# The closed-loop scenarios, not in make test: they do not pass in the guest on this machine
+# (docs/linuxcnc.md, "Not done yet"). On pm3r-plant, the program with the feedforward off, then
+# on, at the feed override CNC_FF_FEED (the following error of each), then once more at full
+# feed with slider 2 jammed 3 s into it (amp-fault, the stream stopped).
+test-linuxcnc-closed: $(CNC_MOD) $(DRIVE_BIN) $(PLANT_BIN) $(BUILD)/.deps-venv $(BUILD)/.deps-linuxcnc $(BUILD)/.deps-hil
+	rm -rf $(CNC_DIR)/test-closed
+	$(VENV)/bin/pm3r-hil vm --rwdir $(CNC_DIR)/test-closed -- \
+	  $(CNC_RUNPY) --out $(CURDIR)/$(CNC_DIR)/test-closed/closed --closed-loop --jam 2@usr1 \
+	    --run ff=off,feed=$(CNC_FF_FEED) --run ff=on,feed=$(CNC_FF_FEED) --run ff=on,jam=3
+	$(PY) linuxcnc/run.py --judge $(CNC_DIR)/test-closed/closed
