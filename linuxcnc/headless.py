@@ -79,6 +79,26 @@ button.newpin("ok", hal.HAL_BIT, hal.HAL_OUT)
 button["ok"] = True
 button.ready()
 button_wired = False
+watch_pins = True
+last_pins = None
+
+
+def watch():
+    """Logs the component's per-drive state, fault and why pins when they change (what the
+    component made of the drives' frames, beside the bus log's view)."""
+    global watch_pins, last_pins
+    if not watch_pins:
+        return
+    try:
+        pins = [hal.get_value(f"pm3r-can.{p}{i}") for p in ("state", "fault", "why") for i in range(3)]
+        pins.append(hal.get_value("pm3r-can.setpoints"))
+    except Exception as exc:  # an older hal module without get_value: no watch
+        event("no pin watch", error=repr(exc))
+        watch_pins = False
+        return
+    if last_pins is None or pins[:9] != last_pins[:9]:
+        event("pins", state=pins[0:3], fault=pins[3:6], why=pins[6:9], setpoints=pins[9])
+    last_pins = pins
 
 
 def run_program(n, run):
@@ -107,6 +127,7 @@ def run_program(n, run):
     while time.time() - t0 < plan.get("timeout_s", 300):
         s.poll()
         poll_errors()
+        watch()
         if estop_after is not None and not pressed and time.time() - t0 >= estop_after:
             event("estop press", run=n)
             button["ok"] = False

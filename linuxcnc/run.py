@@ -45,8 +45,11 @@ PLANT_BUS = "vcan1"
 # of it as the default's, the position gain CLOSED_KP: the starved guest delivers most torques
 # a cycle late (the plant holds the last), and at 50 Hz with Kp 50 the loop rang up to the
 # following-error limit.
-# LinuxCNC runs at PERIOD_US with JITTER_MS of lateness allowed (lead, watchdog and group stop
-# by pm3r_hil.realtime's rule). Drives, plant and candump run under SCHED_RR 80 in the guest
+# LinuxCNC runs at PERIOD_US with JITTER_MS of lateness allowed in open loop, CLOSED_PERIOD_US
+# with CLOSED_JITTER_MS in closed loop (lead, watchdog and group stop by pm3r_hil.realtime's
+# rule): the drives buffer 32 setpoints, so the lead is at most 30 periods, and it must cover
+# the guest's stalls (docs/linuxcnc.md, "The servo period in the guest": 100 Hz passed 3 of 3
+# in open loop; the closed loop does not hold in the guest at any period yet). Drives, plant and candump run under SCHED_RR 80 in the guest
 # (chrt): below LinuxCNC's servo thread (98), above LinuxCNC's user-space programs, which
 # otherwise take the guest's one CPU for 100 ms at a time; round robin, not FIFO, because a
 # drive catching up after a stall of the guest runs its missed cycles back to back, and under
@@ -56,8 +59,10 @@ CYCLE_US_CLOSED = 4000
 CLOSED_FV_HZ = 20.0
 CLOSED_KP = 20.0
 FERROR_MAX_RAD = 8.0
-PERIOD_US = 20000
-JITTER_MS = 400.0
+PERIOD_US = 10000
+JITTER_MS = 290.0
+CLOSED_PERIOD_US = 20000
+CLOSED_JITTER_MS = 400.0
 HEARTBEAT_MS = 200
 RT_PRIO = ("chrt", "-r", "80")
 
@@ -227,15 +232,19 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--profile", choices=("full", "compact"), default="full")
     ap.add_argument("--timeout", type=float, default=120.0)
-    ap.add_argument("--period-us", type=int, default=PERIOD_US, help="LinuxCNC's servo period")
+    ap.add_argument("--period-us", type=int, default=None, help="LinuxCNC's servo period")
     ap.add_argument(
         "--jitter-ms",
         type=float,
-        default=JITTER_MS,
+        default=None,
         help="how late the servo thread and the drives may be",
     )
     ap.add_argument("--cycle-us", type=int, default=None, help="the drives' control cycle")
     a = ap.parse_args(argv)
+    if a.period_us is None:
+        a.period_us = CLOSED_PERIOD_US if a.closed_loop else PERIOD_US
+    if a.jitter_ms is None:
+        a.jitter_ms = CLOSED_JITTER_MS if a.closed_loop else JITTER_MS
     cycle_us = a.cycle_us or (
         CYCLE_US_CLOSED if a.closed_loop and a.period_us % CYCLE_US_CLOSED == 0 else CYCLE_US
     )
