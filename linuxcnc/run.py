@@ -495,14 +495,14 @@ def bus_figures(log: Path, res: dict[str, object], period_us: int) -> dict[str, 
     prev_t: float | None = None
     stall = 0.0
     for msg in read_candump(log):
-        if prev_t is not None and setpoints > 0:
-            stall = max(stall, msg.timestamp - prev_t)
-        prev_t = msg.timestamp
         try:
             f = proto.decode(msg)
         except ProtocolError:  # a malformed frame: the check (cnc_check) reports those
             f = None
         if isinstance(f, HostFrame) and f.name == "Setpoint":
+            if prev_t is not None:
+                stall = max(stall, msg.timestamp - prev_t)
+            prev_t = msg.timestamp
             setpoints += 1
             after += int(press is not None and msg.timestamp > press)
             after_fault += int(fault_at is not None)
@@ -529,9 +529,9 @@ def bus_figures(log: Path, res: dict[str, object], period_us: int) -> dict[str, 
         "following_error_max_rad": ferr,
         "first_fault": first_fault,
         "first_fault_at": fault_at,
-        # the longest the drives' bus was silent once streaming began (s): how long the
-        # guest stalled, all of its processes at once
-        "bus_silence_max_s": round(stall, 4),
+        # the largest gap between two setpoints on the bus (s): the servo period plus how
+        # late the servo thread was in the guest (the allowance J must cover)
+        "setpoint_gap_max_s": round(stall, 4),
         "setpoints_after_fault": after_fault if fault_at is not None else None,
     }
     out["runs"] = [
