@@ -15,8 +15,11 @@
  *            (POSITION mode). Before the first setpoint after ENABLE: the safe output.
  *   FAULT    the safe output: servo on, theta held at its last valid value, omega 0, tau 0
  *            (hold 1). Entered when a core step refuses (fault CORE, with its pm3r_status),
- *            on the watchdog (fault WATCHDOG) or when a peer drive stops (fault PEER, group
- *            stop: pm3r_peer.h); left only by CLEAR_FAULT, to IDLE.
+ *            on the watchdog (fault WATCHDOG), when a peer drive stops (fault PEER, group
+ *            stop: pm3r_peer.h) or when the power stage reports a fault (fault POWER_STAGE,
+ *            the port's axis fault(), read every control cycle in IDLE and ENABLED and at
+ *            ENABLE; detail its code; the closed loop's torque is then 0, motor off, not
+ *            held); left only by CLEAR_FAULT, to IDLE.
  * Commands: PING in any state; ENABLE from IDLE; DISABLE from ENABLED; CLEAR_FAULT from FAULT;
  * SET_MODE in IDLE (output mode, decomposition stream, profile, watchdog and lead; INVALID and
  * nothing changed if the watchdog or the lead does not fit the cycle); REQUEST_DECOMP and
@@ -87,19 +90,11 @@
 #include "pm3r_port.h"
 #include "pm3r_servo.h"
 
-/* The fixed-point core's header, when the tree has it, so that pm3r_drive has the same layout
- * in every translation unit of a build. Whether its code is built in is a separate matter:
- * PM3R_DRIVE_HAVE_Q31 (firmware/app.mk sets it when firmware/src/core/ *_q31.c exist); without
- * it a drive asked for the q31 variant refuses with PM3R_DRIVE_ERR_VARIANT. */
-#if defined(__has_include)
-#if __has_include("pm3r_core_q31.h")
 #include "pm3r_core_q31.h"
-#define PM3R_DRIVE_Q31_HEADER 1
-#endif
-#endif
-#ifndef PM3R_DRIVE_Q31_HEADER
-#define PM3R_DRIVE_Q31_HEADER 0
-#endif
+
+/* Whether the fixed-point core's code is built in: firmware/app.mk sets PM3R_DRIVE_HAVE_Q31;
+ * without it a drive asked for the q31 variant refuses with PM3R_DRIVE_ERR_VARIANT. The
+ * structs below hold both variants' forms either way, so that pm3r_drive has one layout. */
 #ifndef PM3R_DRIVE_HAVE_Q31
 #define PM3R_DRIVE_HAVE_Q31 0
 #endif
@@ -110,9 +105,6 @@
 #endif
 #if !PM3R_DRIVE_HAVE_F32 && !PM3R_DRIVE_HAVE_Q31
 #error "a drive needs at least one core variant"
-#endif
-#if PM3R_DRIVE_HAVE_Q31 && !PM3R_DRIVE_Q31_HEADER
-#error "PM3R_DRIVE_HAVE_Q31 set but pm3r/pm3r_core_q31.h is missing"
 #endif
 
 /* Setpoints buffered: the one behind the clock, those ahead, one in transit, so real time can
@@ -137,14 +129,17 @@
 /* Frames handled per pm3r_drive_poll call at most (a bounded loop). */
 #define PM3R_DRIVE_POLL_MAX 64u
 
+/* One error space: each negative number has one meaning wherever it is returned, so the
+ * enums keep apart: pm3r_status -1..-8 (the core, pm3r_status.h), pm3r_port_err -16..-18,
+ * pm3r_drive_err -32..-37, pm3r_servo_err -48..-50 (pm3r_servo.h). */
 typedef enum pm3r_drive_err {
     PM3R_DRIVE_OK = 0,
-    PM3R_DRIVE_ERR_ARG = -1,     /* a NULL pointer */
-    PM3R_DRIVE_ERR_CONFIG = -2,  /* a configuration field out of range */
-    PM3R_DRIVE_ERR_MACHINE = -3, /* machine parameters the core refuses or its format cannot hold */
-    PM3R_DRIVE_ERR_VARIANT = -4, /* the core variant asked for is not built into this program */
-    PM3R_DRIVE_ERR_PORT = -5,    /* the port has no can_send or no can_recv */
-    PM3R_DRIVE_ERR_STATE = -6,   /* the call does not fit the drive's state or timing mode */
+    PM3R_DRIVE_ERR_ARG = -32,     /* a NULL pointer */
+    PM3R_DRIVE_ERR_CONFIG = -33,  /* a configuration field out of range */
+    PM3R_DRIVE_ERR_MACHINE = -34, /* machine parameters the core refuses or its format cannot hold */
+    PM3R_DRIVE_ERR_VARIANT = -35, /* the core variant asked for is not built into this program */
+    PM3R_DRIVE_ERR_PORT = -36,    /* the port lacks a required function (pm3r_port.h) */
+    PM3R_DRIVE_ERR_STATE = -37,   /* the call does not fit the drive's state or timing mode */
     /* A port's own result, handed on (pm3r_drive_poll): the same numbers as pm3r_port_err. */
     PM3R_DRIVE_ERR_PORT_AGAIN = PM3R_PORT_ERR_AGAIN,
     PM3R_DRIVE_ERR_PORT_IO = PM3R_PORT_ERR_IO,
@@ -169,7 +164,8 @@ typedef enum pm3r_drive_fault {
     PM3R_DRIVE_FAULT_ENCODER = 3,        /* closed loop: no new encoder count in a cycle */
     PM3R_DRIVE_FAULT_FOLLOWING_ERROR = 4, /* closed loop: |theta_cmd - theta| > the maximum */
     PM3R_DRIVE_FAULT_PEER = 5, /* group stop (pm3r_peer.h): detail names the peer */
-    PM3R_DRIVE_FAULT_PARAMS = 6 /* ENABLE while a peer holds another parameter set (pm3r_param.h) */
+    PM3R_DRIVE_FAULT_PARAMS = 6, /* ENABLE while a peer holds another parameter set (pm3r_param.h) */
+    PM3R_DRIVE_FAULT_POWER_STAGE = 7 /* the port's power stage reports a fault: detail its code */
 } pm3r_drive_fault;
 
 typedef enum pm3r_drive_command {
@@ -283,9 +279,17 @@ uint64_t pm3r_machine_fnv1a(const void *bytes, size_t n);
 /* Converts a machine to the float core's parameters (each double rounded to nearest float; the
  * tests convert through this very function). Returns
  * PM3R_DRIVE_OK, or PM3R_DRIVE_ERR_MACHINE if a value is not finite or beyond float. */
-int pm3r_machine_to_f32(const pm3r_machine *m, pm3r_params_f32 *out);
+pm3r_drive_err pm3r_machine_to_f32(const pm3r_machine *m, pm3r_params_f32 *out);
+
+#if PM3R_DRIVE_HAVE_Q31
+/* Converts a machine to the fixed-point core's parameters: each value rounded to nearest in
+ * the Q format of its kind (pm3r_core_q31.h). Returns PM3R_DRIVE_OK, or
+ * PM3R_DRIVE_ERR_MACHINE if a value is not finite or its format cannot hold it. */
+pm3r_drive_err pm3r_machine_to_q31(const pm3r_machine *m, pm3r_params_q31 *out);
+#endif
 
 /* ---- Setpoint stream and interpolation ---------------------------------------------------- */
+/* The types the drive's stream is held in (its interpolation functions: src/app/pm3r_interp.h). */
 
 /* Quantities of a setpoint, in wire units (the DBC's raw integers). */
 enum { PM3R_DRIVE_PHI = 0, PM3R_DRIVE_DPHI = 1, PM3R_DRIVE_DDPHI = 2, PM3R_DRIVE_DDDPHI = 3 };
@@ -315,40 +319,8 @@ typedef struct pm3r_drive_point {
     float delta[4][3];
 } pm3r_drive_point;
 
-/* Sets up the interpolant between k0 and k1 (k1 later than k0). */
-void pm3r_drive_segment_setup_f32(pm3r_drive_segment *seg, const pm3r_drive_knot *k0,
-                                  const pm3r_drive_knot *k1);
-
-/* The interpolated setpoint at t_us, which must lie in [t0, t1] (modulo 2^32). At t0 and t1
- * exactly it is that knot itself (delta 0). */
-void pm3r_drive_segment_eval_f32(const pm3r_drive_segment *seg, uint32_t t_us,
-                                 pm3r_drive_point *out);
-
-/* The point dt_s seconds after knot k (0 <= dt_s, a fraction of a cycle) by the knot's own
- * Taylor series: phi + dphi dt + ddphi dt^2 / 2 + dddphi dt^3 / 6 and so on (exact for a
- * cubic; the closed loop's mid-cycle step past the newest setpoint in lockstep). */
-void pm3r_drive_knot_extrapolate_f32(const pm3r_drive_knot *k, float dt_s,
-                                     pm3r_drive_point *out);
-
-/* A knot as a point (delta 0). */
-void pm3r_drive_point_from_knot_f32(const pm3r_drive_knot *k, pm3r_drive_point *out);
-
-/* A point as the float core's setpoint: base * LSB + delta, in float. */
-void pm3r_drive_point_to_f32(const pm3r_drive_point *p, pm3r_setpoint_f32 *out);
-
-#if PM3R_DRIVE_HAVE_Q31
-/* A point as the fixed-point core's setpoint: the base shifted to the Q format (rounded) plus
- * the rounded increment. */
-void pm3r_drive_point_to_q31(const pm3r_drive_point *p, pm3r_setpoint_q31 *out);
-
-/* Converts a machine to the fixed-point core's parameters: each value rounded to nearest in
- * the Q format of its kind (pm3r_core_q31.h). Returns PM3R_DRIVE_OK, or
- * PM3R_DRIVE_ERR_MACHINE if a value is not finite or its format cannot hold it. */
-int pm3r_machine_to_q31(const pm3r_machine *m, pm3r_params_q31 *out);
-#endif
-
-/* The fixed-point twin of pm3r_drive_segment (the functions above with _f32 are the float
- * ones): the same interpolants, set up and evaluated in integers only
+/* The fixed-point twin of pm3r_drive_segment (pm3r_interp.h declares both variants'
+ * functions): the same interpolants, set up and evaluated in integers only
  * (firmware/src/app/pm3r_interp_q31.c), for a drive with no FPU.
  *
  * Formats. Quantity q (phi..dddphi) has the wire's fraction bits F_q = 31, 27, 23, 17
@@ -373,28 +345,6 @@ typedef struct pm3r_drive_segment_q31 {
     uint8_t shift[4][3];  /* the block exponent of each [quantity][axis] above */
 } pm3r_drive_segment_q31;
 
-/* Sets up the q31 interpolant between k0 and k1 (k1 later than k0, by at most 2^32 - 1 us). */
-void pm3r_drive_segment_setup_q31(pm3r_drive_segment_q31 *seg, const pm3r_drive_knot *k0,
-                                  const pm3r_drive_knot *k1);
-
-#if PM3R_DRIVE_Q31_HEADER
-/* The interpolated setpoint at t_us in [t0, t1] (modulo 2^32; held at t1 past it), in the q31
- * core's formats: knot 0's raw value plus the increment, rounded once to nearest from the
- * wire's resolution and saturated to int32 (a saturated value is beyond every limit the core
- * accepts, so the core refuses it). At t0 and t1 exactly: that knot's own values. */
-void pm3r_drive_segment_eval_q31(const pm3r_drive_segment_q31 *seg, uint32_t t_us,
-                                 pm3r_setpoint_q31 *out);
-
-/* A knot as the q31 core's setpoint: each raw value rounded to nearest into the core's Q
- * format (the twin of pm3r_drive_point_from_knot_f32 then pm3r_drive_point_to_f32). */
-void pm3r_drive_knot_to_q31(const pm3r_drive_knot *k, pm3r_setpoint_q31 *out);
-
-/* The q31 twin of pm3r_drive_knot_extrapolate_f32 (dt_us, 0..2^24 us, a fraction of a cycle in
- * use): the knot's Taylor series in integers, each quantity knot value plus increment rounded
- * once into the core's format and saturated to int32; dddphi is the knot's. */
-void pm3r_drive_knot_extrapolate_q31(const pm3r_drive_knot *k, uint32_t dt_us,
-                                     pm3r_setpoint_q31 *out);
-#endif
 
 /* ---- The drive ----------------------------------------------------------------------------- */
 
@@ -412,6 +362,17 @@ typedef struct pm3r_drive_axis {
     uint8_t decomp_saturated; /* a part was clamped */
 } pm3r_drive_axis;
 
+/* The core's instance and the closed loop's servo, in the running variant's form (one named
+ * type each, for pm3r_drive and pm3r_drive_machine_parts alike). */
+typedef union pm3r_drive_core {
+    pm3r_instance_f32 f32;
+    pm3r_instance_q31 q31;
+} pm3r_drive_core;
+typedef union pm3r_drive_loop {
+    pm3r_servo_instance_f32 f32;
+    pm3r_servo_instance_q31 q31;
+} pm3r_drive_loop;
+
 typedef struct pm3r_drive {
     pm3r_drive_config config;
     pm3r_port port;
@@ -426,22 +387,15 @@ typedef struct pm3r_drive {
     uint8_t status_once;      /* REQUEST_STATUS pending */
     uint8_t last_command, last_result, token;
 
-    union {
-        pm3r_instance_f32 f32;
-#if PM3R_DRIVE_Q31_HEADER
-        pm3r_instance_q31 q31;
-#endif
-    } core;
+    pm3r_drive_core core;     /* the running variant's */
     union {
         pm3r_wrench_f32 f32;
-#if PM3R_DRIVE_Q31_HEADER
         pm3r_wrench_q31 q31;
-#endif
     } wrench;
     uint8_t wrench_active;    /* a non-zero Wrench is in force */
-    float rev_per_m;          /* rad/m, 2 pi / lead of this axis */
-    int32_t rev_per_m_q;      /* rad/m, the same for the q31 drive in units of 2^-rev_per_m_fb */
-    uint8_t rev_per_m_fb;     /* chosen at init so that rev_per_m_q lies in [2^29, 2^30) */
+    float rad_per_m;          /* rad/m, 2 pi / lead of this axis */
+    int32_t rad_per_m_q;      /* rad/m, the same for the q31 drive in units of 2^-rad_per_m_fb */
+    uint8_t rad_per_m_fb;     /* chosen at init so that rad_per_m_q lies in [2^29, 2^30) */
     int32_t limit_raw[4];     /* the machine's phi..dddphi limits in wire units */
     int32_t wrench_limit_raw[3]; /* force, point, moment limits in wire units */
 
@@ -473,10 +427,7 @@ typedef struct pm3r_drive {
     pm3r_peer_watch peers;    /* group stop */
 
     /* Closed loop (config.closed_loop). */
-    union {
-        pm3r_servo_instance_f32 f32;
-        pm3r_servo_instance_q31 q31;
-    } loop;
+    pm3r_drive_loop loop;     /* the running variant's */
     uint8_t ff_torque, ff_friction; /* SET_FF's switches */
     uint8_t loop_armed;       /* the loops took a count since ENABLE */
     uint8_t loop_limited;     /* the last cycle's torque was clamped */
@@ -497,36 +448,6 @@ typedef struct pm3r_drive {
     pm3r_param_state param;   /* the parameter service (pm3r_param.h) */
 } pm3r_drive;
 
-/* The part of a drive a machine (and the servo gains) determine: made and checked by
- * pm3r_drive_prepare_machine without touching a drive (pm3r_drive_init's first half), put in
- * force by pm3r_drive_init or, for a parameter set from the bus, pm3r_drive_take_machine. */
-typedef struct pm3r_drive_machine_parts {
-    union {
-        pm3r_instance_f32 f32;
-#if PM3R_DRIVE_Q31_HEADER
-        pm3r_instance_q31 q31;
-#endif
-    } core;
-    union {
-        pm3r_servo_instance_f32 f32;
-        pm3r_servo_instance_q31 q31;
-    } loop;
-    float rev_per_m;
-    int32_t rev_per_m_q;
-    uint8_t rev_per_m_fb;
-} pm3r_drive_machine_parts;
-
-/* PM3R_DRIVE_OK, or PM3R_DRIVE_ERR_MACHINE (the core, its number format or the servo refuses
- * the machine) or PM3R_DRIVE_ERR_CONFIG (the servo refuses the gains); config must have passed
- * pm3r_drive_init's checks (a running drive's config with other gains). */
-int pm3r_drive_prepare_machine(const pm3r_drive_config *config, const pm3r_machine *machine,
-                               pm3r_drive_machine_parts *parts);
-
-/* For the parameter service (pm3r_param.c), in IDLE only: puts in force the parts prepared
- * for machine with config (d's, with other gains perhaps: those are taken), and sends a
- * heartbeat with the new set's ID (d->param.id, set by the caller first). */
-void pm3r_drive_take_machine(pm3r_drive *d, const pm3r_machine *machine, const pm3r_drive_config *config,
-                             const pm3r_drive_machine_parts *parts);
 
 /* The defaults listed in pm3r_drive_config, with node 1. */
 void pm3r_drive_config_default(pm3r_drive_config *config);
@@ -541,24 +462,24 @@ int pm3r_drive_variant_built(pm3r_drive_variant variant);
 /* Checks the configuration and the port, converts the machine to the variant's parameters and
  * initialises the core, then fills *d in state BOOT. Returns PM3R_DRIVE_OK, or
  * PM3R_DRIVE_ERR_ARG, _CONFIG, _PORT, _VARIANT (not built) or _MACHINE with *d unchanged. */
-int pm3r_drive_init(pm3r_drive *d, const pm3r_drive_config *config, const pm3r_machine *machine,
-                    const pm3r_port *port);
+pm3r_drive_err pm3r_drive_init(pm3r_drive *d, const pm3r_drive_config *config, const pm3r_machine *machine,
+                               const pm3r_port *port);
 
 /* BOOT -> IDLE: sends the boot heartbeat. Returns PM3R_DRIVE_OK, or PM3R_DRIVE_ERR_STATE if
  * the drive is not in BOOT. */
-int pm3r_drive_start(pm3r_drive *d);
+pm3r_drive_err pm3r_drive_start(pm3r_drive *d);
 
 /* Handles one received frame (all the checks above, then its effect). */
 void pm3r_drive_handle_frame(pm3r_drive *d, const pm3r_can_frame *frame);
 
 /* Takes the frames waiting in the port (PM3R_DRIVE_POLL_MAX at most) and handles each. Returns
- * the number handled, or the port's negative pm3r_port_err if its can_recv failed (the frames
+ * the number handled, or the port's negative pm3r_port_err if its bus recv failed (the frames
  * before it are handled). */
 int pm3r_drive_poll(pm3r_drive *d);
 
 /* Real time: runs one control cycle at the next cycle time and advances the clock by one
  * cycle period. Returns PM3R_DRIVE_OK, or PM3R_DRIVE_ERR_STATE in lockstep (nothing done). */
-int pm3r_drive_tick(pm3r_drive *d);
+pm3r_drive_err pm3r_drive_tick(pm3r_drive *d);
 
 /* A short English text for a pm3r_drive_err (the port's codes among them); never NULL. */
 const char *pm3r_drive_err_str(int err);

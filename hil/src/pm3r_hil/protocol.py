@@ -81,6 +81,7 @@ class FaultCode(enum.IntEnum):
     FOLLOWING_ERROR = 4  # closed loop: |theta_cmd - theta_meas| above its maximum
     PEER = 5  # group stop: a peer drive faulted, fell silent or is missing (detail: its node)
     PARAMS = 6  # ENABLE while a peer holds another parameter set (detail: its node)
+    POWER_STAGE = 7  # the power stage reports a fault (detail: its code); motor off
 
 
 class ParamOp(enum.IntEnum):
@@ -618,7 +619,7 @@ COMPACT_THETA_LSB: Final = 2.0**-20
 def unwrap_low(low: int, near: int, bits: int) -> int:
     """The compact profile's unwrap rule, the one for every cut field: the integer nearest `near`
     whose low `bits` bits are those of `low`, i.e. near plus the low bits' difference taken in
-    -2^(bits-1)..2^(bits-1) - 1. The drive's (pm3r_drive.c, knot_from_compact) for
+    -2^(bits-1)..2^(bits-1) - 1. The drive's (pm3r_drive_rx.c, knot_from_compact) for
     SetpointCompact's 16-bit time against its newest setpoint or its clock; Compact_N's 24-bit
     theta_cmd is the drive's angle cut so, unwrap_low(raw, 0, 24) (the generated pack keeps its
     low bits), which the bridge unwraps against the answer before. tests/support/compact_unwrap.txt
