@@ -48,8 +48,9 @@ PLANT_BUS = "vcan1"
 # LinuxCNC runs at PERIOD_US with JITTER_MS of lateness allowed in open loop, CLOSED_PERIOD_US
 # with CLOSED_JITTER_MS in closed loop (lead, watchdog and group stop by pm3r_hil.realtime's
 # rule): the drives buffer 32 setpoints, so the lead is at most 30 periods, and it must cover
-# the guest's stalls (docs/linuxcnc.md, "The servo period in the guest": 100 Hz passed 3 of 3
-# in open loop; the closed loop does not hold in the guest at any period yet). Drives, plant and candump run under SCHED_RR 80 in the guest
+# the guest's stalls (docs/linuxcnc.md, "The servo period in the guest": 50 Hz passed every run
+# there; 100 Hz 4 of 5, a group stop when a second guest ran beside it; the closed loop does not
+# hold in the guest at any period yet). Drives, plant and candump run under SCHED_RR 80 in the guest
 # (chrt): below LinuxCNC's servo thread (98), above LinuxCNC's user-space programs, which
 # otherwise take the guest's one CPU for 100 ms at a time; round robin, not FIFO, because a
 # drive catching up after a stall of the guest runs its missed cycles back to back, and under
@@ -59,8 +60,8 @@ CYCLE_US_CLOSED = 4000
 CLOSED_FV_HZ = 20.0
 CLOSED_KP = 20.0
 FERROR_MAX_RAD = 8.0
-PERIOD_US = 10000
-JITTER_MS = 290.0
+PERIOD_US = 20000
+JITTER_MS = 400.0
 CLOSED_PERIOD_US = 20000
 CLOSED_JITTER_MS = 400.0
 HEARTBEAT_MS = 200
