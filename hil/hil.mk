@@ -6,8 +6,9 @@
 # test-python); tests/hil runs the real drives over real SocketCAN (make test-hil), in two
 # guests at once here.
 HIL_CONFIG := hil/pyproject.toml
-# Every Python file of tools/ (they import each other by their bare names, as scripts do).
-HIL_TOOLS_PY := $(sort $(wildcard tools/*.py))
+# Every Python file of tools/ (they import each other by their bare names, as scripts do) and of
+# its packages (tools/bench/).
+HIL_TOOLS_PY := $(sort $(wildcard tools/*.py tools/*/*.py))
 HIL_PY_PATHS := hil/src tests/python tests/hil $(HIL_TOOLS_PY) tests/conftest.py \
   tests/cmocka_skips.py tests/fuzz/fuzz_run.py tests/fuzz/make_seeds.py
 HIL_OUT := $(BUILD)/hil
@@ -95,7 +96,7 @@ test-hil: $(addprefix test-hil-,$(HIL_SHARDS))
 
 TEST_TARGETS += test-python test-hil
 
-# The fault scenarios (pm3r_hil.fault_run): a relay between the bridge's vcan0 and the drives'
+# The fault scenarios (pm3r_hil.faults.scenarios): a relay between the bridge's vcan0 and the drives'
 # vcan2 drops, duplicates, swaps, delays and alters frames; every scenario in one guest boot (or
 # none on native vcan), the table on stdout and $(FAULTS_OUT)/report.json. The fast subset runs
 # in the HIL suite (tests/hil/test_faults.py).
@@ -105,4 +106,4 @@ faults: $(HIL_DEPS)
 	@rm -rf $(FAULTS_OUT) && mkdir -p $(FAULTS_OUT)
 	$(HIL_ENV) $(PY) -m pm3r_hil vm --native-if-possible --channel vcan0 --channel vcan2 \
 	  --rwdir $(FAULTS_OUT) --timeout 900 -- \
-	  $(CURDIR)/$(PY) -m pm3r_hil.fault_run --out $(CURDIR)/$(FAULTS_OUT) --drive $(CURDIR)/$(DRIVE_BIN)
+	  $(CURDIR)/$(PY) -m pm3r_hil.faults.scenarios --out $(CURDIR)/$(FAULTS_OUT) --drive $(CURDIR)/$(DRIVE_BIN)

@@ -1,5 +1,6 @@
-"""`make bench`'s real-time section (tools/bench_run.py calls collect and render; a part of its
-own so that the closed-loop part of bench_run.py stays apart).
+"""`make bench`'s real-time section (tools/bench/collect.py and render.py call its collect and
+render; a part of its own, as the command that measures the bus's raw capacity inside the guest
+is this file).
 
   run       `pm3r-hil run --realtime --rate 1000 --duration 2` (canplayer streams, candump
             records, kernel time stamps: docs/protocol.md "Real time, end to end") and its
@@ -29,7 +30,8 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any, Final
 
-TOP: Final = Path(__file__).resolve().parent.parent
+from bench.common import TOP, exit_text, pm3r_hil, run_logged
+
 RESULTS: Final = TOP / "build" / "hil-test" / "results.jsonl"
 CAPACITY_FRAMES: Final = 20000
 CAPACITY_CHANNEL: Final = "vcan2"
@@ -106,31 +108,12 @@ def capacity_here(channel: str, frames: int) -> dict[str, Any]:
 
 def _run(args: argparse.Namespace, out: Path) -> dict[str, Any]:
     folder = out / "realtime"
-    cmd = [
-        str(args.hil_cli),
-        "run",
-        "--realtime",
-        "--rate",
-        repr(float(args.rt_rate)),
-        "--duration",
-        repr(float(args.rt_duration)),
-        "--trajectory",
-        "coning",
-        "--bus",
-        str(args.hil_bus),
-        "--out",
-        str(folder),
-        "--no-plots",
-        "--quiet",
-    ]
-    if args.drive is not None:
-        cmd += ["--drive", str(args.drive)]
-    res = subprocess.run(cmd, capture_output=True, text=True, timeout=1800, check=False)
-    (out / "realtime.log").write_text(res.stdout + res.stderr, encoding="utf-8")
+    stream = (args.rt_rate, args.rt_duration)
+    cmd = pm3r_hil(args, "run", folder, stream, "--realtime", "--trajectory", "coning")
+    res = run_logged(cmd, "pm3r-hil run --realtime", out / "realtime.log", out, timeout=1800)
     report = folder / "report.json"
     if not report.is_file():
-        tail = (res.stderr.strip() or res.stdout.strip())[-800:]
-        return {"measured": False, "reason": f"pm3r-hil run exit {res.returncode}: {tail}"}
+        return {"measured": False, "reason": exit_text("pm3r-hil run", res)}
     doc: dict[str, Any] = json.loads(report.read_text(encoding="utf-8"))
     return {
         "measured": doc.get("realtime_s") is not None,
@@ -162,7 +145,9 @@ def _group_stop(path: Path) -> dict[str, Any] | None:
 def _capacity(args: argparse.Namespace) -> dict[str, Any]:
     py = sys.executable
     inner = [py, str(Path(__file__).resolve()), "capacity", "--channel", CAPACITY_CHANNEL]
-    cmd = [py, "-m", "pm3r_hil", "vm", "--native-if-possible", "--timeout", "600", "--", *inner]
+    # The guest has the interfaces it is given (vcan0 and vcan1 by default): this one.
+    vm = [py, "-m", "pm3r_hil", "vm", "--native-if-possible", "--channel", CAPACITY_CHANNEL]
+    cmd = [*vm, "--timeout", "600", "--", *inner]
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=900, check=False)
     for line in reversed(res.stdout.splitlines()):
         if line.startswith("{"):
