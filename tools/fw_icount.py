@@ -26,7 +26,7 @@ from pathlib import Path
 import fw_targets
 
 # Goals per step: (target, path) -> instructions, from each CPU's firmware/targets/CPU/target.mk
-# (TARGET_GOAL_FULL, TARGET_GOAL_FAST, for its first variant); flash and RAM are in fw_report.
+# (TARGET_GOALS full and fast, for its first variant); flash and RAM are in fw_report.
 GOALS = {
     (t.shipped, path): int(g)
     for t in fw_targets.load().values()

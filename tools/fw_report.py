@@ -31,8 +31,8 @@ import fw_targets
 
 ROOTS = ("pm3r_ff_step_full", "pm3r_ff_step", "pm3r_ik_step", "pm3r_init")
 # The size goals (bytes) of each CPU's first variant, from firmware/targets/CPU/target.mk: flash
-# of the core with the library code it pulls in (TARGET_GOAL_FLASH), and its static data plus
-# the worst stack (TARGET_GOAL_RAM).
+# of the core with the library code it pulls in (TARGET_GOALS flash), and its static data plus
+# the worst stack (TARGET_GOALS ram).
 FLASH_GOALS = {
     t.shipped: int(g) for t in fw_targets.load().values() if (g := t.goal("FLASH")) is not None
 }

@@ -51,8 +51,19 @@ class Target:
         return f"{self.cpu}_{v}" if v else None
 
     def goal(self, key: str) -> float | None:
-        """TARGET_GOAL_KEY as a number, or None if the folder sets no such goal."""
-        v = self.keys.get("GOAL_" + key, "")
+        """The goal KEY (FULL, FLASH, ...) of TARGET_GOALS (`full=1500 flash=16384 ...`, one
+        record a target, so that its goals read as one line) as a number, or None if the
+        folder sets no such goal."""
+        goals: dict[str, str] = {}
+        for item in self.keys.get("GOALS", "").split():
+            name, sep, value = item.partition("=")
+            if not sep or not value:
+                raise ValueError(
+                    f"firmware/targets/{self.cpu}/target.mk: TARGET_GOALS item {item!r}"
+                    " is not name=value"
+                )
+            goals[name.upper()] = value
+        v = goals.get(key, "")
         return float(v) if v else None
 
 

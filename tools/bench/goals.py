@@ -28,7 +28,7 @@ RAM_GOALS: Final[dict[str, int]] = {k: int(v) for k, v in FW_REPORT.RAM_GOALS.it
 # The targets with both size goals.
 GOAL_TARGETS: Final[tuple[str, ...]] = tuple(t for t in FLASH_GOALS if t in RAM_GOALS)
 # Instructions of one whole control cycle of each drive image (interpolation, core fast path,
-# servo setpoints, status packing): TARGET_GOAL_CYCLE of its CPU's folder.
+# servo setpoints, status packing): TARGET_GOALS cycle of its CPU's folder.
 DRIVE_CYCLE_GOALS: Final[dict[str, float]] = {
     str(t.drive): float(t.goal("CYCLE"))
     for t in TARGET_FOLDERS.values()

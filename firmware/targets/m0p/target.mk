@@ -13,8 +13,6 @@ TARGET_DRIVE := q31
 TARGET_DRIVE_KNOTS := 16
 # vecrun's batch of records in RAM (the micro:bit has 16 KiB).
 TARGET_VECRUN_BATCH := 4
-TARGET_GOAL_FULL := 25000
-TARGET_GOAL_FLASH := 16384
-TARGET_GOAL_RAM := 2048
-# The q31 full path at least this many times faster than the float core in soft float.
-TARGET_GOAL_SOFT_SPEEDUP := 5
+# Goals (firmware/README.md "Targets"); soft_speedup: the q31 full path at least this many
+# times faster than the float core in soft float.
+TARGET_GOALS := full=25000 flash=16384 ram=2048 soft_speedup=5

@@ -11,8 +11,4 @@ TARGET_VECRUN_BATCH := 64
 # Goals, for the first variant: QEMU instructions per core step, core flash (bytes, with the
 # library code it pulls in), static data plus worst stack (bytes), one whole control cycle of
 # the drive image (instructions).
-TARGET_GOAL_FULL := 1500
-TARGET_GOAL_FAST := 1000
-TARGET_GOAL_FLASH := 16384
-TARGET_GOAL_RAM := 2048
-TARGET_GOAL_CYCLE := 2500
+TARGET_GOALS := full=1500 fast=1000 flash=16384 ram=2048 cycle=2500
