@@ -34,60 +34,26 @@ __attribute__((noinline)) int64_t pm3r_mul64_v6m_call(int32_t a, int32_t b)
     "adds  %[" LO "], %[x]\n\t"                                                          \
     "adcs  %[" HI "], %[u]\n\t"
 
-/* The products of pm3r_mul64_v6m's steps on named operands: X and Y in (X scratch, Y the
- * high word out), LO the low word out, T and U scratch. */
-#define PM3R_MUL_STEPS(X, Y, LO, T, U)                                                    \
-    "uxth  %[" LO "], %[" X "]\n\t"                                                      \
-    "asrs  %[" X "], %[" X "], #16\n\t"                                                  \
-    "uxth  %[" T "], %[" Y "]\n\t"                                                       \
-    "asrs  %[" Y "], %[" Y "], #16\n\t"                                                  \
-    "movs  %[" U "], %[" LO "]\n\t"                                                      \
-    "muls  %[" LO "], %[" T "]\n\t"                                                      \
-    "muls  %[" T "], %[" X "]\n\t"                                                       \
-    "muls  %[" U "], %[" Y "]\n\t"                                                       \
-    "muls  %[" Y "], %[" X "]\n\t"                                                       \
-    "lsls  %[" X "], %[" T "], #16\n\t"                                                  \
-    "asrs  %[" T "], %[" T "], #16\n\t"                                                  \
-    "adds  %[" LO "], %[" X "]\n\t"                                                      \
-    "adcs  %[" Y "], %[" T "]\n\t"                                                       \
-    "lsls  %[" X "], %[" U "], #16\n\t"                                                  \
-    "asrs  %[" U "], %[" U "], #16\n\t"                                                  \
-    "adds  %[" LO "], %[" X "]\n\t"                                                      \
-    "adcs  %[" Y "], %[" U "]\n\t"
-
-/* a b - c d: the first product into lo:y, the second into x:w (x free by then), subtracted */
-__attribute__((noinline)) int64_t pm3r_mul64_diff_v6m_call(int32_t a, int32_t b, int32_t c,
-                                                           int32_t d)
-{
-    uint32_t x = (uint32_t)a, y = (uint32_t)b, v = (uint32_t)c, w = (uint32_t)d, lo, t, u;
-    __asm__(".syntax unified\n\t"
-            PM3R_MUL_STEPS("x", "y", "lo", "t", "u")
-            PM3R_MUL_STEPS("v", "w", "x", "t", "u")
-            "subs  %[lo], %[x]\n\t"
-            "sbcs  %[y], %[w]"
-            : [x] "+l"(x), [y] "+l"(y), [v] "+l"(v), [w] "+l"(w), [lo] "=&l"(lo), [t] "=&l"(t),
-              [u] "=&l"(u)
-            :
-            : "cc");
-    return (int64_t)(((uint64_t)y << 32) | lo);
-}
-/* a b + c d, as above with the sum */
-__attribute__((noinline)) int64_t pm3r_mul64_sum_v6m_call(int32_t a, int32_t b, int32_t c,
-                                                          int32_t d)
-{
-    uint32_t x = (uint32_t)a, y = (uint32_t)b, v = (uint32_t)c, w = (uint32_t)d, lo, t, u;
-    __asm__(".syntax unified\n\t"
-            PM3R_MUL_STEPS("x", "y", "lo", "t", "u")
-            PM3R_MUL_STEPS("v", "w", "x", "t", "u")
-            "adds  %[lo], %[x]\n\t"
-            "adcs  %[y], %[w]"
-            : [x] "+l"(x), [y] "+l"(y), [v] "+l"(v), [w] "+l"(w), [lo] "=&l"(lo), [t] "=&l"(t),
-              [u] "=&l"(u)
-            :
-            : "cc");
-    return (int64_t)(((uint64_t)y << 32) | lo);
-}
-#undef PM3R_MUL_STEPS
+/* a b -/+ c d: the first product into lo:y, the second into x:w (x free by then), then the
+ * 64-bit subtraction or sum (LO_OP, HI_OP: subs/sbcs or adds/adcs). One body for both. */
+#define PM3R_MUL64_PAIR(NAME, LO_OP, HI_OP)                                                    \
+    __attribute__((noinline)) int64_t NAME(int32_t a, int32_t b, int32_t c, int32_t d)         \
+    {                                                                                          \
+        uint32_t x = (uint32_t)a, y = (uint32_t)b, v = (uint32_t)c, w = (uint32_t)d, lo, t, u; \
+        __asm__(".syntax unified\n\t"                                                          \
+                PM3R_MUL64_V6M_STEPS("asrs", "x", "y", "lo", "t", "u") "\n\t"                  \
+                PM3R_MUL64_V6M_STEPS("asrs", "v", "w", "x", "t", "u") "\n\t"                  \
+                LO_OP "  %[lo], %[x]\n\t"                                                      \
+                HI_OP "  %[y], %[w]"                                                           \
+                : [x] "+l"(x), [y] "+l"(y), [v] "+l"(v), [w] "+l"(w), [lo] "=&l"(lo),          \
+                  [t] "=&l"(t), [u] "=&l"(u)                                                   \
+                :                                                                              \
+                : "cc");                                                                       \
+        return (int64_t)(((uint64_t)y << 32) | lo);                                            \
+    }
+PM3R_MUL64_PAIR(pm3r_mul64_diff_v6m_call, "subs", "sbcs")
+PM3R_MUL64_PAIR(pm3r_mul64_sum_v6m_call, "adds", "adcs")
+#undef PM3R_MUL64_PAIR
 
 /* a . b: the first product into the sum, the others into lo:y and added (exact: the sum of
  * three products of int32 fits int64, see pm3r_dot3_64). */

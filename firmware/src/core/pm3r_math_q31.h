@@ -75,6 +75,28 @@ static inline int64_t pm3r_mul64_portable(int32_t a, int32_t b)
 }
 
 #if defined(__ARM_ARCH_6M__) && defined(__GNUC__)
+/* The instructions of pm3r_mul64_v6m (SHR "asrs", the halves signed) and pm3r_umul64_v6m
+ * ("lsrs", unsigned) on named operands: X and Y in (X scratch, Y the high word out), LO the
+ * low word out, T and U scratch; pm3r_math_q31.c's two-product helpers run it twice. */
+#define PM3R_MUL64_V6M_STEPS(SHR, X, Y, LO, T, U)                        \
+    "uxth  %[" LO "], %[" X "]\n\t"       /* lo = al */                  \
+    SHR "  %[" X "], %[" X "], #16\n\t"   /* x = ah */                   \
+    "uxth  %[" T "], %[" Y "]\n\t"        /* t = bl */                   \
+    SHR "  %[" Y "], %[" Y "], #16\n\t"   /* y = bh */                   \
+    "movs  %[" U "], %[" LO "]\n\t"       /* u = al */                   \
+    "muls  %[" LO "], %[" T "]\n\t"       /* lo = al bl */               \
+    "muls  %[" T "], %[" X "]\n\t"        /* t = ah bl */                \
+    "muls  %[" U "], %[" Y "]\n\t"        /* u = al bh */                \
+    "muls  %[" Y "], %[" X "]\n\t"        /* y = ah bh: the high word */ \
+    "lsls  %[" X "], %[" T "], #16\n\t"                                  \
+    SHR "  %[" T "], %[" T "], #16\n\t"                                  \
+    "adds  %[" LO "], %[" X "]\n\t"                                      \
+    "adcs  %[" Y "], %[" T "]\n\t"                                       \
+    "lsls  %[" X "], %[" U "], #16\n\t"                                  \
+    SHR "  %[" U "], %[" U "], #16\n\t"                                  \
+    "adds  %[" LO "], %[" X "]\n\t"                                      \
+    "adcs  %[" Y "], %[" U "]"
+
 /* The same split in Thumb-1 assembly, inlined: 18 instructions in five low registers, against
  * 38 plus a call for gcc's rendering of pm3r_mul64_portable (it kept it out of line, with a
  * frame) or a call of __aeabi_lmul. Exact, as above: al bl < 2^32 (unsigned), each cross
@@ -85,24 +107,7 @@ static inline int64_t pm3r_mul64_portable(int32_t a, int32_t b)
 PM3R_INLINE int64_t pm3r_mul64_v6m(int32_t a, int32_t b)
 {
     uint32_t x = (uint32_t)a, y = (uint32_t)b, lo, t, u;
-    __asm__(".syntax unified\n\t"
-            "uxth  %[lo], %[x]\n\t"     /* lo = al */
-            "asrs  %[x], %[x], #16\n\t" /* x = ah */
-            "uxth  %[t], %[y]\n\t"      /* t = bl */
-            "asrs  %[y], %[y], #16\n\t" /* y = bh */
-            "movs  %[u], %[lo]\n\t"     /* u = al */
-            "muls  %[lo], %[t]\n\t"     /* lo = al bl */
-            "muls  %[t], %[x]\n\t"      /* t = ah bl */
-            "muls  %[u], %[y]\n\t"      /* u = al bh */
-            "muls  %[y], %[x]\n\t"      /* y = ah bh: the high word */
-            "lsls  %[x], %[t], #16\n\t"
-            "asrs  %[t], %[t], #16\n\t"
-            "adds  %[lo], %[x]\n\t"
-            "adcs  %[y], %[t]\n\t"
-            "lsls  %[x], %[u], #16\n\t"
-            "asrs  %[u], %[u], #16\n\t"
-            "adds  %[lo], %[x]\n\t"
-            "adcs  %[y], %[u]"
+    __asm__(".syntax unified\n\t" PM3R_MUL64_V6M_STEPS("asrs", "x", "y", "lo", "t", "u")
             : [x] "+l"(x), [y] "+l"(y), [lo] "=&l"(lo), [t] "=&l"(t), [u] "=&l"(u)
             :
             : "cc");
@@ -115,24 +120,7 @@ PM3R_INLINE int64_t pm3r_mul64_v6m(int32_t a, int32_t b)
 PM3R_INLINE uint64_t pm3r_umul64_v6m(uint32_t a, uint32_t b)
 {
     uint32_t x = a, y = b, lo, t, u;
-    __asm__(".syntax unified\n\t"
-            "uxth  %[lo], %[x]\n\t"     /* lo = al */
-            "lsrs  %[x], %[x], #16\n\t" /* x = ah */
-            "uxth  %[t], %[y]\n\t"      /* t = bl */
-            "lsrs  %[y], %[y], #16\n\t" /* y = bh */
-            "movs  %[u], %[lo]\n\t"     /* u = al */
-            "muls  %[lo], %[t]\n\t"     /* lo = al bl */
-            "muls  %[t], %[x]\n\t"      /* t = ah bl */
-            "muls  %[u], %[y]\n\t"      /* u = al bh */
-            "muls  %[y], %[x]\n\t"      /* y = ah bh: the high word */
-            "lsls  %[x], %[t], #16\n\t"
-            "lsrs  %[t], %[t], #16\n\t"
-            "adds  %[lo], %[x]\n\t"
-            "adcs  %[y], %[t]\n\t"
-            "lsls  %[x], %[u], #16\n\t"
-            "lsrs  %[u], %[u], #16\n\t"
-            "adds  %[lo], %[x]\n\t"
-            "adcs  %[y], %[u]"
+    __asm__(".syntax unified\n\t" PM3R_MUL64_V6M_STEPS("lsrs", "x", "y", "lo", "t", "u")
             : [x] "+l"(x), [y] "+l"(y), [lo] "=&l"(lo), [t] "=&l"(t), [u] "=&l"(u)
             :
             : "cc");
@@ -217,6 +205,20 @@ PM3R_INLINE int32_t pm3r_narrow_half(int64_t v, uint32_t *ovf)
     return (int32_t)v;
 }
 
+#if !defined(__ARM_ARCH_6M__)
+/* The low word of floor(v / 2^sh), 1 <= sh <= 31, with the verdict of its high word hi alone
+ * (the low word of v only adds [0, 2^32) to v): in range iff hi is in [-2^b, 2^b), i.e. iff
+ * (uint32)(hi + 2^b) < 2^(b+1), one add and one shifted OR into *ovf. b = sh - 1 for int32
+ * (pm3r_shr_chk), sh - 2 for [-2^30, 2^30) (pm3r_shr_chk_half). */
+PM3R_INLINE int32_t pm3r_shr_chk_hi(int64_t v, unsigned sh, unsigned b, uint32_t *ovf)
+{
+    const uint32_t hi = (uint32_t)((uint64_t)v >> 32);
+    *ovf |= (hi + (1u << b)) >> (b + 1u);
+    PM3R_OVF_HERE(*ovf);
+    return (int32_t)(uint32_t)((uint64_t)v >> sh);
+}
+#endif
+
 /* floor(v / 2^sh) narrowed to int32, checked, 1 <= sh <= 63: the same value and verdict as
  * pm3r_narrow32(pm3r_asr64(v, sh), ovf) in fewer instructions; for 32 <= sh <= 63 the
  * quotient always fits (|v| < 2^63) and is the high word shifted. Otherwise it fits int32 iff
@@ -232,10 +234,7 @@ PM3R_INLINE int32_t pm3r_shr_chk(int64_t v, unsigned sh, uint32_t *ovf)
     /* ARMv6-M has no shifted operands: the plain form is shorter there (measured) */
     return pm3r_narrow32(pm3r_asr64(v, sh), ovf);
 #else
-    const uint32_t hi = (uint32_t)((uint64_t)v >> 32);
-    *ovf |= (hi + (1u << (sh - 1u))) >> sh;
-    PM3R_OVF_HERE(*ovf);
-    return (int32_t)(uint32_t)((uint64_t)v >> sh);
+    return pm3r_shr_chk_hi(v, sh, sh - 1u, ovf);
 #endif
 }
 
@@ -247,10 +246,7 @@ PM3R_INLINE int32_t pm3r_shr_chk_half(int64_t v, unsigned sh, uint32_t *ovf)
 #if defined(__ARM_ARCH_6M__)
     return pm3r_narrow_half(pm3r_asr64(v, sh), ovf);
 #else
-    const uint32_t hi = (uint32_t)((uint64_t)v >> 32);
-    *ovf |= (hi + (1u << (sh - 2u))) >> (sh - 1u);
-    PM3R_OVF_HERE(*ovf);
-    return (int32_t)(uint32_t)((uint64_t)v >> sh);
+    return pm3r_shr_chk_hi(v, sh, sh - 2u, ovf);
 #endif
 }
 
