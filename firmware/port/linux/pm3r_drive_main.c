@@ -208,6 +208,21 @@ static int numeric_of(const char *name)
     return -1;
 }
 
+/* The options that take their value as it stands (a name: a CAN interface, a file). */
+enum { TEXT_COUNT = 4 };
+static const char *const kText[TEXT_COUNT] = {"--channel", "--params", "--param-store", "--plant-channel"};
+
+/* kText's index of an option, or -1. */
+static int text_of(const char *name)
+{
+    for (int k = 0; k < TEXT_COUNT; ++k) {
+        if (strcmp(name, kText[k]) == 0) {
+            return k;
+        }
+    }
+    return -1;
+}
+
 /* A checked value (n for the whole numbers, x for the reals) into its setting. */
 static void set_numeric(numeric_id k, uint32_t n, double x, pm3r_drive_config *config, uint32_t *node,
                         uint32_t *plant_timeout_ms)
@@ -401,6 +416,9 @@ int main(int argc, char **argv)
     const char *plant_channel = "vcan1";
     uint32_t plant_timeout_ms = 1000u;
 
+    /* The options whose value is taken as it stands, in kText's order. */
+    const char **const text[TEXT_COUNT] = {&channel, &params_path, &store_path, &plant_channel};
+    int t;
     for (int i = 1; i < argc; ++i) {
         const char *a = argv[i];
         const char *v = i + 1 < argc ? argv[i + 1] : NULL;
@@ -434,26 +452,20 @@ int main(int argc, char **argv)
                     return EXIT_USAGE;
                 }
                 set_numeric((numeric_id)k, n, x, &config, &node, &plant_timeout_ms);
-            } else if (strcmp(a, "--channel") == 0) {
-                channel = v;
+            } else if ((t = text_of(a)) >= 0) {
+                *text[t] = v;
             } else if (strcmp(a, "--variant") == 0) {
                 const int c = choice2(a, v, "f32", "q31");
                 if (c < 0) {
                     return EXIT_USAGE;
                 }
                 config.variant = c ? PM3R_DRIVE_Q31 : PM3R_DRIVE_F32;
-            } else if (strcmp(a, "--params") == 0) {
-                params_path = v;
-            } else if (strcmp(a, "--param-store") == 0) {
-                store_path = v;
             } else if (strcmp(a, "--output-mode") == 0) {
                 const int c = choice2(a, v, "feedforward", "position");
                 if (c < 0) {
                     return EXIT_USAGE;
                 }
                 config.output_mode = c ? PM3R_DRIVE_MODE_POSITION : PM3R_DRIVE_MODE_FEEDFORWARD;
-            } else if (strcmp(a, "--plant-channel") == 0) {
-                plant_channel = v;
             } else if (strcmp(a, "--ff") == 0) {
                 const int on = strcmp(v, "on") == 0, off = strcmp(v, "off") == 0;
                 const int torque = strcmp(v, "torque") == 0, friction = strcmp(v, "friction") == 0;

@@ -96,6 +96,15 @@ int pm3r_drive_power_fault(pm3r_drive *d)
     return 1;
 }
 
+/* The end of a command that moves the drive to a resting state: the servo output at rest
+ * (active, hold as pm3r_drive_servo_rest) sent to the port, and the command taken. */
+static pm3r_drive_result pm3r_drive_rest_taken(pm3r_drive *d, uint8_t active, uint8_t hold)
+{
+    pm3r_drive_servo_rest(d, active, hold);
+    pm3r_drive_servo_write(d);
+    return PM3R_DRIVE_RESULT_OK;
+}
+
 pm3r_drive_result pm3r_drive_answer(pm3r_drive *d, const struct pm3r_can_command_1_t *c)
 {
     switch ((pm3r_drive_command)c->command) {
@@ -123,19 +132,15 @@ pm3r_drive_result pm3r_drive_answer(pm3r_drive *d, const struct pm3r_can_command
         d->enabled_at_us = d->now_us;
         d->loop_armed = 0u;
         d->loop_tracking = 0u;
-        pm3r_drive_servo_rest(d, 1u, 1u);
-        pm3r_drive_servo_write(d);
-        return PM3R_DRIVE_RESULT_OK;
+        return pm3r_drive_rest_taken(d, 1u, 1u);
     case PM3R_DRIVE_CMD_DISABLE:
         if (d->state != PM3R_DRIVE_ENABLED) {
             break;
         }
         d->state = PM3R_DRIVE_IDLE;
         pm3r_drive_clear_stream(d);
-        pm3r_drive_servo_rest(d, 0u, 0u);
         pm3r_drive_last_rest(d);
-        pm3r_drive_servo_write(d);
-        return PM3R_DRIVE_RESULT_OK;
+        return pm3r_drive_rest_taken(d, 0u, 0u);
     case PM3R_DRIVE_CMD_CLEAR_FAULT:
         if (d->state != PM3R_DRIVE_FAULT ||
             pm3r_peer_blocks_clear(&d->peers, d->fault == PM3R_DRIVE_FAULT_PEER) != 0u) {
@@ -144,9 +149,7 @@ pm3r_drive_result pm3r_drive_answer(pm3r_drive *d, const struct pm3r_can_command
         d->state = PM3R_DRIVE_IDLE;
         d->fault = PM3R_DRIVE_FAULT_NONE;
         d->core_status = 0;
-        pm3r_drive_servo_rest(d, 0u, 0u);
-        pm3r_drive_servo_write(d);
-        return PM3R_DRIVE_RESULT_OK;
+        return pm3r_drive_rest_taken(d, 0u, 0u);
     case PM3R_DRIVE_CMD_SET_MODE:
         if (d->state != PM3R_DRIVE_IDLE) {
             break;
