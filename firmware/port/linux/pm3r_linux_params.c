@@ -1,7 +1,7 @@
 /* pm3r_linux_params.c: the machine of pm3r-drive --params (pm3r_linux_params.h). */
 #include "pm3r_linux_params.h"
+#include "pm3r_linux_file.h"
 
-#include <errno.h>
 #include <stdio.h>
 #include <string.h>
 
@@ -42,16 +42,8 @@ int pm3r_linux_load_machine(const char *path, pm3r_machine *out, const pm3r_mach
                             char *err, size_t err_len)
 {
     static unsigned char bytes[MAX_FILE_BYTES];
-    FILE *f = fopen(path, "rb");
-    if (f == NULL) {
-        snprintf(err, err_len, "%s: %s", path, strerror(errno));
-        return -1;
-    }
-    const size_t n = fread(bytes, 1u, sizeof bytes, f);
-    const int read_error = ferror(f);
-    (void)fclose(f);
-    if (read_error) {
-        snprintf(err, err_len, "%s: read error", path);
+    size_t n;
+    if (pm3r_linux_read_file(path, bytes, sizeof bytes, &n, 0, err, err_len) != 0) {
         return -1;
     }
     const pm3r_machine_entry *e = n < sizeof bytes ? pm3r_machine_find(bytes, n) : NULL;

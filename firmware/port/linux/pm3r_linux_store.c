@@ -1,6 +1,7 @@
 /* pm3r_linux_store.c: the parameter set's file (pm3r_linux_store.h). */
 #define _POSIX_C_SOURCE 200809L
 #include "pm3r_linux_store.h"
+#include "pm3r_linux_file.h"
 
 #include <errno.h>
 #include <fcntl.h>
@@ -31,21 +32,11 @@ static uint32_t get32(const uint8_t *p)
 int pm3r_linux_store_load(const char *path, pm3r_machine *out, pm3r_drive_config *gains, uint32_t *id,
                           char *err, size_t err_len)
 {
-    FILE *f = fopen(path, "rb");
-    if (f == NULL) {
-        if (errno == ENOENT) {
-            return 0;
-        }
-        snprintf(err, err_len, "%s: %s", path, strerror(errno));
-        return -1;
-    }
     uint8_t b[PM3R_LINUX_STORE_BYTES + 1u];
-    const size_t n = fread(b, 1u, sizeof b, f);
-    const int bad_read = ferror(f);
-    (void)fclose(f);
-    if (bad_read) {
-        snprintf(err, err_len, "%s: read error", path);
-        return -1;
+    size_t n;
+    const int got = pm3r_linux_read_file(path, b, sizeof b, &n, 1, err, err_len);
+    if (got != 0) {
+        return got > 0 ? 0 : -1; /* no store yet: nothing loaded */
     }
     if (n != PM3R_LINUX_STORE_BYTES || memcmp(b, magic, sizeof magic) != 0) {
         snprintf(err, err_len, "%s: not a parameter set (%zu bytes, expected %u starting \"PM3RSET1\")",
