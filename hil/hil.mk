@@ -9,8 +9,11 @@ HIL_CONFIG := hil/pyproject.toml
 # Every Python file of tools/ (they import each other by their bare names, as scripts do) and of
 # its packages (tools/bench/).
 HIL_TOOLS_PY := $(sort $(wildcard tools/*.py tools/*/*.py))
+# linuxcnc/: the LinuxCNC scripts (headless.py runs under /usr/bin/python3 with LinuxCNC's own
+# modules, typed for mypy by linuxcnc/stubs) and those stubs.
+HIL_CNC_PY := $(sort $(wildcard linuxcnc/*.py))
 HIL_PY_PATHS := hil/src tests/python tests/hil $(HIL_TOOLS_PY) tests/conftest.py \
-  tests/cmocka_skips.py tests/fuzz/fuzz_run.py tests/fuzz/make_seeds.py
+  tests/cmocka_skips.py tests/fuzz/fuzz_run.py tests/fuzz/make_seeds.py $(HIL_CNC_PY) linuxcnc/stubs
 HIL_OUT := $(BUILD)/hil
 HIL_TEST_OUT := $(BUILD)/hil-test
 PYTEST := $(PY) -m pytest -c $(HIL_CONFIG) --rootdir=. -p no:cacheprovider
@@ -57,6 +60,7 @@ lint-python: $(BUILD)/.deps-venv
 	$(VENV)/bin/mypy --config-file $(HIL_CONFIG) --cache-dir $(BUILD)/mypy-cache hil/src/pm3r_hil tests/python $(HIL_TOOLS_PY)
 	$(VENV)/bin/mypy --config-file $(HIL_CONFIG) --cache-dir $(BUILD)/mypy-cache tests/hil
 	$(VENV)/bin/mypy --config-file $(HIL_CONFIG) --cache-dir $(BUILD)/mypy-cache tests/conftest.py tests/cmocka_skips.py tests/fuzz/fuzz_run.py tests/fuzz/make_seeds.py
+	$(VENV)/bin/mypy --config-file $(HIL_CONFIG) --cache-dir $(BUILD)/mypy-cache $(HIL_CNC_PY)
 
 # The suite also runs the real pm3r-ref (tests/python/test_reference_cli.py), hence $(REF_CLI);
 # test_protocol_c_roundtrip.py compiles the generated protocol C ($(BUILD)/.deps-host).

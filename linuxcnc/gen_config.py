@@ -30,7 +30,7 @@ import sys
 from pathlib import Path
 
 from pm3r_hil.errors import Pm3rHilError
-from pm3r_hil.model.reference import Reference, ReferenceModelError, Setpoint
+from pm3r_hil.model.reference import ParamsStruct, Reference, ReferenceModelError, Setpoint
 from pm3r_hil.run.realtime import CYCLE_US_NATIVE, RealtimeTiming, realtime_timing
 
 HERE = Path(__file__).resolve().parent
@@ -39,14 +39,14 @@ GRID = 9
 MARGIN = 0.9
 
 
-def guard_box(ref: Reference, params: object, phi_max: float) -> float:
+def guard_box(ref: Reference, params: ParamsStruct, phi_max: float) -> float:
     """The largest half-width L <= phi_max (rad) whose grid passes the guard everywhere."""
 
     def ok(half: float) -> bool:
         ticks = [half * (2.0 * k / (GRID - 1) - 1.0) for k in range(GRID)]
         for phi in itertools.product(ticks, repeat=3):
             try:
-                ev = ref.evaluate(params, Setpoint(phi=phi))  # type: ignore[arg-type]
+                ev = ref.evaluate(params, Setpoint(phi=phi))
             except ReferenceModelError:
                 return False
             if ev.guard != 0:

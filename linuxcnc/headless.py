@@ -14,24 +14,29 @@ per entry, one after the other while each ends with the machine ON; default one 
 plan's "estop_after_s"), "timeout_s": s, "log": path}.
 """
 
+from __future__ import annotations
+
 import json
 import os
 import sys
 import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any, NoReturn
 
-import hal  # type: ignore[import-not-found]
-import linuxcnc  # type: ignore[import-not-found]
+import hal
+import linuxcnc
 
-plan = json.load(open(os.environ["PM3R_CNC_PLAN"]))
-log = {"events": [], "errors": [], "outcome": "started"}
-
-
-def event(what, **more):
-    log["events"].append(dict(t=time.time(), what=what, **more))
+plan: dict[str, Any] = json.loads(Path(os.environ["PM3R_CNC_PLAN"]).read_text())
+log: dict[str, Any] = {"events": [], "errors": [], "outcome": "started"}
 
 
-def save():
-    with open(plan["log"], "w") as f:
+def event(what: str, **more: object) -> None:
+    log["events"].append({"t": time.time(), "what": what, **more})
+
+
+def save() -> None:
+    with Path(plan["log"]).open("w") as f:
         json.dump(log, f, indent=1)
 
 
@@ -40,7 +45,7 @@ c = linuxcnc.command()
 e = linuxcnc.error_channel()
 
 
-def poll_errors():
+def poll_errors() -> None:
     while True:
         err = e.poll()
         if not err:
@@ -48,7 +53,7 @@ def poll_errors():
         log["errors"].append({"t": time.time(), "kind": err[0], "text": err[1]})
 
 
-def wait(cond, timeout, what):
+def wait(cond: Callable[[], bool], timeout: float, what: str) -> bool:
     end = time.time() + timeout
     while time.time() < end:
         s.poll()
@@ -60,53 +65,80 @@ def wait(cond, timeout, what):
     return False
 
 
-def fail(outcome):
-    log["outcome"] = outcome
-    s.poll()
-    log["joints"] = [
-        dict(fault=j["fault"], enabled=j["enabled"], ferror=j["ferror_current"], homed=j["homed"])
+def joints(ferror: str) -> list[dict[str, object]]:
+    """The first three joints' fault, enabled and homed flags and their following error (the
+    joint's key ferror: ferror_current or ferror_highmark)."""
+    return [
+        {"fault": j["fault"], "enabled": j["enabled"], "ferror": j[ferror], "homed": j["homed"]}
         for j in s.joint[:3]
     ]
+
+
+def fail(outcome: str) -> NoReturn:
+    log["outcome"] = outcome
+    s.poll()
+    log["joints"] = joints("ferror_current")
     save()
     sys.exit(0)
 
 
-# This script's HAL component: the python hal module sets pins (the component's ff) only from
-# a process that has one, and its pin "ok" is the test's E-stop button (connected to the
-# signal estop-button by the first run that presses it).
-button = hal.component("pm3r-headless")
-button.newpin("ok", hal.HAL_BIT, hal.HAL_OUT)
-button["ok"] = True
-button.ready()
-button_wired = False
-watch_pins = True
-last_pins = None
-
-
-def watch():
+class PinWatch:
     """Logs the component's per-drive state, fault and why pins when they change (what the
     component made of the drives' frames, beside the bus log's view)."""
-    global watch_pins, last_pins
-    if not watch_pins:
-        return
-    try:
-        pins = [hal.get_value(f"pm3r-can.{p}{i}") for p in ("state", "fault", "why") for i in range(3)]
-        pins.append(hal.get_value("pm3r-can.setpoints"))
-    except Exception as exc:  # an older hal module without get_value: no watch
-        event("no pin watch", error=repr(exc))
-        watch_pins = False
-        return
-    if last_pins is None or pins[:9] != last_pins[:9]:
-        event("pins", state=pins[0:3], fault=pins[3:6], why=pins[6:9], setpoints=pins[9])
-    last_pins = pins
+
+    def __init__(self) -> None:
+        self.on = True
+        self.last: list[bool | float] | None = None
+
+    def __call__(self) -> None:
+        if not self.on:
+            return
+        try:
+            pins = [
+                hal.get_value(f"pm3r-can.{p}{i}")
+                for p in ("state", "fault", "why")
+                for i in range(3)
+            ]
+            pins.append(hal.get_value("pm3r-can.setpoints"))
+        except Exception as exc:  # an older hal module without get_value: no watch
+            event("no pin watch", error=repr(exc))
+            self.on = False
+            return
+        if self.last is None or pins[:9] != self.last[:9]:
+            event("pins", state=pins[0:3], fault=pins[3:6], why=pins[6:9], setpoints=pins[9])
+        self.last = pins
 
 
-def run_program(n, run):
+class EstopButton:
+    """This script's HAL component: the python hal module sets pins (the component's ff) only
+    from a process that has one, and its pin "ok" is the test's E-stop button (connected to the
+    signal estop-button by the first run that presses it)."""
+
+    def __init__(self) -> None:
+        self.comp = hal.component("pm3r-headless")
+        self.comp.newpin("ok", hal.HAL_BIT, hal.HAL_OUT)
+        self.comp["ok"] = True
+        self.comp.ready()
+        self.wired = False
+
+    def wire(self) -> None:
+        if not self.wired:
+            hal.connect("pm3r-headless.ok", "estop-button")
+            self.wired = True
+
+    def press(self) -> None:
+        self.comp["ok"] = False
+
+
+button = EstopButton()
+watch = PinWatch()
+
+
+def run_program(n: int, run: dict[str, Any]) -> str:
     """Program run n of the plan: the feedforward pin and the feed override set first when the
     run names them (the component sends SET_FF on the change), an E-stop or the jam request
     that long into it when it names one. Returns the outcome: "program done", or "stopped"
     (the machine left ON: E-stop, amp fault)."""
-    global button_wired
     if run.get("ff") is not None:
         hal.set_p("pm3r-can.ff", "1" if run["ff"] else "0")
         event("ff", on=bool(run["ff"]))
@@ -115,12 +147,9 @@ def run_program(n, run):
     jam_after = run.get("jam_after_s")
     # the feed override (1 unless the run names one): G1 moves at that fraction of their feed
     c.feedrate(run.get("feed") or 1.0)
-    if estop_after is not None and not button_wired:
-        hal.connect("pm3r-headless.ok", "estop-button")
-        button_wired = True
-    event(
-        "program start", program=plan["program"], run=n, ff=run.get("ff"), feed=run.get("feed")
-    )
+    if estop_after is not None:
+        button.wire()
+    event("program start", program=plan["program"], run=n, ff=run.get("ff"), feed=run.get("feed"))
     c.auto(linuxcnc.AUTO_RUN, 0)
     t0 = time.time()
     pressed = False
@@ -130,11 +159,11 @@ def run_program(n, run):
         watch()
         if estop_after is not None and not pressed and time.time() - t0 >= estop_after:
             event("estop press", run=n)
-            button["ok"] = False
+            button.press()
             pressed = True
         if jam_after is not None and not pressed and time.time() - t0 >= jam_after:
             # run.py signals the plant (its --fault jam:NODE@usr1)
-            open(plan["jam_file"], "w").close()
+            Path(plan["jam_file"]).touch()
             event("jam request", run=n)
             pressed = True
         if s.task_state != linuxcnc.STATE_ON:
@@ -153,24 +182,32 @@ def run_program(n, run):
     return "program done" if done else "stopped"
 
 
-try:
+def mdi_idle() -> bool:
+    return (
+        s.interp_state == linuxcnc.INTERP_IDLE and s.queue == 0 and s.inpos and s.current_vel == 0.0
+    )
+
+
+def main() -> None:
     event("start")
     c.state(linuxcnc.STATE_ESTOP_RESET)
-    wait(lambda: s.task_state == linuxcnc.STATE_ESTOP_RESET, 60, "estop reset") or fail(
-        "no estop reset"
-    )
+    if not wait(lambda: s.task_state == linuxcnc.STATE_ESTOP_RESET, 60, "estop reset"):
+        fail("no estop reset")
     if plan.get("ready_file"):
         # closed loop: the plant starts now (a platform without torque falls), then machine on
-        open(plan["ready_file"], "w").close()
+        Path(plan["ready_file"]).touch()
         event("ready")
-        wait(lambda: os.path.exists(plan["go_file"]), 30, "plant start") or fail("no plant")
+        if not wait(lambda: Path(plan["go_file"]).exists(), 30, "plant start"):
+            fail("no plant")
     c.state(linuxcnc.STATE_ON)
-    wait(lambda: s.task_state == linuxcnc.STATE_ON, 30, "machine on") or fail("no machine on")
+    if not wait(lambda: s.task_state == linuxcnc.STATE_ON, 30, "machine on"):
+        fail("no machine on")
     event("machine on")
     c.mode(linuxcnc.MODE_MANUAL)
     c.wait_complete()
     c.home(-1)
-    wait(lambda: all(s.homed[k] for k in range(3)), 30, "home") or fail("not homed")
+    if not wait(lambda: all(s.homed[k] for k in range(3)), 30, "home"):
+        fail("not homed")
     event("homed", position=list(s.actual_position[3:6]))
     c.mode(linuxcnc.MODE_MDI)
     c.wait_complete()
@@ -179,16 +216,7 @@ try:
         c.mdi(cmd)
         c.wait_complete(60)
         time.sleep(0.2)
-        wait(
-            lambda: (
-                s.interp_state == linuxcnc.INTERP_IDLE
-                and s.queue == 0
-                and s.inpos
-                and s.current_vel == 0.0
-            ),
-            60,
-            "mdi",
-        )
+        wait(mdi_idle, 60, "mdi")
         if s.task_state != linuxcnc.STATE_ON:
             fail("stopped during MDI")
     event("mdi done", position=list(s.actual_position[3:6]))
@@ -205,10 +233,7 @@ try:
     else:
         log["outcome"] = "mdi done"
     s.poll()
-    log["joints"] = [
-        dict(fault=j["fault"], enabled=j["enabled"], ferror=j["ferror_highmark"], homed=j["homed"])
-        for j in s.joint[:3]
-    ]
+    log["joints"] = joints("ferror_highmark")
     log["position"] = list(s.actual_position[3:6])
     # machine off: amp-enable falls and the component DISABLEs the drives before LinuxCNC
     # stops (an unloaded component would leave them to their watchdog)
@@ -219,6 +244,10 @@ try:
     time.sleep(0.5)
     poll_errors()
     save()
+
+
+try:
+    main()
 except Exception as exc:  # the log must say what went wrong
     log["outcome"] = f"exception: {exc!r}"
     save()

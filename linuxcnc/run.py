@@ -22,15 +22,27 @@ import subprocess
 import sys
 import time
 from collections.abc import Iterator
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Any
+
+# gen_config is this script's neighbour: Python puts a script's folder first on sys.path
+import gen_config
+
+from pm3r_hil.can.candump import read_candump
+from pm3r_hil.can.protocol import (
+    DriveState,
+    Fault,
+    Heartbeat,
+    HostFrame,
+    Protocol,
+    ProtocolError,
+    Servo,
+)
+from pm3r_hil.run.realtime import CYCLE_US_VM, RealtimeTiming, realtime_timing
 
 HERE = Path(__file__).resolve().parent
 TOP = HERE.parent
-sys.path.insert(0, str(HERE))
-
-import gen_config  # noqa: E402
-from pm3r_hil.run.realtime import CYCLE_US_VM, realtime_timing  # noqa: E402
 
 DRIVE = TOP / "build/drive/pm3r-drive"
 PLANT = TOP / "build/host/pm3r-plant"
@@ -72,7 +84,7 @@ def parse_run(text: str) -> dict[str, object]:
     """--run once|ff=on|off[,feed=F][,estop=S][,jam=S]: one program run of the plan
     (headless.py)."""
     run: dict[str, object] = {"ff": None, "estop_after_s": None, "jam_after_s": None, "feed": None}
-    for part in ([] if text == "once" else text.split(",")):
+    for part in [] if text == "once" else text.split(","):
         key, _, val = part.partition("=")
         if key == "ff" and val in ("on", "off"):
             run["ff"] = val == "on"
@@ -109,10 +121,10 @@ def first_frame(sock: socket.socket, timeout_s: float) -> bool:
     return True
 
 
-def start(cmd: list[str], log: Path) -> subprocess.Popen[bytes]:
-    return subprocess.Popen(
-        cmd, stdout=open(log, "wb"), stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL
-    )
+def start(cmd: list[str], log: Path, stderr: int = subprocess.STDOUT) -> subprocess.Popen[bytes]:
+    """cmd started with its output to the file log (the child holds its own descriptor)."""
+    with log.open("wb") as out:
+        return subprocess.Popen(cmd, stdout=out, stderr=stderr, stdin=subprocess.DEVNULL)
 
 
 def rtlib_dir() -> None:
@@ -147,16 +159,23 @@ def judge(dirs: list[str]) -> int:
         stops = jam is not None or runs[-1].get("estop_after_s") is not None
         need = len(runs) - 1 if stops else len(runs)
         ok = all(n in ends for n in range(need))
-        print(f"{d}: program runs ended {len(ends)} of {len(runs)}"
-              f" (want {need}{' and a stop' if stops else ''}): {'PASS' if ok else 'FAIL'}")
+        print(
+            f"{d}: program runs ended {len(ends)} of {len(runs)}"
+            f" (want {need}{' and a stop' if stops else ''}): {'PASS' if ok else 'FAIL'}"
+        )
         bad += not ok
         if "estop" in res:
             e = res["estop"]
-            ok = (e["servo_periods"] is not None and e["servo_periods"] <= 3.0
-                  and e["setpoints_after_press"] <= 1)
-            print(f"{d}: E-stop: drives stopped {e['drives_stopped_ms']} ms "
-                  f"({e['servo_periods']} servo periods) after the press, "
-                  f"{e['setpoints_after_press']} setpoints after it: {'PASS' if ok else 'FAIL'}")
+            ok = (
+                e["servo_periods"] is not None
+                and e["servo_periods"] <= 3.0
+                and e["setpoints_after_press"] <= 1
+            )
+            print(
+                f"{d}: E-stop: drives stopped {e['drives_stopped_ms']} ms "
+                f"({e['servo_periods']} servo periods) after the press, "
+                f"{e['setpoints_after_press']} setpoints after it: {'PASS' if ok else 'FAIL'}"
+            )
             bad += not ok
         elif stops:
             amp = "amp fault" in whats or any(
@@ -168,12 +187,13 @@ def judge(dirs: list[str]) -> int:
             caused = "@usr1" not in str(jam) or (
                 jam_t is not None and fault_t is not None and fault_t > jam_t
             )
-            ok = (res["outcome"] == "stopped" and amp and after is not None and after <= 1
-                  and caused)
-            since = (f" {fault_t - jam_t:.3f} s after the jam" if jam_t and fault_t else "")
-            print(f"{d}: jam {jam}: outcome {res['outcome']}, amp fault {amp}, first fault "
-                  f"{res.get('first_fault')}{since}, {after} setpoints after it: "
-                  f"{'PASS' if ok else 'FAIL'}")
+            ok = res["outcome"] == "stopped" and amp and after is not None and after <= 1 and caused
+            since = f" {fault_t - jam_t:.3f} s after the jam" if jam_t and fault_t else ""
+            print(
+                f"{d}: jam {jam}: outcome {res['outcome']}, amp fault {amp}, first fault "
+                f"{res.get('first_fault')}{since}, {after} setpoints after it: "
+                f"{'PASS' if ok else 'FAIL'}"
+            )
             bad += not ok
         if plan.get("closed_loop"):
             print(ff_table(d, res))
@@ -182,10 +202,13 @@ def judge(dirs: list[str]) -> int:
 
 def ff_table(d: str, res: dict[str, object]) -> str:
     """The closed-loop following error (Servo_N, rad at the motor) of each program run."""
-    lines = [f"{d}: closed-loop following error per program run (rad at the motor)",
-             f"{'run':<5}{'ff':<5}{'feed':<6}"
-             + "".join(f"{'rms ' + str(n):>12}{'max ' + str(n):>12}" for n in (1, 2, 3))]
-    for r in res.get("runs") or []:  # type: ignore[union-attr]
+    lines = [
+        f"{d}: closed-loop following error per program run (rad at the motor)",
+        f"{'run':<5}{'ff':<5}{'feed':<6}"
+        + "".join(f"{'rms ' + str(n):>12}{'max ' + str(n):>12}" for n in (1, 2, 3)),
+    ]
+    runs = res.get("runs")
+    for r in runs if isinstance(runs, list) else []:
         rms, peak = r["following_error_rms_rad"], r["following_error_max_rad"]
         ff = {True: "on", False: "off", None: "-"}[r["ff"]]
         cells = "".join(
@@ -197,14 +220,12 @@ def ff_table(d: str, res: dict[str, object]) -> str:
     return "\n".join(lines)
 
 
-def _num(x: object) -> str:
-    return "-" if x is None else f"{float(x):.3e}"  # type: ignore[arg-type]
+def _num(x: float | None) -> str:
+    return "-" if x is None else f"{x:.3e}"
 
 
-def main(argv: list[str] | None = None) -> int:
-    args = sys.argv[1:] if argv is None else argv
-    if args[:1] == ["--judge"]:
-        return judge(args[1:])
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    """The options, with the servo period and jitter defaulted by the loop (open or closed)."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, required=True)
     ap.add_argument("--gcode", type=Path, default=HERE / "programs/pm3r_demo.ngc")
@@ -246,6 +267,165 @@ def main(argv: list[str] | None = None) -> int:
         a.period_us = CLOSED_PERIOD_US if a.closed_loop else PERIOD_US
     if a.jitter_ms is None:
         a.jitter_ms = CLOSED_JITTER_MS if a.closed_loop else JITTER_MS
+    return a
+
+
+def plant_command(a: argparse.Namespace, out: Path, cycle_us: int) -> list[str]:
+    cmd = [
+        *RT_PRIO,
+        str(PLANT),
+        "--params",
+        str(a.machine),
+        "--channel",
+        PLANT_BUS,
+        "--realtime",
+        "--cycle-us",
+        str(cycle_us),
+        "--substeps",
+        "1",
+        # held while any drive's torque is off (before ENABLE, after DISABLE), as a parallel
+        # machine's brakes: it does not fall during the lead, and its time (a jam's T) runs
+        # only while the drives hold it
+        "--brake",
+        "--log",
+        str(out / "plant.csv"),
+    ]
+    if a.jam:
+        cmd += ["--fault", f"jam:{a.jam}"]
+    return cmd
+
+
+def drive_command(
+    a: argparse.Namespace, node: int, cycle_us: int, timing: RealtimeTiming
+) -> list[str]:
+    return [
+        *RT_PRIO,
+        str(DRIVE),
+        "--channel",
+        DRIVES_BUS,
+        "--node",
+        str(node),
+        "--realtime",
+        "--params",
+        str(a.machine),
+        # the bridge's options for drives in the guest: no compute timing there
+        # (each clock read is a system call)
+        *replace(timing, guest=True).drive_args(),
+        # SET_MODE sets it; the boot default (5 ms) is under two cycles of 4 ms
+        "--watchdog-ms",
+        str(timing.watchdog_ms),
+        # a peer is missing in IDLE after 10 heartbeats: 2 s, for stalls of the
+        # guest up to about 1 s measured on a loaded host (docs/linuxcnc.md)
+        "--heartbeat-ms",
+        str(HEARTBEAT_MS),
+    ] + (
+        [
+            "--closed-loop",
+            "--plant-channel",
+            PLANT_BUS,
+            "--ff",
+            a.ff,
+            # the plant is a process in the guest like LinuxCNC: its count may be
+            # as late as the servo thread (pm3r_hil.run.realtime)
+            "--encoder-hold-cycles",
+            str(timing.encoder_hold_cycles),
+            *(
+                [
+                    *("--fv", f"{CLOSED_FV_HZ:g}", "--fi", f"{CLOSED_FV_HZ / 5:g}"),
+                    *("--kp", f"{CLOSED_KP:g}"),
+                ]
+                if cycle_us == CYCLE_US_CLOSED
+                else []
+            ),
+            # with the feedforward off, the slower loop and the torques the
+            # starved guest holds over cycles, the demo program reached the
+            # default 1 rad; a jammed motor passes FERROR_MAX_RAD within a fraction
+            # of a second (the commanded motor speeds are tens of rad/s)
+            "--following-error-max",
+            f"{FERROR_MAX_RAD:g}",
+        ]
+        if a.closed_loop
+        else []
+    )
+
+
+def run_linuxcnc(
+    a: argparse.Namespace,
+    out: Path,
+    ini: Path,
+    procs: list[subprocess.Popen[bytes]],
+    plant_cmd: list[str],
+) -> tuple[int, float, float | None]:
+    """LinuxCNC on ini until it exits (or a.timeout + 120 s), starting the plant when
+    headless.py is ready (closed loop) and signalling its jam when headless.py asks; the plant
+    joins procs. Returns LinuxCNC's exit status, how long it ran (s) and when the jam was
+    signalled."""
+    ready, go, jam = out / "ready", out / "go", out / "jam"
+    plant: subprocess.Popen[bytes] | None = None
+    jammed_at: float | None = None
+    env = dict(
+        os.environ,
+        PM3R_CNC_PLAN=str(out / "plan.json"),
+        RTAPI_UID="65534",
+        RTAPI_FIFO_PATH="/dev/shm/rtapi.fifo",
+        LINUXCNC_FORCE_REALTIME="1",
+        HOME=os.environ.get("HOME", "/root"),
+    )
+    rtlib_dir()
+    t0 = time.time()
+    with (out / "linuxcnc.log").open("wb") as lg:
+        cnc = subprocess.Popen(
+            ["linuxcnc", str(ini)],
+            stdout=lg,
+            stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL,
+            env=env,
+            cwd=ini.parent,
+        )
+        end = time.time() + a.timeout + 120
+        while cnc.poll() is None and time.time() < end:
+            if a.closed_loop and ready.exists() and not go.exists():
+                # the plant starts at rest at home just before machine on
+                with plant_bus() as sock:
+                    plant = start(plant_cmd, out / "plant.log")
+                    procs.append(plant)
+                    # machine on only once the drives can have a count: a drive ENABLEd
+                    # before the plant's first encoder frame faults ENCODER (the plant took
+                    # longer than 0.3 s to start in a loaded guest)
+                    first_frame(sock, 30.0)
+                time.sleep(1.0)
+                go.touch()
+            if plant is not None and jammed_at is None and jam.exists():
+                # headless.py asks for the jam (a --run's jam=S): the plant's @usr1 fault
+                plant.send_signal(signal.SIGUSR1)
+                jammed_at = time.time()
+            time.sleep(0.05)
+        if cnc.poll() is None:
+            cnc.terminate()
+        try:
+            rc = cnc.wait(30)
+        except subprocess.TimeoutExpired:
+            cnc.kill()
+            rc = cnc.wait(10)
+    return rc, time.time() - t0, jammed_at
+
+
+def stop_all(procs: list[subprocess.Popen[bytes]]) -> None:
+    """SIGTERM to every process, the last started first; killed if not gone within 5 s."""
+    for p in reversed(procs):
+        p.send_signal(signal.SIGTERM)
+    for p in procs:
+        try:
+            p.wait(5)
+        except subprocess.TimeoutExpired:
+            p.kill()
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = sys.argv[1:] if argv is None else argv
+    if args[:1] == ["--judge"]:
+        return judge(args[1:])
+    a = parse_args(argv)
     cycle_us = a.cycle_us or (
         CYCLE_US_CLOSED if a.closed_loop and a.period_us % CYCLE_US_CLOSED == 0 else CYCLE_US
     )
@@ -276,149 +456,19 @@ def main(argv: list[str] | None = None) -> int:
         plan.update(ready_file=str(ready), go_file=str(go), jam_file=str(jam))
     (out / "plan.json").write_text(json.dumps(plan, indent=1))
     procs: list[subprocess.Popen[bytes]] = []
-    plant: subprocess.Popen[bytes] | None = None
-    jammed_at: float | None = None
-    plant_cmd = [
-        *RT_PRIO,
-        str(PLANT),
-        "--params",
-        str(a.machine),
-        "--channel",
-        PLANT_BUS,
-        "--realtime",
-        "--cycle-us",
-        str(cycle_us),
-        "--substeps",
-        "1",
-        # held while any drive's torque is off (before ENABLE, after DISABLE), as a parallel
-        # machine's brakes: it does not fall during the lead, and its time (a jam's T) runs
-        # only while the drives hold it
-        "--brake",
-        "--log",
-        str(out / "plant.csv"),
-    ]
-    if a.jam:
-        plant_cmd += ["--fault", f"jam:{a.jam}"]
-    bus = open(out / "bus.log", "wb")  # noqa: SIM115 (held by candump until the end)
     procs.append(
-        subprocess.Popen(
+        start(
             [*RT_PRIO, "candump", "-L", f"{DRIVES_BUS},0:0"],
-            stdout=bus,
+            out / "bus.log",
             stderr=subprocess.DEVNULL,
-            stdin=subprocess.DEVNULL,
         )
     )
     for node in (1, 2, 3):
-        procs.append(
-            start(
-                [
-                    *RT_PRIO,
-                    str(DRIVE),
-                    "--channel",
-                    DRIVES_BUS,
-                    "--node",
-                    str(node),
-                    "--realtime",
-                    "--params",
-                    str(a.machine),
-                    # the bridge's options for drives in the guest: no compute timing there
-                    # (each clock read is a system call)
-                    *replace(timing, guest=True).drive_args(),
-                    # SET_MODE sets it; the boot default (5 ms) is under two cycles of 4 ms
-                    "--watchdog-ms",
-                    str(timing.watchdog_ms),
-                    # a peer is missing in IDLE after 10 heartbeats: 2 s, for stalls of the
-                    # guest up to about 1 s measured on a loaded host (docs/linuxcnc.md)
-                    "--heartbeat-ms",
-                    str(HEARTBEAT_MS),
-                ]
-                + (
-                    [
-                        "--closed-loop",
-                        "--plant-channel",
-                        PLANT_BUS,
-                        "--ff",
-                        a.ff,
-                        # the plant is a process in the guest like LinuxCNC: its count may be
-                        # as late as the servo thread (pm3r_hil.run.realtime)
-                        "--encoder-hold-cycles",
-                        str(timing.encoder_hold_cycles),
-                        *(
-                            [
-                                *("--fv", f"{CLOSED_FV_HZ:g}", "--fi", f"{CLOSED_FV_HZ / 5:g}"),
-                                *("--kp", f"{CLOSED_KP:g}"),
-                            ]
-                            if cycle_us == CYCLE_US_CLOSED
-                            else []
-                        ),
-                        # with the feedforward off, the slower loop and the torques the
-                        # starved guest holds over cycles, the demo program reached the
-                        # default 1 rad; a jammed motor passes FERROR_MAX_RAD within a fraction
-                        # of a second (the commanded motor speeds are tens of rad/s)
-                        "--following-error-max",
-                        f"{FERROR_MAX_RAD:g}",
-                    ]
-                    if a.closed_loop
-                    else []
-                ),
-                out / f"drive-{node}.log",
-            )
-        )
+        procs.append(start(drive_command(a, node, cycle_us, timing), out / f"drive-{node}.log"))
     time.sleep(1.0)
-    env = dict(
-        os.environ,
-        PM3R_CNC_PLAN=str(out / "plan.json"),
-        RTAPI_UID="65534",
-        RTAPI_FIFO_PATH="/dev/shm/rtapi.fifo",
-        LINUXCNC_FORCE_REALTIME="1",
-        HOME=os.environ.get("HOME", "/root"),
-    )
-    rtlib_dir()
-    t0 = time.time()
-    with open(out / "linuxcnc.log", "wb") as lg:
-        cnc = subprocess.Popen(
-            ["linuxcnc", str(ini)],
-            stdout=lg,
-            stderr=subprocess.STDOUT,
-            stdin=subprocess.DEVNULL,
-            env=env,
-            cwd=cfg,
-        )
-        end = time.time() + a.timeout + 120
-        while cnc.poll() is None and time.time() < end:
-            if a.closed_loop and ready.exists() and not go.exists():
-                # the plant starts at rest at home just before machine on
-                with plant_bus() as sock:
-                    plant = start(plant_cmd, out / "plant.log")
-                    procs.append(plant)
-                    # machine on only once the drives can have a count: a drive ENABLEd
-                    # before the plant's first encoder frame faults ENCODER (the plant took
-                    # longer than 0.3 s to start in a loaded guest)
-                    first_frame(sock, 30.0)
-                time.sleep(1.0)
-                go.touch()
-            if plant is not None and jammed_at is None and jam.exists():
-                # headless.py asks for the jam (a --run's jam=S): the plant's @usr1 fault
-                plant.send_signal(signal.SIGUSR1)
-                jammed_at = time.time()
-            time.sleep(0.05)
-        if cnc.poll() is None:
-            cnc.terminate()
-        try:
-            rc = cnc.wait(30)
-        except subprocess.TimeoutExpired:
-            cnc.kill()
-            rc = cnc.wait(10)
-    elapsed = time.time() - t0
+    rc, elapsed, jammed_at = run_linuxcnc(a, out, ini, procs, plant_command(a, out, cycle_us))
     time.sleep(0.2)
-    for p in reversed(procs):
-        p.send_signal(signal.SIGTERM)
-    for p in procs:
-        try:
-            p.wait(5)
-        except subprocess.TimeoutExpired:
-            p.kill()
-    bus.close()
+    stop_all(procs)
     res = (
         json.loads((out / "linuxcnc.json").read_text()) if (out / "linuxcnc.json").exists() else {}
     )
@@ -434,60 +484,55 @@ def main(argv: list[str] | None = None) -> int:
     summary.update(bus_figures(out / "bus.log", res, int(vals["PERIOD_US"])))
     (out / "result.json").write_text(json.dumps(summary, indent=1))
     print(json.dumps({k: v for k, v in summary.items() if k != "timing"}, indent=1))
-    stops = a.estop_after is not None or a.jam or any(
-        r.get("estop_after_s") is not None for r in runs or []
+    stops = (
+        a.estop_after is not None
+        or a.jam
+        or any(r.get("estop_after_s") is not None for r in runs or [])
     )
     want = "stopped" if stops else "program done"
     return 0 if res.get("outcome") == want else 1
+
+
+@dataclass
+class Window:
+    """One program run as headless.py logged it: from its start t0 to its end or stop t1
+    (CLOCK_REALTIME, s; None: no end logged)."""
+
+    run: object
+    ff: object
+    feed: object
+    t0: float
+    t1: float | None = None
+
+    def holds(self, t: float) -> bool:
+        return self.t0 <= t and (self.t1 is None or t <= self.t1)
+
+
+def program_windows(events: list[dict[str, Any]]) -> list[Window]:
+    """Each program run's window, from headless.py's events."""
+    windows: list[Window] = []
+    for e in events:
+        if e.get("what") == "program start":
+            windows.append(Window(e.get("run", 0), e.get("ff"), e.get("feed"), e["t"]))
+        elif (
+            e.get("what") in ("program end", "machine off", "timeout")
+            and windows
+            and windows[-1].t1 is None
+        ):
+            windows[-1].t1 = e["t"]
+    return windows
 
 
 def bus_figures(log: Path, res: dict[str, object], period_us: int) -> dict[str, object]:
     """From the drives' bus: setpoints sent, the largest following error per drive (closed
     loop, Servo_N), and after an E-stop the time from the press to the last drive's IDLE
     heartbeat (ms and servo periods) with the setpoints sent after it."""
-    from pm3r_hil.can.candump import read_candump
-    from pm3r_hil.can.protocol import (
-        DriveState,
-        Fault,
-        Heartbeat,
-        HostFrame,
-        Protocol,
-        ProtocolError,
-        Servo,
-    )
-
     proto = Protocol()
-    events = res.get("events") if isinstance(res.get("events"), list) else []
-    press = next(
-        (
-            e["t"]
-            for e in events  # type: ignore[union-attr]
-            if isinstance(e, dict) and e.get("what") == "estop press"
-        ),
-        None,
-    )
+    logged = res.get("events")
+    events = [e for e in logged if isinstance(e, dict)] if isinstance(logged, list) else []
+    press = next((e["t"] for e in events if e.get("what") == "estop press"), None)
     ferr = {1: 0.0, 2: 0.0, 3: 0.0}
-    # each program run's window: from its start to its end (or stop), as headless.py logged
-    windows: list[dict[str, object]] = []
-    for e in events:  # type: ignore[union-attr]
-        if not isinstance(e, dict):
-            continue
-        if e.get("what") == "program start":
-            windows.append(
-                {
-                    "run": e.get("run", 0),
-                    "ff": e.get("ff"),
-                    "feed": e.get("feed"),
-                    "t0": e["t"],
-                    "t1": None,
-                }
-            )
-        elif (
-            e.get("what") in ("program end", "machine off", "timeout")
-            and windows
-            and windows[-1]["t1"] is None
-        ):
-            windows[-1]["t1"] = e["t"]
+    windows = program_windows(events)
     sq: list[dict[int, list[float]]] = [{1: [], 2: [], 3: []} for _ in windows]
     setpoints = after = after_fault = 0
     fault_at: float | None = None
@@ -512,10 +557,8 @@ def bus_figures(log: Path, res: dict[str, object], period_us: int) -> dict[str, 
             first_fault = f"drive {f.node} {f.fault.name}"
         elif isinstance(f, Servo):
             ferr[f.node] = max(ferr[f.node], abs(f.following_error))
-            for w, acc in zip(windows, sq):
-                t1 = w["t1"]
-                t0 = w["t0"]
-                if t0 <= msg.timestamp and (t1 is None or msg.timestamp <= t1):  # type: ignore[operator]
+            for w, acc in zip(windows, sq, strict=True):
+                if w.holds(msg.timestamp):
                     acc[f.node].append(f.following_error)
         elif (
             isinstance(f, Heartbeat)
@@ -537,19 +580,18 @@ def bus_figures(log: Path, res: dict[str, object], period_us: int) -> dict[str, 
     }
     out["runs"] = [
         {
-            "run": w["run"],
-            "ff": w["ff"],
-            "feed": w["feed"],
+            "run": w.run,
+            "ff": w.ff,
+            "feed": w.feed,
             "servo_frames": {n: len(v) for n, v in acc.items()},
             "following_error_rms_rad": {
-                n: math.sqrt(sum(x * x for x in v) / len(v)) if v else None
-                for n, v in acc.items()
+                n: math.sqrt(sum(x * x for x in v) / len(v)) if v else None for n, v in acc.items()
             },
             "following_error_max_rad": {
                 n: max(abs(x) for x in v) if v else None for n, v in acc.items()
             },
         }
-        for w, acc in zip(windows, sq)
+        for w, acc in zip(windows, sq, strict=True)
     ]
     if press is not None:
         stop = max(idle_at.values()) - press if len(idle_at) == 3 else None
