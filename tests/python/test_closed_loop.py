@@ -14,8 +14,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from status_records import status_record
 
-from pm3r_hil.can.protocol import DriveState, FaultCode, OutputMode, Protocol, Servo, Status
+from pm3r_hil.can.protocol import DriveState, Protocol, Servo
 from pm3r_hil.check.checker import _plant_row, _servo_row, plant_dynamics_row
 from pm3r_hil.check.closed_loop import (
     PLANT_DYNAMICS_REL,
@@ -191,15 +192,6 @@ def _closed(ff: str = "on", **kw: object) -> ClosedLoop:
     )
 
 
-def _status(node: int, k: int, t_us: int, state: DriveState = DriveState.ENABLED) -> Status:
-    return Status(
-        node=node, seq=k, time_us=t_us, state=state, output_mode=OutputMode.FEEDFORWARD,
-        flag_saturated=False, flag_seq_gap=False, flag_underrun=False, fault=FaultCode.NONE,
-        q=0.0, qd=0.0, qdd=0.0, tau=0.0, power=0.0, theta_cmd=0.0, omega_cmd=0.0, tau_cmd=0.0,
-        compute_ns=0,
-    )  # fmt: skip
-
-
 def _servo(node: int, k: int, t_us: int, err: float, ff: bool = True) -> Servo:
     return Servo(
         node=node, seq=k, time_us=t_us, ff_torque=ff, ff_friction=ff, torque_limited=False,
@@ -221,7 +213,7 @@ def _record(count: int, closed: ClosedLoop, fault_at: int | None = None) -> RunR
             state = (
                 DriveState.FAULT if fault_at is not None and k >= fault_at else DriveState.ENABLED
             )
-            rec.status[k] = _status(node, k, t_us, state)
+            rec.status[k] = status_record(node, k, t_us, state=state)
             err = AMPLITUDE[node - 1] * math.sin(2.0 * math.pi * (t_us / 1e6) / PERIOD)
             rec.servo[k] = _servo(node, k, t_us, err, ff=closed.ff == "on")
         nodes[node] = rec

@@ -7,17 +7,18 @@ from __future__ import annotations
 import itertools
 import time
 from collections.abc import Iterator
+from dataclasses import replace
 from pathlib import Path
 
 import can
 import pytest
+from status_records import status_record
 
 from pm3r_hil.can.protocol import (
     Command,
     DriveState,
     Fault,
     FaultCode,
-    OutputMode,
     Protocol,
     Status,
 )
@@ -287,9 +288,9 @@ def test_a_new_plan_keeps_the_frames_in_flight(protocol: Protocol) -> None:
 
 
 def _status(node: int, k: int, state: DriveState) -> Status:
+    """ENABLED, or FAULT on PEER."""
     fault = FaultCode.PEER if state == DriveState.FAULT else FaultCode.NONE
-    return Status(node, k, 1000 * k, state, OutputMode.FEEDFORWARD, False, False, False, fault,
-                  0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0)  # fmt: skip
+    return replace(status_record(node, k, state=state), fault=fault)
 
 
 def _peer_fault(node: int, k: int) -> Fault:

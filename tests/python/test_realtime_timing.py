@@ -5,17 +5,18 @@ with them."""
 from __future__ import annotations
 
 import re
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
 from programs import DEFAULT_MACHINE
+from status_records import status_record
 
 from pm3r_hil.can.protocol import (
     Command,
     DriveState,
     Fault,
     FaultCode,
-    OutputMode,
     Protocol,
     Status,
 )
@@ -255,15 +256,6 @@ def test_set_mode_frame_carries_the_timing() -> None:
     assert msg.arbitration_id == 0x023
 
 
-def _status(k: int, underrun: bool = False) -> Status:
-    return Status(
-        node=1, seq=k, time_us=1000 * k, state=DriveState.ENABLED,
-        output_mode=OutputMode.FEEDFORWARD, flag_saturated=False, flag_seq_gap=False,
-        flag_underrun=underrun, fault=FaultCode.NONE, q=0.0, qd=0.0, qdd=0.0, tau=0.0,
-        power=0.0, theta_cmd=0.0, omega_cmd=0.0, tau_cmd=0.0, compute_ns=0,
-    )  # fmt: skip
-
-
 def _record(
     timing: records.Timing, statuses: dict[int, Status], end_fault: bool
 ) -> records.RunRecord:
@@ -279,7 +271,7 @@ def _record(
 
 def test_stream_end_excuses_only_what_the_end_makes() -> None:
     moved = {"underrun": 40, "refused": 1}
-    full = {k: _status(k) for k in range(3)}
+    full = {k: status_record(1, k) for k in range(3)}
     # Real time, every status there and none flagged: the underruns came after the last one;
     # the one refusal is the DISABLE after the end's watchdog fault.
     assert _stream_end_counts(_record("realtime", full, True), 1, moved) == {"underrun", "refused"}
@@ -288,7 +280,7 @@ def test_stream_end_excuses_only_what_the_end_makes() -> None:
     # Two refusals are more than the DISABLE.
     assert "refused" not in _stream_end_counts(_record("realtime", full, True), 1, {"refused": 2})
     # An underrun flagged in a status happened mid-stream: nothing excused.
-    flagged = {**full, 1: _status(1, underrun=True)}
+    flagged = {**full, 1: replace(status_record(1, 1), flag_underrun=True)}
     assert _stream_end_counts(_record("realtime", flagged, False), 1, moved) == set()
     # A missing status: nothing excused; lockstep: never.
     assert _stream_end_counts(_record("realtime", {0: full[0]}, True), 1, moved) == set()

@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from status_records import status_record
 
-from pm3r_hil.can.protocol import DriveState, FaultCode, OutputMode, Status
 from pm3r_hil.check.checker import QUANTITIES, check, past_newest_knot
 from pm3r_hil.model.reference import BODIES, CAUSES, Expected, Setpoint
 from pm3r_hil.model.results import FloatArray
@@ -56,16 +56,6 @@ def model_at_times(times: Sequence[float]) -> Expected:
     return model(times, *cubic(np.asarray(times)))
 
 
-def _status(node: int, k: int, t_us: int, values: Sequence[float]) -> Status:
-    q, qd, qdd, tau = values
-    return Status(
-        node=node, seq=k, time_us=t_us, state=DriveState.ENABLED,
-        output_mode=OutputMode.FEEDFORWARD, flag_saturated=False, flag_seq_gap=False,
-        flag_underrun=False, fault=FaultCode.NONE, q=q, qd=qd, qdd=qdd, tau=tau, power=0.0,
-        theta_cmd=0.0, omega_cmd=0.0, tau_cmd=0.0, compute_ns=0,
-    )  # fmt: skip
-
-
 def _run(
     last_values: Mapping[int, Sequence[float]] | None = None,
     last_late_us: int = 0,
@@ -88,7 +78,7 @@ def _run(
             values = [float(a[0, node - 1]) for a in at]
             if k == COUNT - 1 and last_values is not None:
                 values = list(last_values[node])
-            rec.status[k] = _status(node, k, sent, values)
+            rec.status[k] = status_record(node, k, sent, values=values)
         nodes[node] = rec
     expected = model_at_times([u / 1e6 for u in us])
     return RunRecord(plan=plan, nodes=nodes, sent=COUNT), expected
