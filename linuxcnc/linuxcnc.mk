@@ -4,6 +4,8 @@
 #   pm3r_cnc.c      its logic, plain C (setpoints, statuses, enable, faults, feedback)
 #   gen_config.py   the machine configuration from a machine file (INI values from its limits)
 #   run.py          LinuxCNC headless with three drives and the plant: `make linuxcnc`
+#   headless.py     LinuxCNC's DISPLAY for those runs (under /usr/bin/python3, LinuxCNC's modules)
+#   stubs/          the typed part of those modules (hal, linuxcnc) for mypy (make lint-python)
 # The module links the float core (with its forward kinematics), the drives' machine loader
 # and the protocol C generated from the DBC, every object built position-independent.
 CNC_DIR := $(BUILD)/linuxcnc
