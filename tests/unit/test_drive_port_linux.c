@@ -198,7 +198,7 @@ static void test_frames_carry_their_receive_time(void **s)
     pm3r_can_frame out;
     c.horizon_ns = before; /* a cycle before the frame came: that cycle runs first */
     assert_int_equal(port.bus.recv(port.bus.context, &out), 0);
-    assert_int_equal(c.have_pending, 1u);
+    assert_true(c.rx_head < c.rx_count); /* the frame stays queued */
     const int64_t read_at = pm3r_linux_mono_ns();
     c.horizon_ns = read_at;
     assert_int_equal(port.bus.recv(port.bus.context, &out), 1);

@@ -179,7 +179,6 @@ static int read_batch(pm3r_linux_can *c)
     }
     c->rx_head = 0u;
     c->rx_count = (uint8_t)n;
-    c->have_pending = (uint8_t)(n > 0);
     return n > 0 ? 1 : 0;
 }
 
@@ -192,7 +191,7 @@ void pm3r_linux_can_woke(pm3r_linux_can *c)
 static int can_recv(void *context, pm3r_can_frame *frame)
 {
     pm3r_linux_can *c = context;
-    if (!c->have_pending) {
+    if (c->rx_head >= c->rx_count) {
         if (c->rx_drained) {
             return 0;
         }
@@ -206,7 +205,6 @@ static int can_recv(void *context, pm3r_can_frame *frame)
         return 0; /* it came after the next cycle's time: that cycle runs first */
     }
     ++c->rx_head;
-    c->have_pending = (uint8_t)(c->rx_head < c->rx_count);
     if (c->rx_bad[h]) {
         return PM3R_PORT_ERR_IO;
     }
@@ -498,7 +496,6 @@ int pm3r_linux_can_open(pm3r_linux_can *c, const char *channel, char *err, size_
 {
     c->fd = open_socket(channel, err, err_len);
     c->horizon_ns = INT64_MAX;
-    c->have_pending = 0u;
     c->rx_head = c->rx_count = 0u;
     c->rx_per_wake = c->rx_drained = 0u;
     pm3r_linux_can_sync_clock(c);

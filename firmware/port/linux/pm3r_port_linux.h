@@ -53,8 +53,8 @@ typedef struct pm3r_linux_can {
     int64_t rx_ns;
     /* Frames read but not yet handed on, oldest first: one recvmmsg takes up to
      * PM3R_LINUX_RX_BATCH waiting (a system call costs tens of us in a User-mode Linux guest,
-     * where a drive gets a setpoint and two peers' statuses a cycle). have_pending: some. */
-    uint8_t have_pending;
+     * where a drive gets a setpoint and two peers' statuses a cycle); some wait while
+     * rx_head < rx_count. */
     uint8_t rx_head, rx_count;
     int8_t rx_bad[PM3R_LINUX_RX_BATCH]; /* 1: that datagram was no CAN frame (PORT_ERR_IO) */
     int64_t rx_at[PM3R_LINUX_RX_BATCH];
