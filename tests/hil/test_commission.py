@@ -63,7 +63,6 @@ def test_commission_pushes_to_the_drives_it_measures(hil: Hil, tmp_path: Path) -
     procs = _closed_loop_drives(hil, tmp_path)
     out = tmp_path / "commission"
     try:
-        pids = {n: p.pid for n, p in procs.items()}
         before = _ids(hil, procs)
         cmd = [sys.executable, "-m", "pm3r_hil", "commission", "--attach"]
         cmd += ["--params", str(PARAMS), "--plant-params", str(PLANT), "--out", str(out)]
@@ -71,9 +70,9 @@ def test_commission_pushes_to_the_drives_it_measures(hil: Hil, tmp_path: Path) -
         cmd += ["--evaluations", "300", "--cycle-rate", f"{CYCLE_RATE:g}", "--variant", "f32"]
         done = subprocess.run(cmd, capture_output=True, text=True, timeout=900, check=False)
         after = _ids(hil, procs)
-        # The same processes all along: none has ended, and the PIDs are the ones started.
+        # The same processes all along: each Popen is the one process started above, and
+        # none has ended (a restarted drive would be a new process, this one's poll() set).
         assert all(p.poll() is None for p in procs.values())
-        assert {n: p.pid for n, p in procs.items()} == pids
     finally:
         _stop(procs)
     assert done.returncode == 0, done.stdout + done.stderr[-3000:]
