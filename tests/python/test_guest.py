@@ -62,15 +62,17 @@ def test_writes_go_only_to_the_named_folders_and_the_status_comes_back(
 ) -> None:
     out = tmp_path / "out"
     monkeypatch.setenv(UML_DIR_ENV, str(tmp_path / "uml"))
-    # Outside out: this tree, /etc and /usr each refuse a write; /tmp (and so tmp_path, below it)
-    # is the guest's own tmpfs; stdin reads nothing. Each result goes to out, then status 7.
+    # Outside out: this tree, /etc and /usr each refuse a write, and so does tmp_path: the
+    # guest's working folder, under /tmp, is the host's, shared read-only (a checkout in /tmp
+    # must be seen there); the rest of /tmp is the guest's own tmpfs; stdin reads nothing. Each
+    # result goes to out, then status 7.
     script = (
         'for d in "$1" /etc /usr "$2"; do '
         '  if touch "$d/guest-wrote-here" 2>/dev/null; then echo "$d: written"; '
         '  else echo "$d: refused"; fi; '
         "done > out/writes; "
         "echo t > /tmp/scratch && cat /tmp/scratch > out/tmp; "
-        "wc -c > out/stdin; "
+        "cat host-file > out/host-file; wc -c > out/stdin; "
         'echo "$PM3R_PROBE" > out/env; pwd > out/pwd; '
         "echo to-stdout; echo to-stderr >&2; exit 7"
     )
@@ -82,9 +84,11 @@ def test_writes_go_only_to_the_named_folders_and_the_status_comes_back(
         timeout_s=60.0,
     )
     # tmp_path is the guest's cwd; relative "out" is the rwdir below it.
+    (tmp_path / "host-file").write_text("seen\n")
     assert run_in_vm(setup, job) == 7
     writes = (out / "writes").read_text().splitlines()
-    assert writes == [f"{TOP}: refused", "/etc: refused", "/usr: refused", f"{tmp_path}: written"]
+    assert writes == [f"{TOP}: refused", "/etc: refused", "/usr: refused", f"{tmp_path}: refused"]
+    assert (out / "host-file").read_text() == "seen\n"
     assert not (TOP / "guest-wrote-here").exists()
     assert not (tmp_path / "guest-wrote-here").exists()
     assert (out / "tmp").read_text() == "t\n"

@@ -276,6 +276,10 @@ def vm_script(setup: VmSetup, job: VmJob, private: Path) -> str:
     modules = f"/lib/modules/{q(setup.modules.name)}"
     shared = [_hostfs_path(d.resolve()) for d in dict.fromkeys(job.rwdirs)]
     cwd = (job.cwd or Path.cwd()).resolve()
+    # A working folder under one of the guest's tmpfs (a checkout in /tmp, as a CI's
+    # `mktemp -d` clone is) would be hidden there by the throw-away /tmp: it is shared read-only
+    # at its own path, before the rwdirs below it are mounted read-write over themselves.
+    hidden = [_hostfs_path(cwd)] if any(cwd.is_relative_to(d) for d in GUEST_TMPFS) else []
     env = {**GUEST_BASE_ENV, **(job.env or {}), IN_VM_ENV: "1"}
     lines = [
         "#!/bin/sh",
@@ -296,6 +300,11 @@ def vm_script(setup: VmSetup, job: VmJob, private: Path) -> str:
         f"mount -t hostfs -o ro,{q(_hostfs_path(setup.modules))} hostfs {modules}",
         f"mount -t hostfs -o {q(_hostfs_path(private))} hostfs {GUEST_PRIVATE}"
         f" || die 'cannot mount {GUEST_PRIVATE}'",
+        *(
+            f"mkdir -p {q(d)} && mount -t hostfs -o ro,{q(d)} hostfs {q(d)}"
+            f" || die cannot mount {q(d)}"
+            for d in hidden
+        ),
         # A folder under one of the tmpfs (pytest's under /tmp) needs its mount point made there.
         *(
             f"mkdir -p {q(d)} && mount -t hostfs -o {q(d)} hostfs {q(d)} || die cannot mount {q(d)}"
@@ -317,7 +326,7 @@ def vm_script(setup: VmSetup, job: VmJob, private: Path) -> str:
         f"cd {q(str(cwd))} && env -i {shlex.join([*assignments, *job.argv])} </dev/null",
         f"echo $? > {GUEST_PRIVATE}/status",
         "sync",
-        *(f"umount {q(d)} 2>/dev/null" for d in reversed(shared)),
+        *(f"umount {q(d)} 2>/dev/null" for d in reversed([*hidden, *shared])),
         f"umount {GUEST_PRIVATE}",
         "off",
     ]
